@@ -1,0 +1,128 @@
+"""Exceptions of parallel_dyn.
+
+Every error a user can cause derives from :class:`ParallelDynError`; the CLI turns
+them into a one-paragraph message and a non-zero exit, never a traceback. Each
+subclass carries the data that failed so that scripts can react to it.
+"""
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+
+
+class ParallelDynError(Exception):
+    """Base class of every error raised on purpose by parallel_dyn."""
+
+
+class RobotDescriptionError(ParallelDynError):
+    """A robot folder (URDF + robot.yaml) is invalid.
+
+    Attributes:
+        problems: every problem found, one human-readable line each.
+    """
+
+    def __init__(self, source: str, problems: Sequence[str]):
+        self.source = source
+        self.problems = list(problems)
+        lines = "\n".join(f"  - {p}" for p in self.problems)
+        super().__init__(f"invalid robot description {source}:\n{lines}")
+
+
+class URDFParseError(RobotDescriptionError):
+    """The URDF file cannot be parsed; the parser's own message is kept."""
+
+
+def _choices(names: Iterable[str], limit: int = 40) -> str:
+    names = sorted(names)
+    shown = ", ".join(names[:limit])
+    return shown + (f", ... ({len(names) - limit} more)" if len(names) > limit else "")
+
+
+class UnknownNameError(ParallelDynError):
+    """A frame, joint, actuation set, ... that does not exist was named."""
+
+    def __init__(self, kind: str, name: str, available: Iterable[str], where: str = ""):
+        self.kind = kind
+        self.name = name
+        self.available = sorted(available)
+        loc = f" in {where}" if where else ""
+        super().__init__(
+            f"unknown {kind} '{name}'{loc}; valid {kind}s: {_choices(self.available)}"
+        )
+
+
+class AssemblyError(ParallelDynError):
+    """The loop closures could not be satisfied from the given guess.
+
+    Attributes:
+        residual: final constraint residual norm [m or rad].
+        iterations: Newton iterations performed.
+    """
+
+    def __init__(self, message: str, residual: float, iterations: int):
+        self.residual = residual
+        self.iterations = iterations
+        super().__init__(f"{message} (residual {residual:.3e} after {iterations} iterations)")
+
+
+class UnreachableError(ParallelDynError):
+    """A trajectory sample lies outside the workspace of the working mode.
+
+    Attributes:
+        sample: index of the sample; t: its time [s]; distance: distance from the
+        requested task point to the closest reachable one [task units, m for positions].
+    """
+
+    def __init__(self, sample: int, t: float, distance: float, target: Sequence[float]):
+        self.sample = sample
+        self.t = t
+        self.distance = distance
+        self.target = list(target)
+        super().__init__(
+            f"trajectory sample {sample} (t = {t:.6g} s) at {self.target} is not reachable: "
+            f"it lies {distance:.6g} outside the workspace of this working mode"
+        )
+
+
+class SingularityError(ParallelDynError):
+    """A configuration is singular for the requested operation.
+
+    Attributes:
+        sample: trajectory sample index (or -1); t: time [s]; kind: 'type I' or
+        'type II'; measure: smallest singular value of the matrix that lost rank.
+    """
+
+    def __init__(self, message: str, *, sample: int = -1, t: float = float("nan"),
+                 kind: str = "", measure: float = float("nan")):
+        self.sample = sample
+        self.t = t
+        self.kind = kind
+        self.measure = measure
+        where = f"trajectory sample {sample} (t = {t:.6g} s): " if sample >= 0 else ""
+        super().__init__(where + message)
+
+
+class TrajectoryError(ParallelDynError):
+    """A trajectory (CSV or arrays) is malformed."""
+
+
+class DistributionError(ParallelDynError):
+    """The torque distribution problem has no solution or an unknown objective."""
+
+
+class InfeasibleLimitsError(DistributionError):
+    """Actuator limits leave no torques that produce the motion.
+
+    Attributes:
+        sample, t: where it happened; joint: the joint whose limit is violated most
+        by the closest solution; excess: by how much [N*m].
+    """
+
+    def __init__(self, sample: int, t: float, joint: str, excess: float, limit: float):
+        self.sample = sample
+        self.t = t
+        self.joint = joint
+        self.excess = excess
+        super().__init__(
+            f"trajectory sample {sample} (t = {t:.6g} s): the actuator limits are infeasible; "
+            f"joint '{joint}' would need {excess:.6g} N*m beyond its limit of {limit:.6g} N*m"
+        )

@@ -1,0 +1,336 @@
+"""Closed-loop kinematics: assembly, inverse/forward position, velocity, acceleration.
+
+The loops give ``phi(q) = 0`` (m rows), the task map gives ``x(q)`` (n_task rows).
+Everything here is Newton's method or a linear solve on the stacked system:
+
+- inverse kinematics (task -> joints): ``[phi(q); x(q) - x*] = 0`` with Jacobian
+  ``A = [K; J_task]``; velocities ``A v = [0; x_dot]``; accelerations
+  ``A a = [-gamma; x_ddot - J_task_dot v]``;
+- forward kinematics (actuated joints -> all joints): the same with the
+  selection ``S`` of the actuated joints in place of ``J_task``.
+
+Working modes (assembly branches) are controlled by continuation: a trajectory
+starts from the working mode's configuration guess, each sample starts from a
+second-order prediction of the previous one, and a change of sign of
+``det A`` between two samples (a type I singularity crossed, which is where a
+branch can switch) is an error.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from .errors import AssemblyError, SingularityError, UnreachableError
+from .robot import ParallelRobot
+
+#: Convergence tolerance of the position solvers, on the residual norm [m, rad].
+POSITION_TOL = 1e-12
+
+
+def update_kinematics(robot: ParallelRobot, q: np.ndarray) -> None:
+    """Placements and joint Jacobians of ``q`` in ``robot.data``."""
+    pin.computeJointJacobians(robot.model, robot.data, q)
+    pin.updateFramePlacements(robot.model, robot.data)
+
+
+def update_motion(robot: ParallelRobot, q: np.ndarray, v: np.ndarray) -> None:
+    """Velocities and zero-acceleration (bias) accelerations of (q, v) in ``robot.data``."""
+    pin.forwardKinematics(robot.model, robot.data, q, v, np.zeros(robot.model.nv))
+    pin.updateFramePlacements(robot.model, robot.data)
+
+
+def loop_residual(robot: ParallelRobot, q: np.ndarray) -> np.ndarray:
+    """phi(q), shape (m,) [m, rad]."""
+    pin.framesForwardKinematics(robot.model, robot.data, q)
+    return robot.loops.residual(robot.data)
+
+
+def constraint_jacobian(robot: ParallelRobot, q: np.ndarray) -> np.ndarray:
+    """K(q), shape (m, nv)."""
+    update_kinematics(robot, q)
+    return robot.loops.jacobian(robot.model, robot.data)
+
+
+def _newton(robot: ParallelRobot, q0: np.ndarray, extra, target: np.ndarray,
+            tol: float, max_iter: int) -> tuple[np.ndarray, float, int]:
+    """Newton / Gauss-Newton on [phi(q); extra(q) - target] = 0.
+
+    ``extra(data)`` returns (value, jacobian) of the extra rows, or None.
+    Returns (q, residual norm, iterations).
+    """
+    model, data = robot.model, robot.data
+    q = q0.copy()
+    res = np.inf
+    for it in range(max_iter + 1):
+        update_kinematics(robot, q)
+        r = robot.loops.residual(data)
+        J = robot.loops.jacobian(model, data)
+        if extra is not None:
+            val, Je = extra(data)
+            r = np.concatenate([r, val - target])
+            J = np.vstack([J, Je])
+        res = float(np.linalg.norm(r))
+        if res < tol or it == max_iter:
+            return q, res, it
+        if J.shape[0] == J.shape[1]:
+            try:
+                dq = -np.linalg.solve(J, r)
+            except np.linalg.LinAlgError:
+                dq = -np.linalg.lstsq(J, r, rcond=None)[0]
+        else:
+            dq = -np.linalg.lstsq(J, r, rcond=None)[0]
+        step = np.linalg.norm(dq)
+        if step > 0.5:  # keep Newton near the branch it started on
+            dq *= 0.5 / step
+        q = pin.integrate(model, q, dq)
+    return q, res, max_iter
+
+
+def _task_rows(robot: ParallelRobot):
+    def rows(data):
+        return robot.task.value(data), robot.task.jacobian(robot.model, data)
+    return rows
+
+
+def assemble(robot: ParallelRobot, q_guess: np.ndarray, *, tol: float = POSITION_TOL,
+             max_iter: int = 50) -> np.ndarray:
+    """Close the loops from a guess: the nearest configuration with phi(q) = 0.
+
+    Args:
+        q_guess: configuration guess, shape (nq,).
+    Returns:
+        q, shape (nq,).
+    Raises:
+        AssemblyError: Newton did not converge (residual and iterations given).
+    """
+    q, res, it = _newton(robot, np.asarray(q_guess, float), None, np.zeros(0), tol, max_iter)
+    if res >= tol:
+        raise AssemblyError(f"robot '{robot.name}': the loops cannot be closed from this guess",
+                            res, it)
+    return q
+
+
+def solve_task(robot: ParallelRobot, x: np.ndarray, q_guess: np.ndarray, *,
+               tol: float = POSITION_TOL, max_iter: int = 30) -> np.ndarray:
+    """Inverse kinematics: the configuration with task coordinates ``x`` [m, rad].
+
+    Args:
+        x: task coordinates, shape (n_task,); q_guess: start, shape (nq,) (selects the branch).
+    Raises:
+        AssemblyError: no convergence (use :func:`distance_to_workspace` to know why).
+    """
+    q, res, it = _newton(robot, np.asarray(q_guess, float), _task_rows(robot),
+                         np.asarray(x, float), tol, max_iter)
+    if res >= tol:
+        raise AssemblyError(f"robot '{robot.name}': no configuration reaches {list(x)}", res, it)
+    return q
+
+
+def solve_actuated(robot: ParallelRobot, q_act: np.ndarray, joints: tuple[str, ...],
+                   q_guess: np.ndarray, *, tol: float = POSITION_TOL,
+                   max_iter: int = 30) -> np.ndarray:
+    """Forward kinematics: the configuration where the actuated joints are at ``q_act``.
+
+    Args:
+        q_act: actuated joint positions [rad or m], shape (n_act,); joints: their names;
+        q_guess: start, shape (nq,) (selects the assembly branch).
+    Returns:
+        q, shape (nq,). With redundant actuation, ``q_act`` must be consistent.
+    """
+    q_act = np.asarray(q_act, float)
+    q = np.asarray(q_guess, float).copy()
+    iq = [robot.model.joints[robot.joint_id(j)].idx_q for j in joints]
+    q[iq] = q_act  # start on the target for the actuated joints
+
+    model = robot.model
+    res, it = np.inf, 0
+    S = robot.selection(joints)
+    for it in range(max_iter + 1):
+        update_kinematics(robot, q)
+        r = np.concatenate([robot.loops.residual(robot.data), q[iq] - q_act])
+        J = np.vstack([robot.loops.jacobian(model, robot.data), S])
+        res = float(np.linalg.norm(r))
+        if res < tol:
+            return q
+        dq = -np.linalg.lstsq(J, r, rcond=None)[0]
+        step = np.linalg.norm(dq)
+        if step > 0.5:
+            dq *= 0.5 / step
+        q = pin.integrate(model, q, dq)
+    raise AssemblyError(f"robot '{robot.name}': no assembly with {dict(zip(joints, q_act))}",
+                        res, it)
+
+
+def distance_to_workspace(robot: ParallelRobot, x: np.ndarray, q_guess: np.ndarray,
+                          *, max_iter: int = 300) -> tuple[float, np.ndarray]:
+    """Distance from a task point to the closest point the closed mechanism reaches.
+
+    Levenberg-Marquardt on ``[w*phi(q); x(q) - x]`` with a heavy loop weight w,
+    from ``q_guess`` (so within the working mode's branch as far as possible).
+    Returns:
+        (distance [task units], closest task point, shape (n_task,)).
+    """
+    model, data = robot.model, robot.data
+    x = np.asarray(x, float)
+    q = np.asarray(q_guess, float).copy()
+    w = 1e4
+    mu = 1e-3
+    for _ in range(max_iter):
+        update_kinematics(robot, q)
+        r = np.concatenate([w * robot.loops.residual(data), robot.task.value(data) - x])
+        J = np.vstack([w * robot.loops.jacobian(model, data), robot.task.jacobian(model, data)])
+        H = J.T @ J
+        g = J.T @ r
+        dq = -np.linalg.solve(H + mu * np.eye(model.nv), g)
+        q_new = pin.integrate(model, q, dq)
+        update_kinematics(robot, q_new)
+        r_new = np.concatenate([w * robot.loops.residual(data), robot.task.value(data) - x])
+        if r_new @ r_new < r @ r:
+            q, mu = q_new, max(mu / 3, 1e-12)
+            if np.linalg.norm(dq) < 1e-13:
+                break
+        else:
+            mu *= 4
+            if mu > 1e12:
+                break
+    update_kinematics(robot, q)
+    reached = robot.task.value(data)
+    return float(np.linalg.norm(reached - x)), reached
+
+
+def task_velocity_matrix(robot: ParallelRobot) -> np.ndarray:
+    """A = [K; J_task], shape (m + n_task, nv), at the kinematics in ``robot.data``."""
+    return np.vstack([robot.loops.jacobian(robot.model, robot.data),
+                      robot.task.jacobian(robot.model, robot.data)])
+
+
+def velocity_from_task(robot: ParallelRobot, q: np.ndarray, x_dot: np.ndarray) -> np.ndarray:
+    """Joint velocities v, shape (nv,), for task velocity x_dot, shape (n_task,)."""
+    update_kinematics(robot, q)
+    A = task_velocity_matrix(robot)
+    rhs = np.concatenate([np.zeros(robot.loops.rows), x_dot])
+    return np.linalg.lstsq(A, rhs, rcond=None)[0]
+
+
+def acceleration_drift(robot: ParallelRobot, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(gamma_loops (m,), gamma_task (n_task,)): K_dot v and J_task_dot v."""
+    update_motion(robot, q, v)
+    return (robot.loops.drift(robot.model, robot.data),
+            robot.task.drift(robot.model, robot.data))
+
+
+def acceleration_from_task(robot: ParallelRobot, q: np.ndarray, v: np.ndarray,
+                           x_ddot: np.ndarray) -> np.ndarray:
+    """Joint accelerations a, shape (nv,), for task acceleration x_ddot, shape (n_task,)."""
+    g_loop, g_task = acceleration_drift(robot, q, v)
+    update_kinematics(robot, q)
+    A = task_velocity_matrix(robot)
+    rhs = np.concatenate([-g_loop, x_ddot - g_task])
+    return np.linalg.lstsq(A, rhs, rcond=None)[0]
+
+
+def velocity_from_actuated(robot: ParallelRobot, q: np.ndarray, joints: tuple[str, ...],
+                           v_act: np.ndarray) -> np.ndarray:
+    """Joint velocities v, shape (nv,), from actuated joint rates, shape (n_act,)."""
+    update_kinematics(robot, q)
+    A = np.vstack([robot.loops.jacobian(robot.model, robot.data), robot.selection(joints)])
+    rhs = np.concatenate([np.zeros(robot.loops.rows), v_act])
+    return np.linalg.lstsq(A, rhs, rcond=None)[0]
+
+
+def acceleration_from_actuated(robot: ParallelRobot, q: np.ndarray, v: np.ndarray,
+                               joints: tuple[str, ...], a_act: np.ndarray) -> np.ndarray:
+    """Joint accelerations a, shape (nv,), from actuated joint accelerations (n_act,)."""
+    g_loop, _ = acceleration_drift(robot, q, v)
+    update_kinematics(robot, q)
+    A = np.vstack([robot.loops.jacobian(robot.model, robot.data), robot.selection(joints)])
+    rhs = np.concatenate([-g_loop, a_act])
+    return np.linalg.lstsq(A, rhs, rcond=None)[0]
+
+
+@dataclass
+class KinematicTrajectory:
+    """Joint motion along a task trajectory.
+
+    Attributes:
+        t: times [s], shape (n,); x, x_dot, x_ddot: task motion, shape (n, n_task);
+        q: shape (n, nq); v, a: shape (n, nv); det_A: det [K; J_task] per sample
+        (type I measure, the sign identifies the side of the branch), shape (n,).
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    x_dot: np.ndarray
+    x_ddot: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    det_A: np.ndarray
+
+
+def track(robot: ParallelRobot, trajectory, *, working_mode: str | None = None,
+          analytic: bool = True, progress=None) -> KinematicTrajectory:
+    """Joint positions, velocities and accelerations along a task trajectory.
+
+    Args:
+        trajectory: a :class:`~parallel_dyn.trajectory.TaskTrajectory` (t, x, x_dot, x_ddot).
+        working_mode: name of the working mode (default: the robot's first).
+        analytic: use the robot's closed-form inverse kinematics as the predictor
+            when it declares one (the generic Newton still verifies every sample).
+        progress: optional callable(k) called after each sample.
+    Raises:
+        UnreachableError: a sample is outside the workspace (with its distance).
+        SingularityError: the path crosses a type I singularity (branch change).
+    """
+    from . import analytic as analytic_mod
+
+    model = robot.model
+    mode = robot.working_mode(working_mode)
+    n = len(trajectory.t)
+    q = np.zeros((n, model.nq))
+    v = np.zeros((n, model.nv))
+    a = np.zeros((n, model.nv))
+    det_A = np.zeros(n)
+    predicted = None
+    if analytic and robot.analytic_ik is not None:
+        predicted = analytic_mod.inverse_kinematics(robot, trajectory.x, working_mode)
+    m = robot.loops.rows
+    zeros_m = np.zeros(m)
+    for k in range(n):
+        if predicted is not None and np.all(np.isfinite(predicted[k])):
+            guess = predicted[k]
+        elif k == 0:
+            guess = mode.q_guess
+        else:
+            dt = trajectory.t[k] - trajectory.t[k - 1]
+            guess = pin.integrate(model, q[k - 1], v[k - 1] * dt + 0.5 * a[k - 1] * dt * dt)
+        qk, res, it = _newton(robot, guess, _task_rows(robot), trajectory.x[k],
+                              POSITION_TOL, 30)
+        if res >= POSITION_TOL:
+            dist, _ = distance_to_workspace(robot, trajectory.x[k], qk)
+            if dist > 1e-9:
+                raise UnreachableError(k, float(trajectory.t[k]), dist, trajectory.x[k])
+            raise SingularityError(
+                f"inverse kinematics does not converge at {list(trajectory.x[k])} "
+                f"(residual {res:.3e}): the point is on a type I singularity",
+                sample=k, t=float(trajectory.t[k]), kind="type I")
+        # robot.data holds the kinematics of qk after _newton's last evaluation
+        A = task_velocity_matrix(robot)
+        det_A[k] = np.linalg.det(A) if A.shape[0] == A.shape[1] else \
+            np.linalg.svd(A, compute_uv=False)[-1]
+        if k > 0 and np.sign(det_A[k]) != np.sign(det_A[k - 1]):
+            raise SingularityError(
+                "the trajectory crosses a type I singularity between samples "
+                f"{k - 1} and {k}: the working mode would change", sample=k,
+                t=float(trajectory.t[k]), kind="type I", measure=float(det_A[k]))
+        lu = np.linalg.inv(A) if A.shape[0] == A.shape[1] else np.linalg.pinv(A)
+        vk = lu @ np.concatenate([zeros_m, trajectory.x_dot[k]])
+        g_loop, g_task = acceleration_drift(robot, qk, vk)
+        ak = lu @ np.concatenate([-g_loop, trajectory.x_ddot[k] - g_task])
+        q[k], v[k], a[k] = qk, vk, ak
+        if progress is not None:
+            progress(k)
+    return KinematicTrajectory(trajectory.t, trajectory.x, trajectory.x_dot,
+                               trajectory.x_ddot, q, v, a, det_A)
