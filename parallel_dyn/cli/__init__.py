@@ -1,0 +1,58 @@
+"""The ``parallel-dyn`` command line: thin wrappers that parse, call the library, write files.
+
+Each sub-command is a module of this package with ``add_parser(subparsers)`` and
+``run(args) -> int``. Errors a user can cause (:class:`ParallelDynError`, bad
+files) print one message on stderr and exit with status 2; no traceback.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import signal
+import sys
+
+#: Sub-command modules, in the order ``--help`` lists them.
+COMMANDS = ("paper", "inverse_dynamics", "simulate", "verify", "view", "workspace",
+            "list_robots", "check", "generate")
+
+
+def _available_commands():
+    import pkgutil
+    present = {m.name for m in pkgutil.iter_modules(__path__)}
+    return [c for c in COMMANDS if c in present]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with every sub-command."""
+    from .. import __version__
+    parser = argparse.ArgumentParser(
+        prog="parallel-dyn",
+        description="Kinematics and dynamics of parallel (closed-loop) robots on Pinocchio.")
+    parser.add_argument("--version", action="version", version=f"parallel-dyn {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    for name in _available_commands():
+        module = importlib.import_module(f"{__name__}.{name}")
+        p = module.add_parser(sub)
+        p.set_defaults(_run=module.run)
+    return parser
+
+
+def _terminate(signum, frame):  # SIGTERM -> normal exit, so cleanups run
+    raise SystemExit(128 + signum)
+
+
+def main(argv=None) -> int:
+    """Entry point of ``parallel-dyn`` and ``python -m parallel_dyn``."""
+    from ..errors import ParallelDynError
+    signal.signal(signal.SIGTERM, _terminate)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args._run(args) or 0)
+    except ParallelDynError as exc:
+        print(f"parallel-dyn {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"parallel-dyn {args.command}: interrupted", file=sys.stderr)
+        return 130

@@ -1,0 +1,44 @@
+"""``parallel-dyn inverse-dynamics ROBOT --trajectory FILE.csv --distribution MODE -o DIR``."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from ._common import info, progress
+
+
+def add_parser(sub):
+    from ..distribution import OBJECTIVES
+    p = sub.add_parser("inverse-dynamics", help="torques and joint forces of any robot along a trajectory",
+                       description="Closed-loop inverse dynamics of ROBOT along a task trajectory, "
+                                   "with the actuator torques distributed by ProxSuite.")
+    p.add_argument("robot", help="a robot name in robots/ or a path to a robot folder")
+    p.add_argument("--trajectory", required=True,
+                   help="CSV with t and, per task coordinate c, columns c, vc, ac (SI units); "
+                        "'spiral' for the paper's reference spiral")
+    p.add_argument("--distribution", required=True, choices=OBJECTIVES)
+    p.add_argument("--actuation", help="actuation set name (default: non-redundant set for "
+                                       "'non-redundant', the redundant set otherwise)")
+    p.add_argument("--working-mode", help="working mode name (default: the robot's first)")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    p.add_argument("-o", "--output", required=True, help="output folder")
+    return p
+
+
+def run(args) -> int:
+    from ..description import load_robot
+    from ..fileio import output_directory
+    from ..pipeline import inverse_dynamics
+    from ..report import write_inverse_dynamics
+    from ..trajectory import load_trajectory_csv, reference_spiral
+    robot = load_robot(args.robot)
+    if args.trajectory == "spiral":
+        traj = reference_spiral()
+    else:
+        traj = load_trajectory_csv(args.trajectory, robot.task.coordinates)
+    with progress("inverse dynamics", len(traj.t)) as advance:
+        result = inverse_dynamics(robot, traj, args.distribution, actuation=args.actuation,
+                                  working_mode=args.working_mode, progress=advance)
+    with output_directory(args.output) as stage:
+        write_inverse_dynamics(result, stage, plots=not args.no_plots)
+    info(f"wrote torques.csv, joint_forces.csv, summary.json to {Path(args.output)}")
+    return 0
