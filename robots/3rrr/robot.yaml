@@ -34,6 +34,7 @@ working_modes:
   paper:
     configuration: {A1: -0.6338026227, B1: -1.8739874083, A2: 3.557255319, B2: -1.8764962941, A3: 1.4608336286,
       B3: -1.8764962941, Px: 0.0, Py: 0.0}
+    task: [0.0, 0.0]
 analytic_ik:
   type: planar_rr_chains
   point_joints: [Px, Py]
