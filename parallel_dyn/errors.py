@@ -126,3 +126,39 @@ class InfeasibleLimitsError(DistributionError):
             f"trajectory sample {sample} (t = {t:.6g} s): the actuator limits are infeasible; "
             f"joint '{joint}' would need {excess:.6g} N*m beyond its limit of {limit:.6g} N*m"
         )
+
+
+# -- forward simulation and verification (issue 3) -------------------------------------
+class TorqueInputError(ParallelDynError):
+    """Actuator torques (a torques.csv or a callable) are malformed or do not match the robot."""
+
+
+class SimulationError(ParallelDynError):
+    """A forward simulation cannot go on.
+
+    Attributes:
+        t: simulated time at which it happened [s] (NaN before the first step);
+        reason: what went wrong, in words.
+    """
+
+    def __init__(self, message: str, *, t: float = float("nan"), engine: str = ""):
+        self.t = t
+        self.reason = message
+        self.engine = engine
+        who = f"{engine} simulation" if engine else "simulation"
+        when = f" at t = {t:.9g} s" if t == t else ""
+        super().__init__(f"{who} failed{when}: {message}")
+
+
+class ExportError(ParallelDynError):
+    """A robot cannot be written as an equivalent model for another engine (MJCF).
+
+    Attributes:
+        robot: robot name; problems: one line per problem found.
+    """
+
+    def __init__(self, robot: str, problems):
+        self.robot = robot
+        self.problems = list(problems)
+        lines = "\n".join(f"  - {p}" for p in self.problems)
+        super().__init__(f"robot '{robot}' cannot be exported to MJCF:\n{lines}")
