@@ -162,3 +162,8 @@ class ExportError(ParallelDynError):
         self.problems = list(problems)
         lines = "\n".join(f"  - {p}" for p in self.problems)
         super().__init__(f"robot '{robot}' cannot be exported to MJCF:\n{lines}")
+
+
+class ViewerError(ParallelDynError):
+    """A view cannot be made: an invalid motion folder, a missing viewer package,
+    or a Meshcat server that does not start. The message names what to fix."""
