@@ -1,18 +1,227 @@
-"""The robot catalog: every built-in robot with its metadata."""
+"""The robot catalog: every robot parallel_dyn can load, with its metadata.
+
+Entries come from three places:
+
+- ``builtin``: the folders of ``robots/`` (URDF + robot.yaml, or an SDF/MJCF
+  description named in robot.yaml), loaded with
+  :func:`parallel_dyn.description.load_robot`;
+- ``gepetto``: the Gepetto "Extended URDF" robots of example-parallel-robots,
+  when their folder is found (``$PARALLEL_DYN_THIRDPARTY``, or
+  ``shared/thirdparty/example-parallel-robots/robots`` beside the repository);
+  they are used in place, never copied;
+- robots that fail to load stay in the catalog with the reason.
+
+The module also holds the smoke checks every entry must pass (used by
+``parallel-dyn check``, the tests and ``benchmarks/bench_catalog.py``):
+:func:`actuated_motion` builds a small smooth motion of the actuated joints, and
+:func:`round_trip` replays the inverse-dynamics torques through Pinocchio's
+constrained forward dynamics.
+"""
 from __future__ import annotations
 
-from .description import builtin_robots, load_robot
-from .errors import ParallelDynError
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+import pinocchio as pin
+
+from .description import builtin_robots, load_robot, robots_dir
+from .errors import ParallelDynError, UnknownNameError
+from .kinematics import (KinematicTrajectory, acceleration_from_actuated, assemble,
+                         solve_actuated, solve_task, task_velocity_matrix, update_kinematics,
+                         update_motion, velocity_from_actuated)
+from .robot import ParallelRobot
+
+#: Prefix of the catalog names of the Gepetto example-parallel-robots models.
+GEPETTO_PREFIX = "gepetto/"
+GEPETTO_SOURCE = "Gepetto example-parallel-robots"
+GEPETTO_LICENSE = "BSD-2-Clause (see the LICENSE beside the robots folder)"
+
+
+@dataclass(frozen=True)
+class CatalogEntry:
+    """One robot of the catalog.
+
+    Attributes:
+        name: catalog name (``gepetto/<folder>`` for third-party robots);
+        kind: 'builtin' or 'gepetto'; path: the robot folder.
+    """
+
+    name: str
+    kind: str
+    path: Path
+
+
+def thirdparty_dir() -> Path | None:
+    """The example-parallel-robots ``robots`` folder, or None when absent."""
+    env = os.environ.get("PARALLEL_DYN_THIRDPARTY")
+    cands = [Path(env)] if env else []
+    repo = robots_dir().resolve().parent
+    cands += [repo.parent / "shared" / "thirdparty" / "example-parallel-robots" / "robots",
+              Path("/work/shared/thirdparty/example-parallel-robots/robots")]
+    for c in cands:
+        if c.is_dir():
+            return c
+    return None
+
+
+def entries() -> list[CatalogEntry]:
+    """Every catalog entry, built-in robots first."""
+    out = [CatalogEntry(n, "builtin", robots_dir() / n) for n in builtin_robots()]
+    tp = thirdparty_dir()
+    if tp is not None:
+        for d in sorted(tp.iterdir()):
+            if (d / "robot.yaml").is_file() and (d / "robot.urdf").is_file():
+                out.append(CatalogEntry(GEPETTO_PREFIX + d.name, "gepetto", d))
+    return out
+
+
+def find_entry(name: str) -> CatalogEntry:
+    """The entry of a catalog name; raises with the valid names."""
+    for e in entries():
+        if e.name == name:
+            return e
+    raise UnknownNameError("catalog robot", name, [e.name for e in entries()])
+
+
+def load_entry(name: str) -> ParallelRobot:
+    """Load a catalog robot by name (see :func:`entries`)."""
+    e = find_entry(name)
+    robot = load_robot(e.path)
+    if e.kind == "gepetto":
+        robot.name = e.name
+        robot.meta.setdefault("source", GEPETTO_SOURCE)
+        robot.meta["source"] = robot.meta["source"] or GEPETTO_SOURCE
+        robot.meta["license"] = robot.meta.get("license") or GEPETTO_LICENSE
+    return robot
 
 
 def catalog() -> list[dict]:
-    """One entry per built-in robot: name, dof, loops, rows, actuation sets, source."""
+    """One summary per entry: name, dof, loops, rows, actuation sets, sizes, source.
+
+    An entry that fails to load has the keys name, kind, path and error.
+    """
     out = []
-    for name in builtin_robots():
+    for e in entries():
         try:
-            s = load_robot(name).summary()
-            s["name"] = name
-            out.append(s)
+            s = load_entry(e.name).summary()
         except ParallelDynError as exc:
-            out.append({"name": name, "error": str(exc)})
+            out.append({"name": e.name, "kind": e.kind, "path": str(e.path), "error": str(exc)})
+            continue
+        s["name"] = e.name
+        s["kind"] = e.kind
+        s["path"] = str(e.path)
+        out.append(s)
     return out
+
+
+# -- smoke checks ---------------------------------------------------------------------------
+
+def _start_configuration(robot: ParallelRobot, working_mode: str | None) -> np.ndarray:
+    mode = robot.working_mode(working_mode)
+    if mode.task is not None:
+        return solve_task(robot, mode.task, mode.q_guess)
+    return assemble(robot, mode.q_guess)
+
+
+def actuated_motion(robot: ParallelRobot, *, amplitude: float = 0.05, duration: float = 0.5,
+                    samples: int = 11, actuation: str | None = None,
+                    working_mode: str | None = None) -> KinematicTrajectory:
+    """A small smooth motion of the actuated joints, with every joint's q, v, a.
+
+    Actuated joint k follows ``q_k(t) = q_k0 + d_k (1 - cos(pi t / T)) / 2`` with
+    ``d_k = amplitude * (-1)^k * (1 - 0.3 k / n)`` (so the joints do not all move
+    alike); the other joints follow from the loops (forward kinematics by Newton).
+
+    Args:
+        amplitude: largest actuated displacement [rad or m]; duration: T [s];
+        samples: number of samples; actuation: the set that defines the motion
+            (default: the robot's non-redundant set, so the motion is consistent);
+        working_mode: assembly branch (default: the robot's first).
+    Returns:
+        the motion, with task coordinates, velocities and accelerations filled in.
+    """
+    joints = robot.actuation(actuation or robot.actuation_name("non_redundant"))
+    model = robot.model
+    q = _start_configuration(robot, working_mode)
+    iq = [model.joints[robot.joint_id(j)].idx_q for j in joints]
+    n = len(joints)
+    d = amplitude * np.array([(-1.0) ** k * (1.0 - 0.3 * k / max(n, 1)) for k in range(n)])
+    t = np.linspace(0.0, duration, samples)
+    w = np.pi / duration
+    q_act0 = q[iq].copy()
+    nt = robot.task.size
+    out = {k: [] for k in ("q", "v", "a", "x", "xd", "xdd", "det")}
+    for tk in t:
+        qa = q_act0 + d * (1.0 - np.cos(w * tk)) / 2.0
+        va = d * w * np.sin(w * tk) / 2.0
+        aa = d * w * w * np.cos(w * tk) / 2.0
+        q = solve_actuated(robot, qa, joints, q)
+        v = velocity_from_actuated(robot, q, joints, va)
+        a = acceleration_from_actuated(robot, q, v, joints, aa)
+        update_motion(robot, q, v)
+        drift = robot.task.drift(model, robot.data)
+        update_kinematics(robot, q)
+        J = robot.task.jacobian(model, robot.data)
+        A = task_velocity_matrix(robot)
+        out["q"].append(q)
+        out["v"].append(v)
+        out["a"].append(a)
+        out["x"].append(robot.task.value(robot.data))
+        out["xd"].append(J @ v)
+        out["xdd"].append(J @ a + drift)
+        out["det"].append(np.linalg.det(A) if A.shape[0] == A.shape[1] else
+                          np.linalg.svd(A, compute_uv=False)[-1])
+    arr = {k: np.array(v) for k, v in out.items()}
+    return KinematicTrajectory(t, arr["x"].reshape(-1, nt), arr["xd"].reshape(-1, nt),
+                               arr["xdd"].reshape(-1, nt), arr["q"], arr["v"], arr["a"],
+                               arr["det"])
+
+
+class RoundTrip(NamedTuple):
+    """Inverse-then-forward dynamics agreement along a motion.
+
+    Attributes:
+        acceleration: max_k ||a_fd - a|| / max_k ||a|| (relative; a [rad/s^2, m/s^2]);
+        loop_forces: max_k ||lam_fd - lam|| / max_k ||lam|| (relative; lam [N, N*m]);
+        loop_velocity: max_k ||K v|| along the motion [m/s, rad/s].
+    """
+
+    acceleration: float
+    loop_forces: float
+    loop_velocity: float
+
+
+def round_trip(robot: ParallelRobot, motion: KinematicTrajectory, actuated: tuple[str, ...],
+               tau: np.ndarray, loop_forces: np.ndarray | None = None) -> RoundTrip:
+    """Replay actuator torques in Pinocchio's constrained forward dynamics.
+
+    For every sample, ``pin.forwardDynamics(model, data, q, v, S^T tau, K, gamma)``
+    solves ``M a + h = S^T tau + K^T lam, K a + gamma = 0`` for (a, lam); the
+    inverse dynamics that produced ``tau`` must be recovered.
+
+    Args:
+        motion: the motion the torques were computed for; actuated: joint names (n_act);
+        tau: actuator torques [N*m or N], shape (n, n_act);
+        loop_forces: the inverse dynamics' loop multipliers, shape (n, m), to compare too.
+    """
+    model, data = robot.model, robot.data
+    S = robot.selection(actuated)
+    da, a_ref, dl, l_ref, kv = 0.0, 0.0, 0.0, 0.0, 0.0
+    for k in range(len(motion.t)):
+        q, v, a = motion.q[k], motion.v[k], motion.a[k]
+        update_motion(robot, q, v)
+        gamma = robot.loops.drift(model, data)
+        update_kinematics(robot, q)
+        K = robot.loops.jacobian(model, data)
+        a_fd = pin.forwardDynamics(model, data, q, v, S.T @ tau[k], K, gamma, 0.0).copy()
+        da = max(da, float(np.linalg.norm(a_fd - a)))
+        a_ref = max(a_ref, float(np.linalg.norm(a)))
+        kv = max(kv, float(np.linalg.norm(K @ v)))
+        if loop_forces is not None:
+            dl = max(dl, float(np.linalg.norm(data.lambda_c - loop_forces[k])))
+            l_ref = max(l_ref, float(np.linalg.norm(loop_forces[k])))
+    return RoundTrip(da / max(a_ref, 1e-300), dl / max(l_ref, 1e-300) if loop_forces is not None
+                     else float("nan"), kv)
