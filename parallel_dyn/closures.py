@@ -21,6 +21,10 @@ Conventions (all world-aligned, SI):
   applies the wrench ``W lam`` on body a at the origin of frame A and the
   opposite wrench on body b. ``W`` (6, rows) maps ``lam`` to (force [N],
   torque [N*m]) in world axes.
+
+The mathematics is written once, vectorised over samples, on a
+:class:`~parallel_dyn.frames.FrameBatch` (the ``*_batch`` methods); the
+single-configuration methods read the current ``pin.Data`` into a one-sample batch.
 """
 from __future__ import annotations
 
@@ -29,8 +33,10 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from .frames import FrameBatch, FrameSampler, log3_batch
+
 CLOSURE_ROWS = {"planar_point": 2, "point": 3, "revolute": 5, "frame": 6}
-LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+ROTATIONAL = ("revolute", "frame")
 
 
 def plane_basis(normal) -> np.ndarray:
@@ -68,78 +74,104 @@ class LoopClosure:
     def __post_init__(self) -> None:
         self.rows = CLOSURE_ROWS[self.kind]
         self._E = plane_basis(self.normal) if self.kind == "planar_point" else None
+        self._sampler: FrameSampler | None = None
 
-    # -- position level -------------------------------------------------------------
-    def residual(self, data: pin.Data) -> np.ndarray:
-        """phi(q), shape (rows,); needs frame placements of the current q."""
-        Ma, Mb = data.oMf[self.frame_a_id], data.oMf[self.frame_b_id]
-        dp = Ma.translation - Mb.translation
+    # -- vectorised mathematics -------------------------------------------------------
+    def _rot_rows(self, fb: FrameBatch) -> np.ndarray:
+        """Rows (n, 2, 3) mapping w_a - w_b to the rates of the revolute axis residual."""
+        za = fb.col("R", self.frame_a_id)[:, :, 2]
+        Rb = fb.col("R", self.frame_b_id)
+        return np.stack([np.cross(za, Rb[:, :, 0]), np.cross(za, Rb[:, :, 1])], axis=1)
+
+    def residual_batch(self, fb: FrameBatch) -> np.ndarray:
+        """phi, shape (n, rows); needs positions (and rotations for revolute/frame)."""
+        dp = fb.col("p", self.frame_a_id) - fb.col("p", self.frame_b_id)
         if self.kind == "planar_point":
-            return self._E.T @ dp
+            return dp @ self._E
         if self.kind == "point":
             return dp
+        Ra, Rb = fb.col("R", self.frame_a_id), fb.col("R", self.frame_b_id)
         if self.kind == "frame":
-            return np.concatenate([dp, pin.log3(Ma.rotation @ Mb.rotation.T)])
-        za = Ma.rotation[:, 2]
-        return np.concatenate([dp, [Mb.rotation[:, 0] @ za, Mb.rotation[:, 1] @ za]])
+            return np.concatenate([dp, log3_batch(Ra @ np.swapaxes(Rb, 1, 2))], axis=1)
+        za = Ra[:, :, 2]
+        return np.concatenate([dp, np.einsum("nij,ni->nj", Rb[:, :, :2], za)], axis=1)
 
-    # -- velocity level -------------------------------------------------------------
-    def jacobian(self, model: pin.Model, data: pin.Data) -> np.ndarray:
-        """K, shape (rows, nv); needs computeJointJacobians and frame placements."""
-        Ja = pin.getFrameJacobian(model, data, self.frame_a_id, LWA)
-        Jb = pin.getFrameJacobian(model, data, self.frame_b_id, LWA)
-        dJ = Ja - Jb
+    def jacobian_batch(self, fb: FrameBatch) -> np.ndarray:
+        """K, shape (n, rows, nv); needs Jacobians (and rotations for revolute)."""
+        dJ = fb.col("J", self.frame_a_id) - fb.col("J", self.frame_b_id)
         if self.kind == "planar_point":
-            return self._E.T @ dJ[:3]
+            return np.einsum("ir,nix->nrx", self._E, dJ[:, :3])
         if self.kind in ("point", "frame"):
-            return dJ[: self.rows].copy()
-        return np.vstack([dJ[:3], self._rot_rows(data) @ dJ[3:]])
+            return dJ[:, : self.rows]
+        return np.concatenate([dJ[:, :3], self._rot_rows(fb) @ dJ[:, 3:]], axis=1)
 
-    def _rot_rows(self, data: pin.Data) -> np.ndarray:
-        """Rows (2, 3) mapping w_a - w_b to the rates of the revolute axis residual."""
-        Ra, Rb = data.oMf[self.frame_a_id].rotation, data.oMf[self.frame_b_id].rotation
-        za = Ra[:, 2]
-        return np.vstack([np.cross(za, Rb[:, 0]), np.cross(za, Rb[:, 1])])
-
-    # -- acceleration level -----------------------------------------------------------
-    def drift(self, model: pin.Model, data: pin.Data) -> np.ndarray:
-        """gamma = K_dot v, shape (rows,); needs forwardKinematics(q, v, 0)."""
-        aa = pin.getFrameClassicalAcceleration(model, data, self.frame_a_id, LWA)
-        ab = pin.getFrameClassicalAcceleration(model, data, self.frame_b_id, LWA)
-        lin = aa.linear - ab.linear
+    def drift_batch(self, fb: FrameBatch) -> np.ndarray:
+        """gamma, shape (n, rows); needs bias accelerations (and rotations, angular
+        velocities for revolute)."""
+        da = fb.col("acc", self.frame_a_id) - fb.col("acc", self.frame_b_id)
+        lin = da[:, :3]
         if self.kind == "planar_point":
-            return self._E.T @ lin
+            return lin @ self._E
         if self.kind == "point":
             return lin
-        ang = aa.angular - ab.angular
         if self.kind == "frame":
-            return np.concatenate([lin, ang])
-        va = pin.getFrameVelocity(model, data, self.frame_a_id, LWA).angular
-        vb = pin.getFrameVelocity(model, data, self.frame_b_id, LWA).angular
-        Ra, Rb = data.oMf[self.frame_a_id].rotation, data.oMf[self.frame_b_id].rotation
-        za, xb, yb = Ra[:, 2], Rb[:, 0], Rb[:, 1]
-        wr = va - vb
-        dza = np.cross(va, za)
+            return da
+        wa, wb = fb.col("w", self.frame_a_id), fb.col("w", self.frame_b_id)
+        Ra, Rb = fb.col("R", self.frame_a_id), fb.col("R", self.frame_b_id)
+        za = Ra[:, :, 2]
+        wr = wa - wb
+        dza = np.cross(wa, za)
         rows = []
-        for e in (xb, yb):
-            de = np.cross(vb, e)
-            rows.append(np.cross(za, e) @ ang + (np.cross(dza, e) + np.cross(za, de)) @ wr)
-        return np.concatenate([lin, rows])
+        for e in (Rb[:, :, 0], Rb[:, :, 1]):
+            de = np.cross(wb, e)
+            rows.append(np.sum(np.cross(za, e) * da[:, 3:], axis=1)
+                        + np.sum((np.cross(dza, e) + np.cross(za, de)) * wr, axis=1))
+        return np.concatenate([lin, np.stack(rows, axis=1)], axis=1)
 
-    # -- forces -----------------------------------------------------------------------
-    def wrench_map(self, data: pin.Data) -> np.ndarray:
-        """W, shape (6, rows): lam -> (force, torque about frame A's origin) on body a."""
-        W = np.zeros((6, self.rows))
+    def wrench_map_batch(self, fb: FrameBatch) -> np.ndarray:
+        """W, shape (n, 6, rows): lam -> (force, torque about frame A's origin) on body a."""
+        n = fb.p.shape[0] if fb.p is not None else fb.J.shape[0]
+        W = np.zeros((n, 6, self.rows))
         if self.kind == "planar_point":
-            W[:3] = self._E
+            W[:, :3] = self._E
         elif self.kind == "point":
-            W[:3] = np.eye(3)
+            W[:, :3] = np.eye(3)
         elif self.kind == "frame":
             W[:] = np.eye(6)
         else:
-            W[:3, :3] = np.eye(3)
-            W[3:, 3:] = self._rot_rows(data).T
+            W[:, :3, :3] = np.eye(3)
+            W[:, 3:, 3:] = np.swapaxes(self._rot_rows(fb), 1, 2)
         return W
+
+    # -- one configuration, read from pin.Data -----------------------------------------
+    @property
+    def sampler(self) -> FrameSampler:
+        """The sampler of this closure's two frames."""
+        if self._sampler is None:
+            self._sampler = FrameSampler([self.frame_a_id, self.frame_b_id],
+                                         rotations=self.kind in ROTATIONAL,
+                                         angular_velocity=self.kind == "revolute")
+        return self._sampler
+
+    def residual(self, data: pin.Data) -> np.ndarray:
+        """phi(q), shape (rows,); needs frame placements of the current q."""
+        return self.residual_batch(self.sampler.from_data(None, data))[0]
+
+    def jacobian(self, model: pin.Model, data: pin.Data) -> np.ndarray:
+        """K, shape (rows, nv); needs computeJointJacobians and frame placements."""
+        fb = self.sampler.from_data(model, data, placements=self.kind == "revolute",
+                                    jacobians=True)
+        return self.jacobian_batch(fb)[0]
+
+    def drift(self, model: pin.Model, data: pin.Data) -> np.ndarray:
+        """gamma = K_dot v, shape (rows,); needs forwardKinematics(q, v, 0) and placements."""
+        fb = self.sampler.from_data(model, data, placements=self.kind == "revolute",
+                                    accelerations=True)
+        return self.drift_batch(fb)[0]
+
+    def wrench_map(self, data: pin.Data) -> np.ndarray:
+        """W, shape (6, rows), at the current placements."""
+        return self.wrench_map_batch(self.sampler.from_data(None, data))[0]
 
 
 class LoopConstraints:
@@ -158,7 +190,31 @@ class LoopConstraints:
             self.slices.append(slice(start, start + c.rows))
             start += c.rows
         self.rows = start
+        self.frame_ids = [f for c in closures for f in (c.frame_a_id, c.frame_b_id)]
+        self.rotational = any(c.kind in ROTATIONAL for c in closures)
+        self.needs_angular_velocity = any(c.kind == "revolute" for c in closures)
 
+    # -- vectorised ---------------------------------------------------------------------
+    def residual_batch(self, fb: FrameBatch) -> np.ndarray:
+        """phi, shape (n, m)."""
+        n = fb.p.shape[0]
+        if not self.closures:
+            return np.zeros((n, 0))
+        return np.concatenate([c.residual_batch(fb) for c in self.closures], axis=1)
+
+    def jacobian_batch(self, fb: FrameBatch) -> np.ndarray:
+        """K, shape (n, m, nv)."""
+        if not self.closures:
+            return np.zeros((fb.J.shape[0], 0, fb.J.shape[-1]))
+        return np.concatenate([c.jacobian_batch(fb) for c in self.closures], axis=1)
+
+    def drift_batch(self, fb: FrameBatch) -> np.ndarray:
+        """gamma, shape (n, m)."""
+        if not self.closures:
+            return np.zeros((fb.acc.shape[0], 0))
+        return np.concatenate([c.drift_batch(fb) for c in self.closures], axis=1)
+
+    # -- one configuration --------------------------------------------------------------
     def residual(self, data: pin.Data) -> np.ndarray:
         """phi(q), shape (m,)."""
         if not self.closures:

@@ -33,7 +33,7 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import SingularityError
-from .kinematics import KinematicTrajectory, task_velocity_matrix, update_kinematics
+from .kinematics import KinematicTrajectory
 from .robot import ParallelRobot
 
 
@@ -45,9 +45,10 @@ class ClosedLoopDynamics:
         actuated: actuated joint names (n_act); t: [s], shape (n,);
         N: shape (n, dof, n_act); r: shape (n, dof) [N*m]: the reduced equation N tau = r;
         b: RNEA terms, shape (n, nv); lam0, Lam: loop forces lam = lam0 + Lam tau,
-        shapes (n, m), (n, m, n_act); w0, W: joint wrenches w = w0 + W tau,
-        shapes (n, nj, 6), (n, nj, 6, n_act) [N, N*m]; actuated_rates: (n, n_act)
-        [rad/s]; sigma_N: smallest singular value of N per sample (type II measure).
+        shapes (n, m), (n, m, n_act); w0, W: wrenches w = w0 + W tau at the joints
+        ``joint_names``, shapes (n, nj, 6), (n, nj, 6, n_act) [N, N*m];
+        actuated_rates: (n, n_act) [rad/s]; sigma_N: smallest singular value of N
+        per sample (type II measure).
     """
 
     actuated: tuple[str, ...]
@@ -85,74 +86,91 @@ def subtree_membership(model: pin.Model) -> np.ndarray:
     return M
 
 
-def _loop_wrench_maps(robot: ParallelRobot, in_sub: np.ndarray) -> np.ndarray:
-    """C, shape (nj, 6, m): loop wrenches on the subtree of each joint, about its origin."""
+def _rnea_pass(robot: ParallelRobot, motion: KinematicTrajectory, joint_ids: list[int]):
+    """RNEA of every sample; the wrenches and placements of the chosen joints.
+
+    Returns:
+        b (n, nv); f (n, J, 6) joint wrenches in the joint frames; R (n, J, 3, 3);
+        p (n, J, 3) joint origins in the world.
+    """
     model, data = robot.model, robot.data
-    nj = model.njoints - 1
-    C = np.zeros((nj, 6, robot.loops.rows))
-    for c, sl in zip(robot.loops.closures, robot.loops.slices):
-        Wc = c.wrench_map(data)
-        pa = data.oMf[c.frame_a_id].translation
-        pb = data.oMf[c.frame_b_id].translation
-        for j in range(1, model.njoints):
-            sa, sb = in_sub[j, c.joint_a], in_sub[j, c.joint_b]
-            if sa == sb:
-                continue  # none or both sides in the subtree: internal to it
-            p = pa if sa else pb
-            sign = 1.0 if sa else -1.0
-            pj = data.oMi[j].translation
-            F = Wc[:3]
-            C[j - 1, :3, sl] += sign * F
-            C[j - 1, 3:, sl] += sign * (Wc[3:] + np.cross(p - pj, F, axis=0))
-    return C
+    rnea = pin.rnea
+    B, F, R, P = [], [], [], []
+    for q, v, a in zip(motion.q, motion.v, motion.a):
+        B.append(rnea(model, data, q, v, a).copy())
+        pin.forwardKinematics(model, data, q)  # rnea works in local frames: oMi is not set
+        F.append([data.f[j].vector.copy() for j in joint_ids])
+        Ms = [data.oMi[j] for j in joint_ids]
+        R.append([M.rotation.copy() for M in Ms])  # views of data: copy
+        P.append([M.translation.copy() for M in Ms])
+    n, nj = len(motion.t), len(joint_ids)
+    return (np.array(B).reshape(n, model.nv), np.array(F).reshape(n, nj, 6),
+            np.array(R).reshape(n, nj, 3, 3), np.array(P).reshape(n, nj, 3))
 
 
 def closed_loop_dynamics(robot: ParallelRobot, motion: KinematicTrajectory,
-                         actuated: tuple[str, ...], *, progress=None) -> ClosedLoopDynamics:
+                         actuated: tuple[str, ...], *, wrench_joints=None,
+                         progress=None) -> ClosedLoopDynamics:
     """Inverse-dynamics terms of a motion for an actuation set (see module docstring).
 
     Args:
         motion: joint motion from :func:`parallel_dyn.kinematics.track`.
         actuated: actuated joint names.
+        wrench_joints: joints whose reaction wrenches are computed (default: the
+            robot's passive joints; ``"all"`` for every joint of the tree).
     """
-    model, data = robot.model, robot.data
+    from .kinematics import batched_solve
+    model = robot.model
     n, nv, m = len(motion.t), model.nv, robot.loops.rows
     na, dof = len(actuated), robot.dof
-    nj = model.njoints - 1
-    S = robot.selection(actuated)
+    if wrench_joints is None:
+        wrench_joints = robot.passive_joints
+    elif wrench_joints == "all":
+        wrench_joints = robot.joint_names
+    names = tuple(wrench_joints)
+    jids = [robot.joint_id(j) for j in names]
     iv = [robot.v_index(j) for j in actuated]
+    fb, A = motion.frames, motion.A
+    if fb is None or A is None:
+        fb = robot.frame_sampler.sample_positions(model, robot.data, motion.q)
+        A = np.concatenate([robot.loops.jacobian_batch(fb), robot.task.jacobian_batch(fb)], axis=1)
+    b, f_loc, Rj, pj = _rnea_pass(robot, motion, jids)
+    if progress is not None:
+        progress(n - 1)
+    K = A[:, :m]
+    rhs = np.zeros((n, A.shape[1], dof))
+    rhs[:, m:, :] = np.eye(dof)
+    G = batched_solve(A, rhs)                              # (n, nv, dof)
+    N = np.swapaxes(G[:, iv, :], 1, 2)                     # (n, dof, na)
+    r = np.einsum("kvd,kv->kd", G, b)
+    if m:
+        KKt = K @ np.swapaxes(K, 1, 2)
+        lam0 = np.linalg.solve(KKt, (K @ b[..., None]))[..., 0]
+        Lam = -np.linalg.solve(KKt, K[:, :, iv])
+    else:
+        lam0, Lam = np.zeros((n, 0)), np.zeros((n, 0, na))
+    # RNEA's joint wrenches (no loop forces) in world axes, about each joint origin
+    w0 = np.concatenate([np.einsum("kjab,kjb->kja", Rj, f_loc[..., :3]),
+                         np.einsum("kjab,kjb->kja", Rj, f_loc[..., 3:])], axis=2)
+    # C: loop wrenches on the subtree below each joint, about its origin: (n, J, 6, m)
     in_sub = subtree_membership(model)
-    out = dict(N=np.zeros((n, dof, na)), r=np.zeros((n, dof)), b=np.zeros((n, nv)),
-               lam0=np.zeros((n, m)), Lam=np.zeros((n, m, na)), w0=np.zeros((n, nj, 6)),
-               W=np.zeros((n, nj, 6, na)), sigma=np.zeros(n))
-    rhs = np.vstack([np.zeros((m, dof)), np.eye(dof)])
-    for k in range(n):
-        q, v, a = motion.q[k], motion.v[k], motion.a[k]
-        update_kinematics(robot, q)
-        A = task_velocity_matrix(robot)
-        K = A[:m]
-        G = np.linalg.solve(A, rhs) if A.shape[0] == A.shape[1] else np.linalg.lstsq(A, rhs, rcond=None)[0]
-        C = _loop_wrench_maps(robot, in_sub)
-        b = pin.rnea(model, data, q, v, a).copy()
-        for j in range(1, model.njoints):
-            R = data.oMi[j].rotation
-            f = data.f[j]
-            out["w0"][k, j - 1, :3] = R @ f.linear
-            out["w0"][k, j - 1, 3:] = R @ f.angular
-        N = (S @ G).T
-        P = np.linalg.pinv(K.T) if m else np.zeros((0, nv))
-        lam0 = P @ b
-        Lam = -P @ S.T
-        out["N"][k], out["r"][k], out["b"][k] = N, G.T @ b, b
-        out["lam0"][k], out["Lam"][k] = lam0, Lam
-        out["w0"][k] -= np.einsum("jcm,m->jc", C, lam0)
-        out["W"][k] = -np.einsum("jcm,ma->jca", C, Lam)
-        out["sigma"][k] = np.linalg.svd(N, compute_uv=False)[-1]
-        if progress is not None:
-            progress(k)
-    return ClosedLoopDynamics(tuple(actuated), motion.t, out["N"], out["r"], out["b"],
-                              out["lam0"], out["Lam"], out["w0"], out["W"],
-                              motion.v[:, iv], out["sigma"], tuple(model.names[1:]))
+    C = np.zeros((n, len(jids), 6, m))
+    for c, sl in zip(robot.loops.closures, robot.loops.slices):
+        W = c.wrench_map_batch(fb)                          # (n, 6, rows)
+        for i, j in enumerate(jids):
+            sa, sb = in_sub[j, c.joint_a], in_sub[j, c.joint_b]
+            if sa == sb:
+                continue  # neither or both bodies below the joint: internal to its subtree
+            p = fb.col("p", c.frame_a_id if sa else c.frame_b_id)
+            sign = 1.0 if sa else -1.0
+            arm = p - pj[:, i]
+            C[:, i, :3, sl] = sign * W[:, :3]
+            C[:, i, 3:, sl] = sign * (W[:, 3:] + np.cross(arm[:, :, None], W[:, :3], axis=1))
+    w0 = w0 - np.einsum("kjcm,km->kjc", C, lam0)
+    Wt = -np.einsum("kjcm,kma->kjca", C, Lam)
+    sigma = np.linalg.svd(N, compute_uv=False)[:, -1]
+    return ClosedLoopDynamics(tuple(actuated), motion.t, N, r, b, lam0, Lam, w0, Wt,
+                              motion.v[:, iv], sigma, names)
 
 
 def check_solvable(dyn: ClosedLoopDynamics, *, rel_tol: float = 1e-9) -> None:

@@ -23,6 +23,7 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import AssemblyError, SingularityError, UnreachableError
+from .frames import FrameBatch
 from .robot import ParallelRobot
 
 #: Convergence tolerance of the position solvers, on the residual norm [m, rad].
@@ -53,27 +54,26 @@ def constraint_jacobian(robot: ParallelRobot, q: np.ndarray) -> np.ndarray:
     return robot.loops.jacobian(robot.model, robot.data)
 
 
-def _newton(robot: ParallelRobot, q0: np.ndarray, extra, target: np.ndarray,
+def _newton(robot: ParallelRobot, q0: np.ndarray, with_task: bool, target: np.ndarray,
             tol: float, max_iter: int) -> tuple[np.ndarray, float, int]:
-    """Newton / Gauss-Newton on [phi(q); extra(q) - target] = 0.
+    """Newton / Gauss-Newton on [phi(q); x(q) - target] = 0 (task rows if with_task).
 
-    ``extra(data)`` returns (value, jacobian) of the extra rows, or None.
-    Returns (q, residual norm, iterations).
+    Returns (q, residual norm, iterations); robot.data holds the kinematics of q
+    (placements and joint Jacobians) on return.
     """
-    model, data = robot.model, robot.data
-    q = q0.copy()
+    model, data, sampler = robot.model, robot.data, robot.frame_sampler
+    q = np.asarray(q0, float).copy()
     res = np.inf
     for it in range(max_iter + 1):
-        update_kinematics(robot, q)
-        r = robot.loops.residual(data)
-        J = robot.loops.jacobian(model, data)
-        if extra is not None:
-            val, Je = extra(data)
-            r = np.concatenate([r, val - target])
-            J = np.vstack([J, Je])
+        fb = sampler.sample_positions(model, data, q[None])
+        r = robot.loops.residual_batch(fb)[0]
+        J = robot.loops.jacobian_batch(fb)[0]
+        if with_task:
+            r = np.concatenate([r, robot.task.value_batch(fb)[0] - target])
+            J = np.vstack([J, robot.task.jacobian_batch(fb)[0]])
         res = float(np.linalg.norm(r))
         if res < tol or it == max_iter:
-            return q, res, it
+            break
         if J.shape[0] == J.shape[1]:
             try:
                 dq = -np.linalg.solve(J, r)
@@ -85,13 +85,8 @@ def _newton(robot: ParallelRobot, q0: np.ndarray, extra, target: np.ndarray,
         if step > 0.5:  # keep Newton near the branch it started on
             dq *= 0.5 / step
         q = pin.integrate(model, q, dq)
-    return q, res, max_iter
-
-
-def _task_rows(robot: ParallelRobot):
-    def rows(data):
-        return robot.task.value(data), robot.task.jacobian(robot.model, data)
-    return rows
+    pin.updateFramePlacements(model, data)
+    return q, res, it
 
 
 def assemble(robot: ParallelRobot, q_guess: np.ndarray, *, tol: float = POSITION_TOL,
@@ -105,7 +100,7 @@ def assemble(robot: ParallelRobot, q_guess: np.ndarray, *, tol: float = POSITION
     Raises:
         AssemblyError: Newton did not converge (residual and iterations given).
     """
-    q, res, it = _newton(robot, np.asarray(q_guess, float), None, np.zeros(0), tol, max_iter)
+    q, res, it = _newton(robot, np.asarray(q_guess, float), False, np.zeros(0), tol, max_iter)
     if res >= tol:
         raise AssemblyError(f"robot '{robot.name}': the loops cannot be closed from this guess",
                             res, it)
@@ -121,8 +116,8 @@ def solve_task(robot: ParallelRobot, x: np.ndarray, q_guess: np.ndarray, *,
     Raises:
         AssemblyError: no convergence (use :func:`distance_to_workspace` to know why).
     """
-    q, res, it = _newton(robot, np.asarray(q_guess, float), _task_rows(robot),
-                         np.asarray(x, float), tol, max_iter)
+    q, res, it = _newton(robot, np.asarray(q_guess, float), True, np.asarray(x, float),
+                         tol, max_iter)
     if res >= tol:
         raise AssemblyError(f"robot '{robot.name}': no configuration reaches {list(x)}", res, it)
     return q
@@ -257,7 +252,9 @@ class KinematicTrajectory:
     Attributes:
         t: times [s], shape (n,); x, x_dot, x_ddot: task motion, shape (n, n_task);
         q: shape (n, nq); v, a: shape (n, nv); det_A: det [K; J_task] per sample
-        (type I measure, the sign identifies the side of the branch), shape (n,).
+        (type I measure, the sign identifies the side of the branch), shape (n,);
+        A: the stacked [K; J_task], shape (n, m + n_task, nv), when computed;
+        frames: the frames' placements, Jacobians and bias accelerations, when computed.
     """
 
     t: np.ndarray
@@ -268,18 +265,38 @@ class KinematicTrajectory:
     v: np.ndarray
     a: np.ndarray
     det_A: np.ndarray
+    A: np.ndarray | None = None
+    frames: FrameBatch | None = None
+
+
+def batched_solve(A: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """Solve A[k] x[k] = rhs[k] for every k: A (n, r, c), rhs (n, r) or (n, r, p).
+
+    Square systems use LU; others least squares (exact for consistent systems).
+    """
+    vec = rhs.ndim == 2
+    b = rhs[..., None] if vec else rhs
+    if A.shape[1] == A.shape[2]:
+        x = np.linalg.solve(A, b)
+    else:
+        x = np.linalg.pinv(A) @ b
+    return x[..., 0] if vec else x
 
 
 def track(robot: ParallelRobot, trajectory, *, working_mode: str | None = None,
           analytic: bool = True, progress=None) -> KinematicTrajectory:
     """Joint positions, velocities and accelerations along a task trajectory.
 
+    Positions come from the robot's closed form when it declares one (and
+    ``analytic``), else from Newton with continuation from the working mode; in both
+    cases every sample's loop and task residual is checked (below 1e-12) and
+    Newton repairs any sample that misses. Velocities and accelerations are then
+    solved for all samples at once from ``[K; J_task]``.
+
     Args:
         trajectory: a :class:`~parallel_dyn.trajectory.TaskTrajectory` (t, x, x_dot, x_ddot).
         working_mode: name of the working mode (default: the robot's first).
-        analytic: use the robot's closed-form inverse kinematics as the predictor
-            when it declares one (the generic Newton still verifies every sample).
-        progress: optional callable(k) called after each sample.
+        progress: optional callable(k) called after each sample's positions.
     Raises:
         UnreachableError: a sample is outside the workspace (with its distance).
         SingularityError: the path crosses a type I singularity (branch change).
@@ -288,49 +305,67 @@ def track(robot: ParallelRobot, trajectory, *, working_mode: str | None = None,
 
     model = robot.model
     mode = robot.working_mode(working_mode)
-    n = len(trajectory.t)
-    q = np.zeros((n, model.nq))
-    v = np.zeros((n, model.nv))
-    a = np.zeros((n, model.nv))
-    det_A = np.zeros(n)
+    t, x = np.asarray(trajectory.t, float), np.asarray(trajectory.x, float)
+    n, m = len(t), robot.loops.rows
+    sampler = robot.frame_sampler
     predicted = None
     if analytic and robot.analytic_ik is not None:
-        predicted = analytic_mod.inverse_kinematics(robot, trajectory.x, working_mode)
-    m = robot.loops.rows
-    zeros_m = np.zeros(m)
-    for k in range(n):
-        if predicted is not None and np.all(np.isfinite(predicted[k])):
-            guess = predicted[k]
-        elif k == 0:
-            guess = mode.q_guess
-        else:
-            dt = trajectory.t[k] - trajectory.t[k - 1]
-            guess = pin.integrate(model, q[k - 1], v[k - 1] * dt + 0.5 * a[k - 1] * dt * dt)
-        qk, res, it = _newton(robot, guess, _task_rows(robot), trajectory.x[k],
-                              POSITION_TOL, 30)
+        predicted = analytic_mod.inverse_kinematics(robot, x, working_mode)
+    def newton(k, guess):
+        qk, res, _ = _newton(robot, guess, True, x[k], POSITION_TOL, 30)
         if res >= POSITION_TOL:
-            dist, _ = distance_to_workspace(robot, trajectory.x[k], qk)
+            dist, _ = distance_to_workspace(robot, x[k], qk)
             if dist > 1e-9:
-                raise UnreachableError(k, float(trajectory.t[k]), dist, trajectory.x[k])
+                raise UnreachableError(k, float(t[k]), dist, x[k])
             raise SingularityError(
-                f"inverse kinematics does not converge at {list(trajectory.x[k])} "
+                f"inverse kinematics does not converge at {list(x[k])} "
                 f"(residual {res:.3e}): the point is on a type I singularity",
-                sample=k, t=float(trajectory.t[k]), kind="type I")
-        # robot.data holds the kinematics of qk after _newton's last evaluation
-        A = task_velocity_matrix(robot)
-        det_A[k] = np.linalg.det(A) if A.shape[0] == A.shape[1] else \
-            np.linalg.svd(A, compute_uv=False)[-1]
-        if k > 0 and np.sign(det_A[k]) != np.sign(det_A[k - 1]):
-            raise SingularityError(
-                "the trajectory crosses a type I singularity between samples "
-                f"{k - 1} and {k}: the working mode would change", sample=k,
-                t=float(trajectory.t[k]), kind="type I", measure=float(det_A[k]))
-        lu = np.linalg.inv(A) if A.shape[0] == A.shape[1] else np.linalg.pinv(A)
-        vk = lu @ np.concatenate([zeros_m, trajectory.x_dot[k]])
-        g_loop, g_task = acceleration_drift(robot, qk, vk)
-        ak = lu @ np.concatenate([-g_loop, trajectory.x_ddot[k] - g_task])
-        q[k], v[k], a[k] = qk, vk, ak
+                sample=k, t=float(t[k]), kind="type I")
+        return qk
+
+    if predicted is not None and np.all(np.isfinite(predicted)):
+        q = predicted
+        fb = sampler.sample_positions(model, robot.data, q)
+        res = np.linalg.norm(np.concatenate(
+            [robot.loops.residual_batch(fb), robot.task.value_batch(fb) - x], axis=1), axis=1)
+        bad = np.nonzero(~(res < POSITION_TOL))[0]
+        for k in bad:
+            q[k] = newton(int(k), q[k])
+        if bad.size:
+            fb = sampler.sample_positions(model, robot.data, q)
         if progress is not None:
-            progress(k)
-    return KinematicTrajectory(trajectory.t, trajectory.x, trajectory.x_dot,
-                               trajectory.x_ddot, q, v, a, det_A)
+            progress(n - 1)
+    else:
+        q = np.zeros((n, model.nq))
+        for k in range(n):
+            if k == 0:
+                guess = mode.q_guess
+            elif k == 1:
+                guess = q[0]
+            else:  # secant extrapolation keeps Newton on the branch it follows
+                ratio = (t[k] - t[k - 1]) / (t[k - 1] - t[k - 2])
+                guess = pin.integrate(model, q[k - 1],
+                                      ratio * pin.difference(model, q[k - 2], q[k - 1]))
+            q[k] = newton(k, guess)
+            if progress is not None:
+                progress(k)
+        fb = sampler.sample_positions(model, robot.data, q)
+    A = np.concatenate([robot.loops.jacobian_batch(fb), robot.task.jacobian_batch(fb)], axis=1)
+    if A.shape[1] == A.shape[2]:
+        det_A = np.linalg.det(A)
+    else:
+        det_A = np.linalg.svd(A, compute_uv=False)[:, -1]
+    flips = np.nonzero(np.sign(det_A[1:]) != np.sign(det_A[:-1]))[0]
+    if flips.size:
+        k = int(flips[0]) + 1
+        raise SingularityError(
+            "the trajectory crosses a type I singularity between samples "
+            f"{k - 1} and {k}: the working mode would change", sample=k,
+            t=float(t[k]), kind="type I", measure=float(det_A[k]))
+    zeros = np.zeros((n, m))
+    v = batched_solve(A, np.concatenate([zeros, trajectory.x_dot], axis=1))
+    sampler.sample_accelerations(model, robot.data, q, v, fb)
+    gam = robot.loops.drift_batch(fb)
+    gt = robot.task.drift_batch(fb)
+    a = batched_solve(A, np.concatenate([-gam, trajectory.x_ddot - gt], axis=1))
+    return KinematicTrajectory(t, x, trajectory.x_dot, trajectory.x_ddot, q, v, a, det_A, A, fb)

@@ -6,7 +6,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from .distribution import DistributionProblem, DistributionSolution, distribute
-from .errors import DistributionError
 from .inverse import ClosedLoopDynamics, closed_loop_dynamics
 from .kinematics import KinematicTrajectory, track
 from .robot import ParallelRobot
@@ -86,7 +85,7 @@ def resolve_actuation(robot: ParallelRobot, objective: str, actuation: str | Non
 def inverse_dynamics(robot: ParallelRobot, trajectory: TaskTrajectory | KinematicTrajectory,
                      objective: str = "min-force", *, actuation: str | None = None,
                      passive_joints=None, limits=None, working_mode: str | None = None,
-                     progress=None) -> InverseDynamicsResult:
+                     wrench_joints=None, progress=None) -> InverseDynamicsResult:
     """Closed-loop inverse dynamics and torque distribution along a trajectory.
 
     Args:
@@ -96,15 +95,22 @@ def inverse_dynamics(robot: ParallelRobot, trajectory: TaskTrajectory | Kinemati
             'non-redundant', its redundant set, if any, otherwise).
         passive_joints: joints of the min-force objective (default: robot.passive_joints).
         limits: {joint: (lower, upper)} [N*m]; default: the robot's limits.
+        wrench_joints: joints whose reaction wrenches are computed (default: the
+            passive joints; ``"all"`` for every joint).
     """
     set_name = resolve_actuation(robot, objective, actuation)
     joints = robot.actuation(set_name)
     motion = trajectory if isinstance(trajectory, KinematicTrajectory) else \
         track(robot, trajectory, working_mode=working_mode)
-    dyn = closed_loop_dynamics(robot, motion, joints, progress=progress)
     passive = tuple(robot.passive_joints if passive_joints is None else passive_joints)
     for j in passive:
         robot.joint_id(j)
+    if wrench_joints is None:
+        wrench_joints = passive
+    elif wrench_joints != "all":
+        wrench_joints = tuple(dict.fromkeys(tuple(passive) + tuple(wrench_joints)))
+    dyn = closed_loop_dynamics(robot, motion, joints, wrench_joints=wrench_joints,
+                               progress=progress)
     lim = robot.limits if limits is None else limits
     prob, sol = distribute(dyn, objective, passive_joints=passive, limits=lim)
     return InverseDynamicsResult(robot.name, objective, set_name, joints, motion, dyn, prob,

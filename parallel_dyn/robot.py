@@ -56,6 +56,18 @@ class ParallelRobot:
 
     def __post_init__(self) -> None:
         self.data = self.model.createData()
+        self._sampler = None
+
+    @property
+    def frame_sampler(self):
+        """FrameSampler of every frame the loops and the task read."""
+        if self._sampler is None:
+            from .frames import FrameSampler
+            self._sampler = FrameSampler(
+                self.loops.frame_ids + [self.task.frame_id],
+                rotations=self.loops.rotational or self.task.needs_rotation,
+                angular_velocity=self.loops.needs_angular_velocity)
+        return self._sampler
 
     # -- names and indices ------------------------------------------------------------
     @property

@@ -11,6 +11,8 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from .frames import FrameBatch, log3_batch
+
 TASK_COORDINATES = ("x", "y", "z", "rx", "ry", "rz")
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -30,6 +32,25 @@ class TaskMap:
         self.rows = np.array([TASK_COORDINATES.index(c) for c in self.coordinates])
         self.size = len(self.coordinates)
         self._has_rot = bool(np.any(self.rows >= 3))
+
+    @property
+    def needs_rotation(self) -> bool:
+        """Whether any coordinate is a rotation."""
+        return self._has_rot
+
+    def value_batch(self, fb: FrameBatch) -> np.ndarray:
+        """Task coordinates, shape (n, n_task)."""
+        p = fb.col("p", self.frame_id)
+        rot = log3_batch(fb.col("R", self.frame_id)) if self._has_rot else np.zeros_like(p)
+        return np.concatenate([p, rot], axis=1)[:, self.rows]
+
+    def jacobian_batch(self, fb: FrameBatch) -> np.ndarray:
+        """J_task, shape (n, n_task, nv)."""
+        return fb.col("J", self.frame_id)[:, self.rows]
+
+    def drift_batch(self, fb: FrameBatch) -> np.ndarray:
+        """J_task_dot v, shape (n, n_task)."""
+        return fb.col("acc", self.frame_id)[:, self.rows]
 
     def value(self, data: pin.Data) -> np.ndarray:
         """Task coordinates, shape (n_task,); needs frame placements."""

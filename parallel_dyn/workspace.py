@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import ParallelDynError
-from .kinematics import POSITION_TOL, _newton, _task_rows, task_velocity_matrix
+from .kinematics import POSITION_TOL, _newton, task_velocity_matrix
 from .robot import ParallelRobot
 from .singularity import measures
 
@@ -90,7 +90,6 @@ def workspace_map(robot: ParallelRobot, *, axes=None, u_range=None, v_range=None
     cond = {s: np.full(shape, np.nan) for s in sets}
     qs = {}
     start = (int(np.argmin(np.abs(v - base[ib]))), int(np.argmin(np.abs(u - base[ia]))))
-    rows = _task_rows(robot)
     sign0 = None
     queue = deque([(start, mode.q_guess)])
     seen = {start}
@@ -99,7 +98,7 @@ def workspace_map(robot: ParallelRobot, *, axes=None, u_range=None, v_range=None
         (i, j), guess = queue.popleft()
         x = base.copy()
         x[ia], x[ib] = u[j], v[i]
-        q, res, _ = _newton(robot, guess, rows, x, POSITION_TOL * 100, 30)
+        q, res, _ = _newton(robot, guess, True, x, POSITION_TOL * 100, 30)
         done += 1
         if progress is not None:
             progress(done)

@@ -15,7 +15,7 @@ from parallel_dyn.trajectory import reference_spiral
 @pytest.fixture(scope="module")
 def results(rrr):
     motion = kin.track(rrr, reference_spiral(201))
-    return {obj: inverse_dynamics(rrr, motion, obj) for obj in OBJECTIVES}
+    return {obj: inverse_dynamics(rrr, motion, obj, wrench_joints=["A3"]) for obj in OBJECTIVES}
 
 
 @pytest.mark.parametrize("objective", ["min-force", "min-power", "min-norm"])

@@ -94,7 +94,7 @@ def test_virtual_power_equals_rate_of_kinetic_energy(rrr):
 
 def test_joint_wrenches_carry_the_actuator_torques_and_nothing_on_passive_axes(motions):
     robot, motion = motions["3rrr"]
-    res = inverse_dynamics(robot, motion, "min-force")
+    res = inverse_dynamics(robot, motion, "min-force", wrench_joints="all")
     w = res.joint_wrenches
     for name in robot.joint_names:
         j = res.dynamics.joint_index(name)
