@@ -1,0 +1,254 @@
+"""Replay actuator torques in MuJoCo, on the model written by :mod:`parallel_dyn.mjcf_export`.
+
+MuJoCo is the independent engine of the verification: its own mass matrix, bias
+forces, (soft) loop constraints and integrator. What is recorded:
+
+- the end effector from MuJoCo's own site position (``data.site_xpos``), not from
+  our kinematics;
+- the loop residual as our ``phi(q)`` of MuJoCo's configuration (the same measure
+  as for our simulator, so the two engines are compared on one scale), and
+  MuJoCo's own equality-constraint violation (``efc_pos``) in ``settings``.
+
+The actuator command is held over each step, MuJoCo-style; it is the torque at the
+step's midpoint (second-order accurate for a smooth torque signal).
+
+MuJoCo's soft constraints need a small step to be stiff: the equality ``solref``
+time constant is set to twice the step (the smallest MuJoCo accepts with its
+safety clamp on) and ``solimp`` close to 1 (see
+:data:`parallel_dyn.mjcf_export.STIFF_SOLIMP`).
+
+MuJoCo is imported when a :class:`MujocoSimulator` is built.
+"""
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+
+import numpy as np
+import pinocchio as pin
+
+from .errors import SimulationError
+from .forward import (SimulationResult, TorqueInput, check_torques, output_times,
+                      resolve_time_span, substeps)
+from .mjcf_export import STIFF_SOLIMP, MjcfModel, compile_model, export_mjcf
+from .robot import ParallelRobot
+
+#: Default largest MuJoCo step [s]; see docs/simulation.md for the accuracy it gives.
+MUJOCO_DT = 1e-4
+
+
+class MujocoSimulator:
+    """Simulate a robot in MuJoCo from a closed start state.
+
+    Args:
+        robot: the robot; actuation: actuation set driven by the motors.
+        integrator: MuJoCo integrator ('RK4', 'Euler', 'implicit', 'implicitfast').
+        solref: equality (timeconst [s], dampratio); default (2 * step, 1).
+        solimp: equality impedance (see MuJoCo's documentation).
+        dt: default largest step [s] when ``run`` is not given one.
+    Raises:
+        ExportError: the robot has no MJCF equivalent or MuJoCo is missing.
+    """
+
+    engine = "mujoco"
+
+    def __init__(self, robot: ParallelRobot, *, actuation: str | None = None,
+                 integrator: str = "RK4", solref: tuple[float, float] | None = None,
+                 solimp: tuple[float, ...] = STIFF_SOLIMP, dt: float = MUJOCO_DT):
+        import mujoco
+        self._mj = mujoco
+        self.robot = robot
+        self.actuated = tuple(robot.actuation(actuation))
+        self.integrator = integrator
+        self.solref = solref
+        self.solimp = tuple(solimp)
+        self.dt = dt
+        self.exported: MjcfModel = export_mjcf(robot, actuation=actuation, timestep=dt,
+                                               integrator=integrator, solref=solref, solimp=solimp)
+        self.model, self.data = compile_model(self.exported)
+        m = self.model
+        jid = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j.name) for j in self.exported.joints]
+        self.qposadr = np.array([m.jnt_qposadr[i] for i in jid], dtype=int)
+        self.dofadr = np.array([m.jnt_dofadr[i] for i in jid], dtype=int)
+        self.idx_q = np.array([j.idx_q for j in self.exported.joints], dtype=int)
+        self.idx_v = np.array([j.idx_v for j in self.exported.joints], dtype=int)
+        self.continuous = np.array([j.kind == "continuous" for j in self.exported.joints])
+        self.ee_site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, self.exported.end_effector_site)
+        self.eq_rows = None
+
+    # -- state maps -------------------------------------------------------------------
+    def set_state(self, q: np.ndarray, v: np.ndarray) -> None:
+        """Write a Pinocchio state (q (nq,), v (nv,)) into MuJoCo's qpos/qvel."""
+        d = self.data
+        qp = q[self.idx_q].copy()
+        if self.continuous.any():
+            c = self.idx_q[self.continuous]
+            qp[self.continuous] = np.arctan2(q[c + 1], q[c])
+        d.qpos[self.qposadr] = qp
+        d.qvel[self.dofadr] = v[self.idx_v]
+
+    def get_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """MuJoCo's qpos/qvel as a Pinocchio state (q (nq,), v (nv,))."""
+        model, d = self.robot.model, self.data
+        q = np.zeros(model.nq)
+        v = np.zeros(model.nv)
+        qp = d.qpos[self.qposadr]
+        q[self.idx_q] = qp
+        if self.continuous.any():
+            c = self.idx_q[self.continuous]
+            q[c], q[c + 1] = np.cos(qp[self.continuous]), np.sin(qp[self.continuous])
+        v[self.idx_v] = d.qvel[self.dofadr]
+        return q, v
+
+    def end_effector(self) -> np.ndarray:
+        """Task coordinates of the end effector from MuJoCo's site, shape (n_task,)."""
+        d = self.data
+        p = d.site_xpos[self.ee_site]
+        task = self.robot.task
+        if np.any(task.rows >= 3):
+            R = d.site_xmat[self.ee_site].reshape(3, 3)
+            pose = np.concatenate([p, pin.log3(R)])
+        else:
+            pose = np.concatenate([p, np.zeros(3)])
+        return pose[task.rows]
+
+    def constraint_violation(self) -> float:
+        """MuJoCo's own largest equality-constraint violation |efc_pos| [m, rad]."""
+        mj, d = self._mj, self.data
+        if d.nefc == 0:
+            return 0.0
+        rows = np.asarray(d.efc_type) == mj.mjtConstraint.mjCNSTR_EQUALITY
+        return float(np.max(np.abs(d.efc_pos[rows]))) if rows.any() else 0.0
+
+    @property
+    def settings(self) -> dict:
+        """The settings, for reports."""
+        return {"integrator": self.integrator, "solref": list(self.solref) if self.solref else
+                "2*step, 1", "solimp": list(self.solimp), "mujoco": self._mj.__version__,
+                "torque_sampling": "midpoint of each step (zero-order hold)"}
+
+    # -- run --------------------------------------------------------------------------
+    def run(self, torques: TorqueInput, q0: np.ndarray, v0: np.ndarray, *, t0: float | None = None,
+            t_end: float | None = None, dt: float | None = None, t_out=None) -> SimulationResult:
+        """Integrate from (q0, v0) at t0 to t_end; same arguments as
+        :meth:`parallel_dyn.forward.ClosedLoopSimulator.run` (``dt`` defaults to this
+        simulator's ``dt``, not to the torque table's interval).
+
+        Raises:
+            SimulationError: bad start state, non-finite state or MuJoCo's bad-qacc
+                warning (with the time).
+        """
+        from .forward import ClosedLoopSimulator
+        mj, m, d = self._mj, self.model, self.data
+        check_torques(torques, self.actuated)
+        t0, t_end, dt = resolve_time_span(torques, t0, t_end, self.dt if dt is None else dt)
+        if t_out is None and torques.t is not None:
+            t_out = torques.t
+        times = output_times(t0, t_end, dt, t_out)
+        # the same start-state checks as our simulator (and the same exact projection)
+        q, v = ClosedLoopSimulator(self.robot, self.actuated).check_start(q0, v0, t0=t0)
+        mj.mj_resetData(m, d)
+        self.set_state(q, v)
+        d.time = t0
+        d.ctrl[:] = torques(t0)
+        mj.mj_forward(m, d)
+        n_act = len(self.actuated)
+        rec = _MujocoRecorder(self, len(times), n_act)
+        rec.add(0, times[0], torques(times[0]))
+        bad = mj.mjtWarning.mjWARN_BADQACC
+        warn0 = d.warning[bad].number
+        steps = 0
+        worst_eq = self.constraint_violation()
+        wall = time.perf_counter()
+        t = times[0]
+        for k in range(1, len(times)):
+            n, h = substeps(t, times[k], dt)
+            if m.opt.timestep != h:
+                m.opt.timestep = h
+                if self.solref is None:
+                    m.eq_solref[:, 0] = 2.0 * h
+            for s in range(n):
+                d.ctrl[:] = torques(t + (s + 0.5) * h)
+                mj.mj_step(m, d)
+            steps += n
+            t = times[k]
+            if d.warning[bad].number > warn0 or not np.all(np.isfinite(d.qpos)):
+                raise SimulationError("MuJoCo's accelerations became invalid (bad qacc): the step "
+                                      "is too large or the constraints are inconsistent", t=t,
+                                      engine=self.engine)
+            worst_eq = max(worst_eq, self.constraint_violation())
+            rec.add(k, t, torques(t))
+        wall = time.perf_counter() - wall
+        settings = dict(self.settings, mujoco_equality_violation_max=worst_eq)
+        return rec.result(dt, steps, wall, settings)
+
+    def step_only(self, n: int, h: float, ctrl: Sequence[float]) -> float:
+        """Take n MuJoCo steps of h [s] with a fixed command; returns wall time [s].
+
+        For benchmarks: nothing is recorded.
+        """
+        mj, m, d = self._mj, self.model, self.data
+        m.opt.timestep = h
+        if self.solref is None:
+            m.eq_solref[:, 0] = 2.0 * h
+        d.ctrl[:] = ctrl
+        t = time.perf_counter()
+        for _ in range(n):
+            mj.mj_step(m, d)
+        return time.perf_counter() - t
+
+
+class _MujocoRecorder:
+    def __init__(self, sim: MujocoSimulator, n: int, n_act: int):
+        self.sim = sim
+        model = sim.robot.model
+        self.t = np.zeros(n)
+        self.q = np.zeros((n, model.nq))
+        self.v = np.zeros((n, model.nv))
+        self.x = np.zeros((n, sim.robot.task.size))
+        self.res = np.zeros(n)
+        self.tau = np.zeros((n, n_act))
+
+    def add(self, k: int, t: float, tau: np.ndarray) -> None:
+        sim = self.sim
+        robot = sim.robot
+        q, v = sim.get_state()
+        pin.framesForwardKinematics(robot.model, robot.data, q)
+        phi = robot.loops.residual(robot.data)
+        self.t[k], self.q[k], self.v[k], self.tau[k] = t, q, v, tau
+        self.x[k] = sim.end_effector()
+        self.res[k] = float(np.max(np.abs(phi))) if phi.size else 0.0
+
+    def result(self, dt: float, steps: int, wall: float, settings: dict) -> SimulationResult:
+        sim = self.sim
+        return SimulationResult("mujoco", sim.robot.name, sim.actuated, self.t, self.q, self.v,
+                                self.x, self.res, self.tau, dt, steps, wall, settings)
+
+
+def mujoco_closed_loop_terms(sim: MujocoSimulator, q: np.ndarray, v: np.ndarray,
+                             a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """MuJoCo's own closed-loop dynamics terms at (q, v, a), in Pinocchio's v order.
+
+    Returns:
+        (M a + h) [N*m], shape (nv,), from ``mj_fullM`` and ``qfrc_bias``; J, MuJoCo's
+        equality-constraint Jacobian (its ``efc_J`` rows), shape (rows, nv); and G, an
+        orthonormal basis of null(J), shape (nv, dof).
+    """
+    mj, m, d = sim._mj, sim.model, sim.data
+    mj.mj_resetData(m, d)
+    sim.set_state(q, v)
+    mj.mj_forward(m, d)
+    M = np.zeros((m.nv, m.nv))
+    mj.mj_fullM(m, d, M)
+    # MuJoCo dof order -> Pinocchio v order
+    perm = np.empty(m.nv, dtype=int)
+    perm[sim.idx_v] = sim.dofadr
+    M = M[np.ix_(perm, perm)]
+    h = np.asarray(d.qfrc_bias)[perm]
+    rows = np.asarray(d.efc_type) == mj.mjtConstraint.mjCNSTR_EQUALITY
+    J = np.asarray(d.efc_J).reshape(d.nefc, m.nv)  # dense: the export sets jacobian="dense"
+    J = J[rows][:, perm]
+    _, s, vt = np.linalg.svd(J)
+    rank = int(np.sum(s > 1e-10 * max(s.max(), 1e-300))) if s.size else 0
+    G = vt[rank:].T
+    return M @ a + h, J, G
