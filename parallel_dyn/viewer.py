@@ -32,6 +32,7 @@ import io
 import json
 import math
 import os
+import queue
 import signal
 import subprocess
 import sys
@@ -288,6 +289,11 @@ def load_motion(robot: ParallelRobot, folder: str | Path, *, trajectory: str | P
                               f"but the motion has {len(t)} on [{t[0]:.6g}, {t[-1]:.6g}] s: "
                               "they must share the time column")
     label = folder.name
+    if summary.is_file():
+        try:
+            label = str(json.loads(summary.read_text(encoding="utf-8")).get("objective") or label)
+        except (OSError, ValueError, AttributeError):
+            pass
     return ViewerMotion(t, q, actuated, tau, forces, label=label)
 
 
@@ -1111,7 +1117,7 @@ def export_html(robot: ParallelRobot, path: str | Path, *, motion: ViewerMotion 
 # The server boots through this stub: on Linux it asks the kernel for SIGTERM when its
 # parent dies (prctl PR_SET_PDEATHSIG), then runs meshcat's own server module.
 _SERVER_BOOT = """\
-import os, sys, runpy
+import os, sys
 parent = int(sys.argv[1])
 if sys.platform.startswith("linux"):
     import ctypes
@@ -1122,7 +1128,8 @@ if sys.platform.startswith("linux"):
 if os.getppid() != parent:
     sys.exit(0)
 sys.argv = ["meshcat-server"]
-runpy.run_module("meshcat.servers.zmqserver", run_name="__main__", alter_sys=True)
+from meshcat.servers import zmqserver
+zmqserver.main()
 """
 
 
@@ -1173,26 +1180,36 @@ class LiveViewer:
 
     # -- server process -------------------------------------------------------------
     def _start_server(self, timeout: float) -> None:
-        import select
         meshcat = _meshcat()
         env = dict(os.environ)
         site = str(Path(meshcat.__file__).resolve().parent.parent)
         env["PYTHONPATH"] = site + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
         self._proc = subprocess.Popen(
-            [sys.executable, "-u", "-c", _SERVER_BOOT, str(os.getpid())],
+            [sys.executable, "-u", "-c", _SERVER_BOOT, str(os.getpid()), "meshcat.servers.zmqserver"],
             stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=self._log, env=env,
             start_new_session=True)
+        # a thread reads the server's stdout (the two URL lines, then drains it) so that
+        # the wait below can time out; select() on a buffered pipe would miss lines
+        lines: queue.Queue = queue.Queue()
+        stream = self._proc.stdout
+
+        def _reader():
+            for raw in stream:
+                lines.put(raw.decode("utf-8", "replace").strip())
+            lines.put(None)
+
+        threading.Thread(target=_reader, daemon=True).start()
         urls: dict[str, str] = {}
         deadline = time.monotonic() + timeout
         while len(urls) < 2:
             left = deadline - time.monotonic()
-            if left <= 0 or self._proc.poll() is not None:
+            if left <= 0:
                 break
-            ready, _, _ = select.select([self._proc.stdout], [], [], min(left, 0.5))
-            if not ready:
+            try:
+                line = lines.get(timeout=min(left, 0.5))
+            except queue.Empty:
                 continue
-            line = self._proc.stdout.readline().decode("utf-8", "replace").strip()
-            if not line and self._proc.poll() is not None:
+            if line is None:
                 break
             for key in ("zmq_url", "web_url"):
                 if line.startswith(key + "="):
@@ -1204,8 +1221,6 @@ class LiveViewer:
             raise ViewerError(f"the Meshcat server did not start within {timeout:g} s"
                               + (f": {tail.strip()}" if tail.strip() else ""))
         self.zmq_url, self.url = urls["zmq_url"], urls["web_url"]
-        stream = self._proc.stdout
-        threading.Thread(target=lambda: [None for _ in stream], daemon=True).start()
 
     @property
     def server_pid(self) -> int | None:

@@ -1,0 +1,97 @@
+"""``parallel-dyn view ROBOT [--motion DIR] [--html FILE]``: Meshcat views.
+
+Without ``--html`` a Meshcat server starts (its URL on stderr) and the command waits
+until Ctrl-C or SIGTERM; the server never outlives it. With ``--html`` one
+self-contained file is written and the command returns. stdout only ever carries
+the path of the written file.
+"""
+from __future__ import annotations
+
+from ._common import info, progress
+
+
+def _positive(text: str) -> float:
+    import argparse
+    import math
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    return value
+
+
+def add_parser(sub):
+    from ..viewer import DEFAULT_MAX_FRAMES, DEFAULT_SPEED, GEOMETRY_STYLES
+    p = sub.add_parser(
+        "view", help="show a robot (and a motion) in Meshcat, live or as a self-contained HTML file",
+        description="Show ROBOT in the browser with Meshcat: live (the URL is printed on stderr; "
+                    "Ctrl-C stops it), or written to one HTML file that replays the motion offline. "
+                    "See docs/viewing.md.")
+    p.add_argument("robot", help="a robot name in robots/ or a path to a robot folder")
+    p.add_argument("--motion", metavar="DIR",
+                   help="a results folder: joints.csv (here or up to two levels above, as "
+                        "'parallel-dyn paper' writes it), and optionally torques.csv and "
+                        "joint_forces.csv (as 'parallel-dyn inverse-dynamics' writes them) for arrows")
+    p.add_argument("--trajectory", metavar="FILE|spiral",
+                   help="when DIR has no joints.csv: the task trajectory CSV that produced it, "
+                        "or 'spiral' for the reference spiral; it is tracked again")
+    p.add_argument("--html", metavar="FILE", help="write a self-contained HTML file instead of "
+                                                  "starting a live viewer")
+    p.add_argument("--no-arrows", action="store_true", help="no force and torque arrows")
+    p.add_argument("--speed", type=_positive, default=DEFAULT_SPEED,
+                   help=f"playback speed, motion seconds per second (default {DEFAULT_SPEED})")
+    p.add_argument("--frames", type=int, default=DEFAULT_MAX_FRAMES,
+                   help=f"most animation key frames (default {DEFAULT_MAX_FRAMES})")
+    p.add_argument("--force-scale", type=_positive, metavar="M_PER_N",
+                   help="force arrow length per newton [m/N] (default: fit the motion's peak)")
+    p.add_argument("--torque-scale", type=_positive, metavar="M_PER_NM",
+                   help="torque arrow length per N*m [m/(N*m)] (default: fit the motion's peak)")
+    p.add_argument("--geometry", choices=GEOMETRY_STYLES, default="auto",
+                   help="primitives drawn from the kinematics, the description's own visuals, "
+                        "or auto: meshes when the description has them (default)")
+    p.add_argument("--open", action="store_true", help="open the live view in the web browser")
+    return p
+
+
+def run(args) -> int:
+    from pathlib import Path
+
+    from ..description import load_robot
+    from ..errors import ParallelDynError
+    from ..viewer import LiveViewer, export_html, load_motion
+
+    if args.frames < 2:
+        raise ParallelDynError(f"--frames must be at least 2, got {args.frames}")
+    if args.trajectory is not None and args.motion is None:
+        raise ParallelDynError("--trajectory only applies with --motion DIR")
+    robot = load_robot(args.robot)
+    motion = None
+    if args.motion is not None:
+        with progress("tracking the trajectory", None) as advance:
+            motion = load_motion(robot, args.motion, trajectory=args.trajectory, progress=advance)
+    options = dict(arrows=not args.no_arrows, speed=args.speed, max_frames=args.frames,
+                   force_scale=args.force_scale, torque_scale=args.torque_scale)
+    n_frames = 0 if motion is None else min(args.frames, len(motion.t))
+
+    if args.html is not None:
+        with progress("animation frames", n_frames) as advance:
+            legend = export_html(robot, args.html, motion=motion, geometry=args.geometry,
+                                 progress=advance, **options)
+        for line in legend.lines():
+            info(line)
+        hint = " (append #t=SECONDS to its URL to freeze the motion)" if motion is not None else ""
+        info(f"wrote {args.html}: open it in a web browser{hint}")
+        print(Path(args.html))
+        return 0
+
+    with LiveViewer(robot, geometry=args.geometry, open_browser=args.open) as viewer:
+        if motion is not None:
+            with progress("animation frames", n_frames) as advance:
+                viewer.play(motion, progress=advance, **options)
+        for line in viewer.legend.lines():
+            info(line)
+        info(f"meshcat: open {viewer.url} in a web browser (Ctrl-C to stop)")
+        viewer.wait()
+    return 0
