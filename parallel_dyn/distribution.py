@@ -20,6 +20,24 @@ objective           H, g
 
 :func:`build_problem` returns a :class:`DistributionProblem` that can be
 inspected, benchmarked or replayed; :func:`solve` solves it.
+
+The equality is eliminated exactly, vectorised over samples, before ProxSuite sees
+the problem: with the SVD of N, every feasible torque is ``tau = tau_p + Z xi``
+(``tau_p`` the minimum-norm solution, ``Z`` an orthonormal basis of N's null space,
+n_act - dof columns), so ProxSuite solves, per sample, the small QP in ``xi``::
+
+    minimise 1/2 xi^T (Z^T H Z) xi + (Z^T (H tau_p + g))^T xi
+    s.t.     lower - tau_p <= Z xi <= upper - tau_p
+
+and ``N tau = r`` holds to rounding whatever the QP tolerance. A set without
+redundancy has an empty null space: its torques are ``tau_p``, checked against
+the limits.
+
+The samples' QPs are independent, so by default ProxSuite solves them as one
+block-diagonal sparse QP (``method="stacked"``, one solver call for the whole
+trajectory, the same solutions); ``method="per-sample"`` solves them one by one
+with a warm-started dense QP, and is what locates the sample of an infeasible
+limit.
 """
 from __future__ import annotations
 
@@ -45,7 +63,10 @@ class DistributionProblem:
         objective: objective name; actuated: joint names (n_act); t: [s], shape (n,);
         H: shape (n, n_act, n_act); g: shape (n, n_act); A: shape (n, dof, n_act);
         b: shape (n, dof); lower, upper: torque bounds [N*m], shape (n_act,), or None;
-        regularisation: what was added to make the objective well posed.
+        regularisation: what was added to make the objective well posed;
+        tau_p: minimum-norm solutions of A tau = b, shape (n, n_act);
+        Z: orthonormal null-space bases of A, shape (n, n_act, n_act - dof);
+        Hr, gr: the reduced QP in xi, shapes (n, r, r), (n, r).
     """
 
     objective: str
@@ -58,6 +79,22 @@ class DistributionProblem:
     lower: np.ndarray | None = None
     upper: np.ndarray | None = None
     regularisation: dict = field(default_factory=dict)
+    tau_p: np.ndarray | None = None
+    Z: np.ndarray | None = None
+    Hr: np.ndarray | None = None
+    gr: np.ndarray | None = None
+
+    def reduce(self) -> None:
+        """Eliminate the equality: fill tau_p, Z, Hr, gr (vectorised SVD of A)."""
+        n, dof, na = self.A.shape
+        U, sv, Vt = np.linalg.svd(self.A)  # A = U diag(sv) Vt[:, :dof]
+        V1 = np.swapaxes(Vt[:, :dof, :], 1, 2)  # (n, na, dof)
+        self.tau_p = np.einsum("kad,kd->ka", V1, np.einsum("kjd,kj->kd", U, self.b) / sv)
+        self.Z = np.swapaxes(Vt[:, dof:, :], 1, 2)  # (n, na, r)
+        HZ = self.H @ self.Z
+        self.Hr = np.swapaxes(self.Z, 1, 2) @ HZ
+        self.gr = np.einsum("kar,ka->kr", self.Z,
+                            np.einsum("kab,kb->ka", self.H, self.tau_p) + self.g)
 
 
 @dataclass
@@ -135,13 +172,15 @@ def build_problem(dyn: ClosedLoopDynamics, objective: str, *, passive_joints=(),
                 lower[k], upper[k] = lo, hi
         if not np.any(np.isfinite(lower) | np.isfinite(upper)):
             lower = upper = None
-    return DistributionProblem(objective, dyn.actuated, dyn.t, H, g, dyn.N.copy(), dyn.r.copy(),
+    prob = DistributionProblem(objective, dyn.actuated, dyn.t, H, g, dyn.N.copy(), dyn.r.copy(),
                                lower, upper, reg)
+    prob.reduce()
+    return prob
 
 
-def _new_qp(na: int, dof: int, boxed: bool):
-    qp = proxsuite.proxqp.dense.QP(na, dof, 0, boxed)
-    qp.settings.eps_abs = 1e-12
+def _new_qp(nx: int, n_in: int):
+    qp = proxsuite.proxqp.dense.QP(nx, 0, n_in)
+    qp.settings.eps_abs = 1e-13
     qp.settings.eps_rel = 0.0
     qp.settings.max_iter = 1000
     qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
@@ -149,13 +188,46 @@ def _new_qp(na: int, dof: int, boxed: bool):
     return qp
 
 
-def _scale(p: DistributionProblem, k: int) -> float:
-    """Scale of sample k's objective, so ProxSuite works on O(1) numbers."""
-    return max(float(np.abs(p.H[k]).max()), 1e-300)
+def _block_diagonal(blocks: np.ndarray):
+    """Sparse block-diagonal matrix (CSC) of blocks, shape (n, a, b) -> (n*a, n*b)."""
+    import scipy.sparse as sp
+    n, a, b = blocks.shape
+    rows = np.broadcast_to(np.arange(n)[:, None, None] * a + np.arange(a)[None, :, None], blocks.shape)
+    cols = np.broadcast_to(np.arange(n)[:, None, None] * b + np.arange(b)[None, None, :], blocks.shape)
+    return sp.csc_matrix((blocks.ravel(), (rows.ravel(), cols.ravel())), shape=(n * a, n * b))
 
 
-def solve(problem: DistributionProblem) -> DistributionSolution:
-    """Solve every sample's QP with ProxSuite (dense, warm-started sample to sample).
+def _solve_stacked(p: DistributionProblem, Hs, gs, lo, hi):
+    """All samples' reduced QPs as one block-diagonal sparse ProxSuite QP.
+
+    Returns (xi (n, r), z (n, n_act) scaled, iterations) or None when ProxSuite
+    does not report success (the caller then solves sample by sample).
+    """
+    n, na, r = p.Z.shape
+    boxed = lo is not None
+    qp = proxsuite.proxqp.sparse.QP(n * r, 0, n * na if boxed else 0)
+    qp.settings.eps_abs = 1e-13
+    qp.settings.eps_rel = 0.0
+    qp.settings.max_iter = 1000
+    qp.settings.verbose = False
+    H = _block_diagonal(Hs)
+    if boxed:
+        qp.init(H, gs.ravel(), None, None, _block_diagonal(p.Z), lo.ravel(), hi.ravel())
+    else:
+        qp.init(H, gs.ravel(), None, None, None, None, None)
+    qp.solve()
+    if qp.results.info.status != proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED:
+        return None
+    z = qp.results.z.reshape(n, na) if boxed else np.zeros((n, na))
+    return qp.results.x.reshape(n, r), z, np.full(n, qp.results.info.iter)
+
+
+def solve(problem: DistributionProblem, *, method: str = "stacked") -> DistributionSolution:
+    """Solve every sample's QP with ProxSuite.
+
+    Args:
+        method: "stacked" (one block-diagonal sparse QP for all samples) or
+            "per-sample" (a warm-started dense QP per sample).
 
     Raises:
         InfeasibleLimitsError: the limits exclude every solution at some sample (the
@@ -163,43 +235,71 @@ def solve(problem: DistributionProblem) -> DistributionSolution:
         DistributionError: the solver failed for another reason.
     """
     p = problem
+    if p.tau_p is None:
+        p.reduce()
     n, dof, na = p.A.shape
+    r = na - dof
     boxed = p.lower is not None
-    qp = _new_qp(na, dof, boxed)
-    tau = np.zeros((n, na))
-    y = np.zeros((n, dof))
+    tau = p.tau_p.copy()
     z = np.zeros((n, na))
     its = np.zeros(n, dtype=int)
-    solved = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
-    lo = np.where(np.isfinite(p.lower), p.lower, -1e20) if boxed else None
-    hi = np.where(np.isfinite(p.upper), p.upper, 1e20) if boxed else None
-    for k in range(n):
-        s = _scale(p, k)
-        if k == 0:
-            if boxed:
-                qp.init(p.H[k] / s, p.g[k] / s, p.A[k], p.b[k], None, None, None, lo, hi)
-            else:
-                qp.init(p.H[k] / s, p.g[k] / s, p.A[k], p.b[k])
-        else:
-            qp.update(H=p.H[k] / s, g=p.g[k] / s, A=p.A[k], b=p.b[k], update_preconditioner=True)
-        qp.solve()
-        info = qp.results.info
-        if info.status != solved:
-            if boxed:
-                _raise_infeasible(p, k)
-            raise DistributionError(f"sample {k} (t = {p.t[k]:.6g} s): ProxSuite did not solve "
-                                    f"the '{p.objective}' QP (status {info.status})")
-        tau[k] = qp.results.x
-        y[k] = qp.results.y * s
+    if method not in ("stacked", "per-sample"):
+        raise DistributionError(f"unknown solve method '{method}'; valid: stacked, per-sample")
+    if r > 0:
+        scale = np.maximum(np.abs(p.Hr).max(axis=(1, 2)), 1e-300)
+        Hs = p.Hr / scale[:, None, None]
+        gs = p.gr / scale[:, None]
+        lo = hi = None
         if boxed:
-            z[k] = qp.results.z[-na:] * s
-        its[k] = info.iter
+            lo = np.where(np.isfinite(p.lower), p.lower, -1e20) - p.tau_p
+            hi = np.where(np.isfinite(p.upper), p.upper, 1e20) - p.tau_p
+        stacked = _solve_stacked(p, Hs, gs, lo, hi) if method == "stacked" else None
+        if stacked is not None:
+            xi, z, its = stacked
+            z = z * scale[:, None]
+        else:
+            xi = _solve_per_sample(p, Hs, gs, lo, hi, scale, z, its)
+        tau += np.einsum("kar,kr->ka", p.Z, xi)
     if boxed:
         viol = np.maximum(tau - p.upper, 0) + np.maximum(p.lower - tau, 0)
-        ks = np.nonzero(viol.max(axis=1) > 1e-8 * max(1.0, np.abs(tau).max()))[0]
+        ks = np.nonzero(viol.max(axis=1) > 1e-9 * max(1.0, np.abs(tau).max()))[0]
         if ks.size:
             _raise_infeasible(p, int(ks[0]))
+    # equality multipliers from stationarity: N^T y = -(H tau + g)
+    grad = np.einsum("kab,kb->ka", p.H, tau) + p.g
+    y = -np.einsum("kda,ka->kd", np.linalg.pinv(np.swapaxes(p.A, 1, 2)), grad)
     return DistributionSolution(tau, y, z, its)
+
+
+def _solve_per_sample(p: DistributionProblem, Hs, gs, lo, hi, scale, z, its) -> np.ndarray:
+    """Warm-started dense QPs, sample by sample; fills z and its; returns xi (n, r)."""
+    n, na, r = p.Z.shape
+    boxed = lo is not None
+    qp = _new_qp(r, na if boxed else 0)
+    solved = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+    xi = np.zeros((n, r))
+    for k in range(n):
+        if k == 0:
+            if boxed:
+                qp.init(Hs[k], gs[k], None, None, p.Z[k], lo[k], hi[k])
+            else:
+                qp.init(Hs[k], gs[k], None, None)
+        elif boxed:
+            qp.update(H=Hs[k], g=gs[k], C=p.Z[k], l=lo[k], u=hi[k])
+        else:
+            qp.update(H=Hs[k], g=gs[k])
+        qp.solve()
+        res = qp.results
+        if res.info.status != solved:
+            if boxed:
+                _raise_infeasible(p, k)
+            raise DistributionError(f"sample {k} (t = {p.t[k]:.6g} s): ProxSuite did not "
+                                    f"solve the '{p.objective}' QP (status {res.info.status})")
+        xi[k] = res.x
+        if boxed:
+            z[k] = res.z * scale[k]
+        its[k] = res.info.iter
+    return xi
 
 
 def _raise_infeasible(p: DistributionProblem, k: int) -> None:
@@ -223,7 +323,7 @@ def _raise_infeasible(p: DistributionProblem, k: int) -> None:
     ub = np.full(nvar, 1e20)
     qp = proxsuite.proxqp.dense.QP(nvar, A.shape[0], C.shape[0], True)
     qp.settings.eps_abs = 1e-10
-    qp.init(H, np.zeros(nvar), A, p.b[k], C, l, u, lb, ub)
+    qp.init(H, np.zeros(nvar), A, p.b[k], C, l, u, lb, ub)  # (no reduction: a one-off)
     qp.solve()
     x = qp.results.x
     excess = x[na:2 * na] + x[2 * na:]

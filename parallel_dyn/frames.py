@@ -88,18 +88,16 @@ class FrameSampler:
     def sample_positions(self, model: pin.Model, data: pin.Data, Q: np.ndarray) -> FrameBatch:
         """Placements and Jacobians of every configuration of Q, shape (n, nq)."""
         fs, upd, jac = self.frame_ids, pin.updateFramePlacement, pin.getFrameJacobian
-        P, R, J = [], [], []
+        T, J = [], []
         for q in Q:
             pin.computeJointJacobians(model, data, q)
-            Ms = [upd(model, data, f) for f in fs]
-            # SE3 members are views of data: copy before the next sample overwrites them
-            P.append([M.translation.copy() for M in Ms])
-            if self.rotations:
-                R.append([M.rotation.copy() for M in Ms])
+            # .homogeneous returns a fresh 4x4 array: one cheap copy out of data
+            T.append([upd(model, data, f).homogeneous for f in fs])
             J.append([jac(model, data, f, LWA) for f in fs])
         n, F = len(Q), len(fs)
-        return FrameBatch(self.ids, p=np.array(P).reshape(n, F, 3),
-                          R=np.array(R).reshape(n, F, 3, 3) if self.rotations else None,
+        T = np.array(T).reshape(n, F, 4, 4)
+        return FrameBatch(self.ids, p=T[:, :, :3, 3].copy(),
+                          R=T[:, :, :3, :3].copy() if self.rotations else None,
                           J=np.array(J).reshape(n, F, 6, model.nv))
 
     def sample_accelerations(self, model: pin.Model, data: pin.Data, Q: np.ndarray,

@@ -95,17 +95,17 @@ def _rnea_pass(robot: ParallelRobot, motion: KinematicTrajectory, joint_ids: lis
     """
     model, data = robot.model, robot.data
     rnea = pin.rnea
-    B, F, R, P = [], [], [], []
+    B, F, T = [], [], []
+    oMi, f = data.oMi, data.f
     for q, v, a in zip(motion.q, motion.v, motion.a):
-        B.append(rnea(model, data, q, v, a).copy())
+        B.append(rnea(model, data, q, v, a))
         pin.forwardKinematics(model, data, q)  # rnea works in local frames: oMi is not set
-        F.append([data.f[j].vector.copy() for j in joint_ids])
-        Ms = [data.oMi[j] for j in joint_ids]
-        R.append([M.rotation.copy() for M in Ms])  # views of data: copy
-        P.append([M.translation.copy() for M in Ms])
+        F.append([f[j].vector.copy() for j in joint_ids])  # views of data: copy
+        T.append([oMi[j].homogeneous for j in joint_ids])  # a fresh array
     n, nj = len(motion.t), len(joint_ids)
+    T = np.array(T).reshape(n, nj, 4, 4)
     return (np.array(B).reshape(n, model.nv), np.array(F).reshape(n, nj, 6),
-            np.array(R).reshape(n, nj, 3, 3), np.array(P).reshape(n, nj, 3))
+            T[:, :, :3, :3], T[:, :, :3, 3])
 
 
 def closed_loop_dynamics(robot: ParallelRobot, motion: KinematicTrajectory,
@@ -166,8 +166,8 @@ def closed_loop_dynamics(robot: ParallelRobot, motion: KinematicTrajectory,
             arm = p - pj[:, i]
             C[:, i, :3, sl] = sign * W[:, :3]
             C[:, i, 3:, sl] = sign * (W[:, 3:] + np.cross(arm[:, :, None], W[:, :3], axis=1))
-    w0 = w0 - np.einsum("kjcm,km->kjc", C, lam0)
-    Wt = -np.einsum("kjcm,kma->kjca", C, Lam)
+    w0 = w0 - (C @ lam0[:, None, :, None])[..., 0]
+    Wt = -(C @ Lam[:, None])
     sigma = np.linalg.svd(N, compute_uv=False)[:, -1]
     return ClosedLoopDynamics(tuple(actuated), motion.t, N, r, b, lam0, Lam, w0, Wt,
                               motion.v[:, iv], sigma, names)
