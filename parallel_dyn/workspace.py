@@ -10,7 +10,7 @@ working mode). Every reachable point gets the type I / type II measures of
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -28,7 +28,7 @@ class WorkspaceMap:
         axes: the two coordinate names; u, v: grid values, shapes (nu,), (nv,);
         fixed: values of the other task coordinates; reachable: bool, shape (nv, nu);
         type_I: shape (nv, nu); type_II, det_II, conditioning: {set: (nv, nu)}
-        (NaN where unreachable).
+        (NaN where unreachable); actuated: {set: joint names}.
     """
 
     axes: tuple[str, str]
@@ -40,6 +40,7 @@ class WorkspaceMap:
     type_II: dict
     det_II: dict
     conditioning: dict
+    actuated: dict = field(default_factory=dict)
 
     def table(self) -> tuple[list[str], np.ndarray]:
         """(header, rows) for a CSV: one row per grid point."""
@@ -122,7 +123,7 @@ def workspace_map(robot: ParallelRobot, *, axes=None, u_range=None, v_range=None
                 seen.add(nb)
                 queue.append((nb, q))
     return WorkspaceMap(axes, u, v, {c: base[coords.index(c)] for c in coords if c not in axes},
-                        reach, tI, t2, d2, cond)
+                        reach, tI, t2, d2, cond, {s: list(robot.actuation(s)) for s in sets})
 
 
 def _task_of(robot: ParallelRobot, q: np.ndarray) -> np.ndarray:
@@ -151,7 +152,8 @@ def plot_workspace(wmap: WorkspaceMap, path, *, sets=None, svg: bool = False,
     from .plots import _plt, save
     plt = _plt()
     sets = list(wmap.type_II) if sets is None else list(sets)
-    fig, axes = plt.subplots(1, len(sets), figsize=(4.6 * len(sets), 4.2), squeeze=False)
+    fig, axes = plt.subplots(1, len(sets), figsize=(5.4 * len(sets), 4.4), squeeze=False,
+                             layout="constrained")
     scale = 1e3 if all(a in ("x", "y", "z") for a in wmap.axes) else 1.0
     unit = "mm" if scale == 1e3 else ""
     U, V = np.meshgrid(wmap.u * scale, wmap.v * scale)
@@ -161,12 +163,15 @@ def plot_workspace(wmap: WorkspaceMap, path, *, sets=None, svg: bool = False,
         if np.any(np.isfinite(det)) and np.nanmin(det) < 0 < np.nanmax(det):
             ax.contour(U, V, np.where(wmap.reachable, det, np.nan), levels=[0.0],
                        colors="red", linewidths=1.5)
+            ax.plot([], [], "r-", label="type II singularity")
+            ax.legend(loc="lower right", fontsize=8)
         ax.contour(U, V, wmap.reachable.astype(float), levels=[0.5], colors="black", linewidths=1)
         if path_xy is not None:
             ax.plot(path_xy[:, 0] * scale, path_xy[:, 1] * scale, "w-", lw=1.5)
         ax.set_aspect("equal")
-        ax.set_title(f"type II measure, set {s}", fontsize=9)
+        ax.set_title(f"actuation set {s}: {', '.join(wmap.actuated.get(s, []))}"
+                     if wmap.actuated else f"actuation set {s}", fontsize=9)
         ax.set_xlabel(f"{wmap.axes[0]} [{unit}]")
         ax.set_ylabel(f"{wmap.axes[1]} [{unit}]")
-        fig.colorbar(im, ax=ax, fraction=0.046, label="σmin/σmax of [K; S]")
+        fig.colorbar(im, ax=ax, shrink=0.85, label="type II measure σmin/σmax of [K; S]")
     save(fig, path, svg)
