@@ -51,7 +51,7 @@ from .robot import ParallelRobot
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 #: Default projection tolerance on the loop residual, max norm [m, rad].
-POSITION_TOL = 1e-13
+POSITION_TOL = 1e-14
 #: Default largest loop opening tolerated in one step before projection [m, rad].
 MAX_DRIFT = 1e-6
 #: Default largest loop residual accepted in a start state [m, rad]; smaller
@@ -138,7 +138,7 @@ class TorqueTable:
         if dec.size:
             k = int(dec[0])
             raise TorqueInputError(f"{source}: time is not strictly increasing at sample "
-                                   f"{k + 1} (t = {t[k + 1]!r} after {t[k]!r})")
+                                   f"{k + 1} (t = {float(t[k + 1])!r} after {float(t[k])!r})")
         if interpolation not in ("cubic", "linear"):
             raise TorqueInputError(f"unknown interpolation '{interpolation}'; valid: cubic, linear")
         if interpolation == "cubic" and len(t) < 4:
@@ -250,9 +250,18 @@ def match_actuation(robot: ParallelRobot, columns: Sequence[str], actuation: str
     for name, joints in sets.items():
         if set(joints) == set(cols):
             return name
+    # the closest set: most joints in common, then fewest extra
+    best = max(sets, key=lambda k: (len(set(sets[k]) & set(cols)), -len(set(cols) - set(sets[k]))))
+    missing = [j for j in sets[best] if j not in cols]
+    never = [c for c in cols if not any(c in v for v in sets.values())]
     listing = "; ".join(f"{k}: {list(v)}" for k, v in sets.items())
-    raise TorqueInputError(f"{source}: the torque columns {cols} match no actuation set of "
-                           f"robot '{robot.name}' ({listing})")
+    detail = []
+    if never:
+        detail.append(f"{never} {'is' if len(never) == 1 else 'are'} not actuated in any set")
+    if missing:
+        detail.append(f"closest set '{best}' also needs {missing}")
+    raise TorqueInputError(f"{source}: the torque columns {cols} match no actuation set of robot "
+                           f"'{robot.name}' ({'; '.join(detail)}); the sets: {listing}")
 
 
 def load_torques_csv(path: str | Path, robot: ParallelRobot, actuation: str | None = None, *,
@@ -302,7 +311,7 @@ def load_torques_csv(path: str | Path, robot: ParallelRobot, actuation: str | No
     if dec.size:
         k = int(dec[0])
         raise TorqueInputError(f"torques {path}: time is not strictly increasing at line {k + 3} "
-                               f"(t = {table[k + 1, 0]!r} after {table[k, 0]!r})")
+                               f"(t = {float(table[k + 1, 0])!r} after {float(table[k, 0])!r})")
     return TorqueTable(table[:, 0], table[:, 1:], order[1:], interpolation=interpolation,
                        source=f"torques {path}"), set_name
 
@@ -821,15 +830,16 @@ class ClosedLoopSimulator:
             t0, t_end: time span [s] (default: the torque table's).
             dt: largest step [s] (default: the table's sample interval); steps are
                 shortened to land exactly on every recording time.
-            t_out: recording times [s] (default: the table's times, else every dt).
+            t_out: recording times [s] (default: the table's times when dt is not
+                given, else every dt from t0, and t_end).
         Raises:
             SimulationError: bad start state, divergence (with its time).
             TorqueInputError: torque columns that are not this simulator's joints.
         """
         check_torques(torques, self.actuated)
-        t0, t_end, dt = resolve_time_span(torques, t0, t_end, dt)
-        if t_out is None and torques.t is not None:
+        if t_out is None and dt is None and torques.t is not None:
             t_out = torques.t
+        t0, t_end, dt = resolve_time_span(torques, t0, t_end, dt)
         times = output_times(t0, t_end, dt, t_out)
         q, v = self.check_start(q0, v0, t0=t0)
         self._count = 0

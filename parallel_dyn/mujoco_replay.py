@@ -131,8 +131,8 @@ class MujocoSimulator:
     def run(self, torques: TorqueInput, q0: np.ndarray, v0: np.ndarray, *, t0: float | None = None,
             t_end: float | None = None, dt: float | None = None, t_out=None) -> SimulationResult:
         """Integrate from (q0, v0) at t0 to t_end; same arguments as
-        :meth:`parallel_dyn.forward.ClosedLoopSimulator.run` (``dt`` defaults to this
-        simulator's ``dt``, not to the torque table's interval).
+        :meth:`parallel_dyn.forward.ClosedLoopSimulator.run`, except that ``dt``
+        defaults to this simulator's ``dt`` and ``t_out`` to every ``dt``.
 
         Raises:
             SimulationError: bad start state, non-finite state or MuJoCo's bad-qacc
@@ -142,8 +142,6 @@ class MujocoSimulator:
         mj, m, d = self._mj, self.model, self.data
         check_torques(torques, self.actuated)
         t0, t_end, dt = resolve_time_span(torques, t0, t_end, self.dt if dt is None else dt)
-        if t_out is None and torques.t is not None:
-            t_out = torques.t
         times = output_times(t0, t_end, dt, t_out)
         # the same start-state checks as our simulator (and the same exact projection)
         q, v = ClosedLoopSimulator(self.robot, self.actuated).check_start(q0, v0, t0=t0)

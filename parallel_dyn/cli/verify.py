@@ -1,0 +1,76 @@
+"""``parallel-dyn verify ROBOT --trajectory FILE.csv --distribution MODE -o DIR``.
+
+Exit status: 0 when every target is met, 1 when the files are written but a target
+is missed (see DIR/verify.json), 2 on a user error (nothing written).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from ._common import info
+
+
+def add_parser(sub):
+    from ..distribution import OBJECTIVES
+    p = sub.add_parser("verify", help="replay inverse-dynamics torques in our simulator and MuJoCo",
+                       description="Inverse dynamics of ROBOT along a trajectory, then an open-loop "
+                                   "replay of the torques in our simulator and in MuJoCo: writes "
+                                   "DIR/tracking.csv, DIR/verify.json, DIR/fig10_tracking.png and "
+                                   "the replayed torques. Exit 1 if a target is missed.")
+    p.add_argument("robot", help="a robot name in robots/ or a path to a robot folder")
+    p.add_argument("--trajectory", required=True,
+                   help="CSV with t and, per task coordinate c, columns c, vc, ac (SI units); "
+                        "'spiral' for the paper's reference spiral")
+    p.add_argument("--distribution", required=True, action="append",
+                   choices=OBJECTIVES + ("all",),
+                   help="distribution mode to verify (repeat for several, or 'all'); the first "
+                        "is written to tracking.csv and plotted")
+    p.add_argument("--actuation", help="actuation set name (default: as inverse-dynamics)")
+    p.add_argument("--working-mode", help="working mode name (default: the robot's first)")
+    p.add_argument("--engines", default="pinocchio,mujoco",
+                   help="comma-separated engines (default: pinocchio,mujoco)")
+    p.add_argument("--dt", type=float, help="our largest step [s] (default: the sample interval)")
+    p.add_argument("--mujoco-dt", type=float, help="MuJoCo's largest step [s] (default 1e-4)")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG")
+    p.add_argument("-o", "--output", required=True, help="output folder")
+    return p
+
+
+def run(args) -> int:
+    from ..description import load_robot
+    from ..distribution import OBJECTIVES
+    from ..errors import ParallelDynError
+    from ..fileio import output_directory
+    from ..report import torques_table, write_csv
+    from ..trajectory import load_trajectory_csv, reference_spiral
+    from ..verify import verify, write_verification
+    from ._common import progress
+    engines = tuple(e.strip() for e in args.engines.split(",") if e.strip())
+    bad = [e for e in engines if e not in ("pinocchio", "mujoco")]
+    if bad or not engines:
+        raise ParallelDynError(f"unknown engine(s) {bad or [args.engines]}; valid: pinocchio, mujoco")
+    for name, val in (("--dt", args.dt), ("--mujoco-dt", args.mujoco_dt)):
+        if val is not None and not val > 0:
+            raise ParallelDynError(f"{name} must be a positive number of seconds, got {val}")
+    modes = list(OBJECTIVES) if "all" in args.distribution else list(dict.fromkeys(args.distribution))
+    robot = load_robot(args.robot)
+    traj = reference_spiral() if args.trajectory == "spiral" else \
+        load_trajectory_csv(args.trajectory, robot.task.coordinates)
+    with progress("verify", len(modes)) as advance:
+        report = verify(robot, traj, modes, actuation=args.actuation,
+                        working_mode=args.working_mode, engines=engines, dt=args.dt,
+                        mujoco_dt=args.mujoco_dt, progress=advance)
+    with output_directory(args.output) as stage:
+        summary = write_verification(report, stage, primary=modes[0], plot=not args.no_plots)
+        for mode, mv in report.modes.items():
+            name = "torques.csv" if mode == modes[0] else f"torques_{mode}.csv"
+            write_csv(stage / name, *torques_table(mv.inverse))
+    for mode, s in summary["modes"].items():
+        parts = [f"{e}: " + ", ".join(f"{c} {v:.3e} mm" for c, v in r["max_error_mm"].items())
+                 + f", loop {r['max_loop_residual']:.3e}" for e, r in s["engines"].items()]
+        info(f"{mode}: " + "; ".join(parts))
+    info(f"wrote tracking.csv, verify.json to {Path(args.output)}")
+    if not summary["all_targets_met"]:
+        info("some verification targets are NOT met: see verify.json")
+        return 1
+    return 0
