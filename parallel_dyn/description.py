@@ -259,7 +259,7 @@ def parse_spec(spec: dict, model: pin.Model, source: str) -> tuple[dict, list[st
                                 f"{', '.join(joints)}")
                 continue
             jm = model.joints[model.getJointId(j)]
-            vals = np.atleast_1d(np.asarray(val, dtype=float)) if _vec(np.atleast_1d(val), jm.nq) is not None else None
+            vals = _vec(np.atleast_1d(val), jm.nq)
             if vals is None:
                 problems.append(f"working mode '{mname}': joint '{j}' needs {jm.nq} number(s), got {val!r}")
                 continue
