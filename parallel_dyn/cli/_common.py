@@ -1,4 +1,4 @@
-"""Helpers shared by the sub-commands: progress bars on stderr, robot loading."""
+"""Helpers shared by the sub-commands: progress bars and status lines on stderr."""
 from __future__ import annotations
 
 import sys
@@ -9,7 +9,8 @@ from contextlib import contextmanager
 def progress(description: str, total: int):
     """A rich progress bar on stderr when it is a terminal; silent otherwise.
 
-    Yields a callable ``advance(k)`` to call with the index of the item just done.
+    Yields a callable ``advance(k)`` to call with the index of the item just done
+    (items done = k + 1; called without argument, one more item is done).
     """
     if not sys.stderr.isatty():
         yield lambda k=None: None
@@ -19,7 +20,12 @@ def progress(description: str, total: int):
     with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
                   TimeRemainingColumn(), console=Console(stderr=True), transient=True) as bar:
         task = bar.add_task(description, total=total)
-        yield lambda k=None: bar.advance(task)
+        def advance(k=None):
+            if k is None:
+                bar.advance(task)
+            else:
+                bar.update(task, completed=k + 1)
+        yield advance
 
 
 def info(message: str) -> None:
