@@ -16,11 +16,12 @@ the end effector as a dark sphere, and each chain -- each branch of the tree tha
 starts at the world -- in its own colour (taken from the URDF materials when they
 tell the chains apart). With a motion that carries internal forces, arrows show the
 reaction force at each passive joint [N] (the force the joint transmits to its child
-body) and each actuator torque [N*m] (its moment vector along the joint axis,
-right-hand rule), each kind with one scale for the whole motion, listed in a legend.
+body, a straight arrow) and each actuator torque [N*m] (a curved arrow about the joint
+axis: its sense is the turning sense, its swept angle proportional to the torque),
+each kind with one scale for the whole motion, listed in a legend.
 
 Units: SI everywhere (positions [m], times [s], forces [N], torques [N*m]); arrow
-scales in [m/N] and [m/(N*m)].
+scales in [m/N] (straight arrows) and [deg/(N*m)] (curved torque arrows).
 """
 from __future__ import annotations
 
@@ -70,8 +71,12 @@ BACKGROUND_RGB = ((0.98, 0.98, 0.98), (0.80, 0.81, 0.83))
 DEFAULT_SPEED = 0.1
 #: Default maximum number of animation key frames.
 DEFAULT_MAX_FRAMES = 200
-#: Longest arrow, as a fraction of the radius of the sphere that bounds the robot.
+#: Longest straight arrow, as a fraction of the radius of the sphere that bounds the robot.
 ARROW_FRACTION = 0.5
+#: Angle swept by the curved arrow of the largest torque [deg].
+TORQUE_SWEEP_DEG = 270.0
+_MAX_SWEEP_DEG = 345.0  # curved arrows never close the circle
+_ARC_SEGMENTS = 24
 
 _ROOT = "parallel_dyn"  # scene node of everything drawn, under /meshcat
 _FOV = 50.0  # vertical field of view of the camera [deg]
@@ -581,9 +586,13 @@ class ArrowScale:
     """One kind of arrow: colour, scale and range.
 
     Attributes:
-        kind: 'force' or 'torque'; joints: the joints that carry one;
-        scale: arrow length per unit [m/N or m/(N*m)]; peak: largest magnitude along
-        the motion [N or N*m]; unit: 'N' or 'N*m'; rgb: colour.
+        kind: 'force' (reaction force at passive joints, straight), 'torque' (revolute
+            actuator torque, a curved arrow turning about the joint axis) or
+            'actuator_force' (prismatic actuator force, straight along the axis);
+        joints: the joints that carry one;
+        scale: [m/N] for straight arrows (length per newton), [deg/(N*m)] for curved
+            ones (swept angle per N*m); peak: largest magnitude along the motion [N or N*m];
+        unit: 'N' or 'N*m'; rgb: colour.
     """
 
     kind: str
@@ -594,11 +603,16 @@ class ArrowScale:
     rgb: tuple
 
     def describe(self) -> str:
-        what = (f"reaction force at {', '.join(self.joints)} (on the child link)"
-                if self.kind == "force" else
-                f"actuator torque at {', '.join(self.joints)} (moment vector, right-hand rule)")
+        """One line: what the arrows show and their scale."""
+        joints = ", ".join(self.joints)
+        what = {"force": f"reaction force at {joints} (on the child link)",
+                "torque": f"actuator torque at {joints} (curved arrow: turning sense, swept angle)",
+                "actuator_force": f"actuator force at {joints} (along the joint axis)"}[self.kind]
         if self.scale <= 0:
             return f"{what}: zero along the motion"
+        if self.kind == "torque":
+            return (f"{what}: 90 deg = {90.0 / self.scale:.3g} {self.unit}, "
+                    f"peak {self.peak:.3g} {self.unit}")
         ref = _nice_length(self.peak * self.scale)
         return (f"{what}: {ref * 100:.3g} cm = {ref / self.scale:.3g} {self.unit}, "
                 f"peak {self.peak:.3g} {self.unit}")
@@ -639,7 +653,7 @@ class Legend:
 
     @property
     def torque_scale(self) -> float | None:
-        """Torque arrow scale [m/(N*m)], or None when no torque arrows are drawn."""
+        """Curved torque arrow scale [deg/(N*m)], or None when none are drawn."""
         return next((a.scale for a in self.arrows if a.kind == "torque"), None)
 
     def lines(self) -> list[str]:
@@ -745,65 +759,140 @@ class _Scene:
     # -- arrows -------------------------------------------------------------------------
     def add_arrows(self, motion: ViewerMotion, *, force_scale: float | None = None,
                    torque_scale: float | None = None) -> list[ArrowScale]:
-        """Create the arrow objects for the forces and torques of a motion; return their scales."""
+        """Create the arrow objects of a motion's forces and torques; return their scales.
+
+        Straight arrows (reaction forces, prismatic actuator forces) share one scale
+        [m/N]: by default the largest is drawn :data:`ARROW_FRACTION` of the robot's
+        bounding radius long. Curved torque arrows sweep ``torque_scale`` [deg/(N*m)]:
+        by default the largest torque sweeps :data:`TORQUE_SWEEP_DEG`.
+        """
         mg = _meshcat().geometry
-        longest = ARROW_FRACTION * self.radius
         self.arrow_kinds = []
-        self._force_joints = tuple(j for j in motion.joint_forces if self.model.existJointName(j))
-        self._torque_joints = tuple(j for j in motion.actuated if self.kinds.get(
-            self.model.getJointId(j), ("other",))[0] in ("revolute", "prismatic"))
-        if self._force_joints:
-            peak = max(float(np.linalg.norm(motion.joint_forces[j], axis=1).max()) for j in self._force_joints)
-            s = force_scale if force_scale is not None else (longest / peak if peak > 0 else 0.0)
-            self.arrow_kinds.append(ArrowScale("force", self._force_joints, s, peak, "N", FORCE_RGB))
-        if self._torque_joints and motion.tau is not None:
-            idx = [motion.actuated.index(j) for j in self._torque_joints]
-            peak = float(np.abs(motion.tau[:, idx]).max())
-            s = torque_scale if torque_scale is not None else (longest / peak if peak > 0 else 0.0)
-            units = {"revolute": "N*m", "prismatic": "N"}
-            unit = units[self.kinds[self.model.getJointId(self._torque_joints[0])][0]]
-            self.arrow_kinds.append(ArrowScale("torque", self._torque_joints, s, peak, unit, TORQUE_RGB))
-        rho = 0.012 * self.radius
+        kind_of = {j: self.kinds.get(self.model.getJointId(j), ("other",))[0] for j in motion.actuated}
+        tau = motion.tau
+        forces = tuple(j for j in motion.joint_forces if self.model.existJointName(j))
+        linear = tuple(j for j in motion.actuated if kind_of[j] == "prismatic") if tau is not None else ()
+        rotary = tuple(j for j in motion.actuated if kind_of[j] == "revolute") if tau is not None else ()
+        peaks = [float(np.linalg.norm(motion.joint_forces[j], axis=1).max()) for j in forces]
+        peaks += [float(np.abs(tau[:, motion.actuated.index(j)]).max()) for j in linear]
+        f_peak = max(peaks, default=0.0)
+        f_scale = force_scale if force_scale is not None else \
+            (ARROW_FRACTION * self.radius / f_peak if f_peak > 0 else 0.0)
+        if forces:
+            peak = max(peaks[:len(forces)])
+            self.arrow_kinds.append(ArrowScale("force", forces, f_scale, peak, "N", FORCE_RGB))
+        if linear:
+            peak = max(peaks[len(forces):])
+            self.arrow_kinds.append(ArrowScale("actuator_force", linear, f_scale, peak, "N", TORQUE_RGB))
+        if rotary:
+            peak = float(np.abs(tau[:, [motion.actuated.index(j) for j in rotary]]).max())
+            t_scale = torque_scale if torque_scale is not None else \
+                (TORQUE_SWEEP_DEG / peak if peak > 0 else 0.0)
+            self.arrow_kinds.append(ArrowScale("torque", rotary, t_scale, peak, "N*m", TORQUE_RGB))
+
+        self._rho = 0.012 * self.radius           # shaft radius [m]
+        self._arc_radius = 0.1 * self.radius      # curved arrows' radius [m]
+        self._arc_lift = 0.05 * self.radius       # curved arrows sit above the joint [m]
+        self._arc_ref = {}
         for a in self.arrow_kinds:
-            color = _rgb_int(a.rgb)
+            material = mg.MeshLambertMaterial(color=_rgb_int(a.rgb))
             for j in a.joints:
                 base = f"{_ROOT}/arrows/{a.kind}_{j}"
-                self.vis[f"{base}/shaft"].set_object(mg.Cylinder(1.0, rho),
-                                                     mg.MeshLambertMaterial(color=color))
-                self.vis[f"{base}/head"].set_object(mg.Cylinder(1.0, radiusTop=0.0, radiusBottom=2.4 * rho),
-                                                    mg.MeshLambertMaterial(color=color))
-        self._rho = rho
+                self.vis[f"{base}/head"].set_object(
+                    mg.Cylinder(1.0, radiusTop=0.0, radiusBottom=2.4 * self._rho), material)
+                if a.kind == "torque":
+                    for i in range(_ARC_SEGMENTS):
+                        self.vis[f"{base}/arc{i}"].set_object(mg.Cylinder(1.0, self._rho), material)
+                    self._arc_ref[j] = self._arc_reference(self.model.getJointId(j))
+                else:
+                    self.vis[f"{base}/shaft"].set_object(mg.Cylinder(1.0, self._rho), material)
         return self.arrow_kinds
+
+    def _arc_reference(self, jid: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(axis, e1, e2) in the joint frame: e1 points along the child link when it can."""
+        axis = self.kinds[jid][1]
+        targets = [self.model.jointPlacements[c].translation for c in range(jid + 1, self.model.njoints)
+                   if self.model.parents[c] == jid]
+        targets += [f.placement.translation for f in self.model.frames if f.parentJoint == jid]
+        e1 = None
+        for p in targets:
+            v = p - (p @ axis) * axis
+            if np.linalg.norm(v) > 1e-9:
+                e1 = v / np.linalg.norm(v)
+                break
+        if e1 is None:
+            e1 = _rotation_z_to(axis)[:, 0]
+        return axis, e1, np.cross(axis, e1)
 
     def _arrow_poses(self, motion: ViewerMotion, k: int):
         """(node, 4x4 rigid transform, scale (3,)) of every arrow part at sample k."""
         out = []
-        head_len = 6.0 * self._rho
+        tiny = np.full(3, 1e-6)
         for a in self.arrow_kinds:
             for j in a.joints:
                 jid = self.model.getJointId(j)
-                origin = self.data.oMi[jid].translation
+                M = self.data.oMi[jid]
+                base = f"{_ROOT}/arrows/{a.kind}_{j}"
+                if a.kind == "torque":
+                    out += self._arc_poses(base, M, self._arc_ref[j],
+                                           motion.tau[k, motion.actuated.index(j)] * a.scale)
+                    continue
                 if a.kind == "force":
                     vec = motion.joint_forces[j][k]
                 else:
-                    axis = self.data.oMi[jid].rotation @ self.kinds[jid][1]
-                    vec = motion.tau[k, motion.actuated.index(j)] * axis
+                    vec = motion.tau[k, motion.actuated.index(j)] * (M.rotation @ self.kinds[jid][1])
                 length = float(np.linalg.norm(vec)) * a.scale
-                base = f"{_ROOT}/arrows/{a.kind}_{j}"
                 if length < 1e-6 * self.radius:
-                    tiny = np.full(3, 1e-6)
-                    out += [(f"{base}/shaft", _translation(origin), tiny),
-                            (f"{base}/head", _translation(origin), tiny)]
+                    out += [(f"{base}/shaft", _translation(M.translation), tiny),
+                            (f"{base}/head", _translation(M.translation), tiny)]
                     continue
                 d = vec / np.linalg.norm(vec)
                 R = _rotation_y_to(d)
+                head_len = 6.0 * self._rho
                 h = min(head_len, 0.4 * length)
                 s = length - h
-                shaft = _rigid(R, origin + d * (0.5 * s))
-                head = _rigid(R, origin + d * (s + 0.5 * h))
                 w = h / head_len
-                out += [(f"{base}/shaft", shaft, np.array([1.0, s, 1.0])),
-                        (f"{base}/head", head, np.array([w, h, w]))]
+                out += [(f"{base}/shaft", _rigid(R, M.translation + d * (0.5 * s)), np.array([1.0, s, 1.0])),
+                        (f"{base}/head", _rigid(R, M.translation + d * (s + 0.5 * h)), np.array([w, h, w]))]
+        return out
+
+    def _arc_poses(self, base: str, M: pin.SE3, ref, sweep_deg: float):
+        """Poses of a curved arrow that turns ``sweep_deg`` about the joint axis (sign: sense)."""
+        axis, e1, e2 = (M.rotation @ v for v in ref)
+        centre = M.translation + self._arc_lift * axis
+        rho_a = self._arc_radius
+        sense = 1.0 if sweep_deg >= 0 else -1.0
+        phi = math.radians(min(abs(sweep_deg), _MAX_SWEEP_DEG))
+        head_len = 4.0 * self._rho
+        head_angle = head_len / rho_a
+        body = max(phi - head_angle, 0.0)
+        w = min(1.0, phi / head_angle) if head_angle > 0 else 1.0
+
+        def point(psi):
+            th = sense * psi
+            return centre + rho_a * (math.cos(th) * e1 + math.sin(th) * e2)
+
+        out = []
+        step = math.radians(_MAX_SWEEP_DEG) / _ARC_SEGMENTS
+        tiny = np.full(3, 1e-6)
+        for i in range(_ARC_SEGMENTS):
+            lo, hi = i * step, min((i + 1) * step, body)
+            if hi <= lo + 1e-9:
+                out.append((f"{base}/arc{i}", _translation(centre), tiny))
+                continue
+            pa, pb = point(lo), point(hi)
+            chord = pb - pa
+            length = float(np.linalg.norm(chord)) + self._rho * math.tan(0.5 * (hi - lo))
+            out.append((f"{base}/arc{i}", _rigid(_rotation_y_to(chord), 0.5 * (pa + pb)),
+                        np.array([1.0, length, 1.0])))
+        if phi < 1e-6:
+            out.append((f"{base}/head", _translation(centre), tiny))
+        else:
+            th = sense * body
+            tangent = sense * (-math.sin(th) * e1 + math.cos(th) * e2)
+            h = head_len * w
+            out.append((f"{base}/head", _rigid(_rotation_y_to(tangent), point(body) + 0.5 * h * tangent),
+                        np.array([w, h, w])))
         return out
 
     # -- posing ----------------------------------------------------------------------
@@ -1091,9 +1180,11 @@ def export_html(robot: ParallelRobot, path: str | Path, *, motion: ViewerMotion 
         speed: playback speed (motion seconds per playback second), > 0.
         max_frames: most key frames of the animation (samples are picked evenly; the
             browser interpolates between them).
-        force_scale, torque_scale: arrow scales [m/N], [m/(N*m)]; default: the largest
-            value of the motion is drawn half as long as the robot's bounding radius.
-            Give the scales of one export to another to compare two motions.
+        force_scale: straight arrow length per newton [m/N]; default: the largest force
+            is drawn half as long as the robot's bounding radius.
+        torque_scale: angle swept by curved torque arrows per N*m [deg/(N*m)]; default:
+            the largest torque sweeps 270 deg. Give the scales of one export
+            (``legend.force_scale``, ``legend.torque_scale``) to another to compare motions.
         geometry: one of :data:`GEOMETRY_STYLES`.
         progress: optional callable(k) after each animation frame.
     Returns:

@@ -45,9 +45,11 @@ def add_parser(sub):
     p.add_argument("--frames", type=int, default=DEFAULT_MAX_FRAMES,
                    help=f"most animation key frames (default {DEFAULT_MAX_FRAMES})")
     p.add_argument("--force-scale", type=_positive, metavar="M_PER_N",
-                   help="force arrow length per newton [m/N] (default: fit the motion's peak)")
-    p.add_argument("--torque-scale", type=_positive, metavar="M_PER_NM",
-                   help="torque arrow length per N*m [m/(N*m)] (default: fit the motion's peak)")
+                   help="force arrow length per newton [m/N] (default: the peak force is "
+                        "half the robot's bounding radius long)")
+    p.add_argument("--torque-scale", type=_positive, metavar="DEG_PER_NM",
+                   help="angle swept by the curved torque arrows per N*m [deg/(N*m)] "
+                        "(default: the peak torque sweeps 270 deg)")
     p.add_argument("--geometry", choices=GEOMETRY_STYLES, default="auto",
                    help="primitives drawn from the kinematics, the description's own visuals, "
                         "or auto: meshes when the description has them (default)")

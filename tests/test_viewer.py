@@ -1,0 +1,308 @@
+"""Viewing: the exported HTML renders the robot in headless Chromium, the live viewer's
+server never outlives the command, motion folders are read or rejected clearly.
+
+Screenshots use Debian's chromium with the flags of pinocchio-notes.md; the tests
+that need it skip (with the reason) when it is absent.
+"""
+from __future__ import annotations
+
+import colorsys
+import os
+import queue
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+import uuid
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from parallel_dyn.errors import ViewerError
+from parallel_dyn.pipeline import inverse_dynamics
+from parallel_dyn.report import write_inverse_dynamics
+from parallel_dyn.viewer import (FORCE_RGB, TORQUE_SWEEP_DEG, ViewerMotion, export_html, load_motion,
+                                 scene_html)
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+needs_chromium = pytest.mark.skipif(
+    CHROMIUM is None, reason="Debian's chromium is not installed (.ci/run installs it: "
+                             "apt-get install chromium)")
+WIDTH, HEIGHT = 1280, 720
+
+
+def screenshot(url: str, out: Path) -> np.ndarray:
+    """Render a URL in headless Chromium; the screenshot as an RGB array (H, W, 3)."""
+    from PIL import Image
+    with tempfile.TemporaryDirectory() as profile:
+        proc = subprocess.run(
+            [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader",
+             "--disable-quic", "--no-first-run", "--disable-background-networking",
+             "--disable-component-update", "--disable-sync", f"--user-data-dir={profile}",
+             f"--window-size={WIDTH},{HEIGHT}", "--virtual-time-budget=2000",
+             f"--screenshot={out}", url],
+            capture_output=True, text=True, timeout=90)
+    assert out.is_file(), f"chromium wrote no screenshot (rc {proc.returncode}): {proc.stderr[-1500:]}"
+    return np.asarray(Image.open(out).convert("RGB"), dtype=np.int16)
+
+
+def color_mask(img: np.ndarray, rgb, hue_tol_deg: float = 14.0) -> np.ndarray:
+    """Pixels of the same hue as ``rgb`` (shading changes brightness, not hue), saturated."""
+    h0, s0, _ = colorsys.rgb_to_hsv(*rgb)
+    x = img.astype(float) / 255.0
+    mx, mn = x.max(axis=2), x.min(axis=2)
+    sat = np.where(mx > 0, (mx - mn) / np.maximum(mx, 1e-9), 0.0)
+    r, g, b = x[..., 0], x[..., 1], x[..., 2]
+    d = np.maximum(mx - mn, 1e-9)
+    hue = np.select([mx == r, mx == g], [((g - b) / d) % 6, (b - r) / d + 2], (r - g) / d + 4) / 6.0
+    dh = np.abs(hue - h0)
+    dh = np.minimum(dh, 1 - dh) * 360
+    return (dh < hue_tol_deg) & (sat > 0.45 * s0) & (mx > 0.25)
+
+
+def central(a: np.ndarray) -> np.ndarray:
+    """The central region: the middle 60 % of the width and 70 % of the height."""
+    h, w = a.shape[:2]
+    return a[int(0.15 * h): int(0.85 * h), int(0.2 * w): int(0.8 * w)]
+
+
+@pytest.fixture(scope="module")
+def rrr_motion(rrr, spiral):
+    result = inverse_dynamics(rrr, spiral, "min-force")
+    return result, ViewerMotion.from_result(result)
+
+
+@pytest.fixture(scope="module")
+def rrr_html(rrr, rrr_motion, tmp_path_factory):
+    path = tmp_path_factory.mktemp("view") / "3rrr.html"
+    legend = export_html(rrr, path, motion=rrr_motion[1], max_frames=60)
+    return path, legend
+
+
+# ---------------------------------------------------------------------------------------
+# Screenshots in headless Chromium
+# ---------------------------------------------------------------------------------------
+@needs_chromium
+def test_html_shows_the_3rrr_at_two_instants(rrr, rrr_html, tmp_path):
+    path, legend = rrr_html
+    chain_rgb = [rgb for label, rgb in legend.chains if label.startswith("chain")]
+    assert len(chain_rgb) == 3 and len(set(chain_rgb)) == 3
+    shots = {}
+    for t in (0.1, 0.4):
+        img = screenshot(f"{path.as_uri()}#t={t}", tmp_path / f"3rrr_t{t}.png")
+        shots[t] = img
+        # not blank, not uniform
+        assert img.std() > 8.0, f"t={t}: the image is nearly uniform (std {img.std():.2f})"
+        assert len(np.unique(img.reshape(-1, 3), axis=0)) > 200
+        # every chain's colour in the central region, and the robot not cut by the border
+        for rgb in chain_rgb:
+            n = int(central(color_mask(img, rgb)).sum())
+            assert n > 400, f"t={t}: chain colour {rgb} covers only {n} px of the central region"
+        robot = np.any([color_mask(img, rgb) for rgb in chain_rgb], axis=0)
+        rows, cols = np.nonzero(robot)
+        assert rows.min() > 5 and cols.min() > 5 and rows.max() < HEIGHT - 5 and cols.max() < WIDTH - 5, \
+            f"t={t}: the robot touches the border of the view (camera too close)"
+        assert rows.max() - rows.min() > 0.3 * HEIGHT, f"t={t}: the robot is tiny (camera too far)"
+    # arrows are drawn where the motion loads the joints: at t = 0.4 s min-force still
+    # loads B2 (0.44 N, a 5 cm arrow) and A2, A3 (0.1 N*m, 90 deg curved arrows)
+    magenta = int(central(color_mask(shots[0.4], FORCE_RGB)).sum())
+    assert magenta > 150, f"no force arrow in view ({magenta} px)"
+    a, b = central(shots[0.1]), central(shots[0.4])
+    changed = np.any(np.abs(a - b) > 40, axis=2)
+    assert changed.sum() > 2000, f"the two instants look the same ({changed.sum()} pixels differ)"
+    # the chains moved: the centroid of chain 2's colour is elsewhere
+    c = [np.argwhere(color_mask(s, chain_rgb[1])).mean(axis=0) for s in (shots[0.1], shots[0.4])]
+    assert np.linalg.norm(c[0] - c[1]) > 5.0
+
+
+@needs_chromium
+def test_html_of_the_5bar_without_motion(fivebar, tmp_path):
+    path = tmp_path / "5bar.html"
+    legend = export_html(fivebar, path)
+    img = screenshot(path.as_uri(), tmp_path / "5bar.png")
+    assert img.std() > 8.0
+    for label, rgb in legend.chains:
+        if label.startswith("chain"):
+            assert central(color_mask(img, rgb)).sum() > 400, label
+
+
+# ---------------------------------------------------------------------------------------
+# The HTML file itself
+# ---------------------------------------------------------------------------------------
+def test_html_is_self_contained_with_legend(rrr_html, rrr_motion):
+    path, legend = rrr_html
+    text = path.read_text(encoding="utf-8")
+    head = text.split("<script>")[0]
+    assert "MeshCat.Viewer" in text and "src=" not in head and "href=" not in head
+    assert 'id="pd-legend"' in text and "reaction force at B1, B2, B3" in text
+    assert "actuator torque at A1, A2, A3" in text
+    # one scale per kind, fitted to the motion's peaks
+    result, motion = rrr_motion
+    peak = max(float(np.linalg.norm(f, axis=1).max()) for f in motion.joint_forces.values())
+    force = legend.arrows[0]
+    assert force.kind == "force" and force.peak == pytest.approx(peak, rel=1e-12)
+    assert legend.torque_scale * np.abs(result.tau).max() == pytest.approx(TORQUE_SWEEP_DEG)
+
+
+def test_fixed_scales_are_kept(rrr, rrr_motion):
+    _, legend = scene_html(rrr, motion=rrr_motion[1], max_frames=5, force_scale=0.05,
+                           torque_scale=0.2)
+    assert legend.force_scale == 0.05 and legend.torque_scale == 0.2
+    _, legend = scene_html(rrr, motion=rrr_motion[1], max_frames=5, arrows=False)
+    assert legend.arrows == []
+
+
+def test_bad_playback_arguments(rrr, rrr_motion):
+    with pytest.raises(ViewerError, match="speed"):
+        scene_html(rrr, motion=rrr_motion[1], speed=0.0)
+    with pytest.raises(ViewerError, match="geometry style"):
+        scene_html(rrr, geometry="wireframe")
+
+
+def test_viewer_import_is_light():
+    code = ("import sys, parallel_dyn.viewer, parallel_dyn.cli.view; "
+            "bad = [m for m in ('meshcat', 'pinocchio.visualize') if m in sys.modules]; "
+            "sys.exit(1 if bad else 0)")
+    assert subprocess.run([sys.executable, "-c", code]).returncode == 0
+
+
+# ---------------------------------------------------------------------------------------
+# Motion folders
+# ---------------------------------------------------------------------------------------
+def _write_joints(robot, result, path: Path) -> None:
+    from parallel_dyn.report import write_csv
+    motion = result.motion
+    header, cols = ["t"], [motion.t]
+    for n in robot.joint_names:
+        j = robot.joint_id(n)
+        header += [f"{n}_q", f"{n}_v", f"{n}_a"]
+        i = robot.model.joints[j].idx_v
+        cols += [motion.q[:, robot.model.joints[j].idx_q], motion.v[:, i], motion.a[:, i]]
+    write_csv(path, header, np.column_stack(cols))
+
+
+def test_load_motion_paper_layout(rrr, rrr_motion, tmp_path):
+    result, _ = rrr_motion
+    mode = tmp_path / "modes" / "min-force"
+    write_inverse_dynamics(result, mode, plots=False)
+    _write_joints(rrr, result, tmp_path / "joints.csv")
+    m = load_motion(rrr, mode)
+    assert m.label == "min-force"
+    np.testing.assert_allclose(m.q, result.motion.q, atol=1e-12)
+    np.testing.assert_allclose(m.tau, result.tau, atol=1e-12)
+    np.testing.assert_allclose(m.joint_forces["B2"], result.joint_force("B2"), atol=1e-12)
+    top = load_motion(rrr, tmp_path)  # joints only: no arrows
+    assert top.tau is None and top.joint_forces == {}
+
+
+def test_load_motion_torques_only(rrr, rrr_motion, tmp_path):
+    result, _ = rrr_motion
+    write_inverse_dynamics(result, tmp_path, plots=False)
+    with pytest.raises(ViewerError, match="--trajectory"):
+        load_motion(rrr, tmp_path)
+    m = load_motion(rrr, tmp_path, trajectory="spiral")
+    np.testing.assert_allclose(m.q, result.motion.q, atol=1e-9)
+
+
+def test_load_motion_rejects_mismatches(rrr, fivebar, rrr_motion, tmp_path):
+    result, _ = rrr_motion
+    write_inverse_dynamics(result, tmp_path, plots=False)
+    _write_joints(rrr, result, tmp_path / "joints.csv")
+    with pytest.raises(ViewerError, match="robot '3rrr', not of '5bar'"):
+        load_motion(fivebar, tmp_path)
+    (tmp_path / "joints.csv").write_text("t,A1_q\n0,0\n0.1,0\n", encoding="utf-8")
+    with pytest.raises(ViewerError, match="lacks column"):
+        load_motion(rrr, tmp_path)
+    with pytest.raises(ViewerError, match="does not exist"):
+        load_motion(rrr, tmp_path / "nowhere")
+
+
+# ---------------------------------------------------------------------------------------
+# The command: stdout clean, the live server never outlives it
+# ---------------------------------------------------------------------------------------
+def test_view_html_command_stdout_is_the_path(tmp_path):
+    out = tmp_path / "v.html"
+    proc = subprocess.run([sys.executable, "-m", "parallel_dyn", "view", "5bar", "--html", str(out)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == str(out) and out.is_file()
+    assert "chain 1" in proc.stderr
+
+
+def _marked_processes(marker: bytes) -> list[int]:
+    """Pids of processes whose environment carries the marker."""
+    pids = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            if marker in (d / "environ").read_bytes():
+                pids.append(int(d.name))
+        except OSError:
+            continue
+    return pids
+
+
+def _start_live_view(marker: str):
+    env = dict(os.environ, PARALLEL_DYN_VIEW_TEST=marker)
+    proc = subprocess.Popen([sys.executable, "-m", "parallel_dyn", "view", "3rrr"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env)
+    lines: queue.Queue = queue.Queue()
+    threading.Thread(target=lambda: [lines.put(s.decode()) for s in proc.stderr], daemon=True).start()
+    deadline = time.monotonic() + 60
+    url = None
+    seen = []
+    while time.monotonic() < deadline and url is None:
+        try:
+            line = lines.get(timeout=0.5)
+        except queue.Empty:
+            assert proc.poll() is None, f"view exited early: {''.join(seen)}"
+            continue
+        seen.append(line)
+        if line.startswith("meshcat: open "):
+            url = line.split()[2]
+    assert url is not None, f"no URL on stderr: {''.join(seen)}"
+    return proc, url
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+@pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 128 + signal.SIGTERM), (signal.SIGINT, 130),
+                                       (signal.SIGKILL, -signal.SIGKILL)])
+def test_live_viewer_leaves_no_server(sig, code):
+    import urllib.request
+    marker = uuid.uuid4().hex
+    proc, url = _start_live_view(marker)
+    try:
+        servers = [p for p in _marked_processes(marker.encode()) if p != proc.pid]
+        assert len(servers) == 1, f"expected one meshcat server, found {servers}"
+        with urllib.request.urlopen(url, timeout=10) as page:
+            assert page.status == 200 and b"MeshCat" in page.read()
+        proc.send_signal(sig)
+        proc.wait(timeout=20)
+        assert proc.returncode == code
+        assert proc.stdout.read() == b"", "stdout must stay clean"
+        deadline = time.monotonic() + 10  # SIGKILL: the kernel's parent-death signal
+        while _marked_processes(marker.encode()) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert _marked_processes(marker.encode()) == [], "a meshcat server outlived the command"
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        for pid in _marked_processes(marker.encode()):
+            os.kill(pid, signal.SIGKILL)
+
+
+def test_image_checks_reject_a_robotless_view():
+    """The screenshot checks above fail on what a broken render shows: the background."""
+    from parallel_dyn.viewer import BACKGROUND_RGB, CHAIN_PALETTE
+    top, bottom = (np.array(c) * 255 for c in BACKGROUND_RGB)
+    ramp = np.linspace(0, 1, HEIGHT)[:, None, None]
+    img = np.broadcast_to(top + (bottom - top) * ramp, (HEIGHT, WIDTH, 3)).astype(np.int16)
+    assert len(np.unique(img.reshape(-1, 3), axis=0)) < 200
+    for rgb in CHAIN_PALETTE:
+        assert central(color_mask(img, rgb)).sum() == 0
