@@ -251,7 +251,8 @@ def match_actuation(robot: ParallelRobot, columns: Sequence[str], actuation: str
         if set(joints) == set(cols):
             return name
     # the closest set: most joints in common, then fewest extra
-    best = max(sets, key=lambda k: (len(set(sets[k]) & set(cols)), -len(set(cols) - set(sets[k]))))
+    best = max(sets, key=lambda k: (len(set(sets[k]) & set(cols)), -len(set(cols) - set(sets[k])),
+                                    -len(set(sets[k]) - set(cols))))
     missing = [j for j in sets[best] if j not in cols]
     never = [c for c in cols if not any(c in v for v in sets.values())]
     listing = "; ".join(f"{k}: {list(v)}" for k, v in sets.items())
@@ -543,11 +544,12 @@ class _RigidConstraintDynamics:
         self.cds = pin.StdVec_RigidConstraintData()
         for cm in self.cms:
             self.cds.append(cm.createData())
-        pin.initConstraintDynamics(model, robot.data, self.cms, self.cds)
+        self.data = model.createData()  # its own: the KKT path resizes robot.data's buffers
+        pin.initConstraintDynamics(model, self.data, self.cms, self.cds)
         self.settings = pin.ProximalSettings(accuracy, mu, max_iter)
 
-    def __call__(self, model, data, q, v, tau_tree):
-        return pin.constraintDynamics(model, data, q, v, tau_tree, self.cms, self.cds,
+    def __call__(self, model, q, v, tau_tree):
+        return pin.constraintDynamics(model, self.data, q, v, tau_tree, self.cms, self.cds,
                                       self.settings)
 
 
@@ -628,8 +630,8 @@ class ClosedLoopSimulator:
         """Constrained joint accelerations a, shape (nv,), for torques tau (n_act,).
 
         Loop forces are left in ``robot.data.lambda_c`` (Pinocchio's sign:
-        M a + h = tau + K^T lambda_c; with dynamics='rigid' they are the 3D
-        constraints' forces).
+        M a + h = tau + K^T lambda_c); with dynamics='rigid', in the rigid solver's
+        own data, as the 3D constraints' forces.
         """
         model, data = self.model, self.data
         self._tau_tree[self.iv] = tau
@@ -637,7 +639,7 @@ class ClosedLoopSimulator:
         if self.loops.m == 0:
             return pin.aba(model, data, q, v, self._tau_tree).copy()
         if self._rigid is not None:
-            return self._rigid(model, data, q, v, self._tau_tree).copy()
+            return self._rigid(model, q, v, self._tau_tree).copy()
         pin.forwardKinematics(model, data, q, v, self._zero)
         pin.computeJointJacobians(model, data)
         pin.updateFramePlacements(model, data)

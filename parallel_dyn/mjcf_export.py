@@ -30,9 +30,9 @@ sees exactly the inertias and placements our dynamics use:
                   offset and Jacobian row vanish at the start configuration and
                   refuses the closure otherwise (a ``connect`` would then add a real
                   constraint; MuJoCo has no 2-row point constraint).
-  revolute        two ``connect``s, at frame A's origin and one ``axis_length``
-                  along its z axis (6 rows, one redundant)
-  frame           ``weld`` between the two sites
+  revolute, frame not exported yet (they would be two ``connect``s on the axis and a
+                  site ``weld``); :class:`ExportError` says so. No robot of the
+                  library uses them, and an untested mapping would be no check.
   ==============  =====================================================================
 
 - a ``motor`` (gear 1, unlimited) on every actuated joint, in the order of the
@@ -144,7 +144,7 @@ def _is_massless(I: pin.Inertia) -> bool:
 def export_mjcf(robot: ParallelRobot, *, actuation: str | None = None,
                 timestep: float = 5e-4, integrator: str = "RK4",
                 solref: tuple[float, float] | None = None,
-                solimp: tuple[float, ...] = STIFF_SOLIMP, axis_length: float = 0.1,
+                solimp: tuple[float, ...] = STIFF_SOLIMP,
                 q_check: np.ndarray | None = None) -> MjcfModel:
     """Write ``robot`` as MJCF (see the module docstring for the mapping).
 
@@ -155,12 +155,12 @@ def export_mjcf(robot: ParallelRobot, *, actuation: str | None = None,
         solref: equality (timeconst [s], dampratio); default (2*timestep, 1), the
             stiffest MuJoCo accepts without disabling its safety clamp.
         solimp: equality impedance (d0, dwidth, width [m], midpoint, power).
-        axis_length: spacing of the two connects of a revolute closure [m].
         q_check: configuration for the planar-closure check, shape (nq,) (default:
             the first working mode's guess).
     Raises:
         ExportError: unsupported joint types, massless bodies that cannot be merged,
-            closure frames on a merged body, or non-planar planar_point closures.
+            closure frames on a merged body, non-planar planar_point closures, or
+            closure types with no mapping (revolute, frame).
     """
     model = robot.model
     joints_act = robot.actuation(actuation)
@@ -207,8 +207,9 @@ def export_mjcf(robot: ParallelRobot, *, actuation: str | None = None,
         q_check = robot.working_mode().q_guess
     problems += out_of_plane_problems(robot, np.asarray(q_check, float))
     for c in robot.loops.closures:
-        if c.kind not in ("point", "planar_point", "revolute", "frame"):
-            problems.append(f"closure '{c.name}' of type {c.kind} has no MuJoCo equivalent")
+        if c.kind not in ("point", "planar_point"):
+            problems.append(f"closure '{c.name}' of type {c.kind}: only point and planar_point "
+                            "closures are exported to MJCF so far")
     if problems:
         raise ExportError(robot.name, problems)
 
@@ -271,34 +272,14 @@ def export_mjcf(robot: ParallelRobot, *, actuation: str | None = None,
         body(c, [], "    ")
     lines.append("  </worldbody>")
 
-    # revolute closures need a second site along frame A's z axis
-    extra_sites: dict[str, tuple[str, str]] = {}
     eq_lines, equality = [], {}
     sr, si = _fmt(solref), _fmt(solimp)
     for c in robot.loops.closures:
         sa, sb = site_names[c.frame_a], site_names[c.frame_b]
-        if c.kind in ("point", "planar_point"):
-            name = f"loop_{c.name}"
-            eq_lines.append(f'    <connect name={quoteattr(name)} site1={quoteattr(sa)} '
-                            f'site2={quoteattr(sb)} solref="{sr}" solimp="{si}"/>')
-            equality[c.name] = [name]
-        elif c.kind == "frame":
-            name = f"loop_{c.name}"
-            eq_lines.append(f'    <weld name={quoteattr(name)} site1={quoteattr(sa)} '
-                            f'site2={quoteattr(sb)} solref="{sr}" solimp="{si}"/>')
-            equality[c.name] = [name]
-        else:  # revolute: two points on the common axis
-            extra_sites[c.name] = (f"site_{c.name}_axis_a", f"site_{c.name}_axis_b")
-            names = [f"loop_{c.name}_0", f"loop_{c.name}_1"]
-            eq_lines.append(f'    <connect name={quoteattr(names[0])} site1={quoteattr(sa)} '
-                            f'site2={quoteattr(sb)} solref="{sr}" solimp="{si}"/>')
-            eq_lines.append(f'    <connect name={quoteattr(names[1])} '
-                            f'site1={quoteattr(extra_sites[c.name][0])} '
-                            f'site2={quoteattr(extra_sites[c.name][1])} solref="{sr}" '
-                            f'solimp="{si}"/>')
-            equality[c.name] = names
-    if extra_sites:
-        _insert_axis_sites(lines, robot, extra_sites, site_names, axis_length, q_check)
+        name = f"loop_{c.name}"
+        eq_lines.append(f'    <connect name={quoteattr(name)} site1={quoteattr(sa)} '
+                        f'site2={quoteattr(sb)} solref="{sr}" solimp="{si}"/>')
+        equality[c.name] = [name]
     if eq_lines:
         lines.append("  <equality>")
         lines += eq_lines
@@ -316,33 +297,6 @@ def export_mjcf(robot: ParallelRobot, *, actuation: str | None = None,
         jmaps.append(JointMap(model.names[j], kind, jm.idx_q, jm.idx_v, tuple(map(float, axis))))
     return MjcfModel(robot.name, "\n".join(lines) + "\n", tuple(jmaps), tuple(joints_act),
                      site_names, site_names[robot.task.frame], equality, timestep)
-
-
-def _insert_axis_sites(lines: list[str], robot: ParallelRobot, extra: dict,
-                       site_names: dict, axis_length: float, q_ref) -> None:
-    """Add, for each revolute closure, a site on each body one ``axis_length`` along z_A.
-
-    The point is placed on both bodies from frame A's z axis at ``q_ref`` (where the
-    closure holds, so the two sites coincide there).
-    """
-    model, data = robot.model, robot.data
-    pin.framesForwardKinematics(model, data, np.asarray(q_ref, float))
-    for c in robot.loops.closures:
-        if c.name not in extra:
-            continue
-        Ma = data.oMf[c.frame_a_id]
-        point = Ma.translation + axis_length * Ma.rotation[:, 2]
-        for fid, sname in ((c.frame_a_id, extra[c.name][0]), (c.frame_b_id, extra[c.name][1])):
-            f = model.frames[fid]
-            Mj = data.oMi[f.parentJoint]
-            local = Mj.actInv(point)
-            anchor = site_names[f.name]
-            for k, line in enumerate(lines):
-                if f"name={quoteattr(anchor)}" in line:
-                    indent = line[: len(line) - len(line.lstrip())]
-                    lines.insert(k + 1, f'{indent}<site name={quoteattr(sname)} '
-                                        f'pos="{_fmt(local)}"/>')
-                    break
 
 
 def compile_model(exported: MjcfModel):
