@@ -225,7 +225,7 @@ def _find_upwards(folder: Path, name: str, levels: int = 2) -> Path | None:
 
 
 def load_motion(robot: ParallelRobot, folder: str | Path, *, trajectory: str | Path | None = None,
-                progress: Callable[[int], None] | None = None) -> ViewerMotion:
+                progress=None) -> ViewerMotion:
     """The motion stored in a results folder, with its torques and joint forces if present.
 
     The joint motion comes from, in this order: ``joints.csv`` in ``folder`` or up to
@@ -236,6 +236,10 @@ def load_motion(robot: ParallelRobot, folder: str | Path, *, trajectory: str | P
     (``torques.csv``) and reaction forces (``joint_forces.csv``) are read from
     ``folder`` itself; their time column must match the motion's.
 
+    Args:
+        progress: optional ``progress(description, total)`` context manager factory
+            yielding ``advance(k)`` (as ``parallel_dyn.cli._common.progress``), used
+            while a trajectory is tracked.
     Raises:
         ViewerError: no motion can be found, a file is malformed, the files disagree
         in time, or ``summary.json`` names another robot.
@@ -286,7 +290,11 @@ def load_motion(robot: ParallelRobot, folder: str | Path, *, trajectory: str | P
             except TrajectoryError as exc:
                 raise ViewerError(str(exc)) from None
         t = traj.t
-        q = track(robot, traj, progress=progress).q
+        if progress is None:
+            q = track(robot, traj).q
+        else:
+            with progress("tracking the trajectory", len(t)) as advance:
+                q = track(robot, traj, progress=advance).q
 
     for what, tt in (("torques.csv", t_tau), ("joint_forces.csv", t_f)):
         if tt is not None and (len(tt) != len(t) or not np.allclose(tt, t, rtol=0, atol=1e-9)):
@@ -611,11 +619,18 @@ class ArrowScale:
         if self.scale <= 0:
             return f"{what}: zero along the motion"
         if self.kind == "torque":
+            clip = (f" (arcs stop at {_MAX_SWEEP_DEG:g} deg = {_MAX_SWEEP_DEG / self.scale:.3g} "
+                    f"{self.unit})") if self.clipped else ""
             return (f"{what}: 90 deg = {90.0 / self.scale:.3g} {self.unit}, "
-                    f"peak {self.peak:.3g} {self.unit}")
+                    f"peak {self.peak:.3g} {self.unit}{clip}")
         ref = _nice_length(self.peak * self.scale)
         return (f"{what}: {ref * 100:.3g} cm = {ref / self.scale:.3g} {self.unit}, "
                 f"peak {self.peak:.3g} {self.unit}")
+
+    @property
+    def clipped(self) -> bool:
+        """Whether the largest value exceeds what a curved arrow can sweep."""
+        return self.kind == "torque" and self.peak * self.scale > _MAX_SWEEP_DEG
 
 
 def _nice_length(x: float) -> float:
@@ -661,7 +676,7 @@ class Legend:
         out = [f"robot {self.robot}"]
         out += [f"  {_color_name(rgb)}: {label}" for label, rgb in self.chains]
         if self.motion:
-            out.append(f"  motion: {self.motion}")
+            out.append(f"  {self.motion}")
         out += [f"  {_color_name(a.rgb)} arrows: {a.describe()}" for a in self.arrows]
         return out
 

@@ -71,8 +71,7 @@ def run(args) -> int:
     robot = load_robot(args.robot)
     motion = None
     if args.motion is not None:
-        with progress("tracking the trajectory", None) as advance:
-            motion = load_motion(robot, args.motion, trajectory=args.trajectory, progress=advance)
+        motion = load_motion(robot, args.motion, trajectory=args.trajectory, progress=progress)
     options = dict(arrows=not args.no_arrows, speed=args.speed, max_frames=args.frames,
                    force_scale=args.force_scale, torque_scale=args.torque_scale)
     n_frames = 0 if motion is None else min(args.frames, len(motion.t))
