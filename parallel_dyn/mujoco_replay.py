@@ -153,8 +153,11 @@ class MujocoSimulator:
         n_act = len(self.actuated)
         rec = _MujocoRecorder(self, len(times), n_act)
         rec.add(0, times[0], torques(times[0]))
-        bad = mj.mjtWarning.mjWARN_BADQACC
-        warn0 = d.warning[bad].number
+        warnings = {mj.mjtWarning.mjWARN_BADQACC: "accelerations (bad qacc)",
+                    mj.mjtWarning.mjWARN_BADQPOS: "positions (bad qpos)",
+                    mj.mjtWarning.mjWARN_BADQVEL: "velocities (bad qvel)",
+                    mj.mjtWarning.mjWARN_BADCTRL: "actuator commands (bad ctrl)"}
+        count0 = {w: d.warning[w].number for w in warnings}
         steps = 0
         worst_eq = self.constraint_violation()
         wall = time.perf_counter()
@@ -170,10 +173,12 @@ class MujocoSimulator:
                 mj.mj_step(m, d)
             steps += n
             t = times[k]
-            if d.warning[bad].number > warn0 or not np.all(np.isfinite(d.qpos)):
-                raise SimulationError("MuJoCo's accelerations became invalid (bad qacc): the step "
-                                      "is too large or the constraints are inconsistent", t=t,
-                                      engine=self.engine)
+            hit = [what for w, what in warnings.items() if d.warning[w].number > count0[w]]
+            if hit or not np.all(np.isfinite(d.qpos)):
+                raise SimulationError(
+                    f"MuJoCo reported invalid {', '.join(hit) or 'positions'} after "
+                    f"t = {times[k - 1]:.9g} s and reset its state: the torques are too large, "
+                    "the step too long or the constraints inconsistent", t=t, engine=self.engine)
             worst_eq = max(worst_eq, self.constraint_violation())
             rec.add(k, t, torques(t))
         wall = time.perf_counter() - wall

@@ -1,0 +1,201 @@
+"""MuJoCo as the independent engine: the MJCF export, the replay, the inverse-dynamics check.
+
+The exported model is first checked term by term against Pinocchio (mass matrix,
+bias forces with gravity, site placements) at random states, then used: the replayed
+spiral must agree with the plan and with our simulator within 1e-3 mm, and MuJoCo's
+projected closed-loop dynamics must be balanced by our torques within 1e-6 relative.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+mujoco = pytest.importorskip("mujoco")
+
+from parallel_dyn.closures import LoopConstraints  # noqa: E402
+from parallel_dyn.description import load_robot  # noqa: E402
+from parallel_dyn.distribution import OBJECTIVES  # noqa: E402
+from parallel_dyn.errors import ExportError, SimulationError  # noqa: E402
+from parallel_dyn.forward import TorqueFunction, TorqueTable, rest_state, simulate  # noqa: E402
+from parallel_dyn.mjcf_export import compile_model, export_mjcf  # noqa: E402
+from parallel_dyn.mujoco_replay import MujocoSimulator  # noqa: E402
+from parallel_dyn.pipeline import inverse_dynamics  # noqa: E402
+from parallel_dyn.report import torques_table, write_csv  # noqa: E402
+from parallel_dyn.trajectory import TaskTrajectory, reference_spiral  # noqa: E402
+from parallel_dyn.verify import mujoco_id_agreement, replay  # noqa: E402
+
+EE_TARGET = 1e-6  # 1e-3 mm
+LOOP_TARGET = 1e-9
+
+
+def cli(*args):
+    return subprocess.run([sys.executable, "-m", "parallel_dyn", *map(str, args)],
+                          capture_output=True, text=True, timeout=300)
+
+
+def spiral_for(robot, n=1000):
+    traj = reference_spiral(n)
+    start = robot.working_mode().task
+    if start is not None:
+        traj = TaskTrajectory(traj.t, traj.x + np.asarray(start), traj.x_dot, traj.x_ddot)
+    return traj
+
+
+@pytest.fixture(scope="module")
+def spiral_results():
+    out = {}
+    for name in ("3rrr", "5bar"):
+        robot = load_robot(name)
+        motion = None
+        for objective in OBJECTIVES:
+            res = inverse_dynamics(robot, motion or spiral_for(robot), objective)
+            motion = res.motion
+            out[name, objective] = (robot, res)
+    return out
+
+
+# -- the export, term by term ------------------------------------------------------------------
+@pytest.mark.parametrize("name", ["3rrr", "5bar"])
+def test_exported_dynamics_equal_pinocchio(name):
+    """Mass matrix, bias forces (with in-plane gravity) and site positions of the MJCF
+    model equal Pinocchio's at random states (the 3-RRR's massless Px slider is merged
+    into the Py body, so this also checks the merge)."""
+    robot = load_robot(name)
+    robot.model.gravity = pin.Motion(np.array([0.3, -9.81, 0.0]), np.zeros(3))
+    sim = MujocoSimulator(robot)
+    m, d = sim.model, sim.data
+    assert m.nv == robot.model.nv and m.neq == len(robot.loops.closures)
+    perm = np.empty(m.nv, dtype=int)
+    perm[sim.idx_v] = sim.dofadr
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        q = rng.uniform(-np.pi, np.pi, robot.model.nq)
+        v = rng.standard_normal(robot.model.nv)
+        sim.set_state(q, v)
+        mujoco.mj_forward(m, d)
+        M = np.zeros((m.nv, m.nv))
+        mujoco.mj_fullM(m, d, M)
+        M_pin = pin.crba(robot.model, robot.data, q)
+        M_pin = np.triu(M_pin) + np.triu(M_pin, 1).T
+        assert np.allclose(M[np.ix_(perm, perm)], M_pin, rtol=1e-12, atol=1e-15)
+        h_pin = pin.nonLinearEffects(robot.model, robot.data, q, v)
+        assert np.allclose(np.asarray(d.qfrc_bias)[perm], h_pin, rtol=1e-12, atol=1e-14)
+        pin.framesForwardKinematics(robot.model, robot.data, q)
+        for frame, site in sim.exported.sites.items():
+            sid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, site)
+            p_pin = robot.data.oMf[robot.model.getFrameId(frame)].translation
+            assert np.allclose(d.site_xpos[sid], p_pin, atol=1e-14)
+        q_back, v_back = sim.get_state()
+        assert np.allclose(q_back, q) and np.allclose(v_back, v)
+
+
+def test_export_refuses_what_it_cannot_represent(tmp_path):
+    robot = load_robot("5bar")
+    c = robot.loops.closures[0]
+    # a plane the tree does not keep the tips in: a connect would over-constrain it
+    robot.loops = LoopConstraints([dataclasses.replace(c, normal=np.array([1.0, 0.0, 0.0]))])
+    with pytest.raises(ExportError, match="planar_point closure 'C'"):
+        export_mjcf(robot)
+    robot.loops = LoopConstraints([dataclasses.replace(c, kind="frame", normal=None)])
+    with pytest.raises(ExportError, match="only point and planar_point"):
+        export_mjcf(robot)
+
+
+def test_exported_file_loads_in_mujoco(tmp_path):
+    exported = export_mjcf(load_robot("3rrr"))
+    path = exported.write(tmp_path / "3rrr.xml")
+    m = mujoco.MjModel.from_xml_path(str(path))
+    assert m.nu == 3 and m.neq == 3
+    assert [m.actuator(i).name for i in range(m.nu)] == ["motor_A1", "motor_A2", "motor_A3"]
+    compile_model(exported)
+
+
+# -- replay -------------------------------------------------------------------------------
+@pytest.mark.parametrize("name,objective", [("3rrr", "min-force"), ("3rrr", "non-redundant"),
+                                            ("5bar", "non-redundant")])
+def test_mujoco_replay_agrees_with_plan_and_ours(spiral_results, name, objective):
+    robot, res = spiral_results[name, objective]
+    mode = replay(robot, res, id_samples=0)
+    ours, mj = mode.runs["pinocchio"], mode.runs["mujoco"]
+    assert np.abs(mj.x - ours.x).max() <= EE_TARGET
+    assert np.abs(mj.x - res.motion.x).max() <= EE_TARGET
+    assert np.abs(ours.x - res.motion.x).max() <= EE_TARGET
+    assert mj.max_loop_residual <= LOOP_TARGET
+    # the loop is held far tighter by the projection than by MuJoCo's soft constraints
+    assert ours.max_loop_residual * 1000 <= mj.max_loop_residual
+
+
+@pytest.mark.parametrize("name", ["3rrr", "5bar"])
+def test_mujoco_dynamics_balance_our_torques(spiral_results, name):
+    for objective in OBJECTIVES:
+        robot, res = spiral_results[name, objective]
+        check = mujoco_id_agreement(robot, res, samples=9)
+        assert check["relative_residual_max"] <= 1e-6, (objective, check)
+        assert check["tree_terms_relative_max"] <= 1e-10
+        if len(res.actuated) == robot.dof:
+            assert check["relative_torque_difference_max"] <= 1e-6
+        assert check["meets_target"]
+
+
+def test_mujoco_divergence_and_bad_start(rrr):
+    q0, v0 = rest_state(rrr)
+    sim = MujocoSimulator(rrr)
+    huge = TorqueFunction(lambda t: np.array([1e12, -1e12, 1e12]), rrr.actuation())
+    with pytest.raises(SimulationError, match=r"mujoco simulation failed at t = ") as info:
+        sim.run(huge, q0, v0, t0=0.0, t_end=0.01, dt=1e-4)
+    assert 0.0 < info.value.t <= 0.01
+    bad = q0.copy()
+    bad[1] += 1e-3
+    with pytest.raises(SimulationError, match="violates the loop closures"):
+        simulate(rrr, lambda t: np.zeros(3), q0=bad, v0=v0, t_end=0.01, dt=1e-4, engine="mujoco")
+
+
+# -- CLI -----------------------------------------------------------------------------------
+def test_cli_simulate_in_mujoco(spiral_results, tmp_path):
+    robot, res = spiral_results["3rrr", "min-force"]
+    write_csv(tmp_path / "torques.csv", *torques_table(res))
+    r = cli("simulate", "3rrr", "--torques", tmp_path / "torques.csv", "--engine", "mujoco",
+            "--trajectory", "spiral", "-o", tmp_path / "out")
+    assert r.returncode == 0, r.stderr
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["engine"] == "mujoco"
+    assert max(summary["max_error_m"].values()) <= EE_TARGET
+
+
+def test_cli_verify(tmp_path):
+    out = tmp_path / "ver"
+    r = cli("verify", "3rrr", "--trajectory", "spiral", "--distribution", "min-force", "-o", out)
+    assert r.returncode == 0, r.stderr
+    summary = json.loads((out / "verify.json").read_text())
+    mode = summary["modes"]["min-force"]
+    for engine in ("pinocchio", "mujoco"):
+        e = mode["engines"][engine]
+        assert max(e["max_error_m"].values()) <= EE_TARGET
+        assert e["max_loop_residual"] <= LOOP_TARGET
+    assert max(mode["mujoco_vs_pinocchio_max_m"].values()) <= EE_TARGET
+    assert mode["mujoco_inverse_dynamics"]["meets_target"]
+    assert summary["all_targets_met"]
+    with open(out / "tracking.csv") as fh:
+        header = fh.readline().strip().split(",")
+    assert header[:3] == ["t", "x_plan", "y_plan"]
+    assert {"ex_pinocchio", "ey_mujoco", "loop_mujoco"} <= set(header)
+    assert (out / "fig10_tracking.png").stat().st_size > 10_000
+    assert (out / "torques.csv").exists()
+
+
+def test_cli_verify_bad_input_leaves_nothing(tmp_path):
+    out = tmp_path / "ver"
+    r = cli("verify", "3rrr", "--trajectory", tmp_path / "missing.csv", "--distribution",
+            "min-force", "-o", out)
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    r = cli("verify", "3rrr", "--trajectory", "spiral", "--distribution", "min-force",
+            "--engines", "adams", "-o", out)
+    assert r.returncode == 2 and "unknown engine" in r.stderr
+    assert not out.exists()
+    assert not [p for p in tmp_path.iterdir() if "partial" in p.name]
