@@ -200,7 +200,8 @@ def round_trip(robot: ParallelRobot, motion: KinematicTrajectory, actuated: tupl
 
     For every sample, ``pin.forwardDynamics(model, data, q, v, S^T tau, K, gamma)``
     solves ``M a + h = S^T tau + K^T lam, K a + gamma = 0`` for (a, lam); the
-    inverse dynamics that produced ``tau`` must be recovered.
+    inverse dynamics that produced ``tau`` must be recovered. A non-finite forward
+    solution (singular mass matrix) gives infinite errors.
 
     Args:
         motion: the motion the torques were computed for; actuated: joint names (n_act);
@@ -217,6 +218,8 @@ def round_trip(robot: ParallelRobot, motion: KinematicTrajectory, actuated: tupl
         update_kinematics(robot, q)
         K = robot.loops.jacobian(model, data)
         a_fd = pin.forwardDynamics(model, data, q, v, S.T @ tau[k], K, gamma, 0.0).copy()
+        if not np.all(np.isfinite(a_fd)):
+            return RoundTrip(float("inf"), float("inf"), float(np.linalg.norm(K @ v)))
         da = max(da, float(np.linalg.norm(a_fd - a)))
         a_ref = max(a_ref, float(np.linalg.norm(a)))
         kv = max(kv, float(np.linalg.norm(K @ v)))
@@ -225,3 +228,52 @@ def round_trip(robot: ParallelRobot, motion: KinematicTrajectory, actuated: tupl
             l_ref = max(l_ref, float(np.linalg.norm(loop_forces[k])))
     return RoundTrip(da / max(a_ref, 1e-300), dl / max(l_ref, 1e-300) if loop_forces is not None
                      else float("nan"), kv)
+
+
+def jacobian_errors(robot: ParallelRobot, q: np.ndarray, v: np.ndarray, *, h: float = 1e-6,
+                    seed: int = 0) -> dict:
+    """Relative errors of K, J_task and gamma against central finite differences.
+
+    At an assembled q and an admissible v (K v = 0): K delta and J_task delta are
+    compared with differences of phi and of the task frame's pose along a random
+    tangent direction delta (rotations: world angular velocity from
+    log3(R(q + h delta) R(q - h delta)^T) / 2h); gamma with
+    (K(q + h v) - K(q - h v)) v / 2h.
+
+    Returns:
+        {'K': err, 'task': err, 'drift': err}, each ||fd - analytic|| / ||analytic||
+        (absolute when the analytic value vanishes).
+    """
+    from .frames import FrameSampler
+    model, data = robot.model, robot.data
+    rng = np.random.default_rng(seed)
+    delta = rng.normal(size=model.nv)
+    delta /= np.linalg.norm(delta)
+    sampler = FrameSampler(robot.loops.frame_ids + [robot.task.frame_id], rotations=True,
+                           angular_velocity=False)
+
+    def at(x):
+        fb = sampler.sample_positions(model, data, x[None])
+        return (robot.loops.residual_batch(fb)[0], robot.loops.jacobian_batch(fb)[0],
+                fb.col("p", robot.task.frame_id)[0], fb.col("R", robot.task.frame_id)[0])
+
+    qp, qm = pin.integrate(model, q, h * delta), pin.integrate(model, q, -h * delta)
+    (rp, _, pp, Rp), (rm, _, pm, Rm) = at(qp), at(qm)
+    _, K, _, _ = at(q)
+    update_kinematics(robot, q)
+    J = pin.getFrameJacobian(model, data, robot.task.frame_id, pin.LOCAL_WORLD_ALIGNED)
+    twist_fd = np.concatenate([(pp - pm) / (2 * h), pin.log3(Rp @ Rm.T) / (2 * h)])
+
+    def rel(fd, an):
+        d = float(np.linalg.norm(fd - an))
+        n = float(np.linalg.norm(an))
+        return d / n if n > 1e-9 else d
+
+    out = {"K": rel((rp - rm) / (2 * h), K @ delta),
+           "task": rel(twist_fd[robot.task.rows], (J @ delta)[robot.task.rows])}
+    qp, qm = pin.integrate(model, q, h * v), pin.integrate(model, q, -h * v)
+    Kp, Km = at(qp)[1], at(qm)[1]
+    update_motion(robot, q, v)
+    gamma = robot.loops.drift(model, data)
+    out["drift"] = rel((Kp - Km) @ v / (2 * h), gamma)
+    return out
