@@ -10,7 +10,10 @@ three distribution modes of section 5 (plus minimum norm), and writes:
   inverse-dynamics output contract (Figs 7-9);
 - ``summary.json``: peaks per mode and joint (N*m and micro-N*mm), ratios between
   modes, and the paper's reported values for comparison;
-- ``fig*.png`` (and .svg): the figures, and the workspace/singularity map.
+- ``fig*.png`` (and .svg): the figures, and the workspace/singularity map;
+- ``tracking.csv``, ``tracking_<mode>.csv``, ``verify.json``, ``fig10_tracking.png``:
+  section 6, the torques replayed open loop in our simulator and in MuJoCo
+  (:mod:`parallel_dyn.verify`).
 Nothing here is specific to the 3-RRR except the choice of robot and trajectory.
 """
 from __future__ import annotations
@@ -60,8 +63,12 @@ def absolute_link_rates(robot, motion) -> tuple[dict, dict]:
 
 def run_paper_study(folder: Path, *, robot_name: str = "3rrr", samples: int = 1000,
                     svg: bool = True, workspace_resolution: int = 81,
-                    progress=None) -> dict:
-    """Run the study and write its files into ``folder``. Returns summary.json's content."""
+                    progress=None, verification: bool = True) -> dict:
+    """Run the study and write its files into ``folder``. Returns summary.json's content.
+
+    With ``verification`` (section 6), every mode's torques are also replayed open loop
+    in our simulator and MuJoCo: tracking.csv, verify.json, fig10_tracking.png.
+    """
     folder = Path(folder)
     robot = load_robot(robot_name)
     traj = reference_spiral(samples)
@@ -139,5 +146,32 @@ def run_paper_study(folder: Path, *, robot_name: str = "3rrr", samples: int = 10
                 if np.any(np.isfinite(d))},
             "min_type_II": {s: float(np.nanmin(v)) for s, v in wmap.type_II.items()},
         }
+    if verification:
+        summary["verification"] = _verification_step(robot, motion, results, folder, svg=svg)
     write_json(folder / "summary.json", summary)
     return summary
+
+
+# -- section 6: the Adams check, replayed in our simulator and MuJoCo (issue 3) -------------------
+def _verification_step(robot, motion, results: dict, folder: Path, *, svg: bool) -> dict:
+    """Replay every mode's torques open loop in both engines (MuJoCo if installed).
+
+    Writes tracking.csv (min-force, the paper's check), tracking_<mode>.csv,
+    verify.json and fig10_tracking.png; returns the maxima for summary.json.
+    Our step is the sample interval, at most 0.5 ms.
+    """
+    from .verify import verify, write_verification
+    try:
+        import mujoco  # noqa: F401
+        engines = ("pinocchio", "mujoco")
+    except ImportError:
+        engines = ("pinocchio",)
+    dt = min(float(np.min(np.diff(motion.t))), 5e-4)
+    report = verify(robot, motion, PAPER_MODES, engines=engines, dt=dt, results=results)
+    ver = write_verification(report, folder, primary="min-force", svg=svg)
+    out = {"engines": list(engines), "all_targets_met": ver["all_targets_met"],
+           "targets": ver["targets"], "paper_adams_error_m": ver["paper_adams_error_m"]}
+    for mode, s in ver["modes"].items():
+        out[mode] = {e: {"max_error_mm": r["max_error_mm"], "max_loop_residual": r["max_loop_residual"]}
+                     for e, r in s["engines"].items()}
+    return out
