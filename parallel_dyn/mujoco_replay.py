@@ -22,8 +22,6 @@ MuJoCo is imported when a :class:`MujocoSimulator` is built.
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
-
 import numpy as np
 import pinocchio as pin
 
@@ -134,9 +132,12 @@ class MujocoSimulator:
         :meth:`parallel_dyn.forward.ClosedLoopSimulator.run`, except that ``dt``
         defaults to this simulator's ``dt`` and ``t_out`` to every ``dt``.
 
+        MuJoCo's warnings are collected during the run (no MUJOCO_LOG.TXT is written)
+        and quoted in the error.
+
         Raises:
-            SimulationError: bad start state, non-finite state or MuJoCo's bad-qacc
-                warning (with the time).
+            SimulationError: bad start state, non-finite state, or MuJoCo's bad qacc,
+                qpos, qvel or ctrl warnings (with the time).
         """
         from .forward import ClosedLoopSimulator
         mj, m, d = self._mj, self.model, self.data
@@ -158,10 +159,32 @@ class MujocoSimulator:
                     mj.mjtWarning.mjWARN_BADQVEL: "velocities (bad qvel)",
                     mj.mjtWarning.mjWARN_BADCTRL: "actuator commands (bad ctrl)"}
         count0 = {w: d.warning[w].number for w in warnings}
-        steps = 0
         worst_eq = self.constraint_violation()
+        messages: list[str] = []
+        previous_handler = mj.get_mju_user_warning()
+        # collect MuJoCo's warnings for the error message (instead of MUJOCO_LOG.TXT in
+        # the working directory); the previous handler is restored below
+        mj.set_mju_user_warning(messages.append)
+        try:
+            wall = self._loop(times, dt, torques, rec, warnings, count0)
+        except SimulationError as exc:
+            if messages:
+                raise SimulationError(f"{exc.reason} (MuJoCo: {messages[0]})", t=exc.t,
+                                      engine=self.engine) from None
+            raise
+        finally:
+            mj.set_mju_user_warning(previous_handler)
+        worst_eq = max(worst_eq, rec.worst_equality)
+        steps = rec.steps
+        settings = dict(self.settings, mujoco_equality_violation_max=worst_eq)
+        return rec.result(dt, steps, wall, settings)
+
+    def _loop(self, times, dt, torques, rec, warnings, count0) -> float:
+        """The stepping loop of :meth:`run`; returns its wall time [s]."""
+        mj, m, d = self._mj, self.model, self.data
         wall = time.perf_counter()
         t = times[0]
+        steps = 0
         for k in range(1, len(times)):
             n, h = substeps(t, times[k], dt)
             if m.opt.timestep != h:
@@ -179,26 +202,10 @@ class MujocoSimulator:
                     f"MuJoCo reported invalid {', '.join(hit) or 'positions'} after "
                     f"t = {times[k - 1]:.9g} s and reset its state: the torques are too large, "
                     "the step too long or the constraints inconsistent", t=t, engine=self.engine)
-            worst_eq = max(worst_eq, self.constraint_violation())
+            rec.worst_equality = max(rec.worst_equality, self.constraint_violation())
             rec.add(k, t, torques(t))
-        wall = time.perf_counter() - wall
-        settings = dict(self.settings, mujoco_equality_violation_max=worst_eq)
-        return rec.result(dt, steps, wall, settings)
-
-    def step_only(self, n: int, h: float, ctrl: Sequence[float]) -> float:
-        """Take n MuJoCo steps of h [s] with a fixed command; returns wall time [s].
-
-        For benchmarks: nothing is recorded.
-        """
-        mj, m, d = self._mj, self.model, self.data
-        m.opt.timestep = h
-        if self.solref is None:
-            m.eq_solref[:, 0] = 2.0 * h
-        d.ctrl[:] = ctrl
-        t = time.perf_counter()
-        for _ in range(n):
-            mj.mj_step(m, d)
-        return time.perf_counter() - t
+        rec.steps = steps
+        return time.perf_counter() - wall
 
 
 class _MujocoRecorder:
@@ -211,6 +218,8 @@ class _MujocoRecorder:
         self.x = np.zeros((n, sim.robot.task.size))
         self.res = np.zeros(n)
         self.tau = np.zeros((n, n_act))
+        self.worst_equality = 0.0
+        self.steps = 0
 
     def add(self, k: int, t: float, tau: np.ndarray) -> None:
         sim = self.sim
