@@ -146,26 +146,25 @@ class MujocoSimulator:
         times = output_times(t0, t_end, dt, t_out)
         # the same start-state checks as our simulator (and the same exact projection)
         q, v = ClosedLoopSimulator(self.robot, self.actuated).check_start(q0, v0, t0=t0)
-        mj.mj_resetData(m, d)
-        self.set_state(q, v)
-        d.time = t0
-        d.ctrl[:] = torques(t0)
-        mj.mj_forward(m, d)
-        n_act = len(self.actuated)
-        rec = _MujocoRecorder(self, len(times), n_act)
-        rec.add(0, times[0], torques(times[0]))
-        warnings = {mj.mjtWarning.mjWARN_BADQACC: "accelerations (bad qacc)",
-                    mj.mjtWarning.mjWARN_BADQPOS: "positions (bad qpos)",
-                    mj.mjtWarning.mjWARN_BADQVEL: "velocities (bad qvel)",
-                    mj.mjtWarning.mjWARN_BADCTRL: "actuator commands (bad ctrl)"}
-        count0 = {w: d.warning[w].number for w in warnings}
-        worst_eq = self.constraint_violation()
         messages: list[str] = []
         previous_handler = mj.get_mju_user_warning()
         # collect MuJoCo's warnings for the error message (instead of MUJOCO_LOG.TXT in
         # the working directory); the previous handler is restored below
         mj.set_mju_user_warning(messages.append)
         try:
+            mj.mj_resetData(m, d)
+            self.set_state(q, v)
+            d.time = t0
+            d.ctrl[:] = torques(t0)
+            mj.mj_forward(m, d)
+            rec = _MujocoRecorder(self, len(times), len(self.actuated))
+            rec.add(0, times[0], torques(times[0]))
+            warnings = {mj.mjtWarning.mjWARN_BADQACC: "accelerations (bad qacc)",
+                        mj.mjtWarning.mjWARN_BADQPOS: "positions (bad qpos)",
+                        mj.mjtWarning.mjWARN_BADQVEL: "velocities (bad qvel)",
+                        mj.mjtWarning.mjWARN_BADCTRL: "actuator commands (bad ctrl)"}
+            count0 = {w: 0 for w in warnings}
+            worst_eq = self.constraint_violation()
             wall = self._loop(times, dt, torques, rec, warnings, count0)
         except SimulationError as exc:
             if messages:
