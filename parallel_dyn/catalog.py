@@ -98,6 +98,15 @@ def load_entry(name: str) -> ParallelRobot:
     return robot
 
 
+def resolve(name_or_path: str | Path) -> ParallelRobot:
+    """Load a robot from a catalog name (e.g. ``gepetto/talos_like``), a built-in name
+    or a folder path: what the command-line tools accept as ROBOT."""
+    name = str(name_or_path)
+    if name.startswith(GEPETTO_PREFIX) and not Path(name).exists():
+        return load_entry(name)
+    return load_robot(name_or_path)
+
+
 def catalog() -> list[dict]:
     """One summary per entry: name, dof, loops, rows, actuation sets, sizes, source.
 
