@@ -62,6 +62,7 @@ CHAIN_PALETTE = ((0.85, 0.25, 0.2), (0.2, 0.55, 0.85), (0.25, 0.7, 0.3), (0.8, 0
 FORCE_RGB = (0.85, 0.1, 0.7)
 TORQUE_RGB = (0.12, 0.12, 0.12)
 BASE_RGB = (0.55, 0.55, 0.55)
+TRUNK_RGB = (0.42, 0.45, 0.55)
 END_EFFECTOR_RGB = (0.25, 0.25, 0.25)
 ACTUATED_JOINT_RGB = (0.15, 0.15, 0.15)
 #: Background gradient (top, bottom): neutral, so that no chain colour is lost in it.
@@ -313,29 +314,57 @@ def load_motion(robot: ParallelRobot, folder: str | Path, *, trajectory: str | P
 # --------------------------------------------------------------------------------------
 # Geometry: chains, colours, primitive visuals
 # --------------------------------------------------------------------------------------
-def chains(robot: ParallelRobot) -> list[tuple[str, ...]]:
-    """The joints of each chain (branch of the tree that starts at the world), in model order."""
+def _children(model: pin.Model, j: int) -> list[int]:
+    return [c for c in range(j + 1, model.njoints) if model.parents[c] == j]
+
+
+def trunk(robot: ParallelRobot) -> tuple[str, ...]:
+    """Joints from the world down to the tree's first fork (empty when the world forks).
+
+    A parallel robot whose chains all start at the world (3-RRR, 5-bar) has no trunk;
+    a leg whose loops hang below a serial hip has the hip joints as its trunk.
+    """
     model = robot.model
+    out, j = [], 0
+    while len(_children(model, j)) == 1:
+        j = _children(model, j)[0]
+        out.append(model.names[j])
+    return tuple(out)
+
+
+def chains(robot: ParallelRobot) -> list[tuple[str, ...]]:
+    """The joints of each chain, in model order.
+
+    A chain is a branch of the tree below its first fork: for the built-in robots,
+    each branch that starts at the world. The joints above the fork form the
+    :func:`trunk`, which belongs to no chain.
+    """
+    model = robot.model
+    fork = model.getJointId(trunk(robot)[-1]) if trunk(robot) else 0
     out: dict[int, list[str]] = {}
     for j in range(1, model.njoints):
         root = j
-        while model.parents[root] != 0:
+        while root != 0 and model.parents[root] != fork:
             root = model.parents[root]
-        out.setdefault(root, []).append(model.names[j])
+        if root != 0 and model.parents[root] == fork and root != fork:
+            out.setdefault(root, []).append(model.names[j])
     return [tuple(v) for _, v in sorted(out.items())]
 
 
 def _chain_of_joint(robot: ParallelRobot) -> dict[int, int]:
-    """{joint id: index of its chain in :func:`chains`}; the world (0) maps to -1."""
+    """{joint id: index of its chain in :func:`chains`}; the world and the trunk map to -1."""
     model = robot.model
-    index = {names[0]: k for k, names in enumerate(chains(robot))}
-    out = {0: -1}
-    for j in range(1, model.njoints):
-        root = j
-        while model.parents[root] != 0:
-            root = model.parents[root]
-        out[j] = index[model.names[root]]
+    out = {j: -1 for j in range(model.njoints)}
+    for k, names in enumerate(chains(robot)):
+        for n in names:
+            out[model.getJointId(n)] = k
     return out
+
+
+def _joint_list(names: Sequence[str], most: int = 4) -> str:
+    if len(names) <= most:
+        return ", ".join(names)
+    return ", ".join(names[:most - 1]) + f", ... ({len(names)} joints)"
 
 
 def description_visual_model(robot: ParallelRobot) -> pin.GeometryModel | None:
@@ -374,6 +403,17 @@ def _has_mesh(gm: pin.GeometryModel | None) -> bool:
     return any(Path(g.meshPath).suffix.lower() in (".dae", ".stl", ".obj") for g in gm.geometryObjects)
 
 
+def _visual_colors(robot: ParallelRobot, gm: pin.GeometryModel) -> dict[int, tuple]:
+    """{chain index: RGB of the chain's first visual} for the chains that have visuals."""
+    of = _chain_of_joint(robot)
+    found: dict[int, tuple] = {}
+    for g in gm.geometryObjects:
+        k = of.get(g.parentJoint, -1)
+        if k >= 0 and k not in found:
+            found[k] = tuple(float(c) for c in g.meshColor[:3])
+    return found
+
+
 def chain_colors(robot: ParallelRobot, description: pin.GeometryModel | None = None) -> list[tuple]:
     """One RGB colour per chain of :func:`chains`.
 
@@ -384,12 +424,7 @@ def chain_colors(robot: ParallelRobot, description: pin.GeometryModel | None = N
     palette = [CHAIN_PALETTE[k % len(CHAIN_PALETTE)] for k in range(n)]
     if description is None:
         return palette
-    of = _chain_of_joint(robot)
-    found: dict[int, tuple] = {}
-    for g in description.geometryObjects:
-        k = of.get(g.parentJoint, -1)
-        if k >= 0 and k not in found:
-            found[k] = tuple(float(c) for c in g.meshColor[:3])
+    found = _visual_colors(robot, description)
     colored = list(found.values())
     saturated = all(max(c) - min(c) > 0.2 for c in colored)
     if not colored or len(set(colored)) != len(colored) or not saturated:
@@ -498,7 +533,7 @@ def primitive_visual_model(robot: ParallelRobot, *, radius: float | None = None,
 
     # links as bars, per body (joint j)
     for j in range(1, model.njoints):
-        rgb = colors[of[j]] if of[j] >= 0 else BASE_RGB
+        rgb = colors[of[j]] if of[j] >= 0 else TRUNK_RGB
         targets: list[np.ndarray] = []
         for c in range(j + 1, model.njoints):
             if model.parents[c] == j:
@@ -531,9 +566,10 @@ def primitive_visual_model(robot: ParallelRobot, *, radius: float | None = None,
             act = name in actuated
             rad, length = (2.4 * r, 3.2 * r) if act else (1.8 * r, 2.8 * r)
             add(f"joint_{name}", j, pin.SE3(_rotation_z_to(axis), np.zeros(3)),
-                coal.Cylinder(rad, length), ACTUATED_JOINT_RGB if act else _tint(colors[of[j]]))
+                coal.Cylinder(rad, length), ACTUATED_JOINT_RGB if act else _tint(colors[of[j]] if of[j] >= 0 else TRUNK_RGB))
         elif kind == "other":
-            add(f"joint_{name}", j, pin.SE3.Identity(), coal.Sphere(1.8 * r), _tint(colors[of[j]]))
+            add(f"joint_{name}", j, pin.SE3.Identity(), coal.Sphere(1.8 * r),
+                _tint(colors[of[j]] if of[j] >= 0 else TRUNK_RGB))
 
     # base: pivots of the chains on the world, and the outline joining them
     pivots = []
@@ -580,10 +616,23 @@ def visual_model(robot: ParallelRobot, geometry: str = "auto") -> tuple[pin.Geom
         if desc is None or desc.ngeoms == 0:
             raise ViewerError(f"robot '{robot.name}' has no visuals in its description; "
                               "use geometry 'primitives' or 'auto'")
-        return desc, "description"
+        return _with_end_effector(robot, desc), "description"
     if geometry == "auto" and _has_mesh(desc):
-        return desc, "description"
+        return _with_end_effector(robot, desc), "description"
     return primitive_visual_model(robot), "primitives"
+
+
+def _with_end_effector(robot: ParallelRobot, gm: pin.GeometryModel) -> pin.GeometryModel:
+    """A copy of the visuals with the end-effector sphere of the primitive style added."""
+    import coal
+    out = gm.copy()
+    _, R = _bounding_sphere(_points(robot, robot.working_mode().q_guess))
+    f = robot.model.frames[robot.task.frame_id]
+    go = pin.GeometryObject("end_effector", f.parentJoint, robot.task.frame_id, f.placement,
+                            coal.Sphere(0.052 * R))
+    go.meshColor = np.array([*END_EFFECTOR_RGB, 1.0])
+    out.addGeometryObject(go)
+    return out
 
 
 # --------------------------------------------------------------------------------------
@@ -741,21 +790,32 @@ class _Scene:
         self.arrow_kinds: list[ArrowScale] = []
         self.q0 = robot.working_mode().q_guess
         self.center, self.radius = _bounding_sphere(_points(robot, self.q0))
-        desc = self.visuals if self.style == "description" else description_visual_model(robot)
-        colors = chain_colors(robot, desc)
+        if self.style == "description":  # the meshes keep their colours: the legend says which
+            seen = _visual_colors(robot, self.visuals)
+            colors = [seen.get(k, BASE_RGB) for k in range(len(chains(robot)))]
+        else:
+            colors = chain_colors(robot, description_visual_model(robot))
         self.legend_chains = []
+        if trunk(robot):
+            rgb = TRUNK_RGB
+            if self.style == "description":
+                ids = {self.model.getJointId(n) for n in trunk(robot)}
+                rgb = next((tuple(float(c) for c in g.meshColor[:3]) for g in self.visuals.geometryObjects
+                            if g.parentJoint in ids), BASE_RGB)
+            self.legend_chains.append((f"trunk: {_joint_list(trunk(robot))}", rgb))
         for k, names in enumerate(chains(robot)):
             ids = {self.model.getJointId(n) for n in names}
             if any(g.parentJoint in ids and (self.style == "description" or g.name.startswith("link_"))
                    for g in self.visuals.geometryObjects):
-                self.legend_chains.append((f"chain {k + 1}: {', '.join(names)}", colors[k]))
+                self.legend_chains.append((f"chain {k + 1}: {_joint_list(names)}", colors[k]))
         self.legend_chains.append((f"end effector {robot.task.frame}", END_EFFECTOR_RGB))
 
     # -- framing ----------------------------------------------------------------------
     def frame(self, qs: np.ndarray | None = None) -> None:
         """Centre the scene on the robot (over ``qs``) and place the camera from its size."""
-        pts = _points(self.robot, self.q0 if qs is None else qs)
-        self.center, self.radius = _bounding_sphere(pts)
+        qs = np.atleast_2d(self.q0 if qs is None else qs)
+        pts = _points(self.robot, qs)
+        self.center, self.radius = _bounding_sphere(np.vstack([pts, self._geometry_points(qs)]))
         self.vis[_ROOT].set_transform(_translation(-self.center))
         self.vis["/Grid"].set_property("visible", False)
         self.vis["/Axes"].set_property("visible", False)
@@ -770,6 +830,30 @@ class _Scene:
         cam.set_property("far", 100.0 * distance)
         # the camera node is rotated +90 deg about x: its (x, y, z) are world (x, z, -y)
         cam.set_property("position", [float(offset[0]), float(offset[2]), float(-offset[1])])
+
+    def _geometry_points(self, qs: np.ndarray) -> np.ndarray:
+        """World corners of every visual's bounding box over configurations, shape (k, 3) [m]."""
+        if not hasattr(self, "_corners"):
+            self._corners = []
+            for i, g in enumerate(self.visuals.geometryObjects):
+                try:
+                    g.geometry.computeLocalAABB()
+                    lo, hi = np.asarray(g.geometry.aabb_local.min_), np.asarray(g.geometry.aabb_local.max_)
+                except (AttributeError, RuntimeError):
+                    continue
+                if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+                    continue
+                box = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
+                                for z in (lo[2], hi[2])]) * np.asarray(g.meshScale, float)
+                self._corners.append((i, box))
+        out = [np.zeros((0, 3))]
+        for q in qs:
+            pin.forwardKinematics(self.model, self.data, q)
+            pin.updateGeometryPlacements(self.model, self.data, self.visuals, self.gdata)
+            for i, box in self._corners:
+                M = self.gdata.oMg[i]
+                out.append(box @ M.rotation.T + M.translation)
+        return np.vstack(out)
 
     # -- arrows -------------------------------------------------------------------------
     def add_arrows(self, motion: ViewerMotion, *, force_scale: float | None = None,

@@ -306,3 +306,30 @@ def test_image_checks_reject_a_robotless_view():
     assert len(np.unique(img.reshape(-1, 3), axis=0)) < 200
     for rgb in CHAIN_PALETTE:
         assert central(color_mask(img, rgb)).sum() == 0
+
+
+def test_mesh_visuals_are_kept(tmp_path):
+    """A robot whose URDF has a mesh is drawn with its description's visuals (auto style)."""
+    import re
+
+    from parallel_dyn.description import load_robot, robots_dir
+    from parallel_dyn.viewer import visual_model
+    folder = tmp_path / "meshbar"
+    shutil.copytree(robots_dir() / "5bar", folder)
+    (folder / "meshes").mkdir()
+    v = [(0, 0, 0), (0.2, 0, 0), (0, 0.02, 0), (0, 0, 0.02)]  # a tetrahedron [m]
+    facets = "".join("facet normal 0 0 0\nouter loop\n" + "".join(f"vertex {x} {y} {z}\n" for x, y, z in
+                     (v[a], v[b], v[c])) + "endloop\nendfacet\n"
+                     for a, b, c in [(0, 2, 1), (0, 1, 3), (0, 3, 2), (1, 2, 3)])
+    (folder / "meshes" / "bar.stl").write_text(f"solid bar\n{facets}endsolid bar\n")
+    urdf = (folder / "robot.urdf").read_text()
+    meshed = re.sub(r'<geometry><cylinder [^>]*/></geometry>',
+                    '<geometry><mesh filename="meshes/bar.stl"/></geometry>', urdf, count=1)
+    assert meshed != urdf
+    (folder / "robot.urdf").write_text(meshed)
+    robot = load_robot(folder)
+    gm, style = visual_model(robot)
+    assert style == "description" and gm.geometryObjects[0].meshPath.endswith("bar.stl")
+    assert visual_model(robot, "primitives")[1] == "primitives"
+    page, _ = scene_html(robot)
+    assert "_meshfile" in page
