@@ -22,7 +22,7 @@ from parallel_dyn.closures import LoopConstraints  # noqa: E402
 from parallel_dyn.description import load_robot  # noqa: E402
 from parallel_dyn.distribution import OBJECTIVES  # noqa: E402
 from parallel_dyn.errors import ExportError, SimulationError  # noqa: E402
-from parallel_dyn.forward import TorqueFunction, TorqueTable, rest_state, simulate  # noqa: E402
+from parallel_dyn.forward import TorqueFunction, rest_state, simulate  # noqa: E402
 from parallel_dyn.mjcf_export import compile_model, export_mjcf  # noqa: E402
 from parallel_dyn.mujoco_replay import MujocoSimulator  # noqa: E402
 from parallel_dyn.pipeline import inverse_dynamics  # noqa: E402
