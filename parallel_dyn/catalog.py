@@ -99,10 +99,14 @@ def load_entry(name: str) -> ParallelRobot:
 
 
 def resolve(name_or_path: str | Path) -> ParallelRobot:
-    """Load a robot from a catalog name (e.g. ``gepetto/talos_like``), a built-in name
-    or a folder path: what the command-line tools accept as ROBOT."""
+    """Load a robot from a catalog name (e.g. ``gepetto/talos_like``), a built-in name,
+    a robot folder or an MJCF file (``.xml``): what the command-line tools accept."""
     name = str(name_or_path)
-    if name.startswith(GEPETTO_PREFIX) and not Path(name).exists():
+    path = Path(name)
+    if path.is_file() and path.suffix.lower() == ".xml":
+        from .mjcf_import import load_mjcf
+        return load_mjcf(path)
+    if not path.exists() and name in {e.name for e in entries() if e.kind != "builtin"}:
         return load_entry(name)
     return load_robot(name_or_path)
 

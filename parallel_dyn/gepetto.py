@@ -241,20 +241,9 @@ def cut_errors(model: pin.Model, data: pin.Data, cuts: list[Cut], q: np.ndarray,
     return errs, jacs
 
 
-def assemble_cuts(model: pin.Model, cuts: list[Cut], q0: np.ndarray, *,
-                  tol: float = ASSEMBLY_TOL, max_iter: int = 500) -> np.ndarray:
-    """Close the declared cuts from q0: Levenberg-Marquardt on the full errors.
-
-    The full rows may be redundant (rank deficient): LM handles that. The
-    solution is the assembly nearest to q0 that the damped steps reach.
-
-    Returns:
-        q, shape (nq,), with every full cut error below ``tol``.
-    Raises:
-        AssemblyError: no convergence; the message lists each cut's remaining error.
-    """
+def _lm(model: pin.Model, cuts: list[Cut], q: np.ndarray, tol: float, max_iter: int):
+    """Levenberg-Marquardt on the full cut errors from q: (q, residual, iterations, errors)."""
     data = model.createData()
-    q = np.asarray(q0, float).copy()
     errs, jacs = cut_errors(model, data, cuts, q)
     e, J = np.concatenate(errs), np.vstack(jacs)
     cost = float(e @ e)
@@ -274,14 +263,40 @@ def assemble_cuts(model: pin.Model, cuts: list[Cut], q0: np.ndarray, *,
             mu *= 3.0
             if mu > 1e12:
                 break
-    res = float(np.sqrt(cost))
+    return q, float(np.sqrt(cost)), it, errs
+
+
+def assemble_cuts(model: pin.Model, cuts: list[Cut], q0: np.ndarray, *,
+                  tol: float = ASSEMBLY_TOL, max_iter: int = 500, restarts: int = 8,
+                  start: str = "neutral pose") -> np.ndarray:
+    """Close the declared cuts from q0: Levenberg-Marquardt on the full errors.
+
+    The full rows may be redundant (rank deficient): LM handles that. When it stalls
+    (a straight reference pose is a stationary point), it restarts from seeded
+    perturbations of q0 (normal, 0.3 rad) and keeps the first assembly found.
+
+    Returns:
+        q, shape (nq,), with every full cut error below ``tol``.
+    Raises:
+        AssemblyError: no convergence; the message lists each cut's remaining error.
+    """
+    q0 = np.asarray(q0, float)
+    q, res, it, errs = _lm(model, cuts, q0.copy(), tol, max_iter)
+    rng = np.random.default_rng(0)
+    tries = 0
+    while res >= tol and tries < restarts:
+        tries += 1
+        qs = pin.integrate(model, q0, rng.normal(0.0, 0.3, model.nv))
+        qt, rt, it_t, errs_t = _lm(model, cuts, qs, tol, max_iter)
+        if rt < res:
+            q, res, it, errs = qt, rt, it_t, errs_t
     if res >= tol:
         detail = ", ".join(f"{c.name} {np.linalg.norm(ek[:3]):.2e} m / "
                            f"{(np.linalg.norm(ek[3:]) if c.dim == 6 else 0.0):.2e} rad"
                            for c, ek in zip(cuts, errs))
-        raise AssemblyError("the declared cuts cannot all be closed from the neutral "
-                            f"pose (least-squares minimum; remaining error per cut: {detail})",
-                            res, it)
+        raise AssemblyError(f"the declared cuts cannot all be closed from the {start} "
+                            f"(best least-squares minimum of {1 + restarts} starts; remaining "
+                            f"error per cut: {detail})", res, it)
     return q
 
 
@@ -294,24 +309,34 @@ def _rank(s: np.ndarray, scale: float | None = None) -> int:
     return int(np.sum(s > RANK_TOL * max(ref, 1e-300)))
 
 
-def closure_bases(jacs: list[np.ndarray]) -> list[np.ndarray]:
+def closure_bases(jacs: list[np.ndarray], probes: list[list[np.ndarray]] | None = None
+                  ) -> list[np.ndarray]:
     """Bases E_k (dim_k, r_k) of the independent rows of each cut, in cut order.
 
-    Each cut keeps the directions of its own error that the tree can change
-    (left singular vectors of de_k/dq); a cut whose rows repeat earlier cuts'
-    rows keeps only the new directions.
+    Each cut keeps the directions of its own error that the tree can change: the
+    range of de_k/dq at the assembly together with its range at ``probes[k]`` (the
+    same Jacobian at nearby, generally non-assembled configurations), so that a
+    singular assembly does not hide a row. A cut whose rows repeat earlier cuts'
+    rows at the assembly keeps only the new directions.
     """
     scale = max(np.linalg.norm(J, 2) for J in jacs) if jacs else 1.0
     bases, prev = [], np.zeros((0, jacs[0].shape[1])) if jacs else None
-    for J in jacs:
-        U, s, _ = np.linalg.svd(J, full_matrices=False)
+    for k, J in enumerate(jacs):
+        span = np.hstack([J] + (list(probes[k]) if probes else []))
+        U, s, _ = np.linalg.svd(span, full_matrices=False)
         E = U[:, : _rank(s, scale)]
-        if prev.shape[0]:
+        if prev.shape[0] and E.shape[1]:
             Q, _ = np.linalg.qr(prev.T)
             Rk = E.T @ J
             Rk = Rk - (Rk @ Q) @ Q.T  # rows of this cut not spanned by earlier cuts
             U2, s2, _ = np.linalg.svd(Rk, full_matrices=False)
-            E = E @ U2[:, : _rank(s2, scale)]
+            keep = s2 > RANK_TOL * scale
+            # directions the assembly cannot move but nearby configurations can (a
+            # singular assembly) stay: only rows that repeat earlier ones are dropped
+            dependent = int(np.sum(np.linalg.svd(E.T @ J, compute_uv=False) > RANK_TOL * scale)
+                            - np.sum(keep))
+            if dependent > 0:
+                E = E @ U2[:, : E.shape[1] - dependent]
         bases.append(E)
         prev = np.vstack([prev, E.T @ J])
     return bases
@@ -556,16 +581,26 @@ def revolute_cuts(model: pin.Model, cuts: list[Cut], q: np.ndarray) -> dict[str,
     return out
 
 
-def _bases_with_free_axes(jacs, cuts, free_axes) -> list[np.ndarray]:
+def _bases_with_free_axes(jacs, cuts, free_axes, probes=None) -> list[np.ndarray]:
     """closure_bases with the rotation about each cut's free axis removed first."""
-    proj = []
-    for c, J in zip(cuts, jacs):
-        if c.name in free_axes:
-            n = np.zeros(6)
-            n[3:] = free_axes[c.name]
-            J = J - np.outer(n, n @ J)
-        proj.append(J)
-    return closure_bases(proj)
+    def project(c, J):
+        if c.name not in free_axes:
+            return J
+        n = np.zeros(6)
+        n[3:] = free_axes[c.name]
+        return J - np.outer(n, n @ J)
+    proj = [project(c, J) for c, J in zip(cuts, jacs)]
+    pr = None
+    if probes is not None:
+        pr = [[project(c, P[k]) for P in probes] for k, c in enumerate(cuts)]
+    return closure_bases(proj, pr)
+
+
+def _probe_jacobians(model, data, cuts, q, n: int = 3) -> list[list[np.ndarray]]:
+    """Cut-error Jacobians at n seeded perturbations of q (normal, 0.3 rad)."""
+    rng = np.random.default_rng(1)
+    return [cut_errors(model, data, cuts, pin.integrate(model, q, rng.normal(0, 0.3, model.nv)))[1]
+            for _ in range(n)]
 
 
 def reduce_mechanism(model: pin.Model, cuts: list[Cut], actuated: tuple[str, ...],
@@ -605,7 +640,8 @@ def reduce_mechanism(model: pin.Model, cuts: list[Cut], actuated: tuple[str, ...
     size = _size(model, data, q)
     for _ in range(model.nv + 1):
         errs, jacs = cut_errors(model, data, cuts, q)
-        K = _constraint_rows(jacs, _bases_with_free_axes(jacs, cuts, free_axes))
+        probes = _probe_jacobians(model, data, cuts, q)
+        K = _constraint_rows(jacs, _bases_with_free_axes(jacs, cuts, free_axes, probes))
         B = np.vstack([K, _selection(model, actuated)])
         _, s, Vt = np.linalg.svd(B)
         N = Vt[_rank(s):].T  # uncontrolled directions, shape (nv, k)
@@ -654,7 +690,7 @@ def reduce_mechanism(model: pin.Model, cuts: list[Cut], actuated: tuple[str, ...
     else:  # pragma: no cover - each pass removes one idle direction
         raise RobotDescriptionError(source, ["the idle-motion reduction did not terminate"])
     errs, jacs = cut_errors(model, data, cuts, q)
-    bases = _bases_with_free_axes(jacs, cuts, free_axes)
+    bases = _bases_with_free_axes(jacs, cuts, free_axes, _probe_jacobians(model, data, cuts, q))
     closures, ranks = [], {}
     for c, E, full in zip(cuts, bases, _full_closures(model, cuts)):
         if E.shape[1] == 0:
