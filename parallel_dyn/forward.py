@@ -26,6 +26,11 @@ Integration, per step of length h <= dt:
    Euclidean metric of the joint coordinates; the corrections are at the level
    of the integrator's local error, so the metric does not matter to first order.
 
+Two cheaper variants are options of :class:`ClosedLoopSimulator`: ``method='ab4'``
+(Adams-Bashforth, one evaluation per step) and ``dynamics='rigid'`` (Pinocchio's
+``constraintDynamics`` on 3D points, for point-like closures); see
+docs/simulation.md for what each costs and gives.
+
 Torques come from a :class:`TorqueTable` (a torques.csv, interpolated by a
 not-a-knot cubic spline, fourth-order accurate like the integrator) or any callable
 ``tau(t) -> (n_act,)`` wrapped in :class:`TorqueFunction`.

@@ -158,7 +158,7 @@ def _verification_step(robot, motion, results: dict, folder: Path, *, svg: bool)
 
     Writes tracking.csv (min-force, the paper's check), tracking_<mode>.csv,
     verify.json and fig10_tracking.png; returns the maxima for summary.json.
-    Our step is the sample interval, at most 0.5 ms.
+    Our step is the sample interval, at most 1 ms (coarse samplings are sub-stepped).
     """
     from .verify import verify, write_verification
     try:
@@ -166,7 +166,7 @@ def _verification_step(robot, motion, results: dict, folder: Path, *, svg: bool)
         engines = ("pinocchio", "mujoco")
     except ImportError:
         engines = ("pinocchio",)
-    dt = min(float(np.min(np.diff(motion.t))), 5e-4)
+    dt = min(float(np.min(np.diff(motion.t))), 1e-3)
     report = verify(robot, motion, PAPER_MODES, engines=engines, dt=dt, results=results)
     ver = write_verification(report, folder, primary="min-force", svg=svg)
     out = {"engines": list(engines), "all_targets_met": ver["all_targets_met"],
