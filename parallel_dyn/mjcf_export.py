@@ -9,7 +9,10 @@ sees exactly the inertias and placements our dynamics use:
   fullinertia>``;
 - revolute (any axis), continuous (unbounded revolute) and prismatic (any axis)
   joints become ``hinge``/``slide`` joints with the axis of the Pinocchio motion
-  subspace; other joint types raise :class:`ExportError`;
+  subspace, a free flyer hanging from the world (the delta's platform) a
+  ``freejoint``; other joint types raise :class:`ExportError`. MuJoCo's free-joint
+  velocity is (linear in world axes, angular in body axes), Pinocchio's is both in
+  body axes: :mod:`parallel_dyn.mujoco_replay` maps between them;
 - a massless body with exactly one child (for example the intermediate slider of
   the 3-RRR's Px/Py end effector) is merged into its child: MuJoCo allows several
   joints in one body and refuses moving bodies without mass, and the merged joints
@@ -70,8 +73,8 @@ class JointMap:
 
     Attributes:
         name: joint name; kind: 'hinge', 'continuous' (hinge with q = (cos, sin) in
-        Pinocchio) or 'slide'; idx_q, idx_v: Pinocchio indices; axis: joint axis in
-        Pinocchio's joint frame, shape (3,).
+        Pinocchio), 'slide' or 'free'; idx_q, idx_v: Pinocchio indices; axis: joint
+        axis in Pinocchio's joint frame, shape (3,) (zeros for 'free').
     """
 
     name: str
@@ -123,6 +126,8 @@ def _quat_wxyz(R: np.ndarray) -> np.ndarray:
 def _classify(model: pin.Model, j: int) -> tuple[str | None, np.ndarray, str]:
     """(kind, axis, why-unsupported) of joint j, from its motion subspace."""
     jm = model.joints[j]
+    if jm.shortname() == "JointModelFreeFlyer":
+        return "free", np.zeros(3), ""
     if jm.nv != 1 or jm.nq not in (1, 2):
         return None, np.zeros(3), f"{jm.shortname()} (nq={jm.nq}, nv={jm.nv})"
     jd = jm.createData()
@@ -171,7 +176,10 @@ def export_mjcf(robot: ParallelRobot, *, actuation: str | None = None,
         kind, axis, why = _classify(model, j)
         if kind is None:
             problems.append(f"joint '{model.names[j]}' has an unsupported type {why}; "
-                            "supported: revolute, continuous, prismatic (one dof)")
+                            "supported: revolute, continuous, prismatic (one dof), free flyer")
+        elif kind == "free" and model.parents[j] != 0:
+            problems.append(f"free-flyer joint '{model.names[j]}' does not hang from the world; "
+                            "MuJoCo's free joints must")
         kinds[j] = (kind, axis)
     children: dict[int, list[int]] = {j: [] for j in range(model.njoints)}
     for j in range(1, model.njoints):
@@ -238,9 +246,12 @@ def export_mjcf(robot: ParallelRobot, *, actuation: str | None = None,
             lines.append(f'{indent}  <joint name={quoteattr(model.names[a])} type="{kind}" '
                          f'pos="{_fmt(Yi.translation)}" axis="{_fmt(Yi.rotation @ axis)}"/>')
         kind, axis = kinds[j]
-        mj_type = "hinge" if kind == "continuous" else kind
-        lines.append(f'{indent}  <joint name={quoteattr(model.names[j])} type="{mj_type}" '
-                     f'pos="0 0 0" axis="{_fmt(axis)}"/>')
+        if kind == "free":
+            lines.append(f'{indent}  <freejoint name={quoteattr(model.names[j])}/>')
+        else:
+            mj_type = "hinge" if kind == "continuous" else kind
+            lines.append(f'{indent}  <joint name={quoteattr(model.names[j])} type="{mj_type}" '
+                         f'pos="0 0 0" axis="{_fmt(axis)}"/>')
         I = model.inertias[j]
         Ic = I.inertia
         full = [Ic[0, 0], Ic[1, 1], Ic[2, 2], Ic[0, 1], Ic[0, 2], Ic[1, 2]]

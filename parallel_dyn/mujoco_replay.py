@@ -65,12 +65,19 @@ class MujocoSimulator:
                                                integrator=integrator, solref=solref, solimp=solimp)
         self.model, self.data = compile_model(self.exported)
         m = self.model
-        jid = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j.name) for j in self.exported.joints]
-        self.qposadr = np.array([m.jnt_qposadr[i] for i in jid], dtype=int)
-        self.dofadr = np.array([m.jnt_dofadr[i] for i in jid], dtype=int)
-        self.idx_q = np.array([j.idx_q for j in self.exported.joints], dtype=int)
-        self.idx_v = np.array([j.idx_v for j in self.exported.joints], dtype=int)
-        self.continuous = np.array([j.kind == "continuous" for j in self.exported.joints])
+        joints = self.exported.joints
+        jid = {j.name: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j.name) for j in joints}
+        one = [j for j in joints if j.kind != "free"]
+        self.qposadr = np.array([m.jnt_qposadr[jid[j.name]] for j in one], dtype=int)
+        self.dofadr = np.array([m.jnt_dofadr[jid[j.name]] for j in one], dtype=int)
+        self.idx_q = np.array([j.idx_q for j in one], dtype=int)
+        self.idx_v = np.array([j.idx_v for j in one], dtype=int)
+        self.continuous = np.array([j.kind == "continuous" for j in one], dtype=bool)
+        model = robot.model
+        #: free joints: (idx_q, idx_v, qposadr, dofadr, joint placement in the world)
+        self.free = [(j.idx_q, j.idx_v, int(m.jnt_qposadr[jid[j.name]]),
+                      int(m.jnt_dofadr[jid[j.name]]), model.jointPlacements[model.getJointId(j.name)])
+                     for j in joints if j.kind == "free"]
         self.ee_site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, self.exported.end_effector_site)
         self.eq_rows = None
 
@@ -84,6 +91,12 @@ class MujocoSimulator:
             qp[self.continuous] = np.arctan2(q[c + 1], q[c])
         d.qpos[self.qposadr] = qp
         d.qvel[self.dofadr] = v[self.idx_v]
+        for iq, iv, qa, da, X in self.free:
+            M = X * pin.XYZQUATToSE3(q[iq:iq + 7])
+            c = pin.Quaternion(M.rotation).coeffs()  # (x, y, z, w)
+            d.qpos[qa:qa + 7] = [*M.translation, c[3], c[0], c[1], c[2]]
+            d.qvel[da:da + 3] = M.rotation @ v[iv:iv + 3]  # MuJoCo: linear in world axes
+            d.qvel[da + 3:da + 6] = v[iv + 3:iv + 6]
 
     def get_state(self) -> tuple[np.ndarray, np.ndarray]:
         """MuJoCo's qpos/qvel as a Pinocchio state (q (nq,), v (nv,))."""
@@ -96,7 +109,33 @@ class MujocoSimulator:
             c = self.idx_q[self.continuous]
             q[c], q[c + 1] = np.cos(qp[self.continuous]), np.sin(qp[self.continuous])
         v[self.idx_v] = d.qvel[self.dofadr]
+        for iq, iv, qa, da, X in self.free:
+            w, x, y, z = d.qpos[qa + 3:qa + 7]
+            quat = pin.Quaternion(w, x, y, z)
+            quat.normalize()
+            M = X.inverse() * pin.SE3(quat.matrix(), np.array(d.qpos[qa:qa + 3]))
+            q[iq:iq + 7] = pin.SE3ToXYZQUAT(M)
+            R = quat.matrix()
+            v[iv:iv + 3] = R.T @ d.qvel[da:da + 3]
+            v[iv + 3:iv + 6] = d.qvel[da + 3:da + 6]
         return q, v
+
+    def velocity_map(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(T, Tdot v): MuJoCo's qvel = T v and qacc = T a + Tdot v at (q, v).
+
+        T, shape (nv, nv), is a permutation for one-dof joints and, for a free
+        joint, rotates the linear velocity from body to world axes.
+        """
+        nv = self.robot.model.nv
+        T = np.zeros((nv, nv))
+        T[self.dofadr, self.idx_v] = 1.0
+        Tdv = np.zeros(nv)
+        for iq, iv, _, da, X in self.free:
+            R = (X * pin.XYZQUATToSE3(q[iq:iq + 7])).rotation
+            T[da:da + 3, iv:iv + 3] = R
+            T[da + 3:da + 6, iv + 3:iv + 6] = np.eye(3)
+            Tdv[da:da + 3] = R @ np.cross(v[iv + 3:iv + 6], v[iv:iv + 3])
+        return T, Tdv
 
     def end_effector(self) -> np.ndarray:
         """Task coordinates of the end effector from MuJoCo's site, shape (n_task,)."""
@@ -238,7 +277,9 @@ class _MujocoRecorder:
 
 def mujoco_closed_loop_terms(sim: MujocoSimulator, q: np.ndarray, v: np.ndarray,
                              a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """MuJoCo's own closed-loop dynamics terms at (q, v, a), in Pinocchio's v order.
+    """MuJoCo's own closed-loop dynamics terms at (q, v, a), in Pinocchio's velocity
+    coordinates (through :meth:`MujocoSimulator.velocity_map`: b = T^T (M qacc + h),
+    J = J_mj T).
 
     Returns:
         (M a + h) [N*m], shape (nv,), from ``mj_fullM`` and ``qfrc_bias``; J, MuJoCo's
@@ -251,15 +292,12 @@ def mujoco_closed_loop_terms(sim: MujocoSimulator, q: np.ndarray, v: np.ndarray,
     mj.mj_forward(m, d)
     M = np.zeros((m.nv, m.nv))
     mj.mj_fullM(m, d, M)
-    # MuJoCo dof order -> Pinocchio v order
-    perm = np.empty(m.nv, dtype=int)
-    perm[sim.idx_v] = sim.dofadr
-    M = M[np.ix_(perm, perm)]
-    h = np.asarray(d.qfrc_bias)[perm]
+    T, Tdv = sim.velocity_map(q, v)
+    b = T.T @ (M @ (T @ a + Tdv) + np.asarray(d.qfrc_bias))
     rows = np.asarray(d.efc_type) == mj.mjtConstraint.mjCNSTR_EQUALITY
     J = np.asarray(d.efc_J).reshape(d.nefc, m.nv)  # dense: the export sets jacobian="dense"
-    J = J[rows][:, perm]
+    J = J[rows] @ T
     _, s, vt = np.linalg.svd(J)
     rank = int(np.sum(s > 1e-10 * max(s.max(), 1e-300))) if s.size else 0
     G = vt[rank:].T
-    return M @ a + h, J, G
+    return b, J, G

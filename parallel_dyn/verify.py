@@ -42,13 +42,30 @@ from .pipeline import InverseDynamicsResult, inverse_dynamics
 from .report import write_csv, write_json
 from .robot import ParallelRobot
 
-#: Targets of issue 3 [m, m, m, -].
+#: Targets of issue 3 [m, m, m, -]; the end-effector target applies to position
+#: coordinates in m and, with the same number, to rotation coordinates in rad.
 EE_ERROR_TARGET = 1e-6
 LOOP_RESIDUAL_TARGET = 1e-9
 ENGINE_AGREEMENT_TARGET = 1e-6
 ID_AGREEMENT_TARGET = 1e-6
 #: The paper's Adams tracking errors [m] (x, y), for comparison.
 PAPER_ADAMS_ERROR = (0.4e-3, 0.9e-3)
+
+
+ROTATION_COORDINATES = ("rx", "ry", "rz")
+
+
+def milli(coordinates, values) -> dict:
+    """{'mm': {...}, 'mrad': {...}}: values [m or rad] x 1e3, split by the coordinate's unit."""
+    out: dict = {"mm": {}, "mrad": {}}
+    for c, v in zip(coordinates, values):
+        out["mrad" if c in ROTATION_COORDINATES else "mm"][c] = float(v) * 1e3
+    return {k: v for k, v in out.items() if v}
+
+
+def milli_unit(c: str) -> str:
+    """'mrad' for a rotation coordinate, 'mm' for a position coordinate."""
+    return "mrad" if c in ROTATION_COORDINATES else "mm"
 
 
 @dataclass
@@ -82,8 +99,8 @@ class ModeVerification:
         for engine, run in self.runs.items():
             err = np.abs(self.error(engine)).max(axis=0)
             out["engines"][engine] = {
-                "max_error_m": dict(zip(coordinates, map(float, err))),
-                "max_error_mm": dict(zip(coordinates, (float(e * 1e3) for e in err))),
+                "max_error": dict(zip(coordinates, map(float, err))),
+                **{f"max_error_{u}": v for u, v in milli(coordinates, err).items()},
                 "max_loop_residual": run.max_loop_residual,
                 "steps": run.steps, "dt_s": run.dt, "us_per_step": run.us_per_step,
                 "settings": run.settings,
@@ -92,8 +109,8 @@ class ModeVerification:
             }
         if "pinocchio" in self.runs and "mujoco" in self.runs:
             d = np.abs(self.runs["mujoco"].x - self.runs["pinocchio"].x).max(axis=0)
-            out["mujoco_vs_pinocchio_max_m"] = dict(zip(coordinates, map(float, d)))
-            out["mujoco_vs_pinocchio_max_mm"] = dict(zip(coordinates, (float(e * 1e3) for e in d)))
+            out["mujoco_vs_pinocchio_max"] = dict(zip(coordinates, map(float, d)))
+            out.update({f"mujoco_vs_pinocchio_max_{u}": v for u, v in milli(coordinates, d).items()})
             out["engines_agree"] = bool(d.max() <= ENGINE_AGREEMENT_TARGET)
         if self.id_check is not None:
             out["mujoco_inverse_dynamics"] = self.id_check
@@ -118,13 +135,15 @@ class VerificationReport:
         return {
             "robot": self.robot_name,
             "what": "inverse-dynamics torques replayed open loop from the planned start state",
-            "targets": {"ee_error_m": EE_ERROR_TARGET, "loop_residual": LOOP_RESIDUAL_TARGET,
-                        "mujoco_vs_pinocchio_m": ENGINE_AGREEMENT_TARGET,
+            "targets": {"ee_error_m_or_rad": EE_ERROR_TARGET,
+                        "loop_residual": LOOP_RESIDUAL_TARGET,
+                        "mujoco_vs_pinocchio_m_or_rad": ENGINE_AGREEMENT_TARGET,
                         "mujoco_id_relative": ID_AGREEMENT_TARGET},
             "paper_adams_error_m": dict(zip(("x", "y"), PAPER_ADAMS_ERROR)),
             "modes": modes,
             "all_targets_met": all(_mode_ok(s) for s in modes.values()),
-            "units": "SI: m, rad, s; *_mm keys in millimetres",
+            "units": "max_error*: m for x, y, z and rad for rx, ry, rz; *_mm in millimetres, "
+                     "*_mrad in milliradians; loop residuals in m (rad for rotation rows)",
         }
 
 
@@ -300,19 +319,21 @@ def plot_tracking(mode: ModeVerification, coordinates, path: Path, *, svg: bool 
     styles = {"pinocchio": dict(ls="--", lw=1.2), "mujoco": dict(ls=":", lw=1.6)}
     for i, c in enumerate(coordinates):
         ax = axes[0][i]
+        u = milli_unit(c)
         ax.plot(t, mode.plan[:, i] * 1e3, color="k", lw=2.5, alpha=0.35, label="planned")
         for engine, run in mode.runs.items():
             ax.plot(t, run.x[:, i] * 1e3, label=f"replayed, {engine}", **styles.get(engine, {}))
-        ax.set_ylabel(f"{c} [mm]")
+        ax.set_ylabel(f"{c} [{u}]")
         ax.legend(fontsize=8)
         ax = axes[1][i]
         for engine in mode.runs:
             e = np.abs(mode.error(engine)[:, i]) * 1e3
             ax.semilogy(t, np.maximum(e, 1e-16), label=engine)
-        ax.axhline(EE_ERROR_TARGET * 1e3, color="r", lw=0.8, label="target 1e-3 mm")
-        ax.axhline(PAPER_ADAMS_ERROR[min(i, 1)] * 1e3, color="gray", lw=0.8, ls="-.",
-                   label="paper (Adams)")
-        ax.set_ylabel(f"|error {c}| [mm]")
+        ax.axhline(EE_ERROR_TARGET * 1e3, color="r", lw=0.8, label=f"target 1e-3 {u}")
+        if c in ("x", "y"):
+            ax.axhline(PAPER_ADAMS_ERROR[i] * 1e3, color="gray", lw=0.8, ls="-.",
+                       label="paper (Adams)")
+        ax.set_ylabel(f"|error {c}| [{u}]")
         ax.legend(fontsize=8)
     ax = axes[2][0]
     for engine, run in mode.runs.items():
@@ -326,8 +347,8 @@ def plot_tracking(mode: ModeVerification, coordinates, path: Path, *, svg: bool 
             d = np.abs(mode.runs["mujoco"].x - mode.runs["pinocchio"].x) * 1e3
             for i, c in enumerate(coordinates):
                 ax.semilogy(t, np.maximum(d[:, i], 1e-16), label=c)
-            ax.axhline(ENGINE_AGREEMENT_TARGET * 1e3, color="r", lw=0.8, label="target 1e-3 mm")
-            ax.set_ylabel("|MuJoCo - ours| [mm]")
+            ax.axhline(ENGINE_AGREEMENT_TARGET * 1e3, color="r", lw=0.8, label="target 1e-3")
+            ax.set_ylabel("|MuJoCo - ours| [mm, mrad]")
             ax.legend(fontsize=8)
         else:
             ax.set_visible(False)

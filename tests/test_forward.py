@@ -37,23 +37,32 @@ def cli(*args):
                           capture_output=True, text=True, timeout=300)
 
 
+#: Every robot of the library, and the modes replayed on it (all four on the paper's two).
+ROBOT_MODES = {"3rrr": OBJECTIVES, "5bar": OBJECTIVES, "3rrr_platform": ("non-redundant",),
+               "4rrr_platform": ("non-redundant", "min-force"), "delta": ("non-redundant",)}
+
+
 def spiral_for(robot, n=1000):
-    """The reference spiral (0.5 s), started at the robot's working-mode task point."""
-    traj = reference_spiral(n)
-    start = robot.working_mode().task
-    if start is not None:
-        traj = TaskTrajectory(traj.t, traj.x + np.asarray(start), traj.x_dot, traj.x_ddot)
-    return traj
+    """The reference spiral (0.5 s) in the first two task coordinates, started at the
+    working mode's task point; the other coordinates (z, rz) stay there."""
+    sp = reference_spiral(n)
+    nt = robot.task.size
+    task = robot.working_mode().task
+    start = np.zeros(nt) if task is None else np.asarray(task, float)
+    x, xd, xdd = np.tile(start, (n, 1)), np.zeros((n, nt)), np.zeros((n, nt))
+    x[:, :2] += sp.x
+    xd[:, :2], xdd[:, :2] = sp.x_dot, sp.x_ddot
+    return TaskTrajectory(sp.t, x, xd, xdd, tuple(robot.task.coordinates))
 
 
 @pytest.fixture(scope="module")
 def spiral_results():
-    """Inverse dynamics of the spiral, every mode, on both robots (computed once)."""
+    """Inverse dynamics of the spiral for every robot and mode of ROBOT_MODES (once)."""
     out = {}
-    for name in ("3rrr", "5bar"):
+    for name, modes in ROBOT_MODES.items():
         robot = load_robot(name)
         motion = None
-        for objective in OBJECTIVES:
+        for objective in modes:
             res = inverse_dynamics(robot, motion or spiral_for(robot), objective)
             motion = res.motion
             out[name, objective] = (robot, res)
@@ -193,14 +202,17 @@ def test_rigid_dynamics_agree_with_the_kkt_solve():
 
 
 # -- the paper's check: inverse then forward dynamics, every mode, both robots ----------------
-@pytest.mark.parametrize("name", ["3rrr", "5bar"])
-@pytest.mark.parametrize("objective", OBJECTIVES)
+@pytest.mark.parametrize("name,objective", [(n, o) for n, modes in ROBOT_MODES.items()
+                                            for o in modes])
 def test_round_trip_every_mode(spiral_results, name, objective):
+    """Every mode on the 3-RRR and the 5-bar, and the other library robots (planar
+    platforms with a rotating end effector, the spatial delta with its free-flyer
+    platform, which exercises the Lie-group (RKMK) integration)."""
     robot, res = spiral_results[name, objective]
     sim = simulate(robot, TorqueTable(res.t, res.tau, res.actuated), q0=res.motion.q[0],
                    v0=res.motion.v[0])
     err = np.abs(sim.x - res.motion.x).max(axis=0)
-    assert np.all(err <= EE_TARGET), err
+    assert np.all(err <= EE_TARGET), err  # m, or rad for rz
     assert sim.max_loop_residual <= LOOP_TARGET
     assert sim.steps == len(res.t) - 1
 
@@ -224,7 +236,7 @@ def test_round_trip_through_the_cli(spiral_results, tmp_path):
     assert r.returncode == 0, r.stderr
     import json
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
-    assert max(summary["max_error_m"].values()) <= EE_TARGET
+    assert max(summary["max_error"].values()) <= EE_TARGET
     assert summary["max_loop_residual"] <= LOOP_TARGET
     with open(tmp_path / "out" / "simulation.csv") as fh:
         header = next(csv.reader(fh))

@@ -39,21 +39,32 @@ def cli(*args):
                           capture_output=True, text=True, timeout=300)
 
 
+#: Every robot of the library, and the modes replayed on it (all four on the paper's two).
+ROBOT_MODES = {"3rrr": OBJECTIVES, "5bar": OBJECTIVES, "3rrr_platform": ("non-redundant",),
+               "4rrr_platform": ("non-redundant", "min-force"), "delta": ("non-redundant",)}
+
+
 def spiral_for(robot, n=1000):
-    traj = reference_spiral(n)
-    start = robot.working_mode().task
-    if start is not None:
-        traj = TaskTrajectory(traj.t, traj.x + np.asarray(start), traj.x_dot, traj.x_ddot)
-    return traj
+    """The reference spiral (0.5 s) in the first two task coordinates, started at the
+    working mode's task point; the other coordinates (z, rz) stay there."""
+    sp = reference_spiral(n)
+    nt = robot.task.size
+    task = robot.working_mode().task
+    start = np.zeros(nt) if task is None else np.asarray(task, float)
+    x, xd, xdd = np.tile(start, (n, 1)), np.zeros((n, nt)), np.zeros((n, nt))
+    x[:, :2] += sp.x
+    xd[:, :2], xdd[:, :2] = sp.x_dot, sp.x_ddot
+    return TaskTrajectory(sp.t, x, xd, xdd, tuple(robot.task.coordinates))
 
 
 @pytest.fixture(scope="module")
 def spiral_results():
+    """Inverse dynamics of the spiral for every robot and mode of ROBOT_MODES (once)."""
     out = {}
-    for name in ("3rrr", "5bar"):
+    for name, modes in ROBOT_MODES.items():
         robot = load_robot(name)
         motion = None
-        for objective in OBJECTIVES:
+        for objective in modes:
             res = inverse_dynamics(robot, motion or spiral_for(robot), objective)
             motion = res.motion
             out[name, objective] = (robot, res)
@@ -61,38 +72,43 @@ def spiral_results():
 
 
 # -- the export, term by term ------------------------------------------------------------------
-@pytest.mark.parametrize("name", ["3rrr", "5bar"])
+@pytest.mark.parametrize("name", list(ROBOT_MODES))
 def test_exported_dynamics_equal_pinocchio(name):
-    """Mass matrix, bias forces (with in-plane gravity) and site positions of the MJCF
-    model equal Pinocchio's at random states (the 3-RRR's massless Px slider is merged
-    into the Py body, so this also checks the merge)."""
+    """Mass matrix, bias forces (with gravity) and site positions of the MJCF model equal
+    Pinocchio's at random states. The 3-RRR's massless Px slider and the delta's
+    universal-joint crosses are merged into their child bodies, and the delta's platform
+    is a free joint, whose MuJoCo velocity has its linear part in world axes: the
+    comparison goes through qvel = T v, qacc = T a + Tdot v (M_pin = T^T M T,
+    h_pin = T^T (h + M Tdot v))."""
     robot = load_robot(name)
-    robot.model.gravity = pin.Motion(np.array([0.3, -9.81, 0.0]), np.zeros(3))
+    robot.model.gravity = pin.Motion(np.array([0.3, -9.81, -2.0]), np.zeros(3))
     sim = MujocoSimulator(robot)
     m, d = sim.model, sim.data
     assert m.nv == robot.model.nv and m.neq == len(robot.loops.closures)
-    perm = np.empty(m.nv, dtype=int)
-    perm[sim.idx_v] = sim.dofadr
     rng = np.random.default_rng(1)
     for _ in range(5):
-        q = rng.uniform(-np.pi, np.pi, robot.model.nq)
+        q = pin.randomConfiguration(robot.model, -np.pi * np.ones(robot.model.nq),
+                                    np.pi * np.ones(robot.model.nq))
         v = rng.standard_normal(robot.model.nv)
         sim.set_state(q, v)
         mujoco.mj_forward(m, d)
         M = np.zeros((m.nv, m.nv))
         mujoco.mj_fullM(m, d, M)
+        T, Tdv = sim.velocity_map(q, v)
         M_pin = pin.crba(robot.model, robot.data, q)
         M_pin = np.triu(M_pin) + np.triu(M_pin, 1).T
-        assert np.allclose(M[np.ix_(perm, perm)], M_pin, rtol=1e-12, atol=1e-15)
+        assert np.allclose(T.T @ M @ T, M_pin, rtol=1e-12, atol=1e-14)
         h_pin = pin.nonLinearEffects(robot.model, robot.data, q, v)
-        assert np.allclose(np.asarray(d.qfrc_bias)[perm], h_pin, rtol=1e-12, atol=1e-14)
+        assert np.allclose(T.T @ (np.asarray(d.qfrc_bias) + M @ Tdv), h_pin, rtol=1e-11,
+                           atol=1e-12)
         pin.framesForwardKinematics(robot.model, robot.data, q)
         for frame, site in sim.exported.sites.items():
             sid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, site)
             p_pin = robot.data.oMf[robot.model.getFrameId(frame)].translation
-            assert np.allclose(d.site_xpos[sid], p_pin, atol=1e-14)
+            assert np.allclose(d.site_xpos[sid], p_pin, atol=1e-13)
         q_back, v_back = sim.get_state()
-        assert np.allclose(q_back, q) and np.allclose(v_back, v)
+        assert np.allclose(pin.difference(robot.model, q, q_back), 0, atol=1e-12)
+        assert np.allclose(v_back, v, atol=1e-12)
 
 
 def test_export_refuses_what_it_cannot_represent(tmp_path):
@@ -118,7 +134,9 @@ def test_exported_file_loads_in_mujoco(tmp_path):
 
 # -- replay -------------------------------------------------------------------------------
 @pytest.mark.parametrize("name,objective", [("3rrr", "min-force"), ("3rrr", "non-redundant"),
-                                            ("5bar", "non-redundant")])
+                                            ("5bar", "non-redundant"),
+                                            ("4rrr_platform", "min-force"),
+                                            ("delta", "non-redundant")])
 def test_mujoco_replay_agrees_with_plan_and_ours(spiral_results, name, objective):
     robot, res = spiral_results[name, objective]
     mode = replay(robot, res, id_samples=0)
@@ -131,9 +149,9 @@ def test_mujoco_replay_agrees_with_plan_and_ours(spiral_results, name, objective
     assert ours.max_loop_residual * 1000 <= mj.max_loop_residual
 
 
-@pytest.mark.parametrize("name", ["3rrr", "5bar"])
+@pytest.mark.parametrize("name", list(ROBOT_MODES))
 def test_mujoco_dynamics_balance_our_torques(spiral_results, name):
-    for objective in OBJECTIVES:
+    for objective in ROBOT_MODES[name]:
         robot, res = spiral_results[name, objective]
         check = mujoco_id_agreement(robot, res, samples=9)
         assert check["relative_residual_max"] <= 1e-6, (objective, check)
@@ -165,7 +183,7 @@ def test_cli_simulate_in_mujoco(spiral_results, tmp_path):
     assert r.returncode == 0, r.stderr
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert summary["engine"] == "mujoco"
-    assert max(summary["max_error_m"].values()) <= EE_TARGET
+    assert max(summary["max_error"].values()) <= EE_TARGET
 
 
 def test_cli_verify(tmp_path):
@@ -176,9 +194,9 @@ def test_cli_verify(tmp_path):
     mode = summary["modes"]["min-force"]
     for engine in ("pinocchio", "mujoco"):
         e = mode["engines"][engine]
-        assert max(e["max_error_m"].values()) <= EE_TARGET
+        assert max(e["max_error"].values()) <= EE_TARGET
         assert e["max_loop_residual"] <= LOOP_TARGET
-    assert max(mode["mujoco_vs_pinocchio_max_m"].values()) <= EE_TARGET
+    assert max(mode["mujoco_vs_pinocchio_max"].values()) <= EE_TARGET
     assert mode["mujoco_inverse_dynamics"]["meets_target"]
     assert summary["all_targets_met"]
     with open(out / "tracking.csv") as fh:

@@ -88,7 +88,8 @@ def run(args) -> int:
         header += [f"{c}_plan" for c in coords] + [f"e{c}" for c in coords]
         cols += [x_plan, err]
         summary["trajectory"] = str(args.trajectory)
-        summary["max_error_m"] = dict(zip(coords, map(float, np.abs(err[inside]).max(axis=0))))
+        summary["max_error"] = dict(zip(coords, map(float, np.abs(err[inside]).max(axis=0))))
+        summary["units"] = "max_error: m for x, y, z; rad for rx, ry, rz"
         summary["note"] = ("the plan is interpolated linearly at the recorded times when they "
                            "differ from the trajectory's")
     model = robot.model
@@ -109,6 +110,7 @@ def run(args) -> int:
     msg = f"max loop residual {result.max_loop_residual:.3e}"
     if plan is not None:
         msg += ", max end-effector error " + ", ".join(
-            f"{c} {v * 1e3:.3e} mm" for c, v in summary["max_error_m"].items())
+            f"{c} {v * 1e3:.3e} {'mrad' if c.startswith('r') else 'mm'}"
+            for c, v in summary["max_error"].items())
     info(f"wrote simulation.csv, summary.json to {Path(args.output)} ({msg})")
     return 0

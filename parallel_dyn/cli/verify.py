@@ -43,7 +43,7 @@ def run(args) -> int:
     from ..fileio import output_directory
     from ..report import torques_table, write_csv
     from ..trajectory import load_trajectory_csv, reference_spiral
-    from ..verify import verify, write_verification
+    from ..verify import milli_unit, verify, write_verification
     from ._common import progress
     engines = tuple(e.strip() for e in args.engines.split(",") if e.strip())
     bad = [e for e in engines if e not in ("pinocchio", "mujoco")]
@@ -66,7 +66,8 @@ def run(args) -> int:
             name = "torques.csv" if mode == modes[0] else f"torques_{mode}.csv"
             write_csv(stage / name, *torques_table(mv.inverse))
     for mode, s in summary["modes"].items():
-        parts = [f"{e}: " + ", ".join(f"{c} {v:.3e} mm" for c, v in r["max_error_mm"].items())
+        parts = [f"{e}: " + ", ".join(f"{c} {v * 1e3:.3e} {milli_unit(c)}"
+                                      for c, v in r["max_error"].items())
                  + f", loop {r['max_loop_residual']:.3e}" for e, r in s["engines"].items()]
         info(f"{mode}: " + "; ".join(parts))
     info(f"wrote tracking.csv, verify.json to {Path(args.output)}")
