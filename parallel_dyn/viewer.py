@@ -562,14 +562,14 @@ def primitive_visual_model(robot: ParallelRobot, *, radius: float | None = None,
     for j in range(1, model.njoints):
         kind, axis = kinds[j]
         name = model.names[j]
+        light = _tint(colors[of[j]] if of[j] >= 0 else TRUNK_RGB)
         if kind == "revolute":
             act = name in actuated
             rad, length = (2.4 * r, 3.2 * r) if act else (1.8 * r, 2.8 * r)
             add(f"joint_{name}", j, pin.SE3(_rotation_z_to(axis), np.zeros(3)),
-                coal.Cylinder(rad, length), ACTUATED_JOINT_RGB if act else _tint(colors[of[j]] if of[j] >= 0 else TRUNK_RGB))
+                coal.Cylinder(rad, length), ACTUATED_JOINT_RGB if act else light)
         elif kind == "other":
-            add(f"joint_{name}", j, pin.SE3.Identity(), coal.Sphere(1.8 * r),
-                _tint(colors[of[j]] if of[j] >= 0 else TRUNK_RGB))
+            add(f"joint_{name}", j, pin.SE3.Identity(), coal.Sphere(1.8 * r), light)
 
     # base: pivots of the chains on the world, and the outline joining them
     pivots = []
@@ -759,9 +759,11 @@ def _color_name(rgb) -> str:
 # --------------------------------------------------------------------------------------
 def _meshcat():
     try:
-        import meshcat
-        import meshcat.animation
-        import meshcat.geometry
+        with warnings.catch_warnings():  # meshcat 0.3.2 imports a deprecated zmq module
+            warnings.simplefilter("ignore", DeprecationWarning)
+            import meshcat
+            import meshcat.animation
+            import meshcat.geometry
     except ImportError as exc:
         raise ViewerError(f"the viewer needs meshcat ({exc}); install it with "
                           "pip install 'parallel-dyn[viewer]'") from None
@@ -971,21 +973,27 @@ class _Scene:
             th = sense * psi
             return centre + rho_a * (math.cos(th) * e1 + math.sin(th) * e2)
 
+        # Segment i always lies on its own stretch [i, i+1] * step of the circle and
+        # grows from its start, so that the browser's interpolation between key frames
+        # keeps every piece on the arc (a hidden piece is a dot at its start).
         out = []
         step = math.radians(_MAX_SWEEP_DEG) / _ARC_SEGMENTS
         tiny = np.full(3, 1e-6)
         for i in range(_ARC_SEGMENTS):
-            lo, hi = i * step, min((i + 1) * step, body)
+            lo = i * step
+            hi = min(lo + step, body)
+            pa = point(lo)
+            nominal = point(lo + step) - pa
             if hi <= lo + 1e-9:
-                out.append((f"{base}/arc{i}", _translation(centre), tiny))
+                out.append((f"{base}/arc{i}", _rigid(_rotation_y_to(nominal), pa), tiny))
                 continue
-            pa, pb = point(lo), point(hi)
+            pb = point(hi)
             chord = pb - pa
             length = float(np.linalg.norm(chord)) + self._rho * math.tan(0.5 * (hi - lo))
             out.append((f"{base}/arc{i}", _rigid(_rotation_y_to(chord), 0.5 * (pa + pb)),
                         np.array([1.0, length, 1.0])))
         if phi < 1e-6:
-            out.append((f"{base}/head", _translation(centre), tiny))
+            out.append((f"{base}/head", _translation(point(0.0)), tiny))
         else:
             th = sense * body
             tangent = sense * (-math.sin(th) * e1 + math.cos(th) * e2)
@@ -1148,20 +1156,65 @@ class _RecordingWindow:
         return out
 
 
+_STYLE = """<style>
+body { margin: 0; }
+#meshcat-pane { width: 100vw; height: 100vh; overflow: hidden; }
+#pd-legend { position: absolute; left: 10px; top: 10px; max-width: 40vw; padding: 6px 9px;
+  background: rgba(255, 255, 255, 0.85); border-radius: 4px; font: 12px/1.5 sans-serif;
+  color: #222; pointer-events: none; }
+#pd-legend:empty { display: none; }
+.pd-sw { display: inline-block; width: 11px; height: 11px; margin-right: 6px;
+  vertical-align: -1px; border: 1px solid #555; }
+</style>"""
+
+# Shared by both pages: #t=T in the URL freezes the animation at motion time T [s];
+# the legend's time line follows the animation. PD holds t0 [s] and the playback speed.
+_TIMING_SCRIPT = """
+var pdPending = true;  // a #t=... still to apply once the animation is there
+var pdHold = null;     // the frozen playback time, re-applied after every later scene message
+function pdSeek() {
+  var m = /(?:^#|[#&?])t=([-+0-9.eE]+)/.exec(window.location.hash);
+  if (!m) { pdPending = false; return; }
+  if (PD === null || viewer.animator.actions.length === 0) return;
+  var time = Math.max(0, (parseFloat(m[1]) - PD.t0) / PD.speed);
+  viewer.animator.pause();
+  viewer.animator.seek(0);
+  viewer.animator.seek(time);
+  viewer.animator.display_progress(time);
+  pdPending = false;
+  pdHold = time;
+}
+// three.js writes an animated value only when it changed since its last write, so a
+// scene message that arrives after the seek (live page) would stay: seeking to the start
+// (where the scene's own transforms come from) and back rewrites every moving part.
+(function () {
+  var handle = viewer.handle_command.bind(viewer);
+  viewer.handle_command = function (cmd) {
+    handle(cmd);
+    if (pdHold !== null && !viewer.animator.playing && cmd.type !== "set_animation") {
+      viewer.animator.seek(0);
+      viewer.animator.seek(pdHold);
+    }
+  };
+})();
+function pdTick() {
+  if (pdPending) pdSeek();
+  if (viewer.animator.playing) pdHold = null;
+  var el = document.getElementById("pd-time");
+  if (el && PD !== null && viewer.animator.actions.length > 0)
+    el.textContent = "t = " + (PD.t0 + viewer.animator.time * PD.speed).toFixed(3) + " s";
+  requestAnimationFrame(pdTick);
+}
+window.addEventListener("hashchange", function () { pdPending = true; pdSeek(); });
+pdTick();
+"""
+
 _HTML = """<!DOCTYPE html>
 <html>
 <head>
 <meta charset="utf-8">
 <title>{title}</title>
-<style>
-body {{ margin: 0; }}
-#meshcat-pane {{ width: 100vw; height: 100vh; overflow: hidden; }}
-#pd-legend {{ position: absolute; left: 10px; top: 10px; max-width: 40vw; padding: 6px 9px;
-  background: rgba(255, 255, 255, 0.85); border-radius: 4px; font: 12px/1.5 sans-serif;
-  color: #222; pointer-events: none; }}
-.pd-sw {{ display: inline-block; width: 11px; height: 11px; margin-right: 6px;
-  vertical-align: -1px; border: 1px solid #555; }}
-</style>
+{style}
 </head>
 <body>
 <div id="meshcat-pane"></div>
@@ -1171,6 +1224,7 @@ body {{ margin: 0; }}
 </script>
 <script>
 var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
+var PD = {{t0: {t0}, speed: {speed}}};
 (function () {{
   var commands = {commands};
   for (var i = 0; i < commands.length; i++) {{
@@ -1179,25 +1233,46 @@ var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
     for (var k = 0; k < bin.length; k++) bytes[k] = bin.charCodeAt(k);
     viewer.handle_command_bytearray(bytes);
   }}
-  var T0 = {t0}, SPEED = {speed};
-  function seek() {{
-    var m = /(?:^#|[#&?])t=([-+0-9.eE]+)/.exec(window.location.hash);
-    if (!m || viewer.animator.actions.length === 0) return;
-    var time = Math.max(0, (parseFloat(m[1]) - T0) / SPEED);
-    viewer.animator.pause();
-    viewer.animator.seek(time);
-    viewer.animator.display_progress(time);
-  }}
-  function tick() {{
-    var el = document.getElementById("pd-time");
-    if (el && viewer.animator.actions.length > 0)
-      el.textContent = "t = " + (T0 + viewer.animator.time * SPEED).toFixed(3) + " s";
-    requestAnimationFrame(tick);
-  }}
-  seek();
-  window.addEventListener("hashchange", seek);
-  tick();
 }})();
+{timing}
+pdSeek();
+</script>
+</body>
+</html>
+"""
+
+# The live page: Meshcat's own index.html plus the legend, which it polls from
+# legend.json (rewritten by the viewer whenever the view changes).
+_LIVE_INDEX = """<!DOCTYPE html>
+<html>
+<head>
+<meta charset="utf-8">
+<title>{title}</title>
+{style}
+</head>
+<body>
+<div id="meshcat-pane"></div>
+<div id="pd-legend"></div>
+<script src="main.min.js"></script>
+<script>
+var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
+try {{ viewer.connect(); }} catch (e) {{ console.info("not connected to the Meshcat server: ", e); }}
+var PD = null;  // {{html, t0 [s], speed}} from legend.json
+function pdLegend() {{
+  fetch("legend.json", {{cache: "no-store"}})
+    .then(function (r) {{ return r.ok ? r.json() : null; }})
+    .then(function (d) {{
+      if (d && (PD === null || d.html !== PD.html)) {{
+        PD = d;
+        document.getElementById("pd-legend").innerHTML = d.html;
+        pdPending = true;
+      }}
+    }})
+    .catch(function () {{}});
+}}
+{timing}
+pdLegend();
+setInterval(pdLegend, 1000);
 </script>
 </body>
 </html>
@@ -1257,9 +1332,9 @@ def scene_html(robot: ParallelRobot, *, motion: ViewerMotion | None = None, q: n
         anim = scene.animation(motion, speed=speed, max_frames=max_frames, progress=progress)
         vis.set_animation(anim, play=True, repetitions=float("inf"))
     blobs = [base64.b64encode(b).decode("ascii") for b in window.commands()]
-    page = _HTML.format(title=html.escape(title or f"parallel_dyn: {robot.name}"),
+    page = _HTML.format(title=html.escape(title or f"parallel_dyn: {robot.name}"), style=_STYLE,
                         legend=legend.html(), viewer_js=_viewer_js(), commands=json.dumps(blobs),
-                        t0=repr(legend.t0), speed=repr(float(speed)))
+                        t0=repr(legend.t0), speed=repr(float(speed)), timing=_TIMING_SCRIPT)
     return page, legend
 
 
@@ -1308,7 +1383,7 @@ def export_html(robot: ParallelRobot, path: str | Path, *, motion: ViewerMotion 
 # parent dies (prctl PR_SET_PDEATHSIG), then runs meshcat's own server module.
 _SERVER_BOOT = """\
 import os, sys
-parent = int(sys.argv[1])
+parent, ROOT = int(sys.argv[1]), sys.argv[2]
 if sys.platform.startswith("linux"):
     import ctypes
     try:
@@ -1319,6 +1394,7 @@ if os.getppid() != parent:
     sys.exit(0)
 sys.argv = ["meshcat-server"]
 from meshcat.servers import zmqserver
+zmqserver.VIEWER_ROOT = ROOT  # the page with the legend (a copy of meshcat's, see _LIVE_INDEX)
 zmqserver.main()
 """
 
@@ -1351,6 +1427,7 @@ class LiveViewer:
         self.legend: Legend | None = None
         self._proc: subprocess.Popen | None = None
         self._log = tempfile.TemporaryFile()
+        self._root: Path | None = None
         self._old_sigterm = None
         self._closed = False
         self._start_server(startup_timeout)
@@ -1370,12 +1447,19 @@ class LiveViewer:
 
     # -- server process -------------------------------------------------------------
     def _start_server(self, timeout: float) -> None:
+        import shutil
         meshcat = _meshcat()
+        self._root = Path(tempfile.mkdtemp(prefix="parallel_dyn_view_"))
+        shutil.copy(Path(meshcat.__file__).parent / "viewer" / "dist" / "main.min.js", self._root)
+        (self._root / "index.html").write_text(
+            _LIVE_INDEX.format(title=html.escape(f"parallel_dyn: {self.robot.name}"), style=_STYLE,
+                               timing=_TIMING_SCRIPT), encoding="utf-8")
         env = dict(os.environ)
         site = str(Path(meshcat.__file__).resolve().parent.parent)
         env["PYTHONPATH"] = site + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
         self._proc = subprocess.Popen(
-            [sys.executable, "-u", "-c", _SERVER_BOOT, str(os.getpid()), "meshcat.servers.zmqserver"],
+            [sys.executable, "-u", "-c", _SERVER_BOOT, str(os.getpid()), str(self._root),
+             "meshcat.servers.zmqserver"],
             stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=self._log, env=env,
             start_new_session=True)
         # a thread reads the server's stdout (the two URL lines, then drains it) so that
@@ -1456,6 +1540,10 @@ class LiveViewer:
                 pass
         self._stop_server()
         self._log.close()
+        if self._root is not None:
+            import shutil
+            shutil.rmtree(self._root, ignore_errors=True)
+            self._root = None
         atexit.unregister(self.close)
         if self._old_sigterm is not None and threading.current_thread() is threading.main_thread():
             signal.signal(signal.SIGTERM, self._old_sigterm)
@@ -1477,6 +1565,7 @@ class LiveViewer:
         self._require_open()
         self.legend = _prepare(self.scene, self.robot, None, q=q, arrows=False, force_scale=None,
                                torque_scale=None, speed=DEFAULT_SPEED)
+        self._publish_legend()
         return self.legend
 
     def play(self, motion: ViewerMotion, *, arrows: bool = True, speed: float = DEFAULT_SPEED,
@@ -1494,7 +1583,15 @@ class LiveViewer:
         if len(motion.t) > 1:
             anim = self.scene.animation(motion, speed=speed, max_frames=max_frames, progress=progress)
             self.vis.set_animation(anim, play=True, repetitions=float("inf"))
+        self._publish_legend()
         return self.legend
+
+    def _publish_legend(self) -> None:
+        """Write legend.json, which the live page polls."""
+        from .fileio import atomic_write_text
+        if self._root is not None and self.legend is not None:
+            atomic_write_text(self._root / "legend.json", json.dumps(
+                {"html": self.legend.html(), "t0": self.legend.t0, "speed": self.legend.speed}))
 
     def wait(self, timeout: float | None = None) -> None:
         """Block until the timeout [s] (None: forever), Ctrl-C, SIGTERM, or the server exits.

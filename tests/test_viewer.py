@@ -130,6 +130,25 @@ def test_html_of_the_5bar_without_motion(fivebar, tmp_path):
             assert central(color_mask(img, rgb)).sum() > 400, label
 
 
+@needs_chromium
+def test_live_page_shows_the_robot_and_legend(rrr, rrr_motion, tmp_path):
+    import json
+    import urllib.request
+
+    from parallel_dyn.viewer import LiveViewer
+    with LiveViewer(rrr) as viewer:
+        legend = viewer.play(rrr_motion[1], max_frames=40)
+        with urllib.request.urlopen(viewer.url + "legend.json", timeout=10) as reply:
+            assert json.loads(reply.read())["html"] == legend.html()
+        img = screenshot(f"{viewer.url}#t=0.3", tmp_path / "live.png")
+        pid = viewer.server_pid
+    for label, rgb in legend.chains:
+        if label.startswith("chain"):
+            assert central(color_mask(img, rgb)).sum() > 400, label
+    assert color_mask(img[:260, :560], FORCE_RGB).sum() > 40, "no legend swatch in the page"
+    assert not Path(f"/proc/{pid}").exists() or b"zmqserver" not in Path(f"/proc/{pid}/cmdline").read_bytes()
+
+
 # ---------------------------------------------------------------------------------------
 # The HTML file itself
 # ---------------------------------------------------------------------------------------
