@@ -716,11 +716,12 @@ class ClosedLoopSimulator:
                 max_residual: float = math.inf) -> tuple[np.ndarray, np.ndarray, float]:
         """Project (q, v) onto phi(q) = 0 and K(q) v = 0.
 
-        When the residual is already at the integrator's error level (below
-        ``sqrt(position_tol)``), one Gauss-Newton correction is taken: its own error
-        is of the order of the residual squared, far below ``position_tol``, and the
-        velocity is projected with the same K. Larger residuals (a start state)
-        are iterated to ``position_tol`` with K re-evaluated every iteration.
+        When the residual is already tiny (below ``1e3 * position_tol``), one
+        Gauss-Newton correction is taken: what it leaves is of the order of the
+        curvature of phi times the residual squared (1e-22 here), far below
+        ``position_tol``, and the velocity is projected with the same K. Larger
+        residuals (fast motions, a start state) are iterated to ``position_tol``
+        with K re-evaluated and the residual checked at every iteration.
 
         Args:
             max_residual: a residual above this before projection raises
@@ -743,7 +744,7 @@ class ClosedLoopSimulator:
                 f"max_drift = {max_residual:.1e}: the step is too large for this motion "
                 "(reduce dt) or the motion diverges", t=t, engine=self.engine)
         K = loops.jacobian()
-        if before > math.sqrt(self.position_tol):
+        if before > 1e3 * self.position_tol:
             res = before
             for it in range(self.max_newton):
                 q = pin.integrate(model, q, -K.T @ np.linalg.solve(K @ K.T, phi))
