@@ -9,6 +9,8 @@ Entries come from three places:
   when their folder is found (``$PARALLEL_DYN_THIRDPARTY``, or
   ``shared/thirdparty/example-parallel-robots/robots`` beside the repository);
   they are used in place, never copied;
+- ``sdf``: Cassie, from example-robot-data's ``cassie_v2.sdf`` when that package is
+  installed (:mod:`parallel_dyn.cassie`);
 - robots that fail to load stay in the catalog with the reason.
 
 The module also holds the smoke checks every entry must pass (used by
@@ -46,7 +48,7 @@ class CatalogEntry:
 
     Attributes:
         name: catalog name (``gepetto/<folder>`` for third-party robots);
-        kind: 'builtin' or 'gepetto'; path: the robot folder.
+        kind: 'builtin', 'gepetto' or 'sdf'; path: the robot folder (or SDF file).
     """
 
     name: str
@@ -69,7 +71,11 @@ def thirdparty_dir() -> Path | None:
 
 def entries() -> list[CatalogEntry]:
     """Every catalog entry, built-in robots first."""
+    from .cassie import cassie_sdf_path
     out = [CatalogEntry(n, "builtin", robots_dir() / n) for n in builtin_robots()]
+    sdf = cassie_sdf_path()
+    if sdf is not None:
+        out.append(CatalogEntry("cassie", "sdf", sdf))
     tp = thirdparty_dir()
     if tp is not None:
         for d in sorted(tp.iterdir()):
@@ -89,6 +95,9 @@ def find_entry(name: str) -> CatalogEntry:
 def load_entry(name: str) -> ParallelRobot:
     """Load a catalog robot by name (see :func:`entries`)."""
     e = find_entry(name)
+    if e.kind == "sdf":
+        from .cassie import load_cassie
+        return load_cassie(e.path)
     robot = load_robot(e.path)
     if e.kind == "gepetto":
         robot.name = e.name
@@ -100,12 +109,16 @@ def load_entry(name: str) -> ParallelRobot:
 
 def resolve(name_or_path: str | Path) -> ParallelRobot:
     """Load a robot from a catalog name (e.g. ``gepetto/talos_like``), a built-in name,
-    a robot folder or an MJCF file (``.xml``): what the command-line tools accept."""
+    a robot folder, an MJCF file (``.xml``) or a Cassie SDF file: what the command-line
+    tools accept."""
     name = str(name_or_path)
     path = Path(name)
     if path.is_file() and path.suffix.lower() == ".xml":
         from .mjcf_import import load_mjcf
         return load_mjcf(path)
+    if path.is_file() and path.suffix.lower() == ".sdf":
+        from .cassie import load_cassie
+        return load_cassie(path)
     if not path.exists() and name in {e.name for e in entries() if e.kind != "builtin"}:
         return load_entry(name)
     return load_robot(name_or_path)
@@ -262,20 +275,24 @@ def jacobian_errors(robot: ParallelRobot, q: np.ndarray, v: np.ndarray, *, h: fl
     rng = np.random.default_rng(seed)
     delta = rng.normal(size=model.nv)
     delta /= np.linalg.norm(delta)
-    sampler = FrameSampler(robot.loops.frame_ids + [robot.task.frame_id], rotations=True,
-                           angular_velocity=False)
+    maps = getattr(robot.task, "maps", [robot.task])  # one TaskMap per frame
+    fids = [m.frame_id for m in maps]
+    sampler = FrameSampler(robot.loops.frame_ids + fids, rotations=True, angular_velocity=False)
 
     def at(x):
         fb = sampler.sample_positions(model, data, x[None])
         return (robot.loops.residual_batch(fb)[0], robot.loops.jacobian_batch(fb)[0],
-                fb.col("p", robot.task.frame_id)[0], fb.col("R", robot.task.frame_id)[0])
+                [fb.col("p", f)[0] for f in fids], [fb.col("R", f)[0] for f in fids])
 
     qp, qm = pin.integrate(model, q, h * delta), pin.integrate(model, q, -h * delta)
     (rp, _, pp, Rp), (rm, _, pm, Rm) = at(qp), at(qm)
     _, K, _, _ = at(q)
     update_kinematics(robot, q)
-    J = pin.getFrameJacobian(model, data, robot.task.frame_id, pin.LOCAL_WORLD_ALIGNED)
-    twist_fd = np.concatenate([(pp - pm) / (2 * h), pin.log3(Rp @ Rm.T) / (2 * h)])
+    fd, an = [], []
+    for m, a, b, Ra, Rb in zip(maps, pp, pm, Rp, Rm):
+        J = pin.getFrameJacobian(model, data, m.frame_id, pin.LOCAL_WORLD_ALIGNED)
+        fd.append(np.concatenate([(a - b) / (2 * h), pin.log3(Ra @ Rb.T) / (2 * h)])[m.rows])
+        an.append((J @ delta)[m.rows])
 
     def rel(fd, an):
         d = float(np.linalg.norm(fd - an))
@@ -283,7 +300,7 @@ def jacobian_errors(robot: ParallelRobot, q: np.ndarray, v: np.ndarray, *, h: fl
         return d / n if n > 1e-9 else d
 
     out = {"K": rel((rp - rm) / (2 * h), K @ delta),
-           "task": rel(twist_fd[robot.task.rows], (J @ delta)[robot.task.rows])}
+           "task": rel(np.concatenate(fd), np.concatenate(an))}
     qp, qm = pin.integrate(model, q, h * v), pin.integrate(model, q, -h * v)
     Kp, Km = at(qp)[1], at(qm)[1]
     update_motion(robot, q, v)

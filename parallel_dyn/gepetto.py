@@ -38,9 +38,10 @@ therefore, at the configuration assembled from the neutral pose:
 Everything reported on the way is kept in ``robot.meta['reduction']``.
 
 Task coordinates: Gepetto files name no end effector. Unless ``end_effector`` is
-given, the task is the deepest massive body that carries no cut frame (a foot,
-an effector) with as many of its coordinates as the mobility, chosen for the
-best conditioned ``[K; J_task]`` (translations preferred when about as good).
+given, the task is the massive body farthest from the root joint (a foot, an
+effector) with as many of its coordinates as the mobility, chosen for the best
+conditioned ``[K; J_task]`` (translations preferred when about as good); when no
+single body will do (two legs), rows are added greedily from several bodies.
 See docs/robot-library.md.
 """
 from __future__ import annotations
@@ -67,8 +68,12 @@ GEPETTO_TYPES = {"3d": "point", "3D": "point", "6d": "frame", "6D": "frame"}
 JOINT_SUBSTITUTIONS = ("SPHERICAL", "FIXED", "CARDAN")
 _GEPETTO_KEYS = ("closed_loop", "type", "name_mot", "joint_name", "joint_type")
 _OUR_KEYS = ("end_effector", "gravity", "name", "description", "source", "license")
-#: Relative singular-value threshold for rank decisions [-].
+#: Relative singular-value threshold for rank decisions at one configuration [-].
 RANK_TOL = 1e-9
+#: Relative threshold for a cut's structural rows (range over probe configurations):
+#: directions the tree changes only through modelling noise (axes parallel to ~1e-8
+#: rad in a rounded file) count as structurally zero [-].
+STRUCTURAL_TOL = 1e-6
 #: Assembly tolerance on the full cut error [m, rad].
 ASSEMBLY_TOL = 1e-12
 #: An uncontrolled motion is idle when no joint origin moves by more than this
@@ -194,11 +199,56 @@ class SubspaceClosure(LoopClosure):
 
 
 class SubspaceConstraints(LoopConstraints):
-    """LoopConstraints whose closures need frame rotations (subspace closures)."""
+    """LoopConstraints whose closures need frame rotations (subspace closures).
 
-    def __init__(self, closures: list[LoopClosure]):
+    Args:
+        extra_frames: frame ids the robot's batches must also read (those of a
+            :class:`MultiFrameTask` beyond its first frame).
+    """
+
+    def __init__(self, closures: list[LoopClosure], extra_frames=()):
         super().__init__(closures)
         self.rotational = True
+        self.frame_ids = self.frame_ids + [int(f) for f in extra_frames]
+
+
+class MultiFrameTask(TaskMap):
+    """Task coordinates taken from several frames (e.g. both feet of a biped).
+
+    Coordinates are named ``<frame>.<c>`` with c in x, y, z, rx, ry, rz (same
+    meaning as :class:`~parallel_dyn.task.TaskMap`, frame by frame).
+
+    Args:
+        parts: [(frame name, frame id, [coordinates])], at least one.
+    """
+
+    def __init__(self, parts):
+        self.parts = [(n, int(i), list(c)) for n, i, c in parts]
+        name, fid, coords = self.parts[0]
+        super().__init__(name, fid, coords)
+        self.maps = [TaskMap(n, i, c) for n, i, c in self.parts]
+        self.coordinates = [f"{n}.{c}" for n, _, cs in self.parts for c in cs]
+        self.size = len(self.coordinates)
+        self._has_rot = any(m.needs_rotation for m in self.maps)
+        self.frame_ids = [i for _, i, _ in self.parts]
+
+    def value_batch(self, fb: FrameBatch) -> np.ndarray:
+        return np.concatenate([m.value_batch(fb) for m in self.maps], axis=1)
+
+    def jacobian_batch(self, fb: FrameBatch) -> np.ndarray:
+        return np.concatenate([m.jacobian_batch(fb) for m in self.maps], axis=1)
+
+    def drift_batch(self, fb: FrameBatch) -> np.ndarray:
+        return np.concatenate([m.drift_batch(fb) for m in self.maps], axis=1)
+
+    def value(self, data: pin.Data) -> np.ndarray:
+        return np.concatenate([m.value(data) for m in self.maps])
+
+    def jacobian(self, model: pin.Model, data: pin.Data) -> np.ndarray:
+        return np.vstack([m.jacobian(model, data) for m in self.maps])
+
+    def drift(self, model: pin.Model, data: pin.Data) -> np.ndarray:
+        return np.concatenate([m.drift(model, data) for m in self.maps])
 
 
 # -- cuts: the declared (full) closures ------------------------------------------------------
@@ -324,7 +374,7 @@ def closure_bases(jacs: list[np.ndarray], probes: list[list[np.ndarray]] | None 
     for k, J in enumerate(jacs):
         span = np.hstack([J] + (list(probes[k]) if probes else []))
         U, s, _ = np.linalg.svd(span, full_matrices=False)
-        E = U[:, : _rank(s, scale)]
+        E = U[:, : int(np.sum(s > STRUCTURAL_TOL * max(s[0] if s.size else 0.0, 1e-300)))]
         if prev.shape[0] and E.shape[1]:
             Q, _ = np.linalg.qr(prev.T)
             Rk = E.T @ J
@@ -463,7 +513,7 @@ def _revolute_axis(jm) -> np.ndarray | None:
         if short == f"JointModel{tag}":
             return np.array(ax, float)
     if short == "JointModelRevoluteUnaligned":
-        return np.asarray(jm.axis, float)
+        return np.asarray(jm.extract().axis, float)
     return None
 
 
@@ -838,17 +888,21 @@ def parse_gepetto_spec(spec: dict, model: pin.Model, source: str) -> tuple[dict,
 
 # -- task coordinates -------------------------------------------------------------------------
 
-def _end_frames(model: pin.Model, cut_joints=frozenset()) -> list[int]:
+def _end_frames(model: pin.Model, q: np.ndarray) -> list[int]:
     """Candidate end-effector frames, best first: one BODY frame per massive body.
 
-    Order: bodies that carry no cut frame (in ``cut_joints``) first, then the
-    deepest (most joints to the root), then the heaviest. The frame is the body of
-    the joint's URDF child link when it can be told (its parent frame is the
-    joint's own frame or a fixed joint), else the first BODY frame on the joint.
+    Order: bodies whose centre of mass is farthest from the root joint's origin
+    first (feet, effectors), then the heaviest. The frame is the body of the joint's
+    URDF child link when it can be told (its parent frame is the joint's own frame
+    or a fixed joint), else the first BODY frame on the joint.
     """
+    data = model.createData()
+    pin.forwardKinematics(model, data, q)
+    origin = data.oMi[1].translation if model.njoints > 1 else np.zeros(3)
+    dist = {j: float(np.linalg.norm(data.oMi[j].act(model.inertias[j].lever) - origin))
+            for j in range(1, model.njoints)}
     joints = [j for j in range(1, model.njoints) if model.inertias[j].mass > 0]
-    joints.sort(key=lambda j: (j in cut_joints, -len(model.supports[j]),
-                               -model.inertias[j].mass, j))
+    joints.sort(key=lambda j: (-round(dist[j], 6), -model.inertias[j].mass, j))
     out = []
     for j in joints:
         bodies = [i for i, f in enumerate(model.frames)
@@ -864,40 +918,62 @@ def choose_task(model: pin.Model, closures: list[SubspaceClosure], q: np.ndarray
                 mobility: int) -> TaskMap:
     """The default task: a body's frame and ``mobility`` of its coordinates.
 
-    Bodies are tried in the order of :func:`_end_frames` (free deep bodies: a foot,
-    an effector); for each, every subset of ``mobility`` of the six coordinates is
+    Bodies are tried in the order of :func:`_end_frames` (farthest from the root:
+    a foot, an effector); for each, every subset of ``mobility`` of the six coordinates is
     scored by the inverse condition number of [K; J_task]; the first body with a
     full-rank subset wins, and among its subsets within a factor 0.3 of the best
-    score the one with the fewest rotations is taken.
+    score the one with the fewest rotations is taken. When no single body will do
+    (mobility above 6, or two legs), rows are added greedily from several bodies in
+    the same order (translations first) and a :class:`MultiFrameTask` is returned.
     Raises:
         RobotDescriptionError: no single body frame can describe the motion.
     """
     from .frames import FrameSampler
     data = model.createData()
     cons = SubspaceConstraints(closures)
-    leaves = _end_frames(model, frozenset(j for c in closures for j in (c.joint_a, c.joint_b)))
-    if mobility > 6 or not leaves:
-        raise RobotDescriptionError(model.name, [
-            f"the mechanism has mobility {mobility}: no single frame's coordinates describe "
-            "it; add end_effector: {frame: NAME, coordinates: [...]} to robot.yaml"])
+    leaves = _end_frames(model, q)
+    if not leaves:
+        raise RobotDescriptionError(model.name, ["the model has no massive body to take task "
+                                                 "coordinates from"])
     sampler = FrameSampler(cons.frame_ids + leaves, rotations=True, angular_velocity=False)
     fb = sampler.sample_positions(model, data, q[None])
     K = cons.jacobian_batch(fb)[0]
+    if mobility <= 6:
+        for fid in leaves:
+            Jf = fb.col("J", fid)[0]
+            scored = []
+            for rows in itertools.combinations(range(6), mobility):
+                A = np.vstack([K, Jf[list(rows)]])
+                s = np.linalg.svd(A, compute_uv=False)
+                scored.append((s[-1] / s[0] if s[0] > 0 else 0.0, rows))
+            best = max(sc for sc, _ in scored)
+            if best < 1e-6:
+                continue
+            good = [(sum(r >= 3 for r in rows), -sc, rows) for sc, rows in scored
+                    if sc >= 0.3 * best]
+            rows = min(good)[2]
+            return TaskMap(model.frames[fid].name, fid, [TASK_COORDINATES[r] for r in rows])
+    # several frames (e.g. two legs): add rows greedily, translations first, while they
+    # raise the rank of [K; rows]
+    chosen, parts, A = 0, [], K
+    scale = max(np.linalg.norm(K, 2), 1.0)
     for fid in leaves:
         Jf = fb.col("J", fid)[0]
-        scored = []
-        for rows in itertools.combinations(range(6), mobility):
-            A = np.vstack([K, Jf[list(rows)]])
-            s = np.linalg.svd(A, compute_uv=False)
-            scored.append((s[-1] / s[0] if s[0] > 0 else 0.0, rows))
-        best = max(sc for sc, _ in scored)
-        if best < 1e-6:
-            continue
-        good = [(sum(r >= 3 for r in rows), -sc, rows) for sc, rows in scored if sc >= 0.3 * best]
-        rows = min(good)[2]
-        return TaskMap(model.frames[fid].name, fid, [TASK_COORDINATES[r] for r in rows])
+        coords = []
+        for r in range(6):
+            if chosen == mobility:
+                break
+            trial = np.vstack([A, Jf[r]])
+            s = np.linalg.svd(trial, compute_uv=False)
+            if s[min(trial.shape) - 1] > 1e-6 * scale:
+                A, chosen = trial, chosen + 1
+                coords.append(TASK_COORDINATES[r])
+        if coords:
+            parts.append((model.frames[fid].name, fid, coords))
+        if chosen == mobility:
+            return MultiFrameTask(parts) if len(parts) > 1 else TaskMap(*parts[0])
     raise RobotDescriptionError(model.name, [
-        "no single body's coordinates describe the mechanism's motion; add "
+        f"no set of body frames describes the mechanism's motion (mobility {mobility}); add "
         "end_effector: {frame: NAME, coordinates: [...]} to robot.yaml"])
 
 
@@ -997,7 +1073,7 @@ def load_gepetto(folder: str | Path, spec: dict | None = None) -> ParallelRobot:
     actuated = parts["actuated"]
     robot = ParallelRobot(
         name=str(spec.get("name", folder.name)), model=model,
-        loops=SubspaceConstraints(red.closures),
+        loops=SubspaceConstraints(red.closures, getattr(task, "frame_ids", [task.frame_id])[1:]),
         actuation_sets={"name_mot": actuated},
         passive_joints=tuple(j for j in model.names[1:] if j not in actuated),
         task=task, working_modes={"neutral": WorkingMode("neutral", q, None)},
@@ -1038,7 +1114,8 @@ def cut_residual(robot: ParallelRobot, q: np.ndarray) -> float:
     return float(np.linalg.norm(np.concatenate(errs)))
 
 
-__all__ = ["Cut", "GEPETTO_TYPES", "JOINT_SUBSTITUTIONS", "ModelWarning", "Reduction",
+__all__ = ["Cut", "GEPETTO_TYPES", "JOINT_SUBSTITUTIONS", "ModelWarning", "MultiFrameTask",
+           "Reduction",
            "SubspaceClosure", "SubspaceConstraints", "assemble_cuts", "choose_task",
            "closure_bases", "cut_errors", "cut_residual", "load_gepetto", "load_visuals",
            "parse_end_effector", "parse_gepetto_spec", "reduce_mechanism", "substitute_joints"]
