@@ -1430,10 +1430,10 @@ class LiveViewer:
         self._root: Path | None = None
         self._old_sigterm = None
         self._closed = False
-        self._start_server(startup_timeout)
         atexit.register(self.close)
-        self._install_sigterm()
         try:
+            self._install_sigterm()
+            self._start_server(startup_timeout)
             with redirect_stdout(io.StringIO()):
                 self.vis = meshcat.Visualizer(zmq_url=self.zmq_url)
             self.scene = _Scene(self.vis, robot, geometry)

@@ -225,6 +225,14 @@ def test_load_motion_torques_only(rrr, rrr_motion, tmp_path):
         load_motion(rrr, tmp_path)
     m = load_motion(rrr, tmp_path, trajectory="spiral")
     np.testing.assert_allclose(m.q, result.motion.q, atol=1e-9)
+    # a trajectory.csv beside the results is tracked again, and must share their times
+    from parallel_dyn.report import write_csv
+    from parallel_dyn.trajectory import reference_spiral
+    write_csv(tmp_path / "trajectory.csv", *reference_spiral(len(result.t)).to_csv_rows())
+    np.testing.assert_allclose(load_motion(rrr, tmp_path).q, result.motion.q, atol=1e-9)
+    write_csv(tmp_path / "trajectory.csv", *reference_spiral(len(result.t) + 1).to_csv_rows())
+    with pytest.raises(ViewerError, match="share the time column"):
+        load_motion(rrr, tmp_path)
 
 
 def test_load_motion_rejects_mismatches(rrr, fivebar, rrr_motion, tmp_path):
