@@ -265,9 +265,12 @@ def load_sdf(path: str | Path, *, actuated: tuple[str, ...], lock_springs: bool 
     model, q = red.model, red.q
     model.gravity = pin.Motion(np.asarray(gravity, float), np.zeros(3))
     task = choose_task(model, red.closures, q, model.nv - sum(red.ranks.values()))
-    if red.locked or red.report["universal_joints"]:
-        warnings.warn(f"{path.name}: idle motions removed ({red.report})", ModelWarning,
-                      stacklevel=2)
+    changes = [f"locked {list(red.locked)}"] if red.locked else []
+    if red.report["universal_joints"]:
+        changes.append(f"spherical joint(s) {red.report['universal_joints']} made universal")
+    if changes:
+        warnings.warn(f"{path.name}: {'; '.join(changes)} (idle spins no actuator controls)",
+                      ModelWarning, stacklevel=2)
     robot = ParallelRobot(
         name=name or sdf["name"], model=model,
         loops=SubspaceConstraints(red.closures, getattr(task, "frame_ids", [task.frame_id])[1:]),

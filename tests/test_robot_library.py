@@ -223,3 +223,65 @@ def test_four_chain_platform_redundant_distribution():
     for res in (square, red):
         rt = round_trip(robot, motion, res.actuated, res.tau, res.loop_forces)
         assert rt.acceleration < 1e-8 and rt.loop_forces < 1e-8
+
+
+# -- Cassie (example-robot-data's cassie_v2.sdf, our SDF reader) -------------------------------
+
+def _cassie():
+    import warnings
+
+    from parallel_dyn.cassie import cassie_sdf_path, load_cassie
+    if cassie_sdf_path() is None:
+        pytest.skip("example-robot-data is not installed (pip install example-robot-data)")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return load_cassie()
+
+
+def test_cassie_both_legs_assemble():
+    from parallel_dyn.gepetto import cut_residual
+    robot = _cassie()
+    q = robot.working_mode().q_guess
+    assert np.abs(loop_residual(robot, q)).max() < 1e-10 and cut_residual(robot, q) < 1e-10
+    rows = robot.meta["reduction"]["rows_kept"]
+    for side in ("left", "right"):
+        # achilles rod at the hip: a spatial ball (3 rows); plantar rod at the foot: a ball
+        # in a planar four-bar (2 rows)
+        assert rows[f"{side}-pitch-rod-joint"] == 3 and rows[f"{side}-plantar-foot-joint"] == 2
+        assert f"{side}-knee-shin-joint" in robot.meta["locked_springs"]
+    assert robot.dof == len(robot.actuation()) == 10
+    assert {c.split(".")[0] for c in robot.task.coordinates} == {"left-foot", "right-foot"}
+
+
+def test_cassie_inverse_dynamics_energy_balance():
+    """Motor power = d/dt (kinetic + potential energy) along a small motor motion."""
+    robot = _cassie()
+    motion = actuated_motion(robot, amplitude=0.05, duration=0.5, samples=201)
+    res = inverse_dynamics(robot, motion, "non-redundant")
+    power = np.sum(res.tau * res.dynamics.actuated_rates, axis=1)
+    E = np.array([pin.computeMechanicalEnergy(robot.model, robot.data, q, v)
+                  for q, v in zip(motion.q, motion.v)])
+    dt = motion.t[1] - motion.t[0]
+    dE = (E[2:] - E[:-2]) / (2 * dt)
+    scale = np.abs(power).max()
+    assert scale > 1e-2
+    np.testing.assert_allclose(power[1:-1], dE, atol=2e-4 * scale)
+    rt = round_trip(robot, motion, res.actuated, res.tau, res.loop_forces)
+    assert rt.acceleration < 1e-8 and rt.loop_forces < 1e-8
+
+
+def test_sdf_reader_reports_every_problem(tmp_path):
+    from parallel_dyn.cassie import load_sdf
+    from parallel_dyn.errors import RobotDescriptionError
+    sdf = tmp_path / "bad.sdf"
+    sdf.write_text("""<sdf version="1.6"><model name="m">
+      <link name="a"><pose>0 0 0 0 0</pose></link><link name="b"/>
+      <joint name="j1" type="screw"><parent>a</parent><child>b</child></joint>
+      <joint name="j2" type="revolute"><parent>a</parent><child>c</child></joint>
+    </model></sdf>""")
+    with pytest.raises(RobotDescriptionError) as exc:
+        load_sdf(sdf, actuated=("j2",))
+    text = str(exc.value)
+    assert "<pose> must be 6 numbers" in text
+    assert "type 'screw' is not supported; valid: revolute, prismatic, fixed, ball" in text
+    assert "child link 'c' is not defined" in text

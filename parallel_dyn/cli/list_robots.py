@@ -1,26 +1,30 @@
-"""``parallel-dyn list``: the robot catalog."""
+"""``parallel-dyn list``: the robot catalog (built-in, third-party and SDF robots)."""
 from __future__ import annotations
 
 
 def add_parser(sub):
-    p = sub.add_parser("list", help="list the built-in robots with DOF, loops and actuation sets")
+    p = sub.add_parser("list", help="list every robot with DOF, loops, actuation sets and source")
     p.add_argument("--json", action="store_true", help="print the catalog as JSON")
     return p
 
 
 def run(args) -> int:
     import json
+    import warnings
 
     from ..catalog import catalog
-    entries = catalog()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # simplifications are in each entry's metadata
+        entries = catalog()
     if args.json:
-        print(json.dumps(entries, indent=2))
+        print(json.dumps(entries, indent=2, default=str))
         return 0
-    print(f"{'robot':<22} {'dof':>3} {'loops':>5} {'rows':>4}  actuation sets  [source]")
+    print(f"{'robot':<28} {'dof':>3} {'loops':>5} {'rows':>4} {'nv':>3}  actuation sets  [source]")
     for e in entries:
         if "error" in e:
-            print(f"{e['name']:<22} failed to load: {e['error']}")
+            print(f"{e['name']:<28} fails to load: {e['error'].splitlines()[0]}")
             continue
         sets = "; ".join(f"{k}: {','.join(v)}" for k, v in e["actuation_sets"].items())
-        print(f"{e['name']:<22} {e['dof']:>3} {e['loops']:>5} {e['constraint_rows']:>4}  {sets}  [{e['source']}]")
+        print(f"{e['name']:<28} {e['dof']:>3} {e['loops']:>5} {e['constraint_rows']:>4} "
+              f"{e['nv']:>3}  {sets}  [{e['source']}]")
     return 0

@@ -1,0 +1,159 @@
+"""The catalog: every robot loads (or fails for its documented reason) and passes the
+physics checks; ``parallel-dyn list`` and ``parallel-dyn check``.
+
+Physics per entry: loop residual after assembly below 1e-10; the mass matrix and
+RNEA agree (M a + h = rnea(q, v, a) to 1e-12 relative: a model whose joint
+subtrees are not contiguous breaks Pinocchio's crba); closure / task Jacobians and
+drift against central finite differences (h = 1e-6: ~1e-8 expected, bound 1e-6);
+inverse dynamics on a small actuated motion and the round trip through
+``pin.forwardDynamics`` below 1e-8 relative.
+"""
+from __future__ import annotations
+
+import json
+import shutil
+import warnings
+
+import numpy as np
+import pinocchio as pin
+import pytest
+import yaml
+
+from parallel_dyn.catalog import (_start_configuration, actuated_motion, catalog, entries,
+                                  jacobian_errors, load_entry, round_trip)
+from parallel_dyn.cli import main
+from parallel_dyn.description import robots_dir
+from parallel_dyn.errors import AssemblyError
+from parallel_dyn.kinematics import loop_residual
+from parallel_dyn.pipeline import inverse_dynamics
+
+pytestmark = pytest.mark.filterwarnings("ignore::parallel_dyn.gepetto.ModelWarning")
+#: Entries that cannot load, and why (docs/robot-library.md).
+KNOWN_FAILURES = {"gepetto/kangaroo_like": (AssemblyError, "cannot all be closed")}
+NAMES = [e.name for e in entries()]
+LOADABLE = [n for n in NAMES if n not in KNOWN_FAILURES]
+
+
+def test_catalog_covers_builtin_and_third_party():
+    names = set(NAMES)
+    builtin = {p.name for p in robots_dir().iterdir() if (p / "robot.yaml").is_file()}
+    assert builtin <= names
+    assert {"delta", "3rrr_platform", "4rrr_platform"} <= names
+    for e in catalog():
+        if e["name"] in KNOWN_FAILURES:
+            assert "error" in e
+        else:
+            assert "error" not in e, e
+            assert e["dof"] >= 1 and e["loops"] >= 1 and e["actuation_sets"]
+
+
+@pytest.mark.parametrize("name", sorted(KNOWN_FAILURES))
+def test_known_failures_fail_for_their_reason(name):
+    if name not in NAMES:
+        pytest.skip(f"{name} is not in this installation's catalog")
+    cls, text = KNOWN_FAILURES[name]
+    with pytest.raises(cls, match=text):
+        load_entry(name)
+
+
+@pytest.fixture(scope="module")
+def loaded():
+    cache = {}
+
+    def get(name):
+        if name not in cache:
+            cache[name] = load_entry(name)
+        return cache[name]
+    return get
+
+
+@pytest.mark.parametrize("name", LOADABLE)
+def test_entry_physics(name, loaded):
+    robot = loaded(name)
+    q = _start_configuration(robot, None)
+    assert np.abs(loop_residual(robot, q)).max() < 1e-10
+    model, data = robot.model, robot.model.createData()
+    rng = np.random.default_rng(0)
+    v, a = rng.normal(size=model.nv), rng.normal(size=model.nv)
+    M = pin.crba(model, data, q).copy()
+    M = np.triu(M) + np.triu(M, 1).T
+    b = pin.rnea(model, data, q, v, a)
+    assert np.abs(M @ a + pin.nle(model, data, q, v) - b).max() < 1e-12 * max(np.abs(b).max(), 1)
+    motion = actuated_motion(robot, amplitude=0.03, samples=7)
+    err = jacobian_errors(robot, motion.q[3], motion.v[3])
+    assert max(err.values()) < 1e-6, err
+    set_name = robot.actuation_name("non_redundant")
+    res = inverse_dynamics(robot, motion, "non-redundant", actuation=set_name)
+    rt = round_trip(robot, motion, res.actuated, res.tau, res.loop_forces)
+    assert rt.acceleration < 1e-8 and rt.loop_forces < 1e-8, rt
+
+
+def test_cli_list_text_and_json(capsys):
+    assert main(["list"]) == 0
+    text = capsys.readouterr().out
+    for name in NAMES:
+        assert name in text
+    for name in KNOWN_FAILURES:
+        if name in NAMES:
+            assert f"{name}" in text and "fails to load" in text
+    assert main(["list", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert [e["name"] for e in data] == NAMES
+    delta = next(e for e in data if e["name"] == "delta")
+    assert delta["dof"] == 3 and delta["loops"] == 6 and delta["constraint_rows"] == 18
+
+
+def test_cli_check_valid_robot(capsys):
+    assert main(["check", "3rrr_platform"]) == 0
+    out = capsys.readouterr().out
+    assert "valid; dof 3" in out and "round trip" in out
+
+
+def _bad_copy(tmp_path, name, edit):
+    folder = tmp_path / name
+    shutil.copytree(robots_dir() / "3rrr", folder)
+    spec = yaml.safe_load((folder / "robot.yaml").read_text())
+    edit(spec)
+    (folder / "robot.yaml").write_text(yaml.safe_dump(spec))
+    return folder
+
+
+def test_cli_check_lists_every_problem(tmp_path, capsys):
+    def loops(spec):
+        spec["loops"][0]["type"] = "hinge"
+        spec["loops"][1]["frame_b"] = "distal2"
+        spec["end_effector"]["coordinates"] = ["x", "q"]
+    folder = _bad_copy(tmp_path, "loops", loops)
+    assert main(["check", str(folder)]) == 1
+    err = capsys.readouterr().err
+    assert "3 problem(s)" in err
+    assert "unknown closure type 'hinge'; valid types: planar_point, point, revolute, frame" in err
+    assert "are on the same body" in err
+    assert "unknown coordinate(s) ['q']; the frame has: x, y, z, rx, ry, rz" in err
+    assert "checked once every loop is valid" in err
+
+    def actuation(spec):
+        spec["actuation"] = {"redundant": ["A1", "A2", "A3"], "one": ["A1"]}
+        spec["end_effector"]["coordinates"] = ["x", "q"]
+    folder = _bad_copy(tmp_path, "actuation", actuation)
+    assert main(["check", str(folder)]) == 1
+    err = capsys.readouterr().err
+    assert "2 problem(s)" in err
+    assert "actuation set 'one' has 1 actuators, fewer than the mobility 2" in err
+    assert "unknown coordinate(s) ['q']" in err
+
+
+def test_cli_check_gepetto_folder(tmp_path, capsys):
+    from parallel_dyn.catalog import thirdparty_dir
+    tp = thirdparty_dir()
+    if tp is None:
+        pytest.skip("example-parallel-robots not found beside the repository")
+    shutil.copy(tp / "robot_delta" / "robot.urdf", tmp_path / "robot.urdf")
+    spec = yaml.safe_load((tp / "robot_delta" / "robot.yaml").read_text())
+    spec["type"] = ["6d", "2d", "6d"]
+    spec["name_mot"] = ["mot1_rod1", "nope"]
+    (tmp_path / "robot.yaml").write_text(yaml.safe_dump(spec))
+    assert main(["check", str(tmp_path)]) == 1
+    err = capsys.readouterr().err
+    assert "unknown closure type '2d'; valid types: 3d, 3D, 6d, 6D" in err
+    assert "name_mot: unknown joint 'nope'" in err
