@@ -1380,7 +1380,8 @@ def export_html(robot: ParallelRobot, path: str | Path, *, motion: ViewerMotion 
 # Live viewer (a Meshcat server in a child process that never outlives this one)
 # --------------------------------------------------------------------------------------
 # The server boots through this stub: on Linux it asks the kernel for SIGTERM when its
-# parent dies (prctl PR_SET_PDEATHSIG), then runs meshcat's own server module.
+# parent dies (prctl PR_SET_PDEATHSIG), then runs meshcat's own server module on the
+# viewer's folder (the page with the legend), which it removes when it stops.
 _SERVER_BOOT = """\
 import os, sys
 parent, ROOT = int(sys.argv[1]), sys.argv[2]
@@ -1393,9 +1394,14 @@ if sys.platform.startswith("linux"):
 if os.getppid() != parent:
     sys.exit(0)
 sys.argv = ["meshcat-server"]
+import shutil, signal
+signal.signal(signal.SIGTERM, lambda signum, frame: sys.exit(128 + signum))
 from meshcat.servers import zmqserver
 zmqserver.VIEWER_ROOT = ROOT  # the page with the legend (a copy of meshcat's, see _LIVE_INDEX)
-zmqserver.main()
+try:
+    zmqserver.main()
+finally:  # also when the parent died without cleaning up
+    shutil.rmtree(ROOT, ignore_errors=True)
 """
 
 

@@ -306,6 +306,9 @@ def test_live_viewer_leaves_no_server(sig, code):
     try:
         servers = [p for p in _marked_processes(marker.encode()) if p != proc.pid]
         assert len(servers) == 1, f"expected one meshcat server, found {servers}"
+        argv = Path(f"/proc/{servers[0]}/cmdline").read_bytes().split(b"\0")
+        page_dir = Path(argv[argv.index(str(proc.pid).encode()) + 1].decode())
+        assert (page_dir / "index.html").is_file()
         with urllib.request.urlopen(url, timeout=10) as page:
             assert page.status == 200 and b"MeshCat" in page.read()
         proc.send_signal(sig)
@@ -316,6 +319,7 @@ def test_live_viewer_leaves_no_server(sig, code):
         while _marked_processes(marker.encode()) and time.monotonic() < deadline:
             time.sleep(0.1)
         assert _marked_processes(marker.encode()) == [], "a meshcat server outlived the command"
+        assert not page_dir.exists(), "the live page's temporary folder was left behind"
     finally:
         if proc.poll() is None:
             proc.kill()
