@@ -278,7 +278,7 @@ def load_mjcf(path: str | Path, spec: dict | None = None) -> ParallelRobot:
         task = choose_task(model, red.closures, q, model.nv - sum(red.ranks.values()))
     robot = ParallelRobot(
         name=str(spec.get("name", model.name or path.stem)), model=model,
-        loops=SubspaceConstraints(red.closures),
+        loops=SubspaceConstraints(red.closures, getattr(task, "frame_ids", [task.frame_id])[1:]),
         actuation_sets={k: tuple(v) for k, v in sets.items()},
         passive_joints=tuple(j for j in model.names[1:]
                              if j not in {a for v in sets.values() for a in v}),

@@ -33,9 +33,12 @@ def _bar(length):
 
 
 def five_bar_xml(gravity="0 0 0", key=True) -> str:
-    """The 5-bar of robots/5bar, two top-level chains closed by a site connect."""
+    """The 5-bar of robots/5bar, two top-level chains closed by a site connect.
+
+    The keyframe is robots/5bar's working mode (joints A1, B1, A2, B2 in both models).
+    """
     i_ee = 0.4 * 0.02 * 0.008**2
-    mode = "0.3377108752 1.5957989317 2.8038817784 -1.5957989317"
+    mode = " ".join(repr(float(x)) for x in load_robot("5bar").working_mode().q_guess)
     return f"""
 <mujoco model="fivebar_mjcf">
   <option gravity="{gravity}"/>
