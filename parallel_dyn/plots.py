@@ -31,13 +31,15 @@ def save(fig, path: Path, svg: bool = False) -> None:
     """Save a figure as PNG (and SVG beside it), atomically, then close it."""
     import os
     import tempfile
+
+    from .fileio import publish
     path = Path(path)
     for p, fmt in [(path, "png")] + ([(path.with_suffix(".svg"), "svg")] if svg else []):
         fd, tmp = tempfile.mkstemp(dir=p.parent, suffix=f".{fmt}")
         os.close(fd)
         try:
             fig.savefig(tmp, format=fmt, bbox_inches="tight")
-            os.replace(tmp, p)
+            publish(tmp, p)
         finally:
             Path(tmp).unlink(missing_ok=True)
     fig.clear()

@@ -6,6 +6,8 @@ Output contract (scripts and benchmarks read it):
 - ``joint_forces.csv``: ``t`` [s], then ``<joint>_fx, <joint>_fy, <joint>_fz`` per
   passive joint: the reaction force the joint transmits to its child body, world
   axes [N];
+- ``joints.csv``: ``t`` [s], then ``<joint>_q, <joint>_v, <joint>_a`` of every joint
+  [rad or m, /s, /s^2] (``<joint>_q0, _q1, ...`` for joints with several coordinates);
 - ``summary.json``: peaks per joint in N*m and micro-N*mm (the paper's unit), peak
   passive forces in N and micro-N, and the distribution's regularisation.
 Unit conversions happen here and nowhere else.
@@ -36,6 +38,24 @@ def write_csv(path: Path, header: list[str], table: np.ndarray) -> None:
 def write_json(path: Path, obj) -> None:
     """Atomically write JSON (indented)."""
     atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=False) + "\n")
+
+
+def joints_table(robot, motion) -> tuple[list[str], np.ndarray]:
+    """(header, table) of joints.csv: q, v, a of every joint along a motion."""
+    model = robot.model
+    header, cols = ["t"], [motion.t]
+    for j in range(1, model.njoints):
+        jm, name = model.joints[j], model.names[j]
+        if jm.nq == 1 and jm.nv == 1:
+            header += [f"{name}_q", f"{name}_v", f"{name}_a"]
+            cols += [motion.q[:, jm.idx_q], motion.v[:, jm.idx_v], motion.a[:, jm.idx_v]]
+            continue
+        header += [f"{name}_q{i}" for i in range(jm.nq)]
+        cols.append(motion.q[:, jm.idx_q:jm.idx_q + jm.nq])
+        for kind, arr in (("v", motion.v), ("a", motion.a)):
+            header += [f"{name}_{kind}{i}" for i in range(jm.nv)]
+            cols.append(arr[:, jm.idx_v:jm.idx_v + jm.nv])
+    return header, np.column_stack(cols)
 
 
 def torques_table(result: InverseDynamicsResult) -> tuple[list[str], np.ndarray]:
@@ -87,10 +107,16 @@ def result_summary(result: InverseDynamicsResult) -> dict:
     }
 
 
-def write_inverse_dynamics(result: InverseDynamicsResult, folder: Path, *, plots: bool = True) -> None:
-    """Write torques.csv, joint_forces.csv, summary.json (and PNG plots) into ``folder``."""
+def write_inverse_dynamics(result: InverseDynamicsResult, folder: Path, *, plots: bool = True,
+                           robot=None) -> None:
+    """Write torques.csv, joint_forces.csv, summary.json (and PNG plots) into ``folder``.
+
+    With ``robot``, also joints.csv (the joint motion, which the viewer replays).
+    """
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
+    if robot is not None:
+        write_csv(folder / "joints.csv", *joints_table(robot, result.motion))
     write_csv(folder / "torques.csv", *torques_table(result))
     write_csv(folder / "joint_forces.csv", *joint_forces_table(result))
     write_json(folder / "summary.json", result_summary(result))

@@ -26,8 +26,8 @@ from . import plots, singularity
 from .description import load_robot
 from .kinematics import track
 from .pipeline import InverseDynamicsResult, inverse_dynamics
-from .report import (NM_TO_UNMM, N_TO_UN, peaks, result_summary, write_csv,
-                     write_inverse_dynamics, write_json)
+from .report import (joints_table, peaks, result_summary, write_csv, write_inverse_dynamics,
+                     write_json)
 from .trajectory import reference_spiral
 
 #: Section 5 of the paper: (mode, objective); actuation follows the objective.
@@ -75,12 +75,7 @@ def run_paper_study(folder: Path, *, robot_name: str = "3rrr", samples: int = 10
     motion = track(robot, traj)
     header, table = traj.to_csv_rows()
     write_csv(folder / "trajectory.csv", header, table)
-    jh, jcols = ["t"], [motion.t]
-    for n in robot.joint_names:
-        i = robot.v_index(n)
-        jh += [f"{n}_q", f"{n}_v", f"{n}_a"]
-        jcols += [motion.q[:, robot.model.joints[robot.joint_id(n)].idx_q], motion.v[:, i], motion.a[:, i]]
-    write_csv(folder / "joints.csv", jh, np.column_stack(jcols))
+    write_csv(folder / "joints.csv", *joints_table(robot, motion))
     sing = singularity.along(robot, motion.q)
     sh, scols = ["t", "type_I"], [motion.t, sing["type_I"]]
     for s, vals in sing["type_II"].items():

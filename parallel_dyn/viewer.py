@@ -165,7 +165,8 @@ def read_joints_csv(robot: ParallelRobot, path: str | Path) -> tuple[np.ndarray,
     """Times and configurations from a ``joints.csv`` (t, <joint>_q, <joint>_v, <joint>_a).
 
     Every one-coordinate joint of the robot needs its ``<joint>_q`` column [rad or m];
-    other columns are ignored. Joints with several coordinates keep their neutral value.
+    joints with several coordinates are read from ``<joint>_q0, _q1, ...`` when present
+    (and keep their neutral value otherwise); other columns are ignored.
 
     Returns:
         (t [s], shape (n,); q, shape (n, nq)).
@@ -180,6 +181,9 @@ def read_joints_csv(robot: ParallelRobot, path: str | Path) -> tuple[np.ndarray,
     for j in range(1, model.njoints):
         jm = model.joints[j]
         if jm.nq != 1:
+            cols = [f"{model.names[j]}_q{i}" for i in range(jm.nq)]
+            if all(c in header for c in cols):
+                q[:, jm.idx_q:jm.idx_q + jm.nq] = table[:, [header.index(c) for c in cols]]
             continue
         col = f"{model.names[j]}_q"
         if col not in header:

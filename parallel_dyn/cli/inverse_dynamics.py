@@ -39,6 +39,6 @@ def run(args) -> int:
         result = inverse_dynamics(robot, traj, args.distribution, actuation=args.actuation,
                                   working_mode=args.working_mode, progress=advance)
     with output_directory(args.output) as stage:
-        write_inverse_dynamics(result, stage, plots=not args.no_plots)
-    info(f"wrote torques.csv, joint_forces.csv, summary.json to {Path(args.output)}")
+        write_inverse_dynamics(result, stage, plots=not args.no_plots, robot=robot)
+    info(f"wrote torques.csv, joint_forces.csv, joints.csv, summary.json to {Path(args.output)}")
     return 0
