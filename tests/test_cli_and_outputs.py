@@ -86,6 +86,12 @@ def test_inverse_dynamics_cli_output_contract(tmp_path, distribution):
         assert summary["torque_peak_uN_mm"][j] == pytest.approx(peak[j] * 1e9)
     fB1 = np.linalg.norm(forces[:, 1:4], axis=1).max()
     assert summary["passive_force_peak_uN"]["B1"] == pytest.approx(fB1 * 1e6)
+    header, joints = read_csv(out / "joints.csv")
+    assert header[:4] == ["t", "A1_q", "A1_v", "A1_a"] and "Py_a" in header
+    # the end-effector joints replay the trajectory itself
+    assert np.allclose(joints[:, header.index("Px_q")], traj.x[:, 0], atol=1e-12)
+    assert np.allclose(joints[:, header.index("Py_v")], traj.x_dot[:, 1], atol=1e-9)
+    assert oct((out / "torques.csv").stat().st_mode & 0o777) != oct(0o600)
 
 
 def test_five_bar_through_the_cli(tmp_path):
