@@ -106,7 +106,16 @@ def read_sdf(path: Path) -> tuple[dict, list[str]]:
                           [vals["ixy"], vals["iyy"], vals["iyz"]],
                           [vals["ixz"], vals["iyz"], vals["izz"]]])
             inertia = ip.act(pin.Inertia(_float(iner, "mass"), np.zeros(3), I))
-        links[name] = {"pose": pose, "inertia": inertia}
+        visuals = []
+        for k, vis in enumerate(link.findall("visual")):
+            uri = vis.findtext("geometry/mesh/uri")
+            if uri:
+                color = vis.findtext("material/ambient")
+                visuals.append({"name": vis.get("name") or f"{name}_visual{k}", "uri": uri.strip(),
+                                "pose": _pose(vis.findtext("pose"), f"link '{name}' visual",
+                                              problems),
+                                "rgba": [float(c) for c in color.split()] if color else None})
+        links[name] = {"pose": pose, "inertia": inertia, "visuals": visuals}
     joints = []
     for j in model.findall("joint"):
         name, jtype = j.get("name"), j.get("type")
@@ -131,6 +140,55 @@ def read_sdf(path: Path) -> tuple[dict, list[str]]:
                        "pose": _pose(j.findtext("pose"), where, problems), "axis": axis,
                        "axis_in_model": upm, "stiffness": _float(dyn, "spring_stiffness")})
     return {"name": model.get("name", path.stem), "links": links, "joints": joints}, problems
+
+
+def _resolve_uri(uri: str, sdf_path: Path) -> Path | None:
+    """A mesh file for an SDF ``model://`` or relative URI (searched upwards from the file)."""
+    rel = uri.split("://", 1)[1] if "://" in uri else uri
+    for base in [sdf_path.parent, *sdf_path.parents]:
+        cand = base / rel
+        if cand.is_file():
+            return cand
+    return None
+
+
+def sdf_visuals(model: pin.Model, sdf: dict, sdf_path: Path):
+    """The meshes of the SDF's links as a Pinocchio GeometryModel on ``model``.
+
+    Each link's BODY frame (kept by name through every reduction) carries its
+    meshes. Returns None with a ModelWarning when a mesh is missing or unreadable.
+    """
+    try:
+        import coal
+    except ImportError:
+        return None
+    geom = pin.GeometryModel()
+    loader = coal.MeshLoader()
+    for lname, link in sdf["links"].items():
+        fid = model.getFrameId(lname, pin.FrameType.BODY)
+        if fid >= model.nframes or not link["visuals"]:
+            continue
+        f = model.frames[fid]
+        for v in link["visuals"]:
+            path = _resolve_uri(v["uri"], sdf_path)
+            if path is None:
+                warnings.warn(f"{sdf_path.name}: mesh {v['uri']} not found; the robot has no "
+                              "visual model, its dynamics are unaffected", ModelWarning,
+                              stacklevel=3)
+                return None
+            try:
+                shape = loader.load(str(path), np.ones(3))
+            except (RuntimeError, ValueError) as exc:
+                warnings.warn(f"{sdf_path.name}: mesh {path} unreadable ({exc}); no visual "
+                              "model", ModelWarning, stacklevel=3)
+                return None
+            obj = pin.GeometryObject(v["name"], f.parentJoint, fid, f.placement * v["pose"],
+                                     shape, str(path), np.ones(3))
+            if v["rgba"] is not None and len(v["rgba"]) == 4:
+                obj.meshColor = np.array(v["rgba"])
+                obj.overrideMaterial = True
+            geom.addGeometryObject(obj)
+    return geom
 
 
 def _joint_model(jtype: str, axis: np.ndarray):
@@ -271,8 +329,9 @@ def load_sdf(path: str | Path, *, actuated: tuple[str, ...], lock_springs: bool 
     if changes:
         warnings.warn(f"{path.name}: {'; '.join(changes)} (idle spins no actuator controls)",
                       ModelWarning, stacklevel=2)
+    visual = sdf_visuals(model, sdf, path)
     robot = ParallelRobot(
-        name=name or sdf["name"], model=model,
+        name=name or sdf["name"], model=model, visual_model=visual,
         loops=SubspaceConstraints(red.closures, getattr(task, "frame_ids", [task.frame_id])[1:]),
         actuation_sets={"motors": tuple(actuated)},
         passive_joints=tuple(j for j in model.names[1:] if j not in actuated),

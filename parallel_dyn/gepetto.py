@@ -57,7 +57,7 @@ import numpy as np
 import pinocchio as pin
 
 from .closures import LoopClosure, LoopConstraints
-from .errors import AssemblyError, ParallelDynError, RobotDescriptionError, _choices
+from .errors import AssemblyError, RobotDescriptionError, _choices
 from .frames import FrameBatch, log3_batch
 from .robot import ParallelRobot, WorkingMode
 from .task import TASK_COORDINATES, TaskMap
@@ -411,7 +411,7 @@ class Reduction:
 
     Attributes:
         model: the (possibly reduced) tree; q: its assembled configuration (nq,);
-        closures: the subspace closures; visual_model: reduced visuals or None;
+        closures: the subspace closures;
         ranks: {cut name: independent rows kept}; locked: {joint: value [rad or m]};
         idle_levers: joint-origin motion of each idle direction [m/rad];
         residual: full cut error after assembly [m, rad].
@@ -420,7 +420,6 @@ class Reduction:
     model: pin.Model
     q: np.ndarray
     closures: list[SubspaceClosure]
-    visual_model: object | None
     ranks: dict = field(default_factory=dict)
     locked: dict = field(default_factory=dict)
     idle_levers: list = field(default_factory=list)
@@ -751,7 +750,7 @@ def reduce_mechanism(model: pin.Model, cuts: list[Cut], actuated: tuple[str, ...
                                         full.frame_a_id, full.frame_b_id, full.joint_a,
                                         full.joint_b, basis=E, parent_kind=c.kind))
     residual = float(np.linalg.norm(np.concatenate(errs)))
-    return Reduction(model, q, closures, None, ranks, locked, levers, residual, report)
+    return Reduction(model, q, closures, ranks, locked, levers, residual, report)
 
 
 # -- joint substitutions of the Gepetto format ----------------------------------------------

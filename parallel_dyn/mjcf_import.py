@@ -24,6 +24,7 @@ transmissions); a ``robot.yaml`` beside the file may name them instead, and add
 """
 from __future__ import annotations
 
+import importlib.util
 import io
 import os
 import tempfile
@@ -181,9 +182,7 @@ def inertias_from_mujoco(model: pin.Model, path: Path) -> list[str]:
 
 
 def _cuts(model: pin.Model, points, frames, equalities) -> list[Cut]:
-    """Frames at the equality anchors and the cuts between them."""
-    names = [n for tag, n, active in equalities]
-    tags = [tag for tag, n, active in equalities]
+    """Frames at the equality anchors and the cuts between them (inactive ones skipped)."""
     cuts = []
     pts, fms = list(points), list(frames)
     for tag, name, active in equalities:
@@ -195,7 +194,6 @@ def _cuts(model: pin.Model, points, frames, equalities) -> list[Cut]:
                                   (fb, c.joint2_id, c.joint2_placement)):
             model.addFrame(pin.Frame(fname, int(jid), place, pin.FrameType.OP_FRAME), False)
         cuts.append(Cut(name, fa, fb, EQUALITY_KINDS[tag]))
-    del names, tags
     return cuts
 
 
@@ -228,12 +226,9 @@ def load_mjcf(path: str | Path, spec: dict | None = None) -> ParallelRobot:
         if build_path != path:
             build_path.unlink(missing_ok=True)
     model.gravity = pin.Motion(facts["gravity"], np.zeros(3))
-    if not notes["inertia_corrected"]:
-        try:
-            import mujoco  # noqa: F401
-        except ImportError:
-            warnings.warn(f"{path}: mujoco is not installed, so inertia derived from geometry "
-                          "is not checked (pip install mujoco)", ModelWarning, stacklevel=2)
+    if importlib.util.find_spec("mujoco") is None:
+        warnings.warn(f"{path}: mujoco is not installed, so inertia derived from geometry "
+                      "is not checked (pip install mujoco)", ModelWarning, stacklevel=2)
     joints = list(model.names[1:])
     sets = spec.get("actuation") or {"actuators": facts["actuated"]}
     problems = []

@@ -13,7 +13,6 @@ differences with dt = 2.5 ms, whose truncation error is O(dt^2) ~ 1e-5 relative.
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -251,6 +250,13 @@ def test_cassie_both_legs_assemble():
         assert f"{side}-knee-shin-joint" in robot.meta["locked_springs"]
     assert robot.dof == len(robot.actuation()) == 10
     assert {c.split(".")[0] for c in robot.task.coordinates} == {"left-foot", "right-foot"}
+    # meshes from example-robot-data, placed where the SDF puts the links at q = 0
+    geom = robot.visual_model
+    assert geom is not None and geom.ngeoms == 23
+    gdata = geom.createData()
+    pin.updateGeometryPlacements(robot.model, robot.model.createData(), geom, gdata, q)
+    foot = gdata.oMg[geom.getGeometryId("left-foot_visual")].translation
+    np.testing.assert_allclose(foot, [-0.29886, 0.1305, -0.0045361], atol=1e-6)
 
 
 def test_cassie_inverse_dynamics_energy_balance():
