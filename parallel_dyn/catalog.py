@@ -119,8 +119,13 @@ def resolve(name_or_path: str | Path) -> ParallelRobot:
     if path.is_file() and path.suffix.lower() == ".sdf":
         from .cassie import load_cassie
         return load_cassie(path)
-    if not path.exists() and name in {e.name for e in entries() if e.kind != "builtin"}:
+    names = {e.name for e in entries()}
+    if not path.exists() and name in names and name not in builtin_robots():
         return load_entry(name)
+    if not path.exists() and name not in names:
+        raise UnknownNameError("robot", name, names,
+                               where="the catalog (parallel-dyn list); or give a robot folder, "
+                                     "an MJCF .xml or a Cassie .sdf file")
     return load_robot(name_or_path)
 
 

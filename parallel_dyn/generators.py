@@ -73,7 +73,7 @@ class FiveBarParameters:
     section: float = 40e-6
     density: float = 2700.0
     m_ee: float = 0.02
-    working_mode: tuple[int, ...] = (-1, 1)
+    working_mode: tuple[int, ...] = (1, -1)  # elbows out
     gravity: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 

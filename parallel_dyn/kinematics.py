@@ -283,6 +283,20 @@ def batched_solve(A: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     return x[..., 0] if vec else x
 
 
+def check_trajectory(robot: ParallelRobot, trajectory) -> None:
+    """Raise TrajectoryError unless the trajectory has the robot's task coordinates."""
+    want = list(robot.task.coordinates)
+    have = list(getattr(trajectory, "coordinates", ()))
+    n = len(trajectory.t)
+    shapes = [np.shape(getattr(trajectory, k)) for k in ("x", "x_dot", "x_ddot")]
+    if (have and have != want) or any(s != (n, len(want)) for s in shapes):
+        from .errors import TrajectoryError
+        raise TrajectoryError(
+            f"robot '{robot.name}' has task coordinates {want} (end-effector frame "
+            f"'{robot.task.frame}'), the trajectory has {have or [f'{s[1]} columns' for s in shapes[:1]]}: "
+            f"give t and, per coordinate c, the columns c, vc, ac")
+
+
 def track(robot: ParallelRobot, trajectory, *, working_mode: str | None = None,
           analytic: bool = True, progress=None) -> KinematicTrajectory:
     """Joint positions, velocities and accelerations along a task trajectory.
@@ -298,11 +312,13 @@ def track(robot: ParallelRobot, trajectory, *, working_mode: str | None = None,
         working_mode: name of the working mode (default: the robot's first).
         progress: optional callable(k) called after each sample's positions.
     Raises:
+        TrajectoryError: the trajectory's coordinates are not the robot's task coordinates.
         UnreachableError: a sample is outside the workspace (with its distance).
         SingularityError: the path crosses a type I singularity (branch change).
     """
     from . import analytic as analytic_mod
 
+    check_trajectory(robot, trajectory)
     model = robot.model
     mode = robot.working_mode(working_mode)
     t, x = np.asarray(trajectory.t, float), np.asarray(trajectory.x, float)

@@ -138,7 +138,7 @@ class ParallelRobot:
             "dof": self.dof,
             "nq": self.model.nq,
             "nv": self.model.nv,
-            "bodies": self.model.nbodies - 1,
+            "joints": self.model.njoints - 1,
             "loops": len(self.loops.closures),
             "constraint_rows": self.loops.rows,
             "actuation_sets": {k: list(v) for k, v in self.actuation_sets.items()},

@@ -38,14 +38,22 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None):
+    """Warnings as one line on stderr, without the library's source line."""
+    print(f"parallel-dyn: warning: {message}", file=sys.stderr)
+
+
 def _terminate(signum, frame):  # SIGTERM -> normal exit, so cleanups run
     raise SystemExit(128 + signum)
 
 
 def main(argv=None) -> int:
     """Entry point of ``parallel-dyn`` and ``python -m parallel_dyn``."""
+    import warnings
+
     from ..errors import ParallelDynError
     signal.signal(signal.SIGTERM, _terminate)
+    warnings.showwarning = _show_warning
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

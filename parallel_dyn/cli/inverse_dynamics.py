@@ -11,7 +11,8 @@ def add_parser(sub):
     p = sub.add_parser("inverse-dynamics", help="torques and joint forces of any robot along a trajectory",
                        description="Closed-loop inverse dynamics of ROBOT along a task trajectory, "
                                    "with the actuator torques distributed by ProxSuite.")
-    p.add_argument("robot", help="a robot name in robots/ or a path to a robot folder")
+    p.add_argument("robot", help="a catalog name (parallel-dyn list), a robot folder, or an "
+                                  "MJCF .xml / Cassie .sdf file")
     p.add_argument("--trajectory", required=True,
                    help="CSV with t and, per task coordinate c, columns c, vc, ac (SI units); "
                         "'spiral' for the paper's reference spiral")
@@ -25,12 +26,12 @@ def add_parser(sub):
 
 
 def run(args) -> int:
-    from ..description import load_robot
+    from ..catalog import resolve
     from ..fileio import output_directory
     from ..pipeline import inverse_dynamics
     from ..report import write_inverse_dynamics
     from ..trajectory import load_trajectory_csv, reference_spiral
-    robot = load_robot(args.robot)
+    robot = resolve(args.robot)
     if args.trajectory == "spiral":
         traj = reference_spiral()
     else:

@@ -11,7 +11,8 @@ def add_parser(sub):
                        description="Integrate the closed-loop equations of motion of ROBOT under the "
                                    "torques of FILE.csv (header t,<joint>,... [s, N*m], as written by "
                                    "inverse-dynamics) and write DIR/simulation.csv and DIR/summary.json.")
-    p.add_argument("robot", help="a robot name in robots/ or a path to a robot folder")
+    p.add_argument("robot", help="a catalog name (parallel-dyn list), a robot folder, or an "
+                                  "MJCF .xml / Cassie .sdf file")
     p.add_argument("--torques", required=True, help="torques CSV: t and one column per actuated joint")
     p.add_argument("-o", "--output", required=True, help="output folder")
     p.add_argument("--engine", choices=("pinocchio", "mujoco"), default="pinocchio",
@@ -38,12 +39,12 @@ def add_parser(sub):
 def run(args) -> int:
     import numpy as np
 
-    from ..description import load_robot
+    from ..catalog import resolve
     from ..errors import ParallelDynError
     from ..fileio import output_directory
     from ..forward import load_torques_csv, rest_state, simulate
     from ..report import write_csv, write_json
-    robot = load_robot(args.robot)
+    robot = resolve(args.robot)
     if args.dt is not None and not args.dt > 0:
         raise ParallelDynError(f"--dt must be a positive number of seconds, got {args.dt}")
     table, set_name = load_torques_csv(args.torques, robot, args.actuation)

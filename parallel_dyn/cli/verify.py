@@ -17,7 +17,8 @@ def add_parser(sub):
                                    "replay of the torques in our simulator and in MuJoCo: writes "
                                    "DIR/tracking.csv, DIR/verify.json, DIR/fig10_tracking.png and "
                                    "the replayed torques. Exit 1 if a target is missed.")
-    p.add_argument("robot", help="a robot name in robots/ or a path to a robot folder")
+    p.add_argument("robot", help="a catalog name (parallel-dyn list), a robot folder, or an "
+                                  "MJCF .xml / Cassie .sdf file")
     p.add_argument("--trajectory", required=True,
                    help="CSV with t and, per task coordinate c, columns c, vc, ac (SI units); "
                         "'spiral' for the paper's reference spiral")
@@ -37,7 +38,7 @@ def add_parser(sub):
 
 
 def run(args) -> int:
-    from ..description import load_robot
+    from ..catalog import resolve
     from ..distribution import OBJECTIVES
     from ..errors import ParallelDynError
     from ..fileio import output_directory
@@ -53,7 +54,7 @@ def run(args) -> int:
         if val is not None and not val > 0:
             raise ParallelDynError(f"{name} must be a positive number of seconds, got {val}")
     modes = list(OBJECTIVES) if "all" in args.distribution else list(dict.fromkeys(args.distribution))
-    robot = load_robot(args.robot)
+    robot = resolve(args.robot)
     traj = reference_spiral() if args.trajectory == "spiral" else \
         load_trajectory_csv(args.trajectory, robot.task.coordinates)
     with progress("verify", len(modes)) as advance:

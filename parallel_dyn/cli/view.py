@@ -29,7 +29,8 @@ def add_parser(sub):
         description="Show ROBOT in the browser with Meshcat: live (the URL is printed on stderr; "
                     "Ctrl-C stops it), or written to one HTML file that replays the motion offline. "
                     "See docs/viewing.md.")
-    p.add_argument("robot", help="a robot name in robots/ or a path to a robot folder")
+    p.add_argument("robot", help="a catalog name (parallel-dyn list), a robot folder, or an "
+                                  "MJCF .xml / Cassie .sdf file")
     p.add_argument("--motion", metavar="DIR",
                    help="a results folder: joints.csv (here or up to two levels above, as "
                         "'parallel-dyn paper' writes it), and optionally torques.csv and "
@@ -60,7 +61,7 @@ def add_parser(sub):
 def run(args) -> int:
     from pathlib import Path
 
-    from ..description import load_robot
+    from ..catalog import resolve
     from ..errors import ParallelDynError
     from ..viewer import LiveViewer, export_html, load_motion
 
@@ -68,7 +69,7 @@ def run(args) -> int:
         raise ParallelDynError(f"--frames must be at least 2, got {args.frames}")
     if args.trajectory is not None and args.motion is None:
         raise ParallelDynError("--trajectory only applies with --motion DIR")
-    robot = load_robot(args.robot)
+    robot = resolve(args.robot)
     motion = None
     if args.motion is not None:
         motion = load_motion(robot, args.motion, trajectory=args.trajectory, progress=progress)

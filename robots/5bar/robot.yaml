@@ -20,7 +20,7 @@ end_effector:
   coordinates: [x, y]
 working_modes:
   default:
-    configuration: {A1: 0.3377108752, B1: 1.5957989317, A2: 2.8038817784, B2: -1.5957989317}
+    configuration: {A1: 2.1603806696, B1: -1.5957989317, A2: 0.981211984, B2: 1.5957989317}
     task: [0.0, 0.3]
 analytic_ik:
   type: planar_rr_chains
@@ -31,10 +31,10 @@ analytic_ik:
     pivot: [-0.1, 0.0]
     l1: 0.2
     l2: 0.25
-    sign: -1
+    sign: 1
   - proximal: A2
     distal: B2
     pivot: [0.1, 0.0]
     l1: 0.2
     l2: 0.25
-    sign: 1
+    sign: -1
