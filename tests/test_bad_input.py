@@ -182,3 +182,14 @@ def test_cli_errors_exit_non_zero_without_partial_output(tmp_path):
     r = cli("inverse-dynamics", "nosuchrobot", "--trajectory", "spiral", "--distribution",
             "min-force", "-o", out)
     assert r.returncode == 2 and "valid robots: 3rrr" in r.stderr
+
+
+def test_trajectory_with_other_coordinates_than_the_robot(tmp_path):
+    from parallel_dyn.kinematics import track
+    robot = load_robot("3rrr_platform")  # task x, y, rz
+    with pytest.raises(TrajectoryError, match=r"task coordinates \['x', 'y', 'rz'\]"):
+        track(robot, reference_spiral(5))
+    r = cli("inverse-dynamics", "3rrr_platform", "--trajectory", "spiral", "--distribution",
+            "min-norm", "-o", tmp_path / "out")
+    assert r.returncode == 2 and "Traceback" not in r.stderr and "rz" in r.stderr
+    assert not (tmp_path / "out").exists()
