@@ -18,7 +18,8 @@ MODE_LABELS = {
 }
 
 
-def _plt():
+def pyplot():
+    """matplotlib.pyplot with the Agg backend and the project's figure style."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -49,7 +50,7 @@ def save(fig, path: Path, svg: bool = False) -> None:
 
 def plot_torques(results: dict, path: Path, *, paper_units: bool = False, svg: bool = False) -> None:
     """Actuator torques vs time, one panel per mode (paper Fig 7)."""
-    plt = _plt()
+    plt = pyplot()
     n = len(results)
     fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 3.2), squeeze=False, sharey=True)
     scale, unit = (NM_TO_UNMM, "µN·mm") if paper_units else (1.0, "N·m")
@@ -66,7 +67,7 @@ def plot_torques(results: dict, path: Path, *, paper_units: bool = False, svg: b
 def plot_passive_forces(results: dict, path: Path, *, paper_units: bool = False,
                         svg: bool = False) -> None:
     """Reaction-force magnitude at each passive joint vs time, one panel per mode (Figs 8-9)."""
-    plt = _plt()
+    plt = pyplot()
     n = len(results)
     fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 3.2), squeeze=False, sharey=True)
     scale, unit = (N_TO_UN, "µN") if paper_units else (1.0, "N")
@@ -82,7 +83,7 @@ def plot_passive_forces(results: dict, path: Path, *, paper_units: bool = False,
 
 def plot_trajectory(traj, path: Path, *, svg: bool = False) -> None:
     """End-effector path in the plane (Fig 3) and its velocity and acceleration (Fig 4)."""
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.4))
     axes[0].plot(traj.x[:, 0] * 1e3, traj.x[:, 1] * 1e3)
     axes[0].plot(traj.x[[0, -1], 0] * 1e3, traj.x[[0, -1], 1] * 1e3, "o")
@@ -107,7 +108,7 @@ def plot_joint_motion(motion, names_v: dict, path: Path, *, svg: bool = False) -
     Args:
         names_v: {joint name: index in v}.
     """
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.4))
     for name, i in names_v.items():
         axes[0].plot(motion.t, motion.v[:, i], label=name)
@@ -122,7 +123,7 @@ def plot_joint_motion(motion, names_v: dict, path: Path, *, svg: bool = False) -
 
 def plot_link_rates(t, rate: dict, acc: dict, path: Path, *, svg: bool = False) -> None:
     """Absolute link angular rates and accelerations (paper Figs 5-6)."""
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.4))
     for name in rate:
         axes[0].plot(t, rate[name], label=name)

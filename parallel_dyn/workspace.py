@@ -149,8 +149,8 @@ def plot_workspace(wmap: WorkspaceMap, path, *, sets=None, svg: bool = False,
         sets: actuation sets to show (one panel each); path_xy: optional path to overlay,
         shape (n, 2), in the map's axes units.
     """
-    from .plots import _plt, save
-    plt = _plt()
+    from .plots import pyplot, save
+    plt = pyplot()
     sets = list(wmap.type_II) if sets is None else list(sets)
     fig, axes = plt.subplots(1, len(sets), figsize=(5.4 * len(sets), 4.4), squeeze=False,
                              layout="constrained")

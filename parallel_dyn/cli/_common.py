@@ -9,8 +9,9 @@ from contextlib import contextmanager
 def progress(description: str, total: int):
     """A rich progress bar on stderr when it is a terminal; silent otherwise.
 
-    Yields a callable ``advance(k)`` to call with the index of the item just done
-    (items done = k + 1; called without argument, one more item is done).
+    Yields a callable ``advance(k)``: with an int, k is the index of the item just
+    done (items done = k + 1); with no argument or anything else (a stage name),
+    one more item is done. The library's ``progress=`` callbacks follow this.
     """
     if not sys.stderr.isatty():
         yield lambda k=None: None
@@ -21,7 +22,7 @@ def progress(description: str, total: int):
                   TimeRemainingColumn(), console=Console(stderr=True), transient=True) as bar:
         task = bar.add_task(description, total=total)
         def advance(k=None):
-            if k is None:
+            if not isinstance(k, int):
                 bar.advance(task)
             else:
                 bar.update(task, completed=k + 1)
