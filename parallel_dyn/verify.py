@@ -311,7 +311,7 @@ def write_verification(report: VerificationReport, folder: Path, *, primary: str
 
 def plot_tracking(mode: ModeVerification, coordinates, path: Path, *, svg: bool = False) -> None:
     """The paper's Fig 10 again: planned vs replayed coordinates, errors, loop residual."""
-    from .plots import MODE_LABELS, _plt, save
+    from .plots import MODE_LABELS, pyplot, save
     plt = pyplot()
     nc = len(coordinates)
     fig, axes = plt.subplots(3, nc, figsize=(4.6 * nc, 8.0), squeeze=False, sharex=True)
