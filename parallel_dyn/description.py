@@ -73,7 +73,8 @@ def resolve_robot_path(name_or_path: str | Path) -> Path:
                            where="robots/ (or give a path to a robot folder)")
 
 
-def _read_yaml(path: Path) -> dict:
+def read_yaml(path: Path) -> dict:
+    """A robot.yaml as a dict; RobotDescriptionError on unreadable or malformed YAML."""
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
@@ -85,6 +86,9 @@ def _read_yaml(path: Path) -> dict:
     if not isinstance(spec, dict):
         raise RobotDescriptionError(str(path.parent), [f"{path}: expected a mapping at the top level"])
     return spec
+
+
+_read_yaml = read_yaml  # transitional alias while importers move to read_yaml
 
 
 def build_tree_model(urdf: Path) -> pin.Model:
@@ -368,7 +372,7 @@ def load_robot(name_or_path: str | Path) -> ParallelRobot:
     """
     folder = resolve_robot_path(name_or_path)
     yaml_path = folder / "robot.yaml"
-    spec = _read_yaml(yaml_path)
+    spec = read_yaml(yaml_path)
     if "closed_loop" in spec:
         from .gepetto import load_gepetto
         return load_gepetto(folder, spec)

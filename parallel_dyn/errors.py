@@ -31,7 +31,8 @@ class URDFParseError(RobotDescriptionError):
     """The URDF file cannot be parsed; the parser's own message is kept."""
 
 
-def _choices(names: Iterable[str], limit: int = 40) -> str:
+def choices_text(names: Iterable[str], limit: int = 40) -> str:
+    """Sorted names joined by commas, cut after ``limit`` (for error messages)."""
     names = sorted(names)
     shown = ", ".join(names[:limit])
     return shown + (f", ... ({len(names) - limit} more)" if len(names) > limit else "")
@@ -46,7 +47,7 @@ class UnknownNameError(ParallelDynError):
         self.available = sorted(available)
         loc = f" in {where}" if where else ""
         super().__init__(
-            f"unknown {kind} '{name}'{loc}; valid {kind}s: {_choices(self.available)}"
+            f"unknown {kind} '{name}'{loc}; valid {kind}s: {choices_text(self.available)}"
         )
 
 
@@ -167,3 +168,6 @@ class ExportError(ParallelDynError):
 class ViewerError(ParallelDynError):
     """A view cannot be made: an invalid motion folder, a missing viewer package,
     or a Meshcat server that does not start. The message names what to fix."""
+
+
+_choices = choices_text  # transitional alias while importers move to choices_text
