@@ -235,6 +235,11 @@ class MultiFrameTask(TaskMap):
     def value_batch(self, fb: FrameBatch) -> np.ndarray:
         return np.concatenate([m.value_batch(fb) for m in self.maps], axis=1)
 
+    def error_batch(self, fb: FrameBatch, target: np.ndarray) -> np.ndarray:
+        cuts = np.cumsum([0] + [m.size for m in self.maps])
+        return np.concatenate([m.error_batch(fb, target[:, a:b])
+                               for m, a, b in zip(self.maps, cuts[:-1], cuts[1:])], axis=1)
+
     def jacobian_batch(self, fb: FrameBatch) -> np.ndarray:
         return np.concatenate([m.jacobian_batch(fb) for m in self.maps], axis=1)
 

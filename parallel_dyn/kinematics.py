@@ -69,7 +69,7 @@ def _newton(robot: ParallelRobot, q0: np.ndarray, with_task: bool, target: np.nd
         r = robot.loops.residual_batch(fb)[0]
         J = robot.loops.jacobian_batch(fb)[0]
         if with_task:
-            r = np.concatenate([r, robot.task.value_batch(fb)[0] - target])
+            r = np.concatenate([r, robot.task.error_batch(fb, target[None])[0]])
             J = np.vstack([J, robot.task.jacobian_batch(fb)[0]])
         res = float(np.linalg.norm(r))
         if res < tol or it == max_iter:
@@ -167,21 +167,24 @@ def distance_to_workspace(robot: ParallelRobot, x: np.ndarray, q_guess: np.ndarr
     Returns:
         (distance [task units], closest task point, shape (n_task,)).
     """
-    model, data = robot.model, robot.data
+    model, data, sampler = robot.model, robot.data, robot.frame_sampler
     x = np.asarray(x, float)
     q = np.asarray(q_guess, float).copy()
     w = 1e4
     mu = 1e-3
+
+    def residual(qq):
+        fb = sampler.sample_positions(model, data, qq[None])
+        r = np.concatenate([w * robot.loops.residual_batch(fb)[0],
+                            robot.task.error_batch(fb, x[None])[0]])
+        return r, fb
+
     for _ in range(max_iter):
-        update_kinematics(robot, q)
-        r = np.concatenate([w * robot.loops.residual(data), robot.task.value(data) - x])
-        J = np.vstack([w * robot.loops.jacobian(model, data), robot.task.jacobian(model, data)])
-        H = J.T @ J
-        g = J.T @ r
-        dq = -np.linalg.solve(H + mu * np.eye(model.nv), g)
+        r, fb = residual(q)
+        J = np.vstack([w * robot.loops.jacobian_batch(fb)[0], robot.task.jacobian_batch(fb)[0]])
+        dq = -np.linalg.solve(J.T @ J + mu * np.eye(model.nv), J.T @ r)
         q_new = pin.integrate(model, q, dq)
-        update_kinematics(robot, q_new)
-        r_new = np.concatenate([w * robot.loops.residual(data), robot.task.value(data) - x])
+        r_new, _ = residual(q_new)
         if r_new @ r_new < r @ r:
             q, mu = q_new, max(mu / 3, 1e-12)
             if np.linalg.norm(dq) < 1e-13:
@@ -190,9 +193,8 @@ def distance_to_workspace(robot: ParallelRobot, x: np.ndarray, q_guess: np.ndarr
             mu *= 4
             if mu > 1e12:
                 break
-    update_kinematics(robot, q)
-    reached = robot.task.value(data)
-    return float(np.linalg.norm(reached - x)), reached
+    r, fb = residual(q)
+    return float(np.linalg.norm(r[robot.loops.rows:])), robot.task.value_batch(fb)[0]
 
 
 def task_velocity_matrix(robot: ParallelRobot) -> np.ndarray:
@@ -343,7 +345,7 @@ def track(robot: ParallelRobot, trajectory, *, working_mode: str | None = None,
         q = predicted
         fb = sampler.sample_positions(model, robot.data, q)
         res = np.linalg.norm(np.concatenate(
-            [robot.loops.residual_batch(fb), robot.task.value_batch(fb) - x], axis=1), axis=1)
+            [robot.loops.residual_batch(fb), robot.task.error_batch(fb, x)], axis=1), axis=1)
         bad = np.nonzero(~(res < POSITION_TOL))[0]
         for k in bad:
             q[k] = newton(int(k), q[k])

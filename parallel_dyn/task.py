@@ -1,10 +1,18 @@
 """Task coordinates of the end-effector frame.
 
 Coordinates are components of the frame's world pose: ``x, y, z`` are its origin
-[m]; ``rx, ry, rz`` are the components of ``log3(R)`` [rad] (for a rotation about
-one fixed axis, as in planar mechanisms, this is the rotation angle). Velocities
-are the world-aligned linear and angular velocity components, so ``rz_dot`` is
-the angular rate about z [rad/s].
+[m]; ``rx, ry, rz`` are the components of the rotation vector ``r = log3(R)`` [rad]
+(for a rotation about one fixed axis, as in planar mechanisms, the rotation angle).
+Velocities and accelerations are the world-aligned linear and angular velocity
+and acceleration components: ``vrz`` is the angular rate about z [rad/s], which is
+the derivative of ``rz`` only for rotations about a fixed axis.
+
+Position solvers therefore do not subtract rotation vectors: the task *error*
+of a configuration against a target ``r*`` is, for the rotation rows, the world
+orientation error ``log3(R exp3(r*)^T)`` (unlisted rotation components of r*
+taken as zero), whose derivative at the target is exactly the angular velocity,
+i.e. the rows of :meth:`TaskMap.jacobian`. Newton on this error converges
+quadratically for any orientation.
 """
 from __future__ import annotations
 
@@ -44,8 +52,30 @@ class TaskMap:
         rot = log3_batch(fb.col("R", self.frame_id)) if self._has_rot else np.zeros_like(p)
         return np.concatenate([p, rot], axis=1)[:, self.rows]
 
+    def error_batch(self, fb: FrameBatch, target: np.ndarray) -> np.ndarray:
+        """Task error against targets, shape (n, n_task) -> (n, n_task) [m, rad].
+
+        Translation rows: position minus target. Rotation rows: components of the
+        world orientation error log3(R exp3(r*)^T) (see the module docstring).
+        """
+        target = np.asarray(target, float)
+        p = fb.col("p", self.frame_id)
+        err = np.zeros((len(p), 6))
+        err[:, :3] = p
+        lin = self.rows < 3
+        if self._has_rot:
+            r_star = np.zeros((len(p), 3))
+            rot = ~lin
+            r_star[:, self.rows[rot] - 3] = target[:, rot]
+            R = fb.col("R", self.frame_id)
+            E = np.array([Rk @ pin.exp3(rk).T for Rk, rk in zip(R, r_star)]).reshape(len(p), 3, 3)
+            err[:, 3:] = log3_batch(E)
+        out = err[:, self.rows]
+        out[:, lin] -= target[:, lin]
+        return out
+
     def jacobian_batch(self, fb: FrameBatch) -> np.ndarray:
-        """J_task, shape (n, n_task, nv)."""
+        """J_task, shape (n, n_task, nv): d(error)/dq at zero error (angular velocity rows)."""
         return fb.col("J", self.frame_id)[:, self.rows]
 
     def drift_batch(self, fb: FrameBatch) -> np.ndarray:

@@ -77,3 +77,27 @@ def test_wrench_map_is_the_dual_of_the_jacobian(kind):
     Jb = pin.getFrameJacobian(model, data, fb, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
     gen = Ja.T @ force.vector - Jb.T @ force.vector  # frames coincide: same point and axes
     assert np.allclose(gen, K.T @ lam, atol=1e-10)
+
+
+def test_task_error_derivative_is_the_task_jacobian_for_any_orientation():
+    """Rotation coordinates: d(error)/dq at the target equals J_task (angular velocity rows),
+    for a general 3-D orientation, so Newton on the error is quadratic."""
+    from parallel_dyn.frames import FrameSampler
+    from parallel_dyn.task import TaskMap
+    model, data, q0, fa, fb_id = spatial_model_with_closed_frames()
+    task = TaskMap("fb", fb_id, ["x", "y", "z", "rx", "ry", "rz"])
+    sampler = FrameSampler([fb_id], rotations=True, angular_velocity=False)
+
+    def batch(q):
+        return sampler.sample_positions(model, data, np.atleast_2d(q))
+
+    target = task.value_batch(batch(q0))  # the pose at q0, whatever its orientation
+    assert np.linalg.norm(target[0, 3:]) > 0.5  # a genuinely 3-D rotation
+    assert np.abs(task.error_batch(batch(q0), target)).max() < 1e-12
+    J = task.jacobian_batch(batch(q0))[0]
+    h = 1e-6
+    for _ in range(3):
+        dq = RNG.normal(size=model.nv)
+        ep = task.error_batch(batch(pin.integrate(model, q0, h * dq)), target)[0]
+        em = task.error_batch(batch(pin.integrate(model, q0, -h * dq)), target)[0]
+        assert np.abs((ep - em) / (2 * h) - J @ dq).max() < 1e-7 * max(1.0, np.abs(J @ dq).max())
