@@ -108,6 +108,18 @@ def test_cli_check_valid_robot(capsys):
     assert "valid; dof 3" in out and "round trip" in out
 
 
+def test_cli_check_exit_status(capsys):
+    """0 valid, 3 the robot has problems (the check ran), 2 nothing to check (bad PATH)."""
+    assert main(["check", "no_such_robot"]) == 2
+    err = capsys.readouterr().err
+    assert "unknown robot 'no_such_robot'" in err and "3rrr" in err
+    failing = next(iter(sorted(KNOWN_FAILURES)))
+    if failing not in NAMES:
+        pytest.skip(f"{failing} is not in this installation's catalog")
+    assert main(["check", failing, "--no-physics"]) == 3
+    assert "1 problem(s)" in capsys.readouterr().err
+
+
 def _bad_copy(tmp_path, name, edit):
     folder = tmp_path / name
     shutil.copytree(robots_dir() / "3rrr", folder)
@@ -123,7 +135,7 @@ def test_cli_check_lists_every_problem(tmp_path, capsys):
         spec["loops"][1]["frame_b"] = "distal2"
         spec["end_effector"]["coordinates"] = ["x", "q"]
     folder = _bad_copy(tmp_path, "loops", loops)
-    assert main(["check", str(folder)]) == 1
+    assert main(["check", str(folder)]) == 3
     err = capsys.readouterr().err
     assert "3 problem(s)" in err
     assert "unknown closure type 'hinge'; valid types: planar_point, point, revolute, frame" in err
@@ -135,7 +147,7 @@ def test_cli_check_lists_every_problem(tmp_path, capsys):
         spec["actuation"] = {"redundant": ["A1", "A2", "A3"], "one": ["A1"]}
         spec["end_effector"]["coordinates"] = ["x", "q"]
     folder = _bad_copy(tmp_path, "actuation", actuation)
-    assert main(["check", str(folder)]) == 1
+    assert main(["check", str(folder)]) == 3
     err = capsys.readouterr().err
     assert "2 problem(s)" in err
     assert "actuation set 'one' has 1 actuators, fewer than the mobility 2" in err
@@ -152,7 +164,7 @@ def test_cli_check_gepetto_folder(tmp_path, capsys):
     spec["type"] = ["6d", "2d", "6d"]
     spec["name_mot"] = ["mot1_rod1", "nope"]
     (tmp_path / "robot.yaml").write_text(yaml.safe_dump(spec))
-    assert main(["check", str(tmp_path)]) == 1
+    assert main(["check", str(tmp_path)]) == 3
     err = capsys.readouterr().err
     assert "unknown closure type '2d'; valid types: 3d, 3D, 6d, 6D" in err
     assert "name_mot: unknown joint 'nope'" in err

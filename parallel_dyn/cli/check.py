@@ -7,7 +7,9 @@ that are valid are still assembled to report mobility and actuation problems too
 A valid robot then goes through the physics smoke checks (``--no-physics`` skips
 them): loop residual after assembly, closure / task Jacobians and drift against
 finite differences, and the inverse-then-forward dynamics round trip on a small
-motion of the actuated joints. Exit status: 0 valid, 1 problems found.
+motion of the actuated joints. Exit status: 0 valid; 3 problems found (the check ran,
+its verdict is negative); 2 a user error (PATH is neither a file, a folder nor a
+catalog name).
 """
 from __future__ import annotations
 
@@ -21,7 +23,8 @@ ROUND_TRIP_BOUND = 1e-8
 def add_parser(sub):
     p = sub.add_parser("check", help="validate a robot folder and list every problem found",
                        description="Validate a robot (folder, MJCF file or catalog name), list "
-                                   "every problem, then run the physics smoke checks.")
+                                   "every problem, then run the physics smoke checks. Exit "
+                                   "status 0 valid, 3 problems found, 2 unknown PATH.")
     p.add_argument("path", help="a robot folder (robot.urdf + robot.yaml), an MJCF .xml file, "
                                 "a built-in or catalog name")
     p.add_argument("--no-physics", action="store_true",
@@ -122,7 +125,7 @@ def run(args) -> int:
     from pathlib import Path
 
     from ..catalog import resolve
-    from ..errors import ParallelDynError, RobotDescriptionError
+    from ..errors import ParallelDynError, RobotDescriptionError, UnknownNameError
     problems: list[str] = []
     partial_notes: list[str] = []
     robot = None
@@ -136,6 +139,10 @@ def run(args) -> int:
                 more, later = partial_problems(args.path)
                 problems += [p for p in more if p not in problems]
                 partial_notes = later
+        except UnknownNameError as exc:
+            if exc.kind in ("robot", "catalog robot") and exc.name == str(args.path):
+                raise  # nothing to check: a user error (exit 2)
+            problems = [str(exc)]
         except ParallelDynError as exc:
             problems = [str(exc)]
     notes = [str(w.message) for w in caught] + partial_notes
@@ -149,7 +156,7 @@ def run(args) -> int:
         print(f"{args.path}: {len(problems)} problem(s)", file=sys.stderr)
         for p in problems:
             print(f"  - {p}", file=sys.stderr)
-        return 1
+        return 3  # the check ran, its verdict is negative
     s = robot.summary()
     print(f"{args.path}: valid; dof {s['dof']}, {s['loops']} loop(s) ({s['constraint_rows']} rows), "
           f"actuation sets {s['actuation_sets']}")

@@ -1,7 +1,7 @@
 """``parallel-dyn verify ROBOT --trajectory FILE.csv --distribution MODE -o DIR``.
 
-Exit status: 0 when every target is met, 1 when the files are written but a target
-is missed (see DIR/verify.json), 2 on a user error (nothing written).
+Exit status: 0 when every target is met; 3 when the files are written but a target
+is missed (see DIR/verify.json); 2 on a user error (nothing written).
 """
 from __future__ import annotations
 
@@ -16,7 +16,8 @@ def add_parser(sub):
                        description="Inverse dynamics of ROBOT along a trajectory, then an open-loop "
                                    "replay of the torques in our simulator and in MuJoCo: writes "
                                    "DIR/tracking.csv, DIR/verify.json, DIR/fig10_tracking.png and "
-                                   "the replayed torques. Exit 1 if a target is missed.")
+                                   "the replayed torques. Exit status 0 when every target is "
+                                   "met, 3 when one is missed (files written), 2 on bad input.")
     p.add_argument("robot", help="a catalog name (parallel-dyn list), a robot folder, or an "
                                   "MJCF .xml / Cassie .sdf file")
     p.add_argument("--trajectory", required=True,
@@ -74,5 +75,5 @@ def run(args) -> int:
     info(f"wrote tracking.csv, verify.json to {Path(args.output)}")
     if not summary["all_targets_met"]:
         info("some verification targets are NOT met: see verify.json")
-        return 1
+        return 3  # the command ran, its verdict is negative
     return 0
