@@ -386,12 +386,32 @@ def substeps(t_a: float, t_b: float, dt: float) -> tuple[int, float]:
 
 
 def resolve_time_span(torques, t0, t_end, dt) -> tuple[float, float, float]:
-    """(t0, t_end, dt): defaults from a torque table (its span, its sample interval)."""
+    """(t0, t_end, dt): defaults from a torque table (its span, its sample interval).
+
+    Raises:
+        TorqueInputError: a span that leaves a torque table (t0 before its first
+            sample or t_end after its last, beyond the table's 1e-9 relative margin):
+            there are no torques to integrate there.
+        SimulationError: a missing t_end or dt for a torque function, a bad step or
+            t_end not after t0.
+    """
     t0 = (torques.t_start if torques.t_start is not None else 0.0) if t0 is None else float(t0)
     if t_end is None:
         if torques.t_end is None:
             raise SimulationError("t_end is required with torques given as a function")
         t_end = torques.t_end
+    t_end = float(t_end)
+    if torques.t is not None:
+        lo, hi = torques.t_start, torques.t_end
+        margin = 1e-9 * (hi - lo)  # as TorqueTable.__call__
+        if t_end > hi + margin:
+            raise TorqueInputError(f"{torques.source}: the torques end at t = {hi!r} s, before "
+                                   f"the requested end time {t_end!r} s; give an end time "
+                                   f"<= {hi!r} s or torques up to {t_end!r} s")
+        if t0 < lo - margin:
+            raise TorqueInputError(f"{torques.source}: the torques start at t = {lo!r} s, after "
+                                   f"the requested start time {t0!r} s; give torques from "
+                                   f"{t0!r} s")
     if dt is None:
         if torques.t is None:
             raise SimulationError("dt is required with torques given as a function")

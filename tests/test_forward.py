@@ -335,6 +335,36 @@ def test_columns_checked_against_the_requested_actuation(rrr, tmp_path, good_row
     assert np.array_equal(table2.tau, table.tau)
 
 
+@pytest.mark.parametrize("engine", ["pinocchio", "mujoco"])
+@pytest.mark.parametrize("use_dt", [False, True])
+def test_span_beyond_the_torque_table_is_refused(rrr, tmp_path, good_rows, engine, use_dt):
+    """An end time after the last torque sample (with or without --dt, in both engines)
+    is refused before integrating, naming the table's end; so is a start before it."""
+    if engine == "mujoco":
+        pytest.importorskip("mujoco")
+    path = write_rows(tmp_path / "t.csv", good_rows)
+    table, name = load_torques_csv(path, rrr)
+    q0, v0 = rest_state(rrr)
+    dt = {"dt": float(np.diff(table.t).min())} if use_dt else {}
+    later = table.t_end + 10 * float(np.diff(table.t).max())
+    with pytest.raises(TorqueInputError, match=rf"end at t = {table.t_end!r} s") as info:
+        simulate(rrr, table, q0=q0, v0=v0, actuation=name, engine=engine, t_end=later, **dt)
+    assert repr(later) in str(info.value)
+    with pytest.raises(TorqueInputError, match=rf"start at t = {table.t_start!r} s"):
+        simulate(rrr, table, q0=q0, v0=v0, actuation=name, engine=engine,
+                 t0=table.t_start - 1.0, **dt)
+    out = tmp_path / "out"
+    r = cli("simulate", "3rrr", "--torques", path, "--engine", engine, "--t-end", later,
+            *(["--dt", dt["dt"]] if use_dt else []), "-o", out)
+    assert r.returncode == 2, r.stderr
+    assert f"end at t = {table.t_end!r} s" in r.stderr and "Traceback" not in r.stderr
+    assert not out.exists()
+    # the table's own end (within its margin) is accepted
+    res = simulate(rrr, table, q0=q0, v0=v0, actuation=name, engine=engine,
+                   t_end=table.t_end * (1 + 1e-12), **dt)
+    assert res.t[-1] == pytest.approx(table.t_end, rel=1e-9)
+
+
 def test_torque_function_is_checked(rrr):
     q0, v0 = rest_state(rrr)
     with pytest.raises(TorqueInputError, match="returned 2 torques"):

@@ -25,7 +25,8 @@ def add_parser(sub):
                                         "state and report the end-effector error against it "
                                         "(default: the working mode at rest)")
     p.add_argument("--working-mode", help="working mode name (default: the robot's first)")
-    p.add_argument("--t-end", type=float, help="end time [s] (default: the last torque sample)")
+    p.add_argument("--t-end", type=float, help="end time [s] (default and largest: the last torque sample; a later "
+                        "time is refused, as there are no torques to integrate)")
     p.add_argument("--method", choices=("rk4", "ab4"), default="rk4",
                    help="our integrator: rk4 (default) or ab4 (Adams-Bashforth, 1 evaluation/step)")
     p.add_argument("--dynamics", choices=("kkt", "rigid"), default="kkt",
