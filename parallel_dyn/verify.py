@@ -253,20 +253,21 @@ def verify(robot: ParallelRobot, trajectory, objectives=("min-force",), *,
         trajectory: a TaskTrajectory or a tracked KinematicTrajectory.
         objectives: distribution objectives to verify.
         results: already computed {objective: InverseDynamicsResult} to reuse.
-        progress: optional callable(message) after each mode.
+        progress: optional callable(k) after each objective, k its index in
+            ``objectives`` (the library's convention: the index of the item just done).
     """
     from .kinematics import KinematicTrajectory, track
     motion = trajectory if isinstance(trajectory, KinematicTrajectory) else \
         track(robot, trajectory, working_mode=working_mode)
     report = VerificationReport(robot.name, tuple(robot.task.coordinates))
-    for objective in objectives:
+    for k, objective in enumerate(objectives):
         res = (results or {}).get(objective)
         if res is None:
             res = inverse_dynamics(robot, motion, objective, actuation=actuation)
         report.modes[objective] = replay(robot, res, engines=engines, dt=dt, mujoco_dt=mujoco_dt,
                                          id_samples=id_samples)
         if progress is not None:
-            progress(objective)
+            progress(k)
     return report
 
 

@@ -174,6 +174,19 @@ def test_mujoco_divergence_and_bad_start(rrr):
         simulate(rrr, lambda t: np.zeros(3), q0=bad, v0=v0, t_end=0.01, dt=1e-4, engine="mujoco")
 
 
+def test_verify_progress_reports_the_index_of_each_objective(spiral_results):
+    """progress(k) gets the index of the objective just done, like every library callback
+    (the CLI's bar shows k + 1 done)."""
+    from parallel_dyn.verify import verify
+    modes = ("min-force", "non-redundant")
+    robot, res = spiral_results["3rrr", modes[0]]
+    calls = []
+    report = verify(robot, res.motion, modes, engines=("pinocchio",), id_samples=0,
+                    results={m: spiral_results["3rrr", m][1] for m in modes},
+                    progress=calls.append)
+    assert calls == [0, 1] and list(report.modes) == list(modes)
+
+
 # -- CLI -----------------------------------------------------------------------------------
 def test_cli_simulate_in_mujoco(spiral_results, tmp_path):
     robot, res = spiral_results["3rrr", "min-force"]
@@ -205,6 +218,47 @@ def test_cli_verify(tmp_path):
     assert {"ex_pinocchio", "ey_mujoco", "loop_mujoco"} <= set(header)
     assert (out / "fig10_tracking.png").stat().st_size > 10_000
     assert (out / "torques.csv").exists()
+
+
+def cli_with_tty_stderr(*args):
+    """Run the CLI with stderr on a pseudo-terminal (so the progress bar is drawn):
+    (exit status, what the terminal received)."""
+    import os
+    import pty
+    import threading
+    master, slave = pty.openpty()
+    chunks = []
+
+    def drain():
+        while True:
+            try:
+                data = os.read(master, 4096)
+            except OSError:  # EIO once the child has closed the terminal
+                return
+            if not data:
+                return
+            chunks.append(data)
+    reader = threading.Thread(target=drain, daemon=True)
+    reader.start()
+    try:
+        r = subprocess.run([sys.executable, "-m", "parallel_dyn", *map(str, args)],
+                           stdout=subprocess.PIPE, stderr=slave, timeout=300)
+    finally:
+        os.close(slave)
+        reader.join(10)
+        os.close(master)
+    return r.returncode, b"".join(chunks).decode(errors="replace")
+
+
+def test_cli_verify_on_a_terminal(tmp_path):
+    """With stderr a terminal the progress bar is drawn over the modes (the library
+    reports each mode's index); the run ends normally."""
+    code, err = cli_with_tty_stderr("verify", "3rrr", "--trajectory", "spiral", "--distribution",
+                                    "min-force", "--distribution", "min-norm", "--engines",
+                                    "pinocchio", "--no-plots", "-o", tmp_path / "ver")
+    assert code == 0, err
+    assert "Traceback" not in err and "2/2" in err
+    assert "min-norm: pinocchio" in err and (tmp_path / "ver" / "verify.json").exists()
 
 
 def test_cli_verify_missed_target_exits_3(tmp_path):
