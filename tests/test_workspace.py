@@ -102,6 +102,48 @@ def test_cli_three_dof_slice_and_bad_axes(tmp_path, capsys):
     assert "COORD one of x, y" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("robot,options,match", [
+    ("3rrr", ["--u-range", "nan", "1"], "--u-range: the range must be two finite numbers"),
+    ("3rrr", ["--v-range", "0", "inf"], "--v-range: the range must be two finite numbers"),
+    ("3rrr", ["--u-range", "0.1", "-0.1"], "--u-range: MIN must be less than MAX"),
+    ("3rrr", ["--axes", "x", "x"], "the two axes must be different task coordinates"),
+    ("3rrr", ["--fixed", "x=0.1"], "x is a mapped axis (--axes x y), it cannot also be fixed"),
+    ("3rrr_platform", ["--axes", "x", "rz", "--fixed", "rz=0.1"], "rz is a mapped axis"),
+    ("3rrr_platform", ["--fixed", "rz=0.1", "--fixed", "rz=0.2"], "rz is fixed twice"),
+    ("3rrr_platform", ["--fixed", "rz=nan"], "the value must be finite"),
+    ("3rrr", ["--working-mode", "nope"], "unknown working mode 'nope'"),
+])
+def test_cli_bad_options_fail_before_computing(tmp_path, capsys, monkeypatch, robot, options,
+                                                match):
+    import parallel_dyn.workspace as ws
+
+    def no_work(*a, **k):
+        raise AssertionError("the map was computed before the options were checked")
+    monkeypatch.setattr(ws, "workspace_map", no_work)
+    out = tmp_path / "bad"
+    assert main(["workspace", robot, "-o", str(out), "--resolution", "5", *options]) == 2
+    err = capsys.readouterr().err
+    assert match in err and "Traceback" not in err
+    assert not out.exists()
+
+
+def test_cli_empty_slice_warns_and_exits_3(tmp_path, capsys):
+    """A slice far outside the 3-RRR's reach (its chains are 488 mm long, the pivots
+    within 0.29 m of the origin): the files are written, nothing is reachable, a
+    warning line on stderr and exit status 3."""
+    far = PIVOTS[:, 0].max() + 4 * (L1 + L2)
+    out = tmp_path / "far"
+    assert main(["workspace", "3rrr", "-o", str(out), "--resolution", "5",
+                 "--u-range", str(far), str(far + 0.1)]) == 3
+    captured = capsys.readouterr()
+    summary = json.loads(captured.out)
+    assert summary["reachable_points"] == 0
+    warning = [line for line in captured.err.splitlines() if "warning" in line]
+    assert len(warning) == 1 and "no grid point of the slice is reachable" in warning[0]
+    assert json.loads((out / "workspace.json").read_text()) == summary
+    assert (out / "workspace.csv").exists() and (out / "workspace.png").exists()
+
+
 def test_delta_horizontal_slice():
     """A spatial robot: an x-y slice of the delta at the home height."""
     robot = load_robot("delta")

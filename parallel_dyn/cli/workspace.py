@@ -4,6 +4,13 @@ Writes ``workspace.csv`` (one row per grid point: the two axes, reachable, the
 type I measure, and per actuation set the type II measure, its determinant and the
 conditioning index), ``workspace.png`` (one panel per actuation set, type II
 singular curves in red) and ``workspace.json`` (a summary, also printed).
+
+The options are checked before any computation (exit status 2 with one message):
+two different task coordinates for ``--axes``; finite ranges with MIN < MAX;
+``--fixed`` only for coordinates that are not mapped, each once, with a finite value.
+A slice where no grid point is reachable is written as usual, with a warning line on
+stderr and exit status 3 (the command ran, its verdict is negative): the slice or the
+ranges most likely miss the workspace of the working mode.
 """
 from __future__ import annotations
 
@@ -29,21 +36,68 @@ def add_parser(sub):
                         "(default: the working mode's value)")
     p.add_argument("--working-mode", help="working mode name (default: the robot's first)")
     p.add_argument("--svg", action="store_true", help="also write workspace.svg")
+    p.epilog = ("Exit status: 0 success; 2 bad input (nothing written); 3 no grid point of "
+                "the slice is reachable (files written, warning on stderr).")
     return p
 
 
-def _parse_fixed(items, coords) -> dict:
+def _parse_axes(axes, coords) -> tuple[str, str]:
+    """The two mapped coordinates (default: the first two); ParallelDynError otherwise."""
+    from ..errors import ParallelDynError
+    if axes is None:
+        if len(coords) < 2:
+            raise ParallelDynError(f"a workspace map needs two task coordinates; this robot's "
+                                   f"task has {list(coords)}")
+        return tuple(coords[:2])
+    if any(a not in coords for a in axes):
+        raise ParallelDynError(f"--axes: workspace axes must be two of the task coordinates "
+                               f"{list(coords)}, got {list(axes)}")
+    if axes[0] == axes[1]:
+        raise ParallelDynError(f"--axes: the two axes must be different task coordinates, got "
+                               f"{axes[0]!r} twice; valid: {', '.join(coords)}")
+    return tuple(axes)
+
+
+def _check_range(option: str, value):
+    """(min, max) of an axis, finite with min < max; None stays None (default range)."""
+    import math
+
+    from ..errors import ParallelDynError
+    if value is None:
+        return None
+    lo, hi = value
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        raise ParallelDynError(f"{option}: the range must be two finite numbers [m or rad], "
+                               f"got {lo!r} {hi!r}")
+    if not lo < hi:
+        raise ParallelDynError(f"{option}: MIN must be less than MAX, got {lo!r} {hi!r}")
+    return (lo, hi)
+
+
+def _parse_fixed(items, coords, axes=()) -> dict:
+    import math
+
     from ..errors import ParallelDynError
     out = {}
+    free = [c for c in coords if c not in axes]
     for item in items:
         name, sep, value = item.partition("=")
         if not sep or name not in coords:
             raise ParallelDynError(f"--fixed {item!r}: expected COORD=VALUE with COORD one of "
-                                   f"{', '.join(coords)}")
+                                   f"{', '.join(coords)}, not a mapped axis (fixable here: "
+                                   f"{', '.join(free) or 'none'})")
+        if name in axes:
+            raise ParallelDynError(f"--fixed {item!r}: {name} is a mapped axis (--axes "
+                                   f"{' '.join(axes)}), it cannot also be fixed; fixable: "
+                                   f"{', '.join(free) or 'none'}")
+        if name in out:
+            raise ParallelDynError(f"--fixed {item!r}: {name} is fixed twice")
         try:
             out[name] = float(value)
         except ValueError:
             raise ParallelDynError(f"--fixed {item!r}: {value!r} is not a number") from None
+        if not math.isfinite(out[name]):
+            raise ParallelDynError(f"--fixed {item!r}: the value must be finite [m or rad]")
     return out
 
 
@@ -84,12 +138,16 @@ def run(args) -> int:
     from ._common import info, progress
     if args.resolution < 2:
         raise ParallelDynError(f"--resolution must be at least 2, got {args.resolution}")
+    u_range = _check_range("--u-range", args.u_range)
+    v_range = _check_range("--v-range", args.v_range)
     robot = resolve(args.robot)
-    fixed = _parse_fixed(args.fixed, robot.task.coordinates)
+    coords = list(robot.task.coordinates)
+    axes = _parse_axes(args.axes, coords)
+    fixed = _parse_fixed(args.fixed, coords, axes)
+    robot.working_mode(args.working_mode)  # an unknown name fails here, before the work
     n = args.resolution * args.resolution
     with progress("workspace", n) as advance:
-        wmap = workspace_map(robot, axes=args.axes, u_range=tuple(args.u_range) if args.u_range
-                             else None, v_range=tuple(args.v_range) if args.v_range else None,
+        wmap = workspace_map(robot, axes=axes, u_range=u_range, v_range=v_range,
                              resolution=args.resolution, fixed=fixed,
                              working_mode=args.working_mode, progress=advance)
     summary = summarize(robot, wmap)
@@ -99,4 +157,12 @@ def run(args) -> int:
         write_json(stage / "workspace.json", summary)
     info(f"wrote workspace.csv, workspace.png, workspace.json to {args.output}")
     print(json.dumps(summary, indent=2))
+    if summary["reachable_points"] == 0:
+        (u0, u1), (v0, v1) = summary["u_range"], summary["v_range"]
+        fixed_text = ", ".join(f"{c} = {x:.6g}" for c, x in summary["fixed"].items()) or "none"
+        info(f"parallel-dyn workspace: warning: no grid point of the slice is reachable in "
+             f"working mode '{robot.working_mode(args.working_mode).name}' ({axes[0]} in "
+             f"[{u0:.6g}, {u1:.6g}], {axes[1]} in [{v0:.6g}, {v1:.6g}], fixed: {fixed_text}); "
+             f"check the ranges and --fixed values")
+        return 3  # the command ran, its verdict is negative
     return 0
