@@ -40,6 +40,23 @@ def rr_chain_angles(pivot, l1: float, l2: float, points: np.ndarray, sign: int):
     return alpha, beta
 
 
+def rr_chain_point(pivot, l1: float, l2: float, point, sign: int) -> tuple[float, float]:
+    """Paper eqs (5)-(6) for one chain and one point: (alpha, beta) [rad].
+
+    Raises:
+        ValueError: the point is out of reach of the chain.
+    """
+    alpha, beta = rr_chain_angles(pivot, l1, l2, np.array([point[:2]], float), sign)
+    if not np.isfinite(alpha[0]):
+        raise ValueError(f"point {tuple(point)} is out of reach of the chain at {tuple(pivot)}")
+    return float(alpha[0]), float(beta[0])
+
+
+def wrap_angle(a: float) -> float:
+    """An angle in (-pi, pi] [rad]."""
+    return float(np.arctan2(np.sin(a), np.cos(a)))
+
+
 def inverse_kinematics(robot: ParallelRobot, x: np.ndarray,
                        working_mode: str | None = None) -> np.ndarray | None:
     """Closed-form configurations for task points x, shape (n, n_task) -> (n, nq).

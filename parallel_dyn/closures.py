@@ -15,7 +15,9 @@ frame           6     the two frames (a weld)
 
 Conventions (all world-aligned, SI):
 - residual ``phi(q)`` [m, rad], shape (rows,);
-- Jacobian ``K`` with ``phi_dot = K v``, shape (rows, nv);
+- Jacobian ``K`` with ``phi_dot = K v``, shape (rows, nv) (for ``frame``, whose
+  rotation rows are ``w_a - w_b``, this holds on the manifold R_a = R_b; elsewhere
+  ``K`` is the Newton Jacobian of the rotation error, exact at the solution);
 - drift ``gamma = K_dot v`` so that ``K a + gamma = 0`` on the manifold;
 - multipliers ``lam`` such that ``M a + h = S^T tau + K^T lam``: the loop
   applies the wrench ``W lam`` on body a at the origin of frame A and the

@@ -19,9 +19,10 @@ robot.yaml, schema 1 (SI units; see docs/robot-format.md)::
 """
 from __future__ import annotations
 
-import io
 import os
-from contextlib import redirect_stderr
+import sys
+import tempfile
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -96,13 +97,37 @@ def build_tree_model(urdf: Path) -> pin.Model:
     problems, _ = check_urdf(urdf)
     if problems:
         raise URDFParseError(str(urdf), problems)
-    err = io.StringIO()
-    try:
-        with redirect_stderr(err):
+    with captured_stderr() as err:
+        try:
             return pin.buildModelFromUrdf(str(urdf))
-    except (ValueError, RuntimeError) as exc:
-        raise URDFParseError(str(urdf), [f"Pinocchio cannot build the model: {exc} "
-                                         f"{err.getvalue().strip()}"]) from None
+        except (ValueError, RuntimeError) as exc:
+            failure = exc
+    raise URDFParseError(str(urdf), [f"Pinocchio cannot build the model: {failure} "
+                                     f"{err.text.strip()}"])
+
+
+class CapturedText:
+    """What a :func:`captured_stderr` block wrote (``text``, set when the block ends)."""
+
+    text = ""
+
+
+@contextmanager
+def captured_stderr():
+    """Capture the process's C-level stderr (urdfdom writes its messages there)."""
+    cap = CapturedText()
+    with tempfile.TemporaryFile(mode="w+") as buf:
+        sys.stderr.flush()
+        saved = os.dup(2)
+        os.dup2(buf.fileno(), 2)
+        try:
+            yield cap
+        finally:
+            sys.stderr.flush()
+            os.dup2(saved, 2)
+            os.close(saved)
+            buf.seek(0)
+            cap.text = buf.read()
 
 
 def _frame_names(model: pin.Model) -> list[str]:
@@ -165,6 +190,9 @@ def parse_spec(spec: dict, model: pin.Model, source: str) -> tuple[dict, list[st
             problems.append(f"{where}: expected a mapping with name, frame_a, frame_b, type")
             continue
         name = lp.get("name", f"loop{k}")
+        if not isinstance(name, str):
+            problems.append(f"{where}: 'name' must be a string, got {name!r}")
+            name = f"loop{k}"
         where = f"loop '{name}'"
         if name in names_seen:
             problems.append(f"{where}: the name is used twice")
@@ -179,6 +207,7 @@ def parse_spec(spec: dict, model: pin.Model, source: str) -> tuple[dict, list[st
             normal = _vec(lp.get("normal", [0, 0, 1]), 3)
             if normal is None or np.linalg.norm(normal) < 1e-12:
                 problems.append(f"{where}: 'normal' must be a non-zero 3-vector")
+                normal = None
         if fa is not None and fb is not None:
             ja, jb = model.frames[fa].parentJoint, model.frames[fb].parentJoint
             if ja == jb:
@@ -308,16 +337,44 @@ def parse_spec(spec: dict, model: pin.Model, source: str) -> tuple[dict, list[st
         if not isinstance(an, dict) or an.get("type") not in ANALYTIC_TYPES:
             problems.append(f"analytic_ik.type must be one of {ANALYTIC_TYPES}")
         else:
-            for ch in an.get("chains", []):
-                for key in ("proximal", "distal"):
-                    if ch.get(key) not in joints:
-                        problems.append(f"analytic_ik: unknown joint {ch.get(key)!r}")
+            problems += _analytic_problems(an, joints)
     parts["analytic_ik"] = an
     return parts, problems
 
 
+def _analytic_problems(an: dict, joints: list[str]) -> list[str]:
+    """Problems of an ``analytic_ik: {type: planar_rr_chains, ...}`` block."""
+    problems = []
+    chains = an.get("chains")
+    if not isinstance(chains, list) or not chains:
+        return ["analytic_ik.chains must be a non-empty list of {proximal, distal, pivot, l1, l2, sign}"]
+    for k, ch in enumerate(chains):
+        where = f"analytic_ik.chains[{k}]"
+        if not isinstance(ch, dict):
+            problems.append(f"{where} must be a mapping {{proximal, distal, pivot, l1, l2, sign}}")
+            continue
+        for key in ("proximal", "distal"):
+            if ch.get(key) not in joints:
+                problems.append(f"{where}: unknown joint {ch.get(key)!r}; joints: {', '.join(joints)}")
+        if _vec(ch.get("pivot"), 2) is None:
+            problems.append(f"{where}: 'pivot' must be 2 numbers [m]")
+        for key in ("l1", "l2"):
+            v = _vec([ch.get(key)], 1) if not isinstance(ch.get(key), (list, dict, str)) else None
+            if v is None or not v[0] > 0:
+                problems.append(f"{where}: '{key}' must be a positive length [m]")
+        if ch.get("sign") not in (1, -1):
+            problems.append(f"{where}: 'sign' must be 1 or -1")
+    for j in an.get("point_joints", []) or []:
+        if j not in joints:
+            problems.append(f"analytic_ik.point_joints: unknown joint {j!r}")
+    return problems
+
+
 def check_mobility(robot: ParallelRobot) -> list[str]:
-    """Problems of mobility and actuation, found at the assembled working mode."""
+    """Problems of mobility and actuation, found at every assembled working mode.
+
+    Each working mode's guess is replaced by its assembled configuration.
+    """
     from .kinematics import assemble, constraint_jacobian, solve_task
     problems = []
     for mode in robot.working_modes.values():
@@ -346,8 +403,7 @@ def check_mobility(robot: ParallelRobot) -> list[str]:
                 problems.append(f"actuation set '{sname}' has {len(js)} actuators, fewer than the "
                                 f"mobility {mobility}: the mechanism cannot be driven")
         robot.working_modes[mode.name] = type(mode)(mode.name, q, mode.task)
-        break
-    return problems
+    return list(dict.fromkeys(problems))  # the same finding at several modes, once
 
 
 def check_robot(name_or_path: str | Path) -> list[str]:

@@ -77,10 +77,11 @@ class UnreachableError(ParallelDynError):
         self.sample = sample
         self.t = t
         self.distance = distance
-        self.target = list(target)
+        self.target = [float(v) for v in target]
+        where = ", ".join(f"{v:.6g}" for v in self.target)
         super().__init__(
-            f"trajectory sample {sample} (t = {t:.6g} s) at {self.target} is not reachable: "
-            f"it lies {distance:.6g} outside the workspace of this working mode"
+            f"trajectory sample {sample} (t = {t:.6g} s) at ({where}) is not reachable: "
+            f"it lies {distance:.6g} (m or rad) outside the workspace of this working mode"
         )
 
 
@@ -168,6 +169,10 @@ class ExportError(ParallelDynError):
 class ViewerError(ParallelDynError):
     """A view cannot be made: an invalid motion folder, a missing viewer package,
     or a Meshcat server that does not start. The message names what to fix."""
+
+
+class OutputError(ParallelDynError):
+    """An output path that cannot be written (a file, a foreign non-empty folder, ...)."""
 
 
 _choices = choices_text  # transitional alias while importers move to choices_text

@@ -37,26 +37,55 @@ def atomic_write_text(path: str | Path, text: str) -> None:
         raise
 
 
+#: Marker file written into every output folder: a folder holding it may be replaced.
+MARKER = ".parallel_dyn-output"
+
+
+def check_output_directory(path: str | Path) -> Path:
+    """Validate an output folder before any work: it must be absent, empty, or a
+    previous parallel_dyn output (holding :data:`MARKER`), with a writable parent.
+
+    Raises:
+        OutputError: naming the problem and what would be valid.
+    """
+    from .errors import OutputError
+    path = Path(path).expanduser()
+    if path.exists() and not path.is_dir():
+        raise OutputError(f"output '{path}' exists and is a file; give a folder path")
+    if path.is_dir() and any(path.iterdir()) and not (path / MARKER).is_file():
+        raise OutputError(f"output folder '{path}' is not empty and was not written by "
+                          "parallel_dyn; give a new or empty folder (a previous output is replaced)")
+    parent = path.parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
+        raise OutputError(f"cannot create output folder '{path}': '{parent}' is not writable")
+    return path
+
+
 @contextmanager
 def output_directory(path: str | Path) -> Iterator[Path]:
     """Build an output folder in a staging folder; publish it only on success.
 
-    Yields the staging folder. On success its files are moved into ``path``
-    (created if needed); on any exception nothing is left behind.
+    The target is checked first (:func:`check_output_directory`). Yields the staging
+    folder; on success it replaces ``path`` as a whole (files of an earlier run do
+    not survive beside the new ones); on any exception nothing is left behind and
+    an earlier output stays as it was.
     """
-    path = Path(path)
+    path = check_output_directory(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     stage = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.partial."))
+    old = None
     try:
         yield stage
-        path.mkdir(parents=True, exist_ok=True)
-        for item in sorted(stage.rglob("*")):
-            rel = item.relative_to(stage)
-            target = path / rel
-            if item.is_dir():
-                target.mkdir(parents=True, exist_ok=True)
-            else:
-                target.parent.mkdir(parents=True, exist_ok=True)
-                os.replace(item, target)
+        (stage / MARKER).write_text("written by parallel_dyn; this folder is replaced by the "
+                                    "next run that writes here\n")
+        os.chmod(stage, 0o777 & ~_umask())
+        if path.exists():
+            old = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.old."))
+            os.replace(path, old / "previous")
+        os.replace(stage, path)
     finally:
         shutil.rmtree(stage, ignore_errors=True)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)

@@ -22,6 +22,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+from .analytic import rr_chain_point, wrap_angle
 from .generators_spatial import (dump_yaml, urdf_cylinder_visual, urdf_header, urdf_inertial,
                                  urdf_joint, urdf_link, write_robot_folder)
 
@@ -73,22 +74,6 @@ class PlatformRRRParameters:
         return (self.platform_radius * math.cos(a), self.platform_radius * math.sin(a))
 
 
-def _chain_angles(pivot, l1: float, l2: float, point, sign: int) -> tuple[float, float]:
-    """Absolute angles (alpha, beta) [rad] of a planar RR chain reaching ``point``."""
-    dx, dy = point[0] - pivot[0], point[1] - pivot[1]
-    d = math.hypot(dx, dy)
-    c = (l1**2 + d**2 - l2**2) / (2 * l1 * d) if d > 0 else 2.0
-    if abs(c) > 1:
-        raise ValueError(f"point {tuple(point)} is out of reach of the chain at {tuple(pivot)}")
-    alpha = math.atan2(dy, dx) + sign * math.acos(c)
-    beta = math.atan2(dy - l1 * math.sin(alpha), dx - l1 * math.cos(alpha))
-    return alpha, beta
-
-
-def _wrap(a: float) -> float:
-    return math.atan2(math.sin(a), math.cos(a))
-
-
 def platform_configuration(p: PlatformRRRParameters, pose) -> dict:
     """Joint values {name: value} [rad, m] of the assembled mechanism at pose (x, y, rz)."""
     x, y, phi = (float(c) for c in pose)
@@ -97,9 +82,9 @@ def platform_configuration(p: PlatformRRRParameters, pose) -> dict:
         cx, cy = p.attachment(i)
         point = (x + math.cos(phi) * cx - math.sin(phi) * cy,
                  y + math.sin(phi) * cx + math.cos(phi) * cy)
-        alpha, beta = _chain_angles(pivot, p.l1, p.l2, point, p.signs[i])
+        alpha, beta = rr_chain_point(pivot, p.l1, p.l2, point, p.signs[i])
         cfg[f"A{i + 1}"] = alpha
-        cfg[f"B{i + 1}"] = _wrap(beta - alpha)
+        cfg[f"B{i + 1}"] = wrap_angle(beta - alpha)
     cfg.update({"Px": x, "Py": y, "Pr": phi})
     return cfg
 

@@ -161,9 +161,10 @@ def closed_loop_dynamics(robot: ParallelRobot, motion: KinematicTrajectory,
             sa, sb = in_sub[j, c.joint_a], in_sub[j, c.joint_b]
             if sa == sb:
                 continue  # neither or both bodies below the joint: internal to its subtree
-            p = fb.col("p", c.frame_a_id if sa else c.frame_b_id)
+            # W's moment is about frame A's origin, for the wrench on body a and for
+            # its opposite on body b alike
             sign = 1.0 if sa else -1.0
-            arm = p - pj[:, i]
+            arm = fb.col("p", c.frame_a_id) - pj[:, i]
             C[:, i, :3, sl] = sign * W[:, :3]
             C[:, i, 3:, sl] = sign * (W[:, 3:] + np.cross(arm[:, :, None], W[:, :3], axis=1))
     w0 = w0 - (C @ lam0[:, None, :, None])[..., 0]

@@ -101,7 +101,7 @@ def inverse_dynamics(robot: ParallelRobot, trajectory: TaskTrajectory | Kinemati
     set_name = resolve_actuation(robot, objective, actuation)
     joints = robot.actuation(set_name)
     motion = trajectory if isinstance(trajectory, KinematicTrajectory) else \
-        track(robot, trajectory, working_mode=working_mode)
+        track(robot, trajectory, working_mode=working_mode, progress=progress)
     passive = tuple(robot.passive_joints if passive_joints is None else passive_joints)
     for j in passive:
         robot.joint_id(j)

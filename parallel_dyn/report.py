@@ -102,7 +102,10 @@ def result_summary(result: InverseDynamicsResult) -> dict:
         "limits_N_m": None if result.problem.lower is None else {
             j: [float(lo), float(hi)] for j, lo, hi in
             zip(result.actuated, result.problem.lower, result.problem.upper)},
-        "min_type_II_measure": float(result.dynamics.sigma_N.min()),
+        # smallest singular value of N over the trajectory [N*m per unit task force]:
+        # zero at a type II singularity of the set (a different quantity from the
+        # dimensionless measure of parallel_dyn.singularity)
+        "min_singular_value_N": float(result.dynamics.sigma_N.min()),
         **peaks(result),
     }
 

@@ -36,6 +36,23 @@ class TaskTrajectory:
     x_ddot: np.ndarray
     coordinates: tuple[str, ...] = ("x", "y")
 
+    def __post_init__(self) -> None:
+        self.t = np.asarray(self.t, float)
+        n = len(self.t)
+        for name in ("x", "x_dot", "x_ddot"):
+            arr = np.asarray(getattr(self, name), float)
+            setattr(self, name, arr)
+            if arr.ndim != 2 or arr.shape[0] != n:
+                raise TrajectoryError(f"trajectory '{name}' must have shape (n, n_task) with n = "
+                                      f"{n} samples, got {arr.shape}")
+            bad = np.argwhere(~np.isfinite(arr))
+            if bad.size:
+                k, c = bad[0]
+                raise TrajectoryError(f"trajectory sample {k} (t = {self.t[k]:.6g} s): {name}"
+                                      f"[{c}] is {arr[k, c]}; every value must be finite")
+        if not np.all(np.isfinite(self.t)) or np.any(np.diff(self.t) <= 0):
+            raise TrajectoryError("trajectory times must be finite and strictly increasing [s]")
+
     def __len__(self) -> int:
         return len(self.t)
 
@@ -102,6 +119,8 @@ def load_trajectory_csv(path: str | Path, coordinates=("x", "y")) -> TaskTraject
             rows = list(csv.reader(fh))
     except OSError as exc:
         raise TrajectoryError(f"cannot read trajectory {path}: {exc}") from None
+    except (UnicodeDecodeError, csv.Error) as exc:
+        raise TrajectoryError(f"trajectory {path} is not a UTF-8 CSV text file ({exc})") from None
     if not rows:
         raise TrajectoryError(f"trajectory {path} is empty; expected a header {','.join(need)}")
     header = [h.strip() for h in rows[0]]

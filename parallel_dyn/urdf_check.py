@@ -23,6 +23,14 @@ _NUMERIC = {
     "dynamics": {"damping": 1, "friction": 1},
 }
 _JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed", "floating", "planar")
+# Attributes an element cannot do without (urdfdom silently reads a missing one as 0).
+_REQUIRED = {
+    "mass": ("value",),
+    "inertia": ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"),
+    "cylinder": ("radius", "length"),
+    "sphere": ("radius",),
+    "box": ("size",),
+}
 
 
 def check_urdf(path: Path) -> tuple[list[str], etree._ElementTree | None]:
@@ -45,6 +53,10 @@ def check_urdf(path: Path) -> tuple[list[str], etree._ElementTree | None]:
     for el in root.iter():
         if not isinstance(el.tag, str):
             continue
+        for attr in _REQUIRED.get(el.tag, ()):
+            if el.get(attr) is None:
+                problems.append(f"{path}:{el.sourceline}: <{el.tag}> lacks the attribute "
+                                f"'{attr}' (required: {', '.join(_REQUIRED[el.tag])})")
         for attr, count in _NUMERIC.get(el.tag, {}).items():
             raw = el.get(attr)
             if raw is None:
@@ -58,6 +70,7 @@ def check_urdf(path: Path) -> tuple[list[str], etree._ElementTree | None]:
                 problems.append(
                     f"{path}:{el.sourceline}: <{el.tag} {attr}=\"{raw}\"> must be "
                     f"{count} number{'s' if count > 1 else ''}")
+    problems += _inertial_problems(path, root)
     links = [l.get("name") for l in root.findall("link")]
     seen = set()
     for name in links:
@@ -91,3 +104,33 @@ def check_urdf(path: Path) -> tuple[list[str], etree._ElementTree | None]:
         problems.append(f"{path}: the links form {len(roots)} separate trees (roots: "
                         f"{', '.join(sorted(roots))}); a URDF has exactly one root link")
     return problems, tree
+
+
+def _inertial_problems(path: Path, root) -> list[str]:
+    """Negative masses and inertia tensors that are not positive semi-definite."""
+    import numpy as np
+    out = []
+    for link in root.findall("link"):
+        inertial = link.find("inertial")
+        if inertial is None:
+            continue
+        mass, inertia = inertial.find("mass"), inertial.find("inertia")
+        try:
+            m = float(mass.get("value")) if mass is not None else 0.0
+            vals = {k: float(inertia.get(k)) for k in _REQUIRED["inertia"]} if inertia is not None else None
+        except (TypeError, ValueError):
+            continue  # reported above as a malformed number or a missing attribute
+        name = link.get("name")
+        if m < 0:
+            out.append(f"{path}:{mass.sourceline}: link '{name}' has a negative mass {m} kg")
+        if vals is not None:
+            I = np.array([[vals["ixx"], vals["ixy"], vals["ixz"]],
+                          [vals["ixy"], vals["iyy"], vals["iyz"]],
+                          [vals["ixz"], vals["iyz"], vals["izz"]]])
+            ev = np.linalg.eigvalsh(I)
+            tol = 1e-12 * max(1.0, np.abs(ev).max())
+            if ev.min() < -tol or ev[0] + ev[1] < ev[2] - tol:
+                out.append(f"{path}:{inertia.sourceline}: link '{name}' has an inertia tensor "
+                           f"that no body has (principal moments {ev.tolist()} kg*m^2 must be "
+                           ">= 0 and satisfy the triangle inequality)")
+    return out

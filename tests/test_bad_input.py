@@ -193,3 +193,47 @@ def test_trajectory_with_other_coordinates_than_the_robot(tmp_path):
             "min-norm", "-o", tmp_path / "out")
     assert r.returncode == 2 and "Traceback" not in r.stderr and "rz" in r.stderr
     assert not (tmp_path / "out").exists()
+
+
+def test_urdf_missing_mass_value_and_impossible_inertia(robot_copy):
+    urdf = robot_copy / "robot.urdf"
+    text = urdf.read_text()
+    text = text.replace('<mass value="0.026352000000000004"/>', "<mass/>", 1)
+    head, tail = text.rsplit('izz="0.00013074105600000002"', 1)  # another link's inertia
+    text = head + 'izz="-1.0"' + tail
+    urdf.write_text(text)
+    with pytest.raises(URDFParseError) as err:
+        load_robot(robot_copy)
+    msg = str(err.value)
+    assert "<mass> lacks the attribute 'value'" in msg
+    assert "inertia tensor that no body has" in msg
+
+
+def test_zero_plane_normal_and_incomplete_analytic_chain(robot_copy):
+    def breaks(s):
+        s["loops"][1]["normal"] = [0, 0, 0]
+        del s["analytic_ik"]["chains"][0]["l1"]
+    edit_yaml(robot_copy, breaks)
+    with pytest.raises(RobotDescriptionError) as err:
+        load_robot(robot_copy)
+    probs = err.value.problems
+    assert any("'normal' must be a non-zero 3-vector" in p for p in probs)
+    assert any("analytic_ik.chains[0]: 'l1' must be a positive length" in p for p in probs)
+
+
+def test_output_folder_rules(tmp_path):
+    foreign = tmp_path / "mine"
+    foreign.mkdir()
+    (foreign / "notes.txt").write_text("keep me")
+    r = cli("generate", "3rrr", "-o", foreign)
+    assert r.returncode == 2 and "not written by parallel_dyn" in r.stderr
+    assert [p.name for p in foreign.iterdir()] == ["notes.txt"]
+    r = cli("generate", "3rrr", "-o", foreign / "notes.txt")
+    assert r.returncode == 2 and "is a file" in r.stderr
+    out = tmp_path / "gen"
+    assert cli("generate", "3rrr", "-o", out).returncode == 0
+    (out / "stale.csv").write_text("from an earlier run")
+    assert cli("generate", "5bar", "-o", out).returncode == 0  # replaces the folder as a whole
+    assert not (out / "stale.csv").exists() and (out / "robot.yaml").is_file()
+    r = cli("generate", "3rrr", "-o", tmp_path / "bad", "--l1", "inf")
+    assert r.returncode == 2 and "positive finite" in r.stderr and not (tmp_path / "bad").exists()

@@ -1,8 +1,10 @@
 """The ``parallel-dyn`` command line: thin wrappers that parse, call the library, write files.
 
 Each sub-command is a module of this package with ``add_parser(subparsers)`` and
-``run(args) -> int``. Errors a user can cause (:class:`ParallelDynError`, bad
-files) print one message on stderr and exit with status 2; no traceback.
+``run(args) -> int``. Exit status: 0 success; 2 a user error (a
+:class:`ParallelDynError` or an unreadable/unwritable file: one message on
+stderr, no traceback, no partial output); 3 the command ran but its verdict is
+negative (``check`` found problems, ``verify`` or ``paper`` missed a target).
 """
 from __future__ import annotations
 
@@ -16,12 +18,6 @@ COMMANDS = ("paper", "inverse_dynamics", "simulate", "verify", "view", "workspac
             "list_robots", "check", "generate")
 
 
-def _available_commands():
-    import pkgutil
-    present = {m.name for m in pkgutil.iter_modules(__path__)}
-    return [c for c in COMMANDS if c in present]
-
-
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every sub-command."""
     from .. import __version__
@@ -31,7 +27,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"parallel-dyn {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
-    for name in _available_commands():
+    for name in COMMANDS:
         module = importlib.import_module(f"{__name__}.{name}")
         p = module.add_parser(sub)
         p.set_defaults(_run=module.run)
@@ -60,6 +56,10 @@ def main(argv=None) -> int:
         return int(args._run(args) or 0)
     except ParallelDynError as exc:
         print(f"parallel-dyn {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # a file the user named cannot be read or written
+        print(f"parallel-dyn {args.command}: error: {exc.strerror or exc}: "
+              f"{exc.filename or ''}".rstrip(": "), file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"parallel-dyn {args.command}: interrupted", file=sys.stderr)

@@ -18,31 +18,42 @@ def add_parser(sub):
 
 
 def run(args) -> int:
+    import math
     from dataclasses import replace
 
+    from ..description import load_robot
     from ..errors import ParallelDynError
+    from ..fileio import check_output_directory, output_directory
     from ..generators import (FiveBarParameters, PlanarRRRParameters, write_five_bar,
                               write_planar_rrr)
+    check_output_directory(args.output)
     p = PlanarRRRParameters() if args.kind == "3rrr" else FiveBarParameters()
-    changes = {k: getattr(args, k) for k in ("l1", "l2", "section", "density") if getattr(args, k) is not None}
-    if args.mass is not None:
-        changes["m3" if args.kind == "3rrr" else "m_ee"] = args.mass
+    changes = {}
+    for opt in ("l1", "l2", "section", "density", "mass"):
+        v = getattr(args, opt)
+        if v is None:
+            continue
+        if not (math.isfinite(v) and v > 0):
+            raise ParallelDynError(f"--{opt} must be a positive finite number, got {v}")
+        changes[{"mass": "m3" if args.kind == "3rrr" else "m_ee"}.get(opt, opt)] = v
     if args.pivots:
         try:
             piv = tuple(tuple(float(c) for c in pt) for pt in json.loads(args.pivots))
         except (ValueError, TypeError):
             raise ParallelDynError(f"--pivots must be a JSON list of [x, y] pairs, got {args.pivots!r}") from None
+        need = "at least 3" if args.kind == "3rrr" else "exactly 2"
+        if any(len(pt) != 2 or not all(map(math.isfinite, pt)) for pt in piv) or \
+                (len(piv) < 3 if args.kind == "3rrr" else len(piv) != 2):
+            raise ParallelDynError(f"--pivots for {args.kind} needs {need} finite [x, y] pairs [m], "
+                                   f"got {args.pivots}")
         changes["pivots"] = piv
         changes["working_mode"] = tuple(p.working_mode[i % len(p.working_mode)] for i in range(len(piv)))
-    for k, v in changes.items():
-        if k not in ("pivots", "working_mode") and not v > 0:
-            raise ParallelDynError(f"--{k} must be positive, got {v}")
     p = replace(p, **changes)
-    try:
-        folder = write_planar_rrr(args.output, p) if args.kind == "3rrr" else write_five_bar(args.output, p)
-    except ValueError as exc:
-        raise ParallelDynError(f"these parameters do not assemble: {exc}") from None
-    from ..description import load_robot
-    load_robot(folder)
-    print(folder)
+    with output_directory(args.output) as stage:
+        try:
+            folder = write_planar_rrr(stage, p) if args.kind == "3rrr" else write_five_bar(stage, p)
+        except ValueError as exc:
+            raise ParallelDynError(f"these parameters do not assemble: {exc}") from None
+        load_robot(folder)  # the generated robot must load and assemble
+    print(args.output)
     return 0

@@ -27,16 +27,17 @@ def add_parser(sub):
 
 def run(args) -> int:
     from ..catalog import resolve
-    from ..fileio import output_directory
+    from ..fileio import check_output_directory, output_directory
     from ..pipeline import inverse_dynamics
     from ..report import write_inverse_dynamics
     from ..trajectory import load_trajectory_csv, reference_spiral
+    check_output_directory(args.output)
     robot = resolve(args.robot)
     if args.trajectory == "spiral":
         traj = reference_spiral()
     else:
         traj = load_trajectory_csv(args.trajectory, robot.task.coordinates)
-    with progress("inverse dynamics", len(traj.t)) as advance:
+    with progress("kinematics, inverse dynamics, distribution", len(traj.t)) as advance:
         result = inverse_dynamics(robot, traj, args.distribution, actuation=args.actuation,
                                   working_mode=args.working_mode, progress=advance)
     with output_directory(args.output) as stage:

@@ -7,26 +7,39 @@ import json
 def add_parser(sub):
     p = sub.add_parser("paper", help="reproduce the paper's 3-RRR study (sections 3-6)",
                        description="Track the reference spiral on the 3-RRR, distribute the torques in "
-                                   "every mode, and write CSV, summary.json and figures to DIR.")
+                                   "every mode, replay them in our simulator and MuJoCo, and write CSV, "
+                                   "summary.json and the figures to DIR. Exit status 3 when the "
+                                   "replay misses its targets.")
     p.add_argument("-o", "--output", required=True, help="output folder")
     p.add_argument("--samples", type=int, default=1000, help="trajectory samples (default 1000)")
-    p.add_argument("--robot", default="3rrr", help="robot (default: the paper's 3rrr)")
     p.add_argument("--no-svg", action="store_true", help="PNG figures only")
+    p.add_argument("--no-verification", action="store_true",
+                   help="skip section 6 (the replay in our simulator and MuJoCo)")
     return p
 
 
 def run(args) -> int:
     from ..errors import ParallelDynError
-    from ..fileio import output_directory
-    from ..study import run_paper_study
-    from ._common import info
+    from ..fileio import check_output_directory, output_directory
+    from ..study import PAPER_MODES, run_paper_study
+    from ._common import info, progress
     if args.samples < 2:
         raise ParallelDynError(f"--samples must be at least 2, got {args.samples}")
-    with output_directory(args.output) as stage:
-        summary = run_paper_study(stage, robot_name=args.robot, samples=args.samples,
-                                  svg=not args.no_svg)
+    check_output_directory(args.output)
+    with progress("paper study: distribution modes", len(PAPER_MODES)) as advance, \
+            output_directory(args.output) as stage:
+        summary = run_paper_study(stage, samples=args.samples, svg=not args.no_svg,
+                                  verification=not args.no_verification, progress=advance)
     r = summary["ratios"]
     info(f"wrote the study to {args.output}")
     print(json.dumps({"ratios": r, "peaks_N_m": {m: s["max_torque_peak_N_m"]
                                                   for m, s in summary["modes"].items()}}, indent=2))
+    ver = summary.get("verification")
+    if ver is not None and not ver["all_targets_met"]:
+        worst = {m: v["pinocchio"]["max_error_mm"] for m, v in ver.items()
+                 if isinstance(v, dict) and "pinocchio" in v}
+        info(f"verification: the replayed motion misses its targets {ver['targets']} "
+             f"(max end-effector error per mode [mm]: {worst}); with {args.samples} samples the "
+             "torque table may be too coarse to represent the motion")
+        return 3
     return 0
