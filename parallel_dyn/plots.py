@@ -10,8 +10,9 @@ import numpy as np
 
 from .report import NM_TO_UNMM, N_TO_UN
 
+#: Titles of the distribution objectives (the actuated joints are added per plot).
 MODE_LABELS = {
-    "non-redundant": "non-redundant (A1, A2)",
+    "non-redundant": "non-redundant",
     "min-force": "redundant, min passive-joint force",
     "min-power": "redundant, min power",
     "min-norm": "redundant, min torque norm",
@@ -48,16 +49,22 @@ def save(fig, path: Path, svg: bool = False) -> None:
     plt.close(fig)
 
 
+def mode_title(mode: str, result) -> str:
+    """'<objective label> (<actuated joints>)' for a plot title."""
+    return f"{MODE_LABELS.get(mode, mode)} ({', '.join(result.actuated)})"
+
+
 def plot_torques(results: dict, path: Path, *, paper_units: bool = False, svg: bool = False) -> None:
     """Actuator torques vs time, one panel per mode (paper Fig 7)."""
     plt = pyplot()
     n = len(results)
-    fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 3.2), squeeze=False, sharey=True)
+    fig, axes = plt.subplots(1, n, figsize=(4.4 * n, 3.4), squeeze=False, sharey=True,
+                             layout="constrained")
     scale, unit = (NM_TO_UNMM, "µN·mm") if paper_units else (1.0, "N·m")
     for ax, (mode, res) in zip(axes[0], results.items()):
         for k, j in enumerate(res.actuated):
             ax.plot(res.t, res.tau[:, k] * scale, label=f"τ {j}")
-        ax.set_title(MODE_LABELS.get(mode, mode), fontsize=9)
+        ax.set_title(mode_title(mode, res), fontsize=9)
         ax.set_xlabel("t [s]")
         ax.legend(fontsize=8)
     axes[0][0].set_ylabel(f"driving torque [{unit}]")
@@ -69,12 +76,13 @@ def plot_passive_forces(results: dict, path: Path, *, paper_units: bool = False,
     """Reaction-force magnitude at each passive joint vs time, one panel per mode (Figs 8-9)."""
     plt = pyplot()
     n = len(results)
-    fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 3.2), squeeze=False, sharey=True)
+    fig, axes = plt.subplots(1, n, figsize=(4.4 * n, 3.4), squeeze=False, sharey=True,
+                             layout="constrained")
     scale, unit = (N_TO_UN, "µN") if paper_units else (1.0, "N")
     for ax, (mode, res) in zip(axes[0], results.items()):
         for j in res.passive_joints:
             ax.plot(res.t, np.linalg.norm(res.joint_force(j), axis=1) * scale, label=f"|F| at {j}")
-        ax.set_title(MODE_LABELS.get(mode, mode), fontsize=9)
+        ax.set_title(mode_title(mode, res), fontsize=9)
         ax.set_xlabel("t [s]")
         ax.legend(fontsize=8)
     axes[0][0].set_ylabel(f"passive-joint force [{unit}]")
@@ -84,7 +92,7 @@ def plot_passive_forces(results: dict, path: Path, *, paper_units: bool = False,
 def plot_trajectory(traj, path: Path, *, svg: bool = False) -> None:
     """End-effector path in the plane (Fig 3) and its velocity and acceleration (Fig 4)."""
     plt = pyplot()
-    fig, axes = plt.subplots(1, 3, figsize=(12, 3.4))
+    fig, axes = plt.subplots(1, 3, figsize=(12.5, 3.6), layout="constrained")
     axes[0].plot(traj.x[:, 0] * 1e3, traj.x[:, 1] * 1e3)
     axes[0].plot(traj.x[[0, -1], 0] * 1e3, traj.x[[0, -1], 1] * 1e3, "o")
     axes[0].set_xlabel("x [mm]")
@@ -102,29 +110,10 @@ def plot_trajectory(traj, path: Path, *, svg: bool = False) -> None:
     save(fig, path, svg)
 
 
-def plot_joint_motion(motion, names_v: dict, path: Path, *, svg: bool = False) -> None:
-    """Joint rates and accelerations of named joints (Figs 5-6).
-
-    Args:
-        names_v: {joint name: index in v}.
-    """
-    plt = pyplot()
-    fig, axes = plt.subplots(1, 2, figsize=(9, 3.4))
-    for name, i in names_v.items():
-        axes[0].plot(motion.t, motion.v[:, i], label=name)
-        axes[1].plot(motion.t, motion.a[:, i], label=name)
-    axes[0].set_ylabel("joint rate [rad/s]")
-    axes[1].set_ylabel("joint acceleration [rad/s²]")
-    for ax in axes:
-        ax.set_xlabel("t [s]")
-        ax.legend(fontsize=8, ncol=2)
-    save(fig, path, svg)
-
-
 def plot_link_rates(t, rate: dict, acc: dict, path: Path, *, svg: bool = False) -> None:
     """Absolute link angular rates and accelerations (paper Figs 5-6)."""
     plt = pyplot()
-    fig, axes = plt.subplots(1, 2, figsize=(9, 3.4))
+    fig, axes = plt.subplots(1, 2, figsize=(9.5, 3.6), layout="constrained")
     for name in rate:
         axes[0].plot(t, rate[name], label=name)
         axes[1].plot(t, acc[name], label=name)
