@@ -11,10 +11,13 @@ Stages (microseconds per sample, best of --repeat runs, on the reference spiral)
 - joint forces: the passive-joint reaction forces for the solved torques;
 - pipeline: kinematics + inverse dynamics + min-force + joint forces.
 
-Baseline ("the naive way"): per sample, the generic kinematics one configuration at
-a time, RNEA and the loop Jacobian, then a ProxSuite QP built from scratch over
-x = [tau; lam] with the equality [S^T, K^T] x = b and the min-force objective,
-then the joint forces. Both must give the same torques (checked).
+Baselines ("the naive way"), both with a ProxSuite QP built from scratch for every
+sample over x = [tau; lam] with the equality [S^T, K^T] x = b and the min-force
+objective, then the joint forces:
+- full: the kinematics one configuration at a time with the generic solver too;
+- same kinematics: our (batched) kinematics, then RNEA, the loop Jacobian and the
+  naive QP per sample, so the ratio measures the dynamics and distribution alone.
+The torques of every baseline must equal ours (checked: the script fails otherwise).
 """
 from __future__ import annotations
 
@@ -42,8 +45,12 @@ def best_of(fn, repeat: int) -> tuple[float, object]:
     return best, out
 
 
-def naive_pipeline(robot, traj):
-    """The baseline: everything one sample at a time, a QP built from scratch each time."""
+def naive_pipeline(robot, traj, motion=None):
+    """The baseline: everything one sample at a time, a QP built from scratch each time.
+
+    With ``motion`` (a KinematicTrajectory), its q, v, a are used instead of solving
+    the kinematics sample by sample.
+    """
     model, data = robot.model, robot.data
     act = robot.actuation("redundant")
     S = robot.selection(act)
@@ -53,9 +60,12 @@ def naive_pipeline(robot, traj):
     q = robot.working_mode().q_guess
     taus, forces = [], []
     for k in range(len(traj.t)):
-        q = kin.solve_task(robot, traj.x[k], q)
-        v = kin.velocity_from_task(robot, q, traj.x_dot[k])
-        a = kin.acceleration_from_task(robot, q, v, traj.x_ddot[k])
+        if motion is None:
+            q = kin.solve_task(robot, traj.x[k], q)
+            v = kin.velocity_from_task(robot, q, traj.x_dot[k])
+            a = kin.acceleration_from_task(robot, q, v, traj.x_ddot[k])
+        else:
+            q, v, a = motion.q[k], motion.v[k], motion.a[k]
         kin.update_kinematics(robot, q)
         K = robot.loops.jacobian(model, data)
         b = pin.rnea(model, data, q, v, a).copy()
@@ -122,10 +132,17 @@ def main() -> None:
 
     t, (tau, forces) = best_of(pipeline, args.repeat)
     us["pipeline: kinematics + ID + min-force + joint forces"] = t / n * 1e6
-    t, (tau_b, forces_b) = best_of(lambda: naive_pipeline(robot, traj), max(1, args.repeat // 2))
+    t, (tau_b, _) = best_of(lambda: naive_pipeline(robot, traj), max(1, args.repeat // 2))
     us["baseline: naive per-sample pipeline"] = t / n * 1e6
-    agree = float(np.abs(tau - tau_b).max() / np.abs(tau).max())
-    ratio = us["baseline: naive per-sample pipeline"] / us["pipeline: kinematics + ID + min-force + joint forces"]
+    t, (tau_c, _) = best_of(lambda: naive_pipeline(robot, traj, motion), max(1, args.repeat // 2))
+    us["baseline with our kinematics: naive ID + QP per sample"] = t / n * 1e6
+    agree = float(max(np.abs(tau - tau_b).max(), np.abs(tau - tau_c).max()) / np.abs(tau).max())
+    if agree > 1e-8:
+        raise SystemExit(f"the baselines disagree with the pipeline: {agree:.1e} relative")
+    ours = us["pipeline: kinematics + ID + min-force + joint forces"]
+    ratio = us["baseline: naive per-sample pipeline"] / ours
+    kin_us = us["kinematics (closed-form predictor + generic check)"]
+    ratio_dyn = (us["baseline with our kinematics: naive ID + QP per sample"] - kin_us) / (ours - kin_us)
     rnea_t, _ = best_of(lambda: [pin.rnea(robot.model, robot.data, q, v, a)
                                  for q, v, a in zip(motion.q, motion.v, motion.a)], args.repeat)
     print(f"3-RRR, reference spiral, {n} samples, best of {args.repeat} "
@@ -134,10 +151,12 @@ def main() -> None:
     for k, v in us.items():
         print(f"{k:<56} {v:>10.2f}")
     print(f"{'(one pin.rnea call from Python)':<56} {rnea_t / n * 1e6:>10.2f}")
-    print(f"speed-up over the baseline: {ratio:.1f}x; torques agree to {agree:.1e} (relative)")
+    print(f"speed-up over the full baseline: {ratio:.1f}x; on ID + distribution + forces alone "
+          f"(same kinematics): {ratio_dyn:.1f}x; torques agree to {agree:.1e} (relative)")
     if args.json:
         with open(args.json, "w") as fh:
             json.dump({"samples": n, "us_per_sample": us, "speedup": ratio,
+                       "speedup_same_kinematics": ratio_dyn,
                        "baseline_agreement": agree, "rnea_us": rnea_t / n * 1e6}, fh, indent=2)
 
 
