@@ -51,7 +51,11 @@ def test_generic_solver_matches_closed_form_along_spiral(rrr, spiral):
         ea, eb = paper_ik(spiral.x[k])
         assert np.abs(wrap(a - ea)).max() < 1e-10
         assert np.abs(wrap(b - eb)).max() < 1e-10
-    assert np.abs(motion.x[-1] - [-14.42e-3, 36.15e-3]).max() < 1e-15
+        # eq (1) closes every chain at P: A_i + l1 (cos a, sin a) + l2 (cos b, sin b) = P
+        for (xa, ya), ai, bi in zip(PAPER_PIVOTS, a, b):
+            tip = np.array([xa + 0.244 * (np.cos(ai) + np.cos(bi)),
+                            ya + 0.244 * (np.sin(ai) + np.sin(bi))])
+            assert np.abs(tip - spiral.x[k]).max() < 1e-12
 
 
 def test_forward_kinematics_from_actuators_recovers_the_task_point(rrr, spiral):
