@@ -1,12 +1,67 @@
 """Atomic file output: a file is either complete or absent, never partial."""
 from __future__ import annotations
 
+import csv
+import math
 import os
 import shutil
 import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+
+
+def read_time_table(path: str | Path, what: str, error, select) -> tuple[list[str], "np.ndarray"]:
+    """Read a CSV whose first selected column is time: numbers, finite, t increasing.
+
+    Args:
+        path: the file; what: its name in messages ('trajectory', 'torques');
+        error: the exception class to raise; select(header) -> the column names to
+            read, in order, starting with 't' (it raises ``error`` itself for a header
+            it cannot use).
+    Returns:
+        (columns, table of shape (n_rows, len(columns))).
+    Raises:
+        error: unreadable or non-UTF-8 file, empty, a row of the wrong length, a
+        value that is not a finite number (line and column named), fewer than two
+        rows, or time not strictly increasing (line named).
+    """
+    import numpy as np
+    path = Path(path)
+    try:
+        with path.open(newline="", encoding="utf-8") as fh:
+            rows = list(csv.reader(fh))
+    except OSError as exc:
+        raise error(f"cannot read {what} {path}: {exc.strerror or exc}") from None
+    except (UnicodeDecodeError, csv.Error) as exc:
+        raise error(f"{what} {path} is not a UTF-8 CSV text file ({exc})") from None
+    if not rows:
+        raise error(f"{what} {path} is empty; expected a header line")
+    header = [h.strip() for h in rows[0]]
+    columns = select(header)
+    idx = [header.index(c) for c in columns]
+    table = np.empty((len(rows) - 1, len(columns)))
+    for r, row in enumerate(rows[1:], start=2):
+        if len(row) != len(header):
+            raise error(f"{what} {path}, line {r}: {len(row)} fields, the header has {len(header)}")
+        for k, i in enumerate(idx):
+            try:
+                val = float(row[i])
+            except ValueError:
+                raise error(f"{what} {path}, line {r}: column '{columns[k]}' is not a number "
+                            f"({row[i]!r})") from None
+            if not math.isfinite(val):
+                raise error(f"{what} {path}, line {r}: column '{columns[k]}' is {val}; every "
+                            "value must be finite")
+            table[r - 2, k] = val
+    if len(table) < 2:
+        raise error(f"{what} {path} has {len(table)} row(s); at least 2 are needed")
+    dec = np.nonzero(np.diff(table[:, 0]) <= 0)[0]
+    if dec.size:
+        k = int(dec[0])
+        raise error(f"{what} {path}: time is not strictly increasing at line {k + 3} "
+                    f"(t = {table[k + 1, 0]:.9g} after {table[k, 0]:.9g})")
+    return columns, table
 
 
 def _umask() -> int:

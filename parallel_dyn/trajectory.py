@@ -7,7 +7,6 @@ free; extra columns are ignored. Time must be strictly increasing.
 """
 from __future__ import annotations
 
-import csv
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -15,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import TrajectoryError
+from .fileio import read_time_table
 
 # Reference spiral of paper-notes.md: P(theta) = c*theta*(cos, sin), quintic timing.
 SPIRAL_END = (-14.42e-3, 36.15e-3)  # [m]
@@ -112,43 +112,16 @@ def load_trajectory_csv(path: str | Path, coordinates=("x", "y")) -> TaskTraject
         NaN values (row and column named), fewer than 2 samples, or time not
         strictly increasing.
     """
-    path = Path(path)
     need = required_columns(coordinates)
-    try:
-        with path.open(newline="", encoding="utf-8") as fh:
-            rows = list(csv.reader(fh))
-    except OSError as exc:
-        raise TrajectoryError(f"cannot read trajectory {path}: {exc}") from None
-    except (UnicodeDecodeError, csv.Error) as exc:
-        raise TrajectoryError(f"trajectory {path} is not a UTF-8 CSV text file ({exc})") from None
-    if not rows:
-        raise TrajectoryError(f"trajectory {path} is empty; expected a header {','.join(need)}")
-    header = [h.strip() for h in rows[0]]
-    missing = [c for c in need if c not in header]
-    if missing:
-        raise TrajectoryError(f"trajectory {path} lacks column(s) {missing}; it has {header}; "
-                              f"required: {need} (SI units)")
-    idx = [header.index(c) for c in need]
-    data = np.empty((len(rows) - 1, len(need)))
-    for r, row in enumerate(rows[1:], start=2):
-        for k, i in enumerate(idx):
-            try:
-                val = float(row[i])
-            except (IndexError, ValueError):
-                raise TrajectoryError(f"trajectory {path}, line {r}: column '{need[k]}' is not a "
-                                      f"number ({row[i] if i < len(row) else 'missing'!r})") from None
-            if not math.isfinite(val):
-                raise TrajectoryError(f"trajectory {path}, line {r}: column '{need[k]}' is {val}; "
-                                      "every value must be finite")
-            data[r - 2, k] = val
-    if len(data) < 2:
-        raise TrajectoryError(f"trajectory {path} has {len(data)} sample(s); at least 2 are needed")
-    t = data[:, 0]
-    bad = np.nonzero(np.diff(t) <= 0)[0]
-    if bad.size:
-        k = int(bad[0])
-        raise TrajectoryError(f"trajectory {path}: time is not strictly increasing at line {k + 3} "
-                              f"(t = {t[k + 1]} after {t[k]})")
+
+    def select(header):
+        missing = [c for c in need if c not in header]
+        if missing:
+            raise TrajectoryError(f"trajectory {path} lacks column(s) {missing}; it has {header}; "
+                                  f"required: {need} (SI units)")
+        return need
+
+    _, data = read_time_table(path, "trajectory", TrajectoryError, select)
     n = len(coordinates)
-    return TaskTrajectory(t, data[:, 1:1 + n], data[:, 1 + n:1 + 2 * n], data[:, 1 + 2 * n:],
+    return TaskTrajectory(data[:, 0], data[:, 1:1 + n], data[:, 1 + n:1 + 2 * n], data[:, 1 + 2 * n:],
                           tuple(coordinates))
