@@ -6,9 +6,9 @@ Entries come from three places:
   description named in robot.yaml), loaded with
   :func:`parallel_dyn.description.load_robot`;
 - ``gepetto``: the Gepetto "Extended URDF" robots of example-parallel-robots,
-  when their folder is found (``$PARALLEL_DYN_THIRDPARTY``, or
-  ``shared/thirdparty/example-parallel-robots/robots`` beside the repository);
-  they are used in place, never copied;
+  when their folder is found (``$PARALLEL_DYN_THIRDPARTY`` when set, else
+  ``shared/thirdparty/example-parallel-robots/robots`` beside the repository:
+  :func:`thirdparty_dir`); they are used in place, never copied;
 - ``sdf``: Cassie, from example-robot-data's ``cassie_v2.sdf`` when that package is
   installed (:mod:`parallel_dyn.cassie`);
 - robots that fail to load stay in the catalog with the reason.
@@ -56,17 +56,34 @@ class CatalogEntry:
     path: Path
 
 
+#: Environment variable naming the example-parallel-robots ``robots`` folder.
+THIRDPARTY_ENV = "PARALLEL_DYN_THIRDPARTY"
+
+
+def thirdparty_candidates() -> list[Path]:
+    """Where :func:`thirdparty_dir` looks, in order: ``$PARALLEL_DYN_THIRDPARTY`` alone
+    when it is set (an explicit choice is not second-guessed), else
+    ``../shared/thirdparty/example-parallel-robots/robots`` beside the repository."""
+    env = os.environ.get(THIRDPARTY_ENV)
+    if env:
+        return [Path(env).expanduser()]
+    repo = robots_dir().resolve().parent
+    return [repo.parent / "shared" / "thirdparty" / "example-parallel-robots" / "robots"]
+
+
 def thirdparty_dir() -> Path | None:
     """The example-parallel-robots ``robots`` folder, or None when absent."""
-    env = os.environ.get("PARALLEL_DYN_THIRDPARTY")
-    cands = [Path(env)] if env else []
-    repo = robots_dir().resolve().parent
-    cands += [repo.parent / "shared" / "thirdparty" / "example-parallel-robots" / "robots",
-              Path("/work/shared/thirdparty/example-parallel-robots/robots")]
-    for c in cands:
+    for c in thirdparty_candidates():
         if c.is_dir():
             return c
     return None
+
+
+def thirdparty_hint() -> str:
+    """Why the Gepetto robots are missing and how to provide them (one line)."""
+    where = ", ".join(str(c) for c in thirdparty_candidates())
+    return (f"example-parallel-robots not found (looked in {where}); set ${THIRDPARTY_ENV} "
+            "to its 'robots' folder")
 
 
 def entries() -> list[CatalogEntry]:
@@ -123,9 +140,11 @@ def resolve(name_or_path: str | Path) -> ParallelRobot:
     if not path.exists() and name in names and name not in builtin_robots():
         return load_entry(name)
     if not path.exists() and name not in names:
+        missing = f" ({thirdparty_hint()})" if name.startswith(GEPETTO_PREFIX) and \
+            thirdparty_dir() is None else ""
         raise UnknownNameError("robot", name, names,
                                where="the catalog (parallel-dyn list); or give a robot folder, "
-                                     "an MJCF .xml or a Cassie .sdf file")
+                                     f"an MJCF .xml or a Cassie .sdf file{missing}")
     return load_robot(name_or_path)
 
 

@@ -44,3 +44,60 @@ def circle(center, radius: float, n: int = 101, duration: float = 0.5, t=None) -
 @pytest.fixture(scope="session")
 def fivebar_circle(fivebar):
     return circle(fivebar.working_mode().task, 0.03)
+
+
+# -- third-party models: visible skips here, errors in CI ---------------------------------
+#: With this variable set (not "" or "0"), as .ci/run does, a missing third-party model
+#: folder stops the run before any test, and a skip for a third-party model is a failure.
+REQUIRE_THIRDPARTY_ENV = "PARALLEL_DYN_REQUIRE_THIRDPARTY"
+#: Words that identify the skip reason of a third-party test (besides the marker).
+THIRDPARTY_WORDS = ("example-parallel-robots", "example-robot-data")
+
+
+def thirdparty_required() -> bool:
+    import os
+    return os.environ.get(REQUIRE_THIRDPARTY_ENV, "") not in ("", "0")
+
+
+def thirdparty_param(value, present: bool, reason: str):
+    """A parametrisation value that skips visibly (with ``reason``) when its third-party
+    model is absent, instead of leaving the list shorter."""
+    if present:
+        return pytest.param(value, marks=pytest.mark.thirdparty)
+    return pytest.param(value, marks=[pytest.mark.thirdparty, pytest.mark.skip(reason=reason)])
+
+
+def pytest_configure(config):
+    config.addinivalue_line(
+        "markers", "thirdparty: needs a third-party model (example-parallel-robots, "
+                   f"example-robot-data); with ${REQUIRE_THIRDPARTY_ENV}=1 its skip is a failure")
+
+
+def pytest_sessionstart(session):
+    if not thirdparty_required():
+        return
+    from parallel_dyn.cassie import cassie_sdf_path
+    from parallel_dyn.catalog import thirdparty_dir, thirdparty_hint
+    missing = []
+    if thirdparty_dir() is None:
+        missing.append(thirdparty_hint())
+    if cassie_sdf_path() is None:
+        missing.append("example-robot-data's cassie_v2.sdf not found "
+                       "(pip install example-robot-data)")
+    if missing:
+        raise pytest.UsageError(f"${REQUIRE_THIRDPARTY_ENV} is set but third-party models are "
+                                "missing: " + "; ".join(missing))
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_makereport(item, call):
+    report = yield
+    if report.skipped and thirdparty_required() and not hasattr(report, "wasxfail"):
+        lr = report.longrepr
+        reason = lr[2] if isinstance(lr, tuple) and len(lr) == 3 else str(lr)
+        if item.get_closest_marker("thirdparty") is not None or \
+                any(w in reason for w in THIRDPARTY_WORDS):
+            report.outcome = "failed"
+            report.longrepr = (f"${REQUIRE_THIRDPARTY_ENV} is set but this third-party test "
+                               f"was skipped: {reason}")
+    return report

@@ -18,8 +18,10 @@ import pinocchio as pin
 import pytest
 import yaml
 
-from parallel_dyn.catalog import (_start_configuration, actuated_motion, catalog, entries,
-                                  jacobian_errors, load_entry, round_trip)
+from conftest import REQUIRE_THIRDPARTY_ENV, thirdparty_param
+from parallel_dyn.catalog import (GEPETTO_PREFIX, THIRDPARTY_ENV, _start_configuration,
+                                  actuated_motion, catalog, entries, jacobian_errors, load_entry,
+                                  round_trip, thirdparty_dir, thirdparty_hint)
 from parallel_dyn.cli import main
 from parallel_dyn.description import robots_dir
 from parallel_dyn.errors import AssemblyError
@@ -29,8 +31,26 @@ from parallel_dyn.pipeline import inverse_dynamics
 pytestmark = pytest.mark.filterwarnings("ignore::parallel_dyn.gepetto.ModelWarning")
 #: Entries that cannot load, and why (docs/robot-library.md).
 KNOWN_FAILURES = {"gepetto/kangaroo_like": (AssemblyError, "cannot all be closed")}
+#: The third-party robots the catalog must hold (docs/robot-library.md), and what
+#: provides them: absent ones are skipped with that reason, not left out.
+GEPETTO_ROBOTS = ("5bar_linkage_iso6d", "cassie_like", "digit_like", "disney_like",
+                  "kangaroo_like", "robot_delta", "talos_like")
+TP = thirdparty_dir()
+THIRD_PARTY = {"cassie": "example-robot-data is not installed (pip install example-robot-data)",
+               **{GEPETTO_PREFIX + n: thirdparty_hint() if TP is None else
+                  f"example-parallel-robots at {TP} has no usable '{n}' folder"
+                  for n in GEPETTO_ROBOTS}}
 NAMES = [e.name for e in entries()]
-LOADABLE = [n for n in NAMES if n not in KNOWN_FAILURES]
+
+
+def _params(names):
+    """Catalog names as parameters: a third-party name absent here skips with its reason."""
+    return [thirdparty_param(n, n in NAMES, f"{n}: {THIRD_PARTY[n]}") if n in THIRD_PARTY
+            else n for n in names]
+
+
+LOADABLE = _params([n for n in dict.fromkeys(NAMES + list(THIRD_PARTY))
+                    if n not in KNOWN_FAILURES])
 
 
 def test_catalog_covers_builtin_and_third_party():
@@ -38,6 +58,8 @@ def test_catalog_covers_builtin_and_third_party():
     builtin = {p.name for p in robots_dir().iterdir() if (p / "robot.yaml").is_file()}
     assert builtin <= names
     assert {"delta", "3rrr_platform", "4rrr_platform"} <= names
+    if thirdparty_dir() is not None:  # every expected Gepetto robot is listed
+        assert {GEPETTO_PREFIX + n for n in GEPETTO_ROBOTS} <= names
     for e in catalog():
         if e["name"] in KNOWN_FAILURES:
             assert "error" in e
@@ -46,10 +68,8 @@ def test_catalog_covers_builtin_and_third_party():
             assert e["dof"] >= 1 and e["loops"] >= 1 and e["actuation_sets"]
 
 
-@pytest.mark.parametrize("name", sorted(KNOWN_FAILURES))
+@pytest.mark.parametrize("name", _params(sorted(KNOWN_FAILURES)))
 def test_known_failures_fail_for_their_reason(name):
-    if name not in NAMES:
-        pytest.skip(f"{name} is not in this installation's catalog")
     cls, text = KNOWN_FAILURES[name]
     with pytest.raises(cls, match=text):
         load_entry(name)
@@ -108,14 +128,15 @@ def test_cli_check_valid_robot(capsys):
     assert "valid; dof 3" in out and "round trip" in out
 
 
-def test_cli_check_exit_status(capsys):
-    """0 valid, 3 the robot has problems (the check ran), 2 nothing to check (bad PATH)."""
+def test_cli_check_unknown_path_is_a_user_error(capsys):
     assert main(["check", "no_such_robot"]) == 2
     err = capsys.readouterr().err
     assert "unknown robot 'no_such_robot'" in err and "3rrr" in err
-    failing = next(iter(sorted(KNOWN_FAILURES)))
-    if failing not in NAMES:
-        pytest.skip(f"{failing} is not in this installation's catalog")
+
+
+@pytest.mark.parametrize("failing", _params(sorted(KNOWN_FAILURES)))
+def test_cli_check_exit_status_of_a_failing_robot(capsys, failing):
+    """3: the robot has problems (the check ran, its verdict is negative)."""
     assert main(["check", failing, "--no-physics"]) == 3
     assert "1 problem(s)" in capsys.readouterr().err
 
@@ -154,11 +175,11 @@ def test_cli_check_lists_every_problem(tmp_path, capsys):
     assert "unknown coordinate(s) ['q']" in err
 
 
+@pytest.mark.thirdparty
 def test_cli_check_gepetto_folder(tmp_path, capsys):
-    from parallel_dyn.catalog import thirdparty_dir
-    tp = thirdparty_dir()
+    tp = TP
     if tp is None:
-        pytest.skip("example-parallel-robots not found beside the repository")
+        pytest.skip(thirdparty_hint())
     shutil.copy(tp / "robot_delta" / "robot.urdf", tmp_path / "robot.urdf")
     spec = yaml.safe_load((tp / "robot_delta" / "robot.yaml").read_text())
     spec["type"] = ["6d", "2d", "6d"]
@@ -168,3 +189,36 @@ def test_cli_check_gepetto_folder(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "unknown closure type '2d'; valid types: 3d, 3D, 6d, 6D" in err
     assert "name_mot: unknown joint 'nope'" in err
+
+
+def _run_pytest(env_update, *args):
+    import os
+    import subprocess
+    import sys
+    env = {**os.environ, **env_update}
+    return subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
+                           *args], capture_output=True, text=True, env=env, timeout=300,
+                          cwd=robots_dir().resolve().parent)
+
+
+def test_missing_third_party_skips_visibly_and_fails_when_required(tmp_path):
+    """Without the Gepetto folder the third-party parameters are skipped with the reason
+    (not dropped); with $PARALLEL_DYN_REQUIRE_THIRDPARTY=1 (as in CI) the run fails."""
+    absent = {THIRDPARTY_ENV: str(tmp_path / "no_such_folder"), REQUIRE_THIRDPARTY_ENV: ""}
+    selection = ["tests/test_catalog.py", "-k", "known_failures", "-rs"]
+    r = _run_pytest(absent, *selection)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "1 skipped" in r.stdout and "example-parallel-robots not found" in r.stdout
+    r = _run_pytest({**absent, REQUIRE_THIRDPARTY_ENV: "1"}, *selection)
+    assert r.returncode != 0
+    assert "third-party models are missing" in r.stdout + r.stderr
+    if TP is None:
+        return
+    # the folder is there but one robot is not: its skip becomes a failure when required
+    partial = tmp_path / "robots"
+    partial.mkdir()
+    (partial / "robot_delta").symlink_to(TP / "robot_delta", target_is_directory=True)
+    r = _run_pytest({THIRDPARTY_ENV: str(partial), REQUIRE_THIRDPARTY_ENV: "1"}, *selection)
+    assert r.returncode == 1, r.stdout + r.stderr
+    assert "1 error" in r.stdout and "this third-party test was skipped" in r.stdout
+    assert "has no usable 'kangaroo_like' folder" in r.stdout

@@ -1,7 +1,9 @@
 """The Gepetto Extended-URDF loader on the seven example-parallel-robots models.
 
-The models are used in place (../shared/thirdparty/example-parallel-robots/robots);
-the tests skip when that folder is absent. Physics checked for each robot that
+The models are used in place (``$PARALLEL_DYN_THIRDPARTY``, else
+../shared/thirdparty/example-parallel-robots/robots beside the repository); the tests
+skip with that reason when the folder is absent, and fail instead under
+``$PARALLEL_DYN_REQUIRE_THIRDPARTY=1`` (CI: .ci/run). Physics checked for each robot that
 assembles: loop residual after assembly (reduced rows and every declared row),
 closure/task Jacobians and drift against finite differences, inverse dynamics on a
 small actuated motion, and the inverse-then-forward round trip through
@@ -20,7 +22,7 @@ import pytest
 import yaml
 
 from parallel_dyn.catalog import (actuated_motion, jacobian_errors, load_entry, round_trip,
-                                  thirdparty_dir)
+                                  thirdparty_dir, thirdparty_hint)
 from parallel_dyn.errors import AssemblyError, RobotDescriptionError
 from parallel_dyn.gepetto import (ModelWarning, SubspaceClosure, cut_residual, load_gepetto,
                                   substitute_joints)
@@ -29,8 +31,8 @@ from parallel_dyn.pipeline import inverse_dynamics
 
 TP = thirdparty_dir()
 pytestmark = [
-    pytest.mark.skipif(TP is None, reason="example-parallel-robots not found (../shared/thirdparty "
-                       "beside the repo, /work/shared/thirdparty, or $PARALLEL_DYN_THIRDPARTY)"),
+    pytest.mark.thirdparty,
+    pytest.mark.skipif(TP is None, reason=thirdparty_hint()),
     pytest.mark.filterwarnings("ignore::parallel_dyn.gepetto.ModelWarning"),
 ]
 ASSEMBLE = ["5bar_linkage_iso6d", "cassie_like", "digit_like", "disney_like", "robot_delta",
