@@ -54,39 +54,38 @@ def mode_title(mode: str, result) -> str:
     return f"{MODE_LABELS.get(mode, mode)} ({', '.join(result.actuated)})"
 
 
-def plot_torques(results: dict, path: Path, *, paper_units: bool = False, svg: bool = False) -> None:
-    """Actuator torques vs time, one panel per mode (paper Fig 7)."""
+def _mode_panels(results: dict, path: Path, series, ylabel: str, svg: bool) -> None:
+    """One panel per mode; ``series(result)`` yields (label, values over t)."""
     plt = pyplot()
     n = len(results)
     fig, axes = plt.subplots(1, n, figsize=(4.4 * n, 3.4), squeeze=False, sharey=True,
                              layout="constrained")
-    scale, unit = (NM_TO_UNMM, "µN·mm") if paper_units else (1.0, "N·m")
     for ax, (mode, res) in zip(axes[0], results.items()):
-        for k, j in enumerate(res.actuated):
-            ax.plot(res.t, res.tau[:, k] * scale, label=f"τ {j}")
+        for label, y in series(res):
+            ax.plot(res.t, y, label=label)
         ax.set_title(mode_title(mode, res), fontsize=9)
         ax.set_xlabel("t [s]")
         ax.legend(fontsize=8)
-    axes[0][0].set_ylabel(f"driving torque [{unit}]")
+    axes[0][0].set_ylabel(ylabel)
     save(fig, path, svg)
+
+
+def plot_torques(results: dict, path: Path, *, paper_units: bool = False, svg: bool = False) -> None:
+    """Actuator torques vs time, one panel per mode (paper Fig 7)."""
+    scale, unit = (NM_TO_UNMM, "µN·mm") if paper_units else (1.0, "N·m")
+    _mode_panels(results, path, lambda res: ((f"τ {j}", res.tau[:, k] * scale)
+                                             for k, j in enumerate(res.actuated)),
+                 f"driving torque [{unit}]", svg)
 
 
 def plot_passive_forces(results: dict, path: Path, *, paper_units: bool = False,
                         svg: bool = False) -> None:
     """Reaction-force magnitude at each passive joint vs time, one panel per mode (Figs 8-9)."""
-    plt = pyplot()
-    n = len(results)
-    fig, axes = plt.subplots(1, n, figsize=(4.4 * n, 3.4), squeeze=False, sharey=True,
-                             layout="constrained")
     scale, unit = (N_TO_UN, "µN") if paper_units else (1.0, "N")
-    for ax, (mode, res) in zip(axes[0], results.items()):
-        for j in res.passive_joints:
-            ax.plot(res.t, np.linalg.norm(res.joint_force(j), axis=1) * scale, label=f"|F| at {j}")
-        ax.set_title(mode_title(mode, res), fontsize=9)
-        ax.set_xlabel("t [s]")
-        ax.legend(fontsize=8)
-    axes[0][0].set_ylabel(f"passive-joint force [{unit}]")
-    save(fig, path, svg)
+    _mode_panels(results, path, lambda res: ((f"|F| at {j}",
+                                              np.linalg.norm(res.joint_force(j), axis=1) * scale)
+                                             for j in res.passive_joints),
+                 f"passive-joint force [{unit}]", svg)
 
 
 def plot_trajectory(traj, path: Path, *, svg: bool = False) -> None:
