@@ -101,3 +101,41 @@ def pytest_runtest_makereport(item, call):
             report.longrepr = (f"${REQUIRE_THIRDPARTY_ENV} is set but this third-party test "
                                f"was skipped: {reason}")
     return report
+
+
+# -- the spiral on every library robot (tests/test_forward.py, tests/test_mujoco.py) -------
+from parallel_dyn.distribution import OBJECTIVES  # noqa: E402
+
+#: Every robot of the library, and the modes replayed on it (all four on the paper's two).
+ROBOT_MODES = {"3rrr": OBJECTIVES, "5bar": OBJECTIVES, "3rrr_platform": ("non-redundant",),
+               "4rrr_platform": ("non-redundant", "min-force"), "delta": ("non-redundant",)}
+
+
+def spiral_for(robot, n=1000):
+    """The reference spiral (0.5 s) in the first two task coordinates, started at the
+    working mode's task point; the other coordinates (z, rz) stay there."""
+    sp = reference_spiral(n)
+    nt = robot.task.size
+    task = robot.working_mode().task
+    start = np.zeros(nt) if task is None else np.asarray(task, float)
+    x, xd, xdd = np.tile(start, (n, 1)), np.zeros((n, nt)), np.zeros((n, nt))
+    x[:, :2] += sp.x
+    xd[:, :2], xdd[:, :2] = sp.x_dot, sp.x_ddot
+    return TaskTrajectory(sp.t, x, xd, xdd, tuple(robot.task.coordinates))
+
+
+@pytest.fixture(scope="session")
+def spiral_results():
+    """Inverse dynamics of the spiral for every robot and mode of ROBOT_MODES (once per
+    session): {(name, objective): (robot, result)}. Read-only: tests that change a robot
+    load their own."""
+    from parallel_dyn.pipeline import inverse_dynamics
+    out = {}
+    for name, modes in ROBOT_MODES.items():
+        robot = load_robot(name)
+        motion = None
+        for objective in modes:
+            res = inverse_dynamics(robot, motion or spiral_for(robot), objective)
+            motion = res.motion
+            out[name, objective] = (robot, res)
+    return out

@@ -16,9 +16,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from conftest import ROBOT_MODES
 from parallel_dyn.closures import LoopConstraints
 from parallel_dyn.description import load_robot
-from parallel_dyn.distribution import OBJECTIVES
 from parallel_dyn.errors import SimulationError, TorqueInputError
 from parallel_dyn.forward import (ClosedLoopSimulator, LoopEvaluator, TorqueFunction, TorqueTable,
                                   load_torques_csv, rest_state, simulate)
@@ -35,38 +35,6 @@ LOOP_TARGET = 1e-9
 def cli(*args):
     return subprocess.run([sys.executable, "-m", "parallel_dyn", *map(str, args)],
                           capture_output=True, text=True, timeout=300)
-
-
-#: Every robot of the library, and the modes replayed on it (all four on the paper's two).
-ROBOT_MODES = {"3rrr": OBJECTIVES, "5bar": OBJECTIVES, "3rrr_platform": ("non-redundant",),
-               "4rrr_platform": ("non-redundant", "min-force"), "delta": ("non-redundant",)}
-
-
-def spiral_for(robot, n=1000):
-    """The reference spiral (0.5 s) in the first two task coordinates, started at the
-    working mode's task point; the other coordinates (z, rz) stay there."""
-    sp = reference_spiral(n)
-    nt = robot.task.size
-    task = robot.working_mode().task
-    start = np.zeros(nt) if task is None else np.asarray(task, float)
-    x, xd, xdd = np.tile(start, (n, 1)), np.zeros((n, nt)), np.zeros((n, nt))
-    x[:, :2] += sp.x
-    xd[:, :2], xdd[:, :2] = sp.x_dot, sp.x_ddot
-    return TaskTrajectory(sp.t, x, xd, xdd, tuple(robot.task.coordinates))
-
-
-@pytest.fixture(scope="module")
-def spiral_results():
-    """Inverse dynamics of the spiral for every robot and mode of ROBOT_MODES (once)."""
-    out = {}
-    for name, modes in ROBOT_MODES.items():
-        robot = load_robot(name)
-        motion = None
-        for objective in modes:
-            res = inverse_dynamics(robot, motion or spiral_for(robot), objective)
-            motion = res.motion
-            out[name, objective] = (robot, res)
-    return out
 
 
 def free_state(robot, seed):
