@@ -36,7 +36,7 @@ from lxml import etree
 
 from .errors import RobotDescriptionError
 from .gepetto import (Cut, ModelWarning, SubspaceConstraints, assemble_cuts, choose_task,
-                      reduce_mechanism)
+                      finish_reduced_robot, reduce_mechanism)
 from .robot import ParallelRobot, WorkingMode
 
 SDF_JOINT_TYPES = ("revolute", "prismatic", "fixed", "ball")
@@ -338,20 +338,9 @@ def load_sdf(path: str | Path, *, actuated: tuple[str, ...], lock_springs: bool 
         task=task, working_modes={"sdf_pose": WorkingMode("sdf_pose", q, None)},
         folder=path.parent,
         meta={**(meta or {}), "format": "sdf", "locked_springs": springs if lock_springs else {},
-              "ball_joints": list(ball_joints),
-              "reduction": {"rows_kept": red.ranks, "locked_joints": red.locked,
-                            "spherical_joints": red.report["spherical_joints"],
-                            "universal_joints": red.report["universal_joints"],
-                            "revolute_cuts": red.report["revolute_cuts"],
-                            "free_axes": red.report["free_axes"],
-                            "assembly_residual": red.residual,
-                            "cuts": [(c.name, c.frame_a, c.frame_b, c.kind) for c in cuts]}},
+              "ball_joints": list(ball_joints)},
     )
-    from .description import check_mobility
-    problems = check_mobility(robot)
-    if problems:
-        raise RobotDescriptionError(str(path), problems)
-    return robot
+    return finish_reduced_robot(robot, red, cuts, path)
 
 
 #: The achilles rods' heel-end joints, read as ball joints (see load_cassie).

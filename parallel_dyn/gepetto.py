@@ -1037,7 +1037,7 @@ def load_gepetto(folder: str | Path, spec: dict | None = None) -> ParallelRobot:
         RobotDescriptionError: every problem of the description.
         AssemblyError: the cuts cannot be closed from the neutral pose.
     """
-    from .description import _read_yaml, build_tree_model, check_mobility
+    from .description import _read_yaml, build_tree_model
     folder = Path(folder)
     spec = _read_yaml(folder / "robot.yaml") if spec is None else spec
     urdf = folder / "robot.urdf"
@@ -1085,20 +1085,36 @@ def load_gepetto(folder: str | Path, spec: dict | None = None) -> ParallelRobot:
         meta={"description": spec.get("description", f"Gepetto Extended-URDF robot {folder.name}"),
               "source": spec.get("source", "Gepetto example-parallel-robots"),
               "license": spec.get("license", ""),
-              "format": "gepetto",
-              "reduction": {"rows_kept": red.ranks, "locked_joints": red.locked,
-                            "idle_levers_m_per_rad": red.idle_levers,
-                            "spherical_joints": red.report["spherical_joints"],
-                            "universal_joints": red.report["universal_joints"],
-                            "revolute_cuts": red.report["revolute_cuts"],
-                            "free_axes": red.report["free_axes"],
-                            "assembly_residual": red.residual,
-                            "cuts": [(c.name, c.frame_a, c.frame_b, c.kind)
-                                     for c in parts["cuts"]]}},
+              "format": "gepetto"},
     )
+    return finish_reduced_robot(robot, red, parts["cuts"], folder)
+
+
+def finish_reduced_robot(robot: ParallelRobot, red: Reduction, cuts: list[Cut],
+                         source: str | Path) -> ParallelRobot:
+    """The last step of every importer that goes through :func:`reduce_mechanism`
+    (Gepetto, MJCF, SDF): record what the reduction did in ``robot.meta['reduction']``
+    and run the generic mobility check.
+
+    Args:
+        robot: the robot built on ``red.model``; red: the reduction;
+        cuts: the declared cuts; source: the file or folder, for the error.
+    Raises:
+        RobotDescriptionError: every mobility or actuation problem found.
+    """
+    from .description import check_mobility
+    robot.meta["reduction"] = {
+        "rows_kept": red.ranks, "locked_joints": red.locked,
+        "idle_levers_m_per_rad": red.idle_levers,
+        "spherical_joints": red.report["spherical_joints"],
+        "universal_joints": red.report["universal_joints"],
+        "revolute_cuts": red.report["revolute_cuts"],
+        "free_axes": red.report["free_axes"],
+        "assembly_residual": red.residual,
+        "cuts": [(c.name, c.frame_a, c.frame_b, c.kind) for c in cuts]}
     problems = check_mobility(robot)
     if problems:
-        raise RobotDescriptionError(str(folder), problems)
+        raise RobotDescriptionError(str(source), problems)
     return robot
 
 
@@ -1121,5 +1137,6 @@ def cut_residual(robot: ParallelRobot, q: np.ndarray) -> float:
 __all__ = ["Cut", "GEPETTO_TYPES", "JOINT_SUBSTITUTIONS", "ModelWarning", "MultiFrameTask",
            "Reduction",
            "SubspaceClosure", "SubspaceConstraints", "assemble_cuts", "choose_task",
-           "closure_bases", "cut_errors", "cut_residual", "load_gepetto", "load_visuals",
+           "closure_bases", "cut_errors", "cut_residual", "finish_reduced_robot", "load_gepetto",
+           "load_visuals",
            "parse_end_effector", "parse_gepetto_spec", "reduce_mechanism", "substitute_joints"]

@@ -38,7 +38,7 @@ from lxml import etree
 
 from .errors import RobotDescriptionError, _choices
 from .gepetto import (Cut, ModelWarning, SubspaceConstraints, assemble_cuts, choose_task,
-                      parse_end_effector, reduce_mechanism)
+                      finish_reduced_robot, parse_end_effector, reduce_mechanism)
 from .robot import ParallelRobot, WorkingMode
 
 #: MJCF equality elements and the cut they become.
@@ -281,17 +281,6 @@ def load_mjcf(path: str | Path, spec: dict | None = None) -> ParallelRobot:
         folder=path.parent,
         meta={"description": spec.get("description", f"MJCF model {path.name}"),
               "source": spec.get("source", str(path)), "license": spec.get("license", ""),
-              "format": "mjcf", "mjcf": notes,
-              "reduction": {"rows_kept": red.ranks, "locked_joints": red.locked,
-                            "spherical_joints": red.report["spherical_joints"],
-                            "universal_joints": red.report["universal_joints"],
-                            "revolute_cuts": red.report["revolute_cuts"],
-                            "free_axes": red.report["free_axes"],
-                            "assembly_residual": red.residual,
-                            "cuts": [(c.name, c.frame_a, c.frame_b, c.kind) for c in cuts]}},
+              "format": "mjcf", "mjcf": notes},
     )
-    from .description import check_mobility
-    problems = check_mobility(robot)
-    if problems:
-        raise RobotDescriptionError(str(path), problems)
-    return robot
+    return finish_reduced_robot(robot, red, cuts, path)

@@ -155,6 +155,17 @@ def test_bad_input_lists_every_problem(tmp_path):
         load_mjcf(_write(tmp_path, "<mujoco><worldbody>", "broken.xml"))
 
 
+def test_reduction_recorded_and_mobility_checked(tmp_path):
+    """The importers' shared last step (gepetto.finish_reduced_robot): what the reduction
+    did is in meta['reduction'], and the generic mobility check runs on the result."""
+    path = _write(tmp_path, five_bar_xml())
+    red = load_mjcf(path).meta["reduction"]
+    assert red["rows_kept"] == {"C": 2} and red["locked_joints"] == {}
+    assert [c[0] for c in red["cuts"]] == ["C"] and red["assembly_residual"] < 1e-10
+    with pytest.raises(RobotDescriptionError, match="fewer than the mobility 2"):
+        load_mjcf(path, {"actuation": {"both": ["A1", "A2"], "one": ["A1"]}})
+
+
 def test_cli_resolves_mjcf_paths(tmp_path):
     path = _write(tmp_path, five_bar_xml())
     assert resolve(path).loops.rows == 2
