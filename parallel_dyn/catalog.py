@@ -169,7 +169,10 @@ def catalog() -> list[dict]:
 
 # -- smoke checks ---------------------------------------------------------------------------
 
-def _start_configuration(robot: ParallelRobot, working_mode: str | None) -> np.ndarray:
+def start_configuration(robot: ParallelRobot, working_mode: str | None = None) -> np.ndarray:
+    """The closed start configuration of a working mode (default: the first): the
+    inverse kinematics at its task point when it has one, else its guess assembled
+    by Newton. Shape (nq,)."""
     mode = robot.working_mode(working_mode)
     if mode.task is not None:
         return solve_task(robot, mode.task, mode.q_guess)
@@ -195,7 +198,7 @@ def actuated_motion(robot: ParallelRobot, *, amplitude: float = 0.05, duration: 
     """
     joints = robot.actuation(actuation or robot.actuation_name("non_redundant"))
     model = robot.model
-    q = _start_configuration(robot, working_mode)
+    q = start_configuration(robot, working_mode)
     iq = [model.joints[robot.joint_id(j)].idx_q for j in joints]
     n = len(joints)
     d = amplitude * np.array([(-1.0) ** k * (1.0 - 0.3 * k / max(n, 1)) for k in range(n)])

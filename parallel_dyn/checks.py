@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from .catalog import _start_configuration, actuated_motion, jacobian_errors, round_trip
-from .description import _read_yaml, build_tree_model, check_mobility, parse_spec
+from .catalog import actuated_motion, jacobian_errors, round_trip, start_configuration
+from .description import build_tree_model, check_mobility, parse_spec, read_yaml
 from .errors import ParallelDynError
 from .kinematics import loop_residual
 from .pipeline import inverse_dynamics
@@ -43,7 +43,7 @@ def partial_problems(folder: str | Path) -> tuple[list[str], list[str]]:
     """
     folder = Path(folder)
     try:
-        spec = _read_yaml(folder / "robot.yaml")
+        spec = read_yaml(folder / "robot.yaml")
         if "closed_loop" in spec:
             return [], []
         model = build_tree_model(folder / str(spec.get("urdf", "robot.urdf")))
@@ -86,7 +86,7 @@ def physics_problems(robot: ParallelRobot) -> tuple[list[str], dict]:
     problems: list[str] = []
     out: dict = {}
     try:
-        q = _start_configuration(robot, None)
+        q = start_configuration(robot)
         out["assembly_residual"] = float(abs(loop_residual(robot, q)).max(initial=0.0))
         motion = actuated_motion(robot, amplitude=0.02, samples=7)
         out["finite_differences"] = jacobian_errors(robot, motion.q[3], motion.v[3])

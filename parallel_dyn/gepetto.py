@@ -57,7 +57,7 @@ import numpy as np
 import pinocchio as pin
 
 from .closures import LoopClosure, LoopConstraints
-from .errors import AssemblyError, RobotDescriptionError, _choices
+from .errors import AssemblyError, RobotDescriptionError, choices_text
 from .frames import FrameBatch, log3_batch
 from .robot import ParallelRobot, WorkingMode
 from .task import TASK_COORDINATES, TaskMap
@@ -847,7 +847,7 @@ def parse_gepetto_spec(spec: dict, model: pin.Model, source: str) -> tuple[dict,
             ok = False
         for f in (fa, fb):
             if f not in frames:
-                problems.append(f"{where}: unknown frame '{f}'; frames: {_choices(frames)}")
+                problems.append(f"{where}: unknown frame '{f}'; frames: {choices_text(frames)}")
                 ok = False
         if ok:
             ja = model.frames[model.getFrameId(fa)].parentJoint
@@ -864,7 +864,7 @@ def parse_gepetto_spec(spec: dict, model: pin.Model, source: str) -> tuple[dict,
         act = []
     for j in act:
         if j not in joints:
-            problems.append(f"name_mot: unknown joint '{j}'; joints: {_choices(joints)}")
+            problems.append(f"name_mot: unknown joint '{j}'; joints: {choices_text(joints)}")
         elif model.joints[model.getJointId(j)].nv != 1:
             problems.append(f"name_mot: joint '{j}' has {model.joints[model.getJointId(j)].nv} "
                             "dofs; actuated joints must have one")
@@ -879,7 +879,7 @@ def parse_gepetto_spec(spec: dict, model: pin.Model, source: str) -> tuple[dict,
         else:
             for j, t in zip(jn_l, jt_l):
                 if j not in joints:
-                    problems.append(f"joint_name: unknown joint '{j}'; joints: {_choices(joints)}")
+                    problems.append(f"joint_name: unknown joint '{j}'; joints: {choices_text(joints)}")
                 elif t not in JOINT_SUBSTITUTIONS:
                     problems.append(f"joint_type of '{j}': unknown type {t!r}; valid types: "
                                     f"{', '.join(JOINT_SUBSTITUTIONS)}")
@@ -988,7 +988,7 @@ def parse_end_effector(ee, model: pin.Model, problems: list[str]) -> TaskMap | N
         problems.append("'end_effector' must be {frame: NAME, coordinates: [x, y, ...]}")
         return None
     if ee["frame"] not in frames:
-        problems.append(f"end_effector: unknown frame {ee['frame']!r}; frames: {_choices(frames)}")
+        problems.append(f"end_effector: unknown frame {ee['frame']!r}; frames: {choices_text(frames)}")
         return None
     coords = _list_of(ee.get("coordinates"), str)
     if not coords:
@@ -1037,9 +1037,9 @@ def load_gepetto(folder: str | Path, spec: dict | None = None) -> ParallelRobot:
         RobotDescriptionError: every problem of the description.
         AssemblyError: the cuts cannot be closed from the neutral pose.
     """
-    from .description import _read_yaml, build_tree_model
+    from .description import build_tree_model, read_yaml
     folder = Path(folder)
-    spec = _read_yaml(folder / "robot.yaml") if spec is None else spec
+    spec = read_yaml(folder / "robot.yaml") if spec is None else spec
     urdf = folder / "robot.urdf"
     if not urdf.is_file():
         raise RobotDescriptionError(str(folder), [f"URDF file 'robot.urdf' not found in {folder}"])

@@ -36,7 +36,7 @@ import numpy as np
 import pinocchio as pin
 from lxml import etree
 
-from .errors import RobotDescriptionError, _choices
+from .errors import RobotDescriptionError, choices_text
 from .gepetto import (Cut, ModelWarning, SubspaceConstraints, assemble_cuts, choose_task,
                       finish_reduced_robot, parse_end_effector, reduce_mechanism)
 from .robot import ParallelRobot, WorkingMode
@@ -239,7 +239,7 @@ def load_mjcf(path: str | Path, spec: dict | None = None) -> ParallelRobot:
         for j in js:
             if j not in joints:
                 problems.append(f"actuation set '{sname}': unknown joint '{j}'; joints: "
-                                f"{_choices(joints)}")
+                                f"{choices_text(joints)}")
             elif model.joints[model.getJointId(j)].nv != 1:
                 problems.append(f"actuation set '{sname}': joint '{j}' is not a one-dof joint")
     if not sets or not any(sets.values()):

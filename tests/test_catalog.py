@@ -19,9 +19,9 @@ import pytest
 import yaml
 
 from conftest import REQUIRE_THIRDPARTY_ENV, thirdparty_param
-from parallel_dyn.catalog import (GEPETTO_PREFIX, THIRDPARTY_ENV, _start_configuration,
-                                  actuated_motion, catalog, entries, jacobian_errors, load_entry,
-                                  round_trip, thirdparty_dir, thirdparty_hint)
+from parallel_dyn.catalog import (GEPETTO_PREFIX, THIRDPARTY_ENV, actuated_motion, catalog,
+                                  entries, jacobian_errors, load_entry, round_trip,
+                                  start_configuration, thirdparty_dir, thirdparty_hint)
 from parallel_dyn.cli import main
 from parallel_dyn.description import robots_dir
 from parallel_dyn.errors import AssemblyError
@@ -89,7 +89,7 @@ def loaded():
 @pytest.mark.parametrize("name", LOADABLE)
 def test_entry_physics(name, loaded):
     robot = loaded(name)
-    q = _start_configuration(robot, None)
+    q = start_configuration(robot)
     assert np.abs(loop_residual(robot, q)).max() < 1e-10
     model, data = robot.model, robot.model.createData()
     rng = np.random.default_rng(0)
