@@ -285,52 +285,52 @@ def round_trip(robot: ParallelRobot, motion: KinematicTrajectory, actuated: tupl
 
 def jacobian_errors(robot: ParallelRobot, q: np.ndarray, v: np.ndarray, *, h: float = 1e-6,
                     seed: int = 0) -> dict:
-    """Relative errors of K, J_task and gamma against central finite differences.
+    """The derivatives the solvers use, against central differences of the functions
+    they solve, at a closed configuration q and an admissible velocity v (K v = 0).
 
-    At an assembled q and an admissible v (K v = 0): K delta and J_task delta are
-    compared with differences of phi and of the task frame's pose along a random
-    tangent direction delta (rotations: world angular velocity from
-    log3(R(q + h delta) R(q - h delta)^T) / 2h); gamma with
-    (K(q + h v) - K(q - h v)) v / 2h.
+    With delta a random unit tangent direction and ``q +- h delta`` from
+    ``pin.integrate``:
+
+    - ``K``: ``(phi(q + h delta) - phi(q - h delta)) / 2h`` against ``K delta``, phi the
+      loop residual (``robot.loops.residual_batch``) that Newton closes;
+    - ``task``: the same difference of the task *error* ``e(q; x*)``
+      (``robot.task.error_batch``, the function position solvers zero; rotation rows
+      are the world orientation error) against ``J_task delta``, with x* the task
+      coordinates at q: at the solution of x*, J_task must be its derivative;
+    - ``task_zero``: ``max |e(q; x*)|`` [m, rad], absolute: the error vanishes at the
+      configuration's own coordinates (so that q solves x*);
+    - ``drift``: ``(K(q + h v) - K(q - h v)) v / 2h`` against gamma
+      (``robot.loops.drift``);
+    - ``task_drift``: the same with J_task against ``robot.task.drift`` (J_task_dot v,
+      the term inverse dynamics adds to J_task a).
 
     Returns:
-        {'K': err, 'task': err, 'drift': err}, each ||fd - analytic|| / ||analytic||
-        (absolute when the analytic value vanishes).
+        {'K', 'task', 'task_zero', 'drift', 'task_drift'}; except task_zero, each
+        ||fd - analytic|| / ||analytic|| (absolute when the analytic value vanishes).
     """
-    from .frames import FrameSampler
     model, data = robot.model, robot.data
     rng = np.random.default_rng(seed)
     delta = rng.normal(size=model.nv)
     delta /= np.linalg.norm(delta)
-    maps = getattr(robot.task, "maps", [robot.task])  # one TaskMap per frame
-    fids = [m.frame_id for m in maps]
-    sampler = FrameSampler(robot.loops.frame_ids + fids, rotations=True, angular_velocity=False)
-
-    def at(x):
-        fb = sampler.sample_positions(model, data, x[None])
-        return (robot.loops.residual_batch(fb)[0], robot.loops.jacobian_batch(fb)[0],
-                [fb.col("p", f)[0] for f in fids], [fb.col("R", f)[0] for f in fids])
-
-    qp, qm = pin.integrate(model, q, h * delta), pin.integrate(model, q, -h * delta)
-    (rp, _, pp, Rp), (rm, _, pm, Rm) = at(qp), at(qm)
-    _, K, _, _ = at(q)
-    update_kinematics(robot, q)
-    fd, an = [], []
-    for m, a, b, Ra, Rb in zip(maps, pp, pm, Rp, Rm):
-        J = pin.getFrameJacobian(model, data, m.frame_id, pin.LOCAL_WORLD_ALIGNED)
-        fd.append(np.concatenate([(a - b) / (2 * h), pin.log3(Ra @ Rb.T) / (2 * h)])[m.rows])
-        an.append((J @ delta)[m.rows])
+    Q = np.array([q] + [pin.integrate(model, q, s * h * d)
+                        for d in (delta, v) for s in (1.0, -1.0)])  # q, q +- h delta, q +- h v
+    fb = robot.frame_sampler.sample_positions(model, data, Q)
+    phi = robot.loops.residual_batch(fb)
+    K = robot.loops.jacobian_batch(fb)
+    target = np.repeat(robot.task.value_batch(fb)[:1], len(Q), axis=0)
+    err = robot.task.error_batch(fb, target)
+    J = robot.task.jacobian_batch(fb)
 
     def rel(fd, an):
         d = float(np.linalg.norm(fd - an))
         n = float(np.linalg.norm(an))
         return d / n if n > 1e-9 else d
 
-    out = {"K": rel((rp - rm) / (2 * h), K @ delta),
-           "task": rel(np.concatenate(fd), np.concatenate(an))}
-    qp, qm = pin.integrate(model, q, h * v), pin.integrate(model, q, -h * v)
-    Kp, Km = at(qp)[1], at(qm)[1]
     update_motion(robot, q, v)
     gamma = robot.loops.drift(model, data)
-    out["drift"] = rel((Kp - Km) @ v / (2 * h), gamma)
-    return out
+    task_drift = robot.task.drift(model, data)
+    return {"K": rel((phi[1] - phi[2]) / (2 * h), K[0] @ delta),
+            "task": rel((err[1] - err[2]) / (2 * h), J[0] @ delta),
+            "task_zero": float(np.abs(err[0]).max(initial=0.0)),
+            "drift": rel((K[3] - K[4]) @ v / (2 * h), gamma),
+            "task_drift": rel((J[3] - J[4]) @ v / (2 * h), task_drift)}

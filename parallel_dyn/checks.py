@@ -23,11 +23,18 @@ from .pipeline import inverse_dynamics
 from .robot import ParallelRobot, WorkingMode
 from .task import TaskMap
 
-#: Bounds of the physics smoke checks: assembly residual [m, rad]; finite-difference
-#: agreement (h = 1e-6, central) [-]; round trip relative error [-].
+#: Bounds of the physics smoke checks: assembly residual and the task error at the
+#: configuration's own coordinates [m, rad]; finite-difference agreement (h = 1e-6,
+#: central) [-]; round trip relative error [-].
 RESIDUAL_BOUND = 1e-10
 FD_BOUND = 1e-6
 ROUND_TRIP_BOUND = 1e-8
+
+#: What each entry of jacobian_errors compares, for the messages.
+FD_CHECKS = {"K": "the loop Jacobian K and differences of the loop residual",
+             "task": "the task Jacobian and differences of the task error",
+             "drift": "the loop drift gamma and differences of K along v",
+             "task_drift": "the task drift and differences of the task Jacobian along v"}
 
 
 def partial_problems(folder: str | Path) -> tuple[list[str], list[str]]:
@@ -99,10 +106,15 @@ def physics_problems(robot: ParallelRobot) -> tuple[list[str], dict]:
     if out["assembly_residual"] >= RESIDUAL_BOUND:
         problems.append(f"physics: loop residual after assembly {out['assembly_residual']:.2e} "
                         f">= {RESIDUAL_BOUND:g}")
-    for k, v in out["finite_differences"].items():
+    fd = dict(out["finite_differences"])
+    zero = fd.pop("task_zero")
+    if not zero < RESIDUAL_BOUND:
+        problems.append(f"physics: the task error at the configuration's own task coordinates "
+                        f"is {zero:.2e} (should vanish) >= {RESIDUAL_BOUND:g}")
+    for k, v in fd.items():
         if not v < FD_BOUND:
-            problems.append(f"physics: {k} differs from finite differences by {v:.2e} "
-                            f"(relative) >= {FD_BOUND:g}")
+            problems.append(f"physics: {FD_CHECKS.get(k, k)} differ by {v:.2e} (relative) "
+                            f">= {FD_BOUND:g}")
     for k, v in out["round_trip"].items():
         if not v < ROUND_TRIP_BOUND:
             problems.append(f"physics: inverse-then-forward round trip of the {k.replace('_', ' ')} "

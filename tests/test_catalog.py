@@ -3,8 +3,9 @@ physics checks; ``parallel-dyn list`` and ``parallel-dyn check``.
 
 Physics per entry: loop residual after assembly below 1e-10; the mass matrix and
 RNEA agree (M a + h = rnea(q, v, a) to 1e-12 relative: a model whose joint
-subtrees are not contiguous breaks Pinocchio's crba); closure / task Jacobians and
-drift against central finite differences (h = 1e-6: ~1e-8 expected, bound 1e-6);
+subtrees are not contiguous breaks Pinocchio's crba); K and J_task against central
+finite differences of the loop residual and of the task error the solvers zero, and
+both drifts (h = 1e-6: ~1e-8 expected, bound 1e-6; catalog.jacobian_errors);
 inverse dynamics on a small actuated motion and the round trip through
 ``pin.forwardDynamics`` below 1e-8 relative.
 """
@@ -41,6 +42,11 @@ THIRD_PARTY = {"cassie": "example-robot-data is not installed (pip install examp
                   f"example-parallel-robots at {TP} has no usable '{n}' folder"
                   for n in GEPETTO_ROBOTS}}
 NAMES = [e.name for e in entries()]
+#: Robots whose task mixes some, not all, rotation coordinates of a frame turning in 3-D:
+#: the task error (rotation rows log3(R exp3(r*)^T), unlisted components of r* taken as
+#: zero) does not vanish at the configuration's own coordinates, and J_task is not its
+#: derivative there (docs/robot-library.md, "Checks every catalog robot passes").
+TASK_ROTATION_DEFECT = ("cassie", "gepetto/cassie_like")
 
 
 def _params(names):
@@ -100,11 +106,33 @@ def test_entry_physics(name, loaded):
     assert np.abs(M @ a + pin.nle(model, data, q, v) - b).max() < 1e-12 * max(np.abs(b).max(), 1)
     motion = actuated_motion(robot, amplitude=0.03, samples=7)
     err = jacobian_errors(robot, motion.q[3], motion.v[3])
-    assert max(err.values()) < 1e-6, err
     set_name = robot.actuation_name("non_redundant")
     res = inverse_dynamics(robot, motion, "non-redundant", actuation=set_name)
     rt = round_trip(robot, motion, res.actuated, res.tau, res.loop_forces)
     assert rt.acceleration < 1e-8 and rt.loop_forces < 1e-8, rt
+    bad = {k: v for k, v in err.items() if not v < (1e-10 if k == "task_zero" else 1e-6)}
+    if name in TASK_ROTATION_DEFECT and bad and set(bad) <= {"task", "task_zero"}:
+        pytest.xfail(f"known: the task error of partial 3-D rotation coordinates ({bad})")
+    assert not bad, err
+
+
+def test_jacobian_check_sees_a_wrong_task_jacobian_or_drift(monkeypatch):
+    """The check differentiates the task error the solvers zero, not Pinocchio's frame
+    pose: a task Jacobian 1% off, or a task drift 1% off, is caught."""
+    robot = load_entry("5bar")  # its task frame, a chain's tip, has a non-zero drift
+    motion = actuated_motion(robot, amplitude=0.03, samples=3)
+    q, v = motion.q[1], motion.v[1]
+    good = jacobian_errors(robot, q, v)
+    assert max(good.values()) < 1e-6, good
+    jacobian_batch = robot.task.jacobian_batch
+    monkeypatch.setattr(robot.task, "jacobian_batch", lambda fb: 1.01 * jacobian_batch(fb))
+    assert jacobian_errors(robot, q, v)["task"] > 1e-3
+    monkeypatch.undo()
+    drift = robot.task.drift
+    monkeypatch.setattr(robot.task, "drift", lambda m, d: 1.01 * drift(m, d))
+    err = jacobian_errors(robot, q, v)
+    assert np.abs(drift(robot.model, robot.data)).max() > 0
+    assert err["task_drift"] > 1e-3 and err["task"] < 1e-6
 
 
 def test_cli_list_text_and_json(capsys):

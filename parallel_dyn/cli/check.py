@@ -5,9 +5,10 @@ file, or a catalog name. Every problem of the description is listed, not only th
 first: when robot.yaml has errors, the loops, actuation sets and working modes
 that are valid are still assembled to report mobility and actuation problems too.
 A valid robot then goes through the physics smoke checks (``--no-physics`` skips
-them): loop residual after assembly, closure / task Jacobians and drift against
-finite differences, and the inverse-then-forward dynamics round trip on a small
-motion of the actuated joints. Exit status: 0 valid; 3 problems found (the check ran,
+them): loop residual after assembly, the closure and task Jacobians and drifts
+against finite differences of the loop residual and of the task error the solvers
+zero (:func:`parallel_dyn.catalog.jacobian_errors`), and the inverse-then-forward
+dynamics round trip on a small motion of the actuated joints. Exit status: 0 valid; 3 problems found (the check ran,
 its verdict is negative); 2 a user error (PATH is neither a file, a folder nor a
 catalog name).
 """
@@ -72,7 +73,9 @@ def run(args) -> int:
         fd = measured["finite_differences"]
         rt = measured["round_trip"]
         print(f"  physics: assembly residual {measured['assembly_residual']:.1e}; finite "
-              f"differences K {fd['K']:.1e}, task {fd['task']:.1e}, drift {fd['drift']:.1e}; "
+              f"differences K {fd['K']:.1e}, task {fd['task']:.1e}, drift {fd['drift']:.1e}, "
+              f"task drift {fd['task_drift']:.1e}; task error at its own coordinates "
+              f"{fd['task_zero']:.1e}; "
               f"round trip {rt['acceleration']:.1e} (accelerations), "
               f"{rt['loop_forces']:.1e} (loop forces)")
     return 0
