@@ -162,11 +162,13 @@ def _read_table(path: Path) -> tuple[list[str], np.ndarray]:
 
 
 def read_joints_csv(robot: ParallelRobot, path: str | Path) -> tuple[np.ndarray, np.ndarray]:
-    """Times and configurations from a ``joints.csv`` (t, <joint>_q, <joint>_v, <joint>_a).
+    """Times and configurations from a ``joints.csv`` (as :func:`parallel_dyn.report.joints_table`
+    writes it).
 
-    Every one-coordinate joint of the robot needs its ``<joint>_q`` column [rad or m];
-    joints with several coordinates are read from ``<joint>_q0, _q1, ...`` when present
-    (and keep their neutral value otherwise); other columns are ignored.
+    Every joint of the robot needs its configuration columns: ``<joint>_q`` [rad or m]
+    for a one-coordinate joint, ``<joint>_q0 .. <joint>_q{nq-1}`` for a joint with
+    several (Pinocchio's order: a spherical joint's quaternion x, y, z, w; a free
+    flyer's position [m] then quaternion); other columns are ignored.
 
     Returns:
         (t [s], shape (n,); q, shape (n, nq)).
@@ -182,8 +184,11 @@ def read_joints_csv(robot: ParallelRobot, path: str | Path) -> tuple[np.ndarray,
         jm = model.joints[j]
         if jm.nq != 1:
             cols = [f"{model.names[j]}_q{i}" for i in range(jm.nq)]
-            if all(c in header for c in cols):
-                q[:, jm.idx_q:jm.idx_q + jm.nq] = table[:, [header.index(c) for c in cols]]
+            absent = [c for c in cols if c not in header]
+            if absent:  # a neutral value instead would show a wrong pose
+                missing += absent
+                continue
+            q[:, jm.idx_q:jm.idx_q + jm.nq] = table[:, [header.index(c) for c in cols]]
             continue
         col = f"{model.names[j]}_q"
         if col not in header:
@@ -233,11 +238,12 @@ def load_motion(robot: ParallelRobot, folder: str | Path, *, trajectory: str | P
                 progress=None) -> ViewerMotion:
     """The motion stored in a results folder, with its torques and joint forces if present.
 
-    The joint motion comes from, in this order: ``joints.csv`` in ``folder`` or up to
-    two levels above it (``parallel-dyn paper`` writes it at the top of its output,
-    beside ``modes/<mode>/``); else the task trajectory is tracked again: ``trajectory``
-    (a trajectory CSV path, or ``"spiral"`` for the reference spiral sampled at the
-    times of torques.csv), or a ``trajectory.csv`` found the same way. Torques
+    The joint motion comes from: the task trajectory ``trajectory`` tracked again when
+    it is given (a trajectory CSV path, or ``"spiral"`` for the reference spiral sampled
+    at the times of torques.csv); else ``joints.csv`` in ``folder`` or up to two levels
+    above it (``inverse-dynamics`` writes it in its folder, ``parallel-dyn paper`` at
+    the top of its output, beside ``modes/<mode>/``; see :func:`read_joints_csv`); else
+    a ``trajectory.csv`` found the same way, tracked again. Torques
     (``torques.csv``) and reaction forces (``joint_forces.csv``) are read from
     ``folder`` itself; their time column must match the motion's.
 

@@ -218,6 +218,34 @@ def test_load_motion_paper_layout(rrr, rrr_motion, tmp_path):
     assert top.tau is None and top.joint_forces == {}
 
 
+def test_joints_csv_multi_coordinate_joints(tmp_path):
+    """The delta's free-flyer platform (7 coordinates) is read back from the
+    <joint>_q0.._q6 columns that inverse-dynamics writes; without them the file is
+    refused, naming the columns (a neutral platform would be drawn at the origin)."""
+    import csv
+
+    from parallel_dyn.catalog import actuated_motion
+    from parallel_dyn.description import load_robot
+    from parallel_dyn.report import write_csv
+    from parallel_dyn.viewer import read_joints_csv
+    robot = load_robot("delta")
+    motion = actuated_motion(robot, amplitude=0.05, samples=5)
+    result = inverse_dynamics(robot, motion, "non-redundant")
+    write_inverse_dynamics(result, tmp_path, plots=False, robot=robot)
+    t, q = read_joints_csv(robot, tmp_path / "joints.csv")
+    np.testing.assert_array_equal(t, motion.t)
+    np.testing.assert_allclose(q, motion.q, rtol=0, atol=1e-15)
+    jm = robot.model.joints[robot.joint_id("platform_joint")]
+    assert jm.nq == 7 and np.ptp(q[:, jm.idx_q:jm.idx_q + 3], axis=0).max() > 1e-3  # it moves
+    with open(tmp_path / "joints.csv", newline="") as fh:
+        rows = list(csv.reader(fh))
+    keep = [i for i, h in enumerate(rows[0]) if h not in ("platform_joint_q3", "platform_joint_q6")]
+    write_csv(tmp_path / "partial.csv", [rows[0][i] for i in keep],
+              np.array([[float(r[i]) for i in keep] for r in rows[1:]]))
+    with pytest.raises(ViewerError, match=r"\['platform_joint_q3', 'platform_joint_q6'\]"):
+        read_joints_csv(robot, tmp_path / "partial.csv")
+
+
 def test_load_motion_torques_only(rrr, rrr_motion, tmp_path):
     result, _ = rrr_motion
     write_inverse_dynamics(result, tmp_path, plots=False)
