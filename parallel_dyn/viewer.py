@@ -1348,6 +1348,28 @@ def scene_html(robot: ParallelRobot, *, motion: ViewerMotion | None = None, q: n
     return page, legend
 
 
+def check_html_path(path: str | Path) -> Path:
+    """Validate the target of :func:`export_html` before any work: a file path (absent,
+    or an existing file to replace) in an existing, writable folder.
+
+    Raises:
+        ViewerError: naming the problem and what to give instead.
+    """
+    import os
+    path = Path(path).expanduser()
+    if path.is_dir():
+        raise ViewerError(f"cannot write the HTML view to {path}: it is a folder; give a file "
+                          f"path, e.g. {path / 'view.html'}")
+    if path.exists() and not path.is_file():
+        raise ViewerError(f"cannot write the HTML view to {path}: it is not a regular file")
+    folder = path.parent
+    if not folder.is_dir():
+        raise ViewerError(f"cannot write {path}: folder {folder} does not exist")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise ViewerError(f"cannot write {path}: folder {folder} is not writable")
+    return path
+
+
 def export_html(robot: ParallelRobot, path: str | Path, *, motion: ViewerMotion | None = None,
                 q: np.ndarray | None = None, arrows: bool = True, speed: float = DEFAULT_SPEED,
                 max_frames: int = DEFAULT_MAX_FRAMES, force_scale: float | None = None,
@@ -1373,15 +1395,16 @@ def export_html(robot: ParallelRobot, path: str | Path, *, motion: ViewerMotion 
         progress: optional callable(k) after each animation frame.
     Returns:
         the :class:`Legend` (chains, arrow scales) of the page.
+    Raises:
+        ViewerError: ``path`` is a folder or is in a missing or read-only folder
+        (:func:`check_html_path`, checked before the page is built).
     """
     from .fileio import atomic_write_text
+    path = check_html_path(path)
     page, legend = scene_html(robot, motion=motion, q=q, arrows=arrows, speed=speed,
                               max_frames=max_frames, force_scale=force_scale,
                               torque_scale=torque_scale, geometry=geometry, title=title,
                               progress=progress)
-    path = Path(path)
-    if not path.parent.is_dir():
-        raise ViewerError(f"cannot write {path}: folder {path.parent} does not exist")
     atomic_write_text(path, page)
     return legend
 

@@ -288,6 +288,28 @@ def test_view_html_command_stdout_is_the_path(tmp_path):
     assert "chain 1" in proc.stderr
 
 
+def test_view_html_target_checked_before_any_work(fivebar, tmp_path, capsys, monkeypatch):
+    """A folder, or a file in a missing folder, as --html: one message, exit status 2,
+    before the motion is loaded (which here would need a tracking of the spiral)."""
+    import parallel_dyn.viewer as viewer
+    from parallel_dyn.cli import main
+
+    def no_work(*a, **k):
+        raise AssertionError("the motion was loaded before the --html target was checked")
+    monkeypatch.setattr(viewer, "load_motion", no_work)
+    folder = tmp_path / "somedir"
+    folder.mkdir()
+    for target, match in ((folder, "it is a folder; give a file path"),
+                          (tmp_path / "missing" / "v.html", "does not exist")):
+        assert main(["view", "3rrr", "--motion", str(tmp_path), "--trajectory", "spiral",
+                     "--html", str(target)]) == 2
+        err = capsys.readouterr().err
+        assert match in err and str(target) in err and "Traceback" not in err
+    assert list(folder.iterdir()) == []
+    with pytest.raises(ViewerError, match="it is a folder"):
+        export_html(fivebar, folder)
+
+
 def _marked_processes(marker: bytes) -> list[int]:
     """Pids of processes whose environment carries the marker."""
     pids = []

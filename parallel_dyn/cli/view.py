@@ -63,12 +63,14 @@ def run(args) -> int:
 
     from ..catalog import resolve
     from ..errors import ParallelDynError
-    from ..viewer import LiveViewer, export_html, load_motion
+    from ..viewer import LiveViewer, check_html_path, export_html, load_motion
 
     if args.frames < 2:
         raise ParallelDynError(f"--frames must be at least 2, got {args.frames}")
     if args.trajectory is not None and args.motion is None:
         raise ParallelDynError("--trajectory only applies with --motion DIR")
+    if args.html is not None:
+        check_html_path(args.html)  # before loading or tracking anything
     robot = resolve(args.robot)
     motion = None
     if args.motion is not None:
