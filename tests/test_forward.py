@@ -333,6 +333,20 @@ def test_span_beyond_the_torque_table_is_refused(rrr, tmp_path, good_rows, engin
     assert res.t[-1] == pytest.approx(table.t_end, rel=1e-9)
 
 
+def test_foreign_output_folder_refused_before_simulating(tmp_path, good_rows, capsys,
+                                                         monkeypatch):
+    import parallel_dyn.forward as forward
+    from parallel_dyn.cli import main
+    monkeypatch.setattr(forward, "simulate", lambda *a, **k: pytest.fail("simulated"))
+    path = write_rows(tmp_path / "t.csv", good_rows)
+    foreign = tmp_path / "mine"
+    foreign.mkdir()
+    (foreign / "notes.txt").write_text("keep me")
+    assert main(["simulate", "3rrr", "--torques", str(path), "-o", str(foreign)]) == 2
+    assert "not written by parallel_dyn" in capsys.readouterr().err
+    assert [p.name for p in foreign.iterdir()] == ["notes.txt"]
+
+
 def test_torque_function_is_checked(rrr):
     q0, v0 = rest_state(rrr)
     with pytest.raises(TorqueInputError, match="returned 2 torques"):

@@ -246,6 +246,20 @@ def test_cli_verify_missed_target_exits_3(tmp_path):
     assert (out / "tracking.csv").exists() and (out / "torques.csv").exists()
 
 
+def test_cli_verify_foreign_output_folder_refused_before_verifying(tmp_path, capsys,
+                                                                  monkeypatch):
+    import parallel_dyn.verify as verify
+    from parallel_dyn.cli import main
+    monkeypatch.setattr(verify, "verify", lambda *a, **k: pytest.fail("verified"))
+    foreign = tmp_path / "mine"
+    foreign.mkdir()
+    (foreign / "notes.txt").write_text("keep me")
+    assert main(["verify", "3rrr", "--trajectory", "spiral", "--distribution", "min-force",
+                 "-o", str(foreign)]) == 2
+    assert "not written by parallel_dyn" in capsys.readouterr().err
+    assert [p.name for p in foreign.iterdir()] == ["notes.txt"]
+
+
 def test_cli_verify_bad_input_leaves_nothing(tmp_path):
     out = tmp_path / "ver"
     r = cli("verify", "3rrr", "--trajectory", tmp_path / "missing.csv", "--distribution",

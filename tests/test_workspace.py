@@ -127,6 +127,17 @@ def test_cli_bad_options_fail_before_computing(tmp_path, capsys, monkeypatch, ro
     assert not out.exists()
 
 
+def test_cli_foreign_output_folder_refused_before_computing(tmp_path, capsys, monkeypatch):
+    import parallel_dyn.workspace as ws
+    monkeypatch.setattr(ws, "workspace_map", lambda *a, **k: pytest.fail("computed"))
+    foreign = tmp_path / "mine"
+    foreign.mkdir()
+    (foreign / "notes.txt").write_text("keep me")
+    assert main(["workspace", "3rrr", "-o", str(foreign), "--resolution", "5"]) == 2
+    assert "not written by parallel_dyn" in capsys.readouterr().err
+    assert [p.name for p in foreign.iterdir()] == ["notes.txt"]
+
+
 def test_cli_empty_slice_warns_and_exits_3(tmp_path, capsys):
     """A slice far outside the 3-RRR's reach (its chains are 488 mm long, the pivots
     within 0.29 m of the origin): the files are written, nothing is reachable, a

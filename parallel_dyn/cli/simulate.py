@@ -42,9 +42,10 @@ def run(args) -> int:
 
     from ..catalog import resolve
     from ..errors import ParallelDynError
-    from ..fileio import output_directory
+    from ..fileio import check_output_directory, output_directory
     from ..forward import load_torques_csv, rest_state, simulate
     from ..report import write_csv, write_json
+    check_output_directory(args.output)  # before any work
     robot = resolve(args.robot)
     if args.dt is not None and not args.dt > 0:
         raise ParallelDynError(f"--dt must be a positive number of seconds, got {args.dt}")

@@ -42,7 +42,7 @@ def run(args) -> int:
     from ..catalog import resolve
     from ..distribution import OBJECTIVES
     from ..errors import ParallelDynError
-    from ..fileio import output_directory
+    from ..fileio import check_output_directory, output_directory
     from ..report import torques_table, write_csv
     from ..trajectory import load_trajectory_csv, reference_spiral
     from ..verify import milli_unit, verify, write_verification
@@ -54,6 +54,7 @@ def run(args) -> int:
     for name, val in (("--dt", args.dt), ("--mujoco-dt", args.mujoco_dt)):
         if val is not None and not val > 0:
             raise ParallelDynError(f"{name} must be a positive number of seconds, got {val}")
+    check_output_directory(args.output)  # before any work
     modes = list(OBJECTIVES) if "all" in args.distribution else list(dict.fromkeys(args.distribution))
     robot = resolve(args.robot)
     traj = reference_spiral() if args.trajectory == "spiral" else \

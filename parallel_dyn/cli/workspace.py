@@ -132,12 +132,13 @@ def run(args) -> int:
 
     from ..catalog import resolve
     from ..errors import ParallelDynError
-    from ..fileio import output_directory
+    from ..fileio import check_output_directory, output_directory
     from ..report import write_csv, write_json
     from ..workspace import plot_workspace, workspace_map
     from ._common import info, progress
     if args.resolution < 2:
         raise ParallelDynError(f"--resolution must be at least 2, got {args.resolution}")
+    check_output_directory(args.output)  # before any work
     u_range = _check_range("--u-range", args.u_range)
     v_range = _check_range("--v-range", args.v_range)
     robot = resolve(args.robot)
