@@ -89,9 +89,6 @@ def read_yaml(path: Path) -> dict:
     return spec
 
 
-_read_yaml = read_yaml  # transitional alias while importers move to read_yaml
-
-
 def build_tree_model(urdf: Path) -> pin.Model:
     """Pinocchio model of a URDF open tree, with every URDF problem named."""
     problems, _ = check_urdf(urdf)

@@ -174,5 +174,3 @@ class ViewerError(ParallelDynError):
 class OutputError(ParallelDynError):
     """An output path that cannot be written (a file, a foreign non-empty folder, ...)."""
 
-
-_choices = choices_text  # transitional alias while importers move to choices_text

@@ -22,7 +22,8 @@ def read_time_table(path: str | Path, what: str, error, select) -> tuple[list[st
     Returns:
         (columns, table of shape (n_rows, len(columns))).
     Raises:
-        error: unreadable or non-UTF-8 file, empty, a row of the wrong length, a
+        error: unreadable or non-UTF-8 file, empty, a row of the wrong length (blank
+        lines are skipped), a
         value that is not a finite number (line and column named), fewer than two
         rows, or time not strictly increasing (line named).
     """
@@ -35,13 +36,14 @@ def read_time_table(path: str | Path, what: str, error, select) -> tuple[list[st
         raise error(f"cannot read {what} {path}: {exc.strerror or exc}") from None
     except (UnicodeDecodeError, csv.Error) as exc:
         raise error(f"{what} {path} is not a UTF-8 CSV text file ({exc})") from None
-    if not rows:
+    lines = [(r, row) for r, row in enumerate(rows, start=1) if any(c.strip() for c in row)]
+    if not lines:
         raise error(f"{what} {path} is empty; expected a header line")
-    header = [h.strip() for h in rows[0]]
+    header = [h.strip() for h in lines[0][1]]
     columns = select(header)
     idx = [header.index(c) for c in columns]
-    table = np.empty((len(rows) - 1, len(columns)))
-    for r, row in enumerate(rows[1:], start=2):
+    table = np.empty((len(lines) - 1, len(columns)))
+    for n_row, (r, row) in enumerate(lines[1:]):
         if len(row) != len(header):
             raise error(f"{what} {path}, line {r}: {len(row)} fields, the header has {len(header)}")
         for k, i in enumerate(idx):
@@ -53,13 +55,13 @@ def read_time_table(path: str | Path, what: str, error, select) -> tuple[list[st
             if not math.isfinite(val):
                 raise error(f"{what} {path}, line {r}: column '{columns[k]}' is {val}; every "
                             "value must be finite")
-            table[r - 2, k] = val
+            table[n_row, k] = val
     if len(table) < 2:
         raise error(f"{what} {path} has {len(table)} row(s); at least 2 are needed")
     dec = np.nonzero(np.diff(table[:, 0]) <= 0)[0]
     if dec.size:
         k = int(dec[0])
-        raise error(f"{what} {path}: time is not strictly increasing at line {k + 3} "
+        raise error(f"{what} {path}: time is not strictly increasing at line {lines[k + 2][0]} "
                     f"(t = {table[k + 1, 0]:.9g} after {table[k, 0]:.9g})")
     return columns, table
 

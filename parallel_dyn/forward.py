@@ -40,7 +40,6 @@ Units are SI: t [s], q [rad or m], v [rad/s or m/s], tau [N*m or N].
 from __future__ import annotations
 
 import bisect
-import csv
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -52,6 +51,7 @@ import pinocchio as pin
 
 from .closures import plane_basis
 from .errors import SimulationError, TorqueInputError
+from .fileio import read_time_table
 from .robot import ParallelRobot
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -282,42 +282,17 @@ def load_torques_csv(path: str | Path, robot: ParallelRobot, actuation: str | No
             than 2 rows, or time not strictly increasing (line named).
     """
     path = Path(path)
-    try:
-        with path.open(newline="", encoding="utf-8") as fh:
-            rows = [r for r in csv.reader(fh) if r and any(c.strip() for c in r)]
-    except (OSError, UnicodeDecodeError) as exc:
-        raise TorqueInputError(f"cannot read torques {path}: {exc}") from None
-    if not rows:
-        raise TorqueInputError(f"torques {path} is empty; expected a header t,<joint>,...")
-    header = [h.strip() for h in rows[0]]
-    if "t" not in header:
-        raise TorqueInputError(f"torques {path} has no 't' column; header is {header}")
-    cols = [h for h in header if h != "t"]
-    set_name = match_actuation(robot, cols, actuation, source=f"torques {path}")
-    order = ["t"] + list(robot.actuation(set_name))
-    idx = [header.index(c) for c in order]
-    table = np.empty((len(rows) - 1, len(order)))
-    for r, row in enumerate(rows[1:], start=2):
-        if len(row) != len(header):
-            raise TorqueInputError(f"torques {path}, line {r}: {len(row)} fields, the header "
-                                   f"has {len(header)}")
-        for k, i in enumerate(idx):
-            try:
-                val = float(row[i])
-            except ValueError:
-                raise TorqueInputError(f"torques {path}, line {r}: column '{order[k]}' is not a "
-                                       f"number ({row[i]!r})") from None
-            if not math.isfinite(val):
-                raise TorqueInputError(f"torques {path}, line {r}: column '{order[k]}' is {val}; "
-                                       "every value must be finite")
-            table[r - 2, k] = val
-    if len(table) < 2:
-        raise TorqueInputError(f"torques {path} has {len(table)} row(s); at least 2 are needed")
-    dec = np.nonzero(np.diff(table[:, 0]) <= 0)[0]
-    if dec.size:
-        k = int(dec[0])
-        raise TorqueInputError(f"torques {path}: time is not strictly increasing at line {k + 3} "
-                               f"(t = {float(table[k + 1, 0])!r} after {float(table[k, 0])!r})")
+    chosen = {}
+
+    def select(header):
+        if "t" not in header:
+            raise TorqueInputError(f"torques {path} has no 't' column; header is {header}")
+        cols = [h for h in header if h != "t"]
+        chosen["set"] = match_actuation(robot, cols, actuation, source=f"torques {path}")
+        return ["t"] + list(robot.actuation(chosen["set"]))
+
+    order, table = read_time_table(path, "torques", TorqueInputError, select)
+    set_name = chosen["set"]
     return TorqueTable(table[:, 0], table[:, 1:], order[1:], interpolation=interpolation,
                        source=f"torques {path}"), set_name
 

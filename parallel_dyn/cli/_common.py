@@ -32,3 +32,18 @@ def progress(description: str, total: int):
 def info(message: str) -> None:
     """A status line on stderr (stdout stays clean for data)."""
     print(message, file=sys.stderr)
+
+
+ROBOT_HELP = ("a catalog name (parallel-dyn list), a robot folder, or an MJCF .xml / "
+              "Cassie .sdf file")
+
+
+def add_robot_argument(p) -> None:
+    """The positional ROBOT argument every robot command takes."""
+    p.add_argument("robot", help=ROBOT_HELP)
+
+
+def add_output_argument(p, what: str = "output folder") -> None:
+    """The -o/--output argument (replaced as a whole; a foreign folder is refused)."""
+    p.add_argument("-o", "--output", required=True,
+                   help=f"{what} (a previous parallel_dyn output there is replaced)")

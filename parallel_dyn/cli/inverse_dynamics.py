@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ._common import info, progress
+from ._common import add_output_argument, add_robot_argument, info, progress
 
 
 def add_parser(sub):
@@ -11,8 +11,7 @@ def add_parser(sub):
     p = sub.add_parser("inverse-dynamics", help="torques and joint forces of any robot along a trajectory",
                        description="Closed-loop inverse dynamics of ROBOT along a task trajectory, "
                                    "with the actuator torques distributed by ProxSuite.")
-    p.add_argument("robot", help="a catalog name (parallel-dyn list), a robot folder, or an "
-                                  "MJCF .xml / Cassie .sdf file")
+    add_robot_argument(p)
     p.add_argument("--trajectory", required=True,
                    help="CSV with t and, per task coordinate c, columns c, vc, ac (SI units); "
                         "'spiral' for the paper's reference spiral")
@@ -21,7 +20,7 @@ def add_parser(sub):
                                        "'non-redundant', the redundant set otherwise)")
     p.add_argument("--working-mode", help="working mode name (default: the robot's first)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
-    p.add_argument("-o", "--output", required=True, help="output folder")
+    add_output_argument(p)
     return p
 
 

@@ -4,13 +4,16 @@ from __future__ import annotations
 import json
 
 
+from ._common import add_output_argument
+
+
 def add_parser(sub):
     p = sub.add_parser("paper", help="reproduce the paper's 3-RRR study (sections 3-6)",
                        description="Track the reference spiral on the 3-RRR, distribute the torques in "
                                    "every mode, replay them in our simulator and MuJoCo, and write CSV, "
                                    "summary.json and the figures to DIR. Exit status 3 when the "
                                    "replay misses its targets.")
-    p.add_argument("-o", "--output", required=True, help="output folder")
+    add_output_argument(p)
     p.add_argument("--samples", type=int, default=1000, help="trajectory samples (default 1000)")
     p.add_argument("--no-svg", action="store_true", help="PNG figures only")
     p.add_argument("--no-verification", action="store_true",

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ._common import info
+from ._common import add_output_argument, add_robot_argument, info
 
 
 def add_parser(sub):
@@ -11,10 +11,9 @@ def add_parser(sub):
                        description="Integrate the closed-loop equations of motion of ROBOT under the "
                                    "torques of FILE.csv (header t,<joint>,... [s, N*m], as written by "
                                    "inverse-dynamics) and write DIR/simulation.csv and DIR/summary.json.")
-    p.add_argument("robot", help="a catalog name (parallel-dyn list), a robot folder, or an "
-                                  "MJCF .xml / Cassie .sdf file")
+    add_robot_argument(p)
     p.add_argument("--torques", required=True, help="torques CSV: t and one column per actuated joint")
-    p.add_argument("-o", "--output", required=True, help="output folder")
+    add_output_argument(p)
     p.add_argument("--engine", choices=("pinocchio", "mujoco"), default="pinocchio",
                    help="our simulator (default) or MuJoCo on the exported MJCF model")
     p.add_argument("--dt", type=float, help="largest step [s] (default: the torque sample interval "

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ._common import info
+from ._common import add_output_argument, add_robot_argument, info
 
 
 def add_parser(sub):
@@ -18,8 +18,7 @@ def add_parser(sub):
                                    "DIR/tracking.csv, DIR/verify.json, DIR/fig10_tracking.png and "
                                    "the replayed torques. Exit status 0 when every target is "
                                    "met, 3 when one is missed (files written), 2 on bad input.")
-    p.add_argument("robot", help="a catalog name (parallel-dyn list), a robot folder, or an "
-                                  "MJCF .xml / Cassie .sdf file")
+    add_robot_argument(p)
     p.add_argument("--trajectory", required=True,
                    help="CSV with t and, per task coordinate c, columns c, vc, ac (SI units); "
                         "'spiral' for the paper's reference spiral")
@@ -34,7 +33,7 @@ def add_parser(sub):
     p.add_argument("--dt", type=float, help="our largest step [s] (default: the sample interval)")
     p.add_argument("--mujoco-dt", type=float, help="MuJoCo's largest step [s] (default 1e-4)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG")
-    p.add_argument("-o", "--output", required=True, help="output folder")
+    add_output_argument(p)
     return p
 
 

@@ -7,7 +7,7 @@ the path of the written file.
 """
 from __future__ import annotations
 
-from ._common import info, progress
+from ._common import add_robot_argument, info, progress
 
 
 def _positive(text: str) -> float:
@@ -29,8 +29,7 @@ def add_parser(sub):
         description="Show ROBOT in the browser with Meshcat: live (the URL is printed on stderr; "
                     "Ctrl-C stops it), or written to one HTML file that replays the motion offline. "
                     "See docs/viewing.md.")
-    p.add_argument("robot", help="a catalog name (parallel-dyn list), a robot folder, or an "
-                                  "MJCF .xml / Cassie .sdf file")
+    add_robot_argument(p)
     p.add_argument("--motion", metavar="DIR",
                    help="a results folder: joints.csv (here or up to two levels above, as "
                         "'parallel-dyn paper' writes it), and optionally torques.csv and "

@@ -15,15 +15,17 @@ ranges most likely miss the workspace of the working mode.
 from __future__ import annotations
 
 
+from ._common import add_output_argument, add_robot_argument
+
+
 def add_parser(sub):
     p = sub.add_parser(
         "workspace", help="workspace, type I/II singularity and conditioning maps of a robot",
         description="Sample a 2-D slice of ROBOT's task space (the working mode's branch, by "
                     "continuation) and map reachability, type I / type II measures and the "
                     "conditioning index of every actuation set.")
-    p.add_argument("robot", help="a robot name in robots/, a catalog name (parallel-dyn list) "
-                                 "or a path to a robot folder")
-    p.add_argument("-o", "--output", required=True, help="output folder")
+    add_robot_argument(p)
+    add_output_argument(p)
     p.add_argument("--resolution", type=int, default=81, help="grid points per axis (default 81)")
     p.add_argument("--axes", nargs=2, metavar=("U", "V"),
                    help="two task coordinates to map (default: the first two)")
