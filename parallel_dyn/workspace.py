@@ -102,7 +102,7 @@ def workspace_map(robot: ParallelRobot, *, axes=None, u_range=None, v_range=None
         q, res, _ = _newton(robot, guess, True, x, POSITION_TOL * 100, 30)
         done += 1
         if progress is not None:
-            progress(done)
+            progress(done - 1)  # the index of the point just done
         if res >= POSITION_TOL * 100:
             continue
         A = task_velocity_matrix(robot)
