@@ -299,6 +299,21 @@ def check_trajectory(robot: ParallelRobot, trajectory) -> None:
             f"give t and, per coordinate c, the columns c, vc, ac")
 
 
+def _extrapolate(model: pin.Model, times: np.ndarray, qs: np.ndarray) -> np.ndarray:
+    """Lagrange extrapolation of the last 2 or 3 configurations to times[-1].
+
+    Done in the tangent space at the last configuration (pin.difference), so it
+    also holds for joints whose configuration is not a vector space.
+    """
+    ts, target = times[:-1], times[-1]
+    ys = [pin.difference(model, qs[-1], qi) for qi in qs]
+    step = np.zeros(model.nv)
+    for i, (ti, yi) in enumerate(zip(ts, ys)):
+        L = np.prod([(target - tj) / (ti - tj) for j, tj in enumerate(ts) if j != i])
+        step += L * yi
+    return pin.integrate(model, qs[-1], step)
+
+
 def track(robot: ParallelRobot, trajectory, *, working_mode: str | None = None,
           analytic: bool = True, progress=None) -> KinematicTrajectory:
     """Joint positions, velocities and accelerations along a task trajectory.
@@ -360,10 +375,8 @@ def track(robot: ParallelRobot, trajectory, *, working_mode: str | None = None,
                 guess = mode.q_guess
             elif k == 1:
                 guess = q[0]
-            else:  # secant extrapolation keeps Newton on the branch it follows
-                ratio = (t[k] - t[k - 1]) / (t[k - 1] - t[k - 2])
-                guess = pin.integrate(model, q[k - 1],
-                                      ratio * pin.difference(model, q[k - 2], q[k - 1]))
+            else:  # polynomial extrapolation keeps Newton on the branch it follows
+                guess = _extrapolate(model, t[max(k - 3, 0):k + 1], q[max(k - 3, 0):k])
             q[k] = newton(k, guess)
             if progress is not None:
                 progress(k)
