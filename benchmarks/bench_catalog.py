@@ -25,8 +25,8 @@ import numpy as np
 
 
 def bench_robot(name: str, samples: int, repeat: int) -> dict:
-    from parallel_dyn.catalog import actuated_motion, load_entry, round_trip
-    from parallel_dyn.pipeline import inverse_dynamics
+    from parallel_dyn.importers.catalog import actuated_motion, load_entry, round_trip
+    from parallel_dyn.dynamics.pipeline import inverse_dynamics
     robot = load_entry(name)
     t0 = time.perf_counter()
     motion = actuated_motion(robot, amplitude=0.03, samples=samples)
@@ -71,7 +71,7 @@ def markdown(rows: list[dict]) -> str:
 
 
 def main(argv=None) -> int:
-    from parallel_dyn.catalog import entries
+    from parallel_dyn.importers.catalog import entries
     from parallel_dyn.errors import ParallelDynError
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--samples", type=int, default=200)

@@ -29,11 +29,11 @@ import numpy as np
 import pinocchio as pin
 import proxsuite
 
-from parallel_dyn import kinematics as kin
-from parallel_dyn.description import load_robot
-from parallel_dyn.distribution import OBJECTIVES, build_problem, solve
-from parallel_dyn.inverse import closed_loop_dynamics, subtree_membership
-from parallel_dyn.trajectory import reference_spiral
+from parallel_dyn.kinematics import solvers as kin
+from parallel_dyn.importers.native import load_robot
+from parallel_dyn.dynamics.distribution import OBJECTIVES, build_problem, solve
+from parallel_dyn.dynamics.inverse import closed_loop_dynamics, subtree_membership
+from parallel_dyn.trajectories.base import reference_spiral
 
 
 def best_of(fn, repeat: int) -> tuple[float, object]:

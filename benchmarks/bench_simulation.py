@@ -32,10 +32,10 @@ import time
 
 import numpy as np
 
-from parallel_dyn.description import load_robot
-from parallel_dyn.forward import ClosedLoopSimulator, TorqueTable, simulate
-from parallel_dyn.pipeline import inverse_dynamics
-from parallel_dyn.trajectory import reference_spiral
+from parallel_dyn.importers.native import load_robot
+from parallel_dyn.simulation.engine import ClosedLoopSimulator, TorqueTable, simulate
+from parallel_dyn.dynamics.pipeline import inverse_dynamics
+from parallel_dyn.trajectories.base import reference_spiral
 
 OURS = [("rk4", "kkt"), ("rk4", "rigid"), ("ab4", "kkt"), ("ab4", "rigid")]
 MUJOCO = ["RK4", "Euler"]
@@ -59,7 +59,7 @@ def mujoco_loop(robot, table, q0, v0, h, integrator):
     """Timed stepping loop of MuJoCo (ctrl from the same spline at mid-step); seconds."""
     import mujoco
 
-    from parallel_dyn.mujoco_replay import MujocoSimulator
+    from parallel_dyn.simulation.mujoco_engine import MujocoSimulator
     sim = MujocoSimulator(robot, actuation="redundant", integrator=integrator, dt=h)
     m, d = sim.model, sim.data
     m.opt.timestep = h

@@ -1,4 +1,4 @@
-"""A custom 3-RRR variant from parallel_dyn.generators, compared with the paper's robot.
+"""A custom 3-RRR variant from parallel_dyn.model.generators.planar, compared with the paper's robot.
 
     python examples/custom_3rrr.py [OUTPUT_DIR]
 
@@ -11,10 +11,10 @@ from pathlib import Path
 
 import numpy as np
 
-from parallel_dyn.description import load_robot
-from parallel_dyn.generators import PlanarRRRParameters, write_planar_rrr
-from parallel_dyn.pipeline import inverse_dynamics
-from parallel_dyn.trajectory import reference_spiral
+from parallel_dyn.importers.native import load_robot
+from parallel_dyn.model.generators.planar import PlanarRRRParameters, write_planar_rrr
+from parallel_dyn.dynamics.pipeline import inverse_dynamics
+from parallel_dyn.trajectories.base import reference_spiral
 
 out = Path(sys.argv[1] if len(sys.argv) > 1 else "results/examples/custom_3rrr")
 params = PlanarRRRParameters(l1=0.293, l2=0.293, m3=0.05)  # lengths [m], mass [kg]

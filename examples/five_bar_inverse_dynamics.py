@@ -12,10 +12,10 @@ from pathlib import Path
 
 import numpy as np
 
-from parallel_dyn.description import load_robot
-from parallel_dyn.pipeline import inverse_dynamics
-from parallel_dyn.report import write_inverse_dynamics
-from parallel_dyn.trajectory import TaskTrajectory
+from parallel_dyn.importers.native import load_robot
+from parallel_dyn.dynamics.pipeline import inverse_dynamics
+from parallel_dyn.report.tables import write_inverse_dynamics
+from parallel_dyn.trajectories.base import TaskTrajectory
 
 out = Path(sys.argv[1] if len(sys.argv) > 1 else "results/examples/five_bar")
 robot = load_robot("5bar")

@@ -11,7 +11,7 @@ A coarse run (200 samples, a 31 x 31 workspace grid) keeps it quick;
 import sys
 from pathlib import Path
 
-from parallel_dyn.study import run_paper_study
+from parallel_dyn.studies.paper import run_paper_study
 
 out = Path(sys.argv[1] if len(sys.argv) > 1 else "results/examples/paper")
 out.mkdir(parents=True, exist_ok=True)

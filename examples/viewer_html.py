@@ -11,10 +11,10 @@ Open a file in a browser; append #t=0.3 to its URL to freeze it at t = 0.3 s.
 import sys
 from pathlib import Path
 
-from parallel_dyn.description import load_robot
-from parallel_dyn.pipeline import inverse_dynamics
-from parallel_dyn.trajectory import reference_spiral
-from parallel_dyn.viewer import ViewerMotion, export_html
+from parallel_dyn.importers.native import load_robot
+from parallel_dyn.dynamics.pipeline import inverse_dynamics
+from parallel_dyn.trajectories.base import reference_spiral
+from parallel_dyn.viewer.scene import ViewerMotion, export_html
 
 out = Path(sys.argv[1] if len(sys.argv) > 1 else "results/examples/views")
 out.mkdir(parents=True, exist_ok=True)

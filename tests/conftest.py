@@ -4,8 +4,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from parallel_dyn.description import load_robot
-from parallel_dyn.trajectory import TaskTrajectory, reference_spiral
+from parallel_dyn.importers.native import load_robot
+from parallel_dyn.trajectories.base import TaskTrajectory, reference_spiral
 
 
 @pytest.fixture(scope="session")
@@ -76,8 +76,8 @@ def pytest_configure(config):
 def pytest_sessionstart(session):
     if not thirdparty_required():
         return
-    from parallel_dyn.cassie import cassie_sdf_path
-    from parallel_dyn.catalog import thirdparty_dir, thirdparty_hint
+    from parallel_dyn.importers.sdf import cassie_sdf_path
+    from parallel_dyn.importers.catalog import thirdparty_dir, thirdparty_hint
     missing = []
     if thirdparty_dir() is None:
         missing.append(thirdparty_hint())
@@ -104,7 +104,7 @@ def pytest_runtest_makereport(item, call):
 
 
 # -- the spiral on every library robot (tests/test_forward.py, tests/test_mujoco.py) -------
-from parallel_dyn.distribution import OBJECTIVES  # noqa: E402
+from parallel_dyn.dynamics.distribution import OBJECTIVES  # noqa: E402
 
 #: Every robot of the library, and the modes replayed on it (all four on the paper's two).
 ROBOT_MODES = {"3rrr": OBJECTIVES, "5bar": OBJECTIVES, "3rrr_platform": ("non-redundant",),
@@ -129,7 +129,7 @@ def spiral_results():
     """Inverse dynamics of the spiral for every robot and mode of ROBOT_MODES (once per
     session): {(name, objective): (robot, result)}. Read-only: tests that change a robot
     load their own."""
-    from parallel_dyn.pipeline import inverse_dynamics
+    from parallel_dyn.dynamics.pipeline import inverse_dynamics
     out = {}
     for name, modes in ROBOT_MODES.items():
         robot = load_robot(name)

@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 import yaml
 
-from parallel_dyn.description import load_robot, robots_dir
+from parallel_dyn.importers.native import load_robot, robots_dir
 from parallel_dyn.errors import (RobotDescriptionError, SingularityError, TrajectoryError,
                                  UnknownNameError, UnreachableError, URDFParseError)
-from parallel_dyn.generators import PAPER_PIVOTS
-from parallel_dyn.pipeline import inverse_dynamics
-from parallel_dyn.trajectory import TaskTrajectory, load_trajectory_csv, reference_spiral
+from parallel_dyn.model.generators.planar import PAPER_PIVOTS
+from parallel_dyn.dynamics.pipeline import inverse_dynamics
+from parallel_dyn.trajectories.base import TaskTrajectory, load_trajectory_csv, reference_spiral
 
 
 @pytest.fixture
@@ -118,8 +118,8 @@ def test_unreachable_sample_names_the_sample_and_the_distance(rrr):
 
 def type_ii_point(robot):
     """A point on the A1/A2 type II curve (det [K; S] = 0), found by bisection on y = 0."""
-    from parallel_dyn.kinematics import solve_task
-    from parallel_dyn.singularity import measures
+    from parallel_dyn.kinematics.solvers import solve_task
+    from parallel_dyn.kinematics.singularity import measures
     q = robot.working_mode().q_guess
 
     def det(x):
@@ -185,7 +185,7 @@ def test_cli_errors_exit_non_zero_without_partial_output(tmp_path):
 
 
 def test_trajectory_with_other_coordinates_than_the_robot(tmp_path):
-    from parallel_dyn.kinematics import track
+    from parallel_dyn.kinematics.solvers import track
     robot = load_robot("3rrr_platform")  # task x, y, rz
     with pytest.raises(TrajectoryError, match=r"task coordinates \['x', 'y', 'rz'\]"):
         track(robot, reference_spiral(5))

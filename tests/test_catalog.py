@@ -20,16 +20,16 @@ import pytest
 import yaml
 
 from conftest import REQUIRE_THIRDPARTY_ENV, thirdparty_param
-from parallel_dyn.catalog import (GEPETTO_PREFIX, THIRDPARTY_ENV, actuated_motion, catalog,
+from parallel_dyn.importers.catalog import (GEPETTO_PREFIX, THIRDPARTY_ENV, actuated_motion, catalog,
                                   entries, jacobian_errors, load_entry, round_trip,
                                   start_configuration, thirdparty_dir, thirdparty_hint)
 from parallel_dyn.cli import main
-from parallel_dyn.description import robots_dir
+from parallel_dyn.importers.native import robots_dir
 from parallel_dyn.errors import AssemblyError
-from parallel_dyn.kinematics import loop_residual
-from parallel_dyn.pipeline import inverse_dynamics
+from parallel_dyn.kinematics.solvers import loop_residual
+from parallel_dyn.dynamics.pipeline import inverse_dynamics
 
-pytestmark = pytest.mark.filterwarnings("ignore::parallel_dyn.gepetto.ModelWarning")
+pytestmark = pytest.mark.filterwarnings("ignore::parallel_dyn.importers.gepetto.ModelWarning")
 #: Entries that cannot load, and why (docs/robot-library.md).
 KNOWN_FAILURES = {"gepetto/kangaroo_like": (AssemblyError, "cannot all be closed")}
 #: The third-party robots the catalog must hold (docs/robot-library.md), and what

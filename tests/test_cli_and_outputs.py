@@ -9,14 +9,14 @@ import sys
 import numpy as np
 import pytest
 
-from parallel_dyn import analytic
-from parallel_dyn.description import load_robot, robots_dir
-from parallel_dyn.generators import (FiveBarParameters, PlanarRRRParameters, dump_yaml,
+from parallel_dyn.model import analytic
+from parallel_dyn.importers.native import load_robot, robots_dir
+from parallel_dyn.model.generators.planar import (FiveBarParameters, PlanarRRRParameters, dump_yaml,
                                      five_bar_urdf, five_bar_yaml, planar_rrr_urdf,
                                      planar_rrr_yaml, write_planar_rrr)
-from parallel_dyn.kinematics import track
-from parallel_dyn.report import write_csv
-from parallel_dyn.trajectory import reference_spiral
+from parallel_dyn.kinematics.solvers import track
+from parallel_dyn.report.tables import write_csv
+from parallel_dyn.trajectories.base import reference_spiral
 
 
 def cli(*args):

@@ -5,7 +5,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from parallel_dyn.closures import CLOSURE_ROWS, LoopClosure
+from parallel_dyn.model.closures import CLOSURE_ROWS, LoopClosure
 
 RNG = np.random.default_rng(7)
 
@@ -82,8 +82,8 @@ def test_wrench_map_is_the_dual_of_the_jacobian(kind):
 def test_task_error_derivative_is_the_task_jacobian_for_any_orientation():
     """Rotation coordinates: d(error)/dq at the target equals J_task (angular velocity rows),
     for a general 3-D orientation, so Newton on the error is quadratic."""
-    from parallel_dyn.frames import FrameSampler
-    from parallel_dyn.task import TaskMap
+    from parallel_dyn.model.frames import FrameSampler
+    from parallel_dyn.model.tasks import TaskMap
     model, data, q0, fa, fb_id = spatial_model_with_closed_frames()
     task = TaskMap("fb", fb_id, ["x", "y", "z", "rx", "ry", "rz"])
     sampler = FrameSampler([fb_id], rotations=True, angular_velocity=False)

@@ -5,11 +5,11 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from parallel_dyn import kinematics as kin
-from parallel_dyn.distribution import OBJECTIVES, build_problem, solve
+from parallel_dyn.kinematics import solvers as kin
+from parallel_dyn.dynamics.distribution import OBJECTIVES, build_problem, solve
 from parallel_dyn.errors import DistributionError, InfeasibleLimitsError
-from parallel_dyn.pipeline import inverse_dynamics
-from parallel_dyn.trajectory import reference_spiral
+from parallel_dyn.dynamics.pipeline import inverse_dynamics
+from parallel_dyn.trajectories.base import reference_spiral
 
 
 @pytest.fixture(scope="module")

@@ -17,15 +17,15 @@ import pinocchio as pin
 import pytest
 
 from conftest import ROBOT_MODES
-from parallel_dyn.closures import LoopConstraints
-from parallel_dyn.description import load_robot
+from parallel_dyn.model.closures import LoopConstraints
+from parallel_dyn.importers.native import load_robot
 from parallel_dyn.errors import SimulationError, TorqueInputError
-from parallel_dyn.forward import (ClosedLoopSimulator, LoopEvaluator, TorqueFunction, TorqueTable,
+from parallel_dyn.simulation.engine import (ClosedLoopSimulator, LoopEvaluator, TorqueFunction, TorqueTable,
                                   load_torques_csv, rest_state, simulate)
-from parallel_dyn.kinematics import assemble, update_kinematics, update_motion
-from parallel_dyn.pipeline import inverse_dynamics
-from parallel_dyn.report import torques_table, write_csv
-from parallel_dyn.trajectory import TaskTrajectory, reference_spiral
+from parallel_dyn.kinematics.solvers import assemble, update_kinematics, update_motion
+from parallel_dyn.dynamics.pipeline import inverse_dynamics
+from parallel_dyn.report.tables import torques_table, write_csv
+from parallel_dyn.trajectories.base import TaskTrajectory, reference_spiral
 
 #: Issue 3 targets: end-effector error 1e-3 mm, loop residual 1e-9 m.
 EE_TARGET = 1e-6
@@ -335,7 +335,7 @@ def test_span_beyond_the_torque_table_is_refused(rrr, tmp_path, good_rows, engin
 
 def test_foreign_output_folder_refused_before_simulating(tmp_path, good_rows, capsys,
                                                          monkeypatch):
-    import parallel_dyn.forward as forward
+    import parallel_dyn.simulation.engine as forward
     from parallel_dyn.cli import main
     monkeypatch.setattr(forward, "simulate", lambda *a, **k: pytest.fail("simulated"))
     path = write_rows(tmp_path / "t.csv", good_rows)

@@ -5,10 +5,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from parallel_dyn import kinematics as kin
-from parallel_dyn.distribution import OBJECTIVES
-from parallel_dyn.pipeline import inverse_dynamics
-from parallel_dyn.trajectory import reference_spiral
+from parallel_dyn.kinematics import solvers as kin
+from parallel_dyn.dynamics.distribution import OBJECTIVES
+from parallel_dyn.dynamics.pipeline import inverse_dynamics
+from parallel_dyn.trajectories.base import reference_spiral
 
 
 def pinocchio_constraints(robot):

@@ -7,9 +7,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from parallel_dyn import kinematics as kin
-from parallel_dyn.generators import PAPER_PIVOTS
-from parallel_dyn.trajectory import reference_spiral
+from parallel_dyn.kinematics import solvers as kin
+from parallel_dyn.model.generators.planar import PAPER_PIVOTS
+from parallel_dyn.trajectories.base import reference_spiral
 
 
 def paper_ik(P, sign=(1, 1, 1), l=0.244):

@@ -13,12 +13,12 @@ import struct
 import numpy as np
 import pytest
 
-from parallel_dyn.catalog import actuated_motion, jacobian_errors, resolve, round_trip
-from parallel_dyn.description import load_robot
+from parallel_dyn.importers.catalog import actuated_motion, jacobian_errors, resolve, round_trip
+from parallel_dyn.importers.native import load_robot
 from parallel_dyn.errors import RobotDescriptionError
-from parallel_dyn.kinematics import loop_residual
-from parallel_dyn.mjcf_import import load_mjcf
-from parallel_dyn.pipeline import inverse_dynamics
+from parallel_dyn.kinematics.solvers import loop_residual
+from parallel_dyn.importers.mjcf import load_mjcf
+from parallel_dyn.dynamics.pipeline import inverse_dynamics
 
 mujoco = pytest.importorskip("mujoco", reason="mujoco is the reference for MJCF semantics")
 

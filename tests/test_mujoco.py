@@ -19,14 +19,14 @@ import pytest
 mujoco = pytest.importorskip("mujoco")
 
 from conftest import ROBOT_MODES  # noqa: E402
-from parallel_dyn.closures import LoopConstraints  # noqa: E402
-from parallel_dyn.description import load_robot  # noqa: E402
+from parallel_dyn.model.closures import LoopConstraints  # noqa: E402
+from parallel_dyn.importers.native import load_robot  # noqa: E402
 from parallel_dyn.errors import ExportError, SimulationError  # noqa: E402
-from parallel_dyn.forward import TorqueFunction, rest_state, simulate  # noqa: E402
-from parallel_dyn.mjcf_export import compile_model, export_mjcf  # noqa: E402
-from parallel_dyn.mujoco_replay import MujocoSimulator  # noqa: E402
-from parallel_dyn.report import torques_table, write_csv  # noqa: E402
-from parallel_dyn.verify import mujoco_id_agreement, replay  # noqa: E402
+from parallel_dyn.simulation.engine import TorqueFunction, rest_state, simulate  # noqa: E402
+from parallel_dyn.simulation.mjcf_export import compile_model, export_mjcf  # noqa: E402
+from parallel_dyn.simulation.mujoco_engine import MujocoSimulator  # noqa: E402
+from parallel_dyn.report.tables import torques_table, write_csv  # noqa: E402
+from parallel_dyn.studies.verify import mujoco_id_agreement, replay  # noqa: E402
 
 EE_TARGET = 1e-6  # 1e-3 mm
 LOOP_TARGET = 1e-9
@@ -143,7 +143,7 @@ def test_mujoco_divergence_and_bad_start(rrr):
 def test_verify_progress_reports_the_index_of_each_objective(spiral_results):
     """progress(k) gets the index of the objective just done, like every library callback
     (the CLI's bar shows k + 1 done)."""
-    from parallel_dyn.verify import verify
+    from parallel_dyn.studies.verify import verify
     modes = ("min-force", "non-redundant")
     robot, res = spiral_results["3rrr", modes[0]]
     calls = []
@@ -248,7 +248,7 @@ def test_cli_verify_missed_target_exits_3(tmp_path):
 
 def test_cli_verify_foreign_output_folder_refused_before_verifying(tmp_path, capsys,
                                                                   monkeypatch):
-    import parallel_dyn.verify as verify
+    import parallel_dyn.studies.verify as verify
     from parallel_dyn.cli import main
     monkeypatch.setattr(verify, "verify", lambda *a, **k: pytest.fail("verified"))
     foreign = tmp_path / "mine"

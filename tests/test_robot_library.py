@@ -18,13 +18,13 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from parallel_dyn.catalog import actuated_motion, round_trip
-from parallel_dyn.description import load_robot, robots_dir
-from parallel_dyn.generators_platform import (BUILTIN_PLATFORMS, PlatformRRRParameters,
+from parallel_dyn.importers.catalog import actuated_motion, round_trip
+from parallel_dyn.importers.native import load_robot, robots_dir
+from parallel_dyn.model.generators.platform import (BUILTIN_PLATFORMS, PlatformRRRParameters,
                                               platform_rrr_urdf, platform_rrr_yaml)
-from parallel_dyn.generators_spatial import DeltaParameters, delta_urdf, delta_yaml, dump_yaml
-from parallel_dyn.kinematics import loop_residual, solve_actuated, solve_task
-from parallel_dyn.pipeline import inverse_dynamics
+from parallel_dyn.model.generators.spatial import DeltaParameters, delta_urdf, delta_yaml, dump_yaml
+from parallel_dyn.kinematics.solvers import loop_residual, solve_actuated, solve_task
+from parallel_dyn.dynamics.pipeline import inverse_dynamics
 
 ROBOTS = robots_dir()
 P = DeltaParameters()
@@ -103,11 +103,11 @@ def _wrap(a):
 def test_committed_files_are_generated():
     assert (ROBOTS / "delta" / "robot.urdf").read_text() == delta_urdf(P)
     assert (ROBOTS / "delta" / "robot.yaml").read_text() == \
-        dump_yaml(delta_yaml(P), "parallel_dyn.generators_spatial")
+        dump_yaml(delta_yaml(P), "parallel_dyn.model.generators.spatial")
     for name, p in BUILTIN_PLATFORMS.items():
         assert (ROBOTS / name / "robot.urdf").read_text() == platform_rrr_urdf(p)
         assert (ROBOTS / name / "robot.yaml").read_text() == \
-            dump_yaml(platform_rrr_yaml(p), "parallel_dyn.generators_platform")
+            dump_yaml(platform_rrr_yaml(p), "parallel_dyn.model.generators.platform")
 
 
 # -- delta -----------------------------------------------------------------------------------
@@ -229,7 +229,7 @@ def test_four_chain_platform_redundant_distribution():
 def _cassie():
     import warnings
 
-    from parallel_dyn.cassie import cassie_sdf_path, load_cassie
+    from parallel_dyn.importers.sdf import cassie_sdf_path, load_cassie
     if cassie_sdf_path() is None:
         pytest.skip("example-robot-data is not installed (pip install example-robot-data)")
     with warnings.catch_warnings():
@@ -238,7 +238,7 @@ def _cassie():
 
 
 def test_cassie_both_legs_assemble():
-    from parallel_dyn.gepetto import cut_residual
+    from parallel_dyn.importers.gepetto import cut_residual
     robot = _cassie()
     q = robot.working_mode().q_guess
     assert np.abs(loop_residual(robot, q)).max() < 1e-10 and cut_residual(robot, q) < 1e-10
@@ -277,7 +277,7 @@ def test_cassie_inverse_dynamics_energy_balance():
 
 
 def test_sdf_reader_reports_every_problem(tmp_path):
-    from parallel_dyn.cassie import load_sdf
+    from parallel_dyn.importers.sdf import load_sdf
     from parallel_dyn.errors import RobotDescriptionError
     sdf = tmp_path / "bad.sdf"
     sdf.write_text("""<sdf version="1.6"><model name="m">

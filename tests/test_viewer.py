@@ -23,9 +23,9 @@ import numpy as np
 import pytest
 
 from parallel_dyn.errors import ViewerError
-from parallel_dyn.pipeline import inverse_dynamics
-from parallel_dyn.report import write_inverse_dynamics
-from parallel_dyn.viewer import (FORCE_RGB, TORQUE_SWEEP_DEG, ViewerMotion, export_html, load_motion,
+from parallel_dyn.dynamics.pipeline import inverse_dynamics
+from parallel_dyn.report.tables import write_inverse_dynamics
+from parallel_dyn.viewer.scene import (FORCE_RGB, TORQUE_SWEEP_DEG, ViewerMotion, export_html, load_motion,
                                  scene_html)
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
@@ -135,7 +135,7 @@ def test_live_page_shows_the_robot_and_legend(rrr, rrr_motion, tmp_path):
     import json
     import urllib.request
 
-    from parallel_dyn.viewer import LiveViewer
+    from parallel_dyn.viewer.scene import LiveViewer
     with LiveViewer(rrr) as viewer:
         legend = viewer.play(rrr_motion[1], max_frames=40)
         with urllib.request.urlopen(viewer.url + "legend.json", timeout=10) as reply:
@@ -183,7 +183,7 @@ def test_bad_playback_arguments(rrr, rrr_motion):
 
 
 def test_viewer_import_is_light():
-    code = ("import sys, parallel_dyn.viewer, parallel_dyn.cli.view; "
+    code = ("import sys, parallel_dyn.viewer.scene, parallel_dyn.cli.view; "
             "bad = [m for m in ('meshcat', 'pinocchio.visualize') if m in sys.modules]; "
             "sys.exit(1 if bad else 0)")
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
@@ -193,7 +193,7 @@ def test_viewer_import_is_light():
 # Motion folders
 # ---------------------------------------------------------------------------------------
 def _write_joints(robot, result, path: Path) -> None:
-    from parallel_dyn.report import write_csv
+    from parallel_dyn.report.tables import write_csv
     motion = result.motion
     header, cols = ["t"], [motion.t]
     for n in robot.joint_names:
@@ -224,10 +224,10 @@ def test_joints_csv_multi_coordinate_joints(tmp_path):
     refused, naming the columns (a neutral platform would be drawn at the origin)."""
     import csv
 
-    from parallel_dyn.catalog import actuated_motion
-    from parallel_dyn.description import load_robot
-    from parallel_dyn.report import write_csv
-    from parallel_dyn.viewer import read_joints_csv
+    from parallel_dyn.importers.catalog import actuated_motion
+    from parallel_dyn.importers.native import load_robot
+    from parallel_dyn.report.tables import write_csv
+    from parallel_dyn.viewer.scene import read_joints_csv
     robot = load_robot("delta")
     motion = actuated_motion(robot, amplitude=0.05, samples=5)
     result = inverse_dynamics(robot, motion, "non-redundant")
@@ -254,8 +254,8 @@ def test_load_motion_torques_only(rrr, rrr_motion, tmp_path):
     m = load_motion(rrr, tmp_path, trajectory="spiral")
     np.testing.assert_allclose(m.q, result.motion.q, atol=1e-9)
     # a trajectory.csv beside the results is tracked again, and must share their times
-    from parallel_dyn.report import write_csv
-    from parallel_dyn.trajectory import reference_spiral
+    from parallel_dyn.report.tables import write_csv
+    from parallel_dyn.trajectories.base import reference_spiral
     write_csv(tmp_path / "trajectory.csv", *reference_spiral(len(result.t)).to_csv_rows())
     np.testing.assert_allclose(load_motion(rrr, tmp_path).q, result.motion.q, atol=1e-9)
     write_csv(tmp_path / "trajectory.csv", *reference_spiral(len(result.t) + 1).to_csv_rows())
@@ -291,7 +291,7 @@ def test_view_html_command_stdout_is_the_path(tmp_path):
 def test_view_html_target_checked_before_any_work(fivebar, tmp_path, capsys, monkeypatch):
     """A folder, or a file in a missing folder, as --html: one message, exit status 2,
     before the motion is loaded (which here would need a tracking of the spiral)."""
-    import parallel_dyn.viewer as viewer
+    import parallel_dyn.viewer.scene as viewer
     from parallel_dyn.cli import main
 
     def no_work(*a, **k):
@@ -380,7 +380,7 @@ def test_live_viewer_leaves_no_server(sig, code):
 
 def test_image_checks_reject_a_robotless_view():
     """The screenshot checks above fail on what a broken render shows: the background."""
-    from parallel_dyn.viewer import BACKGROUND_RGB, CHAIN_PALETTE
+    from parallel_dyn.viewer.scene import BACKGROUND_RGB, CHAIN_PALETTE
     top, bottom = (np.array(c) * 255 for c in BACKGROUND_RGB)
     ramp = np.linspace(0, 1, HEIGHT)[:, None, None]
     img = np.broadcast_to(top + (bottom - top) * ramp, (HEIGHT, WIDTH, 3)).astype(np.int16)
@@ -393,8 +393,8 @@ def test_mesh_visuals_are_kept(tmp_path):
     """A robot whose URDF has a mesh is drawn with its description's visuals (auto style)."""
     import re
 
-    from parallel_dyn.description import load_robot, robots_dir
-    from parallel_dyn.viewer import visual_model
+    from parallel_dyn.importers.native import load_robot, robots_dir
+    from parallel_dyn.viewer.scene import visual_model
     folder = tmp_path / "meshbar"
     shutil.copytree(robots_dir() / "5bar", folder)
     (folder / "meshes").mkdir()

@@ -18,8 +18,8 @@ import numpy as np
 import pytest
 
 from parallel_dyn.cli import main
-from parallel_dyn.description import load_robot
-from parallel_dyn.workspace import workspace_map
+from parallel_dyn.importers.native import load_robot
+from parallel_dyn.kinematics.workspace import workspace_map
 
 PIVOTS = np.array([[0.0, 0.289], [0.25, -0.144], [-0.25, -0.144]])
 L1 = L2 = 0.244
@@ -115,7 +115,7 @@ def test_cli_three_dof_slice_and_bad_axes(tmp_path, capsys):
 ])
 def test_cli_bad_options_fail_before_computing(tmp_path, capsys, monkeypatch, robot, options,
                                                 match):
-    import parallel_dyn.workspace as ws
+    import parallel_dyn.kinematics.workspace as ws
 
     def no_work(*a, **k):
         raise AssertionError("the map was computed before the options were checked")
@@ -128,7 +128,7 @@ def test_cli_bad_options_fail_before_computing(tmp_path, capsys, monkeypatch, ro
 
 
 def test_cli_foreign_output_folder_refused_before_computing(tmp_path, capsys, monkeypatch):
-    import parallel_dyn.workspace as ws
+    import parallel_dyn.kinematics.workspace as ws
     monkeypatch.setattr(ws, "workspace_map", lambda *a, **k: pytest.fail("computed"))
     foreign = tmp_path / "mine"
     foreign.mkdir()

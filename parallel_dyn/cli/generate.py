@@ -21,10 +21,10 @@ def run(args) -> int:
     import math
     from dataclasses import replace
 
-    from ..description import load_robot
+    from ..importers.native import load_robot
     from ..errors import ParallelDynError
     from ..fileio import check_output_directory, output_directory
-    from ..generators import (FiveBarParameters, PlanarRRRParameters, write_five_bar,
+    from ..model.generators.planar import (FiveBarParameters, PlanarRRRParameters, write_five_bar,
                               write_planar_rrr)
     check_output_directory(args.output)
     p = PlanarRRRParameters() if args.kind == "3rrr" else FiveBarParameters()

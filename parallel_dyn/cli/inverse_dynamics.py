@@ -7,7 +7,7 @@ from ._common import add_output_argument, add_robot_argument, info, progress
 
 
 def add_parser(sub):
-    from ..distribution import OBJECTIVES
+    from ..dynamics.distribution import OBJECTIVES
     p = sub.add_parser("inverse-dynamics", help="torques and joint forces of any robot along a trajectory",
                        description="Closed-loop inverse dynamics of ROBOT along a task trajectory, "
                                    "with the actuator torques distributed by ProxSuite.")
@@ -25,11 +25,11 @@ def add_parser(sub):
 
 
 def run(args) -> int:
-    from ..catalog import resolve
+    from ..importers.catalog import resolve
     from ..fileio import check_output_directory, output_directory
-    from ..pipeline import inverse_dynamics
-    from ..report import write_inverse_dynamics
-    from ..trajectory import load_trajectory_csv, reference_spiral
+    from ..dynamics.pipeline import inverse_dynamics
+    from ..report.tables import write_inverse_dynamics
+    from ..trajectories.base import load_trajectory_csv, reference_spiral
     check_output_directory(args.output)
     robot = resolve(args.robot)
     if args.trajectory == "spiral":

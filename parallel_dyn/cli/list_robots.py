@@ -12,7 +12,7 @@ def run(args) -> int:
     import json
     import warnings
 
-    from ..catalog import catalog
+    from ..importers.catalog import catalog
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # simplifications are in each entry's metadata
         entries = catalog()

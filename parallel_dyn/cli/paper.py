@@ -24,7 +24,7 @@ def add_parser(sub):
 def run(args) -> int:
     from ..errors import ParallelDynError
     from ..fileio import check_output_directory, output_directory
-    from ..study import PAPER_MODES, run_paper_study
+    from ..studies.paper import PAPER_MODES, run_paper_study
     from ._common import info, progress
     if args.samples < 2:
         raise ParallelDynError(f"--samples must be at least 2, got {args.samples}")

@@ -39,11 +39,11 @@ def add_parser(sub):
 def run(args) -> int:
     import numpy as np
 
-    from ..catalog import resolve
+    from ..importers.catalog import resolve
     from ..errors import ParallelDynError
     from ..fileio import check_output_directory, output_directory
-    from ..forward import load_torques_csv, rest_state, simulate
-    from ..report import write_csv, write_json
+    from ..simulation.engine import load_torques_csv, rest_state, simulate
+    from ..report.tables import write_csv, write_json
     check_output_directory(args.output)  # before any work
     robot = resolve(args.robot)
     if args.dt is not None and not args.dt > 0:
@@ -51,8 +51,8 @@ def run(args) -> int:
     table, set_name = load_torques_csv(args.torques, robot, args.actuation)
     plan = None
     if args.trajectory:
-        from ..kinematics import track
-        from ..trajectory import load_trajectory_csv, reference_spiral
+        from ..kinematics.solvers import track
+        from ..trajectories.base import load_trajectory_csv, reference_spiral
         traj = reference_spiral() if args.trajectory == "spiral" else \
             load_trajectory_csv(args.trajectory, robot.task.coordinates)
         plan = track(robot, traj, working_mode=args.working_mode)
@@ -65,7 +65,7 @@ def run(args) -> int:
         options = {"method": args.method, "dynamics": args.dynamics}
         dt = args.dt
     else:
-        from ..mujoco_replay import MUJOCO_DT
+        from ..simulation.mujoco_engine import MUJOCO_DT
         options = {"integrator": args.integrator}
         dt = MUJOCO_DT if args.dt is None else args.dt
     info(f"simulating {robot.name} in {args.engine} under {args.torques} "

@@ -11,7 +11,7 @@ from ._common import add_output_argument, add_robot_argument, info
 
 
 def add_parser(sub):
-    from ..distribution import OBJECTIVES
+    from ..dynamics.distribution import OBJECTIVES
     p = sub.add_parser("verify", help="replay inverse-dynamics torques in our simulator and MuJoCo",
                        description="Inverse dynamics of ROBOT along a trajectory, then an open-loop "
                                    "replay of the torques in our simulator and in MuJoCo: writes "
@@ -38,13 +38,13 @@ def add_parser(sub):
 
 
 def run(args) -> int:
-    from ..catalog import resolve
-    from ..distribution import OBJECTIVES
+    from ..importers.catalog import resolve
+    from ..dynamics.distribution import OBJECTIVES
     from ..errors import ParallelDynError
     from ..fileio import check_output_directory, output_directory
-    from ..report import torques_table, write_csv
-    from ..trajectory import load_trajectory_csv, reference_spiral
-    from ..verify import milli_unit, verify, write_verification
+    from ..report.tables import torques_table, write_csv
+    from ..trajectories.base import load_trajectory_csv, reference_spiral
+    from ..studies.verify import milli_unit, verify, write_verification
     from ._common import progress
     engines = tuple(e.strip() for e in args.engines.split(",") if e.strip())
     bad = [e for e in engines if e not in ("pinocchio", "mujoco")]

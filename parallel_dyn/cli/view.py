@@ -23,7 +23,7 @@ def _positive(text: str) -> float:
 
 
 def add_parser(sub):
-    from ..viewer import DEFAULT_MAX_FRAMES, DEFAULT_SPEED, GEOMETRY_STYLES
+    from ..viewer.scene import DEFAULT_MAX_FRAMES, DEFAULT_SPEED, GEOMETRY_STYLES
     p = sub.add_parser(
         "view", help="show a robot (and a motion) in Meshcat, live or as a self-contained HTML file",
         description="Show ROBOT in the browser with Meshcat: live (the URL is printed on stderr; "
@@ -60,9 +60,9 @@ def add_parser(sub):
 def run(args) -> int:
     from pathlib import Path
 
-    from ..catalog import resolve
+    from ..importers.catalog import resolve
     from ..errors import ParallelDynError
-    from ..viewer import LiveViewer, check_html_path, export_html, load_motion
+    from ..viewer.scene import LiveViewer, check_html_path, export_html, load_motion
 
     if args.frames < 2:
         raise ParallelDynError(f"--frames must be at least 2, got {args.frames}")

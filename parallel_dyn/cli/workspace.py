@@ -132,11 +132,11 @@ def summarize(robot, wmap) -> dict:
 def run(args) -> int:
     import json
 
-    from ..catalog import resolve
+    from ..importers.catalog import resolve
     from ..errors import ParallelDynError
     from ..fileio import check_output_directory, output_directory
-    from ..report import write_csv, write_json
-    from ..workspace import plot_workspace, workspace_map
+    from ..report.tables import write_csv, write_json
+    from ..kinematics.workspace import plot_workspace, workspace_map
     from ._common import info, progress
     if args.resolution < 2:
         raise ParallelDynError(f"--resolution must be at least 2, got {args.resolution}")

@@ -1,0 +1,339 @@
+"""Actuator torque distribution: one QP per sample, built then solved by ProxSuite.
+
+For each sample the feasible torques are ``N tau = r`` (see :mod:`inverse`); the
+objective picks one of them::
+
+    minimise 1/2 tau^T H tau + g^T tau   s.t.  N tau = r,  lower <= tau <= upper
+
+==================  ===============================================================
+objective           H, g
+==================  ===============================================================
+``non-redundant``   a square actuation set: the unique solution (H = I)
+``min-norm``        H = I: smallest sum of tau_i^2
+``min-force``       sum of squared reaction-force norms ||F_j||^2 at the chosen
+                    passive joints, with F = F0 + D tau: H = D^T D, g = D^T F0
+``min-power``       sum of (tau_i * alphadot_i)^2: H = diag(w), with the
+                    regularised weights w_i = alphadot_i^2 + eps * max_j alphadot_j^2
+                    + floor (the problem is degenerate where a rate vanishes; the
+                    regularisation is reported with the solution)
+==================  ===============================================================
+
+:func:`build_problem` returns a :class:`DistributionProblem` that can be
+inspected, benchmarked or replayed; :func:`solve` solves it.
+
+The equality is eliminated exactly, vectorised over samples, before ProxSuite sees
+the problem: with the SVD of N, every feasible torque is ``tau = tau_p + Z xi``
+(``tau_p`` the minimum-norm solution, ``Z`` an orthonormal basis of N's null space,
+n_act - dof columns), so ProxSuite solves, per sample, the small QP in ``xi``::
+
+    minimise 1/2 xi^T (Z^T H Z) xi + (Z^T (H tau_p + g))^T xi
+    s.t.     lower - tau_p <= Z xi <= upper - tau_p
+
+and ``N tau = r`` holds to rounding whatever the QP tolerance. A set without
+redundancy has an empty null space: its torques are ``tau_p``, checked against
+the limits.
+
+The samples' QPs are independent, so by default ProxSuite solves them as one
+block-diagonal sparse QP (``method="stacked"``, one solver call for the whole
+trajectory, the same solutions); ``method="per-sample"`` solves them one by one
+with a warm-started dense QP, and is what locates the sample of an infeasible
+limit.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import proxsuite
+
+from ..errors import DistributionError, InfeasibleLimitsError
+from .inverse import ClosedLoopDynamics, check_solvable
+
+OBJECTIVES = ("non-redundant", "min-force", "min-power", "min-norm")
+#: Relative and absolute regularisation of the minimum-power weights [-, (rad/s)^2].
+POWER_EPS = 1e-6
+POWER_FLOOR = 1e-12
+
+
+@dataclass
+class DistributionProblem:
+    """The stacked QPs of a trajectory.
+
+    Attributes:
+        objective: objective name; actuated: joint names (n_act); t: [s], shape (n,);
+        H: shape (n, n_act, n_act); g: shape (n, n_act); A: shape (n, dof, n_act);
+        b: shape (n, dof); lower, upper: torque bounds [N*m], shape (n_act,), or None;
+        regularisation: what was added to make the objective well posed;
+        tau_p: minimum-norm solutions of A tau = b, shape (n, n_act);
+        Z: orthonormal null-space bases of A, shape (n, n_act, n_act - dof);
+        Hr, gr: the reduced QP in xi, shapes (n, r, r), (n, r).
+    """
+
+    objective: str
+    actuated: tuple[str, ...]
+    t: np.ndarray
+    H: np.ndarray
+    g: np.ndarray
+    A: np.ndarray
+    b: np.ndarray
+    lower: np.ndarray | None = None
+    upper: np.ndarray | None = None
+    regularisation: dict = field(default_factory=dict)
+    tau_p: np.ndarray | None = None
+    Z: np.ndarray | None = None
+    Hr: np.ndarray | None = None
+    gr: np.ndarray | None = None
+
+    def reduce(self) -> None:
+        """Eliminate the equality: fill tau_p, Z, Hr, gr (vectorised SVD of A)."""
+        n, dof, na = self.A.shape
+        U, sv, Vt = np.linalg.svd(self.A)  # A = U diag(sv) Vt[:, :dof]
+        V1 = np.swapaxes(Vt[:, :dof, :], 1, 2)  # (n, na, dof)
+        self.tau_p = np.einsum("kad,kd->ka", V1, np.einsum("kjd,kj->kd", U, self.b) / sv)
+        self.Z = np.swapaxes(Vt[:, dof:, :], 1, 2)  # (n, na, r)
+        HZ = self.H @ self.Z
+        self.Hr = np.swapaxes(self.Z, 1, 2) @ HZ
+        self.gr = np.einsum("kar,ka->kr", self.Z,
+                            np.einsum("kab,kb->ka", self.H, self.tau_p) + self.g)
+
+
+@dataclass
+class DistributionSolution:
+    """Solved torques.
+
+    Attributes:
+        tau: actuator torques [N*m], shape (n, n_act); y: equality multipliers,
+        shape (n, dof); z: bound multipliers, shape (n, n_act) (zeros without limits);
+        iterations: solver iterations per sample, shape (n,).
+    """
+
+    tau: np.ndarray
+    y: np.ndarray
+    z: np.ndarray
+    iterations: np.ndarray
+
+
+def passive_force_map(dyn: ClosedLoopDynamics, joints) -> tuple[np.ndarray, np.ndarray]:
+    """(F0, D): stacked reaction forces F = F0 + D tau at the joints, shapes (n, 3k), (n, 3k, n_act)."""
+    idx = [dyn.joint_index(j) for j in joints]
+    F0 = dyn.w0[:, idx, :3].reshape(len(dyn.t), -1)
+    D = dyn.W[:, idx, :3, :].reshape(len(dyn.t), -1, len(dyn.actuated))
+    return F0, D
+
+
+def build_problem(dyn: ClosedLoopDynamics, objective: str, *, passive_joints=(),
+                  limits: dict[str, tuple[float, float]] | None = None) -> DistributionProblem:
+    """Build the distribution QPs of every sample.
+
+    Args:
+        dyn: inverse-dynamics terms for one actuation set.
+        objective: one of :data:`OBJECTIVES`.
+        passive_joints: joints whose reaction forces ``min-force`` minimises.
+        limits: {joint: (lower, upper)} [N*m] for some of the actuated joints.
+    Raises:
+        DistributionError: unknown objective, a non-square set for ``non-redundant``,
+        or ``min-force`` without passive joints.
+        SingularityError: a sample at a type II singularity of the set.
+    """
+    if objective not in OBJECTIVES:
+        raise DistributionError(f"unknown distribution objective '{objective}'; valid: "
+                                f"{', '.join(OBJECTIVES)}")
+    n, dof, na = dyn.N.shape
+    if objective == "non-redundant" and na != dof:
+        raise DistributionError(f"'non-redundant' needs as many actuators as DOF ({dof}); the "
+                                f"set {list(dyn.actuated)} has {na}")
+    check_solvable(dyn)
+    reg: dict = {}
+    if objective in ("non-redundant", "min-norm"):
+        H = np.broadcast_to(np.eye(na), (n, na, na)).copy()
+        g = np.zeros((n, na))
+    elif objective == "min-force":
+        if not passive_joints:
+            raise DistributionError("'min-force' needs at least one passive joint")
+        F0, D = passive_force_map(dyn, passive_joints)
+        H = np.einsum("kia,kib->kab", D, D)
+        g = np.einsum("kia,ki->ka", D, F0)
+        reg = {"passive_joints": list(passive_joints)}
+    else:
+        rate2 = dyn.actuated_rates**2
+        w = rate2 + POWER_EPS * rate2.max(axis=1, keepdims=True) + POWER_FLOOR
+        H = np.einsum("ka,ab->kab", w, np.eye(na))
+        g = np.zeros((n, na))
+        reg = {"weights": "alphadot_i^2 + eps*max_j alphadot_j^2 + floor",
+               "eps": POWER_EPS, "floor_rad2_per_s2": POWER_FLOOR,
+               "samples_at_rest": int(np.sum(rate2.max(axis=1) == 0.0))}
+    lower = upper = None
+    if limits:
+        lower = np.full(na, -np.inf)
+        upper = np.full(na, np.inf)
+        for j, (lo, hi) in limits.items():
+            if j in dyn.actuated:
+                k = dyn.actuated.index(j)
+                lower[k], upper[k] = lo, hi
+        if not np.any(np.isfinite(lower) | np.isfinite(upper)):
+            lower = upper = None
+    prob = DistributionProblem(objective, dyn.actuated, dyn.t, H, g, dyn.N.copy(), dyn.r.copy(),
+                               lower, upper, reg)
+    prob.reduce()
+    return prob
+
+
+def _new_qp(nx: int, n_in: int):
+    qp = proxsuite.proxqp.dense.QP(nx, 0, n_in)
+    qp.settings.eps_abs = 1e-13
+    qp.settings.eps_rel = 0.0
+    qp.settings.max_iter = 1000
+    qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+    qp.settings.verbose = False
+    return qp
+
+
+def _block_diagonal(blocks: np.ndarray):
+    """Sparse block-diagonal matrix (CSC) of blocks, shape (n, a, b) -> (n*a, n*b)."""
+    import scipy.sparse as sp
+    n, a, b = blocks.shape
+    rows = np.broadcast_to(np.arange(n)[:, None, None] * a + np.arange(a)[None, :, None], blocks.shape)
+    cols = np.broadcast_to(np.arange(n)[:, None, None] * b + np.arange(b)[None, None, :], blocks.shape)
+    return sp.csc_matrix((blocks.ravel(), (rows.ravel(), cols.ravel())), shape=(n * a, n * b))
+
+
+def _solve_stacked(p: DistributionProblem, Hs, gs, lo, hi):
+    """All samples' reduced QPs as one block-diagonal sparse ProxSuite QP.
+
+    Returns (xi (n, r), z (n, n_act) scaled, iterations) or None when ProxSuite
+    does not report success (the caller then solves sample by sample).
+    """
+    n, na, r = p.Z.shape
+    boxed = lo is not None
+    qp = proxsuite.proxqp.sparse.QP(n * r, 0, n * na if boxed else 0)
+    qp.settings.eps_abs = 1e-13
+    qp.settings.eps_rel = 0.0
+    qp.settings.max_iter = 1000
+    qp.settings.verbose = False
+    H = _block_diagonal(Hs)
+    if boxed:
+        qp.init(H, gs.ravel(), None, None, _block_diagonal(p.Z), lo.ravel(), hi.ravel())
+    else:
+        qp.init(H, gs.ravel(), None, None, None, None, None)
+    qp.solve()
+    if qp.results.info.status != proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED:
+        return None
+    z = qp.results.z.reshape(n, na) if boxed else np.zeros((n, na))
+    return qp.results.x.reshape(n, r), z, np.full(n, qp.results.info.iter)
+
+
+def solve(problem: DistributionProblem, *, method: str = "stacked") -> DistributionSolution:
+    """Solve every sample's QP with ProxSuite.
+
+    Args:
+        method: "stacked" (one block-diagonal sparse QP for all samples) or
+            "per-sample" (a warm-started dense QP per sample).
+
+    Raises:
+        InfeasibleLimitsError: the limits exclude every solution at some sample (the
+        sample, the joint and the excess of the closest solution are given).
+        DistributionError: the solver failed for another reason.
+    """
+    p = problem
+    if p.tau_p is None:
+        p.reduce()
+    n, dof, na = p.A.shape
+    r = na - dof
+    boxed = p.lower is not None
+    tau = p.tau_p.copy()
+    z = np.zeros((n, na))
+    its = np.zeros(n, dtype=int)
+    if method not in ("stacked", "per-sample"):
+        raise DistributionError(f"unknown solve method '{method}'; valid: stacked, per-sample")
+    if r > 0:
+        scale = np.maximum(np.abs(p.Hr).max(axis=(1, 2)), 1e-300)
+        Hs = p.Hr / scale[:, None, None]
+        gs = p.gr / scale[:, None]
+        lo = hi = None
+        if boxed:
+            lo = np.where(np.isfinite(p.lower), p.lower, -1e20) - p.tau_p
+            hi = np.where(np.isfinite(p.upper), p.upper, 1e20) - p.tau_p
+        stacked = _solve_stacked(p, Hs, gs, lo, hi) if method == "stacked" else None
+        if stacked is not None:
+            xi, z, its = stacked
+            z = z * scale[:, None]
+        else:
+            xi = _solve_per_sample(p, Hs, gs, lo, hi, scale, z, its)
+        tau += np.einsum("kar,kr->ka", p.Z, xi)
+    if boxed:
+        viol = np.maximum(tau - p.upper, 0) + np.maximum(p.lower - tau, 0)
+        ks = np.nonzero(viol.max(axis=1) > 1e-9 * max(1.0, np.abs(tau).max()))[0]
+        if ks.size:
+            _raise_infeasible(p, int(ks[0]))
+    # equality multipliers from stationarity: N^T y = -(H tau + g)
+    grad = np.einsum("kab,kb->ka", p.H, tau) + p.g
+    y = -np.einsum("kda,ka->kd", np.linalg.pinv(np.swapaxes(p.A, 1, 2)), grad)
+    return DistributionSolution(tau, y, z, its)
+
+
+def _solve_per_sample(p: DistributionProblem, Hs, gs, lo, hi, scale, z, its) -> np.ndarray:
+    """Warm-started dense QPs, sample by sample; fills z and its; returns xi (n, r)."""
+    n, na, r = p.Z.shape
+    boxed = lo is not None
+    qp = _new_qp(r, na if boxed else 0)
+    solved = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+    xi = np.zeros((n, r))
+    for k in range(n):
+        if k == 0:
+            if boxed:
+                qp.init(Hs[k], gs[k], None, None, p.Z[k], lo[k], hi[k])
+            else:
+                qp.init(Hs[k], gs[k], None, None)
+        elif boxed:
+            qp.update(H=Hs[k], g=gs[k], C=p.Z[k], l=lo[k], u=hi[k])
+        else:
+            qp.update(H=Hs[k], g=gs[k])
+        qp.solve()
+        res = qp.results
+        if res.info.status != solved:
+            if boxed:
+                _raise_infeasible(p, k)
+            raise DistributionError(f"sample {k} (t = {p.t[k]:.6g} s): ProxSuite did not "
+                                    f"solve the '{p.objective}' QP (status {res.info.status})")
+        xi[k] = res.x
+        if boxed:
+            z[k] = res.z * scale[k]
+        its[k] = res.info.iter
+    return xi
+
+
+def _raise_infeasible(p: DistributionProblem, k: int) -> None:
+    """Find the joint whose limit the closest feasible-dynamics torque violates most."""
+    na = p.A.shape[2]
+    # closest torques to the box that satisfy the dynamics: min ||tau - clip(tau)||^2 is
+    # not a QP; use min sum of squared bound violations via slack variables s >= 0:
+    # variables (tau, s_hi, s_lo): tau - s_hi <= upper, tau + s_lo >= lower
+    lo = np.where(np.isfinite(p.lower), p.lower, -1e20)
+    hi = np.where(np.isfinite(p.upper), p.upper, 1e20)
+    nvar = 3 * na
+    H = np.zeros((nvar, nvar))
+    H[na:, na:] = np.eye(2 * na)
+    H[:na, :na] = 1e-12 * np.eye(na)
+    A = np.hstack([p.A[k], np.zeros((p.A.shape[1], 2 * na))])
+    C = np.vstack([np.hstack([np.eye(na), -np.eye(na), np.zeros((na, na))]),
+                   np.hstack([np.eye(na), np.zeros((na, na)), np.eye(na)])])
+    l = np.concatenate([np.full(na, -1e20), lo])
+    u = np.concatenate([hi, np.full(na, 1e20)])
+    lb = np.concatenate([np.full(na, -1e20), np.zeros(2 * na)])
+    ub = np.full(nvar, 1e20)
+    qp = proxsuite.proxqp.dense.QP(nvar, A.shape[0], C.shape[0], True)
+    qp.settings.eps_abs = 1e-10
+    qp.init(H, np.zeros(nvar), A, p.b[k], C, l, u, lb, ub)  # (no reduction: a one-off)
+    qp.solve()
+    x = qp.results.x
+    excess = x[na:2 * na] + x[2 * na:]
+    j = int(np.argmax(excess))
+    limit = p.upper[j] if x[na + j] >= x[2 * na + j] else p.lower[j]
+    raise InfeasibleLimitsError(k, float(p.t[k]), p.actuated[j], float(excess[j]), float(limit))
+
+
+def distribute(dyn: ClosedLoopDynamics, objective: str, *, passive_joints=(),
+               limits=None) -> tuple[DistributionProblem, DistributionSolution]:
+    """Build and solve in one call: returns (problem, solution)."""
+    prob = build_problem(dyn, objective, passive_joints=passive_joints, limits=limits)
+    return prob, solve(prob)

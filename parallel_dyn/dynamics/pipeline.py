@@ -1,0 +1,117 @@
+"""One call from a task trajectory to torques and joint forces, for any robot."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .distribution import DistributionProblem, DistributionSolution, distribute
+from .inverse import ClosedLoopDynamics, closed_loop_dynamics
+from ..kinematics.solvers import KinematicTrajectory, track
+from ..model.robot import ParallelRobot
+from ..trajectories.base import TaskTrajectory
+
+
+@dataclass
+class InverseDynamicsResult:
+    """Torques and internal forces of a robot along a trajectory for one objective.
+
+    Attributes:
+        objective: distribution objective; actuation: actuation set name;
+        actuated: joint names (n_act); motion: the joint motion;
+        dynamics: the projected terms; problem, solution: the distribution QPs;
+        tau: actuator torques [N*m], shape (n, n_act);
+        loop_forces: loop multipliers [N, N*m], shape (n, m);
+        joint_wrenches: (force [N], moment [N*m]) transmitted by every joint to its
+        child body, world axes, about the joint origin, shape (n, nj, 6).
+    """
+
+    robot_name: str
+    objective: str
+    actuation: str
+    actuated: tuple[str, ...]
+    motion: KinematicTrajectory
+    dynamics: ClosedLoopDynamics
+    problem: DistributionProblem
+    solution: DistributionSolution
+    passive_joints: tuple[str, ...]
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.motion.t
+
+    @property
+    def tau(self) -> np.ndarray:
+        return self.solution.tau
+
+    @property
+    def loop_forces(self) -> np.ndarray:
+        return self.dynamics.loop_forces(self.tau)
+
+    @property
+    def joint_wrenches(self) -> np.ndarray:
+        return self.dynamics.joint_wrenches(self.tau)
+
+    def joint_force(self, joint: str) -> np.ndarray:
+        """Reaction force at a joint [N], world axes, shape (n, 3)."""
+        return self.joint_wrenches[:, self.dynamics.joint_index(joint), :3]
+
+    def tau_for(self, joints) -> np.ndarray:
+        """Torques on the named joints, zero where not actuated, shape (n, len(joints))."""
+        out = np.zeros((len(self.t), len(joints)))
+        for i, j in enumerate(joints):
+            if j in self.actuated:
+                out[:, i] = self.tau[:, self.actuated.index(j)]
+        return out
+
+    def power(self) -> np.ndarray:
+        """Objective of the minimum-power mode, sum (tau_i alphadot_i)^2 [W^2], shape (n,)."""
+        return np.sum((self.tau * self.dynamics.actuated_rates) ** 2, axis=1)
+
+    def passive_force_sum(self, joints=None) -> np.ndarray:
+        """Sum of squared reaction-force norms at passive joints [N^2], shape (n,)."""
+        joints = self.passive_joints if joints is None else joints
+        return sum(np.sum(self.joint_force(j) ** 2, axis=1) for j in joints)
+
+
+def resolve_actuation(robot: ParallelRobot, objective: str, actuation: str | None) -> str:
+    """The actuation set an objective uses: the named one, else non-redundant/redundant."""
+    if actuation is not None:
+        robot.actuation(actuation)  # validates the name
+        return actuation
+    return robot.actuation_name("non_redundant" if objective == "non-redundant" else "redundant")
+
+
+def inverse_dynamics(robot: ParallelRobot, trajectory: TaskTrajectory | KinematicTrajectory,
+                     objective: str = "min-force", *, actuation: str | None = None,
+                     passive_joints=None, limits=None, working_mode: str | None = None,
+                     wrench_joints=None, progress=None) -> InverseDynamicsResult:
+    """Closed-loop inverse dynamics and torque distribution along a trajectory.
+
+    Args:
+        trajectory: task trajectory, or an already tracked joint motion.
+        objective: 'non-redundant', 'min-force', 'min-power' or 'min-norm'.
+        actuation: actuation set name (default: the robot's non-redundant set for
+            'non-redundant', its redundant set, if any, otherwise).
+        passive_joints: joints of the min-force objective (default: robot.passive_joints).
+        limits: {joint: (lower, upper)} [N*m]; default: the robot's limits.
+        wrench_joints: joints whose reaction wrenches are computed (default: the
+            passive joints; ``"all"`` for every joint).
+    """
+    set_name = resolve_actuation(robot, objective, actuation)
+    joints = robot.actuation(set_name)
+    motion = trajectory if isinstance(trajectory, KinematicTrajectory) else \
+        track(robot, trajectory, working_mode=working_mode, progress=progress)
+    passive = tuple(robot.passive_joints if passive_joints is None else passive_joints)
+    for j in passive:
+        robot.joint_id(j)
+    if wrench_joints is None:
+        wrench_joints = passive
+    elif wrench_joints != "all":
+        wrench_joints = tuple(dict.fromkeys(tuple(passive) + tuple(wrench_joints)))
+    dyn = closed_loop_dynamics(robot, motion, joints, wrench_joints=wrench_joints,
+                               progress=progress)
+    lim = robot.limits if limits is None else limits
+    prob, sol = distribute(dyn, objective, passive_joints=passive, limits=lim)
+    return InverseDynamicsResult(robot.name, objective, set_name, joints, motion, dyn, prob,
+                                 sol, passive)

@@ -1,0 +1,286 @@
+"""MJCF in: a MuJoCo model whose loops are equality constraints, as a ParallelRobot.
+
+The tree comes from Pinocchio's MJCF parser and the loops from its
+``<equality>`` section (``connect`` -> 3D point cut, ``weld`` -> 6D cut); the
+cuts then go down the same road as the Gepetto models (assembly, independent
+rows, idle motions; see :mod:`parallel_dyn.importers.gepetto`). The parser's pitfalls
+(../shared/reference/pinocchio-notes.md) are handled here:
+
+- only the first body under ``<worldbody>`` is parsed: when there are several,
+  they are wrapped in one fixed root body (a temporary copy of the file);
+- ``<option gravity>`` is ignored: it is read from the XML (MuJoCo's default
+  ``0 0 -9.81`` otherwise);
+- inertia derived from geometry may be missing or differ: when the ``mujoco``
+  package is installed, every joint's inertia is taken from MuJoCo's compiled
+  model (the reference for what the file means) and differences are reported
+  in ``robot.meta['mjcf']['inertia_corrected']``;
+- ``connect`` with ``body1/body2/anchor``: MuJoCo (and Pinocchio) place body 2's
+  point at the reference pose ``qpos0``, not at the starting pose; prefer sites.
+
+Actuated joints are the joints driven by ``<actuator>`` elements (``joint=``
+transmissions); a ``robot.yaml`` beside the file may name them instead, and add
+``end_effector``, ``name``, ``description``, ``source``, ``license``. The first
+``<keyframe>`` key, when present, is the assembly's starting guess (else qpos0).
+"""
+from __future__ import annotations
+
+import importlib.util
+import io
+import os
+import tempfile
+import warnings
+from contextlib import redirect_stderr
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+from lxml import etree
+
+from ..errors import RobotDescriptionError, choices_text
+from .gepetto import (Cut, ModelWarning, SubspaceConstraints, assemble_cuts, choose_task,
+                      finish_reduced_robot, parse_end_effector, reduce_mechanism)
+from ..model.robot import ParallelRobot, WorkingMode
+
+#: MJCF equality elements and the cut they become.
+EQUALITY_KINDS = {"connect": "point", "weld": "frame"}
+#: Actuator elements whose ``joint`` attribute names the driven joint.
+ACTUATOR_TAGS = ("motor", "position", "velocity", "general", "intvelocity", "damper",
+                 "cylinder", "muscle")
+_YAML_KEYS = ("mjcf", "schema", "actuation", "end_effector", "name", "description", "source",
+              "license")
+
+
+def _parse_xml(path: Path) -> etree._ElementTree:
+    try:
+        return etree.parse(str(path))
+    except OSError as exc:
+        raise RobotDescriptionError(str(path), [f"cannot read the file ({exc})"]) from None
+    except etree.XMLSyntaxError as exc:
+        raise RobotDescriptionError(str(path), [f"XML syntax error: {exc}"]) from None
+
+
+def read_mjcf_facts(tree: etree._ElementTree, source: str) -> tuple[dict, list[str]]:
+    """What Pinocchio's parser does not give: gravity, actuators, equalities, keyframe.
+
+    Returns:
+        ({'gravity': (3,), 'actuated': [joint], 'equalities': [(tag, name, active)],
+          'top_bodies': int, 'key_qpos': array or None, 'joints': [name]}, problems)
+    """
+    root = tree.getroot()
+    problems: list[str] = []
+    if root.tag != "mujoco":
+        problems.append(f"root element is <{root.tag}>, expected <mujoco>")
+    g = np.array([0.0, 0.0, -9.81])
+    opt = root.find("option")
+    if opt is not None and opt.get("gravity") is not None:
+        try:
+            g = np.array([float(x) for x in opt.get("gravity").split()])
+            if g.shape != (3,):
+                raise ValueError
+        except ValueError:
+            problems.append(f"<option gravity=\"{opt.get('gravity')}\"> must be 3 numbers")
+            g = np.array([0.0, 0.0, -9.81])
+    joints = [j.get("name") for j in root.iter("joint") if j.getparent().tag == "body"]
+    joints += [j.get("name") for j in root.iter("freejoint")]
+    actuated = []
+    act = root.find("actuator")
+    if act is not None:
+        for a in act:
+            if not isinstance(a.tag, str):
+                continue
+            if a.tag not in ACTUATOR_TAGS or a.get("joint") is None:
+                problems.append(f"actuator <{a.tag} name=\"{a.get('name')}\">: only joint "
+                                "transmissions (joint=...) are supported")
+                continue
+            actuated.append(a.get("joint"))
+    equalities = []
+    eq = root.find("equality")
+    if eq is not None:
+        for k, e in enumerate(eq):
+            if not isinstance(e.tag, str):
+                continue
+            name = e.get("name") or f"{e.tag}{k + 1}"
+            if e.tag not in EQUALITY_KINDS:
+                problems.append(f"equality <{e.tag} name=\"{name}\">: unsupported loop type; "
+                                f"valid: {', '.join(EQUALITY_KINDS)}")
+                continue
+            equalities.append((e.tag, name, e.get("active", "true") != "false"))
+    wb = root.find("worldbody")
+    top = [b for b in wb if isinstance(b.tag, str) and b.tag == "body"] if wb is not None else []
+    key = root.find("keyframe/key")
+    key_qpos = None
+    if key is not None and key.get("qpos") is not None:
+        key_qpos = np.array([float(x) for x in key.get("qpos").split()])
+    return {"gravity": g, "actuated": actuated, "equalities": equalities,
+            "top_bodies": len(top), "key_qpos": key_qpos, "joints": joints}, problems
+
+
+def _wrapped_copy(tree: etree._ElementTree, path: Path) -> Path:
+    """A temporary copy of the file with all top-level bodies inside one fixed body.
+
+    Written beside the original so that relative includes and mesh paths resolve.
+    """
+    root = etree.fromstring(etree.tostring(tree))
+    wb = root.find("worldbody")
+    bodies = [b for b in wb if isinstance(b.tag, str) and b.tag == "body"]
+    wrapper = etree.SubElement(wb, "body", name="__parallel_dyn_root__")
+    for b in bodies:
+        wb.remove(b)
+        wrapper.append(b)
+    try:
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".xml")
+    except OSError:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".xml")
+    with os.fdopen(fd, "wb") as fh:
+        fh.write(etree.tostring(root))
+    return Path(tmp)
+
+
+def _build(path: Path):
+    err = io.StringIO()
+    try:
+        with redirect_stderr(err):
+            return pin.buildModelAndConstraintsFromMJCF(str(path))
+    except (ValueError, RuntimeError) as exc:
+        raise RobotDescriptionError(str(path), [f"Pinocchio cannot build the MJCF model: {exc} "
+                                                f"{err.getvalue().strip()}"]) from None
+
+
+def inertias_from_mujoco(model: pin.Model, path: Path) -> list[str]:
+    """Replace each joint's inertia by MuJoCo's compiled one; returns the joints changed.
+
+    MuJoCo body b (mass, principal inertia at body_ipos/body_iquat in the body frame)
+    maps to Pinocchio's BODY frame of the same name; bodies fixed to a joint's body
+    add up on that joint. No-op (empty list) when mujoco is not installed.
+    """
+    try:
+        import mujoco
+    except ImportError:
+        return []
+    mj = mujoco.MjModel.from_xml_path(str(path))
+    new = [pin.Inertia.Zero() for _ in range(model.njoints)]
+    for b in range(1, mj.nbody):
+        name = mj.body(b).name
+        fid = model.getFrameId(name, pin.FrameType.BODY)
+        if fid >= model.nframes:
+            continue
+        f = model.frames[fid]
+        w, x, y, z = mj.body_iquat[b]
+        local = pin.SE3(pin.Quaternion(w, x, y, z).matrix(), mj.body_ipos[b].copy())
+        I = pin.Inertia(float(mj.body_mass[b]), np.zeros(3), np.diag(mj.body_inertia[b]))
+        new[f.parentJoint] += (f.placement * local).act(I)
+    changed = []
+    for j in range(model.njoints):
+        old = model.inertias[j]
+        scale = max(new[j].mass, old.mass, 1e-12)
+        if (abs(old.mass - new[j].mass) > 1e-9 * scale
+                or np.abs(old.matrix() - new[j].matrix()).max() > 1e-9 * max(
+                    np.abs(new[j].matrix()).max(), 1e-12)):
+            changed.append(model.names[j])
+            model.inertias[j] = new[j]
+    return changed
+
+
+def _cuts(model: pin.Model, points, frames, equalities) -> list[Cut]:
+    """Frames at the equality anchors and the cuts between them (inactive ones skipped)."""
+    cuts = []
+    pts, fms = list(points), list(frames)
+    for tag, name, active in equalities:
+        c = pts.pop(0) if tag == "connect" else fms.pop(0)
+        if not active:
+            continue
+        fa, fb = f"{name}_a", f"{name}_b"
+        for fname, jid, place in ((fa, c.joint1_id, c.joint1_placement),
+                                  (fb, c.joint2_id, c.joint2_placement)):
+            model.addFrame(pin.Frame(fname, int(jid), place, pin.FrameType.OP_FRAME), False)
+        cuts.append(Cut(name, fa, fb, EQUALITY_KINDS[tag]))
+    return cuts
+
+
+def load_mjcf(path: str | Path, spec: dict | None = None) -> ParallelRobot:
+    """Load an MJCF file (and an optional robot.yaml dict) into a ParallelRobot.
+
+    Args:
+        path: the MJCF file; spec: optional robot.yaml content with keys
+            ``actuation`` ({set: [joints]}), ``end_effector``, ``name``, ...
+    Raises:
+        RobotDescriptionError: every problem found; AssemblyError: the equality
+        constraints cannot be closed from the keyframe / reference pose.
+    """
+    path = Path(path)
+    spec = dict(spec or {})
+    tree = _parse_xml(path)
+    facts, problems = read_mjcf_facts(tree, str(path))
+    unknown = sorted(set(spec) - set(_YAML_KEYS))
+    if unknown:
+        problems.append(f"unknown keys {unknown}; valid keys beside an MJCF model: "
+                        f"{', '.join(_YAML_KEYS)}")
+    if problems:
+        raise RobotDescriptionError(str(path), problems)
+    notes: dict = {"wrapped_top_bodies": facts["top_bodies"] > 1}
+    build_path = _wrapped_copy(tree, path) if facts["top_bodies"] > 1 else path
+    try:
+        model, points, frames = _build(build_path)
+        notes["inertia_corrected"] = inertias_from_mujoco(model, build_path)
+    finally:
+        if build_path != path:
+            build_path.unlink(missing_ok=True)
+    model.gravity = pin.Motion(facts["gravity"], np.zeros(3))
+    if importlib.util.find_spec("mujoco") is None:
+        warnings.warn(f"{path}: mujoco is not installed, so inertia derived from geometry "
+                      "is not checked (pip install mujoco)", ModelWarning, stacklevel=2)
+    joints = list(model.names[1:])
+    sets = spec.get("actuation") or {"actuators": facts["actuated"]}
+    problems = []
+    if not isinstance(sets, dict) or not all(isinstance(v, list) and v for v in sets.values()):
+        problems.append("'actuation' must map set names to non-empty lists of joint names")
+        sets = {}
+    for sname, js in sets.items():
+        for j in js:
+            if j not in joints:
+                problems.append(f"actuation set '{sname}': unknown joint '{j}'; joints: "
+                                f"{choices_text(joints)}")
+            elif model.joints[model.getJointId(j)].nv != 1:
+                problems.append(f"actuation set '{sname}': joint '{j}' is not a one-dof joint")
+    if not sets or not any(sets.values()):
+        problems.append("no actuated joint: add <actuator><motor joint=.../></actuator> to the "
+                        "model or 'actuation' to robot.yaml")
+    cuts = _cuts(model, points, frames, facts["equalities"])
+    if not cuts:
+        problems.append("the model has no active <connect> or <weld> equality: no loop")
+    if problems:
+        raise RobotDescriptionError(str(path), problems)
+    q0 = pin.neutral(model)
+    if facts["key_qpos"] is not None and facts["key_qpos"].size == model.nq:
+        q0 = facts["key_qpos"].copy()
+        for j in range(1, model.njoints):  # MuJoCo quaternions are (w, x, y, z)
+            jm = model.joints[j]
+            if jm.nq in (4, 7):
+                s = jm.idx_q + jm.nq - 4
+                q0[s:s + 4] = np.roll(q0[s:s + 4], -1)
+    first = tuple(next(iter(sets.values())))
+    qa = assemble_cuts(model, cuts, q0, start="keyframe" if facts["key_qpos"] is not None
+                       else "reference pose (qpos0)")
+    red = reduce_mechanism(model, cuts, first, qa, source=str(path))
+    model, q = red.model, red.q
+    model.gravity = pin.Motion(facts["gravity"], np.zeros(3))
+    if "end_effector" in spec:
+        tp: list[str] = []
+        task = parse_end_effector(spec["end_effector"], model, tp)
+        if tp:
+            raise RobotDescriptionError(str(path), tp)
+    else:
+        task = choose_task(model, red.closures, q, model.nv - sum(red.ranks.values()))
+    robot = ParallelRobot(
+        name=str(spec.get("name", model.name or path.stem)), model=model,
+        loops=SubspaceConstraints(red.closures, getattr(task, "frame_ids", [task.frame_id])[1:]),
+        actuation_sets={k: tuple(v) for k, v in sets.items()},
+        passive_joints=tuple(j for j in model.names[1:]
+                             if j not in {a for v in sets.values() for a in v}),
+        task=task, working_modes={"reference": WorkingMode("reference", q, None)},
+        folder=path.parent,
+        meta={"description": spec.get("description", f"MJCF model {path.name}"),
+              "source": spec.get("source", str(path)), "license": spec.get("license", ""),
+              "format": "mjcf", "mjcf": notes},
+    )
+    return finish_reduced_robot(robot, red, cuts, path)

@@ -1,0 +1,451 @@
+"""Load and validate a robot folder: ``robot.urdf`` (open tree) + ``robot.yaml`` (loops).
+
+``load_robot(name_or_path)`` accepts a name in the built-in ``robots/`` folder or a
+path to a folder (or to its robot.yaml). Every problem found is reported at once
+in a :class:`RobotDescriptionError`; ``check_robot`` returns them as a list.
+
+robot.yaml, schema 1 (SI units; see docs/robot-format.md)::
+
+    schema: 1
+    urdf: robot.urdf
+    gravity: [0, 0, 0]
+    loops:
+      - {name: C1, frame_a: tip1, frame_b: P, type: planar_point, normal: [0, 0, 1]}
+    actuation: {redundant: [A1, A2, A3], non_redundant: [A1, A2]}
+    passive_joints: [B1, B2, B3]
+    end_effector: {frame: P, coordinates: [x, y]}
+    working_modes: {paper: {configuration: {A1: -0.63, ...}, task: [0, 0]}}
+    limits: {A1: {effort: 2.0}}
+"""
+from __future__ import annotations
+
+import os
+import sys
+import tempfile
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import yaml
+
+from ..model.closures import CLOSURE_ROWS, LoopClosure, LoopConstraints
+from ..errors import ParallelDynError, RobotDescriptionError, URDFParseError
+from ..model.robot import ParallelRobot, WorkingMode
+from ..model.tasks import TASK_COORDINATES, TaskMap
+from .urdf_check import check_urdf
+
+SCHEMA_VERSION = 1
+_KNOWN_KEYS = {"schema", "name", "description", "source", "license", "urdf", "gravity",
+               "loops", "actuation", "passive_joints", "end_effector", "working_modes",
+               "limits", "analytic_ik", "meshes"}
+
+
+def robots_dir() -> Path:
+    """The folder of built-in robots (``robots/`` beside the package, or installed)."""
+    env = os.environ.get("PARALLEL_DYN_ROBOTS")
+    if env:
+        return Path(env)
+    package = Path(__file__).resolve().parents[1]  # parallel_dyn/
+    for cand in (package.parent / "robots", package / "robots"):
+        if cand.is_dir():
+            return cand
+    return package.parent / "robots"
+
+
+def builtin_robots() -> list[str]:
+    """Names of the built-in robots."""
+    d = robots_dir()
+    return sorted(p.name for p in d.iterdir() if (p / "robot.yaml").is_file()) if d.is_dir() else []
+
+
+def resolve_robot_path(name_or_path: str | Path) -> Path:
+    """The robot folder for a built-in name or a path; raises with the valid names."""
+    p = Path(name_or_path)
+    if p.is_file() and p.suffix in (".yaml", ".yml"):
+        return p.parent
+    if p.is_dir():
+        return p
+    cand = robots_dir() / str(name_or_path)
+    if (cand / "robot.yaml").is_file():
+        return cand
+    from ..errors import UnknownNameError
+    raise UnknownNameError("robot", str(name_or_path), builtin_robots(),
+                           where="robots/ (or give a path to a robot folder)")
+
+
+def read_yaml(path: Path) -> dict:
+    """A robot.yaml as a dict; RobotDescriptionError on unreadable or malformed YAML."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise RobotDescriptionError(str(path.parent), [f"cannot read {path}: {exc}"]) from None
+    try:
+        spec = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise RobotDescriptionError(str(path.parent), [f"{path}: YAML syntax error: {exc}"]) from None
+    if not isinstance(spec, dict):
+        raise RobotDescriptionError(str(path.parent), [f"{path}: expected a mapping at the top level"])
+    return spec
+
+
+def build_tree_model(urdf: Path) -> pin.Model:
+    """Pinocchio model of a URDF open tree, with every URDF problem named."""
+    problems, _ = check_urdf(urdf)
+    if problems:
+        raise URDFParseError(str(urdf), problems)
+    with captured_stderr() as err:
+        try:
+            return pin.buildModelFromUrdf(str(urdf))
+        except (ValueError, RuntimeError) as exc:
+            failure = exc
+    raise URDFParseError(str(urdf), [f"Pinocchio cannot build the model: {failure} "
+                                     f"{err.text.strip()}"])
+
+
+class CapturedText:
+    """What a :func:`captured_stderr` block wrote (``text``, set when the block ends)."""
+
+    text = ""
+
+
+@contextmanager
+def captured_stderr():
+    """Capture the process's C-level stderr (urdfdom writes its messages there)."""
+    cap = CapturedText()
+    with tempfile.TemporaryFile(mode="w+") as buf:
+        sys.stderr.flush()
+        saved = os.dup(2)
+        os.dup2(buf.fileno(), 2)
+        try:
+            yield cap
+        finally:
+            sys.stderr.flush()
+            os.dup2(saved, 2)
+            os.close(saved)
+            buf.seek(0)
+            cap.text = buf.read()
+
+
+def _frame_names(model: pin.Model) -> list[str]:
+    return [f.name for f in model.frames]
+
+
+def _vec(value, n: int) -> np.ndarray | None:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        return None
+    return arr if arr.shape == (n,) and np.all(np.isfinite(arr)) else None
+
+
+def _list_str(value) -> list[str] | None:
+    if isinstance(value, (list, tuple)) and all(isinstance(v, str) for v in value):
+        return list(value)
+    return None
+
+
+def parse_spec(spec: dict, model: pin.Model, source: str) -> tuple[dict, list[str]]:
+    """Validate a schema-1 robot.yaml dict against a tree model.
+
+    Returns:
+        (parts, problems): parts holds the validated pieces (only meaningful when
+        problems is empty).
+    """
+    problems: list[str] = []
+    parts: dict = {}
+    frames = _frame_names(model)
+    joints = list(model.names[1:])
+    one_dof = {n for n in joints if model.joints[model.getJointId(n)].nv == 1}
+
+    unknown = sorted(set(spec) - _KNOWN_KEYS)
+    if unknown:
+        problems.append(f"unknown keys {unknown}; valid keys: {sorted(_KNOWN_KEYS)}")
+    if spec.get("schema") != SCHEMA_VERSION:
+        problems.append(f"'schema' is {spec.get('schema')!r}; this version reads schema {SCHEMA_VERSION}")
+
+    g = _vec(spec.get("gravity", [0.0, 0.0, -9.81]), 3)
+    if g is None:
+        problems.append(f"'gravity' must be 3 numbers [m/s^2], got {spec.get('gravity')!r}")
+    parts["gravity"] = g
+
+    def frame_id(name, where):
+        if not isinstance(name, str) or name not in frames:
+            problems.append(f"{where}: unknown frame {name!r}; frames: {', '.join(frames)}")
+            return None
+        return model.getFrameId(name)
+
+    closures = []
+    loops = spec.get("loops", [])
+    if not isinstance(loops, list):
+        problems.append("'loops' must be a list of {name, frame_a, frame_b, type}")
+        loops = []
+    names_seen = set()
+    for k, lp in enumerate(loops):
+        where = f"loops[{k}]"
+        if not isinstance(lp, dict):
+            problems.append(f"{where}: expected a mapping with name, frame_a, frame_b, type")
+            continue
+        name = lp.get("name", f"loop{k}")
+        if not isinstance(name, str):
+            problems.append(f"{where}: 'name' must be a string, got {name!r}")
+            name = f"loop{k}"
+        where = f"loop '{name}'"
+        if name in names_seen:
+            problems.append(f"{where}: the name is used twice")
+        names_seen.add(name)
+        kind = lp.get("type")
+        if kind not in CLOSURE_ROWS:
+            problems.append(f"{where}: unknown closure type {kind!r}; valid types: "
+                            f"{', '.join(CLOSURE_ROWS)}")
+        fa, fb = frame_id(lp.get("frame_a"), where), frame_id(lp.get("frame_b"), where)
+        normal = None
+        if kind == "planar_point":
+            normal = _vec(lp.get("normal", [0, 0, 1]), 3)
+            if normal is None or np.linalg.norm(normal) < 1e-12:
+                problems.append(f"{where}: 'normal' must be a non-zero 3-vector")
+                normal = None
+        if fa is not None and fb is not None:
+            ja, jb = model.frames[fa].parentJoint, model.frames[fb].parentJoint
+            if ja == jb:
+                problems.append(f"{where}: frames '{lp['frame_a']}' and '{lp['frame_b']}' are on "
+                                f"the same body (joint '{model.names[ja]}'): a loop must join two bodies")
+            elif kind in CLOSURE_ROWS and (normal is not None or kind != "planar_point"):
+                closures.append(LoopClosure(name, kind, lp["frame_a"], lp["frame_b"], fa, fb,
+                                            ja, jb, normal))
+    parts["loops"] = LoopConstraints(closures)
+
+    act = spec.get("actuation")
+    sets: dict[str, tuple[str, ...]] = {}
+    if not isinstance(act, dict) or not act:
+        problems.append("'actuation' must map set names to lists of joint names, e.g. "
+                        "{non_redundant: [A1, A2]}")
+    else:
+        for sname, js in act.items():
+            lst = _list_str(js)
+            if not lst:
+                problems.append(f"actuation set '{sname}' must be a non-empty list of joint names")
+                continue
+            for j in lst:
+                if j not in joints:
+                    problems.append(f"actuation set '{sname}': unknown joint '{j}'; joints: "
+                                    f"{', '.join(joints)}")
+                elif j not in one_dof:
+                    problems.append(f"actuation set '{sname}': joint '{j}' has "
+                                    f"{model.joints[model.getJointId(j)].nv} dofs; actuated "
+                                    "joints must have one")
+            if len(set(lst)) != len(lst):
+                problems.append(f"actuation set '{sname}' names a joint twice")
+            sets[sname] = tuple(lst)
+    parts["actuation_sets"] = sets
+
+    passive = _list_str(spec.get("passive_joints", []))
+    if passive is None:
+        problems.append("'passive_joints' must be a list of joint names")
+        passive = []
+    for j in passive:
+        if j not in joints:
+            problems.append(f"passive_joints: unknown joint '{j}'; joints: {', '.join(joints)}")
+    if not passive:
+        actuated = {j for s in sets.values() for j in s}
+        passive = [j for j in joints if j not in actuated]
+    parts["passive_joints"] = tuple(passive)
+
+    ee = spec.get("end_effector")
+    task = None
+    if not isinstance(ee, dict):
+        problems.append("'end_effector' must be {frame: NAME, coordinates: [x, y, ...]}")
+    else:
+        fid = frame_id(ee.get("frame"), "end_effector")
+        coords = _list_str(ee.get("coordinates"))
+        if not coords:
+            problems.append(f"end_effector.coordinates must be a non-empty list of "
+                            f"{', '.join(TASK_COORDINATES)}")
+        else:
+            bad = [c for c in coords if c not in TASK_COORDINATES]
+            if bad:
+                problems.append(f"end_effector.coordinates: unknown coordinate(s) {bad}; the "
+                                f"frame has: {', '.join(TASK_COORDINATES)}")
+            elif len(set(coords)) != len(coords):
+                problems.append("end_effector.coordinates names a coordinate twice")
+            elif fid is not None:
+                task = TaskMap(ee["frame"], fid, coords)
+    parts["task"] = task
+
+    modes = {}
+    wm = spec.get("working_modes") or {"neutral": {"configuration": {}}}
+    if not isinstance(wm, dict):
+        problems.append("'working_modes' must map names to {configuration: {joint: value}}")
+        wm = {}
+    for mname, m in wm.items():
+        cfg = (m or {}).get("configuration", {}) if isinstance(m, dict) else None
+        if not isinstance(cfg, dict):
+            problems.append(f"working mode '{mname}': 'configuration' must map joints to values")
+            continue
+        q = pin.neutral(model)
+        for j, val in cfg.items():
+            if j not in joints:
+                problems.append(f"working mode '{mname}': unknown joint '{j}'; joints: "
+                                f"{', '.join(joints)}")
+                continue
+            jm = model.joints[model.getJointId(j)]
+            vals = _vec(np.atleast_1d(val), jm.nq)
+            if vals is None:
+                problems.append(f"working mode '{mname}': joint '{j}' needs {jm.nq} number(s), got {val!r}")
+                continue
+            q[jm.idx_q: jm.idx_q + jm.nq] = vals
+        tsk = m.get("task") if isinstance(m, dict) else None
+        if tsk is not None and task is not None and _vec(tsk, task.size) is None:
+            problems.append(f"working mode '{mname}': 'task' must be {task.size} numbers")
+            tsk = None
+        modes[mname] = WorkingMode(mname, q, None if tsk is None else np.asarray(tsk, float))
+    parts["working_modes"] = modes
+
+    limits = {}
+    lim = spec.get("limits") or {}
+    if not isinstance(lim, dict):
+        problems.append("'limits' must map joints to {effort: E} or {lower: L, upper: U} [N*m]")
+        lim = {}
+    actuated = {j for s in sets.values() for j in s}
+    for j, l in lim.items():
+        if j not in actuated:
+            problems.append(f"limits: '{j}' is not an actuated joint; actuated: {', '.join(sorted(actuated))}")
+            continue
+        if not isinstance(l, dict):
+            problems.append(f"limits of '{j}' must be {{effort: E}} or {{lower: L, upper: U}}")
+            continue
+        try:
+            if "effort" in l:
+                e = float(l["effort"])
+                lo, hi = -e, e
+            else:
+                lo, hi = float(l["lower"]), float(l["upper"])
+        except (KeyError, TypeError, ValueError):
+            problems.append(f"limits of '{j}': give effort, or lower and upper, as numbers [N*m]")
+            continue
+        if not lo < hi:
+            problems.append(f"limits of '{j}': lower {lo} must be below upper {hi}")
+        limits[j] = (lo, hi)
+    parts["limits"] = limits
+
+    an = spec.get("analytic_ik")
+    if an is not None:
+        from ..model.analytic import ANALYTIC_TYPES
+        if not isinstance(an, dict) or an.get("type") not in ANALYTIC_TYPES:
+            problems.append(f"analytic_ik.type must be one of {ANALYTIC_TYPES}")
+        else:
+            problems += _analytic_problems(an, joints)
+    parts["analytic_ik"] = an
+    return parts, problems
+
+
+def _analytic_problems(an: dict, joints: list[str]) -> list[str]:
+    """Problems of an ``analytic_ik: {type: planar_rr_chains, ...}`` block."""
+    problems = []
+    chains = an.get("chains")
+    if not isinstance(chains, list) or not chains:
+        return ["analytic_ik.chains must be a non-empty list of {proximal, distal, pivot, l1, l2, sign}"]
+    for k, ch in enumerate(chains):
+        where = f"analytic_ik.chains[{k}]"
+        if not isinstance(ch, dict):
+            problems.append(f"{where} must be a mapping {{proximal, distal, pivot, l1, l2, sign}}")
+            continue
+        for key in ("proximal", "distal"):
+            if ch.get(key) not in joints:
+                problems.append(f"{where}: unknown joint {ch.get(key)!r}; joints: {', '.join(joints)}")
+        if _vec(ch.get("pivot"), 2) is None:
+            problems.append(f"{where}: 'pivot' must be 2 numbers [m]")
+        for key in ("l1", "l2"):
+            v = _vec([ch.get(key)], 1) if not isinstance(ch.get(key), (list, dict, str)) else None
+            if v is None or not v[0] > 0:
+                problems.append(f"{where}: '{key}' must be a positive length [m]")
+        if ch.get("sign") not in (1, -1):
+            problems.append(f"{where}: 'sign' must be 1 or -1")
+    for j in an.get("point_joints", []) or []:
+        if j not in joints:
+            problems.append(f"analytic_ik.point_joints: unknown joint {j!r}")
+    return problems
+
+
+def check_mobility(robot: ParallelRobot) -> list[str]:
+    """Problems of mobility and actuation, found at every assembled working mode.
+
+    Each working mode's guess is replaced by its assembled configuration.
+    """
+    from ..kinematics.solvers import assemble, constraint_jacobian, solve_task
+    problems = []
+    for mode in robot.working_modes.values():
+        try:
+            if mode.task is not None:
+                q = solve_task(robot, mode.task, mode.q_guess)
+            else:
+                q = assemble(robot, mode.q_guess)
+        except ParallelDynError as exc:
+            problems.append(f"working mode '{mode.name}' does not assemble: {exc}")
+            continue
+        K = constraint_jacobian(robot, q)
+        sv = np.linalg.svd(K, compute_uv=False) if K.size else np.zeros(0)
+        rank = int(np.sum(sv > 1e-9 * max(sv.max(initial=0), 1.0)))
+        if rank < K.shape[0]:
+            problems.append(f"the loop closures have {K.shape[0]} rows but rank {rank} at working "
+                            f"mode '{mode.name}': use closure types whose rows are independent "
+                            f"(e.g. planar_point instead of point for a planar loop)")
+        mobility = robot.model.nv - rank
+        if mobility != robot.task.size:
+            problems.append(f"the mechanism has mobility {mobility} but the end effector has "
+                            f"{robot.task.size} coordinates {robot.task.coordinates}: name "
+                            f"{mobility} coordinates")
+        for sname, js in robot.actuation_sets.items():
+            if len(js) < mobility:
+                problems.append(f"actuation set '{sname}' has {len(js)} actuators, fewer than the "
+                                f"mobility {mobility}: the mechanism cannot be driven")
+        robot.working_modes[mode.name] = type(mode)(mode.name, q, mode.task)
+    return list(dict.fromkeys(problems))  # the same finding at several modes, once
+
+
+def check_robot(name_or_path: str | Path) -> list[str]:
+    """Every problem of a robot folder, as a list of lines (empty when valid)."""
+    try:
+        load_robot(name_or_path)
+    except RobotDescriptionError as exc:
+        return exc.problems
+    except ParallelDynError as exc:
+        return [str(exc)]
+    return []
+
+
+def load_robot(name_or_path: str | Path) -> ParallelRobot:
+    """Load a robot folder into a validated :class:`ParallelRobot`.
+
+    Args:
+        name_or_path: built-in robot name (see :func:`builtin_robots`) or a folder path.
+    Raises:
+        RobotDescriptionError: listing every problem found.
+        UnknownNameError: no such built-in robot (the valid names are listed).
+    """
+    folder = resolve_robot_path(name_or_path)
+    yaml_path = folder / "robot.yaml"
+    spec = read_yaml(yaml_path)
+    if "closed_loop" in spec:
+        from .gepetto import load_gepetto
+        return load_gepetto(folder, spec)
+    urdf_name = spec.get("urdf", "robot.urdf")
+    urdf = folder / str(urdf_name)
+    if not urdf.is_file():
+        raise RobotDescriptionError(str(folder), [f"URDF file '{urdf_name}' not found in {folder}"])
+    model = build_tree_model(urdf)
+    parts, problems = parse_spec(spec, model, str(folder))
+    if problems:
+        raise RobotDescriptionError(str(folder), problems)
+    model.gravity = pin.Motion(parts["gravity"], np.zeros(3))
+    robot = ParallelRobot(
+        name=str(spec.get("name", folder.name)), model=model, loops=parts["loops"],
+        actuation_sets=parts["actuation_sets"], passive_joints=parts["passive_joints"],
+        task=parts["task"], working_modes=parts["working_modes"], limits=parts["limits"],
+        analytic_ik=parts["analytic_ik"], folder=folder,
+        meta={k: spec.get(k, "") for k in ("description", "source", "license")},
+    )
+    problems = check_mobility(robot)
+    if problems:
+        raise RobotDescriptionError(str(folder), problems)
+    return robot

@@ -1,0 +1,148 @@
+"""The ParallelRobot: an open-tree Pinocchio model plus its loop closures."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from .closures import LoopConstraints
+from ..errors import UnknownNameError
+from .tasks import TaskMap
+
+
+@dataclass(frozen=True)
+class WorkingMode:
+    """A working mode (assembly branch): a configuration guess and where it holds.
+
+    Attributes:
+        name: mode name; q_guess: configuration guess, shape (nq,);
+        task: task coordinates near which the guess assembles, shape (n_task,) or None.
+    """
+
+    name: str
+    q_guess: np.ndarray
+    task: np.ndarray | None = None
+
+
+@dataclass
+class ParallelRobot:
+    """A parallel mechanism: open tree, loop closures, actuation and end effector.
+
+    Attributes:
+        name: robot name; model: Pinocchio model of the open tree (SI units);
+        loops: the loop-closure constraints (m rows in all);
+        actuation_sets: named tuples of actuated joint names (first is the default);
+        passive_joints: joints whose reaction forces are reported and minimised;
+        task: the end-effector task map; working_modes: named assembly branches;
+        limits: actuator effort limits {joint: (lower, upper)} [N*m or N];
+        analytic_ik: optional closed-form description (see ``analytic``);
+        folder: the robot folder it was loaded from; meta: free-form metadata.
+    """
+
+    name: str
+    model: pin.Model
+    loops: LoopConstraints
+    actuation_sets: dict[str, tuple[str, ...]]
+    passive_joints: tuple[str, ...]
+    task: TaskMap
+    working_modes: dict[str, WorkingMode]
+    limits: dict[str, tuple[float, float]] = field(default_factory=dict)
+    analytic_ik: dict | None = None
+    folder: Path | None = None
+    meta: dict = field(default_factory=dict)
+    visual_model: object | None = None
+
+    def __post_init__(self) -> None:
+        self.data = self.model.createData()
+        self._sampler = None
+
+    @property
+    def frame_sampler(self):
+        """FrameSampler of every frame the loops and the task read."""
+        if self._sampler is None:
+            from .frames import FrameSampler
+            self._sampler = FrameSampler(
+                self.loops.frame_ids + [self.task.frame_id],
+                rotations=self.loops.rotational or self.task.needs_rotation,
+                angular_velocity=self.loops.needs_angular_velocity)
+        return self._sampler
+
+    # -- names and indices ------------------------------------------------------------
+    @property
+    def joint_names(self) -> list[str]:
+        """Names of the tree's joints (excluding the universe), in model order."""
+        return list(self.model.names[1:])
+
+    @property
+    def dof(self) -> int:
+        """Mobility of the closed mechanism = number of task coordinates."""
+        return self.task.size
+
+    def joint_id(self, name: str) -> int:
+        """Pinocchio joint id of a joint name, with a clear error for unknown names."""
+        if not self.model.existJointName(name):
+            raise UnknownNameError("joint", name, self.joint_names, where=f"robot '{self.name}'")
+        return self.model.getJointId(name)
+
+    def v_index(self, name: str) -> int:
+        """Index in v of a one-dof joint."""
+        return self.model.joints[self.joint_id(name)].idx_v
+
+    def actuation(self, set_name: str | None = None) -> tuple[str, ...]:
+        """Joint names of an actuation set (default: the first declared)."""
+        if set_name is None:
+            return next(iter(self.actuation_sets.values()))
+        if set_name not in self.actuation_sets:
+            raise UnknownNameError("actuation set", set_name, self.actuation_sets,
+                                   where=f"robot '{self.name}'")
+        return self.actuation_sets[set_name]
+
+    def actuation_name(self, kind: str) -> str:
+        """Name of the robot's non-redundant or redundant actuation set.
+
+        Args:
+            kind: 'non_redundant' (as many actuators as DOF) or 'redundant' (more).
+                  A robot with no redundant set falls back to its non-redundant one.
+        """
+        n = self.dof
+        square = [k for k, v in self.actuation_sets.items() if len(v) == n]
+        over = [k for k, v in self.actuation_sets.items() if len(v) > n]
+        if kind == "redundant" and over:
+            return over[0]
+        if square:
+            return square[0]
+        return next(iter(self.actuation_sets))
+
+    def selection(self, joints: tuple[str, ...]) -> np.ndarray:
+        """Selection matrix S, shape (n_act, nv), with tau_tree = S^T tau."""
+        S = np.zeros((len(joints), self.model.nv))
+        for k, j in enumerate(joints):
+            S[k, self.v_index(j)] = 1.0
+        return S
+
+    def working_mode(self, name: str | None = None) -> WorkingMode:
+        """A working mode by name (default: the first declared)."""
+        if name is None:
+            return next(iter(self.working_modes.values()))
+        if name not in self.working_modes:
+            raise UnknownNameError("working mode", name, self.working_modes,
+                                   where=f"robot '{self.name}'")
+        return self.working_modes[name]
+
+    def summary(self) -> dict:
+        """Catalog metadata: dof, loops, rows, actuation sets, sizes, source."""
+        return {
+            "name": self.name,
+            "dof": self.dof,
+            "nq": self.model.nq,
+            "nv": self.model.nv,
+            "joints": self.model.njoints - 1,
+            "loops": len(self.loops.closures),
+            "constraint_rows": self.loops.rows,
+            "actuation_sets": {k: list(v) for k, v in self.actuation_sets.items()},
+            "end_effector": {"frame": self.task.frame, "coordinates": self.task.coordinates},
+            "source": self.meta.get("source", ""),
+            "license": self.meta.get("license", ""),
+        }

@@ -1,0 +1,129 @@
+"""Result files: CSV tables, summary.json, in the output contract of the CLI.
+
+Output contract (scripts and benchmarks read it):
+- ``torques.csv``: header; ``t`` [s], then one column per actuated joint, named by
+  the joint [N*m];
+- ``joint_forces.csv``: ``t`` [s], then ``<joint>_fx, <joint>_fy, <joint>_fz`` per
+  passive joint: the reaction force the joint transmits to its child body, world
+  axes [N];
+- ``joints.csv``: ``t`` [s], then ``<joint>_q, <joint>_v, <joint>_a`` of every joint
+  [rad or m, /s, /s^2] (``<joint>_q0, _q1, ...`` for joints with several coordinates);
+- ``summary.json``: peaks per joint in N*m and micro-N*mm (the paper's unit), peak
+  passive forces in N and micro-N, and the distribution's regularisation.
+Unit conversions happen here and nowhere else.
+"""
+from __future__ import annotations
+
+import io
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ..fileio import atomic_write_text
+from ..dynamics.pipeline import InverseDynamicsResult
+
+NM_TO_UNMM = 1e9  # 1 N*m = 1e9 micro-N*mm
+N_TO_UN = 1e6  # 1 N = 1e6 micro-N
+
+
+def write_csv(path: Path, header: list[str], table: np.ndarray) -> None:
+    """Atomically write a numeric table with a header line (full float precision)."""
+    buf = io.StringIO()
+    np.savetxt(buf, np.asarray(table, float), delimiter=",", header=",".join(header),
+               comments="", fmt="%.17g")
+    atomic_write_text(path, buf.getvalue())
+
+
+def write_json(path: Path, obj) -> None:
+    """Atomically write JSON (indented)."""
+    atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=False) + "\n")
+
+
+def joints_table(robot, motion) -> tuple[list[str], np.ndarray]:
+    """(header, table) of joints.csv: q, v, a of every joint along a motion."""
+    model = robot.model
+    header, cols = ["t"], [motion.t]
+    for j in range(1, model.njoints):
+        jm, name = model.joints[j], model.names[j]
+        if jm.nq == 1 and jm.nv == 1:
+            header += [f"{name}_q", f"{name}_v", f"{name}_a"]
+            cols += [motion.q[:, jm.idx_q], motion.v[:, jm.idx_v], motion.a[:, jm.idx_v]]
+            continue
+        header += [f"{name}_q{i}" for i in range(jm.nq)]
+        cols.append(motion.q[:, jm.idx_q:jm.idx_q + jm.nq])
+        for kind, arr in (("v", motion.v), ("a", motion.a)):
+            header += [f"{name}_{kind}{i}" for i in range(jm.nv)]
+            cols.append(arr[:, jm.idx_v:jm.idx_v + jm.nv])
+    return header, np.column_stack(cols)
+
+
+def torques_table(result: InverseDynamicsResult) -> tuple[list[str], np.ndarray]:
+    """(header, table) of torques.csv."""
+    return ["t"] + list(result.actuated), np.column_stack([result.t, result.tau])
+
+
+def joint_forces_table(result: InverseDynamicsResult) -> tuple[list[str], np.ndarray]:
+    """(header, table) of joint_forces.csv."""
+    header = ["t"]
+    cols = [result.t]
+    for j in result.passive_joints:
+        header += [f"{j}_fx", f"{j}_fy", f"{j}_fz"]
+        cols.append(result.joint_force(j))
+    return header, np.column_stack(cols)
+
+
+def peaks(result: InverseDynamicsResult) -> dict:
+    """Peak |tau| per actuated joint and peak |F| per passive joint, in SI and paper units."""
+    tau_peak = np.abs(result.tau).max(axis=0)
+    f_peak = {j: float(np.linalg.norm(result.joint_force(j), axis=1).max())
+              for j in result.passive_joints}
+    return {
+        "torque_peak_N_m": dict(zip(result.actuated, map(float, tau_peak))),
+        "torque_peak_uN_mm": {j: float(v * NM_TO_UNMM) for j, v in zip(result.actuated, tau_peak)},
+        "max_torque_peak_N_m": float(tau_peak.max()),
+        "passive_force_peak_N": f_peak,
+        "passive_force_peak_uN": {j: v * N_TO_UN for j, v in f_peak.items()},
+        "max_passive_force_peak_N": max(f_peak.values()) if f_peak else 0.0,
+    }
+
+
+def result_summary(result: InverseDynamicsResult) -> dict:
+    """The summary.json content of one inverse-dynamics run."""
+    return {
+        "robot": result.robot_name,
+        "objective": result.objective,
+        "actuation_set": result.actuation,
+        "actuated_joints": list(result.actuated),
+        "passive_joints": list(result.passive_joints),
+        "samples": int(len(result.t)),
+        "duration_s": float(result.t[-1] - result.t[0]),
+        "regularisation": result.problem.regularisation,
+        "limits_N_m": None if result.problem.lower is None else {
+            j: [float(lo), float(hi)] for j, lo, hi in
+            zip(result.actuated, result.problem.lower, result.problem.upper)},
+        # smallest singular value of N over the trajectory [N*m per unit task force]:
+        # zero at a type II singularity of the set (a different quantity from the
+        # dimensionless measure of parallel_dyn.kinematics.singularity)
+        "min_singular_value_N": float(result.dynamics.sigma_N.min()),
+        **peaks(result),
+    }
+
+
+def write_inverse_dynamics(result: InverseDynamicsResult, folder: Path, *, plots: bool = True,
+                           robot=None) -> None:
+    """Write torques.csv, joint_forces.csv, summary.json (and PNG plots) into ``folder``.
+
+    With ``robot``, also joints.csv (the joint motion, which the viewer replays).
+    """
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    if robot is not None:
+        write_csv(folder / "joints.csv", *joints_table(robot, result.motion))
+    write_csv(folder / "torques.csv", *torques_table(result))
+    write_csv(folder / "joint_forces.csv", *joint_forces_table(result))
+    write_json(folder / "summary.json", result_summary(result))
+    if plots:
+        from . import plots as plots_mod
+        plots_mod.plot_torques({result.objective: result}, folder / "torques.png")
+        plots_mod.plot_passive_forces({result.objective: result}, folder / "joint_forces.png")

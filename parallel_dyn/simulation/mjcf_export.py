@@ -1,0 +1,328 @@
+"""Export a :class:`ParallelRobot` to MJCF, MuJoCo's model format, for an independent check.
+
+The export is built from the Pinocchio model itself (not from the URDF), so MuJoCo
+sees exactly the inertias and placements our dynamics use:
+
+- one MuJoCo ``<body>`` per Pinocchio joint, placed at the joint's placement in its
+  parent at q = 0 (``model.jointPlacements``), with the joint's inertia
+  (``model.inertias``: fixed links already merged into it) as ``<inertial
+  fullinertia>``;
+- revolute (any axis), continuous (unbounded revolute) and prismatic (any axis)
+  joints become ``hinge``/``slide`` joints with the axis of the Pinocchio motion
+  subspace, a free flyer hanging from the world (the delta's platform) a
+  ``freejoint``; other joint types raise :class:`ExportError`. MuJoCo's free-joint
+  velocity is (linear in world axes, angular in body axes), Pinocchio's is both in
+  body axes: :mod:`parallel_dyn.simulation.mujoco_engine` maps between them;
+- a massless body with exactly one child (for example the intermediate slider of
+  the 3-RRR's Px/Py end effector) is merged into its child: MuJoCo allows several
+  joints in one body and refuses moving bodies without mass, and the merged joints
+  reproduce the chain exactly (the first joint's anchor and axis are written in
+  the child's frame);
+- every loop-closure frame and the end-effector frame become ``<site>``s, and each
+  closure an equality constraint between two sites (sites, because MuJoCo's
+  body/anchor ``connect`` binds the points at the all-zeros reference pose, not at
+  the start pose):
+
+  ==============  =====================================================================
+  closure         MuJoCo equality
+  ==============  =====================================================================
+  point           ``connect`` (3 rows)
+  planar_point    ``connect``: the out-of-plane row is identically zero when the tree
+                  only moves in the plane, and MuJoCo's regularised (soft) solver
+                  tolerates a zero row. The export checks that the out-of-plane
+                  offset and Jacobian row vanish at the start configuration and
+                  refuses the closure otherwise (a ``connect`` would then add a real
+                  constraint; MuJoCo has no 2-row point constraint).
+  revolute, frame not exported yet (they would be two ``connect``s on the axis and a
+                  site ``weld``); :class:`ExportError` says so. No robot of the
+                  library uses them, and an untested mapping would be no check.
+  ==============  =====================================================================
+
+- a ``motor`` (gear 1, unlimited) on every actuated joint, in the order of the
+  actuation set: ``data.ctrl`` is then the actuator torque [N*m] or force [N];
+- gravity from ``model.gravity``; a dense constraint Jacobian; no geoms, contacts disabled, no armature,
+  damping or friction, so the two engines integrate the same equations.
+
+MuJoCo is imported only where a model is compiled (:func:`compile_model`).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from xml.sax.saxutils import quoteattr
+
+import numpy as np
+import pinocchio as pin
+
+from ..errors import ExportError
+from ..fileio import atomic_write_text
+from .engine import out_of_plane_problems
+from ..model.robot import ParallelRobot
+
+#: Default equality-constraint settings: a stiff reference (time constant and damping
+#: ratio of solref, at most 2 steps for MuJoCo's "refsafe" unless disabled) and an
+#: impedance close to 1 (solimp d0, d_width, width, midpoint, power).
+STIFF_SOLIMP = (0.9999, 0.9999, 0.001, 0.5, 2.0)
+#: Masses below this are treated as zero when deciding to merge bodies [kg].
+MASSLESS = 1e-12
+
+
+@dataclass(frozen=True)
+class JointMap:
+    """How one Pinocchio joint maps to MuJoCo.
+
+    Attributes:
+        name: joint name; kind: 'hinge', 'continuous' (hinge with q = (cos, sin) in
+        Pinocchio), 'slide' or 'free'; idx_q, idx_v: Pinocchio indices; axis: joint
+        axis in Pinocchio's joint frame, shape (3,) (zeros for 'free').
+    """
+
+    name: str
+    kind: str
+    idx_q: int
+    idx_v: int
+    axis: tuple[float, float, float]
+
+
+@dataclass
+class MjcfModel:
+    """An exported robot: the MJCF text and the maps between the two engines.
+
+    Attributes:
+        robot_name: name of the robot; xml: MJCF text;
+        joints: one :class:`JointMap` per Pinocchio joint, in Pinocchio order (MuJoCo
+        joint names are the Pinocchio names; look addresses up by name after compiling);
+        actuated: joint names driven by the motors, in ctrl order;
+        sites: {frame name: site name}; end_effector_site: the task frame's site;
+        equality: {closure name: [equality names]}; timestep: [s].
+    """
+
+    robot_name: str
+    xml: str
+    joints: tuple[JointMap, ...]
+    actuated: tuple[str, ...]
+    sites: dict[str, str]
+    end_effector_site: str
+    equality: dict[str, list[str]] = field(default_factory=dict)
+    timestep: float = 5e-4
+
+    def write(self, path: str | Path) -> Path:
+        """Write the MJCF file atomically; returns its path."""
+        path = Path(path)
+        atomic_write_text(path, self.xml)
+        return path
+
+
+def _fmt(x) -> str:
+    return " ".join(f"{float(v) + 0.0:.17g}" for v in np.ravel(x))
+
+
+def _quat_wxyz(R: np.ndarray) -> np.ndarray:
+    """MuJoCo quaternion (w, x, y, z) of a rotation matrix."""
+    c = pin.Quaternion(R).coeffs()  # (x, y, z, w)
+    return np.array([c[3], c[0], c[1], c[2]])
+
+
+def _classify(model: pin.Model, j: int) -> tuple[str | None, np.ndarray, str]:
+    """(kind, axis, why-unsupported) of joint j, from its motion subspace."""
+    jm = model.joints[j]
+    if jm.shortname() == "JointModelFreeFlyer":
+        return "free", np.zeros(3), ""
+    if jm.nv != 1 or jm.nq not in (1, 2):
+        return None, np.zeros(3), f"{jm.shortname()} (nq={jm.nq}, nv={jm.nv})"
+    jd = jm.createData()
+    q0 = pin.neutral(model)[jm.idx_q:jm.idx_q + jm.nq]
+    jm.calc(jd, q0)
+    S = np.asarray(jd.S).reshape(6)
+    lin, ang = S[:3], S[3:]
+    if np.linalg.norm(lin) < 1e-12 and np.linalg.norm(ang) > 0:
+        return ("continuous" if jm.nq == 2 else "hinge"), ang / np.linalg.norm(ang), ""
+    if np.linalg.norm(ang) < 1e-12 and np.linalg.norm(lin) > 0 and jm.nq == 1:
+        return "slide", lin / np.linalg.norm(lin), ""
+    return None, np.zeros(3), f"{jm.shortname()} (screw motion)"
+
+
+def _is_massless(I: pin.Inertia) -> bool:
+    return I.mass < MASSLESS and float(np.abs(I.inertia).max()) < MASSLESS
+
+
+def export_mjcf(robot: ParallelRobot, *, actuation: str | None = None,
+                timestep: float = 5e-4, integrator: str = "RK4",
+                solref: tuple[float, float] | None = None,
+                solimp: tuple[float, ...] = STIFF_SOLIMP,
+                q_check: np.ndarray | None = None) -> MjcfModel:
+    """Write ``robot`` as MJCF (see the module docstring for the mapping).
+
+    Args:
+        actuation: actuation set whose joints get motors (default: the robot's first).
+        timestep: MuJoCo step [s].
+        integrator: MuJoCo integrator ('Euler', 'RK4', 'implicit', 'implicitfast').
+        solref: equality (timeconst [s], dampratio); default (2*timestep, 1), the
+            stiffest MuJoCo accepts without disabling its safety clamp.
+        solimp: equality impedance (d0, dwidth, width [m], midpoint, power).
+        q_check: configuration for the planar-closure check, shape (nq,) (default:
+            the first working mode's guess).
+    Raises:
+        ExportError: unsupported joint types, massless bodies that cannot be merged,
+            closure frames on a merged body, non-planar planar_point closures, or
+            closure types with no mapping (revolute, frame).
+    """
+    model = robot.model
+    joints_act = robot.actuation(actuation)
+    solref = (2.0 * timestep, 1.0) if solref is None else solref
+    problems: list[str] = []
+    kinds: dict[int, tuple[str, np.ndarray]] = {}
+    for j in range(1, model.njoints):
+        kind, axis, why = _classify(model, j)
+        if kind is None:
+            problems.append(f"joint '{model.names[j]}' has an unsupported type {why}; "
+                            "supported: revolute, continuous, prismatic (one dof), free flyer")
+        elif kind == "free" and model.parents[j] != 0:
+            problems.append(f"free-flyer joint '{model.names[j]}' does not hang from the world; "
+                            "MuJoCo's free joints must")
+        kinds[j] = (kind, axis)
+    children: dict[int, list[int]] = {j: [] for j in range(model.njoints)}
+    for j in range(1, model.njoints):
+        children[model.parents[j]].append(j)
+
+    # frames that need a site: closure frames and the end effector
+    site_frames = []
+    for c in robot.loops.closures:
+        site_frames += [c.frame_a, c.frame_b]
+    site_frames.append(robot.task.frame)
+    site_frames = list(dict.fromkeys(site_frames))
+    frames_on: dict[int, list[int]] = {}
+    for name in site_frames:
+        fid = model.getFrameId(name)
+        frames_on.setdefault(model.frames[fid].parentJoint, []).append(fid)
+
+    merged: set[int] = set()  # joints whose body is merged into its only child
+    for j in range(1, model.njoints):
+        if not _is_massless(model.inertias[j]):
+            continue
+        if len(children[j]) == 1 and j not in frames_on and kinds[j][0] in ("hinge", "slide") \
+                and kinds[children[j][0]][0] is not None:
+            merged.add(j)
+        elif children[j]:
+            problems.append(f"joint '{model.names[j]}' carries a massless body that MuJoCo "
+                            "refuses and that cannot be merged into a single child"
+                            + (" (closure or end-effector frames are attached to it)"
+                               if j in frames_on else ""))
+        else:
+            problems.append(f"joint '{model.names[j]}' carries a massless leaf body: its "
+                            "dynamics are singular")
+    if q_check is None:
+        q_check = robot.working_mode().q_guess
+    problems += out_of_plane_problems(robot, np.asarray(q_check, float))
+    for c in robot.loops.closures:
+        if c.kind not in ("point", "planar_point"):
+            problems.append(f"closure '{c.name}' of type {c.kind}: only point and planar_point "
+                            "closures are exported to MJCF so far")
+    if problems:
+        raise ExportError(robot.name, problems)
+
+    site_names = {name: f"site_{name}" for name in site_frames}
+    lines: list[str] = []
+
+    def body(j: int, prefix: list[int], indent: str) -> None:
+        """Write the body of joint j; ``prefix``: merged massless ancestors (joint, X)."""
+        if j in merged:
+            body(children[j][0], prefix + [j], indent)
+            return
+        X = pin.SE3.Identity()
+        for a in prefix:
+            X = X * model.jointPlacements[a]
+        X = X * model.jointPlacements[j]
+        lines.append(f'{indent}<body name={quoteattr("body_" + model.names[j])} '
+                     f'pos="{_fmt(X.translation)}" quat="{_fmt(_quat_wxyz(X.rotation))}">')
+        # merged joints first, each written in this body's frame
+        for k, a in enumerate(prefix):
+            Y = pin.SE3.Identity()  # placement of this body in joint a's frame at q = 0
+            for b in prefix[k + 1:]:
+                Y = Y * model.jointPlacements[b]
+            Y = Y * model.jointPlacements[j]
+            Yi = Y.inverse()
+            kind, axis = kinds[a]
+            lines.append(f'{indent}  <joint name={quoteattr(model.names[a])} type="{kind}" '
+                         f'pos="{_fmt(Yi.translation)}" axis="{_fmt(Yi.rotation @ axis)}"/>')
+        kind, axis = kinds[j]
+        if kind == "free":
+            lines.append(f'{indent}  <freejoint name={quoteattr(model.names[j])}/>')
+        else:
+            mj_type = "hinge" if kind == "continuous" else kind
+            lines.append(f'{indent}  <joint name={quoteattr(model.names[j])} type="{mj_type}" '
+                         f'pos="0 0 0" axis="{_fmt(axis)}"/>')
+        I = model.inertias[j]
+        Ic = I.inertia
+        full = [Ic[0, 0], Ic[1, 1], Ic[2, 2], Ic[0, 1], Ic[0, 2], Ic[1, 2]]
+        lines.append(f'{indent}  <inertial pos="{_fmt(I.lever)}" mass="{I.mass:.17g}" '
+                     f'fullinertia="{_fmt(full)}"/>')
+        for fid in frames_on.get(j, []):
+            f = model.frames[fid]
+            lines.append(f'{indent}  <site name={quoteattr(site_names[f.name])} '
+                         f'pos="{_fmt(f.placement.translation)}" '
+                         f'quat="{_fmt(_quat_wxyz(f.placement.rotation))}"/>')
+        for c in children[j]:
+            body(c, [], indent + "  ")
+        lines.append(f"{indent}</body>")
+
+    g = np.asarray(model.gravity.linear)
+    lines.append(f'<mujoco model={quoteattr(robot.name)}>')
+    lines.append('  <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>')
+    lines.append(f'  <option timestep="{timestep:.17g}" integrator="{integrator}" '
+                 f'gravity="{_fmt(g)}" tolerance="1e-12" jacobian="dense">')
+    lines.append('    <flag contact="disable"/>')
+    lines.append("  </option>")
+    lines.append("  <worldbody>")
+    for fid in frames_on.get(0, []):
+        f = model.frames[fid]
+        lines.append(f'    <site name={quoteattr(site_names[f.name])} '
+                     f'pos="{_fmt(f.placement.translation)}" '
+                     f'quat="{_fmt(_quat_wxyz(f.placement.rotation))}"/>')
+    for c in children[0]:
+        body(c, [], "    ")
+    lines.append("  </worldbody>")
+
+    eq_lines, equality = [], {}
+    sr, si = _fmt(solref), _fmt(solimp)
+    for c in robot.loops.closures:
+        sa, sb = site_names[c.frame_a], site_names[c.frame_b]
+        name = f"loop_{c.name}"
+        eq_lines.append(f'    <connect name={quoteattr(name)} site1={quoteattr(sa)} '
+                        f'site2={quoteattr(sb)} solref="{sr}" solimp="{si}"/>')
+        equality[c.name] = [name]
+    if eq_lines:
+        lines.append("  <equality>")
+        lines += eq_lines
+        lines.append("  </equality>")
+    lines.append("  <actuator>")
+    for jn in joints_act:
+        lines.append(f'    <motor name={quoteattr("motor_" + jn)} joint={quoteattr(jn)} gear="1"/>')
+    lines.append("  </actuator>")
+    lines.append("</mujoco>")
+
+    jmaps = []
+    for j in range(1, model.njoints):
+        kind, axis = kinds[j]
+        jm = model.joints[j]
+        jmaps.append(JointMap(model.names[j], kind, jm.idx_q, jm.idx_v, tuple(map(float, axis))))
+    return MjcfModel(robot.name, "\n".join(lines) + "\n", tuple(jmaps), tuple(joints_act),
+                     site_names, site_names[robot.task.frame], equality, timestep)
+
+
+def compile_model(exported: MjcfModel):
+    """Compile an exported model with MuJoCo: returns (mujoco.MjModel, mujoco.MjData).
+
+    Raises:
+        ExportError: MuJoCo is not installed, or it rejects the model (its message kept).
+    """
+    try:
+        import mujoco
+    except ImportError:
+        raise ExportError(exported.robot_name, [
+            "MuJoCo is not installed: pip install 'parallel-dyn[mujoco]'"]) from None
+    try:
+        m = mujoco.MjModel.from_xml_string(exported.xml)
+    except ValueError as exc:
+        raise ExportError(exported.robot_name, [f"MuJoCo rejects the model: {exc}"]) from None
+    return m, mujoco.MjData(m)

@@ -1,0 +1,303 @@
+"""Replay actuator torques in MuJoCo, on the model written by :mod:`parallel_dyn.simulation.mjcf_export`.
+
+MuJoCo is the independent engine of the verification: its own mass matrix, bias
+forces, (soft) loop constraints and integrator. What is recorded:
+
+- the end effector from MuJoCo's own site position (``data.site_xpos``), not from
+  our kinematics;
+- the loop residual as our ``phi(q)`` of MuJoCo's configuration (the same measure
+  as for our simulator, so the two engines are compared on one scale), and
+  MuJoCo's own equality-constraint violation (``efc_pos``) in ``settings``.
+
+The actuator command is held over each step, MuJoCo-style; it is the torque at the
+step's midpoint (second-order accurate for a smooth torque signal).
+
+MuJoCo's soft constraints need a small step to be stiff: the equality ``solref``
+time constant is set to twice the step (the smallest MuJoCo accepts with its
+safety clamp on) and ``solimp`` close to 1 (see
+:data:`parallel_dyn.simulation.mjcf_export.STIFF_SOLIMP`).
+
+MuJoCo is imported when a :class:`MujocoSimulator` is built.
+"""
+from __future__ import annotations
+
+import time
+import numpy as np
+import pinocchio as pin
+
+from ..errors import SimulationError
+from .engine import (SimulationResult, TorqueInput, check_torques, output_times,
+                      resolve_time_span, substeps)
+from .mjcf_export import STIFF_SOLIMP, MjcfModel, compile_model, export_mjcf
+from ..model.robot import ParallelRobot
+
+#: Default largest MuJoCo step [s]; see docs/simulation.md for the accuracy it gives.
+MUJOCO_DT = 1e-4
+
+
+class MujocoSimulator:
+    """Simulate a robot in MuJoCo from a closed start state.
+
+    Args:
+        robot: the robot; actuation: actuation set driven by the motors.
+        integrator: MuJoCo integrator ('RK4', 'Euler', 'implicit', 'implicitfast').
+        solref: equality (timeconst [s], dampratio); default (2 * step, 1).
+        solimp: equality impedance (see MuJoCo's documentation).
+        dt: default largest step [s] when ``run`` is not given one.
+    Raises:
+        ExportError: the robot has no MJCF equivalent or MuJoCo is missing.
+    """
+
+    engine = "mujoco"
+
+    def __init__(self, robot: ParallelRobot, *, actuation: str | None = None,
+                 integrator: str = "RK4", solref: tuple[float, float] | None = None,
+                 solimp: tuple[float, ...] = STIFF_SOLIMP, dt: float = MUJOCO_DT):
+        import mujoco
+        self._mj = mujoco
+        self.robot = robot
+        self.actuated = tuple(robot.actuation(actuation))
+        self.integrator = integrator
+        self.solref = solref
+        self.solimp = tuple(solimp)
+        self.dt = dt
+        self.exported: MjcfModel = export_mjcf(robot, actuation=actuation, timestep=dt,
+                                               integrator=integrator, solref=solref, solimp=solimp)
+        self.model, self.data = compile_model(self.exported)
+        m = self.model
+        joints = self.exported.joints
+        jid = {j.name: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j.name) for j in joints}
+        one = [j for j in joints if j.kind != "free"]
+        self.qposadr = np.array([m.jnt_qposadr[jid[j.name]] for j in one], dtype=int)
+        self.dofadr = np.array([m.jnt_dofadr[jid[j.name]] for j in one], dtype=int)
+        self.idx_q = np.array([j.idx_q for j in one], dtype=int)
+        self.idx_v = np.array([j.idx_v for j in one], dtype=int)
+        self.continuous = np.array([j.kind == "continuous" for j in one], dtype=bool)
+        model = robot.model
+        #: free joints: (idx_q, idx_v, qposadr, dofadr, joint placement in the world)
+        self.free = [(j.idx_q, j.idx_v, int(m.jnt_qposadr[jid[j.name]]),
+                      int(m.jnt_dofadr[jid[j.name]]), model.jointPlacements[model.getJointId(j.name)])
+                     for j in joints if j.kind == "free"]
+        self.ee_site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, self.exported.end_effector_site)
+        self.eq_rows = None
+
+    # -- state maps -------------------------------------------------------------------
+    def set_state(self, q: np.ndarray, v: np.ndarray) -> None:
+        """Write a Pinocchio state (q (nq,), v (nv,)) into MuJoCo's qpos/qvel."""
+        d = self.data
+        qp = q[self.idx_q].copy()
+        if self.continuous.any():
+            c = self.idx_q[self.continuous]
+            qp[self.continuous] = np.arctan2(q[c + 1], q[c])
+        d.qpos[self.qposadr] = qp
+        d.qvel[self.dofadr] = v[self.idx_v]
+        for iq, iv, qa, da, X in self.free:
+            M = X * pin.XYZQUATToSE3(q[iq:iq + 7])
+            c = pin.Quaternion(M.rotation).coeffs()  # (x, y, z, w)
+            d.qpos[qa:qa + 7] = [*M.translation, c[3], c[0], c[1], c[2]]
+            d.qvel[da:da + 3] = M.rotation @ v[iv:iv + 3]  # MuJoCo: linear in world axes
+            d.qvel[da + 3:da + 6] = v[iv + 3:iv + 6]
+
+    def get_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """MuJoCo's qpos/qvel as a Pinocchio state (q (nq,), v (nv,))."""
+        model, d = self.robot.model, self.data
+        q = np.zeros(model.nq)
+        v = np.zeros(model.nv)
+        qp = d.qpos[self.qposadr]
+        q[self.idx_q] = qp
+        if self.continuous.any():
+            c = self.idx_q[self.continuous]
+            q[c], q[c + 1] = np.cos(qp[self.continuous]), np.sin(qp[self.continuous])
+        v[self.idx_v] = d.qvel[self.dofadr]
+        for iq, iv, qa, da, X in self.free:
+            w, x, y, z = d.qpos[qa + 3:qa + 7]
+            quat = pin.Quaternion(w, x, y, z)
+            quat.normalize()
+            M = X.inverse() * pin.SE3(quat.matrix(), np.array(d.qpos[qa:qa + 3]))
+            q[iq:iq + 7] = pin.SE3ToXYZQUAT(M)
+            R = quat.matrix()
+            v[iv:iv + 3] = R.T @ d.qvel[da:da + 3]
+            v[iv + 3:iv + 6] = d.qvel[da + 3:da + 6]
+        return q, v
+
+    def velocity_map(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(T, Tdot v): MuJoCo's qvel = T v and qacc = T a + Tdot v at (q, v).
+
+        T, shape (nv, nv), is a permutation for one-dof joints and, for a free
+        joint, rotates the linear velocity from body to world axes.
+        """
+        nv = self.robot.model.nv
+        T = np.zeros((nv, nv))
+        T[self.dofadr, self.idx_v] = 1.0
+        Tdv = np.zeros(nv)
+        for iq, iv, _, da, X in self.free:
+            R = (X * pin.XYZQUATToSE3(q[iq:iq + 7])).rotation
+            T[da:da + 3, iv:iv + 3] = R
+            T[da + 3:da + 6, iv + 3:iv + 6] = np.eye(3)
+            Tdv[da:da + 3] = R @ np.cross(v[iv + 3:iv + 6], v[iv:iv + 3])
+        return T, Tdv
+
+    def end_effector(self) -> np.ndarray:
+        """Task coordinates of the end effector from MuJoCo's site, shape (n_task,)."""
+        d = self.data
+        p = d.site_xpos[self.ee_site]
+        task = self.robot.task
+        if np.any(task.rows >= 3):
+            R = d.site_xmat[self.ee_site].reshape(3, 3)
+            pose = np.concatenate([p, pin.log3(R)])
+        else:
+            pose = np.concatenate([p, np.zeros(3)])
+        return pose[task.rows]
+
+    def constraint_violation(self) -> float:
+        """MuJoCo's own largest equality-constraint violation |efc_pos| [m, rad]."""
+        mj, d = self._mj, self.data
+        if d.nefc == 0:
+            return 0.0
+        rows = np.asarray(d.efc_type) == mj.mjtConstraint.mjCNSTR_EQUALITY
+        return float(np.max(np.abs(d.efc_pos[rows]))) if rows.any() else 0.0
+
+    @property
+    def settings(self) -> dict:
+        """The settings, for reports."""
+        return {"integrator": self.integrator, "solref": list(self.solref) if self.solref else
+                "2*step, 1", "solimp": list(self.solimp), "mujoco": self._mj.__version__,
+                "torque_sampling": "midpoint of each step (zero-order hold)"}
+
+    # -- run --------------------------------------------------------------------------
+    def run(self, torques: TorqueInput, q0: np.ndarray, v0: np.ndarray, *, t0: float | None = None,
+            t_end: float | None = None, dt: float | None = None, t_out=None) -> SimulationResult:
+        """Integrate from (q0, v0) at t0 to t_end; same arguments as
+        :meth:`parallel_dyn.simulation.engine.ClosedLoopSimulator.run`, except that ``dt``
+        defaults to this simulator's ``dt`` and ``t_out`` to every ``dt``.
+
+        MuJoCo's warnings are collected during the run (no MUJOCO_LOG.TXT is written)
+        and quoted in the error.
+
+        Raises:
+            SimulationError: bad start state, non-finite state, or MuJoCo's bad qacc,
+                qpos, qvel or ctrl warnings (with the time).
+        """
+        from .engine import ClosedLoopSimulator
+        mj, m, d = self._mj, self.model, self.data
+        check_torques(torques, self.actuated)
+        t0, t_end, dt = resolve_time_span(torques, t0, t_end, self.dt if dt is None else dt)
+        times = output_times(t0, t_end, dt, t_out)
+        # the same start-state checks as our simulator (and the same exact projection)
+        q, v = ClosedLoopSimulator(self.robot, self.actuated).check_start(q0, v0, t0=t0)
+        messages: list[str] = []
+        previous_handler = mj.get_mju_user_warning()
+        # collect MuJoCo's warnings for the error message (instead of MUJOCO_LOG.TXT in
+        # the working directory); the previous handler is restored below
+        mj.set_mju_user_warning(messages.append)
+        try:
+            mj.mj_resetData(m, d)
+            self.set_state(q, v)
+            d.time = t0
+            d.ctrl[:] = torques(t0)
+            mj.mj_forward(m, d)
+            rec = _MujocoRecorder(self, len(times), len(self.actuated))
+            rec.add(0, times[0], torques(times[0]))
+            warnings = {mj.mjtWarning.mjWARN_BADQACC: "accelerations (bad qacc)",
+                        mj.mjtWarning.mjWARN_BADQPOS: "positions (bad qpos)",
+                        mj.mjtWarning.mjWARN_BADQVEL: "velocities (bad qvel)",
+                        mj.mjtWarning.mjWARN_BADCTRL: "actuator commands (bad ctrl)"}
+            count0 = {w: 0 for w in warnings}
+            worst_eq = self.constraint_violation()
+            wall = self._loop(times, dt, torques, rec, warnings, count0)
+        except SimulationError as exc:
+            if messages:
+                raise SimulationError(f"{exc.reason} (MuJoCo: {messages[0]})", t=exc.t,
+                                      engine=self.engine) from None
+            raise
+        finally:
+            mj.set_mju_user_warning(previous_handler)
+        worst_eq = max(worst_eq, rec.worst_equality)
+        steps = rec.steps
+        settings = dict(self.settings, mujoco_equality_violation_max=worst_eq)
+        return rec.result(dt, steps, wall, settings)
+
+    def _loop(self, times, dt, torques, rec, warnings, count0) -> float:
+        """The stepping loop of :meth:`run`; returns its wall time [s]."""
+        mj, m, d = self._mj, self.model, self.data
+        wall = time.perf_counter()
+        t = times[0]
+        steps = 0
+        for k in range(1, len(times)):
+            n, h = substeps(t, times[k], dt)
+            if m.opt.timestep != h:
+                m.opt.timestep = h
+                if self.solref is None:
+                    m.eq_solref[:, 0] = 2.0 * h
+            for s in range(n):
+                d.ctrl[:] = torques(t + (s + 0.5) * h)
+                mj.mj_step(m, d)
+            steps += n
+            t = times[k]
+            hit = [what for w, what in warnings.items() if d.warning[w].number > count0[w]]
+            if hit or not np.all(np.isfinite(d.qpos)):
+                raise SimulationError(
+                    f"MuJoCo reported invalid {', '.join(hit) or 'positions'} after "
+                    f"t = {times[k - 1]:.9g} s and reset its state: the torques are too large, "
+                    "the step too long or the constraints inconsistent", t=t, engine=self.engine)
+            rec.worst_equality = max(rec.worst_equality, self.constraint_violation())
+            rec.add(k, t, torques(t))
+        rec.steps = steps
+        return time.perf_counter() - wall
+
+
+class _MujocoRecorder:
+    def __init__(self, sim: MujocoSimulator, n: int, n_act: int):
+        self.sim = sim
+        model = sim.robot.model
+        self.t = np.zeros(n)
+        self.q = np.zeros((n, model.nq))
+        self.v = np.zeros((n, model.nv))
+        self.x = np.zeros((n, sim.robot.task.size))
+        self.res = np.zeros(n)
+        self.tau = np.zeros((n, n_act))
+        self.worst_equality = 0.0
+        self.steps = 0
+
+    def add(self, k: int, t: float, tau: np.ndarray) -> None:
+        sim = self.sim
+        robot = sim.robot
+        q, v = sim.get_state()
+        pin.framesForwardKinematics(robot.model, robot.data, q)
+        phi = robot.loops.residual(robot.data)
+        self.t[k], self.q[k], self.v[k], self.tau[k] = t, q, v, tau
+        self.x[k] = sim.end_effector()
+        self.res[k] = float(np.max(np.abs(phi))) if phi.size else 0.0
+
+    def result(self, dt: float, steps: int, wall: float, settings: dict) -> SimulationResult:
+        sim = self.sim
+        return SimulationResult("mujoco", sim.robot.name, sim.actuated, self.t, self.q, self.v,
+                                self.x, self.res, self.tau, dt, steps, wall, settings)
+
+
+def mujoco_closed_loop_terms(sim: MujocoSimulator, q: np.ndarray, v: np.ndarray,
+                             a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """MuJoCo's own closed-loop dynamics terms at (q, v, a), in Pinocchio's velocity
+    coordinates (through :meth:`MujocoSimulator.velocity_map`: b = T^T (M qacc + h),
+    J = J_mj T).
+
+    Returns:
+        (M a + h) [N*m], shape (nv,), from ``mj_fullM`` and ``qfrc_bias``; J, MuJoCo's
+        equality-constraint Jacobian (its ``efc_J`` rows), shape (rows, nv); and G, an
+        orthonormal basis of null(J), shape (nv, dof).
+    """
+    mj, m, d = sim._mj, sim.model, sim.data
+    mj.mj_resetData(m, d)
+    sim.set_state(q, v)
+    mj.mj_forward(m, d)
+    M = np.zeros((m.nv, m.nv))
+    mj.mj_fullM(m, d, M)
+    T, Tdv = sim.velocity_map(q, v)
+    b = T.T @ (M @ (T @ a + Tdv) + np.asarray(d.qfrc_bias))
+    rows = np.asarray(d.efc_type) == mj.mjtConstraint.mjCNSTR_EQUALITY
+    J = np.asarray(d.efc_J).reshape(d.nefc, m.nv)  # dense: the export sets jacobian="dense"
+    J = J[rows] @ T
+    _, s, vt = np.linalg.svd(J)
+    rank = int(np.sum(s > 1e-10 * max(s.max(), 1e-300))) if s.size else 0
+    G = vt[rank:].T
+    return b, J, G

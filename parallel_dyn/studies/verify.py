@@ -1,0 +1,363 @@
+"""Independent verification: replay inverse-dynamics torques open loop in two engines.
+
+The paper (section 6, Fig 10) fed its redundant-mode torques to an Adams model and
+saw the end effector follow the plan within 0.4 mm (x) and 0.9 mm (y). Here the
+torques of any distribution mode are replayed, from the planned initial state and
+with no feedback, in
+
+- our simulator (:mod:`parallel_dyn.simulation.engine`: RK4 + projection on the loops), and
+- MuJoCo (:mod:`parallel_dyn.simulation.mujoco_engine`: the exported MJCF, stiff soft
+  constraints, its own mass matrix and integrator),
+
+and the simulated end-effector path is compared with the plan, and the two engines
+with each other. Separately, at sample states of the planned motion, MuJoCo's mass
+matrix and bias forces (``mj_fullM``, ``qfrc_bias``), projected on the null space of
+MuJoCo's own loop-constraint Jacobian, must be balanced by our actuator torques:
+``G_mj^T (M_mj a + h_mj - S^T tau) = 0``.
+
+Targets (issue 3): end-effector error at most 1e-3 mm (1e-6 m) against the plan,
+loop residual at most 1e-9 m, MuJoCo within 1e-3 mm of our simulator, and the
+projected-dynamics residual at most 1e-6 relative.
+
+Output contract of :func:`write_verification`:
+
+- ``tracking.csv``: ``t`` [s], ``x_plan, y_plan`` (one column per task coordinate),
+  then per engine ``<c>_<engine>``, ``e<c>_<engine>`` (simulated minus planned) and
+  ``loop_<engine>`` (max |phi|) [m, rad];
+- ``verify.json``: per mode and engine the maximum errors per coordinate, the
+  maximum loop residual, the agreement between engines, the MuJoCo-vs-inverse-
+  dynamics residuals, the settings and the targets with pass/fail;
+- ``fig10_tracking.png``: the paper's Fig 10 done again (planned vs simulated
+  coordinates, errors, loop residual).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..simulation.engine import TorqueTable, simulate
+from ..dynamics.pipeline import InverseDynamicsResult, inverse_dynamics
+from ..report.tables import write_csv, write_json
+from ..model.robot import ParallelRobot
+
+#: Targets of issue 3 [m, m, m, -]; the end-effector target applies to position
+#: coordinates in m and, with the same number, to rotation coordinates in rad.
+EE_ERROR_TARGET = 1e-6
+LOOP_RESIDUAL_TARGET = 1e-9
+ENGINE_AGREEMENT_TARGET = 1e-6
+ID_AGREEMENT_TARGET = 1e-6
+#: The paper's Adams tracking errors [m] (x, y), for comparison.
+PAPER_ADAMS_ERROR = (0.4e-3, 0.9e-3)
+
+
+ROTATION_COORDINATES = ("rx", "ry", "rz")
+
+
+def milli(coordinates, values) -> dict:
+    """{'mm': {...}, 'mrad': {...}}: values [m or rad] x 1e3, split by the coordinate's unit."""
+    out: dict = {"mm": {}, "mrad": {}}
+    for c, v in zip(coordinates, values):
+        out["mrad" if c in ROTATION_COORDINATES else "mm"][c] = float(v) * 1e3
+    return {k: v for k, v in out.items() if v}
+
+
+def milli_unit(c: str) -> str:
+    """'mrad' for a rotation coordinate, 'mm' for a position coordinate."""
+    return "mrad" if c in ROTATION_COORDINATES else "mm"
+
+
+@dataclass
+class ModeVerification:
+    """The replay of one distribution mode.
+
+    Attributes:
+        objective: distribution objective; inverse: the inverse-dynamics result whose
+        torques were replayed; runs: {engine: SimulationResult}; id_check: MuJoCo's
+        projected dynamics against our torques (see :func:`mujoco_id_agreement`).
+    """
+
+    objective: str
+    inverse: InverseDynamicsResult
+    runs: dict = field(default_factory=dict)
+    id_check: dict | None = None
+
+    @property
+    def plan(self) -> np.ndarray:
+        """Planned task coordinates at the torque samples, shape (n, n_task)."""
+        return self.inverse.motion.x
+
+    def error(self, engine: str) -> np.ndarray:
+        """Simulated minus planned task coordinates, shape (n, n_task) [m, rad]."""
+        return self.runs[engine].x - self.plan
+
+    def summary(self, coordinates) -> dict:
+        """The verify.json entry of this mode."""
+        out = {"actuation_set": self.inverse.actuation,
+               "actuated_joints": list(self.inverse.actuated), "engines": {}}
+        for engine, run in self.runs.items():
+            err = np.abs(self.error(engine)).max(axis=0)
+            out["engines"][engine] = {
+                "max_error": dict(zip(coordinates, map(float, err))),
+                **{f"max_error_{u}": v for u, v in milli(coordinates, err).items()},
+                "max_loop_residual": run.max_loop_residual,
+                "steps": run.steps, "dt_s": run.dt, "us_per_step": run.us_per_step,
+                "settings": run.settings,
+                "meets_ee_target": bool(err.max() <= EE_ERROR_TARGET),
+                "meets_loop_target": bool(run.max_loop_residual <= LOOP_RESIDUAL_TARGET),
+            }
+        if "pinocchio" in self.runs and "mujoco" in self.runs:
+            d = np.abs(self.runs["mujoco"].x - self.runs["pinocchio"].x).max(axis=0)
+            out["mujoco_vs_pinocchio_max"] = dict(zip(coordinates, map(float, d)))
+            out.update({f"mujoco_vs_pinocchio_max_{u}": v for u, v in milli(coordinates, d).items()})
+            out["engines_agree"] = bool(d.max() <= ENGINE_AGREEMENT_TARGET)
+        if self.id_check is not None:
+            out["mujoco_inverse_dynamics"] = self.id_check
+        return out
+
+
+@dataclass
+class VerificationReport:
+    """Every replayed mode of one robot and trajectory.
+
+    Attributes:
+        robot_name; coordinates: task coordinate names; modes: {objective: ModeVerification}.
+    """
+
+    robot_name: str
+    coordinates: tuple[str, ...]
+    modes: dict = field(default_factory=dict)
+
+    def summary(self) -> dict:
+        """The content of verify.json."""
+        modes = {m: v.summary(self.coordinates) for m, v in self.modes.items()}
+        return {
+            "robot": self.robot_name,
+            "what": "inverse-dynamics torques replayed open loop from the planned start state",
+            "targets": {"ee_error_m_or_rad": EE_ERROR_TARGET,
+                        "loop_residual": LOOP_RESIDUAL_TARGET,
+                        "mujoco_vs_pinocchio_m_or_rad": ENGINE_AGREEMENT_TARGET,
+                        "mujoco_id_relative": ID_AGREEMENT_TARGET},
+            "paper_adams_error_m": dict(zip(("x", "y"), PAPER_ADAMS_ERROR)),
+            "modes": modes,
+            "all_targets_met": all(_mode_ok(s) for s in modes.values()),
+            "units": "max_error*: m for x, y, z and rad for rx, ry, rz; *_mm in millimetres, "
+                     "*_mrad in milliradians; loop residuals in m (rad for rotation rows)",
+        }
+
+
+def _mode_ok(s: dict) -> bool:
+    ok = all(e["meets_ee_target"] and e["meets_loop_target"] for e in s["engines"].values())
+    ok = ok and s.get("engines_agree", True)
+    idc = s.get("mujoco_inverse_dynamics")
+    return ok and (idc is None or idc["meets_target"])
+
+
+def torque_table(result: InverseDynamicsResult) -> TorqueTable:
+    """The torques of an inverse-dynamics result as a (cubic) torque table."""
+    return TorqueTable(result.t, result.tau, result.actuated, source=f"{result.objective} torques")
+
+
+def replay(robot: ParallelRobot, result: InverseDynamicsResult, *,
+           engines=("pinocchio", "mujoco"), dt: float | None = None,
+           mujoco_dt: float | None = None, pinocchio_options: dict | None = None,
+           mujoco_options: dict | None = None, id_samples: int = 7) -> ModeVerification:
+    """Replay one result's torques open loop from its planned start state.
+
+    Args:
+        engines: which engines to run.
+        dt: our largest step [s] (default: the torque sample interval).
+        mujoco_dt: MuJoCo's largest step [s] (default: mujoco_replay.MUJOCO_DT).
+        pinocchio_options, mujoco_options: extra engine settings.
+        id_samples: states of the motion at which MuJoCo's projected dynamics are
+            checked against the torques (0: no check; needs 'mujoco' in engines).
+    """
+    motion = result.motion
+    mode = ModeVerification(result.objective, result)
+    table = torque_table(result)
+    for engine in engines:
+        if engine == "pinocchio":
+            run = simulate(robot, table, q0=motion.q[0], v0=motion.v[0],
+                           actuation=result.actuation, dt=dt, t_out=table.t, engine="pinocchio",
+                           **(pinocchio_options or {}))
+        else:
+            from ..simulation.mujoco_engine import MUJOCO_DT
+            run = simulate(robot, table, q0=motion.q[0], v0=motion.v[0],
+                           actuation=result.actuation, engine="mujoco",
+                           dt=MUJOCO_DT if mujoco_dt is None else mujoco_dt, t_out=table.t,
+                           **(mujoco_options or {}))
+        mode.runs[engine] = run
+    if id_samples and "mujoco" in engines:
+        mode.id_check = mujoco_id_agreement(robot, result, samples=id_samples,
+                                            mujoco_options=mujoco_options)
+    return mode
+
+
+def mujoco_id_agreement(robot: ParallelRobot, result: InverseDynamicsResult, *,
+                        samples: int = 7, mujoco_options: dict | None = None) -> dict:
+    """MuJoCo's closed-loop dynamics against our torques at states of the motion.
+
+    At each of ``samples`` states (q, v, a) evenly spread over the interior of the
+    motion, with MuJoCo's own mass matrix, bias forces and loop-constraint
+    Jacobian J_mj: G = basis of null(J_mj), r = G^T (M a + h), N = G^T S^T, and
+
+    - ``relative_residual`` = |N tau - r| / max(|r|, |N| |tau|): zero when our torques
+      produce the motion in MuJoCo's model (any distribution mode);
+    - for a square actuation set, the torques MuJoCo's equations give,
+      tau_mj = N^-1 r, against ours: ``relative_torque_difference``;
+    - ``tree_terms_relative``: |(M a + h)_mj - rnea_ours| / |rnea_ours| (no loops).
+
+    Returns:
+        a dict with the maxima over the samples and ``meets_target`` (1e-6).
+    """
+    from ..simulation.mujoco_engine import MujocoSimulator, mujoco_closed_loop_terms
+    sim = MujocoSimulator(robot, actuation=result.actuation, **(mujoco_options or {}))
+    motion = result.motion
+    n = len(motion.t)
+    ks = np.unique(np.linspace(1, max(n - 2, 1), samples).round().astype(int))
+    S = robot.selection(result.actuated)
+    res, dtau, tree = [], [], []
+    for k in ks:
+        b, _, G = mujoco_closed_loop_terms(sim, motion.q[k], motion.v[k], motion.a[k])
+        r = G.T @ b
+        N = G.T @ S.T
+        tau = result.tau[k]
+        scale = max(np.linalg.norm(r), np.linalg.norm(N, 2) * np.linalg.norm(tau), 1e-300)
+        res.append(float(np.linalg.norm(N @ tau - r) / scale))
+        if N.shape[0] == N.shape[1]:
+            tau_mj = np.linalg.solve(N, r)
+            dtau.append(float(np.linalg.norm(tau_mj - tau) / max(np.linalg.norm(tau), 1e-300)))
+        b_ours = result.dynamics.b[k]
+        tree.append(float(np.linalg.norm(b - b_ours) / max(np.linalg.norm(b_ours), 1e-300)))
+    out = {"samples": [int(k) for k in ks],
+           "t_s": [float(motion.t[k]) for k in ks],
+           "relative_residual_max": max(res),
+           "tree_terms_relative_max": max(tree),
+           "target": ID_AGREEMENT_TARGET}
+    if dtau:
+        out["relative_torque_difference_max"] = max(dtau)
+    out["meets_target"] = bool(max(res) <= ID_AGREEMENT_TARGET
+                               and (not dtau or max(dtau) <= ID_AGREEMENT_TARGET))
+    return out
+
+
+def verify(robot: ParallelRobot, trajectory, objectives=("min-force",), *,
+           actuation: str | None = None, working_mode: str | None = None,
+           engines=("pinocchio", "mujoco"), dt: float | None = None,
+           mujoco_dt: float | None = None, id_samples: int = 7, results: dict | None = None,
+           progress=None) -> VerificationReport:
+    """Inverse dynamics of a trajectory per objective, then replay in every engine.
+
+    Args:
+        trajectory: a TaskTrajectory or a tracked KinematicTrajectory.
+        objectives: distribution objectives to verify.
+        results: already computed {objective: InverseDynamicsResult} to reuse.
+        progress: optional callable(k) after each objective, k its index in
+            ``objectives`` (the library's convention: the index of the item just done).
+    """
+    from ..kinematics.solvers import KinematicTrajectory, track
+    motion = trajectory if isinstance(trajectory, KinematicTrajectory) else \
+        track(robot, trajectory, working_mode=working_mode)
+    report = VerificationReport(robot.name, tuple(robot.task.coordinates))
+    for k, objective in enumerate(objectives):
+        res = (results or {}).get(objective)
+        if res is None:
+            res = inverse_dynamics(robot, motion, objective, actuation=actuation)
+        report.modes[objective] = replay(robot, res, engines=engines, dt=dt, mujoco_dt=mujoco_dt,
+                                         id_samples=id_samples)
+        if progress is not None:
+            progress(k)
+    return report
+
+
+def tracking_table(mode: ModeVerification, coordinates) -> tuple[list[str], np.ndarray]:
+    """(header, table) of tracking.csv for one mode (see the module docstring)."""
+    header = ["t"] + [f"{c}_plan" for c in coordinates]
+    cols = [mode.inverse.t, mode.plan]
+    for engine, run in mode.runs.items():
+        header += [f"{c}_{engine}" for c in coordinates]
+        header += [f"e{c}_{engine}" for c in coordinates]
+        header.append(f"loop_{engine}")
+        cols += [run.x, mode.error(engine), run.loop_residual]
+    return header, np.column_stack(cols)
+
+
+def write_verification(report: VerificationReport, folder: Path, *, primary: str | None = None,
+                       plot: bool = True, svg: bool = False) -> dict:
+    """Write tracking.csv (of the primary mode), verify.json and the Fig 10 PNG.
+
+    Args:
+        primary: the mode written to tracking.csv and plotted (default: min-force, the
+            paper's check, when verified, else the first);
+            every other mode goes to ``tracking_<mode>.csv``.
+    Returns:
+        verify.json's content.
+    """
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    if primary is None:
+        primary = "min-force" if "min-force" in report.modes else next(iter(report.modes))
+    for name, mode in report.modes.items():
+        fname = "tracking.csv" if name == primary else f"tracking_{name}.csv"
+        write_csv(folder / fname, *tracking_table(mode, report.coordinates))
+    summary = report.summary()
+    summary["tracking_csv_mode"] = primary
+    write_json(folder / "verify.json", summary)
+    if plot:
+        plot_tracking(report.modes[primary], report.coordinates, folder / "fig10_tracking.png",
+                      svg=svg)
+    return summary
+
+
+def plot_tracking(mode: ModeVerification, coordinates, path: Path, *, svg: bool = False) -> None:
+    """The paper's Fig 10 again: planned vs replayed coordinates, errors, loop residual."""
+    from ..report.plots import MODE_LABELS, pyplot, save
+    plt = pyplot()
+    nc = len(coordinates)
+    fig, axes = plt.subplots(3, nc, figsize=(4.6 * nc, 8.0), squeeze=False, sharex=True)
+    t = mode.inverse.t
+    styles = {"pinocchio": dict(ls="--", lw=1.2), "mujoco": dict(ls=":", lw=1.6)}
+    for i, c in enumerate(coordinates):
+        ax = axes[0][i]
+        u = milli_unit(c)
+        ax.plot(t, mode.plan[:, i] * 1e3, color="k", lw=2.5, alpha=0.35, label="planned")
+        for engine, run in mode.runs.items():
+            ax.plot(t, run.x[:, i] * 1e3, label=f"replayed, {engine}", **styles.get(engine, {}))
+        ax.set_ylabel(f"{c} [{u}]")
+        ax.legend(fontsize=8)
+        ax = axes[1][i]
+        for engine in mode.runs:
+            e = np.abs(mode.error(engine)[:, i]) * 1e3
+            ax.semilogy(t, np.maximum(e, 1e-16), label=engine)
+        ax.axhline(EE_ERROR_TARGET * 1e3, color="r", lw=0.8, label=f"target 1e-3 {u}")
+        if c in ("x", "y"):
+            ax.axhline(PAPER_ADAMS_ERROR[i] * 1e3, color="gray", lw=0.8, ls="-.",
+                       label="paper (Adams)")
+        ax.set_ylabel(f"|error {c}| [{u}]")
+        ax.legend(fontsize=8)
+    ax = axes[2][0]
+    for engine, run in mode.runs.items():
+        ax.semilogy(t, np.maximum(run.loop_residual, 1e-18), label=engine)
+    ax.axhline(LOOP_RESIDUAL_TARGET, color="r", lw=0.8, label="target 1e-9 m")
+    ax.set_ylabel("loop residual max |phi| [m]")
+    ax.legend(fontsize=8)
+    if nc > 1:
+        ax = axes[2][1]
+        if "pinocchio" in mode.runs and "mujoco" in mode.runs:
+            d = np.abs(mode.runs["mujoco"].x - mode.runs["pinocchio"].x) * 1e3
+            for i, c in enumerate(coordinates):
+                ax.semilogy(t, np.maximum(d[:, i], 1e-16), label=c)
+            ax.axhline(ENGINE_AGREEMENT_TARGET * 1e3, color="r", lw=0.8, label="target 1e-3")
+            ax.set_ylabel("|MuJoCo - ours| [mm, mrad]")
+            ax.legend(fontsize=8)
+        else:
+            ax.set_visible(False)
+        for ax in axes[2][2:]:
+            ax.set_visible(False)
+    for ax in axes[2]:
+        ax.set_xlabel("t [s]")
+    fig.subplots_adjust(wspace=0.32)
+    fig.suptitle(f"open-loop replay of the {MODE_LABELS.get(mode.objective, mode.objective)} "
+                 "torques", fontsize=10)
+    save(fig, path, svg)

@@ -1,0 +1,127 @@
+"""Task-space trajectories: the paper's reference spiral and CSV files.
+
+CSV format (SI units, one header line): ``t`` [s], then for each task coordinate
+``c`` of the robot (``x, y`` for a planar point) the columns ``c``, ``vc``, ``ac``,
+e.g. ``t, x, y, vx, vy, ax, ay`` [m, m/s, m/s^2]; angles in rad. Column order is
+free; extra columns are ignored. Time must be strictly increasing.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import TrajectoryError
+from ..fileio import read_time_table
+
+# Reference spiral of paper-notes.md: P(theta) = c*theta*(cos, sin), quintic timing.
+SPIRAL_END = (-14.42e-3, 36.15e-3)  # [m]
+SPIRAL_DURATION = 0.5  # [s]
+
+
+@dataclass
+class TaskTrajectory:
+    """A sampled task-space trajectory.
+
+    Attributes:
+        t: times [s], shape (n,); x, x_dot, x_ddot: shape (n, n_task) [m, m/s, m/s^2];
+        coordinates: task coordinate names, length n_task.
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    x_dot: np.ndarray
+    x_ddot: np.ndarray
+    coordinates: tuple[str, ...] = ("x", "y")
+
+    def __post_init__(self) -> None:
+        self.t = np.asarray(self.t, float)
+        n = len(self.t)
+        for name in ("x", "x_dot", "x_ddot"):
+            arr = np.asarray(getattr(self, name), float)
+            setattr(self, name, arr)
+            if arr.ndim != 2 or arr.shape[0] != n:
+                raise TrajectoryError(f"trajectory '{name}' must have shape (n, n_task) with n = "
+                                      f"{n} samples, got {arr.shape}")
+            bad = np.argwhere(~np.isfinite(arr))
+            if bad.size:
+                k, c = bad[0]
+                raise TrajectoryError(f"trajectory sample {k} (t = {self.t[k]:.6g} s): {name}"
+                                      f"[{c}] is {arr[k, c]}; every value must be finite")
+        if not np.all(np.isfinite(self.t)) or np.any(np.diff(self.t) <= 0):
+            raise TrajectoryError("trajectory times must be finite and strictly increasing [s]")
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    def to_csv_rows(self) -> tuple[list[str], np.ndarray]:
+        """(header, table) in the CSV layout of this module."""
+        header = ["t"] + list(self.coordinates) + [f"v{c}" for c in self.coordinates] + \
+                 [f"a{c}" for c in self.coordinates]
+        return header, np.column_stack([self.t, self.x, self.x_dot, self.x_ddot])
+
+
+def _quintic(u):
+    s = 10 * u**3 - 15 * u**4 + 6 * u**5
+    ds = 30 * u**2 - 60 * u**3 + 30 * u**4
+    dds = 60 * u - 180 * u**2 + 120 * u**3
+    return s, ds, dds
+
+
+def reference_spiral(n: int = 1000, *, end=SPIRAL_END, duration: float = SPIRAL_DURATION,
+                     t: np.ndarray | None = None) -> TaskTrajectory:
+    """The reference spiral of paper-notes.md, sampled at n instants on [0, T].
+
+    Archimedean P(theta) = c*theta*(cos theta, sin theta) from (0, 0) to ``end`` [m],
+    theta_f = atan2(end) + 2*pi, c = |end|/theta_f, theta(t) = theta_f*s(t/T) with the
+    quintic s(u) = 10u^3 - 15u^4 + 6u^5. Derivatives are exact (analytic).
+
+    Args:
+        n: number of samples (t = linspace(0, T, n)) unless ``t`` is given [s].
+    """
+    theta_f = math.atan2(end[1], end[0]) + 2 * math.pi
+    c = math.hypot(*end) / theta_f
+    t = np.linspace(0.0, duration, n) if t is None else np.asarray(t, float)
+    s, ds, dds = _quintic(t / duration)
+    th = theta_f * s
+    dth = theta_f * ds / duration
+    ddth = theta_f * dds / duration**2
+    cos, sin = np.cos(th), np.sin(th)
+    r = c * th
+    x = np.column_stack([r * cos, r * sin])
+    # d/dth of c*th*(cos, sin) = c*(cos - th sin, sin + th cos)
+    d1 = c * np.column_stack([cos - th * sin, sin + th * cos])
+    d2 = c * np.column_stack([-2 * sin - th * cos, 2 * cos - th * sin])
+    x_dot = d1 * dth[:, None]
+    x_ddot = d2 * (dth**2)[:, None] + d1 * ddth[:, None]
+    return TaskTrajectory(t, x, x_dot, x_ddot, ("x", "y"))
+
+
+def required_columns(coordinates) -> list[str]:
+    """CSV columns a trajectory for these task coordinates must have."""
+    return ["t"] + list(coordinates) + [f"v{c}" for c in coordinates] + [f"a{c}" for c in coordinates]
+
+
+def load_trajectory_csv(path: str | Path, coordinates=("x", "y")) -> TaskTrajectory:
+    """Read a trajectory CSV (see the module docstring).
+
+    Raises:
+        TrajectoryError: unreadable file, missing columns (named), non-numeric or
+        NaN values (row and column named), fewer than 2 samples, or time not
+        strictly increasing.
+    """
+    need = required_columns(coordinates)
+
+    def select(header):
+        missing = [c for c in need if c not in header]
+        if missing:
+            raise TrajectoryError(f"trajectory {path} lacks column(s) {missing}; it has {header}; "
+                                  f"required: {need} (SI units)")
+        return need
+
+    _, data = read_time_table(path, "trajectory", TrajectoryError, select)
+    n = len(coordinates)
+    return TaskTrajectory(data[:, 0], data[:, 1:1 + n], data[:, 1 + n:1 + 2 * n], data[:, 1 + 2 * n:],
+                          tuple(coordinates))
