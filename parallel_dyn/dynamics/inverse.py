@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from .. import kernels
 from ..errors import SingularityError
 from ..kinematics.solvers import KinematicTrajectory
 from ..model.robot import ParallelRobot
@@ -93,19 +94,7 @@ def _rnea_pass(robot: ParallelRobot, motion: KinematicTrajectory, joint_ids: lis
         b (n, nv); f (n, J, 6) joint wrenches in the joint frames; R (n, J, 3, 3);
         p (n, J, 3) joint origins in the world.
     """
-    model, data = robot.model, robot.data
-    rnea = pin.rnea
-    B, F, T = [], [], []
-    oMi, f = data.oMi, data.f
-    for q, v, a in zip(motion.q, motion.v, motion.a):
-        B.append(rnea(model, data, q, v, a))
-        pin.forwardKinematics(model, data, q)  # rnea works in local frames: oMi is not set
-        F.append([f[j].vector.copy() for j in joint_ids])  # views of data: copy
-        T.append([oMi[j].homogeneous for j in joint_ids])  # a fresh array
-    n, nj = len(motion.t), len(joint_ids)
-    T = np.array(T).reshape(n, nj, 4, 4)
-    return (np.array(B).reshape(n, model.nv), np.array(F).reshape(n, nj, 6),
-            T[:, :, :3, :3], T[:, :, :3, 3])
+    return kernels.rnea(robot.model, motion.q, motion.v, motion.a, joint_ids, data=robot.data)
 
 
 def closed_loop_dynamics(robot: ParallelRobot, motion: KinematicTrajectory,

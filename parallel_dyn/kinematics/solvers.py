@@ -85,7 +85,7 @@ def _newton(robot: ParallelRobot, q0: np.ndarray, with_task: bool, target: np.nd
         if step > 0.5:  # keep Newton near the branch it started on
             dq *= 0.5 / step
         q = pin.integrate(model, q, dq)
-    pin.updateFramePlacements(model, data)
+    update_kinematics(robot, q)  # the compiled kernels do not fill data
     return q, res, it
 
 

@@ -12,6 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from .. import kernels
+
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
@@ -86,34 +88,20 @@ class FrameSampler:
                 fb.w[k, i] = pin.getFrameVelocity(model, data, f, LWA).angular
 
     def sample_positions(self, model: pin.Model, data: pin.Data, Q: np.ndarray) -> FrameBatch:
-        """Placements and Jacobians of every configuration of Q, shape (n, nq)."""
-        fs, upd, jac = self.frame_ids, pin.updateFramePlacement, pin.getFrameJacobian
-        T, J = [], []
-        for q in Q:
-            pin.computeJointJacobians(model, data, q)
-            # .homogeneous returns a fresh 4x4 array: one cheap copy out of data
-            T.append([upd(model, data, f).homogeneous for f in fs])
-            J.append([jac(model, data, f, LWA) for f in fs])
-        n, F = len(Q), len(fs)
-        T = np.array(T).reshape(n, F, 4, 4)
-        return FrameBatch(self.ids, p=T[:, :, :3, 3].copy(),
-                          R=T[:, :, :3, :3].copy() if self.rotations else None,
-                          J=np.array(J).reshape(n, F, 6, model.nv))
+        """Placements and Jacobians of every configuration of Q, shape (n, nq).
+
+        Computed by :func:`parallel_dyn.kernels.frame_placements` (``data`` is only
+        used, and left changed, by the Python kernels).
+        """
+        p, R, J = kernels.frame_placements(model, Q, self.frame_ids, rotations=self.rotations,
+                                           jacobians=True, data=data)
+        return FrameBatch(self.ids, p=p, R=R, J=J)
 
     def sample_accelerations(self, model: pin.Model, data: pin.Data, Q: np.ndarray,
                              V: np.ndarray, fb: FrameBatch) -> None:
         """Fill fb.acc (and fb.w) with the bias accelerations of every (q, v)."""
-        fs, cla, vel = self.frame_ids, pin.getFrameClassicalAcceleration, pin.getFrameVelocity
-        zero = np.zeros(model.nv)
-        A, W = [], []
-        for q, v in zip(Q, V):
-            pin.forwardKinematics(model, data, q, v, zero)
-            A.append([cla(model, data, f, LWA).vector for f in fs])
-            if self.angular_velocity:
-                W.append([vel(model, data, f, LWA).angular.copy() for f in fs])
-        n, F = len(Q), len(fs)
-        fb.acc = np.array(A).reshape(n, F, 6)
-        fb.w = np.array(W).reshape(n, F, 3) if self.angular_velocity else None
+        fb.acc, fb.w = kernels.frame_bias(model, Q, V, self.frame_ids,
+                                          angular_velocity=self.angular_velocity, data=data)
 
     def from_data(self, model: pin.Model | None, data: pin.Data, *, placements=True,
                   jacobians=False, accelerations=False) -> FrameBatch:

@@ -1,0 +1,162 @@
+"""The compiled kernels against the Python ones and against one pin.rnea call, same run.
+
+Usage: python benchmarks/bench_kernels.py [--samples 1000] [--large 100000] [--repeat 5]
+                                          [--json FILE]
+
+Figures (microseconds per sample, best of --repeat, 3-RRR on the reference spiral):
+- yardstick: one ``pin.rnea`` call from Python (q, v, a of the spiral's motion);
+- each kernel (frame placements + Jacobians, bias accelerations, RNEA + joint
+  wrenches and placements), Python reference and compiled on one thread;
+- the pipeline of bench_pipeline.py (kinematics, inverse dynamics, min-force,
+  joint forces) with the Python kernels, the compiled kernels on one thread and on
+  every core; its ratio to the yardstick (issue 10's target: at most 6x, and at most
+  8 us per sample on one thread);
+- scaling: the compiled pipeline's per-sample cost at --large samples over that at
+  --samples (target: at most 1.3x);
+- threads: the compiled kernels and the pipeline on --large samples, one thread
+  against two (target for the kernels' batches: at least 1.7x).
+Both implementations' pipeline torques are compared (the script fails above 1e-12
+relative).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+
+import numpy as np
+import pinocchio as pin
+
+from parallel_dyn import kernels
+from parallel_dyn.dynamics.distribution import build_problem, solve
+from parallel_dyn.dynamics.inverse import closed_loop_dynamics
+from parallel_dyn.importers.native import load_robot
+from parallel_dyn.kinematics import solvers as kin
+from parallel_dyn.trajectories.base import reference_spiral
+
+
+def best_of(fn, repeat: int) -> tuple[float, object]:
+    best, out = np.inf, None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t0)
+    return best, out
+
+
+def pipeline(robot, traj):
+    act = robot.actuation("redundant")
+    mo = kin.track(robot, traj)
+    dy = closed_loop_dynamics(robot, mo, act)
+    so = solve(build_problem(dy, "min-force", passive_joints=robot.passive_joints))
+    return so.tau, dy.joint_wrenches(so.tau)[..., :3]
+
+
+def with_threads(n: int, fn):
+    old = os.environ.get(kernels.THREADS_ENV)
+    os.environ[kernels.THREADS_ENV] = str(n)
+    try:
+        return fn()
+    finally:
+        if old is None:
+            os.environ.pop(kernels.THREADS_ENV)
+        else:
+            os.environ[kernels.THREADS_ENV] = old
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--samples", type=int, default=1000)
+    ap.add_argument("--large", type=int, default=100_000)
+    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--json", help="also write the figures to this JSON file")
+    args = ap.parse_args()
+    compiled = kernels.compiled_or_none()
+    if compiled is None:
+        raise SystemExit(f"the compiled kernels are unavailable: {kernels.reason}")
+    robot = load_robot("3rrr")
+    model, n, rep = robot.model, args.samples, args.repeat
+    traj = reference_spiral(n)
+    motion = kin.track(robot, traj)
+    Q, V, A = motion.q, motion.v, motion.a
+    fs = robot.frame_sampler.frame_ids
+    jids = [robot.joint_id(j) for j in robot.passive_joints]
+    us: dict[str, float] = {}
+
+    data = model.createData()
+    t, _ = best_of(lambda: [pin.rnea(model, data, q, v, a) for q, v, a in zip(Q, V, A)], rep)
+    rnea_us = us["yardstick: one pin.rnea call from Python"] = t / n * 1e6
+
+    calls = {"frame placements + Jacobians": lambda k, **kw: k.frame_placements(model, Q, fs, **kw),
+             "bias accelerations": lambda k, **kw: k.frame_bias(model, Q, V, fs, **kw),
+             "RNEA + joint wrenches": lambda k, **kw: k.rnea(model, Q, V, A, jids, **kw)}
+    for name, call in calls.items():
+        t, _ = best_of(lambda: call(kernels.python), rep)
+        us[f"kernel {name}, Python"] = t / n * 1e6
+        t, _ = best_of(lambda: call(compiled, threads=1), rep)
+        us[f"kernel {name}, compiled, 1 thread"] = t / n * 1e6
+
+    results = {}
+    for label, impl, threads in (("Python kernels", "python", 1),
+                                 ("compiled, 1 thread", "compiled", 1),
+                                 (f"compiled, {kernels.default_threads()} threads", "compiled",
+                                  kernels.default_threads())):
+        old = kernels.use(impl)
+        try:
+            t, results[label] = with_threads(threads, lambda: best_of(lambda: pipeline(robot, traj), rep))
+        finally:
+            kernels.use(old)
+        us[f"pipeline, {label}"] = t / n * 1e6
+    tau_py = results["Python kernels"][0]
+    agree = max(float(np.abs(r[0] - tau_py).max()) for r in results.values()) / float(np.abs(tau_py).max())
+    if agree > 1e-12:
+        raise SystemExit(f"the compiled pipeline's torques differ from the Python one's: {agree:.1e}")
+    one = us["pipeline, compiled, 1 thread"]
+
+    big = reference_spiral(args.large)
+    old = kernels.use("compiled")
+    try:
+        t_big1, _ = with_threads(1, lambda: best_of(lambda: pipeline(robot, big), max(1, rep // 2)))
+        t_big2, _ = with_threads(2, lambda: best_of(lambda: pipeline(robot, big), max(1, rep // 2)))
+        mo_big = kin.track(robot, big)
+    finally:
+        kernels.use(old)
+    N = args.large
+    us[f"pipeline, compiled, 1 thread, {N} samples"] = t_big1 / N * 1e6
+    us[f"pipeline, compiled, 2 threads, {N} samples"] = t_big2 / N * 1e6
+
+    def kernel_batch(th):
+        compiled.frame_placements(model, mo_big.q, fs, threads=th)
+        compiled.frame_bias(model, mo_big.q, mo_big.v, fs, threads=th)
+        compiled.rnea(model, mo_big.q, mo_big.v, mo_big.a, jids, threads=th)
+    t_k1, _ = best_of(lambda: kernel_batch(1), rep)
+    t_k2, _ = best_of(lambda: kernel_batch(2), rep)
+    us[f"the three kernels, 1 thread, {N} samples"] = t_k1 / N * 1e6
+    us[f"the three kernels, 2 threads, {N} samples"] = t_k2 / N * 1e6
+
+    ratios = {
+        "pipeline 1 thread / pin.rnea (target <= 6)": one / rnea_us,
+        "pipeline Python kernels / compiled 1 thread": us["pipeline, Python kernels"] / one,
+        f"pipeline per sample, {N} / {n} samples, 1 thread (target <= 1.3)": (t_big1 / N * 1e6) / one,
+        f"kernels 1 thread / 2 threads on {N} samples (target >= 1.7)": t_k1 / t_k2,
+        f"pipeline 1 thread / 2 threads on {N} samples": t_big1 / t_big2,
+    }
+    print(f"3-RRR, reference spiral, {n} samples (and {N}), best of {rep}; pin {pin.__version__}, "
+          f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+          f"Python {platform.python_version()}")
+    print(f"{'figure':<66} {'us/sample':>10}")
+    for k, v in us.items():
+        print(f"{k:<66} {v:>10.2f}")
+    for k, v in ratios.items():
+        print(f"{k:<66} {v:>10.2f}")
+    print(f"torques of the three pipelines agree to {agree:.1e} (relative)")
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump({"samples": n, "large": N, "us_per_sample": us, "ratios": ratios,
+                       "agreement": agree}, fh, indent=2)
+
+
+if __name__ == "__main__":
+    main()

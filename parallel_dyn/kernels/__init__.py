@@ -1,0 +1,145 @@
+"""The per-sample hot loops behind one interface: Python reference or compiled C++.
+
+Two implementations with the same functions and results (tests/test_kernels.py holds
+them equal to 1e-12 relative on every catalog robot):
+
+- :mod:`parallel_dyn.kernels.python`: Pinocchio's Python module, one call and one
+  read per sample and frame (the reference, always available);
+- :mod:`parallel_dyn.kernels.compiled`: C++ on the same Pinocchio (the ``pin``
+  wheel's library), a whole batch per call, GIL released, optional threads.
+
+The compiled one is chosen at import when it was built (``pip install -e .`` with a
+C++ compiler), else the Python one. ``PARALLEL_DYN_KERNELS=python`` or ``=compiled``
+forces the choice (``compiled`` raises :class:`KernelsUnavailableError` when it
+was not built). ``PARALLEL_DYN_THREADS`` sets the default number of threads.
+
+Functions (see :mod:`parallel_dyn.kernels.python` for their arguments and shapes):
+``frame_placements``, ``frame_bias``, ``rnea``.
+"""
+from __future__ import annotations
+
+import os
+import warnings
+from pathlib import Path
+from types import ModuleType
+
+from ..errors import ParallelDynError
+from . import python
+
+#: Environment variable forcing the implementation ("python" or "compiled").
+KERNELS_ENV = "PARALLEL_DYN_KERNELS"
+#: Environment variable setting the default number of threads of the compiled kernels.
+THREADS_ENV = "PARALLEL_DYN_THREADS"
+CHOICES = ("python", "compiled")
+
+
+class KernelsUnavailableError(ParallelDynError):
+    """The compiled kernels were asked for and cannot be loaded (the reason is given)."""
+
+
+class KernelsWarning(UserWarning):
+    """The package was built without the compiled kernels and runs on the Python ones."""
+
+
+def _build_status() -> str | None:
+    """What the build recorded (CMakeLists.txt): 'built ...' or 'not built: <what is missing>'."""
+    f = Path(__file__).with_name("_core_status.txt")
+    try:
+        return f.read_text().strip()
+    except OSError:
+        return None
+
+
+def _load_compiled() -> tuple[ModuleType | None, str]:
+    """(the compiled implementation or None, why not)."""
+    status = _build_status()
+    try:
+        import pinocchio as pin  # before the extension: one libpinocchio in the process
+        from . import _core
+    except ImportError as exc:
+        if status and status.startswith("not built: "):
+            return None, ("parallel_dyn was installed without its compiled kernels: "
+                          + status[len("not built: "):])
+        return None, (f"the extension parallel_dyn.kernels._core cannot be imported ({exc}); "
+                      "build it with: python3 -m pip install -e .")
+    if _core.pinocchio_version != pin.__version__:
+        return None, (f"the extension was built against Pinocchio {_core.pinocchio_version}, "
+                      f"the pin module is {pin.__version__}: reinstall parallel_dyn")
+    from . import compiled
+    return compiled, ""
+
+
+def _select() -> tuple[ModuleType, str]:
+    want = os.environ.get(KERNELS_ENV, "").strip().lower()
+    if want and want not in CHOICES:
+        raise KernelsUnavailableError(
+            f"${KERNELS_ENV}={want!r} is not a kernel implementation; valid: {', '.join(CHOICES)}")
+    if want == "python":
+        return python, f"${KERNELS_ENV}=python"
+    impl, why = _load_compiled()
+    if impl is not None:
+        return impl, ""
+    if want == "compiled":
+        raise KernelsUnavailableError(f"${KERNELS_ENV}=compiled but the compiled kernels are "
+                                      f"unavailable: {why}")
+    if (_build_status() or "").startswith("not built"):
+        # the one warning of an installation without a C++ toolchain
+        warnings.warn(f"{why}; it runs on its Python kernels", KernelsWarning,
+                      stacklevel=3)
+    return python, why
+
+
+def compiled_or_none() -> ModuleType | None:
+    """The compiled implementation when it can be loaded, else None (whatever is chosen)."""
+    return _load_compiled()[0]
+
+
+def default_threads() -> int:
+    """Threads per batch of the compiled kernels: ``$PARALLEL_DYN_THREADS``, else the
+    cores this process may run on."""
+    env = os.environ.get(THREADS_ENV, "").strip()
+    if env:
+        try:
+            return max(1, int(env))
+        except ValueError:
+            raise KernelsUnavailableError(
+                f"${THREADS_ENV}={env!r} is not a number of threads (a positive integer)") from None
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def use(name: str) -> str:
+    """Switch the implementation in use ("python" or "compiled"); returns the previous one.
+
+    Callers reach the kernels as ``kernels.frame_placements(...)`` (attribute looked
+    up at each call), so the switch applies everywhere at once.
+
+    Raises:
+        KernelsUnavailableError: unknown name, or "compiled" when it is not built.
+    """
+    global impl, BACKEND, frame_placements, frame_bias, rnea
+    if name not in CHOICES:
+        raise KernelsUnavailableError(f"unknown kernel implementation {name!r}; valid: "
+                                      f"{', '.join(CHOICES)}")
+    new = python
+    if name == "compiled":
+        new, why = _load_compiled()
+        if new is None:
+            raise KernelsUnavailableError(f"the compiled kernels are unavailable: {why}")
+    old = BACKEND
+    impl, BACKEND = new, new.NAME
+    frame_placements, frame_bias, rnea = new.frame_placements, new.frame_bias, new.rnea
+    return old
+
+
+#: The implementation in use and, for the Python one, why.
+impl, reason = _select()
+BACKEND: str = impl.NAME
+frame_placements = impl.frame_placements
+frame_bias = impl.frame_bias
+rnea = impl.rnea
+
+__all__ = ["BACKEND", "CHOICES", "KernelsUnavailableError", "KernelsWarning", "compiled_or_none",
+           "default_threads", "frame_bias", "frame_placements", "impl", "python", "reason", "rnea", "use"]

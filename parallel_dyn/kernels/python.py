@@ -1,0 +1,87 @@
+"""The Python reference implementation of the kernels (Pinocchio's Python module).
+
+Every function loops over the samples in Python and reads Pinocchio's results one by
+one: this is the reference the compiled kernels are tested against, and the path
+used where they are not built. Same signatures as :mod:`parallel_dyn.kernels.compiled`;
+``data`` is the pin.Data to work in (a fresh one when None), ``threads`` is ignored.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+NAME = "python"
+LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+def frame_placements(model: pin.Model, Q: np.ndarray, frame_ids: list[int], *,
+                     rotations: bool = True, jacobians: bool = True, data: pin.Data | None = None,
+                     threads: int | None = None):
+    """Frame placements (and LOCAL_WORLD_ALIGNED Jacobians) of every configuration.
+
+    Args:
+        Q: configurations, shape (n, nq); frame_ids: F frame ids.
+    Returns:
+        (p (n, F, 3) [m], R (n, F, 3, 3) or None, J (n, F, 6, nv) or None).
+    """
+    data = model.createData() if data is None else data
+    fs, upd, jac = frame_ids, pin.updateFramePlacement, pin.getFrameJacobian
+    n, F = len(Q), len(fs)
+    T, J = [], []
+    for q in Q:
+        if jacobians:
+            pin.computeJointJacobians(model, data, q)
+        else:
+            pin.forwardKinematics(model, data, q)
+        # .homogeneous returns a fresh 4x4 array: one cheap copy out of data
+        T.append([upd(model, data, f).homogeneous for f in fs])
+        if jacobians:
+            J.append([jac(model, data, f, LWA) for f in fs])
+    T = np.array(T, dtype=float).reshape(n, F, 4, 4)
+    return (T[:, :, :3, 3].copy(), T[:, :, :3, :3].copy() if rotations else None,
+            np.array(J, dtype=float).reshape(n, F, 6, model.nv) if jacobians else None)
+
+
+def frame_bias(model: pin.Model, Q: np.ndarray, V: np.ndarray, frame_ids: list[int], *,
+               angular_velocity: bool = True, data: pin.Data | None = None,
+               threads: int | None = None):
+    """Classical bias accelerations (a = 0) of the frames for every (q, v).
+
+    Returns:
+        (acc (n, F, 6) [m/s^2, rad/s^2] (linear, angular, world axes),
+        w (n, F, 3) [rad/s] angular velocities or None).
+    """
+    data = model.createData() if data is None else data
+    fs, cla, vel = frame_ids, pin.getFrameClassicalAcceleration, pin.getFrameVelocity
+    zero = np.zeros(model.nv)
+    n, F = len(Q), len(fs)
+    A, W = [], []
+    for q, v in zip(Q, V):
+        pin.forwardKinematics(model, data, q, v, zero)
+        A.append([cla(model, data, f, LWA).vector for f in fs])
+        if angular_velocity:
+            W.append([vel(model, data, f, LWA).angular.copy() for f in fs])
+    return (np.array(A, dtype=float).reshape(n, F, 6),
+            np.array(W, dtype=float).reshape(n, F, 3) if angular_velocity else None)
+
+
+def rnea(model: pin.Model, Q: np.ndarray, V: np.ndarray, A: np.ndarray, joint_ids: list[int], *,
+         data: pin.Data | None = None, threads: int | None = None):
+    """RNEA of every sample; the wrenches and placements of the chosen joints.
+
+    Returns:
+        b (n, nv) [N, N*m]; f (n, J, 6) joint wrenches (linear, angular) in the joint
+        frames; R (n, J, 3, 3) and p (n, J, 3) [m] the joint placements in the world.
+    """
+    data = model.createData() if data is None else data
+    B, Fw, T = [], [], []
+    oMi, f = data.oMi, data.f
+    for q, v, a in zip(Q, V, A):
+        B.append(pin.rnea(model, data, q, v, a))
+        pin.forwardKinematics(model, data, q)  # rnea works in local frames: oMi is not set
+        Fw.append([f[j].vector.copy() for j in joint_ids])  # views of data: copy
+        T.append([oMi[j].homogeneous for j in joint_ids])  # a fresh array
+    n, nj = len(Q), len(joint_ids)
+    T = np.array(T, dtype=float).reshape(n, nj, 4, 4)
+    return (np.array(B, dtype=float).reshape(n, model.nv), np.array(Fw, dtype=float).reshape(n, nj, 6),
+            T[:, :, :3, :3], T[:, :, :3, 3])

@@ -1,0 +1,58 @@
+// Batched Pinocchio kernels of parallel_dyn: every function runs one Pinocchio
+// computation per sample over a batch of samples, reads the results the Python
+// reference implementation reads, and writes them into caller-owned row-major
+// arrays. No Python types here (see module.cpp for the bindings).
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+namespace pd {
+
+// A copy of a pinocchio::Model (made from its text serialisation) with a pool of
+// pinocchio::Data, one per thread in use. Safe to call from several threads at once.
+class CoreModel {
+ public:
+  explicit CoreModel(const std::string& serialized);
+  ~CoreModel();
+  CoreModel(const CoreModel&) = delete;
+  CoreModel& operator=(const CoreModel&) = delete;
+
+  int nq() const;
+  int nv() const;
+  int njoints() const;
+  int nframes() const;
+  // The model's gravity as (linear, angular), 6 values [m/s^2, rad/s^2].
+  void set_gravity(const double* g6);
+  std::string name() const;
+
+  // For every sample k of Q (n, nq): placements of the frames (p (n, F, 3) [m],
+  // R (n, F, 3, 3), may be null) after computeJointJacobians (or forwardKinematics
+  // when J is null), and their LOCAL_WORLD_ALIGNED Jacobians J (n, F, 6, nv).
+  void frame_placements(std::int64_t n, const double* Q, const std::vector<std::int64_t>& frames,
+                        double* p, double* R, double* J, int threads);
+
+  // For every sample of (Q, V): forwardKinematics(q, v, 0), then per frame the
+  // classical LOCAL_WORLD_ALIGNED acceleration acc (n, F, 6) (linear, angular) and
+  // the angular velocity w (n, F, 3) (may be null).
+  void frame_bias(std::int64_t n, const double* Q, const double* V,
+                  const std::vector<std::int64_t>& frames, double* acc, double* w, int threads);
+
+  // For every sample of (Q, V, A): b = rnea(q, v, a) (n, nv); for the chosen joints
+  // the joint wrench data.f (n, J, 6) (linear, angular, in the joint frame) and the
+  // joint placement oMi: R (n, J, 3, 3), p (n, J, 3).
+  void rnea(std::int64_t n, const double* Q, const double* V, const double* A,
+            const std::vector<std::int64_t>& joints, double* b, double* f, double* R,
+            double* p, int threads);
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+// The number of hardware threads (at least 1).
+int hardware_threads();
+
+}  // namespace pd

@@ -1,0 +1,122 @@
+// nanobind bindings of the batched kernels: parallel_dyn.kernels._core.
+//
+// Inputs and outputs are C-contiguous float64 NumPy arrays; outputs are allocated
+// by the caller (parallel_dyn.kernels.compiled) and filled in place, so nothing
+// per sample crosses into Python. The GIL is released while a batch runs.
+#include <nanobind/nanobind.h>
+#include <nanobind/ndarray.h>
+#include <nanobind/stl/string.h>
+#include <nanobind/stl/optional.h>
+#include <nanobind/stl/vector.h>
+
+#include <cstdint>
+#include <initializer_list>
+#include <optional>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "kernels.hpp"
+
+namespace nb = nanobind;
+using namespace nb::literals;
+
+namespace {
+
+using In = nb::ndarray<const double, nb::c_contig, nb::device::cpu>;
+using Out = nb::ndarray<double, nb::c_contig, nb::device::cpu>;
+
+std::string shape_str(std::size_t ndim, const std::int64_t* shape) {
+  std::string s = "(";
+  for (std::size_t i = 0; i < ndim; ++i) s += (i ? ", " : "") + std::to_string(shape[i]);
+  return s + (ndim == 1 ? ",)" : ")");
+}
+
+template <class Arr>
+void check_shape(const char* name, const Arr& a, std::initializer_list<std::int64_t> want) {
+  bool ok = a.ndim() == want.size();
+  std::size_t i = 0;
+  for (auto w : want) {
+    if (!ok) break;
+    ok = static_cast<std::int64_t>(a.shape(i++)) == w;
+  }
+  if (!ok) {
+    std::vector<std::int64_t> got(a.ndim()), exp(want);
+    for (std::size_t k = 0; k < a.ndim(); ++k) got[k] = static_cast<std::int64_t>(a.shape(k));
+    throw std::invalid_argument(std::string(name) + " has shape " +
+                                shape_str(got.size(), got.data()) + ", expected " +
+                                shape_str(exp.size(), exp.data()));
+  }
+}
+
+double* opt(std::optional<Out>& a) { return a ? a->data() : nullptr; }
+
+}  // namespace
+
+NB_MODULE(_core, m) {
+  m.doc() = "Batched Pinocchio kernels of parallel_dyn (C++, GIL released).";
+  m.attr("pinocchio_version") = PD_PINOCCHIO_VERSION;
+  m.def("hardware_threads", &pd::hardware_threads, "Hardware threads of this machine.");
+
+  nb::class_<pd::CoreModel>(m, "CoreModel",
+                            "A C++ copy of a pin.Model (from model.saveToString()).")
+      .def(nb::init<const std::string&>(), "serialized"_a)
+      .def_prop_ro("nq", &pd::CoreModel::nq)
+      .def_prop_ro("nv", &pd::CoreModel::nv)
+      .def_prop_ro("njoints", &pd::CoreModel::njoints)
+      .def_prop_ro("nframes", &pd::CoreModel::nframes)
+      .def_prop_ro("name", &pd::CoreModel::name)
+      .def("set_gravity",
+           [](pd::CoreModel& self, In g) {
+             check_shape("gravity", g, {6});
+             self.set_gravity(g.data());
+           }, "gravity"_a, "Set the gravity (linear, angular), shape (6,).")
+      .def("frame_placements",
+           [](pd::CoreModel& self, In Q, std::vector<std::int64_t> frames, Out p,
+              std::optional<Out> R, std::optional<Out> J, int threads) {
+             const std::int64_t n = Q.ndim() == 2 ? Q.shape(0) : -1, F = frames.size();
+             check_shape("Q", Q, {n, self.nq()});
+             check_shape("p", p, {n, F, 3});
+             if (R) check_shape("R", *R, {n, F, 3, 3});
+             if (J) check_shape("J", *J, {n, F, 6, self.nv()});
+             const double* q = Q.data();
+             double *pp = p.data(), *rr = opt(R), *jj = opt(J);
+             nb::gil_scoped_release release;
+             self.frame_placements(n, q, frames, pp, rr, jj, threads);
+           },
+           "Q"_a, "frames"_a, "p"_a.noconvert(), "R"_a.noconvert().none(),
+           "J"_a.noconvert().none(), "threads"_a = 1)
+      .def("frame_bias",
+           [](pd::CoreModel& self, In Q, In V, std::vector<std::int64_t> frames, Out acc,
+              std::optional<Out> w, int threads) {
+             const std::int64_t n = Q.ndim() == 2 ? Q.shape(0) : -1, F = frames.size();
+             check_shape("Q", Q, {n, self.nq()});
+             check_shape("V", V, {n, self.nv()});
+             check_shape("acc", acc, {n, F, 6});
+             if (w) check_shape("w", *w, {n, F, 3});
+             const double *q = Q.data(), *v = V.data();
+             double *aa = acc.data(), *ww = opt(w);
+             nb::gil_scoped_release release;
+             self.frame_bias(n, q, v, frames, aa, ww, threads);
+           },
+           "Q"_a, "V"_a, "frames"_a, "acc"_a.noconvert(), "w"_a.noconvert().none(),
+           "threads"_a = 1)
+      .def("rnea",
+           [](pd::CoreModel& self, In Q, In V, In A, std::vector<std::int64_t> joints, Out b,
+              Out f, Out R, Out p, int threads) {
+             const std::int64_t n = Q.ndim() == 2 ? Q.shape(0) : -1, J = joints.size();
+             check_shape("Q", Q, {n, self.nq()});
+             check_shape("V", V, {n, self.nv()});
+             check_shape("A", A, {n, self.nv()});
+             check_shape("b", b, {n, self.nv()});
+             check_shape("f", f, {n, J, 6});
+             check_shape("R", R, {n, J, 3, 3});
+             check_shape("p", p, {n, J, 3});
+             const double *q = Q.data(), *v = V.data(), *a = A.data();
+             double *bb = b.data(), *ff = f.data(), *rr = R.data(), *pp = p.data();
+             nb::gil_scoped_release release;
+             self.rnea(n, q, v, a, joints, bb, ff, rr, pp, threads);
+           },
+           "Q"_a, "V"_a, "A"_a, "joints"_a, "b"_a.noconvert(), "f"_a.noconvert(),
+           "R"_a.noconvert(), "p"_a.noconvert(), "threads"_a = 1);
+}

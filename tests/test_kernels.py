@@ -1,0 +1,194 @@
+"""The compiled kernels equal the Python reference on every catalog robot.
+
+Both implementations of :mod:`parallel_dyn.kernels` run the same Pinocchio
+computations (the Python one through Pinocchio's Python module, one sample at a
+time; the compiled one in C++ on a copy of the model made from its serialisation),
+so they must agree to rounding: 1e-12 relative to each array's largest entry (the
+reason for not asking for bit equality: the C++ copy is compiled separately and may
+order floating-point operations differently). Threads must not change any bit.
+
+Without the compiled kernels (no C++ compiler at install) the comparisons skip,
+unless $PARALLEL_DYN_REQUIRE_COMPILED is set (as .ci/run does): then they fail.
+"""
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from conftest import thirdparty_param
+from parallel_dyn import kernels
+from parallel_dyn.importers.catalog import (GEPETTO_PREFIX, actuated_motion, entries, load_entry,
+                                            start_configuration, thirdparty_hint)
+from parallel_dyn.dynamics.pipeline import inverse_dynamics
+
+pytestmark = pytest.mark.filterwarnings("ignore::parallel_dyn.importers.gepetto.ModelWarning")
+REQUIRE_COMPILED_ENV = "PARALLEL_DYN_REQUIRE_COMPILED"
+COMPILED = kernels.compiled_or_none()
+#: Catalog entries that cannot load (tests/test_catalog.py KNOWN_FAILURES).
+CANNOT_LOAD = {"gepetto/kangaroo_like"}
+NAMES = [e.name for e in entries() if e.name not in CANNOT_LOAD]
+#: The catalog must hold the third-party robots too (skipped visibly when absent).
+EXPECTED = ["cassie"] + [GEPETTO_PREFIX + n for n in ("5bar_linkage_iso6d", "cassie_like",
+                                                       "digit_like", "disney_like",
+                                                       "robot_delta", "talos_like")]
+PARAMS = NAMES + [thirdparty_param(n, False, f"{n}: {thirdparty_hint()}")
+                  for n in EXPECTED if n not in NAMES]
+REL = 1e-12
+
+
+@pytest.fixture(scope="module")
+def compiled():
+    if COMPILED is None:
+        why = kernels.reason or "not built"
+        if os.environ.get(REQUIRE_COMPILED_ENV, "") not in ("", "0"):
+            pytest.fail(f"${REQUIRE_COMPILED_ENV} is set but the compiled kernels are "
+                        f"unavailable: {why}")
+        pytest.skip(f"compiled kernels unavailable: {why}")
+    return COMPILED
+
+
+@pytest.fixture(scope="module")
+def robots():
+    cache = {}
+
+    def get(name):
+        if name not in cache:
+            cache[name] = load_entry(name)
+        return cache[name]
+    return get
+
+
+def assert_close(ref, got, what):
+    if ref is None:
+        assert got is None, what
+        return
+    ref, got = np.asarray(ref), np.asarray(got)
+    assert ref.shape == got.shape, (what, ref.shape, got.shape)
+    scale = max(float(np.abs(ref).max(initial=0.0)), 1e-300)
+    err = float(np.abs(ref - got).max(initial=0.0))
+    assert err <= REL * scale, f"{what}: max difference {err:.3e}, scale {scale:.3e}"
+
+
+def samples(robot, n, seed=0):
+    """n configurations near the robot's start (loops not closed: the kernels do not care),
+    random velocities and accelerations."""
+    model = robot.model
+    rng = np.random.default_rng(seed)
+    q0 = start_configuration(robot)
+    Q = np.array([pin.integrate(model, q0, 0.3 * rng.normal(size=model.nv)) for _ in range(n)])
+    return Q, rng.normal(size=(n, model.nv)), rng.normal(size=(n, model.nv))
+
+
+def test_model_crosses_intact_as_its_serialisation(compiled):
+    robot = load_entry("3rrr")
+    copy = pin.Model()
+    copy.loadFromString(robot.model.saveToString())
+    assert copy == robot.model
+    core = compiled.core_model(robot.model)
+    assert (core.nq, core.nv, core.njoints, core.nframes, core.name) == (
+        robot.model.nq, robot.model.nv, robot.model.njoints, robot.model.nframes,
+        robot.model.name)
+
+
+@pytest.mark.parametrize("name", PARAMS)
+def test_kernels_equal_reference(name, robots, compiled):
+    """Every frame and joint of the model, on 9 samples, with gravity set."""
+    robot = robots(name)
+    model = robot.model
+    Q, V, A = samples(robot, 9)
+    frames = list(range(model.nframes))
+    joints = list(range(model.njoints))
+    g0 = model.gravity.copy()
+    try:
+        model.gravity = pin.Motion(np.array([0.3, -9.81, -2.0]), np.zeros(3))
+        for fn, args, kw in (
+                ("frame_placements", (Q, frames), {"rotations": True, "jacobians": True}),
+                ("frame_placements", (Q, frames), {"rotations": False, "jacobians": False}),
+                ("frame_bias", (Q, V, frames), {"angular_velocity": True}),
+                ("frame_bias", (Q, V, frames), {"angular_velocity": False}),
+                ("rnea", (Q, V, A, joints), {})):
+            ref = getattr(kernels.python, fn)(model, *args, **kw)
+            got = getattr(compiled, fn)(model, *args, **kw, threads=1)
+            for i, (r, c) in enumerate(zip(ref, got)):
+                assert_close(r, c, f"{name} {fn} {kw} output {i}")
+    finally:
+        model.gravity = g0
+
+
+def test_gravity_change_reaches_the_copy(compiled):
+    robot = load_entry("delta")
+    model = robot.model
+    Q, V, A = samples(robot, 3)
+    g0 = model.gravity.copy()
+    try:
+        for g in ([0.0, 0.0, -9.81], [1.0, 2.0, 3.0]):
+            model.gravity = pin.Motion(np.array(g), np.zeros(3))
+            b_ref = kernels.python.rnea(model, Q, V, A, [])[0]
+            b = compiled.rnea(model, Q, V, A, [])[0]
+            assert_close(b_ref, b, f"rnea with gravity {g}")
+    finally:
+        model.gravity = g0
+
+
+def test_threads_change_no_bit(compiled):
+    robot = load_entry("3rrr_platform")
+    model = robot.model
+    Q, V, A = samples(robot, 203)  # not a multiple of the chunk: uneven chunks
+    frames, joints = list(range(model.nframes)), list(range(model.njoints))
+    for fn, args in (("frame_placements", (Q, frames)), ("frame_bias", (Q, V, frames)),
+                     ("rnea", (Q, V, A, joints))):
+        one = getattr(compiled, fn)(model, *args, threads=1)
+        many = getattr(compiled, fn)(model, *args, threads=3)
+        for a, b in zip(one, many):
+            assert np.array_equal(a, b), fn
+
+
+def test_bad_input_is_named(compiled):
+    robot = load_entry("3rrr")
+    model = robot.model
+    Q, V, A = samples(robot, 2)
+    with pytest.raises(ValueError, match="frame id 9999 out of range"):
+        compiled.frame_placements(model, Q, [9999])
+    with pytest.raises(ValueError, match="Q has shape"):
+        compiled.frame_placements(model, Q[:, :-1], [0])
+    with pytest.raises(ValueError, match="joint id -1 out of range"):
+        compiled.rnea(model, Q, V, A, [-1])
+
+
+def test_unknown_implementation_is_named():
+    with pytest.raises(kernels.KernelsUnavailableError, match="valid: python, compiled"):
+        kernels.use("fortran")
+
+
+@pytest.mark.parametrize("name", PARAMS)
+def test_pipeline_equal_on_both_paths(name, robots, compiled):
+    """q, v, a of a motion of the actuators, torques of every objective, loop forces and
+    every joint's wrench: the same through the Python and the compiled kernels."""
+    robot = robots(name)
+    objectives = ["non-redundant"]
+    redundant = robot.actuation_name("redundant")
+    if len(robot.actuation(redundant)) > robot.dof:
+        objectives += ["min-force", "min-norm"]
+    out = {}
+    for impl in ("python", "compiled"):
+        old = kernels.use(impl)
+        try:
+            motion = actuated_motion(robot, amplitude=0.03, samples=7)
+            res = {}
+            for obj in objectives:
+                act = robot.actuation_name("non_redundant" if obj == "non-redundant"
+                                           else "redundant")
+                r = inverse_dynamics(robot, motion, obj, actuation=act, wrench_joints="all")
+                res[obj] = (r.tau, r.loop_forces, r.joint_wrenches)
+            out[impl] = (motion.q, motion.v, motion.a, res)
+        finally:
+            kernels.use(old)
+    (q0, v0, a0, r0), (q1, v1, a1, r1) = out["python"], out["compiled"]
+    for what, x, y in (("q", q0, q1), ("v", v0, v1), ("a", a0, a1)):
+        assert_close(x, y, f"{name} {what}")
+    for obj in objectives:
+        for what, x, y in zip(("tau", "loop forces", "joint wrenches"), r0[obj], r1[obj]):
+            assert_close(x, y, f"{name} {obj} {what}")
