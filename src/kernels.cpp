@@ -7,6 +7,9 @@
 #include <stdexcept>
 #include <thread>
 
+#include <Eigen/LU>
+#include <Eigen/SVD>
+
 #include <pinocchio/algorithm/frames.hpp>
 #include <pinocchio/algorithm/jacobian.hpp>
 #include <pinocchio/algorithm/kinematics.hpp>
@@ -26,6 +29,39 @@ using Vec = Eigen::Map<Eigen::VectorXd>;
 namespace {
 // Below this many samples per thread, one more thread costs more than it saves.
 constexpr std::int64_t kMinChunk = 16;
+
+// fn(chunk, begin, end) over [0, n) split in contiguous chunks, one per thread
+// (at most `threads`, at least kMinChunk samples each); exceptions are rethrown.
+template <class Fn>
+void parallel_chunks(std::int64_t n, int threads, Fn&& fn) {
+  if (n <= 0) return;
+  const std::int64_t t =
+      std::max<std::int64_t>(1, std::min<std::int64_t>(threads, n / kMinChunk));
+  if (t == 1) {
+    fn(std::int64_t(0), std::int64_t(0), n);
+    return;
+  }
+  std::vector<std::exception_ptr> errors(t);
+  std::vector<std::thread> workers;
+  const std::int64_t chunk = (n + t - 1) / t;
+  for (std::int64_t i = 0; i < t; ++i) {
+    const std::int64_t b = i * chunk, e = std::min(n, b + chunk);
+    workers.emplace_back([&, i, b, e] {
+      try {
+        if (b < e) fn(i, b, e);
+      } catch (...) {
+        errors[i] = std::current_exception();
+      }
+    });
+  }
+  for (auto& w : workers) w.join();
+  for (auto& err : errors)
+    if (err) std::rethrow_exception(err);
+}
+
+std::int64_t chunk_count(std::int64_t n, int threads) {
+  return std::max<std::int64_t>(1, std::min<std::int64_t>(threads, n / kMinChunk));
+}
 }  // namespace
 
 struct CoreModel::Impl {
@@ -49,36 +85,21 @@ struct CoreModel::Impl {
     pool.push_back(std::move(d));
   }
 
-  // fn(begin, end, data) over [0, n) split in contiguous chunks, one per thread.
+  // fn(begin, end, data) over [0, n) in chunks, each chunk with its own Data.
   template <class Fn>
   void parallel_for(std::int64_t n, int threads, Fn&& fn) {
     if (n <= 0) return;
-    std::int64_t t = std::max<std::int64_t>(1, std::min<std::int64_t>(threads, n / kMinChunk));
-    if (t == 1) {
-      auto d = take();
-      fn(std::int64_t(0), n, *d);
-      give(std::move(d));
-      return;
-    }
     std::vector<std::unique_ptr<Data>> datas;
-    for (std::int64_t i = 0; i < t; ++i) datas.push_back(take());
-    std::vector<std::exception_ptr> errors(t);
-    std::vector<std::thread> workers;
-    const std::int64_t chunk = (n + t - 1) / t;
-    for (std::int64_t i = 0; i < t; ++i) {
-      const std::int64_t b = i * chunk, e = std::min(n, b + chunk);
-      workers.emplace_back([&, i, b, e] {
-        try {
-          if (b < e) fn(b, e, *datas[i]);
-        } catch (...) {
-          errors[i] = std::current_exception();
-        }
+    for (std::int64_t i = 0; i < chunk_count(n, threads); ++i) datas.push_back(take());
+    try {
+      parallel_chunks(n, threads, [&](std::int64_t i, std::int64_t b, std::int64_t e) {
+        fn(b, e, *datas[i]);
       });
+    } catch (...) {
+      for (auto& d : datas) give(std::move(d));
+      throw;
     }
-    for (auto& w : workers) w.join();
     for (auto& d : datas) give(std::move(d));
-    for (auto& err : errors)
-      if (err) std::rethrow_exception(err);
   }
 
   void check_frames(const std::vector<std::int64_t>& frames) const {
@@ -191,6 +212,57 @@ void CoreModel::rnea(std::int64_t n, const double* Q, const double* V, const dou
         if (f) Eigen::Map<Eigen::Matrix<double, 6, 1>>(f + ki * 6) = data.f[j].toVector();
         if (R) Eigen::Map<RowMat3>(R + ki * 9) = data.oMi[j].rotation();
         if (p) Eigen::Map<Eigen::Vector3d>(p + ki * 3) = data.oMi[j].translation();
+      }
+    }
+  });
+}
+
+void projection(std::int64_t n, int m, int d, int nv, const double* A, const double* b,
+                const std::vector<std::int64_t>& iv, double* G, double* N, double* r,
+                double* lam0, double* Lam, double* sigma, int threads) {
+  using RowMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  using CRowMap = Eigen::Map<const RowMat>;
+  using RowMap = Eigen::Map<RowMat>;
+  const int rows = m + d;
+  const int na = static_cast<int>(iv.size());
+  for (auto i : iv)
+    if (i < 0 || i >= nv)
+      throw std::invalid_argument("actuated velocity index " + std::to_string(i) +
+                                  " out of range [0, " + std::to_string(nv) + ")");
+  parallel_chunks(n, threads, [&](std::int64_t, std::int64_t s, std::int64_t e) {
+    Eigen::MatrixXd rhs = Eigen::MatrixXd::Zero(rows, d);
+    rhs.bottomRows(d).setIdentity();
+    Eigen::MatrixXd Gk(nv, d), Nk(d, na), Kiv(m, na), KKt(m, m);
+    for (std::int64_t k = s; k < e; ++k) {
+      CRowMap Ak(A + k * rows * nv, rows, nv);
+      CVec bk(b + k * nv, nv);
+      if (rows == nv) {
+        Gk = Eigen::PartialPivLU<Eigen::MatrixXd>(Ak).solve(rhs);
+      } else {  // NumPy's pinv: SVD, singular values below 1e-15 * the largest dropped
+        Eigen::JacobiSVD<Eigen::MatrixXd> svd(Ak, Eigen::ComputeThinU | Eigen::ComputeThinV);
+        const auto& sv = svd.singularValues();
+        const double cut = 1e-15 * (sv.size() ? sv(0) : 0.0);
+        Eigen::VectorXd inv = sv;
+        for (int i = 0; i < sv.size(); ++i) inv(i) = sv(i) > cut ? 1.0 / sv(i) : 0.0;
+        Gk = svd.matrixV() * inv.asDiagonal() * svd.matrixU().transpose() * rhs;
+      }
+      RowMap(G + k * nv * d, nv, d) = Gk;
+      for (int a = 0; a < na; ++a) Nk.col(a) = Gk.row(iv[a]).transpose();
+      RowMap(N + k * d * na, d, na) = Nk;
+      Vec(r + k * d, d) = Gk.transpose() * bk;
+      if (m > 0) {
+        const auto K = Ak.topRows(m);
+        KKt.noalias() = K * K.transpose();
+        Eigen::PartialPivLU<Eigen::MatrixXd> lu(KKt);
+        Vec(lam0 + k * m, m) = lu.solve(K * bk);
+        for (int a = 0; a < na; ++a) Kiv.col(a) = K.col(iv[a]);
+        RowMap(Lam + k * m * na, m, na) = -lu.solve(Kiv);
+      }
+      if (d > 0 && na > 0) {
+        Eigen::JacobiSVD<Eigen::MatrixXd> svdN(Nk);
+        sigma[k] = svdN.singularValues()(svdN.singularValues().size() - 1);
+      } else {
+        sigma[k] = 0.0;
       }
     }
   });

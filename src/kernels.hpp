@@ -52,6 +52,18 @@ class CoreModel {
   std::unique_ptr<Impl> impl_;
 };
 
+// The loop projection of inverse dynamics, per sample (no model needed). With
+// A = [K; J_task] (n, m + d, nv), b = rnea (n, nv) and the actuated velocity
+// indices iv (na):
+//   G = A^-1 [0; I_d] (n, nv, d) (LU with partial pivoting when A is square, else the
+//       minimum-norm least-squares solution through an SVD pseudo-inverse),
+//   N = G[iv]^T (n, d, na), r = G^T b (n, d),
+//   lam0 = (K K^T)^-1 K b (n, m), Lam = -(K K^T)^-1 K[:, iv] (n, m, na),
+//   sigma = the smallest singular value of N (n,).
+void projection(std::int64_t n, int m, int d, int nv, const double* A, const double* b,
+                const std::vector<std::int64_t>& iv, double* G, double* N, double* r,
+                double* lam0, double* Lam, double* sigma, int threads);
+
 // The number of hardware threads (at least 1).
 int hardware_threads();
 

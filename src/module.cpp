@@ -58,6 +58,31 @@ NB_MODULE(_core, m) {
   m.attr("pinocchio_version") = PD_PINOCCHIO_VERSION;
   m.def("hardware_threads", &pd::hardware_threads, "Hardware threads of this machine.");
 
+  m.def("projection",
+        [](In A, In b, int m, std::vector<std::int64_t> iv, Out G, Out N, Out r, Out lam0,
+           Out Lam, Out sigma, int threads) {
+          if (A.ndim() != 3) throw std::invalid_argument("A must have shape (n, m + d, nv)");
+          const std::int64_t n = A.shape(0), rows = A.shape(1), nv = A.shape(2),
+                             na = iv.size(), d = rows - m;
+          if (m < 0 || d < 0) throw std::invalid_argument("m must be within [0, A.shape[1]]");
+          check_shape("b", b, {n, nv});
+          check_shape("G", G, {n, nv, d});
+          check_shape("N", N, {n, d, na});
+          check_shape("r", r, {n, d});
+          check_shape("lam0", lam0, {n, m});
+          check_shape("Lam", Lam, {n, m, na});
+          check_shape("sigma", sigma, {n});
+          const double *a = A.data(), *bb = b.data();
+          double *g = G.data(), *nn = N.data(), *rr = r.data(), *l0 = lam0.data(),
+                 *l = Lam.data(), *sg = sigma.data();
+          nb::gil_scoped_release release;
+          pd::projection(n, m, static_cast<int>(d), static_cast<int>(nv), a, bb, iv, g, nn, rr,
+                         l0, l, sg, threads);
+        },
+        "A"_a, "b"_a, "m"_a, "iv"_a, "G"_a.noconvert(), "N"_a.noconvert(), "r"_a.noconvert(),
+        "lam0"_a.noconvert(), "Lam"_a.noconvert(), "sigma"_a.noconvert(), "threads"_a = 1,
+        "The loop projection of inverse dynamics (see kernels.hpp).");
+
   nb::class_<pd::CoreModel>(m, "CoreModel",
                             "A C++ copy of a pin.Model (from model.saveToString()).")
       .def(nb::init<const std::string&>(), "serialized"_a)

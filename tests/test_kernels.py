@@ -7,6 +7,14 @@ so they must agree to rounding: 1e-12 relative to each array's largest entry (th
 reason for not asking for bit equality: the C++ copy is compiled separately and may
 order floating-point operations differently). Threads must not change any bit.
 
+Results that go through a linear solve (the loop projection, and everything
+downstream of it in the pipeline) are computed by Eigen's LU/SVD on one side and
+LAPACK's (NumPy) on the other: two correct solvers agree only to about
+cond * eps, and the loop forces solve K K^T, whose condition number is cond(K)^2
+(1.2e6 on Cassie). Those comparisons allow max(1e-12, 10 * eps * cond), cond the
+largest condition number of the matrices solved (1e-12 for the paper's 3-RRR, whose
+K K^T has cond 1e2).
+
 Without the compiled kernels (no C++ compiler at install) the comparisons skip,
 unless $PARALLEL_DYN_REQUIRE_COMPILED is set (as .ci/run does): then they fail.
 """
@@ -37,6 +45,16 @@ EXPECTED = ["cassie"] + [GEPETTO_PREFIX + n for n in ("5bar_linkage_iso6d", "cas
 PARAMS = NAMES + [thirdparty_param(n, False, f"{n}: {thirdparty_hint()}")
                   for n in EXPECTED if n not in NAMES]
 REL = 1e-12
+EPS = np.finfo(float).eps
+
+
+def solve_tolerance(robot, A_kt):
+    """max(1e-12, 10 eps cond) over the samples' [K; J_task] and K K^T (module docstring)."""
+    K = A_kt[:, :robot.loops.rows]
+    conds = [np.linalg.cond(A_kt).max()]
+    if K.shape[1]:
+        conds.append(np.linalg.cond(K @ np.swapaxes(K, 1, 2)).max())
+    return max(REL, 10 * EPS * max(conds))
 
 
 @pytest.fixture(scope="module")
@@ -61,7 +79,7 @@ def robots():
     return get
 
 
-def assert_close(ref, got, what):
+def assert_close(ref, got, what, rel=REL):
     if ref is None:
         assert got is None, what
         return
@@ -69,7 +87,8 @@ def assert_close(ref, got, what):
     assert ref.shape == got.shape, (what, ref.shape, got.shape)
     scale = max(float(np.abs(ref).max(initial=0.0)), 1e-300)
     err = float(np.abs(ref - got).max(initial=0.0))
-    assert err <= REL * scale, f"{what}: max difference {err:.3e}, scale {scale:.3e}"
+    assert err <= rel * scale, (f"{what}: max difference {err:.3e}, scale {scale:.3e}, "
+                                f"allowed {rel:.1e} relative")
 
 
 def samples(robot, n, seed=0):
@@ -114,6 +133,18 @@ def test_kernels_equal_reference(name, robots, compiled):
             got = getattr(compiled, fn)(model, *args, **kw, threads=1)
             for i, (r, c) in enumerate(zip(ref, got)):
                 assert_close(r, c, f"{name} {fn} {kw} output {i}")
+        # the loop projection, on the robot's own [K; J_task] at these samples
+        fb = robot.frame_sampler.sample_positions(model, robot.data, Q)
+        A_kt = np.concatenate([robot.loops.jacobian_batch(fb), robot.task.jacobian_batch(fb)],
+                              axis=1)
+        b = kernels.python.rnea(model, Q, V, A, [])[0]
+        tol = solve_tolerance(robot, A_kt)
+        for set_name in robot.actuation_sets:
+            iv = [robot.v_index(j) for j in robot.actuation(set_name)]
+            ref = kernels.python.projection(A_kt, b, robot.loops.rows, iv)
+            got = compiled.projection(A_kt, b, robot.loops.rows, iv, threads=1)
+            for what, r, c in zip(("G", "N", "r", "lam0", "Lam", "sigma_N"), ref, got):
+                assert_close(r, c, f"{name} projection {set_name} {what}", tol)
     finally:
         model.gravity = g0
 
@@ -138,10 +169,14 @@ def test_threads_change_no_bit(compiled):
     model = robot.model
     Q, V, A = samples(robot, 203)  # not a multiple of the chunk: uneven chunks
     frames, joints = list(range(model.nframes)), list(range(model.njoints))
-    for fn, args in (("frame_placements", (Q, frames)), ("frame_bias", (Q, V, frames)),
-                     ("rnea", (Q, V, A, joints))):
-        one = getattr(compiled, fn)(model, *args, threads=1)
-        many = getattr(compiled, fn)(model, *args, threads=3)
+    fb = robot.frame_sampler.sample_positions(model, robot.data, Q)
+    A_kt = np.concatenate([robot.loops.jacobian_batch(fb), robot.task.jacobian_batch(fb)], axis=1)
+    iv = [robot.v_index(j) for j in robot.actuation()]
+    for fn, args in (("frame_placements", (model, Q, frames)), ("frame_bias", (model, Q, V, frames)),
+                     ("rnea", (model, Q, V, A, joints)),
+                     ("projection", (A_kt, A, robot.loops.rows, iv))):
+        one = getattr(compiled, fn)(*args, threads=1)
+        many = getattr(compiled, fn)(*args, threads=3)
         for a, b in zip(one, many):
             assert np.array_equal(a, b), fn
 
@@ -189,6 +224,9 @@ def test_pipeline_equal_on_both_paths(name, robots, compiled):
     (q0, v0, a0, r0), (q1, v1, a1, r1) = out["python"], out["compiled"]
     for what, x, y in (("q", q0, q1), ("v", v0, v1), ("a", a0, a1)):
         assert_close(x, y, f"{name} {what}")
+    fb = robot.frame_sampler.sample_positions(robot.model, robot.data, q0)
+    tol = solve_tolerance(robot, np.concatenate([robot.loops.jacobian_batch(fb),
+                                                 robot.task.jacobian_batch(fb)], axis=1))
     for obj in objectives:
         for what, x, y in zip(("tau", "loop forces", "joint wrenches"), r0[obj], r1[obj]):
-            assert_close(x, y, f"{name} {obj} {what}")
+            assert_close(x, y, f"{name} {obj} {what}", tol)

@@ -82,8 +82,9 @@ def subtree_membership(model: pin.Model) -> np.ndarray:
     """in_sub[j, i] is True when joint i is in the subtree of joint j; shape (njoints, njoints)."""
     n = model.njoints
     M = np.zeros((n, n), dtype=bool)
+    subtrees = model.subtrees  # a copy of the whole list at each access: take it once
     for j in range(n):
-        M[j, list(model.subtrees[j])] = True
+        M[j, list(subtrees[j])] = True
     return M
 
 
@@ -108,7 +109,6 @@ def closed_loop_dynamics(robot: ParallelRobot, motion: KinematicTrajectory,
         wrench_joints: joints whose reaction wrenches are computed (default: the
             robot's passive joints; ``"all"`` for every joint of the tree).
     """
-    from ..kinematics.solvers import batched_solve
     model = robot.model
     n, nv, m = len(motion.t), model.nv, robot.loops.rows
     na, dof = len(actuated), robot.dof
@@ -126,18 +126,7 @@ def closed_loop_dynamics(robot: ParallelRobot, motion: KinematicTrajectory,
     b, f_loc, Rj, pj = _rnea_pass(robot, motion, jids)
     if progress is not None:
         progress(n - 1)
-    K = A[:, :m]
-    rhs = np.zeros((n, A.shape[1], dof))
-    rhs[:, m:, :] = np.eye(dof)
-    G = batched_solve(A, rhs)                              # (n, nv, dof)
-    N = np.swapaxes(G[:, iv, :], 1, 2)                     # (n, dof, na)
-    r = np.einsum("kvd,kv->kd", G, b)
-    if m:
-        KKt = K @ np.swapaxes(K, 1, 2)
-        lam0 = np.linalg.solve(KKt, (K @ b[..., None]))[..., 0]
-        Lam = -np.linalg.solve(KKt, K[:, :, iv])
-    else:
-        lam0, Lam = np.zeros((n, 0)), np.zeros((n, 0, na))
+    G, N, r, lam0, Lam, sigma = kernels.projection(A, b, m, iv)
     # RNEA's joint wrenches (no loop forces) in world axes, about each joint origin
     w0 = np.concatenate([np.einsum("kjab,kjb->kja", Rj, f_loc[..., :3]),
                          np.einsum("kjab,kjb->kja", Rj, f_loc[..., 3:])], axis=2)
@@ -158,7 +147,6 @@ def closed_loop_dynamics(robot: ParallelRobot, motion: KinematicTrajectory,
             C[:, i, 3:, sl] = sign * (W[:, 3:] + np.cross(arm[:, :, None], W[:, :3], axis=1))
     w0 = w0 - (C @ lam0[:, None, :, None])[..., 0]
     Wt = -(C @ Lam[:, None])
-    sigma = np.linalg.svd(N, compute_uv=False)[:, -1]
     return ClosedLoopDynamics(tuple(actuated), motion.t, N, r, b, lam0, Lam, w0, Wt,
                               motion.v[:, iv], sigma, names)
 

@@ -98,3 +98,15 @@ def rnea(model: pin.Model, Q: np.ndarray, V: np.ndarray, A: np.ndarray, joint_id
     p = np.empty((n, nj, 3))
     core.rnea(Q, V, A, js, b, f, R, p, _threads(threads))
     return b, f, R, p
+
+
+def projection(A: np.ndarray, b: np.ndarray, m: int, iv: list[int], *,
+               threads: int | None = None):
+    """See :func:`parallel_dyn.kernels.python.projection`."""
+    A, b = _c(A), _c(b)
+    n, rows, nv = A.shape
+    d, na, iv = rows - m, len(iv), [int(i) for i in iv]
+    G, N, r = np.empty((n, nv, d)), np.empty((n, d, na)), np.empty((n, d))
+    lam0, Lam, sigma = np.empty((n, m)), np.empty((n, m, na)), np.empty(n)
+    _core.projection(A, b, int(m), iv, G, N, r, lam0, Lam, sigma, _threads(threads))
+    return G, N, r, lam0, Lam, sigma

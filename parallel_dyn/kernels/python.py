@@ -85,3 +85,36 @@ def rnea(model: pin.Model, Q: np.ndarray, V: np.ndarray, A: np.ndarray, joint_id
     T = np.array(T, dtype=float).reshape(n, nj, 4, 4)
     return (np.array(B, dtype=float).reshape(n, model.nv), np.array(Fw, dtype=float).reshape(n, nj, 6),
             T[:, :, :3, :3], T[:, :, :3, 3])
+
+
+def projection(A: np.ndarray, b: np.ndarray, m: int, iv: list[int], *,
+               threads: int | None = None):
+    """The loop projection of inverse dynamics for every sample (see dynamics.inverse).
+
+    Args:
+        A: [K; J_task], shape (n, m + d, nv); b: RNEA terms, shape (n, nv);
+        m: loop rows; iv: velocity indices of the actuated joints (na).
+    Returns:
+        G (n, nv, d): velocity basis A^-1 [0; I] (LU when A is square, else pinv);
+        N (n, d, na) = G[:, iv]^T; r (n, d) = G^T b; lam0 (n, m), Lam (n, m, na): the
+        loop forces lam = lam0 + Lam tau; sigma (n,): smallest singular value of N.
+    """
+    n, rows, nv = A.shape
+    d = rows - m
+    rhs = np.zeros((n, rows, d))
+    rhs[:, m:, :] = np.eye(d)
+    if rows == nv:
+        G = np.linalg.solve(A, rhs)
+    else:
+        G = np.linalg.pinv(A) @ rhs
+    N = np.swapaxes(G[:, iv, :], 1, 2)
+    r = np.einsum("kvd,kv->kd", G, b)
+    K = A[:, :m]
+    if m:
+        KKt = K @ np.swapaxes(K, 1, 2)
+        lam0 = np.linalg.solve(KKt, (K @ b[..., None]))[..., 0]
+        Lam = -np.linalg.solve(KKt, K[:, :, iv])
+    else:
+        lam0, Lam = np.zeros((n, 0)), np.zeros((n, 0, len(iv)))
+    sigma = np.linalg.svd(N, compute_uv=False)[:, -1]
+    return G, N, r, lam0, Lam, sigma
