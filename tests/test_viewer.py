@@ -25,8 +25,10 @@ import pytest
 from parallel_dyn.errors import ViewerError
 from parallel_dyn.dynamics.pipeline import inverse_dynamics
 from parallel_dyn.report.tables import write_inverse_dynamics
-from parallel_dyn.viewer.scene import (FORCE_RGB, TORQUE_SWEEP_DEG, ViewerMotion, export_html, load_motion,
-                                 scene_html)
+from parallel_dyn.viewer.arrows import TORQUE_SWEEP_DEG
+from parallel_dyn.viewer.colors import FORCE_RGB
+from parallel_dyn.viewer.export import export_html, scene_html
+from parallel_dyn.viewer.motion import ViewerMotion, load_motion
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 needs_chromium = pytest.mark.skipif(
@@ -135,7 +137,7 @@ def test_live_page_shows_the_robot_and_legend(rrr, rrr_motion, tmp_path):
     import json
     import urllib.request
 
-    from parallel_dyn.viewer.scene import LiveViewer
+    from parallel_dyn.viewer.live import LiveViewer
     with LiveViewer(rrr) as viewer:
         legend = viewer.play(rrr_motion[1], max_frames=40)
         with urllib.request.urlopen(viewer.url + "legend.json", timeout=10) as reply:
@@ -227,7 +229,7 @@ def test_joints_csv_multi_coordinate_joints(tmp_path):
     from parallel_dyn.importers.catalog import actuated_motion
     from parallel_dyn.importers.native import load_robot
     from parallel_dyn.report.tables import write_csv
-    from parallel_dyn.viewer.scene import read_joints_csv
+    from parallel_dyn.viewer.motion import read_joints_csv
     robot = load_robot("delta")
     motion = actuated_motion(robot, amplitude=0.05, samples=5)
     result = inverse_dynamics(robot, motion, "non-redundant")
@@ -291,7 +293,7 @@ def test_view_html_command_stdout_is_the_path(tmp_path):
 def test_view_html_target_checked_before_any_work(fivebar, tmp_path, capsys, monkeypatch):
     """A folder, or a file in a missing folder, as --html: one message, exit status 2,
     before the motion is loaded (which here would need a tracking of the spiral)."""
-    import parallel_dyn.viewer.scene as viewer
+    import parallel_dyn.viewer.motion as viewer
     from parallel_dyn.cli import main
 
     def no_work(*a, **k):
@@ -380,7 +382,7 @@ def test_live_viewer_leaves_no_server(sig, code):
 
 def test_image_checks_reject_a_robotless_view():
     """The screenshot checks above fail on what a broken render shows: the background."""
-    from parallel_dyn.viewer.scene import BACKGROUND_RGB, CHAIN_PALETTE
+    from parallel_dyn.viewer.colors import BACKGROUND_RGB, CHAIN_PALETTE
     top, bottom = (np.array(c) * 255 for c in BACKGROUND_RGB)
     ramp = np.linspace(0, 1, HEIGHT)[:, None, None]
     img = np.broadcast_to(top + (bottom - top) * ramp, (HEIGHT, WIDTH, 3)).astype(np.int16)
@@ -394,7 +396,7 @@ def test_mesh_visuals_are_kept(tmp_path):
     import re
 
     from parallel_dyn.importers.native import load_robot, robots_dir
-    from parallel_dyn.viewer.scene import visual_model
+    from parallel_dyn.viewer.geometry import visual_model
     folder = tmp_path / "meshbar"
     shutil.copytree(robots_dir() / "5bar", folder)
     (folder / "meshes").mkdir()

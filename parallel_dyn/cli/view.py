@@ -3,7 +3,9 @@
 Without ``--html`` a Meshcat server starts (its URL on stderr) and the command waits
 until Ctrl-C or SIGTERM; the server never outlives it. With ``--html`` one
 self-contained file is written and the command returns. stdout only ever carries
-the path of the written file.
+the path of the written file. ``--html`` refuses an existing file unless ``--force``
+is given, and never writes over one of the view's inputs (the robot's description
+files, the motion files being read), even with ``--force``.
 """
 from __future__ import annotations
 
@@ -23,7 +25,8 @@ def _positive(text: str) -> float:
 
 
 def add_parser(sub):
-    from ..viewer.scene import DEFAULT_MAX_FRAMES, DEFAULT_SPEED, GEOMETRY_STYLES
+    from ..viewer.geometry import GEOMETRY_STYLES
+    from ..viewer.playback import DEFAULT_MAX_FRAMES, DEFAULT_SPEED
     p = sub.add_parser(
         "view", help="show a robot (and a motion) in Meshcat, live or as a self-contained HTML file",
         description="Show ROBOT in the browser with Meshcat: live (the URL is printed on stderr; "
@@ -39,6 +42,9 @@ def add_parser(sub):
                         "or 'spiral' for the reference spiral; it is tracked again")
     p.add_argument("--html", metavar="FILE", help="write a self-contained HTML file instead of "
                                                   "starting a live viewer")
+    p.add_argument("--force", action="store_true",
+                   help="with --html: replace FILE if it exists (never one of the robot's or the "
+                        "motion's own files)")
     p.add_argument("--no-arrows", action="store_true", help="no force and torque arrows")
     p.add_argument("--speed", type=_positive, default=DEFAULT_SPEED,
                    help=f"playback speed, motion seconds per second (default {DEFAULT_SPEED})")
@@ -62,14 +68,25 @@ def run(args) -> int:
 
     from ..importers.catalog import resolve
     from ..errors import ParallelDynError
-    from ..viewer.scene import LiveViewer, check_html_path, export_html, load_motion
+    from ..viewer.export import check_html_path, export_html, folder_inputs
+    from ..viewer.motion import load_motion, motion_files
 
     if args.frames < 2:
         raise ParallelDynError(f"--frames must be at least 2, got {args.frames}")
     if args.trajectory is not None and args.motion is None:
         raise ParallelDynError("--trajectory only applies with --motion DIR")
-    if args.html is not None:
-        check_html_path(args.html)  # before loading or tracking anything
+    if args.force and args.html is None:
+        raise ParallelDynError("--force only applies with --html FILE")
+    if args.html is not None:  # before loading or tracking anything
+        inputs = {}
+        if Path(args.robot).is_file():
+            inputs[Path(args.robot)] = f"the description file of robot {args.robot}"
+        elif Path(args.robot).is_dir():
+            inputs.update(folder_inputs(args.robot, f"robot {args.robot}"))
+        if args.motion is not None:
+            inputs.update({p: "a motion file being read"
+                           for p in motion_files(args.motion, trajectory=args.trajectory).paths()})
+        check_html_path(args.html, force=args.force, inputs=inputs)
     robot = resolve(args.robot)
     motion = None
     if args.motion is not None:
@@ -81,7 +98,7 @@ def run(args) -> int:
     if args.html is not None:
         with progress("animation frames", n_frames) as advance:
             legend = export_html(robot, args.html, motion=motion, geometry=args.geometry,
-                                 progress=advance, **options)
+                                 force=args.force, progress=advance, **options)
         for line in legend.lines():
             info(line)
         hint = " (append #t=SECONDS to its URL to freeze the motion)" if motion is not None else ""
@@ -89,6 +106,7 @@ def run(args) -> int:
         print(Path(args.html))
         return 0
 
+    from ..viewer.live import LiveViewer
     with LiveViewer(robot, geometry=args.geometry, open_browser=args.open) as viewer:
         if motion is not None:
             with progress("animation frames", n_frames) as advance:
