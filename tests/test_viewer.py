@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import parallel_dyn.viewer as viewer_pkg
 from parallel_dyn.errors import ViewerError
 from parallel_dyn.dynamics.pipeline import inverse_dynamics
 from parallel_dyn.report.tables import write_inverse_dynamics
@@ -185,10 +186,128 @@ def test_bad_playback_arguments(rrr, rrr_motion):
 
 
 def test_viewer_import_is_light():
-    code = ("import sys, parallel_dyn.viewer.scene, parallel_dyn.cli.view; "
+    """Importing the package, every module of it and the command imports neither meshcat
+    nor pinocchio.visualize; the package's names load on first use."""
+    modules = sorted(p.stem for p in Path(viewer_pkg.__file__).parent.glob("*.py")
+                     if p.stem not in ("__init__", "server_boot"))
+    assert {"motion", "geometry", "arrows", "scene", "export", "live"} <= set(modules)
+    code = ("import sys, importlib, parallel_dyn.viewer as v, parallel_dyn.cli.view; "
+            f"[importlib.import_module('parallel_dyn.viewer.' + m) for m in {modules!r}]; "
+            "names = [getattr(v, n) for n in v.__all__]; "
             "bad = [m for m in ('meshcat', 'pinocchio.visualize') if m in sys.modules]; "
             "sys.exit(1 if bad else 0)")
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
+
+
+def test_no_module_of_the_package_is_long():
+    for path in Path(viewer_pkg.__file__).parent.glob("*.py"):
+        n = len(path.read_text(encoding="utf-8").splitlines())
+        assert n <= 500, f"{path.name} has {n} lines (one concept per module, about 500 at most)"
+
+
+def _scene_data(page: str) -> list:
+    """The scene commands embedded in a page, decoded, with Meshcat's random uuids
+    replaced by their order of appearance (two exports of one view compare equal)."""
+    import base64
+    import json
+    import re
+
+    import umsgpack
+    blobs = json.loads(re.search(r"var commands = (\[.*?\]);", page, re.S).group(1))
+    uuid_re = re.compile(r"^[0-9a-f]{8}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{12}$")
+    seen: dict[str, str] = {}
+
+    def norm(x):
+        if isinstance(x, dict):
+            return {k: norm(v) for k, v in x.items()}
+        if isinstance(x, (list, tuple)):
+            return [norm(v) for v in x]
+        if isinstance(x, str) and uuid_re.match(x):
+            return seen.setdefault(x, f"uuid{len(seen)}")
+        return x
+    return norm([umsgpack.unpackb(base64.b64decode(b)) for b in blobs])
+
+
+def test_scene_data_is_reproducible_and_arrows_follow_the_motion(rrr, rrr_motion):
+    """Two exports of one view embed the same scene (what makes a before/after
+    comparison of the export possible); the arrows are in it, and the page differs
+    from one of another motion."""
+    page1, _ = scene_html(rrr, motion=rrr_motion[1], max_frames=5)
+    page2, _ = scene_html(rrr, motion=rrr_motion[1], max_frames=5)
+    data = _scene_data(page1)
+    assert data == _scene_data(page2)
+    paths = {c.get("path", "") for c in data}
+    assert any("/arrows/force_B1/" in p for p in paths) and any("/arrows/torque_A1/arc0" in p for p in paths)
+    page3, _ = scene_html(rrr, motion=rrr_motion[1], max_frames=5, arrows=False)
+    assert not any("/arrows/" in c.get("path", "") for c in _scene_data(page3))
+
+
+def test_live_scene_drops_the_arrows_of_an_earlier_motion(rrr, rrr_motion):
+    """A live view that plays a motion with arrows, then one without (or a pose), keeps
+    no arrows of the first (the scene tree is what the browser gets)."""
+    import meshcat
+
+    from parallel_dyn.viewer.export import RecordingWindow
+    from parallel_dyn.viewer.scene import Scene, prepare
+    window = RecordingWindow()
+    scene = Scene(meshcat.Visualizer(window=window), rrr)
+    prepare(scene, rrr_motion[1])
+    assert "arrows" in window.tree["meshcat"]["parallel_dyn"]
+    prepare(scene, rrr_motion[1], arrows=False)
+    assert "arrows" not in window.tree["meshcat"]["parallel_dyn"] and scene.arrows is None
+    prepare(scene, rrr_motion[1])
+    prepare(scene, None)
+    assert "arrows" not in window.tree["meshcat"]["parallel_dyn"]
+
+
+# ---------------------------------------------------------------------------------------
+# Templates: package data files, rendered strictly
+# ---------------------------------------------------------------------------------------
+def test_templates_are_package_data():
+    """Every template file is read through importlib.resources, is listed by the
+    package-data patterns of pyproject.toml (so wheels carry it), and is used."""
+    import fnmatch
+    from importlib import resources
+
+    from parallel_dyn.viewer import pages
+    folder = Path(pages.__file__).parent / "templates"
+    on_disk = sorted(p.name for p in folder.iterdir() if p.is_file())
+    assert on_disk == sorted(pages.TEMPLATES)
+    for name in pages.TEMPLATES:
+        text = resources.files("parallel_dyn.viewer").joinpath("templates", name).read_text("utf-8")
+        assert pages.template(name) == text == (folder / name).read_text(encoding="utf-8")
+    tomllib = pytest.importorskip("tomllib")
+    pyproject = Path(__file__).resolve().parents[1] / "pyproject.toml"
+    config = tomllib.loads(pyproject.read_text(encoding="utf-8"))["tool"]["setuptools"]
+    assert "parallel_dyn.viewer" in config["packages"]
+    patterns = config["package-data"]["parallel_dyn.viewer"]
+    for name in on_disk:
+        assert any(fnmatch.fnmatch(f"templates/{name}", p) for p in patterns), \
+            f"templates/{name} is not in [tool.setuptools.package-data]: {patterns}"
+
+
+def test_pages_fill_every_placeholder(rrr_html):
+    from parallel_dyn.viewer import pages
+    text = rrr_html[0].read_text(encoding="utf-8")
+    js = pages.viewer_js()
+    assert text.count(js) == 1
+    rest = text.replace(js, "")
+    assert "{{" not in rest and "{#" not in rest
+    assert pages.template("timing.js") in rest and pages.template("style.css") in rest
+    live = pages.live_page(title="parallel_dyn: <x>")
+    assert "{{" not in live and "{#" not in live and "<title>parallel_dyn: &lt;x&gt;</title>" in live
+    assert 'src="main.min.js"' in live and pages.template("timing.js") in live
+
+
+def test_render_refuses_missing_and_unused_values():
+    from parallel_dyn.viewer.pages import render, template
+    assert render("{# note #}\na{{ x }}b{{y}}", {"x": "{{ y }}", "y": "2"}) == "a{{ y }}b2"
+    with pytest.raises(ViewerError, match=r"no value for \['y'\]"):
+        render("{{ x }}{{ y }}", {"x": "1"})
+    with pytest.raises(ViewerError, match=r"no placeholder for \['z'\]"):
+        render("{{ x }}", {"x": "1", "z": "2"})
+    with pytest.raises(ViewerError, match="unknown viewer template 'nope.html'; templates: page.html"):
+        template("nope.html")
 
 
 # ---------------------------------------------------------------------------------------
@@ -278,6 +397,40 @@ def test_load_motion_rejects_mismatches(rrr, fivebar, rrr_motion, tmp_path):
         load_motion(rrr, tmp_path / "nowhere")
 
 
+def test_motion_files_go_through_the_one_csv_reader(rrr, rrr_motion, tmp_path, monkeypatch):
+    """joints.csv, torques.csv and joint_forces.csv are read by fileio.read_time_table
+    (its messages: file, line and column named; blank lines skipped); the viewer
+    only picks the columns, and refuses a column named twice."""
+    import parallel_dyn.fileio as fileio
+    import parallel_dyn.viewer.motion as motion_module
+    result, _ = rrr_motion
+    write_inverse_dynamics(result, tmp_path, plots=False)
+    _write_joints(rrr, result, tmp_path / "joints.csv")
+    read = []
+
+    def spy(path, what, error, select):
+        read.append(Path(path).name)
+        return fileio.read_time_table(path, what, error, select)
+    monkeypatch.setattr(motion_module, "read_time_table", spy)
+    m = load_motion(rrr, tmp_path)
+    assert sorted(read) == ["joint_forces.csv", "joints.csv", "torques.csv"]
+    np.testing.assert_allclose(m.q, result.motion.q, atol=1e-12)
+    lines = (tmp_path / "torques.csv").read_text().splitlines()
+    (tmp_path / "torques.csv").write_text("\n".join([lines[0], "", *lines[1:], ""]) + "\n")
+    np.testing.assert_array_equal(load_motion(rrr, tmp_path).tau, m.tau)  # blank lines skipped
+    bad = lines[:]
+    bad[3] = ",".join(v if k != 2 else "x" for k, v in enumerate(bad[3].split(",")))
+    (tmp_path / "torques.csv").write_text("\n".join(bad) + "\n")
+    with pytest.raises(ViewerError, match=r"torques.csv, line 4: column 'A2' is not a number"):
+        load_motion(rrr, tmp_path)
+    (tmp_path / "torques.csv").write_text("\n".join([lines[0] + ",A1", *(r + ",0" for r in lines[1:])]) + "\n")
+    with pytest.raises(ViewerError, match=r"column\(s\) \['A1'\] appear more than once"):
+        load_motion(rrr, tmp_path)
+    (tmp_path / "torques.csv").write_text("\n".join(lines[:2]) + "\n")
+    with pytest.raises(ViewerError, match="has 1 row"):
+        load_motion(rrr, tmp_path)
+
+
 # ---------------------------------------------------------------------------------------
 # The command: stdout clean, the live server never outlives it
 # ---------------------------------------------------------------------------------------
@@ -293,12 +446,8 @@ def test_view_html_command_stdout_is_the_path(tmp_path):
 def test_view_html_target_checked_before_any_work(fivebar, tmp_path, capsys, monkeypatch):
     """A folder, or a file in a missing folder, as --html: one message, exit status 2,
     before the motion is loaded (which here would need a tracking of the spiral)."""
-    import parallel_dyn.viewer.motion as viewer
     from parallel_dyn.cli import main
-
-    def no_work(*a, **k):
-        raise AssertionError("the motion was loaded before the --html target was checked")
-    monkeypatch.setattr(viewer, "load_motion", no_work)
+    _no_motion_loading(monkeypatch)
     folder = tmp_path / "somedir"
     folder.mkdir()
     for target, match in ((folder, "it is a folder; give a file path"),
@@ -310,6 +459,101 @@ def test_view_html_target_checked_before_any_work(fivebar, tmp_path, capsys, mon
     assert list(folder.iterdir()) == []
     with pytest.raises(ViewerError, match="it is a folder"):
         export_html(fivebar, folder)
+
+
+def _no_motion_loading(monkeypatch):
+    import parallel_dyn.viewer.motion as motion_module
+
+    def no_work(*a, **k):
+        raise AssertionError("the motion was loaded before the --html target was checked")
+    monkeypatch.setattr(motion_module, "load_motion", no_work)
+
+
+def test_view_html_refuses_an_existing_file_without_force(rrr_motion, tmp_path, capsys, monkeypatch):
+    """An existing FILE: one message naming it and --force, exit status 2, before the
+    motion is loaded, and the file untouched; with --force it is replaced."""
+    from parallel_dyn.cli import main
+    result, _ = rrr_motion
+    write_inverse_dynamics(result, tmp_path / "mf", plots=False)
+    target = tmp_path / "notes.html"
+    target.write_bytes(b"my own notes\n")
+    before = target.stat()
+    with monkeypatch.context() as m:
+        _no_motion_loading(m)
+        assert main(["view", "3rrr", "--motion", str(tmp_path / "mf"), "--trajectory", "spiral",
+                     "--html", str(target)]) == 2
+    err = capsys.readouterr().err
+    assert str(target) in err and "exists" in err and "--force" in err and "Traceback" not in err
+    assert target.read_bytes() == b"my own notes\n" and target.stat().st_mtime_ns == before.st_mtime_ns
+    with pytest.raises(ViewerError, match="the file exists; give --force"):
+        export_html(_load("3rrr"), target)
+    assert target.read_bytes() == b"my own notes\n"
+    assert main(["view", "5bar", "--html", str(target), "--force"]) == 0
+    assert target.read_text(encoding="utf-8").startswith("<!DOCTYPE html>")
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == [], "a temporary file was left"
+    assert main(["view", "5bar", "--force"]) == 2
+    assert "--force only applies with --html" in capsys.readouterr().err
+
+
+def _load(name_or_folder):
+    from parallel_dyn.importers.native import load_robot
+    return load_robot(name_or_folder)
+
+
+def test_view_html_never_writes_over_an_input(rrr, rrr_motion, tmp_path, capsys):
+    """Not even with --force: the robot's robot.urdf and robot.yaml (a folder, or a
+    built-in robot), a link to one of them, the motion CSVs being read."""
+    from parallel_dyn.cli import main
+    from parallel_dyn.importers.native import robots_dir
+    from parallel_dyn.viewer.export import protected_inputs
+    folder = tmp_path / "bar5"
+    shutil.copytree(robots_dir() / "5bar", folder)
+    (tmp_path / "link.html").symlink_to(folder / "robot.urdf")
+    result, _ = rrr_motion
+    mode = tmp_path / "mf"
+    write_inverse_dynamics(result, mode, plots=False)
+    _write_joints(rrr, result, tmp_path / "joints.csv")
+    snapshot = {p: p.read_bytes() for p in [*folder.rglob("*"), *mode.iterdir(), tmp_path / "joints.csv"]
+                if p.is_file()}
+    cases = [(["view", str(folder)], folder / "robot.urdf", "one of the files of robot"),
+             (["view", str(folder)], folder / "robot.yaml", "one of the files of robot"),
+             (["view", str(folder)], tmp_path / "link.html", "one of the files of robot"),
+             (["view", "3rrr", "--motion", str(mode)], mode / "torques.csv", "a motion file being read"),
+             (["view", "3rrr", "--motion", str(mode)], mode / "joint_forces.csv", "a motion file being read"),
+             (["view", "3rrr", "--motion", str(mode)], tmp_path / "joints.csv", "a motion file being read"),
+             (["view", "3rrr", "--motion", str(mode)], mode / "summary.json", "a motion file being read")]
+    for argv, target, role in cases:
+        for force in ([], ["--force"]):
+            assert main([*argv, "--html", str(target), *force]) == 2, (argv, target, force)
+            err = capsys.readouterr().err
+            assert str(target) in err and "Traceback" not in err, err
+            assert role in err and "never written over, even with --force" in err, err
+    assert {p: p.read_bytes() for p in snapshot} == snapshot
+    # the library checks again once robot and motion are loaded (a catalog name is
+    # not a path the command can check first): the built-in robot's own files
+    inputs = protected_inputs(rrr)
+    assert robots_dir() / "3rrr" / "robot.urdf" in inputs and robots_dir() / "3rrr" / "robot.yaml" in inputs
+    robot = _load(folder)
+    with pytest.raises(ViewerError, match="never written over"):
+        export_html(robot, folder / "robot.urdf", force=True)
+    motion = load_motion(rrr, mode)
+    assert set(motion.sources) == {mode / "summary.json", mode / "torques.csv",
+                                   mode / "joint_forces.csv", tmp_path / "joints.csv"}
+    with pytest.raises(ViewerError, match="a motion file being read"):
+        export_html(rrr, mode / "torques.csv", motion=motion, force=True)
+    assert {p: p.read_bytes() for p in snapshot} == snapshot
+
+
+def test_a_file_that_appears_meanwhile_is_not_replaced(tmp_path):
+    """Without --force the page is published in one step that fails if the name is
+    taken (checked first, but another program may write it during the export)."""
+    from parallel_dyn.viewer.export import _write_new
+    target = tmp_path / "v.html"
+    _write_new(target, "<p>one</p>")
+    assert target.read_text() == "<p>one</p>"
+    with pytest.raises(ViewerError, match="the file exists; give --force"):
+        _write_new(target, "<p>two</p>")
+    assert target.read_text() == "<p>one</p>" and sorted(p.name for p in tmp_path.iterdir()) == ["v.html"]
 
 
 def _marked_processes(marker: bytes) -> list[int]:

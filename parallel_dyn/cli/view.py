@@ -63,13 +63,42 @@ def add_parser(sub):
     return p
 
 
+def _known_inputs(args) -> dict:
+    """The files the view will read, as far as they are known before loading anything:
+    the robot's description (a path, or a catalog entry's folder) and the motion files."""
+    from pathlib import Path
+
+    from ..errors import ParallelDynError
+    from ..importers.catalog import find_entry
+    from ..viewer.export import folder_inputs
+    from ..viewer.motion import motion_files
+
+    what = f"robot '{args.robot}'"
+    source = Path(args.robot)
+    if not source.exists():
+        try:
+            source = find_entry(args.robot).path
+        except ParallelDynError:  # reported by the loader, with the valid names
+            source = None
+    inputs = {}
+    if source is not None and source.is_file():
+        inputs.update(folder_inputs(source.parent, what))
+        inputs[source] = f"the description file of {what}"
+    elif source is not None and source.is_dir():
+        inputs.update(folder_inputs(source, what))
+    if args.motion is not None:
+        inputs.update({p: "a motion file being read"
+                       for p in motion_files(args.motion, trajectory=args.trajectory).paths()})
+    return inputs
+
+
 def run(args) -> int:
     from pathlib import Path
 
     from ..importers.catalog import resolve
     from ..errors import ParallelDynError
-    from ..viewer.export import check_html_path, export_html, folder_inputs
-    from ..viewer.motion import load_motion, motion_files
+    from ..viewer.export import check_html_path, export_html
+    from ..viewer.motion import load_motion
 
     if args.frames < 2:
         raise ParallelDynError(f"--frames must be at least 2, got {args.frames}")
@@ -78,15 +107,7 @@ def run(args) -> int:
     if args.force and args.html is None:
         raise ParallelDynError("--force only applies with --html FILE")
     if args.html is not None:  # before loading or tracking anything
-        inputs = {}
-        if Path(args.robot).is_file():
-            inputs[Path(args.robot)] = f"the description file of robot {args.robot}"
-        elif Path(args.robot).is_dir():
-            inputs.update(folder_inputs(args.robot, f"robot {args.robot}"))
-        if args.motion is not None:
-            inputs.update({p: "a motion file being read"
-                           for p in motion_files(args.motion, trajectory=args.trajectory).paths()})
-        check_html_path(args.html, force=args.force, inputs=inputs)
+        check_html_path(args.html, force=args.force, inputs=_known_inputs(args))
     robot = resolve(args.robot)
     motion = None
     if args.motion is not None:

@@ -135,7 +135,7 @@ def folder_inputs(folder: str | Path, what: str) -> dict[Path, str]:
     if (folder / "robot.yaml").is_file():
         for root, _, names in os.walk(folder):
             for n in names:
-                out[Path(root) / n] = f"a file of {what} (its folder {folder})"
+                out[Path(root) / n] = f"one of the files of {what} (folder {folder})"
                 if len(out) >= _MAX_LISTED:
                     return out
         return out
