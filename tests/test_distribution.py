@@ -39,9 +39,9 @@ def test_min_force_has_the_smallest_passive_force_sum_at_every_sample(results):
 
 
 def test_min_power_uses_the_least_power_at_every_sample(results):
-    ref = results["min-power"].power()
+    ref = results["min-power"].power_objective()
     for obj in ("min-force", "min-norm"):
-        other = results[obj].power()
+        other = results[obj].power_objective()
         # regularisation eps = 1e-6 of the largest rate^2 bounds the excess
         assert np.all(ref <= other * (1 + 1e-5) + 1e-12 * other.max()), obj
     # the non-redundant torques have tau_A3 = 0: compare on the rates of A1, A2 only

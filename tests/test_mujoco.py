@@ -182,8 +182,43 @@ def test_cli_verify(tmp_path):
         header = fh.readline().strip().split(",")
     assert header[:3] == ["t", "x_plan", "y_plan"]
     assert {"ex_pinocchio", "ey_mujoco", "loop_mujoco"} <= set(header)
-    assert (out / "fig10_tracking.png").stat().st_size > 10_000
+    assert (out / "tracking.png").stat().st_size > 10_000
     assert (out / "torques.csv").exists()
+    assert "paper_adams_error_m" not in summary  # the paper's comparison lives in its study
+    assert summary["missed_targets"] == []
+
+
+def test_cli_verify_names_a_missed_target(tmp_path):
+    """A target too tight to meet: exit 3, and stderr names mode, engine, value and target
+    (the replay's true error, about 1e-11 m on this motion, is above 1e-15)."""
+    out = tmp_path / "ver"
+    r = cli("verify", "5bar", "--trajectory", str(_fivebar_csv(tmp_path)), "--distribution",
+            "non-redundant", "--engines", "pinocchio", "--ee-tolerance", "1e-15",
+            "--no-plots", "-o", out)
+    assert r.returncode == 3, r.stderr
+    summary = json.loads((out / "verify.json").read_text())
+    assert summary["targets"]["ee_error_m_or_rad"] == 1e-15
+    missed = summary["missed_targets"]
+    assert missed and all("non-redundant, pinocchio: end-effector error" in m for m in missed)
+    worst = max(summary["modes"]["non-redundant"]["engines"]["pinocchio"]["max_error"].values())
+    assert worst > 1e-15 and f"{worst:.3e}" in r.stderr and "--ee-tolerance" in r.stderr
+    bad = cli("verify", "5bar", "--trajectory", "spiral", "--distribution", "non-redundant",
+              "--loop-tolerance", "-1", "-o", tmp_path / "bad")
+    assert bad.returncode == 2 and "loop_residual must be a positive" in bad.stderr
+    assert not (tmp_path / "bad").exists()
+
+
+def _fivebar_csv(tmp_path):
+    """A short circle of the 5-bar around its home point, as a trajectory CSV."""
+    from conftest import circle
+
+    from parallel_dyn.importers.native import load_robot
+    robot = load_robot("5bar")
+    traj = circle(robot.working_mode().task, 0.01, n=41, duration=0.2)
+    header, table = traj.to_csv_rows()
+    path = tmp_path / "circle.csv"
+    np.savetxt(path, table, delimiter=",", header=",".join(header), comments="")
+    return path
 
 
 def cli_with_tty_stderr(*args):
@@ -234,7 +269,7 @@ def test_cli_verify_missed_target_exits_3(tmp_path):
     r = cli("verify", "3rrr", "--trajectory", "spiral", "--distribution", "min-force",
             "--engines", "mujoco", "--mujoco-dt", "2e-3", "--no-plots", "-o", out)
     assert r.returncode == 3, r.stderr
-    assert "NOT met" in r.stderr
+    assert "target missed: min-force, mujoco:" in r.stderr
     summary = json.loads((out / "verify.json").read_text())
     assert summary["all_targets_met"] is False
     run = summary["modes"]["min-force"]["engines"]["mujoco"]

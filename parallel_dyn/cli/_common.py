@@ -1,4 +1,11 @@
-"""Helpers shared by the sub-commands: progress bars and status lines on stderr."""
+"""Helpers shared by the sub-commands: progress bars, status lines, the stdout policy.
+
+The stdout policy, for every command: stdout carries data only. Commands that write
+files print nothing there unless ``--json`` is given, which prints one JSON document
+(the output folder and the key figures); query commands (``list``, ``check``,
+``info``) print their report there, as JSON with ``--json``. Progress bars, status
+lines, warnings and errors go to stderr.
+"""
 from __future__ import annotations
 
 import sys
@@ -6,26 +13,41 @@ from contextlib import contextmanager
 
 
 @contextmanager
-def progress(description: str, total: int):
+def progress(description: str, total: int, *, stages=None):
     """A rich progress bar on stderr when it is a terminal; silent otherwise.
 
     Yields a callable ``advance(k)``: with an int, k is the index of the item just
     done (items done = k + 1); with no argument or anything else (a stage name),
     one more item is done. The library's ``progress=`` callbacks follow this.
+
+    Args:
+        description: what the bar measures.
+        total: number of items.
+        stages: optional names of the items, shape (total,): the bar shows the name of
+            the stage under way ("description: stage"), so a long last stage is seen.
     """
     if not sys.stderr.isatty():
         yield lambda k=None: None
         return
+    names = list(stages) if stages is not None else None
+
+    def label(done: int) -> str:
+        if names and done < len(names):
+            return f"{description}: {names[done]}"
+        return description
     from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
     with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
                   TimeRemainingColumn(), console=Console(stderr=True), transient=True) as bar:
-        task = bar.add_task(description, total=total)
+        task = bar.add_task(label(0), total=total)
+
         def advance(k=None):
             if not isinstance(k, int):
                 bar.advance(task)
             else:
                 bar.update(task, completed=k + 1)
+            done = int(bar.tasks[0].completed)
+            bar.update(task, description=label(done))
         yield advance
 
 
@@ -41,6 +63,19 @@ ROBOT_HELP = ("a catalog name (parallel-dyn list), a robot folder, or an MJCF .x
 def add_robot_argument(p) -> None:
     """The positional ROBOT argument every robot command takes."""
     p.add_argument("robot", help=ROBOT_HELP)
+
+
+def add_json_argument(p, what: str = "a JSON summary (output folder, key figures)") -> None:
+    """The --json flag of the stdout policy (see the module docstring)."""
+    p.add_argument("--json", action="store_true", help=f"print {what} on stdout")
+
+
+def emit_json(obj) -> None:
+    """Print one strict JSON document on stdout (non-finite numbers as null)."""
+    import json
+
+    from ..report.tables import strict_json
+    print(json.dumps(strict_json(obj), indent=2, allow_nan=False))
 
 
 def add_output_argument(p, what: str = "output folder") -> None:

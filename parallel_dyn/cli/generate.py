@@ -14,6 +14,8 @@ def add_parser(sub):
     p.add_argument("--density", type=float, help="bar density [kg/m^3]")
     p.add_argument("--mass", type=float, help="end-effector point mass [kg]")
     p.add_argument("--pivots", help="base pivots as JSON, e.g. '[[0,0.289],[0.25,-0.144],[-0.25,-0.144]]' [m]")
+    from ._common import add_json_argument
+    add_json_argument(p, "the output folder as JSON")
     return p
 
 
@@ -55,5 +57,8 @@ def run(args) -> int:
         except ValueError as exc:
             raise ParallelDynError(f"these parameters do not assemble: {exc}") from None
         load_robot(folder)  # the generated robot must load and assemble
-    print(args.output)
+    from ._common import emit_json, info
+    info(f"wrote {args.kind} to {args.output}")
+    if args.json:
+        emit_json({"output": str(args.output), "kind": args.kind})
     return 0

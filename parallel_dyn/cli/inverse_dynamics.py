@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ._common import add_output_argument, add_robot_argument, info, progress
+from ._common import add_json_argument, add_output_argument, add_robot_argument, info, progress
 
 
 def add_parser(sub):
@@ -21,6 +21,7 @@ def add_parser(sub):
     p.add_argument("--working-mode", help="working mode name (default: the robot's first)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     add_output_argument(p)
+    add_json_argument(p, "summary.json's content")
     return p
 
 
@@ -40,6 +41,9 @@ def run(args) -> int:
         result = inverse_dynamics(robot, traj, args.distribution, actuation=args.actuation,
                                   working_mode=args.working_mode, progress=advance)
     with output_directory(args.output) as stage:
-        write_inverse_dynamics(result, stage, plots=not args.no_plots, robot=robot)
+        summary = write_inverse_dynamics(result, stage, plots=not args.no_plots, robot=robot)
     info(f"wrote torques.csv, joint_forces.csv, joints.csv, summary.json to {Path(args.output)}")
+    if args.json:
+        from ._common import emit_json
+        emit_json({"output": str(args.output), **(summary or {})})
     return 0

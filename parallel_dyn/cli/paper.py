@@ -1,10 +1,7 @@
 """``parallel-dyn paper -o DIR``: the paper's 3-RRR study, end to end."""
 from __future__ import annotations
 
-import json
-
-
-from ._common import add_output_argument
+from ._common import add_json_argument, add_output_argument
 
 
 def add_parser(sub):
@@ -18,25 +15,27 @@ def add_parser(sub):
     p.add_argument("--no-svg", action="store_true", help="PNG figures only")
     p.add_argument("--no-verification", action="store_true",
                    help="skip section 6 (the replay in our simulator and MuJoCo)")
+    add_json_argument(p, "the ratios between modes and the peak torques as JSON")
     return p
 
 
 def run(args) -> int:
     from ..errors import ParallelDynError
     from ..fileio import check_output_directory, output_directory
-    from ..studies.paper import PAPER_MODES, run_paper_study
-    from ._common import info, progress
+    from ..studies.paper import PAPER_STAGES, run_paper_study
+    from ._common import emit_json, info, progress
     if args.samples < 2:
         raise ParallelDynError(f"--samples must be at least 2, got {args.samples}")
     check_output_directory(args.output)
-    with progress("paper study: distribution modes", len(PAPER_MODES)) as advance, \
+    with progress("paper study", len(PAPER_STAGES), stages=PAPER_STAGES) as advance, \
             output_directory(args.output) as stage:
         summary = run_paper_study(stage, samples=args.samples, svg=not args.no_svg,
                                   verification=not args.no_verification, progress=advance)
     r = summary["ratios"]
     info(f"wrote the study to {args.output}")
-    print(json.dumps({"ratios": r, "peaks_N_m": {m: s["max_torque_peak_N_m"]
-                                                  for m, s in summary["modes"].items()}}, indent=2))
+    if args.json:
+        emit_json({"output": str(args.output), "ratios": r,
+                   "peaks_N_m": {m: s["max_torque_peak_N_m"] for m, s in summary["modes"].items()}})
     ver = summary.get("verification")
     if ver is not None and not ver["all_targets_met"]:
         worst = {m: v["pinocchio"]["max_error_mm"] for m, v in ver.items()

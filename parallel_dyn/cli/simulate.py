@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ._common import add_output_argument, add_robot_argument, info
+from ._common import add_json_argument, add_output_argument, add_robot_argument, info
 
 
 def add_parser(sub):
@@ -14,6 +14,7 @@ def add_parser(sub):
     add_robot_argument(p)
     p.add_argument("--torques", required=True, help="torques CSV: t and one column per actuated joint")
     add_output_argument(p)
+    add_json_argument(p, "summary.json's content")
     p.add_argument("--engine", choices=("pinocchio", "mujoco"), default="pinocchio",
                    help="our simulator (default) or MuJoCo on the exported MJCF model")
     p.add_argument("--dt", type=float, help="largest step [s] (default: the torque sample interval "
@@ -44,6 +45,7 @@ def run(args) -> int:
     from ..fileio import check_output_directory, output_directory
     from ..simulation.engine import load_torques_csv, rest_state, simulate
     from ..report.tables import write_csv, write_json
+    from ..units import M_TO_MM, milli_unit
     check_output_directory(args.output)  # before any work
     robot = resolve(args.robot)
     if args.dt is not None and not args.dt > 0:
@@ -109,10 +111,13 @@ def run(args) -> int:
     with output_directory(args.output) as stage:
         write_csv(stage / "simulation.csv", header, np.column_stack(cols))
         write_json(stage / "summary.json", summary)
+    if args.json:
+        from ._common import emit_json
+        emit_json({"output": str(args.output), **summary})
     msg = f"max loop residual {result.max_loop_residual:.3e}"
     if plan is not None:
         msg += ", max end-effector error " + ", ".join(
-            f"{c} {v * 1e3:.3e} {'mrad' if c.startswith('r') else 'mm'}"
+            f"{c} {v * M_TO_MM:.3e} {milli_unit(c)}"
             for c, v in summary["max_error"].items())
     info(f"wrote simulation.csv, summary.json to {Path(args.output)} ({msg})")
     return 0

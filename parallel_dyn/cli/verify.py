@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ._common import add_output_argument, add_robot_argument, info
+from ._common import add_json_argument, add_output_argument, add_robot_argument, info
 
 
 def add_parser(sub):
@@ -15,7 +15,7 @@ def add_parser(sub):
     p = sub.add_parser("verify", help="replay inverse-dynamics torques in our simulator and MuJoCo",
                        description="Inverse dynamics of ROBOT along a trajectory, then an open-loop "
                                    "replay of the torques in our simulator and in MuJoCo: writes "
-                                   "DIR/tracking.csv, DIR/verify.json, DIR/fig10_tracking.png and "
+                                   "DIR/tracking.csv, DIR/verify.json, DIR/tracking.png and "
                                    "the replayed torques. Exit status 0 when every target is "
                                    "met, 3 when one is missed (files written), 2 on bad input.")
     add_robot_argument(p)
@@ -32,8 +32,20 @@ def add_parser(sub):
                    help="comma-separated engines (default: pinocchio,mujoco)")
     p.add_argument("--dt", type=float, help="our largest step [s] (default: the sample interval)")
     p.add_argument("--mujoco-dt", type=float, help="MuJoCo's largest step [s] (default 1e-4)")
+    from ..tolerances import (EE_ERROR_TARGET, ENGINE_AGREEMENT_TARGET, ID_AGREEMENT_TARGET,
+                              LOOP_RESIDUAL_TARGET)
+    for flag, default, what in (
+            ("--ee-tolerance", EE_ERROR_TARGET, "end-effector error target [m or rad]"),
+            ("--loop-tolerance", LOOP_RESIDUAL_TARGET, "loop residual target [m, rad]"),
+            ("--engine-tolerance", ENGINE_AGREEMENT_TARGET,
+             "largest distance between the two engines' replays [m or rad]"),
+            ("--id-tolerance", ID_AGREEMENT_TARGET,
+             "MuJoCo's projected dynamics against our torques [relative]")):
+        p.add_argument(flag, type=float, default=default, metavar="TOL",
+                       help=f"{what} (default {default:g})")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG")
     add_output_argument(p)
+    add_json_argument(p, "verify.json's content")
     return p
 
 
@@ -44,7 +56,8 @@ def run(args) -> int:
     from ..fileio import check_output_directory, output_directory
     from ..report.tables import torques_table, write_csv
     from ..trajectories.base import load_trajectory_csv, reference_spiral
-    from ..studies.verify import milli_unit, verify, write_verification
+    from ..studies.verify import VerificationTargets, verify, write_verification
+    from ..units import M_TO_MM, milli_unit
     from ._common import progress
     engines = tuple(e.strip() for e in args.engines.split(",") if e.strip())
     bad = [e for e in engines if e not in ("pinocchio", "mujoco")]
@@ -58,22 +71,30 @@ def run(args) -> int:
     robot = resolve(args.robot)
     traj = reference_spiral() if args.trajectory == "spiral" else \
         load_trajectory_csv(args.trajectory, robot.task.coordinates)
+    targets = VerificationTargets(ee_error=args.ee_tolerance, loop_residual=args.loop_tolerance,
+                                  engine_agreement=args.engine_tolerance,
+                                  id_agreement=args.id_tolerance)
     with progress("verify", len(modes)) as advance:
         report = verify(robot, traj, modes, actuation=args.actuation,
                         working_mode=args.working_mode, engines=engines, dt=args.dt,
-                        mujoco_dt=args.mujoco_dt, progress=advance)
+                        mujoco_dt=args.mujoco_dt, targets=targets, progress=advance)
     with output_directory(args.output) as stage:
         summary = write_verification(report, stage, primary=modes[0], plot=not args.no_plots)
         for mode, mv in report.modes.items():
             name = "torques.csv" if mode == modes[0] else f"torques_{mode}.csv"
             write_csv(stage / name, *torques_table(mv.inverse))
     for mode, s in summary["modes"].items():
-        parts = [f"{e}: " + ", ".join(f"{c} {v * 1e3:.3e} {milli_unit(c)}"
+        parts = [f"{e}: " + ", ".join(f"{c} {v * M_TO_MM:.3e} {milli_unit(c)}"
                                       for c, v in r["max_error"].items())
                  + f", loop {r['max_loop_residual']:.3e}" for e, r in s["engines"].items()]
         info(f"{mode}: " + "; ".join(parts))
     info(f"wrote tracking.csv, verify.json to {Path(args.output)}")
+    if args.json:
+        from ._common import emit_json
+        emit_json({"output": str(args.output), **summary})
     if not summary["all_targets_met"]:
-        info("some verification targets are NOT met: see verify.json")
+        for line in summary["missed_targets"]:
+            info(f"target missed: {line}")
+        info(f"details in {Path(args.output) / 'verify.json'}")
         return 3  # the command ran, its verdict is negative
     return 0

@@ -3,7 +3,7 @@
 Writes ``workspace.csv`` (one row per grid point: the two axes, reachable, the
 type I measure, and per actuation set the type II measure, its determinant and the
 conditioning index), ``workspace.png`` (one panel per actuation set, type II
-singular curves in red) and ``workspace.json`` (a summary, also printed).
+singular curves in red) and ``workspace.json`` (a summary; printed on stdout with --json).
 
 The options are checked before any computation (exit status 2 with one message):
 two different task coordinates for ``--axes``; finite ranges with MIN < MAX;
@@ -15,7 +15,7 @@ ranges most likely miss the workspace of the working mode.
 from __future__ import annotations
 
 
-from ._common import add_output_argument, add_robot_argument
+from ._common import add_json_argument, add_output_argument, add_robot_argument
 
 
 def add_parser(sub):
@@ -26,6 +26,7 @@ def add_parser(sub):
                     "conditioning index of every actuation set.")
     add_robot_argument(p)
     add_output_argument(p)
+    add_json_argument(p, "workspace.json's content")
     p.add_argument("--resolution", type=int, default=81, help="grid points per axis (default 81)")
     p.add_argument("--axes", nargs=2, metavar=("U", "V"),
                    help="two task coordinates to map (default: the first two)")
@@ -130,8 +131,6 @@ def summarize(robot, wmap) -> dict:
 
 
 def run(args) -> int:
-    import json
-
     from ..importers.catalog import resolve
     from ..errors import ParallelDynError
     from ..fileio import check_output_directory, output_directory
@@ -159,7 +158,9 @@ def run(args) -> int:
         plot_workspace(wmap, stage / "workspace.png", svg=args.svg)
         write_json(stage / "workspace.json", summary)
     info(f"wrote workspace.csv, workspace.png, workspace.json to {args.output}")
-    print(json.dumps(summary, indent=2))
+    if args.json:
+        from ._common import emit_json
+        emit_json({"output": str(args.output), **summary})
     if summary["reachable_points"] == 0:
         (u0, u1), (v0, v1) = summary["u_range"], summary["v_range"]
         fixed_text = ", ".join(f"{c} = {x:.6g}" for c, x in summary["fixed"].items()) or "none"

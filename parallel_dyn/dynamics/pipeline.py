@@ -65,8 +65,12 @@ class InverseDynamicsResult:
         return out
 
     def power(self) -> np.ndarray:
-        """Objective of the minimum-power mode, sum (tau_i alphadot_i)^2 [W^2], shape (n,)."""
-        return np.sum((self.tau * self.dynamics.actuated_rates) ** 2, axis=1)
+        """Mechanical power of each actuator, tau_i * qdot_i [W], shape (n, n_act)."""
+        return self.tau * self.dynamics.actuated_rates
+
+    def power_objective(self) -> np.ndarray:
+        """Objective of the minimum-power mode, sum_i (tau_i qdot_i)^2 [W^2], shape (n,)."""
+        return np.sum(self.power() ** 2, axis=1)
 
     def passive_force_sum(self, joints=None) -> np.ndarray:
         """Sum of squared reaction-force norms at passive joints [N^2], shape (n,)."""

@@ -10,7 +10,7 @@ Output contract (scripts and benchmarks read it):
   [rad or m, /s, /s^2] (``<joint>_q0, _q1, ...`` for joints with several coordinates);
 - ``summary.json``: peaks per joint in N*m and micro-N*mm (the paper's unit), peak
   passive forces in N and micro-N, and the distribution's regularisation.
-Unit conversions happen here and nowhere else.
+Unit conversions come from :mod:`parallel_dyn.units` (the only place that defines them).
 """
 from __future__ import annotations
 
@@ -23,8 +23,7 @@ import numpy as np
 from ..fileio import atomic_write_text
 from ..dynamics.pipeline import InverseDynamicsResult
 
-NM_TO_UNMM = 1e9  # 1 N*m = 1e9 micro-N*mm
-N_TO_UN = 1e6  # 1 N = 1e6 micro-N
+from ..units import NM_TO_UNMM, N_TO_UN
 
 
 def write_csv(path: Path, header: list[str], table: np.ndarray) -> None:
@@ -35,9 +34,31 @@ def write_csv(path: Path, header: list[str], table: np.ndarray) -> None:
     atomic_write_text(path, buf.getvalue())
 
 
+def strict_json(obj):
+    """``obj`` with every non-finite float (an unbounded limit, a missing value) as None.
+
+    JSON has no Infinity or NaN; Python writes them anyway, and other languages'
+    parsers refuse the file. NumPy scalars and arrays become Python numbers and lists.
+    """
+    if isinstance(obj, dict):
+        return {str(k): strict_json(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [strict_json(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return strict_json(obj.tolist())
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float) and not np.isfinite(obj):
+        return None
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj
+
+
 def write_json(path: Path, obj) -> None:
-    """Atomically write JSON (indented)."""
-    atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=False) + "\n")
+    """Atomically write strict JSON (indented; non-finite numbers as null)."""
+    atomic_write_text(path, json.dumps(strict_json(obj), indent=2, sort_keys=False,
+                                       allow_nan=False) + "\n")
 
 
 def joints_table(robot, motion) -> tuple[list[str], np.ndarray]:
@@ -111,10 +132,11 @@ def result_summary(result: InverseDynamicsResult) -> dict:
 
 
 def write_inverse_dynamics(result: InverseDynamicsResult, folder: Path, *, plots: bool = True,
-                           robot=None) -> None:
+                           robot=None) -> dict:
     """Write torques.csv, joint_forces.csv, summary.json (and PNG plots) into ``folder``.
 
     With ``robot``, also joints.csv (the joint motion, which the viewer replays).
+    Returns summary.json's content.
     """
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
@@ -122,8 +144,10 @@ def write_inverse_dynamics(result: InverseDynamicsResult, folder: Path, *, plots
         write_csv(folder / "joints.csv", *joints_table(robot, result.motion))
     write_csv(folder / "torques.csv", *torques_table(result))
     write_csv(folder / "joint_forces.csv", *joint_forces_table(result))
-    write_json(folder / "summary.json", result_summary(result))
+    summary = result_summary(result)
+    write_json(folder / "summary.json", summary)
     if plots:
         from . import plots as plots_mod
         plots_mod.plot_torques({result.objective: result}, folder / "torques.png")
         plots_mod.plot_passive_forces({result.objective: result}, folder / "joint_forces.png")
+    return summary

@@ -33,6 +33,10 @@ from ..trajectories.base import reference_spiral
 
 #: Section 5 of the paper: (mode, objective); actuation follows the objective.
 PAPER_MODES = ("non-redundant", "min-force", "min-power", "min-norm")
+#: The stages of :func:`run_paper_study`, in order; ``progress(k)`` follows stage k.
+PAPER_STAGES = ("tracking", *PAPER_MODES, "figures", "workspace map", "replay in both engines")
+#: The paper's Adams tracking errors [m] (section 6), drawn on Fig 10 for comparison.
+PAPER_ADAMS_ERROR = {"x": 0.4e-3, "y": 0.9e-3}
 #: Values the paper reports (read off its figures and text), in its units.
 PAPER_REPORTED = {
     "torque_peak_uN_mm": {"non-redundant": 6e8, "min-force": 3e8},
@@ -69,7 +73,15 @@ def run_paper_study(folder: Path, *, robot_name: str = "3rrr", samples: int = 10
 
     With ``verification`` (section 6), every mode's torques are also replayed open loop
     in our simulator and MuJoCo: tracking.csv, verify.json, fig10_tracking.png.
+
+    Args:
+        progress: optional callable(k), called when stage k of :data:`PAPER_STAGES`
+            is done (a skipped stage is reported done too).
     """
+    def done(stage: str) -> None:
+        if progress is not None:
+            progress(PAPER_STAGES.index(stage))
+
     folder = Path(folder)
     robot = load_robot(robot_name)
     traj = reference_spiral(samples)
@@ -83,13 +95,13 @@ def run_paper_study(folder: Path, *, robot_name: str = "3rrr", samples: int = 10
         sh.append(f"type_II_{s}")
         scols.append(vals)
     write_csv(folder / "singularity.csv", sh, np.column_stack(scols))
+    done("tracking")
 
     results: dict[str, InverseDynamicsResult] = {}
     for mode in PAPER_MODES:
         results[mode] = inverse_dynamics(robot, motion, mode)
         write_inverse_dynamics(results[mode], folder / "modes" / mode, plots=False)
-        if progress is not None:
-            progress(mode)
+        done(mode)
 
     all_act = sorted({j for r in results.values() for j in r.actuated})
     modes_summary = {}
@@ -97,7 +109,7 @@ def run_paper_study(folder: Path, *, robot_name: str = "3rrr", samples: int = 10
         s = result_summary(res)
         tau_all = res.tau_for(all_act)
         s["torque_peak_all_joints_N_m"] = dict(zip(all_act, map(float, np.abs(tau_all).max(axis=0))))
-        s["power_objective_max_W2"] = float(res.power().max())
+        s["power_objective_max_W2"] = float(res.power_objective().max())
         s["passive_force_sum_max_N2"] = float(res.passive_force_sum().max())
         modes_summary[mode] = s
     pk = {m: peaks(r) for m, r in results.items()}
@@ -130,6 +142,7 @@ def run_paper_study(folder: Path, *, robot_name: str = "3rrr", samples: int = 10
                        paper_units=True, svg=svg)
     plots.plot_passive_forces({m: results[m] for m in PAPER_MODES[1:3]},
                               folder / "fig8_9_passive_forces.png", paper_units=True, svg=svg)
+    done("figures")
     if workspace_resolution:
         from ..kinematics.workspace import plot_workspace, workspace_map
         wmap = workspace_map(robot, resolution=workspace_resolution)
@@ -142,8 +155,10 @@ def run_paper_study(folder: Path, *, robot_name: str = "3rrr", samples: int = 10
                 if np.any(np.isfinite(d))},
             "min_type_II": {s: float(np.nanmin(v)) for s, v in wmap.type_II.items()},
         }
+    done("workspace map")
     if verification:
         summary["verification"] = _verification_step(robot, motion, results, folder, svg=svg)
+    done("replay in both engines")
     write_json(folder / "summary.json", summary)
     return summary
 
@@ -164,9 +179,12 @@ def _verification_step(robot, motion, results: dict, folder: Path, *, svg: bool)
         engines = ("pinocchio",)
     dt = min(float(np.min(np.diff(motion.t))), 1e-3)
     report = verify(robot, motion, PAPER_MODES, engines=engines, dt=dt, results=results)
-    ver = write_verification(report, folder, primary="min-force", svg=svg)
+    ver = write_verification(report, folder, primary="min-force", svg=svg,
+                             figure="fig10_tracking.png",
+                             reference={c: (v, "paper (Adams)") for c, v in PAPER_ADAMS_ERROR.items()})
     out = {"engines": list(engines), "all_targets_met": ver["all_targets_met"],
-           "targets": ver["targets"], "paper_adams_error_m": ver["paper_adams_error_m"]}
+           "missed_targets": ver["missed_targets"], "targets": ver["targets"],
+           "paper_adams_error_m": dict(PAPER_ADAMS_ERROR)}
     for mode, s in ver["modes"].items():
         out[mode] = {e: {"max_error_mm": r["max_error_mm"], "max_loop_residual": r["max_loop_residual"]}
                      for e, r in s["engines"].items()}

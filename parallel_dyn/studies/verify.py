@@ -15,9 +15,11 @@ matrix and bias forces (``mj_fullM``, ``qfrc_bias``), projected on the null spac
 MuJoCo's own loop-constraint Jacobian, must be balanced by our actuator torques:
 ``G_mj^T (M_mj a + h_mj - S^T tau) = 0``.
 
-Targets (issue 3): end-effector error at most 1e-3 mm (1e-6 m) against the plan,
-loop residual at most 1e-9 m, MuJoCo within 1e-3 mm of our simulator, and the
-projected-dynamics residual at most 1e-6 relative.
+Targets (:class:`VerificationTargets`, defaults in :mod:`parallel_dyn.tolerances`):
+end-effector error at most 1e-6 m (or rad) against the plan, loop residual at most
+1e-9 m, MuJoCo within 1e-6 m of our simulator, and the projected-dynamics residual at
+most 1e-6 relative. Nothing here knows the paper: its Adams comparison and Fig 10
+naming live in :mod:`parallel_dyn.studies.paper`, which passes them in.
 
 Output contract of :func:`write_verification`:
 
@@ -27,8 +29,8 @@ Output contract of :func:`write_verification`:
 - ``verify.json``: per mode and engine the maximum errors per coordinate, the
   maximum loop residual, the agreement between engines, the MuJoCo-vs-inverse-
   dynamics residuals, the settings and the targets with pass/fail;
-- ``fig10_tracking.png``: the paper's Fig 10 done again (planned vs simulated
-  coordinates, errors, loop residual).
+- ``tracking.png``: planned vs simulated coordinates, errors, loop residual (the
+  paper study names it ``fig10_tracking.png`` and adds the paper's Adams errors).
 """
 from __future__ import annotations
 
@@ -37,35 +39,44 @@ from pathlib import Path
 
 import numpy as np
 
-from ..simulation.engine import TorqueTable, simulate
 from ..dynamics.pipeline import InverseDynamicsResult, inverse_dynamics
-from ..report.tables import write_csv, write_json
+from ..errors import ParallelDynError
 from ..model.robot import ParallelRobot
-
-#: Targets of issue 3 [m, m, m, -]; the end-effector target applies to position
-#: coordinates in m and, with the same number, to rotation coordinates in rad.
-EE_ERROR_TARGET = 1e-6
-LOOP_RESIDUAL_TARGET = 1e-9
-ENGINE_AGREEMENT_TARGET = 1e-6
-ID_AGREEMENT_TARGET = 1e-6
-#: The paper's Adams tracking errors [m] (x, y), for comparison.
-PAPER_ADAMS_ERROR = (0.4e-3, 0.9e-3)
+from ..report.tables import write_csv, write_json
+from ..simulation.engine import TorqueTable, simulate
+from ..tolerances import (EE_ERROR_TARGET, ENGINE_AGREEMENT_TARGET, ID_AGREEMENT_TARGET,
+                          LOOP_RESIDUAL_TARGET)
+from ..units import M_TO_MM, milli_unit, si_unit, to_milli
 
 
-ROTATION_COORDINATES = ("rx", "ry", "rz")
+@dataclass(frozen=True)
+class VerificationTargets:
+    """What a replay must achieve.
 
+    Attributes:
+        ee_error: end-effector error against the plan [m for positions, rad for rotations];
+        loop_residual: max loop residual of a replay [m, rad];
+        engine_agreement: max distance between the two engines' replays [m or rad];
+        id_agreement: relative residual of MuJoCo's projected dynamics [-].
+    """
 
-def milli(coordinates, values) -> dict:
-    """{'mm': {...}, 'mrad': {...}}: values [m or rad] x 1e3, split by the coordinate's unit."""
-    out: dict = {"mm": {}, "mrad": {}}
-    for c, v in zip(coordinates, values):
-        out["mrad" if c in ROTATION_COORDINATES else "mm"][c] = float(v) * 1e3
-    return {k: v for k, v in out.items() if v}
+    ee_error: float = EE_ERROR_TARGET
+    loop_residual: float = LOOP_RESIDUAL_TARGET
+    engine_agreement: float = ENGINE_AGREEMENT_TARGET
+    id_agreement: float = ID_AGREEMENT_TARGET
 
+    def __post_init__(self) -> None:
+        for name in ("ee_error", "loop_residual", "engine_agreement", "id_agreement"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and value > 0 and value < float("inf")):
+                raise ParallelDynError(f"verification target {name} must be a positive finite "
+                                       f"number, got {value!r}")
 
-def milli_unit(c: str) -> str:
-    """'mrad' for a rotation coordinate, 'mm' for a position coordinate."""
-    return "mrad" if c in ROTATION_COORDINATES else "mm"
+    def as_dict(self) -> dict:
+        """verify.json's ``targets`` entry (units in the keys)."""
+        return {"ee_error_m_or_rad": self.ee_error, "loop_residual": self.loop_residual,
+                "mujoco_vs_pinocchio_m_or_rad": self.engine_agreement,
+                "mujoco_id_relative": self.id_agreement}
 
 
 @dataclass
@@ -82,6 +93,7 @@ class ModeVerification:
     inverse: InverseDynamicsResult
     runs: dict = field(default_factory=dict)
     id_check: dict | None = None
+    targets: VerificationTargets = field(default_factory=VerificationTargets)
 
     @property
     def plan(self) -> np.ndarray:
@@ -94,24 +106,26 @@ class ModeVerification:
 
     def summary(self, coordinates) -> dict:
         """The verify.json entry of this mode."""
+        tg = self.targets
         out = {"actuation_set": self.inverse.actuation,
                "actuated_joints": list(self.inverse.actuated), "engines": {}}
         for engine, run in self.runs.items():
             err = np.abs(self.error(engine)).max(axis=0)
             out["engines"][engine] = {
                 "max_error": dict(zip(coordinates, map(float, err))),
-                **{f"max_error_{u}": v for u, v in milli(coordinates, err).items()},
+                **{f"max_error_{u}": v for u, v in to_milli(coordinates, err).items()},
                 "max_loop_residual": run.max_loop_residual,
                 "steps": run.steps, "dt_s": run.dt, "us_per_step": run.us_per_step,
                 "settings": run.settings,
-                "meets_ee_target": bool(err.max() <= EE_ERROR_TARGET),
-                "meets_loop_target": bool(run.max_loop_residual <= LOOP_RESIDUAL_TARGET),
+                "meets_ee_target": bool(err.max() <= tg.ee_error),
+                "meets_loop_target": bool(run.max_loop_residual <= tg.loop_residual),
             }
         if "pinocchio" in self.runs and "mujoco" in self.runs:
             d = np.abs(self.runs["mujoco"].x - self.runs["pinocchio"].x).max(axis=0)
             out["mujoco_vs_pinocchio_max"] = dict(zip(coordinates, map(float, d)))
-            out.update({f"mujoco_vs_pinocchio_max_{u}": v for u, v in milli(coordinates, d).items()})
-            out["engines_agree"] = bool(d.max() <= ENGINE_AGREEMENT_TARGET)
+            out.update({f"mujoco_vs_pinocchio_max_{u}": v
+                        for u, v in to_milli(coordinates, d).items()})
+            out["engines_agree"] = bool(d.max() <= tg.engine_agreement)
         if self.id_check is not None:
             out["mujoco_inverse_dynamics"] = self.id_check
         return out
@@ -128,6 +142,7 @@ class VerificationReport:
     robot_name: str
     coordinates: tuple[str, ...]
     modes: dict = field(default_factory=dict)
+    targets: VerificationTargets = field(default_factory=VerificationTargets)
 
     def summary(self) -> dict:
         """The content of verify.json."""
@@ -135,16 +150,39 @@ class VerificationReport:
         return {
             "robot": self.robot_name,
             "what": "inverse-dynamics torques replayed open loop from the planned start state",
-            "targets": {"ee_error_m_or_rad": EE_ERROR_TARGET,
-                        "loop_residual": LOOP_RESIDUAL_TARGET,
-                        "mujoco_vs_pinocchio_m_or_rad": ENGINE_AGREEMENT_TARGET,
-                        "mujoco_id_relative": ID_AGREEMENT_TARGET},
-            "paper_adams_error_m": dict(zip(("x", "y"), PAPER_ADAMS_ERROR)),
+            "targets": self.targets.as_dict(),
             "modes": modes,
             "all_targets_met": all(_mode_ok(s) for s in modes.values()),
+            "missed_targets": self.misses(modes),
             "units": "max_error*: m for x, y, z and rad for rx, ry, rz; *_mm in millimetres, "
                      "*_mrad in milliradians; loop residuals in m (rad for rotation rows)",
         }
+
+    def misses(self, modes: dict | None = None) -> list[str]:
+        """One line per missed target, naming the mode, the engine, the value and the target."""
+        modes = {m: v.summary(self.coordinates) for m, v in self.modes.items()} \
+            if modes is None else modes
+        tg, out = self.targets, []
+        for mode, s in modes.items():
+            for engine, r in s["engines"].items():
+                for c, e in r["max_error"].items():
+                    if e > tg.ee_error:
+                        out.append(f"{mode}, {engine}: end-effector error in {c} {e:.3e} "
+                                   f"{si_unit(c)} > target {tg.ee_error:g} (--ee-tolerance)")
+                if not r["meets_loop_target"]:
+                    out.append(f"{mode}, {engine}: loop residual {r['max_loop_residual']:.3e} "
+                               f"> target {tg.loop_residual:g} (--loop-tolerance)")
+            if not s.get("engines_agree", True):
+                d = max(s["mujoco_vs_pinocchio_max"].values())
+                out.append(f"{mode}: MuJoCo and our simulator differ by {d:.3e} "
+                           f"> target {tg.engine_agreement:g} (--engine-tolerance)")
+            idc = s.get("mujoco_inverse_dynamics")
+            if idc is not None and not idc["meets_target"]:
+                worst = max(idc["relative_residual_max"],
+                            idc.get("relative_torque_difference_max", 0.0))
+                out.append(f"{mode}: MuJoCo's projected dynamics disagree with our torques by "
+                           f"{worst:.3e} (relative) > target {tg.id_agreement:g} (--id-tolerance)")
+        return out
 
 
 def _mode_ok(s: dict) -> bool:
@@ -162,7 +200,8 @@ def torque_table(result: InverseDynamicsResult) -> TorqueTable:
 def replay(robot: ParallelRobot, result: InverseDynamicsResult, *,
            engines=("pinocchio", "mujoco"), dt: float | None = None,
            mujoco_dt: float | None = None, pinocchio_options: dict | None = None,
-           mujoco_options: dict | None = None, id_samples: int = 7) -> ModeVerification:
+           mujoco_options: dict | None = None, id_samples: int = 7,
+           targets: VerificationTargets | None = None) -> ModeVerification:
     """Replay one result's torques open loop from its planned start state.
 
     Args:
@@ -172,9 +211,11 @@ def replay(robot: ParallelRobot, result: InverseDynamicsResult, *,
         pinocchio_options, mujoco_options: extra engine settings.
         id_samples: states of the motion at which MuJoCo's projected dynamics are
             checked against the torques (0: no check; needs 'mujoco' in engines).
+        targets: what the replay must achieve (default: :class:`VerificationTargets`()).
     """
+    targets = VerificationTargets() if targets is None else targets
     motion = result.motion
-    mode = ModeVerification(result.objective, result)
+    mode = ModeVerification(result.objective, result, targets=targets)
     table = torque_table(result)
     for engine in engines:
         if engine == "pinocchio":
@@ -190,12 +231,14 @@ def replay(robot: ParallelRobot, result: InverseDynamicsResult, *,
         mode.runs[engine] = run
     if id_samples and "mujoco" in engines:
         mode.id_check = mujoco_id_agreement(robot, result, samples=id_samples,
-                                            mujoco_options=mujoco_options)
+                                            mujoco_options=mujoco_options,
+                                            target=targets.id_agreement)
     return mode
 
 
 def mujoco_id_agreement(robot: ParallelRobot, result: InverseDynamicsResult, *,
-                        samples: int = 7, mujoco_options: dict | None = None) -> dict:
+                        samples: int = 7, mujoco_options: dict | None = None,
+                        target: float = ID_AGREEMENT_TARGET) -> dict:
     """MuJoCo's closed-loop dynamics against our torques at states of the motion.
 
     At each of ``samples`` states (q, v, a) evenly spread over the interior of the
@@ -209,7 +252,7 @@ def mujoco_id_agreement(robot: ParallelRobot, result: InverseDynamicsResult, *,
     - ``tree_terms_relative``: |(M a + h)_mj - rnea_ours| / |rnea_ours| (no loops).
 
     Returns:
-        a dict with the maxima over the samples and ``meets_target`` (1e-6).
+        a dict with the maxima over the samples and ``meets_target`` (``target``, relative).
     """
     from ..simulation.mujoco_engine import MujocoSimulator, mujoco_closed_loop_terms
     sim = MujocoSimulator(robot, actuation=result.actuation, **(mujoco_options or {}))
@@ -234,11 +277,10 @@ def mujoco_id_agreement(robot: ParallelRobot, result: InverseDynamicsResult, *,
            "t_s": [float(motion.t[k]) for k in ks],
            "relative_residual_max": max(res),
            "tree_terms_relative_max": max(tree),
-           "target": ID_AGREEMENT_TARGET}
+           "target": target}
     if dtau:
         out["relative_torque_difference_max"] = max(dtau)
-    out["meets_target"] = bool(max(res) <= ID_AGREEMENT_TARGET
-                               and (not dtau or max(dtau) <= ID_AGREEMENT_TARGET))
+    out["meets_target"] = bool(max(res) <= target and (not dtau or max(dtau) <= target))
     return out
 
 
@@ -246,26 +288,28 @@ def verify(robot: ParallelRobot, trajectory, objectives=("min-force",), *,
            actuation: str | None = None, working_mode: str | None = None,
            engines=("pinocchio", "mujoco"), dt: float | None = None,
            mujoco_dt: float | None = None, id_samples: int = 7, results: dict | None = None,
-           progress=None) -> VerificationReport:
+           targets: VerificationTargets | None = None, progress=None) -> VerificationReport:
     """Inverse dynamics of a trajectory per objective, then replay in every engine.
 
     Args:
         trajectory: a TaskTrajectory or a tracked KinematicTrajectory.
         objectives: distribution objectives to verify.
         results: already computed {objective: InverseDynamicsResult} to reuse.
+        targets: what every replay must achieve (default: :class:`VerificationTargets`()).
         progress: optional callable(k) after each objective, k its index in
             ``objectives`` (the library's convention: the index of the item just done).
     """
     from ..kinematics.solvers import KinematicTrajectory, track
     motion = trajectory if isinstance(trajectory, KinematicTrajectory) else \
         track(robot, trajectory, working_mode=working_mode)
-    report = VerificationReport(robot.name, tuple(robot.task.coordinates))
+    targets = VerificationTargets() if targets is None else targets
+    report = VerificationReport(robot.name, tuple(robot.task.coordinates), targets=targets)
     for k, objective in enumerate(objectives):
         res = (results or {}).get(objective)
         if res is None:
             res = inverse_dynamics(robot, motion, objective, actuation=actuation)
         report.modes[objective] = replay(robot, res, engines=engines, dt=dt, mujoco_dt=mujoco_dt,
-                                         id_samples=id_samples)
+                                         id_samples=id_samples, targets=targets)
         if progress is not None:
             progress(k)
     return report
@@ -284,13 +328,17 @@ def tracking_table(mode: ModeVerification, coordinates) -> tuple[list[str], np.n
 
 
 def write_verification(report: VerificationReport, folder: Path, *, primary: str | None = None,
-                       plot: bool = True, svg: bool = False) -> dict:
-    """Write tracking.csv (of the primary mode), verify.json and the Fig 10 PNG.
+                       plot: bool = True, svg: bool = False, figure: str = "tracking.png",
+                       reference: dict | None = None) -> dict:
+    """Write tracking.csv (of the primary mode), verify.json and the tracking figure.
 
     Args:
-        primary: the mode written to tracking.csv and plotted (default: min-force, the
-            paper's check, when verified, else the first);
-            every other mode goes to ``tracking_<mode>.csv``.
+        primary: the mode written to tracking.csv and plotted (default: min-force
+            when verified, else the first); every other mode goes to
+            ``tracking_<mode>.csv``.
+        figure: the figure's file name.
+        reference: extra error levels drawn on the figure, {coordinate: (value [m or
+            rad], label)} (the paper study passes its Adams errors).
     Returns:
         verify.json's content.
     """
@@ -305,13 +353,18 @@ def write_verification(report: VerificationReport, folder: Path, *, primary: str
     summary["tracking_csv_mode"] = primary
     write_json(folder / "verify.json", summary)
     if plot:
-        plot_tracking(report.modes[primary], report.coordinates, folder / "fig10_tracking.png",
-                      svg=svg)
+        plot_tracking(report.modes[primary], report.coordinates, folder / figure, svg=svg,
+                      reference=reference)
     return summary
 
 
-def plot_tracking(mode: ModeVerification, coordinates, path: Path, *, svg: bool = False) -> None:
-    """The paper's Fig 10 again: planned vs replayed coordinates, errors, loop residual."""
+def plot_tracking(mode: ModeVerification, coordinates, path: Path, *, svg: bool = False,
+                  reference: dict | None = None) -> None:
+    """Planned vs replayed coordinates, errors and loop residual (the paper's Fig 10 layout).
+
+    Args:
+        reference: extra error levels to draw, {coordinate: (value [m or rad], label)}.
+    """
     from ..report.plots import MODE_LABELS, pyplot, save
     plt = pyplot()
     nc = len(coordinates)
@@ -321,34 +374,38 @@ def plot_tracking(mode: ModeVerification, coordinates, path: Path, *, svg: bool 
     for i, c in enumerate(coordinates):
         ax = axes[0][i]
         u = milli_unit(c)
-        ax.plot(t, mode.plan[:, i] * 1e3, color="k", lw=2.5, alpha=0.35, label="planned")
+        ax.plot(t, mode.plan[:, i] * M_TO_MM, color="k", lw=2.5, alpha=0.35, label="planned")
         for engine, run in mode.runs.items():
-            ax.plot(t, run.x[:, i] * 1e3, label=f"replayed, {engine}", **styles.get(engine, {}))
+            ax.plot(t, run.x[:, i] * M_TO_MM, label=f"replayed, {engine}",
+                    **styles.get(engine, {}))
         ax.set_ylabel(f"{c} [{u}]")
         ax.legend(fontsize=8)
         ax = axes[1][i]
         for engine in mode.runs:
-            e = np.abs(mode.error(engine)[:, i]) * 1e3
+            e = np.abs(mode.error(engine)[:, i]) * M_TO_MM
             ax.semilogy(t, np.maximum(e, 1e-16), label=engine)
-        ax.axhline(EE_ERROR_TARGET * 1e3, color="r", lw=0.8, label=f"target 1e-3 {u}")
-        if c in ("x", "y"):
-            ax.axhline(PAPER_ADAMS_ERROR[i] * 1e3, color="gray", lw=0.8, ls="-.",
-                       label="paper (Adams)")
+        target = mode.targets.ee_error * M_TO_MM
+        ax.axhline(target, color="r", lw=0.8, label=f"target {target:g} {u}")
+        if reference and c in reference:
+            value, label = reference[c]
+            ax.axhline(value * M_TO_MM, color="gray", lw=0.8, ls="-.", label=label)
         ax.set_ylabel(f"|error {c}| [{u}]")
         ax.legend(fontsize=8)
     ax = axes[2][0]
     for engine, run in mode.runs.items():
         ax.semilogy(t, np.maximum(run.loop_residual, 1e-18), label=engine)
-    ax.axhline(LOOP_RESIDUAL_TARGET, color="r", lw=0.8, label="target 1e-9 m")
+    ax.axhline(mode.targets.loop_residual, color="r", lw=0.8,
+               label=f"target {mode.targets.loop_residual:g} m")
     ax.set_ylabel("loop residual max |phi| [m]")
     ax.legend(fontsize=8)
     if nc > 1:
         ax = axes[2][1]
         if "pinocchio" in mode.runs and "mujoco" in mode.runs:
-            d = np.abs(mode.runs["mujoco"].x - mode.runs["pinocchio"].x) * 1e3
+            d = np.abs(mode.runs["mujoco"].x - mode.runs["pinocchio"].x) * M_TO_MM
             for i, c in enumerate(coordinates):
                 ax.semilogy(t, np.maximum(d[:, i], 1e-16), label=c)
-            ax.axhline(ENGINE_AGREEMENT_TARGET * 1e3, color="r", lw=0.8, label="target 1e-3")
+            target = mode.targets.engine_agreement * M_TO_MM
+            ax.axhline(target, color="r", lw=0.8, label=f"target {target:g}")
             ax.set_ylabel("|MuJoCo - ours| [mm, mrad]")
             ax.legend(fontsize=8)
         else:

@@ -1,0 +1,34 @@
+"""Named tolerances, in one place, with what each one bounds and why.
+
+Each is a default: the functions that use one take it as a keyword argument, and the
+command line exposes the verification targets (``verify --ee-tolerance`` ...).
+"""
+from __future__ import annotations
+
+# -- kinematics ----------------------------------------------------------------------
+#: Loop (and task) residual at which a position solve stops [m, rad]: about 1e4
+#: machine epsilons of a 1 m mechanism, far below any physical meaning.
+ASSEMBLY_TOL = 1e-12
+#: Relative singular value below which a loop Jacobian row is dependent [-].
+RANK_TOL = 1e-9
+#: Relative size below which an importer treats a motion as structurally absent [-].
+STRUCTURAL_TOL = 1e-6
+
+# -- simulation ----------------------------------------------------------------------
+#: Loop residual the simulator's position projection reaches after each step [m, rad]:
+#: tighter than ASSEMBLY_TOL so that replays stay on the loops to rounding.
+PROJECTION_TOL = 1e-14
+#: Loop residual before projection beyond which a step is called divergent [m, rad].
+MAX_STEP_DRIFT = 1e-6
+#: Loop residual a simulation's start state may have [m, rad].
+START_TOL = 1e-9
+
+# -- verification targets (issue 3) --------------------------------------------------
+#: End-effector tracking error of an open-loop replay against the plan [m or rad].
+EE_ERROR_TARGET = 1e-6
+#: Loop residual of a replay [m, rad].
+LOOP_RESIDUAL_TARGET = 1e-9
+#: Distance between the two engines' replays [m or rad].
+ENGINE_AGREEMENT_TARGET = 1e-6
+#: Relative residual of MuJoCo's projected dynamics against our torques [-].
+ID_AGREEMENT_TARGET = 1e-6
