@@ -1,1 +1,9 @@
-"""dynamics."""
+"""Closed-loop inverse dynamics and torque distribution.
+
+Owns: RNEA on the open tree projected on the loop constraints, ``N tau = r``, loop
+forces and joint reaction wrenches affine in tau (``inverse``); the distribution
+objectives and their ProxSuite QPs (``distribution``); the one-call road from a
+trajectory to torques and forces (``pipeline``).
+
+May import: the foundation, ``model``, ``trajectories``, ``kinematics``.
+"""
