@@ -75,8 +75,9 @@ def test_type_II_curve_of_A1_A2_inside_and_absent_with_three(fig1):
 
 def test_cli_writes_csv_png_json(tmp_path, capsys):
     out = tmp_path / "ws"
-    assert main(["workspace", "3rrr", "-o", str(out), "--resolution", "21"]) == 0
+    assert main(["workspace", "3rrr", "-o", str(out), "--resolution", "21", "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
+    assert summary.pop("output") == str(out)
     assert summary["actuation_sets"]["non_redundant"]["type_II_sign_change_inside"] is True
     assert summary["actuation_sets"]["redundant"]["type_II_sign_change_inside"] is False
     with open(out / "workspace.csv", newline="") as fh:
@@ -91,7 +92,8 @@ def test_cli_writes_csv_png_json(tmp_path, capsys):
 def test_cli_three_dof_slice_and_bad_axes(tmp_path, capsys):
     out = tmp_path / "plat"
     assert main(["workspace", "3rrr_platform", "-o", str(out), "--resolution", "15",
-                 "--fixed", "rz=0.1", "--u-range", "-0.1", "0.1", "--v-range", "-0.1", "0.1"]) == 0
+                 "--fixed", "rz=0.1", "--u-range", "-0.1", "0.1", "--v-range", "-0.1", "0.1",
+                 "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["fixed"] == {"rz": 0.1} and summary["reachable_points"] > 50
     assert main(["workspace", "3rrr", "-o", str(tmp_path / "bad"), "--axes", "x", "q"]) == 2
@@ -145,9 +147,10 @@ def test_cli_empty_slice_warns_and_exits_3(tmp_path, capsys):
     far = PIVOTS[:, 0].max() + 4 * (L1 + L2)
     out = tmp_path / "far"
     assert main(["workspace", "3rrr", "-o", str(out), "--resolution", "5",
-                 "--u-range", str(far), str(far + 0.1)]) == 3
+                 "--u-range", str(far), str(far + 0.1), "--json"]) == 3
     captured = capsys.readouterr()
     summary = json.loads(captured.out)
+    summary.pop("output")
     assert summary["reachable_points"] == 0
     warning = [line for line in captured.err.splitlines() if "warning" in line]
     assert len(warning) == 1 and "no grid point of the slice is reachable" in warning[0]
@@ -162,3 +165,10 @@ def test_delta_horizontal_slice():
     assert wmap.fixed == {"z": pytest.approx(-0.44)}
     assert wmap.reachable.all()
     assert math.isfinite(float(np.nanmin(wmap.type_II["non_redundant"])))
+
+
+def test_cli_stdout_is_quiet_without_json(tmp_path, capsys):
+    """The stdout policy: a command that writes files prints nothing on stdout."""
+    assert main(["workspace", "3rrr", "-o", str(tmp_path / "q"), "--resolution", "5"]) == 0
+    captured = capsys.readouterr()
+    assert captured.out == "" and "wrote workspace.csv" in captured.err

@@ -135,7 +135,8 @@ def run(args) -> int:
     from ..errors import ParallelDynError
     from ..fileio import check_output_directory, output_directory
     from ..report.tables import write_csv, write_json
-    from ..kinematics.workspace import plot_workspace, workspace_map
+    from ..kinematics.workspace import workspace_map
+    from ..report.plots import plot_workspace
     from ._common import info, progress
     if args.resolution < 2:
         raise ParallelDynError(f"--resolution must be at least 2, got {args.resolution}")

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..units import M_TO_MM, NM_TO_UNMM, N_TO_UN
+from ..units import M_TO_MM, NM_TO_UNMM, N_TO_UN, is_rotation
 
 #: Titles of the distribution objectives (the actuated joints are added per plot).
 MODE_LABELS = {
@@ -162,4 +162,46 @@ def plot_link_rates(t, rate: dict, acc: dict, path: Path, *, svg: bool = False) 
         ax.set_xlabel("t [s]")
         ax.legend(fontsize=8, ncol=2)
         panel_letter(ax, k)
+    save(fig, path, svg)
+
+
+def plot_workspace(wmap, path, *, sets=None, svg: bool = False,
+                   path_xy: np.ndarray | None = None) -> None:
+    """Reachable workspace shaded by each set's type II measure, with singular curves.
+
+    One panel per actuation set, lettered, sharing one colour scale.
+
+    Args:
+        wmap: a :class:`~parallel_dyn.kinematics.workspace.WorkspaceMap`.
+        sets: actuation sets to show (one panel each); path_xy: optional path to overlay,
+        shape (n, 2), in the map's axes units.
+    """
+    plt = pyplot()
+    sets = list(wmap.type_II) if sets is None else list(sets)
+    fig, axes = plt.subplots(1, len(sets), figsize=(5.4 * len(sets), 4.4), squeeze=False,
+                             layout="constrained")
+    (su, uu), (sv, uv) = [((1.0, "rad") if is_rotation(a) else (M_TO_MM, "mm")) for a in wmap.axes]
+    U, V = np.meshgrid(wmap.u * su, wmap.v * sv)
+    # one colour scale for every panel, so that the sets compare at a glance
+    vmax = max([float(np.nanmax(wmap.type_II[s])) for s in sets
+                if np.any(np.isfinite(wmap.type_II[s]))] + [1e-12])
+    for k, (ax, s) in enumerate(zip(axes[0], sets)):
+        panel_letter(ax, k)
+        im = ax.pcolormesh(U, V, wmap.type_II[s], shading="auto", cmap="viridis", vmin=0,
+                           vmax=vmax)
+        det = wmap.det_II[s]
+        if np.any(np.isfinite(det)) and np.nanmin(det) < 0 < np.nanmax(det):
+            ax.contour(U, V, np.where(wmap.reachable, det, np.nan), levels=[0.0],
+                       colors="red", linewidths=1.5)
+            ax.plot([], [], "r-", label="type II singularity")
+            ax.legend(loc="lower right", fontsize=8)
+        ax.contour(U, V, wmap.reachable.astype(float), levels=[0.5], colors="black", linewidths=1)
+        if path_xy is not None:
+            ax.plot(path_xy[:, 0] * su, path_xy[:, 1] * sv, "w-", lw=1.5)
+        ax.set_aspect("equal")
+        ax.set_title(f"actuation set {s}: {', '.join(wmap.actuated.get(s, []))}"
+                     if wmap.actuated else f"actuation set {s}", fontsize=9)
+        ax.set_xlabel(f"{wmap.axes[0]} [{uu}]")
+        ax.set_ylabel(f"{wmap.axes[1]} [{uv}]")
+        fig.colorbar(im, ax=ax, shrink=0.85, label="type II measure σmin/σmax of [K; S]")
     save(fig, path, svg)

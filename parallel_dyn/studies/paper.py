@@ -144,7 +144,8 @@ def run_paper_study(folder: Path, *, robot_name: str = "3rrr", samples: int = 10
                               folder / "fig8_9_passive_forces.png", paper_units=True, svg=svg)
     done("figures")
     if workspace_resolution:
-        from ..kinematics.workspace import plot_workspace, workspace_map
+        from ..kinematics.workspace import workspace_map
+        from ..report.plots import plot_workspace
         wmap = workspace_map(robot, resolution=workspace_resolution)
         write_csv(folder / "workspace.csv", *wmap.table())
         plot_workspace(wmap, folder / "fig1_workspace_singularity.png", svg=svg, path_xy=traj.x)
