@@ -1,17 +1,66 @@
 """parallel_dyn: kinematics and dynamics of parallel (closed-loop) robots on Pinocchio.
 
-The road every robot goes down (one module per step):
+The face of the library, for scripts and notebooks::
 
-- `parallel_dyn.importers.native.load_robot`: URDF open tree + robot.yaml -> `ParallelRobot`;
-- `parallel_dyn.kinematics.solvers.track`: q, v, a of every joint along a task trajectory;
-- `parallel_dyn.kinematics.singularity`, `parallel_dyn.kinematics.workspace`: type I / II measures and maps;
-- `parallel_dyn.dynamics.inverse.closed_loop_dynamics`: RNEA projected on the loops;
-- `parallel_dyn.dynamics.distribution`: torque distribution QPs solved by ProxSuite;
-- `parallel_dyn.dynamics.pipeline.inverse_dynamics`: all of the above in one call.
+    import parallel_dyn as pd
+    robot = pd.load_robot("3rrr")
+    spiral = pd.reference_spiral(200)
+    result = pd.inverse_dynamics(robot, spiral, "min-force")   # result.tau [N*m]
+    report = pd.verify(robot, spiral, ["min-force"], engines=("pinocchio",))
+    assert report.summary()["all_targets_met"]
 
-The package namespace stays light (no eager imports) so that the command line
-starts fast; import from the submodules.
+Every name here is loaded on first use, so ``import parallel_dyn`` (and the command
+line) stays fast; the subpackages, in the order data flows through them, are
+``model`` (robot, closures, tasks, generators), ``trajectories``, ``kinematics``,
+``importers``, ``dynamics``, ``simulation``, ``report``, ``studies``, ``viewer`` and
+``cli`` (docs/design.md).
 """
+from __future__ import annotations
+
+import importlib
+
 from .errors import ParallelDynError
 
 __version__ = "0.1.0"
+
+#: Public name -> the module that defines it (imported on first access).
+_EXPORTS = {
+    # loading robots
+    "load_robot": "parallel_dyn.importers.native",
+    "ParallelRobot": "parallel_dyn.model.robot",
+    "WorkingMode": "parallel_dyn.model.robot",
+    # trajectories
+    "TaskTrajectory": "parallel_dyn.trajectories.base",
+    "reference_spiral": "parallel_dyn.trajectories.base",
+    "load_trajectory_csv": "parallel_dyn.trajectories.base",
+    # kinematics and analysis
+    "track": "parallel_dyn.kinematics.solvers",
+    "KinematicTrajectory": "parallel_dyn.kinematics.solvers",
+    "workspace_map": "parallel_dyn.kinematics.workspace",
+    # dynamics
+    "inverse_dynamics": "parallel_dyn.dynamics.pipeline",
+    "InverseDynamicsResult": "parallel_dyn.dynamics.pipeline",
+    "OBJECTIVES": "parallel_dyn.dynamics.distribution",
+    # simulation and verification
+    "simulate": "parallel_dyn.simulation.engine",
+    "SimulationResult": "parallel_dyn.simulation.engine",
+    "verify": "parallel_dyn.studies.verify",
+    "VerificationReport": "parallel_dyn.studies.verify",
+    "VerificationTargets": "parallel_dyn.studies.verify",
+}
+
+__all__ = ["ParallelDynError", "__version__", *_EXPORTS]
+
+
+def __getattr__(name: str):
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'parallel_dyn' has no attribute {name!r}; the public "
+                             f"names are: {', '.join(sorted(__all__))}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value  # later accesses skip this function
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

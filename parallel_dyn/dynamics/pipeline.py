@@ -72,6 +72,24 @@ class InverseDynamicsResult:
         """Objective of the minimum-power mode, sum_i (tau_i qdot_i)^2 [W^2], shape (n,)."""
         return np.sum(self.power() ** 2, axis=1)
 
+    def to_dataframe(self):
+        """Torques [N*m] and passive-joint reaction forces [N] per sample, as a pandas
+        DataFrame indexed by t [s] (units in the column names).
+
+        pandas is optional: it is needed only here. Raises ParallelDynError without it.
+        """
+        try:
+            import pandas as pd
+        except ImportError as exc:
+            from ..errors import ParallelDynError
+            raise ParallelDynError("to_dataframe needs pandas (pip install pandas); the "
+                                   "same data are in .t, .tau and .joint_force(joint)") from exc
+        columns = {f"tau_{j} [N*m]": self.tau[:, k] for k, j in enumerate(self.actuated)}
+        for j in self.passive_joints:
+            f = self.joint_force(j)
+            columns.update({f"{j}_f{a} [N]": f[:, i] for i, a in enumerate("xyz")})
+        return pd.DataFrame(columns, index=pd.Index(self.t, name="t [s]"))
+
     def passive_force_sum(self, joints=None) -> np.ndarray:
         """Sum of squared reaction-force norms at passive joints [N^2], shape (n,)."""
         joints = self.passive_joints if joints is None else joints

@@ -1,0 +1,45 @@
+"""The package's face: ``import parallel_dyn as pd`` is light, and its names work."""
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+import parallel_dyn as pd
+
+
+def test_import_is_light():
+    """Importing the package loads neither Pinocchio nor NumPy-heavy modules."""
+    code = ("import sys, parallel_dyn; "
+            "print(','.join(m for m in ('pinocchio', 'proxsuite', 'mujoco', 'matplotlib', "
+            "'numpy') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == ""
+
+
+@pytest.mark.parametrize("name", sorted(set(pd.__all__) - {"__version__"}))
+def test_every_public_name_resolves(name):
+    assert getattr(pd, name) is not None
+
+
+def test_unknown_name_lists_the_public_ones():
+    with pytest.raises(AttributeError, match="load_robot"):
+        pd.no_such_thing  # noqa: B018
+
+
+def test_the_docstring_example_runs():
+    """The example at the top of parallel_dyn/__init__.py, run as written."""
+    example = pd.__doc__.split("::", 1)[1].split("\n\n")[1]
+    exec(compile("\n".join(line[4:] for line in example.splitlines()), "example", "exec"), {})
+
+
+def test_results_convert_to_a_dataframe(rrr, spiral):
+    """Optional pandas: the DataFrame holds the same numbers as the arrays."""
+    pandas = pytest.importorskip("pandas", reason="pandas is optional (not installed)")
+    res = pd.inverse_dynamics(rrr, spiral, "min-force")
+    df = res.to_dataframe()
+    assert isinstance(df, pandas.DataFrame) and len(df) == len(res.t)
+    assert (df["tau_A3 [N*m]"].to_numpy() == res.tau[:, 2]).all()
+    assert (df[f"{res.passive_joints[0]}_fy [N]"].to_numpy()
+            == res.joint_force(res.passive_joints[0])[:, 1]).all()
