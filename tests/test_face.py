@@ -43,3 +43,21 @@ def test_results_convert_to_a_dataframe(rrr, spiral):
     assert (df["tau_A3 [N*m]"].to_numpy() == res.tau[:, 2]).all()
     assert (df[f"{res.passive_joints[0]}_fy [N]"].to_numpy()
             == res.joint_force(res.passive_joints[0])[:, 1]).all()
+
+
+def test_trajectory_csv_keeps_every_task_column(tmp_path, rrr):
+    """Columns are never dropped silently: the header gives the coordinates, and a file
+    with a coordinate the robot lacks is refused naming it."""
+    from parallel_dyn.errors import TrajectoryError
+    path = tmp_path / "traj.csv"
+    header, table = pd.reference_spiral(20).to_csv_rows()
+    import numpy as np
+    extra = np.column_stack([table, np.zeros((len(table), 3))])
+    np.savetxt(path, extra, delimiter=",", header=",".join(header + ["rz", "vrz", "arz"]),
+               comments="")
+    assert pd.load_trajectory_csv(path).coordinates == ("x", "y", "rz")
+    with pytest.raises(TrajectoryError, match=r"\['rz'\].*would be ignored"):
+        pd.load_trajectory_csv(path, robot=rrr)
+    np.savetxt(path, table, delimiter=",", header=",".join(header), comments="")
+    traj = pd.load_trajectory_csv(path, robot=rrr)
+    assert traj.coordinates == ("x", "y") and np.array_equal(traj.x, table[:, 1:3])

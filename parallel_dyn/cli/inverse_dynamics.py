@@ -36,7 +36,7 @@ def run(args) -> int:
     if args.trajectory == "spiral":
         traj = reference_spiral()
     else:
-        traj = load_trajectory_csv(args.trajectory, robot.task.coordinates)
+        traj = load_trajectory_csv(args.trajectory, robot=robot)
     with progress("kinematics, inverse dynamics, distribution", len(traj.t)) as advance:
         result = inverse_dynamics(robot, traj, args.distribution, actuation=args.actuation,
                                   working_mode=args.working_mode, progress=advance)

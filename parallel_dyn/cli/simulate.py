@@ -56,7 +56,7 @@ def run(args) -> int:
         from ..kinematics.solvers import track
         from ..trajectories.base import load_trajectory_csv, reference_spiral
         traj = reference_spiral() if args.trajectory == "spiral" else \
-            load_trajectory_csv(args.trajectory, robot.task.coordinates)
+            load_trajectory_csv(args.trajectory, robot=robot)
         plan = track(robot, traj, working_mode=args.working_mode)
         q0, v0 = plan.q[0], plan.v[0]
         t0 = float(plan.t[0])

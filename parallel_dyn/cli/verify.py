@@ -70,7 +70,7 @@ def run(args) -> int:
     modes = list(OBJECTIVES) if "all" in args.distribution else list(dict.fromkeys(args.distribution))
     robot = resolve(args.robot)
     traj = reference_spiral() if args.trajectory == "spiral" else \
-        load_trajectory_csv(args.trajectory, robot.task.coordinates)
+        load_trajectory_csv(args.trajectory, robot=robot)
     targets = VerificationTargets(ee_error=args.ee_tolerance, loop_residual=args.loop_tolerance,
                                   engine_agreement=args.engine_tolerance,
                                   id_agreement=args.id_tolerance)

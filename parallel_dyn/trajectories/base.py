@@ -104,24 +104,57 @@ def required_columns(coordinates) -> list[str]:
     return ["t"] + list(coordinates) + [f"v{c}" for c in coordinates] + [f"a{c}" for c in coordinates]
 
 
-def load_trajectory_csv(path: str | Path, coordinates=("x", "y")) -> TaskTrajectory:
+def header_coordinates(header) -> list[str]:
+    """Task coordinates a CSV header carries: a task coordinate name (x, y, z, rx, ry,
+    rz), or any column c with a vc or an ac column beside it."""
+    from ..model.tasks import TASK_COORDINATES
+    names = set(header)
+    derivative = {c for c in header if c[:1] in "va" and c[1:] in names}
+    return [c for c in header if c != "t" and c not in derivative
+            and (c in TASK_COORDINATES or f"v{c}" in names or f"a{c}" in names)]
+
+
+def load_trajectory_csv(path: str | Path, coordinates=None, *, robot=None) -> TaskTrajectory:
     """Read a trajectory CSV (see the module docstring).
 
+    Args:
+        path: the CSV file.
+        coordinates: the task coordinates to read, e.g. ("x", "y", "rz"); default: the
+            robot's (``robot.task.coordinates``) when ``robot`` is given, else every
+            coordinate the header carries (c with vc and ac).
+        robot: the robot the trajectory is for (its task coordinates are required).
     Raises:
-        TrajectoryError: unreadable file, missing columns (named), non-numeric or
-        NaN values (row and column named), fewer than 2 samples, or time not
+        TrajectoryError: unreadable file, missing columns (named), a task coordinate
+        in the file that the robot or ``coordinates`` would drop (named), non-numeric
+        or NaN values (row and column named), fewer than 2 samples, or time not
         strictly increasing.
     """
-    need = required_columns(coordinates)
+    if coordinates is None and robot is not None:
+        coordinates = tuple(robot.task.coordinates)
+    chosen = None if coordinates is None else tuple(coordinates)
 
     def select(header):
+        coords = chosen if chosen is not None else tuple(header_coordinates(header))
+        if not coords:
+            raise TrajectoryError(f"trajectory {path} has no task coordinate: a coordinate c "
+                                  f"needs the columns c, vc and ac (SI units); it has {header}")
+        need = required_columns(coords)
         missing = [c for c in need if c not in header]
         if missing:
             raise TrajectoryError(f"trajectory {path} lacks column(s) {missing}; it has {header}; "
                                   f"required: {need} (SI units)")
+        dropped = [c for c in header_coordinates(header) if c not in coords]
+        if dropped:
+            whose = "the robot's" if robot is not None and coordinates == tuple(
+                robot.task.coordinates) else "the requested"
+            raise TrajectoryError(f"trajectory {path} has task coordinate(s) {dropped} beyond "
+                                  f"{whose} {list(coords)}: they would be ignored; remove their "
+                                  f"columns or use a robot whose task includes them")
+        select.coordinates = coords
         return need
 
     _, data = read_time_table(path, "trajectory", TrajectoryError, select)
-    n = len(coordinates)
+    coords = select.coordinates
+    n = len(coords)
     return TaskTrajectory(data[:, 0], data[:, 1:1 + n], data[:, 1 + n:1 + 2 * n], data[:, 1 + 2 * n:],
-                          tuple(coordinates))
+                          tuple(coords))
