@@ -25,9 +25,8 @@ import pinocchio as pin
 from ..errors import AssemblyError, SingularityError, UnreachableError
 from ..model.frames import FrameBatch
 from ..model.robot import ParallelRobot
-
 #: Convergence tolerance of the position solvers, on the residual norm [m, rad].
-POSITION_TOL = 1e-12
+from ..tolerances import ASSEMBLY_TOL as POSITION_TOL
 
 
 def update_kinematics(robot: ParallelRobot, q: np.ndarray) -> None:
