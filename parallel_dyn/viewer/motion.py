@@ -298,7 +298,7 @@ def load_motion(robot: ParallelRobot, folder: str | Path, *, trajectory: str | P
                     "--trajectory FILE.csv, or --trajectory spiral for the reference spiral")
             from ..errors import TrajectoryError
             try:
-                traj = load_trajectory_csv(files.trajectory, robot.task.coordinates)
+                traj = load_trajectory_csv(files.trajectory, robot=robot)
             except TrajectoryError as exc:
                 raise ViewerError(str(exc)) from None
         t = traj.t
