@@ -197,6 +197,11 @@ def test_viewer_import_is_light():
             "bad = [m for m in ('meshcat', 'pinocchio.visualize') if m in sys.modules]; "
             "sys.exit(1 if bad else 0)")
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
+    # the command's parser (what --help builds) needs no NumPy or Pinocchio
+    code = ("import sys, argparse, parallel_dyn.cli.view as view; "
+            "view.add_parser(argparse.ArgumentParser().add_subparsers()); "
+            "sys.exit(1 if 'pinocchio' in sys.modules or 'numpy' in sys.modules else 0)")
+    assert subprocess.run([sys.executable, "-c", code]).returncode == 0
 
 
 def test_no_module_of_the_package_is_long():

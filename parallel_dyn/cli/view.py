@@ -25,8 +25,7 @@ def _positive(text: str) -> float:
 
 
 def add_parser(sub):
-    from ..viewer.geometry import GEOMETRY_STYLES
-    from ..viewer.playback import DEFAULT_MAX_FRAMES, DEFAULT_SPEED
+    from ..viewer.options import DEFAULT_MAX_FRAMES, DEFAULT_SPEED, GEOMETRY_STYLES
     p = sub.add_parser(
         "view", help="show a robot (and a motion) in Meshcat, live or as a self-contained HTML file",
         description="Show ROBOT in the browser with Meshcat: live (the URL is printed on stderr; "

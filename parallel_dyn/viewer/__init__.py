@@ -11,7 +11,7 @@ What this package owns, one concept per module, in the order they build on each 
   model drawn (the description's meshes, or primitives from the kinematics);
 - :mod:`~parallel_dyn.viewer.arrows`, :mod:`~parallel_dyn.viewer.legend`: force and
   torque arrows (one scale per kind for a motion, their poses) and the legend;
-- :mod:`~parallel_dyn.viewer.playback`: playback defaults and checks;
+- :mod:`~parallel_dyn.viewer.options`: geometry styles, playback defaults and checks;
 - :mod:`~parallel_dyn.viewer.scene`: the Meshcat scene (camera, poses, animations);
 - :mod:`~parallel_dyn.viewer.pages`: the HTML pages, rendered from the package data
   files ``templates/*.html, *.css, *.js``;
@@ -35,9 +35,9 @@ import importlib
 
 _EXPORTS = {
     "ViewerMotion": "motion", "load_motion": "motion", "read_joints_csv": "motion",
-    "GEOMETRY_STYLES": "geometry", "chains": "geometry", "visual_model": "geometry",
+    "GEOMETRY_STYLES": "options", "chains": "geometry", "visual_model": "geometry",
     "ArrowScale": "arrows", "Legend": "legend",
-    "DEFAULT_SPEED": "playback", "DEFAULT_MAX_FRAMES": "playback",
+    "DEFAULT_SPEED": "options", "DEFAULT_MAX_FRAMES": "options",
     "export_html": "export", "scene_html": "export", "check_html_path": "export",
     "LiveViewer": "live",
 }

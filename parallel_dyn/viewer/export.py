@@ -27,7 +27,7 @@ from ..model.robot import ParallelRobot
 from .legend import Legend
 from .motion import ViewerMotion
 from .pages import standalone_page, viewer_js
-from .playback import DEFAULT_MAX_FRAMES, DEFAULT_SPEED, check_playback
+from .options import DEFAULT_MAX_FRAMES, DEFAULT_SPEED, check_playback
 from .scene import Scene, meshcat, prepare
 
 #: Files of a folder that are a robot's description (when the folder is not a robot
@@ -263,7 +263,7 @@ def export_html(robot: ParallelRobot, path: str | Path, *, motion: ViewerMotion 
         torque_scale: angle swept by curved torque arrows per N*m [deg/(N*m)]; default:
             the largest torque sweeps 270 deg. Give the scales of one export
             (``legend.force_scale``, ``legend.torque_scale``) to another to compare motions.
-        geometry: one of :data:`~parallel_dyn.viewer.geometry.GEOMETRY_STYLES`.
+        geometry: one of :data:`~parallel_dyn.viewer.options.GEOMETRY_STYLES`.
         title: the page title (default ``parallel_dyn: <robot>``).
         force: replace an existing file (never one of the view's inputs).
         progress: optional callable(k) after each animation frame.

@@ -23,11 +23,8 @@ from ..errors import ViewerError
 from ..model.robot import ParallelRobot
 from .colors import (ACTUATED_JOINT_RGB, BASE_RGB, CHAIN_PALETTE, END_EFFECTOR_RGB, TRUNK_RGB,
                      tint)
+from .options import GEOMETRY_STYLES
 from .transforms import rotation_z_to
-
-#: Geometry styles: "auto" (description meshes if any, else primitives),
-#: "primitives" (always drawn from the kinematics), "description" (the URDF's own visuals).
-GEOMETRY_STYLES = ("auto", "primitives", "description")
 
 
 def _children(model: pin.Model, j: int) -> list[int]:

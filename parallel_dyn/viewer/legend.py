@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 from .arrows import ArrowScale
 from .colors import color_name
-from .playback import DEFAULT_SPEED
+from .options import DEFAULT_SPEED
 
 
 @dataclass

@@ -33,7 +33,7 @@ from ..model.robot import ParallelRobot
 from .legend import Legend
 from .motion import ViewerMotion
 from .pages import live_page, meshcat_script
-from .playback import DEFAULT_MAX_FRAMES, DEFAULT_SPEED, check_playback
+from .options import DEFAULT_MAX_FRAMES, DEFAULT_SPEED, check_playback
 from .scene import Scene, meshcat, prepare
 
 

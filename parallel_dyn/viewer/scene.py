@@ -22,7 +22,7 @@ from .geometry import (bounding_sphere, chain_colors, chains, description_visual
                        joint_kinds, joint_list, joint_points, trunk, visual_colors, visual_model)
 from .legend import Legend
 from .motion import ViewerMotion
-from .playback import DEFAULT_MAX_FRAMES, DEFAULT_SPEED, FRAME_RATE
+from .options import DEFAULT_MAX_FRAMES, DEFAULT_SPEED, FRAME_RATE
 from .transforms import translation
 
 #: Scene node of everything drawn, under /meshcat.
@@ -54,7 +54,7 @@ class Scene:
 
     Args:
         vis: a ``meshcat.Visualizer``; geometry: one of
-            :data:`parallel_dyn.viewer.geometry.GEOMETRY_STYLES`.
+            :data:`parallel_dyn.viewer.options.GEOMETRY_STYLES`.
     Attributes:
         visuals, style: the visual model drawn and its style ('primitives' or
         'description'); legend_chains: (label, rgb) per drawn chain; q0: the working

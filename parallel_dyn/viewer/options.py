@@ -1,7 +1,7 @@
-"""Playback of animations: default speed and key-frame count, and their validation.
+"""The options of a view: geometry styles, playback defaults, and their validation.
 
-Pure Python (no NumPy, Pinocchio or Meshcat): the CLI reads the defaults for its
-``--help`` without loading the viewer.
+Pure Python (no NumPy, Pinocchio or Meshcat): the CLI reads them for its ``--help``
+without loading the viewer.
 """
 from __future__ import annotations
 
@@ -9,6 +9,9 @@ import math
 
 from ..errors import ViewerError
 
+#: Geometry styles: "auto" (description meshes if any, else primitives),
+#: "primitives" (always drawn from the kinematics), "description" (the URDF's own visuals).
+GEOMETRY_STYLES = ("auto", "primitives", "description")
 #: Default playback speed of animations (motion seconds per playback second).
 DEFAULT_SPEED = 0.1
 #: Default maximum number of animation key frames.
