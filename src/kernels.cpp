@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <exception>
+#include <limits>
 #include <mutex>
 #include <stdexcept>
 #include <thread>
@@ -11,6 +12,8 @@
 #include <Eigen/SVD>
 
 #include <pinocchio/algorithm/frames.hpp>
+#include <pinocchio/algorithm/joint-configuration.hpp>
+#include <pinocchio/spatial.hpp>
 #include <pinocchio/algorithm/jacobian.hpp>
 #include <pinocchio/algorithm/kinematics.hpp>
 #include <pinocchio/algorithm/rnea.hpp>
@@ -189,6 +192,172 @@ void CoreModel::frame_bias(std::int64_t n, const double* Q, const double* V,
       }
     }
   });
+}
+
+namespace {
+const int kClosureRows[4] = {2, 3, 5, 6};
+
+Eigen::Vector3d col3(const Eigen::Matrix3d& R, int j) { return R.col(j); }
+}  // namespace
+
+std::int64_t CoreModel::track_positions(std::int64_t n, const double* t, const double* X,
+                                        int n_task, const double* q_guess,
+                                        const std::vector<ClosureSpec>& loops,
+                                        const TaskSpec& task, double tol, int max_iter,
+                                        double* Q, int* iterations, double* res_fail) {
+  const Model& model = impl_->model;
+  const int nq = model.nq, nv = model.nv;
+  std::vector<std::int64_t> frames;
+  int m = 0;
+  for (const auto& c : loops) {
+    if (c.kind < 0 || c.kind > 3) throw std::invalid_argument("unknown closure kind");
+    frames.push_back(c.frame_a);
+    frames.push_back(c.frame_b);
+    m += kClosureRows[c.kind];
+  }
+  frames.push_back(task.frame);
+  impl_->check_frames(frames);
+  if (static_cast<int>(task.rows.size()) != n_task)
+    throw std::invalid_argument("the task has " + std::to_string(task.rows.size()) +
+                                " rows, X has " + std::to_string(n_task) + " columns");
+  bool has_rot = false;
+  for (int r : task.rows) {
+    if (r < 0 || r > 5) throw std::invalid_argument("task row out of [0, 6)");
+    has_rot = has_rot || r >= 3;
+  }
+  const int rows = m + n_task;
+  auto d = impl_->take();
+  Data& data = *d;
+  Eigen::VectorXd q(nq), res_v(rows), dq(nv);
+  Eigen::MatrixXd Jac(rows, nv);
+  Data::Matrix6x Ja(6, nv), Jb(6, nv);
+  std::int64_t solved = n;
+  *res_fail = 0.0;
+
+  // residual and Jacobian at q (kinematics of q computed here)
+  auto evaluate = [&](const Eigen::VectorXd& qk, const double* xk) {
+    pinocchio::computeJointJacobians(model, data, qk);
+    int row = 0;
+    for (const auto& c : loops) {
+      const auto fa = static_cast<pinocchio::FrameIndex>(c.frame_a);
+      const auto fb = static_cast<pinocchio::FrameIndex>(c.frame_b);
+      const pinocchio::SE3 Ma = pinocchio::updateFramePlacement(model, data, fa);
+      const pinocchio::SE3 Mb = pinocchio::updateFramePlacement(model, data, fb);
+      Ja.setZero();
+      Jb.setZero();
+      pinocchio::getFrameJacobian(model, data, fa, pinocchio::LOCAL_WORLD_ALIGNED, Ja);
+      pinocchio::getFrameJacobian(model, data, fb, pinocchio::LOCAL_WORLD_ALIGNED, Jb);
+      const Eigen::Vector3d dp = Ma.translation() - Mb.translation();
+      const Data::Matrix6x dJ = Ja - Jb;
+      switch (c.kind) {
+        case 0: {
+          const Eigen::Map<const Eigen::Matrix<double, 3, 2, Eigen::RowMajor>> E(c.E);
+          res_v.segment<2>(row) = E.transpose() * dp;
+          Jac.middleRows(row, 2) = E.transpose() * dJ.topRows<3>();
+          break;
+        }
+        case 1:
+          res_v.segment<3>(row) = dp;
+          Jac.middleRows(row, 3) = dJ.topRows<3>();
+          break;
+        case 2: {
+          const Eigen::Vector3d za = col3(Ma.rotation(), 2);
+          const Eigen::Matrix3d Rb = Mb.rotation();
+          res_v.segment<3>(row) = dp;
+          res_v(row + 3) = col3(Rb, 0).dot(za);
+          res_v(row + 4) = col3(Rb, 1).dot(za);
+          Eigen::Matrix<double, 2, 3> rot;
+          rot.row(0) = za.cross(col3(Rb, 0)).transpose();
+          rot.row(1) = za.cross(col3(Rb, 1)).transpose();
+          Jac.middleRows(row, 3) = dJ.topRows<3>();
+          Jac.middleRows(row + 3, 2) = rot * dJ.bottomRows<3>();
+          break;
+        }
+        default: {
+          res_v.segment<3>(row) = dp;
+          res_v.segment<3>(row + 3) =
+              pinocchio::log3(Eigen::Matrix3d(Ma.rotation() * Mb.rotation().transpose()));
+          Jac.middleRows(row, 6) = dJ;
+        }
+      }
+      row += kClosureRows[c.kind];
+    }
+    const auto ft = static_cast<pinocchio::FrameIndex>(task.frame);
+    const pinocchio::SE3 Mt = pinocchio::updateFramePlacement(model, data, ft);
+    Ja.setZero();
+    pinocchio::getFrameJacobian(model, data, ft, pinocchio::LOCAL_WORLD_ALIGNED, Ja);
+    Eigen::Matrix<double, 6, 1> err = Eigen::Matrix<double, 6, 1>::Zero();
+    err.head<3>() = Mt.translation();
+    if (has_rot) {
+      Eigen::Vector3d r_star = Eigen::Vector3d::Zero();
+      for (int i = 0; i < n_task; ++i)
+        if (task.rows[i] >= 3) r_star(task.rows[i] - 3) = xk[i];
+      const Eigen::Matrix3d Rs = pinocchio::exp3(r_star);
+      err.tail<3>() = pinocchio::log3(Eigen::Matrix3d(Mt.rotation() * Rs.transpose()));
+    }
+    for (int i = 0; i < n_task; ++i) {
+      const int r = task.rows[i];
+      res_v(m + i) = r < 3 ? err(r) - xk[i] : err(r);
+      Jac.row(m + i) = Ja.row(r);
+    }
+  };
+
+  for (std::int64_t k = 0; k < n; ++k) {
+    // the start: the guess, the previous solution, or the extrapolation of the last 3
+    if (k == 0) {
+      q = Eigen::Map<const Eigen::VectorXd>(q_guess, nq);
+    } else if (k == 1) {
+      q = Eigen::Map<const Eigen::VectorXd>(Q, nq);
+    } else {
+      const std::int64_t k0 = std::max<std::int64_t>(k - 3, 0);
+      const int cnt = static_cast<int>(k - k0);
+      const Eigen::Map<const Eigen::VectorXd> qlast(Q + (k - 1) * nq, nq);
+      Eigen::VectorXd step = Eigen::VectorXd::Zero(nv);
+      for (int i = 0; i < cnt; ++i) {
+        double L = 1.0;
+        for (int j = 0; j < cnt; ++j)
+          if (j != i) L *= (t[k] - t[k0 + j]) / (t[k0 + i] - t[k0 + j]);
+        const Eigen::Map<const Eigen::VectorXd> qi(Q + (k0 + i) * nq, nq);
+        step += L * pinocchio::difference(model, qlast, qi);
+      }
+      q = pinocchio::integrate(model, qlast, step);
+    }
+    double res = 0.0;
+    int it = 0;
+    for (it = 0; it <= max_iter; ++it) {
+      evaluate(q, X + k * n_task);
+      res = res_v.norm();
+      if (res < tol || it == max_iter) break;
+      if (rows == nv) {
+        Eigen::PartialPivLU<Eigen::MatrixXd> lu(Jac);
+        bool singular = false;
+        for (int i = 0; i < nv; ++i) singular = singular || lu.matrixLU()(i, i) == 0.0;
+        if (!singular) {
+          dq = -lu.solve(res_v);
+        } else {
+          Eigen::JacobiSVD<Eigen::MatrixXd> svd(Jac, Eigen::ComputeThinU | Eigen::ComputeThinV);
+          svd.setThreshold(std::numeric_limits<double>::epsilon() * std::max(rows, nv));
+          dq = -svd.solve(res_v);
+        }
+      } else {
+        Eigen::JacobiSVD<Eigen::MatrixXd> svd(Jac, Eigen::ComputeThinU | Eigen::ComputeThinV);
+        svd.setThreshold(std::numeric_limits<double>::epsilon() * std::max(rows, nv));
+        dq = -svd.solve(res_v);
+      }
+      const double len = dq.norm();
+      if (len > 0.5) dq *= 0.5 / len;  // keep Newton near the branch it started on
+      q = pinocchio::integrate(model, q, dq);
+    }
+    Eigen::Map<Eigen::VectorXd>(Q + k * nq, nq) = q;
+    iterations[k] = it;
+    if (!(res < tol)) {
+      solved = k;
+      *res_fail = res;
+      break;
+    }
+  }
+  impl_->give(std::move(d));
+  return solved;
 }
 
 void CoreModel::rnea(std::int64_t n, const double* Q, const double* V, const double* A,

@@ -11,6 +11,21 @@
 
 namespace pd {
 
+// One loop closure (model.closures.LoopClosure): kind 0 planar_point (2 rows,
+// E^T (p_a - p_b), E 3x2 row-major), 1 point (3), 2 revolute (5: point + the axis z_a
+// orthogonal to x_b, y_b), 3 frame (6: point + log3(R_a R_b^T)).
+struct ClosureSpec {
+  int kind;
+  std::int64_t frame_a, frame_b;
+  double E[6];
+};
+
+// A one-frame task map (model.tasks.TaskMap): rows of [p; log3(R exp3(r*)^T)].
+struct TaskSpec {
+  std::int64_t frame;
+  std::vector<int> rows;
+};
+
 // A copy of a pinocchio::Model (made from its text serialisation) with a pool of
 // pinocchio::Data, one per thread in use. Safe to call from several threads at once.
 class CoreModel {
@@ -39,6 +54,19 @@ class CoreModel {
   // the angular velocity w (n, F, 3) (may be null).
   void frame_bias(std::int64_t n, const double* Q, const double* V,
                   const std::vector<std::int64_t>& frames, double* acc, double* w, int threads);
+
+  // Generic Newton position solve along a task trajectory (kinematics.solvers.track
+  // without a closed form), for loops of the kinds below and a one-frame task map.
+  // Sample 0 starts from q_guess, sample 1 from q[0], later ones from the Lagrange
+  // extrapolation of the last three solutions at t[k] (in the tangent space at the
+  // last). Each sample: Newton on [phi(q); x(q) - x_k] until the norm is below tol
+  // (at most max_iter steps, steps longer than 0.5 scaled down to 0.5).
+  // Returns the number of samples solved: n, or the index of the first sample that
+  // did not converge (its residual in *res_fail).
+  std::int64_t track_positions(std::int64_t n, const double* t, const double* X, int n_task,
+                               const double* q_guess, const std::vector<ClosureSpec>& loops,
+                               const TaskSpec& task, double tol, int max_iter, double* Q,
+                               int* iterations, double* res_fail);
 
   // For every sample of (Q, V, A): b = rnea(q, v, a) (n, nv); for the chosen joints
   // the joint wrench data.f (n, J, 6) (linear, angular, in the joint frame) and the

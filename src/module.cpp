@@ -126,6 +126,47 @@ NB_MODULE(_core, m) {
            },
            "Q"_a, "V"_a, "frames"_a, "acc"_a.noconvert(), "w"_a.noconvert().none(),
            "threads"_a = 1)
+      .def("track_positions",
+           [](pd::CoreModel& self, In t, In X, In q_guess, std::vector<int> kinds,
+              std::vector<std::int64_t> frames_a, std::vector<std::int64_t> frames_b, In E,
+              std::int64_t task_frame, std::vector<int> task_rows, double tol, int max_iter,
+              Out Q, nb::ndarray<int, nb::c_contig, nb::device::cpu> iterations) {
+             const std::int64_t n = t.ndim() == 1 ? t.shape(0) : -1, c = kinds.size();
+             const std::int64_t nt = task_rows.size();
+             check_shape("t", t, {n});
+             check_shape("X", X, {n, nt});
+             check_shape("q_guess", q_guess, {self.nq()});
+             check_shape("E", E, {c, 3, 2});
+             check_shape("Q", Q, {n, self.nq()});
+             check_shape("iterations", iterations, {n});
+             if (static_cast<std::int64_t>(frames_a.size()) != c ||
+                 static_cast<std::int64_t>(frames_b.size()) != c)
+               throw std::invalid_argument("kinds, frames_a and frames_b differ in length");
+             std::vector<pd::ClosureSpec> loops(c);
+             for (std::int64_t i = 0; i < c; ++i) {
+               loops[i].kind = kinds[i];
+               loops[i].frame_a = frames_a[i];
+               loops[i].frame_b = frames_b[i];
+               for (int j = 0; j < 6; ++j) loops[i].E[j] = E.data()[i * 6 + j];
+             }
+             pd::TaskSpec task{task_frame, task_rows};
+             const double *tt = t.data(), *xx = X.data(), *qg = q_guess.data();
+             double* qq = Q.data();
+             int* its = iterations.data();
+             double res_fail = 0.0;
+             std::int64_t solved;
+             {
+               nb::gil_scoped_release release;
+               solved = self.track_positions(n, tt, xx, static_cast<int>(nt), qg, loops, task,
+                                             tol, max_iter, qq, its, &res_fail);
+             }
+             return nb::make_tuple(solved, res_fail);
+           },
+           "t"_a, "X"_a, "q_guess"_a, "kinds"_a, "frames_a"_a, "frames_b"_a, "E"_a,
+           "task_frame"_a, "task_rows"_a, "tol"_a, "max_iter"_a, "Q"_a.noconvert(),
+           "iterations"_a.noconvert(),
+           "Newton positions along a task trajectory: (samples solved, residual of the "
+           "first failure).")
       .def("rnea",
            [](pd::CoreModel& self, In Q, In V, In A, std::vector<std::int64_t> joints, Out b,
               Out f, Out R, Out p, int threads) {

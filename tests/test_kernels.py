@@ -230,3 +230,43 @@ def test_pipeline_equal_on_both_paths(name, robots, compiled):
     for obj in objectives:
         for what, x, y in zip(("tau", "loop forces", "joint wrenches"), r0[obj], r1[obj]):
             assert_close(x, y, f"{name} {obj} {what}", tol)
+
+
+@pytest.mark.parametrize("name", ["3rrr", "5bar", "3rrr_platform", "4rrr_platform", "delta"])
+def test_generic_newton_equal_on_both_paths(name, robots, compiled):
+    """track without the closed form: the C++ continuation gives the Python one's q, v, a."""
+    from conftest import spiral_for
+    from parallel_dyn.kinematics.solvers import track
+    robot = robots(name)
+    assert compiled.newton_spec(robot.loops, robot.task) is not None  # not a fallback
+    traj = spiral_for(robot, n=40)
+    out = {}
+    for impl in ("python", "compiled"):
+        old = kernels.use(impl)
+        try:
+            out[impl] = track(robot, traj, analytic=False)
+        finally:
+            kernels.use(old)
+    for what in ("q", "v", "a"):
+        assert_close(getattr(out["python"], what), getattr(out["compiled"], what), f"{name} {what}")
+
+
+def test_generic_newton_hands_a_miss_back_to_python(robots, compiled):
+    """A sample the C++ Newton misses is left to the Python path, which names the error."""
+    from conftest import spiral_for
+    from parallel_dyn.errors import UnreachableError
+    from parallel_dyn.kinematics.solvers import track
+    robot = robots("3rrr")
+    traj = spiral_for(robot, n=20)
+    traj.x[12] += 10.0  # 10 m away: out of reach
+    Q, solved = compiled.track_positions(robot.model, robot.loops, robot.task, traj.t, traj.x,
+                                         robot.working_mode().q_guess, tol=1e-12, max_iter=30)
+    assert solved == 12
+    with pytest.raises(UnreachableError) as err:
+        track(robot, traj, analytic=False)
+    assert err.value.sample == 12
+
+
+def test_generic_newton_falls_back_on_other_closure_types(robots, compiled):
+    robot = robots("cassie")
+    assert compiled.newton_spec(robot.loops, robot.task) is None

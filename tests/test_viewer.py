@@ -269,8 +269,8 @@ def test_live_scene_drops_the_arrows_of_an_earlier_motion(rrr, rrr_motion):
 # Templates: package data files, rendered strictly
 # ---------------------------------------------------------------------------------------
 def test_templates_are_package_data():
-    """Every template file is read through importlib.resources, is listed by the
-    package-data patterns of pyproject.toml (so wheels carry it), and is used."""
+    """Every template file is read through importlib.resources, is not excluded from
+    the wheel by pyproject.toml (so wheels carry it), and is used."""
     import fnmatch
     from importlib import resources
 
@@ -283,12 +283,14 @@ def test_templates_are_package_data():
         assert pages.template(name) == text == (folder / name).read_text(encoding="utf-8")
     tomllib = pytest.importorskip("tomllib")
     pyproject = Path(__file__).resolve().parents[1] / "pyproject.toml"
-    config = tomllib.loads(pyproject.read_text(encoding="utf-8"))["tool"]["setuptools"]
-    assert "parallel_dyn.viewer" in config["packages"]
-    patterns = config["package-data"]["parallel_dyn.viewer"]
+    # scikit-build-core puts every file of the package folder in the wheel, except the
+    # sdist.exclude / wheel.exclude patterns
+    config = tomllib.loads(pyproject.read_text(encoding="utf-8"))["tool"]["scikit-build"]
+    assert "parallel_dyn" in config["wheel"]["packages"]
+    patterns = config.get("sdist", {}).get("exclude", []) + config["wheel"].get("exclude", [])
     for name in on_disk:
-        assert any(fnmatch.fnmatch(f"templates/{name}", p) for p in patterns), \
-            f"templates/{name} is not in [tool.setuptools.package-data]: {patterns}"
+        assert not any(fnmatch.fnmatch(f"parallel_dyn/viewer/templates/{name}", p)
+                       for p in patterns), f"templates/{name} is excluded from the wheel: {patterns}"
 
 
 def test_pages_fill_every_placeholder(rrr_html):

@@ -14,7 +14,7 @@ forces the choice (``compiled`` raises :class:`KernelsUnavailableError` when it
 was not built). ``PARALLEL_DYN_THREADS`` sets the default number of threads.
 
 Functions (see :mod:`parallel_dyn.kernels.python` for their arguments and shapes):
-``frame_placements``, ``frame_bias``, ``rnea``, ``projection``.
+``frame_placements``, ``frame_bias``, ``rnea``, ``projection``, ``track_positions``.
 """
 from __future__ import annotations
 
@@ -119,7 +119,7 @@ def use(name: str) -> str:
     Raises:
         KernelsUnavailableError: unknown name, or "compiled" when it is not built.
     """
-    global impl, BACKEND, frame_placements, frame_bias, rnea, projection
+    global impl, BACKEND, frame_placements, frame_bias, rnea, projection, track_positions
     if name not in CHOICES:
         raise KernelsUnavailableError(f"unknown kernel implementation {name!r}; valid: "
                                       f"{', '.join(CHOICES)}")
@@ -131,7 +131,7 @@ def use(name: str) -> str:
     old = BACKEND
     impl, BACKEND = new, new.NAME
     frame_placements, frame_bias, rnea = new.frame_placements, new.frame_bias, new.rnea
-    projection = new.projection
+    projection, track_positions = new.projection, new.track_positions
     return old
 
 
@@ -142,6 +142,7 @@ frame_placements = impl.frame_placements
 frame_bias = impl.frame_bias
 rnea = impl.rnea
 projection = impl.projection
+track_positions = impl.track_positions
 
 __all__ = ["BACKEND", "CHOICES", "KernelsUnavailableError", "KernelsWarning", "compiled_or_none",
-           "default_threads", "frame_bias", "frame_placements", "impl", "projection", "python", "reason", "rnea", "use"]
+           "default_threads", "frame_bias", "frame_placements", "impl", "projection", "python", "reason", "rnea", "track_positions", "use"]

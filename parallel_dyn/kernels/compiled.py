@@ -110,3 +110,46 @@ def projection(A: np.ndarray, b: np.ndarray, m: int, iv: list[int], *,
     lam0, Lam, sigma = np.empty((n, m)), np.empty((n, m, na)), np.empty(n)
     _core.projection(A, b, int(m), iv, G, N, r, lam0, Lam, sigma, _threads(threads))
     return G, N, r, lam0, Lam, sigma
+
+
+#: LoopClosure kinds the compiled Newton knows (their codes in src/kernels.hpp).
+CLOSURE_KINDS = {"planar_point": 0, "point": 1, "revolute": 2, "frame": 3}
+
+
+def newton_spec(loops, task):
+    """The compiled Newton's description of a robot's loops and task, or None when a
+    closure or the task map is of a type it does not know (then Python solves)."""
+    closures = getattr(loops, "closures", None)
+    if closures is None or getattr(task, "frame_ids", None) is not None:
+        return None  # subspace closures, multi-frame tasks: Python
+    kinds, fa, fb, E = [], [], [], np.zeros((len(closures), 3, 2))
+    for i, c in enumerate(closures):
+        if type(c).__name__ != "LoopClosure" or c.kind not in CLOSURE_KINDS:
+            return None
+        kinds.append(CLOSURE_KINDS[c.kind])
+        fa.append(int(c.frame_a_id))
+        fb.append(int(c.frame_b_id))
+        if c.kind == "planar_point":
+            E[i] = c._E
+    rows = [int(r) for r in task.rows]
+    return kinds, fa, fb, E, int(task.frame_id), rows
+
+
+def track_positions(model: pin.Model, loops, task, t: np.ndarray, X: np.ndarray,
+                    q_guess: np.ndarray, *, tol: float, max_iter: int,
+                    threads: int | None = None):
+    """Newton positions along a task trajectory (the port of kinematics.solvers.track's
+    continuation): (Q (n, nq), samples solved), or None when the robot's closures or
+    task are not of the kinds the C++ knows. Q rows from ``solved`` on are not valid:
+    the caller continues (and reports the failure) in Python."""
+    spec = newton_spec(loops, task)
+    if spec is None:
+        return None
+    kinds, fa, fb, E, tf, rows = spec
+    core = core_model(model, gravity=False)
+    t, X = _c(t), _c(X)
+    Q = np.zeros((len(t), model.nq))
+    its = np.zeros(len(t), dtype=np.int32)
+    solved, _ = core.track_positions(t, X, _c(q_guess), kinds, fa, fb, E, tf, rows,
+                                     float(tol), int(max_iter), Q, its)
+    return Q, int(solved)

@@ -118,3 +118,12 @@ def projection(A: np.ndarray, b: np.ndarray, m: int, iv: list[int], *,
         lam0, Lam = np.zeros((n, 0)), np.zeros((n, 0, len(iv)))
     sigma = np.linalg.svd(N, compute_uv=False)[:, -1]
     return G, N, r, lam0, Lam, sigma
+
+
+def track_positions(model: pin.Model, loops, task, t: np.ndarray, X: np.ndarray,
+                    q_guess: np.ndarray, *, tol: float, max_iter: int,
+                    threads: int | None = None):
+    """Newton positions along a task trajectory: None here, meaning "use the caller's
+    loop": the reference is :func:`parallel_dyn.kinematics.solvers.track`'s own
+    Newton continuation (the compiled kernel is its port)."""
+    return None

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from .. import kernels
 from ..errors import AssemblyError, SingularityError, UnreachableError
 from ..model.frames import FrameBatch
 from ..model.robot import ParallelRobot
@@ -368,8 +369,14 @@ def track(robot: ParallelRobot, trajectory, *, working_mode: str | None = None,
         if progress is not None:
             progress(n - 1)
     else:
-        q = np.zeros((n, model.nq))
-        for k in range(n):
+        q, start = np.zeros((n, model.nq)), 0
+        fast = kernels.track_positions(model, robot.loops, robot.task, t, x, mode.q_guess,
+                                       tol=POSITION_TOL, max_iter=30)
+        if fast is not None:  # solved in C++ up to the first sample it misses (if any)
+            q[:fast[1]], start = fast[0][:fast[1]], fast[1]
+            if progress is not None and start:
+                progress(start - 1)
+        for k in range(start, n):
             if k == 0:
                 guess = mode.q_guess
             elif k == 1:
