@@ -91,7 +91,8 @@ if(NOT pinocchio_FOUND)
 endif()
 message(STATUS "parallel_dyn: Pinocchio ${pinocchio_VERSION} from ${pinocchio_DIR}")
 
-nanobind_add_module(_core NB_STATIC
+# NOMINSIZE: nanobind would build the whole module, kernels included, with -Os
+nanobind_add_module(_core NB_STATIC NOMINSIZE
   src/module.cpp
   src/kernels.cpp)
 target_include_directories(_core PRIVATE src)

@@ -14,7 +14,10 @@ Figures (microseconds per sample, best of --repeat, 3-RRR on the reference spira
 - scaling: the compiled pipeline's per-sample cost at --large samples over that at
   --samples (target: at most 1.3x);
 - threads: the compiled kernels and the pipeline on --large samples, one thread
-  against two (target for the kernels' batches: at least 1.7x).
+  against two (target for the kernels' batches: at least 1.7x), the kernels also into
+  outputs allocated beforehand (the computation without fresh-memory page faults).
+The load average is printed: on a 2-core machine shared with other work, figures
+(two threads above all) are only meaningful when it is below about 1.
 Both implementations' pipeline torques are compared (the script fails above 1e-12
 relative).
 """
@@ -135,17 +138,37 @@ def main() -> None:
     t_k2, _ = best_of(lambda: kernel_batch(2), rep)
     us[f"the three kernels, 1 thread, {N} samples"] = t_k1 / N * 1e6
     us[f"the three kernels, 2 threads, {N} samples"] = t_k2 / N * 1e6
+    # the same into outputs already allocated and touched: the computation alone, without
+    # the page faults of fresh NumPy arrays (which the kernel_batch figures include)
+    core = compiled.core_model(model)
+    F, nj = len(fs), len(jids)
+    out = dict(p=np.zeros((N, F, 3)), R=np.zeros((N, F, 3, 3)), J=np.zeros((N, F, 6, model.nv)),
+               acc=np.zeros((N, F, 6)), w=np.zeros((N, F, 3)), b=np.zeros((N, model.nv)),
+               f=np.zeros((N, nj, 6)), Rj=np.zeros((N, nj, 3, 3)), pj=np.zeros((N, nj, 3)))
+    Qb, Vb, Ab = (np.ascontiguousarray(x) for x in (mo_big.q, mo_big.v, mo_big.a))
+
+    def kernel_compute(th):
+        core.frame_placements(Qb, fs, out["p"], out["R"], out["J"], th)
+        core.frame_bias(Qb, Vb, fs, out["acc"], out["w"], th)
+        core.rnea(Qb, Vb, Ab, jids, out["b"], out["f"], out["Rj"], out["pj"], th)
+    t_c1, _ = best_of(lambda: kernel_compute(1), rep)
+    t_c2, _ = best_of(lambda: kernel_compute(2), rep)
+    us[f"the three kernels into allocated outputs, 1 thread, {N} samples"] = t_c1 / N * 1e6
+    us[f"the three kernels into allocated outputs, 2 threads, {N} samples"] = t_c2 / N * 1e6
 
     ratios = {
         "pipeline 1 thread / pin.rnea (target <= 6)": one / rnea_us,
         "pipeline Python kernels / compiled 1 thread": us["pipeline, Python kernels"] / one,
         f"pipeline per sample, {N} / {n} samples, 1 thread (target <= 1.3)": (t_big1 / N * 1e6) / one,
         f"kernels 1 thread / 2 threads on {N} samples (target >= 1.7)": t_k1 / t_k2,
+        f"kernels into allocated outputs, 1 / 2 threads on {N} samples": t_c1 / t_c2,
         f"pipeline 1 thread / 2 threads on {N} samples": t_big1 / t_big2,
     }
     print(f"3-RRR, reference spiral, {n} samples (and {N}), best of {rep}; pin {pin.__version__}, "
           f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
           f"Python {platform.python_version()}")
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"load average (1 min) at the end: {load:.1f} on {os.cpu_count()} cores")
     print(f"{'figure':<66} {'us/sample':>10}")
     for k, v in us.items():
         print(f"{k:<66} {v:>10.2f}")
@@ -155,7 +178,7 @@ def main() -> None:
     if args.json:
         with open(args.json, "w") as fh:
             json.dump({"samples": n, "large": N, "us_per_sample": us, "ratios": ratios,
-                       "agreement": agree}, fh, indent=2)
+                       "agreement": agree, "load_average": load}, fh, indent=2)
 
 
 if __name__ == "__main__":

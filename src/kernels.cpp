@@ -399,36 +399,44 @@ void projection(std::int64_t n, int m, int d, int nv, const double* A, const dou
       throw std::invalid_argument("actuated velocity index " + std::to_string(i) +
                                   " out of range [0, " + std::to_string(nv) + ")");
   parallel_chunks(n, threads, [&](std::int64_t, std::int64_t s, std::int64_t e) {
+    // every work matrix allocated once per chunk, not per sample
     Eigen::MatrixXd rhs = Eigen::MatrixXd::Zero(rows, d);
     rhs.bottomRows(d).setIdentity();
-    Eigen::MatrixXd Gk(nv, d), Nk(d, na), Kiv(m, na), KKt(m, m);
+    Eigen::MatrixXd Ak(rows, nv), Gk(nv, d), Nk(d, na), Kiv(m, na), KKt(m, m), Lk(m, na);
+    Eigen::VectorXd bk(nv), Kb(m), lk(m), inv;
+    Eigen::PartialPivLU<Eigen::MatrixXd> luA(rows == nv ? rows : 0), luK(m);
+    Eigen::JacobiSVD<Eigen::MatrixXd> svdA, svdN;
     for (std::int64_t k = s; k < e; ++k) {
-      CRowMap Ak(A + k * rows * nv, rows, nv);
-      CVec bk(b + k * nv, nv);
+      Ak = CRowMap(A + k * rows * nv, rows, nv);
+      bk = CVec(b + k * nv, nv);
       if (rows == nv) {
-        Gk = Eigen::PartialPivLU<Eigen::MatrixXd>(Ak).solve(rhs);
+        luA.compute(Ak);
+        Gk.noalias() = luA.solve(rhs);
       } else {  // NumPy's pinv: SVD, singular values below 1e-15 * the largest dropped
-        Eigen::JacobiSVD<Eigen::MatrixXd> svd(Ak, Eigen::ComputeThinU | Eigen::ComputeThinV);
-        const auto& sv = svd.singularValues();
+        svdA.compute(Ak, Eigen::ComputeThinU | Eigen::ComputeThinV);
+        const auto& sv = svdA.singularValues();
         const double cut = 1e-15 * (sv.size() ? sv(0) : 0.0);
-        Eigen::VectorXd inv = sv;
+        inv = sv;
         for (int i = 0; i < sv.size(); ++i) inv(i) = sv(i) > cut ? 1.0 / sv(i) : 0.0;
-        Gk = svd.matrixV() * inv.asDiagonal() * svd.matrixU().transpose() * rhs;
+        Gk.noalias() = svdA.matrixV() * inv.asDiagonal() * (svdA.matrixU().transpose() * rhs);
       }
       RowMap(G + k * nv * d, nv, d) = Gk;
       for (int a = 0; a < na; ++a) Nk.col(a) = Gk.row(iv[a]).transpose();
       RowMap(N + k * d * na, d, na) = Nk;
-      Vec(r + k * d, d) = Gk.transpose() * bk;
+      Vec(r + k * d, d).noalias() = Gk.transpose() * bk;
       if (m > 0) {
         const auto K = Ak.topRows(m);
         KKt.noalias() = K * K.transpose();
-        Eigen::PartialPivLU<Eigen::MatrixXd> lu(KKt);
-        Vec(lam0 + k * m, m) = lu.solve(K * bk);
+        luK.compute(KKt);
+        Kb.noalias() = K * bk;
+        lk.noalias() = luK.solve(Kb);
+        Vec(lam0 + k * m, m) = lk;
         for (int a = 0; a < na; ++a) Kiv.col(a) = K.col(iv[a]);
-        RowMap(Lam + k * m * na, m, na) = -lu.solve(Kiv);
+        Lk.noalias() = luK.solve(Kiv);
+        RowMap(Lam + k * m * na, m, na) = -Lk;
       }
       if (d > 0 && na > 0) {
-        Eigen::JacobiSVD<Eigen::MatrixXd> svdN(Nk);
+        svdN.compute(Nk);
         sigma[k] = svdN.singularValues()(svdN.singularValues().size() - 1);
       } else {
         sigma[k] = 0.0;
