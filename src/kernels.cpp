@@ -445,6 +445,42 @@ void projection(std::int64_t n, int m, int d, int nv, const double* A, const dou
   });
 }
 
+void joint_wrench_maps(std::int64_t n, int J, int m, int na, const double* f, const double* Rj,
+                       const double* pj, const double* Wl, const double* pa, const double* sign,
+                       const double* lam0, const double* Lam, double* w0, double* W,
+                       int threads) {
+  using Vec3 = Eigen::Vector3d;
+  using CVec3 = Eigen::Map<const Eigen::Vector3d>;
+  parallel_chunks(n, threads, [&](std::int64_t, std::int64_t s, std::int64_t e) {
+    Eigen::Matrix<double, 6, 1> c;
+    for (std::int64_t k = s; k < e; ++k) {
+      const Eigen::Map<const Eigen::Matrix<double, 6, Eigen::Dynamic, Eigen::RowMajor>> Wk(
+          Wl + k * 6 * m, 6, m);
+      for (int i = 0; i < J; ++i) {
+        const std::int64_t ki = k * J + i;
+        const Eigen::Map<const RowMat3> R(Rj + ki * 9);
+        Eigen::Map<Eigen::Matrix<double, 6, 1>> w(w0 + ki * 6);
+        w.head<3>() = R * CVec3(f + ki * 6);
+        w.tail<3>() = R * CVec3(f + ki * 6 + 3);
+        Eigen::Map<Eigen::Matrix<double, 6, Eigen::Dynamic, Eigen::RowMajor>> Wi(
+            W + ki * 6 * na, 6, na);
+        Wi.setZero();
+        const CVec3 p_j(pj + ki * 3);
+        for (int l = 0; l < m; ++l) {
+          const double sg = sign[i * m + l];
+          if (sg == 0.0) continue;  // neither or both bodies below the joint
+          const Vec3 lin = Wk.col(l).head<3>();
+          const Vec3 arm = CVec3(pa + (k * m + l) * 3) - p_j;
+          c.head<3>() = sg * lin;
+          c.tail<3>() = sg * (Wk.col(l).tail<3>() + arm.cross(lin));
+          w -= c * lam0[k * m + l];
+          for (int a = 0; a < na; ++a) Wi.col(a) -= c * Lam[(k * m + l) * na + a];
+        }
+      }
+    }
+  });
+}
+
 int hardware_threads() {
   const unsigned h = std::thread::hardware_concurrency();
   return h == 0 ? 1 : static_cast<int>(h);

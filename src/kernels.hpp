@@ -92,6 +92,16 @@ void projection(std::int64_t n, int m, int d, int nv, const double* A, const dou
                 const std::vector<std::int64_t>& iv, double* G, double* N, double* r,
                 double* lam0, double* Lam, double* sigma, int threads);
 
+// Reaction wrenches at J joints, affine in the torques: w = w0 + W tau, per sample.
+// f (n, J, 6): RNEA's joint wrenches in the joint frames; Rj (n, J, 3, 3), pj (n, J, 3):
+// joint placements; Wl (n, 6, m): loop wrench maps by rows; pa (n, m, 3): frame a's
+// origin per row; sign (J, m): +1 / -1 / 0 (which body of the row's loop is below
+// the joint); lam0 (n, m), Lam (n, m, na). Out: w0 (n, J, 6), W (n, J, 6, na).
+void joint_wrench_maps(std::int64_t n, int J, int m, int na, const double* f, const double* Rj,
+                       const double* pj, const double* Wl, const double* pa, const double* sign,
+                       const double* lam0, const double* Lam, double* w0, double* W,
+                       int threads);
+
 // The number of hardware threads (at least 1).
 int hardware_threads();
 

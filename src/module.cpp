@@ -83,6 +83,33 @@ NB_MODULE(_core, m) {
         "lam0"_a.noconvert(), "Lam"_a.noconvert(), "sigma"_a.noconvert(), "threads"_a = 1,
         "The loop projection of inverse dynamics (see kernels.hpp).");
 
+  m.def("joint_wrench_maps",
+        [](In f, In Rj, In pj, In Wl, In pa, In sign, In lam0, In Lam, Out w0, Out W,
+           int threads) {
+          if (f.ndim() != 3 || Wl.ndim() != 3 || Lam.ndim() != 3)
+            throw std::invalid_argument("f, Wl and Lam must have 3 dimensions");
+          const std::int64_t n = f.shape(0), J = f.shape(1), m = Wl.shape(2), na = Lam.shape(2);
+          check_shape("f", f, {n, J, 6});
+          check_shape("Rj", Rj, {n, J, 3, 3});
+          check_shape("pj", pj, {n, J, 3});
+          check_shape("Wl", Wl, {n, 6, m});
+          check_shape("pa", pa, {n, m, 3});
+          check_shape("sign", sign, {J, m});
+          check_shape("lam0", lam0, {n, m});
+          check_shape("Lam", Lam, {n, m, na});
+          check_shape("w0", w0, {n, J, 6});
+          check_shape("W", W, {n, J, 6, na});
+          const double *ff = f.data(), *rr = Rj.data(), *pp = pj.data(), *wl = Wl.data(),
+                       *aa = pa.data(), *sg = sign.data(), *l0 = lam0.data(), *ll = Lam.data();
+          double *o0 = w0.data(), *oo = W.data();
+          nb::gil_scoped_release release;
+          pd::joint_wrench_maps(n, static_cast<int>(J), static_cast<int>(m),
+                                static_cast<int>(na), ff, rr, pp, wl, aa, sg, l0, ll, o0, oo,
+                                threads);
+        },
+        "f"_a, "Rj"_a, "pj"_a, "Wl"_a, "pa"_a, "sign"_a, "lam0"_a, "Lam"_a, "w0"_a.noconvert(),
+        "W"_a.noconvert(), "threads"_a = 1, "Reaction-wrench maps at joints (see kernels.hpp).");
+
   nb::class_<pd::CoreModel>(m, "CoreModel",
                             "A C++ copy of a pin.Model (from model.saveToString()).")
       .def(nb::init<const std::string&>(), "serialized"_a)

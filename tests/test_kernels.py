@@ -149,6 +149,22 @@ def test_kernels_equal_reference(name, robots, compiled):
         model.gravity = g0
 
 
+@pytest.mark.parametrize("name", PARAMS)
+def test_joint_wrench_maps_equal_reference(name, robots, compiled):
+    """Random inputs of the robot's sizes, with signs of every kind."""
+    robot = robots(name)
+    rng = np.random.default_rng(3)
+    n, J, m, na = 6, robot.model.njoints - 1, robot.loops.rows, len(robot.actuation())
+    args = (rng.normal(size=(n, J, 6)), rng.normal(size=(n, J, 3, 3)), rng.normal(size=(n, J, 3)),
+            rng.normal(size=(n, 6, m)), rng.normal(size=(n, m, 3)),
+            rng.integers(-1, 2, size=(J, m)).astype(float), rng.normal(size=(n, m)),
+            rng.normal(size=(n, m, na)))
+    ref = kernels.python.joint_wrench_maps(*args)
+    got = compiled.joint_wrench_maps(*args, threads=1)
+    for what, r, c in zip(("w0", "W"), ref, got):
+        assert_close(r, c, f"{name} joint wrench map {what}")
+
+
 def test_gravity_change_reaches_the_copy(compiled):
     robot = load_entry("delta")
     model = robot.model
@@ -174,7 +190,14 @@ def test_threads_change_no_bit(compiled):
     iv = [robot.v_index(j) for j in robot.actuation()]
     for fn, args in (("frame_placements", (model, Q, frames)), ("frame_bias", (model, Q, V, frames)),
                      ("rnea", (model, Q, V, A, joints)),
-                     ("projection", (A_kt, A, robot.loops.rows, iv))):
+                     ("projection", (A_kt, A, robot.loops.rows, iv)),
+                     ("joint_wrench_maps", (np.ones((203, 2, 6)), np.ones((203, 2, 3, 3)),
+                                            Q[:, :6].reshape(203, 2, 3).copy(),
+                                            np.ones((203, 6, robot.loops.rows)),
+                                            np.ones((203, robot.loops.rows, 3)),
+                                            np.ones((2, robot.loops.rows)),
+                                            A[:, :robot.loops.rows].copy(),
+                                            np.ones((203, robot.loops.rows, 3))))):
         one = getattr(compiled, fn)(*args, threads=1)
         many = getattr(compiled, fn)(*args, threads=3)
         for a, b in zip(one, many):

@@ -127,26 +127,19 @@ def closed_loop_dynamics(robot: ParallelRobot, motion: KinematicTrajectory,
     if progress is not None:
         progress(n - 1)
     G, N, r, lam0, Lam, sigma = kernels.projection(A, b, m, iv)
-    # RNEA's joint wrenches (no loop forces) in world axes, about each joint origin
-    w0 = np.concatenate([np.einsum("kjab,kjb->kja", Rj, f_loc[..., :3]),
-                         np.einsum("kjab,kjb->kja", Rj, f_loc[..., 3:])], axis=2)
-    # C: loop wrenches on the subtree below each joint, about its origin: (n, J, 6, m)
+    # the loops' wrench maps by rows, frame a's origin and the side of each joint's
+    # subtree each row's loop acts on (see kernels.joint_wrench_maps)
     in_sub = subtree_membership(model)
-    C = np.zeros((n, len(jids), 6, m))
+    Wl, pa = np.zeros((n, 6, m)), np.zeros((n, m, 3))
+    sign = np.zeros((len(jids), m))
     for c, sl in zip(robot.loops.closures, robot.loops.slices):
-        W = c.wrench_map_batch(fb)                          # (n, 6, rows)
+        Wl[:, :, sl] = c.wrench_map_batch(fb)                   # (n, 6, rows)
+        pa[:, sl] = fb.col("p", c.frame_a_id)[:, None, :]
         for i, j in enumerate(jids):
             sa, sb = in_sub[j, c.joint_a], in_sub[j, c.joint_b]
-            if sa == sb:
-                continue  # neither or both bodies below the joint: internal to its subtree
-            # W's moment is about frame A's origin, for the wrench on body a and for
-            # its opposite on body b alike
-            sign = 1.0 if sa else -1.0
-            arm = fb.col("p", c.frame_a_id) - pj[:, i]
-            C[:, i, :3, sl] = sign * W[:, :3]
-            C[:, i, 3:, sl] = sign * (W[:, 3:] + np.cross(arm[:, :, None], W[:, :3], axis=1))
-    w0 = w0 - (C @ lam0[:, None, :, None])[..., 0]
-    Wt = -(C @ Lam[:, None])
+            if sa != sb:  # else neither or both bodies below the joint: internal to it
+                sign[i, sl] = 1.0 if sa else -1.0
+    w0, Wt = kernels.joint_wrench_maps(f_loc, Rj, pj, Wl, pa, sign, lam0, Lam)
     return ClosedLoopDynamics(tuple(actuated), motion.t, N, r, b, lam0, Lam, w0, Wt,
                               motion.v[:, iv], sigma, names)
 

@@ -153,3 +153,15 @@ def track_positions(model: pin.Model, loops, task, t: np.ndarray, X: np.ndarray,
     solved, _ = core.track_positions(t, X, _c(q_guess), kinds, fa, fb, E, tf, rows,
                                      float(tol), int(max_iter), Q, its)
     return Q, int(solved)
+
+
+def joint_wrench_maps(f: np.ndarray, Rj: np.ndarray, pj: np.ndarray, Wl: np.ndarray,
+                      pa: np.ndarray, sign: np.ndarray, lam0: np.ndarray, Lam: np.ndarray, *,
+                      threads: int | None = None):
+    """See :func:`parallel_dyn.kernels.python.joint_wrench_maps`."""
+    f, Rj, pj, Wl, pa, sign, lam0, Lam = (_c(x) for x in (f, Rj, pj, Wl, pa, sign, lam0, Lam))
+    n, J = f.shape[:2]
+    na = Lam.shape[2]
+    w0, W = np.empty((n, J, 6)), np.empty((n, J, 6, na))
+    _core.joint_wrench_maps(f, Rj, pj, Wl, pa, sign, lam0, Lam, w0, W, _threads(threads))
+    return w0, W

@@ -127,3 +127,41 @@ def track_positions(model: pin.Model, loops, task, t: np.ndarray, X: np.ndarray,
     loop": the reference is :func:`parallel_dyn.kinematics.solvers.track`'s own
     Newton continuation (the compiled kernel is its port)."""
     return None
+
+
+def joint_wrench_maps(f: np.ndarray, Rj: np.ndarray, pj: np.ndarray, Wl: np.ndarray,
+                      pa: np.ndarray, sign: np.ndarray, lam0: np.ndarray, Lam: np.ndarray, *,
+                      threads: int | None = None):
+    """Reaction wrenches at joints, affine in the torques: w = w0 + W tau.
+
+    Args:
+        f: RNEA's joint wrenches in the joint frames, shape (n, J, 6); Rj, pj: the
+            joints' world rotations (n, J, 3, 3) and origins (n, J, 3) [m];
+        Wl: the loops' wrench maps stacked by rows (lam -> wrench on body a about
+            frame a's origin), shape (n, 6, m); pa: frame a's origin of each row's loop,
+            shape (n, m, 3) [m]; sign: +1 when only body a of the row's loop is below
+            joint j, -1 when only body b is, 0 otherwise, shape (J, m);
+        lam0, Lam: the loop forces lam = lam0 + Lam tau, shapes (n, m), (n, m, na).
+    Returns:
+        w0 (n, J, 6), W (n, J, 6, na) [N, N*m]: force and moment about each joint's
+        origin in world axes, transmitted from the parent body to the child body.
+    """
+    n, J = f.shape[:2]
+    m = Wl.shape[2]
+    # RNEA's joint wrenches (no loop forces) in world axes, about each joint origin
+    w0 = np.concatenate([np.einsum("kjab,kjb->kja", Rj, f[..., :3]),
+                         np.einsum("kjab,kjb->kja", Rj, f[..., 3:])], axis=2)
+    # C: loop wrenches on the subtree below each joint, about its origin: (n, J, 6, m)
+    C = np.zeros((n, J, 6, m))
+    Wlin = np.swapaxes(Wl[:, :3], 1, 2)                          # (n, m, 3)
+    for i in range(J):
+        if not sign[i].any():
+            continue
+        s = sign[i][None, None, :]
+        # W's moment is about frame A's origin, for the wrench on body a and for its
+        # opposite on body b alike
+        arm = pa - pj[:, i, None, :]                              # (n, m, 3)
+        C[:, i, :3] = s * Wl[:, :3]
+        C[:, i, 3:] = s * (Wl[:, 3:] + np.swapaxes(np.cross(arm, Wlin), 1, 2))
+    w0 = w0 - (C @ lam0[:, None, :, None])[..., 0]
+    return w0, -(C @ Lam[:, None])
