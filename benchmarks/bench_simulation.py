@@ -33,7 +33,9 @@ import time
 import numpy as np
 
 from parallel_dyn.importers.native import load_robot
-from parallel_dyn.simulation.engine import ClosedLoopSimulator, TorqueTable, simulate
+from parallel_dyn.simulation.engine import ClosedLoopSimulator
+from parallel_dyn.simulation.simulate import simulate
+from parallel_dyn.simulation.torques import TorqueTable
 from parallel_dyn.dynamics.pipeline import inverse_dynamics
 from parallel_dyn.trajectories.base import reference_spiral
 

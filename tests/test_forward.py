@@ -2,13 +2,13 @@
 
 Every check compares with something the simulator does not compute itself: the
 planned motion (closed-loop kinematics), Pinocchio's energies, a cubic polynomial or
-SciPy's spline, the library's own LoopConstraints, or the convergence rate a
-fourth-order method must show.
+SciPy's spline, or the convergence rate a fourth-order method must show. (The loops'
+phi, K and gamma the simulator evaluates are the closures' own, tested in
+test_closures.py.)
 """
 from __future__ import annotations
 
 import csv
-import dataclasses
 import subprocess
 import sys
 
@@ -17,11 +17,11 @@ import pinocchio as pin
 import pytest
 
 from conftest import ROBOT_MODES
-from parallel_dyn.model.closures import LoopConstraints
 from parallel_dyn.importers.native import load_robot
 from parallel_dyn.errors import SimulationError, TorqueInputError
-from parallel_dyn.simulation.engine import (ClosedLoopSimulator, LoopEvaluator, TorqueFunction, TorqueTable,
-                                  load_torques_csv, rest_state, simulate)
+from parallel_dyn.simulation.engine import ClosedLoopSimulator
+from parallel_dyn.simulation.simulate import rest_state, simulate
+from parallel_dyn.simulation.torques import TorqueFunction, TorqueTable, load_torques_csv
 from parallel_dyn.kinematics.solvers import assemble, update_kinematics, update_motion
 from parallel_dyn.dynamics.pipeline import inverse_dynamics
 from parallel_dyn.report.tables import torques_table, write_csv
@@ -46,41 +46,6 @@ def free_state(robot, seed):
     _, s, vt = np.linalg.svd(K)
     v = vt[len(s):].T @ rng.standard_normal(robot.model.nv - len(s))
     return q, v
-
-
-# -- the batched loop evaluator is the library's LoopConstraints ---------------------------
-@pytest.mark.parametrize("name", ["3rrr", "5bar"])
-def test_loop_evaluator_equals_loop_constraints(name):
-    robot = load_robot(name)
-    ev = LoopEvaluator(robot)
-    for seed in range(3):
-        q, v = free_state(robot, seed)
-        q = pin.integrate(robot.model, q, 1e-3 * np.ones(robot.model.nv))  # phi != 0
-        update_motion(robot, q, v)
-        pin.computeJointJacobians(robot.model, robot.data)
-        m, d = robot.model, robot.data
-        assert np.allclose(ev.residual(), robot.loops.residual(d), rtol=0, atol=1e-15)
-        assert np.allclose(ev.jacobian(), robot.loops.jacobian(m, d), rtol=0, atol=1e-14)
-        assert np.allclose(ev.drift(), robot.loops.drift(m, d), rtol=0, atol=1e-13)
-
-
-def test_loop_evaluator_other_closure_kinds():
-    """point, frame and revolute closures (none in the library robots) between the 5-bar's
-    tips: the evaluator's batched rows must equal each closure's own."""
-    robot = load_robot("5bar")
-    c0 = robot.loops.closures[0]
-    robot.loops = LoopConstraints([dataclasses.replace(c0, name=k, kind=k, normal=None)
-                                   for k in ("point", "frame", "revolute")])
-    ev = LoopEvaluator(robot)
-    rng = np.random.default_rng(4)
-    q = rng.uniform(-1, 1, robot.model.nq)
-    v = rng.standard_normal(robot.model.nv)
-    update_motion(robot, q, v)
-    pin.computeJointJacobians(robot.model, robot.data)
-    m, d = robot.model, robot.data
-    assert np.allclose(ev.residual(), robot.loops.residual(d), rtol=0, atol=1e-14)
-    assert np.allclose(ev.jacobian(), robot.loops.jacobian(m, d), rtol=0, atol=1e-14)
-    assert np.allclose(ev.drift(), robot.loops.drift(m, d), rtol=0, atol=1e-13)
 
 
 # -- physics -------------------------------------------------------------------------------
@@ -335,7 +300,7 @@ def test_span_beyond_the_torque_table_is_refused(rrr, tmp_path, good_rows, engin
 
 def test_foreign_output_folder_refused_before_simulating(tmp_path, good_rows, capsys,
                                                          monkeypatch):
-    import parallel_dyn.simulation.engine as forward
+    import parallel_dyn.simulation.simulate as forward
     from parallel_dyn.cli import main
     monkeypatch.setattr(forward, "simulate", lambda *a, **k: pytest.fail("simulated"))
     path = write_rows(tmp_path / "t.csv", good_rows)

@@ -19,10 +19,11 @@ import pytest
 mujoco = pytest.importorskip("mujoco")
 
 from conftest import ROBOT_MODES  # noqa: E402
-from parallel_dyn.model.closures import LoopConstraints  # noqa: E402
+from parallel_dyn.model.closures import LoopConstraints, make_closure  # noqa: E402
 from parallel_dyn.importers.native import load_robot  # noqa: E402
 from parallel_dyn.errors import ExportError, SimulationError  # noqa: E402
-from parallel_dyn.simulation.engine import TorqueFunction, rest_state, simulate  # noqa: E402
+from parallel_dyn.simulation.simulate import rest_state, simulate  # noqa: E402
+from parallel_dyn.simulation.torques import TorqueFunction  # noqa: E402
 from parallel_dyn.simulation.mjcf_export import compile_model, export_mjcf  # noqa: E402
 from parallel_dyn.simulation.mujoco_engine import MujocoSimulator  # noqa: E402
 from parallel_dyn.report.tables import torques_table, write_csv  # noqa: E402
@@ -84,8 +85,11 @@ def test_export_refuses_what_it_cannot_represent(tmp_path):
     robot.loops = LoopConstraints([dataclasses.replace(c, normal=np.array([1.0, 0.0, 0.0]))])
     with pytest.raises(ExportError, match="planar_point closure 'C'"):
         export_mjcf(robot)
-    robot.loops = LoopConstraints([dataclasses.replace(c, kind="frame", normal=None)])
-    with pytest.raises(ExportError, match="only point and planar_point"):
+    # a closure type with no MuJoCo equivalent says why (the closure's own reason)
+    robot.loops = LoopConstraints([make_closure("subspace", robot.model, name="S",
+                                                frame_a=c.frame_a, frame_b=c.frame_b,
+                                                basis=np.eye(3)[:, :2], parent_kind="point")])
+    with pytest.raises(ExportError, match="closure 'S' of type subspace: MuJoCo cannot express"):
         export_mjcf(robot)
 
 

@@ -42,7 +42,8 @@ def run(args) -> int:
     from ..importers.catalog import resolve
     from ..errors import ParallelDynError
     from ..fileio import check_output_directory, output_directory
-    from ..simulation.engine import load_torques_csv, rest_state, simulate
+    from ..simulation.simulate import rest_state, simulate
+    from ..simulation.torques import load_torques_csv
     from ..report.tables import write_csv, write_json
     check_output_directory(args.output)  # before any work
     robot = resolve(args.robot)

@@ -29,8 +29,8 @@ import numpy as np
 import pinocchio as pin
 import yaml
 
-from ..model.closures import CLOSURE_ROWS, LoopClosure, LoopConstraints
-from ..errors import ParallelDynError, RobotDescriptionError, URDFParseError
+from ..model.closures import CLOSURE_TYPES, ClosureFrames, LoopConstraints, closure_type
+from ..errors import ParallelDynError, RobotDescriptionError, UnknownNameError, URDFParseError
 from ..model.robot import ParallelRobot, WorkingMode
 from ..model.tasks import TASK_COORDINATES, TaskMap
 from .urdf_check import check_urdf
@@ -194,25 +194,34 @@ def parse_spec(spec: dict, model: pin.Model, source: str) -> tuple[dict, list[st
         if name in names_seen:
             problems.append(f"{where}: the name is used twice")
         names_seen.add(name)
-        kind = lp.get("type")
-        if kind not in CLOSURE_ROWS:
-            problems.append(f"{where}: unknown closure type {kind!r}; valid types: "
-                            f"{', '.join(CLOSURE_ROWS)}")
+        try:
+            cls = closure_type(lp.get("type"))
+        except UnknownNameError:
+            cls = None
+            problems.append(f"{where}: unknown closure type {lp.get('type')!r}; valid types: "
+                            f"{', '.join(CLOSURE_TYPES)}")
+        else:
+            extra = sorted(set(lp) - {"name", "frame_a", "frame_b", "type"} - set(cls.spec_keys))
+            if extra:
+                problems.append(f"{where}: unknown key(s) {extra} for a {cls.type_name} closure; "
+                                "it takes name, frame_a, frame_b, type"
+                                + "".join(f", {key}" for key in cls.spec_keys))
         fa, fb = frame_id(lp.get("frame_a"), where), frame_id(lp.get("frame_b"), where)
-        normal = None
-        if kind == "planar_point":
-            normal = _vec(lp.get("normal", [0, 0, 1]), 3)
-            if normal is None or np.linalg.norm(normal) < 1e-12:
-                problems.append(f"{where}: 'normal' must be a non-zero 3-vector")
-                normal = None
+        same_body = False
         if fa is not None and fb is not None:
             ja, jb = model.frames[fa].parentJoint, model.frames[fb].parentJoint
             if ja == jb:
+                same_body = True
                 problems.append(f"{where}: frames '{lp['frame_a']}' and '{lp['frame_b']}' are on "
                                 f"the same body (joint '{model.names[ja]}'): a loop must join two bodies")
-            elif kind in CLOSURE_ROWS and (normal is not None or kind != "planar_point"):
-                closures.append(LoopClosure(name, kind, lp["frame_a"], lp["frame_b"], fa, fb,
-                                            ja, jb, normal))
+        if cls is not None:
+            common = ClosureFrames(name, lp.get("frame_a"), lp.get("frame_b"), fa, fb,
+                                   None if fa is None else model.frames[fa].parentJoint,
+                                   None if fb is None else model.frames[fb].parentJoint)
+            closure, found = cls.from_spec(lp, common)
+            problems += found
+            if closure is not None and fa is not None and fb is not None and not same_body:
+                closures.append(closure)
     parts["loops"] = LoopConstraints(closures)
 
     act = spec.get("actuation")

@@ -24,7 +24,8 @@ class FrameBatch:
         p: origins [m], shape (n, F, 3); R: rotations, shape (n, F, 3, 3) or None;
         J: LOCAL_WORLD_ALIGNED Jacobians, shape (n, F, 6, nv) or None;
         acc: classical bias accelerations (a = 0) [m/s^2, rad/s^2], shape (n, F, 6) or None;
-        w: angular velocities [rad/s], shape (n, F, 3) or None.
+        w: angular velocities [rad/s], shape (n, F, 3) or None;
+        v: linear velocities of the frames' origins [m/s], shape (n, F, 3) or None.
     """
 
     ids: dict
@@ -33,6 +34,7 @@ class FrameBatch:
     J: np.ndarray | None = None
     acc: np.ndarray | None = None
     w: np.ndarray | None = None
+    v: np.ndarray | None = None
 
     def col(self, name: str, frame_id: int) -> np.ndarray:
         """The array ``name`` of one frame, shape (n, ...)."""
@@ -44,15 +46,18 @@ class FrameSampler:
 
     Args:
         frame_ids: the frames (duplicates removed);
-        rotations: whether rotations are needed; angular_velocity: whether angular
-        velocities are needed (revolute closures' drift).
+        rotations: whether rotations are needed; angular_velocity, linear_velocity:
+        whether the frames' angular / linear velocities are needed (with the
+        accelerations: the drift of closures such as revolute or prismatic).
     """
 
-    def __init__(self, frame_ids, *, rotations: bool, angular_velocity: bool):
+    def __init__(self, frame_ids, *, rotations: bool, angular_velocity: bool,
+                 linear_velocity: bool = False):
         self.frame_ids = list(dict.fromkeys(int(f) for f in frame_ids))
         self.ids = {f: i for i, f in enumerate(self.frame_ids)}
         self.rotations = rotations
         self.angular_velocity = angular_velocity
+        self.linear_velocity = linear_velocity
 
     def empty(self, n: int, nv: int = 0, *, placements=True, jacobians=False,
               accelerations=False) -> FrameBatch:
@@ -64,7 +69,8 @@ class FrameSampler:
             R=np.zeros((n, F, 3, 3)) if placements and self.rotations else None,
             J=np.zeros((n, F, 6, nv)) if jacobians else None,
             acc=np.zeros((n, F, 6)) if accelerations else None,
-            w=np.zeros((n, F, 3)) if accelerations and self.angular_velocity else None)
+            w=np.zeros((n, F, 3)) if accelerations and self.angular_velocity else None,
+            v=np.zeros((n, F, 3)) if accelerations and self.linear_velocity else None)
 
     def read_placements(self, data: pin.Data, fb: FrameBatch, k: int) -> None:
         """Fill sample k's positions (and rotations) from data (after frame placements)."""
@@ -82,8 +88,12 @@ class FrameSampler:
         """Fill sample k's bias accelerations (after forwardKinematics(q, v, 0))."""
         for i, f in enumerate(self.frame_ids):
             fb.acc[k, i] = pin.getFrameClassicalAcceleration(model, data, f, LWA).vector
-            if fb.w is not None:
-                fb.w[k, i] = pin.getFrameVelocity(model, data, f, LWA).angular
+            if fb.w is not None or fb.v is not None:
+                vel = pin.getFrameVelocity(model, data, f, LWA)
+                if fb.w is not None:
+                    fb.w[k, i] = vel.angular
+                if fb.v is not None:
+                    fb.v[k, i] = vel.linear
 
     def sample_positions(self, model: pin.Model, data: pin.Data, Q: np.ndarray) -> FrameBatch:
         """Placements and Jacobians of every configuration of Q, shape (n, nq)."""
@@ -102,18 +112,22 @@ class FrameSampler:
 
     def sample_accelerations(self, model: pin.Model, data: pin.Data, Q: np.ndarray,
                              V: np.ndarray, fb: FrameBatch) -> None:
-        """Fill fb.acc (and fb.w) with the bias accelerations of every (q, v)."""
+        """Fill fb.acc (and fb.w, fb.v) with the bias accelerations (and the frames'
+        velocities) of every (q, v)."""
         fs, cla, vel = self.frame_ids, pin.getFrameClassicalAcceleration, pin.getFrameVelocity
         zero = np.zeros(model.nv)
-        A, W = [], []
+        A, W, L = [], [], []
         for q, v in zip(Q, V):
             pin.forwardKinematics(model, data, q, v, zero)
             A.append([cla(model, data, f, LWA).vector for f in fs])
             if self.angular_velocity:
                 W.append([vel(model, data, f, LWA).angular.copy() for f in fs])
+            if self.linear_velocity:
+                L.append([vel(model, data, f, LWA).linear.copy() for f in fs])
         n, F = len(Q), len(fs)
         fb.acc = np.array(A).reshape(n, F, 6)
         fb.w = np.array(W).reshape(n, F, 3) if self.angular_velocity else None
+        fb.v = np.array(L).reshape(n, F, 3) if self.linear_velocity else None
 
     def from_data(self, model: pin.Model | None, data: pin.Data, *, placements=True,
                   jacobians=False, accelerations=False) -> FrameBatch:

@@ -66,7 +66,8 @@ class ParallelRobot:
             self._sampler = FrameSampler(
                 self.loops.frame_ids + [self.task.frame_id],
                 rotations=self.loops.rotational or self.task.needs_rotation,
-                angular_velocity=self.loops.needs_angular_velocity)
+                angular_velocity=self.loops.needs_angular_velocity,
+                linear_velocity=self.loops.needs_linear_velocity)
         return self._sampler
 
     # -- names and indices ------------------------------------------------------------

@@ -13,6 +13,9 @@ orientation error ``log3(R exp3(r*)^T)`` (unlisted rotation components of r*
 taken as zero), whose derivative at the target is exactly the angular velocity,
 i.e. the rows of :meth:`TaskMap.jacobian`. Newton on this error converges
 quadratically for any orientation.
+
+Task types: :class:`TaskMap` (coordinates of one frame) and :class:`MultiFrameTask`
+(coordinates of several frames, e.g. both feet of a biped).
 """
 from __future__ import annotations
 
@@ -97,3 +100,49 @@ class TaskMap:
         """J_task_dot v, shape (n_task,); needs forwardKinematics(q, v, 0)."""
         acc = pin.getFrameClassicalAcceleration(model, data, self.frame_id, LWA)
         return acc.vector[self.rows]
+
+
+class MultiFrameTask(TaskMap):
+    """Task coordinates taken from several frames (e.g. both feet of a biped).
+
+    Coordinates are named ``<frame>.<c>`` with c in x, y, z, rx, ry, rz (same
+    meaning as :class:`TaskMap`, frame by frame).
+
+    Args:
+        parts: [(frame name, frame id, [coordinates])], at least one.
+    Attributes:
+        frame_ids: the frames' ids, in the order of ``parts``.
+    """
+
+    def __init__(self, parts):
+        self.parts = [(n, int(i), list(c)) for n, i, c in parts]
+        name, fid, coords = self.parts[0]
+        super().__init__(name, fid, coords)
+        self.maps = [TaskMap(n, i, c) for n, i, c in self.parts]
+        self.coordinates = [f"{n}.{c}" for n, _, cs in self.parts for c in cs]
+        self.size = len(self.coordinates)
+        self._has_rot = any(m.needs_rotation for m in self.maps)
+        self.frame_ids = [i for _, i, _ in self.parts]
+
+    def value_batch(self, fb: FrameBatch) -> np.ndarray:
+        return np.concatenate([m.value_batch(fb) for m in self.maps], axis=1)
+
+    def error_batch(self, fb: FrameBatch, target: np.ndarray) -> np.ndarray:
+        cuts = np.cumsum([0] + [m.size for m in self.maps])
+        return np.concatenate([m.error_batch(fb, target[:, a:b])
+                               for m, a, b in zip(self.maps, cuts[:-1], cuts[1:])], axis=1)
+
+    def jacobian_batch(self, fb: FrameBatch) -> np.ndarray:
+        return np.concatenate([m.jacobian_batch(fb) for m in self.maps], axis=1)
+
+    def drift_batch(self, fb: FrameBatch) -> np.ndarray:
+        return np.concatenate([m.drift_batch(fb) for m in self.maps], axis=1)
+
+    def value(self, data: pin.Data) -> np.ndarray:
+        return np.concatenate([m.value(data) for m in self.maps])
+
+    def jacobian(self, model: pin.Model, data: pin.Data) -> np.ndarray:
+        return np.vstack([m.jacobian(model, data) for m in self.maps])
+
+    def drift(self, model: pin.Model, data: pin.Data) -> np.ndarray:
+        return np.concatenate([m.drift(model, data) for m in self.maps])

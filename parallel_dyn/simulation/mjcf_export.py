@@ -19,12 +19,13 @@ sees exactly the inertias and placements our dynamics use:
   reproduce the chain exactly (the first joint's anchor and axis are written in
   the child's frame);
 - every loop-closure frame and the end-effector frame become ``<site>``s, and each
-  closure an equality constraint between two sites (sites, because MuJoCo's
-  body/anchor ``connect`` binds the points at the all-zeros reference pose, not at
-  the start pose):
+  closure the MuJoCo equalities it names itself
+  (:meth:`~parallel_dyn.model.closures.base.LoopClosure.mujoco_equalities`, see
+  :mod:`parallel_dyn.model.closures.equalities`), between sites (MuJoCo's body/anchor
+  ``connect`` binds the points at the all-zeros reference pose, not at the start pose):
 
   ==============  =====================================================================
-  closure         MuJoCo equality
+  closure         MuJoCo equalities
   ==============  =====================================================================
   point           ``connect`` (3 rows)
   planar_point    ``connect``: the out-of-plane row is identically zero when the tree
@@ -33,9 +34,17 @@ sees exactly the inertias and placements our dynamics use:
                   offset and Jacobian row vanish at the start configuration and
                   refuses the closure otherwise (a ``connect`` would then add a real
                   constraint; MuJoCo has no 2-row point constraint).
-  revolute, frame not exported yet (they would be two ``connect``s on the axis and a
-                  site ``weld``); :class:`ExportError` says so. No robot of the
-                  library uses them, and an untested mapping would be no check.
+  frame           ``weld`` of the two sites (6 rows)
+  revolute,       ``connect`` of the origins, and per orthogonality row a spatial
+  universal       tendon between a point on frame A's axis and one on frame B's axis,
+                  held at its assembled length by a ``tendon`` equality (MuJoCo's
+                  tendon equality holds ``L - L0``, L0 the length at the reference
+                  pose, which the export computes from the Pinocchio model)
+  prismatic       an auxiliary body on body a at frame A with a ``slide`` joint along
+                  the axis, ``weld``-ed to frame B; it takes half of body b's inertia
+                  (in frame B), so the welded pair has body b's, and adds one MuJoCo
+                  degree of freedom (:attr:`MjcfModel.auxiliary`)
+  subspace        not exported (:attr:`~parallel_dyn.model.closures.base.LoopClosure.mujoco_note`)
   ==============  =====================================================================
 
 - a ``motor`` (gear 1, unlimited) on every actuated joint, in the order of the
@@ -56,7 +65,7 @@ import pinocchio as pin
 
 from ..errors import ExportError
 from ..fileio import atomic_write_text
-from .engine import out_of_plane_problems
+from ..model.closures.equalities import Connect, Distance, SlideWeld, Weld
 from ..model.robot import ParallelRobot
 
 #: Default equality-constraint settings: a stiff reference (time constant and damping
@@ -65,6 +74,21 @@ from ..model.robot import ParallelRobot
 STIFF_SOLIMP = (0.9999, 0.9999, 0.001, 0.5, 2.0)
 #: Masses below this are treated as zero when deciding to merge bodies [kg].
 MASSLESS = 1e-12
+#: Length of the levers along the frames' axes of distance equalities [m].
+LEVER = 0.1
+
+
+@dataclass(frozen=True)
+class AuxiliaryJoint:
+    """A MuJoCo joint the export adds for a closure (not in the Pinocchio model).
+
+    Attributes:
+        name: MuJoCo joint name; closure: the loop's name; its coordinate and rate are
+        the closure's :meth:`~parallel_dyn.model.closures.base.LoopClosure.mujoco_auxiliary`.
+    """
+
+    name: str
+    closure: str
 
 
 @dataclass(frozen=True)
@@ -94,7 +118,8 @@ class MjcfModel:
         joint names are the Pinocchio names; look addresses up by name after compiling);
         actuated: joint names driven by the motors, in ctrl order;
         sites: {frame name: site name}; end_effector_site: the task frame's site;
-        equality: {closure name: [equality names]}; timestep: [s].
+        equality: {closure name: [equality names]}; timestep: [s];
+        auxiliary: the joints added for closures (MuJoCo has them, Pinocchio not).
     """
 
     robot_name: str
@@ -105,6 +130,7 @@ class MjcfModel:
     end_effector_site: str
     equality: dict[str, list[str]] = field(default_factory=dict)
     timestep: float = 5e-4
+    auxiliary: tuple[AuxiliaryJoint, ...] = ()
 
     def write(self, path: str | Path) -> Path:
         """Write the MJCF file atomically; returns its path."""
@@ -165,7 +191,7 @@ def export_mjcf(robot: ParallelRobot, *, actuation: str | None = None,
     Raises:
         ExportError: unsupported joint types, massless bodies that cannot be merged,
             closure frames on a merged body, non-planar planar_point closures, or
-            closure types with no mapping (revolute, frame).
+            closure types MuJoCo cannot express (the closure's own reason given).
     """
     model = robot.model
     joints_act = robot.actuation(actuation)
@@ -213,15 +239,26 @@ def export_mjcf(robot: ParallelRobot, *, actuation: str | None = None,
                             "dynamics are singular")
     if q_check is None:
         q_check = robot.working_mode().q_guess
-    problems += out_of_plane_problems(robot, np.asarray(q_check, float))
+    problems += robot.loops.substitute_problems(model, robot.data, q_check)
+    cuts = {}
     for c in robot.loops.closures:
-        if c.kind not in ("point", "planar_point"):
-            problems.append(f"closure '{c.name}' of type {c.kind}: only point and planar_point "
-                            "closures are exported to MJCF so far")
+        eqs = c.mujoco_equalities(lever=LEVER)
+        if eqs is None:
+            problems.append(f"closure '{c.name}' of type {c.kind}: MuJoCo cannot express it "
+                            f"({c.mujoco_note})")
+        elif any(isinstance(e, SlideWeld) for e in eqs) and c.joint_b == 0:
+            problems.append(f"closure '{c.name}': its sliding frame_b is on the world, which has "
+                            "no inertia to share with the auxiliary body; declare the slider "
+                            "with frame_a on the world")
+        cuts[c.name] = eqs
     if problems:
         raise ExportError(robot.name, problems)
 
     site_names = {name: f"site_{name}" for name in site_frames}
+    cut = _CutWriter(robot, site_names, solref, solimp)
+    for c in robot.loops.closures:
+        cut.add(c, cuts[c.name])
+    cut.finish()
     lines: list[str] = []
 
     def body(j: int, prefix: list[int], indent: str) -> None:
@@ -252,16 +289,17 @@ def export_mjcf(robot: ParallelRobot, *, actuation: str | None = None,
             mj_type = "hinge" if kind == "continuous" else kind
             lines.append(f'{indent}  <joint name={quoteattr(model.names[j])} type="{mj_type}" '
                          f'pos="0 0 0" axis="{_fmt(axis)}"/>')
-        I = model.inertias[j]
-        Ic = I.inertia
-        full = [Ic[0, 0], Ic[1, 1], Ic[2, 2], Ic[0, 1], Ic[0, 2], Ic[1, 2]]
-        lines.append(f'{indent}  <inertial pos="{_fmt(I.lever)}" mass="{I.mass:.17g}" '
-                     f'fullinertia="{_fmt(full)}"/>')
+        lines.append(indent + "  " + _inertial(cut.inertia(j)))
         for fid in frames_on.get(j, []):
             f = model.frames[fid]
             lines.append(f'{indent}  <site name={quoteattr(site_names[f.name])} '
                          f'pos="{_fmt(f.placement.translation)}" '
                          f'quat="{_fmt(_quat_wxyz(f.placement.rotation))}"/>')
+        for name, X in cut.sites_on.get(j, []):
+            lines.append(f'{indent}  <site name={quoteattr(name)} pos="{_fmt(X.translation)}" '
+                         f'quat="{_fmt(_quat_wxyz(X.rotation))}"/>')
+        for aux in cut.bodies_on.get(j, []):
+            lines.extend(f"{indent}  {line}" for line in aux)
         for c in children[j]:
             body(c, [], indent + "  ")
         lines.append(f"{indent}</body>")
@@ -281,19 +319,19 @@ def export_mjcf(robot: ParallelRobot, *, actuation: str | None = None,
                      f'quat="{_fmt(_quat_wxyz(f.placement.rotation))}"/>')
     for c in children[0]:
         body(c, [], "    ")
+    for name, X in cut.sites_on.get(0, []):
+        lines.append(f'    <site name={quoteattr(name)} pos="{_fmt(X.translation)}" '
+                     f'quat="{_fmt(_quat_wxyz(X.rotation))}"/>')
+    for aux in cut.bodies_on.get(0, []):
+        lines.extend(f"    {line}" for line in aux)
     lines.append("  </worldbody>")
-
-    eq_lines, equality = [], {}
-    sr, si = _fmt(solref), _fmt(solimp)
-    for c in robot.loops.closures:
-        sa, sb = site_names[c.frame_a], site_names[c.frame_b]
-        name = f"loop_{c.name}"
-        eq_lines.append(f'    <connect name={quoteattr(name)} site1={quoteattr(sa)} '
-                        f'site2={quoteattr(sb)} solref="{sr}" solimp="{si}"/>')
-        equality[c.name] = [name]
-    if eq_lines:
+    if cut.tendon_lines:
+        lines.append("  <tendon>")
+        lines += cut.tendon_lines
+        lines.append("  </tendon>")
+    if cut.eq_lines:
         lines.append("  <equality>")
-        lines += eq_lines
+        lines += cut.eq_lines
         lines.append("  </equality>")
     lines.append("  <actuator>")
     for jn in joints_act:
@@ -307,7 +345,125 @@ def export_mjcf(robot: ParallelRobot, *, actuation: str | None = None,
         jm = model.joints[j]
         jmaps.append(JointMap(model.names[j], kind, jm.idx_q, jm.idx_v, tuple(map(float, axis))))
     return MjcfModel(robot.name, "\n".join(lines) + "\n", tuple(jmaps), tuple(joints_act),
-                     site_names, site_names[robot.task.frame], equality, timestep)
+                     site_names, site_names[robot.task.frame], cut.equality, timestep,
+                     tuple(cut.auxiliary))
+
+
+def _inertial(I: pin.Inertia) -> str:
+    """The ``<inertial>`` element of an inertia (about its centre of mass, body axes)."""
+    Ic = I.inertia
+    full = [Ic[0, 0], Ic[1, 1], Ic[2, 2], Ic[0, 1], Ic[0, 2], Ic[1, 2]]
+    return f'<inertial pos="{_fmt(I.lever)}" mass="{I.mass:.17g}" fullinertia="{_fmt(full)}"/>'
+
+
+class _CutWriter:
+    """MJCF elements of the closures' equalities: extra sites, tendons, equality lines,
+    auxiliary bodies, and the inertia each body keeps."""
+
+    def __init__(self, robot: ParallelRobot, site_names: dict[str, str], solref, solimp):
+        self.robot = robot
+        self.model = robot.model
+        self.site_names = site_names
+        self.sr, self.si = _fmt(solref), _fmt(solimp)
+        self.sites_on: dict[int, list[tuple[str, pin.SE3]]] = {}
+        self.bodies_on: dict[int, list[list[str]]] = {}
+        self.tendon_lines: list[str] = []
+        self.eq_lines: list[str] = []
+        self.equality: dict[str, list[str]] = {}
+        self.auxiliary: list[AuxiliaryJoint] = []
+        self._share: dict[int, int] = {}   # body -> auxiliary bodies sharing its inertia
+        self._pending: list[tuple[list[str], pin.Inertia, int]] = []
+        self._neutral = None
+
+    def inertia(self, j: int) -> pin.Inertia:
+        """The inertia body j keeps after sharing with auxiliary bodies."""
+        I = self.model.inertias[j]
+        k = self._share.get(j, 0)
+        return I if k == 0 else _scaled(I, 1.0 / (k + 1))
+
+    def _site(self, c, side: str, offset, tag: str) -> str:
+        """The site of frame A or B (side 'a' / 'b'), moved by ``offset`` in its axes."""
+        frame = c.frame_a if side == "a" else c.frame_b
+        if not np.any(offset):
+            return self.site_names[frame]
+        f = self.model.frames[c.frame_a_id if side == "a" else c.frame_b_id]
+        name = f"site_{c.name}_{tag}{side}"
+        X = f.placement * pin.SE3(np.eye(3), np.asarray(offset, float))
+        self.sites_on.setdefault(f.parentJoint, []).append((name, X))
+        return name
+
+    def _point(self, fid: int, offset) -> np.ndarray:
+        """World position at the reference pose (all MuJoCo qpos zero) of a frame's point."""
+        if self._neutral is None:
+            self._neutral = self.model.createData()
+            pin.framesForwardKinematics(self.model, self._neutral, pin.neutral(self.model))
+        return self._neutral.oMf[fid].act(np.asarray(offset, float))
+
+    def add(self, c, eqs) -> None:
+        names = []
+        sr, si = self.sr, self.si
+        for k, e in enumerate(eqs):
+            name = f"loop_{c.name}" if k == 0 else f"loop_{c.name}_{k}"
+            names.append(name)
+            if isinstance(e, Connect):
+                sa, sb = self._site(c, "a", e.offset_a, k), self._site(c, "b", e.offset_b, k)
+                self.eq_lines.append(f'    <connect name={quoteattr(name)} site1={quoteattr(sa)} '
+                                     f'site2={quoteattr(sb)} solref="{sr}" solimp="{si}"/>')
+            elif isinstance(e, Weld):
+                sa, sb = self.site_names[c.frame_a], self.site_names[c.frame_b]
+                self.eq_lines.append(f'    <weld name={quoteattr(name)} site1={quoteattr(sa)} '
+                                     f'site2={quoteattr(sb)} solref="{sr}" solimp="{si}"/>')
+            elif isinstance(e, Distance):
+                sa, sb = self._site(c, "a", e.offset_a, k), self._site(c, "b", e.offset_b, k)
+                tendon = f"tendon_{c.name}_{k}"
+                self.tendon_lines += [f'    <spatial name={quoteattr(tendon)}>',
+                                      f'      <site site={quoteattr(sa)}/>',
+                                      f'      <site site={quoteattr(sb)}/>', "    </spatial>"]
+                length0 = float(np.linalg.norm(self._point(c.frame_a_id, e.offset_a)
+                                               - self._point(c.frame_b_id, e.offset_b)))
+                self.eq_lines.append(
+                    f'    <tendon name={quoteattr(name)} tendon1={quoteattr(tendon)} '
+                    f'polycoef="{_fmt([e.length - length0, 0, 0, 0, 0])}" solref="{sr}" '
+                    f'solimp="{si}"/>')
+            elif isinstance(e, SlideWeld):
+                self._slide(c, e, name, k)
+            else:  # pragma: no cover - a closure type returned an unknown description
+                raise TypeError(f"closure '{c.name}': unknown MuJoCo equality {e!r}")
+        self.equality[c.name] = names
+
+    def _slide(self, c, e: SlideWeld, name: str, k: int) -> None:
+        """An auxiliary body on body a at frame A, sliding along the axis, welded to B."""
+        model = self.model
+        fa, fb = model.frames[c.frame_a_id], model.frames[c.frame_b_id]
+        jb = fb.parentJoint
+        self._share[jb] = self._share.get(jb, 0) + 1
+        # on the manifold the auxiliary body's frame is frame B's
+        full = fb.placement.actInv(model.inertias[jb])
+        joint = f"aux_{c.name}_{k}_slide"
+        site = f"site_aux_{c.name}_{k}"
+        X = fa.placement
+        self.bodies_on.setdefault(fa.parentJoint, []).append([
+            f'<body name={quoteattr(f"aux_{c.name}_{k}")} pos="{_fmt(X.translation)}" '
+            f'quat="{_fmt(_quat_wxyz(X.rotation))}">',
+            f'  <joint name={quoteattr(joint)} type="slide" pos="0 0 0" axis="{_fmt(e.axis)}"/>',
+            "",                          # its inertial: see finish()
+            f'  <site name={quoteattr(site)} pos="0 0 0" quat="1 0 0 0"/>',
+            "</body>"])
+        self._pending.append((self.bodies_on[fa.parentJoint][-1], full, jb))
+        self.eq_lines.append(f'    <weld name={quoteattr(name)} site1={quoteattr(site)} '
+                             f'site2={quoteattr(self.site_names[c.frame_b])} solref="{self.sr}" '
+                             f'solimp="{self.si}"/>')
+        self.auxiliary.append(AuxiliaryJoint(joint, c.name))
+
+    def finish(self) -> None:
+        """Give each auxiliary body its share of its body b's inertia."""
+        for lines, full, jb in self._pending:
+            lines[2] = "  " + _inertial(_scaled(full, 1.0 / (self._share[jb] + 1)))
+
+
+def _scaled(I: pin.Inertia, f: float) -> pin.Inertia:
+    """The inertia of the same shape with f times the mass (and rotational inertia)."""
+    return pin.Inertia(f * I.mass, I.lever.copy(), f * I.inertia)
 
 
 def compile_model(exported: MjcfModel):

@@ -26,10 +26,12 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import SimulationError
-from .engine import (SimulationResult, TorqueInput, check_torques, output_times,
-                      resolve_time_span, substeps)
-from .mjcf_export import STIFF_SOLIMP, MjcfModel, compile_model, export_mjcf
+from ..model.frames import FrameSampler
 from ..model.robot import ParallelRobot
+from .engine import ClosedLoopSimulator
+from .mjcf_export import STIFF_SOLIMP, MjcfModel, compile_model, export_mjcf
+from .results import Recorder, SimulationResult, output_times, resolve_time_span, substeps
+from .torques import TorqueInput, check_torques
 
 #: Default largest MuJoCo step [s]; see docs/simulation.md for the accuracy it gives.
 MUJOCO_DT = 1e-4
@@ -80,6 +82,30 @@ class MujocoSimulator:
                      for j in joints if j.kind == "free"]
         self.ee_site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, self.exported.end_effector_site)
         self.eq_rows = None
+        #: joints MuJoCo has and Pinocchio not: (qposadr, dofadr, closure); their values
+        #: follow from the tree's state through the closure
+        closures = {c.name: c for c in robot.loops.closures}
+        self.aux = []
+        for a in self.exported.auxiliary:
+            i = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, a.name)
+            self.aux.append((int(m.jnt_qposadr[i]), int(m.jnt_dofadr[i]), closures[a.closure]))
+        self._aux_sampler = FrameSampler(
+            [f for _, _, c in self.aux for f in (c.frame_a_id, c.frame_b_id)], rotations=True,
+            angular_velocity=True, linear_velocity=True)
+        self._aux_data = model.createData()
+
+    def _auxiliary(self, q: np.ndarray, v: np.ndarray, *, drift: bool = False):
+        """[(qposadr, dofadr, values (k,), d values/dq (k, nv), drift (k,) or None)] of the
+        auxiliary joints at the Pinocchio state (q, v)."""
+        model, data = self.robot.model, self._aux_data
+        fb = self._aux_sampler.sample_positions(model, data, q[None])
+        if drift:
+            self._aux_sampler.sample_accelerations(model, data, q[None], v[None], fb)
+        out = []
+        for qa, da, c in self.aux:
+            s, J, g = c.mujoco_auxiliary(fb, jacobian=True, drift=drift)
+            out.append((qa, da, s[0], J[0], None if g is None else g[0]))
+        return out
 
     # -- state maps -------------------------------------------------------------------
     def set_state(self, q: np.ndarray, v: np.ndarray) -> None:
@@ -97,6 +123,10 @@ class MujocoSimulator:
             d.qpos[qa:qa + 7] = [*M.translation, c[3], c[0], c[1], c[2]]
             d.qvel[da:da + 3] = M.rotation @ v[iv:iv + 3]  # MuJoCo: linear in world axes
             d.qvel[da + 3:da + 6] = v[iv + 3:iv + 6]
+        if self.aux:
+            for qa, da, s, J, _ in self._auxiliary(q, v):
+                d.qpos[qa:qa + len(s)] = s
+                d.qvel[da:da + len(s)] = J @ v
 
     def get_state(self) -> tuple[np.ndarray, np.ndarray]:
         """MuJoCo's qpos/qvel as a Pinocchio state (q (nq,), v (nv,))."""
@@ -123,13 +153,18 @@ class MujocoSimulator:
     def velocity_map(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(T, Tdot v): MuJoCo's qvel = T v and qacc = T a + Tdot v at (q, v).
 
-        T, shape (nv, nv), is a permutation for one-dof joints and, for a free
-        joint, rotates the linear velocity from body to world axes.
+        T, shape (MuJoCo's nv, nv), is a permutation for one-dof joints and, for a free
+        joint, rotates the linear velocity from body to world axes; the rows of
+        auxiliary joints (closures expressed with an extra body) are the rates of their
+        coordinates, valid on the loops.
         """
         nv = self.robot.model.nv
-        T = np.zeros((nv, nv))
+        T = np.zeros((self.model.nv, nv))
         T[self.dofadr, self.idx_v] = 1.0
-        Tdv = np.zeros(nv)
+        Tdv = np.zeros(self.model.nv)
+        for _, da, _, J, g in (self._auxiliary(q, v, drift=True) if self.aux else []):
+            T[da:da + len(g)] = J
+            Tdv[da:da + len(g)] = g
         for iq, iv, _, da, X in self.free:
             R = (X * pin.XYZQUATToSE3(q[iq:iq + 7])).rotation
             T[da:da + 3, iv:iv + 3] = R
@@ -178,7 +213,6 @@ class MujocoSimulator:
             SimulationError: bad start state, non-finite state, or MuJoCo's bad qacc,
                 qpos, qvel or ctrl warnings (with the time).
         """
-        from .engine import ClosedLoopSimulator
         mj, m, d = self._mj, self.model, self.data
         check_torques(torques, self.actuated)
         t0, t_end, dt = resolve_time_span(torques, t0, t_end, self.dt if dt is None else dt)
@@ -196,15 +230,15 @@ class MujocoSimulator:
             d.time = t0
             d.ctrl[:] = torques(t0)
             mj.mj_forward(m, d)
-            rec = _MujocoRecorder(self, len(times), len(self.actuated))
-            rec.add(0, times[0], torques(times[0]))
+            rec = Recorder(self.robot, len(times), len(self.actuated))
+            self._record(rec, 0, times[0], torques(times[0]))
             warnings = {mj.mjtWarning.mjWARN_BADQACC: "accelerations (bad qacc)",
                         mj.mjtWarning.mjWARN_BADQPOS: "positions (bad qpos)",
                         mj.mjtWarning.mjWARN_BADQVEL: "velocities (bad qvel)",
                         mj.mjtWarning.mjWARN_BADCTRL: "actuator commands (bad ctrl)"}
             count0 = {w: 0 for w in warnings}
             worst_eq = self.constraint_violation()
-            wall = self._loop(times, dt, torques, rec, warnings, count0)
+            wall, steps, worst_loop = self._loop(times, dt, torques, rec, warnings, count0)
         except SimulationError as exc:
             if messages:
                 raise SimulationError(f"{exc.reason} (MuJoCo: {messages[0]})", t=exc.t,
@@ -212,17 +246,23 @@ class MujocoSimulator:
             raise
         finally:
             mj.set_mju_user_warning(previous_handler)
-        worst_eq = max(worst_eq, rec.worst_equality)
-        steps = rec.steps
+        worst_eq = max(worst_eq, worst_loop)
         settings = dict(self.settings, mujoco_equality_violation_max=worst_eq)
-        return rec.result(dt, steps, wall, settings)
+        return rec.result(self.engine, self.actuated, dt, steps, wall, settings)
 
-    def _loop(self, times, dt, torques, rec, warnings, count0) -> float:
-        """The stepping loop of :meth:`run`; returns its wall time [s]."""
+    def _record(self, rec: Recorder, k: int, t: float, tau: np.ndarray) -> None:
+        """Record MuJoCo's state as a Pinocchio state, with MuJoCo's own end effector."""
+        q, v = self.get_state()
+        rec.add(k, t, q, v, tau, x=self.end_effector())
+
+    def _loop(self, times, dt, torques, rec, warnings, count0) -> tuple[float, int, float]:
+        """The stepping loop of :meth:`run`; returns (wall time [s], steps, MuJoCo's
+        largest equality violation at the records [m, rad])."""
         mj, m, d = self._mj, self.model, self.data
         wall = time.perf_counter()
         t = times[0]
         steps = 0
+        worst = 0.0
         for k in range(1, len(times)):
             n, h = substeps(t, times[k], dt)
             if m.opt.timestep != h:
@@ -240,39 +280,9 @@ class MujocoSimulator:
                     f"MuJoCo reported invalid {', '.join(hit) or 'positions'} after "
                     f"t = {times[k - 1]:.9g} s and reset its state: the torques are too large, "
                     "the step too long or the constraints inconsistent", t=t, engine=self.engine)
-            rec.worst_equality = max(rec.worst_equality, self.constraint_violation())
-            rec.add(k, t, torques(t))
-        rec.steps = steps
-        return time.perf_counter() - wall
-
-
-class _MujocoRecorder:
-    def __init__(self, sim: MujocoSimulator, n: int, n_act: int):
-        self.sim = sim
-        model = sim.robot.model
-        self.t = np.zeros(n)
-        self.q = np.zeros((n, model.nq))
-        self.v = np.zeros((n, model.nv))
-        self.x = np.zeros((n, sim.robot.task.size))
-        self.res = np.zeros(n)
-        self.tau = np.zeros((n, n_act))
-        self.worst_equality = 0.0
-        self.steps = 0
-
-    def add(self, k: int, t: float, tau: np.ndarray) -> None:
-        sim = self.sim
-        robot = sim.robot
-        q, v = sim.get_state()
-        pin.framesForwardKinematics(robot.model, robot.data, q)
-        phi = robot.loops.residual(robot.data)
-        self.t[k], self.q[k], self.v[k], self.tau[k] = t, q, v, tau
-        self.x[k] = sim.end_effector()
-        self.res[k] = float(np.max(np.abs(phi))) if phi.size else 0.0
-
-    def result(self, dt: float, steps: int, wall: float, settings: dict) -> SimulationResult:
-        sim = self.sim
-        return SimulationResult("mujoco", sim.robot.name, sim.actuated, self.t, self.q, self.v,
-                                self.x, self.res, self.tau, dt, steps, wall, settings)
+            worst = max(worst, self.constraint_violation())
+            self._record(rec, k, t, torques(t))
+        return time.perf_counter() - wall, steps, worst
 
 
 def mujoco_closed_loop_terms(sim: MujocoSimulator, q: np.ndarray, v: np.ndarray,

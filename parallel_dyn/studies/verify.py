@@ -37,7 +37,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..simulation.engine import TorqueTable, simulate
+from ..simulation.simulate import simulate
+from ..simulation.torques import TorqueTable
 from ..dynamics.pipeline import InverseDynamicsResult, inverse_dynamics
 from ..report.tables import write_csv, write_json
 from ..model.robot import ParallelRobot

@@ -1,0 +1,87 @@
+"""``planar_point``: the in-plane components of the two origins coincide, 2 rows.
+
+For planar mechanisms, where a 3-D point closure would have a zero row (the
+constraint Jacobian would be rank deficient; see pinocchio-notes.md).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from .base import LoopClosure, unit_vector
+from .equalities import Connect
+
+LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+#: Out-of-plane offset and Jacobian row norm below which the tree keeps a planar
+#: closure's frames in one plane [m, m/rad].
+PLANARITY_TOL = 1e-9
+
+
+def plane_basis(normal) -> np.ndarray:
+    """Orthonormal in-plane basis E, shape (3, 2), of the plane with this normal."""
+    n = np.asarray(normal, dtype=float)
+    n = n / np.linalg.norm(n)
+    seed = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    e1 = seed - n * (seed @ n)
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(n, e1)
+    return np.column_stack([e1, e2])
+
+
+@dataclass
+class PlanarPointClosure(LoopClosure):
+    """Rows ``phi = E^T (p_a - p_b)`` [m], E the in-plane basis of :func:`plane_basis`.
+
+    Attributes:
+        normal: the plane's normal, world axes, shape (3,) (robot.yaml ``normal``,
+        default [0, 0, 1]).
+    """
+
+    normal: np.ndarray | None = None
+
+    type_name = "planar_point"
+    ROWS = 2
+    spec_keys = ("normal",)
+    as_point = True
+    linear_residual = True
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.normal is None:
+            raise ValueError(f"planar_point closure '{self.name}' needs a normal")
+        self.normal = np.asarray(self.normal, float)
+        E = plane_basis(self.normal)
+        self._S = np.hstack([E.T, np.zeros((2, 3))])
+
+    @classmethod
+    def parse_fields(cls, spec: dict, where: str, problems: list[str]) -> dict:
+        normal = unit_vector(spec.get("normal", [0, 0, 1]), where, "normal", problems)
+        # kept as written (the basis normalises it), so the closure equals the file's
+        return {"normal": None if normal is None else np.asarray(spec.get("normal", [0, 0, 1]),
+                                                                  dtype=float)}
+
+    @property
+    def selector(self) -> np.ndarray:
+        return self._S
+
+    def substitute_problems(self, model: pin.Model, data: pin.Data) -> list[str]:
+        """A 3-D point stands in only when the tree keeps the two frames in one plane:
+        zero out-of-plane offset and zero out-of-plane Jacobian row."""
+        n = self.normal / np.linalg.norm(self.normal)
+        off = n @ (data.oMf[self.frame_a_id].translation - data.oMf[self.frame_b_id].translation)
+        row = n @ (pin.getFrameJacobian(model, data, self.frame_a_id, LWA)[:3]
+                   - pin.getFrameJacobian(model, data, self.frame_b_id, LWA)[:3])
+        if abs(off) > PLANARITY_TOL or np.abs(row).max() > PLANARITY_TOL:
+            return [f"planar_point closure '{self.name}': the tree does not keep its two frames "
+                    f"in one plane (out-of-plane offset {off:.3e} m, Jacobian row norm "
+                    f"{np.linalg.norm(row):.3e}), so a 3D point constraint would "
+                    "over-constrain it"]
+        return []
+
+    def mujoco_equalities(self, *, lever: float) -> list:
+        """A ``connect``: its out-of-plane row is identically zero where
+        :meth:`substitute_problems` finds nothing, and MuJoCo's regularised solver
+        tolerates a zero row (MuJoCo has no 2-row point constraint)."""
+        return [Connect()]

@@ -1,0 +1,149 @@
+"""``subspace``: the independent rows of a point or weld closure, in frame A's axes.
+
+The importers (:mod:`parallel_dyn.importers.gepetto` and those that share its
+reduction) declare every cut as a full point or weld and keep only the rows the
+mechanism can violate: ``phi = E^T e`` with ``e = R_a^T (p_b - p_a)`` (``parent_kind``
+'point', E shape (3, r)) or ``e = [R_a^T (p_b - p_a); log3(R_a^T R_b)]`` ('frame', E
+shape (6, r)); E has orthonormal columns fixed in frame A's axes.
+
+A robot.yaml may declare one too: ``{type: subspace, of: point | frame, basis: [[...],
+...]}``, ``basis`` listing the r columns of E (3 or 6 numbers each, orthonormal).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from ..frames import FrameBatch, log3_batch
+from .base import LoopClosure
+from .constraints import LoopConstraints
+
+#: Largest deviation of E^T E from the identity accepted in a robot.yaml basis [-].
+ORTHONORMAL_TOL = 1e-9
+
+
+@dataclass
+class SubspaceClosure(LoopClosure):
+    """The rows ``E^T e`` of a point or weld closure (see the module docstring).
+
+    Exactness: phi and K are exact at every configuration; the drift gamma is
+    exact on the constraint manifold for admissible velocities (K v = 0), where
+    it is used (like the 'frame' closure). The loop applies the wrench
+    ``W lam`` on body a at frame A's origin, ``W = -[R_a E_lin; R_a E_rot]``.
+
+    Attributes:
+        basis: E (see above); parent_kind: 'point' or 'frame'.
+    """
+
+    basis: np.ndarray | None = None
+    parent_kind: str = "frame"
+
+    type_name = "subspace"
+    spec_keys = ("of", "basis")
+    needs_rotations = True
+    mujoco_note = ("a subspace closure keeps some rows of a point or weld; MuJoCo would "
+                   "need the full point or weld, whose dropped rows are not checked to hold")
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.parent_kind not in ("point", "frame"):
+            raise ValueError(f"parent_kind must be 'point' or 'frame', got {self.parent_kind!r}")
+        dim = 3 if self.parent_kind == "point" else 6
+        E = np.asarray(self.basis, float)
+        if E.ndim != 2 or E.shape[0] != dim or E.shape[1] < 1:
+            raise ValueError(f"basis must have shape ({dim}, r >= 1), got {E.shape}")
+        self.basis = E
+        self.rows = E.shape[1]
+
+    @classmethod
+    def parse_fields(cls, spec: dict, where: str, problems: list[str]) -> dict:
+        of = spec.get("of")
+        if of not in ("point", "frame"):
+            problems.append(f"{where}: a subspace closure needs 'of: point' or 'of: frame', "
+                            f"got {of!r}")
+            return {}
+        dim = 3 if of == "point" else 6
+        try:
+            E = np.asarray(spec.get("basis"), dtype=float).T
+        except (TypeError, ValueError):
+            E = None
+        if E is None or E.ndim != 2 or E.shape[0] != dim or not 1 <= E.shape[1] <= dim \
+                or not np.all(np.isfinite(E)):
+            problems.append(f"{where}: 'basis' must list 1 to {dim} directions of {dim} numbers "
+                            f"each, got {spec.get('basis')!r}")
+            return {}
+        if np.abs(E.T @ E - np.eye(E.shape[1])).max() > ORTHONORMAL_TOL:
+            problems.append(f"{where}: the 'basis' directions must be orthonormal")
+            return {}
+        return {"basis": E, "parent_kind": of}
+
+    def _parts(self, fb: FrameBatch):
+        pa, pb = fb.col("p", self.frame_a_id), fb.col("p", self.frame_b_id)
+        Ra, Rb = fb.col("R", self.frame_a_id), fb.col("R", self.frame_b_id)
+        return pa, pb, Ra, Rb
+
+    def error_batch(self, fb: FrameBatch) -> np.ndarray:
+        """The full cut error e, shape (n, 3) or (n, 6) [m, rad]."""
+        pa, pb, Ra, Rb = self._parts(fb)
+        lin = np.einsum("nji,nj->ni", Ra, pb - pa)
+        if self.parent_kind == "point":
+            return lin
+        return np.concatenate([lin, log3_batch(np.swapaxes(Ra, 1, 2) @ Rb)], axis=1)
+
+    def residual_batch(self, fb: FrameBatch) -> np.ndarray:
+        """phi, shape (n, rows)."""
+        return self.error_batch(fb) @ self.basis
+
+    def error_jacobian_batch(self, fb: FrameBatch) -> np.ndarray:
+        """de/dq (exact), shape (n, 3 or 6, nv)."""
+        pa, pb, Ra, Rb = self._parts(fb)
+        Ja, Jb = fb.col("J", self.frame_a_id), fb.col("J", self.frame_b_id)
+        d = pb - pa
+        # d/dt R_a^T d = R_a^T (d_dot + d x w_a)
+        lin = Jb[:, :3] - Ja[:, :3] + np.cross(d[:, :, None], Ja[:, 3:], axis=1)
+        lin = np.einsum("nji,njx->nix", Ra, lin)
+        if self.parent_kind == "point":
+            return lin
+        Rrel = np.swapaxes(Ra, 1, 2) @ Rb
+        Jl = np.array([pin.Jlog3(R) for R in Rrel]).reshape(len(Rrel), 3, 3)
+        rot = Jl @ np.swapaxes(Rb, 1, 2) @ (Jb[:, 3:] - Ja[:, 3:])
+        return np.concatenate([lin, rot], axis=1)
+
+    def jacobian_batch(self, fb: FrameBatch) -> np.ndarray:
+        """K, shape (n, rows, nv)."""
+        return np.einsum("ir,nix->nrx", self.basis, self.error_jacobian_batch(fb))
+
+    def drift_batch(self, fb: FrameBatch) -> np.ndarray:
+        """gamma, shape (n, rows): on the manifold (d = 0, R_a = R_b, K v = 0)."""
+        pa, pb, Ra, Rb = self._parts(fb)
+        dacc = fb.col("acc", self.frame_b_id) - fb.col("acc", self.frame_a_id)
+        lin = np.einsum("nji,nj->ni", Ra, dacc[:, :3])
+        if self.parent_kind == "point":
+            return lin @ self.basis
+        rot = np.einsum("nji,nj->ni", Rb, dacc[:, 3:])
+        return np.concatenate([lin, rot], axis=1) @ self.basis
+
+    def wrench_map_batch(self, fb: FrameBatch) -> np.ndarray:
+        """W, shape (n, 6, rows): lam -> (force, torque about frame A's origin) on body a."""
+        Ra = fb.col("R", self.frame_a_id)
+        n, r = Ra.shape[0], self.rows
+        W = np.zeros((n, 6, r))
+        W[:, :3] = -Ra @ self.basis[:3]
+        if self.parent_kind == "frame":
+            W[:, 3:] = -Ra @ self.basis[3:]
+        return W
+
+
+class SubspaceConstraints(LoopConstraints):
+    """LoopConstraints of an imported robot: frame rotations always read.
+
+    Args:
+        extra_frames: frame ids the robot's batches must also read (those of a
+            :class:`~parallel_dyn.model.tasks.MultiFrameTask` beyond its first frame).
+    """
+
+    def __init__(self, closures: list[LoopClosure], extra_frames=()):
+        super().__init__(closures, extra_frames)
+        self.rotational = True
