@@ -74,8 +74,11 @@ from ..model.robot import ParallelRobot
 STIFF_SOLIMP = (0.9999, 0.9999, 0.001, 0.5, 2.0)
 #: Masses below this are treated as zero when deciding to merge bodies [kg].
 MASSLESS = 1e-12
-#: Length of the levers along the frames' axes of distance equalities [m].
-LEVER = 0.1
+#: Length of the levers along the frames' axes of distance equalities [m]. MuJoCo's
+#: soft rows hold the distance to about 1e-10 m; the angle error that leaves shrinks
+#: with the lever (measured on the universal-joint test mechanism at a 1e-4 s step:
+#: 2.1e-9 rad with 0.1 m, 1.2e-10 rad with 1 m).
+LEVER = 1.0
 
 
 @dataclass(frozen=True)
