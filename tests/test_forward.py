@@ -22,7 +22,7 @@ from parallel_dyn.errors import SimulationError, TorqueInputError
 from parallel_dyn.simulation.engine import ClosedLoopSimulator
 from parallel_dyn.simulation.simulate import rest_state, simulate
 from parallel_dyn.simulation.torques import TorqueFunction, TorqueTable, load_torques_csv
-from parallel_dyn.kinematics.solvers import assemble, update_kinematics, update_motion
+from parallel_dyn.kinematics.solvers import assemble, update_kinematics
 from parallel_dyn.dynamics.pipeline import inverse_dynamics
 from parallel_dyn.report.tables import torques_table, write_csv
 from parallel_dyn.trajectories.base import TaskTrajectory, reference_spiral

@@ -143,6 +143,7 @@ class ClosedLoopSimulator:
         self.actuated = tuple(actuated)
         self.iv = np.array([robot.v_index(j) for j in self.actuated], dtype=int)
         self.loops = robot.loops
+        self._work = robot.loops.workspace(robot.model.nv)  # this simulator's scratch arrays
         self.method = method
         self.dynamics = dynamics
         self.position_tol = position_tol
@@ -198,8 +199,8 @@ class ClosedLoopSimulator:
         pin.forwardKinematics(model, data, q, v, self._zero)
         pin.computeJointJacobians(model, data)
         pin.updateFramePlacements(model, data)
-        K = self.loops.jacobian(model, data)
-        gamma = self.loops.drift(model, data)
+        K = self.loops.jacobian(model, data, work=self._work)
+        gamma = self.loops.drift(model, data, work=self._work)
         return pin.forwardDynamics(model, data, q, v, self._tau_tree, K, gamma, 0.0).copy()
 
     def _tangent(self, q: np.ndarray, y: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -293,7 +294,7 @@ class ClosedLoopSimulator:
                 f"the loops opened by {before:.3e} (m or rad) in one step, more than "
                 f"max_drift = {max_residual:.1e}: the step is too large for this motion "
                 "(reduce dt) or the motion diverges", t=t, engine=self.engine)
-        K = loops.jacobian(model, data)
+        K = loops.jacobian(model, data, work=self._work)
         if before > 1e3 * self.position_tol:
             res = before
             for it in range(self.max_newton):
@@ -301,7 +302,7 @@ class ClosedLoopSimulator:
                 pin.computeJointJacobians(model, data, q)
                 pin.updateFramePlacements(model, data)
                 phi = loops.residual(data)
-                K = loops.jacobian(model, data)
+                K = loops.jacobian(model, data, work=self._work)
                 res = float(abs(phi).max())
                 if res <= self.position_tol:
                     break
@@ -338,9 +339,7 @@ class ClosedLoopSimulator:
         phi = self.loops.residual(self.data)
         res = float(np.max(np.abs(phi))) if phi.size else 0.0
         if res > tol:
-            worst = int(np.argmax(np.abs(phi)))
-            name = next(c.name for c, sl in zip(self.robot.loops.closures, self.robot.loops.slices)
-                        if sl.start <= worst < sl.stop)
+            name = self.loops.closure_at_row(int(np.argmax(np.abs(phi)))).name
             raise SimulationError(
                 f"the start state violates the loop closures: |phi| = {res:.3e} (m or rad) at "
                 f"loop '{name}', tolerance {tol:.1e}; start from an assembled configuration "

@@ -65,8 +65,10 @@ import pinocchio as pin
 
 from ..errors import ExportError
 from ..fileio import atomic_write_text
-from ..model.closures.equalities import Connect, Distance, SlideWeld, Weld
+from ..model.closures.equalities import SlideWeld
 from ..model.robot import ParallelRobot
+from .mjcf_closures import (LEVER, AuxiliaryJoint, ClosureWriter, fmt_numbers, inertial_xml,
+                            quat_wxyz)
 
 #: Default equality-constraint settings: a stiff reference (time constant and damping
 #: ratio of solref, at most 2 steps for MuJoCo's "refsafe" unless disabled) and an
@@ -74,26 +76,6 @@ from ..model.robot import ParallelRobot
 STIFF_SOLIMP = (0.9999, 0.9999, 0.001, 0.5, 2.0)
 #: Masses below this are treated as zero when deciding to merge bodies [kg].
 MASSLESS = 1e-12
-#: Length of the levers along the frames' axes of distance equalities [m]. MuJoCo's
-#: soft rows hold the distance to about 1e-10 m; the angle error that leaves shrinks
-#: with the lever (measured on the universal-joint test mechanism at a 1e-4 s step:
-#: 2.1e-9 rad with 0.1 m, 1.2e-10 rad with 1 m).
-LEVER = 1.0
-
-
-@dataclass(frozen=True)
-class AuxiliaryJoint:
-    """A MuJoCo joint the export adds for a closure (not in the Pinocchio model).
-
-    Attributes:
-        name: MuJoCo joint name; closure: the loop's name; its coordinate and rate are
-        the closure's :meth:`~parallel_dyn.model.closures.base.LoopClosure.mujoco_auxiliary`.
-    """
-
-    name: str
-    closure: str
-
-
 @dataclass(frozen=True)
 class JointMap:
     """How one Pinocchio joint maps to MuJoCo.
@@ -109,6 +91,7 @@ class JointMap:
     idx_q: int
     idx_v: int
     axis: tuple[float, float, float]
+
 
 
 @dataclass
@@ -140,16 +123,6 @@ class MjcfModel:
         path = Path(path)
         atomic_write_text(path, self.xml)
         return path
-
-
-def _fmt(x) -> str:
-    return " ".join(f"{float(v) + 0.0:.17g}" for v in np.ravel(x))
-
-
-def _quat_wxyz(R: np.ndarray) -> np.ndarray:
-    """MuJoCo quaternion (w, x, y, z) of a rotation matrix."""
-    c = pin.Quaternion(R).coeffs()  # (x, y, z, w)
-    return np.array([c[3], c[0], c[1], c[2]])
 
 
 def _classify(model: pin.Model, j: int) -> tuple[str | None, np.ndarray, str]:
@@ -258,7 +231,7 @@ def export_mjcf(robot: ParallelRobot, *, actuation: str | None = None,
         raise ExportError(robot.name, problems)
 
     site_names = {name: f"site_{name}" for name in site_frames}
-    cut = _CutWriter(robot, site_names, solref, solimp)
+    cut = ClosureWriter(robot, site_names, solref, solimp)
     for c in robot.loops.closures:
         cut.add(c, cuts[c.name])
     cut.finish()
@@ -274,7 +247,7 @@ def export_mjcf(robot: ParallelRobot, *, actuation: str | None = None,
             X = X * model.jointPlacements[a]
         X = X * model.jointPlacements[j]
         lines.append(f'{indent}<body name={quoteattr("body_" + model.names[j])} '
-                     f'pos="{_fmt(X.translation)}" quat="{_fmt(_quat_wxyz(X.rotation))}">')
+                     f'pos="{fmt_numbers(X.translation)}" quat="{fmt_numbers(quat_wxyz(X.rotation))}">')
         # merged joints first, each written in this body's frame
         for k, a in enumerate(prefix):
             Y = pin.SE3.Identity()  # placement of this body in joint a's frame at q = 0
@@ -284,23 +257,23 @@ def export_mjcf(robot: ParallelRobot, *, actuation: str | None = None,
             Yi = Y.inverse()
             kind, axis = kinds[a]
             lines.append(f'{indent}  <joint name={quoteattr(model.names[a])} type="{kind}" '
-                         f'pos="{_fmt(Yi.translation)}" axis="{_fmt(Yi.rotation @ axis)}"/>')
+                         f'pos="{fmt_numbers(Yi.translation)}" axis="{fmt_numbers(Yi.rotation @ axis)}"/>')
         kind, axis = kinds[j]
         if kind == "free":
             lines.append(f'{indent}  <freejoint name={quoteattr(model.names[j])}/>')
         else:
             mj_type = "hinge" if kind == "continuous" else kind
             lines.append(f'{indent}  <joint name={quoteattr(model.names[j])} type="{mj_type}" '
-                         f'pos="0 0 0" axis="{_fmt(axis)}"/>')
-        lines.append(indent + "  " + _inertial(cut.inertia(j)))
+                         f'pos="0 0 0" axis="{fmt_numbers(axis)}"/>')
+        lines.append(indent + "  " + inertial_xml(cut.inertia(j)))
         for fid in frames_on.get(j, []):
             f = model.frames[fid]
             lines.append(f'{indent}  <site name={quoteattr(site_names[f.name])} '
-                         f'pos="{_fmt(f.placement.translation)}" '
-                         f'quat="{_fmt(_quat_wxyz(f.placement.rotation))}"/>')
+                         f'pos="{fmt_numbers(f.placement.translation)}" '
+                         f'quat="{fmt_numbers(quat_wxyz(f.placement.rotation))}"/>')
         for name, X in cut.sites_on.get(j, []):
-            lines.append(f'{indent}  <site name={quoteattr(name)} pos="{_fmt(X.translation)}" '
-                         f'quat="{_fmt(_quat_wxyz(X.rotation))}"/>')
+            lines.append(f'{indent}  <site name={quoteattr(name)} pos="{fmt_numbers(X.translation)}" '
+                         f'quat="{fmt_numbers(quat_wxyz(X.rotation))}"/>')
         for aux in cut.bodies_on.get(j, []):
             lines.extend(f"{indent}  {line}" for line in aux)
         for c in children[j]:
@@ -311,20 +284,20 @@ def export_mjcf(robot: ParallelRobot, *, actuation: str | None = None,
     lines.append(f'<mujoco model={quoteattr(robot.name)}>')
     lines.append('  <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>')
     lines.append(f'  <option timestep="{timestep:.17g}" integrator="{integrator}" '
-                 f'gravity="{_fmt(g)}" tolerance="1e-12" jacobian="dense">')
+                 f'gravity="{fmt_numbers(g)}" tolerance="1e-12" jacobian="dense">')
     lines.append('    <flag contact="disable"/>')
     lines.append("  </option>")
     lines.append("  <worldbody>")
     for fid in frames_on.get(0, []):
         f = model.frames[fid]
         lines.append(f'    <site name={quoteattr(site_names[f.name])} '
-                     f'pos="{_fmt(f.placement.translation)}" '
-                     f'quat="{_fmt(_quat_wxyz(f.placement.rotation))}"/>')
+                     f'pos="{fmt_numbers(f.placement.translation)}" '
+                     f'quat="{fmt_numbers(quat_wxyz(f.placement.rotation))}"/>')
     for c in children[0]:
         body(c, [], "    ")
     for name, X in cut.sites_on.get(0, []):
-        lines.append(f'    <site name={quoteattr(name)} pos="{_fmt(X.translation)}" '
-                     f'quat="{_fmt(_quat_wxyz(X.rotation))}"/>')
+        lines.append(f'    <site name={quoteattr(name)} pos="{fmt_numbers(X.translation)}" '
+                     f'quat="{fmt_numbers(quat_wxyz(X.rotation))}"/>')
     for aux in cut.bodies_on.get(0, []):
         lines.extend(f"    {line}" for line in aux)
     lines.append("  </worldbody>")
@@ -350,123 +323,6 @@ def export_mjcf(robot: ParallelRobot, *, actuation: str | None = None,
     return MjcfModel(robot.name, "\n".join(lines) + "\n", tuple(jmaps), tuple(joints_act),
                      site_names, site_names[robot.task.frame], cut.equality, timestep,
                      tuple(cut.auxiliary))
-
-
-def _inertial(I: pin.Inertia) -> str:
-    """The ``<inertial>`` element of an inertia (about its centre of mass, body axes)."""
-    Ic = I.inertia
-    full = [Ic[0, 0], Ic[1, 1], Ic[2, 2], Ic[0, 1], Ic[0, 2], Ic[1, 2]]
-    return f'<inertial pos="{_fmt(I.lever)}" mass="{I.mass:.17g}" fullinertia="{_fmt(full)}"/>'
-
-
-class _CutWriter:
-    """MJCF elements of the closures' equalities: extra sites, tendons, equality lines,
-    auxiliary bodies, and the inertia each body keeps."""
-
-    def __init__(self, robot: ParallelRobot, site_names: dict[str, str], solref, solimp):
-        self.robot = robot
-        self.model = robot.model
-        self.site_names = site_names
-        self.sr, self.si = _fmt(solref), _fmt(solimp)
-        self.sites_on: dict[int, list[tuple[str, pin.SE3]]] = {}
-        self.bodies_on: dict[int, list[list[str]]] = {}
-        self.tendon_lines: list[str] = []
-        self.eq_lines: list[str] = []
-        self.equality: dict[str, list[str]] = {}
-        self.auxiliary: list[AuxiliaryJoint] = []
-        self._share: dict[int, int] = {}   # body -> auxiliary bodies sharing its inertia
-        self._pending: list[tuple[list[str], pin.Inertia, int]] = []
-        self._neutral = None
-
-    def inertia(self, j: int) -> pin.Inertia:
-        """The inertia body j keeps after sharing with auxiliary bodies."""
-        I = self.model.inertias[j]
-        k = self._share.get(j, 0)
-        return I if k == 0 else _scaled(I, 1.0 / (k + 1))
-
-    def _site(self, c, side: str, offset, tag: str) -> str:
-        """The site of frame A or B (side 'a' / 'b'), moved by ``offset`` in its axes."""
-        frame = c.frame_a if side == "a" else c.frame_b
-        if not np.any(offset):
-            return self.site_names[frame]
-        f = self.model.frames[c.frame_a_id if side == "a" else c.frame_b_id]
-        name = f"site_{c.name}_{tag}{side}"
-        X = f.placement * pin.SE3(np.eye(3), np.asarray(offset, float))
-        self.sites_on.setdefault(f.parentJoint, []).append((name, X))
-        return name
-
-    def _point(self, fid: int, offset) -> np.ndarray:
-        """World position at the reference pose (all MuJoCo qpos zero) of a frame's point."""
-        if self._neutral is None:
-            self._neutral = self.model.createData()
-            pin.framesForwardKinematics(self.model, self._neutral, pin.neutral(self.model))
-        return self._neutral.oMf[fid].act(np.asarray(offset, float))
-
-    def add(self, c, eqs) -> None:
-        names = []
-        sr, si = self.sr, self.si
-        for k, e in enumerate(eqs):
-            name = f"loop_{c.name}" if k == 0 else f"loop_{c.name}_{k}"
-            names.append(name)
-            if isinstance(e, Connect):
-                sa, sb = self._site(c, "a", e.offset_a, k), self._site(c, "b", e.offset_b, k)
-                self.eq_lines.append(f'    <connect name={quoteattr(name)} site1={quoteattr(sa)} '
-                                     f'site2={quoteattr(sb)} solref="{sr}" solimp="{si}"/>')
-            elif isinstance(e, Weld):
-                sa, sb = self.site_names[c.frame_a], self.site_names[c.frame_b]
-                self.eq_lines.append(f'    <weld name={quoteattr(name)} site1={quoteattr(sa)} '
-                                     f'site2={quoteattr(sb)} solref="{sr}" solimp="{si}"/>')
-            elif isinstance(e, Distance):
-                sa, sb = self._site(c, "a", e.offset_a, k), self._site(c, "b", e.offset_b, k)
-                tendon = f"tendon_{c.name}_{k}"
-                self.tendon_lines += [f'    <spatial name={quoteattr(tendon)}>',
-                                      f'      <site site={quoteattr(sa)}/>',
-                                      f'      <site site={quoteattr(sb)}/>', "    </spatial>"]
-                length0 = float(np.linalg.norm(self._point(c.frame_a_id, e.offset_a)
-                                               - self._point(c.frame_b_id, e.offset_b)))
-                self.eq_lines.append(
-                    f'    <tendon name={quoteattr(name)} tendon1={quoteattr(tendon)} '
-                    f'polycoef="{_fmt([e.length - length0, 0, 0, 0, 0])}" solref="{sr}" '
-                    f'solimp="{si}"/>')
-            elif isinstance(e, SlideWeld):
-                self._slide(c, e, name, k)
-            else:  # pragma: no cover - a closure type returned an unknown description
-                raise TypeError(f"closure '{c.name}': unknown MuJoCo equality {e!r}")
-        self.equality[c.name] = names
-
-    def _slide(self, c, e: SlideWeld, name: str, k: int) -> None:
-        """An auxiliary body on body a at frame A, sliding along the axis, welded to B."""
-        model = self.model
-        fa, fb = model.frames[c.frame_a_id], model.frames[c.frame_b_id]
-        jb = fb.parentJoint
-        self._share[jb] = self._share.get(jb, 0) + 1
-        # on the manifold the auxiliary body's frame is frame B's
-        full = fb.placement.actInv(model.inertias[jb])
-        joint = f"aux_{c.name}_{k}_slide"
-        site = f"site_aux_{c.name}_{k}"
-        X = fa.placement
-        self.bodies_on.setdefault(fa.parentJoint, []).append([
-            f'<body name={quoteattr(f"aux_{c.name}_{k}")} pos="{_fmt(X.translation)}" '
-            f'quat="{_fmt(_quat_wxyz(X.rotation))}">',
-            f'  <joint name={quoteattr(joint)} type="slide" pos="0 0 0" axis="{_fmt(e.axis)}"/>',
-            "",                          # its inertial: see finish()
-            f'  <site name={quoteattr(site)} pos="0 0 0" quat="1 0 0 0"/>',
-            "</body>"])
-        self._pending.append((self.bodies_on[fa.parentJoint][-1], full, jb))
-        self.eq_lines.append(f'    <weld name={quoteattr(name)} site1={quoteattr(site)} '
-                             f'site2={quoteattr(self.site_names[c.frame_b])} solref="{self.sr}" '
-                             f'solimp="{self.si}"/>')
-        self.auxiliary.append(AuxiliaryJoint(joint, c.name))
-
-    def finish(self) -> None:
-        """Give each auxiliary body its share of its body b's inertia."""
-        for lines, full, jb in self._pending:
-            lines[2] = "  " + _inertial(_scaled(full, 1.0 / (self._share[jb] + 1)))
-
-
-def _scaled(I: pin.Inertia, f: float) -> pin.Inertia:
-    """The inertia of the same shape with f times the mass (and rotational inertia)."""
-    return pin.Inertia(f * I.mass, I.lever.copy(), f * I.inertia)
 
 
 def compile_model(exported: MjcfModel):

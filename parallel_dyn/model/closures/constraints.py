@@ -12,6 +12,9 @@ Two ways in, one mathematics (each closure type's):
   ``gamma = Sel [a_f]`` and, for those whose residual is linear,
   ``phi = Sel_pos [p_f]``; the other closures by their own ``*_batch`` methods on
   one batch read from the data. Both give the same values (a test checks it).
+  A caller that evaluates many times (the simulator) passes a :class:`LoopWorkspace`
+  of its own, so that the stacked frame Jacobians are not allocated at every call;
+  the constraints themselves hold no mutable state and can be shared.
 """
 from __future__ import annotations
 
@@ -33,6 +36,19 @@ def _sampler(closures) -> FrameSampler:
                         rotations=any(c.needs_rotations for c in closures),
                         angular_velocity=any(c.needs_angular_velocity for c in closures),
                         linear_velocity=any(c.needs_linear_velocity for c in closures))
+
+
+class LoopWorkspace:
+    """Scratch arrays of one caller of the one-configuration path (not shared).
+
+    Attributes:
+        J: stacked frame Jacobians, shape (6 F, nv); acc: stacked bias accelerations,
+        shape (6 F,), F the frames of the selector closures.
+    """
+
+    def __init__(self, frames: int, nv: int):
+        self.J = np.zeros((6 * frames, nv))
+        self.acc = np.zeros(6 * frames)
 
 
 class LoopConstraints:
@@ -83,6 +99,10 @@ class LoopConstraints:
         self._generic_sampler = _sampler([c for c, _ in self._generic])
         self._residual_sampler = _sampler([c for c, _ in self._own_residual])
 
+    def workspace(self, nv: int) -> LoopWorkspace:
+        """Scratch arrays for :meth:`jacobian` and :meth:`drift` (nv velocity dofs)."""
+        return LoopWorkspace(len(self._frames), nv)
+
     # -- vectorised ---------------------------------------------------------------------
     def residual_batch(self, fb: FrameBatch) -> np.ndarray:
         """phi, shape (n, m)."""
@@ -119,12 +139,18 @@ class LoopConstraints:
                 phi[sl] = c.residual_batch(fb)[0]
         return phi
 
-    def jacobian(self, model: pin.Model, data: pin.Data) -> np.ndarray:
-        """K, shape (m, nv); needs joint Jacobians and frame placements in ``data``."""
+    def jacobian(self, model: pin.Model, data: pin.Data, *,
+                 work: LoopWorkspace | None = None) -> np.ndarray:
+        """K, shape (m, nv); needs joint Jacobians and frame placements in ``data``.
+
+        Args:
+            work: the caller's scratch arrays (:meth:`workspace`), or None to allocate.
+        """
         if not self.rows:
             return np.zeros((0, model.nv))
         if self._sel is not None:
-            J, jac = np.empty((6 * len(self._frames), model.nv)), pin.getFrameJacobian
+            J = np.empty((6 * len(self._frames), model.nv)) if work is None else work.J
+            jac = pin.getFrameJacobian
             for i, f in enumerate(self._frames):
                 J[6 * i:6 * i + 6] = jac(model, data, f, LWA)
             K = self._sel @ J
@@ -136,12 +162,18 @@ class LoopConstraints:
                 K[sl] = c.jacobian_batch(fb)[0]
         return K
 
-    def drift(self, model: pin.Model, data: pin.Data) -> np.ndarray:
-        """gamma = K_dot v, shape (m,); needs forwardKinematics(q, v, 0) and placements."""
+    def drift(self, model: pin.Model, data: pin.Data, *,
+              work: LoopWorkspace | None = None) -> np.ndarray:
+        """gamma = K_dot v, shape (m,); needs forwardKinematics(q, v, 0) and placements.
+
+        Args:
+            work: the caller's scratch arrays (:meth:`workspace`), or None to allocate.
+        """
         if not self.rows:
             return np.zeros(0)
         if self._sel is not None:
-            acc, cla = np.empty(6 * len(self._frames)), pin.getFrameClassicalAcceleration
+            acc = np.empty(6 * len(self._frames)) if work is None else work.acc
+            cla = pin.getFrameClassicalAcceleration
             for i, f in enumerate(self._frames):
                 acc[6 * i:6 * i + 6] = cla(model, data, f, LWA).vector
             g = self._sel @ acc
