@@ -51,17 +51,16 @@ import pinocchio as pin
 
 from ..errors import SimulationError
 from ..model.robot import ParallelRobot
+from ..tolerances import MAX_STEP_DRIFT as MAX_DRIFT
+from ..tolerances import PROJECTION_TOL as POSITION_TOL
+from ..tolerances import START_TOL
 from .results import Recorder, SimulationResult, output_times, resolve_time_span, substeps
 from .torques import TorqueInput, check_torques
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-#: Default projection tolerance on the loop residual, max norm [m, rad].
-POSITION_TOL = 1e-14
-#: Default largest loop opening tolerated in one step before projection [m, rad].
-MAX_DRIFT = 1e-6
-#: Default largest loop residual accepted in a start state [m, rad]; smaller
-#: residuals are projected away before the first step.
-START_TOL = 1e-9
+# POSITION_TOL (the projection's tolerance on max |phi|), MAX_DRIFT (the largest loop
+# opening accepted in one step) and START_TOL (the largest start residual; smaller ones
+# are projected away) are the defaults named in parallel_dyn.tolerances.
 
 DYNAMICS = ("kkt", "rigid")
 METHODS = ("rk4", "ab4")
