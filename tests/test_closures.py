@@ -204,9 +204,12 @@ def test_fast_path_equals_the_vectorised_mathematics():
         assert np.allclose(loops.residual(data), loops.residual_batch(fb)[0], rtol=0, atol=1e-15)
         assert np.allclose(loops.jacobian(model, data), loops.jacobian_batch(fb)[0], rtol=0,
                            atol=1e-14)
+        work = loops.workspace(model.nv)  # the simulator's scratch arrays: the same numbers
+        assert np.array_equal(loops.jacobian(model, data, work=work), loops.jacobian(model, data))
         pin.forwardKinematics(model, data, q, v, np.zeros(model.nv))
         pin.updateFramePlacements(model, data)
         assert np.allclose(loops.drift(model, data), loops.drift_batch(fb)[0], rtol=0, atol=1e-13)
+        assert np.array_equal(loops.drift(model, data, work=work), loops.drift(model, data))
 
 
 @pytest.mark.parametrize("name", ["3rrr", "delta"])

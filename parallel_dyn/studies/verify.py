@@ -208,7 +208,7 @@ def replay(robot: ParallelRobot, result: InverseDynamicsResult, *,
     Args:
         engines: which engines to run.
         dt: our largest step [s] (default: the torque sample interval).
-        mujoco_dt: MuJoCo's largest step [s] (default: mujoco_replay.MUJOCO_DT).
+        mujoco_dt: MuJoCo's largest step [s] (default: mujoco_engine.MUJOCO_DT).
         pinocchio_options, mujoco_options: extra engine settings.
         id_samples: states of the motion at which MuJoCo's projected dynamics are
             checked against the torques (0: no check; needs 'mujoco' in engines).

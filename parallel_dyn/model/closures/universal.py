@@ -9,8 +9,8 @@ when assembled, as in a Cardan cross. Rows::
 The origins coincide (the cross's centre) and the axes stay orthogonal: frame B
 may turn relative to frame A about ``u`` and about ``w`` and no other way (the
 relative angular velocity lies in span(u_a, w_b)); the cut transmits a force and a
-moment about ``u_a x w_b``. Typical use: the platform end of a Gough-Stewart leg
-whose own chain ends in a spherical joint, or a leg with a Cardan hip.
+moment about ``u_a x w_b``. Typical use: a Gough-Stewart (UPS) leg cut at its
+universal joint, a coupler bound to a rocker by a Cardan joint (tests/test_cut_joints.py).
 """
 from __future__ import annotations
 
