@@ -149,7 +149,7 @@ def main() -> None:
 
     def kernel_compute(th):
         core.frame_placements(Qb, fs, out["p"], out["R"], out["J"], th)
-        core.frame_bias(Qb, Vb, fs, out["acc"], out["w"], th)
+        core.frame_bias(Qb, Vb, fs, out["acc"], out["w"], None, th)
         core.rnea(Qb, Vb, Ab, jids, out["b"], out["f"], out["Rj"], out["pj"], th)
     t_c1, _ = best_of(lambda: kernel_compute(1), rep)
     t_c2, _ = best_of(lambda: kernel_compute(2), rep)

@@ -169,7 +169,7 @@ void CoreModel::frame_placements(std::int64_t n, const double* Q,
 
 void CoreModel::frame_bias(std::int64_t n, const double* Q, const double* V,
                            const std::vector<std::int64_t>& frames, double* acc, double* w,
-                           int threads) {
+                           double* vl, int threads) {
   impl_->check_frames(frames);
   const Model& model = impl_->model;
   const std::int64_t F = static_cast<std::int64_t>(frames.size());
@@ -184,10 +184,11 @@ void CoreModel::frame_bias(std::int64_t n, const double* Q, const double* V,
         const pinocchio::Motion a = pinocchio::getFrameClassicalAcceleration(
             model, data, fid, pinocchio::LOCAL_WORLD_ALIGNED);
         Eigen::Map<Eigen::Matrix<double, 6, 1>>(acc + ki * 6) = a.toVector();
-        if (w) {
+        if (w || vl) {
           const pinocchio::Motion vf =
               pinocchio::getFrameVelocity(model, data, fid, pinocchio::LOCAL_WORLD_ALIGNED);
-          Eigen::Map<Eigen::Vector3d>(w + ki * 3) = vf.angular();
+          if (w) Eigen::Map<Eigen::Vector3d>(w + ki * 3) = vf.angular();
+          if (vl) Eigen::Map<Eigen::Vector3d>(vl + ki * 3) = vf.linear();
         }
       }
     }

@@ -50,10 +50,12 @@ class CoreModel {
                         double* p, double* R, double* J, int threads);
 
   // For every sample of (Q, V): forwardKinematics(q, v, 0), then per frame the
-  // classical LOCAL_WORLD_ALIGNED acceleration acc (n, F, 6) (linear, angular) and
-  // the angular velocity w (n, F, 3) (may be null).
+  // classical LOCAL_WORLD_ALIGNED acceleration acc (n, F, 6) (linear, angular), the
+  // angular velocity w (n, F, 3) and the linear velocity of the origin vl (n, F, 3)
+  // (both may be null).
   void frame_bias(std::int64_t n, const double* Q, const double* V,
-                  const std::vector<std::int64_t>& frames, double* acc, double* w, int threads);
+                  const std::vector<std::int64_t>& frames, double* acc, double* w, double* vl,
+                  int threads);
 
   // Generic Newton position solve along a task trajectory (kinematics.solvers.track
   // without a closed form), for loops of the kinds below and a one-frame task map.

@@ -140,19 +140,20 @@ NB_MODULE(_core, m) {
            "J"_a.noconvert().none(), "threads"_a = 1)
       .def("frame_bias",
            [](pd::CoreModel& self, In Q, In V, std::vector<std::int64_t> frames, Out acc,
-              std::optional<Out> w, int threads) {
+              std::optional<Out> w, std::optional<Out> vl, int threads) {
              const std::int64_t n = Q.ndim() == 2 ? Q.shape(0) : -1, F = frames.size();
              check_shape("Q", Q, {n, self.nq()});
              check_shape("V", V, {n, self.nv()});
              check_shape("acc", acc, {n, F, 6});
              if (w) check_shape("w", *w, {n, F, 3});
+             if (vl) check_shape("vl", *vl, {n, F, 3});
              const double *q = Q.data(), *v = V.data();
-             double *aa = acc.data(), *ww = opt(w);
+             double *aa = acc.data(), *ww = opt(w), *vv = opt(vl);
              nb::gil_scoped_release release;
-             self.frame_bias(n, q, v, frames, aa, ww, threads);
+             self.frame_bias(n, q, v, frames, aa, ww, vv, threads);
            },
            "Q"_a, "V"_a, "frames"_a, "acc"_a.noconvert(), "w"_a.noconvert().none(),
-           "threads"_a = 1)
+           "vl"_a.noconvert().none(), "threads"_a = 1)
       .def("track_positions",
            [](pd::CoreModel& self, In t, In X, In q_guess, std::vector<int> kinds,
               std::vector<std::int64_t> frames_a, std::vector<std::int64_t> frames_b, In E,

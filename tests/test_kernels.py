@@ -126,7 +126,8 @@ def test_kernels_equal_reference(name, robots, compiled):
         for fn, args, kw in (
                 ("frame_placements", (Q, frames), {"rotations": True, "jacobians": True}),
                 ("frame_placements", (Q, frames), {"rotations": False, "jacobians": False}),
-                ("frame_bias", (Q, V, frames), {"angular_velocity": True}),
+                ("frame_bias", (Q, V, frames), {"angular_velocity": True,
+                                                "linear_velocity": True}),
                 ("frame_bias", (Q, V, frames), {"angular_velocity": False}),
                 ("rnea", (Q, V, A, joints), {})):
             ref = getattr(kernels.python, fn)(model, *args, **kw)
@@ -188,7 +189,8 @@ def test_threads_change_no_bit(compiled):
     fb = robot.frame_sampler.sample_positions(model, robot.data, Q)
     A_kt = np.concatenate([robot.loops.jacobian_batch(fb), robot.task.jacobian_batch(fb)], axis=1)
     iv = [robot.v_index(j) for j in robot.actuation()]
-    for fn, args in (("frame_placements", (model, Q, frames)), ("frame_bias", (model, Q, V, frames)),
+    for fn, args in (("frame_placements", (model, Q, frames)),
+                     ("frame_bias", (model, Q, V, frames)),
                      ("rnea", (model, Q, V, A, joints)),
                      ("projection", (A_kt, A, robot.loops.rows, iv)),
                      ("joint_wrench_maps", (np.ones((203, 2, 6)), np.ones((203, 2, 3, 3)),

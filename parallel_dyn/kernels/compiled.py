@@ -74,16 +74,17 @@ def frame_placements(model: pin.Model, Q: np.ndarray, frame_ids: list[int], *,
 
 
 def frame_bias(model: pin.Model, Q: np.ndarray, V: np.ndarray, frame_ids: list[int], *,
-               angular_velocity: bool = True, data: pin.Data | None = None,
-               threads: int | None = None):
+               angular_velocity: bool = True, linear_velocity: bool = False,
+               data: pin.Data | None = None, threads: int | None = None):
     """See :func:`parallel_dyn.kernels.python.frame_bias` (``data`` is not used)."""
     core = core_model(model, gravity=False)
     Q, V = _c(Q), _c(V)
     n, F, fs = len(Q), len(frame_ids), [int(f) for f in frame_ids]
     acc = np.empty((n, F, 6))
     w = np.empty((n, F, 3)) if angular_velocity else None
-    core.frame_bias(Q, V, fs, acc, w, _threads(threads))
-    return acc, w
+    v = np.empty((n, F, 3)) if linear_velocity else None
+    core.frame_bias(Q, V, fs, acc, w, v, _threads(threads))
+    return acc, w, v
 
 
 def rnea(model: pin.Model, Q: np.ndarray, V: np.ndarray, A: np.ndarray, joint_ids: list[int], *,
@@ -118,19 +119,27 @@ CLOSURE_KINDS = {"planar_point": 0, "point": 1, "revolute": 2, "frame": 3}
 
 def newton_spec(loops, task):
     """The compiled Newton's description of a robot's loops and task, or None when a
-    closure or the task map is of a type it does not know (then Python solves)."""
+    closure or the task map is of a type it does not know (then Python solves).
+
+    Closure types are recognised by their registered name (``type_name``); the
+    planar basis E comes from the closure's row selector ``[E^T, 0]``.
+    """
     closures = getattr(loops, "closures", None)
     if closures is None or getattr(task, "frame_ids", None) is not None:
-        return None  # subspace closures, multi-frame tasks: Python
+        return None  # multi-frame tasks: Python
     kinds, fa, fb, E = [], [], [], np.zeros((len(closures), 3, 2))
     for i, c in enumerate(closures):
-        if type(c).__name__ != "LoopClosure" or c.kind not in CLOSURE_KINDS:
-            return None
-        kinds.append(CLOSURE_KINDS[c.kind])
+        kind = getattr(c, "type_name", getattr(c, "kind", None))
+        if kind not in CLOSURE_KINDS:
+            return None  # subspace, universal, prismatic, new types: Python
+        kinds.append(CLOSURE_KINDS[kind])
         fa.append(int(c.frame_a_id))
         fb.append(int(c.frame_b_id))
-        if c.kind == "planar_point":
-            E[i] = c._E
+        if kind == "planar_point":
+            S = np.asarray(c.selector, float)
+            if S.shape != (2, 6) or np.any(S[:, 3:]):
+                return None
+            E[i] = S[:, :3].T
     rows = [int(r) for r in task.rows]
     return kinds, fa, fb, E, int(task.frame_id), rows
 

@@ -43,26 +43,30 @@ def frame_placements(model: pin.Model, Q: np.ndarray, frame_ids: list[int], *,
 
 
 def frame_bias(model: pin.Model, Q: np.ndarray, V: np.ndarray, frame_ids: list[int], *,
-               angular_velocity: bool = True, data: pin.Data | None = None,
-               threads: int | None = None):
+               angular_velocity: bool = True, linear_velocity: bool = False,
+               data: pin.Data | None = None, threads: int | None = None):
     """Classical bias accelerations (a = 0) of the frames for every (q, v).
 
     Returns:
         (acc (n, F, 6) [m/s^2, rad/s^2] (linear, angular, world axes),
-        w (n, F, 3) [rad/s] angular velocities or None).
+        w (n, F, 3) [rad/s] angular velocities or None,
+        v (n, F, 3) [m/s] linear velocities of the frames' origins or None).
     """
     data = model.createData() if data is None else data
     fs, cla, vel = frame_ids, pin.getFrameClassicalAcceleration, pin.getFrameVelocity
     zero = np.zeros(model.nv)
     n, F = len(Q), len(fs)
-    A, W = [], []
+    A, W, L = [], [], []
     for q, v in zip(Q, V):
         pin.forwardKinematics(model, data, q, v, zero)
         A.append([cla(model, data, f, LWA).vector for f in fs])
         if angular_velocity:
             W.append([vel(model, data, f, LWA).angular.copy() for f in fs])
+        if linear_velocity:
+            L.append([vel(model, data, f, LWA).linear.copy() for f in fs])
     return (np.array(A, dtype=float).reshape(n, F, 6),
-            np.array(W, dtype=float).reshape(n, F, 3) if angular_velocity else None)
+            np.array(W, dtype=float).reshape(n, F, 3) if angular_velocity else None,
+            np.array(L, dtype=float).reshape(n, F, 3) if linear_velocity else None)
 
 
 def rnea(model: pin.Model, Q: np.ndarray, V: np.ndarray, A: np.ndarray, joint_ids: list[int], *,
