@@ -407,6 +407,7 @@ void projection(std::int64_t n, int m, int d, int nv, const double* A, const dou
     Eigen::VectorXd bk(nv), Kb(m), lk(m), inv;
     Eigen::PartialPivLU<Eigen::MatrixXd> luA(rows == nv ? rows : 0), luK(m);
     Eigen::JacobiSVD<Eigen::MatrixXd> svdA, svdN;
+    Eigen::JacobiSVD<Eigen::MatrixXd, Eigen::NoQRPreconditioner> svdNsq;
     for (std::int64_t k = s; k < e; ++k) {
       Ak = CRowMap(A + k * rows * nv, rows, nv);
       bk = CVec(b + k * nv, nv);
@@ -437,8 +438,13 @@ void projection(std::int64_t n, int m, int d, int nv, const double* A, const dou
         RowMap(Lam + k * m * na, m, na) = -Lk;
       }
       if (d > 0 && na > 0) {
-        svdN.compute(Nk);
-        sigma[k] = svdN.singularValues()(svdN.singularValues().size() - 1);
+        if (d == na) {  // square (non-redundant set): no QR preconditioning needed
+          svdNsq.compute(Nk);
+          sigma[k] = svdNsq.singularValues()(d - 1);
+        } else {
+          svdN.compute(Nk);
+          sigma[k] = svdN.singularValues()(svdN.singularValues().size() - 1);
+        }
       } else {
         sigma[k] = 0.0;
       }
