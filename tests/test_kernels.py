@@ -295,3 +295,20 @@ def test_generic_newton_hands_a_miss_back_to_python(robots, compiled):
 def test_generic_newton_falls_back_on_other_closure_types(robots, compiled):
     robot = robots("cassie")
     assert compiled.newton_spec(robot.loops, robot.task) is None
+
+
+def test_bad_kernel_setting_is_one_line_from_the_cli(tmp_path):
+    """A wrong $PARALLEL_DYN_KERNELS leaves --help working and makes a command exit 2 with
+    one line naming the variable and the valid values (no traceback)."""
+    import subprocess
+    import sys
+    env = {**os.environ, kernels.KERNELS_ENV: "fortran"}
+    run = [sys.executable, "-m", "parallel_dyn"]
+    ok = subprocess.run(run + ["--help"], env=env, capture_output=True, text=True)
+    assert ok.returncode == 0, ok.stderr
+    bad = subprocess.run(run + ["inverse-dynamics", "3rrr", "--trajectory", "spiral",
+                                "--distribution", "min-force", "-o", str(tmp_path / "out")],
+                         env=env, capture_output=True, text=True)
+    assert bad.returncode == 2, bad.stderr
+    assert "Traceback" not in bad.stderr
+    assert "PARALLEL_DYN_KERNELS='fortran'" in bad.stderr and "python, compiled" in bad.stderr

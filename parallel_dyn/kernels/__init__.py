@@ -69,19 +69,38 @@ def _load_compiled() -> tuple[ModuleType | None, str]:
     return compiled, ""
 
 
-def _select() -> tuple[ModuleType, str]:
+class _Refused:
+    """Stands in for an implementation that cannot be had: every kernel raises the
+    error (so that importing the package, and ``--help``, still work, and the CLI
+    reports the bad setting in one line when a computation starts)."""
+
+    NAME = "unavailable"
+
+    def __init__(self, error: KernelsUnavailableError):
+        self.error = error
+
+    def _raise(self, *args, **kwargs):
+        raise self.error
+
+    frame_placements = frame_bias = rnea = projection = joint_wrench_maps = \
+        track_positions = _raise
+
+
+def _select() -> tuple[object, str]:
     want = os.environ.get(KERNELS_ENV, "").strip().lower()
     if want and want not in CHOICES:
-        raise KernelsUnavailableError(
+        err = KernelsUnavailableError(
             f"${KERNELS_ENV}={want!r} is not a kernel implementation; valid: {', '.join(CHOICES)}")
+        return _Refused(err), str(err)
     if want == "python":
         return python, f"${KERNELS_ENV}=python"
     impl, why = _load_compiled()
     if impl is not None:
         return impl, ""
     if want == "compiled":
-        raise KernelsUnavailableError(f"${KERNELS_ENV}=compiled but the compiled kernels are "
+        err = KernelsUnavailableError(f"${KERNELS_ENV}=compiled but the compiled kernels are "
                                       f"unavailable: {why}")
+        return _Refused(err), str(err)
     if (_build_status() or "").startswith("not built"):
         # the one warning of an installation without a C++ toolchain
         warnings.warn(f"{why}; it runs on its Python kernels", KernelsWarning,
