@@ -110,6 +110,23 @@ NB_MODULE(_core, m) {
         "f"_a, "Rj"_a, "pj"_a, "Wl"_a, "pa"_a, "sign"_a, "lam0"_a, "Lam"_a, "w0"_a.noconvert(),
         "W"_a.noconvert(), "threads"_a = 1, "Reaction-wrench maps at joints (see kernels.hpp).");
 
+  m.def("lu_solve",
+        [](In A, In rhs, Out x, std::optional<Out> det, int threads) {
+          if (A.ndim() != 3 || rhs.ndim() != 3)
+            throw std::invalid_argument("A must have shape (n, r, r), rhs (n, r, p)");
+          const std::int64_t n = A.shape(0), r = A.shape(1), p = rhs.shape(2);
+          check_shape("A", A, {n, r, r});
+          check_shape("rhs", rhs, {n, r, p});
+          check_shape("x", x, {n, r, p});
+          if (det) check_shape("det", *det, {n});
+          const double *a = A.data(), *b = rhs.data();
+          double *xx = x.data(), *dd = opt(det);
+          nb::gil_scoped_release release;
+          return pd::lu_solve(n, static_cast<int>(r), static_cast<int>(p), a, b, xx, dd, threads);
+        },
+        "A"_a, "rhs"_a, "x"_a.noconvert(), "det"_a.noconvert().none(), "threads"_a = 1,
+        "Square LU solves (and determinants); False when a matrix is exactly singular.");
+
   nb::class_<pd::CoreModel>(m, "CoreModel",
                             "A C++ copy of a pin.Model (from model.saveToString()).")
       .def(nb::init<const std::string&>(), "serialized"_a)

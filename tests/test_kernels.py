@@ -312,3 +312,17 @@ def test_bad_kernel_setting_is_one_line_from_the_cli(tmp_path):
     assert bad.returncode == 2, bad.stderr
     assert "Traceback" not in bad.stderr
     assert "PARALLEL_DYN_KERNELS='fortran'" in bad.stderr and "python, compiled" in bad.stderr
+
+
+def test_lu_solve_equal_reference_and_singular_like_numpy(compiled):
+    rng = np.random.default_rng(5)
+    A = rng.normal(size=(40, 8, 8))
+    rhs = rng.normal(size=(40, 8))
+    x_ref, d_ref = kernels.python.lu_solve(A, rhs, det=True)
+    x, d = compiled.lu_solve(A, rhs, det=True, threads=2)
+    tol = max(REL, 10 * EPS * np.linalg.cond(A).max())
+    assert_close(x_ref, x, "lu_solve x", tol)
+    assert_close(d_ref, d, "lu_solve det", tol)
+    A[7] = 0.0  # exactly singular: the same error as np.linalg.solve
+    with pytest.raises(np.linalg.LinAlgError):
+        compiled.lu_solve(A, rhs)

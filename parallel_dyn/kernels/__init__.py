@@ -14,7 +14,7 @@ forces the choice (``compiled`` raises :class:`KernelsUnavailableError` when it
 was not built). ``PARALLEL_DYN_THREADS`` sets the default number of threads.
 
 Functions (see :mod:`parallel_dyn.kernels.python` for their arguments and shapes):
-``frame_placements``, ``frame_bias``, ``rnea``, ``projection``, ``joint_wrench_maps``, ``track_positions``.
+``frame_placements``, ``frame_bias``, ``rnea``, ``projection``, ``joint_wrench_maps``, ``track_positions``, ``lu_solve``.
 """
 from __future__ import annotations
 
@@ -83,7 +83,7 @@ class _Refused:
         raise self.error
 
     frame_placements = frame_bias = rnea = projection = joint_wrench_maps = \
-        track_positions = _raise
+        track_positions = lu_solve = _raise
 
 
 def _select() -> tuple[object, str]:
@@ -139,7 +139,7 @@ def use(name: str) -> str:
         KernelsUnavailableError: unknown name, or "compiled" when it is not built.
     """
     global impl, BACKEND, frame_placements, frame_bias, rnea, projection, track_positions
-    global joint_wrench_maps
+    global joint_wrench_maps, lu_solve
     if name not in CHOICES:
         raise KernelsUnavailableError(f"unknown kernel implementation {name!r}; valid: "
                                       f"{', '.join(CHOICES)}")
@@ -152,7 +152,7 @@ def use(name: str) -> str:
     impl, BACKEND = new, new.NAME
     frame_placements, frame_bias, rnea = new.frame_placements, new.frame_bias, new.rnea
     projection, track_positions = new.projection, new.track_positions
-    joint_wrench_maps = new.joint_wrench_maps
+    joint_wrench_maps, lu_solve = new.joint_wrench_maps, new.lu_solve
     return old
 
 
@@ -165,7 +165,8 @@ rnea = impl.rnea
 projection = impl.projection
 track_positions = impl.track_positions
 joint_wrench_maps = impl.joint_wrench_maps
+lu_solve = impl.lu_solve
 
 __all__ = ["BACKEND", "CHOICES", "KernelsUnavailableError", "KernelsWarning", "compiled_or_none",
-           "default_threads", "frame_bias", "frame_placements", "impl", "joint_wrench_maps",
+           "default_threads", "frame_bias", "frame_placements", "impl", "joint_wrench_maps", "lu_solve",
            "projection", "python", "reason", "rnea", "track_positions", "use"]

@@ -174,3 +174,17 @@ def joint_wrench_maps(f: np.ndarray, Rj: np.ndarray, pj: np.ndarray, Wl: np.ndar
     w0, W = np.empty((n, J, 6)), np.empty((n, J, 6, na))
     _core.joint_wrench_maps(f, Rj, pj, Wl, pa, sign, lam0, Lam, w0, W, _threads(threads))
     return w0, W
+
+
+def lu_solve(A: np.ndarray, rhs: np.ndarray, *, det: bool = False, threads: int | None = None):
+    """See :func:`parallel_dyn.kernels.python.lu_solve` (an exactly singular matrix is
+    handed to the Python one, which raises as NumPy does)."""
+    from . import python
+    A = _c(A)
+    vec = rhs.ndim == 2
+    b = _c(rhs[..., None] if vec else rhs)
+    x = np.empty(b.shape)
+    d = np.empty(len(A)) if det else None
+    if not _core.lu_solve(A, b, x, d, _threads(threads)):
+        return python.lu_solve(A, rhs, det=det)
+    return (x[..., 0] if vec else x), d

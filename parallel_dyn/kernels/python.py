@@ -169,3 +169,20 @@ def joint_wrench_maps(f: np.ndarray, Rj: np.ndarray, pj: np.ndarray, Wl: np.ndar
         C[:, i, 3:] = s * (Wl[:, 3:] + np.swapaxes(np.cross(arm, Wlin), 1, 2))
     w0 = w0 - (C @ lam0[:, None, :, None])[..., 0]
     return w0, -(C @ Lam[:, None])
+
+
+def lu_solve(A: np.ndarray, rhs: np.ndarray, *, det: bool = False, threads: int | None = None):
+    """Square solves A[k] x[k] = rhs[k] (LU with partial pivoting) and, with ``det``,
+    the determinants.
+
+    Args:
+        A: shape (n, r, r); rhs: shape (n, r) or (n, r, p).
+    Returns:
+        (x, shape of rhs; det (n,) or None).
+    Raises:
+        numpy.linalg.LinAlgError: a matrix is exactly singular (as np.linalg.solve).
+    """
+    d = np.linalg.det(A) if det else None
+    vec = rhs.ndim == 2
+    x = np.linalg.solve(A, rhs[..., None] if vec else rhs)
+    return (x[..., 0] if vec else x), d

@@ -388,8 +388,13 @@ def track(robot: ParallelRobot, trajectory, *, working_mode: str | None = None,
                 progress(k)
         fb = sampler.sample_positions(model, robot.data, q)
     A = np.concatenate([robot.loops.jacobian_batch(fb), robot.task.jacobian_batch(fb)], axis=1)
-    if A.shape[1] == A.shape[2]:
-        det_A = np.linalg.det(A)
+    square, v = A.shape[1] == A.shape[2], None
+    rhs_v = np.concatenate([np.zeros((n, m)), trajectory.x_dot], axis=1)
+    if square:  # one LU per sample for det A and the velocities
+        try:
+            v, det_A = kernels.lu_solve(A, rhs_v, det=True)
+        except np.linalg.LinAlgError:  # exactly singular: the checks below say where
+            det_A = np.linalg.det(A)
     else:
         det_A = np.linalg.svd(A, compute_uv=False)[:, -1]
     flips = np.nonzero(np.sign(det_A[1:]) != np.sign(det_A[:-1]))[0]
@@ -399,10 +404,11 @@ def track(robot: ParallelRobot, trajectory, *, working_mode: str | None = None,
             "the trajectory crosses a type I singularity between samples "
             f"{k - 1} and {k}: the working mode would change", sample=k,
             t=float(t[k]), kind="type I", measure=float(det_A[k]))
-    zeros = np.zeros((n, m))
-    v = batched_solve(A, np.concatenate([zeros, trajectory.x_dot], axis=1))
+    if v is None:
+        v = batched_solve(A, rhs_v)
     sampler.sample_accelerations(model, robot.data, q, v, fb)
     gam = robot.loops.drift_batch(fb)
     gt = robot.task.drift_batch(fb)
-    a = batched_solve(A, np.concatenate([-gam, trajectory.x_ddot - gt], axis=1))
+    rhs_a = np.concatenate([-gam, trajectory.x_ddot - gt], axis=1)
+    a = kernels.lu_solve(A, rhs_a)[0] if square else batched_solve(A, rhs_a)
     return KinematicTrajectory(t, x, trajectory.x_dot, trajectory.x_ddot, q, v, a, det_A, A, fb)
