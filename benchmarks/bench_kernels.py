@@ -16,7 +16,8 @@ Figures (microseconds per sample, best of --repeat, 3-RRR on the reference spira
 - threads: the compiled kernels and the pipeline on --large samples, one thread
   against two (target for the kernels' batches: at least 1.7x), the kernels also into
   outputs allocated beforehand (the computation without fresh-memory page faults).
-The load average is printed: on a 2-core machine shared with other work, figures
+Single-thread figures also in CPU time (less sensitive to other processes than wall
+time; two threads can only be judged in wall time). The load average is printed: on a 2-core machine shared with other work, figures
 (two threads above all) are only meaningful when it is below about 1.
 Both implementations' pipeline torques are compared (the script fails above 1e-12
 relative).
@@ -40,12 +41,18 @@ from parallel_dyn.kinematics import solvers as kin
 from parallel_dyn.trajectories.base import reference_spiral
 
 
+CPU: dict[str, float] = {}  # CPU time of the last best_of call (all threads of the process)
+
+
 def best_of(fn, repeat: int) -> tuple[float, object]:
-    best, out = np.inf, None
+    """Best wall time of ``repeat`` runs (and the best CPU time, in CPU["last"])."""
+    best, cpu, out = np.inf, np.inf, None
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         out = fn()
         best = min(best, time.perf_counter() - t0)
+        cpu = min(cpu, time.process_time() - c0)
+    CPU["last"] = cpu
     return best, out
 
 
@@ -91,6 +98,7 @@ def main() -> None:
     data = model.createData()
     t, _ = best_of(lambda: [pin.rnea(model, data, q, v, a) for q, v, a in zip(Q, V, A)], rep)
     rnea_us = us["yardstick: one pin.rnea call from Python"] = t / n * 1e6
+    cpu_us: dict[str, float] = {"yardstick: one pin.rnea call from Python": CPU["last"] / n * 1e6}
 
     calls = {"frame placements + Jacobians": lambda k, **kw: k.frame_placements(model, Q, fs, **kw),
              "bias accelerations": lambda k, **kw: k.frame_bias(model, Q, V, fs, **kw),
@@ -98,8 +106,10 @@ def main() -> None:
     for name, call in calls.items():
         t, _ = best_of(lambda: call(kernels.python), rep)
         us[f"kernel {name}, Python"] = t / n * 1e6
+        cpu_us[f"kernel {name}, Python"] = CPU["last"] / n * 1e6
         t, _ = best_of(lambda: call(compiled, threads=1), rep)
         us[f"kernel {name}, compiled, 1 thread"] = t / n * 1e6
+        cpu_us[f"kernel {name}, compiled, 1 thread"] = CPU["last"] / n * 1e6
 
     results = {}
     for label, impl, threads in (("Python kernels", "python", 1),
@@ -112,6 +122,8 @@ def main() -> None:
         finally:
             kernels.use(old)
         us[f"pipeline, {label}"] = t / n * 1e6
+        if threads == 1:
+            cpu_us[f"pipeline, {label}"] = CPU["last"] / n * 1e6
     tau_py = results["Python kernels"][0]
     agree = max(float(np.abs(r[0] - tau_py).max()) for r in results.values()) / float(np.abs(tau_py).max())
     if agree > 1e-12:
@@ -122,12 +134,14 @@ def main() -> None:
     old = kernels.use("compiled")
     try:
         t_big1, _ = with_threads(1, lambda: best_of(lambda: pipeline(robot, big), max(1, rep // 2)))
+        cpu_big1 = CPU["last"]
         t_big2, _ = with_threads(2, lambda: best_of(lambda: pipeline(robot, big), max(1, rep // 2)))
         mo_big = kin.track(robot, big)
     finally:
         kernels.use(old)
     N = args.large
     us[f"pipeline, compiled, 1 thread, {N} samples"] = t_big1 / N * 1e6
+    cpu_us[f"pipeline, compiled, 1 thread, {N} samples"] = cpu_big1 / N * 1e6
     us[f"pipeline, compiled, 2 threads, {N} samples"] = t_big2 / N * 1e6
 
     def kernel_batch(th):
@@ -156,10 +170,14 @@ def main() -> None:
     us[f"the three kernels into allocated outputs, 1 thread, {N} samples"] = t_c1 / N * 1e6
     us[f"the three kernels into allocated outputs, 2 threads, {N} samples"] = t_c2 / N * 1e6
 
+    one_cpu = cpu_us["pipeline, compiled, 1 thread"]
     ratios = {
         "pipeline 1 thread / pin.rnea (target <= 6)": one / rnea_us,
+        "pipeline 1 thread / pin.rnea, in CPU time": one_cpu / cpu_us[
+            "yardstick: one pin.rnea call from Python"],
         "pipeline Python kernels / compiled 1 thread": us["pipeline, Python kernels"] / one,
         f"pipeline per sample, {N} / {n} samples, 1 thread (target <= 1.3)": (t_big1 / N * 1e6) / one,
+        f"pipeline per sample, {N} / {n} samples, in CPU time": (cpu_big1 / N * 1e6) / one_cpu,
         f"kernels 1 thread / 2 threads on {N} samples (target >= 1.7)": t_k1 / t_k2,
         f"kernels into allocated outputs, 1 / 2 threads on {N} samples": t_c1 / t_c2,
         f"pipeline 1 thread / 2 threads on {N} samples": t_big1 / t_big2,
@@ -169,15 +187,17 @@ def main() -> None:
           f"Python {platform.python_version()}")
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"load average (1 min) at the end: {load:.1f} on {os.cpu_count()} cores")
-    print(f"{'figure':<66} {'us/sample':>10}")
+    print(f"{'figure':<66} {'us/sample':>10} {'CPU us':>10}")
     for k, v in us.items():
-        print(f"{k:<66} {v:>10.2f}")
+        c = f"{cpu_us[k]:>10.2f}" if k in cpu_us else ""
+        print(f"{k:<66} {v:>10.2f} {c}")
     for k, v in ratios.items():
         print(f"{k:<66} {v:>10.2f}")
     print(f"torques of the three pipelines agree to {agree:.1e} (relative)")
     if args.json:
         with open(args.json, "w") as fh:
-            json.dump({"samples": n, "large": N, "us_per_sample": us, "ratios": ratios,
+            json.dump({"samples": n, "large": N, "us_per_sample": us,
+                       "cpu_us_per_sample": cpu_us, "ratios": ratios,
                        "agreement": agree, "load_average": load}, fh, indent=2)
 
 
