@@ -374,8 +374,16 @@ void CoreModel::rnea(std::int64_t n, const double* Q, const double* V, const dou
       Vec(b + k * nv, nv) =
           pinocchio::rnea(model, data, q, CVec(V + k * nv, nv), CVec(A + k * nv, nv));
       if (nj == 0) continue;
-      // rnea works in local frames: the world placements need forwardKinematics
-      pinocchio::forwardKinematics(model, data, q);
+      // rnea works in local frames: compose the world placements from its liMi, the
+      // products forwardKinematics(q) would make (same factors, same order)
+      for (pinocchio::JointIndex i = 1; i < static_cast<pinocchio::JointIndex>(model.njoints);
+           ++i) {
+        const pinocchio::JointIndex parent = model.parents[i];
+        if (parent > 0)
+          data.oMi[i] = data.oMi[parent] * data.liMi[i];
+        else
+          data.oMi[i] = data.liMi[i];
+      }
       for (std::int64_t i = 0; i < nj; ++i) {
         const auto j = static_cast<pinocchio::JointIndex>(joints[i]);
         const std::int64_t ki = k * nj + i;
