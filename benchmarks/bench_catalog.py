@@ -25,7 +25,8 @@ import numpy as np
 
 
 def bench_robot(name: str, samples: int, repeat: int) -> dict:
-    from parallel_dyn.importers.catalog import actuated_motion, load_entry, round_trip
+    from parallel_dyn.importers import load_entry
+    from parallel_dyn.studies.checks import actuated_motion, round_trip
     from parallel_dyn.dynamics.pipeline import inverse_dynamics
     robot = load_entry(name)
     t0 = time.perf_counter()

@@ -30,7 +30,7 @@ import pinocchio as pin
 import proxsuite
 
 from parallel_dyn.kinematics import solvers as kin
-from parallel_dyn.importers.native import load_robot
+from parallel_dyn.importers import load_robot
 from parallel_dyn.dynamics.distribution import OBJECTIVES, build_problem, solve
 from parallel_dyn.dynamics.inverse import closed_loop_dynamics, subtree_membership
 from parallel_dyn.trajectories.base import reference_spiral

@@ -32,7 +32,7 @@ import time
 
 import numpy as np
 
-from parallel_dyn.importers.native import load_robot
+from parallel_dyn.importers import load_robot
 from parallel_dyn.simulation.engine import ClosedLoopSimulator, TorqueTable, simulate
 from parallel_dyn.dynamics.pipeline import inverse_dynamics
 from parallel_dyn.trajectories.base import reference_spiral

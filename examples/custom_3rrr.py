@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from parallel_dyn.importers.native import load_robot
+from parallel_dyn.importers import load_robot
 from parallel_dyn.model.generators.planar import PlanarRRRParameters, write_planar_rrr
 from parallel_dyn.dynamics.pipeline import inverse_dynamics
 from parallel_dyn.trajectories.base import reference_spiral

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from parallel_dyn.importers.native import load_robot
+from parallel_dyn.importers import load_robot
 from parallel_dyn.dynamics.pipeline import inverse_dynamics
 from parallel_dyn.report.tables import write_inverse_dynamics
 from parallel_dyn.trajectories.base import TaskTrajectory

@@ -11,7 +11,7 @@ Open a file in a browser; append #t=0.3 to its URL to freeze it at t = 0.3 s.
 import sys
 from pathlib import Path
 
-from parallel_dyn.importers.native import load_robot
+from parallel_dyn.importers import load_robot
 from parallel_dyn.dynamics.pipeline import inverse_dynamics
 from parallel_dyn.trajectories.base import reference_spiral
 from parallel_dyn.viewer.scene import ViewerMotion, export_html

@@ -2,7 +2,7 @@
 
 The road every robot goes down (one module per step):
 
-- `parallel_dyn.importers.native.load_robot`: URDF open tree + robot.yaml -> `ParallelRobot`;
+- `parallel_dyn.importers.load_robot`: a catalog name, robot folder, MJCF or SDF file -> `ParallelRobot`;
 - `parallel_dyn.kinematics.solvers.track`: q, v, a of every joint along a task trajectory;
 - `parallel_dyn.kinematics.singularity`, `parallel_dyn.kinematics.workspace`: type I / II measures and maps;
 - `parallel_dyn.dynamics.inverse.closed_loop_dynamics`: RNEA projected on the loops;

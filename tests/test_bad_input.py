@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 import yaml
 
-from parallel_dyn.importers.native import load_robot, robots_dir
+from parallel_dyn.importers import load_robot
+from parallel_dyn.importers.native import robots_dir
 from parallel_dyn.errors import (RobotDescriptionError, SingularityError, TrajectoryError,
                                  UnknownNameError, UnreachableError, URDFParseError)
 from parallel_dyn.model.generators.planar import PAPER_PIVOTS

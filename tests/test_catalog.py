@@ -5,7 +5,7 @@ Physics per entry: loop residual after assembly below 1e-10; the mass matrix and
 RNEA agree (M a + h = rnea(q, v, a) to 1e-12 relative: a model whose joint
 subtrees are not contiguous breaks Pinocchio's crba); K and J_task against central
 finite differences of the loop residual and of the task error the solvers zero, and
-both drifts (h = 1e-6: ~1e-8 expected, bound 1e-6; catalog.jacobian_errors);
+both drifts (h = 1e-6: ~1e-8 expected, bound 1e-6; checks.jacobian_errors);
 inverse dynamics on a small actuated motion and the round trip through
 ``pin.forwardDynamics`` below 1e-8 relative.
 """
@@ -20,16 +20,17 @@ import pytest
 import yaml
 
 from conftest import REQUIRE_THIRDPARTY_ENV, thirdparty_param
-from parallel_dyn.importers.catalog import (GEPETTO_PREFIX, THIRDPARTY_ENV, actuated_motion, catalog,
-                                  entries, jacobian_errors, load_entry, round_trip,
-                                  start_configuration, thirdparty_dir, thirdparty_hint)
 from parallel_dyn.cli import main
-from parallel_dyn.importers.native import robots_dir
+from parallel_dyn.importers import catalog_summaries, entries, load_entry
+from parallel_dyn.importers.catalog import GEPETTO_PREFIX, THIRDPARTY_ENV, thirdparty_dir, thirdparty_hint
+from parallel_dyn.importers.search_path import robots_dir
+from parallel_dyn.studies.checks import (actuated_motion, jacobian_errors, round_trip,
+                                         start_configuration)
 from parallel_dyn.errors import AssemblyError
 from parallel_dyn.kinematics.solvers import loop_residual
 from parallel_dyn.dynamics.pipeline import inverse_dynamics
 
-pytestmark = pytest.mark.filterwarnings("ignore::parallel_dyn.importers.gepetto.ModelWarning")
+pytestmark = pytest.mark.filterwarnings("ignore::parallel_dyn.importers.reduction.ModelWarning")
 #: Entries that cannot load, and why (docs/robot-library.md).
 KNOWN_FAILURES = {"gepetto/kangaroo_like": (AssemblyError, "cannot all be closed")}
 #: The third-party robots the catalog must hold (docs/robot-library.md), and what
@@ -62,11 +63,11 @@ LOADABLE = _params([n for n in dict.fromkeys(NAMES + list(THIRD_PARTY))
 def test_catalog_covers_builtin_and_third_party():
     names = set(NAMES)
     builtin = {p.name for p in robots_dir().iterdir() if (p / "robot.yaml").is_file()}
-    assert builtin <= names
+    assert builtin - set(THIRD_PARTY) <= names  # cassie: when example-robot-data is there
     assert {"delta", "3rrr_platform", "4rrr_platform"} <= names
     if thirdparty_dir() is not None:  # every expected Gepetto robot is listed
         assert {GEPETTO_PREFIX + n for n in GEPETTO_ROBOTS} <= names
-    for e in catalog():
+    for e in catalog_summaries():
         if e["name"] in KNOWN_FAILURES:
             assert "error" in e
         else:

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from parallel_dyn.model import analytic
-from parallel_dyn.importers.native import load_robot, robots_dir
+from parallel_dyn.importers import load_robot
+from parallel_dyn.importers.native import robots_dir
 from parallel_dyn.model.generators.planar import (FiveBarParameters, PlanarRRRParameters, dump_yaml,
                                      five_bar_urdf, five_bar_yaml, planar_rrr_urdf,
                                      planar_rrr_yaml, write_planar_rrr)

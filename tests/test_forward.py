@@ -18,7 +18,7 @@ import pytest
 
 from conftest import ROBOT_MODES
 from parallel_dyn.model.closures import LoopConstraints
-from parallel_dyn.importers.native import load_robot
+from parallel_dyn.importers import load_robot
 from parallel_dyn.errors import SimulationError, TorqueInputError
 from parallel_dyn.simulation.engine import (ClosedLoopSimulator, LoopEvaluator, TorqueFunction, TorqueTable,
                                   load_torques_csv, rest_state, simulate)

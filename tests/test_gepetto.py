@@ -21,11 +21,13 @@ import pinocchio as pin
 import pytest
 import yaml
 
-from parallel_dyn.importers.catalog import (actuated_motion, jacobian_errors, load_entry, round_trip,
-                                  thirdparty_dir, thirdparty_hint)
 from parallel_dyn.errors import AssemblyError, RobotDescriptionError
-from parallel_dyn.importers.gepetto import (ModelWarning, SubspaceClosure, cut_residual, load_gepetto,
-                                  substitute_joints)
+from parallel_dyn.importers import load_entry
+from parallel_dyn.importers.catalog import thirdparty_dir, thirdparty_hint
+from parallel_dyn.importers.cuts import cut_residual
+from parallel_dyn.importers.gepetto import SubspaceClosure, load_gepetto, substitute_joints
+from parallel_dyn.importers.reduction import ModelWarning
+from parallel_dyn.studies.checks import actuated_motion, jacobian_errors, round_trip
 from parallel_dyn.kinematics.solvers import loop_residual
 from parallel_dyn.dynamics.pipeline import inverse_dynamics
 
@@ -33,7 +35,7 @@ TP = thirdparty_dir()
 pytestmark = [
     pytest.mark.thirdparty,
     pytest.mark.skipif(TP is None, reason=thirdparty_hint()),
-    pytest.mark.filterwarnings("ignore::parallel_dyn.importers.gepetto.ModelWarning"),
+    pytest.mark.filterwarnings("ignore::parallel_dyn.importers.reduction.ModelWarning"),
 ]
 ASSEMBLE = ["5bar_linkage_iso6d", "cassie_like", "digit_like", "disney_like", "robot_delta",
             "talos_like"]

@@ -13,11 +13,11 @@ import struct
 import numpy as np
 import pytest
 
-from parallel_dyn.importers.catalog import actuated_motion, jacobian_errors, resolve, round_trip
-from parallel_dyn.importers.native import load_robot
 from parallel_dyn.errors import RobotDescriptionError
-from parallel_dyn.kinematics.solvers import loop_residual
+from parallel_dyn.importers import load_robot
 from parallel_dyn.importers.mjcf import load_mjcf
+from parallel_dyn.kinematics.solvers import loop_residual
+from parallel_dyn.studies.checks import actuated_motion, jacobian_errors, round_trip
 from parallel_dyn.dynamics.pipeline import inverse_dynamics
 
 mujoco = pytest.importorskip("mujoco", reason="mujoco is the reference for MJCF semantics")
@@ -156,7 +156,7 @@ def test_bad_input_lists_every_problem(tmp_path):
 
 
 def test_reduction_recorded_and_mobility_checked(tmp_path):
-    """The importers' shared last step (gepetto.finish_reduced_robot): what the reduction
+    """The importers' shared last step (reduction.finish_reduced_robot): what the reduction
     did is in meta['reduction'], and the generic mobility check runs on the result."""
     path = _write(tmp_path, five_bar_xml())
     red = load_mjcf(path).meta["reduction"]
@@ -168,4 +168,4 @@ def test_reduction_recorded_and_mobility_checked(tmp_path):
 
 def test_cli_resolves_mjcf_paths(tmp_path):
     path = _write(tmp_path, five_bar_xml())
-    assert resolve(path).loops.rows == 2
+    assert load_robot(path).loops.rows == 2

@@ -20,7 +20,7 @@ mujoco = pytest.importorskip("mujoco")
 
 from conftest import ROBOT_MODES  # noqa: E402
 from parallel_dyn.model.closures import LoopConstraints  # noqa: E402
-from parallel_dyn.importers.native import load_robot  # noqa: E402
+from parallel_dyn.importers import load_robot  # noqa: E402
 from parallel_dyn.errors import ExportError, SimulationError  # noqa: E402
 from parallel_dyn.simulation.engine import TorqueFunction, rest_state, simulate  # noqa: E402
 from parallel_dyn.simulation.mjcf_export import compile_model, export_mjcf  # noqa: E402

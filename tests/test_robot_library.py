@@ -18,8 +18,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from parallel_dyn.importers.catalog import actuated_motion, round_trip
-from parallel_dyn.importers.native import load_robot, robots_dir
+from parallel_dyn.importers import load_robot
+from parallel_dyn.importers.search_path import robots_dir
+from parallel_dyn.studies.checks import actuated_motion, round_trip
 from parallel_dyn.model.generators.platform import (BUILTIN_PLATFORMS, PlatformRRRParameters,
                                               platform_rrr_urdf, platform_rrr_yaml)
 from parallel_dyn.model.generators.spatial import DeltaParameters, delta_urdf, delta_yaml, dump_yaml
@@ -229,16 +230,16 @@ def test_four_chain_platform_redundant_distribution():
 def _cassie():
     import warnings
 
-    from parallel_dyn.importers.sdf import cassie_sdf_path, load_cassie
+    from parallel_dyn.importers.sdf import cassie_sdf_path
     if cassie_sdf_path() is None:
         pytest.skip("example-robot-data is not installed (pip install example-robot-data)")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return load_cassie()
+        return load_robot("cassie")
 
 
 def test_cassie_both_legs_assemble():
-    from parallel_dyn.importers.gepetto import cut_residual
+    from parallel_dyn.importers.cuts import cut_residual
     robot = _cassie()
     q = robot.working_mode().q_guess
     assert np.abs(loop_residual(robot, q)).max() < 1e-10 and cut_residual(robot, q) < 1e-10
@@ -286,7 +287,7 @@ def test_sdf_reader_reports_every_problem(tmp_path):
       <joint name="j2" type="revolute"><parent>a</parent><child>c</child></joint>
     </model></sdf>""")
     with pytest.raises(RobotDescriptionError) as exc:
-        load_sdf(sdf, actuated=("j2",))
+        load_sdf(sdf, {"actuation": {"motors": ["j2"]}})
     text = str(exc.value)
     assert "<pose> must be 6 numbers" in text
     assert "type 'screw' is not supported; valid: revolute, prismatic, fixed, ball" in text

@@ -224,8 +224,8 @@ def test_joints_csv_multi_coordinate_joints(tmp_path):
     refused, naming the columns (a neutral platform would be drawn at the origin)."""
     import csv
 
-    from parallel_dyn.importers.catalog import actuated_motion
-    from parallel_dyn.importers.native import load_robot
+    from parallel_dyn.importers import load_robot
+    from parallel_dyn.studies.checks import actuated_motion
     from parallel_dyn.report.tables import write_csv
     from parallel_dyn.viewer.scene import read_joints_csv
     robot = load_robot("delta")
@@ -393,7 +393,8 @@ def test_mesh_visuals_are_kept(tmp_path):
     """A robot whose URDF has a mesh is drawn with its description's visuals (auto style)."""
     import re
 
-    from parallel_dyn.importers.native import load_robot, robots_dir
+    from parallel_dyn.importers import load_robot
+    from parallel_dyn.importers.native import robots_dir
     from parallel_dyn.viewer.scene import visual_model
     folder = tmp_path / "meshbar"
     shutil.copytree(robots_dir() / "5bar", folder)

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from parallel_dyn.cli import main
-from parallel_dyn.importers.native import load_robot
+from parallel_dyn.importers import load_robot
 from parallel_dyn.kinematics.workspace import workspace_map
 
 PIVOTS = np.array([[0.0, 0.289], [0.25, -0.144], [-0.25, -0.144]])

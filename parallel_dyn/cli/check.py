@@ -7,7 +7,7 @@ that are valid are still assembled to report mobility and actuation problems too
 A valid robot then goes through the physics smoke checks (``--no-physics`` skips
 them): loop residual after assembly, the closure and task Jacobians and drifts
 against finite differences of the loop residual and of the task error the solvers
-zero (:func:`parallel_dyn.importers.catalog.jacobian_errors`), and the inverse-then-forward
+zero (:func:`parallel_dyn.studies.checks.jacobian_errors`), and the inverse-then-forward
 dynamics round trip on a small motion of the actuated joints. Exit status: 0 valid; 3 problems found (the check ran,
 its verdict is negative); 2 a user error (PATH is neither a file, a folder nor a
 catalog name).
@@ -32,7 +32,7 @@ def run(args) -> int:
     import warnings
     from pathlib import Path
 
-    from ..importers.catalog import resolve
+    from ..importers import load_robot
     from ..studies.checks import partial_problems, physics_problems
     from ..errors import ParallelDynError, RobotDescriptionError, UnknownNameError
     problems: list[str] = []
@@ -41,7 +41,7 @@ def run(args) -> int:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
-            robot = resolve(args.path)
+            robot = load_robot(args.path)
         except RobotDescriptionError as exc:
             problems = list(exc.problems)
             if Path(args.path).is_dir():

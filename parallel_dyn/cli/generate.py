@@ -21,7 +21,7 @@ def run(args) -> int:
     import math
     from dataclasses import replace
 
-    from ..importers.native import load_robot
+    from ..importers import load_robot
     from ..errors import ParallelDynError
     from ..fileio import check_output_directory, output_directory
     from ..model.generators.planar import (FiveBarParameters, PlanarRRRParameters, write_five_bar,

@@ -25,13 +25,13 @@ def add_parser(sub):
 
 
 def run(args) -> int:
-    from ..importers.catalog import resolve
+    from ..importers import load_robot
     from ..fileio import check_output_directory, output_directory
     from ..dynamics.pipeline import inverse_dynamics
     from ..report.tables import write_inverse_dynamics
     from ..trajectories.base import load_trajectory_csv, reference_spiral
     check_output_directory(args.output)
-    robot = resolve(args.robot)
+    robot = load_robot(args.robot)
     if args.trajectory == "spiral":
         traj = reference_spiral()
     else:

@@ -12,10 +12,10 @@ def run(args) -> int:
     import json
     import warnings
 
-    from ..importers.catalog import catalog
+    from ..importers import catalog_summaries
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # simplifications are in each entry's metadata
-        entries = catalog()
+        entries = catalog_summaries()
     if args.json:
         print(json.dumps(entries, indent=2, default=str))
         return 0

@@ -39,13 +39,13 @@ def add_parser(sub):
 def run(args) -> int:
     import numpy as np
 
-    from ..importers.catalog import resolve
+    from ..importers import load_robot
     from ..errors import ParallelDynError
     from ..fileio import check_output_directory, output_directory
     from ..simulation.engine import load_torques_csv, rest_state, simulate
     from ..report.tables import write_csv, write_json
     check_output_directory(args.output)  # before any work
-    robot = resolve(args.robot)
+    robot = load_robot(args.robot)
     if args.dt is not None and not args.dt > 0:
         raise ParallelDynError(f"--dt must be a positive number of seconds, got {args.dt}")
     table, set_name = load_torques_csv(args.torques, robot, args.actuation)

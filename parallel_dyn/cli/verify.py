@@ -38,7 +38,7 @@ def add_parser(sub):
 
 
 def run(args) -> int:
-    from ..importers.catalog import resolve
+    from ..importers import load_robot
     from ..dynamics.distribution import OBJECTIVES
     from ..errors import ParallelDynError
     from ..fileio import check_output_directory, output_directory
@@ -55,7 +55,7 @@ def run(args) -> int:
             raise ParallelDynError(f"{name} must be a positive number of seconds, got {val}")
     check_output_directory(args.output)  # before any work
     modes = list(OBJECTIVES) if "all" in args.distribution else list(dict.fromkeys(args.distribution))
-    robot = resolve(args.robot)
+    robot = load_robot(args.robot)
     traj = reference_spiral() if args.trajectory == "spiral" else \
         load_trajectory_csv(args.trajectory, robot.task.coordinates)
     with progress("verify", len(modes)) as advance:

@@ -60,7 +60,7 @@ def add_parser(sub):
 def run(args) -> int:
     from pathlib import Path
 
-    from ..importers.catalog import resolve
+    from ..importers import load_robot
     from ..errors import ParallelDynError
     from ..viewer.scene import LiveViewer, check_html_path, export_html, load_motion
 
@@ -70,7 +70,7 @@ def run(args) -> int:
         raise ParallelDynError("--trajectory only applies with --motion DIR")
     if args.html is not None:
         check_html_path(args.html)  # before loading or tracking anything
-    robot = resolve(args.robot)
+    robot = load_robot(args.robot)
     motion = None
     if args.motion is not None:
         motion = load_motion(robot, args.motion, trajectory=args.trajectory, progress=progress)

@@ -132,7 +132,7 @@ def summarize(robot, wmap) -> dict:
 def run(args) -> int:
     import json
 
-    from ..importers.catalog import resolve
+    from ..importers import load_robot
     from ..errors import ParallelDynError
     from ..fileio import check_output_directory, output_directory
     from ..report.tables import write_csv, write_json
@@ -143,7 +143,7 @@ def run(args) -> int:
     check_output_directory(args.output)  # before any work
     u_range = _check_range("--u-range", args.u_range)
     v_range = _check_range("--v-range", args.v_range)
-    robot = resolve(args.robot)
+    robot = load_robot(args.robot)
     coords = list(robot.task.coordinates)
     axes = _parse_axes(args.axes, coords)
     fixed = _parse_fixed(args.fixed, coords, axes)

@@ -2,8 +2,8 @@
 
 The tree comes from Pinocchio's MJCF parser and the loops from its
 ``<equality>`` section (``connect`` -> 3D point cut, ``weld`` -> 6D cut); the
-cuts then go down the same road as the Gepetto models (assembly, independent
-rows, idle motions; see :mod:`parallel_dyn.importers.gepetto`). The parser's pitfalls
+cuts then go down the same road as every imported model (assembly, independent
+rows, idle motions; see :mod:`parallel_dyn.importers.reduction`). The parser's pitfalls
 (../shared/reference/pinocchio-notes.md) are handled here:
 
 - only the first body under ``<worldbody>`` is parsed: when there are several,
@@ -37,9 +37,9 @@ import pinocchio as pin
 from lxml import etree
 
 from ..errors import RobotDescriptionError, choices_text
-from .gepetto import (Cut, ModelWarning, SubspaceConstraints, assemble_cuts, choose_task,
-                      finish_reduced_robot, parse_end_effector, reduce_mechanism)
-from ..model.robot import ParallelRobot, WorkingMode
+from ..model.robot import ParallelRobot
+from .cuts import Cut
+from .reduction import ImportedModel, ModelWarning, build_reduced_robot
 
 #: MJCF equality elements and the cut they become.
 EQUALITY_KINDS = {"connect": "point", "weld": "frame"}
@@ -258,29 +258,12 @@ def load_mjcf(path: str | Path, spec: dict | None = None) -> ParallelRobot:
             if jm.nq in (4, 7):
                 s = jm.idx_q + jm.nq - 4
                 q0[s:s + 4] = np.roll(q0[s:s + 4], -1)
-    first = tuple(next(iter(sets.values())))
-    qa = assemble_cuts(model, cuts, q0, start="keyframe" if facts["key_qpos"] is not None
-                       else "reference pose (qpos0)")
-    red = reduce_mechanism(model, cuts, first, qa, source=str(path))
-    model, q = red.model, red.q
-    model.gravity = pin.Motion(facts["gravity"], np.zeros(3))
-    if "end_effector" in spec:
-        tp: list[str] = []
-        task = parse_end_effector(spec["end_effector"], model, tp)
-        if tp:
-            raise RobotDescriptionError(str(path), tp)
-    else:
-        task = choose_task(model, red.closures, q, model.nv - sum(red.ranks.values()))
-    robot = ParallelRobot(
-        name=str(spec.get("name", model.name or path.stem)), model=model,
-        loops=SubspaceConstraints(red.closures, getattr(task, "frame_ids", [task.frame_id])[1:]),
-        actuation_sets={k: tuple(v) for k, v in sets.items()},
-        passive_joints=tuple(j for j in model.names[1:]
-                             if j not in {a for v in sets.values() for a in v}),
-        task=task, working_modes={"reference": WorkingMode("reference", q, None)},
-        folder=path.parent,
+    imported = ImportedModel(model, cuts, q0, "keyframe" if facts["key_qpos"] is not None
+                             else "reference pose (qpos0)",
+                             {k: tuple(v) for k, v in sets.items()}, facts["gravity"], str(path))
+    return build_reduced_robot(
+        imported, name=str(spec.get("name", model.name or path.stem)), mode="reference",
+        folder=path.parent, end_effector=spec.get("end_effector"), idle_note=None,
         meta={"description": spec.get("description", f"MJCF model {path.name}"),
               "source": spec.get("source", str(path)), "license": spec.get("license", ""),
-              "format": "mjcf", "mjcf": notes},
-    )
-    return finish_reduced_robot(robot, red, cuts, path)
+              "format": "mjcf", "mjcf": notes})

@@ -1,8 +1,11 @@
 """Load and validate a robot folder: ``robot.urdf`` (open tree) + ``robot.yaml`` (loops).
 
-``load_robot(name_or_path)`` accepts a name in the built-in ``robots/`` folder or a
-path to a folder (or to its robot.yaml). Every problem found is reported at once
-in a :class:`RobotDescriptionError`; ``check_robot`` returns them as a list.
+This module reads our own format only (a Gepetto, SDF or MJCF robot.yaml is refused
+with a pointer to :func:`parallel_dyn.importers.load_robot`, the one loader that reads
+every format). ``load_robot(name_or_path)`` accepts a name on the robot search path
+(:mod:`parallel_dyn.importers.search_path`) or a path to a folder (or to its
+robot.yaml). Every problem found is reported at once in a
+:class:`RobotDescriptionError`; ``check_robot`` returns them as a list.
 
 robot.yaml, schema 1 (SI units; see docs/robot-format.md)::
 
@@ -33,6 +36,8 @@ from ..model.closures import CLOSURE_ROWS, LoopClosure, LoopConstraints
 from ..errors import ParallelDynError, RobotDescriptionError, URDFParseError
 from ..model.robot import ParallelRobot, WorkingMode
 from ..model.tasks import TASK_COORDINATES, TaskMap
+from .search_path import (builtin_robots, find_robot_folder, missing_description,  # noqa: F401
+                          robot_search_path, robots_dir)
 from .urdf_check import check_urdf
 
 SCHEMA_VERSION = 1
@@ -41,37 +46,41 @@ _KNOWN_KEYS = {"schema", "name", "description", "source", "license", "urdf", "gr
                "limits", "analytic_ik", "meshes"}
 
 
-def robots_dir() -> Path:
-    """The folder of built-in robots (``robots/`` beside the package, or installed)."""
-    env = os.environ.get("PARALLEL_DYN_ROBOTS")
-    if env:
-        return Path(env)
-    package = Path(__file__).resolve().parents[1]  # parallel_dyn/
-    for cand in (package.parent / "robots", package / "robots"):
-        if cand.is_dir():
-            return cand
-    return package.parent / "robots"
-
-
-def builtin_robots() -> list[str]:
-    """Names of the built-in robots."""
-    d = robots_dir()
-    return sorted(p.name for p in d.iterdir() if (p / "robot.yaml").is_file()) if d.is_dir() else []
-
-
 def resolve_robot_path(name_or_path: str | Path) -> Path:
-    """The robot folder for a built-in name or a path; raises with the valid names."""
+    """The robot folder for a name on the search path or a path; raises with the valid names.
+
+    A folder without robot.yaml, or a URDF file, is refused with what to add
+    (:func:`~parallel_dyn.importers.search_path.missing_description`).
+    """
     p = Path(name_or_path)
     if p.is_file() and p.suffix in (".yaml", ".yml"):
         return p.parent
+    if p.is_file() and p.suffix.lower() == ".urdf":
+        raise missing_description(p)
     if p.is_dir():
+        if not (p / "robot.yaml").is_file():
+            raise missing_description(p)
         return p
-    cand = robots_dir() / str(name_or_path)
-    if (cand / "robot.yaml").is_file():
+    cand = find_robot_folder(str(name_or_path))
+    if cand is not None:
         return cand
     from ..errors import UnknownNameError
     raise UnknownNameError("robot", str(name_or_path), builtin_robots(),
                            where="robots/ (or give a path to a robot folder)")
+
+
+#: The keys that tell a robot.yaml's format (see :func:`robot_yaml_format`).
+FORMAT_KEYS = {"closed_loop": "gepetto", "sdf": "sdf", "mjcf": "mjcf"}
+
+
+def robot_yaml_format(spec: dict) -> str:
+    """The format of a parsed robot.yaml: 'native' (schema 1, read here), 'gepetto'
+    (Gepetto Extended URDF: ``closed_loop``), 'sdf' or 'mjcf' (the description is the
+    SDF or MJCF file the yaml names)."""
+    for key, fmt in FORMAT_KEYS.items():
+        if key in spec:
+            return fmt
+    return "native"
 
 
 def read_yaml(path: Path) -> dict:
@@ -426,9 +435,11 @@ def load_robot(name_or_path: str | Path) -> ParallelRobot:
     folder = resolve_robot_path(name_or_path)
     yaml_path = folder / "robot.yaml"
     spec = read_yaml(yaml_path)
-    if "closed_loop" in spec:
-        from .gepetto import load_gepetto
-        return load_gepetto(folder, spec)
+    fmt = robot_yaml_format(spec)
+    if fmt != "native":
+        raise RobotDescriptionError(str(folder), [
+            f"robot.yaml describes a {fmt} robot, not a schema-1 one: load it with "
+            "parallel_dyn.importers.load_robot"])
     urdf_name = spec.get("urdf", "robot.urdf")
     urdf = folder / str(urdf_name)
     if not urdf.is_file():

@@ -1,4 +1,4 @@
-"""Cassie from example-robot-data's ``cassie_v2.sdf``, read by our own SDF reader.
+"""SDF robots (Cassie from example-robot-data's ``cassie_v2.sdf``), read by our own reader.
 
 The PyPI Pinocchio has no SDFormat reader (``pin.WITH_SDFORMAT`` is False), so
 :func:`build_sdf_tree` reads the subset of SDF 1.6 these files use:
@@ -12,21 +12,17 @@ The PyPI Pinocchio has no SDFormat reader (``pin.WITH_SDFORMAT`` is False), so
 A link with two parent joints closes a loop. The tree keeps, for every link, its
 one non-ball parent joint; every other joint is a cut: a ball joint becomes a
 ``point`` cut at the joint's position (both links' points coincide at q = 0), a
-revolute one a ``frame`` cut that turns about the axis. Cassie closes each leg with
-two ball joints: the achilles rod at the hip (``*-pitch-rod-joint``) and the
-plantar rod at the foot (``*-plantar-foot-joint``). The cuts then go down the same
-road as every imported model (:func:`parallel_dyn.importers.gepetto.reduce_mechanism`).
+revolute one a ``frame`` cut that turns about the axis. The cuts then go down the
+same road as every imported model (:mod:`parallel_dyn.importers.reduction`).
 
-Modelling choices for :func:`load_cassie` (see docs/robot-library.md):
-- the pelvis is fixed to the world (legs in the air, as on a test stand);
-- the leaf springs (joints with a ``spring_stiffness``: knee-shin and
-  tarsus/heel) are locked at their reference: the standard rigid Cassie model;
-- the achilles rods' heel-end revolutes are read as ball joints (see load_cassie);
-- the actuated joints are the ten motor outputs ``*-op`` (hip roll, yaw, pitch,
-  knee, foot of each leg); the task is both feet (greedy rows, 5 per foot).
+SDF names no actuators, so an SDF robot is a folder whose robot.yaml names the file
+and what the SDF does not say (:func:`load_sdf_folder`, :data:`SDF_YAML_KEYS`):
+``robots/cassie/robot.yaml`` holds Cassie's motors, the joints read as ball joints
+and why (docs/robot-library.md). The root link is fixed to the world.
 """
 from __future__ import annotations
 
+import sys
 import warnings
 from pathlib import Path
 
@@ -35,22 +31,13 @@ import pinocchio as pin
 from lxml import etree
 
 from ..errors import RobotDescriptionError
-from .gepetto import (Cut, ModelWarning, SubspaceConstraints, assemble_cuts, choose_task,
-                      finish_reduced_robot, reduce_mechanism)
-from ..model.robot import ParallelRobot, WorkingMode
+from ..model.robot import ParallelRobot
+from .cuts import Cut
+from .native import read_yaml
+from .reduction import ImportedModel, ModelWarning, build_reduced_robot
+from .search_path import robots_dir
 
 SDF_JOINT_TYPES = ("revolute", "prismatic", "fixed", "ball")
-
-
-def cassie_sdf_path() -> Path | None:
-    """example-robot-data's cassie_v2.sdf, or None when the package is not installed."""
-    import sys
-    for base in [Path(p) for p in sys.path if p]:
-        cand = (base / "cmeel.prefix" / "share" / "example-robot-data" / "robots" /
-                "cassie_description" / "robots" / "cassie_v2.sdf")
-        if cand.is_file():
-            return cand
-    return None
 
 
 def _pose(text: str | None, where: str, problems: list[str]) -> pin.SE3:
@@ -284,91 +271,153 @@ def build_sdf_tree(sdf: dict, source: str, *, root: str | None = None) -> tuple[
     return model, cuts
 
 
-def load_sdf(path: str | Path, *, actuated: tuple[str, ...], lock_springs: bool = True,
-             ball_joints: tuple[str, ...] = (), gravity=(0.0, 0.0, -9.81),
-             name: str | None = None, meta: dict | None = None) -> ParallelRobot:
+#: Keys of a robot.yaml that describes an SDF robot (robots/cassie/robot.yaml).
+SDF_YAML_KEYS = ("sdf", "name", "description", "source", "license", "actuation",
+                 "ball_joints", "lock_springs", "gravity", "end_effector")
+
+
+def sdf_source(spec: dict, folder: Path) -> Path | None:
+    """The SDF file a robot.yaml names, or None when it is not there.
+
+    ``sdf: FILE`` is a path relative to the robot folder (or absolute);
+    ``sdf: {package: P, path: FILE}`` is FILE in the share folder of the cmeel
+    package P (``<site-packages>/cmeel.prefix/share/P``, as pip installs
+    example-robot-data), searched along ``sys.path``.
+    """
+    entry = spec.get("sdf")
+    if isinstance(entry, str):
+        cand = (Path(folder) / entry).expanduser()
+        return cand if cand.is_file() else None
+    if not isinstance(entry, dict) or not isinstance(entry.get("package"), str) or \
+            not isinstance(entry.get("path"), str):
+        return None
+    for base in [Path(p) for p in sys.path if p]:
+        cand = base / "cmeel.prefix" / "share" / entry["package"] / entry["path"]
+        if cand.is_file():
+            return cand
+    return None
+
+
+def sdf_missing_text(spec: dict, folder: Path) -> str:
+    """Why :func:`sdf_source` found nothing, and how to provide the file (one line)."""
+    entry = spec.get("sdf")
+    if isinstance(entry, dict) and isinstance(entry.get("path"), str):
+        how = entry.get("install") or f"install {entry.get('package')}"
+        return f"{entry.get('package')}'s {Path(entry['path']).name} was not found: {how}"
+    if isinstance(entry, str):
+        return f"the SDF file '{entry}' named in robot.yaml is not in {folder}"
+    return ("'sdf' must name the SDF file (a path relative to the folder) or "
+            "{package: P, path: FILE} (a file of an installed cmeel package)")
+
+
+def cassie_sdf_path() -> Path | None:
+    """example-robot-data's cassie_v2.sdf as robots/cassie/robot.yaml names it, or None."""
+    folder = robots_dir() / "cassie"
+    if not (folder / "robot.yaml").is_file():
+        return None
+    return sdf_source(read_yaml(folder / "robot.yaml"), folder)
+
+
+def _names(value) -> list[str] | None:
+    if isinstance(value, (list, tuple)) and all(isinstance(v, str) for v in value):
+        return list(value)
+    return None
+
+
+def _sdf_options(spec: dict, problems: list[str]) -> dict:
+    """The validated options of an SDF robot.yaml (problems appended)."""
+    unknown = sorted(set(spec) - set(SDF_YAML_KEYS))
+    if unknown:
+        problems.append(f"unknown keys {unknown}; valid keys of an SDF robot.yaml: "
+                        f"{', '.join(SDF_YAML_KEYS)}")
+    sets = spec.get("actuation")
+    if not isinstance(sets, dict) or not sets or \
+            not all(_names(v) for v in sets.values()):
+        problems.append("'actuation' must map set names to non-empty lists of joint names, "
+                        "e.g. {motors: [hip, knee]}")
+        sets = {}
+    balls = _names(spec.get("ball_joints", []))
+    if balls is None:
+        problems.append("'ball_joints' must be a list of joint names")
+        balls = []
+    lock = spec.get("lock_springs", True)
+    if not isinstance(lock, bool):
+        problems.append(f"'lock_springs' must be true or false, got {lock!r}")
+        lock = True
+    g = spec.get("gravity", [0.0, 0.0, -9.81])
+    try:
+        gravity = np.asarray(g, float).reshape(3)
+    except (TypeError, ValueError):
+        problems.append(f"'gravity' must be 3 numbers [m/s^2], got {g!r}")
+        gravity = np.array([0.0, 0.0, -9.81])
+    return {"actuation": {k: tuple(v) for k, v in sets.items()}, "ball_joints": tuple(balls),
+            "lock_springs": lock, "gravity": gravity}
+
+
+def load_sdf(path: str | Path, spec: dict, *, folder: Path | None = None) -> ParallelRobot:
     """A ParallelRobot from an SDF model with loops (root link fixed to the world).
 
     Args:
-        actuated: actuated joint names; lock_springs: lock joints that declare a
-            ``spring_stiffness`` (rigid model); ball_joints: joints to read as ball
-            joints whatever their declared type; gravity: [m/s^2].
+        path: the SDF file;
+        spec: robot.yaml content (:data:`SDF_YAML_KEYS`): ``actuation`` ({set: [joints]},
+            required: SDF names no actuators), ``ball_joints`` (joints read as ball
+            joints whatever their declared type), ``lock_springs`` (lock joints that
+            declare a ``spring_stiffness``: the rigid model; default true),
+            ``gravity`` [m/s^2], ``end_effector``, ``name``, ``description``,
+            ``source``, ``license``;
+        folder: the robot folder the spec came from (for the messages).
+    Raises:
+        RobotDescriptionError: every problem of the file and of the spec.
+        AssemblyError: the loops cannot be closed from the SDF pose.
     """
     path = Path(path)
     sdf, problems = read_sdf(path)
+    opts = _sdf_options(spec, problems)
     names_sdf = {j["name"] for j in sdf.get("joints", [])}
-    for b in ball_joints:
+    for b in opts["ball_joints"]:
         if b not in names_sdf:
             problems.append(f"ball_joints: unknown joint '{b}'; joints: {', '.join(sorted(names_sdf))}")
     for j in sdf.get("joints", []):
-        if j["name"] in ball_joints:
+        if j["name"] in opts["ball_joints"]:
             j["type"] = "ball"
     if problems:
-        raise RobotDescriptionError(str(path), problems)
+        raise RobotDescriptionError(str(folder or path), problems)
     model, cuts = build_sdf_tree(sdf, str(path))
     names = list(model.names[1:])
-    bad = [a for a in actuated if a not in names]
-    if bad:
-        raise RobotDescriptionError(str(path), [f"unknown actuated joint(s) {bad}; joints: "
-                                                f"{', '.join(names)}"])
+    for sname, actuated in opts["actuation"].items():
+        bad = [a for a in actuated if a not in names]
+        if bad:
+            raise RobotDescriptionError(str(path), [f"unknown actuated joint(s) {bad}; joints: "
+                                                    f"{', '.join(names)}"])
     springs = {j["name"]: j["stiffness"] for j in sdf["joints"]
                if j["stiffness"] > 0 and j["name"] in names}
     q0 = pin.neutral(model)
-    if lock_springs and springs:
+    if opts["lock_springs"] and springs:
         model = pin.buildReducedModel(model, [model.getJointId(n) for n in springs], q0)
         q0 = pin.neutral(model)
-    model.gravity = pin.Motion(np.asarray(gravity, float), np.zeros(3))
-    q = assemble_cuts(model, cuts, q0, start="SDF pose (q = 0)")
-    red = reduce_mechanism(model, cuts, tuple(actuated), q, source=str(path))
-    model, q = red.model, red.q
-    model.gravity = pin.Motion(np.asarray(gravity, float), np.zeros(3))
-    task = choose_task(model, red.closures, q, model.nv - sum(red.ranks.values()))
-    changes = [f"locked {list(red.locked)}"] if red.locked else []
-    if red.report["universal_joints"]:
-        changes.append(f"spherical joint(s) {red.report['universal_joints']} made universal")
-    if changes:
-        warnings.warn(f"{path.name}: {'; '.join(changes)} (idle spins no actuator controls)",
-                      ModelWarning, stacklevel=2)
-    visual = sdf_visuals(model, sdf, path)
-    robot = ParallelRobot(
-        name=name or sdf["name"], model=model, visual_model=visual,
-        loops=SubspaceConstraints(red.closures, getattr(task, "frame_ids", [task.frame_id])[1:]),
-        actuation_sets={"motors": tuple(actuated)},
-        passive_joints=tuple(j for j in model.names[1:] if j not in actuated),
-        task=task, working_modes={"sdf_pose": WorkingMode("sdf_pose", q, None)},
-        folder=path.parent,
-        meta={**(meta or {}), "format": "sdf", "locked_springs": springs if lock_springs else {},
-              "ball_joints": list(ball_joints)},
-    )
-    return finish_reduced_robot(robot, red, cuts, path)
+    imported = ImportedModel(model, cuts, q0, "SDF pose (q = 0)", opts["actuation"],
+                             opts["gravity"], str(path))
+    meta = {k: spec[k] for k in ("description", "source", "license") if k in spec}
+    return build_reduced_robot(
+        imported, name=str(spec.get("name", sdf["name"])), mode="sdf_pose", folder=path.parent,
+        end_effector=spec.get("end_effector"), idle_note="idle spins no actuator controls",
+        visuals=lambda reduced: sdf_visuals(reduced, sdf, path),
+        meta={**meta, "format": "sdf",
+              "locked_springs": springs if opts["lock_springs"] else {},
+              "ball_joints": list(opts["ball_joints"])})
 
 
-#: The achilles rods' heel-end joints, read as ball joints (see load_cassie).
-CASSIE_BALLS = ("left-achilles-spring-joint", "right-achilles-spring-joint")
-#: Cassie's motor output joints, both legs.
-CASSIE_MOTORS = tuple(f"{side}-{j}-op" for side in ("left", "right")
-                      for j in ("roll", "yaw", "pitch", "knee", "foot"))
-
-
-def load_cassie(path: str | Path | None = None) -> ParallelRobot:
-    """Cassie (both legs, pelvis fixed, springs locked) from cassie_v2.sdf.
-
-    The achilles rod's heel-end joint (``*-achilles-spring-joint``) is read as a
-    ball joint, as on the robot (and in Agility's MuJoCo model): the SDF's revolute
-    there is tilted 4.5 degrees out of the leg plane, so with rigid springs the
-    revolute-spherical rod would lock the knee, and freeing the heel spring instead
-    would make it turn 0.066 rad for 0.05 rad of knee motion. With a ball at each
-    end, the rod's idle spin is removed like any other (a universal joint).
+def load_sdf_folder(folder: str | Path, spec: dict | None = None) -> ParallelRobot:
+    """A robot folder whose robot.yaml names an SDF file (``sdf:``), e.g. robots/cassie.
 
     Raises:
-        RobotDescriptionError: example-robot-data is not installed (and no path given).
+        RobotDescriptionError: the SDF file is not found (the message says how to
+        get it), or any problem of the file or of the spec.
     """
-    path = Path(path) if path is not None else cassie_sdf_path()
+    folder = Path(folder)
+    spec = read_yaml(folder / "robot.yaml") if spec is None else spec
+    path = sdf_source(spec, folder)
     if path is None:
-        raise RobotDescriptionError("cassie", [
-            "example-robot-data's cassie_v2.sdf was not found: pip install example-robot-data"])
-    return load_sdf(path, actuated=CASSIE_MOTORS, ball_joints=CASSIE_BALLS, name="cassie",
-                    meta={"description": "Agility Robotics Cassie, both legs, pelvis fixed, "
-                                         "leaf springs locked (cassie_v2.sdf)",
-                          "source": "example-robot-data cassie_v2.sdf (DAIRLab cassie-gazebo-sim)",
-                          "license": "ISC (Agility Robotics)"})
+        raise RobotDescriptionError(str(spec.get("name", folder.name)),
+                                    [sdf_missing_text(spec, folder)])
+    return load_sdf(path, spec, folder=folder)

@@ -24,7 +24,7 @@ import numpy as np
 
 from ..report import plots
 from ..kinematics import singularity
-from ..importers.native import load_robot
+from ..importers import load_robot
 from ..kinematics.solvers import track
 from ..dynamics.pipeline import InverseDynamicsResult, inverse_dynamics
 from ..report.tables import (joints_table, peaks, result_summary, write_csv, write_inverse_dynamics,
