@@ -12,6 +12,7 @@ inverse dynamics on a small actuated motion and the round trip through
 from __future__ import annotations
 
 import json
+import os
 import shutil
 
 import numpy as np
@@ -21,12 +22,12 @@ import yaml
 
 from conftest import REQUIRE_THIRDPARTY_ENV, thirdparty_param
 from parallel_dyn.cli import main
-from parallel_dyn.importers import catalog_summaries, entries, load_entry
+from parallel_dyn.errors import AssemblyError, RobotDescriptionError, UnknownNameError
+from parallel_dyn.importers import catalog_summaries, entries, load_entry, load_robot, native
 from parallel_dyn.importers.catalog import GEPETTO_PREFIX, THIRDPARTY_ENV, thirdparty_dir, thirdparty_hint
-from parallel_dyn.importers.search_path import robots_dir
+from parallel_dyn.importers.search_path import ROBOTS_ENV, robots_dir
 from parallel_dyn.studies.checks import (actuated_motion, jacobian_errors, round_trip,
                                          start_configuration)
-from parallel_dyn.errors import AssemblyError
 from parallel_dyn.kinematics.solvers import loop_residual
 from parallel_dyn.dynamics.pipeline import inverse_dynamics
 
@@ -149,6 +150,14 @@ def test_cli_list_text_and_json(capsys):
     assert [e["name"] for e in data] == NAMES
     delta = next(e for e in data if e["name"] == "delta")
     assert delta["dof"] == 3 and delta["loops"] == 6 and delta["constraint_rows"] == 18
+    kinds = {e["name"]: e["kind"] for e in data}
+    assert {kinds[n] for n in NAMES if n.startswith(GEPETTO_PREFIX)} <= {"gepetto"}
+    if "cassie" in kinds:  # robots/cassie/robot.yaml names example-robot-data's file
+        cassie = next(e for e in data if e["name"] == "cassie")
+        assert cassie["kind"] == "sdf" and cassie["path"].endswith("cassie_v2.sdf")
+        assert cassie["dof"] == 10 and cassie["actuation_sets"]["motors"][0] == "left-roll-op"
+        assert NAMES.index("cassie") > max(NAMES.index(n) for n, k in kinds.items()
+                                           if k == "builtin")
 
 
 def test_cli_check_valid_robot(capsys):
@@ -251,3 +260,79 @@ def test_missing_third_party_skips_visibly_and_fails_when_required(tmp_path):
     assert r.returncode == 1, r.stdout + r.stderr
     assert "1 error" in r.stdout and "this third-party test was skipped" in r.stdout
     assert "has no usable 'kangaroo_like' folder" in r.stdout
+
+
+# -- the one loader, and robot folders it refuses -------------------------------------------
+
+def test_loader_accepts_a_name_a_folder_and_its_robot_yaml():
+    by_name = load_robot("5bar")
+    for source in (robots_dir() / "5bar", robots_dir() / "5bar" / "robot.yaml",
+                   str(robots_dir() / "5bar")):
+        robot = load_robot(source)
+        assert robot.summary() == by_name.summary()
+        np.testing.assert_array_equal(robot.working_mode().q_guess, by_name.working_mode().q_guess)
+    with pytest.raises(UnknownNameError, match=r"unknown robot 'no_such'.*3rrr.*5bar"):
+        load_robot("no_such")
+
+
+def _urdf_only(tmp_path):
+    folder = tmp_path / "tree_only"
+    folder.mkdir()
+    shutil.copy(robots_dir() / "3rrr" / "robot.urdf", folder / "robot.urdf")
+    return folder
+
+
+def test_folder_without_robot_yaml_or_bare_urdf_is_told_what_to_add(tmp_path, capsys):
+    """Not a raw file error: what is missing, what to write, where it is documented."""
+    folder = _urdf_only(tmp_path)
+    for load in (load_robot, native.load_robot):
+        with pytest.raises(RobotDescriptionError) as exc:
+            load(folder)
+        text = str(exc.value)
+        assert "no robot.yaml (it holds robot.urdf)" in text
+        for what in ("loops", "actuation", "end_effector", "docs/robot-format.md"):
+            assert what in text, text
+        with pytest.raises(RobotDescriptionError) as exc:
+            load(folder / "robot.urdf")
+        text = str(exc.value)
+        assert "robot.urdf is a bare URDF" in text and "docs/robot-format.md" in text
+        assert "end_effector" in text
+    assert main(["check", str(folder)]) == 3
+    err = capsys.readouterr().err
+    assert "1 problem(s)" in err and "no robot.yaml" in err and "Traceback" not in err
+    assert main(["check", str(folder / "robot.urdf")]) == 3
+    assert "bare URDF" in capsys.readouterr().err
+    (folder / "notes.txt").write_text("not a robot")
+    with pytest.raises(RobotDescriptionError, match="'notes.txt' is not a robot description"):
+        load_robot(folder / "notes.txt")
+
+
+def test_native_reader_refuses_other_formats(tmp_path):
+    """importers.native reads schema 1 only and points to the loader for the rest."""
+    folder = tmp_path / "sdf_robot"
+    folder.mkdir()
+    (folder / "robot.yaml").write_text(yaml.safe_dump({"sdf": "model.sdf"}))
+    with pytest.raises(RobotDescriptionError, match="describes a sdf robot.*importers.load_robot"):
+        native.load_robot(folder)
+    with pytest.raises(RobotDescriptionError, match="the SDF file 'model.sdf' named in robot.yaml"):
+        load_robot(folder)
+
+
+def test_robot_search_path_adds_to_the_builtin_robots(tmp_path, monkeypatch):
+    """$PARALLEL_DYN_ROBOTS (os.pathsep-separated) adds folders; built-ins stay, and a
+    built-in name is not shadowed by a folder of the same name."""
+    first, second = tmp_path / "first", tmp_path / "second"
+    for d in (first, second):
+        d.mkdir()
+    shutil.copytree(robots_dir() / "5bar", first / "my_5bar")
+    shutil.copytree(robots_dir() / "3rrr", second / "my_3rrr")
+    shutil.copytree(robots_dir() / "3rrr", first / "5bar")  # same name as a built-in
+    monkeypatch.setenv(ROBOTS_ENV, f"{first}{os.pathsep}{second}{os.pathsep}")
+    names = [e.name for e in entries()]
+    assert set(NAMES) <= set(names)  # every built-in (and third-party) robot is still there
+    assert {"my_5bar", "my_3rrr"} <= set(names) and names.count("5bar") == 1
+    assert load_robot("my_3rrr").dof == 2 and load_robot("my_3rrr").loops.rows == 6
+    assert load_robot("5bar").folder == robots_dir() / "5bar"
+    assert native.load_robot("my_5bar").folder == first / "my_5bar"
+    with pytest.raises(UnknownNameError, match="my_3rrr"):
+        load_robot("my_4rrr")

@@ -183,3 +183,22 @@ def test_joint_substitutions():
     assert {f.name for f in model.frames} <= {f.name for f in new.frames}
     mass = sum(I.mass for I in model.inertias)
     assert abs(sum(I.mass for I in new.inertias) - mass) < 1e-9 * mass
+
+
+def test_one_loader_reads_a_gepetto_folder_and_native_refuses_it():
+    """A Gepetto folder given by path goes to this reader (named after its folder); the
+    catalog name gives the same robot under its catalog name and the collection's source."""
+    from parallel_dyn.importers import load_robot, native
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ModelWarning)
+        by_path = load_robot(TP / "robot_delta")
+        by_yaml = load_robot(TP / "robot_delta" / "robot.yaml")
+    by_name = _load("robot_delta")
+    assert by_path.name == by_yaml.name == "robot_delta" and by_name.name == "gepetto/robot_delta"
+    assert by_name.meta["source"] == "Gepetto example-parallel-robots"
+    assert by_name.meta["license"].startswith("BSD-2-Clause")  # given by the catalog
+    assert {k: v for k, v in by_path.summary().items() if k not in ("name", "license")} == \
+        {k: v for k, v in by_name.summary().items() if k not in ("name", "license")}
+    np.testing.assert_array_equal(by_path.working_mode().q_guess, by_name.working_mode().q_guess)
+    with pytest.raises(RobotDescriptionError, match="describes a gepetto robot.*importers.load_robot"):
+        native.load_robot(TP / "robot_delta")

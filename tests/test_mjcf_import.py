@@ -169,3 +169,20 @@ def test_reduction_recorded_and_mobility_checked(tmp_path):
 def test_cli_resolves_mjcf_paths(tmp_path):
     path = _write(tmp_path, five_bar_xml())
     assert load_robot(path).loops.rows == 2
+
+
+def test_folder_whose_robot_yaml_names_an_mjcf_file(tmp_path):
+    """``mjcf: FILE`` in robot.yaml: the model plus what MJCF does not say (actuation sets,
+    name), the same robot as the file alone with its <actuator> elements."""
+    import yaml
+    path = _write(tmp_path, five_bar_xml(), "model.xml")
+    alone = load_robot(path)
+    (tmp_path / "robot.yaml").write_text(yaml.safe_dump(
+        {"mjcf": "model.xml", "name": "five_bar_mjcf", "actuation": {"pair": ["A1", "A2"]}}))
+    robot = load_robot(tmp_path)
+    assert robot.name == "five_bar_mjcf" and robot.actuation_sets == {"pair": ("A1", "A2")}
+    assert robot.loops.rows == alone.loops.rows == 2
+    np.testing.assert_array_equal(robot.working_mode().q_guess, alone.working_mode().q_guess)
+    (tmp_path / "robot.yaml").write_text(yaml.safe_dump({"mjcf": "missing.xml"}))
+    with pytest.raises(RobotDescriptionError, match="'mjcf' must name an MJCF file of the folder"):
+        load_robot(tmp_path)

@@ -292,3 +292,62 @@ def test_sdf_reader_reports_every_problem(tmp_path):
     assert "<pose> must be 6 numbers" in text
     assert "type 'screw' is not supported; valid: revolute, prismatic, fixed, ball" in text
     assert "child link 'c' is not defined" in text
+    # the robot.yaml's problems come with the file's
+    with pytest.raises(RobotDescriptionError) as exc:
+        load_sdf(sdf, {"actuation": {"motors": []}, "ball_joints": "j1", "colour": "red",
+                       "lock_springs": "yes"})
+    text = str(exc.value)
+    assert "unknown keys ['colour']; valid keys of an SDF robot.yaml: sdf, name" in text
+    assert "'actuation' must map set names to non-empty lists" in text
+    assert "'ball_joints' must be a list of joint names" in text
+    assert "'lock_springs' must be true or false, got 'yes'" in text
+    assert "type 'screw' is not supported" in text
+
+
+def test_cassie_is_data(tmp_path):
+    """robots/cassie/robot.yaml names the SDF file, the motors and the ball joints: the same
+    robot loads from the catalog name, from the SDF file itself, and from a copy of the
+    yaml naming the file by path; the yaml's motors are what the loader uses."""
+    import shutil
+
+    import yaml
+
+    from parallel_dyn.errors import RobotDescriptionError
+    from parallel_dyn.importers.sdf import cassie_sdf_path
+    robot = _cassie()
+    spec = yaml.safe_load((ROBOTS / "cassie" / "robot.yaml").read_text())
+    assert robot.actuation("motors") == tuple(spec["actuation"]["motors"])
+    assert robot.meta["ball_joints"] == spec["ball_joints"] and robot.meta["format"] == "sdf"
+    assert robot.meta["license"] == spec["license"] and robot.name == "cassie"
+    by_file = load_robot(cassie_sdf_path())  # an SDF file named by a catalog folder
+    assert by_file.summary() == robot.summary()
+    np.testing.assert_array_equal(by_file.working_mode().q_guess, robot.working_mode().q_guess)
+    mine = tmp_path / "my_cassie"
+    mine.mkdir()
+    (mine / "robot.yaml").write_text(yaml.safe_dump({**spec, "sdf": str(cassie_sdf_path()),
+                                                     "name": "my_cassie"}))
+    copy = load_robot(mine)
+    assert copy.name == "my_cassie" and copy.model.nv == robot.model.nv
+    np.testing.assert_array_equal(copy.working_mode().q_guess, robot.working_mode().q_guess)
+    (mine / "robot.yaml").write_text(yaml.safe_dump(
+        {**spec, "sdf": str(cassie_sdf_path()),
+         "actuation": {"motors": spec["actuation"]["motors"][1:]}}))  # no left hip roll
+    with pytest.raises(RobotDescriptionError, match="leave 1 motion.*name more actuated joints"):
+        load_robot(mine)
+    # an SDF file that no robot.yaml names: SDF has no actuators, say what to write
+    shutil.copy(cassie_sdf_path(), tmp_path / "cassie_v2.sdf")
+    with pytest.raises(RobotDescriptionError, match="names no actuated joints.*robots/cassie"):
+        load_robot(tmp_path / "cassie_v2.sdf")
+
+
+def test_sdf_robot_whose_package_is_missing(tmp_path):
+    import yaml
+
+    from parallel_dyn.errors import RobotDescriptionError
+    (tmp_path / "robot.yaml").write_text(yaml.safe_dump({
+        "sdf": {"package": "no-such-package", "path": "robots/x.sdf",
+                "install": "pip install no-such-package"},
+        "actuation": {"motors": ["j"]}}))
+    with pytest.raises(RobotDescriptionError,
+                       match="no-such-package's x.sdf was not found: pip install no-such-package"):
+        load_robot(tmp_path)
