@@ -1,27 +1,29 @@
 """``parallel-dyn check PATH``: validate a robot and print every problem found.
 
-PATH is a robot folder (schema-1 robot.yaml or a Gepetto robot.yaml), an MJCF
-file, or a catalog name. Every problem of the description is listed, not only the
+PATH is anything :func:`parallel_dyn.importers.load_robot` reads: a robot folder
+(schema-1, Gepetto, or a robot.yaml naming an SDF or MJCF file), an MJCF or SDF
+file, or a catalog name; a folder without robot.yaml, or a bare URDF, is a problem
+that says what to add. Every problem of the description is listed, not only the
 first: when robot.yaml has errors, the loops, actuation sets and working modes
 that are valid are still assembled to report mobility and actuation problems too.
 A valid robot then goes through the physics smoke checks (``--no-physics`` skips
 them): loop residual after assembly, the closure and task Jacobians and drifts
 against finite differences of the loop residual and of the task error the solvers
 zero (:func:`parallel_dyn.studies.checks.jacobian_errors`), and the inverse-then-forward
-dynamics round trip on a small motion of the actuated joints. Exit status: 0 valid; 3 problems found (the check ran,
-its verdict is negative); 2 a user error (PATH is neither a file, a folder nor a
-catalog name).
+dynamics round trip on a small motion of the actuated joints. Exit status: 0 valid;
+3 problems found (the check ran, its verdict is negative); 2 a user error (PATH is
+neither a file, a folder nor a catalog name).
 """
 from __future__ import annotations
 
 
 def add_parser(sub):
     p = sub.add_parser("check", help="validate a robot folder and list every problem found",
-                       description="Validate a robot (folder, MJCF file or catalog name), list "
+                       description="Validate a robot (folder, MJCF or SDF file, or catalog name), list "
                                    "every problem, then run the physics smoke checks. Exit "
                                    "status 0 valid, 3 problems found, 2 unknown PATH.")
-    p.add_argument("path", help="a robot folder (robot.urdf + robot.yaml), an MJCF .xml file, "
-                                "a built-in or catalog name")
+    p.add_argument("path", help="a robot folder (robot.urdf + robot.yaml), an MJCF .xml or SDF "
+                                ".sdf file, a built-in or catalog name")
     p.add_argument("--no-physics", action="store_true",
                    help="skip the assembly / finite-difference / round-trip checks")
     return p

@@ -36,8 +36,8 @@ from ..model.closures import CLOSURE_ROWS, LoopClosure, LoopConstraints
 from ..errors import ParallelDynError, RobotDescriptionError, URDFParseError
 from ..model.robot import ParallelRobot, WorkingMode
 from ..model.tasks import TASK_COORDINATES, TaskMap
-from .search_path import (builtin_robots, find_robot_folder, missing_description,  # noqa: F401
-                          robot_search_path, robots_dir)
+from .search_path import builtin_robots, find_robot_folder, missing_description
+from .search_path import robots_dir  # noqa: F401  (re-exported: robots_dir was defined here)
 from .urdf_check import check_urdf
 
 SCHEMA_VERSION = 1
