@@ -304,6 +304,7 @@ def test_sdf_reader_reports_every_problem(tmp_path):
     assert "type 'screw' is not supported" in text
 
 
+@pytest.mark.filterwarnings("ignore::parallel_dyn.importers.reduction.ModelWarning")
 def test_cassie_is_data(tmp_path):
     """robots/cassie/robot.yaml names the SDF file, the motors and the ball joints: the same
     robot loads from the catalog name, from the SDF file itself, and from a copy of the

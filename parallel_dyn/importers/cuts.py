@@ -39,7 +39,8 @@ class Cut:
         return 3 if self.kind == "point" else 6
 
 
-def _full_closures(model: pin.Model, cuts: list[Cut]) -> list[SubspaceClosure]:
+def full_closures(model: pin.Model, cuts: list[Cut]) -> list[SubspaceClosure]:
+    """Every row of each cut as a closure (basis = identity, 3 or 6 rows), in cut order."""
     out = []
     for c in cuts:
         fa, fb = model.getFrameId(c.frame_a), model.getFrameId(c.frame_b)
@@ -52,7 +53,7 @@ def _full_closures(model: pin.Model, cuts: list[Cut]) -> list[SubspaceClosure]:
 def cut_errors(model: pin.Model, data: pin.Data, cuts: list[Cut], q: np.ndarray,
                *, jacobian: bool = True) -> tuple[list[np.ndarray], list[np.ndarray] | None]:
     """Full cut errors e_k (3 or 6 each) [m, rad] and, optionally, de_k/dq (exact)."""
-    closures = _full_closures(model, cuts)
+    closures = full_closures(model, cuts)
     sampler = FrameSampler([f for c in closures for f in (c.frame_a_id, c.frame_b_id)],
                            rotations=True, angular_velocity=False)
     fb = sampler.sample_positions(model, data, np.asarray(q, float)[None])

@@ -397,8 +397,9 @@ def load_gepetto(folder: str | Path, spec: dict | None = None) -> ParallelRobot:
     if problems:
         raise RobotDescriptionError(str(folder), problems)
     model = substitute_joints(model, parts["substitutions"])
-    imported = ImportedModel(model, parts["cuts"], pin.neutral(model), "neutral pose",
-                             {"name_mot": parts["actuated"]}, gravity, str(folder))
+    imported = ImportedModel(model=model, cuts=parts["cuts"], q0=pin.neutral(model),
+                             start="neutral pose", actuation_sets={"name_mot": parts["actuated"]},
+                             gravity=gravity, source=str(folder))
     return build_reduced_robot(
         imported, name=str(spec.get("name", folder.name)), mode="neutral", folder=folder,
         end_effector=spec.get("end_effector"),

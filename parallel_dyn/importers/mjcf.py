@@ -258,9 +258,10 @@ def load_mjcf(path: str | Path, spec: dict | None = None) -> ParallelRobot:
             if jm.nq in (4, 7):
                 s = jm.idx_q + jm.nq - 4
                 q0[s:s + 4] = np.roll(q0[s:s + 4], -1)
-    imported = ImportedModel(model, cuts, q0, "keyframe" if facts["key_qpos"] is not None
-                             else "reference pose (qpos0)",
-                             {k: tuple(v) for k, v in sets.items()}, facts["gravity"], str(path))
+    start = "keyframe" if facts["key_qpos"] is not None else "reference pose (qpos0)"
+    imported = ImportedModel(model=model, cuts=cuts, q0=q0, start=start,
+                             actuation_sets={k: tuple(v) for k, v in sets.items()},
+                             gravity=facts["gravity"], source=str(path))
     return build_reduced_robot(
         imported, name=str(spec.get("name", model.name or path.stem)), mode="reference",
         folder=path.parent, end_effector=spec.get("end_effector"), idle_note=None,

@@ -43,11 +43,11 @@ import pinocchio as pin
 
 from ..errors import RobotDescriptionError
 from ..model.robot import ParallelRobot, WorkingMode
-from .cuts import Cut, _full_closures, assemble_cuts, cut_errors
+from .cuts import Cut, full_closures, assemble_cuts, cut_errors
 from .default_task import choose_task, parse_end_effector
 from .gepetto import SubspaceClosure, SubspaceConstraints
 from .native import check_mobility
-from .surgery import _revolute_axis, merge_spherical_triples, spherical_to_universal
+from .surgery import revolute_axis, merge_spherical_triples, spherical_to_universal
 
 #: Relative singular-value threshold for rank decisions at one configuration [-].
 RANK_TOL = 1e-9
@@ -167,7 +167,7 @@ def revolute_cuts(model: pin.Model, cuts: list[Cut], q: np.ndarray) -> dict[str,
             continue
         fa, fb = model.getFrameId(c.frame_a), model.getFrameId(c.frame_b)
         ja, jb = model.frames[fa].parentJoint, model.frames[fb].parentJoint
-        axa, axb = _revolute_axis(model.joints[ja]), _revolute_axis(model.joints[jb])
+        axa, axb = revolute_axis(model.joints[ja]), revolute_axis(model.joints[jb])
         if axa is None or axb is None:
             continue
         wa, wb = data.oMi[ja].rotation @ axa, data.oMi[jb].rotation @ axb
@@ -291,7 +291,7 @@ def reduce_mechanism(model: pin.Model, cuts: list[Cut], actuated: tuple[str, ...
     errs, jacs = cut_errors(model, data, cuts, q)
     bases = _bases_with_free_axes(jacs, cuts, free_axes, _probe_jacobians(model, data, cuts, q))
     closures, ranks = [], {}
-    for c, E, full in zip(cuts, bases, _full_closures(model, cuts)):
+    for c, E, full in zip(cuts, bases, full_closures(model, cuts)):
         if E.shape[1] == 0:
             raise RobotDescriptionError(source, [f"loop '{c.name}' constrains nothing: its "
                                                  "frames cannot move relative to each other"])
@@ -338,7 +338,7 @@ def finish_reduced_robot(robot: ParallelRobot, red: Reduction, cuts: list[Cut],
 IDLE_NOTE = "idle motions no actuator controls and that move no joint origin"
 
 
-@dataclass
+@dataclass(kw_only=True)
 class ImportedModel:
     """What a reader gives the reduction: an open tree with its declared cuts.
 

@@ -395,8 +395,9 @@ def load_sdf(path: str | Path, spec: dict, *, folder: Path | None = None) -> Par
     if opts["lock_springs"] and springs:
         model = pin.buildReducedModel(model, [model.getJointId(n) for n in springs], q0)
         q0 = pin.neutral(model)
-    imported = ImportedModel(model, cuts, q0, "SDF pose (q = 0)", opts["actuation"],
-                             opts["gravity"], str(path))
+    imported = ImportedModel(model=model, cuts=cuts, q0=q0, start="SDF pose (q = 0)",
+                             actuation_sets=opts["actuation"], gravity=opts["gravity"],
+                             source=str(path))
     meta = {k: spec[k] for k in ("description", "source", "license") if k in spec}
     return build_reduced_robot(
         imported, name=str(spec.get("name", sdf["name"])), mode="sdf_pose", folder=path.parent,

@@ -83,7 +83,7 @@ def _is_massless(I: pin.Inertia) -> bool:
     return I.mass < 1e-9 and np.abs(I.inertia).max() < 1e-12
 
 
-def _revolute_axis(jm) -> np.ndarray | None:
+def revolute_axis(jm) -> np.ndarray | None:
     """Unit axis (joint frame) of a one-dof revolute joint model, else None."""
     short = jm.shortname()
     for tag, ax in (("RX", (1, 0, 0)), ("RY", (0, 1, 0)), ("RZ", (0, 0, 1))):
@@ -114,7 +114,7 @@ def spherical_triples(model: pin.Model, cuts: list[Cut]) -> list[tuple[int, int,
         if len(children[j2]) != 1:
             continue
         j3 = children[j2][0]
-        axes = [_revolute_axis(model.joints[j]) for j in (j1, j2, j3)]
+        axes = [revolute_axis(model.joints[j]) for j in (j1, j2, j3)]
         if any(a is None for a in axes):
             continue
         P2, P3 = model.jointPlacements[j2], model.jointPlacements[j3]
