@@ -18,10 +18,8 @@ import pinocchio as pin
 from ..errors import AssemblyError
 from ..model.frames import FrameSampler
 from ..model.robot import ParallelRobot
+from ..tolerances import ASSEMBLY_TOL  # on the full cut error [m, rad]
 from .gepetto import SubspaceClosure
-
-#: Assembly tolerance on the full cut error [m, rad].
-ASSEMBLY_TOL = 1e-12
 
 
 @dataclass(frozen=True)

@@ -43,18 +43,17 @@ import pinocchio as pin
 
 from ..errors import RobotDescriptionError
 from ..model.robot import ParallelRobot, WorkingMode
+from ..tolerances import RANK_TOL, STRUCTURAL_TOL
 from .cuts import Cut, full_closures, assemble_cuts, cut_errors
 from .default_task import choose_task, parse_end_effector
 from .gepetto import SubspaceClosure, SubspaceConstraints
 from .native import check_mobility
 from .surgery import revolute_axis, merge_spherical_triples, spherical_to_universal
 
-#: Relative singular-value threshold for rank decisions at one configuration [-].
-RANK_TOL = 1e-9
-#: Relative threshold for a cut's structural rows (range over probe configurations):
-#: directions the tree changes only through modelling noise (axes parallel to ~1e-8
-#: rad in a rounded file) count as structurally zero [-].
-STRUCTURAL_TOL = 1e-6
+# RANK_TOL: relative singular-value threshold for rank decisions at one configuration;
+# STRUCTURAL_TOL: for a cut's structural rows (range over probe configurations):
+# directions the tree changes only through modelling noise (axes parallel to ~1e-8 rad
+# in a rounded file) count as structurally zero [-] (both in parallel_dyn.tolerances).
 #: An uncontrolled motion is idle when no joint origin moves by more than this
 #: fraction of the mechanism's size per radian of the motion [-].
 IDLE_LEVER = 1e-2

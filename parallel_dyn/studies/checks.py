@@ -10,9 +10,8 @@ and the smoke checks every catalog robot passes.
   valid (loops, actuation sets, working modes) are still assembled, so that mobility
   and actuation problems are reported together with the description's errors;
 - :func:`physics_problems`: the smoke checks of a loaded robot (the loop residual after
-  assembly, :func:`jacobian_errors`, and the inverse-then-forward round trip :func:`round_trip` on a
-  small actuated motion),
-  against the bounds below.
+  assembly, :func:`jacobian_errors`, and the inverse-then-forward round trip
+  :func:`round_trip` on a small actuated motion), against the bounds below.
 """
 from __future__ import annotations
 
@@ -22,7 +21,8 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin
 
-from ..importers.native import build_tree_model, check_mobility, parse_spec, read_yaml
+from ..importers.native import (build_tree_model, check_mobility, parse_spec, read_yaml,
+                                robot_yaml_format)
 from ..errors import ParallelDynError
 from ..kinematics.solvers import (KinematicTrajectory, acceleration_from_actuated, assemble,
                                   loop_residual, solve_actuated, solve_task,
@@ -231,7 +231,7 @@ def partial_problems(folder: str | Path) -> tuple[list[str], list[str]]:
     folder = Path(folder)
     try:
         spec = read_yaml(folder / "robot.yaml")
-        if "closed_loop" in spec:
+        if robot_yaml_format(spec) != "native":
             return [], []
         model = build_tree_model(folder / str(spec.get("urdf", "robot.urdf")))
     except ParallelDynError:
