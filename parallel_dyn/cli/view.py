@@ -3,7 +3,9 @@
 Without ``--html`` a Meshcat server starts (its URL on stderr) and the command waits
 until Ctrl-C or SIGTERM; the server never outlives it. With ``--html`` one
 self-contained file is written and the command returns. stdout only ever carries
-the path of the written file.
+the path of the written file. ``--html`` refuses an existing file unless ``--force``
+is given, and never writes over one of the view's inputs (the robot's description
+files, the motion files being read), even with ``--force``.
 """
 from __future__ import annotations
 
@@ -23,7 +25,7 @@ def _positive(text: str) -> float:
 
 
 def add_parser(sub):
-    from ..viewer.scene import DEFAULT_MAX_FRAMES, DEFAULT_SPEED, GEOMETRY_STYLES
+    from ..viewer.options import DEFAULT_MAX_FRAMES, DEFAULT_SPEED, GEOMETRY_STYLES
     p = sub.add_parser(
         "view", help="show a robot (and a motion) in Meshcat, live or as a self-contained HTML file",
         description="Show ROBOT in the browser with Meshcat: live (the URL is printed on stderr; "
@@ -39,6 +41,9 @@ def add_parser(sub):
                         "or 'spiral' for the reference spiral; it is tracked again")
     p.add_argument("--html", metavar="FILE", help="write a self-contained HTML file instead of "
                                                   "starting a live viewer")
+    p.add_argument("--force", action="store_true",
+                   help="with --html: replace FILE if it exists (never one of the robot's or the "
+                        "motion's own files)")
     p.add_argument("--no-arrows", action="store_true", help="no force and torque arrows")
     p.add_argument("--speed", type=_positive, default=DEFAULT_SPEED,
                    help=f"playback speed, motion seconds per second (default {DEFAULT_SPEED})")
@@ -57,19 +62,51 @@ def add_parser(sub):
     return p
 
 
+def _known_inputs(args) -> dict:
+    """The files the view will read, as far as they are known before loading anything:
+    the robot's description (a path, or a catalog entry's folder) and the motion files."""
+    from pathlib import Path
+
+    from ..errors import ParallelDynError
+    from ..importers.catalog import find_entry
+    from ..viewer.export import folder_inputs
+    from ..viewer.motion import motion_files
+
+    what = f"robot '{args.robot}'"
+    source = Path(args.robot)
+    if not source.exists():
+        try:
+            source = find_entry(args.robot).path
+        except ParallelDynError:  # reported by the loader, with the valid names
+            source = None
+    inputs = {}
+    if source is not None and source.is_file():
+        inputs.update(folder_inputs(source.parent, what))
+        inputs[source] = f"the description file of {what}"
+    elif source is not None and source.is_dir():
+        inputs.update(folder_inputs(source, what))
+    if args.motion is not None:
+        inputs.update({p: "a motion file being read"
+                       for p in motion_files(args.motion, trajectory=args.trajectory).paths()})
+    return inputs
+
+
 def run(args) -> int:
     from pathlib import Path
 
     from ..importers import load_robot
     from ..errors import ParallelDynError
-    from ..viewer.scene import LiveViewer, check_html_path, export_html, load_motion
+    from ..viewer.export import check_html_path, export_html
+    from ..viewer.motion import load_motion
 
     if args.frames < 2:
         raise ParallelDynError(f"--frames must be at least 2, got {args.frames}")
     if args.trajectory is not None and args.motion is None:
         raise ParallelDynError("--trajectory only applies with --motion DIR")
-    if args.html is not None:
-        check_html_path(args.html)  # before loading or tracking anything
+    if args.force and args.html is None:
+        raise ParallelDynError("--force only applies with --html FILE")
+    if args.html is not None:  # before loading or tracking anything
+        check_html_path(args.html, force=args.force, inputs=_known_inputs(args))
     robot = load_robot(args.robot)
     motion = None
     if args.motion is not None:
@@ -81,7 +118,7 @@ def run(args) -> int:
     if args.html is not None:
         with progress("animation frames", n_frames) as advance:
             legend = export_html(robot, args.html, motion=motion, geometry=args.geometry,
-                                 progress=advance, **options)
+                                 force=args.force, progress=advance, **options)
         for line in legend.lines():
             info(line)
         hint = " (append #t=SECONDS to its URL to freeze the motion)" if motion is not None else ""
@@ -89,6 +126,7 @@ def run(args) -> int:
         print(Path(args.html))
         return 0
 
+    from ..viewer.live import LiveViewer
     with LiveViewer(robot, geometry=args.geometry, open_browser=args.open) as viewer:
         if motion is not None:
             with progress("animation frames", n_frames) as advance:
