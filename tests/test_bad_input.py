@@ -167,7 +167,7 @@ def test_bad_trajectory_csv(tmp_path, content, match):
 
 def test_cli_errors_exit_non_zero_without_partial_output(tmp_path):
     bad = tmp_path / "traj.csv"
-    bad.write_text("t,x,y\n0,0,0\n")
+    bad.write_text("t,x\n0,0\n")  # (t, x, y alone is valid: positions differentiated by a spline)
     out = tmp_path / "out"
     r = cli("inverse-dynamics", "3rrr", "--trajectory", bad, "--distribution", "min-force", "-o", out)
     assert r.returncode == 2
@@ -176,7 +176,8 @@ def test_cli_errors_exit_non_zero_without_partial_output(tmp_path):
     # an unreachable sample: the error comes after work started; still no output
     header = "t,x,y,vx,vy,ax,ay\n"
     bad.write_text(header + "0,0,0,0,0,0,0\n0.1,0,0.7,0,0,0,0\n")
-    r = cli("inverse-dynamics", "3rrr", "--trajectory", bad, "--distribution", "min-power", "-o", out)
+    r = cli("inverse-dynamics", "3rrr", "--trajectory", bad, "--distribution", "min-power", "-o", out,
+            "--trust-derivatives")  # (unchecked: two samples cannot be checked)
     assert r.returncode == 2 and "sample 1" in r.stderr and "not reachable" in r.stderr
     assert not out.exists() and list(tmp_path.iterdir()) == [bad]
     r = cli("inverse-dynamics", "nosuchrobot", "--trajectory", "spiral", "--distribution",

@@ -47,3 +47,25 @@ def add_output_argument(p, what: str = "output folder") -> None:
     """The -o/--output argument (replaced as a whole; a foreign folder is refused)."""
     p.add_argument("-o", "--output", required=True,
                    help=f"{what} (a previous parallel_dyn output there is replaced)")
+
+
+TRAJECTORY_HELP = ("a trajectory builder, NAME or NAME:KEY=VALUE,... (circle, line, lissajous, "
+                   "quintic, joints, auto, spiral; e.g. circle:size=0.2 or circle:radius=0.01), "
+                   "or a CSV file (t and the task coordinates, optionally v<c>, a<c> for each; "
+                   "SI units); see docs/trajectories.md")
+
+
+def add_trajectory_argument(p, *, required: bool = True) -> None:
+    """The --trajectory and --trust-derivatives arguments of the robot commands."""
+    p.add_argument("--trajectory", required=required, help=TRAJECTORY_HELP)
+    p.add_argument("--trust-derivatives", action="store_true",
+                   help="use a CSV's velocities and accelerations without checking them "
+                        "against its positions")
+
+
+def load_trajectory(args, robot):
+    """The trajectory of --trajectory for this robot (and --working-mode, if any)."""
+    from ..kinematics.motions import resolve_trajectory
+    return resolve_trajectory(robot, args.trajectory,
+                              working_mode=getattr(args, "working_mode", None),
+                              trust_derivatives=getattr(args, "trust_derivatives", False))

@@ -3,7 +3,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ._common import add_output_argument, add_robot_argument, info, progress
+from ._common import (add_output_argument, add_robot_argument, add_trajectory_argument, info,
+                      load_trajectory, progress)
 
 
 def add_parser(sub):
@@ -12,9 +13,7 @@ def add_parser(sub):
                        description="Closed-loop inverse dynamics of ROBOT along a task trajectory, "
                                    "with the actuator torques distributed by ProxSuite.")
     add_robot_argument(p)
-    p.add_argument("--trajectory", required=True,
-                   help="CSV with t and, per task coordinate c, columns c, vc, ac (SI units); "
-                        "'spiral' for the paper's reference spiral")
+    add_trajectory_argument(p)
     p.add_argument("--distribution", required=True, choices=OBJECTIVES)
     p.add_argument("--actuation", help="actuation set name (default: non-redundant set for "
                                        "'non-redundant', the redundant set otherwise)")
@@ -29,13 +28,9 @@ def run(args) -> int:
     from ..fileio import check_output_directory, output_directory
     from ..dynamics.pipeline import inverse_dynamics
     from ..report.tables import write_inverse_dynamics
-    from ..trajectories.base import load_trajectory_csv, reference_spiral
     check_output_directory(args.output)
     robot = resolve(args.robot)
-    if args.trajectory == "spiral":
-        traj = reference_spiral()
-    else:
-        traj = load_trajectory_csv(args.trajectory, robot.task.coordinates)
+    traj = load_trajectory(args, robot)
     with progress("kinematics, inverse dynamics, distribution", len(traj.t)) as advance:
         result = inverse_dynamics(robot, traj, args.distribution, actuation=args.actuation,
                                   working_mode=args.working_mode, progress=advance)

@@ -3,7 +3,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ._common import add_output_argument, add_robot_argument, info
+from ._common import (TRAJECTORY_HELP, add_output_argument, add_robot_argument, info,
+                      load_trajectory)
 
 
 def add_parser(sub):
@@ -20,9 +21,11 @@ def add_parser(sub):
                                             "for pinocchio, 1e-4 s for mujoco)")
     p.add_argument("--actuation", help="actuation set the columns must match (default: the set "
                                        "with exactly these joints)")
-    p.add_argument("--trajectory", help="planned trajectory (CSV or 'spiral'): start from its first "
-                                        "state and report the end-effector error against it "
-                                        "(default: the working mode at rest)")
+    p.add_argument("--trajectory", help="planned trajectory: start from its first state and "
+                                        "report the end-effector error against it (default: the "
+                                        "working mode at rest); " + TRAJECTORY_HELP)
+    p.add_argument("--trust-derivatives", action="store_true",
+                   help="use a trajectory CSV's velocities and accelerations unchecked")
     p.add_argument("--working-mode", help="working mode name (default: the robot's first)")
     p.add_argument("--t-end", type=float, help="end time [s] (default and largest: the last torque sample; a later "
                         "time is refused, as there are no torques to integrate)")
@@ -51,11 +54,10 @@ def run(args) -> int:
     table, set_name = load_torques_csv(args.torques, robot, args.actuation)
     plan = None
     if args.trajectory:
-        from ..kinematics.solvers import track
-        from ..trajectories.base import load_trajectory_csv, reference_spiral
-        traj = reference_spiral() if args.trajectory == "spiral" else \
-            load_trajectory_csv(args.trajectory, robot.task.coordinates)
-        plan = track(robot, traj, working_mode=args.working_mode)
+        from ..kinematics.solvers import KinematicTrajectory, track
+        traj = load_trajectory(args, robot)
+        plan = traj if isinstance(traj, KinematicTrajectory) else \
+            track(robot, traj, working_mode=args.working_mode)
         q0, v0 = plan.q[0], plan.v[0]
         t0 = float(plan.t[0])
     else:

@@ -7,7 +7,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ._common import add_output_argument, add_robot_argument, info
+from ._common import (add_output_argument, add_robot_argument, add_trajectory_argument, info,
+                      load_trajectory)
 
 
 def add_parser(sub):
@@ -19,9 +20,7 @@ def add_parser(sub):
                                    "the replayed torques. Exit status 0 when every target is "
                                    "met, 3 when one is missed (files written), 2 on bad input.")
     add_robot_argument(p)
-    p.add_argument("--trajectory", required=True,
-                   help="CSV with t and, per task coordinate c, columns c, vc, ac (SI units); "
-                        "'spiral' for the paper's reference spiral")
+    add_trajectory_argument(p)
     p.add_argument("--distribution", required=True, action="append",
                    choices=OBJECTIVES + ("all",),
                    help="distribution mode to verify (repeat for several, or 'all'); the first "
@@ -43,7 +42,6 @@ def run(args) -> int:
     from ..errors import ParallelDynError
     from ..fileio import check_output_directory, output_directory
     from ..report.tables import torques_table, write_csv
-    from ..trajectories.base import load_trajectory_csv, reference_spiral
     from ..studies.verify import milli_unit, verify, write_verification
     from ._common import progress
     engines = tuple(e.strip() for e in args.engines.split(",") if e.strip())
@@ -56,8 +54,7 @@ def run(args) -> int:
     check_output_directory(args.output)  # before any work
     modes = list(OBJECTIVES) if "all" in args.distribution else list(dict.fromkeys(args.distribution))
     robot = resolve(args.robot)
-    traj = reference_spiral() if args.trajectory == "spiral" else \
-        load_trajectory_csv(args.trajectory, robot.task.coordinates)
+    traj = load_trajectory(args, robot)
     with progress("verify", len(modes)) as advance:
         report = verify(robot, traj, modes, actuation=args.actuation,
                         working_mode=args.working_mode, engines=engines, dt=args.dt,

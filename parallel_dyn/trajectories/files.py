@@ -1,0 +1,190 @@
+"""Trajectory CSV files with or without derivatives, checked against their positions.
+
+A file holds ``t`` [s] and, per task coordinate ``c``, the column ``c`` [m or rad],
+optionally with ``vc`` and ``ac`` (velocity and acceleration: world angular rates for
+rotation coordinates, as everywhere in parallel_dyn):
+
+- positions only: an interpolating spline (degree 5 by default, SciPy's
+  ``make_interp_spline``) gives the velocities and accelerations;
+- positions with derivatives: the derivatives are checked against the positions
+  before use. The velocities must agree with the spline derivative of the
+  positions, and the accelerations with the spline derivative of the velocities, at
+  every sample, within ``RTOL`` of the column's largest magnitude plus a few times
+  the spline's own error there (estimated by the difference between the degree-5
+  and degree-3 derivatives). The first sample where they disagree is named. A file
+  sampled too coarsely for the check to mean anything is refused as such.
+
+``derivatives='trust'`` (``--trust-derivatives``) takes a file's derivatives as they are.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import TrajectoryError
+from ..fileio import read_time_table
+from .base import TaskTrajectory
+from .rotations import vector_rates_to_angular
+
+#: Relative tolerance of the derivative check (of each column's largest magnitude) [-].
+RTOL = 1e-3
+#: Safety factor on the estimated spline error [-].
+ESTIMATE_FACTOR = 4.0
+#: Largest estimated spline error, relative to the column's scale, for a meaningful check [-].
+COARSE_LIMIT = 1e-2
+TRUST_HINT = "pass --trust-derivatives (derivatives=trust) to use them unchecked"
+
+
+def _spline_derivatives(t: np.ndarray, y: np.ndarray, degree: int, rest: bool = False,
+                        order: int = 2) -> list[np.ndarray]:
+    """Derivatives 1..order of the interpolating spline of y (n, k) at t."""
+    from scipy.interpolate import make_interp_spline
+    bc = None
+    if rest:
+        zero = np.zeros(y.shape[1])
+        ends = [(1, zero), (2, zero)] if degree == 5 else [(1, zero)]
+        bc = (ends, ends)
+    spl = make_interp_spline(t, y, k=degree, bc_type=bc)
+    return [spl.derivative(m)(t) for m in range(1, order + 1)]
+
+
+def spline_trajectory(t: np.ndarray, x: np.ndarray, coordinates, *, degree: int = 5,
+                      rest: bool = False) -> TaskTrajectory:
+    """Velocities and accelerations of sampled positions by an interpolating spline.
+
+    Args:
+        t: [s], shape (n,); x: positions, shape (n, n_task) [m, rad];
+        degree: 3 (cubic) or 5 (quintic, the default: continuous accelerations and jerk);
+        rest: impose zero velocity (and, for degree 5, acceleration) at both ends.
+    Raises:
+        TrajectoryError: a degree other than 3 or 5, or too few samples for it.
+    """
+    if degree not in (3, 5):
+        raise TrajectoryError(f"spline degree must be 3 or 5, got {degree}")
+    need = degree + 1 - (2 if rest and degree == 5 else 1 if rest else 0)
+    if len(t) < max(need, 2):
+        raise TrajectoryError(f"a degree-{degree} spline needs at least {need} samples, the "
+                              f"trajectory has {len(t)}")
+    xd, xdd = _spline_derivatives(t, x, degree, rest)
+    xd, xdd = vector_rates_to_angular(coordinates, x, xd, xdd)
+    return TaskTrajectory(t, x, xd, xdd, tuple(coordinates))
+
+
+def _window_max(a: np.ndarray, half: int = 2) -> np.ndarray:
+    out = a.copy()
+    for s in range(1, half + 1):
+        out[s:] = np.maximum(out[s:], a[:-s])
+        out[:-s] = np.maximum(out[:-s], a[s:])
+    return out
+
+
+def _references(t: np.ndarray, y: np.ndarray, convert=None):
+    """Degree-5 and degree-3 spline derivatives of y (n, k); ``convert(y, d1, d2)`` maps
+    them to the task convention (angular rates) when given."""
+    out = []
+    for degree in (5, 3):
+        d1, d2 = _spline_derivatives(t, y, degree, order=2)
+        out.append(convert(y, d1, d2)[0] if convert is not None else d1)
+    return out
+
+
+def derivative_mismatch(t: np.ndarray, y: np.ndarray, dy: np.ndarray, *, rtol: float = RTOL,
+                        convert=None):
+    """Where ``dy`` disagrees with the spline derivative of ``y`` (all shape (n, k)).
+
+    Returns:
+        (first bad (sample, column) or None, reference (n, k), tolerance (n, k),
+        first (sample, column) where the spline is too uncertain to decide, or None).
+    """
+    d5, d3 = _references(t, y, convert)
+    est = _window_max(np.abs(d5 - d3))
+    scale = np.maximum(np.abs(d5).max(axis=0), np.abs(dy).max(axis=0))
+    # a column that does not move is judged on the scale of those that do (its own
+    # scale is rounding noise); a trajectory where nothing moves, on 1
+    scale = np.maximum(scale, 1e-9 * scale.max(initial=0.0))
+    scale = np.where(scale > 0, scale, 1.0)
+    tol = rtol * scale + ESTIMATE_FACTOR * est
+    bad = np.argwhere(np.abs(dy - d5) > tol)
+    coarse = np.argwhere(est > COARSE_LIMIT * scale)
+    return (tuple(bad[0]) if bad.size else None, d5, tol,
+            tuple(coarse[0]) if coarse.size else None)
+
+
+def check_derivatives(path, traj: TaskTrajectory, *, rtol: float = RTOL) -> None:
+    """Raise TrajectoryError at the first sample where v or a contradicts the positions.
+
+    Velocities are compared with the spline derivative of the positions (as angular
+    rates for rotation coordinates, see
+    :func:`~parallel_dyn.trajectories.rotations.vector_rates_to_angular`), and
+    accelerations with the spline derivative of the velocities.
+    """
+    t, coords = traj.t, list(traj.coordinates)
+    if len(t) < 6:
+        raise TrajectoryError(f"trajectory {path}: {len(t)} samples are too few to check its "
+                              f"derivatives (at least 6); {TRUST_HINT}")
+    def convert(y, d1, d2):
+        return vector_rates_to_angular(coords, y, d1, d2)
+    for what, of, y, dy, conv in (("velocities", "positions", traj.x, traj.x_dot, convert),
+                                  ("accelerations", "velocities", traj.x_dot, traj.x_ddot, None)):
+        bad, ref, tol, coarse = derivative_mismatch(t, y, dy, rtol=rtol, convert=conv)
+        if coarse is not None:
+            k, c = coarse
+            raise TrajectoryError(
+                f"trajectory {path}: too few samples to check its {what} against its {of} "
+                f"(the spline derivative is uncertain by more than {COARSE_LIMIT:.0%} near sample "
+                f"{k}, t = {t[k]:.6g} s, column '{coords[c]}'); add samples, or {TRUST_HINT}")
+        if bad is not None:
+            k, c = bad
+            col = ("v" if what == "velocities" else "a") + coords[c]
+            raise TrajectoryError(
+                f"trajectory {path}: its {what} disagree with its {of} from sample {k} "
+                f"(t = {t[k]:.6g} s): {col} = {dy[k, c]:.9g}, the derivative of the {of} is "
+                f"{ref[k, c]:.9g} (tolerance {tol[k, c]:.3g}); fix the file, or {TRUST_HINT}")
+
+
+def load_trajectory_file(path: str | Path, coordinates, *, derivatives: str = "auto",
+                         degree: int = 5, rest: bool = False) -> TaskTrajectory:
+    """Read a trajectory CSV with or without derivatives (see the module docstring).
+
+    Args:
+        coordinates: the robot's task coordinate names.
+        derivatives: 'auto', 'check', 'trust' or 'spline'.
+        degree, rest: of the spline used when the positions are differentiated.
+    Raises:
+        TrajectoryError: unreadable file, missing columns (named), derivatives that
+        contradict the positions (first sample named), or a bad option.
+    """
+    modes = ("auto", "check", "trust", "spline")
+    if derivatives not in modes:
+        raise TrajectoryError(f"derivatives must be one of {', '.join(modes)}, got {derivatives!r}")
+    coords = list(coordinates)
+    pos = ["t"] + coords
+    full = pos + [f"v{c}" for c in coords] + [f"a{c}" for c in coords]
+    chosen: dict = {}
+
+    def select(header):
+        missing = [c for c in pos if c not in header]
+        if missing:
+            raise TrajectoryError(f"trajectory {path} lacks column(s) {missing}; it has {header}; "
+                                  f"required: t and the task coordinates {coords} (SI units), "
+                                  "optionally with v<c>, a<c> for each")
+        deriv = [c for c in full[len(pos):] if c in header]
+        use_full = derivatives != "spline" and len(deriv) == 2 * len(coords)
+        if derivatives in ("check", "trust") and not use_full or \
+                derivatives == "auto" and deriv and not use_full:
+            lack = [c for c in full[len(pos):] if c not in header]
+            raise TrajectoryError(f"trajectory {path} lacks derivative column(s) {lack}; give all "
+                                  "of them, or none (derivatives=spline differentiates the positions)")
+        chosen["full"] = use_full
+        return full if use_full else pos
+
+    _, data = read_time_table(path, "trajectory", TrajectoryError, select)
+    n = len(coords)
+    t, x = data[:, 0], data[:, 1:1 + n]
+    if not chosen["full"]:
+        return spline_trajectory(t, x, coords, degree=degree, rest=rest)
+    traj = TaskTrajectory(t, x, data[:, 1 + n:1 + 2 * n], data[:, 1 + 2 * n:], tuple(coords))
+    if derivatives != "trust":
+        check_derivatives(path, traj)
+    return traj
