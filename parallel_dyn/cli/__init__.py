@@ -15,7 +15,7 @@ import sys
 
 #: Sub-command modules, in the order ``--help`` lists them.
 COMMANDS = ("paper", "inverse_dynamics", "simulate", "verify", "view", "workspace",
-            "list_robots", "info", "check", "generate")
+            "list_robots", "info", "check", "generate", "bench")
 
 
 def build_parser() -> argparse.ArgumentParser:
