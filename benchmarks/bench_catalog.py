@@ -1,98 +1,59 @@
 """Benchmark: closed-loop inverse dynamics per sample for every robot of the catalog.
 
-For each robot that loads: a smooth motion of its actuated joints (samples given by
---samples), then ``pipeline.inverse_dynamics`` on that joint motion (RNEA on the
-tree, projection on the loops, reaction wrenches at the passive joints, one
-ProxSuite QP per sample), timed best of --repeat runs, divided by the samples.
-The redundant sets (if any) are timed with the min-norm objective. Each row also
-gives the model sizes and the round-trip error through pin.forwardDynamics.
+Usage: python3 benchmarks/bench_catalog.py [--samples 200] [--repeat 3] [-o DIR] [--json FILE]
 
-    python3 benchmarks/bench_catalog.py [--samples 200] [--repeat 3] [--json out.json]
-
-Prints a Markdown table (the one in docs/robot-library.md); timings are wall-clock
-on the machine that runs it.
+Runs the built-in suite ``catalog`` (``parallel-dyn bench catalog``): every robot on its
+default trajectory (a circle of 20 % of its reach, or a joint-space motion where the
+task cannot move), every distribution its actuation sets allow, the torques fed back
+through pin.forwardDynamics (round trip). Prints a Markdown table: model sizes, the
+inverse dynamics per sample (RNEA + projection + distribution + joint forces) of the
+non-redundant set and, with min-norm, of a redundant one, the kinematics per sample,
+and the round-trip error. Timings are wall-clock on the machine that runs it.
 """
 from __future__ import annotations
 
 import argparse
 import json
-import platform
-import sys
-import time
-import warnings
 
-import numpy as np
+import _suite
 
 
-def bench_robot(name: str, samples: int, repeat: int) -> dict:
-    from parallel_dyn.importers.catalog import actuated_motion, load_entry, round_trip
-    from parallel_dyn.dynamics.pipeline import inverse_dynamics
-    robot = load_entry(name)
-    t0 = time.perf_counter()
-    motion = actuated_motion(robot, amplitude=0.03, samples=samples)
-    t_motion = (time.perf_counter() - t0) / samples
-    square = robot.actuation_name("non_redundant")
-    row = {"robot": name, "dof": robot.dof, "nq": robot.model.nq, "nv": robot.model.nv,
-           "joints": robot.model.njoints - 1, "loops": len(robot.loops.closures),
-           "rows": robot.loops.rows, "n_act": len(robot.actuation(square)),
-           "motion_us": 1e6 * t_motion}
-    for key, objective, set_name in (("id_us", "non-redundant", square),
-                                     ("id_redundant_us", "min-norm",
-                                      robot.actuation_name("redundant"))):
-        if key == "id_redundant_us" and len(robot.actuation(set_name)) == robot.dof:
-            row[key] = None
+def table(rows) -> str:
+    head = ["robot", "DOF", "nq", "nv", "joints", "loops", "rows", "actuators", "trajectory",
+            "ID [us/sample]", "ID redundant, min-norm [us/sample]", "kinematics [us/sample]",
+            "round trip"]
+    body = []
+    for robot in dict.fromkeys(r["robot"] for r in rows):
+        rs = [r for r in rows if r["robot"] == robot]
+        nr = next((r for r in rs if r.get("distribution") == "non-redundant"), None)
+        if nr is None or nr["status"] != "ok":
+            why = (rs[0].get("error") or "").splitlines()[0][:80]
+            body.append([robot, f"{rs[0]['status']}: {why}"] + [""] * (len(head) - 2))
             continue
-        best = np.inf
-        for _ in range(repeat):
-            t0 = time.perf_counter()
-            res = inverse_dynamics(robot, motion, objective, actuation=set_name)
-            best = min(best, time.perf_counter() - t0)
-        row[key] = 1e6 * best / samples
-        if key == "id_us":
-            rt = round_trip(robot, motion, res.actuated, res.tau, res.loop_forces)
-            row["round_trip"] = max(rt.acceleration, rt.loop_forces)
-    return row
+        red = next((r for r in rs if r.get("distribution") == "min-norm" and r["status"] == "ok"), None)
 
-
-def markdown(rows: list[dict]) -> str:
-    head = ("| robot | DOF | nq | nv | joints | loops | rows | actuators | ID [us/sample] | "
-            "ID redundant, min-norm [us/sample] | motion FK [us/sample] | round trip |\n"
-            "|---|---|---|---|---|---|---|---|---|---|---|---|\n")
-    lines = []
-    for r in rows:
-        if "error" in r:
-            lines.append(f"| {r['robot']} | fails to load: {r['error']} |" + " |" * 10)
-            continue
-        red = f"{r['id_redundant_us']:.0f}" if r["id_redundant_us"] is not None else "-"
-        lines.append(f"| {r['robot']} | {r['dof']} | {r['nq']} | {r['nv']} | {r['joints']} | "
-                     f"{r['loops']} | {r['rows']} | {r['n_act']} | {r['id_us']:.0f} | {red} | "
-                     f"{r['motion_us']:.0f} | {r['round_trip']:.0e} |")
-    return head + "\n".join(lines) + "\n"
+        def id_us(r):
+            return r["inverse_dynamics_us_per_sample"] + r["distribution_us_per_sample"] + \
+                r["joint_forces_us_per_sample"]
+        body.append([robot, nr["dof"], nr["nq"], nr["nv"], nr["joints"], nr["loops"],
+                     nr["constraint_rows"], nr["n_act"], nr["trajectory_kind"], id_us(nr),
+                     id_us(red) if red else None, nr["kinematics_us_per_sample"],
+                     max(nr["round_trip_acceleration"], nr["round_trip_loop_forces"])])
+    return _suite.markdown_table(head, body)
 
 
 def main(argv=None) -> int:
-    from parallel_dyn.importers.catalog import entries
-    from parallel_dyn.errors import ParallelDynError
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--samples", type=int, default=200)
     p.add_argument("--repeat", type=int, default=3)
+    p.add_argument("-o", "--output", help="keep the suite's folder here")
     p.add_argument("--json", help="also write the rows as JSON to this file")
     args = p.parse_args(argv)
-    rows = []
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        for e in entries():
-            try:
-                rows.append(bench_robot(e.name, args.samples, args.repeat))
-            except ParallelDynError as exc:
-                rows.append({"robot": e.name, "error": type(exc).__name__})
-            print(f"done {e.name}", file=sys.stderr)
-    print(markdown(rows))
+    rows = _suite.run("catalog", args.output, samples=[args.samples], repeats=args.repeat)
+    print(table(rows))
     if args.json:
-        meta = {"python": platform.python_version(), "machine": platform.machine(),
-                "samples": args.samples, "repeat": args.repeat}
         with open(args.json, "w", encoding="utf-8") as fh:
-            json.dump({"meta": meta, "rows": rows}, fh, indent=2)
+            json.dump({"samples": args.samples, "repeat": args.repeat, "rows": rows}, fh, indent=2)
     return 0
 
 

@@ -6,7 +6,8 @@ The workload is the paper's check: the minimum-force torques of the reference
 spiral (1000 samples, 0.5 s) replayed open loop on the 3-RRR from the planned start.
 For every step length h and every engine configuration:
 
-- timed pass: the stepping loop alone, nothing recorded, best of --repeat runs,
+- timed pass: the stepping loop alone, nothing recorded, best of --repeat runs
+  (each timed by ``parallel_dyn.studies.bench.stages.best_of``, the timer of every benchmark),
   the configurations interleaved so that they share the machine's load. Each step
   includes what a replay needs: the torque interpolation (cubic spline), and for
   MuJoCo the ``ctrl`` write;
@@ -28,12 +29,11 @@ from __future__ import annotations
 import argparse
 import json
 import platform
-import time
-
 import numpy as np
 
 from parallel_dyn.importers.native import load_robot
 from parallel_dyn.simulation.engine import ClosedLoopSimulator, TorqueTable, simulate
+from parallel_dyn.studies.bench.stages import best_of
 from parallel_dyn.dynamics.pipeline import inverse_dynamics
 from parallel_dyn.trajectories.base import reference_spiral
 
@@ -47,12 +47,13 @@ def ours_loop(robot, table, q0, v0, h, method, dynamics):
     q, v = sim.check_start(q0, v0)
     n = int(round(table.t_end / h))
     sim._count = 0
-    t0 = time.perf_counter()
-    t = 0.0
-    for k in range(n):
-        q, v = sim.step(q, v, t, h, table)
-        t = (k + 1) * h
-    return time.perf_counter() - t0, n
+
+    def loop():
+        qq, vv, t = q, v, 0.0
+        for k in range(n):
+            qq, vv = sim.step(qq, vv, t, h, table)
+            t = (k + 1) * h
+    return best_of(loop, 1)[0], n
 
 
 def mujoco_loop(robot, table, q0, v0, h, integrator):
@@ -69,11 +70,12 @@ def mujoco_loop(robot, table, q0, v0, h, integrator):
     mujoco.mj_forward(m, d)
     n = int(round(table.t_end / h))
     step = mujoco.mj_step
-    t0 = time.perf_counter()
-    for k in range(n):
-        d.ctrl[:] = table((k + 0.5) * h)
-        step(m, d)
-    return time.perf_counter() - t0, n
+
+    def loop():
+        for k in range(n):
+            d.ctrl[:] = table((k + 0.5) * h)
+            step(m, d)
+    return best_of(loop, 1)[0], n
 
 
 def accuracy(robot, table, res, engine, h, **options):

@@ -59,6 +59,8 @@ def test_catalog_suite_runs_every_robot(catalog_run):
                     "power_peak_W", "loop_residual_max", "total_us_per_sample"):
             assert math.isfinite(r[col]), (r["robot"], col, r[col])
         assert r["loop_residual_max"] < 1e-9
+        # the torques, fed to pin.forwardDynamics, give back the motion and loop forces
+        assert r["round_trip_acceleration"] < 1e-6 and r["round_trip_loop_forces"] < 1e-6, r
     # min-force never has more passive-joint force than the non-redundant set
     for robot in {r["robot"] for r in rows if r.get("distribution") == "min-force"}:
         mf = next(r for r in rows if r["robot"] == robot and r["distribution"] == "min-force")
@@ -208,3 +210,21 @@ def test_runs_split_over_two_dask_workers_agree(tmp_path):
         if one.get(col) is not None:
             # the same samples, solved in two stacked QPs instead of one (tolerance 1e-13)
             assert two[col] == pytest.approx(one[col], rel=1e-9, abs=1e-15), col
+
+
+def test_pipeline_equals_the_naive_per_sample_qp(tmp_path):
+    """A second derivation: [tau; lam] with [S^T K^T] x = b per sample, no elimination."""
+    m = manifest(tmp_path, {"robots": ["3rrr"], "trajectories": ["spiral:samples=40"],
+                            "distributions": "all", "baseline": True,
+                            "limits": ["none", {"peak_fraction": 0.9}]})
+    outcome = run_suite(load_manifest(m), tmp_path / "out", report=False)
+    ok = [r for r in outcome.rows if r["status"] == "ok"]
+    assert len(ok) == 7 and {r["status"] for r in outcome.rows} == {"ok", "skipped"}
+    for r in ok:
+        assert r["baseline_agreement"] < 1e-9, (r["distribution"], r["limits"], r["baseline_agreement"])
+        assert r["speedup"] > 0
+    limited = [r for r in ok if r["limits"] != "none"]
+    for r in limited:  # the bounds hold, and bind: the free peak was above them
+        assert r["torque_peak_N_m"] <= r["limit_N_m"] * (1 + 1e-9)
+        free = next(x for x in ok if x["limits"] == "none" and x["distribution"] == r["distribution"])
+        assert free["torque_peak_N_m"] > r["limit_N_m"]

@@ -325,7 +325,7 @@ def csv_file(ctx: BuildContext, *, file: str = "", derivatives: str = "auto",
                                 rest=rest)
 
 
-@register("auto")
+@register("auto", kind="auto")
 def auto(ctx: BuildContext, *, size: float = DEFAULT_SIZE, samples: int = 200,
          duration: float = 1.0):
     """A circle in the first two position coordinates when both can move, else 'joints'.

@@ -24,7 +24,7 @@ import numpy as np
 
 from ..errors import TrajectoryError
 from ..fileio import read_time_table
-from .base import TaskTrajectory
+from .base import TaskTrajectory, header_coordinates
 from .rotations import vector_rates_to_angular
 
 #: Relative tolerance of the derivative check (of each column's largest magnitude) [-].
@@ -169,6 +169,11 @@ def load_trajectory_file(path: str | Path, coordinates, *, derivatives: str = "a
             raise TrajectoryError(f"trajectory {path} lacks column(s) {missing}; it has {header}; "
                                   f"required: t and the task coordinates {coords} (SI units), "
                                   "optionally with v<c>, a<c> for each")
+        extra = [c for c in header_coordinates(header) if c not in coords]
+        if extra:
+            raise TrajectoryError(f"trajectory {path} has task coordinate(s) {extra} beyond the "
+                                  f"robot's {coords}: they would be ignored; remove their columns "
+                                  "or use a robot whose task includes them")
         deriv = [c for c in full[len(pos):] if c in header]
         use_full = derivatives != "spline" and len(deriv) == 2 * len(coords)
         if derivatives in ("check", "trust") and not use_full or \

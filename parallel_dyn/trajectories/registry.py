@@ -44,8 +44,9 @@ class Builder:
     """A registered builder.
 
     Attributes:
-        name: registry name; function: the builder; kind: 'task', 'joint' or 'file';
-        summary: one line; parameters: {name: Parameter}, in signature order.
+        name: registry name; function: the builder; kind: 'task', 'joint', 'auto' or 'file';
+        summary: one line; parameters: {name: Parameter}, in signature order. (kind 'auto':
+        task or joint space, the builder decides.)
     """
 
     name: str

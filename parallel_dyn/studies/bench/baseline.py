@@ -69,17 +69,20 @@ def naive_inverse_dynamics(robot, trajectory, objective: str, actuation: str, *,
         C = np.vstack(C) if C else np.zeros((0, m))
         H = np.zeros((na + m, na + m))
         g = np.zeros(na + m)
+        # the equality fixes tau from lam (S has full row rank) and lam from tau (K^T full
+        # column rank): an objective on either is positive definite on the feasible set,
+        # and ProxSuite's proximal steps handle the semi-definite H (no regularisation,
+        # which would bias the solution where the weights are small)
         if objective == "min-force":
             H[na:, na:] = C.T @ C
             g[na:] = -C.T @ F0
-            H[:na, :na] += 1e-12 * np.eye(na)  # tau is fixed by lam through the equality
         elif objective == "min-power":
             r2 = v[iv] ** 2
             H[:na, :na] = np.diag(r2 + POWER_EPS * r2.max() + POWER_FLOOR)
-            H[na:, na:] = 1e-12 * np.eye(m)
         else:  # non-redundant (unique) and min-norm
             H[:na, :na] = np.eye(na)
-            H[na:, na:] = 1e-12 * np.eye(m)
+        scale = max(float(np.abs(H).max()), 1e-300)  # ProxSuite's tolerances are absolute:
+        H, g = H / scale, g / scale                    # an objective near 1e-8 needs scaling
         qp = proxsuite.proxqp.dense.QP(na + m, nv, na if boxed else 0)
         qp.settings.eps_abs = 1e-12
         if boxed:

@@ -21,7 +21,11 @@ Figures (SI units, named with their unit in results.csv):
   rotation rows]; ``task_residual_max``: max |x(q) - x_plan| [m or rad] (task-space
   trajectories);
 - ``min_singular_value_N``: smallest singular value of N over the motion (type II
-  measure of the actuation set).
+  measure of the actuation set);
+- with ``round_trip``: ``round_trip_acceleration`` and ``round_trip_loop_forces``, the
+  relative disagreement when the torques are fed to Pinocchio's constrained forward
+  dynamics sample by sample (:func:`parallel_dyn.importers.catalog.round_trip`), an
+  independent check of the inverse dynamics.
 """
 from __future__ import annotations
 

@@ -22,6 +22,7 @@ A manifest (``schema: 1``; every key but ``robots`` optional)::
     working_mode: null              # the robot's first
     engines: []                     # replay in pinocchio and/or mujoco
     baseline: false                 # time the naive per-sample QP too
+    round_trip: false               # replay the torques in pin.forwardDynamics per sample
     repeats: 1                      # best of N for every stage timing
     workers: [1]                    # processes a run's samples are split over
 
@@ -44,7 +45,8 @@ from .robots import RobotSource, generator_problems
 
 SCHEMA = 1
 KEYS = ("schema", "name", "description", "robots", "trajectories", "samples", "distributions",
-        "actuation", "limits", "working_mode", "engines", "baseline", "repeats", "workers")
+        "actuation", "limits", "working_mode", "engines", "baseline", "round_trip", "repeats",
+        "workers")
 ENGINES = ("pinocchio", "mujoco")
 #: The keywords ``robots:`` accepts instead of a list.
 ROBOT_SETS = ("catalog", "redundant")
@@ -97,6 +99,7 @@ class Suite:
     working_mode: str | None = None
     engines: tuple = ()
     baseline: bool = False
+    round_trip: bool = False
     repeats: int = 1
     workers: list = field(default_factory=lambda: [1])
     description: str = ""
@@ -290,6 +293,9 @@ def parse_manifest(doc, *, source: str = "<manifest>", base: Path | None = None)
     baseline = doc.get("baseline", False)
     if not isinstance(baseline, bool):
         problems.append(f"'baseline' must be true or false, got {baseline!r}")
+    round_trip = doc.get("round_trip", False)
+    if not isinstance(round_trip, bool):
+        problems.append(f"'round_trip' must be true or false, got {round_trip!r}")
     repeats = doc.get("repeats", 1)
     if not (_is_int(repeats) and repeats >= 1):
         problems.append(f"'repeats' must be a whole number >= 1, got {repeats!r}")
@@ -299,7 +305,7 @@ def parse_manifest(doc, *, source: str = "<manifest>", base: Path | None = None)
     return Suite(name=name, description=desc, robots=robots, trajectories=trajs, samples=samples,
                  distributions=list(dict.fromkeys(dist)), actuation=act, limits=limits,
                  working_mode=wm, engines=tuple(dict.fromkeys(engines)), baseline=baseline,
-                 repeats=repeats, workers=workers, source=source, document=doc)
+                 round_trip=round_trip, repeats=repeats, workers=workers, source=source, document=doc)
 
 
 def load_manifest(suite: str | Path) -> Suite:

@@ -44,6 +44,7 @@ class RunSpec:
     baseline: bool = False
     repeats: int = 1
     workers: int = 1
+    round_trip: bool = False
 
     @property
     def identity(self) -> dict:
@@ -52,7 +53,7 @@ class RunSpec:
                 "distribution": self.distribution, "actuation": self.actuation,
                 "limits": self.limits.text, "working_mode": self.working_mode,
                 "engines": list(self.engines), "baseline": self.baseline,
-                "repeats": self.repeats, "workers": self.workers}
+                "round_trip": self.round_trip, "repeats": self.repeats, "workers": self.workers}
 
     @property
     def run_id(self) -> str:
@@ -134,7 +135,8 @@ def plan(suite: Suite) -> tuple[list[RunSpec], list[dict]]:
                         for workers in suite.workers:
                             spec = RunSpec(suite.name, source, text, n, objective, set_name,
                                            limits, suite.working_mode, suite.engines,
-                                           suite.baseline, suite.repeats, workers)
+                                           suite.baseline, suite.repeats, workers,
+                                           suite.round_trip)
                             problem = _problem(robot, spec)
                             if problem is None:
                                 runs.append(spec)
@@ -155,8 +157,9 @@ def _problem(robot, spec: RunSpec):
     if spec.working_mode is not None and spec.working_mode not in robot.working_modes:
         return "error", (f"robot '{robot.name}' has no working mode '{spec.working_mode}'; its "
                          f"modes: {', '.join(robot.working_modes)}")
-    if spec.workers > 1 and (spec.engines or spec.baseline or spec.limits.kind == "peak_fraction"):
-        return "error", ("replays, the baseline and peak-fraction limits need the whole "
+    if spec.workers > 1 and (spec.engines or spec.baseline or spec.round_trip or
+                             spec.limits.kind == "peak_fraction"):
+        return "error", ("replays, the baseline, the round trip and peak-fraction limits need the whole "
                          "trajectory in one process: use workers: 1")
     if spec.limits.kind == "peak_fraction" and len(robot.actuation(spec.actuation)) == robot.dof:
         return "skipped", ("peak-fraction limits on a square set: its unique torques exceed "

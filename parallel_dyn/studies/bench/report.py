@@ -40,6 +40,11 @@ def _label(r) -> str:
     return f"{r['distribution']} ({r['actuation']}{lim})"
 
 
+def _short(r) -> str:
+    """A trajectory's builder and samples, for plot labels."""
+    return f"{str(r.get('trajectory', '')).split(':')[0]} ({r.get('samples')})"
+
+
 def scaling_groups(rows) -> dict:
     """{(robot, builder, distribution, actuation, limits): {workers: [(samples, us)]}} of
     the groups run at two or more sample counts."""
@@ -81,6 +86,9 @@ def sections(suite, rows, env, *, complete: bool) -> list:
                 "loop residual [m]"]
         if replay:
             head += ["replay error, ours [m]", "replay error, MuJoCo [m]"]
+        trip = any(r.get("round_trip_acceleration") is not None for r in ok)
+        if trip:
+            head += ["forward-dynamics round trip"]
         body = []
         for r in ok:
             line = [r["robot"], r["trajectory"], r["samples"], _label(r), r["torque_peak_N_m"],
@@ -88,6 +96,9 @@ def sections(suite, rows, env, *, complete: bool) -> list:
                     r["loop_residual_max"]]
             if replay:
                 line += [r.get("replay_pinocchio_error_max"), r.get("replay_mujoco_error_max")]
+            if trip:
+                line.append(max(r.get("round_trip_acceleration") or 0.0,
+                                r.get("round_trip_loop_forces") or 0.0))
             body.append(line)
         out += [("h2", "Quality figures"), ("table", (head, body))]
         base = any(r.get("baseline_us_per_sample") is not None for r in ok)
@@ -168,15 +179,26 @@ def figures(rows) -> list[tuple[str, str]]:
     robots = list(dict.fromkeys(r["robot"] for r in ok))
     ncol = min(3, len(robots))
     nrow = -(-len(robots) // ncol)
-    fig, axes = plt.subplots(nrow, ncol, figsize=(4.8 * ncol, 3.2 * nrow), squeeze=False)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(4.8 * ncol, 3.4 * nrow), squeeze=False)
+    series = list(dict.fromkeys(_label(r) for r in ok))
+    colors = {lab: plt.cm.tab10(i % 10) for i, lab in enumerate(series)}
     for ax, robot in zip(axes.flat, robots):
         rs = [r for r in ok if r["robot"] == robot]
-        labels = [f"{_label(r)}\n{r['trajectory'][:28]}" if len({x['trajectory'] for x in rs}) > 1
-                  else _label(r) for r in rs]
-        ax.bar(range(len(rs)), [r["torque_peak_N_m"] for r in rs], color="tab:blue")
-        ax.set_xticks(range(len(rs)), labels, rotation=30, ha="right", fontsize=7)
+        trajs = list(dict.fromkeys(_short(r) for r in rs))
+        labs = [lab for lab in series if any(_label(r) == lab for r in rs)]
+        width = 0.8 / max(len(labs), 1)
+        for k, lab in enumerate(labs):
+            xs, ys = [], []
+            for i, tr in enumerate(trajs):
+                hit = [r for r in rs if _label(r) == lab and _short(r) == tr]
+                if hit:
+                    xs.append(i + (k - (len(labs) - 1) / 2) * width)
+                    ys.append(hit[0]["torque_peak_N_m"])
+            ax.bar(xs, ys, width=width, color=colors[lab], label=lab)
+        ax.set_xticks(range(len(trajs)), trajs, fontsize=7)
         ax.set_ylabel("peak |tau| [N*m]")
         ax.set_title(robot, fontsize=9)
+        ax.legend(fontsize=6)
     for ax in list(axes.flat)[len(robots):]:
         ax.set_visible(False)
     fig.tight_layout()
@@ -188,7 +210,7 @@ def figures(rows) -> list[tuple[str, str]]:
         vals = [r.get(key) or 0.0 for r in shown]
         ax.barh(range(len(shown)), vals, left=left, label=name)
         left = [a + b for a, b in zip(left, vals)]
-    ax.set_yticks(range(len(shown)), [f"{r['robot']}, {_label(r)}, {r['samples']}" for r in shown],
+    ax.set_yticks(range(len(shown)), [f"{r['robot']}, {_short(r)}, {_label(r)}" for r in shown],
                   fontsize=7)
     ax.invert_yaxis()
     ax.set_xlabel("us per sample")

@@ -159,9 +159,9 @@ def run_suite(suite: Suite, output: str | Path, *, workers: int = 1, scheduler: 
     path = folder / journal.JOURNAL
 
     def record(row):
+        done[row["run_id"]] = row  # first: an interruption during the append loses nothing,
+        outcome.executed += 1      # as the journal is rewritten from ``done`` at the end
         journal.append(path, row)
-        done[row["run_id"]] = row
-        outcome.executed += 1
         tick()
 
     complete = False

@@ -46,9 +46,9 @@ def build_trajectory(spec: RunSpec):
     tspec = parse_spec(spec.trajectory)
     kind = builder(tspec.builder).kind
     try:  # warm the reach estimate (errors are the builder's to report)
-        if kind == "task" and tspec.builder != "spiral":
+        if kind in ("task", "auto") and tspec.builder != "spiral":
             ctx.reach()
-        if kind == "joint":
+        if kind in ("joint", "auto"):
             ctx.joint_reach()
     except ParallelDynError:
         pass
@@ -62,7 +62,8 @@ def identity_row(spec: RunSpec) -> dict:
                     requested_samples=spec.samples, distribution=spec.distribution,
                     actuation=spec.actuation, limits=spec.limits.text,
                     working_mode=spec.working_mode or "", engines=",".join(spec.engines),
-                    baseline=spec.baseline, workers=spec.workers, repeats=spec.repeats)
+                    baseline=spec.baseline, round_trip=spec.round_trip, workers=spec.workers,
+                    repeats=spec.repeats)
 
 
 def model_sizes(robot, set_name: str) -> dict:
@@ -187,6 +188,11 @@ def execute_run(spec: RunSpec) -> dict:
         row.update(figures(result_stats(robot, result,
                                         task_trajectory=isinstance(traj, TaskTrajectory))))
         row.update(timing_fields(timings, len(traj.t)))
+        if spec.round_trip:
+            state["stage"] = "round_trip"
+            from ...importers.catalog import round_trip
+            rt = round_trip(robot, result.motion, result.actuated, result.tau, result.loop_forces)
+            row.update(round_trip_acceleration=rt.acceleration, round_trip_loop_forces=rt.loop_forces)
         if spec.engines:
             state["stage"] = "replay"
             _replay(robot, result, spec, row)

@@ -11,4 +11,5 @@ samples: 200
 distributions: all
 actuation: allowed
 limits: [robot]
+round_trip: true
 repeats: 1
