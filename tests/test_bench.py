@@ -228,3 +228,14 @@ def test_pipeline_equals_the_naive_per_sample_qp(tmp_path):
         assert r["torque_peak_N_m"] <= r["limit_N_m"] * (1 + 1e-9)
         free = next(x for x in ok if x["limits"] == "none" and x["distribution"] == r["distribution"])
         assert free["torque_peak_N_m"] > r["limit_N_m"]
+
+
+def test_the_worked_example_of_the_docs_is_valid():
+    """docs/bench.md's manifest parses and plans the 18 runs it announces."""
+    from parallel_dyn.studies.bench.plan import plan
+    text = (Path(__file__).resolve().parents[1] / "docs" / "bench.md").read_text()
+    block = text.split("```yaml\n", 1)[1].split("```", 1)[0]
+    suite = parse_manifest(yaml.safe_load(block), source="docs/bench.md")
+    runs, rows = plan(suite)
+    assert len(runs) == 18 and not rows
+    assert {r.robot.label for r in runs} == {"3rrr", "4rrr_platform", "long_3rrr"}
