@@ -77,8 +77,10 @@ def run_chunked(spec: RunSpec, *, scheduler: str | None = None) -> dict:
     cluster = None
     if scheduler is None:
         from dask.distributed import LocalCluster
+        # (dashboard_address=None still serves a dashboard on 8787, and warns when that
+        # port is taken: a free port keeps stderr clean)
         cluster = LocalCluster(n_workers=spec.workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=50)
+                               dashboard_address=":0", silence_logs=50)
         address = cluster.scheduler_address
     else:
         address = scheduler
