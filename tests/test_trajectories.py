@@ -246,3 +246,22 @@ def test_every_builtin_robot_follows_a_sized_circle(name):
     assert motion.q.shape == (60, robot.model.nq)
     # the task point returns to home (a closed figure) and the tracked x is the plan
     np.testing.assert_allclose(traj.x[-1], traj.x[0], atol=1e-12)
+
+
+def test_simulate_and_view_take_builders(tmp_path):
+    from tests.test_cli_and_outputs import cli
+    spec = "lissajous:samples=60,size=0.1"
+    out = tmp_path / "id"
+    r = cli("inverse-dynamics", "5bar", "--trajectory", spec, "--distribution", "non-redundant",
+            "-o", out, "--no-plots")
+    assert r.returncode == 0, r.stderr
+    r = cli("simulate", "5bar", "--torques", out / "torques.csv", "--trajectory", spec,
+            "-o", tmp_path / "sim")
+    assert r.returncode == 0, r.stderr
+    import json
+    err = json.loads((tmp_path / "sim" / "summary.json").read_text())["max_error"]
+    assert max(err.values()) < 1e-4  # the replay follows the builder's plan (60 samples)
+    (out / "joints.csv").unlink()  # the viewer must track the builder's trajectory again
+    r = cli("view", "5bar", "--motion", out, "--trajectory", spec, "--html", tmp_path / "v.html")
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "v.html").stat().st_size > 1000

@@ -36,9 +36,10 @@ def add_parser(sub):
                    help="a results folder: joints.csv (here or up to two levels above, as "
                         "'parallel-dyn paper' writes it), and optionally torques.csv and "
                         "joint_forces.csv (as 'parallel-dyn inverse-dynamics' writes them) for arrows")
-    p.add_argument("--trajectory", metavar="FILE|spiral",
+    p.add_argument("--trajectory", metavar="FILE|spiral|BUILDER",
                    help="when DIR has no joints.csv: the task trajectory CSV that produced it, "
-                        "or 'spiral' for the reference spiral; it is tracked again")
+                        "'spiral' for the reference spiral, or the builder that produced it "
+                        "(e.g. circle:size=0.2, docs/trajectories.md); it is tracked again")
     p.add_argument("--html", metavar="FILE", help="write a self-contained HTML file instead of "
                                                   "starting a live viewer")
     p.add_argument("--force", action="store_true",

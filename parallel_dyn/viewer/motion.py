@@ -298,11 +298,18 @@ def load_motion(robot: ParallelRobot, folder: str | Path, *, trajectory: str | P
                     "--trajectory FILE.csv, or --trajectory spiral for the reference spiral")
             from ..errors import TrajectoryError
             try:
-                traj = load_trajectory_csv(files.trajectory, robot=robot)
+                if Path(files.trajectory).is_file():
+                    traj = load_trajectory_csv(files.trajectory, robot=robot)
+                else:  # a trajectory builder, e.g. circle:size=0.2 (docs/trajectories.md)
+                    from ..kinematics.motions import resolve_trajectory
+                    traj = resolve_trajectory(robot, str(files.trajectory))
             except TrajectoryError as exc:
                 raise ViewerError(str(exc)) from None
         t = traj.t
-        if progress is None:
+        from ..kinematics.solvers import KinematicTrajectory
+        if isinstance(traj, KinematicTrajectory):  # a joint-space builder: already solved
+            q = traj.q
+        elif progress is None:
             q = track(robot, traj).q
         else:
             with progress("tracking the trajectory", len(t)) as advance:
