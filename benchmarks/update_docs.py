@@ -28,8 +28,10 @@ def environment_line() -> str:
     env = environment()
     pk, git = env["packages"], env["git"]
     commit = (git["commit"] or "unknown")[:12] + (" + uncommitted changes" if git["dirty"] else "")
+    load = env.get("load_average_1_5_15_min")
+    busy = f", load average {load[0]:.1f} when the suites ended" if load else ""
     return (f"Measured {env['time'][:10]} on {env['cpu']} ({env['cores_available']} cores "
-            f"available, shared with other work), Python {env['python']}, pin {pk['pin']}, "
+            f"available, shared with other work{busy}), Python {env['python']}, pin {pk['pin']}, "
             f"proxsuite {pk['proxsuite']}, commit {commit}.")
 
 

@@ -49,7 +49,8 @@ def git_state(folder: Path) -> dict:
 
 
 def environment() -> dict:
-    """Package versions, Python, CPU, cores, memory, git commit, time (JSON-ready)."""
+    """Package versions, Python, CPU, cores, memory, load average, git commit, time
+    (JSON-ready)."""
     from ... import __version__
     versions = {}
     for name in PACKAGES:
@@ -70,6 +71,8 @@ def environment() -> dict:
         "cores_available": cores,
         "cores_total": os.cpu_count(),
         "memory_gb": _memory_gb(),
+        # what else ran: timings on a loaded machine measure the contention too
+        "load_average_1_5_15_min": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
         "packages": versions,
         "time": datetime.now(timezone.utc).isoformat(timespec="seconds"),
     }

@@ -72,7 +72,9 @@ def sections(suite, rows, env, *, complete: bool) -> list:
     out.append(("p", f"{env.get('cpu')} ({env.get('cores_available')} cores available), Python "
                      f"{env.get('python')}, pin {pk.get('pin')}, proxsuite {pk.get('proxsuite')}, "
                      f"mujoco {pk.get('mujoco')}; parallel_dyn {env.get('parallel_dyn')} at commit "
-                     f"{commit}; {env.get('time')}."))
+                     f"{commit}; {env.get('time')}" + (
+                         f"; load average {env['load_average_1_5_15_min'][0]:.1f} at the end"
+                         if env.get("load_average_1_5_15_min") else "") + "."))
     out.append(("p", f"{len(rows)} runs: {c['ok']} ok, {c['error']} failed, {c['unsupported']} "
                      f"unsupported, {c['skipped']} skipped." +
                 ("" if complete else " INCOMPLETE: the suite was interrupted; rerun it into the "

@@ -264,6 +264,9 @@ def merge_chunks(spec: RunSpec, parts: list[dict], wall_s: float) -> dict:
     # per stage, the slowest chunk (the critical path); the total is the wall clock
     timings = {s: max((p["seconds"][s] or 0.0) for p in parts) for s in STAGES}
     timings["trajectory"] = max(p["trajectory_seconds"] for p in parts)
+    if parts[0]["kind"] == "joint":  # the joint motion is the kinematics
+        timings["kinematics"] = None
+        timings["joint_motion"], timings["trajectory"] = timings["trajectory"], None
     row.update(timing_fields(timings, n))
     row["chunks_us_per_sample"] = row["total_us_per_sample"]
     row["total_us_per_sample"] = 1e6 * wall_s / n
