@@ -29,10 +29,13 @@ from __future__ import annotations
 import argparse
 import json
 import platform
+
 import numpy as np
 
 from parallel_dyn.importers.native import load_robot
-from parallel_dyn.simulation.engine import ClosedLoopSimulator, TorqueTable, simulate
+from parallel_dyn.simulation.engine import ClosedLoopSimulator
+from parallel_dyn.simulation.simulate import simulate
+from parallel_dyn.simulation.torques import TorqueTable
 from parallel_dyn.studies.bench.stages import best_of
 from parallel_dyn.dynamics.pipeline import inverse_dynamics
 from parallel_dyn.trajectories.base import reference_spiral
