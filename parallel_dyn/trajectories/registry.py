@@ -106,7 +106,6 @@ def register(name: str, *, kind: str = "task") -> Callable:
 
 def builder(name: str) -> Builder:
     """The builder of a name; raises UnknownNameError listing the valid ones."""
-    from . import builders  # noqa: F401 - fills the registry
     if name not in BUILDERS:
         raise UnknownNameError("trajectory builder", name, BUILDERS)
     return BUILDERS[name]
@@ -114,7 +113,6 @@ def builder(name: str) -> Builder:
 
 def builder_names() -> list[str]:
     """Registered builder names, sorted."""
-    from . import builders  # noqa: F401
     return sorted(BUILDERS)
 
 
@@ -177,7 +175,6 @@ def coerce(value, hint):
 
 def parameter_problems(name: str, params: dict) -> list[str]:
     """Every problem of a builder name and its parameters (empty when valid)."""
-    from . import builders  # noqa: F401
     if name not in BUILDERS:
         return [f"unknown trajectory builder '{name}'; valid: {', '.join(sorted(BUILDERS))}"]
     b = BUILDERS[name]

@@ -51,7 +51,7 @@ def git_state(folder: Path) -> dict:
 def environment() -> dict:
     """Package versions, Python, CPU, cores, memory, load average, git commit, time
     (JSON-ready)."""
-    from ... import __version__
+    from ...version import __version__
     versions = {}
     for name in PACKAGES:
         try:
