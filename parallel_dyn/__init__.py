@@ -20,8 +20,7 @@ from __future__ import annotations
 import importlib
 
 from .errors import ParallelDynError
-
-__version__ = "0.1.0"
+from .version import __version__
 
 #: Public name -> the module that defines it (imported on first access).
 _EXPORTS = {
@@ -42,8 +41,8 @@ _EXPORTS = {
     "InverseDynamicsResult": "parallel_dyn.dynamics.pipeline",
     "OBJECTIVES": "parallel_dyn.dynamics.distribution",
     # simulation and verification
-    "simulate": "parallel_dyn.simulation.engine",
-    "SimulationResult": "parallel_dyn.simulation.engine",
+    "simulate": "parallel_dyn.simulation.simulate",
+    "SimulationResult": "parallel_dyn.simulation.results",
     "verify": "parallel_dyn.studies.verify",
     "VerificationReport": "parallel_dyn.studies.verify",
     "VerificationTargets": "parallel_dyn.studies.verify",

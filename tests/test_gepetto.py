@@ -25,7 +25,8 @@ from parallel_dyn.errors import AssemblyError, RobotDescriptionError
 from parallel_dyn.importers import load_entry
 from parallel_dyn.importers.catalog import thirdparty_dir, thirdparty_hint
 from parallel_dyn.importers.cuts import cut_residual
-from parallel_dyn.importers.gepetto import SubspaceClosure, load_gepetto, substitute_joints
+from parallel_dyn.importers.gepetto import load_gepetto, substitute_joints
+from parallel_dyn.model.closures import SubspaceClosure
 from parallel_dyn.importers.reduction import ModelWarning
 from parallel_dyn.studies.checks import actuated_motion, jacobian_errors, round_trip
 from parallel_dyn.kinematics.solvers import loop_residual

@@ -16,10 +16,10 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import AssemblyError
+from ..model.closures import SubspaceClosure
 from ..model.frames import FrameSampler
 from ..model.robot import ParallelRobot
 from ..tolerances import ASSEMBLY_TOL  # on the full cut error [m, rad]
-from .gepetto import SubspaceClosure
 
 
 @dataclass(frozen=True)

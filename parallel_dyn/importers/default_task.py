@@ -15,9 +15,9 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import RobotDescriptionError, choices_text
+from ..model.closures import SubspaceClosure, SubspaceConstraints
 from ..model.frames import FrameSampler
-from ..model.tasks import TASK_COORDINATES, TaskMap
-from .gepetto import MultiFrameTask, SubspaceClosure, SubspaceConstraints
+from ..model.tasks import TASK_COORDINATES, MultiFrameTask, TaskMap
 
 
 def _list_of(value, kind):

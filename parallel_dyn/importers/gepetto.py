@@ -23,18 +23,16 @@ from __future__ import annotations
 import io
 import warnings
 from contextlib import redirect_stderr
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
-from ..model.closures import LoopClosure, LoopConstraints
 from ..errors import RobotDescriptionError, choices_text
-from ..model.frames import FrameBatch, log3_batch
 from ..model.robot import ParallelRobot
-from ..model.tasks import TaskMap
+from .cuts import Cut
 from .native import build_tree_model, read_yaml
+from .reduction import ImportedModel, ModelWarning, build_reduced_robot
 
 #: Gepetto cut types and the full closure they declare.
 GEPETTO_TYPES = {"3d": "point", "3D": "point", "6d": "frame", "6D": "frame"}
@@ -42,176 +40,6 @@ GEPETTO_TYPES = {"3d": "point", "3D": "point", "6d": "frame", "6D": "frame"}
 JOINT_SUBSTITUTIONS = ("SPHERICAL", "FIXED", "CARDAN")
 _GEPETTO_KEYS = ("closed_loop", "type", "name_mot", "joint_name", "joint_type")
 _OUR_KEYS = ("end_effector", "gravity", "name", "description", "source", "license")
-
-
-# -- the subspace closure ------------------------------------------------------------------
-
-@dataclass
-class SubspaceClosure(LoopClosure):
-    """The independent rows of a point or weld closure, in frame A's axes.
-
-    Rows ``phi = E^T e`` with ``e = R_a^T (p_b - p_a)`` (``parent_kind`` 'point',
-    E shape (3, r)) or ``e = [R_a^T (p_b - p_a); log3(R_a^T R_b)]`` ('frame',
-    E shape (6, r)); E has orthonormal columns fixed in frame A's axes.
-
-    Exactness: phi and K are exact at every configuration; the drift gamma is
-    exact on the constraint manifold for admissible velocities (K v = 0), where
-    it is used (like the core 'frame' closure). The loop applies the wrench
-    ``W lam`` on body a at frame A's origin, ``W = -[R_a E_lin; R_a E_rot]``.
-
-    Attributes:
-        basis: E (see above); parent_kind: 'point' or 'frame'.
-    """
-
-    basis: np.ndarray | None = None
-    parent_kind: str = "frame"
-
-    def __post_init__(self) -> None:
-        if self.parent_kind not in ("point", "frame"):
-            raise ValueError(f"parent_kind must be 'point' or 'frame', got {self.parent_kind!r}")
-        dim = 3 if self.parent_kind == "point" else 6
-        E = np.asarray(self.basis, float)
-        if E.ndim != 2 or E.shape[0] != dim or E.shape[1] < 1:
-            raise ValueError(f"basis must have shape ({dim}, r >= 1), got {E.shape}")
-        self.basis = E
-        self.rows = E.shape[1]
-        self._E = None
-        self._sampler = None
-
-    @property
-    def sampler(self):
-        """The sampler of this closure's two frames (rotations needed)."""
-        if self._sampler is None:
-            from ..model.frames import FrameSampler
-            self._sampler = FrameSampler([self.frame_a_id, self.frame_b_id], rotations=True,
-                                         angular_velocity=False)
-        return self._sampler
-
-    def _parts(self, fb: FrameBatch):
-        pa, pb = fb.col("p", self.frame_a_id), fb.col("p", self.frame_b_id)
-        Ra, Rb = fb.col("R", self.frame_a_id), fb.col("R", self.frame_b_id)
-        return pa, pb, Ra, Rb
-
-    def error_batch(self, fb: FrameBatch) -> np.ndarray:
-        """The full cut error e, shape (n, 3) or (n, 6) [m, rad]."""
-        pa, pb, Ra, Rb = self._parts(fb)
-        lin = np.einsum("nji,nj->ni", Ra, pb - pa)
-        if self.parent_kind == "point":
-            return lin
-        return np.concatenate([lin, log3_batch(np.swapaxes(Ra, 1, 2) @ Rb)], axis=1)
-
-    def residual_batch(self, fb: FrameBatch) -> np.ndarray:
-        """phi, shape (n, rows)."""
-        return self.error_batch(fb) @ self.basis
-
-    def error_jacobian_batch(self, fb: FrameBatch) -> np.ndarray:
-        """de/dq (exact), shape (n, 3 or 6, nv)."""
-        pa, pb, Ra, Rb = self._parts(fb)
-        Ja, Jb = fb.col("J", self.frame_a_id), fb.col("J", self.frame_b_id)
-        d = pb - pa
-        # d/dt R_a^T d = R_a^T (d_dot + d x w_a)
-        lin = Jb[:, :3] - Ja[:, :3] + np.cross(d[:, :, None], Ja[:, 3:], axis=1)
-        lin = np.einsum("nji,njx->nix", Ra, lin)
-        if self.parent_kind == "point":
-            return lin
-        Rrel = np.swapaxes(Ra, 1, 2) @ Rb
-        Jl = np.array([pin.Jlog3(R) for R in Rrel]).reshape(len(Rrel), 3, 3)
-        rot = Jl @ np.swapaxes(Rb, 1, 2) @ (Jb[:, 3:] - Ja[:, 3:])
-        return np.concatenate([lin, rot], axis=1)
-
-    def jacobian_batch(self, fb: FrameBatch) -> np.ndarray:
-        """K, shape (n, rows, nv)."""
-        return np.einsum("ir,nix->nrx", self.basis, self.error_jacobian_batch(fb))
-
-    def drift_batch(self, fb: FrameBatch) -> np.ndarray:
-        """gamma, shape (n, rows): on the manifold (d = 0, R_a = R_b, K v = 0)."""
-        pa, pb, Ra, Rb = self._parts(fb)
-        dacc = fb.col("acc", self.frame_b_id) - fb.col("acc", self.frame_a_id)
-        lin = np.einsum("nji,nj->ni", Ra, dacc[:, :3])
-        if self.parent_kind == "point":
-            return lin @ self.basis
-        rot = np.einsum("nji,nj->ni", Rb, dacc[:, 3:])
-        return np.concatenate([lin, rot], axis=1) @ self.basis
-
-    def wrench_map_batch(self, fb: FrameBatch) -> np.ndarray:
-        """W, shape (n, 6, rows): lam -> (force, torque about frame A's origin) on body a."""
-        Ra = fb.col("R", self.frame_a_id)
-        n, r = Ra.shape[0], self.rows
-        W = np.zeros((n, 6, r))
-        W[:, :3] = -Ra @ self.basis[:3]
-        if self.parent_kind == "frame":
-            W[:, 3:] = -Ra @ self.basis[3:]
-        return W
-
-    def residual(self, data: pin.Data) -> np.ndarray:
-        """phi(q), shape (rows,); needs frame placements of the current q."""
-        return self.residual_batch(self.sampler.from_data(None, data))[0]
-
-    def jacobian(self, model: pin.Model, data: pin.Data) -> np.ndarray:
-        """K, shape (rows, nv); needs computeJointJacobians and frame placements."""
-        return self.jacobian_batch(self.sampler.from_data(model, data, jacobians=True))[0]
-
-    def drift(self, model: pin.Model, data: pin.Data) -> np.ndarray:
-        """gamma, shape (rows,); needs forwardKinematics(q, v, 0) and placements."""
-        return self.drift_batch(self.sampler.from_data(model, data, accelerations=True))[0]
-
-
-class SubspaceConstraints(LoopConstraints):
-    """LoopConstraints whose closures need frame rotations (subspace closures).
-
-    Args:
-        extra_frames: frame ids the robot's batches must also read (those of a
-            :class:`MultiFrameTask` beyond its first frame).
-    """
-
-    def __init__(self, closures: list[LoopClosure], extra_frames=()):
-        super().__init__(closures)
-        self.rotational = True
-        self.frame_ids = self.frame_ids + [int(f) for f in extra_frames]
-
-
-class MultiFrameTask(TaskMap):
-    """Task coordinates taken from several frames (e.g. both feet of a biped).
-
-    Coordinates are named ``<frame>.<c>`` with c in x, y, z, rx, ry, rz (same
-    meaning as :class:`~parallel_dyn.model.tasks.TaskMap`, frame by frame).
-
-    Args:
-        parts: [(frame name, frame id, [coordinates])], at least one.
-    """
-
-    def __init__(self, parts):
-        self.parts = [(n, int(i), list(c)) for n, i, c in parts]
-        name, fid, coords = self.parts[0]
-        super().__init__(name, fid, coords)
-        self.maps = [TaskMap(n, i, c) for n, i, c in self.parts]
-        self.coordinates = [f"{n}.{c}" for n, _, cs in self.parts for c in cs]
-        self.size = len(self.coordinates)
-        self._has_rot = any(m.needs_rotation for m in self.maps)
-        self.frame_ids = [i for _, i, _ in self.parts]
-
-    def value_batch(self, fb: FrameBatch) -> np.ndarray:
-        return np.concatenate([m.value_batch(fb) for m in self.maps], axis=1)
-
-    def error_batch(self, fb: FrameBatch, target: np.ndarray) -> np.ndarray:
-        cuts = np.cumsum([0] + [m.size for m in self.maps])
-        return np.concatenate([m.error_batch(fb, target[:, a:b])
-                               for m, a, b in zip(self.maps, cuts[:-1], cuts[1:])], axis=1)
-
-    def jacobian_batch(self, fb: FrameBatch) -> np.ndarray:
-        return np.concatenate([m.jacobian_batch(fb) for m in self.maps], axis=1)
-
-    def drift_batch(self, fb: FrameBatch) -> np.ndarray:
-        return np.concatenate([m.drift_batch(fb) for m in self.maps], axis=1)
-
-    def value(self, data: pin.Data) -> np.ndarray:
-        return np.concatenate([m.value(data) for m in self.maps])
-
-    def jacobian(self, model: pin.Model, data: pin.Data) -> np.ndarray:
-        return np.vstack([m.jacobian(model, data) for m in self.maps])
-
-    def drift(self, model: pin.Model, data: pin.Data) -> np.ndarray:
-        return np.concatenate([m.drift(model, data) for m in self.maps])
 
 
 # -- joint substitutions of the Gepetto format ----------------------------------------------
@@ -293,7 +121,6 @@ def parse_gepetto_spec(spec: dict, model: pin.Model, source: str) -> tuple[dict,
         problems.append(f"'type' must be a list with one entry per closed_loop pair "
                         f"({len(pairs)}), got {types!r}")
         types = ["6d"] * len(pairs)
-    from .cuts import Cut  # at function level while SubspaceClosure is defined here
     cuts = []
     for k, ((fa, fb), t) in enumerate(zip(pairs, types)):
         where = f"closed_loop[{k}] ({fa}, {fb})"
@@ -351,7 +178,6 @@ def parse_gepetto_spec(spec: dict, model: pin.Model, source: str) -> tuple[dict,
 
 def load_visuals(model: pin.Model, urdf: Path, package_dirs) -> object | None:
     """The URDF's visual GeometryModel, or None with a ModelWarning (missing meshes...)."""
-    from .reduction import ModelWarning  # see parse_gepetto_spec
     err = io.StringIO()
     try:
         with redirect_stderr(err):
@@ -380,7 +206,6 @@ def load_gepetto(folder: str | Path, spec: dict | None = None) -> ParallelRobot:
         RobotDescriptionError: every problem of the description.
         AssemblyError: the cuts cannot be closed from the neutral pose.
     """
-    from .reduction import ImportedModel, build_reduced_robot  # see parse_gepetto_spec
     folder = Path(folder)
     spec = read_yaml(folder / "robot.yaml") if spec is None else spec
     urdf = folder / "robot.urdf"
@@ -410,6 +235,5 @@ def load_gepetto(folder: str | Path, spec: dict | None = None) -> ParallelRobot:
               "format": "gepetto"})
 
 
-__all__ = ["GEPETTO_TYPES", "JOINT_SUBSTITUTIONS", "MultiFrameTask", "SubspaceClosure",
-           "SubspaceConstraints", "load_gepetto", "load_visuals", "parse_gepetto_spec",
-           "substitute_joints"]
+__all__ = ["GEPETTO_TYPES", "JOINT_SUBSTITUTIONS", "ModelWarning", "load_gepetto",
+           "load_visuals", "parse_gepetto_spec", "substitute_joints"]

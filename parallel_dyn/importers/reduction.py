@@ -42,11 +42,11 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import RobotDescriptionError
+from ..model.closures import SubspaceClosure, SubspaceConstraints
 from ..model.robot import ParallelRobot, WorkingMode
 from ..tolerances import RANK_TOL, STRUCTURAL_TOL
 from .cuts import Cut, full_closures, assemble_cuts, cut_errors
 from .default_task import choose_task, parse_end_effector
-from .gepetto import SubspaceClosure, SubspaceConstraints
 from .native import check_mobility
 from .surgery import revolute_axis, merge_spherical_triples, spherical_to_universal
 
