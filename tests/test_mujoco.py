@@ -82,13 +82,14 @@ def test_export_refuses_what_it_cannot_represent(tmp_path):
     robot = load_robot("5bar")
     c = robot.loops.closures[0]
     # a plane the tree does not keep the tips in: a connect would over-constrain it
-    robot.loops = LoopConstraints([dataclasses.replace(c, normal=np.array([1.0, 0.0, 0.0]))])
+    robot = dataclasses.replace(robot, loops=LoopConstraints(
+        [dataclasses.replace(c, normal=np.array([1.0, 0.0, 0.0]))]))
     with pytest.raises(ExportError, match="planar_point closure 'C'"):
         export_mjcf(robot)
     # a closure type with no MuJoCo equivalent says why (the closure's own reason)
-    robot.loops = LoopConstraints([make_closure("subspace", robot.model, name="S",
-                                                frame_a=c.frame_a, frame_b=c.frame_b,
-                                                basis=np.eye(3)[:, :2], parent_kind="point")])
+    robot = dataclasses.replace(robot, loops=LoopConstraints([make_closure(
+        "subspace", robot.model, name="S", frame_a=c.frame_a, frame_b=c.frame_b,
+        basis=np.eye(3)[:, :2], parent_kind="point")]))
     with pytest.raises(ExportError, match="closure 'S' of type subspace: MuJoCo cannot express"):
         export_mjcf(robot)
 

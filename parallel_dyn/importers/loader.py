@@ -114,9 +114,10 @@ def load_entry(name: str | CatalogEntry) -> ParallelRobot:
     e = find_entry(name) if isinstance(name, str) else name
     robot = load_folder(e.folder)
     if e.name.startswith(GEPETTO_PREFIX):
-        robot.name = e.name
-        robot.meta["source"] = robot.meta.get("source") or GEPETTO_SOURCE
-        robot.meta["license"] = robot.meta.get("license") or GEPETTO_LICENSE
+        import dataclasses
+        robot = dataclasses.replace(robot, name=e.name, meta={
+            **robot.meta, "source": robot.meta.get("source") or GEPETTO_SOURCE,
+            "license": robot.meta.get("license") or GEPETTO_LICENSE})
     return robot
 
 

@@ -386,12 +386,22 @@ def _analytic_problems(an: dict, joints: list[str]) -> list[str]:
 
 
 def check_mobility(robot: ParallelRobot) -> list[str]:
-    """Problems of mobility and actuation, found at every assembled working mode.
+    """Problems of mobility and actuation, found at every assembled working mode."""
+    return assemble_working_modes(robot)[1]
 
-    Each working mode's guess is replaced by its assembled configuration.
+
+def assemble_working_modes(robot: ParallelRobot) -> tuple[ParallelRobot, list[str]]:
+    """Assemble every working mode and check mobility and actuation there.
+
+    Returns:
+        (the robot with each working mode's guess replaced by its assembled
+        configuration — a new robot, the argument is unchanged —, the problems found).
     """
+    import dataclasses
+
     from ..kinematics.solvers import assemble, constraint_jacobian, solve_task
     problems = []
+    modes = dict(robot.working_modes)
     for mode in robot.working_modes.values():
         try:
             if mode.task is not None:
@@ -417,8 +427,9 @@ def check_mobility(robot: ParallelRobot) -> list[str]:
             if len(js) < mobility:
                 problems.append(f"actuation set '{sname}' has {len(js)} actuators, fewer than the "
                                 f"mobility {mobility}: the mechanism cannot be driven")
-        robot.working_modes[mode.name] = type(mode)(mode.name, q, mode.task)
-    return list(dict.fromkeys(problems))  # the same finding at several modes, once
+        modes[mode.name] = type(mode)(mode.name, q, mode.task)
+    # the same finding at several modes, once
+    return dataclasses.replace(robot, working_modes=modes), list(dict.fromkeys(problems))
 
 
 def check_robot(name_or_path: str | Path) -> list[str]:
@@ -465,7 +476,7 @@ def load_robot(name_or_path: str | Path) -> ParallelRobot:
         analytic_ik=parts["analytic_ik"], folder=folder,
         meta={k: spec.get(k, "") for k in ("description", "source", "license")},
     )
-    problems = check_mobility(robot)
+    robot, problems = assemble_working_modes(robot)
     if problems:
         raise RobotDescriptionError(str(folder), problems)
     return robot

@@ -33,6 +33,8 @@ Everything reported on the way is kept in ``robot.meta['reduction']``.
 """
 from __future__ import annotations
 
+import dataclasses
+
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -47,7 +49,7 @@ from ..model.robot import ParallelRobot, WorkingMode
 from ..tolerances import RANK_TOL, STRUCTURAL_TOL
 from .cuts import Cut, full_closures, assemble_cuts, cut_errors
 from .default_task import choose_task, parse_end_effector
-from .native import check_mobility
+from .native import assemble_working_modes
 from .surgery import revolute_axis, merge_spherical_triples, spherical_to_universal
 
 # RANK_TOL: relative singular-value threshold for rank decisions at one configuration;
@@ -314,7 +316,7 @@ def finish_reduced_robot(robot: ParallelRobot, red: Reduction, cuts: list[Cut],
     Raises:
         RobotDescriptionError: every mobility or actuation problem found.
     """
-    robot.meta["reduction"] = {
+    reduction = {
         "rows_kept": red.ranks, "locked_joints": red.locked,
         "idle_levers_m_per_rad": red.idle_levers,
         "spherical_joints": red.report["spherical_joints"],
@@ -323,7 +325,8 @@ def finish_reduced_robot(robot: ParallelRobot, red: Reduction, cuts: list[Cut],
         "free_axes": red.report["free_axes"],
         "assembly_residual": red.residual,
         "cuts": [(c.name, c.frame_a, c.frame_b, c.kind) for c in cuts]}
-    problems = check_mobility(robot)
+    robot = dataclasses.replace(robot, meta={**robot.meta, "reduction": reduction})
+    robot, problems = assemble_working_modes(robot)
     if problems:
         raise RobotDescriptionError(str(source), problems)
     return robot

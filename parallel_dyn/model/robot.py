@@ -1,8 +1,19 @@
-"""The ParallelRobot: an open-tree Pinocchio model plus its loop closures."""
+"""The ParallelRobot: an open-tree Pinocchio model plus its loop closures.
+
+A loaded robot is immutable and may be shared by threads: its fields cannot be
+reassigned (``dataclasses.replace`` makes a changed copy) and its dictionaries are
+read-only views. The Pinocchio ``Data`` that the computations write into is not part
+of the robot's state: ``robot.data`` is a workspace of the calling thread, created on
+first use, so two threads never write into the same ``Data`` (the pattern of pink's
+``Configuration``: the model apart from what it is evaluated at). ``robot.model``
+is a ``pin.Model``, which Python cannot freeze: treat it as read-only.
+"""
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import threading
+from dataclasses import dataclass, field, fields
 from pathlib import Path
+from types import MappingProxyType
 
 import numpy as np
 import pinocchio as pin
@@ -26,7 +37,11 @@ class WorkingMode:
     task: np.ndarray | None = None
 
 
-@dataclass
+#: Fields held as read-only mappings (given as dicts, exposed as MappingProxyType).
+_MAPPINGS = ("actuation_sets", "working_modes", "limits", "meta")
+
+
+@dataclass(frozen=True, eq=False)
 class ParallelRobot:
     """A parallel mechanism: open tree, loop closures, actuation and end effector.
 
@@ -55,20 +70,38 @@ class ParallelRobot:
     visual_model: object | None = None
 
     def __post_init__(self) -> None:
-        self.data = self.model.createData()
-        self._sampler = None
+        for name in _MAPPINGS:
+            object.__setattr__(self, name, MappingProxyType(dict(getattr(self, name))))
+        object.__setattr__(self, "_local", threading.local())
+        from .frames import FrameSampler
+        object.__setattr__(self, "frame_sampler", FrameSampler(
+            self.loops.frame_ids + [self.task.frame_id],
+            rotations=self.loops.rotational or self.task.needs_rotation,
+            angular_velocity=self.loops.needs_angular_velocity,
+            linear_velocity=self.loops.needs_linear_velocity))
 
     @property
-    def frame_sampler(self):
-        """FrameSampler of every frame the loops and the task read."""
-        if self._sampler is None:
-            from .frames import FrameSampler
-            self._sampler = FrameSampler(
-                self.loops.frame_ids + [self.task.frame_id],
-                rotations=self.loops.rotational or self.task.needs_rotation,
-                angular_velocity=self.loops.needs_angular_velocity,
-                linear_velocity=self.loops.needs_linear_velocity)
-        return self._sampler
+    def data(self) -> pin.Data:
+        """The calling thread's Pinocchio workspace for ``model`` (created on first use).
+
+        Computations write their intermediate results here; each thread has its own.
+        """
+        data = getattr(self._local, "data", None)
+        if data is None:
+            data = self.model.createData()
+            self._local.data = data
+        return data
+
+    def new_data(self) -> pin.Data:
+        """A fresh Pinocchio workspace for ``model``, owned by the caller."""
+        return self.model.createData()
+
+    def __reduce__(self):
+        """Pickle the fields only (the per-thread workspaces are not state)."""
+        values = {f.name: getattr(self, f.name) for f in fields(self)}
+        for name in _MAPPINGS:
+            values[name] = dict(values[name])
+        return (_rebuild, (type(self), values))
 
     # -- names and indices ------------------------------------------------------------
     @property
@@ -147,3 +180,8 @@ class ParallelRobot:
             "source": self.meta.get("source", ""),
             "license": self.meta.get("license", ""),
         }
+
+
+def _rebuild(cls, values: dict) -> "ParallelRobot":
+    """Unpickle a robot (see :meth:`ParallelRobot.__reduce__`)."""
+    return cls(**values)

@@ -144,10 +144,8 @@ def _load(source: RobotSource):
                 from ...errors import RobotDescriptionError
                 raise RobotDescriptionError(source.label, [f"the generator's parameters do not "
                                                            f"assemble: {exc}"]) from None
-            robot = load_robot(path)
-            robot.name = source.label
-            return robot
+            return dataclasses.replace(load_robot(path), name=source.label)
         robot = load_robot(source.ref)
         if source.kind == "folder":
-            robot.name = source.label
+            robot = dataclasses.replace(robot, name=source.label)
         return robot
