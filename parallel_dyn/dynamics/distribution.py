@@ -48,11 +48,12 @@ import proxsuite
 
 from ..errors import DistributionError, InfeasibleLimitsError
 from .inverse import ClosedLoopDynamics, check_solvable
+from .objectives import OBJECTIVE_TYPES, POWER_EPS, POWER_FLOOR, get_objective, passive_force_map
 
-OBJECTIVES = ("non-redundant", "min-force", "min-power", "min-norm")
-#: Relative and absolute regularisation of the minimum-power weights [-, (rad/s)^2].
-POWER_EPS = 1e-6
-POWER_FLOOR = 1e-12
+#: The registered objectives' names (:mod:`.objectives` is where one is added).
+OBJECTIVES = tuple(OBJECTIVE_TYPES)
+__all__ = ["OBJECTIVES", "POWER_EPS", "POWER_FLOOR", "DistributionProblem",
+           "DistributionSolution", "passive_force_map", "build_problem", "solve", "distribute"]
 
 
 @dataclass
@@ -113,14 +114,6 @@ class DistributionSolution:
     iterations: np.ndarray
 
 
-def passive_force_map(dyn: ClosedLoopDynamics, joints) -> tuple[np.ndarray, np.ndarray]:
-    """(F0, D): stacked reaction forces F = F0 + D tau at the joints, shapes (n, 3k), (n, 3k, n_act)."""
-    idx = [dyn.joint_index(j) for j in joints]
-    F0 = dyn.w0[:, idx, :3].reshape(len(dyn.t), -1)
-    D = dyn.W[:, idx, :3, :].reshape(len(dyn.t), -1, len(dyn.actuated))
-    return F0, D
-
-
 def build_problem(dyn: ClosedLoopDynamics, objective: str, *, passive_joints=(),
                   limits: dict[str, tuple[float, float]] | None = None) -> DistributionProblem:
     """Build the distribution QPs of every sample.
@@ -135,33 +128,13 @@ def build_problem(dyn: ClosedLoopDynamics, objective: str, *, passive_joints=(),
         or ``min-force`` without passive joints.
         SingularityError: a sample at a type II singularity of the set.
     """
-    if objective not in OBJECTIVES:
-        raise DistributionError(f"unknown distribution objective '{objective}'; valid: "
-                                f"{', '.join(OBJECTIVES)}")
+    spec = get_objective(objective)
     n, dof, na = dyn.N.shape
-    if objective == "non-redundant" and na != dof:
-        raise DistributionError(f"'non-redundant' needs as many actuators as DOF ({dof}); the "
+    if spec.square_only and na != dof:
+        raise DistributionError(f"'{objective}' needs as many actuators as DOF ({dof}); the "
                                 f"set {list(dyn.actuated)} has {na}")
     check_solvable(dyn)
-    reg: dict = {}
-    if objective in ("non-redundant", "min-norm"):
-        H = np.broadcast_to(np.eye(na), (n, na, na)).copy()
-        g = np.zeros((n, na))
-    elif objective == "min-force":
-        if not passive_joints:
-            raise DistributionError("'min-force' needs at least one passive joint")
-        F0, D = passive_force_map(dyn, passive_joints)
-        H = np.einsum("kia,kib->kab", D, D)
-        g = np.einsum("kia,ki->ka", D, F0)
-        reg = {"passive_joints": list(passive_joints)}
-    else:
-        rate2 = dyn.actuated_rates**2
-        w = rate2 + POWER_EPS * rate2.max(axis=1, keepdims=True) + POWER_FLOOR
-        H = np.einsum("ka,ab->kab", w, np.eye(na))
-        g = np.zeros((n, na))
-        reg = {"weights": "alphadot_i^2 + eps*max_j alphadot_j^2 + floor",
-               "eps": POWER_EPS, "floor_rad2_per_s2": POWER_FLOOR,
-               "samples_at_rest": int(np.sum(rate2.max(axis=1) == 0.0))}
+    H, g, reg = spec.cost(dyn, tuple(passive_joints))
     lower = upper = None
     if limits:
         lower = np.full(na, -np.inf)

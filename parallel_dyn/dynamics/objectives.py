@@ -1,0 +1,109 @@
+"""Distribution objectives: a registry of quadratic costs on the actuator torques.
+
+An objective turns the inverse-dynamics terms of a trajectory into the cost
+``1/2 tau^T H tau + g^T tau`` of every sample (see :mod:`.distribution`). Adding one
+is one function here decorated with ``@objective("name")`` (or in a module imported
+below): it receives the :class:`~parallel_dyn.dynamics.inverse.ClosedLoopDynamics`
+and the passive joints, and returns ``(H, g, regularisation)`` with shapes
+(n, n_act, n_act), (n, n_act) and a JSON-able dict reported with the solution.
+"""
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import DistributionError
+from .inverse import ClosedLoopDynamics
+
+#: Relative and absolute regularisation of the minimum-power weights [-, (rad/s)^2].
+POWER_EPS = 1e-6
+POWER_FLOOR = 1e-12
+
+
+@dataclass(frozen=True)
+class Objective:
+    """A registered objective.
+
+    Attributes:
+        name: its name on the command line and in results;
+        cost: ``cost(dyn, passive_joints) -> (H, g, regularisation)``;
+        square_only: whether it applies only to a set with as many actuators as DOF;
+        summary: one line for help texts.
+    """
+
+    name: str
+    cost: Callable
+    square_only: bool = False
+    summary: str = ""
+
+
+#: Every objective, by name, in registration order (the CLI lists them so).
+OBJECTIVE_TYPES: dict[str, Objective] = {}
+
+
+def objective(name: str, *, square_only: bool = False):
+    """Decorator registering ``cost`` under ``name`` (its docstring's first line is the summary)."""
+    def deco(cost):
+        summary = (cost.__doc__ or "").strip().splitlines()[0] if cost.__doc__ else ""
+        OBJECTIVE_TYPES[name] = Objective(name, cost, square_only, summary)
+        return cost
+    return deco
+
+
+def get_objective(name: str) -> Objective:
+    """The objective of a name; DistributionError listing the valid names otherwise."""
+    if name not in OBJECTIVE_TYPES:
+        raise DistributionError(f"unknown distribution objective '{name}'; valid: "
+                                f"{', '.join(OBJECTIVE_TYPES)}")
+    return OBJECTIVE_TYPES[name]
+
+
+def passive_force_map(dyn: ClosedLoopDynamics, joints) -> tuple[np.ndarray, np.ndarray]:
+    """(F0, D): stacked reaction forces F = F0 + D tau at the joints, shapes (n, 3k), (n, 3k, n_act)."""
+    idx = [dyn.joint_index(j) for j in joints]
+    F0 = dyn.w0[:, idx, :3].reshape(len(dyn.t), -1)
+    D = dyn.W[:, idx, :3, :].reshape(len(dyn.t), -1, len(dyn.actuated))
+    return F0, D
+
+
+def _identity(dyn: ClosedLoopDynamics):
+    n, _, na = dyn.N.shape
+    return np.broadcast_to(np.eye(na), (n, na, na)).copy(), np.zeros((n, na))
+
+
+@objective("non-redundant", square_only=True)
+def non_redundant(dyn: ClosedLoopDynamics, passive_joints=()):
+    """A square actuation set: the unique torques (H = I)."""
+    return (*_identity(dyn), {})
+
+
+@objective("min-force")
+def min_force(dyn: ClosedLoopDynamics, passive_joints=()):
+    """Least sum of squared reaction-force norms at the passive joints."""
+    if not passive_joints:
+        raise DistributionError("'min-force' needs at least one passive joint")
+    F0, D = passive_force_map(dyn, passive_joints)
+    H = np.einsum("kia,kib->kab", D, D)
+    g = np.einsum("kia,ki->ka", D, F0)
+    return H, g, {"passive_joints": list(passive_joints)}
+
+
+@objective("min-power")
+def min_power(dyn: ClosedLoopDynamics, passive_joints=()):
+    """Least sum of squared actuator powers (tau_i * qdot_i)^2, regularised."""
+    na = dyn.N.shape[2]
+    rate2 = dyn.actuated_rates**2
+    w = rate2 + POWER_EPS * rate2.max(axis=1, keepdims=True) + POWER_FLOOR
+    H = np.einsum("ka,ab->kab", w, np.eye(na))
+    g = np.zeros((len(dyn.t), na))
+    return H, g, {"weights": "alphadot_i^2 + eps*max_j alphadot_j^2 + floor",
+                  "eps": POWER_EPS, "floor_rad2_per_s2": POWER_FLOOR,
+                  "samples_at_rest": int(np.sum(rate2.max(axis=1) == 0.0))}
+
+
+@objective("min-norm")
+def min_norm(dyn: ClosedLoopDynamics, passive_joints=()):
+    """Least sum of squared torques (H = I)."""
+    return (*_identity(dyn), {})
