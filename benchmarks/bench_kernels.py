@@ -36,7 +36,7 @@ import pinocchio as pin
 from parallel_dyn import kernels
 from parallel_dyn.dynamics.distribution import build_problem, solve
 from parallel_dyn.dynamics.inverse import closed_loop_dynamics
-from parallel_dyn.importers.native import load_robot
+from parallel_dyn.importers import load_robot
 from parallel_dyn.kinematics import solvers as kin
 from parallel_dyn.trajectories.base import reference_spiral
 

@@ -31,7 +31,7 @@ import yaml
 
 from parallel_dyn.dynamics.pipeline import inverse_dynamics
 from parallel_dyn.errors import RobotDescriptionError
-from parallel_dyn.importers.native import load_robot
+from parallel_dyn.importers import load_robot
 from parallel_dyn.studies.checks import physics_problems
 from parallel_dyn.trajectories.base import TaskTrajectory
 

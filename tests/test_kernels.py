@@ -28,11 +28,12 @@ import pytest
 
 from conftest import thirdparty_param
 from parallel_dyn import kernels
-from parallel_dyn.importers.catalog import (GEPETTO_PREFIX, actuated_motion, entries, load_entry,
-                                            start_configuration, thirdparty_hint)
+from parallel_dyn.importers.catalog import GEPETTO_PREFIX, entries, thirdparty_hint
+from parallel_dyn.importers.loader import load_entry
+from parallel_dyn.studies.checks import actuated_motion, start_configuration
 from parallel_dyn.dynamics.pipeline import inverse_dynamics
 
-pytestmark = pytest.mark.filterwarnings("ignore::parallel_dyn.importers.gepetto.ModelWarning")
+pytestmark = pytest.mark.filterwarnings("ignore::parallel_dyn.importers.reduction.ModelWarning")
 REQUIRE_COMPILED_ENV = "PARALLEL_DYN_REQUIRE_COMPILED"
 COMPILED = kernels.compiled_or_none()
 #: Catalog entries that cannot load (tests/test_catalog.py KNOWN_FAILURES).

@@ -20,7 +20,7 @@ mujoco = pytest.importorskip("mujoco")
 
 from conftest import ROBOT_MODES  # noqa: E402
 from parallel_dyn.model.closures import LoopConstraints, make_closure  # noqa: E402
-from parallel_dyn.importers.native import load_robot  # noqa: E402
+from parallel_dyn.importers import load_robot  # noqa: E402
 from parallel_dyn.errors import ExportError, SimulationError  # noqa: E402
 from parallel_dyn.simulation.simulate import rest_state, simulate  # noqa: E402
 from parallel_dyn.simulation.torques import TorqueFunction  # noqa: E402
@@ -82,13 +82,14 @@ def test_export_refuses_what_it_cannot_represent(tmp_path):
     robot = load_robot("5bar")
     c = robot.loops.closures[0]
     # a plane the tree does not keep the tips in: a connect would over-constrain it
-    robot.loops = LoopConstraints([dataclasses.replace(c, normal=np.array([1.0, 0.0, 0.0]))])
+    robot = dataclasses.replace(robot, loops=LoopConstraints(
+        [dataclasses.replace(c, normal=np.array([1.0, 0.0, 0.0]))]))
     with pytest.raises(ExportError, match="planar_point closure 'C'"):
         export_mjcf(robot)
     # a closure type with no MuJoCo equivalent says why (the closure's own reason)
-    robot.loops = LoopConstraints([make_closure("subspace", robot.model, name="S",
-                                                frame_a=c.frame_a, frame_b=c.frame_b,
-                                                basis=np.eye(3)[:, :2], parent_kind="point")])
+    robot = dataclasses.replace(robot, loops=LoopConstraints([make_closure(
+        "subspace", robot.model, name="S", frame_a=c.frame_a, frame_b=c.frame_b,
+        basis=np.eye(3)[:, :2], parent_kind="point")]))
     with pytest.raises(ExportError, match="closure 'S' of type subspace: MuJoCo cannot express"):
         export_mjcf(robot)
 
@@ -216,7 +217,7 @@ def _fivebar_csv(tmp_path):
     """A short circle of the 5-bar around its home point, as a trajectory CSV."""
     from conftest import circle
 
-    from parallel_dyn.importers.native import load_robot
+    from parallel_dyn.importers import load_robot
     robot = load_robot("5bar")
     traj = circle(robot.working_mode().task, 0.01, n=41, duration=0.2)
     header, table = traj.to_csv_rows()

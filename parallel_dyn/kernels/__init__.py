@@ -23,22 +23,10 @@ import warnings
 from pathlib import Path
 from types import ModuleType
 
-from ..errors import ParallelDynError
 from . import python
 
-#: Environment variable forcing the implementation ("python" or "compiled").
-KERNELS_ENV = "PARALLEL_DYN_KERNELS"
-#: Environment variable setting the default number of threads of the compiled kernels.
-THREADS_ENV = "PARALLEL_DYN_THREADS"
-CHOICES = ("python", "compiled")
-
-
-class KernelsUnavailableError(ParallelDynError):
-    """The compiled kernels were asked for and cannot be loaded (the reason is given)."""
-
-
-class KernelsWarning(UserWarning):
-    """The package was built without the compiled kernels and runs on the Python ones."""
+from .settings import (CHOICES, KERNELS_ENV, THREADS_ENV, KernelsUnavailableError,
+                       KernelsWarning, default_threads)
 
 
 def _build_status() -> str | None:
@@ -111,22 +99,6 @@ def _select() -> tuple[object, str]:
 def compiled_or_none() -> ModuleType | None:
     """The compiled implementation when it can be loaded, else None (whatever is chosen)."""
     return _load_compiled()[0]
-
-
-def default_threads() -> int:
-    """Threads per batch of the compiled kernels: ``$PARALLEL_DYN_THREADS``, else the
-    cores this process may run on."""
-    env = os.environ.get(THREADS_ENV, "").strip()
-    if env:
-        try:
-            return max(1, int(env))
-        except ValueError:
-            raise KernelsUnavailableError(
-                f"${THREADS_ENV}={env!r} is not a number of threads (a positive integer)") from None
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # not on Linux
-        return max(1, os.cpu_count() or 1)
 
 
 def use(name: str) -> str:

@@ -17,15 +17,19 @@ import threading
 import numpy as np
 import pinocchio as pin  # first: the extension uses the libpinocchio pin has loaded
 
-from . import _core
+from . import python as _python
+from ._core import CoreModel  # the extension module (src/module.cpp)
+from ._core import joint_wrench_maps as _core_joint_wrench_maps
+from ._core import lu_solve as _core_lu_solve
+from ._core import projection as _core_projection
 
 NAME = "compiled"
 _lock = threading.Lock()
-_cache: dict[int, tuple[pin.Model, "_core.CoreModel", list]] = {}
+_cache: dict[int, tuple[pin.Model, "CoreModel", list]] = {}
 _CACHE_SIZE = 64
 
 
-def core_model(model: pin.Model, *, gravity: bool = True) -> "_core.CoreModel":
+def core_model(model: pin.Model, *, gravity: bool = True) -> "CoreModel":
     """The C++ copy of ``model`` (made at first use, then cached per model object);
     with ``gravity``, its gravity is brought up to date with the model's."""
     key = id(model)
@@ -34,7 +38,7 @@ def core_model(model: pin.Model, *, gravity: bool = True) -> "_core.CoreModel":
         core, g_last = hit[1], hit[2]
     else:
         with _lock:
-            core = _core.CoreModel(model.saveToString())
+            core = CoreModel(model.saveToString())
             g_last = [None]
             if len(_cache) >= _CACHE_SIZE:
                 _cache.pop(next(iter(_cache)))
@@ -50,7 +54,7 @@ def core_model(model: pin.Model, *, gravity: bool = True) -> "_core.CoreModel":
 
 def _threads(threads: int | None) -> int:
     if threads is None:
-        from . import default_threads
+        from .settings import default_threads
         return default_threads()
     return max(1, int(threads))
 
@@ -109,7 +113,7 @@ def projection(A: np.ndarray, b: np.ndarray, m: int, iv: list[int], *,
     d, na, iv = rows - m, len(iv), [int(i) for i in iv]
     G, N, r = np.empty((n, nv, d)), np.empty((n, d, na)), np.empty((n, d))
     lam0, Lam, sigma = np.empty((n, m)), np.empty((n, m, na)), np.empty(n)
-    _core.projection(A, b, int(m), iv, G, N, r, lam0, Lam, sigma, _threads(threads))
+    _core_projection(A, b, int(m), iv, G, N, r, lam0, Lam, sigma, _threads(threads))
     return G, N, r, lam0, Lam, sigma
 
 
@@ -172,19 +176,18 @@ def joint_wrench_maps(f: np.ndarray, Rj: np.ndarray, pj: np.ndarray, Wl: np.ndar
     n, J = f.shape[:2]
     na = Lam.shape[2]
     w0, W = np.empty((n, J, 6)), np.empty((n, J, 6, na))
-    _core.joint_wrench_maps(f, Rj, pj, Wl, pa, sign, lam0, Lam, w0, W, _threads(threads))
+    _core_joint_wrench_maps(f, Rj, pj, Wl, pa, sign, lam0, Lam, w0, W, _threads(threads))
     return w0, W
 
 
 def lu_solve(A: np.ndarray, rhs: np.ndarray, *, det: bool = False, threads: int | None = None):
     """See :func:`parallel_dyn.kernels.python.lu_solve` (an exactly singular matrix is
     handed to the Python one, which raises as NumPy does)."""
-    from . import python
     A = _c(A)
     vec = rhs.ndim == 2
     b = _c(rhs[..., None] if vec else rhs)
     x = np.empty(b.shape)
     d = np.empty(len(A)) if det else None
-    if not _core.lu_solve(A, b, x, d, _threads(threads)):
-        return python.lu_solve(A, rhs, det=det)
+    if not _core_lu_solve(A, b, x, d, _threads(threads)):
+        return _python.lu_solve(A, rhs, det=det)
     return (x[..., 0] if vec else x), d
