@@ -327,3 +327,41 @@ def test_lu_solve_equal_reference_and_singular_like_numpy(compiled):
     A[7] = 0.0  # exactly singular: the same error as np.linalg.solve
     with pytest.raises(np.linalg.LinAlgError):
         compiled.lu_solve(A, rhs)
+
+
+def test_an_install_without_the_extension_runs_on_python_and_warns_once(tmp_path):
+    """What an install without a C++ compiler leaves: the package, no extension, and the
+    status CMakeLists.txt writes. Everything runs (on the Python kernels) and the
+    first import warns once, naming what was missing."""
+    import shutil
+    import subprocess
+    import sys
+    from pathlib import Path
+    import parallel_dyn
+    src = Path(parallel_dyn.__file__).parent
+    shutil.copytree(src, tmp_path / "parallel_dyn",
+                    ignore=shutil.ignore_patterns("_core*.so", "_core_status.txt", "__pycache__"))
+    (tmp_path / "parallel_dyn" / "kernels" / "_core_status.txt").write_text(
+        "not built: no C++ compiler found (install g++ or clang++, or set CXX)\n")
+    code = (
+        "import warnings\n"
+        "with warnings.catch_warnings(record=True) as seen:\n"
+        "    warnings.simplefilter('always')\n"
+        "    from parallel_dyn import kernels\n"
+        "    import parallel_dyn.kernels\n"
+        "    from parallel_dyn.importers import load_robot\n"
+        "    from parallel_dyn.dynamics.pipeline import inverse_dynamics\n"
+        "    from parallel_dyn.trajectories.base import reference_spiral\n"
+        "    res = inverse_dynamics(load_robot('3rrr'), reference_spiral(20), 'min-force')\n"
+        "mine = [w for w in seen if w.category.__name__ == 'KernelsWarning']\n"
+        "print(kernels.BACKEND, len(mine), res.tau.shape)\n"
+        "print(mine[0].message)\n")
+    env = {k: v for k, v in os.environ.items() if k != kernels.KERNELS_ENV}
+    env["PYTHONPATH"] = str(tmp_path)
+    env["PARALLEL_DYN_ROBOTS"] = str(Path(parallel_dyn.__file__).resolve().parents[1] / "robots")
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    first, message = out.stdout.splitlines()[:2]
+    assert first == "python 1 (20, 3)", out.stdout
+    assert "no C++ compiler found" in message and "Python kernels" in message
