@@ -7,6 +7,7 @@ that need it skip (with the reason) when it is absent.
 from __future__ import annotations
 
 import colorsys
+import json
 import os
 import queue
 import shutil
@@ -439,13 +440,18 @@ def test_motion_files_go_through_the_one_csv_reader(rrr, rrr_motion, tmp_path, m
 # ---------------------------------------------------------------------------------------
 # The command: stdout clean, the live server never outlives it
 # ---------------------------------------------------------------------------------------
-def test_view_html_command_stdout_is_the_path(tmp_path):
+def test_view_html_command_stdout_policy(tmp_path):
+    """stdout carries data only: nothing by default, the written file with --json."""
     out = tmp_path / "v.html"
     proc = subprocess.run([sys.executable, "-m", "parallel_dyn", "view", "5bar", "--html", str(out)],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.strip() == str(out) and out.is_file()
-    assert "chain 1" in proc.stderr
+    assert proc.stdout == "" and out.is_file()
+    assert "chain 1" in proc.stderr and str(out) in proc.stderr
+    proc = subprocess.run([sys.executable, "-m", "parallel_dyn", "view", "5bar", "--html", str(out),
+                           "--force", "--json"], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout) == {"output": str(out)}
 
 
 def test_view_html_target_checked_before_any_work(fivebar, tmp_path, capsys, monkeypatch):

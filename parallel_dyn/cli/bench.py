@@ -47,7 +47,6 @@ def add_parser(sub):
 
 
 def _compare(args) -> int:
-    import json
 
     from ..errors import ParallelDynError
     from ..studies.bench.compare import compare_results
@@ -56,7 +55,8 @@ def _compare(args) -> int:
     res = compare_results(args.folders[0], args.folders[1], time_threshold=args.time_threshold,
                           rtol=args.quality_rtol, min_us=args.min_us, timings=not args.no_timing)
     if args.json:
-        print(json.dumps(res.as_dict(), indent=2))
+        from ._common import emit_json
+        emit_json(res.as_dict())
     else:
         print("\n".join(res.lines()))
     return 3 if res.regressions else 0

@@ -78,7 +78,6 @@ def text(info: dict) -> str:
 
 
 def run(args) -> int:
-    import json
     import warnings
 
     from ..importers import load_robot
@@ -87,5 +86,9 @@ def run(args) -> int:
         warnings.simplefilter("ignore")  # simplifications are reported by 'check'
         robot = load_robot(args.robot)
     info = robot_info(robot, working_mode=args.working_mode, reach=not args.no_reach)
-    print(json.dumps(info, indent=2) if args.json else text(info))
+    if args.json:
+        from ._common import emit_json
+        emit_json(info)
+    else:
+        print(text(info))
     return 0

@@ -9,7 +9,6 @@ def add_parser(sub):
 
 
 def run(args) -> int:
-    import json
     import warnings
 
     from ..importers import catalog_summaries
@@ -17,7 +16,8 @@ def run(args) -> int:
         warnings.simplefilter("ignore")  # simplifications are in each entry's metadata
         entries = catalog_summaries()
     if args.json:
-        print(json.dumps(entries, indent=2, default=str))
+        from ._common import emit_json
+        emit_json(entries)
         return 0
     print(f"{'robot':<28} {'dof':>3} {'loops':>5} {'rows':>4} {'nv':>3}  actuation sets  [source]")
     for e in entries:

@@ -42,6 +42,8 @@ def add_parser(sub):
                         "(e.g. circle:size=0.2, docs/trajectories.md); it is tracked again")
     p.add_argument("--html", metavar="FILE", help="write a self-contained HTML file instead of "
                                                   "starting a live viewer")
+    p.add_argument("--json", action="store_true",
+                   help="with --html: print the written file as JSON on stdout")
     p.add_argument("--force", action="store_true",
                    help="with --html: replace FILE if it exists (never one of the robot's or the "
                         "motion's own files)")
@@ -124,7 +126,9 @@ def run(args) -> int:
             info(line)
         hint = " (append #t=SECONDS to its URL to freeze the motion)" if motion is not None else ""
         info(f"wrote {args.html}: open it in a web browser{hint}")
-        print(Path(args.html))
+        if args.json:
+            from ._common import emit_json
+            emit_json({"output": str(Path(args.html))})
         return 0
 
     from ..viewer.live import LiveViewer

@@ -50,9 +50,9 @@ def strict_json(obj):
         obj = obj.item()
     if isinstance(obj, float) and not np.isfinite(obj):
         return None
-    if isinstance(obj, Path):
-        return str(obj)
-    return obj
+    if obj is None or isinstance(obj, (bool, int, float, str)):
+        return obj
+    return str(obj)  # a Path, an enum, ...: its text
 
 
 def write_json(path: Path, obj) -> None:
