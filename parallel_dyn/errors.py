@@ -174,3 +174,27 @@ class ViewerError(ParallelDynError):
 class OutputError(ParallelDynError):
     """An output path that cannot be written (a file, a foreign non-empty folder, ...)."""
 
+
+class InvalidArgumentError(ParallelDynError, ValueError, TypeError):
+    """An argument of the Python API (or an option of the command line) of the wrong type,
+    shape or range; the message names the argument and what is valid. It is also a
+    ValueError and a TypeError, so code written against the raw errors keeps working."""
+
+
+class ResourceLimitError(ParallelDynError):
+    """A computation refused before it starts because it would exceed a resource limit
+    (memory, file size, simulation steps, trajectory samples, model size).
+
+    Attributes:
+        limit: the name of the limit (``--limit NAME=VALUE`` raises it);
+        needed: what the input asks for; allowed: the current limit (same units).
+    """
+
+    def __init__(self, message: str, *, limit: str, needed: float, allowed: float):
+        self.limit = limit
+        self.needed = needed
+        self.allowed = allowed
+        super().__init__(f"{message} (limit '{limit}' = {allowed:.6g}; raise it with "
+                         f"--limit {limit}=VALUE or parallel_dyn.resources.set_limits"
+                         f"({limit}=VALUE) if the machine can afford it)")
+

@@ -20,9 +20,6 @@ robot.yaml, schema 1 (SI units; see docs/robot-format.md)::
 from __future__ import annotations
 
 import os
-import sys
-import tempfile
-from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -30,10 +27,10 @@ import pinocchio as pin
 import yaml
 
 from ..model.closures import CLOSURE_ROWS, LoopClosure, LoopConstraints
-from ..errors import ParallelDynError, RobotDescriptionError, URDFParseError
+from ..errors import ParallelDynError, RobotDescriptionError
 from ..model.robot import ParallelRobot, WorkingMode
 from ..model.tasks import TASK_COORDINATES, TaskMap
-from .urdf_check import check_urdf
+from .urdf_check import CapturedText, build_checked_model, captured_stderr, check_urdf  # noqa: F401
 
 SCHEMA_VERSION = 1
 _KNOWN_KEYS = {"schema", "name", "description", "source", "license", "urdf", "gravity",
@@ -90,41 +87,9 @@ def read_yaml(path: Path) -> dict:
 
 
 def build_tree_model(urdf: Path) -> pin.Model:
-    """Pinocchio model of a URDF open tree, with every URDF problem named."""
-    problems, _ = check_urdf(urdf)
-    if problems:
-        raise URDFParseError(str(urdf), problems)
-    with captured_stderr() as err:
-        try:
-            return pin.buildModelFromUrdf(str(urdf))
-        except (ValueError, RuntimeError) as exc:
-            failure = exc
-    raise URDFParseError(str(urdf), [f"Pinocchio cannot build the model: {failure} "
-                                     f"{err.text.strip()}"])
-
-
-class CapturedText:
-    """What a :func:`captured_stderr` block wrote (``text``, set when the block ends)."""
-
-    text = ""
-
-
-@contextmanager
-def captured_stderr():
-    """Capture the process's C-level stderr (urdfdom writes its messages there)."""
-    cap = CapturedText()
-    with tempfile.TemporaryFile(mode="w+") as buf:
-        sys.stderr.flush()
-        saved = os.dup(2)
-        os.dup2(buf.fileno(), 2)
-        try:
-            yield cap
-        finally:
-            sys.stderr.flush()
-            os.dup2(saved, 2)
-            os.close(saved)
-            buf.seek(0)
-            cap.text = buf.read()
+    """Pinocchio model of a URDF open tree, with every URDF problem named: the file as
+    written, then the model as built against it (:mod:`.urdf_check`)."""
+    return build_checked_model(urdf)
 
 
 def _frame_names(model: pin.Model) -> list[str]:
