@@ -89,18 +89,30 @@ class SingularityError(ParallelDynError):
     """A configuration is singular for the requested operation.
 
     Attributes:
-        sample: trajectory sample index (or -1); t: time [s]; kind: 'type I' or
-        'type II'; measure: smallest singular value of the matrix that lost rank.
+        sample: trajectory sample index (or -1; the later one of a crossing); t: its time
+        [s]; kind: 'type I' or 'type II'; measure: smallest singular value (or inverse
+        condition number) of the matrix that lost rank; samples: the samples concerned
+        (two for a crossing between samples), named in the message itself.
     """
 
     def __init__(self, message: str, *, sample: int = -1, t: float = float("nan"),
-                 kind: str = "", measure: float = float("nan")):
+                 kind: str = "", measure: float = float("nan"), samples=()):
+        self.samples = tuple(int(k) for k in samples) or ((sample,) if sample >= 0 else ())
         self.sample = sample
         self.t = t
         self.kind = kind
         self.measure = measure
-        where = f"trajectory sample {sample} (t = {t:.6g} s): " if sample >= 0 else ""
+        where = f"trajectory sample {sample} (t = {t:.6g} s): " if sample >= 0 and not samples else ""
         super().__init__(where + message)
+
+
+class ParallelDynWarning(UserWarning):
+    """Base class of the warnings parallel_dyn issues (the CLI prints them as one line)."""
+
+
+class SingularityWarning(ParallelDynWarning):
+    """A path crosses or touches a singularity and the caller asked to go on anyway
+    (``singular='warn'``): the affected samples are flagged in the result."""
 
 
 class TrajectoryError(ParallelDynError):

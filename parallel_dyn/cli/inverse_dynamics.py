@@ -20,6 +20,10 @@ def add_parser(sub):
                                        "'non-redundant', the redundant set otherwise)")
     p.add_argument("--working-mode", help="working mode name (default: the robot's first)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    p.add_argument("--allow-singular", action="store_true",
+                   help="compute a path that reaches or crosses a singularity of the actuation "
+                        "set anyway: a warning, and the samples listed in summary.json "
+                        "(singular_samples); by default it is an error naming the samples")
     add_output_argument(p)
     return p
 
@@ -38,7 +42,8 @@ def run(args) -> int:
         traj = load_trajectory_csv(args.trajectory, robot.task.coordinates)
     with progress("kinematics, inverse dynamics, distribution", len(traj.t)) as advance:
         result = inverse_dynamics(robot, traj, args.distribution, actuation=args.actuation,
-                                  working_mode=args.working_mode, progress=advance)
+                                  working_mode=args.working_mode, progress=advance,
+                                  singular="warn" if args.allow_singular else "error")
     with output_directory(args.output) as stage:
         write_inverse_dynamics(result, stage, plots=not args.no_plots, robot=robot)
     info(f"wrote torques.csv, joint_forces.csv, joints.csv, summary.json to {Path(args.output)}")

@@ -187,5 +187,7 @@ def check_solvable(dyn: ClosedLoopDynamics, *, rel_tol: float = 1e-9) -> None:
         raise SingularityError(
             f"the actuation set {list(dyn.actuated)} is at a type II singularity "
             f"(smallest singular value of N = {dyn.sigma_N[k]:.3e}): no actuator torques "
-            "produce this motion; use a redundant actuation set or avoid the singularity",
+            "of this set produce this motion; " + (
+                "avoid the singularity (change the path)" if dyn.N.shape[2] > dyn.N.shape[1]
+                else "avoid the singularity, or use a set with more actuators if it has none here"),
             sample=k, t=float(dyn.t[k]), kind="type II", measure=float(dyn.sigma_N[k]))

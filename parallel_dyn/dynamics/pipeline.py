@@ -1,7 +1,7 @@
 """One call from a task trajectory to torques and joint forces, for any robot."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -23,7 +23,9 @@ class InverseDynamicsResult:
         tau: actuator torques [N*m], shape (n, n_act);
         loop_forces: loop multipliers [N, N*m], shape (n, m);
         joint_wrenches: (force [N], moment [N*m]) transmitted by every joint to its
-        child body, world axes, about the joint origin, shape (n, nj, 6).
+        child body, world axes, about the joint origin, shape (n, nj, 6);
+        singular_samples: samples flagged at or around a singularity of the set (only
+        with ``singular='warn'``; empty otherwise), shape (k,).
     """
 
     robot_name: str
@@ -35,6 +37,7 @@ class InverseDynamicsResult:
     problem: DistributionProblem
     solution: DistributionSolution
     passive_joints: tuple[str, ...]
+    singular_samples: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
 
     @property
     def t(self) -> np.ndarray:
@@ -85,7 +88,8 @@ def resolve_actuation(robot: ParallelRobot, objective: str, actuation: str | Non
 def inverse_dynamics(robot: ParallelRobot, trajectory: TaskTrajectory | KinematicTrajectory,
                      objective: str = "min-force", *, actuation: str | None = None,
                      passive_joints=None, limits=None, working_mode: str | None = None,
-                     wrench_joints=None, progress=None) -> InverseDynamicsResult:
+                     wrench_joints=None, progress=None,
+                     singular: str = "error") -> InverseDynamicsResult:
     """Closed-loop inverse dynamics and torque distribution along a trajectory.
 
     Args:
@@ -97,11 +101,18 @@ def inverse_dynamics(robot: ParallelRobot, trajectory: TaskTrajectory | Kinemati
         limits: {joint: (lower, upper)} [N*m]; default: the robot's limits.
         wrench_joints: joints whose reaction wrenches are computed (default: the
             passive joints; ``"all"`` for every joint).
+        singular: 'error' (default): a path that reaches or crosses a type I or type II
+            singularity of the set in use (between two samples too) raises
+            SingularityError naming the samples; 'warn': a SingularityWarning, and the
+            samples are flagged in ``singular_samples``
+            (:func:`parallel_dyn.kinematics.singularity.check_path`).
     """
+    from ..kinematics.singularity import check_path
     set_name = resolve_actuation(robot, objective, actuation)
     joints = robot.actuation(set_name)
     motion = trajectory if isinstance(trajectory, KinematicTrajectory) else \
         track(robot, trajectory, working_mode=working_mode, progress=progress)
+    flagged = check_path(robot, motion, set_name, on_singular=singular)
     passive = tuple(robot.passive_joints if passive_joints is None else passive_joints)
     for j in passive:
         robot.joint_id(j)
@@ -114,4 +125,4 @@ def inverse_dynamics(robot: ParallelRobot, trajectory: TaskTrajectory | Kinemati
     lim = robot.limits if limits is None else limits
     prob, sol = distribute(dyn, objective, passive_joints=passive, limits=lim)
     return InverseDynamicsResult(robot.name, objective, set_name, joints, motion, dyn, prob,
-                                 sol, passive)
+                                 sol, passive, flagged)

@@ -96,12 +96,15 @@ def _frame_names(model: pin.Model) -> list[str]:
     return [f.name for f in model.frames]
 
 
-def _vec(value, n: int) -> np.ndarray | None:
+def _vec(value, n: int, kind: str = "length") -> np.ndarray | None:
+    """n finite numbers within the plausible magnitude of ``kind`` (validation.BOUNDS)."""
+    from ..validation import BOUNDS
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
         return None
-    return arr if arr.shape == (n,) and np.all(np.isfinite(arr)) else None
+    ok = arr.shape == (n,) and np.all(np.isfinite(arr)) and np.all(np.abs(arr) <= BOUNDS[kind])
+    return arr if ok else None
 
 
 def _list_str(value) -> list[str] | None:
@@ -129,9 +132,10 @@ def parse_spec(spec: dict, model: pin.Model, source: str) -> tuple[dict, list[st
     if spec.get("schema") != SCHEMA_VERSION:
         problems.append(f"'schema' is {spec.get('schema')!r}; this version reads schema {SCHEMA_VERSION}")
 
-    g = _vec(spec.get("gravity", [0.0, 0.0, -9.81]), 3)
+    g = _vec(spec.get("gravity", [0.0, 0.0, -9.81]), 3, "gravity")
     if g is None:
-        problems.append(f"'gravity' must be 3 numbers [m/s^2], got {spec.get('gravity')!r}")
+        problems.append(f"'gravity' must be 3 finite numbers of magnitude at most 1e3 [m/s^2], "
+                        f"got {spec.get('gravity')!r}")
     parts["gravity"] = g
 
     def frame_id(name, where):
@@ -166,7 +170,7 @@ def parse_spec(spec: dict, model: pin.Model, source: str) -> tuple[dict, list[st
         fa, fb = frame_id(lp.get("frame_a"), where), frame_id(lp.get("frame_b"), where)
         normal = None
         if kind == "planar_point":
-            normal = _vec(lp.get("normal", [0, 0, 1]), 3)
+            normal = _vec(lp.get("normal", [0, 0, 1]), 3, "number")
             if normal is None or np.linalg.norm(normal) < 1e-12:
                 problems.append(f"{where}: 'normal' must be a non-zero 3-vector")
                 normal = None
@@ -256,12 +260,14 @@ def parse_spec(spec: dict, model: pin.Model, source: str) -> tuple[dict, list[st
             jm = model.joints[model.getJointId(j)]
             vals = _vec(np.atleast_1d(val), jm.nq)
             if vals is None:
-                problems.append(f"working mode '{mname}': joint '{j}' needs {jm.nq} number(s), got {val!r}")
+                problems.append(f"working mode '{mname}': joint '{j}' needs {jm.nq} finite "
+                                f"number(s) of magnitude at most 1e4 [rad or m], got {val!r}")
                 continue
             q[jm.idx_q: jm.idx_q + jm.nq] = vals
         tsk = m.get("task") if isinstance(m, dict) else None
         if tsk is not None and task is not None and _vec(tsk, task.size) is None:
-            problems.append(f"working mode '{mname}': 'task' must be {task.size} numbers")
+            problems.append(f"working mode '{mname}': 'task' must be {task.size} finite numbers "
+                            "of magnitude at most 1e4 [m or rad]")
             tsk = None
         modes[mname] = WorkingMode(mname, q, None if tsk is None else np.asarray(tsk, float))
     parts["working_modes"] = modes
@@ -319,11 +325,11 @@ def _analytic_problems(an: dict, joints: list[str]) -> list[str]:
             if ch.get(key) not in joints:
                 problems.append(f"{where}: unknown joint {ch.get(key)!r}; joints: {', '.join(joints)}")
         if _vec(ch.get("pivot"), 2) is None:
-            problems.append(f"{where}: 'pivot' must be 2 numbers [m]")
+            problems.append(f"{where}: 'pivot' must be 2 finite numbers of magnitude at most 1e4 [m]")
         for key in ("l1", "l2"):
             v = _vec([ch.get(key)], 1) if not isinstance(ch.get(key), (list, dict, str)) else None
             if v is None or not v[0] > 0:
-                problems.append(f"{where}: '{key}' must be a positive length [m]")
+                problems.append(f"{where}: '{key}' must be a positive length of at most 1e4 m")
         if ch.get("sign") not in (1, -1):
             problems.append(f"{where}: 'sign' must be 1 or -1")
     for j in an.get("point_joints", []) or []:

@@ -92,3 +92,217 @@ def along(robot: ParallelRobot, q_traj: np.ndarray, sets=None) -> dict:
             out["type_II"][s][k] = m.type_II[s]
             out["conditioning"][s][k] = m.conditioning[s]
     return out
+
+
+# -- along a path: crossings between samples (issue 9) -----------------------------------------
+
+#: Inverse condition number below which a sample is taken as singular.
+SINGULAR_TOL = 1e-8
+#: What to do when a path crosses or touches a singularity: 'error' (default) or 'warn'.
+ON_SINGULAR = ("error", "warn")
+
+
+@dataclass(frozen=True)
+class PathMeasures:
+    """Type I and type II measures of one actuation set at every sample of a motion.
+
+    Attributes:
+        type_I: inverse condition number of A_I = [K; J_task], shape (n,);
+        det_I: det A_I when square (else NaN), shape (n,);
+        type_II: inverse condition number of A_II = [K; S], shape (n,);
+        det_II: det A_II when square (a non-redundant set; else NaN), shape (n,).
+    """
+
+    type_I: np.ndarray
+    det_I: np.ndarray
+    type_II: np.ndarray
+    det_II: np.ndarray
+
+
+@dataclass(frozen=True)
+class PathSingularity:
+    """One singularity found along a path.
+
+    Attributes:
+        kind: 'type I' or 'type II'; samples: the sample(s) concerned (one sample at a
+        singular configuration; the two samples around a crossing); crossing: whether
+        the singularity lies between samples (a sign change or a dip through zero);
+        measure: the smallest inverse condition number at those samples;
+        dip: a crossing there and back between two samples (no sign change at them).
+    """
+
+    kind: str
+    samples: tuple[int, ...]
+    crossing: bool
+    measure: float
+    dip: bool = False
+
+
+def _inv_cond_batch(M: np.ndarray) -> np.ndarray:
+    s = np.linalg.svd(M, compute_uv=False)
+    top = s[:, 0]
+    return np.where(top > 0, s[:, -1] / np.where(top > 0, top, 1.0), 0.0)
+
+
+def _det_batch(M: np.ndarray) -> np.ndarray:
+    if M.shape[1] != M.shape[2]:
+        return np.full(len(M), np.nan)
+    return np.linalg.det(M)
+
+
+def path_measures(robot: ParallelRobot, motion, actuated) -> PathMeasures:
+    """Type I / type II measures of an actuation set along a tracked motion.
+
+    Args:
+        motion: a :class:`~parallel_dyn.kinematics.solvers.KinematicTrajectory` (its
+            stacked ``A = [K; J_task]`` is used when present).
+        actuated: actuated joint names of the set.
+    """
+    A = getattr(motion, "A", None)
+    if A is None:
+        fb = robot.frame_sampler.sample_positions(robot.model, robot.data, motion.q)
+        A = np.concatenate([robot.loops.jacobian_batch(fb), robot.task.jacobian_batch(fb)], axis=1)
+    m = robot.loops.rows
+    S = robot.selection(tuple(actuated))
+    B = np.concatenate([A[:, :m], np.broadcast_to(S, (len(A),) + S.shape)], axis=1)
+    return PathMeasures(_inv_cond_batch(A), _det_batch(A), _inv_cond_batch(B), _det_batch(B))
+
+
+def _dips(det: np.ndarray) -> list[int]:
+    """Middle samples k of triples where the parabola through det[k-1:k+2] changes sign
+    inside [k-1, k+1] although the three samples share a sign: the path dips through
+    the singularity and back between two samples."""
+    out = []
+    for k in range(1, len(det) - 1):
+        a, b, c = det[k - 1:k + 2]
+        if not (np.sign(a) == np.sign(b) == np.sign(c)) or not abs(b) <= min(abs(a), abs(c)):
+            continue
+        # p(s) = b + (c - a)/2 s + (a - 2b + c)/2 s^2 on s in [-1, 1]
+        curv = (a - 2 * b + c) / 2
+        lin = (c - a) / 2
+        if curv == 0:
+            continue
+        s0 = -lin / (2 * curv)
+        if -1 <= s0 <= 1 and np.sign(b + lin * s0 + curv * s0 * s0) != np.sign(b):
+            out.append(k)
+    return out
+
+
+def find_path_singularities(measures_: PathMeasures, *, tol: float = SINGULAR_TOL
+                            ) -> list[PathSingularity]:
+    """Every type I and type II singularity at or between the samples, first sample first.
+
+    Type I: a sample whose A_I has an inverse condition number below ``tol`` (a sign
+    change of det A_I is already an error of the tracking). Type II: a sample below
+    ``tol``; for a square A_II (non-redundant set), a sign change of det A_II between
+    consecutive samples (a crossing) or a dip of det A_II through zero and back
+    between two samples (a parabola through three samples).
+    """
+    found = []
+    for k in np.nonzero(measures_.type_I < tol)[0]:
+        found.append(PathSingularity("type I", (int(k),), False, float(measures_.type_I[k])))
+    t2, det = measures_.type_II, measures_.det_II
+    for k in np.nonzero(t2 < tol)[0]:
+        found.append(PathSingularity("type II", (int(k),), False, float(t2[k])))
+    if np.all(np.isfinite(det)):
+        singular = set(np.nonzero(t2 < tol)[0].tolist())
+        for k in np.nonzero(np.sign(det[1:]) != np.sign(det[:-1]))[0]:
+            if k not in singular and k + 1 not in singular:
+                found.append(PathSingularity("type II", (int(k), int(k) + 1), True,
+                                             float(min(t2[k], t2[k + 1]))))
+        for k in _dips(det):
+            found.append(PathSingularity("type II", (k - 1, k + 1), True,
+                                         float(t2[k - 1:k + 2].min()), dip=True))
+    return sorted(found, key=lambda f: (f.samples[-1], f.crossing, f.kind))
+
+
+def _samples_text(t: np.ndarray, samples) -> str:
+    if len(samples) == 1:
+        return f"at sample {samples[0]} (t = {t[samples[0]]:.6g} s)"
+    k0, k1 = samples
+    return f"between samples {k0} (t = {t[k0]:.6g} s) and {k1} (t = {t[k1]:.6g} s)"
+
+
+def singularity_message(robot: ParallelRobot, motion, set_name: str, finding: PathSingularity,
+                        alternatives: list[str]) -> str:
+    """The message of a path singularity: its kind, where, what it means, and advice that
+    holds for the set in use (``alternatives``: other sets free of it on this path)."""
+    t = np.asarray(motion.t, float)
+    where = _samples_text(t, finding.samples)
+    if finding.kind == "type I":
+        return (f"the trajectory reaches a type I singularity {where} (inverse condition "
+                f"number of [K; J_task] {finding.measure:.2e}): the task coordinates do not "
+                "determine the joint motion there (a chain is stretched or folded, on the "
+                "boundary of the workspace); no actuation set removes it: keep the path "
+                "inside the workspace")
+    joints = ", ".join(robot.actuation(set_name))
+    what = ("crosses a type II singularity" if finding.crossing else
+            "reaches a type II singularity")
+    consequence = ("so the actuators lose control of the end effector there and the torques "
+                   "near it are unbounded: the values at the samples depend only on how close "
+                   "the samples fall to it")
+    if finding.dip:
+        how = ("det [K; S] dips through zero and back in between (a parabola through the "
+               f"three samples), {consequence}")
+    elif finding.crossing:
+        how = f"det [K; S] changes sign in between, {consequence}"
+    else:
+        how = (f"inverse condition number of [K; S] {finding.measure:.2e}: no actuator torques "
+               "of this set produce a generic motion there")
+    if len(alternatives) == 1:
+        advice = (f"the actuation set '{alternatives[0]}' has no singularity on this path: "
+                  f"choose it (--actuation {alternatives[0]}, or actuation='{alternatives[0]}')")
+    elif alternatives:
+        advice = ("the actuation sets " + ", ".join(f"'{a}'" for a in alternatives) +
+                  " have no singularity on this path: choose one (--actuation NAME, or "
+                  "actuation=NAME)")
+    else:
+        advice = ("no other actuation set of this robot avoids it on this path: change the "
+                  "path or the working mode")
+    return (f"the trajectory {what} of the actuation set '{set_name}' ({joints}) {where} "
+            f"({how}); {advice}")
+
+
+def check_path(robot: ParallelRobot, motion, set_name: str, *, on_singular: str = "error",
+               tol: float = SINGULAR_TOL) -> np.ndarray:
+    """Refuse (or flag) a motion that crosses or reaches a singularity of the set in use.
+
+    Args:
+        motion: a tracked motion; set_name: the actuation set in use.
+        on_singular: 'error' raises :class:`~parallel_dyn.errors.SingularityError` at the
+            first finding; 'warn' issues a :class:`~parallel_dyn.errors.SingularityWarning`
+            per finding and returns the samples concerned.
+        tol: inverse condition number below which a sample is singular.
+    Returns:
+        the sorted indices of the flagged samples, shape (k,) (empty when none).
+    Raises:
+        SingularityError: on the first singularity (with on_singular='error'); its
+        ``kind`` is 'type I' or 'type II', ``sample`` the later sample concerned.
+    """
+    import warnings
+
+    from ..errors import InvalidArgumentError, SingularityError, SingularityWarning
+    if on_singular not in ON_SINGULAR:
+        raise InvalidArgumentError(f"on_singular must be one of {', '.join(ON_SINGULAR)}, "
+                                   f"got {on_singular!r}")
+    found = find_path_singularities(path_measures(robot, motion, robot.actuation(set_name)),
+                                    tol=tol)
+    if not found:
+        return np.zeros(0, dtype=int)
+    alternatives = []
+    if any(f.kind == "type II" for f in found):
+        for other in robot.actuation_sets:
+            if other != set_name and not [
+                    f for f in find_path_singularities(
+                        path_measures(robot, motion, robot.actuation(other)), tol=tol)]:
+                alternatives.append(other)
+    t = np.asarray(motion.t, float)
+    for f in found:
+        msg = singularity_message(robot, motion, set_name, f, alternatives)
+        if on_singular == "error":
+            k = f.samples[-1]
+            raise SingularityError(msg, kind=f.kind, measure=f.measure, t=float(t[k]),
+                                   sample=k, samples=f.samples)
+        warnings.warn(msg + " (computed anyway: the samples are flagged)", SingularityWarning,
+                      stacklevel=3)
+    return np.array(sorted({k for f in found for k in f.samples}), dtype=int)

@@ -106,6 +106,8 @@ def result_summary(result: InverseDynamicsResult) -> dict:
         # zero at a type II singularity of the set (a different quantity from the
         # dimensionless measure of parallel_dyn.kinematics.singularity)
         "min_singular_value_N": float(result.dynamics.sigma_N.min()),
+        # samples at or around a singularity, computed anyway (singular='warn' only)
+        "singular_samples": [int(k) for k in getattr(result, "singular_samples", ())],
         **peaks(result),
     }
 
