@@ -29,6 +29,7 @@ def read_time_table(path: str | Path, what: str, error, select) -> tuple[list[st
     """
     import numpy as np
     path = Path(path)
+    note_input(path)
     try:
         with path.open(newline="", encoding="utf-8") as fh:
             rows = list(csv.reader(fh))
@@ -94,55 +95,291 @@ def atomic_write_text(path: str | Path, text: str) -> None:
         raise
 
 
-#: Marker file written into every output folder: a folder holding it may be replaced.
+# -- output folders: replaced only when they hold nothing but what parallel_dyn wrote ------
+
+#: The manifest written into every output folder: the files parallel_dyn wrote there
+#: (relative path -> size and SHA-256). A folder is replaced only if it holds exactly those.
 MARKER = ".parallel_dyn-output"
+#: Prefixes of the hidden folders beside an output: the one being built, the one replaced.
+STAGE_TAG, OLD_TAG = "partial", "old"
+#: Room the staging folder's name needs beyond the output's own name (see _stage_prefix).
+_STAGE_EXTRA = len(".." + STAGE_TAG) + 2 + 10 + 10
+
+_inputs: set[Path] = set()
+_active_stages: set[Path] = set()
+_active_olds: dict[Path, Path] = {}  # folder holding a replaced output -> its target
 
 
-def check_output_directory(path: str | Path) -> Path:
-    """Validate an output folder before any work: it must be absent, empty, or a
-    previous parallel_dyn output (holding :data:`MARKER`), with a writable parent.
+def note_input(path: str | Path) -> None:
+    """Record a file or folder this process reads: no output folder that contains it is
+    replaced (an input is never deleted). Readers of parallel_dyn call this; the command
+    line also records every path named on it before any work."""
+    try:
+        _inputs.add(Path(path).expanduser().resolve())
+    except (OSError, RuntimeError):
+        pass
+
+
+def active_stages() -> set[Path]:
+    """The staging folders of this process being built (removed on a signal)."""
+    return set(_active_stages)
+
+
+def _sha256(path: Path) -> str:
+    import hashlib
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _entries(folder: Path) -> list[Path]:
+    """Every file, link and folder below ``folder`` (not following links), sorted."""
+    out = []
+    for root, dirs, files in os.walk(folder, followlinks=False):
+        r = Path(root)
+        out += [r / d for d in dirs] + [r / f for f in files]
+    return sorted(out)
+
+
+def write_manifest(folder: Path) -> dict:
+    """Write the manifest of every file now in ``folder`` (see :data:`MARKER`)."""
+    import json
+
+    from . import __version__
+    files, dirs = {}, []
+    for p in _entries(folder):
+        rel = p.relative_to(folder).as_posix()
+        if rel == MARKER:
+            continue
+        if p.is_dir() and not p.is_symlink():
+            dirs.append(rel)
+        else:
+            files[rel] = {"size": p.stat().st_size, "sha256": _sha256(p)}
+    manifest = {"written_by": f"parallel_dyn {__version__}",
+                "note": "this folder is replaced by the next parallel_dyn run that writes here, "
+                        "but only while it holds nothing but these files, unchanged",
+                "folders": dirs, "files": files}
+    (folder / MARKER).write_text(json.dumps(manifest, indent=1) + "\n", encoding="utf-8")
+    return manifest
+
+
+def foreign_content(folder: Path) -> str | None:
+    """Why an existing non-empty folder may not be replaced, or None when it may.
+
+    It may be replaced when its manifest lists exactly its files and folders, with
+    their sizes and SHA-256 unchanged.
+    """
+    import json
+    folder = Path(folder)
+    entries = [p for p in _entries(folder) if p != folder / MARKER]
+    if not (folder / MARKER).is_file():
+        first = entries[0].relative_to(folder) if entries else "?"
+        return (f"it holds '{first}' and was not written by parallel_dyn (it has no "
+                f"{MARKER} manifest)")
+    try:
+        manifest = json.loads((folder / MARKER).read_text(encoding="utf-8"))
+        files, dirs = dict(manifest["files"]), set(manifest["folders"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return (f"its {MARKER} is not a manifest of this version (an older parallel_dyn, or "
+                "edited): it cannot tell which files are yours; remove the folder yourself")
+    for p in entries:
+        rel = p.relative_to(folder).as_posix()
+        if p.is_dir() and not p.is_symlink():
+            if rel not in dirs:
+                return f"it holds the folder '{rel}', which parallel_dyn did not write there"
+            continue
+        rec = files.get(rel)
+        if rec is None:
+            return f"it holds '{rel}', which parallel_dyn did not write there"
+        if p.is_symlink() or p.stat().st_size != rec.get("size") or _sha256(p) != rec.get("sha256"):
+            return f"'{rel}' was changed since parallel_dyn wrote it"
+    return None
+
+
+def _stage_prefix(name: str, tag: str) -> str:
+    return f".{name}.{tag}.{os.getpid()}."
+
+
+def _stale_siblings(path: Path) -> list[Path]:
+    """Staging and replaced folders beside ``path`` left by runs that no longer exist
+    (killed by SIGKILL or a power cut): their names carry the process id."""
+    out = []
+    if not path.parent.is_dir():
+        return out
+    for tag in (STAGE_TAG, OLD_TAG):
+        prefix = f".{path.name}.{tag}."
+        try:
+            siblings = [p for p in path.parent.iterdir() if p.name.startswith(prefix)]
+        except OSError:
+            return out
+        for p in siblings:
+            pid_text = p.name[len(prefix):].split(".", 1)[0]
+            if not pid_text.isdigit():
+                continue
+            pid = int(pid_text)
+            if pid == os.getpid() and p in _active_stages:
+                continue
+            try:
+                os.kill(pid, 0)
+                alive = pid != os.getpid()
+            except ProcessLookupError:
+                alive = False
+            except (PermissionError, OSError):
+                alive = True
+            if not alive and p.is_dir() and not p.is_symlink():
+                out.append(p)
+    return out
+
+
+def _check_name(path: Path, OutputError) -> None:
+    """Refuse names the file system cannot hold (with the staging folder's suffix)."""
+    anchor = path.parent
+    while not anchor.exists() and anchor != anchor.parent:
+        anchor = anchor.parent
+    try:
+        name_max = os.pathconf(anchor, "PC_NAME_MAX")
+        path_max = os.pathconf(anchor, "PC_PATH_MAX")
+    except (OSError, ValueError):
+        name_max, path_max = 255, 4096
+    for part in path.parts:
+        if len(part.encode()) > name_max:
+            raise OutputError(f"output '{path}': the name '{part[:40]}...' has "
+                              f"{len(part.encode())} bytes, more than the {name_max} this file "
+                              "system allows")
+    if len(path.name.encode()) + _STAGE_EXTRA > name_max:
+        raise OutputError(f"output '{path}': the name has {len(path.name.encode())} bytes; at most "
+                          f"{name_max - _STAGE_EXTRA} are possible here (the folder is built "
+                          "beside it under a longer hidden name)")
+    if len(str(path).encode()) + _STAGE_EXTRA > path_max:
+        raise OutputError(f"output '{path}': the path is longer than this file system allows "
+                          f"({path_max} bytes)")
+
+
+def _check_writable(path: Path, OutputError) -> None:
+    """Refuse an output whose nearest existing folder cannot be written (a read-only
+    mount, no permission): probe by creating and removing a hidden folder there."""
+    anchor = path.parent
+    while not anchor.exists() and anchor != anchor.parent:
+        anchor = anchor.parent
+    if not anchor.is_dir():
+        raise OutputError(f"cannot create output folder '{path}': '{anchor}' is not a folder")
+    try:
+        probe = tempfile.mkdtemp(dir=anchor, prefix=".parallel_dyn-probe.")
+        os.rmdir(probe)
+    except OSError as exc:
+        raise OutputError(f"cannot create output folder '{path}': '{anchor}' is not writable "
+                          f"({exc.strerror or exc})") from None
+
+
+def check_output_directory(path: str | Path, *, inputs=()) -> Path:
+    """Validate an output folder before any work.
+
+    It must be absent, empty, or a previous parallel_dyn output that holds nothing but
+    the files its manifest lists, unchanged (:func:`foreign_content`); it must not
+    contain an input of this run (``inputs``, and every path :func:`note_input`
+    recorded); its name must fit the file system; its nearest existing folder must be
+    writable (a read-only mount is found here, not after the computation).
 
     Raises:
-        OutputError: naming the problem and what would be valid.
+        OutputError: naming the problem (the foreign file, the input, the limit) and
+        what would be valid.
     """
     from .errors import OutputError
     path = Path(path).expanduser()
-    if path.exists() and not path.is_dir():
-        raise OutputError(f"output '{path}' exists and is a file; give a folder path")
-    if path.is_dir() and any(path.iterdir()) and not (path / MARKER).is_file():
-        raise OutputError(f"output folder '{path}' is not empty and was not written by "
-                          "parallel_dyn; give a new or empty folder (a previous output is replaced)")
-    parent = path.parent
-    while not parent.exists():
-        parent = parent.parent
-    if not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
-        raise OutputError(f"cannot create output folder '{path}': '{parent}' is not writable")
+    if str(path) in ("", "."):
+        raise OutputError("give an output folder path other than the current folder")
+    _check_name(path, OutputError)
+    if path.is_symlink() or (path.exists() and not path.is_dir()):
+        raise OutputError(f"output '{path}' exists and is a file or a link; give a folder path")
+    try:
+        target = path.resolve()
+    except (OSError, RuntimeError) as exc:
+        raise OutputError(f"output '{path}': {exc}") from None
+    for inp in sorted(set(_inputs) | {Path(i).expanduser().resolve() for i in inputs}):
+        if inp == target or target in inp.parents:
+            raise OutputError(f"output folder '{path}' contains the input '{inp}' of this run; "
+                              "it would be replaced: write the output to another folder")
+        if inp in target.parents and inp.is_file():
+            raise OutputError(f"output '{path}' lies under the input file '{inp}'")
+    if path.is_dir() and any(path.iterdir()):
+        why = foreign_content(path)
+        if why is not None:
+            raise OutputError(f"output folder '{path}' is not replaced: {why}; give a new or "
+                              "empty folder (a previous output holding only its own files "
+                              "is replaced)")
+    _check_writable(path, OutputError)
     return path
 
 
+def _remove(folder: Path) -> None:
+    shutil.rmtree(folder, ignore_errors=True)
+    _active_stages.discard(folder)
+    _active_olds.pop(folder, None)
+
+
+def _restore_or_remove_old(old: Path, target: Path) -> None:
+    """A folder holding a replaced output: put the output back if its target is missing
+    (the swap was interrupted), else remove it."""
+    previous = old / "previous"
+    if previous.is_dir() and not os.path.lexists(target):
+        try:
+            os.replace(previous, target)
+        except OSError:
+            return  # keep it: better a hidden copy than none
+    _remove(old)
+
+
+def remove_active_stages() -> None:
+    """Remove this process's staging folders (called on SIGTERM/SIGINT before exiting);
+    an output being swapped is put back."""
+    for old, target in list(_active_olds.items()):
+        _restore_or_remove_old(old, target)
+    for stage in list(_active_stages):
+        _remove(stage)
+
+
 @contextmanager
-def output_directory(path: str | Path) -> Iterator[Path]:
+def output_directory(path: str | Path, *, inputs=()) -> Iterator[Path]:
     """Build an output folder in a staging folder; publish it only on success.
 
-    The target is checked first (:func:`check_output_directory`). Yields the staging
-    folder; on success it replaces ``path`` as a whole (files of an earlier run do
-    not survive beside the new ones); on any exception nothing is left behind and
-    an earlier output stays as it was.
+    The target is checked first (:func:`check_output_directory`), and staging folders
+    that killed runs left beside it are removed. Yields the staging folder; on success
+    a manifest of its files is written into it and it replaces ``path`` as a whole
+    (files of an earlier run do not survive beside the new ones; the target is checked
+    again just before, so a file added meanwhile is not lost); on any exception
+    nothing is left behind and an earlier output stays as it was.
     """
-    path = check_output_directory(path)
+    path = check_output_directory(path, inputs=inputs)
+    stale = _stale_siblings(path)
+    for folder in stale:
+        if folder.name.startswith(f".{path.name}.{OLD_TAG}."):
+            _restore_or_remove_old(folder, path)
+        else:
+            shutil.rmtree(folder, ignore_errors=True)
+    if stale:  # an output put back by the cleanup is checked like any other
+        check_output_directory(path, inputs=inputs)
     path.parent.mkdir(parents=True, exist_ok=True)
-    stage = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.partial."))
+    stage = Path(tempfile.mkdtemp(dir=path.parent, prefix=_stage_prefix(path.name, STAGE_TAG)))
+    _active_stages.add(stage)
     old = None
     try:
         yield stage
-        (stage / MARKER).write_text("written by parallel_dyn; this folder is replaced by the "
-                                    "next run that writes here\n")
+        write_manifest(stage)
         os.chmod(stage, 0o777 & ~_umask())
+        check_output_directory(path, inputs=inputs)  # nothing foreign arrived meanwhile
         if path.exists():
-            old = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.old."))
+            old = Path(tempfile.mkdtemp(dir=path.parent, prefix=_stage_prefix(path.name, OLD_TAG)))
+            _active_olds[old] = path
             os.replace(path, old / "previous")
-        os.replace(stage, path)
+        try:
+            os.replace(stage, path)
+        except BaseException:
+            if old is not None:  # put the earlier output back
+                os.replace(old / "previous", path)
+            raise
     finally:
-        shutil.rmtree(stage, ignore_errors=True)
+        _remove(stage)
         if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
+            _remove(old)

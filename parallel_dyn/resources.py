@@ -229,9 +229,11 @@ def read_limited_bytes(path: str | Path, what: str, *, kind: str = "description"
         OSError: the file cannot be read; ResourceLimitError: it is too large
         (``/dev/zero`` is stopped after the limit, not read forever).
     """
+    from .fileio import note_input
     name, limit = _file_limit(kind)
     if max_bytes is not None:
         limit = max_bytes
+    note_input(path)
     check_file_size(path, what, kind=kind)
     with open(path, "rb") as fh:
         data = fh.read(int(limit) + 1)
@@ -252,7 +254,9 @@ class LimitedText:
     """
 
     def __init__(self, path: str | Path, what: str, *, kind: str = "table"):
+        from .fileio import note_input
         self.name, self.limit = _file_limit(kind)
+        note_input(path)
         check_file_size(path, what, kind=kind)
         self.path, self.what = path, what
         self._fh = open(path, newline="", encoding="utf-8-sig")

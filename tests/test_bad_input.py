@@ -232,8 +232,10 @@ def test_output_folder_rules(tmp_path):
     assert r.returncode == 2 and "is a file" in r.stderr
     out = tmp_path / "gen"
     assert cli("generate", "3rrr", "-o", out).returncode == 0
-    (out / "stale.csv").write_text("from an earlier run")
     assert cli("generate", "5bar", "-o", out).returncode == 0  # replaces the folder as a whole
-    assert not (out / "stale.csv").exists() and (out / "robot.yaml").is_file()
+    assert "A3" not in (out / "robot.yaml").read_text()
+    (out / "stale.csv").write_text("added by the user")  # a foreign file: refused, kept
+    r = cli("generate", "3rrr", "-o", out)
+    assert r.returncode == 2 and "stale.csv" in r.stderr and (out / "stale.csv").is_file()
     r = cli("generate", "3rrr", "-o", tmp_path / "bad", "--l1", "inf")
     assert r.returncode == 2 and "positive finite" in r.stderr and not (tmp_path / "bad").exists()

@@ -43,6 +43,24 @@ def _terminate(signum, frame):  # SIGTERM -> normal exit, so cleanups run
     raise SystemExit(128 + signum)
 
 
+#: Arguments that name files or folders the command reads.
+_INPUT_ARGS = ("robot", "trajectory", "torques", "motion", "path")
+
+
+def _prepare(args) -> None:
+    """Before any work: record the inputs named on the command line (an output folder
+    that contains one is refused, never replaced) and check the output folder."""
+    import os
+
+    from ..fileio import check_output_directory, note_input
+    for name in _INPUT_ARGS:
+        value = getattr(args, name, None)
+        if isinstance(value, str) and value and os.path.exists(value):
+            note_input(value)
+    if isinstance(getattr(args, "output", None), str):
+        check_output_directory(args.output)
+
+
 def main(argv=None) -> int:
     """Entry point of ``parallel-dyn`` and ``python -m parallel_dyn``."""
     import warnings
@@ -53,6 +71,7 @@ def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        _prepare(args)
         return int(args._run(args) or 0)
     except ParallelDynError as exc:
         print(f"parallel-dyn {args.command}: error: {exc}", file=sys.stderr)

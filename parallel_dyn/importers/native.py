@@ -73,6 +73,8 @@ def resolve_robot_path(name_or_path: str | Path) -> Path:
 
 def read_yaml(path: Path) -> dict:
     """A robot.yaml as a dict; RobotDescriptionError on unreadable or malformed YAML."""
+    from ..fileio import note_input
+    note_input(path)
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
