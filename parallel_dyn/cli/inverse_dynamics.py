@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ._common import add_output_argument, add_robot_argument, info, progress
+from ._common import add_json_argument, add_output_argument, add_robot_argument, info, progress
 
 
 def add_parser(sub):
@@ -25,6 +25,7 @@ def add_parser(sub):
                         "set anyway: a warning, and the samples listed in summary.json "
                         "(singular_samples); by default it is an error naming the samples")
     add_output_argument(p)
+    add_json_argument(p, "summary.json's content")
     return p
 
 
@@ -39,12 +40,15 @@ def run(args) -> int:
     if args.trajectory == "spiral":
         traj = reference_spiral()
     else:
-        traj = load_trajectory_csv(args.trajectory, robot.task.coordinates)
+        traj = load_trajectory_csv(args.trajectory, robot=robot)
     with progress("kinematics, inverse dynamics, distribution", len(traj.t)) as advance:
         result = inverse_dynamics(robot, traj, args.distribution, actuation=args.actuation,
                                   working_mode=args.working_mode, progress=advance,
                                   singular="warn" if args.allow_singular else "error")
     with output_directory(args.output) as stage:
-        write_inverse_dynamics(result, stage, plots=not args.no_plots, robot=robot)
+        summary = write_inverse_dynamics(result, stage, plots=not args.no_plots, robot=robot)
     info(f"wrote torques.csv, joint_forces.csv, joints.csv, summary.json to {Path(args.output)}")
+    if args.json:
+        from ._common import emit_json
+        emit_json({"output": str(args.output), **(summary or {})})
     return 0
