@@ -14,6 +14,9 @@ from pathlib import Path
 def read_time_table(path: str | Path, what: str, error, select) -> tuple[list[str], "np.ndarray"]:
     """Read a CSV whose first selected column is time: numbers, finite, t increasing.
 
+    The file is read line by line into a growing array (no list of rows of strings),
+    within the ``table_mb`` and ``samples`` resource limits.
+
     Args:
         path: the file; what: its name in messages ('trajectory', 'torques');
         error: the exception class to raise; select(header) -> the column names to
@@ -22,47 +25,83 @@ def read_time_table(path: str | Path, what: str, error, select) -> tuple[list[st
     Returns:
         (columns, table of shape (n_rows, len(columns))).
     Raises:
-        error: unreadable or non-UTF-8 file, empty, a row of the wrong length (blank
-        lines are skipped), a
+        error: unreadable or non-UTF-8 file, empty, a column named twice in the header
+        (both positions named), a row of the wrong length (blank lines are skipped), a
         value that is not a finite number (line and column named), fewer than two
-        rows, or time not strictly increasing (line named).
+        rows, or time not strictly increasing (line named). A UTF-8 byte-order mark is
+        ignored.
+        ResourceLimitError: a file larger than ``table_mb`` (a device such as /dev/zero
+        is stopped there) or with more rows than ``samples``.
     """
     import numpy as np
+
+    from .errors import ResourceLimitError
+    from .resources import LimitedText, get_limit
     path = Path(path)
     note_input(path)
     try:
-        with path.open(newline="", encoding="utf-8") as fh:
-            rows = list(csv.reader(fh))
+        fh = LimitedText(path, what, kind="table")
     except OSError as exc:
         raise error(f"cannot read {what} {path}: {exc.strerror or exc}") from None
-    except (UnicodeDecodeError, csv.Error) as exc:
-        raise error(f"{what} {path} is not a UTF-8 CSV text file ({exc})") from None
-    lines = [(r, row) for r, row in enumerate(rows, start=1) if any(c.strip() for c in row)]
-    if not lines:
-        raise error(f"{what} {path} is empty; expected a header line")
-    header = [h.strip() for h in lines[0][1]]
-    columns = select(header)
-    idx = [header.index(c) for c in columns]
-    table = np.empty((len(lines) - 1, len(columns)))
-    for n_row, (r, row) in enumerate(lines[1:]):
-        if len(row) != len(header):
-            raise error(f"{what} {path}, line {r}: {len(row)} fields, the header has {len(header)}")
-        for k, i in enumerate(idx):
-            try:
-                val = float(row[i])
-            except ValueError:
-                raise error(f"{what} {path}, line {r}: column '{columns[k]}' is not a number "
-                            f"({row[i]!r})") from None
-            if not math.isfinite(val):
-                raise error(f"{what} {path}, line {r}: column '{columns[k]}' is {val}; every "
-                            "value must be finite")
-            table[n_row, k] = val
+    max_rows = get_limit("samples")
+    with fh:
+        reader = csv.reader(fh)
+        try:
+            header, header_line = None, 0
+            for row in reader:
+                if any(c.strip() for c in row):
+                    header, header_line = [h.strip() for h in row], reader.line_num
+                    break
+            if header is None:
+                raise error(f"{what} {path} is empty; expected a header line")
+            for i, name in enumerate(header):
+                if name in header[i + 1:]:
+                    j = header.index(name, i + 1)
+                    raise error(f"{what} {path}, line {header_line}: the column '{name}' is "
+                                f"named twice (columns {i + 1} and {j + 1}); name each column once")
+            columns = select(header)
+            idx = [header.index(c) for c in columns]
+            table = np.empty((256, len(columns)))
+            line_of = np.empty(256, dtype=np.int64)
+            n = 0
+            for row in reader:
+                if not any(c.strip() for c in row):
+                    continue
+                r = reader.line_num
+                if len(row) != len(header):
+                    raise error(f"{what} {path}, line {r}: {len(row)} fields, the header has "
+                                f"{len(header)}")
+                if n == len(table):
+                    if n >= max_rows:
+                        raise ResourceLimitError(f"{what} {path} has more than {max_rows:.0f} "
+                                                 "rows", limit="samples", needed=n + 1,
+                                                 allowed=max_rows)
+                    grow = int(min(2 * n, max_rows))
+                    table = np.resize(table, (grow, len(columns)))
+                    line_of = np.resize(line_of, grow)
+                for k, i in enumerate(idx):
+                    try:
+                        val = float(row[i])
+                    except ValueError:
+                        raise error(f"{what} {path}, line {r}: column '{columns[k]}' is not a "
+                                    f"number ({row[i][:40]!r})") from None
+                    if not math.isfinite(val):
+                        raise error(f"{what} {path}, line {r}: column '{columns[k]}' is {val}; "
+                                    "every value must be finite")
+                    table[n, k] = val
+                line_of[n] = r
+                n += 1
+        except UnicodeDecodeError as exc:
+            raise error(f"{what} {path} is not a UTF-8 CSV text file ({exc})") from None
+        except csv.Error as exc:
+            raise error(f"{what} {path}, line {reader.line_num}: not a CSV table ({exc})") from None
+    table = table[:n].copy()
     if len(table) < 2:
         raise error(f"{what} {path} has {len(table)} row(s); at least 2 are needed")
     dec = np.nonzero(np.diff(table[:, 0]) <= 0)[0]
     if dec.size:
         k = int(dec[0])
-        raise error(f"{what} {path}: time is not strictly increasing at line {lines[k + 2][0]} "
+        raise error(f"{what} {path}: time is not strictly increasing at line {line_of[k + 1]} "
                     f"(t = {table[k + 1, 0]:.9g} after {table[k, 0]:.9g})")
     return columns, table
 
@@ -313,6 +352,20 @@ def check_output_directory(path: str | Path, *, inputs=()) -> Path:
     return path
 
 
+def clean_stale_stages(path: str | Path) -> int:
+    """Remove the staging folders beside the output ``path`` that processes which no
+    longer exist left (SIGKILL, power cut); put back an earlier output whose swap was
+    interrupted. Returns how many folders were handled."""
+    path = Path(path).expanduser()
+    stale = _stale_siblings(path)
+    for folder in stale:
+        if folder.name.startswith(f".{path.name}.{OLD_TAG}."):
+            _restore_or_remove_old(folder, path)
+        else:
+            shutil.rmtree(folder, ignore_errors=True)
+    return len(stale)
+
+
 def _remove(folder: Path) -> None:
     shutil.rmtree(folder, ignore_errors=True)
     _active_stages.discard(folder)
@@ -352,13 +405,7 @@ def output_directory(path: str | Path, *, inputs=()) -> Iterator[Path]:
     nothing is left behind and an earlier output stays as it was.
     """
     path = check_output_directory(path, inputs=inputs)
-    stale = _stale_siblings(path)
-    for folder in stale:
-        if folder.name.startswith(f".{path.name}.{OLD_TAG}."):
-            _restore_or_remove_old(folder, path)
-        else:
-            shutil.rmtree(folder, ignore_errors=True)
-    if stale:  # an output put back by the cleanup is checked like any other
+    if clean_stale_stages(path):  # an output put back by the cleanup is checked again
         check_output_directory(path, inputs=inputs)
     path.parent.mkdir(parents=True, exist_ok=True)
     stage = Path(tempfile.mkdtemp(dir=path.parent, prefix=_stage_prefix(path.name, STAGE_TAG)))

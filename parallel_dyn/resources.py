@@ -194,12 +194,18 @@ def robot_bytes_per_sample(robot) -> float:
     return 8.0 * floats
 
 
-def check_steps(n: float, *, what: str = "the simulation") -> None:
-    """Refuse more simulation steps than ``steps`` allows."""
+#: Bytes a simulation records per step (q, v, task, torques, residual: a generous 64 floats).
+BYTES_PER_STEP = 8 * 64
+
+
+def check_steps(n: float, *, what: str = "the simulation",
+                bytes_per_step: float = BYTES_PER_STEP) -> None:
+    """Refuse more simulation steps than ``steps`` allows, or than the memory holds."""
     if n > get_limit("steps"):
         raise ResourceLimitError(f"{what} would take {n:.6g} steps, more than allowed "
                                  "(a larger --dt takes fewer)", limit="steps", needed=n,
                                  allowed=get_limit("steps"))
+    check_memory(n * bytes_per_step, f"{what}, recording {n:.6g} steps")
 
 
 # -- files -----------------------------------------------------------------------------------
@@ -271,10 +277,8 @@ class LimitedText:
             raise StopIteration
         self._read += len(line)
         if len(line) > MAX_LINE:
-            raise ResourceLimitError(f"{self.what} {self.path} has a line longer than "
-                                     f"{MAX_LINE / 1e6:.3g} MB: it is not a CSV table",
-                                     limit=self.name, needed=len(line) / 1e6,
-                                     allowed=self.limit / 1e6)
+            import csv
+            raise csv.Error(f"a line longer than {MAX_LINE / 1e6:.3g} MB")
         if self._read > self.limit:
             raise ResourceLimitError(f"{self.what} {self.path} holds more than "
                                      f"{self.limit / 1e6:.3g} MB", limit=self.name,

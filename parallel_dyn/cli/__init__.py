@@ -2,20 +2,35 @@
 
 Each sub-command is a module of this package with ``add_parser(subparsers)`` and
 ``run(args) -> int``. Exit status: 0 success; 2 a user error (a
-:class:`ParallelDynError` or an unreadable/unwritable file: one message on
-stderr, no traceback, no partial output); 3 the command ran but its verdict is
-negative (``check`` found problems, ``verify`` or ``paper`` missed a target).
+:class:`ParallelDynError`, an unreadable/unwritable file, or a computation too large
+for the memory: one message on stderr, no traceback, no partial output); 3 the
+command ran but its verdict is negative (``check`` found problems, ``verify`` or
+``paper`` missed a target); 128 + N after signal N (SIGTERM, SIGINT: 130 for Ctrl-C).
+
+Every sub-command also takes ``--limit NAME=VALUE`` (repeatable) to raise a
+resource limit of :mod:`parallel_dyn.resources`. Numeric options accept negative
+numbers in scientific notation (``--u-range -1e-1 0.1``).
 """
 from __future__ import annotations
 
 import argparse
 import importlib
-import signal
+import re
 import sys
 
 #: Sub-command modules, in the order ``--help`` lists them.
 COMMANDS = ("paper", "inverse_dynamics", "simulate", "verify", "view", "workspace",
             "list_robots", "check", "generate")
+
+#: What argparse must read as a negative number rather than an option: -1, -.5,
+#: -1e-1, -2.5E+3 (its own pattern misses the scientific notation).
+_NEGATIVE_NUMBER = re.compile(r"^-(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?$")
+
+
+def _harden(parser: argparse.ArgumentParser) -> None:
+    """Negative numbers in scientific notation are values, not options, for every option
+    (each command checks its own numbers: nan, inf, ranges)."""
+    parser._negative_number_matcher = _NEGATIVE_NUMBER
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -31,6 +46,11 @@ def build_parser() -> argparse.ArgumentParser:
         module = importlib.import_module(f"{__name__}.{name}")
         p = module.add_parser(sub)
         p.set_defaults(_run=module.run)
+        p.add_argument("--limit", action="append", default=[], metavar="NAME=VALUE",
+                       help="raise a resource limit, e.g. steps=5e7, memory_gb=16, file_mb=64 "
+                            "(repeatable; see docs/robustness.md)")
+        _harden(p)
+    _harden(parser)
     return parser
 
 
@@ -39,17 +59,14 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):
     print(f"parallel-dyn: warning: {message}", file=sys.stderr)
 
 
-def _terminate(signum, frame):  # SIGTERM -> normal exit, so cleanups run
-    raise SystemExit(128 + signum)
-
-
 #: Arguments that name files or folders the command reads.
 _INPUT_ARGS = ("robot", "trajectory", "torques", "motion", "path")
 
 
 def _prepare(args) -> None:
-    """Before any work: record the inputs named on the command line (an output folder
-    that contains one is refused, never replaced) and check the output folder."""
+    """Before any work: record the inputs named on the command line (an
+    output folder that contains one is refused, never replaced) and check the output
+    folder."""
     import os
 
     from ..fileio import check_output_directory, note_input
@@ -61,18 +78,15 @@ def _prepare(args) -> None:
         check_output_directory(args.output)
 
 
-def main(argv=None) -> int:
-    """Entry point of ``parallel-dyn`` and ``python -m parallel_dyn``."""
-    import warnings
-
+def _run(args) -> int:
+    """The command itself, its user errors as one line on stderr and exit status 2."""
     from ..errors import ParallelDynError
-    signal.signal(signal.SIGTERM, _terminate)
-    warnings.showwarning = _show_warning
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    from ..resources import limits, parse_limit_option
     try:
-        _prepare(args)
-        return int(args._run(args) or 0)
+        raised = dict(parse_limit_option(t) for t in getattr(args, "limit", []) or [])
+        with limits(**raised):  # for this command only (main() may run in a longer process)
+            _prepare(args)
+            return int(args._run(args) or 0)
     except ParallelDynError as exc:
         print(f"parallel-dyn {args.command}: error: {exc}", file=sys.stderr)
         return 2
@@ -80,6 +94,36 @@ def main(argv=None) -> int:
         print(f"parallel-dyn {args.command}: error: {exc.strerror or exc}: "
               f"{exc.filename or ''}".rstrip(": "), file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print(f"parallel-dyn {args.command}: interrupted", file=sys.stderr)
-        return 130
+    except MemoryError:
+        print(f"parallel-dyn {args.command}: error: out of memory: the input is too large for "
+              "this machine; reduce it (fewer samples, a larger --dt, a smaller model)",
+              file=sys.stderr)
+        return 2
+    except RecursionError:
+        print(f"parallel-dyn {args.command}: error: the input is nested too deeply",
+              file=sys.stderr)
+        return 2
+
+
+def main(argv=None) -> int:
+    """Entry point of ``parallel-dyn`` and ``python -m parallel_dyn``.
+
+    Args:
+        argv: the arguments (default: the command line, and then the command runs in a
+            supervised child process, see :mod:`parallel_dyn.cli.signals`).
+    Returns:
+        the exit status (see the module docstring).
+    """
+    import warnings
+
+    from .signals import run_interruptible
+    warnings.showwarning = _show_warning
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    # As the program (argv from the command line), the command runs in a supervised
+    # child so that a signal stops it even inside a native call (cli.signals); the live
+    # viewer waits in Python and stops its server itself, so it runs here.
+    isolate = argv is None and args.command != "view"
+    outputs = [getattr(args, "output", None), getattr(args, "html", None)]
+    return run_interruptible(lambda: _run(args), name=f"parallel-dyn {args.command}",
+                             isolate=isolate, outputs=[o for o in outputs if isinstance(o, str)])

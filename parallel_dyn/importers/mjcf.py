@@ -209,12 +209,16 @@ def load_mjcf(path: str | Path, spec: dict | None = None) -> ParallelRobot:
     """
     path = Path(path)
     spec = dict(spec or {})
+    from .mjcf_check import check_mjcf_size, mjcf_problems
+    check_mjcf_size(path)
     tree = _parse_xml(path)
     facts, problems = read_mjcf_facts(tree, str(path))
     unknown = sorted(set(spec) - set(_YAML_KEYS))
     if unknown:
         problems.append(f"unknown keys {unknown}; valid keys beside an MJCF model: "
                         f"{', '.join(_YAML_KEYS)}")
+    if not problems:  # then MuJoCo's compiler: what Pinocchio would misread, with lines
+        problems = mjcf_problems(path)
     if problems:
         raise RobotDescriptionError(str(path), problems)
     notes: dict = {"wrapped_top_bodies": facts["top_bodies"] > 1}

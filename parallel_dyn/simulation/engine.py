@@ -395,6 +395,8 @@ def resolve_time_span(torques, t0, t_end, dt) -> tuple[float, float, float]:
         raise SimulationError(f"the step must be a positive number of seconds, got {dt!r}")
     if not t_end > t0:
         raise SimulationError(f"t_end = {t_end!r} s must be after t0 = {t0!r} s")
+    from ..resources import check_steps  # refused before the work (issue 9)
+    check_steps((t_end - t0) / dt, what=f"the simulation ({t_end - t0:.6g} s at dt = {dt:.3g} s)")
     return t0, float(t_end), float(dt)
 
 

@@ -37,21 +37,55 @@ class TaskTrajectory:
     coordinates: tuple[str, ...] = ("x", "y")
 
     def __post_init__(self) -> None:
-        self.t = np.asarray(self.t, float)
+        from ..validation import BOUNDS
+        try:
+            self.t = np.asarray(self.t, float)
+        except (TypeError, ValueError):
+            raise TrajectoryError(f"trajectory 't' must be an array of times [s], got "
+                                  f"{type(self.t).__name__}") from None
+        if self.t.ndim != 1:
+            raise TrajectoryError(f"trajectory 't' must have shape (n,), got {self.t.shape}")
         n = len(self.t)
+        if isinstance(self.coordinates, str) or not all(
+                isinstance(c, str) for c in np.atleast_1d(self.coordinates)):
+            raise TrajectoryError(f"trajectory coordinates must be a sequence of names such as "
+                                  f"('x', 'y'), got {self.coordinates!r}")
+        self.coordinates = tuple(self.coordinates)
+        # plausible magnitudes (validation.BOUNDS): beyond them the squares overflow
+        kinds = {"x": ("length", "m or rad"), "x_dot": ("velocity", "m/s or rad/s"),
+                 "x_ddot": ("acceleration", "m/s^2 or rad/s^2")}
         for name in ("x", "x_dot", "x_ddot"):
-            arr = np.asarray(getattr(self, name), float)
+            try:
+                arr = np.asarray(getattr(self, name), float)
+            except (TypeError, ValueError):
+                raise TrajectoryError(f"trajectory '{name}' must be an array of numbers of shape "
+                                      f"(n, n_task)") from None
             setattr(self, name, arr)
-            if arr.ndim != 2 or arr.shape[0] != n:
-                raise TrajectoryError(f"trajectory '{name}' must have shape (n, n_task) with n = "
-                                      f"{n} samples, got {arr.shape}")
+            if arr.ndim != 2 or arr.shape[0] != n or arr.shape[1] != len(self.coordinates):
+                raise TrajectoryError(f"trajectory '{name}' must have shape (n, n_task) = "
+                                      f"({n}, {len(self.coordinates)}) for the coordinates "
+                                      f"{list(self.coordinates)}, got {arr.shape}")
             bad = np.argwhere(~np.isfinite(arr))
             if bad.size:
                 k, c = bad[0]
                 raise TrajectoryError(f"trajectory sample {k} (t = {self.t[k]:.6g} s): {name}"
                                       f"[{c}] is {arr[k, c]}; every value must be finite")
-        if not np.all(np.isfinite(self.t)) or np.any(np.diff(self.t) <= 0):
-            raise TrajectoryError("trajectory times must be finite and strictly increasing [s]")
+            kind, unit = kinds[name]
+            big = np.argwhere(np.abs(arr) > BOUNDS[kind])
+            if big.size:
+                k, c = big[0]
+                raise TrajectoryError(
+                    f"trajectory sample {k} (t = {self.t[k]:.6g} s): {name}[{c}] is "
+                    f"{arr[k, c]:.6g}, beyond the plausible magnitude {BOUNDS[kind]:.0e} {unit} "
+                    "(check the units)")
+        if not np.all(np.isfinite(self.t)) or np.any(np.abs(self.t) > BOUNDS["time"]):
+            raise TrajectoryError(f"trajectory times must be finite, of magnitude at most "
+                                  f"{BOUNDS['time']:.0e} s")
+        dec = np.nonzero(np.diff(self.t) <= 0)[0]
+        if dec.size:
+            k = int(dec[0]) + 1
+            raise TrajectoryError(f"trajectory times must be strictly increasing [s]: sample {k} "
+                                  f"(t = {self.t[k]:.9g} s) follows t = {self.t[k - 1]:.9g} s")
 
     def __len__(self) -> int:
         return len(self.t)
@@ -80,7 +114,17 @@ def reference_spiral(n: int = 1000, *, end=SPIRAL_END, duration: float = SPIRAL_
 
     Args:
         n: number of samples (t = linspace(0, T, n)) unless ``t`` is given [s].
+    Raises:
+        InvalidArgumentError: n not an integer >= 2, a non-positive duration, an end
+        point that is not 2 finite lengths; ResourceLimitError: more samples than the
+        ``samples`` limit.
     """
+    from ..resources import check_samples
+    from ..validation import as_array, check_int, check_number
+    duration = check_number("duration", duration, "time", positive=True)
+    end = as_array("end", end, (2,), "length")
+    if t is None:
+        check_samples(check_int("n", n, minimum=2), what="the reference spiral")
     theta_f = math.atan2(end[1], end[0]) + 2 * math.pi
     c = math.hypot(*end) / theta_f
     t = np.linspace(0.0, duration, n) if t is None else np.asarray(t, float)

@@ -48,6 +48,9 @@ class PlanarRRRParameters:
     working_mode: tuple[int, ...] = (1, 1, 1)
     gravity: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
+    def __post_init__(self) -> None:
+        _check_parameters(self, "m3", min_chains=2)
+
     def link_mass(self, length: float) -> float:
         """Mass of a bar of the given length [kg]."""
         return self.density * self.section * length
@@ -76,6 +79,48 @@ class FiveBarParameters:
     m_ee: float = 0.02
     working_mode: tuple[int, ...] = (1, -1)  # elbows out
     gravity: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        _check_parameters(self, "m_ee", min_chains=2, max_chains=2)
+
+
+def _check_parameters(p, mass_field: str, *, min_chains: int, max_chains: int | None = None):
+    """Validate generator parameters before anything is computed or written (issue 9).
+
+    Raises:
+        InvalidArgumentError: a value that is not finite, not positive where it must
+        be, beyond its plausible magnitude (validation.BOUNDS), or a pivot count or
+        working mode of the wrong length.
+        ResourceLimitError: more chains than the model-size limits allow (a 3-RRR with
+        500 pivots would need about 200 GB in Pinocchio's data).
+    """
+    from ...resources import check_model_size
+    from ...validation import InvalidArgumentError, as_array, check_number
+    try:
+        pivots = [tuple(pt) for pt in p.pivots]
+    except TypeError:
+        raise InvalidArgumentError(f"pivots must be a sequence of [x, y] pairs [m], got "
+                                   f"{p.pivots!r}") from None
+    n = len(pivots)
+    if n < min_chains or (max_chains is not None and n > max_chains):
+        need = f"exactly {max_chains}" if max_chains == min_chains else f"at least {min_chains}"
+        raise InvalidArgumentError(f"pivots: {need} [x, y] pairs are needed, got {n}")
+    check_model_size(joints=2 * n + 2, frames=6 * n + 8,
+                     what=f"a planar mechanism with {n} chains")
+    for k, pt in enumerate(pivots):
+        as_array(f"pivots[{k}]", pt, (2,), "length")
+    for name in ("l1", "l2"):
+        check_number(name, getattr(p, name), "length", positive=True)
+    check_number("section", p.section, "section", positive=True)
+    check_number("density", p.density, "density", positive=True)
+    if getattr(p, mass_field) is not None:
+        check_number(mass_field, getattr(p, mass_field), "mass", positive=True)
+    check_number("link mass density*section*max(l1, l2)",
+                 p.density * p.section * max(p.l1, p.l2), "mass", positive=True)
+    as_array("gravity", p.gravity, (3,), "gravity")
+    if len(p.working_mode) != n or any(s not in (1, -1) for s in p.working_mode):
+        raise InvalidArgumentError(f"working_mode must give +1 or -1 for each of the {n} "
+                                   f"chains, got {p.working_mode!r}")
 
 
 def _f(x: float) -> str:
