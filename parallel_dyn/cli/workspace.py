@@ -149,6 +149,8 @@ def run(args) -> int:
     fixed = _parse_fixed(args.fixed, coords, axes)
     robot.working_mode(args.working_mode)  # an unknown name fails here, before the work
     n = args.resolution * args.resolution
+    from ..resources import check_samples
+    check_samples(n, what=f"the workspace grid ({args.resolution} x {args.resolution})")
     with progress("workspace", n) as advance:
         wmap = workspace_map(robot, axes=axes, u_range=u_range, v_range=v_range,
                              resolution=args.resolution, fixed=fixed,

@@ -130,6 +130,8 @@ def inverse_dynamics(robot: ParallelRobot, trajectory: TaskTrajectory | Kinemati
             (:func:`parallel_dyn.kinematics.singularity.check_path`).
     """
     from ..kinematics.singularity import check_path
+    from ..resources import check_samples, robot_bytes_per_sample
+    check_samples(len(trajectory.t), bytes_per_sample=robot_bytes_per_sample(robot))
     set_name = resolve_actuation(robot, objective, actuation)
     joints = robot.actuation(set_name)
     motion = trajectory if isinstance(trajectory, KinematicTrajectory) else \

@@ -197,8 +197,11 @@ def _owner(el) -> str:
 def _check_size(root) -> None:
     from ..resources import check_model_size
     n_links = sum(1 for _ in root.iterfind("link"))
-    n_joints = sum(1 for _ in root.iterfind("joint"))
-    check_model_size(joints=n_joints, frames=n_links + n_joints, what="the URDF")
+    types = [j.get("type") for j in root.iterfind("joint")]
+    nv = sum(_JOINT_SIZES.get(t, (0, 0))[1] for t in types)
+    moving = sum(1 for t in types if t in _JOINT_SIZES)
+    check_model_size(joints=moving, frames=n_links + len(types), nv=nv,
+                     what=f"the URDF ({n_links} links, {len(types)} joints)")
 
 
 def _structure_problems(path: Path, root) -> list[str]:
