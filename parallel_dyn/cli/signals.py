@@ -125,17 +125,20 @@ def run_interruptible(work, *, name: str, isolate: bool = True, outputs=()) -> i
         except _Interrupted as sig:
             for s in _SIGNALS:  # a second signal does not interrupt the cleanup
                 signal.signal(s, signal.SIG_IGN)
-            _stop(pid)
+            killed = _stop(pid)
             _clean(outputs)
-            print(f"{name}: interrupted ({_signal_name(sig.signum)})", file=sys.stderr)
+            how = f"; stopped inside a native call after {GRACE} s" if killed else ""
+            print(f"{name}: interrupted ({_signal_name(sig.signum)}{how})", file=sys.stderr)
             return 128 + sig.signum
     finally:
         for s, h in previous.items():
             signal.signal(s, h)
 
 
-def _stop(pid: int) -> None:
-    """SIGTERM, GRACE seconds to exit cleanly, then SIGKILL; reaps the child."""
+def _stop(pid: int) -> bool:
+    """SIGTERM, GRACE seconds to exit cleanly, then SIGKILL; reaps the child.
+
+    Returns whether it had to be killed."""
     try:
         os.kill(pid, signal.SIGTERM)
     except ProcessLookupError:
@@ -144,13 +147,14 @@ def _stop(pid: int) -> None:
     while time.monotonic() < deadline:
         done, _ = os.waitpid(pid, os.WNOHANG)
         if done:
-            return
+            return False
         time.sleep(0.02)
     try:
         os.kill(pid, signal.SIGKILL)
     except ProcessLookupError:
         pass
     os.waitpid(pid, 0)
+    return True
 
 
 def _clean(outputs) -> None:

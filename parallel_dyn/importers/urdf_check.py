@@ -156,15 +156,14 @@ def check_urdf(path: Path) -> tuple[list[str], etree._ElementTree | None]:
             raw = el.get(attr)
             if raw is None:
                 continue
-            where = f"{path}:{el.sourceline}: <{el.tag} {attr}=\"{raw}\"> {_owner(el)}"
             values = _numbers(raw, count)
             if values is None:
-                problems.append(f"{where}: {_number_problem(raw, count)}")
+                problems.append(f"{_where(path, el, attr, raw)}: {_number_problem(raw, count)}")
                 continue
             for v in values:
                 why = value_problem(v, kind, non_negative=el.tag == "mass")
                 if why:
-                    problems.append(f"{where}: the value {why}")
+                    problems.append(f"{_where(path, el, attr, raw)}: the value {why}")
                     break
     problems += _inertial_problems(path, root)
     problems += _structure_problems(path, root)
@@ -184,6 +183,10 @@ def _number_problem(raw: str, count: int) -> str:
         except ValueError:
             pass
     return f"must be {expected} (urdfdom cannot read it and would drop the element)"
+
+
+def _where(path, el, attr: str, raw: str) -> str:
+    return f"{path}:{el.sourceline}: <{el.tag} {attr}=\"{raw}\"> {_owner(el)}"
 
 
 def _owner(el) -> str:
