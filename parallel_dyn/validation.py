@@ -186,3 +186,83 @@ def check_frame_ids(ids: Iterable[int], nframes: int, where: str = "") -> None:
             loc = f" ({where})" if where else ""
             raise InvalidArgumentError(f"frame id {f!r}{loc} is not a frame of the model: "
                                        f"valid ids are 0..{nframes - 1}")
+
+
+# -- the arguments of the public API ---------------------------------------------------------
+
+def require_path(name: str, value):
+    """A non-empty str or os.PathLike as a Path (bytes, None, numbers refused)."""
+    import os
+    from pathlib import Path
+    if isinstance(value, bytes) or not isinstance(value, (str, os.PathLike)) or \
+            str(value).strip() == "":
+        raise InvalidArgumentError(f"{name} must be a non-empty path or name (str or "
+                                   f"pathlib.Path), got {value!r}")
+    return Path(value)
+
+
+def require_robot(robot, name: str = "robot") -> None:
+    """InvalidArgumentError unless ``robot`` is a ParallelRobot."""
+    from .model.robot import ParallelRobot
+    if not isinstance(robot, ParallelRobot):
+        hint = " (load it first: parallel_dyn.load_robot(name))" if isinstance(robot, str) else ""
+        raise InvalidArgumentError(f"{name} must be a ParallelRobot{hint}, got "
+                                   f"{type(robot).__name__}")
+
+
+def require_trajectory(trajectory, name: str = "trajectory") -> None:
+    """InvalidArgumentError unless ``trajectory`` has t, x, x_dot and x_ddot arrays (a
+    TaskTrajectory or a tracked KinematicTrajectory)."""
+    missing = [a for a in ("t", "x", "x_dot", "x_ddot") if not hasattr(trajectory, a)]
+    if missing:
+        hint = (" (read a CSV with parallel_dyn.load_trajectory_csv, or use "
+                "parallel_dyn.reference_spiral())" if isinstance(trajectory, str) else "")
+        raise InvalidArgumentError(f"{name} must be a TaskTrajectory (t, x, x_dot, x_ddot) or a "
+                                   f"KinematicTrajectory{hint}, got {type(trajectory).__name__}")
+
+
+def require_callable(name: str, value) -> None:
+    """InvalidArgumentError unless ``value`` is None or callable."""
+    if value is not None and not callable(value):
+        raise InvalidArgumentError(f"{name} must be a callable or None, got {type(value).__name__}")
+
+
+def configuration(robot, q, name: str = "q"):
+    """A configuration of the robot's model as a float array, shape (nq,)."""
+    return as_array(name, q, (robot.model.nq,), "angle")
+
+
+def configurations(robot, Q, name: str = "q"):
+    """Configurations, shape (n, nq)."""
+    return as_array(name, Q, (None, robot.model.nq), "angle")
+
+
+def limits_dict(robot, limits, joints=None) -> dict:
+    """Validated actuator limits {joint: (lower, upper)} [N*m or N].
+
+    Args:
+        joints: the joints that may be limited (default: every actuated joint of the robot).
+    Raises:
+        InvalidArgumentError: not a mapping, an unknown or unactuated joint, bounds that
+        are not two numbers with lower < upper (infinite bounds mean no limit).
+    """
+    import math
+    if not isinstance(limits, dict):
+        raise InvalidArgumentError(f"limits must map joint names to (lower, upper) [N*m], got "
+                                   f"{type(limits).__name__}")
+    allowed = set(joints) if joints is not None else \
+        {j for s in robot.actuation_sets.values() for j in s}
+    out = {}
+    for j, bounds in limits.items():
+        if j not in allowed:
+            raise InvalidArgumentError(f"limits: '{j}' is not an actuated joint; actuated: "
+                                       f"{', '.join(sorted(allowed))}")
+        try:
+            lo, hi = (float(b) for b in bounds)
+        except (TypeError, ValueError):
+            raise InvalidArgumentError(f"limits of '{j}' must be (lower, upper) numbers [N*m], "
+                                       f"got {bounds!r}") from None
+        if math.isnan(lo) or math.isnan(hi) or not lo < hi:
+            raise InvalidArgumentError(f"limits of '{j}': lower {lo} must be below upper {hi}")
+        out[j] = (lo, hi)
+    return out

@@ -9,6 +9,7 @@ from .distribution import DistributionProblem, DistributionSolution, distribute
 from .inverse import ClosedLoopDynamics, closed_loop_dynamics
 from ..kinematics.solvers import KinematicTrajectory, track
 from ..model.robot import ParallelRobot
+from ..errors import InvalidArgumentError
 from ..trajectories.base import TaskTrajectory
 
 
@@ -131,6 +132,18 @@ def inverse_dynamics(robot: ParallelRobot, trajectory: TaskTrajectory | Kinemati
     """
     from ..kinematics.singularity import check_path
     from ..resources import check_samples, robot_bytes_per_sample
+    from ..errors import DistributionError
+    from ..validation import limits_dict, require_callable, require_robot, require_trajectory
+    from .distribution import OBJECTIVES
+    require_robot(robot)
+    require_trajectory(trajectory)
+    require_callable("progress", progress)
+    if not isinstance(objective, str) or objective not in OBJECTIVES:
+        raise DistributionError(f"unknown distribution objective {objective!r}; valid: "
+                                f"{', '.join(OBJECTIVES)}")
+    if isinstance(passive_joints, str) or isinstance(wrench_joints, str) and wrench_joints != "all":
+        raise InvalidArgumentError("passive_joints and wrench_joints are sequences of joint "
+                                   "names (wrench_joints may be 'all'), not one string")
     check_samples(len(trajectory.t), bytes_per_sample=robot_bytes_per_sample(robot))
     set_name = resolve_actuation(robot, objective, actuation)
     joints = robot.actuation(set_name)
@@ -146,7 +159,7 @@ def inverse_dynamics(robot: ParallelRobot, trajectory: TaskTrajectory | Kinemati
         wrench_joints = tuple(dict.fromkeys(tuple(passive) + tuple(wrench_joints)))
     dyn = closed_loop_dynamics(robot, motion, joints, wrench_joints=wrench_joints,
                                progress=progress)
-    lim = robot.limits if limits is None else limits
+    lim = robot.limits if limits is None else limits_dict(robot, limits)
     prob, sol = distribute(dyn, objective, passive_joints=passive, limits=lim)
     return InverseDynamicsResult(robot.name, objective, set_name, joints, motion, dyn, prob,
                                  sol, passive, flagged)

@@ -58,11 +58,16 @@ def measures(robot: ParallelRobot, q: np.ndarray, sets=None) -> SingularityMeasu
     Args:
         sets: actuation set names (default: all of the robot's).
     """
+    from ..validation import configuration, require_robot
+    require_robot(robot)
+    q = configuration(robot, q)
+    sets = list(robot.actuation_sets) if sets is None else list(sets)
+    for s in sets:
+        robot.actuation(s)  # unknown names: UnknownNameError listing the sets
     update_kinematics(robot, q)
     A = task_velocity_matrix(robot)
     m = robot.loops.rows
     K = A[:m]
-    sets = list(robot.actuation_sets) if sets is None else list(sets)
     tI = _inv_cond(A)
     rhs = np.vstack([np.zeros((m, robot.dof)), np.eye(robot.dof)])
     G = np.linalg.lstsq(A, rhs, rcond=None)[0]
@@ -82,6 +87,9 @@ def along(robot: ParallelRobot, q_traj: np.ndarray, sets=None) -> dict:
     Returns:
         {'type_I': (n,), 'type_II': {set: (n,)}, 'conditioning': {set: (n,)}}.
     """
+    from ..validation import configurations, require_robot
+    require_robot(robot)
+    q_traj = configurations(robot, q_traj, "q_traj")
     sets = list(robot.actuation_sets) if sets is None else list(sets)
     out = {"type_I": np.zeros(len(q_traj)), "type_II": {s: np.zeros(len(q_traj)) for s in sets},
            "conditioning": {s: np.zeros(len(q_traj)) for s in sets}}

@@ -99,7 +99,10 @@ def assemble(robot: ParallelRobot, q_guess: np.ndarray, *, tol: float = POSITION
     Raises:
         AssemblyError: Newton did not converge (residual and iterations given).
     """
-    q, res, it = _newton(robot, np.asarray(q_guess, float), False, np.zeros(0), tol, max_iter)
+    from ..validation import configuration, require_robot
+    require_robot(robot)
+    q, res, it = _newton(robot, configuration(robot, q_guess, "q_guess"), False, np.zeros(0),
+                         tol, max_iter)
     if res >= tol:
         raise AssemblyError(f"robot '{robot.name}': the loops cannot be closed from this guess",
                             res, it)
@@ -115,7 +118,10 @@ def solve_task(robot: ParallelRobot, x: np.ndarray, q_guess: np.ndarray, *,
     Raises:
         AssemblyError: no convergence (use :func:`distance_to_workspace` to know why).
     """
-    q, res, it = _newton(robot, np.asarray(q_guess, float), True, np.asarray(x, float),
+    from ..validation import as_array, configuration, require_robot
+    require_robot(robot)
+    q, res, it = _newton(robot, configuration(robot, q_guess, "q_guess"), True,
+                         as_array("x", x, (robot.task.size,), "length"),
                          tol, max_iter)
     if res >= tol:
         raise AssemblyError(f"robot '{robot.name}': no configuration reaches {list(x)}", res, it)
@@ -133,8 +139,14 @@ def solve_actuated(robot: ParallelRobot, q_act: np.ndarray, joints: tuple[str, .
     Returns:
         q, shape (nq,). With redundant actuation, ``q_act`` must be consistent.
     """
-    q_act = np.asarray(q_act, float)
-    q = np.asarray(q_guess, float).copy()
+    from ..validation import as_array, configuration, require_robot
+    require_robot(robot)
+    if isinstance(joints, str):
+        joints = (joints,)
+    for j in joints:
+        robot.joint_id(j)
+    q_act = as_array("q_act", q_act, (len(joints),), "angle")
+    q = configuration(robot, q_guess, "q_guess").copy()
     iq = [robot.model.joints[robot.joint_id(j)].idx_q for j in joints]
     q[iq] = q_act  # start on the target for the actuated joints
 
@@ -334,6 +346,10 @@ def track(robot: ParallelRobot, trajectory, *, working_mode: str | None = None,
     """
     from ..model import analytic as analytic_mod
 
+    from ..validation import require_callable, require_robot, require_trajectory
+    require_robot(robot)
+    require_trajectory(trajectory)
+    require_callable("progress", progress)
     check_trajectory(robot, trajectory)
     model = robot.model
     mode = robot.working_mode(working_mode)

@@ -64,7 +64,24 @@ def workspace_map(robot: ParallelRobot, *, axes=None, u_range=None, v_range=None
             the robot's reach estimate around the working mode's task point).
         resolution: grid points per axis; fixed: values of the other coordinates.
     """
+    from ..resources import check_samples
+    from ..validation import as_array, check_int, check_number, require_callable, require_robot
+    require_robot(robot)
+    require_callable("progress", progress)
+    resolution = check_int("resolution", resolution, minimum=2)
+    check_samples(resolution * resolution, what="the workspace grid")
+    for name, rng in (("u_range", u_range), ("v_range", v_range)):
+        if rng is not None:
+            lo, hi = as_array(name, rng, (2,), "length")
+            if not lo < hi:
+                raise ParallelDynError(f"{name}: min must be less than max, got {lo!r} {hi!r}")
     coords = robot.task.coordinates
+    if fixed is not None and not isinstance(fixed, dict):
+        raise ParallelDynError(f"fixed must map task coordinates to values, got {fixed!r}")
+    for c, val in (fixed or {}).items():
+        if c not in coords:
+            raise ParallelDynError(f"fixed: unknown task coordinate {c!r}; valid: {list(coords)}")
+        check_number(f"fixed[{c!r}]", val, "length")
     axes = tuple(axes or coords[:2])
     if len(axes) != 2 or any(a not in coords for a in axes):
         raise ParallelDynError(f"workspace axes must be two of the task coordinates {coords}, "

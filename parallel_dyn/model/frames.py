@@ -49,10 +49,22 @@ class FrameSampler:
     """
 
     def __init__(self, frame_ids, *, rotations: bool, angular_velocity: bool):
+        from ..validation import check_frame_ids
+        frame_ids = list(frame_ids)
+        check_frame_ids(frame_ids, 1 << 62, "FrameSampler")  # integers >= 0
         self.frame_ids = list(dict.fromkeys(int(f) for f in frame_ids))
+        self._nframes_checked = -1
         self.ids = {f: i for i, f in enumerate(self.frame_ids)}
         self.rotations = rotations
         self.angular_velocity = angular_velocity
+
+    def check(self, nframes: int) -> None:
+        """InvalidArgumentError unless every frame id is below ``nframes``: Pinocchio does
+        not check, and an id out of range crashes the process (issue 9)."""
+        if nframes != self._nframes_checked:
+            from ..validation import check_frame_ids
+            check_frame_ids(self.frame_ids, nframes, "FrameSampler")
+            self._nframes_checked = nframes
 
     def empty(self, n: int, nv: int = 0, *, placements=True, jacobians=False,
               accelerations=False) -> FrameBatch:
@@ -68,6 +80,7 @@ class FrameSampler:
 
     def read_placements(self, data: pin.Data, fb: FrameBatch, k: int) -> None:
         """Fill sample k's positions (and rotations) from data (after frame placements)."""
+        self.check(len(data.oMf))
         for i, f in enumerate(self.frame_ids):
             M = data.oMf[f]
             fb.p[k, i] = M.translation
@@ -76,10 +89,12 @@ class FrameSampler:
 
     def read_jacobians(self, model: pin.Model, data: pin.Data, fb: FrameBatch, k: int) -> None:
         """Fill sample k's Jacobians from data (after computeJointJacobians)."""
+        self.check(model.nframes)
         fb.J[k] = [pin.getFrameJacobian(model, data, f, LWA) for f in self.frame_ids]
 
     def read_accelerations(self, model: pin.Model, data: pin.Data, fb: FrameBatch, k: int) -> None:
         """Fill sample k's bias accelerations (after forwardKinematics(q, v, 0))."""
+        self.check(model.nframes)
         for i, f in enumerate(self.frame_ids):
             fb.acc[k, i] = pin.getFrameClassicalAcceleration(model, data, f, LWA).vector
             if fb.w is not None:
@@ -87,6 +102,7 @@ class FrameSampler:
 
     def sample_positions(self, model: pin.Model, data: pin.Data, Q: np.ndarray) -> FrameBatch:
         """Placements and Jacobians of every configuration of Q, shape (n, nq)."""
+        self.check(model.nframes)
         fs, upd, jac = self.frame_ids, pin.updateFramePlacement, pin.getFrameJacobian
         T, J = [], []
         for q in Q:
@@ -103,6 +119,7 @@ class FrameSampler:
     def sample_accelerations(self, model: pin.Model, data: pin.Data, Q: np.ndarray,
                              V: np.ndarray, fb: FrameBatch) -> None:
         """Fill fb.acc (and fb.w) with the bias accelerations of every (q, v)."""
+        self.check(model.nframes)
         fs, cla, vel = self.frame_ids, pin.getFrameClassicalAcceleration, pin.getFrameVelocity
         zero = np.zeros(model.nv)
         A, W = [], []

@@ -55,8 +55,39 @@ class ParallelRobot:
     visual_model: object | None = None
 
     def __post_init__(self) -> None:
+        self._validate()
         self.data = self.model.createData()
         self._sampler = None
+
+    def _validate(self) -> None:
+        """The parts must fit the model: a frame id out of range would reach
+        ``pin.updateFramePlacement`` and crash the process (issue 9)."""
+        from ..validation import InvalidArgumentError, check_frame_ids, require_instance
+        require_instance("model", self.model, pin.Model, "a pinocchio.Model")
+        require_instance("loops", self.loops, LoopConstraints, "a LoopConstraints")
+        require_instance("task", self.task, TaskMap, "a TaskMap")
+        nframes = self.model.nframes
+        check_frame_ids(getattr(self.task, "frame_ids", [self.task.frame_id]), nframes,
+                        f"the task frame '{self.task.frame}'")
+        check_frame_ids(self.loops.frame_ids, nframes, "a loop closure frame")
+        for c in getattr(self.loops, "closures", ()):
+            for attr in ("joint_a", "joint_b"):
+                j = getattr(c, attr, 0)
+                if not 0 <= int(j) < self.model.njoints:
+                    raise InvalidArgumentError(f"loop '{c.name}': {attr} {j} is not a joint id "
+                                               f"of the model (0..{self.model.njoints - 1})")
+        if not isinstance(self.actuation_sets, dict) or not self.actuation_sets:
+            raise InvalidArgumentError("actuation_sets must map set names to joint names")
+        names = set(self.model.names[1:])
+        for sname, joints in self.actuation_sets.items():
+            unknown = [j for j in joints if j not in names]
+            if unknown or isinstance(joints, str):
+                raise UnknownNameError("joint", str(unknown[0] if unknown else joints), names,
+                                       where=f"actuation set '{sname}'")
+        for mode in self.working_modes.values():
+            if np.shape(mode.q_guess) != (self.model.nq,):
+                raise InvalidArgumentError(f"working mode '{mode.name}': q_guess must have shape "
+                                           f"({self.model.nq},), got {np.shape(mode.q_guess)}")
 
     @property
     def frame_sampler(self):
@@ -82,8 +113,8 @@ class ParallelRobot:
 
     def joint_id(self, name: str) -> int:
         """Pinocchio joint id of a joint name, with a clear error for unknown names."""
-        if not self.model.existJointName(name):
-            raise UnknownNameError("joint", name, self.joint_names, where=f"robot '{self.name}'")
+        if not isinstance(name, str) or not self.model.existJointName(name):
+            raise UnknownNameError("joint", str(name), self.joint_names, where=f"robot '{self.name}'")
         return self.model.getJointId(name)
 
     def v_index(self, name: str) -> int:

@@ -34,8 +34,15 @@ class TaskMap:
     """
 
     def __init__(self, frame: str, frame_id: int, coordinates: list[str]):
+        from ..validation import InvalidArgumentError, check_frame_ids
+        check_frame_ids([frame_id], 1 << 62, f"task frame {frame!r}")  # an int >= 0
+        if isinstance(coordinates, str) or not coordinates or \
+                any(c not in TASK_COORDINATES for c in coordinates) or \
+                len(set(coordinates)) != len(coordinates):
+            raise InvalidArgumentError(f"task coordinates must be distinct names among "
+                                       f"{', '.join(TASK_COORDINATES)}, got {coordinates!r}")
         self.frame = frame
-        self.frame_id = frame_id
+        self.frame_id = int(frame_id)
         self.coordinates = list(coordinates)
         self.rows = np.array([TASK_COORDINATES.index(c) for c in self.coordinates])
         self.size = len(self.coordinates)
@@ -89,11 +96,18 @@ class TaskMap:
             else np.concatenate([M.translation, np.zeros(3)])
         return pose[self.rows]
 
+    def _check(self, model: pin.Model) -> None:
+        if self.frame_id >= model.nframes:  # Pinocchio would crash (issue 9)
+            from ..validation import check_frame_ids
+            check_frame_ids([self.frame_id], model.nframes, f"task frame '{self.frame}'")
+
     def jacobian(self, model: pin.Model, data: pin.Data) -> np.ndarray:
         """J_task, shape (n_task, nv); needs computeJointJacobians."""
+        self._check(model)
         return pin.getFrameJacobian(model, data, self.frame_id, LWA)[self.rows]
 
     def drift(self, model: pin.Model, data: pin.Data) -> np.ndarray:
         """J_task_dot v, shape (n_task,); needs forwardKinematics(q, v, 0)."""
+        self._check(model)
         acc = pin.getFrameClassicalAcceleration(model, data, self.frame_id, LWA)
         return acc.vector[self.rows]

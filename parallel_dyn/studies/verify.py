@@ -299,7 +299,20 @@ def verify(robot: ParallelRobot, trajectory, objectives=("min-force",), *,
         progress: optional callable(k) after each objective, k its index in
             ``objectives`` (the library's convention: the index of the item just done).
     """
+    from ..dynamics.distribution import OBJECTIVES
     from ..kinematics.solvers import KinematicTrajectory, track
+    from ..validation import require_callable, require_robot, require_trajectory
+    require_robot(robot)
+    require_trajectory(trajectory)
+    require_callable("progress", progress)
+    objectives = (objectives,) if isinstance(objectives, str) else tuple(objectives)
+    bad = [o for o in objectives if o not in OBJECTIVES]
+    engines = (engines,) if isinstance(engines, str) else tuple(engines)
+    bad_engines = [e for e in engines if e not in ("pinocchio", "mujoco")]
+    if bad or bad_engines or not objectives or not engines:
+        raise ParallelDynError(f"verify: unknown objective(s) {bad} or engine(s) {bad_engines}; "
+                               f"valid objectives: {', '.join(OBJECTIVES)}; engines: pinocchio, "
+                               "mujoco (at least one of each)")
     motion = trajectory if isinstance(trajectory, KinematicTrajectory) else \
         track(robot, trajectory, working_mode=working_mode)
     targets = VerificationTargets() if targets is None else targets

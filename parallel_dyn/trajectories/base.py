@@ -173,6 +173,13 @@ def load_trajectory_csv(path: str | Path, coordinates=None, *, robot=None) -> Ta
         or NaN values (row and column named), fewer than 2 samples, or time not
         strictly increasing.
     """
+    from ..validation import require_path, require_robot
+    path = require_path("path", path)
+    if robot is not None:
+        require_robot(robot)
+    if isinstance(coordinates, str):
+        raise TrajectoryError(f"coordinates must be a sequence of task coordinate names such "
+                              f"as ('x', 'y'), got the string {coordinates!r}")
     if coordinates is None and robot is not None:
         coordinates = tuple(robot.task.coordinates)
     chosen = None if coordinates is None else tuple(coordinates)
