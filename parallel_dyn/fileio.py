@@ -54,11 +54,13 @@ def read_time_table(path: str | Path, what: str, error, select) -> tuple[list[st
                     break
             if header is None:
                 raise error(f"{what} {path} is empty; expected a header line")
-            for i, name in enumerate(header):
-                if name in header[i + 1:]:
-                    j = header.index(name, i + 1)
-                    raise error(f"{what} {path}, line {header_line}: the column '{name}' is "
-                                f"named twice (columns {i + 1} and {j + 1}); name each column once")
+            twice = [h for i, h in enumerate(header) if h in header[:i]]
+            if twice:
+                name = twice[0]
+                at = [str(i + 1) for i, h in enumerate(header) if h == name]
+                raise error(f"{what} {path}, line {header_line}: column(s) "
+                            f"{sorted(set(twice))} appear more than once (column '{name}' at "
+                            f"positions {', '.join(at)}); name each column once")
             columns = select(header)
             idx = [header.index(c) for c in columns]
             table = np.empty((256, len(columns)))

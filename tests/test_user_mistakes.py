@@ -170,8 +170,8 @@ def test_yaml_byte_order_mark_and_deep_nesting(robot_copy):
 def test_csv_duplicate_column_is_refused_and_a_bom_stripped(tmp_path):
     f = tmp_path / "traj.csv"
     f.write_text("t,x,y,vx,vy,ax,ay,x\n0,0,0,0,0,0,0,1\n0.1,0,0,0,0,0,0,1\n")
-    with pytest.raises(TrajectoryError, match=r"line 1: the column 'x' is named twice \(columns 2 "
-                                              r"and 8\)"):
+    with pytest.raises(TrajectoryError, match=r"line 1: column\(s\) \['x'\] appear more than "
+                                              r"once \(column 'x' at positions 2, 8\)"):
         load_trajectory_csv(f, ("x", "y"))
     f.write_bytes(b"\xef\xbb\xbft,x,y,vx,vy,ax,ay\n0,0,0,0,0,0,0\n0.1,0.001,0,0,0,0,0\n")
     traj = load_trajectory_csv(f, ("x", "y"))

@@ -35,13 +35,18 @@ def mjcf_problems(path: str | Path) -> list[str]:
         import mujoco
     except ImportError:
         return []
-    from .urdf_check import captured_stderr
+    warned: list[str] = []
+    previous = mujoco.get_mju_user_warning()
+    # MuJoCo's compile warnings would go to stderr and to MUJOCO_LOG.TXT in the user's
+    # current folder: collected here instead (the checks below report the cause)
+    mujoco.set_mju_user_warning(warned.append)
     try:
-        with captured_stderr():  # MuJoCo's compile warnings: the checks below report
-            mj = mujoco.MjModel.from_xml_path(str(path))
+        mj = mujoco.MjModel.from_xml_path(str(path))
     except ValueError as exc:  # MuJoCo's compile errors, with element and line
         text = " ".join(str(exc).replace("XML Error:", "").split())
         return [f"MuJoCo cannot compile the model: {text}"]
+    finally:
+        mujoco.set_mju_user_warning(previous)
     problems = []
     for b in range(1, mj.nbody):
         name = mj.body(b).name or f"body {b}"

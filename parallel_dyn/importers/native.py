@@ -58,7 +58,8 @@ def builtin_robots() -> list[str]:
 
 def resolve_robot_path(name_or_path: str | Path) -> Path:
     """The robot folder for a built-in name or a path; raises with the valid names."""
-    p = Path(name_or_path)
+    from ..validation import require_path
+    p = require_path("robot", name_or_path)
     if p.is_file() and p.suffix in (".yaml", ".yml"):
         return p.parent
     if p.is_dir():
@@ -135,8 +136,9 @@ def read_yaml(path: Path) -> dict:
     except UnicodeDecodeError as exc:
         raise RobotDescriptionError(where, [f"{path} is not UTF-8 text ({exc})"]) from None
     limit = get_limit("yaml_nodes")
-    loader = _StrictLoader(text)
+    loader = None
     try:
+        loader = _StrictLoader(text)  # its reader already refuses some characters
         node = loader.get_single_node()
         if node is not None and _expanded_size(node, limit) > limit:
             raise RobotDescriptionError(where, [
@@ -153,7 +155,8 @@ def read_yaml(path: Path) -> dict:
     except RecursionError:
         raise RobotDescriptionError(where, [f"{path}: the YAML is nested too deeply"]) from None
     finally:
-        loader.dispose()
+        if loader is not None:
+            loader.dispose()
     if not isinstance(spec, dict):
         raise RobotDescriptionError(where, [f"{path}: expected a mapping at the top level"])
     return spec
@@ -174,7 +177,7 @@ def _vec(value, n: int, kind: str = "length") -> np.ndarray | None:
     from ..validation import BOUNDS
     try:
         arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         return None
     ok = arr.shape == (n,) and np.all(np.isfinite(arr)) and np.all(np.abs(arr) <= BOUNDS[kind])
     return arr if ok else None
@@ -237,13 +240,15 @@ def parse_spec(spec: dict, model: pin.Model, source: str) -> tuple[dict, list[st
             problems.append(f"{where}: the name is used twice")
         names_seen.add(name)
         kind = lp.get("type")
+        if not isinstance(kind, str):
+            kind = repr(kind)  # reported as an unknown type below
         if kind not in CLOSURE_ROWS:
             problems.append(f"{where}: unknown closure type {kind!r}; valid types: "
                             f"{', '.join(CLOSURE_ROWS)}")
         fa, fb = frame_id(lp.get("frame_a"), where), frame_id(lp.get("frame_b"), where)
         normal = None
         if kind == "planar_point":
-            normal = _vec(lp.get("normal", [0, 0, 1]), 3, "number")
+            normal = _vec(lp.get("normal", [0, 0, 1]), 3, "length")
             if normal is None or np.linalg.norm(normal) < 1e-12:
                 problems.append(f"{where}: 'normal' must be a non-zero 3-vector")
                 normal = None
@@ -364,7 +369,7 @@ def parse_spec(spec: dict, model: pin.Model, source: str) -> tuple[dict, list[st
                 lo, hi = -e, e
             else:
                 lo, hi = float(l["lower"]), float(l["upper"])
-        except (KeyError, TypeError, ValueError):
+        except (KeyError, TypeError, ValueError, OverflowError):
             problems.append(f"limits of '{j}': give effort, or lower and upper, as numbers [N*m]")
             continue
         if not lo < hi:

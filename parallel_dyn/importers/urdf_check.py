@@ -38,7 +38,7 @@ _NUMERIC = {
     "origin": {"xyz": (3, "length"), "rpy": (3, "angle")},
     "mass": {"value": (1, "mass")},
     "inertia": {k: (1, "inertia") for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")},
-    "axis": {"xyz": (3, "number")},
+    "axis": {"xyz": (3, "length")},
     "limit": {k: (1, "number") for k in ("lower", "upper", "effort", "velocity")},
     "box": {"size": (3, "length")},
     "cylinder": {"radius": (1, "length"), "length": (1, "length")},
@@ -212,9 +212,20 @@ def _structure_problems(path: Path, root) -> list[str]:
     seen: set[str] = set()
     for link in root.findall("link"):
         name = link.get("name")
+        if not name:
+            problems.append(f"{path}:{link.sourceline}: a <link> has no name")
+            continue
         if name in seen:
             problems.append(f"{path}:{link.sourceline}: link '{name}' is defined twice")
         seen.add(name)
+    for j in root.findall("joint"):
+        if not j.get("name"):
+            problems.append(f"{path}:{j.sourceline}: a <joint> has no name")
+        elif j.get("name") in seen:
+            problems.append(f"{path}:{j.sourceline}: joint '{j.get('name')}' has the name of a "
+                            "link: Pinocchio's frames of that name would be ambiguous; rename one")
+    if problems:
+        return problems
     parents: dict[str, list[str]] = {}
     children: dict[str, list[str]] = {}
     joint_names: set[str] = set()
@@ -234,7 +245,7 @@ def _structure_problems(path: Path, root) -> list[str]:
         axis = j.find("axis")
         if jtype in _AXIS_TYPES and axis is not None:
             vals = _numbers(axis.get("xyz", "1 0 0"), 3)
-            if vals is not None and np.linalg.norm(vals) < 1e-9:
+            if vals is not None and max(abs(v) for v in vals) < 1e-9:
                 problems.append(f"{path}:{axis.sourceline}: joint '{jname}' ({jtype}) has the "
                                 f"zero axis '{axis.get('xyz')}'; give a unit vector such as "
                                 "'0 0 1'")

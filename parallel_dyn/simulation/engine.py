@@ -139,6 +139,14 @@ class TorqueTable:
             raise TorqueInputError(f"{source}: sample {k} (t = {t[k]}) has {name} = "
                                    f"{(np.column_stack([t, tau]))[k, col]}; every value must "
                                    "be finite")
+        from ..validation import BOUNDS  # plausible magnitudes, before any arithmetic
+        big = np.argwhere(np.abs(np.column_stack([t / BOUNDS["time"], tau / BOUNDS["torque"]])) > 1)
+        if big.size:
+            k, col = big[0]
+            name = "t" if col == 0 else self.joints[col - 1]
+            raise TorqueInputError(f"{source}: sample {k} has {name} = "
+                                   f"{(np.column_stack([t, tau]))[k, col]:.6g}, beyond the plausible "
+                                   f"magnitude ({BOUNDS['time']:.0e} s, {BOUNDS['torque']:.0e} N*m)")
         dec = np.nonzero(np.diff(t) <= 0)[0]
         if dec.size:
             k = int(dec[0])
@@ -930,8 +938,13 @@ def simulate(robot: ParallelRobot, torques: TorqueInput | Callable, *, q0=None, 
     Raises:
         SimulationError, TorqueInputError, ExportError (MuJoCo model).
     """
+    from ..validation import check_number, require_robot
+    require_robot(robot)
     if engine not in ENGINES:
         raise SimulationError(f"unknown engine '{engine}'; valid engines: {', '.join(ENGINES)}")
+    for name, value in (("dt", dt), ("t0", t0), ("t_end", t_end)):
+        if value is not None:
+            check_number(name, value, "time", positive=name == "dt", error=SimulationError)
     if isinstance(torques, (TorqueTable, TorqueFunction)):
         set_name = match_actuation(robot, torques.joints, actuation)
         joints = robot.actuation(set_name)
