@@ -93,7 +93,7 @@ def run_fuzz(work: Path, per_kind: int = PER_KIND, seed: int = 9) -> dict:
 
     from parallel_dyn.errors import ParallelDynError
     from parallel_dyn.importers.native import load_robot, robots_dir
-    from parallel_dyn.simulation.engine import load_torques_csv
+    from parallel_dyn.simulation.torques import load_torques_csv
     from parallel_dyn.trajectories.base import load_trajectory_csv, reference_spiral
 
     rng = random.Random(seed)

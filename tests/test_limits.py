@@ -110,7 +110,8 @@ def test_samples_in_memory_are_bounded_and_the_bound_can_be_raised(rrr):
 
 
 def test_simulation_steps_are_bounded(rrr):
-    from parallel_dyn.simulation.engine import TorqueTable, simulate
+    from parallel_dyn.simulation.simulate import simulate
+    from parallel_dyn.simulation.torques import TorqueTable
     t = np.linspace(0.0, 0.5, 11)
     table = TorqueTable(t, np.zeros((11, 2)), ("A1", "A2"))
     with pytest.raises(ResourceLimitError, match=r"5e\+08 steps.*larger --dt") as e:

@@ -19,12 +19,13 @@ sees exactly the inertias and placements our dynamics use:
   reproduce the chain exactly (the first joint's anchor and axis are written in
   the child's frame);
 - every loop-closure frame and the end-effector frame become ``<site>``s, and each
-  closure an equality constraint between two sites (sites, because MuJoCo's
-  body/anchor ``connect`` binds the points at the all-zeros reference pose, not at
-  the start pose):
+  closure the MuJoCo equalities it names itself
+  (:meth:`~parallel_dyn.model.closures.base.LoopClosure.mujoco_equalities`, see
+  :mod:`parallel_dyn.model.closures.equalities`), between sites (MuJoCo's body/anchor
+  ``connect`` binds the points at the all-zeros reference pose, not at the start pose):
 
   ==============  =====================================================================
-  closure         MuJoCo equality
+  closure         MuJoCo equalities
   ==============  =====================================================================
   point           ``connect`` (3 rows)
   planar_point    ``connect``: the out-of-plane row is identically zero when the tree
@@ -33,9 +34,17 @@ sees exactly the inertias and placements our dynamics use:
                   offset and Jacobian row vanish at the start configuration and
                   refuses the closure otherwise (a ``connect`` would then add a real
                   constraint; MuJoCo has no 2-row point constraint).
-  revolute, frame not exported yet (they would be two ``connect``s on the axis and a
-                  site ``weld``); :class:`ExportError` says so. No robot of the
-                  library uses them, and an untested mapping would be no check.
+  frame           ``weld`` of the two sites (6 rows)
+  revolute,       ``connect`` of the origins, and per orthogonality row a spatial
+  universal       tendon between a point on frame A's axis and one on frame B's axis,
+                  held at its assembled length by a ``tendon`` equality (MuJoCo's
+                  tendon equality holds ``L - L0``, L0 the length at the reference
+                  pose, which the export computes from the Pinocchio model)
+  prismatic       an auxiliary body on body a at frame A with a ``slide`` joint along
+                  the axis, ``weld``-ed to frame B; it takes half of body b's inertia
+                  (in frame B), so the welded pair has body b's, and adds one MuJoCo
+                  degree of freedom (:attr:`MjcfModel.auxiliary`)
+  subspace        not exported (:attr:`~parallel_dyn.model.closures.base.LoopClosure.mujoco_note`)
   ==============  =====================================================================
 
 - a ``motor`` (gear 1, unlimited) on every actuated joint, in the order of the
@@ -56,8 +65,10 @@ import pinocchio as pin
 
 from ..errors import ExportError
 from ..fileio import atomic_write_text
-from .engine import out_of_plane_problems
+from ..model.closures.equalities import SlideWeld
 from ..model.robot import ParallelRobot
+from .mjcf_closures import (LEVER, AuxiliaryJoint, ClosureWriter, fmt_numbers, inertial_xml,
+                            quat_wxyz)
 
 #: Default equality-constraint settings: a stiff reference (time constant and damping
 #: ratio of solref, at most 2 steps for MuJoCo's "refsafe" unless disabled) and an
@@ -65,8 +76,6 @@ from ..model.robot import ParallelRobot
 STIFF_SOLIMP = (0.9999, 0.9999, 0.001, 0.5, 2.0)
 #: Masses below this are treated as zero when deciding to merge bodies [kg].
 MASSLESS = 1e-12
-
-
 @dataclass(frozen=True)
 class JointMap:
     """How one Pinocchio joint maps to MuJoCo.
@@ -84,6 +93,7 @@ class JointMap:
     axis: tuple[float, float, float]
 
 
+
 @dataclass
 class MjcfModel:
     """An exported robot: the MJCF text and the maps between the two engines.
@@ -94,7 +104,8 @@ class MjcfModel:
         joint names are the Pinocchio names; look addresses up by name after compiling);
         actuated: joint names driven by the motors, in ctrl order;
         sites: {frame name: site name}; end_effector_site: the task frame's site;
-        equality: {closure name: [equality names]}; timestep: [s].
+        equality: {closure name: [equality names]}; timestep: [s];
+        auxiliary: the joints added for closures (MuJoCo has them, Pinocchio not).
     """
 
     robot_name: str
@@ -105,22 +116,13 @@ class MjcfModel:
     end_effector_site: str
     equality: dict[str, list[str]] = field(default_factory=dict)
     timestep: float = 5e-4
+    auxiliary: tuple[AuxiliaryJoint, ...] = ()
 
     def write(self, path: str | Path) -> Path:
         """Write the MJCF file atomically; returns its path."""
         path = Path(path)
         atomic_write_text(path, self.xml)
         return path
-
-
-def _fmt(x) -> str:
-    return " ".join(f"{float(v) + 0.0:.17g}" for v in np.ravel(x))
-
-
-def _quat_wxyz(R: np.ndarray) -> np.ndarray:
-    """MuJoCo quaternion (w, x, y, z) of a rotation matrix."""
-    c = pin.Quaternion(R).coeffs()  # (x, y, z, w)
-    return np.array([c[3], c[0], c[1], c[2]])
 
 
 def _classify(model: pin.Model, j: int) -> tuple[str | None, np.ndarray, str]:
@@ -165,7 +167,7 @@ def export_mjcf(robot: ParallelRobot, *, actuation: str | None = None,
     Raises:
         ExportError: unsupported joint types, massless bodies that cannot be merged,
             closure frames on a merged body, non-planar planar_point closures, or
-            closure types with no mapping (revolute, frame).
+            closure types MuJoCo cannot express (the closure's own reason given).
     """
     model = robot.model
     joints_act = robot.actuation(actuation)
@@ -213,15 +215,26 @@ def export_mjcf(robot: ParallelRobot, *, actuation: str | None = None,
                             "dynamics are singular")
     if q_check is None:
         q_check = robot.working_mode().q_guess
-    problems += out_of_plane_problems(robot, np.asarray(q_check, float))
+    problems += robot.loops.substitute_problems(model, robot.data, q_check)
+    cuts = {}
     for c in robot.loops.closures:
-        if c.kind not in ("point", "planar_point"):
-            problems.append(f"closure '{c.name}' of type {c.kind}: only point and planar_point "
-                            "closures are exported to MJCF so far")
+        eqs = c.mujoco_equalities(lever=LEVER)
+        if eqs is None:
+            problems.append(f"closure '{c.name}' of type {c.kind}: MuJoCo cannot express it "
+                            f"({c.mujoco_note})")
+        elif any(isinstance(e, SlideWeld) for e in eqs) and c.joint_b == 0:
+            problems.append(f"closure '{c.name}': its sliding frame_b is on the world, which has "
+                            "no inertia to share with the auxiliary body; declare the slider "
+                            "with frame_a on the world")
+        cuts[c.name] = eqs
     if problems:
         raise ExportError(robot.name, problems)
 
     site_names = {name: f"site_{name}" for name in site_frames}
+    cut = ClosureWriter(robot, site_names, solref, solimp)
+    for c in robot.loops.closures:
+        cut.add(c, cuts[c.name])
+    cut.finish()
     lines: list[str] = []
 
     def body(j: int, prefix: list[int], indent: str) -> None:
@@ -234,7 +247,7 @@ def export_mjcf(robot: ParallelRobot, *, actuation: str | None = None,
             X = X * model.jointPlacements[a]
         X = X * model.jointPlacements[j]
         lines.append(f'{indent}<body name={quoteattr("body_" + model.names[j])} '
-                     f'pos="{_fmt(X.translation)}" quat="{_fmt(_quat_wxyz(X.rotation))}">')
+                     f'pos="{fmt_numbers(X.translation)}" quat="{fmt_numbers(quat_wxyz(X.rotation))}">')
         # merged joints first, each written in this body's frame
         for k, a in enumerate(prefix):
             Y = pin.SE3.Identity()  # placement of this body in joint a's frame at q = 0
@@ -244,24 +257,25 @@ def export_mjcf(robot: ParallelRobot, *, actuation: str | None = None,
             Yi = Y.inverse()
             kind, axis = kinds[a]
             lines.append(f'{indent}  <joint name={quoteattr(model.names[a])} type="{kind}" '
-                         f'pos="{_fmt(Yi.translation)}" axis="{_fmt(Yi.rotation @ axis)}"/>')
+                         f'pos="{fmt_numbers(Yi.translation)}" axis="{fmt_numbers(Yi.rotation @ axis)}"/>')
         kind, axis = kinds[j]
         if kind == "free":
             lines.append(f'{indent}  <freejoint name={quoteattr(model.names[j])}/>')
         else:
             mj_type = "hinge" if kind == "continuous" else kind
             lines.append(f'{indent}  <joint name={quoteattr(model.names[j])} type="{mj_type}" '
-                         f'pos="0 0 0" axis="{_fmt(axis)}"/>')
-        I = model.inertias[j]
-        Ic = I.inertia
-        full = [Ic[0, 0], Ic[1, 1], Ic[2, 2], Ic[0, 1], Ic[0, 2], Ic[1, 2]]
-        lines.append(f'{indent}  <inertial pos="{_fmt(I.lever)}" mass="{I.mass:.17g}" '
-                     f'fullinertia="{_fmt(full)}"/>')
+                         f'pos="0 0 0" axis="{fmt_numbers(axis)}"/>')
+        lines.append(indent + "  " + inertial_xml(cut.inertia(j)))
         for fid in frames_on.get(j, []):
             f = model.frames[fid]
             lines.append(f'{indent}  <site name={quoteattr(site_names[f.name])} '
-                         f'pos="{_fmt(f.placement.translation)}" '
-                         f'quat="{_fmt(_quat_wxyz(f.placement.rotation))}"/>')
+                         f'pos="{fmt_numbers(f.placement.translation)}" '
+                         f'quat="{fmt_numbers(quat_wxyz(f.placement.rotation))}"/>')
+        for name, X in cut.sites_on.get(j, []):
+            lines.append(f'{indent}  <site name={quoteattr(name)} pos="{fmt_numbers(X.translation)}" '
+                         f'quat="{fmt_numbers(quat_wxyz(X.rotation))}"/>')
+        for aux in cut.bodies_on.get(j, []):
+            lines.extend(f"{indent}  {line}" for line in aux)
         for c in children[j]:
             body(c, [], indent + "  ")
         lines.append(f"{indent}</body>")
@@ -270,30 +284,30 @@ def export_mjcf(robot: ParallelRobot, *, actuation: str | None = None,
     lines.append(f'<mujoco model={quoteattr(robot.name)}>')
     lines.append('  <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>')
     lines.append(f'  <option timestep="{timestep:.17g}" integrator="{integrator}" '
-                 f'gravity="{_fmt(g)}" tolerance="1e-12" jacobian="dense">')
+                 f'gravity="{fmt_numbers(g)}" tolerance="1e-12" jacobian="dense">')
     lines.append('    <flag contact="disable"/>')
     lines.append("  </option>")
     lines.append("  <worldbody>")
     for fid in frames_on.get(0, []):
         f = model.frames[fid]
         lines.append(f'    <site name={quoteattr(site_names[f.name])} '
-                     f'pos="{_fmt(f.placement.translation)}" '
-                     f'quat="{_fmt(_quat_wxyz(f.placement.rotation))}"/>')
+                     f'pos="{fmt_numbers(f.placement.translation)}" '
+                     f'quat="{fmt_numbers(quat_wxyz(f.placement.rotation))}"/>')
     for c in children[0]:
         body(c, [], "    ")
+    for name, X in cut.sites_on.get(0, []):
+        lines.append(f'    <site name={quoteattr(name)} pos="{fmt_numbers(X.translation)}" '
+                     f'quat="{fmt_numbers(quat_wxyz(X.rotation))}"/>')
+    for aux in cut.bodies_on.get(0, []):
+        lines.extend(f"    {line}" for line in aux)
     lines.append("  </worldbody>")
-
-    eq_lines, equality = [], {}
-    sr, si = _fmt(solref), _fmt(solimp)
-    for c in robot.loops.closures:
-        sa, sb = site_names[c.frame_a], site_names[c.frame_b]
-        name = f"loop_{c.name}"
-        eq_lines.append(f'    <connect name={quoteattr(name)} site1={quoteattr(sa)} '
-                        f'site2={quoteattr(sb)} solref="{sr}" solimp="{si}"/>')
-        equality[c.name] = [name]
-    if eq_lines:
+    if cut.tendon_lines:
+        lines.append("  <tendon>")
+        lines += cut.tendon_lines
+        lines.append("  </tendon>")
+    if cut.eq_lines:
         lines.append("  <equality>")
-        lines += eq_lines
+        lines += cut.eq_lines
         lines.append("  </equality>")
     lines.append("  <actuator>")
     for jn in joints_act:
@@ -307,7 +321,8 @@ def export_mjcf(robot: ParallelRobot, *, actuation: str | None = None,
         jm = model.joints[j]
         jmaps.append(JointMap(model.names[j], kind, jm.idx_q, jm.idx_v, tuple(map(float, axis))))
     return MjcfModel(robot.name, "\n".join(lines) + "\n", tuple(jmaps), tuple(joints_act),
-                     site_names, site_names[robot.task.frame], equality, timestep)
+                     site_names, site_names[robot.task.frame], cut.equality, timestep,
+                     tuple(cut.auxiliary))
 
 
 def compile_model(exported: MjcfModel):

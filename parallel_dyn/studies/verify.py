@@ -43,7 +43,8 @@ from ..dynamics.pipeline import InverseDynamicsResult, inverse_dynamics
 from ..errors import ParallelDynError
 from ..model.robot import ParallelRobot
 from ..report.tables import write_csv, write_json
-from ..simulation.engine import TorqueTable, simulate
+from ..simulation.simulate import simulate
+from ..simulation.torques import TorqueTable
 from ..tolerances import (EE_ERROR_TARGET, ENGINE_AGREEMENT_TARGET, ID_AGREEMENT_TARGET,
                           LOOP_RESIDUAL_TARGET)
 from ..units import M_TO_MM, milli_unit, si_unit, to_milli
@@ -207,7 +208,7 @@ def replay(robot: ParallelRobot, result: InverseDynamicsResult, *,
     Args:
         engines: which engines to run.
         dt: our largest step [s] (default: the torque sample interval).
-        mujoco_dt: MuJoCo's largest step [s] (default: mujoco_replay.MUJOCO_DT).
+        mujoco_dt: MuJoCo's largest step [s] (default: mujoco_engine.MUJOCO_DT).
         pinocchio_options, mujoco_options: extra engine settings.
         id_samples: states of the motion at which MuJoCo's projected dynamics are
             checked against the torques (0: no check; needs 'mujoco' in engines).
