@@ -123,7 +123,8 @@ def test_no_false_alarm_on_the_library_paths(rrr, fivebar, fivebar_circle):
 
 
 def test_cli_refuses_a_crossing_and_flags_it_with_allow_singular(rrr, xs, tmp_path):
-    traj = across(xs, 10)
+    traj = across(xs, 100)  # fine enough for the CSV reader's derivative check
+    k1 = int(np.argmax(traj.x[:, 0] > xs))
     csv = tmp_path / "traj.csv"
     header, table = traj.to_csv_rows()
     np.savetxt(csv, table, delimiter=",", header=",".join(header), comments="", fmt="%.17g")
@@ -131,10 +132,10 @@ def test_cli_refuses_a_crossing_and_flags_it_with_allow_singular(rrr, xs, tmp_pa
             str(csv), "--distribution", "non-redundant", "--no-plots", "-o"]
     r = subprocess.run(base + [str(tmp_path / "a")], capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and "Traceback" not in r.stderr
-    assert "between samples 4" in r.stderr and not (tmp_path / "a").exists()
+    assert f"between samples {k1 - 1}" in r.stderr and not (tmp_path / "a").exists()
     r = subprocess.run(base + [str(tmp_path / "b"), "--allow-singular"], capture_output=True,
                        text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert "warning:" in r.stderr and "type II" in r.stderr
     summary = json.loads((tmp_path / "b" / "summary.json").read_text())
-    assert summary["singular_samples"] == [4, 5]
+    assert summary["singular_samples"] == [k1 - 1, k1]
