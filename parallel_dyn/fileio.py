@@ -184,8 +184,14 @@ def _entries(folder: Path) -> list[Path]:
     return sorted(out)
 
 
-def write_manifest(folder: Path) -> dict:
-    """Write the manifest of every file now in ``folder`` (see :data:`MARKER`)."""
+def write_manifest(folder: Path, mutable=()) -> dict:
+    """Write the manifest of every file now in ``folder`` (see :data:`MARKER`).
+
+    Args:
+        mutable: relative paths of files the tool itself keeps changing after the
+            folder is published (a journal appended run by run): recorded as present,
+            without size and hash.
+    """
     import json
 
     from . import __version__
@@ -196,6 +202,8 @@ def write_manifest(folder: Path) -> dict:
             continue
         if p.is_dir() and not p.is_symlink():
             dirs.append(rel)
+        elif rel in set(mutable):
+            files[rel] = {"mutable": True}
         else:
             files[rel] = {"size": p.stat().st_size, "sha256": _sha256(p)}
     manifest = {"written_by": f"parallel_dyn {__version__}",
@@ -234,7 +242,11 @@ def foreign_content(folder: Path) -> str | None:
         rec = files.get(rel)
         if rec is None:
             return f"it holds '{rel}', which parallel_dyn did not write there"
-        if p.is_symlink() or p.stat().st_size != rec.get("size") or _sha256(p) != rec.get("sha256"):
+        if p.is_symlink():
+            return f"'{rel}' was replaced by a link since parallel_dyn wrote it"
+        if rec.get("mutable"):
+            continue  # a journal the tool appends to
+        if p.stat().st_size != rec.get("size") or _sha256(p) != rec.get("sha256"):
             return f"'{rel}' was changed since parallel_dyn wrote it"
     return None
 
@@ -396,12 +408,13 @@ def remove_active_stages() -> None:
 
 
 @contextmanager
-def output_directory(path: str | Path, *, inputs=()) -> Iterator[Path]:
+def output_directory(path: str | Path, *, inputs=(), mutable=()) -> Iterator[Path]:
     """Build an output folder in a staging folder; publish it only on success.
 
     The target is checked first (:func:`check_output_directory`), and staging folders
     that killed runs left beside it are removed. Yields the staging folder; on success
-    a manifest of its files is written into it and it replaces ``path`` as a whole
+    a manifest of its files is written into it (``mutable``: files the tool keeps
+    appending to afterwards, see :func:`write_manifest`) and it replaces ``path`` as a whole
     (files of an earlier run do not survive beside the new ones; the target is checked
     again just before, so a file added meanwhile is not lost); on any exception
     nothing is left behind and an earlier output stays as it was.
@@ -415,7 +428,7 @@ def output_directory(path: str | Path, *, inputs=()) -> Iterator[Path]:
     old = None
     try:
         yield stage
-        write_manifest(stage)
+        write_manifest(stage, mutable)
         os.chmod(stage, 0o777 & ~_umask())
         check_output_directory(path, inputs=inputs)  # nothing foreign arrived meanwhile
         if path.exists():

@@ -125,3 +125,18 @@ def test_names_too_long_and_unwritable_places_are_refused_before_the_work(tmp_pa
     r = cli("inverse-dynamics", "3rrr", "--trajectory", "spiral", "--distribution", "min-norm",
             "-o", tmp_path / ("z" * 300))
     assert r.returncode == 2 and "bytes" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_a_journal_the_tool_appends_to_stays_its_own(tmp_path):
+    """A file declared mutable (the bench journal, appended run by run after the folder
+    is published) may change; the other files may not."""
+    out = tmp_path / "suite"
+    with output_directory(out, mutable=("runs.jsonl",)) as stage:
+        (stage / "runs.jsonl").write_text('{"run": 1}\n')
+        (stage / "results.csv").write_text("a\n")
+    with (out / "runs.jsonl").open("a") as fh:
+        fh.write('{"run": 2}\n')
+    check_output_directory(out)  # still a folder of ours
+    (out / "results.csv").write_text("edited\n")
+    with pytest.raises(OutputError, match="'results.csv' was changed"):
+        check_output_directory(out)

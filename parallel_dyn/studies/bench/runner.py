@@ -111,7 +111,7 @@ def finish(folder: Path, suite: Suite, rows: list, *, complete: bool, report: bo
     """Publish the output folder: journal, tables, environment, manifest, report."""
     from .environment import environment
     from ...report.tables import write_json
-    with output_directory(folder) as stage:
+    with output_directory(folder, mutable=(journal.JOURNAL,)) as stage:
         atomic_write_text(stage / journal.JOURNAL, journal.text(rows))
         write_tables(stage, rows, suite=suite, complete=complete)
         env = environment()
@@ -143,7 +143,7 @@ def run_suite(suite: Suite, output: str | Path, *, workers: int = 1, scheduler: 
     if retry_failed:
         done = {k: r for k, r in done.items() if r.get("status") != "error"}
     if not (folder / journal.JOURNAL).is_file() or fresh:
-        with output_directory(folder) as stage:  # an empty journal, published as our output
+        with output_directory(folder, mutable=(journal.JOURNAL,)) as stage:  # an empty journal, published as our output
             atomic_write_text(stage / journal.JOURNAL, journal.text(done.values()))
             atomic_write_text(stage / "suite.yaml", _suite_yaml(suite))
     tick = progress or (lambda: None)
