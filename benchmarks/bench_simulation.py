@@ -32,7 +32,7 @@ import platform
 
 import numpy as np
 
-from parallel_dyn.importers.native import load_robot
+from parallel_dyn.importers import load_robot
 from parallel_dyn.simulation.engine import ClosedLoopSimulator
 from parallel_dyn.simulation.simulate import simulate
 from parallel_dyn.simulation.torques import TorqueTable

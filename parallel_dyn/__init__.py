@@ -20,13 +20,12 @@ from __future__ import annotations
 import importlib
 
 from .errors import ParallelDynError
-
-__version__ = "0.1.0"
+from .version import __version__
 
 #: Public name -> the module that defines it (imported on first access).
 _EXPORTS = {
     # loading robots
-    "load_robot": "parallel_dyn.importers.native",
+    "load_robot": "parallel_dyn.importers.loader",
     "ParallelRobot": "parallel_dyn.model.robot",
     "WorkingMode": "parallel_dyn.model.robot",
     # trajectories

@@ -17,7 +17,7 @@ import pinocchio as pin
 import pytest
 
 from conftest import ROBOT_MODES
-from parallel_dyn.importers.native import load_robot
+from parallel_dyn.importers import load_robot
 from parallel_dyn.errors import SimulationError, TorqueInputError
 from parallel_dyn.simulation.engine import ClosedLoopSimulator
 from parallel_dyn.simulation.simulate import rest_state, simulate

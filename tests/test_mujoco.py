@@ -20,7 +20,7 @@ mujoco = pytest.importorskip("mujoco")
 
 from conftest import ROBOT_MODES  # noqa: E402
 from parallel_dyn.model.closures import LoopConstraints, make_closure  # noqa: E402
-from parallel_dyn.importers.native import load_robot  # noqa: E402
+from parallel_dyn.importers import load_robot  # noqa: E402
 from parallel_dyn.errors import ExportError, SimulationError  # noqa: E402
 from parallel_dyn.simulation.simulate import rest_state, simulate  # noqa: E402
 from parallel_dyn.simulation.torques import TorqueFunction  # noqa: E402
@@ -216,7 +216,7 @@ def _fivebar_csv(tmp_path):
     """A short circle of the 5-bar around its home point, as a trajectory CSV."""
     from conftest import circle
 
-    from parallel_dyn.importers.native import load_robot
+    from parallel_dyn.importers import load_robot
     robot = load_robot("5bar")
     traj = circle(robot.working_mode().task, 0.01, n=41, duration=0.2)
     header, table = traj.to_csv_rows()

@@ -49,7 +49,7 @@ def add_parser(sub):
 
 
 def run(args) -> int:
-    from ..importers.catalog import resolve
+    from ..importers import load_robot
     from ..dynamics.distribution import OBJECTIVES
     from ..errors import ParallelDynError
     from ..fileio import check_output_directory, output_directory
@@ -66,7 +66,7 @@ def run(args) -> int:
             raise ParallelDynError(f"{name} must be a positive number of seconds, got {val}")
     check_output_directory(args.output)  # before any work
     modes = list(OBJECTIVES) if "all" in args.distribution else list(dict.fromkeys(args.distribution))
-    robot = resolve(args.robot)
+    robot = load_robot(args.robot)
     traj = load_trajectory(args, robot)
     targets = VerificationTargets(ee_error=args.ee_tolerance, loop_residual=args.loop_tolerance,
                                   engine_agreement=args.engine_tolerance,

@@ -95,7 +95,7 @@ def _known_inputs(args) -> dict:
 def run(args) -> int:
     from pathlib import Path
 
-    from ..importers.catalog import resolve
+    from ..importers import load_robot
     from ..errors import ParallelDynError
     from ..viewer.export import check_html_path, export_html
     from ..viewer.motion import load_motion
@@ -108,7 +108,7 @@ def run(args) -> int:
         raise ParallelDynError("--force only applies with --html FILE")
     if args.html is not None:  # before loading or tracking anything
         check_html_path(args.html, force=args.force, inputs=_known_inputs(args))
-    robot = resolve(args.robot)
+    robot = load_robot(args.robot)
     motion = None
     if args.motion is not None:
         motion = load_motion(robot, args.motion, trajectory=args.trajectory, progress=progress)

@@ -24,7 +24,7 @@ Figures (SI units, named with their unit in results.csv):
   measure of the actuation set);
 - with ``round_trip``: ``round_trip_acceleration`` and ``round_trip_loop_forces``, the
   relative disagreement when the torques are fed to Pinocchio's constrained forward
-  dynamics sample by sample (:func:`parallel_dyn.importers.catalog.round_trip`), an
+  dynamics sample by sample (:func:`parallel_dyn.studies.checks.round_trip`), an
   independent check of the inverse dynamics.
 """
 from __future__ import annotations

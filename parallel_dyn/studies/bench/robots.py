@@ -128,8 +128,7 @@ _FOLDERS: list = []
 def _load(source: RobotSource):
     import warnings
 
-    from ...importers.catalog import resolve
-    from ...importers.native import load_robot
+    from ...importers import load_robot
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # model simplifications are in the robot's metadata
         if source.kind == "generator":
@@ -148,7 +147,7 @@ def _load(source: RobotSource):
             robot = load_robot(path)
             robot.name = source.label
             return robot
-        robot = resolve(source.ref)
+        robot = load_robot(source.ref)
         if source.kind == "folder":
             robot.name = source.label
         return robot

@@ -153,7 +153,7 @@ def warm_up() -> None:
     """Once per process, before the first timed run: a tiny inverse dynamics of every
     objective on the 3-RRR, so that no run's timing pays for first calls (imports of
     SciPy's sparse matrices and of ProxSuite's solvers, caches)."""
-    from ...importers.native import load_robot
+    from ...importers import load_robot
     from ...trajectories.base import reference_spiral
     robot = load_robot("3rrr")
     traj = reference_spiral(8)
@@ -190,7 +190,7 @@ def execute_run(spec: RunSpec) -> dict:
         row.update(timing_fields(timings, len(traj.t)))
         if spec.round_trip:
             state["stage"] = "round_trip"
-            from ...importers.catalog import round_trip
+            from ..checks import round_trip
             rt = round_trip(robot, result.motion, result.actuated, result.tau, result.loop_forces)
             row.update(round_trip_acceleration=rt.acceleration, round_trip_loop_forces=rt.loop_forces)
         if spec.engines:
