@@ -29,7 +29,7 @@ from hypothesis import strategies as st  # noqa: E402
 
 from parallel_dyn.dynamics.pipeline import inverse_dynamics  # noqa: E402
 from parallel_dyn.errors import AssemblyError, ParallelDynError, SingularityError  # noqa: E402
-from parallel_dyn.importers.catalog import actuated_motion, round_trip  # noqa: E402
+from parallel_dyn.studies.checks import actuated_motion, round_trip  # noqa: E402
 from parallel_dyn.importers.native import load_robot  # noqa: E402
 from parallel_dyn.kinematics.solvers import (KinematicTrajectory, acceleration_drift,  # noqa: E402
                                              acceleration_from_actuated, constraint_jacobian,

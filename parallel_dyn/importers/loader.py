@@ -134,8 +134,9 @@ def load_robot(source: str | Path) -> ParallelRobot:
             robot.yaml, or a bare URDF, is told what to add).
         AssemblyError: the loops cannot be closed from the description's guess.
     """
+    from ..validation import require_path
+    path = require_path("robot", source)  # None, bytes, numbers: InvalidArgumentError
     name = str(source)
-    path = Path(source)
     if path.is_file():
         return load_file(path)
     if path.is_dir():
