@@ -194,7 +194,7 @@ def write_manifest(folder: Path, mutable=()) -> dict:
     """
     import json
 
-    from . import __version__
+    from .version import __version__
     files, dirs = {}, []
     for p in _entries(folder):
         rel = p.relative_to(folder).as_posix()

@@ -202,9 +202,13 @@ def require_path(name: str, value):
 
 
 def require_robot(robot, name: str = "robot") -> None:
-    """InvalidArgumentError unless ``robot`` is a ParallelRobot."""
-    from .model.robot import ParallelRobot
-    if not isinstance(robot, ParallelRobot):
+    """InvalidArgumentError unless ``robot`` is a ParallelRobot (or a subclass).
+
+    Checked by the class's qualified name, so this foundation module does not import
+    the model layer above it.
+    """
+    if not any(c.__name__ == "ParallelRobot" and c.__module__ == "parallel_dyn.model.robot"
+               for c in type(robot).__mro__):
         hint = " (load it first: parallel_dyn.load_robot(name))" if isinstance(robot, str) else ""
         raise InvalidArgumentError(f"{name} must be a ParallelRobot{hint}, got "
                                    f"{type(robot).__name__}")

@@ -22,12 +22,10 @@ robot.yaml, schema 1 (SI units; see docs/robot-format.md)::
 """
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
-import yaml
 
 from ..model.closures import CLOSURE_TYPES, ClosureFrames, LoopConstraints, closure_type
 from ..errors import ParallelDynError, RobotDescriptionError, UnknownNameError, URDFParseError
@@ -67,50 +65,6 @@ def resolve_robot_path(name_or_path: str | Path) -> Path:
                            where="robots/ (or give a path to a robot folder)")
 
 
-class _StrictLoader(yaml.SafeLoader):
-    """PyYAML's safe loader that refuses a key given twice in one mapping (PyYAML keeps
-    the last silently: a duplicated ``redundant`` set would replace the first)."""
-
-    def construct_mapping(self, node, deep=False):
-        seen: dict = {}
-        for key_node, _ in node.value:
-            key = self.construct_object(key_node, deep=True)
-            try:
-                first = seen.get(key)
-            except TypeError:  # an unhashable key: PyYAML's own error follows
-                break
-            if first is not None:
-                raise _DuplicateKey(key, first, key_node.start_mark.line + 1)
-            seen[key] = key_node.start_mark.line + 1
-        return super().construct_mapping(node, deep=deep)
-
-
-class _DuplicateKey(Exception):
-    def __init__(self, key, first: int, line: int):
-        self.key, self.first, self.line = key, first, line
-
-
-def _expanded_size(node, limit: float) -> float:
-    """Nodes of a composed YAML document with every alias expanded (memoised on the
-    shared nodes, so an alias bomb is counted in linear time); stops past ``limit``."""
-    sizes: dict[int, float] = {}
-
-    def size(n) -> float:
-        key = id(n)
-        if key in sizes:
-            return sizes[key]
-        sizes[key] = float("inf")  # a recursive alias counts as unbounded
-        if isinstance(n, yaml.SequenceNode):
-            total = 1.0 + sum(size(c) for c in n.value)
-        elif isinstance(n, yaml.MappingNode):
-            total = 1.0 + sum(size(k) + size(v) for k, v in n.value)
-        else:
-            total = 1.0
-        sizes[key] = min(total, limit + 1)
-        return sizes[key]
-    return size(node)
-
-
 #: The keys that tell a robot.yaml's format (see :func:`robot_yaml_format`).
 FORMAT_KEYS = {"closed_loop": "gepetto", "sdf": "sdf", "mjcf": "mjcf"}
 
@@ -126,49 +80,10 @@ def robot_yaml_format(spec: dict) -> str:
 
 
 def read_yaml(path: Path) -> dict:
-    """A robot.yaml as a dict; RobotDescriptionError on unreadable or malformed YAML.
-
-    Refused, each naming the line: a YAML syntax error, a key given twice in one
-    mapping, a document of more nodes than the ``yaml_nodes`` limit once aliases are
-    expanded (a 1 kB alias bomb), nesting too deep; a file larger than ``file_mb``
-    (ResourceLimitError). A UTF-8 byte-order mark is ignored.
-    """
-    from ..fileio import note_input
-    from ..resources import get_limit, read_limited_bytes
-    note_input(path)
-    where = str(path.parent)
-    try:
-        raw = read_limited_bytes(path, "robot description")
-        text = raw.decode("utf-8-sig")
-    except OSError as exc:
-        raise RobotDescriptionError(where, [f"cannot read {path}: {exc.strerror or exc}"]) from None
-    except UnicodeDecodeError as exc:
-        raise RobotDescriptionError(where, [f"{path} is not UTF-8 text ({exc})"]) from None
-    limit = get_limit("yaml_nodes")
-    loader = None
-    try:
-        loader = _StrictLoader(text)  # its reader already refuses some characters
-        node = loader.get_single_node()
-        if node is not None and _expanded_size(node, limit) > limit:
-            raise RobotDescriptionError(where, [
-                f"{path}: the document has more than {limit:.0f} nodes once its aliases are "
-                "expanded (an alias bomb?); raise the limit with --limit yaml_nodes=N if it "
-                "is meant"])
-        spec = loader.construct_document(node) if node is not None else None
-    except _DuplicateKey as dup:
-        raise RobotDescriptionError(where, [
-            f"{path}:{dup.line}: the key '{dup.key}' is given twice in one mapping (first at "
-            f"line {dup.first}); YAML would silently keep the last: remove one"]) from None
-    except yaml.YAMLError as exc:
-        raise RobotDescriptionError(where, [f"{path}: YAML syntax error: {exc}"]) from None
-    except RecursionError:
-        raise RobotDescriptionError(where, [f"{path}: the YAML is nested too deeply"]) from None
-    finally:
-        if loader is not None:
-            loader.dispose()
-    if not isinstance(spec, dict):
-        raise RobotDescriptionError(where, [f"{path}: expected a mapping at the top level"])
-    return spec
+    """A robot.yaml as a dict (:func:`parallel_dyn.importers.robot_yaml.read_robot_yaml`:
+    duplicate keys, alias bombs, deep nesting and oversized files refused)."""
+    from .robot_yaml import read_robot_yaml
+    return read_robot_yaml(path)
 
 
 def build_tree_model(urdf: Path) -> pin.Model:
@@ -433,12 +348,22 @@ def _analytic_problems(an: dict, joints: list[str]) -> list[str]:
 
 
 def check_mobility(robot: ParallelRobot) -> list[str]:
-    """Problems of mobility and actuation, found at every assembled working mode.
+    """Problems of mobility and actuation, found at every assembled working mode."""
+    return assemble_working_modes(robot)[1]
 
-    Each working mode's guess is replaced by its assembled configuration.
+
+def assemble_working_modes(robot: ParallelRobot) -> tuple[ParallelRobot, list[str]]:
+    """Assemble every working mode and check mobility and actuation there.
+
+    Returns:
+        (the robot with each working mode's guess replaced by its assembled
+        configuration — a new robot, the argument is unchanged —, the problems found).
     """
+    import dataclasses
+
     from ..kinematics.solvers import assemble, constraint_jacobian, solve_task
     problems = []
+    modes = dict(robot.working_modes)
     for mode in robot.working_modes.values():
         try:
             if mode.task is not None:
@@ -464,8 +389,9 @@ def check_mobility(robot: ParallelRobot) -> list[str]:
             if len(js) < mobility:
                 problems.append(f"actuation set '{sname}' has {len(js)} actuators, fewer than the "
                                 f"mobility {mobility}: the mechanism cannot be driven")
-        robot.working_modes[mode.name] = type(mode)(mode.name, q, mode.task)
-    return list(dict.fromkeys(problems))  # the same finding at several modes, once
+        modes[mode.name] = type(mode)(mode.name, q, mode.task)
+    # the same finding at several modes, once
+    return dataclasses.replace(robot, working_modes=modes), list(dict.fromkeys(problems))
 
 
 def check_robot(name_or_path: str | Path) -> list[str]:
@@ -512,7 +438,7 @@ def load_robot(name_or_path: str | Path) -> ParallelRobot:
         analytic_ik=parts["analytic_ik"], folder=folder,
         meta={k: spec.get(k, "") for k in ("description", "source", "license")},
     )
-    problems = check_mobility(robot)
+    robot, problems = assemble_working_modes(robot)
     if problems:
         raise RobotDescriptionError(str(folder), problems)
     return robot
