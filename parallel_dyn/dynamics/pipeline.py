@@ -1,7 +1,7 @@
 """One call from a task trajectory to torques and joint forces, for any robot."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -9,6 +9,7 @@ from .distribution import DistributionProblem, DistributionSolution, distribute
 from .inverse import ClosedLoopDynamics, closed_loop_dynamics
 from ..kinematics.solvers import KinematicTrajectory, track
 from ..model.robot import ParallelRobot
+from ..errors import InvalidArgumentError
 from ..trajectories.base import TaskTrajectory
 
 
@@ -23,7 +24,9 @@ class InverseDynamicsResult:
         tau: actuator torques [N*m], shape (n, n_act);
         loop_forces: loop multipliers [N, N*m], shape (n, m);
         joint_wrenches: (force [N], moment [N*m]) transmitted by every joint to its
-        child body, world axes, about the joint origin, shape (n, nj, 6).
+        child body, world axes, about the joint origin, shape (n, nj, 6);
+        singular_samples: samples flagged at or around a singularity of the set (only
+        with ``singular='warn'``; empty otherwise), shape (k,).
     """
 
     robot_name: str
@@ -35,6 +38,7 @@ class InverseDynamicsResult:
     problem: DistributionProblem
     solution: DistributionSolution
     passive_joints: tuple[str, ...]
+    singular_samples: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
 
     @property
     def t(self) -> np.ndarray:
@@ -107,7 +111,8 @@ def resolve_actuation(robot: ParallelRobot, objective: str, actuation: str | Non
 def inverse_dynamics(robot: ParallelRobot, trajectory: TaskTrajectory | KinematicTrajectory,
                      objective: str = "min-force", *, actuation: str | None = None,
                      passive_joints=None, limits=None, working_mode: str | None = None,
-                     wrench_joints=None, progress=None) -> InverseDynamicsResult:
+                     wrench_joints=None, progress=None,
+                     singular: str = "error") -> InverseDynamicsResult:
     """Closed-loop inverse dynamics and torque distribution along a trajectory.
 
     Args:
@@ -119,11 +124,32 @@ def inverse_dynamics(robot: ParallelRobot, trajectory: TaskTrajectory | Kinemati
         limits: {joint: (lower, upper)} [N*m]; default: the robot's limits.
         wrench_joints: joints whose reaction wrenches are computed (default: the
             passive joints; ``"all"`` for every joint).
+        singular: 'error' (default): a path that reaches or crosses a type I or type II
+            singularity of the set in use (between two samples too) raises
+            SingularityError naming the samples; 'warn': a SingularityWarning, and the
+            samples are flagged in ``singular_samples``
+            (:func:`parallel_dyn.kinematics.singularity.check_path`).
     """
+    from ..kinematics.singularity import check_path
+    from ..resources import check_samples, robot_bytes_per_sample
+    from ..errors import DistributionError
+    from ..validation import limits_dict, require_callable, require_robot, require_trajectory
+    from .distribution import OBJECTIVES
+    require_robot(robot)
+    require_trajectory(trajectory)
+    require_callable("progress", progress)
+    if not isinstance(objective, str) or objective not in OBJECTIVES:
+        raise DistributionError(f"unknown distribution objective {objective!r}; valid: "
+                                f"{', '.join(OBJECTIVES)}")
+    if isinstance(passive_joints, str) or isinstance(wrench_joints, str) and wrench_joints != "all":
+        raise InvalidArgumentError("passive_joints and wrench_joints are sequences of joint "
+                                   "names (wrench_joints may be 'all'), not one string")
+    check_samples(len(trajectory.t), bytes_per_sample=robot_bytes_per_sample(robot))
     set_name = resolve_actuation(robot, objective, actuation)
     joints = robot.actuation(set_name)
     motion = trajectory if isinstance(trajectory, KinematicTrajectory) else \
         track(robot, trajectory, working_mode=working_mode, progress=progress)
+    flagged = check_path(robot, motion, set_name, on_singular=singular)
     passive = tuple(robot.passive_joints if passive_joints is None else passive_joints)
     for j in passive:
         robot.joint_id(j)
@@ -133,7 +159,7 @@ def inverse_dynamics(robot: ParallelRobot, trajectory: TaskTrajectory | Kinemati
         wrench_joints = tuple(dict.fromkeys(tuple(passive) + tuple(wrench_joints)))
     dyn = closed_loop_dynamics(robot, motion, joints, wrench_joints=wrench_joints,
                                progress=progress)
-    lim = robot.limits if limits is None else limits
+    lim = robot.limits if limits is None else limits_dict(robot, limits)
     prob, sol = distribute(dyn, objective, passive_joints=passive, limits=lim)
     return InverseDynamicsResult(robot.name, objective, set_name, joints, motion, dyn, prob,
-                                 sol, passive)
+                                 sol, passive, flagged)

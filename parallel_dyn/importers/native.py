@@ -22,15 +22,10 @@ robot.yaml, schema 1 (SI units; see docs/robot-format.md)::
 """
 from __future__ import annotations
 
-import os
-import sys
-import tempfile
-from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
-import yaml
 
 from ..model.closures import CLOSURE_TYPES, ClosureFrames, LoopConstraints, closure_type
 from ..errors import ParallelDynError, RobotDescriptionError, UnknownNameError, URDFParseError
@@ -38,7 +33,7 @@ from ..model.robot import ParallelRobot, WorkingMode
 from ..model.tasks import TASK_COORDINATES, TaskMap
 from .search_path import builtin_robots, find_robot_folder, missing_description
 from .search_path import robots_dir  # noqa: F401  (re-exported: robots_dir was defined here)
-from .urdf_check import check_urdf
+from .urdf_check import CapturedText, build_checked_model, captured_stderr, check_urdf  # noqa: F401
 
 SCHEMA_VERSION = 1
 _KNOWN_KEYS = {"schema", "name", "description", "source", "license", "urdf", "gravity",
@@ -52,7 +47,8 @@ def resolve_robot_path(name_or_path: str | Path) -> Path:
     A folder without robot.yaml, or a URDF file, is refused with what to add
     (:func:`~parallel_dyn.importers.search_path.missing_description`).
     """
-    p = Path(name_or_path)
+    from ..validation import require_path
+    p = require_path("robot", name_or_path)
     if p.is_file() and p.suffix in (".yaml", ".yml"):
         return p.parent
     if p.is_file() and p.suffix.lower() == ".urdf":
@@ -84,68 +80,31 @@ def robot_yaml_format(spec: dict) -> str:
 
 
 def read_yaml(path: Path) -> dict:
-    """A robot.yaml as a dict; RobotDescriptionError on unreadable or malformed YAML."""
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise RobotDescriptionError(str(path.parent), [f"cannot read {path}: {exc}"]) from None
-    try:
-        spec = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise RobotDescriptionError(str(path.parent), [f"{path}: YAML syntax error: {exc}"]) from None
-    if not isinstance(spec, dict):
-        raise RobotDescriptionError(str(path.parent), [f"{path}: expected a mapping at the top level"])
-    return spec
+    """A robot.yaml as a dict (:func:`parallel_dyn.importers.robot_yaml.read_robot_yaml`:
+    duplicate keys, alias bombs, deep nesting and oversized files refused)."""
+    from .robot_yaml import read_robot_yaml
+    return read_robot_yaml(path)
 
 
 def build_tree_model(urdf: Path) -> pin.Model:
-    """Pinocchio model of a URDF open tree, with every URDF problem named."""
-    problems, _ = check_urdf(urdf)
-    if problems:
-        raise URDFParseError(str(urdf), problems)
-    with captured_stderr() as err:
-        try:
-            return pin.buildModelFromUrdf(str(urdf))
-        except (ValueError, RuntimeError) as exc:
-            failure = exc
-    raise URDFParseError(str(urdf), [f"Pinocchio cannot build the model: {failure} "
-                                     f"{err.text.strip()}"])
-
-
-class CapturedText:
-    """What a :func:`captured_stderr` block wrote (``text``, set when the block ends)."""
-
-    text = ""
-
-
-@contextmanager
-def captured_stderr():
-    """Capture the process's C-level stderr (urdfdom writes its messages there)."""
-    cap = CapturedText()
-    with tempfile.TemporaryFile(mode="w+") as buf:
-        sys.stderr.flush()
-        saved = os.dup(2)
-        os.dup2(buf.fileno(), 2)
-        try:
-            yield cap
-        finally:
-            sys.stderr.flush()
-            os.dup2(saved, 2)
-            os.close(saved)
-            buf.seek(0)
-            cap.text = buf.read()
+    """Pinocchio model of a URDF open tree, with every URDF problem named: the file as
+    written, then the model as built against it (:mod:`.urdf_check`)."""
+    return build_checked_model(urdf)
 
 
 def _frame_names(model: pin.Model) -> list[str]:
     return [f.name for f in model.frames]
 
 
-def _vec(value, n: int) -> np.ndarray | None:
+def _vec(value, n: int, kind: str = "length") -> np.ndarray | None:
+    """n finite numbers within the plausible magnitude of ``kind`` (validation.BOUNDS)."""
+    from ..validation import BOUNDS
     try:
         arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         return None
-    return arr if arr.shape == (n,) and np.all(np.isfinite(arr)) else None
+    ok = arr.shape == (n,) and np.all(np.isfinite(arr)) and np.all(np.abs(arr) <= BOUNDS[kind])
+    return arr if ok else None
 
 
 def _list_str(value) -> list[str] | None:
@@ -173,9 +132,10 @@ def parse_spec(spec: dict, model: pin.Model, source: str) -> tuple[dict, list[st
     if spec.get("schema") != SCHEMA_VERSION:
         problems.append(f"'schema' is {spec.get('schema')!r}; this version reads schema {SCHEMA_VERSION}")
 
-    g = _vec(spec.get("gravity", [0.0, 0.0, -9.81]), 3)
+    g = _vec(spec.get("gravity", [0.0, 0.0, -9.81]), 3, "gravity")
     if g is None:
-        problems.append(f"'gravity' must be 3 numbers [m/s^2], got {spec.get('gravity')!r}")
+        problems.append(f"'gravity' must be 3 finite numbers of magnitude at most 1e3 [m/s^2], "
+                        f"got {spec.get('gravity')!r}")
     parts["gravity"] = g
 
     def frame_id(name, where):
@@ -309,12 +269,14 @@ def parse_spec(spec: dict, model: pin.Model, source: str) -> tuple[dict, list[st
             jm = model.joints[model.getJointId(j)]
             vals = _vec(np.atleast_1d(val), jm.nq)
             if vals is None:
-                problems.append(f"working mode '{mname}': joint '{j}' needs {jm.nq} number(s), got {val!r}")
+                problems.append(f"working mode '{mname}': joint '{j}' needs {jm.nq} finite "
+                                f"number(s) of magnitude at most 1e4 [rad or m], got {val!r}")
                 continue
             q[jm.idx_q: jm.idx_q + jm.nq] = vals
         tsk = m.get("task") if isinstance(m, dict) else None
         if tsk is not None and task is not None and _vec(tsk, task.size) is None:
-            problems.append(f"working mode '{mname}': 'task' must be {task.size} numbers")
+            problems.append(f"working mode '{mname}': 'task' must be {task.size} finite numbers "
+                            "of magnitude at most 1e4 [m or rad]")
             tsk = None
         modes[mname] = WorkingMode(mname, q, None if tsk is None else np.asarray(tsk, float))
     parts["working_modes"] = modes
@@ -338,7 +300,7 @@ def parse_spec(spec: dict, model: pin.Model, source: str) -> tuple[dict, list[st
                 lo, hi = -e, e
             else:
                 lo, hi = float(l["lower"]), float(l["upper"])
-        except (KeyError, TypeError, ValueError):
+        except (KeyError, TypeError, ValueError, OverflowError):
             problems.append(f"limits of '{j}': give effort, or lower and upper, as numbers [N*m]")
             continue
         if not lo < hi:
@@ -372,11 +334,11 @@ def _analytic_problems(an: dict, joints: list[str]) -> list[str]:
             if ch.get(key) not in joints:
                 problems.append(f"{where}: unknown joint {ch.get(key)!r}; joints: {', '.join(joints)}")
         if _vec(ch.get("pivot"), 2) is None:
-            problems.append(f"{where}: 'pivot' must be 2 numbers [m]")
+            problems.append(f"{where}: 'pivot' must be 2 finite numbers of magnitude at most 1e4 [m]")
         for key in ("l1", "l2"):
             v = _vec([ch.get(key)], 1) if not isinstance(ch.get(key), (list, dict, str)) else None
             if v is None or not v[0] > 0:
-                problems.append(f"{where}: '{key}' must be a positive length [m]")
+                problems.append(f"{where}: '{key}' must be a positive length of at most 1e4 m")
         if ch.get("sign") not in (1, -1):
             problems.append(f"{where}: 'sign' must be 1 or -1")
     for j in an.get("point_joints", []) or []:

@@ -45,8 +45,13 @@ def simulate(robot: ParallelRobot, torques: TorqueInput | Callable, *, q0=None, 
     Raises:
         SimulationError, TorqueInputError, ExportError (MuJoCo model).
     """
+    from ..validation import check_number, require_robot
+    require_robot(robot)
     if engine not in ENGINES:
         raise SimulationError(f"unknown engine '{engine}'; valid engines: {', '.join(ENGINES)}")
+    for name, value in (("dt", dt), ("t0", t0), ("t_end", t_end)):
+        if value is not None:
+            check_number(name, value, "time", positive=name == "dt", error=SimulationError)
     if isinstance(torques, (TorqueTable, TorqueFunction)):
         set_name = match_actuation(robot, torques.joints, actuation)
         joints = robot.actuation(set_name)
