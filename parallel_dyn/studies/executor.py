@@ -29,6 +29,7 @@ from __future__ import annotations
 import os
 import traceback
 from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
@@ -85,9 +86,35 @@ def _client(workers: int, scheduler: str | None):
             return Client(scheduler, timeout="10s"), None
         except (OSError, TimeoutError) as exc:
             raise ExecutorError(f"cannot reach the Dask scheduler at {scheduler!r}: {exc}") from exc
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=50)
+    cluster = _local_cluster(LocalCluster, workers)
     return Client(cluster), cluster
+
+
+def _local_cluster(LocalCluster, workers: int):
+    return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                        dashboard_address=None, silence_logs=50)
+
+
+@contextmanager
+def embedded_cluster(workers: int | None = None) -> Iterator[str]:
+    """An embedded LocalCluster of ``workers`` processes kept open for several
+    :func:`run_tasks` calls (pass the yielded scheduler address as ``scheduler``), so
+    that workers keep what they memoised between rounds; closed on exit.
+
+    Raises:
+        ExecutorError: a bad worker count, or dask.distributed missing.
+    """
+    n = _check_workers(workers)
+    try:
+        from dask.distributed import LocalCluster
+    except ImportError as exc:  # pragma: no cover - dask is a dependency
+        raise ExecutorError("running on several workers needs dask.distributed: "
+                            "pip install 'dask[distributed]'") from exc
+    cluster = _local_cluster(LocalCluster, n)
+    try:
+        yield cluster.scheduler_address
+    finally:
+        cluster.close()
 
 
 def run_tasks(fn: Callable[[Any], Any], items: Sequence[Any], *, workers: int | None = 1,

@@ -1,0 +1,350 @@
+"""Evaluate designs: build the robot from the generator, run the pipeline, measure.
+
+:func:`evaluate_batch` is the task a worker runs: a :class:`Batch` carries the study
+(small, picklable data) and a list of ``(design id, origin, values)``; the worker
+builds each robot from the family's generator parameters (in memory: URDF text and
+robot.yaml dict, no files, when the family gives them; else in a per-process temporary
+folder, removed when the process exits) and returns one JSON-ready record per design.
+What every design shares (the family, the base parameters, the trajectory) is prepared
+once per process and study (:func:`prepared`).
+
+A design that cannot be evaluated is a record with its reason, never an exception:
+``unassemblable`` (the generator or the loader refuses the parameters), ``unreachable``
+(a trajectory sample outside the workspace of the working mode), ``singular`` (a type I
+crossing, or a type II singularity of the actuation set), ``limit exceeded`` (the
+robot's own limits infeasible), or a violated constraint; an unexpected error is
+status ``failed`` with its text.
+"""
+from __future__ import annotations
+
+import atexit
+import os
+import shutil
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ...errors import (InfeasibleLimitsError, ParallelDynError, RobotDescriptionError,
+                       SingularityError, UnreachableError)
+from .manifest import Study
+from .objectives import (OBJECTIVE_INFO, conditioning_along, dynamic_objective, moving_mass,
+                         type_II_along)
+
+#: Test-only hook: when this environment variable names a file that does not exist yet,
+#: the first Dask worker to start a batch creates it and exits at once (os._exit),
+#: as a killed worker would. Never set outside tests.
+CRASH_ONCE_ENV = "PARALLEL_DYN_DESIGN_TEST_CRASH_ONCE"
+
+
+@dataclass(frozen=True)
+class Batch:
+    """One task: the study and its designs ``((id, origin, {name: value}), ...)``."""
+
+    study: Study
+    designs: tuple
+
+
+class _Stop(Exception):
+    """The evaluation of one design cannot go on (the reason is recorded)."""
+
+
+# -- building a robot ------------------------------------------------------------------
+def robot_from_description(urdf_text: str, spec: dict, source: str):
+    """A validated ParallelRobot from URDF text and a robot.yaml dict, without files.
+
+    The same steps as :func:`parallel_dyn.importers.native.load_robot` (the tests check
+    that a design built here and the folder the generator writes give the same numbers
+    to 1e-12).
+    """
+    import pinocchio as pin
+
+    from ...importers.native import check_mobility, parse_spec
+    from ...model.robot import ParallelRobot
+    model = pin.buildModelFromXML(urdf_text)
+    parts, problems = parse_spec(spec, model, source)
+    if problems:
+        raise RobotDescriptionError(source, problems)
+    model.gravity = pin.Motion(parts["gravity"], np.zeros(3))
+    robot = ParallelRobot(
+        name=str(spec.get("name", source)), model=model, loops=parts["loops"],
+        actuation_sets=parts["actuation_sets"], passive_joints=parts["passive_joints"],
+        task=parts["task"], working_modes=parts["working_modes"], limits=parts["limits"],
+        analytic_ik=parts["analytic_ik"], folder=None,
+        meta={k: spec.get(k, "") for k in ("description", "source", "license")})
+    problems = check_mobility(robot)
+    if problems:
+        raise RobotDescriptionError(source, problems)
+    return robot
+
+
+_TMP: dict = {}
+
+
+def _process_tmp() -> Path:
+    """This process's temporary folder for families without an in-memory generator."""
+    if "dir" not in _TMP:
+        _TMP["dir"] = Path(tempfile.mkdtemp(prefix="parallel_dyn-design-"))
+        atexit.register(shutil.rmtree, _TMP["dir"], True)
+    return _TMP["dir"]
+
+
+def build_robot(family, params, source: str = "design"):
+    """The robot of a parameters instance (in memory when the family allows it)."""
+    if family.urdf is not None and family.spec is not None:
+        return robot_from_description(family.urdf(params), family.spec(params), source)
+    from ...importers.native import load_robot
+    folder = _process_tmp() / "robot"
+    shutil.rmtree(folder, ignore_errors=True)
+    family.writer(folder, params)
+    return load_robot(folder)
+
+
+# -- what designs share, per process -----------------------------------------------------
+@dataclass
+class Prepared:
+    """A study made ready for evaluation in this process."""
+
+    study: Study
+    family: object
+    base: object
+    trajectory: object | None  # TaskTrajectory (spiral: from the origin, offset per design)
+
+
+_PREPARED: dict[str, Prepared] = {}
+
+
+def prepared(study: Study) -> Prepared:
+    """The per-process preparation of a study (cached by its fingerprint)."""
+    key = study.fingerprint()
+    hit = _PREPARED.get(key)
+    if hit is not None:
+        return hit
+    from ...trajectories.base import TaskTrajectory, reference_spiral
+    traj = None
+    t = study.trajectory
+    if t is not None and t.kind == "spiral":
+        traj = reference_spiral(t.samples, end=t.end, duration=t.duration)
+    elif t is not None:
+        nt = (t.table.shape[1] - 1) // 3
+        traj = TaskTrajectory(t.table[:, 0], t.table[:, 1:1 + nt], t.table[:, 1 + nt:1 + 2 * nt],
+                              t.table[:, 1 + 2 * nt:], tuple(f"c{i}" for i in range(nt)))
+    if len(_PREPARED) > 8:
+        _PREPARED.clear()
+    fam = study.family_entry()
+    out = Prepared(study, fam, study.base_parameters(), traj)
+    _PREPARED[key] = out
+    return out
+
+
+def design_trajectory(prep: Prepared, robot):
+    """The study's trajectory in this robot's task coordinates.
+
+    The spiral (planar, from the origin) is moved to start at the working mode's task
+    point; the robot's other task coordinates stay there. A CSV is used as written.
+    """
+    from ...trajectories.base import TaskTrajectory
+    traj = prep.trajectory
+    coords = tuple(robot.task.coordinates)
+    if prep.study.trajectory.kind == "csv":
+        return TaskTrajectory(traj.t, traj.x, traj.x_dot, traj.x_ddot, coords)
+    n, nt = len(traj.t), len(coords)
+    task = robot.working_mode(prep.study.working_mode).task
+    start = np.zeros(nt) if task is None else np.asarray(task, float)
+    if nt == 2 and not np.any(start):
+        return TaskTrajectory(traj.t, traj.x, traj.x_dot, traj.x_ddot, coords)
+    x, xd, xdd = np.tile(start, (n, 1)), np.zeros((n, nt)), np.zeros((n, nt))
+    x[:, :2] += traj.x
+    xd[:, :2], xdd[:, :2] = traj.x_dot, traj.x_ddot
+    return TaskTrajectory(traj.t, x, xd, xdd, coords)
+
+
+# -- one design ----------------------------------------------------------------------------
+def new_record(study: Study, design_id: int, origin: str, values: dict) -> dict:
+    """An empty record: every objective and margin None (not computed)."""
+    return {"id": int(design_id), "origin": origin,
+            "parameters": {k: float(values[k]) for k in study.variables},
+            "objectives": {o.label: None for o in study.objectives},
+            "margins": dict.fromkeys(margin_names(study)),
+            "status": "feasible", "reason": "", "eval_s": 0.0}
+
+
+def margin_names(study: Study) -> list[str]:
+    """Margin columns of a study: reachable, region (with a region), then the constraints."""
+    names = ["reachable"] if study.trajectory is not None else []
+    if study.region is not None:
+        names.append("region")
+    return names + [c.label for c in study.constraints]
+
+
+def evaluate_design(study: Study, design_id: int, origin: str, values: dict, *,
+                    keep: bool = False):
+    """Evaluate one design; returns its record (and, with ``keep``, the computed objects).
+
+    Returns:
+        the record dict; with ``keep``, ``(record, details)`` where details holds
+        'robot', 'motion', 'results' {mode: InverseDynamicsResult}, 'workspace'.
+    """
+    t0 = time.perf_counter()
+    rec = new_record(study, design_id, origin, values)
+    details: dict = {}
+    try:
+        _evaluate(prepared(study), values, rec, details)
+    except _Stop as stop:
+        rec["status"], rec["reason"] = "infeasible", str(stop)
+    except Exception as exc:  # noqa: BLE001 - an unexpected error is a recorded result
+        rec["status"], rec["reason"] = "failed", f"{type(exc).__name__}: {exc}"
+    rec["eval_s"] = time.perf_counter() - t0
+    return (rec, details) if keep else rec
+
+
+def _evaluate(prep: Prepared, values: dict, rec: dict, details: dict) -> None:
+    study, fam = prep.study, prep.family
+    try:
+        params = fam.apply(prep.base, values)
+        robot = build_robot(fam, params, f"{study.family} design {rec['id']}")
+    except (ValueError, ZeroDivisionError, IndexError, ParallelDynError) as exc:
+        raise _Stop(f"unassemblable: {_one_line(exc)}") from None
+    details["robot"], details["parameters"] = robot, params
+    for o in study.objectives:
+        if o.name == "moving_mass":
+            rec["objectives"][o.label] = moving_mass(robot)
+    reasons = []
+    if study.region is not None:
+        reasons += _region(study, robot, rec, details)
+    if study.trajectory is not None:
+        reasons += _along_motion(prep, robot, rec, details)
+    if reasons:
+        raise _Stop("; ".join(reasons))
+
+
+def _one_line(exc: Exception) -> str:
+    return " ".join(str(exc).split())
+
+
+def _set_for(robot, mode: str | None, actuation: str | None, study: Study) -> str:
+    from ...dynamics.pipeline import resolve_actuation
+    return resolve_actuation(robot, mode or study.distribution, actuation)
+
+
+def _along_motion(prep: Prepared, robot, rec: dict, details: dict) -> list[str]:
+    from ...dynamics.pipeline import inverse_dynamics
+    from ...kinematics.solvers import track
+    study = prep.study
+    try:
+        motion = track(robot, design_trajectory(prep, robot), working_mode=study.working_mode)
+    except UnreachableError as exc:
+        rec["margins"]["reachable"] = -float(exc.distance)
+        raise _Stop(f"unreachable: {_one_line(exc)}") from None
+    except SingularityError as exc:
+        raise _Stop(f"singular: {exc.kind or 'type I'}: {_one_line(exc)}") from None
+    rec["margins"]["reachable"] = 0.0
+    details["motion"] = motion
+    reasons = []
+    for c in study.constraints:
+        if c.name == "type_II" and c.over == "motion":
+            joints = robot.actuation(_set_for(robot, None, c.actuation, study))
+            worst = float(type_II_along(robot, motion, joints).min())
+            rec["margins"][c.label] = worst - c.bound
+            if worst < c.bound:
+                reasons.append(f"type II below bound: measure {worst:.4g} < {c.bound:.4g} "
+                               f"along the motion ({', '.join(joints)})")
+    for o in study.objectives:
+        if o.name == "conditioning" and o.over == "motion":
+            joints = robot.actuation(_set_for(robot, None, o.actuation, study))
+            rec["objectives"][o.label] = float(conditioning_along(robot, motion, joints).min())
+    modes = list(dict.fromkeys([o.mode for o in study.objectives if OBJECTIVE_INFO[o.name][3]]
+                               + [c.mode for c in study.constraints if c.name == "torque_limit"]))
+    results = {}
+    for mode in modes:
+        try:
+            results[mode] = inverse_dynamics(robot, motion, mode, working_mode=study.working_mode)
+        except SingularityError as exc:
+            reasons.append(f"singular: type II of the {mode} actuation set: {_one_line(exc)}")
+            raise _Stop("; ".join(reasons)) from None
+        except InfeasibleLimitsError as exc:
+            reasons.append(f"limit exceeded: robot limits infeasible ({mode}): {_one_line(exc)}")
+            raise _Stop("; ".join(reasons)) from None
+    details["results"] = results
+    for o in study.objectives:
+        if o.mode is not None:
+            rec["objectives"][o.label] = dynamic_objective(o.name, results[o.mode])
+    for c in study.constraints:
+        if c.name == "torque_limit":
+            peak = dynamic_objective("peak_torque", results[c.mode])
+            rec["margins"][c.label] = c.bound - peak
+            if peak > c.bound:
+                reasons.append(f"torque limit exceeded: peak {peak:.4g} N*m > {c.bound:.4g} N*m "
+                               f"({c.mode})")
+    return reasons
+
+
+def _region(study: Study, robot, rec: dict, details: dict) -> list[str]:
+    from ...kinematics.workspace import workspace_map
+    r = study.region
+    sets = {_set_for(robot, None, x.actuation, study)
+            for x in list(study.objectives) + list(study.constraints)
+            if getattr(x, "over", "motion") == "region"}
+    try:
+        wmap = workspace_map(robot, axes=r.axes, u_range=r.ranges[0], v_range=r.ranges[1],
+                             resolution=r.resolution, fixed=dict(r.fixed),
+                             working_mode=study.working_mode, sets=sorted(sets) or None)
+    except (ParallelDynError, np.linalg.LinAlgError) as exc:
+        raise _Stop(f"region not covered: {_one_line(exc)}") from None
+    details["region"] = wmap
+    covered = float(wmap.reachable.mean())
+    rec["margins"]["region"] = covered - 1.0
+    reasons = []
+    if covered < 1.0:
+        reasons.append(f"region not covered: {int((~wmap.reachable).sum())} of "
+                       f"{wmap.reachable.size} region points outside the workspace of the "
+                       "working mode")
+    for o in study.objectives:
+        if o.name == "conditioning" and o.over == "region":
+            s = _set_for(robot, None, o.actuation, study)
+            vals = wmap.conditioning[s][wmap.reachable]
+            rec["objectives"][o.label] = float(vals.min()) if vals.size else None
+    for c in study.constraints:
+        if c.name == "type_II" and c.over == "region":
+            s = _set_for(robot, None, c.actuation, study)
+            vals = wmap.type_II[s][wmap.reachable]
+            if vals.size:
+                worst = float(vals.min())
+                rec["margins"][c.label] = worst - c.bound
+                if worst < c.bound:
+                    reasons.append(f"type II below bound: measure {worst:.4g} < {c.bound:.4g} "
+                                   f"over the region ({', '.join(robot.actuation(s))})")
+    return reasons
+
+
+# -- the task -------------------------------------------------------------------------------
+def _maybe_crash_for_test() -> None:
+    path = os.environ.get(CRASH_ONCE_ENV)
+    if not path:
+        return
+    try:
+        from distributed import get_worker
+        get_worker()
+    except (ImportError, ValueError):
+        return  # not in a Dask worker: never kill the caller's process
+    try:
+        fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+    except FileExistsError:
+        return
+    os.write(fd, str(os.getpid()).encode())
+    os.close(fd)
+    os._exit(17)
+
+
+def evaluate_batch(batch: Batch) -> list[dict]:
+    """Evaluate the designs of one task, in order; one record each (see module docstring)."""
+    _maybe_crash_for_test()
+    pid = os.getpid()
+    out = []
+    for design_id, origin, values in batch.designs:
+        rec = evaluate_design(batch.study, design_id, origin, values)
+        rec["worker"] = pid
+        out.append(rec)
+    return out

@@ -1,0 +1,169 @@
+"""What a design study measures: objectives and constraints, their units and formulas.
+
+Objectives (all SI; ``mode`` is a torque-distribution objective of
+:mod:`parallel_dyn.dynamics.distribution`, the study's ``distribution`` by default):
+
+======================  ======  ========  ===================================================
+name                    unit    sense     value
+======================  ======  ========  ===================================================
+``peak_torque``         N*m     minimise  max over samples and actuators of abs(tau) (mode)
+``rms_torque``          N*m     minimise  max over actuators of sqrt(mean over samples tau^2)
+``peak_passive_force``  N       minimise  max over passive joints and samples of the
+                                          reaction-force norm (summary.json's value)
+``peak_power``          W       minimise  max over samples of sum_i abs(tau_i * qdot_i)
+``energy``              J       minimise  integral over t of sum_i abs(tau_i * qdot_i)
+                                          (trapezoids; no regeneration)
+``conditioning``        -       maximise  worst (smallest) inverse condition number of the
+                                          actuated-rate map S G over the motion, or over the
+                                          region (``over: region``), for an actuation set
+``moving_mass``         kg      minimise  sum of the masses of every body but the base
+======================  ======  ========  ===================================================
+
+Constraints, each recorded as a *margin* (>= 0 when met):
+
+- ``reachable`` (always on): every trajectory sample reachable in the working mode
+  without crossing a type I singularity; margin 0, or minus the distance of the first
+  unreachable sample to the workspace [m]. With a region, ``region`` is the fraction of
+  its grid points reached minus 1.
+- ``type_II: {min: B}``: the type II measure (sigma_min / sigma_max of [K; S], as in
+  :mod:`parallel_dyn.kinematics.singularity`) stays above B along the motion (or over
+  the region); margin = min measure - B.
+- ``torque_limit: {effort: E}``: the torques of the mode stay within +-E [N*m];
+  margin = E - peak torque. (A check of the chosen distribution, whose torques are
+  computed without bounds; the robot's own robot.yaml limits, when it has some, are
+  always imposed in the distribution as ``inverse-dynamics`` does.)
+
+The measures along a motion are computed here for whole trajectories at once from the
+stacked Jacobians ``A = [K; J_task]`` the tracking returns; the per-configuration
+functions of :mod:`parallel_dyn.kinematics.singularity` compute the same numbers one
+sample at a time (the tests compare them).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+#: name -> (unit, sense (+1 minimise, -1 maximise), needs: 'trajectory', 'any' or 'none',
+#: uses a distribution mode)
+OBJECTIVE_INFO = {
+    "peak_torque": ("N*m", 1, "trajectory", True),
+    "rms_torque": ("N*m", 1, "trajectory", True),
+    "peak_passive_force": ("N", 1, "trajectory", True),
+    "peak_power": ("W", 1, "trajectory", True),
+    "energy": ("J", 1, "trajectory", True),
+    "conditioning": ("-", -1, "any", False),
+    "moving_mass": ("kg", 1, "none", False),
+}
+CONSTRAINT_NAMES = ("reachable", "type_II", "torque_limit")
+
+
+@dataclass(frozen=True)
+class Objective:
+    """One objective of a study.
+
+    Attributes:
+        label: its column name; name: a key of :data:`OBJECTIVE_INFO`;
+        mode: distribution mode (torque objectives) or None; over: 'motion' or 'region';
+        actuation: actuation set name, or None for the mode's set.
+    """
+
+    label: str
+    name: str
+    mode: str | None = None
+    over: str = "motion"
+    actuation: str | None = None
+
+    @property
+    def unit(self) -> str:
+        return OBJECTIVE_INFO[self.name][0]
+
+    @property
+    def sense(self) -> int:
+        """+1 to minimise, -1 to maximise."""
+        return OBJECTIVE_INFO[self.name][1]
+
+
+@dataclass(frozen=True)
+class Constraint:
+    """One constraint of a study (besides reachability, always on).
+
+    Attributes:
+        label: margin column name (``margin_<label>``); name: 'type_II' or 'torque_limit';
+        bound: the type II bound [-] or the effort limit [N*m]; mode: distribution mode
+        (torque_limit); over: 'motion' or 'region' (type_II); actuation: set name or None.
+    """
+
+    label: str
+    name: str
+    bound: float
+    mode: str | None = None
+    over: str = "motion"
+    actuation: str | None = None
+
+
+def inverse_condition_batch(M: np.ndarray) -> np.ndarray:
+    """sigma_min / sigma_max of each matrix of a stack, shape (n, r, c) -> (n,) (0 if null)."""
+    s = np.linalg.svd(M, compute_uv=False)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = s[:, -1] / s[:, 0]
+    return np.where(s[:, 0] > 0, out, 0.0)
+
+
+def type_II_along(robot, motion, joints) -> np.ndarray:
+    """Type II measure of an actuation set along a tracked motion, shape (n,).
+
+    sigma_min / sigma_max of ``[K; S]`` per sample (``K`` from the motion's stacked
+    ``A``), the quantity of :func:`parallel_dyn.kinematics.singularity.measures`.
+    """
+    m = robot.loops.rows
+    S = robot.selection(tuple(joints))
+    B = np.concatenate([motion.A[:, :m], np.broadcast_to(S, (len(motion.t),) + S.shape)], axis=1)
+    return inverse_condition_batch(B)
+
+
+def conditioning_along(robot, motion, joints) -> np.ndarray:
+    """Conditioning index of an actuation set along a tracked motion, shape (n,).
+
+    The inverse condition number of ``S G`` with ``v = G x_dot`` (``A G = [0; I]``),
+    as in :func:`parallel_dyn.kinematics.singularity.measures`.
+    """
+    from ...kinematics.solvers import batched_solve
+    n, m, dof = len(motion.t), robot.loops.rows, robot.dof
+    rhs = np.zeros((n, motion.A.shape[1], dof))
+    rhs[:, m:, :] = np.eye(dof)
+    G = batched_solve(motion.A, rhs)
+    iv = [robot.v_index(j) for j in joints]
+    return inverse_condition_batch(G[:, iv, :])
+
+
+def moving_mass(robot) -> float:
+    """Sum of the masses of every body of the tree but the base [kg]."""
+    return float(sum(robot.model.inertias[i].mass for i in range(1, robot.model.njoints)))
+
+
+def _trapezoid(y: np.ndarray, t: np.ndarray) -> float:
+    return float(np.sum(0.5 * (y[1:] + y[:-1]) * np.diff(t)))
+
+
+def dynamic_objective(name: str, result) -> float:
+    """A torque objective of an :class:`~parallel_dyn.dynamics.pipeline.InverseDynamicsResult`.
+
+    ``peak_torque`` and ``peak_passive_force`` are computed by
+    :func:`parallel_dyn.report.tables.peaks` (the numbers of ``inverse-dynamics``'s
+    summary.json, to the bit).
+    """
+    from ...report.tables import peaks
+    tau = result.tau
+    if name == "peak_torque":
+        return peaks(result)["max_torque_peak_N_m"]
+    if name == "peak_passive_force":
+        return peaks(result)["max_passive_force_peak_N"]
+    if name == "rms_torque":
+        return float(np.sqrt(np.mean(tau**2, axis=0)).max())
+    power = np.abs(tau * result.dynamics.actuated_rates).sum(axis=1)
+    if name == "peak_power":
+        return float(power.max())
+    if name == "energy":
+        return _trapezoid(power, result.t)
+    raise KeyError(name)

@@ -1,0 +1,440 @@
+"""A study's outputs: the designs table, the Pareto plots, robot folders, the report.
+
+Written into the study folder when every design is in (:func:`write_outputs`):
+
+- ``designs.csv``: one row per design (:meth:`DesignTable.to_csv_text`);
+- ``summary.json``: counts by status and reason, the Pareto front, the chosen designs
+  with their parameters, objectives and margins, the timings;
+- ``pareto.png``: the first two objectives (feasible, infeasible, front, start, chosen);
+  ``parallel.png`` (parallel coordinates) with three objectives or more;
+- ``robots/start``, ``robots/<label>``: the starting and chosen designs as robot folders
+  written by the family's generator (``parallel-dyn inverse-dynamics`` runs on them);
+- ``report.md`` and ``report.html`` (self-contained: figures inlined), with the figures
+  in ``report/``: the start against the chosen designs, reloaded from their robot
+  folders: peak torques and passive-joint forces in every distribution mode, torque and
+  force curves (:mod:`parallel_dyn.report.plots`), type II measures along the motion
+  (:mod:`parallel_dyn.kinematics.singularity`) and workspace maps
+  (:mod:`parallel_dyn.kinematics.workspace`).
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from ...errors import ParallelDynError
+from ...fileio import atomic_write_text
+from .manifest import Study
+from .table import DesignTable
+
+
+def summary(study: Study, table: DesignTable, timing: dict | None = None) -> dict:
+    """The summary.json content."""
+    reasons: dict = {}
+    for st, why in zip(table.status, table.reason):
+        if st == "failed":
+            reasons["failed"] = reasons.get("failed", 0) + 1
+        elif st != "feasible":
+            for key in dict.fromkeys(part.split(":")[0].strip() for part in why.split("; ")):
+                reasons[key] = reasons.get(key, 0) + 1
+    ev = table.eval_s[np.isfinite(table.eval_s)]
+    return {
+        "study": study.name, "family": study.family, "fingerprint": study.fingerprint(),
+        "search": study.search.method, "designs": int(len(table)),
+        "feasible": int(table.feasible.sum()),
+        "infeasible": int((table.status == "infeasible").sum()),
+        "failed": int((table.status == "failed").sum()),
+        "not_feasible_by_reason": reasons,
+        "objectives": {o.label: {"name": o.name, "unit": o.unit, "mode": o.mode,
+                                 "sense": "minimise" if o.sense > 0 else "maximise"}
+                       for o in study.objectives},
+        "pareto_ids": [int(i) for i in table.ids[table.pareto]],
+        "start": table.row(0) if 0 in table.ids else None,
+        "chosen": {label: table.row(did) for label, did in table.chosen.items()},
+        "evaluation_s": {"mean": float(ev.mean()) if ev.size else None,
+                         "total": float(ev.sum())},
+        "timing": timing or {},
+    }
+
+
+# -- plots -------------------------------------------------------------------------------
+def _label(table: DesignTable, name: str) -> str:
+    u = table.units.get(name, "")
+    return f"{name} [{u}]" if u and u != "-" else name
+
+
+def plot_pareto(table: DesignTable, path: Path, *, svg: bool = False) -> None:
+    """Objective space: the first two objectives (or the only one against the id)."""
+    from ...report.plots import pyplot, save
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(6.4, 4.8), layout="constrained")
+    feas, infeas = table.feasible, ~table.feasible & np.all(np.isfinite(table.F), axis=1)
+    two = table.F.shape[1] >= 2
+    x = table.F[:, 0] if two else table.ids.astype(float)
+    y = table.F[:, 1] if two else table.F[:, 0]
+    ax.scatter(x[infeas], y[infeas], s=10, marker="x", color="tab:red", alpha=0.4,
+               label="infeasible (constraint violated)")
+    ax.scatter(x[feas], y[feas], s=12, color="0.6", label="feasible")
+    front = np.nonzero(table.pareto)[0]
+    if front.size:
+        order = front[np.argsort(x[front])]
+        ax.plot(x[order], y[order], "o-", color="tab:blue", ms=4, label="Pareto front")
+    if 0 in table.ids:
+        i = table.index(0)
+        ax.plot(x[i], y[i], "k*", ms=14, label="start")
+    for k, (label, did) in enumerate(table.chosen.items()):
+        i = table.index(did)
+        ax.annotate(label, (x[i], y[i]), textcoords="offset points",
+                    xytext=(8, 8 - 14 * k), fontsize=8)
+        ax.plot(x[i], y[i], "s", mfc="none", mec="tab:green", ms=10)
+    ax.set_xlabel(_label(table, table.objective_names[0]) if two else "design id")
+    ax.set_ylabel(_label(table, table.objective_names[1 if two else 0]))
+    ax.legend(fontsize=8)
+    ax.set_title(f"{len(table)} designs, {int(feas.sum())} feasible", fontsize=9)
+    save(fig, path, svg)
+
+
+def plot_parallel(table: DesignTable, path: Path, *, svg: bool = False) -> None:
+    """Parallel coordinates of parameters and objectives (each scaled to [0, 1])."""
+    from ...report.plots import pyplot, save
+    plt = pyplot()
+    names = list(table.parameter_names) + list(table.objective_names)
+    M = np.column_stack([table.X, table.F])
+    ok = table.feasible & np.all(np.isfinite(M), axis=1)
+    fig, ax = plt.subplots(figsize=(1.4 * len(names) + 2, 4.4), layout="constrained")
+    if ok.any():
+        lo, hi = M[ok].min(axis=0), M[ok].max(axis=0)
+        Z = (M - lo) / np.where(hi > lo, hi - lo, 1.0)
+        xs = np.arange(len(names))
+        for i in np.nonzero(ok & ~table.pareto)[0]:
+            ax.plot(xs, Z[i], color="0.75", lw=0.6)
+        for i in np.nonzero(table.pareto)[0]:
+            ax.plot(xs, Z[i], color="tab:blue", lw=1.2)
+        for label, did in table.chosen.items():
+            ax.plot(xs, Z[table.index(did)], lw=2.2, label=label)
+        if 0 in table.ids:
+            ax.plot(xs, Z[table.index(0)], "k--", lw=2, label="start")
+        ax.legend(fontsize=8)
+    ax.set_xticks(range(len(names)))
+    ax.set_xticklabels([_label(table, n) for n in names], rotation=20, fontsize=8)
+    ax.set_ylabel("scaled to [0, 1] over the feasible designs")
+    save(fig, path, svg)
+
+
+def plot_type_II(curves: dict, path: Path, *, bound: float | None = None,
+                 bound_set: str | None = None) -> None:
+    """Type II measure along the motion, one panel per actuation set, a line per design.
+
+    Args:
+        curves: {design label: (t (n,), {set: measure (n,)})};
+        bound, bound_set: the study's type II bound and the set it applies to.
+    """
+    from ...report.plots import pyplot, save
+    plt = pyplot()
+    sets = list(next(iter(curves.values()))[1])
+    fig, axes = plt.subplots(1, len(sets), figsize=(5 * len(sets), 3.6), squeeze=False,
+                             layout="constrained", sharey=True)
+    for ax, s in zip(axes[0], sets):
+        for label, (t, meas) in curves.items():
+            ax.plot(t, meas[s], label=label, ls="--" if label == "start" else "-")
+        if bound is not None and s == bound_set:
+            ax.axhline(bound, color="tab:red", lw=1, label="study's bound")
+        ax.set_title(f"actuation set {s}", fontsize=9)
+        ax.set_xlabel("t [s]")
+        ax.legend(fontsize=8)
+    axes[0][0].set_ylabel("type II measure σmin/σmax of [K; S]")
+    save(fig, path)
+
+
+# -- the compared designs -----------------------------------------------------------------
+def write_robot_folders(study: Study, table: DesignTable, folder: Path) -> dict:
+    """robots/start and robots/<label> by the family's writer; returns {label: folder}."""
+    fam, base = study.family_entry(), study.base_parameters()
+    out = {}
+    picks = ({"start": 0} if 0 in table.ids else {}) | dict(table.chosen)
+    for label, did in picks.items():
+        i = table.index(did)
+        values = dict(zip(table.parameter_names, map(float, table.X[i])))
+        target = folder / label
+        fam.writer(target, fam.apply(base, values))
+        out[label] = target
+    return out
+
+
+def _compare(study: Study, table: DesignTable, robots: dict, ids: dict, figdir: Path) -> dict:
+    """Reload each compared design from its folder and compute the report's numbers."""
+    from ...dynamics.pipeline import inverse_dynamics
+    from ...importers.native import load_robot
+    from ...kinematics import singularity
+    from ...kinematics.solvers import track
+    from ...kinematics.workspace import plot_workspace, workspace_map
+    from ...report import plots
+    from ...report.tables import peaks
+    from .evaluate import design_trajectory, prepared
+    prep = prepared(study)
+    modes = study.report.modes or study.family_entry().supported_modes(study.base_parameters())
+    out = {"modes": list(modes), "designs": {}, "figures": {}, "type_II": {}}
+    bound_set = None
+    for label, folder in robots.items():
+        entry: dict = {"id": int(ids[label])}
+        try:
+            robot = load_robot(folder)
+        except ParallelDynError as exc:
+            entry["error"] = str(exc)
+            out["designs"][label] = entry
+            continue
+        entry["moving_mass_kg"] = float(sum(robot.model.inertias[i].mass
+                                            for i in range(1, robot.model.njoints)))
+        motion = None
+        if study.trajectory is not None:
+            try:
+                motion = track(robot, design_trajectory(prep, robot),
+                               working_mode=study.working_mode)
+            except ParallelDynError as exc:
+                entry["error"] = str(exc)
+        if motion is not None:
+            results, peak = {}, {}
+            for mode in modes:
+                try:
+                    results[mode] = inverse_dynamics(robot, motion, mode,
+                                                     working_mode=study.working_mode)
+                    p = peaks(results[mode])
+                    peak[mode] = {"torque_N_m": p["max_torque_peak_N_m"],
+                                  "passive_force_N": p["max_passive_force_peak_N"]}
+                except ParallelDynError as exc:
+                    peak[mode] = {"error": str(exc)}
+            entry["peaks"] = peak
+            if results:
+                plots.plot_torques(results, figdir / f"torques_{label}.png")
+                plots.plot_passive_forces(results, figdir / f"passive_forces_{label}.png")
+                out["figures"][f"torques_{label}"] = f"torques_{label}.png"
+                out["figures"][f"passive_forces_{label}"] = f"passive_forces_{label}.png"
+            meas = singularity.along(robot, motion.q)
+            for c in study.constraints:
+                if c.name == "type_II" and bound_set is None:
+                    from ...dynamics.pipeline import resolve_actuation
+                    bound_set = resolve_actuation(robot, study.distribution, c.actuation)
+            out["type_II"][label] = (motion.t, meas["type_II"])
+            entry["min_type_II"] = {s: float(v.min()) for s, v in meas["type_II"].items()}
+        if study.report.workspace and robot.task.size >= 2:
+            kw = {}
+            if study.region is not None:
+                kw = {"axes": study.region.axes, "u_range": study.region.ranges[0],
+                      "v_range": study.region.ranges[1], "fixed": dict(study.region.fixed)}
+            try:
+                wmap = workspace_map(robot, resolution=study.report.workspace_resolution,
+                                     working_mode=study.working_mode, **kw)
+                path_xy = motion.x[:, :2] if motion is not None and "axes" not in kw else None
+                plot_workspace(wmap, figdir / f"workspace_{label}.png", path_xy=path_xy)
+                out["figures"][f"workspace_{label}"] = f"workspace_{label}.png"
+                entry["workspace_points"] = int(wmap.reachable.sum())
+            except ParallelDynError as exc:
+                entry["workspace_error"] = str(exc)
+        out["designs"][label] = entry
+    if out["type_II"]:
+        bound = next((c.bound for c in study.constraints if c.name == "type_II"), None)
+        plot_type_II(out["type_II"], figdir / "type_II.png", bound=bound, bound_set=bound_set)
+        out["figures"]["type_II"] = "type_II.png"
+    return out
+
+
+# -- the report ---------------------------------------------------------------------------
+def _fmt(v) -> str:
+    if v is None or (isinstance(v, float) and not np.isfinite(v)):
+        return "-"
+    if isinstance(v, float):
+        return f"{v:.5g}"
+    return str(v)
+
+
+def _blocks(study: Study, table: DesignTable, summ: dict, comp: dict | None) -> list:
+    """The report as blocks: ('h', level, text), ('p', text), ('table', header, rows),
+    ('img', path, caption)."""
+    b: list = [("h", 1, f"Design study '{study.name}'")]
+    if study.description:
+        b.append(("p", study.description))
+    vary = ", ".join(f"{x.name} in [{x.low:.5g}, {x.high:.5g}] {table.units.get(x.name, '')}"
+                     for x in study.vary)
+    motion = []
+    if study.trajectory is not None:
+        t = study.trajectory
+        motion.append(f"the reference spiral ({t.samples} samples, {t.duration} s)"
+                      if t.kind == "spiral" else f"the trajectory {t.path} ({t.samples} samples)")
+    if study.region is not None:
+        r = study.region
+        motion.append(f"the region {r.axes[0]} in {list(r.ranges[0])}, {r.axes[1]} in "
+                      f"{list(r.ranges[1])} ({r.resolution}x{r.resolution} points)")
+    objs = ", ".join(f"{o.label} [{o.unit}] ({'min' if o.sense > 0 else 'max'})"
+                     for o in study.objectives)
+    cons = ["every sample reachable in the working mode"] + [
+        f"type II measure >= {c.bound:g} ({c.over})" if c.name == "type_II"
+        else f"|tau| <= {c.bound:g} N*m ({c.mode})" for c in study.constraints]
+    b.append(("p", f"Family **{study.family}**, varying {vary}; motion: {'; '.join(motion)}; "
+                   f"distribution **{study.distribution}**; objectives: {objs}; "
+                   f"constraints: {'; '.join(cons)}. Search: {study.search.method} "
+                   f"(seed {study.search.seed})."))
+    reasons = "; ".join(f"{k}: {v}" for k, v in summ["not_feasible_by_reason"].items()) or "none"
+    b.append(("p", f"{summ['designs']} designs evaluated: {summ['feasible']} feasible, "
+                   f"{summ['infeasible']} infeasible, {summ['failed']} failed (by reason: "
+                   f"{reasons}); {len(summ['pareto_ids'])} on the Pareto front."))
+    b.append(("h", 2, "Start and chosen designs"))
+    picks = ({"start": 0} if 0 in table.ids else {}) | dict(table.chosen)
+    header = ["design", "id"] + [f"{n} [{table.units.get(n, '')}]" for n in table.parameter_names] \
+        + [f"{o.label} [{o.unit}]" for o in study.objectives] \
+        + [f"margin {m}" for m in table.margin_names] + ["status"]
+    rows = []
+    for label, did in picks.items():
+        r = table.row(did)
+        rows.append([label, did] + [_fmt(r[n]) for n in table.parameter_names]
+                    + [_fmt(r[o.label]) for o in study.objectives]
+                    + [_fmt(r[f"margin_{m}"]) for m in table.margin_names]
+                    + [r["status"] + (f" ({r['reason']})" if r["reason"] else "")])
+    b.append(("table", header, rows))
+    if 0 in table.ids and table.chosen:
+        s = table.row(0)
+        ratios = []
+        for label, did in table.chosen.items():
+            r = table.row(did)
+            parts = [f"{o.label} x{r[o.label] / s[o.label]:.3f}" for o in study.objectives
+                     if s[o.label] not in (None, 0) and np.isfinite(s[o.label])
+                     and np.isfinite(r[o.label])]
+            ratios.append(f"**{label}**: {', '.join(parts) or '(start not computable)'}")
+        b.append(("p", "Against the start: " + "; ".join(ratios) + "."))
+    elif not table.chosen:
+        b.append(("p", "No design meets every constraint: nothing is chosen."))
+    b.append(("img", "pareto.png", "Objective space: every design, the Pareto front of the "
+                                   "feasible ones, the start and the chosen designs."))
+    if len(table.objective_names) >= 3:
+        b.append(("img", "parallel.png", "Parallel coordinates (feasible designs)."))
+    if comp:
+        b.append(("h", 2, "Every distribution mode (designs reloaded from robots/)"))
+        header = ["design"] + [f"{m}: peak torque [N*m]" for m in comp["modes"]] + \
+            [f"{m}: peak passive force [N]" for m in comp["modes"]]
+        rows = []
+        for label, e in comp["designs"].items():
+            pk = e.get("peaks", {})
+            rows.append([label] + [_fmt(pk.get(m, {}).get("torque_N_m")) for m in comp["modes"]]
+                        + [_fmt(pk.get(m, {}).get("passive_force_N")) for m in comp["modes"]])
+        b.append(("table", header, rows))
+        for label, e in comp["designs"].items():
+            if "error" in e:
+                b.append(("p", f"{label}: {e['error']}"))
+        figs = comp["figures"]
+        if "type_II" in figs:
+            b.append(("img", "report/type_II.png", "Type II measure along the motion."))
+        for label in comp["designs"]:
+            for key, cap in ((f"torques_{label}", "actuator torques by mode"),
+                             (f"passive_forces_{label}", "passive-joint forces by mode"),
+                             (f"workspace_{label}", "workspace and type II map")):
+                if key in figs:
+                    b.append(("img", f"report/{figs[key]}", f"{label}: {cap}."))
+    b.append(("p", "Files: designs.csv (every design), summary.json, robots/<design>/ "
+                   "(robot folders: `parallel-dyn inverse-dynamics robots/<design> ...`)."))
+    return b
+
+
+def _md(blocks) -> str:
+    out = []
+    for blk in blocks:
+        if blk[0] == "h":
+            out.append("#" * blk[1] + " " + blk[2])
+        elif blk[0] == "p":
+            out.append(blk[1])
+        elif blk[0] == "table":
+            _, header, rows = blk
+            lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+            lines += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
+            out.append("\n".join(lines))
+        elif blk[0] == "img":
+            out.append(f"![{blk[2]}]({blk[1]})\n\n*{blk[2]}*")
+    return "\n\n".join(out) + "\n"
+
+
+def _html(blocks, folder: Path, title: str) -> str:
+    import base64
+    import html
+    import re
+
+    def inline(text):
+        t = html.escape(text)
+        t = re.sub(r"\*\*(.+?)\*\*", r"<b>\1</b>", t)
+        return re.sub(r"`(.+?)`", r"<code>\1</code>", t)
+
+    body = []
+    for blk in blocks:
+        if blk[0] == "h":
+            body.append(f"<h{blk[1]}>{inline(blk[2])}</h{blk[1]}>")
+        elif blk[0] == "p":
+            body.append(f"<p>{inline(blk[1])}</p>")
+        elif blk[0] == "table":
+            _, header, rows = blk
+            h = "".join(f"<th>{inline(str(c))}</th>" for c in header)
+            r = "".join("<tr>" + "".join(f"<td>{inline(str(c))}</td>" for c in row) + "</tr>"
+                        for row in rows)
+            body.append(f"<table><tr>{h}</tr>{r}</table>")
+        elif blk[0] == "img":
+            p = folder / blk[1]
+            if p.is_file():
+                data = base64.b64encode(p.read_bytes()).decode()
+                body.append(f'<figure><img src="data:image/png;base64,{data}" alt="">'
+                            f"<figcaption>{inline(blk[2])}</figcaption></figure>")
+    style = ("body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em}"
+             "table{border-collapse:collapse;font-size:0.85em}td,th{border:1px solid #ccc;"
+             "padding:3px 6px}img{max-width:100%}figcaption{font-size:0.9em;color:#444}")
+    return (f"<!DOCTYPE html>\n<html><head><meta charset='utf-8'><title>{html.escape(title)}"
+            f"</title><style>{style}</style></head><body>\n" + "\n".join(body)
+            + "\n</body></html>\n")
+
+
+def _publish_dir(stage: Path, target: Path) -> None:
+    from ...fileio import _umask
+    os.chmod(stage, 0o777 & ~_umask())
+    if target.exists():
+        shutil.rmtree(target)
+    os.replace(stage, target)
+
+
+def write_outputs(study: Study, table: DesignTable, folder: Path, *, report: bool = True,
+                  timing: dict | None = None) -> None:
+    """Write every output of a finished study into its folder (see the module docstring)."""
+    from ...report.tables import write_json
+    folder = Path(folder)
+    atomic_write_text(folder / "designs.csv", table.to_csv_text())
+    summ = summary(study, table, timing)
+    plot_pareto(table, folder / "pareto.png")
+    if len(table.objective_names) >= 3:
+        plot_parallel(table, folder / "parallel.png")
+    stage = Path(tempfile.mkdtemp(dir=folder, prefix=".robots.partial."))
+    try:
+        robots = write_robot_folders(study, table, stage)
+        _publish_dir(stage, folder / "robots")
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+    robots = {label: folder / "robots" / label for label in robots}
+    ids = ({"start": 0} if 0 in table.ids else {}) | dict(table.chosen)
+    comp = None
+    if report:
+        figstage = Path(tempfile.mkdtemp(dir=folder, prefix=".report.partial."))
+        try:
+            comp = _compare(study, table, robots, ids, figstage)
+            _publish_dir(figstage, folder / "report")
+        finally:
+            shutil.rmtree(figstage, ignore_errors=True)
+        summ["compared"] = {k: v for k, v in comp["designs"].items()}
+        blocks = _blocks(study, table, summ, comp)
+        atomic_write_text(folder / "report.md", _md(blocks))
+        atomic_write_text(folder / "report.html", _html(blocks, folder, f"Design study {study.name}"))
+    from .store import _clean
+    write_json(folder / "summary.json", _clean(json.loads(json.dumps(summ, default=_json_default))))
+
+
+def _json_default(x):
+    if isinstance(x, (np.floating, np.integer, np.bool_)):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    return str(x)

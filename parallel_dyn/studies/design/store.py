@@ -1,0 +1,162 @@
+"""Incremental results of a study: a JSON-lines file that an interrupted study resumes from.
+
+The study folder holds, while it runs:
+
+- ``study.json``: the normalised study and its fingerprint (what decides the results);
+- ``designs.jsonl``: one JSON record per evaluated design, appended (and flushed to
+  disk) as each batch of designs comes back, in completion order.
+
+Running the same study into the same folder again reads them back and evaluates only
+the designs not recorded yet; a different study there is refused (``restart`` discards
+the old results). A line cut short by a killed process is dropped. Floats are written
+with ``repr`` (exact round trip); values that were not computed are ``null``.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+from pathlib import Path
+
+from ...errors import OutputError
+from ...fileio import MARKER, atomic_write_text
+from .manifest import Study
+
+RESULTS = "designs.jsonl"
+STATE = "study.json"
+STORE_VERSION = 1
+
+
+def _clean(x):
+    """JSON-ready copy: non-finite floats as None."""
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, dict):
+        return {k: _clean(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_clean(v) for v in x]
+    return x
+
+
+def encode(record: dict) -> str:
+    """One JSON line (no newline) of a record."""
+    return json.dumps(_clean(record), allow_nan=False, separators=(",", ":"))
+
+
+def round_trip(record: dict) -> dict:
+    """The record as it will be read back from the file (so live and resumed runs see
+    exactly the same numbers)."""
+    return json.loads(encode(record))
+
+
+class MemoryStore:
+    """Records kept in memory only (a study run without an output folder)."""
+
+    folder = None
+
+    def __init__(self):
+        self.records: dict[int, dict] = {}
+
+    def add(self, records: list[dict]) -> list[dict]:
+        """Keep new records (an id already present is ignored); returns those kept."""
+        kept = []
+        for rec in records:
+            rec = round_trip(rec)
+            if rec["id"] not in self.records:
+                self.records[rec["id"]] = rec
+                kept.append(rec)
+        return kept
+
+    def __contains__(self, design_id: int) -> bool:
+        return design_id in self.records
+
+    def get(self, design_id: int) -> dict | None:
+        return self.records.get(design_id)
+
+    def close(self) -> None:
+        """Nothing to close."""
+
+    def mark(self, status: str) -> None:
+        """Nothing to record."""
+
+
+class FolderStore(MemoryStore):
+    """Records in ``folder/designs.jsonl`` (see the module docstring).
+
+    Raises:
+        OutputError: the folder is a file, holds something else, or holds another
+        study's results (without ``restart``).
+    """
+
+    def __init__(self, folder: str | Path, study: Study, *, restart: bool = False):
+        super().__init__()
+        self.folder = Path(folder).expanduser()
+        self.study = study
+        state_path = self.folder / STATE
+        if self.folder.exists() and not self.folder.is_dir():
+            raise OutputError(f"output '{self.folder}' exists and is a file; give a folder path")
+        if self.folder.is_dir() and any(self.folder.iterdir()) and not state_path.is_file():
+            if not (self.folder / MARKER).is_file():
+                raise OutputError(f"output folder '{self.folder}' is not empty and holds no "
+                                  "design study; give a new or empty folder")
+            restart = True  # another parallel_dyn output: replaced, as every command does
+        self.folder.mkdir(parents=True, exist_ok=True)
+        if state_path.is_file() and not restart:
+            try:
+                state = json.loads(state_path.read_text(encoding="utf-8"))
+            except (OSError, ValueError) as exc:
+                raise OutputError(f"cannot read {state_path}: {exc}; use --restart to discard "
+                                  "the folder's results") from None
+            if state.get("fingerprint") != study.fingerprint():
+                raise OutputError(
+                    f"output folder '{self.folder}' holds the results of another study "
+                    f"('{state.get('name')}', or this one with other settings); give another "
+                    "folder, or restart to discard them")
+            self._read()
+        elif restart:
+            for child in self.folder.iterdir():
+                if child.is_dir() and not child.is_symlink():
+                    shutil.rmtree(child)
+                else:
+                    child.unlink()
+        self.mark("running")
+        self._fh = open(self.folder / RESULTS, "a", encoding="utf-8")
+
+    def _read(self) -> None:
+        path = self.folder / RESULTS
+        if not path.is_file():
+            return
+        data = path.read_bytes()
+        end = data.rfind(b"\n") + 1
+        if end != len(data):  # a line cut short: drop it
+            with open(path, "r+b") as fh:
+                fh.truncate(end)
+        for line in data[:end].decode("utf-8").splitlines():
+            if line.strip():
+                rec = json.loads(line)
+                self.records.setdefault(rec["id"], rec)
+
+    def add(self, records: list[dict]) -> list[dict]:
+        """Append new records and flush them to disk; returns those kept."""
+        kept = super().add(records)
+        if kept:
+            self._fh.write("".join(encode(r) + "\n" for r in kept))
+            self._fh.flush()
+            os.fsync(self._fh.fileno())
+        return kept
+
+    def mark(self, status: str) -> None:
+        """Write study.json with the run's status ('running' or 'complete')."""
+        atomic_write_text(self.folder / STATE, json.dumps(
+            {"version": STORE_VERSION, "name": self.study.name, "status": status,
+             "fingerprint": self.study.fingerprint(), "study": self.study.to_dict()},
+            indent=2) + "\n")
+        marker = self.folder / MARKER
+        if not marker.exists():
+            marker.write_text("written by parallel_dyn (a design study); `parallel-dyn design` "
+                              "resumes or replaces it\n")
+
+    def close(self) -> None:
+        if not self._fh.closed:
+            self._fh.close()
