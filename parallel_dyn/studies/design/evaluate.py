@@ -33,9 +33,10 @@ from .manifest import Study
 from .objectives import (OBJECTIVE_INFO, conditioning_along, dynamic_objective, moving_mass,
                          type_II_along)
 
-#: Test-only hook: when this environment variable names a file that does not exist yet,
-#: the first Dask worker to start a batch creates it and exits at once (os._exit),
-#: as a killed worker would. Never set outside tests.
+#: Test-only hook: ``PATH`` or ``PATH@N``. The Dask worker that starts the N-th batch
+#: of the study (N = 1 by default; batches counted in ``PATH.batches``) creates PATH and
+#: exits at once (os._exit), as a killed worker would; once PATH exists nothing happens.
+#: Never set outside tests; never acts outside a Dask worker.
 CRASH_ONCE_ENV = "PARALLEL_DYN_DESIGN_TEST_CRASH_ONCE"
 
 
@@ -321,14 +322,22 @@ def _region(study: Study, robot, rec: dict, details: dict) -> list[str]:
 
 # -- the task -------------------------------------------------------------------------------
 def _maybe_crash_for_test() -> None:
-    path = os.environ.get(CRASH_ONCE_ENV)
-    if not path:
+    value = os.environ.get(CRASH_ONCE_ENV)
+    if not value:
         return
     try:
         from distributed import get_worker
         get_worker()
     except (ImportError, ValueError):
         return  # not in a Dask worker: never kill the caller's process
+    path, _, nth = value.partition("@")
+    if os.path.exists(path):
+        return
+    fd = os.open(path + ".batches", os.O_CREAT | os.O_APPEND | os.O_WRONLY)
+    os.write(fd, b".")
+    os.close(fd)
+    if os.path.getsize(path + ".batches") < int(nth or 1):
+        return
     try:
         fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
     except FileExistsError:
