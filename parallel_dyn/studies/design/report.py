@@ -67,34 +67,54 @@ def _label(table: DesignTable, name: str) -> str:
     return f"{name} [{u}]" if u and u != "-" else name
 
 
+def _limits(v: np.ndarray, pad: float = 0.08) -> tuple[float, float]:
+    lo, hi = float(np.min(v)), float(np.max(v))
+    span = hi - lo if hi > lo else max(abs(hi), 1e-12)
+    return lo - pad * span, hi + pad * span
+
+
 def plot_pareto(table: DesignTable, path: Path, *, svg: bool = False) -> None:
-    """Objective space: the first two objectives (or the only one against the id)."""
+    """Objective space, the first two objectives (or the only one against the id): every
+    design (left, framed on the feasible ones and the start), and the front (right)."""
     from ...report.plots import pyplot, save
     plt = pyplot()
-    fig, ax = plt.subplots(figsize=(6.4, 4.8), layout="constrained")
+    fig, axes = plt.subplots(1, 2, figsize=(11.5, 4.6), layout="constrained")
     feas, infeas = table.feasible, ~table.feasible & np.all(np.isfinite(table.F), axis=1)
     two = table.F.shape[1] >= 2
     x = table.F[:, 0] if two else table.ids.astype(float)
     y = table.F[:, 1] if two else table.F[:, 0]
-    ax.scatter(x[infeas], y[infeas], s=10, marker="x", color="tab:red", alpha=0.4,
-               label="infeasible (constraint violated)")
-    ax.scatter(x[feas], y[feas], s=12, color="0.6", label="feasible")
     front = np.nonzero(table.pareto)[0]
+    start = table.index(0) if 0 in table.ids else None
+    for k, ax in enumerate(axes):
+        ax.scatter(x[infeas], y[infeas], s=10, marker="x", color="tab:red", alpha=0.4,
+                   label="infeasible (constraint violated)")
+        ax.scatter(x[feas], y[feas], s=12, color="0.6", label="feasible")
+        if front.size:
+            order = front[np.argsort(x[front])]
+            ax.plot(x[order], y[order], "o-", color="tab:blue", ms=4, label="Pareto front")
+        if start is not None:
+            ax.plot(x[start], y[start], "k*", ms=14, label="start")
+        for j, (label, did) in enumerate(table.chosen.items()):
+            i = table.index(did)
+            ax.plot(x[i], y[i], "s", mfc="none", mec="tab:green", ms=10)
+            if k == 1:
+                ax.annotate(label, (x[i], y[i]), textcoords="offset points",
+                            xytext=(8, 8 - 14 * j), fontsize=8)
+        ax.set_xlabel(_label(table, table.objective_names[0]) if two else "design id")
+        ax.set_ylabel(_label(table, table.objective_names[1 if two else 0]))
+    frame = np.nonzero(feas)[0].tolist() + ([start] if start is not None else [])
+    if frame:
+        axes[0].set_xlim(*_limits(x[frame]))
+        axes[0].set_ylim(*_limits(y[frame]))
+    axes[0].legend(fontsize=8)
+    axes[0].set_title(f"{len(table)} designs, {int(feas.sum())} feasible", fontsize=9)
     if front.size:
-        order = front[np.argsort(x[front])]
-        ax.plot(x[order], y[order], "o-", color="tab:blue", ms=4, label="Pareto front")
-    if 0 in table.ids:
-        i = table.index(0)
-        ax.plot(x[i], y[i], "k*", ms=14, label="start")
-    for k, (label, did) in enumerate(table.chosen.items()):
-        i = table.index(did)
-        ax.annotate(label, (x[i], y[i]), textcoords="offset points",
-                    xytext=(8, 8 - 14 * k), fontsize=8)
-        ax.plot(x[i], y[i], "s", mfc="none", mec="tab:green", ms=10)
-    ax.set_xlabel(_label(table, table.objective_names[0]) if two else "design id")
-    ax.set_ylabel(_label(table, table.objective_names[1 if two else 0]))
-    ax.legend(fontsize=8)
-    ax.set_title(f"{len(table)} designs, {int(feas.sum())} feasible", fontsize=9)
+        axes[1].set_xlim(*_limits(x[front], 0.25))
+        axes[1].set_ylim(*_limits(y[front], 0.25))
+        axes[1].set_title(f"the Pareto front ({front.size} designs) and the chosen designs",
+                          fontsize=9)
+    else:
+        axes[1].set_title("no feasible design: no Pareto front", fontsize=9)
     save(fig, path, svg)
 
 
@@ -231,7 +251,9 @@ def _compare(study: Study, table: DesignTable, robots: dict, ids: dict, figdir: 
                 path_xy = motion.x[:, :2] if motion is not None and "axes" not in kw else None
                 plot_workspace(wmap, figdir / f"workspace_{label}.png", path_xy=path_xy)
                 out["figures"][f"workspace_{label}"] = f"workspace_{label}.png"
-                entry["workspace_points"] = int(wmap.reachable.sum())
+                du, dv = np.ptp(wmap.u) / (len(wmap.u) - 1), np.ptp(wmap.v) / (len(wmap.v) - 1)
+                entry["workspace_area"] = float(wmap.reachable.sum() * du * dv)
+                entry["workspace_axes"] = list(wmap.axes)
             except ParallelDynError as exc:
                 entry["workspace_error"] = str(exc)
         out["designs"][label] = entry
@@ -320,6 +342,16 @@ def _blocks(study: Study, table: DesignTable, summ: dict, comp: dict | None) -> 
             rows.append([label] + [_fmt(pk.get(m, {}).get("torque_N_m")) for m in comp["modes"]]
                         + [_fmt(pk.get(m, {}).get("passive_force_N")) for m in comp["modes"]])
         b.append(("table", header, rows))
+        sets = list(dict.fromkeys(s for e in comp["designs"].values()
+                                  for s in e.get("min_type_II", {})))
+        header = ["design", "moving mass [kg]", "workspace area"] + \
+            [f"min type II ({s})" for s in sets]
+        rows = [[label, _fmt(e.get("moving_mass_kg")), _fmt(e.get("workspace_area"))]
+                + [_fmt(e.get("min_type_II", {}).get(s)) for s in sets]
+                for label, e in comp["designs"].items()]
+        b.append(("table", header, rows))
+        b.append(("p", "Workspace area: the reachable part of the map's slice in the working "
+                       "mode, in the units of its two task coordinates (m^2 for x, y)."))
         for label, e in comp["designs"].items():
             if "error" in e:
                 b.append(("p", f"{label}: {e['error']}"))

@@ -72,6 +72,16 @@ class _Engine:
         return out
 
 
+def _cluster_size(address: str) -> int:
+    """Workers of a running Dask cluster (for the batch size); 1 when it cannot be asked."""
+    try:
+        from dask.distributed import Client
+        with Client(address, timeout="10s") as client:
+            return max(1, len(client.scheduler_info().get("workers", {})))
+    except (ImportError, OSError, TimeoutError):
+        return 1
+
+
 @contextmanager
 def _cluster(workers: int, scheduler: str | None):
     if scheduler is not None or workers == 1:
@@ -113,7 +123,7 @@ def run_study(study, *, output: str | Path | None = None, workers: int | None = 
     """
     from ..executor import _check_workers
     study = load_study(study)
-    n_workers = _check_workers(workers) if scheduler is None else 1
+    n_workers = _check_workers(workers) if scheduler is None else _cluster_size(scheduler)
     store = FolderStore(output, study, restart=restart) if output is not None else MemoryStore()
     t0 = time.perf_counter()
     try:
@@ -136,7 +146,7 @@ def run_study(study, *, output: str | Path | None = None, workers: int | None = 
             write_outputs(study, table, Path(output), report=report,
                           timing={"wall_s": time.perf_counter() - t0,
                                   "evaluated_this_run": engine.evaluated,
-                                  "workers": n_workers if scheduler is None else None,
+                                  "workers": n_workers,
                                   "scheduler": scheduler})
             store.mark("complete")
     finally:

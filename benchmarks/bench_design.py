@@ -1,0 +1,104 @@
+"""Time a design study of the 3-RRR against the same evaluations called in a loop.
+
+Usage: python benchmarks/bench_design.py [--designs 2000] [--samples 1000] [--inprocess]
+                                          [--json FILE]
+
+The study is the worked example of docs/design-studies.md (the paper's 3-RRR, min-force,
+the reference spiral of --samples samples, pivot radius, l1 and l2 within +-30%, the
+reachability and type II constraints) as a seeded random sweep of --designs evaluations
+(the starting design and designs - 1 random ones). Measured, all in this run:
+
+- yardstick: :func:`evaluate_design` on the same designs, one after the other, in this
+  process (no executor, no files);
+- the study on the embedded Dask cluster with 1 worker process, then with 2
+  (``run_study(output=tmp, workers=n, report=False)``, wall time end to end: cluster
+  start, batches, the JSON-lines store, the table, the Pareto plot, the robot folders);
+- with --inprocess, the study in this process (``workers=1``: no Dask).
+
+Targets (issue 13): 2,000 evaluations in <= 60 s with the embedded cluster on this
+2-core machine; 2 workers >= 1.7x faster than 1; the study's time per design (wall time x
+workers / designs) <= 1.5x the yardstick's. The machine's load average is printed with
+the numbers: other processes on the same cores make every figure noisy, the ratios of
+one run less so. The designs' results must be identical in every run (checked).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import tempfile
+import time
+
+import numpy as np
+
+from parallel_dyn.studies.design import load_study, run_study
+from parallel_dyn.studies.design.evaluate import evaluate_design
+from parallel_dyn.studies.design.manifest import EXAMPLES_DIR
+from parallel_dyn.studies.design.search import Design, make_search
+
+
+def bench_study(designs: int, samples: int):
+    import yaml
+    d = yaml.safe_load((EXAMPLES_DIR / "3rrr_paper.yaml").read_text())
+    d["motion"]["trajectory"]["samples"] = samples
+    d["search"] = {"method": "random", "samples": designs - 1, "seed": 11}
+    return load_study(d)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--designs", type=int, default=2000)
+    ap.add_argument("--samples", type=int, default=1000)
+    ap.add_argument("--inprocess", action="store_true", help="also time the study without Dask")
+    ap.add_argument("--json", help="write the numbers to this file")
+    args = ap.parse_args()
+    study = bench_study(args.designs, args.samples)
+    todo = [Design(0, "start", study.start_values())] + make_search(study).ask()
+    out = {"designs": len(todo), "samples": args.samples, "cores": os.cpu_count(),
+           "load_before": os.getloadavg()}
+
+    t0 = time.perf_counter()
+    direct = [evaluate_design(study, d.id, d.origin, d.values) for d in todo]
+    out["direct_s"] = time.perf_counter() - t0
+    per = out["direct_s"] / len(todo)
+    print(f"yardstick, evaluate_design in a loop: {out['direct_s']:.1f} s "
+          f"({per * 1e3:.1f} ms per design)")
+    ref = np.array([[r["objectives"][o.label] or np.nan for o in study.objectives]
+                    for r in direct])
+
+    runs = [("inprocess", 1)] if args.inprocess else []
+    runs += [("cluster1", 1), ("cluster2", 2)]
+    for name, workers in runs:
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            if name == "inprocess":
+                table = run_study(study, output=tmp, workers=1, report=False)
+            else:  # an embedded cluster even for one worker: the scaling is Dask vs Dask
+                from parallel_dyn.studies.executor import embedded_cluster
+                with embedded_cluster(workers) as address:
+                    t1 = time.perf_counter()
+                    table = run_study(study, output=tmp, scheduler=address, report=False)
+                out[f"{name}_cluster_start_s"] = t1 - t0
+            wall = time.perf_counter() - t0
+        if not np.array_equal(table.F, ref, equal_nan=True):
+            raise SystemExit(f"{name}: the study's objectives differ from the yardstick's")
+        out[f"{name}_s"] = wall
+        ratio = wall * workers / len(todo) / per
+        out[f"{name}_per_design_ratio"] = ratio
+        print(f"study, {name}: {wall:.1f} s for {len(todo)} designs "
+              f"({wall / len(todo) * 1e3:.1f} ms per design; x{ratio:.2f} the yardstick per "
+              f"design and worker)")
+    out["speedup_2_vs_1"] = out["cluster1_s"] / out["cluster2_s"]
+    out["load_after"] = os.getloadavg()
+    feas = int(table.feasible.sum())
+    print(f"2 workers vs 1: x{out['speedup_2_vs_1']:.2f} (target >= 1.7); 2,000-design target "
+          f"<= 60 s: {out['cluster2_s']:.1f} s; {feas} of {len(table)} designs feasible")
+    print(f"load average before {out['load_before']}, after {out['load_after']} "
+          f"({out['cores']} cores)")
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(out, fh, indent=2)
+
+
+if __name__ == "__main__":
+    main()
