@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .tables import NM_TO_UNMM, N_TO_UN
+from ..units import M_TO_MM, NM_TO_UNMM, N_TO_UN, is_rotation
 
 #: Titles of the distribution objectives (the actuated joints are added per plot).
 MODE_LABELS = {
@@ -49,33 +49,71 @@ def save(fig, path: Path, svg: bool = False) -> None:
     plt.close(fig)
 
 
+def panel_letter(ax, k: int) -> None:
+    """Mark panel ``k`` with its letter, (a), (b), ..., at the top left, as in the paper."""
+    ax.text(-0.02, 1.02, f"({chr(ord('a') + k)})", transform=ax.transAxes, ha="right",
+            va="bottom", fontsize=10, fontweight="bold")
+
+
+def power_of_ten(values) -> int:
+    """The exponent e of 10 that brings the largest |value| into [1, 10) (0 for all-zero)."""
+    m = float(np.nanmax(np.abs(values))) if np.size(values) else 0.0
+    return int(np.floor(np.log10(m))) if m > 0 and np.isfinite(m) else 0
+
+
+def scaled_unit(exponent: int, unit: str) -> str:
+    """'10⁸ µN·mm' for exponent 8 (the unit alone for 0): axis labels without a bare offset."""
+    if exponent == 0:
+        return unit
+    sup = str(exponent).translate(str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹"))
+    return f"10{sup} {unit}"
+
+
+def series_colors(labels) -> dict:
+    """One colour per series label, the same in every panel of a figure."""
+    import matplotlib
+    cycle = matplotlib.rcParams["axes.prop_cycle"].by_key()["color"]
+    return {label: cycle[k % len(cycle)] for k, label in enumerate(dict.fromkeys(labels))}
+
+
 def mode_title(mode: str, result) -> str:
     """'<objective label> (<actuated joints>)' for a plot title."""
     return f"{MODE_LABELS.get(mode, mode)} ({', '.join(result.actuated)})"
 
 
-def _mode_panels(results: dict, path: Path, series, ylabel: str, svg: bool) -> None:
-    """One panel per mode; ``series(result)`` yields (label, values over t)."""
+def _mode_panels(results: dict, path: Path, series, quantity: str, unit: str, scale: float,
+                 svg: bool) -> None:
+    """One panel per mode, lettered; ``series(result)`` yields (label, values over t [SI]).
+
+    The values are multiplied by ``scale`` (a unit conversion) and shown in a power of
+    ten written into the axis label, with one colour per series label across panels.
+    """
     plt = pyplot()
     n = len(results)
+    data = {mode: [(label, np.asarray(y) * scale) for label, y in series(res)]
+            for mode, res in results.items()}
+    all_values = [y for rows in data.values() for _, y in rows]
+    exponent = power_of_ten(np.concatenate(all_values)) if all_values else 0
+    colors = series_colors(label for rows in data.values() for label, _ in rows)
     fig, axes = plt.subplots(1, n, figsize=(4.4 * n, 3.4), squeeze=False, sharey=True,
                              layout="constrained")
-    for ax, (mode, res) in zip(axes[0], results.items()):
-        for label, y in series(res):
-            ax.plot(res.t, y, label=label)
+    for k, (ax, (mode, res)) in enumerate(zip(axes[0], results.items())):
+        for label, y in data[mode]:
+            ax.plot(res.t, y / 10.0 ** exponent, label=label, color=colors[label])
         ax.set_title(mode_title(mode, res), fontsize=9)
         ax.set_xlabel("t [s]")
         ax.legend(fontsize=8)
-    axes[0][0].set_ylabel(ylabel)
+        panel_letter(ax, k)
+    axes[0][0].set_ylabel(f"{quantity} [{scaled_unit(exponent, unit)}]")
     save(fig, path, svg)
 
 
 def plot_torques(results: dict, path: Path, *, paper_units: bool = False, svg: bool = False) -> None:
     """Actuator torques vs time, one panel per mode (paper Fig 7)."""
     scale, unit = (NM_TO_UNMM, "µN·mm") if paper_units else (1.0, "N·m")
-    _mode_panels(results, path, lambda res: ((f"τ {j}", res.tau[:, k] * scale)
+    _mode_panels(results, path, lambda res: ((f"τ {j}", res.tau[:, k])
                                              for k, j in enumerate(res.actuated)),
-                 f"driving torque [{unit}]", svg)
+                 "driving torque", unit, scale, svg)
 
 
 def plot_passive_forces(results: dict, path: Path, *, paper_units: bool = False,
@@ -83,17 +121,17 @@ def plot_passive_forces(results: dict, path: Path, *, paper_units: bool = False,
     """Reaction-force magnitude at each passive joint vs time, one panel per mode (Figs 8-9)."""
     scale, unit = (N_TO_UN, "µN") if paper_units else (1.0, "N")
     _mode_panels(results, path, lambda res: ((f"|F| at {j}",
-                                              np.linalg.norm(res.joint_force(j), axis=1) * scale)
+                                              np.linalg.norm(res.joint_force(j), axis=1))
                                              for j in res.passive_joints),
-                 f"passive-joint force [{unit}]", svg)
+                 "passive-joint force", unit, scale, svg)
 
 
 def plot_trajectory(traj, path: Path, *, svg: bool = False) -> None:
     """End-effector path in the plane (Fig 3) and its velocity and acceleration (Fig 4)."""
     plt = pyplot()
     fig, axes = plt.subplots(1, 3, figsize=(12.5, 3.6), layout="constrained")
-    axes[0].plot(traj.x[:, 0] * 1e3, traj.x[:, 1] * 1e3)
-    axes[0].plot(traj.x[[0, -1], 0] * 1e3, traj.x[[0, -1], 1] * 1e3, "o")
+    axes[0].plot(traj.x[:, 0] * M_TO_MM, traj.x[:, 1] * M_TO_MM)
+    axes[0].plot(traj.x[[0, -1], 0] * M_TO_MM, traj.x[[0, -1], 1] * M_TO_MM, "o")
     axes[0].set_xlabel("x [mm]")
     axes[0].set_ylabel("y [mm]")
     axes[0].set_aspect("equal", adjustable="datalim")
@@ -106,6 +144,8 @@ def plot_trajectory(traj, path: Path, *, svg: bool = False) -> None:
     for ax in axes[1:]:
         ax.set_xlabel("t [s]")
         ax.legend(fontsize=8)
+    for k, ax in enumerate(axes):
+        panel_letter(ax, k)
     save(fig, path, svg)
 
 
@@ -118,7 +158,50 @@ def plot_link_rates(t, rate: dict, acc: dict, path: Path, *, svg: bool = False) 
         axes[1].plot(t, acc[name], label=name)
     axes[0].set_ylabel("link angular rate [rad/s]")
     axes[1].set_ylabel("link angular acceleration [rad/s²]")
-    for ax in axes:
+    for k, ax in enumerate(axes):
         ax.set_xlabel("t [s]")
         ax.legend(fontsize=8, ncol=2)
+        panel_letter(ax, k)
+    save(fig, path, svg)
+
+
+def plot_workspace(wmap, path, *, sets=None, svg: bool = False,
+                   path_xy: np.ndarray | None = None) -> None:
+    """Reachable workspace shaded by each set's type II measure, with singular curves.
+
+    One panel per actuation set, lettered, sharing one colour scale.
+
+    Args:
+        wmap: a :class:`~parallel_dyn.kinematics.workspace.WorkspaceMap`.
+        sets: actuation sets to show (one panel each); path_xy: optional path to overlay,
+        shape (n, 2), in the map's axes units.
+    """
+    plt = pyplot()
+    sets = list(wmap.type_II) if sets is None else list(sets)
+    fig, axes = plt.subplots(1, len(sets), figsize=(5.4 * len(sets), 4.4), squeeze=False,
+                             layout="constrained")
+    (su, uu), (sv, uv) = [((1.0, "rad") if is_rotation(a) else (M_TO_MM, "mm")) for a in wmap.axes]
+    U, V = np.meshgrid(wmap.u * su, wmap.v * sv)
+    # one colour scale for every panel, so that the sets compare at a glance
+    vmax = max([float(np.nanmax(wmap.type_II[s])) for s in sets
+                if np.any(np.isfinite(wmap.type_II[s]))] + [1e-12])
+    for k, (ax, s) in enumerate(zip(axes[0], sets)):
+        panel_letter(ax, k)
+        im = ax.pcolormesh(U, V, wmap.type_II[s], shading="auto", cmap="viridis", vmin=0,
+                           vmax=vmax)
+        det = wmap.det_II[s]
+        if np.any(np.isfinite(det)) and np.nanmin(det) < 0 < np.nanmax(det):
+            ax.contour(U, V, np.where(wmap.reachable, det, np.nan), levels=[0.0],
+                       colors="red", linewidths=1.5)
+            ax.plot([], [], "r-", label="type II singularity")
+            ax.legend(loc="lower right", fontsize=8)
+        ax.contour(U, V, wmap.reachable.astype(float), levels=[0.5], colors="black", linewidths=1)
+        if path_xy is not None:
+            ax.plot(path_xy[:, 0] * su, path_xy[:, 1] * sv, "w-", lw=1.5)
+        ax.set_aspect("equal")
+        ax.set_title(f"actuation set {s}: {', '.join(wmap.actuated.get(s, []))}"
+                     if wmap.actuated else f"actuation set {s}", fontsize=9)
+        ax.set_xlabel(f"{wmap.axes[0]} [{uu}]")
+        ax.set_ylabel(f"{wmap.axes[1]} [{uv}]")
+        fig.colorbar(im, ax=ax, shrink=0.85, label="type II measure σmin/σmax of [K; S]")
     save(fig, path, svg)
