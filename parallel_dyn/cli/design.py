@@ -8,7 +8,7 @@ done; 2 bad input; 3 the study ran but no design meets every constraint.
 """
 from __future__ import annotations
 
-from ._common import info, progress
+from ._common import add_json_argument, info, progress
 
 
 def add_parser(sub):
@@ -31,6 +31,7 @@ def add_parser(sub):
                    help="discard the results already in the study folder")
     p.add_argument("--no-report", action="store_true",
                    help="write the table, plots and robot folders but not the report")
+    add_json_argument(p, "the output folder, the counts and the chosen designs as JSON")
     p.epilog = ("Exit status: 0 done; 2 bad input (nothing evaluated); 3 no design meets "
                 "every constraint (files written).")
     return p
@@ -55,5 +56,11 @@ def run(args) -> int:
         row = table.row(did)
         objs = ", ".join(f"{n} = {row[n]:.6g}" for n in table.objective_names)
         info(f"  {label}: design {did}: {objs}")
-    print(args.output)
+    if not feasible:
+        info("parallel-dyn design: warning: no design meets every constraint")
+    if args.json:
+        from ._common import emit_json
+        emit_json({"output": str(args.output), "designs": len(table), "feasible": feasible,
+                   "pareto_ids": [int(i) for i in table.ids[table.pareto]],
+                   "chosen": {k: table.row(v) for k, v in table.chosen.items()}})
     return 0 if feasible else 3

@@ -18,7 +18,6 @@ Written into the study folder when every design is in (:func:`write_outputs`):
 """
 from __future__ import annotations
 
-import json
 import os
 import shutil
 import tempfile
@@ -191,8 +190,9 @@ def _compare(study: Study, table: DesignTable, robots: dict, ids: dict, figdir: 
     from ...importers.native import load_robot
     from ...kinematics import singularity
     from ...kinematics.solvers import track
-    from ...kinematics.workspace import plot_workspace, workspace_map
+    from ...kinematics.workspace import workspace_map
     from ...report import plots
+    from ...report.plots import plot_workspace
     from ...report.tables import peaks
     from .evaluate import design_trajectory, prepared
     prep = prepared(study)
@@ -460,13 +460,4 @@ def write_outputs(study: Study, table: DesignTable, folder: Path, *, report: boo
         blocks = _blocks(study, table, summ, comp)
         atomic_write_text(folder / "report.md", _md(blocks))
         atomic_write_text(folder / "report.html", _html(blocks, folder, f"Design study {study.name}"))
-    from .store import _clean
-    write_json(folder / "summary.json", _clean(json.loads(json.dumps(summ, default=_json_default))))
-
-
-def _json_default(x):
-    if isinstance(x, (np.floating, np.integer, np.bool_)):
-        return x.item()
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    return str(x)
+    write_json(folder / "summary.json", summ)

@@ -14,7 +14,6 @@ with ``repr`` (exact round trip); values that were not computed are ``null``.
 from __future__ import annotations
 
 import json
-import math
 import os
 import shutil
 from pathlib import Path
@@ -28,20 +27,10 @@ STATE = "study.json"
 STORE_VERSION = 1
 
 
-def _clean(x):
-    """JSON-ready copy: non-finite floats as None."""
-    if isinstance(x, float):
-        return x if math.isfinite(x) else None
-    if isinstance(x, dict):
-        return {k: _clean(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_clean(v) for v in x]
-    return x
-
-
 def encode(record: dict) -> str:
-    """One JSON line (no newline) of a record."""
-    return json.dumps(_clean(record), allow_nan=False, separators=(",", ":"))
+    """One JSON line (no newline) of a record (non-finite numbers as null)."""
+    from ...report.tables import strict_json
+    return json.dumps(strict_json(record), allow_nan=False, separators=(",", ":"))
 
 
 def round_trip(record: dict) -> dict:
