@@ -18,14 +18,18 @@ reachability and type II constraints) as a seeded random sweep of --designs eval
 Targets (issue 13): 2,000 evaluations in <= 60 s with the embedded cluster on this
 2-core machine; 2 workers >= 1.7x faster than 1; the study's time per design (wall time x
 workers / designs) <= 1.5x the yardstick's. The machine's load average is printed with
-the numbers: other processes on the same cores make every figure noisy, the ratios of
-one run less so. The designs' results must be identical in every run (checked).
+the numbers: other processes on the same cores make every wall-clock figure noisy.
+Processor time is less so, and is printed too: the yardstick's (this process) and the
+study's (this process plus every worker, from getrusage on each worker before and after
+the study), per design, and the time spent inside evaluate_design (the records'
+``eval_s``). The designs' results must be identical in every run (checked).
 """
 from __future__ import annotations
 
 import argparse
 import json
 import os
+import resource
 import tempfile
 import time
 
@@ -45,6 +49,30 @@ def bench_study(designs: int, samples: int):
     return load_study(d)
 
 
+def _cpu_s() -> float:
+    """Processor time (user + system) of the calling process [s]."""
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
+def _workers_cpu_s(address: str) -> float:
+    from dask.distributed import Client
+    with Client(address) as client:
+        return float(sum(client.run(_cpu_s).values()))
+
+
+def _warm_up() -> None:
+    """Import the evaluation code and evaluate one short design (on a worker)."""
+    study = bench_study(2, 20)
+    evaluate_design(study, 0, "start", study.start_values())
+
+
+def _warm_workers(address: str) -> None:
+    from dask.distributed import Client
+    with Client(address) as client:
+        client.run(_warm_up)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--designs", type=int, default=2000)
@@ -57,12 +85,14 @@ def main() -> None:
     out = {"designs": len(todo), "samples": args.samples, "cores": os.cpu_count(),
            "load_before": os.getloadavg()}
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), _cpu_s()
     direct = [evaluate_design(study, d.id, d.origin, d.values) for d in todo]
     out["direct_s"] = time.perf_counter() - t0
+    out["direct_cpu_s"] = _cpu_s() - c0
     per = out["direct_s"] / len(todo)
+    cpu_per = out["direct_cpu_s"] / len(todo)
     print(f"yardstick, evaluate_design in a loop: {out['direct_s']:.1f} s "
-          f"({per * 1e3:.1f} ms per design)")
+          f"({per * 1e3:.1f} ms per design; processor {cpu_per * 1e3:.1f} ms per design)")
     ref = np.array([[r["objectives"][o.label] or np.nan for o in study.objectives]
                     for r in direct])
 
@@ -70,29 +100,47 @@ def main() -> None:
     runs += [("cluster1", 1), ("cluster2", 2)]
     for name, workers in runs:
         with tempfile.TemporaryDirectory() as tmp:
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), _cpu_s()
             if name == "inprocess":
                 table = run_study(study, output=tmp, workers=1, report=False)
+                cpu = _cpu_s() - c0
             else:  # an embedded cluster even for one worker: the scaling is Dask vs Dask
                 from parallel_dyn.studies.executor import embedded_cluster
                 with embedded_cluster(workers) as address:
                     t1 = time.perf_counter()
+                    _warm_workers(address)  # imports: a one-off cost, timed apart
+                    t2, c0 = time.perf_counter(), _cpu_s()
+                    w0 = _workers_cpu_s(address)
                     table = run_study(study, output=tmp, scheduler=address, report=False)
+                    cpu = _cpu_s() - c0 + _workers_cpu_s(address) - w0
                 out[f"{name}_cluster_start_s"] = t1 - t0
+                out[f"{name}_warm_up_s"] = t2 - t1
+                t0 = t2
             wall = time.perf_counter() - t0
         if not np.array_equal(table.F, ref, equal_nan=True):
             raise SystemExit(f"{name}: the study's objectives differ from the yardstick's")
         out[f"{name}_s"] = wall
         ratio = wall * workers / len(todo) / per
         out[f"{name}_per_design_ratio"] = ratio
+        out[f"{name}_cpu_s"] = cpu
+        out[f"{name}_cpu_ratio"] = cpu / out["direct_cpu_s"]
+        out[f"{name}_eval_s"] = float(np.nansum(table.eval_s))
+        start = out.get(f"{name}_cluster_start_s", 0.0) + out.get(f"{name}_warm_up_s", 0.0)
+        out[f"{name}_end_to_end_s"] = wall + start
+        if start:
+            print(f"study, {name}: cluster start {out[f'{name}_cluster_start_s']:.1f} s, "
+                  f"workers' imports {out[f'{name}_warm_up_s']:.1f} s (not in what follows)")
         print(f"study, {name}: {wall:.1f} s for {len(todo)} designs "
               f"({wall / len(todo) * 1e3:.1f} ms per design; x{ratio:.2f} the yardstick per "
-              f"design and worker)")
+              f"design and worker); processor x{out[f'{name}_cpu_ratio']:.2f} the yardstick's; "
+              f"inside evaluate_design {out[f'{name}_eval_s']:.1f} s")
     out["speedup_2_vs_1"] = out["cluster1_s"] / out["cluster2_s"]
     out["load_after"] = os.getloadavg()
     feas = int(table.feasible.sum())
-    print(f"2 workers vs 1: x{out['speedup_2_vs_1']:.2f} (target >= 1.7); 2,000-design target "
-          f"<= 60 s: {out['cluster2_s']:.1f} s; {feas} of {len(table)} designs feasible")
+    print(f"2 workers vs 1: x{out['speedup_2_vs_1']:.2f} (target >= 1.7); {len(todo)} designs "
+          f"on 2 workers end to end (cluster start and imports included): "
+          f"{out['cluster2_end_to_end_s']:.1f} s (target for 2,000: <= 60 s); {feas} of "
+          f"{len(table)} designs feasible")
     print(f"load average before {out['load_before']}, after {out['load_after']} "
           f"({out['cores']} cores)")
     if args.json:
