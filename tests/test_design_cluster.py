@@ -34,9 +34,12 @@ def records(folder: Path) -> list[dict]:
 
 
 def test_study_on_a_local_cluster_of_two_workers(tmp_path):
+    """Through --scheduler's road: a running LocalCluster of two worker processes."""
+    from parallel_dyn.studies.executor import embedded_cluster
     here = run_study(sweep())
     out = tmp_path / "out"
-    there = run_study(sweep(), output=out, workers=2, report=False)
+    with embedded_cluster(2) as address:
+        there = run_study(sweep(), output=out, scheduler=address, report=False)
     np.testing.assert_array_equal(there.X, here.X)
     np.testing.assert_array_equal(there.F, here.F)
     np.testing.assert_array_equal(there.margins, here.margins)

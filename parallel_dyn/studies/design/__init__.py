@@ -7,7 +7,7 @@
     table["peak_torque"], table.pareto, table.chosen, table.to_dataframe()
 
 Modules: :mod:`.families` (the registry of parametric generators), :mod:`.manifest`
-(the study YAML), :mod:`.objectives`, :mod:`.evaluate` (one design, on a worker),
+(the study YAML; :mod:`.study` the validated data, :mod:`.sections` its parts), :mod:`.objectives`, :mod:`.evaluate` (one design, on a worker),
 :mod:`.search` (grid, random, NSGA-II), :mod:`.store` (incremental results, resume),
 :mod:`.table` (designs table, Pareto front), :mod:`.runner` (:func:`run_study`),
 :mod:`.report` (table, plots, robot folders, report). See docs/design-studies.md.
@@ -15,7 +15,8 @@ Modules: :mod:`.families` (the registry of parametric generators), :mod:`.manife
 from __future__ import annotations
 
 from .families import FAMILIES, Family, Variable, get_family, register_family
-from .manifest import Study, StudyError, builtin_examples, load_study
+from .manifest import builtin_examples, load_study
+from .study import Study, StudyError
 from .runner import run_study
 from .table import DesignTable
 

@@ -29,7 +29,7 @@ import numpy as np
 
 from ...errors import (InfeasibleLimitsError, ParallelDynError, RobotDescriptionError,
                        SingularityError, UnreachableError)
-from .manifest import Study
+from .study import Study
 from .objectives import (OBJECTIVE_INFO, conditioning_along, dynamic_objective, moving_mass,
                          type_II_along)
 

@@ -27,7 +27,7 @@ import numpy as np
 
 from ...errors import ParallelDynError
 from ...fileio import atomic_write_text
-from .manifest import Study
+from .study import Study
 from .table import DesignTable
 
 

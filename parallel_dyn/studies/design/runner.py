@@ -20,7 +20,8 @@ from pathlib import Path
 from ...errors import OutputError
 from ..executor import TaskFailure, embedded_cluster, run_tasks
 from .evaluate import Batch, evaluate_batch, new_record
-from .manifest import Study, load_study
+from .manifest import load_study
+from .study import Study
 from .search import Design, make_search
 from .store import FolderStore, MemoryStore
 from .table import DesignTable, choose
@@ -73,13 +74,22 @@ class _Engine:
 
 
 def _cluster_size(address: str) -> int:
-    """Workers of a running Dask cluster (for the batch size); 1 when it cannot be asked."""
+    """Workers of a running Dask cluster (for the batch size), asked before any work.
+
+    Raises:
+        ExecutorError: the scheduler cannot be reached.
+    """
+    from ..executor import ExecutorError
     try:
         from dask.distributed import Client
+    except ImportError as exc:  # pragma: no cover - dask is a dependency
+        raise ExecutorError("a Dask scheduler needs dask.distributed: pip install "
+                            "'dask[distributed]'") from exc
+    try:
         with Client(address, timeout="10s") as client:
             return max(1, len(client.scheduler_info().get("workers", {})))
-    except (ImportError, OSError, TimeoutError):
-        return 1
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise ExecutorError(f"cannot reach the Dask scheduler at {address!r}: {exc}") from None
 
 
 @contextmanager

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .manifest import Study
+from .study import Study
 
 #: The objective value NSGA-II is told for a design whose objective was not computed.
 UNCOMPUTED_OBJECTIVE = 1e30

@@ -20,7 +20,7 @@ from pathlib import Path
 
 from ...errors import OutputError
 from ...fileio import MARKER, atomic_write_text
-from .manifest import Study
+from .study import Study
 
 RESULTS = "designs.jsonl"
 STATE = "study.json"

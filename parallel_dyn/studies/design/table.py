@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .manifest import Study
+from .study import Study
 
 
 @dataclass
