@@ -42,8 +42,8 @@ _EXPORTS = {
     "InverseDynamicsResult": "parallel_dyn.dynamics.pipeline",
     "OBJECTIVES": "parallel_dyn.dynamics.distribution",
     # simulation and verification
-    "simulate": "parallel_dyn.simulation.engine",
-    "SimulationResult": "parallel_dyn.simulation.engine",
+    "simulate": "parallel_dyn.simulation.simulate",
+    "SimulationResult": "parallel_dyn.simulation.results",
     "verify": "parallel_dyn.studies.verify",
     "VerificationReport": "parallel_dyn.studies.verify",
     "VerificationTargets": "parallel_dyn.studies.verify",
