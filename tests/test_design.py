@@ -295,3 +295,33 @@ def test_pareto_front_and_choice():
             table.to_dataframe()
     else:
         assert list(table.to_dataframe().columns) == table.columns
+
+
+def test_the_documented_study_file_and_the_built_in_example_are_valid():
+    import re
+
+    import yaml
+    text = (Path(__file__).resolve().parents[1] / "docs" / "design-studies.md").read_text()
+    block = re.search(r"```yaml\n(.*?)```", text, re.S).group(1)
+    study = load_study(yaml.safe_load(block))
+    assert [o.label for o in study.objectives] == ["peak_torque", "peak_passive_force",
+                                                   "conditioning_region_non_redundant"]
+    example = load_study("3rrr_paper")
+    assert example.start_values() == {"pivot_radius": 0.289, "l1": 0.244, "l2": 0.244}
+    assert [(b.low, b.high) for b in example.vary][1] == pytest.approx((0.1708, 0.3172))
+
+
+def test_a_family_with_only_a_writer_is_built_in_a_temporary_folder():
+    fam = FAMILIES["3rrr"]
+    register_family(Family(name="3rrr_files", description="writer only",
+                           parameters=fam.parameters, writer=fam.writer,
+                           variables=fam.variables, modes=fam.modes))
+    try:
+        values = {"pivot_radius": 0.3, "l1": 0.23, "l2": 0.26}
+        files = evaluate_design(load_study(small_study(family="3rrr_files")), 1, "t", values)
+        memory = evaluate_design(load_study(small_study()), 1, "t", values)
+    finally:
+        FAMILIES.pop("3rrr_files")
+    from parallel_dyn.studies.design.evaluate import _TMP
+    assert (_TMP["dir"] / "robot" / "robot.urdf").is_file()   # this process's folder
+    assert files["objectives"] == memory["objectives"] and files["margins"] == memory["margins"]
