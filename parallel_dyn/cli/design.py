@@ -49,9 +49,9 @@ def run(args) -> int:
                           scheduler=args.scheduler, restart=args.restart,
                           report=not args.no_report, progress=advance)
     feasible = int(table.feasible.sum())
+    report = "" if args.no_report else ", report.md, report.html"
     info(f"{len(table)} designs, {feasible} feasible, {int(table.pareto.sum())} on the Pareto "
-         f"front; wrote designs.csv, summary.json, pareto.png, robots/, report.md, report.html "
-         f"to {args.output}")
+         f"front; wrote designs.csv, summary.json, pareto.png, robots/{report} to {args.output}")
     for label, did in table.chosen.items():
         row = table.row(did)
         objs = ", ".join(f"{n} = {row[n]:.6g}" for n in table.objective_names)
