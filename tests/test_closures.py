@@ -8,7 +8,7 @@ import pinocchio as pin
 import pytest
 
 from parallel_dyn.errors import UnknownNameError
-from parallel_dyn.importers.native import load_robot
+from parallel_dyn.importers import load_robot
 from parallel_dyn.kinematics.solvers import update_kinematics, update_motion
 from parallel_dyn.model.closures import (CLOSURE_TYPES, ClosureFrames, LoopConstraints,
                                          closure_type, make_closure)

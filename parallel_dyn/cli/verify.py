@@ -7,7 +7,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ._common import add_json_argument, add_output_argument, add_robot_argument, info
+from ._common import (add_json_argument, add_output_argument, add_robot_argument,
+                      add_trajectory_argument, info, load_trajectory)
 
 
 def add_parser(sub):
@@ -19,9 +20,7 @@ def add_parser(sub):
                                    "the replayed torques. Exit status 0 when every target is "
                                    "met, 3 when one is missed (files written), 2 on bad input.")
     add_robot_argument(p)
-    p.add_argument("--trajectory", required=True,
-                   help="CSV with t and, per task coordinate c, columns c, vc, ac (SI units); "
-                        "'spiral' for the paper's reference spiral")
+    add_trajectory_argument(p)
     p.add_argument("--distribution", required=True, action="append",
                    choices=OBJECTIVES + ("all",),
                    help="distribution mode to verify (repeat for several, or 'all'); the first "
@@ -50,12 +49,11 @@ def add_parser(sub):
 
 
 def run(args) -> int:
-    from ..importers.catalog import resolve
+    from ..importers import load_robot
     from ..dynamics.distribution import OBJECTIVES
     from ..errors import ParallelDynError
     from ..fileio import check_output_directory, output_directory
     from ..report.tables import torques_table, write_csv
-    from ..trajectories.base import load_trajectory_csv, reference_spiral
     from ..studies.verify import VerificationTargets, verify, write_verification
     from ..units import M_TO_MM, milli_unit
     from ._common import progress
@@ -68,9 +66,8 @@ def run(args) -> int:
             raise ParallelDynError(f"{name} must be a positive number of seconds, got {val}")
     check_output_directory(args.output)  # before any work
     modes = list(OBJECTIVES) if "all" in args.distribution else list(dict.fromkeys(args.distribution))
-    robot = resolve(args.robot)
-    traj = reference_spiral() if args.trajectory == "spiral" else \
-        load_trajectory_csv(args.trajectory, robot=robot)
+    robot = load_robot(args.robot)
+    traj = load_trajectory(args, robot)
     targets = VerificationTargets(ee_error=args.ee_tolerance, loop_residual=args.loop_tolerance,
                                   engine_agreement=args.engine_tolerance,
                                   id_agreement=args.id_tolerance)

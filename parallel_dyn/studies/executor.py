@@ -92,7 +92,7 @@ def _client(workers: int, scheduler: str | None):
 
 def _local_cluster(LocalCluster, workers: int):
     return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                        dashboard_address=None, silence_logs=50)
+                        dashboard_address=":0", silence_logs=50)
 
 
 @contextmanager
