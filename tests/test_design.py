@@ -325,3 +325,21 @@ def test_a_family_with_only_a_writer_is_built_in_a_temporary_folder():
     from parallel_dyn.studies.design.evaluate import _TMP
     assert (_TMP["dir"] / "robot" / "robot.urdf").is_file()   # this process's folder
     assert files["objectives"] == memory["objectives"] and files["margins"] == memory["margins"]
+
+
+def test_a_trajectory_builder_as_the_required_motion():
+    from parallel_dyn.kinematics.motions import resolve_trajectory
+    study = load_study(small_study(motion={"trajectory": {"builder": "circle", "radius": 0.01,
+                                                          "samples": 60}}))
+    assert study.trajectory.kind == "builder"
+    values = {"pivot_radius": 0.3, "l1": 0.23, "l2": 0.26}
+    rec, det = evaluate_design(study, 1, "t", values, keep=True)
+    assert rec["status"] == "feasible", rec["reason"]
+    traj = resolve_trajectory(det["robot"], "circle:radius=0.01,samples=60")
+    res = inverse_dynamics(det["robot"], traj, "min-force")
+    assert rec["objectives"]["peak_torque"] == dynamic_objective("peak_torque", res)
+    with pytest.raises(StudyError) as err:
+        load_study(small_study(motion={"trajectory": "circle:radius=0.01,spokes=3"},
+                               parameters={"vary": {"l1": [0.3, 0.2]}}))
+    text = "\n".join(err.value.problems)
+    assert "unknown parameter 'spokes'" in text and "bounds out of order" in text

@@ -111,7 +111,8 @@ class Prepared:
     study: Study
     family: object
     base: object
-    trajectory: object | None  # TaskTrajectory (spiral: from the origin, offset per design)
+    trajectory: object | None  # TaskTrajectory (spiral: from the origin, offset per design;
+    #                            a builder: None, built per design)
 
 
 _PREPARED: dict[str, Prepared] = {}
@@ -128,7 +129,7 @@ def prepared(study: Study) -> Prepared:
     t = study.trajectory
     if t is not None and t.kind == "spiral":
         traj = reference_spiral(t.samples, end=t.end, duration=t.duration)
-    elif t is not None:
+    elif t is not None and t.kind == "csv":
         nt = (t.table.shape[1] - 1) // 3
         traj = TaskTrajectory(t.table[:, 0], t.table[:, 1:1 + nt], t.table[:, 1 + nt:1 + 2 * nt],
                               t.table[:, 1 + 2 * nt:], tuple(f"c{i}" for i in range(nt)))
@@ -144,9 +145,16 @@ def design_trajectory(prep: Prepared, robot):
     """The study's trajectory in this robot's task coordinates.
 
     The spiral (planar, from the origin) is moved to start at the working mode's task
-    point; the robot's other task coordinates stay there. A CSV is used as written.
+    point; the robot's other task coordinates stay there. A CSV is used as written; a
+    builder builds for this robot (``resolve_trajectory``: a builder with a size
+    relative to the reach gives each design its own motion; give absolute sizes to
+    compare designs on one motion).
     """
     from ...trajectories.base import TaskTrajectory
+    if prep.study.trajectory.kind == "builder":
+        from ...kinematics.motions import resolve_trajectory
+        return resolve_trajectory(robot, prep.study.trajectory.spec,
+                                  working_mode=prep.study.working_mode)
     traj = prep.trajectory
     coords = tuple(robot.task.coordinates)
     if prep.study.trajectory.kind == "csv":

@@ -285,7 +285,8 @@ def _blocks(study: Study, table: DesignTable, summ: dict, comp: dict | None) -> 
     if study.trajectory is not None:
         t = study.trajectory
         motion.append(f"the reference spiral ({t.samples} samples, {t.duration} s)"
-                      if t.kind == "spiral" else f"the trajectory {t.path} ({t.samples} samples)")
+                      if t.kind == "spiral" else f"the trajectory builder `{t.spec}`"
+                      if t.kind == "builder" else f"the trajectory {t.path} ({t.samples} samples)")
     if study.region is not None:
         r = study.region
         motion.append(f"the region {r.axes[0]} in {list(r.ranges[0])}, {r.axes[1]} in "

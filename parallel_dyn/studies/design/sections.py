@@ -18,15 +18,42 @@ from .study import Region, ReportOptions, Search, Trajectory
 SEARCH_METHODS = ("grid", "random", "nsga2")
 
 
+def parse_builder(t, problems: list) -> Trajectory | None:
+    """A trajectory of the builder registry (:mod:`parallel_dyn.trajectories.registry`):
+    ``{builder: circle, radius: 0.01}`` or ``circle:radius=0.01``; task-space builders only
+    (a design's motion is its end effector's)."""
+    from ...trajectories.registry import BUILDERS, parameter_problems
+    from ...trajectories.spec import parse_spec, spec_from_mapping
+    try:
+        spec = spec_from_mapping(t) if isinstance(t, dict) else parse_spec(t)
+    except ParallelDynError as exc:
+        problems.append(f"motion.trajectory: {exc}")
+        return None
+    found = parameter_problems(spec.builder, spec.params)
+    if found:
+        problems += [f"motion.trajectory: {p}" for p in found]
+        return None
+    if BUILDERS[spec.builder].kind != "task":
+        problems.append(f"motion.trajectory: the builder '{spec.builder}' is of kind "
+                        f"'{BUILDERS[spec.builder].kind}'; a design study needs a task-space "
+                        "builder (or type: spiral / csv)")
+        return None
+    return Trajectory("builder", samples=int(spec.params.get("samples", 0)) or 0,
+                      spec=spec.text)
+
+
 def parse_trajectory(t, coords, base_dir: Path, problems: list) -> Trajectory | None:
     if t is None:
         return None
     if t == "spiral":
         t = {"type": "spiral"}
-    elif isinstance(t, str):
+    elif isinstance(t, str) and t.lower().endswith(".csv"):
         t = {"type": "csv", "path": t}
+    elif isinstance(t, str) or (isinstance(t, dict) and "builder" in t):
+        return parse_builder(t, problems)
     if not isinstance(t, dict):
-        problems.append(f"motion.trajectory must be 'spiral', a CSV path, or a mapping with "
+        problems.append(f"motion.trajectory must be 'spiral', a CSV path, a builder "
+                        f"('circle:radius=0.01' or {{builder: circle, ...}}), or a mapping with "
                         f"'type', got {t!r}")
         return None
     kind = t.get("type")
@@ -63,7 +90,8 @@ def parse_trajectory(t, coords, base_dir: Path, problems: list) -> Trajectory | 
             return None
         return Trajectory("csv", samples=len(traj.t), path=str(p.resolve()),
                           table=np.column_stack([traj.t, traj.x, traj.x_dot, traj.x_ddot]))
-    problems.append(f"motion.trajectory.type must be 'spiral' or 'csv', got {kind!r}")
+    problems.append(f"motion.trajectory.type must be 'spiral' or 'csv' (or give 'builder'), "
+                    f"got {kind!r}")
     return None
 
 

@@ -43,13 +43,16 @@ class Bound:
 
 @dataclass(frozen=True)
 class Trajectory:
-    """The required motion: the reference spiral or a CSV (its arrays loaded).
+    """The required motion: the reference spiral, a CSV (its arrays loaded), or a
+    task-space builder of :mod:`parallel_dyn.trajectories.registry`.
 
     Attributes:
-        kind: 'spiral' or 'csv'; samples, duration [s], end [m]: the spiral's;
-        path: the CSV file; table: its columns (t, x..., vx..., ax...), shape (n, 1+3*nt).
+        kind: 'spiral', 'csv' or 'builder'; samples, duration [s], end [m]: the spiral's;
+        path: the CSV file; table: its columns (t, x..., vx..., ax...), shape (n, 1+3*nt);
+        spec: the builder's canonical text (``circle:radius=0.01``).
         The spiral starts at the working mode's task point (the other task
-        coordinates stay there); a CSV is taken as written.
+        coordinates stay there); a CSV is taken as written; a builder builds for each
+        design (its robot and working mode), as ``inverse-dynamics --trajectory`` does.
     """
 
     kind: str
@@ -58,6 +61,7 @@ class Trajectory:
     end: tuple[float, float] = (-14.42e-3, 36.15e-3)
     path: str | None = None
     table: np.ndarray | None = field(default=None, compare=False)
+    spec: str | None = None
 
 
 @dataclass(frozen=True)
