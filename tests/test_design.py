@@ -343,3 +343,17 @@ def test_a_trajectory_builder_as_the_required_motion():
                                parameters={"vary": {"l1": [0.3, 0.2]}}))
     text = "\n".join(err.value.problems)
     assert "unknown parameter 'spokes'" in text and "bounds out of order" in text
+
+
+def test_a_csv_trajectory_gives_the_spiral_s_numbers(tmp_path):
+    from parallel_dyn.report.tables import write_csv
+    write_csv(tmp_path / "spiral.csv", *reference_spiral(100).to_csv_rows())
+    values = {"pivot_radius": 0.3, "l1": 0.23, "l2": 0.26}
+    csv = load_study(small_study(motion={"trajectory": "spiral.csv"}), base_dir=tmp_path)
+    assert csv.trajectory.kind == "csv" and csv.trajectory.samples == 100
+    a = evaluate_design(csv, 1, "t", values)
+    b = evaluate_design(load_study(small_study()), 1, "t", values)
+    assert a["objectives"] == b["objectives"] and a["margins"] == b["margins"]
+    with pytest.raises(StudyError, match="lacks column"):
+        (tmp_path / "bad.csv").write_text("t,x\n0,0\n1,1\n")
+        load_study(small_study(motion={"trajectory": "bad.csv"}), base_dir=tmp_path)
