@@ -64,7 +64,7 @@ def _workers_cpu_s(address: str) -> float:
 def _warm_up() -> None:
     """Import the evaluation code and evaluate one short design (on a worker)."""
     study = bench_study(2, 20)
-    evaluate_design(study, 0, "start", study.start_values())
+    evaluate_design(study, study.start_values())
 
 
 def _warm_workers(address: str) -> None:
@@ -86,7 +86,7 @@ def main() -> None:
            "load_before": os.getloadavg()}
 
     t0, c0 = time.perf_counter(), _cpu_s()
-    direct = [evaluate_design(study, d.id, d.origin, d.values) for d in todo]
+    direct = [evaluate_design(study, d.values, design_id=d.id, origin=d.origin) for d in todo]
     out["direct_s"] = time.perf_counter() - t0
     out["direct_cpu_s"] = _cpu_s() - c0
     per = out["direct_s"] / len(todo)

@@ -105,7 +105,7 @@ def test_objectives_against_the_pipeline_and_physics():
         objectives=["peak_torque", "rms_torque", "peak_passive_force", "peak_power", "energy",
                     {"name": "conditioning", "actuation": "non_redundant"}, "moving_mass"]))
     values = {"pivot_radius": 0.3, "l1": 0.23, "l2": 0.26}
-    rec, det = evaluate_design(study, 5, "test", values, keep=True)
+    rec, det = evaluate_design(study, values, keep=True)
     assert rec["status"] == "feasible", rec["reason"]
     robot, motion, res = det["robot"], det["motion"], det["results"]["min-force"]
     tau, rate = res.tau, res.dynamics.actuated_rates
@@ -144,7 +144,7 @@ def test_other_families_build_in_memory_like_their_folders(tmp_path, family, var
                                    distribution="non-redundant",
                                    motion={"trajectory": {"type": "spiral", "samples": 30}},
                                    constraints={}))
-    rec, det = evaluate_design(study, 0, "start", study.start_values(), keep=True)
+    rec, det = evaluate_design(study, study.start_values(), keep=True)
     assert rec["status"] == "feasible", rec["reason"]
     fam = FAMILIES[family]
     folder = fam.writer(tmp_path / family, det["parameters"])
@@ -160,14 +160,14 @@ def test_infeasible_designs_are_rows_with_their_reason():
     study = load_study(small_study(search={"method": "grid", "levels": 1},
                                    constraints={"torque_limit": {"effort": 0.25}}))
     # the chains cannot reach the origin: the generator refuses
-    r = evaluate_design(study, 1, "t", {"pivot_radius": 0.37, "l1": 0.18, "l2": 0.18})
+    r = evaluate_design(study, {"pivot_radius": 0.37, "l1": 0.18, "l2": 0.18})
     assert r["status"] == "infeasible" and r["reason"].startswith("unassemblable")
     # they reach the origin but not the whole spiral
-    r = evaluate_design(study, 2, "t", {"pivot_radius": 0.355, "l1": 0.2047, "l2": 0.1779})
+    r = evaluate_design(study, {"pivot_radius": 0.355, "l1": 0.2047, "l2": 0.1779})
     assert r["status"] == "infeasible" and r["reason"].startswith("unreachable")
     assert r["margins"]["reachable"] < 0 and r["objectives"]["peak_torque"] is None
     # the paper's geometry needs about 0.34 N*m
-    r = evaluate_design(study, 3, "t", study.start_values())
+    r = evaluate_design(study, study.start_values())
     assert r["status"] == "infeasible" and r["reason"].startswith("torque limit exceeded")
     assert r["margins"]["torque_limit"] == pytest.approx(0.25 - r["objectives"]["peak_torque"])
 
@@ -267,7 +267,7 @@ def test_region_study_and_grid(tmp_path):
     assert list(table["l1"]) == [0.2, 0.18, 0.2, 0.22]
     assert np.all(table.feasible) and np.all(table["margin_region"] == 0)
     from parallel_dyn.kinematics.workspace import workspace_map
-    rec, det = evaluate_design(load_study(study), 9, "t", {"l1": 0.18}, keep=True)
+    rec, det = evaluate_design(load_study(study), {"l1": 0.18}, keep=True)
     w = workspace_map(det["robot"], axes=("x", "y"), u_range=(-0.02, 0.02),
                       v_range=(0.28, 0.32), resolution=5)
     assert table["conditioning_region"][1] == np.nanmin(w.conditioning["non_redundant"])
@@ -318,8 +318,8 @@ def test_a_family_with_only_a_writer_is_built_in_a_temporary_folder():
                            variables=fam.variables, modes=fam.modes))
     try:
         values = {"pivot_radius": 0.3, "l1": 0.23, "l2": 0.26}
-        files = evaluate_design(load_study(small_study(family="3rrr_files")), 1, "t", values)
-        memory = evaluate_design(load_study(small_study()), 1, "t", values)
+        files = evaluate_design(load_study(small_study(family="3rrr_files")), values)
+        memory = evaluate_design(load_study(small_study()), values)
     finally:
         FAMILIES.pop("3rrr_files")
     from parallel_dyn.studies.design.evaluate import _TMP
@@ -333,7 +333,7 @@ def test_a_trajectory_builder_as_the_required_motion():
                                                           "samples": 60}}))
     assert study.trajectory.kind == "builder"
     values = {"pivot_radius": 0.3, "l1": 0.23, "l2": 0.26}
-    rec, det = evaluate_design(study, 1, "t", values, keep=True)
+    rec, det = evaluate_design(study, values, keep=True)
     assert rec["status"] == "feasible", rec["reason"]
     traj = resolve_trajectory(det["robot"], "circle:radius=0.01,samples=60")
     res = inverse_dynamics(det["robot"], traj, "min-force")
@@ -351,8 +351,8 @@ def test_a_csv_trajectory_gives_the_spiral_s_numbers(tmp_path):
     values = {"pivot_radius": 0.3, "l1": 0.23, "l2": 0.26}
     csv = load_study(small_study(motion={"trajectory": "spiral.csv"}), base_dir=tmp_path)
     assert csv.trajectory.kind == "csv" and csv.trajectory.samples == 100
-    a = evaluate_design(csv, 1, "t", values)
-    b = evaluate_design(load_study(small_study()), 1, "t", values)
+    a = evaluate_design(csv, values)
+    b = evaluate_design(load_study(small_study()), values)
     assert a["objectives"] == b["objectives"] and a["margins"] == b["margins"]
     with pytest.raises(StudyError, match="lacks column"):
         (tmp_path / "bad.csv").write_text("t,x\n0,0\n1,1\n")

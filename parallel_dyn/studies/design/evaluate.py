@@ -53,7 +53,7 @@ class _Stop(Exception):
 
 
 # -- building a robot ------------------------------------------------------------------
-def robot_from_description(urdf_text: str, spec: dict, source: str):
+def robot_from_description(urdf_text: str, spec: dict, *, source: str = "design"):
     """A validated ParallelRobot from URDF text and a robot.yaml dict, without files.
 
     The same steps as :func:`parallel_dyn.importers.native.load_robot` (the tests check
@@ -92,10 +92,10 @@ def _process_tmp() -> Path:
     return _TMP["dir"]
 
 
-def build_robot(family, params, source: str = "design"):
+def build_robot(family, params, *, source: str = "design"):
     """The robot of a parameters instance (in memory when the family allows it)."""
     if family.urdf is not None and family.spec is not None:
-        return robot_from_description(family.urdf(params), family.spec(params), source)
+        return robot_from_description(family.urdf(params), family.spec(params), source=source)
     from ...importers.native import load_robot
     folder = _process_tmp() / "robot"
     shutil.rmtree(folder, ignore_errors=True)
@@ -171,7 +171,7 @@ def design_trajectory(prep: Prepared, robot):
 
 
 # -- one design ----------------------------------------------------------------------------
-def new_record(study: Study, design_id: int, origin: str, values: dict) -> dict:
+def new_record(study: Study, values: dict, *, design_id: int, origin: str) -> dict:
     """An empty record: every objective and margin None (not computed)."""
     return {"id": int(design_id), "origin": origin,
             "parameters": {k: float(values[k]) for k in study.variables},
@@ -188,7 +188,7 @@ def margin_names(study: Study) -> list[str]:
     return names + [c.label for c in study.constraints]
 
 
-def evaluate_design(study: Study, design_id: int, origin: str, values: dict, *,
+def evaluate_design(study: Study, values: dict, *, design_id: int = 0, origin: str = "",
                     keep: bool = False):
     """Evaluate one design; returns its record (and, with ``keep``, the computed objects).
 
@@ -197,7 +197,7 @@ def evaluate_design(study: Study, design_id: int, origin: str, values: dict, *,
         'robot', 'motion', 'results' {mode: InverseDynamicsResult}, 'workspace'.
     """
     t0 = time.perf_counter()
-    rec = new_record(study, design_id, origin, values)
+    rec = new_record(study, values, design_id=design_id, origin=origin)
     details: dict = {}
     try:
         _evaluate(prepared(study), values, rec, details)
@@ -213,7 +213,7 @@ def _evaluate(prep: Prepared, values: dict, rec: dict, details: dict) -> None:
     study, fam = prep.study, prep.family
     try:
         params = fam.apply(prep.base, values)
-        robot = build_robot(fam, params, f"{study.family} design {rec['id']}")
+        robot = build_robot(fam, params, source=f"{study.family} design {rec['id']}")
     except (ValueError, ZeroDivisionError, IndexError, ParallelDynError) as exc:
         raise _Stop(f"unassemblable: {_one_line(exc)}") from None
     details["robot"], details["parameters"] = robot, params
@@ -361,7 +361,7 @@ def evaluate_batch(batch: Batch) -> list[dict]:
     pid = os.getpid()
     out = []
     for design_id, origin, values in batch.designs:
-        rec = evaluate_design(batch.study, design_id, origin, values)
+        rec = evaluate_design(batch.study, values, design_id=design_id, origin=origin)
         rec["worker"] = pid
         out.append(rec)
     return out

@@ -31,7 +31,7 @@ from .study import Study
 from .table import DesignTable
 
 
-def summary(study: Study, table: DesignTable, timing: dict | None = None) -> dict:
+def summary(study: Study, table: DesignTable, *, timing: dict | None = None) -> dict:
     """The summary.json content."""
     reasons: dict = {}
     for st, why in zip(table.status, table.reason):
@@ -170,7 +170,7 @@ def plot_type_II(curves: dict, path: Path, *, bound: float | None = None,
 
 
 # -- the compared designs -----------------------------------------------------------------
-def write_robot_folders(study: Study, table: DesignTable, folder: Path) -> dict:
+def write_robot_folders(study: Study, table: DesignTable, *, folder: Path) -> dict:
     """robots/start and robots/<label> by the family's writer; returns {label: folder}."""
     fam, base = study.family_entry(), study.base_parameters()
     out = {}
@@ -184,7 +184,7 @@ def write_robot_folders(study: Study, table: DesignTable, folder: Path) -> dict:
     return out
 
 
-def _compare(study: Study, table: DesignTable, robots: dict, ids: dict, figdir: Path) -> dict:
+def _compare(study: Study, table: DesignTable, *, robots: dict, ids: dict, figdir: Path) -> dict:
     """Reload each compared design from its folder and compute the report's numbers."""
     from ...dynamics.pipeline import inverse_dynamics
     from ...importers.native import load_robot
@@ -431,19 +431,19 @@ def _publish_dir(stage: Path, target: Path) -> None:
     os.replace(stage, target)
 
 
-def write_outputs(study: Study, table: DesignTable, folder: Path, *, report: bool = True,
+def write_outputs(study: Study, table: DesignTable, *, folder: Path, report: bool = True,
                   timing: dict | None = None) -> None:
     """Write every output of a finished study into its folder (see the module docstring)."""
     from ...report.tables import write_json
     folder = Path(folder)
     atomic_write_text(folder / "designs.csv", table.to_csv_text())
-    summ = summary(study, table, timing)
+    summ = summary(study, table, timing=timing)
     plot_pareto(table, folder / "pareto.png")
     if len(table.objective_names) >= 3:
         plot_parallel(table, folder / "parallel.png")
     stage = Path(tempfile.mkdtemp(dir=folder, prefix=".robots.partial."))
     try:
-        robots = write_robot_folders(study, table, stage)
+        robots = write_robot_folders(study, table, folder=stage)
         _publish_dir(stage, folder / "robots")
     finally:
         shutil.rmtree(stage, ignore_errors=True)
@@ -453,7 +453,7 @@ def write_outputs(study: Study, table: DesignTable, folder: Path, *, report: boo
     if report:
         figstage = Path(tempfile.mkdtemp(dir=folder, prefix=".report.partial."))
         try:
-            comp = _compare(study, table, robots, ids, figstage)
+            comp = _compare(study, table, robots=robots, ids=ids, figdir=figstage)
             _publish_dir(figstage, folder / "report")
         finally:
             shutil.rmtree(figstage, ignore_errors=True)

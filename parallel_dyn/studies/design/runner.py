@@ -52,7 +52,7 @@ class _Engine:
         for index, result in run_tasks(evaluate_batch, items, workers=self.workers,
                                        scheduler=self.scheduler):
             if isinstance(result, TaskFailure):  # the whole batch is lost: each design a row
-                result = [dict(new_record(self.study, i, o, v), status="failed",
+                result = [dict(new_record(self.study, v, design_id=i, origin=o), status="failed",
                                reason=f"task failed: {result}") for i, o, v in items[index].designs]
             kept = self.store.add(result)
             self.evaluated += len(kept)
@@ -153,7 +153,7 @@ def run_study(study, *, output: str | Path | None = None, workers: int | None = 
         table.chosen = choose(table, study.report.best)
         if output is not None:
             from .report import write_outputs
-            write_outputs(study, table, Path(output), report=report,
+            write_outputs(study, table, folder=Path(output), report=report,
                           timing={"wall_s": time.perf_counter() - t0,
                                   "evaluated_this_run": engine.evaluated,
                                   "workers": n_workers,
