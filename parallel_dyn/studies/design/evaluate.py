@@ -62,7 +62,7 @@ def robot_from_description(urdf_text: str, spec: dict, *, source: str = "design"
     """
     import pinocchio as pin
 
-    from ...importers.native import check_mobility, parse_spec
+    from ...importers.native import assemble_working_modes, parse_spec
     from ...model.robot import ParallelRobot
     model = pin.buildModelFromXML(urdf_text)
     parts, problems = parse_spec(spec, model, source)
@@ -75,7 +75,7 @@ def robot_from_description(urdf_text: str, spec: dict, *, source: str = "design"
         task=parts["task"], working_modes=parts["working_modes"], limits=parts["limits"],
         analytic_ik=parts["analytic_ik"], folder=None,
         meta={k: spec.get(k, "") for k in ("description", "source", "license")})
-    problems = check_mobility(robot)
+    robot, problems = assemble_working_modes(robot)
     if problems:
         raise RobotDescriptionError(source, problems)
     return robot

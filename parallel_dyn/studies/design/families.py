@@ -28,7 +28,6 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 from functools import partial
 
-from ...dynamics.distribution import OBJECTIVES as DISTRIBUTIONS
 from ...errors import UnknownNameError
 from ...model.generators import planar, platform, spatial
 
@@ -196,16 +195,24 @@ _BAR_DOCS = {"l1": "proximal (driving) link length", "l2": "distal link length",
              "platform_mass": "platform mass"}
 
 
+def distribution_modes(*, redundant: bool) -> tuple[str, ...]:
+    """The registered distribution objectives a robot can use, read when asked (so an
+    objective registered later is included): every one with redundant actuation, the
+    square-set ones (``non-redundant``) without."""
+    from ...dynamics.objectives import OBJECTIVE_TYPES
+    return tuple(name for name, o in OBJECTIVE_TYPES.items() if redundant or o.square_only)
+
+
 def _redundant_if_more_chains(p) -> tuple[str, ...]:
-    return DISTRIBUTIONS if len(p.pivots) > 3 else ("non-redundant",)
+    return distribution_modes(redundant=len(p.pivots) > 3)
 
 
 def _every_mode(p) -> tuple[str, ...]:
-    return DISTRIBUTIONS
+    return distribution_modes(redundant=True)
 
 
 def _non_redundant(p) -> tuple[str, ...]:
-    return ("non-redundant",)
+    return distribution_modes(redundant=False)
 
 
 def _end_effector_mass(p) -> float:

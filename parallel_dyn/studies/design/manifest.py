@@ -32,7 +32,6 @@ from pathlib import Path
 
 import yaml
 
-from ...dynamics.distribution import OBJECTIVES as DISTRIBUTIONS
 from .families import FAMILIES, Family
 from .readers import mapping, number, unknown_keys
 from .sections import (parse_constraints, parse_objectives, parse_region, parse_report,
@@ -127,10 +126,12 @@ def parse_study(data: dict, *, source: str = "study", base_dir: Path = Path(".")
     region = parse_region(motion.get("region"), coords, problems)
     if traj is None and region is None and len(problems) == before:
         problems.append("motion must give a trajectory, a region, or both")
-    modes = fam.supported_modes(base) if fam is not None and base is not None else DISTRIBUTIONS
+    from .families import distribution_modes
+    every = distribution_modes(redundant=True)
+    modes = fam.supported_modes(base) if fam is not None and base is not None else every
     dist = data.get("distribution", "min-force")
-    if dist not in DISTRIBUTIONS:
-        problems.append(f"unknown distribution {dist!r}; valid: {', '.join(DISTRIBUTIONS)}")
+    if dist not in every:
+        problems.append(f"unknown distribution {dist!r}; valid: {', '.join(every)}")
     elif fam is not None and dist not in modes:
         problems.append(f"family '{fam_name}' cannot compute the distribution {dist!r} (no "
                         f"redundant actuation); it supports: {', '.join(modes)}")
