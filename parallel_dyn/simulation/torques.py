@@ -94,6 +94,14 @@ class TorqueTable:
             raise TorqueInputError(f"{source}: sample {k} (t = {t[k]}) has {name} = "
                                    f"{(np.column_stack([t, tau]))[k, col]}; every value must "
                                    "be finite")
+        from ..validation import BOUNDS  # plausible magnitudes, before any arithmetic
+        big = np.argwhere(np.abs(np.column_stack([t / BOUNDS["time"], tau / BOUNDS["torque"]])) > 1)
+        if big.size:
+            k, col = big[0]
+            name = "t" if col == 0 else self.joints[col - 1]
+            raise TorqueInputError(f"{source}: sample {k} has {name} = "
+                                   f"{(np.column_stack([t, tau]))[k, col]:.6g}, beyond the plausible "
+                                   f"magnitude ({BOUNDS['time']:.0e} s, {BOUNDS['torque']:.0e} N*m)")
         dec = np.nonzero(np.diff(t) <= 0)[0]
         if dec.size:
             k = int(dec[0])

@@ -66,9 +66,11 @@ def unit_vector(value, where: str, key: str, problems: list[str]) -> np.ndarray 
     """``value`` as a unit 3-vector, or None with a problem appended (robot.yaml fields)."""
     try:
         v = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         v = None
-    if v is None or v.shape != (3,) or not np.all(np.isfinite(v)) or np.linalg.norm(v) < 1e-12:
+    from ...validation import BOUNDS  # plausible magnitude: no overflow in the norm
+    if v is None or v.shape != (3,) or not np.all(np.isfinite(v)) or \
+            np.abs(v).max() > BOUNDS["length"] or np.linalg.norm(v) < 1e-12:
         problems.append(f"{where}: '{key}' must be a non-zero 3-vector, got {value!r}")
         return None
     return v / np.linalg.norm(v)
