@@ -357,3 +357,27 @@ def test_a_csv_trajectory_gives_the_spiral_s_numbers(tmp_path):
     with pytest.raises(StudyError, match="lacks column"):
         (tmp_path / "bad.csv").write_text("t,x\n0,0\n1,1\n")
         load_study(small_study(motion={"trajectory": "bad.csv"}), base_dir=tmp_path)
+
+
+def test_the_study_folder_follows_the_output_policy(tmp_path):
+    from parallel_dyn.errors import OutputError
+    study = small_study(search={"method": "random", "samples": 2, "seed": 1},
+                        motion={"trajectory": {"type": "spiral", "samples": 20}})
+    out = tmp_path / "out"
+    run_study(study, output=out, report=False)
+    assert json.loads((out / "study.json").read_text())["status"] == "complete"
+    run_study(study, output=out, report=False)          # complete: nothing to redo, same folder
+    (out / "notes.txt").write_text("mine")
+    with pytest.raises(OutputError, match="notes.txt"):  # a file it did not write: refused
+        run_study(study, output=out, report=False)
+    (out / "notes.txt").unlink()
+    import yaml
+    inside = out / "study.yaml"
+    inside.write_text(yaml.safe_dump(study))
+    with pytest.raises(OutputError):                    # never replaces a folder holding its input
+        run_study(str(inside), output=out, restart=True, report=False)
+    inside.unlink()
+    gen = tmp_path / "gen"
+    assert main(["generate", "3rrr", "-o", str(gen)]) == 0
+    run_study(study, output=gen, report=False)          # another command's output is replaced
+    assert not (gen / "robot.urdf").exists() and (gen / "designs.csv").is_file()

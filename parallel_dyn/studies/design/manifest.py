@@ -73,7 +73,9 @@ def load_study(study, *, base_dir: str | Path | None = None) -> Study:
         return study
     source = "study"
     if isinstance(study, (str, Path)):
+        from ...fileio import note_input
         path = resolve_study_path(study)
+        note_input(path)  # an output folder holding it is never replaced
         source = str(path)
         base_dir = path.parent if base_dir is None else base_dir
         try:

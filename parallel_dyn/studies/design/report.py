@@ -18,9 +18,6 @@ Written into the study folder when every design is in (:func:`write_outputs`):
 """
 from __future__ import annotations
 
-import os
-import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -423,14 +420,6 @@ def _html(blocks, folder: Path, title: str) -> str:
             + "\n</body></html>\n")
 
 
-def _publish_dir(stage: Path, target: Path) -> None:
-    from ...fileio import _umask
-    os.chmod(stage, 0o777 & ~_umask())
-    if target.exists():
-        shutil.rmtree(target)
-    os.replace(stage, target)
-
-
 def write_outputs(study: Study, table: DesignTable, *, folder: Path, report: bool = True,
                   timing: dict | None = None) -> None:
     """Write every output of a finished study into its folder (see the module docstring)."""
@@ -441,22 +430,12 @@ def write_outputs(study: Study, table: DesignTable, *, folder: Path, report: boo
     plot_pareto(table, folder / "pareto.png")
     if len(table.objective_names) >= 3:
         plot_parallel(table, folder / "parallel.png")
-    stage = Path(tempfile.mkdtemp(dir=folder, prefix=".robots.partial."))
-    try:
-        robots = write_robot_folders(study, table, folder=stage)
-        _publish_dir(stage, folder / "robots")
-    finally:
-        shutil.rmtree(stage, ignore_errors=True)
-    robots = {label: folder / "robots" / label for label in robots}
+    robots = write_robot_folders(study, table, folder=folder / "robots")
     ids = ({"start": 0} if 0 in table.ids else {}) | dict(table.chosen)
     comp = None
     if report:
-        figstage = Path(tempfile.mkdtemp(dir=folder, prefix=".report.partial."))
-        try:
-            comp = _compare(study, table, robots=robots, ids=ids, figdir=figstage)
-            _publish_dir(figstage, folder / "report")
-        finally:
-            shutil.rmtree(figstage, ignore_errors=True)
+        (folder / "report").mkdir(exist_ok=True)
+        comp = _compare(study, table, robots=robots, ids=ids, figdir=folder / "report")
         summ["compared"] = {k: v for k, v in comp["designs"].items()}
         blocks = _blocks(study, table, summ, comp)
         atomic_write_text(folder / "report.md", _md(blocks))

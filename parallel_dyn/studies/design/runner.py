@@ -153,12 +153,10 @@ def run_study(study, *, output: str | Path | None = None, workers: int | None = 
         table.chosen = choose(table, study.report.best)
         if output is not None:
             from .report import write_outputs
-            write_outputs(study, table, folder=Path(output), report=report,
-                          timing={"wall_s": time.perf_counter() - t0,
-                                  "evaluated_this_run": engine.evaluated,
-                                  "workers": n_workers,
-                                  "scheduler": scheduler})
-            store.mark("complete")
+            timing = {"wall_s": time.perf_counter() - t0, "evaluated_this_run": engine.evaluated,
+                      "workers": n_workers, "scheduler": scheduler}
+            store.publish(lambda stage: write_outputs(study, table, folder=stage,
+                                                      report=report, timing=timing))
     finally:
         store.close()
     return table

@@ -8,7 +8,9 @@ The study folder holds, while it runs:
 
 Running the same study into the same folder again reads them back and evaluates only
 the designs not recorded yet; a different study there is refused (``restart`` discards
-the old results). A line cut short by a killed process is dropped. Floats are written
+the old results). A line cut short by a killed process is dropped. When every design
+is in, the finished folder (the journal, the table, the plots, the robot folders, the
+report) is built beside it and swapped in at once (:meth:`FolderStore.publish`). Floats are written
 with ``repr`` (exact round trip); values that were not computed are ``null``.
 """
 from __future__ import annotations
@@ -19,11 +21,13 @@ import shutil
 from pathlib import Path
 
 from ...errors import OutputError
-from ...fileio import MARKER, atomic_write_text
+from ...fileio import atomic_write_text, write_manifest
 from .study import Study
 
 RESULTS = "designs.jsonl"
 STATE = "study.json"
+#: The files of a study folder that keep changing after its manifest is written.
+MUTABLE = (RESULTS, STATE)
 STORE_VERSION = 1
 
 
@@ -73,44 +77,49 @@ class MemoryStore:
 class FolderStore(MemoryStore):
     """Records in ``folder/designs.jsonl`` (see the module docstring).
 
+    The folder follows the project's output policy (:mod:`parallel_dyn.fileio`): it
+    carries a manifest listing its files (``designs.jsonl`` and ``study.json`` as files
+    the tool keeps changing), so that it is resumed here, and replaced by another
+    command, only while it holds nothing but its own files; :meth:`publish` writes the
+    final outputs beside it and swaps the whole folder at once.
+
     Raises:
-        OutputError: the folder is a file, holds something else, or holds another
-        study's results (without ``restart``).
+        OutputError: the folder is a file, holds files parallel_dyn did not write, holds
+        an input of this run, or holds another study's results (without ``restart``).
     """
 
     def __init__(self, folder: str | Path, study: Study, *, restart: bool = False):
         super().__init__()
+        from ...fileio import check_output_directory, clean_stale_stages, foreign_content
         self.folder = Path(folder).expanduser()
         self.study = study
         state_path = self.folder / STATE
-        if self.folder.exists() and not self.folder.is_dir():
-            raise OutputError(f"output '{self.folder}' exists and is a file; give a folder path")
-        if self.folder.is_dir() and any(self.folder.iterdir()) and not state_path.is_file():
-            if not (self.folder / MARKER).is_file():
-                raise OutputError(f"output folder '{self.folder}' is not empty and holds no "
-                                  "design study; give a new or empty folder")
-            restart = True  # another parallel_dyn output: replaced, as every command does
-        self.folder.mkdir(parents=True, exist_ok=True)
-        if state_path.is_file() and not restart:
+        self._fh = None
+        check_output_directory(self.folder)  # a file, foreign files, an input inside
+        clean_stale_stages(self.folder)      # what a killed final publish left beside it
+        resume = self.folder.is_dir() and state_path.is_file() and not restart
+        if resume:
             try:
                 state = json.loads(state_path.read_text(encoding="utf-8"))
             except (OSError, ValueError) as exc:
-                raise OutputError(f"cannot read {state_path}: {exc}; use --restart to discard "
-                                  "the folder's results") from None
+                raise OutputError(f"cannot read {state_path}: {exc}; restart (--restart) to "
+                                  "discard the folder's results") from None
             if state.get("fingerprint") != study.fingerprint():
                 raise OutputError(
                     f"output folder '{self.folder}' holds the results of another study "
                     f"('{state.get('name')}', or this one with other settings); give another "
-                    "folder, or restart to discard them")
+                    "folder, or restart (--restart) to discard them")
             self._read()
-        elif restart:
-            for child in self.folder.iterdir():
+        elif self.folder.is_dir() and foreign_content(self.folder) is None:
+            for child in self.folder.iterdir():  # a previous output, or restart
                 if child.is_dir() and not child.is_symlink():
                     shutil.rmtree(child)
                 else:
                     child.unlink()
+        self.folder.mkdir(parents=True, exist_ok=True)
         self.mark("running")
         self._fh = open(self.folder / RESULTS, "a", encoding="utf-8")
+        write_manifest(self.folder, MUTABLE)
 
     def _read(self) -> None:
         path = self.folder / RESULTS
@@ -135,17 +144,27 @@ class FolderStore(MemoryStore):
             os.fsync(self._fh.fileno())
         return kept
 
+    def _state(self, status: str) -> str:
+        return json.dumps({"version": STORE_VERSION, "name": self.study.name, "status": status,
+                           "fingerprint": self.study.fingerprint(),
+                           "study": self.study.to_dict()}, indent=2) + "\n"
+
     def mark(self, status: str) -> None:
         """Write study.json with the run's status ('running' or 'complete')."""
-        atomic_write_text(self.folder / STATE, json.dumps(
-            {"version": STORE_VERSION, "name": self.study.name, "status": status,
-             "fingerprint": self.study.fingerprint(), "study": self.study.to_dict()},
-            indent=2) + "\n")
-        marker = self.folder / MARKER
-        if not marker.exists():
-            marker.write_text("written by parallel_dyn (a design study); `parallel-dyn design` "
-                              "resumes or replaces it\n")
+        atomic_write_text(self.folder / STATE, self._state(status))
+
+    def publish(self, write_outputs) -> None:
+        """Close the journal, then build the finished folder beside this one (the journal,
+        study.json 'complete', and what ``write_outputs(stage)`` writes) and swap it in
+        as a whole (:func:`parallel_dyn.fileio.output_directory`): an interruption here
+        leaves the folder as it was, resumable."""
+        from ...fileio import output_directory
+        self.close()
+        with output_directory(self.folder, mutable=MUTABLE) as stage:
+            shutil.copy2(self.folder / RESULTS, stage / RESULTS)
+            atomic_write_text(stage / STATE, self._state("complete"))
+            write_outputs(stage)
 
     def close(self) -> None:
-        if not self._fh.closed:
+        if self._fh is not None and not self._fh.closed:
             self._fh.close()
