@@ -1,33 +1,98 @@
-"""``parallel-dyn generate {3rrr,5bar} -o DIR [--l1 ...]``: parametric robot variants."""
+"""``parallel-dyn generate KIND -o DIR [options]``: parametric robot variants.
+
+Kinds: ``3rrr``, ``5bar`` (planar, point end effector), ``3rrr_platform`` (planar
+n-RRR with a platform), ``delta`` (rotary delta), ``stewart`` (n-UPS Gough-Stewart
+platform, ``--legs 6`` or more, even), ``3prr`` (planar 3-PRR), ``linear_delta``.
+Any numeric parameter of the kind's parameter class is set with ``--set NAME=VALUE``
+(SI units, repeatable; an unknown name lists the valid ones). The planar kinds keep
+their shortcuts ``--l1 --l2 --section --density --mass --pivots``. The written robot
+is loaded (it must assemble) before the folder is published.
+"""
 from __future__ import annotations
 
 import json
 
+#: Kind -> (module under parallel_dyn.model.generators, parameter class, writer).
+KINDS = {
+    "3rrr": ("planar", "PlanarRRRParameters", "write_planar_rrr"),
+    "5bar": ("planar", "FiveBarParameters", "write_five_bar"),
+    "3rrr_platform": ("platform", "PlatformRRRParameters", "write_platform_rrr"),
+    "delta": ("spatial", "DeltaParameters", "write_delta"),
+    "stewart": ("stewart", "StewartParameters", "write_stewart"),
+    "3prr": ("prr", "PRRParameters", "write_prr"),
+    "linear_delta": ("linear_delta", "LinearDeltaParameters", "write_linear_delta"),
+}
+#: The planar shortcuts (3rrr and 5bar only).
+PLANAR_OPTIONS = ("l1", "l2", "section", "density", "mass", "pivots")
+
 
 def add_parser(sub):
-    p = sub.add_parser("generate", help="write a parametric planar 3-RRR or 5-bar robot folder")
-    p.add_argument("kind", choices=("3rrr", "5bar"))
+    p = sub.add_parser("generate", help="write a parametric robot folder (planar 3-RRR, 5-bar, "
+                                        "Gough-Stewart, 3-PRR, deltas)",
+                       description="Write a robot folder (robot.urdf + robot.yaml) of a "
+                                   "parametric mechanism. Numeric parameters: --set NAME=VALUE "
+                                   "(SI units).")
+    p.add_argument("kind", choices=tuple(KINDS))
     p.add_argument("-o", "--output", required=True, help="robot folder to write")
-    p.add_argument("--l1", type=float, help="proximal link length [m]")
-    p.add_argument("--l2", type=float, help="distal link length [m]")
-    p.add_argument("--section", type=float, help="bar cross-section [m^2]")
-    p.add_argument("--density", type=float, help="bar density [kg/m^3]")
-    p.add_argument("--mass", type=float, help="end-effector point mass [kg]")
-    p.add_argument("--pivots", help="base pivots as JSON, e.g. '[[0,0.289],[0.25,-0.144],[-0.25,-0.144]]' [m]")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", dest="params",
+                   help="a numeric parameter of the kind (SI units), e.g. --set rod_length=0.32; "
+                        "repeatable")
+    p.add_argument("--legs", type=int, help="stewart: number of legs, even, at least 6 "
+                                            "(default 6; more than 6 is actuation redundancy)")
+    p.add_argument("--l1", type=float, help="3rrr/5bar: proximal link length [m]")
+    p.add_argument("--l2", type=float, help="3rrr/5bar: distal link length [m]")
+    p.add_argument("--section", type=float, help="3rrr/5bar: bar cross-section [m^2]")
+    p.add_argument("--density", type=float, help="3rrr/5bar: bar density [kg/m^3]")
+    p.add_argument("--mass", type=float, help="3rrr/5bar: end-effector point mass [kg]")
+    p.add_argument("--pivots", help="3rrr/5bar: base pivots as JSON, e.g. "
+                                    "'[[0,0.289],[0.25,-0.144],[-0.25,-0.144]]' [m]")
     return p
 
 
-def run(args) -> int:
-    import math
-    from dataclasses import replace
+def numeric_fields(cls) -> dict[str, type]:
+    """{name: int or float} of a parameter dataclass's scalar numeric fields."""
+    import dataclasses
+    out = {}
+    for f in dataclasses.fields(cls):
+        default = f.default
+        if isinstance(default, bool):
+            continue
+        if isinstance(default, (int, float)) or (default is None and "float" in str(f.type)):
+            out[f.name] = int if isinstance(default, int) else float
+    return out
 
-    from ..importers.native import load_robot
+
+def parse_settings(items, cls, kind: str) -> dict:
+    """--set NAME=VALUE items -> {name: value}; ParallelDynError naming the valid names."""
+    import math
+
+    from ..errors import ParallelDynError, choices_text
+    fields = numeric_fields(cls)
+    out = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        name = name.strip()
+        if not sep or name not in fields:
+            raise ParallelDynError(f"--set {item!r}: {kind} has no numeric parameter "
+                                   f"{name!r}; valid: {choices_text(sorted(fields))}")
+        try:
+            value = fields[name](text)
+        except ValueError:
+            raise ParallelDynError(f"--set {name}: {text!r} is not a "
+                                   f"{'whole number' if fields[name] is int else 'number'}") from None
+        if not math.isfinite(value):
+            raise ParallelDynError(f"--set {name}: the value must be finite, got {text!r}")
+        if name in out:
+            raise ParallelDynError(f"--set {name} is given twice")
+        out[name] = value
+    return out
+
+
+def _planar_changes(args, p) -> dict:
+    """The planar shortcuts (--l1 ... --pivots) as parameter changes."""
+    import math
+
     from ..errors import ParallelDynError
-    from ..fileio import check_output_directory, output_directory
-    from ..model.generators.planar import (FiveBarParameters, PlanarRRRParameters, write_five_bar,
-                              write_planar_rrr)
-    check_output_directory(args.output)
-    p = PlanarRRRParameters() if args.kind == "3rrr" else FiveBarParameters()
     changes = {}
     for opt in ("l1", "l2", "section", "density", "mass"):
         v = getattr(args, opt)
@@ -48,12 +113,51 @@ def run(args) -> int:
                                    f"got {args.pivots}")
         changes["pivots"] = piv
         changes["working_mode"] = tuple(p.working_mode[i % len(p.working_mode)] for i in range(len(piv)))
-    p = replace(p, **changes)
+    return changes
+
+
+def run(args) -> int:
+    import importlib
+    from dataclasses import replace
+
+    from ..errors import ParallelDynError, RobotDescriptionError
+    from ..fileio import check_output_directory, output_directory
+    from ..importers.native import load_robot
+    check_output_directory(args.output)
+    module_name, cls_name, writer_name = KINDS[args.kind]
+    module = importlib.import_module(f"parallel_dyn.model.generators.{module_name}")
+    cls, writer = getattr(module, cls_name), getattr(module, writer_name)
+    p = cls()
+    used = [o for o in PLANAR_OPTIONS if getattr(args, o) is not None]
+    if used and args.kind not in ("3rrr", "5bar"):
+        raise ParallelDynError(f"--{used[0]} applies to 3rrr and 5bar only; for {args.kind} use "
+                               "--set NAME=VALUE")
+    if args.legs is not None and args.kind != "stewart":
+        raise ParallelDynError("--legs applies to stewart only")
+    changes = _planar_changes(args, p) if args.kind in ("3rrr", "5bar") else {}
+    if args.legs is not None:
+        if args.legs < 6 or args.legs % 2:
+            raise ParallelDynError(f"--legs must be an even number of at least 6, got {args.legs}")
+        changes["pairs"] = args.legs // 2
+    settings = parse_settings(args.params, cls, args.kind)
+    if "pairs" in settings and "pairs" in changes:
+        raise ParallelDynError("give the number of legs once: --legs or --set pairs=N")
+    changes.update(settings)
+    if args.kind == "stewart" and changes.get("pairs", 3) < 3:
+        raise ParallelDynError(f"a Gough-Stewart platform needs at least 6 legs (3 pairs), got "
+                               f"pairs={changes['pairs']}")
+    try:
+        p = replace(p, **changes)
+    except (TypeError, ValueError) as exc:
+        raise ParallelDynError(f"invalid parameters for {args.kind}: {exc}") from None
     with output_directory(args.output) as stage:
         try:
-            folder = write_planar_rrr(stage, p) if args.kind == "3rrr" else write_five_bar(stage, p)
-        except ValueError as exc:
+            folder = writer(stage, p)
+        except (ValueError, ZeroDivisionError) as exc:
             raise ParallelDynError(f"these parameters do not assemble: {exc}") from None
-        load_robot(folder)  # the generated robot must load and assemble
+        try:
+            load_robot(folder)  # the generated robot must load and assemble
+        except RobotDescriptionError as exc:  # named by its target, not the staging folder
+            raise RobotDescriptionError(f"generated for {args.output}", exc.problems) from None
     print(args.output)
     return 0
