@@ -46,6 +46,8 @@ def add_parser(sub):
     p.add_argument("--mass", type=float, help="3rrr/5bar: end-effector point mass [kg]")
     p.add_argument("--pivots", help="3rrr/5bar: base pivots as JSON, e.g. "
                                     "'[[0,0.289],[0.25,-0.144],[-0.25,-0.144]]' [m]")
+    from ._common import add_json_argument
+    add_json_argument(p, "the output folder as JSON")
     return p
 
 
@@ -159,5 +161,8 @@ def run(args) -> int:
             load_robot(folder)  # the generated robot must load and assemble
         except RobotDescriptionError as exc:  # named by its target, not the staging folder
             raise RobotDescriptionError(f"generated for {args.output}", exc.problems) from None
-    print(args.output)
+    from ._common import emit_json, info
+    info(f"wrote {args.kind} to {args.output}")
+    if args.json:
+        emit_json({"output": str(args.output), "kind": args.kind})
     return 0

@@ -139,39 +139,3 @@ def _reach(robot: ParallelRobot, q: np.ndarray) -> float:
     p = robot.data.oMf[robot.task.frame_id].translation
     d = [np.linalg.norm(robot.data.oMi[j].translation - p) for j in range(1, robot.model.njoints)]
     return 1.2 * max(d + [0.1])
-
-
-def plot_workspace(wmap: WorkspaceMap, path, *, sets=None, svg: bool = False,
-                   path_xy: np.ndarray | None = None) -> None:
-    """Reachable workspace shaded by each set's type II measure, with singular curves.
-
-    Args:
-        sets: actuation sets to show (one panel each); path_xy: optional path to overlay,
-        shape (n, 2), in the map's axes units.
-    """
-    from ..report.plots import pyplot, save
-    plt = pyplot()
-    sets = list(wmap.type_II) if sets is None else list(sets)
-    fig, axes = plt.subplots(1, len(sets), figsize=(5.4 * len(sets), 4.4), squeeze=False,
-                             layout="constrained")
-    scale = 1e3 if all(a in ("x", "y", "z") for a in wmap.axes) else 1.0
-    unit = "mm" if scale == 1e3 else ""
-    U, V = np.meshgrid(wmap.u * scale, wmap.v * scale)
-    for ax, s in zip(axes[0], sets):
-        im = ax.pcolormesh(U, V, wmap.type_II[s], shading="auto", cmap="viridis", vmin=0)
-        det = wmap.det_II[s]
-        if np.any(np.isfinite(det)) and np.nanmin(det) < 0 < np.nanmax(det):
-            ax.contour(U, V, np.where(wmap.reachable, det, np.nan), levels=[0.0],
-                       colors="red", linewidths=1.5)
-            ax.plot([], [], "r-", label="type II singularity")
-            ax.legend(loc="lower right", fontsize=8)
-        ax.contour(U, V, wmap.reachable.astype(float), levels=[0.5], colors="black", linewidths=1)
-        if path_xy is not None:
-            ax.plot(path_xy[:, 0] * scale, path_xy[:, 1] * scale, "w-", lw=1.5)
-        ax.set_aspect("equal")
-        ax.set_title(f"actuation set {s}: {', '.join(wmap.actuated.get(s, []))}"
-                     if wmap.actuated else f"actuation set {s}", fontsize=9)
-        ax.set_xlabel(f"{wmap.axes[0]} [{unit}]")
-        ax.set_ylabel(f"{wmap.axes[1]} [{unit}]")
-        fig.colorbar(im, ax=ax, shrink=0.85, label="type II measure σmin/σmax of [K; S]")
-    save(fig, path, svg)
