@@ -181,7 +181,7 @@ def test_cli_errors_exit_non_zero_without_partial_output(tmp_path):
     assert not out.exists() and list(tmp_path.iterdir()) == [bad]
     r = cli("inverse-dynamics", "nosuchrobot", "--trajectory", "spiral", "--distribution",
             "min-force", "-o", out)
-    assert r.returncode == 2 and "valid robots: 3rrr" in r.stderr
+    assert r.returncode == 2 and "valid robots: 3prr, 3rrr" in r.stderr
 
 
 def test_trajectory_with_other_coordinates_than_the_robot(tmp_path):

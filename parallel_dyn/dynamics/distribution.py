@@ -249,11 +249,18 @@ def solve(problem: DistributionProblem, *, method: str = "stacked") -> Distribut
         scale = np.maximum(np.abs(p.Hr).max(axis=(1, 2)), 1e-300)
         Hs = p.Hr / scale[:, None, None]
         gs = p.gr / scale[:, None]
-        lo = hi = None
+        lo = hi = stacked = None
         if boxed:
             lo = np.where(np.isfinite(p.lower), p.lower, -1e20) - p.tau_p
             hi = np.where(np.isfinite(p.upper), p.upper, 1e20) - p.tau_p
-        stacked = _solve_stacked(p, Hs, gs, lo, hi) if method == "stacked" else None
+        if method == "stacked":
+            # limits that no sample reaches change nothing: when the unbounded solution
+            # keeps within them it stands (the same torques as without limits, and faster)
+            stacked = _solve_stacked(p, Hs, gs, None, None)
+            if boxed and stacked is not None:
+                step = np.einsum("kar,kr->ka", p.Z, stacked[0])
+                if not np.all((step >= lo) & (step <= hi)):
+                    stacked = _solve_stacked(p, Hs, gs, lo, hi)
         if stacked is not None:
             xi, z, its = stacked
             z = z * scale[:, None]

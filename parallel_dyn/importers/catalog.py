@@ -199,12 +199,11 @@ def actuated_motion(robot: ParallelRobot, *, amplitude: float = 0.05, duration: 
     joints = robot.actuation(actuation or robot.actuation_name("non_redundant"))
     model = robot.model
     q = start_configuration(robot, working_mode)
-    iq = [model.joints[robot.joint_id(j)].idx_q for j in joints]
     n = len(joints)
     d = amplitude * np.array([(-1.0) ** k * (1.0 - 0.3 * k / max(n, 1)) for k in range(n)])
     t = np.linspace(0.0, duration, samples)
     w = np.pi / duration
-    q_act0 = q[iq].copy()
+    q_act0 = robot.joint_positions(q, joints)
     nt = robot.task.size
     out = {k: [] for k in ("q", "v", "a", "x", "xd", "xdd", "det")}
     for tk in t:

@@ -145,6 +145,42 @@ def _list_str(value) -> list[str] | None:
     return None
 
 
+#: Pinocchio's joint models of URDF joint types whose coordinates are not one number each,
+#: and what a working-mode configuration gives for them (docs/robot-format.md).
+UNIT_COMPLEX_JOINTS = ("JointModelRUBX", "JointModelRUBY", "JointModelRUBZ",
+                       "JointModelRevoluteUnboundedUnaligned")
+
+
+def joint_coordinates(jm, value) -> np.ndarray | str:
+    """The coordinates (nq,) of one joint from a robot.yaml value, or what is wrong.
+
+    A ``continuous`` joint (Pinocchio: nq = 2, the unit complex (cos, sin) of its angle)
+    takes its angle [rad], or the pair [cos, sin] when it is a unit vector (to 1e-9).
+    Every other joint takes its nq numbers (one for revolute and prismatic).
+
+    Returns:
+        the coordinates, or a message (beginning with a verb) naming the fix.
+    """
+    unbounded = jm.shortname() in UNIT_COMPLEX_JOINTS
+    if unbounded:
+        if not isinstance(value, (list, tuple)):
+            angle = _vec(np.atleast_1d(value), 1) if not isinstance(value, (str, dict)) else None
+            if angle is None:
+                return f"is continuous: give its angle [rad] (one finite number), got {value!r}"
+            return np.array([np.cos(angle[0]), np.sin(angle[0])])
+        pair = _vec(value, 2)
+        if pair is None or abs(float(np.hypot(*pair)) - 1.0) > 1e-9:
+            return (f"is continuous, which Pinocchio stores as (cos, sin) of its angle: give the "
+                    f"angle [rad] (e.g. 0.5), or [cos, sin] with cos^2 + sin^2 = 1; got {value!r}")
+        return pair / np.hypot(*pair)
+    vals = _vec(np.atleast_1d(value), jm.nq) if not isinstance(value, (str, dict)) else None
+    if vals is None:
+        kind = {7: " (a floating joint: [x, y, z, qx, qy, qz, qw], unit quaternion)",
+                4: " (a planar joint: [x, y, cos, sin] of its angle)"}.get(jm.nq, "")
+        return f"needs {jm.nq} number(s){kind}, got {value!r}"
+    return vals
+
+
 def parse_spec(spec: dict, model: pin.Model, source: str) -> tuple[dict, list[str]]:
     """Validate a schema-1 robot.yaml dict against a tree model.
 
@@ -289,9 +325,9 @@ def parse_spec(spec: dict, model: pin.Model, source: str) -> tuple[dict, list[st
                                 f"{', '.join(joints)}")
                 continue
             jm = model.joints[model.getJointId(j)]
-            vals = _vec(np.atleast_1d(val), jm.nq)
-            if vals is None:
-                problems.append(f"working mode '{mname}': joint '{j}' needs {jm.nq} number(s), got {val!r}")
+            vals = joint_coordinates(jm, val)
+            if isinstance(vals, str):
+                problems.append(f"working mode '{mname}': joint '{j}' {vals}")
                 continue
             q[jm.idx_q: jm.idx_q + jm.nq] = vals
         tsk = m.get("task") if isinstance(m, dict) else None
@@ -301,7 +337,11 @@ def parse_spec(spec: dict, model: pin.Model, source: str) -> tuple[dict, list[st
         modes[mname] = WorkingMode(mname, q, None if tsk is None else np.asarray(tsk, float))
     parts["working_modes"] = modes
 
-    limits = {}
+    # URDF effort limits of the actuated joints are the defaults (a <limit effort="E">
+    # gives -E..E; no <limit>, or effort 0 -- URDF's "unspecified" -- gives none);
+    # robot.yaml's limits replace them joint by joint
+    limits = urdf_effort_limits(model, {j for s in sets.values() for j in s} & one_dof)
+    parts["limit_sources"] = {j: "urdf" for j in limits}
     lim = spec.get("limits") or {}
     if not isinstance(lim, dict):
         problems.append("'limits' must map joints to {effort: E} or {lower: L, upper: U} [N*m]")
@@ -326,6 +366,7 @@ def parse_spec(spec: dict, model: pin.Model, source: str) -> tuple[dict, list[st
         if not lo < hi:
             problems.append(f"limits of '{j}': lower {lo} must be below upper {hi}")
         limits[j] = (lo, hi)
+        parts["limit_sources"][j] = "robot.yaml"
     parts["limits"] = limits
 
     an = spec.get("analytic_ik")
@@ -335,8 +376,26 @@ def parse_spec(spec: dict, model: pin.Model, source: str) -> tuple[dict, list[st
             problems.append(f"analytic_ik.type must be one of {ANALYTIC_TYPES}")
         else:
             problems += _analytic_problems(an, joints)
+            unbounded = [j for ch in an.get("chains") or [] if isinstance(ch, dict)
+                         for j in (ch.get("proximal"), ch.get("distal"))
+                         if j in joints and model.joints[model.getJointId(j)].nq != 1]
+            if unbounded:
+                problems.append(f"analytic_ik: joint(s) {unbounded} are continuous; the closed "
+                                "form writes angles into one coordinate: declare them revolute "
+                                "(with limits) or remove analytic_ik")
     parts["analytic_ik"] = an
     return parts, problems
+
+
+def urdf_effort_limits(model: pin.Model, joints) -> dict[str, tuple[float, float]]:
+    """{joint: (-E, E)} [N*m or N] for the one-dof joints whose URDF <limit> gives a
+    finite effort E > 0 (Pinocchio's ``model.effortLimit``; inf without a <limit>)."""
+    out = {}
+    for j in sorted(joints):
+        e = float(model.effortLimit[model.joints[model.getJointId(j)].idx_v])
+        if np.isfinite(e) and e > 0:
+            out[j] = (-e, e)
+    return out
 
 
 def _analytic_problems(an: dict, joints: list[str]) -> list[str]:
@@ -443,7 +502,8 @@ def load_robot(name_or_path: str | Path) -> ParallelRobot:
         actuation_sets=parts["actuation_sets"], passive_joints=parts["passive_joints"],
         task=parts["task"], working_modes=parts["working_modes"], limits=parts["limits"],
         analytic_ik=parts["analytic_ik"], folder=folder,
-        meta={k: spec.get(k, "") for k in ("description", "source", "license")},
+        meta={**{k: spec.get(k, "") for k in ("description", "source", "license")},
+              "limit_sources": parts["limit_sources"]},
     )
     problems = check_mobility(robot)
     if problems:

@@ -134,16 +134,17 @@ def solve_actuated(robot: ParallelRobot, q_act: np.ndarray, joints: tuple[str, .
         q, shape (nq,). With redundant actuation, ``q_act`` must be consistent.
     """
     q_act = np.asarray(q_act, float)
-    q = np.asarray(q_guess, float).copy()
-    iq = [robot.model.joints[robot.joint_id(j)].idx_q for j in joints]
-    q[iq] = q_act  # start on the target for the actuated joints
+    q = robot.with_joint_positions(q_guess, joints, q_act)  # start on the actuated target
 
     model = robot.model
     res, it = np.inf, 0
     S = robot.selection(joints)
+    unbounded = np.array([robot.model.joints[robot.joint_id(j)].nq == 2 for j in joints], bool)
     for it in range(max_iter + 1):
         update_kinematics(robot, q)
-        r = np.concatenate([robot.loops.residual(robot.data), q[iq] - q_act])
+        d_act = robot.joint_positions(q, joints) - q_act
+        d_act = np.where(unbounded, np.arctan2(np.sin(d_act), np.cos(d_act)), d_act)
+        r = np.concatenate([robot.loops.residual(robot.data), d_act])
         J = np.vstack([robot.loops.jacobian(model, robot.data), S])
         res = float(np.linalg.norm(r))
         if res < tol:

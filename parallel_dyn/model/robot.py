@@ -115,6 +115,29 @@ class ParallelRobot:
             return square[0]
         return next(iter(self.actuation_sets))
 
+    def joint_positions(self, q: np.ndarray, joints: tuple[str, ...]) -> np.ndarray:
+        """Positions of one-dof joints in configuration q [rad or m], shape (n,).
+
+        A continuous joint (nq = 2: cos, sin) gives its angle atan2(sin, cos) in (-pi, pi].
+        """
+        out = np.empty(len(joints))
+        for k, j in enumerate(joints):
+            jm = self.model.joints[self.joint_id(j)]
+            out[k] = q[jm.idx_q] if jm.nq == 1 else np.arctan2(q[jm.idx_q + 1], q[jm.idx_q])
+        return out
+
+    def with_joint_positions(self, q: np.ndarray, joints: tuple[str, ...],
+                             values: np.ndarray) -> np.ndarray:
+        """A copy of q with one-dof joints set to ``values`` [rad or m], shape (n,)."""
+        q = np.array(q, float)
+        for j, val in zip(joints, np.asarray(values, float)):
+            jm = self.model.joints[self.joint_id(j)]
+            if jm.nq == 1:
+                q[jm.idx_q] = val
+            else:
+                q[jm.idx_q: jm.idx_q + 2] = np.cos(val), np.sin(val)
+        return q
+
     def selection(self, joints: tuple[str, ...]) -> np.ndarray:
         """Selection matrix S, shape (n_act, nv), with tau_tree = S^T tau."""
         S = np.zeros((len(joints), self.model.nv))
