@@ -6,6 +6,7 @@ subclass carries the data that failed so that scripts can react to it.
 """
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Sequence
 
 
@@ -101,6 +102,27 @@ class SingularityError(ParallelDynError):
         self.measure = measure
         where = f"trajectory sample {sample} (t = {t:.6g} s): " if sample >= 0 else ""
         super().__init__(where + message)
+
+
+class TaskSingularityError(SingularityError):
+    """The roll-pitch-yaw task coordinates of a frame are at gimbal lock (pitch +-pi/2).
+
+    Attributes:
+        frame: the task frame; index: the sample (of the batch being evaluated);
+        pitch: its pitch relative to the reference orientation [rad].
+    """
+
+    def __init__(self, frame: str, index: int, pitch: float):
+        self.frame = frame
+        self.index = index
+        self.pitch = pitch
+        super().__init__(
+            f"the task rotation coordinates of frame '{frame}' are singular: its pitch ry "
+            f"relative to the reference orientation is {pitch:.6g} rad ({math.degrees(pitch):.4g} "
+            "deg), where roll and yaw turn about the same axis (gimbal lock at +-90 deg); give "
+            "end_effector.reference (roll, pitch, yaw of a reference orientation [rad]) so that "
+            "the motion stays away from +-90 deg of pitch, or list fewer rotation coordinates",
+            kind="task rotation", measure=math.cos(pitch))
 
 
 class TrajectoryError(ParallelDynError):

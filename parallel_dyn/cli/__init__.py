@@ -15,7 +15,7 @@ import sys
 
 #: Sub-command modules, in the order ``--help`` lists them.
 COMMANDS = ("paper", "inverse_dynamics", "simulate", "verify", "view", "workspace",
-            "list_robots", "check", "generate")
+            "list_robots", "check", "generate", "export_mjcf")
 
 
 def build_parser() -> argparse.ArgumentParser:
