@@ -15,7 +15,7 @@ import sys
 
 #: Sub-command modules, in the order ``--help`` lists them.
 COMMANDS = ("paper", "inverse_dynamics", "simulate", "verify", "view", "workspace",
-            "list_robots", "check", "generate", "export_mjcf")
+            "list_robots", "info", "check", "generate", "export_mjcf", "bench")
 
 
 def build_parser() -> argparse.ArgumentParser:
