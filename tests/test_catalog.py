@@ -42,11 +42,6 @@ THIRD_PARTY = {"cassie": "example-robot-data is not installed (pip install examp
                   f"example-parallel-robots at {TP} has no usable '{n}' folder"
                   for n in GEPETTO_ROBOTS}}
 NAMES = [e.name for e in entries()]
-#: Robots whose task mixes some, not all, rotation coordinates of a frame turning in 3-D:
-#: the task error (rotation rows log3(R exp3(r*)^T), unlisted components of r* taken as
-#: zero) does not vanish at the configuration's own coordinates, and J_task is not its
-#: derivative there (docs/robot-library.md, "Checks every catalog robot passes").
-TASK_ROTATION_DEFECT = ("cassie", "gepetto/cassie_like")
 
 
 def _params(names):
@@ -111,8 +106,6 @@ def test_entry_physics(name, loaded):
     rt = round_trip(robot, motion, res.actuated, res.tau, res.loop_forces)
     assert rt.acceleration < 1e-8 and rt.loop_forces < 1e-8, rt
     bad = {k: v for k, v in err.items() if not v < (1e-10 if k == "task_zero" else 1e-6)}
-    if name in TASK_ROTATION_DEFECT and bad and set(bad) <= {"task", "task_zero"}:
-        pytest.xfail(f"known: the task error of partial 3-D rotation coordinates ({bad})")
     assert not bad, err
 
 

@@ -61,10 +61,7 @@ def test_jacobians_against_finite_differences(robot):
     motion = actuated_motion(robot, samples=3)
     err = jacobian_errors(robot, motion.q[1], motion.v[1])
     assert err["K"] < 1e-6 and err["drift"] < 1e-6 and err["task_drift"] < 1e-6, err
-    task_ok = err["task"] < 1e-6 and err["task_zero"] < 1e-10
-    if not task_ok and robot.name == "gepetto/cassie_like":  # see test_catalog.py
-        pytest.xfail(f"known: the task error of partial 3-D rotation coordinates ({err})")
-    assert task_ok, err
+    assert err["task"] < 1e-6 and err["task_zero"] < 1e-10, err
 
 
 def test_inverse_dynamics_round_trip(robot):

@@ -2,9 +2,9 @@
 against independent references, through the same code as every other robot.
 
 References are derived here from the geometry, not from the library:
-- n-UPS inverse kinematics: ``L_i = |x + R b_i - a_i|`` with R from SciPy's rotation
-  vector (``Rotation.from_rotvec``) and the joint points recomputed from the
-  parameters' angles;
+- n-UPS inverse kinematics: ``L_i = |x + R b_i - a_i|`` with R from SciPy's Euler angles
+  (``Rotation.from_euler("ZYX", (yaw, pitch, roll))``, the task's roll-pitch-yaw) and the
+  joint points recomputed from the parameters' angles;
 - 3-PRR inverse kinematics: the larger root of the quadratic
   ``|s_i + rho u_i - C_i|^2 = l^2`` in rho;
 - linear delta: ``h_i = z + sqrt(l^2 - |(R - r) e_i - (x, y)|^2)``, and the forward
@@ -61,7 +61,7 @@ def _q(robot, q, joint):
 
 def stewart_leg_lengths_reference(p, pose) -> np.ndarray:
     """|x + R b_i - a_i| from the parameters' angles (zig-zag pairing), R by SciPy."""
-    R = Rotation.from_rotvec(pose[3:]).as_matrix()
+    R = Rotation.from_euler("ZYX", pose[3:][::-1]).as_matrix()
     out = []
     for k in range(p.pairs):
         c = 2 * math.pi * k / p.pairs
@@ -178,7 +178,8 @@ def test_stewart_inverse_and_forward_kinematics(robots, name):
                               robot.working_mode().q_guess)
         plat = _q(robot, q_fk, "platform_joint")
         np.testing.assert_allclose(plat[:3], pose[:3], atol=1e-10)
-        np.testing.assert_allclose(Rotation.from_quat(plat[3:]).as_rotvec(), pose[3:], atol=1e-10)
+        np.testing.assert_allclose(Rotation.from_quat(plat[3:]).as_euler("ZYX")[::-1], pose[3:],
+                                   atol=1e-10)
 
 
 def test_prr_inverse_and_forward_kinematics(robots):

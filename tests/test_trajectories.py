@@ -31,9 +31,9 @@ class FakeContext:
                      np.ones(k), 1.0)
 
 
-def fd_check(traj: TaskTrajectory, rot_cols=(), kinks=()):
+def fd_check(traj: TaskTrajectory, kinks=()):
     """Largest relative mismatch between the builder's derivatives and central
-    differences of its positions (rotation columns: of the rotation matrices).
+    differences of its positions (rotation coordinates too: they are true coordinates).
 
     ``kinks``: times where the jerk jumps (quintic segments meet): the accelerations'
     central difference is O(h) wrong on the samples next to them, which are left out.
@@ -41,17 +41,6 @@ def fd_check(traj: TaskTrajectory, rot_cols=(), kinks=()):
     t, x = traj.t, traj.x
     h = t[1] - t[0]
     v_fd = (x[2:] - x[:-2]) / (2 * h)
-    rot_cols = list(rot_cols)
-    if rot_cols:
-        # rotation coordinates: the world angular velocity of R = exp3(r)
-        r = np.zeros((len(t), 3))
-        for k, c in enumerate("xyz"):
-            if f"r{c}" in traj.coordinates:
-                r[:, k] = x[:, traj.coordinates.index(f"r{c}")]
-        R = [pin.exp3(rk) for rk in r]
-        w = np.array([pin.log3(R[k + 2] @ R[k].T) for k in range(len(t) - 2)]) / (2 * h)
-        for col in rot_cols:
-            v_fd[:, col] = w[:, "xyz".index(traj.coordinates[col][1])]
     a_fd = (traj.x_dot[2:] - traj.x_dot[:-2]) / (2 * h)
     keep = np.ones(len(t) - 2, bool)
     for tk in kinks:
@@ -77,11 +66,10 @@ def test_builder_derivatives_equal_finite_differences(spec):
     assert traj.coordinates == FakeContext.coordinates
     np.testing.assert_allclose(traj.x[0], FakeContext.home, atol=1e-15)  # starts at home
     assert np.abs(traj.x_dot[[0, -1]]).max() < 1e-12  # at rest at both ends
-    rot = [i for i, c in enumerate(traj.coordinates) if c.startswith("r")]
     kinks = {"line": [0.5], "quintic": [0.25, 0.5, 0.75]}.get(s.builder, [])
     if s.builder == "line" and s.params.get("back") is False:
         kinks = []
-    ev, ea = fd_check(traj, rot, kinks)
+    ev, ea = fd_check(traj, kinks)
     # central differences with h = T/20000: truncation error ~ h^2 |x'''| ~ 1e-8 relative
     assert ev < 1e-6 and ea < 1e-6, (ev, ea)
 
@@ -94,10 +82,9 @@ def test_sizes_are_fractions_of_the_reach():
     np.testing.assert_allclose(span[:2], [0.05, 0.05], rtol=1e-4)
     m = registry.builder("circle")(ctx, radius=0.01, coordinates=["y", "rz"], samples=401)
     assert (m.x[:, 1].max() - m.x[:, 1].min()) == pytest.approx(0.02, rel=1e-4)
-    # the second coordinate (r sin theta) turns about world z from the tilted home: by r at most
-    R0 = pin.exp3(ctx.home[3:])
-    angle = [np.linalg.norm(pin.log3(pin.exp3(r) @ R0.T)) for r in m.x[:, 3:]]
-    assert max(angle) == pytest.approx(0.01, rel=1e-4)  # (401 samples: the peak is missed by ~1e-5)
+    # the second coordinate (r sin theta) is a true coordinate (the yaw): it adds, up to +-r
+    rz = m.x[:, ctx.coordinates.index("rz")] - ctx.home[ctx.coordinates.index("rz")]
+    assert np.abs(rz).max() == pytest.approx(0.01, rel=1e-4)  # (401 samples: peak missed by ~1e-5)
     with pytest.raises(TrajectoryError, match="either 'radius'"):
         registry.builder("circle")(ctx, radius=0.01, size=0.2)
 
@@ -165,7 +152,7 @@ def test_positions_only_csv_is_differentiated_by_a_spline(tmp_path):
     assert np.abs(rest.x_dot[[0, -1]]).max() == 0 and np.abs(rest.x_ddot[[0, -1]]).max() < 1e-9
 
 
-def test_rotation_positions_become_angular_rates(tmp_path):
+def test_rotation_positions_give_their_rates(tmp_path):
     ref = registry.builder("lissajous")(FakeContext(), coordinates=["rx", "ry", "rz"],
                                         frequencies=[1, 2, 1], samples=600)
     got = load_trajectory_file(_write(tmp_path / "r.csv", ref, positions_only=True),

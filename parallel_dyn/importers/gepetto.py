@@ -747,6 +747,14 @@ def _end_frames(model: pin.Model, q: np.ndarray) -> list[int]:
     return out
 
 
+def _reference_rows(fb, fid: int) -> np.ndarray:
+    """The task Jacobian rows of frame fid at the assembly, where its reference is its own
+    orientation R: (linear velocity, R^T angular velocity), shape (6, nv)."""
+    J = fb.col("J", fid)[0].copy()
+    J[3:] = fb.col("R", fid)[0].T @ J[3:]
+    return J
+
+
 def choose_task(model: pin.Model, closures: list[SubspaceClosure], q: np.ndarray,
                 mobility: int) -> TaskMap:
     """The default task: a body's frame and ``mobility`` of its coordinates.
@@ -773,7 +781,7 @@ def choose_task(model: pin.Model, closures: list[SubspaceClosure], q: np.ndarray
     K = cons.jacobian_batch(fb)[0]
     if mobility <= 6:
         for fid in leaves:
-            Jf = fb.col("J", fid)[0]
+            Jf = _reference_rows(fb, fid)
             scored = []
             for rows in itertools.combinations(range(6), mobility):
                 A = np.vstack([K, Jf[list(rows)]])
@@ -785,13 +793,15 @@ def choose_task(model: pin.Model, closures: list[SubspaceClosure], q: np.ndarray
             good = [(sum(r >= 3 for r in rows), -sc, rows) for sc, rows in scored
                     if sc >= 0.3 * best]
             rows = min(good)[2]
-            return TaskMap(model.frames[fid].name, fid, [TASK_COORDINATES[r] for r in rows])
+            # rotation coordinates measured from the orientation at assembly (start at 0)
+            return TaskMap(model.frames[fid].name, fid, [TASK_COORDINATES[r] for r in rows],
+                           fb.col("R", fid)[0].copy())
     # several frames (e.g. two legs): add rows greedily, translations first, while they
     # raise the rank of [K; rows]
     chosen, parts, A = 0, [], K
     scale = max(np.linalg.norm(K, 2), 1.0)
     for fid in leaves:
-        Jf = fb.col("J", fid)[0]
+        Jf = _reference_rows(fb, fid)
         coords = []
         for r in range(6):
             if chosen == mobility:
@@ -804,7 +814,8 @@ def choose_task(model: pin.Model, closures: list[SubspaceClosure], q: np.ndarray
         if coords:
             parts.append((model.frames[fid].name, fid, coords))
         if chosen == mobility:
-            return MultiFrameTask(parts) if len(parts) > 1 else TaskMap(*parts[0])
+            refs = [fb.col("R", f)[0].copy() for _, f, _ in parts]
+            return MultiFrameTask(parts, refs) if len(parts) > 1 else TaskMap(*parts[0], refs[0])
     raise RobotDescriptionError(model.name, [
         f"no set of body frames describes the mechanism's motion (mobility {mobility}); add "
         "end_effector: {frame: NAME, coordinates: [...]} to robot.yaml"])

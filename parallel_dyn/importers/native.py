@@ -314,7 +314,8 @@ def parse_spec(spec: dict, model: pin.Model, source: str) -> tuple[dict, list[st
             elif len(set(coords)) != len(coords):
                 problems.append("end_effector.coordinates names a coordinate twice")
             elif fid is not None:
-                task = TaskMap(ee["frame"], fid, coords)
+                task = TaskMap(ee["frame"], fid, coords,
+                               task_reference(ee.get("reference"), problems))
     parts["task"] = task
 
     modes = {}
@@ -394,6 +395,20 @@ def parse_spec(spec: dict, model: pin.Model, source: str) -> tuple[dict, list[st
                                 "(with limits) or remove analytic_ik")
     parts["analytic_ik"] = an
     return parts, problems
+
+
+def task_reference(value, problems: list[str]) -> np.ndarray | None:
+    """R_ref of ``end_effector.reference`` (roll, pitch, yaw [rad]), or None (world axes)."""
+    if value is None:
+        return None
+    rpy = _vec(value, 3) if not isinstance(value, (str, dict)) else None
+    if rpy is None:
+        problems.append(f"end_effector.reference must be 3 numbers, the roll, pitch and yaw "
+                        f"[rad] of the orientation rotation coordinates are measured from; got "
+                        f"{value!r}")
+        return None
+    from ..model.tasks import reference_rotation
+    return reference_rotation(rpy)
 
 
 def urdf_effort_limits(model: pin.Model, joints) -> dict[str, tuple[float, float]]:

@@ -64,9 +64,10 @@ class ParallelRobot:
         if self._sampler is None:
             from .frames import FrameSampler
             self._sampler = FrameSampler(
-                self.loops.frame_ids + [self.task.frame_id],
+                self.loops.frame_ids + list(getattr(self.task, "frame_ids", [self.task.frame_id])),
                 rotations=self.loops.rotational or self.task.needs_rotation,
-                angular_velocity=self.loops.needs_angular_velocity,
+                # rotation coordinates' drift reads the frame's angular velocity
+                angular_velocity=self.loops.needs_angular_velocity or self.task.needs_rotation,
                 linear_velocity=self.loops.needs_linear_velocity)
         return self._sampler
 

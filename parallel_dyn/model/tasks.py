@@ -1,18 +1,28 @@
 """Task coordinates of the end-effector frame.
 
-Coordinates are components of the frame's world pose: ``x, y, z`` are its origin
-[m]; ``rx, ry, rz`` are the components of the rotation vector ``r = log3(R)`` [rad]
-(for a rotation about one fixed axis, as in planar mechanisms, the rotation angle).
-Velocities and accelerations are the world-aligned linear and angular velocity
-and acceleration components: ``vrz`` is the angular rate about z [rad/s], which is
-the derivative of ``rz`` only for rotations about a fixed axis.
+Coordinates are functions of q with exact derivatives: ``x, y, z`` are the frame's
+origin in world axes [m]; ``rx, ry, rz`` are the roll, pitch and yaw of its orientation
+R relative to a reference orientation R_ref (default: the world axes) [rad]::
 
-Position solvers therefore do not subtract rotation vectors: the task *error*
-of a configuration against a target ``r*`` is, for the rotation rows, the world
-orientation error ``log3(R exp3(r*)^T)`` (unlisted rotation components of r*
-taken as zero), whose derivative at the target is exactly the angular velocity,
-i.e. the rows of :meth:`TaskMap.jacobian`. Newton on this error converges
-quadratically for any orientation.
+    R_ref^T R = Rz(rz) Ry(ry) Rx(rx)          (URDF's convention, Pinocchio's rpy)
+
+(:mod:`parallel_dyn.model.rotation_coordinates`). Velocities and accelerations are
+their time derivatives: ``vrz`` is d(rz)/dt [rad/s], ``arz`` its derivative; the task
+Jacobian is the derivative of the coordinates (for the rotation rows
+``E(rpy)^-1 R_ref^T J_angular``, E Pinocchio's roll-pitch-yaw Jacobian) and the drift
+``J_task_dot v`` is exact. So any subset of the six coordinates can be solved for at
+position, velocity and acceleration level: the task error is the coordinates minus the
+target (roll and yaw wrapped to (-pi, pi]), zero exactly at the configuration's own
+coordinates, and its derivative is the task Jacobian everywhere.
+
+For a rotation about one fixed axis (planar mechanisms) the coordinate of that axis is
+the rotation angle and its rate the angular velocity, as before. Singularity: pitch
+``ry = +-pi/2`` relative to R_ref (gimbal lock); there the solvers raise
+:class:`~parallel_dyn.errors.TaskSingularityError`, which names the frame and the way
+out (a reference orientation, ``end_effector.reference`` in robot.yaml, that keeps the
+motion away from it). Imported robots whose task is chosen by the importer take the
+frame's orientation at the assembled working mode as R_ref, so their rotation
+coordinates start at zero, 90 degrees from the singularity.
 
 Task types: :class:`TaskMap` (coordinates of one frame) and :class:`MultiFrameTask`
 (coordinates of several frames, e.g. both feet of a biped).
@@ -22,84 +32,131 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from .frames import FrameBatch, log3_batch
+from .frames import FrameBatch
+from .rotation_coordinates import (inverse_rpy_jacobian, rpy_from_matrix,
+                                   rpy_jacobian_derivative, wrap_angle)
 
 TASK_COORDINATES = ("x", "y", "z", "rx", "ry", "rz")
+#: Rotation coordinates whose values wrap around (roll and yaw; pitch is in [-pi/2, pi/2]).
+PERIODIC_COORDINATES = ("rx", "rz")
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+def reference_rotation(rpy) -> np.ndarray:
+    """R_ref of roll, pitch, yaw [rad] (``Rz(yaw) Ry(pitch) Rx(roll)``), shape (3, 3)."""
+    return pin.rpy.rpyToMatrix(np.asarray(rpy, float).reshape(3))
 
 
 class TaskMap:
     """Maps a configuration to the chosen task coordinates of one frame.
 
+    Args:
+        frame: frame name; frame_id: Pinocchio id; coordinates: names (of
+        ``TASK_COORDINATES``); reference: R_ref, the orientation the rotation
+        coordinates are measured from, shape (3, 3) (default: the world axes).
     Attributes:
-        frame: frame name; frame_id: Pinocchio id; coordinates: names, shape (n_task,);
-        rows: indices in the 6-vector (linear, angular) of each coordinate.
+        rows: indices in the 6-vector (linear, angular) of each coordinate;
+        reference: R_ref, shape (3, 3).
     """
 
-    def __init__(self, frame: str, frame_id: int, coordinates: list[str]):
+    def __init__(self, frame: str, frame_id: int, coordinates: list[str],
+                 reference: np.ndarray | None = None):
         self.frame = frame
         self.frame_id = frame_id
         self.coordinates = list(coordinates)
         self.rows = np.array([TASK_COORDINATES.index(c) for c in self.coordinates])
         self.size = len(self.coordinates)
         self._has_rot = bool(np.any(self.rows >= 3))
+        self.reference = np.eye(3) if reference is None else np.array(reference, float)
+        self._periodic = np.array([c in PERIODIC_COORDINATES for c in self.coordinates], bool)
 
     @property
     def needs_rotation(self) -> bool:
-        """Whether any coordinate is a rotation."""
+        """Whether any coordinate is a rotation (the frame's rotation and, for the drift,
+        its angular velocity are then read)."""
         return self._has_rot
 
+    # -- vectorised mathematics --------------------------------------------------------
+    def _rpy(self, fb: FrameBatch) -> np.ndarray:
+        """Roll, pitch, yaw of R_ref^T R, shape (n, 3)."""
+        return rpy_from_matrix(np.einsum("ji,njk->nik", self.reference, fb.col("R", self.frame_id)))
+
     def value_batch(self, fb: FrameBatch) -> np.ndarray:
-        """Task coordinates, shape (n, n_task)."""
+        """Task coordinates, shape (n, n_task) [m, rad]."""
         p = fb.col("p", self.frame_id)
-        rot = log3_batch(fb.col("R", self.frame_id)) if self._has_rot else np.zeros_like(p)
+        rot = self._rpy(fb) if self._has_rot else np.zeros_like(p)
         return np.concatenate([p, rot], axis=1)[:, self.rows]
 
     def error_batch(self, fb: FrameBatch, target: np.ndarray) -> np.ndarray:
-        """Task error against targets, shape (n, n_task) -> (n, n_task) [m, rad].
-
-        Translation rows: position minus target. Rotation rows: components of the
-        world orientation error log3(R exp3(r*)^T) (see the module docstring).
-        """
-        target = np.asarray(target, float)
-        p = fb.col("p", self.frame_id)
-        err = np.zeros((len(p), 6))
-        err[:, :3] = p
-        lin = self.rows < 3
-        if self._has_rot:
-            r_star = np.zeros((len(p), 3))
-            rot = ~lin
-            r_star[:, self.rows[rot] - 3] = target[:, rot]
-            R = fb.col("R", self.frame_id)
-            E = np.array([Rk @ pin.exp3(rk).T for Rk, rk in zip(R, r_star)]).reshape(len(p), 3, 3)
-            err[:, 3:] = log3_batch(E)
-        out = err[:, self.rows]
-        out[:, lin] -= target[:, lin]
-        return out
+        """Task error against targets, shape (n, n_task) -> (n, n_task) [m, rad]: the
+        coordinates minus the targets, roll and yaw wrapped to (-pi, pi]."""
+        err = self.value_batch(fb) - np.asarray(target, float)
+        if self._periodic.any():
+            err[:, self._periodic] = wrap_angle(err[:, self._periodic])
+        return err
 
     def jacobian_batch(self, fb: FrameBatch) -> np.ndarray:
-        """J_task, shape (n, n_task, nv): d(error)/dq at zero error (angular velocity rows)."""
-        return fb.col("J", self.frame_id)[:, self.rows]
+        """J_task = d(coordinates)/dq, shape (n, n_task, nv).
+
+        Raises:
+            TaskSingularityError: a sample is at gimbal lock (pitch +-pi/2 from R_ref).
+        """
+        J = fb.col("J", self.frame_id)
+        if not self._has_rot:
+            return J[:, self.rows]
+        Ei = inverse_rpy_jacobian(self._rpy(fb), frame=self.frame)
+        rot = np.einsum("nij,kj,nkv->niv", Ei, self.reference, J[:, 3:])
+        return np.concatenate([J[:, :3], rot], axis=1)[:, self.rows]
 
     def drift_batch(self, fb: FrameBatch) -> np.ndarray:
-        """J_task_dot v, shape (n, n_task)."""
-        return fb.col("acc", self.frame_id)[:, self.rows]
+        """J_task_dot v, shape (n, n_task): the coordinates' acceleration at a = 0.
+
+        Rotation rows: ``E^-1 (R_ref^T omega_dot - E_dot rpy_dot)`` with
+        ``rpy_dot = E^-1 R_ref^T omega`` (needs the frame's angular velocity, fb.w).
+        """
+        acc = fb.col("acc", self.frame_id)
+        if not self._has_rot:
+            return acc[:, self.rows]
+        rpy = self._rpy(fb)
+        Ei = inverse_rpy_jacobian(rpy, frame=self.frame)
+        Rt = self.reference.T
+        rd = np.einsum("nij,jk,nk->ni", Ei, Rt, fb.col("w", self.frame_id))
+        Ed = rpy_jacobian_derivative(rpy, rd)
+        rot = np.einsum("nij,nj->ni", Ei, acc[:, 3:] @ self.reference
+                        - np.einsum("nij,nj->ni", Ed, rd))
+        return np.concatenate([acc[:, :3], rot], axis=1)[:, self.rows]
+
+    # -- one configuration, read from pin.Data -----------------------------------------
+    def _batch(self, model, data: pin.Data, *, jacobian=False, drift=False) -> FrameBatch:
+        """A one-sample FrameBatch of this frame from data (placements read as they are)."""
+        M = data.oMf[self.frame_id]
+        fb = FrameBatch({self.frame_id: 0}, p=M.translation.reshape(1, 1, 3).copy(),
+                        R=M.rotation.reshape(1, 1, 3, 3).copy())
+        if jacobian:
+            fb.J = pin.getFrameJacobian(model, data, self.frame_id, LWA)[None, None]
+        if drift:
+            fb.acc = pin.getFrameClassicalAcceleration(model, data, self.frame_id,
+                                                       LWA).vector.reshape(1, 1, 6)
+            fb.w = pin.getFrameVelocity(model, data, self.frame_id,
+                                        LWA).angular.reshape(1, 1, 3).copy()
+        return fb
 
     def value(self, data: pin.Data) -> np.ndarray:
         """Task coordinates, shape (n_task,); needs frame placements."""
-        M = data.oMf[self.frame_id]
-        pose = np.concatenate([M.translation, pin.log3(M.rotation)]) if self._has_rot \
-            else np.concatenate([M.translation, np.zeros(3)])
-        return pose[self.rows]
+        return self.value_batch(self._batch(None, data))[0]
 
     def jacobian(self, model: pin.Model, data: pin.Data) -> np.ndarray:
-        """J_task, shape (n_task, nv); needs computeJointJacobians."""
-        return pin.getFrameJacobian(model, data, self.frame_id, LWA)[self.rows]
+        """J_task, shape (n_task, nv); needs computeJointJacobians and frame placements."""
+        if not self._has_rot:
+            return pin.getFrameJacobian(model, data, self.frame_id, LWA)[self.rows]
+        return self.jacobian_batch(self._batch(model, data, jacobian=True))[0]
 
     def drift(self, model: pin.Model, data: pin.Data) -> np.ndarray:
-        """J_task_dot v, shape (n_task,); needs forwardKinematics(q, v, 0)."""
-        acc = pin.getFrameClassicalAcceleration(model, data, self.frame_id, LWA)
-        return acc.vector[self.rows]
+        """J_task_dot v, shape (n_task,); needs forwardKinematics(q, v, 0) and placements."""
+        if not self._has_rot:
+            acc = pin.getFrameClassicalAcceleration(model, data, self.frame_id, LWA)
+            return acc.vector[self.rows]
+        return self.drift_batch(self._batch(model, data, drift=True))[0]
 
 
 class MultiFrameTask(TaskMap):
@@ -110,15 +167,17 @@ class MultiFrameTask(TaskMap):
 
     Args:
         parts: [(frame name, frame id, [coordinates])], at least one.
+        references: R_ref of each part, shape (3, 3) each (default: the world axes).
     Attributes:
         frame_ids: the frames' ids, in the order of ``parts``.
     """
 
-    def __init__(self, parts):
+    def __init__(self, parts, references=None):
         self.parts = [(n, int(i), list(c)) for n, i, c in parts]
+        refs = list(references) if references is not None else [None] * len(self.parts)
         name, fid, coords = self.parts[0]
-        super().__init__(name, fid, coords)
-        self.maps = [TaskMap(n, i, c) for n, i, c in self.parts]
+        super().__init__(name, fid, coords, refs[0])
+        self.maps = [TaskMap(n, i, c, r) for (n, i, c), r in zip(self.parts, refs)]
         self.coordinates = [f"{n}.{c}" for n, _, cs in self.parts for c in cs]
         self.size = len(self.coordinates)
         self._has_rot = any(m.needs_rotation for m in self.maps)

@@ -174,15 +174,12 @@ class MujocoSimulator:
 
     def end_effector(self) -> np.ndarray:
         """Task coordinates of the end effector from MuJoCo's site, shape (n_task,)."""
+        from ..model.frames import FrameBatch
         d = self.data
-        p = d.site_xpos[self.ee_site]
-        task = self.robot.task
-        if np.any(task.rows >= 3):
-            R = d.site_xmat[self.ee_site].reshape(3, 3)
-            pose = np.concatenate([p, pin.log3(R)])
-        else:
-            pose = np.concatenate([p, np.zeros(3)])
-        return pose[task.rows]
+        task = self.robot.task  # its own coordinates (roll-pitch-yaw about its reference)
+        fb = FrameBatch({task.frame_id: 0}, p=np.array(d.site_xpos[self.ee_site]).reshape(1, 1, 3),
+                        R=np.array(d.site_xmat[self.ee_site]).reshape(1, 1, 3, 3))
+        return task.value_batch(fb)[0]
 
     def constraint_violation(self) -> float:
         """MuJoCo's own largest equality-constraint violation |efc_pos| [m, rad]."""

@@ -4,7 +4,7 @@ Owns: :class:`~parallel_dyn.trajectories.base.TaskTrajectory` (t, x, x_dot, x_dd
 in SI units), the paper's reference spiral and trajectory CSV files (``base``,
 ``files``), the registry of trajectory builders (``registry``, ``spec`` for the
 ``NAME:KEY=VALUE`` syntax) and the built-in builders (``builders``, with ``shapes``,
-``timing``, ``rotations``, ``context``). Robot-dependent parts (reach, joint-space
+``timing``, ``context``). Robot-dependent parts (reach, joint-space
 motions) live one layer up, in ``kinematics``.
 
 May import: the foundation and ``model``.

@@ -18,9 +18,8 @@ import numpy as np
 from ..errors import TrajectoryError
 from . import shapes
 from .base import TaskTrajectory, reference_spiral
-from .context import BuildContext, coordinate_parts, is_rotation
+from .context import BuildContext, is_rotation
 from .registry import register
-from .rotations import left_perturbation
 from .timing import sample_times, there_and_back
 
 #: Default fraction of the reach when no absolute size is given.
@@ -91,38 +90,20 @@ def amplitudes(ctx: BuildContext, coords: list[str], absolute, size: float | Non
 def task_figure(ctx: BuildContext, t: np.ndarray, coords: list[str], y, y_dot, y_ddot) -> TaskTrajectory:
     """Place offsets (shapes (n, k), in ``coords``) around home as a TaskTrajectory.
 
-    Position coordinates add their offsets; rotation coordinates of one frame move
-    together as ``R = exp3(y) R0`` (see :mod:`parallel_dyn.trajectories.rotations`),
-    so their velocities are the angular velocity the task convention expects.
+    Every coordinate, position or rotation, adds its offset: task coordinates are true
+    coordinates (rotations: roll, pitch, yaw, see :mod:`parallel_dyn.model.tasks`), whose
+    velocities and accelerations are their time derivatives.
     """
     names = list(ctx.coordinates)
     n, nt = len(t), len(names)
-    home = np.asarray(ctx.home, float)
-    x = np.repeat(home[None], n, axis=0)
+    x = np.repeat(np.asarray(ctx.home, float)[None], n, axis=0)
     xd = np.zeros((n, nt))
     xdd = np.zeros((n, nt))
-    groups: dict[str, list[int]] = {}
     for j, c in enumerate(coords):
         i = names.index(c)
-        if is_rotation(c):
-            groups.setdefault(coordinate_parts(c)[0], []).append(j)
-        else:
-            x[:, i] += y[:, j]
-            xd[:, i] = y_dot[:, j]
-            xdd[:, i] = y_ddot[:, j]
-    for prefix, moving in groups.items():
-        axis = {f"{prefix}.r{a}" if prefix else f"r{a}": k for k, a in enumerate("xyz")}
-        listed = {k: names.index(c) for c, k in axis.items() if c in names}
-        r0 = np.zeros(3)
-        for k, i in listed.items():
-            r0[k] = home[i]
-        Y, Yd, Ydd = (np.zeros((n, 3)) for _ in range(3))
-        for j in moving:
-            k = axis[coords[j]]
-            Y[:, k], Yd[:, k], Ydd[:, k] = y[:, j], y_dot[:, j], y_ddot[:, j]
-        r, w, al = left_perturbation(r0, Y, Yd, Ydd)
-        for k, i in listed.items():
-            x[:, i], xd[:, i], xdd[:, i] = r[:, k], w[:, k], al[:, k]
+        x[:, i] += y[:, j]
+        xd[:, i] = y_dot[:, j]
+        xdd[:, i] = y_ddot[:, j]
     return TaskTrajectory(t, x, xd, xdd, tuple(names))
 
 

@@ -1,8 +1,8 @@
 """Trajectory CSV files with or without derivatives, checked against their positions.
 
 A file holds ``t`` [s] and, per task coordinate ``c``, the column ``c`` [m or rad],
-optionally with ``vc`` and ``ac`` (velocity and acceleration: world angular rates for
-rotation coordinates, as everywhere in parallel_dyn):
+optionally with ``vc`` and ``ac`` (its velocity and acceleration: the time derivatives
+of the coordinate, rotation coordinates included, as everywhere in parallel_dyn):
 
 - positions only: an interpolating spline (degree 5 by default, SciPy's
   ``make_interp_spline``) gives the velocities and accelerations;
@@ -25,7 +25,6 @@ import numpy as np
 from ..errors import TrajectoryError
 from ..fileio import read_time_table
 from .base import TaskTrajectory, header_coordinates
-from .rotations import vector_rates_to_angular
 
 #: Relative tolerance of the derivative check (of each column's largest magnitude) [-].
 RTOL = 1e-3
@@ -67,7 +66,6 @@ def spline_trajectory(t: np.ndarray, x: np.ndarray, coordinates, *, degree: int 
         raise TrajectoryError(f"a degree-{degree} spline needs at least {need} samples, the "
                               f"trajectory has {len(t)}")
     xd, xdd = _spline_derivatives(t, x, degree, rest)
-    xd, xdd = vector_rates_to_angular(coordinates, x, xd, xdd)
     return TaskTrajectory(t, x, xd, xdd, tuple(coordinates))
 
 
@@ -114,18 +112,15 @@ def derivative_mismatch(t: np.ndarray, y: np.ndarray, dy: np.ndarray, *, rtol: f
 def check_derivatives(path, traj: TaskTrajectory, *, rtol: float = RTOL) -> None:
     """Raise TrajectoryError at the first sample where v or a contradicts the positions.
 
-    Velocities are compared with the spline derivative of the positions (as angular
-    rates for rotation coordinates, see
-    :func:`~parallel_dyn.trajectories.rotations.vector_rates_to_angular`), and
-    accelerations with the spline derivative of the velocities.
+    Velocities are compared with the spline derivative of the positions, and
+    accelerations with the spline derivative of the velocities (rotation coordinates
+    too: their rates are their time derivatives).
     """
     t, coords = traj.t, list(traj.coordinates)
     if len(t) < 6:
         raise TrajectoryError(f"trajectory {path}: {len(t)} samples are too few to check its "
                               f"derivatives (at least 6); {TRUST_HINT}")
-    def convert(y, d1, d2):
-        return vector_rates_to_angular(coords, y, d1, d2)
-    for what, of, y, dy, conv in (("velocities", "positions", traj.x, traj.x_dot, convert),
+    for what, of, y, dy, conv in (("velocities", "positions", traj.x, traj.x_dot, None),
                                   ("accelerations", "velocities", traj.x_dot, traj.x_ddot, None)):
         bad, ref, tol, coarse = derivative_mismatch(t, y, dy, rtol=rtol, convert=conv)
         if coarse is not None:

@@ -23,8 +23,9 @@ universal (U) - prismatic (P, actuated) - spherical (S):
 
 The platform is a free body (a floating joint in the tree): its pose is imposed by the
 legs only. Rows 3 n; tree velocities 3 n + 6; mobility 6, the platform pose
-``x, y, z, rx, ry, rz`` (position [m], rotation vector of the platform's world
-orientation [rad]) as the task. A U-P-S leg has exactly six degrees of freedom, so
+``x, y, z, rx, ry, rz`` (position [m]; roll, pitch, yaw of the platform's world
+orientation [rad], ``R = Rz(rz) Ry(ry) Rx(rx)``: see :mod:`parallel_dyn.model.tasks`) as
+the task. A U-P-S leg has exactly six degrees of freedom, so
 there is no idle spin (unlike an S-P-S leg, whose spin about its own axis nothing
 drives).
 
@@ -124,25 +125,25 @@ def platform_points(p: StewartParameters) -> np.ndarray:
     return np.array(out)
 
 
-def rotation_matrix(r) -> np.ndarray:
-    """Rodrigues' formula: the rotation of rotation vector r [rad], shape (3,) -> (3, 3)."""
-    r = np.asarray(r, float)
-    th = float(np.linalg.norm(r))
-    if th < 1e-300:
-        return np.eye(3)
-    k = r / th
-    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-    return np.eye(3) + math.sin(th) * K + (1.0 - math.cos(th)) * (K @ K)
+def rpy_matrix(rpy) -> np.ndarray:
+    """The rotation ``Rz(yaw) Ry(pitch) Rx(roll)`` of (roll, pitch, yaw) [rad], shape (3, 3)."""
+    r, p, y = (float(a) for a in rpy)
+    cr, sr, cp, sp, cy, sy = (math.cos(r), math.sin(r), math.cos(p), math.sin(p),
+                              math.cos(y), math.sin(y))
+    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+                     [-sp, cp * sr, cp * cr]])
 
 
 def leg_vectors(p: StewartParameters, pose) -> np.ndarray:
     """Vectors from each base joint to its platform joint, world axes [m], shape (n, 3).
 
     Args:
-        pose: (x, y, z [m], rx, ry, rz [rad]), the rotation as a rotation vector.
+        pose: (x, y, z [m], rx, ry, rz [rad]), the rotation as roll, pitch, yaw (the
+            task coordinates: ``R = Rz(rz) Ry(ry) Rx(rx)``).
     """
     pose = np.asarray(pose, float)
-    R = rotation_matrix(pose[3:])
+    R = rpy_matrix(pose[3:])
     return pose[:3] + platform_points(p) @ R.T - base_points(p)
 
 
@@ -193,8 +194,7 @@ def stewart_configuration(p: StewartParameters, pose) -> dict:
         cfg[f"U{i}a"] = math.atan2(-u[1], u[2])
         cfg[f"U{i}b"] = math.asin(max(-1.0, min(1.0, u[0])))
         cfg[f"P{i}"] = L
-    cfg["platform_joint"] = [float(c) for c in pose[:3]] + _quaternion_xyzw(
-        rotation_matrix(pose[3:]))
+    cfg["platform_joint"] = [float(c) for c in pose[:3]] + _quaternion_xyzw(rpy_matrix(pose[3:]))
     return cfg
 
 
