@@ -13,6 +13,7 @@ from parallel_dyn.kinematics.solvers import update_kinematics, update_motion
 from parallel_dyn.model.closures import (CLOSURE_TYPES, ClosureFrames, LoopConstraints,
                                          closure_type, make_closure)
 from parallel_dyn.model.frames import FrameSampler
+from parallel_dyn.model.closures.equalities import Connect, Weld
 
 RNG = np.random.default_rng(7)
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -273,8 +274,9 @@ def test_from_spec_defaults():
 
 
 def test_capabilities_not_names():
-    """What the engines ask: the point-like types may become a 3-D point, every type but
-    subspace has MuJoCo equalities, and the frame batch needs follow the type."""
+    """What the engines ask: the point-like types may become a 3-D point, every type has
+    MuJoCo equalities (subspace: its full point or weld, a revolute cut two connects),
+    and the frame batch needs follow the type."""
     as_point = {k for k, cls in CLOSURE_TYPES.items() if cls.as_point}
     assert as_point == {"point", "planar_point"}
     model, _, _, c = closed_pair("prismatic")
@@ -284,4 +286,9 @@ def test_capabilities_not_names():
         assert c.mujoco_equalities(lever=0.1)
     sub = make_closure("subspace", model, name="S", frame_a="fa", frame_b="fb",
                        basis=np.eye(3), parent_kind="point")
-    assert sub.mujoco_equalities(lever=0.1) is None and sub.mujoco_note
+    assert sub.mujoco_equalities(lever=0.1) == [Connect()]
+    weld = make_closure("subspace", model, name="W", frame_a="fa", frame_b="fb",
+                        basis=np.eye(6)[:, :5], parent_kind="frame")
+    assert weld.mujoco_equalities(lever=0.1) == [Weld()]
+    weld.free_axis = np.array([0.0, 0.0, 1.0])
+    assert weld.mujoco_equalities(lever=0.1) == [Connect(), Connect((0, 0, 0.1), (0, 0, 0.1))]

@@ -85,12 +85,17 @@ def test_export_refuses_what_it_cannot_represent(tmp_path):
     robot.loops = LoopConstraints([dataclasses.replace(c, normal=np.array([1.0, 0.0, 0.0]))])
     with pytest.raises(ExportError, match="planar_point closure 'C'"):
         export_mjcf(robot)
-    # a closure type with no MuJoCo equivalent says why (the closure's own reason)
-    robot.loops = LoopConstraints([make_closure("subspace", robot.model, name="S",
-                                                frame_a=c.frame_a, frame_b=c.frame_b,
-                                                basis=np.eye(3)[:, :2], parent_kind="point")])
-    with pytest.raises(ExportError, match="closure 'S' of type subspace: MuJoCo cannot express"):
-        export_mjcf(robot)
+    # a subspace closure goes out as its full point only where the rows it drops hold:
+    # dropping z (the plane's normal) is fine, dropping y (the tree moves it) is not
+    for rows, ok in (([0, 1], True), ([0, 2], False)):
+        robot.loops = LoopConstraints([make_closure("subspace", robot.model, name="S",
+                                                    frame_a=c.frame_a, frame_b=c.frame_b,
+                                                    basis=np.eye(3)[:, rows], parent_kind="point")])
+        if ok:
+            export_mjcf(robot)
+            continue
+        with pytest.raises(ExportError, match="subspace closure 'S': the rows it drops"):
+            export_mjcf(robot)
 
 
 def test_exported_file_loads_in_mujoco(tmp_path):

@@ -580,9 +580,11 @@ def reduce_mechanism(model: pin.Model, cuts: list[Cut], actuated: tuple[str, ...
             raise RobotDescriptionError(source, [f"loop '{c.name}' constrains nothing: its "
                                                  "frames cannot move relative to each other"])
         ranks[c.name] = int(E.shape[1])
+        axis = free_axes.get(c.name)
         closures.append(SubspaceClosure(c.name, "subspace", c.frame_a, c.frame_b,
                                         full.frame_a_id, full.frame_b_id, full.joint_a,
-                                        full.joint_b, basis=E, parent_kind=c.kind))
+                                        full.joint_b, basis=E, parent_kind=c.kind,
+                                        free_axis=None if axis is None else np.asarray(axis, float)))
     residual = float(np.linalg.norm(np.concatenate(errs)))
     return Reduction(model, q, closures, ranks, locked, levers, residual, report)
 

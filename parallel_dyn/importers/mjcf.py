@@ -64,7 +64,8 @@ def read_mjcf_facts(tree: etree._ElementTree, source: str) -> tuple[dict, list[s
 
     Returns:
         ({'gravity': (3,), 'actuated': [joint], 'equalities': [(tag, name, active)],
-          'top_bodies': int, 'key_qpos': array or None, 'joints': [name]}, problems)
+          'top_bodies': int, 'key_qpos': array or None, 'joints': [name],
+          'composite': {Pinocchio's composite joint name: [the body's joints]}}, problems)
     """
     root = tree.getroot()
     problems: list[str] = []
@@ -107,12 +108,19 @@ def read_mjcf_facts(tree: etree._ElementTree, source: str) -> tuple[dict, list[s
             equalities.append((e.tag, name, e.get("active", "true") != "false"))
     wb = root.find("worldbody")
     top = [b for b in wb if isinstance(b.tag, str) and b.tag == "body"] if wb is not None else []
+    # bodies with several joints: Pinocchio reads them as one composite joint
+    composite = {}
+    for b in root.iter("body"):
+        js = [j.get("name") for j in b if isinstance(j.tag, str) and j.tag == "joint"]
+        if len(js) > 1:
+            composite[f"Composite_{js[0]}"] = js
     key = root.find("keyframe/key")
     key_qpos = None
     if key is not None and key.get("qpos") is not None:
         key_qpos = np.array([float(x) for x in key.get("qpos").split()])
     return {"gravity": g, "actuated": actuated, "equalities": equalities,
-            "top_bodies": len(top), "key_qpos": key_qpos, "joints": joints}, problems
+            "top_bodies": len(top), "key_qpos": key_qpos, "joints": joints,
+            "composite": composite}, problems
 
 
 def _wrapped_copy(tree: etree._ElementTree, path: Path) -> Path:
@@ -124,6 +132,9 @@ def _wrapped_copy(tree: etree._ElementTree, path: Path) -> Path:
     wb = root.find("worldbody")
     bodies = [b for b in wb if isinstance(b.tag, str) and b.tag == "body"]
     wrapper = etree.SubElement(wb, "body", name="__parallel_dyn_root__")
+    # an explicit (empty) inertia: with inertiafromgeom="false", or without geoms,
+    # neither Pinocchio nor MuJoCo can derive one for this fixed body
+    etree.SubElement(wrapper, "inertial", pos="0 0 0", mass="0", diaginertia="0 0 0")
     for b in bodies:
         wb.remove(b)
         wrapper.append(b)
@@ -136,14 +147,17 @@ def _wrapped_copy(tree: etree._ElementTree, path: Path) -> Path:
     return Path(tmp)
 
 
-def _build(path: Path):
+def _build(path: Path, shown: Path):
+    """Pinocchio's model and constraints of the file at ``path``; errors name ``shown``
+    (the user's file, not a temporary copy)."""
     err = io.StringIO()
     try:
         with redirect_stderr(err):
             return pin.buildModelAndConstraintsFromMJCF(str(path))
     except (ValueError, RuntimeError) as exc:
-        raise RobotDescriptionError(str(path), [f"Pinocchio cannot build the MJCF model: {exc} "
-                                                f"{err.getvalue().strip()}"]) from None
+        text = f"{exc} {err.getvalue().strip()}".replace(str(path), str(shown))
+        raise RobotDescriptionError(str(shown), [f"Pinocchio cannot build the MJCF model: "
+                                                 f"{text}"]) from None
 
 
 def inertias_from_mujoco(model: pin.Model, path: Path) -> list[str]:
@@ -220,12 +234,21 @@ def load_mjcf(path: str | Path, spec: dict | None = None) -> ParallelRobot:
     notes: dict = {"wrapped_top_bodies": facts["top_bodies"] > 1}
     build_path = _wrapped_copy(tree, path) if facts["top_bodies"] > 1 else path
     try:
-        model, points, frames = _build(build_path)
-        notes["inertia_corrected"] = inertias_from_mujoco(model, build_path)
+        model, points, frames = _build(build_path, path)
+        try:
+            # MuJoCo reads the user's file (a free joint must stay a top-level body)
+            notes["inertia_corrected"] = inertias_from_mujoco(model, path)
+        except ValueError as exc:
+            raise RobotDescriptionError(str(path), [f"MuJoCo cannot compile the model: {exc}"]) \
+                from None
     finally:
         if build_path != path:
             build_path.unlink(missing_ok=True)
     model.gravity = pin.Motion(facts["gravity"], np.zeros(3))
+    # a body with several MuJoCo joints is one Pinocchio composite joint, named after the
+    # first: its coordinates are those of the MuJoCo joints, in order
+    notes["composite_joints"] = {k: v for k, v in facts["composite"].items()
+                                 if model.existJointName(k)}
     if importlib.util.find_spec("mujoco") is None:
         warnings.warn(f"{path}: mujoco is not installed, so inertia derived from geometry "
                       "is not checked (pip install mujoco)", ModelWarning, stacklevel=2)

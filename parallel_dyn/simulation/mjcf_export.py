@@ -9,7 +9,9 @@ sees exactly the inertias and placements our dynamics use:
   fullinertia>``;
 - revolute (any axis), continuous (unbounded revolute) and prismatic (any axis)
   joints become ``hinge``/``slide`` joints with the axis of the Pinocchio motion
-  subspace, a free flyer hanging from the world (the delta's platform) a
+  subspace, spherical joints ``ball`` joints (quaternion (w, x, y, z) in MuJoCo,
+  (x, y, z, w) in Pinocchio; both velocities are the child body's angular velocity in
+  its own axes), a free flyer hanging from the world (the delta's platform) a
   ``freejoint``; other joint types raise :class:`ExportError`. MuJoCo's free-joint
   velocity is (linear in world axes, angular in body axes), Pinocchio's is both in
   body axes: :mod:`parallel_dyn.simulation.mujoco_engine` maps between them;
@@ -44,7 +46,10 @@ sees exactly the inertias and placements our dynamics use:
                   the axis, ``weld``-ed to frame B; it takes half of body b's inertia
                   (in frame B), so the welded pair has body b's, and adds one MuJoCo
                   degree of freedom (:attr:`MjcfModel.auxiliary`)
-  subspace        not exported (:attr:`~parallel_dyn.model.closures.base.LoopClosure.mujoco_note`)
+  subspace        the full ``connect`` (of a point) or ``weld`` (of a frame), whose
+                  dropped rows the export checks to hold at the start configuration;
+                  a revolute cut (rotation about ``free_axis`` left free) two
+                  ``connect``s on the axis
   ==============  =====================================================================
 
 - a ``motor`` (gear 1, unlimited) on every actuated joint, in the order of the
@@ -130,6 +135,8 @@ def _classify(model: pin.Model, j: int) -> tuple[str | None, np.ndarray, str]:
     jm = model.joints[j]
     if jm.shortname() == "JointModelFreeFlyer":
         return "free", np.zeros(3), ""
+    if jm.shortname() == "JointModelSpherical":
+        return "ball", np.zeros(3), ""
     if jm.nv != 1 or jm.nq not in (1, 2):
         return None, np.zeros(3), f"{jm.shortname()} (nq={jm.nq}, nv={jm.nv})"
     jd = jm.createData()
@@ -178,7 +185,7 @@ def export_mjcf(robot: ParallelRobot, *, actuation: str | None = None,
         kind, axis, why = _classify(model, j)
         if kind is None:
             problems.append(f"joint '{model.names[j]}' has an unsupported type {why}; "
-                            "supported: revolute, continuous, prismatic (one dof), free flyer")
+                            "supported: revolute, continuous, prismatic (one dof), spherical, free flyer")
         elif kind == "free" and model.parents[j] != 0:
             problems.append(f"free-flyer joint '{model.names[j]}' does not hang from the world; "
                             "MuJoCo's free joints must")
@@ -191,7 +198,8 @@ def export_mjcf(robot: ParallelRobot, *, actuation: str | None = None,
     site_frames = []
     for c in robot.loops.closures:
         site_frames += [c.frame_a, c.frame_b]
-    site_frames.append(robot.task.frame)
+    task_ids = list(getattr(robot.task, "frame_ids", [robot.task.frame_id]))
+    site_frames += [model.frames[f].name for f in task_ids]  # every task frame (e.g. two feet)
     site_frames = list(dict.fromkeys(site_frames))
     frames_on: dict[int, list[int]] = {}
     for name in site_frames:
@@ -261,6 +269,9 @@ def export_mjcf(robot: ParallelRobot, *, actuation: str | None = None,
         kind, axis = kinds[j]
         if kind == "free":
             lines.append(f'{indent}  <freejoint name={quoteattr(model.names[j])}/>')
+        elif kind == "ball":
+            lines.append(f'{indent}  <joint name={quoteattr(model.names[j])} type="ball" '
+                         'pos="0 0 0"/>')
         else:
             mj_type = "hinge" if kind == "continuous" else kind
             lines.append(f'{indent}  <joint name={quoteattr(model.names[j])} type="{mj_type}" '

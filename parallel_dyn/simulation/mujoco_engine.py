@@ -69,7 +69,11 @@ class MujocoSimulator:
         m = self.model
         joints = self.exported.joints
         jid = {j.name: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j.name) for j in joints}
-        one = [j for j in joints if j.kind != "free"]
+        one = [j for j in joints if j.kind not in ("free", "ball")]
+        #: ball joints: (idx_q, idx_v, qposadr, dofadr); quaternions (x, y, z, w) in
+        #: Pinocchio, (w, x, y, z) in MuJoCo; the same local angular velocity in both
+        self.balls = [(j.idx_q, j.idx_v, int(m.jnt_qposadr[jid[j.name]]),
+                       int(m.jnt_dofadr[jid[j.name]])) for j in joints if j.kind == "ball"]
         self.qposadr = np.array([m.jnt_qposadr[jid[j.name]] for j in one], dtype=int)
         self.dofadr = np.array([m.jnt_dofadr[jid[j.name]] for j in one], dtype=int)
         self.idx_q = np.array([j.idx_q for j in one], dtype=int)
@@ -81,6 +85,11 @@ class MujocoSimulator:
                       int(m.jnt_dofadr[jid[j.name]]), model.jointPlacements[model.getJointId(j.name)])
                      for j in joints if j.kind == "free"]
         self.ee_site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, self.exported.end_effector_site)
+        #: (frame id, site id) of every task frame (a MultiFrameTask has several)
+        task_ids = list(dict.fromkeys(getattr(robot.task, "frame_ids", [robot.task.frame_id])))
+        self.task_sites = [(f, mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE,
+                                                 self.exported.sites[robot.model.frames[f].name]))
+                           for f in task_ids]
         self.eq_rows = None
         #: joints MuJoCo has and Pinocchio not: (qposadr, dofadr, closure); their values
         #: follow from the tree's state through the closure
@@ -117,6 +126,10 @@ class MujocoSimulator:
             qp[self.continuous] = np.arctan2(q[c + 1], q[c])
         d.qpos[self.qposadr] = qp
         d.qvel[self.dofadr] = v[self.idx_v]
+        for iq, iv, qa, da in self.balls:
+            x, y, z, w = q[iq:iq + 4]
+            d.qpos[qa:qa + 4] = [w, x, y, z]
+            d.qvel[da:da + 3] = v[iv:iv + 3]
         for iq, iv, qa, da, X in self.free:
             M = X * pin.XYZQUATToSE3(q[iq:iq + 7])
             c = pin.Quaternion(M.rotation).coeffs()  # (x, y, z, w)
@@ -139,6 +152,11 @@ class MujocoSimulator:
             c = self.idx_q[self.continuous]
             q[c], q[c + 1] = np.cos(qp[self.continuous]), np.sin(qp[self.continuous])
         v[self.idx_v] = d.qvel[self.dofadr]
+        for iq, iv, qa, da in self.balls:
+            w, x, y, z = d.qpos[qa:qa + 4]
+            quat = np.array([x, y, z, w])
+            q[iq:iq + 4] = quat / np.linalg.norm(quat)
+            v[iv:iv + 3] = d.qvel[da:da + 3]
         for iq, iv, qa, da, X in self.free:
             w, x, y, z = d.qpos[qa + 3:qa + 7]
             quat = pin.Quaternion(w, x, y, z)
@@ -153,7 +171,7 @@ class MujocoSimulator:
     def velocity_map(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(T, Tdot v): MuJoCo's qvel = T v and qacc = T a + Tdot v at (q, v).
 
-        T, shape (MuJoCo's nv, nv), is a permutation for one-dof joints and, for a free
+        T, shape (MuJoCo's nv, nv), is a permutation for one-dof and ball joints and, for a free
         joint, rotates the linear velocity from body to world axes; the rows of
         auxiliary joints (closures expressed with an extra body) are the rates of their
         coordinates, valid on the loops.
@@ -161,6 +179,8 @@ class MujocoSimulator:
         nv = self.robot.model.nv
         T = np.zeros((self.model.nv, nv))
         T[self.dofadr, self.idx_v] = 1.0
+        for _, iv, _, da in self.balls:
+            T[da:da + 3, iv:iv + 3] = np.eye(3)
         Tdv = np.zeros(self.model.nv)
         for _, da, _, J, g in (self._auxiliary(q, v, drift=True) if self.aux else []):
             T[da:da + len(g)] = J
@@ -176,10 +196,12 @@ class MujocoSimulator:
         """Task coordinates of the end effector from MuJoCo's site, shape (n_task,)."""
         from ..model.frames import FrameBatch
         d = self.data
-        task = self.robot.task  # its own coordinates (roll-pitch-yaw about its reference)
-        fb = FrameBatch({task.frame_id: 0}, p=np.array(d.site_xpos[self.ee_site]).reshape(1, 1, 3),
-                        R=np.array(d.site_xmat[self.ee_site]).reshape(1, 1, 3, 3))
-        return task.value_batch(fb)[0]
+        sites = [s for _, s in self.task_sites]
+        # the task's own coordinates (roll-pitch-yaw about its reference), frame by frame
+        fb = FrameBatch({f: k for k, (f, _) in enumerate(self.task_sites)},
+                        p=np.array(d.site_xpos[sites]).reshape(1, len(sites), 3),
+                        R=np.array(d.site_xmat[sites]).reshape(1, len(sites), 3, 3))
+        return self.robot.task.value_batch(fb)[0]
 
     def constraint_violation(self) -> float:
         """MuJoCo's own largest equality-constraint violation |efc_pos| [m, rad]."""

@@ -8,6 +8,13 @@ shape (6, r)); E has orthonormal columns fixed in frame A's axes.
 
 A robot.yaml may declare one too: ``{type: subspace, of: point | frame, basis: [[...],
 ...]}``, ``basis`` listing the r columns of E (3 or 6 numbers each, orthonormal).
+
+In MuJoCo (:meth:`SubspaceClosure.mujoco_equalities`) the closure is the full point
+(``connect``) or weld it keeps rows of, where the dropped rows hold identically (the
+reduction drops only rows the tree cannot change; :meth:`substitute_problems` checks
+them at the export's configuration); a weld whose rotation about ``free_axis`` was
+dropped because a revolute joint turns there (a Gepetto revolute cut) is two
+``connect``s on that axis: the revolute joint.
 """
 from __future__ import annotations
 
@@ -19,9 +26,13 @@ import pinocchio as pin
 from ..frames import FrameBatch, log3_batch
 from .base import LoopClosure
 from .constraints import LoopConstraints
+from .equalities import Connect, Weld
 
 #: Largest deviation of E^T E from the identity accepted in a robot.yaml basis [-].
 ORTHONORMAL_TOL = 1e-9
+#: Largest value and Jacobian row [m, rad, -] of a dropped row for the full point or weld
+#: to stand in for the closure in MuJoCo (the rows hold identically where the tree keeps them).
+DROPPED_ROW_TOL = 1e-9
 
 
 @dataclass
@@ -34,17 +45,18 @@ class SubspaceClosure(LoopClosure):
     ``W lam`` on body a at frame A's origin, ``W = -[R_a E_lin; R_a E_rot]``.
 
     Attributes:
-        basis: E (see above); parent_kind: 'point' or 'frame'.
+        basis: E (see above); parent_kind: 'point' or 'frame';
+        free_axis: for 'frame', the unit axis (frame A's axes) of a revolute joint at the
+            cut whose rotation the rows leave free (a Gepetto revolute cut), or None.
     """
 
     basis: np.ndarray | None = None
     parent_kind: str = "frame"
+    free_axis: np.ndarray | None = None
 
     type_name = "subspace"
     spec_keys = ("of", "basis")
     needs_rotations = True
-    mujoco_note = ("a subspace closure keeps some rows of a point or weld; MuJoCo would "
-                   "need the full point or weld, whose dropped rows are not checked to hold")
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -56,6 +68,46 @@ class SubspaceClosure(LoopClosure):
             raise ValueError(f"basis must have shape ({dim}, r >= 1), got {E.shape}")
         self.basis = E
         self.rows = E.shape[1]
+
+    # -- MuJoCo -------------------------------------------------------------------------
+    def _dropped(self) -> np.ndarray:
+        """Orthonormal directions of e the rows neither keep nor leave free, (dim, k)."""
+        keep = self.basis
+        if self.free_axis is not None:
+            u = np.zeros((6, 1))
+            u[3:, 0] = np.asarray(self.free_axis, float) / np.linalg.norm(self.free_axis)
+            keep = np.hstack([keep, u])
+        U, s, _ = np.linalg.svd(keep, full_matrices=True)
+        return U[:, int(np.sum(s > 1e-12)):]
+
+    def substitute_problems(self, model: pin.Model, data: pin.Data) -> list[str]:
+        """The full point or weld stands in only where the dropped rows hold: zero value
+        and zero Jacobian row at the configuration in ``data``."""
+        D = self._dropped()
+        if D.shape[1] == 0:
+            return []
+        fb = self.sampler.from_data(model, data, jacobians=True)
+        val = self.error_batch(fb)[0] @ D
+        row = D.T @ self.error_jacobian_batch(fb)[0]
+        if np.abs(val).max() > DROPPED_ROW_TOL or np.abs(row).max() > DROPPED_ROW_TOL:
+            return [f"subspace closure '{self.name}': the rows it drops of its "
+                    f"{'point' if self.parent_kind == 'point' else 'weld'} do not hold (value "
+                    f"{np.abs(val).max():.3e}, Jacobian row {np.abs(row).max():.3e}), so MuJoCo's "
+                    "full constraint would over-constrain the tree"]
+        return []
+
+    def mujoco_equalities(self, *, lever: float) -> list:
+        """``connect`` for a point (or a frame whose kept rows have no rotation part),
+        ``weld`` for a frame, and for a frame with a free axis u two ``connect``s: the
+        origins, and the points ``lever * u`` of both frames (u has the same components
+        in both, the relative rotation being about u)."""
+        if self.parent_kind == "point" or not np.any(np.abs(self.basis[3:]) > 1e-12):
+            return [Connect()]  # (a weld whose rotation rows all hold identically: a point)
+        if self.free_axis is None:
+            return [Weld()]
+        u = np.asarray(self.free_axis, float)
+        u = tuple(float(c) * lever for c in u / np.linalg.norm(u))
+        return [Connect(), Connect(u, u)]
 
     @classmethod
     def parse_fields(cls, spec: dict, where: str, problems: list[str]) -> dict:
