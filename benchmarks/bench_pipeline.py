@@ -26,7 +26,7 @@ def main(argv=None) -> int:
     ap.add_argument("--json", help="also write the figures to this JSON file")
     args = ap.parse_args(argv)
     rows = _suite.run("pipeline", args.output, samples=[args.samples], repeats=args.repeat)
-    from parallel_dyn.importers.native import load_robot
+    from parallel_dyn.importers import load_robot
     from parallel_dyn.kinematics.solvers import track
     from parallel_dyn.studies.bench.baseline import naive_inverse_dynamics
     from parallel_dyn.studies.bench.stages import best_of

@@ -12,7 +12,7 @@ The two files are this example's own output: a rerun replaces them (force=True).
 import sys
 from pathlib import Path
 
-from parallel_dyn.importers.native import load_robot
+from parallel_dyn.importers import load_robot
 from parallel_dyn.dynamics.pipeline import inverse_dynamics
 from parallel_dyn.trajectories.base import reference_spiral
 from parallel_dyn.viewer import ViewerMotion, export_html

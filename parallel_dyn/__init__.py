@@ -25,7 +25,7 @@ from .version import __version__
 #: Public name -> the module that defines it (imported on first access).
 _EXPORTS = {
     # loading robots
-    "load_robot": "parallel_dyn.importers.native",
+    "load_robot": "parallel_dyn.importers.loader",
     "ParallelRobot": "parallel_dyn.model.robot",
     "WorkingMode": "parallel_dyn.model.robot",
     # trajectories

@@ -6,7 +6,7 @@ import pinocchio as pin
 import pytest
 
 from parallel_dyn.errors import TrajectoryError
-from parallel_dyn.importers.native import load_robot
+from parallel_dyn.importers import load_robot
 from parallel_dyn.kinematics.motions import RobotContext, resolve_trajectory
 from parallel_dyn.kinematics.solvers import KinematicTrajectory, loop_residual, track
 from parallel_dyn.report.tables import write_csv

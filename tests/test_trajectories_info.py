@@ -31,7 +31,7 @@ def test_info_json_is_what_a_trajectory_needs(rrr):
     # a figure written from these numbers alone is followed: a circle of 80 % of the
     # smallest printed reach in x, y, starting at the printed task point
     radius = 0.4 * min(min(reach[c]["minus"], reach[c]["plus"]) for c in ("x", "y"))
-    from parallel_dyn.importers.native import load_robot
+    from parallel_dyn.importers import load_robot
     robot = load_robot("3rrr_platform")
     traj = resolve_trajectory(robot, f"circle:radius={radius},samples=40")
     np.testing.assert_allclose(traj.x[0], [mode["task"][c] for c in ("x", "y", "rz")], atol=1e-12)

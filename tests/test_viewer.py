@@ -350,8 +350,8 @@ def test_joints_csv_multi_coordinate_joints(tmp_path):
     refused, naming the columns (a neutral platform would be drawn at the origin)."""
     import csv
 
-    from parallel_dyn.importers.catalog import actuated_motion
-    from parallel_dyn.importers.native import load_robot
+    from parallel_dyn.importers import load_robot
+    from parallel_dyn.studies.checks import actuated_motion
     from parallel_dyn.report.tables import write_csv
     from parallel_dyn.viewer.motion import read_joints_csv
     robot = load_robot("delta")
@@ -501,7 +501,7 @@ def test_view_html_refuses_an_existing_file_without_force(rrr_motion, tmp_path, 
 
 
 def _load(name_or_folder):
-    from parallel_dyn.importers.native import load_robot
+    from parallel_dyn.importers import load_robot
     return load_robot(name_or_folder)
 
 
@@ -644,7 +644,8 @@ def test_mesh_visuals_are_kept(tmp_path):
     """A robot whose URDF has a mesh is drawn with its description's visuals (auto style)."""
     import re
 
-    from parallel_dyn.importers.native import load_robot, robots_dir
+    from parallel_dyn.importers import load_robot
+    from parallel_dyn.importers.native import robots_dir
     from parallel_dyn.viewer.geometry import visual_model
     folder = tmp_path / "meshbar"
     shutil.copytree(robots_dir() / "5bar", folder)

@@ -124,7 +124,7 @@ def run(args) -> int:
 
     from ..errors import ParallelDynError, RobotDescriptionError
     from ..fileio import check_output_directory, output_directory
-    from ..importers.native import load_robot
+    from ..importers import load_robot
     check_output_directory(args.output)
     module_name, cls_name, writer_name = KINDS[args.kind]
     module = importlib.import_module(f"parallel_dyn.model.generators.{module_name}")

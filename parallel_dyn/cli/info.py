@@ -81,11 +81,11 @@ def run(args) -> int:
     import json
     import warnings
 
-    from ..importers.catalog import resolve
+    from ..importers import load_robot
     from ..kinematics.describe import robot_info
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # simplifications are reported by 'check'
-        robot = resolve(args.robot)
+        robot = load_robot(args.robot)
     info = robot_info(robot, working_mode=args.working_mode, reach=not args.no_reach)
     print(json.dumps(info, indent=2) if args.json else text(info))
     return 0

@@ -25,12 +25,12 @@ def add_parser(sub):
 
 
 def run(args) -> int:
-    from ..importers.catalog import resolve
+    from ..importers import load_robot
     from ..fileio import check_output_directory, output_directory
     from ..dynamics.pipeline import inverse_dynamics
     from ..report.tables import write_inverse_dynamics
     check_output_directory(args.output)
-    robot = resolve(args.robot)
+    robot = load_robot(args.robot)
     traj = load_trajectory(args, robot)
     with progress("kinematics, inverse dynamics, distribution", len(traj.t)) as advance:
         result = inverse_dynamics(robot, traj, args.distribution, actuation=args.actuation,

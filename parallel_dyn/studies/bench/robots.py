@@ -128,8 +128,7 @@ _FOLDERS: list = []
 def _load(source: RobotSource):
     import warnings
 
-    from ...importers.catalog import resolve
-    from ...importers.native import load_robot
+    from ...importers import load_robot
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # model simplifications are in the robot's metadata
         if source.kind == "generator":
@@ -145,10 +144,8 @@ def _load(source: RobotSource):
                 from ...errors import RobotDescriptionError
                 raise RobotDescriptionError(source.label, [f"the generator's parameters do not "
                                                            f"assemble: {exc}"]) from None
-            robot = load_robot(path)
-            robot.name = source.label
-            return robot
-        robot = resolve(source.ref)
+            return dataclasses.replace(load_robot(path), name=source.label)
+        robot = load_robot(source.ref)
         if source.kind == "folder":
-            robot.name = source.label
+            robot = dataclasses.replace(robot, name=source.label)
         return robot
