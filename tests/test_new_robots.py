@@ -26,9 +26,10 @@ from scipy.spatial.transform import Rotation
 
 from conftest import spiral_for
 from parallel_dyn.dynamics.pipeline import inverse_dynamics
-from parallel_dyn.importers.catalog import actuated_motion, entries, round_trip, start_configuration
+from parallel_dyn.importers import entries
 from parallel_dyn.importers.native import load_robot, robots_dir
 from parallel_dyn.kinematics.solvers import loop_residual, solve_actuated, solve_task
+from parallel_dyn.studies.checks import actuated_motion, round_trip, start_configuration
 from parallel_dyn.model.generators.linear_delta import (LinearDeltaParameters, linear_delta_urdf,
                                                         linear_delta_yaml)
 from parallel_dyn.model.generators.prr import PRRParameters, prr_urdf, prr_yaml

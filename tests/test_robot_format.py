@@ -21,7 +21,7 @@ import yaml
 
 from parallel_dyn.dynamics.pipeline import inverse_dynamics
 from parallel_dyn.errors import InfeasibleLimitsError, RobotDescriptionError
-from parallel_dyn.importers.catalog import actuated_motion, round_trip, start_configuration
+from parallel_dyn.studies.checks import actuated_motion, round_trip, start_configuration
 from parallel_dyn.importers.native import check_robot, load_robot, robots_dir
 from parallel_dyn.kinematics.solvers import solve_actuated, solve_task
 from parallel_dyn.trajectories.base import TaskTrajectory

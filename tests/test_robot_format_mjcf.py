@@ -11,6 +11,7 @@ its axis), whose rows span the same space as the closure's at the start configur
 """
 from __future__ import annotations
 
+import dataclasses
 import subprocess
 import sys
 import warnings
@@ -22,10 +23,11 @@ import pytest
 from conftest import thirdparty_param
 from parallel_dyn.dynamics.pipeline import inverse_dynamics
 from parallel_dyn.errors import RobotDescriptionError
-from parallel_dyn.importers.catalog import actuated_motion, entries, load_entry, start_configuration
+from parallel_dyn.importers import entries, load_entry
 from parallel_dyn.importers.mjcf import load_mjcf
 from parallel_dyn.kinematics.solvers import KinematicTrajectory, update_kinematics
 from parallel_dyn.simulation.mjcf_export import export_mjcf
+from parallel_dyn.studies.checks import actuated_motion, start_configuration
 
 mujoco = pytest.importorskip("mujoco")
 
@@ -76,7 +78,7 @@ def test_export_then_import_gives_the_same_torques(name, tmp_path):
     motion = actuated_motion(A, amplitude=0.03, samples=9)
     set_name = A.actuation_name("non_redundant")
     tau = inverse_dynamics(A, motion, "non-redundant", actuation=set_name).tau
-    B.actuation_sets = {"same": A.actuation(set_name)}
+    B = dataclasses.replace(B, actuation_sets={"same": A.actuation(set_name)})
     tau_b = inverse_dynamics(B, _same_motion(A, B, motion), "non-redundant", actuation="same").tau
     assert np.abs(tau_b - tau).max() <= 1e-9 * np.abs(tau).max()
 

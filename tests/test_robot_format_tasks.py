@@ -18,7 +18,7 @@ turning in 3-D had an error that did not vanish at q (0.6 rad on Cassie's feet).
 """
 from __future__ import annotations
 
-import copy
+import dataclasses
 import itertools
 import warnings
 
@@ -27,9 +27,10 @@ import pinocchio as pin
 import pytest
 
 from conftest import thirdparty_param
-from parallel_dyn.importers.catalog import actuated_motion, entries, jacobian_errors, load_entry
+from parallel_dyn.importers import entries, load_entry
 from parallel_dyn.kinematics.solvers import solve_actuated, solve_task, update_kinematics
 from parallel_dyn.model.tasks import TASK_COORDINATES, MultiFrameTask, TaskMap
+from parallel_dyn.studies.checks import actuated_motion, jacobian_errors
 
 NAMES = [e.name for e in entries()]
 KNOWN_FAILURES = ("gepetto/kangaroo_like",)  # does not assemble (tests/test_catalog.py)
@@ -44,15 +45,13 @@ def _task_parts(task):
 
 
 def _with_task(robot, parts, coords):
-    trial = copy.copy(robot)
     if len(parts) == 1:
         name, fid, _, ref = parts[0]
-        trial.task = TaskMap(name, fid, list(coords[0]), ref)
+        task = TaskMap(name, fid, list(coords[0]), ref)
     else:
-        trial.task = MultiFrameTask([(n, f, list(c)) for (n, f, _, _), c in zip(parts, coords)],
-                                    [p[3] for p in parts])
-    trial._sampler = None
-    return trial
+        task = MultiFrameTask([(n, f, list(c)) for (n, f, _, _), c in zip(parts, coords)],
+                              [p[3] for p in parts])
+    return dataclasses.replace(robot, task=task)
 
 
 @pytest.mark.parametrize("name", PARAMS)
@@ -62,7 +61,7 @@ def test_every_full_rank_subset_is_a_true_coordinate_set(name):
         robot = load_entry(name)
     motion = actuated_motion(robot, amplitude=0.03, samples=5)
     q, v = motion.q[2], motion.v[2]
-    model, data = robot.model, robot.data
+    model = robot.model
     parts = _task_parts(robot.task)
     act = robot.actuation(robot.actuation_name("non_redundant"))
     rng = np.random.default_rng(3)
@@ -70,6 +69,7 @@ def test_every_full_rank_subset_is_a_true_coordinate_set(name):
     for coords in itertools.product(*[itertools.combinations(TASK_COORDINATES, k)
                                       for _, _, k, _ in parts]):
         trial = _with_task(robot, parts, coords)
+        data = trial.data  # (each robot object has its own workspace)
         update_kinematics(trial, q)
         A = np.vstack([trial.loops.jacobian(model, data), trial.task.jacobian(model, data)])
         s = np.linalg.svd(A, compute_uv=False)
@@ -127,10 +127,9 @@ def test_reference_orientation_and_gimbal_lock(tmp_path):
     with pytest.raises(RobotDescriptionError, match="frame 'platform' are singular.*gimbal lock"):
         load_robot(_variant(tmp_path / "lock", "6ups", [0, np.pi / 2, 0], keep_task=True))
     with pytest.raises(TaskSingularityError):
-        locked = copy.copy(base)
-        locked.task = TaskMap("platform", base.task.frame_id, list(base.task.coordinates),
-                              pin.rpy.rpyToMatrix(np.array([0, np.pi / 2, 0])))
-        locked._sampler = None
+        locked = dataclasses.replace(base, task=TaskMap(
+            "platform", base.task.frame_id, list(base.task.coordinates),
+            pin.rpy.rpyToMatrix(np.array([0, np.pi / 2, 0]))))
         solve_task(locked, np.zeros(6), q)
     with pytest.raises(RobotDescriptionError, match="end_effector.reference must be 3 numbers"):
         load_robot(_variant(tmp_path / "bad", "6ups", [0, 1]))

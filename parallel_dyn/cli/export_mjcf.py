@@ -32,7 +32,7 @@ def run(args) -> int:
     from pathlib import Path
 
     from ..errors import OutputError, ParallelDynError
-    from ..importers.catalog import resolve
+    from ..importers import load_robot
     from ..simulation.mjcf_export import compile_model, export_mjcf
     from ._common import emit_json, info
     out = Path(args.output)
@@ -44,7 +44,7 @@ def run(args) -> int:
         raise OutputError(f"-o {args.output}: the folder {out.parent} does not exist")
     if not (math.isfinite(args.timestep) and args.timestep > 0):
         raise ParallelDynError(f"--timestep must be a positive number [s], got {args.timestep}")
-    robot = resolve(args.robot)
+    robot = load_robot(args.robot)
     exported = export_mjcf(robot, actuation=args.actuation, timestep=args.timestep)
     try:
         import mujoco  # noqa: F401

@@ -1,0 +1,77 @@
+"""Values of a schema-1 robot.yaml read against the tree model: joint coordinates of a
+working mode (continuous joints as angles), the task's reference orientation, and the
+URDF's effort limits as the default actuator limits (docs/robot-format.md)."""
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+
+def finite_vector(value, n: int) -> np.ndarray | None:
+    """``value`` as n finite numbers, or None."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        return None
+    return arr if arr.shape == (n,) and np.all(np.isfinite(arr)) else None
+
+
+#: Pinocchio's joint models of URDF joint types whose coordinates are not one number each,
+#: and what a working-mode configuration gives for them (docs/robot-format.md).
+UNIT_COMPLEX_JOINTS = ("JointModelRUBX", "JointModelRUBY", "JointModelRUBZ",
+                       "JointModelRevoluteUnboundedUnaligned")
+
+
+def joint_coordinates(jm, value) -> np.ndarray | str:
+    """The coordinates (nq,) of one joint from a robot.yaml value, or what is wrong.
+
+    A ``continuous`` joint (Pinocchio: nq = 2, the unit complex (cos, sin) of its angle)
+    takes its angle [rad], or the pair [cos, sin] when it is a unit vector (to 1e-9).
+    Every other joint takes its nq numbers (one for revolute and prismatic).
+
+    Returns:
+        the coordinates, or a message (beginning with a verb) naming the fix.
+    """
+    unbounded = jm.shortname() in UNIT_COMPLEX_JOINTS
+    if unbounded:
+        if not isinstance(value, (list, tuple)):
+            angle = finite_vector(np.atleast_1d(value), 1) if not isinstance(value, (str, dict)) else None
+            if angle is None:
+                return f"is continuous: give its angle [rad] (one finite number), got {value!r}"
+            return np.array([np.cos(angle[0]), np.sin(angle[0])])
+        pair = finite_vector(value, 2)
+        if pair is None or abs(float(np.hypot(*pair)) - 1.0) > 1e-9:
+            return (f"is continuous, which Pinocchio stores as (cos, sin) of its angle: give the "
+                    f"angle [rad] (e.g. 0.5), or [cos, sin] with cos^2 + sin^2 = 1; got {value!r}")
+        return pair / np.hypot(*pair)
+    vals = finite_vector(np.atleast_1d(value), jm.nq) if not isinstance(value, (str, dict)) else None
+    if vals is None:
+        kind = {7: " (a floating joint: [x, y, z, qx, qy, qz, qw], unit quaternion)",
+                4: " (a planar joint: [x, y, cos, sin] of its angle)"}.get(jm.nq, "")
+        return f"needs {jm.nq} number(s){kind}, got {value!r}"
+    return vals
+
+
+def task_reference(value, problems: list[str]) -> np.ndarray | None:
+    """R_ref of ``end_effector.reference`` (roll, pitch, yaw [rad]), or None (world axes)."""
+    if value is None:
+        return None
+    rpy = finite_vector(value, 3) if not isinstance(value, (str, dict)) else None
+    if rpy is None:
+        problems.append(f"end_effector.reference must be 3 numbers, the roll, pitch and yaw "
+                        f"[rad] of the orientation rotation coordinates are measured from; got "
+                        f"{value!r}")
+        return None
+    from ..model.tasks import reference_rotation
+    return reference_rotation(rpy)
+
+
+def urdf_effort_limits(model: pin.Model, joints) -> dict[str, tuple[float, float]]:
+    """{joint: (-E, E)} [N*m or N] for the one-dof joints whose URDF <limit> gives a
+    finite effort E > 0 (Pinocchio's ``model.effortLimit``; inf without a <limit>)."""
+    out = {}
+    for j in sorted(joints):
+        e = float(model.effortLimit[model.joints[model.getJointId(j)].idx_v])
+        if np.isfinite(e) and e > 0:
+            out[j] = (-e, e)
+    return out
