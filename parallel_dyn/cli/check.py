@@ -68,9 +68,16 @@ def run(args) -> int:
         for p in problems:
             print(f"  - {p}", file=sys.stderr)
         return 3  # the check ran, its verdict is negative
+    from ..studies.mode_report import jump_notes, mode_lines, mode_reports, task_description
     s = robot.summary()
     print(f"{args.path}: valid; dof {s['dof']}, {s['loops']} loop(s) ({s['constraint_rows']} rows), "
           f"actuation sets {s['actuation_sets']}")
+    print(f"  task: {task_description(robot)}")
+    for report in mode_reports(robot):
+        for line in mode_lines(report):
+            print(line)
+        for n in jump_notes(report):
+            print(f"{args.path}: warning: {n}", file=sys.stderr)
     if measured:
         fd = measured["finite_differences"]
         rt = measured["round_trip"]

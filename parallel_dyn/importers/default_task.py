@@ -17,7 +17,8 @@ import pinocchio as pin
 from ..errors import RobotDescriptionError, choices_text
 from ..model.closures import SubspaceClosure, SubspaceConstraints
 from ..model.frames import FrameSampler
-from ..model.tasks import TASK_COORDINATES, MultiFrameTask, TaskMap
+from ..model.tasks import TASK_COORDINATES, MultiFrameTask, TaskMap, reference_rotation
+from .leg_tasks import leg_task_parts
 
 
 def _list_of(value, kind):
@@ -26,20 +27,24 @@ def _list_of(value, kind):
     return list(value)
 
 
-def _end_frames(model: pin.Model, q: np.ndarray) -> list[int]:
+def _end_frames(model: pin.Model, q: np.ndarray, *, origin: np.ndarray | None = None,
+                among=None) -> list[int]:
     """Candidate end-effector frames, best first: one BODY frame per massive body.
 
-    Order: bodies whose centre of mass is farthest from the root joint's origin
-    first (feet, effectors), then the heaviest. The frame is the body of the joint's
-    URDF child link when it can be told (its parent frame is the joint's own frame
-    or a fixed joint), else the first BODY frame on the joint.
+    Order: bodies whose centre of mass is farthest from ``origin`` (default: the root
+    joint's origin) first (feet, effectors), then the heaviest. The frame is the body of
+    the joint's URDF child link when it can be told (its parent frame is the joint's own
+    frame or a fixed joint), else the first BODY frame on the joint. ``among``: only
+    the bodies of these joints (default: all).
     """
     data = model.createData()
     pin.forwardKinematics(model, data, q)
-    origin = data.oMi[1].translation if model.njoints > 1 else np.zeros(3)
+    if origin is None:
+        origin = data.oMi[1].translation if model.njoints > 1 else np.zeros(3)
     dist = {j: float(np.linalg.norm(data.oMi[j].act(model.inertias[j].lever) - origin))
             for j in range(1, model.njoints)}
-    joints = [j for j in range(1, model.njoints) if model.inertias[j].mass > 0]
+    pool = range(1, model.njoints) if among is None else sorted(among)
+    joints = [j for j in pool if model.inertias[j].mass > 0]
     joints.sort(key=lambda j: (-round(dist[j], 6), -model.inertias[j].mass, j))
     out = []
     for j in joints:
@@ -62,9 +67,18 @@ def _reference_rows(fb, fid: int) -> np.ndarray:
 
 def choose_task(model: pin.Model, closures: list[SubspaceClosure], q: np.ndarray,
                 mobility: int) -> TaskMap:
-    """The default task: a body's frame and ``mobility`` of its coordinates.
+    """The default task (see :func:`choose_task_explained`, which also says how)."""
+    return choose_task_explained(model, closures, q, mobility)[0]
 
-    Bodies are tried in the order of :func:`_end_frames` (farthest from the root:
+
+def choose_task_explained(model: pin.Model, closures: list[SubspaceClosure], q: np.ndarray,
+                          mobility: int) -> tuple[TaskMap, str]:
+    """The default task and how it was chosen ('legs', 'one body' or 'several bodies').
+
+    A mechanism made of several legs (:mod:`parallel_dyn.importers.leg_tasks`) gets one
+    part per leg: its foot with the coordinates the leg's actuators control. Otherwise,
+    a body's frame and ``mobility`` of its coordinates:
+    bodies are tried in the order of :func:`_end_frames` (farthest from the root:
     a foot, an effector); for each, every subset of ``mobility`` of the six coordinates is
     scored by the inverse condition number of [K; J_task]; the first body with a
     full-rank subset wins, and among its subsets within a factor 0.3 of the best
@@ -82,7 +96,18 @@ def choose_task(model: pin.Model, closures: list[SubspaceClosure], q: np.ndarray
                                                  "coordinates from"])
     sampler = FrameSampler(cons.frame_ids + leaves, rotations=True, angular_velocity=False)
     fb = sampler.sample_positions(model, data, q[None])
+
+    def _batch(fid):  # a leg's candidate frames are among the leaves, or read on demand
+        if fid in sampler.ids:
+            return fb
+        return FrameSampler([fid], rotations=True, angular_velocity=False).sample_positions(
+            model, data, q[None])
     K = cons.jacobian_batch(fb)[0]
+    parts = leg_task_parts(model, closures, K, q, mobility, end_frames=_end_frames,
+                           rows_of=lambda f: _reference_rows(_batch(f), f))
+    if parts is not None:
+        refs = [_batch(f).col("R", f)[0].copy() for _, f, _ in parts]
+        return MultiFrameTask(parts, refs), "legs"
     if mobility <= 6:
         for fid in leaves:
             Jf = _reference_rows(fb, fid)
@@ -99,7 +124,7 @@ def choose_task(model: pin.Model, closures: list[SubspaceClosure], q: np.ndarray
             rows = min(good)[2]
             # rotation coordinates measured from the orientation at assembly (start at 0)
             return TaskMap(model.frames[fid].name, fid, [TASK_COORDINATES[r] for r in rows],
-                           fb.col("R", fid)[0].copy())
+                           fb.col("R", fid)[0].copy()), "one body"
     # several frames (e.g. two legs): add rows greedily, translations first, while they
     # raise the rank of [K; rows]
     chosen, parts, A = 0, [], K
@@ -119,32 +144,68 @@ def choose_task(model: pin.Model, closures: list[SubspaceClosure], q: np.ndarray
             parts.append((model.frames[fid].name, fid, coords))
         if chosen == mobility:
             refs = [fb.col("R", f)[0].copy() for _, f, _ in parts]
-            return MultiFrameTask(parts, refs) if len(parts) > 1 else TaskMap(*parts[0], refs[0])
+            return (MultiFrameTask(parts, refs) if len(parts) > 1 else TaskMap(*parts[0], refs[0]),
+                    "several bodies")
     raise RobotDescriptionError(model.name, [
         f"no set of body frames describes the mechanism's motion (mobility {mobility}); add "
         "end_effector: {frame: NAME, coordinates: [...]} to robot.yaml"])
 
 
 def parse_end_effector(ee, model: pin.Model, problems: list[str]) -> TaskMap | None:
-    """A TaskMap from an ``end_effector`` entry, appending problems found."""
+    """A TaskMap from an ``end_effector`` entry, appending problems found.
+
+    The entry is ``{frame: NAME, coordinates: [...], reference: [roll, pitch, yaw]}``
+    (reference optional [rad]), or a list of them, one per frame (several legs: a
+    :class:`MultiFrameTask`, coordinates named ``<frame>.<c>``).
+    """
+    if isinstance(ee, list) and ee:
+        parts = [_end_effector_part(e, model, problems, f"end_effector[{k}]")
+                 for k, e in enumerate(ee)]
+        if any(p is None for p in parts):
+            return None
+        names = [p[0] for p in parts]
+        if len(set(names)) != len(names):
+            problems.append("end_effector names a frame twice")
+            return None
+        if len(parts) == 1:
+            return TaskMap(*parts[0])
+        return MultiFrameTask([p[:3] for p in parts], [p[3] for p in parts])
+    part = _end_effector_part(ee, model, problems, "end_effector")
+    return None if part is None else TaskMap(*part)
+
+
+def _end_effector_part(ee, model: pin.Model, problems: list[str], where: str):
+    """(frame, frame id, coordinates, reference or None) of one end_effector entry."""
     frames = [f.name for f in model.frames]
     if not isinstance(ee, dict) or not isinstance(ee.get("frame"), str):
-        problems.append("'end_effector' must be {frame: NAME, coordinates: [x, y, ...]}")
+        problems.append(f"'{where}' must be {{frame: NAME, coordinates: [x, y, ...]}} (or "
+                        "'end_effector' a list of them, one per frame)")
         return None
     if ee["frame"] not in frames:
-        problems.append(f"end_effector: unknown frame {ee['frame']!r}; frames: {choices_text(frames)}")
+        problems.append(f"{where}: unknown frame {ee['frame']!r}; frames: {choices_text(frames)}")
         return None
     coords = _list_of(ee.get("coordinates"), str)
     if not coords:
-        problems.append(f"end_effector.coordinates must be a non-empty list of "
+        problems.append(f"{where}.coordinates must be a non-empty list of "
                         f"{', '.join(TASK_COORDINATES)}")
         return None
     bad = [c for c in coords if c not in TASK_COORDINATES]
     if bad:
-        problems.append(f"end_effector.coordinates: unknown coordinate(s) {bad}; the frame "
+        problems.append(f"{where}.coordinates: unknown coordinate(s) {bad}; the frame "
                         f"has: {', '.join(TASK_COORDINATES)}")
         return None
     if len(set(coords)) != len(coords):
-        problems.append("end_effector.coordinates names a coordinate twice")
+        problems.append(f"{where}.coordinates names a coordinate twice")
         return None
-    return TaskMap(ee["frame"], model.getFrameId(ee["frame"]), coords)
+    ref = ee.get("reference")
+    if ref is not None:
+        try:
+            rpy = np.asarray(ref, dtype=float)
+        except (TypeError, ValueError):
+            rpy = None
+        if rpy is None or rpy.shape != (3,) or not np.all(np.isfinite(rpy)):
+            problems.append(f"{where}.reference must be 3 numbers, the roll, pitch and yaw "
+                            f"[rad] rotation coordinates are measured from; got {ref!r}")
+            return None
+        ref = reference_rotation(rpy)
+    return ee["frame"], model.getFrameId(ee["frame"]), coords, ref

@@ -38,7 +38,7 @@ from ..model.robot import ParallelRobot, WorkingMode
 from ..model.tasks import TASK_COORDINATES, TaskMap
 from .search_path import builtin_robots, find_robot_folder, missing_description
 from .search_path import robots_dir  # noqa: F401  (re-exported: robots_dir was defined here)
-from .spec_values import joint_coordinates, task_reference, urdf_effort_limits
+from .spec_values import analytic_problems, joint_coordinates, task_reference, urdf_effort_limits
 from .urdf_check import check_urdf
 
 SCHEMA_VERSION = 1
@@ -318,7 +318,14 @@ def parse_spec(spec: dict, model: pin.Model, source: str) -> tuple[dict, list[st
         if tsk is not None and task is not None and _vec(tsk, task.size) is None:
             problems.append(f"working mode '{mname}': 'task' must be {task.size} numbers")
             tsk = None
-        modes[mname] = WorkingMode(mname, q, None if tsk is None else np.asarray(tsk, float))
+        branch = m.get("branch") if isinstance(m, dict) else None
+        if branch is not None:
+            from ..kinematics.branches import branch_spec_problems
+            more = branch_spec_problems(branch, joints, f"working mode '{mname}'")
+            problems += more
+            branch = None if more else branch
+        modes[mname] = WorkingMode(mname, q, None if tsk is None else np.asarray(tsk, float),
+                                   guess=q.copy() if cfg else None, branch=branch)
     parts["working_modes"] = modes
 
     # URDF effort limits of the actuated joints are the defaults (a <limit effort="E">
@@ -359,7 +366,7 @@ def parse_spec(spec: dict, model: pin.Model, source: str) -> tuple[dict, list[st
         if not isinstance(an, dict) or an.get("type") not in ANALYTIC_TYPES:
             problems.append(f"analytic_ik.type must be one of {ANALYTIC_TYPES}")
         else:
-            problems += _analytic_problems(an, joints)
+            problems += analytic_problems(an, joints)
             unbounded = [j for ch in an.get("chains") or [] if isinstance(ch, dict)
                          for j in (ch.get("proximal"), ch.get("distal"))
                          if j in joints and model.joints[model.getJointId(j)].nq != 1]
@@ -369,34 +376,6 @@ def parse_spec(spec: dict, model: pin.Model, source: str) -> tuple[dict, list[st
                                 "(with limits) or remove analytic_ik")
     parts["analytic_ik"] = an
     return parts, problems
-
-
-def _analytic_problems(an: dict, joints: list[str]) -> list[str]:
-    """Problems of an ``analytic_ik: {type: planar_rr_chains, ...}`` block."""
-    problems = []
-    chains = an.get("chains")
-    if not isinstance(chains, list) or not chains:
-        return ["analytic_ik.chains must be a non-empty list of {proximal, distal, pivot, l1, l2, sign}"]
-    for k, ch in enumerate(chains):
-        where = f"analytic_ik.chains[{k}]"
-        if not isinstance(ch, dict):
-            problems.append(f"{where} must be a mapping {{proximal, distal, pivot, l1, l2, sign}}")
-            continue
-        for key in ("proximal", "distal"):
-            if ch.get(key) not in joints:
-                problems.append(f"{where}: unknown joint {ch.get(key)!r}; joints: {', '.join(joints)}")
-        if _vec(ch.get("pivot"), 2) is None:
-            problems.append(f"{where}: 'pivot' must be 2 numbers [m]")
-        for key in ("l1", "l2"):
-            v = _vec([ch.get(key)], 1) if not isinstance(ch.get(key), (list, dict, str)) else None
-            if v is None or not v[0] > 0:
-                problems.append(f"{where}: '{key}' must be a positive length [m]")
-        if ch.get("sign") not in (1, -1):
-            problems.append(f"{where}: 'sign' must be 1 or -1")
-    for j in an.get("point_joints", []) or []:
-        if j not in joints:
-            problems.append(f"analytic_ik.point_joints: unknown joint {j!r}")
-    return problems
 
 
 def check_mobility(robot: ParallelRobot) -> list[str]:
@@ -441,7 +420,10 @@ def assemble_working_modes(robot: ParallelRobot) -> tuple[ParallelRobot, list[st
             if len(js) < mobility:
                 problems.append(f"actuation set '{sname}' has {len(js)} actuators, fewer than the "
                                 f"mobility {mobility}: the mechanism cannot be driven")
-        modes[mode.name] = type(mode)(mode.name, q, mode.task)
+        if mode.branch and mode.guess is not None:
+            from ..kinematics.branches import branch_problems
+            problems += branch_problems(robot, mode.name, mode.branch, mode.guess, q)
+        modes[mode.name] = dataclasses.replace(mode, q_guess=q)
     # the same finding at several modes, once
     return dataclasses.replace(robot, working_modes=modes), list(dict.fromkeys(problems))
 

@@ -48,7 +48,7 @@ from ..model.closures import SubspaceClosure, SubspaceConstraints
 from ..model.robot import ParallelRobot, WorkingMode
 from ..tolerances import RANK_TOL, STRUCTURAL_TOL
 from .cuts import Cut, full_closures, assemble_cuts, cut_errors
-from .default_task import choose_task, parse_end_effector
+from .default_task import choose_task_explained, parse_end_effector
 from .native import assemble_working_modes
 from .surgery import revolute_axis, merge_spherical_triples, spherical_to_universal
 
@@ -407,8 +407,11 @@ def build_reduced_robot(imported: ImportedModel, *, name: str, mode: str,
         task = parse_end_effector(end_effector, model, problems)
         if problems:
             raise RobotDescriptionError(source, problems)
+        how = "declared"
     else:
-        task = choose_task(model, red.closures, q, model.nv - sum(red.ranks.values()))
+        task, how = choose_task_explained(model, red.closures, q,
+                                          model.nv - sum(red.ranks.values()))
+    meta = {**meta, "task_choice": how}
     actuated = {j for v in sets.values() for j in v}
     robot = ParallelRobot(
         name=name, model=model,

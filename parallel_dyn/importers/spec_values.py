@@ -1,6 +1,7 @@
 """Values of a schema-1 robot.yaml read against the tree model: joint coordinates of a
-working mode (continuous joints as angles), the task's reference orientation, and the
-URDF's effort limits as the default actuator limits (docs/robot-format.md)."""
+working mode (continuous joints as angles), the task's reference orientation, the
+URDF's effort limits as the default actuator limits, and the ``analytic_ik`` block
+(docs/robot-format.md)."""
 from __future__ import annotations
 
 import numpy as np
@@ -75,3 +76,31 @@ def urdf_effort_limits(model: pin.Model, joints) -> dict[str, tuple[float, float
         if np.isfinite(e) and e > 0:
             out[j] = (-e, e)
     return out
+
+
+def analytic_problems(an: dict, joints: list[str]) -> list[str]:
+    """Problems of an ``analytic_ik: {type: planar_rr_chains, ...}`` block."""
+    problems = []
+    chains = an.get("chains")
+    if not isinstance(chains, list) or not chains:
+        return ["analytic_ik.chains must be a non-empty list of {proximal, distal, pivot, l1, l2, sign}"]
+    for k, ch in enumerate(chains):
+        where = f"analytic_ik.chains[{k}]"
+        if not isinstance(ch, dict):
+            problems.append(f"{where} must be a mapping {{proximal, distal, pivot, l1, l2, sign}}")
+            continue
+        for key in ("proximal", "distal"):
+            if ch.get(key) not in joints:
+                problems.append(f"{where}: unknown joint {ch.get(key)!r}; joints: {', '.join(joints)}")
+        if finite_vector(ch.get("pivot"), 2) is None:
+            problems.append(f"{where}: 'pivot' must be 2 numbers [m]")
+        for key in ("l1", "l2"):
+            v = finite_vector([ch.get(key)], 1) if not isinstance(ch.get(key), (list, dict, str)) else None
+            if v is None or not v[0] > 0:
+                problems.append(f"{where}: '{key}' must be a positive length [m]")
+        if ch.get("sign") not in (1, -1):
+            problems.append(f"{where}: 'sign' must be 1 or -1")
+    for j in an.get("point_joints", []) or []:
+        if j not in joints:
+            problems.append(f"analytic_ik.point_joints: unknown joint {j!r}")
+    return problems

@@ -28,13 +28,19 @@ class WorkingMode:
     """A working mode (assembly branch): a configuration guess and where it holds.
 
     Attributes:
-        name: mode name; q_guess: configuration guess, shape (nq,);
-        task: task coordinates near which the guess assembles, shape (n_task,) or None.
+        name: mode name; q_guess: configuration guess, shape (nq,) (once loaded: the
+        assembled configuration); task: task coordinates near which the guess
+        assembles, shape (n_task,) or None; guess: the configuration robot.yaml
+        declared, shape (nq,), when it declared one (kept after assembly, to tell a
+        branch jump); branch: the branch requirement ({'max_jump': X, 'signs':
+        {joint: 1 or -1}}, see :mod:`parallel_dyn.kinematics.branches`) or None.
     """
 
     name: str
     q_guess: np.ndarray
     task: np.ndarray | None = None
+    guess: np.ndarray | None = None
+    branch: dict | None = None
 
 
 #: Fields held as read-only mappings (given as dicts, exposed as MappingProxyType).
