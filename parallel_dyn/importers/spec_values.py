@@ -9,12 +9,15 @@ import pinocchio as pin
 
 
 def finite_vector(value, n: int) -> np.ndarray | None:
-    """``value`` as n finite numbers, or None."""
+    """``value`` as n finite numbers of plausible magnitude (validation.BOUNDS), or None."""
+    from ..validation import BOUNDS
     try:
         arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         return None
-    return arr if arr.shape == (n,) and np.all(np.isfinite(arr)) else None
+    ok = arr.shape == (n,) and np.all(np.isfinite(arr)) and \
+        np.all(np.abs(arr) <= BOUNDS["yaml_value"])
+    return arr if ok else None
 
 
 #: Pinocchio's joint models of URDF joint types whose coordinates are not one number each,
@@ -49,7 +52,8 @@ def joint_coordinates(jm, value) -> np.ndarray | str:
     if vals is None:
         kind = {7: " (a floating joint: [x, y, z, qx, qy, qz, qw], unit quaternion)",
                 4: " (a planar joint: [x, y, cos, sin] of its angle)"}.get(jm.nq, "")
-        return f"needs {jm.nq} number(s){kind}, got {value!r}"
+        return (f"needs {jm.nq} finite number(s) of magnitude at most 1e4 [rad or m]{kind}, "
+                f"got {value!r}")
     return vals
 
 
@@ -93,11 +97,11 @@ def analytic_problems(an: dict, joints: list[str]) -> list[str]:
             if ch.get(key) not in joints:
                 problems.append(f"{where}: unknown joint {ch.get(key)!r}; joints: {', '.join(joints)}")
         if finite_vector(ch.get("pivot"), 2) is None:
-            problems.append(f"{where}: 'pivot' must be 2 numbers [m]")
+            problems.append(f"{where}: 'pivot' must be 2 finite numbers of magnitude at most 1e4 [m]")
         for key in ("l1", "l2"):
             v = finite_vector([ch.get(key)], 1) if not isinstance(ch.get(key), (list, dict, str)) else None
             if v is None or not v[0] > 0:
-                problems.append(f"{where}: '{key}' must be a positive length [m]")
+                problems.append(f"{where}: '{key}' must be a positive length of at most 1e4 m")
         if ch.get("sign") not in (1, -1):
             problems.append(f"{where}: 'sign' must be 1 or -1")
     for j in an.get("point_joints", []) or []:
