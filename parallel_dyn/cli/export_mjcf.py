@@ -17,8 +17,9 @@ def add_parser(sub):
                        description="Write ROBOT as MJCF (MuJoCo's format): the model verify "
                                    "replays, loadable again by every command.")
     add_robot_argument(p)
-    p.add_argument("-o", "--output", required=True, metavar="FILE.xml",
-                   help="MJCF file to write (.xml)")
+    # a file, not an output folder (dest is not 'output', which names folders)
+    p.add_argument("-o", "--output", required=True, metavar="FILE.xml", dest="mjcf_file",
+                   help="MJCF file to write (.xml), written atomically")
     p.add_argument("--actuation", help="actuation set whose joints get motors (default: the "
                                        "robot's first)")
     p.add_argument("--timestep", type=float, default=5e-4, help="MuJoCo step [s] (default 5e-4)")
@@ -35,13 +36,13 @@ def run(args) -> int:
     from ..importers import load_robot
     from ..simulation.mjcf_export import compile_model, export_mjcf
     from ._common import emit_json, info
-    out = Path(args.output)
+    out = Path(args.mjcf_file)
     if out.suffix.lower() != ".xml":
-        raise OutputError(f"-o {args.output}: the MJCF file must end in .xml")
+        raise OutputError(f"-o {out}: the MJCF file must end in .xml")
     if out.is_dir():
-        raise OutputError(f"-o {args.output} is a folder; give a file name ending in .xml")
+        raise OutputError(f"-o {out} is a folder; give a file name ending in .xml")
     if not out.parent.is_dir():
-        raise OutputError(f"-o {args.output}: the folder {out.parent} does not exist")
+        raise OutputError(f"-o {out}: the folder {out.parent} does not exist")
     if not (math.isfinite(args.timestep) and args.timestep > 0):
         raise ParallelDynError(f"--timestep must be a positive number [s], got {args.timestep}")
     robot = load_robot(args.robot)

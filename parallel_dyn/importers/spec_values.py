@@ -8,15 +8,16 @@ import numpy as np
 import pinocchio as pin
 
 
-def finite_vector(value, n: int) -> np.ndarray | None:
-    """``value`` as n finite numbers of plausible magnitude (validation.BOUNDS), or None."""
+def finite_vector(value, n: int, kind: str = "length") -> np.ndarray | None:
+    """``value`` as n finite numbers within the plausible magnitude of ``kind``
+    (validation.BOUNDS: 1e4 for lengths [m] and angles [rad]), or None."""
     from ..validation import BOUNDS
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError, OverflowError):
         return None
     ok = arr.shape == (n,) and np.all(np.isfinite(arr)) and \
-        np.all(np.abs(arr) <= BOUNDS["yaml_value"])
+        np.all(np.abs(arr) <= BOUNDS[kind])
     return arr if ok else None
 
 
