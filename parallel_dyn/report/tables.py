@@ -26,12 +26,39 @@ from ..dynamics.pipeline import InverseDynamicsResult
 from ..units import NM_TO_UNMM, N_TO_UN
 
 
+#: Rows formatted at a time by :func:`write_csv` (the text of one chunk is all the
+#: memory writing needs beyond the table itself).
+CSV_CHUNK_ROWS = 8192
+
+
 def write_csv(path: Path, header: list[str], table: np.ndarray) -> None:
-    """Atomically write a numeric table with a header line (full float precision)."""
-    buf = io.StringIO()
-    np.savetxt(buf, np.asarray(table, float), delimiter=",", header=",".join(header),
-               comments="", fmt="%.17g")
-    atomic_write_text(path, buf.getvalue())
+    """Atomically write a numeric table with a header line (full float precision).
+
+    The rows are formatted and written in chunks of :data:`CSV_CHUNK_ROWS` into a
+    temporary file, then renamed into place: memory does not grow with the file.
+
+    Args:
+        path: the CSV file; header: column names, shape (n_cols,);
+        table: the values, shape (n_rows, n_cols).
+    """
+    import os
+    import tempfile
+
+    from ..fileio import publish
+    table = np.asarray(table, float)
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
+            fh.write(",".join(header) + "\n")
+            for start in range(0, len(table), CSV_CHUNK_ROWS):
+                buf = io.StringIO()
+                np.savetxt(buf, table[start:start + CSV_CHUNK_ROWS], delimiter=",", fmt="%.17g")
+                fh.write(buf.getvalue())
+        publish(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
 
 
 def strict_json(obj):
