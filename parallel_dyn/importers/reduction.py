@@ -48,7 +48,7 @@ from ..model.closures import SubspaceClosure, SubspaceConstraints
 from ..model.robot import ParallelRobot, WorkingMode
 from ..tolerances import RANK_TOL, STRUCTURAL_TOL
 from .cuts import Cut, full_closures, assemble_cuts, cut_errors
-from .default_task import choose_task, parse_end_effector
+from .default_task import choose_task_explained, parse_end_effector
 from .native import assemble_working_modes
 from .surgery import revolute_axis, merge_spherical_triples, spherical_to_universal
 
@@ -297,9 +297,11 @@ def reduce_mechanism(model: pin.Model, cuts: list[Cut], actuated: tuple[str, ...
             raise RobotDescriptionError(source, [f"loop '{c.name}' constrains nothing: its "
                                                  "frames cannot move relative to each other"])
         ranks[c.name] = int(E.shape[1])
+        axis = free_axes.get(c.name)
         closures.append(SubspaceClosure(c.name, "subspace", c.frame_a, c.frame_b,
                                         full.frame_a_id, full.frame_b_id, full.joint_a,
-                                        full.joint_b, basis=E, parent_kind=c.kind))
+                                        full.joint_b, basis=E, parent_kind=c.kind,
+                                        free_axis=None if axis is None else np.asarray(axis, float)))
     residual = float(np.linalg.norm(np.concatenate(errs)))
     return Reduction(model, q, closures, ranks, locked, levers, residual, report)
 
@@ -405,8 +407,11 @@ def build_reduced_robot(imported: ImportedModel, *, name: str, mode: str,
         task = parse_end_effector(end_effector, model, problems)
         if problems:
             raise RobotDescriptionError(source, problems)
+        how = "declared"
     else:
-        task = choose_task(model, red.closures, q, model.nv - sum(red.ranks.values()))
+        task, how = choose_task_explained(model, red.closures, q,
+                                          model.nv - sum(red.ranks.values()))
+    meta = {**meta, "task_choice": how}
     actuated = {j for v in sets.values() for j in v}
     robot = ParallelRobot(
         name=name, model=model,

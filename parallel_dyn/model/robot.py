@@ -28,13 +28,19 @@ class WorkingMode:
     """A working mode (assembly branch): a configuration guess and where it holds.
 
     Attributes:
-        name: mode name; q_guess: configuration guess, shape (nq,);
-        task: task coordinates near which the guess assembles, shape (n_task,) or None.
+        name: mode name; q_guess: configuration guess, shape (nq,) (once loaded: the
+        assembled configuration); task: task coordinates near which the guess
+        assembles, shape (n_task,) or None; guess: the configuration robot.yaml
+        declared, shape (nq,), when it declared one (kept after assembly, to tell a
+        branch jump); branch: the branch requirement ({'max_jump': X, 'signs':
+        {joint: 1 or -1}}, see :mod:`parallel_dyn.kinematics.branches`) or None.
     """
 
     name: str
     q_guess: np.ndarray
     task: np.ndarray | None = None
+    guess: np.ndarray | None = None
+    branch: dict | None = None
 
 
 #: Fields held as read-only mappings (given as dicts, exposed as MappingProxyType).
@@ -76,9 +82,10 @@ class ParallelRobot:
         object.__setattr__(self, "_local", threading.local())
         from .frames import FrameSampler
         object.__setattr__(self, "frame_sampler", FrameSampler(
-            self.loops.frame_ids + [self.task.frame_id],
+            self.loops.frame_ids + list(getattr(self.task, "frame_ids", [self.task.frame_id])),
             rotations=self.loops.rotational or self.task.needs_rotation,
-            angular_velocity=self.loops.needs_angular_velocity,
+            # rotation coordinates' drift reads the frame's angular velocity
+            angular_velocity=self.loops.needs_angular_velocity or self.task.needs_rotation,
             linear_velocity=self.loops.needs_linear_velocity))
 
     def _validate(self) -> None:
@@ -180,6 +187,29 @@ class ParallelRobot:
         if square:
             return square[0]
         return next(iter(self.actuation_sets))
+
+    def joint_positions(self, q: np.ndarray, joints: tuple[str, ...]) -> np.ndarray:
+        """Positions of one-dof joints in configuration q [rad or m], shape (n,).
+
+        A continuous joint (nq = 2: cos, sin) gives its angle atan2(sin, cos) in (-pi, pi].
+        """
+        out = np.empty(len(joints))
+        for k, j in enumerate(joints):
+            jm = self.model.joints[self.joint_id(j)]
+            out[k] = q[jm.idx_q] if jm.nq == 1 else np.arctan2(q[jm.idx_q + 1], q[jm.idx_q])
+        return out
+
+    def with_joint_positions(self, q: np.ndarray, joints: tuple[str, ...],
+                             values: np.ndarray) -> np.ndarray:
+        """A copy of q with one-dof joints set to ``values`` [rad or m], shape (n,)."""
+        q = np.array(q, float)
+        for j, val in zip(joints, np.asarray(values, float)):
+            jm = self.model.joints[self.joint_id(j)]
+            if jm.nq == 1:
+                q[jm.idx_q] = val
+            else:
+                q[jm.idx_q: jm.idx_q + 2] = np.cos(val), np.sin(val)
+        return q
 
     def selection(self, joints: tuple[str, ...]) -> np.ndarray:
         """Selection matrix S, shape (n_act, nv), with tau_tree = S^T tau."""
