@@ -25,7 +25,6 @@ import warnings
 from contextlib import redirect_stderr
 from pathlib import Path
 
-import numpy as np
 import pinocchio as pin
 
 from ..errors import RobotDescriptionError, choices_text
@@ -33,6 +32,7 @@ from ..model.robot import ParallelRobot
 from .cuts import Cut
 from .native import build_tree_model, read_yaml
 from .reduction import ImportedModel, ModelWarning, build_reduced_robot
+from .spec_values import gravity_vector
 
 #: Gepetto cut types and the full closure they declare.
 GEPETTO_TYPES = {"3d": "point", "3D": "point", "6d": "frame", "6D": "frame"}
@@ -213,12 +213,7 @@ def load_gepetto(folder: str | Path, spec: dict | None = None) -> ParallelRobot:
         raise RobotDescriptionError(str(folder), [f"URDF file 'robot.urdf' not found in {folder}"])
     model = build_tree_model(urdf)
     parts, problems = parse_gepetto_spec(spec, model, str(folder))
-    g = spec.get("gravity", [0.0, 0.0, -9.81])
-    try:
-        gravity = np.asarray(g, float).reshape(3)
-    except (TypeError, ValueError):
-        problems.append(f"'gravity' must be 3 numbers [m/s^2], got {g!r}")
-        gravity = np.array([0.0, 0.0, -9.81])
+    gravity = gravity_vector(spec, problems)
     if problems:
         raise RobotDescriptionError(str(folder), problems)
     model = substitute_joints(model, parts["substitutions"])

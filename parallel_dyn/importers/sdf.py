@@ -36,6 +36,7 @@ from .cuts import Cut
 from .native import read_yaml
 from .reduction import ImportedModel, ModelWarning, build_reduced_robot
 from .search_path import robots_dir
+from .spec_values import gravity_vector
 
 SDF_JOINT_TYPES = ("revolute", "prismatic", "fixed", "ball")
 
@@ -344,12 +345,7 @@ def _sdf_options(spec: dict, problems: list[str]) -> dict:
     if not isinstance(lock, bool):
         problems.append(f"'lock_springs' must be true or false, got {lock!r}")
         lock = True
-    g = spec.get("gravity", [0.0, 0.0, -9.81])
-    try:
-        gravity = np.asarray(g, float).reshape(3)
-    except (TypeError, ValueError):
-        problems.append(f"'gravity' must be 3 numbers [m/s^2], got {g!r}")
-        gravity = np.array([0.0, 0.0, -9.81])
+    gravity = gravity_vector(spec, problems)
     return {"actuation": {k: tuple(v) for k, v in sets.items()}, "ball_joints": tuple(balls),
             "lock_springs": lock, "gravity": gravity}
 

@@ -109,3 +109,20 @@ def analytic_problems(an: dict, joints: list[str]) -> list[str]:
         if j not in joints:
             problems.append(f"analytic_ik.point_joints: unknown joint {j!r}")
     return problems
+
+
+#: Gravity of an imported model whose description names none [m/s^2].
+DEFAULT_GRAVITY = (0.0, 0.0, -9.81)
+
+
+def gravity_vector(spec: dict, problems: list[str]) -> np.ndarray:
+    """The ``gravity`` entry of a robot.yaml [m/s^2], shape (3,) (default: -9.81 along z).
+
+    A malformed value appends a problem to ``problems`` and gives the default.
+    """
+    g = spec.get("gravity", list(DEFAULT_GRAVITY))
+    try:
+        return np.asarray(g, float).reshape(3)
+    except (TypeError, ValueError):
+        problems.append(f"'gravity' must be 3 numbers [m/s^2], got {g!r}")
+        return np.array(DEFAULT_GRAVITY)

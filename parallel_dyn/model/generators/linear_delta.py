@@ -36,8 +36,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .spatial import (DELTA_LEG_ANGLES, dump_yaml, urdf_cylinder_visual, urdf_header,
-                      urdf_inertial, urdf_joint, urdf_link, write_robot_folder)
+from .spatial import (DELTA_LEG_ANGLES, delta_platform_urdf, dump_yaml, urdf_cylinder_visual,
+                      urdf_header, urdf_inertial, urdf_joint, urdf_link, write_robot_folder)
 
 GENERATOR = "parallel_dyn.model.generators.linear_delta"
 
@@ -158,17 +158,7 @@ def linear_delta_urdf(p: LinearDeltaParameters) -> str:
                               axis=(1, 0, 0), limit=math.pi)
             out += urdf_joint(f"rod{i}{j}_tip_fixed", "fixed", f"rod{i}{j}", f"rod{i}{j}_tip",
                               xyz=(0, 0, -l))
-    rp = p.platform_radius + p.width / 2
-    m = p.platform_mass
-    out += urdf_link("platform", urdf_inertial(m, (0, 0, 0), (m * rp**2 / 4, m * rp**2 / 4, m * rp**2 / 2)),
-                     urdf_cylinder_visual("platform", 0.01, rp, (0, 0, 0), (0, 0, 0), "0.3 0.3 0.3 1"))
-    out += urdf_joint("platform_joint", "floating", "base", "platform")
-    for i, phi in enumerate(DELTA_LEG_ANGLES, start=1):
-        for j, side in ((1, 1.0), (2, -1.0)):
-            xyz = _rot_z(phi) @ np.array([p.platform_radius, side * p.width / 2, 0.0])
-            out += urdf_link(f"P{i}{j}")
-            out += urdf_joint(f"P{i}{j}_fixed", "fixed", "platform", f"P{i}{j}", xyz=tuple(xyz))
-    return out + "</robot>\n"
+    return out + delta_platform_urdf(p.platform_radius, p.width, p.platform_mass) + "</robot>\n"
 
 
 def linear_delta_yaml(p: LinearDeltaParameters) -> dict:

@@ -14,7 +14,7 @@ m*l^2/12 about the joint axis z (the paper's model).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import yaml

@@ -222,18 +222,27 @@ def delta_urdf(p: DeltaParameters) -> str:
                               axis=(1, 0, 0), limit=math.pi)
             out += urdf_joint(f"rod{i}{j}_tip_fixed", "fixed", f"rod{i}{j}", f"rod{i}{j}_tip",
                               xyz=(0, 0, -l))
-    rp = p.platform_radius + p.width / 2
-    plat_i = (p.platform_mass * rp**2 / 4, p.platform_mass * rp**2 / 4,
-              p.platform_mass * rp**2 / 2)
-    plat_vis = urdf_cylinder_visual("platform", 0.01, rp, (0, 0, 0), (0, 0, 0), "0.3 0.3 0.3 1")
-    out += urdf_link("platform", urdf_inertial(p.platform_mass, (0, 0, 0), plat_i), plat_vis)
+    return out + delta_platform_urdf(p.platform_radius, p.width, p.platform_mass) + "</robot>\n"
+
+
+def delta_platform_urdf(platform_radius: float, width: float, mass: float) -> str:
+    """URDF of a delta's free platform and its six rod-end frames P<i><j>.
+
+    Args:
+        platform_radius: distance of each leg's pair centre from the axis [m];
+        width: spacing of a leg's two parallel rods [m]; mass: platform mass [kg].
+    """
+    rp = platform_radius + width / 2
+    inertia = (mass * rp**2 / 4, mass * rp**2 / 4, mass * rp**2 / 2)
+    visual = urdf_cylinder_visual("platform", 0.01, rp, (0, 0, 0), (0, 0, 0), "0.3 0.3 0.3 1")
+    out = urdf_link("platform", urdf_inertial(mass, (0, 0, 0), inertia), visual)
     out += urdf_joint("platform_joint", "floating", "base", "platform")
     for i, phi in enumerate(DELTA_LEG_ANGLES, start=1):
         for j, side in ((1, 1.0), (2, -1.0)):
-            xyz = _rot_z(phi) @ np.array([p.platform_radius, side * p.width / 2, 0.0])
+            xyz = _rot_z(phi) @ np.array([platform_radius, side * width / 2, 0.0])
             out += urdf_link(f"P{i}{j}")
             out += urdf_joint(f"P{i}{j}_fixed", "fixed", "platform", f"P{i}{j}", xyz=tuple(xyz))
-    return out + "</robot>\n"
+    return out
 
 
 def delta_yaml(p: DeltaParameters) -> dict:
