@@ -64,8 +64,16 @@ def start(*args, **kw):
 
 
 def test_sigterm_during_a_long_native_call_of_the_command(big_robot):
+    """The command's own road (start-up, the Python checks of the URDF as written, then
+    urdfdom's parse, a native call of several seconds at the end): a calibration run
+    measures how long the whole command takes on this machine, and the signal goes at
+    85% of that, inside the parse, whatever the machine's speed or load."""
+    t0 = time.monotonic()
+    calibration = start("check", big_robot, "--no-physics", "--limit", "frames=1e6")
+    calibration.communicate(timeout=120)
+    whole = time.monotonic() - t0
     proc = start("check", big_robot, "--no-physics", "--limit", "frames=1e6")
-    time.sleep(5.0)  # start-up and the lxml checks take 2-4 s; urdfdom runs until ~15 s
+    time.sleep(0.85 * whole)
     assert proc.poll() is None, proc.communicate()
     sent = time.monotonic()
     proc.send_signal(signal.SIGTERM)
