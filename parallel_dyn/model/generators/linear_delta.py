@@ -36,8 +36,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .spatial import (DELTA_LEG_ANGLES, delta_platform_urdf, dump_yaml, urdf_cylinder_visual,
-                      urdf_header, urdf_inertial, urdf_joint, urdf_link, write_robot_folder)
+from .spatial import (DELTA_LEG_ANGLES, delta_platform_urdf, delta_rods_urdf, dump_yaml,
+                      urdf_cylinder_visual, urdf_header, urdf_inertial, urdf_joint, urdf_link,
+                      write_robot_folder)
 
 GENERATOR = "parallel_dyn.model.generators.linear_delta"
 
@@ -130,7 +131,6 @@ def linear_delta_urdf(p: LinearDeltaParameters) -> str:
     l, mc = p.rod_length, p.carriage_mass
     bc = 0.03  # carriage: the inertia of a cube of this side [m], drawn as a cylinder
     car_i = (mc * bc**2 / 6,) * 3
-    rod_i = (p.rod_mass * l**2 / 12, p.rod_mass * l**2 / 12, p.rod_mass * p.rod_radius**2 / 2)
     for i, phi in enumerate(DELTA_LEG_ANGLES, start=1):
         c = colors[i - 1]
         # the vertical guide, fixed to the base (visual only)
@@ -145,19 +145,8 @@ def linear_delta_urdf(p: LinearDeltaParameters) -> str:
         out += urdf_joint(f"A{i}", "prismatic", "base", f"carriage{i}",
                           xyz=(p.tower_radius * math.cos(phi), p.tower_radius * math.sin(phi), 0),
                           rpy=(0, 0, phi), axis=(0, 0, 1), limit=2.0, effort=p.effort)
-        for j, side in ((1, 1.0), (2, -1.0)):
-            out += urdf_link(f"cross{i}{j}")
-            rod_vis = urdf_cylinder_visual(f"rod{i}{j}", l, p.rod_radius * 1.5, (0, 0, -l / 2),
-                                           (0, 0, 0), c)
-            out += urdf_link(f"rod{i}{j}", urdf_inertial(p.rod_mass, (0, 0, -l / 2), rod_i),
-                             rod_vis)
-            out += urdf_link(f"rod{i}{j}_tip")
-            out += urdf_joint(f"U{i}{j}a", "revolute", f"carriage{i}", f"cross{i}{j}",
-                              xyz=(0, side * p.width / 2, 0), axis=(0, 1, 0), limit=math.pi)
-            out += urdf_joint(f"U{i}{j}b", "revolute", f"cross{i}{j}", f"rod{i}{j}",
-                              axis=(1, 0, 0), limit=math.pi)
-            out += urdf_joint(f"rod{i}{j}_tip_fixed", "fixed", f"rod{i}{j}", f"rod{i}{j}_tip",
-                              xyz=(0, 0, -l))
+        out += delta_rods_urdf(i, f"carriage{i}", 0.0, l=l, width=p.width,
+                               rod_radius=p.rod_radius, rod_mass=p.rod_mass, rgba=c)
     return out + delta_platform_urdf(p.platform_radius, p.width, p.platform_mass) + "</robot>\n"
 
 

@@ -200,7 +200,6 @@ def delta_urdf(p: DeltaParameters) -> str:
     out = urdf_header("delta", "spatial delta robot, parallelograms as U-S rods")
     L, l = p.arm_length, p.rod_length
     arm_i = (p.arm_mass * p.arm_radius**2 / 2, p.arm_mass * L**2 / 12, p.arm_mass * L**2 / 12)
-    rod_i = (p.rod_mass * l**2 / 12, p.rod_mass * l**2 / 12, p.rod_mass * p.rod_radius**2 / 2)
     for i, phi in enumerate(DELTA_LEG_ANGLES, start=1):
         c = colors[i - 1]
         arm_vis = urdf_cylinder_visual(f"arm{i}", L, p.arm_radius, (L / 2, 0, 0),
@@ -209,20 +208,36 @@ def delta_urdf(p: DeltaParameters) -> str:
         out += urdf_joint(f"A{i}", "revolute", "base", f"arm{i}",
                           xyz=(p.base_radius * math.cos(phi), p.base_radius * math.sin(phi), 0),
                           rpy=(0, 0, phi), axis=(0, 1, 0), limit=math.pi, effort=p.effort)
-        for j, side in ((1, 1.0), (2, -1.0)):
-            out += urdf_link(f"cross{i}{j}")
-            rod_vis = urdf_cylinder_visual(f"rod{i}{j}", l, p.rod_radius * 1.5, (0, 0, -l / 2),
-                                           (0, 0, 0), c)
-            out += urdf_link(f"rod{i}{j}", urdf_inertial(p.rod_mass, (0, 0, -l / 2), rod_i),
-                             rod_vis)
-            out += urdf_link(f"rod{i}{j}_tip")
-            out += urdf_joint(f"U{i}{j}a", "revolute", f"arm{i}", f"cross{i}{j}",
-                              xyz=(L, side * p.width / 2, 0), axis=(0, 1, 0), limit=math.pi)
-            out += urdf_joint(f"U{i}{j}b", "revolute", f"cross{i}{j}", f"rod{i}{j}",
-                              axis=(1, 0, 0), limit=math.pi)
-            out += urdf_joint(f"rod{i}{j}_tip_fixed", "fixed", f"rod{i}{j}", f"rod{i}{j}_tip",
-                              xyz=(0, 0, -l))
+        out += delta_rods_urdf(i, f"arm{i}", L, l=l, width=p.width, rod_radius=p.rod_radius,
+                               rod_mass=p.rod_mass, rgba=c)
     return out + delta_platform_urdf(p.platform_radius, p.width, p.platform_mass) + "</robot>\n"
+
+
+def delta_rods_urdf(i: int, parent: str, x: float, *, l: float, width: float,
+                    rod_radius: float, rod_mass: float, rgba: str) -> str:
+    """URDF of leg i's two parallel rods (links cross<i><j>, rod<i><j>, rod<i><j>_tip),
+    hung from ``parent`` by universal joints U<i><j>a/b at (x, +-width/2, 0).
+
+    Args:
+        i: leg number; parent: the link the rods hang from; x: the joints' offset along
+        the parent's x axis [m]; l: rod length [m]; width: rod spacing [m];
+        rod_radius [m], rod_mass [kg]; rgba: colour.
+    """
+    rod_i = (rod_mass * l**2 / 12, rod_mass * l**2 / 12, rod_mass * rod_radius**2 / 2)
+    out = ""
+    for j, side in ((1, 1.0), (2, -1.0)):
+        out += urdf_link(f"cross{i}{j}")
+        rod_vis = urdf_cylinder_visual(f"rod{i}{j}", l, rod_radius * 1.5, (0, 0, -l / 2),
+                                       (0, 0, 0), rgba)
+        out += urdf_link(f"rod{i}{j}", urdf_inertial(rod_mass, (0, 0, -l / 2), rod_i), rod_vis)
+        out += urdf_link(f"rod{i}{j}_tip")
+        out += urdf_joint(f"U{i}{j}a", "revolute", parent, f"cross{i}{j}",
+                          xyz=(x, side * width / 2, 0), axis=(0, 1, 0), limit=math.pi)
+        out += urdf_joint(f"U{i}{j}b", "revolute", f"cross{i}{j}", f"rod{i}{j}",
+                          axis=(1, 0, 0), limit=math.pi)
+        out += urdf_joint(f"rod{i}{j}_tip_fixed", "fixed", f"rod{i}{j}", f"rod{i}{j}_tip",
+                          xyz=(0, 0, -l))
+    return out
 
 
 def delta_platform_urdf(platform_radius: float, width: float, mass: float) -> str:
