@@ -9,7 +9,6 @@ See docs/robot-library.md.
 """
 from __future__ import annotations
 
-import itertools
 
 import numpy as np
 import pinocchio as pin
@@ -18,7 +17,7 @@ from ..errors import RobotDescriptionError, choices_text
 from ..model.closures import SubspaceClosure, SubspaceConstraints
 from ..model.frames import FrameSampler
 from ..model.tasks import TASK_COORDINATES, MultiFrameTask, TaskMap, reference_rotation
-from .leg_tasks import leg_task_parts
+from .leg_tasks import best_rows, leg_task_parts
 
 
 def _list_of(value, kind):
@@ -110,18 +109,9 @@ def choose_task_explained(model: pin.Model, closures: list[SubspaceClosure], q: 
         return MultiFrameTask(parts, refs), "legs"
     if mobility <= 6:
         for fid in leaves:
-            Jf = _reference_rows(fb, fid)
-            scored = []
-            for rows in itertools.combinations(range(6), mobility):
-                A = np.vstack([K, Jf[list(rows)]])
-                s = np.linalg.svd(A, compute_uv=False)
-                scored.append((s[-1] / s[0] if s[0] > 0 else 0.0, rows))
-            best = max(sc for sc, _ in scored)
-            if best < 1e-6:
+            rows = best_rows(K, _reference_rows(fb, fid), mobility, tie_digits=None)
+            if rows is None:
                 continue
-            good = [(sum(r >= 3 for r in rows), -sc, rows) for sc, rows in scored
-                    if sc >= 0.3 * best]
-            rows = min(good)[2]
             # rotation coordinates measured from the orientation at assembly (start at 0)
             return TaskMap(model.frames[fid].name, fid, [TASK_COORDINATES[r] for r in rows],
                            fb.col("R", fid)[0].copy()), "one body"

@@ -94,9 +94,17 @@ def leg_mobility(model: pin.Model, K: np.ndarray, joints) -> int:
     return len(cols) - int(np.sum(s > 1e-9 * max(s.max(initial=0.0), 1.0)))
 
 
-def best_rows(A: np.ndarray, Jf: np.ndarray, k: int) -> tuple[int, ...] | None:
+def best_rows(A: np.ndarray, Jf: np.ndarray, k: int, *,
+              tie_digits: int | None = 6) -> tuple[int, ...] | None:
     """The k rows of Jf (of its six) to stack under A: best conditioned, fewest
-    rotations among the near-best; None when no subset has full rank."""
+    rotations among the near-best; None when no subset has full rank.
+
+    Args:
+        A: the rows already chosen (the loops' K and earlier legs), shape (r, nv);
+        Jf: the candidate frame's six task rows, shape (6, nv); k: how many to pick;
+        tie_digits: digits of the relative score compared when rotation counts tie
+            (None: the exact score).
+    """
     scored = []
     for rows in itertools.combinations(range(6), k):
         M = np.vstack([A, Jf[list(rows)]])
@@ -107,8 +115,9 @@ def best_rows(A: np.ndarray, Jf: np.ndarray, k: int) -> tuple[int, ...] | None:
         return None
     # fewest rotations, then the best score (to 6 digits: mirror legs whose subsets tie
     # get the same choice), then the order x, y, z, rx, ry, rz
-    good = [(sum(r >= 3 for r in rows), -round(sc / best, 6), rows) for sc, rows in scored
-            if sc >= SCORE_FACTOR * best]
+    good = [(sum(r >= 3 for r in rows),
+             -(sc / best if tie_digits is None else round(sc / best, tie_digits)), rows)
+            for sc, rows in scored if sc >= SCORE_FACTOR * best]
     return min(good)[2]
 
 
