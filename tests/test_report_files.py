@@ -18,3 +18,18 @@ def test_chunked_csv_equals_the_one_shot_text(tmp_path, monkeypatch):
     back = np.loadtxt(tmp_path / "t.csv", delimiter=",", skiprows=1)
     assert np.array_equal(back, table)  # %.17g round-trips every double
     assert not list(tmp_path.glob(".t.csv.*"))  # no temporary file left
+
+
+def test_compare_outputs_command(tmp_path, capsys):
+    """Equal folders exit 0; one value changed by 1e-9 (relative) exits 3 naming it."""
+    from parallel_dyn.cli import main
+    old, new = tmp_path / "old", tmp_path / "new"
+    for folder, scale in ((old, 1.0), (new, 1.0 + 1e-9)):
+        folder.mkdir()
+        tables.write_csv(folder / "t.csv", ["t", "tau"], np.array([[0.0, 1.0], [1.0, 2.0 * scale]]))
+    assert main(["compare-outputs", str(old), str(old)]) == 0
+    assert "0 beyond tolerance" in capsys.readouterr().out
+    assert main(["compare-outputs", str(new), str(old)]) == 3
+    out = capsys.readouterr().out
+    assert "t.csv row 2 column tau" in out and "1 beyond tolerance" in out
+    assert main(["compare-outputs", str(new), str(old), "--rtol", "1e-8"]) == 0

@@ -1,7 +1,7 @@
 """Numerical comparison of two output folders (CSV tables and JSON summaries).
 
-Used to show that a refactoring leaves every result unchanged (``python -m
-parallel_dyn.report.compare OLD NEW``) and by benchmark comparisons. A CSV column
+Used to show that a refactoring leaves every result unchanged (``parallel-dyn
+compare-outputs OLD NEW``) and by benchmark comparisons. A CSV column
 is compared relative to its own scale (its largest magnitude in OLD, at least
 ``atol``), so a column of torques near 1e-3 N*m and one of angles near 1 rad get
 the same relative test; a JSON number relative to itself. Strings must be equal.
@@ -11,7 +11,6 @@ from __future__ import annotations
 import csv
 import json
 import math
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -36,6 +35,12 @@ class FolderComparison:
     def equal(self) -> bool:
         """True when no file is missing and no value differs beyond the tolerance."""
         return not self.missing and not self.differences
+
+    def lines(self, most: int = 50) -> list[str]:
+        """The report as text: what is missing, up to ``most`` differences, a summary."""
+        return self.missing + self.differences[:most] + [
+            f"{len(self.files)} files compared, worst relative difference {self.worst:.2e}, "
+            f"{len(self.differences)} beyond tolerance, {len(self.missing)} missing"]
 
 
 def _read_csv(path: Path) -> tuple[list[str], list[list[str]]]:
@@ -149,19 +154,3 @@ def compare_folders(old: str | Path, new: str | Path, *, rtol: float = 1e-12,
     return out
 
 
-def main(argv: list[str] | None = None) -> int:
-    """``python -m parallel_dyn.report.compare OLD NEW [RTOL]``: exit 0 when equal, 3 if not."""
-    args = sys.argv[1:] if argv is None else argv
-    if len(args) not in (2, 3):
-        print("usage: python -m parallel_dyn.report.compare OLD NEW [RTOL]", file=sys.stderr)
-        return 2
-    res = compare_folders(args[0], args[1], rtol=float(args[2]) if len(args) == 3 else 1e-12)
-    for line in res.missing + res.differences[:50]:
-        print(line)
-    print(f"{len(res.files)} files compared, worst relative difference {res.worst:.2e}, "
-          f"{len(res.differences)} beyond tolerance, {len(res.missing)} missing")
-    return 0 if res.equal else 3
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
