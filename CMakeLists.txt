@@ -92,9 +92,9 @@ endif()
 message(STATUS "parallel_dyn: Pinocchio ${pinocchio_VERSION} from ${pinocchio_DIR}")
 
 # NOMINSIZE: nanobind would build the whole module, kernels included, with -Os
-nanobind_add_module(_core NB_STATIC NOMINSIZE
-  src/module.cpp
-  src/kernels.cpp)
+# every C++ source of src/ (one file per kernel family; module.cpp holds the bindings)
+file(GLOB PD_CORE_SOURCES CONFIGURE_DEPENDS "${CMAKE_SOURCE_DIR}/src/*.cpp")
+nanobind_add_module(_core NB_STATIC NOMINSIZE ${PD_CORE_SOURCES})
 target_include_directories(_core PRIVATE src)
 target_link_libraries(_core PRIVATE pinocchio::pinocchio)
 target_compile_definitions(_core PRIVATE PD_PINOCCHIO_VERSION="${pinocchio_VERSION}")
