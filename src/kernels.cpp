@@ -1,5 +1,6 @@
 // Batched Pinocchio kernels (see kernels.hpp).
 #include "kernels.hpp"
+#include "closures.hpp"
 
 #include <algorithm>
 #include <exception>
@@ -130,6 +131,13 @@ int CoreModel::njoints() const { return impl_->model.njoints; }
 int CoreModel::nframes() const { return static_cast<int>(impl_->model.nframes); }
 std::string CoreModel::name() const { return impl_->model.name; }
 
+void CoreModel::for_chunks(std::int64_t n, int threads, const ChunkFn& fn) {
+  const Model& model = impl_->model;
+  impl_->parallel_for(n, threads, [&](std::int64_t b, std::int64_t e, Data& data) {
+    fn(model, data, b, e);
+  });
+}
+
 void CoreModel::set_gravity(const double* g6) {
   // Called between batches only (the Python side holds the GIL and one lock).
   impl_->model.gravity.linear() = Eigen::Map<const Eigen::Vector3d>(g6);
@@ -196,8 +204,6 @@ void CoreModel::frame_bias(std::int64_t n, const double* Q, const double* V,
 }
 
 namespace {
-const int kClosureRows[4] = {2, 3, 5, 6};
-
 Eigen::Vector3d col3(const Eigen::Matrix3d& R, int j) { return R.col(j); }
 }  // namespace
 
@@ -211,21 +217,26 @@ std::int64_t CoreModel::track_positions(std::int64_t n, const double* t, const d
   std::vector<std::int64_t> frames;
   int m = 0;
   for (const auto& c : loops) {
-    if (c.kind < 0 || c.kind > 3) throw std::invalid_argument("unknown closure kind");
     frames.push_back(c.frame_a);
     frames.push_back(c.frame_b);
-    m += kClosureRows[c.kind];
+    m += closure_rows(c);  // throws on an unknown kind (closures.hpp)
   }
   frames.push_back(task.frame);
+  for (const auto& part : task.parts) frames.push_back(part.frame);
   impl_->check_frames(frames);
-  if (static_cast<int>(task.rows.size()) != n_task)
-    throw std::invalid_argument("the task has " + std::to_string(task.rows.size()) +
+  const int task_n = task.parts.empty() ? static_cast<int>(task.rows.size()) : task_rows(task.parts);
+  if (task_n != n_task)
+    throw std::invalid_argument("the task has " + std::to_string(task_n) +
                                 " rows, X has " + std::to_string(n_task) + " columns");
   bool has_rot = false;
   for (int r : task.rows) {
     if (r < 0 || r > 5) throw std::invalid_argument("task row out of [0, 6)");
     has_rot = has_rot || r >= 3;
   }
+  for (const auto& part : task.parts)
+    for (int r : part.rows)
+      if (r < 0 || r > 5) throw std::invalid_argument("task row out of [0, 6)");
+  bool gimbal_lock = false;
   const int rows = m + n_task;
   auto d = impl_->take();
   Data& data = *d;
@@ -274,14 +285,23 @@ std::int64_t CoreModel::track_positions(std::int64_t n, const double* t, const d
           Jac.middleRows(row + 3, 2) = rot * dJ.bottomRows<3>();
           break;
         }
-        default: {
+        case 3: {
           res_v.segment<3>(row) = dp;
           res_v.segment<3>(row + 3) =
               pinocchio::log3(Eigen::Matrix3d(Ma.rotation() * Mb.rotation().transpose()));
           Jac.middleRows(row, 6) = dJ;
+          break;
+        }
+        default: {  // the other closure types (closures.cpp)
+          FramePair fp{&Ma, &Mb, &Ja, &Jb};
+          closure_eval(c, fp, res_v.data() + row, &Jac, row, nullptr);
         }
       }
-      row += kClosureRows[c.kind];
+      row += closure_rows(c);
+    }
+    if (!task.parts.empty()) {  // the tasks of model.tasks (closures.cpp)
+      gimbal_lock = !task_eval(model, data, task.parts, xk, res_v.data() + m, &Jac, m, Ja);
+      return;
     }
     const auto ft = static_cast<pinocchio::FrameIndex>(task.frame);
     const pinocchio::SE3 Mt = pinocchio::updateFramePlacement(model, data, ft);
@@ -327,7 +347,8 @@ std::int64_t CoreModel::track_positions(std::int64_t n, const double* t, const d
     int it = 0;
     for (it = 0; it <= max_iter; ++it) {
       evaluate(q, X + k * n_task);
-      res = res_v.norm();
+      res = gimbal_lock ? std::numeric_limits<double>::infinity() : res_v.norm();
+      if (gimbal_lock) break;
       if (res < tol || it == max_iter) break;
       if (rows == nv) {
         Eigen::PartialPivLU<Eigen::MatrixXd> lu(Jac);

@@ -5,25 +5,43 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
+
+#include <pinocchio/multibody/fwd.hpp>
 
 namespace pd {
 
 // One loop closure (model.closures.LoopClosure): kind 0 planar_point (2 rows,
 // E^T (p_a - p_b), E 3x2 row-major), 1 point (3), 2 revolute (5: point + the axis z_a
 // orthogonal to x_b, y_b), 3 frame (6: point + log3(R_a R_b^T)).
+// Kinds 4-7 (universal, prismatic, subspace of a point, of a frame) and their fields
+// r, B: see closures.hpp.
 struct ClosureSpec {
   int kind;
   std::int64_t frame_a, frame_b;
   double E[6];
+  int r = 0;
+  double B[36] = {};
 };
 
-// A one-frame task map (model.tasks.TaskMap): rows of [p; log3(R exp3(r*)^T)].
+// One frame of a task (closures.hpp): rows of [p; roll, pitch, yaw of R_ref^T R] and
+// R_ref (row-major).
+struct TaskPart {
+  std::int64_t frame;
+  std::vector<int> rows;
+  double reference[9];
+};
+
+// A one-frame task map: rows of [p; log3(R exp3(r*)^T)]; when parts is not empty,
+// the task of those frames instead (model.tasks.TaskMap / MultiFrameTask, see
+// closures.hpp), frame and rows unused.
 struct TaskSpec {
   std::int64_t frame;
   std::vector<int> rows;
+  std::vector<TaskPart> parts = {};
 };
 
 // A copy of a pinocchio::Model (made from its text serialisation) with a pool of
@@ -76,6 +94,12 @@ class CoreModel {
   void rnea(std::int64_t n, const double* Q, const double* V, const double* A,
             const std::vector<std::int64_t>& joints, double* b, double* f, double* R,
             double* p, int threads);
+
+  // For kernels in other files: fn(model, data, begin, end) over [0, n) in contiguous
+  // chunks (threads as the kernels above), each with its own pinocchio::Data.
+  using ChunkFn = std::function<void(const pinocchio::Model&, pinocchio::Data&, std::int64_t,
+                                     std::int64_t)>;
+  void for_chunks(std::int64_t n, int threads, const ChunkFn& fn);
 
  private:
   struct Impl;

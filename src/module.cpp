@@ -8,6 +8,7 @@
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/optional.h>
 #include <nanobind/stl/vector.h>
+#include <nanobind/stl/tuple.h>
 
 #include <cstdint>
 #include <initializer_list>
@@ -16,6 +17,7 @@
 #include <string>
 #include <vector>
 
+#include "closures.hpp"
 #include "kernels.hpp"
 
 namespace nb = nanobind;
@@ -230,4 +232,61 @@ NB_MODULE(_core, m) {
            },
            "Q"_a, "V"_a, "A"_a, "joints"_a, "b"_a.noconvert(), "f"_a.noconvert(),
            "R"_a.noconvert(), "p"_a.noconvert(), "threads"_a = 1);
+
+  // -- every closure type and task type (closures.hpp) --------------------------------
+  m.attr("closure_kinds") = pd::kClosureKinds;
+  m.def("track_closures",
+        [](pd::CoreModel& self, In t, In X, In q_guess, std::vector<int> kinds,
+           std::vector<std::int64_t> frames_a, std::vector<std::int64_t> frames_b, In E,
+           std::vector<int> r, In B,
+           std::vector<std::tuple<std::int64_t, std::vector<int>, std::vector<double>>> parts,
+           double tol, int max_iter, Out Q, nb::ndarray<int, nb::c_contig, nb::device::cpu> iterations) {
+          const std::int64_t n = t.ndim() == 1 ? t.shape(0) : -1, c = kinds.size();
+          pd::TaskSpec task{-1, {}};
+          for (auto& [frame, rows, ref] : parts) {
+            if (ref.size() != 9) throw std::invalid_argument("a task reference has 9 numbers");
+            pd::TaskPart part{frame, rows, {}};
+            std::copy(ref.begin(), ref.end(), part.reference);
+            task.parts.push_back(part);
+          }
+          if (task.parts.empty()) throw std::invalid_argument("the task has no frame");
+          task.frame = task.parts[0].frame;
+          const std::int64_t nt = pd::task_rows(task.parts);
+          check_shape("t", t, {n});
+          check_shape("X", X, {n, nt});
+          check_shape("q_guess", q_guess, {self.nq()});
+          check_shape("E", E, {c, 3, 2});
+          check_shape("B", B, {c, 36});
+          check_shape("Q", Q, {n, self.nq()});
+          check_shape("iterations", iterations, {n});
+          if (static_cast<std::int64_t>(frames_a.size()) != c ||
+              static_cast<std::int64_t>(frames_b.size()) != c ||
+              static_cast<std::int64_t>(r.size()) != c)
+            throw std::invalid_argument("kinds, frames_a, frames_b and r differ in length");
+          std::vector<pd::ClosureSpec> loops(c);
+          for (std::int64_t i = 0; i < c; ++i) {
+            loops[i].kind = kinds[i];
+            loops[i].frame_a = frames_a[i];
+            loops[i].frame_b = frames_b[i];
+            for (int j = 0; j < 6; ++j) loops[i].E[j] = E.data()[i * 6 + j];
+            loops[i].r = r[i];
+            for (int j = 0; j < 36; ++j) loops[i].B[j] = B.data()[i * 36 + j];
+          }
+          const double *tt = t.data(), *xx = X.data(), *qg = q_guess.data();
+          double* qq = Q.data();
+          int* its = iterations.data();
+          double res_fail = 0.0;
+          std::int64_t solved;
+          {
+            nb::gil_scoped_release release;
+            solved = self.track_positions(n, tt, xx, static_cast<int>(nt), qg, loops, task, tol,
+                                          max_iter, qq, its, &res_fail);
+          }
+          return nb::make_tuple(solved, res_fail);
+        },
+        "core"_a, "t"_a, "X"_a, "q_guess"_a, "kinds"_a, "frames_a"_a, "frames_b"_a, "E"_a,
+        "r"_a, "B"_a, "parts"_a, "tol"_a, "max_iter"_a, "Q"_a.noconvert(),
+        "iterations"_a.noconvert(),
+        "Newton positions along a task trajectory for every closure kind and a task of "
+        "(frame, rows, R_ref) parts: (samples solved, residual of the first failure).");
 }

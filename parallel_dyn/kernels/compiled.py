@@ -22,6 +22,7 @@ from ._core import CoreModel  # the extension module (src/module.cpp)
 from ._core import joint_wrench_maps as _core_joint_wrench_maps
 from ._core import lu_solve as _core_lu_solve
 from ._core import projection as _core_projection
+from ._core import track_closures as _core_track_closures
 
 NAME = "compiled"
 _lock = threading.Lock()
@@ -117,35 +118,76 @@ def projection(A: np.ndarray, b: np.ndarray, m: int, iv: list[int], *,
     return G, N, r, lam0, Lam, sigma
 
 
-#: LoopClosure kinds the compiled Newton knows (their codes in src/kernels.hpp).
-CLOSURE_KINDS = {"planar_point": 0, "point": 1, "revolute": 2, "frame": 3}
+#: LoopClosure kinds of the compiled kernels (their codes in src/kernels.hpp and
+#: src/closures.hpp); a subspace closure is 6 (of a point) or 7 (of a frame).
+CLOSURE_KINDS = {"planar_point": 0, "point": 1, "revolute": 2, "frame": 3, "universal": 4,
+                 "prismatic": 5}
+SUBSPACE_KINDS = {"point": 6, "frame": 7}
 
 
-def newton_spec(loops, task):
-    """The compiled Newton's description of a robot's loops and task, or None when a
-    closure or the task map is of a type it does not know (then Python solves).
+def closure_spec(loops):
+    """The compiled kernels' description of a robot's closures: (kinds, frames_a,
+    frames_b, E (c, 3, 2), r (c,), B (c, 36)) as src/closures.hpp reads them, or None
+    when a closure is of a type they do not know (then Python computes).
 
     Closure types are recognised by their registered name (``type_name``); the
     planar basis E comes from the closure's row selector ``[E^T, 0]``.
     """
+    from ..model.closures.planar_point import plane_basis
     closures = getattr(loops, "closures", None)
-    if closures is None or getattr(task, "frame_ids", None) is not None:
-        return None  # multi-frame tasks: Python
-    kinds, fa, fb, E = [], [], [], np.zeros((len(closures), 3, 2))
+    if closures is None:
+        return None
+    c_n = len(closures)
+    kinds, fa, fb = [], [], []
+    E, r, B = np.zeros((c_n, 3, 2)), [0] * c_n, np.zeros((c_n, 36))
     for i, c in enumerate(closures):
         kind = getattr(c, "type_name", getattr(c, "kind", None))
-        if kind not in CLOSURE_KINDS:
-            return None  # subspace, universal, prismatic, new types: Python
-        kinds.append(CLOSURE_KINDS[kind])
-        fa.append(int(c.frame_a_id))
-        fb.append(int(c.frame_b_id))
+        if kind == "subspace":
+            basis = np.asarray(c.basis, float)
+            code = SUBSPACE_KINDS.get(c.parent_kind)
+            if code is None or basis.shape[0] != (3 if code == 6 else 6):
+                return None
+            r[i] = basis.shape[1]
+            B[i, :basis.size] = basis.ravel()
+        elif kind in CLOSURE_KINDS:
+            code = CLOSURE_KINDS[kind]
+        else:
+            return None  # a type added since: Python
         if kind == "planar_point":
             S = np.asarray(c.selector, float)
             if S.shape != (2, 6) or np.any(S[:, 3:]):
                 return None
             E[i] = S[:, :3].T
-    rows = [int(r) for r in task.rows]
-    return kinds, fa, fb, E, int(task.frame_id), rows
+        elif kind == "universal":
+            B[i, :3], B[i, 3:6] = c.axis_a, c.axis_b
+        elif kind == "prismatic":
+            B[i, :6] = plane_basis(c.axis).ravel()  # the closure's own basis (its _E)
+        kinds.append(code)
+        fa.append(int(c.frame_a_id))
+        fb.append(int(c.frame_b_id))
+    return kinds, fa, fb, E, r, B
+
+
+def task_parts(task):
+    """[(frame id, rows, R_ref as 9 numbers)] of a TaskMap or MultiFrameTask (one part
+    per frame, src/closures.hpp), or None for another task type."""
+    from ..model.tasks import MultiFrameTask, TaskMap
+    if type(task) is TaskMap:
+        maps = [task]
+    elif type(task) is MultiFrameTask:
+        maps = task.maps
+    else:
+        return None
+    return [(int(t.frame_id), [int(x) for x in t.rows],
+             [float(x) for x in np.asarray(t.reference, float).ravel()]) for t in maps]
+
+
+def newton_spec(loops, task):
+    """(closure_spec(loops), task_parts(task)), or None when either is None."""
+    spec, parts = closure_spec(loops), task_parts(task)
+    if spec is None or parts is None:
+        return None
+    return spec, parts
 
 
 def track_positions(model: pin.Model, loops, task, t: np.ndarray, X: np.ndarray,
@@ -153,17 +195,17 @@ def track_positions(model: pin.Model, loops, task, t: np.ndarray, X: np.ndarray,
                     threads: int | None = None):
     """Newton positions along a task trajectory (the port of kinematics.solvers.track's
     continuation): (Q (n, nq), samples solved), or None when the robot's closures or
-    task are not of the kinds the C++ knows. Q rows from ``solved`` on are not valid:
+    task are not of the types the C++ knows. Q rows from ``solved`` on are not valid:
     the caller continues (and reports the failure) in Python."""
     spec = newton_spec(loops, task)
     if spec is None:
         return None
-    kinds, fa, fb, E, tf, rows = spec
+    (kinds, fa, fb, E, r, B), parts = spec
     core = core_model(model, gravity=False)
     t, X = _c(t), _c(X)
     Q = np.zeros((len(t), model.nq))
     its = np.zeros(len(t), dtype=np.int32)
-    solved, _ = core.track_positions(t, X, _c(q_guess), kinds, fa, fb, E, tf, rows,
+    solved, _ = _core_track_closures(core, t, X, _c(q_guess), kinds, fa, fb, E, r, B, parts,
                                      float(tol), int(max_iter), Q, its)
     return Q, int(solved)
 

@@ -1,0 +1,67 @@
+// Loop-closure and task mathematics of parallel_dyn at one configuration, for every
+// closure type of parallel_dyn.model.closures and both task types of
+// parallel_dyn.model.tasks (TaskMap, MultiFrameTask): the C++ twin of their *_batch
+// methods, the same formulas in the same conventions (world axes, SI):
+//   residual phi (rows,), Jacobian K (rows, nv) with phi_dot = K v, drift gamma = K_dot v.
+// Inputs are the two frames' placements, LOCAL_WORLD_ALIGNED Jacobians, classical
+// accelerations (linear, angular) at a = 0 and velocities (linear, angular).
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include <Eigen/Core>
+#include <pinocchio/multibody/data.hpp>
+#include <pinocchio/multibody/model.hpp>
+#include <pinocchio/spatial/se3.hpp>
+
+#include "kernels.hpp"
+
+namespace pd {
+
+// ClosureSpec kinds beyond kernels.hpp's 0-3, and what their field B holds:
+//   4 universal (4 rows: [p_a - p_b; (R_a u).(R_b w)]): B = u (frame A's axes), w (frame B's);
+//   5 prismatic (5 rows: [(R_a E)^T (p_a - p_b); log3(R_a R_b^T)]): B = E (3 x 2, row-major,
+//     frame A's axes, the plane normal to the slider's axis);
+//   6 subspace of a point (r rows: E^T R_a^T (p_b - p_a)): B = E (3 x r, row-major), r = ClosureSpec::r;
+//   7 subspace of a frame (r rows: E^T [R_a^T (p_b - p_a); log3(R_a^T R_b)]): B = E (6 x r).
+enum ClosureKind : int {
+  kPlanarPoint = 0, kPoint = 1, kRevolute = 2, kFrame = 3,
+  kUniversal = 4, kPrismatic = 5, kSubspacePoint = 6, kSubspaceFrame = 7,
+};
+constexpr int kClosureKinds = 8;
+
+// Rows of a closure (throws std::invalid_argument on an unknown kind or a bad r).
+int closure_rows(const ClosureSpec& c);
+
+// The two frames of a closure at one configuration (what closure_eval reads).
+struct FramePair {
+  const pinocchio::SE3* Ma;
+  const pinocchio::SE3* Mb;
+  const pinocchio::Data::Matrix6x* Ja = nullptr;  // for K
+  const pinocchio::Data::Matrix6x* Jb = nullptr;
+  const Eigen::Matrix<double, 6, 1>* acc_a = nullptr;  // for gamma (with the velocities)
+  const Eigen::Matrix<double, 6, 1>* acc_b = nullptr;
+  const Eigen::Matrix<double, 6, 1>* vel_a = nullptr;  // (linear, angular)
+  const Eigen::Matrix<double, 6, 1>* vel_b = nullptr;
+};
+
+// phi (rows,) into res, K into rows [row, row + rows) of K, gamma (rows,) into gamma;
+// each only when not null (K needs f.Ja, f.Jb; gamma f.acc_*, f.vel_*).
+void closure_eval(const ClosureSpec& c, const FramePair& f, double* res, Eigen::MatrixXd* K,
+                  int row, double* gamma);
+
+// Task coordinates of the frames of a task (TaskSpec::parts): x, y, z, then roll,
+// pitch, yaw of R_ref^T R (R = Rz(yaw) Ry(pitch) Rx(roll)). The error is value - target
+// with roll and yaw wrapped to (-pi, pi]; the Jacobian rows of the angles are
+// E(rpy)^-1 R_ref^T J_angular. Returns false at gimbal lock (|cos pitch| < 1e-6), as
+// model.rotation_coordinates.inverse_rpy_jacobian raises there.
+int task_rows(const std::vector<TaskPart>& parts);
+// At the placements and joint Jacobians in data (computeJointJacobians done): the
+// error against target (task_rows,) into err and the Jacobian into rows [row, row +
+// task_rows) of J (when not null).
+bool task_eval(const pinocchio::Model& model, pinocchio::Data& data,
+               const std::vector<TaskPart>& parts, const double* target, double* err,
+               Eigen::MatrixXd* J, int row, pinocchio::Data::Matrix6x& work);
+
+}  // namespace pd
