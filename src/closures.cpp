@@ -4,7 +4,10 @@
 // differences.
 #include "closures.hpp"
 
+#include <algorithm>
 #include <cmath>
+#include <exception>
+#include <thread>
 #include <stdexcept>
 #include <string>
 
@@ -243,6 +246,174 @@ bool task_eval(const pinocchio::Model& model, pinocchio::Data& data,
       ++i;
     }
   }
+  return true;
+}
+
+namespace {
+// fn(begin, end) over [0, n) in contiguous chunks of at least 16 samples, one per thread
+template <class Fn>
+void split(std::int64_t n, int threads, Fn&& fn) {
+  const std::int64_t t = std::max<std::int64_t>(1, std::min<std::int64_t>(threads, n / 16));
+  if (t <= 1) {
+    if (n > 0) fn(std::int64_t(0), n);
+    return;
+  }
+  std::vector<std::exception_ptr> errors(t);
+  std::vector<std::thread> workers;
+  const std::int64_t chunk = (n + t - 1) / t;
+  for (std::int64_t i = 0; i < t; ++i) {
+    const std::int64_t b = i * chunk, e = std::min(n, b + chunk);
+    workers.emplace_back([&, i, b, e] {
+      try {
+        if (b < e) fn(b, e);
+      } catch (...) {
+        errors[i] = std::current_exception();
+      }
+    });
+  }
+  for (auto& w : workers) w.join();
+  for (auto& err : errors)
+    if (err) std::rethrow_exception(err);
+}
+
+pinocchio::SE3 placement(const double* p, const double* R, std::int64_t ki) {
+  pinocchio::SE3 M = pinocchio::SE3::Identity();
+  M.translation() = Eigen::Map<const Vec3>(p + ki * 3);
+  if (R) M.rotation() = Eigen::Map<const RowMat3>(R + ki * 9);
+  return M;
+}
+}  // namespace
+
+void closure_terms(std::int64_t n, int F, int nv, const std::vector<ClosureSpec>& loops,
+                   const double* p, const double* R, const double* J, const double* acc,
+                   const double* vel, double* phi, double* K, double* gamma, int threads) {
+  int m = 0;
+  for (const auto& c : loops) {
+    m += closure_rows(c);
+    if (c.frame_a < 0 || c.frame_a >= F || c.frame_b < 0 || c.frame_b >= F)
+      throw std::invalid_argument("closure frame column out of range [0, " +
+                                  std::to_string(F) + ")");
+  }
+  if (K && !J) throw std::invalid_argument("K needs the frames' Jacobians");
+  if (gamma && (!acc || !vel)) throw std::invalid_argument("gamma needs acc and vel");
+  using CMat6X = Eigen::Map<const Eigen::Matrix<double, 6, Eigen::Dynamic, Eigen::RowMajor>>;
+  using Vec6 = Eigen::Matrix<double, 6, 1>;
+  split(n, threads, [&](std::int64_t b, std::int64_t e) {
+    Matrix6x Ja(6, nv), Jb(6, nv);
+    Eigen::MatrixXd Kk(m, nv);
+    Vec6 aa, ab, va, vb;
+    for (std::int64_t k = b; k < e; ++k) {
+      int row = 0;
+      for (const auto& c : loops) {
+        const std::int64_t ia = k * F + c.frame_a, ib = k * F + c.frame_b;
+        const pinocchio::SE3 Ma = placement(p, R, ia), Mb = placement(p, R, ib);
+        FramePair fp{&Ma, &Mb};
+        if (K) {
+          Ja = CMat6X(J + ia * 6 * nv, 6, nv);
+          Jb = CMat6X(J + ib * 6 * nv, 6, nv);
+          fp.Ja = &Ja;
+          fp.Jb = &Jb;
+        }
+        if (gamma) {
+          aa = Eigen::Map<const Vec6>(acc + ia * 6);
+          ab = Eigen::Map<const Vec6>(acc + ib * 6);
+          va = Eigen::Map<const Vec6>(vel + ia * 6);
+          vb = Eigen::Map<const Vec6>(vel + ib * 6);
+          fp.acc_a = &aa;
+          fp.acc_b = &ab;
+          fp.vel_a = &va;
+          fp.vel_b = &vb;
+        }
+        closure_eval(c, fp, phi ? phi + k * m + row : nullptr, K ? &Kk : nullptr, row,
+                     gamma ? gamma + k * m + row : nullptr);
+        row += closure_rows(c);
+      }
+      if (K)
+        Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(
+            K + k * m * nv, m, nv) = Kk;
+    }
+  });
+}
+
+bool task_terms(std::int64_t n, int F, int nv, const std::vector<TaskPart>& parts,
+                const double* R, const double* J, const double* acc, const double* vel,
+                double* Jt, double* dt, int threads) {
+  const int nt = task_rows(parts);
+  bool any_rot = false;
+  for (const auto& part : parts) {
+    if (part.frame < 0 || part.frame >= F)
+      throw std::invalid_argument("task frame column out of range [0, " + std::to_string(F) +
+                                  ")");
+    for (int r : part.rows) {
+      if (r < 0 || r > 5) throw std::invalid_argument("task row out of [0, 6)");
+      any_rot = any_rot || r >= 3;
+    }
+  }
+  if (any_rot && !R) throw std::invalid_argument("rotation coordinates need R");
+  if (Jt && !J) throw std::invalid_argument("the task Jacobian needs J");
+  if (dt && (!acc || !vel)) throw std::invalid_argument("the task drift needs acc and vel");
+  std::vector<char> bad(static_cast<std::size_t>(std::max<std::int64_t>(n, 0)), 0);
+  using CMat6X = Eigen::Map<const Eigen::Matrix<double, 6, Eigen::Dynamic, Eigen::RowMajor>>;
+  using Vec6 = Eigen::Matrix<double, 6, 1>;
+  split(n, threads, [&](std::int64_t b, std::int64_t e) {
+    Eigen::MatrixXd Jk(nt, nv);
+    Matrix6x Jf(6, nv);
+    for (std::int64_t k = b; k < e && !bad[k]; ++k) {
+      int i = 0;
+      for (const auto& part : parts) {  // model/tasks.py jacobian_batch, drift_batch
+        const std::int64_t ki = k * F + part.frame;
+        bool has_rot = false;
+        for (int r : part.rows) has_rot = has_rot || r >= 3;
+        Mat3 Ei = Mat3::Zero();
+        Vec3 rpy = Vec3::Zero();
+        const Eigen::Map<const RowMat3> Rref(part.reference);
+        if (has_rot) {
+          const Mat3 Rr = Rref.transpose() * Eigen::Map<const RowMat3>(R + ki * 9);
+          rpy << std::atan2(Rr(2, 1), Rr(2, 2)),
+              std::atan2(-Rr(2, 0), std::hypot(Rr(0, 0), Rr(1, 0))), std::atan2(Rr(1, 0), Rr(0, 0));
+          const double cp = std::cos(rpy(1));
+          if (std::abs(cp) < kGimbalLockCos) {
+            bad[k] = 1;
+            break;
+          }
+          const double tp = std::tan(rpy(1)), cy = std::cos(rpy(2)), sy = std::sin(rpy(2));
+          Ei << cy / cp, sy / cp, 0.0, -sy, cy, 0.0, cy * tp, sy * tp, 1.0;
+        }
+        if (Jt) {
+          Jf = CMat6X(J + ki * 6 * nv, 6, nv);
+          if (has_rot) Jf.bottomRows<3>() = (Ei * Rref.transpose()) * Jf.bottomRows<3>();
+        }
+        Vec6 d = Vec6::Zero();
+        if (dt) {
+          const Vec6 a = Eigen::Map<const Vec6>(acc + ki * 6);
+          d.head<3>() = a.head<3>();
+          if (has_rot) {  // E^-1 (R_ref^T omega_dot - E_dot rpy_dot)
+            const Vec3 w = Eigen::Map<const Vec6>(vel + ki * 6).tail<3>();
+            const Vec3 rd = Ei * (Rref.transpose() * w);
+            const double cp = std::cos(rpy(1)), sp = std::sin(rpy(1)), cy = std::cos(rpy(2)),
+                         sy = std::sin(rpy(2)), dp = rd(1), dy = rd(2);
+            Mat3 D = Mat3::Zero();
+            D(0, 0) = -sy * cp * dy - cy * sp * dp;
+            D(0, 1) = -cy * dy;
+            D(1, 0) = cy * cp * dy - sy * sp * dp;
+            D(1, 1) = -sy * dy;
+            D(2, 0) = -cp * dp;
+            d.tail<3>() = Ei * (Rref.transpose() * a.tail<3>() - D * rd);
+          }
+        }
+        for (int r : part.rows) {
+          if (Jt) Jk.row(i) = Jf.row(r);
+          if (dt) dt[k * nt + i] = d(r);
+          ++i;
+        }
+      }
+      if (Jt && !bad[k])
+        Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(
+            Jt + k * nt * nv, nt, nv) = Jk;
+    }
+  });
+  for (char c : bad)
+    if (c) return false;
   return true;
 }
 

@@ -65,3 +65,24 @@ bool task_eval(const pinocchio::Model& model, pinocchio::Data& data,
                Eigen::MatrixXd* J, int row, pinocchio::Data::Matrix6x& work);
 
 }  // namespace pd
+
+namespace pd {
+
+// The closures' rows from a frame batch (model.frames.FrameBatch, no model needed):
+// for every sample k, with the closures' frame_a / frame_b (and the parts' frame) read
+// as column indices into the batch's F frames: p (n, F, 3), R (n, F, 3, 3) (may be null
+// when no closure needs rotations: identity), J (n, F, 6, nv) for K, acc (n, F, 6) and
+// vel (n, F, 6) (linear, angular) for gamma. Out (each may be null): phi (n, m),
+// K (n, m, nv), gamma (n, m).
+void closure_terms(std::int64_t n, int F, int nv, const std::vector<ClosureSpec>& loops,
+                   const double* p, const double* R, const double* J, const double* acc,
+                   const double* vel, double* phi, double* K, double* gamma, int threads);
+
+// The task's Jacobian Jt (n, nt, nv) (from R and J) and drift dt (n, nt) (from R, acc
+// and vel), each may be null, as model.tasks computes them. Returns false when a sample
+// is at gimbal lock (outputs then incomplete).
+bool task_terms(std::int64_t n, int F, int nv, const std::vector<TaskPart>& parts,
+                const double* R, const double* J, const double* acc, const double* vel,
+                double* Jt, double* dt, int threads);
+
+}  // namespace pd

@@ -1,6 +1,7 @@
 // Batched Pinocchio kernels (see kernels.hpp).
 #include "kernels.hpp"
 #include "closures.hpp"
+#include "singular.hpp"
 
 #include <algorithm>
 #include <exception>
@@ -435,8 +436,8 @@ void projection(std::int64_t n, int m, int d, int nv, const double* A, const dou
     Eigen::MatrixXd Ak(rows, nv), Gk(nv, d), Nk(d, na), Kiv(m, na), KKt(m, m), Lk(m, na);
     Eigen::VectorXd bk(nv), Kb(m), lk(m), inv;
     Eigen::PartialPivLU<Eigen::MatrixXd> luA(rows == nv ? rows : 0), luK(m);
-    Eigen::JacobiSVD<Eigen::MatrixXd> svdA, svdN;
-    Eigen::JacobiSVD<Eigen::MatrixXd, Eigen::NoQRPreconditioner> svdNsq;
+    Eigen::JacobiSVD<Eigen::MatrixXd> svdA;
+    Eigen::MatrixXd svd_work;
     for (std::int64_t k = s; k < e; ++k) {
       Ak = CRowMap(A + k * rows * nv, rows, nv);
       bk = CVec(b + k * nv, nv);
@@ -467,13 +468,7 @@ void projection(std::int64_t n, int m, int d, int nv, const double* A, const dou
         RowMap(Lam + k * m * na, m, na) = -Lk;
       }
       if (d > 0 && na > 0) {
-        if (d == na) {  // square (non-redundant set): no QR preconditioning needed
-          svdNsq.compute(Nk);
-          sigma[k] = svdNsq.singularValues()(d - 1);
-        } else {
-          svdN.compute(Nk);
-          sigma[k] = svdN.singularValues()(svdN.singularValues().size() - 1);
-        }
+        sigma[k] = smallest_singular_value(Nk, svd_work);  // singular.hpp
       } else {
         sigma[k] = 0.0;
       }

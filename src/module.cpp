@@ -289,4 +289,81 @@ NB_MODULE(_core, m) {
         "iterations"_a.noconvert(),
         "Newton positions along a task trajectory for every closure kind and a task of "
         "(frame, rows, R_ref) parts: (samples solved, residual of the first failure).");
+
+  m.def("closure_terms",
+        [](std::vector<int> kinds, std::vector<std::int64_t> cols_a, std::vector<std::int64_t> cols_b,
+           In E, std::vector<int> r, In B, In p, std::optional<In> R, std::optional<In> J,
+           std::optional<In> acc, std::optional<In> vel, std::optional<Out> phi,
+           std::optional<Out> K, std::optional<Out> gamma, int threads) {
+          const std::int64_t c = kinds.size();
+          if (p.ndim() != 3) throw std::invalid_argument("p must have shape (n, F, 3)");
+          const std::int64_t n = p.shape(0), F = p.shape(1);
+          const std::int64_t nv = J ? (J->ndim() == 4 ? J->shape(3) : -1) : 0;
+          check_shape("p", p, {n, F, 3});
+          if (R) check_shape("R", *R, {n, F, 3, 3});
+          if (J) check_shape("J", *J, {n, F, 6, nv});
+          if (acc) check_shape("acc", *acc, {n, F, 6});
+          if (vel) check_shape("vel", *vel, {n, F, 6});
+          check_shape("E", E, {c, 3, 2});
+          check_shape("B", B, {c, 36});
+          if (static_cast<std::int64_t>(cols_a.size()) != c ||
+              static_cast<std::int64_t>(cols_b.size()) != c ||
+              static_cast<std::int64_t>(r.size()) != c)
+            throw std::invalid_argument("kinds, cols_a, cols_b and r differ in length");
+          std::vector<pd::ClosureSpec> loops(c);
+          std::int64_t rows = 0;
+          for (std::int64_t i = 0; i < c; ++i) {
+            loops[i].kind = kinds[i];
+            loops[i].frame_a = cols_a[i];
+            loops[i].frame_b = cols_b[i];
+            for (int j = 0; j < 6; ++j) loops[i].E[j] = E.data()[i * 6 + j];
+            loops[i].r = r[i];
+            for (int j = 0; j < 36; ++j) loops[i].B[j] = B.data()[i * 36 + j];
+            rows += pd::closure_rows(loops[i]);
+          }
+          if (phi) check_shape("phi", *phi, {n, rows});
+          if (K) check_shape("K", *K, {n, rows, nv});
+          if (gamma) check_shape("gamma", *gamma, {n, rows});
+          const double *pp = p.data(), *rr = R ? R->data() : nullptr, *jj = J ? J->data() : nullptr,
+                       *aa = acc ? acc->data() : nullptr, *vv = vel ? vel->data() : nullptr;
+          double *ph = opt(phi), *kk = opt(K), *gg = opt(gamma);
+          nb::gil_scoped_release release;
+          pd::closure_terms(n, static_cast<int>(F), static_cast<int>(nv), loops, pp, rr, jj, aa, vv,
+                            ph, kk, gg, threads);
+        },
+        "kinds"_a, "cols_a"_a, "cols_b"_a, "E"_a, "r"_a, "B"_a, "p"_a, "R"_a.none(), "J"_a.none(),
+        "acc"_a.none(), "vel"_a.none(), "phi"_a.noconvert().none(), "K"_a.noconvert().none(),
+        "gamma"_a.noconvert().none(), "threads"_a = 1,
+        "Loop residuals, Jacobians and drifts of every closure kind from a frame batch.");
+
+  m.def("task_terms",
+        [](std::vector<std::tuple<std::int64_t, std::vector<int>, std::vector<double>>> parts,
+           std::optional<In> R, std::optional<In> J, std::optional<In> acc, std::optional<In> vel,
+           std::optional<Out> Jt, std::optional<Out> dt, std::int64_t n, std::int64_t F,
+           std::int64_t nv, int threads) {
+          std::vector<pd::TaskPart> ps;
+          for (auto& [frame, rows, ref] : parts) {
+            if (ref.size() != 9) throw std::invalid_argument("a task reference has 9 numbers");
+            pd::TaskPart part{frame, rows, {}};
+            std::copy(ref.begin(), ref.end(), part.reference);
+            ps.push_back(part);
+          }
+          const std::int64_t nt = pd::task_rows(ps);
+          if (R) check_shape("R", *R, {n, F, 3, 3});
+          if (J) check_shape("J", *J, {n, F, 6, nv});
+          if (acc) check_shape("acc", *acc, {n, F, 6});
+          if (vel) check_shape("vel", *vel, {n, F, 6});
+          if (Jt) check_shape("Jt", *Jt, {n, nt, nv});
+          if (dt) check_shape("dt", *dt, {n, nt});
+          const double *rr = R ? R->data() : nullptr, *jj = J ? J->data() : nullptr,
+                       *aa = acc ? acc->data() : nullptr, *vv = vel ? vel->data() : nullptr;
+          double *jt = opt(Jt), *d = opt(dt);
+          nb::gil_scoped_release release;
+          return pd::task_terms(n, static_cast<int>(F), static_cast<int>(nv), ps, rr, jj, aa, vv,
+                                jt, d, threads);
+        },
+        "parts"_a, "R"_a.none(), "J"_a.none(), "acc"_a.none(), "vel"_a.none(),
+        "Jt"_a.noconvert().none(), "dt"_a.noconvert().none(), "n"_a, "F"_a, "nv"_a,
+        "threads"_a = 1,
+        "Task Jacobians and drifts from a frame batch; False at gimbal lock.");
 }

@@ -14,7 +14,8 @@ forces the choice (``compiled`` raises :class:`KernelsUnavailableError` when it
 was not built). ``PARALLEL_DYN_THREADS`` sets the default number of threads.
 
 Functions (see :mod:`parallel_dyn.kernels.python` for their arguments and shapes):
-``frame_placements``, ``frame_bias``, ``rnea``, ``projection``, ``joint_wrench_maps``, ``track_positions``, ``lu_solve``.
+``frame_placements``, ``frame_bias``, ``rnea``, ``projection``, ``joint_wrench_maps``, ``track_positions``, ``lu_solve``,
+``loop_terms``, ``task_terms``.
 """
 from __future__ import annotations
 
@@ -71,7 +72,7 @@ class _Refused:
         raise self.error
 
     frame_placements = frame_bias = rnea = projection = joint_wrench_maps = \
-        track_positions = lu_solve = _raise
+        track_positions = lu_solve = loop_terms = task_terms = _raise
 
 
 def _select() -> tuple[object, str]:
@@ -111,7 +112,7 @@ def use(name: str) -> str:
         KernelsUnavailableError: unknown name, or "compiled" when it is not built.
     """
     global impl, BACKEND, frame_placements, frame_bias, rnea, projection, track_positions
-    global joint_wrench_maps, lu_solve
+    global joint_wrench_maps, lu_solve, loop_terms, task_terms
     if name not in CHOICES:
         raise KernelsUnavailableError(f"unknown kernel implementation {name!r}; valid: "
                                       f"{', '.join(CHOICES)}")
@@ -125,6 +126,7 @@ def use(name: str) -> str:
     frame_placements, frame_bias, rnea = new.frame_placements, new.frame_bias, new.rnea
     projection, track_positions = new.projection, new.track_positions
     joint_wrench_maps, lu_solve = new.joint_wrench_maps, new.lu_solve
+    loop_terms, task_terms = new.loop_terms, new.task_terms  # every closure and task type
     return old
 
 
@@ -138,7 +140,9 @@ projection = impl.projection
 track_positions = impl.track_positions
 joint_wrench_maps = impl.joint_wrench_maps
 lu_solve = impl.lu_solve
+loop_terms = impl.loop_terms
+task_terms = impl.task_terms
 
 __all__ = ["BACKEND", "CHOICES", "KernelsUnavailableError", "KernelsWarning", "compiled_or_none",
-           "default_threads", "frame_bias", "frame_placements", "impl", "joint_wrench_maps", "lu_solve",
-           "projection", "python", "reason", "rnea", "track_positions", "use"]
+           "default_threads", "frame_bias", "frame_placements", "impl", "joint_wrench_maps", "loop_terms", "lu_solve",
+           "projection", "python", "reason", "rnea", "task_terms", "track_positions", "use"]

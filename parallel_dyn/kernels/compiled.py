@@ -22,6 +22,8 @@ from ._core import CoreModel  # the extension module (src/module.cpp)
 from ._core import joint_wrench_maps as _core_joint_wrench_maps
 from ._core import lu_solve as _core_lu_solve
 from ._core import projection as _core_projection
+from ._core import closure_terms as _core_closure_terms
+from ._core import task_terms as _core_task_terms
 from ._core import track_closures as _core_track_closures
 
 NAME = "compiled"
@@ -208,6 +210,87 @@ def track_positions(model: pin.Model, loops, task, t: np.ndarray, X: np.ndarray,
     solved, _ = _core_track_closures(core, t, X, _c(q_guess), kinds, fa, fb, E, r, B, parts,
                                      float(tol), int(max_iter), Q, its)
     return Q, int(solved)
+
+
+_spec_cache: dict[int, tuple] = {}
+
+
+def _cached_spec(loops):
+    """closure_spec(loops), cached per constraints object (they are immutable)."""
+    hit = _spec_cache.get(id(loops))
+    if hit is not None and hit[0] is loops:
+        return hit[1]
+    spec = closure_spec(loops)
+    if len(_spec_cache) >= _CACHE_SIZE:
+        _spec_cache.pop(next(iter(_spec_cache)))
+    _spec_cache[id(loops)] = (loops, spec)  # the object is kept: its id stays unique
+    return spec
+
+
+def _velocities(fb, n: int, F: int) -> np.ndarray:
+    """(linear, angular) velocities (n, F, 6) of a frame batch (zeros where not read)."""
+    vel = np.zeros((n, F, 6))
+    if fb.v is not None:
+        vel[:, :, :3] = fb.v
+    if fb.w is not None:
+        vel[:, :, 3:] = fb.w
+    return vel
+
+
+def loop_terms(loops, fb, *, residual: bool = False, jacobian: bool = False,
+               drift: bool = False, threads: int | None = None):
+    """The stacked loop residuals phi (n, m), Jacobians K (n, m, nv) and drifts gamma
+    (n, m) of a frame batch, computed in C++ for every closure type (src/closures.cpp),
+    each None unless asked; None altogether when a closure is of a type the C++ does
+    not know (the caller then uses the closures' own Python mathematics)."""
+    spec = _cached_spec(loops)
+    if spec is None:
+        return None
+    kinds, fa, fb_ids, E, r, B = spec
+    try:
+        ca, cb = [fb.ids[f] for f in fa], [fb.ids[f] for f in fb_ids]
+    except KeyError:
+        return None  # a batch without the loops' frames: the Python path says so
+    p = _c(fb.p)
+    n, F = p.shape[:2]
+    nv = fb.J.shape[-1] if fb.J is not None else 0
+    m = loops.rows
+    phi = np.empty((n, m)) if residual else None
+    K = np.empty((n, m, nv)) if jacobian else None
+    gam = np.empty((n, m)) if drift else None
+    R = None if fb.R is None else _c(fb.R)
+    J = _c(fb.J) if jacobian else None
+    acc = _c(fb.acc) if drift else None
+    vel = _velocities(fb, n, F) if drift else None
+    _core_closure_terms(kinds, ca, cb, E, r, B, p, R, J, acc, vel, phi, K, gam,
+                        _threads(threads))
+    return phi, K, gam
+
+
+def task_terms(task, fb, *, jacobian: bool = False, drift: bool = False,
+               threads: int | None = None):
+    """The Jacobian (n, nt, nv) and drift (n, nt) of a TaskMap or MultiFrameTask from a
+    frame batch, in C++ (each None unless asked); None when the task is of another
+    type or a sample is at gimbal lock (the caller's Python path then raises)."""
+    parts = task_parts(task)
+    if parts is None:
+        return None
+    try:
+        parts = [(fb.ids[f], rows, ref) for f, rows, ref in parts]
+    except KeyError:
+        return None
+    base = fb.J if fb.J is not None else fb.acc
+    n, F = base.shape[:2]
+    nv = fb.J.shape[-1] if fb.J is not None else 0
+    nt = sum(len(x[1]) for x in parts)
+    Jt = np.empty((n, nt, nv)) if jacobian else None
+    dt = np.empty((n, nt)) if drift else None
+    R = None if fb.R is None else _c(fb.R)
+    ok = _core_task_terms(parts, R, _c(fb.J) if jacobian else None,
+                          _c(fb.acc) if drift else None,
+                          _velocities(fb, n, F) if drift else None, Jt, dt, n, F, nv,
+                          _threads(threads))
+    return (Jt, dt) if ok else None
 
 
 def joint_wrench_maps(f: np.ndarray, Rj: np.ndarray, pj: np.ndarray, Wl: np.ndarray,

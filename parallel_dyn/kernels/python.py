@@ -186,3 +186,17 @@ def lu_solve(A: np.ndarray, rhs: np.ndarray, *, det: bool = False, threads: int 
     vec = rhs.ndim == 2
     x = np.linalg.solve(A, rhs[..., None] if vec else rhs)
     return (x[..., 0] if vec else x), d
+
+
+def loop_terms(loops, fb, *, residual: bool = False, jacobian: bool = False,
+               drift: bool = False, threads: int | None = None):
+    """None: on the Python kernels the closures' own ``*_batch`` methods are the
+    computation (see :func:`parallel_dyn.kernels.compiled.loop_terms`)."""
+    return None
+
+
+def task_terms(task, fb, *, jacobian: bool = False, drift: bool = False,
+               threads: int | None = None):
+    """None: on the Python kernels the task's own ``*_batch`` methods are the
+    computation (see :func:`parallel_dyn.kernels.compiled.task_terms`)."""
+    return None
