@@ -258,14 +258,27 @@ def test_pipeline_equal_on_both_paths(name, robots, compiled):
             assert_close(x, y, f"{name} {obj} {what}", tol)
 
 
-@pytest.mark.parametrize("name", ["3rrr", "5bar", "3rrr_platform", "4rrr_platform", "delta"])
+def newton_tolerance(robot, motion, tol):
+    """How far apart two correct Newton solutions may be, per sample: each stops within
+    ``tol`` of a zero residual, so within about ||A^-1||_2 tol of the exact solution
+    (A = [K; J_task]); both at most twice that apart (absolute, [m, rad])."""
+    inv_norm = 1.0 / np.linalg.svd(motion.A, compute_uv=False)[:, -1]
+    return 2.0 * float(inv_norm.max()) * tol
+
+
+@pytest.mark.parametrize("name", PARAMS)
 def test_generic_newton_equal_on_both_paths(name, robots, compiled):
-    """track without the closed form: the C++ continuation gives the Python one's q, v, a."""
-    from conftest import spiral_for
-    from parallel_dyn.kinematics.solvers import track
+    """track without the closed form on every catalog robot (every closure type and
+    task type in C++, src/closures.cpp): the C++ continuation gives the Python one's
+    q (within the two Newton stops' distance, see newton_tolerance), v and a (to
+    max(1e-12, 10 eps cond))."""
+    from parallel_dyn.kinematics.motions import resolve_trajectory
+    from parallel_dyn.kinematics.solvers import POSITION_TOL, KinematicTrajectory, track
     robot = robots(name)
     assert compiled.newton_spec(robot.loops, robot.task) is not None  # not a fallback
-    traj = spiral_for(robot, n=40)
+    traj = resolve_trajectory(robot, "auto:samples=30")
+    if isinstance(traj, KinematicTrajectory):
+        pytest.skip(f"{name}: its task cannot move (joint-space default trajectory)")
     out = {}
     for impl in ("python", "compiled"):
         old = kernels.use(impl)
@@ -273,8 +286,12 @@ def test_generic_newton_equal_on_both_paths(name, robots, compiled):
             out[impl] = track(robot, traj, analytic=False)
         finally:
             kernels.use(old)
-    for what in ("q", "v", "a"):
-        assert_close(getattr(out["python"], what), getattr(out["compiled"], what), f"{name} {what}")
+    ref = out["python"]
+    q_tol = max(REL, newton_tolerance(robot, ref, POSITION_TOL) / np.abs(ref.q).max())
+    assert_close(ref.q, out["compiled"].q, f"{name} q", q_tol)
+    tol = max(q_tol, solve_tolerance(robot, ref.A))
+    for what in ("v", "a"):
+        assert_close(getattr(ref, what), getattr(out["compiled"], what), f"{name} {what}", tol)
 
 
 def test_generic_newton_hands_a_miss_back_to_python(robots, compiled):
@@ -294,8 +311,18 @@ def test_generic_newton_hands_a_miss_back_to_python(robots, compiled):
 
 
 def test_generic_newton_falls_back_on_other_closure_types(robots, compiled):
-    robot = robots("cassie")
-    assert compiled.newton_spec(robot.loops, robot.task) is None
+    """A closure or task type the C++ does not know (one added since) leaves the
+    computation to Python: no spec, no loop or task terms."""
+    from types import SimpleNamespace
+    robot = robots("3rrr")
+    made_up = SimpleNamespace(closures=[SimpleNamespace(type_name="made_up", frame_a_id=0,
+                                                        frame_b_id=0)], rows=1)
+    assert compiled.closure_spec(made_up) is None
+    assert compiled.newton_spec(made_up, robot.task) is None
+    assert compiled.task_parts(SimpleNamespace(frame_id=0, rows=[0])) is None
+    fb = robot.frame_sampler.sample_positions(robot.model, robot.data,
+                                              robot.working_mode().q_guess[None])
+    assert compiled.loop_terms(made_up, fb, jacobian=True) is None
 
 
 def test_bad_kernel_setting_is_one_line_from_the_cli(tmp_path):

@@ -32,6 +32,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from .. import kernels
 from .frames import FrameBatch
 from .rotation_coordinates import (inverse_rpy_jacobian, rpy_from_matrix,
                                    rpy_jacobian_derivative, wrap_angle)
@@ -111,6 +112,9 @@ class TaskMap:
         J = fb.col("J", self.frame_id)
         if not self._has_rot:
             return J[:, self.rows]
+        fast = kernels.task_terms(self, fb, jacobian=True)  # None: the maths below
+        if fast is not None:
+            return fast[0]
         Ei = inverse_rpy_jacobian(self._rpy(fb), frame=self.frame)
         rot = np.einsum("nij,kj,nkv->niv", Ei, self.reference, J[:, 3:])
         return np.concatenate([J[:, :3], rot], axis=1)[:, self.rows]
@@ -124,6 +128,9 @@ class TaskMap:
         acc = fb.col("acc", self.frame_id)
         if not self._has_rot:
             return acc[:, self.rows]
+        fast = kernels.task_terms(self, fb, drift=True)
+        if fast is not None:
+            return fast[1]
         rpy = self._rpy(fb)
         Ei = inverse_rpy_jacobian(rpy, frame=self.frame)
         Rt = self.reference.T

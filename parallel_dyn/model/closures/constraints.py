@@ -3,7 +3,10 @@
 Two ways in, one mathematics (each closure type's):
 
 - vectorised over samples on a :class:`~parallel_dyn.model.frames.FrameBatch`
-  (``*_batch``: the kinematics and inverse dynamics of whole trajectories);
+  (``*_batch``: the kinematics and inverse dynamics of whole trajectories); on the
+  compiled kernels the stack is computed in C++ for every closure type
+  (:func:`parallel_dyn.kernels.loop_terms`, src/closures.cpp, the same formulas),
+  on the Python ones by each closure's ``*_batch`` methods;
 - at one configuration, read from a ``pin.Data`` (``residual``, ``jacobian``,
   ``drift``: the simulator's every evaluation, Newton steps, checks). This is the
   fast path: every closure with a constant :attr:`~LoopClosure.selector` ``S``
@@ -21,6 +24,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from ... import kernels
 from ..frames import FrameBatch, FrameSampler
 from .base import LoopClosure
 
@@ -109,18 +113,27 @@ class LoopConstraints:
         n = fb.p.shape[0]
         if not self.closures:
             return np.zeros((n, 0))
+        fast = kernels.loop_terms(self, fb, residual=True)  # None: the closures' own maths
+        if fast is not None:
+            return fast[0]
         return np.concatenate([c.residual_batch(fb) for c in self.closures], axis=1)
 
     def jacobian_batch(self, fb: FrameBatch) -> np.ndarray:
         """K, shape (n, m, nv)."""
         if not self.closures:
             return np.zeros((fb.J.shape[0], 0, fb.J.shape[-1]))
+        fast = kernels.loop_terms(self, fb, jacobian=True)
+        if fast is not None:
+            return fast[1]
         return np.concatenate([c.jacobian_batch(fb) for c in self.closures], axis=1)
 
     def drift_batch(self, fb: FrameBatch) -> np.ndarray:
         """gamma, shape (n, m)."""
         if not self.closures:
             return np.zeros((fb.acc.shape[0], 0))
+        fast = kernels.loop_terms(self, fb, drift=True)
+        if fast is not None:
+            return fast[2]
         return np.concatenate([c.drift_batch(fb) for c in self.closures], axis=1)
 
     # -- one configuration (the fast path) ------------------------------------------------
