@@ -437,7 +437,7 @@ void projection(std::int64_t n, int m, int d, int nv, const double* A, const dou
     Eigen::VectorXd bk(nv), Kb(m), lk(m), inv;
     Eigen::PartialPivLU<Eigen::MatrixXd> luA(rows == nv ? rows : 0), luK(m);
     Eigen::JacobiSVD<Eigen::MatrixXd> svdA;
-    Eigen::MatrixXd svd_work;
+    SingularWork svd_work;
     for (std::int64_t k = s; k < e; ++k) {
       Ak = CRowMap(A + k * rows * nv, rows, nv);
       bk = CVec(b + k * nv, nv);

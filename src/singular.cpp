@@ -7,16 +7,19 @@
 
 namespace pd {
 
-double smallest_singular_value(const Eigen::MatrixXd& N, Eigen::MatrixXd& work) {
+double smallest_singular_value(const Eigen::MatrixXd& N, SingularWork& ws) {
   if (N.rows() == 0 || N.cols() == 0) return 0.0;
-  // orthogonalise min(r, c) columns (of N, or of N^T when N is wide)
-  if (N.cols() <= N.rows())
-    work = N;
-  else
-    work = N.transpose();
+  // Preconditioning (Drmac and Veselic): N P = Q R with column pivoting; N and R have the
+  // same singular values, and the min(r, c) columns of R^T are already nearly orthogonal,
+  // so the Jacobi sweeps below converge in 2-4 sweeps instead of 5-7.
+  ws.qr.compute(N);
+  const Eigen::Index k = std::min(N.rows(), N.cols());
+  Eigen::MatrixXd& work = ws.W;
+  work = ws.qr.matrixQR().topRows(k).triangularView<Eigen::Upper>().transpose();
   const Eigen::Index rows = work.rows(), c = work.cols();
   const double eps = std::numeric_limits<double>::epsilon();
-  Eigen::VectorXd sq(c);
+  Eigen::VectorXd& sq = ws.sq;
+  sq.resize(c);
   for (Eigen::Index i = 0; i < c; ++i) sq(i) = work.col(i).squaredNorm();
   for (int sweep = 0; sweep < 64; ++sweep) {
     bool rotated = false;

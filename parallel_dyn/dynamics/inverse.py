@@ -88,6 +88,31 @@ def subtree_membership(model: pin.Model) -> np.ndarray:
     return M
 
 
+_SIDES: dict = {}
+
+
+def loop_sides(robot: ParallelRobot, joint_ids: list[int]) -> np.ndarray:
+    """sign[i, row] = +1 when the loop of ``row`` acts on the subtree of joint i through
+    its body a, -1 through its body b, 0 when neither or both bodies are below the joint
+    (internal to it); shape (len(joint_ids), m). Cached per robot and joints (a loaded
+    robot's model and loops do not change): a copy is returned."""
+    key = (id(robot.model), id(robot.loops), tuple(int(j) for j in joint_ids))
+    hit = _SIDES.get(key)
+    if hit is not None and hit[0] is robot.model and hit[1] is robot.loops:
+        return hit[2].copy()
+    in_sub = subtree_membership(robot.model)
+    sign = np.zeros((len(joint_ids), robot.loops.rows))
+    for c, sl in zip(robot.loops.closures, robot.loops.slices):
+        for i, j in enumerate(joint_ids):
+            sa, sb = in_sub[j, c.joint_a], in_sub[j, c.joint_b]
+            if sa != sb:
+                sign[i, sl] = 1.0 if sa else -1.0
+    if len(_SIDES) >= 64:
+        _SIDES.pop(next(iter(_SIDES)))
+    _SIDES[key] = (robot.model, robot.loops, sign)  # kept: their ids stay unique
+    return sign.copy()
+
+
 def _rnea_pass(robot: ParallelRobot, motion: KinematicTrajectory, joint_ids: list[int]):
     """RNEA of every sample; the wrenches and placements of the chosen joints.
 
@@ -129,16 +154,11 @@ def closed_loop_dynamics(robot: ParallelRobot, motion: KinematicTrajectory,
     G, N, r, lam0, Lam, sigma = kernels.projection(A, b, m, iv)
     # the loops' wrench maps by rows, frame a's origin and the side of each joint's
     # subtree each row's loop acts on (see kernels.joint_wrench_maps)
-    in_sub = subtree_membership(model)
+    sign = loop_sides(robot, jids)
     Wl, pa = np.zeros((n, 6, m)), np.zeros((n, m, 3))
-    sign = np.zeros((len(jids), m))
     for c, sl in zip(robot.loops.closures, robot.loops.slices):
         Wl[:, :, sl] = c.wrench_map_batch(fb)                   # (n, 6, rows)
         pa[:, sl] = fb.col("p", c.frame_a_id)[:, None, :]
-        for i, j in enumerate(jids):
-            sa, sb = in_sub[j, c.joint_a], in_sub[j, c.joint_b]
-            if sa != sb:  # else neither or both bodies below the joint: internal to it
-                sign[i, sl] = 1.0 if sa else -1.0
     w0, Wt = kernels.joint_wrench_maps(f_loc, Rj, pj, Wl, pa, sign, lam0, Lam)
     return ClosedLoopDynamics(tuple(actuated), motion.t, N, r, b, lam0, Lam, w0, Wt,
                               motion.v[:, iv], sigma, names)
