@@ -251,6 +251,11 @@ def loop_terms(loops, fb, *, residual: bool = False, jacobian: bool = False,
         ca, cb = [fb.ids[f] for f in fa], [fb.ids[f] for f in fb_ids]
     except KeyError:
         return None  # a batch without the loops' frames: the Python path says so
+    if fb.p is None or (fb.R is None and any(k >= 2 for k in kinds)) or \
+            (jacobian and fb.J is None) or (drift and fb.acc is None) or \
+            (drift and fb.w is None and any(k in (2, 4, 5) for k in kinds)) or \
+            (drift and fb.v is None and 5 in kinds):
+        return None  # a batch without what the closures read: the Python path says so
     p = _c(fb.p)
     n, F = p.shape[:2]
     nv = fb.J.shape[-1] if fb.J is not None else 0
@@ -279,6 +284,10 @@ def task_terms(task, fb, *, jacobian: bool = False, drift: bool = False,
         parts = [(fb.ids[f], rows, ref) for f, rows, ref in parts]
     except KeyError:
         return None
+    if (fb.R is None and any(r >= 3 for _, rows, _ in parts for r in rows)) or \
+            (jacobian and fb.J is None) or (drift and fb.acc is None) or \
+            (drift and fb.w is None and any(r >= 3 for _, rows, _ in parts for r in rows)):
+        return None  # the Python path says what is missing
     base = fb.J if fb.J is not None else fb.acc
     n, F = base.shape[:2]
     nv = fb.J.shape[-1] if fb.J is not None else 0
