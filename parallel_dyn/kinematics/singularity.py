@@ -81,6 +81,55 @@ def measures(robot: ParallelRobot, q: np.ndarray, sets=None) -> SingularityMeasu
     return SingularityMeasures(tI, _det(A), t2, d2, cond)
 
 
+def measures_batch(robot: ParallelRobot, A: np.ndarray, sets) -> dict:
+    """:func:`measures` for many configurations at once, from their stacked Jacobians.
+
+    The same quantities as :func:`measures` (batched SVDs, determinants and solves
+    instead of one configuration at a time; equal to the rounding of the linear solves).
+
+    Args:
+        A: ``[K; J_task]`` of every configuration, shape (n, m + n_task, nv);
+        sets: actuation set names.
+    Returns:
+        {'type_I': (n,), 'det_I': (n,), 'type_II': {set: (n,)}, 'det_II': {set: (n,)},
+        'conditioning': {set: (n,)}}.
+    """
+    A = np.asarray(A, float)
+    n, rows, nv = A.shape
+    m, dof = robot.loops.rows, robot.dof
+    out = {"type_I": np.zeros(n), "det_I": np.full(n, np.nan), "type_II": {}, "det_II": {},
+           "conditioning": {}}
+    if n == 0:
+        for key in ("type_II", "det_II", "conditioning"):
+            out[key] = {s: np.zeros(0) for s in sets}
+        return out
+    tI = _inv_cond_batch(A)
+    out["type_I"], out["det_I"] = tI, _det_batch(A)
+    rhs = np.zeros((rows, dof))
+    rhs[m:] = np.eye(dof)
+    if rows == nv:  # lstsq of a square regular system is its solve
+        try:
+            G = np.linalg.solve(A, np.broadcast_to(rhs, (n, rows, dof)))
+        except np.linalg.LinAlgError:
+            G = _lstsq_batch(A) @ rhs
+    else:
+        G = _lstsq_batch(A) @ rhs
+    regular = tI > 1e-12
+    K = A[:, :m]
+    for s in sets:
+        S = robot.selection(robot.actuation(s))
+        B = np.concatenate([K, np.broadcast_to(S, (n,) + S.shape)], axis=1)
+        out["type_II"][s] = _inv_cond_batch(B)
+        out["det_II"][s] = _det_batch(B)
+        out["conditioning"][s] = np.where(regular, _inv_cond_batch(S @ G), 0.0)
+    return out
+
+
+def _lstsq_batch(A: np.ndarray) -> np.ndarray:
+    """Pseudo-inverses with np.linalg.lstsq's singular value cut-off (eps max(r, c))."""
+    return np.linalg.pinv(A, rcond=np.finfo(float).eps * max(A.shape[1:]))
+
+
 def along(robot: ParallelRobot, q_traj: np.ndarray, sets=None) -> dict:
     """Measures along a motion, q_traj shape (n, nq).
 

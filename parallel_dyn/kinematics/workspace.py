@@ -9,15 +9,14 @@ working mode). Every reachable point gets the type I / type II measures of
 """
 from __future__ import annotations
 
-from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..errors import ParallelDynError
-from .solvers import POSITION_TOL, _newton, task_velocity_matrix
+from .solvers import POSITION_TOL
 from ..model.robot import ParallelRobot
-from .singularity import measures
+from .singularity import measures_batch
 
 
 @dataclass
@@ -100,47 +99,170 @@ def workspace_map(robot: ParallelRobot, *, axes=None, u_range=None, v_range=None
     for c, val in fixed.items():
         base[coords.index(c)] = val
     sets = list(robot.actuation_sets) if sets is None else list(sets)
+    for s in sets:
+        robot.actuation(s)  # unknown names: UnknownNameError listing the sets
     shape = (len(v), len(u))
-    reach = np.zeros(shape, bool)
-    tI = np.full(shape, np.nan)
-    t2 = {s: np.full(shape, np.nan) for s in sets}
-    d2 = {s: np.full(shape, np.nan) for s in sets}
-    cond = {s: np.full(shape, np.nan) for s in sets}
-    qs = {}
     start = (int(np.argmin(np.abs(v - base[ib]))), int(np.argmin(np.abs(u - base[ia]))))
-    sign0 = None
-    queue = deque([(start, mode.q_guess)])
-    seen = {start}
-    done = 0
-    while queue:
-        (i, j), guess = queue.popleft()
-        x = base.copy()
-        x[ia], x[ib] = u[j], v[i]
-        q, res, _ = _newton(robot, guess, True, x, POSITION_TOL * 100, 30)
-        done += 1
-        if progress is not None:
-            progress(done - 1)  # the index of the point just done
-        if res >= POSITION_TOL * 100:
-            continue
-        A = task_velocity_matrix(robot)
-        det = np.linalg.det(A) if A.shape[0] == A.shape[1] else 1.0
-        if sign0 is None:
-            sign0 = np.sign(det)
-        if np.sign(det) != sign0:
-            continue
-        qs[(i, j)] = q
-        reach[i, j] = True
-        mm = measures(robot, q, sets)
-        tI[i, j] = mm.type_I
-        for s in sets:
-            t2[s][i, j], d2[s][i, j], cond[s][i, j] = mm.type_II[s], mm.det_II[s], mm.conditioning[s]
-        for di, dj in ((1, 0), (-1, 0), (0, 1), (0, -1)):
-            nb = (i + di, j + dj)
-            if 0 <= nb[0] < shape[0] and 0 <= nb[1] < shape[1] and nb not in seen:
-                seen.add(nb)
-                queue.append((nb, q))
+    reach, A = _flood_fill(robot, base, (ia, ib), u, v, start,
+                           np.asarray(mode.q_guess, float), progress)
+    mm = measures_batch(robot, A, sets)
+    tI = np.full(shape, np.nan)
+    tI[reach] = mm["type_I"]
+    t2, d2, cond = {}, {}, {}
+    for s in sets:
+        for out, key in ((t2, "type_II"), (d2, "det_II"), (cond, "conditioning")):
+            out[s] = np.full(shape, np.nan)
+            out[s][reach] = mm[key][s]
     return WorkspaceMap(axes, u, v, {c: base[coords.index(c)] for c in coords if c not in axes},
                         reach, tI, t2, d2, cond, {s: list(robot.actuation(s)) for s in sets})
+
+
+#: Newton's stopping residual and iteration cap at each grid point [m, rad].
+MAP_TOL = POSITION_TOL * 100
+MAP_MAX_ITER = 30
+#: The four neighbours of a grid point (rows, columns), in the order they are queued.
+_NEIGHBOURS = ((1, 0), (-1, 0), (0, 1), (0, -1))
+
+
+def _flood_fill(robot: ParallelRobot, base: np.ndarray, cols: tuple[int, int], u: np.ndarray,
+                v: np.ndarray, start: tuple[int, int], q_start: np.ndarray,
+                progress) -> tuple[np.ndarray, np.ndarray]:
+    """The continuation of the module docstring, one breadth-first layer at a time.
+
+    A breadth-first flood fill pops its queue layer by layer: every point of a layer
+    starts from the configuration of the neighbour that queued it, and the next layer
+    is the not yet queued neighbours of the layer's reachable points, queued in the
+    layer's order (rows +1, -1, columns +1, -1). Solving each layer as one batch is
+    therefore the point-by-point fill itself, with the same start of every Newton solve.
+
+    Args:
+        base: task point whose two mapped coordinates (columns ``cols``) the grid
+            replaces, shape (n_task,); u, v: grid values; start: (row, column) of the
+            first point; q_start: its Newton start, shape (nq,).
+    Returns:
+        (reachable, shape (nv, nu); A = [K; J_task] of the reachable points in row-major
+        order, shape (n_reach, m + n_task, nv)).
+    """
+    shape = (len(v), len(u))
+    ia, ib = cols
+    reach = np.zeros(shape, bool)
+    seen = np.zeros(shape, bool)
+    seen[start] = True
+    A_all = np.zeros(shape + (robot.loops.rows + robot.task.size, robot.model.nv))
+    cells = np.array([start])
+    guesses = q_start[None]
+    sign0, done = None, 0
+    while len(cells):
+        X = np.repeat(base[None], len(cells), axis=0)
+        X[:, ia], X[:, ib] = u[cells[:, 1]], v[cells[:, 0]]
+        Q, res, A = newton_batch(robot, guesses, X, tol=MAP_TOL, max_iter=MAP_MAX_ITER)
+        done += len(cells)
+        if progress is not None:
+            progress(done - 1)  # the index of the last point done
+        det = np.linalg.det(A) if A.shape[1] == A.shape[2] else np.ones(len(A))
+        ok = ~(res >= MAP_TOL)  # as the point-by-point test: a NaN residual passes here
+        if sign0 is None and ok.any():
+            sign0 = np.sign(det[np.argmax(ok)])
+        ok &= np.sign(det) == sign0  # and fails here (NaN determinant)
+        reach[cells[ok, 0], cells[ok, 1]] = True
+        A_all[cells[ok, 0], cells[ok, 1]] = A[ok]
+        nxt, parent = [], []
+        for k in np.nonzero(ok)[0]:  # the next layer, in queue order
+            i, j = cells[k]
+            for di, dj in _NEIGHBOURS:
+                a, b = i + di, j + dj
+                if 0 <= a < shape[0] and 0 <= b < shape[1] and not seen[a, b]:
+                    seen[a, b] = True
+                    nxt.append((a, b))
+                    parent.append(k)
+        cells = np.array(nxt, dtype=int).reshape(-1, 2)
+        guesses = Q[parent]
+    return reach, A_all[reach]
+
+
+def newton_batch(robot: ParallelRobot, Q0: np.ndarray, X: np.ndarray, *, tol: float,
+                 max_iter: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Inverse kinematics of many task points at once, each from its own start.
+
+    Every point runs :func:`~parallel_dyn.kinematics.solvers._newton`'s iteration
+    (Newton on ``[phi(q); x(q) - x*] = 0``, steps longer than 0.5 scaled to 0.5) and
+    stops on its own when its residual norm is below ``tol`` or after ``max_iter``
+    steps; the points still running are solved together at every step.
+
+    Args:
+        Q0: starts, shape (n, nq); X: targets, shape (n, n_task) [m, rad].
+    Returns:
+        (q (n, nq); residual norms (n,); A = [K; J_task] at q, shape (n, m + n_task, nv)).
+    """
+    model, data, sampler = robot.model, robot.data, robot.frame_sampler
+    n = len(Q0)
+    Q = np.array(Q0, float)
+    res = np.full(n, np.inf)
+    A = np.zeros((n, robot.loops.rows + robot.task.size, model.nv))
+    active = np.arange(n)
+    euclidean = is_euclidean(model)
+    for it in range(max_iter + 1):
+        if not len(active):
+            break
+        fb = sampler.sample_positions(model, data, Q[active])
+        r = np.concatenate([robot.loops.residual_batch(fb),
+                            robot.task.error_batch(fb, X[active])], axis=1)
+        J = np.concatenate([robot.loops.jacobian_batch(fb), robot.task.jacobian_batch(fb)],
+                           axis=1)
+        rn = np.sqrt(np.einsum("ij,ij->i", r, r))
+        stop = rn < tol if it < max_iter else np.ones(len(active), bool)
+        res[active], A[active] = rn, J
+        keep = ~stop
+        active, r, J = active[keep], r[keep], J[keep]
+        if not len(active):
+            break
+        dq = -_step(J, r)
+        step = np.sqrt(np.einsum("ij,ij->i", dq, dq))
+        long = step > 0.5  # keep Newton near the branch it started on
+        dq[long] *= (0.5 / step[long])[:, None]
+        Q[active] = integrate_batch(model, Q[active], dq, euclidean=euclidean)
+    return Q, res, A
+
+
+def _step(J: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """Newton steps J^-1 r (LU when square, else least squares), shapes (n, rows)."""
+    if J.shape[1] == J.shape[2]:
+        try:
+            return np.linalg.solve(J, r[..., None])[..., 0]
+        except np.linalg.LinAlgError:  # a singular one: each on its own, as _newton does
+            out = np.zeros((len(J), J.shape[2]))
+            for k in range(len(J)):
+                try:
+                    out[k] = np.linalg.solve(J[k], r[k])
+                except np.linalg.LinAlgError:
+                    out[k] = np.linalg.lstsq(J[k], r[k], rcond=None)[0]
+            return out
+    pinv = np.linalg.pinv(J, rcond=np.finfo(float).eps * max(J.shape[1:]))
+    return (pinv @ r[..., None])[..., 0]
+
+
+#: Joints whose configuration is a vector space (pin.integrate is q + v).
+_EUCLIDEAN = {"JointModelRX", "JointModelRY", "JointModelRZ", "JointModelPX", "JointModelPY",
+              "JointModelPZ", "JointModelRevoluteUnaligned", "JointModelPrismaticUnaligned",
+              "JointModelTranslation"}
+
+
+def is_euclidean(model) -> bool:
+    """Whether every joint of the model integrates as q + v (see integrate_batch)."""
+    return model.nq == model.nv and all(j.shortname() in _EUCLIDEAN for j in model.joints[1:])
+
+
+def integrate_batch(model, Q: np.ndarray, V: np.ndarray, *,
+                    euclidean: bool | None = None) -> np.ndarray:
+    """pin.integrate of every row: Q (n, nq), V (n, nv) -> (n, nq).
+
+    Args:
+        euclidean: :func:`is_euclidean` of the model, when the caller knows it.
+    """
+    if is_euclidean(model) if euclidean is None else euclidean:
+        return Q + V
+    import pinocchio as pin
+    return np.array([pin.integrate(model, q, dq) for q, dq in zip(Q, V)]).reshape(Q.shape)
 
 
 def _task_of(robot: ParallelRobot, q: np.ndarray) -> np.ndarray:

@@ -1,0 +1,197 @@
+"""The batched workspace map (issue 10) against independent computations.
+
+- The point-by-point continuation it replaces, written here with the
+  per-configuration Pinocchio path (computeJointJacobians, updateFramePlacements,
+  the closures' and task map's one-configuration residuals and Jacobians, and the
+  one-point :func:`~parallel_dyn.kinematics.singularity.measures`): same reachable
+  cells, same measures to 1e-12 of each map's scale (the batched map solves with LU
+  where the reference uses least squares: the rounding of a linear solve).
+- Physics: at grid points of the 3-RRR, the configuration of the paper's closed form
+  (no Newton, no Pinocchio Jacobian); there the type I / type II measures equal the
+  inverse condition numbers of finite-difference loop and task Jacobians, and the
+  conditioning index that of the finite-difference Jacobian of the closed form's
+  actuated angles with respect to the task point.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from parallel_dyn.importers import load_robot
+from parallel_dyn.kinematics.singularity import measures
+from parallel_dyn.kinematics.workspace import integrate_batch, is_euclidean, workspace_map
+from parallel_dyn.model import analytic
+
+
+def _reference_map(robot, wmap, *, tol=1e-10, max_iter=30):
+    """The continuation of kinematics.workspace, one grid point at a time (a FIFO queue)."""
+    from collections import deque
+    model, data = robot.model, robot.data
+    coords = list(robot.task.coordinates)
+    ia, ib = coords.index(wmap.axes[0]), coords.index(wmap.axes[1])
+    mode = robot.working_mode()
+    if mode.task is not None:
+        base = np.array(mode.task, float)
+    else:
+        pin.framesForwardKinematics(model, data, mode.q_guess)
+        base = robot.task.value(data)
+    for c, val in wmap.fixed.items():
+        base[coords.index(c)] = val
+    periodic = np.asarray(getattr(robot.task, "_periodic", np.zeros(len(coords), bool)))
+    sets = list(wmap.type_II)
+
+    def newton(q, x):
+        for it in range(max_iter + 1):
+            pin.computeJointJacobians(model, data, q)
+            pin.updateFramePlacements(model, data)
+            e = robot.task.value(data) - x
+            e[periodic] = np.arctan2(np.sin(e[periodic]), np.cos(e[periodic]))
+            r = np.concatenate([robot.loops.residual(data), e])
+            J = np.vstack([robot.loops.jacobian(model, data), robot.task.jacobian(model, data)])
+            res = np.linalg.norm(r)
+            if res < tol or it == max_iter:
+                return q, res, J
+            try:  # as kinematics.solvers._newton: LU when square, else least squares
+                if J.shape[0] != J.shape[1]:
+                    raise np.linalg.LinAlgError
+                dq = -np.linalg.solve(J, r)
+            except np.linalg.LinAlgError:
+                dq = -np.linalg.lstsq(J, r, rcond=None)[0]
+            if np.linalg.norm(dq) > 0.5:
+                dq *= 0.5 / np.linalg.norm(dq)
+            q = pin.integrate(model, q, dq)
+
+    u, v = wmap.u, wmap.v
+    shape = (len(v), len(u))
+    out = {"reachable": np.zeros(shape, bool), "type_I": np.full(shape, np.nan)}
+    for key in ("type_II", "det_II", "conditioning"):
+        out[key] = {s: np.full(shape, np.nan) for s in sets}
+    start = (int(np.argmin(np.abs(v - base[ib]))), int(np.argmin(np.abs(u - base[ia]))))
+    queue, seen, sign0 = deque([(start, mode.q_guess)]), {start}, None
+    while queue:
+        (i, j), guess = queue.popleft()
+        x = base.copy()
+        x[ia], x[ib] = u[j], v[i]
+        q, res, A = newton(np.array(guess, float), x)
+        if not res < tol:
+            continue
+        sign = np.sign(np.linalg.det(A)) if A.shape[0] == A.shape[1] else 1.0
+        sign0 = sign if sign0 is None else sign0
+        if sign != sign0:
+            continue
+        out["reachable"][i, j] = True
+        mm = measures(robot, q, sets)
+        out["type_I"][i, j] = mm.type_I
+        for s in sets:
+            out["type_II"][s][i, j] = mm.type_II[s]
+            out["det_II"][s][i, j] = mm.det_II[s]
+            out["conditioning"][s][i, j] = mm.conditioning[s]
+        for di, dj in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+            nb = (i + di, j + dj)
+            if 0 <= nb[0] < shape[0] and 0 <= nb[1] < shape[1] and nb not in seen:
+                seen.add(nb)
+                queue.append((nb, q))
+    return out
+
+
+def _assert_same(a, b, what):
+    """Equal NaN pattern; finite values within 1e-12 of the array's scale (and 1e-9 each)."""
+    np.testing.assert_array_equal(np.isnan(a), np.isnan(b), err_msg=what)
+    ok = np.isfinite(b)
+    if ok.any():
+        scale = max(np.abs(b[ok]).max(), 1e-300)
+        np.testing.assert_allclose(a[ok], b[ok], rtol=1e-9, atol=1e-12 * scale, err_msg=what)
+        assert np.abs(a[ok] - b[ok]).max() <= 1e-12 * scale, what
+
+
+@pytest.mark.parametrize("name,options", [
+    ("3rrr", dict(resolution=31)),
+    ("5bar", dict(resolution=15)),
+    ("3rrr_platform", dict(resolution=11, fixed={"rz": 0.1}, u_range=(-0.1, 0.1),
+                           v_range=(-0.1, 0.1))),
+    ("delta", dict(resolution=5, u_range=(-0.1, 0.1), v_range=(-0.1, 0.1))),  # free flyer
+])
+def test_map_equals_the_point_by_point_continuation(name, options):
+    robot = load_robot(name)
+    wmap = workspace_map(robot, **options)
+    ref = _reference_map(robot, wmap)
+    assert wmap.reachable.sum() > 10
+    np.testing.assert_array_equal(wmap.reachable, ref["reachable"])
+    _assert_same(wmap.type_I, ref["type_I"], "type_I")
+    for s in wmap.type_II:
+        for key in ("type_II", "det_II", "conditioning"):
+            _assert_same(getattr(wmap, key)[s], ref[key][s], f"{key}[{s}]")
+
+
+def test_map_stops_where_newton_fails_as_before():
+    """A range straddling the workspace boundary: some points fail, the fill goes round."""
+    robot = load_robot("3rrr")
+    wmap = workspace_map(robot, resolution=17, u_range=(0.0, 0.5), v_range=(-0.2, 0.3))
+    ref = _reference_map(robot, wmap)
+    assert 0 < wmap.reachable.sum() < wmap.reachable.size
+    np.testing.assert_array_equal(wmap.reachable, ref["reachable"])
+    _assert_same(wmap.type_I, ref["type_I"], "type_I")
+
+
+def test_progress_reaches_every_point_tried():
+    robot = load_robot("3rrr")
+    seen = []
+    wmap = workspace_map(robot, resolution=9, progress=seen.append)
+    assert seen == sorted(seen) and seen[-1] + 1 >= wmap.reachable.sum()
+
+
+def _inv_cond(M):
+    s = np.linalg.svd(M, compute_uv=False)
+    return s[-1] / s[0]
+
+
+def test_measures_match_finite_differences_of_the_closed_form():
+    robot = load_robot("3rrr")
+    model, data = robot.model, robot.data
+    wmap = workspace_map(robot, resolution=21)
+    rows, cols = np.nonzero(wmap.reachable)
+    pick = np.linspace(0, len(rows) - 1, 7).astype(int)
+    h = 1e-6
+    m = robot.loops.rows
+
+    def residuals(q):
+        pin.framesForwardKinematics(model, data, q)
+        return np.concatenate([robot.loops.residual(data), robot.task.value(data)])
+
+    for k in pick:
+        i, j = rows[k], cols[k]
+        x = np.array([wmap.u[j], wmap.v[i]])
+        q = analytic.inverse_kinematics(robot, x[None])[0]
+        assert np.all(np.isfinite(q))
+        # [K; J_task] by central differences of the loop residual and task coordinates
+        A = np.column_stack([(residuals(q + h * e) - residuals(q - h * e)) / (2 * h)
+                             for e in np.eye(model.nv)])
+        assert wmap.type_I[i, j] == pytest.approx(_inv_cond(A), rel=1e-6)
+        for s in wmap.type_II:
+            joints = robot.actuation(s)
+            S = robot.selection(joints)
+            assert wmap.type_II[s][i, j] == pytest.approx(_inv_cond(np.vstack([A[:m], S])),
+                                                          rel=1e-6)
+            # the actuated angles' derivatives with respect to the task point, closed form
+            iq = [model.joints[robot.joint_id(n)].idx_q for n in joints]
+            Jq = np.column_stack([
+                (analytic.inverse_kinematics(robot, (x + h * e)[None])[0, iq] -
+                 analytic.inverse_kinematics(robot, (x - h * e)[None])[0, iq]) / (2 * h)
+                for e in np.eye(2)])
+            assert wmap.conditioning[s][i, j] == pytest.approx(_inv_cond(Jq), rel=1e-6)
+
+
+@pytest.mark.parametrize("name", ["3rrr", "delta"])
+def test_integrate_batch_is_pin_integrate(name):
+    robot = load_robot(name)
+    model = robot.model
+    rng = np.random.default_rng(3)
+    Q = np.array([pin.randomConfiguration(model, -np.ones(model.nq), np.ones(model.nq))
+                  for _ in range(4)]) if name == "3rrr" else np.array(
+        [pin.integrate(model, robot.working_mode().q_guess, 0.1 * rng.standard_normal(model.nv))
+         for _ in range(4)])
+    V = rng.standard_normal((4, model.nv))
+    assert is_euclidean(model) == (name == "3rrr")
+    want = np.array([pin.integrate(model, q, dq) for q, dq in zip(Q, V)])
+    np.testing.assert_array_equal(integrate_batch(model, Q, V), want)
