@@ -195,3 +195,28 @@ def test_integrate_batch_is_pin_integrate(name):
     assert is_euclidean(model) == (name == "3rrr")
     want = np.array([pin.integrate(model, q, dq) for q, dq in zip(Q, V)])
     np.testing.assert_array_equal(integrate_batch(model, Q, V), want)
+
+
+def test_next_layer_is_the_queue_order_of_the_point_by_point_fill():
+    from parallel_dyn.kinematics.workspace import _next_layer
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        shape = (9, 7)
+        seen = rng.random(shape) < 0.3
+        cells = np.argwhere(rng.random(shape) < 0.4)
+        rng.shuffle(cells)
+        seen[cells[:, 0], cells[:, 1]] = True
+        ok = rng.random(len(cells)) < 0.7
+        want, want_parent, ref_seen = [], [], seen.copy()
+        for k in np.nonzero(ok)[0]:
+            i, j = cells[k]
+            for di, dj in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+                a, b = i + di, j + dj
+                if 0 <= a < shape[0] and 0 <= b < shape[1] and not ref_seen[a, b]:
+                    ref_seen[a, b] = True
+                    want.append((a, b))
+                    want_parent.append(k)
+        got, parent = _next_layer(cells, ok, seen)
+        np.testing.assert_array_equal(got, np.array(want, dtype=int).reshape(-1, 2))
+        np.testing.assert_array_equal(parent, want_parent)
+        np.testing.assert_array_equal(seen, ref_seen)

@@ -166,18 +166,36 @@ def _flood_fill(robot: ParallelRobot, base: np.ndarray, cols: tuple[int, int], u
         ok &= np.sign(det) == sign0  # and fails here (NaN determinant)
         reach[cells[ok, 0], cells[ok, 1]] = True
         A_all[cells[ok, 0], cells[ok, 1]] = A[ok]
-        nxt, parent = [], []
-        for k in np.nonzero(ok)[0]:  # the next layer, in queue order
-            i, j = cells[k]
-            for di, dj in _NEIGHBOURS:
-                a, b = i + di, j + dj
-                if 0 <= a < shape[0] and 0 <= b < shape[1] and not seen[a, b]:
-                    seen[a, b] = True
-                    nxt.append((a, b))
-                    parent.append(k)
-        cells = np.array(nxt, dtype=int).reshape(-1, 2)
+        cells, parent = _next_layer(cells, ok, seen)
         guesses = Q[parent]
     return reach, A_all[reach]
+
+
+def _next_layer(cells: np.ndarray, ok: np.ndarray, seen: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """The points the reachable points of a layer queue, in queue order.
+
+    Point by point, each reachable point (in layer order) queues its neighbours in
+    the order of ``_NEIGHBOURS`` that are on the grid and not yet queued, and marks
+    them queued. Here: all candidates in that order at once, the first occurrence of
+    each kept. ``seen`` is updated.
+
+    Returns:
+        (cells (k, 2); parent: index in the layer of the point that queued each, (k,)).
+    """
+    parents = np.nonzero(ok)[0]
+    cand = (cells[parents, None, :] + np.array(_NEIGHBOURS)[None]).reshape(-1, 2)
+    parent = np.repeat(parents, len(_NEIGHBOURS))
+    shape = seen.shape
+    on = (cand[:, 0] >= 0) & (cand[:, 0] < shape[0]) & (cand[:, 1] >= 0) & (cand[:, 1] < shape[1])
+    cand, parent = cand[on], parent[on]
+    new = ~seen[cand[:, 0], cand[:, 1]]
+    cand, parent = cand[new], parent[new]
+    _, first = np.unique(cand[:, 0] * shape[1] + cand[:, 1], return_index=True)
+    first.sort()  # queue order: the first time each point is met
+    cand, parent = cand[first], parent[first]
+    seen[cand[:, 0], cand[:, 1]] = True
+    return cand.reshape(-1, 2), parent
 
 
 def newton_batch(robot: ParallelRobot, Q0: np.ndarray, X: np.ndarray, *, tol: float,
