@@ -220,3 +220,49 @@ def test_next_layer_is_the_queue_order_of_the_point_by_point_fill():
         np.testing.assert_array_equal(got, np.array(want, dtype=int).reshape(-1, 2))
         np.testing.assert_array_equal(parent, want_parent)
         np.testing.assert_array_equal(seen, ref_seen)
+
+
+@pytest.mark.parametrize("name", ["3rrr", "5bar", "delta", "linear_delta"])
+def test_compiled_point_newton_equals_the_python_one(name):
+    """kernels.newton_points (C++) against workspace.newton_batch on the Python kernels:
+    the same points and starts, far enough for several steps, some out of reach."""
+    from parallel_dyn import kernels
+    from parallel_dyn.kinematics.workspace import newton_batch
+    compiled = kernels.compiled_or_none()
+    if compiled is None:
+        pytest.skip("the compiled kernels are not built")
+    robot = load_robot(name)
+    mode = robot.working_mode()
+    pin.framesForwardKinematics(robot.model, robot.data, mode.q_guess)
+    x0 = np.array(mode.task if mode.task is not None else robot.task.value(robot.data), float)
+    rng = np.random.default_rng(11)
+    X = x0 + rng.uniform(-0.05, 0.05, (40, len(x0)))
+    X[:3] += 5.0  # out of reach: Newton runs to max_iter
+    Q0 = np.tile(mode.q_guess, (len(X), 1))
+    fast = compiled.newton_points(robot.model, robot.loops, robot.task, Q0, X, tol=1e-10,
+                                  max_iter=30)
+    assert fast is not None
+    previous = kernels.use("python")
+    try:
+        Q, res, A = newton_batch(robot, Q0, X, tol=1e-10, max_iter=30)
+    finally:
+        kernels.use(previous)
+    ok = res < 1e-10
+    assert ok.sum() >= 30 and not ok[:3].any()
+    np.testing.assert_array_equal(fast[1] < 1e-10, ok)
+    np.testing.assert_allclose(fast[0][ok], Q[ok], rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(fast[2][ok], A[ok], rtol=1e-12, atol=1e-12 * np.abs(A).max())
+    assert np.all(fast[3][~ok] == 30)
+
+
+def test_compiled_point_newton_declines_rotation_tasks():
+    from parallel_dyn import kernels
+    compiled = kernels.compiled_or_none()
+    if compiled is None:
+        pytest.skip("the compiled kernels are not built")
+    robot = load_robot("3rrr_platform")
+    Q0 = robot.working_mode().q_guess[None]
+    assert compiled.newton_points(robot.model, robot.loops, robot.task, Q0, np.zeros((1, 3)),
+                                  tol=1e-10, max_iter=30) is None
+    assert kernels.python.newton_points(robot.model, robot.loops, robot.task, Q0,
+                                        np.zeros((1, 3)), tol=1e-10, max_iter=30) is None

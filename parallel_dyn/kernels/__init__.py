@@ -14,7 +14,8 @@ forces the choice (``compiled`` raises :class:`KernelsUnavailableError` when it
 was not built). ``PARALLEL_DYN_THREADS`` sets the default number of threads.
 
 Functions (see :mod:`parallel_dyn.kernels.python` for their arguments and shapes):
-``frame_placements``, ``frame_bias``, ``rnea``, ``projection``, ``joint_wrench_maps``, ``track_positions``, ``lu_solve``.
+``frame_placements``, ``frame_bias``, ``rnea``, ``projection``, ``joint_wrench_maps``, ``track_positions``, ``lu_solve``,
+``newton_points``.
 """
 from __future__ import annotations
 
@@ -72,6 +73,7 @@ class _Refused:
 
     frame_placements = frame_bias = rnea = projection = joint_wrench_maps = \
         track_positions = lu_solve = _raise
+    newton_points = _raise
 
 
 def _select() -> tuple[object, str]:
@@ -112,6 +114,7 @@ def use(name: str) -> str:
     """
     global impl, BACKEND, frame_placements, frame_bias, rnea, projection, track_positions
     global joint_wrench_maps, lu_solve
+    global newton_points
     if name not in CHOICES:
         raise KernelsUnavailableError(f"unknown kernel implementation {name!r}; valid: "
                                       f"{', '.join(CHOICES)}")
@@ -125,6 +128,7 @@ def use(name: str) -> str:
     frame_placements, frame_bias, rnea = new.frame_placements, new.frame_bias, new.rnea
     projection, track_positions = new.projection, new.track_positions
     joint_wrench_maps, lu_solve = new.joint_wrench_maps, new.lu_solve
+    newton_points = new.newton_points
     return old
 
 
@@ -138,7 +142,8 @@ projection = impl.projection
 track_positions = impl.track_positions
 joint_wrench_maps = impl.joint_wrench_maps
 lu_solve = impl.lu_solve
+newton_points = impl.newton_points
 
 __all__ = ["BACKEND", "CHOICES", "KernelsUnavailableError", "KernelsWarning", "compiled_or_none",
            "default_threads", "frame_bias", "frame_placements", "impl", "joint_wrench_maps", "lu_solve",
-           "projection", "python", "reason", "rnea", "track_positions", "use"]
+           "newton_points", "projection", "python", "reason", "rnea", "track_positions", "use"]

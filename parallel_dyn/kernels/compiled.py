@@ -191,3 +191,35 @@ def lu_solve(A: np.ndarray, rhs: np.ndarray, *, det: bool = False, threads: int 
     if not _core_lu_solve(A, b, x, d, _threads(threads)):
         return _python.lu_solve(A, rhs, det=det)
     return (x[..., 0] if vec else x), d
+
+
+# -- the workspace map's point solves (src/newton_points.cpp) ------------------------------
+_points: dict[int, tuple[pin.Model, object]] = {}
+
+
+def newton_points(model: pin.Model, loops, task, Q0: np.ndarray, X: np.ndarray, *,
+                  tol: float, max_iter: int, threads: int | None = None):
+    """See :func:`parallel_dyn.kernels.python.newton_points`: (Q, res, A, iterations),
+    or None when a closure is of a kind the C++ does not know or the task has rotation
+    rows (then the caller solves in Python)."""
+    from ._core import PointNewton
+    spec = newton_spec(loops, task)
+    if spec is None:
+        return None
+    kinds, fa, fb, E, tf, rows = spec
+    if any(k not in (0, 1, 2, 3) for k in kinds) or any(r > 2 for r in rows):
+        return None
+    hit = _points.get(id(model))
+    if hit is None or hit[0] is not model:
+        with _lock:
+            if len(_points) >= _CACHE_SIZE:
+                _points.pop(next(iter(_points)))
+            hit = _points[id(model)] = (model, PointNewton(model.saveToString()))
+    Q0, X = _c(Q0), _c(np.asarray(X, float).reshape(len(Q0), len(rows)))
+    n, m = len(Q0), sum((2, 3, 5, 6)[k] for k in kinds)
+    Q, res = np.empty((n, model.nq)), np.empty(n)
+    A = np.empty((n, m + len(rows), model.nv))
+    its = np.empty(n, dtype=np.int32)
+    hit[1].solve(Q0, X, kinds, fa, fb, _c(E), tf, rows, float(tol), int(max_iter), Q, res, A,
+                 its, _threads(threads))
+    return Q, res, A, its

@@ -186,3 +186,20 @@ def lu_solve(A: np.ndarray, rhs: np.ndarray, *, det: bool = False, threads: int 
     vec = rhs.ndim == 2
     x = np.linalg.solve(A, rhs[..., None] if vec else rhs)
     return (x[..., 0] if vec else x), d
+
+
+def newton_points(model: pin.Model, loops, task, Q0: np.ndarray, X: np.ndarray, *,
+                  tol: float, max_iter: int, threads: int | None = None):
+    """Newton inverse kinematics of independent task points, each from its own start:
+    None here, meaning "use the caller's loop": the reference is
+    :func:`parallel_dyn.kinematics.workspace.newton_batch` (the compiled kernel is its
+    port for position tasks and the closure kinds of ``compiled.CLOSURE_KINDS``).
+
+    Args:
+        Q0: starts, shape (n, nq); X: task targets, shape (n, n_task); tol: residual
+            norm at which a point stops; max_iter: most steps per point.
+    Returns:
+        (Q (n, nq), residual norms (n,), A = [K; J_task] at Q (n, m + n_task, nv),
+        iterations (n,)) from the compiled kernel; None from this one.
+    """
+    return None

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .. import kernels
 from ..errors import ParallelDynError
 from .solvers import POSITION_TOL
 from ..model.robot import ParallelRobot
@@ -205,7 +206,9 @@ def newton_batch(robot: ParallelRobot, Q0: np.ndarray, X: np.ndarray, *, tol: fl
     Every point runs :func:`~parallel_dyn.kinematics.solvers._newton`'s iteration
     (Newton on ``[phi(q); x(q) - x*] = 0``, steps longer than 0.5 scaled to 0.5) and
     stops on its own when its residual norm is below ``tol`` or after ``max_iter``
-    steps; the points still running are solved together at every step.
+    steps; the points still running are solved together at every step. The compiled
+    kernel :func:`parallel_dyn.kernels.newton_points` does the same in C++ when it
+    knows the robot's closures and its task has position rows only.
 
     Args:
         Q0: starts, shape (n, nq); X: targets, shape (n, n_task) [m, rad].
@@ -213,6 +216,10 @@ def newton_batch(robot: ParallelRobot, Q0: np.ndarray, X: np.ndarray, *, tol: fl
         (q (n, nq); residual norms (n,); A = [K; J_task] at q, shape (n, m + n_task, nv)).
     """
     model, data, sampler = robot.model, robot.data, robot.frame_sampler
+    fast = kernels.newton_points(model, robot.loops, robot.task, Q0, X, tol=tol,
+                                 max_iter=max_iter)
+    if fast is not None:  # the compiled port (position tasks, the common closure kinds)
+        return fast[0], fast[1], fast[2]
     n = len(Q0)
     Q = np.array(Q0, float)
     res = np.full(n, np.inf)
