@@ -6,8 +6,10 @@ Figures (seconds for one map, best of --repeat, wall and CPU time of the process
 - yardsticks: as many ``pin.forwardKinematics`` calls from Python as the grid has
   points (10201 for 101 x 101), and one ``pin.rnea`` call [us];
 - the map (``kinematics.workspace.workspace_map``, the paper's Fig 1 grid) on the
-  compiled kernels and on the Python kernels, and the part of it spent in the
-  breadth-first Newton fill;
+  compiled kernels (its point solves in C++, ``kernels.newton_points``), on the
+  compiled placements with the Newton steps in NumPy (``workspace.newton_batch``, the
+  path of robots the C++ Newton does not know), and on the Python kernels; each with
+  the part of it spent in the breadth-first Newton fill;
 - the point-by-point path the map had before issue 10 (one Newton solve and one
   ``singularity.measures`` call per grid point, kept here as ``point_by_point``),
   run once (it is slow) on the kernels in use.
@@ -133,29 +135,36 @@ def main(argv=None) -> int:
     rnea_us = rnea_wall / 1000 * 1e6
 
     fig = {}
-    backends = ["compiled", "python"] if kernels.compiled_or_none() is not None else ["python"]
+    # configurations: (label, kernels to use, whether the compiled point Newton is used)
+    configs = [("python", "python", False)]
+    if kernels.compiled_or_none() is not None:
+        configs = [("compiled", "compiled", True),
+                   ("compiled-no-newton", "compiled", False)] + configs
     previous = kernels.BACKEND
+    coords = list(robot.task.coordinates)
+    base = np.array(robot.working_mode().task, float)
     try:
-        for b in backends:
-            kernels.use(b)
+        for label, impl, point_newton in configs:
+            kernels.use(impl)
+            if not point_newton:  # the batched Python Newton on the kernels' placements
+                kernels.newton_points = kernels.python.newton_points
             ws.workspace_map(robot, resolution=res)  # warm-up (the C++ model copy)
-            fig[f"map_{b}"] = best_of(lambda: ws.workspace_map(robot, resolution=res), rep)
-            # the Newton fill alone (the rest is the batched measures)
-            coords = list(robot.task.coordinates)
-            wmap = fig[f"map_{b}"][2]
-            base = np.array(robot.working_mode().task, float)
+            fig[f"map_{label}"] = best_of(lambda: ws.workspace_map(robot, resolution=res), rep)
+            wmap = fig[f"map_{label}"][2]
             start = (int(np.argmin(np.abs(wmap.v - base[1]))),
                      int(np.argmin(np.abs(wmap.u - base[0]))))
-            fig[f"fill_{b}"] = best_of(lambda: ws._flood_fill(
+            # the Newton fill alone (the rest is the batched measures)
+            fig[f"fill_{label}"] = best_of(lambda: ws._flood_fill(
                 robot, base, (coords.index("x"), coords.index("y")), wmap.u, wmap.v, start,
                 np.asarray(q0, float), None), rep)
         kernels.use(previous)
-        wmap = fig[f"map_{backends[0]}"][2]
+        wmap = fig[f"map_{configs[0][0]}"][2]
         t0, c0 = time.perf_counter(), time.process_time()
         ref = point_by_point(robot, wmap)
         fig["point_by_point"] = (time.perf_counter() - t0, time.process_time() - c0, ref)
     finally:
         kernels.use(previous)
+    backends = [c[0] for c in configs]
     worst = max(worst_difference(fig[f"map_{b}"][2], ref) for b in backends)
 
     main_b = backends[0]
@@ -170,11 +179,14 @@ def main(argv=None) -> int:
     print("|---|---|---|---|")
     print(f"| yardstick: {n_grid} `pin.forwardKinematics` calls | {fk_wall:.4f} | {fk_cpu:.4f} "
           f"| 1 |")
+    names = {"compiled": "compiled kernels (point Newton in C++)",
+             "compiled-no-newton": "compiled placements, Newton steps in NumPy",
+             "python": "Python kernels"}
     for b in backends:
         w, c = fig[f"map_{b}"][:2]
-        print(f"| map, {b} kernels | {w:.4f} | {c:.4f} | {w / fk_wall:.2f} |")
+        print(f"| map, {names[b]} | {w:.4f} | {c:.4f} | {w / fk_wall:.2f} |")
         w, c = fig[f"fill_{b}"][:2]
-        print(f"| of which the Newton fill, {b} kernels | {w:.4f} | {c:.4f} | {w / fk_wall:.2f} |")
+        print(f"| of which the Newton fill | {w:.4f} | {c:.4f} | {w / fk_wall:.2f} |")
     print(f"| point by point (before issue 10), {previous} kernels, one run | {old_wall:.4f} | "
           f"{old_cpu:.4f} | {old_wall / fk_wall:.2f} |")
     print(f"\none `pin.rnea` call: {rnea_us:.2f} us; the map costs "
