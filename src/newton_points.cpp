@@ -2,6 +2,7 @@
 #include "newton_points.hpp"
 
 #include <algorithm>
+#include <cmath>
 #include <exception>
 #include <limits>
 #include <stdexcept>
@@ -27,14 +28,18 @@ using RowMatX = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::Row
 
 const int kRows[4] = {2, 3, 5, 6};  // rows of each ClosureSpec kind
 constexpr std::int64_t kMinChunk = 16;  // points per thread below which one thread is used
+// model.rotation_coordinates.GIMBAL_LOCK_COS: |cos pitch| below which E is singular.
+constexpr double kGimbalLockCos = 1e-6;
 
 // The residual [phi(q); p(q)[rows] - x] and its Jacobian [K; J_task] at q.
 class Evaluator {
  public:
   Evaluator(const Model& model, const std::vector<ClosureSpec>& loops, const TaskSpec& task,
-            int rows)
+            const Eigen::Matrix3d& reference, int rows)
       : model_(model), data_(model), loops_(loops), task_(task), r(rows),
-        J(rows, model.nv), Ja_(6, model.nv), Jb_(6, model.nv) {}
+        J(rows, model.nv), Rref_(reference), Ja_(6, model.nv), Jb_(6, model.nv) {
+    for (int t : task.rows) has_rot_ = has_rot_ || t >= 3;
+  }
 
   void operator()(const Eigen::VectorXd& q, const double* x) {
     pinocchio::computeJointJacobians(model_, data_, q);
@@ -86,12 +91,42 @@ class Evaluator {
     const pinocchio::SE3 Mt = pinocchio::updateFramePlacement(model_, data_, ft);
     Ja_.setZero();
     pinocchio::getFrameJacobian(model_, data_, ft, pinocchio::LOCAL_WORLD_ALIGNED, Ja_);
+    Eigen::Vector3d rpy = Eigen::Vector3d::Zero();
+    Eigen::Matrix<double, 3, Eigen::Dynamic> Jrot;
+    gimbal = false;
+    if (has_rot_) {  // model.tasks.TaskMap: roll, pitch, yaw of R_ref^T R, rates E^-1 R_ref^T w
+      const Eigen::Matrix3d Rr = Rref_.transpose() * Mt.rotation();
+      rpy(0) = std::atan2(Rr(2, 1), Rr(2, 2));
+      rpy(1) = std::atan2(-Rr(2, 0), std::hypot(Rr(0, 0), Rr(1, 0)));
+      rpy(2) = std::atan2(Rr(1, 0), Rr(0, 0));
+      const double cp = std::cos(rpy(1)), tp = std::tan(rpy(1));
+      const double cy = std::cos(rpy(2)), sy = std::sin(rpy(2));
+      gimbal = std::abs(cp) < kGimbalLockCos;
+      Eigen::Matrix3d Ei = Eigen::Matrix3d::Zero();
+      Ei(0, 0) = cy / cp;
+      Ei(0, 1) = sy / cp;
+      Ei(1, 0) = -sy;
+      Ei(1, 1) = cy;
+      Ei(2, 0) = cy * tp;
+      Ei(2, 1) = sy * tp;
+      Ei(2, 2) = 1.0;
+      Jrot = Ei * (Rref_.transpose() * Ja_.bottomRows<3>());
+    }
     for (std::size_t i = 0; i < task_.rows.size(); ++i) {
-      const int t = task_.rows[i];
-      r(row + static_cast<int>(i)) = Mt.translation()(t) - x[i];
-      J.row(row + static_cast<int>(i)) = Ja_.row(t);
+      const int t = task_.rows[i], ri = row + static_cast<int>(i);
+      if (t < 3) {
+        r(ri) = Mt.translation()(t) - x[i];
+        J.row(ri) = Ja_.row(t);
+      } else {
+        double e = rpy(t - 3) - x[i];
+        if (t != 4) e = std::atan2(std::sin(e), std::cos(e));  // roll and yaw wrap
+        r(ri) = e;
+        J.row(ri) = Jrot.row(t - 3);
+      }
     }
   }
+
+  bool gimbal = false;  // the last evaluation was at gimbal lock (pitch +-pi/2)
 
   const Model& model_;
   Data data_;
@@ -101,6 +136,8 @@ class Evaluator {
   Eigen::MatrixXd J;
 
  private:
+  Eigen::Matrix3d Rref_;
+  bool has_rot_ = false;
   Data::Matrix6x Ja_, Jb_;
 };
 }  // namespace
@@ -117,9 +154,9 @@ int PointNewton::nq() const { return impl_->model.nq; }
 int PointNewton::nv() const { return impl_->model.nv; }
 
 void PointNewton::solve(std::int64_t n, const double* Q0, const double* X,
-                        const std::vector<ClosureSpec>& loops, const TaskSpec& task, double tol,
-                        int max_iter, double* Q, double* res, double* A, int* iterations,
-                        int threads) {
+                        const std::vector<ClosureSpec>& loops, const TaskSpec& task,
+                        const double* reference, double tol, int max_iter, double* Q,
+                        double* res, double* A, int* iterations, int threads) {
   const Model& model = impl_->model;
   const int nq = model.nq, nv = model.nv, nt = static_cast<int>(task.rows.size());
   int m = 0;
@@ -133,19 +170,26 @@ void PointNewton::solve(std::int64_t n, const double* Q0, const double* X,
   if (task.frame < 0 || task.frame >= static_cast<std::int64_t>(model.nframes))
     throw std::invalid_argument("task frame id out of range");
   for (int t : task.rows)
-    if (t < 0 || t > 2) throw std::invalid_argument("task rows must be position rows (0..2)");
+    if (t < 0 || t > 5) throw std::invalid_argument("task rows must be in 0..5");
+  const Eigen::Matrix3d Rref =
+      Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(reference);
   const int rows = m + nt;
 
   auto run = [&](std::int64_t b, std::int64_t e) {
-    Evaluator eval(model, loops, task, rows);
+    Evaluator eval(model, loops, task, Rref, rows);
     Eigen::VectorXd q(nq), dq(nv);
     for (std::int64_t k = b; k < e; ++k) {
       q = Eigen::Map<const Eigen::VectorXd>(Q0 + k * nq, nq);
       const double* x = X + k * nt;
       double rn = 0.0;
       int it = 0;
+      bool gimbal = false;
       for (it = 0; it <= max_iter; ++it) {
         eval(q, x);
+        if (eval.gimbal) {  // the Python solver raises TaskSingularityError here
+          gimbal = true;
+          break;
+        }
         rn = eval.r.norm();
         if (rn < tol || it == max_iter) break;
         bool done = false;
@@ -170,7 +214,7 @@ void PointNewton::solve(std::int64_t n, const double* Q0, const double* X,
       Eigen::Map<Eigen::VectorXd>(Q + k * nq, nq) = q;
       res[k] = rn;
       Eigen::Map<RowMatX>(A + k * rows * nv, rows, nv) = eval.J;
-      iterations[k] = it;
+      iterations[k] = gimbal ? -1 : it;
     }
   };
 

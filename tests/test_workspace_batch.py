@@ -112,7 +112,13 @@ def _assert_same(a, b, what):
                            v_range=(-0.1, 0.1))),
     ("delta", dict(resolution=5, u_range=(-0.1, 0.1), v_range=(-0.1, 0.1))),  # free flyer
 ])
-def test_map_equals_the_point_by_point_continuation(name, options):
+@pytest.mark.parametrize("numpy_newton", [False, True], ids=["kernels", "numpy-newton"])
+def test_map_equals_the_point_by_point_continuation(name, options, numpy_newton, monkeypatch):
+    """On the kernels in use, and with the point solves forced onto the NumPy Newton
+    (the path of robots the compiled Newton does not know)."""
+    from parallel_dyn import kernels
+    if numpy_newton:
+        monkeypatch.setattr(kernels, "newton_points", kernels.python.newton_points)
     robot = load_robot(name)
     wmap = workspace_map(robot, **options)
     ref = _reference_map(robot, wmap)
@@ -222,7 +228,8 @@ def test_next_layer_is_the_queue_order_of_the_point_by_point_fill():
         np.testing.assert_array_equal(seen, ref_seen)
 
 
-@pytest.mark.parametrize("name", ["3rrr", "5bar", "delta", "linear_delta"])
+@pytest.mark.parametrize("name", ["3rrr", "5bar", "delta", "linear_delta", "3rrr_platform",
+                                  "3prr", "6ups"])
 def test_compiled_point_newton_equals_the_python_one(name):
     """kernels.newton_points (C++) against workspace.newton_batch on the Python kernels:
     the same points and starts, far enough for several steps, some out of reach."""
@@ -255,14 +262,41 @@ def test_compiled_point_newton_equals_the_python_one(name):
     assert np.all(fast[3][~ok] == 30)
 
 
-def test_compiled_point_newton_declines_rotation_tasks():
+def test_compiled_point_newton_declines_what_it_does_not_know():
+    """Cassie's two-foot task (a multi-frame task): None, the caller's NumPy Newton."""
     from parallel_dyn import kernels
     compiled = kernels.compiled_or_none()
     if compiled is None:
         pytest.skip("the compiled kernels are not built")
-    robot = load_robot("3rrr_platform")
+    robot = load_robot("cassie")
     Q0 = robot.working_mode().q_guess[None]
-    assert compiled.newton_points(robot.model, robot.loops, robot.task, Q0, np.zeros((1, 3)),
-                                  tol=1e-10, max_iter=30) is None
-    assert kernels.python.newton_points(robot.model, robot.loops, robot.task, Q0,
-                                        np.zeros((1, 3)), tol=1e-10, max_iter=30) is None
+    X = np.zeros((1, robot.task.size))
+    assert compiled.newton_points(robot.model, robot.loops, robot.task, Q0, X, tol=1e-10,
+                                  max_iter=30) is None
+    assert kernels.python.newton_points(robot.model, robot.loops, robot.task, Q0, X,
+                                        tol=1e-10, max_iter=30) is None
+
+
+def test_gimbal_lock_raises_on_both_paths():
+    """A pitch target of pi/2 for the 6-UPS, from a configuration pitched by 80 degrees:
+    the compiled Newton hands the points back (None) and the NumPy one raises
+    TaskSingularityError, as the point-by-point solver did."""
+    from parallel_dyn import kernels
+    from parallel_dyn.errors import TaskSingularityError
+    from parallel_dyn.kinematics.workspace import newton_batch
+    robot = load_robot("6ups")
+    mode = robot.working_mode()
+    q = np.array(mode.q_guess, float)
+    for pitch in np.linspace(0, np.radians(80), 17)[1:]:  # continuation to 80 degrees
+        x = np.array(mode.task, float)
+        x[4] = pitch
+        Q, res, _ = newton_batch(robot, q[None], x[None], tol=1e-10, max_iter=30)
+        assert res[0] < 1e-10
+        q = Q[0]
+    x[4] = np.pi / 2
+    compiled = kernels.compiled_or_none()
+    if compiled is not None:
+        assert compiled.newton_points(robot.model, robot.loops, robot.task, q[None], x[None],
+                                      tol=1e-10, max_iter=30) is None
+    with pytest.raises(TaskSingularityError):
+        newton_batch(robot, q[None], x[None], tol=1e-10, max_iter=30)

@@ -200,14 +200,16 @@ _points: dict[int, tuple[pin.Model, object]] = {}
 def newton_points(model: pin.Model, loops, task, Q0: np.ndarray, X: np.ndarray, *,
                   tol: float, max_iter: int, threads: int | None = None):
     """See :func:`parallel_dyn.kernels.python.newton_points`: (Q, res, A, iterations),
-    or None when a closure is of a kind the C++ does not know or the task has rotation
-    rows (then the caller solves in Python)."""
+    or None when a closure is of a kind the C++ does not know, the task is not a
+    one-frame TaskMap, or a point reached gimbal lock (then the caller solves in Python,
+    which raises TaskSingularityError there)."""
     from ._core import PointNewton
     spec = newton_spec(loops, task)
     if spec is None:
         return None
     kinds, fa, fb, E, tf, rows = spec
-    if any(k not in (0, 1, 2, 3) for k in kinds) or any(r > 2 for r in rows):
+    reference = getattr(task, "reference", None)
+    if any(k not in (0, 1, 2, 3) for k in kinds) or reference is None:
         return None
     hit = _points.get(id(model))
     if hit is None or hit[0] is not model:
@@ -220,6 +222,8 @@ def newton_points(model: pin.Model, loops, task, Q0: np.ndarray, X: np.ndarray, 
     Q, res = np.empty((n, model.nq)), np.empty(n)
     A = np.empty((n, m + len(rows), model.nv))
     its = np.empty(n, dtype=np.int32)
-    hit[1].solve(Q0, X, kinds, fa, fb, _c(E), tf, rows, float(tol), int(max_iter), Q, res, A,
-                 its, _threads(threads))
+    hit[1].solve(Q0, X, kinds, fa, fb, _c(E), tf, rows, _c(reference), float(tol),
+                 int(max_iter), Q, res, A, its, _threads(threads))
+    if np.any(its < 0):
+        return None
     return Q, res, A, its

@@ -193,7 +193,7 @@ def newton_points(model: pin.Model, loops, task, Q0: np.ndarray, X: np.ndarray, 
     """Newton inverse kinematics of independent task points, each from its own start:
     None here, meaning "use the caller's loop": the reference is
     :func:`parallel_dyn.kinematics.workspace.newton_batch` (the compiled kernel is its
-    port for position tasks and the closure kinds of ``compiled.CLOSURE_KINDS``).
+    port for one-frame tasks and the closure kinds of ``compiled.CLOSURE_KINDS``).
 
     Args:
         Q0: starts, shape (n, nq); X: task targets, shape (n, n_task); tol: residual

@@ -208,7 +208,7 @@ def newton_batch(robot: ParallelRobot, Q0: np.ndarray, X: np.ndarray, *, tol: fl
     stops on its own when its residual norm is below ``tol`` or after ``max_iter``
     steps; the points still running are solved together at every step. The compiled
     kernel :func:`parallel_dyn.kernels.newton_points` does the same in C++ when it
-    knows the robot's closures and its task has position rows only.
+    knows the robot's closures and its task is a one-frame TaskMap.
 
     Args:
         Q0: starts, shape (n, nq); X: targets, shape (n, n_task) [m, rad].
@@ -218,7 +218,7 @@ def newton_batch(robot: ParallelRobot, Q0: np.ndarray, X: np.ndarray, *, tol: fl
     model, data, sampler = robot.model, robot.data, robot.frame_sampler
     fast = kernels.newton_points(model, robot.loops, robot.task, Q0, X, tol=tol,
                                  max_iter=max_iter)
-    if fast is not None:  # the compiled port (position tasks, the common closure kinds)
+    if fast is not None:  # the compiled port (one-frame tasks, the common closure kinds)
         return fast[0], fast[1], fast[2]
     n = len(Q0)
     Q = np.array(Q0, float)
