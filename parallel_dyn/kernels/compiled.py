@@ -105,6 +105,42 @@ def rnea(model: pin.Model, Q: np.ndarray, V: np.ndarray, A: np.ndarray, joint_id
     return b, f, R, p
 
 
+# -- the workspace map's point solves (src/newton_points.cpp) ------------------------------
+_points: dict[int, tuple[pin.Model, object]] = {}
+
+
+def newton_points(model: pin.Model, loops, task, Q0: np.ndarray, X: np.ndarray, *,
+                  tol: float, max_iter: int, threads: int | None = None):
+    """See :func:`parallel_dyn.kernels.python.newton_points`: (Q, res, A, iterations),
+    or None when a closure is of a kind the C++ does not know, the task is not a
+    one-frame TaskMap, or a point reached gimbal lock (then the caller solves in Python,
+    which raises TaskSingularityError there)."""
+    from ._core import PointNewton
+    spec = newton_spec(loops, task)
+    if spec is None:
+        return None
+    kinds, fa, fb, E, tf, rows = spec
+    reference = getattr(task, "reference", None)
+    if any(k not in (0, 1, 2, 3) for k in kinds) or reference is None:
+        return None
+    hit = _points.get(id(model))
+    if hit is None or hit[0] is not model:
+        with _lock:
+            if len(_points) >= _CACHE_SIZE:
+                _points.pop(next(iter(_points)))
+            hit = _points[id(model)] = (model, PointNewton(model.saveToString()))
+    Q0, X = _c(Q0), _c(np.asarray(X, float).reshape(len(Q0), len(rows)))
+    n, m = len(Q0), sum((2, 3, 5, 6)[k] for k in kinds)
+    Q, res = np.empty((n, model.nq)), np.empty(n)
+    A = np.empty((n, m + len(rows), model.nv))
+    its = np.empty(n, dtype=np.int32)
+    hit[1].solve(Q0, X, kinds, fa, fb, _c(E), tf, rows, _c(reference), float(tol),
+                 int(max_iter), Q, res, A, its, _threads(threads))
+    if np.any(its < 0):
+        return None
+    return Q, res, A, its
+
+
 def projection(A: np.ndarray, b: np.ndarray, m: int, iv: list[int], *,
                threads: int | None = None):
     """See :func:`parallel_dyn.kernels.python.projection`."""
@@ -191,39 +227,3 @@ def lu_solve(A: np.ndarray, rhs: np.ndarray, *, det: bool = False, threads: int 
     if not _core_lu_solve(A, b, x, d, _threads(threads)):
         return _python.lu_solve(A, rhs, det=det)
     return (x[..., 0] if vec else x), d
-
-
-# -- the workspace map's point solves (src/newton_points.cpp) ------------------------------
-_points: dict[int, tuple[pin.Model, object]] = {}
-
-
-def newton_points(model: pin.Model, loops, task, Q0: np.ndarray, X: np.ndarray, *,
-                  tol: float, max_iter: int, threads: int | None = None):
-    """See :func:`parallel_dyn.kernels.python.newton_points`: (Q, res, A, iterations),
-    or None when a closure is of a kind the C++ does not know, the task is not a
-    one-frame TaskMap, or a point reached gimbal lock (then the caller solves in Python,
-    which raises TaskSingularityError there)."""
-    from ._core import PointNewton
-    spec = newton_spec(loops, task)
-    if spec is None:
-        return None
-    kinds, fa, fb, E, tf, rows = spec
-    reference = getattr(task, "reference", None)
-    if any(k not in (0, 1, 2, 3) for k in kinds) or reference is None:
-        return None
-    hit = _points.get(id(model))
-    if hit is None or hit[0] is not model:
-        with _lock:
-            if len(_points) >= _CACHE_SIZE:
-                _points.pop(next(iter(_points)))
-            hit = _points[id(model)] = (model, PointNewton(model.saveToString()))
-    Q0, X = _c(Q0), _c(np.asarray(X, float).reshape(len(Q0), len(rows)))
-    n, m = len(Q0), sum((2, 3, 5, 6)[k] for k in kinds)
-    Q, res = np.empty((n, model.nq)), np.empty(n)
-    A = np.empty((n, m + len(rows), model.nv))
-    its = np.empty(n, dtype=np.int32)
-    hit[1].solve(Q0, X, kinds, fa, fb, _c(E), tf, rows, _c(reference), float(tol),
-                 int(max_iter), Q, res, A, its, _threads(threads))
-    if np.any(its < 0):
-        return None
-    return Q, res, A, its

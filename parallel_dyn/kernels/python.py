@@ -133,6 +133,23 @@ def track_positions(model: pin.Model, loops, task, t: np.ndarray, X: np.ndarray,
     return None
 
 
+def newton_points(model: pin.Model, loops, task, Q0: np.ndarray, X: np.ndarray, *,
+                  tol: float, max_iter: int, threads: int | None = None):
+    """Newton inverse kinematics of independent task points, each from its own start:
+    None here, meaning "use the caller's loop": the reference is
+    :func:`parallel_dyn.kinematics.workspace.newton_batch` (the compiled kernel is its
+    port for one-frame tasks and the closure kinds of ``compiled.CLOSURE_KINDS``).
+
+    Args:
+        Q0: starts, shape (n, nq); X: task targets, shape (n, n_task); tol: residual
+            norm at which a point stops; max_iter: most steps per point.
+    Returns:
+        (Q (n, nq), residual norms (n,), A = [K; J_task] at Q (n, m + n_task, nv),
+        iterations (n,)) from the compiled kernel; None from this one.
+    """
+    return None
+
+
 def joint_wrench_maps(f: np.ndarray, Rj: np.ndarray, pj: np.ndarray, Wl: np.ndarray,
                       pa: np.ndarray, sign: np.ndarray, lam0: np.ndarray, Lam: np.ndarray, *,
                       threads: int | None = None):
@@ -186,20 +203,3 @@ def lu_solve(A: np.ndarray, rhs: np.ndarray, *, det: bool = False, threads: int 
     vec = rhs.ndim == 2
     x = np.linalg.solve(A, rhs[..., None] if vec else rhs)
     return (x[..., 0] if vec else x), d
-
-
-def newton_points(model: pin.Model, loops, task, Q0: np.ndarray, X: np.ndarray, *,
-                  tol: float, max_iter: int, threads: int | None = None):
-    """Newton inverse kinematics of independent task points, each from its own start:
-    None here, meaning "use the caller's loop": the reference is
-    :func:`parallel_dyn.kinematics.workspace.newton_batch` (the compiled kernel is its
-    port for one-frame tasks and the closure kinds of ``compiled.CLOSURE_KINDS``).
-
-    Args:
-        Q0: starts, shape (n, nq); X: task targets, shape (n, n_task); tol: residual
-            norm at which a point stops; max_iter: most steps per point.
-    Returns:
-        (Q (n, nq), residual norms (n,), A = [K; J_task] at Q (n, m + n_task, nv),
-        iterations (n,)) from the compiled kernel; None from this one.
-    """
-    return None
