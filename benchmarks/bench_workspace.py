@@ -154,9 +154,9 @@ def main(argv=None) -> int:
             start = (int(np.argmin(np.abs(wmap.v - base[1]))),
                      int(np.argmin(np.abs(wmap.u - base[0]))))
             # the Newton fill alone (the rest is the batched measures)
-            fig[f"fill_{label}"] = best_of(lambda: ws._flood_fill(
+            fig[f"fill_{label}"] = best_of(lambda: list(ws._flood_fill(
                 robot, base, (coords.index("x"), coords.index("y")), wmap.u, wmap.v, start,
-                np.asarray(q0, float), None), rep)
+                np.asarray(q0, float), None)), rep)
         kernels.use(previous)
         wmap = fig[f"map_{configs[0][0]}"][2]
         t0, c0 = time.perf_counter(), time.process_time()

@@ -104,16 +104,29 @@ def workspace_map(robot: ParallelRobot, *, axes=None, u_range=None, v_range=None
         robot.actuation(s)  # unknown names: UnknownNameError listing the sets
     shape = (len(v), len(u))
     start = (int(np.argmin(np.abs(v - base[ib]))), int(np.argmin(np.abs(u - base[ia]))))
-    reach, A = _flood_fill(robot, base, (ia, ib), u, v, start,
-                           np.asarray(mode.q_guess, float), progress)
-    mm = measures_batch(robot, A, sets)
+    reach = np.zeros(shape, bool)
     tI = np.full(shape, np.nan)
-    tI[reach] = mm["type_I"]
-    t2, d2, cond = {}, {}, {}
-    for s in sets:
-        for out, key in ((t2, "type_II"), (d2, "det_II"), (cond, "conditioning")):
-            out[s] = np.full(shape, np.nan)
-            out[s][reach] = mm[key][s]
+    t2, d2, cond = ({s: np.full(shape, np.nan) for s in sets} for _ in range(3))
+
+    def measure(pending):  # the measures of a few layers at once (bounded memory)
+        cells = np.concatenate([c for c, _ in pending])
+        mm = measures_batch(robot, np.concatenate([a for _, a in pending]), sets)
+        i, j = cells[:, 0], cells[:, 1]
+        reach[i, j] = True
+        tI[i, j] = mm["type_I"]
+        for s in sets:
+            for out, key in ((t2, "type_II"), (d2, "det_II"), (cond, "conditioning")):
+                out[s][i, j] = mm[key][s]
+    pending, count = [], 0
+    for cells, A in _flood_fill(robot, base, (ia, ib), u, v, start,
+                                np.asarray(mode.q_guess, float), progress):
+        pending.append((cells, A))
+        count += len(cells)
+        if count >= MEASURE_CHUNK:
+            measure(pending)
+            pending, count = [], 0
+    if pending:
+        measure(pending)
     return WorkspaceMap(axes, u, v, {c: base[coords.index(c)] for c in coords if c not in axes},
                         reach, tI, t2, d2, cond, {s: list(robot.actuation(s)) for s in sets})
 
@@ -121,13 +134,15 @@ def workspace_map(robot: ParallelRobot, *, axes=None, u_range=None, v_range=None
 #: Newton's stopping residual and iteration cap at each grid point [m, rad].
 MAP_TOL = POSITION_TOL * 100
 MAP_MAX_ITER = 30
+#: Reachable points whose measures are computed together (larger: fewer NumPy calls).
+MEASURE_CHUNK = 4096
 #: The four neighbours of a grid point (rows, columns), in the order they are queued.
 _NEIGHBOURS = ((1, 0), (-1, 0), (0, 1), (0, -1))
 
 
 def _flood_fill(robot: ParallelRobot, base: np.ndarray, cols: tuple[int, int], u: np.ndarray,
                 v: np.ndarray, start: tuple[int, int], q_start: np.ndarray,
-                progress) -> tuple[np.ndarray, np.ndarray]:
+                progress):
     """The continuation of the module docstring, one breadth-first layer at a time.
 
     A breadth-first flood fill pops its queue layer by layer: every point of a layer
@@ -140,16 +155,14 @@ def _flood_fill(robot: ParallelRobot, base: np.ndarray, cols: tuple[int, int], u
         base: task point whose two mapped coordinates (columns ``cols``) the grid
             replaces, shape (n_task,); u, v: grid values; start: (row, column) of the
             first point; q_start: its Newton start, shape (nq,).
-    Returns:
-        (reachable, shape (nv, nu); A = [K; J_task] of the reachable points in row-major
-        order, shape (n_reach, m + n_task, nv)).
+    Yields:
+        per layer, (cells, shape (k, 2): (row, column) of its reachable points;
+        A = [K; J_task] there, shape (k, m + n_task, nv)).
     """
     shape = (len(v), len(u))
     ia, ib = cols
-    reach = np.zeros(shape, bool)
     seen = np.zeros(shape, bool)
     seen[start] = True
-    A_all = np.zeros(shape + (robot.loops.rows + robot.task.size, robot.model.nv))
     cells = np.array([start])
     guesses = q_start[None]
     sign0, done = None, 0
@@ -165,11 +178,9 @@ def _flood_fill(robot: ParallelRobot, base: np.ndarray, cols: tuple[int, int], u
         if sign0 is None and ok.any():
             sign0 = np.sign(det[np.argmax(ok)])
         ok &= np.sign(det) == sign0  # and fails here (NaN determinant)
-        reach[cells[ok, 0], cells[ok, 1]] = True
-        A_all[cells[ok, 0], cells[ok, 1]] = A[ok]
+        yield cells[ok], A[ok]
         cells, parent = _next_layer(cells, ok, seen)
         guesses = Q[parent]
-    return reach, A_all[reach]
 
 
 def _next_layer(cells: np.ndarray, ok: np.ndarray, seen: np.ndarray
