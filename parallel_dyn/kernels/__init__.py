@@ -15,7 +15,7 @@ was not built). ``PARALLEL_DYN_THREADS`` sets the default number of threads.
 
 Functions (see :mod:`parallel_dyn.kernels.python` for their arguments and shapes):
 ``frame_placements``, ``frame_bias``, ``rnea``, ``projection``, ``joint_wrench_maps``, ``track_positions``, ``lu_solve``,
-``loop_terms``, ``task_terms``.
+``loop_terms``, ``task_terms``, ``newton_points``.
 """
 from __future__ import annotations
 
@@ -73,6 +73,7 @@ class _Refused:
 
     frame_placements = frame_bias = rnea = projection = joint_wrench_maps = \
         track_positions = lu_solve = loop_terms = task_terms = _raise
+    newton_points = _raise
 
 
 def _select() -> tuple[object, str]:
@@ -113,6 +114,7 @@ def use(name: str) -> str:
     """
     global impl, BACKEND, frame_placements, frame_bias, rnea, projection, track_positions
     global joint_wrench_maps, lu_solve, loop_terms, task_terms
+    global newton_points
     if name not in CHOICES:
         raise KernelsUnavailableError(f"unknown kernel implementation {name!r}; valid: "
                                       f"{', '.join(CHOICES)}")
@@ -127,6 +129,7 @@ def use(name: str) -> str:
     projection, track_positions = new.projection, new.track_positions
     joint_wrench_maps, lu_solve = new.joint_wrench_maps, new.lu_solve
     loop_terms, task_terms = new.loop_terms, new.task_terms  # every closure and task type
+    newton_points = new.newton_points
     return old
 
 
@@ -142,7 +145,9 @@ joint_wrench_maps = impl.joint_wrench_maps
 lu_solve = impl.lu_solve
 loop_terms = impl.loop_terms
 task_terms = impl.task_terms
+newton_points = impl.newton_points
 
 __all__ = ["BACKEND", "CHOICES", "KernelsUnavailableError", "KernelsWarning", "compiled_or_none",
-           "default_threads", "frame_bias", "frame_placements", "impl", "joint_wrench_maps", "loop_terms", "lu_solve",
-           "projection", "python", "reason", "rnea", "task_terms", "track_positions", "use"]
+           "default_threads", "frame_bias", "frame_placements", "impl", "joint_wrench_maps",
+           "loop_terms", "lu_solve", "newton_points", "projection", "python", "reason", "rnea",
+           "task_terms", "track_positions", "use"]
