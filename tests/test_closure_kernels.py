@@ -200,3 +200,32 @@ def test_cut_joint_newton_on_both_paths(name, robot_of, compiled):
     close(ref.q, got.q, f"{name} q", q_tol)
     for what in ("v", "a"):
         close(getattr(ref, what), getattr(got, what), f"{name} {what}", max(q_tol, 1e-10))
+
+
+def test_newton_solves_the_roll_pitch_yaw_task(robot_of, compiled):
+    """Regression: the compiled Newton's rotation rows are model.tasks' roll-pitch-yaw
+    coordinates (they were log3(R exp3(r*)^T), which differ for combined rotations: the
+    Stewart platform then missed its roll + pitch targets by 3e-3 rad)."""
+    from parallel_dyn.trajectories.base import TaskTrajectory
+    robot = robot_of("6ups")
+    x0 = np.asarray(robot.working_mode().task, float)
+    n = 20
+    t = np.linspace(0.0, 0.2, n)
+    x = np.tile(x0, (n, 1))
+    x[:, 3] += 0.4 * t
+    x[:, 4] += 0.4 * t
+    xd = np.zeros_like(x)
+    xd[:, 3:5] = 0.4
+    traj = TaskTrajectory(t, x, xd, np.zeros_like(x), tuple(robot.task.coordinates))
+    Q, solved = compiled.track_positions(robot.model, robot.loops, robot.task, t, x,
+                                         robot.working_mode().q_guess, tol=1e-12, max_iter=30)
+    assert solved == n
+    fb = robot.frame_sampler.sample_positions(robot.model, robot.data, Q)
+    assert np.abs(robot.task.error_batch(fb, x)).max() < 1e-12
+    assert np.abs(robot.loops.residual_batch(fb)).max() < 1e-12
+    old = kernels.use("python")
+    try:
+        ref = track(robot, traj, analytic=False).q
+    finally:
+        kernels.use(old)
+    close(ref, Q, "6ups q", 1e-10)
