@@ -174,7 +174,6 @@ def closure_spec(loops):
     Closure types are recognised by their registered name (``type_name``); the
     planar basis E comes from the closure's row selector ``[E^T, 0]``.
     """
-    from ..model.closures.planar_point import plane_basis
     closures = getattr(loops, "closures", None)
     if closures is None:
         return None
@@ -202,7 +201,7 @@ def closure_spec(loops):
         elif kind == "universal":
             B[i, :3], B[i, 3:6] = c.axis_a, c.axis_b
         elif kind == "prismatic":
-            B[i, :6] = plane_basis(c.axis).ravel()  # the closure's own basis (its _E)
+            B[i, :6] = np.asarray(c.normal_basis, float).ravel()  # E (3, 2), frame A
         kinds.append(code)
         fa.append(int(c.frame_a_id))
         fb.append(int(c.frame_b_id))
@@ -212,10 +211,10 @@ def closure_spec(loops):
 def task_parts(task):
     """[(frame id, rows, R_ref as 9 numbers)] of a TaskMap or MultiFrameTask (one part
     per frame, src/closures.hpp), or None for another task type."""
-    from ..model.tasks import MultiFrameTask, TaskMap
-    if type(task) is TaskMap:
+    kind = type(task).__name__  # (kernels sit below model/: no import of its classes)
+    if kind == "TaskMap":
         maps = [task]
-    elif type(task) is MultiFrameTask:
+    elif kind == "MultiFrameTask":
         maps = task.maps
     else:
         return None

@@ -88,6 +88,12 @@ class PrismaticClosure(LoopClosure):
         self.axis = u / np.linalg.norm(u)
         self._E = plane_basis(self.axis)                 # (3, 2), normal to u, frame A
 
+    @property
+    def normal_basis(self) -> np.ndarray:
+        """E, shape (3, 2): the orthonormal basis of the plane normal to the axis, frame
+        A's axes (the rows' directions; what the compiled kernels read)."""
+        return self._E
+
     @classmethod
     def parse_fields(cls, spec: dict, where: str, problems: list[str]) -> dict:
         return {"axis": unit_vector(spec.get("axis", [0, 0, 1]), where, "axis", problems)}
