@@ -194,6 +194,17 @@ def test_fast_path_equals_the_vectorised_mathematics():
     sampler = FrameSampler(loops.frame_ids, rotations=True, angular_velocity=True,
                            linear_velocity=True)
     rng = np.random.default_rng(3)
+    # the batch methods' Python mathematics (on the compiled kernels the stack is C++,
+    # src/closures.cpp, held equal to it by tests/test_closure_kernels.py)
+    from parallel_dyn import kernels
+    old = kernels.use("python")
+    try:
+        _fast_path_checks(model, loops, data, sampler, rng)
+    finally:
+        kernels.use(old)
+
+
+def _fast_path_checks(model, loops, data, sampler, rng):
     for _ in range(3):
         q = pin.randomConfiguration(model, -np.ones(model.nq), np.ones(model.nq))
         v = rng.normal(size=model.nv)
