@@ -1,0 +1,386 @@
+"""The control-rate API: inverse dynamics for one sample per call, prepared once.
+
+:func:`parallel_dyn.dynamics.pipeline.inverse_dynamics` validates, tracks and builds
+everything for a whole trajectory; called for one sample it costs about 1.5 ms. A
+controller needs the torques of one sample at every tick. An
+:class:`InverseDynamicsController` is prepared once for a robot, an actuation set, an
+objective and the limits, and each call computes one sample's torques [N*m] and joint
+wrenches without rebuilding anything::
+
+    import parallel_dyn as pd
+    robot = pd.load_robot("3rrr")
+    ctl = pd.InverseDynamicsController(robot, "min-force")
+    tau, wrenches = ctl(x, xd, xdd)          # task coordinates and derivatives
+    tau, wrenches = ctl.from_joints(q, v, a) # or a joint motion that closes the loops
+
+The mathematics is the batch pipeline's (the same torques and wrenches to rounding;
+tests/test_controller.py holds them equal to 1e-10 relative on several robots and
+every objective):
+
+- task path: Newton on ``[phi(q); x(q) - x] = 0`` from the previous call's solution
+  (the first call starts from the working mode's guess, or ``q_start``), then
+  ``A v = [0; xd]`` and ``A a = [-gamma; xdd - J_task_dot v]`` with ``A = [K; J_task]``;
+- joint path: q, v, a as given (they must satisfy the loops: not checked);
+- RNEA, the projection ``N tau = r``, the loop forces and joint-wrench maps, the
+  objective's ``H, g``, the SVD reduction ``tau = tau_p + Z xi`` and the reduced QP.
+  Its unconstrained optimum is computed exactly (a Cholesky solve); when it keeps
+  within the limits it is the QP's solution (a KKT point with zero bound multipliers),
+  else a ProxSuite dense QP created at construction is updated and solved.
+
+Two implementations, chosen at construction (``backend``):
+
+- ``"compiled"`` (default where the compiled kernels are built and the robot's loops
+  and task are of the kinds the C++ knows: planar_point, point, revolute, frame
+  closures and a one-frame task): one C++ call per tick (src/controller.cpp) into
+  buffers allocated at construction;
+- ``"python"``: the batch pipeline's own functions on a one-sample batch (any robot,
+  any kernels; several hundred microseconds a tick).
+
+Errors are the library's: a bad shape raises InvalidArgumentError; a target out of
+reach UnreachableError; a type I crossing (det A changes sign between two ticks) or a
+type II singularity SingularityError; limits that exclude every solution
+InfeasibleLimitsError. After an error the controller keeps its previous solution as
+the next start.
+
+Threads: one object belongs to one thread. The arrays a call returns are the object's
+buffers, overwritten by the next call (copy them to keep them); two threads need two
+objects (:meth:`InverseDynamicsController.copy`). The model, its gravity included, is
+copied at construction.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .. import kernels
+from ..errors import DistributionError, InvalidArgumentError, SingularityError
+
+#: Objective codes of the C++ step (src/controller.hpp).
+_OBJECTIVE_CODE = {"non-redundant": 0, "min-norm": 0, "min-force": 1, "min-power": 2}
+#: Status codes of the C++ step.
+_OK, _NEEDS_QP, _NO_CONVERGENCE, _TYPE_II, _GIMBAL, _TYPE_I, _INFEASIBLE, _SINGULAR_QP = range(8)
+
+
+def _subtree_signs(robot, jids: list[int]) -> np.ndarray:
+    """sign (J, m): which body of each loop row lies below each joint (dynamics.inverse)."""
+    from .inverse import subtree_membership
+    in_sub = subtree_membership(robot.model)
+    sign = np.zeros((len(jids), robot.loops.rows))
+    for c, sl in zip(robot.loops.closures, robot.loops.slices):
+        for i, j in enumerate(jids):
+            sa, sb = in_sub[j, c.joint_a], in_sub[j, c.joint_b]
+            if sa != sb:
+                sign[i, sl] = 1.0 if sa else -1.0
+    return sign
+
+
+class InverseDynamicsController:
+    """Inverse dynamics of one sample per call, prepared once (see the module docstring).
+
+    Args:
+        robot: the robot (its model is copied: later changes to it are not seen).
+        objective: one of :data:`parallel_dyn.dynamics.distribution.OBJECTIVES`.
+        actuation: actuation set name (default: as
+            :func:`~parallel_dyn.dynamics.pipeline.inverse_dynamics`: the non-redundant
+            set for 'non-redundant', the redundant one otherwise).
+        passive_joints: joints of 'min-force' (default: the robot's passive joints).
+        limits: {joint: (lower, upper)} [N*m]; default: the robot's limits.
+        wrench_joints: joints whose wrenches are returned (default: the passive joints;
+            ``"all"`` for every joint; others are added after the passive joints).
+        working_mode: the working mode whose guess starts the first Newton solve.
+        q_start: the first Newton start instead, shape (nq,).
+        backend: "compiled", "python" or None (compiled where it can be).
+    Attributes:
+        actuated: actuated joint names (n_act); wrench_joints: joint names (J);
+        backend: the implementation in use; q, v, a: the last call's joint motion
+        (nq,), (nv,), (nv,); tau: torques [N*m] (n_act,); wrenches: (J, 6) [N, N*m]
+        (force, moment about the joint origin, world axes, parent to child);
+        loop_forces: (m,). All are buffers overwritten by the next call.
+    Raises:
+        DistributionError: unknown objective, 'non-redundant' on a redundant set,
+        'min-force' without passive joints; UnknownNameError: unknown set or joint.
+    """
+
+    def __init__(self, robot, objective: str = "min-force", *, actuation: str | None = None,
+                 passive_joints=None, limits=None, wrench_joints=None,
+                 working_mode: str | None = None, q_start=None, backend: str | None = None):
+        from ..validation import configuration, limits_dict, require_robot
+        from .distribution import OBJECTIVES
+        from .objectives import get_objective
+        from .pipeline import resolve_actuation
+        require_robot(robot)
+        if not isinstance(objective, str) or objective not in OBJECTIVES:
+            raise DistributionError(f"unknown distribution objective {objective!r}; valid: "
+                                    f"{', '.join(OBJECTIVES)}")
+        if isinstance(passive_joints, str) or \
+                isinstance(wrench_joints, str) and wrench_joints != "all":
+            raise InvalidArgumentError("passive_joints and wrench_joints are sequences of joint "
+                                       "names (wrench_joints may be 'all'), not one string")
+        if backend not in (None, "compiled", "python"):
+            raise InvalidArgumentError(f"backend must be 'compiled', 'python' or None, got "
+                                       f"{backend!r}")
+        self.robot, self.objective = robot, objective
+        self.actuation = resolve_actuation(robot, objective, actuation)
+        self.actuated = robot.actuation(self.actuation)
+        self.passive_joints = tuple(robot.passive_joints if passive_joints is None
+                                    else passive_joints)
+        for j in self.passive_joints:
+            robot.joint_id(j)
+        if wrench_joints is None:
+            names = self.passive_joints
+        elif wrench_joints == "all":
+            names = tuple(robot.joint_names)
+        else:
+            names = tuple(dict.fromkeys(self.passive_joints + tuple(wrench_joints)))
+        for j in names:
+            robot.joint_id(j)
+        self.wrench_joints = names
+        self.limits = robot.limits if limits is None else limits_dict(robot, limits)
+        spec = get_objective(objective)
+        na, dof = len(self.actuated), robot.task.size
+        if spec.square_only and na != dof:
+            raise DistributionError(f"'{objective}' needs as many actuators as DOF ({dof}); the "
+                                    f"set {list(self.actuated)} has {na}")
+        if objective == "min-force" and not self.passive_joints:
+            raise DistributionError("'min-force' needs at least one passive joint")
+        self._lower, self._upper = self._bounds()
+        q0 = robot.working_mode(working_mode).q_guess if q_start is None else q_start
+        self._q0 = configuration(robot, q0, "q_start").copy()
+        self._q_prev = self._q0.copy()
+        self._det_sign = 0
+        self._ticks = 0
+        model = robot.model
+        self.q, self.v, self.a = np.zeros(model.nq), np.zeros(model.nv), np.zeros(model.nv)
+        self.tau = np.zeros(na)
+        self.loop_forces = np.zeros(robot.loops.rows)
+        self.wrenches = np.zeros((len(names), 6))
+        self._shape_task = (dof,)
+        self._shape_q, self._shape_v = (model.nq,), (model.nv,)
+        self._core = self._build_core(backend)
+        self.backend = "compiled" if self._core is not None else "python"
+
+    # -- construction ---------------------------------------------------------------------
+    def _bounds(self):
+        if not self.limits:
+            return None, None
+        na = len(self.actuated)
+        lower, upper = np.full(na, -np.inf), np.full(na, np.inf)
+        for j, (lo, hi) in self.limits.items():
+            if j in self.actuated:
+                k = self.actuated.index(j)
+                lower[k], upper[k] = lo, hi
+        if not np.any(np.isfinite(lower) | np.isfinite(upper)):
+            return None, None
+        return lower, upper
+
+    def _build_core(self, backend):
+        if backend == "python":
+            return None
+        reason = None
+        if kernels.BACKEND != "compiled":
+            reason = "the compiled kernels are not in use"
+        else:
+            from ..kernels import _core, compiled
+            spec = compiled.newton_spec(self.robot.loops, self.robot.task)
+            if spec is None or not hasattr(_core, "Controller"):
+                reason = ("the robot's loops or task are not of the kinds the C++ step knows "
+                          "(planar_point, point, revolute, frame; a one-frame task)")
+        if reason is not None:
+            if backend == "compiled":
+                raise kernels.KernelsUnavailableError(f"backend='compiled': {reason}")
+            return None
+        kinds, fa, fb, E, tf, rows = spec
+        robot, model = self.robot, self.robot.model
+        jids = [robot.joint_id(j) for j in self.wrench_joints]
+        sign = _subtree_signs(robot, jids)
+        lo = [] if self._lower is None else list(np.where(np.isfinite(self._lower),
+                                                          self._lower, -1e20))
+        hi = [] if self._upper is None else list(np.where(np.isfinite(self._upper),
+                                                          self._upper, 1e20))
+        from ..model.rotation_coordinates import GIMBAL_LOCK_COS
+        from ..tolerances import ASSEMBLY_TOL
+        from .objectives import POWER_EPS, POWER_FLOOR
+        passive = [self.wrench_joints.index(j) for j in self.passive_joints] \
+            if self.objective == "min-force" else []
+        core = _core.Controller(
+            model.saveToString(), np.ascontiguousarray(model.gravity.vector, dtype=float),
+            kinds, fa, fb, np.ascontiguousarray(E, dtype=float), tf, rows,
+            np.ascontiguousarray(robot.task.reference, dtype=float),
+            [robot.v_index(j) for j in self.actuated], jids, np.ascontiguousarray(sign),
+            _OBJECTIVE_CODE[self.objective], passive, lo, hi, float(ASSEMBLY_TOL), 30,
+            float(POWER_EPS), float(POWER_FLOOR), float(GIMBAL_LOCK_COS), self._q0)
+        na, r = core.na, core.r
+        self._tau_p, self._Z, self._Hs = np.zeros(na), np.zeros((na, r)), np.zeros((r, r))
+        self._gs, self._lo, self._hi = np.zeros(r), np.zeros(na), np.zeros(na)
+        core.set_outputs(self.q, self.v, self.a, self.tau, self.loop_forces, self.wrenches,
+                         self._tau_p, self._Z, self._Hs, self._gs, self._lo, self._hi)
+        self._qp = None
+        if r > 0:  # the QP for ticks where a bound binds: made once, updated per tick
+            import proxsuite
+            self._qp = proxsuite.proxqp.dense.QP(r, 0, na)
+            s = self._qp.settings
+            s.eps_abs, s.eps_rel, s.max_iter, s.verbose = 1e-13, 0.0, 1000, False
+            self._qp.init(np.eye(r), np.zeros(r), None, None, np.zeros((na, r)),
+                          np.full(na, -1e20), np.full(na, 1e20))
+            self._qp_solved = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+        return core
+
+    def copy(self) -> "InverseDynamicsController":
+        """A new controller with the same settings (for another thread), started at this
+        one's last solution."""
+        return InverseDynamicsController(
+            self.robot, self.objective, actuation=self.actuation,
+            passive_joints=self.passive_joints, limits=self.limits or {},
+            wrench_joints=self.wrench_joints, backend=self.backend,
+            q_start=self._q0 if not self._ticks else
+            (self.q.copy() if self._core is not None else self._q_prev))
+
+    # -- calls ------------------------------------------------------------------------------
+    def reset(self, q=None) -> None:
+        """Start the next task-path Newton solve from q (default: the first start) and
+        forget the side of the type I singularity."""
+        from ..validation import configuration
+        q = self._q0 if q is None else configuration(self.robot, q, "q")
+        self._q_prev = np.array(q, float)
+        self._det_sign = 0
+        if self._core is not None:
+            self._core.reset(self._q_prev)
+
+    def __call__(self, x, xd, xdd):
+        """Same as :meth:`from_task`."""
+        return self.from_task(x, xd, xdd)
+
+    def from_task(self, x, xd, xdd):
+        """One tick from task coordinates x [m, rad], xd, xdd, each shape (n_task,).
+
+        Returns:
+            (tau (n_act,) [N*m], wrenches (J, 6) [N, N*m]): the object's buffers.
+        """
+        x, xd, xdd = (np.asarray(x, float), np.asarray(xd, float), np.asarray(xdd, float))
+        want = self._shape_task
+        if x.shape != want or xd.shape != want or xdd.shape != want:
+            raise InvalidArgumentError(
+                f"x, xd, xdd must each have shape {want} (the task coordinates "
+                f"{list(self.robot.task.coordinates)}), got {x.shape}, {xd.shape}, {xdd.shape}")
+        self._ticks += 1
+        core = self._core
+        if core is None:
+            self._python_task(x, xd, xdd)
+            return self.tau, self.wrenches
+        st = core.from_task(x, xd, xdd)
+        if st:
+            self._finish(st, lambda: self._python_task(x, xd, xdd, q_start=self.q.copy()))
+        return self.tau, self.wrenches
+
+    def from_joints(self, q, v, a):
+        """One tick from a joint motion that satisfies the loops: q (nq,), v, a (nv,).
+
+        Returns:
+            (tau (n_act,) [N*m], wrenches (J, 6) [N, N*m]): the object's buffers.
+        """
+        q, v, a = (np.asarray(q, float), np.asarray(v, float), np.asarray(a, float))
+        if q.shape != self._shape_q or v.shape != self._shape_v or a.shape != self._shape_v:
+            raise InvalidArgumentError(
+                f"q, v, a must have shapes {self._shape_q}, {self._shape_v}, {self._shape_v}, "
+                f"got {q.shape}, {v.shape}, {a.shape}")
+        self._ticks += 1
+        core = self._core
+        if core is None:
+            self._python_joints(q, v, a)
+            return self.tau, self.wrenches
+        st = core.from_joints(q, v, a)
+        if st:
+            self._finish(st, lambda: self._python_joints(q, v, a))
+        return self.tau, self.wrenches
+
+    # -- the compiled path's exceptions ------------------------------------------------------
+    def _finish(self, st: int, python_step) -> None:
+        """A non-zero status of the C++ step: solve the bound QP, or raise the error the
+        Python path raises for this sample."""
+        if st in (_NEEDS_QP, _SINGULAR_QP):
+            qp = self._qp
+            qp.update(H=self._Hs, g=self._gs, C=self._Z, l=self._lo, u=self._hi)
+            qp.solve()
+            if qp.results.info.status == self._qp_solved:
+                self._core.finish(qp.results.x)
+                if self._lower is None or self._within_limits():
+                    return
+            # infeasible: the Python path names the joint and the excess
+        elif st == _TYPE_I:
+            raise SingularityError(
+                f"call {self._ticks}: the motion crossed a type I singularity since the "
+                "previous call (det [K; J_task] changed sign): the working mode would change; "
+                "reset() to start again", sample=self._ticks - 1, kind="type I")
+        python_step()  # raises the library's error for this sample
+        raise DistributionError(f"call {self._ticks}: the compiled step failed (status {st}) "
+                                "where the Python path did not; please report it")
+
+    def _within_limits(self) -> bool:
+        tau = self.tau
+        viol = np.maximum(tau - self._upper, 0) + np.maximum(self._lower - tau, 0)
+        return bool(viol.max() <= 1e-9 * max(1.0, np.abs(tau).max()))
+
+    # -- the Python path (the batch pipeline's functions on one sample) ----------------------
+    def _python_task(self, x, xd, xdd, q_start=None) -> None:
+        from ..errors import UnreachableError
+        from ..kinematics.solvers import (POSITION_TOL, _newton, batched_solve,
+                                          distance_to_workspace)
+        robot, model = self.robot, self.robot.model
+        q, res, _ = _newton(robot, self._q_prev if q_start is None else q_start, True, x,
+                            POSITION_TOL, 30)
+        if res >= POSITION_TOL:
+            dist, _ = distance_to_workspace(robot, x, q)
+            k = self._ticks - 1
+            if dist > 1e-9:
+                raise UnreachableError(k, float("nan"), dist, x)
+            raise SingularityError(f"inverse kinematics does not converge at {list(x)} "
+                                   f"(residual {res:.3e}): the point is on a type I "
+                                   "singularity", sample=k, kind="type I")
+        sampler = robot.frame_sampler
+        fb = sampler.sample_positions(model, robot.data, q[None])
+        A = np.concatenate([robot.loops.jacobian_batch(fb), robot.task.jacobian_batch(fb)],
+                           axis=1)
+        m = robot.loops.rows
+        rhs_v = np.concatenate([np.zeros((1, m)), xd[None]], axis=1)
+        det = np.linalg.det(A) if A.shape[1] == A.shape[2] else np.ones(1)
+        self._check_side(det[0])
+        v = batched_solve(A, rhs_v)
+        sampler.sample_accelerations(model, robot.data, q[None], v, fb)
+        rhs_a = np.concatenate([-robot.loops.drift_batch(fb),
+                                xdd[None] - robot.task.drift_batch(fb)], axis=1)
+        a = batched_solve(A, rhs_a)
+        from ..kinematics.solvers import KinematicTrajectory
+        motion = KinematicTrajectory(np.zeros(1), x[None], xd[None], xdd[None], q[None], v, a,
+                                     det, A, fb)
+        self._python_dynamics(motion)
+        self._q_prev = q
+
+    def _python_joints(self, q, v, a) -> None:
+        from ..kinematics.solvers import KinematicTrajectory
+        d = self.robot.task.size
+        motion = KinematicTrajectory(np.zeros(1), np.zeros((1, d)), np.zeros((1, d)),
+                                     np.zeros((1, d)), q[None], v[None], a[None], np.ones(1))
+        self._python_dynamics(motion)
+        self._q_prev = q.copy()
+
+    def _check_side(self, det: float) -> None:
+        sg = 1 if det > 0 else -1
+        if self._det_sign and sg != self._det_sign:
+            raise SingularityError(
+                f"call {self._ticks}: the motion crossed a type I singularity since the "
+                "previous call (det [K; J_task] changed sign): the working mode would change; "
+                "reset() to start again", sample=self._ticks - 1, kind="type I",
+                measure=float(det))
+        self._det_sign = sg
+
+    def _python_dynamics(self, motion) -> None:
+        from .distribution import build_problem, solve
+        from .inverse import closed_loop_dynamics
+        dyn = closed_loop_dynamics(self.robot, motion, self.actuated,
+                                   wrench_joints=self.wrench_joints)
+        prob = build_problem(dyn, self.objective, passive_joints=self.passive_joints,
+                             limits=self.limits)
+        sol = solve(prob)
+        self.q[:], self.v[:], self.a[:] = motion.q[0], motion.v[0], motion.a[0]
+        self.tau[:] = sol.tau[0]
+        self.loop_forces[:] = dyn.loop_forces(sol.tau)[0]
+        self.wrenches[:] = dyn.joint_wrenches(sol.tau)[0]

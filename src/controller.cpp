@@ -1,0 +1,806 @@
+// The one-sample inverse-dynamics step (see controller.hpp) and its bindings.
+//
+// The mathematics is the batch pipeline's, for one sample, in the same order:
+// kinematics.solvers (_newton, track), model.tasks.TaskMap (roll-pitch-yaw task rows),
+// model.closures (planar_point, point, revolute, frame), dynamics.inverse
+// (RNEA, the projection, the joint-wrench maps), dynamics.objectives (H, g) and
+// dynamics.distribution (the SVD reduction of N tau = r; the reduced QP's
+// unconstrained optimum, which is the QP's solution when it keeps within the bounds).
+#include "controller.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+
+#include <Eigen/Cholesky>
+#include <Eigen/LU>
+#include <Eigen/SVD>
+
+#include <nanobind/nanobind.h>
+#include <nanobind/ndarray.h>
+#include <nanobind/stl/string.h>
+#include <nanobind/stl/vector.h>
+
+#include <pinocchio/algorithm/frames.hpp>
+#include <pinocchio/algorithm/jacobian.hpp>
+#include <pinocchio/algorithm/joint-configuration.hpp>
+#include <pinocchio/algorithm/kinematics.hpp>
+#include <pinocchio/algorithm/rnea.hpp>
+#include <pinocchio/multibody.hpp>
+#include <pinocchio/serialization.hpp>
+#include <pinocchio/spatial.hpp>
+
+namespace pd {
+
+namespace {
+using Model = pinocchio::Model;
+using Data = pinocchio::Data;
+using Mat = Eigen::MatrixXd;
+using VecX = Eigen::VectorXd;
+using Vec3 = Eigen::Vector3d;
+using Mat3 = Eigen::Matrix3d;
+using Vec6 = Eigen::Matrix<double, 6, 1>;
+using RowMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+using RowMap = Eigen::Map<RowMat>;
+const int kRows[4] = {2, 3, 5, 6};
+const double kNoBound = 1e20;  // what distribution.solve puts for an infinite bound
+
+double wrap(double a) { return std::atan2(std::sin(a), std::cos(a)); }
+}  // namespace
+
+struct Controller::Impl {
+  Model model;
+  std::unique_ptr<Data> data;
+  ControllerSpec spec;
+  int nq, nv, m, nt, rows, d, na, J, r, P;
+  bool has_rot = false, square = false;
+  // per closure: world placements after kin()
+  std::vector<Vec3> pa, pb;
+  std::vector<Mat3> Ra, Rb;
+  std::vector<int> row0;
+  Vec3 pt;
+  Mat3 Rt, Rref, Ei;
+  Vec3 rpy;
+  // kinematics
+  VecX q, q_prev, v, a, dq, res, rhs, zero;
+  Mat Jac;  // A = [K; J_task] (rows, nv)
+  Data::Matrix6x Ja, Jb;
+  Eigen::PartialPivLU<Mat> lu;
+  Eigen::JacobiSVD<Mat> svdA;
+  Mat pinv;  // (nv, rows) when A is not square
+  double res_norm = 0.0;
+  int its = 0;
+  int det_sign = 0;
+  // dynamics
+  VecX b, rvec, lam0, Kb, sv, tmp_d, inv_s;
+  Mat G, rhsG, N, KKt, Kiv, Lam, Wl, paRows, w0, W, H, Z, Hr, Hs;
+  VecX g, tau_p, gr, gs, xi, tau, lo, hi, step, Htp;
+  Eigen::PartialPivLU<Mat> luK;
+  Eigen::JacobiSVD<Mat> svdN;
+  Eigen::LLT<Mat> llt;
+  double sigma = 0.0, normN = 0.0;
+  bool bounded = false;
+  // outputs (the caller's arrays)
+  double *o_q = nullptr, *o_v = nullptr, *o_a = nullptr, *o_tau = nullptr, *o_lam = nullptr,
+         *o_w = nullptr, *o_tau_p = nullptr, *o_Z = nullptr, *o_Hs = nullptr, *o_gs = nullptr,
+         *o_lo = nullptr, *o_hi = nullptr;
+
+  // placements, Jacobians, A and the task's rpy at qk; false at gimbal lock
+  bool kin(const VecX& qk) {
+    pinocchio::computeJointJacobians(model, *data, qk);
+    int row = 0;
+    for (std::size_t i = 0; i < spec.loops.size(); ++i) {
+      const ClosureSpec& c = spec.loops[i];
+      const auto fa = static_cast<pinocchio::FrameIndex>(c.frame_a);
+      const auto fb = static_cast<pinocchio::FrameIndex>(c.frame_b);
+      const pinocchio::SE3& Ma = pinocchio::updateFramePlacement(model, *data, fa);
+      pa[i] = Ma.translation();
+      Ra[i] = Ma.rotation();
+      const pinocchio::SE3& Mb = pinocchio::updateFramePlacement(model, *data, fb);
+      pb[i] = Mb.translation();
+      Rb[i] = Mb.rotation();
+      Ja.setZero();
+      Jb.setZero();
+      pinocchio::getFrameJacobian(model, *data, fa, pinocchio::LOCAL_WORLD_ALIGNED, Ja);
+      pinocchio::getFrameJacobian(model, *data, fb, pinocchio::LOCAL_WORLD_ALIGNED, Jb);
+      Ja -= Jb;  // dJ
+      switch (c.kind) {
+        case 0: {
+          const Eigen::Map<const Eigen::Matrix<double, 3, 2, Eigen::RowMajor>> E(c.E);
+          Jac.middleRows(row, 2).noalias() = E.transpose() * Ja.topRows<3>();
+          break;
+        }
+        case 1:
+          Jac.middleRows(row, 3) = Ja.topRows<3>();
+          break;
+        case 2: {
+          const Vec3 za = Ra[i].col(2);
+          Eigen::Matrix<double, 2, 3> rot;
+          rot.row(0) = za.cross(Vec3(Rb[i].col(0))).transpose();
+          rot.row(1) = za.cross(Vec3(Rb[i].col(1))).transpose();
+          Jac.middleRows(row, 3) = Ja.topRows<3>();
+          Jac.middleRows(row + 3, 2).noalias() = rot * Ja.bottomRows<3>();
+          break;
+        }
+        default:
+          Jac.middleRows(row, 6) = Ja;
+      }
+      row += kRows[c.kind];
+    }
+    const auto ft = static_cast<pinocchio::FrameIndex>(spec.task_frame);
+    const pinocchio::SE3& Mt = pinocchio::updateFramePlacement(model, *data, ft);
+    pt = Mt.translation();
+    Rt = Mt.rotation();
+    Ja.setZero();
+    pinocchio::getFrameJacobian(model, *data, ft, pinocchio::LOCAL_WORLD_ALIGNED, Ja);
+    if (has_rot) {
+      const Mat3 M = Rref.transpose() * Rt;  // rpy as rotation_coordinates.rpy_from_matrix
+      rpy(0) = std::atan2(M(2, 1), M(2, 2));
+      rpy(1) = std::atan2(-M(2, 0), std::hypot(M(0, 0), M(1, 0)));
+      rpy(2) = std::atan2(M(1, 0), M(0, 0));
+      const double cp = std::cos(rpy(1));
+      if (std::abs(cp) < spec.gimbal_cos) return false;
+      const double tp = std::tan(rpy(1)), cy = std::cos(rpy(2)), sy = std::sin(rpy(2));
+      Ei << cy / cp, sy / cp, 0.0, -sy, cy, 0.0, cy * tp, sy * tp, 1.0;
+      Ja.bottomRows<3>() = (Ei * Rref.transpose()) * Ja.bottomRows<3>();
+    }
+    for (int i = 0; i < nt; ++i) Jac.row(m + i) = Ja.row(spec.task_rows[i]);
+    return true;
+  }
+
+  // [phi; x(q) - x] at the placements of kin()
+  void residual(const double* x) {
+    int row = 0;
+    for (std::size_t i = 0; i < spec.loops.size(); ++i) {
+      const ClosureSpec& c = spec.loops[i];
+      const Vec3 dp = pa[i] - pb[i];
+      switch (c.kind) {
+        case 0: {
+          const Eigen::Map<const Eigen::Matrix<double, 3, 2, Eigen::RowMajor>> E(c.E);
+          res.segment<2>(row) = E.transpose() * dp;
+          break;
+        }
+        case 1:
+          res.segment<3>(row) = dp;
+          break;
+        case 2: {
+          const Vec3 za = Ra[i].col(2);
+          res.segment<3>(row) = dp;
+          res(row + 3) = Rb[i].col(0).dot(za);
+          res(row + 4) = Rb[i].col(1).dot(za);
+          break;
+        }
+        default:
+          res.segment<3>(row) = dp;
+          res.segment<3>(row + 3) = pinocchio::log3(Mat3(Ra[i] * Rb[i].transpose()));
+      }
+      row += kRows[c.kind];
+    }
+    for (int i = 0; i < nt; ++i) {
+      const int k = spec.task_rows[i];
+      double e = (k < 3 ? pt(k) : rpy(k - 3)) - x[i];
+      if (k == 3 || k == 5) e = wrap(e);
+      res(m + i) = e;
+    }
+  }
+
+  // factor A for the solves with it; false when A is exactly singular (square)
+  bool factor() {
+    if (square) {
+      lu.compute(Jac);
+      const auto& LU = lu.matrixLU();
+      for (int i = 0; i < rows; ++i)
+        if (LU(i, i) == 0.0) return false;
+      return true;
+    }
+    svdA.compute(Jac, Eigen::ComputeThinU | Eigen::ComputeThinV);
+    const VecX& s = svdA.singularValues();
+    const double cut = 1e-15 * (s.size() ? s(0) : 0.0);
+    for (int i = 0; i < s.size(); ++i) inv_s(i) = s(i) > cut ? 1.0 / s(i) : 0.0;
+    pinv.noalias() = svdA.matrixV() * inv_s.asDiagonal() * svdA.matrixU().transpose();
+    return true;
+  }
+
+  void solveA(const VecX& rhs_, VecX& out) {
+    if (square)
+      out.noalias() = lu.solve(rhs_);
+    else
+      out.noalias() = pinv * rhs_;
+  }
+
+  int newton(const double* x) {
+    q = q_prev;
+    res_norm = std::numeric_limits<double>::infinity();
+    for (its = 0; its <= spec.max_iter; ++its) {
+      if (!kin(q)) return kGimbal;
+      residual(x);
+      res_norm = res.norm();
+      if (res_norm < spec.tol || its == spec.max_iter) break;
+      bool done = false;
+      if (square) {
+        lu.compute(Jac);
+        bool singular = false;
+        for (int i = 0; i < nv; ++i) singular = singular || lu.matrixLU()(i, i) == 0.0;
+        if (!singular) {
+          dq.noalias() = -lu.solve(res);
+          done = true;
+        }
+      }
+      if (!done) {
+        Eigen::JacobiSVD<Mat> svd(Jac, Eigen::ComputeThinU | Eigen::ComputeThinV);
+        svd.setThreshold(std::numeric_limits<double>::epsilon() * std::max(rows, nv));
+        dq = -svd.solve(res);
+      }
+      const double len = dq.norm();
+      if (len > 0.5) dq *= 0.5 / len;  // keep Newton near the branch it started on
+      q = pinocchio::integrate(model, q, dq);
+    }
+    return res_norm < spec.tol ? kOk : kNoConvergence;
+  }
+
+  // the drift [gamma; J_task_dot v] after forwardKinematics(q, v, 0), into rhs (negated
+  // loop rows); xdd: the task accelerations
+  void drift(const double* xdd) {
+    int row = 0;
+    for (std::size_t i = 0; i < spec.loops.size(); ++i) {
+      const ClosureSpec& c = spec.loops[i];
+      const auto fa = static_cast<pinocchio::FrameIndex>(c.frame_a);
+      const auto fb = static_cast<pinocchio::FrameIndex>(c.frame_b);
+      const Vec6 da = pinocchio::getFrameClassicalAcceleration(model, *data, fa,
+                                                               pinocchio::LOCAL_WORLD_ALIGNED)
+                          .toVector() -
+                      pinocchio::getFrameClassicalAcceleration(model, *data, fb,
+                                                               pinocchio::LOCAL_WORLD_ALIGNED)
+                          .toVector();
+      switch (c.kind) {
+        case 0: {
+          const Eigen::Map<const Eigen::Matrix<double, 3, 2, Eigen::RowMajor>> E(c.E);
+          rhs.segment<2>(row) = -(E.transpose() * da.head<3>());
+          break;
+        }
+        case 1:
+          rhs.segment<3>(row) = -da.head<3>();
+          break;
+        case 2: {
+          const Vec3 wa = pinocchio::getFrameVelocity(model, *data, fa,
+                                                      pinocchio::LOCAL_WORLD_ALIGNED).angular();
+          const Vec3 wb = pinocchio::getFrameVelocity(model, *data, fb,
+                                                      pinocchio::LOCAL_WORLD_ALIGNED).angular();
+          const Vec3 ua = Ra[i].col(2), wr = wa - wb, dua = wa.cross(ua);
+          rhs.segment<3>(row) = -da.head<3>();
+          for (int k = 0; k < 2; ++k) {
+            const Vec3 e = Rb[i].col(k), de = wb.cross(e);
+            rhs(row + 3 + k) = -(ua.cross(e).dot(da.tail<3>()) +
+                                 (dua.cross(e) + ua.cross(de)).dot(wr));
+          }
+          break;
+        }
+        default:
+          rhs.segment<6>(row) = -da;
+      }
+      row += kRows[c.kind];
+    }
+    const auto ft = static_cast<pinocchio::FrameIndex>(spec.task_frame);
+    Vec6 acc = pinocchio::getFrameClassicalAcceleration(model, *data, ft,
+                                                        pinocchio::LOCAL_WORLD_ALIGNED)
+                   .toVector();
+    if (has_rot) {
+      const Vec3 w =
+          pinocchio::getFrameVelocity(model, *data, ft, pinocchio::LOCAL_WORLD_ALIGNED).angular();
+      const Vec3 rd = Ei * (Rref.transpose() * w);
+      const double p = rpy(1), y = rpy(2), dp = rd(1), dy = rd(2);
+      const double cp = std::cos(p), sp = std::sin(p), cy = std::cos(y), sy = std::sin(y);
+      Mat3 Ed;
+      Ed << -sy * cp * dy - cy * sp * dp, -cy * dy, 0.0, cy * cp * dy - sy * sp * dp, -sy * dy,
+          0.0, -cp * dp, 0.0, 0.0;
+      const Vec3 rot = Ei * (Rref.transpose() * Vec3(acc.tail<3>()) - Ed * rd);
+      acc.tail<3>() = rot;
+    }
+    for (int i = 0; i < nt; ++i) rhs(m + i) = xdd[i] - acc(spec.task_rows[i]);
+  }
+
+  // everything after the motion: RNEA, projection, wrench maps, objective, reduced QP
+  int dynamics() {
+    b = pinocchio::rnea(model, *data, q, v, a);
+    // world placements of the joints from rnea's liMi (as kernels.cpp's rnea)
+    for (pinocchio::JointIndex i = 1; i < static_cast<pinocchio::JointIndex>(model.njoints);
+         ++i) {
+      const pinocchio::JointIndex parent = model.parents[i];
+      if (parent > 0)
+        data->oMi[i] = data->oMi[parent] * data->liMi[i];
+      else
+        data->oMi[i] = data->liMi[i];
+    }
+    // projection: G = A^-1 [0; I_d], N = G[iv]^T, r = G^T b, loop forces
+    if (square)
+      G.noalias() = lu.solve(rhsG);
+    else
+      G.noalias() = pinv.rightCols(d);
+    for (int k = 0; k < na; ++k) N.col(k) = G.row(spec.iv[k]).transpose();
+    rvec.noalias() = G.transpose() * b;
+    if (m > 0) {
+      const auto K = Jac.topRows(m);
+      KKt.noalias() = K * K.transpose();
+      luK.compute(KKt);
+      Kb.noalias() = K * b;
+      lam0.noalias() = luK.solve(Kb);
+      for (int k = 0; k < na; ++k) Kiv.col(k) = K.col(spec.iv[k]);
+      Lam.noalias() = luK.solve(Kiv);
+      Lam = -Lam;
+    }
+    // N = U diag(sv) V^T: type II measure, minimum-norm solution, null space
+    svdN.compute(N, Eigen::ComputeFullU | Eigen::ComputeFullV);
+    sv = svdN.singularValues();
+    sigma = d > 0 ? sv(d - 1) : 0.0;
+    normN = N.norm();
+    if (!(sigma >= 1e-9 * std::max(normN, 1e-300))) return kTypeII;
+    tmp_d.noalias() = svdN.matrixU().transpose() * rvec;
+    for (int i = 0; i < d; ++i) tmp_d(i) /= sv(i);
+    tau_p.noalias() = svdN.matrixV().leftCols(d) * tmp_d;
+    if (r > 0) Z = svdN.matrixV().rightCols(r);
+    // the loops' wrench maps by rows and frame a's origins
+    int row = 0;
+    for (std::size_t i = 0; i < spec.loops.size(); ++i) {
+      const ClosureSpec& c = spec.loops[i];
+      const int nr = kRows[c.kind];
+      for (int l = row; l < row + nr; ++l) paRows.col(l) = pa[i];
+      switch (c.kind) {
+        case 0:
+          for (int j = 0; j < 3; ++j)
+            for (int k = 0; k < 2; ++k) Wl(j, row + k) = c.E[j * 2 + k];
+          break;
+        case 1:
+          Wl.block<3, 3>(0, row).setIdentity();
+          break;
+        case 2: {
+          Wl.block<3, 3>(0, row).setIdentity();
+          const Vec3 za = Ra[i].col(2);
+          Wl.block<3, 1>(3, row + 3) = za.cross(Vec3(Rb[i].col(0)));
+          Wl.block<3, 1>(3, row + 4) = za.cross(Vec3(Rb[i].col(1)));
+          break;
+        }
+        default:
+          Wl.block<6, 6>(0, row).setIdentity();
+      }
+      row += nr;
+    }
+    // joint wrenches w = w0 + W tau (kernels.cpp's joint_wrench_maps)
+    for (int i = 0; i < J; ++i) {
+      const auto jid = static_cast<pinocchio::JointIndex>(spec.joints[i]);
+      const Mat3& R = data->oMi[jid].rotation();
+      const Vec3 pj = data->oMi[jid].translation();
+      auto w = w0.col(i);
+      w.head<3>() = R * data->f[jid].linear();
+      w.tail<3>() = R * data->f[jid].angular();
+      auto Wi = W.middleRows(6 * i, 6);
+      Wi.setZero();
+      for (int l = 0; l < m; ++l) {
+        const double sg = spec.sign[i * m + l];
+        if (sg == 0.0) continue;
+        const Vec3 lin = Wl.col(l).head<3>();
+        const Vec3 arm = Vec3(paRows.col(l)) - pj;
+        Vec6 cc;
+        cc.head<3>() = sg * lin;
+        cc.tail<3>() = sg * (Vec3(Wl.col(l).tail<3>()) + arm.cross(lin));
+        w -= cc * lam0(l);
+        Wi.noalias() -= cc * Lam.row(l);
+      }
+    }
+    // the objective's H and g
+    switch (spec.objective) {
+      case 1: {  // min-force: F = F0 + D tau at the passive joints
+        H.setZero();
+        g.setZero();
+        for (int p = 0; p < P; ++p) {
+          const int i = spec.passive[p];
+          const auto D = W.middleRows(6 * i, 3);
+          H.noalias() += D.transpose() * D;
+          g.noalias() += D.transpose() * w0.col(i).head<3>();
+        }
+        break;
+      }
+      case 2: {  // min-power: diag(alphadot^2 + eps max alphadot^2 + floor)
+        double mx = 0.0;
+        for (int k = 0; k < na; ++k) mx = std::max(mx, v(spec.iv[k]) * v(spec.iv[k]));
+        H.setZero();
+        for (int k = 0; k < na; ++k)
+          H(k, k) = v(spec.iv[k]) * v(spec.iv[k]) + spec.power_eps * mx + spec.power_floor;
+        break;
+      }
+      default:
+        break;  // H = I, g = 0 (set once)
+    }
+    if (r == 0) {
+      tau = tau_p;
+      if (bounded)
+        for (int k = 0; k < na; ++k)
+          if (!(tau(k) >= spec.lower[k] && tau(k) <= spec.upper[k])) {
+            finish_tau();
+            return kInfeasible;
+          }
+      finish_tau();
+      return kOk;
+    }
+    Htp.noalias() = H * tau_p;
+    Htp += g;
+    gr.noalias() = Z.transpose() * Htp;
+    Hr.noalias() = Z.transpose() * H * Z;
+    const double scale = std::max(Hr.cwiseAbs().maxCoeff(), 1e-300);
+    Hs = Hr / scale;
+    gs = gr / scale;
+    if (bounded) {
+      for (int k = 0; k < na; ++k) {
+        lo(k) = spec.lower[k] - tau_p(k);
+        hi(k) = spec.upper[k] - tau_p(k);
+      }
+    }
+    llt.compute(Hs);
+    if (llt.info() != Eigen::Success) {
+      export_qp();
+      return kSingularQP;
+    }
+    xi = llt.solve(gs);
+    xi = -xi;
+    step.noalias() = Z * xi;
+    if (bounded)
+      for (int k = 0; k < na; ++k)
+        if (!(step(k) >= lo(k) && step(k) <= hi(k))) {
+          export_qp();
+          return kNeedsQP;
+        }
+    tau = tau_p + step;
+    finish_tau();
+    return kOk;
+  }
+
+  void export_qp() {
+    Eigen::Map<VecX>(o_tau_p, na) = tau_p;
+    if (r > 0) {
+      RowMap(o_Z, na, r) = Z;
+      RowMap(o_Hs, r, r) = Hs;
+      Eigen::Map<VecX>(o_gs, r) = gs;
+    }
+    Eigen::Map<VecX>(o_lo, na) = bounded ? lo : VecX::Constant(na, -kNoBound);
+    Eigen::Map<VecX>(o_hi, na) = bounded ? hi : VecX::Constant(na, kNoBound);
+  }
+
+  // the outputs of the torques in tau
+  void finish_tau() {
+    Eigen::Map<VecX>(o_tau, na) = tau;
+    if (m > 0) Eigen::Map<VecX>(o_lam, m).noalias() = lam0 + Lam * tau;
+    RowMap wo(o_w, J, 6);
+    for (int i = 0; i < J; ++i)
+      wo.row(i) = (w0.col(i) + W.middleRows(6 * i, 6) * tau).transpose();
+  }
+
+  void write_motion() {
+    Eigen::Map<VecX>(o_q, nq) = q;
+    Eigen::Map<VecX>(o_v, nv) = v;
+    Eigen::Map<VecX>(o_a, nv) = a;
+  }
+};
+
+Controller::Controller(const std::string& serialized, const double* gravity6,
+                       ControllerSpec spec, const double* q0)
+    : impl_(new Impl) {
+  Impl& s = *impl_;
+  s.model.loadFromString(serialized);
+  s.model.gravity.linear() = Eigen::Map<const Vec3>(gravity6);
+  s.model.gravity.angular() = Eigen::Map<const Vec3>(gravity6 + 3);
+  s.data.reset(new Data(s.model));
+  s.nq = s.model.nq;
+  s.nv = s.model.nv;
+  s.m = 0;
+  for (const auto& c : spec.loops) {
+    if (c.kind < 0 || c.kind > 3) throw std::invalid_argument("unknown closure kind");
+    for (auto f : {c.frame_a, c.frame_b})
+      if (f < 0 || f >= static_cast<std::int64_t>(s.model.nframes))
+        throw std::invalid_argument("closure frame id out of range");
+    s.row0.push_back(s.m);
+    s.m += kRows[c.kind];
+  }
+  if (spec.task_frame < 0 || spec.task_frame >= static_cast<std::int64_t>(s.model.nframes))
+    throw std::invalid_argument("task frame id out of range");
+  s.nt = static_cast<int>(spec.task_rows.size());
+  for (int k : spec.task_rows) {
+    if (k < 0 || k > 5) throw std::invalid_argument("task row out of [0, 6)");
+    s.has_rot = s.has_rot || k >= 3;
+  }
+  s.rows = s.m + s.nt;
+  s.d = s.nt;
+  s.na = static_cast<int>(spec.iv.size());
+  s.J = static_cast<int>(spec.joints.size());
+  s.P = static_cast<int>(spec.passive.size());
+  s.r = s.na - s.d;
+  if (s.r < 0) throw std::invalid_argument("fewer actuators than degrees of freedom");
+  for (auto i : spec.iv)
+    if (i < 0 || i >= s.nv) throw std::invalid_argument("actuated velocity index out of range");
+  for (auto j : spec.joints)
+    if (j < 1 || j >= static_cast<std::int64_t>(s.model.njoints))
+      throw std::invalid_argument("wrench joint id out of range");
+  if (static_cast<int>(spec.sign.size()) != s.J * s.m)
+    throw std::invalid_argument("sign must have J * m entries");
+  for (int p : spec.passive)
+    if (p < 0 || p >= s.J) throw std::invalid_argument("passive index out of range");
+  s.bounded = !spec.lower.empty();
+  if (s.bounded && (static_cast<int>(spec.lower.size()) != s.na ||
+                    static_cast<int>(spec.upper.size()) != s.na))
+    throw std::invalid_argument("lower and upper must have na entries");
+  s.square = s.rows == s.nv;
+  s.Rref = Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(spec.R_ref);
+  s.spec = std::move(spec);
+  const std::size_t c = s.spec.loops.size();
+  s.pa.resize(c);
+  s.pb.resize(c);
+  s.Ra.resize(c);
+  s.Rb.resize(c);
+  s.Ei.setIdentity();
+  s.rpy.setZero();
+  s.q_prev = q0 ? VecX(Eigen::Map<const VecX>(q0, s.nq)) : VecX(VecX::Zero(s.nq));
+  s.q = s.q_prev;
+  s.v = VecX::Zero(s.nv);
+  s.a = VecX::Zero(s.nv);
+  s.dq = VecX::Zero(s.nv);
+  s.zero = VecX::Zero(s.nv);
+  s.res = VecX::Zero(s.rows);
+  s.rhs = VecX::Zero(s.rows);
+  s.Jac = Mat::Zero(s.rows, s.nv);
+  s.Ja = Data::Matrix6x::Zero(6, s.nv);
+  s.Jb = Data::Matrix6x::Zero(6, s.nv);
+  s.lu = Eigen::PartialPivLU<Mat>(s.rows);
+  s.svdA = Eigen::JacobiSVD<Mat>(s.rows, s.nv, Eigen::ComputeThinU | Eigen::ComputeThinV);
+  s.pinv = Mat::Zero(s.nv, s.rows);
+  s.b = VecX::Zero(s.nv);
+  s.rvec = VecX::Zero(s.d);
+  s.lam0 = VecX::Zero(s.m);
+  s.Kb = VecX::Zero(s.m);
+  s.sv = VecX::Zero(s.d);
+  s.tmp_d = VecX::Zero(s.d);
+  s.inv_s = VecX::Zero(std::min(s.rows, s.nv));
+  s.G = Mat::Zero(s.nv, s.d);
+  s.rhsG = Mat::Zero(s.rows, s.d);
+  s.rhsG.bottomRows(s.d).setIdentity();
+  s.N = Mat::Zero(s.d, s.na);
+  s.KKt = Mat::Zero(s.m, s.m);
+  s.Kiv = Mat::Zero(s.m, s.na);
+  s.Lam = Mat::Zero(s.m, s.na);
+  s.luK = Eigen::PartialPivLU<Mat>(s.m);
+  s.svdN = Eigen::JacobiSVD<Mat>(s.d, s.na, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  s.Wl = Mat::Zero(6, s.m);
+  s.paRows = Mat::Zero(3, s.m);
+  s.w0 = Mat::Zero(6, s.J);
+  s.W = Mat::Zero(6 * s.J, s.na);
+  s.H = Mat::Identity(s.na, s.na);
+  s.g = VecX::Zero(s.na);
+  s.Z = Mat::Zero(s.na, s.r);
+  s.Hr = Mat::Zero(s.r, s.r);
+  s.Hs = Mat::Zero(s.r, s.r);
+  s.llt = Eigen::LLT<Mat>(s.r);
+  s.tau_p = VecX::Zero(s.na);
+  s.gr = VecX::Zero(s.r);
+  s.gs = VecX::Zero(s.r);
+  s.xi = VecX::Zero(s.r);
+  s.tau = VecX::Zero(s.na);
+  s.lo = VecX::Zero(s.na);
+  s.hi = VecX::Zero(s.na);
+  s.step = VecX::Zero(s.na);
+  s.Htp = VecX::Zero(s.na);
+}
+
+Controller::~Controller() = default;
+
+int Controller::nq() const { return impl_->nq; }
+int Controller::nv() const { return impl_->nv; }
+int Controller::m() const { return impl_->m; }
+int Controller::d() const { return impl_->d; }
+int Controller::na() const { return impl_->na; }
+int Controller::nj() const { return impl_->J; }
+int Controller::r() const { return impl_->r; }
+double Controller::residual() const { return impl_->res_norm; }
+double Controller::sigma() const { return impl_->sigma; }
+double Controller::norm_N() const { return impl_->normN; }
+int Controller::iterations() const { return impl_->its; }
+
+void Controller::set_outputs(double* q, double* v, double* a, double* tau, double* lam,
+                             double* wrench, double* tau_p, double* Z, double* Hs, double* gs,
+                             double* lo, double* hi) {
+  Impl& s = *impl_;
+  s.o_q = q;
+  s.o_v = v;
+  s.o_a = a;
+  s.o_tau = tau;
+  s.o_lam = lam;
+  s.o_w = wrench;
+  s.o_tau_p = tau_p;
+  s.o_Z = Z;
+  s.o_Hs = Hs;
+  s.o_gs = gs;
+  s.o_lo = lo;
+  s.o_hi = hi;
+}
+
+int Controller::from_task(const double* x, const double* xd, const double* xdd) {
+  Impl& s = *impl_;
+  const int st = s.newton(x);
+  if (st != kOk) return st;
+  // velocities: A v = [0; xd]
+  if (!s.factor()) return kTypeI;
+  if (s.square) {
+    const int sg = s.lu.determinant() > 0 ? 1 : -1;
+    if (s.det_sign != 0 && sg != s.det_sign) return kTypeI;
+    s.det_sign = sg;
+  }
+  s.rhs.head(s.m).setZero();
+  for (int i = 0; i < s.nt; ++i) s.rhs(s.m + i) = xd[i];
+  s.solveA(s.rhs, s.v);
+  // accelerations: A a = [-gamma; xdd - J_task_dot v]
+  pinocchio::forwardKinematics(s.model, *s.data, s.q, s.v, s.zero);
+  s.drift(xdd);
+  s.solveA(s.rhs, s.a);
+  s.q_prev = s.q;
+  s.write_motion();
+  return s.dynamics();
+}
+
+int Controller::from_joints(const double* q, const double* v, const double* a) {
+  Impl& s = *impl_;
+  s.q = Eigen::Map<const VecX>(q, s.nq);
+  s.v = Eigen::Map<const VecX>(v, s.nv);
+  s.a = Eigen::Map<const VecX>(a, s.nv);
+  if (!s.kin(s.q)) return kGimbal;
+  if (!s.factor()) return kTypeI;
+  if (s.square) s.det_sign = s.lu.determinant() > 0 ? 1 : -1;
+  s.q_prev = s.q;
+  s.write_motion();
+  return s.dynamics();
+}
+
+void Controller::finish(const double* xi) {
+  Impl& s = *impl_;
+  s.xi = Eigen::Map<const VecX>(xi, s.r);
+  s.tau.noalias() = s.Z * s.xi;
+  s.tau += s.tau_p;
+  s.finish_tau();
+}
+
+void Controller::reset(const double* q) {
+  impl_->q_prev = Eigen::Map<const VecX>(q, impl_->nq);
+  impl_->det_sign = 0;
+}
+
+// ---------------------------------------------------------------------------------
+// bindings (called from module.cpp)
+namespace nb = nanobind;
+using namespace nb::literals;
+using In = nb::ndarray<const double, nb::c_contig, nb::device::cpu>;
+using Out = nb::ndarray<double, nb::c_contig, nb::device::cpu>;
+
+namespace {
+void need(const char* name, std::size_t size, std::size_t want) {
+  if (size != want)
+    throw std::invalid_argument(std::string(name) + " has " + std::to_string(size) +
+                                " values, expected " + std::to_string(want));
+}
+}  // namespace
+
+void bind_controller(nb::module_& m) {
+  nb::class_<Controller>(m, "Controller",
+                         "One-sample inverse dynamics, prepared once (controller.hpp).")
+      .def("__init__",
+           [](Controller* self, const std::string& serialized, In gravity, std::vector<int> kinds,
+              std::vector<std::int64_t> frames_a, std::vector<std::int64_t> frames_b, In E,
+              std::int64_t task_frame, std::vector<int> task_rows, In R_ref,
+              std::vector<std::int64_t> iv, std::vector<std::int64_t> joints, In sign,
+              int objective, std::vector<int> passive, std::vector<double> lower,
+              std::vector<double> upper, double tol, int max_iter, double power_eps,
+              double power_floor, double gimbal_cos, In q0) {
+             const std::size_t c = kinds.size();
+             need("gravity", gravity.size(), 6);
+             need("frames_a", frames_a.size(), c);
+             need("frames_b", frames_b.size(), c);
+             need("E", E.size(), 6 * c);
+             need("R_ref", R_ref.size(), 9);
+             ControllerSpec spec;
+             spec.loops.resize(c);
+             for (std::size_t i = 0; i < c; ++i) {
+               spec.loops[i].kind = kinds[i];
+               spec.loops[i].frame_a = frames_a[i];
+               spec.loops[i].frame_b = frames_b[i];
+               for (int j = 0; j < 6; ++j) spec.loops[i].E[j] = E.data()[i * 6 + j];
+             }
+             spec.task_frame = task_frame;
+             spec.task_rows = task_rows;
+             for (int i = 0; i < 9; ++i) spec.R_ref[i] = R_ref.data()[i];
+             spec.iv = iv;
+             spec.joints = joints;
+             spec.sign.assign(sign.data(), sign.data() + sign.size());
+             spec.objective = objective;
+             spec.passive = passive;
+             spec.lower = lower;
+             spec.upper = upper;
+             spec.tol = tol;
+             spec.max_iter = max_iter;
+             spec.power_eps = power_eps;
+             spec.power_floor = power_floor;
+             spec.gimbal_cos = gimbal_cos;
+             new (self) Controller(serialized, gravity.data(), std::move(spec), nullptr);
+             if (q0.size() != static_cast<std::size_t>(self->nq())) {
+               const std::size_t got = q0.size(), want = self->nq();
+               self->~Controller();
+               need("q0", got, want);
+             }
+             self->reset(q0.data());
+           },
+           "serialized"_a, "gravity"_a, "kinds"_a, "frames_a"_a, "frames_b"_a, "E"_a,
+           "task_frame"_a, "task_rows"_a, "R_ref"_a, "iv"_a, "joints"_a, "sign"_a,
+           "objective"_a, "passive"_a, "lower"_a, "upper"_a, "tol"_a, "max_iter"_a,
+           "power_eps"_a, "power_floor"_a, "gimbal_cos"_a, "q0"_a)
+      .def_prop_ro("nq", &Controller::nq)
+      .def_prop_ro("nv", &Controller::nv)
+      .def_prop_ro("m", &Controller::m)
+      .def_prop_ro("d", &Controller::d)
+      .def_prop_ro("na", &Controller::na)
+      .def_prop_ro("nj", &Controller::nj)
+      .def_prop_ro("r", &Controller::r)
+      .def_prop_ro("residual", &Controller::residual)
+      .def_prop_ro("sigma", &Controller::sigma)
+      .def_prop_ro("norm_N", &Controller::norm_N)
+      .def_prop_ro("iterations", &Controller::iterations)
+      .def("set_outputs",
+           [](Controller& s, Out q, Out v, Out a, Out tau, Out lam, Out w, Out tau_p, Out Z,
+              Out Hs, Out gs, Out lo, Out hi) {
+             const std::size_t nq = s.nq(), nv = s.nv(), na = s.na(), r = s.r();
+             need("q", q.size(), nq);
+             need("v", v.size(), nv);
+             need("a", a.size(), nv);
+             need("tau", tau.size(), na);
+             need("lam", lam.size(), s.m());
+             need("wrench", w.size(), 6 * s.nj());
+             need("tau_p", tau_p.size(), na);
+             need("Z", Z.size(), na * r);
+             need("Hs", Hs.size(), r * r);
+             need("gs", gs.size(), r);
+             need("lo", lo.size(), na);
+             need("hi", hi.size(), na);
+             s.set_outputs(q.data(), v.data(), a.data(), tau.data(), lam.data(), w.data(),
+                           tau_p.data(), Z.data(), Hs.data(), gs.data(), lo.data(), hi.data());
+           },
+           "q"_a.noconvert(), "v"_a.noconvert(), "a"_a.noconvert(), "tau"_a.noconvert(),
+           "lam"_a.noconvert(), "wrench"_a.noconvert(), "tau_p"_a.noconvert(),
+           "Z"_a.noconvert(), "Hs"_a.noconvert(), "gs"_a.noconvert(), "lo"_a.noconvert(),
+           "hi"_a.noconvert(),
+           "The caller's output arrays (kept alive by the caller, written by every step).")
+      .def("from_task",
+           [](Controller& s, In x, In xd, In xdd) {
+             const std::size_t n = s.d();
+             if (x.size() != n || xd.size() != n || xdd.size() != n)
+               throw std::invalid_argument("x, xd and xdd must have " + std::to_string(n) +
+                                           " values each");
+             return s.from_task(x.data(), xd.data(), xdd.data());
+           },
+           "x"_a, "xd"_a, "xdd"_a, "One tick from task coordinates; a status code.")
+      .def("from_joints",
+           [](Controller& s, In q, In v, In a) {
+             if (q.size() != static_cast<std::size_t>(s.nq()) ||
+                 v.size() != static_cast<std::size_t>(s.nv()) ||
+                 a.size() != static_cast<std::size_t>(s.nv()))
+               throw std::invalid_argument("q, v, a must have nq, nv, nv values");
+             return s.from_joints(q.data(), v.data(), a.data());
+           },
+           "q"_a, "v"_a, "a"_a, "One tick from a joint motion; a status code.")
+      .def("finish",
+           [](Controller& s, In xi) {
+             need("xi", xi.size(), s.r());
+             s.finish(xi.data());
+           },
+           "xi"_a, "tau = tau_p + Z xi and its loop forces and wrenches.")
+      .def("reset",
+           [](Controller& s, In q) {
+             need("q", q.size(), s.nq());
+             s.reset(q.data());
+           },
+           "q"_a, "The next Newton start; forgets the det A sign.");
+}
+
+}  // namespace pd
