@@ -40,6 +40,7 @@ _EXPORTS = {
     "inverse_dynamics": "parallel_dyn.dynamics.pipeline",
     "InverseDynamicsResult": "parallel_dyn.dynamics.pipeline",
     "OBJECTIVES": "parallel_dyn.dynamics.distribution",
+    "InverseDynamicsController": "parallel_dyn.dynamics.controller",
     # simulation and verification
     "simulate": "parallel_dyn.simulation.simulate",
     "SimulationResult": "parallel_dyn.simulation.results",

@@ -60,6 +60,38 @@ _OBJECTIVE_CODE = {"non-redundant": 0, "min-norm": 0, "min-force": 1, "min-power
 _OK, _NEEDS_QP, _NO_CONVERGENCE, _TYPE_II, _GIMBAL, _TYPE_I, _INFEASIBLE, _SINGULAR_QP = range(8)
 
 
+def polish(H, g, C, lo, hi, x, z):
+    """The exact solution of ``min 1/2 x^T H x + g^T x, lo <= C x <= hi`` on the active
+    set ProxSuite found (its multipliers z: > 0 upper bound, < 0 lower bound active), or
+    None when that set does not give a KKT point.
+
+    ProxSuite's solution meets its tolerance in the scaled problem; on an active bound the
+    torque can be 1e-9 (relative) inside it. The equality-constrained QP on the active
+    rows (one small KKT solve) gives the solution to rounding; it is kept only if it
+    satisfies every bound and the multipliers keep their signs.
+    """
+    zmax = np.abs(z).max() if z.size else 0.0
+    act = np.nonzero(np.abs(z) > 1e-9 * max(zmax, 1e-300))[0] if zmax > 0 else np.zeros(0, int)
+    if act.size == 0:
+        return None
+    n, k = len(x), act.size
+    Ca = C[act]
+    bound = np.where(z[act] > 0, hi[act], lo[act])
+    KKT = np.zeros((n + k, n + k))
+    KKT[:n, :n], KKT[:n, n:], KKT[n:, :n] = H, Ca.T, Ca
+    try:
+        sol = np.linalg.solve(KKT, np.concatenate([-g, bound]))
+    except np.linalg.LinAlgError:
+        return None
+    xp, mu = sol[:n], sol[n:]
+    cx = C @ xp
+    span = np.maximum(np.abs(hi - lo), 1.0)
+    slack = 1e-12 * np.maximum(span, np.abs(cx))
+    if np.any(cx < lo - slack) or np.any(cx > hi + slack) or np.any(mu * np.sign(z[act]) < 0):
+        return None
+    return xp
+
+
 def _subtree_signs(robot, jids: list[int]) -> np.ndarray:
     """sign (J, m): which body of each loop row lies below each joint (dynamics.inverse)."""
     from .inverse import subtree_membership
@@ -148,6 +180,8 @@ class InverseDynamicsController:
         self._q_prev = self._q0.copy()
         self._det_sign = 0
         self._ticks = 0
+        #: Ticks of the compiled path whose bound QP ProxSuite solved (a bound was active).
+        self.qp_solves = 0
         model = robot.model
         self.q, self.v, self.a = np.zeros(model.nq), np.zeros(model.nv), np.zeros(model.nv)
         self.tau = np.zeros(na)
@@ -229,7 +263,7 @@ class InverseDynamicsController:
         one's last solution."""
         return InverseDynamicsController(
             self.robot, self.objective, actuation=self.actuation,
-            passive_joints=self.passive_joints, limits=self.limits or {},
+            passive_joints=self.passive_joints, limits=dict(self.limits),
             wrench_joints=self.wrench_joints, backend=self.backend,
             q_start=self._q0 if not self._ticks else
             (self.q.copy() if self._core is not None else self._q_prev))
@@ -300,8 +334,11 @@ class InverseDynamicsController:
             qp = self._qp
             qp.update(H=self._Hs, g=self._gs, C=self._Z, l=self._lo, u=self._hi)
             qp.solve()
+            self.qp_solves += 1
             if qp.results.info.status == self._qp_solved:
-                self._core.finish(qp.results.x)
+                x = polish(self._Hs, self._gs, self._Z, self._lo, self._hi, qp.results.x,
+                           qp.results.z)
+                self._core.finish(qp.results.x if x is None else x)
                 if self._lower is None or self._within_limits():
                     return
             # infeasible: the Python path names the joint and the excess
@@ -380,6 +417,15 @@ class InverseDynamicsController:
         prob = build_problem(dyn, self.objective, passive_joints=self.passive_joints,
                              limits=self.limits)
         sol = solve(prob)
+        if prob.lower is not None and prob.Hr is not None and prob.Hr.shape[1] and \
+                np.any(sol.z[0]):  # a bound is active: the exact solution on its active set
+            lo = np.where(np.isfinite(prob.lower), prob.lower, -1e20) - prob.tau_p[0]
+            hi = np.where(np.isfinite(prob.upper), prob.upper, 1e20) - prob.tau_p[0]
+            Z = prob.Z[0]
+            xi = np.linalg.lstsq(Z, sol.tau[0] - prob.tau_p[0], rcond=None)[0]
+            x = polish(prob.Hr[0], prob.gr[0], Z, lo, hi, xi, sol.z[0])
+            if x is not None:
+                sol.tau[0] = prob.tau_p[0] + Z @ x
         self.q[:], self.v[:], self.a[:] = motion.q[0], motion.v[0], motion.a[0]
         self.tau[:] = sol.tau[0]
         self.loop_forces[:] = dyn.loop_forces(sol.tau)[0]

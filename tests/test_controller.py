@@ -1,0 +1,236 @@
+"""The control-rate API (dynamics.controller): one sample per call equals the batch.
+
+Called sample by sample along a trajectory, an InverseDynamicsController gives the
+torques and joint wrenches :func:`parallel_dyn.inverse_dynamics` gives for the whole
+trajectory (1e-10 relative, or max(1e-12, 10 eps cond) where the conditioning is
+worse), for every objective, on the paper's 3-RRR and three other catalog robots
+(planar redundant with a rotation coordinate, a 3-D delta with point loops, a
+6-UPS whose task has roll-pitch-yaw coordinates), through both of its paths (task
+coordinates and joint q, v, a) and both of its implementations (C++ and Python).
+Independent of the batch: the constrained equations of motion
+``M a + h = S^T tau + K^T lam`` hold with Pinocchio's own RNEA and loop Jacobian.
+"""
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from parallel_dyn import kernels
+from parallel_dyn.dynamics.controller import InverseDynamicsController
+from parallel_dyn.dynamics.distribution import OBJECTIVES
+from parallel_dyn.dynamics.pipeline import inverse_dynamics
+from parallel_dyn.errors import (DistributionError, InfeasibleLimitsError, InvalidArgumentError,
+                                 UnknownNameError, UnreachableError)
+from parallel_dyn.importers import load_robot
+from parallel_dyn.kinematics.solvers import constraint_jacobian
+from parallel_dyn.studies.checks import actuated_motion
+from parallel_dyn.trajectories.base import TaskTrajectory, reference_spiral
+
+COMPILED = kernels.compiled_or_none() is not None
+BACKENDS = ["python"] + (["compiled"] if COMPILED else [])
+REL = 1e-10
+EPS = np.finfo(float).eps
+#: Robots beyond the 3-RRR: redundant planar with rz, 3-D point loops, rpy task rows.
+OTHERS = ("4rrr_platform", "delta", "6ups")
+
+
+def _motion(name):
+    """(robot, task trajectory, true joint motion) of a small actuated motion."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        robot = load_robot(name)
+        mo = actuated_motion(robot, samples=7)
+    tt = TaskTrajectory(mo.t, mo.x, mo.x_dot, mo.x_ddot, tuple(robot.task.coordinates))
+    return robot, tt, mo
+
+
+@pytest.fixture(scope="module")
+def cases():
+    out = {"3rrr": None}
+    rrr = load_robot("3rrr")
+    out["3rrr"] = (rrr, reference_spiral(25), None)
+    for name in OTHERS:
+        out[name] = _motion(name)
+    return out
+
+
+def _tolerance(res) -> float:
+    """max(1e-10, 10 eps cond) over the samples' [K; J_task] (see tests/test_kernels.py)."""
+    return max(REL, 10 * EPS * np.linalg.cond(res.motion.A).max()) if res.motion.A is not None \
+        else REL
+
+
+def _close(got, want, tol, what):
+    scale = max(np.abs(want).max(), 1e-300)
+    err = np.abs(got - want).max() / scale
+    assert err <= tol, f"{what}: relative difference {err:.3e} > {tol:.1e}"
+
+
+def _reference(robot, traj, mo, objective, **kw):
+    """The batch result: on the task trajectory for the 3-RRR (closed-form IK), on the
+    true joint motion for the others (its q, v, a from forward kinematics)."""
+    return inverse_dynamics(robot, traj if mo is None else mo, objective, **kw)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("name", ("3rrr",) + OTHERS)
+def test_sample_by_sample_equals_batch(cases, name, backend):
+    robot, traj, mo = cases[name]
+    checked = 0
+    for objective in OBJECTIVES:
+        try:
+            res = _reference(robot, traj, mo, objective)
+        except DistributionError:  # e.g. 'non-redundant' on a set that is redundant
+            continue
+        tol = _tolerance(res)
+        ctl = InverseDynamicsController(robot, objective, backend=backend)
+        assert ctl.backend == backend
+        assert ctl.actuated == res.actuated and ctl.wrench_joints == res.dynamics.joint_names
+        for k in range(len(traj.t)):
+            tau, w = ctl(traj.x[k], traj.x_dot[k], traj.x_ddot[k])
+            _close(tau, res.tau[k], tol, f"{name} {objective} task path tau[{k}]")
+            _close(w, res.joint_wrenches[k], tol, f"{name} {objective} task path wrenches[{k}]")
+            _close(ctl.loop_forces, res.loop_forces[k], tol, f"{name} {objective} lam[{k}]")
+            q, v, a = ctl.q.copy(), ctl.v.copy(), ctl.a.copy()
+            tau2, w2 = ctl.from_joints(res.motion.q[k], res.motion.v[k], res.motion.a[k])
+            _close(tau2, res.tau[k], tol, f"{name} {objective} joint path tau[{k}]")
+            _close(w2, res.joint_wrenches[k], tol, f"{name} {objective} joint path wrenches[{k}]")
+            # the task path's own kinematics is the true motion's
+            _close(q, res.motion.q[k], 1e-9, f"{name} q[{k}]")
+            _close(v, res.motion.v[k], 1e-9, f"{name} v[{k}]")
+            _close(a, res.motion.a[k], 1e-9, f"{name} a[{k}]")
+        checked += 1
+    assert checked >= (4 if name == "3rrr" else 1)
+
+
+def _eom_residual(robot, ctl):
+    """|M a + h - S^T tau - K^T lam| / |M a + h| at the controller's last sample."""
+    model = robot.model
+    data = model.createData()
+    b = pin.rnea(model, data, ctl.q, ctl.v, ctl.a)
+    K = constraint_jacobian(robot, ctl.q)
+    St = np.zeros(model.nv)
+    St[[robot.v_index(j) for j in ctl.actuated]] = ctl.tau
+    return np.abs(b - St - K.T @ ctl.loop_forces).max() / max(np.abs(b).max(), 1e-300)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("name", ("3rrr", "delta", "6ups"))
+def test_equations_of_motion_hold(cases, name, backend):
+    """Independent of the batch: Pinocchio's RNEA and K, the loops closed, the task met."""
+    robot, traj, _ = cases[name]
+    objective = "min-force" if name == "3rrr" else "non-redundant"
+    ctl = InverseDynamicsController(robot, objective, backend=backend)
+    data = robot.model.createData()
+    for k in range(len(traj.t)):
+        ctl(traj.x[k], traj.x_dot[k], traj.x_ddot[k])
+        assert _eom_residual(robot, ctl) < 1e-10
+        pin.framesForwardKinematics(robot.model, data, ctl.q)
+        assert np.abs(robot.loops.residual(data)).max() < 1e-11
+        K = constraint_jacobian(robot, ctl.q)
+        assert np.abs(K @ ctl.v).max() < 1e-10 * max(1.0, np.abs(ctl.v).max())
+
+
+#: How close the batch's ProxSuite solution comes to a binding bound (relative): its
+#: eps_abs = 1e-13 is met in the scaled reduced QP, and the torque on an active bound
+#: still sits up to 1e-8 inside it (9.3e-9 measured on the 3-RRR spiral).
+BATCH_QP_REL = 2e-8
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_limits_that_bind(cases, backend):
+    """Limits tighter than the unbounded torques: the QP path. The controller's torques
+    lie on the bound to rounding (the exact solution on ProxSuite's active set), equal
+    the batch's to the batch's QP accuracy, and the two implementations agree to 1e-10."""
+    robot, traj, _ = cases["3rrr"]
+    free = inverse_dynamics(robot, traj, "min-force")
+    cap = 0.6 * np.abs(free.tau[:, 0]).max()
+    limits = {"A1": (-cap, cap)}
+    res = inverse_dynamics(robot, traj, "min-force", limits=limits)
+    binds = np.abs(free.tau[:, 0]) > cap
+    assert binds.any()  # the limit binds somewhere
+    ctl = InverseDynamicsController(robot, "min-force", limits=limits, backend=backend)
+    ref = InverseDynamicsController(robot, "min-force", limits=limits, backend="python")
+    for k in range(len(traj.t)):
+        tau, w = ctl(traj.x[k], traj.x_dot[k], traj.x_ddot[k])
+        tol = BATCH_QP_REL if binds[k] else REL
+        _close(tau, res.tau[k], tol, f"bounded tau[{k}]")
+        _close(w, res.joint_wrenches[k], tol, f"bounded wrenches[{k}]")
+        if binds[k]:
+            assert abs(abs(tau[0]) - cap) <= 1e-12 * cap, f"tau[{k}] is not on the bound"
+        if backend != "python":
+            tau_ref, w_ref = ref(traj.x[k], traj.x_dot[k], traj.x_ddot[k])
+            _close(tau, tau_ref, REL, f"bounded tau[{k}], compiled vs Python")
+            _close(w, w_ref, REL, f"bounded wrenches[{k}], compiled vs Python")
+    if backend == "compiled":
+        assert ctl.qp_solves == int(binds.sum())  # ProxSuite exactly where a bound is active
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_infeasible_limits_and_unreachable_targets(cases, backend):
+    robot, traj, _ = cases["3rrr"]
+    k = 12
+    free = inverse_dynamics(robot, traj, "min-force")
+    cap = 1e-3 * np.abs(free.tau[k]).max()
+    ctl = InverseDynamicsController(robot, "min-force", backend=backend,
+                                    limits={j: (-cap, cap) for j in robot.actuation("redundant")})
+    with pytest.raises(InfeasibleLimitsError):
+        ctl(traj.x[k], traj.x_dot[k], traj.x_ddot[k])
+    ctl = InverseDynamicsController(robot, "min-force", backend=backend)
+    ctl(traj.x[3], traj.x_dot[3], traj.x_ddot[3])
+    with pytest.raises(UnreachableError):
+        ctl(np.array([5.0, 5.0]), np.zeros(2), np.zeros(2))
+    # the previous solution stays the next start: the trajectory goes on
+    tau, _ = ctl(traj.x[4], traj.x_dot[4], traj.x_ddot[4])
+    _close(tau, free.tau[4], REL, "after an error")
+
+
+def test_bad_input_gives_the_library_errors(cases):
+    robot, traj, _ = cases["3rrr"]
+    with pytest.raises(DistributionError, match="unknown distribution objective"):
+        InverseDynamicsController(robot, "max-speed")
+    with pytest.raises(UnknownNameError):
+        InverseDynamicsController(robot, "min-force", actuation="nonexistent")
+    with pytest.raises(DistributionError, match="as many actuators"):
+        InverseDynamicsController(robot, "non-redundant", actuation="redundant")
+    with pytest.raises(UnknownNameError):
+        InverseDynamicsController(robot, "min-force", passive_joints=("nope",))
+    with pytest.raises(InvalidArgumentError):
+        InverseDynamicsController("3rrr")
+    with pytest.raises(InvalidArgumentError):
+        InverseDynamicsController(robot, backend="fortran")
+    ctl = InverseDynamicsController(robot, "min-force")
+    with pytest.raises(InvalidArgumentError, match="shape"):
+        ctl(np.zeros(3), np.zeros(2), np.zeros(2))
+    with pytest.raises(InvalidArgumentError, match="shape"):
+        ctl(np.zeros((1, 2)), np.zeros(2), np.zeros(2))
+    with pytest.raises(InvalidArgumentError, match="shape"):
+        ctl.from_joints(np.zeros(robot.model.nq + 1), np.zeros(robot.model.nv),
+                        np.zeros(robot.model.nv))
+    tau, _ = ctl([traj.x[5][0], traj.x[5][1]], list(traj.x_dot[5]), tuple(traj.x_ddot[5]))
+    assert tau.shape == (3,)
+
+
+def test_defaults_follow_the_kernels_in_use(cases):
+    """Without the compiled kernels the controller runs on the Python path."""
+    robot, traj, _ = cases["3rrr"]
+    old = kernels.use("python")
+    try:
+        assert InverseDynamicsController(robot, "min-force").backend == "python"
+    finally:
+        kernels.use(old)
+    if COMPILED:
+        ctl = InverseDynamicsController(robot, "min-force")
+        assert ctl.backend == "compiled"
+        twin = ctl.copy()
+        a = ctl(traj.x[2], traj.x_dot[2], traj.x_ddot[2])[0].copy()
+        b = twin(traj.x[2], traj.x_dot[2], traj.x_ddot[2])[0]
+        assert np.array_equal(a, b)
+
+
+def test_face_exports_the_controller():
+    import parallel_dyn as pd
+    assert pd.InverseDynamicsController is InverseDynamicsController
