@@ -63,7 +63,7 @@ struct Controller::Impl {
   Mat3 Rt, Rref, Ei;
   Vec3 rpy;
   // kinematics
-  VecX q, q_prev, v, a, dq, res, rhs, zero;
+  VecX q, q_prev, q_undo, v, a, dq, res, rhs, zero;
   Mat Jac;  // A = [K; J_task] (rows, nv)
   Data::Matrix6x Ja, Jb;
   Eigen::PartialPivLU<Mat> lu;
@@ -539,6 +539,7 @@ Controller::Controller(const std::string& serialized, const double* gravity6,
   s.rpy.setZero();
   s.q_prev = q0 ? VecX(Eigen::Map<const VecX>(q0, s.nq)) : VecX(VecX::Zero(s.nq));
   s.q = s.q_prev;
+  s.q_undo = s.q_prev;
   s.v = VecX::Zero(s.nv);
   s.a = VecX::Zero(s.nv);
   s.dq = VecX::Zero(s.nv);
@@ -638,9 +639,13 @@ int Controller::from_task(const double* x, const double* xd, const double* xdd) 
   pinocchio::forwardKinematics(s.model, *s.data, s.q, s.v, s.zero);
   s.drift(xdd);
   s.solveA(s.rhs, s.a);
-  s.q_prev = s.q;
   s.write_motion();
-  return s.dynamics();
+  const int st2 = s.dynamics();
+  if (st2 == kOk || st2 == kNeedsQP || st2 == kSingularQP) {
+    s.q_undo = s.q_prev;
+    s.q_prev = s.q;
+  }
+  return st2;
 }
 
 int Controller::from_joints(const double* q, const double* v, const double* a) {
@@ -651,10 +656,16 @@ int Controller::from_joints(const double* q, const double* v, const double* a) {
   if (!s.kin(s.q)) return kGimbal;
   if (!s.factor()) return kTypeI;
   if (s.square) s.det_sign = s.lu.determinant() > 0 ? 1 : -1;
-  s.q_prev = s.q;
   s.write_motion();
-  return s.dynamics();
+  const int st = s.dynamics();
+  if (st == kOk || st == kNeedsQP || st == kSingularQP) {
+    s.q_undo = s.q_prev;
+    s.q_prev = s.q;
+  }
+  return st;
 }
+
+void Controller::undo() { impl_->q_prev = impl_->q_undo; }
 
 void Controller::finish(const double* xi) {
   Impl& s = *impl_;
@@ -666,6 +677,7 @@ void Controller::finish(const double* xi) {
 
 void Controller::reset(const double* q) {
   impl_->q_prev = Eigen::Map<const VecX>(q, impl_->nq);
+  impl_->q_undo = impl_->q_prev;
   impl_->det_sign = 0;
 }
 
@@ -800,7 +812,9 @@ void bind_controller(nb::module_& m) {
              need("q", q.size(), s.nq());
              s.reset(q.data());
            },
-           "q"_a, "The next Newton start; forgets the det A sign.");
+           "q"_a, "The next Newton start; forgets the det A sign.")
+      .def("undo", &Controller::undo,
+           "The Newton start back to what it was before the last successful step.");
 }
 
 }  // namespace pd

@@ -78,6 +78,9 @@ class Controller {
   void finish(const double* xi);
   // The start of the next Newton solve (and forget the det A sign).
   void reset(const double* q);
+  // The next start back to the one before the last step (which the caller rejected:
+  // its bound QP turned out infeasible).
+  void undo();
 
   double residual() const;  // last Newton residual norm
   double sigma() const;     // smallest singular value of N

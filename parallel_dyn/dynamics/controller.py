@@ -342,6 +342,7 @@ class InverseDynamicsController:
                 if self._lower is None or self._within_limits():
                     return
             # infeasible: the Python path names the joint and the excess
+            self._core.undo()
         elif st == _TYPE_I:
             raise SingularityError(
                 f"call {self._ticks}: the motion crossed a type I singularity since the "
