@@ -29,7 +29,8 @@ from parallel_dyn.kinematics.solvers import constraint_jacobian
 from parallel_dyn.studies.checks import actuated_motion
 from parallel_dyn.trajectories.base import TaskTrajectory, reference_spiral
 
-COMPILED = kernels.compiled_or_none() is not None
+#: The compiled step is had where the compiled kernels are in use.
+COMPILED = kernels.BACKEND == "compiled"
 BACKENDS = ["python"] + (["compiled"] if COMPILED else [])
 REL = 1e-10
 EPS = np.finfo(float).eps
@@ -234,3 +235,20 @@ def test_defaults_follow_the_kernels_in_use(cases):
 def test_face_exports_the_controller():
     import parallel_dyn as pd
     assert pd.InverseDynamicsController is InverseDynamicsController
+
+
+def test_robots_the_compiled_step_does_not_know_run_on_the_python_path():
+    """Cassie (subspace closures, a two-foot task): the Python path, the batch's results;
+    asking for the compiled step says why it cannot be had."""
+    robot, traj, mo = _motion("cassie")
+    res = inverse_dynamics(robot, mo, "non-redundant")
+    ctl = InverseDynamicsController(robot, "non-redundant")
+    assert ctl.backend == "python"
+    for k in range(len(traj.t)):
+        tau, w = ctl(traj.x[k], traj.x_dot[k], traj.x_ddot[k])
+        _close(tau, res.tau[k], _tolerance(res), f"cassie tau[{k}]")
+        tau, w = ctl.from_joints(mo.q[k], mo.v[k], mo.a[k])
+        _close(w, res.joint_wrenches[k], _tolerance(res), f"cassie wrenches[{k}]")
+    with pytest.raises(kernels.KernelsUnavailableError,
+                       match="kinds the C" if COMPILED else "not in use"):
+        InverseDynamicsController(robot, "non-redundant", backend="compiled")
