@@ -675,6 +675,47 @@ void Controller::finish(const double* xi) {
   s.finish_tau();
 }
 
+bool Controller::polish(const double* x, const double* z) {
+  Impl& s = *impl_;
+  const int r = s.r, na = s.na;
+  if (r == 0) return false;
+  const Eigen::Map<const VecX> zz(z, na);
+  const double zmax = zz.cwiseAbs().maxCoeff();
+  std::vector<int> act;
+  for (int k = 0; k < na; ++k)
+    if (zmax > 0.0 && std::abs(zz(k)) > 1e-7 * zmax) act.push_back(k);
+  const int na_act = static_cast<int>(act.size());
+  if (na_act == 0 || na_act > r) return false;
+  // KKT of the equality-constrained QP on the active rows: Hs x + gs + Ca^T mu = 0
+  Mat KKT = Mat::Zero(r + na_act, r + na_act);
+  VecX rhs(r + na_act);
+  KKT.topLeftCorner(r, r) = s.Hs;
+  rhs.head(r) = -s.gs;
+  for (int i = 0; i < na_act; ++i) {
+    const int k = act[i];
+    KKT.block(r + i, 0, 1, r) = s.Z.row(k);
+    KKT.block(0, r + i, r, 1) = s.Z.row(k).transpose();
+    rhs(r + i) = zz(k) > 0 ? s.hi(k) : s.lo(k);
+  }
+  Eigen::FullPivLU<Mat> lu(KKT);
+  if (!lu.isInvertible()) return false;
+  const VecX sol = lu.solve(rhs);
+  const VecX xi = sol.head(r);
+  const VecX cx = s.Z * xi;
+  for (int k = 0; k < na; ++k) {
+    const double span = std::max(std::abs(s.hi(k) - s.lo(k)), 1.0);
+    const double slack = 1e-12 * std::max(span, std::abs(cx(k)));
+    if (cx(k) < s.lo(k) - slack || cx(k) > s.hi(k) + slack) return false;
+  }
+  for (int i = 0; i < na_act; ++i)
+    if (sol(r + i) * (zz(act[i]) > 0 ? 1.0 : -1.0) < 0.0) return false;
+  (void)x;
+  s.tau.noalias() = s.Z * xi;
+  s.tau += s.tau_p;
+  s.finish_tau();
+  return true;
+}
+
 void Controller::reset(const double* q) {
   impl_->q_prev = Eigen::Map<const VecX>(q, impl_->nq);
   impl_->q_undo = impl_->q_prev;
@@ -807,6 +848,15 @@ void bind_controller(nb::module_& m) {
              s.finish(xi.data());
            },
            "xi"_a, "tau = tau_p + Z xi and its loop forces and wrenches.")
+      .def("polish",
+           [](Controller& s, In x, In z) {
+             need("x", x.size(), s.r());
+             need("z", z.size(), s.na());
+             return s.polish(x.data(), z.data());
+           },
+           "x"_a, "z"_a,
+           "The exact solution on the active set of ProxSuite's (x, z) after kNeedsQP: "
+           "True (and the outputs written) when it is a KKT point of the bounded QP.")
       .def("reset",
            [](Controller& s, In q) {
              need("q", q.size(), s.nq());

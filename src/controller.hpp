@@ -76,6 +76,11 @@ class Controller {
   int from_joints(const double* q, const double* v, const double* a);
   // tau = tau_p + Z xi, then the loop forces and wrenches of tau (after kNeedsQP).
   void finish(const double* xi);
+  // After kNeedsQP / kSingularQP: the exact solution of the reduced QP on the active
+  // set of the caller's approximate solution (x (r), multipliers z (na), > 0 where an
+  // upper bound is active): one KKT solve. True, with the outputs written, when it is
+  // a KKT point of the bounded QP (every bound met, multipliers of the right sign).
+  bool polish(const double* x, const double* z);
   // The start of the next Newton solve (and forget the det A sign).
   void reset(const double* q);
   // The next start back to the one before the last step (which the caller rejected:

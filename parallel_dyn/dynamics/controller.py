@@ -57,6 +57,9 @@ from ..errors import DistributionError, InvalidArgumentError, SingularityError
 #: Objective codes of the C++ step (src/controller.hpp).
 _OBJECTIVE_CODE = {"non-redundant": 0, "min-norm": 0, "min-force": 1, "min-power": 2}
 #: Status codes of the C++ step.
+#: ProxSuite's tolerance when it only has to find the active set, and its tight one
+#: (distribution.py's) when the active set it found is not a KKT point.
+_QP_EPS_ACTIVE_SET, _QP_EPS = 1e-9, 1e-13
 _OK, _NEEDS_QP, _NO_CONVERGENCE, _TYPE_II, _GIMBAL, _TYPE_I, _INFEASIBLE, _SINGULAR_QP = range(8)
 
 
@@ -252,7 +255,8 @@ class InverseDynamicsController:
             import proxsuite
             self._qp = proxsuite.proxqp.dense.QP(r, 0, na)
             s = self._qp.settings
-            s.eps_abs, s.eps_rel, s.max_iter, s.verbose = 1e-13, 0.0, 1000, False
+            s.eps_abs, s.eps_rel, s.max_iter, s.verbose = _QP_EPS, 0.0, 1000, False
+            s.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
             self._qp.init(np.eye(r), np.zeros(r), None, None, np.zeros((na, r)),
                           np.full(na, -1e20), np.full(na, 1e20))
             self._qp_solved = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
@@ -331,14 +335,19 @@ class InverseDynamicsController:
         """A non-zero status of the C++ step: solve the bound QP, or raise the error the
         Python path raises for this sample."""
         if st in (_NEEDS_QP, _SINGULAR_QP):
-            qp = self._qp
+            # ProxSuite finds the active set (loosely: the KKT solve on it is exact); where
+            # that is not a KKT point, it solves again to its tight tolerance
+            qp, core = self._qp, self._core
             qp.update(H=self._Hs, g=self._gs, C=self._Z, l=self._lo, u=self._hi)
-            qp.solve()
             self.qp_solves += 1
-            if qp.results.info.status == self._qp_solved:
-                x = polish(self._Hs, self._gs, self._Z, self._lo, self._hi, qp.results.x,
-                           qp.results.z)
-                self._core.finish(qp.results.x if x is None else x)
+            for eps in (_QP_EPS_ACTIVE_SET, _QP_EPS):
+                qp.settings.eps_abs = eps
+                qp.solve()
+                res = qp.results
+                if res.info.status == self._qp_solved and core.polish(res.x, res.z):
+                    return
+            if res.info.status == self._qp_solved:
+                core.finish(res.x)
                 if self._lower is None or self._within_limits():
                     return
             # infeasible: the Python path names the joint and the excess
