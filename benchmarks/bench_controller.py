@@ -12,8 +12,8 @@ controller's ticks do):
   (time.process_time over each block of --calls calls, per call: best and median of
   --repeat blocks);
 - the same for the joint path (q, v, a given) and for the Python implementation;
-- the QP path: min-force with a limit on A1 that binds on part of the spiral (the
-  calls where ProxSuite runs);
+- the QP path: min-force with a limit on A1 (0.6 x its largest unbounded torque) that
+  binds on part of the spiral: the binding calls alone (where ProxSuite runs);
 - yardstick: one ``pin.rnea`` call from Python, same run, same statistics;
 - today's road: ``parallel_dyn.inverse_dynamics`` on a one-sample trajectory.
 
@@ -98,18 +98,27 @@ def main(argv=None) -> int:
         figures[f"{backend} min-force joints"] = f
         rows.append((f"controller {backend}, joint path (q, v, a)", "min-force", f))
     # the QP path: a limit on A1 that binds on part of the spiral; only the binding calls
+    # are timed (each after its predecessor, untimed, so Newton starts as in a run)
     cap = 0.6 * np.abs(ref.tau[:, 0]).max()
-    binding = [task_args[k] for k in np.nonzero(np.abs(ref.tau[:, 0]) > cap)[0]]
+    binding = np.nonzero(np.abs(ref.tau[:, 0]) > cap)[0]
+    binding = binding[binding > 0][:300]
     for backend in backends[:1]:
         ctl = InverseDynamicsController(robot, "min-force", limits={"A1": (-cap, cap)},
                                         backend=backend)
-        # each binding call from its own predecessor's solution
-        order = [a for k in np.nonzero(np.abs(ref.tau[:, 0]) > cap)[0][:200]
-                 for a in (task_args[k - 1], task_args[k])]
-        f = per_call(ctl, order, 1)
+        walls, cpu = [], 0.0
+        for k in binding:
+            ctl(*task_args[k - 1])
+            c0, t0 = time.process_time(), time.perf_counter()
+            ctl(*task_args[k])
+            walls.append(time.perf_counter() - t0)
+            cpu += time.process_time() - c0
+        w = np.array(walls) * 1e6
+        f = {"wall_best_us": float(w.min()), "wall_median_us": float(np.median(w)),
+             "cpu_best_us": cpu / len(w) * 1e6, "cpu_median_us": cpu / len(w) * 1e6,
+             "calls": int(len(w)), "qp_solves": int(ctl.qp_solves)}
         figures[f"{backend} min-force bound binds"] = f
-        rows.append((f"controller {backend}, a bound binds (ProxSuite; pairs of calls)",
-                     "min-force", f))
+        rows.append((f"controller {backend}, task path, a bound binds ({len(w)} calls; "
+                     "CPU: mean)", "min-force", f))
     # today's road: the batch function on a one-sample trajectory
     one = [TaskTrajectory(sp.t[k:k + 1], sp.x[k:k + 1], sp.x_dot[k:k + 1], sp.x_ddot[k:k + 1])
            for k in range(0, args.calls, max(1, args.calls // 50))]
