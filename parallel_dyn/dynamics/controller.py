@@ -194,6 +194,7 @@ class InverseDynamicsController:
         self._shape_q, self._shape_v = (model.nq,), (model.nv,)
         self._core = self._build_core(backend)
         self.backend = "compiled" if self._core is not None else "python"
+        self._qp = self._make_qp(na - dof, na)
 
     # -- construction ---------------------------------------------------------------------
     def _bounds(self):
@@ -250,17 +251,40 @@ class InverseDynamicsController:
         self._gs, self._lo, self._hi = np.zeros(r), np.zeros(na), np.zeros(na)
         core.set_outputs(self.q, self.v, self.a, self.tau, self.loop_forces, self.wrenches,
                          self._tau_p, self._Z, self._Hs, self._gs, self._lo, self._hi)
-        self._qp = None
-        if r > 0:  # the QP for ticks where a bound binds: made once, updated per tick
-            import proxsuite
-            self._qp = proxsuite.proxqp.dense.QP(r, 0, na)
-            s = self._qp.settings
-            s.eps_abs, s.eps_rel, s.max_iter, s.verbose = _QP_EPS, 0.0, 1000, False
-            s.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
-            self._qp.init(np.eye(r), np.zeros(r), None, None, np.zeros((na, r)),
-                          np.full(na, -1e20), np.full(na, 1e20))
-            self._qp_solved = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
         return core
+
+    @staticmethod
+    def _make_qp(r: int, na: int):
+        """The reduced QP for ticks where a bound binds (r variables, na rows): made once,
+        updated per tick; None without redundancy."""
+        if r <= 0:
+            return None
+        import proxsuite
+        qp = proxsuite.proxqp.dense.QP(r, 0, na)
+        s = qp.settings
+        s.eps_abs, s.eps_rel, s.max_iter, s.verbose = _QP_EPS, 0.0, 1000, False
+        s.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+        qp.init(np.eye(r), np.zeros(r), None, None, np.zeros((na, r)), np.full(na, -1e20),
+                np.full(na, 1e20))
+        return qp
+
+    def _solve_qp(self, Hs, gs, Z, lo, hi, polish_fn):
+        """ProxSuite finds the active set (loosely: the KKT solve on it is exact); where
+        that is not a KKT point, it solves again to its tight tolerance. Returns ProxSuite's
+        x when neither gives a polished solution (``polish_fn(x, z)`` True when it did),
+        or None when ProxSuite fails."""
+        import proxsuite
+        qp = self._qp
+        qp.update(H=Hs, g=gs, C=Z, l=lo, u=hi)
+        self.qp_solves += 1
+        solved = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+        for eps in (_QP_EPS_ACTIVE_SET, _QP_EPS):
+            qp.settings.eps_abs = eps
+            qp.solve()
+            res = qp.results
+            if res.info.status == solved and polish_fn(res.x, res.z):
+                return True
+        return res.x if res.info.status == solved else None
 
     def copy(self) -> "InverseDynamicsController":
         """A new controller with the same settings (for another thread), started at this
@@ -335,19 +359,12 @@ class InverseDynamicsController:
         """A non-zero status of the C++ step: solve the bound QP, or raise the error the
         Python path raises for this sample."""
         if st in (_NEEDS_QP, _SINGULAR_QP):
-            # ProxSuite finds the active set (loosely: the KKT solve on it is exact); where
-            # that is not a KKT point, it solves again to its tight tolerance
-            qp, core = self._qp, self._core
-            qp.update(H=self._Hs, g=self._gs, C=self._Z, l=self._lo, u=self._hi)
-            self.qp_solves += 1
-            for eps in (_QP_EPS_ACTIVE_SET, _QP_EPS):
-                qp.settings.eps_abs = eps
-                qp.solve()
-                res = qp.results
-                if res.info.status == self._qp_solved and core.polish(res.x, res.z):
-                    return
-            if res.info.status == self._qp_solved:
-                core.finish(res.x)
+            x = self._solve_qp(self._Hs, self._gs, self._Z, self._lo, self._hi,
+                               self._core.polish)
+            if x is True:
+                return
+            if x is not None:
+                self._core.finish(x)
                 if self._lower is None or self._within_limits():
                     return
             # infeasible: the Python path names the joint and the excess
@@ -426,17 +443,54 @@ class InverseDynamicsController:
                                    wrench_joints=self.wrench_joints)
         prob = build_problem(dyn, self.objective, passive_joints=self.passive_joints,
                              limits=self.limits)
-        sol = solve(prob)
-        if prob.lower is not None and prob.Hr is not None and prob.Hr.shape[1] and \
-                np.any(sol.z[0]):  # a bound is active: the exact solution on its active set
-            lo = np.where(np.isfinite(prob.lower), prob.lower, -1e20) - prob.tau_p[0]
-            hi = np.where(np.isfinite(prob.upper), prob.upper, 1e20) - prob.tau_p[0]
-            Z = prob.Z[0]
-            xi = np.linalg.lstsq(Z, sol.tau[0] - prob.tau_p[0], rcond=None)[0]
-            x = polish(prob.Hr[0], prob.gr[0], Z, lo, hi, xi, sol.z[0])
-            if x is not None:
-                sol.tau[0] = prob.tau_p[0] + Z @ x
+        tau = self._python_solution(prob)
+        if tau is None:  # the limits exclude every solution: the batch's solve says where
+            solve(prob)
+            raise DistributionError(f"call {self._ticks}: no torques within the limits")
+        tau = tau[None]
         self.q[:], self.v[:], self.a[:] = motion.q[0], motion.v[0], motion.a[0]
-        self.tau[:] = sol.tau[0]
-        self.loop_forces[:] = dyn.loop_forces(sol.tau)[0]
-        self.wrenches[:] = dyn.joint_wrenches(sol.tau)[0]
+        self.tau[:] = tau[0]
+        self.loop_forces[:] = dyn.loop_forces(tau)[0]
+        self.wrenches[:] = dyn.joint_wrenches(tau)[0]
+
+    def _python_solution(self, prob):
+        """The sample's torques from its reduced QP, as the C++ step finds them: the
+        unconstrained optimum when it keeps within the bounds, else the bounded QP's
+        solution (:meth:`_solve_qp`); None when the limits exclude every solution."""
+        tau_p = prob.tau_p[0]
+        bounded = prob.lower is not None
+        if bounded:
+            lo = np.where(np.isfinite(prob.lower), prob.lower, -1e20) - tau_p
+            hi = np.where(np.isfinite(prob.upper), prob.upper, 1e20) - tau_p
+        else:
+            lo = hi = None
+        if prob.Z.shape[2] == 0:
+            tau = tau_p.copy()
+        else:
+            Z = prob.Z[0]
+            scale = max(np.abs(prob.Hr[0]).max(), 1e-300)
+            Hs, gs = prob.Hr[0] / scale, prob.gr[0] / scale
+            try:
+                np.linalg.cholesky(Hs)
+                xi = np.linalg.solve(Hs, -gs)
+            except np.linalg.LinAlgError:
+                xi = None
+            if xi is not None and (not bounded or np.all((Z @ xi >= lo) & (Z @ xi <= hi))):
+                return tau_p + Z @ xi
+            if lo is None:
+                lo, hi = np.full(len(tau_p), -1e20), np.full(len(tau_p), 1e20)
+            box = {}
+
+            def keep(x, z):
+                x = polish(Hs, gs, Z, lo, hi, x, z)
+                box["x"] = x
+                return x is not None
+            x = self._solve_qp(Hs, gs, Z, lo, hi, keep)
+            if x is None:
+                return None
+            tau = tau_p + Z @ (box["x"] if x is True else x)
+        if bounded:
+            viol = np.maximum(tau - prob.upper, 0) + np.maximum(prob.lower - tau, 0)
+            if viol.max() > 1e-9 * max(1.0, np.abs(tau).max()):
+                return None
+        return tau
