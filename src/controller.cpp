@@ -655,7 +655,11 @@ int Controller::from_joints(const double* q, const double* v, const double* a) {
   s.a = Eigen::Map<const VecX>(a, s.nv);
   if (!s.kin(s.q)) return kGimbal;
   if (!s.factor()) return kTypeI;
-  if (s.square) s.det_sign = s.lu.determinant() > 0 ? 1 : -1;
+  if (s.square) {  // the motion must stay on one side of type I singularities too
+    const int sg = s.lu.determinant() > 0 ? 1 : -1;
+    if (s.det_sign != 0 && sg != s.det_sign) return kTypeI;
+    s.det_sign = sg;
+  }
   s.write_motion();
   const int st = s.dynamics();
   if (st == kOk || st == kNeedsQP || st == kSingularQP) {

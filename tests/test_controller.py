@@ -252,3 +252,30 @@ def test_robots_the_compiled_step_does_not_know_run_on_the_python_path():
     with pytest.raises(kernels.KernelsUnavailableError,
                        match="kinds the C" if COMPILED else "not in use"):
         InverseDynamicsController(robot, "non-redundant", backend="compiled")
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_a_jump_to_the_other_branch_is_a_type_I_crossing(backend):
+    """The 5-bar at its working mode's task point on two assembly branches (det [K; J]
+    of opposite signs): going from one to the other between two calls raises; reset()
+    accepts the new branch."""
+    from parallel_dyn.errors import SingularityError
+    from parallel_dyn.kinematics.solvers import solve_task
+    robot = load_robot("5bar")
+    mode = robot.working_mode()
+    q1 = solve_task(robot, mode.task, mode.q_guess)
+    g = mode.q_guess.copy()
+    g[robot.model.joints[robot.joint_id("B1")].idx_q] *= -1  # the other elbow of leg 1
+    q2 = solve_task(robot, mode.task, g)
+    zero = np.zeros(robot.model.nv)
+    ctl = InverseDynamicsController(robot, "non-redundant", backend=backend)
+    ctl.from_joints(q1, zero, zero)
+    with pytest.raises(SingularityError, match="type I"):
+        ctl.from_joints(q2, zero, zero)
+    ctl.reset()
+    tau2 = ctl.from_joints(q2, zero, zero)[0].copy()
+    assert np.all(np.isfinite(tau2))
+    # the task path follows the branch it is on: from q2 it stays there
+    ctl.reset(q2)
+    ctl(mode.task, np.zeros(2), np.zeros(2))
+    assert np.abs(ctl.q - q2).max() < 1e-9
