@@ -190,6 +190,10 @@ class InverseDynamicsController(PythonPath):
             if spec is None or not hasattr(_core, "Controller"):
                 reason = ("the robot's loops or task are not of the kinds the C++ step knows "
                           "(planar_point, point, revolute, frame; a one-frame task)")
+            elif self.robot.loops.rows + self.robot.task.size != self.robot.model.nv:
+                # the C++ step has the batch's pseudo-inverse for a non-square [K; J_task],
+                # but no catalog robot has one to test it on: the Python path takes them
+                reason = "[K; J_task] is not square"
         if reason is not None:
             if backend == "compiled":
                 raise kernels.KernelsUnavailableError(f"backend='compiled': {reason}")
