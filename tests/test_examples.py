@@ -16,6 +16,7 @@ EXPECTED = {
     "custom_3rrr.py": ["robot/robot.urdf", "robot/robot.yaml"],
     "five_bar_inverse_dynamics.py": ["torques.csv", "joint_forces.csv", "summary.json"],
     "viewer_html.py": ["3rrr_min-force.html", "3rrr_min-power.html"],
+    "control_loop.py": ["torques.csv", "summary.json"],
 }
 
 
