@@ -279,3 +279,21 @@ def test_a_jump_to_the_other_branch_is_a_type_I_crossing(backend):
     ctl.reset(q2)
     ctl(mode.task, np.zeros(2), np.zeros(2))
     assert np.abs(ctl.q - q2).max() < 1e-9
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_gravity_in_the_plane_and_the_buffers(backend):
+    """The 3-RRR with gravity in its plane (the model's gravity copied at construction):
+    the batch's torques; every call returns the object's own buffers."""
+    robot = load_robot("3rrr")
+    robot.model.gravity.linear = np.array([0.0, -9.81, 0.0])
+    traj = reference_spiral(9)
+    res = inverse_dynamics(robot, traj, "min-force")
+    ctl = InverseDynamicsController(robot, "min-force", backend=backend)
+    robot.model.gravity.linear = np.zeros(3)  # not seen by the controller
+    for k in range(len(traj.t)):
+        tau, w = ctl(traj.x[k], traj.x_dot[k], traj.x_ddot[k])
+        assert tau is ctl.tau and w is ctl.wrenches
+        _close(tau, res.tau[k], REL, f"gravity tau[{k}]")
+        _close(w, res.joint_wrenches[k], REL, f"gravity wrenches[{k}]")
+    assert np.abs(res.tau[0]).max() > 1e-3  # at rest: the torques hold the weight

@@ -80,7 +80,8 @@ class InverseDynamicsController(PythonPath):
     """Inverse dynamics of one sample per call, prepared once (see the module docstring).
 
     Args:
-        robot: the robot (its model is copied: later changes to it are not seen).
+        robot: the robot (its model is copied: later changes to it are not seen;
+            ``ctl.robot`` is the controller's copy).
         objective: one of :data:`parallel_dyn.dynamics.distribution.OBJECTIVES`.
         actuation: actuation set name (default: as
             :func:`~parallel_dyn.dynamics.pipeline.inverse_dynamics`: the non-redundant
@@ -121,6 +122,10 @@ class InverseDynamicsController(PythonPath):
         if backend not in (None, "compiled", "python"):
             raise InvalidArgumentError(f"backend must be 'compiled', 'python' or None, got "
                                        f"{backend!r}")
+        import dataclasses
+        # the controller's own copy of the model (gravity included): later changes to the
+        # caller's robot are not seen, on either path
+        robot = dataclasses.replace(robot, model=robot.model.copy())
         self.robot, self.objective = robot, objective
         self.actuation = resolve_actuation(robot, objective, actuation)
         self.actuated = robot.actuation(self.actuation)
