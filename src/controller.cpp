@@ -420,7 +420,7 @@ struct Controller::Impl {
             return kInfeasible;
           }
       finish_tau();
-      return kOk;
+      return finite_outputs() ? kOk : kNonFinite;
     }
     Htp.noalias() = H * tau_p;
     Htp += g;
@@ -451,7 +451,12 @@ struct Controller::Impl {
         }
     tau = tau_p + step;
     finish_tau();
-    return kOk;
+    return finite_outputs() ? kOk : kNonFinite;
+  }
+
+  // NaN or infinite inputs (not checked on the way in) end here
+  bool finite_outputs() const {
+    return tau.allFinite() && Eigen::Map<const VecX>(o_w, 6 * J).allFinite();
   }
 
   void export_qp() {

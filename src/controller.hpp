@@ -45,6 +45,7 @@ enum ControllerStatus : int {
   kTypeI = 5,         // det [K; J_task] changed sign since the previous tick
   kInfeasible = 6,    // a set without redundancy whose torques violate a bound
   kSingularQP = 7,    // the reduced Hessian is not positive definite: the caller solves the QP
+  kNonFinite = 8,     // the torques or wrenches are not finite (NaN or infinite input)
 };
 
 class Controller {

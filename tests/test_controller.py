@@ -297,3 +297,28 @@ def test_gravity_in_the_plane_and_the_buffers(backend):
         _close(tau, res.tau[k], REL, f"gravity tau[{k}]")
         _close(w, res.joint_wrenches[k], REL, f"gravity wrenches[{k}]")
     assert np.abs(res.tau[0]).max() > 1e-3  # at rest: the torques hold the weight
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_non_finite_input_is_refused_and_leaves_the_state(cases, backend):
+    robot, traj, _ = cases["3rrr"]
+    ref = inverse_dynamics(robot, traj, "min-force")
+    ctl = InverseDynamicsController(robot, "min-force", backend=backend)
+    ctl(traj.x[3], traj.x_dot[3], traj.x_ddot[3])
+    bad = np.array([np.nan, 0.0])
+    for args in ((bad, traj.x_dot[4], traj.x_ddot[4]), (traj.x[4], bad, traj.x_ddot[4]),
+                 (traj.x[4], traj.x_dot[4], np.array([np.inf, 0.0]))):
+        with pytest.raises(InvalidArgumentError, match="finite"):
+            ctl(*args)
+    with pytest.raises(InvalidArgumentError, match="finite"):
+        ctl.from_joints(np.full(robot.model.nq, np.nan), np.zeros(robot.model.nv),
+                        np.zeros(robot.model.nv))
+    tau, _ = ctl(traj.x[4], traj.x_dot[4], traj.x_ddot[4])
+    _close(tau, ref.tau[4], REL, "after refused input")
+    # without limits (nothing to violate) and without redundancy (no QP) too
+    for objective in ("min-norm", "non-redundant"):
+        free = InverseDynamicsController(robot, objective, limits={}, backend=backend)
+        with pytest.raises(InvalidArgumentError, match="finite"):
+            free(traj.x[4], np.array([0.0, np.nan]), traj.x_ddot[4])
+        with pytest.raises(InvalidArgumentError, match="finite"):
+            free.from_joints(ref.motion.q[4], ref.motion.v[4], np.full(robot.model.nv, np.inf))

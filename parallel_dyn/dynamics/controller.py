@@ -53,7 +53,7 @@ import numpy as np
 
 from .. import kernels
 from ..errors import DistributionError, InvalidArgumentError, SingularityError
-from .controller_python import PythonPath
+from .controller_python import PythonPath, check_finite
 
 #: Objective codes of the C++ step (src/controller.hpp).
 _OBJECTIVE_CODE = {"non-redundant": 0, "min-norm": 0, "min-force": 1, "min-power": 2}
@@ -61,7 +61,8 @@ _OBJECTIVE_CODE = {"non-redundant": 0, "min-norm": 0, "min-force": 1, "min-power
 #: ProxSuite's tolerance when it only has to find the active set, and its tight one
 #: (distribution.py's) when the active set it found is not a KKT point.
 _QP_EPS_ACTIVE_SET, _QP_EPS = 1e-9, 1e-13
-_OK, _NEEDS_QP, _NO_CONVERGENCE, _TYPE_II, _GIMBAL, _TYPE_I, _INFEASIBLE, _SINGULAR_QP = range(8)
+(_OK, _NEEDS_QP, _NO_CONVERGENCE, _TYPE_II, _GIMBAL, _TYPE_I, _INFEASIBLE, _SINGULAR_QP,
+ _NON_FINITE) = range(9)
 
 def _subtree_signs(robot, jids: list[int]) -> np.ndarray:
     """sign (J, m): which body of each loop row lies below each joint (dynamics.inverse)."""
@@ -307,7 +308,8 @@ class InverseDynamicsController(PythonPath):
             return self.tau, self.wrenches
         st = core.from_task(x, xd, xdd)
         if st:
-            self._finish(st, lambda: self._python_task(x, xd, xdd, q_start=self.q.copy()))
+            self._finish(st, lambda: self._python_task(x, xd, xdd, q_start=self.q.copy()),
+                         ("x", x), ("xd", xd), ("xdd", xdd))
         return self.tau, self.wrenches
 
     def from_joints(self, q, v, a):
@@ -328,13 +330,14 @@ class InverseDynamicsController(PythonPath):
             return self.tau, self.wrenches
         st = core.from_joints(q, v, a)
         if st:
-            self._finish(st, lambda: self._python_joints(q, v, a))
+            self._finish(st, lambda: self._python_joints(q, v, a), ("q", q), ("v", v), ("a", a))
         return self.tau, self.wrenches
 
     # -- the compiled path's exceptions ------------------------------------------------------
-    def _finish(self, st: int, python_step) -> None:
+    def _finish(self, st: int, python_step, *inputs) -> None:
         """A non-zero status of the C++ step: solve the bound QP, or raise the error the
-        Python path raises for this sample."""
+        Python path raises for this sample (``inputs``: (name, array) of the call)."""
+        check_finite(inputs)
         if st in (_NEEDS_QP, _SINGULAR_QP):
             x = self._solve_qp(self._Hs, self._gs, self._Z, self._lo, self._hi,
                                self._core.polish)
@@ -353,6 +356,9 @@ class InverseDynamicsController(PythonPath):
                 "reset() to start again", sample=self._ticks - 1, kind="type I")
         self._det_sign = 0  # (the compiled step keeps its own; it judged the side)
         python_step()  # raises the library's error for this sample
+        if not (np.all(np.isfinite(self.tau)) and np.all(np.isfinite(self.wrenches))):
+            raise DistributionError(f"call {self._ticks}: the torques are not finite "
+                                    f"(status {st} of the compiled step)")
         # the Python path solved what the compiled step could not (rounding at a limit of
         # convergence): its result stands, and the next Newton solve starts from it
         self._core.reset(self.q.copy())

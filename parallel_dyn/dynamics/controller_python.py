@@ -13,7 +13,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import DistributionError, SingularityError
+from ..errors import DistributionError, InvalidArgumentError, SingularityError
+
+
+def check_finite(inputs) -> None:
+    """InvalidArgumentError naming the first (name, array) with a NaN or an infinity."""
+    for name, arr in inputs:
+        if not np.all(np.isfinite(arr)):
+            raise InvalidArgumentError(f"{name} must be finite, got {arr.tolist()}")
 
 
 def polish(H, g, C, lo, hi, x, z):
@@ -57,10 +64,11 @@ class PythonPath:
         from ..errors import UnreachableError
         from ..kinematics.solvers import (POSITION_TOL, _newton, batched_solve,
                                           distance_to_workspace)
+        check_finite((("x", x), ("xd", xd), ("xdd", xdd)))
         robot, model = self.robot, self.robot.model
         q, res, _ = _newton(robot, self._q_prev if q_start is None else q_start, True, x,
                             POSITION_TOL, 30)
-        if res >= POSITION_TOL:
+        if not res < POSITION_TOL:
             dist, _ = distance_to_workspace(robot, x, q)
             k = self._ticks - 1
             if dist > 1e-9:
@@ -89,6 +97,7 @@ class PythonPath:
 
     def _python_joints(self, q, v, a) -> None:
         from ..kinematics.solvers import KinematicTrajectory
+        check_finite((("q", q), ("v", v), ("a", a)))
         robot, d = self.robot, self.robot.task.size
         fb = robot.frame_sampler.sample_positions(robot.model, robot.data, q[None])
         A = np.concatenate([robot.loops.jacobian_batch(fb), robot.task.jacobian_batch(fb)],
