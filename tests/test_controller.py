@@ -322,3 +322,26 @@ def test_non_finite_input_is_refused_and_leaves_the_state(cases, backend):
             free(traj.x[4], np.array([0.0, np.nan]), traj.x_ddot[4])
         with pytest.raises(InvalidArgumentError, match="finite"):
             free.from_joints(ref.motion.q[4], ref.motion.v[4], np.full(robot.model.nv, np.inf))
+
+
+def test_an_objective_registered_later_runs_on_the_python_path(cases, monkeypatch):
+    """dynamics.objectives is a registry: a new objective needs no C++ to be used."""
+    import parallel_dyn.dynamics.distribution as dist
+    from parallel_dyn.dynamics import objectives
+    robot, traj, _ = cases["3rrr"]
+    monkeypatch.setattr(objectives, "OBJECTIVE_TYPES", dict(objectives.OBJECTIVE_TYPES))
+
+    @objectives.objective("test-weighted-norm")
+    def weighted(dyn, passive_joints=()):
+        """Least sum of i * tau_i^2 (a test objective)."""
+        n, _, na = dyn.N.shape
+        H = np.broadcast_to(np.diag(np.arange(1.0, na + 1.0)), (n, na, na)).copy()
+        return H, np.zeros((n, na)), {}
+    monkeypatch.setattr(dist, "OBJECTIVES", tuple(objectives.OBJECTIVE_TYPES))
+    res = inverse_dynamics(robot, traj, "test-weighted-norm")
+    ctl = InverseDynamicsController(robot, "test-weighted-norm")
+    assert ctl.backend == "python"
+    for k in (3, 10):
+        ctl.reset(res.motion.q[k - 1])
+        tau, _ = ctl(traj.x[k], traj.x_dot[k], traj.x_ddot[k])
+        _close(tau, res.tau[k], REL, f"registered objective tau[{k}]")

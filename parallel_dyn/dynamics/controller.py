@@ -55,7 +55,8 @@ from .. import kernels
 from ..errors import DistributionError, InvalidArgumentError, SingularityError
 from .controller_python import PythonPath, check_finite
 
-#: Objective codes of the C++ step (src/controller.hpp).
+#: Objective codes of the C++ step (src/controller.hpp); an objective registered in
+#: dynamics.objectives without one here runs on the Python path.
 _OBJECTIVE_CODE = {"non-redundant": 0, "min-norm": 0, "min-force": 1, "min-power": 2}
 #: Status codes of the C++ step.
 #: ProxSuite's tolerance when it only has to find the active set, and its tight one
@@ -196,6 +197,8 @@ class InverseDynamicsController(PythonPath):
             if spec is None or not hasattr(_core, "Controller"):
                 reason = ("the robot's loops or task are not of the kinds the C++ step knows "
                           "(planar_point, point, revolute, frame; a one-frame task)")
+            elif self.objective not in _OBJECTIVE_CODE:  # registered after this module
+                reason = f"the objective '{self.objective}' has no C++ form"
             elif self.robot.loops.rows + self.robot.task.size != self.robot.model.nv:
                 # the C++ step has the batch's pseudo-inverse for a non-square [K; J_task],
                 # but no catalog robot has one to test it on: the Python path takes them
