@@ -2,11 +2,12 @@
 
 Called sample by sample along a trajectory, an InverseDynamicsController gives the
 torques and joint wrenches :func:`parallel_dyn.inverse_dynamics` gives for the whole
-trajectory (1e-10 relative, or max(1e-12, 10 eps cond) where the conditioning is
-worse), for every objective, on the paper's 3-RRR and three other catalog robots
-(planar redundant with a rotation coordinate, a 3-D delta with point loops, a
-6-UPS whose task has roll-pitch-yaw coordinates), through both of its paths (task
-coordinates and joint q, v, a) and both of its implementations (C++ and Python).
+trajectory (1e-10 relative, or max(1e-10, 10 eps cond) where the conditioning is
+worse), for every objective, on the paper's 3-RRR and the other built-in robots
+(planar redundant with a rotation coordinate, 3-D deltas with point loops, a
+6-UPS whose task has roll-pitch-yaw coordinates, ...; Cassie on the Python path),
+through both of its paths (task coordinates and joint q, v, a) and both of its
+implementations (C++ and Python).
 Independent of the batch: the constrained equations of motion
 ``M a + h = S^T tau + K^T lam`` hold with Pinocchio's own RNEA and loop Jacobian.
 """
@@ -34,8 +35,9 @@ COMPILED = kernels.BACKEND == "compiled"
 BACKENDS = ["python"] + (["compiled"] if COMPILED else [])
 REL = 1e-10
 EPS = np.finfo(float).eps
-#: Robots beyond the 3-RRR: redundant planar with rz, 3-D point loops, rpy task rows.
-OTHERS = ("4rrr_platform", "delta", "6ups")
+#: Robots beyond the 3-RRR: redundant planar with rz, 3-D point loops, rpy task rows, and
+#: the other built-in robots whose actuated_motion assembles (not 8ups).
+OTHERS = ("4rrr_platform", "delta", "6ups", "3prr", "3rrr_platform", "5bar", "linear_delta")
 
 
 def _motion(name):
