@@ -54,7 +54,7 @@ double* opt(std::optional<Out>& a) { return a ? a->data() : nullptr; }
 
 }  // namespace
 
-// The control-rate API's one-sample step (controller.cpp).
+// The control-rate API's one-sample step (controller.cpp, bound in controller_bind.cpp).
 namespace pd {
 void bind_controller(nb::module_& m);
 }
@@ -63,7 +63,7 @@ NB_MODULE(_core, m) {
   m.doc() = "Batched Pinocchio kernels of parallel_dyn (C++, GIL released).";
   m.attr("pinocchio_version") = PD_PINOCCHIO_VERSION;
   m.def("hardware_threads", &pd::hardware_threads, "Hardware threads of this machine.");
-  pd::bind_controller(m);  // the control-rate API (controller.cpp)
+  pd::bind_controller(m);  // the control-rate API (controller_bind.cpp)
 
   m.def("projection",
         [](In A, In b, int m, std::vector<std::int64_t> iv, Out G, Out N, Out r, Out lam0,
