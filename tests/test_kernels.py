@@ -275,7 +275,7 @@ def test_generic_newton_equal_on_both_paths(name, robots, compiled):
     from parallel_dyn.kinematics.motions import resolve_trajectory
     from parallel_dyn.kinematics.solvers import POSITION_TOL, KinematicTrajectory, track
     robot = robots(name)
-    assert compiled.newton_spec(robot.loops, robot.task) is not None  # not a fallback
+    assert compiled.general_spec(robot.loops, robot.task) is not None  # not a fallback
     traj = resolve_trajectory(robot, "auto:samples=30")
     if isinstance(traj, KinematicTrajectory):
         pytest.skip(f"{name}: its task cannot move (joint-space default trajectory)")
@@ -318,6 +318,7 @@ def test_generic_newton_falls_back_on_other_closure_types(robots, compiled):
     made_up = SimpleNamespace(closures=[SimpleNamespace(type_name="made_up", frame_a_id=0,
                                                         frame_b_id=0)], rows=1)
     assert compiled.closure_spec(made_up) is None
+    assert compiled.general_spec(made_up, robot.task) is None
     assert compiled.newton_spec(made_up, robot.task) is None
     assert compiled.task_parts(SimpleNamespace(frame_id=0, rows=[0])) is None
     fb = robot.frame_sampler.sample_positions(robot.model, robot.data,

@@ -122,10 +122,7 @@ def newton_points(model: pin.Model, loops, task, Q0: np.ndarray, X: np.ndarray, 
     spec = newton_spec(loops, task)
     if spec is None:
         return None
-    (kinds, fa, fb, E, _, _), parts = spec
-    if len(parts) != 1:
-        return None  # multi-frame tasks: Python
-    tf, rows = parts[0][0], parts[0][1]
+    kinds, fa, fb, E, tf, rows = spec
     reference = getattr(task, "reference", None)
     if any(k not in (0, 1, 2, 3) for k in kinds) or reference is None:
         return None
@@ -222,12 +219,27 @@ def task_parts(task):
              [float(x) for x in np.asarray(t.reference, float).ravel()]) for t in maps]
 
 
-def newton_spec(loops, task):
-    """(closure_spec(loops), task_parts(task)), or None when either is None."""
+def general_spec(loops, task):
+    """(closure_spec(loops), task_parts(task)): every closure type and both task types
+    (what track_positions hands to src/closures.cpp), or None when either is None."""
     spec, parts = closure_spec(loops), task_parts(task)
     if spec is None or parts is None:
         return None
     return spec, parts
+
+
+def newton_spec(loops, task):
+    """The description of the closure kinds 0-3 (planar_point, point, revolute, frame)
+    and a one-frame task that the controller's and the workspace map's C++ read:
+    (kinds, frames_a, frames_b, E (c, 3, 2), task frame, task rows), or None for other
+    closure types or a multi-frame task (see general_spec for every type)."""
+    spec = general_spec(loops, task)
+    if spec is None:
+        return None
+    (kinds, fa, fb, E, _, _), parts = spec
+    if len(parts) != 1 or type(task).__name__ != "TaskMap" or any(k > 3 for k in kinds):
+        return None
+    return kinds, fa, fb, E, parts[0][0], parts[0][1]
 
 
 def track_positions(model: pin.Model, loops, task, t: np.ndarray, X: np.ndarray,
@@ -237,7 +249,7 @@ def track_positions(model: pin.Model, loops, task, t: np.ndarray, X: np.ndarray,
     continuation): (Q (n, nq), samples solved), or None when the robot's closures or
     task are not of the types the C++ knows. Q rows from ``solved`` on are not valid:
     the caller continues (and reports the failure) in Python."""
-    spec = newton_spec(loops, task)
+    spec = general_spec(loops, task)
     if spec is None:
         return None
     (kinds, fa, fb, E, r, B), parts = spec
