@@ -19,6 +19,7 @@
 
 #include "closures.hpp"
 #include "kernels.hpp"
+#include "singular.hpp"
 #include "newton_points.hpp"
 
 namespace nb = nanobind;
@@ -422,4 +423,15 @@ NB_MODULE(_core, m) {
         "Jt"_a.noconvert().none(), "dt"_a.noconvert().none(), "n"_a, "F"_a, "nv"_a,
         "threads"_a = 1,
         "Task Jacobians and drifts from a frame batch; False at gimbal lock.");
+
+  m.def("smallest_singular_value",
+        [](In N) {
+          if (N.ndim() != 2) throw std::invalid_argument("N must have shape (r, c)");
+          Eigen::MatrixXd M(N.shape(0), N.shape(1));
+          for (std::size_t i = 0; i < N.shape(0); ++i)
+            for (std::size_t j = 0; j < N.shape(1); ++j) M(i, j) = N.data()[i * N.shape(1) + j];
+          pd::SingularWork work;
+          return pd::smallest_singular_value(M, work);
+        },
+        "N"_a, "The min(r, c)-th singular value of N (singular.hpp; for tests).");
 }

@@ -229,3 +229,24 @@ def test_newton_solves_the_roll_pitch_yaw_task(robot_of, compiled):
     finally:
         kernels.use(old)
     close(ref, Q, "6ups q", 1e-10)
+
+
+@pytest.mark.parametrize("shape", [(1, 1), (3, 3), (6, 6), (10, 10), (3, 7), (7, 3), (2, 9)])
+def test_smallest_singular_value_against_lapack(shape, compiled):
+    """sigma_N's one-sided Jacobi (src/singular.cpp) against NumPy's LAPACK SVD: random
+    matrices with prescribed singular values, well conditioned, graded (1e-8 to 1) and
+    rank deficient; within 10 eps cond (absolute error eps * sigma_max, as LAPACK's)."""
+    from parallel_dyn.kernels import _core
+    rng = np.random.default_rng(sum(shape))
+    r, c = shape
+    k = min(r, c)
+    for spectrum in (np.linspace(1.0, 2.0, k), np.logspace(-8, 0, k),
+                     np.r_[np.zeros(1), np.linspace(0.5, 3.0, k - 1)]):
+        U = np.linalg.qr(rng.normal(size=(r, r)))[0][:, :k]
+        V = np.linalg.qr(rng.normal(size=(c, c)))[0][:, :k]
+        N = U @ np.diag(spectrum) @ V.T
+        ref = np.linalg.svd(N, compute_uv=False)[-1]
+        got = _core.smallest_singular_value(np.ascontiguousarray(N))
+        assert abs(got - ref) <= 10 * np.finfo(float).eps * max(spectrum.max(), 1e-300) * k, \
+            (shape, spectrum.min(), got, ref)
+    assert _core.smallest_singular_value(np.zeros((0, 3))) == 0.0
