@@ -17,6 +17,7 @@
 #include <vector>
 
 #include "kernels.hpp"
+#include "distribution.hpp"
 
 namespace nb = nanobind;
 using namespace nb::literals;
@@ -126,6 +127,49 @@ NB_MODULE(_core, m) {
         },
         "A"_a, "rhs"_a, "x"_a.noconvert(), "det"_a.noconvert().none(), "threads"_a = 1,
         "Square LU solves (and determinants); False when a matrix is exactly singular.");
+
+  // ---- distribution kernels (src/distribution.cpp) ----
+  m.def("distribution_reduce",
+        [](In N, In r, In H, In g, Out tau_p, Out Z, Out Hr, Out gr, Out P, int threads) {
+          if (N.ndim() != 3) throw std::invalid_argument("N must have shape (n, dof, na)");
+          const std::int64_t n = N.shape(0), dof = N.shape(1), na = N.shape(2), nr = na - dof;
+          if (nr < 0) throw std::invalid_argument("N must have at least as many columns as rows");
+          check_shape("r", r, {n, dof});
+          check_shape("H", H, {n, na, na});
+          check_shape("g", g, {n, na});
+          check_shape("tau_p", tau_p, {n, na});
+          check_shape("Z", Z, {n, na, nr});
+          check_shape("Hr", Hr, {n, nr, nr});
+          check_shape("gr", gr, {n, nr});
+          check_shape("P", P, {n, dof, na});
+          const double *nn = N.data(), *rr = r.data(), *hh = H.data(), *gg = g.data();
+          double *tp = tau_p.data(), *zz = Z.data(), *hr = Hr.data(), *gq = gr.data(),
+                 *pp = P.data();
+          nb::gil_scoped_release release;
+          pd::distribution_reduce(n, static_cast<int>(dof), static_cast<int>(na), nn, rr, hh, gg,
+                                  tp, zz, hr, gq, pp, threads);
+        },
+        "N"_a, "r"_a, "H"_a, "g"_a, "tau_p"_a.noconvert(), "Z"_a.noconvert(), "Hr"_a.noconvert(),
+        "gr"_a.noconvert(), "P"_a.noconvert(), "threads"_a = 1,
+        "The distribution's elimination of N tau = r (see distribution.hpp).");
+  m.def("reduced_solve",
+        [](In Hr, In gr, Out xi, nb::ndarray<std::uint8_t, nb::c_contig, nb::device::cpu> ok,
+           int threads) {
+          if (Hr.ndim() != 3) throw std::invalid_argument("Hr must have shape (n, nr, nr)");
+          const std::int64_t n = Hr.shape(0), nr = Hr.shape(1);
+          check_shape("Hr", Hr, {n, nr, nr});
+          check_shape("gr", gr, {n, nr});
+          check_shape("xi", xi, {n, nr});
+          check_shape("ok", ok, {n});
+          const double *h = Hr.data(), *g = gr.data();
+          double* x = xi.data();
+          std::uint8_t* o = ok.data();
+          nb::gil_scoped_release release;
+          pd::reduced_solve(n, static_cast<int>(nr), h, g, x, o, threads);
+        },
+        "Hr"_a, "gr"_a, "xi"_a.noconvert(), "ok"_a.noconvert(), "threads"_a = 1,
+        "Unconstrained reduced QP solutions by Cholesky (see distribution.hpp).");
+  // ---- end distribution kernels ----
 
   nb::class_<pd::CoreModel>(m, "CoreModel",
                             "A C++ copy of a pin.Model (from model.saveToString()).")

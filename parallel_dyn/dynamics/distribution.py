@@ -46,6 +46,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import proxsuite
 
+from .. import kernels
 from ..errors import DistributionError, InfeasibleLimitsError
 from .inverse import ClosedLoopDynamics, check_solvable
 from .objectives import OBJECTIVE_TYPES, POWER_EPS, POWER_FLOOR, get_objective, passive_force_map
@@ -67,7 +68,8 @@ class DistributionProblem:
         regularisation: what was added to make the objective well posed;
         tau_p: minimum-norm solutions of A tau = b, shape (n, n_act);
         Z: orthonormal null-space bases of A, shape (n, n_act, n_act - dof);
-        Hr, gr: the reduced QP in xi, shapes (n, r, r), (n, r).
+        Hr, gr: the reduced QP in xi, shapes (n, r, r), (n, r);
+        P: pinv(A^T), shape (n, dof, n_act) (the equality multipliers y = -P grad).
     """
 
     objective: str
@@ -84,18 +86,13 @@ class DistributionProblem:
     Z: np.ndarray | None = None
     Hr: np.ndarray | None = None
     gr: np.ndarray | None = None
+    P: np.ndarray | None = None
 
     def reduce(self) -> None:
-        """Eliminate the equality: fill tau_p, Z, Hr, gr (vectorised SVD of A)."""
-        n, dof, na = self.A.shape
-        U, sv, Vt = np.linalg.svd(self.A)  # A = U diag(sv) Vt[:, :dof]
-        V1 = np.swapaxes(Vt[:, :dof, :], 1, 2)  # (n, na, dof)
-        self.tau_p = np.einsum("kad,kd->ka", V1, np.einsum("kjd,kj->kd", U, self.b) / sv)
-        self.Z = np.swapaxes(Vt[:, dof:, :], 1, 2)  # (n, na, r)
-        HZ = self.H @ self.Z
-        self.Hr = np.swapaxes(self.Z, 1, 2) @ HZ
-        self.gr = np.einsum("kar,ka->kr", self.Z,
-                            np.einsum("kab,kb->ka", self.H, self.tau_p) + self.g)
+        """Eliminate the equality: fill tau_p, Z, Hr, gr and P (one SVD of A per sample,
+        :func:`parallel_dyn.kernels.distribution_reduce`)."""
+        self.tau_p, self.Z, self.Hr, self.gr, self.P = kernels.distribution_reduce(
+            self.A, self.b, self.H, self.g)
 
 
 @dataclass
@@ -196,11 +193,18 @@ def _solve_stacked(p: DistributionProblem, Hs, gs, lo, hi):
 
 
 def solve(problem: DistributionProblem, *, method: str = "stacked") -> DistributionSolution:
-    """Solve every sample's QP with ProxSuite.
+    """Solve every sample's QP.
+
+    A sample whose reduced QP is strictly convex and whose unconstrained minimiser
+    ``xi = -Hr^-1 gr`` keeps within the limits (every sample, without limits) is
+    solved in closed form (:func:`parallel_dyn.kernels.reduced_solve`): that
+    minimiser is the QP's solution, with no bound active. ProxSuite solves the
+    others.
 
     Args:
-        method: "stacked" (one block-diagonal sparse QP for all samples) or
-            "per-sample" (a warm-started dense QP per sample).
+        method: how ProxSuite solves the other samples: "stacked" (one
+            block-diagonal sparse QP for all of them) or "per-sample" (a
+            warm-started dense QP per sample).
 
     Raises:
         InfeasibleLimitsError: the limits exclude every solution at some sample (the
@@ -219,40 +223,59 @@ def solve(problem: DistributionProblem, *, method: str = "stacked") -> Distribut
     if method not in ("stacked", "per-sample"):
         raise DistributionError(f"unknown solve method '{method}'; valid: stacked, per-sample")
     if r > 0:
-        scale = np.maximum(np.abs(p.Hr).max(axis=(1, 2)), 1e-300)
-        Hs = p.Hr / scale[:, None, None]
-        gs = p.gr / scale[:, None]
-        lo = hi = stacked = None
+        xi, ok = kernels.reduced_solve(p.Hr, p.gr)
+        step = np.einsum("kar,kr->ka", p.Z, xi)
+        free = ok.astype(bool)
         if boxed:
             lo = np.where(np.isfinite(p.lower), p.lower, -1e20) - p.tau_p
             hi = np.where(np.isfinite(p.upper), p.upper, 1e20) - p.tau_p
-        if method == "stacked":
-            # limits that no sample reaches change nothing: when the unbounded solution
-            # keeps within them it stands (the same torques as without limits, and faster)
-            stacked = _solve_stacked(p, Hs, gs, None, None)
-            if boxed and stacked is not None:
-                step = np.einsum("kar,kr->ka", p.Z, stacked[0])
-                if not np.all((step >= lo) & (step <= hi)):
-                    stacked = _solve_stacked(p, Hs, gs, lo, hi)
-        if stacked is not None:
-            xi, z, its = stacked
-            z = z * scale[:, None]
-        else:
-            xi = _solve_per_sample(p, Hs, gs, lo, hi, scale, z, its)
-        tau += np.einsum("kar,kr->ka", p.Z, xi)
+            # limits that the unconstrained solution keeps within change nothing
+            free &= np.all((step >= lo) & (step <= hi), axis=1)
+        rest = np.nonzero(~free)[0]
+        if rest.size:  # active limits (or a degenerate objective): ProxSuite
+            sub = p if rest.size == n else _subproblem(p, rest)
+            lo_s = hi_s = None
+            if boxed:
+                lo_s, hi_s = lo[rest], hi[rest]
+            scale = np.maximum(np.abs(sub.Hr).max(axis=(1, 2)), 1e-300)
+            Hs = sub.Hr / scale[:, None, None]
+            gs = sub.gr / scale[:, None]
+            stacked = _solve_stacked(sub, Hs, gs, lo_s, hi_s) if method == "stacked" else None
+            z_s, its_s = np.zeros((rest.size, na)), np.zeros(rest.size, dtype=int)
+            if stacked is not None:
+                xi_s, z_s, its_s = stacked
+                z_s = z_s * scale[:, None]
+            else:
+                xi_s = _solve_per_sample(sub, Hs, gs, lo_s, hi_s, scale, z_s, its_s,
+                                         origin=(p, rest))
+            step[rest] = np.einsum("kar,kr->ka", sub.Z, xi_s)
+            z[rest], its[rest] = z_s, its_s
+        tau += step
     if boxed:
         viol = np.maximum(tau - p.upper, 0) + np.maximum(p.lower - tau, 0)
-        ks = np.nonzero(viol.max(axis=1) > 1e-9 * max(1.0, np.abs(tau).max()))[0]
+        ks = np.nonzero(viol.max(axis=1) > 1e-9 * np.maximum(1.0, np.abs(tau).max(axis=1)))[0]
         if ks.size:
             _raise_infeasible(p, int(ks[0]))
     # equality multipliers from stationarity: N^T y = -(H tau + g)
     grad = np.einsum("kab,kb->ka", p.H, tau) + p.g
-    y = -np.einsum("kda,ka->kd", np.linalg.pinv(np.swapaxes(p.A, 1, 2)), grad)
+    P = p.P if p.P is not None else np.linalg.pinv(np.swapaxes(p.A, 1, 2))
+    y = -np.einsum("kda,ka->kd", P, grad)
     return DistributionSolution(tau, y, z, its)
 
 
-def _solve_per_sample(p: DistributionProblem, Hs, gs, lo, hi, scale, z, its) -> np.ndarray:
-    """Warm-started dense QPs, sample by sample; fills z and its; returns xi (n, r)."""
+def _subproblem(p: DistributionProblem, ks: np.ndarray) -> DistributionProblem:
+    """The samples ks of a reduced problem (for the solvers; its index k is ks[k])."""
+    return DistributionProblem(p.objective, p.actuated, p.t[ks], p.H[ks], p.g[ks], p.A[ks],
+                               p.b[ks], p.lower, p.upper, p.regularisation, p.tau_p[ks],
+                               p.Z[ks], p.Hr[ks], p.gr[ks], None if p.P is None else p.P[ks])
+
+
+def _solve_per_sample(p: DistributionProblem, Hs, gs, lo, hi, scale, z, its, *,
+                      origin=None) -> np.ndarray:
+    """Warm-started dense QPs, sample by sample; fills z and its; returns xi (n, r).
+
+    ``origin``: (the whole problem, the index there of each of p's samples), for the
+    errors to name the trajectory's sample."""
     n, na, r = p.Z.shape
     boxed = lo is not None
     qp = _new_qp(r, na if boxed else 0)
@@ -271,9 +294,10 @@ def _solve_per_sample(p: DistributionProblem, Hs, gs, lo, hi, scale, z, its) -> 
         qp.solve()
         res = qp.results
         if res.info.status != solved:
+            whole, kk = (p, k) if origin is None else (origin[0], int(origin[1][k]))
             if boxed:
-                _raise_infeasible(p, k)
-            raise DistributionError(f"sample {k} (t = {p.t[k]:.6g} s): ProxSuite did not "
+                _raise_infeasible(whole, kk)
+            raise DistributionError(f"sample {kk} (t = {p.t[k]:.6g} s): ProxSuite did not "
                                     f"solve the '{p.objective}' QP (status {res.info.status})")
         xi[k] = res.x
         if boxed:

@@ -14,7 +14,8 @@ forces the choice (``compiled`` raises :class:`KernelsUnavailableError` when it
 was not built). ``PARALLEL_DYN_THREADS`` sets the default number of threads.
 
 Functions (see :mod:`parallel_dyn.kernels.python` for their arguments and shapes):
-``frame_placements``, ``frame_bias``, ``rnea``, ``projection``, ``joint_wrench_maps``, ``track_positions``, ``lu_solve``.
+``frame_placements``, ``frame_bias``, ``rnea``, ``projection``, ``joint_wrench_maps``, ``track_positions``, ``lu_solve``,
+``distribution_reduce``, ``reduced_solve``.
 """
 from __future__ import annotations
 
@@ -72,6 +73,7 @@ class _Refused:
 
     frame_placements = frame_bias = rnea = projection = joint_wrench_maps = \
         track_positions = lu_solve = _raise
+    distribution_reduce = reduced_solve = _raise
 
 
 def _select() -> tuple[object, str]:
@@ -112,6 +114,7 @@ def use(name: str) -> str:
     """
     global impl, BACKEND, frame_placements, frame_bias, rnea, projection, track_positions
     global joint_wrench_maps, lu_solve
+    global distribution_reduce, reduced_solve
     if name not in CHOICES:
         raise KernelsUnavailableError(f"unknown kernel implementation {name!r}; valid: "
                                       f"{', '.join(CHOICES)}")
@@ -125,6 +128,7 @@ def use(name: str) -> str:
     frame_placements, frame_bias, rnea = new.frame_placements, new.frame_bias, new.rnea
     projection, track_positions = new.projection, new.track_positions
     joint_wrench_maps, lu_solve = new.joint_wrench_maps, new.lu_solve
+    distribution_reduce, reduced_solve = new.distribution_reduce, new.reduced_solve
     return old
 
 
@@ -138,7 +142,9 @@ projection = impl.projection
 track_positions = impl.track_positions
 joint_wrench_maps = impl.joint_wrench_maps
 lu_solve = impl.lu_solve
+distribution_reduce = impl.distribution_reduce
+reduced_solve = impl.reduced_solve
 
 __all__ = ["BACKEND", "CHOICES", "KernelsUnavailableError", "KernelsWarning", "compiled_or_none",
-           "default_threads", "frame_bias", "frame_placements", "impl", "joint_wrench_maps", "lu_solve",
-           "projection", "python", "reason", "rnea", "track_positions", "use"]
+           "default_threads", "distribution_reduce", "frame_bias", "frame_placements", "impl", "joint_wrench_maps", "lu_solve",
+           "projection", "python", "reason", "reduced_solve", "rnea", "track_positions", "use"]

@@ -191,3 +191,26 @@ def lu_solve(A: np.ndarray, rhs: np.ndarray, *, det: bool = False, threads: int 
     if not _core_lu_solve(A, b, x, d, _threads(threads)):
         return _python.lu_solve(A, rhs, det=det)
     return (x[..., 0] if vec else x), d
+
+
+# ---- distribution kernels (src/distribution.cpp) ----
+def distribution_reduce(N: np.ndarray, r: np.ndarray, H: np.ndarray, g: np.ndarray, *,
+                        threads: int | None = None):
+    """See :func:`parallel_dyn.kernels.python.distribution_reduce` (Eigen's Jacobi SVD)."""
+    from ._core import distribution_reduce as _reduce
+    N, r, H, g = _c(N), _c(r), _c(H), _c(g)
+    n, dof, na = N.shape
+    nr = na - dof
+    tau_p, Z, Hr = np.empty((n, na)), np.empty((n, na, nr)), np.empty((n, nr, nr))
+    gr, P = np.empty((n, nr)), np.empty((n, dof, na))
+    _reduce(N, r, H, g, tau_p, Z, Hr, gr, P, _threads(threads))
+    return tau_p, Z, Hr, gr, P
+
+
+def reduced_solve(Hr: np.ndarray, gr: np.ndarray, *, threads: int | None = None):
+    """See :func:`parallel_dyn.kernels.python.reduced_solve` (Eigen's Cholesky)."""
+    from ._core import reduced_solve as _solve
+    Hr, gr = _c(Hr), _c(gr)
+    xi, ok = np.empty(gr.shape), np.empty(len(gr), dtype=np.uint8)
+    _solve(Hr, gr, xi, ok, _threads(threads))
+    return xi, ok

@@ -186,3 +186,59 @@ def lu_solve(A: np.ndarray, rhs: np.ndarray, *, det: bool = False, threads: int 
     vec = rhs.ndim == 2
     x = np.linalg.solve(A, rhs[..., None] if vec else rhs)
     return (x[..., 0] if vec else x), d
+
+
+# ---- distribution kernels (dynamics.distribution) ----
+def distribution_reduce(N: np.ndarray, r: np.ndarray, H: np.ndarray, g: np.ndarray, *,
+                        threads: int | None = None):
+    """The elimination of the equality N tau = r of every sample's distribution QP.
+
+    Args:
+        N: shape (n, dof, na) (na >= dof, full row rank); r: shape (n, dof);
+        H, g: the objective 1/2 tau^T H tau + g^T tau, shapes (n, na, na), (n, na).
+    Returns:
+        tau_p (n, na): minimum-norm solutions of N tau = r; Z (n, na, na - dof): an
+        orthonormal basis of N's null space (from the SVD; the basis, not only its
+        span, may differ between implementations); Hr = Z^T H Z (n, nr, nr);
+        gr = Z^T (H tau_p + g) (n, nr); P = pinv(N^T) (n, dof, na).
+    """
+    n, dof, na = N.shape
+    U, sv, Vt = np.linalg.svd(N)  # N = U diag(sv) Vt[:, :dof]
+    V1 = np.swapaxes(Vt[:, :dof, :], 1, 2)  # (n, na, dof)
+    tau_p = np.einsum("kad,kd->ka", V1, np.einsum("kjd,kj->kd", U, r) / sv)
+    Z = np.swapaxes(Vt[:, dof:, :], 1, 2)  # (n, na, nr)
+    Hr = np.swapaxes(Z, 1, 2) @ (H @ Z)
+    gr = np.einsum("kar,ka->kr", Z, np.einsum("kab,kb->ka", H, tau_p) + g)
+    P = np.linalg.pinv(np.swapaxes(N, 1, 2))
+    return tau_p, Z, Hr, gr, P
+
+
+def reduced_solve(Hr: np.ndarray, gr: np.ndarray, *, threads: int | None = None):
+    """Unconstrained minimisers xi = -Hr^-1 gr of the reduced QPs.
+
+    Args:
+        Hr: shape (n, nr, nr); gr: shape (n, nr).
+    Returns:
+        (xi (n, nr), ok (n,) uint8): ok is 1 where Hr is positive definite with its
+        smallest Cholesky pivot squared above 1e-12 max|Hr| (xi solved), else 0 (xi
+        zero: that sample is left to the QP solver).
+    """
+    n, nr = gr.shape
+    ok = np.ones(n, dtype=np.uint8)
+    L = np.zeros_like(Hr)
+    try:
+        L = np.linalg.cholesky(Hr)
+    except np.linalg.LinAlgError:  # some sample is not positive definite: one by one
+        for k in range(n):
+            try:
+                L[k] = np.linalg.cholesky(Hr[k])
+            except np.linalg.LinAlgError:
+                ok[k] = 0
+    if nr:
+        d2 = np.diagonal(L, axis1=1, axis2=2) ** 2
+        ok &= (d2.min(axis=1) > 1e-12 * np.abs(Hr).max(axis=(1, 2))).astype(np.uint8)
+    xi = np.zeros((n, nr))
+    good = ok.astype(bool)
+    if nr and good.any():
+        xi[good] = -np.linalg.solve(Hr[good], gr[good][..., None])[..., 0]
+    return xi, ok

@@ -1,0 +1,119 @@
+// Batched linear algebra of the torque distribution (see distribution.hpp).
+#include "distribution.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <exception>
+#include <thread>
+#include <vector>
+
+#include <Eigen/Cholesky>
+#include <Eigen/Core>
+#include <Eigen/SVD>
+
+namespace pd {
+namespace {
+
+using RowMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+using CRowMap = Eigen::Map<const RowMat>;
+using RowMap = Eigen::Map<RowMat>;
+using CVecMap = Eigen::Map<const Eigen::VectorXd>;
+using VecMap = Eigen::Map<Eigen::VectorXd>;
+
+constexpr std::int64_t kMinChunk = 16;
+
+// fn(begin, end) over [0, n) in contiguous chunks, one per thread (at most `threads`,
+// at least kMinChunk samples each); every sample is computed alone, so the split
+// changes no bit. Exceptions are rethrown.
+template <class Fn>
+void for_chunks(std::int64_t n, int threads, Fn&& fn) {
+  if (n <= 0) return;
+  const std::int64_t t =
+      std::max<std::int64_t>(1, std::min<std::int64_t>(threads, n / kMinChunk));
+  if (t == 1) {
+    fn(std::int64_t(0), n);
+    return;
+  }
+  std::vector<std::exception_ptr> errors(t);
+  std::vector<std::thread> workers;
+  const std::int64_t chunk = (n + t - 1) / t;
+  for (std::int64_t i = 0; i < t; ++i) {
+    const std::int64_t b = i * chunk, e = std::min(n, b + chunk);
+    workers.emplace_back([&, i, b, e] {
+      try {
+        if (b < e) fn(b, e);
+      } catch (...) {
+        errors[i] = std::current_exception();
+      }
+    });
+  }
+  for (auto& w : workers) w.join();
+  for (auto& err : errors)
+    if (err) std::rethrow_exception(err);
+}
+
+}  // namespace
+
+void distribution_reduce(std::int64_t n, int dof, int na, const double* N, const double* r,
+                         const double* H, const double* g, double* tau_p, double* Z,
+                         double* Hr, double* gr, double* P, int threads) {
+  const int nr = na - dof;
+  for_chunks(n, threads, [&](std::int64_t s, std::int64_t e) {
+    Eigen::MatrixXd Nk(dof, na), Hk(na, na), Zk(na, nr), HZ(na, nr), V1(na, dof), Uk(dof, dof);
+    Eigen::VectorXd c(dof), tp(na), h(na), inv(dof);
+    Eigen::JacobiSVD<Eigen::MatrixXd> svd(dof, na, Eigen::ComputeFullU | Eigen::ComputeFullV);
+    for (std::int64_t k = s; k < e; ++k) {
+      Nk = CRowMap(N + k * dof * na, dof, na);
+      Hk = CRowMap(H + k * na * na, na, na);
+      svd.compute(Nk, Eigen::ComputeFullU | Eigen::ComputeFullV);
+      const auto& sv = svd.singularValues();
+      Uk = svd.matrixU();
+      V1 = svd.matrixV().leftCols(dof);
+      Zk = svd.matrixV().rightCols(nr);
+      c.noalias() = Uk.transpose() * CVecMap(r + k * dof, dof);
+      const double cut = 1e-15 * (dof ? sv(0) : 0.0);
+      for (int i = 0; i < dof; ++i) {
+        c(i) /= sv(i);  // as the NumPy reference: no cut (check_solvable rules it out)
+        inv(i) = sv(i) > cut ? 1.0 / sv(i) : 0.0;
+      }
+      tp.noalias() = V1 * c;
+      VecMap(tau_p + k * na, na) = tp;
+      RowMap(Z + k * na * nr, na, nr) = Zk;
+      HZ.noalias() = Hk * Zk;
+      RowMap(Hr + k * nr * nr, nr, nr).noalias() = Zk.transpose() * HZ;
+      h = CVecMap(g + k * na, na);
+      h.noalias() += Hk * tp;
+      VecMap(gr + k * nr, nr).noalias() = Zk.transpose() * h;
+      RowMap(P + k * dof * na, dof, na).noalias() = Uk * inv.asDiagonal() * V1.transpose();
+    }
+  });
+}
+
+void reduced_solve(std::int64_t n, int nr, const double* Hr, const double* gr, double* xi,
+                   std::uint8_t* ok, int threads) {
+  for_chunks(n, threads, [&](std::int64_t s, std::int64_t e) {
+    Eigen::MatrixXd Hk(nr, nr);
+    Eigen::VectorXd x(nr);
+    Eigen::LLT<Eigen::MatrixXd> llt(nr);
+    for (std::int64_t k = s; k < e; ++k) {
+      VecMap out(xi + k * nr, nr);
+      Hk = CRowMap(Hr + k * nr * nr, nr, nr);
+      llt.compute(Hk);
+      bool good = llt.info() == Eigen::Success;
+      if (good && nr > 0) {
+        const double scale = Hk.cwiseAbs().maxCoeff();
+        const auto d = llt.matrixLLT().diagonal();
+        good = (d.array() * d.array()).minCoeff() > 1e-12 * scale;
+      }
+      ok[k] = good ? 1 : 0;
+      if (!good) {
+        out.setZero();
+        continue;
+      }
+      x = llt.solve(CVecMap(gr + k * nr, nr));
+      out = -x;
+    }
+  });
+}
+
+}  // namespace pd
