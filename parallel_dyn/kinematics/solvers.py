@@ -347,6 +347,20 @@ def track(robot: ParallelRobot, trajectory, *, working_mode: str | None = None,
         UnreachableError: a sample is outside the workspace (with its distance).
         SingularityError: the path crosses a type I singularity (branch change).
     """
+    q, checked = track_positions(robot, trajectory, working_mode=working_mode,
+                                 analytic=analytic, progress=progress)
+    return track_motion(robot, trajectory, q, checked=checked)
+
+
+def track_positions(robot: ParallelRobot, trajectory, *, working_mode: str | None = None,
+                    analytic: bool = True, progress=None) -> tuple[np.ndarray, bool]:
+    """The positions step of :func:`track`: (q (n, nq), checked).
+
+    With the closed form, q is its prediction and ``checked`` is False: the residual
+    check and the Newton repair are :func:`track_motion`'s (sample by sample, so that
+    a trajectory can be finished in slices). Without it, q is Newton's continuation,
+    already checked.
+    """
     from ..model import analytic as analytic_mod
 
     from ..validation import require_callable, require_robot, require_trajectory
@@ -357,57 +371,83 @@ def track(robot: ParallelRobot, trajectory, *, working_mode: str | None = None,
     model = robot.model
     mode = robot.working_mode(working_mode)
     t, x = np.asarray(trajectory.t, float), np.asarray(trajectory.x, float)
-    n, m = len(t), robot.loops.rows
-    sampler = robot.frame_sampler
+    n = len(t)
     predicted = None
     if analytic and robot.analytic_ik is not None:
         predicted = analytic_mod.inverse_kinematics(robot, x, working_mode)
-    def newton(k, guess):
-        qk, res, _ = _newton(robot, guess, True, x[k], POSITION_TOL, 30)
-        if res >= POSITION_TOL:
-            dist, _ = distance_to_workspace(robot, x[k], qk)
-            if dist > 1e-9:
-                raise UnreachableError(k, float(t[k]), dist, x[k])
-            raise SingularityError(
-                f"inverse kinematics does not converge at {list(x[k])} "
-                f"(residual {res:.3e}): the point is on a type I singularity",
-                sample=k, t=float(t[k]), kind="type I")
-        return qk
-
     if predicted is not None and np.all(np.isfinite(predicted)):
-        q = predicted
-        fb = sampler.sample_positions(model, robot.data, q)
+        if progress is not None:
+            progress(n - 1)
+        return predicted, False
+    q, start = np.zeros((n, model.nq)), 0
+    fast = kernels.track_positions(model, robot.loops, robot.task, t, x, mode.q_guess,
+                                   tol=POSITION_TOL, max_iter=30)
+    if fast is not None:  # solved in C++ up to the first sample it misses (if any)
+        q[:fast[1]], start = fast[0][:fast[1]], fast[1]
+        if progress is not None and start:
+            progress(start - 1)
+    for k in range(start, n):
+        if k == 0:
+            guess = mode.q_guess
+        elif k == 1:
+            guess = q[0]
+        else:  # polynomial extrapolation keeps Newton on the branch it follows
+            guess = _extrapolate(model, t[max(k - 3, 0):k + 1], q[max(k - 3, 0):k])
+        q[k] = _newton_sample(robot, k, float(t[k]), x[k], guess)
+        if progress is not None:
+            progress(k)
+    return q, True
+
+
+def _newton_sample(robot: ParallelRobot, k: int, tk: float, xk: np.ndarray,
+                   guess: np.ndarray) -> np.ndarray:
+    """Newton on sample k (time tk, task point xk) from guess; the errors name sample k."""
+    qk, res, _ = _newton(robot, guess, True, xk, POSITION_TOL, 30)
+    if res >= POSITION_TOL:
+        dist, _ = distance_to_workspace(robot, xk, qk)
+        if dist > 1e-9:
+            raise UnreachableError(k, tk, dist, xk)
+        raise SingularityError(
+            f"inverse kinematics does not converge at {list(xk)} "
+            f"(residual {res:.3e}): the point is on a type I singularity",
+            sample=k, t=tk, kind="type I")
+    return qk
+
+
+def track_motion(robot: ParallelRobot, trajectory, q: np.ndarray, *, checked: bool,
+                 start: int = 0, stop: int | None = None,
+                 det_before: float | None = None) -> KinematicTrajectory:
+    """The motion step of :func:`track` on the samples [start, stop) of a trajectory.
+
+    Args:
+        q: the positions of :func:`track_positions` for the whole trajectory, shape
+            (n, nq); with ``checked`` False, the samples of the slice are checked and
+            repaired here (in place).
+        det_before: det [K; J_task] of sample start - 1 (the previous slice's last), so
+            that a type I crossing between two slices is found as within one.
+    Every sample is computed alone: slices give the same bits as the whole.
+    """
+    model, m = robot.model, robot.loops.rows
+    sampler = robot.frame_sampler
+    stop = len(q) if stop is None else stop
+    sl = slice(start, stop)
+    t = np.asarray(trajectory.t, float)[sl]
+    x = np.asarray(trajectory.x, float)[sl]
+    x_dot, x_ddot = trajectory.x_dot[sl], trajectory.x_ddot[sl]
+    n = len(t)
+    qs = q[sl]
+    fb = sampler.sample_positions(model, robot.data, qs)
+    if not checked:
         res = np.linalg.norm(np.concatenate(
             [robot.loops.residual_batch(fb), robot.task.error_batch(fb, x)], axis=1), axis=1)
         bad = np.nonzero(~(res < POSITION_TOL))[0]
         for k in bad:
-            q[k] = newton(int(k), q[k])
+            qs[k] = _newton_sample(robot, start + int(k), float(t[k]), x[k], qs[k])
         if bad.size:
-            fb = sampler.sample_positions(model, robot.data, q)
-        if progress is not None:
-            progress(n - 1)
-    else:
-        q, start = np.zeros((n, model.nq)), 0
-        fast = kernels.track_positions(model, robot.loops, robot.task, t, x, mode.q_guess,
-                                       tol=POSITION_TOL, max_iter=30)
-        if fast is not None:  # solved in C++ up to the first sample it misses (if any)
-            q[:fast[1]], start = fast[0][:fast[1]], fast[1]
-            if progress is not None and start:
-                progress(start - 1)
-        for k in range(start, n):
-            if k == 0:
-                guess = mode.q_guess
-            elif k == 1:
-                guess = q[0]
-            else:  # polynomial extrapolation keeps Newton on the branch it follows
-                guess = _extrapolate(model, t[max(k - 3, 0):k + 1], q[max(k - 3, 0):k])
-            q[k] = newton(k, guess)
-            if progress is not None:
-                progress(k)
-        fb = sampler.sample_positions(model, robot.data, q)
+            fb = sampler.sample_positions(model, robot.data, qs)
     A = np.concatenate([robot.loops.jacobian_batch(fb), robot.task.jacobian_batch(fb)], axis=1)
     square, v = A.shape[1] == A.shape[2], None
-    rhs_v = np.concatenate([np.zeros((n, m)), trajectory.x_dot], axis=1)
+    rhs_v = np.concatenate([np.zeros((n, m)), x_dot], axis=1)
     if square:  # one LU per sample for det A and the velocities
         try:
             v, det_A = kernels.lu_solve(A, rhs_v, det=True)
@@ -415,18 +455,19 @@ def track(robot: ParallelRobot, trajectory, *, working_mode: str | None = None,
             det_A = np.linalg.det(A)
     else:
         det_A = np.linalg.svd(A, compute_uv=False)[:, -1]
-    flips = np.nonzero(np.sign(det_A[1:]) != np.sign(det_A[:-1]))[0]
+    signs = np.sign(det_A) if det_before is None else np.sign(np.concatenate([[det_before], det_A]))
+    flips = np.nonzero(signs[1:] != signs[:-1])[0]
     if flips.size:
-        k = int(flips[0]) + 1
+        k = int(flips[0]) + (1 if det_before is None else 0)  # in the slice
         raise SingularityError(
             "the trajectory crosses a type I singularity between samples "
-            f"{k - 1} and {k}: the working mode would change", sample=k,
+            f"{start + k - 1} and {start + k}: the working mode would change", sample=start + k,
             t=float(t[k]), kind="type I", measure=float(det_A[k]))
     if v is None:
         v = batched_solve(A, rhs_v)
-    sampler.sample_accelerations(model, robot.data, q, v, fb)
+    sampler.sample_accelerations(model, robot.data, qs, v, fb)
     gam = robot.loops.drift_batch(fb)
     gt = robot.task.drift_batch(fb)
-    rhs_a = np.concatenate([-gam, trajectory.x_ddot - gt], axis=1)
+    rhs_a = np.concatenate([-gam, x_ddot - gt], axis=1)
     a = kernels.lu_solve(A, rhs_a)[0] if square else batched_solve(A, rhs_a)
-    return KinematicTrajectory(t, x, trajectory.x_dot, trajectory.x_ddot, q, v, a, det_A, A, fb)
+    return KinematicTrajectory(t, x, x_dot, x_ddot, qs, v, a, det_A, A, fb)
