@@ -23,6 +23,14 @@ def add_parser(sub):
                    help="compute a path that reaches or crosses a singularity of the actuation "
                         "set anyway: a warning, and the samples listed in summary.json "
                         "(singular_samples); by default it is an error naming the samples")
+    p.add_argument("--threads", type=int, default=None,
+                   help="chunks of samples computed at a time on a thread pool (default: "
+                        "$PARALLEL_DYN_THREADS, else the cores available); the results do "
+                        "not depend on it")
+    p.add_argument("--chunk-size", type=int, default=None,
+                   help="samples per chunk (default: $PARALLEL_DYN_CHUNK, else 4096): memory "
+                        "grows with the chunk, not with the trajectory; the results do not "
+                        "depend on it")
     add_output_argument(p)
     add_json_argument(p, "summary.json's content")
     return p
@@ -31,15 +39,23 @@ def add_parser(sub):
 def run(args) -> int:
     from ..importers import load_robot
     from ..fileio import check_output_directory, output_directory
-    from ..dynamics.pipeline import inverse_dynamics
+    from ..dynamics.chunked import chunk_size, inverse_dynamics_chunked
+    from ..errors import InvalidArgumentError
+    from ..kernels import default_threads
     from ..report.tables import write_inverse_dynamics
     check_output_directory(args.output)
+    threads = default_threads() if args.threads is None else args.threads
+    if threads < 1:
+        raise InvalidArgumentError(f"--threads must be a positive integer, got {threads}")
+    size = chunk_size(args.chunk_size)
     robot = load_robot(args.robot)
     traj = load_trajectory(args, robot)
     with progress("kinematics, inverse dynamics, distribution", len(traj.t)) as advance:
-        result = inverse_dynamics(robot, traj, args.distribution, actuation=args.actuation,
-                                  working_mode=args.working_mode, progress=advance,
-                                  singular="warn" if args.allow_singular else "error")
+        result = inverse_dynamics_chunked(robot, traj, args.distribution,
+                                          actuation=args.actuation,
+                                          working_mode=args.working_mode, progress=advance,
+                                          singular="warn" if args.allow_singular else "error",
+                                          chunk_size=size, threads=threads)
     with output_directory(args.output) as stage:
         summary = write_inverse_dynamics(result, stage, plots=not args.no_plots, robot=robot)
     info(f"wrote torques.csv, joint_forces.csv, joints.csv, summary.json to {Path(args.output)}")

@@ -20,6 +20,9 @@ from .inverse import ClosedLoopDynamics
 #: Relative and absolute regularisation of the minimum-power weights [-, (rad/s)^2].
 POWER_EPS = 1e-6
 POWER_FLOOR = 1e-12
+#: Regularisation entries that count samples: a run computed in chunks sums them
+#: (:mod:`.chunked`); every other entry is the same for all chunks.
+SUMMED_REGULARISATION = ("samples_at_rest",)
 
 
 @dataclass(frozen=True)

@@ -131,6 +131,39 @@ def inverse_dynamics(robot: ParallelRobot, trajectory: TaskTrajectory | Kinemati
             (:func:`parallel_dyn.kinematics.singularity.check_path`).
     """
     from ..kinematics.singularity import check_path
+    plan = prepare(robot, trajectory, objective, actuation=actuation,
+                   passive_joints=passive_joints, limits=limits, wrench_joints=wrench_joints,
+                   progress=progress)
+    motion = trajectory if isinstance(trajectory, KinematicTrajectory) else \
+        track(robot, trajectory, working_mode=working_mode, progress=progress)
+    flagged = check_path(robot, motion, plan.set_name, on_singular=singular)
+    dyn = closed_loop_dynamics(robot, motion, plan.joints, wrench_joints=plan.wrench_joints,
+                               progress=progress)
+    prob, sol = distribute(dyn, objective, passive_joints=plan.passive, limits=plan.limits)
+    return InverseDynamicsResult(robot.name, objective, plan.set_name, plan.joints, motion, dyn,
+                                 prob, sol, plan.passive, flagged)
+
+
+@dataclass(frozen=True)
+class Plan:
+    """The validated choices of one inverse-dynamics run (see :func:`prepare`).
+
+    Attributes:
+        set_name: actuation set; joints: its joint names; passive: min-force's joints;
+        wrench_joints: the joints whose wrenches are computed (passive ones first, or
+        "all"); limits: {joint: (lower, upper)} [N*m].
+    """
+
+    set_name: str
+    joints: tuple
+    passive: tuple
+    wrench_joints: object
+    limits: dict | None
+
+
+def prepare(robot: ParallelRobot, trajectory, objective: str, *, actuation=None,
+            passive_joints=None, limits=None, wrench_joints=None, progress=None) -> Plan:
+    """Validate the arguments of :func:`inverse_dynamics` and resolve the defaults."""
     from ..resources import check_samples, robot_bytes_per_sample
     from ..errors import DistributionError
     from ..validation import limits_dict, require_callable, require_robot, require_trajectory
@@ -147,9 +180,6 @@ def inverse_dynamics(robot: ParallelRobot, trajectory: TaskTrajectory | Kinemati
     check_samples(len(trajectory.t), bytes_per_sample=robot_bytes_per_sample(robot))
     set_name = resolve_actuation(robot, objective, actuation)
     joints = robot.actuation(set_name)
-    motion = trajectory if isinstance(trajectory, KinematicTrajectory) else \
-        track(robot, trajectory, working_mode=working_mode, progress=progress)
-    flagged = check_path(robot, motion, set_name, on_singular=singular)
     passive = tuple(robot.passive_joints if passive_joints is None else passive_joints)
     for j in passive:
         robot.joint_id(j)
@@ -157,9 +187,5 @@ def inverse_dynamics(robot: ParallelRobot, trajectory: TaskTrajectory | Kinemati
         wrench_joints = passive
     elif wrench_joints != "all":
         wrench_joints = tuple(dict.fromkeys(tuple(passive) + tuple(wrench_joints)))
-    dyn = closed_loop_dynamics(robot, motion, joints, wrench_joints=wrench_joints,
-                               progress=progress)
     lim = robot.limits if limits is None else limits_dict(robot, limits)
-    prob, sol = distribute(dyn, objective, passive_joints=passive, limits=lim)
-    return InverseDynamicsResult(robot.name, objective, set_name, joints, motion, dyn, prob,
-                                 sol, passive, flagged)
+    return Plan(set_name, joints, passive, wrench_joints, lim)

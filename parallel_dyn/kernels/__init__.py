@@ -27,7 +27,7 @@ from types import ModuleType
 from . import python
 
 from .settings import (CHOICES, KERNELS_ENV, THREADS_ENV, KernelsUnavailableError,
-                       KernelsWarning, default_threads)
+                       KernelsWarning, default_threads, single_thread)
 
 
 def _build_status() -> str | None:
@@ -147,4 +147,5 @@ reduced_solve = impl.reduced_solve
 
 __all__ = ["BACKEND", "CHOICES", "KernelsUnavailableError", "KernelsWarning", "compiled_or_none",
            "default_threads", "distribution_reduce", "frame_bias", "frame_placements", "impl", "joint_wrench_maps", "lu_solve",
-           "projection", "python", "reason", "reduced_solve", "rnea", "track_positions", "use"]
+           "projection", "python", "reason", "reduced_solve", "rnea", "single_thread",
+           "track_positions", "use"]

@@ -2,6 +2,8 @@
 from __future__ import annotations
 
 import os
+import threading
+from contextlib import contextmanager
 
 from ..errors import ParallelDynError
 
@@ -20,9 +22,26 @@ class KernelsWarning(UserWarning):
     """The package was built without the compiled kernels and runs on the Python ones."""
 
 
+_local = threading.local()
+
+
+@contextmanager
+def single_thread():
+    """Within it, the calling thread's kernels run on one thread (``default_threads()``
+    is 1 in this thread only): for work already split over a thread pool."""
+    before = getattr(_local, "threads", None)
+    _local.threads = 1
+    try:
+        yield
+    finally:
+        _local.threads = before
+
+
 def default_threads() -> int:
-    """Threads per batch of the compiled kernels: ``$PARALLEL_DYN_THREADS``, else the
-    cores this process may run on."""
+    """Threads per batch of the compiled kernels: 1 inside :func:`single_thread`, else
+    ``$PARALLEL_DYN_THREADS``, else the cores this process may run on."""
+    if getattr(_local, "threads", None):
+        return _local.threads
     env = os.environ.get(THREADS_ENV, "").strip()
     if env:
         try:

@@ -272,7 +272,7 @@ def singularity_message(robot: ParallelRobot, motion, set_name: str, finding: Pa
 
 
 def check_path(robot: ParallelRobot, motion, set_name: str, *, on_singular: str = "error",
-               tol: float = SINGULAR_TOL) -> np.ndarray:
+               tol: float = SINGULAR_TOL, measures_of=None) -> np.ndarray:
     """Refuse (or flag) a motion that crosses or reaches a singularity of the set in use.
 
     Args:
@@ -281,6 +281,9 @@ def check_path(robot: ParallelRobot, motion, set_name: str, *, on_singular: str 
             first finding; 'warn' issues a :class:`~parallel_dyn.errors.SingularityWarning`
             per finding and returns the samples concerned.
         tol: inverse condition number below which a sample is singular.
+        measures_of: ``measures_of(actuated) -> PathMeasures`` of the whole motion
+            (default: :func:`path_measures` of ``motion``; a chunked run passes the
+            measures it gathered chunk by chunk; ``motion`` then needs only ``t``).
     Returns:
         the sorted indices of the flagged samples, shape (k,) (empty when none).
     Raises:
@@ -293,8 +296,10 @@ def check_path(robot: ParallelRobot, motion, set_name: str, *, on_singular: str 
     if on_singular not in ON_SINGULAR:
         raise InvalidArgumentError(f"on_singular must be one of {', '.join(ON_SINGULAR)}, "
                                    f"got {on_singular!r}")
-    found = find_path_singularities(path_measures(robot, motion, robot.actuation(set_name)),
-                                    tol=tol)
+    if measures_of is None:
+        def measures_of(actuated):
+            return path_measures(robot, motion, actuated)
+    found = find_path_singularities(measures_of(robot.actuation(set_name)), tol=tol)
     if not found:
         return np.zeros(0, dtype=int)
     alternatives = []
@@ -302,7 +307,7 @@ def check_path(robot: ParallelRobot, motion, set_name: str, *, on_singular: str 
         for other in robot.actuation_sets:
             if other != set_name and not [
                     f for f in find_path_singularities(
-                        path_measures(robot, motion, robot.actuation(other)), tol=tol)]:
+                        measures_of(robot.actuation(other)), tol=tol)]:
                 alternatives.append(other)
     t = np.asarray(motion.t, float)
     for f in found:

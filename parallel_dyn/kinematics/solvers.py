@@ -416,7 +416,8 @@ def _newton_sample(robot: ParallelRobot, k: int, tk: float, xk: np.ndarray,
 
 def track_motion(robot: ParallelRobot, trajectory, q: np.ndarray, *, checked: bool,
                  start: int = 0, stop: int | None = None,
-                 det_before: float | None = None) -> KinematicTrajectory:
+                 det_before: float | None = None,
+                 check_crossings: bool = True) -> KinematicTrajectory:
     """The motion step of :func:`track` on the samples [start, stop) of a trajectory.
 
     Args:
@@ -424,7 +425,9 @@ def track_motion(robot: ParallelRobot, trajectory, q: np.ndarray, *, checked: bo
             (n, nq); with ``checked`` False, the samples of the slice are checked and
             repaired here (in place).
         det_before: det [K; J_task] of sample start - 1 (the previous slice's last), so
-            that a type I crossing between two slices is found as within one.
+            that a type I crossing between two slices is found as within one;
+        check_crossings: False leaves the check of det's signs to the caller
+            (:func:`check_type_one_crossings` on the whole trajectory's det).
     Every sample is computed alone: slices give the same bits as the whole.
     """
     model, m = robot.model, robot.loops.rows
@@ -455,14 +458,8 @@ def track_motion(robot: ParallelRobot, trajectory, q: np.ndarray, *, checked: bo
             det_A = np.linalg.det(A)
     else:
         det_A = np.linalg.svd(A, compute_uv=False)[:, -1]
-    signs = np.sign(det_A) if det_before is None else np.sign(np.concatenate([[det_before], det_A]))
-    flips = np.nonzero(signs[1:] != signs[:-1])[0]
-    if flips.size:
-        k = int(flips[0]) + (1 if det_before is None else 0)  # in the slice
-        raise SingularityError(
-            "the trajectory crosses a type I singularity between samples "
-            f"{start + k - 1} and {start + k}: the working mode would change", sample=start + k,
-            t=float(t[k]), kind="type I", measure=float(det_A[k]))
+    if check_crossings:
+        check_type_one_crossings(t, det_A, start=start, det_before=det_before)
     if v is None:
         v = batched_solve(A, rhs_v)
     sampler.sample_accelerations(model, robot.data, qs, v, fb)
@@ -471,3 +468,21 @@ def track_motion(robot: ParallelRobot, trajectory, q: np.ndarray, *, checked: bo
     rhs_a = np.concatenate([-gam, x_ddot - gt], axis=1)
     a = kernels.lu_solve(A, rhs_a)[0] if square else batched_solve(A, rhs_a)
     return KinematicTrajectory(t, x, x_dot, x_ddot, qs, v, a, det_A, A, fb)
+
+
+def check_type_one_crossings(t: np.ndarray, det_A: np.ndarray, *, start: int = 0,
+                             det_before: float | None = None) -> None:
+    """SingularityError at the first sign change of det [K; J_task] between samples.
+
+    Args:
+        t, det_A: times [s] and dets of samples start, start + 1, ..., shape (n,);
+        det_before: det of sample start - 1, if any.
+    """
+    signs = np.sign(det_A) if det_before is None else np.sign(np.concatenate([[det_before], det_A]))
+    flips = np.nonzero(signs[1:] != signs[:-1])[0]
+    if flips.size:
+        k = int(flips[0]) + (1 if det_before is None else 0)  # in the slice
+        raise SingularityError(
+            "the trajectory crosses a type I singularity between samples "
+            f"{start + k - 1} and {start + k}: the working mode would change", sample=start + k,
+            t=float(t[k]), kind="type I", measure=float(det_A[k]))
