@@ -89,29 +89,49 @@ void distribution_reduce(std::int64_t n, int dof, int na, const double* N, const
   });
 }
 
-void reduced_solve(std::int64_t n, int nr, const double* Hr, const double* gr, double* xi,
-                   std::uint8_t* ok, int threads) {
+void distribution_free(std::int64_t n, int dof, int na, const double* tau_p, const double* Z,
+                       const double* Hr, const double* gr, const double* H, const double* g,
+                       const double* P, double* tau, double* y, std::uint8_t* ok, int threads) {
+  const int nr = na - dof;
   for_chunks(n, threads, [&](std::int64_t s, std::int64_t e) {
     Eigen::MatrixXd Hk(nr, nr);
-    Eigen::VectorXd x(nr);
+    Eigen::VectorXd xi(nr), t(na), grad(na);
     Eigen::LLT<Eigen::MatrixXd> llt(nr);
     for (std::int64_t k = s; k < e; ++k) {
-      VecMap out(xi + k * nr, nr);
-      Hk = CRowMap(Hr + k * nr * nr, nr, nr);
-      llt.compute(Hk);
-      bool good = llt.info() == Eigen::Success;
-      if (good && nr > 0) {
-        const double scale = Hk.cwiseAbs().maxCoeff();
-        const auto d = llt.matrixLLT().diagonal();
-        good = (d.array() * d.array()).minCoeff() > 1e-12 * scale;
+      t = CVecMap(tau_p + k * na, na);
+      bool good = true;
+      if (nr > 0) {
+        Hk = CRowMap(Hr + k * nr * nr, nr, nr);
+        llt.compute(Hk);
+        good = llt.info() == Eigen::Success;
+        if (good) {
+          const double scale = Hk.cwiseAbs().maxCoeff();
+          const auto d = llt.matrixLLT().diagonal();
+          good = (d.array() * d.array()).minCoeff() > 1e-12 * scale;
+        }
+        if (good) {
+          xi = llt.solve(CVecMap(gr + k * nr, nr));
+          t.noalias() -= CRowMap(Z + k * na * nr, na, nr) * xi;
+        }
       }
       ok[k] = good ? 1 : 0;
-      if (!good) {
-        out.setZero();
-        continue;
-      }
-      x = llt.solve(CVecMap(gr + k * nr, nr));
-      out = -x;
+      VecMap(tau + k * na, na) = t;
+      grad = CVecMap(g + k * na, na);
+      grad.noalias() += CRowMap(H + k * na * na, na, na) * t;
+      VecMap(y + k * dof, dof).noalias() = -(CRowMap(P + k * dof * na, dof, na) * grad);
+    }
+  });
+}
+
+void gram(std::int64_t n, int m, int na, const double* D, const double* F0, double* H, double* g,
+          int threads) {
+  for_chunks(n, threads, [&](std::int64_t s, std::int64_t e) {
+    Eigen::MatrixXd Dk(m, na), Hk(na, na);
+    for (std::int64_t k = s; k < e; ++k) {
+      Dk = CRowMap(D + k * m * na, m, na);
+      Hk.noalias() = Dk.transpose() * Dk;
+      RowMap(H + k * na * na, na, na) = Hk;
+      VecMap(g + k * na, na).noalias() = Dk.transpose() * CVecMap(F0 + k * m, m);
     }
   });
 }

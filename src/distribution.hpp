@@ -19,11 +19,19 @@ void distribution_reduce(std::int64_t n, int dof, int na, const double* N, const
                          const double* H, const double* g, double* tau_p, double* Z,
                          double* Hr, double* gr, double* P, int threads);
 
-// The unconstrained minimiser of 1/2 xi^T Hr xi + gr^T xi per sample: xi = -Hr^-1 gr
-// (Cholesky), Hr (n, nr, nr), gr (n, nr), xi (n, nr). ok[k] = 1 when Hr_k is positive
-// definite with its smallest Cholesky pivot^2 above 1e-12 max|Hr_k| (else 0 and xi_k
-// is left at zero: the caller solves that sample as a QP).
-void reduced_solve(std::int64_t n, int nr, const double* Hr, const double* gr, double* xi,
-                   std::uint8_t* ok, int threads);
+// The samples whose reduced QP needs no solver, per sample k: xi = -Hr^-1 gr
+// (Cholesky; Hr (n, nr, nr), gr (n, nr)), the torques tau = tau_p + Z xi (n, na) and
+// the equality multipliers y = -P (H tau + g) (n, dof), P = pinv(N^T) (n, dof, na).
+// ok[k] = 1 when Hr_k is positive definite with its smallest Cholesky pivot^2 above
+// 1e-12 max|Hr_k|; else 0, tau_k = tau_p and y_k from it (the caller solves that
+// sample as a QP). nr = 0 (no redundancy): tau = tau_p, ok = 1.
+void distribution_free(std::int64_t n, int dof, int na, const double* tau_p, const double* Z,
+                       const double* Hr, const double* gr, const double* H, const double* g,
+                       const double* P, double* tau, double* y, std::uint8_t* ok, int threads);
+
+// Gram products of the min-force objective, per sample: H = D^T D (n, na, na) and
+// g = D^T F0 (n, na), D (n, m, na), F0 (n, m).
+void gram(std::int64_t n, int m, int na, const double* D, const double* F0, double* H, double* g,
+          int threads);
 
 }  // namespace pd

@@ -152,23 +152,45 @@ NB_MODULE(_core, m) {
         "N"_a, "r"_a, "H"_a, "g"_a, "tau_p"_a.noconvert(), "Z"_a.noconvert(), "Hr"_a.noconvert(),
         "gr"_a.noconvert(), "P"_a.noconvert(), "threads"_a = 1,
         "The distribution's elimination of N tau = r (see distribution.hpp).");
-  m.def("reduced_solve",
-        [](In Hr, In gr, Out xi, nb::ndarray<std::uint8_t, nb::c_contig, nb::device::cpu> ok,
-           int threads) {
-          if (Hr.ndim() != 3) throw std::invalid_argument("Hr must have shape (n, nr, nr)");
-          const std::int64_t n = Hr.shape(0), nr = Hr.shape(1);
+  m.def("distribution_free",
+        [](In tau_p, In Z, In Hr, In gr, In H, In g, In P, Out tau, Out y,
+           nb::ndarray<std::uint8_t, nb::c_contig, nb::device::cpu> ok, int threads) {
+          if (Z.ndim() != 3) throw std::invalid_argument("Z must have shape (n, na, nr)");
+          const std::int64_t n = Z.shape(0), na = Z.shape(1), nr = Z.shape(2), dof = na - nr;
+          check_shape("tau_p", tau_p, {n, na});
           check_shape("Hr", Hr, {n, nr, nr});
           check_shape("gr", gr, {n, nr});
-          check_shape("xi", xi, {n, nr});
+          check_shape("H", H, {n, na, na});
+          check_shape("g", g, {n, na});
+          check_shape("P", P, {n, dof, na});
+          check_shape("tau", tau, {n, na});
+          check_shape("y", y, {n, dof});
           check_shape("ok", ok, {n});
-          const double *h = Hr.data(), *g = gr.data();
-          double* x = xi.data();
+          const double *tp = tau_p.data(), *zz = Z.data(), *hr = Hr.data(), *gq = gr.data(),
+                       *hh = H.data(), *gg = g.data(), *pp = P.data();
+          double *tt = tau.data(), *yy = y.data();
           std::uint8_t* o = ok.data();
           nb::gil_scoped_release release;
-          pd::reduced_solve(n, static_cast<int>(nr), h, g, x, o, threads);
+          pd::distribution_free(n, static_cast<int>(dof), static_cast<int>(na), tp, zz, hr, gq,
+                                hh, gg, pp, tt, yy, o, threads);
         },
-        "Hr"_a, "gr"_a, "xi"_a.noconvert(), "ok"_a.noconvert(), "threads"_a = 1,
-        "Unconstrained reduced QP solutions by Cholesky (see distribution.hpp).");
+        "tau_p"_a, "Z"_a, "Hr"_a, "gr"_a, "H"_a, "g"_a, "P"_a, "tau"_a.noconvert(),
+        "y"_a.noconvert(), "ok"_a.noconvert(), "threads"_a = 1,
+        "Closed-form distribution of the samples with no active limit (see distribution.hpp).");
+  m.def("gram",
+        [](In D, In F0, Out H, Out g, int threads) {
+          if (D.ndim() != 3) throw std::invalid_argument("D must have shape (n, m, na)");
+          const std::int64_t n = D.shape(0), mm = D.shape(1), na = D.shape(2);
+          check_shape("F0", F0, {n, mm});
+          check_shape("H", H, {n, na, na});
+          check_shape("g", g, {n, na});
+          const double *dd = D.data(), *ff = F0.data();
+          double *hh = H.data(), *gg = g.data();
+          nb::gil_scoped_release release;
+          pd::gram(n, static_cast<int>(mm), static_cast<int>(na), dd, ff, hh, gg, threads);
+        },
+        "D"_a, "F0"_a, "H"_a.noconvert(), "g"_a.noconvert(), "threads"_a = 1,
+        "H = D^T D and g = D^T F0 per sample (see distribution.hpp).");
   // ---- end distribution kernels ----
 
   nb::class_<pd::CoreModel>(m, "CoreModel",

@@ -77,28 +77,41 @@ def test_distribution_kernels_equal_reference(dof, na):
             scale = np.abs(ref[0]).max() * np.abs(H).max() + np.abs(g).max()
         assert np.abs(x - y).max() / scale.max() <= tol, what
         assert np.all(np.abs(x - y) <= tol * scale), what
-    xi0, ok0 = kernels.python.reduced_solve(ref[2], ref[3])
-    xi1, ok1 = COMPILED.reduced_solve(ref[2], ref[3], threads=1)
+    tau_p, Z, Hr, gr, P = ref
+    tau0, y0, ok0 = kernels.python.distribution_free(tau_p, Z, Hr, gr, H, g, P)
+    tau1, y1, ok1 = COMPILED.distribution_free(tau_p, Z, Hr, gr, H, g, P, threads=1)
     assert ok0.all() and ok1.all()
-    step0, step1 = np.einsum("kar,kr->ka", ref[1], xi0), np.einsum("kar,kr->ka", ref[1], xi1)
-    assert np.abs(step0 - step1).max() <= tol * np.abs(step0).max() + 1e-300
+    for what, x, y in (("tau", tau0, tau1), ("y", y0, y1)):
+        assert np.abs(x - y).max() <= tol * np.abs(x).max(), what
+    # y solves the stationarity N^T y = -(H tau + g) (N has full row rank)
+    stat = np.einsum("kab,kb->ka", H, tau1) + g + np.einsum("kda,kd->ka", N, y1)
+    assert np.abs(stat).max() <= 1e-10 * (np.abs(H).max() * np.abs(tau1).max() + np.abs(g).max())
+    H0, g0 = kernels.python.gram(N, r)
+    H1, g1 = COMPILED.gram(N, r, threads=1)
+    assert np.abs(H0 - H1).max() <= 1e-14 * np.abs(H0).max()
+    assert np.abs(g0 - g1).max() <= 1e-14 * np.abs(g0).max()
     # threads change no bit
     for a, b in zip(got, COMPILED.distribution_reduce(N, r, H, g, threads=3)):
         assert np.array_equal(a, b)
 
 
 @pytest.mark.parametrize("impl", ["python", "compiled"])
-def test_reduced_solve_leaves_non_convex_samples_to_the_solver(impl):
+def test_non_convex_samples_are_left_to_the_solver(impl):
     if impl == "compiled" and COMPILED is None:
         pytest.skip("compiled kernels unavailable")
     mod = kernels.python if impl == "python" else COMPILED
     Hr = np.array([[[2.0, 0.0], [0.0, 1.0]], [[1.0, 0.0], [0.0, -1.0]],
                    [[1.0, 1.0], [1.0, 1.0]], [[4.0, 1.0], [1.0, 3.0]]])
     gr = np.array([[1.0, 2.0], [1.0, 1.0], [1.0, 0.0], [1.0, -1.0]])
-    xi, ok = mod.reduced_solve(Hr, gr)
+    n, na, dof = 4, 3, 1
+    Z = np.broadcast_to(np.array([[1.0, 0.0], [0.0, 1.0], [0.0, 0.0]]), (n, na, 2)).copy()
+    tau_p = np.tile([0.0, 0.0, 5.0], (n, 1))
+    H = np.broadcast_to(np.eye(na), (n, na, na)).copy()
+    P = np.tile([[0.0, 0.0, 1.0]], (n, 1, 1))
+    tau, y, ok = mod.distribution_free(tau_p, Z, Hr, gr, H, np.zeros((n, na)), P)
     assert ok.tolist() == [1, 0, 0, 1]
-    assert np.allclose(xi[0], [-0.5, -2.0]) and np.all(xi[1:3] == 0)
-    assert np.allclose(Hr[3] @ xi[3], -gr[3])
+    assert np.allclose(tau[0], [-0.5, -2.0, 5.0]) and np.all(tau[1:3] == tau_p[1:3])
+    assert np.allclose(Hr[3] @ tau[3, :2], -gr[3]) and np.allclose(y, -5.0)
 
 
 def test_closed_form_is_the_qp_solution(problem):

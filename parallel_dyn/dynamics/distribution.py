@@ -33,7 +33,17 @@ and ``N tau = r`` holds to rounding whatever the QP tolerance. A set without
 redundancy has an empty null space: its torques are ``tau_p``, checked against
 the limits.
 
-The samples' QPs are independent, so by default ProxSuite solves them as one
+A sample whose reduced objective is strictly convex and whose unconstrained
+minimiser ``xi = -Hr^-1 gr`` keeps within the limits (every sample, without
+limits) needs no solver: that minimiser is its QP's solution (no bound active), in
+closed form (Cholesky, :func:`parallel_dyn.kernels.distribution_free`, which also
+gives the equality multipliers). The samples' small linear algebra (the SVD of N,
+tau_p, Z, the reduced QP, the min-force Gram products) runs in the kernels
+(:mod:`parallel_dyn.kernels`), each sample alone, so a trajectory solved in
+chunks gives the same bits as in one piece.
+
+Only the other samples (an active limit) go to ProxSuite. Their QPs are
+independent, so by default ProxSuite solves them as one
 block-diagonal sparse QP (``method="stacked"``, one solver call for the whole
 trajectory, the same solutions); ``method="per-sample"`` solves them one by one
 with a warm-started dense QP, and is what locates the sample of an infeasible
@@ -102,7 +112,8 @@ class DistributionSolution:
     Attributes:
         tau: actuator torques [N*m], shape (n, n_act); y: equality multipliers,
         shape (n, dof); z: bound multipliers, shape (n, n_act) (zeros without limits);
-        iterations: solver iterations per sample, shape (n,).
+        iterations: solver iterations per sample, shape (n,) (0 for a sample solved in
+        closed form: no active limit).
     """
 
     tau: np.ndarray
@@ -197,9 +208,9 @@ def solve(problem: DistributionProblem, *, method: str = "stacked") -> Distribut
 
     A sample whose reduced QP is strictly convex and whose unconstrained minimiser
     ``xi = -Hr^-1 gr`` keeps within the limits (every sample, without limits) is
-    solved in closed form (:func:`parallel_dyn.kernels.reduced_solve`): that
-    minimiser is the QP's solution, with no bound active. ProxSuite solves the
-    others.
+    solved in closed form (the Cholesky factor of Hr): that
+    minimiser is the QP's solution, with no bound active
+    (:func:`parallel_dyn.kernels.distribution_free`). ProxSuite solves the others.
 
     Args:
         method: how ProxSuite solves the other samples: "stacked" (one
@@ -217,49 +228,46 @@ def solve(problem: DistributionProblem, *, method: str = "stacked") -> Distribut
     n, dof, na = p.A.shape
     r = na - dof
     boxed = p.lower is not None
-    tau = p.tau_p.copy()
     z = np.zeros((n, na))
     its = np.zeros(n, dtype=int)
     if method not in ("stacked", "per-sample"):
         raise DistributionError(f"unknown solve method '{method}'; valid: stacked, per-sample")
+    if p.P is None:
+        p.P = np.linalg.pinv(np.swapaxes(p.A, 1, 2))
+    # every sample in closed form first: tau, y, and whether its reduced QP is convex
+    tau, y, ok = kernels.distribution_free(p.tau_p, p.Z, p.Hr, p.gr, p.H, p.g, p.P)
     if r > 0:
-        xi, ok = kernels.reduced_solve(p.Hr, p.gr)
-        step = np.einsum("kar,kr->ka", p.Z, xi)
         free = ok.astype(bool)
-        if boxed:
-            lo = np.where(np.isfinite(p.lower), p.lower, -1e20) - p.tau_p
-            hi = np.where(np.isfinite(p.upper), p.upper, 1e20) - p.tau_p
-            # limits that the unconstrained solution keeps within change nothing
-            free &= np.all((step >= lo) & (step <= hi), axis=1)
+        if boxed:  # limits that the unconstrained solution keeps within change nothing
+            free &= np.all((tau >= p.lower) & (tau <= p.upper), axis=1)
         rest = np.nonzero(~free)[0]
         if rest.size:  # active limits (or a degenerate objective): ProxSuite
             sub = p if rest.size == n else _subproblem(p, rest)
-            lo_s = hi_s = None
+            lo = hi = None
             if boxed:
-                lo_s, hi_s = lo[rest], hi[rest]
+                lo = np.where(np.isfinite(p.lower), p.lower, -1e20) - sub.tau_p
+                hi = np.where(np.isfinite(p.upper), p.upper, 1e20) - sub.tau_p
             scale = np.maximum(np.abs(sub.Hr).max(axis=(1, 2)), 1e-300)
             Hs = sub.Hr / scale[:, None, None]
             gs = sub.gr / scale[:, None]
-            stacked = _solve_stacked(sub, Hs, gs, lo_s, hi_s) if method == "stacked" else None
+            stacked = _solve_stacked(sub, Hs, gs, lo, hi) if method == "stacked" else None
             z_s, its_s = np.zeros((rest.size, na)), np.zeros(rest.size, dtype=int)
             if stacked is not None:
                 xi_s, z_s, its_s = stacked
                 z_s = z_s * scale[:, None]
             else:
-                xi_s = _solve_per_sample(sub, Hs, gs, lo_s, hi_s, scale, z_s, its_s,
+                xi_s = _solve_per_sample(sub, Hs, gs, lo, hi, scale, z_s, its_s,
                                          origin=(p, rest))
-            step[rest] = np.einsum("kar,kr->ka", sub.Z, xi_s)
+            tau_s = sub.tau_p + np.einsum("kar,kr->ka", sub.Z, xi_s)
+            grad = np.einsum("kab,kb->ka", sub.H, tau_s) + sub.g
+            # equality multipliers from stationarity: N^T y = -(H tau + g)
+            tau[rest], y[rest] = tau_s, -np.einsum("kda,ka->kd", sub.P, grad)
             z[rest], its[rest] = z_s, its_s
-        tau += step
     if boxed:
         viol = np.maximum(tau - p.upper, 0) + np.maximum(p.lower - tau, 0)
         ks = np.nonzero(viol.max(axis=1) > 1e-9 * np.maximum(1.0, np.abs(tau).max(axis=1)))[0]
         if ks.size:
             _raise_infeasible(p, int(ks[0]))
-    # equality multipliers from stationarity: N^T y = -(H tau + g)
-    grad = np.einsum("kab,kb->ka", p.H, tau) + p.g
-    P = p.P if p.P is not None else np.linalg.pinv(np.swapaxes(p.A, 1, 2))
-    y = -np.einsum("kda,ka->kd", P, grad)
     return DistributionSolution(tau, y, z, its)
 
 

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import kernels
 from ..errors import DistributionError
 from .inverse import ClosedLoopDynamics
 
@@ -88,8 +89,7 @@ def min_force(dyn: ClosedLoopDynamics, passive_joints=()):
     if not passive_joints:
         raise DistributionError("'min-force' needs at least one passive joint")
     F0, D = passive_force_map(dyn, passive_joints)
-    H = np.einsum("kia,kib->kab", D, D)
-    g = np.einsum("kia,ki->ka", D, F0)
+    H, g = kernels.gram(D, F0)  # D^T D, D^T F0
     return H, g, {"passive_joints": list(passive_joints)}
 
 

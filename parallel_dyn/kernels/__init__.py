@@ -15,7 +15,7 @@ was not built). ``PARALLEL_DYN_THREADS`` sets the default number of threads.
 
 Functions (see :mod:`parallel_dyn.kernels.python` for their arguments and shapes):
 ``frame_placements``, ``frame_bias``, ``rnea``, ``projection``, ``joint_wrench_maps``, ``track_positions``, ``lu_solve``,
-``distribution_reduce``, ``reduced_solve``.
+``distribution_reduce``, ``distribution_free``, ``gram``.
 """
 from __future__ import annotations
 
@@ -27,7 +27,8 @@ from types import ModuleType
 from . import python
 
 from .settings import (CHOICES, KERNELS_ENV, THREADS_ENV, KernelsUnavailableError,
-                       KernelsWarning, default_threads, single_thread)
+                       KernelsWarning, default_threads, retain_freed_memory,
+                       single_thread)
 
 
 def _build_status() -> str | None:
@@ -73,7 +74,7 @@ class _Refused:
 
     frame_placements = frame_bias = rnea = projection = joint_wrench_maps = \
         track_positions = lu_solve = _raise
-    distribution_reduce = reduced_solve = _raise
+    distribution_reduce = distribution_free = gram = _raise
 
 
 def _select() -> tuple[object, str]:
@@ -114,7 +115,7 @@ def use(name: str) -> str:
     """
     global impl, BACKEND, frame_placements, frame_bias, rnea, projection, track_positions
     global joint_wrench_maps, lu_solve
-    global distribution_reduce, reduced_solve
+    global distribution_reduce, distribution_free, gram
     if name not in CHOICES:
         raise KernelsUnavailableError(f"unknown kernel implementation {name!r}; valid: "
                                       f"{', '.join(CHOICES)}")
@@ -128,7 +129,8 @@ def use(name: str) -> str:
     frame_placements, frame_bias, rnea = new.frame_placements, new.frame_bias, new.rnea
     projection, track_positions = new.projection, new.track_positions
     joint_wrench_maps, lu_solve = new.joint_wrench_maps, new.lu_solve
-    distribution_reduce, reduced_solve = new.distribution_reduce, new.reduced_solve
+    distribution_reduce, distribution_free = new.distribution_reduce, new.distribution_free
+    gram = new.gram
     return old
 
 
@@ -143,9 +145,10 @@ track_positions = impl.track_positions
 joint_wrench_maps = impl.joint_wrench_maps
 lu_solve = impl.lu_solve
 distribution_reduce = impl.distribution_reduce
-reduced_solve = impl.reduced_solve
+distribution_free = impl.distribution_free
+gram = impl.gram
 
 __all__ = ["BACKEND", "CHOICES", "KernelsUnavailableError", "KernelsWarning", "compiled_or_none",
-           "default_threads", "distribution_reduce", "frame_bias", "frame_placements", "impl", "joint_wrench_maps", "lu_solve",
-           "projection", "python", "reason", "reduced_solve", "rnea", "single_thread",
-           "track_positions", "use"]
+           "default_threads", "distribution_free", "distribution_reduce", "frame_bias",
+           "frame_placements", "gram", "impl", "joint_wrench_maps", "lu_solve", "projection",
+           "python", "reason", "retain_freed_memory", "rnea", "single_thread", "track_positions", "use"]

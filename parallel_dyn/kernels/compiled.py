@@ -207,10 +207,22 @@ def distribution_reduce(N: np.ndarray, r: np.ndarray, H: np.ndarray, g: np.ndarr
     return tau_p, Z, Hr, gr, P
 
 
-def reduced_solve(Hr: np.ndarray, gr: np.ndarray, *, threads: int | None = None):
-    """See :func:`parallel_dyn.kernels.python.reduced_solve` (Eigen's Cholesky)."""
-    from ._core import reduced_solve as _solve
-    Hr, gr = _c(Hr), _c(gr)
-    xi, ok = np.empty(gr.shape), np.empty(len(gr), dtype=np.uint8)
-    _solve(Hr, gr, xi, ok, _threads(threads))
-    return xi, ok
+def distribution_free(tau_p: np.ndarray, Z: np.ndarray, Hr: np.ndarray, gr: np.ndarray,
+                      H: np.ndarray, g: np.ndarray, P: np.ndarray, *, threads: int | None = None):
+    """See :func:`parallel_dyn.kernels.python.distribution_free` (Eigen's Cholesky)."""
+    from ._core import distribution_free as _free
+    tau_p, Z, Hr, gr, H, g, P = (_c(x) for x in (tau_p, Z, Hr, gr, H, g, P))
+    n, dof = P.shape[:2]
+    tau, y, ok = np.empty(tau_p.shape), np.empty((n, dof)), np.empty(n, dtype=np.uint8)
+    _free(tau_p, Z, Hr, gr, H, g, P, tau, y, ok, _threads(threads))
+    return tau, y, ok
+
+
+def gram(D: np.ndarray, F0: np.ndarray, *, threads: int | None = None):
+    """See :func:`parallel_dyn.kernels.python.gram`."""
+    from ._core import gram as _gram
+    D, F0 = _c(D), _c(F0)
+    n, _, na = D.shape
+    H, g = np.empty((n, na, na)), np.empty((n, na))
+    _gram(D, F0, H, g, _threads(threads))
+    return H, g

@@ -213,32 +213,43 @@ def distribution_reduce(N: np.ndarray, r: np.ndarray, H: np.ndarray, g: np.ndarr
     return tau_p, Z, Hr, gr, P
 
 
-def reduced_solve(Hr: np.ndarray, gr: np.ndarray, *, threads: int | None = None):
-    """Unconstrained minimisers xi = -Hr^-1 gr of the reduced QPs.
+def distribution_free(tau_p: np.ndarray, Z: np.ndarray, Hr: np.ndarray, gr: np.ndarray,
+                      H: np.ndarray, g: np.ndarray, P: np.ndarray, *, threads: int | None = None):
+    """The closed-form distribution of the samples whose reduced QP needs no solver.
 
     Args:
-        Hr: shape (n, nr, nr); gr: shape (n, nr).
+        tau_p, Z, Hr, gr, P: as returned by :func:`distribution_reduce`;
+        H, g: the objective, shapes (n, na, na), (n, na).
     Returns:
-        (xi (n, nr), ok (n,) uint8): ok is 1 where Hr is positive definite with its
-        smallest Cholesky pivot squared above 1e-12 max|Hr| (xi solved), else 0 (xi
-        zero: that sample is left to the QP solver).
+        (tau (n, na), y (n, dof), ok (n,) uint8): where ok is 1 (Hr positive definite
+        with its smallest Cholesky pivot squared above 1e-12 max|Hr|), tau = tau_p + Z xi
+        with xi = -Hr^-1 gr, the unconstrained minimiser; where ok is 0, tau = tau_p (the
+        sample is left to the QP solver); y = -P (H tau + g), the equality multipliers.
     """
-    n, nr = gr.shape
+    n, na, nr = Z.shape
     ok = np.ones(n, dtype=np.uint8)
-    L = np.zeros_like(Hr)
-    try:
-        L = np.linalg.cholesky(Hr)
-    except np.linalg.LinAlgError:  # some sample is not positive definite: one by one
-        for k in range(n):
-            try:
-                L[k] = np.linalg.cholesky(Hr[k])
-            except np.linalg.LinAlgError:
-                ok[k] = 0
+    tau = tau_p.copy()
     if nr:
+        L = np.zeros_like(Hr)
+        try:
+            L = np.linalg.cholesky(Hr)
+        except np.linalg.LinAlgError:  # some sample is not positive definite: one by one
+            for k in range(n):
+                try:
+                    L[k] = np.linalg.cholesky(Hr[k])
+                except np.linalg.LinAlgError:
+                    ok[k] = 0
         d2 = np.diagonal(L, axis1=1, axis2=2) ** 2
         ok &= (d2.min(axis=1) > 1e-12 * np.abs(Hr).max(axis=(1, 2))).astype(np.uint8)
-    xi = np.zeros((n, nr))
-    good = ok.astype(bool)
-    if nr and good.any():
-        xi[good] = -np.linalg.solve(Hr[good], gr[good][..., None])[..., 0]
-    return xi, ok
+        good = ok.astype(bool)
+        if good.any():
+            xi = -np.linalg.solve(Hr[good], gr[good][..., None])[..., 0]
+            tau[good] += np.einsum("kar,kr->ka", Z[good], xi)
+    y = -np.einsum("kda,ka->kd", P, np.einsum("kab,kb->ka", H, tau) + g)
+    return tau, y, ok
+
+
+def gram(D: np.ndarray, F0: np.ndarray, *, threads: int | None = None):
+    """H = D^T D (n, na, na) and g = D^T F0 (n, na) of every sample (the min-force
+    objective), D (n, m, na), F0 (n, m)."""
+    return np.einsum("kia,kib->kab", D, D), np.einsum("kia,ki->ka", D, F0)

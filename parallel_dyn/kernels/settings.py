@@ -53,3 +53,30 @@ def default_threads() -> int:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # not on Linux
         return max(1, os.cpu_count() or 1)
+
+
+#: Bytes glibc's malloc keeps at the top of its heap by :func:`retain_freed_memory`.
+TOP_PAD_BYTES = 64 << 20
+
+
+def retain_freed_memory(pad_bytes: int = TOP_PAD_BYTES) -> bool:
+    """Ask glibc's malloc to keep ``pad_bytes`` of freed memory instead of handing it
+    back to the system at once (``mallopt(M_TOP_PAD)``); True when it was applied.
+
+    A batch allocates its arrays anew at each call (several MB for 1000 samples);
+    with glibc's default, freed blocks at the top of the heap go back to the system
+    and the next call page-faults them in again, about 1 us per sample on the 3-RRR
+    pipeline (one fresh 4 kB page per sample). Process-wide, so the library never
+    calls it itself: applications do (the ``inverse-dynamics`` command does). Memory
+    held stays bounded by ``pad_bytes`` beyond what is in use. No effect (False)
+    off glibc.
+    """
+    import ctypes
+    import ctypes.util
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        mallopt = libc.mallopt
+    except (OSError, AttributeError):
+        return False
+    M_TOP_PAD = -2
+    return bool(mallopt(ctypes.c_int(M_TOP_PAD), ctypes.c_int(int(pad_bytes))))
