@@ -14,8 +14,14 @@ Figures (microseconds per sample, best of --repeat, 3-RRR on the reference spira
 - scaling: the compiled pipeline's per-sample cost at --large samples over that at
   --samples (target: at most 1.3x);
 - threads: the compiled kernels and the pipeline on --large samples, one thread
-  against two (target for the kernels' batches: at least 1.7x), the kernels also into
-  outputs allocated beforehand (the computation without fresh-memory page faults).
+  against two, the kernels also into outputs allocated beforehand (the computation
+  without fresh-memory page faults); and the chunked run of the CLI
+  (``dynamics.chunked.inverse_dynamics_chunked``: chunks of 4096 samples after the
+  positions, the singular-path measures included) on one thread and on a pool of
+  two (issue 10's target: two threads at least 1.7x faster than one on 1e5 samples);
+- last (it changes the process's allocator for good): the pipeline once more after
+  ``kernels.retain_freed_memory()`` (glibc keeps freed memory instead of
+  page-faulting it in again at the next call).
 Single-thread figures also in CPU time (less sensitive to other processes than wall
 time; two threads can only be judged in wall time). The load average is printed: on a 2-core machine shared with other work, figures
 (two threads above all) are only meaningful when it is below about 1.
@@ -34,6 +40,7 @@ import numpy as np
 import pinocchio as pin
 
 from parallel_dyn import kernels
+from parallel_dyn.dynamics.chunked import inverse_dynamics_chunked
 from parallel_dyn.dynamics.distribution import build_problem, solve
 from parallel_dyn.dynamics.inverse import closed_loop_dynamics
 from parallel_dyn.importers import load_robot
@@ -170,6 +177,32 @@ def main() -> None:
     us[f"the three kernels into allocated outputs, 1 thread, {N} samples"] = t_c1 / N * 1e6
     us[f"the three kernels into allocated outputs, 2 threads, {N} samples"] = t_c2 / N * 1e6
 
+    old = kernels.use("compiled")
+    try:
+        t_ch1, _ = best_of(lambda: inverse_dynamics_chunked(robot, big, "min-force", threads=1),
+                           max(1, rep // 2))
+        cpu_us[f"chunked run (CLI path), 1 thread, {N} samples"] = CPU["last"] / N * 1e6
+        t_ch2, _ = best_of(lambda: inverse_dynamics_chunked(robot, big, "min-force", threads=2),
+                           max(1, rep // 2))
+        res1 = inverse_dynamics_chunked(robot, big, "min-force", threads=1)
+        res2 = inverse_dynamics_chunked(robot, big, "min-force", threads=2)
+        if not np.array_equal(res1.tau, res2.tau):
+            raise SystemExit("the chunked run's torques differ between one and two threads")
+    finally:
+        kernels.use(old)
+    us[f"chunked run (CLI path), 1 thread, {N} samples"] = t_ch1 / N * 1e6
+    us[f"chunked run (CLI path), 2 threads, {N} samples"] = t_ch2 / N * 1e6
+
+    # last: glibc keeps freed memory from here on (cannot be undone in this process)
+    kernels.retain_freed_memory()
+    old = kernels.use("compiled")
+    try:
+        t_ret, _ = with_threads(1, lambda: best_of(lambda: pipeline(robot, traj), rep))
+    finally:
+        kernels.use(old)
+    us["pipeline, compiled, 1 thread, freed memory retained"] = t_ret / n * 1e6
+    cpu_us["pipeline, compiled, 1 thread, freed memory retained"] = CPU["last"] / n * 1e6
+
     one_cpu = cpu_us["pipeline, compiled, 1 thread"]
     ratios = {
         "pipeline 1 thread / pin.rnea (target <= 6)": one / rnea_us,
@@ -178,27 +211,45 @@ def main() -> None:
         "pipeline Python kernels / compiled 1 thread": us["pipeline, Python kernels"] / one,
         f"pipeline per sample, {N} / {n} samples, 1 thread (target <= 1.3)": (t_big1 / N * 1e6) / one,
         f"pipeline per sample, {N} / {n} samples, in CPU time": (cpu_big1 / N * 1e6) / one_cpu,
-        f"kernels 1 thread / 2 threads on {N} samples (target >= 1.7)": t_k1 / t_k2,
+        f"kernels 1 thread / 2 threads on {N} samples": t_k1 / t_k2,
         f"kernels into allocated outputs, 1 / 2 threads on {N} samples": t_c1 / t_c2,
         f"pipeline 1 thread / 2 threads on {N} samples": t_big1 / t_big2,
+        f"chunked run 1 thread / 2 threads on {N} samples (target >= 1.7)": t_ch1 / t_ch2,
+        "pipeline, freed memory retained / pin.rnea (target <= 6)": (t_ret / n * 1e6) / rnea_us,
     }
     print(f"3-RRR, reference spiral, {n} samples (and {N}), best of {rep}; pin {pin.__version__}, "
           f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
           f"Python {platform.python_version()}")
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"load average (1 min) at the end: {load:.1f} on {os.cpu_count()} cores")
-    print(f"{'figure':<66} {'us/sample':>10} {'CPU us':>10}")
+    print("\n| figure | us/sample (wall) | CPU us/sample |\n|---|---|---|")
     for k, v in us.items():
-        c = f"{cpu_us[k]:>10.2f}" if k in cpu_us else ""
-        print(f"{k:<66} {v:>10.2f} {c}")
+        c = f"{cpu_us[k]:.2f}" if k in cpu_us else ""
+        print(f"| {k} | {v:.2f} | {c} |")
+    print("\n| ratio | value |\n|---|---|")
     for k, v in ratios.items():
-        print(f"{k:<66} {v:>10.2f}")
+        print(f"| {k} | {v:.2f} |")
     print(f"torques of the three pipelines agree to {agree:.1e} (relative)")
+    ret = us["pipeline, compiled, 1 thread, freed memory retained"]
+    targets = [
+        ("pipeline at most 8 us/sample on one thread", one <= 8.0, f"{one:.2f} us"),
+        ("  the same, freed memory retained", ret <= 8.0, f"{ret:.2f} us"),
+        ("pipeline at most 6x one pin.rnea call", one / rnea_us <= 6.0, f"{one / rnea_us:.2f}x"),
+        ("  the same, freed memory retained", ret / rnea_us <= 6.0, f"{ret / rnea_us:.2f}x"),
+        (f"per-sample cost at {N} within 1.3x of {n}", (t_big1 / N * 1e6) / one <= 1.3,
+         f"{(t_big1 / N * 1e6) / one:.2f}x"),
+        (f"two threads at least 1.7x one on {N} samples (chunked run)", t_ch1 / t_ch2 >= 1.7,
+         f"{t_ch1 / t_ch2:.2f}x"),
+    ]
+    print("\ntargets (issue 10):")
+    for what, ok, fig in targets:
+        print(f"- {what}: {'met' if ok else 'NOT met'} ({fig})")
     if args.json:
         with open(args.json, "w") as fh:
             json.dump({"samples": n, "large": N, "us_per_sample": us,
                        "cpu_us_per_sample": cpu_us, "ratios": ratios,
-                       "agreement": agree, "load_average": load}, fh, indent=2)
+                       "agreement": agree, "load_average": load,
+                       "targets": {w: bool(ok) for w, ok, _ in targets}}, fh, indent=2)
 
 
 if __name__ == "__main__":
