@@ -49,10 +49,22 @@ def default_threads() -> int:
         except ValueError:
             raise KernelsUnavailableError(
                 f"${THREADS_ENV}={env!r} is not a number of threads (a positive integer)") from None
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # not on Linux
-        return max(1, os.cpu_count() or 1)
+    return _cores()
+
+
+_CORES: dict[int, int] = {}
+
+
+def _cores() -> int:
+    """The cores this process may run on (asked once per process: a system call at
+    every kernel call cost about 0.3 us per sample on 1000-sample batches)."""
+    pid = os.getpid()
+    if pid not in _CORES:
+        try:
+            _CORES[pid] = max(1, len(os.sched_getaffinity(0)))
+        except AttributeError:  # not on Linux
+            _CORES[pid] = max(1, os.cpu_count() or 1)
+    return _CORES[pid]
 
 
 #: Bytes glibc's malloc keeps at the top of its heap by :func:`retain_freed_memory`.
