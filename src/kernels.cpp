@@ -8,7 +8,6 @@
 #include <stdexcept>
 #include <thread>
 
-#include <Eigen/Cholesky>
 #include <Eigen/LU>
 #include <Eigen/SVD>
 
@@ -414,8 +413,7 @@ void projection(std::int64_t n, int m, int d, int nv, const double* A, const dou
     rhs.bottomRows(d).setIdentity();
     Eigen::MatrixXd Ak(rows, nv), Gk(nv, d), Nk(d, na), Kiv(m, na), KKt(m, m), Lk(m, na);
     Eigen::VectorXd bk(nv), Kb(m), lk(m), inv;
-    Eigen::PartialPivLU<Eigen::MatrixXd> luA(rows == nv ? rows : 0);
-    Eigen::LLT<Eigen::MatrixXd> luK(m);  // K K^T is symmetric positive definite
+    Eigen::PartialPivLU<Eigen::MatrixXd> luA(rows == nv ? rows : 0), luK(m);
     Eigen::JacobiSVD<Eigen::MatrixXd> svdA, svdN;
     Eigen::JacobiSVD<Eigen::MatrixXd, Eigen::NoQRPreconditioner> svdNsq;
     for (std::int64_t k = s; k < e; ++k) {

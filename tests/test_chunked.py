@@ -241,3 +241,13 @@ def test_cli_writes_the_same_bytes_in_chunks_of_seven_on_two_threads(tmp_path):
     r3 = subprocess.run(base + [str(tmp_path / "bad"), "--chunk-size", "0"], capture_output=True,
                         text=True, timeout=120, env=env)
     assert r3.returncode == 2 and "chunk" in r3.stderr and "Traceback" not in r3.stderr
+
+
+def test_a_tracked_motion_in_chunks(rrr):
+    """A joint-space trajectory (a KinematicTrajectory, what the joint builders give)."""
+    from parallel_dyn.studies.checks import actuated_motion
+    motion = actuated_motion(rrr, amplitude=0.03, samples=40)
+    whole = outputs(inverse_dynamics(rrr, motion, "min-norm"))
+    res = inverse_dynamics_chunked(rrr, motion, "min-norm", chunk_size=9, threads=2)
+    for key, ref in whole.items():
+        assert np.array_equal(ref, outputs(res)[key]), key

@@ -161,13 +161,28 @@ def _path_measures(robot: ParallelRobot, motion: KinematicTrajectory, actuated):
     return path_measures(robot, motion, actuated)
 
 
+def _slice_motion(motion: KinematicTrajectory, s: int, e: int) -> KinematicTrajectory:
+    """Samples [s, e) of a tracked motion (its frames and A too, when it has them)."""
+    from ..model.frames import FrameBatch
+    fb = motion.frames
+    if fb is not None:
+        fb = FrameBatch(fb.ids, *(None if getattr(fb, k) is None else getattr(fb, k)[s:e]
+                                  for k in ("p", "R", "J", "acc", "w", "v")))
+    return KinematicTrajectory(*(None if x is None else x[s:e] for x in (
+        motion.t, motion.x, motion.x_dot, motion.x_ddot, motion.q, motion.v, motion.a,
+        motion.det_A, motion.A)), fb)
+
+
 def _run_chunk(robot, trajectory, q, checked, start, stop, objective, plan) -> _Chunk:
     """Motion, measures, dynamics and distribution of samples [start, stop)."""
     out = _Chunk()
     try:
         with kernels.single_thread():
-            motion = track_motion(robot, trajectory, q, checked=checked, start=start, stop=stop,
-                                  check_crossings=False)
+            if isinstance(trajectory, KinematicTrajectory):  # already tracked
+                motion = _slice_motion(trajectory, start, stop)
+            else:
+                motion = track_motion(robot, trajectory, q, checked=checked, start=start,
+                                      stop=stop, check_crossings=False)
             out.v, out.a, out.det_A = motion.v, motion.a, motion.det_A
             out.measures = _path_measures(robot, motion, plan.joints)
             dyn = closed_loop_dynamics(robot, motion, plan.joints, wrench_joints=plan.wrench_joints)
@@ -200,7 +215,8 @@ def inverse_dynamics_chunked(robot: ParallelRobot, trajectory, objective: str = 
                              threads: int = 1) -> ChunkedInverseDynamics:
     """:func:`~.pipeline.inverse_dynamics` chunk by chunk (see the module docstring).
 
-    Args: as :func:`~.pipeline.inverse_dynamics` (a task trajectory), and
+    Args: as :func:`~.pipeline.inverse_dynamics` (a task trajectory, or a tracked
+        motion: a joint-space trajectory), and
         chunk_size: samples per chunk (default: ``$PARALLEL_DYN_CHUNK`` or 4096);
         threads: chunks computed at a time (a thread pool; 1: in this thread).
     Returns:
@@ -213,13 +229,14 @@ def inverse_dynamics_chunked(robot: ParallelRobot, trajectory, objective: str = 
     size = globals()["chunk_size"](chunk_size)
     if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:
         raise InvalidArgumentError(f"threads must be a positive integer, got {threads!r}")
-    if isinstance(trajectory, KinematicTrajectory):
-        raise InvalidArgumentError("inverse_dynamics_chunked takes a task trajectory; for a "
-                                   "tracked motion use inverse_dynamics")
     kwargs = dict(actuation=actuation, passive_joints=passive_joints, limits=limits,
                   wrench_joints=wrench_joints)
     plan = prepare(robot, trajectory, objective, progress=progress, **kwargs)
-    q, checked = track_positions(robot, trajectory, working_mode=working_mode)
+    tracked = isinstance(trajectory, KinematicTrajectory)
+    if tracked:
+        q, checked = trajectory.q, True
+    else:
+        q, checked = track_positions(robot, trajectory, working_mode=working_mode)
     n = len(q)
     bounds = [(s, min(n, s + size)) for s in range(0, n, size)]
 
@@ -242,14 +259,16 @@ def inverse_dynamics_chunked(robot: ParallelRobot, trajectory, objective: str = 
             inverse_dynamics(robot, trajectory, objective, working_mode=working_mode,
                              singular=singular, **kwargs)
 
-    kin_failed = [c for c in chunks if c.det_A is None]
+    kin_failed = [c for c in chunks if c.v is None]
     if kin_failed:
         unchunked()
         raise kin_failed[0].error
     t = np.asarray(trajectory.t, float)
-    det_A = np.concatenate([c.det_A for c in chunks])
+    det_A = None if any(c.det_A is None for c in chunks) else \
+        np.concatenate([c.det_A for c in chunks])
     try:
-        check_type_one_crossings(t, det_A)
+        if not tracked:  # (inverse_dynamics does not check a given motion either)
+            check_type_one_crossings(t, det_A)
     except ParallelDynError:
         unchunked()
         raise
@@ -268,9 +287,12 @@ def inverse_dynamics_chunked(robot: ParallelRobot, trajectory, objective: str = 
             parts.append(_path_measures(robot, _Slice(t[s:e], A), actuated))
         return PathMeasures(*(cat([getattr(p, f) for p in parts])
                               for f in ("type_I", "det_I", "type_II", "det_II")))
-    motion = KinematicTrajectory(t, np.asarray(trajectory.x, float), trajectory.x_dot,
-                                 trajectory.x_ddot, q, cat([c.v for c in chunks]),
-                                 cat([c.a for c in chunks]), det_A)
+    if tracked:
+        motion = trajectory
+    else:
+        motion = KinematicTrajectory(t, np.asarray(trajectory.x, float), trajectory.x_dot,
+                                     trajectory.x_ddot, q, cat([c.v for c in chunks]),
+                                     cat([c.a for c in chunks]), det_A)
     flagged = check_path(robot, motion, plan.set_name, on_singular=singular,
                          measures_of=measures_of)
     dyn_failed = [c for c in chunks if c.error is not None]
