@@ -1,7 +1,8 @@
 """Peak memory of the CLI's inverse dynamics against the trajectory's length (issue 10).
 
 Usage: python benchmarks/bench_memory.py [--samples 10000,100000] [--chunk-size N]
-                                         [--threads N] [--plots] [--json FILE]
+                                         [--threads N] [--plots] [--checkout DIR]
+                                         [--json FILE]
 
 Writes the 3-RRR reference spiral with each number of samples to a CSV, runs
 ``parallel-dyn inverse-dynamics 3rrr --trajectory FILE --distribution min-force``
@@ -53,6 +54,9 @@ def main(argv=None) -> int:
     ap.add_argument("--chunk-size", type=int, help="passed to the CLI (default: its own)")
     ap.add_argument("--threads", type=int, default=1, help="passed to the CLI (default 1)")
     ap.add_argument("--plots", action="store_true", help="let the CLI draw its PNG plots")
+    ap.add_argument("--checkout", default=str(ROOT),
+                    help="the parallel_dyn checkout whose CLI is measured (default: this one; "
+                         "another one, e.g. an older commit, to compare)")
     ap.add_argument("--json", help="also write the figures to this JSON file")
     args = ap.parse_args(argv)
     sizes = sorted(int(float(s)) for s in args.samples.split(","))
@@ -60,7 +64,7 @@ def main(argv=None) -> int:
     from parallel_dyn.report.tables import write_csv
     from parallel_dyn.trajectories.base import reference_spiral
     env = dict(os.environ)
-    env["PYTHONPATH"] = str(ROOT) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    env["PYTHONPATH"] = args.checkout + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for n in sizes:
@@ -71,6 +75,8 @@ def main(argv=None) -> int:
                    str(Path(tmp) / f"out{n}"), "--threads", str(args.threads)]
             if args.chunk_size:
                 cmd += ["--chunk-size", str(args.chunk_size)]
+            if args.checkout != str(ROOT):  # an older CLI may not know the options
+                cmd = [c for c in cmd if c not in ("--threads", str(args.threads))]
             if not args.plots:
                 cmd.append("--no-plots")
             peak, wall, _ = child_peak(cmd, env)
@@ -92,11 +98,12 @@ def main(argv=None) -> int:
     for g in growth:
         print(f"| {g['from']} -> {g['to']} | {g['kB_per_sample']:.3f} |")
     verdicts = []
-    pair = [g for g in growth if g["from"] == 10000 and g["to"] == 100000]
-    if pair:
-        ok = pair[0]["kB_per_sample"] <= 2.0
+    by = {r["samples"]: r for r in rows}
+    if 10000 in by and 100000 in by:
+        per = (by[100000]["peak_MB"] - by[10000]["peak_MB"]) * 1024.0 / 9e4
         verdicts.append(f"at most 2 kB/sample between 1e4 and 1e5 samples: "
-                        f"{'met' if ok else 'NOT met'} ({pair[0]['kB_per_sample']:.2f})")
+                        f"{'met' if per <= 2.0 else 'NOT met'} ({per:.2f} kB/sample; peak "
+                        f"{by[100000]['peak_MB']:.0f} MB at 1e5)")
     if len(growth) >= 2:
         vals = [max(g["kB_per_sample"], 1e-6) for g in growth]
         linear = max(vals) <= 2 * min(vals)
