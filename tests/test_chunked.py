@@ -16,7 +16,6 @@ import filecmp
 import os
 import subprocess
 import sys
-import warnings
 
 import numpy as np
 import proxsuite
@@ -31,7 +30,7 @@ from parallel_dyn.errors import (InfeasibleLimitsError, InvalidArgumentError, Si
 from parallel_dyn.report.tables import write_csv
 from parallel_dyn.trajectories.base import reference_spiral
 
-from test_singular_paths import across, xs  # noqa: F401  (the fixture)
+from test_singular_paths import across, xs  # noqa: F401  (xs: a fixture)
 
 COMPILED = kernels.compiled_or_none()
 needs_compiled = pytest.mark.skipif(COMPILED is None and not os.environ.get(
@@ -103,7 +102,7 @@ def test_non_convex_samples_are_left_to_the_solver(impl):
     Hr = np.array([[[2.0, 0.0], [0.0, 1.0]], [[1.0, 0.0], [0.0, -1.0]],
                    [[1.0, 1.0], [1.0, 1.0]], [[4.0, 1.0], [1.0, 3.0]]])
     gr = np.array([[1.0, 2.0], [1.0, 1.0], [1.0, 0.0], [1.0, -1.0]])
-    n, na, dof = 4, 3, 1
+    n, na = 4, 3  # dof = 1: N's null space is the first two axes
     Z = np.broadcast_to(np.array([[1.0, 0.0], [0.0, 1.0], [0.0, 0.0]]), (n, na, 2)).copy()
     tau_p = np.tile([0.0, 0.0, 5.0], (n, 1))
     H = np.broadcast_to(np.eye(na), (n, na, na)).copy()
@@ -132,7 +131,7 @@ def test_closed_form_is_the_qp_solution(problem):
 
 
 def test_only_samples_at_a_limit_go_to_proxsuite(rrr, problem):
-    p, free = problem, solve(problem)
+    free = solve(problem)
     cap = 0.8 * np.abs(free.tau[:, 0]).max()
     q = build_problem(inverse_dynamics(rrr, reference_spiral(300), "min-force").dynamics,
                       "min-force", passive_joints=rrr.passive_joints, limits={"A1": (-cap, cap)})

@@ -241,16 +241,20 @@ def inverse_dynamics_chunked(robot: ParallelRobot, trajectory, objective: str = 
     bounds = [(s, min(n, s + size)) for s in range(0, n, size)]
 
     def work(b):
-        res = _run_chunk(robot, trajectory, q, checked, b[0], b[1], objective, plan)
-        if progress is not None:
-            progress(b[1] - 1)
-        return res
+        return _run_chunk(robot, trajectory, q, checked, b[0], b[1], objective, plan)
+    chunks = []
+
+    def gather(results):  # in this thread, in order: progress is called from here only
+        for b, res in zip(bounds, results):
+            chunks.append(res)
+            if progress is not None:
+                progress(b[1] - 1)
     if threads == 1 or len(bounds) == 1:
-        chunks = [work(b) for b in bounds]
+        gather(map(work, bounds))
     else:
         from concurrent.futures import ThreadPoolExecutor
         with ThreadPoolExecutor(max_workers=int(threads)) as pool:
-            chunks = list(pool.map(work, bounds))
+            gather(pool.map(work, bounds))
 
     def unchunked():
         """The same run in one piece: raises the error the chunks met, as it words it."""
