@@ -18,6 +18,7 @@
 
 #include "kernels.hpp"
 #include "distribution.hpp"
+#include "lu.hpp"
 
 namespace nb = nanobind;
 using namespace nb::literals;
@@ -191,6 +192,40 @@ NB_MODULE(_core, m) {
         },
         "D"_a, "F0"_a, "H"_a.noconvert(), "g"_a.noconvert(), "threads"_a = 1,
         "H = D^T D and g = D^T F0 per sample (see distribution.hpp).");
+  m.def("lu_factor",
+        [](In A, Out LU, nb::ndarray<int, nb::c_contig, nb::device::cpu> perm,
+           std::optional<Out> det, int threads) {
+          if (A.ndim() != 3) throw std::invalid_argument("A must have shape (n, r, r)");
+          const std::int64_t n = A.shape(0), r = A.shape(1);
+          check_shape("A", A, {n, r, r});
+          check_shape("LU", LU, {n, r * r});
+          check_shape("perm", perm, {n, r});
+          if (det) check_shape("det", *det, {n});
+          const double* a = A.data();
+          double *lu = LU.data(), *dd = opt(det);
+          int* pp = perm.data();
+          nb::gil_scoped_release release;
+          return pd::lu_factor(n, static_cast<int>(r), a, lu, pp, dd, threads);
+        },
+        "A"_a, "LU"_a.noconvert(), "perm"_a.noconvert(), "det"_a.noconvert().none(),
+        "threads"_a = 1, "LU factors of square matrices; False when one is exactly singular.");
+  m.def("lu_solve_factored",
+        [](In LU, nb::ndarray<const int, nb::c_contig, nb::device::cpu> perm, In rhs, Out x,
+           int threads) {
+          if (rhs.ndim() != 3) throw std::invalid_argument("rhs must have shape (n, r, p)");
+          const std::int64_t n = rhs.shape(0), r = rhs.shape(1), p = rhs.shape(2);
+          check_shape("LU", LU, {n, r * r});
+          check_shape("perm", perm, {n, r});
+          check_shape("x", x, {n, r, p});
+          const double *lu = LU.data(), *b = rhs.data();
+          const int* pp = perm.data();
+          double* xx = x.data();
+          nb::gil_scoped_release release;
+          pd::lu_solve_factored(n, static_cast<int>(r), static_cast<int>(p), lu, pp, b, xx,
+                                threads);
+        },
+        "LU"_a, "perm"_a, "rhs"_a, "x"_a.noconvert(), "threads"_a = 1,
+        "Solves with the factors of lu_factor.");
   // ---- end distribution kernels ----
 
   nb::class_<pd::CoreModel>(m, "CoreModel",

@@ -250,3 +250,23 @@ def test_a_tracked_motion_in_chunks(rrr):
     res = inverse_dynamics_chunked(rrr, motion, "min-norm", chunk_size=9, threads=2)
     for key, ref in whole.items():
         assert np.array_equal(ref, outputs(res)[key]), key
+
+
+@needs_compiled
+def test_lu_factor_solves_as_lu_solve(rrr, spiral):
+    """One factorisation for two solves (track_motion): the same bits as lu_solve."""
+    from parallel_dyn.kinematics.solvers import track
+    A = track(rrr, spiral).A
+    rng = np.random.default_rng(1)
+    b1, b3 = rng.normal(size=A.shape[:2]), rng.normal(size=A.shape[:2] + (3,))
+    fac, det = COMPILED.lu_factor(A, det=True, threads=2)
+    for b in (b1, b3):
+        x, d = COMPILED.lu_solve(A, b, det=True, threads=1)
+        assert np.array_equal(COMPILED.lu_solve_factored(fac, b, threads=1), x)
+        assert np.array_equal(det, d)
+        ref = kernels.python.lu_solve_factored(kernels.python.lu_factor(A)[0], b)
+        assert np.abs(ref - x).max() <= 1e-12 * np.abs(ref).max()
+    S = A.copy()
+    S[3] = 0.0
+    with pytest.raises(np.linalg.LinAlgError):
+        COMPILED.lu_factor(S)

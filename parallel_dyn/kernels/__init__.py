@@ -15,7 +15,8 @@ was not built). ``PARALLEL_DYN_THREADS`` sets the default number of threads.
 
 Functions (see :mod:`parallel_dyn.kernels.python` for their arguments and shapes):
 ``frame_placements``, ``frame_bias``, ``rnea``, ``projection``, ``joint_wrench_maps``, ``track_positions``, ``lu_solve``,
-``distribution_reduce``, ``distribution_free``, ``gram``.
+``distribution_reduce``, ``distribution_free``, ``gram``, ``lu_factor``,
+``lu_solve_factored``.
 """
 from __future__ import annotations
 
@@ -74,7 +75,7 @@ class _Refused:
 
     frame_placements = frame_bias = rnea = projection = joint_wrench_maps = \
         track_positions = lu_solve = _raise
-    distribution_reduce = distribution_free = gram = _raise
+    distribution_reduce = distribution_free = gram = lu_factor = lu_solve_factored = _raise
 
 
 def _select() -> tuple[object, str]:
@@ -115,7 +116,7 @@ def use(name: str) -> str:
     """
     global impl, BACKEND, frame_placements, frame_bias, rnea, projection, track_positions
     global joint_wrench_maps, lu_solve
-    global distribution_reduce, distribution_free, gram
+    global distribution_reduce, distribution_free, gram, lu_factor, lu_solve_factored
     if name not in CHOICES:
         raise KernelsUnavailableError(f"unknown kernel implementation {name!r}; valid: "
                                       f"{', '.join(CHOICES)}")
@@ -130,7 +131,7 @@ def use(name: str) -> str:
     projection, track_positions = new.projection, new.track_positions
     joint_wrench_maps, lu_solve = new.joint_wrench_maps, new.lu_solve
     distribution_reduce, distribution_free = new.distribution_reduce, new.distribution_free
-    gram = new.gram
+    gram, lu_factor, lu_solve_factored = new.gram, new.lu_factor, new.lu_solve_factored
     return old
 
 
@@ -147,8 +148,11 @@ lu_solve = impl.lu_solve
 distribution_reduce = impl.distribution_reduce
 distribution_free = impl.distribution_free
 gram = impl.gram
+lu_factor = impl.lu_factor
+lu_solve_factored = impl.lu_solve_factored
 
 __all__ = ["BACKEND", "CHOICES", "KernelsUnavailableError", "KernelsWarning", "compiled_or_none",
            "default_threads", "distribution_free", "distribution_reduce", "frame_bias",
-           "frame_placements", "gram", "impl", "joint_wrench_maps", "lu_solve", "projection",
-           "python", "reason", "retain_freed_memory", "rnea", "single_thread", "track_positions", "use"]
+           "frame_placements", "gram", "impl", "joint_wrench_maps", "lu_factor", "lu_solve",
+           "lu_solve_factored", "projection", "python", "reason", "retain_freed_memory", "rnea",
+           "single_thread", "track_positions", "use"]

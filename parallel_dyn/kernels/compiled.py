@@ -226,3 +226,28 @@ def gram(D: np.ndarray, F0: np.ndarray, *, threads: int | None = None):
     H, g = np.empty((n, na, na)), np.empty((n, na))
     _gram(D, F0, H, g, _threads(threads))
     return H, g
+
+
+def lu_factor(A: np.ndarray, *, det: bool = False, threads: int | None = None):
+    """See :func:`parallel_dyn.kernels.python.lu_factor`: the factors are Eigen's
+    (LU (n, r*r), permutation (n, r)); an exactly singular matrix raises as NumPy."""
+    from ._core import lu_factor as _factor
+    A = _c(A)
+    n, r = A.shape[:2]
+    LU, perm = np.empty((n, r * r)), np.empty((n, r), dtype=np.intc)
+    d = np.empty(n) if det else None
+    if not _factor(A, LU, perm, d, _threads(threads)):
+        raise np.linalg.LinAlgError("Singular matrix")
+    return (LU, perm), d
+
+
+def lu_solve_factored(factors, rhs: np.ndarray, *, threads: int | None = None) -> np.ndarray:
+    """See :func:`parallel_dyn.kernels.python.lu_solve_factored` (the same bits as
+    :func:`lu_solve`)."""
+    from ._core import lu_solve_factored as _solve
+    LU, perm = factors
+    vec = rhs.ndim == 2
+    b = _c(rhs[..., None] if vec else rhs)
+    x = np.empty(b.shape)
+    _solve(LU, perm, b, x, _threads(threads))
+    return x[..., 0] if vec else x

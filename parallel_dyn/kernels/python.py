@@ -253,3 +253,19 @@ def gram(D: np.ndarray, F0: np.ndarray, *, threads: int | None = None):
     """H = D^T D (n, na, na) and g = D^T F0 (n, na) of every sample (the min-force
     objective), D (n, m, na), F0 (n, m)."""
     return np.einsum("kia,kib->kab", D, D), np.einsum("kia,ki->ka", D, F0)
+
+
+def lu_factor(A: np.ndarray, *, det: bool = False, threads: int | None = None):
+    """Factors of the square matrices A (n, r, r) for :func:`lu_solve_factored`, and
+    with ``det`` their determinants: (factors, det (n,) or None).
+
+    Here the factors are A itself (each solve factors again, as :func:`lu_solve`,
+    which raises numpy.linalg.LinAlgError for an exactly singular matrix); the
+    compiled kernels keep Eigen's LU (and raise here).
+    """
+    return A, (np.linalg.det(A) if det else None)
+
+
+def lu_solve_factored(factors, rhs: np.ndarray, *, threads: int | None = None) -> np.ndarray:
+    """Solve A[k] x[k] = rhs[k] (rhs (n, r) or (n, r, p)) with :func:`lu_factor`'s factors."""
+    return lu_solve(factors, rhs)[0]

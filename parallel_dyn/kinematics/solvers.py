@@ -449,11 +449,12 @@ def track_motion(robot: ParallelRobot, trajectory, q: np.ndarray, *, checked: bo
         if bad.size:
             fb = sampler.sample_positions(model, robot.data, qs)
     A = np.concatenate([robot.loops.jacobian_batch(fb), robot.task.jacobian_batch(fb)], axis=1)
-    square, v = A.shape[1] == A.shape[2], None
+    square, v, lu = A.shape[1] == A.shape[2], None, None
     rhs_v = np.concatenate([np.zeros((n, m)), x_dot], axis=1)
-    if square:  # one LU per sample for det A and the velocities
+    if square:  # one LU per sample for det A, the velocities and the accelerations
         try:
-            v, det_A = kernels.lu_solve(A, rhs_v, det=True)
+            lu, det_A = kernels.lu_factor(A, det=True)
+            v = kernels.lu_solve_factored(lu, rhs_v)
         except np.linalg.LinAlgError:  # exactly singular: the checks below say where
             det_A = np.linalg.det(A)
     else:
@@ -466,7 +467,7 @@ def track_motion(robot: ParallelRobot, trajectory, q: np.ndarray, *, checked: bo
     gam = robot.loops.drift_batch(fb)
     gt = robot.task.drift_batch(fb)
     rhs_a = np.concatenate([-gam, x_ddot - gt], axis=1)
-    a = kernels.lu_solve(A, rhs_a)[0] if square else batched_solve(A, rhs_a)
+    a = kernels.lu_solve_factored(lu, rhs_a) if lu is not None else batched_solve(A, rhs_a)
     return KinematicTrajectory(t, x, x_dot, x_ddot, qs, v, a, det_A, A, fb)
 
 

@@ -1,0 +1,88 @@
+// Batched LU factorisations kept for several solves (see lu.hpp).
+#include "lu.hpp"
+
+#include <algorithm>
+#include <exception>
+#include <thread>
+#include <vector>
+
+#include <Eigen/Core>
+#include <Eigen/LU>
+
+namespace pd {
+namespace {
+
+using RowMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+
+template <class Fn>
+void split_lu(std::int64_t n, int threads, Fn&& fn) {
+  if (n <= 0) return;
+  const std::int64_t t = std::max<std::int64_t>(1, std::min<std::int64_t>(threads, n / 16));
+  if (t == 1) {
+    fn(std::int64_t(0), n);
+    return;
+  }
+  std::vector<std::exception_ptr> errors(t);
+  std::vector<std::thread> workers;
+  const std::int64_t chunk = (n + t - 1) / t;
+  for (std::int64_t i = 0; i < t; ++i) {
+    const std::int64_t b = i * chunk, e = std::min(n, b + chunk);
+    workers.emplace_back([&, i, b, e] {
+      try {
+        if (b < e) fn(b, e);
+      } catch (...) {
+        errors[i] = std::current_exception();
+      }
+    });
+  }
+  for (auto& w : workers) w.join();
+  for (auto& err : errors)
+    if (err) std::rethrow_exception(err);
+}
+
+}  // namespace
+
+bool lu_factor(std::int64_t n, int r, const double* A, double* LU, int* perm, double* det,
+               int threads) {
+  std::vector<char> singular(static_cast<std::size_t>(n), 0);
+  split_lu(n, threads, [&](std::int64_t s, std::int64_t e) {
+    Eigen::MatrixXd Ak(r, r);
+    Eigen::PartialPivLU<Eigen::MatrixXd> lu(r);
+    for (std::int64_t k = s; k < e; ++k) {
+      Ak = Eigen::Map<const RowMat>(A + k * r * r, r, r);
+      lu.compute(Ak);
+      bool zero = false;
+      for (int i = 0; i < r; ++i) zero = zero || lu.matrixLU()(i, i) == 0.0;
+      if (zero) {
+        singular[k] = 1;
+        continue;
+      }
+      if (det) det[k] = lu.determinant();
+      Eigen::Map<Eigen::MatrixXd>(LU + k * r * r, r, r) = lu.matrixLU();
+      const auto& ind = lu.permutationP().indices();
+      for (int i = 0; i < r; ++i) perm[k * r + i] = ind(i);
+    }
+  });
+  for (char c : singular)
+    if (c) return false;
+  return true;
+}
+
+void lu_solve_factored(std::int64_t n, int r, int p, const double* LU, const int* perm,
+                       const double* rhs, double* x, int threads) {
+  split_lu(n, threads, [&](std::int64_t s, std::int64_t e) {
+    Eigen::MatrixXd Bk(r, p), Xk(r, p);
+    Eigen::PermutationMatrix<Eigen::Dynamic, Eigen::Dynamic, int> P(r);
+    for (std::int64_t k = s; k < e; ++k) {
+      const Eigen::Map<const Eigen::MatrixXd> M(LU + k * r * r, r, r);
+      for (int i = 0; i < r; ++i) P.indices()(i) = perm[k * r + i];
+      Bk = Eigen::Map<const RowMat>(rhs + k * r * p, r, p);
+      Xk = P * Bk;  // as PartialPivLU::_solve_impl
+      M.triangularView<Eigen::UnitLower>().solveInPlace(Xk);
+      M.triangularView<Eigen::Upper>().solveInPlace(Xk);
+      Eigen::Map<RowMat>(x + k * r * p, r, p) = Xk;
+    }
+  });
+}
+
+}  // namespace pd
