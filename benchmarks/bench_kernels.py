@@ -231,11 +231,16 @@ def main() -> None:
         print(f"| {k} | {v:.2f} |")
     print(f"torques of the three pipelines agree to {agree:.1e} (relative)")
     ret = us["pipeline, compiled, 1 thread, freed memory retained"]
-    targets = [
-        ("pipeline at most 8 us/sample on one thread", one <= 8.0, f"{one:.2f} us"),
-        ("  the same, freed memory retained", ret <= 8.0, f"{ret:.2f} us"),
-        ("pipeline at most 6x one pin.rnea call", one / rnea_us <= 6.0, f"{one / rnea_us:.2f}x"),
-        ("  the same, freed memory retained", ret / rnea_us <= 6.0, f"{ret / rnea_us:.2f}x"),
+    ret_cpu = cpu_us["pipeline, compiled, 1 thread, freed memory retained"]
+    rnea_cpu = cpu_us["yardstick: one pin.rnea call from Python"]
+    targets = [  # judged on wall time; the CPU figures tell a loaded machine from a slow run
+        ("pipeline at most 8 us/sample on one thread", one <= 8.0,
+         f"{one:.2f} us; CPU {one_cpu:.2f}"),
+        ("  the same, freed memory retained", ret <= 8.0, f"{ret:.2f} us; CPU {ret_cpu:.2f}"),
+        ("pipeline at most 6x one pin.rnea call", one / rnea_us <= 6.0,
+         f"{one / rnea_us:.2f}x; CPU {one_cpu / rnea_cpu:.2f}x"),
+        ("  the same, freed memory retained", ret / rnea_us <= 6.0,
+         f"{ret / rnea_us:.2f}x; CPU {ret_cpu / rnea_cpu:.2f}x"),
         (f"per-sample cost at {N} within 1.3x of {n}", (t_big1 / N * 1e6) / one <= 1.3,
          f"{(t_big1 / N * 1e6) / one:.2f}x"),
         (f"two threads at least 1.7x one on {N} samples (chunked run)", t_ch1 / t_ch2 >= 1.7,
