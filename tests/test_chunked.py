@@ -270,3 +270,21 @@ def test_lu_factor_solves_as_lu_solve(rrr, spiral):
     S[3] = 0.0
     with pytest.raises(np.linalg.LinAlgError):
         COMPILED.lu_factor(S)
+
+
+def test_the_memory_budget_counts_what_a_chunked_run_keeps(rrr):
+    """A budget too small for the whole-array pipeline holds the chunked run."""
+    from parallel_dyn import resources
+    from parallel_dyn.dynamics.chunked import kept_bytes_per_sample
+    from parallel_dyn.errors import ResourceLimitError
+    n, size = 2000, 100
+    spiral = reference_spiral(n)
+    budget = 2 * (n * kept_bytes_per_sample(rrr) + size * resources.robot_bytes_per_sample(rrr))
+    assert budget < n * resources.robot_bytes_per_sample(rrr)
+    with resources.limits(memory_gb=budget / 1e9):
+        with pytest.raises(ResourceLimitError, match="memory"):
+            inverse_dynamics(rrr, spiral, "min-norm")
+        res = inverse_dynamics_chunked(rrr, spiral, "min-norm", chunk_size=size)
+        assert res.tau.shape == (n, 3)
+        with pytest.raises(ResourceLimitError, match="a chunk of"):
+            inverse_dynamics_chunked(rrr, spiral, "min-norm", chunk_size=n)

@@ -38,6 +38,7 @@ import numpy as np
 
 from .. import kernels
 from ..errors import InvalidArgumentError, ParallelDynError
+from ..resources import check_memory, robot_bytes_per_sample
 from ..kinematics.solvers import (KinematicTrajectory, check_type_one_crossings, track_motion,
                                   track_positions)
 from ..model.robot import ParallelRobot
@@ -198,6 +199,17 @@ def _run_chunk(robot, trajectory, q, checked, start, stop, objective, plan) -> _
     return out
 
 
+def kept_bytes_per_sample(robot: ParallelRobot) -> float:
+    """Bytes a chunked run keeps per sample until its outputs are written (generous):
+    the trajectory, q, v, a, torques, passive forces, sigma_N, the path measures,
+    twice (the output tables are built from them)."""
+    model = robot.model
+    na = max((len(s) for s in robot.actuation_sets.values()), default=1)
+    floats = 1 + 3 * robot.task.size + model.nq + 2 * model.nv + na + \
+        3 * len(robot.passive_joints) + 6
+    return 8.0 * 2 * floats
+
+
 def _merge_regularisation(parts: list[dict]) -> dict:
     """One regularisation dict for the chunks: counts of samples summed, the rest shared."""
     merged = dict(parts[0])
@@ -231,7 +243,10 @@ def inverse_dynamics_chunked(robot: ParallelRobot, trajectory, objective: str = 
         raise InvalidArgumentError(f"threads must be a positive integer, got {threads!r}")
     kwargs = dict(actuation=actuation, passive_joints=passive_joints, limits=limits,
                   wrench_joints=wrench_joints)
-    plan = prepare(robot, trajectory, objective, progress=progress, **kwargs)
+    plan = prepare(robot, trajectory, objective, progress=progress,
+                   bytes_per_sample=kept_bytes_per_sample(robot), **kwargs)
+    check_memory(min(size, len(trajectory.t)) * robot_bytes_per_sample(robot),
+                 f"a chunk of {size} samples")
     tracked = isinstance(trajectory, KinematicTrajectory)
     if tracked:
         q, checked = trajectory.q, True

@@ -162,8 +162,13 @@ class Plan:
 
 
 def prepare(robot: ParallelRobot, trajectory, objective: str, *, actuation=None,
-            passive_joints=None, limits=None, wrench_joints=None, progress=None) -> Plan:
-    """Validate the arguments of :func:`inverse_dynamics` and resolve the defaults."""
+            passive_joints=None, limits=None, wrench_joints=None, progress=None,
+            bytes_per_sample: float | None = None) -> Plan:
+    """Validate the arguments of :func:`inverse_dynamics` and resolve the defaults.
+
+    ``bytes_per_sample``: the memory a sample holds, for the budget check (default:
+    :func:`~parallel_dyn.resources.robot_bytes_per_sample`, the whole-array pipeline's).
+    """
     from ..resources import check_samples, robot_bytes_per_sample
     from ..errors import DistributionError
     from ..validation import limits_dict, require_callable, require_robot, require_trajectory
@@ -177,7 +182,8 @@ def prepare(robot: ParallelRobot, trajectory, objective: str, *, actuation=None,
     if isinstance(passive_joints, str) or isinstance(wrench_joints, str) and wrench_joints != "all":
         raise InvalidArgumentError("passive_joints and wrench_joints are sequences of joint "
                                    "names (wrench_joints may be 'all'), not one string")
-    check_samples(len(trajectory.t), bytes_per_sample=robot_bytes_per_sample(robot))
+    check_samples(len(trajectory.t), bytes_per_sample=robot_bytes_per_sample(robot)
+                  if bytes_per_sample is None else bytes_per_sample)
     set_name = resolve_actuation(robot, objective, actuation)
     joints = robot.actuation(set_name)
     passive = tuple(robot.passive_joints if passive_joints is None else passive_joints)
