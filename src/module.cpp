@@ -17,6 +17,8 @@
 #include <vector>
 
 #include "kernels.hpp"
+#include "distribution.hpp"
+#include "lu.hpp"
 #include "newton_points.hpp"
 
 namespace nb = nanobind;
@@ -182,6 +184,105 @@ NB_MODULE(_core, m) {
         },
         "A"_a, "rhs"_a, "x"_a.noconvert(), "det"_a.noconvert().none(), "threads"_a = 1,
         "Square LU solves (and determinants); False when a matrix is exactly singular.");
+
+  // ---- distribution kernels (src/distribution.cpp) ----
+  m.def("distribution_reduce",
+        [](In N, In r, In H, In g, Out tau_p, Out Z, Out Hr, Out gr, Out P, int threads) {
+          if (N.ndim() != 3) throw std::invalid_argument("N must have shape (n, dof, na)");
+          const std::int64_t n = N.shape(0), dof = N.shape(1), na = N.shape(2), nr = na - dof;
+          if (nr < 0) throw std::invalid_argument("N must have at least as many columns as rows");
+          check_shape("r", r, {n, dof});
+          check_shape("H", H, {n, na, na});
+          check_shape("g", g, {n, na});
+          check_shape("tau_p", tau_p, {n, na});
+          check_shape("Z", Z, {n, na, nr});
+          check_shape("Hr", Hr, {n, nr, nr});
+          check_shape("gr", gr, {n, nr});
+          check_shape("P", P, {n, dof, na});
+          const double *nn = N.data(), *rr = r.data(), *hh = H.data(), *gg = g.data();
+          double *tp = tau_p.data(), *zz = Z.data(), *hr = Hr.data(), *gq = gr.data(),
+                 *pp = P.data();
+          nb::gil_scoped_release release;
+          pd::distribution_reduce(n, static_cast<int>(dof), static_cast<int>(na), nn, rr, hh, gg,
+                                  tp, zz, hr, gq, pp, threads);
+        },
+        "N"_a, "r"_a, "H"_a, "g"_a, "tau_p"_a.noconvert(), "Z"_a.noconvert(), "Hr"_a.noconvert(),
+        "gr"_a.noconvert(), "P"_a.noconvert(), "threads"_a = 1,
+        "The distribution's elimination of N tau = r (see distribution.hpp).");
+  m.def("distribution_free",
+        [](In tau_p, In Z, In Hr, In gr, In H, In g, In P, Out tau, Out y,
+           nb::ndarray<std::uint8_t, nb::c_contig, nb::device::cpu> ok, int threads) {
+          if (Z.ndim() != 3) throw std::invalid_argument("Z must have shape (n, na, nr)");
+          const std::int64_t n = Z.shape(0), na = Z.shape(1), nr = Z.shape(2), dof = na - nr;
+          check_shape("tau_p", tau_p, {n, na});
+          check_shape("Hr", Hr, {n, nr, nr});
+          check_shape("gr", gr, {n, nr});
+          check_shape("H", H, {n, na, na});
+          check_shape("g", g, {n, na});
+          check_shape("P", P, {n, dof, na});
+          check_shape("tau", tau, {n, na});
+          check_shape("y", y, {n, dof});
+          check_shape("ok", ok, {n});
+          const double *tp = tau_p.data(), *zz = Z.data(), *hr = Hr.data(), *gq = gr.data(),
+                       *hh = H.data(), *gg = g.data(), *pp = P.data();
+          double *tt = tau.data(), *yy = y.data();
+          std::uint8_t* o = ok.data();
+          nb::gil_scoped_release release;
+          pd::distribution_free(n, static_cast<int>(dof), static_cast<int>(na), tp, zz, hr, gq,
+                                hh, gg, pp, tt, yy, o, threads);
+        },
+        "tau_p"_a, "Z"_a, "Hr"_a, "gr"_a, "H"_a, "g"_a, "P"_a, "tau"_a.noconvert(),
+        "y"_a.noconvert(), "ok"_a.noconvert(), "threads"_a = 1,
+        "Closed-form distribution of the samples with no active limit (see distribution.hpp).");
+  m.def("gram",
+        [](In D, In F0, Out H, Out g, int threads) {
+          if (D.ndim() != 3) throw std::invalid_argument("D must have shape (n, m, na)");
+          const std::int64_t n = D.shape(0), mm = D.shape(1), na = D.shape(2);
+          check_shape("F0", F0, {n, mm});
+          check_shape("H", H, {n, na, na});
+          check_shape("g", g, {n, na});
+          const double *dd = D.data(), *ff = F0.data();
+          double *hh = H.data(), *gg = g.data();
+          nb::gil_scoped_release release;
+          pd::gram(n, static_cast<int>(mm), static_cast<int>(na), dd, ff, hh, gg, threads);
+        },
+        "D"_a, "F0"_a, "H"_a.noconvert(), "g"_a.noconvert(), "threads"_a = 1,
+        "H = D^T D and g = D^T F0 per sample (see distribution.hpp).");
+  m.def("lu_factor",
+        [](In A, Out LU, nb::ndarray<int, nb::c_contig, nb::device::cpu> perm,
+           std::optional<Out> det, int threads) {
+          if (A.ndim() != 3) throw std::invalid_argument("A must have shape (n, r, r)");
+          const std::int64_t n = A.shape(0), r = A.shape(1);
+          check_shape("A", A, {n, r, r});
+          check_shape("LU", LU, {n, r * r});
+          check_shape("perm", perm, {n, r});
+          if (det) check_shape("det", *det, {n});
+          const double* a = A.data();
+          double *lu = LU.data(), *dd = opt(det);
+          int* pp = perm.data();
+          nb::gil_scoped_release release;
+          return pd::lu_factor(n, static_cast<int>(r), a, lu, pp, dd, threads);
+        },
+        "A"_a, "LU"_a.noconvert(), "perm"_a.noconvert(), "det"_a.noconvert().none(),
+        "threads"_a = 1, "LU factors of square matrices; False when one is exactly singular.");
+  m.def("lu_solve_factored",
+        [](In LU, nb::ndarray<const int, nb::c_contig, nb::device::cpu> perm, In rhs, Out x,
+           int threads) {
+          if (rhs.ndim() != 3) throw std::invalid_argument("rhs must have shape (n, r, p)");
+          const std::int64_t n = rhs.shape(0), r = rhs.shape(1), p = rhs.shape(2);
+          check_shape("LU", LU, {n, r * r});
+          check_shape("perm", perm, {n, r});
+          check_shape("x", x, {n, r, p});
+          const double *lu = LU.data(), *b = rhs.data();
+          const int* pp = perm.data();
+          double* xx = x.data();
+          nb::gil_scoped_release release;
+          pd::lu_solve_factored(n, static_cast<int>(r), static_cast<int>(p), lu, pp, b, xx,
+                                threads);
+        },
+        "LU"_a, "perm"_a, "rhs"_a, "x"_a.noconvert(), "threads"_a = 1,
+        "Solves with the factors of lu_factor.");
+  // ---- end distribution kernels ----
 
   nb::class_<pd::CoreModel>(m, "CoreModel",
                             "A C++ copy of a pin.Model (from model.saveToString()).")

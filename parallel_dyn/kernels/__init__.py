@@ -15,7 +15,8 @@ was not built). ``PARALLEL_DYN_THREADS`` sets the default number of threads.
 
 Functions (see :mod:`parallel_dyn.kernels.python` for their arguments and shapes):
 ``frame_placements``, ``frame_bias``, ``rnea``, ``projection``, ``joint_wrench_maps``, ``track_positions``, ``lu_solve``,
-``newton_points``.
+``newton_points``, ``distribution_reduce``, ``distribution_free``, ``gram``, ``lu_factor``,
+``lu_solve_factored``.
 """
 from __future__ import annotations
 
@@ -27,7 +28,8 @@ from types import ModuleType
 from . import python
 
 from .settings import (CHOICES, KERNELS_ENV, THREADS_ENV, KernelsUnavailableError,
-                       KernelsWarning, default_threads)
+                       KernelsWarning, default_threads, retain_freed_memory,
+                       single_thread)
 
 
 def _build_status() -> str | None:
@@ -74,6 +76,7 @@ class _Refused:
     frame_placements = frame_bias = rnea = projection = joint_wrench_maps = \
         track_positions = lu_solve = _raise
     newton_points = _raise
+    distribution_reduce = distribution_free = gram = lu_factor = lu_solve_factored = _raise
 
 
 def _select() -> tuple[object, str]:
@@ -115,6 +118,7 @@ def use(name: str) -> str:
     global impl, BACKEND, frame_placements, frame_bias, rnea, projection, track_positions
     global joint_wrench_maps, lu_solve
     global newton_points
+    global distribution_reduce, distribution_free, gram, lu_factor, lu_solve_factored
     if name not in CHOICES:
         raise KernelsUnavailableError(f"unknown kernel implementation {name!r}; valid: "
                                       f"{', '.join(CHOICES)}")
@@ -129,6 +133,8 @@ def use(name: str) -> str:
     projection, track_positions = new.projection, new.track_positions
     joint_wrench_maps, lu_solve = new.joint_wrench_maps, new.lu_solve
     newton_points = new.newton_points
+    distribution_reduce, distribution_free = new.distribution_reduce, new.distribution_free
+    gram, lu_factor, lu_solve_factored = new.gram, new.lu_factor, new.lu_solve_factored
     return old
 
 
@@ -143,7 +149,14 @@ track_positions = impl.track_positions
 joint_wrench_maps = impl.joint_wrench_maps
 lu_solve = impl.lu_solve
 newton_points = impl.newton_points
+distribution_reduce = impl.distribution_reduce
+distribution_free = impl.distribution_free
+gram = impl.gram
+lu_factor = impl.lu_factor
+lu_solve_factored = impl.lu_solve_factored
 
 __all__ = ["BACKEND", "CHOICES", "KernelsUnavailableError", "KernelsWarning", "compiled_or_none",
-           "default_threads", "frame_bias", "frame_placements", "impl", "joint_wrench_maps", "lu_solve",
-           "newton_points", "projection", "python", "reason", "rnea", "track_positions", "use"]
+           "default_threads", "distribution_free", "distribution_reduce", "frame_bias",
+           "frame_placements", "gram", "impl", "joint_wrench_maps", "lu_factor", "lu_solve",
+           "lu_solve_factored", "newton_points", "projection", "python", "reason",
+           "retain_freed_memory", "rnea", "single_thread", "track_positions", "use"]

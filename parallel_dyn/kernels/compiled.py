@@ -227,3 +227,63 @@ def lu_solve(A: np.ndarray, rhs: np.ndarray, *, det: bool = False, threads: int 
     if not _core_lu_solve(A, b, x, d, _threads(threads)):
         return _python.lu_solve(A, rhs, det=det)
     return (x[..., 0] if vec else x), d
+
+
+# ---- distribution kernels (src/distribution.cpp) ----
+def distribution_reduce(N: np.ndarray, r: np.ndarray, H: np.ndarray, g: np.ndarray, *,
+                        threads: int | None = None):
+    """See :func:`parallel_dyn.kernels.python.distribution_reduce` (Eigen's Jacobi SVD)."""
+    from ._core import distribution_reduce as _reduce
+    N, r, H, g = _c(N), _c(r), _c(H), _c(g)
+    n, dof, na = N.shape
+    nr = na - dof
+    tau_p, Z, Hr = np.empty((n, na)), np.empty((n, na, nr)), np.empty((n, nr, nr))
+    gr, P = np.empty((n, nr)), np.empty((n, dof, na))
+    _reduce(N, r, H, g, tau_p, Z, Hr, gr, P, _threads(threads))
+    return tau_p, Z, Hr, gr, P
+
+
+def distribution_free(tau_p: np.ndarray, Z: np.ndarray, Hr: np.ndarray, gr: np.ndarray,
+                      H: np.ndarray, g: np.ndarray, P: np.ndarray, *, threads: int | None = None):
+    """See :func:`parallel_dyn.kernels.python.distribution_free` (Eigen's Cholesky)."""
+    from ._core import distribution_free as _free
+    tau_p, Z, Hr, gr, H, g, P = (_c(x) for x in (tau_p, Z, Hr, gr, H, g, P))
+    n, dof = P.shape[:2]
+    tau, y, ok = np.empty(tau_p.shape), np.empty((n, dof)), np.empty(n, dtype=np.uint8)
+    _free(tau_p, Z, Hr, gr, H, g, P, tau, y, ok, _threads(threads))
+    return tau, y, ok
+
+
+def gram(D: np.ndarray, F0: np.ndarray, *, threads: int | None = None):
+    """See :func:`parallel_dyn.kernels.python.gram`."""
+    from ._core import gram as _gram
+    D, F0 = _c(D), _c(F0)
+    n, _, na = D.shape
+    H, g = np.empty((n, na, na)), np.empty((n, na))
+    _gram(D, F0, H, g, _threads(threads))
+    return H, g
+
+
+def lu_factor(A: np.ndarray, *, det: bool = False, threads: int | None = None):
+    """See :func:`parallel_dyn.kernels.python.lu_factor`: the factors are Eigen's
+    (LU (n, r*r), permutation (n, r)); an exactly singular matrix raises as NumPy."""
+    from ._core import lu_factor as _factor
+    A = _c(A)
+    n, r = A.shape[:2]
+    LU, perm = np.empty((n, r * r)), np.empty((n, r), dtype=np.intc)
+    d = np.empty(n) if det else None
+    if not _factor(A, LU, perm, d, _threads(threads)):
+        raise np.linalg.LinAlgError("Singular matrix")
+    return (LU, perm), d
+
+
+def lu_solve_factored(factors, rhs: np.ndarray, *, threads: int | None = None) -> np.ndarray:
+    """See :func:`parallel_dyn.kernels.python.lu_solve_factored` (the same bits as
+    :func:`lu_solve`)."""
+    from ._core import lu_solve_factored as _solve
+    LU, perm = factors
+    vec = rhs.ndim == 2
+    b = _c(rhs[..., None] if vec else rhs)
+    x = np.empty(b.shape)
+    _solve(LU, perm, b, x, _threads(threads))
+    return x[..., 0] if vec else x
