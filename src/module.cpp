@@ -21,6 +21,8 @@
 namespace nb = nanobind;
 using namespace nb::literals;
 
+void pd_bind_simulator(nb::module_& m);  // simulator_module.cpp: the compiled simulation loop
+
 namespace {
 
 using In = nb::ndarray<const double, nb::c_contig, nb::device::cpu>;
@@ -57,6 +59,7 @@ NB_MODULE(_core, m) {
   m.doc() = "Batched Pinocchio kernels of parallel_dyn (C++, GIL released).";
   m.attr("pinocchio_version") = PD_PINOCCHIO_VERSION;
   m.def("hardware_threads", &pd::hardware_threads, "Hardware threads of this machine.");
+  pd_bind_simulator(m);
 
   m.def("projection",
         [](In A, In b, int m, std::vector<std::int64_t> iv, Out G, Out N, Out r, Out lam0,

@@ -64,6 +64,35 @@ LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 DYNAMICS = ("kkt", "rigid")
 METHODS = ("rk4", "ab4")
+#: Failures of a step, by the code the compiled loop reports them with.
+NON_FINITE, DRIFT, NO_CONVERGENCE, RUNAWAY = 1, 2, 3, 4
+
+
+def divergence_error(code: int, *, t: float, value: float = math.nan, max_drift: float = math.nan,
+                     max_newton: int = 0, max_speed: float = math.nan,
+                     engine: str = "pinocchio") -> SimulationError:
+    """The SimulationError of a failed step (the same words from both loops).
+
+    Args:
+        code: NON_FINITE, DRIFT (value: the loop opening), NO_CONVERGENCE (value: the
+            residual left) or RUNAWAY; t: the time of the step's end [s].
+    """
+    if code == NON_FINITE:
+        msg = ("the state became non-finite (NaN or inf): the step is too large or the "
+               "mechanism is singular")
+    elif code == DRIFT:
+        msg = (f"the loops opened by {value:.3e} (m or rad) in one step, more than "
+               f"max_drift = {max_drift:.1e}: the step is too large for this motion "
+               "(reduce dt) or the motion diverges")
+    elif code == NO_CONVERGENCE:
+        msg = (f"the position projection does not converge (loop residual {value:.3e} "
+               f"after {max_newton} Gauss-Newton iterations): the configuration is "
+               "singular or far from the loops")
+    elif code == RUNAWAY:
+        msg = f"a joint speed exceeds {max_speed:g}: the integration diverges"
+    else:
+        raise ValueError(f"unknown failure code {code}")
+    return SimulationError(msg, t=t, engine=engine)
 
 
 class _RigidConstraintDynamics:
@@ -125,6 +154,14 @@ class ClosedLoopSimulator:
         max_speed: a joint speed above this is reported as a divergence [rad/s, m/s].
         q_ref: configuration for the planarity check of dynamics='rigid', shape (nq,)
             (default: the first working mode's guess).
+        compiled: run the integration loop in C++
+            (:mod:`~parallel_dyn.simulation.compiled_loop`, same results to rounding):
+            None (default) when the compiled kernels are in use and the robot and
+            options allow it, else the Python loop; True to require it
+            (:class:`SimulationError` naming why not); False for the Python loop.
+
+    Attributes:
+        last_loop: 'compiled' or 'python', the loop the last :meth:`run` used.
     """
 
     engine = "pinocchio"
@@ -132,7 +169,7 @@ class ClosedLoopSimulator:
     def __init__(self, robot: ParallelRobot, actuated: Sequence[str], *, method: str = "rk4",
                  dynamics: str = "kkt", position_tol: float = POSITION_TOL,
                  max_drift: float = MAX_DRIFT, max_newton: int = 10, max_speed: float = 1e6,
-                 q_ref: np.ndarray | None = None):
+                 q_ref: np.ndarray | None = None, compiled: bool | None = None):
         if method not in METHODS:
             raise SimulationError(f"unknown method '{method}'; valid methods: {', '.join(METHODS)}")
         if dynamics not in DYNAMICS:
@@ -172,6 +209,13 @@ class ClosedLoopSimulator:
             for lag in range(4):
                 self._ab_weights[slot, (slot - lag) % 4] = coef[lag]
         self.evaluations = 0
+        if compiled not in (None, True, False):
+            raise SimulationError(f"compiled must be None, True or False, got {compiled!r}")
+        self.compiled = compiled
+        self._compiled_loop = None
+        self.last_loop = ""
+        if compiled:
+            self._loop_for(None)  # refuse now what cannot run compiled
 
     @property
     def settings(self) -> dict:
@@ -289,10 +333,8 @@ class ClosedLoopSimulator:
         phi = loops.residual(data)
         before = float(abs(phi).max())
         if not before <= max_residual:
-            raise SimulationError(
-                f"the loops opened by {before:.3e} (m or rad) in one step, more than "
-                f"max_drift = {max_residual:.1e}: the step is too large for this motion "
-                "(reduce dt) or the motion diverges", t=t, engine=self.engine)
+            raise divergence_error(DRIFT, t=t, value=before, max_drift=max_residual,
+                                   engine=self.engine)
         K = loops.jacobian(model, data, work=self._work)
         if before > 1e3 * self.position_tol:
             res = before
@@ -306,10 +348,8 @@ class ClosedLoopSimulator:
                 if res <= self.position_tol:
                     break
             else:
-                raise SimulationError(
-                    f"the position projection does not converge (loop residual {res:.3e} "
-                    f"after {self.max_newton} Gauss-Newton iterations): the configuration is "
-                    "singular or far from the loops", t=t, engine=self.engine)
+                raise divergence_error(NO_CONVERGENCE, t=t, value=res,
+                                       max_newton=self.max_newton, engine=self.engine)
             return q, v - K.T @ np.linalg.solve(K @ K.T, K @ v), before
         if before > self.position_tol:
             x = np.linalg.solve(K @ K.T, np.column_stack([phi, K @ v]))
@@ -353,6 +393,21 @@ class ClosedLoopSimulator:
         return q, v
 
     # -- run --------------------------------------------------------------------------
+    def _loop_for(self, torques):
+        """The compiled loop for a run with these torques, or None for the Python loop
+        (see ``compiled`` in the class docstring)."""
+        if self.compiled is False:
+            return None
+        from .compiled_loop import CompiledLoop, why_not
+        reason = why_not(self, torques)
+        if reason:
+            if self.compiled:
+                raise SimulationError(f"the compiled loop cannot run this simulation: {reason}")
+            return None
+        if self._compiled_loop is None:
+            self._compiled_loop = CompiledLoop(self)
+        return self._compiled_loop
+
     def step(self, q: np.ndarray, v: np.ndarray, t: float, h: float,
              torques) -> tuple[np.ndarray, np.ndarray]:
         """One step of length h [s] from (q, v) at t: integration, checks, projection.
@@ -367,12 +422,10 @@ class ClosedLoopSimulator:
             q_new, v_new = self.rk4(q, v, t, h, torques)
         te = t + h
         if not math.isfinite(q_new.sum() + v_new.sum()):
-            raise SimulationError("the state became non-finite (NaN or inf): the step is too "
-                                  "large or the mechanism is singular", t=te, engine=self.engine)
+            raise divergence_error(NON_FINITE, t=te, engine=self.engine)
         q_new, v_new, _ = self.project(q_new, v_new, t=te, max_residual=self.max_drift)
         if float(abs(v_new).max()) > self.max_speed:
-            raise SimulationError(f"a joint speed exceeds {self.max_speed:g}: the integration "
-                                  "diverges", t=te, engine=self.engine)
+            raise divergence_error(RUNAWAY, t=te, max_speed=self.max_speed, engine=self.engine)
         return q_new, v_new
 
     def run(self, torques: TorqueInput, q0: np.ndarray, v0: np.ndarray, *, t0: float | None = None,
@@ -399,12 +452,19 @@ class ClosedLoopSimulator:
         times = output_times(t0, t_end, dt, t_out)
         q, v = self.check_start(q0, v0, t0=t0)
         self._count = 0
+        loop = self._loop_for(torques)
+        self.last_loop = "python" if loop is None else "compiled"
         rec = Recorder(self.robot, len(times), len(self.actuated))
         rec.add(0, times[0], q, v, torques(times[0]))
         steps = 0
         wall = time.perf_counter()
+        if loop is not None:  # the same loop in C++, then the same records
+            Q, V, steps, evaluations = loop.run(torques, q, v, times, dt)
+            self.evaluations += evaluations
+            for k in range(1, len(times)):
+                rec.add(k, times[k], Q[k], V[k], torques(times[k]))
         t = times[0]
-        for k in range(1, len(times)):
+        for k in range(1, len(times) if loop is None else 0):
             n, h = substeps(t, times[k], dt)
             for s in range(n):
                 q, v = self.step(q, v, t + s * h, h, torques)

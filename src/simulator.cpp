@@ -1,0 +1,552 @@
+// The constrained simulator's integration loop (see simulator.hpp). Every formula is
+// written in the order of the Python reference (parallel_dyn/simulation/engine.py and
+// the closures of parallel_dyn/model/closures/), so the two loops agree to rounding.
+#include "simulator.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+
+#include <Eigen/Cholesky>
+#include <Eigen/LU>
+
+#include <pinocchio/algorithm/aba.hpp>
+#include <pinocchio/algorithm/frames.hpp>
+#include <pinocchio/algorithm/jacobian.hpp>
+#include <pinocchio/algorithm/joint-configuration.hpp>
+#include <pinocchio/algorithm/kinematics.hpp>
+#include <pinocchio/multibody.hpp>
+#include <pinocchio/serialization.hpp>
+#include <pinocchio/spatial.hpp>
+#if defined(__GNUC__)
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wdeprecated-declarations"
+#endif
+#include <pinocchio/algorithm/contact-dynamics.hpp>
+
+namespace pd {
+
+using Model = pinocchio::Model;
+using Data = pinocchio::Data;
+using Matrix6x = Data::Matrix6x;
+using Vec3 = Eigen::Vector3d;
+using Mat3 = Eigen::Matrix3d;
+using RowMatX = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+constexpr auto LWA = pinocchio::LOCAL_WORLD_ALIGNED;
+
+namespace {
+
+// A closure with its frames as indices into the simulator's list of distinct frames.
+struct Loop {
+  int kind;
+  int ia, ib;  // indices into Impl::frames
+  int row, rows;
+  Eigen::MatrixXd S;  // kind 0: (rows, 6); kinds 3, 4: the basis E (3 or 6, rows)
+  Vec3 u;             // kind 2
+  Eigen::MatrixXd W;  // kind 2: (3, k)
+};
+
+// Joints whose configuration group is not commutative: their velocity block.
+struct Block {
+  int idx_v, nv;
+};
+
+}  // namespace
+
+struct Simulator::Impl {
+  Model model;
+  std::vector<Loop> loops;
+  std::vector<pinocchio::FrameIndex> frames;  // distinct frames of the loops
+  bool need_velocity = false;                 // some closure's drift reads frame velocities
+  std::vector<std::int64_t> iv;
+  std::vector<Block> blocks;  // non-commutative joints (RKMK through dIntegrate)
+  SimSettings settings;
+  int m = 0;
+};
+
+namespace {
+
+// Scratch of one run (the simulator itself is const while running: runs may overlap).
+struct Work {
+  Data data;
+  Eigen::VectorXd tau_tree, zero, tau, phi, gamma, a;
+  Eigen::MatrixXd K, Jint;
+  std::vector<Matrix6x> J;
+  std::vector<pinocchio::Motion> acc, vel;
+  Eigen::LLT<Eigen::MatrixXd> llt;
+  std::int64_t last = 0, evaluations = 0;
+
+  Work(const Simulator::Impl& s)
+      : data(s.model),
+        tau_tree(Eigen::VectorXd::Zero(s.model.nv)),
+        zero(Eigen::VectorXd::Zero(s.model.nv)),
+        phi(s.m),
+        gamma(s.m),
+        a(s.model.nv),
+        K(s.m, s.model.nv),
+        Jint(s.model.nv, s.model.nv),
+        J(s.frames.size(), Matrix6x::Zero(6, s.model.nv)),
+        acc(s.frames.size()),
+        vel(s.frames.size()) {}
+};
+
+Vec3 cross(const Vec3& a, const Vec3& b) { return a.cross(b); }
+
+// Frame placements (data.oMf of the loops' frames) after forward kinematics.
+void placements(const Simulator::Impl& s, Work& w) {
+  for (auto f : s.frames) pinocchio::updateFramePlacement(s.model, w.data, f);
+}
+
+void jacobians(const Simulator::Impl& s, Work& w) {
+  for (std::size_t i = 0; i < s.frames.size(); ++i) {
+    w.J[i].setZero();
+    pinocchio::getFrameJacobian(s.model, w.data, s.frames[i], LWA, w.J[i]);
+  }
+}
+
+// phi (m) at the placements in w.data.
+void residual(const Simulator::Impl& s, Work& w) {
+  const auto& oMf = w.data.oMf;
+  for (const Loop& c : s.loops) {
+    const pinocchio::SE3& Ma = oMf[s.frames[c.ia]];
+    const pinocchio::SE3& Mb = oMf[s.frames[c.ib]];
+    auto phi = w.phi.segment(c.row, c.rows);
+    switch (c.kind) {
+      case 0: {
+        const Vec3 dp = Ma.translation() - Mb.translation();
+        phi.noalias() = c.S.leftCols<3>() * dp;
+        break;
+      }
+      case 1:
+        phi.head<3>() = Ma.translation() - Mb.translation();
+        phi.tail<3>() = pinocchio::log3(Mat3(Ma.rotation() * Mb.rotation().transpose()));
+        break;
+      case 2: {
+        phi.head<3>() = Ma.translation() - Mb.translation();
+        const Vec3 ua = Ma.rotation() * c.u;
+        const Eigen::MatrixXd Wb = Mb.rotation() * c.W;
+        for (int k = 0; k < Wb.cols(); ++k) phi(3 + k) = Wb.col(k).dot(ua);
+        break;
+      }
+      default: {
+        const Vec3 d = Mb.translation() - Ma.translation();
+        Eigen::Matrix<double, 6, 1> e;
+        e.head<3>() = Ma.rotation().transpose() * d;
+        if (c.kind == 4)
+          e.tail<3>() = pinocchio::log3(Mat3(Ma.rotation().transpose() * Mb.rotation()));
+        phi.noalias() = c.S.transpose() * e.head(c.S.rows());
+      }
+    }
+  }
+}
+
+// K (m, nv) at the placements and joint Jacobians in w.data.
+void jacobian(const Simulator::Impl& s, Work& w) {
+  const auto& oMf = w.data.oMf;
+  for (const Loop& c : s.loops) {
+    const Matrix6x& Ja = w.J[c.ia];
+    const Matrix6x& Jb = w.J[c.ib];
+    auto K = w.K.middleRows(c.row, c.rows);
+    switch (c.kind) {
+      case 0:
+        K.noalias() = c.S * (Ja - Jb);
+        break;
+      case 1:
+        K = Ja - Jb;
+        break;
+      case 2: {
+        const Mat3& Ra = oMf[s.frames[c.ia]].rotation();
+        const Mat3& Rb = oMf[s.frames[c.ib]].rotation();
+        const Vec3 ua = Ra * c.u;
+        const Eigen::MatrixXd Wb = Rb * c.W;
+        K.topRows<3>() = Ja.topRows<3>() - Jb.topRows<3>();
+        const Matrix6x dJ = Ja - Jb;
+        for (int k = 0; k < Wb.cols(); ++k) {
+          const Vec3 r = cross(ua, Wb.col(k));
+          K.row(3 + k).noalias() = r.transpose() * dJ.bottomRows<3>();
+        }
+        break;
+      }
+      default: {
+        const Mat3& Ra = oMf[s.frames[c.ia]].rotation();
+        const Mat3& Rb = oMf[s.frames[c.ib]].rotation();
+        const Vec3 d = oMf[s.frames[c.ib]].translation() - oMf[s.frames[c.ia]].translation();
+        const int nv = s.model.nv;
+        Eigen::MatrixXd lin(3, nv), err(c.S.rows(), nv);
+        for (int x = 0; x < nv; ++x)
+          lin.col(x) = Jb.col(x).head<3>() - Ja.col(x).head<3>() +
+                       cross(d, Ja.col(x).tail<3>());
+        err.topRows<3>().noalias() = Ra.transpose() * lin;
+        if (c.kind == 4) {
+          const Mat3 Rrel = Ra.transpose() * Rb;
+          Mat3 Jl;
+          pinocchio::Jlog3(Rrel, Jl);
+          const Mat3 JlRbT = Jl * Rb.transpose();
+          err.bottomRows<3>().noalias() = JlRbT * (Jb.bottomRows<3>() - Ja.bottomRows<3>());
+        }
+        K.noalias() = c.S.transpose() * err;
+      }
+    }
+  }
+}
+
+// gamma (m) after forwardKinematics(q, v, 0) and the placements.
+void drift(const Simulator::Impl& s, Work& w) {
+  for (std::size_t i = 0; i < s.frames.size(); ++i) {
+    w.acc[i] = pinocchio::getFrameClassicalAcceleration(s.model, w.data, s.frames[i], LWA);
+    if (s.need_velocity)
+      w.vel[i] = pinocchio::getFrameVelocity(s.model, w.data, s.frames[i], LWA);
+  }
+  const auto& oMf = w.data.oMf;
+  for (const Loop& c : s.loops) {
+    auto g = w.gamma.segment(c.row, c.rows);
+    switch (c.kind) {
+      case 0: {
+        const Eigen::Matrix<double, 6, 1> da = w.acc[c.ia].toVector() - w.acc[c.ib].toVector();
+        g.noalias() = c.S * da;
+        break;
+      }
+      case 1:
+        g = w.acc[c.ia].toVector() - w.acc[c.ib].toVector();
+        break;
+      case 2: {
+        const Eigen::Matrix<double, 6, 1> da = w.acc[c.ia].toVector() - w.acc[c.ib].toVector();
+        const Vec3 wa = w.vel[c.ia].angular(), wb = w.vel[c.ib].angular();
+        const Vec3 ua = oMf[s.frames[c.ia]].rotation() * c.u;
+        const Eigen::MatrixXd Wb = oMf[s.frames[c.ib]].rotation() * c.W;
+        const Vec3 wr = wa - wb;
+        const Vec3 dua = cross(wa, ua);
+        g.head<3>() = da.head<3>();
+        for (int k = 0; k < Wb.cols(); ++k) {
+          const Vec3 e = Wb.col(k);
+          const Vec3 de = cross(wb, e);
+          g(3 + k) = cross(ua, e).dot(da.tail<3>()) + (cross(dua, e) + cross(ua, de)).dot(wr);
+        }
+        break;
+      }
+      default: {
+        const Eigen::Matrix<double, 6, 1> dacc =
+            w.acc[c.ib].toVector() - w.acc[c.ia].toVector();
+        Eigen::Matrix<double, 6, 1> e;
+        e.head<3>() = oMf[s.frames[c.ia]].rotation().transpose() * dacc.head<3>();
+        if (c.kind == 4) e.tail<3>() = oMf[s.frames[c.ib]].rotation().transpose() * dacc.tail<3>();
+        g.noalias() = c.S.transpose() * e.head(c.S.rows());
+      }
+    }
+  }
+}
+
+double max_abs(const Eigen::VectorXd& x) { return x.size() ? x.cwiseAbs().maxCoeff() : 0.0; }
+
+// The torques of the table at t (TorqueTable.__call__: the interval of t, the last one
+// remembered; outside the knots the end intervals).
+void torques_at(const SimTorques& T, double t, Work& w) {
+  std::int64_t i = w.last;
+  if (!(T.knots[i] <= t && t < T.knots[i + 1])) {
+    const std::int64_t j = std::upper_bound(T.knots, T.knots + T.nk, t) - T.knots - 1;
+    i = std::min<std::int64_t>(std::max<std::int64_t>(j, 0), T.nk - 2);
+    w.last = i;
+  }
+  const double* c = T.coef + i * 4 * T.na;
+  const double x = t - T.knots[i];
+  for (int k = 0; k < T.na; ++k)
+    w.tau(k) = c[k] + x * (c[T.na + k] + x * (c[2 * T.na + k] + x * c[3 * T.na + k]));
+}
+
+// The constrained acceleration (ClosedLoopSimulator.acceleration) into w.a.
+void evaluate(const Simulator::Impl& s, Work& w, const Eigen::VectorXd& q,
+                  const Eigen::VectorXd& v, const Eigen::VectorXd& tau) {
+  for (std::size_t i = 0; i < s.iv.size(); ++i) w.tau_tree(s.iv[i]) = tau(i);
+  ++w.evaluations;
+  if (s.m == 0) {
+    w.a = pinocchio::aba(s.model, w.data, q, v, w.tau_tree);
+    return;
+  }
+  pinocchio::forwardKinematics(s.model, w.data, q, v, w.zero);
+  pinocchio::computeJointJacobians(s.model, w.data);
+  placements(s, w);
+  jacobians(s, w);
+  jacobian(s, w);
+  drift(s, w);
+  w.a = pinocchio::forwardDynamics(s.model, w.data, q, v, w.tau_tree, w.K, w.gamma, 0.0);
+}
+
+// dy/dt for q(t) = integrate(q, y(t)) moving with velocity v (RKMK), into d.
+void tangent(const Simulator::Impl& s, Work& w, const Eigen::VectorXd& q,
+             const Eigen::VectorXd& y, const Eigen::VectorXd& v, Eigen::VectorXd& d) {
+  d = v;
+  if (s.blocks.empty()) return;
+  pinocchio::dIntegrate(s.model, q, y, w.Jint, pinocchio::ARG1);
+  for (const Block& b : s.blocks)
+    d.segment(b.idx_v, b.nv) =
+        w.Jint.block(b.idx_v, b.idx_v, b.nv, b.nv).partialPivLu().solve(v.segment(b.idx_v, b.nv));
+}
+
+// Kinematics, phi and K at q (projection's evaluation).
+void loops_at(const Simulator::Impl& s, Work& w, const Eigen::VectorXd& q) {
+  pinocchio::computeJointJacobians(s.model, w.data, q);
+  placements(s, w);
+  jacobians(s, w);
+  residual(s, w);
+  jacobian(s, w);
+}
+
+// ClosedLoopSimulator.project with max_residual = max_drift; status code 0, 2 or 3.
+SimStatus project_state(const Simulator::Impl& s, Work& w, Eigen::VectorXd& q, Eigen::VectorXd& v) {
+  SimStatus st;
+  if (s.m == 0) return st;
+  loops_at(s, w, q);
+  const double before = max_abs(w.phi);
+  st.value = before;
+  if (!(before <= s.settings.max_drift)) {
+    st.code = 2;
+    return st;
+  }
+  const double tol = s.settings.position_tol;
+  Eigen::MatrixXd KKt(s.m, s.m);
+  auto factor = [&] {
+    KKt.noalias() = w.K * w.K.transpose();
+    w.llt.compute(KKt);
+  };
+  if (before > 1e3 * tol) {
+    double res = before;
+    bool converged = false;
+    for (int it = 0; it < s.settings.max_newton; ++it) {
+      factor();
+      const Eigen::VectorXd dq = -(w.K.transpose() * w.llt.solve(w.phi));
+      q = pinocchio::integrate(s.model, q, dq);
+      loops_at(s, w, q);
+      res = max_abs(w.phi);
+      if (res <= tol) {
+        converged = true;
+        break;
+      }
+    }
+    if (!converged) {
+      st.code = 3;
+      st.value = res;
+      return st;
+    }
+    factor();
+    const Eigen::VectorXd Kv = w.K * v;
+    v -= w.K.transpose() * w.llt.solve(Kv);
+    st.value = before;
+    return st;
+  }
+  factor();
+  const Eigen::VectorXd Kv = w.K * v;
+  if (before > tol) {
+    Eigen::MatrixXd rhs(s.m, 2);
+    rhs.col(0) = w.phi;
+    rhs.col(1) = Kv;
+    const Eigen::MatrixXd x = w.llt.solve(rhs);
+    const Eigen::VectorXd dq = -(w.K.transpose() * x.col(0));
+    q = pinocchio::integrate(s.model, q, dq);
+    v -= w.K.transpose() * x.col(1);
+    return st;
+  }
+  v -= w.K.transpose() * w.llt.solve(Kv);
+  return st;
+}
+
+}  // namespace
+
+Simulator::Simulator(const std::string& serialized, std::vector<SimClosure> loops,
+                     std::vector<std::int64_t> iv, SimSettings settings)
+    : impl_(new Impl) {
+  Impl& s = *impl_;
+  s.model.loadFromString(serialized);
+  s.settings = settings;
+  const int nv = s.model.nv;
+  for (auto i : iv)
+    if (i < 0 || i >= nv)
+      throw std::invalid_argument("actuated velocity index " + std::to_string(i) +
+                                  " out of range [0, " + std::to_string(nv) + ")");
+  s.iv = std::move(iv);
+  auto frame_index = [&](std::int64_t f) {
+    if (f < 0 || f >= static_cast<std::int64_t>(s.model.nframes))
+      throw std::invalid_argument("frame id " + std::to_string(f) + " out of range [0, " +
+                                  std::to_string(s.model.nframes) + ")");
+    const auto fid = static_cast<pinocchio::FrameIndex>(f);
+    auto it = std::find(s.frames.begin(), s.frames.end(), fid);
+    if (it != s.frames.end()) return static_cast<int>(it - s.frames.begin());
+    s.frames.push_back(fid);
+    return static_cast<int>(s.frames.size() - 1);
+  };
+  int row = 0;
+  for (const SimClosure& c : loops) {
+    Loop l;
+    l.kind = c.kind;
+    l.ia = frame_index(c.frame_a);
+    l.ib = frame_index(c.frame_b);
+    l.row = row;
+    l.rows = c.rows;
+    const std::size_t n = c.data.size();
+    auto need = [&](std::size_t want, const char* what) {
+      if (n != want)
+        throw std::invalid_argument(std::string("closure data of ") + what + ": " +
+                                    std::to_string(n) + " numbers, expected " +
+                                    std::to_string(want));
+    };
+    switch (c.kind) {
+      case 0:
+        need(static_cast<std::size_t>(6 * c.rows), "a selector closure (rows x 6)");
+        l.S = Eigen::Map<const RowMatX>(c.data.data(), c.rows, 6);
+        break;
+      case 1:
+        if (c.rows != 6) throw std::invalid_argument("a frame closure has 6 rows");
+        break;
+      case 2:
+        if (c.rows < 4) throw std::invalid_argument("an axes closure has 3 + k rows, k >= 1");
+        need(static_cast<std::size_t>(3 + 3 * (c.rows - 3)), "an axes closure (u, W)");
+        l.u = Eigen::Map<const Vec3>(c.data.data());
+        l.W = Eigen::Map<const RowMatX>(c.data.data() + 3, 3, c.rows - 3);
+        s.need_velocity = true;
+        break;
+      case 3:
+      case 4: {
+        const int dim = c.kind == 3 ? 3 : 6;
+        need(static_cast<std::size_t>(dim * c.rows), "a subspace closure (basis)");
+        l.S = Eigen::Map<const RowMatX>(c.data.data(), dim, c.rows);
+        break;
+      }
+      default:
+        throw std::invalid_argument("unknown simulator closure kind " + std::to_string(c.kind));
+    }
+    row += c.rows;
+    s.loops.push_back(std::move(l));
+  }
+  s.m = row;
+  for (pinocchio::JointIndex j = 1; j < static_cast<pinocchio::JointIndex>(s.model.njoints); ++j) {
+    const auto& jm = s.model.joints[j];
+    if (jm.nv() != 1 && jm.shortname() != "JointModelTranslation")
+      s.blocks.push_back({jm.idx_v(), jm.nv()});
+  }
+}
+
+Simulator::~Simulator() = default;
+
+int Simulator::nq() const { return impl_->model.nq; }
+int Simulator::nv() const { return impl_->model.nv; }
+int Simulator::rows() const { return impl_->m; }
+int Simulator::n_act() const { return static_cast<int>(impl_->iv.size()); }
+
+void Simulator::set_gravity(const double* g6) {
+  impl_->model.gravity.linear() = Eigen::Map<const Vec3>(g6);
+  impl_->model.gravity.angular() = Eigen::Map<const Vec3>(g6 + 3);
+}
+
+void Simulator::acceleration(const double* q, const double* v, const double* tau,
+                             double* a) const {
+  const Impl& s = *impl_;
+  Work w(s);
+  w.tau = Eigen::Map<const Eigen::VectorXd>(tau, s.iv.size());
+  evaluate(s, w, Eigen::Map<const Eigen::VectorXd>(q, s.model.nq),
+                   Eigen::Map<const Eigen::VectorXd>(v, s.model.nv), w.tau);
+  Eigen::Map<Eigen::VectorXd>(a, s.model.nv) = w.a;
+}
+
+SimStatus Simulator::project(double* q, double* v) const {
+  const Impl& s = *impl_;
+  Work w(s);
+  Eigen::VectorXd qq = Eigen::Map<const Eigen::VectorXd>(q, s.model.nq);
+  Eigen::VectorXd vv = Eigen::Map<const Eigen::VectorXd>(v, s.model.nv);
+  const SimStatus st = project_state(s, w, qq, vv);
+  Eigen::Map<Eigen::VectorXd>(q, s.model.nq) = qq;
+  Eigen::Map<Eigen::VectorXd>(v, s.model.nv) = vv;
+  return st;
+}
+
+SimStatus Simulator::run(const double* q0, const double* v0, const double* times,
+                         std::int64_t n_times, double dt, const SimTorques& torques, double* Q,
+                         double* V) const {
+  const Impl& s = *impl_;
+  const int nq = s.model.nq, nv = s.model.nv;
+  if (torques.nk < 2 || torques.na != static_cast<int>(s.iv.size()))
+    throw std::invalid_argument("the torque table needs 2 knots or more and one column per "
+                                "actuated joint");
+  if (n_times < 1) throw std::invalid_argument("no output times");
+  Work w(s);
+  w.tau.resize(torques.na);
+  Eigen::VectorXd q = Eigen::Map<const Eigen::VectorXd>(q0, nq);
+  Eigen::VectorXd v = Eigen::Map<const Eigen::VectorXd>(v0, nv);
+  Eigen::VectorXd q2(nq), q3(nq), q4(nq), v2(nv), v3(nv), v4(nv), y(nv), d2(nv), d3(nv),
+      d4(nv), a1(nv), a2(nv), a3(nv), a4(nv), tm(torques.na);
+  Eigen::Map<Eigen::VectorXd>(Q, nq) = q;
+  Eigen::Map<Eigen::VectorXd>(V, nv) = v;
+  SimStatus st;
+  double t = times[0];
+  for (std::int64_t k = 1; k < n_times; ++k) {
+    // results.substeps: equal steps of at most dt over [t, times[k]]
+    const double span = times[k] - t;
+    const std::int64_t n =
+        std::max<std::int64_t>(static_cast<std::int64_t>(std::ceil(span / dt * (1 - 1e-9))), 1);
+    const double h = span / static_cast<double>(n);
+    for (std::int64_t j = 0; j < n; ++j) {
+      const double ts = t + static_cast<double>(j) * h;
+      const double hh = 0.5 * h;
+      // classical RK4 (ClosedLoopSimulator.rk4), term by term
+      torques_at(torques, ts, w);
+      evaluate(s, w, q, v, w.tau);
+      a1 = w.a;
+      y = hh * v;
+      v2 = v + hh * a1;
+      q2 = pinocchio::integrate(s.model, q, y);
+      torques_at(torques, ts + hh, w);
+      tm = w.tau;
+      evaluate(s, w, q2, v2, tm);
+      a2 = w.a;
+      tangent(s, w, q, y, v2, d2);
+      y = hh * d2;
+      v3 = v + hh * a2;
+      q3 = pinocchio::integrate(s.model, q, y);
+      evaluate(s, w, q3, v3, tm);
+      a3 = w.a;
+      tangent(s, w, q, y, v3, d3);
+      y = h * d3;
+      v4 = v + h * a3;
+      q4 = pinocchio::integrate(s.model, q, y);
+      torques_at(torques, ts + h, w);
+      evaluate(s, w, q4, v4, w.tau);
+      a4 = w.a;
+      tangent(s, w, q, y, v4, d4);
+      const double h6 = h / 6.0;
+      y = h6 * (v + 2.0 * d2 + 2.0 * d3 + d4);
+      q = pinocchio::integrate(s.model, q, y);
+      v = v + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4);
+      // ClosedLoopSimulator.step's checks and projection
+      const double te = ts + h;
+      if (!std::isfinite(q.sum() + v.sum())) {
+        st.code = 1;
+        st.t = te;
+        break;
+      }
+      const SimStatus p = project_state(s, w, q, v);
+      if (p.code) {
+        st.code = p.code;
+        st.value = p.value;
+        st.t = te;
+        break;
+      }
+      if (v.cwiseAbs().maxCoeff() > s.settings.max_speed) {
+        st.code = 4;
+        st.t = te;
+        break;
+      }
+      ++st.steps;
+    }
+    if (st.code) break;
+    t = times[k];
+    Eigen::Map<Eigen::VectorXd>(Q + k * nq, nq) = q;
+    Eigen::Map<Eigen::VectorXd>(V + k * nv, nv) = v;
+  }
+  st.evaluations = w.evaluations;
+  return st;
+}
+
+}  // namespace pd
+
+#if defined(__GNUC__)
+#pragma GCC diagnostic pop
+#endif
