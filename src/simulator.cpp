@@ -12,6 +12,8 @@
 #include <Eigen/LU>
 
 #include <pinocchio/algorithm/aba.hpp>
+#include <pinocchio/algorithm/crba.hpp>
+#include <pinocchio/algorithm/rnea.hpp>
 #include <pinocchio/algorithm/frames.hpp>
 #include <pinocchio/algorithm/jacobian.hpp>
 #include <pinocchio/algorithm/joint-configuration.hpp>
@@ -263,13 +265,20 @@ void evaluate(const Simulator::Impl& s, Work& w, const Eigen::VectorXd& q,
     w.a = pinocchio::aba(s.model, w.data, q, v, w.tau_tree);
     return;
   }
+  // The Python path: forwardKinematics(q, v, 0) + computeJointJacobians, K and gamma,
+  // then forwardDynamics(q, v, ...), whose computeAllTerms computes the kinematics again
+  // with the centroidal terms and energies besides M and nle. Here: the kinematics
+  // once, crba and nonLinearEffects for M and nle, then the same KKT solve
+  // (forwardDynamics on M and nle in data); equal to rounding.
   pinocchio::forwardKinematics(s.model, w.data, q, v, w.zero);
   pinocchio::computeJointJacobians(s.model, w.data);
   placements(s, w);
   jacobians(s, w);
   jacobian(s, w);
   drift(s, w);
-  w.a = pinocchio::forwardDynamics(s.model, w.data, q, v, w.tau_tree, w.K, w.gamma, 0.0);
+  pinocchio::crba(s.model, w.data, q);
+  pinocchio::nonLinearEffects(s.model, w.data, q, v);
+  w.a = pinocchio::forwardDynamics(s.model, w.data, w.tau_tree, w.K, w.gamma, 0.0);
 }
 
 // dy/dt for q(t) = integrate(q, y(t)) moving with velocity v (RKMK), into d.

@@ -93,9 +93,8 @@ class CompiledLoop:
         specs = [closure_spec(c) for c in sim.loops.closures]
         closures = sim.loops.closures
         self.model = sim.model
-        self.engine = sim.engine
-        self.max_drift, self.max_newton, self.max_speed = (sim.max_drift, sim.max_newton,
-                                                           sim.max_speed)
+        #: (position_tol, max_drift, max_speed, max_newton) the loop was built with
+        self.settings = (sim.position_tol, sim.max_drift, sim.max_speed, sim.max_newton)
         self.core = _core().Simulator(
             sim.model.saveToString(), [s[0] for s in specs],
             [int(c.frame_a_id) for c in closures], [int(c.frame_b_id) for c in closures],
@@ -104,15 +103,15 @@ class CompiledLoop:
             int(sim.max_newton))
 
     def run(self, torques: TorqueTable, q: np.ndarray, v: np.ndarray, times: np.ndarray,
-            dt: float) -> tuple[np.ndarray, np.ndarray, int, int]:
+            dt: float) -> tuple[np.ndarray, np.ndarray, dict]:
         """Integrate from the projected state (q, v) at times[0], recording at ``times``.
 
         Returns:
-            (Q (n, nq), V (n, nv), steps, evaluations).
-        Raises:
-            SimulationError: the Python loop's errors, with its messages and times.
+            (Q (n, nq), V (n, nv), status): status ``code`` 0 when the run completed,
+            else the failure (``engine.NON_FINITE``, ``DRIFT``, ``NO_CONVERGENCE``,
+            ``RUNAWAY``) at time ``t`` [s] with its ``value``; ``steps`` and
+            ``evaluations`` done. Rows of Q, V after a failure are not valid.
         """
-        from .engine import divergence_error
         model = self.model
         self.core.set_gravity(np.ascontiguousarray(model.gravity.vector, dtype=float))
         times = np.ascontiguousarray(times, dtype=float)
@@ -120,10 +119,6 @@ class CompiledLoop:
         V = np.empty((len(times), model.nv))
         knots = np.ascontiguousarray(torques.t, dtype=float)
         coef = np.ascontiguousarray(torques._coef, dtype=float)
-        st = self.core.run(np.ascontiguousarray(q, float), np.ascontiguousarray(v, float), times,
-                           float(dt), knots, coef, Q, V)
-        if st["code"]:
-            raise divergence_error(st["code"], t=st["t"], value=st["value"],
-                                   max_drift=self.max_drift, max_newton=self.max_newton,
-                                   max_speed=self.max_speed, engine=self.engine)
-        return Q, V, int(st["steps"]), int(st["evaluations"])
+        status = self.core.run(np.ascontiguousarray(q, float), np.ascontiguousarray(v, float),
+                               times, float(dt), knots, coef, Q, V)
+        return Q, V, status

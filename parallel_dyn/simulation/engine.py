@@ -404,9 +404,12 @@ class ClosedLoopSimulator:
             if self.compiled:
                 raise SimulationError(f"the compiled loop cannot run this simulation: {reason}")
             return None
-        if self._compiled_loop is None:
-            self._compiled_loop = CompiledLoop(self)
+        if self._compiled_loop is None or self._compiled_loop.settings != self._tolerances():
+            self._compiled_loop = CompiledLoop(self)  # built at the first run (or changes)
         return self._compiled_loop
+
+    def _tolerances(self) -> tuple:
+        return (self.position_tol, self.max_drift, self.max_speed, self.max_newton)
 
     def step(self, q: np.ndarray, v: np.ndarray, t: float, h: float,
              torques) -> tuple[np.ndarray, np.ndarray]:
@@ -459,8 +462,13 @@ class ClosedLoopSimulator:
         steps = 0
         wall = time.perf_counter()
         if loop is not None:  # the same loop in C++, then the same records
-            Q, V, steps, evaluations = loop.run(torques, q, v, times, dt)
-            self.evaluations += evaluations
+            Q, V, st = loop.run(torques, q, v, times, dt)
+            self.evaluations += st["evaluations"]
+            if st["code"]:
+                raise divergence_error(st["code"], t=st["t"], value=st["value"],
+                                       max_drift=self.max_drift, max_newton=self.max_newton,
+                                       max_speed=self.max_speed, engine=self.engine)
+            steps = st["steps"]
             for k in range(1, len(times)):
                 rec.add(k, times[k], Q[k], V[k], torques(times[k]))
         t = times[0]
