@@ -76,6 +76,9 @@ struct Work {
   Eigen::MatrixXd K, Jint;
   std::vector<Matrix6x> J;
   std::vector<pinocchio::Motion> acc, vel;
+  std::vector<pinocchio::Inertia> oY;
+  std::vector<pinocchio::Force> of;
+  Data::Matrix6x Ag;
   Eigen::LLT<Eigen::MatrixXd> llt;
   std::int64_t last = 0, evaluations = 0;
 
@@ -90,7 +93,10 @@ struct Work {
         Jint(s.model.nv, s.model.nv),
         J(s.frames.size(), Matrix6x::Zero(6, s.model.nv)),
         acc(s.frames.size()),
-        vel(s.frames.size()) {}
+        vel(s.frames.size()),
+        oY(s.model.njoints),
+        of(s.model.njoints),
+        Ag(6, s.model.nv) {}
 };
 
 Vec3 cross(const Vec3& a, const Vec3& b) { return a.cross(b); }
@@ -256,6 +262,42 @@ void torques_at(const SimTorques& T, double t, Work& w) {
     w.tau(k) = c[k] + x * (c[T.na + k] + x * (c[2 * T.na + k] + x * c[3 * T.na + k]));
 }
 
+// M (upper triangle) and nle into w.data after forwardKinematics(q, v, 0) and
+// computeJointJacobians: the composite-rigid-body and Newton-Euler recursions in world
+// axes on the kinematics already there (pinocchio's crba and nonLinearEffects would
+// compute the joint transforms twice more). Per joint i: oY_i = oMi I_i, the world
+// spatial velocity ov_i and acceleration with gravity oa_i = oMi a_i - g, the force
+// of_i = oY_i oa_i + ov_i x* oY_i ov_i; backwards over the subtrees (contiguous
+// velocity columns), nle_i = J_i^T f_subtree and M(i, j) = J_i^T Ycrb_j J_j for the
+// joints j of the subtree of i (computeAllTerms' formula).
+// Equal to crba + nonLinearEffects to rounding (the tests compare the accelerations).
+void mass_and_bias(const Simulator::Impl& s, Work& w) {
+  const Model& model = s.model;
+  Data& data = w.data;
+  const int nj = model.njoints;
+  for (int i = 1; i < nj; ++i) {
+    w.oY[i] = data.oMi[i].act(model.inertias[i]);
+    const pinocchio::Motion ov = data.oMi[i].act(data.v[i]);
+    const pinocchio::Motion oa = data.oMi[i].act(data.a[i]) - model.gravity;
+    w.of[i] = w.oY[i] * oa + ov.cross(w.oY[i] * ov);
+  }
+  for (int i = nj - 1; i >= 1; --i) {
+    const int iv = model.joints[i].idx_v(), nvi = model.joints[i].nv();
+    const int sub = data.nvSubtree[i];
+    const auto Ji = data.J.middleCols(iv, nvi);
+    data.nle.segment(iv, nvi).noalias() = Ji.transpose() * w.of[i].toVector();
+    // the columns Ycrb_j J_j of the subtree's joints j were made when j was reached
+    w.Ag.middleCols(iv, nvi).noalias() = w.oY[i].matrix() * Ji;
+    data.M.block(iv, iv, nvi, sub).noalias() = Ji.transpose() * w.Ag.middleCols(iv, sub);
+    const pinocchio::JointIndex parent = model.parents[i];
+    if (parent > 0) {
+      w.oY[parent] += w.oY[i];
+      w.of[parent] += w.of[i];
+    }
+  }
+  data.M.diagonal() += model.armature;
+}
+
 // The constrained acceleration (ClosedLoopSimulator.acceleration) into w.a.
 void evaluate(const Simulator::Impl& s, Work& w, const Eigen::VectorXd& q,
                   const Eigen::VectorXd& v, const Eigen::VectorXd& tau) {
@@ -268,16 +310,15 @@ void evaluate(const Simulator::Impl& s, Work& w, const Eigen::VectorXd& q,
   // The Python path: forwardKinematics(q, v, 0) + computeJointJacobians, K and gamma,
   // then forwardDynamics(q, v, ...), whose computeAllTerms computes the kinematics again
   // with the centroidal terms and energies besides M and nle. Here: the kinematics
-  // once, crba and nonLinearEffects for M and nle, then the same KKT solve
-  // (forwardDynamics on M and nle in data); equal to rounding.
+  // once, M and nle from it (mass_and_bias), then the same KKT solve (forwardDynamics
+  // on M and nle in data); equal to rounding.
   pinocchio::forwardKinematics(s.model, w.data, q, v, w.zero);
   pinocchio::computeJointJacobians(s.model, w.data);
   placements(s, w);
   jacobians(s, w);
   jacobian(s, w);
   drift(s, w);
-  pinocchio::crba(s.model, w.data, q);
-  pinocchio::nonLinearEffects(s.model, w.data, q, v);
+  mass_and_bias(s, w);
   w.a = pinocchio::forwardDynamics(s.model, w.data, w.tau_tree, w.K, w.gamma, 0.0);
 }
 

@@ -132,6 +132,27 @@ def test_subspace_closure_and_spherical_joint(name):
     assert cc.max_loop_residual <= 1e-12
 
 
+@pytest.mark.parametrize("name", ["3rrr", "delta", "universal", "universal_as_frame"])
+def test_one_acceleration_equals_the_python_one(cut_models, name):
+    """The compiled evaluation (its own mass matrix and bias forces, the closures' K and
+    gamma, the KKT solve) against ClosedLoopSimulator.acceleration at random closed
+    states, gravity included (the delta and the cut-joint mechanisms have it)."""
+    from parallel_dyn.simulation.compiled_loop import CompiledLoop
+    from test_forward import free_state
+    robot = cut_models[name][0] if name in cut_models else load_robot(name)
+    sim = ClosedLoopSimulator(robot, robot.actuation(), compiled=True)
+    core = CompiledLoop(sim).core
+    core.set_gravity(np.ascontiguousarray(robot.model.gravity.vector))
+    rng = np.random.default_rng(7)
+    for seed in range(3):
+        q, v = free_state(robot, seed)
+        tau = rng.standard_normal(len(sim.actuated))
+        a = np.empty(robot.model.nv)
+        core.acceleration(q, v, tau, a)
+        ref = sim.acceleration(q, v, tau)
+        assert np.abs(a - ref).max() <= REL * max(1.0, np.abs(ref).max())
+
+
 # -- the same failures --------------------------------------------------------------------------
 def same_error(robot, table, q0, v0, *, sim_options=(), **run):
     errors = []
