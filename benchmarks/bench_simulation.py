@@ -6,7 +6,9 @@ The workload is the paper's check: the minimum-force torques of the reference
 spiral (1000 samples, 0.5 s) replayed open loop on the 3-RRR from the planned start.
 For every step length h and every engine configuration:
 
-- timed pass: the stepping loop alone, nothing recorded, best of --repeat runs
+- timed pass: the stepping loop alone (the Python loop's ``ClosedLoopSimulator.step``;
+  the compiled loop, the default of RK4/KKT runs, is timed by
+  bench_simulator_core.py), nothing recorded, best of --repeat runs
   (each timed by ``parallel_dyn.studies.bench.stages.best_of``, the timer of every benchmark),
   the configurations interleaved so that they share the machine's load. Each step
   includes what a replay needs: the torque interpolation (cubic spline), and for
