@@ -61,6 +61,7 @@ struct Simulator::Impl {
   std::vector<Loop> loops;
   std::vector<pinocchio::FrameIndex> frames;  // distinct frames of the loops
   bool need_velocity = false;                 // some closure's drift reads frame velocities
+  bool mimic = false;                         // the model has mimic joints
   std::vector<std::int64_t> iv;
   std::vector<Block> blocks;  // non-commutative joints (RKMK through dIntegrate)
   SimSettings settings;
@@ -73,7 +74,7 @@ namespace {
 struct Work {
   Data data;
   Eigen::VectorXd tau_tree, zero, tau, phi, gamma, a;
-  Eigen::MatrixXd K, Jint;
+  Eigen::MatrixXd K, Jint, KKt;
   std::vector<Matrix6x> J;
   std::vector<pinocchio::Motion> acc, vel;
   std::vector<pinocchio::Inertia> oY;
@@ -90,6 +91,7 @@ struct Work {
         gamma(s.m),
         a(s.model.nv),
         K(s.m, s.model.nv),
+        KKt(s.m, s.m),
         Jint(s.model.nv, s.model.nv),
         J(s.frames.size(), Matrix6x::Zero(6, s.model.nv)),
         acc(s.frames.size()),
@@ -106,9 +108,12 @@ void placements(const Simulator::Impl& s, Work& w) {
   for (auto f : s.frames) pinocchio::updateFramePlacement(s.model, w.data, f);
 }
 
+// Frame Jacobians. getFrameJacobian writes the columns of the frame's supporting
+// joints, always the same ones: the others stay zero from Work's construction (with
+// mimic joints, whose columns it may add to, they are zeroed at every call).
 void jacobians(const Simulator::Impl& s, Work& w) {
   for (std::size_t i = 0; i < s.frames.size(); ++i) {
-    w.J[i].setZero();
+    if (s.mimic) w.J[i].setZero();
     pinocchio::getFrameJacobian(s.model, w.data, s.frames[i], LWA, w.J[i]);
   }
 }
@@ -157,8 +162,8 @@ void jacobian(const Simulator::Impl& s, Work& w) {
     const Matrix6x& Jb = w.J[c.ib];
     auto K = w.K.middleRows(c.row, c.rows);
     switch (c.kind) {
-      case 0:
-        K.noalias() = c.S * (Ja - Jb);
+      case 0:  // small products: coefficient-based, no GEMM blocking
+        K.noalias() = c.S.lazyProduct(Ja - Jb);
         break;
       case 1:
         K = Ja - Jb;
@@ -193,7 +198,7 @@ void jacobian(const Simulator::Impl& s, Work& w) {
           const Mat3 JlRbT = Jl * Rb.transpose();
           err.bottomRows<3>().noalias() = JlRbT * (Jb.bottomRows<3>() - Ja.bottomRows<3>());
         }
-        K.noalias() = c.S.transpose() * err;
+        K.noalias() = c.S.transpose().lazyProduct(err);
       }
     }
   }
@@ -287,8 +292,9 @@ void mass_and_bias(const Simulator::Impl& s, Work& w) {
     const auto Ji = data.J.middleCols(iv, nvi);
     data.nle.segment(iv, nvi).noalias() = Ji.transpose() * w.of[i].toVector();
     // the columns Ycrb_j J_j of the subtree's joints j were made when j was reached
-    w.Ag.middleCols(iv, nvi).noalias() = w.oY[i].matrix() * Ji;
-    data.M.block(iv, iv, nvi, sub).noalias() = Ji.transpose() * w.Ag.middleCols(iv, sub);
+    w.Ag.middleCols(iv, nvi).noalias() = w.oY[i].matrix().lazyProduct(Ji);
+    data.M.block(iv, iv, nvi, sub).noalias() =
+        Ji.transpose().lazyProduct(w.Ag.middleCols(iv, sub));
     const pinocchio::JointIndex parent = model.parents[i];
     if (parent > 0) {
       w.oY[parent] += w.oY[i];
@@ -354,10 +360,9 @@ SimStatus project_state(const Simulator::Impl& s, Work& w, Eigen::VectorXd& q, E
     return st;
   }
   const double tol = s.settings.position_tol;
-  Eigen::MatrixXd KKt(s.m, s.m);
   auto factor = [&] {
-    KKt.noalias() = w.K * w.K.transpose();
-    w.llt.compute(KKt);
+    w.KKt.noalias() = w.K.lazyProduct(w.K.transpose());
+    w.llt.compute(w.KKt);
   };
   if (before > 1e3 * tol) {
     double res = before;
@@ -470,6 +475,7 @@ Simulator::Simulator(const std::string& serialized, std::vector<SimClosure> loop
   s.m = row;
   for (pinocchio::JointIndex j = 1; j < static_cast<pinocchio::JointIndex>(s.model.njoints); ++j) {
     const auto& jm = s.model.joints[j];
+    if (jm.shortname() == "JointModelMimic") s.mimic = true;
     if (jm.nv() != 1 && jm.shortname() != "JointModelTranslation")
       s.blocks.push_back({jm.idx_v(), jm.nv()});
   }
