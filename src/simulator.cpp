@@ -47,6 +47,7 @@ struct Loop {
   Eigen::MatrixXd S;  // kind 0: (rows, 6); kinds 3, 4: the basis E (3 or 6, rows)
   Vec3 u;             // kind 2
   Eigen::MatrixXd W;  // kind 2: (3, k)
+  Eigen::Matrix<double, 3, 2> E2;  // kind 5: the basis normal to the slider's axis
 };
 
 // Joints whose configuration group is not commutative: their velocity block.
@@ -142,6 +143,14 @@ void residual(const Simulator::Impl& s, Work& w) {
         for (int k = 0; k < Wb.cols(); ++k) phi(3 + k) = Wb.col(k).dot(ua);
         break;
       }
+      case 5: {  // prismatic: (R_a E)^T (p_a - p_b), log3(R_a R_b^T)
+        const Vec3 d = Ma.translation() - Mb.translation();
+        const Eigen::Matrix<double, 3, 2> Ea = Ma.rotation() * c.E2;
+        phi(0) = Ea.col(0).dot(d);
+        phi(1) = Ea.col(1).dot(d);
+        phi.tail<3>() = pinocchio::log3(Mat3(Ma.rotation() * Mb.rotation().transpose()));
+        break;
+      }
       default: {
         const Vec3 d = Mb.translation() - Ma.translation();
         Eigen::Matrix<double, 6, 1> e;
@@ -179,6 +188,18 @@ void jacobian(const Simulator::Impl& s, Work& w) {
           const Vec3 r = cross(ua, Wb.col(k));
           K.row(3 + k).noalias() = r.transpose() * dJ.bottomRows<3>();
         }
+        break;
+      }
+      case 5: {  // prismatic: e_k^T (J_a,lin - J_b,lin) + (e_k x d)^T J_a,ang; J_a,ang - J_b,ang
+        const Vec3 d = oMf[s.frames[c.ia]].translation() - oMf[s.frames[c.ib]].translation();
+        const Eigen::Matrix<double, 3, 2> Ea = oMf[s.frames[c.ia]].rotation() * c.E2;
+        for (int k = 0; k < 2; ++k) {
+          const Vec3 e = Ea.col(k);
+          const Vec3 lever = cross(e, d);
+          K.row(k).noalias() = e.transpose() * (Ja.topRows<3>() - Jb.topRows<3>());
+          K.row(k).noalias() += lever.transpose() * Ja.bottomRows<3>();
+        }
+        K.bottomRows<3>() = Ja.bottomRows<3>() - Jb.bottomRows<3>();
         break;
       }
       default: {
@@ -236,6 +257,22 @@ void drift(const Simulator::Impl& s, Work& w) {
           const Vec3 de = cross(wb, e);
           g(3 + k) = cross(ua, e).dot(da.tail<3>()) + (cross(dua, e) + cross(ua, de)).dot(wr);
         }
+        break;
+      }
+      case 5: {  // prismatic (model/closures/prismatic.py, along_axes)
+        const Vec3 d = oMf[s.frames[c.ia]].translation() - oMf[s.frames[c.ib]].translation();
+        const Eigen::Matrix<double, 3, 2> Ea = oMf[s.frames[c.ia]].rotation() * c.E2;
+        const Vec3 wa = w.vel[c.ia].angular();
+        const Vec3 dd = w.vel[c.ia].linear() - w.vel[c.ib].linear();
+        const Eigen::Matrix<double, 6, 1> da = w.acc[c.ia].toVector() - w.acc[c.ib].toVector();
+        const Vec3 acc_wa = w.acc[c.ia].angular();
+        for (int k = 0; k < 2; ++k) {
+          const Vec3 e = Ea.col(k);
+          const Vec3 de = cross(wa, e);
+          g(k) = de.dot(dd) + e.dot(da.head<3>()) + (cross(de, d) + cross(e, dd)).dot(wa) +
+                 cross(e, d).dot(acc_wa);
+        }
+        g.tail<3>() = da.tail<3>();
         break;
       }
       default: {
@@ -466,6 +503,12 @@ Simulator::Simulator(const std::string& serialized, std::vector<SimClosure> loop
         l.S = Eigen::Map<const RowMatX>(c.data.data(), dim, c.rows);
         break;
       }
+      case 5:
+        if (c.rows != 5) throw std::invalid_argument("a prismatic closure has 5 rows");
+        need(6, "a prismatic closure (E, 3 x 2)");
+        l.E2 = Eigen::Map<const Eigen::Matrix<double, 3, 2, Eigen::RowMajor>>(c.data.data());
+        s.need_velocity = true;
+        break;
       default:
         throw std::invalid_argument("unknown simulator closure kind " + std::to_string(c.kind));
     }

@@ -26,7 +26,9 @@ namespace pd {
 //   kind 2 "axes": point + (R_a u) . (R_b w_k) (revolute, universal); data = u (3), then
 //          W (3, k) row-major, rows = 3 + k;
 //   kind 3 / 4 "subspace" of a point / frame: phi = E^T e, e = R_a^T (p_b - p_a)
-//          [; log3(R_a^T R_b)]; data = E (3 or 6, rows) row-major.
+//          [; log3(R_a^T R_b)]; data = E (3 or 6, rows) row-major;
+//   kind 5 "prismatic": phi = [(R_a E)^T (p_a - p_b); log3(R_a R_b^T)], 5 rows;
+//          data = E (3, 2) row-major, the basis normal to the axis in frame A.
 // J are LOCAL_WORLD_ALIGNED frame Jacobians, acc classical frame accelerations at a = 0.
 struct SimClosure {
   int kind = 0;

@@ -3,8 +3,8 @@
 The Python loop of ``ClosedLoopSimulator`` is the reference: the C++ loop must give
 the same states (1e-12 relative, 1e-13 m at the end effector) on robots of every
 closure kind it takes (planar_point: 3-RRR; point with a free-flyer platform, the
-Lie-group RKMK path: delta; universal, revolute, frame: the cut-joint mechanisms of
-test_cut_joints.py under gravity; subspace with a spherical joint: a Gepetto robot),
+Lie-group RKMK path: delta; universal, revolute, frame, prismatic: the cut-joint
+mechanisms of test_cut_joints.py under gravity; subspace with a spherical joint: a Gepetto robot),
 the same SimulationError (message and time) on every failure, and it must fall back
 to the Python loop where it cannot run. Independent of both loops: the compiled replay
 of the min-force torques reproduces the planned motion (the paper's check).
@@ -92,18 +92,21 @@ def test_delta_free_flyer_equals_the_python_loop():
 def cut_models(tmp_path_factory):
     from test_cut_joints import quintic_motion, write_mechanism
     out = {}
-    for name in ("universal", "universal_as_revolute", "universal_as_frame"):
+    for name in ("universal", "universal_as_revolute", "universal_as_frame", "prismatic"):
         robot = load_robot(write_mechanism(tmp_path_factory.mktemp(name), name))
-        res = inverse_dynamics(robot, quintic_motion(robot, 0.01, n=51), "non-redundant")
+        amplitude = 0.02 if name == "prismatic" else 0.01
+        res = inverse_dynamics(robot, quintic_motion(robot, amplitude, n=51), "non-redundant")
         out[name] = robot, res
     return out
 
 
 @pytest.mark.parametrize("name,kind", [("universal", "universal"),
                                        ("universal_as_revolute", "revolute"),
-                                       ("universal_as_frame", "frame")])
+                                       ("universal_as_frame", "frame"),
+                                       ("prismatic", "prismatic")])
 def test_spatial_cut_joints_equal_the_python_loop(cut_models, name, kind):
-    """Universal, revolute and frame closures, under gravity, replaying their torques."""
+    """Universal, revolute, frame and prismatic closures, under gravity, replaying
+    their torques."""
     robot, res = cut_models[name]
     assert [c.kind for c in robot.loops.closures] == [kind]
     table = TorqueTable(res.t, res.tau, res.actuated)
@@ -132,7 +135,8 @@ def test_subspace_closure_and_spherical_joint(name):
     assert cc.max_loop_residual <= 1e-12
 
 
-@pytest.mark.parametrize("name", ["3rrr", "delta", "universal", "universal_as_frame"])
+@pytest.mark.parametrize("name", ["3rrr", "delta", "universal", "universal_as_frame",
+                                  "prismatic"])
 def test_one_acceleration_equals_the_python_one(cut_models, name):
     """The compiled evaluation (its own mass matrix and bias forces, the closures' K and
     gamma, the KKT solve) against ClosedLoopSimulator.acceleration at random closed
@@ -239,3 +243,23 @@ def test_compiled_replay_reproduces_the_planned_motion(rrr_min_force):
     assert sim.steps == len(res.t) - 1
     assert np.abs(sim.x - res.motion.x).max() <= 1e-9  # m
     assert sim.max_loop_residual <= 1e-12
+
+
+def test_unknown_closure_class_falls_back(rrr_min_force):
+    """A closure class the C++ does not know (here a subclass, which may change the
+    mathematics) keeps the simulation on the Python loop, and says so."""
+    import dataclasses
+    from types import SimpleNamespace
+
+    from parallel_dyn.model.closures import PlanarPointClosure
+    from parallel_dyn.simulation.compiled_loop import closure_spec, why_not
+
+    class MyPlanar(PlanarPointClosure):
+        pass
+
+    robot = rrr_min_force[0]
+    c = robot.loops.closures[0]
+    mine = MyPlanar(**{f.name: getattr(c, f.name) for f in dataclasses.fields(c)})
+    assert closure_spec(c) is not None and closure_spec(mine) is None
+    sim = SimpleNamespace(method="rk4", dynamics="kkt", loops=SimpleNamespace(closures=[mine]))
+    assert f"'{c.name}' (planar_point) have no compiled counterpart" in why_not(sim)

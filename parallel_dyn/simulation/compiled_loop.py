@@ -15,20 +15,20 @@ returns at the output times), so the result is the Python loop's to rounding
 What stays on the Python loop (:func:`why_not` says which applies): the Python
 kernels in use (``PARALLEL_DYN_KERNELS=python``, or no compiler at install),
 ``method='ab4'``, ``dynamics='rigid'``, a closure type without a C++ counterpart
-(``prismatic``, types added later), torques given as a function.
+(types added later), torques given as a function.
 """
 from __future__ import annotations
 
 import numpy as np
 
 from ..errors import SimulationError
-from ..model.closures import (FrameClosure, PlanarPointClosure, PointClosure, RevoluteClosure,
-                              SubspaceClosure, UniversalClosure)
+from ..model.closures import (FrameClosure, PlanarPointClosure, PointClosure, PrismaticClosure,
+                              RevoluteClosure, SubspaceClosure, UniversalClosure)
 from .torques import TorqueTable
 
 #: C++ closure kinds (src/simulator.hpp): 0 constant selector with a linear residual,
-#: 1 frame, 2 point + axes, 3 / 4 subspace of a point / frame.
-_SELECTOR, _FRAME, _AXES, _SUB_POINT, _SUB_FRAME = range(5)
+#: 1 frame, 2 point + axes, 3 / 4 subspace of a point / frame, 5 prismatic.
+_SELECTOR, _FRAME, _AXES, _SUB_POINT, _SUB_FRAME, _PRISMATIC = range(6)
 
 
 def closure_spec(closure) -> tuple[int, int, list[float]] | None:
@@ -44,6 +44,8 @@ def closure_spec(closure) -> tuple[int, int, list[float]] | None:
         u = np.asarray(closure._u, float).reshape(3)
         W = np.asarray(closure._W, float).reshape(3, -1)
         return _AXES, 3 + W.shape[1], u.tolist() + W.ravel().tolist()
+    if cls is PrismaticClosure:
+        return _PRISMATIC, 5, np.asarray(closure._E, float).reshape(3, 2).ravel().tolist()
     if cls is SubspaceClosure:
         E = np.asarray(closure.basis, float)
         kind = _SUB_POINT if closure.parent_kind == "point" else _SUB_FRAME

@@ -26,6 +26,10 @@ Integration, per step of length h <= dt:
    Euclidean metric of the joint coordinates; the corrections are at the level
    of the integrator's local error, so the metric does not matter to first order.
 
+With the compiled kernels, :meth:`ClosedLoopSimulator.run` runs this loop (RK4, KKT)
+in C++ (:mod:`~parallel_dyn.simulation.compiled_loop`, the same results to rounding);
+the methods below remain the Python reference.
+
 Two cheaper variants are options of :class:`ClosedLoopSimulator`: ``method='ab4'``
 (Adams-Bashforth, one evaluation per step) and ``dynamics='rigid'`` (Pinocchio's
 ``constraintDynamics`` on 3D points, for point-like closures); see
