@@ -157,6 +157,52 @@ def test_one_acceleration_equals_the_python_one(cut_models, name):
         assert np.abs(a - ref).max() <= REL * max(1.0, np.abs(ref).max())
 
 
+#: Catalog entries that cannot load (tests/test_catalog.py KNOWN_FAILURES).
+CANNOT_LOAD = {"gepetto/kangaroo_like"}
+CATALOG = [e.name for e in entries() if e.name not in CANNOT_LOAD]
+
+
+@pytest.mark.parametrize("name", CATALOG)
+def test_every_catalog_robot_evaluates_and_steps_as_the_python_loop(name):
+    """Every catalog robot: one constrained acceleration at its rest configuration with a
+    random admissible velocity and random torques, and the first steps of a run under
+    constant torques, compiled against Python, to max(1e-12, 10 eps cond(KKT)) relative
+    (two correct solves of the KKT system differ by up to its conditioning; 1e-12 for
+    most robots, 2e-11 on digit_like and cassie_like, 5e-10 on robot_delta, whose
+    tiny inertias give 1e5 rad/s^2). Longer runs of the stiffest (robot_delta, cassie)
+    amplify the rounding: see docs/simulation.md."""
+    import pinocchio as pin
+
+    from parallel_dyn.kinematics.solvers import update_kinematics
+    from parallel_dyn.simulation.compiled_loop import CompiledLoop
+    robot = load_robot(name)
+    q0, v_rest = rest_state(robot)
+    joints = robot.actuation()
+    update_kinematics(robot, q0)
+    K = robot.loops.jacobian(robot.model, robot.data)
+    M = pin.crba(robot.model, robot.model.createData(), q0)
+    M = np.triu(M) + np.triu(M, 1).T
+    kkt = np.block([[M, K.T], [K, np.zeros((len(K), len(K)))]])
+    tol = max(REL, 10 * np.finfo(float).eps * np.linalg.cond(kkt))
+    rng = np.random.default_rng(11)
+    _, sv, vt = np.linalg.svd(K)
+    v = vt[len(sv):].T @ rng.standard_normal(robot.model.nv - len(sv))
+    tau = rng.standard_normal(len(joints))
+    sim = ClosedLoopSimulator(robot, joints, compiled=True)
+    core = CompiledLoop(sim).core
+    core.set_gravity(np.ascontiguousarray(robot.model.gravity.vector))
+    a = np.empty(robot.model.nv)
+    core.acceleration(q0, v, tau, a)
+    ref = sim.acceleration(q0, v, tau)
+    assert np.abs(a - ref).max() <= tol * max(1.0, np.abs(ref).max())
+    table = TorqueTable([0.0, 2e-3], np.full((2, len(joints)), 0.05), joints)
+    py, cc = both(robot, table, q0, v_rest, dt=5e-4)
+    assert cc.steps == 4 and np.abs(cc.v).max() > 0
+    assert np.abs(cc.q - py.q).max() <= tol * max(1.0, np.abs(py.q).max())
+    assert np.abs(cc.v - py.v).max() <= tol * max(1.0, np.abs(py.v).max())
+    assert cc.max_loop_residual <= 1e-12
+
+
 # -- the same failures --------------------------------------------------------------------------
 def same_error(robot, table, q0, v0, *, sim_options=(), **run):
     errors = []
