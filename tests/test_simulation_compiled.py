@@ -33,6 +33,14 @@ EE_ABS = 1e-13  # [m]
 GEPETTO = "gepetto/5bar_linkage_iso6d"  # a subspace closure and a spherical joint
 
 
+@pytest.fixture(scope="module", autouse=True)
+def compiled_kernels():
+    """The compiled kernels in use here, whatever $PARALLEL_DYN_KERNELS chose."""
+    previous = kernels.use("compiled")
+    yield
+    kernels.use(previous)
+
+
 @pytest.fixture(scope="module")
 def rrr_min_force():
     robot = load_robot("3rrr")
