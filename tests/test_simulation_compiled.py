@@ -317,3 +317,21 @@ def test_unknown_closure_class_falls_back(rrr_min_force):
     assert closure_spec(c) is not None and closure_spec(mine) is None
     sim = SimpleNamespace(method="rk4", dynamics="kkt", loops=SimpleNamespace(closures=[mine]))
     assert f"'{c.name}' (planar_point) have no compiled counterpart" in why_not(sim)
+
+
+def test_simulations_in_threads_give_the_same_results(rrr_min_force):
+    """The C++ loop runs with the GIL released and keeps its scratch per run: replays in
+    two threads at once (one simulator each, sharing the robot) equal a lone replay."""
+    from concurrent.futures import ThreadPoolExecutor
+    robot, res, table = rrr_min_force
+
+    def replay(_):
+        sim = ClosedLoopSimulator(robot, table.joints, compiled=True)
+        return sim.run(table, res.motion.q[0], res.motion.v[0], t_end=0.1)
+
+    alone = replay(None)
+    with ThreadPoolExecutor(2) as pool:
+        runs = list(pool.map(replay, range(2)))
+    for run in runs:
+        assert np.array_equal(run.q, alone.q) and np.array_equal(run.v, alone.v)
+        assert np.array_equal(run.x, alone.x)
