@@ -475,13 +475,14 @@ class ClosedLoopSimulator:
             steps = st["steps"]
             for k in range(1, len(times)):
                 rec.add(k, times[k], Q[k], V[k], torques(times[k]))
-        t = times[0]
-        for k in range(1, len(times) if loop is None else 0):
-            n, h = substeps(t, times[k], dt)
-            for s in range(n):
-                q, v = self.step(q, v, t + s * h, h, torques)
-            steps += n
-            t = times[k]
-            rec.add(k, t, q, v, torques(t))
+        else:
+            t = times[0]
+            for k in range(1, len(times)):
+                n, h = substeps(t, times[k], dt)
+                for s in range(n):
+                    q, v = self.step(q, v, t + s * h, h, torques)
+                steps += n
+                t = times[k]
+                rec.add(k, t, q, v, torques(t))
         wall = time.perf_counter() - wall
         return rec.result(self.engine, self.actuated, dt, steps, wall, self.settings)
