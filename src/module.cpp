@@ -24,6 +24,8 @@
 namespace nb = nanobind;
 using namespace nb::literals;
 
+void pd_bind_simulator(nb::module_& m);  // simulator_module.cpp: the compiled simulation loop
+
 namespace {
 
 using In = nb::ndarray<const double, nb::c_contig, nb::device::cpu>;
@@ -65,6 +67,7 @@ NB_MODULE(_core, m) {
   m.doc() = "Batched Pinocchio kernels of parallel_dyn (C++, GIL released).";
   m.attr("pinocchio_version") = PD_PINOCCHIO_VERSION;
   m.def("hardware_threads", &pd::hardware_threads, "Hardware threads of this machine.");
+  pd_bind_simulator(m);
   pd::bind_controller(m);  // the control-rate API (controller_bind.cpp)
 
   m.def("projection",
