@@ -33,7 +33,17 @@ and ``N tau = r`` holds to rounding whatever the QP tolerance. A set without
 redundancy has an empty null space: its torques are ``tau_p``, checked against
 the limits.
 
-The samples' QPs are independent, so by default ProxSuite solves them as one
+A sample whose reduced objective is strictly convex and whose unconstrained
+minimiser ``xi = -Hr^-1 gr`` keeps within the limits (every sample, without
+limits) needs no solver: that minimiser is its QP's solution (no bound active), in
+closed form (Cholesky, :func:`parallel_dyn.kernels.distribution_free`, which also
+gives the equality multipliers). The samples' small linear algebra (the SVD of N,
+tau_p, Z, the reduced QP, the min-force Gram products) runs in the kernels
+(:mod:`parallel_dyn.kernels`), each sample alone, so a trajectory solved in
+chunks gives the same bits as in one piece.
+
+Only the other samples (an active limit) go to ProxSuite. Their QPs are
+independent, so by default ProxSuite solves them as one
 block-diagonal sparse QP (``method="stacked"``, one solver call for the whole
 trajectory, the same solutions); ``method="per-sample"`` solves them one by one
 with a warm-started dense QP, and is what locates the sample of an infeasible
@@ -46,6 +56,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import proxsuite
 
+from .. import kernels
 from ..errors import DistributionError, InfeasibleLimitsError
 from .inverse import ClosedLoopDynamics, check_solvable
 from .objectives import OBJECTIVE_TYPES, POWER_EPS, POWER_FLOOR, get_objective, passive_force_map
@@ -67,7 +78,8 @@ class DistributionProblem:
         regularisation: what was added to make the objective well posed;
         tau_p: minimum-norm solutions of A tau = b, shape (n, n_act);
         Z: orthonormal null-space bases of A, shape (n, n_act, n_act - dof);
-        Hr, gr: the reduced QP in xi, shapes (n, r, r), (n, r).
+        Hr, gr: the reduced QP in xi, shapes (n, r, r), (n, r);
+        P: pinv(A^T), shape (n, dof, n_act) (the equality multipliers y = -P grad).
     """
 
     objective: str
@@ -84,18 +96,13 @@ class DistributionProblem:
     Z: np.ndarray | None = None
     Hr: np.ndarray | None = None
     gr: np.ndarray | None = None
+    P: np.ndarray | None = None
 
     def reduce(self) -> None:
-        """Eliminate the equality: fill tau_p, Z, Hr, gr (vectorised SVD of A)."""
-        n, dof, na = self.A.shape
-        U, sv, Vt = np.linalg.svd(self.A)  # A = U diag(sv) Vt[:, :dof]
-        V1 = np.swapaxes(Vt[:, :dof, :], 1, 2)  # (n, na, dof)
-        self.tau_p = np.einsum("kad,kd->ka", V1, np.einsum("kjd,kj->kd", U, self.b) / sv)
-        self.Z = np.swapaxes(Vt[:, dof:, :], 1, 2)  # (n, na, r)
-        HZ = self.H @ self.Z
-        self.Hr = np.swapaxes(self.Z, 1, 2) @ HZ
-        self.gr = np.einsum("kar,ka->kr", self.Z,
-                            np.einsum("kab,kb->ka", self.H, self.tau_p) + self.g)
+        """Eliminate the equality: fill tau_p, Z, Hr, gr and P (one SVD of A per sample,
+        :func:`parallel_dyn.kernels.distribution_reduce`)."""
+        self.tau_p, self.Z, self.Hr, self.gr, self.P = kernels.distribution_reduce(
+            self.A, self.b, self.H, self.g)
 
 
 @dataclass
@@ -105,7 +112,8 @@ class DistributionSolution:
     Attributes:
         tau: actuator torques [N*m], shape (n, n_act); y: equality multipliers,
         shape (n, dof); z: bound multipliers, shape (n, n_act) (zeros without limits);
-        iterations: solver iterations per sample, shape (n,).
+        iterations: solver iterations per sample, shape (n,) (0 for a sample solved in
+        closed form: no active limit).
     """
 
     tau: np.ndarray
@@ -196,11 +204,18 @@ def _solve_stacked(p: DistributionProblem, Hs, gs, lo, hi):
 
 
 def solve(problem: DistributionProblem, *, method: str = "stacked") -> DistributionSolution:
-    """Solve every sample's QP with ProxSuite.
+    """Solve every sample's QP.
+
+    A sample whose reduced QP is strictly convex and whose unconstrained minimiser
+    ``xi = -Hr^-1 gr`` keeps within the limits (every sample, without limits) is
+    solved in closed form (the Cholesky factor of Hr): that
+    minimiser is the QP's solution, with no bound active
+    (:func:`parallel_dyn.kernels.distribution_free`). ProxSuite solves the others.
 
     Args:
-        method: "stacked" (one block-diagonal sparse QP for all samples) or
-            "per-sample" (a warm-started dense QP per sample).
+        method: how ProxSuite solves the other samples: "stacked" (one
+            block-diagonal sparse QP for all of them) or "per-sample" (a
+            warm-started dense QP per sample).
 
     Raises:
         InfeasibleLimitsError: the limits exclude every solution at some sample (the
@@ -213,46 +228,62 @@ def solve(problem: DistributionProblem, *, method: str = "stacked") -> Distribut
     n, dof, na = p.A.shape
     r = na - dof
     boxed = p.lower is not None
-    tau = p.tau_p.copy()
     z = np.zeros((n, na))
     its = np.zeros(n, dtype=int)
     if method not in ("stacked", "per-sample"):
         raise DistributionError(f"unknown solve method '{method}'; valid: stacked, per-sample")
+    if p.P is None:
+        p.P = np.linalg.pinv(np.swapaxes(p.A, 1, 2))
+    # every sample in closed form first: tau, y, and whether its reduced QP is convex
+    tau, y, ok = kernels.distribution_free(p.tau_p, p.Z, p.Hr, p.gr, p.H, p.g, p.P)
     if r > 0:
-        scale = np.maximum(np.abs(p.Hr).max(axis=(1, 2)), 1e-300)
-        Hs = p.Hr / scale[:, None, None]
-        gs = p.gr / scale[:, None]
-        lo = hi = stacked = None
-        if boxed:
-            lo = np.where(np.isfinite(p.lower), p.lower, -1e20) - p.tau_p
-            hi = np.where(np.isfinite(p.upper), p.upper, 1e20) - p.tau_p
-        if method == "stacked":
-            # limits that no sample reaches change nothing: when the unbounded solution
-            # keeps within them it stands (the same torques as without limits, and faster)
-            stacked = _solve_stacked(p, Hs, gs, None, None)
-            if boxed and stacked is not None:
-                step = np.einsum("kar,kr->ka", p.Z, stacked[0])
-                if not np.all((step >= lo) & (step <= hi)):
-                    stacked = _solve_stacked(p, Hs, gs, lo, hi)
-        if stacked is not None:
-            xi, z, its = stacked
-            z = z * scale[:, None]
-        else:
-            xi = _solve_per_sample(p, Hs, gs, lo, hi, scale, z, its)
-        tau += np.einsum("kar,kr->ka", p.Z, xi)
+        free = ok.astype(bool)
+        if boxed:  # limits that the unconstrained solution keeps within change nothing
+            free &= np.all((tau >= p.lower) & (tau <= p.upper), axis=1)
+        rest = np.nonzero(~free)[0]
+        if rest.size:  # active limits (or a degenerate objective): ProxSuite
+            sub = p if rest.size == n else _subproblem(p, rest)
+            lo = hi = None
+            if boxed:
+                lo = np.where(np.isfinite(p.lower), p.lower, -1e20) - sub.tau_p
+                hi = np.where(np.isfinite(p.upper), p.upper, 1e20) - sub.tau_p
+            scale = np.maximum(np.abs(sub.Hr).max(axis=(1, 2)), 1e-300)
+            Hs = sub.Hr / scale[:, None, None]
+            gs = sub.gr / scale[:, None]
+            stacked = _solve_stacked(sub, Hs, gs, lo, hi) if method == "stacked" else None
+            z_s, its_s = np.zeros((rest.size, na)), np.zeros(rest.size, dtype=int)
+            if stacked is not None:
+                xi_s, z_s, its_s = stacked
+                z_s = z_s * scale[:, None]
+            else:
+                xi_s = _solve_per_sample(sub, Hs, gs, lo, hi, scale, z_s, its_s,
+                                         origin=(p, rest))
+            tau_s = sub.tau_p + np.einsum("kar,kr->ka", sub.Z, xi_s)
+            grad = np.einsum("kab,kb->ka", sub.H, tau_s) + sub.g
+            # equality multipliers from stationarity: N^T y = -(H tau + g)
+            tau[rest], y[rest] = tau_s, -np.einsum("kda,ka->kd", sub.P, grad)
+            z[rest], its[rest] = z_s, its_s
     if boxed:
         viol = np.maximum(tau - p.upper, 0) + np.maximum(p.lower - tau, 0)
-        ks = np.nonzero(viol.max(axis=1) > 1e-9 * max(1.0, np.abs(tau).max()))[0]
+        ks = np.nonzero(viol.max(axis=1) > 1e-9 * np.maximum(1.0, np.abs(tau).max(axis=1)))[0]
         if ks.size:
             _raise_infeasible(p, int(ks[0]))
-    # equality multipliers from stationarity: N^T y = -(H tau + g)
-    grad = np.einsum("kab,kb->ka", p.H, tau) + p.g
-    y = -np.einsum("kda,ka->kd", np.linalg.pinv(np.swapaxes(p.A, 1, 2)), grad)
     return DistributionSolution(tau, y, z, its)
 
 
-def _solve_per_sample(p: DistributionProblem, Hs, gs, lo, hi, scale, z, its) -> np.ndarray:
-    """Warm-started dense QPs, sample by sample; fills z and its; returns xi (n, r)."""
+def _subproblem(p: DistributionProblem, ks: np.ndarray) -> DistributionProblem:
+    """The samples ks of a reduced problem (for the solvers; its index k is ks[k])."""
+    return DistributionProblem(p.objective, p.actuated, p.t[ks], p.H[ks], p.g[ks], p.A[ks],
+                               p.b[ks], p.lower, p.upper, p.regularisation, p.tau_p[ks],
+                               p.Z[ks], p.Hr[ks], p.gr[ks], None if p.P is None else p.P[ks])
+
+
+def _solve_per_sample(p: DistributionProblem, Hs, gs, lo, hi, scale, z, its, *,
+                      origin=None) -> np.ndarray:
+    """Warm-started dense QPs, sample by sample; fills z and its; returns xi (n, r).
+
+    ``origin``: (the whole problem, the index there of each of p's samples), for the
+    errors to name the trajectory's sample."""
     n, na, r = p.Z.shape
     boxed = lo is not None
     qp = _new_qp(r, na if boxed else 0)
@@ -271,9 +302,10 @@ def _solve_per_sample(p: DistributionProblem, Hs, gs, lo, hi, scale, z, its) -> 
         qp.solve()
         res = qp.results
         if res.info.status != solved:
+            whole, kk = (p, k) if origin is None else (origin[0], int(origin[1][k]))
             if boxed:
-                _raise_infeasible(p, k)
-            raise DistributionError(f"sample {k} (t = {p.t[k]:.6g} s): ProxSuite did not "
+                _raise_infeasible(whole, kk)
+            raise DistributionError(f"sample {kk} (t = {p.t[k]:.6g} s): ProxSuite did not "
                                     f"solve the '{p.objective}' QP (status {res.info.status})")
         xi[k] = res.x
         if boxed:

@@ -14,12 +14,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import kernels
 from ..errors import DistributionError
 from .inverse import ClosedLoopDynamics
 
 #: Relative and absolute regularisation of the minimum-power weights [-, (rad/s)^2].
 POWER_EPS = 1e-6
 POWER_FLOOR = 1e-12
+#: Regularisation entries that count samples: a run computed in chunks sums them
+#: (:mod:`.chunked`); every other entry is the same for all chunks.
+SUMMED_REGULARISATION = ("samples_at_rest",)
 
 
 @dataclass(frozen=True)
@@ -85,8 +89,7 @@ def min_force(dyn: ClosedLoopDynamics, passive_joints=()):
     if not passive_joints:
         raise DistributionError("'min-force' needs at least one passive joint")
     F0, D = passive_force_map(dyn, passive_joints)
-    H = np.einsum("kia,kib->kab", D, D)
-    g = np.einsum("kia,ki->ka", D, F0)
+    H, g = kernels.gram(D, F0)  # D^T D, D^T F0
     return H, g, {"passive_joints": list(passive_joints)}
 
 

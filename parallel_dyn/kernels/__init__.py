@@ -15,7 +15,8 @@ was not built). ``PARALLEL_DYN_THREADS`` sets the default number of threads.
 
 Functions (see :mod:`parallel_dyn.kernels.python` for their arguments and shapes):
 ``frame_placements``, ``frame_bias``, ``rnea``, ``projection``, ``joint_wrench_maps``, ``track_positions``, ``lu_solve``,
-``loop_terms``, ``task_terms``, ``newton_points``.
+``loop_terms``, ``task_terms``, ``newton_points``, ``distribution_reduce``, ``distribution_free``, ``gram``, ``lu_factor``,
+``lu_solve_factored``.
 """
 from __future__ import annotations
 
@@ -27,7 +28,8 @@ from types import ModuleType
 from . import python
 
 from .settings import (CHOICES, KERNELS_ENV, THREADS_ENV, KernelsUnavailableError,
-                       KernelsWarning, default_threads)
+                       KernelsWarning, default_threads, retain_freed_memory,
+                       single_thread)
 
 
 def _build_status() -> str | None:
@@ -74,6 +76,7 @@ class _Refused:
     frame_placements = frame_bias = rnea = projection = joint_wrench_maps = \
         track_positions = lu_solve = loop_terms = task_terms = _raise
     newton_points = _raise
+    distribution_reduce = distribution_free = gram = lu_factor = lu_solve_factored = _raise
 
 
 def _select() -> tuple[object, str]:
@@ -115,6 +118,7 @@ def use(name: str) -> str:
     global impl, BACKEND, frame_placements, frame_bias, rnea, projection, track_positions
     global joint_wrench_maps, lu_solve, loop_terms, task_terms
     global newton_points
+    global distribution_reduce, distribution_free, gram, lu_factor, lu_solve_factored
     if name not in CHOICES:
         raise KernelsUnavailableError(f"unknown kernel implementation {name!r}; valid: "
                                       f"{', '.join(CHOICES)}")
@@ -130,6 +134,8 @@ def use(name: str) -> str:
     joint_wrench_maps, lu_solve = new.joint_wrench_maps, new.lu_solve
     loop_terms, task_terms = new.loop_terms, new.task_terms  # every closure and task type
     newton_points = new.newton_points
+    distribution_reduce, distribution_free = new.distribution_reduce, new.distribution_free
+    gram, lu_factor, lu_solve_factored = new.gram, new.lu_factor, new.lu_solve_factored
     return old
 
 
@@ -146,8 +152,14 @@ lu_solve = impl.lu_solve
 loop_terms = impl.loop_terms
 task_terms = impl.task_terms
 newton_points = impl.newton_points
+distribution_reduce = impl.distribution_reduce
+distribution_free = impl.distribution_free
+gram = impl.gram
+lu_factor = impl.lu_factor
+lu_solve_factored = impl.lu_solve_factored
 
 __all__ = ["BACKEND", "CHOICES", "KernelsUnavailableError", "KernelsWarning", "compiled_or_none",
-           "default_threads", "frame_bias", "frame_placements", "impl", "joint_wrench_maps",
-           "loop_terms", "lu_solve", "newton_points", "projection", "python", "reason", "rnea",
-           "task_terms", "track_positions", "use"]
+           "default_threads", "distribution_free", "distribution_reduce", "frame_bias",
+           "frame_placements", "gram", "impl", "joint_wrench_maps", "lu_factor", "lu_solve",
+           "loop_terms", "lu_solve_factored", "newton_points", "projection", "python", "reason",
+           "retain_freed_memory", "rnea", "single_thread", "task_terms", "track_positions", "use"]

@@ -217,3 +217,86 @@ def task_terms(task, fb, *, jacobian: bool = False, drift: bool = False,
     """None: on the Python kernels the task's own ``*_batch`` methods are the
     computation (see :func:`parallel_dyn.kernels.compiled.task_terms`)."""
     return None
+
+
+# ---- distribution kernels (dynamics.distribution) ----
+def distribution_reduce(N: np.ndarray, r: np.ndarray, H: np.ndarray, g: np.ndarray, *,
+                        threads: int | None = None):
+    """The elimination of the equality N tau = r of every sample's distribution QP.
+
+    Args:
+        N: shape (n, dof, na) (na >= dof, full row rank); r: shape (n, dof);
+        H, g: the objective 1/2 tau^T H tau + g^T tau, shapes (n, na, na), (n, na).
+    Returns:
+        tau_p (n, na): minimum-norm solutions of N tau = r; Z (n, na, na - dof): an
+        orthonormal basis of N's null space (from the SVD; the basis, not only its
+        span, may differ between implementations); Hr = Z^T H Z (n, nr, nr);
+        gr = Z^T (H tau_p + g) (n, nr); P = pinv(N^T) (n, dof, na).
+    """
+    n, dof, na = N.shape
+    U, sv, Vt = np.linalg.svd(N)  # N = U diag(sv) Vt[:, :dof]
+    V1 = np.swapaxes(Vt[:, :dof, :], 1, 2)  # (n, na, dof)
+    tau_p = np.einsum("kad,kd->ka", V1, np.einsum("kjd,kj->kd", U, r) / sv)
+    Z = np.swapaxes(Vt[:, dof:, :], 1, 2)  # (n, na, nr)
+    Hr = np.swapaxes(Z, 1, 2) @ (H @ Z)
+    gr = np.einsum("kar,ka->kr", Z, np.einsum("kab,kb->ka", H, tau_p) + g)
+    P = np.linalg.pinv(np.swapaxes(N, 1, 2))
+    return tau_p, Z, Hr, gr, P
+
+
+def distribution_free(tau_p: np.ndarray, Z: np.ndarray, Hr: np.ndarray, gr: np.ndarray,
+                      H: np.ndarray, g: np.ndarray, P: np.ndarray, *, threads: int | None = None):
+    """The closed-form distribution of the samples whose reduced QP needs no solver.
+
+    Args:
+        tau_p, Z, Hr, gr, P: as returned by :func:`distribution_reduce`;
+        H, g: the objective, shapes (n, na, na), (n, na).
+    Returns:
+        (tau (n, na), y (n, dof), ok (n,) uint8): where ok is 1 (Hr positive definite
+        with its smallest Cholesky pivot squared above 1e-12 max|Hr|), tau = tau_p + Z xi
+        with xi = -Hr^-1 gr, the unconstrained minimiser; where ok is 0, tau = tau_p (the
+        sample is left to the QP solver); y = -P (H tau + g), the equality multipliers.
+    """
+    n, na, nr = Z.shape
+    ok = np.ones(n, dtype=np.uint8)
+    tau = tau_p.copy()
+    if nr:
+        L = np.zeros_like(Hr)
+        try:
+            L = np.linalg.cholesky(Hr)
+        except np.linalg.LinAlgError:  # some sample is not positive definite: one by one
+            for k in range(n):
+                try:
+                    L[k] = np.linalg.cholesky(Hr[k])
+                except np.linalg.LinAlgError:
+                    ok[k] = 0
+        d2 = np.diagonal(L, axis1=1, axis2=2) ** 2
+        ok &= (d2.min(axis=1) > 1e-12 * np.abs(Hr).max(axis=(1, 2))).astype(np.uint8)
+        good = ok.astype(bool)
+        if good.any():
+            xi = -np.linalg.solve(Hr[good], gr[good][..., None])[..., 0]
+            tau[good] += np.einsum("kar,kr->ka", Z[good], xi)
+    y = -np.einsum("kda,ka->kd", P, np.einsum("kab,kb->ka", H, tau) + g)
+    return tau, y, ok
+
+
+def gram(D: np.ndarray, F0: np.ndarray, *, threads: int | None = None):
+    """H = D^T D (n, na, na) and g = D^T F0 (n, na) of every sample (the min-force
+    objective), D (n, m, na), F0 (n, m)."""
+    return np.einsum("kia,kib->kab", D, D), np.einsum("kia,ki->ka", D, F0)
+
+
+def lu_factor(A: np.ndarray, *, det: bool = False, threads: int | None = None):
+    """Factors of the square matrices A (n, r, r) for :func:`lu_solve_factored`, and
+    with ``det`` their determinants: (factors, det (n,) or None).
+
+    Here the factors are A itself (each solve factors again, as :func:`lu_solve`,
+    which raises numpy.linalg.LinAlgError for an exactly singular matrix); the
+    compiled kernels keep Eigen's LU (and raise here).
+    """
+    return A, (np.linalg.det(A) if det else None)
+
+
+def lu_solve_factored(factors, rhs: np.ndarray, *, threads: int | None = None) -> np.ndarray:
+    """Solve A[k] x[k] = rhs[k] (rhs (n, r) or (n, r, p)) with :func:`lu_factor`'s factors."""
+    return lu_solve(factors, rhs)[0]

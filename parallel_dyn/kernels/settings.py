@@ -2,6 +2,8 @@
 from __future__ import annotations
 
 import os
+import threading
+from contextlib import contextmanager
 
 from ..errors import ParallelDynError
 
@@ -20,9 +22,26 @@ class KernelsWarning(UserWarning):
     """The package was built without the compiled kernels and runs on the Python ones."""
 
 
+_local = threading.local()
+
+
+@contextmanager
+def single_thread():
+    """Within it, the calling thread's kernels run on one thread (``default_threads()``
+    is 1 in this thread only): for work already split over a thread pool."""
+    before = getattr(_local, "threads", None)
+    _local.threads = 1
+    try:
+        yield
+    finally:
+        _local.threads = before
+
+
 def default_threads() -> int:
-    """Threads per batch of the compiled kernels: ``$PARALLEL_DYN_THREADS``, else the
-    cores this process may run on."""
+    """Threads per batch of the compiled kernels: 1 inside :func:`single_thread`, else
+    ``$PARALLEL_DYN_THREADS``, else the cores this process may run on."""
+    if getattr(_local, "threads", None):
+        return _local.threads
     env = os.environ.get(THREADS_ENV, "").strip()
     if env:
         try:
@@ -30,7 +49,46 @@ def default_threads() -> int:
         except ValueError:
             raise KernelsUnavailableError(
                 f"${THREADS_ENV}={env!r} is not a number of threads (a positive integer)") from None
+    return _cores()
+
+
+_CORES: dict[int, int] = {}
+
+
+def _cores() -> int:
+    """The cores this process may run on (asked once per process: a system call at
+    every kernel call cost about 0.3 us per sample on 1000-sample batches)."""
+    pid = os.getpid()
+    if pid not in _CORES:
+        try:
+            _CORES[pid] = max(1, len(os.sched_getaffinity(0)))
+        except AttributeError:  # not on Linux
+            _CORES[pid] = max(1, os.cpu_count() or 1)
+    return _CORES[pid]
+
+
+#: Bytes glibc's malloc keeps at the top of its heap by :func:`retain_freed_memory`.
+TOP_PAD_BYTES = 64 << 20
+
+
+def retain_freed_memory(pad_bytes: int = TOP_PAD_BYTES) -> bool:
+    """Ask glibc's malloc to keep ``pad_bytes`` of freed memory instead of handing it
+    back to the system at once (``mallopt(M_TOP_PAD)``); True when it was applied.
+
+    A batch allocates its arrays anew at each call (several MB for 1000 samples);
+    with glibc's default, freed blocks at the top of the heap go back to the system
+    and the next call page-faults them in again, about 1 us per sample on the 3-RRR
+    pipeline (one fresh 4 kB page per sample). Process-wide, so the library never
+    calls it itself: applications do (the ``inverse-dynamics`` command does). Memory
+    held stays bounded by ``pad_bytes`` beyond what is in use. No effect (False)
+    off glibc.
+    """
+    import ctypes
+    import ctypes.util
     try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # not on Linux
-        return max(1, os.cpu_count() or 1)
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        mallopt = libc.mallopt
+    except (OSError, AttributeError):
+        return False
+    M_TOP_PAD = -2
+    return bool(mallopt(ctypes.c_int(M_TOP_PAD), ctypes.c_int(int(pad_bytes))))
