@@ -15,7 +15,7 @@ was not built). ``PARALLEL_DYN_THREADS`` sets the default number of threads.
 
 Functions (see :mod:`parallel_dyn.kernels.python` for their arguments and shapes):
 ``frame_placements``, ``frame_bias``, ``rnea``, ``projection``, ``joint_wrench_maps``, ``track_positions``, ``lu_solve``,
-``newton_points``, ``distribution_reduce``, ``distribution_free``, ``gram``, ``lu_factor``,
+``loop_terms``, ``task_terms``, ``newton_points``, ``distribution_reduce``, ``distribution_free``, ``gram``, ``lu_factor``,
 ``lu_solve_factored``.
 """
 from __future__ import annotations
@@ -74,7 +74,7 @@ class _Refused:
         raise self.error
 
     frame_placements = frame_bias = rnea = projection = joint_wrench_maps = \
-        track_positions = lu_solve = _raise
+        track_positions = lu_solve = loop_terms = task_terms = _raise
     newton_points = _raise
     distribution_reduce = distribution_free = gram = lu_factor = lu_solve_factored = _raise
 
@@ -116,7 +116,7 @@ def use(name: str) -> str:
         KernelsUnavailableError: unknown name, or "compiled" when it is not built.
     """
     global impl, BACKEND, frame_placements, frame_bias, rnea, projection, track_positions
-    global joint_wrench_maps, lu_solve
+    global joint_wrench_maps, lu_solve, loop_terms, task_terms
     global newton_points
     global distribution_reduce, distribution_free, gram, lu_factor, lu_solve_factored
     if name not in CHOICES:
@@ -132,6 +132,7 @@ def use(name: str) -> str:
     frame_placements, frame_bias, rnea = new.frame_placements, new.frame_bias, new.rnea
     projection, track_positions = new.projection, new.track_positions
     joint_wrench_maps, lu_solve = new.joint_wrench_maps, new.lu_solve
+    loop_terms, task_terms = new.loop_terms, new.task_terms  # every closure and task type
     newton_points = new.newton_points
     distribution_reduce, distribution_free = new.distribution_reduce, new.distribution_free
     gram, lu_factor, lu_solve_factored = new.gram, new.lu_factor, new.lu_solve_factored
@@ -148,6 +149,8 @@ projection = impl.projection
 track_positions = impl.track_positions
 joint_wrench_maps = impl.joint_wrench_maps
 lu_solve = impl.lu_solve
+loop_terms = impl.loop_terms
+task_terms = impl.task_terms
 newton_points = impl.newton_points
 distribution_reduce = impl.distribution_reduce
 distribution_free = impl.distribution_free
@@ -158,5 +161,5 @@ lu_solve_factored = impl.lu_solve_factored
 __all__ = ["BACKEND", "CHOICES", "KernelsUnavailableError", "KernelsWarning", "compiled_or_none",
            "default_threads", "distribution_free", "distribution_reduce", "frame_bias",
            "frame_placements", "gram", "impl", "joint_wrench_maps", "lu_factor", "lu_solve",
-           "lu_solve_factored", "newton_points", "projection", "python", "reason",
-           "retain_freed_memory", "rnea", "single_thread", "track_positions", "use"]
+           "loop_terms", "lu_solve_factored", "newton_points", "projection", "python", "reason",
+           "retain_freed_memory", "rnea", "single_thread", "task_terms", "track_positions", "use"]

@@ -22,6 +22,9 @@ from ._core import CoreModel  # the extension module (src/module.cpp)
 from ._core import joint_wrench_maps as _core_joint_wrench_maps
 from ._core import lu_solve as _core_lu_solve
 from ._core import projection as _core_projection
+from ._core import closure_terms as _core_closure_terms
+from ._core import task_terms as _core_task_terms
+from ._core import track_closures as _core_track_closures
 
 NAME = "compiled"
 _lock = threading.Lock()
@@ -153,35 +156,90 @@ def projection(A: np.ndarray, b: np.ndarray, m: int, iv: list[int], *,
     return G, N, r, lam0, Lam, sigma
 
 
-#: LoopClosure kinds the compiled Newton knows (their codes in src/kernels.hpp).
-CLOSURE_KINDS = {"planar_point": 0, "point": 1, "revolute": 2, "frame": 3}
+#: LoopClosure kinds of the compiled kernels (their codes in src/kernels.hpp and
+#: src/closures.hpp); a subspace closure is 6 (of a point) or 7 (of a frame).
+CLOSURE_KINDS = {"planar_point": 0, "point": 1, "revolute": 2, "frame": 3, "universal": 4,
+                 "prismatic": 5}
+SUBSPACE_KINDS = {"point": 6, "frame": 7}
 
 
-def newton_spec(loops, task):
-    """The compiled Newton's description of a robot's loops and task, or None when a
-    closure or the task map is of a type it does not know (then Python solves).
+def closure_spec(loops):
+    """The compiled kernels' description of a robot's closures: (kinds, frames_a,
+    frames_b, E (c, 3, 2), r (c,), B (c, 36)) as src/closures.hpp reads them, or None
+    when a closure is of a type they do not know (then Python computes).
 
     Closure types are recognised by their registered name (``type_name``); the
     planar basis E comes from the closure's row selector ``[E^T, 0]``.
     """
     closures = getattr(loops, "closures", None)
-    if closures is None or getattr(task, "frame_ids", None) is not None:
-        return None  # multi-frame tasks: Python
-    kinds, fa, fb, E = [], [], [], np.zeros((len(closures), 3, 2))
+    if closures is None:
+        return None
+    c_n = len(closures)
+    kinds, fa, fb = [], [], []
+    E, r, B = np.zeros((c_n, 3, 2)), [0] * c_n, np.zeros((c_n, 36))
     for i, c in enumerate(closures):
         kind = getattr(c, "type_name", getattr(c, "kind", None))
-        if kind not in CLOSURE_KINDS:
-            return None  # subspace, universal, prismatic, new types: Python
-        kinds.append(CLOSURE_KINDS[kind])
-        fa.append(int(c.frame_a_id))
-        fb.append(int(c.frame_b_id))
+        if kind == "subspace":
+            basis = np.asarray(c.basis, float)
+            code = SUBSPACE_KINDS.get(c.parent_kind)
+            if code is None or basis.shape[0] != (3 if code == 6 else 6):
+                return None
+            r[i] = basis.shape[1]
+            B[i, :basis.size] = basis.ravel()
+        elif kind in CLOSURE_KINDS:
+            code = CLOSURE_KINDS[kind]
+        else:
+            return None  # a type added since: Python
         if kind == "planar_point":
             S = np.asarray(c.selector, float)
             if S.shape != (2, 6) or np.any(S[:, 3:]):
                 return None
             E[i] = S[:, :3].T
-    rows = [int(r) for r in task.rows]
-    return kinds, fa, fb, E, int(task.frame_id), rows
+        elif kind == "universal":
+            B[i, :3], B[i, 3:6] = c.axis_a, c.axis_b
+        elif kind == "prismatic":
+            B[i, :6] = np.asarray(c.normal_basis, float).ravel()  # E (3, 2), frame A
+        kinds.append(code)
+        fa.append(int(c.frame_a_id))
+        fb.append(int(c.frame_b_id))
+    return kinds, fa, fb, E, r, B
+
+
+def task_parts(task):
+    """[(frame id, rows, R_ref as 9 numbers)] of a TaskMap or MultiFrameTask (one part
+    per frame, src/closures.hpp), or None for another task type."""
+    kind = type(task).__name__  # (kernels sit below model/: no import of its classes)
+    if kind == "TaskMap":
+        maps = [task]
+    elif kind == "MultiFrameTask":
+        maps = task.maps
+    else:
+        return None
+    return [(int(t.frame_id), [int(x) for x in t.rows],
+             [float(x) for x in np.asarray(t.reference, float).ravel()]) for t in maps]
+
+
+def general_spec(loops, task):
+    """(closure_spec(loops), task_parts(task)): every closure type and both task types
+    (what track_positions hands to src/closures.cpp), or None when either is None."""
+    spec, parts = closure_spec(loops), task_parts(task)
+    if spec is None or parts is None:
+        return None
+    return spec, parts
+
+
+def newton_spec(loops, task):
+    """The description of the closure kinds 0-3 (planar_point, point, revolute, frame)
+    and a one-frame task that the controller's and the workspace map's C++ read:
+    (kinds, frames_a, frames_b, E (c, 3, 2), task frame, task rows), or None for other
+    closure types or a multi-frame task (see general_spec for every type)."""
+    spec = general_spec(loops, task)
+    if spec is None:
+        return None
+    (kinds, fa, fb, E, _, _), parts = spec
+    if len(parts) != 1 or type(task).__name__ != "TaskMap" or any(k > 3 for k in kinds):
+        return None
+    return kinds, fa, fb, E, parts[0][0], parts[0][1]
 
 
 def track_positions(model: pin.Model, loops, task, t: np.ndarray, X: np.ndarray,
@@ -189,19 +247,109 @@ def track_positions(model: pin.Model, loops, task, t: np.ndarray, X: np.ndarray,
                     threads: int | None = None):
     """Newton positions along a task trajectory (the port of kinematics.solvers.track's
     continuation): (Q (n, nq), samples solved), or None when the robot's closures or
-    task are not of the kinds the C++ knows. Q rows from ``solved`` on are not valid:
+    task are not of the types the C++ knows. Q rows from ``solved`` on are not valid:
     the caller continues (and reports the failure) in Python."""
-    spec = newton_spec(loops, task)
+    spec = general_spec(loops, task)
     if spec is None:
         return None
-    kinds, fa, fb, E, tf, rows = spec
+    (kinds, fa, fb, E, r, B), parts = spec
     core = core_model(model, gravity=False)
     t, X = _c(t), _c(X)
     Q = np.zeros((len(t), model.nq))
     its = np.zeros(len(t), dtype=np.int32)
-    solved, _ = core.track_positions(t, X, _c(q_guess), kinds, fa, fb, E, tf, rows,
+    solved, _ = _core_track_closures(core, t, X, _c(q_guess), kinds, fa, fb, E, r, B, parts,
                                      float(tol), int(max_iter), Q, its)
     return Q, int(solved)
+
+
+_spec_cache: dict[int, tuple] = {}
+
+
+def _cached_spec(loops):
+    """closure_spec(loops), cached per constraints object (they are immutable)."""
+    hit = _spec_cache.get(id(loops))
+    if hit is not None and hit[0] is loops:
+        return hit[1]
+    spec = closure_spec(loops)
+    if len(_spec_cache) >= _CACHE_SIZE:
+        _spec_cache.pop(next(iter(_spec_cache)))
+    _spec_cache[id(loops)] = (loops, spec)  # the object is kept: its id stays unique
+    return spec
+
+
+def _velocities(fb, n: int, F: int) -> np.ndarray:
+    """(linear, angular) velocities (n, F, 6) of a frame batch (zeros where not read)."""
+    vel = np.zeros((n, F, 6))
+    if fb.v is not None:
+        vel[:, :, :3] = fb.v
+    if fb.w is not None:
+        vel[:, :, 3:] = fb.w
+    return vel
+
+
+def loop_terms(loops, fb, *, residual: bool = False, jacobian: bool = False,
+               drift: bool = False, threads: int | None = None):
+    """The stacked loop residuals phi (n, m), Jacobians K (n, m, nv) and drifts gamma
+    (n, m) of a frame batch, computed in C++ for every closure type (src/closures.cpp),
+    each None unless asked; None altogether when a closure is of a type the C++ does
+    not know (the caller then uses the closures' own Python mathematics)."""
+    spec = _cached_spec(loops)
+    if spec is None:
+        return None
+    kinds, fa, fb_ids, E, r, B = spec
+    try:
+        ca, cb = [fb.ids[f] for f in fa], [fb.ids[f] for f in fb_ids]
+    except KeyError:
+        return None  # a batch without the loops' frames: the Python path says so
+    if fb.p is None or (fb.R is None and any(k >= 2 for k in kinds)) or \
+            (jacobian and fb.J is None) or (drift and fb.acc is None) or \
+            (drift and fb.w is None and any(k in (2, 4, 5) for k in kinds)) or \
+            (drift and fb.v is None and 5 in kinds):
+        return None  # a batch without what the closures read: the Python path says so
+    p = _c(fb.p)
+    n, F = p.shape[:2]
+    nv = fb.J.shape[-1] if fb.J is not None else 0
+    m = loops.rows
+    phi = np.empty((n, m)) if residual else None
+    K = np.empty((n, m, nv)) if jacobian else None
+    gam = np.empty((n, m)) if drift else None
+    R = None if fb.R is None else _c(fb.R)
+    J = _c(fb.J) if jacobian else None
+    acc = _c(fb.acc) if drift else None
+    vel = _velocities(fb, n, F) if drift else None
+    _core_closure_terms(kinds, ca, cb, E, r, B, p, R, J, acc, vel, phi, K, gam,
+                        _threads(threads))
+    return phi, K, gam
+
+
+def task_terms(task, fb, *, jacobian: bool = False, drift: bool = False,
+               threads: int | None = None):
+    """The Jacobian (n, nt, nv) and drift (n, nt) of a TaskMap or MultiFrameTask from a
+    frame batch, in C++ (each None unless asked); None when the task is of another
+    type or a sample is at gimbal lock (the caller's Python path then raises)."""
+    parts = task_parts(task)
+    if parts is None:
+        return None
+    try:
+        parts = [(fb.ids[f], rows, ref) for f, rows, ref in parts]
+    except KeyError:
+        return None
+    if (fb.R is None and any(r >= 3 for _, rows, _ in parts for r in rows)) or \
+            (jacobian and fb.J is None) or (drift and fb.acc is None) or \
+            (drift and fb.w is None and any(r >= 3 for _, rows, _ in parts for r in rows)):
+        return None  # the Python path says what is missing
+    base = fb.J if fb.J is not None else fb.acc
+    n, F = base.shape[:2]
+    nv = fb.J.shape[-1] if fb.J is not None else 0
+    nt = sum(len(x[1]) for x in parts)
+    Jt = np.empty((n, nt, nv)) if jacobian else None
+    dt = np.empty((n, nt)) if drift else None
+    R = None if fb.R is None else _c(fb.R)
+    ok = _core_task_terms(parts, R, _c(fb.J) if jacobian else None,
+                          _c(fb.acc) if drift else None,
+                          _velocities(fb, n, F) if drift else None, Jt, dt, n, F, nv,
+                          _threads(threads))
+    return (Jt, dt) if ok else None
 
 
 def joint_wrench_maps(f: np.ndarray, Rj: np.ndarray, pj: np.ndarray, Wl: np.ndarray,

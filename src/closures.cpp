@@ -1,0 +1,420 @@
+// Loop-closure and task mathematics at one configuration (see closures.hpp). Each
+// case is the formula of its Python module in parallel_dyn/model/closures/ (named
+// beside it), which tests/test_closure_kernels.py compares it with, and with finite
+// differences.
+#include "closures.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <exception>
+#include <thread>
+#include <stdexcept>
+#include <string>
+
+#include <pinocchio/algorithm/frames.hpp>
+#include <pinocchio/spatial/explog.hpp>
+
+namespace pd {
+
+namespace {
+using Vec3 = Eigen::Vector3d;
+using Mat3 = Eigen::Matrix3d;
+using Matrix6x = pinocchio::Data::Matrix6x;
+using RowMat3 = Eigen::Matrix<double, 3, 3, Eigen::RowMajor>;
+
+// E (dim x r) of a subspace closure, from B (row-major)
+Eigen::MatrixXd basis(const ClosureSpec& c, int dim) {
+  Eigen::MatrixXd E(dim, c.r);
+  for (int i = 0; i < dim; ++i)
+    for (int j = 0; j < c.r; ++j) E(i, j) = c.B[i * c.r + j];
+  return E;
+}
+
+constexpr double kGimbalLockCos = 1e-6;  // model.rotation_coordinates.GIMBAL_LOCK_COS
+
+double wrap(double a) { return std::atan2(std::sin(a), std::cos(a)); }
+}  // namespace
+
+int closure_rows(const ClosureSpec& c) {
+  switch (c.kind) {
+    case kPlanarPoint: return 2;
+    case kPoint: return 3;
+    case kRevolute: return 5;
+    case kFrame: return 6;
+    case kUniversal: return 4;
+    case kPrismatic: return 5;
+    case kSubspacePoint:
+    case kSubspaceFrame: {
+      const int dim = c.kind == kSubspacePoint ? 3 : 6;
+      if (c.r < 1 || c.r > dim)
+        throw std::invalid_argument("a subspace closure has 1 to " + std::to_string(dim) +
+                                    " rows, got " + std::to_string(c.r));
+      return c.r;
+    }
+    default:
+      throw std::invalid_argument("unknown closure kind " + std::to_string(c.kind) +
+                                  " (valid: 0 to " + std::to_string(kClosureKinds - 1) + ")");
+  }
+}
+
+void closure_eval(const ClosureSpec& c, const FramePair& f, double* res, Eigen::MatrixXd* K,
+                  int row, double* gamma) {
+  const Vec3 pa = f.Ma->translation(), pb = f.Mb->translation();
+  const Mat3 Ra = f.Ma->rotation(), Rb = f.Mb->rotation();
+  const Vec3 dp = pa - pb;  // p_a - p_b
+  const int rows = closure_rows(c);
+  Eigen::Map<Eigen::VectorXd> phi(res, res ? rows : 0), gam(gamma, gamma ? rows : 0);
+  Matrix6x dJ;
+  if (K) dJ = *f.Ja - *f.Jb;
+  Eigen::Matrix<double, 6, 1> da = Eigen::Matrix<double, 6, 1>::Zero();
+  if (gamma) da = *f.acc_a - *f.acc_b;
+  switch (c.kind) {
+    case kPlanarPoint: {  // planar_point.py: S = [E^T, 0]
+      const Eigen::Map<const Eigen::Matrix<double, 3, 2, Eigen::RowMajor>> E(c.E);
+      if (res) phi = E.transpose() * dp;
+      if (K) K->middleRows(row, 2) = E.transpose() * dJ.topRows<3>();
+      if (gamma) gam = E.transpose() * da.head<3>();
+      break;
+    }
+    case kPoint:  // point.py
+      if (res) phi = dp;
+      if (K) K->middleRows(row, 3) = dJ.topRows<3>();
+      if (gamma) gam = da.head<3>();
+      break;
+    case kFrame:  // frame.py
+      if (res) {
+        phi.head<3>() = dp;
+        phi.tail<3>() = pinocchio::log3(Mat3(Ra * Rb.transpose()));
+      }
+      if (K) K->middleRows(row, 6) = dJ;
+      if (gamma) gam = da;
+      break;
+    case kRevolute:
+    case kUniversal: {  // axes.py: u in A, the w_k in B
+      Vec3 u(0, 0, 1);
+      Eigen::Matrix<double, 3, 2> W;
+      int k_axes = 2;
+      if (c.kind == kRevolute) {
+        W << 1, 0, 0, 1, 0, 0;
+      } else {
+        u = Vec3(c.B[0], c.B[1], c.B[2]);
+        W.col(0) = Vec3(c.B[3], c.B[4], c.B[5]);
+        k_axes = 1;
+      }
+      const Vec3 ua = Ra * u;
+      Eigen::Matrix<double, 3, 2> Wb = Rb * W;
+      if (res) {
+        phi.head<3>() = dp;
+        for (int k = 0; k < k_axes; ++k) phi(3 + k) = Wb.col(k).dot(ua);
+      }
+      if (K) {
+        K->middleRows(row, 3) = dJ.topRows<3>();
+        for (int k = 0; k < k_axes; ++k)
+          K->row(row + 3 + k) = ua.cross(Vec3(Wb.col(k))).transpose() * dJ.bottomRows<3>();
+      }
+      if (gamma) {
+        const Vec3 wa = f.vel_a->tail<3>(), wb = f.vel_b->tail<3>();
+        const Vec3 wr = wa - wb, dua = wa.cross(ua);
+        gam.head<3>() = da.head<3>();
+        for (int k = 0; k < k_axes; ++k) {
+          const Vec3 e = Wb.col(k), de = wb.cross(e);
+          gam(3 + k) = ua.cross(e).dot(da.tail<3>()) + (dua.cross(e) + ua.cross(de)).dot(wr);
+        }
+      }
+      break;
+    }
+    case kPrismatic: {  // prismatic.py (along_axes with d = p_a - p_b)
+      Eigen::Matrix<double, 3, 2> E;
+      E << c.B[0], c.B[1], c.B[2], c.B[3], c.B[4], c.B[5];
+      const Eigen::Matrix<double, 3, 2> Ea = Ra * E;
+      if (res) {
+        phi.head<2>() = Ea.transpose() * dp;
+        phi.tail<3>() = pinocchio::log3(Mat3(Ra * Rb.transpose()));
+      }
+      if (K) {
+        for (int k = 0; k < 2; ++k) {
+          const Vec3 e = Ea.col(k);
+          K->row(row + k) = e.transpose() * dJ.topRows<3>() +
+                            e.cross(dp).transpose() * f.Ja->bottomRows<3>();
+        }
+        K->middleRows(row + 2, 3) = dJ.bottomRows<3>();
+      }
+      if (gamma) {
+        const Vec3 wa = f.vel_a->tail<3>();
+        const Vec3 dd = f.vel_a->head<3>() - f.vel_b->head<3>();
+        const Vec3 acc_wa = f.acc_a->tail<3>();
+        for (int k = 0; k < 2; ++k) {
+          const Vec3 e = Ea.col(k), de = wa.cross(e);
+          gam(k) = de.dot(dd) + e.dot(da.head<3>()) + (de.cross(dp) + e.cross(dd)).dot(wa) +
+                   e.cross(dp).dot(acc_wa);
+        }
+        gam.tail<3>() = da.tail<3>();
+      }
+      break;
+    }
+    case kSubspacePoint:
+    case kSubspaceFrame: {  // subspace.py: e = [R_a^T (p_b - p_a); log3(R_a^T R_b)]
+      const bool frame = c.kind == kSubspaceFrame;
+      const int dim = frame ? 6 : 3;
+      const Eigen::MatrixXd E = basis(c, dim);
+      const Vec3 d = -dp;  // p_b - p_a
+      Mat3 Rrel;
+      if (frame) Rrel = Ra.transpose() * Rb;
+      if (res) {
+        Eigen::VectorXd e(dim);
+        e.head<3>() = Ra.transpose() * d;
+        if (frame) e.tail<3>() = pinocchio::log3(Rrel);
+        phi = E.transpose() * e;
+      }
+      if (K) {
+        const Matrix6x& Ja = *f.Ja;
+        const Matrix6x& Jb = *f.Jb;
+        const Eigen::Index nv = Ja.cols();
+        Eigen::MatrixXd de(dim, nv);
+        // d/dt R_a^T d = R_a^T (d_dot + d x w_a)
+        Eigen::Matrix<double, 3, Eigen::Dynamic> lin = Jb.topRows<3>() - Ja.topRows<3>();
+        for (Eigen::Index x = 0; x < nv; ++x)
+          lin.col(x) += d.cross(Vec3(Ja.block<3, 1>(3, x)));
+        de.topRows<3>() = Ra.transpose() * lin;
+        if (frame) {
+          Mat3 Jl;
+          pinocchio::Jlog3(Rrel, Jl);
+          de.bottomRows<3>() = (Jl * Rb.transpose()) * (Jb.bottomRows<3>() - Ja.bottomRows<3>());
+        }
+        K->middleRows(row, c.r) = E.transpose() * de;
+      }
+      if (gamma) {  // on the manifold (d = 0, R_a = R_b, K v = 0)
+        Eigen::VectorXd g(dim);
+        const Eigen::Matrix<double, 6, 1> dba = -da;  // acc_b - acc_a
+        g.head<3>() = Ra.transpose() * dba.head<3>();
+        if (frame) g.tail<3>() = Rb.transpose() * dba.tail<3>();
+        gam = E.transpose() * g;
+      }
+      break;
+    }
+    default:
+      closure_rows(c);  // throws
+  }
+}
+
+int task_rows(const std::vector<TaskPart>& parts) {
+  int n = 0;
+  for (const auto& p : parts) n += static_cast<int>(p.rows.size());
+  return n;
+}
+
+bool task_eval(const pinocchio::Model& model, pinocchio::Data& data,
+               const std::vector<TaskPart>& parts, const double* target, double* err,
+               Eigen::MatrixXd* J, int row, Matrix6x& work) {
+  int i = 0;
+  for (const auto& part : parts) {  // model/tasks.py TaskMap.error_batch, jacobian_batch
+    const auto fid = static_cast<pinocchio::FrameIndex>(part.frame);
+    const pinocchio::SE3& M = pinocchio::updateFramePlacement(model, data, fid);
+    bool has_rot = false;
+    for (int r : part.rows) has_rot = has_rot || r >= 3;
+    Eigen::Matrix<double, 6, 1> value = Eigen::Matrix<double, 6, 1>::Zero();
+    value.head<3>() = M.translation();
+    Mat3 Ei = Mat3::Zero();
+    const Eigen::Map<const RowMat3> Rref(part.reference);
+    if (has_rot) {  // rotation_coordinates.rpy_from_matrix, inverse_rpy_jacobian
+      const Mat3 R = Rref.transpose() * M.rotation();
+      const double roll = std::atan2(R(2, 1), R(2, 2));
+      const double pitch = std::atan2(-R(2, 0), std::hypot(R(0, 0), R(1, 0)));
+      const double yaw = std::atan2(R(1, 0), R(0, 0));
+      value.tail<3>() << roll, pitch, yaw;
+      const double cp = std::cos(pitch);
+      if (std::abs(cp) < kGimbalLockCos) return false;
+      const double tp = std::tan(pitch), cy = std::cos(yaw), sy = std::sin(yaw);
+      Ei << cy / cp, sy / cp, 0.0, -sy, cy, 0.0, cy * tp, sy * tp, 1.0;
+    }
+    if (J) {
+      work.setZero();
+      pinocchio::getFrameJacobian(model, data, fid, pinocchio::LOCAL_WORLD_ALIGNED, work);
+    }
+    Eigen::Matrix<double, 3, Eigen::Dynamic> rot;
+    if (J && has_rot) rot = (Ei * Rref.transpose()) * work.bottomRows<3>();
+    for (int r : part.rows) {
+      double e = value(r) - target[i];
+      if (r == 3 || r == 5) e = wrap(e);  // roll and yaw are periodic
+      err[i] = e;
+      if (J) {
+        if (r < 3)
+          J->row(row + i) = work.row(r);
+        else
+          J->row(row + i) = rot.row(r - 3);
+      }
+      ++i;
+    }
+  }
+  return true;
+}
+
+namespace {
+// fn(begin, end) over [0, n) in contiguous chunks of at least 16 samples, one per thread
+template <class Fn>
+void split(std::int64_t n, int threads, Fn&& fn) {
+  const std::int64_t t = std::max<std::int64_t>(1, std::min<std::int64_t>(threads, n / 16));
+  if (t <= 1) {
+    if (n > 0) fn(std::int64_t(0), n);
+    return;
+  }
+  std::vector<std::exception_ptr> errors(t);
+  std::vector<std::thread> workers;
+  const std::int64_t chunk = (n + t - 1) / t;
+  for (std::int64_t i = 0; i < t; ++i) {
+    const std::int64_t b = i * chunk, e = std::min(n, b + chunk);
+    workers.emplace_back([&, i, b, e] {
+      try {
+        if (b < e) fn(b, e);
+      } catch (...) {
+        errors[i] = std::current_exception();
+      }
+    });
+  }
+  for (auto& w : workers) w.join();
+  for (auto& err : errors)
+    if (err) std::rethrow_exception(err);
+}
+
+pinocchio::SE3 placement(const double* p, const double* R, std::int64_t ki) {
+  pinocchio::SE3 M = pinocchio::SE3::Identity();
+  M.translation() = Eigen::Map<const Vec3>(p + ki * 3);
+  if (R) M.rotation() = Eigen::Map<const RowMat3>(R + ki * 9);
+  return M;
+}
+}  // namespace
+
+void closure_terms(std::int64_t n, int F, int nv, const std::vector<ClosureSpec>& loops,
+                   const double* p, const double* R, const double* J, const double* acc,
+                   const double* vel, double* phi, double* K, double* gamma, int threads) {
+  int m = 0;
+  for (const auto& c : loops) {
+    m += closure_rows(c);
+    if (c.frame_a < 0 || c.frame_a >= F || c.frame_b < 0 || c.frame_b >= F)
+      throw std::invalid_argument("closure frame column out of range [0, " +
+                                  std::to_string(F) + ")");
+  }
+  if (K && !J) throw std::invalid_argument("K needs the frames' Jacobians");
+  if (gamma && (!acc || !vel)) throw std::invalid_argument("gamma needs acc and vel");
+  using CMat6X = Eigen::Map<const Eigen::Matrix<double, 6, Eigen::Dynamic, Eigen::RowMajor>>;
+  using Vec6 = Eigen::Matrix<double, 6, 1>;
+  split(n, threads, [&](std::int64_t b, std::int64_t e) {
+    Matrix6x Ja(6, nv), Jb(6, nv);
+    Eigen::MatrixXd Kk(m, nv);
+    Vec6 aa, ab, va, vb;
+    for (std::int64_t k = b; k < e; ++k) {
+      int row = 0;
+      for (const auto& c : loops) {
+        const std::int64_t ia = k * F + c.frame_a, ib = k * F + c.frame_b;
+        const pinocchio::SE3 Ma = placement(p, R, ia), Mb = placement(p, R, ib);
+        FramePair fp{&Ma, &Mb};
+        if (K) {
+          Ja = CMat6X(J + ia * 6 * nv, 6, nv);
+          Jb = CMat6X(J + ib * 6 * nv, 6, nv);
+          fp.Ja = &Ja;
+          fp.Jb = &Jb;
+        }
+        if (gamma) {
+          aa = Eigen::Map<const Vec6>(acc + ia * 6);
+          ab = Eigen::Map<const Vec6>(acc + ib * 6);
+          va = Eigen::Map<const Vec6>(vel + ia * 6);
+          vb = Eigen::Map<const Vec6>(vel + ib * 6);
+          fp.acc_a = &aa;
+          fp.acc_b = &ab;
+          fp.vel_a = &va;
+          fp.vel_b = &vb;
+        }
+        closure_eval(c, fp, phi ? phi + k * m + row : nullptr, K ? &Kk : nullptr, row,
+                     gamma ? gamma + k * m + row : nullptr);
+        row += closure_rows(c);
+      }
+      if (K)
+        Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(
+            K + k * m * nv, m, nv) = Kk;
+    }
+  });
+}
+
+bool task_terms(std::int64_t n, int F, int nv, const std::vector<TaskPart>& parts,
+                const double* R, const double* J, const double* acc, const double* vel,
+                double* Jt, double* dt, int threads) {
+  const int nt = task_rows(parts);
+  bool any_rot = false;
+  for (const auto& part : parts) {
+    if (part.frame < 0 || part.frame >= F)
+      throw std::invalid_argument("task frame column out of range [0, " + std::to_string(F) +
+                                  ")");
+    for (int r : part.rows) {
+      if (r < 0 || r > 5) throw std::invalid_argument("task row out of [0, 6)");
+      any_rot = any_rot || r >= 3;
+    }
+  }
+  if (any_rot && !R) throw std::invalid_argument("rotation coordinates need R");
+  if (Jt && !J) throw std::invalid_argument("the task Jacobian needs J");
+  if (dt && (!acc || !vel)) throw std::invalid_argument("the task drift needs acc and vel");
+  std::vector<char> bad(static_cast<std::size_t>(std::max<std::int64_t>(n, 0)), 0);
+  using CMat6X = Eigen::Map<const Eigen::Matrix<double, 6, Eigen::Dynamic, Eigen::RowMajor>>;
+  using Vec6 = Eigen::Matrix<double, 6, 1>;
+  split(n, threads, [&](std::int64_t b, std::int64_t e) {
+    Eigen::MatrixXd Jk(nt, nv);
+    Matrix6x Jf(6, nv);
+    for (std::int64_t k = b; k < e && !bad[k]; ++k) {
+      int i = 0;
+      for (const auto& part : parts) {  // model/tasks.py jacobian_batch, drift_batch
+        const std::int64_t ki = k * F + part.frame;
+        bool has_rot = false;
+        for (int r : part.rows) has_rot = has_rot || r >= 3;
+        Mat3 Ei = Mat3::Zero();
+        Vec3 rpy = Vec3::Zero();
+        const Eigen::Map<const RowMat3> Rref(part.reference);
+        if (has_rot) {
+          const Mat3 Rr = Rref.transpose() * Eigen::Map<const RowMat3>(R + ki * 9);
+          rpy << std::atan2(Rr(2, 1), Rr(2, 2)),
+              std::atan2(-Rr(2, 0), std::hypot(Rr(0, 0), Rr(1, 0))), std::atan2(Rr(1, 0), Rr(0, 0));
+          const double cp = std::cos(rpy(1));
+          if (std::abs(cp) < kGimbalLockCos) {
+            bad[k] = 1;
+            break;
+          }
+          const double tp = std::tan(rpy(1)), cy = std::cos(rpy(2)), sy = std::sin(rpy(2));
+          Ei << cy / cp, sy / cp, 0.0, -sy, cy, 0.0, cy * tp, sy * tp, 1.0;
+        }
+        if (Jt) {
+          Jf = CMat6X(J + ki * 6 * nv, 6, nv);
+          if (has_rot) Jf.bottomRows<3>() = (Ei * Rref.transpose()) * Jf.bottomRows<3>();
+        }
+        Vec6 d = Vec6::Zero();
+        if (dt) {
+          const Vec6 a = Eigen::Map<const Vec6>(acc + ki * 6);
+          d.head<3>() = a.head<3>();
+          if (has_rot) {  // E^-1 (R_ref^T omega_dot - E_dot rpy_dot)
+            const Vec3 w = Eigen::Map<const Vec6>(vel + ki * 6).tail<3>();
+            const Vec3 rd = Ei * (Rref.transpose() * w);
+            const double cp = std::cos(rpy(1)), sp = std::sin(rpy(1)), cy = std::cos(rpy(2)),
+                         sy = std::sin(rpy(2)), dp = rd(1), dy = rd(2);
+            Mat3 D = Mat3::Zero();
+            D(0, 0) = -sy * cp * dy - cy * sp * dp;
+            D(0, 1) = -cy * dy;
+            D(1, 0) = cy * cp * dy - sy * sp * dp;
+            D(1, 1) = -sy * dy;
+            D(2, 0) = -cp * dp;
+            d.tail<3>() = Ei * (Rref.transpose() * a.tail<3>() - D * rd);
+          }
+        }
+        for (int r : part.rows) {
+          if (Jt) Jk.row(i) = Jf.row(r);
+          if (dt) dt[k * nt + i] = d(r);
+          ++i;
+        }
+      }
+      if (Jt && !bad[k])
+        Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(
+            Jt + k * nt * nv, nt, nv) = Jk;
+    }
+  });
+  for (char c : bad)
+    if (c) return false;
+  return true;
+}
+
+}  // namespace pd
