@@ -3,6 +3,7 @@
 // beside it), which tests/test_closure_kernels.py compares it with, and with finite
 // differences.
 #include "closures.hpp"
+#include "closure_eval.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -21,14 +22,6 @@ using Vec3 = Eigen::Vector3d;
 using Mat3 = Eigen::Matrix3d;
 using Matrix6x = pinocchio::Data::Matrix6x;
 using RowMat3 = Eigen::Matrix<double, 3, 3, Eigen::RowMajor>;
-
-// E (dim x r) of a subspace closure, from B (row-major)
-Eigen::MatrixXd basis(const ClosureSpec& c, int dim) {
-  Eigen::MatrixXd E(dim, c.r);
-  for (int i = 0; i < dim; ++i)
-    for (int j = 0; j < c.r; ++j) E(i, j) = c.B[i * c.r + j];
-  return E;
-}
 
 constexpr double kGimbalLockCos = 1e-6;  // model.rotation_coordinates.GIMBAL_LOCK_COS
 
@@ -59,21 +52,28 @@ int closure_rows(const ClosureSpec& c) {
 
 void closure_eval(const ClosureSpec& c, const FramePair& f, double* res, Eigen::MatrixXd* K,
                   int row, double* gamma) {
+  ClosureScratch s;
+  closure_eval(c, f, res, K, row, gamma, s);
+}
+
+void closure_eval(const ClosureSpec& c, const FramePair& f, double* res, Eigen::MatrixXd* K,
+                  int row, double* gamma, ClosureScratch& s) {
   const Vec3 pa = f.Ma->translation(), pb = f.Mb->translation();
-  const Mat3 Ra = f.Ma->rotation(), Rb = f.Mb->rotation();
+  const Mat3& Ra = f.Ma->rotation();
+  const Mat3& Rb = f.Mb->rotation();
   const Vec3 dp = pa - pb;  // p_a - p_b
   const int rows = closure_rows(c);
   Eigen::Map<Eigen::VectorXd> phi(res, res ? rows : 0), gam(gamma, gamma ? rows : 0);
-  Matrix6x dJ;
-  if (K) dJ = *f.Ja - *f.Jb;
+  Matrix6x& dJ = s.dJ;
+  if (K) dJ.noalias() = *f.Ja - *f.Jb;
   Eigen::Matrix<double, 6, 1> da = Eigen::Matrix<double, 6, 1>::Zero();
   if (gamma) da = *f.acc_a - *f.acc_b;
   switch (c.kind) {
     case kPlanarPoint: {  // planar_point.py: S = [E^T, 0]
       const Eigen::Map<const Eigen::Matrix<double, 3, 2, Eigen::RowMajor>> E(c.E);
-      if (res) phi = E.transpose() * dp;
-      if (K) K->middleRows(row, 2) = E.transpose() * dJ.topRows<3>();
-      if (gamma) gam = E.transpose() * da.head<3>();
+      if (res) phi.noalias() = E.transpose() * dp;
+      if (K) K->middleRows(row, 2).noalias() = E.transpose().lazyProduct(dJ.topRows<3>());
+      if (gamma) gam.noalias() = E.transpose() * da.head<3>();
       break;
     }
     case kPoint:  // point.py
@@ -99,18 +99,21 @@ void closure_eval(const ClosureSpec& c, const FramePair& f, double* res, Eigen::
       } else {
         u = Vec3(c.B[0], c.B[1], c.B[2]);
         W.col(0) = Vec3(c.B[3], c.B[4], c.B[5]);
+        W.col(1).setZero();
         k_axes = 1;
       }
       const Vec3 ua = Ra * u;
-      Eigen::Matrix<double, 3, 2> Wb = Rb * W;
+      const Eigen::Matrix<double, 3, 2> Wb = Rb * W;
       if (res) {
         phi.head<3>() = dp;
         for (int k = 0; k < k_axes; ++k) phi(3 + k) = Wb.col(k).dot(ua);
       }
       if (K) {
         K->middleRows(row, 3) = dJ.topRows<3>();
-        for (int k = 0; k < k_axes; ++k)
-          K->row(row + 3 + k) = ua.cross(Vec3(Wb.col(k))).transpose() * dJ.bottomRows<3>();
+        for (int k = 0; k < k_axes; ++k) {
+          const Vec3 r = ua.cross(Vec3(Wb.col(k)));
+          K->row(row + 3 + k).noalias() = r.transpose() * dJ.bottomRows<3>();
+        }
       }
       if (gamma) {
         const Vec3 wa = f.vel_a->tail<3>(), wb = f.vel_b->tail<3>();
@@ -124,18 +127,19 @@ void closure_eval(const ClosureSpec& c, const FramePair& f, double* res, Eigen::
       break;
     }
     case kPrismatic: {  // prismatic.py (along_axes with d = p_a - p_b)
-      Eigen::Matrix<double, 3, 2> E;
-      E << c.B[0], c.B[1], c.B[2], c.B[3], c.B[4], c.B[5];
+      const Eigen::Map<const Eigen::Matrix<double, 3, 2, Eigen::RowMajor>> E(c.B);
       const Eigen::Matrix<double, 3, 2> Ea = Ra * E;
       if (res) {
-        phi.head<2>() = Ea.transpose() * dp;
+        phi(0) = Ea.col(0).dot(dp);
+        phi(1) = Ea.col(1).dot(dp);
         phi.tail<3>() = pinocchio::log3(Mat3(Ra * Rb.transpose()));
       }
       if (K) {
         for (int k = 0; k < 2; ++k) {
           const Vec3 e = Ea.col(k);
-          K->row(row + k) = e.transpose() * dJ.topRows<3>() +
-                            e.cross(dp).transpose() * f.Ja->bottomRows<3>();
+          const Vec3 lever = e.cross(dp);
+          K->row(row + k).noalias() = e.transpose() * dJ.topRows<3>();
+          K->row(row + k).noalias() += lever.transpose() * f.Ja->bottomRows<3>();
         }
         K->middleRows(row + 2, 3) = dJ.bottomRows<3>();
       }
@@ -156,39 +160,42 @@ void closure_eval(const ClosureSpec& c, const FramePair& f, double* res, Eigen::
     case kSubspaceFrame: {  // subspace.py: e = [R_a^T (p_b - p_a); log3(R_a^T R_b)]
       const bool frame = c.kind == kSubspaceFrame;
       const int dim = frame ? 6 : 3;
-      const Eigen::MatrixXd E = basis(c, dim);
+      const Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic,
+                                          Eigen::RowMajor>> E(c.B, dim, c.r);
       const Vec3 d = -dp;  // p_b - p_a
       Mat3 Rrel;
       if (frame) Rrel = Ra.transpose() * Rb;
       if (res) {
-        Eigen::VectorXd e(dim);
+        Eigen::Matrix<double, 6, 1> e;
         e.head<3>() = Ra.transpose() * d;
         if (frame) e.tail<3>() = pinocchio::log3(Rrel);
-        phi = E.transpose() * e;
+        phi.noalias() = E.transpose() * e.head(dim);
       }
       if (K) {
         const Matrix6x& Ja = *f.Ja;
         const Matrix6x& Jb = *f.Jb;
         const Eigen::Index nv = Ja.cols();
-        Eigen::MatrixXd de(dim, nv);
         // d/dt R_a^T d = R_a^T (d_dot + d x w_a)
-        Eigen::Matrix<double, 3, Eigen::Dynamic> lin = Jb.topRows<3>() - Ja.topRows<3>();
+        s.lin.resize(3, nv);
+        s.de.resize(6, nv);
         for (Eigen::Index x = 0; x < nv; ++x)
-          lin.col(x) += d.cross(Vec3(Ja.block<3, 1>(3, x)));
-        de.topRows<3>() = Ra.transpose() * lin;
+          s.lin.col(x) = Jb.col(x).head<3>() - Ja.col(x).head<3>() +
+                         d.cross(Vec3(Ja.col(x).tail<3>()));
+        s.de.topRows<3>().noalias() = Ra.transpose() * s.lin;
         if (frame) {
           Mat3 Jl;
           pinocchio::Jlog3(Rrel, Jl);
-          de.bottomRows<3>() = (Jl * Rb.transpose()) * (Jb.bottomRows<3>() - Ja.bottomRows<3>());
+          const Mat3 JlRbT = Jl * Rb.transpose();
+          s.de.bottomRows<3>().noalias() = JlRbT * (Jb.bottomRows<3>() - Ja.bottomRows<3>());
         }
-        K->middleRows(row, c.r) = E.transpose() * de;
+        K->middleRows(row, c.r).noalias() = E.transpose().lazyProduct(s.de.topRows(dim));
       }
       if (gamma) {  // on the manifold (d = 0, R_a = R_b, K v = 0)
-        Eigen::VectorXd g(dim);
+        Eigen::Matrix<double, 6, 1> g;
         const Eigen::Matrix<double, 6, 1> dba = -da;  // acc_b - acc_a
         g.head<3>() = Ra.transpose() * dba.head<3>();
         if (frame) g.tail<3>() = Rb.transpose() * dba.tail<3>();
-        gam = E.transpose() * g;
+        gam.noalias() = E.transpose() * g.head(dim);
       }
       break;
     }
@@ -301,6 +308,7 @@ void closure_terms(std::int64_t n, int F, int nv, const std::vector<ClosureSpec>
   split(n, threads, [&](std::int64_t b, std::int64_t e) {
     Matrix6x Ja(6, nv), Jb(6, nv);
     Eigen::MatrixXd Kk(m, nv);
+    ClosureScratch cs;
     Vec6 aa, ab, va, vb;
     for (std::int64_t k = b; k < e; ++k) {
       int row = 0;
@@ -325,7 +333,7 @@ void closure_terms(std::int64_t n, int F, int nv, const std::vector<ClosureSpec>
           fp.vel_b = &vb;
         }
         closure_eval(c, fp, phi ? phi + k * m + row : nullptr, K ? &Kk : nullptr, row,
-                     gamma ? gamma + k * m + row : nullptr);
+                     gamma ? gamma + k * m + row : nullptr, cs);
         row += closure_rows(c);
       }
       if (K)

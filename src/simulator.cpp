@@ -3,6 +3,8 @@
 // the closures of parallel_dyn/model/closures/), so the two loops agree to rounding.
 #include "simulator.hpp"
 
+#include "closure_eval.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -33,21 +35,15 @@ using Model = pinocchio::Model;
 using Data = pinocchio::Data;
 using Matrix6x = Data::Matrix6x;
 using Vec3 = Eigen::Vector3d;
-using Mat3 = Eigen::Matrix3d;
-using RowMatX = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 constexpr auto LWA = pinocchio::LOCAL_WORLD_ALIGNED;
 
 namespace {
 
-// A closure with its frames as indices into the simulator's list of distinct frames.
+// A closure (closures.hpp) with its frames as indices into the simulator's distinct frames.
 struct Loop {
-  int kind;
+  ClosureSpec spec;
   int ia, ib;  // indices into Impl::frames
   int row, rows;
-  Eigen::MatrixXd S;  // kind 0: (rows, 6); kinds 3, 4: the basis E (3 or 6, rows)
-  Vec3 u;             // kind 2
-  Eigen::MatrixXd W;  // kind 2: (3, k)
-  Eigen::Matrix<double, 3, 2> E2;  // kind 5: the basis normal to the slider's axis
 };
 
 // Joints whose configuration group is not commutative: their velocity block.
@@ -77,7 +73,8 @@ struct Work {
   Eigen::VectorXd tau_tree, zero, tau, phi, gamma, a;
   Eigen::MatrixXd K, Jint, KKt;
   std::vector<Matrix6x> J;
-  std::vector<pinocchio::Motion> acc, vel;
+  std::vector<Eigen::Matrix<double, 6, 1>> acc, vel;  // (linear, angular)
+  ClosureScratch cs;
   std::vector<pinocchio::Inertia> oY;
   std::vector<pinocchio::Force> of;
   Data::Matrix6x Ag;
@@ -95,14 +92,13 @@ struct Work {
         KKt(s.m, s.m),
         Jint(s.model.nv, s.model.nv),
         J(s.frames.size(), Matrix6x::Zero(6, s.model.nv)),
-        acc(s.frames.size()),
-        vel(s.frames.size()),
+        acc(s.frames.size(), Eigen::Matrix<double, 6, 1>::Zero()),
+        vel(s.frames.size(), Eigen::Matrix<double, 6, 1>::Zero()),
         oY(s.model.njoints),
         of(s.model.njoints),
         Ag(6, s.model.nv) {}
 };
 
-Vec3 cross(const Vec3& a, const Vec3& b) { return a.cross(b); }
 
 // Frame placements (data.oMf of the loops' frames) after forward kinematics.
 void placements(const Simulator::Impl& s, Work& w) {
@@ -119,171 +115,23 @@ void jacobians(const Simulator::Impl& s, Work& w) {
   }
 }
 
-// phi (m) at the placements in w.data.
-void residual(const Simulator::Impl& s, Work& w) {
+// The loops' phi, K, gamma (each when asked) into w.phi, w.K, w.gamma at the placements
+// and Jacobians in w (gamma: after forwardKinematics(q, v, 0), reading the frames'
+// classical accelerations and, for the closures that need them, velocities).
+void loop_terms(const Simulator::Impl& s, Work& w, bool phi, bool K, bool gamma) {
+  if (gamma)
+    for (std::size_t i = 0; i < s.frames.size(); ++i) {
+      w.acc[i] =
+          pinocchio::getFrameClassicalAcceleration(s.model, w.data, s.frames[i], LWA).toVector();
+      if (s.need_velocity)
+        w.vel[i] = pinocchio::getFrameVelocity(s.model, w.data, s.frames[i], LWA).toVector();
+    }
   const auto& oMf = w.data.oMf;
   for (const Loop& c : s.loops) {
-    const pinocchio::SE3& Ma = oMf[s.frames[c.ia]];
-    const pinocchio::SE3& Mb = oMf[s.frames[c.ib]];
-    auto phi = w.phi.segment(c.row, c.rows);
-    switch (c.kind) {
-      case 0: {
-        const Vec3 dp = Ma.translation() - Mb.translation();
-        phi.noalias() = c.S.leftCols<3>() * dp;
-        break;
-      }
-      case 1:
-        phi.head<3>() = Ma.translation() - Mb.translation();
-        phi.tail<3>() = pinocchio::log3(Mat3(Ma.rotation() * Mb.rotation().transpose()));
-        break;
-      case 2: {
-        phi.head<3>() = Ma.translation() - Mb.translation();
-        const Vec3 ua = Ma.rotation() * c.u;
-        const Eigen::MatrixXd Wb = Mb.rotation() * c.W;
-        for (int k = 0; k < Wb.cols(); ++k) phi(3 + k) = Wb.col(k).dot(ua);
-        break;
-      }
-      case 5: {  // prismatic: (R_a E)^T (p_a - p_b), log3(R_a R_b^T)
-        const Vec3 d = Ma.translation() - Mb.translation();
-        const Eigen::Matrix<double, 3, 2> Ea = Ma.rotation() * c.E2;
-        phi(0) = Ea.col(0).dot(d);
-        phi(1) = Ea.col(1).dot(d);
-        phi.tail<3>() = pinocchio::log3(Mat3(Ma.rotation() * Mb.rotation().transpose()));
-        break;
-      }
-      default: {
-        const Vec3 d = Mb.translation() - Ma.translation();
-        Eigen::Matrix<double, 6, 1> e;
-        e.head<3>() = Ma.rotation().transpose() * d;
-        if (c.kind == 4)
-          e.tail<3>() = pinocchio::log3(Mat3(Ma.rotation().transpose() * Mb.rotation()));
-        phi.noalias() = c.S.transpose() * e.head(c.S.rows());
-      }
-    }
-  }
-}
-
-// K (m, nv) at the placements and joint Jacobians in w.data.
-void jacobian(const Simulator::Impl& s, Work& w) {
-  const auto& oMf = w.data.oMf;
-  for (const Loop& c : s.loops) {
-    const Matrix6x& Ja = w.J[c.ia];
-    const Matrix6x& Jb = w.J[c.ib];
-    auto K = w.K.middleRows(c.row, c.rows);
-    switch (c.kind) {
-      case 0:  // small products: coefficient-based, no GEMM blocking
-        K.noalias() = c.S.lazyProduct(Ja - Jb);
-        break;
-      case 1:
-        K = Ja - Jb;
-        break;
-      case 2: {
-        const Mat3& Ra = oMf[s.frames[c.ia]].rotation();
-        const Mat3& Rb = oMf[s.frames[c.ib]].rotation();
-        const Vec3 ua = Ra * c.u;
-        const Eigen::MatrixXd Wb = Rb * c.W;
-        K.topRows<3>() = Ja.topRows<3>() - Jb.topRows<3>();
-        const Matrix6x dJ = Ja - Jb;
-        for (int k = 0; k < Wb.cols(); ++k) {
-          const Vec3 r = cross(ua, Wb.col(k));
-          K.row(3 + k).noalias() = r.transpose() * dJ.bottomRows<3>();
-        }
-        break;
-      }
-      case 5: {  // prismatic: e_k^T (J_a,lin - J_b,lin) + (e_k x d)^T J_a,ang; J_a,ang - J_b,ang
-        const Vec3 d = oMf[s.frames[c.ia]].translation() - oMf[s.frames[c.ib]].translation();
-        const Eigen::Matrix<double, 3, 2> Ea = oMf[s.frames[c.ia]].rotation() * c.E2;
-        for (int k = 0; k < 2; ++k) {
-          const Vec3 e = Ea.col(k);
-          const Vec3 lever = cross(e, d);
-          K.row(k).noalias() = e.transpose() * (Ja.topRows<3>() - Jb.topRows<3>());
-          K.row(k).noalias() += lever.transpose() * Ja.bottomRows<3>();
-        }
-        K.bottomRows<3>() = Ja.bottomRows<3>() - Jb.bottomRows<3>();
-        break;
-      }
-      default: {
-        const Mat3& Ra = oMf[s.frames[c.ia]].rotation();
-        const Mat3& Rb = oMf[s.frames[c.ib]].rotation();
-        const Vec3 d = oMf[s.frames[c.ib]].translation() - oMf[s.frames[c.ia]].translation();
-        const int nv = s.model.nv;
-        Eigen::MatrixXd lin(3, nv), err(c.S.rows(), nv);
-        for (int x = 0; x < nv; ++x)
-          lin.col(x) = Jb.col(x).head<3>() - Ja.col(x).head<3>() +
-                       cross(d, Ja.col(x).tail<3>());
-        err.topRows<3>().noalias() = Ra.transpose() * lin;
-        if (c.kind == 4) {
-          const Mat3 Rrel = Ra.transpose() * Rb;
-          Mat3 Jl;
-          pinocchio::Jlog3(Rrel, Jl);
-          const Mat3 JlRbT = Jl * Rb.transpose();
-          err.bottomRows<3>().noalias() = JlRbT * (Jb.bottomRows<3>() - Ja.bottomRows<3>());
-        }
-        K.noalias() = c.S.transpose().lazyProduct(err);
-      }
-    }
-  }
-}
-
-// gamma (m) after forwardKinematics(q, v, 0) and the placements.
-void drift(const Simulator::Impl& s, Work& w) {
-  for (std::size_t i = 0; i < s.frames.size(); ++i) {
-    w.acc[i] = pinocchio::getFrameClassicalAcceleration(s.model, w.data, s.frames[i], LWA);
-    if (s.need_velocity)
-      w.vel[i] = pinocchio::getFrameVelocity(s.model, w.data, s.frames[i], LWA);
-  }
-  const auto& oMf = w.data.oMf;
-  for (const Loop& c : s.loops) {
-    auto g = w.gamma.segment(c.row, c.rows);
-    switch (c.kind) {
-      case 0: {
-        const Eigen::Matrix<double, 6, 1> da = w.acc[c.ia].toVector() - w.acc[c.ib].toVector();
-        g.noalias() = c.S * da;
-        break;
-      }
-      case 1:
-        g = w.acc[c.ia].toVector() - w.acc[c.ib].toVector();
-        break;
-      case 2: {
-        const Eigen::Matrix<double, 6, 1> da = w.acc[c.ia].toVector() - w.acc[c.ib].toVector();
-        const Vec3 wa = w.vel[c.ia].angular(), wb = w.vel[c.ib].angular();
-        const Vec3 ua = oMf[s.frames[c.ia]].rotation() * c.u;
-        const Eigen::MatrixXd Wb = oMf[s.frames[c.ib]].rotation() * c.W;
-        const Vec3 wr = wa - wb;
-        const Vec3 dua = cross(wa, ua);
-        g.head<3>() = da.head<3>();
-        for (int k = 0; k < Wb.cols(); ++k) {
-          const Vec3 e = Wb.col(k);
-          const Vec3 de = cross(wb, e);
-          g(3 + k) = cross(ua, e).dot(da.tail<3>()) + (cross(dua, e) + cross(ua, de)).dot(wr);
-        }
-        break;
-      }
-      case 5: {  // prismatic (model/closures/prismatic.py, along_axes)
-        const Vec3 d = oMf[s.frames[c.ia]].translation() - oMf[s.frames[c.ib]].translation();
-        const Eigen::Matrix<double, 3, 2> Ea = oMf[s.frames[c.ia]].rotation() * c.E2;
-        const Vec3 wa = w.vel[c.ia].angular();
-        const Vec3 dd = w.vel[c.ia].linear() - w.vel[c.ib].linear();
-        const Eigen::Matrix<double, 6, 1> da = w.acc[c.ia].toVector() - w.acc[c.ib].toVector();
-        const Vec3 acc_wa = w.acc[c.ia].angular();
-        for (int k = 0; k < 2; ++k) {
-          const Vec3 e = Ea.col(k);
-          const Vec3 de = cross(wa, e);
-          g(k) = de.dot(dd) + e.dot(da.head<3>()) + (cross(de, d) + cross(e, dd)).dot(wa) +
-                 cross(e, d).dot(acc_wa);
-        }
-        g.tail<3>() = da.tail<3>();
-        break;
-      }
-      default: {
-        const Eigen::Matrix<double, 6, 1> dacc =
-            w.acc[c.ib].toVector() - w.acc[c.ia].toVector();
-        Eigen::Matrix<double, 6, 1> e;
-        e.head<3>() = oMf[s.frames[c.ia]].rotation().transpose() * dacc.head<3>();
-        if (c.kind == 4) e.tail<3>() = oMf[s.frames[c.ib]].rotation().transpose() * dacc.tail<3>();
-        g.noalias() = c.S.transpose() * e.head(c.S.rows());
-      }
-    }
+    FramePair f{&oMf[s.frames[c.ia]], &oMf[s.frames[c.ib]], &w.J[c.ia], &w.J[c.ib],
+                &w.acc[c.ia], &w.acc[c.ib], &w.vel[c.ia], &w.vel[c.ib]};
+    closure_eval(c.spec, f, phi ? w.phi.data() + c.row : nullptr, K ? &w.K : nullptr, c.row,
+                 gamma ? w.gamma.data() + c.row : nullptr, w.cs);
   }
 }
 
@@ -359,8 +207,7 @@ void evaluate(const Simulator::Impl& s, Work& w, const Eigen::VectorXd& q,
   pinocchio::computeJointJacobians(s.model, w.data);
   placements(s, w);
   jacobians(s, w);
-  jacobian(s, w);
-  drift(s, w);
+  loop_terms(s, w, false, true, true);
   mass_and_bias(s, w);
   w.a = pinocchio::forwardDynamics(s.model, w.data, w.tau_tree, w.K, w.gamma, 0.0);
 }
@@ -381,8 +228,7 @@ void loops_at(const Simulator::Impl& s, Work& w, const Eigen::VectorXd& q) {
   pinocchio::computeJointJacobians(s.model, w.data, q);
   placements(s, w);
   jacobians(s, w);
-  residual(s, w);
-  jacobian(s, w);
+  loop_terms(s, w, true, true, false);
 }
 
 // ClosedLoopSimulator.project with max_residual = max_drift; status code 0, 2 or 3.
@@ -444,7 +290,7 @@ SimStatus project_state(const Simulator::Impl& s, Work& w, Eigen::VectorXd& q, E
 
 }  // namespace
 
-Simulator::Simulator(const std::string& serialized, std::vector<SimClosure> loops,
+Simulator::Simulator(const std::string& serialized, std::vector<ClosureSpec> loops,
                      std::vector<std::int64_t> iv, SimSettings settings)
     : impl_(new Impl) {
   Impl& s = *impl_;
@@ -467,53 +313,16 @@ Simulator::Simulator(const std::string& serialized, std::vector<SimClosure> loop
     return static_cast<int>(s.frames.size() - 1);
   };
   int row = 0;
-  for (const SimClosure& c : loops) {
+  for (const ClosureSpec& c : loops) {
     Loop l;
-    l.kind = c.kind;
+    l.spec = c;
     l.ia = frame_index(c.frame_a);
     l.ib = frame_index(c.frame_b);
     l.row = row;
-    l.rows = c.rows;
-    const std::size_t n = c.data.size();
-    auto need = [&](std::size_t want, const char* what) {
-      if (n != want)
-        throw std::invalid_argument(std::string("closure data of ") + what + ": " +
-                                    std::to_string(n) + " numbers, expected " +
-                                    std::to_string(want));
-    };
-    switch (c.kind) {
-      case 0:
-        need(static_cast<std::size_t>(6 * c.rows), "a selector closure (rows x 6)");
-        l.S = Eigen::Map<const RowMatX>(c.data.data(), c.rows, 6);
-        break;
-      case 1:
-        if (c.rows != 6) throw std::invalid_argument("a frame closure has 6 rows");
-        break;
-      case 2:
-        if (c.rows < 4) throw std::invalid_argument("an axes closure has 3 + k rows, k >= 1");
-        need(static_cast<std::size_t>(3 + 3 * (c.rows - 3)), "an axes closure (u, W)");
-        l.u = Eigen::Map<const Vec3>(c.data.data());
-        l.W = Eigen::Map<const RowMatX>(c.data.data() + 3, 3, c.rows - 3);
-        s.need_velocity = true;
-        break;
-      case 3:
-      case 4: {
-        const int dim = c.kind == 3 ? 3 : 6;
-        need(static_cast<std::size_t>(dim * c.rows), "a subspace closure (basis)");
-        l.S = Eigen::Map<const RowMatX>(c.data.data(), dim, c.rows);
-        break;
-      }
-      case 5:
-        if (c.rows != 5) throw std::invalid_argument("a prismatic closure has 5 rows");
-        need(6, "a prismatic closure (E, 3 x 2)");
-        l.E2 = Eigen::Map<const Eigen::Matrix<double, 3, 2, Eigen::RowMajor>>(c.data.data());
-        s.need_velocity = true;
-        break;
-      default:
-        throw std::invalid_argument("unknown simulator closure kind " + std::to_string(c.kind));
-    }
-    row += c.rows;
-    s.loops.push_back(std::move(l));
+    l.rows = closure_rows(c);  // throws on an unknown kind or a bad r
+    if (closure_reads_velocity(c.kind)) s.need_velocity = true;
+    row += l.rows;
+    s.loops.push_back(l);
   }
   s.m = row;
   for (pinocchio::JointIndex j = 1; j < static_cast<pinocchio::JointIndex>(s.model.njoints); ++j) {

@@ -17,25 +17,9 @@
 #include <string>
 #include <vector>
 
-namespace pd {
+#include "kernels.hpp"  // ClosureSpec (its kinds: closures.hpp)
 
-// One loop closure of the simulator (model.closures), by its mathematics:
-//   kind 0 "selector": phi = S[:, :3] (p_a - p_b), K = S (J_a - J_b), gamma = S (acc_a - acc_b)
-//          (point, planar_point); data = S (rows, 6) row-major;
-//   kind 1 "frame": phi = [p_a - p_b; log3(R_a R_b^T)], K = J_a - J_b, gamma = acc_a - acc_b;
-//   kind 2 "axes": point + (R_a u) . (R_b w_k) (revolute, universal); data = u (3), then
-//          W (3, k) row-major, rows = 3 + k;
-//   kind 3 / 4 "subspace" of a point / frame: phi = E^T e, e = R_a^T (p_b - p_a)
-//          [; log3(R_a^T R_b)]; data = E (3 or 6, rows) row-major;
-//   kind 5 "prismatic": phi = [(R_a E)^T (p_a - p_b); log3(R_a R_b^T)], 5 rows;
-//          data = E (3, 2) row-major, the basis normal to the axis in frame A.
-// J are LOCAL_WORLD_ALIGNED frame Jacobians, acc classical frame accelerations at a = 0.
-struct SimClosure {
-  int kind = 0;
-  std::int64_t frame_a = 0, frame_b = 0;
-  int rows = 0;
-  std::vector<double> data;
-};
+namespace pd {
 
 struct SimSettings {
   double position_tol = 1e-14;  // projection tolerance on max |phi| [m, rad]
@@ -65,7 +49,7 @@ struct SimStatus {
 class Simulator {
  public:
   // serialized: pin.Model.saveToString(); iv: velocity indices of the actuated joints.
-  Simulator(const std::string& serialized, std::vector<SimClosure> loops,
+  Simulator(const std::string& serialized, std::vector<ClosureSpec> loops,
             std::vector<std::int64_t> iv, SimSettings settings);
   ~Simulator();
   Simulator(const Simulator&) = delete;

@@ -46,21 +46,30 @@ void pd_bind_simulator(nb::module_& m) {
       .def(
           "__init__",
           [](pd::Simulator* self, const std::string& serialized, std::vector<int> kinds,
-             std::vector<std::int64_t> frames_a, std::vector<std::int64_t> frames_b,
-             std::vector<int> rows, std::vector<std::vector<double>> data,
-             std::vector<std::int64_t> iv, double position_tol, double max_drift,
-             double max_speed, int max_newton) {
+             std::vector<std::int64_t> frames_a, std::vector<std::int64_t> frames_b, In E,
+             std::vector<int> r, In B, std::vector<std::int64_t> iv, double position_tol,
+             double max_drift, double max_speed, int max_newton) {
+            // the closures as kernels.compiled.closure_spec describes them (closures.hpp)
             const std::size_t n = kinds.size();
-            need(frames_a.size() == n && frames_b.size() == n && rows.size() == n &&
-                     data.size() == n,
-                 "kinds, frames_a, frames_b, rows and data differ in length");
-            std::vector<pd::SimClosure> loops(n);
-            for (std::size_t i = 0; i < n; ++i)
-              loops[i] = pd::SimClosure{kinds[i], frames_a[i], frames_b[i], rows[i], data[i]};
+            need(frames_a.size() == n && frames_b.size() == n && r.size() == n,
+                 "kinds, frames_a, frames_b and r differ in length");
+            need(E.ndim() == 3 && E.shape(0) == n && E.shape(1) == 3 && E.shape(2) == 2,
+                 "E must have shape (c, 3, 2)");
+            need(B.ndim() == 2 && B.shape(0) == n && B.shape(1) == 36,
+                 "B must have shape (c, 36)");
+            std::vector<pd::ClosureSpec> loops(n);
+            for (std::size_t i = 0; i < n; ++i) {
+              loops[i].kind = kinds[i];
+              loops[i].frame_a = frames_a[i];
+              loops[i].frame_b = frames_b[i];
+              for (int j = 0; j < 6; ++j) loops[i].E[j] = E.data()[i * 6 + j];
+              loops[i].r = r[i];
+              for (int j = 0; j < 36; ++j) loops[i].B[j] = B.data()[i * 36 + j];
+            }
             pd::SimSettings s{position_tol, max_drift, max_speed, max_newton};
             new (self) pd::Simulator(serialized, std::move(loops), std::move(iv), s);
           },
-          "serialized"_a, "kinds"_a, "frames_a"_a, "frames_b"_a, "rows"_a, "data"_a, "iv"_a,
+          "serialized"_a, "kinds"_a, "frames_a"_a, "frames_b"_a, "E"_a, "r"_a, "B"_a, "iv"_a,
           "position_tol"_a, "max_drift"_a, "max_speed"_a, "max_newton"_a)
       .def_prop_ro("nq", &pd::Simulator::nq)
       .def_prop_ro("nv", &pd::Simulator::nv)

@@ -306,7 +306,7 @@ def test_unknown_closure_class_falls_back(rrr_min_force):
     from types import SimpleNamespace
 
     from parallel_dyn.model.closures import PlanarPointClosure
-    from parallel_dyn.simulation.compiled_loop import closure_spec, why_not
+    from parallel_dyn.simulation.compiled_loop import has_counterpart, why_not
 
     class MyPlanar(PlanarPointClosure):
         pass
@@ -314,7 +314,7 @@ def test_unknown_closure_class_falls_back(rrr_min_force):
     robot = rrr_min_force[0]
     c = robot.loops.closures[0]
     mine = MyPlanar(**{f.name: getattr(c, f.name) for f in dataclasses.fields(c)})
-    assert closure_spec(c) is not None and closure_spec(mine) is None
+    assert has_counterpart(c) and not has_counterpart(mine)
     sim = SimpleNamespace(method="rk4", dynamics="kkt", loops=SimpleNamespace(closures=[mine]))
     assert f"'{c.name}' (planar_point) have no compiled counterpart" in why_not(sim)
 

@@ -26,31 +26,23 @@ from ..model.closures import (FrameClosure, PlanarPointClosure, PointClosure, Pr
                               RevoluteClosure, SubspaceClosure, UniversalClosure)
 from .torques import TorqueTable
 
-#: C++ closure kinds (src/simulator.hpp): 0 constant selector with a linear residual,
-#: 1 frame, 2 point + axes, 3 / 4 subspace of a point / frame, 5 prismatic.
-_SELECTOR, _FRAME, _AXES, _SUB_POINT, _SUB_FRAME, _PRISMATIC = range(6)
+#: The closure classes whose mathematics the C++ has (src/closures.cpp, shared with the
+#: batched kernels); the exact classes only: a subclass may change the mathematics.
+_COMPILED = (PointClosure, PlanarPointClosure, FrameClosure, RevoluteClosure, UniversalClosure,
+             PrismaticClosure, SubspaceClosure)
 
 
-def closure_spec(closure) -> tuple[int, int, list[float]] | None:
-    """(kind, rows, data) of the C++ closure with this closure's mathematics, or None
-    when the C++ has none (the exact registered classes only: a subclass may change
-    the mathematics)."""
-    cls = type(closure)
-    if cls in (PointClosure, PlanarPointClosure):
-        return _SELECTOR, closure.rows, np.asarray(closure.selector, float).ravel().tolist()
-    if cls is FrameClosure:
-        return _FRAME, 6, []
-    if cls in (RevoluteClosure, UniversalClosure):
-        u = np.asarray(closure._u, float).reshape(3)
-        W = np.asarray(closure._W, float).reshape(3, -1)
-        return _AXES, 3 + W.shape[1], u.tolist() + W.ravel().tolist()
-    if cls is PrismaticClosure:
-        return _PRISMATIC, 5, np.asarray(closure._E, float).reshape(3, 2).ravel().tolist()
-    if cls is SubspaceClosure:
-        E = np.asarray(closure.basis, float)
-        kind = _SUB_POINT if closure.parent_kind == "point" else _SUB_FRAME
-        return kind, E.shape[1], E.ravel().tolist()
-    return None
+def has_counterpart(closure) -> bool:
+    """Whether the C++ has this closure's mathematics (its exact class is one of
+    ``_COMPILED``; a subclass may change the mathematics)."""
+    return type(closure) in _COMPILED
+
+
+def _spec(loops):
+    """kernels.compiled.closure_spec of the loops: (kinds, frames_a, frames_b, E, r, B),
+    the one description of closures the C++ reads, or None."""
+    from ..kernels.compiled import closure_spec
+    return closure_spec(loops)
 
 
 def _core():
@@ -70,12 +62,14 @@ def why_not(sim, torques=None) -> str:
         return f"dynamics '{sim.dynamics}' runs on the Python loop"
     if torques is not None and type(torques) is not TorqueTable:
         return "torques given as a function run on the Python loop (it calls them)"
-    bad = [f"'{c.name}' ({c.kind})" for c in sim.loops.closures if closure_spec(c) is None]
+    bad = [f"'{c.name}' ({c.kind})" for c in sim.loops.closures if not has_counterpart(c)]
     if bad:
         return "closure(s) " + ", ".join(bad) + " have no compiled counterpart"
     if _core() is None:
         from .. import kernels
         return f"the compiled kernels are not in use ({kernels.reason or kernels.BACKEND})"
+    if _spec(sim.loops) is None:
+        return "the closures have no description for the compiled kernels (closure_spec)"
     return ""
 
 
@@ -92,15 +86,13 @@ class CompiledLoop:
         reason = why_not(sim)
         if reason:
             raise SimulationError(f"the compiled loop cannot run this simulation: {reason}")
-        specs = [closure_spec(c) for c in sim.loops.closures]
-        closures = sim.loops.closures
+        kinds, fa, fb, E, r, B = _spec(sim.loops)
         self.model = sim.model
         #: (position_tol, max_drift, max_speed, max_newton) the loop was built with
         self.settings = (sim.position_tol, sim.max_drift, sim.max_speed, sim.max_newton)
         self.core = _core().Simulator(
-            sim.model.saveToString(), [s[0] for s in specs],
-            [int(c.frame_a_id) for c in closures], [int(c.frame_b_id) for c in closures],
-            [s[1] for s in specs], [s[2] for s in specs], [int(i) for i in sim.iv],
+            sim.model.saveToString(), kinds, fa, fb, np.ascontiguousarray(E, float), r,
+            np.ascontiguousarray(B, float), [int(i) for i in sim.iv],
             float(sim.position_tol), float(sim.max_drift), float(sim.max_speed),
             int(sim.max_newton))
 

@@ -1,0 +1,31 @@
+// closure_eval (closures.hpp) without allocations: the scratch it works in, owned by the
+// caller (one per thread / per run), sized on first use and reused. The one
+// implementation of the closures' phi, K and gamma that the batched kernels
+// (closure_terms, track_positions) and the simulator's loop (simulator.cpp) share.
+#pragma once
+
+#include <Eigen/Core>
+#include <pinocchio/multibody/data.hpp>
+
+#include "closures.hpp"
+
+namespace pd {
+
+struct ClosureScratch {
+  pinocchio::Data::Matrix6x dJ;             // J_a - J_b (6, nv)
+  Eigen::Matrix<double, 3, Eigen::Dynamic> lin;  // subspace closures: d/dt of R_a^T d (3, nv)
+  Eigen::Matrix<double, 6, Eigen::Dynamic> de;   // subspace closures: d/dt of e (dim, nv)
+};
+
+// As closure_eval of closures.hpp, working in s (no heap allocation once s is sized).
+// Each of res, K, gamma only when not null; f's velocities are read by kinds 2, 4, 5
+// only (closure_reads_velocity).
+void closure_eval(const ClosureSpec& c, const FramePair& f, double* res, Eigen::MatrixXd* K,
+                  int row, double* gamma, ClosureScratch& s);
+
+// Whether the drift gamma of this closure kind reads the frames' velocities.
+inline bool closure_reads_velocity(int kind) {
+  return kind == kRevolute || kind == kUniversal || kind == kPrismatic;
+}
+
+}  // namespace pd
