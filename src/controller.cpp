@@ -9,6 +9,8 @@
 // unconstrained optimum, which is the QP's solution when it keeps within the bounds).
 #include "controller.hpp"
 
+#include "closure_eval.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -40,7 +42,6 @@ using Mat3 = Eigen::Matrix3d;
 using Vec6 = Eigen::Matrix<double, 6, 1>;
 using RowMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 using RowMap = Eigen::Map<RowMat>;
-const int kRows[4] = {2, 3, 5, 6};
 const double kNoBound = 1e20;  // what distribution.solve puts for an infinite bound
 
 double wrap(double a) { return std::atan2(std::sin(a), std::cos(a)); }
@@ -55,6 +56,9 @@ struct Controller::Impl {
   // per closure: world placements after kin()
   std::vector<Vec3> pa, pb;
   std::vector<Mat3> Ra, Rb;
+  std::vector<pinocchio::SE3> Ma, Mb;
+  Vec6 acc_a = Vec6::Zero(), acc_b = Vec6::Zero(), vel_a = Vec6::Zero(), vel_b = Vec6::Zero();
+  ClosureScratch cs;
   std::vector<int> row0;
   Vec3 pt;
   Mat3 Rt, Rref, Ei;
@@ -87,43 +91,23 @@ struct Controller::Impl {
   bool kin(const VecX& qk) {
     pinocchio::computeJointJacobians(model, *data, qk);
     int row = 0;
-    for (std::size_t i = 0; i < spec.loops.size(); ++i) {
+    for (std::size_t i = 0; i < spec.loops.size(); ++i) {  // closures.cpp: phi into res, K
       const ClosureSpec& c = spec.loops[i];
       const auto fa = static_cast<pinocchio::FrameIndex>(c.frame_a);
       const auto fb = static_cast<pinocchio::FrameIndex>(c.frame_b);
-      const pinocchio::SE3& Ma = pinocchio::updateFramePlacement(model, *data, fa);
-      pa[i] = Ma.translation();
-      Ra[i] = Ma.rotation();
-      const pinocchio::SE3& Mb = pinocchio::updateFramePlacement(model, *data, fb);
-      pb[i] = Mb.translation();
-      Rb[i] = Mb.rotation();
+      Ma[i] = pinocchio::updateFramePlacement(model, *data, fa);
+      pa[i] = Ma[i].translation();
+      Ra[i] = Ma[i].rotation();
+      Mb[i] = pinocchio::updateFramePlacement(model, *data, fb);
+      pb[i] = Mb[i].translation();
+      Rb[i] = Mb[i].rotation();
       Ja.setZero();
       Jb.setZero();
       pinocchio::getFrameJacobian(model, *data, fa, pinocchio::LOCAL_WORLD_ALIGNED, Ja);
       pinocchio::getFrameJacobian(model, *data, fb, pinocchio::LOCAL_WORLD_ALIGNED, Jb);
-      Ja -= Jb;  // dJ
-      switch (c.kind) {
-        case 0: {
-          const Eigen::Map<const Eigen::Matrix<double, 3, 2, Eigen::RowMajor>> E(c.E);
-          Jac.middleRows(row, 2).noalias() = E.transpose() * Ja.topRows<3>();
-          break;
-        }
-        case 1:
-          Jac.middleRows(row, 3) = Ja.topRows<3>();
-          break;
-        case 2: {
-          const Vec3 za = Ra[i].col(2);
-          Eigen::Matrix<double, 2, 3> rot;
-          rot.row(0) = za.cross(Vec3(Rb[i].col(0))).transpose();
-          rot.row(1) = za.cross(Vec3(Rb[i].col(1))).transpose();
-          Jac.middleRows(row, 3) = Ja.topRows<3>();
-          Jac.middleRows(row + 3, 2).noalias() = rot * Ja.bottomRows<3>();
-          break;
-        }
-        default:
-          Jac.middleRows(row, 6) = Ja;
-      }
-      row += kRows[c.kind];
+      FramePair f{&Ma[i], &Mb[i], &Ja, &Jb};
+      closure_eval(c, f, res.data() + row, &Jac, row, nullptr, cs);
+      row += closure_rows(c);
     }
     const auto ft = static_cast<pinocchio::FrameIndex>(spec.task_frame);
     const pinocchio::SE3& Mt = pinocchio::updateFramePlacement(model, *data, ft);
@@ -146,34 +130,8 @@ struct Controller::Impl {
     return true;
   }
 
-  // [phi; x(q) - x] at the placements of kin()
+  // [phi; x(q) - x] at the placements of kin() (which wrote phi)
   void residual(const double* x) {
-    int row = 0;
-    for (std::size_t i = 0; i < spec.loops.size(); ++i) {
-      const ClosureSpec& c = spec.loops[i];
-      const Vec3 dp = pa[i] - pb[i];
-      switch (c.kind) {
-        case 0: {
-          const Eigen::Map<const Eigen::Matrix<double, 3, 2, Eigen::RowMajor>> E(c.E);
-          res.segment<2>(row) = E.transpose() * dp;
-          break;
-        }
-        case 1:
-          res.segment<3>(row) = dp;
-          break;
-        case 2: {
-          const Vec3 za = Ra[i].col(2);
-          res.segment<3>(row) = dp;
-          res(row + 3) = Rb[i].col(0).dot(za);
-          res(row + 4) = Rb[i].col(1).dot(za);
-          break;
-        }
-        default:
-          res.segment<3>(row) = dp;
-          res.segment<3>(row + 3) = pinocchio::log3(Mat3(Ra[i] * Rb[i].transpose()));
-      }
-      row += kRows[c.kind];
-    }
     for (int i = 0; i < nt; ++i) {
       const int k = spec.task_rows[i];
       double e = (k < 3 ? pt(k) : rpy(k - 3)) - x[i];
@@ -240,43 +198,22 @@ struct Controller::Impl {
   // loop rows); xdd: the task accelerations
   void drift(const double* xdd) {
     int row = 0;
-    for (std::size_t i = 0; i < spec.loops.size(); ++i) {
+    for (std::size_t i = 0; i < spec.loops.size(); ++i) {  // closures.cpp: gamma
       const ClosureSpec& c = spec.loops[i];
       const auto fa = static_cast<pinocchio::FrameIndex>(c.frame_a);
       const auto fb = static_cast<pinocchio::FrameIndex>(c.frame_b);
-      const Vec6 da = pinocchio::getFrameClassicalAcceleration(model, *data, fa,
-                                                               pinocchio::LOCAL_WORLD_ALIGNED)
-                          .toVector() -
-                      pinocchio::getFrameClassicalAcceleration(model, *data, fb,
-                                                               pinocchio::LOCAL_WORLD_ALIGNED)
-                          .toVector();
-      switch (c.kind) {
-        case 0: {
-          const Eigen::Map<const Eigen::Matrix<double, 3, 2, Eigen::RowMajor>> E(c.E);
-          rhs.segment<2>(row) = -(E.transpose() * da.head<3>());
-          break;
-        }
-        case 1:
-          rhs.segment<3>(row) = -da.head<3>();
-          break;
-        case 2: {
-          const Vec3 wa = pinocchio::getFrameVelocity(model, *data, fa,
-                                                      pinocchio::LOCAL_WORLD_ALIGNED).angular();
-          const Vec3 wb = pinocchio::getFrameVelocity(model, *data, fb,
-                                                      pinocchio::LOCAL_WORLD_ALIGNED).angular();
-          const Vec3 ua = Ra[i].col(2), wr = wa - wb, dua = wa.cross(ua);
-          rhs.segment<3>(row) = -da.head<3>();
-          for (int k = 0; k < 2; ++k) {
-            const Vec3 e = Rb[i].col(k), de = wb.cross(e);
-            rhs(row + 3 + k) = -(ua.cross(e).dot(da.tail<3>()) +
-                                 (dua.cross(e) + ua.cross(de)).dot(wr));
-          }
-          break;
-        }
-        default:
-          rhs.segment<6>(row) = -da;
+      constexpr auto LWA = pinocchio::LOCAL_WORLD_ALIGNED;
+      acc_a = pinocchio::getFrameClassicalAcceleration(model, *data, fa, LWA).toVector();
+      acc_b = pinocchio::getFrameClassicalAcceleration(model, *data, fb, LWA).toVector();
+      if (closure_reads_velocity(c.kind)) {
+        vel_a = pinocchio::getFrameVelocity(model, *data, fa, LWA).toVector();
+        vel_b = pinocchio::getFrameVelocity(model, *data, fb, LWA).toVector();
       }
-      row += kRows[c.kind];
+      FramePair f{&Ma[i], &Mb[i], nullptr, nullptr, &acc_a, &acc_b, &vel_a, &vel_b};
+      const int nr = closure_rows(c);
+      closure_eval(c, f, nullptr, nullptr, row, rhs.data() + row, cs);
+      rhs.segment(row, nr) = -rhs.segment(row, nr);
+      row += nr;
     }
     const auto ft = static_cast<pinocchio::FrameIndex>(spec.task_frame);
     Vec6 acc = pinocchio::getFrameClassicalAcceleration(model, *data, ft,
@@ -340,7 +277,7 @@ struct Controller::Impl {
     int row = 0;
     for (std::size_t i = 0; i < spec.loops.size(); ++i) {
       const ClosureSpec& c = spec.loops[i];
-      const int nr = kRows[c.kind];
+      const int nr = closure_rows(c);
       for (int l = row; l < row + nr; ++l) paRows.col(l) = pa[i];
       switch (c.kind) {
         case 0:
@@ -500,7 +437,7 @@ Controller::Controller(const std::string& serialized, const double* gravity6,
       if (f < 0 || f >= static_cast<std::int64_t>(s.model.nframes))
         throw std::invalid_argument("closure frame id out of range");
     s.row0.push_back(s.m);
-    s.m += kRows[c.kind];
+    s.m += closure_rows(c);
   }
   if (spec.task_frame < 0 || spec.task_frame >= static_cast<std::int64_t>(s.model.nframes))
     throw std::invalid_argument("task frame id out of range");
@@ -537,6 +474,8 @@ Controller::Controller(const std::string& serialized, const double* gravity6,
   s.pb.resize(c);
   s.Ra.resize(c);
   s.Rb.resize(c);
+  s.Ma.resize(c);
+  s.Mb.resize(c);
   s.Ei.setIdentity();
   s.rpy.setZero();
   s.q_prev = q0 ? VecX(Eigen::Map<const VecX>(q0, s.nq)) : VecX(VecX::Zero(s.nq));
