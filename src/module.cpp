@@ -105,35 +105,36 @@ NB_MODULE(_core, m) {
       .def("solve",
            [](pd::PointNewton& self, In Q0, In X, std::vector<int> kinds,
               std::vector<std::int64_t> frames_a, std::vector<std::int64_t> frames_b, In E,
+              std::vector<int> r, In B,
               std::int64_t task_frame, std::vector<int> task_rows, In reference, double tol,
               int max_iter, Out Q, Out res, Out A,
               nb::ndarray<int, nb::c_contig, nb::device::cpu> its, int threads) {
              const std::int64_t n = Q0.ndim() == 2 ? Q0.shape(0) : -1, c = kinds.size();
              const std::int64_t nt = task_rows.size();
-             static const int rows_of[4] = {2, 3, 5, 6};
-             std::int64_t rows = nt;
-             for (int k : kinds) {
-               if (k < 0 || k > 3) throw std::invalid_argument("unknown closure kind");
-               rows += rows_of[k];
-             }
-             check_shape("Q0", Q0, {n, self.nq()});
-             check_shape("X", X, {n, nt});
-             check_shape("E", E, {c, 3, 2});
-             check_shape("Q", Q, {n, self.nq()});
-             check_shape("res", res, {n});
-             check_shape("A", A, {n, rows, self.nv()});
-             check_shape("iterations", its, {n});
-             check_shape("reference", reference, {3, 3});
              if (static_cast<std::int64_t>(frames_a.size()) != c ||
-                 static_cast<std::int64_t>(frames_b.size()) != c)
-               throw std::invalid_argument("kinds, frames_a and frames_b differ in length");
+                 static_cast<std::int64_t>(frames_b.size()) != c ||
+                 static_cast<std::int64_t>(r.size()) != c)
+               throw std::invalid_argument("kinds, frames_a, frames_b and r differ in length");
+             check_shape("E", E, {c, 3, 2});
+             check_shape("B", B, {c, 36});
              std::vector<pd::ClosureSpec> loops(c);
+             std::int64_t rows = nt;
              for (std::int64_t i = 0; i < c; ++i) {
                loops[i].kind = kinds[i];
                loops[i].frame_a = frames_a[i];
                loops[i].frame_b = frames_b[i];
                for (int j = 0; j < 6; ++j) loops[i].E[j] = E.data()[i * 6 + j];
+               loops[i].r = r[i];
+               for (int j = 0; j < 36; ++j) loops[i].B[j] = B.data()[i * 36 + j];
+               rows += pd::closure_rows(loops[i]);  // throws on an unknown kind
              }
+             check_shape("Q0", Q0, {n, self.nq()});
+             check_shape("X", X, {n, nt});
+             check_shape("Q", Q, {n, self.nq()});
+             check_shape("res", res, {n});
+             check_shape("A", A, {n, rows, self.nv()});
+             check_shape("iterations", its, {n});
+             check_shape("reference", reference, {3, 3});
              pd::TaskSpec task{task_frame, task_rows};
              const double *q0 = Q0.data(), *xx = X.data(), *ref = reference.data();
              double *qq = Q.data(), *rr = res.data(), *aa = A.data();
@@ -141,7 +142,8 @@ NB_MODULE(_core, m) {
              nb::gil_scoped_release release;
              self.solve(n, q0, xx, loops, task, ref, tol, max_iter, qq, rr, aa, it, threads);
            },
-           "Q0"_a, "X"_a, "kinds"_a, "frames_a"_a, "frames_b"_a, "E"_a, "task_frame"_a,
+           "Q0"_a, "X"_a, "kinds"_a, "frames_a"_a, "frames_b"_a, "E"_a, "r"_a, "B"_a,
+           "task_frame"_a,
            "task_rows"_a, "reference"_a, "tol"_a, "max_iter"_a, "Q"_a.noconvert(),
            "res"_a.noconvert(),
            "A"_a.noconvert(), "iterations"_a.noconvert(), "threads"_a = 1,

@@ -1,6 +1,8 @@
 // Batched Newton inverse kinematics of independent task points (see newton_points.hpp).
 #include "newton_points.hpp"
 
+#include "closure_eval.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <exception>
@@ -26,19 +28,19 @@ using Model = pinocchio::Model;
 using Data = pinocchio::Data;
 using RowMatX = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
-const int kRows[4] = {2, 3, 5, 6};  // rows of each ClosureSpec kind
 constexpr std::int64_t kMinChunk = 16;  // points per thread below which one thread is used
-// model.rotation_coordinates.GIMBAL_LOCK_COS: |cos pitch| below which E is singular.
-constexpr double kGimbalLockCos = 1e-6;
 
-// The residual [phi(q); p(q)[rows] - x] and its Jacobian [K; J_task] at q.
+// The residual [phi(q); x(q) - x] and its Jacobian [K; J_task] at q: the closures' and
+// the task's mathematics of closures.cpp (closure_eval, task_eval).
 class Evaluator {
  public:
   Evaluator(const Model& model, const std::vector<ClosureSpec>& loops, const TaskSpec& task,
-            const Eigen::Matrix3d& reference, int rows)
-      : model_(model), data_(model), loops_(loops), task_(task), r(rows),
-        J(rows, model.nv), Rref_(reference), Ja_(6, model.nv), Jb_(6, model.nv) {
-    for (int t : task.rows) has_rot_ = has_rot_ || t >= 3;
+            const double* reference, int rows)
+      : model_(model), data_(model), loops_(loops), r(rows), J(rows, model.nv),
+        Ja_(6, model.nv), Jb_(6, model.nv) {
+    TaskPart part{task.frame, task.rows, {}};
+    std::copy(reference, reference + 9, part.reference);
+    parts_.push_back(part);
   }
 
   void operator()(const Eigen::VectorXd& q, const double* x) {
@@ -53,77 +55,12 @@ class Evaluator {
       Jb_.setZero();
       pinocchio::getFrameJacobian(model_, data_, fa, pinocchio::LOCAL_WORLD_ALIGNED, Ja_);
       pinocchio::getFrameJacobian(model_, data_, fb, pinocchio::LOCAL_WORLD_ALIGNED, Jb_);
-      const Eigen::Vector3d dp = Ma.translation() - Mb.translation();
-      const Data::Matrix6x dJ = Ja_ - Jb_;
-      switch (c.kind) {
-        case 0: {  // planar point: E^T (p_a - p_b)
-          const Eigen::Map<const Eigen::Matrix<double, 3, 2, Eigen::RowMajor>> E(c.E);
-          r.segment<2>(row) = E.transpose() * dp;
-          J.middleRows(row, 2) = E.transpose() * dJ.topRows<3>();
-          break;
-        }
-        case 1:  // point
-          r.segment<3>(row) = dp;
-          J.middleRows(row, 3) = dJ.topRows<3>();
-          break;
-        case 2: {  // revolute: point + z_a orthogonal to x_b, y_b
-          const Eigen::Vector3d za = Ma.rotation().col(2);
-          const Eigen::Vector3d xb = Mb.rotation().col(0), yb = Mb.rotation().col(1);
-          r.segment<3>(row) = dp;
-          r(row + 3) = xb.dot(za);
-          r(row + 4) = yb.dot(za);
-          Eigen::Matrix<double, 2, 3> rot;
-          rot.row(0) = za.cross(xb).transpose();
-          rot.row(1) = za.cross(yb).transpose();
-          J.middleRows(row, 3) = dJ.topRows<3>();
-          J.middleRows(row + 3, 2) = rot * dJ.bottomRows<3>();
-          break;
-        }
-        default:  // frame: point + log3(R_a R_b^T)
-          r.segment<3>(row) = dp;
-          r.segment<3>(row + 3) =
-              pinocchio::log3(Eigen::Matrix3d(Ma.rotation() * Mb.rotation().transpose()));
-          J.middleRows(row, 6) = dJ;
-      }
-      row += kRows[c.kind];
+      FramePair fp{&Ma, &Mb, &Ja_, &Jb_};
+      closure_eval(c, fp, r.data() + row, &J, row, nullptr, cs_);
+      row += closure_rows(c);
     }
-    const auto ft = static_cast<pinocchio::FrameIndex>(task_.frame);
-    const pinocchio::SE3 Mt = pinocchio::updateFramePlacement(model_, data_, ft);
-    Ja_.setZero();
-    pinocchio::getFrameJacobian(model_, data_, ft, pinocchio::LOCAL_WORLD_ALIGNED, Ja_);
-    Eigen::Vector3d rpy = Eigen::Vector3d::Zero();
-    Eigen::Matrix<double, 3, Eigen::Dynamic> Jrot;
-    gimbal = false;
-    if (has_rot_) {  // model.tasks.TaskMap: roll, pitch, yaw of R_ref^T R, rates E^-1 R_ref^T w
-      const Eigen::Matrix3d Rr = Rref_.transpose() * Mt.rotation();
-      rpy(0) = std::atan2(Rr(2, 1), Rr(2, 2));
-      rpy(1) = std::atan2(-Rr(2, 0), std::hypot(Rr(0, 0), Rr(1, 0)));
-      rpy(2) = std::atan2(Rr(1, 0), Rr(0, 0));
-      const double cp = std::cos(rpy(1)), tp = std::tan(rpy(1));
-      const double cy = std::cos(rpy(2)), sy = std::sin(rpy(2));
-      gimbal = std::abs(cp) < kGimbalLockCos;
-      Eigen::Matrix3d Ei = Eigen::Matrix3d::Zero();
-      Ei(0, 0) = cy / cp;
-      Ei(0, 1) = sy / cp;
-      Ei(1, 0) = -sy;
-      Ei(1, 1) = cy;
-      Ei(2, 0) = cy * tp;
-      Ei(2, 1) = sy * tp;
-      Ei(2, 2) = 1.0;
-      Jrot = Ei * (Rref_.transpose() * Ja_.bottomRows<3>());
-    }
-    for (std::size_t i = 0; i < task_.rows.size(); ++i) {
-      const int t = task_.rows[i], ri = row + static_cast<int>(i);
-      if (t < 3) {
-        r(ri) = Mt.translation()(t) - x[i];
-        J.row(ri) = Ja_.row(t);
-      } else {
-        double e = rpy(t - 3) - x[i];
-        if (t != 4) e = std::atan2(std::sin(e), std::cos(e));  // roll and yaw wrap
-        r(ri) = e;
-        J.row(ri) = Jrot.row(t - 3);
-      }
-    }
+    // model.tasks.TaskMap: roll, pitch, yaw of R_ref^T R (false at gimbal lock)
+    gimbal = !task_eval(model_, data_, parts_, x, r.data() + row, &J, row, Ja_);
   }
 
   bool gimbal = false;  // the last evaluation was at gimbal lock (pitch +-pi/2)
@@ -131,14 +68,13 @@ class Evaluator {
   const Model& model_;
   Data data_;
   const std::vector<ClosureSpec>& loops_;
-  const TaskSpec& task_;
   Eigen::VectorXd r;
   Eigen::MatrixXd J;
 
  private:
-  Eigen::Matrix3d Rref_;
-  bool has_rot_ = false;
+  std::vector<TaskPart> parts_;
   Data::Matrix6x Ja_, Jb_;
+  ClosureScratch cs_;
 };
 }  // namespace
 
@@ -161,22 +97,19 @@ void PointNewton::solve(std::int64_t n, const double* Q0, const double* X,
   const int nq = model.nq, nv = model.nv, nt = static_cast<int>(task.rows.size());
   int m = 0;
   for (const auto& c : loops) {
-    if (c.kind < 0 || c.kind > 3) throw std::invalid_argument("unknown closure kind");
     for (auto f : {c.frame_a, c.frame_b})
       if (f < 0 || f >= static_cast<std::int64_t>(model.nframes))
         throw std::invalid_argument("frame id out of range");
-    m += kRows[c.kind];
+    m += closure_rows(c);  // throws on an unknown kind (closures.hpp)
   }
   if (task.frame < 0 || task.frame >= static_cast<std::int64_t>(model.nframes))
     throw std::invalid_argument("task frame id out of range");
   for (int t : task.rows)
     if (t < 0 || t > 5) throw std::invalid_argument("task rows must be in 0..5");
-  const Eigen::Matrix3d Rref =
-      Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(reference);
   const int rows = m + nt;
 
   auto run = [&](std::int64_t b, std::int64_t e) {
-    Evaluator eval(model, loops, task, Rref, rows);
+    Evaluator eval(model, loops, task, reference, rows);
     Eigen::VectorXd q(nq), dq(nv);
     for (std::int64_t k = b; k < e; ++k) {
       q = Eigen::Map<const Eigen::VectorXd>(Q0 + k * nq, nq);

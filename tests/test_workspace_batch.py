@@ -229,10 +229,12 @@ def test_next_layer_is_the_queue_order_of_the_point_by_point_fill():
 
 
 @pytest.mark.parametrize("name", ["3rrr", "5bar", "delta", "linear_delta", "3rrr_platform",
-                                  "3prr", "6ups"])
+                                  "3prr", "6ups", "gepetto/5bar_linkage_iso6d",
+                                  "gepetto/talos_like"])
 def test_compiled_point_newton_equals_the_python_one(name):
     """kernels.newton_points (C++) against workspace.newton_batch on the Python kernels:
-    the same points and starts, far enough for several steps, some out of reach."""
+    the same points and starts, far enough for several steps, some out of reach. The
+    Gepetto imports' subspace closures run on the C++ too (closures.cpp)."""
     from parallel_dyn import kernels
     from parallel_dyn.kinematics.workspace import newton_batch
     compiled = kernels.compiled_or_none()

@@ -115,17 +115,15 @@ _points: dict[int, tuple[pin.Model, object]] = {}
 def newton_points(model: pin.Model, loops, task, Q0: np.ndarray, X: np.ndarray, *,
                   tol: float, max_iter: int, threads: int | None = None):
     """See :func:`parallel_dyn.kernels.python.newton_points`: (Q, res, A, iterations),
-    or None when a closure is of a kind the C++ does not know, the task is not a
-    one-frame TaskMap, or a point reached gimbal lock (then the caller solves in Python,
+    or None when a closure is of a type the C++ does not know (general_spec), the task
+    is not a one-frame TaskMap, or a point reached gimbal lock (then the caller solves in Python,
     which raises TaskSingularityError there)."""
     from ._core import PointNewton
-    spec = newton_spec(loops, task)
-    if spec is None:
+    spec = general_spec(loops, task)  # every closure type (src/closures.cpp)
+    if spec is None or type(task).__name__ != "TaskMap":
         return None
-    kinds, fa, fb, E, tf, rows = spec
-    reference = getattr(task, "reference", None)
-    if any(k not in (0, 1, 2, 3) for k in kinds) or reference is None:
-        return None
+    (kinds, fa, fb, E, r, B), parts = spec
+    tf, rows, reference = parts[0][0], parts[0][1], np.asarray(parts[0][2], float).reshape(3, 3)
     hit = _points.get(id(model))
     if hit is None or hit[0] is not model:
         with _lock:
@@ -133,11 +131,11 @@ def newton_points(model: pin.Model, loops, task, Q0: np.ndarray, X: np.ndarray, 
                 _points.pop(next(iter(_points)))
             hit = _points[id(model)] = (model, PointNewton(model.saveToString()))
     Q0, X = _c(Q0), _c(np.asarray(X, float).reshape(len(Q0), len(rows)))
-    n, m = len(Q0), sum((2, 3, 5, 6)[k] for k in kinds)
+    n, m = len(Q0), int(loops.rows)
     Q, res = np.empty((n, model.nq)), np.empty(n)
     A = np.empty((n, m + len(rows), model.nv))
     its = np.empty(n, dtype=np.int32)
-    hit[1].solve(Q0, X, kinds, fa, fb, _c(E), tf, rows, _c(reference), float(tol),
+    hit[1].solve(Q0, X, kinds, fa, fb, _c(E), r, _c(B), tf, rows, _c(reference), float(tol),
                  int(max_iter), Q, res, A, its, _threads(threads))
     if np.any(its < 0):
         return None

@@ -229,7 +229,7 @@ def newton_batch(robot: ParallelRobot, Q0: np.ndarray, X: np.ndarray, *, tol: fl
     model, data, sampler = robot.model, robot.data, robot.frame_sampler
     fast = kernels.newton_points(model, robot.loops, robot.task, Q0, X, tol=tol,
                                  max_iter=max_iter)
-    if fast is not None:  # the compiled port (one-frame tasks, the common closure kinds)
+    if fast is not None:  # the compiled port (one-frame tasks, every closure type)
         return fast[0], fast[1], fast[2]
     n = len(Q0)
     Q = np.array(Q0, float)
