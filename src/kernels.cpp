@@ -1,6 +1,7 @@
 // Batched Pinocchio kernels (see kernels.hpp).
 #include "kernels.hpp"
 #include "closures.hpp"
+#include "closure_eval.hpp"
 #include "singular.hpp"
 
 #include <algorithm>
@@ -204,10 +205,6 @@ void CoreModel::frame_bias(std::int64_t n, const double* Q, const double* V,
   });
 }
 
-namespace {
-Eigen::Vector3d col3(const Eigen::Matrix3d& R, int j) { return R.col(j); }
-}  // namespace
-
 std::int64_t CoreModel::track_positions(std::int64_t n, const double* t, const double* X,
                                         int n_task, const double* q_guess,
                                         const std::vector<ClosureSpec>& loops,
@@ -244,6 +241,7 @@ std::int64_t CoreModel::track_positions(std::int64_t n, const double* t, const d
   Eigen::VectorXd q(nq), res_v(rows), dq(nv);
   Eigen::MatrixXd Jac(rows, nv);
   Data::Matrix6x Ja(6, nv), Jb(6, nv);
+  ClosureScratch cs;
   std::int64_t solved = n;
   *res_fail = 0.0;
 
@@ -260,44 +258,8 @@ std::int64_t CoreModel::track_positions(std::int64_t n, const double* t, const d
       Jb.setZero();
       pinocchio::getFrameJacobian(model, data, fa, pinocchio::LOCAL_WORLD_ALIGNED, Ja);
       pinocchio::getFrameJacobian(model, data, fb, pinocchio::LOCAL_WORLD_ALIGNED, Jb);
-      const Eigen::Vector3d dp = Ma.translation() - Mb.translation();
-      const Data::Matrix6x dJ = Ja - Jb;
-      switch (c.kind) {
-        case 0: {
-          const Eigen::Map<const Eigen::Matrix<double, 3, 2, Eigen::RowMajor>> E(c.E);
-          res_v.segment<2>(row) = E.transpose() * dp;
-          Jac.middleRows(row, 2) = E.transpose() * dJ.topRows<3>();
-          break;
-        }
-        case 1:
-          res_v.segment<3>(row) = dp;
-          Jac.middleRows(row, 3) = dJ.topRows<3>();
-          break;
-        case 2: {
-          const Eigen::Vector3d za = col3(Ma.rotation(), 2);
-          const Eigen::Matrix3d Rb = Mb.rotation();
-          res_v.segment<3>(row) = dp;
-          res_v(row + 3) = col3(Rb, 0).dot(za);
-          res_v(row + 4) = col3(Rb, 1).dot(za);
-          Eigen::Matrix<double, 2, 3> rot;
-          rot.row(0) = za.cross(col3(Rb, 0)).transpose();
-          rot.row(1) = za.cross(col3(Rb, 1)).transpose();
-          Jac.middleRows(row, 3) = dJ.topRows<3>();
-          Jac.middleRows(row + 3, 2) = rot * dJ.bottomRows<3>();
-          break;
-        }
-        case 3: {
-          res_v.segment<3>(row) = dp;
-          res_v.segment<3>(row + 3) =
-              pinocchio::log3(Eigen::Matrix3d(Ma.rotation() * Mb.rotation().transpose()));
-          Jac.middleRows(row, 6) = dJ;
-          break;
-        }
-        default: {  // the other closure types (closures.cpp)
-          FramePair fp{&Ma, &Mb, &Ja, &Jb};
-          closure_eval(c, fp, res_v.data() + row, &Jac, row, nullptr);
-        }
-      }
+      FramePair fp{&Ma, &Mb, &Ja, &Jb};
+      closure_eval(c, fp, res_v.data() + row, &Jac, row, nullptr, cs);  // closures.cpp
       row += closure_rows(c);
     }
     if (!task.parts.empty()) {  // the tasks of model.tasks (closures.cpp)
