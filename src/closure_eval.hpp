@@ -4,7 +4,10 @@
 // (closure_terms, track_positions) and the simulator's loop (simulator.cpp) share.
 #pragma once
 
+#include <vector>
+
 #include <Eigen/Core>
+#include <pinocchio/multibody/model.hpp>
 #include <pinocchio/multibody/data.hpp>
 
 #include "closures.hpp"
@@ -15,6 +18,7 @@ struct ClosureScratch {
   pinocchio::Data::Matrix6x dJ;             // J_a - J_b (6, nv)
   Eigen::Matrix<double, 3, Eigen::Dynamic> lin;  // subspace closures: d/dt of R_a^T d (3, nv)
   Eigen::Matrix<double, 6, Eigen::Dynamic> de;   // subspace closures: d/dt of e (dim, nv)
+  pinocchio::Data::Matrix6x Ja, Jb;         // loops_eval: the two frames' Jacobians (6, nv)
 };
 
 // As closure_eval of closures.hpp, working in s (no heap allocation once s is sized).
@@ -22,6 +26,14 @@ struct ClosureScratch {
 // only (closure_reads_velocity).
 void closure_eval(const ClosureSpec& c, const FramePair& f, double* res, Eigen::MatrixXd* K,
                   int row, double* gamma, ClosureScratch& s);
+
+// At the joint placements and Jacobians in data (computeJointJacobians done): every
+// closure's two frame placements (into data.oMf) and LOCAL_WORLD_ALIGNED Jacobians,
+// then phi into res (m,) and K into rows [row, row + m) of K (each when not null), m
+// the closures' rows. Returns m.
+int loops_eval(const pinocchio::Model& model, pinocchio::Data& data,
+               const std::vector<ClosureSpec>& loops, double* res, Eigen::MatrixXd* K, int row,
+               ClosureScratch& s);
 
 // Whether the drift gamma of this closure kind reads the frames' velocities.
 inline bool closure_reads_velocity(int kind) {

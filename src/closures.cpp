@@ -204,6 +204,34 @@ void closure_eval(const ClosureSpec& c, const FramePair& f, double* res, Eigen::
   }
 }
 
+int loops_eval(const pinocchio::Model& model, pinocchio::Data& data,
+               const std::vector<ClosureSpec>& loops, double* res, Eigen::MatrixXd* K, int row,
+               ClosureScratch& s) {
+  if (s.Ja.cols() != model.nv) {
+    s.Ja = Matrix6x::Zero(6, model.nv);
+    s.Jb = Matrix6x::Zero(6, model.nv);
+  }
+  int m = 0;
+  for (const auto& c : loops) {
+    const auto fa = static_cast<pinocchio::FrameIndex>(c.frame_a);
+    const auto fb = static_cast<pinocchio::FrameIndex>(c.frame_b);
+    const pinocchio::SE3& Ma = pinocchio::updateFramePlacement(model, data, fa);
+    const pinocchio::SE3& Mb = pinocchio::updateFramePlacement(model, data, fb);
+    FramePair f{&Ma, &Mb};
+    if (K) {
+      s.Ja.setZero();
+      s.Jb.setZero();
+      pinocchio::getFrameJacobian(model, data, fa, pinocchio::LOCAL_WORLD_ALIGNED, s.Ja);
+      pinocchio::getFrameJacobian(model, data, fb, pinocchio::LOCAL_WORLD_ALIGNED, s.Jb);
+      f.Ja = &s.Ja;
+      f.Jb = &s.Jb;
+    }
+    closure_eval(c, f, res ? res + m : nullptr, K, row + m, nullptr, s);
+    m += closure_rows(c);
+  }
+  return m;
+}
+
 int task_rows(const std::vector<TaskPart>& parts) {
   int n = 0;
   for (const auto& p : parts) n += static_cast<int>(p.rows.size());

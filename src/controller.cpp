@@ -66,7 +66,7 @@ struct Controller::Impl {
   // kinematics
   VecX q, q_prev, q_undo, v, a, dq, res, rhs, zero;
   Mat Jac;  // A = [K; J_task] (rows, nv)
-  Data::Matrix6x Ja, Jb;
+  Data::Matrix6x Ja;  // the task frame's Jacobian
   Eigen::PartialPivLU<Mat> lu;
   Eigen::JacobiSVD<Mat> svdA;
   Mat pinv;  // (nv, rows) when A is not square
@@ -90,24 +90,14 @@ struct Controller::Impl {
   // placements, Jacobians, A and the task's rpy at qk; false at gimbal lock
   bool kin(const VecX& qk) {
     pinocchio::computeJointJacobians(model, *data, qk);
-    int row = 0;
-    for (std::size_t i = 0; i < spec.loops.size(); ++i) {  // closures.cpp: phi into res, K
-      const ClosureSpec& c = spec.loops[i];
-      const auto fa = static_cast<pinocchio::FrameIndex>(c.frame_a);
-      const auto fb = static_cast<pinocchio::FrameIndex>(c.frame_b);
-      Ma[i] = pinocchio::updateFramePlacement(model, *data, fa);
+    loops_eval(model, *data, spec.loops, res.data(), &Jac, 0, cs);  // closures.cpp: phi, K
+    for (std::size_t i = 0; i < spec.loops.size(); ++i) {  // the placements drift() reads
+      Ma[i] = data->oMf[static_cast<pinocchio::FrameIndex>(spec.loops[i].frame_a)];
+      Mb[i] = data->oMf[static_cast<pinocchio::FrameIndex>(spec.loops[i].frame_b)];
       pa[i] = Ma[i].translation();
       Ra[i] = Ma[i].rotation();
-      Mb[i] = pinocchio::updateFramePlacement(model, *data, fb);
       pb[i] = Mb[i].translation();
       Rb[i] = Mb[i].rotation();
-      Ja.setZero();
-      Jb.setZero();
-      pinocchio::getFrameJacobian(model, *data, fa, pinocchio::LOCAL_WORLD_ALIGNED, Ja);
-      pinocchio::getFrameJacobian(model, *data, fb, pinocchio::LOCAL_WORLD_ALIGNED, Jb);
-      FramePair f{&Ma[i], &Mb[i], &Ja, &Jb};
-      closure_eval(c, f, res.data() + row, &Jac, row, nullptr, cs);
-      row += closure_rows(c);
     }
     const auto ft = static_cast<pinocchio::FrameIndex>(spec.task_frame);
     const pinocchio::SE3& Mt = pinocchio::updateFramePlacement(model, *data, ft);
@@ -489,7 +479,6 @@ Controller::Controller(const std::string& serialized, const double* gravity6,
   s.rhs = VecX::Zero(s.rows);
   s.Jac = Mat::Zero(s.rows, s.nv);
   s.Ja = Data::Matrix6x::Zero(6, s.nv);
-  s.Jb = Data::Matrix6x::Zero(6, s.nv);
   s.lu = Eigen::PartialPivLU<Mat>(s.rows);
   s.svdA = Eigen::JacobiSVD<Mat>(s.rows, s.nv, Eigen::ComputeThinU | Eigen::ComputeThinV);
   s.pinv = Mat::Zero(s.nv, s.rows);

@@ -240,7 +240,7 @@ std::int64_t CoreModel::track_positions(std::int64_t n, const double* t, const d
   Data& data = *d;
   Eigen::VectorXd q(nq), res_v(rows), dq(nv);
   Eigen::MatrixXd Jac(rows, nv);
-  Data::Matrix6x Ja(6, nv), Jb(6, nv);
+  Data::Matrix6x Ja(6, nv);  // the task frame's Jacobian
   ClosureScratch cs;
   std::int64_t solved = n;
   *res_fail = 0.0;
@@ -248,20 +248,7 @@ std::int64_t CoreModel::track_positions(std::int64_t n, const double* t, const d
   // residual and Jacobian at q (kinematics of q computed here)
   auto evaluate = [&](const Eigen::VectorXd& qk, const double* xk) {
     pinocchio::computeJointJacobians(model, data, qk);
-    int row = 0;
-    for (const auto& c : loops) {
-      const auto fa = static_cast<pinocchio::FrameIndex>(c.frame_a);
-      const auto fb = static_cast<pinocchio::FrameIndex>(c.frame_b);
-      const pinocchio::SE3 Ma = pinocchio::updateFramePlacement(model, data, fa);
-      const pinocchio::SE3 Mb = pinocchio::updateFramePlacement(model, data, fb);
-      Ja.setZero();
-      Jb.setZero();
-      pinocchio::getFrameJacobian(model, data, fa, pinocchio::LOCAL_WORLD_ALIGNED, Ja);
-      pinocchio::getFrameJacobian(model, data, fb, pinocchio::LOCAL_WORLD_ALIGNED, Jb);
-      FramePair fp{&Ma, &Mb, &Ja, &Jb};
-      closure_eval(c, fp, res_v.data() + row, &Jac, row, nullptr, cs);  // closures.cpp
-      row += closure_rows(c);
-    }
+    loops_eval(model, data, loops, res_v.data(), &Jac, 0, cs);  // closures.cpp
     if (!task.parts.empty()) {  // the tasks of model.tasks (closures.cpp)
       gimbal_lock = !task_eval(model, data, task.parts, xk, res_v.data() + m, &Jac, m, Ja);
       return;

@@ -37,7 +37,7 @@ class Evaluator {
   Evaluator(const Model& model, const std::vector<ClosureSpec>& loops, const TaskSpec& task,
             const double* reference, int rows)
       : model_(model), data_(model), loops_(loops), r(rows), J(rows, model.nv),
-        Ja_(6, model.nv), Jb_(6, model.nv) {
+        Ja_(6, model.nv) {
     TaskPart part{task.frame, task.rows, {}};
     std::copy(reference, reference + 9, part.reference);
     parts_.push_back(part);
@@ -45,20 +45,7 @@ class Evaluator {
 
   void operator()(const Eigen::VectorXd& q, const double* x) {
     pinocchio::computeJointJacobians(model_, data_, q);
-    int row = 0;
-    for (const auto& c : loops_) {
-      const auto fa = static_cast<pinocchio::FrameIndex>(c.frame_a);
-      const auto fb = static_cast<pinocchio::FrameIndex>(c.frame_b);
-      const pinocchio::SE3 Ma = pinocchio::updateFramePlacement(model_, data_, fa);
-      const pinocchio::SE3 Mb = pinocchio::updateFramePlacement(model_, data_, fb);
-      Ja_.setZero();
-      Jb_.setZero();
-      pinocchio::getFrameJacobian(model_, data_, fa, pinocchio::LOCAL_WORLD_ALIGNED, Ja_);
-      pinocchio::getFrameJacobian(model_, data_, fb, pinocchio::LOCAL_WORLD_ALIGNED, Jb_);
-      FramePair fp{&Ma, &Mb, &Ja_, &Jb_};
-      closure_eval(c, fp, r.data() + row, &J, row, nullptr, cs_);
-      row += closure_rows(c);
-    }
+    const int row = loops_eval(model_, data_, loops_, r.data(), &J, 0, cs_);
     // model.tasks.TaskMap: roll, pitch, yaw of R_ref^T R (false at gimbal lock)
     gimbal = !task_eval(model_, data_, parts_, x, r.data() + row, &J, row, Ja_);
   }
@@ -73,7 +60,7 @@ class Evaluator {
 
  private:
   std::vector<TaskPart> parts_;
-  Data::Matrix6x Ja_, Jb_;
+  Data::Matrix6x Ja_;  // the task frame's Jacobian
   ClosureScratch cs_;
 };
 }  // namespace

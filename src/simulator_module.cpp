@@ -13,6 +13,7 @@
 #include <string>
 #include <vector>
 
+#include "closure_spec.hpp"
 #include "simulator.hpp"
 
 namespace nb = nanobind;
@@ -51,21 +52,12 @@ void pd_bind_simulator(nb::module_& m) {
              double max_drift, double max_speed, int max_newton) {
             // the closures as kernels.compiled.closure_spec describes them (closures.hpp)
             const std::size_t n = kinds.size();
-            need(frames_a.size() == n && frames_b.size() == n && r.size() == n,
-                 "kinds, frames_a, frames_b and r differ in length");
             need(E.ndim() == 3 && E.shape(0) == n && E.shape(1) == 3 && E.shape(2) == 2,
                  "E must have shape (c, 3, 2)");
             need(B.ndim() == 2 && B.shape(0) == n && B.shape(1) == 36,
                  "B must have shape (c, 36)");
-            std::vector<pd::ClosureSpec> loops(n);
-            for (std::size_t i = 0; i < n; ++i) {
-              loops[i].kind = kinds[i];
-              loops[i].frame_a = frames_a[i];
-              loops[i].frame_b = frames_b[i];
-              for (int j = 0; j < 6; ++j) loops[i].E[j] = E.data()[i * 6 + j];
-              loops[i].r = r[i];
-              for (int j = 0; j < 36; ++j) loops[i].B[j] = B.data()[i * 36 + j];
-            }
+            std::vector<pd::ClosureSpec> loops =
+                pd::closure_specs(kinds, frames_a, frames_b, E.data(), r, B.data());
             pd::SimSettings s{position_tol, max_drift, max_speed, max_newton};
             new (self) pd::Simulator(serialized, std::move(loops), std::move(iv), s);
           },
