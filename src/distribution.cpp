@@ -9,6 +9,7 @@
 
 #include <Eigen/Cholesky>
 #include <Eigen/Core>
+#include <Eigen/LU>
 #include <Eigen/SVD>
 
 namespace pd {
@@ -54,15 +55,53 @@ void for_chunks(std::int64_t n, int threads, Fn&& fn) {
 
 }  // namespace
 
+namespace {
+
+// The square case of distribution_reduce (na == dof, a non-redundant set): no null
+// space, so tau_p = N^-1 r and P = pinv(N^T) = N^-T, from one LU with partial pivoting
+// (Z, Hr, gr are empty). A sample whose LU gives a non-finite result (N exactly
+// singular: check_solvable rules it out beforehand) is redone by the SVD path.
+// Returns false for such a sample.
+bool reduce_square_one(int dof, const double* N, const double* r, double* tau_p, double* P,
+                       Eigen::MatrixXd& Nk, Eigen::MatrixXd& Pk, Eigen::VectorXd& tp,
+                       Eigen::PartialPivLU<Eigen::MatrixXd>& lu) {
+  Nk = CRowMap(N, dof, dof);
+  lu.compute(Nk);
+  tp.noalias() = lu.solve(CVecMap(r, dof));
+  Pk = lu.inverse().transpose();  // N^-T
+  if (!tp.allFinite() || !Pk.allFinite()) return false;
+  VecMap(tau_p, dof) = tp;
+  RowMap(P, dof, dof) = Pk;
+  return true;
+}
+
+}  // namespace
+
 void distribution_reduce(std::int64_t n, int dof, int na, const double* N, const double* r,
                          const double* H, const double* g, double* tau_p, double* Z,
                          double* Hr, double* gr, double* P, int threads) {
   const int nr = na - dof;
+  // samples the square path could not do (exactly singular N), redone below by the SVD
+  std::vector<std::uint8_t> redo;
+  if (nr == 0 && dof > 0) {
+    redo.assign(static_cast<std::size_t>(n), 0);
+    for_chunks(n, threads, [&](std::int64_t s, std::int64_t e) {
+      Eigen::MatrixXd Nk(dof, dof), Pk(dof, dof);
+      Eigen::VectorXd tp(dof);
+      Eigen::PartialPivLU<Eigen::MatrixXd> lu(dof);
+      for (std::int64_t k = s; k < e; ++k)
+        if (!reduce_square_one(dof, N + k * dof * dof, r + k * dof, tau_p + k * dof,
+                               P + k * dof * dof, Nk, Pk, tp, lu))
+          redo[k] = 1;
+    });
+    if (std::find(redo.begin(), redo.end(), std::uint8_t(1)) == redo.end()) return;
+  }
   for_chunks(n, threads, [&](std::int64_t s, std::int64_t e) {
     Eigen::MatrixXd Nk(dof, na), Hk(na, na), Zk(na, nr), HZ(na, nr), V1(na, dof), Uk(dof, dof);
     Eigen::VectorXd c(dof), tp(na), h(na), inv(dof);
     Eigen::JacobiSVD<Eigen::MatrixXd> svd(dof, na, Eigen::ComputeFullU | Eigen::ComputeFullV);
     for (std::int64_t k = s; k < e; ++k) {
+      if (!redo.empty() && !redo[k]) continue;  // done by the square path
       Nk = CRowMap(N + k * dof * na, dof, na);
       Hk = CRowMap(H + k * na * na, na, na);
       svd.compute(Nk, Eigen::ComputeFullU | Eigen::ComputeFullV);

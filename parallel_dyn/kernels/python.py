@@ -232,7 +232,37 @@ def distribution_reduce(N: np.ndarray, r: np.ndarray, H: np.ndarray, g: np.ndarr
         orthonormal basis of N's null space (from the SVD; the basis, not only its
         span, may differ between implementations); Hr = Z^T H Z (n, nr, nr);
         gr = Z^T (H tau_p + g) (n, nr); P = pinv(N^T) (n, dof, na).
+
+    A square N (na == dof, a non-redundant set) has no null space: tau_p = N^-1 r and
+    P = N^-T by LU (:func:`_reduce_square`), not by the SVD; the same values to
+    rounding (eps * cond(N)).
     """
+    n, dof, na = N.shape
+    if na == dof and dof:
+        square = _reduce_square(N, r)
+        if square is not None:
+            return square
+    return _reduce_svd(N, r, H, g)
+
+
+def _reduce_square(N: np.ndarray, r: np.ndarray):
+    """distribution_reduce of a square N (n, dof, dof) by LU: tau_p = N^-1 r, P = N^-T,
+    empty Z (n, dof, 0), Hr (n, 0, 0), gr (n, 0); None when some N is exactly singular
+    or the result is not finite (the caller then takes the SVD path)."""
+    n, dof, _ = N.shape
+    try:
+        Ninv = np.linalg.inv(N)
+    except np.linalg.LinAlgError:
+        return None
+    tau_p = np.einsum("kad,kd->ka", Ninv, r)
+    P = np.ascontiguousarray(np.swapaxes(Ninv, 1, 2))
+    if not (np.isfinite(tau_p).all() and np.isfinite(P).all()):
+        return None
+    return tau_p, np.zeros((n, dof, 0)), np.zeros((n, 0, 0)), np.zeros((n, 0)), P
+
+
+def _reduce_svd(N: np.ndarray, r: np.ndarray, H: np.ndarray, g: np.ndarray):
+    """distribution_reduce by the full SVD of N (any na >= dof)."""
     n, dof, na = N.shape
     U, sv, Vt = np.linalg.svd(N)  # N = U diag(sv) Vt[:, :dof]
     V1 = np.swapaxes(Vt[:, :dof, :], 1, 2)  # (n, na, dof)
