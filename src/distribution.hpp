@@ -14,7 +14,9 @@ namespace pd {
 //   Hr    = Z^T H_k Z            (n, nr, nr), gr = Z^T (H_k tau_p + g_k) (n, nr),
 //   P     = pinv(N_k^T) = U diag(1/s) V1^T (n, dof, na), singular values below
 //           1e-15 s_max dropped (as numpy.linalg.pinv).
-// H (n, na, na), g (n, na).
+// H (n, na, na), g (n, na). A square N (na == dof) takes one LU instead: tau_p = N^-1 r,
+// P = N^-T (the same values to rounding; Z, Hr, gr empty); a sample whose LU result is
+// not finite (N exactly singular) is redone by the SVD.
 void distribution_reduce(std::int64_t n, int dof, int na, const double* N, const double* r,
                          const double* H, const double* g, double* tau_p, double* Z,
                          double* Hr, double* gr, double* P, int threads);

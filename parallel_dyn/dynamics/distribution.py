@@ -100,7 +100,7 @@ class DistributionProblem:
 
     def reduce(self) -> None:
         """Eliminate the equality: fill tau_p, Z, Hr, gr and P (one SVD of A per sample,
-        :func:`parallel_dyn.kernels.distribution_reduce`)."""
+        one LU when A is square, :func:`parallel_dyn.kernels.distribution_reduce`)."""
         self.tau_p, self.Z, self.Hr, self.gr, self.P = kernels.distribution_reduce(
             self.A, self.b, self.H, self.g)
 
