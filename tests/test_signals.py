@@ -65,15 +65,14 @@ def start(*args, **kw):
 
 def test_sigterm_during_a_long_native_call_of_the_command(big_robot):
     """The command's own road (start-up, the Python checks of the URDF as written, then
-    urdfdom's parse, a native call of several seconds at the end): a calibration run
-    measures how long the whole command takes on this machine, and the signal goes at
-    85% of that, inside the parse, whatever the machine's speed or load."""
-    t0 = time.monotonic()
-    calibration = start("check", big_robot, "--no-physics", "--limit", "frames=1e6")
-    calibration.communicate(timeout=120)
-    whole = time.monotonic() - t0
-    proc = start("check", big_robot, "--no-physics", "--limit", "frames=1e6")
-    time.sleep(0.85 * whole)
+    urdfdom's parse, a native call of several seconds at the end): the command logs the
+    stage it enters (``PARALLEL_DYN_LOG=info``), and the signal goes 0.3 s after the
+    parse has begun, whatever the machine's speed or load."""
+    proc = start("check", big_robot, "--no-physics", "--limit", "frames=1e6",
+                 env={**os.environ, "PARALLEL_DYN_LOG": "info"})
+    said = wait_for_line(proc.stderr, "building the Pinocchio model of", timeout=120)
+    assert said, f"the command never logged the parse: {said!r}"
+    time.sleep(0.3)
     assert proc.poll() is None, proc.communicate()
     sent = time.monotonic()
     proc.send_signal(signal.SIGTERM)
@@ -84,6 +83,30 @@ def test_sigterm_during_a_long_native_call_of_the_command(big_robot):
     assert "interrupted (SIGTERM; stopped inside a native call" in err  # it was in urdfdom
     time.sleep(0.2)
     assert processes_with(str(big_robot)) == []  # the command's child is gone too
+
+
+def wait_for_line(stream, text: str, *, timeout: float) -> str:
+    """The first line of ``stream`` containing ``text`` ('' at its end or after timeout [s]);
+    read by a thread, which stops at that line (the rest is left to communicate())."""
+    import queue
+    import threading
+    lines: queue.Queue = queue.Queue()
+
+    def read():
+        for line in iter(stream.readline, ""):
+            lines.put(line)
+            if text in line:
+                return
+        lines.put("")
+    threading.Thread(target=read, daemon=True).start()
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            line = lines.get(timeout=max(0.01, deadline - time.monotonic()))
+        except queue.Empty:
+            return ""
+        if not line or text in line:
+            return line
 
 
 SUPERVISED = """

@@ -10,6 +10,10 @@ command ran but its verdict is negative (``check`` found problems, ``verify`` or
 Every sub-command also takes ``--limit NAME=VALUE`` (repeatable) to raise a
 resource limit of :mod:`parallel_dyn.resources`. Numeric options accept negative
 numbers in scientific notation (``--u-range -1e-1 0.1``).
+
+``PARALLEL_DYN_LOG=LEVEL`` (``info`` or ``debug``) writes the library's stage messages
+(Python's :mod:`logging`, logger ``parallel_dyn``) to stderr, one line each, prefixed
+``parallel_dyn:``; unset, nothing is logged.
 """
 from __future__ import annotations
 
@@ -106,6 +110,25 @@ def _run(args) -> int:
         return 2
 
 
+def _configure_logging() -> None:
+    """Stage messages on stderr when ``$PARALLEL_DYN_LOG`` names a level (module docstring)."""
+    import logging
+    import os
+    level = os.environ.get("PARALLEL_DYN_LOG", "").strip().upper()
+    if not level:
+        return
+    if level not in ("DEBUG", "INFO", "WARNING", "ERROR"):
+        print(f"parallel-dyn: warning: PARALLEL_DYN_LOG={level.lower()!r} is not a level "
+              "(debug, info, warning, error); nothing logged", file=sys.stderr)
+        return
+    logger = logging.getLogger("parallel_dyn")
+    if not logger.handlers:
+        handler = logging.StreamHandler(sys.stderr)
+        handler.setFormatter(logging.Formatter("parallel_dyn: %(message)s"))
+        logger.addHandler(handler)
+    logger.setLevel(level)
+
+
 def main(argv=None) -> int:
     """Entry point of ``parallel-dyn`` and ``python -m parallel_dyn``.
 
@@ -119,6 +142,7 @@ def main(argv=None) -> int:
 
     from .signals import run_interruptible
     warnings.showwarning = _show_warning
+    _configure_logging()
     parser = build_parser()
     args = parser.parse_args(argv)
     # As the program (argv from the command line), the command runs in a supervised

@@ -21,6 +21,7 @@ urdfdom's own messages (written on C-level stderr) in the error.
 """
 from __future__ import annotations
 
+import logging
 import os
 import sys
 import tempfile
@@ -312,6 +313,7 @@ def build_checked_model(urdf: Path):
     if problems:
         raise URDFParseError(str(urdf), problems)
     failure = None
+    logging.getLogger(__name__).info("building the Pinocchio model of %s (urdfdom)", urdf)
     with captured_stderr() as err:
         try:
             model = pin.buildModelFromUrdf(str(urdf))
