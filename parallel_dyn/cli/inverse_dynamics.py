@@ -41,9 +41,10 @@ def run(args) -> int:
     from ..fileio import check_output_directory, output_directory
     from ..dynamics.chunked import chunk_size, inverse_dynamics_chunked
     from ..errors import InvalidArgumentError
-    from ..kernels import default_threads
+    from ..kernels import default_threads, retain_freed_memory
     from ..report.tables import write_inverse_dynamics
     check_output_directory(args.output)
+    retain_freed_memory()  # this process is the command's own (kernels.settings)
     threads = default_threads() if args.threads is None else args.threads
     if threads < 1:
         raise InvalidArgumentError(f"--threads must be a positive integer, got {threads}")
