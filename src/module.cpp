@@ -18,6 +18,7 @@
 #include <vector>
 
 #include "closures.hpp"
+#include "closure_spec.hpp"
 #include "kernels.hpp"
 #include "singular.hpp"
 #include "distribution.hpp"
@@ -111,23 +112,12 @@ NB_MODULE(_core, m) {
               nb::ndarray<int, nb::c_contig, nb::device::cpu> its, int threads) {
              const std::int64_t n = Q0.ndim() == 2 ? Q0.shape(0) : -1, c = kinds.size();
              const std::int64_t nt = task_rows.size();
-             if (static_cast<std::int64_t>(frames_a.size()) != c ||
-                 static_cast<std::int64_t>(frames_b.size()) != c ||
-                 static_cast<std::int64_t>(r.size()) != c)
-               throw std::invalid_argument("kinds, frames_a, frames_b and r differ in length");
              check_shape("E", E, {c, 3, 2});
              check_shape("B", B, {c, 36});
-             std::vector<pd::ClosureSpec> loops(c);
-             std::int64_t rows = nt;
-             for (std::int64_t i = 0; i < c; ++i) {
-               loops[i].kind = kinds[i];
-               loops[i].frame_a = frames_a[i];
-               loops[i].frame_b = frames_b[i];
-               for (int j = 0; j < 6; ++j) loops[i].E[j] = E.data()[i * 6 + j];
-               loops[i].r = r[i];
-               for (int j = 0; j < 36; ++j) loops[i].B[j] = B.data()[i * 36 + j];
-               rows += pd::closure_rows(loops[i]);  // throws on an unknown kind
-             }
+             std::int64_t rows = 0;
+             const std::vector<pd::ClosureSpec> loops =
+                 pd::closure_specs(kinds, frames_a, frames_b, E.data(), r, B.data(), &rows);
+             rows += nt;
              check_shape("Q0", Q0, {n, self.nq()});
              check_shape("X", X, {n, nt});
              check_shape("Q", Q, {n, self.nq()});
@@ -336,47 +326,6 @@ NB_MODULE(_core, m) {
            },
            "Q"_a, "V"_a, "frames"_a, "acc"_a.noconvert(), "w"_a.noconvert().none(),
            "vl"_a.noconvert().none(), "threads"_a = 1)
-      .def("track_positions",
-           [](pd::CoreModel& self, In t, In X, In q_guess, std::vector<int> kinds,
-              std::vector<std::int64_t> frames_a, std::vector<std::int64_t> frames_b, In E,
-              std::int64_t task_frame, std::vector<int> task_rows, double tol, int max_iter,
-              Out Q, nb::ndarray<int, nb::c_contig, nb::device::cpu> iterations) {
-             const std::int64_t n = t.ndim() == 1 ? t.shape(0) : -1, c = kinds.size();
-             const std::int64_t nt = task_rows.size();
-             check_shape("t", t, {n});
-             check_shape("X", X, {n, nt});
-             check_shape("q_guess", q_guess, {self.nq()});
-             check_shape("E", E, {c, 3, 2});
-             check_shape("Q", Q, {n, self.nq()});
-             check_shape("iterations", iterations, {n});
-             if (static_cast<std::int64_t>(frames_a.size()) != c ||
-                 static_cast<std::int64_t>(frames_b.size()) != c)
-               throw std::invalid_argument("kinds, frames_a and frames_b differ in length");
-             std::vector<pd::ClosureSpec> loops(c);
-             for (std::int64_t i = 0; i < c; ++i) {
-               loops[i].kind = kinds[i];
-               loops[i].frame_a = frames_a[i];
-               loops[i].frame_b = frames_b[i];
-               for (int j = 0; j < 6; ++j) loops[i].E[j] = E.data()[i * 6 + j];
-             }
-             pd::TaskSpec task{task_frame, task_rows};
-             const double *tt = t.data(), *xx = X.data(), *qg = q_guess.data();
-             double* qq = Q.data();
-             int* its = iterations.data();
-             double res_fail = 0.0;
-             std::int64_t solved;
-             {
-               nb::gil_scoped_release release;
-               solved = self.track_positions(n, tt, xx, static_cast<int>(nt), qg, loops, task,
-                                             tol, max_iter, qq, its, &res_fail);
-             }
-             return nb::make_tuple(solved, res_fail);
-           },
-           "t"_a, "X"_a, "q_guess"_a, "kinds"_a, "frames_a"_a, "frames_b"_a, "E"_a,
-           "task_frame"_a, "task_rows"_a, "tol"_a, "max_iter"_a, "Q"_a.noconvert(),
-           "iterations"_a.noconvert(),
-           "Newton positions along a task trajectory: (samples solved, residual of the "
-           "first failure).")
       .def("rnea",
            [](pd::CoreModel& self, In Q, In V, In A, std::vector<std::int64_t> joints, Out b,
               Out f, Out R, Out p, int threads) {
@@ -422,19 +371,8 @@ NB_MODULE(_core, m) {
           check_shape("B", B, {c, 36});
           check_shape("Q", Q, {n, self.nq()});
           check_shape("iterations", iterations, {n});
-          if (static_cast<std::int64_t>(frames_a.size()) != c ||
-              static_cast<std::int64_t>(frames_b.size()) != c ||
-              static_cast<std::int64_t>(r.size()) != c)
-            throw std::invalid_argument("kinds, frames_a, frames_b and r differ in length");
-          std::vector<pd::ClosureSpec> loops(c);
-          for (std::int64_t i = 0; i < c; ++i) {
-            loops[i].kind = kinds[i];
-            loops[i].frame_a = frames_a[i];
-            loops[i].frame_b = frames_b[i];
-            for (int j = 0; j < 6; ++j) loops[i].E[j] = E.data()[i * 6 + j];
-            loops[i].r = r[i];
-            for (int j = 0; j < 36; ++j) loops[i].B[j] = B.data()[i * 36 + j];
-          }
+          const std::vector<pd::ClosureSpec> loops =
+              pd::closure_specs(kinds, frames_a, frames_b, E.data(), r, B.data());
           const double *tt = t.data(), *xx = X.data(), *qg = q_guess.data();
           double* qq = Q.data();
           int* its = iterations.data();
@@ -469,21 +407,9 @@ NB_MODULE(_core, m) {
           if (vel) check_shape("vel", *vel, {n, F, 6});
           check_shape("E", E, {c, 3, 2});
           check_shape("B", B, {c, 36});
-          if (static_cast<std::int64_t>(cols_a.size()) != c ||
-              static_cast<std::int64_t>(cols_b.size()) != c ||
-              static_cast<std::int64_t>(r.size()) != c)
-            throw std::invalid_argument("kinds, cols_a, cols_b and r differ in length");
-          std::vector<pd::ClosureSpec> loops(c);
           std::int64_t rows = 0;
-          for (std::int64_t i = 0; i < c; ++i) {
-            loops[i].kind = kinds[i];
-            loops[i].frame_a = cols_a[i];
-            loops[i].frame_b = cols_b[i];
-            for (int j = 0; j < 6; ++j) loops[i].E[j] = E.data()[i * 6 + j];
-            loops[i].r = r[i];
-            for (int j = 0; j < 36; ++j) loops[i].B[j] = B.data()[i * 36 + j];
-            rows += pd::closure_rows(loops[i]);
-          }
+          const std::vector<pd::ClosureSpec> loops =
+              pd::closure_specs(kinds, cols_a, cols_b, E.data(), r, B.data(), &rows);
           if (phi) check_shape("phi", *phi, {n, rows});
           if (K) check_shape("K", *K, {n, rows, nv});
           if (gamma) check_shape("gamma", *gamma, {n, rows});
