@@ -35,6 +35,17 @@ int loops_eval(const pinocchio::Model& model, pinocchio::Data& data,
                const std::vector<ClosureSpec>& loops, double* res, Eigen::MatrixXd* K, int row,
                ClosureScratch& s);
 
+// The task's rotation coordinates (model.rotation_coordinates): roll, pitch, yaw of
+// Rr = R_ref^T R into rpy and E(rpy)^-1 into Ei (rpy rates = Ei R_ref^T omega); false
+// at gimbal lock (|cos pitch| < gimbal_cos, GIMBAL_LOCK_COS; Ei is then not written).
+bool rpy_rates(const Eigen::Matrix3d& Rr, Eigen::Vector3d& rpy, Eigen::Matrix3d& Ei,
+               double gimbal_cos = 1e-6);
+// Their drift E^-1 (R_ref^T omega_dot - E_dot rpy_dot) at the frame's angular velocity
+// w and classical angular acceleration acc_w at a = 0 (world axes).
+Eigen::Vector3d rpy_drift(const Eigen::Matrix3d& Rref, const Eigen::Vector3d& rpy,
+                          const Eigen::Matrix3d& Ei, const Eigen::Vector3d& w,
+                          const Eigen::Vector3d& acc_w);
+
 // Whether the drift gamma of this closure kind reads the frames' velocities.
 inline bool closure_reads_velocity(int kind) {
   return kind == kRevolute || kind == kUniversal || kind == kPrismatic;

@@ -232,6 +232,31 @@ int loops_eval(const pinocchio::Model& model, pinocchio::Data& data,
   return m;
 }
 
+// rotation_coordinates.rpy_from_matrix, inverse_rpy_jacobian
+bool rpy_rates(const Mat3& Rr, Vec3& rpy, Mat3& Ei, double gimbal_cos) {
+  rpy << std::atan2(Rr(2, 1), Rr(2, 2)), std::atan2(-Rr(2, 0), std::hypot(Rr(0, 0), Rr(1, 0))),
+      std::atan2(Rr(1, 0), Rr(0, 0));
+  const double cp = std::cos(rpy(1));
+  if (std::abs(cp) < gimbal_cos) return false;
+  const double tp = std::tan(rpy(1)), cy = std::cos(rpy(2)), sy = std::sin(rpy(2));
+  Ei << cy / cp, sy / cp, 0.0, -sy, cy, 0.0, cy * tp, sy * tp, 1.0;
+  return true;
+}
+
+Vec3 rpy_drift(const Mat3& Rref, const Vec3& rpy, const Mat3& Ei, const Vec3& w,
+               const Vec3& acc_w) {
+  const Vec3 rd = Ei * (Rref.transpose() * w);
+  const double cp = std::cos(rpy(1)), sp = std::sin(rpy(1)), cy = std::cos(rpy(2)),
+               sy = std::sin(rpy(2)), dp = rd(1), dy = rd(2);
+  Mat3 D = Mat3::Zero();
+  D(0, 0) = -sy * cp * dy - cy * sp * dp;
+  D(0, 1) = -cy * dy;
+  D(1, 0) = cy * cp * dy - sy * sp * dp;
+  D(1, 1) = -sy * dy;
+  D(2, 0) = -cp * dp;
+  return Ei * (Rref.transpose() * acc_w - D * rd);
+}
+
 int task_rows(const std::vector<TaskPart>& parts) {
   int n = 0;
   for (const auto& p : parts) n += static_cast<int>(p.rows.size());
@@ -252,15 +277,9 @@ bool task_eval(const pinocchio::Model& model, pinocchio::Data& data,
     Mat3 Ei = Mat3::Zero();
     const Eigen::Map<const RowMat3> Rref(part.reference);
     if (has_rot) {  // rotation_coordinates.rpy_from_matrix, inverse_rpy_jacobian
-      const Mat3 R = Rref.transpose() * M.rotation();
-      const double roll = std::atan2(R(2, 1), R(2, 2));
-      const double pitch = std::atan2(-R(2, 0), std::hypot(R(0, 0), R(1, 0)));
-      const double yaw = std::atan2(R(1, 0), R(0, 0));
-      value.tail<3>() << roll, pitch, yaw;
-      const double cp = std::cos(pitch);
-      if (std::abs(cp) < kGimbalLockCos) return false;
-      const double tp = std::tan(pitch), cy = std::cos(yaw), sy = std::sin(yaw);
-      Ei << cy / cp, sy / cp, 0.0, -sy, cy, 0.0, cy * tp, sy * tp, 1.0;
+      Vec3 rpy;
+      if (!rpy_rates(Mat3(Rref.transpose() * M.rotation()), rpy, Ei)) return false;
+      value.tail<3>() = rpy;
     }
     if (J) {
       work.setZero();
@@ -403,17 +422,10 @@ bool task_terms(std::int64_t n, int F, int nv, const std::vector<TaskPart>& part
         Mat3 Ei = Mat3::Zero();
         Vec3 rpy = Vec3::Zero();
         const Eigen::Map<const RowMat3> Rref(part.reference);
-        if (has_rot) {
-          const Mat3 Rr = Rref.transpose() * Eigen::Map<const RowMat3>(R + ki * 9);
-          rpy << std::atan2(Rr(2, 1), Rr(2, 2)),
-              std::atan2(-Rr(2, 0), std::hypot(Rr(0, 0), Rr(1, 0))), std::atan2(Rr(1, 0), Rr(0, 0));
-          const double cp = std::cos(rpy(1));
-          if (std::abs(cp) < kGimbalLockCos) {
-            bad[k] = 1;
-            break;
-          }
-          const double tp = std::tan(rpy(1)), cy = std::cos(rpy(2)), sy = std::sin(rpy(2));
-          Ei << cy / cp, sy / cp, 0.0, -sy, cy, 0.0, cy * tp, sy * tp, 1.0;
+        if (has_rot &&
+            !rpy_rates(Mat3(Rref.transpose() * Eigen::Map<const RowMat3>(R + ki * 9)), rpy, Ei)) {
+          bad[k] = 1;
+          break;
         }
         if (Jt) {
           Jf = CMat6X(J + ki * 6 * nv, 6, nv);
@@ -423,19 +435,9 @@ bool task_terms(std::int64_t n, int F, int nv, const std::vector<TaskPart>& part
         if (dt) {
           const Vec6 a = Eigen::Map<const Vec6>(acc + ki * 6);
           d.head<3>() = a.head<3>();
-          if (has_rot) {  // E^-1 (R_ref^T omega_dot - E_dot rpy_dot)
-            const Vec3 w = Eigen::Map<const Vec6>(vel + ki * 6).tail<3>();
-            const Vec3 rd = Ei * (Rref.transpose() * w);
-            const double cp = std::cos(rpy(1)), sp = std::sin(rpy(1)), cy = std::cos(rpy(2)),
-                         sy = std::sin(rpy(2)), dp = rd(1), dy = rd(2);
-            Mat3 D = Mat3::Zero();
-            D(0, 0) = -sy * cp * dy - cy * sp * dp;
-            D(0, 1) = -cy * dy;
-            D(1, 0) = cy * cp * dy - sy * sp * dp;
-            D(1, 1) = -sy * dy;
-            D(2, 0) = -cp * dp;
-            d.tail<3>() = Ei * (Rref.transpose() * a.tail<3>() - D * rd);
-          }
+          if (has_rot)  // E^-1 (R_ref^T omega_dot - E_dot rpy_dot)
+            d.tail<3>() = rpy_drift(Rref, rpy, Ei,
+                                    Eigen::Map<const Vec6>(vel + ki * 6).tail<3>(), a.tail<3>());
         }
         for (int r : part.rows) {
           if (Jt) Jk.row(i) = Jf.row(r);

@@ -105,15 +105,8 @@ struct Controller::Impl {
     Rt = Mt.rotation();
     Ja.setZero();
     pinocchio::getFrameJacobian(model, *data, ft, pinocchio::LOCAL_WORLD_ALIGNED, Ja);
-    if (has_rot) {
-      const Mat3 M = Rref.transpose() * Rt;  // rpy as rotation_coordinates.rpy_from_matrix
-      rpy(0) = std::atan2(M(2, 1), M(2, 2));
-      rpy(1) = std::atan2(-M(2, 0), std::hypot(M(0, 0), M(1, 0)));
-      rpy(2) = std::atan2(M(1, 0), M(0, 0));
-      const double cp = std::cos(rpy(1));
-      if (std::abs(cp) < spec.gimbal_cos) return false;
-      const double tp = std::tan(rpy(1)), cy = std::cos(rpy(2)), sy = std::sin(rpy(2));
-      Ei << cy / cp, sy / cp, 0.0, -sy, cy, 0.0, cy * tp, sy * tp, 1.0;
+    if (has_rot) {  // closures.cpp: rpy of R_ref^T R, E^-1
+      if (!rpy_rates(Mat3(Rref.transpose() * Rt), rpy, Ei, spec.gimbal_cos)) return false;
       Ja.bottomRows<3>() = (Ei * Rref.transpose()) * Ja.bottomRows<3>();
     }
     for (int i = 0; i < nt; ++i) Jac.row(m + i) = Ja.row(spec.task_rows[i]);
@@ -209,17 +202,10 @@ struct Controller::Impl {
     Vec6 acc = pinocchio::getFrameClassicalAcceleration(model, *data, ft,
                                                         pinocchio::LOCAL_WORLD_ALIGNED)
                    .toVector();
-    if (has_rot) {
+    if (has_rot) {  // closures.cpp: E^-1 (R_ref^T omega_dot - E_dot rpy_dot)
       const Vec3 w =
           pinocchio::getFrameVelocity(model, *data, ft, pinocchio::LOCAL_WORLD_ALIGNED).angular();
-      const Vec3 rd = Ei * (Rref.transpose() * w);
-      const double p = rpy(1), y = rpy(2), dp = rd(1), dy = rd(2);
-      const double cp = std::cos(p), sp = std::sin(p), cy = std::cos(y), sy = std::sin(y);
-      Mat3 Ed;
-      Ed << -sy * cp * dy - cy * sp * dp, -cy * dy, 0.0, cy * cp * dy - sy * sp * dp, -sy * dy,
-          0.0, -cp * dp, 0.0, 0.0;
-      const Vec3 rot = Ei * (Rref.transpose() * Vec3(acc.tail<3>()) - Ed * rd);
-      acc.tail<3>() = rot;
+      acc.tail<3>() = rpy_drift(Rref, rpy, Ei, w, Vec3(acc.tail<3>()));
     }
     for (int i = 0; i < nt; ++i) rhs(m + i) = xdd[i] - acc(spec.task_rows[i]);
   }
