@@ -23,7 +23,6 @@ using Mat3 = Eigen::Matrix3d;
 using Matrix6x = pinocchio::Data::Matrix6x;
 using RowMat3 = Eigen::Matrix<double, 3, 3, Eigen::RowMajor>;
 
-constexpr double kGimbalLockCos = 1e-6;  // model.rotation_coordinates.GIMBAL_LOCK_COS
 
 double wrap(double a) { return std::atan2(std::sin(a), std::cos(a)); }
 }  // namespace
