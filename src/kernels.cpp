@@ -219,18 +219,14 @@ std::int64_t CoreModel::track_positions(std::int64_t n, const double* t, const d
     frames.push_back(c.frame_b);
     m += closure_rows(c);  // throws on an unknown kind (closures.hpp)
   }
-  frames.push_back(task.frame);
   for (const auto& part : task.parts) frames.push_back(part.frame);
   impl_->check_frames(frames);
-  const int task_n = task.parts.empty() ? static_cast<int>(task.rows.size()) : task_rows(task.parts);
+  if (task.parts.empty())
+    throw std::invalid_argument("the task has no parts (model.tasks' frames and rows)");
+  const int task_n = task_rows(task.parts);
   if (task_n != n_task)
     throw std::invalid_argument("the task has " + std::to_string(task_n) +
                                 " rows, X has " + std::to_string(n_task) + " columns");
-  bool has_rot = false;
-  for (int r : task.rows) {
-    if (r < 0 || r > 5) throw std::invalid_argument("task row out of [0, 6)");
-    has_rot = has_rot || r >= 3;
-  }
   for (const auto& part : task.parts)
     for (int r : part.rows)
       if (r < 0 || r > 5) throw std::invalid_argument("task row out of [0, 6)");
@@ -249,28 +245,8 @@ std::int64_t CoreModel::track_positions(std::int64_t n, const double* t, const d
   auto evaluate = [&](const Eigen::VectorXd& qk, const double* xk) {
     pinocchio::computeJointJacobians(model, data, qk);
     loops_eval(model, data, loops, res_v.data(), &Jac, 0, cs);  // closures.cpp
-    if (!task.parts.empty()) {  // the tasks of model.tasks (closures.cpp)
-      gimbal_lock = !task_eval(model, data, task.parts, xk, res_v.data() + m, &Jac, m, Ja);
-      return;
-    }
-    const auto ft = static_cast<pinocchio::FrameIndex>(task.frame);
-    const pinocchio::SE3 Mt = pinocchio::updateFramePlacement(model, data, ft);
-    Ja.setZero();
-    pinocchio::getFrameJacobian(model, data, ft, pinocchio::LOCAL_WORLD_ALIGNED, Ja);
-    Eigen::Matrix<double, 6, 1> err = Eigen::Matrix<double, 6, 1>::Zero();
-    err.head<3>() = Mt.translation();
-    if (has_rot) {
-      Eigen::Vector3d r_star = Eigen::Vector3d::Zero();
-      for (int i = 0; i < n_task; ++i)
-        if (task.rows[i] >= 3) r_star(task.rows[i] - 3) = xk[i];
-      const Eigen::Matrix3d Rs = pinocchio::exp3(r_star);
-      err.tail<3>() = pinocchio::log3(Eigen::Matrix3d(Mt.rotation() * Rs.transpose()));
-    }
-    for (int i = 0; i < n_task; ++i) {
-      const int r = task.rows[i];
-      res_v(m + i) = r < 3 ? err(r) - xk[i] : err(r);
-      Jac.row(m + i) = Ja.row(r);
-    }
+    // the tasks of model.tasks (closures.cpp)
+    gimbal_lock = !task_eval(model, data, task.parts, xk, res_v.data() + m, &Jac, m, Ja);
   };
 
   for (std::int64_t k = 0; k < n; ++k) {

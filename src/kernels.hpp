@@ -35,9 +35,9 @@ struct TaskPart {
   double reference[9];
 };
 
-// A one-frame task map: rows of [p; log3(R exp3(r*)^T)]; when parts is not empty,
-// the task of those frames instead (model.tasks.TaskMap / MultiFrameTask, see
-// closures.hpp), frame and rows unused.
+// A task: its parts, one per frame (model.tasks.TaskMap / MultiFrameTask: rows of
+// [p; roll, pitch, yaw of R_ref^T R], see closures.hpp). track_positions reads the
+// parts only; frame and rows are the one-frame form newton_points reads.
 struct TaskSpec {
   std::int64_t frame;
   std::vector<int> rows;
