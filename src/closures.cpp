@@ -4,6 +4,7 @@
 // differences.
 #include "closures.hpp"
 #include "closure_eval.hpp"
+#include "parallel.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -303,32 +304,6 @@ bool task_eval(const pinocchio::Model& model, pinocchio::Data& data,
 }
 
 namespace {
-// fn(begin, end) over [0, n) in contiguous chunks of at least 16 samples, one per thread
-template <class Fn>
-void split(std::int64_t n, int threads, Fn&& fn) {
-  const std::int64_t t = std::max<std::int64_t>(1, std::min<std::int64_t>(threads, n / 16));
-  if (t <= 1) {
-    if (n > 0) fn(std::int64_t(0), n);
-    return;
-  }
-  std::vector<std::exception_ptr> errors(t);
-  std::vector<std::thread> workers;
-  const std::int64_t chunk = (n + t - 1) / t;
-  for (std::int64_t i = 0; i < t; ++i) {
-    const std::int64_t b = i * chunk, e = std::min(n, b + chunk);
-    workers.emplace_back([&, i, b, e] {
-      try {
-        if (b < e) fn(b, e);
-      } catch (...) {
-        errors[i] = std::current_exception();
-      }
-    });
-  }
-  for (auto& w : workers) w.join();
-  for (auto& err : errors)
-    if (err) std::rethrow_exception(err);
-}
-
 pinocchio::SE3 placement(const double* p, const double* R, std::int64_t ki) {
   pinocchio::SE3 M = pinocchio::SE3::Identity();
   M.translation() = Eigen::Map<const Vec3>(p + ki * 3);
@@ -351,7 +326,7 @@ void closure_terms(std::int64_t n, int F, int nv, const std::vector<ClosureSpec>
   if (gamma && (!acc || !vel)) throw std::invalid_argument("gamma needs acc and vel");
   using CMat6X = Eigen::Map<const Eigen::Matrix<double, 6, Eigen::Dynamic, Eigen::RowMajor>>;
   using Vec6 = Eigen::Matrix<double, 6, 1>;
-  split(n, threads, [&](std::int64_t b, std::int64_t e) {
+  for_chunks(n, threads, [&](std::int64_t b, std::int64_t e) {
     Matrix6x Ja(6, nv), Jb(6, nv);
     Eigen::MatrixXd Kk(m, nv);
     ClosureScratch cs;
@@ -409,7 +384,7 @@ bool task_terms(std::int64_t n, int F, int nv, const std::vector<TaskPart>& part
   std::vector<char> bad(static_cast<std::size_t>(std::max<std::int64_t>(n, 0)), 0);
   using CMat6X = Eigen::Map<const Eigen::Matrix<double, 6, Eigen::Dynamic, Eigen::RowMajor>>;
   using Vec6 = Eigen::Matrix<double, 6, 1>;
-  split(n, threads, [&](std::int64_t b, std::int64_t e) {
+  for_chunks(n, threads, [&](std::int64_t b, std::int64_t e) {
     Eigen::MatrixXd Jk(nt, nv);
     Matrix6x Jf(6, nv);
     for (std::int64_t k = b; k < e && !bad[k]; ++k) {

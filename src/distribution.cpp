@@ -1,5 +1,6 @@
 // Batched linear algebra of the torque distribution (see distribution.hpp).
 #include "distribution.hpp"
+#include "parallel.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -20,38 +21,6 @@ using CRowMap = Eigen::Map<const RowMat>;
 using RowMap = Eigen::Map<RowMat>;
 using CVecMap = Eigen::Map<const Eigen::VectorXd>;
 using VecMap = Eigen::Map<Eigen::VectorXd>;
-
-constexpr std::int64_t kMinChunk = 16;
-
-// fn(begin, end) over [0, n) in contiguous chunks, one per thread (at most `threads`,
-// at least kMinChunk samples each); every sample is computed alone, so the split
-// changes no bit. Exceptions are rethrown.
-template <class Fn>
-void for_chunks(std::int64_t n, int threads, Fn&& fn) {
-  if (n <= 0) return;
-  const std::int64_t t =
-      std::max<std::int64_t>(1, std::min<std::int64_t>(threads, n / kMinChunk));
-  if (t == 1) {
-    fn(std::int64_t(0), n);
-    return;
-  }
-  std::vector<std::exception_ptr> errors(t);
-  std::vector<std::thread> workers;
-  const std::int64_t chunk = (n + t - 1) / t;
-  for (std::int64_t i = 0; i < t; ++i) {
-    const std::int64_t b = i * chunk, e = std::min(n, b + chunk);
-    workers.emplace_back([&, i, b, e] {
-      try {
-        if (b < e) fn(b, e);
-      } catch (...) {
-        errors[i] = std::current_exception();
-      }
-    });
-  }
-  for (auto& w : workers) w.join();
-  for (auto& err : errors)
-    if (err) std::rethrow_exception(err);
-}
 
 }  // namespace
 

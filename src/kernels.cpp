@@ -2,6 +2,7 @@
 #include "kernels.hpp"
 #include "closures.hpp"
 #include "closure_eval.hpp"
+#include "parallel.hpp"
 #include "singular.hpp"
 
 #include <algorithm>
@@ -33,41 +34,6 @@ using CVec = Eigen::Map<const Eigen::VectorXd>;
 using Vec = Eigen::Map<Eigen::VectorXd>;
 
 namespace {
-// Below this many samples per thread, one more thread costs more than it saves.
-constexpr std::int64_t kMinChunk = 16;
-
-// fn(chunk, begin, end) over [0, n) split in contiguous chunks, one per thread
-// (at most `threads`, at least kMinChunk samples each); exceptions are rethrown.
-template <class Fn>
-void parallel_chunks(std::int64_t n, int threads, Fn&& fn) {
-  if (n <= 0) return;
-  const std::int64_t t =
-      std::max<std::int64_t>(1, std::min<std::int64_t>(threads, n / kMinChunk));
-  if (t == 1) {
-    fn(std::int64_t(0), std::int64_t(0), n);
-    return;
-  }
-  std::vector<std::exception_ptr> errors(t);
-  std::vector<std::thread> workers;
-  const std::int64_t chunk = (n + t - 1) / t;
-  for (std::int64_t i = 0; i < t; ++i) {
-    const std::int64_t b = i * chunk, e = std::min(n, b + chunk);
-    workers.emplace_back([&, i, b, e] {
-      try {
-        if (b < e) fn(i, b, e);
-      } catch (...) {
-        errors[i] = std::current_exception();
-      }
-    });
-  }
-  for (auto& w : workers) w.join();
-  for (auto& err : errors)
-    if (err) std::rethrow_exception(err);
-}
-
-std::int64_t chunk_count(std::int64_t n, int threads) {
-  return std::max<std::int64_t>(1, std::min<std::int64_t>(threads, n / kMinChunk));
-}
 }  // namespace
 
 struct CoreModel::Impl {

@@ -1,5 +1,6 @@
 // Batched LU factorisations kept for several solves (see lu.hpp).
 #include "lu.hpp"
+#include "parallel.hpp"
 
 #include <algorithm>
 #include <exception>
@@ -14,38 +15,12 @@ namespace {
 
 using RowMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
-template <class Fn>
-void split_lu(std::int64_t n, int threads, Fn&& fn) {
-  if (n <= 0) return;
-  const std::int64_t t = std::max<std::int64_t>(1, std::min<std::int64_t>(threads, n / 16));
-  if (t == 1) {
-    fn(std::int64_t(0), n);
-    return;
-  }
-  std::vector<std::exception_ptr> errors(t);
-  std::vector<std::thread> workers;
-  const std::int64_t chunk = (n + t - 1) / t;
-  for (std::int64_t i = 0; i < t; ++i) {
-    const std::int64_t b = i * chunk, e = std::min(n, b + chunk);
-    workers.emplace_back([&, i, b, e] {
-      try {
-        if (b < e) fn(b, e);
-      } catch (...) {
-        errors[i] = std::current_exception();
-      }
-    });
-  }
-  for (auto& w : workers) w.join();
-  for (auto& err : errors)
-    if (err) std::rethrow_exception(err);
-}
-
 }  // namespace
 
 bool lu_factor(std::int64_t n, int r, const double* A, double* LU, int* perm, double* det,
                int threads) {
   std::vector<char> singular(static_cast<std::size_t>(n), 0);
-  split_lu(n, threads, [&](std::int64_t s, std::int64_t e) {
+  for_chunks(n, threads, [&](std::int64_t s, std::int64_t e) {
     Eigen::MatrixXd Ak(r, r);
     Eigen::PartialPivLU<Eigen::MatrixXd> lu(r);
     for (std::int64_t k = s; k < e; ++k) {
@@ -70,7 +45,7 @@ bool lu_factor(std::int64_t n, int r, const double* A, double* LU, int* perm, do
 
 void lu_solve_factored(std::int64_t n, int r, int p, const double* LU, const int* perm,
                        const double* rhs, double* x, int threads) {
-  split_lu(n, threads, [&](std::int64_t s, std::int64_t e) {
+  for_chunks(n, threads, [&](std::int64_t s, std::int64_t e) {
     Eigen::MatrixXd Bk(r, p), Xk(r, p);
     Eigen::PermutationMatrix<Eigen::Dynamic, Eigen::Dynamic, int> P(r);
     for (std::int64_t k = s; k < e; ++k) {

@@ -2,6 +2,7 @@
 #include "newton_points.hpp"
 
 #include "closure_eval.hpp"
+#include "parallel.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -28,7 +29,6 @@ using Model = pinocchio::Model;
 using Data = pinocchio::Data;
 using RowMatX = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
-constexpr std::int64_t kMinChunk = 16;  // points per thread below which one thread is used
 
 // The residual [phi(q); x(q) - x] and its Jacobian [K; J_task] at q: the closures' and
 // the task's mathematics of closures.cpp (closure_eval, task_eval).
@@ -138,28 +138,7 @@ void PointNewton::solve(std::int64_t n, const double* Q0, const double* X,
     }
   };
 
-  const std::int64_t t =
-      std::max<std::int64_t>(1, std::min<std::int64_t>(threads, n / kMinChunk));
-  if (t <= 1) {
-    run(0, n);
-    return;
-  }
-  std::vector<std::exception_ptr> errors(t);
-  std::vector<std::thread> workers;
-  const std::int64_t chunk = (n + t - 1) / t;
-  for (std::int64_t i = 0; i < t; ++i) {
-    const std::int64_t b = i * chunk, e = std::min(n, b + chunk);
-    workers.emplace_back([&, i, b, e] {
-      try {
-        if (b < e) run(b, e);
-      } catch (...) {
-        errors[i] = std::current_exception();
-      }
-    });
-  }
-  for (auto& w : workers) w.join();
-  for (auto& err : errors)
-    if (err) std::rethrow_exception(err);
+  for_chunks(n, threads, run);
 }
 
 }  // namespace pd
