@@ -22,6 +22,9 @@ PROJECTION_TOL = 1e-14
 MAX_STEP_DRIFT = 1e-6
 #: Loop residual a simulation's start state may have [m, rad].
 START_TOL = 1e-9
+#: Loop residual |phi(q)| and loop velocity |K v| / (1 + |v|) a joint motion given to
+#: the control-rate API (``InverseDynamicsController.from_joints``) may have [m, rad].
+JOINT_MOTION_TOL = 1e-9
 
 # -- verification targets (issue 3) --------------------------------------------------
 #: End-effector tracking error of an open-loop replay against the plan [m or rad].

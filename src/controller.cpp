@@ -570,6 +570,12 @@ int Controller::from_joints(const double* q, const double* v, const double* a) {
   s.v = Eigen::Map<const VecX>(v, s.nv);
   s.a = Eigen::Map<const VecX>(a, s.nv);
   if (!s.kin(s.q)) return kGimbal;
+  if (s.m > 0) {  // the loops must be closed (kin() wrote phi and K in res, Jac)
+    const double vmax = s.v.cwiseAbs().maxCoeff();
+    if (!(s.res.head(s.m).cwiseAbs().maxCoeff() <= s.spec.joint_tol) ||
+        !((s.Jac.topRows(s.m) * s.v).cwiseAbs().maxCoeff() <= s.spec.joint_tol * (1.0 + vmax)))
+      return kLoopsOpen;
+  }
   if (!s.factor()) return kTypeI;
   if (s.square) {  // the motion must stay on one side of type I singularities too
     const int sg = s.lu.determinant() > 0 ? 1 : -1;

@@ -30,6 +30,7 @@ struct ControllerSpec {
   std::vector<int> passive;            // min-force: indices into joints
   std::vector<double> lower, upper;    // (na) bounds [N*m] (+-1e20 for none), or empty
   double tol = 1e-12;                  // Newton residual tolerance [m, rad]
+  double joint_tol = 1e-9;             // from_joints' loop tolerance (tolerances.JOINT_MOTION_TOL)
   int max_iter = 30;
   double power_eps = 1e-6, power_floor = 1e-12;
   double gimbal_cos = 1e-6;
@@ -46,6 +47,7 @@ enum ControllerStatus : int {
   kInfeasible = 6,    // a set without redundancy whose torques violate a bound
   kSingularQP = 7,    // the reduced Hessian is not positive definite: the caller solves the QP
   kNonFinite = 8,     // the torques or wrenches are not finite (NaN or infinite input)
+  kLoopsOpen = 9,     // from_joints: |phi(q)| or |K v| / (1 + |v|) above joint_tol
 };
 
 class Controller {
@@ -73,7 +75,8 @@ class Controller {
   // One tick from task coordinates: Newton from the previous solution, velocities,
   // accelerations, then dynamics(). Returns a ControllerStatus.
   int from_task(const double* x, const double* xd, const double* xdd);
-  // One tick from a joint motion that satisfies the loops (not checked).
+  // One tick from a joint motion that satisfies the loops (|phi(q)| and |K v| / (1 + |v|)
+  // at most joint_tol, else kLoopsOpen).
   int from_joints(const double* q, const double* v, const double* a);
   // tau = tau_p + Z xi, then the loop forces and wrenches of tau (after kNeedsQP).
   void finish(const double* xi);

@@ -38,7 +38,7 @@ void bind_controller(nb::module_& m) {
               std::vector<std::int64_t> iv, std::vector<std::int64_t> joints, In sign,
               int objective, std::vector<int> passive, std::vector<double> lower,
               std::vector<double> upper, double tol, int max_iter, double power_eps,
-              double power_floor, double gimbal_cos, In q0) {
+              double power_floor, double gimbal_cos, double joint_tol, In q0) {
              const std::size_t c = kinds.size();
              need("gravity", gravity.size(), 6);
              need("frames_a", frames_a.size(), c);
@@ -68,6 +68,7 @@ void bind_controller(nb::module_& m) {
              spec.power_eps = power_eps;
              spec.power_floor = power_floor;
              spec.gimbal_cos = gimbal_cos;
+             spec.joint_tol = joint_tol;
              new (self) Controller(serialized, gravity.data(), std::move(spec), nullptr);
              if (q0.size() != static_cast<std::size_t>(self->nq())) {
                const std::size_t got = q0.size(), want = self->nq();
@@ -79,7 +80,7 @@ void bind_controller(nb::module_& m) {
            "serialized"_a, "gravity"_a, "kinds"_a, "frames_a"_a, "frames_b"_a, "E"_a,
            "task_frame"_a, "task_rows"_a, "R_ref"_a, "iv"_a, "joints"_a, "sign"_a,
            "objective"_a, "passive"_a, "lower"_a, "upper"_a, "tol"_a, "max_iter"_a,
-           "power_eps"_a, "power_floor"_a, "gimbal_cos"_a, "q0"_a)
+           "power_eps"_a, "power_floor"_a, "gimbal_cos"_a, "joint_tol"_a, "q0"_a)
       .def_prop_ro("nq", &Controller::nq)
       .def_prop_ro("nv", &Controller::nv)
       .def_prop_ro("m", &Controller::m)

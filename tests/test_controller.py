@@ -347,3 +347,30 @@ def test_an_objective_registered_later_runs_on_the_python_path(cases, monkeypatc
         ctl.reset(res.motion.q[k - 1])
         tau, _ = ctl(traj.x[k], traj.x_dot[k], traj.x_ddot[k])
         _close(tau, res.tau[k], REL, f"registered objective tau[{k}]")
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("name", ["3rrr", "delta"])
+def test_a_joint_motion_that_opens_the_loops_is_refused(cases, backend, name):
+    """from_joints takes a motion of the closed mechanism only: a q off the loops, or a v
+    that opens them, would give torques of some other mechanism (silently wrong)."""
+    robot, traj, mo = cases[name]
+    if mo is None:
+        mo = inverse_dynamics(robot, traj, "min-force").motion
+    ctl = InverseDynamicsController(robot, "min-force" if name == "3rrr" else "non-redundant",
+                                    backend=backend)
+    q, v, a = mo.q[3].copy(), mo.v[3].copy(), mo.a[3].copy()
+    tau, _ = ctl.from_joints(q, v, a)  # closed: accepted
+    tau = tau.copy()
+    joint = robot.model.joints[robot.joint_id(robot.actuation(ctl.actuation)[0])]
+    iq, iv = joint.idx_q, joint.idx_v
+    q_off = q.copy()
+    q_off[iq] += 1e-4
+    with pytest.raises(InvalidArgumentError, match="does not close the loops"):
+        ctl.from_joints(q_off, v, a)
+    v_off = v.copy()
+    v_off[iv] += 1e-3
+    with pytest.raises(InvalidArgumentError, match="does not close the loops"):
+        ctl.from_joints(q, v_off, a)
+    again, _ = ctl.from_joints(q, v, a)  # the refusals left the object as it was
+    _close(again, tau, REL, "after a refused motion")

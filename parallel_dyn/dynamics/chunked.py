@@ -248,7 +248,9 @@ def inverse_dynamics_chunked(robot: ParallelRobot, trajectory, objective: str = 
     check_memory(min(size, len(trajectory.t)) * robot_bytes_per_sample(robot),
                  f"a chunk of {size} samples")
     tracked = isinstance(trajectory, KinematicTrajectory)
-    if tracked:
+    if tracked:  # ready-made: it must close the loops
+        from ..kinematics.closed_motion import check_closed_motion
+        check_closed_motion(robot, trajectory.q, trajectory.v)
         q, checked = trajectory.q, True
     else:
         q, checked = track_positions(robot, trajectory, working_mode=working_mode)

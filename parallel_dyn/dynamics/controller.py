@@ -20,7 +20,9 @@ every objective):
 - task path: Newton on ``[phi(q); x(q) - x] = 0`` from the previous call's solution
   (the first call starts from the working mode's guess, or ``q_start``), then
   ``A v = [0; xd]`` and ``A a = [-gamma; xdd - J_task_dot v]`` with ``A = [K; J_task]``;
-- joint path: q, v, a as given (they must satisfy the loops: not checked);
+- joint path: q, v, a as given; they must close the loops: ``|phi(q)|`` and
+  ``|K v| / (1 + |v|)`` at most ``tolerances.JOINT_MOTION_TOL`` (1e-9 m or rad), else
+  InvalidArgumentError naming the residual (the accelerations are not checked);
 - RNEA, the projection ``N tau = r``, the loop forces and joint-wrench maps, the
   objective's ``H, g``, the SVD reduction ``tau = tau_p + Z xi`` and the reduced QP.
   Its unconstrained optimum is computed exactly (a Cholesky solve); when it keeps
@@ -63,7 +65,7 @@ _OBJECTIVE_CODE = {"non-redundant": 0, "min-norm": 0, "min-force": 1, "min-power
 #: (distribution.py's) when the active set it found is not a KKT point.
 _QP_EPS_ACTIVE_SET, _QP_EPS = 1e-9, 1e-13
 (_OK, _NEEDS_QP, _NO_CONVERGENCE, _TYPE_II, _GIMBAL, _TYPE_I, _INFEASIBLE, _SINGULAR_QP,
- _NON_FINITE) = range(9)
+ _NON_FINITE, _LOOPS_OPEN) = range(10)
 
 def _subtree_signs(robot, jids: list[int]) -> np.ndarray:
     """sign (J, m): which body of each loop row lies below each joint (dynamics.inverse)."""
@@ -216,7 +218,7 @@ class InverseDynamicsController(PythonPath):
         hi = [] if self._upper is None else list(np.where(np.isfinite(self._upper),
                                                           self._upper, 1e20))
         from ..model.rotation_coordinates import GIMBAL_LOCK_COS
-        from ..tolerances import ASSEMBLY_TOL
+        from ..tolerances import ASSEMBLY_TOL, JOINT_MOTION_TOL
         from .objectives import POWER_EPS, POWER_FLOOR
         passive = [self.wrench_joints.index(j) for j in self.passive_joints] \
             if self.objective == "min-force" else []
@@ -226,7 +228,8 @@ class InverseDynamicsController(PythonPath):
             np.ascontiguousarray(robot.task.reference, dtype=float),
             [robot.v_index(j) for j in self.actuated], jids, np.ascontiguousarray(sign),
             _OBJECTIVE_CODE[self.objective], passive, lo, hi, float(ASSEMBLY_TOL), 30,
-            float(POWER_EPS), float(POWER_FLOOR), float(GIMBAL_LOCK_COS), self._q0)
+            float(POWER_EPS), float(POWER_FLOOR), float(GIMBAL_LOCK_COS),
+            float(JOINT_MOTION_TOL), self._q0)
         na, r = core.na, core.r
         self._tau_p, self._Z, self._Hs = np.zeros(na), np.zeros((na, r)), np.zeros((r, r))
         self._gs, self._lo, self._hi = np.zeros(r), np.zeros(na), np.zeros(na)

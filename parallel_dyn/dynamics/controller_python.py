@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import DistributionError, InvalidArgumentError, SingularityError
+from ..kinematics.closed_motion import check_loop_values
 
 
 def check_finite(inputs) -> None:
@@ -100,8 +101,9 @@ class PythonPath:
         check_finite((("q", q), ("v", v), ("a", a)))
         robot, d = self.robot, self.robot.task.size
         fb = robot.frame_sampler.sample_positions(robot.model, robot.data, q[None])
-        A = np.concatenate([robot.loops.jacobian_batch(fb), robot.task.jacobian_batch(fb)],
-                           axis=1)
+        K = robot.loops.jacobian_batch(fb)
+        check_loop_values(robot.loops.residual_batch(fb), K, v[None], first=self._ticks - 1)
+        A = np.concatenate([K, robot.task.jacobian_batch(fb)], axis=1)
         det = np.linalg.det(A) if A.shape[1] == A.shape[2] else np.ones(1)
         self._check_side(det[0])
         motion = KinematicTrajectory(np.zeros(1), np.zeros((1, d)), np.zeros((1, d)),

@@ -134,6 +134,9 @@ def inverse_dynamics(robot: ParallelRobot, trajectory: TaskTrajectory | Kinemati
     plan = prepare(robot, trajectory, objective, actuation=actuation,
                    passive_joints=passive_joints, limits=limits, wrench_joints=wrench_joints,
                    progress=progress)
+    if isinstance(trajectory, KinematicTrajectory):  # ready-made: it must close the loops
+        from ..kinematics.closed_motion import check_closed_motion
+        check_closed_motion(robot, trajectory.q, trajectory.v)
     motion = trajectory if isinstance(trajectory, KinematicTrajectory) else \
         track(robot, trajectory, working_mode=working_mode, progress=progress)
     flagged = check_path(robot, motion, plan.set_name, on_singular=singular)

@@ -1,0 +1,54 @@
+"""Whether a joint motion given from outside closes the robot's loops.
+
+A joint motion (q, v, a per sample) handed to inverse dynamics ready-made -- a
+:class:`~parallel_dyn.kinematics.solvers.KinematicTrajectory` built by the user, or
+a call of the control-rate API's ``from_joints`` -- must be a motion of the closed
+mechanism: off the loops, the projection would give the torques of some other
+mechanism, with no error. Checked: the loop residual ``|phi(q)|`` and the loop
+velocity ``|K(q) v| / (1 + |v|)``, both at most
+:data:`parallel_dyn.tolerances.JOINT_MOTION_TOL` (the accelerations are not checked:
+``K a + gamma`` needs the bias accelerations, a second pass over the frames).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import InvalidArgumentError
+from ..model.robot import ParallelRobot
+from ..tolerances import JOINT_MOTION_TOL
+
+#: Samples whose frames are computed at once (bounded memory on long motions).
+CHUNK = 4096
+
+
+def check_loop_values(phi: np.ndarray, K: np.ndarray, v: np.ndarray, *, first: int = 0,
+                      tol: float = JOINT_MOTION_TOL) -> None:
+    """Raise InvalidArgumentError at the first sample whose loops are open.
+
+    Args:
+        phi: loop residuals [m, rad], shape (n, m); K: loop Jacobians, shape (n, m, nv);
+        v: joint velocities, shape (n, nv); first: the index of row 0 in the motion.
+    """
+    if phi.size == 0:
+        return
+    res = np.max(np.abs(phi), axis=1)
+    kv = np.max(np.abs(np.einsum("kmv,kv->km", K, v)), axis=1) / \
+        (1.0 + np.max(np.abs(v), axis=1))
+    bad = np.flatnonzero(~((res <= tol) & (kv <= tol)))
+    if bad.size:
+        k = int(bad[0])
+        raise InvalidArgumentError(
+            f"the joint motion does not close the loops at sample {first + k}: "
+            f"|phi(q)| = {res[k]:.3e} (m or rad), |K v| / (1 + |v|) = {kv[k]:.3e}; both "
+            f"must be at most {tol:.0e} (tolerances.JOINT_MOTION_TOL): give q, v of the "
+            "closed mechanism (kinematics.solvers.track, or a task trajectory)")
+
+
+def check_closed_motion(robot: ParallelRobot, q: np.ndarray, v: np.ndarray) -> None:
+    """:func:`check_loop_values` on a whole motion, q (n, nq), v (n, nv), by chunks."""
+    if robot.loops.rows == 0:
+        return
+    for s in range(0, len(q), CHUNK):
+        fb = robot.frame_sampler.sample_positions(robot.model, robot.data, q[s:s + CHUNK])
+        check_loop_values(robot.loops.residual_batch(fb), robot.loops.jacobian_batch(fb),
+                          v[s:s + CHUNK], first=s)
