@@ -45,7 +45,7 @@ from ..model.robot import ParallelRobot
 from .distribution import build_problem, solve
 from .inverse import closed_loop_dynamics
 from .objectives import SUMMED_REGULARISATION
-from .pipeline import prepare
+from .pipeline import TorqueViews, prepare
 
 #: Environment variable setting the chunk size (samples) of chunked runs.
 CHUNK_ENV = "PARALLEL_DYN_CHUNK"
@@ -91,7 +91,7 @@ class _Measures:
 
 
 @dataclass
-class ChunkedInverseDynamics:
+class ChunkedInverseDynamics(TorqueViews):
     """What the outputs of an inverse-dynamics run need, gathered chunk by chunk.
 
     It answers what :mod:`parallel_dyn.report.tables` and :mod:`~parallel_dyn.report.plots`
@@ -125,18 +125,6 @@ class ChunkedInverseDynamics:
     def joint_force(self, joint: str) -> np.ndarray:
         """Reaction force at a passive joint [N], world axes, shape (n, 3)."""
         return self.forces[:, self.passive_joints.index(joint)]
-
-    def tau_for(self, joints) -> np.ndarray:
-        """Torques on the named joints, zero where not actuated, shape (n, len(joints))."""
-        out = np.zeros((len(self.t), len(joints)))
-        for i, j in enumerate(joints):
-            if j in self.actuated:
-                out[:, i] = self.tau[:, self.actuated.index(j)]
-        return out
-
-    def power(self) -> np.ndarray:
-        """Mechanical power of each actuator [W], shape (n, n_act)."""
-        return self.tau * self.dynamics.actuated_rates
 
 
 @dataclass

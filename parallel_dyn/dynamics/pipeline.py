@@ -13,8 +13,25 @@ from ..errors import InvalidArgumentError
 from ..trajectories.base import TaskTrajectory
 
 
+class TorqueViews:
+    """The torque views every inverse-dynamics result shares (it has ``t``, ``tau``
+    (n, n_act) [N*m], ``actuated`` and ``dynamics.actuated_rates`` (n, n_act))."""
+
+    def tau_for(self, joints) -> np.ndarray:
+        """Torques on the named joints, zero where not actuated, shape (n, len(joints))."""
+        out = np.zeros((len(self.t), len(joints)))
+        for i, j in enumerate(joints):
+            if j in self.actuated:
+                out[:, i] = self.tau[:, self.actuated.index(j)]
+        return out
+
+    def power(self) -> np.ndarray:
+        """Mechanical power of each actuator, tau_i * qdot_i [W], shape (n, n_act)."""
+        return self.tau * self.dynamics.actuated_rates
+
+
 @dataclass
-class InverseDynamicsResult:
+class InverseDynamicsResult(TorqueViews):
     """Torques and internal forces of a robot along a trajectory for one objective.
 
     Attributes:
@@ -59,18 +76,6 @@ class InverseDynamicsResult:
     def joint_force(self, joint: str) -> np.ndarray:
         """Reaction force at a joint [N], world axes, shape (n, 3)."""
         return self.joint_wrenches[:, self.dynamics.joint_index(joint), :3]
-
-    def tau_for(self, joints) -> np.ndarray:
-        """Torques on the named joints, zero where not actuated, shape (n, len(joints))."""
-        out = np.zeros((len(self.t), len(joints)))
-        for i, j in enumerate(joints):
-            if j in self.actuated:
-                out[:, i] = self.tau[:, self.actuated.index(j)]
-        return out
-
-    def power(self) -> np.ndarray:
-        """Mechanical power of each actuator, tau_i * qdot_i [W], shape (n, n_act)."""
-        return self.tau * self.dynamics.actuated_rates
 
     def power_objective(self) -> np.ndarray:
         """Objective of the minimum-power mode, sum_i (tau_i qdot_i)^2 [W^2], shape (n,)."""
