@@ -403,33 +403,6 @@ void joint_wrench_maps(std::int64_t n, int J, int m, int na, const double* f, co
   });
 }
 
-bool lu_solve(std::int64_t n, int r, int p, const double* A, const double* rhs, double* x,
-              double* det, int threads) {
-  using RowMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
-  std::vector<char> singular(static_cast<std::size_t>(n), 0);
-  parallel_chunks(n, threads, [&](std::int64_t, std::int64_t s, std::int64_t e) {
-    Eigen::MatrixXd Ak(r, r), Bk(r, p), Xk(r, p);
-    Eigen::PartialPivLU<Eigen::MatrixXd> lu(r);
-    for (std::int64_t k = s; k < e; ++k) {
-      Ak = Eigen::Map<const RowMat>(A + k * r * r, r, r);
-      lu.compute(Ak);
-      bool zero = false;
-      for (int i = 0; i < r; ++i) zero = zero || lu.matrixLU()(i, i) == 0.0;
-      if (zero) {
-        singular[k] = 1;
-        continue;
-      }
-      if (det) det[k] = lu.determinant();
-      Bk = Eigen::Map<const RowMat>(rhs + k * r * p, r, p);
-      Xk.noalias() = lu.solve(Bk);
-      Eigen::Map<RowMat>(x + k * r * p, r, p) = Xk;
-    }
-  });
-  for (char c : singular)
-    if (c) return false;
-  return true;
-}
-
 int hardware_threads() {
   const unsigned h = std::thread::hardware_concurrency();
   return h == 0 ? 1 : static_cast<int>(h);

@@ -128,11 +128,6 @@ void joint_wrench_maps(std::int64_t n, int J, int m, int na, const double* f, co
                        const double* lam0, const double* Lam, double* w0, double* W,
                        int threads);
 
-// Square solves A[k] x[k] = rhs[k] by LU with partial pivoting, A (n, r, r), rhs (n, r, p);
-// det (n,) may be null. Returns false (outputs undefined) when a pivot is exactly zero.
-bool lu_solve(std::int64_t n, int r, int p, const double* A, const double* rhs, double* x,
-              double* det, int threads);
-
 // The number of hardware threads (at least 1).
 int hardware_threads();
 
