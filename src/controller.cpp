@@ -211,6 +211,18 @@ struct Controller::Impl {
   }
 
   // everything after the motion: RNEA, projection, wrench maps, objective, reduced QP
+  // the tick's motion written out, then its dynamics; q becomes the next Newton start
+  // (the previous one kept for undo()) unless the step failed
+  int finish_tick() {
+    write_motion();
+    const int st = dynamics();
+    if (st == kOk || st == kNeedsQP || st == kSingularQP) {
+      q_undo = q_prev;
+      q_prev = q;
+    }
+    return st;
+  }
+
   int dynamics() {
     b = pinocchio::rnea(model, *data, q, v, a);
     // world placements of the joints from rnea's liMi (as kernels.cpp's rnea)
@@ -555,13 +567,7 @@ int Controller::from_task(const double* x, const double* xd, const double* xdd) 
   pinocchio::forwardKinematics(s.model, *s.data, s.q, s.v, s.zero);
   s.drift(xdd);
   s.solveA(s.rhs, s.a);
-  s.write_motion();
-  const int st2 = s.dynamics();
-  if (st2 == kOk || st2 == kNeedsQP || st2 == kSingularQP) {
-    s.q_undo = s.q_prev;
-    s.q_prev = s.q;
-  }
-  return st2;
+  return s.finish_tick();
 }
 
 int Controller::from_joints(const double* q, const double* v, const double* a) {
@@ -582,13 +588,7 @@ int Controller::from_joints(const double* q, const double* v, const double* a) {
     if (s.det_sign != 0 && sg != s.det_sign) return kTypeI;
     s.det_sign = sg;
   }
-  s.write_motion();
-  const int st = s.dynamics();
-  if (st == kOk || st == kNeedsQP || st == kSingularQP) {
-    s.q_undo = s.q_prev;
-    s.q_prev = s.q;
-  }
-  return st;
+  return s.finish_tick();
 }
 
 void Controller::undo() { impl_->q_prev = impl_->q_undo; }

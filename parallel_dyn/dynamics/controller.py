@@ -56,28 +56,17 @@ import numpy as np
 from .. import kernels
 from ..errors import DistributionError, InvalidArgumentError, SingularityError
 from .controller_python import PythonPath, check_finite
+from .inverse import loop_sides
 
 #: Objective codes of the C++ step (src/controller.hpp); an objective registered in
 #: dynamics.objectives without one here runs on the Python path.
 _OBJECTIVE_CODE = {"non-redundant": 0, "min-norm": 0, "min-force": 1, "min-power": 2}
-#: Status codes of the C++ step.
 #: ProxSuite's tolerance when it only has to find the active set, and its tight one
 #: (distribution.py's) when the active set it found is not a KKT point.
 _QP_EPS_ACTIVE_SET, _QP_EPS = 1e-9, 1e-13
+#: Status codes of the C++ step (src/controller.hpp, ControllerStatus).
 (_OK, _NEEDS_QP, _NO_CONVERGENCE, _TYPE_II, _GIMBAL, _TYPE_I, _INFEASIBLE, _SINGULAR_QP,
  _NON_FINITE, _LOOPS_OPEN) = range(10)
-
-def _subtree_signs(robot, jids: list[int]) -> np.ndarray:
-    """sign (J, m): which body of each loop row lies below each joint (dynamics.inverse)."""
-    from .inverse import subtree_membership
-    in_sub = subtree_membership(robot.model)
-    sign = np.zeros((len(jids), robot.loops.rows))
-    for c, sl in zip(robot.loops.closures, robot.loops.slices):
-        for i, j in enumerate(jids):
-            sa, sb = in_sub[j, c.joint_a], in_sub[j, c.joint_b]
-            if sa != sb:
-                sign[i, sl] = 1.0 if sa else -1.0
-    return sign
 
 
 class InverseDynamicsController(PythonPath):
@@ -212,7 +201,7 @@ class InverseDynamicsController(PythonPath):
         kinds, fa, fb, E, tf, rows = spec
         robot, model = self.robot, self.robot.model
         jids = [robot.joint_id(j) for j in self.wrench_joints]
-        sign = _subtree_signs(robot, jids)
+        sign = loop_sides(robot, jids)
         lo = [] if self._lower is None else list(np.where(np.isfinite(self._lower),
                                                           self._lower, -1e20))
         hi = [] if self._upper is None else list(np.where(np.isfinite(self._upper),
