@@ -164,6 +164,22 @@ class InfeasibleLimitsError(DistributionError):
         )
 
 
+class InfeasiblePathError(DistributionError):
+    """No time law along a path keeps within the limits (time-optimal planning).
+
+    Attributes:
+        point: the first grid point concerned; s: its path position in [0, 1];
+        constraint: the binding constraint ('A1 upper', 'controllable set', ...).
+    """
+
+    def __init__(self, point: int, s: float, constraint: str, why: str):
+        self.point = point
+        self.s = s
+        self.constraint = constraint
+        super().__init__(f"the path is infeasible within the limits from grid point {point} "
+                         f"(s = {s:.6g}) on, binding constraint '{constraint}': {why}")
+
+
 # -- forward simulation and verification (issue 3) -------------------------------------
 class TorqueInputError(ParallelDynError):
     """Actuator torques (a torques.csv or a callable) are malformed or do not match the robot."""

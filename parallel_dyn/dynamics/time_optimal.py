@@ -1,0 +1,308 @@
+"""The fastest motion along a geometric path within the actuators' limits.
+
+``time_optimal(robot, path, ...)`` chains the steps:
+
+1. the path q(s), s in [0, 1], from a trajectory spec, a TaskTrajectory or a joint
+   motion (:func:`.path_dynamics.path_motion`), refused if it reaches a singularity of
+   the actuation set (the existing path checks) or does not move;
+2. ``N tau = a sdd + b sd^2 + c`` at every grid point (:mod:`.path_dynamics`);
+3. the feasible (sdd, sd^2) of each point with the free torques of a redundant set
+   as decision variables (:mod:`.path_constraints`);
+4. TOPP-RA (:mod:`.reachability`): the time law s(t) on the grid, rest to rest by
+   default;
+5. the timed motion through the ordinary pipeline
+   (:func:`.pipeline.inverse_dynamics`), the distribution mode picking the torques
+   among those within the limits (the limits are the QP's bounds).
+
+An infeasible path (a point where no torque within the limits holds the robot, or
+no controllable start) raises :class:`~parallel_dyn.errors.InfeasiblePathError`
+naming the first grid point and the binding constraint.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import InfeasiblePathError, InvalidArgumentError, SingularityError, TrajectoryError
+from ..kinematics.solvers import KinematicTrajectory
+from ..model.robot import ParallelRobot
+from . import path_constraints, reachability
+from .path_dynamics import PathDynamics, path_dynamics, path_motion, timed
+from .pipeline import InverseDynamicsResult, inverse_dynamics, resolve_actuation
+
+#: Relative margin kept inside the torque limits when the time law is planned, so
+#: that the distribution QP on the timed motion finds the torques within them.
+LIMIT_MARGIN = 1e-8
+#: Default number of grid points.
+DEFAULT_GRID = 1000
+
+
+@dataclass
+class TimeOptimalResult:
+    """The time-optimal law along a path and the motion it gives.
+
+    Attributes:
+        duration: [s]; s: grid, shape (n,); sd: path speed ds/dt [1/s], shape (n,);
+        sdd: path acceleration on each interval [1/s^2], shape (n,); t: times of the
+        grid points [s], shape (n,); mvc: the maximum velocity curve, the largest
+        feasible sd per point [1/s], shape (n,) (inf where unbounded);
+        controllable: the controllable sets' sd bounds [1/s], shape (n, 2);
+        active: the constraints active at each grid point, n lists of names
+        ('A1 upper', 'A1 velocity', 'controllable set'); actuation: set name;
+        limits: {joint: (lower, upper)} [N*m]; velocity_limits: {joint: vmax};
+        trajectory: the timed motion (TaskTrajectory, or KinematicTrajectory for a
+        joint path); result: the inverse dynamics of the timed motion (tau, joint
+        forces); dynamics: the path's a, b, c.
+    """
+
+    duration: float
+    s: np.ndarray
+    sd: np.ndarray
+    sdd: np.ndarray
+    t: np.ndarray
+    mvc: np.ndarray
+    controllable: np.ndarray
+    active: list
+    actuation: str
+    objective: str
+    limits: dict
+    velocity_limits: dict
+    trajectory: object
+    result: InverseDynamicsResult
+    dynamics: PathDynamics
+    joint_space: bool = False
+    force_limits: dict = field(default_factory=dict)
+
+    @property
+    def tau(self) -> np.ndarray:
+        """Actuator torques at the grid points [N*m], shape (n, n_act)."""
+        return self.result.tau
+
+    def stretches(self) -> list[dict]:
+        """Consecutive grid points with the same first active constraint:
+        [{"from_s", "to_s", "from_t", "to_t", "constraint"}]."""
+        out, start = [], 0
+        names = [a[0] if a else "none" for a in self.active]
+        for k in range(1, len(names) + 1):
+            if k == len(names) or names[k] != names[start]:
+                out.append({"from_s": float(self.s[start]), "to_s": float(self.s[k - 1]),
+                            "from_t": float(self.t[start]), "to_t": float(self.t[k - 1]),
+                            "constraint": names[start]})
+                start = k
+        return out
+
+
+def _limits(robot: ParallelRobot, joints: tuple, torque_limits) -> dict:
+    """{joint: (lower, upper)} for every joint of the set, from the argument or the robot."""
+    from ..validation import limits_dict
+    lim = dict(robot.limits)
+    if torque_limits is not None:
+        if not isinstance(torque_limits, dict):
+            raise InvalidArgumentError("torque_limits maps joint names to (lower, upper) [N*m]")
+        lim.update(limits_dict(robot, torque_limits, joints))
+    missing = [j for j in joints if j not in lim or not np.all(np.isfinite(lim[j]))]
+    if missing:
+        raise InvalidArgumentError(
+            f"no finite torque limit for {missing} (actuation set {list(joints)}): give one "
+            "per joint (--torque-limit VALUE for all, or NAME=VALUE), or declare them in "
+            "robot.yaml's limits")
+    for j in joints:
+        lo, hi = lim[j]
+        if not lo < 0 < hi:
+            raise InvalidArgumentError(f"torque limits of '{j}' must have lower < 0 < upper "
+                                       f"[N*m], got ({lo}, {hi})")
+    return {j: (float(lim[j][0]), float(lim[j][1])) for j in joints}
+
+
+def _velocity_limits(joints: tuple, velocity_limits) -> dict:
+    out = {}
+    for j, v in (velocity_limits or {}).items():
+        if j not in joints:
+            raise InvalidArgumentError(f"velocity limit on '{j}', which is not an actuated joint "
+                                       f"of the set {list(joints)}")
+        v = float(v)
+        if not v > 0:
+            raise InvalidArgumentError(f"velocity limit of '{j}' must be positive [rad/s or "
+                                       f"m/s], got {v}")
+        out[j] = v
+    return out
+
+
+def resolve_path(robot: ParallelRobot, path, grid: int | None, working_mode=None):
+    """(path motion with t = s, joint_space) from a spec text, a TaskTrajectory or a joint
+    motion; a spec's ``samples`` is set to ``grid`` (a CSV is resampled by its quintic
+    Hermite interpolant when ``grid`` differs from its rows)."""
+    from ..kinematics.motions import resolve_trajectory
+    from ..trajectories.registry import builder
+    from ..trajectories.spec import TrajectorySpec, parse_spec
+    if isinstance(path, (str, TrajectorySpec)):
+        spec = path if isinstance(path, TrajectorySpec) else parse_spec(path)
+        params = dict(spec.params)
+        if grid is not None and "samples" in builder(spec.builder).parameters:
+            params["samples"] = grid
+        path = resolve_trajectory(robot, TrajectorySpec(spec.builder, params),
+                                  working_mode=working_mode)
+        if grid is not None and len(path.t) != grid and not isinstance(path, KinematicTrajectory):
+            path = _resample(path, grid)
+    joint_space = isinstance(path, KinematicTrajectory)
+    return path_motion(robot, path, working_mode=working_mode), joint_space
+
+
+def _resample(traj, n: int):
+    """A task trajectory at n evenly spaced times, by the quintic Hermite interpolant
+    of its positions, velocities and accelerations (SciPy's BPoly.from_derivatives)."""
+    from scipy.interpolate import BPoly
+    from ..trajectories.base import TaskTrajectory
+    yi = np.stack([traj.x, traj.x_dot, traj.x_ddot], axis=1)        # (k, 3, n_task)
+    poly = BPoly.from_derivatives(traj.t, yi)
+    t = np.linspace(traj.t[0], traj.t[-1], n)
+    return TaskTrajectory(t, poly(t), poly.derivative(1)(t), poly.derivative(2)(t),
+                          traj.coordinates)
+
+
+def time_optimal(robot: ParallelRobot, path, *, grid: int | None = None, actuation=None,
+                 distribution: str | None = None, torque_limits=None, velocity_limits=None,
+                 force_limits=None, working_mode=None, sd_start: float = 0.0,
+                 sd_end: float = 0.0) -> TimeOptimalResult:
+    """The time-optimal time law along a path within torque (and rate, force) limits.
+
+    Args:
+        path: a trajectory spec (``"spiral"``, ``"circle:size=0.2"``, a CSV file), a
+            TaskTrajectory or a joint-space KinematicTrajectory: only its geometry and
+            parameterisation are used (s = normalised time).
+        grid: number of grid points (a spec's ``samples``; default
+            :data:`DEFAULT_GRID` for a spec, the trajectory's own samples otherwise).
+        actuation: set name (default: the redundant set if any).
+        distribution: mode that picks the torques on the timed motion (default
+            'min-force', 'min-norm' for a robot without passive joints).
+        torque_limits: {joint: (lower, upper)} [N*m or N] (default: the robot's).
+        velocity_limits: {actuated joint: vmax} [rad/s or m/s].
+        force_limits: {passive joint: Fmax} [N] on each world component of its force.
+        sd_start, sd_end: path speeds at the ends [1/s] (0: at rest).
+    Raises:
+        InvalidArgumentError: limits missing, of the wrong sign or for unknown joints.
+        SingularityError: the path reaches a singularity of the set.
+        TrajectoryError: the path does not move.
+        InfeasiblePathError: no law keeps within the limits (the first grid point and the
+            binding constraint named).
+    """
+    from ..kinematics.singularity import check_path
+    from ..validation import check_int, check_number, require_robot
+    require_robot(robot)
+    if grid is None and isinstance(path, str):
+        grid = DEFAULT_GRID
+    if grid is not None:
+        grid = check_int("grid", grid, minimum=3)
+    sd_start = check_number("sd_start", sd_start, "velocity", non_negative=True)
+    sd_end = check_number("sd_end", sd_end, "velocity", non_negative=True)
+    objective = distribution or ("min-force" if robot.passive_joints else "min-norm")
+    set_name = resolve_actuation(robot, objective, actuation)
+    joints = robot.actuation(set_name)
+    limits = _limits(robot, joints, torque_limits)
+    vlim = _velocity_limits(joints, velocity_limits)
+    flim = {}
+    for j, f in (force_limits or {}).items():
+        robot.joint_id(j)
+        if not float(f) > 0:
+            raise InvalidArgumentError(f"force limit of '{j}' must be positive [N], got {f}")
+        flim[j] = float(f)
+    motion, joint_space = resolve_path(robot, path, grid, working_mode)
+    if not np.any(np.abs(motion.v) > 1e-12 * max(1.0, float(np.abs(motion.q).max()))):
+        raise TrajectoryError("the path has zero length: no joint moves along it")
+    try:
+        check_path(robot, motion, set_name)
+    except SingularityError as exc:
+        raise SingularityError(f"along the path (sample times are path positions s in "
+                               f"[0, 1]): {exc}", sample=exc.sample, t=exc.t, kind=exc.kind,
+                               measure=exc.measure) from None
+    wrench = tuple(dict.fromkeys(tuple(robot.passive_joints) + tuple(flim)))
+    pdyn = path_dynamics(robot, motion, joints, wrench_joints=wrench)
+    lo = np.array([limits[j][0] for j in joints])
+    hi = np.array([limits[j][1] for j in joints])
+    vmax = np.array([vlim.get(j, np.inf) for j in joints]) if vlim else None
+    C = path_constraints.build(pdyn, lo * (1 - LIMIT_MARGIN), hi * (1 - LIMIT_MARGIN),
+                               vmax=vmax, force_limits=flim)
+    law = _plan(C, pdyn, joints, limits, sd_start, sd_end)
+    X = C.scale
+    sd = np.sqrt(np.maximum(law.x, 0.0) * X)
+    sdd = law.u * X
+    t = _times(pdyn.s, sd)
+    traj = timed(robot, motion, t, sd, sdd, joint_space=joint_space)
+    res = inverse_dynamics(robot, traj, objective, actuation=set_name, limits=limits,
+                           working_mode=working_mode, wrench_joints=wrench)
+    mvc = np.sqrt(np.maximum(C.x_max, 0.0) * X)
+    mvc[C.x_max >= 0.999 * path_constraints.CAP] = np.inf
+    active = _active(res.tau, lo, hi, sd, pdyn.rates, joints, vlim, law.limited_by_set)
+    return TimeOptimalResult(float(t[-1]), pdyn.s, sd, sdd, t, mvc,
+                             np.sqrt(np.maximum(law.K, 0.0) * X), active, set_name, objective,
+                             limits, vlim, traj, res, pdyn, joint_space, flim)
+
+
+def _plan(C, pdyn, joints, limits, sd_start, sd_end) -> reachability.Parameterisation:
+    """Both passes, or InfeasiblePathError at the first point that stops them."""
+    X = C.scale
+    polys = reachability.polygons(C)
+    K, empty = reachability.backward(C, pdyn.s, sd_end**2 / X, polys)
+    if empty < 0 and not (K[0, 0] <= sd_start**2 / X <= K[0, 1] * (1 + 1e-9)):
+        empty = 0
+    if empty >= 0:
+        first = np.nonzero(~np.isfinite(C.x_max) | (C.x_max < 0))[0]
+        k = int(first[0]) if first.size else empty
+        raise InfeasiblePathError(k, float(pdyn.s[k]), *_binding(pdyn, k, joints, limits,
+                                                                  static=bool(first.size)))
+    return reachability.forward(C, pdyn.s, K, sd_start**2 / X, polys)
+
+
+def _binding(pdyn: PathDynamics, k: int, joints, limits, *, static: bool) -> tuple[str, str]:
+    """(constraint name, explanation) at grid point k: the joint whose limit the static
+    torques (holding the robot at rest there) need most beyond, by SciPy's HiGHS."""
+    from scipy.optimize import linprog
+    N, c = pdyn.N[k], pdyn.c[k]
+    na = N.shape[1]
+    lo = np.array([limits[j][0] for j in joints])
+    hi = np.array([limits[j][1] for j in joints])
+    # smallest lam with N tau = c, lam*lo <= tau <= lam*hi: variables (tau, lam)
+    A_ub = np.block([[np.eye(na), -hi[:, None]], [-np.eye(na), lo[:, None]]])
+    sol = linprog(np.r_[np.zeros(na), 1.0], A_ub=A_ub, b_ub=np.zeros(2 * na),
+                  A_eq=np.hstack([N, np.zeros((N.shape[0], 1))]), b_eq=c,
+                  bounds=[(None, None)] * na + [(0, None)], method="highs")
+    if sol.status != 0:
+        return "equilibrium", "no actuator torques hold the robot there"
+    tau, lam = sol.x[:na], sol.x[-1]
+    ratio = np.maximum(tau / hi, tau / lo)
+    j = int(np.argmax(ratio))
+    side = "upper" if tau[j] > 0 else "lower"
+    bound = hi[j] if tau[j] > 0 else lo[j]
+    if static or lam > 1:
+        return (f"{joints[j]} {side}", f"holding the robot at rest needs at least "
+                f"{lam:.4g} times the limits ('{joints[j]}': {tau[j]:.6g} N*m against its "
+                f"{side} limit {bound:.6g} N*m); raise the limits or change the path")
+    return ("controllable set", "the limits allow no motion from the start that keeps "
+            "within them (a start speed too high, or a point that cannot be left)")
+
+
+def _times(s: np.ndarray, sd: np.ndarray) -> np.ndarray:
+    """Times of the grid points [s] under constant sdd per interval:
+    dt_i = 2 delta_i / (sd_i + sd_{i+1})."""
+    den = sd[1:] + sd[:-1]
+    if np.any(den <= 0):
+        k = int(np.nonzero(den <= 0)[0][0])
+        raise InfeasiblePathError(k, float(s[k]), "controllable set",
+                                  "the path speed is zero on an interval: the robot cannot move")
+    return np.concatenate([[0.0], np.cumsum(2.0 * np.diff(s) / den)])
+
+
+def _active(tau, lo, hi, sd, rates, joints, vlim, cut, tol: float = 1e-6) -> list:
+    """Names of the constraints active at each grid point (torques within tol of a
+    limit, rates within tol of their limit, the controllable set when it cut u)."""
+    out = []
+    for k in range(len(sd)):
+        names = [f"{j} upper" for i, j in enumerate(joints) if tau[k, i] >= hi[i] * (1 - tol)]
+        names += [f"{j} lower" for i, j in enumerate(joints) if tau[k, i] <= lo[i] * (1 - tol)]
+        names += [f"{j} velocity" for i, j in enumerate(joints)
+                  if j in vlim and abs(rates[k, i]) * sd[k] >= vlim[j] * (1 - tol)]
+        if cut[k]:
+            names.append("controllable set")
+        out.append(names)
+    return out
