@@ -1,0 +1,132 @@
+"""``parallel-dyn time-optimal ROBOT --path SPEC -o DIR``: the fastest motion along a path."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from ._common import add_json_argument, add_output_argument, add_robot_argument, info
+
+PATH_HELP = ("the geometric path: a trajectory builder (circle:size=0.2, spiral, line, joints, "
+             "...) or a CSV file of docs/trajectories.md; its time law is dropped, only the "
+             "geometry and its parameterisation are kept (see docs/time-optimal.md)")
+
+
+def add_parser(sub):
+    from ..dynamics.distribution import OBJECTIVES
+    from ..dynamics.time_optimal import DEFAULT_GRID
+    p = sub.add_parser("time-optimal", help="the fastest motion along a path within the "
+                                            "actuators' limits (TOPP-RA, redundancy used)",
+                       description="Time-optimal path parameterisation of ROBOT along a path "
+                                   "under torque, rate and passive-force limits; the free "
+                                   "torques of a redundant set are decision variables.")
+    add_robot_argument(p)
+    p.add_argument("--path", required=True, help=PATH_HELP)
+    p.add_argument("--grid", type=int, default=DEFAULT_GRID,
+                   help=f"grid points along the path (default {DEFAULT_GRID}; a builder's "
+                        "samples, a CSV resampled)")
+    p.add_argument("--torque-limit", action="append", default=[], metavar="VALUE|NAME=VALUE",
+                   help="symmetric torque limit [N*m or N]: VALUE for every actuated joint, "
+                        "V1,V2,... one per joint of the set, or NAME=VALUE (repeatable; "
+                        "default: the robot's limits)")
+    p.add_argument("--velocity-limit", action="append", default=[], metavar="VALUE|NAME=VALUE",
+                   help="actuated joint rate limit [rad/s or m/s], same forms")
+    p.add_argument("--force-limit", action="append", default=[], metavar="VALUE|NAME=VALUE",
+                   help="passive joint force limit [N] on each world component, same forms "
+                        "(VALUE: every passive joint)")
+    p.add_argument("--actuation", help="actuation set (default: the redundant set if any)")
+    p.add_argument("--distribution", choices=OBJECTIVES, default=None,
+                   help="mode that picks the torques on the timed motion (default min-force; "
+                        "min-norm for a robot without passive joints)")
+    p.add_argument("--working-mode", help="working mode name (default: the robot's first)")
+    p.add_argument("--compare-actuation", action="store_true",
+                   help="also run every actuation set on the same path and limits: "
+                        "compare_actuation.csv and .png")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    p.add_argument("--quiet", action="store_true", help="no status line on stderr")
+    add_output_argument(p)
+    add_json_argument(p, "summary.json's content")
+    return p
+
+
+def parse_limits(options: list[str], joints, what: str, unit: str, known=None) -> dict:
+    """{joint: value} from VALUE, V1,V2,... or NAME=VALUE options (every value > 0) for
+    ``joints``; a NAME may be any of ``known`` (default: joints), kept if in joints."""
+    from ..errors import InvalidArgumentError
+    from ..validation import strict_float
+    out: dict = {}
+    joints = list(joints)
+
+    def number(text: str, who: str) -> float:
+        v = strict_float(text.strip())
+        if v is None or not v > 0 or v != v or v == float("inf"):
+            raise InvalidArgumentError(f"--{what} {who}: {text!r} must be a positive finite "
+                                       f"number [{unit}]")
+        return v
+    for opt in options:
+        if "=" in opt:
+            name, _, text = opt.partition("=")
+            name = name.strip()
+            allowed = list(known) if known is not None else joints
+            if name not in allowed:
+                raise InvalidArgumentError(f"--{what} {opt!r}: '{name}' is not one of the joints "
+                                           f"{', '.join(allowed)}")
+            value = number(text, name)
+            if name in joints:
+                out[name] = value
+            continue
+        parts = opt.split(",")
+        if len(parts) == 1:
+            out.update({j: number(parts[0], "VALUE") for j in joints})
+        elif len(parts) == len(joints):
+            out.update({j: number(t, j) for j, t in zip(joints, parts)})
+        else:
+            raise InvalidArgumentError(f"--{what} {opt!r}: {len(parts)} values for the "
+                                       f"{len(joints)} joints {', '.join(joints)}; give one "
+                                       "value, one per joint, or NAME=VALUE")
+    return out
+
+
+def _solve(robot, args, set_name: str):
+    from ..dynamics.time_optimal import time_optimal
+    joints = robot.actuation(set_name)
+    known = list(dict.fromkeys(j for s in robot.actuation_sets.values() for j in s))
+    tl = parse_limits(args.torque_limit, joints, "torque-limit", "N*m or N", known)
+    vl = parse_limits(args.velocity_limit, joints, "velocity-limit", "rad/s or m/s", known)
+    fl = parse_limits(args.force_limit, robot.passive_joints, "force-limit", "N")
+    return time_optimal(robot, args.path, grid=args.grid, actuation=set_name,
+                        distribution=args.distribution,
+                        torque_limits={j: (-v, v) for j, v in tl.items()} or None,
+                        velocity_limits=vl, force_limits=fl, working_mode=args.working_mode)
+
+
+def run(args) -> int:
+    from ..dynamics.pipeline import resolve_actuation
+    from ..fileio import check_output_directory, output_directory
+    from ..importers import load_robot
+    from ..report.time_optimal import write_comparison, write_time_optimal
+    check_output_directory(args.output)
+    robot = load_robot(args.robot)
+    objective = args.distribution or ("min-force" if robot.passive_joints else "min-norm")
+    main_set = resolve_actuation(robot, objective, args.actuation)
+    result = _solve(robot, args, main_set)
+    durations = {main_set: result.duration}
+    if args.compare_actuation:
+        for name in robot.actuation_sets:
+            if name != main_set:
+                durations[name] = _solve(robot, args, name).duration
+    with output_directory(args.output) as stage:
+        content = write_time_optimal(result, stage, robot, plots=not args.no_plots)
+        if args.compare_actuation:
+            write_comparison(durations, stage, plots=not args.no_plots)
+            content["compare_actuation_s"] = durations
+            from ..report.tables import write_json
+            write_json(Path(stage) / "summary.json", content)
+    if not args.quiet:
+        info(f"duration {result.duration:.6g} s on {len(result.s)} grid points "
+             f"(actuation '{main_set}'); wrote trajectory.csv, torques.csv, joint_forces.csv, "
+             f"time_law.csv, summary.json to {Path(args.output)}")
+        if args.compare_actuation:
+            info("  " + ", ".join(f"{k}: {v:.6g} s" for k, v in durations.items()))
+    if args.json:
+        from ._common import emit_json
+        emit_json({"output": str(args.output), **content})
+    return 0
