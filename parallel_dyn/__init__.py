@@ -41,6 +41,8 @@ _EXPORTS = {
     "InverseDynamicsResult": "parallel_dyn.dynamics.pipeline",
     "OBJECTIVES": "parallel_dyn.dynamics.distribution",
     "InverseDynamicsController": "parallel_dyn.dynamics.controller",
+    "time_optimal": "parallel_dyn.dynamics.time_optimal",
+    "TimeOptimalResult": "parallel_dyn.dynamics.time_optimal",
     # simulation and verification
     "simulate": "parallel_dyn.simulation.simulate",
     "SimulationResult": "parallel_dyn.simulation.results",

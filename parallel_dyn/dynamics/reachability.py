@@ -61,6 +61,14 @@ def polygons(C: PathConstraints) -> list[list[tuple[float, float]]]:
     return [[tuple(v) for v in Vs[k][:c]] for k, c in enumerate(cnt.tolist())]
 
 
+def _cross(y0: float, y1: float, z0: float, z1: float, h: float) -> float:
+    """z where y = h on the segment from (y0, z0) to (y1, z1), interpolated from the
+    nearer end (an edge may reach the polygons' far cap: no cancellation)."""
+    if abs(h - y0) > abs(h - y1):
+        y0, y1, z0, z1 = y1, y0, z1, z0
+    return z0 + (h - y0) / (y1 - y0) * (z1 - z0)
+
+
 def controllable_step(poly, two_delta: float, lo: float, hi: float):
     """K_i = (min x, max x) over the polygon cut by lo <= x + two_delta u <= hi, or None.
 
@@ -78,7 +86,7 @@ def controllable_step(poly, two_delta: float, lo: float, hi: float):
         y0, y1 = ys[k], ys[(k + 1) % n]
         for h in (lo, hi):
             if (y0 - h) * (y1 - h) < 0:
-                xs.append(x0 + (h - y0) / (y1 - y0) * (x1 - x0))
+                xs.append(_cross(y0, y1, x0, x1, h))
     if not xs:
         return None
     return max(min(xs), 0.0), max(xs)
@@ -114,7 +122,7 @@ def u_interval(poly, x: float) -> tuple[float, float]:
     for k in range(n if n > 2 else n - 1):
         (u0, x0), (u1, x1) = poly[k], poly[(k + 1) % n]
         if (x0 - x) * (x1 - x) < 0:
-            us.append(u0 + (x - x0) / (x1 - x0) * (u1 - u0))
+            us.append(_cross(x0, x1, u0, u1, x))
     if not us:
         top = max(poly, key=lambda p: p[1])
         if x > top[1]:

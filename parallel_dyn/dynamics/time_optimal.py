@@ -100,7 +100,7 @@ def _limits(robot: ParallelRobot, joints: tuple, torque_limits) -> dict:
     if torque_limits is not None:
         if not isinstance(torque_limits, dict):
             raise InvalidArgumentError("torque_limits maps joint names to (lower, upper) [N*m]")
-        lim.update(limits_dict(robot, torque_limits, joints))
+        lim.update(limits_dict(robot, torque_limits))
     missing = [j for j in joints if j not in lim or not np.all(np.isfinite(lim[j]))]
     if missing:
         raise InvalidArgumentError(

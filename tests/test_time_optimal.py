@@ -1,0 +1,330 @@
+"""Time-optimal path parameterisation (issue 20).
+
+Every result is checked against something independent: the path dynamics against
+inverse_dynamics on a timed trajectory (every catalog robot), the law against a closed
+form (1 DOF, with and without redundancy and a rate limit) and against toppra (5-bar,
+its a, b, c from the actuated-joint kinematics, not ours), the controllable sets
+against HiGHS's LPs over (sdd, sd^2, tau), and the timed motion by replay.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from parallel_dyn.cli import main
+from parallel_dyn.dynamics import path_constraints, reachability
+from parallel_dyn.dynamics.path_dynamics import PathDynamics, path_dynamics, path_motion, timed
+from parallel_dyn.dynamics.pipeline import inverse_dynamics
+from parallel_dyn.dynamics.time_optimal import time_optimal
+from parallel_dyn.errors import InfeasiblePathError, InvalidArgumentError, TrajectoryError
+from parallel_dyn.trajectories.base import TaskTrajectory
+
+LIMIT = 0.3  # [N*m] per 3-RRR motor on the spiral
+RRR_LIMITS = {j: (-LIMIT, LIMIT) for j in ("A1", "A2", "A3")}
+
+
+def random_law(s, seed):
+    """A positive time law sd(s) [1/s] with sdd = sd dsd/ds, and the grid times [s]."""
+    rng = np.random.default_rng(seed)
+    amp, w, ph = rng.uniform(0.1, 0.5), rng.uniform(1, 4), rng.uniform(0, 2 * np.pi)
+    sd = 1.0 + amp * np.sin(w * s + ph)
+    sdd = sd * amp * w * np.cos(w * s + ph)
+    t = np.concatenate([[0.0], np.cumsum(np.diff(s) * 0.5 * (1 / sd[1:] + 1 / sd[:-1]))])
+    return t, sd, sdd
+
+
+def _catalog_names():
+    from parallel_dyn.importers.catalog import entries
+    return [e.name for e in entries()]
+
+
+@pytest.mark.parametrize("name", _catalog_names())
+def test_path_dynamics_give_the_torques_of_inverse_dynamics(name):
+    """N tau = a sdd + b sd^2 + c with a, b, c from three pipeline calls equals the
+    projected equation of inverse_dynamics on the path timed by a random law (1e-10),
+    and so do the joint wrenches at its torques (every joint)."""
+    from parallel_dyn import ParallelDynError, load_robot
+    try:
+        robot = load_robot(name)
+    except ParallelDynError as exc:
+        pytest.skip(f"{name} does not load: {str(exc)[:80]}")
+    set_name = next(iter(robot.actuation_sets))
+    joints = robot.actuation(set_name)
+    from parallel_dyn.kinematics.motions import resolve_trajectory
+    try:
+        traj = resolve_trajectory(robot, "auto:size=0.05,samples=30")
+    except ParallelDynError as exc:
+        pytest.skip(f"no path for {name}: {str(exc)[:80]}")
+    path = path_motion(robot, traj)
+    pd_ = path_dynamics(robot, path, joints, wrench_joints="all")
+    t, sd, sdd = random_law(path.t, seed=len(name))
+    # the joint motion itself (q of the path; v = q' sd, a = q' sdd + q'' sd^2): a task
+    # trajectory would be tracked again, and q then differs by the solver's tolerance
+    motion = timed(robot, path, t, sd, sdd, joint_space=True)
+    ref = inverse_dynamics(robot, motion, "min-norm", actuation=set_name, wrench_joints="all",
+                           singular="warn")
+    r = pd_.rhs(sdd, sd**2)
+    scale = np.abs(ref.dynamics.r).max()
+    assert np.abs(r - ref.dynamics.r).max() <= 1e-10 * scale
+    assert np.abs(pd_.N - ref.dynamics.N).max() <= 1e-10 * np.abs(ref.dynamics.N).max()
+    w = pd_.joint_wrenches(sdd, sd**2, ref.tau)
+    assert np.abs(w - ref.joint_wrenches).max() <= 1e-10 * np.abs(ref.joint_wrenches).max()
+
+
+def one_dof(n, inertia, rows, rate=1.0):
+    """A synthetic 1-DOF path: N = rows (1, n_act), a = inertia, b = c = 0."""
+    s = np.linspace(0.0, 1.0, n)
+    na = rows.shape[1]
+    z = np.zeros((n, 1))
+    return PathDynamics(tuple(f"M{k}" for k in range(na)), None, s,
+                        np.broadcast_to(rows, (n, 1, na)).copy(), z + inertia, z.copy(), z.copy(),
+                        (), np.zeros((n, 0, 6, na)), np.zeros((n, 0, 6)), np.zeros((n, 0, 6)),
+                        np.zeros((n, 0, 6)), np.full((n, na), rate), np.ones(n), None)
+
+
+def law(pd_, lo, hi, vmax=None):
+    C = path_constraints.build(pd_, lo, hi, vmax=vmax)
+    K, empty = reachability.backward(C, pd_.s, 0.0)
+    assert empty == -1
+    p = reachability.forward(C, pd_.s, K, 0.0)
+    sd = np.sqrt(p.x * C.scale)
+    return float(np.sum(2 * np.diff(pd_.s) / (sd[1:] + sd[:-1]))), sd
+
+
+@pytest.mark.parametrize("rows, tau_total", [(np.array([[1.0]]), 2.0),
+                                             (np.array([[1.0, 1.0]]), 4.0),
+                                             (np.array([[1.0, 0.5, 2.0]]), 7.0)])
+def test_one_dof_bang_bang_equals_the_closed_form(rows, tau_total):
+    """I sdd = sum_k n_k tau_k with |tau_k| <= 2: the free torques all push together, the
+    largest path acceleration is A = sum |n_k| 2 / I and the rest-to-rest time over
+    s in [0, 1] is 2 / sqrt(A) (switch at s = 1/2, a grid point)."""
+    inertia = 0.7
+    T, sd = law(one_dof(1001, inertia, rows), np.full(rows.shape[1], -2.0),
+                np.full(rows.shape[1], 2.0))
+    A = tau_total / inertia
+    assert T == pytest.approx(2.0 / math.sqrt(A), rel=1e-9)
+    s = np.linspace(0, 1, 1001)
+    assert np.allclose(sd, np.sqrt(2 * A * np.minimum(s, 1 - s)), rtol=0, atol=1e-9)
+
+
+def test_one_dof_with_a_rate_limit_is_the_trapezoid():
+    """|dq/ds| sd <= vmax caps sd at V = vmax / rate: T = 1/V + V/A (accelerate, cruise,
+    brake), to the grid's resolution."""
+    inertia, rate, vmax = 0.7, 2.0, 1.5
+    T, _ = law(one_dof(2001, inertia, np.array([[1.0]]), rate=rate), np.array([-2.0]),
+               np.array([2.0]), vmax=np.array([vmax]))
+    A, V = 2.0 / inertia, vmax / rate
+    assert V < math.sqrt(A)
+    assert T == pytest.approx(1.0 / V + V / A, rel=1e-4)
+
+
+def _rrr_pieces(rrr, set_name, n=200):
+    motion, _ = __import__("parallel_dyn.dynamics.time_optimal",
+                           fromlist=["resolve_path"]).resolve_path(rrr, "spiral", n)
+    pd_ = path_dynamics(rrr, motion, rrr.actuation(set_name))
+    na = pd_.N.shape[2]
+    return pd_, path_constraints.build(pd_, np.full(na, -LIMIT), np.full(na, LIMIT))
+
+
+def test_controllable_sets_equal_highs_lps_over_the_torques(rrr):
+    """Each K_i of the backward pass (free torques eliminated, exact 2-variable LPs)
+    equals SciPy HiGHS's min and max of x over (u, x, tau) with N tau = a u + b x + c,
+    the torque box and x + 2 delta u in K_{i+1}."""
+    from scipy.optimize import linprog
+    pd_, C = _rrr_pieces(rrr, "redundant")
+    K, empty = reachability.backward(C, pd_.s, 0.0)
+    assert empty == -1
+    X = C.scale
+    for i in (3, 40, 90, 150, 197):
+        na = pd_.N.shape[2]
+        d2 = 2 * (pd_.s[i + 1] - pd_.s[i])
+        A_eq = np.hstack([-pd_.a[i][:, None], -pd_.b[i][:, None], pd_.N[i]])
+        A_ub = np.array([[d2, 1.0] + [0.0] * na, [-d2, -1.0] + [0.0] * na])
+        b_ub = np.array([K[i + 1, 1] * X, -K[i + 1, 0] * X])
+        bounds = [(None, None), (0, None)] + [(-LIMIT, LIMIT)] * na
+        got = []
+        for sign in (1.0, -1.0):
+            res = linprog(np.r_[0.0, sign, np.zeros(na)], A_ub=A_ub, b_ub=b_ub, A_eq=A_eq,
+                          b_eq=pd_.c[i], bounds=bounds, method="highs")
+            assert res.status == 0
+            got.append(res.x[1])
+        assert K[i, 0] * X == pytest.approx(got[0], rel=1e-6, abs=1e-9 * X)
+        assert K[i, 1] * X == pytest.approx(got[1], rel=1e-6)
+
+
+@pytest.fixture(scope="module")
+def spiral_laws(rrr):
+    return {s: time_optimal(rrr, "spiral", grid=300, actuation=s, torque_limits=RRR_LIMITS)
+            for s in ("redundant", "non_redundant")}
+
+
+@pytest.mark.parametrize("set_name", ["redundant", "non_redundant"])
+def test_replay_keeps_within_the_limits_and_is_bang_bang(rrr, spiral_laws, set_name):
+    """inverse_dynamics of the timed motion (with the limits as the distribution's bounds)
+    gives torques within the limits (1 + 1e-6) at every sample, and near every grid
+    point (within 2 points) some torque is at its limit (1e-6): a bang-bang law."""
+    r = spiral_laws[set_name]
+    replay = inverse_dynamics(rrr, r.trajectory, "min-force", actuation=set_name,
+                              limits=r.limits)
+    ratio = np.max(np.abs(replay.tau) / LIMIT, axis=1)
+    assert ratio.max() <= 1 + 1e-6
+    at_limit = ratio >= 1 - 1e-6
+    near = np.array([at_limit[max(k - 2, 0):k + 3].any() for k in range(len(ratio))])
+    assert near.all(), np.nonzero(~near)[0]
+    assert np.allclose(replay.tau, r.tau, rtol=0, atol=1e-9 * LIMIT)
+    assert r.duration == pytest.approx(r.t[-1]) and np.all(np.diff(r.t) > 0)
+    assert np.all(r.sd <= r.mvc * (1 + 1e-9))
+
+
+def test_redundancy_runs_the_spiral_faster(spiral_laws):
+    """Same path, same per-motor limit: the redundant set (the free torque a decision
+    variable) is faster than the non-redundant one."""
+    assert spiral_laws["redundant"].duration < 0.8 * spiral_laws["non_redundant"].duration
+
+
+def test_five_bar_equals_toppra():
+    """The 5-bar (square set) with torque and rate limits: the same law as toppra's
+    TOPPRA (collocation) on the same grid, toppra's a, b, c computed by its own calls to
+    an inverse dynamics in the actuated joints (forward kinematics of the project,
+    not the task-space path dynamics)."""
+    ta = pytest.importorskip("toppra")
+    from parallel_dyn import load_robot
+    from parallel_dyn.dynamics.inverse import closed_loop_dynamics
+    from parallel_dyn.kinematics.solvers import (KinematicTrajectory, acceleration_from_actuated,
+                                                 velocity_from_actuated)
+    ta.setup_logging("ERROR")
+    robot = load_robot("5bar")
+    joints = robot.actuation("non_redundant")
+    n, R, w = 150, 0.05, 1.5 * np.pi
+    th = np.linspace(0.0, w, n)  # a circle arc at constant speed (no rest at the ends)
+    home = robot.working_mode().task
+    circ = TaskTrajectory(th / w, np.column_stack([home[0] + R * np.sin(th),
+                                                   home[1] - R + R * np.cos(th)]),
+                          np.column_stack([R * w * np.cos(th), -R * w * np.sin(th)]),
+                          np.column_stack([-R * w * w * np.sin(th), -R * w * w * np.cos(th)]))
+    ours = time_optimal(robot, circ, torque_limits={j: (-0.5, 0.5) for j in joints},
+                        velocity_limits={"A1": 3.0})
+    path = ours.dynamics.path
+    iq = [robot.model.joints[robot.joint_id(j)].idx_q for j in joints]
+    iv = [robot.v_index(j) for j in joints]
+    arrays = [path.q[:, iq], path.v[:, iv], path.a[:, iv]]
+    index = {tuple(row): k for k, row in enumerate(arrays[0])}
+
+    class GridPath(ta.interpolator.AbstractGeometricPath):
+        def __call__(self, ss, order=0):
+            return arrays[order][np.searchsorted(ours.s, ss)]
+
+        @property
+        def dof(self):
+            return 2
+
+        @property
+        def path_interval(self):
+            return np.array([0.0, 1.0])
+
+    def inv_dyn(p, v, a):
+        q = path.q[index[tuple(p)]]
+        vf = velocity_from_actuated(robot, q, joints, v)
+        af = acceleration_from_actuated(robot, q, vf, joints, a)
+        z = np.zeros((1, 2))
+        m = KinematicTrajectory(np.zeros(1), z, z, z, q[None], vf[None], af[None], np.ones(1))
+        d = closed_loop_dynamics(robot, m, joints)
+        return np.linalg.solve(d.N[0], d.r[0])
+
+    F, g = np.vstack([np.eye(2), -np.eye(2)]), np.full(4, 0.5)
+    torque = ta.constraint.SecondOrderConstraint(
+        inv_dyn, lambda q: F, lambda q: g, dof=2,
+        discretization_scheme=ta.constraint.DiscretizationType.Collocation)
+    rate = ta.constraint.JointVelocityConstraint(np.array([[-3.0, 3.0], [-1e6, 1e6]]))
+    inst = ta.algorithm.TOPPRA([torque, rate], GridPath(), gridpoints=ours.s,
+                               solver_wrapper="seidel")
+    _, sd, _ = inst.compute_parameterization(0.0, 0.0)
+    T = float(np.sum(2 * np.diff(ours.s) / (sd[1:] + sd[:-1])))
+    assert ours.duration == pytest.approx(T, rel=1e-3)
+    assert np.allclose(ours.sd, sd, rtol=0, atol=1e-3 * sd.max())
+
+
+def test_api_refuses_bad_limits_and_paths(rrr, fivebar):
+    import dataclasses
+    unlimited = dataclasses.replace(fivebar, limits={})
+    with pytest.raises(InvalidArgumentError, match="no finite torque limit"):
+        time_optimal(unlimited, "circle", grid=50)
+    with pytest.raises(InvalidArgumentError, match="lower < 0 < upper"):
+        time_optimal(rrr, "spiral", grid=50, torque_limits={"A1": (0.1, 0.3), "A2": (-1, 1),
+                                                            "A3": (-1, 1)})
+    with pytest.raises(InvalidArgumentError, match="velocity limit"):
+        time_optimal(rrr, "spiral", grid=50, torque_limits=RRR_LIMITS,
+                     velocity_limits={"A1": -1.0})
+    still = TaskTrajectory(np.linspace(0, 1, 20), np.zeros((20, 2)), np.zeros((20, 2)),
+                           np.zeros((20, 2)))
+    with pytest.raises(TrajectoryError, match="zero length"):
+        time_optimal(rrr, still, torque_limits=RRR_LIMITS)
+
+
+def test_infeasible_against_gravity_names_the_point_and_the_joint():
+    """The delta under gravity with a limit too low to hold it: the first grid point
+    and the joint whose limit binds are named."""
+    from parallel_dyn import load_robot
+    delta = load_robot("delta")
+    joints = delta.actuation(next(iter(delta.actuation_sets)))
+    with pytest.raises(InfeasiblePathError, match=r"grid point 0 \(s = 0\)") as exc:
+        time_optimal(delta, "circle:size=0.1", grid=40,
+                     torque_limits={j: (-1e-4, 1e-4) for j in joints})
+    assert exc.value.constraint.split()[0] in joints
+
+
+def _cli(tmp_path, *args):
+    out = tmp_path / "out"
+    code = main(["time-optimal", *map(str, args), "--no-plots", "-o", str(out)])
+    return code, out
+
+
+def test_cli_writes_a_replayable_law(tmp_path, capsys):
+    code, out = _cli(tmp_path, "5bar", "--path", "circle:size=0.2", "--grid", "120",
+                     "--torque-limit", "0.5", "--velocity-limit", "A1=4", "--json")
+    assert code == 0
+    import json
+    summary = json.loads((out / "summary.json").read_text())
+    printed = json.loads(capsys.readouterr().out)
+    assert printed["duration_s"] == summary["duration_s"] > 0 and summary["grid"] == 120
+    assert summary["active_stretches"] and max(summary["peak_torque_over_limit"].values()) \
+        == pytest.approx(1.0, abs=1e-6)
+    from parallel_dyn import load_robot
+    from parallel_dyn.trajectories.files import load_trajectory_file
+    robot = load_robot("5bar")
+    traj = load_trajectory_file(out / "trajectory.csv", robot.task.coordinates,
+                                derivatives="trust")
+    assert traj.t[-1] == pytest.approx(summary["duration_s"], rel=1e-12)
+    replay = inverse_dynamics(robot, traj, "non-redundant")
+    tau = np.loadtxt(out / "torques.csv", delimiter=",", skiprows=1)[:, 1:]
+    assert np.abs(replay.tau).max() <= 0.5 * (1 + 1e-6)
+    assert np.allclose(replay.tau, tau, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["5bar", "--path", "circle", "--torque-limit", "-1"], "positive"),
+    (["3rrr", "--path", "spiral", "--torque-limit", "1,2"], "2 values for the 3 joints"),
+    (["3rrr", "--path", "spiral", "--torque-limit", "B1=1"], "not one of the joints"),
+    (["3rrr", "--path", "line:length=0", "--torque-limit", "1"], "zero length"),
+    (["delta", "--path", "circle:size=0.1", "--torque-limit", "1e-4"], "grid point 0"),
+])
+def test_cli_bad_input_is_one_message_and_nothing_written(tmp_path, capsys, args, message):
+    code, out = _cli(tmp_path, *args, "--grid", "40")
+    err = capsys.readouterr().err
+    assert code == 2 and message in err and "Traceback" not in err, err
+    assert not out.exists()
+
+
+def test_cli_refuses_a_path_through_a_type_ii_singularity(rrr, tmp_path, capsys):
+    from test_bad_input import type_ii_point
+    from test_singular_paths import across
+    traj = across(type_ii_point(rrr), 100)
+    csv = tmp_path / "across.csv"
+    header, table = traj.to_csv_rows()
+    np.savetxt(csv, table, delimiter=",", header=",".join(header), comments="", fmt="%.17g")
+    code, out = _cli(tmp_path, "3rrr", "--path", csv, "--actuation", "non_redundant",
+                     "--torque-limit", "1", "--grid", "100")
+    err = capsys.readouterr().err
+    assert code == 2 and "type II" in err and not out.exists(), err
