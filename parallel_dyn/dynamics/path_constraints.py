@@ -133,6 +133,11 @@ def _compact(G: np.ndarray, h: np.ndarray, keep: np.ndarray) -> tuple[np.ndarray
     return G2, np.where(kept, np.take_along_axis(h, idx, axis=1), 1.0)
 
 
+def _dot(F: np.ndarray, V: np.ndarray) -> np.ndarray:
+    """F_m . V_p for every point: F (n, m, 2), V (n, p, 2) -> (n, p, m)."""
+    return F[:, None, :, 0] * V[:, :, None, 0] + F[:, None, :, 1] * V[:, :, None, 1]
+
+
 def _normalise(F: np.ndarray, g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Rows of unit norm; a zero row stays 0 <= 1 if satisfied, becomes 0 <= -1 if not."""
     norm = np.linalg.norm(F, axis=2)
@@ -159,7 +164,7 @@ def vertices(F: np.ndarray, g: np.ndarray, *, chunk: int = 256
     gi, gj = g[:, i], g[:, j]
     V = np.stack([(gi * A[..., 1, 1] - gj * A[..., 0, 1]) / d,
                   (A[..., 0, 0] * gj - A[..., 1, 0] * gi) / d], axis=2)
-    slack = np.einsum("kmc,kpc->kpm", F, V) - g[:, None, :]
+    slack = _dot(F, V) - g[:, None, :]
     valid = good & np.all(slack <= FEAS_TOL * (1.0 + np.abs(g[:, None, :])), axis=2)
     return V, valid
 
@@ -186,7 +191,7 @@ def build(pd_: PathDynamics, lower, upper, *, vmax=None, force_limits=None,
     F, g = _compact(F, g, np.any(F != 0, axis=2) | (g < 0))
     V, valid = vertices(F, g)
     # keep the rows active at some vertex (the others do not bound the polygon)
-    slack = np.einsum("kmc,kpc->kpm", F, V) - g[:, None, :]
+    slack = _dot(F, V) - g[:, None, :]
     active = np.any(valid[..., None] & (np.abs(slack) <= 1e-7 * (1 + np.abs(g[:, None, :]))),
                     axis=1) | (g < 0)
     F2, g2 = _compact(F, g, active)

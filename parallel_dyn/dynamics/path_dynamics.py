@@ -44,7 +44,9 @@ class PathDynamics:
         joint_names: the joints of the wrench terms (nj); W: shape (n, nj, 6, n_act);
         w_a, w_b, w_c: wrench offsets, shape (n, nj, 6) [N, N*m];
         rates: actuated joint derivatives dq_act/ds, shape (n, n_act) [rad or m];
-        sigma_N: smallest singular value of N per grid point, shape (n,).
+        sigma_N: smallest singular value of N per grid point, shape (n,);
+        static, accelerating, moving: the pipeline's terms of (q, 0, 0), (q, 0, q'),
+        (q, q', q'').
     """
 
     actuated: tuple[str, ...]
@@ -62,10 +64,27 @@ class PathDynamics:
     rates: np.ndarray
     sigma_N: np.ndarray
     static: ClosedLoopDynamics
+    accelerating: ClosedLoopDynamics | None = None
+    moving: ClosedLoopDynamics | None = None
 
     def rhs(self, sdd: np.ndarray, sd2: np.ndarray) -> np.ndarray:
         """``a sdd + b sd^2 + c`` for per-point sdd, sd^2, shape (n,): shape (n, dof)."""
         return self.a * sdd[:, None] + self.b * sd2[:, None] + self.c
+
+    def closed_loop_at(self, t: np.ndarray, sd: np.ndarray, sdd: np.ndarray) -> ClosedLoopDynamics:
+        """The inverse-dynamics terms of the path timed by (t [s], sd [1/s], sdd [1/s^2],
+        shape (n,)), combined from the three calls (every term is affine in (sdd, sd^2))."""
+        st, da, db = self.static, self.accelerating, self.moving
+        u, x = np.asarray(sdd, float), np.asarray(sd, float) ** 2
+
+        def mix(name):
+            c, a, b = getattr(st, name), getattr(da, name), getattr(db, name)
+            shape = (-1,) + (1,) * (c.ndim - 1)
+            return c + (a - c) * u.reshape(shape) + (b - c) * x.reshape(shape)
+        return ClosedLoopDynamics(self.actuated, np.asarray(t, float), st.N, mix("r"), mix("b"),
+                                  mix("lam0"), st.Lam, mix("w0"), st.W,
+                                  self.rates * np.asarray(sd, float)[:, None], st.sigma_N,
+                                  st.joint_names)
 
     def joint_wrenches(self, sdd: np.ndarray, sd2: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """Joint wrenches for per-point sdd, sd^2 (n,) and torques (n, n_act): (n, nj, 6)."""
@@ -123,7 +142,7 @@ def path_dynamics(robot: ParallelRobot, path: KinematicTrajectory, actuated: tup
     iv = [robot.v_index(j) for j in actuated]
     return PathDynamics(tuple(actuated), path, path.t, d_c.N, d_a.r - d_c.r, d_b.r - d_c.r,
                         d_c.r, d_c.joint_names, d_c.W, d_a.w0 - d_c.w0, d_b.w0 - d_c.w0,
-                        d_c.w0, path.v[:, iv], d_c.sigma_N, d_c)
+                        d_c.w0, path.v[:, iv], d_c.sigma_N, d_c, d_a, d_b)
 
 
 

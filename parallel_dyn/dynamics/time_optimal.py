@@ -10,9 +10,10 @@
    as decision variables (:mod:`.path_constraints`);
 4. TOPP-RA (:mod:`.reachability`): the time law s(t) on the grid, rest to rest by
    default;
-5. the timed motion through the ordinary pipeline
-   (:func:`.pipeline.inverse_dynamics`), the distribution mode picking the torques
-   among those within the limits (the limits are the QP's bounds).
+5. the timed motion's torques by the pipeline's distribution
+   (:func:`.distribution.distribute` on the path dynamics' terms at the chosen law),
+   the distribution mode picking the torques among those within the limits (the
+   limits are the QP's bounds).
 
 An infeasible path (a point where no torque within the limits holds the robot, or
 no controllable start) raises :class:`~parallel_dyn.errors.InfeasiblePathError`
@@ -29,7 +30,7 @@ from ..kinematics.solvers import KinematicTrajectory
 from ..model.robot import ParallelRobot
 from . import path_constraints, reachability
 from .path_dynamics import PathDynamics, path_dynamics, path_motion, timed
-from .pipeline import InverseDynamicsResult, inverse_dynamics, resolve_actuation
+from .pipeline import InverseDynamicsResult, resolve_actuation
 
 #: Relative margin kept inside the torque limits when the time law is planned, so
 #: that the distribution QP on the timed motion finds the torques within them.
@@ -229,14 +230,29 @@ def time_optimal(robot: ParallelRobot, path, *, grid: int | None = None, actuati
     sdd = law.u * X
     t = _times(pdyn.s, sd)
     traj = timed(robot, motion, t, sd, sdd, joint_space=joint_space)
-    res = inverse_dynamics(robot, traj, objective, actuation=set_name, limits=limits,
-                           working_mode=working_mode, wrench_joints=wrench)
+    res = _distribute(robot, pdyn, timed(robot, motion, t, sd, sdd, joint_space=True), sd, sdd,
+                      objective, set_name, limits, wrench)
     mvc = np.sqrt(np.maximum(C.x_max, 0.0) * X)
     mvc[C.x_max >= 0.999 * path_constraints.CAP] = np.inf
     active = _active(res.tau, lo, hi, sd, pdyn.rates, joints, vlim, law.limited_by_set)
     return TimeOptimalResult(float(t[-1]), pdyn.s, sd, sdd, t, mvc,
                              np.sqrt(np.maximum(law.K, 0.0) * X), active, set_name, objective,
                              limits, vlim, traj, res, pdyn, joint_space, flim)
+
+
+def _distribute(robot, pdyn: PathDynamics, joint_motion, sd, sdd, objective, set_name, limits,
+                wrench) -> InverseDynamicsResult:
+    """The pipeline's distribution on the timed motion, the limits as its bounds (the
+    terms are the path dynamics' combination: no second tracking, no second RNEA; the
+    tests replay the written trajectory through inverse_dynamics itself)."""
+    from .distribution import distribute
+    from .pipeline import prepare
+    plan = prepare(robot, joint_motion, objective, actuation=set_name, limits=limits,
+                   wrench_joints=wrench)
+    dyn = pdyn.closed_loop_at(joint_motion.t, sd, sdd)
+    prob, sol = distribute(dyn, objective, passive_joints=plan.passive, limits=plan.limits)
+    return InverseDynamicsResult(robot.name, objective, plan.set_name, plan.joints, joint_motion,
+                                 dyn, prob, sol, plan.passive)
 
 
 def _plan(C, pdyn, joints, limits, sd_start, sd_end) -> reachability.Parameterisation:
@@ -296,13 +312,13 @@ def _times(s: np.ndarray, sd: np.ndarray) -> np.ndarray:
 def _active(tau, lo, hi, sd, rates, joints, vlim, cut, tol: float = 1e-6) -> list:
     """Names of the constraints active at each grid point (torques within tol of a
     limit, rates within tol of their limit, the controllable set when it cut u)."""
-    out = []
-    for k in range(len(sd)):
-        names = [f"{j} upper" for i, j in enumerate(joints) if tau[k, i] >= hi[i] * (1 - tol)]
-        names += [f"{j} lower" for i, j in enumerate(joints) if tau[k, i] <= lo[i] * (1 - tol)]
-        names += [f"{j} velocity" for i, j in enumerate(joints)
-                  if j in vlim and abs(rates[k, i]) * sd[k] >= vlim[j] * (1 - tol)]
-        if cut[k]:
-            names.append("controllable set")
-        out.append(names)
+    flags = [(tau >= hi * (1 - tol), " upper"), (tau <= lo * (1 - tol), " lower")]
+    vm = np.array([vlim.get(j, np.inf) for j in joints])
+    flags.append((np.abs(rates) * sd[:, None] >= vm * (1 - tol), " velocity"))
+    out = [[] for _ in range(len(sd))]
+    for mask, word in flags:
+        for k, i in zip(*np.nonzero(mask)):
+            out[k].append(joints[i] + word)
+    for k in np.nonzero(cut)[0]:
+        out[k].append("controllable set")
     return out
