@@ -176,8 +176,8 @@ class InfeasiblePathError(DistributionError):
         self.point = point
         self.s = s
         self.constraint = constraint
-        super().__init__(f"the path is infeasible within the limits from grid point {point} "
-                         f"(s = {s:.6g}) on, binding constraint '{constraint}': {why}")
+        super().__init__(f"the path is infeasible within the limits at grid point {point} "
+                         f"(s = {s:.6g}), binding constraint '{constraint}': {why}")
 
 
 # -- forward simulation and verification (issue 3) -------------------------------------

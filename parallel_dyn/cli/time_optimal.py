@@ -29,7 +29,7 @@ def add_parser(sub):
                         "default: the robot's limits)")
     p.add_argument("--velocity-limit", action="append", default=[], metavar="VALUE|NAME=VALUE",
                    help="actuated joint rate limit [rad/s or m/s], same forms")
-    p.add_argument("--force-limit", action="append", default=[], metavar="VALUE|NAME=VALUE",
+    p.add_argument("--passive-force-limit", action="append", default=[], metavar="VALUE|NAME=VALUE",
                    help="passive joint force limit [N] on each world component, same forms "
                         "(VALUE: every passive joint)")
     p.add_argument("--actuation", help="actuation set (default: the redundant set if any)")
@@ -91,7 +91,7 @@ def _solve(robot, args, set_name: str):
     known = list(dict.fromkeys(j for s in robot.actuation_sets.values() for j in s))
     tl = parse_limits(args.torque_limit, joints, "torque-limit", "N*m or N", known)
     vl = parse_limits(args.velocity_limit, joints, "velocity-limit", "rad/s or m/s", known)
-    fl = parse_limits(args.force_limit, robot.passive_joints, "force-limit", "N")
+    fl = parse_limits(args.passive_force_limit, robot.passive_joints, "passive-force-limit", "N")
     return time_optimal(robot, args.path, grid=args.grid, actuation=set_name,
                         distribution=args.distribution,
                         torque_limits={j: (-v, v) for j, v in tl.items()} or None,

@@ -256,21 +256,25 @@ def _distribute(robot, pdyn: PathDynamics, joint_motion, sd, sdd, objective, set
 
 
 def _plan(C, pdyn, joints, limits, sd_start, sd_end) -> reachability.Parameterisation:
-    """Both passes, or InfeasiblePathError at the first point that stops them."""
+    """Both passes, or InfeasiblePathError at the first grid point that stops them: the
+    first with no feasible state at any speed, else the first where the robot cannot
+    be at rest (a law from rest must pass it), else where the backward pass failed."""
     X = C.scale
     polys = reachability.polygons(C)
     K, empty = reachability.backward(C, pdyn.s, sd_end**2 / X, polys)
     if empty < 0 and not (K[0, 0] <= sd_start**2 / X <= K[0, 1] * (1 + 1e-9)):
         empty = 0
     if empty >= 0:
-        first = np.nonzero(~np.isfinite(C.x_max) | (C.x_max < 0))[0]
-        k = int(first[0]) if first.size else empty
+        x_min = np.where(C.valid, C.V[..., 1], np.inf).min(axis=1)
+        none = np.nonzero(~np.isfinite(x_min))[0]
+        busy = np.nonzero(x_min > 1e-9)[0]
+        k = int(none[0]) if none.size else int(busy[0]) if busy.size else empty
         raise InfeasiblePathError(k, float(pdyn.s[k]), *_binding(pdyn, k, joints, limits,
-                                                                  static=bool(first.size)))
+                                                                  moving=bool(none.size)))
     return reachability.forward(C, pdyn.s, K, sd_start**2 / X, polys)
 
 
-def _binding(pdyn: PathDynamics, k: int, joints, limits, *, static: bool) -> tuple[str, str]:
+def _binding(pdyn: PathDynamics, k: int, joints, limits, *, moving: bool) -> tuple[str, str]:
     """(constraint name, explanation) at grid point k: the joint whose limit the static
     torques (holding the robot at rest there) need most beyond, by SciPy's HiGHS."""
     from scipy.optimize import linprog
@@ -283,15 +287,17 @@ def _binding(pdyn: PathDynamics, k: int, joints, limits, *, static: bool) -> tup
     sol = linprog(np.r_[np.zeros(na), 1.0], A_ub=A_ub, b_ub=np.zeros(2 * na),
                   A_eq=np.hstack([N, np.zeros((N.shape[0], 1))]), b_eq=c,
                   bounds=[(None, None)] * na + [(0, None)], method="highs")
+    speed = "no path speed keeps within the limits there" if moving else \
+        "no law from rest keeps within the limits, and here the robot cannot even be held"
     if sol.status != 0:
-        return "equilibrium", "no actuator torques hold the robot there"
+        return "equilibrium", f"{speed}: no actuator torques hold the robot there"
     tau, lam = sol.x[:na], sol.x[-1]
     ratio = np.maximum(tau / hi, tau / lo)
     j = int(np.argmax(ratio))
     side = "upper" if tau[j] > 0 else "lower"
     bound = hi[j] if tau[j] > 0 else lo[j]
-    if static or lam > 1:
-        return (f"{joints[j]} {side}", f"holding the robot at rest needs at least "
+    if lam > 1:
+        return (f"{joints[j]} {side}", f"{speed}: holding the robot at rest there needs "
                 f"{lam:.4g} times the limits ('{joints[j]}': {tau[j]:.6g} N*m against its "
                 f"{side} limit {bound:.6g} N*m); raise the limits or change the path")
     return ("controllable set", "the limits allow no motion from the start that keeps "
