@@ -328,3 +328,26 @@ def test_cli_refuses_a_path_through_a_type_ii_singularity(rrr, tmp_path, capsys)
                      "--torque-limit", "1", "--grid", "100")
     err = capsys.readouterr().err
     assert code == 2 and "type II" in err and not out.exists(), err
+
+
+def test_design_objective_cycle_time_is_the_time_optimal_duration():
+    """A design study's cycle_time is pd.time_optimal's duration on the design's robot and
+    path with the given effort, per actuation set; the redundant set is faster."""
+    from test_design import small_study
+    from parallel_dyn.studies.design import load_study
+    from parallel_dyn.studies.design.evaluate import evaluate_design
+    study = load_study(small_study(objectives=[
+        {"name": "cycle_time", "effort": LIMIT, "actuation": "redundant"},
+        {"name": "cycle_time", "effort": LIMIT, "actuation": "non_redundant"}]))
+    rec, det = evaluate_design(study, {"pivot_radius": 0.289, "l1": 0.244, "l2": 0.244},
+                               keep=True)
+    assert rec["status"] == "feasible", rec["reason"]
+    o = rec["objectives"]
+    lim = {j: (-LIMIT, LIMIT) for j in ("A1", "A2", "A3")}
+    for set_name in ("redundant", "non_redundant"):
+        direct = time_optimal(det["robot"], det["motion"], actuation=set_name,
+                              torque_limits=lim)
+        assert o[f"cycle_time_{set_name}"] == pytest.approx(direct.duration, rel=1e-12)
+    assert o["cycle_time_redundant"] < o["cycle_time_non_redundant"]
+    with pytest.raises(Exception, match="effort"):
+        load_study(small_study(objectives=[{"name": "peak_torque", "effort": 1.0}]))

@@ -264,7 +264,8 @@ def _along_motion(prep: Prepared, robot, rec: dict, details: dict) -> list[str]:
         if o.name == "conditioning" and o.over == "motion":
             joints = robot.actuation(_set_for(robot, None, o.actuation, study))
             rec["objectives"][o.label] = float(conditioning_along(robot, motion, joints).min())
-    modes = list(dict.fromkeys([o.mode for o in study.objectives if OBJECTIVE_INFO[o.name][3]]
+    modes = list(dict.fromkeys([o.mode for o in study.objectives
+                                if OBJECTIVE_INFO[o.name][3] and o.name != "cycle_time"]
                                + [c.mode for c in study.constraints if c.name == "torque_limit"]))
     results = {}
     for mode in modes:
@@ -278,7 +279,9 @@ def _along_motion(prep: Prepared, robot, rec: dict, details: dict) -> list[str]:
             raise _Stop("; ".join(reasons)) from None
     details["results"] = results
     for o in study.objectives:
-        if o.mode is not None:
+        if o.name == "cycle_time":
+            reasons += _cycle_time(robot, motion, o, study, rec)
+        elif o.mode is not None:
             rec["objectives"][o.label] = dynamic_objective(o.name, results[o.mode])
     for c in study.constraints:
         if c.name == "torque_limit":
@@ -288,6 +291,20 @@ def _along_motion(prep: Prepared, robot, rec: dict, details: dict) -> list[str]:
                 reasons.append(f"torque limit exceeded: peak {peak:.4g} N*m > {c.bound:.4g} N*m "
                                f"({c.mode})")
     return reasons
+
+
+def _cycle_time(robot, motion, o, study: Study, rec: dict) -> list[str]:
+    """The cycle_time objective into rec; the reasons a design has none."""
+    from ...errors import InfeasiblePathError
+    from .objectives import cycle_time
+    try:
+        rec["objectives"][o.label] = cycle_time(robot, motion,
+                                                _set_for(robot, o.mode, o.actuation, study), o)
+    except InfeasiblePathError as exc:
+        return [f"limit exceeded: no time law within the limits ({o.label}): {_one_line(exc)}"]
+    except SingularityError as exc:
+        return [f"singular: {exc.kind or 'type II'} ({o.label}): {_one_line(exc)}"]
+    return []
 
 
 def _region(study: Study, robot, rec: dict, details: dict) -> list[str]:

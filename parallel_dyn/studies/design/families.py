@@ -33,7 +33,7 @@ from ...model.generators import planar, platform, spatial
 
 #: Objectives every built-in family can compute (see :mod:`.objectives`).
 ALL_OBJECTIVES = ("peak_torque", "rms_torque", "peak_passive_force", "peak_power", "energy",
-                  "conditioning", "moving_mass")
+                  "conditioning", "moving_mass", "cycle_time")
 
 
 @dataclass(frozen=True)

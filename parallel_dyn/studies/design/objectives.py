@@ -17,6 +17,11 @@ name                    unit    sense     value
                                           actuated-rate map S G over the motion, or over the
                                           region (``over: region``), for an actuation set
 ``moving_mass``         kg      minimise  sum of the masses of every body but the base
+``cycle_time``          s       minimise  the time-optimal duration along the study's path
+                                          (its geometry; :func:`parallel_dyn.time_optimal`)
+                                          with every actuator of the set within +-effort
+                                          [N*m] (``effort``; default the robot's limits),
+                                          the mode picking the torques
 ======================  ======  ========  ===================================================
 
 Constraints, each recorded as a *margin* (>= 0 when met):
@@ -54,6 +59,7 @@ OBJECTIVE_INFO = {
     "energy": ("J", 1, "trajectory", True),
     "conditioning": ("-", -1, "any", False),
     "moving_mass": ("kg", 1, "none", False),
+    "cycle_time": ("s", 1, "trajectory", True),
 }
 CONSTRAINT_NAMES = ("reachable", "type_II", "torque_limit")
 
@@ -65,7 +71,8 @@ class Objective:
     Attributes:
         label: its column name; name: a key of :data:`OBJECTIVE_INFO`;
         mode: distribution mode (torque objectives) or None; over: 'motion' or 'region';
-        actuation: actuation set name, or None for the mode's set.
+        actuation: actuation set name, or None for the mode's set; effort: the
+        per-actuator torque limit of ``cycle_time`` [N*m], None for the robot's limits.
     """
 
     label: str
@@ -73,6 +80,7 @@ class Objective:
     mode: str | None = None
     over: str = "motion"
     actuation: str | None = None
+    effort: float | None = None
 
     @property
     def unit(self) -> str:
@@ -144,6 +152,16 @@ def moving_mass(robot) -> float:
 
 def _trapezoid(y: np.ndarray, t: np.ndarray) -> float:
     return float(np.sum(0.5 * (y[1:] + y[:-1]) * np.diff(t)))
+
+
+def cycle_time(robot, motion, set_name: str, objective: Objective) -> float:
+    """The time-optimal duration [s] along a tracked motion's path (its geometry) for an
+    actuation set, within +-effort on every actuator (the robot's limits without one)."""
+    from ...dynamics.time_optimal import time_optimal
+    limits = None if objective.effort is None else \
+        {j: (-objective.effort, objective.effort) for j in robot.actuation(set_name)}
+    return time_optimal(robot, motion, actuation=set_name, distribution=objective.mode,
+                        torque_limits=limits).duration
 
 
 def dynamic_objective(name: str, result) -> float:

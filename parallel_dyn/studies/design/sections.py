@@ -190,7 +190,7 @@ def parse_objectives(objs, fam, modes, sets, traj, region, dist, problems) -> li
             continue
         name = d["name"]
         where = f"objective '{name}'"
-        unknown_keys(d, ("name", "label", "mode", "over", "actuation"), where, problems)
+        unknown_keys(d, ("name", "label", "mode", "over", "actuation", "effort"), where, problems)
         if name not in OBJECTIVE_INFO:
             problems.append(f"unknown objective {name!r}; valid: {', '.join(OBJECTIVE_INFO)}")
             continue
@@ -201,7 +201,13 @@ def parse_objectives(objs, fam, modes, sets, traj, region, dist, problems) -> li
         _, _, needs, uses_mode = OBJECTIVE_INFO[name]
         over = d.get("over", "motion" if traj is not None or needs != "any" else "region")
         if not _check_common(d, where, modes, sets, region, problems, uses_mode,
-                             name == "conditioning"):
+                             name in ("conditioning", "cycle_time")):
+            continue
+        effort = d.get("effort")
+        if effort is not None and (name != "cycle_time" or number(effort) is None
+                                   or not number(effort) > 0):
+            problems.append(f"{where}: 'effort' applies to cycle_time only, as a positive "
+                            f"torque limit [N*m], got {effort!r}")
             continue
         if "over" in d and name != "conditioning":
             problems.append(f"{where}: 'over' applies to conditioning only")
@@ -216,7 +222,8 @@ def parse_objectives(objs, fam, modes, sets, traj, region, dist, problems) -> li
             continue
         labels.add(label)
         out.append(Objective(label, name, d.get("mode", dist) if uses_mode else None,
-                             over, d.get("actuation")))
+                             over, d.get("actuation"),
+                             None if effort is None else float(number(effort))))
     return out
 
 
