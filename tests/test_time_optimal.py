@@ -351,3 +351,37 @@ def test_design_objective_cycle_time_is_the_time_optimal_duration():
     assert o["cycle_time_redundant"] < o["cycle_time_non_redundant"]
     with pytest.raises(Exception, match="effort"):
         load_study(small_study(objectives=[{"name": "peak_torque", "effort": 1.0}]))
+
+
+def test_bench_stage_time_optimal_records_the_duration(tmp_path):
+    """A suite with time_optimal: true records pd.time_optimal's duration for the run's
+    path and limits (a quality figure bench compare tracks); without it the run ids of
+    existing suites do not change."""
+    import json
+
+    import yaml
+    from parallel_dyn import load_robot
+    from parallel_dyn.studies.bench.manifest import load_manifest
+    from parallel_dyn.studies.bench.plan import plan
+    from parallel_dyn.studies.bench.runner import run_suite
+    from parallel_dyn.studies.bench.table import QUALITY
+    doc = {"schema": 1, "name": "topp", "robots": ["3rrr"],
+           "trajectories": ["circle:size=0.2,samples=80"], "distributions": ["min-force"],
+           "actuation": "default", "limits": [{"peak_fraction": 0.9}]}
+    plain = tmp_path / "plain.yaml"
+    plain.write_text(yaml.safe_dump(doc))
+    m = tmp_path / "suite.yaml"
+    m.write_text(yaml.safe_dump({**doc, "time_optimal": True}))
+    ids_plain = {r.run_id for r in plan(load_manifest(plain))[0]}
+    ids_topp = {r.run_id for r in plan(load_manifest(m))[0]}
+    assert ids_plain.isdisjoint(ids_topp) and "time_optimal_duration_s" in QUALITY
+    out = tmp_path / "out"
+    run_suite(load_manifest(m), out, report=False)
+    row, = json.loads((out / "results.json").read_text())["runs"]
+    assert row["status"] == "ok", row.get("error")
+    L = row["limit_N_m"]
+    direct = time_optimal(load_robot("3rrr"), "circle:size=0.2,samples=80", grid=80,
+                          actuation="redundant", torque_limits={j: (-L, L) for j in
+                                                                ("A1", "A2", "A3")})
+    assert row["time_optimal_duration_s"] == pytest.approx(direct.duration, rel=1e-12)
+    assert row["time_optimal_us_per_sample"] > 0

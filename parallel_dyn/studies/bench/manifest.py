@@ -23,6 +23,7 @@ A manifest (``schema: 1``; every key but ``robots`` optional)::
     engines: []                     # replay in pinocchio and/or mujoco
     baseline: false                 # time the naive per-sample QP too
     round_trip: false               # replay the torques in pin.forwardDynamics per sample
+    time_optimal: false             # also the time-optimal law along the path (its duration)
     repeats: 1                      # best of N for every stage timing
     workers: [1]                    # processes a run's samples are split over
 
@@ -46,7 +47,7 @@ from .robots import RobotSource, generator_problems
 SCHEMA = 1
 KEYS = ("schema", "name", "description", "robots", "trajectories", "samples", "distributions",
         "actuation", "limits", "working_mode", "engines", "baseline", "round_trip", "repeats",
-        "workers")
+        "workers", "time_optimal")
 ENGINES = ("pinocchio", "mujoco")
 #: The keywords ``robots:`` accepts instead of a list.
 ROBOT_SETS = ("catalog", "redundant")
@@ -102,6 +103,7 @@ class Suite:
     round_trip: bool = False
     repeats: int = 1
     workers: list = field(default_factory=lambda: [1])
+    time_optimal: bool = False
     description: str = ""
     source: str = ""
     document: dict = field(default_factory=dict)
@@ -296,6 +298,9 @@ def parse_manifest(doc, *, source: str = "<manifest>", base: Path | None = None)
     round_trip = doc.get("round_trip", False)
     if not isinstance(round_trip, bool):
         problems.append(f"'round_trip' must be true or false, got {round_trip!r}")
+    time_optimal = doc.get("time_optimal", False)
+    if not isinstance(time_optimal, bool):
+        problems.append(f"'time_optimal' must be true or false, got {time_optimal!r}")
     repeats = doc.get("repeats", 1)
     if not (_is_int(repeats) and repeats >= 1):
         problems.append(f"'repeats' must be a whole number >= 1, got {repeats!r}")
@@ -305,7 +310,8 @@ def parse_manifest(doc, *, source: str = "<manifest>", base: Path | None = None)
     return Suite(name=name, description=desc, robots=robots, trajectories=trajs, samples=samples,
                  distributions=list(dict.fromkeys(dist)), actuation=act, limits=limits,
                  working_mode=wm, engines=tuple(dict.fromkeys(engines)), baseline=baseline,
-                 round_trip=round_trip, repeats=repeats, workers=workers, source=source, document=doc)
+                 round_trip=round_trip, repeats=repeats, workers=workers, source=source, document=doc,
+                 time_optimal=time_optimal)
 
 
 def load_manifest(suite: str | Path) -> Suite:

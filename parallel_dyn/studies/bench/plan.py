@@ -45,15 +45,20 @@ class RunSpec:
     repeats: int = 1
     workers: int = 1
     round_trip: bool = False
+    time_optimal: bool = False
 
     @property
     def identity(self) -> dict:
-        """What defines the run (JSON-ready; the suite's name is not part of it)."""
-        return {"robot": self.robot.as_dict(), "trajectory": self.trajectory,
-                "distribution": self.distribution, "actuation": self.actuation,
-                "limits": self.limits.text, "working_mode": self.working_mode,
-                "engines": list(self.engines), "baseline": self.baseline,
-                "round_trip": self.round_trip, "repeats": self.repeats, "workers": self.workers}
+        """What defines the run (JSON-ready; the suite's name is not part of it;
+        ``time_optimal`` only when on, so that earlier runs keep their ids)."""
+        out = {"robot": self.robot.as_dict(), "trajectory": self.trajectory,
+               "distribution": self.distribution, "actuation": self.actuation,
+               "limits": self.limits.text, "working_mode": self.working_mode,
+               "engines": list(self.engines), "baseline": self.baseline,
+               "round_trip": self.round_trip, "repeats": self.repeats, "workers": self.workers}
+        if self.time_optimal:
+            out["time_optimal"] = True
+        return out
 
     @property
     def run_id(self) -> str:
@@ -136,7 +141,7 @@ def plan(suite: Suite) -> tuple[list[RunSpec], list[dict]]:
                             spec = RunSpec(suite.name, source, text, n, objective, set_name,
                                            limits, suite.working_mode, suite.engines,
                                            suite.baseline, suite.repeats, workers,
-                                           suite.round_trip)
+                                           suite.round_trip, suite.time_optimal)
                             problem = _problem(robot, spec)
                             if problem is None:
                                 runs.append(spec)
@@ -158,9 +163,10 @@ def _problem(robot, spec: RunSpec):
         return "error", (f"robot '{robot.name}' has no working mode '{spec.working_mode}'; its "
                          f"modes: {', '.join(robot.working_modes)}")
     if spec.workers > 1 and (spec.engines or spec.baseline or spec.round_trip or
-                             spec.limits.kind == "peak_fraction"):
-        return "error", ("replays, the baseline, the round trip and peak-fraction limits need the whole "
-                         "trajectory in one process: use workers: 1")
+                             spec.time_optimal or spec.limits.kind == "peak_fraction"):
+        return "error", ("replays, the baseline, the round trip, the time-optimal law and "
+                         "peak-fraction limits need the whole trajectory in one process: use "
+                         "workers: 1")
     if spec.limits.kind == "peak_fraction" and len(robot.actuation(spec.actuation)) == robot.dof:
         return "skipped", ("peak-fraction limits on a square set: its unique torques exceed "
                            "limits below their peak by construction")

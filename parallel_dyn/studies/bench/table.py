@@ -16,18 +16,20 @@ from .journal import clean
 
 IDENTITY = ("run_id", "suite", "robot", "robot_source", "trajectory", "trajectory_kind",
             "requested_samples", "samples", "duration_s", "distribution", "actuation", "limits",
-            "limit_N_m", "working_mode", "engines", "baseline", "round_trip", "workers", "repeats")
+            "limit_N_m", "working_mode", "engines", "baseline", "round_trip", "workers", "repeats",
+            "time_optimal")
 SIZES = ("dof", "nq", "nv", "joints", "loops", "constraint_rows", "n_act", "redundancy")
 QUALITY = ("torque_peak_N_m", "torque_rms_N_m", "passive_force_peak_N", "passive_force_rss_peak_N",
            "power_peak_W", "power_abs_peak_W", "loop_residual_max", "task_residual_max",
            "min_singular_value_N", "replay_pinocchio_error_max", "replay_pinocchio_loop_max",
            "replay_mujoco_error_max", "replay_mujoco_loop_max", "mujoco_id_residual",
-           "round_trip_acceleration", "round_trip_loop_forces", "baseline_agreement")
+           "round_trip_acceleration", "round_trip_loop_forces", "baseline_agreement",
+           "time_optimal_duration_s")
 TIMINGS = ("trajectory_us_per_sample", "kinematics_us_per_sample",
            "inverse_dynamics_us_per_sample", "distribution_us_per_sample",
            "joint_forces_us_per_sample", "total_us_per_sample", "chunks_us_per_sample",
            "replay_pinocchio_us_per_sample", "replay_mujoco_us_per_sample",
-           "baseline_us_per_sample", "speedup")
+           "baseline_us_per_sample", "speedup", "time_optimal_us_per_sample")
 STATUS = ("status", "error_stage", "error_type", "error", "started", "finished", "wall_s",
           "worker_pid")
 COLUMNS = IDENTITY + SIZES + QUALITY + TIMINGS + STATUS

@@ -63,6 +63,7 @@ def identity_row(spec: RunSpec) -> dict:
                     actuation=spec.actuation, limits=spec.limits.text,
                     working_mode=spec.working_mode or "", engines=",".join(spec.engines),
                     baseline=spec.baseline, round_trip=spec.round_trip, workers=spec.workers,
+                    time_optimal=spec.time_optimal,
                     repeats=spec.repeats)
 
 
@@ -126,6 +127,18 @@ def _replay(robot, result, spec: RunSpec, row: dict) -> None:
         row[f"replay_{engine}_us_per_sample"] = 1e6 * seconds / n
         if engine == "mujoco":
             row["mujoco_id_residual"] = mujoco_id_agreement(robot, result)["relative_residual_max"]
+
+
+def _time_optimal(robot, traj, spec: RunSpec, limits, row: dict) -> None:
+    """The time-optimal law along the run's path (its samples the grid) within the run's
+    limits (the robot's when the run has none): its duration, and its cost per grid
+    point (best of the run's repeats)."""
+    from ...dynamics.time_optimal import time_optimal
+    seconds, law = best_of(lambda: time_optimal(
+        robot, traj, actuation=spec.actuation, distribution=spec.distribution,
+        torque_limits=limits or None, working_mode=spec.working_mode), spec.repeats)
+    row["time_optimal_duration_s"] = law.duration
+    row["time_optimal_us_per_sample"] = 1e6 * seconds / len(law.s)
 
 
 def _baseline(robot, traj, result, spec: RunSpec, limits, row: dict) -> None:
@@ -193,6 +206,9 @@ def execute_run(spec: RunSpec) -> dict:
             from ..checks import round_trip
             rt = round_trip(robot, result.motion, result.actuated, result.tau, result.loop_forces)
             row.update(round_trip_acceleration=rt.acceleration, round_trip_loop_forces=rt.loop_forces)
+        if spec.time_optimal:
+            state["stage"] = "time_optimal"
+            _time_optimal(robot, traj, spec, limits, row)
         if spec.engines:
             state["stage"] = "replay"
             _replay(robot, result, spec, row)
