@@ -32,6 +32,9 @@ def add_parser(sub):
     p.add_argument("--passive-force-limit", action="append", default=[], metavar="VALUE|NAME=VALUE",
                    help="passive joint force limit [N] on each world component, same forms "
                         "(VALUE: every passive joint)")
+    p.add_argument("--trust-derivatives", action="store_true",
+                   help="use a CSV path's velocities and accelerations without checking them "
+                        "(needed for a time-optimal trajectory.csv: its accelerations jump)")
     p.add_argument("--actuation", help="actuation set (default: the redundant set if any)")
     p.add_argument("--distribution", choices=OBJECTIVES, default=None,
                    help="mode that picks the torques on the timed motion (default min-force; "
@@ -95,7 +98,8 @@ def _solve(robot, args, set_name: str):
     return time_optimal(robot, args.path, grid=args.grid, actuation=set_name,
                         distribution=args.distribution,
                         torque_limits={j: (-v, v) for j, v in tl.items()} or None,
-                        velocity_limits=vl, force_limits=fl, working_mode=args.working_mode)
+                        velocity_limits=vl, force_limits=fl, working_mode=args.working_mode,
+                        trust_derivatives=args.trust_derivatives)
 
 
 def run(args) -> int:

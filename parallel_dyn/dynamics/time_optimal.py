@@ -130,10 +130,11 @@ def _velocity_limits(joints: tuple, velocity_limits) -> dict:
     return out
 
 
-def resolve_path(robot: ParallelRobot, path, grid: int | None, working_mode=None):
+def resolve_path(robot: ParallelRobot, path, grid: int | None, working_mode=None, *,
+                 trust_derivatives: bool = False):
     """(path motion with t = s, joint_space) from a spec text, a TaskTrajectory or a joint
-    motion; a spec's ``samples`` is set to ``grid`` (a CSV is resampled by its quintic
-    Hermite interpolant when ``grid`` differs from its rows)."""
+    motion; a spec's ``samples`` is set to ``grid`` (a CSV, or a TaskTrajectory, is
+    resampled by its quintic Hermite interpolant when ``grid`` differs from its rows)."""
     from ..kinematics.motions import resolve_trajectory
     from ..trajectories.registry import builder
     from ..trajectories.spec import TrajectorySpec, parse_spec
@@ -143,9 +144,9 @@ def resolve_path(robot: ParallelRobot, path, grid: int | None, working_mode=None
         if grid is not None and "samples" in builder(spec.builder).parameters:
             params["samples"] = grid
         path = resolve_trajectory(robot, TrajectorySpec(spec.builder, params),
-                                  working_mode=working_mode)
-        if grid is not None and len(path.t) != grid and not isinstance(path, KinematicTrajectory):
-            path = _resample(path, grid)
+                                  working_mode=working_mode, trust_derivatives=trust_derivatives)
+    if grid is not None and len(path.t) != grid and not isinstance(path, KinematicTrajectory):
+        path = _resample(path, grid)
     joint_space = isinstance(path, KinematicTrajectory)
     return path_motion(robot, path, working_mode=working_mode), joint_space
 
@@ -165,15 +166,16 @@ def _resample(traj, n: int):
 def time_optimal(robot: ParallelRobot, path, *, grid: int | None = None, actuation=None,
                  distribution: str | None = None, torque_limits=None, velocity_limits=None,
                  force_limits=None, working_mode=None, sd_start: float = 0.0,
-                 sd_end: float = 0.0) -> TimeOptimalResult:
+                 sd_end: float = 0.0, trust_derivatives: bool = False) -> TimeOptimalResult:
     """The time-optimal time law along a path within torque (and rate, force) limits.
 
     Args:
         path: a trajectory spec (``"spiral"``, ``"circle:size=0.2"``, a CSV file), a
             TaskTrajectory or a joint-space KinematicTrajectory: only its geometry and
             parameterisation are used (s = normalised time).
-        grid: number of grid points (a spec's ``samples``; default
-            :data:`DEFAULT_GRID` for a spec, the trajectory's own samples otherwise).
+        grid: number of grid points (a spec's ``samples``, a CSV or TaskTrajectory
+            resampled; default :data:`DEFAULT_GRID` for a spec, the trajectory's own
+            samples otherwise; a joint motion is never resampled).
         actuation: set name (default: the redundant set if any).
         distribution: mode that picks the torques on the timed motion (default
             'min-force', 'min-norm' for a robot without passive joints).
@@ -181,6 +183,7 @@ def time_optimal(robot: ParallelRobot, path, *, grid: int | None = None, actuati
         velocity_limits: {actuated joint: vmax} [rad/s or m/s].
         force_limits: {passive joint: Fmax} [N] on each world component of its force.
         sd_start, sd_end: path speeds at the ends [1/s] (0: at rest).
+        trust_derivatives: a CSV path's velocities and accelerations are used unchecked.
     Raises:
         InvalidArgumentError: limits missing, of the wrong sign or for unknown joints.
         SingularityError: the path reaches a singularity of the set.
@@ -208,7 +211,8 @@ def time_optimal(robot: ParallelRobot, path, *, grid: int | None = None, actuati
         if not float(f) > 0:
             raise InvalidArgumentError(f"force limit of '{j}' must be positive [N], got {f}")
         flim[j] = float(f)
-    motion, joint_space = resolve_path(robot, path, grid, working_mode)
+    motion, joint_space = resolve_path(robot, path, grid, working_mode,
+                                       trust_derivatives=trust_derivatives)
     if not np.any(np.abs(motion.v) > 1e-12 * max(1.0, float(np.abs(motion.q).max()))):
         raise TrajectoryError("the path has zero length: no joint moves along it")
     try:
