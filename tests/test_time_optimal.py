@@ -385,3 +385,23 @@ def test_bench_stage_time_optimal_records_the_duration(tmp_path):
                                                                 ("A1", "A2", "A3")})
     assert row["time_optimal_duration_s"] == pytest.approx(direct.duration, rel=1e-12)
     assert row["time_optimal_us_per_sample"] > 0
+
+
+def test_task_limits_on_a_straight_line_are_the_closed_forms(fivebar):
+    """The 5-bar along a straight line of length L (a 1-DOF path in the task) with only a
+    task acceleration limit A (the motors' 1000 N*m never bind): bang-bang, T = 2 sqrt(L/A);
+    with a task speed limit V too: the trapezoid T = L/V + V/A, cruising at V (to the
+    grid's first-order resolution: 1.6e-4 and 1.3e-4 at 2000 points, 4.7e-4 and 3.7e-4
+    at 1000)."""
+    L, A, V = 0.05, 2.0, 0.15
+    spec = f"line:length={L},back=false"
+    bang = time_optimal(fivebar, spec, grid=2000, task_acceleration_limit=A)
+    assert bang.duration == pytest.approx(2 * math.sqrt(L / A), rel=3e-4)
+    trap = time_optimal(fivebar, spec, grid=2000, task_acceleration_limit=A, task_speed_limit=V)
+    assert trap.duration == pytest.approx(L / V + V / A, rel=3e-4)
+    speed = np.linalg.norm(trap.trajectory.x_dot, axis=1)
+    assert speed.max() == pytest.approx(V, rel=1e-6)
+    names = {c["constraint"] for c in trap.stretches()}
+    assert {"task x acceleration", "task x speed"} <= names
+    with pytest.raises(InvalidArgumentError, match="task_speed_limit"):
+        time_optimal(fivebar, spec, grid=50, task_speed_limit=[1.0, 2.0, 3.0])

@@ -32,6 +32,10 @@ def add_parser(sub):
     p.add_argument("--passive-force-limit", action="append", default=[], metavar="VALUE|NAME=VALUE",
                    help="passive joint force limit [N] on each world component, same forms "
                         "(VALUE: every passive joint)")
+    p.add_argument("--task-speed-limit", type=float, metavar="V",
+                   help="bound on every task coordinate's speed |x_dot| [m/s or rad/s]")
+    p.add_argument("--task-acceleration-limit", type=float, metavar="A",
+                   help="bound on every task coordinate's acceleration |x_ddot| [m/s^2 or rad/s^2]")
     p.add_argument("--trust-derivatives", action="store_true",
                    help="use a CSV path's velocities and accelerations without checking them "
                         "(needed for a time-optimal trajectory.csv: its accelerations jump)")
@@ -99,7 +103,9 @@ def _solve(robot, args, set_name: str):
                         distribution=args.distribution,
                         torque_limits={j: (-v, v) for j, v in tl.items()} or None,
                         velocity_limits=vl, force_limits=fl, working_mode=args.working_mode,
-                        trust_derivatives=args.trust_derivatives)
+                        trust_derivatives=args.trust_derivatives,
+                        task_speed_limit=args.task_speed_limit,
+                        task_acceleration_limit=args.task_acceleration_limit)
 
 
 def run(args) -> int:

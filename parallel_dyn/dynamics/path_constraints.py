@@ -34,7 +34,7 @@ from .path_dynamics import PathDynamics
 #: Feasibility tolerance of the scaled, normalised half-planes (relative).
 FEAS_TOL = 1e-9
 #: Box that keeps every polygon bounded, in scaled units (|u_hat|, x_hat below it).
-CAP = 1e9
+CAP = 1e6
 
 
 @dataclass
@@ -57,13 +57,16 @@ class PathConstraints:
 
 
 def linear_rows(pd_: PathDynamics, lower: np.ndarray, upper: np.ndarray, *,
-                vmax: np.ndarray | None = None, force_limits: dict | None = None):
+                vmax: np.ndarray | None = None, force_limits: dict | None = None,
+                task_speed: np.ndarray | None = None, task_acceleration: np.ndarray | None = None):
     """The constraints as rows ``G [u, x, xi] <= h`` (unscaled) per grid point.
 
     Args:
         lower, upper: torque bounds [N*m or N], shape (n_act,) (finite);
         vmax: actuated joint rate limits [rad/s or m/s], shape (n_act,) (inf: none);
-        force_limits: {passive joint: Fmax [N]}: |F_x|, |F_y|, |F_z| <= Fmax.
+        force_limits: {passive joint: Fmax [N]}: |F_x|, |F_y|, |F_z| <= Fmax;
+        task_speed, task_acceleration: per task coordinate bounds on |x_dot| = |x'| sd and
+        |x_ddot| = |x' u + x'' x| [m/s, m/s^2 or rad], shape (n_task,) (inf: none).
     Returns:
         (G (n, m, 2 + r), h (n, m), Tc (n, n_act), Ta, Tx, Z (n, n_act, r)).
     """
@@ -84,6 +87,20 @@ def linear_rows(pd_: PathDynamics, lower: np.ndarray, upper: np.ndarray, *,
         row[:, :, 1] = 1.0
         G.append(row)
         h.append(np.where(np.isfinite(bound), bound, 1e300))
+    if task_speed is not None:
+        xs = np.abs(pd_.path.x_dot)
+        with np.errstate(divide="ignore"):
+            bound = np.where(xs > 0, (task_speed[None, :] / np.where(xs > 0, xs, 1)) ** 2, np.inf)
+        row = np.zeros((n, xs.shape[1], 2 + r))
+        row[:, :, 1] = 1.0
+        G.append(row)
+        h.append(np.where(np.isfinite(bound), bound, 1e300))
+    if task_acceleration is not None:
+        ok = np.isfinite(task_acceleration)
+        lin_t = np.zeros((n, int(ok.sum()), 2 + r))
+        lin_t[:, :, 0], lin_t[:, :, 1] = pd_.path.x_dot[:, ok], pd_.path.x_ddot[:, ok]
+        G += [lin_t, -lin_t]
+        h += [np.broadcast_to(task_acceleration[ok], (n, lin_t.shape[1]))] * 2
     for joint, fmax in (force_limits or {}).items():
         j = pd_.joint_names.index(joint)
         WF = pd_.W[:, j, :3, :]                                            # (n, 3, na)
@@ -170,14 +187,17 @@ def vertices(F: np.ndarray, g: np.ndarray, *, chunk: int = 256
 
 
 def build(pd_: PathDynamics, lower, upper, *, vmax=None, force_limits=None,
-          x_max: float | None = None) -> PathConstraints:
+          task_speed=None, task_acceleration=None, x_max: float | None = None) -> PathConstraints:
     """The scaled half-planes and vertices of every grid point (module docstring).
 
     Args:
-        x_max: an upper bound on sd^2 [1/s^2] of its own (e.g. a task speed limit).
+        lower, upper, vmax, force_limits, task_speed, task_acceleration: see
+            :func:`linear_rows`;
+        x_max: an upper bound on sd^2 [1/s^2] of its own.
     """
     G, h, *_ = linear_rows(pd_, np.asarray(lower, float), np.asarray(upper, float),
-                           vmax=vmax, force_limits=force_limits)
+                           vmax=vmax, force_limits=force_limits, task_speed=task_speed,
+                           task_acceleration=task_acceleration)
     for col in range(G.shape[2] - 1, 1, -1):
         G, h = _eliminate(G, h, col)
     scale = _typical_x(G, h)

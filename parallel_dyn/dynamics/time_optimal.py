@@ -116,6 +116,29 @@ def _limits(robot: ParallelRobot, joints: tuple, torque_limits) -> dict:
     return {j: (float(lim[j][0]), float(lim[j][1])) for j in joints}
 
 
+def _task_bounds(name: str, value, n_task: int) -> np.ndarray | None:
+    """Per-coordinate positive bounds (n_task,) from one value or one per coordinate."""
+    if value is None:
+        return None
+    arr = np.atleast_1d(np.asarray(value, float)) if not isinstance(value, str) else None
+    if arr is None or arr.ndim != 1 or len(arr) not in (1, n_task) or \
+            np.any(np.isnan(arr)) or np.any(arr <= 0):
+        raise InvalidArgumentError(f"{name} must be one positive number or {n_task} (one per "
+                                   f"task coordinate; inf for none), got {value!r}")
+    return np.broadcast_to(arr, (n_task,)).astype(float)
+
+
+def _task_active(active: list, path, sd, sdd, coordinates, task_v, task_a, tol=1e-6) -> None:
+    """Add the task speed and acceleration limits active at each grid point to ``active``."""
+    if task_v is not None:
+        for k, c in zip(*np.nonzero(np.abs(path.x_dot) * sd[:, None] >= task_v * (1 - tol))):
+            active[k].append(f"task {coordinates[c]} speed")
+    if task_a is not None:
+        acc = np.abs(path.x_dot * sdd[:, None] + path.x_ddot * (sd**2)[:, None])
+        for k, c in zip(*np.nonzero(acc >= task_a * (1 - tol))):
+            active[k].append(f"task {coordinates[c]} acceleration")
+
+
 def _velocity_limits(joints: tuple, velocity_limits) -> dict:
     out = {}
     for j, v in (velocity_limits or {}).items():
@@ -166,7 +189,8 @@ def _resample(traj, n: int):
 def time_optimal(robot: ParallelRobot, path, *, grid: int | None = None, actuation=None,
                  distribution: str | None = None, torque_limits=None, velocity_limits=None,
                  force_limits=None, working_mode=None, sd_start: float = 0.0,
-                 sd_end: float = 0.0, trust_derivatives: bool = False) -> TimeOptimalResult:
+                 sd_end: float = 0.0, trust_derivatives: bool = False,
+                 task_speed_limit=None, task_acceleration_limit=None) -> TimeOptimalResult:
     """The time-optimal time law along a path within torque (and rate, force) limits.
 
     Args:
@@ -184,6 +208,9 @@ def time_optimal(robot: ParallelRobot, path, *, grid: int | None = None, actuati
         force_limits: {passive joint: Fmax} [N] on each world component of its force.
         sd_start, sd_end: path speeds at the ends [1/s] (0: at rest).
         trust_derivatives: a CSV path's velocities and accelerations are used unchecked.
+        task_speed_limit, task_acceleration_limit: bounds on each task coordinate's
+            |x_dot| [m/s or rad/s] and |x_ddot| [m/s^2 or rad/s^2]: one value for all, or
+            one per coordinate (inf: none).
     Raises:
         InvalidArgumentError: limits missing, of the wrong sign or for unknown joints.
         SingularityError: the path reaches a singularity of the set.
@@ -211,6 +238,9 @@ def time_optimal(robot: ParallelRobot, path, *, grid: int | None = None, actuati
         if not float(f) > 0:
             raise InvalidArgumentError(f"force limit of '{j}' must be positive [N], got {f}")
         flim[j] = float(f)
+    n_task = len(robot.task.coordinates)
+    task_v = _task_bounds("task_speed_limit", task_speed_limit, n_task)
+    task_a = _task_bounds("task_acceleration_limit", task_acceleration_limit, n_task)
     motion, joint_space = resolve_path(robot, path, grid, working_mode,
                                        trust_derivatives=trust_derivatives)
     if not np.any(np.abs(motion.v) > 1e-12 * max(1.0, float(np.abs(motion.q).max()))):
@@ -227,7 +257,8 @@ def time_optimal(robot: ParallelRobot, path, *, grid: int | None = None, actuati
     hi = np.array([limits[j][1] for j in joints])
     vmax = np.array([vlim.get(j, np.inf) for j in joints]) if vlim else None
     C = path_constraints.build(pdyn, lo * (1 - LIMIT_MARGIN), hi * (1 - LIMIT_MARGIN),
-                               vmax=vmax, force_limits=flim)
+                               vmax=vmax, force_limits=flim, task_speed=task_v,
+                               task_acceleration=task_a)
     law = _plan(C, pdyn, joints, limits, sd_start, sd_end)
     X = C.scale
     sd = np.sqrt(np.maximum(law.x, 0.0) * X)
@@ -239,6 +270,8 @@ def time_optimal(robot: ParallelRobot, path, *, grid: int | None = None, actuati
     mvc = np.sqrt(np.maximum(C.x_max, 0.0) * X)
     mvc[C.x_max >= 0.999 * path_constraints.CAP] = np.inf
     active = _active(res.tau, lo, hi, sd, pdyn.rates, joints, vlim, law.limited_by_set)
+    _task_active(active, motion, sd, sdd, robot.task.coordinates, task_v, task_a)
+    active = [sorted(a, key=lambda name: name == "controllable set") for a in active]
     return TimeOptimalResult(float(t[-1]), pdyn.s, sd, sdd, t, mvc,
                              np.sqrt(np.maximum(law.K, 0.0) * X), active, set_name, objective,
                              limits, vlim, traj, res, pdyn, joint_space, flim)
