@@ -15,11 +15,11 @@ the state is x_i = sd_i^2 and the control u_i = sdd on [s_i, s_{i+1}], with
 The LPs have two variables and a few half-planes (the free torques are already
 eliminated), so they are solved exactly: an LP optimum is at a vertex, and the
 candidates are the polygon's vertices inside the strip ``lo <= x + 2 delta u <= hi``
-and the intersections of the strip's two lines with the polygon's edges (its rows'
-lines), each checked against every row. (HiGHS, through SciPy or highspy, costs
-0.2-0.5 ms per LP of this size, 3n LPs per path; here a step is a few NumPy
-operations; tests/test_time_optimal.py checks sets against HiGHS's LPs over
-(u, x, tau).)
+and the crossings of the strip's two lines with the polygon's edges, the polygon
+being precomputed per point (:func:`polygons`). (HiGHS costs 0.1-1.4 ms per LP of this
+size through highspy or SciPy's linprog, 3n LPs per path; here a step is a few float
+operations on a polygon of about five vertices; tests/test_time_optimal.py checks the
+sets against SciPy HiGHS's LPs over (u, x, tau).)
 """
 from __future__ import annotations
 
