@@ -405,3 +405,20 @@ def test_task_limits_on_a_straight_line_are_the_closed_forms(fivebar):
     assert {"task x acceleration", "task x speed"} <= names
     with pytest.raises(InvalidArgumentError, match="task_speed_limit"):
         time_optimal(fivebar, spec, grid=50, task_speed_limit=[1.0, 2.0, 3.0])
+
+
+def test_redundant_platform_is_planned_and_distributed_within_the_limits():
+    """The 4-RRR platform's redundant set (one free torque): the timed torques sit on a
+    slab about 1e-6 wide at the bang-bang points, which the distribution QP must not
+    call infeasible; the replay through inverse_dynamics agrees."""
+    from parallel_dyn import load_robot
+    robot = load_robot("4rrr_platform")
+    lim = {j: (-0.5, 0.5) for j in robot.actuation("redundant")}
+    r = time_optimal(robot, "auto:size=0.1", grid=300, torque_limits=lim)
+    replay = inverse_dynamics(robot, r.trajectory, "min-force", limits=r.limits)
+    assert np.abs(replay.tau).max() <= 0.5 * (1 + 1e-6)
+    # the two runs' QPs (one stacked, one per sample) pick points of the same thin slab
+    assert np.allclose(replay.tau, r.tau, rtol=0, atol=1e-6 * 0.5)
+    nonred = time_optimal(robot, "auto:size=0.1", grid=300, actuation="non_redundant",
+                          torque_limits=lim)
+    assert r.duration < nonred.duration

@@ -164,6 +164,9 @@ def _new_qp(nx: int, n_in: int):
     qp.settings.eps_abs = 1e-13
     qp.settings.eps_rel = 0.0
     qp.settings.max_iter = 1000
+    # a thin feasible set (torques at the limits, as a time-optimal law leaves them: a
+    # slab 2e-6 wide in xi) is no infeasibility: ProxSuite's default 1e-4 called it one
+    qp.settings.eps_primal_inf = 1e-12
     qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
     qp.settings.verbose = False
     return qp
