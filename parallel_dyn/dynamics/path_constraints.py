@@ -14,7 +14,9 @@ W_F tau``, per world component) and the actuated joints' rate limits
 (u, x, xi). The redundancy is a decision variable: the feasible (u, x) is the
 projection of that polytope on (u, x), obtained exactly by eliminating each free
 torque in turn (Fourier-Motzkin; none for a square set, where tau is fixed by
-(u, x)), vectorised over the grid. The result is a set of half-planes
+(u, x)), vectorised over the grid; where that would grow beyond
+:data:`MAX_FM_ROWS` rows (two or more free torques, many force rows) the polygons are
+found by SciPy HiGHS's LPs over (u, x, xi) instead (:mod:`.polygon_lp`, slower). The result is a set of half-planes
 ``F_i [u, x] <= g_i`` per grid point, pruned to those that bound the polygon, and
 the polygon's vertices (every feasible pairwise intersection), which the
 reachability passes of :mod:`.reachability` use.
@@ -35,6 +37,9 @@ from .path_dynamics import PathDynamics
 FEAS_TOL = 1e-9
 #: Box that keeps every polygon bounded, in scaled units (|u_hat|, x_hat below it).
 CAP = 1e6
+#: Rows beyond which the elimination stops and the polygons are found by LPs instead
+#: (:mod:`.polygon_lp`): two or more free torques, or many passive-force rows.
+MAX_FM_ROWS = 40
 
 
 @dataclass
@@ -199,7 +204,12 @@ def build(pd_: PathDynamics, lower, upper, *, vmax=None, force_limits=None,
                            vmax=vmax, force_limits=force_limits, task_speed=task_speed,
                            task_acceleration=task_acceleration)
     for col in range(G.shape[2] - 1, 1, -1):
+        if G.shape[1] > MAX_FM_ROWS:
+            break
         G, h = _eliminate(G, h, col)
+    if G.shape[1] > MAX_FM_ROWS:  # the elimination would grow too much: HiGHS
+        from .polygon_lp import project
+        return project(G, h, CAP, x_max)
     scale = _typical_x(G, h)
     F = G * scale
     n = F.shape[0]
