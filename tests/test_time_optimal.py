@@ -422,3 +422,16 @@ def test_redundant_platform_is_planned_and_distributed_within_the_limits():
     nonred = time_optimal(robot, "auto:size=0.1", grid=300, actuation="non_redundant",
                           torque_limits=lim)
     assert r.duration < nonred.duration
+
+
+def test_polygons_by_lps_equal_the_elimination(rrr, monkeypatch):
+    """Where the elimination would grow too much (two or more free torques, many force
+    rows) the polygons come from HiGHS support LPs; on the 3-RRR (one free torque) both
+    give the same law."""
+    kw = dict(grid=60, torque_limits=RRR_LIMITS)
+    exact = time_optimal(rrr, "spiral", **kw)
+    monkeypatch.setattr(path_constraints, "MAX_FM_ROWS", 0)
+    by_lp = time_optimal(rrr, "spiral", **kw)
+    assert by_lp.duration == pytest.approx(exact.duration, rel=1e-7)
+    x, x_lp = exact.sd**2, by_lp.sd**2   # (sd itself: sqrt amplifies a 1e-13 near zero)
+    assert np.allclose(x_lp, x, rtol=1e-6, atol=1e-9 * x.max())
