@@ -209,7 +209,10 @@ def build(pd_: PathDynamics, lower, upper, *, vmax=None, force_limits=None,
         G, h = _eliminate(G, h, col)
     if G.shape[1] > MAX_FM_ROWS:  # the elimination would grow too much: HiGHS
         from .polygon_lp import project
-        return project(G, h, CAP, x_max)
+        scale, F, g = project(G, h, CAP, x_max)
+        V, valid = vertices(F, g)
+        xm = np.where(valid, V[..., 1], -np.inf).max(axis=1)
+        return PathConstraints(scale, F, g, V, valid, xm)
     scale = _typical_x(G, h)
     F = G * scale
     n = F.shape[0]

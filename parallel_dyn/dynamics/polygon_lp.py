@@ -77,8 +77,8 @@ def _rows(p: list) -> list:
 
 
 def project(G: np.ndarray, h: np.ndarray, cap: float, x_max: float | None):
-    """PathConstraints of every grid point by :func:`polygon` (G, h unscaled)."""
-    from .path_constraints import PathConstraints, vertices
+    """(scale X, F (n, m, 2), g (n, m)): every grid point's polygon by :func:`polygon` as
+    unit half-planes in scaled units (G, h unscaled; an empty polygon is 0 <= -1)."""
     n = G.shape[0]
     A = [G[k].copy() for k in range(n)]
     # scale: the median of a few points' largest x
@@ -101,6 +101,4 @@ def project(G: np.ndarray, h: np.ndarray, cap: float, x_max: float | None):
             continue
         for i, (row, rhs) in enumerate(_rows(p)):
             F[k, i], g[k, i] = row, rhs
-    V, valid = vertices(F, g)
-    xm = np.where(valid, V[..., 1], -np.inf).max(axis=1) if V.shape[1] else np.full(n, -np.inf)
-    return PathConstraints(scale, F, g, V, valid, xm)
+    return scale, F, g
