@@ -435,3 +435,13 @@ def test_polygons_by_lps_equal_the_elimination(rrr, monkeypatch):
     assert by_lp.duration == pytest.approx(exact.duration, rel=1e-7)
     x, x_lp = exact.sd**2, by_lp.sd**2   # (sd itself: sqrt amplifies a 1e-13 near zero)
     assert np.allclose(x_lp, x, rtol=1e-6, atol=1e-9 * x.max())
+
+
+def test_given_end_speeds_are_kept_and_too_fast_a_start_is_an_error(rrr):
+    r = time_optimal(rrr, "spiral", grid=200, torque_limits=RRR_LIMITS, sd_start=2.0,
+                     sd_end=3.0)
+    assert r.sd[0] == pytest.approx(2.0, rel=1e-12) and r.sd[-1] == pytest.approx(3.0, rel=1e-9)
+    rest = time_optimal(rrr, "spiral", grid=200, torque_limits=RRR_LIMITS)
+    assert r.duration < rest.duration
+    with pytest.raises(InfeasiblePathError, match="controllable set"):
+        time_optimal(rrr, "spiral", grid=200, torque_limits=RRR_LIMITS, sd_start=1e3)

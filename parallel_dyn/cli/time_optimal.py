@@ -36,6 +36,10 @@ def add_parser(sub):
                    help="bound on every task coordinate's speed |x_dot| [m/s or rad/s]")
     p.add_argument("--task-acceleration-limit", type=float, metavar="A",
                    help="bound on every task coordinate's acceleration |x_ddot| [m/s^2 or rad/s^2]")
+    p.add_argument("--start-speed", type=float, default=0.0, metavar="SD",
+                   help="path speed ds/dt at the start [1/s] (default 0: at rest)")
+    p.add_argument("--end-speed", type=float, default=0.0, metavar="SD",
+                   help="path speed ds/dt at the end [1/s] (default 0: at rest)")
     p.add_argument("--trust-derivatives", action="store_true",
                    help="use a CSV path's velocities and accelerations without checking them "
                         "(needed for a time-optimal trajectory.csv: its accelerations jump)")
@@ -105,7 +109,8 @@ def _solve(robot, args, set_name: str):
                         velocity_limits=vl, force_limits=fl, working_mode=args.working_mode,
                         trust_derivatives=args.trust_derivatives,
                         task_speed_limit=args.task_speed_limit,
-                        task_acceleration_limit=args.task_acceleration_limit)
+                        task_acceleration_limit=args.task_acceleration_limit,
+                        sd_start=args.start_speed, sd_end=args.end_speed)
 
 
 def run(args) -> int:

@@ -225,8 +225,9 @@ def time_optimal(robot: ParallelRobot, path, *, grid: int | None = None, actuati
         grid = DEFAULT_GRID
     if grid is not None:
         grid = check_int("grid", grid, minimum=3)
-    sd_start = check_number("sd_start", sd_start, "velocity", non_negative=True)
-    sd_end = check_number("sd_end", sd_end, "velocity", non_negative=True)
+    sd_start = check_number("the start path speed sd_start", sd_start, "velocity",
+                            non_negative=True)
+    sd_end = check_number("the end path speed sd_end", sd_end, "velocity", non_negative=True)
     objective = distribution or ("min-force" if robot.passive_joints else "min-norm")
     set_name = resolve_actuation(robot, objective, actuation)
     joints = robot.actuation(set_name)
@@ -300,7 +301,10 @@ def _plan(C, pdyn, joints, limits, sd_start, sd_end) -> reachability.Parameteris
     polys = reachability.polygons(C)
     K, empty = reachability.backward(C, pdyn.s, sd_end**2 / X, polys)
     if empty < 0 and not (K[0, 0] <= sd_start**2 / X <= K[0, 1] * (1 + 1e-9)):
-        empty = 0
+        lo, hi = np.sqrt(np.maximum(K[0], 0.0) * X)
+        raise InfeasiblePathError(0, 0.0, "controllable set", (
+            f"the start path speed {sd_start:.6g} 1/s is outside the speeds from which the "
+            f"end can be reached within the limits, {lo:.6g} to {hi:.6g} 1/s"))
     if empty >= 0:
         x_min = np.where(C.valid, C.V[..., 1], np.inf).min(axis=1)
         none = np.nonzero(~np.isfinite(x_min))[0]
