@@ -303,6 +303,51 @@ def test_cli_writes_a_replayable_law(tmp_path, capsys):
     assert np.allclose(replay.tau, tau, rtol=0, atol=1e-9)
 
 
+def test_cli_replay_command_reproduces_the_torques_within_the_limits(tmp_path, capsys):
+    """time-optimal prints (and summary.json records) the inverse-dynamics command that
+    replays its trajectory.csv with the same --torque-limit; run as printed, it gives
+    torques within the limits (1 + 1e-6) equal to torques.csv (1e-9) at every sample."""
+    import json
+    import shlex
+    code, out = _cli(tmp_path, "3rrr", "--path", "spiral", "--grid", "200",
+                     "--torque-limit", "0.3", "--torque-limit", "A2=0.25")
+    err = capsys.readouterr().err
+    summary = json.loads((out / "summary.json").read_text())
+    assert code == 0 and summary["replay_command"] in err
+    assert summary["torque_limit_options"] == ["0.3", "A2=0.25"]
+    assert summary["torque_limits_N_m"] == {"A1": [-0.3, 0.3], "A2": [-0.25, 0.25],
+                                            "A3": [-0.3, 0.3]}
+    words = shlex.split(summary["replay_command"])
+    assert words[:2] == ["parallel-dyn", "inverse-dynamics"] and words[-1] == "REPLAY_DIR"
+    replay_dir = tmp_path / "replay"
+    assert main(words[1:-1] + [str(replay_dir), "--no-plots"]) == 0
+    lim = np.array([0.3, 0.25, 0.3])
+    got = np.loadtxt(replay_dir / "torques.csv", delimiter=",", skiprows=1)
+    want = np.loadtxt(out / "torques.csv", delimiter=",", skiprows=1)
+    assert got.shape == want.shape and np.array_equal(got[:, 0], want[:, 0])
+    assert np.abs(got[:, 1:] / lim).max() <= 1 + 1e-6
+    assert np.abs(got[:, 1:] - want[:, 1:]).max() <= 1e-9
+    # without the limits, min-force is not the limited distribution the law used
+    free_dir = tmp_path / "free"
+    assert main([w for w in words[1:-1] if w not in ("--torque-limit", "0.3", "A2=0.25")]
+                + [str(free_dir), "--no-plots"]) == 0
+    free = np.loadtxt(free_dir / "torques.csv", delimiter=",", skiprows=1)
+    assert np.abs(free[:, 1:] / lim).max() > 1.05
+
+
+@pytest.mark.parametrize("command", ["inverse-dynamics", "verify"])
+@pytest.mark.parametrize("limit, message", [("-1", "positive"), ("1,2", "2 values for the 3"),
+                                            ("B1=1", "not one of the joints")])
+def test_distributing_commands_refuse_bad_torque_limits(tmp_path, capsys, command, limit,
+                                                        message):
+    out = tmp_path / "out"
+    code = main([command, "3rrr", "--trajectory", "circle:samples=20", "--distribution",
+                 "min-force", "--torque-limit", limit, "--no-plots", "-o", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2 and message in err and "Traceback" not in err, err
+    assert not out.exists()
+
+
 @pytest.mark.parametrize("args, message", [
     (["5bar", "--path", "circle", "--torque-limit", "-1"], "positive"),
     (["3rrr", "--path", "spiral", "--torque-limit", "1,2"], "2 values for the 3 joints"),

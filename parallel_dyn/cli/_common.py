@@ -104,3 +104,103 @@ def load_trajectory(args, robot):
     return resolve_trajectory(robot, args.trajectory,
                               working_mode=getattr(args, "working_mode", None),
                               trust_derivatives=getattr(args, "trust_derivatives", False))
+
+
+TORQUE_LIMIT_HELP = ("symmetric torque limit [N*m or N]: VALUE for every actuated joint of the "
+                     "set, V1,V2,... one per joint of the set, or NAME=VALUE (repeatable); "
+                     "default: the robot's limits")
+
+
+def add_torque_limit_argument(p, what: str = TORQUE_LIMIT_HELP) -> None:
+    """The --torque-limit option (VALUE, V1,V2,... or NAME=VALUE; repeatable) of the
+    commands that distribute torques; parsed by :func:`torque_limits`."""
+    p.add_argument("--torque-limit", action="append", default=[], metavar="VALUE|NAME=VALUE",
+                   help=what)
+
+
+def parse_limits(options: list[str], joints, what: str, unit: str, known=None) -> dict:
+    """{joint: value} from VALUE, V1,V2,... or NAME=VALUE options (every value > 0) for
+    ``joints``; a NAME may be any of ``known`` (default: joints), kept if in joints.
+
+    Raises:
+        InvalidArgumentError: a value that is not a positive finite number, a list of the
+        wrong length, a name that is not one of ``known`` (each naming what is valid).
+    """
+    from ..errors import InvalidArgumentError
+    from ..validation import strict_float
+    out: dict = {}
+    joints = list(joints)
+
+    def number(text: str, who: str) -> float:
+        v = strict_float(text.strip())
+        if v is None or not v > 0 or v != v or v == float("inf"):
+            raise InvalidArgumentError(f"--{what} {who}: {text!r} must be a positive finite "
+                                       f"number [{unit}]")
+        return v
+    for opt in options:
+        if "=" in opt:
+            name, _, text = opt.partition("=")
+            name = name.strip()
+            allowed = list(known) if known is not None else joints
+            if name not in allowed:
+                raise InvalidArgumentError(f"--{what} {opt!r}: '{name}' is not one of the joints "
+                                           f"{', '.join(allowed)}")
+            value = number(text, name)
+            if name in joints:
+                out[name] = value
+            continue
+        parts = opt.split(",")
+        if len(parts) == 1:
+            out.update({j: number(parts[0], "VALUE") for j in joints})
+        elif len(parts) == len(joints):
+            out.update({j: number(t, j) for j, t in zip(joints, parts)})
+        else:
+            raise InvalidArgumentError(f"--{what} {opt!r}: {len(parts)} values for the "
+                                       f"{len(joints)} joints {', '.join(joints)}; give one "
+                                       "value, one per joint, or NAME=VALUE")
+    return out
+
+
+def torque_limits(robot, options: list[str], joints) -> dict:
+    """{joint: (-v, v)} [N*m or N] of the --torque-limit options for the joints of one
+    actuation set (a NAME may be any actuated joint of the robot: one of another set is
+    accepted and ignored); {} without options."""
+    known = list(dict.fromkeys(j for s in robot.actuation_sets.values() for j in s))
+    return {j: (-v, v) for j, v in
+            parse_limits(options, joints, "torque-limit", "N*m or N", known).items()}
+
+
+def distribution_limits(robot, options: list[str], set_names) -> dict | None:
+    """The limits the distribution of the pipeline takes (``limits=``): the robot's
+    limits overridden by the --torque-limit options, parsed for each actuation set in
+    ``set_names``; None (the robot's own) without options.
+
+    Raises:
+        InvalidArgumentError: as :func:`parse_limits`, or a V1,V2,... list that gives one
+        joint two values in two of the sets.
+    """
+    from ..errors import InvalidArgumentError
+    if not options:
+        return None
+    given: dict = {}
+    for name in dict.fromkeys(set_names):
+        for j, v in torque_limits(robot, options, robot.actuation(name)).items():
+            if j in given and given[j] != v:
+                raise InvalidArgumentError(f"--torque-limit {options}: '{j}' gets {given[j][1]:g} "
+                                           f"in one actuation set and {v[1]:g} in another; name "
+                                           "it (NAME=VALUE)")
+            given[j] = v
+    return {**dict(robot.limits), **given}
+
+
+def replay_command(args, set_name: str, objective: str, trajectory: str) -> str:
+    """The inverse-dynamics command line that replays a time-optimal output folder
+    (the same robot, set, distribution, working mode and --torque-limit options)."""
+    import shlex
+    words = ["parallel-dyn", "inverse-dynamics", args.robot, "--trajectory", trajectory,
+             "--trust-derivatives", "--distribution", objective, "--actuation", set_name]
+    if getattr(args, "working_mode", None):
+        words += ["--working-mode", args.working_mode]
+    for opt in getattr(args, "torque_limit", []) or []:
+        words += ["--torque-limit", opt]
+    return " ".join(shlex.quote(str(w)) for w in words) + " -o REPLAY_DIR"

@@ -4,7 +4,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from ._common import (add_json_argument, add_output_argument, add_robot_argument,
-                      add_trajectory_argument, info, load_trajectory, progress)
+                      add_torque_limit_argument, add_trajectory_argument, distribution_limits,
+                      info, load_trajectory, progress)
 
 
 def add_parser(sub):
@@ -18,6 +19,10 @@ def add_parser(sub):
     p.add_argument("--actuation", help="actuation set name (default: non-redundant set for "
                                        "'non-redundant', the redundant set otherwise)")
     p.add_argument("--working-mode", help="working mode name (default: the robot's first)")
+    add_torque_limit_argument(p, "symmetric torque limit [N*m or N], bounds of the distribution "
+                                 "(overriding the robot's limits): VALUE for every actuated "
+                                 "joint of the set, V1,V2,... one per joint of the set, or "
+                                 "NAME=VALUE (repeatable), as time-optimal takes it")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--allow-singular", action="store_true",
                    help="compute a path that reaches or crosses a singularity of the actuation "
@@ -50,10 +55,13 @@ def run(args) -> int:
         raise InvalidArgumentError(f"--threads must be a positive integer, got {threads}")
     size = chunk_size(args.chunk_size)
     robot = load_robot(args.robot)
+    from ..dynamics.pipeline import resolve_actuation
+    limits = distribution_limits(robot, args.torque_limit,
+                                 [resolve_actuation(robot, args.distribution, args.actuation)])
     traj = load_trajectory(args, robot)
     with progress("kinematics, inverse dynamics, distribution", len(traj.t)) as advance:
         result = inverse_dynamics_chunked(robot, traj, args.distribution,
-                                          actuation=args.actuation,
+                                          actuation=args.actuation, limits=limits,
                                           working_mode=args.working_mode, progress=advance,
                                           singular="warn" if args.allow_singular else "error",
                                           chunk_size=size, threads=threads)

@@ -3,7 +3,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ._common import add_json_argument, add_output_argument, add_robot_argument, info
+from ._common import (add_json_argument, add_output_argument, add_robot_argument,
+                      add_torque_limit_argument, info, parse_limits, replay_command,
+                      torque_limits)
 
 PATH_HELP = ("the geometric path: a trajectory builder (circle:size=0.2, spiral, line, joints, "
              "...) or a CSV file of docs/trajectories.md; its time law is dropped, only the "
@@ -23,10 +25,7 @@ def add_parser(sub):
     p.add_argument("--grid", type=int, default=DEFAULT_GRID,
                    help=f"grid points along the path (default {DEFAULT_GRID}; a builder's "
                         "samples, a CSV resampled)")
-    p.add_argument("--torque-limit", action="append", default=[], metavar="VALUE|NAME=VALUE",
-                   help="symmetric torque limit [N*m or N]: VALUE for every actuated joint, "
-                        "V1,V2,... one per joint of the set, or NAME=VALUE (repeatable; "
-                        "default: the robot's limits)")
+    add_torque_limit_argument(p)
     p.add_argument("--velocity-limit", action="append", default=[], metavar="VALUE|NAME=VALUE",
                    help="actuated joint rate limit [rad/s or m/s], same forms")
     p.add_argument("--passive-force-limit", action="append", default=[], metavar="VALUE|NAME=VALUE",
@@ -58,54 +57,16 @@ def add_parser(sub):
     return p
 
 
-def parse_limits(options: list[str], joints, what: str, unit: str, known=None) -> dict:
-    """{joint: value} from VALUE, V1,V2,... or NAME=VALUE options (every value > 0) for
-    ``joints``; a NAME may be any of ``known`` (default: joints), kept if in joints."""
-    from ..errors import InvalidArgumentError
-    from ..validation import strict_float
-    out: dict = {}
-    joints = list(joints)
-
-    def number(text: str, who: str) -> float:
-        v = strict_float(text.strip())
-        if v is None or not v > 0 or v != v or v == float("inf"):
-            raise InvalidArgumentError(f"--{what} {who}: {text!r} must be a positive finite "
-                                       f"number [{unit}]")
-        return v
-    for opt in options:
-        if "=" in opt:
-            name, _, text = opt.partition("=")
-            name = name.strip()
-            allowed = list(known) if known is not None else joints
-            if name not in allowed:
-                raise InvalidArgumentError(f"--{what} {opt!r}: '{name}' is not one of the joints "
-                                           f"{', '.join(allowed)}")
-            value = number(text, name)
-            if name in joints:
-                out[name] = value
-            continue
-        parts = opt.split(",")
-        if len(parts) == 1:
-            out.update({j: number(parts[0], "VALUE") for j in joints})
-        elif len(parts) == len(joints):
-            out.update({j: number(t, j) for j, t in zip(joints, parts)})
-        else:
-            raise InvalidArgumentError(f"--{what} {opt!r}: {len(parts)} values for the "
-                                       f"{len(joints)} joints {', '.join(joints)}; give one "
-                                       "value, one per joint, or NAME=VALUE")
-    return out
-
-
 def _solve(robot, args, set_name: str):
     from ..dynamics.time_optimal import time_optimal
     joints = robot.actuation(set_name)
     known = list(dict.fromkeys(j for s in robot.actuation_sets.values() for j in s))
-    tl = parse_limits(args.torque_limit, joints, "torque-limit", "N*m or N", known)
+    tl = torque_limits(robot, args.torque_limit, joints)
     vl = parse_limits(args.velocity_limit, joints, "velocity-limit", "rad/s or m/s", known)
     fl = parse_limits(args.passive_force_limit, robot.passive_joints, "passive-force-limit", "N")
     return time_optimal(robot, args.path, grid=args.grid, actuation=set_name,
                         distribution=args.distribution,
-                        torque_limits={j: (-v, v) for j, v in tl.items()} or None,
+                        torque_limits=tl or None,
                         velocity_limits=vl, force_limits=fl, working_mode=args.working_mode,
                         trust_derivatives=args.trust_derivatives,
                         task_speed_limit=args.task_speed_limit,
@@ -128,19 +89,22 @@ def run(args) -> int:
         for name in robot.actuation_sets:
             if name != main_set:
                 durations[name] = _solve(robot, args, name).duration
+    replay = replay_command(args, main_set, result.objective,
+                            str(Path(args.output) / "trajectory.csv"))
+    extra = {"torque_limit_options": list(args.torque_limit), "replay_command": replay}
+    if args.compare_actuation:
+        extra["compare_actuation_s"] = durations
     with output_directory(args.output) as stage:
-        content = write_time_optimal(result, stage, robot, plots=not args.no_plots)
+        content = write_time_optimal(result, stage, robot, plots=not args.no_plots, extra=extra)
         if args.compare_actuation:
             write_comparison(durations, stage, plots=not args.no_plots)
-            content["compare_actuation_s"] = durations
-            from ..report.tables import write_json
-            write_json(Path(stage) / "summary.json", content)
     if not args.quiet:
         info(f"duration {result.duration:.6g} s on {len(result.s)} grid points "
              f"(actuation '{main_set}'); wrote trajectory.csv, torques.csv, joint_forces.csv, "
              f"time_law.csv, summary.json to {Path(args.output)}")
         if args.compare_actuation:
             info("  " + ", ".join(f"{k}: {v:.6g} s" for k, v in durations.items()))
+        info(f"replay: {replay}")
     if args.json:
         from ._common import emit_json
         emit_json({"output": str(args.output), **content})

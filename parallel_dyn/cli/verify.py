@@ -8,7 +8,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from ._common import (add_json_argument, add_output_argument, add_robot_argument,
-                      add_trajectory_argument, info, load_trajectory)
+                      add_torque_limit_argument, add_trajectory_argument, distribution_limits,
+                      info, load_trajectory)
 
 
 def add_parser(sub):
@@ -27,6 +28,9 @@ def add_parser(sub):
                         "is written to tracking.csv and plotted")
     p.add_argument("--actuation", help="actuation set name (default: as inverse-dynamics)")
     p.add_argument("--working-mode", help="working mode name (default: the robot's first)")
+    add_torque_limit_argument(p, "symmetric torque limit [N*m or N], bounds of every mode's "
+                                 "distribution (overriding the robot's limits): VALUE, "
+                                 "V1,V2,... or NAME=VALUE (repeatable), as inverse-dynamics")
     p.add_argument("--engines", default="pinocchio,mujoco",
                    help="comma-separated engines (default: pinocchio,mujoco)")
     p.add_argument("--dt", type=float, help="our largest step [s] (default: the sample interval)")
@@ -67,12 +71,15 @@ def run(args) -> int:
     check_output_directory(args.output)  # before any work
     modes = list(OBJECTIVES) if "all" in args.distribution else list(dict.fromkeys(args.distribution))
     robot = load_robot(args.robot)
+    from ..dynamics.pipeline import resolve_actuation
+    limits = distribution_limits(robot, args.torque_limit,
+                                 [resolve_actuation(robot, m, args.actuation) for m in modes])
     traj = load_trajectory(args, robot)
     targets = VerificationTargets(ee_error=args.ee_tolerance, loop_residual=args.loop_tolerance,
                                   engine_agreement=args.engine_tolerance,
                                   id_agreement=args.id_tolerance)
     with progress("verify", len(modes)) as advance:
-        report = verify(robot, traj, modes, actuation=args.actuation,
+        report = verify(robot, traj, modes, actuation=args.actuation, limits=limits,
                         working_mode=args.working_mode, engines=engines, dt=args.dt,
                         mujoco_dt=args.mujoco_dt, targets=targets, progress=advance)
     with output_directory(args.output) as stage:

@@ -58,15 +58,16 @@ def summary(result: TimeOptimalResult, robot_name: str) -> dict:
 
 
 def write_time_optimal(result: TimeOptimalResult, folder: Path, robot, *,
-                       plots: bool = True) -> dict:
-    """Write the files of the module docstring into ``folder``; returns summary.json's content."""
+                       plots: bool = True, extra: dict | None = None) -> dict:
+    """Write the files of the module docstring into ``folder``; returns summary.json's
+    content (``extra``: more entries for it, e.g. the CLI's options and replay command)."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     write_inverse_dynamics(result.result, folder, plots=False, robot=robot)
     write_csv(folder / "trajectory.csv", *trajectory_table(result, robot.task.coordinates))
     write_csv(folder / "time_law.csv", ["s", "t", "sd", "sdd", "mvc"],
               np.column_stack([result.s, result.t, result.sd, result.sdd, result.mvc]))
-    content = summary(result, robot.name)
+    content = {**summary(result, robot.name), **(extra or {})}
     write_json(folder / "summary.json", content)
     if plots:
         plot_phase_plane(result, folder / "phase_plane.png")

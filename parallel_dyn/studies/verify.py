@@ -286,7 +286,7 @@ def mujoco_id_agreement(robot: ParallelRobot, result: InverseDynamicsResult, *,
 
 
 def verify(robot: ParallelRobot, trajectory, objectives=("min-force",), *,
-           actuation: str | None = None, working_mode: str | None = None,
+           actuation: str | None = None, working_mode: str | None = None, limits=None,
            engines=("pinocchio", "mujoco"), dt: float | None = None,
            mujoco_dt: float | None = None, id_samples: int = 7, results: dict | None = None,
            targets: VerificationTargets | None = None, progress=None) -> VerificationReport:
@@ -295,6 +295,8 @@ def verify(robot: ParallelRobot, trajectory, objectives=("min-force",), *,
     Args:
         trajectory: a TaskTrajectory or a tracked KinematicTrajectory.
         objectives: distribution objectives to verify.
+        limits: {joint: (lower, upper)} [N*m], the distribution's bounds (default: the
+            robot's limits).
         results: already computed {objective: InverseDynamicsResult} to reuse.
         targets: what every replay must achieve (default: :class:`VerificationTargets`()).
         progress: optional callable(k) after each objective, k its index in
@@ -321,7 +323,7 @@ def verify(robot: ParallelRobot, trajectory, objectives=("min-force",), *,
     for k, objective in enumerate(objectives):
         res = (results or {}).get(objective)
         if res is None:
-            res = inverse_dynamics(robot, motion, objective, actuation=actuation)
+            res = inverse_dynamics(robot, motion, objective, actuation=actuation, limits=limits)
         report.modes[objective] = replay(robot, res, engines=engines, dt=dt, mujoco_dt=mujoco_dt,
                                          id_samples=id_samples, targets=targets)
         if progress is not None:
