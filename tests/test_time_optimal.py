@@ -333,6 +333,27 @@ def test_cli_replay_command_reproduces_the_torques_within_the_limits(tmp_path, c
                 + [str(free_dir), "--no-plots"]) == 0
     free = np.loadtxt(free_dir / "torques.csv", delimiter=",", skiprows=1)
     assert np.abs(free[:, 1:] / lim).max() > 1.05
+    # the file passes the derivative check as written (no --trust-derivatives), though
+    # its accelerations jump (the spline comparison alone refuses it), and the check
+    # still refuses it made wrong
+    from parallel_dyn import load_robot
+    from parallel_dyn.errors import TrajectoryError
+    from parallel_dyn.trajectories.files import (check_derivatives, derivative_mismatch,
+                                                 load_trajectory_file)
+    traj = load_trajectory_file(out / "trajectory.csv", ("x", "y"))
+    assert "--trust-derivatives" not in words
+    assert derivative_mismatch(traj.t, traj.x_dot, traj.x_ddot)[0] is not None
+    k = len(traj.t) // 2
+    v_one = traj.x_dot.copy()
+    v_one[k] *= 1.001
+    zeros = np.zeros_like(traj.x)
+    for wrong in (TaskTrajectory(traj.t, traj.x, traj.x_dot, 1.01 * traj.x_ddot),
+                  TaskTrajectory(traj.t, traj.x, 1.01 * traj.x_dot, traj.x_ddot),
+                  TaskTrajectory(traj.t, traj.x, v_one, traj.x_ddot),
+                  TaskTrajectory(traj.t, traj.x, zeros, zeros),
+                  TaskTrajectory(traj.t[::-1][::-1] * 1.01, traj.x, traj.x_dot, traj.x_ddot)):
+        with pytest.raises(TrajectoryError, match="disagree"):
+            check_derivatives("wrong.csv", wrong)
 
 
 @pytest.mark.parametrize("command", ["inverse-dynamics", "verify"])

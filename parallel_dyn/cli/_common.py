@@ -198,7 +198,7 @@ def replay_command(args, set_name: str, objective: str, trajectory: str) -> str:
     (the same robot, set, distribution, working mode and --torque-limit options)."""
     import shlex
     words = ["parallel-dyn", "inverse-dynamics", args.robot, "--trajectory", trajectory,
-             "--trust-derivatives", "--distribution", objective, "--actuation", set_name]
+             "--distribution", objective, "--actuation", set_name]
     if getattr(args, "working_mode", None):
         words += ["--working-mode", args.working_mode]
     for opt in getattr(args, "torque_limit", []) or []:

@@ -40,8 +40,7 @@ def add_parser(sub):
     p.add_argument("--end-speed", type=float, default=0.0, metavar="SD",
                    help="path speed ds/dt at the end [1/s] (default 0: at rest)")
     p.add_argument("--trust-derivatives", action="store_true",
-                   help="use a CSV path's velocities and accelerations without checking them "
-                        "(needed for a time-optimal trajectory.csv: its accelerations jump)")
+                   help="use a CSV path's velocities and accelerations without checking them")
     p.add_argument("--actuation", help="actuation set (default: the redundant set if any)")
     p.add_argument("--distribution", choices=OBJECTIVES, default=None,
                    help="mode that picks the torques on the timed motion (default min-force; "

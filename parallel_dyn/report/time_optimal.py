@@ -5,8 +5,8 @@ In the output folder:
 - ``trajectory.csv``: the timed motion in the trajectory format of docs/trajectories.md
   (``t`` [s], the task coordinates, then ``v<c>``, then ``a<c>``), one row per grid point, so
   that ``parallel-dyn inverse-dynamics ROBOT --trajectory DIR/trajectory.csv`` replays
-  it (its accelerations jump where the active limit changes, a bang-bang law: the
-  CSV check takes them as given only with ``--trust-derivatives``);
+  it (its accelerations jump at the grid points, each given just after its point: the
+  CSV check accepts such jumps, see :func:`~parallel_dyn.trajectories.files.piecewise_residual`);
 - ``torques.csv``, ``joint_forces.csv``, ``joints.csv``: the inverse-dynamics tables
   of the timed motion (:func:`~parallel_dyn.report.tables.write_inverse_dynamics`);
 - ``time_law.csv``: ``s, t, sd, sdd, mvc`` per grid point [-, s, 1/s, 1/s^2, 1/s];

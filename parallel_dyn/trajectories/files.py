@@ -12,7 +12,10 @@ of the coordinate, rotation coordinates included, as everywhere in parallel_dyn)
   every sample, within ``RTOL`` of the column's largest magnitude plus a few times
   the spline's own error there (estimated by the difference between the degree-5
   and degree-3 derivatives). The first sample where they disagree is named. A file
-  sampled too coarsely for the check to mean anything is refused as such.
+  sampled too coarsely for the check to mean anything is refused as such. A sample the
+  spline comparison refuses is accepted when the samples around it are those of a
+  motion smooth between samples whose acceleration jumps at them (a bang-bang law:
+  :func:`piecewise_residual`).
 
 ``derivatives='trust'`` (``--trust-derivatives``) takes a file's derivatives as they are.
 """
@@ -88,8 +91,9 @@ def _references(t: np.ndarray, y: np.ndarray, convert=None):
 
 
 def derivative_mismatch(t: np.ndarray, y: np.ndarray, dy: np.ndarray, *, rtol: float = RTOL,
-                        convert=None):
-    """Where ``dy`` disagrees with the spline derivative of ``y`` (all shape (n, k)).
+                        convert=None, accept: np.ndarray | None = None):
+    """Where ``dy`` disagrees with the spline derivative of ``y`` (all shape (n, k)),
+    except where ``accept`` (n, k) of bool is true.
 
     Returns:
         (first bad (sample, column) or None, reference (n, k), tolerance (n, k),
@@ -103,10 +107,65 @@ def derivative_mismatch(t: np.ndarray, y: np.ndarray, dy: np.ndarray, *, rtol: f
     scale = np.maximum(scale, 1e-9 * scale.max(initial=0.0))
     scale = np.where(scale > 0, scale, 1.0)
     tol = rtol * scale + ESTIMATE_FACTOR * est
-    bad = np.argwhere(np.abs(dy - d5) > tol)
-    coarse = np.argwhere(est > COARSE_LIMIT * scale)
+    wrong, uncertain = np.abs(dy - d5) > tol, est > COARSE_LIMIT * scale
+    if accept is not None:
+        wrong, uncertain = wrong & ~accept, uncertain & ~accept
+    bad, coarse = np.argwhere(wrong), np.argwhere(uncertain)
     return (tuple(bad[0]) if bad.size else None, d5, tol,
             tuple(coarse[0]) if coarse.size else None)
+
+
+def piecewise_residual(t: np.ndarray, x: np.ndarray, v: np.ndarray, a: np.ndarray, *,
+                       rtol: float = RTOL) -> tuple[np.ndarray, np.ndarray]:
+    """How far samples are from a motion smooth between them whose acceleration may
+    jump at them, ``a`` being the acceleration just after each sample.
+
+    On an interval of length h, Taylor's formula to the snap S gives
+    ``v_{k+1} - v_k = h a_k + h^2/2 j + h^3/6 S`` and
+    ``x_{k+1} - x_k = h v_k + h^2/2 a_k + h^3/6 j + h^4/24 S`` (j the jerk at t_k^+):
+    the first gives the jerk the velocities imply, and the residual of the second,
+    ``E_k = x_{k+1} - x_k - h (2 v_k + v_{k+1})/3 - h^2 a_k/6 = -h^4 S/72``, vanishes
+    to fourth order for any such motion, whatever its jumps at the samples. S is
+    estimated by the change of the implied jerk between neighbouring intervals (a
+    jump's own effect cancels: each interval's jerk is implied by its own ends).
+
+    Args:
+        t: [s], shape (n,); x, v, a: positions, velocities, accelerations, shape (n, k).
+    Returns:
+        (E, tolerance), shape (n - 1, k) [m or rad]: the tolerance is
+        ``h^2/6 rtol A`` (an acceleration error of ``rtol`` times the column's largest
+        acceleration A, the smooth check's own tolerance), plus
+        ``ESTIMATE_FACTOR h^4 S_est / 72`` (S_est the largest change within two intervals) and the rounding of the positions. A wrong
+        acceleration (error e) moves E by ``h^2 e / 6`` and the snap term by at most
+        ``h^2 e / 9`` (``ESTIMATE_FACTOR`` = 4); a wrong velocity (error d), E by
+        ``2 h d / 3`` and the snap term by at most ``4 h d / 9``: both are caught beyond
+        the relative tolerance.
+    """
+    h = np.diff(t)[:, None]
+    jerk = 2.0 * (np.diff(v, axis=0) - h * a[:-1]) / h**2
+    E = np.diff(x, axis=0) - h * (2.0 * v[:-1] + v[1:]) / 3.0 - h**2 * a[:-1] / 6.0
+    if len(h) > 1:
+        dj = np.abs(np.diff(jerk, axis=0)) / (0.5 * (h[1:] + h[:-1]))
+        snap = _window_max(np.maximum(np.vstack([dj[:1], dj]), np.vstack([dj, dj[-1:]])))
+    else:
+        snap = np.zeros_like(E)
+    eps = np.finfo(float).eps
+    rounding = 64 * eps * (np.abs(x[1:]) + np.abs(x[:-1]) + h * (np.abs(v[1:]) + np.abs(v[:-1]))
+                           + h**2 * np.abs(a[:-1]))
+    scale = np.abs(a).max(axis=0)
+    scale = np.maximum(scale, 1e-9 * scale.max(initial=0.0))
+    return E, (h**2 / 6.0 * rtol * scale + ESTIMATE_FACTOR * h**4 * snap / 72.0 + rounding)
+
+
+def piecewise_consistent(t: np.ndarray, x: np.ndarray, v: np.ndarray, a: np.ndarray, *,
+                         rtol: float = RTOL) -> np.ndarray:
+    """Per sample, shape (n, k) of bool: both intervals beside it pass
+    :func:`piecewise_residual` (the last sample's acceleration, which starts no
+    interval, is not constrained by it)."""
+    E, tol = piecewise_residual(t, x, v, a, rtol=rtol)
+    ok = np.abs(E) <= tol
+    return np.vstack([ok[:1], ok[:-1] & ok[1:], ok[-1:]]) if len(ok) > 1 else \
+        np.vstack([ok, ok])
 
 
 def check_derivatives(path, traj: TaskTrajectory, *, rtol: float = RTOL) -> None:
@@ -114,21 +173,20 @@ def check_derivatives(path, traj: TaskTrajectory, *, rtol: float = RTOL) -> None
 
     Velocities are compared with the spline derivative of the positions, and
     accelerations with the spline derivative of the velocities (rotation coordinates
-    too: their rates are their time derivatives).
+    too: their rates are their time derivatives). A sample where the splines disagree
+    is still accepted when the samples around it are those of a motion whose
+    acceleration jumps there (:func:`piecewise_consistent`: a bang-bang law such as
+    ``time-optimal``'s, whose acceleration is given just after each sample).
     """
     t, coords = traj.t, list(traj.coordinates)
     if len(t) < 6:
         raise TrajectoryError(f"trajectory {path}: {len(t)} samples are too few to check its "
                               f"derivatives (at least 6); {TRUST_HINT}")
+    jumps = piecewise_consistent(t, traj.x, traj.x_dot, traj.x_ddot, rtol=rtol)
     for what, of, y, dy, conv in (("velocities", "positions", traj.x, traj.x_dot, None),
                                   ("accelerations", "velocities", traj.x_dot, traj.x_ddot, None)):
-        bad, ref, tol, coarse = derivative_mismatch(t, y, dy, rtol=rtol, convert=conv)
-        if coarse is not None:
-            k, c = coarse
-            raise TrajectoryError(
-                f"trajectory {path}: too few samples to check its {what} against its {of} "
-                f"(the spline derivative is uncertain by more than {COARSE_LIMIT:.0%} near sample "
-                f"{k}, t = {t[k]:.6g} s, column '{coords[c]}'); add samples, or {TRUST_HINT}")
+        bad, ref, tol, coarse = derivative_mismatch(t, y, dy, rtol=rtol, convert=conv,
+                                                    accept=jumps)
         if bad is not None:
             k, c = bad
             col = ("v" if what == "velocities" else "a") + coords[c]
@@ -136,6 +194,18 @@ def check_derivatives(path, traj: TaskTrajectory, *, rtol: float = RTOL) -> None
                 f"trajectory {path}: its {what} disagree with its {of} from sample {k} "
                 f"(t = {t[k]:.6g} s): {col} = {dy[k, c]:.9g}, the derivative of the {of} is "
                 f"{ref[k, c]:.9g} (tolerance {tol[k, c]:.3g}); fix the file, or {TRUST_HINT}")
+        if coarse is not None:
+            k, c = coarse
+            E, etol = piecewise_residual(t, traj.x, traj.x_dot, traj.x_ddot, rtol=rtol)
+            i = max(0, min(k - 1, len(E) - 1))
+            i = i if abs(E[i, c]) > etol[i, c] or i + 1 >= len(E) else i + 1
+            raise TrajectoryError(
+                f"trajectory {path}: too few samples to check its {what} against its {of} "
+                f"(the spline derivative is uncertain by more than {COARSE_LIMIT:.0%} near sample "
+                f"{k}, t = {t[k]:.6g} s, column '{coords[c]}'), and its positions, velocities "
+                f"and accelerations disagree with a motion smooth between samples over "
+                f"samples {i} to {i + 1} (residual {E[i, c]:.3g}, tolerance {etol[i, c]:.3g}); "
+                f"fix the file or add samples, or {TRUST_HINT}")
 
 
 def load_trajectory_file(path: str | Path, coordinates, *, derivatives: str = "auto",
