@@ -341,7 +341,7 @@ def test_cli_replay_command_reproduces_the_torques_within_the_limits(tmp_path, c
     from parallel_dyn.trajectories.files import (check_derivatives, derivative_mismatch,
                                                  load_trajectory_file)
     traj = load_trajectory_file(out / "trajectory.csv", ("x", "y"))
-    assert "--trust-derivatives" not in words
+    assert "--trust-derivatives" not in words and summary["trajectory_passes_derivative_check"]
     assert derivative_mismatch(traj.t, traj.x_dot, traj.x_ddot)[0] is not None
     k = len(traj.t) // 2
     v_one = traj.x_dot.copy()

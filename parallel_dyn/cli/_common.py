@@ -193,12 +193,16 @@ def distribution_limits(robot, options: list[str], set_names) -> dict | None:
     return {**dict(robot.limits), **given}
 
 
-def replay_command(args, set_name: str, objective: str, trajectory: str) -> str:
+def replay_command(args, set_name: str, objective: str, trajectory: str, *,
+                   trust_derivatives: bool = False) -> str:
     """The inverse-dynamics command line that replays a time-optimal output folder
-    (the same robot, set, distribution, working mode and --torque-limit options)."""
+    (the same robot, set, distribution, working mode and --torque-limit options;
+    ``trust_derivatives``: the file does not pass the derivative check)."""
     import shlex
-    words = ["parallel-dyn", "inverse-dynamics", args.robot, "--trajectory", trajectory,
-             "--distribution", objective, "--actuation", set_name]
+    words = ["parallel-dyn", "inverse-dynamics", args.robot, "--trajectory", trajectory]
+    if trust_derivatives:
+        words.append("--trust-derivatives")
+    words += ["--distribution", objective, "--actuation", set_name]
     if getattr(args, "working_mode", None):
         words += ["--working-mode", args.working_mode]
     for opt in getattr(args, "torque_limit", []) or []:

@@ -73,6 +73,22 @@ def _solve(robot, args, set_name: str):
                         sd_start=args.start_speed, sd_end=args.end_speed)
 
 
+def _passes_derivative_check(result, robot) -> bool:
+    """Whether trajectory.csv (written at full precision) passes the CSV reader's
+    derivative check: it does unless the path's own geometry is not smooth between two
+    grid points (docs/trajectories.md), and then the replay needs --trust-derivatives."""
+    from ..errors import TrajectoryError
+    from ..trajectories.base import TaskTrajectory
+    from ..trajectories.files import check_derivatives
+    tr = result.trajectory
+    try:
+        check_derivatives("trajectory.csv", TaskTrajectory(result.t, tr.x, tr.x_dot, tr.x_ddot,
+                                                           tuple(robot.task.coordinates)))
+    except TrajectoryError:
+        return False
+    return True
+
+
 def run(args) -> int:
     from ..dynamics.pipeline import resolve_actuation
     from ..fileio import check_output_directory, output_directory
@@ -88,9 +104,12 @@ def run(args) -> int:
         for name in robot.actuation_sets:
             if name != main_set:
                 durations[name] = _solve(robot, args, name).duration
+    checked = _passes_derivative_check(result, robot)
     replay = replay_command(args, main_set, result.objective,
-                            str(Path(args.output) / "trajectory.csv"))
-    extra = {"torque_limit_options": list(args.torque_limit), "replay_command": replay}
+                            str(Path(args.output) / "trajectory.csv"),
+                            trust_derivatives=not checked)
+    extra = {"torque_limit_options": list(args.torque_limit), "replay_command": replay,
+             "trajectory_passes_derivative_check": checked}
     if args.compare_actuation:
         extra["compare_actuation_s"] = durations
     with output_directory(args.output) as stage:
