@@ -47,3 +47,78 @@ def to_milli(coordinates, values) -> dict:
     for c, v in zip(coordinates, values):
         out[milli_unit(c)][c] = float(v) * M_TO_MM
     return {k: v for k, v in out.items() if v}
+
+
+# -- actuator efforts: a torque [N*m] on a revolute joint, a force [N] on a prismatic one --
+#: Pinocchio joint models (``JointModel.shortname()``) with one rotation coordinate:
+#: their generalised force is a torque [N*m] (helical joints: the torque about the axis).
+REVOLUTE_JOINT_MODELS = frozenset({
+    "JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned",
+    "JointModelRUBX", "JointModelRUBY", "JointModelRUBZ", "JointModelRevoluteUnboundedUnaligned",
+    "JointModelHX", "JointModelHY", "JointModelHZ", "JointModelHelicalUnaligned"})
+#: Pinocchio joint models with one translation coordinate: their generalised force is a
+#: force [N].
+PRISMATIC_JOINT_MODELS = frozenset({
+    "JointModelPX", "JointModelPY", "JointModelPZ", "JointModelPrismaticUnaligned"})
+
+#: The effort unit of each one-dof joint kind, as written in files and tables.
+EFFORT_UNITS = {"revolute": "N*m", "prismatic": "N"}
+#: What an effort is called, per unit.
+EFFORT_QUANTITIES = {"N*m": "torque", "N": "force"}
+#: The paper's unit of an effort (mm, g, s) and the factor from SI, per SI unit.
+PAPER_EFFORT_UNITS = {"N*m": (NM_TO_UNMM, "uN*mm"), "N": (N_TO_UN, "uN")}
+#: A unit as figures print it.
+_PRETTY = {"N*m": "N·m", "uN*mm": "µN·mm", "uN": "µN"}
+
+
+def joint_kind(joint_model_name: str) -> str | None:
+    """'revolute' or 'prismatic' for a one-dof Pinocchio joint model (its ``shortname()``),
+    None for any other (spherical, planar, free flyer, composite, mimic, ...)."""
+    if joint_model_name in REVOLUTE_JOINT_MODELS:
+        return "revolute"
+    if joint_model_name in PRISMATIC_JOINT_MODELS:
+        return "prismatic"
+    return None
+
+
+def effort_unit(joint_model_name: str) -> str:
+    """The unit of the effort (generalised force) of a one-dof joint: 'N*m' for a
+    revolute (or helical) joint, 'N' for a prismatic one.
+
+    Raises:
+        InvalidArgumentError: for a joint model with no single effort unit.
+    """
+    kind = joint_kind(joint_model_name)
+    if kind is None:
+        from .errors import InvalidArgumentError
+        raise InvalidArgumentError(
+            f"a {joint_model_name} joint has no single effort unit: an actuated joint must be "
+            "revolute (torque [N*m]) or prismatic (force [N])")
+    return EFFORT_UNITS[kind]
+
+
+def effort_quantity(units) -> str:
+    """'torque' when every unit is N*m, 'force' when every one is N, else 'effort'.
+
+    Args:
+        units: effort units, shape (n_act,) ('N*m' or 'N').
+    """
+    names = {EFFORT_QUANTITIES[u] for u in units}
+    return names.pop() if len(names) == 1 else "effort"
+
+
+def common_unit(units) -> str:
+    """The one unit of a set of efforts ('N*m' or 'N'), or 'N*m or N' when they mix."""
+    found = list(dict.fromkeys(units))
+    return found[0] if len(found) == 1 else " or ".join(sorted(found, reverse=True))
+
+
+def paper_effort_unit(unit: str) -> tuple[float, str]:
+    """(factor from SI, the paper's unit) of an effort in 'N*m' or 'N'."""
+    return PAPER_EFFORT_UNITS[unit]
+
+
+def pretty(unit: str) -> str:
+    """A unit as a figure label shows it: 'N·m', 'µN·mm', 'µN' (others unchanged; each
+    part of 'N*m or N' too)."""
+    return " or ".join(_PRETTY.get(u, u) for u in unit.split(" or "))

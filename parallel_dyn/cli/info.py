@@ -25,6 +25,7 @@ def _num(v: float) -> str:
 
 def text(info: dict) -> str:
     """The human-readable form of :func:`parallel_dyn.kinematics.describe.robot_info`."""
+    from ..units import effort_quantity
     units = {c["name"]: c["unit"] for c in info["task"]["coordinates"]}
     out = [f"robot {info['robot']}" + (f"  [{info['source']}]" if info["source"] else ""),
            f"  DOF {info['dof']}; tree: {info['joints']} joints, nq {info['nq']}, nv {info['nv']}; "
@@ -38,11 +39,13 @@ def text(info: dict) -> str:
     for a in info["actuation_sets"]:
         red = f", redundancy {a['redundancy']}" if a["redundancy"] > 0 else ""
         obj = ", ".join(a["objectives"]) or "none (fewer actuators than DOF)"
-        out.append(f"  {a['name']}: {', '.join(a['joints'])} ({a['actuators']} actuators{red}); "
+        quantity = effort_quantity(a["effort_unit"].split(" or "))
+        out.append(f"  {a['name']}: {', '.join(a['joints'])} ({a['actuators']} actuators{red}, "
+                   f"{quantity}s [{a['effort_unit']}]); "
                    f"distributions: {obj}")
     out.append("passive joints: " + (", ".join(info["passive_joints"]) or "none"))
-    lim = info["limits_N_m"]
-    out.append("limits: " + (", ".join(f"{j} [{lo:g}, {hi:g}] N*m" for j, (lo, hi) in lim.items())
+    lim, eu = info["limits"], info["effort_units"]
+    out.append("limits: " + (", ".join(f"{j} [{lo:g}, {hi:g}] {eu[j]}" for j, (lo, hi) in lim.items())
                              or "none"))
     out.append("working modes (assembled):")
     for k, m in enumerate(info["working_modes"]):

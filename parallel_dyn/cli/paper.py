@@ -35,7 +35,9 @@ def run(args) -> int:
     info(f"wrote the study to {args.output}")
     if args.json:
         emit_json({"output": str(args.output), "ratios": r,
-                   "peaks_N_m": {m: s["max_torque_peak_N_m"] for m, s in summary["modes"].items()}})
+                   "max_effort_peak": {m: s["max_effort_peak"] for m, s in summary["modes"].items()},
+                   "max_effort_peak_unit": {m: s["max_effort_peak_unit"]
+                                            for m, s in summary["modes"].items()}})
     ver = summary.get("verification")
     if ver is not None and not ver["all_targets_met"]:
         worst = {m: v["pinocchio"]["max_error_mm"] for m, v in ver.items()

@@ -100,7 +100,7 @@ class ChunkedInverseDynamics(TorqueViews):
     ``dynamics.sigma_N``), without the per-sample matrices.
 
     Attributes:
-        tau: actuator torques [N*m], shape (n, n_act); forces: reaction forces of the
+        tau: actuator efforts [N*m or N, ``effort_units``], shape (n, n_act); forces: reaction forces of the
         passive joints [N], world axes, shape (n, n_passive, 3); motion: the joint
         motion (t, x, q, v, a, det_A; no frames, no A); problem, dynamics: the
         reported parts; singular_samples: as InverseDynamicsResult's.
@@ -117,6 +117,7 @@ class ChunkedInverseDynamics(TorqueViews):
     forces: np.ndarray
     passive_joints: tuple[str, ...]
     singular_samples: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    effort_units: tuple[str, ...] = ()
 
     @property
     def t(self) -> np.ndarray:
@@ -314,7 +315,8 @@ def inverse_dynamics_chunked(robot: ParallelRobot, trajectory, objective: str = 
         _Measures(cat([c.sigma for c in chunks]), cat([c.rates for c in chunks])),
         _Limits(_merge_regularisation([c.regularisation for c in chunks]), first.lower,
                 first.upper),
-        cat([c.tau for c in chunks]), cat([c.forces for c in chunks]), plan.passive, flagged)
+        cat([c.tau for c in chunks]), cat([c.forces for c in chunks]), plan.passive, flagged,
+        tuple(robot.effort_units(plan.joints).values()))
 
 
 @dataclass

@@ -15,7 +15,17 @@ from ..trajectories.base import TaskTrajectory
 
 class TorqueViews:
     """The torque views every inverse-dynamics result shares (it has ``t``, ``tau``
-    (n, n_act) [N*m], ``actuated`` and ``dynamics.actuated_rates`` (n, n_act))."""
+    (n, n_act) [N*m or N], ``actuated``, ``effort_units`` (n_act,) and
+    ``dynamics.actuated_rates`` (n, n_act))."""
+
+    @property
+    def units(self) -> dict:
+        """{actuated joint: 'N*m' (revolute: a torque) or 'N' (prismatic: a force)}."""
+        if len(self.effort_units) != len(self.actuated):
+            raise InvalidArgumentError(
+                f"this result has {len(self.effort_units)} effort units for {len(self.actuated)} "
+                "actuated joints: build it with effort_units=robot.effort_units(joints)")
+        return dict(zip(self.actuated, self.effort_units))
 
     def tau_for(self, joints) -> np.ndarray:
         """Torques on the named joints, zero where not actuated, shape (n, len(joints))."""
@@ -38,7 +48,8 @@ class InverseDynamicsResult(TorqueViews):
         objective: distribution objective; actuation: actuation set name;
         actuated: joint names (n_act); motion: the joint motion;
         dynamics: the projected terms; problem, solution: the distribution QPs;
-        tau: actuator torques [N*m], shape (n, n_act);
+        tau: actuator efforts, shape (n, n_act): torques [N*m] of revolute actuators,
+        forces [N] of prismatic ones (``effort_units``, shape (n_act,), or ``units``);
         loop_forces: loop multipliers [N, N*m], shape (n, m);
         joint_wrenches: (force [N], moment [N*m]) transmitted by every joint to its
         child body, world axes, about the joint origin, shape (n, nj, 6);
@@ -56,6 +67,7 @@ class InverseDynamicsResult(TorqueViews):
     solution: DistributionSolution
     passive_joints: tuple[str, ...]
     singular_samples: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    effort_units: tuple[str, ...] = ()
 
     @property
     def t(self) -> np.ndarray:
@@ -82,7 +94,8 @@ class InverseDynamicsResult(TorqueViews):
         return np.sum(self.power() ** 2, axis=1)
 
     def to_dataframe(self):
-        """Torques [N*m] and passive-joint reaction forces [N] per sample, as a pandas
+        """Actuator efforts (``tau_<joint> [N*m]`` of a revolute actuator, ``[N]`` of a
+        prismatic one) and passive-joint reaction forces [N] per sample, as a pandas
         DataFrame indexed by t [s] (units in the column names).
 
         pandas is optional: it is needed only here. Raises ParallelDynError without it.
@@ -93,7 +106,8 @@ class InverseDynamicsResult(TorqueViews):
             from ..errors import ParallelDynError
             raise ParallelDynError("to_dataframe needs pandas (pip install pandas); the "
                                    "same data are in .t, .tau and .joint_force(joint)") from exc
-        columns = {f"tau_{j} [N*m]": self.tau[:, k] for k, j in enumerate(self.actuated)}
+        columns = {f"tau_{j} [{u}]": self.tau[:, k]
+                   for k, (j, u) in enumerate(zip(self.actuated, self.effort_units))}
         for j in self.passive_joints:
             f = self.joint_force(j)
             columns.update({f"{j}_f{a} [N]": f[:, i] for i, a in enumerate("xyz")})
@@ -149,7 +163,8 @@ def inverse_dynamics(robot: ParallelRobot, trajectory: TaskTrajectory | Kinemati
                                progress=progress)
     prob, sol = distribute(dyn, objective, passive_joints=plan.passive, limits=plan.limits)
     return InverseDynamicsResult(robot.name, objective, plan.set_name, plan.joints, motion, dyn,
-                                 prob, sol, plan.passive, flagged)
+                                 prob, sol, plan.passive, flagged,
+                                 tuple(robot.effort_units(plan.joints).values()))
 
 
 @dataclass(frozen=True)

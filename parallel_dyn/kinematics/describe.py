@@ -12,6 +12,7 @@ import numpy as np
 from ..errors import ParallelDynError
 from ..model.robot import ParallelRobot
 from ..trajectories.context import is_rotation
+from ..units import common_unit
 from .reach import home_configuration, joint_reach, task_reach, task_values
 
 #: Objectives a set allows: a square set has a unique solution ('non-redundant');
@@ -75,11 +76,15 @@ def robot_info(robot: ParallelRobot, *, working_mode: str | None = None,
         "task": {"frame": robot.task.frame,
                  "coordinates": [{"name": c, "unit": unit(c)} for c in robot.task.coordinates]},
         "actuation_sets": [{"name": k, "joints": list(v), "actuators": len(v),
+                            "effort_unit": common_unit(robot.effort_units(v).values()),
                             "redundancy": len(v) - robot.dof,
                             "objectives": list(allowed_objectives(robot, k))}
                            for k, v in robot.actuation_sets.items()],
         "passive_joints": list(robot.passive_joints),
-        "limits_N_m": {j: [float(lo), float(hi)] for j, (lo, hi) in robot.limits.items()},
+        # the unit of each actuator's effort: N*m (revolute: a torque), N (prismatic: a force)
+        "effort_units": robot.effort_units(dict.fromkeys(
+            [j for v in robot.actuation_sets.values() for j in v] + list(robot.limits))),
+        "limits": {j: [float(lo), float(hi)] for j, (lo, hi) in robot.limits.items()},
         "working_modes": [],
     }
     for name, mode in robot.working_modes.items():

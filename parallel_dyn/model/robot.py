@@ -163,6 +163,21 @@ class ParallelRobot:
         """Index in v of a one-dof joint."""
         return self.model.joints[self.joint_id(name)].idx_v
 
+    def joint_kind(self, name: str) -> str | None:
+        """'revolute', 'prismatic' (one-dof joints) or None, from the joint's Pinocchio
+        model (:func:`parallel_dyn.units.joint_kind`)."""
+        from ..units import joint_kind
+        return joint_kind(self.model.joints[self.joint_id(name)].shortname())
+
+    def effort_units(self, joints=None) -> dict[str, str]:
+        """{joint: 'N*m' or 'N'}: the unit of each joint's effort (torque of a revolute
+        joint, force of a prismatic one), for ``joints`` (default: every joint of an
+        actuation set). The one place outputs ask for an actuator's unit."""
+        from ..units import effort_unit
+        if joints is None:
+            joints = dict.fromkeys(j for s in self.actuation_sets.values() for j in s)
+        return {j: effort_unit(self.model.joints[self.joint_id(j)].shortname()) for j in joints}
+
     def actuation(self, set_name: str | None = None) -> tuple[str, ...]:
         """Joint names of an actuation set (default: the first declared)."""
         if set_name is None:

@@ -8,7 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..units import M_TO_MM, NM_TO_UNMM, N_TO_UN, is_rotation
+from ..units import (M_TO_MM, N_TO_UN, common_unit, effort_quantity, is_rotation,
+                     paper_effort_unit, pretty)
 
 #: Titles of the distribution objectives (the actuated joints are added per plot).
 MODE_LABELS = {
@@ -108,12 +109,33 @@ def _mode_panels(results: dict, path: Path, series, quantity: str, unit: str, sc
     save(fig, path, svg)
 
 
+#: The symbol of an actuator's effort in a legend, per unit.
+EFFORT_SYMBOLS = {"N*m": "τ", "N": "f"}
+
+
+def effort_axis(units, *, paper_units: bool = False) -> tuple[str, str, float]:
+    """(quantity, unit as printed, scale from SI) of an axis of actuator efforts.
+
+    'driving torque' [N·m] when every actuator is revolute, 'driving force' [N] when
+    every one is prismatic, 'driving effort' [N·m or N] when they mix (legend symbols
+    τ and f tell them apart); ``paper_units``: µN·mm or µN (mixed efforts stay in SI).
+    """
+    units = list(units)
+    unit = common_unit(units)
+    scale = 1.0
+    if paper_units:
+        scale, unit = paper_effort_unit(unit) if len(set(units)) == 1 else (1.0, unit)
+    return f"driving {effort_quantity(units)}", pretty(unit), scale
+
+
 def plot_torques(results: dict, path: Path, *, paper_units: bool = False, svg: bool = False) -> None:
-    """Actuator torques vs time, one panel per mode (paper Fig 7)."""
-    scale, unit = (NM_TO_UNMM, "µN·mm") if paper_units else (1.0, "N·m")
-    _mode_panels(results, path, lambda res: ((f"τ {j}", res.tau[:, k])
-                                             for k, j in enumerate(res.actuated)),
-                 "driving torque", unit, scale, svg)
+    """Actuator efforts vs time, one panel per mode (paper Fig 7): torques [N·m] of
+    revolute actuators, forces [N] of prismatic ones (:func:`effort_axis`)."""
+    units = [u for res in results.values() for u in res.effort_units]
+    quantity, unit, scale = effort_axis(units, paper_units=paper_units)
+    _mode_panels(results, path, lambda res: ((f"{EFFORT_SYMBOLS[u]} {j}", res.tau[:, k])
+                                             for k, (j, u) in enumerate(res.units.items())),
+                 quantity, unit, scale, svg)
 
 
 def plot_passive_forces(results: dict, path: Path, *, paper_units: bool = False,

@@ -2,14 +2,19 @@
 
 Output contract (scripts and benchmarks read it):
 - ``torques.csv``: header; ``t`` [s], then one column per actuated joint, named by
-  the joint [N*m];
+  the joint: its effort, a torque [N*m] for a revolute actuator, a force [N] for a
+  prismatic one (summary.json's ``effort_units`` names the unit of each);
 - ``joint_forces.csv``: ``t`` [s], then ``<joint>_fx, <joint>_fy, <joint>_fz`` per
   passive joint: the reaction force the joint transmits to its child body, world
   axes [N];
 - ``joints.csv``: ``t`` [s], then ``<joint>_q, <joint>_v, <joint>_a`` of every joint
   [rad or m, /s, /s^2] (``<joint>_q0, _q1, ...`` for joints with several coordinates);
-- ``summary.json``: peaks per joint in N*m and micro-N*mm (the paper's unit), peak
-  passive forces in N and micro-N, and the distribution's regularisation.
+- ``summary.json``: ``effort_units`` ({actuated joint: 'N*m' or 'N'}), peak efforts
+  per joint in SI (``effort_peak``) and in the paper's units (``effort_peak_paper``,
+  micro-N*mm or micro-N, ``effort_paper_units``), peak passive forces in N and
+  micro-N, and the distribution's regularisation. A quantity whose unit depends on
+  the joint is an ``effort`` beside a units table; a fixed unit is in the key's name
+  (``_N``, ``_W``, ``_s``).
 Unit conversions come from :mod:`parallel_dyn.units` (the only place that defines them).
 """
 from __future__ import annotations
@@ -23,7 +28,7 @@ import numpy as np
 from ..fileio import atomic_write_text
 from ..dynamics.pipeline import InverseDynamicsResult
 
-from ..units import NM_TO_UNMM, N_TO_UN
+from ..units import N_TO_UN, common_unit, paper_effort_unit
 
 
 #: Rows formatted at a time by :func:`write_csv` (the text of one chunk is all the
@@ -107,7 +112,8 @@ def joints_table(robot, motion) -> tuple[list[str], np.ndarray]:
 
 
 def torques_table(result: InverseDynamicsResult) -> tuple[list[str], np.ndarray]:
-    """(header, table) of torques.csv."""
+    """(header, table) of torques.csv: t [s], then each actuated joint's effort
+    [``result.units[joint]``: N*m or N]."""
     return ["t"] + list(result.actuated), np.column_stack([result.t, result.tau])
 
 
@@ -122,14 +128,20 @@ def joint_forces_table(result: InverseDynamicsResult) -> tuple[list[str], np.nda
 
 
 def peaks(result: InverseDynamicsResult) -> dict:
-    """Peak |tau| per actuated joint and peak |F| per passive joint, in SI and paper units."""
+    """Peak |effort| per actuated joint (a torque [N*m] or a force [N], ``effort_units``)
+    and peak |F| per passive joint [N], in SI and paper units."""
+    units = result.units
     tau_peak = np.abs(result.tau).max(axis=0)
     f_peak = {j: float(np.linalg.norm(result.joint_force(j), axis=1).max())
               for j in result.passive_joints}
+    paper = {j: paper_effort_unit(u) for j, u in units.items()}
     return {
-        "torque_peak_N_m": dict(zip(result.actuated, map(float, tau_peak))),
-        "torque_peak_uN_mm": {j: float(v * NM_TO_UNMM) for j, v in zip(result.actuated, tau_peak)},
-        "max_torque_peak_N_m": float(tau_peak.max()),
+        "effort_units": units,
+        "effort_peak": dict(zip(result.actuated, map(float, tau_peak))),
+        "effort_paper_units": {j: p[1] for j, p in paper.items()},
+        "effort_peak_paper": {j: float(v * paper[j][0]) for j, v in zip(result.actuated, tau_peak)},
+        "max_effort_peak": float(tau_peak.max()),
+        "max_effort_peak_unit": common_unit(units.values()),
         "passive_force_peak_N": f_peak,
         "passive_force_peak_uN": {j: v * N_TO_UN for j, v in f_peak.items()},
         "max_passive_force_peak_N": max(f_peak.values()) if f_peak else 0.0,
@@ -147,7 +159,8 @@ def result_summary(result: InverseDynamicsResult) -> dict:
         "samples": int(len(result.t)),
         "duration_s": float(result.t[-1] - result.t[0]),
         "regularisation": result.problem.regularisation,
-        "limits_N_m": None if result.problem.lower is None else {
+        # [effort_units]: N*m for revolute actuators, N for prismatic ones
+        "limits": None if result.problem.lower is None else {
             j: [float(lo), float(hi)] for j, lo, hi in
             zip(result.actuated, result.problem.lower, result.problem.upper)},
         # smallest singular value of N over the trajectory [N*m per unit task force]:

@@ -8,8 +8,9 @@ three distribution modes of section 5 (plus minimum norm), and writes:
 - ``singularity.csv``: the type I and type II measures along the path;
 - ``modes/<mode>/{torques.csv, joint_forces.csv, summary.json}``: each mode in the
   inverse-dynamics output contract (Figs 7-9);
-- ``summary.json``: peaks per mode and joint (N*m and micro-N*mm), ratios between
-  modes, and the paper's reported values for comparison;
+- ``summary.json``: peak efforts per mode and joint (the 3-RRR's actuators are
+  revolute: torques in N*m and micro-N*mm, ``effort_units``), ratios between modes,
+  and the paper's reported values for comparison;
 - ``fig*.png`` (and .svg): the figures, and the workspace/singularity map;
 - ``tracking.csv``, ``tracking_<mode>.csv``, ``verify.json``, ``fig10_tracking.png``:
   section 6, the torques replayed open loop in our simulator and in MuJoCo
@@ -39,7 +40,7 @@ PAPER_STAGES = ("tracking", *PAPER_MODES, "figures", "workspace map", "replay in
 PAPER_ADAMS_ERROR = {"x": 0.4e-3, "y": 0.9e-3}
 #: Values the paper reports (read off its figures and text), in its units.
 PAPER_REPORTED = {
-    "torque_peak_uN_mm": {"non-redundant": 6e8, "min-force": 3e8},
+    "max_effort_peak_paper": {"non-redundant": 6e8, "min-force": 3e8},  # torques [uN*mm]
     "passive_force_peak_uN": {"min-force": 1e6, "min-power": 2e6},
     "note": "min-power torques lie between the two; Adams tracked P within 0.4 mm (x), 0.9 mm (y)",
 }
@@ -52,8 +53,7 @@ def absolute_link_rates(robot, motion) -> tuple[dict, dict]:
     """
     import pinocchio as pin
     model, data = robot.model, robot.data
-    names = [n for n in robot.joint_names if model.joints[model.getJointId(n)].nv == 1
-             and model.joints[model.getJointId(n)].shortname().startswith("JointModelR")]
+    names = [n for n in robot.joint_names if robot.joint_kind(n) == "revolute"]
     rate = {n: np.zeros(len(motion.t)) for n in names}
     acc = {n: np.zeros(len(motion.t)) for n in names}
     for k in range(len(motion.t)):
@@ -108,7 +108,8 @@ def run_paper_study(folder: Path, *, robot_name: str = "3rrr", samples: int = 10
     for mode, res in results.items():
         s = result_summary(res)
         tau_all = res.tau_for(all_act)
-        s["torque_peak_all_joints_N_m"] = dict(zip(all_act, map(float, np.abs(tau_all).max(axis=0))))
+        s["effort_peak_all_joints"] = dict(zip(all_act, map(float, np.abs(tau_all).max(axis=0))))
+        s["effort_units_all_joints"] = robot.effort_units(all_act)
         s["power_objective_max_W2"] = float(res.power_objective().max())
         s["passive_force_sum_max_N2"] = float(res.passive_force_sum().max())
         modes_summary[mode] = s
@@ -120,10 +121,10 @@ def run_paper_study(folder: Path, *, robot_name: str = "3rrr", samples: int = 10
                        "duration_s": float(traj.t[-1]), "end_m": traj.x[-1].tolist()},
         "modes": modes_summary,
         "ratios": {
-            "torque_peak_min_force_over_non_redundant":
-                mf["max_torque_peak_N_m"] / nr["max_torque_peak_N_m"],
-            "torque_peak_min_power_over_non_redundant":
-                mp["max_torque_peak_N_m"] / nr["max_torque_peak_N_m"],
+            "effort_peak_min_force_over_non_redundant":
+                mf["max_effort_peak"] / nr["max_effort_peak"],
+            "effort_peak_min_power_over_non_redundant":
+                mp["max_effort_peak"] / nr["max_effort_peak"],
             "passive_force_peak_min_power_over_min_force":
                 mp["max_passive_force_peak_N"] / mf["max_passive_force_peak_N"],
         },
@@ -132,7 +133,10 @@ def run_paper_study(folder: Path, *, robot_name: str = "3rrr", samples: int = 10
             "min_type_II": {s: float(v.min()) for s, v in sing["type_II"].items()},
         },
         "paper_reported": PAPER_REPORTED,
-        "units": {"torque": "N*m (x 1e9 = micro-N*mm)", "force": "N (x 1e6 = micro-N)"},
+        "units": {"effort": "per joint in modes.<mode>.effort_units: N*m for a revolute "
+                            "actuator (x 1e9 = micro-N*mm), N for a prismatic one (x 1e6 = "
+                            "micro-N)",
+                  "force": "N (x 1e6 = micro-N)"},
     }
 
     plots.plot_trajectory(traj, folder / "fig3_4_trajectory.png", svg=svg)

@@ -156,7 +156,7 @@ def dynamic_objective(name: str, result) -> float:
     from ...report.tables import peaks
     tau = result.tau
     if name == "peak_torque":
-        return peaks(result)["max_torque_peak_N_m"]
+        return peaks(result)["max_effort_peak"]
     if name == "peak_passive_force":
         return peaks(result)["max_passive_force_peak_N"]
     if name == "rms_torque":

@@ -24,6 +24,7 @@ import numpy as np
 
 from ...errors import ParallelDynError
 from ...fileio import atomic_write_text
+from ...units import common_unit, effort_quantity
 from .study import Study
 from .table import DesignTable
 
@@ -220,7 +221,8 @@ def _compare(study: Study, table: DesignTable, *, robots: dict, ids: dict, figdi
                     results[mode] = inverse_dynamics(robot, motion, mode,
                                                      working_mode=study.working_mode)
                     p = peaks(results[mode])
-                    peak[mode] = {"torque_N_m": p["max_torque_peak_N_m"],
+                    peak[mode] = {"effort": p["max_effort_peak"],
+                                  "effort_unit": p["max_effort_peak_unit"],
                                   "passive_force_N": p["max_passive_force_peak_N"]}
                 except ParallelDynError as exc:
                     peak[mode] = {"error": str(exc)}
@@ -332,12 +334,15 @@ def _blocks(study: Study, table: DesignTable, summ: dict, comp: dict | None) -> 
         b.append(("img", "parallel.png", "Parallel coordinates (feasible designs)."))
     if comp:
         b.append(("h", 2, "Every distribution mode (designs reloaded from robots/)"))
-        header = ["design"] + [f"{m}: peak torque [N*m]" for m in comp["modes"]] + \
+        units = [u for e in comp["designs"].values() for p in e.get("peaks", {}).values()
+                 for u in p.get("effort_unit", "N*m").split(" or ")] or ["N*m"]
+        quantity, unit = effort_quantity(units), common_unit(units)
+        header = ["design"] + [f"{m}: peak {quantity} [{unit}]" for m in comp["modes"]] + \
             [f"{m}: peak passive force [N]" for m in comp["modes"]]
         rows = []
         for label, e in comp["designs"].items():
             pk = e.get("peaks", {})
-            rows.append([label] + [_fmt(pk.get(m, {}).get("torque_N_m")) for m in comp["modes"]]
+            rows.append([label] + [_fmt(pk.get(m, {}).get("effort")) for m in comp["modes"]]
                         + [_fmt(pk.get(m, {}).get("passive_force_N")) for m in comp["modes"]])
         b.append(("table", header, rows))
         sets = list(dict.fromkeys(s for e in comp["designs"].values()
@@ -357,7 +362,7 @@ def _blocks(study: Study, table: DesignTable, summ: dict, comp: dict | None) -> 
         if "type_II" in figs:
             b.append(("img", "report/type_II.png", "Type II measure along the motion."))
         for label in comp["designs"]:
-            for key, cap in ((f"torques_{label}", "actuator torques by mode"),
+            for key, cap in ((f"torques_{label}", "actuator efforts by mode"),
                              (f"passive_forces_{label}", "passive-joint forces by mode"),
                              (f"workspace_{label}", "workspace and type II map")):
                 if key in figs:
