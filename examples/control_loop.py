@@ -34,7 +34,7 @@ rows = np.array(rows)
 
 batch = pd.inverse_dynamics(robot, spiral, "min-force")
 diff = np.abs(rows[:, 1:4] - batch.tau).max() / np.abs(batch.tau).max()
-head = ["t [s]"] + [f"tau_{j} [N*m]" for j in ctl.actuated] + \
+head = ["t [s]"] + [f"tau_{j} [{u}]" for j, u in robot.effort_units(ctl.actuated).items()] + \
        [f"|F_{j}| [N]" for j in ctl.wrench_joints]
 np.savetxt(out / "torques.csv", rows, delimiter=",", header=",".join(head), comments="")
 summary = {"robot": robot.name, "objective": ctl.objective, "backend": ctl.backend,

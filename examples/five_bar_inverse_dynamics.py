@@ -37,7 +37,7 @@ circle = TaskTrajectory(t, x, x_dot, x_ddot, ("x", "y"))
 result = inverse_dynamics(robot, circle, "non-redundant")
 write_inverse_dynamics(result, out, plots=False)
 for k, joint in enumerate(result.actuated):
-    print(f"{joint}: peak torque {np.abs(result.tau[:, k]).max():.5f} N*m")
+    print(f"{joint}: peak torque {np.abs(result.tau[:, k]).max():.5f} {result.units[joint]}")
 for joint in result.passive_joints:
     print(f"{joint}: peak reaction force {np.linalg.norm(result.joint_force(joint), axis=1).max():.5f} N")
 print(f"wrote torques.csv, joint_forces.csv, summary.json to {out}")

@@ -18,7 +18,7 @@ out.mkdir(parents=True, exist_ok=True)
 summary = run_paper_study(out, samples=200, svg=False, workspace_resolution=31)
 
 for mode, s in summary["modes"].items():
-    print(f"{mode:>14}: peak torque {s['max_torque_peak_N_m']:.4f} N*m, "
+    print(f"{mode:>14}: peak torque {s['max_effort_peak']:.4f} {s['max_effort_peak_unit']}, "
           f"peak passive force {s['max_passive_force_peak_N']:.4f} N")
 for name, ratio in summary["ratios"].items():
     print(f"{name}: {ratio:.3f}")

@@ -150,18 +150,28 @@ class InfeasibleLimitsError(DistributionError):
 
     Attributes:
         sample, t: where it happened; joint: the joint whose limit is violated most
-        by the closest solution; excess: by how much [N*m].
+        by the closest solution; excess: by how much, limit: that limit [unit];
+        unit: the joint's effort unit, 'N*m' (revolute) or 'N' (prismatic), None when
+        the raiser does not know the joint's type (then the message says both).
     """
 
-    def __init__(self, sample: int, t: float, joint: str, excess: float, limit: float):
+    def __init__(self, sample: int, t: float, joint: str, excess: float, limit: float,
+                 unit: str | None = None):
         self.sample = sample
         self.t = t
         self.joint = joint
         self.excess = excess
+        self.limit = limit
+        self.unit = unit
+        u = unit or "N*m or N"
         super().__init__(
             f"trajectory sample {sample} (t = {t:.6g} s): the actuator limits are infeasible; "
-            f"joint '{joint}' would need {excess:.6g} N*m beyond its limit of {limit:.6g} N*m"
+            f"joint '{joint}' would need {excess:.6g} {u} beyond its limit of {limit:.6g} {u}"
         )
+
+    def with_unit(self, unit: str) -> "InfeasibleLimitsError":
+        """The same error, its message in the joint's effort unit."""
+        return InfeasibleLimitsError(self.sample, self.t, self.joint, self.excess, self.limit, unit)
 
 
 # -- forward simulation and verification (issue 3) -------------------------------------

@@ -55,7 +55,7 @@ def test_catalog_suite_runs_every_robot(catalog_run):
         if r["status"] == "unsupported":
             assert r["error_stage"] == "load" and r["error"]
             continue
-        for col in ("torque_peak_N_m", "torque_rms_N_m", "passive_force_rss_peak_N",
+        for col in ("effort_peak", "effort_rms", "passive_force_rss_peak_N",
                     "power_peak_W", "loop_residual_max", "total_us_per_sample"):
             assert math.isfinite(r[col]), (r["robot"], col, r[col])
         assert r["loop_residual_max"] < 1e-9
@@ -73,7 +73,7 @@ def test_catalog_suite_runs_every_robot(catalog_run):
         assert mf["power_peak_W"] == pytest.approx(nr["power_peak_W"], rel=1e-9)
     # the outputs, with units in the column names, and a self-contained report
     header = (out / "results.csv").read_text().splitlines()[0].split(",")
-    assert "torque_peak_N_m" in header and "total_us_per_sample" in header
+    assert "effort_peak" in header and "total_us_per_sample" in header
     doc = json.loads((out / "results.json").read_text())
     assert doc["complete"] and len(doc["runs"]) == len(rows)
     env = json.loads((out / "environment.json").read_text())
@@ -97,15 +97,15 @@ def test_a_row_equals_inverse_dynamics_and_verify_by_hand(tmp_path):
             "-o", tmp_path / "id", "--no-plots")
     assert r.returncode == 0, r.stderr
     summary = json.loads((tmp_path / "id" / "summary.json").read_text())
-    for j, v in summary["torque_peak_N_m"].items():
-        assert row["per_joint"]["torque_peak_N_m"][j] == pytest.approx(v, rel=1e-12, abs=0)
+    for j, v in summary["effort_peak"].items():
+        assert row["per_joint"]["effort_peak"][j] == pytest.approx(v, rel=1e-12, abs=0)
     for j, v in summary["passive_force_peak_N"].items():
         assert row["per_joint"]["passive_force_peak_N"][j] == pytest.approx(v, rel=1e-12, abs=0)
     tau = np.loadtxt(tmp_path / "id" / "torques.csv", delimiter=",", skiprows=1)[:, 1:]
     joints = ["A1", "A2", "A3"]
     rms = np.sqrt(np.mean(tau**2, axis=0))
     for j, v in zip(joints, rms):
-        assert row["per_joint"]["torque_rms_N_m"][j] == pytest.approx(v, rel=1e-12)
+        assert row["per_joint"]["effort_rms"][j] == pytest.approx(v, rel=1e-12)
     with open(tmp_path / "id" / "joints.csv") as fh:
         head = fh.readline().strip().split(",")
     motion = np.loadtxt(tmp_path / "id" / "joints.csv", delimiter=",", skiprows=1)
@@ -225,9 +225,9 @@ def test_pipeline_equals_the_naive_per_sample_qp(tmp_path):
         assert r["speedup"] > 0
     limited = [r for r in ok if r["limits"] != "none"]
     for r in limited:  # the bounds hold, and bind: the free peak was above them
-        assert r["torque_peak_N_m"] <= r["limit_N_m"] * (1 + 1e-9)
+        assert r["effort_peak"] <= r["limit"] * (1 + 1e-9)
         free = next(x for x in ok if x["limits"] == "none" and x["distribution"] == r["distribution"])
-        assert free["torque_peak_N_m"] > r["limit_N_m"]
+        assert free["effort_peak"] > r["limit"]
 
 
 def test_the_worked_example_of_the_docs_is_valid():

@@ -64,12 +64,12 @@ def test_one_timing_doubled_is_exactly_that_run(results, tmp_path):
 
 def test_changed_figures_and_status(results, tmp_path):
     def change(runs):
-        runs[0]["torque_peak_N_m"] *= 1 + 1e-6
+        runs[0]["effort_peak"] *= 1 + 1e-6
         runs[2]["status"] = "error"
         runs[2]["error"] = "made up"
     runs = _edit(results, tmp_path / "new", change)
     res = compare_results(results, tmp_path / "new")
-    assert [(c[0], c[2]) for c in res.changed] == [(runs[0]["run_id"], "torque_peak_N_m")]
+    assert [(c[0], c[2]) for c in res.changed] == [(runs[0]["run_id"], "effort_peak")]
     assert [(s[0], s[2], s[3]) for s in res.status] == [(runs[2]["run_id"], "ok", "error")]
     assert res.regressions == 2
     assert compare_results(results, tmp_path / "new", rtol=1e-5).regressions == 1

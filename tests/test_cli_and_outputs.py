@@ -80,11 +80,11 @@ def test_inverse_dynamics_cli_output_contract(tmp_path, distribution):
     header, forces = read_csv(out / "joint_forces.csv")
     assert header == ["t"] + [f"B{i}_{c}" for i in (1, 2, 3) for c in ("fx", "fy", "fz")]
     summary = json.loads((out / "summary.json").read_text())
-    peak = summary["torque_peak_N_m"]
+    peak = summary["effort_peak"]
     assert set(peak) == set(expected[1:])
     for j in expected[1:]:
         assert peak[j] == pytest.approx(np.abs(tau[:, expected.index(j)]).max())
-        assert summary["torque_peak_uN_mm"][j] == pytest.approx(peak[j] * 1e9)
+        assert summary["effort_peak_paper"][j] == pytest.approx(peak[j] * 1e9)
     fB1 = np.linalg.norm(forces[:, 1:4], axis=1).max()
     assert summary["passive_force_peak_uN"]["B1"] == pytest.approx(fB1 * 1e6)
     header, joints = read_csv(out / "joints.csv")
@@ -114,7 +114,7 @@ def test_paper_command(tmp_path):
     assert r.returncode == 0, r.stderr
     summary = json.loads((out / "summary.json").read_text())
     assert set(summary["modes"]) == {"non-redundant", "min-force", "min-power", "min-norm"}
-    ratio = summary["ratios"]["torque_peak_min_force_over_non_redundant"]
+    ratio = summary["ratios"]["effort_peak_min_force_over_non_redundant"]
     assert 0.4 < ratio < 0.65
     for name in ("fig3_4_trajectory", "fig5_6_joint_rates", "fig7_torques",
                  "fig8_9_passive_forces", "fig1_workspace_singularity"):

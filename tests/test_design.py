@@ -190,7 +190,7 @@ def test_table_equals_inverse_dynamics_on_the_written_robot_folders(tmp_path):
         assert main(["inverse-dynamics", str(out / "robots" / label), "--trajectory", "spiral",
                      "--distribution", "min-force", "--no-plots", "-o", str(res_dir)]) == 0
         ref = json.loads((res_dir / "summary.json").read_text())
-        assert abs(float(rows[did]["peak_torque"]) - ref["max_torque_peak_N_m"]) <= 1e-12
+        assert abs(float(rows[did]["peak_torque"]) - ref["max_effort_peak"]) <= 1e-12
         assert abs(float(rows[did]["peak_passive_force"]) - ref["max_passive_force_peak_N"]) <= 1e-12
 
 

@@ -10,7 +10,8 @@ from ._common import (TRAJECTORY_HELP, add_json_argument, add_output_argument, a
 def add_parser(sub):
     p = sub.add_parser("simulate", help="forward simulation of a robot under actuator torques",
                        description="Integrate the closed-loop equations of motion of ROBOT under the "
-                                   "torques of FILE.csv (header t,<joint>,... [s, N*m], as written by "
+                                   "efforts of FILE.csv (header t,<joint>,... [s; N*m for a revolute "
+                                   "actuator, N for a prismatic one], as written by "
                                    "inverse-dynamics) and write DIR/simulation.csv and DIR/summary.json.")
     add_robot_argument(p)
     p.add_argument("--torques", required=True, help="torques CSV: t and one column per actuated joint")
@@ -111,6 +112,8 @@ def run(args) -> int:
         cols.append(result.v[:, jm.idx_v:jm.idx_v + jm.nv])
     header += [f"tau_{j}" for j in result.actuated]
     cols.append(result.tau)
+    # the unit of each tau_<joint> column: N*m (revolute actuator) or N (prismatic)
+    summary["effort_units"] = robot.effort_units(result.actuated)
     with output_directory(args.output) as stage:
         write_csv(stage / "simulation.csv", header, np.column_stack(cols))
         write_json(stage / "summary.json", summary)

@@ -308,7 +308,8 @@ def inverse_dynamics_chunked(robot: ParallelRobot, trajectory, objective: str = 
     dyn_failed = [c for c in chunks if c.error is not None]
     if dyn_failed:
         unchunked()
-        raise dyn_failed[0].error
+        from .pipeline import in_effort_units
+        raise in_effort_units(robot, dyn_failed[0].error)
     first = chunks[0]
     return ChunkedInverseDynamics(
         robot.name, objective, plan.set_name, plan.joints, motion,

@@ -9,7 +9,7 @@ from .distribution import DistributionProblem, DistributionSolution, distribute
 from .inverse import ClosedLoopDynamics, closed_loop_dynamics
 from ..kinematics.solvers import KinematicTrajectory, track
 from ..model.robot import ParallelRobot
-from ..errors import InvalidArgumentError
+from ..errors import InfeasibleLimitsError, InvalidArgumentError
 from ..trajectories.base import TaskTrajectory
 
 
@@ -119,6 +119,14 @@ class InverseDynamicsResult(TorqueViews):
         return sum(np.sum(self.joint_force(j) ** 2, axis=1) for j in joints)
 
 
+def in_effort_units(robot: ParallelRobot, exc: BaseException) -> BaseException:
+    """``exc``, an InfeasibleLimitsError whose message says the joint's effort unit
+    (N*m or N, from the robot); any other exception unchanged."""
+    if isinstance(exc, InfeasibleLimitsError) and exc.unit is None:
+        return exc.with_unit(robot.effort_units([exc.joint])[exc.joint])
+    return exc
+
+
 def resolve_actuation(robot: ParallelRobot, objective: str, actuation: str | None) -> str:
     """The actuation set an objective uses: the named one, else non-redundant/redundant."""
     if actuation is not None:
@@ -161,7 +169,10 @@ def inverse_dynamics(robot: ParallelRobot, trajectory: TaskTrajectory | Kinemati
     flagged = check_path(robot, motion, plan.set_name, on_singular=singular)
     dyn = closed_loop_dynamics(robot, motion, plan.joints, wrench_joints=plan.wrench_joints,
                                progress=progress)
-    prob, sol = distribute(dyn, objective, passive_joints=plan.passive, limits=plan.limits)
+    try:
+        prob, sol = distribute(dyn, objective, passive_joints=plan.passive, limits=plan.limits)
+    except InfeasibleLimitsError as exc:
+        raise in_effort_units(robot, exc) from None
     return InverseDynamicsResult(robot.name, objective, plan.set_name, plan.joints, motion, dyn,
                                  prob, sol, plan.passive, flagged,
                                  tuple(robot.effort_units(plan.joints).values()))

@@ -5,10 +5,13 @@ built from sufficient statistics (:class:`Stats`: peaks, sums of squares, counts
 that merge exactly: a run in one chunk and the same run in several give the same
 figures up to the distribution QP's tolerance.
 
-Figures (SI units, named with their unit in results.csv):
+Figures (SI units, named with their unit in results.csv, except the actuators'
+efforts, whose unit depends on the joint: ``effort_unit`` names it):
 
-- ``torque_peak_N_m`` / ``torque_rms_N_m``: the largest, over actuated joints, of
-  max |tau_i| and of the RMS of tau_i over samples (per joint in results.json);
+- ``effort_peak`` / ``effort_rms``: the largest, over actuated joints, of max |tau_i|
+  and of the RMS of tau_i over samples (per joint in results.json), in
+  ``effort_unit``: N*m when the actuators are revolute (torques), N when they are
+  prismatic (forces), 'N*m or N' when they mix;
 - ``passive_force_peak_N``: max over samples and passive joints of |F_j| (the
   reaction force a passive joint transmits); ``passive_force_rss_peak_N``: max over
   samples of sqrt(sum_j |F_j|^2), the square root of what min-force minimises at
@@ -33,6 +36,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ...units import common_unit
+
 
 @dataclass
 class Stats:
@@ -40,9 +45,10 @@ class Stats:
 
     Attributes:
         actuated, passive: joint names; n: samples; tau_peak, tau_sq: per actuated
-        joint max |tau| [N*m] and sum tau^2; force_peak: per passive joint max |F| [N];
+        joint max |tau| [N*m or N] and sum tau^2; force_peak: per passive joint max |F| [N];
         rss_peak [N]; power_peak, power_abs_peak [W]; loop_max, task_max [m or rad];
-        sigma_min; det_signs: sign of det [K; J] at the first and last sample.
+        sigma_min; det_signs: sign of det [K; J] at the first and last sample;
+        effort_units: per actuated joint, 'N*m' (revolute) or 'N' (prismatic).
     """
 
     actuated: tuple
@@ -58,6 +64,7 @@ class Stats:
     task_max: float = float("nan")
     sigma_min: float = float("inf")
     det_signs: tuple = field(default_factory=tuple)
+    effort_units: tuple = ()
 
     def merge(self, other: "Stats") -> "Stats":
         """The statistics of both sample sets together."""
@@ -67,7 +74,8 @@ class Stats:
                      max(self.rss_peak, other.rss_peak), max(self.power_peak, other.power_peak),
                      max(self.power_abs_peak, other.power_abs_peak),
                      max(self.loop_max, other.loop_max), np.fmax(self.task_max, other.task_max),
-                     min(self.sigma_min, other.sigma_min), self.det_signs + other.det_signs)
+                     min(self.sigma_min, other.sigma_min), self.det_signs + other.det_signs,
+                     self.effort_units or other.effort_units)
 
 
 def result_stats(robot, result, *, task_trajectory: bool) -> Stats:
@@ -91,15 +99,17 @@ def result_stats(robot, result, *, task_trajectory: bool) -> Stats:
                  float(np.sqrt(np.sum(F**2, axis=0)).max(initial=0.0)),
                  float(np.abs(p.sum(axis=1)).max(initial=0.0)),
                  float(np.abs(p).sum(axis=1).max(initial=0.0)), loop, task,
-                 float(result.dynamics.sigma_N.min()), tuple(float(s) for s in det))
+                 float(result.dynamics.sigma_N.min()), tuple(float(s) for s in det),
+                 tuple(robot.effort_units(result.actuated).values()))
 
 
 def figures(stats: Stats) -> dict:
     """The row fields of the quality figures (see the module docstring)."""
     rms = np.sqrt(stats.tau_sq / max(stats.n, 1))
     return {
-        "torque_peak_N_m": float(stats.tau_peak.max(initial=0.0)),
-        "torque_rms_N_m": float(rms.max(initial=0.0)),
+        "effort_peak": float(stats.tau_peak.max(initial=0.0)),
+        "effort_rms": float(rms.max(initial=0.0)),
+        "effort_unit": common_unit(stats.effort_units) if stats.effort_units else None,
         "passive_force_peak_N": float(stats.force_peak.max(initial=0.0)),
         "passive_force_rss_peak_N": stats.rss_peak,
         "power_peak_W": stats.power_peak,
@@ -108,8 +118,9 @@ def figures(stats: Stats) -> dict:
         "task_residual_max": None if np.isnan(stats.task_max) else float(stats.task_max),
         "min_singular_value_N": stats.sigma_min,
         "per_joint": {
-            "torque_peak_N_m": dict(zip(stats.actuated, map(float, stats.tau_peak))),
-            "torque_rms_N_m": dict(zip(stats.actuated, map(float, rms))),
+            "effort_peak": dict(zip(stats.actuated, map(float, stats.tau_peak))),
+            "effort_rms": dict(zip(stats.actuated, map(float, rms))),
+            "effort_units": dict(zip(stats.actuated, stats.effort_units)),
             "passive_force_peak_N": dict(zip(stats.passive, map(float, stats.force_peak))),
         },
     }

@@ -1,7 +1,8 @@
 """report.md and a self-contained report.html (plots embedded as PNG), from the rows.
 
 Both are generated from the same sections (headings, paragraphs, tables), so they
-say the same; the HTML adds the figures: peak torque by distribution per robot,
+say the same; the HTML adds the figures: peak actuator effort (torque [N*m] of
+revolute actuators, force [N] of prismatic ones) by distribution per robot,
 the stage timings of every run, and the scaling curve (microseconds per sample
 against samples, per worker count) when a suite varies the sample count.
 """
@@ -83,8 +84,8 @@ def sections(suite, rows, env, *, complete: bool) -> list:
     if ok:
         replay = any(r.get("replay_pinocchio_error_max") is not None or
                      r.get("replay_mujoco_error_max") is not None for r in ok)
-        head = ["robot", "trajectory", "samples", "distribution", "peak torque [N*m]",
-                "RMS torque [N*m]", "peak passive force [N]", "peak power [W]",
+        head = ["robot", "trajectory", "samples", "distribution", "peak effort",
+                "RMS effort", "effort unit", "peak passive force [N]", "peak power [W]",
                 "loop residual [m]"]
         if replay:
             head += ["replay error, ours [m]", "replay error, MuJoCo [m]"]
@@ -93,8 +94,9 @@ def sections(suite, rows, env, *, complete: bool) -> list:
             head += ["forward-dynamics round trip"]
         body = []
         for r in ok:
-            line = [r["robot"], r["trajectory"], r["samples"], _label(r), r["torque_peak_N_m"],
-                    r["torque_rms_N_m"], r["passive_force_peak_N"], r["power_peak_W"],
+            line = [r["robot"], r["trajectory"], r["samples"], _label(r), r["effort_peak"],
+                    r["effort_rms"], r.get("effort_unit"), r["passive_force_peak_N"],
+                    r["power_peak_W"],
                     r["loop_residual_max"]]
             if replay:
                 line += [r.get("replay_pinocchio_error_max"), r.get("replay_mujoco_error_max")]
@@ -175,7 +177,7 @@ def figures(rows) -> list[tuple[str, str]]:
     ok = _ok(rows)
     if not ok:
         return []
-    from ...report.plots import pyplot
+    from ...report.plots import effort_axis, pyplot
     plt = pyplot()
     out = []
     robots = list(dict.fromkeys(r["robot"] for r in ok))
@@ -195,16 +197,19 @@ def figures(rows) -> list[tuple[str, str]]:
                 hit = [r for r in rs if _label(r) == lab and _short(r) == tr]
                 if hit:
                     xs.append(i + (k - (len(labs) - 1) / 2) * width)
-                    ys.append(hit[0]["torque_peak_N_m"])
+                    ys.append(hit[0]["effort_peak"])
             ax.bar(xs, ys, width=width, color=colors[lab], label=lab)
         ax.set_xticks(range(len(trajs)), trajs, fontsize=7)
-        ax.set_ylabel("peak |tau| [N*m]")
+        units = [u for r in rs if r.get("effort_unit") for u in r["effort_unit"].split(" or ")]
+        quantity, unit, _ = effort_axis(units or ["N*m"])
+        ax.set_ylabel(f"peak |{quantity.split()[-1]}| [{unit}]")
         ax.set_title(robot, fontsize=9)
         ax.legend(fontsize=6)
     for ax in list(axes.flat)[len(robots):]:
         ax.set_visible(False)
     fig.tight_layout()
-    out.append(("Peak actuator torque by distribution, per robot", _png(fig)))
+    out.append(("Peak actuator effort (torque of a revolute actuator, force of a prismatic "
+                "one) by distribution, per robot", _png(fig)))
     shown = ok[:60]
     fig, ax = plt.subplots(figsize=(9, 0.28 * len(shown) + 1.2))
     left = [0.0] * len(shown)

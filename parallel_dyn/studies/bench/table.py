@@ -1,6 +1,9 @@
 """The tidy tables of a suite: results.csv (one row per run), results_joints.csv, results.json.
 
-Units are in the column names (``_N_m``, ``_N``, ``_W``, ``_s``, ``_us_per_sample``);
+Units are in the column names (``_N``, ``_W``, ``_s``, ``_us_per_sample``), except
+the actuators' efforts (``effort_peak``, ``effort_rms``, ``limit``), whose unit is the
+row's ``effort_unit``: N*m for revolute actuators (torques), N for prismatic ones
+(forces), 'N*m or N' for a set that mixes them;
 ``loop_residual_max``, ``task_residual_max`` and the replay errors are in metres for
 position rows and radians for rotation rows. An empty cell is a figure that does
 not apply (a replay not asked for, a failed run).
@@ -16,9 +19,9 @@ from .journal import clean
 
 IDENTITY = ("run_id", "suite", "robot", "robot_source", "trajectory", "trajectory_kind",
             "requested_samples", "samples", "duration_s", "distribution", "actuation", "limits",
-            "limit_N_m", "working_mode", "engines", "baseline", "round_trip", "workers", "repeats")
+            "limit", "effort_unit", "working_mode", "engines", "baseline", "round_trip", "workers", "repeats")
 SIZES = ("dof", "nq", "nv", "joints", "loops", "constraint_rows", "n_act", "redundancy")
-QUALITY = ("torque_peak_N_m", "torque_rms_N_m", "passive_force_peak_N", "passive_force_rss_peak_N",
+QUALITY = ("effort_peak", "effort_rms", "passive_force_peak_N", "passive_force_rss_peak_N",
            "power_peak_W", "power_abs_peak_W", "loop_residual_max", "task_residual_max",
            "min_singular_value_N", "replay_pinocchio_error_max", "replay_pinocchio_loop_max",
            "replay_mujoco_error_max", "replay_mujoco_loop_max", "mujoco_id_residual",
@@ -32,7 +35,7 @@ STATUS = ("status", "error_stage", "error_type", "error", "started", "finished",
           "worker_pid")
 COLUMNS = IDENTITY + SIZES + QUALITY + TIMINGS + STATUS
 JOINT_COLUMNS = ("run_id", "robot", "distribution", "actuation", "joint", "role",
-                 "torque_peak_N_m", "torque_rms_N_m", "passive_force_peak_N")
+                 "effort_peak", "effort_rms", "effort_unit", "passive_force_peak_N")
 
 
 def _cell(v) -> str:
@@ -64,9 +67,9 @@ def joint_rows(rows) -> list[dict]:
         if r.get("status") != "ok" or not pj:
             continue
         base = {k: r.get(k) for k in ("run_id", "robot", "distribution", "actuation")}
-        for j, peak in pj["torque_peak_N_m"].items():
-            out.append({**base, "joint": j, "role": "actuated", "torque_peak_N_m": peak,
-                        "torque_rms_N_m": pj["torque_rms_N_m"][j]})
+        for j, peak in pj["effort_peak"].items():
+            out.append({**base, "joint": j, "role": "actuated", "effort_peak": peak,
+                        "effort_rms": pj["effort_rms"][j], "effort_unit": pj["effort_units"][j]})
         for j, f in pj["passive_force_peak_N"].items():
             out.append({**base, "joint": j, "role": "passive", "passive_force_peak_N": f})
     return out
@@ -86,7 +89,9 @@ def write_tables(folder, rows, *, suite, complete: bool) -> None:
     atomic_write_text(folder / "results_joints.csv", csv_text(joint_rows(rows), JOINT_COLUMNS))
     doc = {"suite": suite.name, "description": suite.description, "complete": complete,
            "counts": counts(rows), "columns": list(COLUMNS),
-           "units": "SI; *_us_per_sample in microseconds per trajectory sample; residuals and "
-                    "replay errors in m (rad for rotation rows)",
+           "units": "SI; effort_peak, effort_rms and limit in each row's effort_unit (N*m "
+                    "for revolute actuators, N for prismatic ones); *_us_per_sample in "
+                    "microseconds per trajectory sample; residuals and replay errors in m "
+                    "(rad for rotation rows)",
            "runs": rows}
     atomic_write_text(folder / "results.json", json.dumps(clean(doc), indent=1) + "\n")
