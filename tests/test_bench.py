@@ -225,9 +225,9 @@ def test_pipeline_equals_the_naive_per_sample_qp(tmp_path):
         assert r["speedup"] > 0
     limited = [r for r in ok if r["limits"] != "none"]
     for r in limited:  # the bounds hold, and bind: the free peak was above them
-        assert r["effort_peak"] <= r["limit"] * (1 + 1e-9)
+        assert r["effort_peak"] <= r["effort_limit"] * (1 + 1e-9)
         free = next(x for x in ok if x["limits"] == "none" and x["distribution"] == r["distribution"])
-        assert free["effort_peak"] > r["limit"]
+        assert free["effort_peak"] > r["effort_limit"]
 
 
 def test_the_worked_example_of_the_docs_is_valid():

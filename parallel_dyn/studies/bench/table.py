@@ -1,8 +1,8 @@
 """The tidy tables of a suite: results.csv (one row per run), results_joints.csv, results.json.
 
 Units are in the column names (``_N``, ``_W``, ``_s``, ``_us_per_sample``), except
-the actuators' efforts (``effort_peak``, ``effort_rms``, ``limit``), whose unit is the
-row's ``effort_unit``: N*m for revolute actuators (torques), N for prismatic ones
+the actuators' efforts (``effort_peak``, ``effort_rms``, ``effort_limit``), whose unit
+is the row's ``effort_unit``: N*m for revolute actuators (torques), N for prismatic ones
 (forces), 'N*m or N' for a set that mixes them;
 ``loop_residual_max``, ``task_residual_max`` and the replay errors are in metres for
 position rows and radians for rotation rows. An empty cell is a figure that does
@@ -19,7 +19,8 @@ from .journal import clean
 
 IDENTITY = ("run_id", "suite", "robot", "robot_source", "trajectory", "trajectory_kind",
             "requested_samples", "samples", "duration_s", "distribution", "actuation", "limits",
-            "limit", "effort_unit", "working_mode", "engines", "baseline", "round_trip", "workers", "repeats")
+            "effort_limit", "effort_unit", "working_mode", "engines", "baseline", "round_trip",
+            "workers", "repeats")
 SIZES = ("dof", "nq", "nv", "joints", "loops", "constraint_rows", "n_act", "redundancy")
 QUALITY = ("effort_peak", "effort_rms", "passive_force_peak_N", "passive_force_rss_peak_N",
            "power_peak_W", "power_abs_peak_W", "loop_residual_max", "task_residual_max",
@@ -89,7 +90,7 @@ def write_tables(folder, rows, *, suite, complete: bool) -> None:
     atomic_write_text(folder / "results_joints.csv", csv_text(joint_rows(rows), JOINT_COLUMNS))
     doc = {"suite": suite.name, "description": suite.description, "complete": complete,
            "counts": counts(rows), "columns": list(COLUMNS),
-           "units": "SI; effort_peak, effort_rms and limit in each row's effort_unit (N*m "
+           "units": "SI; effort_peak, effort_rms and effort_limit in each row's effort_unit (N*m "
                     "for revolute actuators, N for prismatic ones); *_us_per_sample in "
                     "microseconds per trajectory sample; residuals and replay errors in m "
                     "(rad for rotation rows)",

@@ -85,7 +85,7 @@ def _limits(robot, spec: RunSpec, trajectory, row: dict, state: dict):
                                       actuation=spec.actuation, limits={},
                                       working_mode=spec.working_mode)
     limit = spec.limits.fraction * float(np.abs(free.tau).max())
-    row["limit"] = limit  # [the row's effort_unit]
+    row["effort_limit"] = limit  # [the row's effort_unit]
     return {j: (-limit, limit) for j in free.actuated}
 
 
