@@ -8,6 +8,9 @@ singular curves in red) and ``workspace.json`` (a summary; printed on stdout wit
 The options are checked before any computation (exit status 2 with one message):
 two different task coordinates for ``--axes``; finite ranges with MIN < MAX;
 ``--fixed`` only for coordinates that are not mapped, each once, with a finite value.
+A reachable set that touches a side of the sampled range is cut there: a warning
+line on stderr names the side and suggests a wider --u-range / --v-range, and
+workspace.json lists the sides under ``cut_by_range`` (exit status 0).
 A slice where no grid point is reachable is written as usual, with a warning line on
 stderr and exit status 3 (the command ran, its verdict is negative): the slice or the
 ranges most likely miss the workspace of the working mode.
@@ -127,7 +130,28 @@ def summarize(robot, wmap) -> dict:
             "grid": [len(wmap.v), len(wmap.u)],
             "reachable_points": int(wmap.reachable.sum()),
             "reachable_area": float(wmap.reachable.sum() * du * dv),
+            # sides of the range that the reachable set touches: the map is cut there
+            "cut_by_range": wmap.cut_sides(),
             "actuation_sets": sets}
+
+
+def cut_warnings(summary: dict) -> list[str]:
+    """One warning per side of the range that cuts the reachable set, naming the side
+    and the option (--u-range / --v-range) with a range half as wide again on that side."""
+    from ..units import si_unit
+    out = []
+    for cut in summary["cut_by_range"]:
+        k = summary["axes"].index(cut["axis"])
+        option, (lo, hi) = ("--u-range", summary["u_range"]) if k == 0 else \
+            ("--v-range", summary["v_range"])
+        grow = 0.5 * (hi - lo)
+        wider = (lo - grow, hi) if cut["side"] == "min" else (lo, hi + grow)
+        unit = si_unit(cut["axis"])
+        out.append(f"the reachable set reaches the {'lower' if cut['side'] == 'min' else 'upper'} "
+                   f"side of the map, {cut['axis']} = {cut['at']:.6g} {unit} ({cut['points']} "
+                   f"grid points on it): the map is cut by its range and the workspace may "
+                   f"continue beyond; widen it, e.g. {option} {wider[0]:.6g} {wider[1]:.6g}")
+    return out
 
 
 def run(args) -> int:
@@ -161,6 +185,8 @@ def run(args) -> int:
         plot_workspace(wmap, stage / "workspace.png", svg=args.svg)
         write_json(stage / "workspace.json", summary)
     info(f"wrote workspace.csv, workspace.png, workspace.json to {args.output}")
+    for line in cut_warnings(summary):
+        info(f"parallel-dyn workspace: warning: {line}")
     if args.json:
         from ._common import emit_json
         emit_json({"output": str(args.output), **summary})

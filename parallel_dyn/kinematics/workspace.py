@@ -52,6 +52,24 @@ class WorkspaceMap:
             cols += [self.type_II[s].ravel(), self.det_II[s].ravel(), self.conditioning[s].ravel()]
         return header, np.column_stack(cols)
 
+    def cut_sides(self) -> list[dict]:
+        """The sides of the sampled range that the reachable set touches: there the map
+        is cut by its range, and the workspace may continue beyond it.
+
+        Returns:
+            one dict per such side, ``{"axis": name, "side": "min" or "max", "at": the
+            side's coordinate [m or rad], "points": reachable grid points on it}``, in
+            the order u-min, u-max, v-min, v-max; empty when the reachable set lies
+            inside the range (or nothing is reachable).
+        """
+        r = np.asarray(self.reachable, bool)
+        if r.ndim != 2 or not r.any():
+            return []
+        edges = (((0, "min"), r[:, 0], self.u[0]), ((0, "max"), r[:, -1], self.u[-1]),
+                 ((1, "min"), r[0, :], self.v[0]), ((1, "max"), r[-1, :], self.v[-1]))
+        return [{"axis": self.axes[k], "side": side, "at": float(at), "points": int(hit.sum())}
+                for (k, side), hit, at in edges if hit.any()]
+
 
 def workspace_map(robot: ParallelRobot, *, axes=None, u_range=None, v_range=None,
                   resolution: int = 81, fixed: dict | None = None,

@@ -159,6 +159,8 @@ def run_paper_study(folder: Path, *, robot_name: str = "3rrr", samples: int = 10
                 s: bool(np.nanmin(d) < 0 < np.nanmax(d)) for s, d in wmap.det_II.items()
                 if np.any(np.isfinite(d))},
             "min_type_II": {s: float(np.nanmin(v)) for s, v in wmap.type_II.items()},
+            # sides of the sampled range the reachable set touches (the map is cut there)
+            "cut_by_range": wmap.cut_sides(),
         }
     done("workspace map")
     if verification:
