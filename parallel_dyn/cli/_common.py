@@ -4,17 +4,30 @@ The stdout policy, for every command: stdout carries data only. Commands that wr
 files print nothing there unless ``--json`` is given, which prints one JSON document
 (the output folder and the key figures); query commands (``list``, ``check``,
 ``info``) print their report there, as JSON with ``--json``. Progress bars, status
-lines, warnings and errors go to stderr.
+lines, warnings and errors go to stderr. Long commands show progress on stderr, on a
+terminal as a bar and otherwise as plain lines (one per stage or per 5 %), silent
+with ``--quiet`` or ``--json``.
 """
 from __future__ import annotations
 
+import math
 import sys
 from contextlib import contextmanager
 
 
+#: Off a terminal, a progress line is printed each time this fraction of the items is
+#: done (and at every stage when the items are named stages).
+PLAIN_STEP = 0.05
+
+
 @contextmanager
-def progress(description: str, total: int, *, stages=None):
-    """A rich progress bar on stderr when it is a terminal; silent otherwise.
+def progress(description: str, total: int, *, stages=None, quiet: bool = False):
+    """Progress on stderr: a rich bar on a terminal, plain lines otherwise, nothing
+    when ``quiet`` (``--quiet``, ``--json``).
+
+    Off a terminal (a log file, a pipe, CI), one line per stage when the items are
+    named stages, otherwise one line each time another :data:`PLAIN_STEP` (5 %) of
+    the items is done, so a long run is seen without flooding the log.
 
     Yields a callable ``advance(k)``: with an int, k is the index of the item just
     done (items done = k + 1); with no argument or anything else (a stage name),
@@ -22,12 +35,17 @@ def progress(description: str, total: int, *, stages=None):
 
     Args:
         description: what the bar measures.
-        total: number of items.
+        total: number of items (0 or less: unknown; lines then at 1, 2, 5, 10, 20, ...).
         stages: optional names of the items, shape (total,): the bar shows the name of
             the stage under way ("description: stage"), so a long last stage is seen.
+        quiet: no output at all.
     """
-    if not sys.stderr.isatty():
+    if quiet:
         yield lambda k=None: None
+        return
+    if not sys.stderr.isatty():
+        with _plain_progress(description, total, stages) as advance:
+            yield advance
         return
     names = list(stages) if stages is not None else None
 
@@ -49,6 +67,67 @@ def progress(description: str, total: int, *, stages=None):
             done = int(bar.tasks[0].completed)
             bar.update(task, description=label(done))
         yield advance
+
+
+def _next_mark(done: int, total: int) -> int:
+    """The item count at which the next plain progress line is due (after ``done``)."""
+    if total > 0:
+        step = max(1, math.ceil(PLAIN_STEP * total))
+        return min(total, (done // step + 1) * step)
+    mark = 1
+    while mark <= done:  # unknown total: 1, 2, 5, 10, 20, 50, ...
+        mark = mark * 5 // 2 if str(mark).startswith("2") else mark * 2
+    return mark
+
+
+@contextmanager
+def _plain_progress(description: str, total: int, stages):
+    """Plain, rate-limited progress lines on stderr (see :func:`progress`)."""
+    import time
+    names = list(stages) if stages is not None else None
+    start = time.monotonic()
+    state = {"done": 0, "mark": _next_mark(0, total)}
+
+    def line(text: str) -> None:
+        print(f"{description}: {text}, {time.monotonic() - start:.0f} s", file=sys.stderr,
+              flush=True)
+
+    def stage_line(done: int) -> None:
+        if done < len(names):
+            line(f"stage {done + 1}/{len(names)}: {names[done]}")
+
+    if names:
+        stage_line(0)
+    else:
+        line(f"0/{total}" if total > 0 else "started")
+
+    def advance(k=None):
+        done = k + 1 if isinstance(k, int) else state["done"] + 1
+        if done <= state["done"]:
+            return  # a later stage reporting items already counted
+        state["done"] = done
+        if names:
+            stage_line(done)
+        elif done >= state["mark"]:
+            state["mark"] = _next_mark(done, total)
+            line(f"{done}/{total} ({100.0 * done / total:.0f} %)" if total > 0 else f"{done} done")
+    yield advance
+    if names and state["done"] >= len(names):
+        line(f"all {len(names)} stages done")
+    elif total <= 0 and state["done"]:
+        line(f"{state['done']} done")
+
+
+def add_quiet_argument(p) -> None:
+    """The --quiet flag: no progress lines on stderr (warnings and errors still print)."""
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress on stderr (warnings and errors still print); --json "
+                        "implies it")
+
+
+def quiet(args) -> bool:
+    """Whether a command's progress is silent: ``--quiet`` or ``--json``."""
+    return bool(getattr(args, "quiet", False) or getattr(args, "json", False))
 
 
 def info(message: str) -> None:

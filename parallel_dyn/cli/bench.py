@@ -7,7 +7,7 @@ input (a manifest problem: every problem listed, nothing run).
 """
 from __future__ import annotations
 
-from ._common import info
+from ._common import add_quiet_argument, info
 
 
 def add_parser(sub):
@@ -34,6 +34,7 @@ def add_parser(sub):
     p.add_argument("--fresh", action="store_true", help="start over instead of resuming")
     p.add_argument("--retry-failed", action="store_true", help="run failed rows again on resume")
     p.add_argument("--no-report", action="store_true", help="tables only (no report.md/html)")
+    add_quiet_argument(p)
     g = p.add_argument_group("compare")
     g.add_argument("--time-threshold", type=float, default=1.5,
                    help="new/old timing ratio counted as a slowdown (default 1.5)")
@@ -67,7 +68,7 @@ def run(args) -> int:
     from ..fileio import check_output_directory
     from ..studies.bench.manifest import load_manifest
     from ..studies.bench.runner import run_suite
-    from ._common import progress
+    from ._common import progress, quiet
     if args.suite == "compare":
         return _compare(args)
     if args.folders:
@@ -92,7 +93,7 @@ def run(args) -> int:
     check_output_directory(args.output)
     from ..studies.bench.plan import plan
     runs, rows = plan(suite)
-    with progress(f"suite {suite.name}", len(runs) + len(rows)) as advance:
+    with progress(f"suite {suite.name}", len(runs) + len(rows), quiet=quiet(args)) as advance:
         outcome = run_suite(suite, args.output, workers=args.workers, scheduler=args.scheduler,
                             fresh=args.fresh, retry_failed=args.retry_failed,
                             report=not args.no_report, progress=lambda: advance(None))

@@ -8,7 +8,7 @@ done; 2 bad input; 3 the study ran but no design meets every constraint.
 """
 from __future__ import annotations
 
-from ._common import add_json_argument, info, progress
+from ._common import add_json_argument, add_quiet_argument, info, progress, quiet
 
 
 def add_parser(sub):
@@ -32,6 +32,7 @@ def add_parser(sub):
     p.add_argument("--no-report", action="store_true",
                    help="write the table, plots and robot folders but not the report")
     add_json_argument(p, "the output folder, the counts and the chosen designs as JSON")
+    add_quiet_argument(p)
     p.epilog = ("Exit status: 0 done; 2 bad input (nothing evaluated); 3 no design meets "
                 "every constraint (files written).")
     return p
@@ -44,7 +45,8 @@ def run(args) -> int:
     study = load_study(args.study)  # every problem, before any work
     if args.scheduler is None:
         _check_workers(args.workers)
-    with progress(f"design study {study.name}", planned_designs(study) or 0) as advance:
+    with progress(f"design study {study.name}", planned_designs(study) or 0,
+                  quiet=quiet(args)) as advance:
         table = run_study(study, output=args.output, workers=args.workers,
                           scheduler=args.scheduler, restart=args.restart,
                           report=not args.no_report, progress=advance)

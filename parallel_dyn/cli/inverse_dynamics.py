@@ -3,8 +3,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ._common import (add_json_argument, add_output_argument, add_robot_argument,
-                      add_trajectory_argument, info, load_trajectory, progress)
+from ._common import (add_json_argument, add_output_argument, add_quiet_argument,
+                      add_robot_argument, add_trajectory_argument, info, load_trajectory,
+                      progress, quiet)
 
 
 def add_parser(sub):
@@ -33,6 +34,7 @@ def add_parser(sub):
                         "depend on it")
     add_output_argument(p)
     add_json_argument(p, "summary.json's content")
+    add_quiet_argument(p)
     return p
 
 
@@ -51,7 +53,8 @@ def run(args) -> int:
     size = chunk_size(args.chunk_size)
     robot = load_robot(args.robot)
     traj = load_trajectory(args, robot)
-    with progress("kinematics, inverse dynamics, distribution", len(traj.t)) as advance:
+    with progress("kinematics, inverse dynamics, distribution", len(traj.t),
+                  quiet=quiet(args)) as advance:
         result = inverse_dynamics_chunked(robot, traj, args.distribution,
                                           actuation=args.actuation,
                                           working_mode=args.working_mode, progress=advance,

@@ -1,7 +1,7 @@
 """``parallel-dyn paper -o DIR``: the paper's 3-RRR study, end to end."""
 from __future__ import annotations
 
-from ._common import add_json_argument, add_output_argument
+from ._common import add_json_argument, add_output_argument, add_quiet_argument
 
 
 def add_parser(sub):
@@ -16,6 +16,7 @@ def add_parser(sub):
     p.add_argument("--no-verification", action="store_true",
                    help="skip section 6 (the replay in our simulator and MuJoCo)")
     add_json_argument(p, "the ratios between modes and the peak torques as JSON")
+    add_quiet_argument(p)
     return p
 
 
@@ -23,11 +24,12 @@ def run(args) -> int:
     from ..errors import ParallelDynError
     from ..fileio import check_output_directory, output_directory
     from ..studies.paper import PAPER_STAGES, run_paper_study
-    from ._common import emit_json, info, progress
+    from ._common import emit_json, info, progress, quiet
     if args.samples < 2:
         raise ParallelDynError(f"--samples must be at least 2, got {args.samples}")
     check_output_directory(args.output)
-    with progress("paper study", len(PAPER_STAGES), stages=PAPER_STAGES) as advance, \
+    with progress("paper study", len(PAPER_STAGES), stages=PAPER_STAGES,
+                  quiet=quiet(args)) as advance, \
             output_directory(args.output) as stage:
         summary = run_paper_study(stage, samples=args.samples, svg=not args.no_svg,
                                   verification=not args.no_verification, progress=advance)

@@ -45,6 +45,8 @@ def add_parser(sub):
     p.add_argument("--no-plots", action="store_true", help="skip the PNG")
     add_output_argument(p)
     add_json_argument(p, "verify.json's content")
+    from ._common import add_quiet_argument
+    add_quiet_argument(p)
     return p
 
 
@@ -56,7 +58,7 @@ def run(args) -> int:
     from ..report.tables import torques_table, write_csv
     from ..studies.verify import VerificationTargets, verify, write_verification
     from ..units import M_TO_MM, milli_unit
-    from ._common import progress
+    from ._common import progress, quiet
     engines = tuple(e.strip() for e in args.engines.split(",") if e.strip())
     bad = [e for e in engines if e not in ("pinocchio", "mujoco")]
     if bad or not engines:
@@ -71,7 +73,7 @@ def run(args) -> int:
     targets = VerificationTargets(ee_error=args.ee_tolerance, loop_residual=args.loop_tolerance,
                                   engine_agreement=args.engine_tolerance,
                                   id_agreement=args.id_tolerance)
-    with progress("verify", len(modes)) as advance:
+    with progress("verify", len(modes), quiet=quiet(args)) as advance:
         report = verify(robot, traj, modes, actuation=args.actuation,
                         working_mode=args.working_mode, engines=engines, dt=args.dt,
                         mujoco_dt=args.mujoco_dt, targets=targets, progress=advance)

@@ -62,6 +62,8 @@ def add_parser(sub):
                    help="primitives drawn from the kinematics, the description's own visuals, "
                         "or auto: meshes when the description has them (default)")
     p.add_argument("--open", action="store_true", help="open the live view in the web browser")
+    from ._common import add_quiet_argument
+    add_quiet_argument(p)
     return p
 
 
@@ -110,16 +112,20 @@ def run(args) -> int:
         raise ParallelDynError("--force only applies with --html FILE")
     if args.html is not None:  # before loading or tracking anything
         check_html_path(args.html, force=args.force, inputs=_known_inputs(args))
+    from functools import partial
+
+    from ._common import quiet
+    progress_ = partial(progress, quiet=quiet(args))
     robot = load_robot(args.robot)
     motion = None
     if args.motion is not None:
-        motion = load_motion(robot, args.motion, trajectory=args.trajectory, progress=progress)
+        motion = load_motion(robot, args.motion, trajectory=args.trajectory, progress=progress_)
     options = dict(arrows=not args.no_arrows, speed=args.speed, max_frames=args.frames,
                    force_scale=args.force_scale, torque_scale=args.torque_scale)
     n_frames = 0 if motion is None else min(args.frames, len(motion.t))
 
     if args.html is not None:
-        with progress("animation frames", n_frames) as advance:
+        with progress_("animation frames", n_frames) as advance:
             legend = export_html(robot, args.html, motion=motion, geometry=args.geometry,
                                  force=args.force, progress=advance, **options)
         for line in legend.lines():
@@ -134,7 +140,7 @@ def run(args) -> int:
     from ..viewer.live import LiveViewer
     with LiveViewer(robot, geometry=args.geometry, open_browser=args.open) as viewer:
         if motion is not None:
-            with progress("animation frames", n_frames) as advance:
+            with progress_("animation frames", n_frames) as advance:
                 viewer.play(motion, progress=advance, **options)
         for line in viewer.legend.lines():
             info(line)

@@ -18,7 +18,7 @@ ranges most likely miss the workspace of the working mode.
 from __future__ import annotations
 
 
-from ._common import add_json_argument, add_output_argument, add_robot_argument
+from ._common import add_json_argument, add_output_argument, add_quiet_argument, add_robot_argument
 
 
 def add_parser(sub):
@@ -30,6 +30,7 @@ def add_parser(sub):
     add_robot_argument(p)
     add_output_argument(p)
     add_json_argument(p, "workspace.json's content")
+    add_quiet_argument(p)
     p.add_argument("--resolution", type=int, default=81, help="grid points per axis (default 81)")
     p.add_argument("--axes", nargs=2, metavar=("U", "V"),
                    help="two task coordinates to map (default: the first two)")
@@ -161,7 +162,7 @@ def run(args) -> int:
     from ..report.tables import write_csv, write_json
     from ..kinematics.workspace import workspace_map
     from ..report.plots import plot_workspace
-    from ._common import info, progress
+    from ._common import info, progress, quiet
     if args.resolution < 2:
         raise ParallelDynError(f"--resolution must be at least 2, got {args.resolution}")
     check_output_directory(args.output)  # before any work
@@ -175,7 +176,7 @@ def run(args) -> int:
     n = args.resolution * args.resolution
     from ..resources import check_samples
     check_samples(n, what=f"the workspace grid ({args.resolution} x {args.resolution})")
-    with progress("workspace", n) as advance:
+    with progress("workspace", n, quiet=quiet(args)) as advance:
         wmap = workspace_map(robot, axes=axes, u_range=u_range, v_range=v_range,
                              resolution=args.resolution, fixed=fixed,
                              working_mode=args.working_mode, progress=advance)
