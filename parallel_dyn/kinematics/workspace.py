@@ -145,6 +145,8 @@ def workspace_map(robot: ParallelRobot, *, axes=None, u_range=None, v_range=None
             pending, count = [], 0
     if pending:
         measure(pending)
+    if progress is not None:  # the points the fill never queued are unreachable: done too
+        progress(len(u) * len(v) - 1)
     return WorkspaceMap(axes, u, v, {c: base[coords.index(c)] for c in coords if c not in axes},
                         reach, tI, t2, d2, cond, {s: list(robot.actuation(s)) for s in sets})
 
