@@ -49,7 +49,9 @@ def run(args) -> int:
                   quiet=quiet(args)) as advance:
         table = run_study(study, output=args.output, workers=args.workers,
                           scheduler=args.scheduler, restart=args.restart,
-                          report=not args.no_report, progress=advance)
+                          report=not args.no_report, progress=advance,
+                          stage=None if quiet(args) else
+                          lambda text: info(f"design study {study.name}: {text}"))
     feasible = int(table.feasible.sum())
     report = "" if args.no_report else ", report.md, report.html"
     info(f"{len(table)} designs, {feasible} feasible, {int(table.pareto.sum())} on the Pareto "

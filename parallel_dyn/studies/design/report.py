@@ -362,7 +362,9 @@ def _blocks(study: Study, table: DesignTable, summ: dict, comp: dict | None) -> 
         if "type_II" in figs:
             b.append(("img", "report/type_II.png", "Type II measure along the motion."))
         for label in comp["designs"]:
-            for key, cap in ((f"torques_{label}", "actuator efforts by mode"),
+            kinds = [u for p in comp["designs"][label].get("peaks", {}).values()
+                     for u in p.get("effort_unit", "N*m").split(" or ")] or ["N*m"]
+            for key, cap in ((f"torques_{label}", f"actuator {effort_quantity(kinds)}s by mode"),
                              (f"passive_forces_{label}", "passive-joint forces by mode"),
                              (f"workspace_{label}", "workspace and type II map")):
                 if key in figs:

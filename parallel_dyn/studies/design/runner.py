@@ -113,7 +113,7 @@ def planned_designs(study: Study) -> int | None:
 
 def run_study(study, *, output: str | Path | None = None, workers: int | None = 1,
               scheduler: str | None = None, restart: bool = False, report: bool = True,
-              progress: Callable | None = None) -> DesignTable:
+              progress: Callable | None = None, stage: Callable | None = None) -> DesignTable:
     """Run a design study and return its table.
 
     Args:
@@ -128,6 +128,9 @@ def run_study(study, *, output: str | Path | None = None, workers: int | None = 
         restart: discard the results already in ``output``.
         report: write the report (Markdown, HTML, figures) besides the table.
         progress: called with the index of the last design recorded.
+        stage: called with a sentence when the outputs start being written (after the
+            last evaluation: the table, plots, robot folders and, with ``report``, the
+            report, which reloads the chosen designs and computes every mode).
     Returns:
         the :class:`~.table.DesignTable` (``chosen`` holds the reported designs' ids).
     """
@@ -153,6 +156,10 @@ def run_study(study, *, output: str | Path | None = None, workers: int | None = 
         table.chosen = choose(table, study.report.best)
         if output is not None:
             from .report import write_outputs
+            if stage is not None:
+                stage("writing the table, plots and robot folders" + (
+                    " and the report (every distribution mode of the chosen designs)"
+                    if report else ""))
             timing = {"wall_s": time.perf_counter() - t0, "evaluated_this_run": engine.evaluated,
                       "workers": n_workers, "scheduler": scheduler}
             store.publish(lambda stage: write_outputs(study, table, folder=stage,
