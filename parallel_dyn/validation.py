@@ -252,7 +252,8 @@ def limits_dict(robot, limits, joints=None) -> dict:
     """
     import math
     if not isinstance(limits, dict):
-        raise InvalidArgumentError(f"limits must map joint names to (lower, upper) [N*m], got "
+        raise InvalidArgumentError(f"limits must map joint names to (lower, upper) [N*m for a "
+                                   f"revolute joint, N for a prismatic one], got "
                                    f"{type(limits).__name__}")
     allowed = set(joints) if joints is not None else \
         {j for s in robot.actuation_sets.values() for j in s}
@@ -264,8 +265,8 @@ def limits_dict(robot, limits, joints=None) -> dict:
         try:
             lo, hi = (float(b) for b in bounds)
         except (TypeError, ValueError):
-            raise InvalidArgumentError(f"limits of '{j}' must be (lower, upper) numbers [N*m], "
-                                       f"got {bounds!r}") from None
+            raise InvalidArgumentError(f"limits of '{j}' must be (lower, upper) numbers "
+                                       f"[{robot.effort_units([j])[j]}], got {bounds!r}") from None
         if math.isnan(lo) or math.isnan(hi) or not lo < hi:
             raise InvalidArgumentError(f"limits of '{j}': lower {lo} must be below upper {hi}")
         out[j] = (lo, hi)

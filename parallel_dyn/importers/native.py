@@ -296,7 +296,8 @@ def parse_spec(spec: dict, model: pin.Model, source: str) -> tuple[dict, list[st
     parts["limit_sources"] = {j: "urdf" for j in limits}
     lim = spec.get("limits") or {}
     if not isinstance(lim, dict):
-        problems.append("'limits' must map joints to {effort: E} or {lower: L, upper: U} [N*m]")
+        problems.append("'limits' must map joints to {effort: E} or {lower: L, upper: U} [N*m for a "
+                        "revolute joint, N for a prismatic one]")
         lim = {}
     actuated = {j for s in sets.values() for j in s}
     for j, l in lim.items():
@@ -313,7 +314,8 @@ def parse_spec(spec: dict, model: pin.Model, source: str) -> tuple[dict, list[st
             else:
                 lo, hi = float(l["lower"]), float(l["upper"])
         except (KeyError, TypeError, ValueError, OverflowError):
-            problems.append(f"limits of '{j}': give effort, or lower and upper, as numbers [N*m]")
+            problems.append(f"limits of '{j}': give effort, or lower and upper, as numbers "
+                            f"[{_effort_unit(model, j)}]")
             continue
         if not lo < hi:
             problems.append(f"limits of '{j}': lower {lo} must be below upper {hi}")
@@ -438,3 +440,12 @@ def load_robot(name_or_path: str | Path) -> ParallelRobot:
     if problems:
         raise RobotDescriptionError(str(folder), problems)
     return robot
+
+
+def _effort_unit(model, joint: str) -> str:
+    """'N*m' (revolute) or 'N' (prismatic) for a joint of the model, 'N*m or N' otherwise."""
+    from ..units import EFFORT_UNITS, joint_kind
+    if not model.existJointName(joint):
+        return "N*m or N"
+    return EFFORT_UNITS.get(joint_kind(model.joints[model.getJointId(joint)].shortname()),
+                            "N*m or N")
