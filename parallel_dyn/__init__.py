@@ -5,7 +5,7 @@ The face of the library, for scripts and notebooks::
     import parallel_dyn as pd
     robot = pd.load_robot("3rrr")
     spiral = pd.reference_spiral(200)
-    result = pd.inverse_dynamics(robot, spiral, "min-force")   # result.tau [result.units]
+    result = pd.inverse_dynamics(robot, spiral, "min-force")   # result.tau [N*m]; result.units
     report = pd.verify(robot, spiral, ["min-force"], engines=("pinocchio",))
     assert report.summary()["all_targets_met"]
 
