@@ -148,7 +148,7 @@ def joint_reach(robot: ParallelRobot, joints: tuple[str, ...], working_mode: str
     size = bounding_size(robot, q0)
     iq = [model.joints[robot.joint_id(j)].idx_q for j in joints]
     S = robot.selection(joints)
-    prismatic = ["P" in model.joints[robot.joint_id(j)].shortname() for j in joints]
+    prismatic = [robot.joint_kind(j) == "prismatic" for j in joints]
     caps = np.array([2 * size if p else math.pi / 2 for p in prismatic])
     qa0 = q0[iq]
     minus, plus = np.zeros(len(joints)), np.zeros(len(joints))

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from ..units import EFFORT_UNITS
 from .colors import FORCE_RGB, TORQUE_RGB
 from .transforms import rigid, rotation_y_to, rotation_z_to, translation
 
@@ -121,12 +122,14 @@ class ArrowSet:
             self.scales.append(ArrowScale("force", forces, f_scale, peak, "N", FORCE_RGB))
         if linear:
             peak = max(peaks[len(forces):])
-            self.scales.append(ArrowScale("actuator_force", linear, f_scale, peak, "N", TORQUE_RGB))
+            self.scales.append(ArrowScale("actuator_force", linear, f_scale, peak,
+                                          EFFORT_UNITS["prismatic"], TORQUE_RGB))
         if rotary:
             peak = float(np.abs(tau[:, [motion.actuated.index(j) for j in rotary]]).max())
             t_scale = torque_scale if torque_scale is not None else \
                 (TORQUE_SWEEP_DEG / peak if peak > 0 else 0.0)
-            self.scales.append(ArrowScale("torque", rotary, t_scale, peak, "N*m", TORQUE_RGB))
+            self.scales.append(ArrowScale("torque", rotary, t_scale, peak,
+                                          EFFORT_UNITS["revolute"], TORQUE_RGB))
 
         self.rho = 0.012 * radius           # shaft radius [m]
         self.arc_radius = 0.1 * radius      # curved arrows' radius [m]
