@@ -186,3 +186,20 @@ def test_info_prints_forces_for_prismatic_actuators():
     assert "limits_N_m" not in info
     assert {a["name"]: a["effort_unit"] for a in info["actuation_sets"]} == {
         "redundant": "N*m", "non_redundant": "N*m"}
+
+
+def test_a_bench_folder_written_before_the_rename_compares(tmp_path):
+    """Rows with the old column names (torque_peak_N_m, torque_rms_N_m, limit_N_m) are
+    read under the new ones, by the journal (resume) and by bench compare."""
+    from parallel_dyn.studies.bench import journal
+    from parallel_dyn.studies.bench.compare import read_results
+    old = {"run_id": "r1", "status": "ok", "torque_peak_N_m": 1.5, "torque_rms_N_m": 0.5,
+           "limit_N_m": 2.0, "passive_force_peak_N": 3.0,
+           "per_joint": {"torque_peak_N_m": {"A1": 1.5}, "torque_rms_N_m": {"A1": 0.5}}}
+    journal.append(tmp_path / journal.JOURNAL, old)
+    (tmp_path / "results.json").write_text(json.dumps({"runs": [old]}))
+    for row in (journal.read(tmp_path / journal.JOURNAL)["r1"], read_results(tmp_path)["r1"]):
+        assert row["effort_peak"] == 1.5 and row["effort_rms"] == 0.5
+        assert row["effort_limit"] == 2.0 and row["passive_force_peak_N"] == 3.0
+        assert row["per_joint"] == {"effort_peak": {"A1": 1.5}, "effort_rms": {"A1": 0.5}}
+        assert not any(k.startswith("torque") or k == "limit_N_m" for k in row)

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ...errors import ParallelDynError
+from .journal import upgrade
 from .table import QUALITY, TIMINGS
 
 #: Timing columns compared by default (the speed-up is derived, not measured).
@@ -96,7 +97,7 @@ def read_results(folder: str | Path) -> dict[str, dict]:
     path = Path(folder) / "results.json"
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))
-        return {r["run_id"]: r for r in doc["runs"]}
+        return {r["run_id"]: upgrade(r) for r in doc["runs"]}
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise ParallelDynError(f"{folder} is not a 'parallel-dyn bench' output folder (cannot "
                                f"read {path}: {exc})") from None

@@ -14,6 +14,20 @@ import os
 from pathlib import Path
 
 JOURNAL = "runs.jsonl"
+#: Columns renamed when efforts got their unit by joint type (docs/units.md): rows
+#: written before are read under the new names, so that an older folder resumes and
+#: compares.
+RENAMED = {"torque_peak_N_m": "effort_peak", "torque_rms_N_m": "effort_rms",
+           "limit_N_m": "effort_limit"}
+
+
+def upgrade(row: dict) -> dict:
+    """A stored row under the current column names (:data:`RENAMED`; also its
+    ``per_joint`` figures)."""
+    out = {RENAMED.get(k, k): v for k, v in row.items()}
+    if isinstance(out.get("per_joint"), dict):
+        out["per_joint"] = {RENAMED.get(k, k): v for k, v in out["per_joint"].items()}
+    return out
 
 
 def clean(value):
@@ -50,7 +64,7 @@ def read(path: str | Path) -> dict[str, dict]:
         except ValueError:
             continue
         if isinstance(row, dict) and "run_id" in row:
-            rows[row["run_id"]] = row
+            rows[row["run_id"]] = upgrade(row)
     return rows
 
 
