@@ -112,6 +112,10 @@ def test_paper_command(tmp_path):
     out = tmp_path / "paper"
     r = cli("paper", "-o", out, "--samples", "101", "--no-svg")
     assert r.returncode == 0, r.stderr
+    # stderr is not a terminal here: the stages show as plain lines, one each
+    stages = [x.split(", ")[0] for x in r.stderr.splitlines() if x.startswith("paper study: ")]
+    assert stages[:2] == ["paper study: stage 1/8: tracking", "paper study: stage 2/8: non-redundant"]
+    assert stages[-1] == "paper study: all 8 stages done" and len(stages) == 9
     summary = json.loads((out / "summary.json").read_text())
     assert set(summary["modes"]) == {"non-redundant", "min-force", "min-power", "min-norm"}
     ratio = summary["ratios"]["effort_peak_min_force_over_non_redundant"]
