@@ -289,7 +289,7 @@ def test_cli_writes_a_replayable_law(tmp_path, capsys):
     summary = json.loads((out / "summary.json").read_text())
     printed = json.loads(capsys.readouterr().out)
     assert printed["duration_s"] == summary["duration_s"] > 0 and summary["grid"] == 120
-    assert summary["active_stretches"] and max(summary["peak_torque_over_limit"].values()) \
+    assert summary["active_stretches"] and max(summary["peak_effort_over_limit"].values()) \
         == pytest.approx(1.0, abs=1e-6)
     from parallel_dyn import load_robot
     from parallel_dyn.trajectories.files import load_trajectory_file
@@ -379,7 +379,7 @@ def test_bench_stage_time_optimal_records_the_duration(tmp_path):
     run_suite(load_manifest(m), out, report=False)
     row, = json.loads((out / "results.json").read_text())["runs"]
     assert row["status"] == "ok", row.get("error")
-    L = row["limit_N_m"]
+    L = row["effort_limit"]
     direct = time_optimal(load_robot("3rrr"), "circle:size=0.2,samples=80", grid=80,
                           actuation="redundant", torque_limits={j: (-L, L) for j in
                                                                 ("A1", "A2", "A3")})

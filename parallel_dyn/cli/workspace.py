@@ -8,6 +8,9 @@ singular curves in red) and ``workspace.json`` (a summary; printed on stdout wit
 The options are checked before any computation (exit status 2 with one message):
 two different task coordinates for ``--axes``; finite ranges with MIN < MAX;
 ``--fixed`` only for coordinates that are not mapped, each once, with a finite value.
+A reachable set that touches a side of the sampled range is cut there: a warning
+line on stderr names the side and suggests a wider --u-range / --v-range, and
+workspace.json lists the sides under ``cut_by_range`` (exit status 0).
 A slice where no grid point is reachable is written as usual, with a warning line on
 stderr and exit status 3 (the command ran, its verdict is negative): the slice or the
 ranges most likely miss the workspace of the working mode.
@@ -15,7 +18,7 @@ ranges most likely miss the workspace of the working mode.
 from __future__ import annotations
 
 
-from ._common import add_json_argument, add_output_argument, add_robot_argument
+from ._common import add_json_argument, add_output_argument, add_quiet_argument, add_robot_argument
 
 
 def add_parser(sub):
@@ -27,6 +30,7 @@ def add_parser(sub):
     add_robot_argument(p)
     add_output_argument(p)
     add_json_argument(p, "workspace.json's content")
+    add_quiet_argument(p)
     p.add_argument("--resolution", type=int, default=81, help="grid points per axis (default 81)")
     p.add_argument("--axes", nargs=2, metavar=("U", "V"),
                    help="two task coordinates to map (default: the first two)")
@@ -127,7 +131,28 @@ def summarize(robot, wmap) -> dict:
             "grid": [len(wmap.v), len(wmap.u)],
             "reachable_points": int(wmap.reachable.sum()),
             "reachable_area": float(wmap.reachable.sum() * du * dv),
+            # sides of the range that the reachable set touches: the map is cut there
+            "cut_by_range": wmap.cut_sides(),
             "actuation_sets": sets}
+
+
+def cut_warnings(summary: dict) -> list[str]:
+    """One warning per side of the range that cuts the reachable set, naming the side
+    and the option (--u-range / --v-range) with a range half as wide again on that side."""
+    from ..units import si_unit
+    out = []
+    for cut in summary["cut_by_range"]:
+        k = summary["axes"].index(cut["axis"])
+        option, (lo, hi) = ("--u-range", summary["u_range"]) if k == 0 else \
+            ("--v-range", summary["v_range"])
+        grow = 0.5 * (hi - lo)
+        wider = (lo - grow, hi) if cut["side"] == "min" else (lo, hi + grow)
+        unit = si_unit(cut["axis"])
+        out.append(f"the reachable set reaches the {'lower' if cut['side'] == 'min' else 'upper'} "
+                   f"side of the map, {cut['axis']} = {cut['at']:.6g} {unit} ({cut['points']} "
+                   f"grid points on it): the map is cut by its range and the workspace may "
+                   f"continue beyond; widen it, e.g. {option} {wider[0]:.6g} {wider[1]:.6g}")
+    return out
 
 
 def run(args) -> int:
@@ -137,7 +162,7 @@ def run(args) -> int:
     from ..report.tables import write_csv, write_json
     from ..kinematics.workspace import workspace_map
     from ..report.plots import plot_workspace
-    from ._common import info, progress
+    from ._common import info, progress, quiet
     if args.resolution < 2:
         raise ParallelDynError(f"--resolution must be at least 2, got {args.resolution}")
     check_output_directory(args.output)  # before any work
@@ -151,7 +176,7 @@ def run(args) -> int:
     n = args.resolution * args.resolution
     from ..resources import check_samples
     check_samples(n, what=f"the workspace grid ({args.resolution} x {args.resolution})")
-    with progress("workspace", n) as advance:
+    with progress("workspace", n, quiet=quiet(args)) as advance:
         wmap = workspace_map(robot, axes=axes, u_range=u_range, v_range=v_range,
                              resolution=args.resolution, fixed=fixed,
                              working_mode=args.working_mode, progress=advance)
@@ -161,6 +186,8 @@ def run(args) -> int:
         plot_workspace(wmap, stage / "workspace.png", svg=args.svg)
         write_json(stage / "workspace.json", summary)
     info(f"wrote workspace.csv, workspace.png, workspace.json to {args.output}")
+    for line in cut_warnings(summary):
+        info(f"parallel-dyn workspace: warning: {line}")
     if args.json:
         from ._common import emit_json
         emit_json({"output": str(args.output), **summary})

@@ -260,7 +260,7 @@ def time_optimal(robot: ParallelRobot, path, *, grid: int | None = None, actuati
     C = path_constraints.build(pdyn, lo * (1 - LIMIT_MARGIN), hi * (1 - LIMIT_MARGIN),
                                vmax=vmax, force_limits=flim, task_speed=task_v,
                                task_acceleration=task_a)
-    law = _plan(C, pdyn, joints, limits, sd_start, sd_end)
+    law = _plan(C, pdyn, joints, limits, sd_start, sd_end, robot.effort_units(joints))
     X = C.scale
     sd = np.sqrt(np.maximum(law.x, 0.0) * X)
     sdd = law.u * X
@@ -290,10 +290,11 @@ def _distribute(robot, pdyn: PathDynamics, joint_motion, sd, sdd, objective, set
     dyn = pdyn.closed_loop_at(joint_motion.t, sd, sdd)
     prob, sol = distribute(dyn, objective, passive_joints=plan.passive, limits=plan.limits)
     return InverseDynamicsResult(robot.name, objective, plan.set_name, plan.joints, joint_motion,
-                                 dyn, prob, sol, plan.passive)
+                                 dyn, prob, sol, plan.passive,
+                                 effort_units=tuple(robot.effort_units(plan.joints).values()))
 
 
-def _plan(C, pdyn, joints, limits, sd_start, sd_end) -> reachability.Parameterisation:
+def _plan(C, pdyn, joints, limits, sd_start, sd_end, units) -> reachability.Parameterisation:
     """Both passes, or InfeasiblePathError at the first grid point that stops them: the
     first with no feasible state at any speed, else the first where the robot cannot
     be at rest (a law from rest must pass it), else where the backward pass failed."""
@@ -310,12 +311,13 @@ def _plan(C, pdyn, joints, limits, sd_start, sd_end) -> reachability.Parameteris
         none = np.nonzero(~np.isfinite(x_min))[0]
         busy = np.nonzero(x_min > 1e-9)[0]
         k = int(none[0]) if none.size else int(busy[0]) if busy.size else empty
-        raise InfeasiblePathError(k, float(pdyn.s[k]), *_binding(pdyn, k, joints, limits,
+        raise InfeasiblePathError(k, float(pdyn.s[k]), *_binding(pdyn, k, joints, limits, units,
                                                                   moving=bool(none.size)))
     return reachability.forward(C, pdyn.s, K, sd_start**2 / X, polys)
 
 
-def _binding(pdyn: PathDynamics, k: int, joints, limits, *, moving: bool) -> tuple[str, str]:
+def _binding(pdyn: PathDynamics, k: int, joints, limits, units: dict, *,
+             moving: bool) -> tuple[str, str]:
     """(constraint name, explanation) at grid point k: the joint whose limit the static
     torques (holding the robot at rest there) need most beyond, by SciPy's HiGHS."""
     from scipy.optimize import linprog
@@ -339,8 +341,9 @@ def _binding(pdyn: PathDynamics, k: int, joints, limits, *, moving: bool) -> tup
     bound = hi[j] if tau[j] > 0 else lo[j]
     if lam > 1:
         return (f"{joints[j]} {side}", f"{speed}: holding the robot at rest there needs "
-                f"{lam:.4g} times the limits ('{joints[j]}': {tau[j]:.6g} N*m against its "
-                f"{side} limit {bound:.6g} N*m); raise the limits or change the path")
+                f"{lam:.4g} times the limits ('{joints[j]}': {tau[j]:.6g} {units[joints[j]]} against "
+                f"its {side} limit {bound:.6g} {units[joints[j]]}); raise the limits or change "
+                "the path")
     return ("controllable set", "the limits allow no motion from the start that keeps "
             "within them (a start speed too high, or a point that cannot be left)")
 

@@ -45,10 +45,11 @@ def summary(result: TimeOptimalResult, robot_name: str) -> dict:
         "actuation_set": result.actuation,
         "actuated_joints": list(result.result.actuated),
         "distribution": result.objective,
-        "torque_limits_N_m": {j: list(v) for j, v in result.limits.items()},
+        "effort_limits": {j: list(v) for j, v in result.limits.items()},
+        "effort_units": result.result.units,
         "velocity_limits": result.velocity_limits,
         "passive_force_limits_N": result.force_limits,
-        "peak_torque_over_limit": {
+        "peak_effort_over_limit": {
             j: float(np.max(np.maximum(result.tau[:, k] / result.limits[j][1],
                                        result.tau[:, k] / result.limits[j][0])))
             for k, j in enumerate(result.result.actuated)},
@@ -102,10 +103,12 @@ def plot_torques_vs_limits(result: TimeOptimalResult, path: Path) -> None:
                              sharex=True, squeeze=False, layout="constrained")
     for k, (ax, j) in enumerate(zip(axes[:, 0], joints)):
         lo, hi = result.limits[j]
-        ax.plot(result.t, result.tau[:, k], color=f"C{k}", label=f"τ {j}")
+        unit = result.result.units[j]
+        ax.plot(result.t, result.tau[:, k], color=f"C{k}",
+                label=f"{'f' if unit == 'N' else 'τ'} {j}")
         ax.axhline(hi, color="k", ls="--", lw=0.8)
         ax.axhline(lo, color="k", ls="--", lw=0.8, label="limits")
-        ax.set_ylabel("[N·m]")
+        ax.set_ylabel("[N·m]" if unit == "N*m" else f"[{unit}]")
         ax.legend(fontsize=8, loc="upper right")
         panel_letter(ax, k)
     axes[-1, 0].set_xlabel("t [s]")
