@@ -327,7 +327,8 @@ def test_non_finite_input_is_refused_and_leaves_the_state(cases, backend):
 
 
 def test_an_objective_registered_later_runs_on_the_python_path(cases, monkeypatch):
-    """dynamics.objectives is a registry: a new objective needs no C++ to be used."""
+    """dynamics.objectives is a registry: a new objective needs no C++ to be used (and
+    distribution.OBJECTIVES lists it once registered)."""
     import parallel_dyn.dynamics.distribution as dist
     from parallel_dyn.dynamics import objectives
     robot, traj, _ = cases["3rrr"]
@@ -339,7 +340,7 @@ def test_an_objective_registered_later_runs_on_the_python_path(cases, monkeypatc
         n, _, na = dyn.N.shape
         H = np.broadcast_to(np.diag(np.arange(1.0, na + 1.0)), (n, na, na)).copy()
         return H, np.zeros((n, na)), {}
-    monkeypatch.setattr(dist, "OBJECTIVES", tuple(objectives.OBJECTIVE_TYPES))
+    assert "test-weighted-norm" in dist.OBJECTIVES
     res = inverse_dynamics(robot, traj, "test-weighted-norm")
     ctl = InverseDynamicsController(robot, "test-weighted-norm")
     assert ctl.backend == "python"

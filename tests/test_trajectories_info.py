@@ -7,7 +7,7 @@ import sys
 
 import numpy as np
 
-from parallel_dyn.kinematics.describe import robot_info
+from parallel_dyn.dynamics.describe import robot_info
 from parallel_dyn.kinematics.motions import resolve_trajectory
 from parallel_dyn.kinematics.solvers import track
 

@@ -24,7 +24,7 @@ def _num(v: float) -> str:
 
 
 def text(info: dict) -> str:
-    """The human-readable form of :func:`parallel_dyn.kinematics.describe.robot_info`."""
+    """The human-readable form of :func:`parallel_dyn.dynamics.describe.robot_info`."""
     units = {c["name"]: c["unit"] for c in info["task"]["coordinates"]}
     out = [f"robot {info['robot']}" + (f"  [{info['source']}]" if info["source"] else ""),
            f"  DOF {info['dof']}; tree: {info['joints']} joints, nq {info['nq']}, nv {info['nv']}; "
@@ -81,7 +81,7 @@ def run(args) -> int:
     import warnings
 
     from ..importers import load_robot
-    from ..kinematics.describe import robot_info
+    from ..dynamics.describe import robot_info
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # simplifications are reported by 'check'
         robot = load_robot(args.robot)

@@ -58,9 +58,6 @@ from ..errors import DistributionError, InvalidArgumentError, SingularityError
 from .controller_python import PythonPath, check_finite
 from .inverse import loop_sides
 
-#: Objective codes of the C++ step (src/controller.hpp); an objective registered in
-#: dynamics.objectives without one here runs on the Python path.
-_OBJECTIVE_CODE = {"non-redundant": 0, "min-norm": 0, "min-force": 1, "min-power": 2}
 #: ProxSuite's tolerance when it only has to find the active set, and its tight one
 #: (distribution.py's) when the active set it found is not a KKT point.
 _QP_EPS_ACTIVE_SET, _QP_EPS = 1e-9, 1e-13
@@ -101,13 +98,10 @@ class InverseDynamicsController(PythonPath):
                  passive_joints=None, limits=None, wrench_joints=None,
                  working_mode: str | None = None, q_start=None, backend: str | None = None):
         from ..validation import configuration, limits_dict, require_robot
-        from .distribution import OBJECTIVES
         from .objectives import get_objective
         from .pipeline import resolve_actuation
         require_robot(robot)
-        if not isinstance(objective, str) or objective not in OBJECTIVES:
-            raise DistributionError(f"unknown distribution objective {objective!r}; valid: "
-                                    f"{', '.join(OBJECTIVES)}")
+        spec = get_objective(objective)  # DistributionError listing the valid names
         if isinstance(passive_joints, str) or \
                 isinstance(wrench_joints, str) and wrench_joints != "all":
             raise InvalidArgumentError("passive_joints and wrench_joints are sequences of joint "
@@ -136,13 +130,13 @@ class InverseDynamicsController(PythonPath):
             robot.joint_id(j)
         self.wrench_joints = names
         self.limits = robot.limits if limits is None else limits_dict(robot, limits)
-        spec = get_objective(objective)
+        self._spec = spec
         na, dof = len(self.actuated), robot.task.size
         if spec.square_only and na != dof:
             raise DistributionError(f"'{objective}' needs as many actuators as DOF ({dof}); the "
                                     f"set {list(self.actuated)} has {na}")
-        if objective == "min-force" and not self.passive_joints:
-            raise DistributionError("'min-force' needs at least one passive joint")
+        if spec.needs_passive_joints and not self.passive_joints:
+            raise DistributionError(f"'{objective}' needs at least one passive joint")
         self._lower, self._upper = self._bounds()
         q0 = robot.working_mode(working_mode).q_guess if q_start is None else q_start
         self._q0 = configuration(robot, q0, "q_start").copy()
@@ -188,7 +182,7 @@ class InverseDynamicsController(PythonPath):
             if spec is None or not hasattr(_core, "Controller"):
                 reason = ("the robot's loops or task are not of the kinds the C++ step knows "
                           "(planar_point, point, revolute, frame; a one-frame task)")
-            elif self.objective not in _OBJECTIVE_CODE:  # registered after this module
+            elif self._spec.controller_code is None:  # the objective declares none
                 reason = f"the objective '{self.objective}' has no C++ form"
             elif self.robot.loops.rows + self.robot.task.size != self.robot.model.nv:
                 # the C++ step has the batch's pseudo-inverse for a non-square [K; J_task],
@@ -210,13 +204,13 @@ class InverseDynamicsController(PythonPath):
         from ..tolerances import ASSEMBLY_TOL, JOINT_MOTION_TOL
         from .objectives import POWER_EPS, POWER_FLOOR
         passive = [self.wrench_joints.index(j) for j in self.passive_joints] \
-            if self.objective == "min-force" else []
+            if self._spec.needs_passive_joints else []
         core = _core.Controller(
             model.saveToString(), np.ascontiguousarray(model.gravity.vector, dtype=float),
             kinds, fa, fb, np.ascontiguousarray(E, dtype=float), tf, rows,
             np.ascontiguousarray(robot.task.reference, dtype=float),
             [robot.v_index(j) for j in self.actuated], jids, np.ascontiguousarray(sign),
-            _OBJECTIVE_CODE[self.objective], passive, lo, hi, float(ASSEMBLY_TOL), 30,
+            self._spec.controller_code, passive, lo, hi, float(ASSEMBLY_TOL), 30,
             float(POWER_EPS), float(POWER_FLOOR), float(GIMBAL_LOCK_COS),
             float(JOINT_MOTION_TOL), self._q0)
         na, r = core.na, core.r

@@ -59,12 +59,18 @@ import proxsuite
 from .. import kernels
 from ..errors import DistributionError, InfeasibleLimitsError
 from .inverse import ClosedLoopDynamics, check_solvable
-from .objectives import OBJECTIVE_TYPES, POWER_EPS, POWER_FLOOR, get_objective, passive_force_map
+from .objectives import POWER_EPS, POWER_FLOOR, get_objective, objective_names, passive_force_map
 
-#: The registered objectives' names (:mod:`.objectives` is where one is added).
-OBJECTIVES = tuple(OBJECTIVE_TYPES)
 __all__ = ["OBJECTIVES", "POWER_EPS", "POWER_FLOOR", "DistributionProblem",
            "DistributionSolution", "passive_force_map", "build_problem", "solve", "distribute"]
+
+
+def __getattr__(name: str):
+    """``OBJECTIVES``: the registered objectives' names, read when asked (an objective is
+    added in :mod:`.objectives`, and one registered later is listed too)."""
+    if name == "OBJECTIVES":
+        return objective_names()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 @dataclass
@@ -142,6 +148,8 @@ def build_problem(dyn: ClosedLoopDynamics, objective: str, *, passive_joints=(),
         raise DistributionError(f"'{objective}' needs as many actuators as DOF ({dof}); the "
                                 f"set {list(dyn.actuated)} has {na}")
     check_solvable(dyn)
+    if spec.needs_passive_joints and not passive_joints:
+        raise DistributionError(f"'{objective}' needs at least one passive joint")
     H, g, reg = spec.cost(dyn, tuple(passive_joints))
     lower = upper = None
     if limits:

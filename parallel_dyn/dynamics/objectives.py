@@ -28,40 +28,79 @@ SUMMED_REGULARISATION = ("samples_at_rest",)
 
 @dataclass(frozen=True)
 class Objective:
-    """A registered objective.
+    """A registered objective and what the other layers ask of it.
 
     Attributes:
         name: its name on the command line and in results;
         cost: ``cost(dyn, passive_joints) -> (H, g, regularisation)``;
-        square_only: whether it applies only to a set with as many actuators as DOF;
+        square_only: whether it applies only to a set with as many actuators as DOF
+            (then a run uses the robot's non-redundant set by default);
+        needs_redundancy: whether it means something only with more actuators than
+            DOF (on a square set every such objective returns the unique torques):
+            ``info``, bench suites and design studies offer it on redundant sets only;
+        needs_passive_joints: whether it needs at least one passive joint (they are
+            passed to its cost, and to the controller's C++ step);
+        controller_code: its code in the controller's C++ step (src/controller.hpp,
+            ``objective``: 0 H = I, 1 min-force, 2 min-power), or None: the controller
+            runs it on the Python path;
         summary: one line for help texts.
     """
 
     name: str
     cost: Callable
     square_only: bool = False
+    needs_redundancy: bool = False
+    needs_passive_joints: bool = False
+    controller_code: int | None = None
     summary: str = ""
+
+    @property
+    def actuation_kind(self) -> str:
+        """The kind of actuation set a run uses by default: 'non_redundant' for a
+        square-only objective, 'redundant' otherwise (:meth:`ParallelRobot.actuation_name`)."""
+        return "non_redundant" if self.square_only else "redundant"
+
+    def allowed_on(self, n_actuators: int, dof: int) -> bool:
+        """Whether it means something for a set of ``n_actuators`` on ``dof`` DOF (a set
+        with fewer actuators than DOF allows none)."""
+        if n_actuators == dof:
+            return not self.needs_redundancy
+        return n_actuators > dof and not self.square_only
 
 
 #: Every objective, by name, in registration order (the CLI lists them so).
 OBJECTIVE_TYPES: dict[str, Objective] = {}
 
 
-def objective(name: str, *, square_only: bool = False):
-    """Decorator registering ``cost`` under ``name`` (its docstring's first line is the summary)."""
+def objective(name: str, *, square_only: bool = False, needs_redundancy: bool = False,
+              needs_passive_joints: bool = False, controller_code: int | None = None):
+    """Decorator registering ``cost`` under ``name`` with its capabilities (see
+    :class:`Objective`; its docstring's first line is the summary)."""
     def deco(cost):
         summary = (cost.__doc__ or "").strip().splitlines()[0] if cost.__doc__ else ""
-        OBJECTIVE_TYPES[name] = Objective(name, cost, square_only, summary)
+        OBJECTIVE_TYPES[name] = Objective(name, cost, square_only, needs_redundancy,
+                                          needs_passive_joints, controller_code, summary)
         return cost
     return deco
 
 
+def objective_names() -> tuple[str, ...]:
+    """The registered objectives' names, read when asked (so one registered later is in)."""
+    return tuple(OBJECTIVE_TYPES)
+
+
 def get_objective(name: str) -> Objective:
     """The objective of a name; DistributionError listing the valid names otherwise."""
-    if name not in OBJECTIVE_TYPES:
-        raise DistributionError(f"unknown distribution objective '{name}'; valid: "
+    if not isinstance(name, str) or name not in OBJECTIVE_TYPES:
+        raise DistributionError(f"unknown distribution objective {name!r}; valid: "
                                 f"{', '.join(OBJECTIVE_TYPES)}")
     return OBJECTIVE_TYPES[name]
+
+
+def allowed_objectives(n_actuators: int, dof: int) -> tuple[str, ...]:
+    """The objectives that mean something for a set of ``n_actuators`` on ``dof`` DOF
+    (:meth:`Objective.allowed_on`), in registration order."""
+    return tuple(name for name, o in OBJECTIVE_TYPES.items() if o.allowed_on(n_actuators, dof))
 
 
 def passive_force_map(dyn: ClosedLoopDynamics, joints) -> tuple[np.ndarray, np.ndarray]:
@@ -77,23 +116,21 @@ def _identity(dyn: ClosedLoopDynamics):
     return np.broadcast_to(np.eye(na), (n, na, na)).copy(), np.zeros((n, na))
 
 
-@objective("non-redundant", square_only=True)
+@objective("non-redundant", square_only=True, controller_code=0)
 def non_redundant(dyn: ClosedLoopDynamics, passive_joints=()):
     """A square actuation set: the unique torques (H = I)."""
     return (*_identity(dyn), {})
 
 
-@objective("min-force")
+@objective("min-force", needs_redundancy=True, needs_passive_joints=True, controller_code=1)
 def min_force(dyn: ClosedLoopDynamics, passive_joints=()):
     """Least sum of squared reaction-force norms at the passive joints."""
-    if not passive_joints:
-        raise DistributionError("'min-force' needs at least one passive joint")
     F0, D = passive_force_map(dyn, passive_joints)
     H, g = kernels.gram(D, F0)  # D^T D, D^T F0
     return H, g, {"passive_joints": list(passive_joints)}
 
 
-@objective("min-power")
+@objective("min-power", needs_redundancy=True, controller_code=2)
 def min_power(dyn: ClosedLoopDynamics, passive_joints=()):
     """Least sum of squared actuator powers (tau_i * qdot_i)^2, regularised."""
     na = dyn.N.shape[2]
@@ -106,7 +143,7 @@ def min_power(dyn: ClosedLoopDynamics, passive_joints=()):
                   "samples_at_rest": int(np.sum(rate2.max(axis=1) == 0.0))}
 
 
-@objective("min-norm")
+@objective("min-norm", needs_redundancy=True, controller_code=0)
 def min_norm(dyn: ClosedLoopDynamics, passive_joints=()):
     """Least sum of squared torques (H = I)."""
     return (*_identity(dyn), {})

@@ -7,6 +7,7 @@ import numpy as np
 
 from .distribution import DistributionProblem, DistributionSolution, distribute
 from .inverse import ClosedLoopDynamics, closed_loop_dynamics
+from .objectives import get_objective
 from ..kinematics.solvers import KinematicTrajectory, track
 from ..model.robot import ParallelRobot
 from ..errors import InvalidArgumentError
@@ -110,7 +111,7 @@ def resolve_actuation(robot: ParallelRobot, objective: str, actuation: str | Non
     if actuation is not None:
         robot.actuation(actuation)  # validates the name
         return actuation
-    return robot.actuation_name("non_redundant" if objective == "non-redundant" else "redundant")
+    return robot.actuation_name(get_objective(objective).actuation_kind)
 
 
 def inverse_dynamics(robot: ParallelRobot, trajectory: TaskTrajectory | KinematicTrajectory,
@@ -178,15 +179,11 @@ def prepare(robot: ParallelRobot, trajectory, objective: str, *, actuation=None,
     :func:`~parallel_dyn.resources.robot_bytes_per_sample`, the whole-array pipeline's).
     """
     from ..resources import check_samples, robot_bytes_per_sample
-    from ..errors import DistributionError
     from ..validation import limits_dict, require_callable, require_robot, require_trajectory
-    from .distribution import OBJECTIVES
     require_robot(robot)
     require_trajectory(trajectory)
     require_callable("progress", progress)
-    if not isinstance(objective, str) or objective not in OBJECTIVES:
-        raise DistributionError(f"unknown distribution objective {objective!r}; valid: "
-                                f"{', '.join(OBJECTIVES)}")
+    get_objective(objective)  # validates the name (DistributionError listing the valid ones)
     if isinstance(passive_joints, str) or isinstance(wrench_joints, str) and wrench_joints != "all":
         raise InvalidArgumentError("passive_joints and wrench_joints are sequences of joint "
                                    "names (wrench_joints may be 'all'), not one string")

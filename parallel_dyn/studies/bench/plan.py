@@ -14,7 +14,7 @@ import warnings
 from dataclasses import dataclass
 
 from ...errors import ParallelDynError
-from ...kinematics.describe import allowed_objectives
+from ...dynamics.describe import allowed_objectives
 from ...trajectories.registry import builder
 from ...trajectories.spec import TrajectorySpec
 from .manifest import LimitSpec, Suite

@@ -151,13 +151,14 @@ def _fail(row: dict, state: dict, exc: BaseException) -> dict:
 @functools.lru_cache(maxsize=1)
 def warm_up() -> None:
     """Once per process, before the first timed run: a tiny inverse dynamics of every
-    objective on the 3-RRR, so that no run's timing pays for first calls (imports of
+    registered objective on the 3-RRR, so that no run's timing pays for first calls (imports of
     SciPy's sparse matrices and of ProxSuite's solvers, caches)."""
+    from ...dynamics.objectives import objective_names
     from ...importers import load_robot
     from ...trajectories.base import reference_spiral
     robot = load_robot("3rrr")
     traj = reference_spiral(8)
-    for objective in ("non-redundant", "min-force", "min-power", "min-norm"):
+    for objective in objective_names():
         staged_inverse_dynamics(robot, traj, objective)
 
 

@@ -198,9 +198,10 @@ _BAR_DOCS = {"l1": "proximal (driving) link length", "l2": "distal link length",
 def distribution_modes(*, redundant: bool) -> tuple[str, ...]:
     """The registered distribution objectives a robot can use, read when asked (so an
     objective registered later is included): every one with redundant actuation, the
-    square-set ones (``non-redundant``) without."""
+    ones that need no redundancy (``non-redundant``) without."""
     from ...dynamics.objectives import OBJECTIVE_TYPES
-    return tuple(name for name, o in OBJECTIVE_TYPES.items() if redundant or o.square_only)
+    return tuple(name for name, o in OBJECTIVE_TYPES.items()
+                 if redundant or not o.needs_redundancy)
 
 
 def _redundant_if_more_chains(p) -> tuple[str, ...]:

@@ -3,31 +3,26 @@
 Used by ``parallel-dyn info ROBOT``: task coordinates with units, every working
 mode assembled (configuration, task values, type I measure), the actuation sets
 with the distribution objectives each allows, and the reach estimate of
-:mod:`parallel_dyn.kinematics.reach`.
+:mod:`parallel_dyn.kinematics.reach`. It lives beside the dynamics because the objectives
+a set allows are the objective registry's answer (:mod:`.objectives`).
 """
 from __future__ import annotations
 
 import numpy as np
 
 from ..errors import ParallelDynError
+from ..kinematics.reach import home_configuration, joint_reach, task_reach, task_values
 from ..model.robot import ParallelRobot
 from ..trajectories.context import is_rotation
-from .reach import home_configuration, joint_reach, task_reach, task_values
-
-#: Objectives a set allows: a square set has a unique solution ('non-redundant');
-#: a redundant set a null space the others choose in.
-SQUARE_OBJECTIVES = ("non-redundant",)
-REDUNDANT_OBJECTIVES = ("min-force", "min-power", "min-norm")
+from . import objectives
 
 
 def allowed_objectives(robot: ParallelRobot, set_name: str) -> tuple[str, ...]:
-    """The distribution objectives that mean something for an actuation set:
-    'non-redundant' for a set of DOF actuators, the three minima for a larger one
-    (on a square set they would all return the unique torques)."""
-    n = len(robot.actuation(set_name))
-    if n == robot.dof:
-        return SQUARE_OBJECTIVES
-    return REDUNDANT_OBJECTIVES if n > robot.dof else ()
+    """The distribution objectives that mean something for an actuation set, as each
+    registered objective declares (:meth:`~parallel_dyn.dynamics.objectives.Objective.allowed_on`):
+    the ones that need no redundancy for a set of DOF actuators ('non-redundant'), the
+    ones that are not square-only for a larger set (the minima)."""
+    return objectives.allowed_objectives(len(robot.actuation(set_name)), robot.dof)
 
 
 def unit(coordinate: str) -> str:
