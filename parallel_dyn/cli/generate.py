@@ -1,8 +1,9 @@
 """``parallel-dyn generate KIND -o DIR [options]``: parametric robot variants.
 
-Kinds: ``3rrr``, ``5bar`` (planar, point end effector), ``3rrr_platform`` (planar
-n-RRR with a platform), ``delta`` (rotary delta), ``stewart`` (n-UPS Gough-Stewart
-platform, ``--legs 6`` or more, even), ``3prr`` (planar 3-PRR), ``linear_delta``.
+Kinds: the families of :mod:`parallel_dyn.model.generators.registry` (``3rrr``,
+``5bar`` (planar, point end effector), ``3rrr_platform`` (planar n-RRR with a platform),
+``delta`` (rotary delta), ``stewart`` (n-UPS Gough-Stewart platform, ``--legs 6`` or
+more, even), ``3prr`` (planar 3-PRR), ``linear_delta``, and any family registered there).
 Any numeric parameter of the kind's parameter class is set with ``--set NAME=VALUE``
 (SI units, repeatable; an unknown name lists the valid ones). The planar kinds keep
 their shortcuts ``--l1 --l2 --section --density --mass --pivots``. The written robot
@@ -12,16 +13,6 @@ from __future__ import annotations
 
 import json
 
-#: Kind -> (module under parallel_dyn.model.generators, parameter class, writer).
-KINDS = {
-    "3rrr": ("planar", "PlanarRRRParameters", "write_planar_rrr"),
-    "5bar": ("planar", "FiveBarParameters", "write_five_bar"),
-    "3rrr_platform": ("platform", "PlatformRRRParameters", "write_platform_rrr"),
-    "delta": ("spatial", "DeltaParameters", "write_delta"),
-    "stewart": ("stewart", "StewartParameters", "write_stewart"),
-    "3prr": ("prr", "PRRParameters", "write_prr"),
-    "linear_delta": ("linear_delta", "LinearDeltaParameters", "write_linear_delta"),
-}
 #: The planar shortcuts (3rrr and 5bar only).
 PLANAR_OPTIONS = ("l1", "l2", "section", "density", "mass", "pivots")
 
@@ -32,7 +23,8 @@ def add_parser(sub):
                        description="Write a robot folder (robot.urdf + robot.yaml) of a "
                                    "parametric mechanism. Numeric parameters: --set NAME=VALUE "
                                    "(SI units).")
-    p.add_argument("kind", choices=tuple(KINDS))
+    from ..model.generators.registry import GENERATORS
+    p.add_argument("kind", choices=tuple(GENERATORS))
     p.add_argument("-o", "--output", required=True, help="robot folder to write")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", dest="params",
                    help="a numeric parameter of the kind (SI units), e.g. --set rod_length=0.32; "
@@ -119,16 +111,15 @@ def _planar_changes(args, p) -> dict:
 
 
 def run(args) -> int:
-    import importlib
     from dataclasses import replace
 
     from ..errors import ParallelDynError, RobotDescriptionError
     from ..fileio import check_output_directory, output_directory
     from ..importers import load_robot
+    from ..model.generators.registry import get_generator
     check_output_directory(args.output)
-    module_name, cls_name, writer_name = KINDS[args.kind]
-    module = importlib.import_module(f"parallel_dyn.model.generators.{module_name}")
-    cls, writer = getattr(module, cls_name), getattr(module, writer_name)
+    family = get_generator(args.kind)
+    cls, writer = family.parameters, family.writer
     p = cls()
     used = [o for o in PLANAR_OPTIONS if getattr(args, o) is not None]
     if used and args.kind not in ("3rrr", "5bar"):

@@ -1,5 +1,9 @@
 """How a suite manifest names a robot: a catalog name, a folder, or a generator call.
 
+A generator is a family of :mod:`parallel_dyn.model.generators.registry` (the names
+``generate`` and design studies use; the older ``planar_rrr``, ``five_bar`` and
+``platform_rrr`` are its aliases, kept as the manifest wrote them in the results).
+
 Robots are loaded on the worker that runs them, once per process (memoised by
 their description), never pickled with every task.
 """
@@ -13,26 +17,17 @@ import typing
 from dataclasses import dataclass
 from pathlib import Path
 
-#: Generator families: name -> (module, parameters class, writer function).
-GENERATORS = {
-    "planar_rrr": ("parallel_dyn.model.generators.planar", "PlanarRRRParameters", "write_planar_rrr"),
-    "five_bar": ("parallel_dyn.model.generators.planar", "FiveBarParameters", "write_five_bar"),
-    "platform_rrr": ("parallel_dyn.model.generators.platform", "PlatformRRRParameters",
-                     "write_platform_rrr"),
-    "delta": ("parallel_dyn.model.generators.spatial", "DeltaParameters", "write_delta"),
-}
+from ...model.generators.registry import GENERATORS, canonical_name, get_generator
 
 
 def _generator(name: str):
-    import importlib
-    module, cls, writer = GENERATORS[name]
-    mod = importlib.import_module(module)
-    return getattr(mod, cls), getattr(mod, writer)
+    g = get_generator(name)
+    return g.parameters, g.writer
 
 
 def generator_problems(name: str, params) -> list[str]:
     """Every problem of a generator call (unknown family, unknown or mistyped parameters)."""
-    if name not in GENERATORS:
+    if canonical_name(name) is None:
         return [f"unknown generator '{name}'; valid: {', '.join(sorted(GENERATORS))}"]
     if not isinstance(params, dict):
         return [f"generator '{name}': 'params' must be a mapping, got {params!r}"]

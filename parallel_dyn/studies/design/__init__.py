@@ -14,11 +14,11 @@ Modules: :mod:`.families` (the registry of parametric generators), :mod:`.manife
 """
 from __future__ import annotations
 
-from .families import FAMILIES, Family, Variable, get_family, register_family
+from .families import FAMILIES, Family, Variable, from_generator, get_family, register_family
 from .manifest import builtin_examples, load_study
 from .study import Study, StudyError
 from .runner import run_study
 from .table import DesignTable
 
-__all__ = ["FAMILIES", "Family", "Variable", "get_family", "register_family", "Study",
-           "StudyError", "builtin_examples", "load_study", "run_study", "DesignTable"]
+__all__ = ["FAMILIES", "Family", "Variable", "from_generator", "get_family", "register_family",
+           "Study", "StudyError", "builtin_examples", "load_study", "run_study", "DesignTable"]

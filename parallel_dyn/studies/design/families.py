@@ -1,14 +1,18 @@
-"""Robot families of design studies: a registry of parametric generators.
+"""Robot families of design studies: the generator table plus what a study asks.
 
-A *family* is a parametric generator of :mod:`parallel_dyn.model.generators`: a frozen
-parameters dataclass, a writer of robot folders, and what a study may ask of it::
+A *family* is a parametric generator of the one table
+:mod:`parallel_dyn.model.generators.registry` (its name, aliases, frozen parameters
+dataclass, writer of robot folders and in-memory URDF / robot.yaml functions), and what
+a study may ask of it: design variables, objectives, distribution modes.
 
-    FAMILIES["3rrr"] = Family(name="3rrr", parameters=PlanarRRRParameters,
-                              writer=write_planar_rrr, urdf=planar_rrr_urdf,
-                              spec=planar_rrr_yaml, variables=..., objectives=..., modes=...)
+Every family of that table is a design family: :func:`get_family` derives one with
+the defaults (every float field a positive variable, the other fields fixed-only, the
+non-redundant modes) for a generator that registers nothing here. A family that knows
+better (length units, derived variables such as ``pivot_radius``, redundant modes)
+registers its :class:`Family` with :func:`register_family` and :func:`from_generator`,
+which copies the generator's entry::
 
-A newcomer registers one with :func:`register_family` (one call, in the module that
-defines the generator or in a plug-in); nothing else here needs to change.
+    register_family(from_generator("3rrr", variables=..., modes=..., fixed_only=...))
 
 *Design variables* are the scalars a study may vary: by default every float field of
 the parameters dataclass (:func:`field_variables`), plus derived ones such as
@@ -23,6 +27,7 @@ folder and loaded from there (see :mod:`.evaluate`).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
@@ -30,6 +35,7 @@ from functools import partial
 
 from ...errors import UnknownNameError
 from ...model.generators import planar, platform, spatial
+from ...model.generators.registry import GENERATORS, Generator, canonical_name, get_generator
 
 #: Objectives every built-in family can compute (see :mod:`.objectives`).
 ALL_OBJECTIVES = ("peak_torque", "rms_torque", "peak_passive_force", "peak_power", "energy",
@@ -103,6 +109,8 @@ class Family:
         return p
 
 
+#: The families registered with their design knowledge (the others of the generator
+#: table are derived when asked, :func:`get_family`).
 FAMILIES: dict[str, Family] = {}
 
 
@@ -112,12 +120,47 @@ def register_family(family: Family) -> Family:
     return family
 
 
+def from_generator(name: str, **design) -> Family:
+    """A :class:`Family` of the generator table's entry ``name`` (its description,
+    parameters, writer, in-memory URDF and robot.yaml), with the design fields given
+    (default: :func:`field_variables` of the parameters, every other field fixed-only)."""
+    g = get_generator(name)
+    if "variables" not in design:
+        design["variables"] = field_variables(g.parameters)
+    if "fixed_only" not in design:
+        design["fixed_only"] = tuple(f.name for f in dataclasses.fields(g.parameters)
+                                     if f.name not in design["variables"])
+    return Family(name=g.name, description=g.description, parameters=g.parameters,
+                  writer=g.writer, urdf=g.urdf, spec=g.spec, **design)
+
+
+@functools.lru_cache(maxsize=64)
+def _derived(generator: Generator) -> Family:
+    return from_generator(generator.name)
+
+
+def family_names() -> tuple[str, ...]:
+    """Every family a study may name (registered here, or in the generator table)."""
+    return tuple(sorted(set(FAMILIES) | set(GENERATORS)))
+
+
+def find_family(name) -> Family | None:
+    """The family of a name or a generator alias; None when there is none."""
+    if isinstance(name, str) and name in FAMILIES:
+        return FAMILIES[name]
+    canonical = canonical_name(name)
+    if canonical is None:
+        return None
+    return FAMILIES.get(canonical) or _derived(GENERATORS[canonical])
+
+
 def get_family(name: str) -> Family:
-    """The registered family of that name; raises with the valid names."""
-    if name not in FAMILIES:
-        raise UnknownNameError("robot family", name, FAMILIES,
+    """The family of that name (or a generator alias); raises with the valid names."""
+    fam = find_family(name)
+    if fam is None:
+        raise UnknownNameError("robot family", str(name), family_names(),
                                where="the design-study registry (parallel_dyn.studies.design.families)")
-    return FAMILIES[name]
+    return fam
 
 
 def _field_names(cls) -> set[str]:
@@ -220,10 +263,8 @@ def _end_effector_mass(p) -> float:
     return p.end_effector_mass
 
 
-register_family(Family(
-    name="3rrr", description="planar n-RRR with a translating point end effector (the paper's)",
-    parameters=planar.PlanarRRRParameters, writer=planar.write_planar_rrr,
-    urdf=planar.planar_rrr_urdf, spec=planar.planar_rrr_yaml,
+register_family(from_generator(
+    "3rrr",
     variables={**field_variables(planar.PlanarRRRParameters, lengths=("l1", "l2"),
                                  units=_BAR_UNITS, docs=_BAR_DOCS),
                "m3": Variable("m3", "kg", "positive", _BAR_DOCS["m3"],
@@ -231,29 +272,23 @@ register_family(Family(
                "pivot_radius": PIVOT_RADIUS},
     modes=_every_mode, fixed_only=("pivots", "working_mode", "gravity")))
 
-register_family(Family(
-    name="5bar", description="planar 5-bar (two RR chains meeting at the end effector)",
-    parameters=planar.FiveBarParameters, writer=planar.write_five_bar,
-    urdf=planar.five_bar_urdf, spec=planar.five_bar_yaml,
+register_family(from_generator(
+    "5bar",
     variables={**field_variables(planar.FiveBarParameters, lengths=("l1", "l2"),
                                  units=_BAR_UNITS, docs=_BAR_DOCS),
                "pivot_spacing": PIVOT_SPACING},
     fixed_only=("pivots", "working_mode", "gravity")))
 
-register_family(Family(
-    name="3rrr_platform", description="planar n-RRR with a rigid moving platform (x, y, rz)",
-    parameters=platform.PlatformRRRParameters, writer=platform.write_platform_rrr,
-    urdf=platform.platform_rrr_urdf, spec=platform.platform_rrr_yaml,
+register_family(from_generator(
+    "3rrr_platform",
     variables={**field_variables(platform.PlatformRRRParameters,
                                  lengths=("l1", "l2", "platform_radius"),
                                  units=_BAR_UNITS, docs=_BAR_DOCS),
                "pivot_radius": PIVOT_RADIUS},
     modes=_redundant_if_more_chains, fixed_only=("pivots", "working_mode", "home", "gravity")))
 
-register_family(Family(
-    name="delta", description="spatial delta robot (Clavel), parallelograms as U-S rods",
-    parameters=spatial.DeltaParameters, writer=spatial.write_delta,
-    urdf=spatial.delta_urdf, spec=spatial.delta_yaml,
+register_family(from_generator(
+    "delta",
     variables=field_variables(
         spatial.DeltaParameters,
         lengths=("base_radius", "platform_radius", "arm_length", "rod_length", "width",

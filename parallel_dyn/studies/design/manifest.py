@@ -4,7 +4,7 @@ A study, schema 1 (SI units; see docs/design-studies.md)::
 
     schema: 1
     name: 3rrr_paper
-    family: 3rrr                      # a registered family (families.FAMILIES)
+    family: 3rrr                      # a family (model.generators.registry, families.py)
     parameters:
       vary:                           # bounds: [min, max], {min:, max:} or {relative: r}
         pivot_radius: {relative: 0.3} #   (start value * (1 -+ r))
@@ -32,7 +32,7 @@ from pathlib import Path
 
 import yaml
 
-from .families import FAMILIES, Family
+from .families import Family, family_names, find_family
 from .readers import mapping, number, unknown_keys
 from .sections import (parse_constraints, parse_objectives, parse_region, parse_report,
                        parse_search, parse_trajectory)
@@ -100,10 +100,10 @@ def parse_study(data: dict, *, source: str = "study", base_dir: Path = Path(".")
                         f"{SCHEMA_VERSION}")
     name = str(data.get("name") or Path(source).stem or "study")
     fam_name = data.get("family")
-    fam = FAMILIES.get(fam_name) if isinstance(fam_name, str) else None
+    fam = find_family(fam_name)
     if fam is None:
         problems.append(f"unknown robot family {fam_name!r}; valid families: "
-                        f"{', '.join(sorted(FAMILIES))}")
+                        f"{', '.join(family_names())}")
     params = mapping(data.get("parameters"), "parameters", problems)
     unknown_keys(params, ("vary", "fixed", "start"), "parameters", problems)
     vary_d = mapping(params.get("vary"), "parameters.vary", problems)

@@ -14,7 +14,7 @@ from functools import cached_property
 import numpy as np
 
 from ...errors import ParallelDynError
-from .families import FAMILIES, Family
+from .families import Family, get_family
 from .objectives import Constraint, Objective
 
 
@@ -130,7 +130,7 @@ class Study:
         return tuple(b.name for b in self.vary)
 
     def family_entry(self) -> Family:
-        return FAMILIES[self.family]
+        return get_family(self.family)
 
     def base_parameters(self):
         """The family's defaults with the fixed parameters applied."""
