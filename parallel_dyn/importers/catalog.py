@@ -4,7 +4,8 @@ Entries come from two places, listed in this order:
 
 - the robot search path (:mod:`parallel_dyn.importers.search_path`: the built-in
   ``robots/`` folder and the folders of ``$PARALLEL_DYN_ROBOTS``): every folder with a
-  robot.yaml. Its kind is the yaml's format: ``builtin`` (schema 1: URDF + robot.yaml),
+  robot.yaml. Its kind is the yaml's format (its importer's ``catalog_kind``,
+  :mod:`parallel_dyn.importers.registry`): ``builtin`` (schema 1: URDF + robot.yaml),
   ``sdf`` (the yaml names an SDF file: ``robots/cassie``, listed only when the file is
   found, e.g. example-robot-data's ``cassie_v2.sdf`` when that package is installed),
   ``mjcf`` (the yaml names an MJCF file) or ``gepetto``;
@@ -27,9 +28,8 @@ from pathlib import Path
 import yaml
 
 from ..errors import UnknownNameError
-from .native import robot_yaml_format
+from .registry import catalog_rank, importer_of
 from .search_path import robot_folders, robots_dir
-from .sdf import sdf_source
 
 #: Prefix of the catalog names of the Gepetto example-parallel-robots models.
 GEPETTO_PREFIX = "gepetto/"
@@ -37,8 +37,6 @@ GEPETTO_SOURCE = "Gepetto example-parallel-robots"
 GEPETTO_LICENSE = "BSD-2-Clause (see the LICENSE beside the robots folder)"
 #: Environment variable naming the example-parallel-robots ``robots`` folder.
 THIRDPARTY_ENV = "PARALLEL_DYN_THIRDPARTY"
-#: Order of the kinds in the listing (search-path folders by kind, then third party).
-_KIND_ORDER = ("builtin", "mjcf", "sdf", "gepetto")
 
 
 @dataclass(frozen=True)
@@ -47,7 +45,7 @@ class CatalogEntry:
 
     Attributes:
         name: catalog name (``gepetto/<folder>`` for the example-parallel-robots models);
-        kind: 'builtin', 'sdf', 'mjcf' or 'gepetto';
+        kind: its importer's catalog kind ('builtin', 'sdf', 'mjcf', 'gepetto', ...);
         path: the robot folder, or for an SDF robot the SDF file;
         folder: the robot folder (with its robot.yaml).
     """
@@ -85,19 +83,15 @@ def thirdparty_hint() -> str:
 
 
 def folder_entry(name: str, folder: Path) -> CatalogEntry | None:
-    """The entry of a robot folder of the search path; None for an SDF robot whose
-    file is not found (its package is not installed).
+    """The entry of a robot folder of the search path; None for a folder whose importer
+    leaves it out (an SDF robot whose file is not found: its package is not installed).
 
-    A robot.yaml that cannot be read is a 'builtin' entry (loading it names the problem).
+    A robot.yaml that cannot be read is a schema-1 entry (loading it names the problem).
     """
     spec = _peek_yaml(folder / "robot.yaml")
-    if spec is None:
-        return CatalogEntry(name, "builtin", folder, folder)
-    fmt = robot_yaml_format(spec)
-    if fmt == "sdf":
-        sdf = sdf_source(spec, folder)
-        return None if sdf is None else CatalogEntry(name, "sdf", sdf, folder)
-    return CatalogEntry(name, "builtin" if fmt == "native" else fmt, folder, folder)
+    importer = importer_of({} if spec is None else spec)
+    path = folder if spec is None else importer.listed_path(spec, folder)
+    return None if path is None else CatalogEntry(name, importer.kind, path, folder)
 
 
 def _peek_yaml(path: Path) -> dict | None:
@@ -114,7 +108,7 @@ def _peek_yaml(path: Path) -> dict | None:
 def entries() -> list[CatalogEntry]:
     """Every catalog entry: search-path folders (schema 1 first), then third party."""
     found = [e for n, f in robot_folders().items() if (e := folder_entry(n, f)) is not None]
-    out = sorted(found, key=lambda e: _KIND_ORDER.index(e.kind))  # stable: names sorted
+    out = sorted(found, key=lambda e: catalog_rank(e.kind))  # stable: names sorted
     tp = thirdparty_dir()
     if tp is not None:
         for d in sorted(tp.iterdir()):

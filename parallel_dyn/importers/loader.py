@@ -5,10 +5,10 @@ the tests use. A source is, in this order:
 
 1. an existing file: an MJCF model (``.xml``); an SDF file (``.sdf``) named by a
    robot folder of the catalog or by a robot.yaml beside it (SDF names no actuators);
-   a ``robot.yaml`` (its folder is loaded). A bare URDF (``.urdf``) is refused with
+   (the endings of the importer registry); a ``robot.yaml`` (its folder is loaded). A bare URDF (``.urdf``) is refused with
    what to add (:func:`~parallel_dyn.importers.search_path.missing_description`);
 2. an existing folder with a robot.yaml, read by the reader of its format
-   (:func:`~parallel_dyn.importers.native.robot_yaml_format`): schema 1
+   (:mod:`~parallel_dyn.importers.registry`, one entry per format): schema 1
    (:mod:`~parallel_dyn.importers.native`), Gepetto Extended URDF
    (:mod:`~parallel_dyn.importers.gepetto`), a yaml that names an SDF file
    (``sdf:``, :mod:`~parallel_dyn.importers.sdf`) or an MJCF file (``mjcf:``,
@@ -29,9 +29,8 @@ from ..model.robot import ParallelRobot
 from . import native
 from .catalog import (GEPETTO_LICENSE, GEPETTO_PREFIX, GEPETTO_SOURCE, CatalogEntry, entries,
                       find_entry, thirdparty_dir, thirdparty_hint)
-from .gepetto import load_gepetto
-from .mjcf import load_mjcf
-from .sdf import load_sdf, load_sdf_folder, sdf_source
+from .registry import importer_for_suffix, importer_of, robot_yaml_format
+from .sdf import load_sdf, sdf_source
 from .search_path import find_robot_folder, missing_description
 
 #: What a source can be, for the messages.
@@ -46,26 +45,11 @@ def load_folder(folder: str | Path) -> ParallelRobot:
         RobotDescriptionError: no robot.yaml (the message says what to add), or every
         problem of the description.
     """
-    folder = Path(folder)
-    if not (folder / "robot.yaml").is_file():
-        raise missing_description(folder)
-    spec = native.read_yaml(folder / "robot.yaml")
-    fmt = native.robot_yaml_format(spec)
-    if fmt == "gepetto":
-        return load_gepetto(folder, spec)
-    if fmt == "sdf":
-        return load_sdf_folder(folder, spec)
-    if fmt == "mjcf":
-        name = spec["mjcf"]
-        path = folder / str(name)
-        if not isinstance(name, str) or not path.is_file():
-            raise RobotDescriptionError(str(folder), [
-                f"'mjcf' must name an MJCF file of the folder, got {name!r}"])
-        return load_mjcf(path, spec)
-    return native.load_robot(folder)
+    folder, spec = native.read_description(folder)
+    return importer_of(spec).load_folder(folder, spec)
 
 
-def _load_sdf_file(path: Path) -> ParallelRobot:
+def load_sdf_file(path: Path) -> ParallelRobot:
     """An SDF file with the robot.yaml that names it: beside it, or a catalog folder's."""
     beside = path.parent / "robot.yaml"
     candidates = [path.parent] if beside.is_file() else []
@@ -75,7 +59,7 @@ def _load_sdf_file(path: Path) -> ParallelRobot:
             spec = native.read_yaml(folder / "robot.yaml")
         except ParallelDynError:
             continue
-        src = sdf_source(spec, folder) if native.robot_yaml_format(spec) == "sdf" else None
+        src = sdf_source(spec, folder) if robot_yaml_format(spec) == "sdf" else None
         if src is not None and src.resolve() == path.resolve():
             return load_sdf(path, spec, folder=folder)
     raise RobotDescriptionError(str(path), [
@@ -93,10 +77,9 @@ def load_file(path: str | Path) -> ParallelRobot:
     """
     path = Path(path)
     suffix = path.suffix.lower()
-    if suffix == ".xml":
-        return load_mjcf(path)
-    if suffix == ".sdf":
-        return _load_sdf_file(path)
+    importer = importer_for_suffix(suffix)
+    if importer is not None:
+        return importer.load_file(path)
     if suffix in (".yaml", ".yml"):
         return load_folder(path.parent)
     if suffix == ".urdf":

@@ -295,3 +295,13 @@ def load_mjcf(path: str | Path, spec: dict | None = None) -> ParallelRobot:
         meta={"description": spec.get("description", f"MJCF model {path.name}"),
               "source": spec.get("source", str(path)), "license": spec.get("license", ""),
               "format": "mjcf", "mjcf": notes})
+
+
+def load_mjcf_folder(folder: Path, spec: dict) -> ParallelRobot:
+    """A robot folder whose robot.yaml names an MJCF file of the folder (``mjcf: FILE``)."""
+    name = spec["mjcf"]
+    path = Path(folder) / str(name)
+    if not isinstance(name, str) or not path.is_file():
+        raise RobotDescriptionError(str(folder), [
+            f"'mjcf' must name an MJCF file of the folder, got {name!r}"])
+    return load_mjcf(path, spec)

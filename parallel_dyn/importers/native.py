@@ -32,6 +32,7 @@ from ..errors import ParallelDynError, RobotDescriptionError, UnknownNameError, 
 from ..model.robot import ParallelRobot, WorkingMode
 from ..model.tasks import TASK_COORDINATES, TaskMap
 from .search_path import builtin_robots, find_robot_folder, missing_description
+from .registry import robot_yaml_format  # noqa: F401  (re-exported: it was defined here)
 from .search_path import robots_dir  # noqa: F401  (re-exported: robots_dir was defined here)
 from .spec_values import analytic_problems, joint_coordinates, task_reference, urdf_effort_limits
 from .urdf_check import CapturedText, build_checked_model, captured_stderr, check_urdf  # noqa: F401
@@ -66,18 +67,11 @@ def resolve_robot_path(name_or_path: str | Path) -> Path:
                            where="robots/ (or give a path to a robot folder)")
 
 
-#: The keys that tell a robot.yaml's format (see :func:`robot_yaml_format`).
-FORMAT_KEYS = {"closed_loop": "gepetto", "sdf": "sdf", "mjcf": "mjcf"}
-
-
-def robot_yaml_format(spec: dict) -> str:
-    """The format of a parsed robot.yaml: 'native' (schema 1, read here), 'gepetto'
-    (Gepetto Extended URDF: ``closed_loop``), 'sdf' or 'mjcf' (the description is the
-    SDF or MJCF file the yaml names)."""
-    for key, fmt in FORMAT_KEYS.items():
-        if key in spec:
-            return fmt
-    return "native"
+def read_description(name_or_path: str | Path) -> tuple[Path, dict]:
+    """The robot folder of a name or path (:func:`resolve_robot_path`) and its parsed
+    robot.yaml: the first step of every folder load, whatever the format."""
+    folder = resolve_robot_path(name_or_path)
+    return folder, read_yaml(folder / "robot.yaml")
 
 
 def read_yaml(path: Path) -> dict:
@@ -409,32 +403,51 @@ def load_robot(name_or_path: str | Path) -> ParallelRobot:
         RobotDescriptionError: listing every problem found.
         UnknownNameError: no such built-in robot (the valid names are listed).
     """
-    folder = resolve_robot_path(name_or_path)
-    yaml_path = folder / "robot.yaml"
-    spec = read_yaml(yaml_path)
+    folder, spec = read_description(name_or_path)
     fmt = robot_yaml_format(spec)
     if fmt != "native":
         raise RobotDescriptionError(str(folder), [
             f"robot.yaml describes a {fmt} robot, not a schema-1 one: load it with "
             "parallel_dyn.importers.load_robot"])
+    return load_native(folder, spec)
+
+
+def load_native(folder: Path, spec: dict) -> ParallelRobot:
+    """The robot of a schema-1 folder and its parsed robot.yaml (the importer entry's
+    reader): the URDF checked and built, then :func:`robot_from_spec`."""
     urdf_name = spec.get("urdf", "robot.urdf")
     urdf = folder / str(urdf_name)
     if not urdf.is_file():
         raise RobotDescriptionError(str(folder), [f"URDF file '{urdf_name}' not found in {folder}"])
-    model = build_tree_model(urdf)
-    parts, problems = parse_spec(spec, model, str(folder))
+    return robot_from_spec(spec, build_tree_model(urdf), source=str(folder), folder=folder)
+
+
+def robot_from_spec(spec: dict, model: pin.Model, *, source: str,
+                    folder: Path | None = None) -> ParallelRobot:
+    """A validated robot of a schema-1 robot.yaml dict and its Pinocchio tree model: the
+    steps every schema-1 robot goes through, from a folder or in memory (design studies).
+
+    Args:
+        spec: the robot.yaml dict; model: the open tree (its gravity is set here);
+        source: what the messages name (the folder); folder: the robot folder, if any
+            (the default name is its name, else ``source``).
+    Raises:
+        RobotDescriptionError: every problem of the description or of its working modes.
+    """
+    parts, problems = parse_spec(spec, model, source)
     if problems:
-        raise RobotDescriptionError(str(folder), problems)
+        raise RobotDescriptionError(source, problems)
     model.gravity = pin.Motion(parts["gravity"], np.zeros(3))
     robot = ParallelRobot(
-        name=str(spec.get("name", folder.name)), model=model, loops=parts["loops"],
-        actuation_sets=parts["actuation_sets"], passive_joints=parts["passive_joints"],
-        task=parts["task"], working_modes=parts["working_modes"], limits=parts["limits"],
+        name=str(spec.get("name", folder.name if folder is not None else source)), model=model,
+        loops=parts["loops"], actuation_sets=parts["actuation_sets"],
+        passive_joints=parts["passive_joints"], task=parts["task"],
+        working_modes=parts["working_modes"], limits=parts["limits"],
         analytic_ik=parts["analytic_ik"], folder=folder,
         meta={**{k: spec.get(k, "") for k in ("description", "source", "license")},
               "limit_sources": parts["limit_sources"]},
     )
     robot, problems = assemble_working_modes(robot)
     if problems:
-        raise RobotDescriptionError(str(folder), problems)
+        raise RobotDescriptionError(source, problems)
     return robot
