@@ -5,14 +5,34 @@ command line exposes the verification targets (``verify --ee-tolerance`` ...).
 """
 from __future__ import annotations
 
+import numpy as np
+
 # -- kinematics ----------------------------------------------------------------------
 #: Loop (and task) residual at which a position solve stops [m, rad]: about 1e4
 #: machine epsilons of a 1 m mechanism, far below any physical meaning.
 ASSEMBLY_TOL = 1e-12
-#: Relative singular value below which a loop Jacobian row is dependent [-].
+#: Relative singular value below which a loop Jacobian row is dependent [-]
+#: (:func:`numerical_rank`, every rank decision of the loaders).
 RANK_TOL = 1e-9
 #: Relative size below which an importer treats a motion as structurally absent [-].
 STRUCTURAL_TOL = 1e-6
+
+
+def numerical_rank(singular_values, scale: float | None = None, *, tol: float = RANK_TOL) -> int:
+    """The rank test: how many singular values exceed ``tol * scale``.
+
+    Args:
+        singular_values: shape (k,) (any order);
+        scale: the reference [the matrix's unit] (default: the largest singular value);
+            ``max(s_max, 1)`` makes the test absolute for a matrix of small entries;
+        tol: the relative threshold [-] (:data:`RANK_TOL`; :data:`STRUCTURAL_TOL` for
+            structural rows).
+    """
+    s = np.asarray(singular_values, dtype=float)
+    if s.size == 0:
+        return 0
+    ref = s.max() if scale is None else scale
+    return int(np.sum(s > tol * max(ref, 1e-300)))
 
 # -- simulation ----------------------------------------------------------------------
 #: Loop residual the simulator's position projection reaches after each step [m, rad]:

@@ -22,6 +22,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..model.tasks import TASK_COORDINATES
+from ..tolerances import numerical_rank
 
 #: Subsets scoring within this factor of the best are as good; fewer rotations win.
 SCORE_FACTOR = 0.3
@@ -91,7 +92,7 @@ def leg_mobility(model: pin.Model, K: np.ndarray, joints) -> int:
     if sub.shape[0] == 0:
         return len(cols)
     s = np.linalg.svd(sub, compute_uv=False)
-    return len(cols) - int(np.sum(s > 1e-9 * max(s.max(initial=0.0), 1.0)))
+    return len(cols) - numerical_rank(s, max(s.max(initial=0.0), 1.0))
 
 
 def best_rows(A: np.ndarray, Jf: np.ndarray, k: int, *,

@@ -31,6 +31,7 @@ from ..model.closures import CLOSURE_TYPES, ClosureFrames, LoopConstraints, clos
 from ..errors import ParallelDynError, RobotDescriptionError, UnknownNameError, URDFParseError
 from ..model.robot import ParallelRobot, WorkingMode
 from ..model.tasks import TASK_COORDINATES, TaskMap
+from ..tolerances import numerical_rank
 from .search_path import builtin_robots, find_robot_folder, missing_description
 from .registry import robot_yaml_format  # noqa: F401  (re-exported: it was defined here)
 from .search_path import robots_dir  # noqa: F401  (re-exported: robots_dir was defined here)
@@ -361,7 +362,7 @@ def assemble_working_modes(robot: ParallelRobot) -> tuple[ParallelRobot, list[st
             continue
         K = constraint_jacobian(robot, q)
         sv = np.linalg.svd(K, compute_uv=False) if K.size else np.zeros(0)
-        rank = int(np.sum(sv > 1e-9 * max(sv.max(initial=0), 1.0)))
+        rank = numerical_rank(sv, max(sv.max(initial=0), 1.0))
         if rank < K.shape[0]:
             problems.append(f"the loop closures have {K.shape[0]} rows but rank {rank} at working "
                             f"mode '{mode.name}': use closure types whose rows are independent "

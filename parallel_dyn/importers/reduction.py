@@ -46,13 +46,13 @@ import pinocchio as pin
 from ..errors import RobotDescriptionError
 from ..model.closures import SubspaceClosure, SubspaceConstraints
 from ..model.robot import ParallelRobot, WorkingMode
-from ..tolerances import RANK_TOL, STRUCTURAL_TOL
+from ..tolerances import STRUCTURAL_TOL, numerical_rank
 from .cuts import Cut, full_closures, assemble_cuts, cut_errors
 from .default_task import choose_task_explained, parse_end_effector
 from .native import assemble_working_modes
 from .surgery import revolute_axis, merge_spherical_triples, spherical_to_universal
 
-# RANK_TOL: relative singular-value threshold for rank decisions at one configuration;
+# numerical_rank (RANK_TOL): the rank decisions at one configuration;
 # STRUCTURAL_TOL: for a cut's structural rows (range over probe configurations):
 # directions the tree changes only through modelling noise (axes parallel to ~1e-8 rad
 # in a rounded file) count as structurally zero [-] (both in parallel_dyn.tolerances).
@@ -64,13 +64,6 @@ LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 class ModelWarning(UserWarning):
     """A third-party model was loaded with a simplification (e.g. without visuals)."""
-
-
-def _rank(s: np.ndarray, scale: float | None = None) -> int:
-    if s.size == 0:
-        return 0
-    ref = s[0] if scale is None else scale
-    return int(np.sum(s > RANK_TOL * max(ref, 1e-300)))
 
 
 def closure_bases(jacs: list[np.ndarray], probes: list[list[np.ndarray]] | None = None
@@ -88,17 +81,16 @@ def closure_bases(jacs: list[np.ndarray], probes: list[list[np.ndarray]] | None 
     for k, J in enumerate(jacs):
         span = np.hstack([J] + (list(probes[k]) if probes else []))
         U, s, _ = np.linalg.svd(span, full_matrices=False)
-        E = U[:, : int(np.sum(s > STRUCTURAL_TOL * max(s[0] if s.size else 0.0, 1e-300)))]
+        E = U[:, : numerical_rank(s, tol=STRUCTURAL_TOL)]
         if prev.shape[0] and E.shape[1]:
             Q, _ = np.linalg.qr(prev.T)
             Rk = E.T @ J
             Rk = Rk - (Rk @ Q) @ Q.T  # rows of this cut not spanned by earlier cuts
             U2, s2, _ = np.linalg.svd(Rk, full_matrices=False)
-            keep = s2 > RANK_TOL * scale
             # directions the assembly cannot move but nearby configurations can (a
             # singular assembly) stay: only rows that repeat earlier ones are dropped
-            dependent = int(np.sum(np.linalg.svd(E.T @ J, compute_uv=False) > RANK_TOL * scale)
-                            - np.sum(keep))
+            dependent = numerical_rank(np.linalg.svd(E.T @ J, compute_uv=False), scale) - \
+                numerical_rank(s2, scale)
             if dependent > 0:
                 E = E @ U2[:, : E.shape[1] - dependent]
         bases.append(E)
@@ -244,7 +236,7 @@ def reduce_mechanism(model: pin.Model, cuts: list[Cut], actuated: tuple[str, ...
         K = _constraint_rows(jacs, _bases_with_free_axes(jacs, cuts, free_axes, probes))
         B = np.vstack([K, _selection(model, actuated)])
         _, s, Vt = np.linalg.svd(B)
-        N = Vt[_rank(s):].T  # uncontrolled directions, shape (nv, k)
+        N = Vt[numerical_rank(s):].T  # uncontrolled directions, shape (nv, k)
         if N.shape[1] == 0:
             break
         # split the uncontrolled motions into idle ones (joint origins still) and others

@@ -27,8 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ...errors import (InfeasibleLimitsError, ParallelDynError, RobotDescriptionError,
-                       SingularityError, UnreachableError)
+from ...errors import (InfeasibleLimitsError, ParallelDynError, SingularityError,
+                       UnreachableError)
 from .study import Study
 from .objectives import (OBJECTIVE_INFO, conditioning_along, dynamic_objective, moving_mass,
                          type_II_along)
@@ -54,31 +54,16 @@ class _Stop(Exception):
 
 # -- building a robot ------------------------------------------------------------------
 def robot_from_description(urdf_text: str, spec: dict, *, source: str = "design"):
-    """A validated ParallelRobot from URDF text and a robot.yaml dict, without files.
-
-    The same steps as :func:`parallel_dyn.importers.native.load_robot` (the tests check
-    that a design built here and the folder the generator writes give the same numbers
-    to 1e-12).
+    """A validated ParallelRobot from URDF text and a robot.yaml dict, without files:
+    :func:`parallel_dyn.importers.native.robot_from_spec`, the steps of every schema-1
+    robot, on the tree Pinocchio builds from the generator's URDF text (trusted: the
+    written-file checks of a user's URDF are skipped). The tests check that a design
+    built here and the folder the generator writes give the same numbers to 1e-12.
     """
     import pinocchio as pin
 
-    from ...importers.native import assemble_working_modes, parse_spec
-    from ...model.robot import ParallelRobot
-    model = pin.buildModelFromXML(urdf_text)
-    parts, problems = parse_spec(spec, model, source)
-    if problems:
-        raise RobotDescriptionError(source, problems)
-    model.gravity = pin.Motion(parts["gravity"], np.zeros(3))
-    robot = ParallelRobot(
-        name=str(spec.get("name", source)), model=model, loops=parts["loops"],
-        actuation_sets=parts["actuation_sets"], passive_joints=parts["passive_joints"],
-        task=parts["task"], working_modes=parts["working_modes"], limits=parts["limits"],
-        analytic_ik=parts["analytic_ik"], folder=None,
-        meta={k: spec.get(k, "") for k in ("description", "source", "license")})
-    robot, problems = assemble_working_modes(robot)
-    if problems:
-        raise RobotDescriptionError(source, problems)
-    return robot
+    from ...importers.native import robot_from_spec
+    return robot_from_spec(spec, pin.buildModelFromXML(urdf_text), source=source)
 
 
 _TMP: dict = {}
