@@ -34,6 +34,13 @@ def numerical_rank(singular_values, scale: float | None = None, *, tol: float = 
     ref = s.max() if scale is None else scale
     return int(np.sum(s > tol * max(ref, 1e-300)))
 
+# -- dynamics ------------------------------------------------------------------------
+#: Relative KKT residual of a distribution QP's solution (primal: |N tau - r| and the
+#: bound violation, against max(1, |tau|); dual: |H tau + g + N^T y + z|, against
+#: max(1, |H tau|, |g|)) up to which a sample is 'solved'; a bound violated by more
+#: makes the limits infeasible [-].
+QP_RESIDUAL_TOL = 1e-9
+
 # -- simulation ----------------------------------------------------------------------
 #: Loop residual the simulator's position projection reaches after each step [m, rad]:
 #: tighter than ASSEMBLY_TOL so that replays stay on the loops to rounding.

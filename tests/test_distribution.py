@@ -109,3 +109,37 @@ def test_unknown_objective_lists_the_valid_ones(results):
         build_problem(results["min-force"].dynamics, "min-energy")
     with pytest.raises(DistributionError, match="as many actuators"):
         build_problem(results["min-force"].dynamics, "non-redundant")
+
+
+@pytest.mark.parametrize("method", ["stacked", "per-sample"])
+def test_solution_reports_its_kkt_residuals_and_status(results, rrr, method):
+    """Residuals as a QP solver reports them, recomputed here from the problem: primal
+    |N tau - r| and the bound violation, dual |H tau + g + N^T y + z| (the multipliers
+    of the samples ProxSuite solved with an active bound included: y accounts for z);
+    an independent check of the dual: y equals the least-squares solution of N^T y =
+    -(H tau + g + z) at every sample. A perturbed tau is 'solved inaccurate'."""
+    from parallel_dyn.dynamics.distribution import SOLVED, SOLVED_INACCURATE, kkt_residuals
+    dyn = results["min-force"].dynamics
+    cap = 0.8 * np.abs(results["min-force"].tau[:, 0]).max()
+    p = build_problem(dyn, "min-force", passive_joints=rrr.passive_joints,
+                      limits={"A1": (-cap, cap)})
+    sol = solve(p, method=method)
+    active = np.nonzero(np.abs(sol.z).max(axis=1) > 0)[0]
+    assert active.size > 0  # the limit binds somewhere: the ProxSuite samples are tested
+    assert sol.status == SOLVED and sol.inaccurate.size == 0
+    for k in list(active[:5]) + [0, len(p.t) // 2]:
+        A, b, H, g = p.A[k], p.b[k], p.H[k], p.g[k]
+        viol = np.maximum(sol.tau[k] - p.upper, 0) + np.maximum(p.lower - sol.tau[k], 0)
+        assert sol.primal_residual[k] == pytest.approx(
+            max(np.abs(A @ sol.tau[k] - b).max(), viol.max()), abs=1e-15)
+        rhs = -(H @ sol.tau[k] + g + sol.z[k])
+        y = np.linalg.lstsq(A.T, rhs, rcond=None)[0]
+        assert np.abs(y - sol.y[k]).max() <= 1e-9 * max(1.0, np.abs(y).max()), k
+        assert sol.dual_residual[k] <= 1e-9 * max(1.0, np.abs(H @ sol.tau[k]).max()), k
+    bad = sol.tau.copy()
+    bad[3] += 1e-3
+    primal, dual, inaccurate = kkt_residuals(p, bad, sol.y, sol.z)
+    viol = np.maximum(bad[3] - p.upper, 0) + np.maximum(p.lower - bad[3], 0)
+    assert inaccurate.tolist() == [3]
+    assert primal[3] == pytest.approx(max(np.abs(p.A[3] @ bad[3] - p.b[3]).max(), viol.max()))
+    assert SOLVED_INACCURATE == "solved inaccurate"

@@ -61,3 +61,35 @@ def test_trajectory_csv_keeps_every_task_column(tmp_path, rrr):
     np.savetxt(path, table, delimiter=",", header=",".join(header), comments="")
     traj = pd.load_trajectory_csv(path, robot=rrr)
     assert traj.coordinates == ("x", "y") and np.array_equal(traj.x, table[:, 1:3])
+
+
+def test_the_package_is_typed_and_wheels_carry_the_marker():
+    """PEP 561: parallel_dyn/py.typed is in the package folder, which the wheel copies
+    whole (scikit-build-core's wheel.packages) unless a pattern of pyproject.toml
+    excludes it."""
+    import fnmatch
+    from pathlib import Path
+    tomllib = pytest.importorskip("tomllib")
+    assert (Path(pd.__file__).parent / "py.typed").is_file()
+    pyproject = Path(__file__).resolve().parents[1] / "pyproject.toml"
+    data = tomllib.loads(pyproject.read_text(encoding="utf-8"))
+    config = data["tool"]["scikit-build"]
+    assert config["wheel"]["packages"]["parallel_dyn"] == "parallel_dyn"
+    patterns = config.get("sdist", {}).get("exclude", []) + config["wheel"].get("exclude", [])
+    assert not any(fnmatch.fnmatch("parallel_dyn/py.typed", p) for p in patterns)
+    assert "Typing :: Typed" in data["project"]["classifiers"]
+
+
+@pytest.mark.parametrize("name", ["load_robot", "reference_spiral", "load_trajectory_csv",
+                                  "track", "workspace_map", "inverse_dynamics", "simulate",
+                                  "verify"])
+def test_public_functions_are_annotated(name):
+    """Every parameter and the return of the face's functions have type hints, and the
+    hints resolve (typing.get_type_hints evaluates them)."""
+    import inspect
+    import typing
+    f = getattr(pd, name)
+    hints = typing.get_type_hints(f)
+    params = [p for p, v in inspect.signature(f).parameters.items()
+              if v.kind not in (v.VAR_POSITIONAL, v.VAR_KEYWORD)]
+    assert [p for p in params if p not in hints] == [] and "return" in hints, name

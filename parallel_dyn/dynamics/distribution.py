@@ -58,11 +58,13 @@ import proxsuite
 
 from .. import kernels
 from ..errors import DistributionError, InfeasibleLimitsError
+from ..tolerances import QP_RESIDUAL_TOL
 from .inverse import ClosedLoopDynamics, check_solvable
 from .objectives import POWER_EPS, POWER_FLOOR, get_objective, objective_names, passive_force_map
 
-__all__ = ["OBJECTIVES", "POWER_EPS", "POWER_FLOOR", "DistributionProblem",
-           "DistributionSolution", "passive_force_map", "build_problem", "solve", "distribute"]
+__all__ = ["OBJECTIVES", "POWER_EPS", "POWER_FLOOR", "SOLVED", "SOLVED_INACCURATE",
+           "DistributionProblem", "DistributionSolution", "kkt_residuals", "passive_force_map",
+           "build_problem", "solve", "distribute"]
 
 
 def __getattr__(name: str):
@@ -111,21 +113,58 @@ class DistributionProblem:
             self.A, self.b, self.H, self.g)
 
 
+#: The statuses of a solution, in the QP solvers' words (OSQP's; ProxSuite's
+#: PROXQP_SOLVED): every sample's KKT residuals within :data:`QP_RESIDUAL_TOL`, or not.
+#: A sample ProxSuite cannot solve, or limits that exclude every solution, raise instead.
+SOLVED, SOLVED_INACCURATE = "solved", "solved inaccurate"
+
+
 @dataclass
 class DistributionSolution:
-    """Solved torques.
+    """Solved torques, with the KKT residuals of every sample's QP (as a QP solver
+    reports them: ProxSuite's ``info.pri_res`` / ``info.dua_res``, OSQP's ``pri_res`` /
+    ``dua_res``, infinity norms of the unscaled problem).
 
     Attributes:
         tau: actuator torques [N*m], shape (n, n_act); y: equality multipliers,
         shape (n, dof); z: bound multipliers, shape (n, n_act) (zeros without limits);
         iterations: solver iterations per sample, shape (n,) (0 for a sample solved in
-        closed form: no active limit).
+        closed form: no active limit);
+        primal_residual: max(|N tau - r|_inf, bound violation) per sample, shape (n,);
+        dual_residual: |H tau + g + N^T y + z|_inf per sample, shape (n,) (the
+        objective's gradient units);
+        inaccurate: the samples whose residuals exceed :data:`QP_RESIDUAL_TOL` relative
+        (:func:`kkt_residuals`), shape (k,);
+        status: :data:`SOLVED` (no such sample) or :data:`SOLVED_INACCURATE`.
     """
 
     tau: np.ndarray
     y: np.ndarray
     z: np.ndarray
     iterations: np.ndarray
+    primal_residual: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    dual_residual: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    inaccurate: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    status: str = SOLVED
+
+
+def kkt_residuals(p: "DistributionProblem", tau: np.ndarray, y: np.ndarray,
+                  z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(primal, dual, inaccurate) of every sample's QP at (tau, y, z): the residuals of
+    :class:`DistributionSolution`, shapes (n,), and the samples above
+    :data:`QP_RESIDUAL_TOL` relative to max(1, |tau|) (primal) and max(1, |H tau|, |g|)
+    (dual), shape (k,)."""
+    primal = np.abs(np.einsum("kda,ka->kd", p.A, tau) - p.b).max(axis=1, initial=0.0)
+    if p.lower is not None:
+        viol = np.maximum(tau - p.upper, 0) + np.maximum(p.lower - tau, 0)
+        primal = np.maximum(primal, viol.max(axis=1, initial=0.0))
+    htau = np.einsum("kab,kb->ka", p.H, tau)
+    dual = np.abs(htau + p.g + np.einsum("kda,kd->ka", p.A, y) + z).max(axis=1, initial=0.0)
+    primal_scale = np.maximum(1.0, np.abs(tau).max(axis=1, initial=0.0))
+    dual_scale = np.maximum(1.0, np.maximum(np.abs(htau).max(axis=1, initial=0.0),
+                                            np.abs(p.g).max(axis=1, initial=0.0)))
+    bad = (primal > QP_RESIDUAL_TOL * primal_scale) | (dual > QP_RESIDUAL_TOL * dual_scale)
+    return primal, dual, np.nonzero(bad)[0]
 
 
 def build_problem(dyn: ClosedLoopDynamics, objective: str, *, passive_joints=(),
@@ -267,16 +306,19 @@ def solve(problem: DistributionProblem, *, method: str = "stacked") -> Distribut
                 xi_s = _solve_per_sample(sub, Hs, gs, lo, hi, scale, z_s, its_s,
                                          origin=(p, rest))
             tau_s = sub.tau_p + np.einsum("kar,kr->ka", sub.Z, xi_s)
-            grad = np.einsum("kab,kb->ka", sub.H, tau_s) + sub.g
-            # equality multipliers from stationarity: N^T y = -(H tau + g)
+            grad = np.einsum("kab,kb->ka", sub.H, tau_s) + sub.g + z_s
+            # equality multipliers from stationarity: N^T y = -(H tau + g + z)
             tau[rest], y[rest] = tau_s, -np.einsum("kda,ka->kd", sub.P, grad)
             z[rest], its[rest] = z_s, its_s
     if boxed:
         viol = np.maximum(tau - p.upper, 0) + np.maximum(p.lower - tau, 0)
-        ks = np.nonzero(viol.max(axis=1) > 1e-9 * np.maximum(1.0, np.abs(tau).max(axis=1)))[0]
+        scale = np.maximum(1.0, np.abs(tau).max(axis=1))
+        ks = np.nonzero(viol.max(axis=1) > QP_RESIDUAL_TOL * scale)[0]
         if ks.size:
             _raise_infeasible(p, int(ks[0]))
-    return DistributionSolution(tau, y, z, its)
+    primal, dual, inaccurate = kkt_residuals(p, tau, y, z)
+    return DistributionSolution(tau, y, z, its, primal, dual, inaccurate,
+                                SOLVED_INACCURATE if inaccurate.size else SOLVED)
 
 
 def _subproblem(p: DistributionProblem, ks: np.ndarray) -> DistributionProblem:

@@ -1,7 +1,9 @@
 """One call from a task trajectory to torques and joint forces, for any robot."""
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -13,12 +15,15 @@ from ..model.robot import ParallelRobot
 from ..errors import InvalidArgumentError
 from ..trajectories.base import TaskTrajectory
 
+if TYPE_CHECKING:  # for an annotation only: pandas is optional
+    import pandas
+
 
 class TorqueViews:
     """The torque views every inverse-dynamics result shares (it has ``t``, ``tau``
     (n, n_act) [N*m], ``actuated`` and ``dynamics.actuated_rates`` (n, n_act))."""
 
-    def tau_for(self, joints) -> np.ndarray:
+    def tau_for(self, joints: Sequence[str]) -> np.ndarray:
         """Torques on the named joints, zero where not actuated, shape (n, len(joints))."""
         out = np.zeros((len(self.t), len(joints)))
         for i, j in enumerate(joints):
@@ -82,7 +87,7 @@ class InverseDynamicsResult(TorqueViews):
         """Objective of the minimum-power mode, sum_i (tau_i qdot_i)^2 [W^2], shape (n,)."""
         return np.sum(self.power() ** 2, axis=1)
 
-    def to_dataframe(self):
+    def to_dataframe(self) -> pandas.DataFrame:
         """Torques [N*m] and passive-joint reaction forces [N] per sample, as a pandas
         DataFrame indexed by t [s] (units in the column names).
 
@@ -100,7 +105,7 @@ class InverseDynamicsResult(TorqueViews):
             columns.update({f"{j}_f{a} [N]": f[:, i] for i, a in enumerate("xyz")})
         return pd.DataFrame(columns, index=pd.Index(self.t, name="t [s]"))
 
-    def passive_force_sum(self, joints=None) -> np.ndarray:
+    def passive_force_sum(self, joints: Sequence[str] | None = None) -> np.ndarray:
         """Sum of squared reaction-force norms at passive joints [N^2], shape (n,)."""
         joints = self.passive_joints if joints is None else joints
         return sum(np.sum(self.joint_force(j) ** 2, axis=1) for j in joints)
@@ -116,8 +121,11 @@ def resolve_actuation(robot: ParallelRobot, objective: str, actuation: str | Non
 
 def inverse_dynamics(robot: ParallelRobot, trajectory: TaskTrajectory | KinematicTrajectory,
                      objective: str = "min-force", *, actuation: str | None = None,
-                     passive_joints=None, limits=None, working_mode: str | None = None,
-                     wrench_joints=None, progress=None,
+                     passive_joints: Sequence[str] | None = None,
+                     limits: Mapping[str, tuple[float, float]] | None = None,
+                     working_mode: str | None = None,
+                     wrench_joints: Sequence[str] | str | None = None,
+                     progress: Callable[..., object] | None = None,
                      singular: str = "error") -> InverseDynamicsResult:
     """Closed-loop inverse dynamics and torque distribution along a trajectory.
 

@@ -13,10 +13,8 @@ C++ compiler), else the Python one. ``PARALLEL_DYN_KERNELS=python`` or ``=compil
 forces the choice (``compiled`` raises :class:`KernelsUnavailableError` when it
 was not built). ``PARALLEL_DYN_THREADS`` sets the default number of threads.
 
-Functions (see :mod:`parallel_dyn.kernels.python` for their arguments and shapes):
-``frame_placements``, ``frame_bias``, ``rnea``, ``projection``, ``joint_wrench_maps``, ``track_positions``, ``lu_solve``,
-``loop_terms``, ``task_terms``, ``newton_points``, ``distribution_reduce``, ``distribution_free``, ``gram``, ``lu_factor``,
-``lu_solve_factored``.
+Functions: the names of :data:`KERNELS` (see :mod:`parallel_dyn.kernels.python` for
+their arguments and shapes), bound here to the implementation in use.
 """
 from __future__ import annotations
 
@@ -30,6 +28,12 @@ from . import python
 from .settings import (CHOICES, KERNELS_ENV, THREADS_ENV, KernelsUnavailableError,
                        KernelsWarning, default_threads, retain_freed_memory,
                        single_thread)
+
+#: The kernels: every implementation defines these functions, and this package binds
+#: each name to the implementation in use (:func:`use`).
+KERNELS = ("frame_placements", "frame_bias", "rnea", "projection", "joint_wrench_maps",
+           "track_positions", "lu_solve", "loop_terms", "task_terms", "newton_points",
+           "distribution_reduce", "distribution_free", "gram", "lu_factor", "lu_solve_factored")
 
 
 def _build_status() -> str | None:
@@ -73,10 +77,10 @@ class _Refused:
     def _raise(self, *args, **kwargs):
         raise self.error
 
-    frame_placements = frame_bias = rnea = projection = joint_wrench_maps = \
-        track_positions = lu_solve = loop_terms = task_terms = _raise
-    newton_points = _raise
-    distribution_reduce = distribution_free = gram = lu_factor = lu_solve_factored = _raise
+    def __getattr__(self, name: str):
+        if name in KERNELS:
+            return self._raise
+        raise AttributeError(name)
 
 
 def _select() -> tuple[object, str]:
@@ -115,10 +119,7 @@ def use(name: str) -> str:
     Raises:
         KernelsUnavailableError: unknown name, or "compiled" when it is not built.
     """
-    global impl, BACKEND, frame_placements, frame_bias, rnea, projection, track_positions
-    global joint_wrench_maps, lu_solve, loop_terms, task_terms
-    global newton_points
-    global distribution_reduce, distribution_free, gram, lu_factor, lu_solve_factored
+    global impl, BACKEND
     if name not in CHOICES:
         raise KernelsUnavailableError(f"unknown kernel implementation {name!r}; valid: "
                                       f"{', '.join(CHOICES)}")
@@ -129,37 +130,20 @@ def use(name: str) -> str:
             raise KernelsUnavailableError(f"the compiled kernels are unavailable: {why}")
     old = BACKEND
     impl, BACKEND = new, new.NAME
-    frame_placements, frame_bias, rnea = new.frame_placements, new.frame_bias, new.rnea
-    projection, track_positions = new.projection, new.track_positions
-    joint_wrench_maps, lu_solve = new.joint_wrench_maps, new.lu_solve
-    loop_terms, task_terms = new.loop_terms, new.task_terms  # every closure and task type
-    newton_points = new.newton_points
-    distribution_reduce, distribution_free = new.distribution_reduce, new.distribution_free
-    gram, lu_factor, lu_solve_factored = new.gram, new.lu_factor, new.lu_solve_factored
+    _bind(new)
     return old
+
+
+def _bind(implementation) -> None:
+    """Bind every name of :data:`KERNELS` in this package to ``implementation``'s."""
+    globals().update({k: getattr(implementation, k) for k in KERNELS})
 
 
 #: The implementation in use and, for the Python one, why.
 impl, reason = _select()
 BACKEND: str = impl.NAME
-frame_placements = impl.frame_placements
-frame_bias = impl.frame_bias
-rnea = impl.rnea
-projection = impl.projection
-track_positions = impl.track_positions
-joint_wrench_maps = impl.joint_wrench_maps
-lu_solve = impl.lu_solve
-loop_terms = impl.loop_terms
-task_terms = impl.task_terms
-newton_points = impl.newton_points
-distribution_reduce = impl.distribution_reduce
-distribution_free = impl.distribution_free
-gram = impl.gram
-lu_factor = impl.lu_factor
-lu_solve_factored = impl.lu_solve_factored
+_bind(impl)
 
-__all__ = ["BACKEND", "CHOICES", "KernelsUnavailableError", "KernelsWarning", "compiled_or_none",
-           "default_threads", "distribution_free", "distribution_reduce", "frame_bias",
-           "frame_placements", "gram", "impl", "joint_wrench_maps", "lu_factor", "lu_solve",
-           "loop_terms", "lu_solve_factored", "newton_points", "projection", "python", "reason",
-           "retain_freed_memory", "rnea", "single_thread", "task_terms", "track_positions", "use"]
+__all__ = ["BACKEND", "CHOICES", "KERNELS", "KernelsUnavailableError", "KernelsWarning",
+           "compiled_or_none", "default_threads", "impl", "python", "reason",
+           "retain_freed_memory", "single_thread", "use", *KERNELS]

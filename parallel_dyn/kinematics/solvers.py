@@ -17,6 +17,7 @@ branch can switch) is an error.
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -28,6 +29,7 @@ from ..model.frames import FrameBatch
 from ..model.robot import ParallelRobot
 #: Convergence tolerance of the position solvers, on the residual norm [m, rad].
 from ..tolerances import ASSEMBLY_TOL as POSITION_TOL
+from ..trajectories.base import TaskTrajectory
 
 
 def update_kinematics(robot: ParallelRobot, q: np.ndarray) -> None:
@@ -328,8 +330,9 @@ def _extrapolate(model: pin.Model, times: np.ndarray, qs: np.ndarray) -> np.ndar
     return pin.integrate(model, qs[-1], step)
 
 
-def track(robot: ParallelRobot, trajectory, *, working_mode: str | None = None,
-          analytic: bool = True, progress=None) -> KinematicTrajectory:
+def track(robot: ParallelRobot, trajectory: TaskTrajectory, *, working_mode: str | None = None,
+          analytic: bool = True,
+          progress: Callable[..., object] | None = None) -> KinematicTrajectory:
     """Joint positions, velocities and accelerations along a task trajectory.
 
     Positions come from the robot's closed form when it declares one (and

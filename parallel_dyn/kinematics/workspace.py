@@ -9,6 +9,7 @@ working mode). Every reachable point gets the type I / type II measures of
 """
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -53,9 +54,12 @@ class WorkspaceMap:
         return header, np.column_stack(cols)
 
 
-def workspace_map(robot: ParallelRobot, *, axes=None, u_range=None, v_range=None,
+def workspace_map(robot: ParallelRobot, *, axes: Sequence[str] | None = None,
+                  u_range: tuple[float, float] | None = None,
+                  v_range: tuple[float, float] | None = None,
                   resolution: int = 81, fixed: dict | None = None,
-                  working_mode: str | None = None, sets=None, progress=None) -> WorkspaceMap:
+                  working_mode: str | None = None, sets: Sequence[str] | None = None,
+                  progress: Callable[..., object] | None = None) -> WorkspaceMap:
     """Reachability and singularity measures on a grid.
 
     Args:

@@ -28,9 +28,11 @@ def rest_state(robot: ParallelRobot, working_mode: str | None = None) -> tuple[n
     return q0, np.zeros(robot.model.nv)
 
 
-def simulate(robot: ParallelRobot, torques: TorqueInput | Callable, *, q0=None, v0=None,
+def simulate(robot: ParallelRobot, torques: TorqueInput | Callable, *,
+             q0: np.ndarray | None = None, v0: np.ndarray | None = None,
              actuation: str | None = None, engine: str = "pinocchio", t0: float | None = None,
-             t_end: float | None = None, dt: float | None = None, t_out=None,
+             t_end: float | None = None, dt: float | None = None,
+             t_out: np.ndarray | None = None,
              **options) -> SimulationResult:
     """Simulate ``robot`` under ``torques`` in one engine.
 

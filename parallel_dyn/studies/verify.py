@@ -34,6 +34,7 @@ Output contract of :func:`write_verification`:
 """
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -41,10 +42,12 @@ import numpy as np
 
 from ..dynamics.pipeline import InverseDynamicsResult, inverse_dynamics
 from ..errors import ParallelDynError
+from ..kinematics.solvers import KinematicTrajectory, track
 from ..model.robot import ParallelRobot
 from ..report.tables import write_csv, write_json
 from ..simulation.simulate import simulate
 from ..simulation.torques import TorqueTable
+from ..trajectories.base import TaskTrajectory
 from ..tolerances import (EE_ERROR_TARGET, ENGINE_AGREEMENT_TARGET, ID_AGREEMENT_TARGET,
                           LOOP_RESIDUAL_TARGET)
 from ..units import M_TO_MM, milli_unit, si_unit, to_milli
@@ -285,11 +288,13 @@ def mujoco_id_agreement(robot: ParallelRobot, result: InverseDynamicsResult, *,
     return out
 
 
-def verify(robot: ParallelRobot, trajectory, objectives=("min-force",), *,
+def verify(robot: ParallelRobot, trajectory: TaskTrajectory | KinematicTrajectory,
+           objectives: Sequence[str] = ("min-force",), *,
            actuation: str | None = None, working_mode: str | None = None,
-           engines=("pinocchio", "mujoco"), dt: float | None = None,
+           engines: Sequence[str] = ("pinocchio", "mujoco"), dt: float | None = None,
            mujoco_dt: float | None = None, id_samples: int = 7, results: dict | None = None,
-           targets: VerificationTargets | None = None, progress=None) -> VerificationReport:
+           targets: VerificationTargets | None = None,
+           progress: Callable[..., object] | None = None) -> VerificationReport:
     """Inverse dynamics of a trajectory per objective, then replay in every engine.
 
     Args:
@@ -301,7 +306,6 @@ def verify(robot: ParallelRobot, trajectory, objectives=("min-force",), *,
             ``objectives`` (the library's convention: the index of the item just done).
     """
     from ..dynamics.distribution import OBJECTIVES
-    from ..kinematics.solvers import KinematicTrajectory, track
     from ..validation import require_callable, require_robot, require_trajectory
     require_robot(robot)
     require_trajectory(trajectory)

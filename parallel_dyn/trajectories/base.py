@@ -8,12 +8,14 @@ free; extra columns are ignored. Time must be strictly increasing.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import TrajectoryError
+from ..model.robot import ParallelRobot
 from ..fileio import read_time_table
 
 # Reference spiral of paper-notes.md: P(theta) = c*theta*(cos, sin), quintic timing.
@@ -104,7 +106,7 @@ def _quintic(u):
     return s, ds, dds
 
 
-def reference_spiral(n: int = 1000, *, end=SPIRAL_END, duration: float = SPIRAL_DURATION,
+def reference_spiral(n: int = 1000, *, end: tuple[float, float] = SPIRAL_END, duration: float = SPIRAL_DURATION,
                      t: np.ndarray | None = None) -> TaskTrajectory:
     """The reference spiral of paper-notes.md, sampled at n instants on [0, T].
 
@@ -158,7 +160,8 @@ def header_coordinates(header) -> list[str]:
             and (c in TASK_COORDINATES or f"v{c}" in names or f"a{c}" in names)]
 
 
-def load_trajectory_csv(path: str | Path, coordinates=None, *, robot=None) -> TaskTrajectory:
+def load_trajectory_csv(path: str | Path, coordinates: Sequence[str] | None = None, *,
+                        robot: ParallelRobot | None = None) -> TaskTrajectory:
     """Read a trajectory CSV (see the module docstring).
 
     Args:
