@@ -8,6 +8,8 @@ Owns the readers of every format and the one loader that picks among them
 - ``gepetto``, ``mjcf``, ``sdf``: readers of third-party formats into one shared step,
   ``reduction`` (with ``cuts``, ``surgery`` and ``default_task``): assembly of the
   declared cuts, independent closure rows, idle motions removed, the default task;
+- ``registry``: one entry per format (robot.yaml key, reader, file endings, catalog
+  kind and order), which the loader and the catalog ask;
 - ``catalog``: the registry of named robots (no loading); ``loader``: the one loader.
 
 May import the foundations (errors, fileio), the model and kinematics, nothing above
