@@ -100,6 +100,12 @@ def test_a_new_objective_runs_through_the_cli_info_controller_and_pipeline(
     ctl.reset(res.motion.q[99])
     tau, _ = ctl(traj.x[100], traj.x_dot[100], traj.x_ddot[100])
     _close(tau, expected[100], what="controller, toy objective")
+    # the bench's naive baseline is a second derivation of its own objectives: it says
+    # it has no form of this one (a bench row records the error) rather than guessing
+    from parallel_dyn.errors import DistributionError
+    from parallel_dyn.studies.bench.baseline import naive_inverse_dynamics
+    with pytest.raises(DistributionError, match=f"no form of the objective '{toy_objective}'"):
+        naive_inverse_dynamics(rrr, reference_spiral(5), toy_objective, "redundant")
 
 
 def test_an_objective_left_out_is_gone_again():

@@ -14,9 +14,16 @@ import pinocchio as pin
 import proxsuite
 
 from ...dynamics.distribution import POWER_EPS, POWER_FLOOR
+from ...errors import DistributionError
 from ...dynamics.inverse import subtree_membership
 from ...kinematics import solvers as kin
 from ...kinematics.reach import home_configuration
+
+
+#: The objectives the baseline writes itself (on x = [tau; lam]), independently of
+#: dynamics.objectives: a second derivation, not a registry.
+_IDENTITY_OBJECTIVES = ("non-redundant", "min-norm")
+BASELINE_OBJECTIVES = ("min-force", "min-power", *_IDENTITY_OBJECTIVES)
 
 
 def naive_inverse_dynamics(robot, trajectory, objective: str, actuation: str, *, limits=None,
@@ -79,8 +86,11 @@ def naive_inverse_dynamics(robot, trajectory, objective: str, actuation: str, *,
         elif objective == "min-power":
             r2 = v[iv] ** 2
             H[:na, :na] = np.diag(r2 + POWER_EPS * r2.max() + POWER_FLOOR)
-        else:  # non-redundant (unique) and min-norm
+        elif objective in _IDENTITY_OBJECTIVES:  # non-redundant (unique) and min-norm
             H[:na, :na] = np.eye(na)
+        else:  # an objective registered later: this naive second derivation has no form of it
+            raise DistributionError(f"the naive baseline computes {', '.join(BASELINE_OBJECTIVES)}; "
+                                    f"it has no form of the objective '{objective}'")
         scale = max(float(np.abs(H).max()), 1e-300)  # ProxSuite's tolerances are absolute:
         H, g = H / scale, g / scale                    # an objective near 1e-8 needs scaling
         qp = proxsuite.proxqp.dense.QP(na + m, nv, na if boxed else 0)
