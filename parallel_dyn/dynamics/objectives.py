@@ -5,7 +5,10 @@ An objective turns the inverse-dynamics terms of a trajectory into the cost
 is one function here decorated with ``@objective("name")`` (or in a module imported
 below): it receives the :class:`~parallel_dyn.dynamics.inverse.ClosedLoopDynamics`
 and the passive joints, and returns ``(H, g, regularisation)`` with shapes
-(n, n_act, n_act), (n, n_act) and a JSON-able dict reported with the solution.
+(n, n_act, n_act), (n, n_act) and a JSON-able dict reported with the solution. The
+decorator also declares what the other layers ask of it (:class:`Objective`: whether it
+is square-only, needs redundancy or passive joints, its code in the controller's C++
+step); they ask the entry and never compare objective names.
 """
 from __future__ import annotations
 
