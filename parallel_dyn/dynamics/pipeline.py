@@ -1,16 +1,22 @@
 """One call from a task trajectory to torques and joint forces, for any robot."""
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .distribution import DistributionProblem, DistributionSolution, distribute
 from .inverse import ClosedLoopDynamics, closed_loop_dynamics
+from .objectives import get_objective
 from ..kinematics.solvers import KinematicTrajectory, track
 from ..model.robot import ParallelRobot
 from ..errors import InfeasibleLimitsError, InvalidArgumentError
 from ..trajectories.base import TaskTrajectory
+
+if TYPE_CHECKING:  # for an annotation only: pandas is optional
+    import pandas
 
 
 class TorqueViews:
@@ -27,7 +33,7 @@ class TorqueViews:
                 "actuated joints: build it with effort_units=robot.effort_units(joints)")
         return dict(zip(self.actuated, self.effort_units))
 
-    def tau_for(self, joints) -> np.ndarray:
+    def tau_for(self, joints: Sequence[str]) -> np.ndarray:
         """Torques on the named joints, zero where not actuated, shape (n, len(joints))."""
         out = np.zeros((len(self.t), len(joints)))
         for i, j in enumerate(joints):
@@ -93,7 +99,7 @@ class InverseDynamicsResult(TorqueViews):
         """Objective of the minimum-power mode, sum_i (tau_i qdot_i)^2 [W^2], shape (n,)."""
         return np.sum(self.power() ** 2, axis=1)
 
-    def to_dataframe(self):
+    def to_dataframe(self) -> pandas.DataFrame:
         """Actuator efforts (``tau_<joint> [N*m]`` of a revolute actuator, ``[N]`` of a
         prismatic one) and passive-joint reaction forces [N] per sample, as a pandas
         DataFrame indexed by t [s] (units in the column names).
@@ -113,7 +119,7 @@ class InverseDynamicsResult(TorqueViews):
             columns.update({f"{j}_f{a} [N]": f[:, i] for i, a in enumerate("xyz")})
         return pd.DataFrame(columns, index=pd.Index(self.t, name="t [s]"))
 
-    def passive_force_sum(self, joints=None) -> np.ndarray:
+    def passive_force_sum(self, joints: Sequence[str] | None = None) -> np.ndarray:
         """Sum of squared reaction-force norms at passive joints [N^2], shape (n,)."""
         joints = self.passive_joints if joints is None else joints
         return sum(np.sum(self.joint_force(j) ** 2, axis=1) for j in joints)
@@ -132,13 +138,16 @@ def resolve_actuation(robot: ParallelRobot, objective: str, actuation: str | Non
     if actuation is not None:
         robot.actuation(actuation)  # validates the name
         return actuation
-    return robot.actuation_name("non_redundant" if objective == "non-redundant" else "redundant")
+    return robot.actuation_name(get_objective(objective).actuation_kind)
 
 
 def inverse_dynamics(robot: ParallelRobot, trajectory: TaskTrajectory | KinematicTrajectory,
                      objective: str = "min-force", *, actuation: str | None = None,
-                     passive_joints=None, limits=None, working_mode: str | None = None,
-                     wrench_joints=None, progress=None,
+                     passive_joints: Sequence[str] | None = None,
+                     limits: Mapping[str, tuple[float, float]] | None = None,
+                     working_mode: str | None = None,
+                     wrench_joints: Sequence[str] | str | None = None,
+                     progress: Callable[..., object] | None = None,
                      singular: str = "error") -> InverseDynamicsResult:
     """Closed-loop inverse dynamics and torque distribution along a trajectory.
 
@@ -204,15 +213,11 @@ def prepare(robot: ParallelRobot, trajectory, objective: str, *, actuation=None,
     :func:`~parallel_dyn.resources.robot_bytes_per_sample`, the whole-array pipeline's).
     """
     from ..resources import check_samples, robot_bytes_per_sample
-    from ..errors import DistributionError
     from ..validation import limits_dict, require_callable, require_robot, require_trajectory
-    from .distribution import OBJECTIVES
     require_robot(robot)
     require_trajectory(trajectory)
     require_callable("progress", progress)
-    if not isinstance(objective, str) or objective not in OBJECTIVES:
-        raise DistributionError(f"unknown distribution objective {objective!r}; valid: "
-                                f"{', '.join(OBJECTIVES)}")
+    get_objective(objective)  # validates the name (DistributionError listing the valid ones)
     if isinstance(passive_joints, str) or isinstance(wrench_joints, str) and wrench_joints != "all":
         raise InvalidArgumentError("passive_joints and wrench_joints are sequences of joint "
                                    "names (wrench_joints may be 'all'), not one string")
