@@ -256,6 +256,10 @@ def load_mjcf(path: str | Path, spec: dict | None = None) -> ParallelRobot:
     if importlib.util.find_spec("mujoco") is None:
         warnings.warn(f"{path}: mujoco is not installed, so inertia derived from geometry "
                       "is not checked (pip install mujoco)", ModelWarning, stacklevel=2)
+    from .mjcf_description import load_described, read_description
+    desc = read_description(tree, str(path))
+    if desc is not None:  # written by export-mjcf: the robot it describes
+        return load_described(path, tree, facts, model, desc, notes)
     joints = list(model.names[1:])
     sets = spec.get("actuation") or {"actuators": facts["actuated"]}
     problems = []
@@ -278,7 +282,11 @@ def load_mjcf(path: str | Path, spec: dict | None = None) -> ParallelRobot:
     if problems:
         raise RobotDescriptionError(str(path), problems)
     q0 = pin.neutral(model)
-    if facts["key_qpos"] is not None and facts["key_qpos"].size == model.nq:
+    if facts["key_qpos"] is not None and facts["key_qpos"].size != model.nq:
+        raise RobotDescriptionError(str(path), [
+            f"the first <keyframe> key has {facts['key_qpos'].size} qpos numbers, the model "
+            f"{model.nq} coordinates: it cannot be the assembly's starting guess"])
+    if facts["key_qpos"] is not None:
         q0 = facts["key_qpos"].copy()
         for j in range(1, model.njoints):  # MuJoCo quaternions are (w, x, y, z)
             jm = model.joints[j]

@@ -66,6 +66,7 @@ class ClosureWriter:
         self.sr, self.si = fmt_numbers(solref), fmt_numbers(solimp)
         self.sites_on: dict[int, list[tuple[str, pin.SE3]]] = {}
         self.bodies_on: dict[int, list[list[str]]] = {}
+        self.aux_on: dict[int, list[str]] = {}   # body -> closures of its auxiliary bodies
         self.tendon_lines: list[str] = []
         self.eq_lines: list[str] = []
         self.equality: dict[str, list[str]] = {}
@@ -148,6 +149,7 @@ class ClosureWriter:
             "",                          # its inertial: see finish()
             f'  <site name={quoteattr(site)} pos="0 0 0" quat="1 0 0 0"/>',
             "</body>"])
+        self.aux_on.setdefault(fa.parentJoint, []).append(c.name)
         self._pending.append((self.bodies_on[fa.parentJoint][-1], full, jb))
         self.eq_lines.append(f'    <weld name={quoteattr(name)} site1={quoteattr(site)} '
                              f'site2={quoteattr(self.site_names[c.frame_b])} solref="{self.sr}" '

@@ -74,6 +74,8 @@ from ..model.closures.equalities import SlideWeld
 from ..model.robot import ParallelRobot
 from .mjcf_closures import (LEVER, AuxiliaryJoint, ClosureWriter, fmt_numbers, inertial_xml,
                             quat_wxyz)
+from .mjcf_description import (check_options, custom_lines, keyframe_lines,
+                               limit_attributes)
 
 #: Default equality-constraint settings: a stiff reference (time constant and damping
 #: ratio of solref, at most 2 steps for MuJoCo's "refsafe" unless disabled) and an
@@ -172,10 +174,13 @@ def export_mjcf(robot: ParallelRobot, *, actuation: str | None = None,
         q_check: configuration for the planar-closure check, shape (nq,) (default:
             the first working mode's guess).
     Raises:
-        ExportError: unsupported joint types, massless bodies that cannot be merged,
-            closure frames on a merged body, non-planar planar_point closures, or
-            closure types MuJoCo cannot express (the closure's own reason given).
+        ExportError: options out of range (each with its valid range), unsupported
+            joint types, massless bodies that cannot be merged, closure frames on a
+            merged body, non-planar planar_point closures, or closure types MuJoCo
+            cannot express (the closure's own reason given).
     """
+    check_options(robot.name, timestep=timestep, integrator=integrator, solref=solref,
+                  solimp=solimp)
     model = robot.model
     joints_act = robot.actuation(actuation)
     solref = (2.0 * timestep, 1.0) if solref is None else solref
@@ -244,6 +249,9 @@ def export_mjcf(robot: ParallelRobot, *, actuation: str | None = None,
         cut.add(c, cuts[c.name])
     cut.finish()
     lines: list[str] = []
+    #: MuJoCo's joints in the order written (its qpos order): ('joint', id) or ('aux', closure)
+    layout: list[tuple[str, object]] = []
+    closures = {c.name: c for c in robot.loops.closures}
 
     def body(j: int, prefix: list[int], indent: str) -> None:
         """Write the body of joint j; ``prefix``: merged massless ancestors (joint, X)."""
@@ -265,7 +273,9 @@ def export_mjcf(robot: ParallelRobot, *, actuation: str | None = None,
             Yi = Y.inverse()
             kind, axis = kinds[a]
             lines.append(f'{indent}  <joint name={quoteattr(model.names[a])} type="{kind}" '
-                         f'pos="{fmt_numbers(Yi.translation)}" axis="{fmt_numbers(Yi.rotation @ axis)}"/>')
+                         f'pos="{fmt_numbers(Yi.translation)}" axis="{fmt_numbers(Yi.rotation @ axis)}"'
+                         f'{limit_attributes(robot, model.names[a])}/>')
+            layout.append(("joint", a))
         kind, axis = kinds[j]
         if kind == "free":
             lines.append(f'{indent}  <freejoint name={quoteattr(model.names[j])}/>')
@@ -275,7 +285,9 @@ def export_mjcf(robot: ParallelRobot, *, actuation: str | None = None,
         else:
             mj_type = "hinge" if kind == "continuous" else kind
             lines.append(f'{indent}  <joint name={quoteattr(model.names[j])} type="{mj_type}" '
-                         f'pos="0 0 0" axis="{fmt_numbers(axis)}"/>')
+                         f'pos="0 0 0" axis="{fmt_numbers(axis)}"'
+                         f'{limit_attributes(robot, model.names[j])}/>')
+        layout.append(("joint", j))
         lines.append(indent + "  " + inertial_xml(cut.inertia(j)))
         for fid in frames_on.get(j, []):
             f = model.frames[fid]
@@ -285,8 +297,9 @@ def export_mjcf(robot: ParallelRobot, *, actuation: str | None = None,
         for name, X in cut.sites_on.get(j, []):
             lines.append(f'{indent}  <site name={quoteattr(name)} pos="{fmt_numbers(X.translation)}" '
                          f'quat="{fmt_numbers(quat_wxyz(X.rotation))}"/>')
-        for aux in cut.bodies_on.get(j, []):
+        for aux, name in zip(cut.bodies_on.get(j, []), cut.aux_on.get(j, [])):
             lines.extend(f"{indent}  {line}" for line in aux)
+            layout.append(("aux", closures[name]))
         for c in children[j]:
             body(c, [], indent + "  ")
         lines.append(f"{indent}</body>")
@@ -309,8 +322,9 @@ def export_mjcf(robot: ParallelRobot, *, actuation: str | None = None,
     for name, X in cut.sites_on.get(0, []):
         lines.append(f'    <site name={quoteattr(name)} pos="{fmt_numbers(X.translation)}" '
                      f'quat="{fmt_numbers(quat_wxyz(X.rotation))}"/>')
-    for aux in cut.bodies_on.get(0, []):
+    for aux, name in zip(cut.bodies_on.get(0, []), cut.aux_on.get(0, [])):
         lines.extend(f"    {line}" for line in aux)
+        layout.append(("aux", closures[name]))
     lines.append("  </worldbody>")
     if cut.tendon_lines:
         lines.append("  <tendon>")
@@ -322,8 +336,11 @@ def export_mjcf(robot: ParallelRobot, *, actuation: str | None = None,
         lines.append("  </equality>")
     lines.append("  <actuator>")
     for jn in joints_act:
-        lines.append(f'    <motor name={quoteattr("motor_" + jn)} joint={quoteattr(jn)} gear="1"/>')
+        lines.append(f'    <motor name={quoteattr("motor_" + jn)} joint={quoteattr(jn)} gear="1"'
+                     f'{limit_attributes(robot, jn, motor=True)}/>')
     lines.append("  </actuator>")
+    lines += keyframe_lines(robot, layout)
+    lines += custom_lines(robot, site_names, cut.auxiliary)
     lines.append("</mujoco>")
 
     jmaps = []

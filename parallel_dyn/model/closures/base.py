@@ -145,6 +145,17 @@ class LoopClosure:
         """The type's own constructor fields from a robot.yaml entry; problems appended."""
         return {}
 
+    def to_spec(self) -> dict:
+        """The closure as a robot.yaml ``loops`` entry (what :meth:`from_spec` reads back):
+        name, type, frame_a, frame_b and the type's own fields (numbers as lists)."""
+        out = {"name": self.name, "type": self.kind, "frame_a": self.frame_a,
+               "frame_b": self.frame_b}
+        for key in self.spec_keys:
+            value = getattr(self, key)
+            if value is not None:
+                out[key] = np.asarray(value, float).tolist()
+        return out
+
     # -- the mathematics, vectorised ----------------------------------------------------
     @property
     def selector(self) -> np.ndarray | None:

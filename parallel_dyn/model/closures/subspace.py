@@ -55,7 +55,7 @@ class SubspaceClosure(LoopClosure):
     free_axis: np.ndarray | None = None
 
     type_name = "subspace"
-    spec_keys = ("of", "basis")
+    spec_keys = ("of", "basis", "free_axis")
     needs_rotations = True
 
     def __post_init__(self) -> None:
@@ -129,7 +129,25 @@ class SubspaceClosure(LoopClosure):
         if np.abs(E.T @ E - np.eye(E.shape[1])).max() > ORTHONORMAL_TOL:
             problems.append(f"{where}: the 'basis' directions must be orthonormal")
             return {}
-        return {"basis": E, "parent_kind": of}
+        fields = {"basis": E, "parent_kind": of}
+        if spec.get("free_axis") is not None:
+            from .base import unit_vector
+            axis = unit_vector(spec["free_axis"], where, "free_axis", problems)
+            if of != "frame":
+                problems.append(f"{where}: 'free_axis' (a revolute joint's axis at the cut, "
+                                "frame A's axes) needs 'of: frame'")
+            elif axis is not None:
+                fields["free_axis"] = axis
+        return fields
+
+    def to_spec(self) -> dict:
+        """The robot.yaml entry: ``of``, ``basis`` (the columns of E) and ``free_axis``."""
+        out = {"name": self.name, "type": self.kind, "frame_a": self.frame_a,
+               "frame_b": self.frame_b, "of": self.parent_kind,
+               "basis": np.asarray(self.basis, float).T.tolist()}
+        if self.free_axis is not None:
+            out["free_axis"] = np.asarray(self.free_axis, float).tolist()
+        return out
 
     def _parts(self, fb: FrameBatch):
         pa, pb = fb.col("p", self.frame_a_id), fb.col("p", self.frame_b_id)
