@@ -44,6 +44,8 @@ def two_legs(robot, path, gap: float = 0.6):
     for sec in ("worldbody", "equality", "actuator"):
         for c in list(out.find(sec)):
             out.find(sec).remove(c)
+    for sec in ("keyframe", "custom"):  # the one robot's modes and description: not the legs'
+        out.remove(out.find(sec))
     for prefix, dy in (("L_", gap / 2), ("R_", -gap / 2)):
         leg = copy.deepcopy(root)
         for el in leg.iter():
