@@ -27,18 +27,8 @@ TORQUE_TOL = 1e-9
 SAMPLES = 24
 
 
-def _catalog():
-    out = []
-    for e in entries():
-        try:
-            load_robot(e.name)
-        except Exception:  # noqa: BLE001 - robots the catalog lists as failing to load
-            continue
-        out.append(e.name)
-    return out
-
-
-CATALOG = _catalog()
+#: Every catalog entry; those that do not load (``parallel-dyn list`` says why) skip.
+CATALOG = [e.name for e in entries()]
 
 
 def _table(path):
@@ -47,12 +37,11 @@ def _table(path):
     return rows[0], np.array(rows[1:], float)
 
 
-def _trajectory_file(robot_name, folder):
+def _trajectory_file(robot, folder):
     """The original robot's ``auto`` trajectory as a CSV (t, x, v, a columns), or the
     builder text when ``auto`` gives a joint motion."""
     from parallel_dyn.kinematics.motions import resolve_trajectory
     from parallel_dyn.trajectories.base import TaskTrajectory
-    robot = load_robot(robot_name)
     traj = resolve_trajectory(robot, f"auto:samples={SAMPLES}")
     if not isinstance(traj, TaskTrajectory):
         return f"auto:samples={SAMPLES}"
@@ -68,9 +57,14 @@ def _trajectory_file(robot_name, folder):
 @pytest.mark.parametrize("name", CATALOG)
 def test_export_then_inverse_dynamics_gives_the_same_torques(tmp_path, name, capsys):
     pytest.importorskip("mujoco")
+    from parallel_dyn.errors import ParallelDynError
+    try:
+        original = load_robot(name)
+    except ParallelDynError as exc:  # listed by the catalog as failing to load
+        pytest.skip(f"{name} does not load: {exc}")
     xml = tmp_path / "robot.xml"
     assert main(["export-mjcf", name, "-o", str(xml)]) == 0
-    traj = _trajectory_file(name, tmp_path)
+    traj = _trajectory_file(original, tmp_path)
     runs = {}
     for label, robot in (("original", name), ("exported", str(xml))):
         out = tmp_path / label
@@ -81,3 +75,78 @@ def test_export_then_inverse_dynamics_gives_the_same_torques(tmp_path, name, cap
     assert h0 == h1 and tau0.shape == tau1.shape
     peak = max(np.abs(tau0[:, 1:]).max(), 1e-12)
     assert np.abs(tau0 - tau1).max() <= TORQUE_TOL * peak, (name, np.abs(tau0 - tau1).max(), peak)
+    # what the file holds reads back: sets, passive joints, task, limits, working modes
+    exported = load_robot(str(xml))
+    assert dict(exported.actuation_sets) == dict(original.actuation_sets)
+    assert exported.passive_joints == original.passive_joints
+    assert exported.task.coordinates == original.task.coordinates
+    assert {k: tuple(v) for k, v in exported.limits.items()} == \
+        {k: tuple(v) for k, v in original.limits.items()}
+    assert list(exported.working_modes) == list(original.working_modes)
+    joints = original.joint_names
+    for mode in original.working_modes:
+        q0, q1 = original.working_mode(mode).q_guess, exported.working_mode(mode).q_guess
+        assert np.abs(original.joint_positions(q0, tuple(j for j in joints if
+                                                         original.model.joints[
+                                                             original.joint_id(j)].nv == 1))
+                      - exported.joint_positions(q1, tuple(j for j in joints if
+                                                           original.model.joints[
+                                                               original.joint_id(j)].nv == 1))
+                      ).max(initial=0.0) < 1e-12
+
+
+def test_check_accepts_the_export_of_the_3rrr(tmp_path, capsys):
+    """``check`` refused the project's own export of the 3-RRR (it assembled on another
+    branch from the reference pose: residual 3.5e-4)."""
+    xml = tmp_path / "3rrr.xml"
+    assert main(["export-mjcf", "3rrr", "-o", str(xml)]) == 0
+    assert main(["check", str(xml)]) == 0
+    assert "valid" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("value", ["1e300", "0", "-1e-3", "nan", "inf", "1e-9"])
+def test_absurd_timestep_is_refused_before_writing(tmp_path, capsys, value):
+    xml = tmp_path / "out.xml"
+    assert main(["export-mjcf", "3rrr", "-o", str(xml), "--timestep", value]) == 2
+    err = capsys.readouterr().err
+    assert "timestep" in err and "valid range [1e-06, 0.01] s" in err and "Traceback" not in err
+    assert not xml.exists()
+
+
+def test_export_refuses_limits_mujoco_cannot_hold():
+    import dataclasses
+    from parallel_dyn.errors import ExportError
+    from parallel_dyn.simulation.mjcf_export import export_mjcf
+    robot = dataclasses.replace(load_robot("5bar"), limits={"A1": (-np.inf, 2.0)})
+    with pytest.raises(ExportError) as err:
+        export_mjcf(robot)
+    assert "joint 'A1'" in str(err.value) and "not finite" in str(err.value)
+
+
+def test_a_keyframe_that_does_not_fit_is_an_error(tmp_path):
+    """A file without the description (another tool's MJCF) whose first key does not fit
+    the model: before, the key was silently ignored and the assembly began at qpos0."""
+    from lxml import etree
+    from parallel_dyn.errors import RobotDescriptionError
+    from parallel_dyn.simulation.mjcf_export import export_mjcf
+    root = etree.fromstring(export_mjcf(load_robot("5bar")).xml.encode())
+    root.remove(root.find("custom"))
+    key = root.find("keyframe/key")
+    key.set("qpos", key.get("qpos") + " 0")
+    xml = tmp_path / "five.xml"
+    xml.write_bytes(etree.tostring(root))
+    with pytest.raises(RobotDescriptionError) as err:
+        load_robot(str(xml))
+    assert "keyframe" in str(err.value)
+
+
+def test_a_description_naming_what_the_file_lacks_is_an_error(tmp_path):
+    """A hand-edited export whose description names a site the file no longer has."""
+    from parallel_dyn.errors import RobotDescriptionError
+    from parallel_dyn.simulation.mjcf_export import export_mjcf
+    text = export_mjcf(load_robot("5bar")).xml.replace('name="site_tip1"', 'name="renamed"')
+    xml = tmp_path / "five.xml"
+    xml.write_text(text.replace('site1="site_tip1"', 'site1="renamed"'))
+    with pytest.raises(RobotDescriptionError) as err:
+        load_robot(str(xml))
+    assert "site 'site_tip1' is not in the file" in str(err.value)

@@ -22,17 +22,16 @@ def add_parser(sub):
                    help="MJCF file to write (.xml), written atomically")
     p.add_argument("--actuation", help="actuation set whose joints get motors (default: the "
                                        "robot's first)")
-    p.add_argument("--timestep", type=float, default=5e-4, help="MuJoCo step [s] (default 5e-4)")
+    p.add_argument("--timestep", type=float, default=5e-4, help="MuJoCo step [s] (default 5e-4; valid 1e-6 to 1e-2)")
     add_json_argument(p, "the output file and what it holds as JSON")
     p.epilog = "Exit status: 0 written; 2 bad input or a robot MJCF cannot represent."
     return p
 
 
 def run(args) -> int:
-    import math
     from pathlib import Path
 
-    from ..errors import OutputError, ParallelDynError
+    from ..errors import OutputError
     from ..importers import load_robot
     from ..simulation.mjcf_export import compile_model, export_mjcf
     from ._common import emit_json, info
@@ -43,8 +42,8 @@ def run(args) -> int:
         raise OutputError(f"-o {out} is a folder; give a file name ending in .xml")
     if not out.parent.is_dir():
         raise OutputError(f"-o {out}: the folder {out.parent} does not exist")
-    if not (math.isfinite(args.timestep) and args.timestep > 0):
-        raise ParallelDynError(f"--timestep must be a positive number [s], got {args.timestep}")
+    from ..simulation.mjcf_description import check_options
+    check_options(str(args.robot), timestep=args.timestep)  # before anything is loaded
     robot = load_robot(args.robot)
     exported = export_mjcf(robot, actuation=args.actuation, timestep=args.timestep)
     try:

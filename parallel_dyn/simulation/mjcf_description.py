@@ -191,6 +191,13 @@ def custom_lines(robot: ParallelRobot, site_names: dict[str, str], auxiliary=())
             "  </custom>"]
 
 
+def limit_problems(robot: ParallelRobot) -> list[str]:
+    """Actuator limits MuJoCo's force ranges cannot hold (they must be finite)."""
+    return [f"joint '{j}': its actuator limits {tuple(map(float, lim))} [N*m or N] are not "
+            "finite; MuJoCo's force ranges are (give finite limits, or none)"
+            for j, lim in robot.limits.items() if not np.all(np.isfinite(lim))]
+
+
 def limit_attributes(robot: ParallelRobot, joint: str, *, motor: bool = False) -> str:
     """The joint's ``actuatorfrcrange`` (``forcerange`` for a motor) attribute text, or ''."""
     lim = robot.limits.get(joint)

@@ -75,7 +75,7 @@ from ..model.robot import ParallelRobot
 from .mjcf_closures import (LEVER, AuxiliaryJoint, ClosureWriter, fmt_numbers, inertial_xml,
                             quat_wxyz)
 from .mjcf_description import (check_options, custom_lines, keyframe_lines,
-                               limit_attributes)
+                               limit_attributes, limit_problems)
 
 #: Default equality-constraint settings: a stiff reference (time constant and damping
 #: ratio of solref, at most 2 steps for MuJoCo's "refsafe" unless disabled) and an
@@ -229,6 +229,7 @@ def export_mjcf(robot: ParallelRobot, *, actuation: str | None = None,
     if q_check is None:
         q_check = robot.working_mode().q_guess
     problems += robot.loops.substitute_problems(model, robot.data, q_check)
+    problems += limit_problems(robot)
     cuts = {}
     for c in robot.loops.closures:
         eqs = c.mujoco_equalities(lever=LEVER)
