@@ -14,6 +14,21 @@ RANK_TOL = 1e-9
 #: Relative size below which an importer treats a motion as structurally absent [-].
 STRUCTURAL_TOL = 1e-6
 
+# -- closure geometry (checked at load, parallel_dyn/model/closures) -----------------------
+#: Where a closure's two frames meet at a working mode's starting configuration (origins
+#: within this distance [m]; for a slider, frame B's origin this close to the rail line),
+#: the mechanism is drawn assembled there, and the joint's orientation precondition must
+#: hold to CLOSURE_ANGLE_TOL: about the rounding of a file written to 6 digits.
+CLOSURE_MEET_TOL = 1e-6
+#: Largest error of a closure's orientation precondition [rad]: a universal joint's two
+#: axes orthogonal, a revolute joint's two axes parallel, a slider's or a weld's two
+#: frames parallel. (A 5 degree error re-posed a test mechanism and moved its peak torques
+#: by 2 to 7 percent without a word.)
+CLOSURE_ANGLE_TOL = 1e-6
+#: Out-of-plane offset [m] and Jacobian row norm [m/rad] below which the tree keeps a
+#: planar_point closure's two frames in its plane (checked at every configuration).
+PLANARITY_TOL = 1e-9
+
 # -- simulation ----------------------------------------------------------------------
 #: Loop residual the simulator's position projection reaches after each step [m, rad]:
 #: tighter than ASSEMBLY_TOL so that replays stay on the loops to rounding.

@@ -357,6 +357,9 @@ def assemble_working_modes(robot: ParallelRobot) -> tuple[ParallelRobot, list[st
     problems = []
     modes = dict(robot.working_modes)
     for mode in robot.working_modes.values():
+        problems += robot.loops.geometry_problems(
+            robot.model, robot.data, mode.q_guess,
+            f"working mode '{mode.name}''s starting configuration")
         try:
             if mode.task is not None:
                 q = solve_task(robot, mode.task, mode.q_guess)

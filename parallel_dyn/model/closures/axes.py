@@ -72,6 +72,25 @@ class PointAndAxesClosure(LoopClosure):
         W[:, 3:, 3:] = np.swapaxes(self._rot_rows(fb), 1, 2)
         return W
 
+    def geometry_problems(self, model, data, where: str) -> list[str]:
+        """Where the two frames meet: a universal joint's axes u (frame A) and w (frame B)
+        orthogonal; a revolute joint's z axes along one line (either sense)."""
+        if not self._frames_meet(data):
+            return []
+        ua = data.oMf[self.frame_a_id].rotation @ self._u
+        Wb = data.oMf[self.frame_b_id].rotation @ self._W
+        if self._W.shape[1] == 1:  # universal: u_a . w_b = 0
+            w = Wb[:, 0]
+            angle = float(np.arctan2(np.linalg.norm(np.cross(ua, w)), ua @ w))
+            return self._rotation_problem(angle, np.pi / 2, "its axes axis_a and axis_b are",
+                                          where, "a Cardan joint's axes are orthogonal; check "
+                                          "axis_a (frame A's axes) and axis_b (frame B's)")
+        zb = np.cross(Wb[:, 0], Wb[:, 1])  # revolute: z_a along z_b
+        angle = float(np.arctan2(np.linalg.norm(np.cross(ua, zb)), abs(ua @ zb)))
+        return self._rotation_problem(angle, 0.0, "the z axes of its two frames are", where,
+                                      "the joint's axis is the z axis of both frames; draw "
+                                      "them along one line")
+
     def mujoco_equalities(self, *, lever: float) -> list:
         """A ``connect`` of the origins and, per axis pair, the distance between the
         points ``lever * u`` of frame A and ``lever * w_k`` of frame B, held at

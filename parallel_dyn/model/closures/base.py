@@ -202,6 +202,39 @@ class LoopClosure:
         each, empty when they agree."""
         return []
 
+    def geometry_problems(self, model: pin.Model, data: pin.Data, where: str) -> list[str]:
+        """Why the type's geometric precondition fails at the configuration in ``data``
+        (frame placements and joint Jacobians computed), one line each naming the angle
+        or distance and its tolerance; ``where`` names the configuration. Empty when it
+        holds or the type has none (``point``)."""
+        return []
+
+    def _rotation_problem(self, angle: float, target: float, what: str, where: str,
+                          fix: str) -> list[str]:
+        """The line of an orientation precondition: ``angle`` must be ``target`` [rad]."""
+        from ...tolerances import CLOSURE_ANGLE_TOL
+        if abs(angle - target) <= CLOSURE_ANGLE_TOL:
+            return []
+        return [f"loop '{self.name}' ({self.kind}): {what} at {np.degrees(angle):.6g} deg at "
+                f"{where}, where its frames meet; it must be {np.degrees(target):g} deg "
+                f"(error {abs(angle - target):.3g} rad, CLOSURE_ANGLE_TOL = "
+                f"{CLOSURE_ANGLE_TOL:g} rad): {fix}"]
+
+    def _frames_meet(self, data: pin.Data, axis: np.ndarray | None = None) -> bool:
+        """Frame B's origin on frame A's (or on the line through it along ``axis``, frame
+        A's axes) within CLOSURE_MEET_TOL: the joint drawn assembled."""
+        from ...tolerances import CLOSURE_MEET_TOL
+        Ma, Mb = data.oMf[self.frame_a_id], data.oMf[self.frame_b_id]
+        d = Ma.rotation.T @ (Mb.translation - Ma.translation)
+        if axis is not None:
+            d = d - axis * (axis @ d)
+        return bool(np.linalg.norm(d) <= CLOSURE_MEET_TOL)
+
+    def _relative_angle(self, data: pin.Data) -> float:
+        """The rotation angle of frame B relative to frame A [rad]."""
+        Ma, Mb = data.oMf[self.frame_a_id], data.oMf[self.frame_b_id]
+        return float(np.linalg.norm(pin.log3(Ma.rotation.T @ Mb.rotation)))
+
     def mujoco_equalities(self, *, lever: float) -> list | None:
         """The MuJoCo equality constraints that express this closure, or None.
 

@@ -206,6 +206,14 @@ class LoopConstraints:
         pin.updateFramePlacements(model, data)
         return [p for c in self.closures for p in c.substitute_problems(model, data)]
 
+    def geometry_problems(self, model: pin.Model, data: pin.Data, q: np.ndarray,
+                          where: str) -> list[str]:
+        """Every closure's :meth:`~LoopClosure.geometry_problems` at configuration q
+        (computed into ``data``); ``where`` names q in the messages."""
+        pin.computeJointJacobians(model, data, np.asarray(q, float))
+        pin.updateFramePlacements(model, data)
+        return [p for c in self.closures for p in c.geometry_problems(model, data, where)]
+
     def closure_at_row(self, row: int) -> LoopClosure:
         """The closure that owns row ``row`` of the stack."""
         return next(c for c, sl in zip(self.closures, self.slices) if sl.start <= row < sl.stop)

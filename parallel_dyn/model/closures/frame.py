@@ -35,5 +35,13 @@ class FrameClosure(LoopClosure):
         Ra, Rb = fb.col("R", self.frame_a_id), fb.col("R", self.frame_b_id)
         return np.concatenate([dp, log3_batch(Ra @ np.swapaxes(Rb, 1, 2))], axis=1)
 
+    def geometry_problems(self, model, data, where: str) -> list[str]:
+        """Where the origins meet, the two frames parallel: a weld holds them equal."""
+        if not self._frames_meet(data):
+            return []
+        return self._rotation_problem(self._relative_angle(data), 0.0,
+                                      "its two frames are turned", where,
+                                      "a weld holds the two frames equal; draw them parallel")
+
     def mujoco_equalities(self, *, lever: float) -> list:
         return [Weld()]

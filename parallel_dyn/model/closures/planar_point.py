@@ -13,10 +13,9 @@ import pinocchio as pin
 from .base import LoopClosure, unit_vector
 from .equalities import Connect
 
+from ...tolerances import PLANARITY_TOL
+
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-#: Out-of-plane offset and Jacobian row norm below which the tree keeps a planar
-#: closure's frames in one plane [m, m/rad].
-PLANARITY_TOL = 1e-9
 
 
 def plane_basis(normal) -> np.ndarray:
@@ -78,6 +77,22 @@ class PlanarPointClosure(LoopClosure):
                     f"in one plane (out-of-plane offset {off:.3e} m, Jacobian row norm "
                     f"{np.linalg.norm(row):.3e}), so a 3D point constraint would "
                     "over-constrain it"]
+        return []
+
+    def geometry_problems(self, model: pin.Model, data: pin.Data, where: str) -> list[str]:
+        """The closure's plane must hold the tree's motion of its two frames: zero
+        out-of-plane offset and Jacobian row (:data:`~parallel_dyn.tolerances.PLANARITY_TOL`),
+        else the dropped out-of-plane row is a real constraint left out."""
+        n = self.normal / np.linalg.norm(self.normal)
+        off = n @ (data.oMf[self.frame_a_id].translation - data.oMf[self.frame_b_id].translation)
+        row = n @ (pin.getFrameJacobian(model, data, self.frame_a_id, LWA)[:3]
+                   - pin.getFrameJacobian(model, data, self.frame_b_id, LWA)[:3])
+        if abs(off) > PLANARITY_TOL or np.linalg.norm(row) > PLANARITY_TOL:
+            return [f"loop '{self.name}' (planar_point): the tree does not keep its frames in "
+                    f"the plane of normal {np.round(n, 6).tolist()} at {where} (out-of-plane "
+                    f"offset {abs(off):.3g} m, out-of-plane Jacobian row {np.linalg.norm(row):.3g} "
+                    f"m/rad; PLANARITY_TOL = {PLANARITY_TOL:g}): the mechanism is not planar in "
+                    "that plane; give its normal, or a point or spatial closure"]
         return []
 
     def mujoco_equalities(self, *, lever: float) -> list:

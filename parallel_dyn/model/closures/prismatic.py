@@ -132,6 +132,16 @@ class PrismaticClosure(LoopClosure):
                              jacobian=jacobian, drift=drift)
         return -s[:, 0], None if J is None else -J[:, 0], None if g is None else -g[:, 0]
 
+    def geometry_problems(self, model, data, where: str) -> list[str]:
+        """Where frame B's origin is on the rail (the line through A's origin along the
+        axis), the two frames parallel: a slider keeps the block's orientation."""
+        if not self._frames_meet(data, self.axis):
+            return []
+        return self._rotation_problem(self._relative_angle(data), 0.0,
+                                      "the rail's frame A and the block's frame B are", where,
+                                      "a slider keeps the block parallel to its rail; draw "
+                                      "the two frames parallel")
+
     def mujoco_equalities(self, *, lever: float) -> list:
         return [SlideWeld(tuple(float(x) for x in self.axis))]
 
