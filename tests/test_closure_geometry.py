@@ -108,3 +108,20 @@ def test_a_rough_guess_is_not_judged(tmp_path, name):
     _edit_yaml(folder, lambda s: s["working_modes"]["start"].update(configuration={"A": 0.05}))
     robot = load_robot(folder)
     assert robot.working_mode().q_guess.shape == (robot.model.nq,)
+
+
+def test_subspace_basis_leaving_out_a_moving_row(tmp_path):
+    """A 5-bar's loop declared as the x row only of a point: the tree moves y too."""
+    import shutil
+    from parallel_dyn.importers.native import robots_dir
+    folder = tmp_path / "5bar"
+    shutil.copytree(robots_dir() / "5bar", folder)
+
+    def one_row(spec):
+        lp = spec["loops"][0]
+        for key in ("normal",):
+            lp.pop(key, None)
+        lp.update(type="subspace", of="point", basis=[[1.0, 0.0, 0.0]])
+    _edit_yaml(folder, one_row)
+    found = [p for p in _problems(folder) if "(subspace)" in p]
+    assert found and "STRUCTURAL_TOL" in found[0], _problems(folder)

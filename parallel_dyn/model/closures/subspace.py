@@ -96,6 +96,24 @@ class SubspaceClosure(LoopClosure):
                     "full constraint would over-constrain the tree"]
         return []
 
+    def geometry_problems(self, model: pin.Model, data: pin.Data, where: str) -> list[str]:
+        """The rows the basis leaves out (neither kept nor a free axis) must be rows the tree
+        cannot change: their Jacobian below STRUCTURAL_TOL of the full error Jacobian's norm
+        (the reduction's own criterion), else the closure drops a real constraint."""
+        from ...tolerances import STRUCTURAL_TOL
+        D = self._dropped()
+        if D.shape[1] == 0:
+            return []
+        J = self.error_jacobian_batch(self.sampler.from_data(model, data, jacobians=True))[0]
+        scale = max(float(np.linalg.norm(J, 2)), 1e-300)
+        worst = float(np.linalg.norm(D.T @ J, 2))
+        if worst <= STRUCTURAL_TOL * scale:
+            return []
+        return [f"loop '{self.name}' (subspace): the tree moves the rows its basis leaves out "
+                f"at {where} (their Jacobian is {worst / scale:.3g} of the whole, "
+                f"STRUCTURAL_TOL = {STRUCTURAL_TOL:g}): the basis drops a real constraint; "
+                "add those directions to the basis"]
+
     def mujoco_equalities(self, *, lever: float) -> list:
         """``connect`` for a point (or a frame whose kept rows have no rotation part),
         ``weld`` for a frame, and for a frame with a free axis u two ``connect``s: the
