@@ -29,6 +29,14 @@ CLOSURE_ANGLE_TOL = 1e-6
 #: planar_point closure's two frames in its plane (checked at every configuration).
 PLANARITY_TOL = 1e-9
 
+# -- working modes (importers/mode_checks.py: notes, not errors) ----------------------------
+#: Type I measure (inverse condition number of [K; J_task]) below which an assembled
+#: working mode is reported near a type I singularity [-].
+TYPE_I_WARNING = 1e-3
+#: Difference in magnitude of alike legs' joint coordinates beyond which a working mode
+#: is reported as breaking the model's symmetry [rad or m] (equal to rounding when symmetric).
+SYMMETRY_TOL = 1e-6
+
 # -- simulation ----------------------------------------------------------------------
 #: Loop residual the simulator's position projection reaches after each step [m, rad]:
 #: tighter than ASSEMBLY_TOL so that replays stay on the loops to rounding.

@@ -21,8 +21,9 @@ ROTATION_COORDINATES = ("rx", "ry", "rz")
 
 
 def is_rotation(coordinate: str) -> bool:
-    """True for a rotation task coordinate (rx, ry, rz) [rad], False for a position [m]."""
-    return coordinate in ROTATION_COORDINATES
+    """True for a rotation task coordinate [rad], False for a position [m]: ``rx, ry, rz``,
+    also as a part of a several-frame task (``<frame>.rx``, the name after the last dot)."""
+    return str(coordinate).rsplit(".", 1)[-1] in ROTATION_COORDINATES
 
 
 def si_unit(coordinate: str) -> str:

@@ -76,7 +76,8 @@ def run(args) -> int:
     for report in mode_reports(robot):
         for line in mode_lines(report):
             print(line)
-        for n in jump_notes(report):
+        for n in jump_notes(report) + list(
+                (robot.meta.get("working_mode_notes") or {}).get(report.name, [])):
             print(f"{args.path}: warning: {n}", file=sys.stderr)
     if measured:
         fd = measured["finite_differences"]

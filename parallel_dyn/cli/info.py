@@ -58,6 +58,7 @@ def text(info: dict) -> str:
         cfg = ", ".join(f"{j} = {_num(v) if not isinstance(v, list) else [float(_num(x)) for x in v]}"
                         for j, v in m["configuration"].items())
         out.append(f"      joints: {cfg}")
+        out += [f"      warning: {w}" for w in m.get("warnings", [])]
     if "reach" in info:
         r = info["reach"]
         out.append(f"reach from '{info['reach_working_mode']}' ({r['method']}; bounding size "

@@ -388,8 +388,15 @@ def assemble_working_modes(robot: ParallelRobot) -> tuple[ParallelRobot, list[st
             from ..kinematics.branches import branch_problems
             problems += branch_problems(robot, mode.name, mode.branch, mode.guess, q)
         modes[mode.name] = dataclasses.replace(mode, q_guess=q)
+    from .mode_checks import working_mode_notes
+    notes = {}
+    if not problems:
+        notes = {name: n for name, m in modes.items()
+                 if (n := working_mode_notes(robot, name, m.q_guess))}
     # the same finding at several modes, once
-    return dataclasses.replace(robot, working_modes=modes), list(dict.fromkeys(problems))
+    return (dataclasses.replace(robot, working_modes=modes,
+                                meta={**robot.meta, "working_mode_notes": notes}),
+            list(dict.fromkeys(problems)))
 
 
 def check_robot(name_or_path: str | Path) -> list[str]:

@@ -94,6 +94,9 @@ def robot_info(robot: ParallelRobot, *, working_mode: str | None = None,
         entry["task"] = dict(zip(robot.task.coordinates, map(float, task_values(robot, q))))
         entry["type_I"] = _type_one(robot, q)
         entry["configuration"] = joint_values(robot, q)
+        # what the assembly found there (importers/mode_checks.py): a type I singularity
+        # nearby, alike legs assembled differently
+        entry["warnings"] = list((robot.meta.get("working_mode_notes") or {}).get(name, []))
         info["working_modes"].append(entry)
     mode_name = working_mode or next(iter(robot.working_modes))
     info["reach_working_mode"] = mode_name

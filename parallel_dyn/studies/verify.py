@@ -174,9 +174,9 @@ class VerificationReport:
                     out.append(f"{mode}, {engine}: loop residual {r['max_loop_residual']:.3e} "
                                f"> target {tg.loop_residual:g} (--loop-tolerance)")
             if not s.get("engines_agree", True):
-                d = max(s["mujoco_vs_pinocchio_max"].values())
-                out.append(f"{mode}: MuJoCo and our simulator differ by {d:.3e} "
-                           f"> target {tg.engine_agreement:g} (--engine-tolerance)")
+                c, d = max(s["mujoco_vs_pinocchio_max"].items(), key=lambda cd: cd[1])
+                out.append(f"{mode}: MuJoCo and our simulator differ by {d:.3e} {si_unit(c)} "
+                           f"in {c} > target {tg.engine_agreement:g} (--engine-tolerance)")
             idc = s.get("mujoco_inverse_dynamics")
             if idc is not None and not idc["meets_target"]:
                 worst = max(idc["relative_residual_max"],
@@ -410,7 +410,7 @@ def plot_tracking(mode: ModeVerification, coordinates, path: Path, *, svg: bool 
         ax.semilogy(t, np.maximum(run.loop_residual, 1e-18), label=engine)
     ax.axhline(mode.targets.loop_residual, color="r", lw=0.8,
                label=f"target {mode.targets.loop_residual:g} m")
-    ax.set_ylabel("loop residual max |phi| [m]")
+    ax.set_ylabel("loop residual max |phi| [m, rad]")
     ax.legend(fontsize=8)
     if nc > 1:
         ax = axes[2][1]
