@@ -52,8 +52,17 @@ JOINT_MOTION_TOL = 1e-9
 # -- verification targets (issue 3) --------------------------------------------------
 #: End-effector tracking error of an open-loop replay against the plan [m or rad].
 EE_ERROR_TARGET = 1e-6
-#: Loop residual of a replay [m, rad].
+#: Loop residual of a replay in our simulator [m, rad] (it projects on the loops each step).
 LOOP_RESIDUAL_TARGET = 1e-9
+#: Loop residual of a replay in MuJoCo [m, rad]. MuJoCo's loops are soft constraints: its
+#: solver drives a violation r back along the reference dynamics of ``solref`` (time
+#: constant 2 steps, the stiffest its safety clamp allows), so a loop moving with
+#: acceleration a stays violated by about a * timeconst^2; measured with the default
+#: 1e-4 s step on the catalog's legged models: 5.8e-9 (gepetto/5bar_linkage_iso6d),
+#: 2.8e-8 (gepetto/cassie_like), 1.4e-7 (gepetto/digit_like), scaling with the step
+#: squared (docs/simulation.md). The engines' agreement and the end-effector targets
+#: (1e-6) hold the replay itself to the same accuracy for both.
+MUJOCO_LOOP_RESIDUAL_TARGET = 1e-6
 #: Distance between the two engines' replays [m or rad].
 ENGINE_AGREEMENT_TARGET = 1e-6
 #: Relative residual of MuJoCo's projected dynamics against our torques [-].

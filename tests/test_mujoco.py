@@ -274,17 +274,19 @@ def test_cli_verify_on_a_terminal(tmp_path):
 
 def test_cli_verify_missed_target_exits_3(tmp_path):
     """A MuJoCo step 20 times the default (its constraints are soft with a time constant
-    of two steps): a target is missed, the files are still written, exit status 3."""
+    of two steps) against our simulator's loop target: a target is missed, the files are
+    still written, exit status 3."""
     out = tmp_path / "ver"
     r = cli("verify", "3rrr", "--trajectory", "spiral", "--distribution", "min-force",
-            "--engines", "mujoco", "--mujoco-dt", "2e-3", "--no-plots", "-o", out)
+            "--engines", "mujoco", "--mujoco-dt", "2e-3", "--mujoco-loop-tolerance", "1e-9",
+            "--no-plots", "-o", out)
     assert r.returncode == 3, r.stderr
     assert "target missed: min-force, mujoco:" in r.stderr
     summary = json.loads((out / "verify.json").read_text())
     assert summary["all_targets_met"] is False
     run = summary["modes"]["min-force"]["engines"]["mujoco"]
     targets = summary["targets"]
-    missed = [run["max_loop_residual"] > targets["loop_residual"],
+    missed = [run["max_loop_residual"] > targets["mujoco_loop_residual"],
               max(run["max_error"].values()) > targets["ee_error_m_or_rad"]]
     assert any(missed)
     assert run["meets_loop_target"] is not missed[0] and run["meets_ee_target"] is not missed[1]

@@ -32,10 +32,13 @@ def add_parser(sub):
     p.add_argument("--dt", type=float, help="our largest step [s] (default: the sample interval)")
     p.add_argument("--mujoco-dt", type=float, help="MuJoCo's largest step [s] (default 1e-4)")
     from ..tolerances import (EE_ERROR_TARGET, ENGINE_AGREEMENT_TARGET, ID_AGREEMENT_TARGET,
-                              LOOP_RESIDUAL_TARGET)
+                              LOOP_RESIDUAL_TARGET, MUJOCO_LOOP_RESIDUAL_TARGET)
     for flag, default, what in (
             ("--ee-tolerance", EE_ERROR_TARGET, "end-effector error target [m or rad]"),
-            ("--loop-tolerance", LOOP_RESIDUAL_TARGET, "loop residual target [m, rad]"),
+            ("--loop-tolerance", LOOP_RESIDUAL_TARGET,
+             "loop residual target of our simulator [m, rad]"),
+            ("--mujoco-loop-tolerance", MUJOCO_LOOP_RESIDUAL_TARGET,
+             "loop residual target of MuJoCo, whose loops are soft constraints [m, rad]"),
             ("--engine-tolerance", ENGINE_AGREEMENT_TARGET,
              "largest distance between the two engines' replays [m or rad]"),
             ("--id-tolerance", ID_AGREEMENT_TARGET,
@@ -69,6 +72,7 @@ def run(args) -> int:
     robot = load_robot(args.robot)
     traj = load_trajectory(args, robot)
     targets = VerificationTargets(ee_error=args.ee_tolerance, loop_residual=args.loop_tolerance,
+                                  mujoco_loop_residual=args.mujoco_loop_tolerance,
                                   engine_agreement=args.engine_tolerance,
                                   id_agreement=args.id_tolerance)
     with progress("verify", len(modes)) as advance:

@@ -46,17 +46,19 @@ from ..report.tables import write_csv, write_json
 from ..simulation.simulate import simulate
 from ..simulation.torques import TorqueTable
 from ..tolerances import (EE_ERROR_TARGET, ENGINE_AGREEMENT_TARGET, ID_AGREEMENT_TARGET,
-                          LOOP_RESIDUAL_TARGET)
+                          LOOP_RESIDUAL_TARGET, MUJOCO_LOOP_RESIDUAL_TARGET)
 from ..units import M_TO_MM, milli_unit, si_unit, to_milli
 
 
 @dataclass(frozen=True)
 class VerificationTargets:
-    """What a replay must achieve.
+    """What a replay must achieve, per engine where the engines differ.
 
     Attributes:
         ee_error: end-effector error against the plan [m for positions, rad for rotations];
-        loop_residual: max loop residual of a replay [m, rad];
+        loop_residual: max loop residual of a replay in our simulator [m, rad];
+        mujoco_loop_residual: the same in MuJoCo, whose soft loop constraints have their
+            own floor (:data:`~parallel_dyn.tolerances.MUJOCO_LOOP_RESIDUAL_TARGET`);
         engine_agreement: max distance between the two engines' replays [m or rad];
         id_agreement: relative residual of MuJoCo's projected dynamics [-].
     """
@@ -65,9 +67,17 @@ class VerificationTargets:
     loop_residual: float = LOOP_RESIDUAL_TARGET
     engine_agreement: float = ENGINE_AGREEMENT_TARGET
     id_agreement: float = ID_AGREEMENT_TARGET
+    mujoco_loop_residual: float = MUJOCO_LOOP_RESIDUAL_TARGET
+
+    def loop_target(self, engine: str) -> tuple[float, str]:
+        """(loop residual target [m, rad], the verify option that sets it) of an engine."""
+        if engine == "mujoco":
+            return self.mujoco_loop_residual, "--mujoco-loop-tolerance"
+        return self.loop_residual, "--loop-tolerance"
 
     def __post_init__(self) -> None:
-        for name in ("ee_error", "loop_residual", "engine_agreement", "id_agreement"):
+        for name in ("ee_error", "loop_residual", "engine_agreement", "id_agreement",
+                     "mujoco_loop_residual"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and value > 0 and value < float("inf")):
                 raise ParallelDynError(f"verification target {name} must be a positive finite "
@@ -76,6 +86,7 @@ class VerificationTargets:
     def as_dict(self) -> dict:
         """verify.json's ``targets`` entry (units in the keys)."""
         return {"ee_error_m_or_rad": self.ee_error, "loop_residual": self.loop_residual,
+                "mujoco_loop_residual": self.mujoco_loop_residual,
                 "mujoco_vs_pinocchio_m_or_rad": self.engine_agreement,
                 "mujoco_id_relative": self.id_agreement}
 
@@ -119,7 +130,8 @@ class ModeVerification:
                 "steps": run.steps, "dt_s": run.dt, "us_per_step": run.us_per_step,
                 "settings": run.settings,
                 "meets_ee_target": bool(err.max() <= tg.ee_error),
-                "meets_loop_target": bool(run.max_loop_residual <= tg.loop_residual),
+                "loop_target": tg.loop_target(engine)[0],
+                "meets_loop_target": bool(run.max_loop_residual <= tg.loop_target(engine)[0]),
             }
         if "pinocchio" in self.runs and "mujoco" in self.runs:
             d = np.abs(self.runs["mujoco"].x - self.runs["pinocchio"].x).max(axis=0)
@@ -171,8 +183,9 @@ class VerificationReport:
                         out.append(f"{mode}, {engine}: end-effector error in {c} {e:.3e} "
                                    f"{si_unit(c)} > target {tg.ee_error:g} (--ee-tolerance)")
                 if not r["meets_loop_target"]:
+                    target, option = tg.loop_target(engine)
                     out.append(f"{mode}, {engine}: loop residual {r['max_loop_residual']:.3e} "
-                               f"> target {tg.loop_residual:g} (--loop-tolerance)")
+                               f"m (rad for rotation rows) > target {target:g} ({option})")
             if not s.get("engines_agree", True):
                 c, d = max(s["mujoco_vs_pinocchio_max"].items(), key=lambda cd: cd[1])
                 out.append(f"{mode}: MuJoCo and our simulator differ by {d:.3e} {si_unit(c)} "
@@ -408,8 +421,10 @@ def plot_tracking(mode: ModeVerification, coordinates, path: Path, *, svg: bool 
     ax = axes[2][0]
     for engine, run in mode.runs.items():
         ax.semilogy(t, np.maximum(run.loop_residual, 1e-18), label=engine)
-    ax.axhline(mode.targets.loop_residual, color="r", lw=0.8,
-               label=f"target {mode.targets.loop_residual:g} m")
+    for engine in mode.runs:
+        target = mode.targets.loop_target(engine)[0]
+        ax.axhline(target, color="r", lw=0.8, ls="-" if engine == "pinocchio" else "--",
+                   label=f"target {engine} {target:g} m")
     ax.set_ylabel("loop residual max |phi| [m, rad]")
     ax.legend(fontsize=8)
     if nc > 1:
