@@ -150,3 +150,18 @@ def test_a_description_naming_what_the_file_lacks_is_an_error(tmp_path):
     with pytest.raises(RobotDescriptionError) as err:
         load_robot(str(xml))
     assert "site 'site_tip1' is not in the file" in str(err.value)
+
+
+def test_robot_yaml_beside_an_export_may_not_contradict_it(tmp_path):
+    """A robot.yaml naming an exported file may rename it, not redefine what it holds."""
+    import yaml
+    from parallel_dyn.errors import RobotDescriptionError
+    from parallel_dyn.simulation.mjcf_export import export_mjcf
+    export_mjcf(load_robot("5bar")).write(tmp_path / "five.xml")
+    (tmp_path / "robot.yaml").write_text(yaml.safe_dump({"mjcf": "five.xml", "name": "mine"}))
+    assert load_robot(str(tmp_path)).name == "mine"
+    (tmp_path / "robot.yaml").write_text(yaml.safe_dump({"mjcf": "five.xml",
+                                                         "actuation": {"a": ["A1", "A2"]}}))
+    with pytest.raises(RobotDescriptionError) as err:
+        load_robot(str(tmp_path))
+    assert "written by export-mjcf" in str(err.value)

@@ -259,7 +259,19 @@ def load_mjcf(path: str | Path, spec: dict | None = None) -> ParallelRobot:
     from .mjcf_description import load_described, read_description
     desc = read_description(tree, str(path))
     if desc is not None:  # written by export-mjcf: the robot it describes
-        return load_described(path, tree, facts, model, desc, notes)
+        told = sorted(set(spec) & {"actuation", "end_effector"})
+        if told:
+            raise RobotDescriptionError(str(path), [
+                f"robot.yaml gives {told}, but {path.name} was written by export-mjcf and "
+                "describes its actuation sets and end effector itself: remove them from "
+                "robot.yaml (or edit the robot the file was exported from)"])
+        robot = load_described(path, tree, facts, model, desc, notes)
+        meta = {k: spec[k] for k in ("description", "source", "license") if k in spec}
+        if "name" in spec or meta:
+            import dataclasses
+            robot = dataclasses.replace(robot, name=str(spec.get("name", robot.name)),
+                                        meta={**robot.meta, **meta})
+        return robot
     joints = list(model.names[1:])
     sets = spec.get("actuation") or {"actuators": facts["actuated"]}
     problems = []
