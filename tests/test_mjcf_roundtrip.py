@@ -165,3 +165,25 @@ def test_robot_yaml_beside_an_export_may_not_contradict_it(tmp_path):
     with pytest.raises(RobotDescriptionError) as err:
         load_robot(str(tmp_path))
     assert "written by export-mjcf" in str(err.value)
+
+
+@pytest.mark.parametrize("kind", ["universal", "prismatic", "universal_as_revolute",
+                                  "universal_as_frame"])
+def test_every_closure_type_reads_back(tmp_path, kind):
+    """The cut-joint mechanisms of tests/test_cut_joints.py (universal and revolute closures
+    go out as tendons, the slider as an auxiliary body, a weld as a weld): the exported
+    file reads back with the same closure types and rows, and the same torques."""
+    from test_cut_joints import quintic_motion, write_mechanism
+    from parallel_dyn.dynamics.pipeline import inverse_dynamics
+    from parallel_dyn.simulation.mjcf_export import export_mjcf
+    original = load_robot(write_mechanism(tmp_path / kind, kind))
+    xml = export_mjcf(original).write(tmp_path / f"{kind}.xml")
+    exported = load_robot(str(xml))
+    assert [(c.kind, c.rows) for c in exported.loops.closures] == \
+        [(c.kind, c.rows) for c in original.loops.closures]
+    assert exported.model.nv == original.model.nv  # the slider's auxiliary body removed
+    motion = quintic_motion(original, 0.02 if kind == "prismatic" else 0.01, n=21)
+    tau0 = inverse_dynamics(original, motion, "non-redundant").tau
+    tau1 = inverse_dynamics(exported, motion, "non-redundant").tau
+    assert np.abs(tau0).max() > 1e-2
+    assert np.abs(tau0 - tau1).max() <= TORQUE_TOL * np.abs(tau0).max()

@@ -59,7 +59,8 @@ def _parse_xml(path: Path) -> etree._ElementTree:
         raise RobotDescriptionError(str(path), [f"XML syntax error: {exc}"]) from None
 
 
-def read_mjcf_facts(tree: etree._ElementTree, source: str) -> tuple[dict, list[str]]:
+def read_mjcf_facts(tree: etree._ElementTree, source: str, *,
+                    described: bool = False) -> tuple[dict, list[str]]:
     """What Pinocchio's parser does not give: gravity, actuators, equalities, keyframe.
 
     Returns:
@@ -102,6 +103,8 @@ def read_mjcf_facts(tree: etree._ElementTree, source: str) -> tuple[dict, list[s
                 continue
             name = e.get("name") or f"{e.tag}{k + 1}"
             if e.tag not in EQUALITY_KINDS:
+                if described and e.tag == "tendon":
+                    continue  # export-mjcf's universal/revolute rows: its description has them
                 problems.append(f"equality <{e.tag} name=\"{name}\">: unsupported loop type; "
                                 f"valid: {', '.join(EQUALITY_KINDS)}")
                 continue
@@ -226,7 +229,9 @@ def load_mjcf(path: str | Path, spec: dict | None = None) -> ParallelRobot:
     from .mjcf_check import check_mjcf_size, mjcf_problems
     check_mjcf_size(path)
     tree = _parse_xml(path)
-    facts, problems = read_mjcf_facts(tree, str(path))
+    from .mjcf_description import load_described, read_description
+    desc = read_description(tree, str(path))
+    facts, problems = read_mjcf_facts(tree, str(path), described=desc is not None)
     unknown = sorted(set(spec) - set(_YAML_KEYS))
     if unknown:
         problems.append(f"unknown keys {unknown}; valid keys beside an MJCF model: "
@@ -256,8 +261,6 @@ def load_mjcf(path: str | Path, spec: dict | None = None) -> ParallelRobot:
     if importlib.util.find_spec("mujoco") is None:
         warnings.warn(f"{path}: mujoco is not installed, so inertia derived from geometry "
                       "is not checked (pip install mujoco)", ModelWarning, stacklevel=2)
-    from .mjcf_description import load_described, read_description
-    desc = read_description(tree, str(path))
     if desc is not None:  # written by export-mjcf: the robot it describes
         told = sorted(set(spec) & {"actuation", "end_effector"})
         if told:

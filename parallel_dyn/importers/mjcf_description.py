@@ -119,20 +119,20 @@ def _one_joint_model(jm) -> pin.Model:
 
 
 def remove_auxiliary(model: pin.Model, auxiliary: dict[str, str], loops: list[dict],
-                     problems: list[str]) -> pin.Model:
+                     frames: dict[str, str], problems: list[str]) -> pin.Model:
     """The model without the export's auxiliary sliding bodies (``prismatic`` closures):
     each one's inertia (in frame B's axes, where it sits on the manifold) goes back to
-    the body of its closure's frame B."""
+    the body of its closure's frame B (``frames``: {frame: the site that carries it})."""
     specs = {lp.get("name"): lp for lp in loops if isinstance(lp, dict)}
     lock = []
     for joint, closure in auxiliary.items():
         spec = specs.get(closure)
-        if not model.existJointName(joint) or spec is None or \
-                not model.existFrame(str(spec.get("frame_b"))):
+        site = frames.get(str((spec or {}).get("frame_b")), "")
+        if not model.existJointName(joint) or spec is None or not model.existFrame(site):
             problems.append(f"auxiliary joint '{joint}' of loop '{closure}': not in the file")
             continue
         a = model.getJointId(joint)
-        fb = model.frames[model.getFrameId(str(spec["frame_b"]))]
+        fb = model.frames[model.getFrameId(site)]
         model.inertias[fb.parentJoint] = model.inertias[fb.parentJoint] + \
             fb.placement.act(model.inertias[a])
         model.inertias[a] = pin.Inertia.Zero()
@@ -142,8 +142,25 @@ def remove_auxiliary(model: pin.Model, auxiliary: dict[str, str], loops: list[di
     return model
 
 
-def restore_frames(model: pin.Model, frames: dict[str, str], problems: list[str]) -> None:
-    """Add each original frame name at the site that carries it (in place)."""
+def world_sites(tree: etree._ElementTree) -> dict[str, pin.SE3]:
+    """{name: placement} of the sites directly in ``<worldbody>`` (Pinocchio's parser skips
+    them): frames on the world."""
+    out = {}
+    for el in tree.getroot().find("worldbody"):
+        if isinstance(el.tag, str) and el.tag == "site" and el.get("name"):
+            pos = np.array([float(x) for x in (el.get("pos") or "0 0 0").split()])
+            w, x, y, z = (float(v) for v in (el.get("quat") or "1 0 0 0").split())
+            out[el.get("name")] = pin.SE3(pin.Quaternion(w, x, y, z).normalized().matrix(), pos)
+    return out
+
+
+def restore_frames(model: pin.Model, frames: dict[str, str], world: dict[str, pin.SE3],
+                   problems: list[str]) -> None:
+    """Add each original frame name at the site that carries it (in place); ``world``:
+    the sites on the world (:func:`world_sites`), added first."""
+    for site, X in world.items():
+        if not model.existFrame(site):
+            model.addFrame(pin.Frame(site, 0, 0, X, pin.FrameType.OP_FRAME), False)
     for name, site in frames.items():
         if not model.existFrame(site):
             problems.append(f"frame '{name}': its site '{site}' is not in the file")
@@ -278,9 +295,9 @@ def load_described(path, tree: etree._ElementTree, facts: dict, model: pin.Model
     gravity = model.gravity
     model = split_composites(model, facts["composite"])
     model = remove_auxiliary(model, desc.get("auxiliary") or {}, desc.get("loops") or [],
-                             problems)
+                             desc.get("frames") or {}, problems)
     model.gravity = gravity
-    restore_frames(model, desc.get("frames") or {}, problems)
+    restore_frames(model, desc.get("frames") or {}, world_sites(tree), problems)
     closures = _closures(model, desc.get("loops"), problems)
     joints = list(model.names[1:])
     sets = {}
