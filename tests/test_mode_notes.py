@@ -66,6 +66,13 @@ def test_legs_on_different_branches_are_reported(tmp_path, capsys, flip):
     assert "leg of L_A1" in line and "leg of R_A1" in line and "SYMMETRY_TOL" in line
     assert main(["check", str(path), "--no-physics"]) == 0
     assert "breaks the model's symmetry" in capsys.readouterr().err
+    # and in the result of a command run on it
+    out = tmp_path / "id"
+    assert main(["inverse-dynamics", str(path), "--trajectory", "joints:samples=12",
+                 "--distribution", "non-redundant", "--no-plots", "-o", str(out)]) == 0
+    import json
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["working_mode_notes"] == {k: list(v) for k, v in notes.items()}
 
 
 def test_a_mode_near_a_type_one_singularity_is_reported(tmp_path, capsys):

@@ -174,6 +174,9 @@ def write_inverse_dynamics(result: InverseDynamicsResult, folder: Path, *, plots
     write_csv(folder / "torques.csv", *torques_table(result))
     write_csv(folder / "joint_forces.csv", *joint_forces_table(result))
     summary = result_summary(result)
+    notes = (robot.meta.get("working_mode_notes") or {}) if robot is not None else {}
+    if notes:  # what the assembly found at the working modes (importers/mode_checks.py)
+        summary["working_mode_notes"] = {k: list(v) for k, v in notes.items()}
     write_json(folder / "summary.json", summary)
     if plots:
         from . import plots as plots_mod
