@@ -43,3 +43,29 @@ def test_a_legged_model_verifies_by_default_in_both_engines(name):
     # MuJoCo's loops: above our simulator's target, within its own
     assert LOOP_RESIDUAL_TARGET < runs["mujoco"]["max_loop_residual"] <= MUJOCO_LOOP_RESIDUAL_TARGET
     assert runs["pinocchio"]["max_loop_residual"] <= LOOP_RESIDUAL_TARGET
+
+
+def test_messages_give_each_coordinate_its_unit():
+    """A several-frame task's rotation errors are in rad (they were labelled m), loop
+    residuals in m (rad for rotation rows), and each engine against its own loop target."""
+    from types import SimpleNamespace
+    import numpy as np
+    from parallel_dyn.studies.verify import ModeVerification, VerificationReport
+    plan = np.zeros((3, 2))
+    inverse = SimpleNamespace(motion=SimpleNamespace(x=plan), actuation="a", actuated=("A",))
+
+    def run(err, loop):
+        x = plan.copy()
+        x[1] = err
+        return SimpleNamespace(x=x, max_loop_residual=loop, steps=1, dt=1e-4, us_per_step=1.0,
+                               settings={})
+    mode = ModeVerification("min-force", inverse, runs={
+        "pinocchio": run([0.0, 0.0], 2e-9), "mujoco": run([0.0, 3e-6], 1e-7)})
+    report = VerificationReport("r", ("left-foot.x", "left-foot.rz"), {"min-force": mode})
+    lines = report.misses()
+    assert any("left-foot.rz 3.000e-06 rad" in line for line in lines), lines
+    assert any("MuJoCo and our simulator differ by 3.000e-06 rad in left-foot.rz" in line
+               for line in lines), lines
+    assert any("pinocchio: loop residual 2.000e-09 m (rad for rotation rows) > target 1e-09 "
+               "(--loop-tolerance)" in line for line in lines), lines
+    assert not any("mujoco: loop residual" in line for line in lines), lines  # 1e-7 <= 1e-6
