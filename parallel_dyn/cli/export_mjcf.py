@@ -3,9 +3,11 @@
 The MJCF is the one ``verify`` replays (:func:`parallel_dyn.simulation.mjcf_export.export_mjcf`):
 bodies with the Pinocchio model's inertias, hinge/slide/ball/free joints, a motor on
 each joint of the actuation set, the loop closures as equality constraints, and sites
-at the closure and end-effector frames. It loads back with ``parallel-dyn ... FILE.xml``
-(the MJCF importer) to the same dynamics. The file is written atomically; MuJoCo, when
-installed, must accept it first.
+at the closure and end-effector frames, and what makes it the same robot when loaded
+back with ``parallel-dyn ... FILE.xml``: the working modes as keyframes, the limits,
+and the closures, actuation sets and task as custom data (docs/simulation.md). The
+options are checked before the robot is loaded; the file is written atomically;
+MuJoCo, when installed, must accept it first.
 """
 from __future__ import annotations
 

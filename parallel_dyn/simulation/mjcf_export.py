@@ -55,7 +55,11 @@ sees exactly the inertias and placements our dynamics use:
 - a ``motor`` (gear 1, unlimited) on every actuated joint, in the order of the
   actuation set: ``data.ctrl`` is then the actuator torque [N*m] or force [N];
 - gravity from ``model.gravity``; a dense constraint Jacobian; no geoms, contacts disabled, no armature,
-  damping or friction, so the two engines integrate the same equations.
+  damping or friction, so the two engines integrate the same equations;
+- what the importer needs to give back the same robot (:mod:`.mjcf_description`): the
+  working modes as ``<keyframe>`` keys, the actuator limits as force ranges, and the
+  closures, actuation sets, passive joints, task and modes' details as ``<custom>``
+  data. The options are checked first (:func:`.mjcf_description.option_problems`).
 
 MuJoCo is imported only where a model is compiled (:func:`compile_model`).
 """
