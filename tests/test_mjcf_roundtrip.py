@@ -187,3 +187,24 @@ def test_every_closure_type_reads_back(tmp_path, kind):
     tau1 = inverse_dynamics(exported, motion, "non-redundant").tau
     assert np.abs(tau0).max() > 1e-2
     assert np.abs(tau0 - tau1).max() <= TORQUE_TOL * np.abs(tau0).max()
+
+
+def test_an_equality_on_a_world_site_is_an_error_not_a_crash(tmp_path):
+    """Pinocchio's MJCF parser reads no site of the world; an equality naming one made it
+    read past its tables (a segmentation fault, now and then). A file without the
+    export's description that does so is refused with the site named."""
+    from lxml import etree
+    from test_cut_joints import write_mechanism
+    from parallel_dyn.errors import RobotDescriptionError
+    from parallel_dyn.simulation.mjcf_export import export_mjcf
+    robot = load_robot(write_mechanism(tmp_path / "r", "universal_as_frame"))
+    root = etree.fromstring(export_mjcf(robot).xml.encode())
+    root.remove(root.find("custom"))
+    site = etree.SubElement(root.find("worldbody"), "site", name="on_world", pos="0 0 0")
+    assert site is not None
+    root.find("equality")[0].set("site1", "on_world")
+    xml = tmp_path / "w.xml"
+    xml.write_bytes(etree.tostring(root))
+    with pytest.raises(RobotDescriptionError) as err:
+        load_robot(str(xml))
+    assert "site 'on_world' is on the world" in str(err.value)

@@ -96,15 +96,24 @@ def read_mjcf_facts(tree: etree._ElementTree, source: str, *,
                 continue
             actuated.append(a.get("joint"))
     equalities = []
+    wb = root.find("worldbody")
+    world_sites = {s.get("name") for s in (wb if wb is not None else [])
+                   if isinstance(s.tag, str) and s.tag == "site"}
     eq = root.find("equality")
     if eq is not None:
         for k, e in enumerate(eq):
             if not isinstance(e.tag, str):
                 continue
             name = e.get("name") or f"{e.tag}{k + 1}"
+            if described:
+                continue  # written by export-mjcf: its description has the closures
+            on_world = [e.get(k) for k in ("site1", "site2") if e.get(k) in world_sites]
+            if on_world:
+                problems.append(f"equality <{e.tag} name=\"{name}\">: site '{on_world[0]}' is "
+                                "on the world, where Pinocchio's MJCF parser reads no site; "
+                                "put it in a body (fixed to the world)")
+                continue
             if e.tag not in EQUALITY_KINDS:
-                if described and e.tag == "tendon":
-                    continue  # export-mjcf's universal/revolute rows: its description has them
                 problems.append(f"equality <{e.tag} name=\"{name}\">: unsupported loop type; "
                                 f"valid: {', '.join(EQUALITY_KINDS)}")
                 continue
@@ -126,12 +135,18 @@ def read_mjcf_facts(tree: etree._ElementTree, source: str, *,
             "composite": composite}, problems
 
 
-def _wrapped_copy(tree: etree._ElementTree, path: Path) -> Path:
-    """A temporary copy of the file with all top-level bodies inside one fixed body.
+def _wrapped_copy(tree: etree._ElementTree, path: Path, *, constraints: bool = True) -> Path:
+    """A temporary copy of the file with all top-level bodies inside one fixed body
+    (and, with ``constraints`` False, without its equalities and tendons: a file the
+    export describes has its closures in the description).
 
     Written beside the original so that relative includes and mesh paths resolve.
     """
     root = etree.fromstring(etree.tostring(tree))
+    if not constraints:
+        for sec in ("equality", "tendon"):
+            for el in root.findall(sec):
+                root.remove(el)
     wb = root.find("worldbody")
     bodies = [b for b in wb if isinstance(b.tag, str) and b.tag == "body"]
     wrapper = etree.SubElement(wb, "body", name="__parallel_dyn_root__")
@@ -241,7 +256,10 @@ def load_mjcf(path: str | Path, spec: dict | None = None) -> ParallelRobot:
     if problems:
         raise RobotDescriptionError(str(path), problems)
     notes: dict = {"wrapped_top_bodies": facts["top_bodies"] > 1}
-    build_path = _wrapped_copy(tree, path) if facts["top_bodies"] > 1 else path
+    # Pinocchio's parser reads no site of the world, and an equality naming one crashes it
+    # (read_mjcf_facts refuses those); an exported file's closures are in its description
+    build_path = _wrapped_copy(tree, path, constraints=desc is None) \
+        if facts["top_bodies"] > 1 or desc is not None else path
     try:
         model, points, frames = _build(build_path, path)
         try:
