@@ -31,9 +31,8 @@ import numpy as np
 import pinocchio as pin
 from lxml import etree
 
-from ..errors import RobotDescriptionError
+from ..errors import RobotDescriptionError, UnknownNameError
 from ..model.closures import ClosureFrames, LoopConstraints, closure_type
-from ..errors import UnknownNameError
 from ..model.robot import ParallelRobot, WorkingMode
 
 #: Name of the ``<custom><text>`` element holding the description.
