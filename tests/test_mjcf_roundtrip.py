@@ -17,6 +17,7 @@ import csv
 import numpy as np
 import pytest
 
+from test_catalog import KNOWN_FAILURES
 from parallel_dyn.cli import main
 from parallel_dyn.importers import load_robot
 from parallel_dyn.importers.catalog import entries
@@ -27,8 +28,9 @@ TORQUE_TOL = 1e-9
 SAMPLES = 24
 
 
-#: Every catalog entry; those that do not load (``parallel-dyn list`` says why) skip.
-CATALOG = [e.name for e in entries()]
+#: Every catalog entry but the known failures (tests/test_catalog.py checks their reason);
+#: another that does not load skips, saying why.
+CATALOG = [e.name for e in entries() if e.name not in KNOWN_FAILURES]
 
 
 def _table(path):
