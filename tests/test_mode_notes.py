@@ -66,6 +66,9 @@ def test_legs_on_different_branches_are_reported(tmp_path, capsys, flip):
     assert "leg of L_A1" in line and "leg of R_A1" in line and "SYMMETRY_TOL" in line
     assert main(["check", str(path), "--no-physics"]) == 0
     assert "breaks the model's symmetry" in capsys.readouterr().err
+    assert main(["info", str(path), "--no-reach"]) == 0
+    assert "warning: working mode 'reference' breaks the model's symmetry" in \
+        capsys.readouterr().out
     # and in the result of a command run on it
     out = tmp_path / "id"
     assert main(["inverse-dynamics", str(path), "--trajectory", "joints:samples=12",
