@@ -5,14 +5,64 @@ command line exposes the verification targets (``verify --ee-tolerance`` ...).
 """
 from __future__ import annotations
 
+import numpy as np
+
 # -- kinematics ----------------------------------------------------------------------
 #: Loop (and task) residual at which a position solve stops [m, rad]: about 1e4
 #: machine epsilons of a 1 m mechanism, far below any physical meaning.
 ASSEMBLY_TOL = 1e-12
-#: Relative singular value below which a loop Jacobian row is dependent [-].
+#: Relative singular value below which a loop Jacobian row is dependent [-]
+#: (:func:`numerical_rank`, every rank decision of the loaders).
 RANK_TOL = 1e-9
 #: Relative size below which an importer treats a motion as structurally absent [-].
 STRUCTURAL_TOL = 1e-6
+
+
+def numerical_rank(singular_values, scale: float | None = None, *, tol: float = RANK_TOL) -> int:
+    """The rank test: how many singular values exceed ``tol * scale``.
+
+    Args:
+        singular_values: shape (k,) (any order);
+        scale: the reference [the matrix's unit] (default: the largest singular value);
+            ``max(s_max, 1)`` makes the test absolute for a matrix of small entries;
+        tol: the relative threshold [-] (:data:`RANK_TOL`; :data:`STRUCTURAL_TOL` for
+            structural rows).
+    """
+    s = np.asarray(singular_values, dtype=float)
+    if s.size == 0:
+        return 0
+    ref = s.max() if scale is None else scale
+    return int(np.sum(s > tol * max(ref, 1e-300)))
+
+# -- dynamics ------------------------------------------------------------------------
+#: Relative KKT residual of a distribution QP's solution (primal: |N tau - r| and the
+#: bound violation, against max(1, |tau|); dual: |H tau + g + N^T y + z|, against
+#: max(1, |H tau|, |g|)) up to which a sample is 'solved'; a bound violated by more
+#: makes the limits infeasible [-].
+QP_RESIDUAL_TOL = 1e-9
+
+# -- closure geometry (checked at load, parallel_dyn/model/closures) -----------------------
+#: Where a closure's two frames meet at a working mode's starting configuration (origins
+#: within this distance [m]; for a slider, frame B's origin this close to the rail line),
+#: the mechanism is drawn assembled there, and the joint's orientation precondition must
+#: hold to CLOSURE_ANGLE_TOL: about the rounding of a file written to 6 digits.
+CLOSURE_MEET_TOL = 1e-6
+#: Largest error of a closure's orientation precondition [rad]: a universal joint's two
+#: axes orthogonal, a revolute joint's two axes parallel, a slider's or a weld's two
+#: frames parallel. (A 5 degree error re-posed a test mechanism and moved its peak torques
+#: by 2 to 7 percent without a word.)
+CLOSURE_ANGLE_TOL = 1e-6
+#: Out-of-plane offset [m] and Jacobian row norm [m/rad] below which the tree keeps a
+#: planar_point closure's two frames in its plane (checked at every configuration).
+PLANARITY_TOL = 1e-9
+
+# -- working modes (importers/mode_checks.py: notes, not errors) ----------------------------
+#: Type I measure (inverse condition number of [K; J_task]) below which an assembled
+#: working mode is reported near a type I singularity [-].
+TYPE_I_WARNING = 1e-3
+#: Difference in magnitude of alike legs' joint coordinates beyond which a working mode
+#: is reported as breaking the model's symmetry [rad or m] (equal to rounding when symmetric).
+SYMMETRY_TOL = 1e-6
 
 # -- simulation ----------------------------------------------------------------------
 #: Loop residual the simulator's position projection reaches after each step [m, rad]:
@@ -29,8 +79,17 @@ JOINT_MOTION_TOL = 1e-9
 # -- verification targets (issue 3) --------------------------------------------------
 #: End-effector tracking error of an open-loop replay against the plan [m or rad].
 EE_ERROR_TARGET = 1e-6
-#: Loop residual of a replay [m, rad].
+#: Loop residual of a replay in our simulator [m, rad] (it projects on the loops each step).
 LOOP_RESIDUAL_TARGET = 1e-9
+#: Loop residual of a replay in MuJoCo [m, rad]. MuJoCo's loops are soft constraints: its
+#: solver drives a violation r back along the reference dynamics of ``solref`` (time
+#: constant 2 steps, the stiffest its safety clamp allows), so a loop moving with
+#: acceleration a stays violated by about a * timeconst^2; measured with the default
+#: 1e-4 s step on the catalog's legged models: 5.8e-9 (gepetto/5bar_linkage_iso6d),
+#: 2.8e-8 (gepetto/cassie_like), 1.4e-7 (gepetto/digit_like), scaling with the step
+#: squared (docs/simulation.md). The engines' agreement and the end-effector targets
+#: (1e-6) hold the replay itself to the same accuracy for both.
+MUJOCO_LOOP_RESIDUAL_TARGET = 1e-6
 #: Distance between the two engines' replays [m or rad].
 ENGINE_AGREEMENT_TARGET = 1e-6
 #: Relative residual of MuJoCo's projected dynamics against our torques [-].

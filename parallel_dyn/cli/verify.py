@@ -36,10 +36,13 @@ def add_parser(sub):
     p.add_argument("--dt", type=float, help="our largest step [s] (default: the sample interval)")
     p.add_argument("--mujoco-dt", type=float, help="MuJoCo's largest step [s] (default 1e-4)")
     from ..tolerances import (EE_ERROR_TARGET, ENGINE_AGREEMENT_TARGET, ID_AGREEMENT_TARGET,
-                              LOOP_RESIDUAL_TARGET)
+                              LOOP_RESIDUAL_TARGET, MUJOCO_LOOP_RESIDUAL_TARGET)
     for flag, default, what in (
             ("--ee-tolerance", EE_ERROR_TARGET, "end-effector error target [m or rad]"),
-            ("--loop-tolerance", LOOP_RESIDUAL_TARGET, "loop residual target [m, rad]"),
+            ("--loop-tolerance", LOOP_RESIDUAL_TARGET,
+             "loop residual target of our simulator [m, rad]"),
+            ("--mujoco-loop-tolerance", MUJOCO_LOOP_RESIDUAL_TARGET,
+             "loop residual target of MuJoCo, whose loops are soft constraints [m, rad]"),
             ("--engine-tolerance", ENGINE_AGREEMENT_TARGET,
              "largest distance between the two engines' replays [m or rad]"),
             ("--id-tolerance", ID_AGREEMENT_TARGET,
@@ -49,6 +52,8 @@ def add_parser(sub):
     p.add_argument("--no-plots", action="store_true", help="skip the PNG")
     add_output_argument(p)
     add_json_argument(p, "verify.json's content")
+    from ._common import add_quiet_argument
+    add_quiet_argument(p)
     return p
 
 
@@ -60,7 +65,7 @@ def run(args) -> int:
     from ..report.tables import torques_table, write_csv
     from ..studies.verify import VerificationTargets, verify, write_verification
     from ..units import M_TO_MM, milli_unit
-    from ._common import progress
+    from ._common import progress, quiet
     engines = tuple(e.strip() for e in args.engines.split(",") if e.strip())
     bad = [e for e in engines if e not in ("pinocchio", "mujoco")]
     if bad or not engines:
@@ -76,9 +81,10 @@ def run(args) -> int:
                                  [resolve_actuation(robot, m, args.actuation) for m in modes])
     traj = load_trajectory(args, robot)
     targets = VerificationTargets(ee_error=args.ee_tolerance, loop_residual=args.loop_tolerance,
+                                  mujoco_loop_residual=args.mujoco_loop_tolerance,
                                   engine_agreement=args.engine_tolerance,
                                   id_agreement=args.id_tolerance)
-    with progress("verify", len(modes)) as advance:
+    with progress("verify", len(modes), quiet=quiet(args)) as advance:
         report = verify(robot, traj, modes, actuation=args.actuation, limits=limits,
                         working_mode=args.working_mode, engines=engines, dt=args.dt,
                         mujoco_dt=args.mujoco_dt, targets=targets, progress=advance)

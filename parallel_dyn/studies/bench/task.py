@@ -86,7 +86,7 @@ def _limits(robot, spec: RunSpec, trajectory, row: dict, state: dict):
                                       actuation=spec.actuation, limits={},
                                       working_mode=spec.working_mode)
     limit = spec.limits.fraction * float(np.abs(free.tau).max())
-    row["limit_N_m"] = limit
+    row["effort_limit"] = limit  # [the row's effort_unit]
     return {j: (-limit, limit) for j in free.actuated}
 
 
@@ -164,13 +164,14 @@ def _fail(row: dict, state: dict, exc: BaseException) -> dict:
 @functools.lru_cache(maxsize=1)
 def warm_up() -> None:
     """Once per process, before the first timed run: a tiny inverse dynamics of every
-    objective on the 3-RRR, so that no run's timing pays for first calls (imports of
+    registered objective on the 3-RRR, so that no run's timing pays for first calls (imports of
     SciPy's sparse matrices and of ProxSuite's solvers, caches)."""
+    from ...dynamics.objectives import objective_names
     from ...importers import load_robot
     from ...trajectories.base import reference_spiral
     robot = load_robot("3rrr")
     traj = reference_spiral(8)
-    for objective in ("non-redundant", "min-force", "min-power", "min-norm"):
+    for objective in objective_names():
         staged_inverse_dynamics(robot, traj, objective)
 
 
