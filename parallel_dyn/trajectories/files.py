@@ -183,6 +183,14 @@ def check_derivatives(path, traj: TaskTrajectory, *, rtol: float = RTOL) -> None
         raise TrajectoryError(f"trajectory {path}: {len(t)} samples are too few to check its "
                               f"derivatives (at least 6); {TRUST_HINT}")
     jumps = piecewise_consistent(t, traj.x, traj.x_dot, traj.x_ddot, rtol=rtol)
+    E, etol = piecewise_residual(t, traj.x, traj.x_dot, traj.x_ddot, rtol=rtol)
+
+    def piecewise_note(k: int, c: int) -> str:
+        i = max(0, min(k - 1, len(E) - 1))
+        i = i if abs(E[i, c]) > etol[i, c] or i + 1 >= len(E) else i + 1
+        return (f"nor are the samples around it those of a motion smooth between samples "
+                f"whose acceleration jumps at them (over samples {i} to {i + 1}: residual "
+                f"{E[i, c]:.3g}, tolerance {etol[i, c]:.3g})")
     for what, of, y, dy, conv in (("velocities", "positions", traj.x, traj.x_dot, None),
                                   ("accelerations", "velocities", traj.x_dot, traj.x_ddot, None)):
         bad, ref, tol, coarse = derivative_mismatch(t, y, dy, rtol=rtol, convert=conv,
@@ -193,19 +201,16 @@ def check_derivatives(path, traj: TaskTrajectory, *, rtol: float = RTOL) -> None
             raise TrajectoryError(
                 f"trajectory {path}: its {what} disagree with its {of} from sample {k} "
                 f"(t = {t[k]:.6g} s): {col} = {dy[k, c]:.9g}, the derivative of the {of} is "
-                f"{ref[k, c]:.9g} (tolerance {tol[k, c]:.3g}); fix the file, or {TRUST_HINT}")
+                f"{ref[k, c]:.9g} (tolerance {tol[k, c]:.3g}), {piecewise_note(k, c)}; fix the "
+                f"file, or {TRUST_HINT}")
         if coarse is not None:
             k, c = coarse
-            E, etol = piecewise_residual(t, traj.x, traj.x_dot, traj.x_ddot, rtol=rtol)
-            i = max(0, min(k - 1, len(E) - 1))
-            i = i if abs(E[i, c]) > etol[i, c] or i + 1 >= len(E) else i + 1
             raise TrajectoryError(
                 f"trajectory {path}: too few samples to check its {what} against its {of} "
                 f"(the spline derivative is uncertain by more than {COARSE_LIMIT:.0%} near sample "
                 f"{k}, t = {t[k]:.6g} s, column '{coords[c]}'), and its positions, velocities "
-                f"and accelerations disagree with a motion smooth between samples over "
-                f"samples {i} to {i + 1} (residual {E[i, c]:.3g}, tolerance {etol[i, c]:.3g}); "
-                f"fix the file or add samples, or {TRUST_HINT}")
+                f"and accelerations disagree: {piecewise_note(k, c)}; fix the file or add "
+                f"samples, or {TRUST_HINT}")
 
 
 def load_trajectory_file(path: str | Path, coordinates, *, derivatives: str = "auto",
