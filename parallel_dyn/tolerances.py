@@ -35,3 +35,21 @@ LOOP_RESIDUAL_TARGET = 1e-9
 ENGINE_AGREEMENT_TARGET = 1e-6
 #: Relative residual of MuJoCo's projected dynamics against our torques [-].
 ID_AGREEMENT_TARGET = 1e-6
+
+# -- identification (docs/identification.md) ---------------------------------------
+#: Rank tolerance of the base parameters: a diagonal entry of the column-scaled
+#: regressor's pivoted QR below this times the first marks a dependent column [-].
+#: The dependent columns of a catalog robot sit at 1e-13..1e-16, the independent
+#: ones above 1e-5 (tests/test_identification.py prints the gap).
+BASE_RANK_TOL = 1e-9
+#: Regrouping coefficients of the scaled QR below this are rounding, set to zero [-].
+BASE_COEFFICIENT_TOL = 1e-10
+#: Largest condition number of a log's column-scaled (weighted) base regressor that
+#: identification accepts: above it the log does not excite every base parameter [-].
+EXCITATION_COND_MAX = 1e5
+#: Largest deviation of a log's time steps from their mean, relative [-] (filtering
+#: and differentiation need a uniform rate).
+LOG_TIME_UNIFORMITY = 1e-3
+#: Distance between the log's redundant actuated positions and those the kinematics
+#: gives from the driving set [rad or m]: beyond it the log is not this robot's motion.
+LOG_POSITION_TOL = 1e-3
