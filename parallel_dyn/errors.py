@@ -232,3 +232,18 @@ class ResourceLimitError(ParallelDynError):
                          f"--limit {limit}=VALUE or parallel_dyn.resources.set_limits"
                          f"({limit}=VALUE) if the machine can afford it)")
 
+
+
+class IdentificationError(ParallelDynError):
+    """A dynamic identification that cannot be done: a malformed or unusable log (columns,
+    time, length, values, a motion outside the workspace) or one that does not excite
+    the base parameters.
+
+    Attributes:
+        parameters: the base parameters the log cannot identify (empty when the problem
+        is elsewhere).
+    """
+
+    def __init__(self, message: str, *, parameters=()):
+        self.parameters = list(parameters)
+        super().__init__(message)

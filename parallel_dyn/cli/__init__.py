@@ -25,7 +25,7 @@ import sys
 #: Sub-command modules, in the order ``--help`` lists them.
 COMMANDS = ("paper", "inverse_dynamics", "simulate", "verify", "view", "workspace",
             "list_robots", "info", "check", "generate", "export_mjcf", "bench", "design",
-            "compare_outputs")
+            "compare_outputs", "identify", "excite")
 
 #: What argparse must read as a negative number rather than an option: -1, -.5,
 #: -1e-1, -2.5E+3 (its own pattern misses the scientific notation).

@@ -1,0 +1,103 @@
+"""Physically consistent standard parameters: the fit of the base parameters with bodies
+a rigid body can be (cvxpy, the optional extra ``parallel-dyn[identification]``).
+
+A body's 10 parameters (m, h = m c, inertia I about the joint origin) are those of a
+mass distribution iff its pseudo-inertia ``J = [[tr(I)/2 1 - I, h], [h^T, m]]`` (the
+second moments ``int [r; 1][r; 1]^T dm``) is positive semi-definite (Wensing, Kim,
+Slotine 2017). The problem, convex (an SDP)::
+
+    min |Rw (B theta) - zw|^2 + eps |D (theta - theta_0)|^2
+    s.t. J_b(theta) >= 0 for every body, viscous and Coulomb friction >= 0
+
+where ``Ww = Qw Rw`` is the whitened base regressor (so the first term is the weighted
+least-squares residual up to a constant), ``zw = Qw^T yw``, ``theta_0`` the nominal
+parameters and ``D`` a scaling of each parameter: the small ``eps`` term chooses, among
+the standard parameters with the fitted base values, those nearest the nominal ones.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import IdentificationError
+
+#: Weight of the pull towards the nominal parameters, relative to the fit [-].
+NOMINAL_WEIGHT = 1e-6
+
+
+def available() -> str | None:
+    """None when cvxpy can be imported, else the reason it cannot."""
+    try:
+        import cvxpy  # noqa: F401
+    except ImportError as exc:
+        return f"cvxpy is not installed ({exc}); pip install 'parallel-dyn[identification]'"
+    return None
+
+
+def pseudo_inertia(p: np.ndarray) -> np.ndarray:
+    """The 4x4 pseudo-inertia of a body's 10 parameters (Pinocchio's order)."""
+    m, hx, hy, hz, ixx, ixy, iyy, ixz, iyz, izz = p
+    I = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+    J = np.zeros((4, 4))
+    J[:3, :3] = 0.5 * np.trace(I) * np.eye(3) - I
+    J[:3, 3] = J[3, :3] = hx, hy, hz
+    J[3, 3] = m
+    return J
+
+
+def consistency_problems(pi: np.ndarray, bodies: list[str], *, rtol: float = 1e-10) -> list[str]:
+    """Bodies whose parameters no mass distribution has (pseudo-inertia not PSD)."""
+    out = []
+    for b, name in enumerate(bodies):
+        J = pseudo_inertia(pi[10 * b:10 * b + 10])
+        ev = np.linalg.eigvalsh(J)
+        if ev[0] < -rtol * max(1.0, abs(ev[-1])):
+            out.append(f"{name} (pseudo-inertia eigenvalue {ev[0]:.3g})")
+    return out
+
+
+def consistent_estimate(Ww: np.ndarray, yw: np.ndarray, B: np.ndarray, theta0: np.ndarray,
+                        n_bodies: int, n_friction_joints: int) -> np.ndarray:
+    """Solve the problem of the module docstring.
+
+    Args:
+        Ww: whitened base regressor, stacked (rows, r); yw: whitened measured side (rows,);
+        B: base combination matrix (r, p); theta0: nominal parameters (p,);
+        n_bodies: bodies (10 parameters each, first in theta); n_friction_joints: one-dof
+        joints (their viscous then Coulomb coefficients follow the bodies').
+    Returns:
+        theta (p,).
+    Raises:
+        IdentificationError: cvxpy missing, or the solver fails.
+    """
+    why = available()
+    if why:
+        raise IdentificationError(f"the physically consistent estimate needs {why}")
+    import cvxpy as cp
+    Q, R = np.linalg.qr(Ww)
+    z = Q.T @ yw
+    p = B.shape[1]
+    scale = np.maximum(np.abs(theta0), 1e-3 * max(np.abs(theta0).max(), 1e-12))
+    fit_scale = max(np.linalg.norm(z), 1e-12)
+    x = cp.Variable(p)
+    theta = cp.multiply(scale, x) + theta0
+    resid = R @ (B @ theta) - z
+    cost = cp.sum_squares(resid) / fit_scale ** 2 + NOMINAL_WEIGHT * cp.sum_squares(x)
+    cons = []
+    for b in range(n_bodies):
+        m, hx, hy, hz, ixx, ixy, iyy, ixz, iyz, izz = (theta[10 * b + i] for i in range(10))
+        tr = 0.5 * (ixx + iyy + izz)
+        J = cp.bmat([[tr - ixx, -ixy, -ixz, hx], [-ixy, tr - iyy, -iyz, hy],
+                     [-ixz, -iyz, tr - izz, hz], [hx, hy, hz, m]])
+        cons.append(0.5 * (J + J.T) >> 0)
+    f0 = 10 * n_bodies
+    if n_friction_joints:
+        cons.append(theta[f0:f0 + 2 * n_friction_joints] >= 0)
+    prob = cp.Problem(cp.Minimize(cost), cons)
+    try:
+        prob.solve()
+    except cp.error.SolverError as exc:
+        raise IdentificationError(f"the physically consistent estimate failed: {exc}") from None
+    if prob.status not in ("optimal", "optimal_inaccurate") or x.value is None:
+        raise IdentificationError(f"the physically consistent estimate failed (solver status "
+                                  f"{prob.status})")
+    return scale * x.value + theta0

@@ -1,0 +1,176 @@
+"""Least-squares estimates of the base parameters, their deviations, the excitation check.
+
+Per sample k the measured side ``y_k = N_k tau_k`` (dof rows) equals ``Wb_k beta``
+(the base regressor). A torque error ``e_k`` with per-actuator variances ``s_i^2``
+gives ``y_k`` the covariance ``C_k = N_k diag(s^2) N_k^T``:
+
+- ordinary least squares (OLS) solves the stacked rows as they are; its deviations
+  ``sigma^2 (Wb^T Wb)^-1`` with ``sigma^2 = |res|^2 / (rows - r)`` assume equal,
+  independent rows, which the projection breaks (N varies with the configuration);
+- weighted least squares (WLS) whitens each sample by ``L_k^-1`` (``L_k L_k^T = C_k``),
+  with the actuator variances estimated from the OLS residuals (``E[res res^T] =
+  N diag(s^2) N^T``, linear in s^2, solved by least squares over the samples) and
+  refined once from the WLS residuals. For a non-redundant set this is the per-actuator
+  weighting ``tau_i = (N^-1 Wb beta)_i`` with weights ``1/s_i``; for a redundant set
+  it weights the projected equations by their covariance. Its deviations are
+  ``sigma_w^2 (Ww^T Ww)^-1`` (``sigma_w`` near 1 when the weights are right).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import IdentificationError
+from ..tolerances import BASE_RANK_TOL, EXCITATION_COND_MAX
+
+
+@dataclass
+class Estimate:
+    """One least-squares estimate.
+
+    Attributes:
+        method: 'ols' or 'wls'; beta: base parameters (r,); std: their standard
+        deviations (r,); cov: covariance (r, r); sigma_tau: the actuators' torque
+        noise estimated from the residuals [N*m or N], shape (n_act,) (WLS; NaN for OLS);
+        residual_rms: RMS of the projected residuals y - Wb beta, shape (dof,);
+        cond: condition number of the column-scaled (weighted) base regressor.
+    """
+
+    method: str
+    beta: np.ndarray
+    std: np.ndarray
+    cov: np.ndarray
+    sigma_tau: np.ndarray
+    residual_rms: np.ndarray
+    cond: float
+
+    @property
+    def rel_std(self) -> np.ndarray:
+        """Relative standard deviations |std / beta| (inf where beta is 0), shape (r,)."""
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.where(self.beta != 0, np.abs(self.std / self.beta), np.inf)
+
+
+def scaled_cond(M: np.ndarray) -> float:
+    """Condition number of M (rows, r) with its columns scaled to unit norm."""
+    norms = np.linalg.norm(M, axis=0)
+    if np.any(norms == 0):
+        return float("inf")
+    s = np.linalg.svd(M / norms, compute_uv=False)
+    return float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
+
+
+def check_excitation(Wb: np.ndarray, names: list[str], *, max_cond: float = EXCITATION_COND_MAX,
+                     tol: float = BASE_RANK_TOL) -> float:
+    """Raise IdentificationError naming the base parameters a stacked base regressor
+    (rows, r) cannot see: rank-deficient (pivoted QR, ``tol``) or condition number of
+    the column-scaled matrix above ``max_cond``. Returns the condition number."""
+    import scipy.linalg
+    rows, r = Wb.shape
+    if rows < r:
+        raise IdentificationError(f"the log has {rows} equations for {r} base parameters: "
+                                  "record a longer motion", parameters=names)
+    norms = np.linalg.norm(Wb, axis=0)
+    dead = [names[i] for i in np.nonzero(norms == 0)[0]]
+    if dead:
+        raise IdentificationError(f"the log does not excite the base parameter(s) {dead} "
+                                  "(their columns are zero): record a motion that moves "
+                                  "every joint", parameters=dead)
+    Ws = Wb / norms
+    _, R, piv = scipy.linalg.qr(Ws, mode="economic", pivoting=True)
+    d = np.abs(np.diag(R))
+    rank = int(np.sum(d > tol * d[0]))
+    if rank < r:
+        unseen = [names[i] for i in piv[rank:]]
+        raise IdentificationError(f"the log does not excite every base parameter (rank "
+                                  f"{rank} of {r}): it cannot see {unseen}; record a richer "
+                                  "motion (parallel-dyn excite designs one)", parameters=unseen)
+    _, s, Vt = np.linalg.svd(Ws, full_matrices=False)
+    cond = float(s[0] / s[-1])
+    if cond > max_cond:
+        v = np.abs(Vt[-1])
+        weak = [names[i] for i in np.argsort(-v) if v[i] > 0.3] or [names[int(np.argmax(v))]]
+        raise IdentificationError(
+            f"the log excites the base parameters poorly: condition number {cond:.3g} of the "
+            f"scaled base regressor, above {max_cond:g}; the weakest direction is mostly "
+            f"{weak}; record a richer motion (parallel-dyn excite) or raise --max-cond",
+            parameters=weak)
+    return cond
+
+
+def _solve(Wm: np.ndarray, y: np.ndarray):
+    """Least squares of stacked rows: (beta, residuals, (Wm^T Wm)^-1)."""
+    norms = np.linalg.norm(Wm, axis=0)
+    Q, R = np.linalg.qr(Wm / norms)
+    beta = np.linalg.solve(R, Q.T @ y) / norms
+    Rinv = np.linalg.inv(R) / norms[:, None]
+    return beta, y - Wm @ beta, Rinv @ Rinv.T
+
+
+def ols(Wb: np.ndarray, y: np.ndarray) -> Estimate:
+    """Ordinary least squares: Wb (n, dof, r), y (n, dof) -> :class:`Estimate`."""
+    n, dof, r = Wb.shape
+    Wm = Wb.reshape(-1, r)
+    beta, res, P = _solve(Wm, y.reshape(-1))
+    sigma2 = float(res @ res) / max(len(res) - r, 1)
+    cov = sigma2 * P
+    return Estimate("ols", beta, np.sqrt(np.diag(cov)), cov, np.full(0, np.nan),
+                    np.sqrt(np.mean(res.reshape(n, dof) ** 2, axis=0)), scaled_cond(Wm))
+
+
+def actuator_variances(res: np.ndarray, N: np.ndarray) -> np.ndarray:
+    """Per-actuator torque variances s^2 (n_act,) from projected residuals res (n, dof):
+    least squares of res_k res_k^T = N_k diag(s^2) N_k^T over the samples (upper
+    triangles), clipped to 1e-6 of the largest (all 1 when the residuals vanish)."""
+    n, dof, na = N.shape
+    iu = np.triu_indices(dof)
+    D = np.einsum("kai,kbi->kabi", N, N)[:, iu[0], iu[1], :].reshape(-1, na)
+    rhs = np.einsum("ka,kb->kab", res, res)[:, iu[0], iu[1]].reshape(-1)
+    s2 = np.linalg.lstsq(D, rhs, rcond=None)[0]
+    top = s2.max() if s2.size else 0.0
+    if not np.isfinite(top) or top <= 0:
+        return np.ones(na)
+    return np.maximum(s2, 1e-6 * top)
+
+
+def whiten(Wb: np.ndarray, y: np.ndarray, N: np.ndarray, s2: np.ndarray):
+    """Per-sample whitening by L_k^-1, L_k L_k^T = N_k diag(s2) N_k^T: (Ww, yw)."""
+    C = np.einsum("kai,i,kbi->kab", N, s2, N)
+    L = np.linalg.cholesky(C)
+    Ww = np.linalg.solve(L, Wb)
+    yw = np.linalg.solve(L, y[..., None])[..., 0]
+    return Ww, yw
+
+
+def wls(Wb: np.ndarray, y: np.ndarray, N: np.ndarray, *, first: Estimate | None = None,
+        refinements: int = 2) -> Estimate:
+    """Weighted least squares (module docstring): Wb (n, dof, r), y (n, dof), N (n, dof, n_act)."""
+    n, dof, r = Wb.shape
+    est = first if first is not None else ols(Wb, y)
+    res = y - Wb @ est.beta
+    for _ in range(refinements):
+        s2 = actuator_variances(res, N)
+        Ww, yw = whiten(Wb, y, N, s2)
+        Wm = Ww.reshape(-1, r)
+        beta, resw, P = _solve(Wm, yw.reshape(-1))
+        res = y - Wb @ beta
+    sigma2 = float(resw @ resw) / max(len(resw) - r, 1)
+    cov = sigma2 * P
+    return Estimate("wls", beta, np.sqrt(np.diag(cov)), cov, np.sqrt(s2 * sigma2),
+                    np.sqrt(np.mean(res ** 2, axis=0)), scaled_cond(Wm))
+
+
+def predict_torques(Wb: np.ndarray, beta: np.ndarray, N: np.ndarray,
+                    tau: np.ndarray | None = None) -> np.ndarray:
+    """Torques the identified model predicts, shape (n, n_act): the torques nearest the
+    measured ``tau`` (n, n_act) that satisfy N tau = Wb beta, i.e.
+    ``tau + pinv(N) (Wb beta - N tau)``; for a non-redundant set ``N^-1 Wb beta``
+    whatever ``tau`` (zeros when it is None: the minimum-norm torques)."""
+    rhs = Wb @ beta
+    n, dof, na = N.shape
+    base = np.zeros((n, na)) if tau is None else np.asarray(tau, float)
+    gap = rhs - np.einsum("kda,ka->kd", N, base)
+    if dof == na:
+        return base + np.linalg.solve(N, gap[..., None])[..., 0]
+    return base + np.einsum("kad,kd->ka", np.linalg.pinv(N), gap)
