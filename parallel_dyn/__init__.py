@@ -47,6 +47,13 @@ _EXPORTS = {
     "verify": "parallel_dyn.studies.verify",
     "VerificationReport": "parallel_dyn.studies.verify",
     "VerificationTargets": "parallel_dyn.studies.verify",
+    # dynamic identification (docs/identification.md)
+    "identify": "parallel_dyn.identification.identify",
+    "IdentificationResult": "parallel_dyn.identification.identify",
+    "regressor": "parallel_dyn.identification.regressor",
+    "Regressor": "parallel_dyn.identification.regressor",
+    "base_parameters": "parallel_dyn.identification.base",
+    "BaseParameters": "parallel_dyn.identification.base",
 }
 
 __all__ = ["ParallelDynError", "__version__", *_EXPORTS]

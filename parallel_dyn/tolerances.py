@@ -42,11 +42,22 @@ ID_AGREEMENT_TARGET = 1e-6
 #: The dependent columns of a catalog robot sit at 1e-13..1e-16, the independent
 #: ones above 1e-5 (tests/test_identification.py prints the gap).
 BASE_RANK_TOL = 1e-9
+#: A regressor column whose norm is below this times the largest column's is rounding
+#: (a body that never rotates: its rotational inertia) and is dropped before the
+#: columns are scaled [-].
+BASE_ZERO_COLUMN_TOL = 1e-10
 #: Regrouping coefficients of the scaled QR below this are rounding, set to zero [-].
 BASE_COEFFICIENT_TOL = 1e-10
 #: Largest condition number of a log's column-scaled (weighted) base regressor that
 #: identification accepts: above it the log does not excite every base parameter [-].
 EXCITATION_COND_MAX = 1e5
+#: A base regressor column whose RMS over a log is below this times its RMS over the
+#: random samples of the base parameters (unit rates and accelerations) is not excited
+#: (a joint that does not move, a velocity that is rounding) [-].
+EXCITATION_MIN_COLUMN = 1e-6
+#: Speed below which a joint's Coulomb friction has no sign (a joint at rest; rounding
+#: of a filtered constant) [rad/s or m/s].
+COULOMB_DEADBAND = 1e-9
 #: Largest deviation of a log's time steps from their mean, relative [-] (filtering
 #: and differentiation need a uniform rate).
 LOG_TIME_UNIFORMITY = 1e-3

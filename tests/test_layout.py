@@ -21,7 +21,7 @@ LAYERS = (
     ("dynamics",),
     ("simulation",),
     ("report",),
-    ("studies",),
+    ("studies", "identification"),  # identification: beside the studies, above report
     ("viewer",),
     ("cli", "__main__", "__init__"),
 )

@@ -3,7 +3,8 @@
 The standard (Gautier) numerical method: stack the regressor ``W`` of many random
 closed samples (random actuated positions within the joint reach, random actuated
 rates and accelerations; the loops give the rest), scale every column to unit norm
-(so that the rank does not depend on the units), and take the QR decomposition with
+(so that the rank does not depend on the units; a column at rounding level,
+``BASE_ZERO_COLUMN_TOL``, is zero first), and take the QR decomposition with
 column pivoting ``W_s P = Q R``. The rank r is the number of diagonal entries of R
 above ``BASE_RANK_TOL`` times the first; the first r pivoted columns are independent
 (set 1) and the others (set 2) are combinations of them, ``W2 = W1 K`` with
@@ -21,7 +22,7 @@ import scipy.linalg
 from ..errors import AssemblyError, ParallelDynError
 from ..kinematics.solvers import KinematicTrajectory
 from ..model.robot import ParallelRobot
-from ..tolerances import BASE_COEFFICIENT_TOL, BASE_RANK_TOL
+from ..tolerances import BASE_COEFFICIENT_TOL, BASE_RANK_TOL, BASE_ZERO_COLUMN_TOL
 from .regressor import Regressor, regressor
 
 #: Random closed samples stacked for the base parameters (and tried at most 4 times
@@ -44,7 +45,9 @@ class BaseParameters:
         dependent: indices of the others (p - r);
         K: regrouping coefficients, shape (r, p - r): ``beta = theta[independent] +
         K theta[dependent]``; rank: r; tol: the rank tolerance used;
-        diagonal: |R_ii| / |R_00| of the scaled QR, shape (min(rows, p),).
+        diagonal: |R_ii| / |R_00| of the scaled QR, shape (min(rows, p),);
+        column_rms: RMS of every base regressor column over the random samples (r,):
+        the scale a log's columns are compared with (``EXCITATION_MIN_COLUMN``).
     """
 
     names: list[str]
@@ -55,6 +58,7 @@ class BaseParameters:
     rank: int
     tol: float
     diagonal: np.ndarray
+    column_rms: np.ndarray | None = None
 
     @property
     def B(self) -> np.ndarray:
@@ -153,7 +157,9 @@ def qr_base(W: np.ndarray, names: list[str], units: list[str], *,
     """Base parameters from a stacked regressor W, shape (rows, p) (module docstring)."""
     W = np.asarray(W, float)
     norms = np.linalg.norm(W, axis=0)
-    scale = np.where(norms > 0, norms, 1.0)
+    zero = norms <= BASE_ZERO_COLUMN_TOL * norms.max()   # rounding: no effect at all
+    W = np.where(zero, 0.0, W)
+    scale = np.where(zero, 1.0, norms)
     R, piv = scipy.linalg.qr(W / scale, mode="r", pivoting=True)
     diag = np.abs(np.diag(R))
     ref = diag[0] if diag.size and diag[0] > 0 else 1.0
@@ -164,8 +170,9 @@ def qr_base(W: np.ndarray, names: list[str], units: list[str], *,
     K = Ks * scale[dep][None, :] / scale[ind][:, None]
     K[np.abs(Ks) < BASE_COEFFICIENT_TOL] = 0.0   # rounding-level regrouping is none
     order = np.argsort(ind, kind="stable")       # base parameters in the names' order
-    return BaseParameters(list(names), list(units), ind[order], dep, K[order], rank, tol,
-                          diag / ref)
+    ind = ind[order]
+    return BaseParameters(list(names), list(units), ind, dep, K[order], rank, tol,
+                          diag / ref, np.sqrt(np.mean(W[:, ind] ** 2, axis=0)))
 
 
 def base_parameters(robot: ParallelRobot, actuation: str | tuple[str, ...] | None = None, *,

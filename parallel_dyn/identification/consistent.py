@@ -55,34 +55,44 @@ def consistency_problems(pi: np.ndarray, bodies: list[str], *, rtol: float = 1e-
     return out
 
 
-def consistent_estimate(Ww: np.ndarray, yw: np.ndarray, B: np.ndarray, theta0: np.ndarray,
-                        n_bodies: int, n_friction_joints: int) -> np.ndarray:
+def consistent_estimate(Ww: np.ndarray | None, yw: np.ndarray | None, B: np.ndarray,
+                        theta0: np.ndarray, n_bodies: int, n_friction_joints: int, *,
+                        beta: np.ndarray | None = None) -> np.ndarray:
     """Solve the problem of the module docstring.
 
     Args:
         Ww: whitened base regressor, stacked (rows, r); yw: whitened measured side (rows,);
         B: base combination matrix (r, p); theta0: nominal parameters (p,);
         n_bodies: bodies (10 parameters each, first in theta); n_friction_joints: one-dof
-        joints (their viscous then Coulomb coefficients follow the bodies').
+        joints (their viscous then Coulomb coefficients follow the bodies');
+        beta: instead of the fit, the base parameters to keep exactly (``B theta =
+        beta`` as a constraint; Ww, yw unused): the rigid bodies nearest the nominal
+        ones with these base parameters.
     Returns:
         theta (p,).
     Raises:
-        IdentificationError: cvxpy missing, or the solver fails.
+        IdentificationError: cvxpy missing, the solver fails, or no rigid bodies have
+        the base parameters ``beta``.
     """
     why = available()
     if why:
         raise IdentificationError(f"the physically consistent estimate needs {why}")
     import cvxpy as cp
-    Q, R = np.linalg.qr(Ww)
-    z = Q.T @ yw
     p = B.shape[1]
     scale = np.maximum(np.abs(theta0), 1e-3 * max(np.abs(theta0).max(), 1e-12))
-    fit_scale = max(np.linalg.norm(z), 1e-12)
     x = cp.Variable(p)
     theta = cp.multiply(scale, x) + theta0
-    resid = R @ (B @ theta) - z
-    cost = cp.sum_squares(resid) / fit_scale ** 2 + NOMINAL_WEIGHT * cp.sum_squares(x)
     cons = []
+    if beta is None:
+        Q, R = np.linalg.qr(Ww)
+        z = Q.T @ yw
+        fit_scale = max(np.linalg.norm(z), 1e-12)
+        resid = R @ (B @ theta) - z
+        cost = cp.sum_squares(resid) / fit_scale ** 2 + NOMINAL_WEIGHT * cp.sum_squares(x)
+    else:
+        bs = np.maximum(np.abs(B) @ scale, 1e-300)   # each row in units of its size
+        cons.append(cp.multiply(1 / bs, B @ theta - beta) == 0)
+        cost = cp.sum_squares(x)
     for b in range(n_bodies):
         m, hx, hy, hz, ixx, ixy, iyy, ixz, iyz, izz = (theta[10 * b + i] for i in range(10))
         tr = 0.5 * (ixx + iyy + izz)
@@ -90,14 +100,22 @@ def consistent_estimate(Ww: np.ndarray, yw: np.ndarray, B: np.ndarray, theta0: n
                      [-ixz, -iyz, tr - izz, hz], [hx, hy, hz, m]])
         cons.append(0.5 * (J + J.T) >> 0)
     f0 = 10 * n_bodies
-    if n_friction_joints:
+    if n_friction_joints and beta is None:
         cons.append(theta[f0:f0 + 2 * n_friction_joints] >= 0)
     prob = cp.Problem(cp.Minimize(cost), cons)
-    try:
-        prob.solve()
+    try:   # an interior-point solver: SCS's first-order accuracy is too loose here
+        prob.solve(solver="CLARABEL" if "CLARABEL" in cp.installed_solvers() else None)
     except cp.error.SolverError as exc:
         raise IdentificationError(f"the physically consistent estimate failed: {exc}") from None
     if prob.status not in ("optimal", "optimal_inaccurate") or x.value is None:
         raise IdentificationError(f"the physically consistent estimate failed (solver status "
-                                  f"{prob.status})")
-    return scale * x.value + theta0
+                                  f"{prob.status}" + (": no rigid bodies have these base "
+                                                      "parameters" if beta is not None else "")
+                                  + ")")
+    out = scale * x.value + theta0
+    if beta is not None:   # the solver's tolerance off: the base parameters exactly
+        out = out + np.linalg.pinv(B) @ (beta - B @ out)
+    for b in range(n_bodies):  # a massless body stays massless (not -1e-16 kg)
+        if out[10 * b] < 0 and out[10 * b] > -1e-9 * max(np.abs(theta0[0::10]).max(), 1e-300):
+            out[10 * b] = 0.0
+    return out

@@ -62,20 +62,25 @@ def scaled_cond(M: np.ndarray) -> float:
 
 
 def check_excitation(Wb: np.ndarray, names: list[str], *, max_cond: float = EXCITATION_COND_MAX,
-                     tol: float = BASE_RANK_TOL) -> float:
+                     tol: float = BASE_RANK_TOL, reference_rms: np.ndarray | None = None) -> float:
     """Raise IdentificationError naming the base parameters a stacked base regressor
-    (rows, r) cannot see: rank-deficient (pivoted QR, ``tol``) or condition number of
-    the column-scaled matrix above ``max_cond``. Returns the condition number."""
+    (rows, r) cannot see: a column below ``EXCITATION_MIN_COLUMN`` times its
+    ``reference_rms`` (r,) (or zero), rank-deficient (pivoted QR, ``tol``), or condition
+    number of the column-scaled matrix above ``max_cond``. Returns the condition number."""
     import scipy.linalg
+
+    from ..tolerances import EXCITATION_MIN_COLUMN
     rows, r = Wb.shape
     if rows < r:
         raise IdentificationError(f"the log has {rows} equations for {r} base parameters: "
                                   "record a longer motion", parameters=names)
     norms = np.linalg.norm(Wb, axis=0)
-    dead = [names[i] for i in np.nonzero(norms == 0)[0]]
+    floor = 0.0 if reference_rms is None else \
+        EXCITATION_MIN_COLUMN * np.asarray(reference_rms) * np.sqrt(rows)
+    dead = [names[i] for i in np.nonzero(norms <= floor)[0]]
     if dead:
         raise IdentificationError(f"the log does not excite the base parameter(s) {dead} "
-                                  "(their columns are zero): record a motion that moves "
+                                  "(their columns vanish on it): record a motion that moves "
                                   "every joint", parameters=dead)
     Ws = Wb / norms
     _, R, piv = scipy.linalg.qr(Ws, mode="economic", pivoting=True)

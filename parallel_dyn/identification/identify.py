@@ -174,7 +174,8 @@ def identify(robot: ParallelRobot, data: str | Path | Log, *, validate: str | Pa
     reg = regressor(robot, log.motion, log.actuated)
     Wb = bp.base_columns(reg.W)
     y = reg.lhs(log.tau)
-    cond = check_excitation(Wb.reshape(-1, bp.rank), bp.base_names, max_cond=max_cond)
+    cond = check_excitation(Wb.reshape(-1, bp.rank), bp.base_names, max_cond=max_cond,
+                            reference_rms=bp.column_rms)
     e_ols = ols(Wb, y)
     e_wls = wls(Wb, y, reg.N, first=e_ols)
     est = e_wls if method == "wls" else e_ols
@@ -194,12 +195,19 @@ def identify(robot: ParallelRobot, data: str | Path | Log, *, validate: str | Pa
     else:
         note = "not requested"
     bad = consistency_problems(theta[:10 * nb], bodies)
-    if bad and theta_c is not None:
-        theta = theta_c
+    source = "nominal + minimum-norm correction"
+    if bad and available() is None:
+        from ..errors import IdentificationError
+        try:
+            theta = consistent_estimate(None, None, bp.B, theta0, nb, len(friction_joints(robot)),
+                                        beta=est.beta)
+            source = "rigid bodies nearest the nominal ones with the identified base parameters"
+        except IdentificationError as exc:
+            if theta_c is not None:
+                theta, source = theta_c, f"consistent estimate ({exc})"
     result = IdentificationResult(robot.name, log.actuated, bp, est, e_ols, e_wls,
                                   bp.values(theta0), theta, theta_c, note, cond, log, reg, bodies)
-    result.validation["standard_parameters"] = "consistent estimate" if bad and theta_c is not None \
-        else "nominal + minimum-norm correction"
+    result.validation["standard_parameters"] = source
     result.validation["inconsistent_bodies"] = consistency_problems(theta[:10 * nb], bodies)
     if validate is not None:
         vlog = validate if isinstance(validate, Log) else read_log(robot, validate, **opts)

@@ -16,7 +16,7 @@ which gives every other joint. Their rates and accelerations are the log's when 
 them (``derivatives='auto'`` or ``'log'``), else the positions are low-pass filtered
 without phase (Butterworth, ``scipy.signal.butter`` + ``filtfilt``, cut-off
 ``cutoff_hz``) and differentiated (central differences); the torques are then filtered
-by the same filter, the ends (one cut-off period each) dropped, and every
+by the same filter, the ends (four cut-off periods each) dropped, and every
 ``decimate``-th sample kept.
 """
 from __future__ import annotations
@@ -35,6 +35,9 @@ from ..tolerances import LOG_POSITION_TOL, LOG_TIME_UNIFORMITY
 DEFAULT_CUTOFF_HZ = 10.0
 #: Order of the Butterworth filter (applied twice by filtfilt).
 FILTER_ORDER = 4
+#: Padding of filtfilt and samples dropped at each end, in cut-off periods.
+PAD_PERIODS = 6
+TRIM_PERIODS = 4
 #: Fewest samples a log must keep after filtering and decimation.
 MIN_SAMPLES = 20
 
@@ -163,7 +166,9 @@ def lowpass(x: np.ndarray, rate_hz: float, cutoff_hz: float) -> np.ndarray:
     """Zero-phase Butterworth low-pass along axis 0 (``filtfilt``), shape of x."""
     from scipy.signal import butter, filtfilt
     b, a = butter(FILTER_ORDER, cutoff_hz / (0.5 * rate_hz))
-    return filtfilt(b, a, x, axis=0)
+    # padded (odd extension) by several time constants, so the ends' transient is small
+    pad = min(len(x) - 1, int(np.ceil(PAD_PERIODS * rate_hz / cutoff_hz)))
+    return filtfilt(b, a, x, axis=0, padlen=pad)
 
 
 def read_log(robot: ParallelRobot, source: str | Path, *, actuation: str | None = None,
@@ -215,7 +220,7 @@ def read_log(robot: ParallelRobot, source: str | Path, *, actuation: str | None 
         if not (np.isfinite(fc) and 0 < fc < 0.45 * rate):
             _fail(src, f"the cut-off {fc:g} Hz must be positive and below 0.45 of the sample "
                        f"rate {rate:g} Hz (--cutoff)")
-        trim = int(np.ceil(rate / fc))
+        trim = int(np.ceil(TRIM_PERIODS * rate / fc))
         if len(t) < 2 * trim + MIN_SAMPLES:
             _fail(src, f"too short: {len(t)} samples; filtering at {fc:g} Hz drops {trim} at "
                        f"each end and {MIN_SAMPLES} must remain")
