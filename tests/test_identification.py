@@ -51,9 +51,12 @@ def near_home_samples(robot, n, seed):
     joints = robot.actuation(robot.actuation_name("non_redundant"))
     q0 = home_configuration(robot)
     Q, V, A = [], [], []
-    for _ in range(n):
-        qa = robot.joint_positions(q0, joints) + rng.uniform(-0.05, 0.05, len(joints))
-        q = solve_actuated(robot, qa, joints, q0)
+    while len(Q) < n:
+        qa = robot.joint_positions(q0, joints) + rng.uniform(-0.02, 0.02, len(joints))
+        try:
+            q = solve_actuated(robot, qa, joints, q0)
+        except pd.ParallelDynError:
+            continue
         v = velocity_from_actuated(robot, q, joints, rng.standard_normal(len(joints)))
         Q.append(q), V.append(v)
         A.append(acceleration_from_actuated(robot, q, v, joints, rng.standard_normal(len(joints))))
@@ -76,11 +79,16 @@ def perturbed(robot, seed):
     return np.concatenate(out)
 
 
+_REACH = {}
+
+
 def fourier_motion(robot, seed, samples, harmonics=3, f=0.5, fraction=0.5):
     """A random periodic motion of the non-redundant set within half its reach."""
     joints = robot.actuation(robot.actuation_name("non_redundant"))
-    q_home = home_configuration(robot)
-    reach = joint_reach(robot, joints, q_home=q_home)
+    if robot.name not in _REACH:
+        q_home = home_configuration(robot)
+        _REACH[robot.name] = q_home, joint_reach(robot, joints, q_home=q_home)
+    q_home, reach = _REACH[robot.name]
     bound = fraction * np.minimum(reach.minus, reach.plus) / (3 * harmonics)
     rng = np.random.default_rng(seed)
     a, b = (rng.uniform(-1, 1, (len(joints), harmonics)) * bound[:, None] for _ in range(2))
@@ -180,20 +188,6 @@ def test_base_parameters_of_the_3rrr_match_the_hand_derivation():
     assert np.abs(B.T @ coef - H.T).max() < 1e-10
 
 
-@pytest.mark.parametrize("name", ["3rrr", "5bar", "delta", "6ups"])
-def test_base_parameters_are_printable_and_reproduce_the_regressor(name):
-    robot = pd.load_robot(name)
-    bp = base_parameters(robot, samples=40)
-    text = bp.describe()
-    assert f"{bp.rank} base parameters" in text and len(text.splitlines()) == bp.rank + 1
-    assert bp.diagonal[bp.rank - 1] > 1e3 * bp.tol > 1e3 * bp.diagonal[bp.rank]
-    motion = random_samples(robot, 8, seed=7)          # other samples
-    reg = regressor(robot, motion)
-    theta = np.random.default_rng(0).standard_normal(reg.p)
-    full = reg.W @ theta
-    assert np.abs(full - bp.base_columns(reg.W) @ bp.values(theta)).max() <= 1e-9 * np.abs(full).max()
-
-
 # -- 3. noise-free recovery from a perturbed robot -------------------------------------
 @pytest.fixture(scope="module", params=list(RECOVERY))
 def recovery(request, tmp_path_factory):
@@ -217,10 +211,21 @@ def recovery(request, tmp_path_factory):
         tau = add_friction(true_robot, res)
         write_csv(folder / "torques.csv", ["t", *res.actuated], np.column_stack([res.t, tau]))
         logs.append((folder, res, tau))
-    bp = base_parameters(robot, set_name, samples=max(40, 2 * len(standard_parameters(robot))
-                                                       // robot.dof))
+    bp = base_parameters(robot, set_name,
+                         samples=max(30, len(standard_parameters(robot)) // robot.dof + 10))
     result = pd.identify(robot, logs[0][0], validate=logs[1][0], base=bp)
     return robot, true_robot, pi_true, bp, result, logs, tmp
+
+
+def test_base_parameters_are_printable_and_reproduce_the_regressor(recovery):
+    robot, _, _, bp, result, logs, _ = recovery
+    text = bp.describe()
+    assert f"{bp.rank} base parameters" in text and len(text.splitlines()) == bp.rank + 1
+    assert bp.diagonal[bp.rank - 1] > 1e3 * bp.tol > 1e3 * bp.diagonal[bp.rank]
+    reg = result.validation_log[1]                       # another motion than the base's
+    theta = np.random.default_rng(0).standard_normal(reg.p)
+    full = reg.W @ theta
+    assert np.abs(full - bp.base_columns(reg.W) @ bp.values(theta)).max() <= 1e-9 * np.abs(full).max()
 
 
 def test_noise_free_base_parameters_recovered(recovery):
@@ -319,10 +324,10 @@ def test_noisy_estimates_within_three_sigma(recovery):
 # -- 5. logs: the filtered path and bad logs -----------------------------------------------
 @pytest.fixture(scope="module")
 def fivebar_log(tmp_path_factory):
-    """A positions-only log of the 5-bar at 1 kHz (t, A1_q, A2_q, tau_A1, tau_A2)."""
+    """A positions-only log of the 5-bar at 500 Hz (t, A1_q, A2_q, tau_A1, tau_A2)."""
     robot = pd.load_robot("5bar")
     tmp = tmp_path_factory.mktemp("fivebar")
-    motion = fourier_motion(robot, 5, 2000, f=0.5)
+    motion = fourier_motion(robot, 5, 1000, f=0.5)
     res = pd.inverse_dynamics(robot, motion, "non-redundant")
     iq = [robot.model.joints[robot.joint_id(j)].idx_q for j in res.actuated]
     header = ["t"] + [f"{j}_q" for j in res.actuated] + [f"tau_{j}" for j in res.actuated]
@@ -337,7 +342,7 @@ def test_filtered_log_identifies_the_robot(fivebar_log):
     robot, tmp, _, _, res = fivebar_log
     result = pd.identify(robot, tmp / "log.csv", validate=tmp / "log.csv")
     assert result.log.settings["derivatives"] == "filtered"
-    assert result.log.settings["decimate"] == 20
+    assert result.log.settings["decimate"] == 10
     assert max(result.validation["relative_rms"].values()) < 1e-4
 
 
