@@ -14,13 +14,13 @@ import parallel_dyn as pd
 from parallel_dyn.cli import main
 from parallel_dyn.dynamics.inverse import closed_loop_dynamics
 from parallel_dyn.errors import IdentificationError
-from parallel_dyn.identification.base import base_of, base_parameters, random_samples
+from parallel_dyn.identification.base import base_parameters, cached_joint_reach, random_samples
 from parallel_dyn.identification.estimate import ols, predict_torques, wls
 from parallel_dyn.identification.excite import closed_motion, fourier
 from parallel_dyn.identification.regressor import (friction_joints, regressor,
                                                    standard_parameters)
 from parallel_dyn.identification.robot_folder import body_inertial, write_robot_folder
-from parallel_dyn.kinematics.reach import home_configuration, joint_reach
+from parallel_dyn.kinematics.reach import home_configuration
 from parallel_dyn.report.tables import write_csv, write_inverse_dynamics
 
 #: The robots of the recovery checks and their measured actuation sets.
@@ -79,16 +79,10 @@ def perturbed(robot, seed):
     return np.concatenate(out)
 
 
-_REACH = {}
-
-
 def fourier_motion(robot, seed, samples, harmonics=3, f=0.5, fraction=0.5):
     """A random periodic motion of the non-redundant set within half its reach."""
     joints = robot.actuation(robot.actuation_name("non_redundant"))
-    if robot.name not in _REACH:
-        q_home = home_configuration(robot)
-        _REACH[robot.name] = q_home, joint_reach(robot, joints, q_home=q_home)
-    q_home, reach = _REACH[robot.name]
+    q_home, reach = cached_joint_reach(robot, joints)
     bound = fraction * np.minimum(reach.minus, reach.plus) / (3 * harmonics)
     rng = np.random.default_rng(seed)
     a, b = (rng.uniform(-1, 1, (len(joints), harmonics)) * bound[:, None] for _ in range(2))
@@ -213,7 +207,11 @@ def recovery(request, tmp_path_factory):
         logs.append((folder, res, tau))
     bp = base_parameters(robot, set_name,
                          samples=max(30, len(standard_parameters(robot)) // robot.dof + 10))
-    result = pd.identify(robot, logs[0][0], validate=logs[1][0], base=bp)
+    # the spatial robots' actuator offsets differ from gravity only by the legs' tilt: a
+    # random motion may not reach the default bound (excite's motions do; the noisy
+    # checks are on the planar robots)
+    result = pd.identify(robot, logs[0][0], validate=logs[1][0], base=bp,
+                         max_cond=1e5 if robot.dof < 3 else 1e7)
     return robot, true_robot, pi_true, bp, result, logs, tmp
 
 
@@ -386,3 +384,32 @@ def test_bad_logs_one_message_exit_2(fivebar_log, tmp_path, capsys):
         assert code == 2, (label, err)
         assert words in err and "Traceback" not in err, (label, err)
         assert not out.exists(), label
+
+
+# -- 6. the commands end to end ------------------------------------------------------------
+def test_excite_then_inverse_dynamics_then_identify(tmp_path, capsys):
+    """excite writes a trajectory inverse-dynamics accepts; identify on its output folder
+    (no conversion) writes every file; the identified robot folder is a robot."""
+    import json
+    exc = tmp_path / "excite"
+    assert main(["excite", "5bar", "-o", str(exc), "--evaluations", "6", "--periods", "1",
+                 "--rate", "100"]) == 0
+    summary = json.loads((exc / "summary.json").read_text())
+    assert summary["condition_number"] <= summary["condition_number_start"]
+    # the motion keeps within the reach it was bounded by (0.7 of it) from home
+    q0, reach = cached_joint_reach(pd.load_robot("5bar"), tuple(summary["joints"]))
+    rows = np.loadtxt(exc / "excitation.csv", delimiter=",", skiprows=1)
+    dq = rows[:, 1::3] - np.array(summary["q0"])
+    assert np.all(np.abs(dq) <= 0.7 * np.minimum(reach.minus, reach.plus) + 1e-12)
+    idd = tmp_path / "id"
+    assert main(["inverse-dynamics", "5bar", "--trajectory", str(exc / "trajectory.csv"),
+                 "--distribution", "non-redundant", "-o", str(idd), "--no-plots"]) == 0
+    out = tmp_path / "ident"
+    assert main(["identify", "5bar", "--data", str(idd), "--validate", str(idd), "-o",
+                 str(out), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["validation"]["relative_rms"]["A1"] < 1e-10
+    for f in ("parameters.csv", "friction.csv", "summary.json", "torques_fit.png",
+              "torques_validation.png", "robot/robot.urdf", "robot/robot.yaml"):
+        assert (out / f).is_file(), f
+    assert main(["check", str(out / "robot")]) == 0

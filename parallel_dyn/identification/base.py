@@ -112,6 +112,26 @@ class BaseParameters:
         return "\n".join(lines)
 
 
+_REACH: dict = {}
+
+
+def cached_joint_reach(robot: ParallelRobot, joints: tuple[str, ...], working_mode: str | None = None):
+    """(home configuration, :func:`parallel_dyn.kinematics.reach.joint_reach`) of a set,
+    cached per robot, set and working mode (the sweeps cost hundreds of solves; base
+    parameters and excitation of one robot share them)."""
+    from ..kinematics.reach import home_configuration, joint_reach
+    key = (id(robot.model), tuple(joints), working_mode)
+    hit = _REACH.get(key)
+    if hit is not None and hit[0] is robot.model:
+        return hit[1], hit[2]
+    q0 = home_configuration(robot, working_mode)
+    reach = joint_reach(robot, tuple(joints), working_mode, q_home=q0)
+    if len(_REACH) >= 16:
+        _REACH.pop(next(iter(_REACH)))
+    _REACH[key] = (robot.model, q0, reach)   # the model kept: its id stays unique
+    return q0, reach
+
+
 def random_samples(robot: ParallelRobot, n: int = BASE_SAMPLES, *, seed: int = 0,
                    working_mode: str | None = None) -> KinematicTrajectory:
     """Random closed samples: positions of the non-redundant actuated set uniform within
@@ -119,13 +139,11 @@ def random_samples(robot: ParallelRobot, n: int = BASE_SAMPLES, *, seed: int = 0
     accelerations standard normal [rad/s, rad/s^2 or m/s, m/s^2]; the loops give the
     other joints (forward kinematics from home, so every sample is on the working
     mode's branch or on one next to it: any closed configuration serves)."""
-    from ..kinematics.reach import home_configuration, joint_reach
     from ..kinematics.solvers import (acceleration_from_actuated, solve_actuated,
                                       velocity_from_actuated)
     rng = np.random.default_rng(seed)
     joints = robot.actuation(robot.actuation_name("non_redundant"))
-    q0 = home_configuration(robot, working_mode)
-    reach = joint_reach(robot, joints, working_mode, q_home=q0)
+    q0, reach = cached_joint_reach(robot, joints, working_mode)
     lo, hi = reach.home - REACH_FRACTION * reach.minus, reach.home + REACH_FRACTION * reach.plus
     S = robot.selection(joints)
     Q, V, A = [], [], []

@@ -96,7 +96,7 @@ def excite(robot: ParallelRobot, *, harmonics: int = 3, frequency_hz: float = 0.
     """
     from scipy.optimize import minimize
 
-    from ..kinematics.reach import home_configuration, joint_reach
+    from .base import cached_joint_reach
     from ..validation import check_int, check_number
     check_int("harmonics", harmonics, minimum=1, maximum=20)
     check_number("frequency_hz", frequency_hz, positive=True)
@@ -104,8 +104,7 @@ def excite(robot: ParallelRobot, *, harmonics: int = 3, frequency_hz: float = 0.
     check_int("starts", starts, minimum=1)
     check_int("max_evaluations", max_evaluations, minimum=0)
     joints = robot.actuation(robot.actuation_name("non_redundant"))
-    q_home = home_configuration(robot, working_mode)
-    reach = joint_reach(robot, joints, working_mode, q_home=q_home)
+    q_home, reach = cached_joint_reach(robot, joints, working_mode)
     q0 = reach.home
     bound = REACH_FRACTION * np.minimum(reach.minus, reach.plus) / (3 * harmonics)
     if not np.all(bound > 0):
