@@ -392,7 +392,7 @@ def test_excite_then_inverse_dynamics_then_identify(tmp_path, capsys):
     (no conversion) writes every file; the identified robot folder is a robot."""
     import json
     exc = tmp_path / "excite"
-    assert main(["excite", "5bar", "-o", str(exc), "--evaluations", "6", "--periods", "1",
+    assert main(["excite", "5bar", "-o", str(exc), "--evaluations", "4", "--starts", "2", "--periods", "1",
                  "--rate", "100"]) == 0
     summary = json.loads((exc / "summary.json").read_text())
     assert summary["condition_number"] <= summary["condition_number_start"]

@@ -24,6 +24,8 @@ def add_parser(sub):
                    help="samples per second written [Hz] (default 200)")
     p.add_argument("--evaluations", type=int, default=200,
                    help="most cost evaluations of the optimiser (default 200)")
+    p.add_argument("--starts", type=int, default=8,
+                   help="random starts; the optimiser begins at the best (default 8)")
     p.add_argument("--seed", type=int, default=0, help="seed of the random starts")
     p.add_argument("--working-mode", help="working mode name (default: the robot's first)")
     add_output_argument(p)
@@ -48,9 +50,9 @@ def run(args) -> int:
         raise InvalidArgumentError(f"--rate must exceed 4 x frequency x harmonics "
                                    f"({4 * args.frequency * args.harmonics:g} Hz), got {args.rate}")
     robot = load_robot(args.robot)
-    with progress("excitation: cost evaluations", args.evaluations + 8) as advance:
+    with progress("excitation: cost evaluations", args.evaluations + args.starts) as advance:
         exc = excite(robot, harmonics=args.harmonics, frequency_hz=args.frequency,
-                     max_evaluations=args.evaluations, seed=args.seed,
+                     max_evaluations=args.evaluations, seed=args.seed, starts=args.starts,
                      working_mode=args.working_mode, progress=advance)
     motion = excitation_motion(robot, exc, periods=args.periods, rate_hz=args.rate,
                                working_mode=args.working_mode)

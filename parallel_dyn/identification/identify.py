@@ -185,13 +185,16 @@ def identify(robot: ParallelRobot, data: str | Path | Log, *, validate: str | Pa
     bodies = body_names(robot)
     nb = robot.model.njoints - 1
     theta_c, note = None, ""
+
+    def fitted():
+        s2 = e_wls.sigma_tau ** 2 if method == "wls" else np.ones(len(log.actuated))
+        Ww, yw = whiten(Wb, y, reg.N, np.maximum(s2, 1e-300))
+        return consistent_estimate(Ww.reshape(-1, bp.rank), yw.reshape(-1), bp.B, theta0,
+                                   nb, len(friction_joints(robot)))
     if consistent:
         note = available() or ""
         if not note:
-            s2 = e_wls.sigma_tau ** 2 if method == "wls" else np.ones(len(log.actuated))
-            Ww, yw = whiten(Wb, y, reg.N, np.maximum(s2, 1e-300))
-            theta_c = consistent_estimate(Ww.reshape(-1, bp.rank), yw.reshape(-1), bp.B, theta0,
-                                          nb, len(friction_joints(robot)))
+            theta_c = fitted()
     else:
         note = "not requested"
     bad = consistency_problems(theta[:10 * nb], bodies)
@@ -203,8 +206,13 @@ def identify(robot: ParallelRobot, data: str | Path | Log, *, validate: str | Pa
                                         beta=est.beta)
             source = "rigid bodies nearest the nominal ones with the identified base parameters"
         except IdentificationError as exc:
-            if theta_c is not None:
-                theta, source = theta_c, f"consistent estimate ({exc})"
+            try:
+                theta_c = fitted() if theta_c is None else theta_c
+                theta = theta_c
+                source = (f"the physically consistent estimate ({exc}): its base parameters "
+                          "differ from the least-squares ones within the fit")
+            except IdentificationError as exc2:
+                source += f" (not a rigid body; the consistent estimate failed: {exc2})"
     result = IdentificationResult(robot.name, log.actuated, bp, est, e_ols, e_wls,
                                   bp.values(theta0), theta, theta_c, note, cond, log, reg, bodies)
     result.validation["standard_parameters"] = source

@@ -10,8 +10,9 @@ Accepted sources (docs/identification.md "The log"):
   (:mod:`parallel_dyn.report.tables`), same times;
 - a ``simulate`` output folder: its simulation.csv.
 
-The motion: the positions of a non-redundant subset of the measured actuated joints
-drive the closed-loop kinematics (:func:`parallel_dyn.kinematics.motions.joint_space_motion`),
+The motion: when the log gives every joint's q, v, a and they close the loops (an
+inverse-dynamics folder), they are used as they are; otherwise the positions of a
+non-redundant subset of the measured actuated joints drive the closed-loop kinematics (:func:`parallel_dyn.kinematics.motions.joint_space_motion`),
 which gives every other joint. Their rates and accelerations are the log's when it has
 them (``derivatives='auto'`` or ``'log'``), else the positions are low-pass filtered
 without phase (Butterworth, ``scipy.signal.butter`` + ``filtfilt``, cut-off
@@ -240,9 +241,41 @@ def read_log(robot: ParallelRobot, source: str | Path, *, actuation: str | None 
         _fail(src, f"too short: {len(keep)} samples after filtering and decimation (at least "
                    f"{MIN_SAMPLES})")
     settings.update(decimate=k, samples=int(len(keep)))
-    motion = _closed_motion(robot, src, t[keep], q[keep], v[keep], a[keep], driving, working_mode)
+    motion = _given_motion(robot, cols, keep) if use_log else None
+    settings["kinematics"] = "the log's (every joint, closed)" if motion is not None else \
+        f"closed-loop kinematics from {', '.join(driving)}"
+    if motion is None:
+        motion = _closed_motion(robot, src, t[keep], q[keep], v[keep], a[keep], driving,
+                                working_mode)
     _check_redundant(robot, src, cols, motion, actuated, driving, keep)
     return Log(src, tuple(actuated), tuple(driving), tau[keep], motion, settings)
+
+
+def _given_motion(robot, cols, keep) -> KinematicTrajectory | None:
+    """Every joint's q, v, a as the log gives them (joints.csv of inverse-dynamics), when
+    it gives them all for one-dof joints and they close the loops
+    (:func:`parallel_dyn.kinematics.closed_motion.check_closed_motion`); else None."""
+    from ..errors import InvalidArgumentError
+    from ..kinematics.closed_motion import check_closed_motion
+    model = robot.model
+    if any(model.joints[j].nq != 1 or model.joints[j].nv != 1 for j in range(1, model.njoints)):
+        return None
+    names = robot.joint_names
+    if not all(f"{j}_{c}" in cols for j in names for c in "qva"):
+        return None
+    n = len(keep)
+    Q, V, A = (np.empty((n, model.nv)) for _ in range(3))
+    for j in names:
+        jm = model.joints[robot.joint_id(j)]
+        Q[:, jm.idx_q] = cols[f"{j}_q"][keep]
+        V[:, jm.idx_v] = cols[f"{j}_v"][keep]
+        A[:, jm.idx_v] = cols[f"{j}_a"][keep]
+    try:
+        check_closed_motion(robot, Q, V)
+    except InvalidArgumentError:
+        return None
+    z = np.zeros((n, robot.dof))
+    return KinematicTrajectory(cols["t"][keep], z, z, z, Q, V, A, np.ones(n))
 
 
 def _closed_motion(robot, src, t, q, v, a, driving, working_mode) -> KinematicTrajectory:
