@@ -39,8 +39,10 @@ ID_AGREEMENT_TARGET = 1e-6
 # -- identification (docs/identification.md) ---------------------------------------
 #: Rank tolerance of the base parameters: a diagonal entry of the column-scaled
 #: regressor's pivoted QR below this times the first marks a dependent column [-].
-#: The dependent columns of a catalog robot sit at 1e-13..1e-16, the independent
-#: ones above 1e-5 (tests/test_identification.py prints the gap).
+#: The dependent columns of the catalog robots sit at 1e-13..1e-16 (Gepetto's
+#: robot_delta: 1.4e-10), the independent ones above 1e-5 except Cassie's smallest,
+#: 2e-9; Gepetto's disney_like has no gap (1.0e-9 against 7.8e-10): its rank is
+#: uncertain (docs/identification.md's table).
 BASE_RANK_TOL = 1e-9
 #: A regressor column whose norm is below this times the largest column's is rounding
 #: (a body that never rotates: its rotational inertia) and is dropped before the

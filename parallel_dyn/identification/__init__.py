@@ -10,11 +10,13 @@
   decimation (:func:`read_log`, :class:`Log`);
 - ``estimate``: ordinary and weighted least squares with standard deviations, the
   excitation check, the physically consistent estimate (cvxpy, optional);
+- ``consistent``: physically consistent parameters (pseudo-inertias PSD; cvxpy);
 - ``identify``: the whole chain (:func:`identify`, :class:`IdentificationResult`);
-- ``robot_folder``: an identified robot folder (URDF inertias);
+- ``robot_folder``: an identified robot folder (URDF inertias); ``outputs``: the files;
 - ``excite``: periodic excitation motions (finite Fourier series) minimising the
   condition number of the base regressor.
 
 May import: the foundation, ``kernels``, ``model``, ``trajectories``, ``kinematics``,
-``importers``, ``dynamics`` (it sits beside ``simulation``, below ``report``).
+``importers``, ``dynamics``, ``simulation``, ``report`` (it sits beside ``studies``,
+whose modules it does not use; docs/design.md).
 """

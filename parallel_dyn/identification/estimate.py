@@ -83,7 +83,8 @@ def check_excitation(Wb: np.ndarray, names: list[str], *, max_cond: float = EXCI
                                   "(their columns vanish on it): record a motion that moves "
                                   "every joint", parameters=dead)
     Ws = Wb / norms
-    _, R, piv = scipy.linalg.qr(Ws, mode="economic", pivoting=True)
+    R, piv = scipy.linalg.qr(Ws, mode="r", pivoting=True)
+    R = R[:r]
     d = np.abs(np.diag(R))
     rank = int(np.sum(d > tol * d[0]))
     if rank < r:
@@ -91,10 +92,11 @@ def check_excitation(Wb: np.ndarray, names: list[str], *, max_cond: float = EXCI
         raise IdentificationError(f"the log does not excite every base parameter (rank "
                                   f"{rank} of {r}): it cannot see {unseen}; record a richer "
                                   "motion (parallel-dyn excite designs one)", parameters=unseen)
-    _, s, Vt = np.linalg.svd(Ws, full_matrices=False)
+    _, s, Vt = np.linalg.svd(R)          # Ws P = Q R: the singular values of Ws
     cond = float(s[0] / s[-1])
     if cond > max_cond:
-        v = np.abs(Vt[-1])
+        v = np.zeros(r)
+        v[piv] = np.abs(Vt[-1])             # back to the unpivoted columns
         weak = [names[i] for i in np.argsort(-v) if v[i] > 0.3] or [names[int(np.argmax(v))]]
         raise IdentificationError(
             f"the log excites the base parameters poorly: condition number {cond:.3g} of the "
@@ -105,23 +107,26 @@ def check_excitation(Wb: np.ndarray, names: list[str], *, max_cond: float = EXCI
 
 
 def _solve(Wm: np.ndarray, y: np.ndarray):
-    """Least squares of stacked rows: (beta, residuals, (Wm^T Wm)^-1)."""
+    """Least squares of stacked rows: (beta, residuals, (Wm^T Wm)^-1, the condition
+    number of the column-scaled Wm), by one QR of the scaled matrix."""
     norms = np.linalg.norm(Wm, axis=0)
     Q, R = np.linalg.qr(Wm / norms)
     beta = np.linalg.solve(R, Q.T @ y) / norms
     Rinv = np.linalg.inv(R) / norms[:, None]
-    return beta, y - Wm @ beta, Rinv @ Rinv.T
+    s = np.linalg.svd(R, compute_uv=False)
+    cond = float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
+    return beta, y - Wm @ beta, Rinv @ Rinv.T, cond
 
 
 def ols(Wb: np.ndarray, y: np.ndarray) -> Estimate:
     """Ordinary least squares: Wb (n, dof, r), y (n, dof) -> :class:`Estimate`."""
     n, dof, r = Wb.shape
     Wm = Wb.reshape(-1, r)
-    beta, res, P = _solve(Wm, y.reshape(-1))
+    beta, res, P, cond = _solve(Wm, y.reshape(-1))
     sigma2 = float(res @ res) / max(len(res) - r, 1)
     cov = sigma2 * P
     return Estimate("ols", beta, np.sqrt(np.diag(cov)), cov, np.full(0, np.nan),
-                    np.sqrt(np.mean(res.reshape(n, dof) ** 2, axis=0)), scaled_cond(Wm))
+                    np.sqrt(np.mean(res.reshape(n, dof) ** 2, axis=0)), cond)
 
 
 def actuator_variances(res: np.ndarray, N: np.ndarray) -> np.ndarray:
@@ -154,16 +159,16 @@ def wls(Wb: np.ndarray, y: np.ndarray, N: np.ndarray, *, first: Estimate | None 
     n, dof, r = Wb.shape
     est = first if first is not None else ols(Wb, y)
     res = y - Wb @ est.beta
-    for _ in range(refinements):
+    for _ in range(max(1, refinements)):
         s2 = actuator_variances(res, N)
         Ww, yw = whiten(Wb, y, N, s2)
         Wm = Ww.reshape(-1, r)
-        beta, resw, P = _solve(Wm, yw.reshape(-1))
+        beta, resw, P, cond = _solve(Wm, yw.reshape(-1))
         res = y - Wb @ beta
     sigma2 = float(resw @ resw) / max(len(resw) - r, 1)
     cov = sigma2 * P
     return Estimate("wls", beta, np.sqrt(np.diag(cov)), cov, np.sqrt(s2 * sigma2),
-                    np.sqrt(np.mean(res ** 2, axis=0)), scaled_cond(Wm))
+                    np.sqrt(np.mean(res ** 2, axis=0)), cond)
 
 
 def predict_torques(Wb: np.ndarray, beta: np.ndarray, N: np.ndarray,
