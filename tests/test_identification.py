@@ -42,8 +42,9 @@ def catalog_names():
     return [e.name for e in entries() if e.name not in CANNOT_LOAD]
 
 
-def near_home_samples(robot, n, seed):
-    """Closed samples near the working mode: the non-redundant set moved by up to 0.05
+def near_home_samples(robot, n, seed, spread=0.1):
+    """Closed samples near the working mode: the non-redundant set moved by up to spread
+    [rad] (a tenth of it [m] for prismatic joints) from home
     (rad or m) from home, random rates and accelerations (no reach sweep: cheap)."""
     from parallel_dyn.kinematics.solvers import (KinematicTrajectory, acceleration_from_actuated,
                                                  solve_actuated, velocity_from_actuated)
@@ -51,8 +52,11 @@ def near_home_samples(robot, n, seed):
     joints = robot.actuation(robot.actuation_name("non_redundant"))
     q0 = home_configuration(robot)
     Q, V, A = [], [], []
+    # prismatic joints (m) by a tenth of the revolute ones' spread (rad)
+    amp = np.array([spread / 10 if "P" in robot.model.joints[robot.joint_id(j)].shortname()
+                    else spread for j in joints])
     while len(Q) < n:
-        qa = robot.joint_positions(q0, joints) + rng.uniform(-0.02, 0.02, len(joints))
+        qa = robot.joint_positions(q0, joints) + rng.uniform(-amp, amp)
         try:
             q = solve_actuated(robot, qa, joints, q0)
         except pd.ParallelDynError:
@@ -117,13 +121,16 @@ def relative_errors(beta, truth, Wb, y):
 
 # -- 1. the regressor ----------------------------------------------------------------
 @pytest.mark.parametrize("name", catalog_names())
-def test_regressor_times_own_parameters_is_the_pipelines_rhs(name):
-    """Y pi = r (the pipeline's projection of RNEA) to 1e-12 on every catalog robot."""
+def test_regressor_and_base_parameters_on_every_catalog_robot(name):
+    """Y pi = r (the pipeline's projection of RNEA) to 1e-12 for every actuation set; the
+    base parameters of half the samples reproduce the regressor on the other half."""
     try:
         robot = pd.load_robot(name)
     except pd.ParallelDynError as exc:
         pytest.skip(f"{name} does not load here ({str(exc)[:80]})")
-    motion = near_home_samples(robot, 6, seed=2)
+    p = 10 * (robot.model.njoints - 1)
+    n = p // robot.dof + 8
+    motion = near_home_samples(robot, 2 * n, seed=2)
     for set_name in robot.actuation_sets:
         act = robot.actuation(set_name)
         reg = regressor(robot, motion, act)
@@ -131,6 +138,16 @@ def test_regressor_times_own_parameters_is_the_pipelines_rhs(name):
         r = reg.W[:, :, :reg.n_inertial] @ standard_parameters(robot)
         assert np.abs(r - dyn.r).max() <= 1e-12 * np.abs(dyn.r).max()
         assert np.array_equal(reg.N, dyn.N)
+    from parallel_dyn.identification.base import qr_base
+    from parallel_dyn.identification.regressor import parameter_units
+    W = reg.W
+    bp = qr_base(W[:n].reshape(-1, reg.p), reg.names, parameter_units(robot, reg.actuated))
+    assert 0 < bp.rank < reg.p
+    theta = np.random.default_rng(1).standard_normal(reg.p) * np.maximum(
+        np.abs(np.concatenate([standard_parameters(robot), np.zeros(reg.p - p)])), 1e-3)
+    full = W[n:] @ theta
+    assert np.abs(full - bp.base_columns(W[n:]) @ bp.values(theta)).max() <= \
+        1e-8 * np.abs(full).max(), bp.rank
 
 
 def test_standard_parameters_are_pinocchios_and_the_3rrr_point_mass_is_body_P():
@@ -262,6 +279,9 @@ def test_identified_robot_folder_reproduces_the_model(recovery, tmp_path):
     from parallel_dyn.identification.outputs import write_identification
     robot, _, _, _, result, logs, _ = recovery
     summary = write_identification(result, robot, tmp_path, plots=False)
+    from parallel_dyn.identification.consistent import available
+    if summary["robot_folder"] is None and available() is not None:
+        pytest.skip(f"the corrected parameters need the consistent fallback: {available()}")
     assert summary["robot_folder"] == "robot", summary["robot_folder_note"]
     ident = pd.load_robot(str(tmp_path / "robot"))
     assert main(["check", str(tmp_path / "robot")]) == 0
