@@ -4,7 +4,6 @@ robot (unknown to the identification), honest deviations under noise, bad logs."
 from __future__ import annotations
 
 import csv
-import math
 
 import numpy as np
 import pinocchio as pin
@@ -15,10 +14,9 @@ from parallel_dyn.cli import main
 from parallel_dyn.dynamics.inverse import closed_loop_dynamics
 from parallel_dyn.errors import IdentificationError
 from parallel_dyn.identification.base import base_parameters, cached_joint_reach, random_samples
-from parallel_dyn.identification.estimate import ols, predict_torques, wls
+from parallel_dyn.identification.estimate import predict_torques, wls
 from parallel_dyn.identification.excite import closed_motion, fourier
-from parallel_dyn.identification.regressor import (friction_joints, regressor,
-                                                   standard_parameters)
+from parallel_dyn.identification.regressor import regressor, standard_parameters
 from parallel_dyn.identification.robot_folder import body_inertial, write_robot_folder
 from parallel_dyn.kinematics.reach import home_configuration
 from parallel_dyn.report.tables import write_csv, write_inverse_dynamics
@@ -404,6 +402,10 @@ def test_bad_logs_one_message_exit_2(fivebar_log, tmp_path, capsys):
         assert code == 2, (label, err)
         assert words in err and "Traceback" not in err, (label, err)
         assert not out.exists(), label
+        if label == "still":   # the API names what the log cannot see
+            with pytest.raises(IdentificationError) as info:
+                pd.identify(robot, path)
+            assert "fv_A1" in info.value.parameters and "fv_A2" not in info.value.parameters
 
 
 # -- 6. the commands end to end ------------------------------------------------------------
@@ -424,11 +426,16 @@ def test_excite_then_inverse_dynamics_then_identify(tmp_path, capsys):
     idd = tmp_path / "id"
     assert main(["inverse-dynamics", "5bar", "--trajectory", str(exc / "trajectory.csv"),
                  "--distribution", "non-redundant", "-o", str(idd), "--no-plots"]) == 0
+    sim = tmp_path / "sim"     # our simulator replays the torques: a simulated log
+    assert main(["simulate", "5bar", "--torques", str(idd / "torques.csv"), "--trajectory",
+                 str(exc / "trajectory.csv"), "-o", str(sim)]) == 0
     out = tmp_path / "ident"
-    assert main(["identify", "5bar", "--data", str(idd), "--validate", str(idd), "-o",
+    assert main(["identify", "5bar", "--data", str(idd), "--validate", str(sim), "-o",
                  str(out), "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
-    assert doc["validation"]["relative_rms"]["A1"] < 1e-10
+    assert doc["log_processing"]["kinematics"].startswith("the log's")
+    # the simulate folder: positions and rates, accelerations by filtering at 100 Hz
+    assert max(doc["validation"]["relative_rms"].values()) < 1e-2
     for f in ("parameters.csv", "friction.csv", "summary.json", "torques_fit.png",
               "torques_validation.png", "robot/robot.urdf", "robot/robot.yaml"):
         assert (out / f).is_file(), f

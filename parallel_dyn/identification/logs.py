@@ -5,7 +5,8 @@ Accepted sources (docs/identification.md "The log"):
 - a CSV file: ``t`` [s] (uniform rate), ``<joint>_q`` for the actuated joints
   [rad or m] (optionally ``<joint>_v``, ``<joint>_a`` [/s, /s^2], and any other joint's
   ``_q``/``_v``/``_a``, read and not used), ``tau_<joint>`` for the motors [N*m or N]:
-  the columns of ``simulate``'s simulation.csv; any other column is an error;
+  the columns ``simulate``'s simulation.csv has; any other column is an error (except
+  in a file named simulation.csv, which holds more);
 - an ``inverse-dynamics`` output folder: its joints.csv and torques.csv
   (:mod:`parallel_dyn.report.tables`), same times;
 - a ``simulate`` output folder: its simulation.csv.
@@ -189,7 +190,8 @@ def read_log(robot: ParallelRobot, source: str | Path, *, actuation: str | None 
             be below 0.45 of the sample rate).
         decimate: keep every k-th sample (default 1 with the log's derivatives, else
             the largest k keeping 5 samples per cut-off period).
-        strict: refuse unknown columns (default: for a CSV file, not for a folder).
+        strict: refuse unknown columns (default: for a CSV file other than a simulate
+            output's simulation.csv, not for a folder).
     Raises:
         IdentificationError: naming the column, row, time or option at fault.
     """
@@ -197,7 +199,9 @@ def read_log(robot: ParallelRobot, source: str | Path, *, actuation: str | None 
     require_robot(robot)
     check_choice("derivatives", derivatives, ("auto", "log", "filter"))
     src, cols = read_columns(source)
-    _check_columns(robot, src, cols, Path(source).is_file() if strict is None else strict)
+    if strict is None:   # a simulate output's own file holds more columns: not a user log
+        strict = Path(source).is_file() and Path(source).name != "simulation.csv"
+    _check_columns(robot, src, cols, strict)
     actuated = _actuated_set(robot, src, cols, actuation)
     driving = _driving_set(robot, src, cols, actuated)
     t = cols["t"]
