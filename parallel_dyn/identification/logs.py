@@ -292,7 +292,8 @@ def _closed_motion(robot, src, t, q, v, a, driving, working_mode) -> KinematicTr
         return joint_space_motion(robot, t, q, v, a, driving, q_start=q_start)
     except AssemblyError as exc:
         _fail(src, f"the motion leaves the workspace: the loops do not close with "
-                   f"{list(driving)} at the logged positions ({exc})")
+                   f"{', '.join(driving)} at the logged positions (Newton residual "
+                   f"{getattr(exc, 'residual', float('nan')):.3g}); is it a log of robot '{robot.name}'?")
     except SingularityError as exc:
         _fail(src, f"the motion crosses a singularity of {list(driving)} at t = {exc.t:.6g} s: "
                    "identify on a motion that stays on one branch")
