@@ -13,8 +13,9 @@ Accepted sources (docs/identification.md "The log"):
 
 The motion: when the log gives every joint's q, v, a and they close the loops (an
 inverse-dynamics folder), they are used as they are; otherwise the positions of a
-non-redundant subset of the measured actuated joints drive the closed-loop kinematics (:func:`parallel_dyn.kinematics.motions.joint_space_motion`),
-which gives every other joint. Their rates and accelerations are the log's when it has
+non-redundant subset of the measured actuated joints drive the closed-loop kinematics
+(:func:`parallel_dyn.kinematics.motions.joint_space_motion`), which gives every other
+joint. Their rates and accelerations are the log's when it has
 them (``derivatives='auto'`` or ``'log'``), else the positions are low-pass filtered
 without phase (Butterworth, ``scipy.signal.butter`` + ``filtfilt``, cut-off
 ``cutoff_hz``) and differentiated (central differences); the torques are then filtered
@@ -293,7 +294,8 @@ def _closed_motion(robot, src, t, q, v, a, driving, working_mode) -> KinematicTr
     except AssemblyError as exc:
         _fail(src, f"the motion leaves the workspace: the loops do not close with "
                    f"{', '.join(driving)} at the logged positions (Newton residual "
-                   f"{getattr(exc, 'residual', float('nan')):.3g}); is it a log of robot '{robot.name}'?")
+                   f"{getattr(exc, 'residual', float('nan')):.3g}); is it a log of robot "
+                   f"'{robot.name}'?")
     except SingularityError as exc:
         _fail(src, f"the motion crosses a singularity of {list(driving)} at t = {exc.t:.6g} s: "
                    "identify on a motion that stays on one branch")
