@@ -18,7 +18,7 @@ non-redundant subset of the measured actuated joints drive the closed-loop kinem
 joint. Their rates and accelerations are the log's when it has
 them (``derivatives='auto'`` or ``'log'``), else the positions are low-pass filtered
 without phase (Butterworth, ``scipy.signal.butter`` + ``filtfilt``, cut-off
-``cutoff_hz``) and differentiated (central differences); the torques are then filtered
+``cutoff_hz``) and differentiated (fourth-order central differences); the torques are then filtered
 by the same filter, the ends (four cut-off periods each) dropped, and every
 ``decimate``-th sample kept.
 """
@@ -165,6 +165,18 @@ def _check_time(source, t: np.ndarray) -> float:
     return mean
 
 
+def derivative(x: np.ndarray, dt: float) -> np.ndarray:
+    """d/dt along axis 0 by the fourth-order central difference
+    ``(-x[k+2] + 8 x[k+1] - 8 x[k-1] + x[k-2]) / (12 dt)`` (error ``(w dt)^4 / 30`` of a
+    sinusoid of angular frequency w, against ``(w dt)^2 / 6`` for the second-order one);
+    np.gradient's second-order formulas at the two samples of each end (which the
+    filtered path drops anyway)."""
+    out = np.gradient(x, dt, axis=0, edge_order=2)
+    if len(x) >= 5:
+        out[2:-2] = (-x[4:] + 8 * x[3:-1] - 8 * x[1:-3] + x[:-4]) / (12 * dt)
+    return out
+
+
 def lowpass(x: np.ndarray, rate_hz: float, cutoff_hz: float) -> np.ndarray:
     """Zero-phase Butterworth low-pass along axis 0 (``filtfilt``), shape of x."""
     from scipy.signal import butter, filtfilt
@@ -232,8 +244,8 @@ def read_log(robot: ParallelRobot, source: str | Path, *, actuation: str | None 
                        f"each end and {MIN_SAMPLES} must remain")
         dt = 1.0 / rate
         qf = lowpass(q, rate, fc)
-        v = np.gradient(qf, dt, axis=0, edge_order=2)
-        a = np.gradient(v, dt, axis=0, edge_order=2)
+        v = derivative(qf, dt)
+        a = derivative(v, dt)
         q, tau = qf, lowpass(tau, rate, fc)
         k = max(1, int(rate // (5 * fc))) if decimate is None else int(decimate)
         lo, hi = trim, len(t) - trim
