@@ -358,7 +358,7 @@ def test_filtered_log_identifies_the_robot(fivebar_log):
     robot, tmp, _, _, res = fivebar_log
     result = pd.identify(robot, tmp / "log.csv", validate=tmp / "log.csv")
     assert result.log.settings["derivatives"] == "filtered"
-    assert result.log.settings["decimate"] == 10
+    assert result.log.settings["decimate"] == 25
     assert max(result.validation["relative_rms"].values()) < 1e-4
 
 

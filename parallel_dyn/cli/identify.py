@@ -31,7 +31,7 @@ def add_parser(sub):
                         "and accelerations")
     p.add_argument("--decimate", type=int, default=None,
                    help="keep every k-th sample (default: 1 with the log's derivatives, else "
-                        "5 samples per cut-off period)")
+                        "2 samples per cut-off period)")
     p.add_argument("--method", choices=("wls", "ols"), default="wls",
                    help="weighted (default) or ordinary least squares")
     p.add_argument("--consistent", action="store_true",

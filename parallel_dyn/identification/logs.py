@@ -202,7 +202,8 @@ def read_log(robot: ParallelRobot, source: str | Path, *, actuation: str | None 
         cutoff_hz: the filter's cut-off [Hz] (default :data:`DEFAULT_CUTOFF_HZ`; it must
             be below 0.45 of the sample rate).
         decimate: keep every k-th sample (default 1 with the log's derivatives, else
-            the largest k keeping 5 samples per cut-off period).
+            the largest k keeping 2 samples per cut-off period: the filtered noise of
+            samples nearer than that is correlated).
         strict: refuse unknown columns (default: for a CSV file other than a simulate
             output's simulation.csv, not for a folder).
     Raises:
@@ -247,7 +248,9 @@ def read_log(robot: ParallelRobot, source: str | Path, *, actuation: str | None 
         v = derivative(qf, dt)
         a = derivative(v, dt)
         q, tau = qf, lowpass(tau, rate, fc)
-        k = max(1, int(rate // (5 * fc))) if decimate is None else int(decimate)
+        # kept samples 1 / (2 fc) apart: the filtered noise is correlated over about that
+        # time, and least squares' deviations assume independent samples
+        k = max(1, int(rate // (2 * fc))) if decimate is None else int(decimate)
         lo, hi = trim, len(t) - trim
         settings.update(cutoff_hz=fc, filter=f"Butterworth order {FILTER_ORDER}, zero phase "
                                              "(filtfilt), on positions and torques")
