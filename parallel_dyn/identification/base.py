@@ -139,8 +139,8 @@ def random_samples(robot: ParallelRobot, n: int = BASE_SAMPLES, *, seed: int = 0
     accelerations standard normal [rad/s, rad/s^2 or m/s, m/s^2]; the loops give the
     other joints (forward kinematics from home, so every sample is on the working
     mode's branch or on one next to it: any closed configuration serves)."""
-    from ..kinematics.solvers import (acceleration_from_actuated, solve_actuated,
-                                      velocity_from_actuated)
+    from ..kinematics.solvers import (acceleration_from_actuated, constraint_jacobian,
+                                      solve_actuated, velocity_from_actuated)
     rng = np.random.default_rng(seed)
     joints = robot.actuation(robot.actuation_name("non_redundant"))
     q0, reach = cached_joint_reach(robot, joints, working_mode)
@@ -154,7 +154,6 @@ def random_samples(robot: ParallelRobot, n: int = BASE_SAMPLES, *, seed: int = 0
             q = solve_actuated(robot, rng.uniform(lo, hi), joints, q0)
         except (AssemblyError, np.linalg.LinAlgError):
             continue
-        from ..kinematics.solvers import constraint_jacobian
         sv = np.linalg.svd(np.vstack([constraint_jacobian(robot, q), S]), compute_uv=False)
         if sv[-1] < SAMPLE_RCOND * sv[0]:
             continue

@@ -99,6 +99,8 @@ class IdentificationResult:
             "robot": self.robot_name, "actuated_joints": list(self.actuated),
             "method": self.estimate.method, "base_parameters": int(self.base.rank),
             "standard_parameters": len(self.base.names),
+            # standard parameters in no base parameter (no effect on any motion)
+            "unidentifiable": self.base.unidentifiable(),
             "condition_number": self.cond, "log": self.log.source, "log_processing": self.log.settings,
             "residual_rms": self.estimate.residual_rms.tolist(),
             "torque_noise_estimate": dict(zip(self.actuated, self.wls.sigma_tau.tolist())),
