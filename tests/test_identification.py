@@ -315,7 +315,7 @@ def test_noisy_estimates_within_three_sigma(recovery):
     """1% of the peak torque, seeded, 100 runs: every base parameter within 3 standard
     deviations of the truth in at least 95% of the runs (regressor computed once)."""
     robot, _, pi_true, bp, result, logs, _ = recovery
-    if robot.name not in ("3rrr", "5bar", "delta"):
+    if robot.name not in ("3rrr", "5bar", "delta", "6ups"):
         # the Gough-Stewart platform's 60-sample log has 360 rows for 130 base parameters:
         # its residuals are shrunk by the fit's leverage (p / rows = 0.36), the
         # per-actuator variances drawn from them are low and its worst parameters are

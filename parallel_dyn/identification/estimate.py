@@ -10,7 +10,8 @@ gives ``y_k`` the covariance ``C_k = N_k diag(s^2) N_k^T``:
 - weighted least squares (WLS) whitens each sample by ``L_k^-1`` (``L_k L_k^T = C_k``),
   with the actuator variances estimated from the OLS residuals (``E[res res^T] =
   N diag(s^2) N^T``, linear in s^2, solved by least squares over the samples) and
-  refined once from the WLS residuals. For a non-redundant set this is the per-actuator
+  refined from the WLS residuals with the fit's leverage added back
+  (``E[res res^T] = C - Wb cov(beta) Wb^T``). For a non-redundant set this is the per-actuator
   weighting ``tau_i = (N^-1 Wb beta)_i`` with weights ``1/s_i``; for a redundant set
   it weights the projected equations by their covariance. Its deviations are
   ``sigma_w^2 (Ww^T Ww)^-1`` (``sigma_w`` near 1 when the weights are right).
@@ -129,14 +130,23 @@ def ols(Wb: np.ndarray, y: np.ndarray) -> Estimate:
                     np.sqrt(np.mean(res.reshape(n, dof) ** 2, axis=0)), cond)
 
 
-def actuator_variances(res: np.ndarray, N: np.ndarray) -> np.ndarray:
+def actuator_variances(res: np.ndarray, N: np.ndarray,
+                       leverage: np.ndarray | None = None) -> np.ndarray:
     """Per-actuator torque variances s^2 (n_act,) from projected residuals res (n, dof):
-    least squares of res_k res_k^T = N_k diag(s^2) N_k^T over the samples (upper
-    triangles), clipped to 1e-6 of the largest (all 1 when the residuals vanish)."""
+    least squares of res_k res_k^T + leverage_k = N_k diag(s^2) N_k^T over the samples
+    (upper triangles), clipped to 1e-6 of the largest (all 1 when the residuals vanish).
+
+    ``leverage`` (n, dof, dof): ``Wb_k cov(beta) Wb_k^T``, what the fit takes out of
+    each sample's residual covariance (``E[res res^T] = C - Wb cov(beta) Wb^T`` for
+    generalised least squares); without it the variances are low by about the share
+    p / rows of the equations the parameters use up."""
     n, dof, na = N.shape
     iu = np.triu_indices(dof)
     D = np.einsum("kai,kbi->kabi", N, N)[:, iu[0], iu[1], :].reshape(-1, na)
-    rhs = np.einsum("ka,kb->kab", res, res)[:, iu[0], iu[1]].reshape(-1)
+    outer = np.einsum("ka,kb->kab", res, res)
+    if leverage is not None:
+        outer = outer + leverage
+    rhs = outer[:, iu[0], iu[1]].reshape(-1)
     s2 = np.linalg.lstsq(D, rhs, rcond=None)[0]
     top = s2.max() if s2.size else 0.0
     if not np.isfinite(top) or top <= 0:
@@ -154,17 +164,19 @@ def whiten(Wb: np.ndarray, y: np.ndarray, N: np.ndarray, s2: np.ndarray):
 
 
 def wls(Wb: np.ndarray, y: np.ndarray, N: np.ndarray, *, first: Estimate | None = None,
-        refinements: int = 2) -> Estimate:
+        refinements: int = 3) -> Estimate:
     """Weighted least squares (module docstring): Wb (n, dof, r), y (n, dof), N (n, dof, n_act)."""
     n, dof, r = Wb.shape
     est = first if first is not None else ols(Wb, y)
     res = y - Wb @ est.beta
+    lev = None
     for _ in range(max(1, refinements)):
-        s2 = actuator_variances(res, N)
+        s2 = actuator_variances(res, N, lev)
         Ww, yw = whiten(Wb, y, N, s2)
         Wm = Ww.reshape(-1, r)
         beta, resw, P, cond = _solve(Wm, yw.reshape(-1))
         res = y - Wb @ beta
+        lev = np.einsum("kdp,pq,keq->kde", Wb, P, Wb)   # cov(beta) = P at these weights
     sigma2 = float(resw @ resw) / max(len(resw) - r, 1)
     cov = sigma2 * P
     return Estimate("wls", beta, np.sqrt(np.diag(cov)), cov, np.sqrt(s2 * sigma2),
