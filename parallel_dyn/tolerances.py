@@ -94,3 +94,34 @@ MUJOCO_LOOP_RESIDUAL_TARGET = 1e-6
 ENGINE_AGREEMENT_TARGET = 1e-6
 #: Relative residual of MuJoCo's projected dynamics against our torques [-].
 ID_AGREEMENT_TARGET = 1e-6
+
+# -- identification (docs/identification.md) ---------------------------------------
+#: Rank tolerance of the base parameters: a diagonal entry of the column-scaled
+#: regressor's pivoted QR below this times the first marks a dependent column [-].
+#: The dependent columns of the catalog robots sit at 1e-13..1e-16 (Gepetto's
+#: robot_delta: 1.4e-10), the independent ones above 1e-5 except Cassie's smallest,
+#: 2e-9; Gepetto's disney_like has no gap (1.0e-9 against 7.8e-10): its rank is
+#: uncertain (docs/identification.md's table).
+BASE_RANK_TOL = 1e-9
+#: A regressor column whose norm is below this times the largest column's is rounding
+#: (a body that never rotates: its rotational inertia) and is dropped before the
+#: columns are scaled [-].
+BASE_ZERO_COLUMN_TOL = 1e-10
+#: Regrouping coefficients of the scaled QR below this are rounding, set to zero [-].
+BASE_COEFFICIENT_TOL = 1e-10
+#: Largest condition number of a log's column-scaled (weighted) base regressor that
+#: identification accepts: above it the log does not excite every base parameter [-].
+EXCITATION_COND_MAX = 1e5
+#: A base regressor column whose RMS over a log is below this times its RMS over the
+#: random samples of the base parameters (unit rates and accelerations) is not excited
+#: (a joint that does not move, a velocity that is rounding) [-].
+EXCITATION_MIN_COLUMN = 1e-6
+#: Speed below which a joint's Coulomb friction has no sign (a joint at rest; rounding
+#: of a filtered constant) [rad/s or m/s].
+COULOMB_DEADBAND = 1e-9
+#: Largest deviation of a log's time steps from their mean, relative [-] (filtering
+#: and differentiation need a uniform rate).
+LOG_TIME_UNIFORMITY = 1e-3
+#: Distance between the log's redundant actuated positions and those the kinematics
+#: gives from the driving set [rad or m]: beyond it the log is not this robot's motion.
+LOG_POSITION_TOL = 1e-3
