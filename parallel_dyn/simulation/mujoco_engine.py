@@ -9,8 +9,15 @@ forces, (soft) loop constraints and integrator. What is recorded:
   as for our simulator, so the two engines are compared on one scale), and
   MuJoCo's own equality-constraint violation (``efc_pos``) in ``settings``.
 
-The actuator command is held over each step, MuJoCo-style; it is the torque at the
-step's midpoint (second-order accurate for a smooth torque signal).
+With MuJoCo's RK4 integrator the torque is evaluated at the time of each of its four
+stages (``mjcb_control``, which MuJoCo calls at every stage with the stage's time), so
+the replay of a smooth torque signal is fourth-order accurate as our simulator's; a
+command held over the step (the torque at the step's midpoint, ``torque_sampling=
+"midpoint"``, the only choice for the other integrators) is second-order accurate, and
+its error dominated the replay of marginally stable motions (6-UPS, 8-UPS: see
+docs/simulation.md). ``mjcb_control`` is one process-wide callback: it is set for the
+run and the previous one restored, as the warning handler is (two MuJoCo runs in
+parallel threads of one process would interfere).
 
 MuJoCo's soft constraints need a small step to be stiff: the equality ``solref``
 time constant is set to twice the step (the smallest MuJoCo accepts with its
@@ -46,6 +53,9 @@ class MujocoSimulator:
         solref: equality (timeconst [s], dampratio); default (2 * step, 1).
         solimp: equality impedance (see MuJoCo's documentation).
         dt: default largest step [s] when ``run`` is not given one.
+        torque_sampling: 'stages' (the torque at the time of every integrator stage;
+            default with RK4) or 'midpoint' (held over each step at its midpoint;
+            default and only choice with the other integrators).
     Raises:
         ExportError: the robot has no MJCF equivalent or MuJoCo is missing.
     """
@@ -54,8 +64,17 @@ class MujocoSimulator:
 
     def __init__(self, robot: ParallelRobot, *, actuation: str | None = None,
                  integrator: str = "RK4", solref: tuple[float, float] | None = None,
-                 solimp: tuple[float, ...] = STIFF_SOLIMP, dt: float = MUJOCO_DT):
+                 solimp: tuple[float, ...] = STIFF_SOLIMP, dt: float = MUJOCO_DT,
+                 torque_sampling: str | None = None):
         import mujoco
+        if torque_sampling is None:
+            torque_sampling = "stages" if integrator == "RK4" else "midpoint"
+        if torque_sampling not in ("stages", "midpoint") or \
+                (torque_sampling == "stages" and integrator != "RK4"):
+            raise SimulationError(f"torque_sampling {torque_sampling!r}: valid are 'stages' "
+                                  "(with the RK4 integrator only) and 'midpoint'",
+                                  engine=self.engine)
+        self.torque_sampling = torque_sampling
         self._mj = mujoco
         self.robot = robot
         self.actuated = tuple(robot.actuation(actuation))
@@ -216,7 +235,8 @@ class MujocoSimulator:
         """The settings, for reports."""
         return {"integrator": self.integrator, "solref": list(self.solref) if self.solref else
                 "2*step, 1", "solimp": list(self.solimp), "mujoco": self._mj.__version__,
-                "torque_sampling": "midpoint of each step (zero-order hold)"}
+                "torque_sampling": "at every RK4 stage (mjcb_control)"
+                if self.torque_sampling == "stages" else "midpoint of each step (zero-order hold)"}
 
     # -- run --------------------------------------------------------------------------
     def run(self, torques: TorqueInput, q0: np.ndarray, v0: np.ndarray, *, t0: float | None = None,
@@ -243,6 +263,7 @@ class MujocoSimulator:
         # collect MuJoCo's warnings for the error message (instead of MUJOCO_LOG.TXT in
         # the working directory); the previous handler is restored below
         mj.set_mju_user_warning(messages.append)
+        previous_control = mj.get_mjcb_control()
         try:
             mj.mj_resetData(m, d)
             self.set_state(q, v)
@@ -265,6 +286,7 @@ class MujocoSimulator:
             raise
         finally:
             mj.set_mju_user_warning(previous_handler)
+            mj.set_mjcb_control(previous_control)
         worst_eq = max(worst_eq, worst_loop)
         settings = dict(self.settings, mujoco_equality_violation_max=worst_eq)
         return rec.result(self.engine, self.actuated, dt, steps, wall, settings)
@@ -282,15 +304,35 @@ class MujocoSimulator:
         t = times[0]
         steps = 0
         worst = 0.0
+        stages = self.torque_sampling == "stages"
+        if stages:
+            t_lo, t_hi = times[0], times[-1]
+            failure: list[BaseException] = []
+
+            def control(_m, data) -> None:  # called by MuJoCo at every RK4 stage
+                if failure:
+                    return
+                try:
+                    data.ctrl[:] = torques(min(max(data.time, t_lo), t_hi))
+                except BaseException as exc:  # noqa: BLE001 - re-raised after the step
+                    failure.append(exc)
+            mj.set_mjcb_control(control)
         for k in range(1, len(times)):
             n, h = substeps(t, times[k], dt)
             if m.opt.timestep != h:
                 m.opt.timestep = h
                 if self.solref is None:
                     m.eq_solref[:, 0] = 2.0 * h
-            for s in range(n):
-                d.ctrl[:] = torques(t + (s + 0.5) * h)
-                mj.mj_step(m, d)
+            if stages:
+                for s in range(n):
+                    d.time = t + s * h  # the stage times from the grid, not a running sum
+                    mj.mj_step(m, d)
+                if failure:
+                    raise failure[0]
+            else:
+                for s in range(n):
+                    d.ctrl[:] = torques(t + (s + 0.5) * h)
+                    mj.mj_step(m, d)
             steps += n
             t = times[k]
             hit = [what for w, what in warnings.items() if d.warning[w].number > count0[w]]
