@@ -109,6 +109,8 @@ class ModeVerification:
     runs: dict = field(default_factory=dict)
     id_check: dict | None = None
     targets: VerificationTargets = field(default_factory=VerificationTargets)
+    #: {engine: attempts of :func:`~parallel_dyn.studies.step_refinement.refine_step`}
+    refinement: dict = field(default_factory=dict)
 
     @property
     def plan(self) -> np.ndarray:
@@ -135,6 +137,7 @@ class ModeVerification:
                 "meets_ee_target": bool(err.max() <= tg.ee_error),
                 "loop_target": tg.loop_target(engine)[0],
                 "meets_loop_target": bool(run.max_loop_residual <= tg.loop_target(engine)[0]),
+                "step_refinement": self.refinement.get(engine, []),
             }
         if "pinocchio" in self.runs and "mujoco" in self.runs:
             d = np.abs(self.runs["mujoco"].x - self.runs["pinocchio"].x).max(axis=0)
@@ -185,6 +188,12 @@ class VerificationReport:
                     if e > tg.ee_error:
                         out.append(f"{mode}, {engine}: end-effector error in {c} {e:.3e} "
                                    f"{si_unit(c)} > target {tg.ee_error:g} (--ee-tolerance)")
+                tried = [a for a in r.get("step_refinement", ()) if "max_error" in a]
+                if len(tried) > 1 and not r["meets_ee_target"]:
+                    out.append(f"{mode}, {engine}: halving the step did not bring the error "
+                               "within target (" + ", ".join(
+                                   f"{a['max_error']:.2e} at {a['dt_s']:.3g} s" for a in tried)
+                               + "): what remains is not the step's")
                 if not r["meets_loop_target"]:
                     target, option = tg.loop_target(engine)
                     out.append(f"{mode}, {engine}: loop residual {r['max_loop_residual']:.3e} "
@@ -223,29 +232,40 @@ def replay(robot: ParallelRobot, result: InverseDynamicsResult, *,
 
     Args:
         engines: which engines to run.
-        dt: our largest step [s] (default: the torque sample interval).
-        mujoco_dt: MuJoCo's largest step [s] (default: mujoco_engine.MUJOCO_DT).
+        dt: our largest step [s] (default: the torque sample interval, halved while a
+            replay misses its targets and the halving reduces its error:
+            :mod:`parallel_dyn.studies.step_refinement`).
+        mujoco_dt: MuJoCo's largest step [s] (default: mujoco_engine.MUJOCO_DT, refined
+            in the same way).
         pinocchio_options, mujoco_options: extra engine settings.
         id_samples: states of the motion at which MuJoCo's projected dynamics are
             checked against the torques (0: no check; needs 'mujoco' in engines).
         targets: what the replay must achieve (default: :class:`VerificationTargets`()).
     """
+    from ..simulation.mujoco_engine import MUJOCO_DT
+    from .step_refinement import refine_step
     targets = VerificationTargets() if targets is None else targets
     motion = result.motion
     mode = ModeVerification(result.objective, result, targets=targets)
     table = torque_table(result)
     for engine in engines:
-        if engine == "pinocchio":
-            run = simulate(robot, table, q0=motion.q[0], v0=motion.v[0],
-                           actuation=result.actuation, dt=dt, t_out=table.t, engine="pinocchio",
-                           **(pinocchio_options or {}))
-        else:
-            from ..simulation.mujoco_engine import MUJOCO_DT
-            run = simulate(robot, table, q0=motion.q[0], v0=motion.v[0],
-                           actuation=result.actuation, engine="mujoco",
-                           dt=MUJOCO_DT if mujoco_dt is None else mujoco_dt, t_out=table.t,
-                           **(mujoco_options or {}))
-        mode.runs[engine] = run
+        options = (pinocchio_options if engine == "pinocchio" else mujoco_options) or {}
+        given = dt if engine == "pinocchio" else mujoco_dt
+
+        def run_at(step, engine=engine, options=options):
+            return simulate(robot, table, q0=motion.q[0], v0=motion.v[0],
+                            actuation=result.actuation, dt=step, t_out=table.t,
+                            engine=engine, **options)
+
+        def meets(run, engine=engine):
+            return bool(np.abs(run.x - mode.plan).max() <= targets.ee_error and
+                        run.max_loop_residual <= targets.loop_target(engine)[0])
+        if given is not None:  # the user's step, as given
+            mode.runs[engine] = run_at(given)
+            continue
+        base = float(np.diff(table.t).max()) if engine == "pinocchio" else MUJOCO_DT
+        mode.runs[engine], mode.refinement[engine] = refine_step(
+            run_at, base, mode.plan, meets, first=None if engine == "pinocchio" else MUJOCO_DT)
     if id_samples and "mujoco" in engines:
         mode.id_check = mujoco_id_agreement(robot, result, samples=id_samples,
                                             mujoco_options=mujoco_options,
