@@ -70,3 +70,26 @@ def refine_step(run_at: Callable[[float | None], object], base_step: float, plan
     if best is None:
         raise failure
     return best, attempts
+
+
+def torque_interpolation_error(t: np.ndarray, tau: np.ndarray, joints) -> float:
+    """Estimated largest error of the cubic torque table between its samples, relative
+    to the peak torque [-] (NaN below 8 samples).
+
+    The table through every other sample, evaluated at the samples it skips, is off
+    by e(2h); the table's own error is e(h) = e(2h) / 16 (not-a-knot cubic, O(h^4)).
+    No replay can follow the plan closer than this input error, grown by the open loop.
+
+    Args:
+        t: sample times [s], shape (n,); tau: torques, shape (n, n_act); joints: names.
+    """
+    from ..simulation.torques import TorqueTable
+    t, tau = np.asarray(t, float), np.asarray(tau, float)
+    if len(t) < 8:
+        return float("nan")
+    coarse = TorqueTable(t[::2], tau[::2], joints)
+    skipped = range(1, len(t) - 1, 2)
+    err = max(float(np.abs(coarse(t[k]) - tau[k]).max()) for k in skipped)
+    peak = float(np.abs(tau).max())
+    return err / 16.0 / peak if peak > 0 else 0.0
+

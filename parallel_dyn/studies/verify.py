@@ -111,6 +111,9 @@ class ModeVerification:
     targets: VerificationTargets = field(default_factory=VerificationTargets)
     #: {engine: attempts of :func:`~parallel_dyn.studies.step_refinement.refine_step`}
     refinement: dict = field(default_factory=dict)
+    #: the torque table's estimated interpolation error, relative to the peak torque
+    #: (:func:`~parallel_dyn.studies.step_refinement.torque_interpolation_error`)
+    torque_interpolation: float = float("nan")
 
     @property
     def plan(self) -> np.ndarray:
@@ -125,7 +128,8 @@ class ModeVerification:
         """The verify.json entry of this mode."""
         tg = self.targets
         out = {"actuation_set": self.inverse.actuation,
-               "actuated_joints": list(self.inverse.actuated), "engines": {}}
+               "actuated_joints": list(self.inverse.actuated), "engines": {},
+               "torque_interpolation_relative": self.torque_interpolation}
         for engine, run in self.runs.items():
             err = np.abs(self.error(engine)).max(axis=0)
             out["engines"][engine] = {
@@ -190,10 +194,13 @@ class VerificationReport:
                                    f"{si_unit(c)} > target {tg.ee_error:g} (--ee-tolerance)")
                 tried = [a for a in r.get("step_refinement", ()) if "max_error" in a]
                 if len(tried) > 1 and not r["meets_ee_target"]:
-                    out.append(f"{mode}, {engine}: halving the step did not bring the error "
-                               "within target (" + ", ".join(
+                    out.append(f"{mode}, {engine}: end-effector error not brought within "
+                               "target by halving the step (" + ", ".join(
                                    f"{a['max_error']:.2e} at {a['dt_s']:.3g} s" for a in tried)
-                               + "): what remains is not the step's")
+                               + "): what remains is not the step's; the torque table "
+                               f"interpolates its samples to ~{s['torque_interpolation_relative']:.1e} "
+                               "(relative), an input error the open loop grows (more samples "
+                               "divide it by 16 per doubling)")
                 if not r["meets_loop_target"]:
                     target, option = tg.loop_target(engine)
                     out.append(f"{mode}, {engine}: loop residual {r['max_loop_residual']:.3e} "
@@ -227,7 +234,8 @@ def replay(robot: ParallelRobot, result: InverseDynamicsResult, *,
            engines=("pinocchio", "mujoco"), dt: float | None = None,
            mujoco_dt: float | None = None, pinocchio_options: dict | None = None,
            mujoco_options: dict | None = None, id_samples: int = 7,
-           targets: VerificationTargets | None = None) -> ModeVerification:
+           targets: VerificationTargets | None = None,
+           refine_steps: bool = True) -> ModeVerification:
     """Replay one result's torques open loop from its planned start state.
 
     Args:
@@ -241,12 +249,16 @@ def replay(robot: ParallelRobot, result: InverseDynamicsResult, *,
         id_samples: states of the motion at which MuJoCo's projected dynamics are
             checked against the torques (0: no check; needs 'mujoco' in engines).
         targets: what the replay must achieve (default: :class:`VerificationTargets`()).
+        refine_steps: halve a default step while that helps (False: one replay per
+            engine at its default step, as a benchmark times it).
     """
     from ..simulation.mujoco_engine import MUJOCO_DT
-    from .step_refinement import refine_step
+    from .step_refinement import HALVINGS, refine_step, torque_interpolation_error
     targets = VerificationTargets() if targets is None else targets
     motion = result.motion
-    mode = ModeVerification(result.objective, result, targets=targets)
+    mode = ModeVerification(result.objective, result, targets=targets,
+                            torque_interpolation=torque_interpolation_error(
+                                result.t, result.tau, result.actuated))
     table = torque_table(result)
     for engine in engines:
         options = (pinocchio_options if engine == "pinocchio" else mujoco_options) or {}
@@ -265,7 +277,8 @@ def replay(robot: ParallelRobot, result: InverseDynamicsResult, *,
             continue
         base = float(np.diff(table.t).max()) if engine == "pinocchio" else MUJOCO_DT
         mode.runs[engine], mode.refinement[engine] = refine_step(
-            run_at, base, mode.plan, meets, first=None if engine == "pinocchio" else MUJOCO_DT)
+            run_at, base, mode.plan, meets, first=None if engine == "pinocchio" else MUJOCO_DT,
+            halvings=HALVINGS if refine_steps else 0)
     if id_samples and "mujoco" in engines:
         mode.id_check = mujoco_id_agreement(robot, result, samples=id_samples,
                                             mujoco_options=mujoco_options,

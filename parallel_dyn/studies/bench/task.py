@@ -120,7 +120,8 @@ def _replay(robot, result, spec: RunSpec, row: dict) -> None:
     from ...studies.verify import mujoco_id_agreement, replay
     n = len(result.t)
     for engine in spec.engines:
-        seconds, mode = best_of(lambda e=engine: replay(robot, result, engines=(e,), id_samples=0), 1)
+        seconds, mode = best_of(lambda e=engine: replay(robot, result, engines=(e,), id_samples=0,
+                                                        refine_steps=False), 1)
         err = np.abs(mode.error(engine))
         row[f"replay_{engine}_error_max"] = float(err.max())
         row[f"replay_{engine}_loop_max"] = float(mode.runs[engine].max_loop_residual)
