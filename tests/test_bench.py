@@ -116,8 +116,13 @@ def test_a_row_equals_inverse_dynamics_and_verify_by_hand(tmp_path):
     assert r.returncode in (0, 3), r.stderr
     ver = json.loads((tmp_path / "ver" / "verify.json").read_text())
     e = ver["modes"]["min-force"]["engines"]["pinocchio"]
-    assert row["replay_pinocchio_error_max"] == pytest.approx(max(e["max_error"].values()), rel=1e-12)
-    assert row["replay_pinocchio_loop_max"] == pytest.approx(e["max_loop_residual"], rel=1e-12)
+    # the bench replays once at the default step: verify's first attempt (verify may
+    # then halve the step, studies/step_refinement.py)
+    first = e["step_refinement"][0]
+    assert row["replay_pinocchio_error_max"] == pytest.approx(first["max_error"], rel=1e-12)
+    assert row["replay_pinocchio_loop_max"] == pytest.approx(first["max_loop_residual"], rel=1e-12)
+    if len(e["step_refinement"]) == 1:
+        assert first["max_error"] == pytest.approx(max(e["max_error"].values()), rel=1e-12)
 
 
 def test_broken_robot_folder_is_a_row(tmp_path):
