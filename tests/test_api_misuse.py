@@ -104,7 +104,9 @@ MISUSES = {
  "solve_actuated joints": lambda: solve_actuated(rrr, [0, 0], ("Z1", "Z2"), q),
  "verify objective": lambda: pd.verify(rrr, sp, ["nosuch"], engines=("pinocchio",)),
  "verify engine": lambda: pd.verify(rrr, sp, ["min-norm"], engines=("bullet",)),
- "verify objectives str": lambda: pd.verify(rrr, sp, "min-norm", engines=("pinocchio",)),
+ # (a single name is accepted: it is one objective; this case passed on main only because
+ # the 20-sample spiral's default step diverged, which verify now halves)
+ "verify objectives int": lambda: pd.verify(rrr, sp, 5, engines=("pinocchio",)),
  "robot actuation int": lambda: rrr.actuation(5),
  "robot joint_id int": lambda: rrr.joint_id(5),
  "robot wm int": lambda: rrr.working_mode(5),

@@ -108,3 +108,15 @@ def test_mujoco_takes_the_torque_at_every_rk4_stage_and_restores_the_callback():
     assert "midpoint" in held.settings["torque_sampling"]
     with pytest.raises(SimulationError, match="torque_sampling"):
         MujocoSimulator(robot, integrator="Euler", torque_sampling="stages")
+
+
+def test_a_divergent_default_step_of_a_real_replay_is_halved():
+    """The 3-RRR on a 20-sample spiral: our default step (the 0.026 s sample interval)
+    trips the drift check; verify halves it and the replay then runs."""
+    import parallel_dyn as pd
+    rrr = pd.load_robot("3rrr")
+    report = pd.verify(rrr, pd.reference_spiral(20), "min-norm", engines=("pinocchio",),
+                       id_samples=0)
+    attempts = report.summary()["modes"]["min-norm"]["engines"]["pinocchio"]["step_refinement"]
+    assert "failed" in attempts[0] and "max_error" in attempts[-1], attempts
+    assert attempts[-1]["dt_s"] == pytest.approx(attempts[0]["dt_s"] / 2 ** (len(attempts) - 1))

@@ -356,6 +356,10 @@ def verify(robot: ParallelRobot, trajectory: TaskTrajectory | KinematicTrajector
     require_robot(robot)
     require_trajectory(trajectory)
     require_callable("progress", progress)
+    if not isinstance(objectives, str) and not (
+            isinstance(objectives, Sequence) and all(isinstance(o, str) for o in objectives)):
+        raise ParallelDynError(f"verify: objectives must be a name or a sequence of names, got "
+                               f"{objectives!r}; valid: {', '.join(OBJECTIVES)}")
     objectives = (objectives,) if isinstance(objectives, str) else tuple(objectives)
     bad = [o for o in objectives if o not in OBJECTIVES]
     engines = (engines,) if isinstance(engines, str) else tuple(engines)
