@@ -29,8 +29,11 @@ def add_parser(sub):
     p.add_argument("--working-mode", help="working mode name (default: the robot's first)")
     p.add_argument("--engines", default="pinocchio,mujoco",
                    help="comma-separated engines (default: pinocchio,mujoco)")
-    p.add_argument("--dt", type=float, help="our largest step [s] (default: the sample interval)")
-    p.add_argument("--mujoco-dt", type=float, help="MuJoCo's largest step [s] (default 1e-4)")
+    p.add_argument("--dt", type=float, help="our largest step [s] (default: the sample interval, "
+                                            "halved up to twice while a missed target's error "
+                                            "falls with it)")
+    p.add_argument("--mujoco-dt", type=float, help="MuJoCo's largest step [s] (default 1e-4, "
+                                                   "halved in the same way)")
     from ..tolerances import (EE_ERROR_TARGET, ENGINE_AGREEMENT_TARGET, ID_AGREEMENT_TARGET,
                               LOOP_RESIDUAL_TARGET, MUJOCO_LOOP_RESIDUAL_TARGET)
     for flag, default, what in (
