@@ -120,3 +120,31 @@ def test_a_divergent_default_step_of_a_real_replay_is_halved():
     attempts = report.summary()["modes"]["min-norm"]["engines"]["pinocchio"]["step_refinement"]
     assert "failed" in attempts[0] and "max_error" in attempts[-1], attempts
     assert attempts[-1]["dt_s"] == pytest.approx(attempts[0]["dt_s"] / 2 ** (len(attempts) - 1))
+
+
+def test_two_mujoco_replays_in_two_threads_equal_lone_ones():
+    """The stage callback is process-wide: concurrent runs take turns, not each other's torques."""
+    pytest.importorskip("mujoco")
+    import threading
+    from parallel_dyn.importers import load_robot
+    from parallel_dyn.simulation.mujoco_engine import MujocoSimulator
+    from parallel_dyn.simulation.simulate import rest_state
+    from parallel_dyn.simulation.torques import TorqueFunction
+    robot = load_robot("5bar")
+    q0, v0 = rest_state(robot)
+    sims = [MujocoSimulator(robot, dt=1e-3) for _ in range(2)]
+    inputs = [TorqueFunction(lambda t, a=a: np.array([a * np.sin(40 * t), -a * t]), sims[0].actuated)
+              for a in (0.3, -0.5)]
+    alone = [s.run(f, q0, v0, t0=0.0, t_end=0.05).q for s, f in zip(sims, inputs)]
+    out = [None, None]
+
+    def work(i):
+        out[i] = sims[i].run(inputs[i], q0, v0, t0=0.0, t_end=0.05).q
+    threads = [threading.Thread(target=work, args=(i,)) for i in range(2)]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+    for a, b in zip(alone, out):
+        assert np.array_equal(a, b)
+    assert not np.allclose(alone[0], alone[1])

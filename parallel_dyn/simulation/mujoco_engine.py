@@ -16,8 +16,8 @@ command held over the step (the torque at the step's midpoint, ``torque_sampling
 "midpoint"``, the only choice for the other integrators) is second-order accurate, and
 its error dominated the replay of marginally stable motions (6-UPS, 8-UPS: see
 docs/simulation.md). ``mjcb_control`` is one process-wide callback: it is set for the
-run and the previous one restored, as the warning handler is (two MuJoCo runs in
-parallel threads of one process would interfere).
+run and the previous one restored, as the warning handler is; runs in two threads of
+one process take turns (a lock) rather than interfere.
 
 MuJoCo's soft constraints need a small step to be stiff: the equality ``solref``
 time constant is set to twice the step (the smallest MuJoCo accepts with its
@@ -28,7 +28,9 @@ MuJoCo is imported when a :class:`MujocoSimulator` is built.
 """
 from __future__ import annotations
 
+import threading
 import time
+
 import numpy as np
 import pinocchio as pin
 
@@ -40,6 +42,9 @@ from .mjcf_export import STIFF_SOLIMP, MjcfModel, compile_model, export_mjcf
 from .results import Recorder, SimulationResult, output_times, resolve_time_span, substeps
 from .torques import TorqueInput, check_torques
 
+#: Held by a run while it owns MuJoCo's process-wide warning handler and control callback:
+#: replays in two threads of one process take turns instead of interfering.
+_HOOKS = threading.Lock()
 #: Default largest MuJoCo step [s]; see docs/simulation.md for the accuracy it gives.
 MUJOCO_DT = 1e-4
 
@@ -258,35 +263,36 @@ class MujocoSimulator:
         times = output_times(t0, t_end, dt, t_out)
         # the same start-state checks as our simulator (and the same exact projection)
         q, v = ClosedLoopSimulator(self.robot, self.actuated).check_start(q0, v0, t0=t0)
-        messages: list[str] = []
-        previous_handler = mj.get_mju_user_warning()
-        # collect MuJoCo's warnings for the error message (instead of MUJOCO_LOG.TXT in
-        # the working directory); the previous handler is restored below
-        mj.set_mju_user_warning(messages.append)
-        previous_control = mj.get_mjcb_control()
-        try:
-            mj.mj_resetData(m, d)
-            self.set_state(q, v)
-            d.time = t0
-            d.ctrl[:] = torques(t0)
-            mj.mj_forward(m, d)
-            rec = Recorder(self.robot, len(times), len(self.actuated))
-            self._record(rec, 0, times[0], torques(times[0]))
-            warnings = {mj.mjtWarning.mjWARN_BADQACC: "accelerations (bad qacc)",
-                        mj.mjtWarning.mjWARN_BADQPOS: "positions (bad qpos)",
-                        mj.mjtWarning.mjWARN_BADQVEL: "velocities (bad qvel)",
-                        mj.mjtWarning.mjWARN_BADCTRL: "actuator commands (bad ctrl)"}
-            count0 = {w: 0 for w in warnings}
-            worst_eq = self.constraint_violation()
-            wall, steps, worst_loop = self._loop(times, dt, torques, rec, warnings, count0)
-        except SimulationError as exc:
-            if messages:
-                raise SimulationError(f"{exc.reason} (MuJoCo: {messages[0]})", t=exc.t,
-                                      engine=self.engine) from None
-            raise
-        finally:
-            mj.set_mju_user_warning(previous_handler)
-            mj.set_mjcb_control(previous_control)
+        with _HOOKS:  # MuJoCo's warning handler and control callback are process-wide
+            messages: list[str] = []
+            previous_handler = mj.get_mju_user_warning()
+            # collect MuJoCo's warnings for the error message (instead of MUJOCO_LOG.TXT in
+            # the working directory); the previous handler is restored below
+            mj.set_mju_user_warning(messages.append)
+            previous_control = mj.get_mjcb_control()
+            try:
+                mj.mj_resetData(m, d)
+                self.set_state(q, v)
+                d.time = t0
+                d.ctrl[:] = torques(t0)
+                mj.mj_forward(m, d)
+                rec = Recorder(self.robot, len(times), len(self.actuated))
+                self._record(rec, 0, times[0], torques(times[0]))
+                warnings = {mj.mjtWarning.mjWARN_BADQACC: "accelerations (bad qacc)",
+                            mj.mjtWarning.mjWARN_BADQPOS: "positions (bad qpos)",
+                            mj.mjtWarning.mjWARN_BADQVEL: "velocities (bad qvel)",
+                            mj.mjtWarning.mjWARN_BADCTRL: "actuator commands (bad ctrl)"}
+                count0 = {w: 0 for w in warnings}
+                worst_eq = self.constraint_violation()
+                wall, steps, worst_loop = self._loop(times, dt, torques, rec, warnings, count0)
+            except SimulationError as exc:
+                if messages:
+                    raise SimulationError(f"{exc.reason} (MuJoCo: {messages[0]})", t=exc.t,
+                                          engine=self.engine) from None
+                raise
+            finally:
+                mj.set_mju_user_warning(previous_handler)
+                mj.set_mjcb_control(previous_control)
         worst_eq = max(worst_eq, worst_loop)
         settings = dict(self.settings, mujoco_equality_violation_max=worst_eq)
         return rec.result(self.engine, self.actuated, dt, steps, wall, settings)
