@@ -109,6 +109,11 @@ class ModeVerification:
     runs: dict = field(default_factory=dict)
     id_check: dict | None = None
     targets: VerificationTargets = field(default_factory=VerificationTargets)
+    #: {engine: attempts of :func:`~parallel_dyn.studies.step_refinement.refine_step`}
+    refinement: dict = field(default_factory=dict)
+    #: the torque table's estimated interpolation error, relative to the peak torque
+    #: (:func:`~parallel_dyn.studies.step_refinement.torque_interpolation_error`)
+    torque_interpolation: float = float("nan")
 
     @property
     def plan(self) -> np.ndarray:
@@ -123,7 +128,8 @@ class ModeVerification:
         """The verify.json entry of this mode."""
         tg = self.targets
         out = {"actuation_set": self.inverse.actuation,
-               "actuated_joints": list(self.inverse.actuated), "engines": {}}
+               "actuated_joints": list(self.inverse.actuated), "engines": {},
+               "torque_interpolation_relative": self.torque_interpolation}
         for engine, run in self.runs.items():
             err = np.abs(self.error(engine)).max(axis=0)
             out["engines"][engine] = {
@@ -135,6 +141,7 @@ class ModeVerification:
                 "meets_ee_target": bool(err.max() <= tg.ee_error),
                 "loop_target": tg.loop_target(engine)[0],
                 "meets_loop_target": bool(run.max_loop_residual <= tg.loop_target(engine)[0]),
+                "step_refinement": self.refinement.get(engine, []),
             }
         if "pinocchio" in self.runs and "mujoco" in self.runs:
             d = np.abs(self.runs["mujoco"].x - self.runs["pinocchio"].x).max(axis=0)
@@ -185,6 +192,15 @@ class VerificationReport:
                     if e > tg.ee_error:
                         out.append(f"{mode}, {engine}: end-effector error in {c} {e:.3e} "
                                    f"{si_unit(c)} > target {tg.ee_error:g} (--ee-tolerance)")
+                tried = [a for a in r.get("step_refinement", ()) if "max_error" in a]
+                if len(tried) > 1 and not r["meets_ee_target"]:
+                    out.append(f"{mode}, {engine}: end-effector error not brought within "
+                               "target by halving the step (" + ", ".join(
+                                   f"{a['max_error']:.2e} at {a['dt_s']:.3g} s" for a in tried)
+                               + "): what remains is not the step's; the torque table "
+                               f"interpolates its samples to ~{s['torque_interpolation_relative']:.1e} "
+                               "(relative), an input error the open loop grows (more samples "
+                               "divide it by 16 per doubling)")
                 if not r["meets_loop_target"]:
                     target, option = tg.loop_target(engine)
                     out.append(f"{mode}, {engine}: loop residual {r['max_loop_residual']:.3e} "
@@ -218,34 +234,51 @@ def replay(robot: ParallelRobot, result: InverseDynamicsResult, *,
            engines=("pinocchio", "mujoco"), dt: float | None = None,
            mujoco_dt: float | None = None, pinocchio_options: dict | None = None,
            mujoco_options: dict | None = None, id_samples: int = 7,
-           targets: VerificationTargets | None = None) -> ModeVerification:
+           targets: VerificationTargets | None = None,
+           refine_steps: bool = True) -> ModeVerification:
     """Replay one result's torques open loop from its planned start state.
 
     Args:
         engines: which engines to run.
-        dt: our largest step [s] (default: the torque sample interval).
-        mujoco_dt: MuJoCo's largest step [s] (default: mujoco_engine.MUJOCO_DT).
+        dt: our largest step [s] (default: the torque sample interval, halved while a
+            replay misses its targets and the halving reduces its error:
+            :mod:`parallel_dyn.studies.step_refinement`).
+        mujoco_dt: MuJoCo's largest step [s] (default: mujoco_engine.MUJOCO_DT, refined
+            in the same way).
         pinocchio_options, mujoco_options: extra engine settings.
         id_samples: states of the motion at which MuJoCo's projected dynamics are
             checked against the torques (0: no check; needs 'mujoco' in engines).
         targets: what the replay must achieve (default: :class:`VerificationTargets`()).
+        refine_steps: halve a default step while that helps (False: one replay per
+            engine at its default step, as a benchmark times it).
     """
+    from ..simulation.mujoco_engine import MUJOCO_DT
+    from .step_refinement import HALVINGS, refine_step, torque_interpolation_error
     targets = VerificationTargets() if targets is None else targets
     motion = result.motion
-    mode = ModeVerification(result.objective, result, targets=targets)
+    mode = ModeVerification(result.objective, result, targets=targets,
+                            torque_interpolation=torque_interpolation_error(
+                                result.t, result.tau, result.actuated))
     table = torque_table(result)
     for engine in engines:
-        if engine == "pinocchio":
-            run = simulate(robot, table, q0=motion.q[0], v0=motion.v[0],
-                           actuation=result.actuation, dt=dt, t_out=table.t, engine="pinocchio",
-                           **(pinocchio_options or {}))
-        else:
-            from ..simulation.mujoco_engine import MUJOCO_DT
-            run = simulate(robot, table, q0=motion.q[0], v0=motion.v[0],
-                           actuation=result.actuation, engine="mujoco",
-                           dt=MUJOCO_DT if mujoco_dt is None else mujoco_dt, t_out=table.t,
-                           **(mujoco_options or {}))
-        mode.runs[engine] = run
+        options = (pinocchio_options if engine == "pinocchio" else mujoco_options) or {}
+        given = dt if engine == "pinocchio" else mujoco_dt
+
+        def run_at(step, engine=engine, options=options):
+            return simulate(robot, table, q0=motion.q[0], v0=motion.v[0],
+                            actuation=result.actuation, dt=step, t_out=table.t,
+                            engine=engine, **options)
+
+        def meets(run, engine=engine):
+            return bool(np.abs(run.x - mode.plan).max() <= targets.ee_error and
+                        run.max_loop_residual <= targets.loop_target(engine)[0])
+        if given is not None:  # the user's step, as given
+            mode.runs[engine] = run_at(given)
+            continue
+        base = float(np.diff(table.t).max()) if engine == "pinocchio" else MUJOCO_DT
+        mode.runs[engine], mode.refinement[engine] = refine_step(
+            run_at, base, mode.plan, meets, first=None if engine == "pinocchio" else MUJOCO_DT,
+            halvings=HALVINGS if refine_steps else 0)
     if id_samples and "mujoco" in engines:
         mode.id_check = mujoco_id_agreement(robot, result, samples=id_samples,
                                             mujoco_options=mujoco_options,
@@ -326,6 +359,10 @@ def verify(robot: ParallelRobot, trajectory: TaskTrajectory | KinematicTrajector
     require_robot(robot)
     require_trajectory(trajectory)
     require_callable("progress", progress)
+    if not isinstance(objectives, str) and not (
+            isinstance(objectives, Sequence) and all(isinstance(o, str) for o in objectives)):
+        raise ParallelDynError(f"verify: objectives must be a name or a sequence of names, got "
+                               f"{objectives!r}; valid: {', '.join(OBJECTIVES)}")
     objectives = (objectives,) if isinstance(objectives, str) else tuple(objectives)
     bad = [o for o in objectives if o not in OBJECTIVES]
     engines = (engines,) if isinstance(engines, str) else tuple(engines)
