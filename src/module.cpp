@@ -456,6 +456,40 @@ NB_MODULE(_core, m) {
         "threads"_a = 1,
         "Task Jacobians and drifts from a frame batch; False at gimbal lock.");
 
+  m.def("path_screen",
+        [](In A, int m, std::vector<std::int64_t> iv, Out bound_I, std::optional<Out> det_I,
+           Out bound_II, Out det_II, int threads) {
+          if (A.ndim() != 3) throw std::invalid_argument("A must have shape (n, m + d, nv)");
+          const std::int64_t n = A.shape(0), rows = A.shape(1), nv = A.shape(2), d = rows - m;
+          if (m < 0 || d < 0) throw std::invalid_argument("m must be within [0, A.shape[1]]");
+          check_shape("bound_I", bound_I, {n});
+          if (det_I) check_shape("det_I", *det_I, {n});
+          check_shape("bound_II", bound_II, {n});
+          check_shape("det_II", det_II, {n});
+          const double* a = A.data();
+          double *b1 = bound_I.data(), *d1 = opt(det_I), *b2 = bound_II.data(),
+                 *d2 = det_II.data();
+          nb::gil_scoped_release release;
+          pd::path_screen(n, m, static_cast<int>(d), static_cast<int>(nv), a, iv, b1, d1, b2,
+                          d2, threads);
+        },
+        "A"_a, "m"_a, "iv"_a, "bound_I"_a.noconvert(), "det_I"_a.noconvert().none(),
+        "bound_II"_a.noconvert(), "det_II"_a.noconvert(), "threads"_a = 1,
+        "The singular-path screen of every sample (see singular.hpp).");
+  m.def("inverse_condition",
+        [](In M, Out out, int threads) {
+          if (M.ndim() != 3) throw std::invalid_argument("M must have shape (n, r, c)");
+          const std::int64_t n = M.shape(0), r = M.shape(1), c = M.shape(2);
+          check_shape("out", out, {n});
+          const double* mm = M.data();
+          double* o = out.data();
+          nb::gil_scoped_release release;
+          pd::inverse_condition_batch(n, static_cast<int>(r), static_cast<int>(c), mm, o,
+                                      threads);
+        },
+        "M"_a, "out"_a.noconvert(), "threads"_a = 1,
+        "sigma_min / sigma_max of every matrix (one-sided Jacobi, see singular.hpp).");
+
   m.def("smallest_singular_value",
         [](In N) {
           if (N.ndim() != 2) throw std::invalid_argument("N must have shape (r, c)");

@@ -143,11 +143,12 @@ class _Chunk:
     lower: np.ndarray | None = None
     upper: np.ndarray | None = None
     error: BaseException | None = None
+    open_loops: BaseException | None = None  # a ready-made motion off the loops
 
 
-def _path_measures(robot: ParallelRobot, motion: KinematicTrajectory, actuated):
+def _path_measures(robot: ParallelRobot, motion: KinematicTrajectory, actuated, det_I=None):
     from ..kinematics.singularity import path_measures
-    return path_measures(robot, motion, actuated)
+    return path_measures(robot, motion, actuated, det_I=det_I)
 
 
 def _slice_motion(motion: KinematicTrajectory, s: int, e: int) -> KinematicTrajectory:
@@ -167,13 +168,21 @@ def _run_chunk(robot, trajectory, q, checked, start, stop, objective, plan) -> _
     out = _Chunk()
     try:
         with kernels.single_thread():
-            if isinstance(trajectory, KinematicTrajectory):  # already tracked
-                motion = _slice_motion(trajectory, start, stop)
-            else:
+            if isinstance(trajectory, KinematicTrajectory):  # ready-made: it must close the loops
+                from ..kinematics.closed_motion import with_checked_frames
+                try:  # (its frames and A computed once, for the check and the dynamics)
+                    motion = with_checked_frames(robot, _slice_motion(trajectory, start, stop),
+                                                 first=start)
+                except InvalidArgumentError as exc:
+                    out.open_loops = exc
+                    return out
+                det_I = None
+            else:  # the tracking's det [K; J_task] is the path check's det A_I
                 motion = track_motion(robot, trajectory, q, checked=checked, start=start,
                                       stop=stop, check_crossings=False)
+                det_I = motion.det_A
             out.v, out.a, out.det_A = motion.v, motion.a, motion.det_A
-            out.measures = _path_measures(robot, motion, plan.joints)
+            out.measures = _path_measures(robot, motion, plan.joints, det_I)
             dyn = closed_loop_dynamics(robot, motion, plan.joints, wrench_joints=plan.wrench_joints)
             prob = build_problem(dyn, objective, passive_joints=plan.passive, limits=plan.limits)
             sol = solve(prob)
@@ -236,9 +245,7 @@ def inverse_dynamics_chunked(robot: ParallelRobot, trajectory, objective: str = 
     check_memory(min(size, len(trajectory.t)) * robot_bytes_per_sample(robot),
                  f"a chunk of {size} samples")
     tracked = isinstance(trajectory, KinematicTrajectory)
-    if tracked:  # ready-made: it must close the loops
-        from ..kinematics.closed_motion import check_closed_motion
-        check_closed_motion(robot, trajectory.q, trajectory.v)
+    if tracked:  # ready-made: each chunk checks that it closes the loops
         q, checked = trajectory.q, True
     else:
         q, checked = track_positions(robot, trajectory, working_mode=working_mode)
@@ -268,6 +275,9 @@ def inverse_dynamics_chunked(robot: ParallelRobot, trajectory, objective: str = 
             inverse_dynamics(robot, trajectory, objective, working_mode=working_mode,
                              singular=singular, **kwargs)
 
+    opened = [c.open_loops for c in chunks if c.open_loops is not None]
+    if opened:  # the first sample off the loops, as the unchunked check names it
+        raise opened[0]
     kin_failed = [c for c in chunks if c.v is None]
     if kin_failed:
         unchunked()
@@ -283,7 +293,8 @@ def inverse_dynamics_chunked(robot: ParallelRobot, trajectory, objective: str = 
         raise
     cat = np.concatenate
     mine = PathMeasures(*(cat([getattr(c.measures, f) for c in chunks])
-                          for f in ("type_I", "det_I", "type_II", "det_II")))
+                          for f in ("type_I", "det_I", "type_II", "det_II")),
+                        exact_below=min(c.measures.exact_below for c in chunks))
 
     def measures_of(actuated):
         if tuple(actuated) == tuple(plan.joints):
@@ -295,7 +306,8 @@ def inverse_dynamics_chunked(robot: ParallelRobot, trajectory, objective: str = 
                                axis=1)
             parts.append(_path_measures(robot, _Slice(t[s:e], A), actuated))
         return PathMeasures(*(cat([getattr(p, f) for p in parts])
-                              for f in ("type_I", "det_I", "type_II", "det_II")))
+                              for f in ("type_I", "det_I", "type_II", "det_II")),
+                            exact_below=min(p.exact_below for p in parts))
     if tracked:
         motion = trajectory
     else:

@@ -135,16 +135,18 @@ def inverse_dynamics(robot: ParallelRobot, trajectory: TaskTrajectory | Kinemati
             samples are flagged in ``singular_samples``
             (:func:`parallel_dyn.kinematics.singularity.check_path`).
     """
-    from ..kinematics.singularity import check_path
+    from ..kinematics.singularity import check_path, path_measures
     plan = prepare(robot, trajectory, objective, actuation=actuation,
                    passive_joints=passive_joints, limits=limits, wrench_joints=wrench_joints,
                    progress=progress)
     if isinstance(trajectory, KinematicTrajectory):  # ready-made: it must close the loops
-        from ..kinematics.closed_motion import check_closed_motion
-        check_closed_motion(robot, trajectory.q, trajectory.v)
-    motion = trajectory if isinstance(trajectory, KinematicTrajectory) else \
-        track(robot, trajectory, working_mode=working_mode, progress=progress)
-    flagged = check_path(robot, motion, plan.set_name, on_singular=singular)
+        from ..kinematics.closed_motion import with_checked_frames
+        motion, det_I = with_checked_frames(robot, trajectory), None  # frames, A: once
+    else:  # the tracking's det [K; J_task] is the type I determinant of the path check
+        motion = track(robot, trajectory, working_mode=working_mode, progress=progress)
+        det_I = motion.det_A
+    flagged = check_path(robot, motion, plan.set_name, on_singular=singular,
+                         measures_of=lambda act: path_measures(robot, motion, act, det_I=det_I))
     dyn = closed_loop_dynamics(robot, motion, plan.joints, wrench_joints=plan.wrench_joints,
                                progress=progress)
     prob, sol = distribute(dyn, objective, passive_joints=plan.passive, limits=plan.limits)

@@ -16,7 +16,7 @@ was not built). ``PARALLEL_DYN_THREADS`` sets the default number of threads.
 Functions (see :mod:`parallel_dyn.kernels.python` for their arguments and shapes):
 ``frame_placements``, ``frame_bias``, ``rnea``, ``projection``, ``joint_wrench_maps``, ``track_positions``, ``lu_solve``,
 ``loop_terms``, ``task_terms``, ``newton_points``, ``distribution_reduce``, ``distribution_free``, ``gram``, ``lu_factor``,
-``lu_solve_factored``.
+``lu_solve_factored``, ``path_screen``, ``inverse_condition``.
 """
 from __future__ import annotations
 
@@ -75,7 +75,7 @@ class _Refused:
 
     frame_placements = frame_bias = rnea = projection = joint_wrench_maps = \
         track_positions = lu_solve = loop_terms = task_terms = _raise
-    newton_points = _raise
+    newton_points = path_screen = inverse_condition = _raise
     distribution_reduce = distribution_free = gram = lu_factor = lu_solve_factored = _raise
 
 
@@ -117,7 +117,7 @@ def use(name: str) -> str:
     """
     global impl, BACKEND, frame_placements, frame_bias, rnea, projection, track_positions
     global joint_wrench_maps, lu_solve, loop_terms, task_terms
-    global newton_points
+    global newton_points, path_screen, inverse_condition
     global distribution_reduce, distribution_free, gram, lu_factor, lu_solve_factored
     if name not in CHOICES:
         raise KernelsUnavailableError(f"unknown kernel implementation {name!r}; valid: "
@@ -134,6 +134,7 @@ def use(name: str) -> str:
     joint_wrench_maps, lu_solve = new.joint_wrench_maps, new.lu_solve
     loop_terms, task_terms = new.loop_terms, new.task_terms  # every closure and task type
     newton_points = new.newton_points
+    path_screen, inverse_condition = new.path_screen, new.inverse_condition
     distribution_reduce, distribution_free = new.distribution_reduce, new.distribution_free
     gram, lu_factor, lu_solve_factored = new.gram, new.lu_factor, new.lu_solve_factored
     return old
@@ -152,6 +153,8 @@ lu_solve = impl.lu_solve
 loop_terms = impl.loop_terms
 task_terms = impl.task_terms
 newton_points = impl.newton_points
+path_screen = impl.path_screen
+inverse_condition = impl.inverse_condition
 distribution_reduce = impl.distribution_reduce
 distribution_free = impl.distribution_free
 gram = impl.gram
@@ -160,6 +163,7 @@ lu_solve_factored = impl.lu_solve_factored
 
 __all__ = ["BACKEND", "CHOICES", "KernelsUnavailableError", "KernelsWarning", "compiled_or_none",
            "default_threads", "distribution_free", "distribution_reduce", "frame_bias",
-           "frame_placements", "gram", "impl", "joint_wrench_maps", "lu_factor", "lu_solve",
-           "loop_terms", "lu_solve_factored", "newton_points", "projection", "python", "reason",
-           "retain_freed_memory", "rnea", "single_thread", "task_terms", "track_positions", "use"]
+           "frame_placements", "gram", "impl", "inverse_condition", "joint_wrench_maps",
+           "lu_factor", "lu_solve", "loop_terms", "lu_solve_factored", "newton_points",
+           "path_screen", "projection", "python", "reason", "retain_freed_memory", "rnea",
+           "single_thread", "task_terms", "track_positions", "use"]

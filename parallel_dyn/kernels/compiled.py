@@ -154,6 +154,29 @@ def projection(A: np.ndarray, b: np.ndarray, m: int, iv: list[int], *,
     return G, N, r, lam0, Lam, sigma
 
 
+def path_screen(A: np.ndarray, m: int, iv: list[int], *, det_I: bool = True,
+                threads: int | None = None):
+    """See :func:`parallel_dyn.kernels.python.path_screen` (Eigen's LU and Householder
+    QR, src/singular.cpp)."""
+    from ._core import path_screen as _screen
+    A = _c(A)
+    n = len(A)
+    b1, b2, d2 = np.empty(n), np.empty(n), np.empty(n)
+    d1 = np.empty(n) if det_I else None
+    _screen(A, int(m), [int(i) for i in iv], b1, d1, b2, d2, _threads(threads))
+    return b1, d1, b2, d2
+
+
+def inverse_condition(M: np.ndarray, *, threads: int | None = None) -> np.ndarray:
+    """See :func:`parallel_dyn.kernels.python.inverse_condition` (one-sided Jacobi,
+    src/singular.cpp: equal to LAPACK's to about eps * cond)."""
+    from ._core import inverse_condition as _inv_cond
+    M = _c(M)
+    out = np.empty(len(M))
+    _inv_cond(M, out, _threads(threads))
+    return out
+
+
 #: LoopClosure kinds of the compiled kernels (their codes in src/kernels.hpp and
 #: src/closures.hpp); a subspace closure is 6 (of a point) or 7 (of a frame).
 CLOSURE_KINDS = {"planar_point": 0, "point": 1, "revolute": 2, "frame": 3, "universal": 4,

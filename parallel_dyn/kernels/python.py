@@ -124,6 +124,93 @@ def projection(A: np.ndarray, b: np.ndarray, m: int, iv: list[int], *,
     return G, N, r, lam0, Lam, sigma
 
 
+def inverse_condition(M: np.ndarray, *, threads: int | None = None) -> np.ndarray:
+    """sigma_min / sigma_max of every matrix M[k] (np.linalg.svd), 0 where sigma_max is 0.
+
+    Args:
+        M: shape (n, r, c). Returns: shape (n,), in [0, 1].
+    """
+    s = np.linalg.svd(M, compute_uv=False)
+    top = s[:, 0]
+    return np.where(top > 0, s[:, -1] / np.where(top > 0, top, 1.0), 0.0)
+
+
+def _inverses(M: np.ndarray) -> np.ndarray:
+    """np.linalg.inv of every matrix of (n, k, k); inf where one is exactly singular."""
+    try:
+        return np.linalg.inv(M)
+    except np.linalg.LinAlgError:
+        out = np.empty_like(M)
+        for k, Mk in enumerate(M):
+            try:
+                out[k] = np.linalg.inv(Mk)
+            except np.linalg.LinAlgError:
+                out[k] = np.inf
+        return out
+
+
+def _screen(M: np.ndarray):
+    """(1 / (|M|_F |M^+|_F), det M or NaN) of every matrix of (n, r, c)."""
+    n, r, c = M.shape
+    if n == 0 or r == 0 or c == 0:
+        return np.zeros(n), np.full(n, np.nan)
+    nf = np.linalg.norm(M, axis=(1, 2))
+    if r == c:
+        det, inv = np.linalg.det(M), _inverses(M)
+    else:  # |M^+|_F = |L^-1|_F, L L^T = M^T M (or M M^T when wide)
+        det = np.full(n, np.nan)
+        inv = _inverses(_choleskys(M.transpose(0, 2, 1) @ M if r > c else
+                                   M @ M.transpose(0, 2, 1)))
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        b = 1.0 / (nf * np.linalg.norm(inv, axis=(1, 2)))
+    return np.where(np.isfinite(b) & (nf > 0), b, 0.0), det
+
+
+def _choleskys(G: np.ndarray) -> np.ndarray:
+    """np.linalg.cholesky of every matrix of (n, k, k); zeros where one is not positive
+    definite to working precision (then its inverse is inf: bound 0)."""
+    try:
+        return np.linalg.cholesky(G)
+    except np.linalg.LinAlgError:
+        out = np.zeros_like(G)
+        for k, Gk in enumerate(G):
+            try:
+                out[k] = np.linalg.cholesky(Gk)
+            except np.linalg.LinAlgError:
+                pass
+        return out
+
+
+def path_screen(A: np.ndarray, m: int, iv: list[int], *, det_I: bool = True,
+                threads: int | None = None):
+    """The singular-path screen of every sample
+    (:func:`parallel_dyn.kinematics.singularity.path_measures`): for A_I = A and
+    A_II = [K; S], the bound 1 / (|M|_F |M^+|_F) of the inverse condition number
+    sigma_min / sigma_max (a lower bound, within a factor min(r, c) of it: the exact
+    value is computed, by :func:`inverse_condition`, only where it matters) and det M.
+    |M^+|_F is |M^-1|_F from an LU for a square M, else |L^-1|_F for the Cholesky factor
+    L of M^T M (M M^T when wide): accurate to eps cond^2, enough for a screen.
+
+    Args:
+        A: [K; J_task], shape (n, m + d, nv); m: loop rows; iv: velocity indices of
+            the actuated joints (na); det_I: whether to compute det A.
+    Returns:
+        (bound_I (n,), det_I (n,) or None (NaN where A is not square), bound_II (n,),
+        det_II (n,) (NaN where [K; S] is not square)).
+    """
+    bI, dI = _screen(A)
+    bII, dII = _screen(stack_selection(A, m, iv))
+    return bI, (dI if det_I else None), bII, dII
+
+
+def stack_selection(A: np.ndarray, m: int, iv: list[int]) -> np.ndarray:
+    """[K; S] of every sample: K = A[:, :m], S the rows e_iv; shape (n, m + na, nv)."""
+    n, _, nv = A.shape
+    S = np.zeros((len(iv), nv))
+    S[np.arange(len(iv)), list(iv)] = 1.0
+    return np.concatenate([A[:, :m], np.broadcast_to(S, (n,) + S.shape)], axis=1)
+
+
 def track_positions(model: pin.Model, loops, task, t: np.ndarray, X: np.ndarray,
                     q_guess: np.ndarray, *, tol: float, max_iter: int,
                     threads: int | None = None):

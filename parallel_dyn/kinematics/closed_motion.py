@@ -44,6 +44,25 @@ def check_loop_values(phi: np.ndarray, K: np.ndarray, v: np.ndarray, *, first: i
             "closed mechanism (kinematics.solvers.track, or a task trajectory)")
 
 
+def with_checked_frames(robot: ParallelRobot, motion, *, first: int = 0):
+    """A ready-made motion checked (:func:`check_loop_values`) and returned with the frames
+    and ``A = [K; J_task]`` of its q, computed once here for the check, the path measures
+    and the dynamics (a motion's own ``frames`` and ``A``, if any, are replaced: they may
+    not be those of its q). A robot without loops has nothing to check.
+
+    Args:
+        motion: a :class:`~parallel_dyn.kinematics.solvers.KinematicTrajectory`; first:
+            the index of its sample 0 in the whole motion (for the error's sample).
+    """
+    import dataclasses
+    fb = robot.frame_sampler.sample_positions(robot.model, robot.data, motion.q)
+    K = robot.loops.jacobian_batch(fb)
+    if robot.loops.rows:
+        check_loop_values(robot.loops.residual_batch(fb), K, motion.v, first=first)
+    A = np.concatenate([K, robot.task.jacobian_batch(fb)], axis=1)
+    return dataclasses.replace(motion, A=A, frames=fb)
+
+
 def check_closed_motion(robot: ParallelRobot, q: np.ndarray, v: np.ndarray) -> None:
     """:func:`check_loop_values` on a whole motion, q (n, nq), v (n, nv), by chunks."""
     if robot.loops.rows == 0:

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import kernels
 from .solvers import task_velocity_matrix, update_kinematics
 from ..model.robot import ParallelRobot
 
@@ -159,6 +160,12 @@ SINGULAR_TOL = 1e-8
 ON_SINGULAR = ("error", "warn")
 
 
+#: :func:`path_measures` computes the inverse condition numbers exactly (an SVD per
+#: matrix) where their screen 1 / (|M|_F |M^+|_F) is below this, and wherever a finding
+#: could quote them; elsewhere the screen stands for them.
+PATH_EXACT = 1e-3
+
+
 @dataclass(frozen=True)
 class PathMeasures:
     """Type I and type II measures of one actuation set at every sample of a motion.
@@ -167,13 +174,20 @@ class PathMeasures:
         type_I: inverse condition number of A_I = [K; J_task], shape (n,);
         det_I: det A_I when square (else NaN), shape (n,);
         type_II: inverse condition number of A_II = [K; S], shape (n,);
-        det_II: det A_II when square (a non-redundant set; else NaN), shape (n,).
+        det_II: det A_II when square (a non-redundant set; else NaN), shape (n,);
+        exact_below: the inverse condition numbers are exact (sigma_min / sigma_max)
+        wherever they are below this, and at every sample a finding of
+        :func:`find_path_singularities` quotes; elsewhere they may be the screen
+        1 / (|M|_F |M^+|_F), a lower bound within a factor min(r, c) of the exact value,
+        hence at least ``exact_below / min(r, c)`` (:func:`path_measures`; inf: exact
+        everywhere).
     """
 
     type_I: np.ndarray
     det_I: np.ndarray
     type_II: np.ndarray
     det_II: np.ndarray
+    exact_below: float = np.inf
 
 
 @dataclass(frozen=True)
@@ -196,9 +210,7 @@ class PathSingularity:
 
 
 def _inv_cond_batch(M: np.ndarray) -> np.ndarray:
-    s = np.linalg.svd(M, compute_uv=False)
-    top = s[:, 0]
-    return np.where(top > 0, s[:, -1] / np.where(top > 0, top, 1.0), 0.0)
+    return kernels.python.inverse_condition(M)  # (the workspace map's: NumPy's SVD)
 
 
 def _det_batch(M: np.ndarray) -> np.ndarray:
@@ -207,42 +219,75 @@ def _det_batch(M: np.ndarray) -> np.ndarray:
     return np.linalg.det(M)
 
 
-def path_measures(robot: ParallelRobot, motion, actuated) -> PathMeasures:
+def path_measures(robot: ParallelRobot, motion, actuated, *,
+                  det_I: np.ndarray | None = None,
+                  exact_below: float = PATH_EXACT) -> PathMeasures:
     """Type I / type II measures of an actuation set along a tracked motion.
+
+    Every sample is screened in one kernel call (:func:`parallel_dyn.kernels.path_screen`:
+    the bound 1 / (|M|_F |M^+|_F) <= sigma_min / sigma_max of A_I and A_II from their LU
+    or QR, and the determinants); the exact inverse condition numbers
+    (:func:`parallel_dyn.kernels.inverse_condition`: NumPy's SVD on the Python kernels,
+    one-sided Jacobi in C++ on the compiled ones) are computed where the bound is below
+    ``exact_below``, at the samples around every sign change of det A_II, at the dips of
+    :func:`find_path_singularities`, and at the first and last two samples (so that a
+    run in chunks quotes exact values across the chunks' ends too). Findings and their
+    values are therefore those of an SVD at every sample (tests/test_path_kernels.py).
 
     Args:
         motion: a :class:`~parallel_dyn.kinematics.solvers.KinematicTrajectory` (its
             stacked ``A = [K; J_task]`` is used when present).
         actuated: actuated joint names of the set.
+        det_I: det A_I per sample, shape (n,), when the caller has it (the tracking's
+            ``det_A`` of a square A_I: its LU gave it); else computed here.
+        exact_below: see :attr:`PathMeasures.exact_below` (at least the tolerance the
+            measures are compared with).
     """
     A = getattr(motion, "A", None)
     if A is None:
         fb = robot.frame_sampler.sample_positions(robot.model, robot.data, motion.q)
         A = np.concatenate([robot.loops.jacobian_batch(fb), robot.task.jacobian_batch(fb)], axis=1)
-    m = robot.loops.rows
-    S = robot.selection(tuple(actuated))
-    B = np.concatenate([A[:, :m], np.broadcast_to(S, (len(A),) + S.shape)], axis=1)
-    return PathMeasures(_inv_cond_batch(A), _det_batch(A), _inv_cond_batch(B), _det_batch(B))
+    n, m = len(A), robot.loops.rows
+    if A.shape[1] != A.shape[2]:
+        det_I = np.full(n, np.nan)
+    iv = [robot.v_index(j) for j in actuated]
+    type_I, det, type_II, det_II = kernels.path_screen(A, m, iv, det_I=det_I is None)
+    exact = np.flatnonzero(type_I < exact_below)
+    if exact.size:
+        type_I[exact] = kernels.inverse_condition(A[exact])
+    need = type_II < exact_below
+    need[:2] = need[-2:] = True
+    if np.all(np.isfinite(det_II)):
+        change = np.sign(det_II[1:]) != np.sign(det_II[:-1])
+        need[:-1] |= change
+        need[1:] |= change
+        for k in _dips(det_II):
+            need[k - 1:k + 2] = True
+    exact = np.flatnonzero(need)
+    if exact.size:
+        type_II[exact] = kernels.inverse_condition(
+            kernels.python.stack_selection(A[exact], m, iv))
+    return PathMeasures(type_I, np.asarray(det if det_I is None else det_I, float), type_II,
+                        det_II, float(exact_below))
 
 
 def _dips(det: np.ndarray) -> list[int]:
     """Middle samples k of triples where the parabola through det[k-1:k+2] changes sign
     inside [k-1, k+1] although the three samples share a sign: the path dips through
     the singularity and back between two samples."""
-    out = []
-    for k in range(1, len(det) - 1):
-        a, b, c = det[k - 1:k + 2]
-        if not (np.sign(a) == np.sign(b) == np.sign(c)) or not abs(b) <= min(abs(a), abs(c)):
-            continue
-        # p(s) = b + (c - a)/2 s + (a - 2b + c)/2 s^2 on s in [-1, 1]
-        curv = (a - 2 * b + c) / 2
-        lin = (c - a) / 2
-        if curv == 0:
-            continue
+    if len(det) < 3:
+        return []
+    a, b, c = det[:-2], det[1:-1], det[2:]
+    # p(s) = b + (c - a)/2 s + (a - 2b + c)/2 s^2 on s in [-1, 1]
+    curv = (a - 2 * b + c) / 2
+    lin = (c - a) / 2
+    with np.errstate(divide="ignore", invalid="ignore"):
         s0 = -lin / (2 * curv)
-        if -1 <= s0 <= 1 and np.sign(b + lin * s0 + curv * s0 * s0) != np.sign(b):
-            out.append(k)
-    return out
+        ok = (np.sign(a) == np.sign(b)) & (np.sign(b) == np.sign(c)) & \
+            (np.abs(b) <= np.minimum(np.abs(a), np.abs(c))) & (curv != 0) & \
+            (-1 <= s0) & (s0 <= 1)
+        ok &= np.sign(b + lin * s0 + curv * s0 * s0) != np.sign(b)
+    return (np.flatnonzero(ok) + 1).tolist()
 
 
 def find_path_singularities(measures_: PathMeasures, *, tol: float = SINGULAR_TOL
@@ -255,6 +300,11 @@ def find_path_singularities(measures_: PathMeasures, *, tol: float = SINGULAR_TO
     consecutive samples (a crossing) or a dip of det A_II through zero and back
     between two samples (a parabola through three samples).
     """
+    if tol > measures_.exact_below:
+        from ..errors import InvalidArgumentError
+        raise InvalidArgumentError(
+            f"tol={tol:g} is above the measures' exact_below={measures_.exact_below:g}: "
+            "compute them with path_measures(..., exact_below=tol) or more")
     found = []
     for k in np.nonzero(measures_.type_I < tol)[0]:
         found.append(PathSingularity("type I", (int(k),), False, float(measures_.type_I[k])))
@@ -347,7 +397,7 @@ def check_path(robot: ParallelRobot, motion, set_name: str, *, on_singular: str 
                                    f"got {on_singular!r}")
     if measures_of is None:
         def measures_of(actuated):
-            return path_measures(robot, motion, actuated)
+            return path_measures(robot, motion, actuated, exact_below=max(PATH_EXACT, tol))
     found = find_path_singularities(measures_of(robot.actuation(set_name)), tol=tol)
     if not found:
         return np.zeros(0, dtype=int)
