@@ -310,7 +310,7 @@ void CoreModel::rnea(std::int64_t n, const double* Q, const double* V, const dou
 
 void projection(std::int64_t n, int m, int d, int nv, const double* A, const double* b,
                 const std::vector<std::int64_t>& iv, double* G, double* N, double* r,
-                double* lam0, double* Lam, double* sigma, int threads) {
+                double* lam0, double* Lam, double* sigma, int threads, bool G_given) {
   using RowMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
   using CRowMap = Eigen::Map<const RowMat>;
   using RowMap = Eigen::Map<RowMat>;
@@ -326,13 +326,15 @@ void projection(std::int64_t n, int m, int d, int nv, const double* A, const dou
     rhs.bottomRows(d).setIdentity();
     Eigen::MatrixXd Ak(rows, nv), Gk(nv, d), Nk(d, na), Kiv(m, na), KKt(m, m), Lk(m, na);
     Eigen::VectorXd bk(nv), Kb(m), lk(m), inv;
-    Eigen::PartialPivLU<Eigen::MatrixXd> luA(rows == nv ? rows : 0), luK(m);
+    Eigen::PartialPivLU<Eigen::MatrixXd> luA(rows == nv && !G_given ? rows : 0), luK(m);
     Eigen::JacobiSVD<Eigen::MatrixXd> svdA;
     SingularWork svd_work;
     for (std::int64_t k = s; k < e; ++k) {
       Ak = CRowMap(A + k * rows * nv, rows, nv);
       bk = CVec(b + k * nv, nv);
-      if (rows == nv) {
+      if (G_given) {  // the caller solved with the tracking's factors (the same bits)
+        Gk = CRowMap(G + k * nv * d, nv, d);
+      } else if (rows == nv) {
         luA.compute(Ak);
         Gk.noalias() = luA.solve(rhs);
       } else {  // NumPy's pinv: SVD, singular values below 1e-15 * the largest dropped
@@ -343,7 +345,7 @@ void projection(std::int64_t n, int m, int d, int nv, const double* A, const dou
         for (int i = 0; i < sv.size(); ++i) inv(i) = sv(i) > cut ? 1.0 / sv(i) : 0.0;
         Gk.noalias() = svdA.matrixV() * inv.asDiagonal() * (svdA.matrixU().transpose() * rhs);
       }
-      RowMap(G + k * nv * d, nv, d) = Gk;
+      if (!G_given) RowMap(G + k * nv * d, nv, d) = Gk;
       for (int a = 0; a < na; ++a) Nk.col(a) = Gk.row(iv[a]).transpose();
       RowMap(N + k * d * na, d, na) = Nk;
       Vec(r + k * d, d).noalias() = Gk.transpose() * bk;

@@ -114,9 +114,11 @@ class CoreModel {
 //   N = G[iv]^T (n, d, na), r = G^T b (n, d),
 //   lam0 = (K K^T)^-1 K b (n, m), Lam = -(K K^T)^-1 K[:, iv] (n, m, na),
 //   sigma = the smallest singular value of N (n,).
+// With G_given, G is an input (the caller solved A G = [0; I] with the LU factors the
+// tracking kept, kinematics.solvers.track_motion) and no LU of A is computed here.
 void projection(std::int64_t n, int m, int d, int nv, const double* A, const double* b,
                 const std::vector<std::int64_t>& iv, double* G, double* N, double* r,
-                double* lam0, double* Lam, double* sigma, int threads);
+                double* lam0, double* Lam, double* sigma, int threads, bool G_given = false);
 
 // Reaction wrenches at J joints, affine in the torques: w = w0 + W tau, per sample.
 // f (n, J, 6): RNEA's joint wrenches in the joint frames; Rj (n, J, 3, 3), pj (n, J, 3):

@@ -76,7 +76,7 @@ NB_MODULE(_core, m) {
 
   m.def("projection",
         [](In A, In b, int m, std::vector<std::int64_t> iv, Out G, Out N, Out r, Out lam0,
-           Out Lam, Out sigma, int threads) {
+           Out Lam, Out sigma, int threads, bool G_given) {
           if (A.ndim() != 3) throw std::invalid_argument("A must have shape (n, m + d, nv)");
           const std::int64_t n = A.shape(0), rows = A.shape(1), nv = A.shape(2),
                              na = iv.size(), d = rows - m;
@@ -93,10 +93,11 @@ NB_MODULE(_core, m) {
                  *l = Lam.data(), *sg = sigma.data();
           nb::gil_scoped_release release;
           pd::projection(n, m, static_cast<int>(d), static_cast<int>(nv), a, bb, iv, g, nn, rr,
-                         l0, l, sg, threads);
+                         l0, l, sg, threads, G_given);
         },
         "A"_a, "b"_a, "m"_a, "iv"_a, "G"_a.noconvert(), "N"_a.noconvert(), "r"_a.noconvert(),
         "lam0"_a.noconvert(), "Lam"_a.noconvert(), "sigma"_a.noconvert(), "threads"_a = 1,
+        "G_given"_a = false,
         "The loop projection of inverse dynamics (see kernels.hpp).");
 
   // -- the workspace map's point solves (newton_points.hpp) --------------------------------

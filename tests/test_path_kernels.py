@@ -233,3 +233,4 @@ def test_a_tolerance_above_the_exact_range_is_refused(rrr):
     with pytest.raises(InvalidArgumentError, match="exact_below"):
         find_path_singularities(pm, tol=10 * pm.exact_below)
     assert check_path(rrr, motion, "redundant", tol=1e-2).size == 0  # computed exactly to it
+

@@ -144,14 +144,15 @@ def closed_loop_dynamics(robot: ParallelRobot, motion: KinematicTrajectory,
     names = tuple(wrench_joints)
     jids = [robot.joint_id(j) for j in names]
     iv = [robot.v_index(j) for j in actuated]
-    fb, A = motion.frames, motion.A
+    fb, A, lu = motion.frames, motion.A, getattr(motion, "lu", None)
     if fb is None or A is None:
         fb = robot.frame_sampler.sample_positions(model, robot.data, motion.q)
         A = np.concatenate([robot.loops.jacobian_batch(fb), robot.task.jacobian_batch(fb)], axis=1)
+        lu = None
     b, f_loc, Rj, pj = _rnea_pass(robot, motion, jids)
     if progress is not None:
         progress(n - 1)
-    G, N, r, lam0, Lam, sigma = kernels.projection(A, b, m, iv)
+    G, N, r, lam0, Lam, sigma = kernels.projection(A, b, m, iv, factors=lu)
     # the loops' wrench maps by rows, frame a's origin and the side of each joint's
     # subtree each row's loop acts on (see kernels.joint_wrench_maps)
     sign = loop_sides(robot, jids)

@@ -1,6 +1,7 @@
 """One call from a task trajectory to torques and joint forces, for any robot."""
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -135,20 +136,45 @@ def inverse_dynamics(robot: ParallelRobot, trajectory: TaskTrajectory | Kinemati
             samples are flagged in ``singular_samples``
             (:func:`parallel_dyn.kinematics.singularity.check_path`).
     """
-    from ..kinematics.singularity import check_path, path_measures
     plan = prepare(robot, trajectory, objective, actuation=actuation,
                    passive_joints=passive_joints, limits=limits, wrench_joints=wrench_joints,
                    progress=progress)
     if isinstance(trajectory, KinematicTrajectory):  # ready-made: it must close the loops
         from ..kinematics.closed_motion import with_checked_frames
-        motion, det_I = with_checked_frames(robot, trajectory), None  # frames, A: once
-    else:  # the tracking's det [K; J_task] is the type I determinant of the path check
-        motion = track(robot, trajectory, working_mode=working_mode, progress=progress)
-        det_I = motion.det_A
+        motion = with_checked_frames(robot, trajectory)  # its frames and A: once
+        return dynamics_along(robot, motion, objective, plan, singular=singular,
+                              progress=progress)
+    motion = track(robot, trajectory, working_mode=working_mode, progress=progress)
+    return dynamics_along(robot, motion, objective, plan, singular=singular, tracked=True,
+                          progress=progress)
+
+
+def dynamics_along(robot: ParallelRobot, motion: KinematicTrajectory, objective: str,
+                   plan: "Plan", *, singular: str = "error", tracked: bool = False,
+                   measures: dict | None = None, progress=None) -> InverseDynamicsResult:
+    """The steps of :func:`inverse_dynamics` after the motion: the singular-path check,
+    the dynamics and the distribution.
+
+    Args:
+        motion: a motion of the closed mechanism with its frames and ``A``: tracked
+            (:func:`~parallel_dyn.kinematics.solvers.track`, then ``tracked``: its
+            ``det_A`` is the path check's det A_I) or checked
+            (:func:`~parallel_dyn.kinematics.closed_motion.with_checked_frames`);
+        plan: :func:`prepare`'s; measures: {actuated joints (tuple): PathMeasures of
+            this motion} the caller already has (the path check then reuses them).
+    """
+    from ..kinematics.singularity import check_path, path_measures
+    det_I = motion.det_A if tracked else None
+
+    def measures_of(act):
+        hit = (measures or {}).get(tuple(act))
+        return hit if hit is not None else path_measures(robot, motion, act, det_I=det_I)
     flagged = check_path(robot, motion, plan.set_name, on_singular=singular,
-                         measures_of=lambda act: path_measures(robot, motion, act, det_I=det_I))
+                         measures_of=measures_of)
     dyn = closed_loop_dynamics(robot, motion, plan.joints, wrench_joints=plan.wrench_joints,
                                progress=progress)
+    if motion.lu is not None:  # used: the result does not keep the factors
+        motion = dataclasses.replace(motion, lu=None)
     prob, sol = distribute(dyn, objective, passive_joints=plan.passive, limits=plan.limits)
     return InverseDynamicsResult(robot.name, objective, plan.set_name, plan.joints, motion, dyn,
                                  prob, sol, plan.passive, flagged)

@@ -142,22 +142,31 @@ def newton_points(model: pin.Model, loops, task, Q0: np.ndarray, X: np.ndarray, 
     return Q, res, A, its
 
 
-def projection(A: np.ndarray, b: np.ndarray, m: int, iv: list[int], *,
+def projection(A: np.ndarray, b: np.ndarray, m: int, iv: list[int], *, factors=None,
                threads: int | None = None):
-    """See :func:`parallel_dyn.kernels.python.projection`."""
+    """See :func:`parallel_dyn.kernels.python.projection`: with ``factors`` (lu_factor's,
+    of a square A), G = A^-1 [0; I] is solved with them (the same bits as factoring A
+    again: lu_solve_factored does PartialPivLU::solve's operations)."""
     A, b = _c(A), _c(b)
     n, rows, nv = A.shape
     d, na, iv = rows - m, len(iv), [int(i) for i in iv]
-    G, N, r = np.empty((n, nv, d)), np.empty((n, d, na)), np.empty((n, d))
+    given = isinstance(factors, tuple) and rows == nv  # (the Python kernels' are A itself)
+    if given:
+        rhs = np.zeros((n, rows, d))
+        rhs[:, m:, :] = np.eye(d)
+        G = lu_solve_factored(factors, rhs, threads=threads)
+    else:
+        G = np.empty((n, nv, d))
+    N, r = np.empty((n, d, na)), np.empty((n, d))
     lam0, Lam, sigma = np.empty((n, m)), np.empty((n, m, na)), np.empty(n)
-    _core_projection(A, b, int(m), iv, G, N, r, lam0, Lam, sigma, _threads(threads))
+    _core_projection(A, b, int(m), iv, G, N, r, lam0, Lam, sigma, _threads(threads), given)
     return G, N, r, lam0, Lam, sigma
 
 
 def path_screen(A: np.ndarray, m: int, iv: list[int], *, det_I: bool = True,
                 threads: int | None = None):
-    """See :func:`parallel_dyn.kernels.python.path_screen` (Eigen's LU and Householder
-    QR, src/singular.cpp)."""
+    """See :func:`parallel_dyn.kernels.python.path_screen` (plain-loop LU and Cholesky,
+    src/singular.cpp)."""
     from ._core import path_screen as _screen
     A = _c(A)
     n = len(A)

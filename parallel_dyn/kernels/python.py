@@ -91,13 +91,15 @@ def rnea(model: pin.Model, Q: np.ndarray, V: np.ndarray, A: np.ndarray, joint_id
             T[:, :, :3, :3], T[:, :, :3, 3])
 
 
-def projection(A: np.ndarray, b: np.ndarray, m: int, iv: list[int], *,
+def projection(A: np.ndarray, b: np.ndarray, m: int, iv: list[int], *, factors=None,
                threads: int | None = None):
     """The loop projection of inverse dynamics for every sample (see dynamics.inverse).
 
     Args:
         A: [K; J_task], shape (n, m + d, nv); b: RNEA terms, shape (n, nv);
-        m: loop rows; iv: velocity indices of the actuated joints (na).
+        m: loop rows; iv: velocity indices of the actuated joints (na);
+        factors: :func:`lu_factor`'s factors of a square A, when the caller has them
+            (here they are A itself: the solve is the same).
     Returns:
         G (n, nv, d): velocity basis A^-1 [0; I] (LU when A is square, else pinv);
         N (n, d, na) = G[:, iv]^T; r (n, d) = G^T b; lam0 (n, m), Lam (n, m, na): the

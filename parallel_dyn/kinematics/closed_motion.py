@@ -60,7 +60,7 @@ def with_checked_frames(robot: ParallelRobot, motion, *, first: int = 0):
     if robot.loops.rows:
         check_loop_values(robot.loops.residual_batch(fb), K, motion.v, first=first)
     A = np.concatenate([K, robot.task.jacobian_batch(fb)], axis=1)
-    return dataclasses.replace(motion, A=A, frames=fb)
+    return dataclasses.replace(motion, A=A, frames=fb, lu=None)
 
 
 def check_closed_motion(robot: ParallelRobot, q: np.ndarray, v: np.ndarray) -> None:

@@ -270,7 +270,10 @@ class KinematicTrajectory:
         q: shape (n, nq); v, a: shape (n, nv); det_A: det [K; J_task] per sample
         (type I measure, the sign identifies the side of the branch), shape (n,);
         A: the stacked [K; J_task], shape (n, m + n_task, nv), when computed;
-        frames: the frames' placements, Jacobians and bias accelerations, when computed.
+        frames: the frames' placements, Jacobians and bias accelerations, when computed;
+        lu: the LU factors of a square A (:func:`parallel_dyn.kernels.lu_factor`), kept
+        by the tracking for the inverse dynamics' projection (which then factors no
+        second time), when computed.
     """
 
     t: np.ndarray
@@ -283,6 +286,7 @@ class KinematicTrajectory:
     det_A: np.ndarray
     A: np.ndarray | None = None
     frames: FrameBatch | None = None
+    lu: object | None = None
 
 
 def batched_solve(A: np.ndarray, rhs: np.ndarray) -> np.ndarray:
@@ -468,7 +472,7 @@ def track_motion(robot: ParallelRobot, trajectory, q: np.ndarray, *, checked: bo
     gt = robot.task.drift_batch(fb)
     rhs_a = np.concatenate([-gam, x_ddot - gt], axis=1)
     a = kernels.lu_solve_factored(lu, rhs_a) if lu is not None else batched_solve(A, rhs_a)
-    return KinematicTrajectory(t, x, x_dot, x_ddot, qs, v, a, det_A, A, fb)
+    return KinematicTrajectory(t, x, x_dot, x_ddot, qs, v, a, det_A, A, fb, lu)
 
 
 def check_type_one_crossings(t: np.ndarray, det_A: np.ndarray, *, start: int = 0,
