@@ -16,7 +16,9 @@ highest round):
 - the CLI: ``python3 -m parallel_dyn inverse-dynamics 3rrr --trajectory
   spiral:samples=LARGE --distribution min-force --no-plots -o DIR`` in a subprocess
   (chunked, its CSV files written), per sample net of the start-up, which is the time of
-  the same command on a 10-sample spiral (--cli-rounds pairs, interleaved).
+  the same command on a 10-sample spiral (--cli-rounds pairs, interleaved); and the
+  computation it runs, ``dynamics.chunked.inverse_dynamics_chunked`` on LARGE samples,
+  in this process (the CLI's cost without the start-up and the CSV files).
 
 Ratios are the medians of the per-round ratios; every figure is also given in CPU time
 (this process's, the CLI child's from getrusage), steadier than wall time when other
@@ -91,6 +93,7 @@ def main(argv=None) -> int:
 
     import parallel_dyn as pd
     from parallel_dyn import kernels
+    from parallel_dyn.dynamics.chunked import inverse_dynamics_chunked
     from parallel_dyn.dynamics.distribution import build_problem, solve
     from parallel_dyn.dynamics.inverse import closed_loop_dynamics
     from parallel_dyn.importers import load_robot
@@ -136,9 +139,15 @@ def main(argv=None) -> int:
         raise SystemExit(f"the face's torques differ from the core's: {agree:.1e} relative")
 
     cli_key = f"CLI inverse-dynamics, {args.large} samples, net of start-up"
-    cli, cli_cpu, startup = [], [], []
+    chunk_key = f"its chunked computation in this process, {args.large} samples"
+    cli, cli_cpu, startup, chunk, chunk_cpu = [], [], [], [], []
+    big = pd.reference_spiral(args.large)
     with tempfile.TemporaryDirectory(prefix="bench-face-") as tmp:
         for i in range(args.cli_rounds):
+            w, c, _ = timed(lambda: inverse_dynamics_chunked(robot, big, "min-force",
+                                                             threads=args.threads))
+            chunk.append(w / args.large * 1e6)
+            chunk_cpu.append(c / args.large * 1e6)
             w_small, c_small = cli_seconds(10, Path(tmp) / f"s{i}", args.threads)
             w_big, c_big = cli_seconds(args.large, Path(tmp) / f"b{i}", args.threads)
             startup.append(w_small)
@@ -156,6 +165,9 @@ def main(argv=None) -> int:
         "face / pin.rnea, in CPU time": spread([a / b for a, b in zip(cpu[fa], cpu[y])]),
         "CLI / face per sample (target <= 1.3)": spread(np.array(cli) / np.median(wall[fa])),
         "CLI / face per sample, in CPU time": spread(np.array(cli_cpu) / np.median(cpu[fa])),
+        "chunked computation / face per sample": spread(np.array(chunk) / np.median(wall[fa])),
+        "chunked computation / face per sample, in CPU time":
+            spread(np.array(chunk_cpu) / np.median(cpu[fa])),
     }
     print(f"3-RRR, reference spiral, min-force, {n} samples ({args.large} for the CLI), "
           f"{args.rounds} rounds ({args.cli_rounds} for the CLI), {args.threads} thread(s); "
@@ -173,6 +185,9 @@ def main(argv=None) -> int:
     s = spread(cli)
     print(f"| {cli_key} | {s['median']:.2f} | {s['min']:.2f} - {s['max']:.2f} | "
           f"{np.median(cli_cpu):.2f} |")
+    s = spread(chunk)
+    print(f"| {chunk_key} | {s['median']:.2f} | {s['min']:.2f} - {s['max']:.2f} | "
+          f"{np.median(chunk_cpu):.2f} |")
     st = spread(startup)
     print(f"| CLI start-up (10 samples) [s] | {st['median']:.2f} | {st['min']:.2f} - "
           f"{st['max']:.2f} | |")
@@ -198,7 +213,8 @@ def main(argv=None) -> int:
                        "us_per_sample": {k: spread(v) for k, v in wall.items()},
                        "cpu_us_per_sample": {k: spread(v) for k, v in cpu.items()},
                        "cli_us_per_sample": spread(cli), "cli_cpu_us_per_sample": spread(cli_cpu),
-                       "cli_startup_s": spread(startup),
+                       "cli_startup_s": spread(startup), "chunked_us_per_sample": spread(chunk),
+                       "chunked_cpu_us_per_sample": spread(chunk_cpu),
                        "ratios": ratios, "agreement": agree, "load_average": load,
                        "targets": {w: bool(ok) for w, ok in targets}}, fh, indent=2)
     return 0
