@@ -69,6 +69,9 @@ def _cores() -> int:
 
 #: Bytes glibc's malloc keeps at the top of its heap by :func:`retain_freed_memory`.
 TOP_PAD_BYTES = 64 << 20
+#: Blocks up to this size come from the heap after :func:`retain_freed_memory` (glibc's
+#: own upper limit of its adaptive mmap threshold on 64-bit systems).
+MMAP_THRESHOLD_BYTES = 32 << 20
 
 
 def retain_freed_memory(pad_bytes: int = TOP_PAD_BYTES) -> bool:
@@ -79,9 +82,17 @@ def retain_freed_memory(pad_bytes: int = TOP_PAD_BYTES) -> bool:
     with glibc's default, freed blocks at the top of the heap go back to the system
     and the next call page-faults them in again, about 1 us per sample on the 3-RRR
     pipeline (one fresh 4 kB page per sample). Process-wide, so the library never
-    calls it itself: applications do (the ``inverse-dynamics`` command does). Memory
-    held stays bounded by ``pad_bytes`` beyond what is in use. No effect (False)
+    calls it itself: applications do (the ``inverse-dynamics`` command does, and the
+    design study's worker processes, ``studies.design.evaluate.evaluate_batch``).
+    Memory held stays bounded by ``pad_bytes`` beyond what is in use. No effect (False)
     off glibc.
+
+    Also ``mallopt(M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES)``: arrays up to 32 MB come
+    from the heap rather than from a fresh mmap each. glibc raises that threshold by
+    itself as blocks are freed, but not once a trim threshold was set: Dask's worker
+    processes start with ``MALLOC_TRIM_THRESHOLD_=65536``, which froze it at 128 kB
+    and made every kernel output above it page-fault at each call (a design evaluation
+    cost 51 ms of CPU on a worker against 33 ms with this, tests/bench by hand).
     """
     import ctypes
     import ctypes.util
@@ -90,5 +101,6 @@ def retain_freed_memory(pad_bytes: int = TOP_PAD_BYTES) -> bool:
         mallopt = libc.mallopt
     except (OSError, AttributeError):
         return False
-    M_TOP_PAD = -2
-    return bool(mallopt(ctypes.c_int(M_TOP_PAD), ctypes.c_int(int(pad_bytes))))
+    M_TOP_PAD, M_MMAP_THRESHOLD = -2, -3
+    ok = bool(mallopt(ctypes.c_int(M_TOP_PAD), ctypes.c_int(int(pad_bytes))))
+    return bool(mallopt(ctypes.c_int(M_MMAP_THRESHOLD), ctypes.c_int(MMAP_THRESHOLD_BYTES))) and ok

@@ -239,7 +239,7 @@ def _set_for(robot, mode: str | None, actuation: str | None, study: Study) -> st
 
 
 def _along_motion(prep: Prepared, robot, rec: dict, details: dict) -> list[str]:
-    from ...dynamics.pipeline import inverse_dynamics
+    from ...dynamics.pipeline import dynamics_along, prepare
     from ...kinematics.solvers import track
     study = prep.study
     try:
@@ -269,7 +269,10 @@ def _along_motion(prep: Prepared, robot, rec: dict, details: dict) -> list[str]:
     results = {}
     for mode in modes:
         try:
-            results[mode] = inverse_dynamics(robot, motion, mode, working_mode=study.working_mode)
+            plan = prepare(robot, motion, mode)
+            # the motion was tracked here: no check of its loops (inverse_dynamics
+            # checks a motion given to it), its det_A is the path check's det A_I
+            results[mode] = dynamics_along(robot, motion, mode, plan, tracked=True)
         except SingularityError as exc:
             reasons.append(f"singular: type II of the {mode} actuation set: {_one_line(exc)}")
             raise _Stop("; ".join(reasons)) from None
@@ -329,6 +332,29 @@ def _region(study: Study, robot, rec: dict, details: dict) -> list[str]:
 
 
 # -- the task -------------------------------------------------------------------------------
+_ALLOCATOR: dict = {}
+
+
+def _in_dask_worker() -> bool:
+    try:
+        from distributed import get_worker
+        get_worker()
+    except (ImportError, ValueError):
+        return False
+    return True
+
+
+def _worker_allocator() -> None:
+    """In a Dask worker process, once: glibc keeps freed memory and serves the kernels'
+    arrays from its heap (:func:`parallel_dyn.kernels.retain_freed_memory`; the nanny's
+    ``MALLOC_TRIM_THRESHOLD_`` otherwise makes each of them a fresh mmap)."""
+    pid = os.getpid()
+    if _ALLOCATOR.get("pid") != pid and _in_dask_worker():
+        from ... import kernels
+        kernels.retain_freed_memory()
+        _ALLOCATOR["pid"] = pid
+
+
 def _maybe_crash_for_test() -> None:
     value = os.environ.get(CRASH_ONCE_ENV)
     if not value:
@@ -357,11 +383,16 @@ def _maybe_crash_for_test() -> None:
 
 def evaluate_batch(batch: Batch) -> list[dict]:
     """Evaluate the designs of one task, in order; one record each (see module docstring)."""
+    from ... import kernels
     _maybe_crash_for_test()
+    _worker_allocator()
     pid = os.getpid()
     out = []
-    for design_id, origin, values in batch.designs:
-        rec = evaluate_design(batch.study, values, design_id=design_id, origin=origin)
-        rec["worker"] = pid
-        out.append(rec)
+    # the executor runs one task per worker process and core: kernels on one thread each
+    # (their default, every core, would put several threads on each core)
+    with kernels.single_thread():
+        for design_id, origin, values in batch.designs:
+            rec = evaluate_design(batch.study, values, design_id=design_id, origin=origin)
+            rec["worker"] = pid
+            out.append(rec)
     return out

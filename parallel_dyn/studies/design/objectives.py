@@ -103,11 +103,10 @@ class Constraint:
 
 
 def inverse_condition_batch(M: np.ndarray) -> np.ndarray:
-    """sigma_min / sigma_max of each matrix of a stack, shape (n, r, c) -> (n,) (0 if null)."""
-    s = np.linalg.svd(M, compute_uv=False)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        out = s[:, -1] / s[:, 0]
-    return np.where(s[:, 0] > 0, out, 0.0)
+    """sigma_min / sigma_max of each matrix of a stack, shape (n, r, c) -> (n,) (0 if null;
+    NumPy's SVD, :func:`parallel_dyn.kernels.python.inverse_condition`)."""
+    from ...kernels.python import inverse_condition
+    return inverse_condition(M)
 
 
 def type_II_along(robot, motion, joints) -> np.ndarray:
