@@ -22,7 +22,12 @@ continuation from sample to sample), the type I crossing check on det [K; J_task
 and the singular-path check (:func:`~parallel_dyn.kinematics.singularity.check_path`,
 on the measures gathered chunk by chunk, so that a crossing or a dip between two
 chunks is found). When a chunk raises an error, the run is repeated unchunked so
-that the error (which sample, which message) is exactly the unchunked run's.
+that the error (which sample, which message) is exactly the unchunked run's. A
+ready-made joint motion is checked to close the loops chunk by chunk
+(:func:`~parallel_dyn.kinematics.closed_motion.with_checked_frames`: the chunk's frames
+and ``[K; J_task]`` computed once, for the check, the path measures and the dynamics);
+the first chunk off the loops raises its error, which names the sample as the
+unchunked check does.
 
 The chunk size is ``chunk_size``, else ``$PARALLEL_DYN_CHUNK``, else
 :data:`DEFAULT_CHUNK`; ``threads`` chunks run at a time on a thread pool (the
