@@ -58,13 +58,21 @@ import proxsuite
 
 from .. import kernels
 from ..errors import DistributionError, InfeasibleLimitsError
+from ..tolerances import QP_RESIDUAL_TOL
 from .inverse import ClosedLoopDynamics, check_solvable
-from .objectives import OBJECTIVE_TYPES, POWER_EPS, POWER_FLOOR, get_objective, passive_force_map
+from .objectives import POWER_EPS, POWER_FLOOR, get_objective, objective_names, passive_force_map
 
-#: The registered objectives' names (:mod:`.objectives` is where one is added).
-OBJECTIVES = tuple(OBJECTIVE_TYPES)
-__all__ = ["OBJECTIVES", "POWER_EPS", "POWER_FLOOR", "DistributionProblem",
-           "DistributionSolution", "passive_force_map", "build_problem", "solve", "distribute"]
+__all__ = ["OBJECTIVES", "POWER_EPS", "POWER_FLOOR", "SOLVED", "SOLVED_INACCURATE",
+           "DistributionProblem", "DistributionSolution", "kkt_residuals", "passive_force_map",
+           "build_problem", "solve", "distribute"]
+
+
+def __getattr__(name: str):
+    """``OBJECTIVES``: the registered objectives' names, read when asked (an objective is
+    added in :mod:`.objectives`, and one registered later is listed too)."""
+    if name == "OBJECTIVES":
+        return objective_names()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 @dataclass
@@ -105,21 +113,58 @@ class DistributionProblem:
             self.A, self.b, self.H, self.g)
 
 
+#: The statuses of a solution, in the QP solvers' words (OSQP's; ProxSuite's
+#: PROXQP_SOLVED): every sample's KKT residuals within :data:`QP_RESIDUAL_TOL`, or not.
+#: A sample ProxSuite cannot solve, or limits that exclude every solution, raise instead.
+SOLVED, SOLVED_INACCURATE = "solved", "solved inaccurate"
+
+
 @dataclass
 class DistributionSolution:
-    """Solved torques.
+    """Solved torques, with the KKT residuals of every sample's QP (as a QP solver
+    reports them: ProxSuite's ``info.pri_res`` / ``info.dua_res``, OSQP's ``pri_res`` /
+    ``dua_res``, infinity norms of the unscaled problem).
 
     Attributes:
         tau: actuator torques [N*m], shape (n, n_act); y: equality multipliers,
         shape (n, dof); z: bound multipliers, shape (n, n_act) (zeros without limits);
         iterations: solver iterations per sample, shape (n,) (0 for a sample solved in
-        closed form: no active limit).
+        closed form: no active limit);
+        primal_residual: max(|N tau - r|_inf, bound violation) per sample, shape (n,);
+        dual_residual: |H tau + g + N^T y + z|_inf per sample, shape (n,) (the
+        objective's gradient units);
+        inaccurate: the samples whose residuals exceed :data:`QP_RESIDUAL_TOL` relative
+        (:func:`kkt_residuals`), shape (k,);
+        status: :data:`SOLVED` (no such sample) or :data:`SOLVED_INACCURATE`.
     """
 
     tau: np.ndarray
     y: np.ndarray
     z: np.ndarray
     iterations: np.ndarray
+    primal_residual: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    dual_residual: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    inaccurate: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    status: str = SOLVED
+
+
+def kkt_residuals(p: "DistributionProblem", tau: np.ndarray, y: np.ndarray,
+                  z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(primal, dual, inaccurate) of every sample's QP at (tau, y, z): the residuals of
+    :class:`DistributionSolution`, shapes (n,), and the samples above
+    :data:`QP_RESIDUAL_TOL` relative to max(1, |tau|) (primal) and max(1, |H tau|, |g|)
+    (dual), shape (k,)."""
+    primal = np.abs(np.einsum("kda,ka->kd", p.A, tau) - p.b).max(axis=1, initial=0.0)
+    if p.lower is not None:
+        viol = np.maximum(tau - p.upper, 0) + np.maximum(p.lower - tau, 0)
+        primal = np.maximum(primal, viol.max(axis=1, initial=0.0))
+    htau = np.einsum("kab,kb->ka", p.H, tau)
+    dual = np.abs(htau + p.g + np.einsum("kda,kd->ka", p.A, y) + z).max(axis=1, initial=0.0)
+    primal_scale = np.maximum(1.0, np.abs(tau).max(axis=1, initial=0.0))
+    dual_scale = np.maximum(1.0, np.maximum(np.abs(htau).max(axis=1, initial=0.0),
+                                            np.abs(p.g).max(axis=1, initial=0.0)))
+    bad = (primal > QP_RESIDUAL_TOL * primal_scale) | (dual > QP_RESIDUAL_TOL * dual_scale)
+    return primal, dual, np.nonzero(bad)[0]
 
 
 def build_problem(dyn: ClosedLoopDynamics, objective: str, *, passive_joints=(),
@@ -142,6 +187,8 @@ def build_problem(dyn: ClosedLoopDynamics, objective: str, *, passive_joints=(),
         raise DistributionError(f"'{objective}' needs as many actuators as DOF ({dof}); the "
                                 f"set {list(dyn.actuated)} has {na}")
     check_solvable(dyn)
+    if spec.needs_passive_joints and not passive_joints:
+        raise DistributionError(f"'{objective}' needs at least one passive joint")
     H, g, reg = spec.cost(dyn, tuple(passive_joints))
     lower = upper = None
     if limits:
@@ -164,6 +211,9 @@ def _new_qp(nx: int, n_in: int):
     qp.settings.eps_abs = 1e-13
     qp.settings.eps_rel = 0.0
     qp.settings.max_iter = 1000
+    # a thin feasible set (torques at the limits, as a time-optimal law leaves them: a
+    # slab 2e-6 wide in xi) is no infeasibility: ProxSuite's default 1e-4 called it one
+    qp.settings.eps_primal_inf = 1e-12
     qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
     qp.settings.verbose = False
     return qp
@@ -259,16 +309,19 @@ def solve(problem: DistributionProblem, *, method: str = "stacked") -> Distribut
                 xi_s = _solve_per_sample(sub, Hs, gs, lo, hi, scale, z_s, its_s,
                                          origin=(p, rest))
             tau_s = sub.tau_p + np.einsum("kar,kr->ka", sub.Z, xi_s)
-            grad = np.einsum("kab,kb->ka", sub.H, tau_s) + sub.g
-            # equality multipliers from stationarity: N^T y = -(H tau + g)
+            grad = np.einsum("kab,kb->ka", sub.H, tau_s) + sub.g + z_s
+            # equality multipliers from stationarity: N^T y = -(H tau + g + z)
             tau[rest], y[rest] = tau_s, -np.einsum("kda,ka->kd", sub.P, grad)
             z[rest], its[rest] = z_s, its_s
     if boxed:
         viol = np.maximum(tau - p.upper, 0) + np.maximum(p.lower - tau, 0)
-        ks = np.nonzero(viol.max(axis=1) > 1e-9 * np.maximum(1.0, np.abs(tau).max(axis=1)))[0]
+        scale = np.maximum(1.0, np.abs(tau).max(axis=1))
+        ks = np.nonzero(viol.max(axis=1) > QP_RESIDUAL_TOL * scale)[0]
         if ks.size:
             _raise_infeasible(p, int(ks[0]))
-    return DistributionSolution(tau, y, z, its)
+    primal, dual, inaccurate = kkt_residuals(p, tau, y, z)
+    return DistributionSolution(tau, y, z, its, primal, dual, inaccurate,
+                                SOLVED_INACCURATE if inaccurate.size else SOLVED)
 
 
 def _subproblem(p: DistributionProblem, ks: np.ndarray) -> DistributionProblem:

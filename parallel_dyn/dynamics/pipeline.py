@@ -2,23 +2,39 @@
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .distribution import DistributionProblem, DistributionSolution, distribute
 from .inverse import ClosedLoopDynamics, closed_loop_dynamics
+from .objectives import get_objective
 from ..kinematics.solvers import KinematicTrajectory, track
 from ..model.robot import ParallelRobot
-from ..errors import InvalidArgumentError
+from ..errors import InfeasibleLimitsError, InvalidArgumentError
 from ..trajectories.base import TaskTrajectory
+
+if TYPE_CHECKING:  # for an annotation only: pandas is optional
+    import pandas
 
 
 class TorqueViews:
     """The torque views every inverse-dynamics result shares (it has ``t``, ``tau``
-    (n, n_act) [N*m], ``actuated`` and ``dynamics.actuated_rates`` (n, n_act))."""
+    (n, n_act) [N*m or N], ``actuated``, ``effort_units`` (n_act,) and
+    ``dynamics.actuated_rates`` (n, n_act))."""
 
-    def tau_for(self, joints) -> np.ndarray:
+    @property
+    def units(self) -> dict:
+        """{actuated joint: 'N*m' (revolute: a torque) or 'N' (prismatic: a force)}."""
+        if len(self.effort_units) != len(self.actuated):
+            raise InvalidArgumentError(
+                f"this result has {len(self.effort_units)} effort units for {len(self.actuated)} "
+                "actuated joints: build it with effort_units=robot.effort_units(joints)")
+        return dict(zip(self.actuated, self.effort_units))
+
+    def tau_for(self, joints: Sequence[str]) -> np.ndarray:
         """Torques on the named joints, zero where not actuated, shape (n, len(joints))."""
         out = np.zeros((len(self.t), len(joints)))
         for i, j in enumerate(joints):
@@ -39,7 +55,8 @@ class InverseDynamicsResult(TorqueViews):
         objective: distribution objective; actuation: actuation set name;
         actuated: joint names (n_act); motion: the joint motion;
         dynamics: the projected terms; problem, solution: the distribution QPs;
-        tau: actuator torques [N*m], shape (n, n_act);
+        tau: actuator efforts, shape (n, n_act): torques [N*m] of revolute actuators,
+        forces [N] of prismatic ones (``effort_units``, shape (n_act,), or ``units``);
         loop_forces: loop multipliers [N, N*m], shape (n, m);
         joint_wrenches: (force [N], moment [N*m]) transmitted by every joint to its
         child body, world axes, about the joint origin, shape (n, nj, 6);
@@ -57,6 +74,7 @@ class InverseDynamicsResult(TorqueViews):
     solution: DistributionSolution
     passive_joints: tuple[str, ...]
     singular_samples: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    effort_units: tuple[str, ...] = ()
 
     @property
     def t(self) -> np.ndarray:
@@ -82,8 +100,9 @@ class InverseDynamicsResult(TorqueViews):
         """Objective of the minimum-power mode, sum_i (tau_i qdot_i)^2 [W^2], shape (n,)."""
         return np.sum(self.power() ** 2, axis=1)
 
-    def to_dataframe(self):
-        """Torques [N*m] and passive-joint reaction forces [N] per sample, as a pandas
+    def to_dataframe(self) -> pandas.DataFrame:
+        """Actuator efforts (``tau_<joint> [N*m]`` of a revolute actuator, ``[N]`` of a
+        prismatic one) and passive-joint reaction forces [N] per sample, as a pandas
         DataFrame indexed by t [s] (units in the column names).
 
         pandas is optional: it is needed only here. Raises ParallelDynError without it.
@@ -94,16 +113,25 @@ class InverseDynamicsResult(TorqueViews):
             from ..errors import ParallelDynError
             raise ParallelDynError("to_dataframe needs pandas (pip install pandas); the "
                                    "same data are in .t, .tau and .joint_force(joint)") from exc
-        columns = {f"tau_{j} [N*m]": self.tau[:, k] for k, j in enumerate(self.actuated)}
+        columns = {f"tau_{j} [{u}]": self.tau[:, k]
+                   for k, (j, u) in enumerate(zip(self.actuated, self.effort_units))}
         for j in self.passive_joints:
             f = self.joint_force(j)
             columns.update({f"{j}_f{a} [N]": f[:, i] for i, a in enumerate("xyz")})
         return pd.DataFrame(columns, index=pd.Index(self.t, name="t [s]"))
 
-    def passive_force_sum(self, joints=None) -> np.ndarray:
+    def passive_force_sum(self, joints: Sequence[str] | None = None) -> np.ndarray:
         """Sum of squared reaction-force norms at passive joints [N^2], shape (n,)."""
         joints = self.passive_joints if joints is None else joints
         return sum(np.sum(self.joint_force(j) ** 2, axis=1) for j in joints)
+
+
+def in_effort_units(robot: ParallelRobot, exc: BaseException) -> BaseException:
+    """``exc``, an InfeasibleLimitsError whose message says the joint's effort unit
+    (N*m or N, from the robot); any other exception unchanged."""
+    if isinstance(exc, InfeasibleLimitsError) and exc.unit is None:
+        return exc.with_unit(robot.effort_units([exc.joint])[exc.joint])
+    return exc
 
 
 def resolve_actuation(robot: ParallelRobot, objective: str, actuation: str | None) -> str:
@@ -111,13 +139,16 @@ def resolve_actuation(robot: ParallelRobot, objective: str, actuation: str | Non
     if actuation is not None:
         robot.actuation(actuation)  # validates the name
         return actuation
-    return robot.actuation_name("non_redundant" if objective == "non-redundant" else "redundant")
+    return robot.actuation_name(get_objective(objective).actuation_kind)
 
 
 def inverse_dynamics(robot: ParallelRobot, trajectory: TaskTrajectory | KinematicTrajectory,
                      objective: str = "min-force", *, actuation: str | None = None,
-                     passive_joints=None, limits=None, working_mode: str | None = None,
-                     wrench_joints=None, progress=None,
+                     passive_joints: Sequence[str] | None = None,
+                     limits: Mapping[str, tuple[float, float]] | None = None,
+                     working_mode: str | None = None,
+                     wrench_joints: Sequence[str] | str | None = None,
+                     progress: Callable[..., object] | None = None,
                      singular: str = "error") -> InverseDynamicsResult:
     """Closed-loop inverse dynamics and torque distribution along a trajectory.
 
@@ -175,9 +206,13 @@ def dynamics_along(robot: ParallelRobot, motion: KinematicTrajectory, objective:
                                progress=progress)
     if motion.lu is not None:  # used: the result does not keep the factors
         motion = dataclasses.replace(motion, lu=None)
-    prob, sol = distribute(dyn, objective, passive_joints=plan.passive, limits=plan.limits)
+    try:
+        prob, sol = distribute(dyn, objective, passive_joints=plan.passive, limits=plan.limits)
+    except InfeasibleLimitsError as exc:
+        raise in_effort_units(robot, exc) from None
     return InverseDynamicsResult(robot.name, objective, plan.set_name, plan.joints, motion, dyn,
-                                 prob, sol, plan.passive, flagged)
+                                 prob, sol, plan.passive, flagged,
+                                 tuple(robot.effort_units(plan.joints).values()))
 
 
 @dataclass(frozen=True)
@@ -206,15 +241,11 @@ def prepare(robot: ParallelRobot, trajectory, objective: str, *, actuation=None,
     :func:`~parallel_dyn.resources.robot_bytes_per_sample`, the whole-array pipeline's).
     """
     from ..resources import check_samples, robot_bytes_per_sample
-    from ..errors import DistributionError
     from ..validation import limits_dict, require_callable, require_robot, require_trajectory
-    from .distribution import OBJECTIVES
     require_robot(robot)
     require_trajectory(trajectory)
     require_callable("progress", progress)
-    if not isinstance(objective, str) or objective not in OBJECTIVES:
-        raise DistributionError(f"unknown distribution objective {objective!r}; valid: "
-                                f"{', '.join(OBJECTIVES)}")
+    get_objective(objective)  # validates the name (DistributionError listing the valid ones)
     if isinstance(passive_joints, str) or isinstance(wrench_joints, str) and wrench_joints != "all":
         raise InvalidArgumentError("passive_joints and wrench_joints are sequences of joint "
                                    "names (wrench_joints may be 'all'), not one string")

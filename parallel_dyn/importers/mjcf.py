@@ -59,7 +59,8 @@ def _parse_xml(path: Path) -> etree._ElementTree:
         raise RobotDescriptionError(str(path), [f"XML syntax error: {exc}"]) from None
 
 
-def read_mjcf_facts(tree: etree._ElementTree, source: str) -> tuple[dict, list[str]]:
+def read_mjcf_facts(tree: etree._ElementTree, source: str, *,
+                    described: bool = False) -> tuple[dict, list[str]]:
     """What Pinocchio's parser does not give: gravity, actuators, equalities, keyframe.
 
     Returns:
@@ -95,12 +96,23 @@ def read_mjcf_facts(tree: etree._ElementTree, source: str) -> tuple[dict, list[s
                 continue
             actuated.append(a.get("joint"))
     equalities = []
+    wb = root.find("worldbody")
+    world_sites = {s.get("name") for s in (wb if wb is not None else [])
+                   if isinstance(s.tag, str) and s.tag == "site"}
     eq = root.find("equality")
     if eq is not None:
         for k, e in enumerate(eq):
             if not isinstance(e.tag, str):
                 continue
             name = e.get("name") or f"{e.tag}{k + 1}"
+            if described:
+                continue  # written by export-mjcf: its description has the closures
+            on_world = [e.get(k) for k in ("site1", "site2") if e.get(k) in world_sites]
+            if on_world:
+                problems.append(f"equality <{e.tag} name=\"{name}\">: site '{on_world[0]}' is "
+                                "on the world, where Pinocchio's MJCF parser reads no site; "
+                                "put it in a body (fixed to the world)")
+                continue
             if e.tag not in EQUALITY_KINDS:
                 problems.append(f"equality <{e.tag} name=\"{name}\">: unsupported loop type; "
                                 f"valid: {', '.join(EQUALITY_KINDS)}")
@@ -123,12 +135,18 @@ def read_mjcf_facts(tree: etree._ElementTree, source: str) -> tuple[dict, list[s
             "composite": composite}, problems
 
 
-def _wrapped_copy(tree: etree._ElementTree, path: Path) -> Path:
-    """A temporary copy of the file with all top-level bodies inside one fixed body.
+def _wrapped_copy(tree: etree._ElementTree, path: Path, *, constraints: bool = True) -> Path:
+    """A temporary copy of the file with all top-level bodies inside one fixed body
+    (and, with ``constraints`` False, without its equalities and tendons: a file the
+    export describes has its closures in the description).
 
     Written beside the original so that relative includes and mesh paths resolve.
     """
     root = etree.fromstring(etree.tostring(tree))
+    if not constraints:
+        for sec in ("equality", "tendon"):
+            for el in root.findall(sec):
+                root.remove(el)
     wb = root.find("worldbody")
     bodies = [b for b in wb if isinstance(b.tag, str) and b.tag == "body"]
     wrapper = etree.SubElement(wb, "body", name="__parallel_dyn_root__")
@@ -226,7 +244,9 @@ def load_mjcf(path: str | Path, spec: dict | None = None) -> ParallelRobot:
     from .mjcf_check import check_mjcf_size, mjcf_problems
     check_mjcf_size(path)
     tree = _parse_xml(path)
-    facts, problems = read_mjcf_facts(tree, str(path))
+    from .mjcf_description import load_described, read_description
+    desc = read_description(tree, str(path))
+    facts, problems = read_mjcf_facts(tree, str(path), described=desc is not None)
     unknown = sorted(set(spec) - set(_YAML_KEYS))
     if unknown:
         problems.append(f"unknown keys {unknown}; valid keys beside an MJCF model: "
@@ -236,7 +256,10 @@ def load_mjcf(path: str | Path, spec: dict | None = None) -> ParallelRobot:
     if problems:
         raise RobotDescriptionError(str(path), problems)
     notes: dict = {"wrapped_top_bodies": facts["top_bodies"] > 1}
-    build_path = _wrapped_copy(tree, path) if facts["top_bodies"] > 1 else path
+    # Pinocchio's parser reads no site of the world, and an equality naming one crashes it
+    # (read_mjcf_facts refuses those); an exported file's closures are in its description
+    build_path = _wrapped_copy(tree, path, constraints=desc is None) \
+        if facts["top_bodies"] > 1 or desc is not None else path
     try:
         model, points, frames = _build(build_path, path)
         try:
@@ -256,6 +279,20 @@ def load_mjcf(path: str | Path, spec: dict | None = None) -> ParallelRobot:
     if importlib.util.find_spec("mujoco") is None:
         warnings.warn(f"{path}: mujoco is not installed, so inertia derived from geometry "
                       "is not checked (pip install mujoco)", ModelWarning, stacklevel=2)
+    if desc is not None:  # written by export-mjcf: the robot it describes
+        told = sorted(set(spec) & {"actuation", "end_effector"})
+        if told:
+            raise RobotDescriptionError(str(path), [
+                f"robot.yaml gives {told}, but {path.name} was written by export-mjcf and "
+                "describes its actuation sets and end effector itself: remove them from "
+                "robot.yaml (or edit the robot the file was exported from)"])
+        robot = load_described(path, tree, facts, model, desc, notes)
+        meta = {k: spec[k] for k in ("description", "source", "license") if k in spec}
+        if "name" in spec or meta:
+            import dataclasses
+            robot = dataclasses.replace(robot, name=str(spec.get("name", robot.name)),
+                                        meta={**robot.meta, **meta})
+        return robot
     joints = list(model.names[1:])
     sets = spec.get("actuation") or {"actuators": facts["actuated"]}
     problems = []
@@ -278,7 +315,11 @@ def load_mjcf(path: str | Path, spec: dict | None = None) -> ParallelRobot:
     if problems:
         raise RobotDescriptionError(str(path), problems)
     q0 = pin.neutral(model)
-    if facts["key_qpos"] is not None and facts["key_qpos"].size == model.nq:
+    if facts["key_qpos"] is not None and facts["key_qpos"].size != model.nq:
+        raise RobotDescriptionError(str(path), [
+            f"the first <keyframe> key has {facts['key_qpos'].size} qpos numbers, the model "
+            f"{model.nq} coordinates: it cannot be the assembly's starting guess"])
+    if facts["key_qpos"] is not None:
         q0 = facts["key_qpos"].copy()
         for j in range(1, model.njoints):  # MuJoCo quaternions are (w, x, y, z)
             jm = model.joints[j]
@@ -295,3 +336,13 @@ def load_mjcf(path: str | Path, spec: dict | None = None) -> ParallelRobot:
         meta={"description": spec.get("description", f"MJCF model {path.name}"),
               "source": spec.get("source", str(path)), "license": spec.get("license", ""),
               "format": "mjcf", "mjcf": notes})
+
+
+def load_mjcf_folder(folder: Path, spec: dict) -> ParallelRobot:
+    """A robot folder whose robot.yaml names an MJCF file of the folder (``mjcf: FILE``)."""
+    name = spec["mjcf"]
+    path = Path(folder) / str(name)
+    if not isinstance(name, str) or not path.is_file():
+        raise RobotDescriptionError(str(folder), [
+            f"'mjcf' must name an MJCF file of the folder, got {name!r}"])
+    return load_mjcf(path, spec)

@@ -31,7 +31,9 @@ from ..model.closures import CLOSURE_TYPES, ClosureFrames, LoopConstraints, clos
 from ..errors import ParallelDynError, RobotDescriptionError, UnknownNameError, URDFParseError
 from ..model.robot import ParallelRobot, WorkingMode
 from ..model.tasks import TASK_COORDINATES, TaskMap
+from ..tolerances import numerical_rank
 from .search_path import builtin_robots, find_robot_folder, missing_description
+from .registry import robot_yaml_format  # noqa: F401  (re-exported: it was defined here)
 from .search_path import robots_dir  # noqa: F401  (re-exported: robots_dir was defined here)
 from .spec_values import analytic_problems, joint_coordinates, task_reference, urdf_effort_limits
 from .urdf_check import CapturedText, build_checked_model, captured_stderr, check_urdf  # noqa: F401
@@ -66,18 +68,11 @@ def resolve_robot_path(name_or_path: str | Path) -> Path:
                            where="robots/ (or give a path to a robot folder)")
 
 
-#: The keys that tell a robot.yaml's format (see :func:`robot_yaml_format`).
-FORMAT_KEYS = {"closed_loop": "gepetto", "sdf": "sdf", "mjcf": "mjcf"}
-
-
-def robot_yaml_format(spec: dict) -> str:
-    """The format of a parsed robot.yaml: 'native' (schema 1, read here), 'gepetto'
-    (Gepetto Extended URDF: ``closed_loop``), 'sdf' or 'mjcf' (the description is the
-    SDF or MJCF file the yaml names)."""
-    for key, fmt in FORMAT_KEYS.items():
-        if key in spec:
-            return fmt
-    return "native"
+def read_description(name_or_path: str | Path) -> tuple[Path, dict]:
+    """The robot folder of a name or path (:func:`resolve_robot_path`) and its parsed
+    robot.yaml: the first step of every folder load, whatever the format."""
+    folder = resolve_robot_path(name_or_path)
+    return folder, read_yaml(folder / "robot.yaml")
 
 
 def read_yaml(path: Path) -> dict:
@@ -296,7 +291,8 @@ def parse_spec(spec: dict, model: pin.Model, source: str) -> tuple[dict, list[st
     parts["limit_sources"] = {j: "urdf" for j in limits}
     lim = spec.get("limits") or {}
     if not isinstance(lim, dict):
-        problems.append("'limits' must map joints to {effort: E} or {lower: L, upper: U} [N*m]")
+        problems.append("'limits' must map joints to {effort: E} or {lower: L, upper: U} [N*m for a "
+                        "revolute joint, N for a prismatic one]")
         lim = {}
     actuated = {j for s in sets.values() for j in s}
     for j, l in lim.items():
@@ -313,7 +309,8 @@ def parse_spec(spec: dict, model: pin.Model, source: str) -> tuple[dict, list[st
             else:
                 lo, hi = float(l["lower"]), float(l["upper"])
         except (KeyError, TypeError, ValueError, OverflowError):
-            problems.append(f"limits of '{j}': give effort, or lower and upper, as numbers [N*m]")
+            problems.append(f"limits of '{j}': give effort, or lower and upper, as numbers "
+                            f"[{_effort_unit(model, j)}]")
             continue
         if not lo < hi:
             problems.append(f"limits of '{j}': lower {lo} must be below upper {hi}")
@@ -357,6 +354,9 @@ def assemble_working_modes(robot: ParallelRobot) -> tuple[ParallelRobot, list[st
     problems = []
     modes = dict(robot.working_modes)
     for mode in robot.working_modes.values():
+        problems += robot.loops.geometry_problems(
+            robot.model, robot.data, mode.q_guess,
+            f"working mode '{mode.name}''s starting configuration")
         try:
             if mode.task is not None:
                 q = solve_task(robot, mode.task, mode.q_guess)
@@ -367,7 +367,7 @@ def assemble_working_modes(robot: ParallelRobot) -> tuple[ParallelRobot, list[st
             continue
         K = constraint_jacobian(robot, q)
         sv = np.linalg.svd(K, compute_uv=False) if K.size else np.zeros(0)
-        rank = int(np.sum(sv > 1e-9 * max(sv.max(initial=0), 1.0)))
+        rank = numerical_rank(sv, max(sv.max(initial=0), 1.0))
         if rank < K.shape[0]:
             problems.append(f"the loop closures have {K.shape[0]} rows but rank {rank} at working "
                             f"mode '{mode.name}': use closure types whose rows are independent "
@@ -385,8 +385,15 @@ def assemble_working_modes(robot: ParallelRobot) -> tuple[ParallelRobot, list[st
             from ..kinematics.branches import branch_problems
             problems += branch_problems(robot, mode.name, mode.branch, mode.guess, q)
         modes[mode.name] = dataclasses.replace(mode, q_guess=q)
+    from .mode_checks import working_mode_notes
+    notes = {}
+    if not problems:
+        notes = {name: n for name, m in modes.items()
+                 if (n := working_mode_notes(robot, name, m.q_guess))}
     # the same finding at several modes, once
-    return dataclasses.replace(robot, working_modes=modes), list(dict.fromkeys(problems))
+    return (dataclasses.replace(robot, working_modes=modes,
+                                meta={**robot.meta, "working_mode_notes": notes}),
+            list(dict.fromkeys(problems)))
 
 
 def check_robot(name_or_path: str | Path) -> list[str]:
@@ -409,32 +416,60 @@ def load_robot(name_or_path: str | Path) -> ParallelRobot:
         RobotDescriptionError: listing every problem found.
         UnknownNameError: no such built-in robot (the valid names are listed).
     """
-    folder = resolve_robot_path(name_or_path)
-    yaml_path = folder / "robot.yaml"
-    spec = read_yaml(yaml_path)
+    folder, spec = read_description(name_or_path)
     fmt = robot_yaml_format(spec)
     if fmt != "native":
         raise RobotDescriptionError(str(folder), [
             f"robot.yaml describes a {fmt} robot, not a schema-1 one: load it with "
             "parallel_dyn.importers.load_robot"])
+    return load_native(folder, spec)
+
+
+def load_native(folder: Path, spec: dict) -> ParallelRobot:
+    """The robot of a schema-1 folder and its parsed robot.yaml (the importer entry's
+    reader): the URDF checked and built, then :func:`robot_from_spec`."""
     urdf_name = spec.get("urdf", "robot.urdf")
     urdf = folder / str(urdf_name)
     if not urdf.is_file():
         raise RobotDescriptionError(str(folder), [f"URDF file '{urdf_name}' not found in {folder}"])
-    model = build_tree_model(urdf)
-    parts, problems = parse_spec(spec, model, str(folder))
+    return robot_from_spec(spec, build_tree_model(urdf), source=str(folder), folder=folder)
+
+
+def robot_from_spec(spec: dict, model: pin.Model, *, source: str,
+                    folder: Path | None = None) -> ParallelRobot:
+    """A validated robot of a schema-1 robot.yaml dict and its Pinocchio tree model: the
+    steps every schema-1 robot goes through, from a folder or in memory (design studies).
+
+    Args:
+        spec: the robot.yaml dict; model: the open tree (its gravity is set here);
+        source: what the messages name (the folder); folder: the robot folder, if any
+            (the default name is its name, else ``source``).
+    Raises:
+        RobotDescriptionError: every problem of the description or of its working modes.
+    """
+    parts, problems = parse_spec(spec, model, source)
     if problems:
-        raise RobotDescriptionError(str(folder), problems)
+        raise RobotDescriptionError(source, problems)
     model.gravity = pin.Motion(parts["gravity"], np.zeros(3))
     robot = ParallelRobot(
-        name=str(spec.get("name", folder.name)), model=model, loops=parts["loops"],
-        actuation_sets=parts["actuation_sets"], passive_joints=parts["passive_joints"],
-        task=parts["task"], working_modes=parts["working_modes"], limits=parts["limits"],
+        name=str(spec.get("name", folder.name if folder is not None else source)), model=model,
+        loops=parts["loops"], actuation_sets=parts["actuation_sets"],
+        passive_joints=parts["passive_joints"], task=parts["task"],
+        working_modes=parts["working_modes"], limits=parts["limits"],
         analytic_ik=parts["analytic_ik"], folder=folder,
         meta={**{k: spec.get(k, "") for k in ("description", "source", "license")},
               "limit_sources": parts["limit_sources"]},
     )
     robot, problems = assemble_working_modes(robot)
     if problems:
-        raise RobotDescriptionError(str(folder), problems)
+        raise RobotDescriptionError(source, problems)
     return robot
+
+
+def _effort_unit(model, joint: str) -> str:
+    """'N*m' (revolute) or 'N' (prismatic) for a joint of the model, 'N*m or N' otherwise."""
+    from ..units import EFFORT_UNITS, joint_kind
+    if not model.existJointName(joint):
+        return "N*m or N"
+    return EFFORT_UNITS.get(joint_kind(model.joints[model.getJointId(joint)].shortname()),
+                            "N*m or N")

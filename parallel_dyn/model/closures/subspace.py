@@ -55,7 +55,7 @@ class SubspaceClosure(LoopClosure):
     free_axis: np.ndarray | None = None
 
     type_name = "subspace"
-    spec_keys = ("of", "basis")
+    spec_keys = ("of", "basis", "free_axis")
     needs_rotations = True
 
     def __post_init__(self) -> None:
@@ -96,6 +96,24 @@ class SubspaceClosure(LoopClosure):
                     "full constraint would over-constrain the tree"]
         return []
 
+    def geometry_problems(self, model: pin.Model, data: pin.Data, where: str) -> list[str]:
+        """The rows the basis leaves out (neither kept nor a free axis) must be rows the tree
+        cannot change: their Jacobian below STRUCTURAL_TOL of the full error Jacobian's norm
+        (the reduction's own criterion), else the closure drops a real constraint."""
+        from ...tolerances import STRUCTURAL_TOL
+        D = self._dropped()
+        if D.shape[1] == 0:
+            return []
+        J = self.error_jacobian_batch(self.sampler.from_data(model, data, jacobians=True))[0]
+        scale = max(float(np.linalg.norm(J, 2)), 1e-300)
+        worst = float(np.linalg.norm(D.T @ J, 2))
+        if worst <= STRUCTURAL_TOL * scale:
+            return []
+        return [f"loop '{self.name}' (subspace): the tree moves the rows its basis leaves out "
+                f"at {where} (their Jacobian is {worst / scale:.3g} of the whole, "
+                f"STRUCTURAL_TOL = {STRUCTURAL_TOL:g}): the basis drops a real constraint; "
+                "add those directions to the basis"]
+
     def mujoco_equalities(self, *, lever: float) -> list:
         """``connect`` for a point (or a frame whose kept rows have no rotation part),
         ``weld`` for a frame, and for a frame with a free axis u two ``connect``s: the
@@ -129,7 +147,25 @@ class SubspaceClosure(LoopClosure):
         if np.abs(E.T @ E - np.eye(E.shape[1])).max() > ORTHONORMAL_TOL:
             problems.append(f"{where}: the 'basis' directions must be orthonormal")
             return {}
-        return {"basis": E, "parent_kind": of}
+        fields = {"basis": E, "parent_kind": of}
+        if spec.get("free_axis") is not None:
+            from .base import unit_vector
+            axis = unit_vector(spec["free_axis"], where, "free_axis", problems)
+            if of != "frame":
+                problems.append(f"{where}: 'free_axis' (a revolute joint's axis at the cut, "
+                                "frame A's axes) needs 'of: frame'")
+            elif axis is not None:
+                fields["free_axis"] = axis
+        return fields
+
+    def to_spec(self) -> dict:
+        """The robot.yaml entry: ``of``, ``basis`` (the columns of E) and ``free_axis``."""
+        out = {"name": self.name, "type": self.kind, "frame_a": self.frame_a,
+               "frame_b": self.frame_b, "of": self.parent_kind,
+               "basis": np.asarray(self.basis, float).T.tolist()}
+        if self.free_axis is not None:
+            out["free_axis"] = np.asarray(self.free_axis, float).tolist()
+        return out
 
     def _parts(self, fb: FrameBatch):
         pa, pb = fb.col("p", self.frame_a_id), fb.col("p", self.frame_b_id)

@@ -63,6 +63,7 @@ def identity_row(spec: RunSpec) -> dict:
                     actuation=spec.actuation, limits=spec.limits.text,
                     working_mode=spec.working_mode or "", engines=",".join(spec.engines),
                     baseline=spec.baseline, round_trip=spec.round_trip, workers=spec.workers,
+                    time_optimal=spec.time_optimal,
                     repeats=spec.repeats)
 
 
@@ -85,7 +86,7 @@ def _limits(robot, spec: RunSpec, trajectory, row: dict, state: dict):
                                       actuation=spec.actuation, limits={},
                                       working_mode=spec.working_mode)
     limit = spec.limits.fraction * float(np.abs(free.tau).max())
-    row["limit_N_m"] = limit
+    row["effort_limit"] = limit  # [the row's effort_unit]
     return {j: (-limit, limit) for j in free.actuated}
 
 
@@ -128,6 +129,18 @@ def _replay(robot, result, spec: RunSpec, row: dict) -> None:
             row["mujoco_id_residual"] = mujoco_id_agreement(robot, result)["relative_residual_max"]
 
 
+def _time_optimal(robot, traj, spec: RunSpec, limits, row: dict) -> None:
+    """The time-optimal law along the run's path (its samples the grid) within the run's
+    limits (the robot's when the run has none): its duration, and its cost per grid
+    point (best of the run's repeats)."""
+    from ...dynamics.time_optimal import time_optimal
+    seconds, law = best_of(lambda: time_optimal(
+        robot, traj, actuation=spec.actuation, distribution=spec.distribution,
+        torque_limits=limits or None, working_mode=spec.working_mode), spec.repeats)
+    row["time_optimal_duration_s"] = law.duration
+    row["time_optimal_us_per_sample"] = 1e6 * seconds / len(law.s)
+
+
 def _baseline(robot, traj, result, spec: RunSpec, limits, row: dict) -> None:
     from .baseline import naive_inverse_dynamics
     seconds, (tau, _) = best_of(lambda: naive_inverse_dynamics(
@@ -151,13 +164,14 @@ def _fail(row: dict, state: dict, exc: BaseException) -> dict:
 @functools.lru_cache(maxsize=1)
 def warm_up() -> None:
     """Once per process, before the first timed run: a tiny inverse dynamics of every
-    objective on the 3-RRR, so that no run's timing pays for first calls (imports of
+    registered objective on the 3-RRR, so that no run's timing pays for first calls (imports of
     SciPy's sparse matrices and of ProxSuite's solvers, caches)."""
+    from ...dynamics.objectives import objective_names
     from ...importers import load_robot
     from ...trajectories.base import reference_spiral
     robot = load_robot("3rrr")
     traj = reference_spiral(8)
-    for objective in ("non-redundant", "min-force", "min-power", "min-norm"):
+    for objective in objective_names():
         staged_inverse_dynamics(robot, traj, objective)
 
 
@@ -193,6 +207,9 @@ def execute_run(spec: RunSpec) -> dict:
             from ..checks import round_trip
             rt = round_trip(robot, result.motion, result.actuated, result.tau, result.loop_forces)
             row.update(round_trip_acceleration=rt.acceleration, round_trip_loop_forces=rt.loop_forces)
+        if spec.time_optimal:
+            state["stage"] = "time_optimal"
+            _time_optimal(robot, traj, spec, limits, row)
         if spec.engines:
             state["stage"] = "replay"
             _replay(robot, result, spec, row)

@@ -3,31 +3,27 @@
 Used by ``parallel-dyn info ROBOT``: task coordinates with units, every working
 mode assembled (configuration, task values, type I measure), the actuation sets
 with the distribution objectives each allows, and the reach estimate of
-:mod:`parallel_dyn.kinematics.reach`.
+:mod:`parallel_dyn.kinematics.reach`. It lives beside the dynamics because the objectives
+a set allows are the objective registry's answer (:mod:`.objectives`).
 """
 from __future__ import annotations
 
 import numpy as np
 
 from ..errors import ParallelDynError
+from ..kinematics.reach import home_configuration, joint_reach, task_reach, task_values
 from ..model.robot import ParallelRobot
 from ..trajectories.context import is_rotation
-from .reach import home_configuration, joint_reach, task_reach, task_values
-
-#: Objectives a set allows: a square set has a unique solution ('non-redundant');
-#: a redundant set a null space the others choose in.
-SQUARE_OBJECTIVES = ("non-redundant",)
-REDUNDANT_OBJECTIVES = ("min-force", "min-power", "min-norm")
+from ..units import common_unit
+from . import objectives
 
 
 def allowed_objectives(robot: ParallelRobot, set_name: str) -> tuple[str, ...]:
-    """The distribution objectives that mean something for an actuation set:
-    'non-redundant' for a set of DOF actuators, the three minima for a larger one
-    (on a square set they would all return the unique torques)."""
-    n = len(robot.actuation(set_name))
-    if n == robot.dof:
-        return SQUARE_OBJECTIVES
-    return REDUNDANT_OBJECTIVES if n > robot.dof else ()
+    """The distribution objectives that mean something for an actuation set, as each
+    registered objective declares (:meth:`~parallel_dyn.dynamics.objectives.Objective.allowed_on`):
+    the ones that need no redundancy for a set of DOF actuators ('non-redundant'), the
+    ones that are not square-only for a larger set (the minima)."""
+    return objectives.allowed_objectives(len(robot.actuation(set_name)), robot.dof)
 
 
 def unit(coordinate: str) -> str:
@@ -75,11 +71,15 @@ def robot_info(robot: ParallelRobot, *, working_mode: str | None = None,
         "task": {"frame": robot.task.frame,
                  "coordinates": [{"name": c, "unit": unit(c)} for c in robot.task.coordinates]},
         "actuation_sets": [{"name": k, "joints": list(v), "actuators": len(v),
+                            "effort_unit": common_unit(robot.effort_units(v).values()),
                             "redundancy": len(v) - robot.dof,
                             "objectives": list(allowed_objectives(robot, k))}
                            for k, v in robot.actuation_sets.items()],
         "passive_joints": list(robot.passive_joints),
-        "limits_N_m": {j: [float(lo), float(hi)] for j, (lo, hi) in robot.limits.items()},
+        # the unit of each actuator's effort: N*m (revolute: a torque), N (prismatic: a force)
+        "effort_units": robot.effort_units(dict.fromkeys(
+            [j for v in robot.actuation_sets.values() for j in v] + list(robot.limits))),
+        "limits": {j: [float(lo), float(hi)] for j, (lo, hi) in robot.limits.items()},
         "working_modes": [],
     }
     for name, mode in robot.working_modes.items():
@@ -94,6 +94,9 @@ def robot_info(robot: ParallelRobot, *, working_mode: str | None = None,
         entry["task"] = dict(zip(robot.task.coordinates, map(float, task_values(robot, q))))
         entry["type_I"] = _type_one(robot, q)
         entry["configuration"] = joint_values(robot, q)
+        # what the assembly found there (importers/mode_checks.py): a type I singularity
+        # nearby, alike legs assembled differently
+        entry["warnings"] = list((robot.meta.get("working_mode_notes") or {}).get(name, []))
         info["working_modes"].append(entry)
     mode_name = working_mode or next(iter(robot.working_modes))
     info["reach_working_mode"] = mode_name
