@@ -142,16 +142,48 @@ def newton_points(model: pin.Model, loops, task, Q0: np.ndarray, X: np.ndarray, 
     return Q, res, A, its
 
 
-def projection(A: np.ndarray, b: np.ndarray, m: int, iv: list[int], *,
+def projection(A: np.ndarray, b: np.ndarray, m: int, iv: list[int], *, factors=None,
                threads: int | None = None):
-    """See :func:`parallel_dyn.kernels.python.projection`."""
+    """See :func:`parallel_dyn.kernels.python.projection`: with ``factors`` (lu_factor's,
+    of a square A), G = A^-1 [0; I] is solved with them (the same bits as factoring A
+    again: lu_solve_factored does PartialPivLU::solve's operations)."""
     A, b = _c(A), _c(b)
     n, rows, nv = A.shape
     d, na, iv = rows - m, len(iv), [int(i) for i in iv]
-    G, N, r = np.empty((n, nv, d)), np.empty((n, d, na)), np.empty((n, d))
+    given = isinstance(factors, tuple) and rows == nv  # (the Python kernels' are A itself)
+    if given:
+        rhs = np.zeros((n, rows, d))
+        rhs[:, m:, :] = np.eye(d)
+        G = lu_solve_factored(factors, rhs, threads=threads)
+    else:
+        G = np.empty((n, nv, d))
+    N, r = np.empty((n, d, na)), np.empty((n, d))
     lam0, Lam, sigma = np.empty((n, m)), np.empty((n, m, na)), np.empty(n)
-    _core_projection(A, b, int(m), iv, G, N, r, lam0, Lam, sigma, _threads(threads))
+    _core_projection(A, b, int(m), iv, G, N, r, lam0, Lam, sigma, _threads(threads), given)
     return G, N, r, lam0, Lam, sigma
+
+
+def path_screen(A: np.ndarray, m: int, iv: list[int], *, det_I: bool = True,
+                threads: int | None = None):
+    """See :func:`parallel_dyn.kernels.python.path_screen` (plain-loop LU and Cholesky,
+    src/singular.cpp)."""
+    from ._core import path_screen as _screen
+    A = _c(A)
+    n = len(A)
+    b1, b2, d2 = np.empty(n), np.empty(n), np.empty(n)
+    d1 = np.empty(n) if det_I else None
+    _screen(A, int(m), [int(i) for i in iv], b1, d1, b2, d2, _threads(threads))
+    return b1, d1, b2, d2
+
+
+def inverse_condition(M: np.ndarray, *, threads: int | None = None) -> np.ndarray:
+    """See :func:`parallel_dyn.kernels.python.inverse_condition` (one-sided Jacobi,
+    src/singular.cpp: equal to LAPACK's to about eps * cond)."""
+    from ._core import inverse_condition as _inv_cond
+    M = _c(M)
+    out = np.empty(len(M))
+    _inv_cond(M, out, _threads(threads))
+    return out
 
 
 #: LoopClosure kinds of the compiled kernels (their codes in src/kernels.hpp and
