@@ -139,3 +139,58 @@ def spiral_results():
             motion = res.motion
             out[name, objective] = (robot, res)
     return out
+
+
+# -- generated files compared as values (tests/test_robot_library.py, test_new_robots.py) -----
+def _same_values(a, b, where: str, tol: float) -> None:
+    """Assert nested YAML values equal, numbers within ``tol`` (relative and absolute)."""
+    if isinstance(a, bool) or isinstance(b, bool) or not isinstance(a, (int, float)) or \
+            not isinstance(b, (int, float)):
+        if isinstance(a, dict) and isinstance(b, dict):
+            assert list(a) == list(b), f"{where}: keys {list(a)} != {list(b)}"
+            for k in a:
+                _same_values(a[k], b[k], f"{where}.{k}", tol)
+        elif isinstance(a, list) and isinstance(b, list):
+            assert len(a) == len(b), f"{where}: {len(a)} items != {len(b)}"
+            for i, (x, y) in enumerate(zip(a, b)):
+                _same_values(x, y, f"{where}[{i}]", tol)
+        else:
+            assert a == b, f"{where}: {a!r} != {b!r}"
+        return
+    assert abs(a - b) <= tol * max(1.0, abs(a), abs(b)), f"{where}: {a!r} != {b!r}"
+
+
+def _numbers(text: str):
+    """The whitespace-separated numbers of an XML attribute, or None if it is not numeric."""
+    try:
+        return [float(w) for w in text.split()]
+    except ValueError:
+        return None
+
+
+def assert_same_generated(committed: str, generated: str, what: str, tol: float = 1e-12) -> None:
+    """A committed generated file against the generator's text, compared as values: the
+    same comment header and structure, numbers within ``tol`` (so that 0.0 and -0.0, or a
+    last-digit difference of another platform's libm, are the same file). YAML by name
+    ending in .yaml, else XML (URDF)."""
+    if what.endswith(".yaml"):
+        import yaml
+        head = [ln for ln in committed.splitlines() if ln.startswith("#")]
+        assert head == [ln for ln in generated.splitlines() if ln.startswith("#")], what
+        _same_values(yaml.safe_load(committed), yaml.safe_load(generated), what, tol)
+        return
+    from lxml import etree
+    ea, eb = etree.fromstring(committed.encode()), etree.fromstring(generated.encode())
+    na, nb = list(ea.iter()), list(eb.iter())
+    assert len(na) == len(nb), f"{what}: {len(na)} XML nodes != {len(nb)}"
+    for x, y in zip(na, nb):
+        where = f"{what}: line {x.sourceline} <{x.tag}>"
+        assert x.tag == y.tag and list(x.attrib) == list(y.attrib), where
+        assert (x.text or "").strip() == (y.text or "").strip(), where
+        for key, va in x.attrib.items():
+            vb = y.attrib[key]
+            a, b = _numbers(va), _numbers(vb)
+            if a is None or b is None or len(a) != len(b):
+                assert va == vb, f"{where} {key}: {va!r} != {vb!r}"
+            else:
+                _same_values(a, b, f"{where} {key}", tol)

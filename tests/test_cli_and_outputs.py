@@ -9,6 +9,7 @@ import sys
 import numpy as np
 import pytest
 
+from conftest import assert_same_generated
 from parallel_dyn.model import analytic
 from parallel_dyn.importers import load_robot
 from parallel_dyn.importers.native import robots_dir
@@ -32,14 +33,16 @@ def read_csv(path):
 
 
 def test_committed_robots_are_what_the_generators_write():
-    assert (robots_dir() / "3rrr" / "robot.urdf").read_text() == planar_rrr_urdf(PlanarRRRParameters())
-    assert (robots_dir() / "3rrr" / "robot.yaml").read_text() == dump_yaml(planar_rrr_yaml(PlanarRRRParameters()))
-    assert (robots_dir() / "5bar" / "robot.urdf").read_text() == five_bar_urdf(FiveBarParameters())
-    assert (robots_dir() / "5bar" / "robot.yaml").read_text() == dump_yaml(five_bar_yaml(FiveBarParameters()))
+    for name, urdf, spec in [("3rrr", planar_rrr_urdf(PlanarRRRParameters()), planar_rrr_yaml(PlanarRRRParameters())),
+                             ("5bar", five_bar_urdf(FiveBarParameters()), five_bar_yaml(FiveBarParameters()))]:
+        assert_same_generated((robots_dir() / name / "robot.urdf").read_text(), urdf, f"{name}/robot.urdf")
+        assert_same_generated((robots_dir() / name / "robot.yaml").read_text(), dump_yaml(spec),
+                              f"{name}/robot.yaml")
+        assert "-0.0" not in dump_yaml(spec)
 
 
 def test_paper_robot_parameters(rrr):
-    # paper-notes.md: link mass 40 mm^2 * 244 mm * 2.7e-3 g/mm^3 = 26.352 g, m3 = one link
+    # docs/paper-study.md: link mass 40 mm^2 * 244 mm * 2.7e-3 g/mm^3 = 26.352 g, m3 = one link
     for i in (1, 2, 3):
         inertia = rrr.model.inertias[rrr.joint_id(f"A{i}")]
         assert inertia.mass == pytest.approx(26.352e-3, rel=1e-12)

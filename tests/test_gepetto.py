@@ -1,7 +1,7 @@
 """The Gepetto Extended-URDF loader on the seven example-parallel-robots models.
 
-The models are used in place (``$PARALLEL_DYN_THIRDPARTY``, else
-../shared/thirdparty/example-parallel-robots/robots beside the repository); the tests
+The models are used in place (``$PARALLEL_DYN_THIRDPARTY``, a checkout's ``robots``
+folder; :func:`parallel_dyn.importers.catalog.thirdparty_dir`); the tests
 skip with that reason when the folder is absent, and fail instead under
 ``$PARALLEL_DYN_REQUIRE_THIRDPARTY=1`` (CI: .ci/run). Physics checked for each robot that
 assembles: loop residual after assembly (reduced rows and every declared row),

@@ -36,7 +36,7 @@ def wrap(x):
 
 
 def test_working_mode_is_the_papers(rrr):
-    # paper-notes.md: alpha = (-36.31, 203.82, 83.70) deg, beta = (-143.69, 96.30, -23.82) deg
+    # docs/paper-study.md: alpha = (-36.31, 203.82, 83.70) deg, beta = (-143.69, 96.30, -23.82) deg
     q = rrr.working_mode().q_guess
     a, b = chain_angles(rrr, q)
     assert np.allclose(np.degrees(wrap(a)), wrap(np.radians([-36.31, 203.82, 83.70])) * 180 / np.pi, atol=0.01)

@@ -24,7 +24,7 @@ import pinocchio as pin
 import pytest
 from scipy.spatial.transform import Rotation
 
-from conftest import spiral_for
+from conftest import assert_same_generated, spiral_for
 from parallel_dyn.dynamics.pipeline import inverse_dynamics
 from parallel_dyn.importers import entries
 from parallel_dyn.importers.native import load_robot, robots_dir
@@ -112,16 +112,15 @@ def linear_delta_fk_reference(p, h) -> np.ndarray:
 # -- committed files, catalog, generate -----------------------------------------------------
 
 def test_committed_files_are_generated():
-    for name, p in BUILTIN_STEWART.items():
-        assert (ROBOTS / name / "robot.urdf").read_text() == stewart_urdf(p)
-        assert (ROBOTS / name / "robot.yaml").read_text() == \
-            dump_yaml(stewart_yaml(p), "parallel_dyn.model.generators.stewart")
-    assert (ROBOTS / "3prr" / "robot.urdf").read_text() == prr_urdf(PRR)
-    assert (ROBOTS / "3prr" / "robot.yaml").read_text() == \
-        dump_yaml(prr_yaml(PRR), "parallel_dyn.model.generators.prr")
-    assert (ROBOTS / "linear_delta" / "robot.urdf").read_text() == linear_delta_urdf(LIN)
-    assert (ROBOTS / "linear_delta" / "robot.yaml").read_text() == \
-        dump_yaml(linear_delta_yaml(LIN), "parallel_dyn.model.generators.linear_delta")
+    written = [(name, stewart_urdf(p), dump_yaml(stewart_yaml(p), "parallel_dyn.model.generators.stewart"))
+               for name, p in BUILTIN_STEWART.items()]
+    written += [("3prr", prr_urdf(PRR), dump_yaml(prr_yaml(PRR), "parallel_dyn.model.generators.prr")),
+                ("linear_delta", linear_delta_urdf(LIN),
+                 dump_yaml(linear_delta_yaml(LIN), "parallel_dyn.model.generators.linear_delta"))]
+    for name, urdf, yaml_text in written:  # as values: 0.0 and -0.0 are one number
+        assert_same_generated((ROBOTS / name / "robot.urdf").read_text(), urdf, f"{name}/robot.urdf")
+        assert_same_generated((ROBOTS / name / "robot.yaml").read_text(), yaml_text, f"{name}/robot.yaml")
+        assert "-0.0" not in yaml_text
     assert set(NEW) <= {e.name for e in entries()}
 
 
@@ -141,7 +140,7 @@ def test_cli_generate_new_kinds(tmp_path):
     r = cli("generate", "stewart", "--legs", "8", "-o", tmp_path / "s8")
     assert r.returncode == 0, r.stderr
     for f in ("robot.urdf", "robot.yaml"):
-        assert (tmp_path / "s8" / f).read_text() == (ROBOTS / "8ups" / f).read_text()
+        assert_same_generated((ROBOTS / "8ups" / f).read_text(), (tmp_path / "s8" / f).read_text(), f)
     r = cli("generate", "linear_delta", "-o", tmp_path / "ld", "--set", "rod_length=0.35")
     assert r.returncode == 0, r.stderr
     robot = load_robot(tmp_path / "ld")

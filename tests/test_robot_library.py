@@ -18,6 +18,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from conftest import assert_same_generated
 from parallel_dyn.importers import load_robot
 from parallel_dyn.importers.search_path import robots_dir
 from parallel_dyn.studies.checks import actuated_motion, round_trip
@@ -102,13 +103,13 @@ def _wrap(a):
 # -- committed files ------------------------------------------------------------------------
 
 def test_committed_files_are_generated():
-    assert (ROBOTS / "delta" / "robot.urdf").read_text() == delta_urdf(P)
-    assert (ROBOTS / "delta" / "robot.yaml").read_text() == \
-        dump_yaml(delta_yaml(P), "parallel_dyn.model.generators.spatial")
-    for name, p in BUILTIN_PLATFORMS.items():
-        assert (ROBOTS / name / "robot.urdf").read_text() == platform_rrr_urdf(p)
-        assert (ROBOTS / name / "robot.yaml").read_text() == \
-            dump_yaml(platform_rrr_yaml(p), "parallel_dyn.model.generators.platform")
+    written = [("delta", delta_urdf(P), dump_yaml(delta_yaml(P), "parallel_dyn.model.generators.spatial"))]
+    written += [(name, platform_rrr_urdf(p), dump_yaml(platform_rrr_yaml(p), "parallel_dyn.model.generators.platform"))
+                for name, p in BUILTIN_PLATFORMS.items()]
+    for name, urdf, yaml_text in written:  # as values: 0.0 and -0.0 are one number
+        assert_same_generated((ROBOTS / name / "robot.urdf").read_text(), urdf, f"{name}/robot.urdf")
+        assert_same_generated((ROBOTS / name / "robot.yaml").read_text(), yaml_text, f"{name}/robot.yaml")
+        assert "-0.0" not in yaml_text
 
 
 # -- delta -----------------------------------------------------------------------------------

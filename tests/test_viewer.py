@@ -1,7 +1,7 @@
 """Viewing: the exported HTML renders the robot in headless Chromium, the live viewer's
 server never outlives the command, motion folders are read or rejected clearly.
 
-Screenshots use Debian's chromium with the flags of pinocchio-notes.md; the tests
+Screenshots use Debian's chromium (headless, software rendering); the tests
 that need it skip (with the reason) when it is absent.
 """
 from __future__ import annotations

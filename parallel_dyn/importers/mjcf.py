@@ -4,7 +4,7 @@ The tree comes from Pinocchio's MJCF parser and the loops from its
 ``<equality>`` section (``connect`` -> 3D point cut, ``weld`` -> 6D cut); the
 cuts then go down the same road as every imported model (assembly, independent
 rows, idle motions; see :mod:`parallel_dyn.importers.reduction`). The parser's pitfalls
-(../shared/reference/pinocchio-notes.md) are handled here:
+are handled here:
 
 - only the first body under ``<worldbody>`` is parsed: when there are several,
   they are wrapped in one fixed root body (a temporary copy of the file);

@@ -107,7 +107,7 @@ class _RigidConstraintDynamics:
     Planar closures become 3D points, whose out-of-plane rows are zero: the system
     is rank deficient and is solved by Pinocchio's proximal iterations
     (``ProximalSettings(accuracy, mu, max_iter)``; mu = 1e-12 converges in 2-3
-    iterations, see pinocchio-notes.md). Only closures a 3-D point may stand in for
+    iterations). Only closures a 3-D point may stand in for
     are accepted (:attr:`~parallel_dyn.model.closures.base.LoopClosure.as_point`, with
     their :meth:`~parallel_dyn.model.closures.base.LoopClosure.substitute_problems`
     checked at ``q_ref``).

@@ -116,7 +116,7 @@ def run_paper_study(folder: Path, *, robot_name: str = "3rrr", samples: int = 10
     nr, mf, mp = pk["non-redundant"], pk["min-force"], pk["min-power"]
     summary = {
         "robot": robot.name,
-        "trajectory": {"kind": "reference spiral (paper-notes.md)", "samples": samples,
+        "trajectory": {"kind": "reference spiral (docs/paper-study.md)", "samples": samples,
                        "duration_s": float(traj.t[-1]), "end_m": traj.x[-1].tolist()},
         "modes": modes_summary,
         "ratios": {

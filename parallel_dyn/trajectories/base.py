@@ -16,7 +16,7 @@ import numpy as np
 from ..errors import TrajectoryError
 from ..fileio import read_time_table
 
-# Reference spiral of paper-notes.md: P(theta) = c*theta*(cos, sin), quintic timing.
+# Reference spiral (docs/paper-study.md): P(theta) = c*theta*(cos, sin), quintic timing.
 SPIRAL_END = (-14.42e-3, 36.15e-3)  # [m]
 SPIRAL_DURATION = 0.5  # [s]
 
@@ -106,7 +106,7 @@ def _quintic(u):
 
 def reference_spiral(n: int = 1000, *, end=SPIRAL_END, duration: float = SPIRAL_DURATION,
                      t: np.ndarray | None = None) -> TaskTrajectory:
-    """The reference spiral of paper-notes.md, sampled at n instants on [0, T].
+    """The reference spiral of docs/paper-study.md, sampled at n instants on [0, T].
 
     Archimedean P(theta) = c*theta*(cos theta, sin theta) from (0, 0) to ``end`` [m],
     theta_f = atan2(end) + 2*pi, c = |end|/theta_f, theta(t) = theta_f*s(t/T) with the

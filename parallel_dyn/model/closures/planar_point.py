@@ -1,7 +1,7 @@
 """``planar_point``: the in-plane components of the two origins coincide, 2 rows.
 
 For planar mechanisms, where a 3-D point closure would have a zero row (the
-constraint Jacobian would be rank deficient; see pinocchio-notes.md).
+constraint Jacobian would be rank deficient: Pinocchio's CONTACT_3D keeps all three rows).
 """
 from __future__ import annotations
 
