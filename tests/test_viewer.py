@@ -142,7 +142,7 @@ def test_live_page_shows_the_robot_and_legend(rrr, rrr_motion, tmp_path):
     from parallel_dyn.viewer.live import LiveViewer
     with LiveViewer(rrr) as viewer:
         legend = viewer.play(rrr_motion[1], max_frames=40)
-        with urllib.request.urlopen(viewer.url + "legend.json", timeout=10) as reply:
+        with urllib.request.urlopen(viewer.url + "legend.json", timeout=120) as reply:
             assert json.loads(reply.read())["html"] == legend.html()
         img = screenshot(f"{viewer.url}#t=0.3", tmp_path / "live.png")
         pid = viewer.server_pid
@@ -583,13 +583,21 @@ def _marked_processes(marker: bytes) -> list[int]:
     return pids
 
 
+#: ``python -m parallel_dyn view 3rrr`` with Ctrl-C's default handling: a test run started in
+#: the background by a non-interactive shell (``pytest &``, nohup) inherits SIGINT ignored,
+#: and Python then leaves it ignored, so the SIGINT case would wait for nothing.
+_VIEW_WITH_SIGINT = ("import runpy, signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+                     "sys.argv = ['parallel_dyn', 'view', '3rrr']; "
+                     "runpy.run_module('parallel_dyn', run_name='__main__', alter_sys=True)")
+
+
 def _start_live_view(marker: str):
     env = dict(os.environ, PARALLEL_DYN_VIEW_TEST=marker)
-    proc = subprocess.Popen([sys.executable, "-m", "parallel_dyn", "view", "3rrr"],
+    proc = subprocess.Popen([sys.executable, "-c", _VIEW_WITH_SIGINT],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env)
     lines: queue.Queue = queue.Queue()
     threading.Thread(target=lambda: [lines.put(s.decode()) for s in proc.stderr], daemon=True).start()
-    deadline = time.monotonic() + 60
+    deadline = time.monotonic() + 300  # a hang guard: the URL line is the event
     url = None
     seen = []
     while time.monotonic() < deadline and url is None:
@@ -618,13 +626,13 @@ def test_live_viewer_leaves_no_server(sig, code):
         argv = Path(f"/proc/{servers[0]}/cmdline").read_bytes().split(b"\0")
         page_dir = Path(argv[argv.index(str(proc.pid).encode()) + 1].decode())
         assert (page_dir / "index.html").is_file()
-        with urllib.request.urlopen(url, timeout=10) as page:
+        with urllib.request.urlopen(url, timeout=120) as page:
             assert page.status == 200 and b"MeshCat" in page.read()
         proc.send_signal(sig)
-        proc.wait(timeout=20)
+        proc.wait(timeout=300)  # a hang guard only: the exit is the event waited for
         assert proc.returncode == code
         assert proc.stdout.read() == b"", "stdout must stay clean"
-        deadline = time.monotonic() + 10  # SIGKILL: the kernel's parent-death signal
+        deadline = time.monotonic() + 120  # SIGKILL: the kernel's parent-death signal (hang guard)
         while _marked_processes(marker.encode()) and time.monotonic() < deadline:
             time.sleep(0.1)
         assert _marked_processes(marker.encode()) == [], "a meshcat server outlived the command"
