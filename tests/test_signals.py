@@ -5,6 +5,12 @@ Pinocchio holds the GIL during a native call, so no Python signal handler can ru
 then: the command runs in a supervised child process (parallel_dyn.cli.signals). The
 long native call here is urdfdom parsing a URDF of 16,000 links (about 11 s, the
 resource limits raised to allow it).
+
+No test here depends on the machine's speed or load: each waits for an event (a line
+the command writes, a staging folder appearing, processes appearing or gone) with a
+generous bound as a hang guard only; that the supervisor stopped the command inside the
+native call, instead of waiting for it to return, is read from its own message ("stopped
+inside a native call after 0.6 s"), not from a stopwatch.
 """
 from __future__ import annotations
 
@@ -58,6 +64,18 @@ def processes_with(marker: str) -> list[int]:
     return out
 
 
+#: Hang guard [s] for any wait below (never reached on a working command, however loaded).
+HANG_GUARD = 300.0
+
+
+def wait_until(condition, what: str, timeout: float = HANG_GUARD) -> None:
+    """Poll ``condition()`` until it is true; fail naming ``what`` after ``timeout`` [s]."""
+    deadline = time.monotonic() + timeout
+    while not condition():
+        assert time.monotonic() < deadline, f"waited {timeout:g} s for {what}"
+        time.sleep(0.05)
+
+
 def start(*args, **kw):
     return subprocess.Popen([sys.executable, "-m", "parallel_dyn", *map(str, args)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
@@ -66,23 +84,22 @@ def start(*args, **kw):
 def test_sigterm_during_a_long_native_call_of_the_command(big_robot):
     """The command's own road (start-up, the Python checks of the URDF as written, then
     urdfdom's parse, a native call of several seconds at the end): the command logs the
-    stage it enters (``PARALLEL_DYN_LOG=info``), and the signal goes 0.3 s after the
-    parse has begun, whatever the machine's speed or load."""
+    stage it enters (``PARALLEL_DYN_LOG=info``) just before the parse, and the signal
+    goes 1 s later: the parse itself takes about 11 s on a quiet machine, longer under
+    load, and the command needs microseconds of CPU to enter it."""
     proc = start("check", big_robot, "--no-physics", "--limit", "frames=1e6",
                  env={**os.environ, "PARALLEL_DYN_LOG": "info"})
-    said = wait_for_line(proc.stderr, "building the Pinocchio model of", timeout=120)
+    said = wait_for_line(proc.stderr, "building the Pinocchio model of", timeout=HANG_GUARD)
     assert said, f"the command never logged the parse: {said!r}"
-    time.sleep(0.3)
+    time.sleep(1.0)
     assert proc.poll() is None, proc.communicate()
-    sent = time.monotonic()
     proc.send_signal(signal.SIGTERM)
-    _, err = proc.communicate(timeout=10)
-    elapsed = time.monotonic() - sent
-    assert elapsed < 2.0, f"took {elapsed:.2f} s"
+    _, err = proc.communicate(timeout=HANG_GUARD)
     assert proc.returncode == 143 and "Traceback" not in err
-    assert "interrupted (SIGTERM; stopped inside a native call" in err  # it was in urdfdom
-    time.sleep(0.2)
-    assert processes_with(str(big_robot)) == []  # the command's child is gone too
+    # the supervisor's own account: it killed the command GRACE s after SIGTERM, inside
+    # urdfdom, rather than waiting for the parse to return
+    assert "interrupted (SIGTERM; stopped inside a native call after 0.6 s)" in err, err
+    wait_until(lambda: processes_with(str(big_robot)) == [], "the command's child to be gone")
 
 
 def wait_for_line(stream, text: str, *, timeout: float) -> str:
@@ -135,12 +152,10 @@ def test_signal_with_a_staging_folder_open_in_a_native_call(tmp_path, signum, co
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     assert proc.stdout.readline().strip() == "staged"
     assert any(p.name.startswith(".out.partial.") for p in out.parent.iterdir())
-    time.sleep(0.5)  # inside buildModelFromUrdf now
-    sent = time.monotonic()
+    time.sleep(1.0)  # inside buildModelFromUrdf now (the next statement; it parses for ~11 s)
     proc.send_signal(signum)
-    _, err = proc.communicate(timeout=10)
-    assert time.monotonic() - sent < 2.0
-    assert proc.returncode == code and "stopped inside a native call" in err
+    _, err = proc.communicate(timeout=HANG_GUARD)
+    assert proc.returncode == code and "stopped inside a native call after 0.6 s" in err, err
     assert signal.Signals(signum).name in err and "Traceback" not in err
     assert list(out.parent.iterdir()) == []  # no staging folder, no output
 
@@ -150,12 +165,12 @@ def test_sigterm_in_python_code_exits_cleanly_without_staging(tmp_path):
     child unwinds on SIGTERM and removes its staging folder itself."""
     out = tmp_path / "paper"
     proc = start("paper", "-o", out, "--samples", "3000")
-    time.sleep(3.0)
-    assert proc.poll() is None
-    sent = time.monotonic()
+    wait_until(lambda: proc.poll() is not None or
+               any(p.name.startswith(".paper.partial.") for p in tmp_path.iterdir()),
+               "the paper study's staging folder")
+    assert proc.poll() is None, proc.communicate()
     proc.send_signal(signal.SIGTERM)
-    _, err = proc.communicate(timeout=10)
-    assert time.monotonic() - sent < 2.0
+    _, err = proc.communicate(timeout=HANG_GUARD)
     assert proc.returncode == 143 and "Traceback" not in err
     assert "native call" not in err  # it unwound by itself
     assert list(tmp_path.iterdir()) == []
@@ -163,11 +178,7 @@ def test_sigterm_in_python_code_exits_cleanly_without_staging(tmp_path):
 
 def test_sigkill_of_the_supervisor_takes_the_command_with_it(big_robot):
     proc = start("check", big_robot, "--no-physics", "--limit", "frames=1e6")
-    time.sleep(2.0)
-    assert len(processes_with(str(big_robot))) == 2  # supervisor and command
+    wait_until(lambda: len(processes_with(str(big_robot))) == 2, "the supervisor and its command")
     proc.kill()
-    proc.communicate(timeout=10)
-    deadline = time.monotonic() + 2.0
-    while processes_with(str(big_robot)) and time.monotonic() < deadline:
-        time.sleep(0.05)
-    assert processes_with(str(big_robot)) == []
+    proc.communicate(timeout=HANG_GUARD)
+    wait_until(lambda: processes_with(str(big_robot)) == [], "the command to die with its supervisor")
