@@ -209,6 +209,12 @@ class OutputError(ParallelDynError):
     """An output path that cannot be written (a file, a foreign non-empty folder, ...)."""
 
 
+class SettingError(ParallelDynError):
+    """An environment variable of parallel_dyn (``PARALLEL_DYN_*``) with a value that is not
+    valid; the message names the variable and its valid values
+    (:mod:`parallel_dyn.cli.environment` lists them)."""
+
+
 class InvalidArgumentError(ParallelDynError, ValueError, TypeError):
     """An argument of the Python API (or an option of the command line) of the wrong type,
     shape or range; the message names the argument and what is valid. It is also a

@@ -6,6 +6,8 @@ Each sub-command is a module of this package with ``add_parser(subparsers)`` and
 for the memory: one message on stderr, no traceback, no partial output); 3 the
 command ran but its verdict is negative (``check`` found problems, ``verify`` or
 ``paper`` missed a target); 128 + N after signal N (SIGTERM, SIGINT: 130 for Ctrl-C).
+A closed stdout (``parallel-dyn list | head -1``) ends the command quietly with 0: the
+reader has what it wanted.
 
 Every sub-command also takes ``--limit NAME=VALUE`` (repeatable) to raise a
 resource limit of :mod:`parallel_dyn.resources`. Numeric options accept negative
@@ -13,7 +15,9 @@ numbers in scientific notation (``--u-range -1e-1 0.1``).
 
 ``PARALLEL_DYN_LOG=LEVEL`` (``info`` or ``debug``) writes the library's stage messages
 (Python's :mod:`logging`, logger ``parallel_dyn``) to stderr, one line each, prefixed
-``parallel_dyn:``; unset, nothing is logged.
+``parallel_dyn:``; unset, nothing is logged. Every ``PARALLEL_DYN_*`` variable is checked
+before a command runs (:mod:`parallel_dyn.cli.environment`): a wrong value is an error
+naming it and its valid values (exit status 2).
 """
 from __future__ import annotations
 
@@ -83,15 +87,46 @@ def _prepare(args) -> None:
         check_output_directory(args.output)
 
 
+def _stdout_closed() -> bool:
+    """Whether stdout is a pipe (or socket) whose reading end is closed."""
+    import select
+    try:
+        poller = select.poll()
+        poller.register(sys.stdout.fileno(), select.POLLOUT)
+        return any(ev & (select.POLLERR | select.POLLHUP) for _, ev in poller.poll(0))
+    except (AttributeError, OSError, ValueError):  # no poll(), no file descriptor
+        return False
+
+
+def _quiet_stdout() -> None:
+    """Send what is left of stdout to the null device (Python's documented handling of
+    SIGPIPE: the interpreter's last flush then has nowhere to fail)."""
+    import os
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (AttributeError, OSError, ValueError):
+        pass
+
+
 def _run(args) -> int:
     """The command itself, its user errors as one line on stderr and exit status 2."""
     from ..errors import ParallelDynError
     from ..resources import limits, parse_limit_option
     try:
-        raised = dict(parse_limit_option(t) for t in getattr(args, "limit", []) or [])
-        with limits(**raised):  # for this command only (main() may run in a longer process)
-            _prepare(args)
-            return int(args._run(args) or 0)
+        try:
+            raised = dict(parse_limit_option(t) for t in getattr(args, "limit", []) or [])
+            with limits(**raised):  # for this command only (main() may run in a longer process)
+                _prepare(args)
+                code = int(args._run(args) or 0)
+            sys.stdout.flush()  # here, so that a closed pipe is seen below
+            return code
+        except BrokenPipeError:
+            if not _stdout_closed():
+                raise  # another pipe than stdout: an OSError of the command (below)
+            _quiet_stdout()  # `| head`: the reader stopped reading, which is not an error
+            return 0
     except ParallelDynError as exc:
         print(f"parallel-dyn {args.command}: error: {exc}", file=sys.stderr)
         return 2
@@ -115,12 +150,8 @@ def _configure_logging() -> None:
     import logging
     import os
     level = os.environ.get("PARALLEL_DYN_LOG", "").strip().upper()
-    if not level:
-        return
-    if level not in ("DEBUG", "INFO", "WARNING", "ERROR"):
-        print(f"parallel-dyn: warning: PARALLEL_DYN_LOG={level.lower()!r} is not a level "
-              "(debug, info, warning, error); nothing logged", file=sys.stderr)
-        return
+    if level not in ("DEBUG", "INFO", "WARNING", "ERROR"):  # unset (a wrong value is refused
+        return                                              # before: cli.environment)
     logger = logging.getLogger("parallel_dyn")
     if not logger.handlers:
         handler = logging.StreamHandler(sys.stderr)
@@ -141,10 +172,17 @@ def main(argv=None) -> int:
     import warnings
 
     from .signals import run_interruptible
+    from ..errors import SettingError
+    from .environment import check_environment
     warnings.showwarning = _show_warning
-    _configure_logging()
     parser = build_parser()
     args = parser.parse_args(argv)
+    try:  # every PARALLEL_DYN_* variable, before any work (cli.environment)
+        check_environment()
+    except SettingError as exc:
+        print(f"parallel-dyn {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    _configure_logging()
     # As the program (argv from the command line), the command runs in a supervised
     # child so that a signal stops it even inside a native call (cli.signals); the live
     # viewer waits in Python and stops its server itself, so it runs here.

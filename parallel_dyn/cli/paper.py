@@ -32,6 +32,8 @@ def run(args) -> int:
         summary = run_paper_study(stage, samples=args.samples, svg=not args.no_svg,
                                   verification=not args.no_verification, progress=advance)
     r = summary["ratios"]
+    for why in (summary.get("verification") or {}).get("engines_missing", {}).values():
+        info(why)  # once: the optional engine the replay went without
     info(f"wrote the study to {args.output}")
     if args.json:
         emit_json({"output": str(args.output), "ratios": r,

@@ -68,8 +68,8 @@ def chunk_size(value: int | None = None) -> int:
         size = 0
     if size < 1 or (isinstance(text, float) and text != size):
         src = f"${CHUNK_ENV}" if value is None else "chunk_size"
-        raise InvalidArgumentError(f"{src}={text!r} is not a chunk size (a positive number "
-                                   "of samples)")
+        raise InvalidArgumentError(f"{src}={text!r} is not a chunk size; valid: a positive "
+                                   "number of samples")
     return size
 
 

@@ -29,6 +29,7 @@ import pinocchio as pin
 
 from ..model.closures import CLOSURE_TYPES, ClosureFrames, LoopConstraints, closure_type
 from ..errors import ParallelDynError, RobotDescriptionError, UnknownNameError, URDFParseError
+from ..kernels.settings import KernelsUnavailableError
 from ..model.robot import ParallelRobot, WorkingMode
 from ..model.tasks import TASK_COORDINATES, TaskMap
 from .search_path import builtin_robots, find_robot_folder, missing_description
@@ -362,6 +363,8 @@ def assemble_working_modes(robot: ParallelRobot) -> tuple[ParallelRobot, list[st
                 q = solve_task(robot, mode.task, mode.q_guess)
             else:
                 q = assemble(robot, mode.q_guess)
+        except KernelsUnavailableError:
+            raise  # a setting ($PARALLEL_DYN_KERNELS), not a property of this robot
         except ParallelDynError as exc:
             problems.append(f"working mode '{mode.name}' does not assemble: {exc}")
             continue

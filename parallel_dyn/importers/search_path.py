@@ -14,7 +14,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from ..errors import RobotDescriptionError
+from ..errors import RobotDescriptionError, SettingError
 
 #: Environment variable adding folders of robot folders to the built-in ones.
 ROBOTS_ENV = "PARALLEL_DYN_ROBOTS"
@@ -32,12 +32,21 @@ def robots_dir() -> Path:
 
 
 def robot_search_path() -> list[Path]:
-    """The built-in robots folder, then each folder of ``$PARALLEL_DYN_ROBOTS``."""
+    """The built-in robots folder, then each folder of ``$PARALLEL_DYN_ROBOTS``.
+
+    Raises:
+        SettingError: a folder of ``$PARALLEL_DYN_ROBOTS`` that does not exist (a typo
+            would otherwise hide its robots without a word).
+    """
     extra = os.environ.get(ROBOTS_ENV, "")
     out = [robots_dir()]
     for part in extra.split(os.pathsep):
         if part.strip():
             p = Path(part.strip()).expanduser()
+            if not p.is_dir():
+                raise SettingError(f"${ROBOTS_ENV} names {part.strip()!r}, which is not a folder; "
+                                   f"valid: folders of robot folders separated by {os.pathsep!r} "
+                                   "(or unset: the built-in robots only)")
             if p not in out:
                 out.append(p)
     return out

@@ -45,10 +45,14 @@ def default_threads() -> int:
     env = os.environ.get(THREADS_ENV, "").strip()
     if env:
         try:
-            return max(1, int(env))
+            threads = int(env)
         except ValueError:
+            threads = 0
+        if threads < 1:
             raise KernelsUnavailableError(
-                f"${THREADS_ENV}={env!r} is not a number of threads (a positive integer)") from None
+                f"${THREADS_ENV}={env!r} is not a number of threads; valid: a positive integer "
+                "(or unset: the cores this process may run on)")
+        return threads
     return _cores()
 
 

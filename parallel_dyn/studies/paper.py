@@ -165,6 +165,11 @@ def run_paper_study(folder: Path, *, robot_name: str = "3rrr", samples: int = 10
 
 
 # -- section 6: the Adams check, replayed in our simulator and MuJoCo (issue 3) -------------------
+#: Why the MuJoCo replay is missing when it is (summary.json's verification.engines_missing).
+MUJOCO_MISSING = ("the replay in MuJoCo was skipped: mujoco is not installed "
+                  "(pip install 'parallel-dyn[mujoco]')")
+
+
 def _verification_step(robot, motion, results: dict, folder: Path, *, svg: bool) -> dict:
     """Replay every mode's torques open loop in both engines (MuJoCo if installed).
 
@@ -173,17 +178,20 @@ def _verification_step(robot, motion, results: dict, folder: Path, *, svg: bool)
     Our step is the sample interval, at most 1 ms (coarse samplings are sub-stepped).
     """
     from .verify import verify, write_verification
+    missing = {}
     try:
         import mujoco  # noqa: F401
         engines = ("pinocchio", "mujoco")
     except ImportError:
         engines = ("pinocchio",)
+        missing["mujoco"] = MUJOCO_MISSING
     dt = min(float(np.min(np.diff(motion.t))), 1e-3)
     report = verify(robot, motion, PAPER_MODES, engines=engines, dt=dt, results=results)
     ver = write_verification(report, folder, primary="min-force", svg=svg,
                              figure="fig10_tracking.png",
                              reference={c: (v, "paper (Adams)") for c, v in PAPER_ADAMS_ERROR.items()})
-    out = {"engines": list(engines), "all_targets_met": ver["all_targets_met"],
+    out = {"engines": list(engines), "engines_missing": missing,
+           "all_targets_met": ver["all_targets_met"],
            "missed_targets": ver["missed_targets"], "targets": ver["targets"],
            "paper_adams_error_m": dict(PAPER_ADAMS_ERROR)}
     for mode, s in ver["modes"].items():
