@@ -67,6 +67,31 @@ def thirdparty_param(value, present: bool, reason: str):
     return pytest.param(value, marks=[pytest.mark.thirdparty, pytest.mark.skip(reason=reason)])
 
 
+def thirdparty_reason(name: str) -> str:
+    """Why the third-party catalog robot ``name`` (cassie, gepetto/...) is absent."""
+    from parallel_dyn.importers.catalog import thirdparty_hint
+    if name.startswith("gepetto/"):
+        return f"{name}: {thirdparty_hint()}"
+    return f"{name}: example-robot-data is not installed (pip install example-robot-data)"
+
+
+def _catalog_names() -> set[str]:
+    from parallel_dyn.importers.catalog import entries
+    return {e.name for e in entries()}
+
+
+def thirdparty_robot(name: str):
+    """A parametrisation value naming a third-party catalog robot: it skips, saying why,
+    when that robot is absent (and fails instead under $PARALLEL_DYN_REQUIRE_THIRDPARTY)."""
+    return thirdparty_param(name, name in _catalog_names(), thirdparty_reason(name))
+
+
+def require_thirdparty(name: str) -> None:
+    """Inside a test: skip it, saying why, when the third-party robot ``name`` is absent."""
+    if name not in _catalog_names():
+        pytest.skip(thirdparty_reason(name))
+
+
 def pytest_configure(config):
     config.addinivalue_line(
         "markers", "thirdparty: needs a third-party model (example-parallel-robots, "

@@ -19,6 +19,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from conftest import require_thirdparty
 from parallel_dyn import kernels
 from parallel_dyn.dynamics.controller import InverseDynamicsController
 from parallel_dyn.dynamics.distribution import OBJECTIVES
@@ -242,6 +243,7 @@ def test_face_exports_the_controller():
 def test_robots_the_compiled_step_does_not_know_run_on_the_python_path():
     """Cassie (subspace closures, a two-foot task): the Python path, the batch's results;
     asking for the compiled step says why it cannot be had."""
+    require_thirdparty("cassie")
     robot, traj, mo = _motion("cassie")
     res = inverse_dynamics(robot, mo, "non-redundant")
     ctl = InverseDynamicsController(robot, "non-redundant")

@@ -20,7 +20,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from conftest import thirdparty_param
+from conftest import require_thirdparty, thirdparty_param, thirdparty_robot
 from parallel_dyn.dynamics.pipeline import inverse_dynamics
 from parallel_dyn.errors import RobotDescriptionError
 from parallel_dyn.importers import entries, load_entry
@@ -83,7 +83,7 @@ def test_export_then_import_gives_the_same_torques(name, tmp_path):
     assert np.abs(tau_b - tau).max() <= 1e-9 * np.abs(tau).max()
 
 
-@pytest.mark.parametrize("name", [thirdparty_param(n, n in NAMES, f"{n} is not in the catalog")
+@pytest.mark.parametrize("name", [thirdparty_robot(n)
                                   for n in ("gepetto/robot_delta", "gepetto/talos_like", "cassie")])
 def test_subspace_closures_and_ball_joints_in_mujoco(name):
     """The equalities span the closures' rows at the start configuration (MuJoCo's
@@ -151,8 +151,7 @@ def test_import_errors_name_the_file_not_a_temporary_copy(tmp_path):
 
 def test_exported_state_maps_round_trip_with_ball_joints():
     """A Pinocchio state through MuJoCo's qpos/qvel and back (quaternion orders differ)."""
-    if "gepetto/talos_like" not in NAMES:
-        pytest.skip("gepetto/talos_like is not in the catalog")
+    require_thirdparty("gepetto/talos_like")
     from parallel_dyn.simulation.mujoco_engine import MujocoSimulator
     robot = _load("gepetto/talos_like")
     sim = MujocoSimulator(robot)

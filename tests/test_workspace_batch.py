@@ -18,6 +18,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from conftest import require_thirdparty, thirdparty_robot
 from parallel_dyn.importers import load_robot
 from parallel_dyn.kinematics.singularity import measures
 from parallel_dyn.kinematics.workspace import integrate_batch, is_euclidean, workspace_map
@@ -229,8 +230,8 @@ def test_next_layer_is_the_queue_order_of_the_point_by_point_fill():
 
 
 @pytest.mark.parametrize("name", ["3rrr", "5bar", "delta", "linear_delta", "3rrr_platform",
-                                  "3prr", "6ups", "gepetto/5bar_linkage_iso6d",
-                                  "gepetto/talos_like"])
+                                  "3prr", "6ups", thirdparty_robot("gepetto/5bar_linkage_iso6d"),
+                                  thirdparty_robot("gepetto/talos_like")])
 def test_compiled_point_newton_equals_the_python_one(name):
     """kernels.newton_points (C++) against workspace.newton_batch on the Python kernels:
     the same points and starts, far enough for several steps, some out of reach. The
@@ -270,6 +271,7 @@ def test_compiled_point_newton_declines_what_it_does_not_know():
     compiled = kernels.compiled_or_none()
     if compiled is None:
         pytest.skip("the compiled kernels are not built")
+    require_thirdparty("cassie")
     robot = load_robot("cassie")
     Q0 = robot.working_mode().q_guess[None]
     X = np.zeros((1, robot.task.size))
