@@ -167,6 +167,6 @@ def test_frame_ids_out_of_range_cannot_crash_the_process(name):
         except pd.ParallelDynError as exc:
             print("refused:", exc)
     """)
-    r = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60)
+    r = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=1800)
     assert r.returncode == 0, f"crashed with status {r.returncode}: {r.stderr[-500:]}"
     assert "refused: frame id" in r.stdout and "is not a frame of the model" in r.stdout

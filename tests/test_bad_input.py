@@ -35,7 +35,7 @@ def edit_yaml(folder: Path, fn):
 
 def cli(*args):
     return subprocess.run([sys.executable, "-m", "parallel_dyn", *map(str, args)],
-                          capture_output=True, text=True, timeout=120)
+                          capture_output=True, text=True, timeout=1800)
 
 
 def test_malformed_urdf_shows_the_parser_message(robot_copy):

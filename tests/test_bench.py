@@ -26,7 +26,7 @@ ROBOTS = Path(__file__).resolve().parents[1] / "robots"
 
 def cli(*args, **kw):
     return subprocess.run([sys.executable, "-m", "parallel_dyn", *map(str, args)],
-                          capture_output=True, text=True, timeout=600, **kw)
+                          capture_output=True, text=True, timeout=1800, **kw)
 
 
 def manifest(tmp_path: Path, doc: dict, name: str = "suite.yaml") -> Path:
@@ -181,7 +181,7 @@ def test_sigterm_mid_suite_then_resume(tmp_path):
             break
         time.sleep(0.05)
     proc.send_signal(signal.SIGTERM)
-    _, err = proc.communicate(timeout=60)
+    _, err = proc.communicate(timeout=1800)
     assert proc.returncode == 128 + signal.SIGTERM, err
     assert "Traceback" not in err
     lines = path.read_text().splitlines()

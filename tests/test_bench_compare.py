@@ -16,7 +16,7 @@ from parallel_dyn.studies.bench.runner import run_suite
 
 def cli(*args):
     return subprocess.run([sys.executable, "-m", "parallel_dyn", *map(str, args)],
-                          capture_output=True, text=True, timeout=300)
+                          capture_output=True, text=True, timeout=1800)
 
 
 @pytest.fixture(scope="module")

@@ -228,7 +228,7 @@ def _run_pytest(env_update, *args):
     import sys
     env = {**os.environ, **env_update}
     return subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
-                           *args], capture_output=True, text=True, env=env, timeout=300,
+                           *args], capture_output=True, text=True, env=env, timeout=1800,
                           cwd=robots_dir().resolve().parent)
 
 

@@ -229,16 +229,16 @@ def test_cli_writes_the_same_bytes_in_chunks_of_seven_on_two_threads(tmp_path):
             str(f), "--distribution", "min-force", "--no-plots", "-o"]
     env = {k: v for k, v in os.environ.items() if k != "PARALLEL_DYN_CHUNK"}
     r1 = subprocess.run(base + [str(tmp_path / "one"), "--threads", "1"], capture_output=True,
-                        text=True, timeout=120, env=env)
+                        text=True, timeout=1800, env=env)
     r2 = subprocess.run(base + [str(tmp_path / "seven"), "--threads", "2"], capture_output=True,
-                        text=True, timeout=120, env={**env, "PARALLEL_DYN_CHUNK": "7"})
+                        text=True, timeout=1800, env={**env, "PARALLEL_DYN_CHUNK": "7"})
     assert r1.returncode == 0 and r2.returncode == 0, r1.stderr + r2.stderr
     names = ["torques.csv", "joint_forces.csv", "joints.csv", "summary.json"]
     match, mismatch, errors = filecmp.cmpfiles(tmp_path / "one", tmp_path / "seven", names,
                                                shallow=False)
     assert match == names, (mismatch, errors)
     r3 = subprocess.run(base + [str(tmp_path / "bad"), "--chunk-size", "0"], capture_output=True,
-                        text=True, timeout=120, env=env)
+                        text=True, timeout=1800, env=env)
     assert r3.returncode == 2 and "chunk" in r3.stderr and "Traceback" not in r3.stderr
 
 

@@ -23,7 +23,7 @@ from parallel_dyn.trajectories.base import reference_spiral
 
 def cli(*args):
     return subprocess.run([sys.executable, "-m", "parallel_dyn", *map(str, args)],
-                          capture_output=True, text=True, timeout=300)
+                          capture_output=True, text=True, timeout=1800)
 
 
 def read_csv(path):

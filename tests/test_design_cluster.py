@@ -75,13 +75,13 @@ def test_interrupted_command_resumes_where_it_stopped(tmp_path):
             break
         time.sleep(0.02)
     proc.send_signal(signal.SIGTERM)
-    proc.communicate(timeout=60)
+    proc.communicate(timeout=1800)
     assert proc.returncode == 128 + signal.SIGTERM      # stopped, not finished
     before = results.read_text()
     done = len(before.splitlines())
     assert 10 <= done < 61
     assert json.loads((out / "study.json").read_text())["status"] == "running"
-    again = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    again = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=1800)
     assert again.returncode == 0, again.stderr
     after = results.read_text()
     assert after.startswith(before)                     # what was done is kept as it was

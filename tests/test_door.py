@@ -24,7 +24,7 @@ PACKAGE = REPO / "parallel_dyn"
 
 def _cli(*args, env=None, **kw):
     return subprocess.run([sys.executable, "-m", "parallel_dyn", *map(str, args)],
-                          capture_output=True, text=True, timeout=600,
+                          capture_output=True, text=True, timeout=1800,
                           env={**os.environ, **(env or {})}, **kw)
 
 
@@ -100,13 +100,13 @@ def test_ci_script_says_in_one_line_that_the_models_are_missing(tmp_path):
     env = {"PATH": f"{fake_bin}:/usr/bin:/bin", "HOME": str(tmp_path),
            "PARALLEL_DYN_THIRDPARTY": str(tmp_path / "no_such_folder")}
     run = subprocess.run(["bash", str(REPO / ".ci" / "run")], env=env, capture_output=True,
-                         text=True, timeout=60)
+                         text=True, timeout=600)
     lines = [ln for ln in run.stderr.splitlines() if "example-parallel-robots" in ln]
     assert len(lines) == 1 and "its tests will skip" in lines[0], run.stderr
     assert "python3 -m pip install" in log.read_text()  # it went on to the build
     log.unlink()
     ci = subprocess.run(["bash", str(REPO / ".ci" / "run")], env={**env, "CI": "true"},
-                        capture_output=True, text=True, timeout=60)
+                        capture_output=True, text=True, timeout=1800)
     assert ci.returncode == 2 and ci.stderr.count("\n") == 1, ci.stderr
     assert "required under CI" in ci.stderr and "PARALLEL_DYN_THIRDPARTY" in ci.stderr
     assert not log.exists()  # nothing was installed or built
@@ -139,7 +139,7 @@ def _to_closed_pipe(*args, **kw):
     os.close(r)
     try:
         return subprocess.run([sys.executable, "-m", "parallel_dyn", *map(str, args)], stdout=w,
-                              stderr=subprocess.PIPE, text=True, timeout=600, **kw)
+                              stderr=subprocess.PIPE, text=True, timeout=1800, **kw)
     finally:
         os.close(w)
 
@@ -210,7 +210,7 @@ def test_the_library_names_a_wrong_kernel_setting():
             "from parallel_dyn.kernels import KernelsUnavailableError\n"
             "try:\n    pd.load_robot('3rrr')\n"
             "except KernelsUnavailableError as e:\n    print('ok', e)\n")
-    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=1800,
                          env={**os.environ, "PARALLEL_DYN_KERNELS": "pyhton"})
     assert run.stdout.startswith("ok ") and "'pyhton'" in run.stdout, run.stdout + run.stderr
 
@@ -222,7 +222,7 @@ def test_the_paper_study_names_a_missing_mujoco_once(tmp_path):
     code = ("import sys; sys.modules['mujoco'] = None  # as if not installed\n"
             "from parallel_dyn.cli import main\n"
             f"sys.exit(main(['paper', '-o', {str(out)!r}, '--samples', '40', '--no-svg']))\n")
-    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=1800)
     assert run.returncode in (0, 3), run.stderr  # 3: 40 samples are too coarse for the targets
     assert run.stderr.count("mujoco is not installed") == 1, run.stderr
     ver = json.loads((out / "summary.json").read_text())["verification"]

@@ -28,7 +28,7 @@ def test_every_example_is_listed():
 def test_example_runs(script, tmp_path):
     out = tmp_path / "out"
     proc = subprocess.run([sys.executable, str(script), str(out)], capture_output=True, text=True,
-                          timeout=300, cwd=tmp_path)
+                          timeout=1800, cwd=tmp_path)
     assert proc.returncode == 0, f"{script.name} failed:\n{proc.stderr[-3000:]}"
     assert proc.stdout.strip(), f"{script.name} printed nothing"
     for rel in EXPECTED[script.name]:

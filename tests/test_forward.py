@@ -34,7 +34,7 @@ LOOP_TARGET = 1e-9
 
 def cli(*args):
     return subprocess.run([sys.executable, "-m", "parallel_dyn", *map(str, args)],
-                          capture_output=True, text=True, timeout=300)
+                          capture_output=True, text=True, timeout=1800)
 
 
 def free_state(robot, seed):

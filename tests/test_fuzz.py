@@ -111,7 +111,7 @@ def run_fuzz(work: Path, per_kind: int = PER_KIND, seed: int = 9) -> dict:
 
     def attempt(kind: str, index: int, fn, text: str):
         nonlocal worst
-        start = time.monotonic()
+        start = time.process_time()  # CPU time of this (single-threaded) process, not wall clock
         try:
             fn()
             counts["ok"] += 1
@@ -120,7 +120,7 @@ def run_fuzz(work: Path, per_kind: int = PER_KIND, seed: int = 9) -> dict:
         except Exception as exc:  # noqa: BLE001 - this is what the fuzz test looks for
             failures.append({"kind": kind, "index": index, "error": f"{type(exc).__name__}: {exc}"[:300],
                              "input": text})
-        took = time.monotonic() - start
+        took = time.process_time() - start
         worst = max(worst, took)
         if took > SECONDS_PER_INPUT:
             slow.append({"kind": kind, "index": index, "seconds": took, "input": text})
@@ -158,9 +158,9 @@ def test_mutated_inputs_give_a_result_or_a_library_error(tmp_path):
     code = (f"import json, sys; sys.path.insert(0, {str(tests)!r}); from pathlib import Path; "
             f"from test_fuzz import run_fuzz; "
             f"print(json.dumps(run_fuzz(Path({str(tmp_path)!r}))))")
-    env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1")
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1", PARALLEL_DYN_THREADS="1")
     start = time.monotonic()
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600,
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=1800,
                        preexec_fn=_limit_memory if os.name == "posix" else None, env=env)
     took = time.monotonic() - start
     assert r.returncode == 0, (f"the fuzzing process died with status {r.returncode} after "

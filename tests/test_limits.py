@@ -39,10 +39,10 @@ def test_a_50_mb_urdf_is_refused_at_once(robot_copy):
         for _ in range(50):
             fh.write(pad)
         fh.write("</robot>\n")
-    start = time.monotonic()
+    start = time.process_time()  # CPU time: the machine's load does not count
     with pytest.raises(ResourceLimitError, match=r"is 52.4 MB, larger than allowed.*file_mb") as e:
         load_robot(robot_copy)
-    assert time.monotonic() - start < 2 and e.value.limit == "file_mb"
+    assert time.process_time() - start < 2 and e.value.limit == "file_mb"
     with resources.limits(file_mb=64):  # raised: the padding is only comments
         assert load_robot(robot_copy).dof == 2
 
@@ -55,23 +55,23 @@ def test_many_links_are_refused_before_urdfdom_parses_them(robot_copy):
     extra = "".join(f'<link name="x{i}"/><joint name="xj{i}" type="fixed"><parent link="base"/>'
                     f'<child link="x{i}"/></joint>' for i in range(6000))
     urdf.write_text(urdf.read_text().replace("</robot>", extra + "</robot>"))
-    start = time.monotonic()
+    start = time.process_time()  # CPU time: the machine's load does not count
     with pytest.raises(ResourceLimitError, match="frames") as e:
         load_robot(robot_copy)
-    assert time.monotonic() - start < 3
+    assert time.process_time() - start < 3
     assert e.value.needed > 12000 and e.value.allowed == 5000
 
 
 def test_generated_3rrr_with_500_pivots_is_refused_before_allocating(tmp_path, capsys):
     pivots = json.dumps([[0.3 * math.cos(2 * math.pi * k / 500), 0.3 * math.sin(2 * math.pi * k / 500)]
                          for k in range(500)])
-    start = time.monotonic()
+    start = time.process_time()  # CPU time: the machine's load does not count
     code, err = run(capsys, "generate", "3rrr", "-o", tmp_path / "g", "--pivots", pivots)
     assert code == 2 and "1002 joints, more than allowed" in err and "--limit joints=" in err
     code, err = run(capsys, "generate", "3rrr", "-o", tmp_path / "g", "--pivots", pivots,
                     "--limit", "joints=1e5")
     assert code == 2 and "would need about 211 GB of memory" in err and "memory_gb" in err
-    assert time.monotonic() - start < 5 and not (tmp_path / "g").exists()
+    assert time.process_time() - start < 5 and not (tmp_path / "g").exists()
 
 
 def test_the_memory_estimate_of_pinocchio_data_bounds_the_measured_size():

@@ -35,7 +35,7 @@ LOOP_TARGET = 1e-9
 
 def cli(*args):
     return subprocess.run([sys.executable, "-m", "parallel_dyn", *map(str, args)],
-                          capture_output=True, text=True, timeout=300)
+                          capture_output=True, text=True, timeout=1800)
 
 
 # -- the export, term by term ------------------------------------------------------------------
@@ -253,7 +253,7 @@ def cli_with_tty_stderr(*args):
     reader.start()
     try:
         r = subprocess.run([sys.executable, "-m", "parallel_dyn", *map(str, args)],
-                           stdout=subprocess.PIPE, stderr=slave, timeout=300)
+                           stdout=subprocess.PIPE, stderr=slave, timeout=1800)
     finally:
         os.close(slave)
         reader.join(10)

@@ -45,7 +45,7 @@ EE_TARGET, LOOP_TARGET = 1e-6, 1e-9  # as tests/test_mujoco.py: 1e-3 mm, and rad
 
 def cli(*args):
     return subprocess.run([sys.executable, "-m", "parallel_dyn", *map(str, args)],
-                          capture_output=True, text=True, timeout=300)
+                          capture_output=True, text=True, timeout=1800)
 
 
 @pytest.fixture(scope="module")

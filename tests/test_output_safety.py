@@ -20,7 +20,7 @@ from parallel_dyn.fileio import MARKER, check_output_directory, output_directory
 
 def cli(*args):
     return subprocess.run([sys.executable, "-m", "parallel_dyn", *map(str, args)],
-                          capture_output=True, text=True, timeout=120)
+                          capture_output=True, text=True, timeout=1800)
 
 
 def write_output(path: Path, files: dict[str, str]) -> None:

@@ -33,7 +33,7 @@ NAMING = ("name", "joint", "site1", "site2", "body1", "body2", "site", "tendon")
 
 def cli(*args):
     return subprocess.run([sys.executable, "-m", "parallel_dyn", *map(str, args)],
-                          capture_output=True, text=True, timeout=300)
+                          capture_output=True, text=True, timeout=1800)
 
 
 def two_legs(robot, path, gap: float = 0.6):

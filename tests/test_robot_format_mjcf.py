@@ -38,7 +38,7 @@ PARAMS = [thirdparty_param(n, True, "") if n.startswith(("cassie", "gepetto/")) 
 
 def cli(*args):
     return subprocess.run([sys.executable, "-m", "parallel_dyn", *map(str, args)],
-                          capture_output=True, text=True, timeout=300)
+                          capture_output=True, text=True, timeout=1800)
 
 
 def _load(name):

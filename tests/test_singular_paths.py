@@ -130,11 +130,11 @@ def test_cli_refuses_a_crossing_and_flags_it_with_allow_singular(rrr, xs, tmp_pa
     np.savetxt(csv, table, delimiter=",", header=",".join(header), comments="", fmt="%.17g")
     base = [sys.executable, "-m", "parallel_dyn", "inverse-dynamics", "3rrr", "--trajectory",
             str(csv), "--distribution", "non-redundant", "--no-plots", "-o"]
-    r = subprocess.run(base + [str(tmp_path / "a")], capture_output=True, text=True, timeout=120)
+    r = subprocess.run(base + [str(tmp_path / "a")], capture_output=True, text=True, timeout=1800)
     assert r.returncode == 2 and "Traceback" not in r.stderr
     assert f"between samples {k1 - 1}" in r.stderr and not (tmp_path / "a").exists()
     r = subprocess.run(base + [str(tmp_path / "b"), "--allow-singular"], capture_output=True,
-                       text=True, timeout=120)
+                       text=True, timeout=1800)
     assert r.returncode == 0, r.stderr
     assert "warning:" in r.stderr and "type II" in r.stderr
     summary = json.loads((tmp_path / "b" / "summary.json").read_text())

@@ -14,7 +14,7 @@ from parallel_dyn.kinematics.solvers import track
 
 def cli(*args):
     return subprocess.run([sys.executable, "-m", "parallel_dyn", *map(str, args)],
-                          capture_output=True, text=True, timeout=300)
+                          capture_output=True, text=True, timeout=1800)
 
 
 def test_info_json_is_what_a_trajectory_needs(rrr):

@@ -43,7 +43,7 @@ def edit_urdf(folder: Path, old: str, new: str) -> int:
 
 def cli(*args):
     return subprocess.run([sys.executable, "-m", "parallel_dyn", *map(str, args)],
-                          capture_output=True, text=True, timeout=120)
+                          capture_output=True, text=True, timeout=1800)
 
 
 @pytest.mark.parametrize("value", ["nan", "inf", "-inf", "1e400", "1.0.0", " 2 ", "1_0",

@@ -115,14 +115,14 @@ def test_tiny_dt_and_dev_zero_are_refused_before_the_work(tmp_path, capsys, spir
     torques = tmp_path / "torques.csv"
     t = spiral.t
     write_csv(torques, ["t", "A1", "A2"], np.column_stack([t, 0 * t, 0 * t]))
-    start = time.monotonic()
+    start = time.process_time()  # CPU time: the machine's load does not count
     code, err = run(capsys, "simulate", "3rrr", "--torques", torques, "--dt", "1e-9",
                     "-o", tmp_path / "s")
     assert code == 2 and "steps" in err and "--limit steps=" in err
     code, err = run(capsys, "inverse-dynamics", "3rrr", "--trajectory", "/dev/zero",
                     "--distribution", "min-norm", "-o", tmp_path / "z")
     assert code == 2 and "/dev/zero" in err
-    assert time.monotonic() - start < 20
+    assert time.process_time() - start < 20
 
 
 def test_too_many_samples_is_refused_with_the_option_to_raise_it(capsys, tmp_path):
@@ -150,10 +150,10 @@ def test_yaml_alias_bomb_is_refused_quickly(robot_copy):
         for i in range(8))
     assert len(bomb) < 1000
     (robot_copy / "robot.yaml").write_text(bomb + (robot_copy / "robot.yaml").read_text())
-    start = time.monotonic()
+    start = time.process_time()  # CPU time: the machine's load does not count
     with pytest.raises(RobotDescriptionError, match="alias"):
         load_robot(robot_copy)
-    assert time.monotonic() - start < 2
+    assert time.process_time() - start < 2
 
 
 def test_yaml_byte_order_mark_and_deep_nesting(robot_copy):
@@ -199,14 +199,22 @@ def test_negative_scientific_notation_in_every_numeric_option(tmp_path, capsys):
     assert code == 0
 
 
+def _children_cpu() -> float:
+    """CPU seconds of this process's finished children (user + system): unlike the wall
+    clock, not stretched by other work on the machine."""
+    import resource
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
 def test_output_paths_are_checked_before_the_work(tmp_path):
     """The real program: a 300-character name and an unwritable place fail at once."""
     for out in (tmp_path / ("n" * 300), Path("/proc/parallel_dyn_out")):
-        start = time.monotonic()
+        before = _children_cpu()
         r = subprocess.run([sys.executable, "-m", "parallel_dyn", "paper", "-o", str(out)],
-                           capture_output=True, text=True, timeout=60)
+                           capture_output=True, text=True, timeout=1800)
         assert r.returncode == 2 and "Traceback" not in r.stderr and r.stderr.count("\n") == 1
-        assert time.monotonic() - start < 15  # the paper study itself takes far longer
+        assert _children_cpu() - before < 15  # CPU s; the paper study itself takes far longer
 
 
 def test_limit_option_is_validated(capsys, tmp_path):

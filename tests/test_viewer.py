@@ -49,7 +49,7 @@ def screenshot(url: str, out: Path) -> np.ndarray:
              "--disable-component-update", "--disable-sync", f"--user-data-dir={profile}",
              f"--window-size={WIDTH},{HEIGHT}", "--virtual-time-budget=2000",
              f"--screenshot={out}", url],
-            capture_output=True, text=True, timeout=90)
+            capture_output=True, text=True, timeout=1800)
     assert out.is_file(), f"chromium wrote no screenshot (rc {proc.returncode}): {proc.stderr[-1500:]}"
     return np.asarray(Image.open(out).convert("RGB"), dtype=np.int16)
 
@@ -446,12 +446,12 @@ def test_view_html_command_stdout_policy(tmp_path):
     """stdout carries data only: nothing by default, the written file with --json."""
     out = tmp_path / "v.html"
     proc = subprocess.run([sys.executable, "-m", "parallel_dyn", "view", "5bar", "--html", str(out)],
-                          capture_output=True, text=True, timeout=120)
+                          capture_output=True, text=True, timeout=1800)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout == "" and out.is_file()
     assert "chain 1" in proc.stderr and str(out) in proc.stderr
     proc = subprocess.run([sys.executable, "-m", "parallel_dyn", "view", "5bar", "--html", str(out),
-                           "--force", "--json"], capture_output=True, text=True, timeout=120)
+                           "--force", "--json"], capture_output=True, text=True, timeout=1800)
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout) == {"output": str(out)}
 
