@@ -8,9 +8,13 @@ before any heavy import) and this process only supervises it:
 - on SIGTERM or SIGINT it forwards SIGTERM to the child, whose handler turns it into
   a normal exit (SystemExit: staging folders are removed by their ``finally``) as
   soon as the child is back in Python code;
-- if the child has not exited after :data:`GRACE` seconds (it is inside a native
-  call), it is killed (SIGKILL), and this process removes the staging folders it
-  left beside the outputs (their names carry the child's process id; see
+- the child's handler, the moment it runs, tells the supervisor so (a byte on a pipe):
+  from then on the child is unwinding in Python (removing its staging folders,
+  publishing what a resumable command keeps), and the supervisor waits for it to
+  exit, however loaded the machine (bounded by :data:`CLEANUP_LIMIT` as a hang guard);
+- if the handler has not run after :data:`GRACE` seconds (the child is inside a
+  native call), the child is killed (SIGKILL), and this process removes the staging
+  folders it left beside the outputs (their names carry the child's process id; see
   :func:`parallel_dyn.fileio.clean_stale_stages`);
 - it exits with 128 + the signal number (143 for SIGTERM, 130 for SIGINT) and one
   line on stderr.
@@ -29,8 +33,12 @@ import signal
 import sys
 import time
 
-#: Seconds a child gets to exit cleanly after SIGTERM before it is killed.
+#: Seconds a child gets to show it is back in Python (its SIGTERM handler ran) before
+#: it is killed as stuck inside a native call.
 GRACE = 0.6
+#: Seconds a child whose handler ran may take to unwind before it is killed anyway (a
+#: hang guard: unwinding takes milliseconds on a quiet machine, seconds under load).
+CLEANUP_LIMIT = 120.0
 _SIGNALS = (signal.SIGTERM, signal.SIGINT)
 
 
@@ -45,6 +53,18 @@ def _raise_interrupted(signum, frame):
 
 def _exit_on_signal(signum, frame):  # in the command's process: unwind, run cleanups
     raise SystemExit(128 + signum)
+
+
+def _acknowledging(fd: int):
+    """The child's handler: tell the supervisor (one byte on ``fd``) that it runs, so in
+    Python code, then unwind like :func:`_exit_on_signal`."""
+    def handler(signum, frame):
+        try:
+            os.write(fd, b"!")
+        except OSError:
+            pass
+        raise SystemExit(128 + signum)
+    return handler
 
 
 def _die_with_parent(parent: int) -> None:
@@ -100,10 +120,12 @@ def run_interruptible(work, *, name: str, isolate: bool = True, outputs=()) -> i
     sys.stdout.flush()
     sys.stderr.flush()
     parent = os.getpid()
+    ack_read, ack_write = os.pipe()
     pid = os.fork()
     if pid == 0:  # the command
+        os.close(ack_read)
         for s in _SIGNALS:
-            signal.signal(s, _exit_on_signal)
+            signal.signal(s, _acknowledging(ack_write))
         _die_with_parent(parent)
         try:
             code = work()
@@ -116,6 +138,7 @@ def run_interruptible(work, *, name: str, isolate: bool = True, outputs=()) -> i
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(int(code or 0) & 0xFF)
+    os.close(ack_write)
     previous = {s: signal.signal(s, _raise_interrupted) for s in _SIGNALS}
     try:
         try:
@@ -125,36 +148,47 @@ def run_interruptible(work, *, name: str, isolate: bool = True, outputs=()) -> i
         except _Interrupted as sig:
             for s in _SIGNALS:  # a second signal does not interrupt the cleanup
                 signal.signal(s, signal.SIG_IGN)
-            killed = _stop(pid)
+            how = _stop(pid, ack_read)
             _clean(outputs)
-            how = f"; stopped inside a native call after {GRACE} s" if killed else ""
             print(f"{name}: interrupted ({_signal_name(sig.signum)}{how})", file=sys.stderr)
             return 128 + sig.signum
     finally:
+        os.close(ack_read)
         for s, h in previous.items():
             signal.signal(s, h)
 
 
-def _stop(pid: int) -> bool:
-    """SIGTERM, GRACE seconds to exit cleanly, then SIGKILL; reaps the child.
+def _stop(pid: int, ack_fd: int) -> str:
+    """SIGTERM; then, if the child's handler does not answer on ``ack_fd`` within GRACE
+    seconds (a native call holds it), SIGKILL; once it has answered, the child's own
+    unwinding is waited for (up to CLEANUP_LIMIT). Reaps the child.
 
-    Returns whether it had to be killed."""
+    Returns: "" when it exited by itself, else how it was stopped (for the message)."""
+    import select
     try:
         os.kill(pid, signal.SIGTERM)
     except ProcessLookupError:
         pass
+    answered = False
     deadline = time.monotonic() + GRACE
-    while time.monotonic() < deadline:
+    while True:
         done, _ = os.waitpid(pid, os.WNOHANG)
         if done:
-            return False
+            return ""
+        if not answered and select.select([ack_fd], [], [], 0)[0]:
+            answered = True  # in Python, unwinding: wait for it, not for the clock
+            deadline = time.monotonic() + CLEANUP_LIMIT
+        if time.monotonic() >= deadline:
+            break
         time.sleep(0.02)
     try:
         os.kill(pid, signal.SIGKILL)
     except ProcessLookupError:
         pass
     os.waitpid(pid, 0)
-    return True
+    if answered:
+        return f"; killed after {CLEANUP_LIMIT:g} s of cleanup"
+    return f"; stopped inside a native call after {GRACE} s"
 
 
 def _clean(outputs) -> None:
