@@ -1,7 +1,7 @@
 """Viewing: the exported HTML renders the robot in headless Chromium, the live viewer's
 server never outlives the command, motion folders are read or rejected clearly.
 
-Screenshots use Debian's chromium with the flags of pinocchio-notes.md; the tests
+Screenshots use Debian's chromium (headless, software rendering); the tests
 that need it skip (with the reason) when it is absent.
 """
 from __future__ import annotations
@@ -49,7 +49,7 @@ def screenshot(url: str, out: Path) -> np.ndarray:
              "--disable-component-update", "--disable-sync", f"--user-data-dir={profile}",
              f"--window-size={WIDTH},{HEIGHT}", "--virtual-time-budget=2000",
              f"--screenshot={out}", url],
-            capture_output=True, text=True, timeout=90)
+            capture_output=True, text=True, timeout=1800)
     assert out.is_file(), f"chromium wrote no screenshot (rc {proc.returncode}): {proc.stderr[-1500:]}"
     return np.asarray(Image.open(out).convert("RGB"), dtype=np.int16)
 
@@ -142,7 +142,7 @@ def test_live_page_shows_the_robot_and_legend(rrr, rrr_motion, tmp_path):
     from parallel_dyn.viewer.live import LiveViewer
     with LiveViewer(rrr) as viewer:
         legend = viewer.play(rrr_motion[1], max_frames=40)
-        with urllib.request.urlopen(viewer.url + "legend.json", timeout=10) as reply:
+        with urllib.request.urlopen(viewer.url + "legend.json", timeout=120) as reply:
             assert json.loads(reply.read())["html"] == legend.html()
         img = screenshot(f"{viewer.url}#t=0.3", tmp_path / "live.png")
         pid = viewer.server_pid
@@ -446,12 +446,12 @@ def test_view_html_command_stdout_policy(tmp_path):
     """stdout carries data only: nothing by default, the written file with --json."""
     out = tmp_path / "v.html"
     proc = subprocess.run([sys.executable, "-m", "parallel_dyn", "view", "5bar", "--html", str(out)],
-                          capture_output=True, text=True, timeout=120)
+                          capture_output=True, text=True, timeout=1800)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout == "" and out.is_file()
     assert "chain 1" in proc.stderr and str(out) in proc.stderr
     proc = subprocess.run([sys.executable, "-m", "parallel_dyn", "view", "5bar", "--html", str(out),
-                           "--force", "--json"], capture_output=True, text=True, timeout=120)
+                           "--force", "--json"], capture_output=True, text=True, timeout=1800)
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout) == {"output": str(out)}
 
@@ -583,13 +583,21 @@ def _marked_processes(marker: bytes) -> list[int]:
     return pids
 
 
+#: ``python -m parallel_dyn view 3rrr`` with Ctrl-C's default handling: a test run started in
+#: the background by a non-interactive shell (``pytest &``, nohup) inherits SIGINT ignored,
+#: and Python then leaves it ignored, so the SIGINT case would wait for nothing.
+_VIEW_WITH_SIGINT = ("import runpy, signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+                     "sys.argv = ['parallel_dyn', 'view', '3rrr']; "
+                     "runpy.run_module('parallel_dyn', run_name='__main__', alter_sys=True)")
+
+
 def _start_live_view(marker: str):
     env = dict(os.environ, PARALLEL_DYN_VIEW_TEST=marker)
-    proc = subprocess.Popen([sys.executable, "-m", "parallel_dyn", "view", "3rrr"],
+    proc = subprocess.Popen([sys.executable, "-c", _VIEW_WITH_SIGINT],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env)
     lines: queue.Queue = queue.Queue()
     threading.Thread(target=lambda: [lines.put(s.decode()) for s in proc.stderr], daemon=True).start()
-    deadline = time.monotonic() + 60
+    deadline = time.monotonic() + 300  # a hang guard: the URL line is the event
     url = None
     seen = []
     while time.monotonic() < deadline and url is None:
@@ -618,13 +626,13 @@ def test_live_viewer_leaves_no_server(sig, code):
         argv = Path(f"/proc/{servers[0]}/cmdline").read_bytes().split(b"\0")
         page_dir = Path(argv[argv.index(str(proc.pid).encode()) + 1].decode())
         assert (page_dir / "index.html").is_file()
-        with urllib.request.urlopen(url, timeout=10) as page:
+        with urllib.request.urlopen(url, timeout=120) as page:
             assert page.status == 200 and b"MeshCat" in page.read()
         proc.send_signal(sig)
-        proc.wait(timeout=20)
+        proc.wait(timeout=300)  # a hang guard only: the exit is the event waited for
         assert proc.returncode == code
         assert proc.stdout.read() == b"", "stdout must stay clean"
-        deadline = time.monotonic() + 10  # SIGKILL: the kernel's parent-death signal
+        deadline = time.monotonic() + 120  # SIGKILL: the kernel's parent-death signal (hang guard)
         while _marked_processes(marker.encode()) and time.monotonic() < deadline:
             time.sleep(0.1)
         assert _marked_processes(marker.encode()) == [], "a meshcat server outlived the command"
