@@ -131,27 +131,43 @@ def ols(Wb: np.ndarray, y: np.ndarray) -> Estimate:
 
 
 def actuator_variances(res: np.ndarray, N: np.ndarray,
-                       leverage: np.ndarray | None = None) -> np.ndarray:
+                       leverage: np.ndarray | None = None, prior: np.ndarray | None = None,
+                       passes: int = 2) -> np.ndarray:
     """Per-actuator torque variances s^2 (n_act,) from projected residuals res (n, dof):
-    least squares of res_k res_k^T + leverage_k = N_k diag(s^2) N_k^T over the samples
-    (upper triangles), clipped to 1e-6 of the largest (all 1 when the residuals vanish).
+    the moment fit ``res_k res_k^T + leverage_k = N_k diag(s^2) N_k^T`` over the
+    samples, each sample's equations whitened by ``L_k^-1 . L_k^-T`` with
+    ``L_k L_k^T = N_k diag(prior) N_k^T`` (``prior`` (n_act,), default all 1; ``passes``
+    times, each with the previous pass's s^2 as prior), clipped to 1e-6 of the largest
+    (all 1 when the residuals vanish).
+
+    The whitening makes the fit the per-actuator mean square of the torque residuals
+    ``N_k^-1 res_k`` for a non-redundant set (``L_k^-1 N_k`` is then orthogonal up to
+    the prior's scaling), and weights a redundant set's equations by their covariance.
+    Unwhitened, the moments of samples with large ``N_k`` dominate and, where the
+    columns of N are alike (the Gough-Stewart platform's legs), the six variances come
+    out anywhere from 0.001 to 100 times the truth from one noise draw to the next.
 
     ``leverage`` (n, dof, dof): ``Wb_k cov(beta) Wb_k^T``, what the fit takes out of
     each sample's residual covariance (``E[res res^T] = C - Wb cov(beta) Wb^T`` for
     generalised least squares); without it the variances are low by about the share
     p / rows of the equations the parameters use up."""
     n, dof, na = N.shape
-    iu = np.triu_indices(dof)
-    D = np.einsum("kai,kbi->kabi", N, N)[:, iu[0], iu[1], :].reshape(-1, na)
     outer = np.einsum("ka,kb->kab", res, res)
     if leverage is not None:
         outer = outer + leverage
-    rhs = outer[:, iu[0], iu[1]].reshape(-1)
-    s2 = np.linalg.lstsq(D, rhs, rcond=None)[0]
-    top = s2.max() if s2.size else 0.0
-    if not np.isfinite(top) or top <= 0:
-        return np.ones(na)
-    return np.maximum(s2, 1e-6 * top)
+    s2 = np.ones(na) if prior is None else np.asarray(prior, float)
+    scale = float(np.mean(outer[:, np.arange(dof), np.arange(dof)])) or 1.0
+    for _ in range(max(1, passes)):
+        L = np.linalg.cholesky(np.einsum("kai,i,kbi->kab", N, s2 / s2.max(), N))
+        G = np.linalg.solve(L, N)                                   # (n, dof, na)
+        Lo = np.linalg.solve(L, np.linalg.solve(L, outer).transpose(0, 2, 1))
+        D = np.einsum("kai,kbi->kabi", G, G).reshape(-1, na)        # (n dof dof, na)
+        new = np.linalg.lstsq(D, Lo.reshape(-1) / scale, rcond=None)[0] * scale
+        top = new.max() if new.size else 0.0
+        if not np.isfinite(top) or top <= 0:
+            return np.ones(na)
+        s2 = np.maximum(new, 1e-6 * top)
+    return s2
 
 
 def whiten(Wb: np.ndarray, y: np.ndarray, N: np.ndarray, s2: np.ndarray):
@@ -169,9 +185,9 @@ def wls(Wb: np.ndarray, y: np.ndarray, N: np.ndarray, *, first: Estimate | None 
     n, dof, r = Wb.shape
     est = first if first is not None else ols(Wb, y)
     res = y - Wb @ est.beta
-    lev = None
+    lev, s2 = None, None
     for _ in range(max(1, refinements)):
-        s2 = actuator_variances(res, N, lev)
+        s2 = actuator_variances(res, N, lev, prior=s2)
         Ww, yw = whiten(Wb, y, N, s2)
         Wm = Ww.reshape(-1, r)
         beta, resw, P, cond = _solve(Wm, yw.reshape(-1))
