@@ -311,31 +311,52 @@ def test_identified_robot_folder_reproduces_the_model(recovery, tmp_path):
 
 
 # -- 4. noise: honest deviations ----------------------------------------------------------
-def test_noisy_estimates_within_three_sigma(recovery):
-    """1% of the peak torque, seeded, 100 runs: every base parameter within 3 standard
-    deviations of the truth in at least 95% of the runs (regressor computed once)."""
-    robot, _, pi_true, bp, result, logs, _ = recovery
-    if robot.name not in ("3rrr", "5bar", "delta"):
-        # measured on the Gough-Stewart platform's 60-sample log (360 equations, 130 base
-        # parameters): its worst base parameters (Coulomb friction and offsets) are within
-        # 3 deviations in 71% of the runs only; the cause is not found
-        # (docs/identification.md), and its 100 runs take minutes on a loaded machine
-        pytest.skip("6ups: its deviations fail this check (71%), see docs/identification.md")
-    reg = result.regressor
-    Wb = bp.base_columns(reg.W)
-    tau0 = result.log.tau
-    truth = bp.values(true_theta(robot, reg, pi_true))
-    sigma = 0.01 * np.abs(tau0).max()
+def noisy_runs(path: str) -> None:
+    """The Monte Carlo of :func:`test_noisy_estimates_within_three_sigma` on the arrays
+    saved in ``path`` (.npz): writes the fraction of runs each base parameter is within
+    3 deviations, the mean estimated noise and the worst |error| / std beside it."""
+    d = np.load(path)
+    Wb, N, tau0, truth, sigma = d["Wb"], d["N"], d["tau0"], d["truth"], float(d["sigma"])
     rng = np.random.default_rng(2024)
-    inside = np.zeros(bp.rank)
-    runs, noise = 100, 0.0
+    inside = np.zeros(len(truth))
+    runs, noise, worst = 100, 0.0, 0.0
     for _ in range(runs):
         tau = tau0 + sigma * rng.standard_normal(tau0.shape)
-        est = wls(Wb, reg.lhs(tau), reg.N)
-        inside += np.abs(est.beta - truth) <= 3 * est.std
+        est = wls(Wb, np.einsum("kda,ka->kd", N, tau), N)
+        z = np.abs(est.beta - truth) / est.std
+        inside += z <= 3
+        worst = max(worst, float(z.max()))
         noise += est.sigma_tau / runs
-    frac = inside / runs
-    assert frac.min() >= 0.95, dict(zip(bp.base_names, frac))
+    np.savez(path.replace(".npz", "_out.npz"), frac=inside / runs, noise=noise, worst=worst)
+
+
+def test_noisy_estimates_within_three_sigma(recovery, tmp_path):
+    """1% of the peak torque, seeded, 100 runs: every base parameter within 3 standard
+    deviations of the truth in at least 95% of the runs (regressor computed once).
+
+    The runs are in a child process with one BLAS thread: on this loaded 2-core
+    machine the threaded QR of the 6ups' 360 x 130 regressor is 6 times slower."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+    robot, _, pi_true, bp, result, logs, _ = recovery
+    reg = result.regressor
+    tau0 = result.log.tau
+    sigma = 0.01 * np.abs(tau0).max()
+    path = str(tmp_path / "mc.npz")
+    np.savez(path, Wb=bp.base_columns(reg.W), N=reg.N, tau0=tau0, sigma=sigma,
+             truth=bp.values(true_theta(robot, reg, pi_true)))
+    tests = Path(__file__).resolve().parent
+    code = (f"import sys; sys.path.insert(0, {str(tests)!r}); "
+            f"from test_identification import noisy_runs; noisy_runs({path!r})")
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       timeout=600, env=env)
+    assert r.returncode == 0, r.stderr[-2000:]
+    out = np.load(path.replace(".npz", "_out.npz"))
+    frac, noise = out["frac"], out["noise"]
+    assert frac.min() >= 0.95, (float(out["worst"]), dict(zip(bp.base_names, frac)))
     # and the deviations are not inflated: the noise estimate is the noise (a redundant
     # set's per-actuator noise is seen only through N: looser)
     assert np.allclose(noise, sigma, rtol=0.1 if robot.dof == len(reg.actuated) else 0.3), noise

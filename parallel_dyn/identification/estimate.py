@@ -192,7 +192,7 @@ def wls(Wb: np.ndarray, y: np.ndarray, N: np.ndarray, *, first: Estimate | None 
         Wm = Ww.reshape(-1, r)
         beta, resw, P, cond = _solve(Wm, yw.reshape(-1))
         res = y - Wb @ beta
-        lev = np.einsum("kdp,pq,keq->kde", Wb, P, Wb)   # cov(beta) = P at these weights
+        lev = (Wb @ P) @ Wb.transpose(0, 2, 1)      # cov(beta) = P at these weights
     sigma2 = float(resw @ resw) / max(len(resw) - r, 1)
     cov = sigma2 * P
     return Estimate("wls", beta, np.sqrt(np.diag(cov)), cov, np.sqrt(s2 * sigma2),
