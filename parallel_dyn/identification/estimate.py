@@ -9,7 +9,8 @@ gives ``y_k`` the covariance ``C_k = N_k diag(s^2) N_k^T``:
   independent rows, which the projection breaks (N varies with the configuration);
 - weighted least squares (WLS) whitens each sample by ``L_k^-1`` (``L_k L_k^T = C_k``),
   with the actuator variances estimated from the OLS residuals (``E[res res^T] =
-  N diag(s^2) N^T``, linear in s^2, solved by least squares over the samples) and
+  N diag(s^2) N^T``, linear in s^2, solved by least squares over the samples, each
+  sample whitened by the previous estimate's ``L_k``: :func:`actuator_variances`) and
   refined from the WLS residuals with the fit's leverage added back
   (``E[res res^T] = C - Wb cov(beta) Wb^T``). For a non-redundant set this is the per-actuator
   weighting ``tau_i = (N^-1 Wb beta)_i`` with weights ``1/s_i``; for a redundant set
