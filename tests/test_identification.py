@@ -362,6 +362,27 @@ def test_noisy_estimates_within_three_sigma(recovery, tmp_path):
     assert np.allclose(noise, sigma, rtol=0.1 if robot.dof == len(reg.actuated) else 0.3), noise
 
 
+def test_actuator_variances_with_alike_columns_of_N():
+    """Residuals N_k e_k with known, unequal per-actuator variances and the columns of
+    N_k alike (six legs nearly along one direction, their scale varying 100 times
+    between samples, as on the Gough-Stewart platform): the whitened moment fit gives
+    the variances to the sampling error of 2000 samples, as the torque residuals' own
+    mean squares do (an independent estimate: N^-1 res)."""
+    from parallel_dyn.identification.estimate import actuator_variances
+    rng = np.random.default_rng(3)
+    n, na = 2000, 6
+    s2 = np.array([1.0, 4.0, 0.25, 2.0, 1.0, 0.5]) * 1e-4
+    base = np.ones((6, 6)) + 0.05 * rng.standard_normal((6, 6))
+    N = base[None] + 0.05 * rng.standard_normal((n, 6, 6))
+    N *= 10 ** rng.uniform(-1, 1, (n, 1, 1))
+    e = rng.standard_normal((n, na)) * np.sqrt(s2)
+    res = np.einsum("kda,ka->kd", N, e)
+    direct = np.mean(np.linalg.solve(N, res[..., None])[..., 0] ** 2, axis=0)
+    est = actuator_variances(res, N)
+    assert np.allclose(est, direct, rtol=1e-6), (est / s2, direct / s2)
+    assert np.allclose(est, s2, rtol=0.1), est / s2
+
+
 # -- 5. logs: the filtered path and bad logs -----------------------------------------------
 @pytest.fixture(scope="module")
 def fivebar_log(tmp_path_factory):
