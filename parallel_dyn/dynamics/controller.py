@@ -38,7 +38,10 @@ Two implementations, chosen at construction (``backend``):
 - ``"python"``: the batch pipeline's own functions on a one-sample batch (any robot,
   any kernels; several hundred microseconds a tick).
 
-Errors are the library's: a bad shape raises InvalidArgumentError; a target out of
+Errors are the library's: a bad shape, or an input that is not finite or beyond the
+plausible magnitude of its kind (``validation.BOUNDS``: 1e4 m or rad, 1e6 m/s, 1e10
+m/s^2; checked where a call does not succeed at once, off the hot path), raises
+InvalidArgumentError naming the input; a target out of
 reach UnreachableError; a type I crossing (det A changes sign between two ticks) or a
 type II singularity SingularityError; limits that exclude every solution
 InfeasibleLimitsError. After an error the controller keeps its previous solution as
@@ -55,7 +58,7 @@ import numpy as np
 
 from .. import kernels
 from ..errors import DistributionError, InvalidArgumentError, SingularityError
-from .controller_python import PythonPath, check_finite
+from .controller_python import PythonPath, check_plausible
 from .inverse import loop_sides
 
 #: Objective codes of the C++ step (src/controller.hpp); an objective registered in
@@ -332,7 +335,7 @@ class InverseDynamicsController(PythonPath):
     def _finish(self, st: int, python_step, *inputs) -> None:
         """A non-zero status of the C++ step: solve the bound QP, or raise the error the
         Python path raises for this sample (``inputs``: (name, array) of the call)."""
-        check_finite(inputs)
+        check_plausible(inputs)
         if st in (_NEEDS_QP, _SINGULAR_QP):
             x = self._solve_qp(self._Hs, self._gs, self._Z, self._lo, self._hi,
                                self._core.polish)

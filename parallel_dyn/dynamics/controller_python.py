@@ -17,11 +17,28 @@ from ..errors import DistributionError, InvalidArgumentError, SingularityError
 from ..kinematics.closed_motion import check_loop_values
 
 
-def check_finite(inputs) -> None:
-    """InvalidArgumentError naming the first (name, array) with a NaN or an infinity."""
+#: The kind of validation.BOUNDS of each input of a call (task coordinates and joint
+#: positions share the bound of lengths and angles, 1e4 m or rad).
+_INPUT_KINDS = {"x": "length", "q": "angle", "xd": "velocity", "v": "velocity",
+                "xdd": "acceleration", "a": "acceleration"}
+
+
+def check_plausible(inputs) -> None:
+    """InvalidArgumentError naming the first (name, array) with a NaN, an infinity, or a
+    magnitude beyond the plausible one of its kind (:data:`parallel_dyn.validation.BOUNDS`:
+    1e4 m or rad, 1e6 m/s or rad/s, 1e10 m/s^2 or rad/s^2). Beyond those no machine
+    moves, and the QP solvers iterate on numbers of 1e300 without end."""
+    from ..validation import BOUNDS, UNITS
     for name, arr in inputs:
         if not np.all(np.isfinite(arr)):
             raise InvalidArgumentError(f"{name} must be finite, got {arr.tolist()}")
+        kind = _INPUT_KINDS.get(name, "number")
+        big = float(np.abs(arr).max(initial=0.0))
+        if big > BOUNDS[kind]:
+            raise InvalidArgumentError(
+                f"{name} holds {big:.6g}, beyond the plausible magnitude of "
+                f"{'an' if kind[0] in 'aeiou' else 'a'} {kind} ({BOUNDS[kind]:.0e} "
+                f"{UNITS[kind]}): check the units; got {np.asarray(arr).ravel()[:8].tolist()}")
 
 
 def polish(H, g, C, lo, hi, x, z):
@@ -65,7 +82,7 @@ class PythonPath:
         from ..errors import UnreachableError
         from ..kinematics.solvers import (POSITION_TOL, _newton, batched_solve,
                                           distance_to_workspace)
-        check_finite((("x", x), ("xd", xd), ("xdd", xdd)))
+        check_plausible((("x", x), ("xd", xd), ("xdd", xdd)))
         robot, model = self.robot, self.robot.model
         q, res, _ = _newton(robot, self._q_prev if q_start is None else q_start, True, x,
                             POSITION_TOL, 30)
@@ -98,7 +115,7 @@ class PythonPath:
 
     def _python_joints(self, q, v, a) -> None:
         from ..kinematics.solvers import KinematicTrajectory
-        check_finite((("q", q), ("v", v), ("a", a)))
+        check_plausible((("q", q), ("v", v), ("a", a)))
         robot, d = self.robot, self.robot.task.size
         fb = robot.frame_sampler.sample_positions(robot.model, robot.data, q[None])
         K = robot.loops.jacobian_batch(fb)

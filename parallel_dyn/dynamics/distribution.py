@@ -314,14 +314,24 @@ def _solve_per_sample(p: DistributionProblem, Hs, gs, lo, hi, scale, z, its, *,
     return xi
 
 
+#: Iterations of the diagnostic QP of :func:`_raise_infeasible` (it is scaled to torques
+#: of order one, where ProxSuite needs tens; the bound keeps absurd inputs finite in time).
+_DIAGNOSTIC_MAX_ITER = 2000
+
+
 def _raise_infeasible(p: DistributionProblem, k: int) -> None:
     """Find the joint whose limit the closest feasible-dynamics torque violates most."""
     na = p.A.shape[2]
     # closest torques to the box that satisfy the dynamics: min ||tau - clip(tau)||^2 is
     # not a QP; use min sum of squared bound violations via slack variables s >= 0:
-    # variables (tau, s_hi, s_lo): tau - s_hi <= upper, tau + s_lo >= lower
-    lo = np.where(np.isfinite(p.lower), p.lower, -1e20)
-    hi = np.where(np.isfinite(p.upper), p.upper, 1e20)
+    # variables (tau, s_hi, s_lo): tau - s_hi <= upper, tau + s_lo >= lower.
+    # Solved in units of `scale` (the largest of |b| and the finite limits), so that an
+    # absurd input (accelerations of 1e15) is a problem of order one, not one ProxSuite
+    # iterates on without end.
+    finite = np.concatenate([p.lower[np.isfinite(p.lower)], p.upper[np.isfinite(p.upper)]])
+    scale = max(1.0, float(np.abs(p.b[k]).max(initial=0.0)), float(np.abs(finite).max(initial=0.0)))
+    lo = np.where(np.isfinite(p.lower), p.lower / scale, -1e20)
+    hi = np.where(np.isfinite(p.upper), p.upper / scale, 1e20)
     nvar = 3 * na
     H = np.zeros((nvar, nvar))
     H[na:, na:] = np.eye(2 * na)
@@ -335,9 +345,15 @@ def _raise_infeasible(p: DistributionProblem, k: int) -> None:
     ub = np.full(nvar, 1e20)
     qp = proxsuite.proxqp.dense.QP(nvar, A.shape[0], C.shape[0], True)
     qp.settings.eps_abs = 1e-10
-    qp.init(H, np.zeros(nvar), A, p.b[k], C, l, u, lb, ub)  # (no reduction: a one-off)
+    qp.settings.max_iter = _DIAGNOSTIC_MAX_ITER
+    qp.init(H, np.zeros(nvar), A, p.b[k] / scale, C, l, u, lb, ub)  # (no reduction: a one-off)
     qp.solve()
-    x = qp.results.x
+    x = qp.results.x * scale
+    if not np.all(np.isfinite(x)):  # not solved within its iterations: the least-norm torques
+        x = np.zeros(nvar)
+        x[:na] = np.linalg.lstsq(p.A[k], p.b[k], rcond=None)[0]
+        x[na:2 * na] = np.maximum(x[:na] - p.upper, 0.0)
+        x[2 * na:] = np.maximum(p.lower - x[:na], 0.0)
     excess = x[na:2 * na] + x[2 * na:]
     j = int(np.argmax(excess))
     limit = p.upper[j] if x[na + j] >= x[2 * na + j] else p.lower[j]

@@ -37,8 +37,6 @@ from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 
-import yaml
-
 from ...errors import ParallelDynError, TrajectoryError
 from ...trajectories.spec import TrajectorySpec, spec_from_mapping
 from .robots import RobotSource, generator_problems
@@ -221,6 +219,21 @@ def _trajectories(value, base: Path, problems: list) -> list:
     return out
 
 
+def _sample_limits(samples: list, trajs: list, problems: list) -> None:
+    """The ``samples`` resource limit on every sample count the manifest asks for (its
+    ``samples`` and a builder's own ``samples:``), before any run: each is one
+    trajectory held in memory (the memory estimate, per robot, is :func:`plan`'s)."""
+    from ...resources import get_limit
+    most = get_limit("samples")
+    asked = [("samples", n) for n in samples]
+    asked += [(f"trajectories[{i}].samples", t.params["samples"]) for i, t in enumerate(trajs)
+              if isinstance(t.params.get("samples"), (int, float))]
+    for where, n in asked:
+        if n > most:
+            problems.append(f"'{where}' asks for {n:.6g} samples, more than the 'samples' limit "
+                            f"({most:.0f}); ask for fewer, or raise it with --limit samples=N")
+
+
 def _limits(value, problems: list) -> list:
     vals = value if isinstance(value, list) else [value]
     out = []
@@ -268,6 +281,7 @@ def parse_manifest(doc, *, source: str = "<manifest>", base: Path | None = None)
         robots = _robots(doc["robots"], base, problems)
     trajs = _trajectories(doc.get("trajectories", ["auto"]), base, problems)
     samples = _int_list("samples", doc.get("samples", 200), 2, problems)
+    _sample_limits(samples, trajs, problems)
     dist = doc.get("distributions", "all")
     if dist == "all":
         dist = list(OBJECTIVES)
@@ -311,22 +325,25 @@ def parse_manifest(doc, *, source: str = "<manifest>", base: Path | None = None)
 def load_manifest(suite: str | Path) -> Suite:
     """A built-in suite by name, or a manifest file.
 
+    The file is read by the strict YAML reader of robot.yaml
+    (:func:`parallel_dyn.importers.robot_yaml.read_yaml_document`: duplicate keys,
+    alias bombs, deep nesting, oversized files and ``0_0.0`` refused).
+
     Raises:
         ManifestError: an unreadable file, bad YAML, or any schema problem (all listed).
     """
+    from ...importers.robot_yaml import YamlProblem, parse_yaml_text, read_yaml_document
     text = str(suite)
     if text in builtin_suites() and not Path(text).is_file():
         ref = resources.files(__package__) / "suites" / f"{text}.yaml"
-        doc = yaml.safe_load(ref.read_text(encoding="utf-8"))
+        doc = parse_yaml_text(ref.read_text(encoding="utf-8"), f"built-in suite '{text}'")
         return parse_manifest(doc, source=f"built-in suite '{text}'", base=Path.cwd())
     path = Path(text)
     if not path.is_file():
         raise ManifestError(text, [f"no such manifest file, and not a built-in suite; built-in "
                                    f"suites: {', '.join(builtin_suites())}"])
     try:
-        doc = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ManifestError(text, [f"cannot read it: {exc}"]) from None
-    except yaml.YAMLError as exc:
-        raise ManifestError(text, [f"YAML syntax error: {exc}"]) from None
+        doc = read_yaml_document(path, "suite manifest")
+    except YamlProblem as exc:
+        raise ManifestError(text, [str(exc)]) from None
     return parse_manifest(doc, source=str(path), base=path.parent)

@@ -104,6 +104,7 @@ def plan(suite: Suite) -> tuple[list[RunSpec], list[dict]]:
     """
     runs: list[RunSpec] = []
     rows: list[dict] = []
+    too_large: list[str] = []
     texts = spec_texts(suite)
     for source in _sources(suite):
         try:
@@ -120,6 +121,7 @@ def plan(suite: Suite) -> tuple[list[RunSpec], list[dict]]:
         if suite.robots == "redundant" and not any(len(v) > robot.dof
                                                    for v in robot.actuation_sets.values()):
             continue
+        too_large += _memory_problems(robot, source, texts)
         for text, n in texts:
             for objective in suite.distributions:
                 if suite.actuation == "allowed":
@@ -147,7 +149,28 @@ def plan(suite: Suite) -> tuple[list[RunSpec], list[dict]]:
                                     samples=n, distribution=objective, actuation=set_name,
                                     limits=limits.text, workers=workers, status=status,
                                     error_stage="plan", error_type="", error=message))
+    if too_large:
+        from .manifest import ManifestError
+        raise ManifestError(suite.source or suite.name, too_large)
     return runs, rows
+
+
+def _memory_problems(robot, source: RobotSource, texts) -> list[str]:
+    """The memory estimate of each sample count on this robot (the pipeline's
+    :func:`~parallel_dyn.resources.robot_bytes_per_sample`), as manifest problems."""
+    from ...errors import ResourceLimitError
+    from ...resources import check_samples, robot_bytes_per_sample
+    out = []
+    per_sample = robot_bytes_per_sample(robot)
+    for text, n in texts:
+        if n is None:
+            continue
+        try:
+            check_samples(n, bytes_per_sample=per_sample,
+                          what=f"robot '{source.label}' on {text}")
+        except ResourceLimitError as exc:
+            out.append(str(exc))
+    return out
 
 
 def _problem(robot, spec: RunSpec):

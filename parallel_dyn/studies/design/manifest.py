@@ -30,8 +30,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import yaml
-
+from ...validation import value_problem
 from .families import FAMILIES, Family
 from .readers import mapping, number, unknown_keys
 from .sections import (parse_constraints, parse_objectives, parse_region, parse_report,
@@ -78,12 +77,11 @@ def load_study(study, *, base_dir: str | Path | None = None) -> Study:
         note_input(path)  # an output folder holding it is never replaced
         source = str(path)
         base_dir = path.parent if base_dir is None else base_dir
-        try:
-            data = yaml.safe_load(path.read_text(encoding="utf-8"))
-        except OSError as exc:
-            raise StudyError(source, [f"cannot read the study: {exc}"]) from None
-        except yaml.YAMLError as exc:
-            raise StudyError(source, [f"YAML syntax error: {exc}"]) from None
+        from ...importers.robot_yaml import YamlProblem, read_yaml_document
+        try:  # robot.yaml's strict reader: duplicate keys, alias bombs, depth, size
+            data = read_yaml_document(path, "design study")
+        except YamlProblem as exc:
+            raise StudyError(source, [str(exc)]) from None
     else:
         data = study
     if not isinstance(data, dict):
@@ -143,6 +141,7 @@ def parse_study(data: dict, *, source: str = "study", base_dir: Path = Path(".")
                                      problems)
     search = parse_search(data.get("search"), [b.name for b in vary], objectives, problems)
     report = parse_report(data.get("report"), modes, problems)
+    _size_problems(traj, region, search, report, problems)
     if problems:
         raise StudyError(source, problems)
     return Study(name=name, family=fam_name, vary=tuple(vary), fixed=fixed, start=start,
@@ -286,9 +285,53 @@ def _parse_vary(fam, vary_d: dict, base, start: dict, problems: list) -> list[Bo
         if not lo < hi:
             problems.append(f"{where}: bounds out of order: min {lo!r} must be below max {hi!r}")
             continue
+        bad = [f"{end} {v!r} {why}" for end, v in (("min", lo), ("max", hi))
+               for why in [value_problem(v, _bound_kind(fam.variables[key]))] if why]
+        if bad:
+            problems.append(f"{where}: the bound {'; the bound '.join(bad)}")
+            continue
         if _check_value(fam, key, lo, where + " (min)", problems):
             out.append(Bound(key, lo, hi))
     return out
+
+
+#: Most designs a study may ask for (the grid's, a random sweep's, NSGA-II's).
+MAX_DESIGNS = 1_000_000
+
+
+def _size_problems(traj, region, search, report, problems: list) -> None:
+    """The resource limits of robot.yaml and trajectories on the study's sizes, before
+    any design is evaluated: samples of the trajectory and of the grids (the
+    ``samples`` limit, held in memory per design), and the number of designs."""
+    from ...resources import get_limit
+    most = get_limit("samples")
+    sizes = []
+    if traj is not None and traj.kind != "csv":
+        sizes.append(("motion.trajectory.samples", traj.samples, "samples"))
+    if region is not None:
+        sizes.append(("motion.region.resolution", region.resolution ** 2, "grid points"))
+    sizes.append(("report.workspace_resolution", report.workspace_resolution ** 2,
+                  "grid points"))
+    for where, n, what in sizes:
+        if n > most:
+            problems.append(f"{where} asks for {n:.6g} {what}, more than the 'samples' limit "
+                            f"({most:.0f}); ask for fewer, or raise it with --limit samples=N")
+    designs = {"random": search.samples,
+               "nsga2": search.population * search.generations}.get(search.method)
+    if designs is not None and designs > MAX_DESIGNS:
+        problems.append(f"search ({search.method}) asks for {designs:.6g} designs; at most "
+                        f"{MAX_DESIGNS} (fewer samples, a smaller population or fewer "
+                        "generations)")
+
+
+#: The kind of validation.BOUNDS of a design variable, by its unit (the plausible magnitude
+#: of a length, a mass, ...); a variable of another unit is bounded as "number".
+_UNIT_KINDS = {"m": "length", "kg": "mass", "kg/m^3": "density", "m^2": "section",
+               "rad": "angle", "kg*m^2": "inertia", "N*m": "torque", "N": "torque"}
+
+
+def _bound_kind(var) -> str:
+    return _UNIT_KINDS.get(var.unit, "number")
 
 
 def _start_spec(fam, base, vary, start: dict, problems: list) -> dict | None:
