@@ -12,7 +12,8 @@ PACKAGE = Path(__file__).resolve().parents[1] / "parallel_dyn"
 
 #: Layers from the bottom up; a module may import its own layer and those below.
 LAYERS = (
-    ("errors", "units", "tolerances", "fileio", "version", "validation", "resources"),
+    ("errors", "units", "tolerances", "fileio", "output_file", "version", "validation",
+     "resources"),
     ("kernels",),  # the per-sample loops: model, kinematics and dynamics call them
     ("model",),
     ("trajectories",),

@@ -124,7 +124,8 @@ def test_cli_export_mjcf(tmp_path):
     assert r.returncode == 0, r.stderr
     for args, text in [(("-o", tmp_path / "x.txt"), "must end in .xml"),
                        (("-o", tmp_path / "no" / "x.xml"), "does not exist"),
-                       (("-o", out, "--actuation", "nope"), "unknown actuation set 'nope'")]:
+                       (("-o", out, "--force", "--actuation", "nope"),
+                        "unknown actuation set 'nope'")]:
         r = cli("export-mjcf", "delta", *args)
         assert r.returncode == 2 and text in r.stderr and "Traceback" not in r.stderr, r.stderr
 

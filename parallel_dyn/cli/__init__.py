@@ -65,7 +65,7 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):
 
 
 #: Arguments that name files or folders the command reads.
-_INPUT_ARGS = ("robot", "trajectory", "torques", "motion", "path")
+_INPUT_ARGS = ("robot", "trajectory", "torques", "motion", "path", "suite", "study")
 
 
 def _prepare(args) -> None:

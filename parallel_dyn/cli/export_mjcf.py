@@ -5,7 +5,10 @@ bodies with the Pinocchio model's inertias, hinge/slide/ball/free joints, a moto
 each joint of the actuation set, the loop closures as equality constraints, and sites
 at the closure and end-effector frames. It loads back with ``parallel-dyn ... FILE.xml``
 (the MJCF importer) to the same dynamics. The file is written atomically; MuJoCo, when
-installed, must accept it first.
+installed, must accept it first. The target follows the one-file output guard of every
+command (:mod:`parallel_dyn.output_file`), checked before the robot is loaded: an
+existing file is replaced only with ``--force``, and never one of the robot's own files
+(its folder, its description files), even with ``--force``.
 """
 from __future__ import annotations
 
@@ -20,6 +23,8 @@ def add_parser(sub):
     # a file, not an output folder (dest is not 'output', which names folders)
     p.add_argument("-o", "--output", required=True, metavar="FILE.xml", dest="mjcf_file",
                    help="MJCF file to write (.xml), written atomically")
+    p.add_argument("--force", action="store_true",
+                   help="replace FILE.xml if it exists (never one of the robot's own files)")
     p.add_argument("--actuation", help="actuation set whose joints get motors (default: the "
                                        "robot's first)")
     p.add_argument("--timestep", type=float, default=5e-4, help="MuJoCo step [s] (default 5e-4)")
@@ -32,19 +37,15 @@ def run(args) -> int:
     import math
     from pathlib import Path
 
-    from ..errors import OutputError, ParallelDynError
+    from ..errors import ParallelDynError
+    from ..output_file import check_output_file, write_output_file
     from ..importers import load_robot
     from ..simulation.mjcf_export import compile_model, export_mjcf
     from ._common import emit_json, info
-    out = Path(args.mjcf_file)
-    if out.suffix.lower() != ".xml":
-        raise OutputError(f"-o {out}: the MJCF file must end in .xml")
-    if out.is_dir():
-        raise OutputError(f"-o {out} is a folder; give a file name ending in .xml")
-    if not out.parent.is_dir():
-        raise OutputError(f"-o {out}: the folder {out.parent} does not exist")
     if not (math.isfinite(args.timestep) and args.timestep > 0):
         raise ParallelDynError(f"--timestep must be a positive number [s], got {args.timestep}")
+    guard = dict(force=args.force, what="the MJCF export", suffix=".xml")
+    out = check_output_file(args.mjcf_file, **guard)  # before loading anything
     robot = load_robot(args.robot)
     exported = export_mjcf(robot, actuation=args.actuation, timestep=args.timestep)
     try:
@@ -53,7 +54,10 @@ def run(args) -> int:
         mujoco = None
     if mujoco is not None:
         compile_model(exported)  # MuJoCo accepts it, or an ExportError says why
-    exported.write(out)
+    folder = Path(robot.folder) if robot.folder is not None else None
+    inputs = {folder: f"one of the files of robot '{robot.name}' (folder {folder})"} \
+        if folder is not None and (folder / "robot.yaml").is_file() else {}  # as view's
+    write_output_file(out, exported.xml, inputs=inputs, **guard)  # the robot's files now known
     info(f"wrote {robot.name} to {out} ({len(exported.joints)} joints, "
          f"{sum(len(v) for v in exported.equality.values())} equality constraints, "
          f"{len(exported.actuated)} motors)")

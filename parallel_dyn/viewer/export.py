@@ -15,14 +15,13 @@ from __future__ import annotations
 import base64
 import json
 import os
-import uuid
 from collections.abc import Callable, Mapping
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import ViewerError
-from ..fileio import atomic_write_text
+from ..output_file import check_output_file, write_output_file
 from ..model.robot import ParallelRobot
 from .legend import Legend
 from .motion import ViewerMotion
@@ -169,77 +168,22 @@ def protected_inputs(robot: ParallelRobot | None = None,
     return out
 
 
-def _input_role(path: Path, inputs: Mapping[Path, str]) -> str | None:
-    """The role of ``path`` among the inputs (same file: same device and inode), or None."""
-    try:
-        st = path.stat()
-    except OSError:
-        return None
-    for p, role in inputs.items():
-        try:
-            sp = Path(p).stat()
-        except OSError:
-            continue
-        if (sp.st_dev, sp.st_ino) == (st.st_dev, st.st_ino):
-            return role
-    return None
-
-
-def _exists_message(path: Path) -> str:
-    return (f"cannot write the HTML view to {path}: the file exists; give --force to replace it "
-            "(force=True from Python), or another file name")
-
-
 def check_html_path(path: str | Path, *, force: bool = False,
                     inputs: Mapping[Path, str] | None = None) -> Path:
-    """Validate the target of :func:`export_html` before any work.
+    """Validate the target of :func:`export_html` before any work: the one-file output
+    guard of every command (:func:`parallel_dyn.output_file.check_output_file`).
 
     It must be a file path in an existing, writable folder; an existing file only
-    with ``force``, and never one of ``inputs`` (see :func:`protected_inputs`), even
-    with ``force``.
+    with ``force``, and never one of ``inputs`` (see :func:`protected_inputs`) or a
+    file this run reads, even with ``force``.
 
     Returns:
         the path (``~`` expanded).
     Raises:
         ViewerError: naming the file, the problem and what to give instead.
     """
-    path = Path(path).expanduser()
-    if path.is_dir():
-        raise ViewerError(f"cannot write the HTML view to {path}: it is a folder; give a file "
-                          f"path, e.g. {path / 'view.html'}")
-    if path.exists() and not path.is_file():
-        raise ViewerError(f"cannot write the HTML view to {path}: it is not a regular file")
-    folder = path.parent
-    if not folder.is_dir():
-        raise ViewerError(f"cannot write {path}: folder {folder} does not exist")
-    if not os.access(folder, os.W_OK | os.X_OK):
-        raise ViewerError(f"cannot write {path}: folder {folder} is not writable")
-    if path.is_file():
-        role = _input_role(path, inputs or {})
-        if role is not None:
-            raise ViewerError(f"cannot write the HTML view to {path}: it is {role}; an input of "
-                              "the view is never written over, even with --force; give another "
-                              "file name")
-        if not force:
-            raise ViewerError(_exists_message(path))
-    return path
-
-
-def _write_new(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` atomically, refusing if ``path`` appeared meanwhile
-    (a hard link of the finished file: the name is taken, or not, in one step)."""
-    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:12]}.tmp")
-    atomic_write_text(tmp, text)
-    try:
-        os.link(tmp, path)
-    except FileExistsError:
-        raise ViewerError(_exists_message(path)) from None
-    except OSError:  # a file system without hard links: a last check, then a rename
-        if os.path.lexists(path):
-            raise ViewerError(_exists_message(path)) from None
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
+    return check_output_file(path, force=force, inputs=inputs, what="the HTML view",
+                             error=ViewerError)
 
 
 def export_html(robot: ParallelRobot, path: str | Path, *, motion: ViewerMotion | None = None,
@@ -280,8 +224,6 @@ def export_html(robot: ParallelRobot, path: str | Path, *, motion: ViewerMotion 
                               max_frames=max_frames, force_scale=force_scale,
                               torque_scale=torque_scale, geometry=geometry, title=title,
                               progress=progress)
-    if force:
-        atomic_write_text(path, page)
-    else:
-        _write_new(path, page)
+    write_output_file(path, page, force=force, inputs=inputs, what="the HTML view",
+                      error=ViewerError)
     return legend

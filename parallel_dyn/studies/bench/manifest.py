@@ -38,6 +38,7 @@ from importlib import resources
 from pathlib import Path
 
 from ...errors import ParallelDynError, TrajectoryError
+from ...fileio import note_input
 from ...trajectories.spec import TrajectorySpec, spec_from_mapping
 from .robots import RobotSource, generator_problems
 
@@ -175,6 +176,7 @@ def _robots(value, base: Path, problems: list):
             if not path.exists():
                 problems.append(f"{where}: robot folder '{ref}' does not exist (looked at {path})")
                 continue
+            note_input(path)  # an output folder holding it is refused before any work
             out.append(RobotSource("folder", label or Path(ref).name, str(path)))
         else:
             params = item.get("params", {})
@@ -214,6 +216,7 @@ def _trajectories(value, base: Path, problems: list) -> list:
                 problems.append(f"trajectories[{i}]: trajectory file '{f}' does not exist"
                                 + (f" (looked at {path})" if path else ""))
                 continue
+            note_input(path)
             spec = TrajectorySpec("csv", {**spec.params, "file": str(path)})
         out.append(spec)
     return out
