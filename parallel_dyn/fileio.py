@@ -82,11 +82,12 @@ def read_time_table(path: str | Path, what: str, error, select) -> tuple[list[st
                     table = np.resize(table, (grow, len(columns)))
                     line_of = np.resize(line_of, grow)
                 for k, i in enumerate(idx):
-                    try:
-                        val = float(row[i])
+                    try:  # float() reads '0_0.0' as 0.0: digit separators are refused
+                        val = float(row[i]) if "_" not in row[i] else float("x")
                     except ValueError:
+                        why = " (written with '_': give digits only)" if "_" in row[i] else ""
                         raise error(f"{what} {path}, line {r}: column '{columns[k]}' is not a "
-                                    f"number ({row[i][:40]!r})") from None
+                                    f"number ({row[i][:40]!r}){why}") from None
                     if not math.isfinite(val):
                         raise error(f"{what} {path}, line {r}: column '{columns[k]}' is {val}; "
                                     "every value must be finite")

@@ -93,7 +93,7 @@ def parse_limit_option(text: str) -> tuple[str, float]:
         raise InvalidArgumentError(
             f"--limit {text!r}: expected NAME=VALUE with NAME one of {', '.join(DEFAULT_LIMITS)}")
     try:
-        return name, float(value)
+        return name, float(value if "_" not in value else "x")  # no digit separators
     except ValueError:
         raise InvalidArgumentError(f"--limit {text!r}: {value!r} is not a number") from None
 

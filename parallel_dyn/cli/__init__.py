@@ -32,10 +32,31 @@ COMMANDS = ("paper", "inverse_dynamics", "simulate", "verify", "view", "workspac
 _NEGATIVE_NUMBER = re.compile(r"^-(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?$")
 
 
+def _no_separators(kind):
+    """int or float as an option's type, refusing Python's digit separators ('0_0.5' is
+    0.5 to float(): a typo read as a number)."""
+    def convert(text: str):
+        if "_" in text:
+            raise argparse.ArgumentTypeError(f"{text!r} is written with '_'; give digits only")
+        try:
+            return kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {'a whole number' if kind is int else 'a number'}"
+                                             f", got {text!r}") from None
+    convert.__name__ = kind.__name__
+    return convert
+
+
+_STRICT = {int: _no_separators(int), float: _no_separators(float)}
+
+
 def _harden(parser: argparse.ArgumentParser) -> None:
     """Negative numbers in scientific notation are values, not options, for every option
-    (each command checks its own numbers: nan, inf, ranges)."""
+    (each command checks its own numbers: nan, inf, ranges); numbers with '_' refused."""
     parser._negative_number_matcher = _NEGATIVE_NUMBER
+    for action in parser._actions:
+        if action.type in _STRICT:
+            action.type = _STRICT[action.type]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -77,8 +77,8 @@ def parse_settings(items, cls, kind: str) -> dict:
         if not sep or name not in fields:
             raise ParallelDynError(f"--set {item!r}: {kind} has no numeric parameter "
                                    f"{name!r}; valid: {choices_text(sorted(fields))}")
-        try:
-            value = fields[name](text)
+        try:  # no digit separators: '0_0.5' is a typo, not 0.5
+            value = fields[name](text) if "_" not in text else fields[name]("x")
         except ValueError:
             raise ParallelDynError(f"--set {name}: {text!r} is not a "
                                    f"{'whole number' if fields[name] is int else 'number'}") from None

@@ -82,7 +82,18 @@ def _parse_params(name: str, text: str) -> dict:
         except yaml.YAMLError:
             raise TrajectoryError(f"trajectory '{name}': cannot read the value of '{key}' "
                                   f"({value!r}); use a number, a word or a [list]") from None
+        if _numeric(params[key]) and ("_" in value or ":" in value):  # YAML 1.1: 0_0.0, 1:30
+            raise TrajectoryError(f"trajectory '{name}': the value of '{key}' ({value.strip()!r}) "
+                                  "is a number written with '_' or ':'; give digits, a point "
+                                  "and an exponent only (e.g. 0.5, 1e-3)")
     return params
+
+
+def _numeric(value) -> bool:
+    """A number, or a list holding one (a YAML list of numbers)."""
+    if isinstance(value, list):
+        return any(_numeric(v) for v in value)
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
 def parse_spec(text: str) -> TrajectorySpec:
