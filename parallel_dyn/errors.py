@@ -232,3 +232,8 @@ class ResourceLimitError(ParallelDynError):
                          f"--limit {limit}=VALUE or parallel_dyn.resources.set_limits"
                          f"({limit}=VALUE) if the machine can afford it)")
 
+
+
+class ComparisonError(ParallelDynError):
+    """Two outputs that cannot be compared: a folder that is not an output, or a file in
+    it that is malformed (a short row, not UTF-8, not JSON), named with its line."""

@@ -2,8 +2,9 @@
 
 Exit status: 0 when every run succeeded (or was unsupported or skipped, with its
 reason in the table); 3 when a run failed or the suite was interrupted (the tables
-are written either way), or, for ``compare``, when there is a regression; 2 on bad
-input (a manifest problem: every problem listed, nothing run).
+are written either way), or, for ``compare``, when there is a regression or no run
+is in both folders (nothing compared); 2 on bad input (a manifest problem: every
+problem listed, nothing run; a folder that is not a suite's output).
 """
 from __future__ import annotations
 
@@ -41,6 +42,10 @@ def add_parser(sub):
                    help="relative change of a quality figure counted as a change (default 1e-9)")
     g.add_argument("--min-us", type=float, default=0.5,
                    help="timings below this [us/sample] in both folders are ignored (default 0.5)")
+    g.add_argument("--noise-z", type=float, default=3.0,
+                   help="a timing counts as slower beyond the threshold times exp(z * spread), "
+                        "the spread being that of every compared timing's log ratio "
+                        "(default z = 3; 0: the threshold alone)")
     g.add_argument("--no-timing", action="store_true", help="compare quality figures only")
     g.add_argument("--json", action="store_true", help="print the comparison as JSON")
     return p
@@ -53,13 +58,14 @@ def _compare(args) -> int:
     if len(args.folders) != 2:
         raise ParallelDynError("bench compare needs two folders: OLD NEW")
     res = compare_results(args.folders[0], args.folders[1], time_threshold=args.time_threshold,
-                          rtol=args.quality_rtol, min_us=args.min_us, timings=not args.no_timing)
+                          rtol=args.quality_rtol, min_us=args.min_us, timings=not args.no_timing,
+                          noise_z=args.noise_z)
     if args.json:
         from ._common import emit_json
         emit_json(res.as_dict())
     else:
         print("\n".join(res.lines()))
-    return 3 if res.regressions else 0
+    return 3 if res.regressions or not res.comparable else 0
 
 
 def run(args) -> int:

@@ -28,9 +28,11 @@ TIMINGS = ("trajectory_us_per_sample", "kinematics_us_per_sample",
            "joint_forces_us_per_sample", "total_us_per_sample", "chunks_us_per_sample",
            "replay_pinocchio_us_per_sample", "replay_mujoco_us_per_sample",
            "baseline_us_per_sample", "speedup")
+#: Verdicts on the quality figures: the replay figures beyond verify's targets (task.quality_flags).
+FLAGS = ("quality_flags",)
 STATUS = ("status", "error_stage", "error_type", "error", "started", "finished", "wall_s",
           "worker_pid")
-COLUMNS = IDENTITY + SIZES + QUALITY + TIMINGS + STATUS
+COLUMNS = IDENTITY + SIZES + QUALITY + FLAGS + TIMINGS + STATUS
 JOINT_COLUMNS = ("run_id", "robot", "distribution", "actuation", "joint", "role",
                  "torque_peak_N_m", "torque_rms_N_m", "passive_force_peak_N")
 

@@ -126,6 +126,24 @@ def _replay(robot, result, spec: RunSpec, row: dict) -> None:
         row[f"replay_{engine}_us_per_sample"] = 1e6 * seconds / n
         if engine == "mujoco":
             row["mujoco_id_residual"] = mujoco_id_agreement(robot, result)["relative_residual_max"]
+    row["quality_flags"] = quality_flags(row)
+
+
+def quality_flags(row: dict) -> str:
+    """The row's replay figures beyond verify's default targets
+    (:class:`~parallel_dyn.studies.verify.VerificationTargets`), one "figure value >
+    target" each, joined by '; ' ('' when every figure keeps within its target): a row
+    is 'ok' when it ran; its flags say whether its replay reproduced the motion."""
+    from ...studies.verify import VerificationTargets
+    tg = VerificationTargets()
+    out = []
+    for col, target in sorted((c, tg.ee_error if c.endswith("_error_max") else tg.loop_residual)
+                              for c in row if c.startswith("replay_") and
+                              (c.endswith("_error_max") or c.endswith("_loop_max"))):
+        v = row.get(col)
+        if isinstance(v, (int, float)) and not v <= target:
+            out.append(f"{col} {v:.3g} > target {target:g} (m or rad)")
+    return "; ".join(out)
 
 
 def _baseline(robot, traj, result, spec: RunSpec, limits, row: dict) -> None:
