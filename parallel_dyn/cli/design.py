@@ -48,19 +48,22 @@ def run(args) -> int:
         table = run_study(study, output=args.output, workers=args.workers,
                           scheduler=args.scheduler, restart=args.restart,
                           report=not args.no_report, progress=advance)
-    feasible = int(table.feasible.sum())
+    feasible = int(table.searched_feasible.sum())
     report = "" if args.no_report else ", report.md, report.html"
-    info(f"{len(table)} designs, {feasible} feasible, {int(table.pareto.sum())} on the Pareto "
-         f"front; wrote designs.csv, summary.json, pareto.png, robots/{report} to {args.output}")
+    info(f"{len(table)} designs, {feasible} feasible within the bounds, "
+         f"{int(table.pareto.sum())} on the Pareto front; wrote designs.csv, summary.json, "
+         f"pareto.png, robots/{report} to {args.output}")
+    info(f"  verdict: {table.verdict_line()}")
     for label, did in table.chosen.items():
         row = table.row(did)
         objs = ", ".join(f"{n} = {row[n]:.6g}" for n in table.objective_names)
         info(f"  {label}: design {did}: {objs}")
     if not feasible:
-        info("parallel-dyn design: warning: no design meets every constraint")
+        info("parallel-dyn design: warning: no feasible design within the bounds")
     if args.json:
         from ._common import emit_json
         emit_json({"output": str(args.output), "designs": len(table), "feasible": feasible,
+                   "verdict": table.verdict(),
                    "pareto_ids": [int(i) for i in table.ids[table.pareto]],
                    "chosen": {k: table.row(v) for k, v in table.chosen.items()}})
     return 0 if feasible else 3

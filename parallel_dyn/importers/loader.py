@@ -67,6 +67,10 @@ def load_folder(folder: str | Path) -> ParallelRobot:
 
 def _load_sdf_file(path: Path) -> ParallelRobot:
     """An SDF file with the robot.yaml that names it: beside it, or a catalog folder's."""
+    from .sdf import read_sdf
+    sdf, problems = read_sdf(path)
+    if not sdf:  # not an SDF file at all (random bytes, another format): say so first
+        raise RobotDescriptionError(str(path), problems)
     beside = path.parent / "robot.yaml"
     candidates = [path.parent] if beside.is_file() else []
     candidates += [e.folder for e in entries() if e.kind == "sdf"]

@@ -379,6 +379,11 @@ def load_sdf(path: str | Path, spec: dict, *, folder: Path | None = None) -> Par
     if problems:
         raise RobotDescriptionError(str(folder or path), problems)
     model, cuts = build_sdf_tree(sdf, str(path))
+    if not cuts:  # (as the MJCF importer: a parallel robot has at least one loop)
+        raise RobotDescriptionError(str(folder or path), [
+            f"{path}: the model has no closed loop (no joint whose child is already reached "
+            "from the root): parallel_dyn models closed-loop mechanisms; an open chain needs "
+            "no loop closure"])
     names = list(model.names[1:])
     for sname, actuated in opts["actuation"].items():
         bad = [a for a in actuated if a not in names]

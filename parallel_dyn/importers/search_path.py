@@ -31,13 +31,33 @@ def robots_dir() -> Path:
     return package.parent / "robots"
 
 
+#: Entries of $PARALLEL_DYN_ROBOTS already warned about (one warning per entry and process).
+_warned: set[str] = set()
+
+
 def robot_search_path() -> list[Path]:
-    """The built-in robots folder, then each folder of ``$PARALLEL_DYN_ROBOTS``."""
+    """The built-in robots folder, then each folder of ``$PARALLEL_DYN_ROBOTS``.
+
+    An entry that is not an existing folder (a typo, an unmounted disk) is left out
+    with a :class:`~parallel_dyn.errors.ParallelDynWarning` naming it (once per entry
+    and process), never silently.
+    """
     extra = os.environ.get(ROBOTS_ENV, "")
     out = [robots_dir()]
     for part in extra.split(os.pathsep):
         if part.strip():
             p = Path(part.strip()).expanduser()
+            if not p.is_dir():
+                if part not in _warned:
+                    import warnings
+
+                    from ..errors import ParallelDynWarning
+                    _warned.add(part)
+                    what = "does not exist" if not p.exists() else "is not a folder"
+                    warnings.warn(f"${ROBOTS_ENV} names '{part.strip()}', which {what}: its "
+                                  "robots are not found (the other folders are searched)",
+                                  ParallelDynWarning, stacklevel=2)
+                continue
             if p not in out:
                 out.append(p)
     return out

@@ -96,6 +96,9 @@ def derivative_mismatch(t: np.ndarray, y: np.ndarray, dy: np.ndarray, *, rtol: f
         first (sample, column) where the spline is too uncertain to decide, or None).
     """
     d5, d3 = _references(t, y, convert)
+    flat = np.ptp(y, axis=0) == 0  # a coordinate that does not move: its derivative is 0
+    d5[:, flat] = 0.0
+    d3[:, flat] = 0.0
     est = _window_max(np.abs(d5 - d3))
     scale = np.maximum(np.abs(d5).max(axis=0), np.abs(dy).max(axis=0))
     # a column that does not move is judged on the scale of those that do (its own
@@ -107,6 +110,23 @@ def derivative_mismatch(t: np.ndarray, y: np.ndarray, dy: np.ndarray, *, rtol: f
     coarse = np.argwhere(est > COARSE_LIMIT * scale)
     return (tuple(bad[0]) if bad.size else None, d5, tol,
             tuple(coarse[0]) if coarse.size else None)
+
+
+#: A step between two samples this many times the column's median step is a jump.
+JUMP_FACTOR = 20.0
+
+
+def _jump(y: np.ndarray):
+    """(j, step, ratio) of the largest step y[j] -> y[j+1] of a column when it is a jump
+    (:data:`JUMP_FACTOR` times the median step: a spline rings far around one), else None."""
+    steps = np.abs(np.diff(y))
+    if not steps.size:
+        return None
+    j = int(np.argmax(steps))
+    typical = float(np.median(steps))
+    if steps[j] > 0 and steps[j] > JUMP_FACTOR * typical:
+        return j, float(steps[j]), float(steps[j] / typical) if typical > 0 else float("inf")
+    return None
 
 
 def check_derivatives(path, traj: TaskTrajectory, *, rtol: float = RTOL) -> None:
@@ -125,6 +145,16 @@ def check_derivatives(path, traj: TaskTrajectory, *, rtol: float = RTOL) -> None
         bad, ref, tol, coarse = derivative_mismatch(t, y, dy, rtol=rtol, convert=conv)
         if coarse is not None:
             k, c = coarse
+            jump = _jump(y[:, c])
+            if jump is not None:
+                j, step, ratio = jump
+                col = ("" if what == "velocities" else "v") + coords[c]
+                raise TrajectoryError(
+                    f"trajectory {path}: its {of} jump between samples {j} and {j + 1} (t = "
+                    f"{t[j]:.6g} to {t[j + 1]:.6g} s): column '{col}' changes by {step:.6g}, "
+                    f"{ratio:.3g} times its median step; the samples do not follow a smooth "
+                    f"motion (a typing error, a unit, a lost sample?): fix the file, or "
+                    f"{TRUST_HINT}")
             raise TrajectoryError(
                 f"trajectory {path}: too few samples to check its {what} against its {of} "
                 f"(the spline derivative is uncertain by more than {COARSE_LIMIT:.0%} near sample "

@@ -48,6 +48,8 @@ def summary(study: Study, table: DesignTable, *, timing: dict | None = None) -> 
         "objectives": {o.label: {"name": o.name, "unit": o.unit, "mode": o.mode,
                                  "sense": "minimise" if o.sense > 0 else "maximise"}
                        for o in study.objectives},
+        "feasible_within_bounds": int(table.searched_feasible.sum()),
+        "verdict": table.verdict(),
         "pareto_ids": [int(i) for i in table.ids[table.pareto]],
         "start": table.row(0) if 0 in table.ids else None,
         "chosen": {label: table.row(did) for label, did in table.chosen.items()},
@@ -99,6 +101,7 @@ def plot_pareto(table: DesignTable, path: Path, *, svg: bool = False) -> None:
         ax.set_xlabel(_label(table, table.objective_names[0]) if two else "design id")
         ax.set_ylabel(_label(table, table.objective_names[1 if two else 0]))
     frame = np.nonzero(feas)[0].tolist() + ([start] if start is not None else [])
+    frame = [i for i in frame if np.isfinite(x[i]) and np.isfinite(y[i])]  # failed: NaN
     if frame:
         axes[0].set_xlim(*_limits(x[frame]))
         axes[0].set_ylim(*_limits(y[frame]))
@@ -325,7 +328,7 @@ def _blocks(study: Study, table: DesignTable, summ: dict, comp: dict | None) -> 
             ratios.append(f"**{label}**: {', '.join(parts) or '(start not computable)'}")
         b.append(("p", "Against the start: " + "; ".join(ratios) + "."))
     elif not table.chosen:
-        b.append(("p", "No design meets every constraint: nothing is chosen."))
+        b.append(("p", f"Nothing is chosen: {table.verdict_line()}."))
     b.append(("img", "pareto.png", "Objective space: every design, the Pareto front of the "
                                    "feasible ones, the start and the chosen designs."))
     if len(table.objective_names) >= 3:

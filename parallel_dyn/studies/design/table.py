@@ -28,7 +28,9 @@ class DesignTable:
         margin_names, margins: constraint margins (>= 0 when met), shape (n, n_con);
         status: 'feasible', 'infeasible' or 'failed', shape (n,); reason: text, shape (n,);
         eval_s: evaluation time per design [s], shape (n,);
-        pareto: True on the Pareto front of the feasible designs, shape (n,);
+        pareto: True on the Pareto front of the feasible designs within the bounds, shape (n,);
+        in_bounds: True where every varied parameter lies within the study's bounds,
+        shape (n,) (a starting design outside them is a reference, never a pick);
         chosen: {label: design id} of the designs the report compares with the start.
     """
 
@@ -47,6 +49,7 @@ class DesignTable:
     pareto: np.ndarray
     units: dict = field(default_factory=dict)
     chosen: dict = field(default_factory=dict)
+    in_bounds: np.ndarray | None = None
 
     @classmethod
     def from_records(cls, study: Study, records: list[dict]) -> "DesignTable":
@@ -73,8 +76,60 @@ class DesignTable:
                 reason=np.array([r["reason"] for r in recs], dtype=object),
                 eval_s=np.array([r.get("eval_s", np.nan) for r in recs], float),
                 pareto=np.zeros(len(recs), bool), units=units)
-        t.pareto = pareto_mask(t.F * t.senses, t.feasible)
+        lo = np.array([b.low for b in study.vary], float)
+        hi = np.array([b.high for b in study.vary], float)
+        slack = 1e-12 * np.maximum(np.abs(lo), np.abs(hi))
+        t.in_bounds = np.all((t.X >= lo - slack) & (t.X <= hi + slack), axis=1)
+        t.pareto = pareto_mask(t.F * t.senses, t.feasible & t.in_bounds)
         return t
+
+    @property
+    def searched_feasible(self) -> np.ndarray:
+        """Feasible designs within the bounds (the study's verdict), shape (n,)."""
+        inside = self.in_bounds if self.in_bounds is not None else np.ones(len(self), bool)
+        return self.feasible & inside
+
+    def verdict(self) -> dict:
+        """What the study found: how many designs within the bounds meet every constraint;
+        when none does, "no feasible design" with the closest one (the largest smallest
+        constraint margin) and the constraints it violates (margin < 0) or why it was
+        not assembled. JSON-ready."""
+        inside = self.in_bounds if self.in_bounds is not None else np.ones(len(self), bool)
+        n_in, n_ok = int(inside.sum()), int(self.searched_feasible.sum())
+        out = {"designs_within_bounds": n_in, "feasible_within_bounds": n_ok,
+               "start_within_bounds": bool(inside[self.index(0)]) if 0 in self.ids else None}
+        if n_ok:
+            out["verdict"] = f"{n_ok} of the {n_in} designs within the bounds are feasible"
+            return out
+        out["verdict"] = f"no feasible design among the {n_in} within the bounds"
+        cand = np.nonzero(inside & (self.status != "failed"))[0]
+        worst = np.array([np.nanmin(self.margins[i]) if np.any(np.isfinite(self.margins[i]))
+                          else -np.inf for i in cand])
+        if not cand.size:
+            out["closest"] = None
+            return out
+        k = int(cand[int(np.argmax(worst))])
+        violated = {m: float(self.margins[k, j]) for j, m in enumerate(self.margin_names)
+                    if np.isfinite(self.margins[k, j]) and self.margins[k, j] < 0}
+        out["closest"] = {"id": int(self.ids[k]),
+                          "parameters": {n: float(self.X[k, j])
+                                         for j, n in enumerate(self.parameter_names)},
+                          "violated": violated, "reason": str(self.reason[k])}
+        return out
+
+    def verdict_line(self) -> str:
+        """:meth:`verdict` as one line of text."""
+        v = self.verdict()
+        text = v["verdict"]
+        c = v.get("closest")
+        if c:
+            params = ", ".join(f"{n} = {x:.6g}" for n, x in c["parameters"].items())
+            why = ", ".join(f"{m} (margin {x:.3g})" for m, x in c["violated"].items()) or \
+                c["reason"] or "?"
+            text += f"; the closest is design {c['id']} ({params}), which violates: {why}"
+        if v.get("start_within_bounds") is False:
+            text += "; the starting design lies outside the bounds (a reference, never chosen)"
+        return text
 
     def __len__(self) -> int:
         return len(self.ids)
