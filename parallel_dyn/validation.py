@@ -174,6 +174,25 @@ def check_choice(name: str, value, choices: Iterable[str]) -> str:
     return value
 
 
+def string_tuple(name: str, value, *, single: bool = True) -> tuple[str, ...]:
+    """A sequence of names as a tuple (one name alone when ``single``), or
+    InvalidArgumentError naming the argument (an int, None, a list holding numbers)."""
+    if isinstance(value, str):
+        if single:
+            return (value,)
+        raise InvalidArgumentError(f"{name} must be a sequence of names such as ('a', 'b'), "
+                                   f"got the string {value!r}")
+    try:
+        items = tuple(value)
+    except TypeError:
+        raise InvalidArgumentError(f"{name} must be a sequence of names, got "
+                                   f"{type(value).__name__} {value!r}") from None
+    bad = [v for v in items if not isinstance(v, str)]
+    if bad:
+        raise InvalidArgumentError(f"{name} must hold names (text), got {bad[0]!r} in {value!r}")
+    return items
+
+
 def check_frame_ids(ids: Iterable[int], nframes: int, where: str = "") -> None:
     """InvalidArgumentError unless every frame id is an integer in [0, nframes).
 

@@ -67,8 +67,14 @@ def _signal_name(signum: int) -> str:
 
 
 def run_in_process(work, *, name: str) -> int:
-    """Run ``work()`` here; SIGTERM ends it like Ctrl-C, with its cleanups."""
+    """Run ``work()`` here; SIGTERM ends it like Ctrl-C, with its cleanups.
+
+    SIGINT is Ctrl-C (KeyboardInterrupt) even when the process inherited it ignored (a
+    command started in the background by a non-interactive shell has SIGINT set to
+    SIG_IGN, and Python then installs no handler: ``kill -INT`` did nothing), as the
+    supervisor of :func:`run_interruptible` does for its child."""
     previous = signal.signal(signal.SIGTERM, _exit_on_signal)
+    previous_int = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         return work()
     except KeyboardInterrupt:
@@ -80,6 +86,7 @@ def run_in_process(work, *, name: str) -> int:
         raise
     finally:
         signal.signal(signal.SIGTERM, previous)
+        signal.signal(signal.SIGINT, previous_int)
 
 
 def run_interruptible(work, *, name: str, isolate: bool = True, outputs=()) -> int:

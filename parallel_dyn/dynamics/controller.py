@@ -293,7 +293,11 @@ class InverseDynamicsController(PythonPath):
         Returns:
             (tau (n_act,) [N*m], wrenches (J, 6) [N, N*m]): the object's buffers.
         """
-        x, xd, xdd = (np.asarray(x, float), np.asarray(xd, float), np.asarray(xdd, float))
+        try:
+            x, xd, xdd = (np.asarray(x, float), np.asarray(xd, float), np.asarray(xdd, float))
+        except (TypeError, ValueError) as exc:
+            raise InvalidArgumentError(f"x, xd, xdd must be arrays of real numbers [m, rad, "
+                                       f"and their rates]: {exc}") from None
         want = self._shape_task
         if x.shape != want or xd.shape != want or xdd.shape != want:
             raise InvalidArgumentError(
@@ -316,7 +320,11 @@ class InverseDynamicsController(PythonPath):
         Returns:
             (tau (n_act,) [N*m], wrenches (J, 6) [N, N*m]): the object's buffers.
         """
-        q, v, a = (np.asarray(q, float), np.asarray(v, float), np.asarray(a, float))
+        try:
+            q, v, a = (np.asarray(q, float), np.asarray(v, float), np.asarray(a, float))
+        except (TypeError, ValueError) as exc:
+            raise InvalidArgumentError(f"q, v, a must be arrays of real numbers [rad or m, and "
+                                       f"their rates]: {exc}") from None
         if q.shape != self._shape_q or v.shape != self._shape_v or a.shape != self._shape_v:
             raise InvalidArgumentError(
                 f"q, v, a must have shapes {self._shape_q}, {self._shape_v}, {self._shape_v}, "

@@ -213,6 +213,8 @@ class ParallelRobot:
 
     def selection(self, joints: tuple[str, ...]) -> np.ndarray:
         """Selection matrix S, shape (n_act, nv), with tau_tree = S^T tau."""
+        from ..validation import string_tuple
+        joints = string_tuple("joints", joints, single=False)
         S = np.zeros((len(joints), self.model.nv))
         for k, j in enumerate(joints):
             S[k, self.v_index(j)] = 1.0

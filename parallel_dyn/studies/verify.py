@@ -306,9 +306,10 @@ def verify(robot: ParallelRobot, trajectory, objectives=("min-force",), *,
     require_robot(robot)
     require_trajectory(trajectory)
     require_callable("progress", progress)
-    objectives = (objectives,) if isinstance(objectives, str) else tuple(objectives)
+    from ..validation import string_tuple
+    objectives = string_tuple("objectives", objectives)
     bad = [o for o in objectives if o not in OBJECTIVES]
-    engines = (engines,) if isinstance(engines, str) else tuple(engines)
+    engines = string_tuple("engines", engines)
     bad_engines = [e for e in engines if e not in ("pinocchio", "mujoco")]
     if bad or bad_engines or not objectives or not engines:
         raise ParallelDynError(f"verify: unknown objective(s) {bad} or engine(s) {bad_engines}; "

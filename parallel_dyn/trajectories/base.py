@@ -182,6 +182,9 @@ def load_trajectory_csv(path: str | Path, coordinates=None, *, robot=None) -> Ta
                               f"as ('x', 'y'), got the string {coordinates!r}")
     if coordinates is None and robot is not None:
         coordinates = tuple(robot.task.coordinates)
+    if coordinates is not None:
+        from ..validation import string_tuple
+        coordinates = string_tuple("coordinates", coordinates, single=False)
     chosen = None if coordinates is None else tuple(coordinates)
 
     def select(header):

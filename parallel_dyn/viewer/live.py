@@ -36,6 +36,10 @@ from .pages import live_page, meshcat_script
 from .options import DEFAULT_MAX_FRAMES, DEFAULT_SPEED, check_playback
 from .scene import Scene, meshcat, prepare
 
+#: Seconds the Meshcat server gets to exit on SIGTERM before it is killed (it exits in
+#: about 0.7 s through its IO loop; nothing of it needs saving).
+SERVER_GRACE = 0.2
+
 
 class LiveViewer:
     """A live Meshcat view of a robot in the browser; use it as a context manager.
@@ -146,10 +150,10 @@ class LiveViewer:
         proc, self._proc = self._proc, None
         if proc is None:
             return
-        if proc.poll() is None:
-            proc.terminate()
+        if proc.poll() is None:  # a short grace, then SIGKILL: a view ends within a second
+            proc.terminate()        # (close() removes the server's folder itself)
             try:
-                proc.wait(timeout=3)
+                proc.wait(timeout=SERVER_GRACE)
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait()
