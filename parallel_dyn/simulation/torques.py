@@ -176,12 +176,12 @@ class TorqueFunction:
         try:
             value = self.fn(t)
         except Exception as exc:  # the user's function: its error, named, chained
-            raise TorqueInputError(f"{self.source}({t!r}) raised {type(exc).__name__}: "
+            raise TorqueInputError(f"{self.source}({float(t)!r}) raised {type(exc).__name__}: "
                                    f"{exc}") from exc
         try:
             tau = np.asarray(value, dtype=float).reshape(-1)
         except (TypeError, ValueError):
-            raise TorqueInputError(f"{self.source}({t!r}) returned {value!r:.80}, not numbers "
+            raise TorqueInputError(f"{self.source}({float(t)!r}) returned {value!r:.80}, not numbers "
                                    f"(expected {len(self.joints)} torques [N*m or N])") from None
         if tau.shape != (len(self.joints),):
             raise TorqueInputError(f"{self.source}({t!r}) returned {tau.size} torques; expected "
