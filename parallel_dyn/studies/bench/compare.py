@@ -122,7 +122,7 @@ class BenchComparison:
                        f"slower beyond {self.timing_limit:.3g}x")
         if not self.comparable:
             out.append("NOTHING COMPARED: no run of OLD is in NEW (other suites, or other "
-                       "settings); not a 'no regression'")
+                       "settings): no verdict on regressions")
             return out
         out.append(f"{self.regressions} regression(s)" if self.regressions else
                    "no regression" + ("" if not self.unchanged else ", no change"))

@@ -116,7 +116,10 @@ def parse_study(data: dict, *, source: str = "study", base_dir: Path = Path(".")
     coords = list(spec["end_effector"]["coordinates"]) if spec else []
     sets = list(spec["actuation"]) if spec else []
     wm = data.get("working_mode")
-    if wm is not None and spec and wm not in spec.get("working_modes", {}):
+    if wm is not None and not isinstance(wm, str):
+        problems.append(f"'working_mode' must be a working mode name, got {wm!r}")
+        wm = None
+    elif wm is not None and spec and wm not in spec.get("working_modes", {}):
         problems.append(f"unknown working mode {wm!r} of family '{fam_name}'; valid: "
                         f"{', '.join(spec.get('working_modes', {}))}")
     before = len(problems)
