@@ -31,7 +31,7 @@ from parallel_dyn.studies.bench.manifest import KEYS, ManifestError, parse_manif
 from parallel_dyn.studies.design.manifest import parse_study  # noqa: E402
 from parallel_dyn.studies.design.study import StudyError  # noqa: E402
 
-FAST = settings(max_examples=60, deadline=None, derandomize=True,
+FAST = settings(max_examples=60, deadline=None, derandomize=True, database=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 
 scalars = st.one_of(st.none(), st.booleans(), st.integers(-10**12, 10**12),
@@ -61,7 +61,7 @@ STUDY_KEYS = ("schema", "name", "family", "parameters", "working_mode", "motion"
               "distribution", "objectives", "constraints", "search", "report", "extra")
 
 
-@settings(max_examples=30, deadline=None, derandomize=True,
+@settings(max_examples=30, deadline=None, derandomize=True, database=None,
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 @given(st.dictionaries(st.sampled_from(STUDY_KEYS), values, max_size=8),
        st.sampled_from(["3rrr", "5bar", "nosuch"]),
@@ -125,7 +125,7 @@ def _eom_residual(ctl) -> float:
 magnitudes = st.floats(-16, 12).map(lambda e: 10.0 ** e)
 
 
-@settings(max_examples=25, deadline=None, derandomize=True)
+@settings(max_examples=25, deadline=None, derandomize=True, database=None)
 @given(st.integers(0, 24), st.tuples(magnitudes, magnitudes), st.tuples(st.sampled_from([-1, 1]),
                                                                          st.sampled_from([-1, 1])))
 def test_the_controller_returns_a_solution_or_the_librarys_error(k, mag, sign):
