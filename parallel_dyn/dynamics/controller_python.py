@@ -15,30 +15,33 @@ import numpy as np
 
 from ..errors import DistributionError, InvalidArgumentError, SingularityError
 from ..kinematics.closed_motion import check_loop_values
+from ..validation import BOUNDS, UNITS
 
 
 #: The kind of validation.BOUNDS of each input of a call (task coordinates and joint
 #: positions share the bound of lengths and angles, 1e4 m or rad).
 _INPUT_KINDS = {"x": "length", "q": "angle", "xd": "velocity", "v": "velocity",
                 "xdd": "acceleration", "a": "acceleration"}
+_INPUT_BOUNDS = {name: BOUNDS[kind] for name, kind in _INPUT_KINDS.items()}
 
 
 def check_plausible(inputs) -> None:
     """InvalidArgumentError naming the first (name, array) with a NaN, an infinity, or a
     magnitude beyond the plausible one of its kind (:data:`parallel_dyn.validation.BOUNDS`:
     1e4 m or rad, 1e6 m/s or rad/s, 1e10 m/s^2 or rad/s^2). Beyond those no machine
-    moves, and the QP solvers iterate on numbers of 1e300 without end."""
-    from ..validation import BOUNDS, UNITS
+    moves, and the QP solvers iterate on numbers of 1e300 without end. (One reduction
+    per input when all is well: a NaN fails the comparison and takes the slow path.)"""
     for name, arr in inputs:
+        if np.abs(arr).max(initial=0.0) <= _INPUT_BOUNDS.get(name, BOUNDS["number"]):
+            continue
         if not np.all(np.isfinite(arr)):
             raise InvalidArgumentError(f"{name} must be finite, got {arr.tolist()}")
         kind = _INPUT_KINDS.get(name, "number")
         big = float(np.abs(arr).max(initial=0.0))
-        if big > BOUNDS[kind]:
-            raise InvalidArgumentError(
-                f"{name} holds {big:.6g}, beyond the plausible magnitude of "
-                f"{'an' if kind[0] in 'aeiou' else 'a'} {kind} ({BOUNDS[kind]:.0e} "
-                f"{UNITS[kind]}): check the units; got {np.asarray(arr).ravel()[:8].tolist()}")
+        raise InvalidArgumentError(
+            f"{name} holds {big:.6g}, beyond the plausible magnitude of "
+            f"{'an' if kind[0] in 'aeiou' else 'a'} {kind} ({BOUNDS[kind]:.0e} "
+            f"{UNITS[kind]}): check the units; got {np.asarray(arr).ravel()[:8].tolist()}")
 
 
 def polish(H, g, C, lo, hi, x, z):
