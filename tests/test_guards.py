@@ -95,7 +95,7 @@ BOMB = ("a: &a [x, x, x, x, x, x, x, x, x, x]\nb: &b [*a, *a, *a, *a, *a, *a, *a
     ("robots: [3rrr]\nrepeats: 1:30\n", "base 60"),
     ("robots: [3rrr]\nsamples: [2000000]\n", "'samples' limit"),
     ("robots: [3rrr]\ntrajectories: [{builder: circle, samples: 1000000000}]\n", "'samples' limit"),
-    ("robots: [3rrr]\n" + "x: " + "[" * 2000 + "]" * 2000 + "\n", "nested too deeply|unknown key"),
+    ("robots: [3rrr]\n" + "x: " + "[" * 1000 + "]" * 1000 + "\n", "nested too deeply"),
 ])
 def test_manifests_are_read_by_the_strict_yaml_reader_with_the_limits(tmp_path, text, match):
     path = tmp_path / "m.yaml"
@@ -315,9 +315,11 @@ def test_random_bytes_named_sdf_and_a_loop_free_sdf(tmp_path):
 
 
 def test_an_unknown_robots_folder_is_warned(tmp_path):
-    r = cli("list", env={"PARALLEL_DYN_ROBOTS": str(tmp_path / "nosuch")})
-    assert r.returncode == 0
-    assert "PARALLEL_DYN_ROBOTS names" in r.stderr and "does not exist" in r.stderr
+    for command in (("list",), ("info", "3rrr")):
+        r = cli(*command, env={"PARALLEL_DYN_ROBOTS": str(tmp_path / "nosuch")})
+        assert r.returncode == 0, r.stderr
+        assert r.stderr.count("PARALLEL_DYN_ROBOTS names") == 1, r.stderr  # once, not hidden
+        assert "does not exist" in r.stderr
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="preexec_fn, /proc")

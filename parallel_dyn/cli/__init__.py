@@ -164,6 +164,8 @@ def main(argv=None) -> int:
     from .signals import run_interruptible
     warnings.showwarning = _show_warning
     _configure_logging()
+    from ..importers.search_path import robot_search_path
+    robot_search_path()  # a $PARALLEL_DYN_ROBOTS entry that is not a folder: warned once, first
     parser = build_parser()
     args = parser.parse_args(argv)
     # As the program (argv from the command line), the command runs in a supervised

@@ -12,8 +12,6 @@ def run(args) -> int:
     import warnings
 
     from ..importers import catalog_summaries
-    from ..importers.search_path import robot_search_path
-    robot_search_path()  # a $PARALLEL_DYN_ROBOTS entry that is no folder: warned, not hidden
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # simplifications are in each entry's metadata
         entries = catalog_summaries()

@@ -31,7 +31,8 @@ def robots_dir() -> Path:
     return package.parent / "robots"
 
 
-#: Entries of $PARALLEL_DYN_ROBOTS already warned about (one warning per entry and process).
+#: Entries of $PARALLEL_DYN_ROBOTS already warned about (one warning per entry and process;
+#: the command line asks first, outside any filter, so that the warning is seen).
 _warned: set[str] = set()
 
 
@@ -39,8 +40,8 @@ def robot_search_path() -> list[Path]:
     """The built-in robots folder, then each folder of ``$PARALLEL_DYN_ROBOTS``.
 
     An entry that is not an existing folder (a typo, an unmounted disk) is left out
-    with a :class:`~parallel_dyn.errors.ParallelDynWarning` naming it (once per entry
-    and process), never silently.
+    with a :class:`~parallel_dyn.errors.ParallelDynWarning` naming it (once per entry and
+    process), never silently.
     """
     extra = os.environ.get(ROBOTS_ENV, "")
     out = [robots_dir()]
@@ -48,15 +49,16 @@ def robot_search_path() -> list[Path]:
         if part.strip():
             p = Path(part.strip()).expanduser()
             if not p.is_dir():
-                if part not in _warned:
-                    import warnings
+                if part in _warned:
+                    continue
+                _warned.add(part)
+                import warnings
 
-                    from ..errors import ParallelDynWarning
-                    _warned.add(part)
-                    what = "does not exist" if not p.exists() else "is not a folder"
-                    warnings.warn(f"${ROBOTS_ENV} names '{part.strip()}', which {what}: its "
-                                  "robots are not found (the other folders are searched)",
-                                  ParallelDynWarning, stacklevel=2)
+                from ..errors import ParallelDynWarning
+                what = "does not exist" if not p.exists() else "is not a folder"
+                warnings.warn(f"${ROBOTS_ENV} names '{part.strip()}', which {what}: its "
+                              "robots are not found (the other folders are searched)",
+                              ParallelDynWarning, stacklevel=2)
                 continue
             if p not in out:
                 out.append(p)
