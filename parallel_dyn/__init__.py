@@ -5,7 +5,7 @@ The face of the library, for scripts and notebooks::
     import parallel_dyn as pd
     robot = pd.load_robot("3rrr")
     spiral = pd.reference_spiral(200)
-    result = pd.inverse_dynamics(robot, spiral, "min-force")   # result.tau [N*m]
+    result = pd.inverse_dynamics(robot, spiral, "min-force")   # result.tau [N*m]; result.units
     report = pd.verify(robot, spiral, ["min-force"], engines=("pinocchio",))
     assert report.summary()["all_targets_met"]
 
@@ -41,6 +41,8 @@ _EXPORTS = {
     "InverseDynamicsResult": "parallel_dyn.dynamics.pipeline",
     "OBJECTIVES": "parallel_dyn.dynamics.distribution",
     "InverseDynamicsController": "parallel_dyn.dynamics.controller",
+    "time_optimal": "parallel_dyn.dynamics.time_optimal",
+    "TimeOptimalResult": "parallel_dyn.dynamics.time_optimal",
     # simulation and verification
     "simulate": "parallel_dyn.simulation.simulate",
     "SimulationResult": "parallel_dyn.simulation.results",

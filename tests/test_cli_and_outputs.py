@@ -80,11 +80,11 @@ def test_inverse_dynamics_cli_output_contract(tmp_path, distribution):
     header, forces = read_csv(out / "joint_forces.csv")
     assert header == ["t"] + [f"B{i}_{c}" for i in (1, 2, 3) for c in ("fx", "fy", "fz")]
     summary = json.loads((out / "summary.json").read_text())
-    peak = summary["torque_peak_N_m"]
+    peak = summary["effort_peak"]
     assert set(peak) == set(expected[1:])
     for j in expected[1:]:
         assert peak[j] == pytest.approx(np.abs(tau[:, expected.index(j)]).max())
-        assert summary["torque_peak_uN_mm"][j] == pytest.approx(peak[j] * 1e9)
+        assert summary["effort_peak_paper"][j] == pytest.approx(peak[j] * 1e9)
     fB1 = np.linalg.norm(forces[:, 1:4], axis=1).max()
     assert summary["passive_force_peak_uN"]["B1"] == pytest.approx(fB1 * 1e6)
     header, joints = read_csv(out / "joints.csv")
@@ -112,9 +112,13 @@ def test_paper_command(tmp_path):
     out = tmp_path / "paper"
     r = cli("paper", "-o", out, "--samples", "101", "--no-svg")
     assert r.returncode == 0, r.stderr
+    # stderr is not a terminal here: the stages show as plain lines, one each
+    stages = [x.split(", ")[0] for x in r.stderr.splitlines() if x.startswith("paper study: ")]
+    assert stages[:2] == ["paper study: stage 1/8: tracking", "paper study: stage 2/8: non-redundant"]
+    assert stages[-1] == "paper study: all 8 stages done" and len(stages) == 9
     summary = json.loads((out / "summary.json").read_text())
     assert set(summary["modes"]) == {"non-redundant", "min-force", "min-power", "min-norm"}
-    ratio = summary["ratios"]["torque_peak_min_force_over_non_redundant"]
+    ratio = summary["ratios"]["effort_peak_min_force_over_non_redundant"]
     assert 0.4 < ratio < 0.65
     for name in ("fig3_4_trajectory", "fig5_6_joint_rates", "fig7_torques",
                  "fig8_9_passive_forces", "fig1_workspace_singularity"):

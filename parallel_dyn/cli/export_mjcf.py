@@ -3,12 +3,15 @@
 The MJCF is the one ``verify`` replays (:func:`parallel_dyn.simulation.mjcf_export.export_mjcf`):
 bodies with the Pinocchio model's inertias, hinge/slide/ball/free joints, a motor on
 each joint of the actuation set, the loop closures as equality constraints, and sites
-at the closure and end-effector frames. It loads back with ``parallel-dyn ... FILE.xml``
-(the MJCF importer) to the same dynamics. The file is written atomically; MuJoCo, when
-installed, must accept it first. The target follows the one-file output guard of every
-command (:mod:`parallel_dyn.output_file`), checked before the robot is loaded: an
-existing file is replaced only with ``--force``, and never one of the robot's own files
-(its folder, its description files), even with ``--force``.
+at the closure and end-effector frames, and what makes it the same robot when loaded
+back with ``parallel-dyn ... FILE.xml``: the working modes as keyframes, the limits,
+and the closures, actuation sets and task as custom data (docs/simulation.md). The
+options are checked before the robot is loaded; the file is written atomically;
+MuJoCo, when installed, must accept it first. The target follows the one-file output
+guard of every command (:mod:`parallel_dyn.output_file`), checked before the robot is
+loaded and again before the write: an existing file is replaced only with ``--force``,
+and never one of the robot's own files (its folder, its description files), even
+with ``--force``.
 """
 from __future__ import annotations
 
@@ -27,25 +30,23 @@ def add_parser(sub):
                    help="replace FILE.xml if it exists (never one of the robot's own files)")
     p.add_argument("--actuation", help="actuation set whose joints get motors (default: the "
                                        "robot's first)")
-    p.add_argument("--timestep", type=float, default=5e-4, help="MuJoCo step [s] (default 5e-4)")
+    p.add_argument("--timestep", type=float, default=5e-4, help="MuJoCo step [s] (default 5e-4; valid 1e-6 to 1e-2)")
     add_json_argument(p, "the output file and what it holds as JSON")
     p.epilog = "Exit status: 0 written; 2 bad input or a robot MJCF cannot represent."
     return p
 
 
 def run(args) -> int:
-    import math
     from pathlib import Path
 
-    from ..errors import ParallelDynError
-    from ..output_file import check_output_file, write_output_file
     from ..importers import load_robot
+    from ..output_file import check_output_file, write_output_file
     from ..simulation.mjcf_export import compile_model, export_mjcf
     from ._common import emit_json, info
-    if not (math.isfinite(args.timestep) and args.timestep > 0):
-        raise ParallelDynError(f"--timestep must be a positive number [s], got {args.timestep}")
     guard = dict(force=args.force, what="the MJCF export", suffix=".xml")
     out = check_output_file(args.mjcf_file, **guard)  # before loading anything
+    from ..simulation.mjcf_description import check_options
+    check_options(str(args.robot), timestep=args.timestep)  # before anything is loaded
     robot = load_robot(args.robot)
     exported = export_mjcf(robot, actuation=args.actuation, timestep=args.timestep)
     try:

@@ -1,7 +1,7 @@
 """``parallel-dyn paper -o DIR``: the paper's 3-RRR study, end to end."""
 from __future__ import annotations
 
-from ._common import add_json_argument, add_output_argument
+from ._common import add_json_argument, add_output_argument, add_quiet_argument
 
 
 def add_parser(sub):
@@ -16,6 +16,7 @@ def add_parser(sub):
     p.add_argument("--no-verification", action="store_true",
                    help="skip section 6 (the replay in our simulator and MuJoCo)")
     add_json_argument(p, "the ratios between modes and the peak torques as JSON")
+    add_quiet_argument(p)
     return p
 
 
@@ -23,11 +24,12 @@ def run(args) -> int:
     from ..errors import ParallelDynError
     from ..fileio import check_output_directory, output_directory
     from ..studies.paper import PAPER_STAGES, run_paper_study
-    from ._common import emit_json, info, progress
+    from ._common import emit_json, info, progress, quiet
     if args.samples < 2:
         raise ParallelDynError(f"--samples must be at least 2, got {args.samples}")
     check_output_directory(args.output)
-    with progress("paper study", len(PAPER_STAGES), stages=PAPER_STAGES) as advance, \
+    with progress("paper study", len(PAPER_STAGES), stages=PAPER_STAGES,
+                  quiet=quiet(args)) as advance, \
             output_directory(args.output) as stage:
         summary = run_paper_study(stage, samples=args.samples, svg=not args.no_svg,
                                   verification=not args.no_verification, progress=advance)
@@ -35,7 +37,9 @@ def run(args) -> int:
     info(f"wrote the study to {args.output}")
     if args.json:
         emit_json({"output": str(args.output), "ratios": r,
-                   "peaks_N_m": {m: s["max_torque_peak_N_m"] for m, s in summary["modes"].items()}})
+                   "max_effort_peak": {m: s["max_effort_peak"] for m, s in summary["modes"].items()},
+                   "max_effort_peak_unit": {m: s["max_effort_peak_unit"]
+                                            for m, s in summary["modes"].items()}})
     ver = summary.get("verification")
     if ver is not None and not ver["all_targets_met"]:
         worst = {m: v["pinocchio"]["max_error_mm"] for m, v in ver.items()

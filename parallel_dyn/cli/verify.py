@@ -8,7 +8,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from ._common import (add_json_argument, add_output_argument, add_robot_argument,
-                      add_trajectory_argument, info, load_trajectory)
+                      add_torque_limit_argument, add_trajectory_argument, distribution_limits,
+                      info, load_trajectory)
 
 
 def add_parser(sub):
@@ -27,15 +28,21 @@ def add_parser(sub):
                         "is written to tracking.csv and plotted")
     p.add_argument("--actuation", help="actuation set name (default: as inverse-dynamics)")
     p.add_argument("--working-mode", help="working mode name (default: the robot's first)")
+    add_torque_limit_argument(p, "symmetric torque limit [N*m or N], bounds of every mode's "
+                                 "distribution (overriding the robot's limits): VALUE, "
+                                 "V1,V2,... or NAME=VALUE (repeatable), as inverse-dynamics")
     p.add_argument("--engines", default="pinocchio,mujoco",
                    help="comma-separated engines (default: pinocchio,mujoco)")
     p.add_argument("--dt", type=float, help="our largest step [s] (default: the sample interval)")
     p.add_argument("--mujoco-dt", type=float, help="MuJoCo's largest step [s] (default 1e-4)")
     from ..tolerances import (EE_ERROR_TARGET, ENGINE_AGREEMENT_TARGET, ID_AGREEMENT_TARGET,
-                              LOOP_RESIDUAL_TARGET)
+                              LOOP_RESIDUAL_TARGET, MUJOCO_LOOP_RESIDUAL_TARGET)
     for flag, default, what in (
             ("--ee-tolerance", EE_ERROR_TARGET, "end-effector error target [m or rad]"),
-            ("--loop-tolerance", LOOP_RESIDUAL_TARGET, "loop residual target [m, rad]"),
+            ("--loop-tolerance", LOOP_RESIDUAL_TARGET,
+             "loop residual target of our simulator [m, rad]"),
+            ("--mujoco-loop-tolerance", MUJOCO_LOOP_RESIDUAL_TARGET,
+             "loop residual target of MuJoCo, whose loops are soft constraints [m, rad]"),
             ("--engine-tolerance", ENGINE_AGREEMENT_TARGET,
              "largest distance between the two engines' replays [m or rad]"),
             ("--id-tolerance", ID_AGREEMENT_TARGET,
@@ -45,6 +52,8 @@ def add_parser(sub):
     p.add_argument("--no-plots", action="store_true", help="skip the PNG")
     add_output_argument(p)
     add_json_argument(p, "verify.json's content")
+    from ._common import add_quiet_argument
+    add_quiet_argument(p)
     return p
 
 
@@ -56,7 +65,7 @@ def run(args) -> int:
     from ..report.tables import torques_table, write_csv
     from ..studies.verify import VerificationTargets, verify, write_verification
     from ..units import M_TO_MM, milli_unit
-    from ._common import progress
+    from ._common import progress, quiet
     engines = tuple(e.strip() for e in args.engines.split(",") if e.strip())
     bad = [e for e in engines if e not in ("pinocchio", "mujoco")]
     if bad or not engines:
@@ -67,12 +76,16 @@ def run(args) -> int:
     check_output_directory(args.output)  # before any work
     modes = list(OBJECTIVES) if "all" in args.distribution else list(dict.fromkeys(args.distribution))
     robot = load_robot(args.robot)
+    from ..dynamics.pipeline import resolve_actuation
+    limits = distribution_limits(robot, args.torque_limit,
+                                 [resolve_actuation(robot, m, args.actuation) for m in modes])
     traj = load_trajectory(args, robot)
     targets = VerificationTargets(ee_error=args.ee_tolerance, loop_residual=args.loop_tolerance,
+                                  mujoco_loop_residual=args.mujoco_loop_tolerance,
                                   engine_agreement=args.engine_tolerance,
                                   id_agreement=args.id_tolerance)
-    with progress("verify", len(modes)) as advance:
-        report = verify(robot, traj, modes, actuation=args.actuation,
+    with progress("verify", len(modes), quiet=quiet(args)) as advance:
+        report = verify(robot, traj, modes, actuation=args.actuation, limits=limits,
                         working_mode=args.working_mode, engines=engines, dt=args.dt,
                         mujoco_dt=args.mujoco_dt, targets=targets, progress=advance)
     with output_directory(args.output) as stage:

@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ...errors import ComparisonError, ParallelDynError
+from .journal import upgrade
 from .table import QUALITY, TIMINGS
 
 #: Fewest compared timings from which their spread is estimated.
@@ -146,8 +147,8 @@ def read_results(folder: str | Path) -> dict[str, dict]:
         raise ComparisonError(f"{folder} is not a 'parallel-dyn bench' output folder "
                               f"(cannot read {path}: {exc})") from None
     try:
-        return {str(r["run_id"]): r for r in doc["runs"] if isinstance(r, dict)}
-    except (KeyError, TypeError) as exc:
+        return {str(r["run_id"]): upgrade(r) for r in doc["runs"] if isinstance(r, dict)}
+    except (KeyError, TypeError, AttributeError) as exc:
         raise ComparisonError(f"{folder} is not a 'parallel-dyn bench' output folder "
                               f"(cannot read {path}: no runs with run_id: {exc})") from None
 
