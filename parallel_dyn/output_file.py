@@ -8,8 +8,8 @@ checked before any work:
 - an existing file is replaced only with ``force`` (``--force``);
 - an input of the run is never written over, even with ``force``: a file this process
   read or will read (:func:`parallel_dyn.fileio.note_input`, and the ``inputs`` the
-  caller knows before loading anything), and any file under an input folder (a robot
-  folder belongs to its robot as a whole);
+  caller knows before loading anything), and any file under an input robot folder (a
+  robot folder belongs to its robot as a whole) or under a folder the caller names;
 - the file is written atomically (complete or absent); a file that appeared at that
   name during the work is not replaced unless ``force`` was given.
 """
@@ -43,9 +43,12 @@ def input_role(path: str | Path, inputs: Mapping[Path, str] | None = None) -> st
     for inp, role in given + noted:  # the same file first (the caller's roles first)
         if inp == target or _same_file(path, inp):
             return role or f"the input '{inp}' of this run"
-    for inp, role in given + noted:
+    # a folder the caller names, or a robot folder this process read (it belongs to its
+    # robot as a whole), protects what lies under it; any other folder a reader was given
+    # (a CSV path that was a folder) does not
+    for inp, role in given + [(i, r) for i, r in noted if (i / "robot.yaml").is_file()]:
         if inp.is_dir() and inp in target.parents:
-            return role or f"a file of the input folder '{inp}' of this run"
+            return role or f"a file of the input robot folder '{inp}' of this run"
     return None
 
 
