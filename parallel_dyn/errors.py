@@ -279,3 +279,8 @@ class IdentificationError(ParallelDynError):
     def __init__(self, message: str, *, parameters=()):
         self.parameters = list(parameters)
         super().__init__(message)
+
+
+class ComparisonError(ParallelDynError):
+    """Two outputs that cannot be compared: a folder that is not an output, or a file in
+    it that is malformed (a short row, not UTF-8, not JSON), named with its line."""

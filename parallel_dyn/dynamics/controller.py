@@ -38,7 +38,10 @@ Two implementations, chosen at construction (``backend``):
 - ``"python"``: the batch pipeline's own functions on a one-sample batch (any robot,
   any kernels; several hundred microseconds a tick).
 
-Errors are the library's: a bad shape raises InvalidArgumentError; a target out of
+Errors are the library's: a bad shape, or an input that is not finite or beyond the
+plausible magnitude of its kind (``validation.BOUNDS``: 1e4 m or rad, 1e6 m/s, 1e10
+m/s^2; checked where a call does not succeed at once, off the hot path), raises
+InvalidArgumentError naming the input; a target out of
 reach UnreachableError; a type I crossing (det A changes sign between two ticks) or a
 type II singularity SingularityError; limits that exclude every solution
 InfeasibleLimitsError. After an error the controller keeps its previous solution as
@@ -55,7 +58,7 @@ import numpy as np
 
 from .. import kernels
 from ..errors import DistributionError, InvalidArgumentError, SingularityError
-from .controller_python import PythonPath, check_finite
+from .controller_python import PythonPath, check_plausible
 from .inverse import loop_sides
 
 #: ProxSuite's tolerance when it only has to find the active set, and its tight one
@@ -284,7 +287,11 @@ class InverseDynamicsController(PythonPath):
         Returns:
             (tau (n_act,) [N*m], wrenches (J, 6) [N, N*m]): the object's buffers.
         """
-        x, xd, xdd = (np.asarray(x, float), np.asarray(xd, float), np.asarray(xdd, float))
+        try:
+            x, xd, xdd = (np.asarray(x, float), np.asarray(xd, float), np.asarray(xdd, float))
+        except (TypeError, ValueError) as exc:
+            raise InvalidArgumentError(f"x, xd, xdd must be arrays of real numbers [m, rad, "
+                                       f"and their rates]: {exc}") from None
         want = self._shape_task
         if x.shape != want or xd.shape != want or xdd.shape != want:
             raise InvalidArgumentError(
@@ -307,7 +314,11 @@ class InverseDynamicsController(PythonPath):
         Returns:
             (tau (n_act,) [N*m], wrenches (J, 6) [N, N*m]): the object's buffers.
         """
-        q, v, a = (np.asarray(q, float), np.asarray(v, float), np.asarray(a, float))
+        try:
+            q, v, a = (np.asarray(q, float), np.asarray(v, float), np.asarray(a, float))
+        except (TypeError, ValueError) as exc:
+            raise InvalidArgumentError(f"q, v, a must be arrays of real numbers [rad or m, and "
+                                       f"their rates]: {exc}") from None
         if q.shape != self._shape_q or v.shape != self._shape_v or a.shape != self._shape_v:
             raise InvalidArgumentError(
                 f"q, v, a must have shapes {self._shape_q}, {self._shape_v}, {self._shape_v}, "
@@ -326,7 +337,7 @@ class InverseDynamicsController(PythonPath):
     def _finish(self, st: int, python_step, *inputs) -> None:
         """A non-zero status of the C++ step: solve the bound QP, or raise the error the
         Python path raises for this sample (``inputs``: (name, array) of the call)."""
-        check_finite(inputs)
+        check_plausible(inputs)
         if st in (_NEEDS_QP, _SINGULAR_QP):
             x = self._solve_qp(self._Hs, self._gs, self._Z, self._lo, self._hi,
                                self._core.polish)

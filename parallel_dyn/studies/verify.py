@@ -359,13 +359,10 @@ def verify(robot: ParallelRobot, trajectory: TaskTrajectory | KinematicTrajector
     require_robot(robot)
     require_trajectory(trajectory)
     require_callable("progress", progress)
-    if not isinstance(objectives, str) and not (
-            isinstance(objectives, Sequence) and all(isinstance(o, str) for o in objectives)):
-        raise ParallelDynError(f"verify: objectives must be a name or a sequence of names, got "
-                               f"{objectives!r}; valid: {', '.join(OBJECTIVES)}")
-    objectives = (objectives,) if isinstance(objectives, str) else tuple(objectives)
+    from ..validation import string_tuple
+    objectives = string_tuple("objectives", objectives)
     bad = [o for o in objectives if o not in OBJECTIVES]
-    engines = (engines,) if isinstance(engines, str) else tuple(engines)
+    engines = string_tuple("engines", engines)
     bad_engines = [e for e in engines if e not in ("pinocchio", "mujoco")]
     if bad or bad_engines or not objectives or not engines:
         raise ParallelDynError(f"verify: unknown objective(s) {bad} or engine(s) {bad_engines}; "
