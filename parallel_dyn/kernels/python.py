@@ -137,18 +137,24 @@ def inverse_condition(M: np.ndarray, *, threads: int | None = None) -> np.ndarra
     return np.where(top > 0, s[:, -1] / np.where(top > 0, top, 1.0), 0.0)
 
 
-def _inverses(M: np.ndarray) -> np.ndarray:
-    """np.linalg.inv of every matrix of (n, k, k); inf where one is exactly singular."""
+def _each(factor, M: np.ndarray, fill: float) -> np.ndarray:
+    """``factor`` (a stacked NumPy linalg function) of every matrix of (n, k, k), all at
+    once; where that raises LinAlgError, one by one with ``fill`` for those that fail."""
     try:
-        return np.linalg.inv(M)
+        return factor(M)
     except np.linalg.LinAlgError:
-        out = np.empty_like(M)
+        out = np.full_like(M, fill)
         for k, Mk in enumerate(M):
             try:
-                out[k] = np.linalg.inv(Mk)
+                out[k] = factor(Mk)
             except np.linalg.LinAlgError:
-                out[k] = np.inf
+                pass
         return out
+
+
+def _inverses(M: np.ndarray) -> np.ndarray:
+    """np.linalg.inv of every matrix of (n, k, k); inf where one is exactly singular."""
+    return _each(np.linalg.inv, M, np.inf)
 
 
 def _screen(M: np.ndarray):
@@ -171,16 +177,7 @@ def _screen(M: np.ndarray):
 def _choleskys(G: np.ndarray) -> np.ndarray:
     """np.linalg.cholesky of every matrix of (n, k, k); zeros where one is not positive
     definite to working precision (then its inverse is inf: bound 0)."""
-    try:
-        return np.linalg.cholesky(G)
-    except np.linalg.LinAlgError:
-        out = np.zeros_like(G)
-        for k, Gk in enumerate(G):
-            try:
-                out[k] = np.linalg.cholesky(Gk)
-            except np.linalg.LinAlgError:
-                pass
-        return out
+    return _each(np.linalg.cholesky, G, 0.0)
 
 
 def path_screen(A: np.ndarray, m: int, iv: list[int], *, det_I: bool = True,
