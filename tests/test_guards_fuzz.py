@@ -11,7 +11,6 @@ with ComparisonError.
 """
 from __future__ import annotations
 
-import json
 import string
 import tempfile
 from pathlib import Path

@@ -336,7 +336,6 @@ def test_cli_replay_command_reproduces_the_torques_within_the_limits(tmp_path, c
     # the file passes the derivative check as written (no --trust-derivatives), though
     # its accelerations jump (the spline comparison alone refuses it), and the check
     # still refuses it made wrong
-    from parallel_dyn import load_robot
     from parallel_dyn.errors import TrajectoryError
     from parallel_dyn.trajectories.files import (check_derivatives, derivative_mismatch,
                                                  load_trajectory_file)

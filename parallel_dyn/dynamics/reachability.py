@@ -82,7 +82,7 @@ def controllable_step(poly, two_delta: float, lo: float, hi: float):
     xs = [p[1] for p, y in zip(poly, ys) if lo - tol <= y <= hi + tol]
     n = len(poly)
     for k in range(n if n > 2 else n - 1):
-        (u0, x0), (u1, x1) = poly[k], poly[(k + 1) % n]
+        (_, x0), (_, x1) = poly[k], poly[(k + 1) % n]
         y0, y1 = ys[k], ys[(k + 1) % n]
         for h in (lo, hi):
             if (y0 - h) * (y1 - h) < 0:

@@ -11,6 +11,8 @@ velocity ``|K(q) v| / (1 + |v|)``, both at most
 """
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from ..errors import InvalidArgumentError
@@ -54,7 +56,6 @@ def with_checked_frames(robot: ParallelRobot, motion, *, first: int = 0):
         motion: a :class:`~parallel_dyn.kinematics.solvers.KinematicTrajectory`; first:
             the index of its sample 0 in the whole motion (for the error's sample).
     """
-    import dataclasses
     fb = robot.frame_sampler.sample_positions(robot.model, robot.data, motion.q)
     K = robot.loops.jacobian_batch(fb)
     if robot.loops.rows:

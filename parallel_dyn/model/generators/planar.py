@@ -17,7 +17,6 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-import yaml
 
 from ..analytic import rr_chain_point, wrap_angle
 from ...fileio import atomic_write_text
