@@ -560,7 +560,10 @@ def test_view_html_never_writes_over_an_input(rrr, rrr_motion, tmp_path, capsys)
 def test_a_file_that_appears_meanwhile_is_not_replaced(tmp_path):
     """Without --force the page is published in one step that fails if the name is
     taken (checked first, but another program may write it during the export)."""
-    from parallel_dyn.viewer.export import _write_new
+    from parallel_dyn.output_file import write_output_file
+
+    def _write_new(path, text):  # as export_html publishes its page without --force
+        write_output_file(path, text, force=False, what="the HTML view", error=ViewerError)
     target = tmp_path / "v.html"
     _write_new(target, "<p>one</p>")
     assert target.read_text() == "<p>one</p>"

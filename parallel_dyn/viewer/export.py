@@ -186,12 +186,6 @@ def check_html_path(path: str | Path, *, force: bool = False,
                              error=ViewerError)
 
 
-def _write_new(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` atomically, refusing if ``path`` exists or appeared
-    meanwhile (:func:`parallel_dyn.output_file.write_output_file` without force)."""
-    write_output_file(path, text, force=False, what="the HTML view", error=ViewerError)
-
-
 def export_html(robot: ParallelRobot, path: str | Path, *, motion: ViewerMotion | None = None,
                 q: np.ndarray | None = None, arrows: bool = True, speed: float = DEFAULT_SPEED,
                 max_frames: int = DEFAULT_MAX_FRAMES, force_scale: float | None = None,
