@@ -17,7 +17,8 @@ from parallel_dyn.studies.design import StudyError, load_study, run_study
 from parallel_dyn.studies.design.evaluate import design_trajectory, evaluate_design, prepared
 from parallel_dyn.studies.design.families import FAMILIES, Family, register_family
 from parallel_dyn.studies.design.objectives import (conditioning_along, dynamic_objective,
-                                                     type_II_along)
+                                                     dynamic_objectives, min_type_II_along,
+                                                     type_II_along, type_II_lower_bound)
 from parallel_dyn.studies.design.table import choose, pareto_mask
 from parallel_dyn.trajectories.base import reference_spiral
 
@@ -154,6 +155,45 @@ def test_other_families_build_in_memory_like_their_folders(tmp_path, family, var
     res = inverse_dynamics(robot, traj, "non-redundant")
     assert rec["objectives"]["peak_torque"] == dynamic_objective("peak_torque", res)
     assert rec["objectives"]["peak_passive_force"] == dynamic_objective("peak_passive_force", res)
+
+
+def test_the_evaluation_s_shortcuts_give_the_full_computations_numbers_to_the_bit():
+    """The type II constraint's minimum from a Gram-eigenvalue screen and SVDs at a few
+    samples equals the minimum of the SVD at every sample, and the torque objectives
+    computed once per result equal report.tables.peaks (inverse-dynamics's summary),
+    on designs across the bounds and on a stack made nearly singular at two samples."""
+    from types import SimpleNamespace
+
+    from parallel_dyn.report.tables import peaks
+    study = load_study(small_study(motion={"trajectory": {"type": "spiral", "samples": 300}}))
+    rng = np.random.default_rng(5)
+    designs = [study.start_values()] + [{b.name: float(rng.uniform(b.low, b.high))
+                                         for b in study.vary} for _ in range(12)]
+    checked = 0
+    for values in designs:
+        rec, det = evaluate_design(study, values, keep=True)
+        if "motion" not in det:
+            continue
+        robot, motion = det["robot"], det["motion"]
+        A = motion.A.copy()  # a passive joint's column of K made tiny at two samples:
+        c, m = robot.v_index(robot.passive_joints[0]), robot.loops.rows  # [K; S] singular
+        A[40, :m, c] *= 1e-9
+        A[41, :m, c] *= 3e-7
+        for stack in (motion, SimpleNamespace(A=A)):
+            for s in robot.actuation_sets:
+                joints = robot.actuation(s)
+                full = type_II_along(robot, stack, joints)
+                assert np.all(type_II_lower_bound(robot, stack.A, joints) <= full)
+                assert min_type_II_along(robot, stack, joints) == full.min()
+        assert type_II_along(robot, SimpleNamespace(A=A), ("A1", "A2", "A3")).min() < 1e-6
+        for res in det.get("results", {}).values():
+            p = peaks(res)
+            got = dynamic_objectives(("peak_torque", "peak_passive_force", "energy"), res)
+            assert got["peak_torque"] == p["max_effort_peak"]
+            assert got["peak_passive_force"] == p["max_passive_force_peak_N"]
+            assert got["energy"] == dynamic_objective("energy", res)
+        checked += 1
+    assert checked >= 8
 
 
 def test_infeasible_designs_are_rows_with_their_reason():

@@ -30,8 +30,8 @@ import numpy as np
 from ...errors import (InfeasibleLimitsError, ParallelDynError, SingularityError,
                        UnreachableError)
 from .study import Study
-from .objectives import (OBJECTIVE_INFO, conditioning_along, dynamic_objective, moving_mass,
-                         type_II_along)
+from .objectives import (OBJECTIVE_INFO, conditioning_along, dynamic_objectives,
+                         min_type_II_along, moving_mass)
 
 #: Test-only hook: ``PATH`` or ``PATH@N``. The Dask worker that starts the N-th batch
 #: of the study (N = 1 by default; batches counted in ``PATH.batches``) creates PATH and
@@ -240,7 +240,7 @@ def _along_motion(prep: Prepared, robot, rec: dict, details: dict) -> list[str]:
     for c in study.constraints:
         if c.name == "type_II" and c.over == "motion":
             joints = robot.actuation(_set_for(robot, None, c.actuation, study))
-            worst = float(type_II_along(robot, motion, joints).min())
+            worst = min_type_II_along(robot, motion, joints)
             rec["margins"][c.label] = worst - c.bound
             if worst < c.bound:
                 reasons.append(f"type II below bound: measure {worst:.4g} < {c.bound:.4g} "
@@ -266,14 +266,23 @@ def _along_motion(prep: Prepared, robot, rec: dict, details: dict) -> list[str]:
             reasons.append(f"limit exceeded: robot limits infeasible ({mode}): {_one_line(exc)}")
             raise _Stop("; ".join(reasons)) from None
     details["results"] = results
+    wanted: dict = {}  # {mode: the torque objectives of that mode's result}, each once
+    for o in study.objectives:
+        if o.mode is not None and o.name != "cycle_time":
+            wanted.setdefault(o.mode, {})[o.name] = None
+    for c in study.constraints:
+        if c.name == "torque_limit":
+            wanted.setdefault(c.mode, {})["peak_torque"] = None
+    values = {mode: dynamic_objectives(tuple(names), results[mode])
+              for mode, names in wanted.items()}
     for o in study.objectives:
         if o.name == "cycle_time":
             reasons += _cycle_time(robot, motion, o, study, rec)
         elif o.mode is not None:
-            rec["objectives"][o.label] = dynamic_objective(o.name, results[o.mode])
+            rec["objectives"][o.label] = values[o.mode][o.name]
     for c in study.constraints:
         if c.name == "torque_limit":
-            peak = dynamic_objective("peak_torque", results[c.mode])
+            peak = values[c.mode]["peak_torque"]
             rec["margins"][c.label] = c.bound - peak
             if peak > c.bound:
                 reasons.append(f"torque limit exceeded: peak {peak:.4g} N*m > {c.bound:.4g} N*m "

@@ -117,16 +117,71 @@ def inverse_condition_batch(M: np.ndarray) -> np.ndarray:
     return inverse_condition(M)
 
 
+def _type_II_of(robot, A: np.ndarray, joints) -> np.ndarray:
+    """sigma_min / sigma_max of ``[K; S]`` for stacked ``A = [K; J_task]``, (k, r, nv) -> (k,)."""
+    m = robot.loops.rows
+    S = robot.selection(tuple(joints))
+    B = np.concatenate([A[:, :m], np.broadcast_to(S, (len(A),) + S.shape)], axis=1)
+    return inverse_condition_batch(B)
+
+
 def type_II_along(robot, motion, joints) -> np.ndarray:
     """Type II measure of an actuation set along a tracked motion, shape (n,).
 
     sigma_min / sigma_max of ``[K; S]`` per sample (``K`` from the motion's stacked
     ``A``), the quantity of :func:`parallel_dyn.kinematics.singularity.measures`.
     """
+    return _type_II_of(robot, motion.A, joints)
+
+
+#: Relative and absolute slack on a screened lower bound before a sample is ruled out of
+#: the minimum (for the rounding of the SVD's value, about 1e-15 of sigma_max).
+_SCREEN_SLACK = (1e-6, 1e-12)
+#: Multiple of eps * |B|_F^2 that bounds the error of the Gram matrix and of its
+#: symmetric eigenvalues (r + p(n) eps in the textbook bounds; generous for n <= 64).
+_GRAM_ERROR = 256.0
+
+
+def type_II_lower_bound(robot, A: np.ndarray, joints) -> np.ndarray:
+    """A rigorous lower bound on the type II measure of each sample, shape (n,), from
+    the symmetric eigenvalues of the Gram matrix of ``B = [K; S]`` (about twice cheaper
+    than its SVD, and tight: within 1e-12 for measures above 1e-6).
+
+    The eigenvalues lambda of the computed Gram matrix are within
+    ``delta = _GRAM_ERROR * eps * |B|_F^2`` of sigma^2 (Weyl's theorem with the errors of
+    the product and of a backward-stable eigensolver), so that
+    ``sigma_min / sigma_max >= sqrt(max(lambda_min - delta, 0) / (lambda_max + delta))``.
+    """
     m = robot.loops.rows
     S = robot.selection(tuple(joints))
-    B = np.concatenate([motion.A[:, :m], np.broadcast_to(S, (len(motion.t),) + S.shape)], axis=1)
-    return inverse_condition_batch(B)
+    B = np.concatenate([A[:, :m], np.broadcast_to(S, (len(A),) + S.shape)], axis=1)
+    Bt = np.swapaxes(B, 1, 2)
+    G = B @ Bt if B.shape[1] < B.shape[2] else Bt @ B  # the smaller one: min(r, c) values
+    lam = np.linalg.eigvalsh(G)
+    delta = _GRAM_ERROR * np.finfo(float).eps * np.einsum("kii->k", G)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.sqrt(np.maximum(lam[:, 0] - delta, 0.0) / (lam[:, -1] + delta))
+
+
+def min_type_II_along(robot, motion, joints) -> float:
+    """``type_II_along(robot, motion, joints).min()``, to the bit, from SVDs at few samples.
+
+    The exact measure (NumPy's SVD, as in :func:`type_II_along`) is computed at the
+    sample of the smallest lower bound (:func:`type_II_lower_bound`), m0, then at every
+    sample whose bound (less a slack for the SVD's rounding) does not exceed m0: a
+    sample whose bound is above m0 has a measure above m0, so the minimum is among those
+    computed (along a smooth path, the few samples around it). A non-finite bound is
+    computed.
+    """
+    rel, tiny = _SCREEN_SLACK
+    bound = type_II_lower_bound(robot, motion.A, joints)
+    lower = np.where(np.isfinite(bound), bound * (1.0 - rel) - tiny, -np.inf)
+    k0 = int(np.argmin(lower))
+    m0 = float(_type_II_of(robot, motion.A[[k0]], joints)[0])
+    near = np.flatnonzero(lower <= m0)
+    if not np.isfinite(m0) or near.size == 0:  # NaN in the motion: as type_II_along
+        return float(type_II_along(robot, motion, joints).min())
+    return float(_type_II_of(robot, motion.A[near], joints).min())
 
 
 def conditioning_along(robot, motion, joints) -> np.ndarray:
@@ -166,21 +221,41 @@ def cycle_time(robot, motion, set_name: str, objective: Objective) -> float:
 def dynamic_objective(name: str, result) -> float:
     """A torque objective of an :class:`~parallel_dyn.dynamics.pipeline.InverseDynamicsResult`.
 
-    ``peak_torque`` and ``peak_passive_force`` are computed by
-    :func:`parallel_dyn.report.tables.peaks` (the numbers of ``inverse-dynamics``'s
-    summary.json, to the bit).
+    ``peak_torque`` and ``peak_passive_force`` are the numbers of
+    :func:`parallel_dyn.report.tables.peaks` (``inverse-dynamics``'s summary.json), to
+    the bit (tests/test_design.py compares them).
     """
-    from ...report.tables import peaks
+    return dynamic_objectives((name,), result)[name]
+
+
+def dynamic_objectives(names, result) -> dict:
+    """{name: value} of several torque objectives of one result, computing only what
+    they need, once: the joint wrenches (one product for every passive joint, not one
+    per joint as ``result.joint_force`` does) only for ``peak_passive_force``, the
+    power only for ``peak_power`` and ``energy``.
+
+    Raises:
+        KeyError: an unknown name.
+    """
     tau = result.tau
-    if name == "peak_torque":
-        return peaks(result)["max_effort_peak"]
-    if name == "peak_passive_force":
-        return peaks(result)["max_passive_force_peak_N"]
-    if name == "rms_torque":
-        return float(np.sqrt(np.mean(tau**2, axis=0)).max())
-    power = np.abs(tau * result.dynamics.actuated_rates).sum(axis=1)
-    if name == "peak_power":
-        return float(power.max())
-    if name == "energy":
-        return _trapezoid(power, result.t)
-    raise KeyError(name)
+    out, power = {}, None
+    for name in names:
+        if name == "peak_torque":  # as tables.peaks: per joint, then over joints
+            out[name] = float(np.abs(tau).max(axis=0).max())
+        elif name == "peak_passive_force":
+            if result.passive_joints:
+                W = result.joint_wrenches
+                out[name] = max(float(np.linalg.norm(
+                    W[:, result.dynamics.joint_index(j), :3], axis=1).max())
+                    for j in result.passive_joints)
+            else:
+                out[name] = 0.0
+        elif name == "rms_torque":
+            out[name] = float(np.sqrt(np.mean(tau**2, axis=0)).max())
+        elif name in ("peak_power", "energy"):
+            if power is None:
+                power = np.abs(tau * result.dynamics.actuated_rates).sum(axis=1)
+            out[name] = float(power.max()) if name == "peak_power" else _trapezoid(power, result.t)
+        else:
+            raise KeyError(name)
+    return out
