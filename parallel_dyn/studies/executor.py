@@ -117,8 +117,28 @@ def embedded_cluster(workers: int | None = None) -> Iterator[str]:
         cluster.close()
 
 
+@contextmanager
+def connected(scheduler: str | None) -> Iterator[Any]:
+    """One Dask client of a running scheduler for several :func:`run_tasks` calls (pass
+    it as ``client``: each call then skips connecting, about 0.1 s), or None without a
+    scheduler; closed on exit.
+
+    Raises:
+        ExecutorError: dask.distributed missing, or the scheduler unreachable.
+    """
+    if scheduler is None:
+        yield None
+        return
+    client, _ = _client(1, scheduler)
+    try:
+        yield client
+    finally:
+        client.close()
+
+
 def run_tasks(fn: Callable[[Any], Any], items: Sequence[Any], *, workers: int | None = 1,
-              scheduler: str | None = None, retries: int = 2) -> Iterator[tuple[int, Any]]:
+              scheduler: str | None = None, retries: int = 2,
+              client: Any = None) -> Iterator[tuple[int, Any]]:
     """Run ``fn`` on every item; yield ``(index, result)`` as each task completes.
 
     Args:
@@ -128,22 +148,50 @@ def run_tasks(fn: Callable[[Any], Any], items: Sequence[Any], *, workers: int | 
             every available core. Ignored when ``scheduler`` is given.
         scheduler: address of a running Dask scheduler, or None.
         retries: how often Dask reruns a task whose worker was lost.
+        client: a connected Dask client (:func:`connected`) to use, and leave open,
+            instead of connecting to ``scheduler`` for this call.
     Yields:
         ``(index into items, fn(item) or TaskFailure)``, in completion order.
     Raises:
         ExecutorError: a bad worker count, or an unreachable scheduler.
     """
     n = _check_workers(workers)
-    if scheduler is None and n == 1:
+    if client is None and scheduler is None and n == 1:
         for i, item in enumerate(items):
             yield i, _guarded(fn, item)
         return
-    client, cluster = _client(n, scheduler)
-    futures = []
+    own = client is None
+    if own:
+        client, cluster = _client(n, scheduler)
+    try:
+        yield from _completed(_submit(client, fn, items, retries))
+    finally:
+        if own:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+
+
+def started_tasks(fn: Callable[[Any], Any], items: Sequence[Any], *, client: Any = None,
+                  retries: int = 2) -> Iterator[tuple[int, Any]]:
+    """:func:`run_tasks` with every task submitted at once to ``client``'s cluster, so
+    that the caller works while they run; iterate the result for ``(index, result)``
+    pairs in completion order (closing it early cancels the rest). Without a client the
+    tasks run in this process, one by one, as the result is iterated."""
+    if client is None:
+        return run_tasks(fn, items, workers=1)
+    return _completed(_submit(client, fn, items, retries))
+
+
+def _submit(client, fn: Callable, items: Sequence[Any], retries: int) -> list:
+    return [client.submit(_guarded, fn, item, pure=False, retries=retries) for item in items]
+
+
+def _completed(futures: list) -> Iterator[tuple[int, Any]]:
+    """(index, result or TaskFailure) of submitted futures as they complete; the
+    futures not done are cancelled when the iteration ends or is closed."""
     try:
         from dask.distributed import as_completed
-        futures = [client.submit(_guarded, fn, item, pure=False, retries=retries)
-                   for item in items]
         index = {f.key: i for i, f in enumerate(futures)}
         for future in as_completed(futures):
             try:
@@ -155,6 +203,3 @@ def run_tasks(fn: Callable[[Any], Any], items: Sequence[Any], *, workers: int | 
         for f in futures:
             if not f.done():
                 f.cancel()
-        client.close()
-        if cluster is not None:
-            cluster.close()

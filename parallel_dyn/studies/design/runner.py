@@ -18,7 +18,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from ...errors import OutputError
-from ..executor import TaskFailure, embedded_cluster, run_tasks
+from ..executor import TaskFailure, connected, embedded_cluster, run_tasks
 from .evaluate import Batch, evaluate_batch, new_record
 from .manifest import load_study
 from .study import Study
@@ -36,9 +36,9 @@ class _Engine:
     """Evaluates lists of designs on the executor and stores the records."""
 
     def __init__(self, study: Study, store, *, workers: int, scheduler: str | None,
-                 progress: Callable | None):
+                 progress: Callable | None, client=None):
         self.study, self.store = study, store
-        self.workers, self.scheduler = workers, scheduler
+        self.workers, self.scheduler, self.client = workers, scheduler, client
         self.progress = progress
         self.evaluated = 0  # designs evaluated by this run (not read back)
 
@@ -50,7 +50,7 @@ class _Engine:
         items = [Batch(self.study, tuple((d.id, d.origin, d.values) for d in todo[i:i + size]))
                  for i in range(0, len(todo), size)]
         for index, result in run_tasks(evaluate_batch, items, workers=self.workers,
-                                       scheduler=self.scheduler):
+                                       scheduler=self.scheduler, client=self.client):
             if isinstance(result, TaskFailure):  # the whole batch is lost: each design a row
                 result = [dict(new_record(self.study, v, design_id=i, origin=o), status="failed",
                                reason=f"task failed: {result}") for i, o, v in items[index].designs]
@@ -58,6 +58,7 @@ class _Engine:
             self.evaluated += len(kept)
             if self.progress is not None:
                 self.progress(len(self.store.records) - 1)
+        self.store.sync()  # the round's records on disk (each batch's are flushed)
 
     def records_of(self, designs: list[Design]) -> list[dict]:
         """The stored records of designs (checked against what was asked)."""
@@ -94,11 +95,15 @@ def _cluster_size(address: str) -> int:
 
 @contextmanager
 def _cluster(workers: int, scheduler: str | None):
+    """(scheduler address, one connected client for the whole study, embedded): the
+    given scheduler's (not embedded), or an embedded cluster's, or (None, None, False)
+    in this process."""
     if scheduler is not None or workers == 1:
-        yield scheduler
+        with connected(scheduler) as client:
+            yield scheduler, client, False
     else:
-        with embedded_cluster(workers) as address:
-            yield address
+        with embedded_cluster(workers) as address, connected(address) as client:
+            yield address, client, True
 
 
 def planned_designs(study: Study) -> int | None:
@@ -142,9 +147,9 @@ def run_study(study, *, output: str | Path | None = None, workers: int | None = 
     try:
         search = make_search(study)
         start = Design(0, "start", study.start_values())
-        with _cluster(n_workers, scheduler) as address:
+        with _cluster(n_workers, scheduler) as (address, client, embedded):
             engine = _Engine(study, store, workers=n_workers, scheduler=address,
-                             progress=progress)
+                             progress=progress, client=client)
             first = True
             while (designs := search.ask()) is not None:
                 engine.evaluate(([start] if first else []) + designs)

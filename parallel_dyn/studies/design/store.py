@@ -4,7 +4,8 @@ The study folder holds, while it runs:
 
 - ``study.json``: the normalised study and its fingerprint (what decides the results);
 - ``designs.jsonl``: one JSON record per evaluated design, appended (and flushed to
-  disk) as each batch of designs comes back, in completion order.
+  the system) as each batch of designs comes back, in completion order; put on disk
+  (fsync) at the end of each round.
 
 Running the same study into the same folder again reads them back and evaluates only
 the designs not recorded yet; a different study there is refused (``restart`` discards
@@ -70,6 +71,9 @@ class MemoryStore:
     def close(self) -> None:
         """Nothing to close."""
 
+    def sync(self) -> None:
+        """Nothing to put on disk."""
+
     def mark(self, status: str) -> None:
         """Nothing to record."""
 
@@ -95,6 +99,7 @@ class FolderStore(MemoryStore):
         self.study = study
         state_path = self.folder / STATE
         self._fh = None
+        self._unsynced = False
         check_output_directory(self.folder)  # a file, foreign files, an input inside
         clean_stale_stages(self.folder)      # what a killed final publish left beside it
         resume = self.folder.is_dir() and state_path.is_file() and not restart
@@ -136,13 +141,21 @@ class FolderStore(MemoryStore):
                 self.records.setdefault(rec["id"], rec)
 
     def add(self, records: list[dict]) -> list[dict]:
-        """Append new records and flush them to disk; returns those kept."""
+        """Append new records and flush them to the system (a killed process loses
+        none of them); returns those kept. :meth:`sync` puts them on disk."""
         kept = super().add(records)
         if kept:
             self._fh.write("".join(encode(r) + "\n" for r in kept))
             self._fh.flush()
-            os.fsync(self._fh.fileno())
+            self._unsynced = True
         return kept
+
+    def sync(self) -> None:
+        """Put the records added since the last call on disk (os.fsync: they survive a
+        crash of the system too); once per round of the study, not per batch."""
+        if self._unsynced and self._fh is not None and not self._fh.closed:
+            os.fsync(self._fh.fileno())
+        self._unsynced = False
 
     def _state(self, status: str) -> str:
         return json.dumps({"version": STORE_VERSION, "name": self.study.name, "status": status,
@@ -167,4 +180,5 @@ class FolderStore(MemoryStore):
 
     def close(self) -> None:
         if self._fh is not None and not self._fh.closed:
+            self.sync()
             self._fh.close()
