@@ -22,7 +22,6 @@ from pathlib import Path
 
 import numpy as np
 
-from ...errors import ParallelDynError
 from ...fileio import atomic_write_text
 from ...units import common_unit, effort_quantity
 from .study import Study
@@ -182,87 +181,6 @@ def write_robot_folders(study: Study, table: DesignTable, *, folder: Path) -> di
         target = folder / label
         fam.writer(target, fam.apply(base, values))
         out[label] = target
-    return out
-
-
-def _compare(study: Study, table: DesignTable, *, robots: dict, ids: dict, figdir: Path) -> dict:
-    """Reload each compared design from its folder and compute the report's numbers."""
-    from ...dynamics.pipeline import inverse_dynamics
-    from ...importers.native import load_robot
-    from ...kinematics import singularity
-    from ...kinematics.solvers import track
-    from ...kinematics.workspace import workspace_map
-    from ...report import plots
-    from ...report.plots import plot_workspace
-    from ...report.tables import peaks
-    from .evaluate import design_trajectory, prepared
-    prep = prepared(study)
-    modes = study.report.modes or study.family_entry().supported_modes(study.base_parameters())
-    out = {"modes": list(modes), "designs": {}, "figures": {}, "type_II": {}}
-    bound_set = None
-    for label, folder in robots.items():
-        entry: dict = {"id": int(ids[label])}
-        try:
-            robot = load_robot(folder)
-        except ParallelDynError as exc:
-            entry["error"] = str(exc)
-            out["designs"][label] = entry
-            continue
-        entry["moving_mass_kg"] = float(sum(robot.model.inertias[i].mass
-                                            for i in range(1, robot.model.njoints)))
-        motion = None
-        if study.trajectory is not None:
-            try:
-                motion = track(robot, design_trajectory(prep, robot),
-                               working_mode=study.working_mode)
-            except ParallelDynError as exc:
-                entry["error"] = str(exc)
-        if motion is not None:
-            results, peak = {}, {}
-            for mode in modes:
-                try:
-                    results[mode] = inverse_dynamics(robot, motion, mode,
-                                                     working_mode=study.working_mode)
-                    p = peaks(results[mode])
-                    peak[mode] = {"effort": p["max_effort_peak"],
-                                  "effort_unit": p["max_effort_peak_unit"],
-                                  "passive_force_N": p["max_passive_force_peak_N"]}
-                except ParallelDynError as exc:
-                    peak[mode] = {"error": str(exc)}
-            entry["peaks"] = peak
-            if results:
-                plots.plot_torques(results, figdir / f"torques_{label}.png")
-                plots.plot_passive_forces(results, figdir / f"passive_forces_{label}.png")
-                out["figures"][f"torques_{label}"] = f"torques_{label}.png"
-                out["figures"][f"passive_forces_{label}"] = f"passive_forces_{label}.png"
-            meas = singularity.along(robot, motion.q)
-            for c in study.constraints:
-                if c.name == "type_II" and bound_set is None:
-                    from ...dynamics.pipeline import resolve_actuation
-                    bound_set = resolve_actuation(robot, study.distribution, c.actuation)
-            out["type_II"][label] = (motion.t, meas["type_II"])
-            entry["min_type_II"] = {s: float(v.min()) for s, v in meas["type_II"].items()}
-        if study.report.workspace and robot.task.size >= 2:
-            kw = {}
-            if study.region is not None:
-                kw = {"axes": study.region.axes, "u_range": study.region.ranges[0],
-                      "v_range": study.region.ranges[1], "fixed": dict(study.region.fixed)}
-            try:
-                wmap = workspace_map(robot, resolution=study.report.workspace_resolution,
-                                     working_mode=study.working_mode, **kw)
-                path_xy = motion.x[:, :2] if motion is not None and "axes" not in kw else None
-                plot_workspace(wmap, figdir / f"workspace_{label}.png", path_xy=path_xy)
-                out["figures"][f"workspace_{label}"] = f"workspace_{label}.png"
-                du, dv = np.ptp(wmap.u) / (len(wmap.u) - 1), np.ptp(wmap.v) / (len(wmap.v) - 1)
-                entry["workspace_area"] = float(wmap.reachable.sum() * du * dv)
-                entry["workspace_axes"] = list(wmap.axes)
-            except ParallelDynError as exc:
-                entry["workspace_error"] = str(exc)
-        out["designs"][label] = entry
-    if out["type_II"]:
-        bound = next((c.bound for c in study.constraints if c.name == "type_II"), None)
-        plot_type_II(out["type_II"], figdir / "type_II.png", bound=bound, bound_set=bound_set)
-        out["figures"]["type_II"] = "type_II.png"
     return out
 
 
@@ -431,21 +349,38 @@ def _html(blocks, folder: Path, title: str) -> str:
 
 
 def write_outputs(study: Study, table: DesignTable, *, folder: Path, report: bool = True,
-                  timing: dict | None = None) -> None:
-    """Write every output of a finished study into its folder (see the module docstring)."""
+                  timing: dict | None = None, client=None) -> None:
+    """Write every output of a finished study into its folder (see the module docstring).
+
+    Args:
+        client: a Dask client of a cluster on this machine (the study's embedded one):
+            the compared designs of the report are computed and drawn there, in
+            parallel, while this process draws the Pareto plots; None: all here.
+    """
     from ...report.tables import write_json
+    from .compare import compare_designs, gather_compared
     folder = Path(folder)
     atomic_write_text(folder / "designs.csv", table.to_csv_text())
     summ = summary(study, table, timing=timing)
+    robots = write_robot_folders(study, table, folder=folder / "robots")
+    ids = ({"start": 0} if 0 in table.ids else {}) | dict(table.chosen)
+    running = None
+    if report:
+        (folder / "report").mkdir(exist_ok=True)
+        running = compare_designs(study, robots, ids, folder / "report", client=client)
+    if client is None and running is not None:  # in this process: one after the other
+        running = list(running)
     plot_pareto(table, folder / "pareto.png")
     if len(table.objective_names) >= 3:
         plot_parallel(table, folder / "parallel.png")
-    robots = write_robot_folders(study, table, folder=folder / "robots")
-    ids = ({"start": 0} if 0 in table.ids else {}) | dict(table.chosen)
     comp = None
     if report:
-        (folder / "report").mkdir(exist_ok=True)
-        comp = _compare(study, table, robots=robots, ids=ids, figdir=folder / "report")
+        comp = gather_compared(study, robots, running)
+        if comp["type_II"]:
+            bound = next((c.bound for c in study.constraints if c.name == "type_II"), None)
+            plot_type_II(comp["type_II"], folder / "report" / "type_II.png", bound=bound,
+                         bound_set=comp["bound_set"])
+            comp["figures"]["type_II"] = "type_II.png"
         summ["compared"] = {k: v for k, v in comp["designs"].items()}
         blocks = _blocks(study, table, summ, comp)
         atomic_write_text(folder / "report.md", _md(blocks))

@@ -157,18 +157,22 @@ def run_study(study, *, output: str | Path | None = None, workers: int | None = 
                 search.tell(engine.records_of(designs))
             engine.evaluate([start])  # a search with no round still has its start
             engine.records_of([start])
-        table = DesignTable.from_records(study, list(store.records.values()))
-        table.chosen = choose(table, study.report.best)
-        if output is not None:
-            from .report import write_outputs
-            if stage is not None:
-                stage("writing the table, plots and robot folders" + (
-                    " and the report (every distribution mode of the chosen designs)"
-                    if report else ""))
-            timing = {"wall_s": time.perf_counter() - t0, "evaluated_this_run": engine.evaluated,
-                      "workers": n_workers, "scheduler": scheduler}
-            store.publish(lambda stage: write_outputs(study, table, folder=stage,
-                                                      report=report, timing=timing))
+            table = DesignTable.from_records(study, list(store.records.values()))
+            table.chosen = choose(table, study.report.best)
+            if output is not None:
+                from .report import write_outputs
+                if stage is not None:
+                    stage("writing the table, plots and robot folders" + (
+                        " and the report (every distribution mode of the chosen designs)"
+                        if report else ""))
+                timing = {"wall_s": time.perf_counter() - t0,
+                          "evaluated_this_run": engine.evaluated,
+                          "workers": n_workers, "scheduler": scheduler}
+                # the report's designs on the embedded cluster's workers (this machine's
+                # files); a given scheduler's workers may be elsewhere: here
+                store.publish(lambda stage: write_outputs(
+                    study, table, folder=stage, report=report, timing=timing,
+                    client=client if embedded else None))
     finally:
         store.close()
     return table
