@@ -119,3 +119,39 @@ def test_a_workspace_map_cut_by_its_range_says_so(five_bar_runs, tmp_path):
     wide = json.loads((tmp_path / "wide" / "workspace.json").read_text())
     assert wide["cut_by_range"] == [] and "warning" not in r2.stderr
     assert wide["reachable_area"] > summary["reachable_area"]
+
+
+def test_simulate_shows_its_stages_off_a_terminal(tmp_path):
+    """simulate: a line as each stage starts (reading, tracking the plan when given,
+    integrating, writing) and one when all are done, from the program off a terminal;
+    nothing of it with --quiet or --json, and the same files either way."""
+    from parallel_dyn import inverse_dynamics, load_robot
+    from parallel_dyn.report.tables import torques_table, write_csv
+    from parallel_dyn.trajectories.base import reference_spiral
+    robot = load_robot("3rrr")
+    spiral = reference_spiral(60)
+    write_csv(tmp_path / "torques.csv", *torques_table(inverse_dynamics(robot, spiral, "min-force")))
+    write_csv(tmp_path / "spiral.csv", *spiral.to_csv_rows())
+    args = ["simulate", "3rrr", "--torques", tmp_path / "torques.csv"]
+    r = cli(*args, "--trajectory", tmp_path / "spiral.csv", "-o", tmp_path / "plain")
+    assert r.returncode == 0, r.stderr
+    lines = [re.sub(r", \d+ s$", "", x) for x in r.stderr.splitlines() if x.startswith("simulate: ")]
+    assert lines == ["simulate: stage 1/4: reading the robot and the torques",
+                     "simulate: stage 2/4: tracking the planned trajectory",
+                     "simulate: stage 3/4: integrating in pinocchio",
+                     "simulate: stage 4/4: writing simulation.csv and summary.json",
+                     "simulate: all 4 stages done"]
+    r = cli(*args, "-o", tmp_path / "no_plan")
+    assert r.returncode == 0, r.stderr
+    assert [re.sub(r", \d+ s$", "", x) for x in r.stderr.splitlines()
+            if x.startswith("simulate: ")] == [
+        "simulate: stage 1/3: reading the robot and the torques",
+        "simulate: stage 2/3: integrating in pinocchio",
+        "simulate: stage 3/3: writing simulation.csv and summary.json",
+        "simulate: all 3 stages done"]
+    for flag in ("--quiet", "--json"):
+        q = _in_process(*args, "-o", tmp_path / flag.strip("-"), flag)
+        assert q.returncode == 0, q.stderr
+        assert not [x for x in q.stderr.splitlines() if x.startswith("simulate: ")], flag
+        assert (tmp_path / flag.strip("-") / "simulation.csv").read_text() == \
+            (tmp_path / "no_plan" / "simulation.csv").read_text()

@@ -3,8 +3,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ._common import (TRAJECTORY_HELP, add_json_argument, add_output_argument, add_robot_argument,
-                      info, load_trajectory)
+from ._common import (TRAJECTORY_HELP, add_json_argument, add_output_argument,
+                      add_quiet_argument, add_robot_argument, info, load_trajectory, progress,
+                      quiet)
 
 
 def add_parser(sub):
@@ -17,6 +18,7 @@ def add_parser(sub):
     p.add_argument("--torques", required=True, help="torques CSV: t and one column per actuated joint")
     add_output_argument(p)
     add_json_argument(p, "summary.json's content")
+    add_quiet_argument(p)
     p.add_argument("--engine", choices=("pinocchio", "mujoco"), default="pinocchio",
                    help="our simulator (default) or MuJoCo on the exported MJCF model")
     p.add_argument("--dt", type=float, help="largest step [s] (default: the torque sample interval "
@@ -41,7 +43,20 @@ def add_parser(sub):
     return p
 
 
+def stages(args) -> list[str]:
+    """The stages a run goes through, for its progress lines (one as each starts)."""
+    return (["reading the robot and the torques"]
+            + (["tracking the planned trajectory"] if args.trajectory else [])
+            + [f"integrating in {args.engine}", "writing simulation.csv and summary.json"])
+
+
 def run(args) -> int:
+    names = stages(args)
+    with progress("simulate", len(names), stages=names, quiet=quiet(args)) as advance:
+        return _run(args, advance)
+
+
+def _run(args, advance) -> int:
     import numpy as np
 
     from ..importers import load_robot
@@ -59,6 +74,7 @@ def run(args) -> int:
     plan = None
     if args.trajectory:
         from ..kinematics.solvers import KinematicTrajectory, track
+        advance()  # read: tracking next
         traj = load_trajectory(args, robot)
         plan = traj if isinstance(traj, KinematicTrajectory) else \
             track(robot, traj, working_mode=args.working_mode)
@@ -76,6 +92,7 @@ def run(args) -> int:
         dt = MUJOCO_DT if args.dt is None else args.dt
     info(f"simulating {robot.name} in {args.engine} under {args.torques} "
          f"({len(table.t)} samples, actuation '{set_name}')")
+    advance()  # integrating next
     result = simulate(robot, table, q0=q0, v0=v0, actuation=set_name, engine=args.engine,
                       t0=t0, t_end=args.t_end, dt=dt, **options)
 
@@ -114,6 +131,7 @@ def run(args) -> int:
     cols.append(result.tau)
     # the unit of each tau_<joint> column: N*m (revolute actuator) or N (prismatic)
     summary["effort_units"] = robot.effort_units(result.actuated)
+    advance()  # writing next
     with output_directory(args.output) as stage:
         write_csv(stage / "simulation.csv", header, np.column_stack(cols))
         write_json(stage / "summary.json", summary)
@@ -125,5 +143,6 @@ def run(args) -> int:
         msg += ", max end-effector error " + ", ".join(
             f"{c} {v * M_TO_MM:.3e} {milli_unit(c)}"
             for c, v in summary["max_error"].items())
+    advance()  # done
     info(f"wrote simulation.csv, summary.json to {Path(args.output)} ({msg})")
     return 0
