@@ -17,8 +17,10 @@ start, imports, 25 rounds), the outputs' time (table, robot folders, report), pr
 time of the command and every process it waited for (workers included), the yardstick
 and the load average; then per checkout the median and spread, the wall time in
 yardsticks, and the wall time scaled to the yardstick of ``--quiet-yardstick-us`` (a
-quiet machine's). With ``--reference DIR`` each run's folder is compared with
-``parallel-dyn compare-outputs DIR run`` (rtol 1e-12; a difference stops the bench).
+quiet machine's). With ``--reference DIR`` each run's folder of the last checkout (the
+one under test) is compared with ``parallel-dyn compare-outputs DIR run`` (rtol 1e-12;
+a difference stops the bench; study.json names the checkout's example file, so a
+reference is made by the same checkout, at another commit).
 
 The study is the worked example of docs/design-studies.md (the paper's 3-RRR, min-force,
 the reference spiral of --samples samples, pivot radius, l1 and l2 within +-30%, the
@@ -152,7 +154,7 @@ def door(args) -> None:
                 r = door_run(c, str(out))
                 y1 = rnea_yardstick_us()
                 r.update(yardstick_us=(y0 + y1) / 2, load=[load0[0], os.getloadavg()[0]])
-                if args.reference:
+                if args.reference and c == checkouts[-1]:
                     cmp = subprocess.run([sys.executable, "-m", "parallel_dyn",
                                           "compare-outputs", args.reference, str(out)],
                                          capture_output=True, text=True,
