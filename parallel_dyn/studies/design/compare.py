@@ -15,6 +15,7 @@ in this process. The numbers are the same either way (each task computes alone).
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -33,6 +34,7 @@ class CompareTask:
     design_id: int
     folder: str
     figdir: str
+    one_thread: bool = False  # on a worker: one per core, so its kernels on one thread
 
 
 def compare_modes(study: Study) -> list[str]:
@@ -42,13 +44,18 @@ def compare_modes(study: Study) -> list[str]:
 
 
 def compare_one(task: CompareTask) -> dict:
-    """Reload one design from its folder, compute its numbers and write its figures.
+    """Reload one design from its folder, compute its numbers and write its figures
+    (the kernels on one thread with ``task.one_thread``: the same numbers).
 
     Returns:
         {'entry': the design's numbers (JSON-ready), 'figures': {key: file name},
         'type_II': (t (n,), {set: measure (n,)}) or None, 'bound_set': the actuation set
         of the study's type II constraint, or None}.
     """
+    from ... import kernels
+    if task.one_thread:
+        with kernels.single_thread():
+            return compare_one(dataclasses.replace(task, one_thread=False))
     from ...dynamics.pipeline import inverse_dynamics, resolve_actuation
     from ...importers.native import load_robot
     from ...kinematics import singularity
@@ -130,8 +137,8 @@ def compare_designs(study: Study, robots: dict, ids: dict, figdir: Path, *, clie
     """
     from ..executor import started_tasks
     labels = list(robots)
-    items = [CompareTask(study, label, int(ids[label]), str(robots[label]), str(figdir))
-             for label in labels]
+    items = [CompareTask(study, label, int(ids[label]), str(robots[label]), str(figdir),
+                         one_thread=client is not None) for label in labels]
     running = started_tasks(compare_one, items, client=client)
     return ((labels[i], result) for i, result in running)
 
