@@ -38,6 +38,11 @@ Two implementations, chosen at construction (``backend``):
 - ``"python"``: the batch pipeline's own functions on a one-sample batch (any robot,
   any kernels; several hundred microseconds a tick).
 
+A robot with joint friction (robot.yaml ``friction``) runs on the Python path, which
+adds the friction to the tree's forces as the batch pipeline does; the C++ step does
+not take friction yet, so ``backend=None`` falls back to Python and says so once per
+robot (a :class:`~parallel_dyn.errors.ParallelDynWarning`).
+
 Errors are the library's: a bad shape, or an input that is not finite or beyond the
 plausible magnitude of its kind (``validation.BOUNDS``: 1e4 m or rad, 1e6 m/s, 1e10
 m/s^2; checked where a call does not succeed at once, off the hot path), raises
@@ -67,6 +72,23 @@ _QP_EPS_ACTIVE_SET, _QP_EPS = 1e-9, 1e-13
 #: Status codes of the C++ step (src/controller.hpp, ControllerStatus).
 (_OK, _NEEDS_QP, _NO_CONVERGENCE, _TYPE_II, _GIMBAL, _TYPE_I, _INFEASIBLE, _SINGULAR_QP,
  _NON_FINITE, _LOOPS_OPEN) = range(10)
+
+
+_FRICTION_NOTED: set = set()
+
+
+def friction_fallback(robot, backend) -> str:
+    """The reason the compiled step cannot run a robot with friction; warns once per
+    robot name when the Python path is taken in its place (``backend=None``)."""
+    reason = "the robot has joint friction (robot.yaml friction), which the C++ step does not take"
+    if backend is None and robot.name not in _FRICTION_NOTED:
+        import warnings
+
+        from ..errors import ParallelDynWarning
+        _FRICTION_NOTED.add(robot.name)
+        warnings.warn(f"InverseDynamicsController: {reason}; the Python path runs instead "
+                      "(several hundred microseconds a tick)", ParallelDynWarning, stacklevel=4)
+    return reason
 
 
 class InverseDynamicsController(PythonPath):
@@ -179,6 +201,8 @@ class InverseDynamicsController(PythonPath):
         reason = None
         if kernels.BACKEND != "compiled":
             reason = "the compiled kernels are not in use"
+        elif self.robot.friction is not None:
+            reason = friction_fallback(self.robot, backend)
         else:
             from ..kernels import _core, compiled
             spec = compiled.newton_spec(self.robot.loops, self.robot.task)

@@ -45,8 +45,8 @@ class ClosedLoopDynamics:
     Attributes:
         actuated: actuated joint names (n_act); t: [s], shape (n,);
         N: shape (n, dof, n_act); r: shape (n, dof) [N*m]: the reduced equation N tau = r;
-        b: RNEA terms, shape (n, nv); lam0, Lam: loop forces lam = lam0 + Lam tau,
-        shapes (n, m), (n, m, n_act); w0, W: wrenches w = w0 + W tau at the joints
+        b: RNEA terms plus the joints' friction, shape (n, nv); lam0, Lam: loop
+        forces lam = lam0 + Lam tau, shapes (n, m), (n, m, n_act); w0, W: wrenches w = w0 + W tau at the joints
         ``joint_names``, shapes (n, nj, 6), (n, nj, 6, n_act) [N, N*m];
         actuated_rates: (n, n_act) [rad/s]; sigma_N: smallest singular value of N
         per sample (type II measure).
@@ -150,6 +150,8 @@ def closed_loop_dynamics(robot: ParallelRobot, motion: KinematicTrajectory,
         A = np.concatenate([robot.loops.jacobian_batch(fb), robot.task.jacobian_batch(fb)], axis=1)
         lu = None
     b, f_loc, Rj, pj = _rnea_pass(robot, motion, jids)
+    if robot.friction is not None:  # the joints' friction, on the tree's forces (module doc)
+        b = b + robot.friction.generalized_forces(motion.v)
     if progress is not None:
         progress(n - 1)
     G, N, r, lam0, Lam, sigma = kernels.projection(A, b, m, iv, factors=lu)

@@ -30,7 +30,8 @@ class IdentificationResult:
     Attributes:
         robot_name; actuated: the motors (n_act); base: the base parameters;
         estimate: the chosen estimate ('wls' or 'ols'); ols, wls: both;
-        nominal: the nominal robot's base parameters (r,) (friction and offsets 0);
+        nominal: the nominal robot's base parameters (r,) (friction and offsets:
+        robot.yaml's, else 0);
         theta: standard parameters reproducing ``estimate.beta`` (the nominal ones
         corrected by the minimum-norm change, or the consistent ones), shape (p,);
         theta_consistent: the physically consistent estimate (p,) or None;
@@ -92,6 +93,27 @@ class IdentificationResult:
                          "offset": off, "offset_std": so})
         return rows
 
+    def friction_section(self) -> tuple[dict, list[str]]:
+        """(robot.yaml's ``friction`` section of the identified model: {joint: {viscous,
+        coulomb, offset}} from ``theta``, the parameters whose negative value was set to 0
+        (friction dissipates; robot.yaml refuses a negative viscous or Coulomb term)).
+
+        With nothing set to 0, the identified robot folder's inverse dynamics is the
+        identified model (:meth:`predict`) exactly."""
+        reg = self.regressor
+        keys = {"fv": "viscous", "fc": "coulomb", "off": "offset"}
+        out: dict = {}
+        clipped = []
+        for name, value in zip(reg.names[reg.n_inertial:], self.theta[reg.n_inertial:]):
+            prefix, joint = name.split("_", 1)
+            value = float(value)
+            if prefix != "off" and value < 0:
+                clipped.append(name)
+                value = 0.0
+            if value != 0.0:
+                out.setdefault(joint, {})[keys[prefix]] = value
+        return out, clipped
+
     def summary(self) -> dict:
         """The key figures (summary.json)."""
         rel = self.estimate.rel_std
@@ -117,9 +139,17 @@ def friction_joints_of(result: IdentificationResult) -> list[str]:
 
 
 def nominal_theta(robot: ParallelRobot, reg: Regressor) -> np.ndarray:
-    """The nominal robot's parameters in the regressor's order (friction, offsets 0)."""
+    """The nominal robot's parameters in the regressor's order (friction and offsets:
+    robot.yaml's, else 0)."""
     theta = np.zeros(reg.p)
     theta[:reg.n_inertial] = standard_parameters(robot)
+    fr = robot.friction
+    if fr is not None:  # robot.yaml's friction: the nominal values
+        index = {n: k for k, n in enumerate(reg.names)}
+        for k, j in enumerate(fr.joints):
+            for prefix, values in (("fv_", fr.viscous), ("fc_", fr.coulomb), ("off_", fr.offset)):
+                if prefix + j in index:
+                    theta[index[prefix + j]] = values[k]
     return theta
 
 

@@ -10,8 +10,9 @@
   the prediction error on the validation log;
 - ``torques_fit.png`` (and ``torques_validation.png``): measured against predicted
   torques, one panel per actuator;
-- ``robot/``: the identified robot folder (URDF inertias; friction is in friction.csv
-  only), loadable by every command; absent (with the reason in summary.json) for a
+- ``robot/``: the identified robot folder (URDF inertias, robot.yaml ``friction``),
+  loadable by every command, whose inverse dynamics and simulation use the identified
+  friction; absent (with the reason in summary.json) for a
   robot without a URDF folder or whose corrected parameters are not a rigid body.
 """
 from __future__ import annotations
@@ -89,15 +90,19 @@ def write_identification(result: IdentificationResult, robot, folder: Path, *,
                                         ", ".join(result.validation["inconsistent_bodies"]) +
                                         " (use --consistent, which needs cvxpy)")
     else:
+        friction, clipped = result.friction_section()
         try:
             write_robot_folder(robot, result.theta[:10 * nb], folder / "robot",
                                name=f"{robot.name}_identified",
-                               description=f"{robot.name} with identified inertias "
-                                           "(parallel-dyn identify)")
+                               description=f"{robot.name} with identified inertias and "
+                                           "friction (parallel-dyn identify)",
+                               friction=friction)
             summary["robot_folder"] = "robot"
-            summary["robot_folder_note"] = ("URDF inertias reproducing the identified base "
-                                            "parameters; friction and offsets are in "
-                                            "friction.csv only")
+            summary["robot_folder_note"] = (
+                "URDF inertias and robot.yaml friction reproducing the identified base "
+                "parameters" + ("" if not clipped else
+                                "; negative friction set to 0 (so the folder differs from "
+                                "the identified model there): " + ", ".join(clipped)))
         except IdentificationError as exc:
             summary["robot_folder"] = None
             summary["robot_folder_note"] = str(exc)

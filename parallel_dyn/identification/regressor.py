@@ -3,7 +3,8 @@
 On the open tree, the generalized forces are linear in the standard inertial
 parameters (Pinocchio's joint torque regressor ``Y_tree``, shape (nv, 10 nb)) and a
 joint's friction adds ``f_j = fv_j v_j + fc_j sign(v_j)`` to its generalized force
-(``sign`` is 0 below ``tolerances.COULOMB_DEADBAND``)::
+(``sign`` is 0 below ``tolerances.COULOMB_DEADBAND``; the model of
+:mod:`parallel_dyn.model.friction`, which inverse dynamics and simulation use)::
 
     b + f = Y_tree(q, v, a) pi + F_tree(v) phi_joints = S^T tau + K^T lam
 
@@ -36,8 +37,8 @@ import pinocchio as pin
 
 from .. import kernels
 from ..kinematics.solvers import KinematicTrajectory
+from ..model.friction import coulomb_sign
 from ..model.robot import ParallelRobot
-from ..tolerances import COULOMB_DEADBAND
 
 #: Names of the 10 standard parameters of a body, Pinocchio's order.
 BODY_PARAMETERS = ("m", "mx", "my", "mz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
@@ -146,7 +147,7 @@ def friction_columns(robot: ParallelRobot, v: np.ndarray) -> np.ndarray:
     rows = np.arange(nf)
     F[:, iv, rows] = v[:, iv]
     vj = v[:, iv]
-    F[:, iv, nf + rows] = np.where(np.abs(vj) > COULOMB_DEADBAND, np.sign(vj), 0.0)
+    F[:, iv, nf + rows] = coulomb_sign(vj)
     return F
 
 

@@ -6,8 +6,9 @@ joint frame): a body is the child link of its joint plus the links welded below 
 fixed joints (Pinocchio merges them), so the whole body's inertia is written on the
 child link and the welded links' ``<inertial>`` is removed. The URDF link frame of a
 joint's child is the joint frame, so ``origin xyz = h / m`` and the inertia about the
-centre of mass is ``I - m (|c|^2 1 - c c^T)``. Only robot folders with a URDF
-(``builtin`` kind) can be rewritten.
+centre of mass is ``I - m (|c|^2 1 - c c^T)``. The joints' friction goes to
+robot.yaml's ``friction`` section. Only robot folders with a URDF (``builtin`` kind)
+can be rewritten.
 """
 from __future__ import annotations
 
@@ -52,11 +53,14 @@ def body_inertial(p: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
 
 
 def write_robot_folder(robot: ParallelRobot, pi: np.ndarray, dest: str | Path, *,
-                       name: str | None = None, description: str = "") -> Path:
+                       name: str | None = None, description: str = "",
+                       friction: dict | None = None) -> Path:
     """Copy the robot's folder into ``dest`` (created; it must not exist or be empty) with
     the inertial parameters ``pi`` (10 per body, shape (10 nb,)). Returns ``dest``.
 
-    ``name`` replaces the robot's name in robot.yaml (default: unchanged).
+    ``name`` replaces the robot's name in robot.yaml (default: unchanged); ``friction``,
+    when given, replaces its ``friction`` section ({joint: {viscous, coulomb, offset}},
+    :mod:`parallel_dyn.model.friction`; an empty dict removes it).
     """
     folder, urdf, spec = _urdf_of(robot)
     dest = Path(dest)
@@ -104,5 +108,9 @@ def write_robot_folder(robot: ParallelRobot, pi: np.ndarray, dest: str | Path, *
         spec["name"] = name
     if description:
         spec["description"] = description
+    if friction is not None:
+        spec.pop("friction", None)
+        if friction:
+            spec["friction"] = {j: {k: float(v) for k, v in e.items()} for j, e in friction.items()}
     (dest / "robot.yaml").write_text(yaml.safe_dump(spec, sort_keys=False), encoding="utf-8")
     return dest

@@ -19,6 +19,7 @@ robot.yaml, schema 1 (SI units; see docs/robot-format.md)::
     end_effector: {frame: P, coordinates: [x, y]}
     working_modes: {paper: {configuration: {A1: -0.63, ...}, task: [0, 0]}}
     limits: {A1: {effort: 2.0}}
+    friction: {A1: {viscous: 0.02, coulomb: 0.01, offset: 0.0}, B1: {viscous: 0.001}}
 """
 from __future__ import annotations
 
@@ -42,7 +43,7 @@ from .urdf_check import CapturedText, build_checked_model, captured_stderr, chec
 SCHEMA_VERSION = 1
 _KNOWN_KEYS = {"schema", "name", "description", "source", "license", "urdf", "gravity",
                "loops", "actuation", "passive_joints", "end_effector", "working_modes",
-               "limits", "analytic_ik", "meshes"}
+               "limits", "analytic_ik", "meshes", "friction"}
 
 
 def resolve_robot_path(name_or_path: str | Path) -> Path:
@@ -334,6 +335,10 @@ def parse_spec(spec: dict, model: pin.Model, source: str) -> tuple[dict, list[st
                                 "form writes angles into one coordinate: declare them revolute "
                                 "(with limits) or remove analytic_ik")
     parts["analytic_ik"] = an
+    from ..model.friction import friction_from_values, friction_problems
+    more = friction_problems(spec.get("friction"), model, actuated)
+    problems += more
+    parts["friction"] = None if more else friction_from_values(model, spec.get("friction") or {})
     return parts, problems
 
 
@@ -459,7 +464,7 @@ def robot_from_spec(spec: dict, model: pin.Model, *, source: str,
         loops=parts["loops"], actuation_sets=parts["actuation_sets"],
         passive_joints=parts["passive_joints"], task=parts["task"],
         working_modes=parts["working_modes"], limits=parts["limits"],
-        analytic_ik=parts["analytic_ik"], folder=folder,
+        analytic_ik=parts["analytic_ik"], folder=folder, friction=parts["friction"],
         meta={**{k: spec.get(k, "") for k in ("description", "source", "license")},
               "limit_sources": parts["limit_sources"]},
     )

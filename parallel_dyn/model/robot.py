@@ -19,6 +19,7 @@ import numpy as np
 import pinocchio as pin
 
 from .closures import LoopConstraints
+from .friction import JointFriction
 from ..errors import UnknownNameError
 from .tasks import TaskMap
 
@@ -59,7 +60,10 @@ class ParallelRobot:
         task: the end-effector task map; working_modes: named assembly branches;
         limits: actuator effort limits {joint: (lower, upper)} [N*m or N];
         analytic_ik: optional closed-form description (see ``analytic``);
-        folder: the robot folder it was loaded from; meta: free-form metadata.
+        folder: the robot folder it was loaded from; meta: free-form metadata;
+        friction: the joints' friction (robot.yaml ``friction``,
+        :class:`~parallel_dyn.model.friction.JointFriction`) or None: inverse dynamics
+        adds it to the tree's generalized forces, simulation subtracts it.
     """
 
     name: str
@@ -74,6 +78,7 @@ class ParallelRobot:
     folder: Path | None = None
     meta: dict = field(default_factory=dict)
     visual_model: object | None = None
+    friction: JointFriction | None = None
 
     def __post_init__(self) -> None:
         self._validate()
@@ -114,6 +119,11 @@ class ParallelRobot:
             if unknown or isinstance(joints, str):
                 raise UnknownNameError("joint", str(unknown[0] if unknown else joints), names,
                                        where=f"actuation set '{sname}'")
+        if self.friction is not None:
+            require_instance("friction", self.friction, JointFriction, "a JointFriction")
+            if self.friction.nv != self.model.nv:
+                raise InvalidArgumentError(f"friction is for nv = {self.friction.nv}, the "
+                                           f"model has nv = {self.model.nv}")
         for mode in self.working_modes.values():
             if np.shape(mode.q_guess) != (self.model.nq,):
                 raise InvalidArgumentError(f"working mode '{mode.name}': q_guess must have shape "

@@ -15,7 +15,7 @@ returns at the output times), so the result is the Python loop's to rounding
 What stays on the Python loop (:func:`why_not` says which applies): the Python
 kernels in use (``PARALLEL_DYN_KERNELS=python``, or no compiler at install),
 ``method='ab4'``, ``dynamics='rigid'``, a closure type without a C++ counterpart
-(types added later), torques given as a function.
+(types added later), torques given as a function, a robot with joint friction.
 """
 from __future__ import annotations
 
@@ -60,6 +60,8 @@ def why_not(sim, torques=None) -> str:
         return f"method '{sim.method}' runs on the Python loop (the compiled one is RK4)"
     if sim.dynamics != "kkt":
         return f"dynamics '{sim.dynamics}' runs on the Python loop"
+    if sim.robot.friction is not None:
+        return "joint friction (robot.yaml friction) runs on the Python loop"
     if torques is not None and type(torques) is not TorqueTable:
         return "torques given as a function run on the Python loop (it calls them)"
     bad = [f"'{c.name}' ({c.kind})" for c in sim.loops.closures if not has_counterpart(c)]

@@ -3,8 +3,10 @@
 The equations of motion of the open tree with the loop closures as constraints
 (see :mod:`parallel_dyn.model.closures` for K, gamma and the sign of lam)::
 
-    M(q) a + h(q, v) = S^T tau(t) + K(q)^T lam,        K(q) a + gamma(q, v) = 0
+    M(q) a + h(q, v) = S^T tau(t) - f(v) + K(q)^T lam,        K(q) a + gamma(q, v) = 0
 
+(f the joints' friction, robot.yaml ``friction``, :mod:`parallel_dyn.model.friction`;
+none by default)
 are solved for (a, lam) at every evaluation by Pinocchio's KKT solver
 ``pin.forwardDynamics(model, data, q, v, S^T tau, K, gamma, 0)`` with our own
 full-row-rank K and gamma (planar and revolute closures keep full rank, where a
@@ -238,17 +240,20 @@ class ClosedLoopSimulator:
         """
         model, data = self.model, self.data
         self._tau_tree[self.iv] = tau
+        tau_tree = self._tau_tree
+        if self.robot.friction is not None:  # M a + h = S^T tau - f(v) + K^T lam
+            tau_tree = tau_tree - self.robot.friction.generalized_forces(v)
         self.evaluations += 1
         if self.loops.rows == 0:
-            return pin.aba(model, data, q, v, self._tau_tree).copy()
+            return pin.aba(model, data, q, v, tau_tree).copy()
         if self._rigid is not None:
-            return self._rigid(model, q, v, self._tau_tree).copy()
+            return self._rigid(model, q, v, tau_tree).copy()
         pin.forwardKinematics(model, data, q, v, self._zero)
         pin.computeJointJacobians(model, data)
         pin.updateFramePlacements(model, data)
         K = self.loops.jacobian(model, data, work=self._work)
         gamma = self.loops.drift(model, data, work=self._work)
-        return pin.forwardDynamics(model, data, q, v, self._tau_tree, K, gamma, 0.0).copy()
+        return pin.forwardDynamics(model, data, q, v, tau_tree, K, gamma, 0.0).copy()
 
     def _tangent(self, q: np.ndarray, y: np.ndarray, v: np.ndarray) -> np.ndarray:
         """dy/dt for q(t) = integrate(q, y(t)) moving with velocity v (RKMK)."""

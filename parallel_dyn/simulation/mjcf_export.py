@@ -55,7 +55,12 @@ sees exactly the inertias and placements our dynamics use:
 - a ``motor`` (gear 1, unlimited) on every actuated joint, in the order of the
   actuation set: ``data.ctrl`` is then the actuator torque [N*m] or force [N];
 - gravity from ``model.gravity``; a dense constraint Jacobian; no geoms, contacts disabled, no armature,
-  damping or friction, so the two engines integrate the same equations;
+  damping or friction, so the two engines integrate the same equations. A robot's
+  joint friction (robot.yaml ``friction``) is not written: MuJoCo's ``frictionloss`` is
+  a dry-friction constraint (it holds a joint at rest, where ``fc sign(v)`` with a
+  deadband does not), an actuator offset has no MJCF counterpart, and ``damping`` alone
+  would split the model in two; :class:`~.mujoco_engine.MujocoSimulator` applies the
+  whole ``f(v)`` as ``qfrc_applied`` instead;
 - what the importer needs to give back the same robot (:mod:`.mjcf_description`): the
   working modes as ``<keyframe>`` keys, the actuator limits as force ranges, and the
   closures, actuation sets, passive joints, task and modes' details as ``<custom>``

@@ -19,6 +19,11 @@ docs/simulation.md). ``mjcb_control`` is one process-wide callback: it is set fo
 run and the previous one restored, as the warning handler is; runs in two threads of
 one process take turns (a lock) rather than interfere.
 
+The joints' friction (robot.yaml ``friction``, :mod:`parallel_dyn.model.friction`) is
+applied as ``qfrc_applied = -f(qvel)`` from the control callback, at every evaluation
+(each RK4 stage): the same f as our simulator's. The exported MJCF has no friction
+(:mod:`.mjcf_export` says why).
+
 MuJoCo's soft constraints need a small step to be stiff: the equality ``solref``
 time constant is set to twice the step (the smallest MuJoCo accepts with its
 safety clamp on) and ``solimp`` close to 1 (see
@@ -126,6 +131,11 @@ class MujocoSimulator:
             [f for _, _, c in self.aux for f in (c.frame_a_id, c.frame_b_id)], rotations=True,
             angular_velocity=True, linear_velocity=True)
         self._aux_data = model.createData()
+        #: the joints' friction (robot.friction) as MuJoCo dof addresses: applied as
+        #: qfrc_applied = -f(qvel) at every evaluation (one-dof joints: qvel is v)
+        fr = robot.friction
+        self._friction = None if fr is None else (
+            np.array([self.dofadr[list(self.idx_v).index(i)] for i in fr.v_index], dtype=int), fr)
 
     def _auxiliary(self, q: np.ndarray, v: np.ndarray, *, drift: bool = False):
         """[(qposadr, dofadr, values (k,), d values/dq (k, nv), drift (k,) or None)] of the
@@ -311,6 +321,7 @@ class MujocoSimulator:
         steps = 0
         worst = 0.0
         stages = self.torque_sampling == "stages"
+        fric = self._friction
         if stages:
             t_lo, t_hi = times[0], times[-1]
             failure: list[BaseException] = []
@@ -320,9 +331,15 @@ class MujocoSimulator:
                     return
                 try:
                     data.ctrl[:] = torques(min(max(data.time, t_lo), t_hi))
+                    if fric is not None:
+                        data.qfrc_applied[fric[0]] = -fric[1].joint_forces(data.qvel[fric[0]])
                 except BaseException as exc:  # noqa: BLE001 - re-raised after the step
                     failure.append(exc)
             mj.set_mjcb_control(control)
+        elif fric is not None:  # the friction at the evaluation's velocity (once per step)
+            def friction(_m, data) -> None:
+                data.qfrc_applied[fric[0]] = -fric[1].joint_forces(data.qvel[fric[0]])
+            mj.set_mjcb_control(friction)
         for k in range(1, len(times)):
             n, h = substeps(t, times[k], dt)
             if m.opt.timestep != h:
