@@ -272,8 +272,8 @@ def bp_rhs(result, reg):
 
 
 def test_identified_robot_folder_reproduces_the_model(recovery, tmp_path):
-    """Write the outputs; robot/ loads, checks, and its inverse dynamics plus the
-    identified friction equals the identified model's prediction."""
+    """Write the outputs; robot/ loads, checks, and its inverse dynamics (with the
+    friction its robot.yaml holds) equals the identified model's prediction to 1e-8."""
     from parallel_dyn.identification.outputs import write_identification
     robot, _, _, _, result, logs, _ = recovery
     summary = write_identification(result, robot, tmp_path, plots=False)
@@ -283,24 +283,27 @@ def test_identified_robot_folder_reproduces_the_model(recovery, tmp_path):
     assert summary["robot_folder"] == "robot", summary["robot_folder_note"]
     ident = pd.load_robot(str(tmp_path / "robot"))
     assert main(["check", str(tmp_path / "robot")]) == 0
+    section, clipped = result.friction_section()
+    assert not clipped and ident.friction is not None
+    spec = __import__("yaml").safe_load((tmp_path / "robot" / "robot.yaml").read_text())
+    assert spec["friction"] == section
     vlog, vreg, tau_v = result.validation_log
     if len(result.actuated) != robot.dof:
         objective, act = "min-norm", robot.actuation_name("redundant")
     else:
         objective, act = "non-redundant", None
     res = pd.inverse_dynamics(ident, vlog.motion, objective, actuation=act)
-    # inverse dynamics of the folder = the model without friction and offsets
-    theta = result.theta.copy()
-    friction = theta.copy()
-    friction[:vreg.n_inertial] = 0
-    fr_tau = predict_torques(vreg.W[:, :, :], friction, vreg.N) if len(result.actuated) == robot.dof \
-        else None
     pred = result.predict(vreg, tau_v)
-    if fr_tau is not None:
-        assert np.abs(res.tau + fr_tau - pred).max() <= 1e-8 * np.abs(pred).max()
-    else:  # redundant: the projected equations
-        lhs = np.einsum("kda,ka->kd", vreg.N, res.tau) + vreg.W @ friction
-        assert np.abs(lhs - bp_rhs(result, vreg)).max() <= 1e-8 * np.abs(lhs).max()
+    if len(result.actuated) == robot.dof:  # unique torques: the folder's are the model's
+        assert np.abs(res.tau - pred).max() <= 1e-8 * np.abs(pred).max()
+    # every set: the folder's torques satisfy the identified model's equations
+    lhs = np.einsum("kda,ka->kd", vreg.N, res.tau)
+    assert np.abs(lhs - bp_rhs(result, vreg)).max() <= 1e-8 * np.abs(lhs).max()
+    # and without its friction they would not (the check can fail)
+    bare = pd.inverse_dynamics(__import__("dataclasses").replace(ident, friction=None),
+                               vlog.motion, objective, actuation=act)
+    gap = np.einsum("kda,ka->kd", vreg.N, bare.tau) - bp_rhs(result, vreg)
+    assert np.abs(gap).max() > 1e-4 * np.abs(lhs).max()
     rows = list(csv.DictReader(open(tmp_path / "parameters.csv")))
     assert len(rows) == result.base.rank and rows[0]["combination"]
     fr = list(csv.DictReader(open(tmp_path / "friction.csv")))

@@ -119,3 +119,60 @@ def consistent_estimate(Ww: np.ndarray | None, yw: np.ndarray | None, B: np.ndar
         if out[10 * b] < 0 and out[10 * b] > -1e-9 * max(np.abs(theta0[0::10]).max(), 1e-300):
             out[10 * b] = 0.0
     return out
+
+
+def dissipative_friction(B: np.ndarray, theta: np.ndarray, names: list[str],
+                         n_inertial: int) -> tuple[np.ndarray, list[str]]:
+    """Standard parameters with the same base parameters as ``theta`` and viscous and
+    Coulomb friction >= 0 (what robot.yaml accepts), nearest ``theta`` in the L1 sense.
+
+    The minimum-norm correction spreads a regrouped friction parameter (the viscous
+    friction of joints whose rates are tied by the loops) over its group, some members
+    negative. Among the friction and offset values ``x`` with ``B_f x = B_f x_0`` (the
+    base parameters unchanged), SciPy's HiGHS (``linprog``) finds the nearest to
+    ``x_0`` with every viscous and Coulomb value >= 0; the free values are then solved
+    again exactly on those equations (HiGHS holds them to its tolerance only).
+
+    Args:
+        B: the combination matrix (r, p); theta: standard parameters (p,); names: their
+        names (p) (``fv_``, ``fc_``, ``off_`` after ``n_inertial`` inertial ones).
+    Returns:
+        (theta with the friction replaced, the names still negative: set to 0 when no
+        dissipative friction gives the base parameters, e.g. a negative estimate of a
+        friction parameter identifiable alone).
+    """
+    from scipy.optimize import linprog
+    theta = np.array(theta, float)
+    f = np.arange(n_inertial, len(names))
+    diss = np.array([names[i].startswith(("fv_", "fc_")) for i in f], dtype=bool)
+    x0 = theta[f]
+    if not np.any(x0[diss] < 0):
+        return theta, []
+    Bf = B[:, f]
+    rows = np.any(Bf != 0, axis=1)
+    Bf = Bf[rows]
+    scale = max(float(np.abs(x0).max()), 1e-300)
+    target = Bf @ x0 / scale
+    n = len(f)
+    eye = np.eye(n)
+    res = linprog(np.r_[np.zeros(n), np.ones(n)],
+                  A_ub=np.block([[eye, -eye], [-eye, -eye]]),
+                  b_ub=np.r_[x0, -x0] / scale,
+                  A_eq=np.hstack([Bf, np.zeros_like(Bf)]), b_eq=target,
+                  bounds=[(0, None) if d else (None, None) for d in diss] + [(0, None)] * n,
+                  method="highs", options={"primal_feasibility_tolerance": 1e-10})
+    if res.status != 0:
+        bad = [names[f[i]] for i in np.nonzero(diss & (x0 < 0))[0]]
+        x = np.where(diss, np.maximum(x0, 0.0), x0)
+        theta[f] = x
+        return theta, bad
+    x = res.x[:n]
+    free = ~(diss & (x <= 1e-12))
+    x[~free] = 0.0
+    # the equations again, exactly: the minimum-norm change of the free values
+    x[free] += np.linalg.lstsq(Bf[:, free], target - Bf @ x, rcond=None)[0]
+    x = x * scale
+    bad = [names[f[i]] for i in np.nonzero(diss & (x < 0))[0]]
+    x[diss] = np.maximum(x[diss], 0.0)
+    theta[f] = x
+    return theta, bad

@@ -6,7 +6,9 @@ ordinary and weighted least squares (:mod:`.estimate`), optionally the physicall
 consistent estimate (:mod:`.consistent`), the prediction error on a validation log, and
 the standard parameters of an identified robot: the nominal ones corrected by the
 minimum-norm change that gives the identified base parameters,
-``theta = theta_0 + pinv(B) (beta - B theta_0)``.
+``theta = theta_0 + pinv(B) (beta - B theta_0)``, with the friction then moved, within
+the same base parameters, to viscous and Coulomb values >= 0 where it came out negative
+(:func:`~.consistent.dissipative_friction`).
 """
 from __future__ import annotations
 
@@ -213,7 +215,8 @@ def identify(robot: ParallelRobot, data: str | Path | Log, *, validate: str | Pa
     est = e_wls if method == "wls" else e_ols
     theta0 = nominal_theta(robot, reg)
     theta = minimum_norm_theta(bp, est.beta, theta0)
-    from .consistent import available, consistency_problems, consistent_estimate
+    from .consistent import (available, consistency_problems, consistent_estimate,
+                             dissipative_friction)
     bodies = body_names(robot)
     nb = robot.model.njoints - 1
     theta_c, note = None, ""
@@ -245,6 +248,7 @@ def identify(robot: ParallelRobot, data: str | Path | Log, *, validate: str | Pa
                           "differ from the least-squares ones within the fit")
             except IdentificationError as exc2:
                 source += f" (not a rigid body; the consistent estimate failed: {exc2})"
+    theta, _ = dissipative_friction(bp.B, theta, reg.names, reg.n_inertial)
     result = IdentificationResult(robot.name, log.actuated, bp, est, e_ols, e_wls,
                                   bp.values(theta0), theta, theta_c, note, cond, log, reg, bodies)
     result.validation["standard_parameters"] = source

@@ -129,8 +129,9 @@ def round_trip(robot: ParallelRobot, motion: KinematicTrajectory, actuated: tupl
                tau: np.ndarray, loop_forces: np.ndarray | None = None) -> RoundTrip:
     """Replay actuator torques in Pinocchio's constrained forward dynamics.
 
-    For every sample, ``pin.forwardDynamics(model, data, q, v, S^T tau, K, gamma)``
-    solves ``M a + h = S^T tau + K^T lam, K a + gamma = 0`` for (a, lam); the
+    For every sample, ``pin.forwardDynamics(model, data, q, v, S^T tau - f(v), K, gamma)``
+    solves ``M a + h = S^T tau - f(v) + K^T lam, K a + gamma = 0`` for (a, lam) (f the
+    joints' friction, ``robot.friction``, if any); the
     inverse dynamics that produced ``tau`` must be recovered. A non-finite forward
     solution (singular mass matrix) gives infinite errors.
 
@@ -148,7 +149,10 @@ def round_trip(robot: ParallelRobot, motion: KinematicTrajectory, actuated: tupl
         gamma = robot.loops.drift(model, data)
         update_kinematics(robot, q)
         K = robot.loops.jacobian(model, data)
-        a_fd = pin.forwardDynamics(model, data, q, v, S.T @ tau[k], K, gamma, 0.0).copy()
+        tau_tree = S.T @ tau[k]
+        if robot.friction is not None:  # the joints' friction (model/friction.py)
+            tau_tree = tau_tree - robot.friction.generalized_forces(v)
+        a_fd = pin.forwardDynamics(model, data, q, v, tau_tree, K, gamma, 0.0).copy()
         if not np.all(np.isfinite(a_fd)):
             return RoundTrip(float("inf"), float("inf"), float(np.linalg.norm(K @ v)))
         da = max(da, float(np.linalg.norm(a_fd - a)))
