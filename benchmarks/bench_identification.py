@@ -16,6 +16,14 @@ samples (3 harmonics, 10 s):
   10,000-sample logs: an inverse-dynamics output folder (rates and accelerations given)
   and a positions-only CSV at 1 kHz (filtering at 10 Hz, differentiation, decimation).
   The joint reach cache is emptied before each run. Target: at most 5 s.
+- at the door, on the inverse-dynamics folder: ``main(["identify", ...])`` in this
+  process (the command's own parsing, identification and files: parameters.csv,
+  friction.csv, summary.json, robot/, the figures) and ``parallel-dyn identify`` as a
+  new process (``python -m parallel_dyn``: imports included), --repeat times each.
+
+Every identification run is followed by the yardstick (the inverse dynamics above) in
+the same process, so the load the shared machine was under at that moment is in the
+table: ``identify / yardstick`` is the figure that does not depend on it.
 
 Prints a Markdown table and the load average (this machine's two cores are shared:
 compare ratios, not absolute times).
@@ -88,16 +96,36 @@ def main(argv=None) -> int:
         t = np.arange(args.samples) * 1e-3           # the same motion, logged at 1 kHz
         write_csv(csv, ["t"] + [f"{j}_q" for j in res.actuated] + [f"tau_{j}" for j in res.actuated],
                   np.column_stack([t, motion.q[:, iq], res.tau]))
+        yard = lambda: pd.inverse_dynamics(robot, motion, "min-norm",  # noqa: E731
+                                           actuation="redundant")
+        ratios = {}
+
+        def measure(label, fn):
+            times, ys = [], []
+            for k in range(args.repeat):
+                base_mod._REACH.clear()
+                times.append(timed(lambda: fn(k)))
+                ys.append(timed(yard))
+            ident[label] = stats(times)
+            ratios[label] = stats(np.array(times) / np.array(ys))
         for label, src in (("inverse-dynamics folder (rates given)", folder),
                            ("positions-only CSV at 1 kHz (filtered, decimated)", csv)):
-            times = []
-            for _ in range(args.repeat):
-                base_mod._REACH.clear()
-                times.append(timed(lambda: pd.identify(robot, src)))
-            ident[label] = stats(times)
+            measure(label, lambda k: pd.identify(robot, src))
+        from parallel_dyn.cli import main as cli_main
+        measure("`main(['identify', ...])` in this process, folder log",
+                lambda k: cli_main(["identify", "3rrr", "--data", str(folder), "-o",
+                                    str(Path(tmp) / f"cli{k}"), "--quiet"]))
+        import subprocess
+        env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
+        measure("`parallel-dyn identify` as a new process, folder log",
+                lambda k: subprocess.run([sys.executable, "-m", "parallel_dyn", "identify",
+                                          "3rrr", "--data", str(folder), "-o",
+                                          str(Path(tmp) / f"proc{k}"), "--quiet"],
+                                         check=True, env=env))
     load = os.getloadavg()
     out = {"samples": args.samples, "regressor_s": stats(reg_t), "inverse_dynamics_s": stats(id_t),
            "regressor_over_inverse_dynamics": ratio, "identify_s": ident,
+           "identify_over_yardstick": ratios,
            "load_average": list(load)}
     print(f"3-RRR, {args.samples} samples, {args.repeat} repeats (median, min-max) "
           f"[load average {load[0]:.1f} {load[1]:.1f} {load[2]:.1f} on {os.cpu_count()} cores]\n")
@@ -108,7 +136,9 @@ def main(argv=None) -> int:
     print(f"| ratio regressor / inverse dynamics | {ratio:.2f} | <= {REGRESSOR_TARGET:g} "
           f"({'met' if ratio <= REGRESSOR_TARGET else 'MISSED'}) |")
     for label, s in ident.items():
-        print(f"| identify, {label} | {s['median']:.2f} ({s['min']:.2f}-{s['max']:.2f}) | "
+        q = ratios[label]
+        print(f"| identify, {label} | {s['median']:.2f} ({s['min']:.2f}-{s['max']:.2f}); "
+              f"{q['median']:.2f} ({q['min']:.2f}-{q['max']:.2f}) yardsticks | "
               f"<= {IDENTIFY_TARGET_S:g} s ({'met' if s['median'] <= IDENTIFY_TARGET_S else 'MISSED'}) |")
     if args.json:
         Path(args.json).write_text(json.dumps(out, indent=2) + "\n")

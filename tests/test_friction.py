@@ -196,3 +196,16 @@ def test_simulated_inverse_dynamics_with_friction_tracks_the_motion(fivebar):
                      dt=motion.t[1] / 4, t_out=motion.t[sl])
     assert np.abs(mj.q - ours.q).max() <= 1e-4 * scale
     assert np.abs(mj.q - ours.q).max() < 0.1 * err_bare
+
+
+def test_identified_folder_of_a_robot_without_urdf_says_what_is_written():
+    """A Gepetto robot (its robot.yaml names no URDF): robot/ is not written, and the
+    message says where the result is instead."""
+    from parallel_dyn.errors import IdentificationError
+    from parallel_dyn.identification.regressor import standard_parameters
+    from parallel_dyn.identification.robot_folder import write_robot_folder
+    robot = pd.load_robot("gepetto/5bar_linkage_iso6d")
+    with pytest.raises(IdentificationError) as exc:
+        write_robot_folder(robot, standard_parameters(robot), "/nonexistent/never")
+    text = str(exc.value)
+    assert "gepetto robot" in text and "parameters.csv" in text and "friction.csv" in text

@@ -71,6 +71,10 @@ def run(args) -> int:
         summary = write_identification(result, robot, stage, plots=not args.no_plots)
     info(f"{result.base.rank} base parameters identified (condition number {result.cond:.3g}); "
          f"wrote parameters.csv, friction.csv, summary.json to {Path(args.output)}")
+    if summary.get("robot_folder"):
+        info(f"robot/: the identified robot folder ({summary['robot_folder_note']})")
+    else:
+        info(f"no robot/ folder: {summary.get('robot_folder_note')}")
     if args.json:
         from ._common import emit_json
         emit_json({"output": str(args.output), **summary})

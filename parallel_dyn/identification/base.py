@@ -177,13 +177,21 @@ def qr_base(W: np.ndarray, names: list[str], units: list[str], *,
     zero = norms <= BASE_ZERO_COLUMN_TOL * norms.max()   # rounding: no effect at all
     W = np.where(zero, 0.0, W)
     scale = np.where(zero, 1.0, norms)
-    R, piv = scipy.linalg.qr(W / scale, mode="r", pivoting=True)
-    diag = np.abs(np.diag(R))
+    # the zero columns (a planar robot's out-of-plane moments: 63 of the 3-RRR's 99) are
+    # dependent with no coefficient: left out of the QR, which is then small enough for
+    # OpenBLAS to run on one thread (see estimate.QR_BLOCK_ENTRIES)
+    live, dead = np.nonzero(~zero)[0], np.nonzero(zero)[0]
+    R, pv = scipy.linalg.qr(W[:, live] / scale[live], mode="r", pivoting=True)
+    piv = np.concatenate([live[pv], dead])
+    diag = np.zeros(min(W.shape))
+    diag[:min(R.shape)] = np.abs(np.diag(R))
     ref = diag[0] if diag.size and diag[0] > 0 else 1.0
     rank = int(np.sum(diag > tol * ref))
     ind, dep = piv[:rank], piv[rank:]
-    Ks = scipy.linalg.solve_triangular(R[:rank, :rank], R[:rank, rank:]) if rank else \
-        np.zeros((0, len(dep)))
+    Ks = np.zeros((rank, len(dep)))
+    if rank:
+        Ks[:, :R.shape[1] - rank] = scipy.linalg.solve_triangular(R[:rank, :rank],
+                                                                  R[:rank, rank:])
     K = Ks * scale[dep][None, :] / scale[ind][:, None]
     K[np.abs(Ks) < BASE_COEFFICIENT_TOL] = 0.0   # rounding-level regrouping is none
     order = np.argsort(ind, kind="stable")       # base parameters in the names' order

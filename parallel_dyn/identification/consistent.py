@@ -122,7 +122,8 @@ def consistent_estimate(Ww: np.ndarray | None, yw: np.ndarray | None, B: np.ndar
 
 
 def dissipative_friction(B: np.ndarray, theta: np.ndarray, names: list[str],
-                         n_inertial: int) -> tuple[np.ndarray, list[str]]:
+                         n_inertial: int, negligible: np.ndarray | None = None
+                         ) -> tuple[np.ndarray, list[str]]:
     """Standard parameters with the same base parameters as ``theta`` and viscous and
     Coulomb friction >= 0 (what robot.yaml accepts), nearest ``theta`` in the L1 sense.
 
@@ -135,19 +136,28 @@ def dissipative_friction(B: np.ndarray, theta: np.ndarray, names: list[str],
 
     Args:
         B: the combination matrix (r, p); theta: standard parameters (p,); names: their
-        names (p) (``fv_``, ``fc_``, ``off_`` after ``n_inertial`` inertial ones).
+        names (p) (``fv_``, ``fc_``, ``off_`` after ``n_inertial`` inertial ones);
+        negligible: per parameter (p,), the magnitude below which a negative value is
+        rounding and set to 0 directly (default: 1e-12 of the largest friction value).
     Returns:
         (theta with the friction replaced, the names still negative: set to 0 when no
         dissipative friction gives the base parameters, e.g. a negative estimate of a
         friction parameter identifiable alone).
     """
-    from scipy.optimize import linprog
     theta = np.array(theta, float)
     f = np.arange(n_inertial, len(names))
     diss = np.array([names[i].startswith(("fv_", "fc_")) for i in f], dtype=bool)
     x0 = theta[f]
+    # rounding (a friction identified alone as -1e-17): 0, the base parameters unchanged
+    # to that rounding
+    floor = 1e-12 * max(float(np.abs(x0).max(initial=0.0)), 1e-300) if negligible is None \
+        else np.asarray(negligible, float)[f]
+    tiny = diss & (x0 < 0) & (x0 >= -floor)
+    x0[tiny] = 0.0
+    theta[f] = x0
     if not np.any(x0[diss] < 0):
         return theta, []
+    from scipy.optimize import linprog
     Bf = B[:, f]
     rows = np.any(Bf != 0, axis=1)
     Bf = Bf[rows]

@@ -54,6 +54,43 @@ class Estimate:
             return np.where(self.beta != 0, np.abs(self.std / self.beta), np.inf)
 
 
+#: Largest block of a blocked QR [matrix entries]: OpenBLAS runs a LAPACK QR whose
+#: matrix-vector and matrix-matrix products are smaller than about this on one thread;
+#: larger ones on its thread pool, which on two busy cores waits more than it computes
+#: (a 20,000 x 31 QR: 0.09 s on one thread, 1.7-2.8 s on two threads under load).
+QR_BLOCK_ENTRIES = 8192
+
+
+def tall_r(M: np.ndarray) -> np.ndarray:
+    """The R factor of a tall matrix M (rows, c), shape (min(rows, c), c), by a blocked
+    (tall-skinny, TSQR) Householder QR: the R factors of blocks of at most
+    ``QR_BLOCK_ENTRIES / c`` rows (at least 2 c) are stacked and factored again until
+    one block is left. Mathematically the R of ``numpy.linalg.qr(M, mode="r")`` (up to
+    the signs of its rows; as backward stable), each LAPACK call small enough for
+    OpenBLAS to run it on one thread: no oversubscription of shared cores."""
+    M = np.asarray(M, float)
+    c = M.shape[1]
+    b = max(2 * c + 2, QR_BLOCK_ENTRIES // max(c, 1))
+    while M.shape[0] > b:
+        k = -(-M.shape[0] // b)
+        padded = np.zeros((k * b, c))
+        padded[:M.shape[0]] = M
+        M = np.linalg.qr(padded.reshape(k, b, c), mode="r").reshape(-1, c)
+    return np.linalg.qr(M, mode="r")
+
+
+def tall_lstsq(A: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """Least squares of a tall A (rows, c) and y (rows,) through :func:`tall_r` of
+    ``[A y]``: (the solution (c,) (minimum-norm if A is rank-deficient), the R of A
+    (c, c), the residual norm |A x - y|)."""
+    c = A.shape[1]
+    Ra = tall_r(np.column_stack([A, y]))
+    R, z = Ra[:c, :c], Ra[:c, c]
+    x = np.linalg.lstsq(R, z, rcond=None)[0]
+    rest = float(abs(Ra[c, c])) if Ra.shape[0] > c else 0.0
+    return x, R, rest
+
+
 def scaled_cond(M: np.ndarray) -> float:
     """Condition number of M (rows, r) with its columns scaled to unit norm."""
     norms = np.linalg.norm(M, axis=0)
@@ -85,7 +122,8 @@ def check_excitation(Wb: np.ndarray, names: list[str], *, max_cond: float = EXCI
                                   "(their columns vanish on it): record a motion that moves "
                                   "every joint", parameters=dead)
     Ws = Wb / norms
-    R, piv = scipy.linalg.qr(Ws, mode="r", pivoting=True)
+    # the pivoted QR of Ws's R factor: the pivots and R of Ws's own (Q keeps the norms)
+    R, piv = scipy.linalg.qr(tall_r(Ws), mode="r", pivoting=True)
     R = R[:r]
     d = np.abs(np.diag(R))
     rank = int(np.sum(d > tol * d[0]))
@@ -110,10 +148,11 @@ def check_excitation(Wb: np.ndarray, names: list[str], *, max_cond: float = EXCI
 
 def _solve(Wm: np.ndarray, y: np.ndarray):
     """Least squares of stacked rows: (beta, residuals, (Wm^T Wm)^-1, the condition
-    number of the column-scaled Wm), by one QR of the scaled matrix."""
+    number of the column-scaled Wm), by one blocked QR of the scaled matrix and y
+    (:func:`tall_lstsq`)."""
     norms = np.linalg.norm(Wm, axis=0)
-    Q, R = np.linalg.qr(Wm / norms)
-    beta = np.linalg.solve(R, Q.T @ y) / norms
+    beta, R, _ = tall_lstsq(Wm / norms, y)
+    beta = beta / norms
     Rinv = np.linalg.inv(R) / norms[:, None]
     s = np.linalg.svd(R, compute_uv=False)
     cond = float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
@@ -163,7 +202,7 @@ def actuator_variances(res: np.ndarray, N: np.ndarray,
         G = np.linalg.solve(L, N)                                   # (n, dof, na)
         Lo = np.linalg.solve(L, np.linalg.solve(L, outer).transpose(0, 2, 1))
         D = np.einsum("kai,kbi->kabi", G, G).reshape(-1, na)        # (n dof dof, na)
-        new = np.linalg.lstsq(D, Lo.reshape(-1) / scale, rcond=None)[0] * scale
+        new = tall_lstsq(D, Lo.reshape(-1) / scale)[0] * scale
         top = new.max() if new.size else 0.0
         if not np.isfinite(top) or top <= 0:
             return np.ones(na)

@@ -248,7 +248,10 @@ def identify(robot: ParallelRobot, data: str | Path | Log, *, validate: str | Pa
                           "differ from the least-squares ones within the fit")
             except IdentificationError as exc2:
                 source += f" (not a rigid body; the consistent estimate failed: {exc2})"
-    theta, _ = dissipative_friction(bp.B, theta, reg.names, reg.n_inertial)
+    # a value whose torques are below 1e-10 of the measured ones is rounding
+    column_rms = np.sqrt(np.mean(reg.W ** 2, axis=(0, 1)))
+    negligible = 1e-10 * np.sqrt(np.mean(y ** 2)) / np.maximum(column_rms, 1e-300)
+    theta, _ = dissipative_friction(bp.B, theta, reg.names, reg.n_inertial, negligible)
     result = IdentificationResult(robot.name, log.actuated, bp, est, e_ols, e_wls,
                                   bp.values(theta0), theta, theta_c, note, cond, log, reg, bodies)
     result.validation["standard_parameters"] = source

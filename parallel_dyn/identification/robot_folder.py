@@ -30,9 +30,12 @@ def _urdf_of(robot: ParallelRobot) -> tuple[Path, Path, dict]:
     spec = yaml.safe_load((Path(folder) / "robot.yaml").read_text(encoding="utf-8"))
     urdf = spec.get("urdf") if isinstance(spec, dict) else None
     if not urdf or not (Path(folder) / str(urdf)).is_file():
-        raise IdentificationError(f"robot '{robot.name}' is not a URDF robot folder (its "
-                                  "robot.yaml names no URDF): its identified folder cannot be "
-                                  "written; parameters.csv holds the result")
+        from ..importers.registry import robot_yaml_format
+        fmt = robot_yaml_format(spec) if isinstance(spec, dict) else "unknown"
+        raise IdentificationError(
+            f"robot '{robot.name}' is a {fmt} robot (its robot.yaml names no URDF): the "
+            "identified robot folder (robot/) is written for URDF robot folders only; the "
+            "result is in parameters.csv (base parameters) and friction.csv")
     return Path(folder), Path(folder) / str(urdf), spec
 
 
