@@ -489,3 +489,22 @@ def test_excite_then_inverse_dynamics_then_identify(tmp_path, capsys):
               "torques_validation.png", "robot/robot.urdf", "robot/robot.yaml"):
         assert (out / f).is_file(), f
     assert main(["check", str(out / "robot")]) == 0
+
+
+def test_blocked_least_squares_is_lapacks():
+    """estimate.tall_lstsq (blocked QR, one-thread LAPACK sizes) against NumPy's lstsq:
+    a ragged row count, a wide and a rank-deficient matrix."""
+    from parallel_dyn.identification.estimate import tall_lstsq, tall_r
+    rng = np.random.default_rng(3)
+    for rows, cols in ((5003, 31), (2000, 70), (7, 3)):
+        A = rng.standard_normal((rows, cols)) * np.logspace(0, 3, cols)
+        y = rng.standard_normal(rows)
+        x, R, res = tall_lstsq(A, y)
+        ref, rres, _, _ = np.linalg.lstsq(A, y, rcond=None)
+        assert np.abs(x - ref).max() <= 1e-10 * np.abs(ref).max()
+        assert res == pytest.approx(np.sqrt(rres[0]), rel=1e-10)
+        assert np.abs(np.abs(R) - np.abs(np.linalg.qr(A, mode="r"))).max() <= 1e-10 * np.abs(R).max()
+    A[:, 1] = A[:, 0]                                  # rank-deficient: the minimum norm
+    x, _, _ = tall_lstsq(A, y)
+    assert np.abs(x - np.linalg.lstsq(A, y, rcond=None)[0]).max() <= 1e-8 * np.abs(x).max()
+    assert tall_r(np.zeros((600, 4))).shape == (4, 4)
