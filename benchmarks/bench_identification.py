@@ -18,8 +18,9 @@ samples (3 harmonics, 10 s):
   The joint reach cache is emptied before each run. Target: at most 5 s.
 - at the door, on the inverse-dynamics folder: ``main(["identify", ...])`` in this
   process (the command's own parsing, identification and files: parameters.csv,
-  friction.csv, summary.json, robot/, the figures) and ``parallel-dyn identify`` as a
-  new process (``python -m parallel_dyn``: imports included), --repeat times each.
+  friction.csv, summary.json, robot/), without and with the two figures, and
+  ``parallel-dyn identify --no-plots`` as a new process (``python -m parallel_dyn``:
+  imports included), --repeat times each.
 
 Every identification run is followed by the yardstick (the inverse dynamics above) in
 the same process, so the load the shared machine was under at that moment is in the
@@ -112,16 +113,27 @@ def main(argv=None) -> int:
                            ("positions-only CSV at 1 kHz (filtered, decimated)", csv)):
             measure(label, lambda k: pd.identify(robot, src))
         from parallel_dyn.cli import main as cli_main
-        measure("`main(['identify', ...])` in this process, folder log",
-                lambda k: cli_main(["identify", "3rrr", "--data", str(folder), "-o",
-                                    str(Path(tmp) / f"cli{k}"), "--quiet"]))
+        import contextlib
+        import io
+
+        def in_process(k, plots):
+            with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+                assert cli_main(["identify", "3rrr", "--data", str(folder), "-o",
+                                 str(Path(tmp) / f"cli{k}{plots}")]
+                                + ([] if plots else ["--no-plots"])) == 0
+        measure("`main(['identify', ..., '--no-plots'])` in this process, folder log",
+                lambda k: in_process(k, False))
+        measure("`main(['identify', ...])` in this process with the two figures, folder log",
+                lambda k: in_process(k, True))
         import subprocess
         env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
-        measure("`parallel-dyn identify` as a new process, folder log",
+        measure("`parallel-dyn identify --no-plots` as a new process (imports included), "
+                "folder log",
                 lambda k: subprocess.run([sys.executable, "-m", "parallel_dyn", "identify",
                                           "3rrr", "--data", str(folder), "-o",
-                                          str(Path(tmp) / f"proc{k}"), "--quiet"],
-                                         check=True, env=env))
+                                          str(Path(tmp) / f"proc{k}"), "--json",
+                                          "--no-plots"],
+                                         check=True, env=env, stdout=subprocess.DEVNULL))
     load = os.getloadavg()
     out = {"samples": args.samples, "regressor_s": stats(reg_t), "inverse_dynamics_s": stats(id_t),
            "regressor_over_inverse_dynamics": ratio, "identify_s": ident,
