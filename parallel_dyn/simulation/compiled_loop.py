@@ -60,7 +60,7 @@ def why_not(sim, torques=None) -> str:
         return f"method '{sim.method}' runs on the Python loop (the compiled one is RK4)"
     if sim.dynamics != "kkt":
         return f"dynamics '{sim.dynamics}' runs on the Python loop"
-    if sim.robot.friction is not None:
+    if getattr(getattr(sim, "robot", None), "friction", None) is not None:
         return "joint friction (robot.yaml friction) runs on the Python loop"
     if torques is not None and type(torques) is not TorqueTable:
         return "torques given as a function run on the Python loop (it calls them)"
