@@ -209,3 +209,19 @@ def test_identified_folder_of_a_robot_without_urdf_says_what_is_written():
         write_robot_folder(robot, standard_parameters(robot), "/nonexistent/never")
     text = str(exc.value)
     assert "gepetto robot" in text and "parameters.csv" in text and "friction.csv" in text
+
+
+def test_mujoco_terms_include_the_friction(fivebar):
+    """MuJoCo's closed-loop terms (verify's check) of a robot with friction equal our
+    RNEA plus friction."""
+    pytest.importorskip("mujoco")
+    from parallel_dyn.simulation.mujoco_engine import MujocoSimulator, mujoco_closed_loop_terms
+    robot, rf = fivebar
+    motion = fourier_motion(robot, 7, 10)
+    sim = MujocoSimulator(rf)
+    k = 4
+    q, v, a = motion.q[k], motion.v[k], motion.a[k]
+    b, _, _ = mujoco_closed_loop_terms(sim, q, v, a)
+    ours = pin.rnea(rf.model, rf.data, q, v, a) + rf.friction.generalized_forces(v)
+    assert np.abs(b - ours).max() <= 1e-8 * np.abs(ours).max()
+    assert np.abs(rf.friction.generalized_forces(v)).max() > 1e-3 * np.abs(ours).max()

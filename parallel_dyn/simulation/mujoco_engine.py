@@ -376,7 +376,8 @@ def mujoco_closed_loop_terms(sim: MujocoSimulator, q: np.ndarray, v: np.ndarray,
     J = J_mj T).
 
     Returns:
-        (M a + h) [N*m], shape (nv,), from ``mj_fullM`` and ``qfrc_bias``; J, MuJoCo's
+        (M a + h + f(v)) [N*m], shape (nv,), from ``mj_fullM``, ``qfrc_bias`` and the
+        joints' friction the runs apply (``qfrc_applied``; none by default); J, MuJoCo's
         equality-constraint Jacobian (its ``efc_J`` rows), shape (rows, nv); and G, an
         orthonormal basis of null(J), shape (nv, dof).
     """
@@ -388,6 +389,11 @@ def mujoco_closed_loop_terms(sim: MujocoSimulator, q: np.ndarray, v: np.ndarray,
     mj.mj_fullM(m, d, M)
     T, Tdv = sim.velocity_map(q, v)
     b = T.T @ (M @ (T @ a + Tdv) + np.asarray(d.qfrc_bias))
+    if sim._friction is not None:  # what the run applies as qfrc_applied = -f(qvel)
+        dofs, fr = sim._friction
+        f = np.zeros(m.nv)
+        f[dofs] = fr.joint_forces(np.asarray(d.qvel)[dofs])
+        b = b + T.T @ f
     rows = np.asarray(d.efc_type) == mj.mjtConstraint.mjCNSTR_EQUALITY
     J = np.asarray(d.efc_J).reshape(d.nefc, m.nv)  # dense: the export sets jacobian="dense"
     J = J[rows] @ T
