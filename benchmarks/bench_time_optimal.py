@@ -100,7 +100,7 @@ def five_bar_vs_toppra(repeat):
 
     def ours():
         C = path_constraints.build(pdyn, lo, hi, vmax=vmax)
-        polys = reachability.polygons(C)
+        polys = reachability.polygons(path_constraints.interpolated(C, pdyn.s))
         K, _ = reachability.backward(C, pdyn.s, 0.0, polys)
         p = reachability.forward(C, pdyn.s, K, 0.0, polys)
         return np.sqrt(p.x * C.scale)

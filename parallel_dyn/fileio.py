@@ -11,7 +11,8 @@ from contextlib import contextmanager
 from pathlib import Path
 
 
-def read_time_table(path: str | Path, what: str, error, select) -> tuple[list[str], "np.ndarray"]:
+def read_time_table(path: str | Path, what: str, error, select, *,
+                    jumps: bool = False) -> tuple[list[str], "np.ndarray"]:
     """Read a CSV whose first selected column is time: numbers, finite, t increasing.
 
     The file is read line by line into a growing array (no list of rows of strings),
@@ -21,7 +22,8 @@ def read_time_table(path: str | Path, what: str, error, select) -> tuple[list[st
         path: the file; what: its name in messages ('trajectory', 'torques');
         error: the exception class to raise; select(header) -> the column names to
             read, in order, starting with 't' (it raises ``error`` itself for a header
-            it cannot use).
+            it cannot use); jumps: a time may be given twice in a row (a torques table's
+            jump), not thrice.
     Returns:
         (columns, table of shape (n_rows, len(columns))).
     Raises:
@@ -101,7 +103,9 @@ def read_time_table(path: str | Path, what: str, error, select) -> tuple[list[st
     table = table[:n].copy()
     if len(table) < 2:
         raise error(f"{what} {path} has {len(table)} row(s); at least 2 are needed")
-    dec = np.nonzero(np.diff(table[:, 0]) <= 0)[0]
+    step = np.diff(table[:, 0])
+    dec = np.nonzero((step < 0) | ((step == 0) & (np.r_[True, step[:-1] == 0] if jumps
+                                                  else True)))[0]
     if dec.size:
         k = int(dec[0])
         raise error(f"{what} {path}: time is not strictly increasing at line {line_of[k + 1]} "

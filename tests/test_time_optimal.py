@@ -129,9 +129,11 @@ def _rrr_pieces(rrr, set_name, n=200):
 
 
 def test_controllable_sets_equal_highs_lps_over_the_torques(rrr):
-    """Each K_i of the backward pass (free torques eliminated, exact 2-variable LPs)
-    equals SciPy HiGHS's min and max of x over (u, x, tau) with N tau = a u + b x + c,
-    the torque box and x + 2 delta u in K_{i+1}."""
+    """Each K_i of the backward pass (free torques eliminated, exact 2-variable LPs, the
+    interpolation scheme) equals SciPy HiGHS's min and max of x over (u, x, tau_i,
+    tau_i+1): N_i tau_i = a_i u + b_i x + c_i at point i, N_i+1 tau_i+1 = a_i+1 u +
+    b_i+1 (x + 2 delta u) + c_i+1 at point i+1 (the torques on both sides of the
+    interval), both within the torque box, and x + 2 delta u in K_{i+1}."""
     from scipy.optimize import linprog
     pd_, C = _rrr_pieces(rrr, "redundant")
     K, empty = reachability.backward(C, pd_.s, 0.0)
@@ -140,14 +142,19 @@ def test_controllable_sets_equal_highs_lps_over_the_torques(rrr):
     for i in (3, 40, 90, 150, 197):
         na = pd_.N.shape[2]
         d2 = 2 * (pd_.s[i + 1] - pd_.s[i])
-        A_eq = np.hstack([-pd_.a[i][:, None], -pd_.b[i][:, None], pd_.N[i]])
-        A_ub = np.array([[d2, 1.0] + [0.0] * na, [-d2, -1.0] + [0.0] * na])
+        j = i + 1
+        zero = np.zeros_like(pd_.N[i])
+        A_eq = np.block([[-pd_.a[i][:, None], -pd_.b[i][:, None], pd_.N[i], zero],
+                         [-(pd_.a[j] + d2 * pd_.b[j])[:, None], -pd_.b[j][:, None], zero,
+                          pd_.N[j]]])
+        b_eq = np.r_[pd_.c[i], pd_.c[j]]
+        A_ub = np.array([[d2, 1.0] + [0.0] * 2 * na, [-d2, -1.0] + [0.0] * 2 * na])
         b_ub = np.array([K[i + 1, 1] * X, -K[i + 1, 0] * X])
-        bounds = [(None, None), (0, None)] + [(-LIMIT, LIMIT)] * na
+        bounds = [(None, None), (0, None)] + [(-LIMIT, LIMIT)] * 2 * na
         got = []
         for sign in (1.0, -1.0):
-            res = linprog(np.r_[0.0, sign, np.zeros(na)], A_ub=A_ub, b_ub=b_ub, A_eq=A_eq,
-                          b_eq=pd_.c[i], bounds=bounds, method="highs")
+            res = linprog(np.r_[0.0, sign, np.zeros(2 * na)], A_ub=A_ub, b_ub=b_ub,
+                          A_eq=A_eq, b_eq=b_eq, bounds=bounds, method="highs")
             assert res.status == 0
             got.append(res.x[1])
         assert K[i, 0] * X == pytest.approx(got[0], rel=1e-6, abs=1e-9 * X)
@@ -236,7 +243,7 @@ def test_five_bar_equals_toppra():
     F, g = np.vstack([np.eye(2), -np.eye(2)]), np.full(4, 0.5)
     torque = ta.constraint.SecondOrderConstraint(
         inv_dyn, lambda q: F, lambda q: g, dof=2,
-        discretization_scheme=ta.constraint.DiscretizationType.Collocation)
+        discretization_scheme=ta.constraint.DiscretizationType.Interpolation)
     rate = ta.constraint.JointVelocityConstraint(np.array([[-3.0, 3.0], [-1e6, 1e6]]))
     inst = ta.algorithm.TOPPRA([torque, rate], GridPath(), gridpoints=ours.s,
                                solver_wrapper="seidel")

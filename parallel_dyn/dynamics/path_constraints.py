@@ -76,14 +76,12 @@ def linear_rows(pd_: PathDynamics, lower: np.ndarray, upper: np.ndarray, *,
         (G (n, m, 2 + r), h (n, m), Tc (n, n_act), Ta, Tx, Z (n, n_act, r)).
     """
     n, dof, na = pd_.N.shape
-    eye = np.broadcast_to(np.eye(na), (n, na, na))
-    Tc, Z, _, _, P = kernels.distribution_reduce(pd_.N, pd_.c, eye, np.zeros((n, na)))
-    Ta = np.einsum("kda,kd->ka", P, pd_.a)
-    Tx = np.einsum("kda,kd->ka", P, pd_.b)
+    Tc, Ta, Tx, Z = _split(pd_)
     r = Z.shape[2]
     lin = np.concatenate([Ta[..., None], Tx[..., None], Z], axis=2)     # tau - Tc = lin @ z
     G = [lin, -lin]
-    h = [upper[None, :] - Tc, Tc - lower[None, :]]
+    upper, lower = np.broadcast_to(upper, (n, na)), np.broadcast_to(lower, (n, na))
+    h = [upper - Tc, Tc - lower]
     if vmax is not None:
         rate = np.abs(pd_.rates)
         with np.errstate(divide="ignore"):
@@ -116,6 +114,40 @@ def linear_rows(pd_: PathDynamics, lower: np.ndarray, upper: np.ndarray, *,
         G += [fl, -fl]
         h += [fmax - f0, fmax + f0]
     return np.concatenate(G, axis=1), np.concatenate(h, axis=1), Tc, Ta, Tx, Z
+
+
+def _split(pd_: PathDynamics):
+    """(Tc, Ta, Tx (n, n_act), Z (n, n_act, r)): tau = Tc + Ta u + Tx x + Z xi."""
+    n, dof, na = pd_.N.shape
+    eye = np.broadcast_to(np.eye(na), (n, na, na))
+    Tc, Z, _, _, P = kernels.distribution_reduce(pd_.N, pd_.c, eye, np.zeros((n, na)))
+    return Tc, np.einsum("kda,kd->ka", P, pd_.a), np.einsum("kda,kd->ka", P, pd_.b), Z
+
+
+def limit_ratio(pd_: PathDynamics, lower: np.ndarray, upper: np.ndarray, u: np.ndarray,
+                x: np.ndarray) -> np.ndarray:
+    """The smallest scaling lam of the torque limits with which some torques realise the
+    path acceleration u [1/s^2] and squared speed x [1/s^2] (shape (n,)) at every point:
+    ``N tau = a u + b x + c``, ``lam lower <= tau <= lam upper``; shape (n,).
+
+    A square set's torques are unique (lam = max(tau/upper, tau/lower)); a redundant
+    set's free torques are eliminated exactly (Fourier-Motzkin) from the rows in
+    (xi, lam), leaving lower bounds on lam.
+    """
+    Tc, Ta, Tx, Z = _split(pd_)
+    r0 = Tc + Ta * u[:, None] + Tx * x[:, None]                        # (n, na)
+    n, na = r0.shape
+    lower, upper = np.broadcast_to(lower, (n, na)), np.broadcast_to(upper, (n, na))
+    # rows over (xi, lam): Z xi - lam upper <= -r0 ; -Z xi + lam lower <= r0
+    G = np.concatenate([np.concatenate([Z, -upper[..., None]], axis=2),
+                        np.concatenate([-Z, lower[..., None]], axis=2)], axis=1)
+    h = np.concatenate([-r0, r0], axis=1)
+    for col in range(Z.shape[2] - 1, -1, -1):
+        G, h = _eliminate(G, h, col)
+    c = G[:, :, 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lam = np.where(c < 0, h / np.where(c < 0, c, 1.0), -np.inf)
+    return np.maximum(lam.max(axis=1), 0.0)
 
 
 def _eliminate(G: np.ndarray, h: np.ndarray, col: int) -> tuple[np.ndarray, np.ndarray]:
@@ -220,17 +252,60 @@ def build(pd_: PathDynamics, lower, upper, *, vmax=None, force_limits=None,
     cap = np.array([0.0, CAP if x_max is None else min(CAP, x_max / scale), CAP, CAP])
     F = np.concatenate([F, np.broadcast_to(box, (n, 4, 2))], axis=1)
     g = np.concatenate([h, np.broadcast_to(cap, (n, 4))], axis=1)
+    F2, g2, V, valid = _polygons(F, g)
+    xm = np.where(valid, V[..., 1], -np.inf).max(axis=1) if V.shape[1] else np.full(n, -np.inf)
+    return PathConstraints(scale, F2, g2, V, valid, xm)
+
+
+def _polygons(F: np.ndarray, g: np.ndarray):
+    """(F, g, V, valid): rows normalised and pruned to those active at some vertex (the
+    others do not bound the polygon), with the polygons' vertices."""
     F, g = _normalise(F, g)
     F, g = _compact(F, g, np.any(F != 0, axis=2) | (g < 0))
     V, valid = vertices(F, g)
-    # keep the rows active at some vertex (the others do not bound the polygon)
     slack = _dot(F, V) - g[:, None, :]
     active = np.any(valid[..., None] & (np.abs(slack) <= 1e-7 * (1 + np.abs(g[:, None, :]))),
                     axis=1) | (g < 0)
     F2, g2 = _compact(F, g, active)
     V, valid = vertices(F2, g2)
-    xm = np.where(valid, V[..., 1], -np.inf).max(axis=1) if V.shape[1] else np.full(n, -np.inf)
-    return PathConstraints(scale, F2, g2, V, valid, xm)
+    return F2, g2, V, valid
+
+
+def interpolated(C: PathConstraints, s: np.ndarray) -> PathConstraints:
+    """The constraints of the intervals in TOPP-RA's interpolation scheme.
+
+    Interval i (path acceleration u_i constant on [s_i, s_{i+1}], x = sd^2) must keep
+    both its ends within the limits: ``(u_i, x_i)`` in point i's polygon (the torques
+    just after s_i) and ``(u_i, x_i + 2 delta_i u_i)`` in point i+1's (the torques
+    just before s_{i+1}): point i+1's rows written in (u_i, x_i), stacked with point
+    i's (Pham and Pham 2018, section VI; toppra's ``DiscretizationType.Interpolation``).
+    The free torques of a redundant set are eliminated at each end on its own (the two
+    ends are two instants, each with its own distribution). Entry n-1 is the last
+    point's own polygon.
+
+    Args:
+        C: the points' constraints (:func:`build`); s: the grid, shape (n,).
+    Returns:
+        PathConstraints with one polygon per interval (``x_max``: the points' own).
+    """
+    F, g = C.F, C.g
+    two_d = 2.0 * np.diff(np.asarray(s, float))
+    ahead = F[1:].copy()
+    ahead[..., 0] = F[1:, :, 0] + two_d[:, None] * F[1:, :, 1]
+    Fi, gi, Vi, vi = _polygons(np.concatenate([F[:-1], ahead], axis=1),
+                               np.concatenate([g[:-1], g[1:]], axis=1))
+    m = max(Fi.shape[1], F.shape[1])
+    p = max(Vi.shape[1], C.V.shape[1])
+
+    def pad(a, size, value):
+        width = [(0, 0)] * a.ndim
+        width[1] = (0, size - a.shape[1])
+        return np.pad(a, width, constant_values=value)
+    Fs = np.concatenate([pad(Fi, m, 0.0), pad(F[-1:], m, 0.0)])
+    gs = np.concatenate([pad(gi, m, 1.0), pad(g[-1:], m, 1.0)])
+    Vs = np.concatenate([pad(Vi, p, 0.0), pad(C.V[-1:], p, 0.0)])
+    vs = np.concatenate([pad(vi, p, False), pad(C.valid[-1:], p, False)])
+    return PathConstraints(C.scale, Fs, gs, Vs, vs, C.x_max)
 
 
 def _typical_x(G: np.ndarray, h: np.ndarray) -> float:

@@ -3,8 +3,12 @@
 Pham and Pham, "A new approach to time-optimal path parameterization based on
 reachability analysis", IEEE T-RO 34(3), 2018. On the grid s_0 < ... < s_{n-1}
 the state is x_i = sd_i^2 and the control u_i = sdd on [s_i, s_{i+1}], with
-``x_{i+1} = x_i + 2 delta_i u_i`` (constant path acceleration on each interval) and
-``(u_i, x_i)`` in the feasible polygon of point i (:mod:`.path_constraints`).
+``x_{i+1} = x_i + 2 delta_i u_i`` (constant path acceleration on each interval). The
+discretisation is the paper's interpolation scheme: ``(u_i, x_i)`` in the feasible
+polygon of point i and ``(u_i, x_{i+1})`` in point i+1's, so that the torques just
+after and just before every grid point are within the limits
+(:func:`.path_constraints.interpolated`; the collocation scheme, point i's polygon
+alone, let the torques jump beyond the limits at the grid points' left sides).
 
 - Backward pass: the controllable sets ``K_{n-1} = {x_end}``,
   ``K_i = {x : exists u, (u, x) feasible at i, x + 2 delta_i u in K_{i+1}}``, two
@@ -27,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .path_constraints import FEAS_TOL, PathConstraints
+from .path_constraints import FEAS_TOL, PathConstraints, interpolated
 
 
 @dataclass
@@ -49,8 +53,9 @@ class Parameterisation:
 
 
 def polygons(C: PathConstraints) -> list[list[tuple[float, float]]]:
-    """Every point's feasible polygon as its vertices (u_hat, x_hat) in angular order
-    about their centroid (a segment or a point when degenerate; empty when infeasible)."""
+    """Every entry's feasible polygon as its vertices (u_hat, x_hat) in angular order
+    about their centroid (a segment or a point when degenerate; empty when infeasible).
+    The passes take the intervals' polygons: ``polygons(interpolated(C, s))``."""
     V, valid = C.V, C.valid
     cnt = valid.sum(axis=1)
     cen = np.where(valid[..., None], V, 0.0).sum(axis=1) / np.maximum(cnt, 1)[:, None]
@@ -94,9 +99,11 @@ def controllable_step(poly, two_delta: float, lo: float, hi: float):
 
 def backward(C: PathConstraints, s: np.ndarray, x_end: float, polys=None
              ) -> tuple[np.ndarray, int]:
-    """The controllable sets K (n, 2) (scaled); the last point whose set is empty, or -1."""
+    """The controllable sets K (n, 2) (scaled); the last point whose set is empty, or -1.
+
+    ``polys``: the intervals' polygons (default ``polygons(interpolated(C, s))``)."""
     n = len(s)
-    polys = polygons(C) if polys is None else polys
+    polys = polygons(interpolated(C, s)) if polys is None else polys
     K = np.full((n, 2), np.nan)
     if controllable_step(polys[-1], 0.0, x_end, x_end) is None:
         return K, n - 1
@@ -137,7 +144,7 @@ def forward(C: PathConstraints, s: np.ndarray, K: np.ndarray, x_start: float, po
     """The greedy pass from x_start (scaled): the largest u at each point that keeps the
     next state controllable."""
     n = len(s)
-    polys = polygons(C) if polys is None else polys
+    polys = polygons(interpolated(C, s)) if polys is None else polys
     two_d = (2.0 * np.diff(s)).tolist()
     Kl = K.tolist()
     x, u = [0.0] * n, [0.0] * n

@@ -30,6 +30,7 @@ from ..kinematics.solvers import KinematicTrajectory
 from ..model.robot import ParallelRobot
 from . import path_constraints, reachability
 from .path_dynamics import PathDynamics, path_dynamics, path_motion, timed
+from .time_law import between
 from .pipeline import InverseDynamicsResult, resolve_actuation
 
 #: Relative margin kept inside the torque limits when the time law is planned, so
@@ -37,6 +38,9 @@ from .pipeline import InverseDynamicsResult, resolve_actuation
 LIMIT_MARGIN = 1e-8
 #: Default number of grid points.
 DEFAULT_GRID = 1000
+#: Re-plans at most this many times while samples between grid points need more than
+#: the limits (``samples_per_interval`` > 1).
+MAX_TIGHTENING = 8
 
 
 @dataclass
@@ -54,7 +58,12 @@ class TimeOptimalResult:
         limits: {joint: (lower, upper)} [N*m]; velocity_limits: {joint: vmax};
         trajectory: the timed motion (TaskTrajectory, or KinematicTrajectory for a
         joint path); result: the inverse dynamics of the timed motion (tau, joint
-        forces); dynamics: the path's a, b, c.
+        forces) at the written samples (the grid points, or ``samples_per_interval``
+        per interval); dynamics: the path's a, b, c on the grid; tau_before: the torques
+        just before each grid point [N*m], shape (n, n_act) (row 0: just after it);
+        grid_index: the grid points' rows in the written samples, shape (n,);
+        limit_scale: the fraction of the limits the law was planned within at each grid
+        point, shape (n,) (1 - 1e-8, less where samples between grid points needed more).
     """
 
     duration: float
@@ -74,11 +83,28 @@ class TimeOptimalResult:
     dynamics: PathDynamics
     joint_space: bool = False
     force_limits: dict = field(default_factory=dict)
+    tau_before: np.ndarray | None = None
+    grid_index: np.ndarray | None = None
+    limit_scale: np.ndarray | None = None
+    samples_per_interval: int = 1
 
     @property
     def tau(self) -> np.ndarray:
-        """Actuator torques at the grid points [N*m], shape (n, n_act)."""
+        """Actuator torques at the written samples [N*m], shape (k, n_act) (just after each)."""
         return self.result.tau
+
+    @property
+    def tau_grid(self) -> np.ndarray:
+        """Actuator torques just after each grid point [N*m], shape (n, n_act)."""
+        return self.result.tau[self.grid_index]
+
+    def open_loop_torques(self) -> tuple[np.ndarray, np.ndarray]:
+        """(t (r,), tau (r, n_act)): the written samples' torques with the torques just
+        before each grid point as a second row at the same time (a torques table with
+        jumps, :func:`.time_law.open_loop_table`)."""
+        from .time_law import open_loop_table
+        return open_loop_table(self.result.t, self.result.tau, self.grid_index,
+                               self.tau_before)
 
     def stretches(self) -> list[dict]:
         """Consecutive grid points with the same first active constraint:
@@ -190,7 +216,8 @@ def time_optimal(robot: ParallelRobot, path, *, grid: int | None = None, actuati
                  distribution: str | None = None, torque_limits=None, velocity_limits=None,
                  force_limits=None, working_mode=None, sd_start: float = 0.0,
                  sd_end: float = 0.0, trust_derivatives: bool = False,
-                 task_speed_limit=None, task_acceleration_limit=None) -> TimeOptimalResult:
+                 task_speed_limit=None, task_acceleration_limit=None,
+                 samples_per_interval: int = 1) -> TimeOptimalResult:
     """The time-optimal time law along a path within torque (and rate, force) limits.
 
     Args:
@@ -211,6 +238,11 @@ def time_optimal(robot: ParallelRobot, path, *, grid: int | None = None, actuati
         task_speed_limit, task_acceleration_limit: bounds on each task coordinate's
             |x_dot| [m/s or rad/s] and |x_ddot| [m/s^2 or rad/s^2]: one value for all, or
             one per coordinate (inf: none).
+        samples_per_interval: samples of the timed motion per grid interval (1: the grid
+            points only). Above 1 the law is checked at every sample between grid
+            points and re-planned with the limits tightened where a sample needs more
+            than them (up to :data:`MAX_TIGHTENING` times), so that every written sample
+            is within the limits; a joint path cannot be sampled between its points.
     Raises:
         InvalidArgumentError: limits missing, of the wrong sign or for unknown joints.
         SingularityError: the path reaches a singularity of the set.
@@ -242,8 +274,12 @@ def time_optimal(robot: ParallelRobot, path, *, grid: int | None = None, actuati
     n_task = len(robot.task.coordinates)
     task_v = _task_bounds("task_speed_limit", task_speed_limit, n_task)
     task_a = _task_bounds("task_acceleration_limit", task_acceleration_limit, n_task)
+    m = check_int("samples_per_interval", samples_per_interval, minimum=1)
     motion, joint_space = resolve_path(robot, path, grid, working_mode,
                                        trust_derivatives=trust_derivatives)
+    if m > 1 and joint_space:
+        raise InvalidArgumentError("samples_per_interval must be 1 for a joint-space path: "
+                                   "its geometry between the grid points is not known")
     if not np.any(np.abs(motion.v) > 1e-12 * max(1.0, float(np.abs(motion.q).max()))):
         raise TrajectoryError("the path has zero length: no joint moves along it")
     try:
@@ -257,25 +293,57 @@ def time_optimal(robot: ParallelRobot, path, *, grid: int | None = None, actuati
     lo = np.array([limits[j][0] for j in joints])
     hi = np.array([limits[j][1] for j in joints])
     vmax = np.array([vlim.get(j, np.inf) for j in joints]) if vlim else None
-    C = path_constraints.build(pdyn, lo * (1 - LIMIT_MARGIN), hi * (1 - LIMIT_MARGIN),
-                               vmax=vmax, force_limits=flim, task_speed=task_v,
-                               task_acceleration=task_a)
-    law = _plan(C, pdyn, joints, limits, sd_start, sd_end, robot.effort_units(joints))
-    X = C.scale
-    sd = np.sqrt(np.maximum(law.x, 0.0) * X)
-    sdd = law.u * X
-    t = _times(pdyn.s, sd)
-    traj = timed(robot, motion, t, sd, sdd, joint_space=joint_space)
-    res = _distribute(robot, pdyn, timed(robot, motion, t, sd, sdd, joint_space=True), sd, sdd,
-                      objective, set_name, limits, wrench)
+    n = len(pdyn.s)
+    if m > 1:
+        fine = resolve_path(robot, path, m * (n - 1) + 1, working_mode,
+                            trust_derivatives=trust_derivatives)[0]
+        pfine = path_dynamics(robot, fine, joints, wrench_joints=wrench)
+    else:
+        fine, pfine = motion, pdyn
+    grid_index = np.arange(n) * m
+    if not np.allclose(pfine.s[grid_index], pdyn.s, rtol=0, atol=1e-12):
+        raise TrajectoryError("the path resampled between its grid points does not pass "
+                              "through them; use samples_per_interval=1")
+    s_fine = pfine.s.copy()
+    s_fine[grid_index] = pdyn.s
+    scale = np.full(n, 1.0 - LIMIT_MARGIN)
+    for attempt in range(MAX_TIGHTENING + 1):
+        C = path_constraints.build(pdyn, lo * scale[:, None], hi * scale[:, None],
+                                   vmax=vmax, force_limits=flim, task_speed=task_v,
+                                   task_acceleration=task_a)
+        law = _plan(C, pdyn, joints, limits, sd_start, sd_end, robot.effort_units(joints))
+        X = C.scale
+        sd = np.sqrt(np.maximum(law.x, 0.0) * X)
+        sdd = law.u * X
+        t = _times(pdyn.s, sd)
+        t_f, sd_f, sdd_f, interval = between(pdyn.s, sd, sdd, t, s_fine)
+        if m == 1:
+            break
+        need = path_constraints.limit_ratio(pfine, lo, hi, sdd_f, sd_f**2)
+        over = need > 1.0 - 0.5 * LIMIT_MARGIN
+        if not over.any() or attempt == MAX_TIGHTENING:
+            break
+        worst = np.zeros(n - 1)
+        np.maximum.at(worst, interval[over], need[over] - 1.0 + LIMIT_MARGIN)
+        for i in np.nonzero(worst > 0)[0]:  # both ends of the interval: twice the excess
+            scale[i:i + 2] = np.minimum(scale[i:i + 2], scale[i:i + 2] - 2.0 * worst[i])
+    traj = timed(robot, fine, t_f, sd_f, sdd_f, joint_space=joint_space)
+    res = _distribute(robot, pfine, timed(robot, fine, t_f, sd_f, sdd_f, joint_space=True),
+                      sd_f, sdd_f, objective, set_name, limits, wrench)
+    before = np.r_[sdd[0], sdd[:-1]]
+    left = _distribute(robot, pdyn, timed(robot, motion, t, sd, before, joint_space=True), sd,
+                       before, objective, set_name, limits, wrench)
     mvc = np.sqrt(np.maximum(C.x_max, 0.0) * X)
     mvc[C.x_max >= 0.999 * path_constraints.CAP] = np.inf
-    active = _active(res.tau, lo, hi, sd, pdyn.rates, joints, vlim, law.limited_by_set)
+    plan_lo, plan_hi = lo * scale[:, None], hi * scale[:, None]
+    active = _active(res.tau[grid_index], plan_lo, plan_hi, sd, pdyn.rates, joints, vlim,
+                     law.limited_by_set, before=left.tau)
     _task_active(active, motion, sd, sdd, robot.task.coordinates, task_v, task_a)
     active = [sorted(a, key=lambda name: name == "controllable set") for a in active]
     return TimeOptimalResult(float(t[-1]), pdyn.s, sd, sdd, t, mvc,
                              np.sqrt(np.maximum(law.K, 0.0) * X), active, set_name, objective,
-                             limits, vlim, traj, res, pdyn, joint_space, flim)
+                             limits, vlim, traj, res, pdyn, joint_space, flim, left.tau,
+                             grid_index, scale, m)
 
 
 def _distribute(robot, pdyn: PathDynamics, joint_motion, sd, sdd, objective, set_name, limits,
@@ -299,7 +367,7 @@ def _plan(C, pdyn, joints, limits, sd_start, sd_end, units) -> reachability.Para
     first with no feasible state at any speed, else the first where the robot cannot
     be at rest (a law from rest must pass it), else where the backward pass failed."""
     X = C.scale
-    polys = reachability.polygons(C)
+    polys = reachability.polygons(path_constraints.interpolated(C, pdyn.s))
     K, empty = reachability.backward(C, pdyn.s, sd_end**2 / X, polys)
     if empty < 0 and not (K[0, 0] <= sd_start**2 / X <= K[0, 1] * (1 + 1e-9)):
         lo, hi = np.sqrt(np.maximum(K[0], 0.0) * X)
@@ -359,10 +427,16 @@ def _times(s: np.ndarray, sd: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(2.0 * np.diff(s) / den)])
 
 
-def _active(tau, lo, hi, sd, rates, joints, vlim, cut, tol: float = 1e-6) -> list:
-    """Names of the constraints active at each grid point (torques within tol of a
-    limit, rates within tol of their limit, the controllable set when it cut u)."""
+def _active(tau, lo, hi, sd, rates, joints, vlim, cut, tol: float = 1e-6, *,
+            before=None) -> list:
+    """Names of the constraints active at each grid point (torques just after it, or
+    just before it when ``before`` is given, within tol of the limits the law was planned
+    within, lo and hi of shape (n, n_act); rates within tol of their limit; the
+    controllable set when it cut u)."""
     flags = [(tau >= hi * (1 - tol), " upper"), (tau <= lo * (1 - tol), " lower")]
+    if before is not None:
+        flags[0] = (flags[0][0] | (before >= hi * (1 - tol)), " upper")
+        flags[1] = (flags[1][0] | (before <= lo * (1 - tol)), " lower")
     vm = np.array([vlim.get(j, np.inf) for j in joints])
     flags.append((np.abs(rates) * sd[:, None] >= vm * (1 - tol), " velocity"))
     out = [[] for _ in range(len(sd))]

@@ -32,7 +32,7 @@ def trajectory_table(result: TimeOptimalResult, coordinates) -> tuple[list[str],
     their v<c>, their a<c>); a joint path is written by its task motion."""
     from ..trajectories.base import TaskTrajectory
     tr = result.trajectory
-    task = TaskTrajectory(result.t, tr.x, tr.x_dot, tr.x_ddot, tuple(coordinates))
+    task = TaskTrajectory(tr.t, tr.x, tr.x_dot, tr.x_ddot, tuple(coordinates))
     return task.to_csv_rows()
 
 
@@ -105,7 +105,7 @@ def plot_torques_vs_limits(result: TimeOptimalResult, path: Path) -> None:
     for k, (ax, j) in enumerate(zip(axes[:, 0], joints)):
         lo, hi = result.limits[j]
         unit = result.result.units[j]
-        ax.plot(result.t, result.tau[:, k], color=f"C{k}",
+        ax.plot(result.result.t, result.tau[:, k], color=f"C{k}",
                 label=f"{'f' if unit == 'N' else 'τ'} {j}")
         ax.axhline(hi, color="k", ls="--", lw=0.8)
         ax.axhline(lo, color="k", ls="--", lw=0.8, label="limits")

@@ -111,8 +111,39 @@ class CompiledLoop:
         times = np.ascontiguousarray(times, dtype=float)
         Q = np.empty((len(times), model.nq))
         V = np.empty((len(times), model.nv))
-        knots = np.ascontiguousarray(torques.t, dtype=float)
-        coef = np.ascontiguousarray(torques._coef, dtype=float)
-        status = self.core.run(np.ascontiguousarray(q, float), np.ascontiguousarray(v, float),
-                               times, float(dt), knots, coef, Q, V)
-        return Q, V, status
+        if not torques.jumps.size:
+            knots = np.ascontiguousarray(torques.t, dtype=float)
+            coef = np.ascontiguousarray(torques._coef, dtype=float)
+            return Q, V, self.core.run(np.ascontiguousarray(q, float),
+                                       np.ascontiguousarray(v, float), times, float(dt),
+                                       knots, coef, Q, V)
+        # a table with jumps: one run per piece between jumps (``times`` holds the jumps),
+        # each on its piece's own polynomials, so that a step ending at a jump takes the
+        # value just before it and the next step the value just after it
+        Q[0], V[0] = q, v
+        total = {"code": 0, "steps": 0, "evaluations": 0}
+        start = 0
+        for a, b in torques.pieces:
+            t_hi = torques.t[b - 1]
+            stop = int(np.searchsorted(times, t_hi, side="right")) - 1 \
+                if b < len(torques.t) else len(times) - 1
+            if stop <= start:
+                continue
+            knots = np.ascontiguousarray(torques.t[a:b], dtype=float)
+            coef = np.ascontiguousarray(torques._coef[a:b - 1], dtype=float)
+            if len(knots) < 2:
+                continue
+            seg = np.ascontiguousarray(times[start:stop + 1])
+            Qs, Vs = np.empty((len(seg), model.nq)), np.empty((len(seg), model.nv))
+            st = self.core.run(np.ascontiguousarray(Q[start], float),
+                               np.ascontiguousarray(V[start], float), seg, float(dt), knots,
+                               coef, Qs, Vs)
+            total["steps"] += st["steps"]
+            total["evaluations"] += st["evaluations"]
+            if st["code"]:
+                return Q, V, {**st, "steps": total["steps"], "evaluations": total["evaluations"]}
+            Q[start:stop + 1], V[start:stop + 1] = Qs, Vs
+            start = stop
+            if start == len(times) - 1:
+                break
+        return Q, V, total

@@ -58,7 +58,8 @@ from ..model.robot import ParallelRobot
 from ..tolerances import MAX_STEP_DRIFT as MAX_DRIFT
 from ..tolerances import PROJECTION_TOL as POSITION_TOL
 from ..tolerances import START_TOL
-from .results import Recorder, SimulationResult, output_times, resolve_time_span, substeps
+from .results import (Recorder, SimulationResult, output_times, resolve_time_span, substeps,
+                      with_jumps)
 from .torques import TorqueInput, check_torques
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -282,7 +283,7 @@ class ClosedLoopSimulator:
         y4 = h * d3
         v4 = v + h * a3
         q4 = integ(model, q, y4)
-        a4 = self.acceleration(q4, v4, torques(t + h))
+        a4 = self.acceleration(q4, v4, torques.left(t + h))  # a jump at t + h: before it
         d4 = self._tangent(q, y4, v4)
         q_new = integ(model, q, (h / 6.0) * (v + 2.0 * d2 + 2.0 * d3 + d4))
         v_new = v + (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
@@ -454,9 +455,10 @@ class ClosedLoopSimulator:
         """
         check_torques(torques, self.actuated)
         if t_out is None and dt is None and torques.t is not None:
-            t_out = torques.t
+            t_out = torques.times
         t0, t_end, dt = resolve_time_span(torques, t0, t_end, dt)
         times = output_times(t0, t_end, dt, t_out)
+        grid, recorded = with_jumps(times, torques)
         q, v = self.check_start(q0, v0, t0=t0)
         self._count = 0
         loop = self._loop_for(torques)
@@ -466,7 +468,8 @@ class ClosedLoopSimulator:
         steps = 0
         wall = time.perf_counter()
         if loop is not None:  # the same loop in C++, then the same records
-            Q, V, st = loop.run(torques, q, v, times, dt)
+            Q, V, st = loop.run(torques, q, v, grid, dt)
+            Q, V = Q[recorded], V[recorded]
             self.evaluations += st["evaluations"]
             if st["code"]:
                 raise divergence_error(st["code"], t=st["t"], value=st["value"],
@@ -476,13 +479,16 @@ class ClosedLoopSimulator:
             for k in range(1, len(times)):
                 rec.add(k, times[k], Q[k], V[k], torques(times[k]))
         else:
-            t = times[0]
-            for k in range(1, len(times)):
-                n, h = substeps(t, times[k], dt)
+            t = grid[0]
+            k = 0
+            for g in range(1, len(grid)):
+                n, h = substeps(t, grid[g], dt)
                 for s in range(n):
                     q, v = self.step(q, v, t + s * h, h, torques)
                 steps += n
-                t = times[k]
-                rec.add(k, t, q, v, torques(t))
+                t = grid[g]
+                if recorded[g]:
+                    k += 1
+                    rec.add(k, t, q, v, torques(t))
         wall = time.perf_counter() - wall
         return rec.result(self.engine, self.actuated, dt, steps, wall, self.settings)

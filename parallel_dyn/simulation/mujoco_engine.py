@@ -39,7 +39,8 @@ from ..model.frames import FrameSampler
 from ..model.robot import ParallelRobot
 from .engine import ClosedLoopSimulator
 from .mjcf_export import STIFF_SOLIMP, MjcfModel, compile_model, export_mjcf
-from .results import Recorder, SimulationResult, output_times, resolve_time_span, substeps
+from .results import (Recorder, SimulationResult, output_times, resolve_time_span, substeps,
+                      with_jumps)
 from .torques import TorqueInput, check_torques
 
 #: Held by a run while it owns MuJoCo's process-wide warning handler and control callback:
@@ -311,6 +312,8 @@ class MujocoSimulator:
         steps = 0
         worst = 0.0
         stages = self.torque_sampling == "stages"
+        grid, recorded = with_jumps(times, torques)
+        end = [times[0]]  # the current step's end: a jump there takes the value before it
         if stages:
             t_lo, t_hi = times[0], times[-1]
             failure: list[BaseException] = []
@@ -319,12 +322,15 @@ class MujocoSimulator:
                 if failure:
                     return
                 try:
-                    data.ctrl[:] = torques(min(max(data.time, t_lo), t_hi))
+                    tt = min(max(data.time, t_lo), t_hi)
+                    data.ctrl[:] = torques.left(end[0]) if \
+                        tt >= end[0] - 1e-9 * m.opt.timestep else torques(tt)
                 except BaseException as exc:  # noqa: BLE001 - re-raised after the step
                     failure.append(exc)
             mj.set_mjcb_control(control)
-        for k in range(1, len(times)):
-            n, h = substeps(t, times[k], dt)
+        k = 0
+        for g in range(1, len(grid)):
+            n, h = substeps(t, grid[g], dt)
             if m.opt.timestep != h:
                 m.opt.timestep = h
                 if self.solref is None:
@@ -332,6 +338,7 @@ class MujocoSimulator:
             if stages:
                 for s in range(n):
                     d.time = t + s * h  # the stage times from the grid, not a running sum
+                    end[0] = grid[g] if s == n - 1 else t + (s + 1) * h
                     mj.mj_step(m, d)
                 if failure:
                     raise failure[0]
@@ -340,15 +347,17 @@ class MujocoSimulator:
                     d.ctrl[:] = torques(t + (s + 0.5) * h)
                     mj.mj_step(m, d)
             steps += n
-            t = times[k]
+            t_prev, t = t, grid[g]
             hit = [what for w, what in warnings.items() if d.warning[w].number > count0[w]]
             if hit or not np.all(np.isfinite(d.qpos)):
                 raise SimulationError(
                     f"MuJoCo reported invalid {', '.join(hit) or 'positions'} after "
-                    f"t = {times[k - 1]:.9g} s and reset its state: the torques are too large, "
+                    f"t = {t_prev:.9g} s and reset its state: the torques are too large, "
                     "the step too long or the constraints inconsistent", t=t, engine=self.engine)
-            worst = max(worst, self.constraint_violation())
-            self._record(rec, k, t, torques(t))
+            if recorded[g]:
+                k += 1
+                worst = max(worst, self.constraint_violation())
+                self._record(rec, k, t, torques(t))
         return time.perf_counter() - wall, steps, worst
 
 

@@ -72,6 +72,17 @@ def output_times(t0: float, t_end: float, dt: float, t_out) -> np.ndarray:
     return t_out
 
 
+def with_jumps(times: np.ndarray, torques) -> tuple[np.ndarray, np.ndarray]:
+    """(stepping times, which of them are recording times): the recording times with the
+    torque table's jumps inside them added, so that no step straddles a jump."""
+    jumps = getattr(torques, "jumps", None)
+    if jumps is None or not len(jumps):
+        return times, np.ones(len(times), dtype=bool)
+    inside = jumps[(jumps > times[0]) & (jumps < times[-1])]
+    grid = np.union1d(times, inside)
+    return grid, np.isin(grid, times)
+
+
 def substeps(t_a: float, t_b: float, dt: float) -> tuple[int, float]:
     """(number, length) of equal steps of at most ``dt`` that cover [t_a, t_b]."""
     n = max(int(math.ceil((t_b - t_a) / dt * (1 - 1e-9))), 1)
@@ -108,7 +119,7 @@ def resolve_time_span(torques, t0, t_end, dt) -> tuple[float, float, float]:
     if dt is None:
         if torques.t is None:
             raise SimulationError("dt is required with torques given as a function")
-        dt = float(np.min(np.diff(torques.t)))
+        dt = float(np.min(np.diff(torques.times)))
     if not (dt > 0 and math.isfinite(dt)):
         raise SimulationError(f"the step must be a positive number of seconds, got {dt!r}")
     if not t_end > t0:

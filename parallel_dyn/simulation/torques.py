@@ -1,7 +1,9 @@
 """Actuator torques as a function of time: the input of both engines.
 
 - :class:`TorqueTable`: torques sampled in time (a torques.csv), interpolated by a
-  not-a-knot cubic spline (fourth-order accurate, like our integrator) or linearly;
+  not-a-knot cubic spline (fourth-order accurate, like our integrator) or linearly; a
+  time given twice is a jump (the value just before it, then just after it), each
+  piece between jumps interpolated on its own;
 - :class:`TorqueFunction`: any callable ``tau(t) -> (n_act,)``, checked at every call;
 - :func:`load_torques_csv`, :func:`match_actuation`: a torques file and the
   actuation set its columns drive;
@@ -61,17 +63,34 @@ def _spline_slopes(t: np.ndarray, y: np.ndarray) -> np.ndarray:
     return s
 
 
+def _coefficients(t: np.ndarray, tau: np.ndarray, interpolation: str) -> np.ndarray:
+    """Per-interval polynomial coefficients (n-1, 4, n_act) of one piece's interpolant."""
+    dx = np.diff(t)[:, None]
+    m = np.diff(tau, axis=0) / dx
+    if interpolation == "cubic" and len(t) >= 4:
+        s = _spline_slopes(t, tau)
+        c2 = (3 * m - 2 * s[:-1] - s[1:]) / dx
+        c3 = (s[:-1] + s[1:] - 2 * m) / dx ** 2
+        return np.stack([tau[:-1], s[:-1], c2, c3], axis=1)
+    return np.stack([tau[:-1], m, 0 * m, 0 * m], axis=1)
+
+
 class TorqueTable:
     """Actuator torques sampled in time, interpolated between the samples.
 
     Args:
-        t: sample times [s], shape (n,), strictly increasing, n >= 2.
+        t: sample times [s], shape (n,), increasing, n >= 2; a time given twice in a
+            row is a jump: the first row holds the torques just before it, the second
+            those just after it (a bang-bang law's torques). Each piece between jumps is
+            interpolated on its own; the table is right-continuous (``__call__``) and
+            :meth:`left` gives the value just before a time. The engines step on the
+            jumps, the end of a step taking the value just before it.
         tau: torques [N*m or N], shape (n, n_act), finite.
         joints: actuated joint names, length n_act (the columns of ``tau``).
-        interpolation: 'cubic' (not-a-knot spline, needs n >= 4; error O(h^4)) or
-            'linear' (error O(h^2)).
+        interpolation: 'cubic' (not-a-knot spline, needs n >= 4 per piece, else
+            linear; error O(h^4)) or 'linear' (error O(h^2)).
     Raises:
-        TorqueInputError: shapes, NaN/inf values, or time not strictly increasing.
+        TorqueInputError: shapes, NaN/inf values, time decreasing or given three times.
     """
 
     def __init__(self, t, tau, joints: Sequence[str], *, interpolation: str = "cubic",
@@ -102,11 +121,13 @@ class TorqueTable:
             raise TorqueInputError(f"{source}: sample {k} has {name} = "
                                    f"{(np.column_stack([t, tau]))[k, col]:.6g}, beyond the plausible "
                                    f"magnitude ({BOUNDS['time']:.0e} s, {BOUNDS['torque']:.0e} N*m)")
-        dec = np.nonzero(np.diff(t) <= 0)[0]
-        if dec.size:
-            k = int(dec[0])
-            raise TorqueInputError(f"{source}: time is not strictly increasing at sample "
-                                   f"{k + 1} (t = {float(t[k + 1])!r} after {float(t[k])!r})")
+        step = np.diff(t)
+        dec = np.nonzero((step < 0) | ((step == 0) & np.r_[False, step[:-1] == 0]))[0]
+        if dec.size or (len(t) > 1 and (step[0] == 0 or step[-1] == 0)):
+            k = int(dec[0]) if dec.size else (0 if step[0] == 0 else len(t) - 2)
+            raise TorqueInputError(f"{source}: time is not increasing at sample {k + 1} (t = "
+                                   f"{float(t[k + 1])!r} after {float(t[k])!r}; a time may be "
+                                   "given twice, for a jump, but not thrice, nor at either end)")
         if interpolation not in ("cubic", "linear"):
             raise TorqueInputError(f"unknown interpolation '{interpolation}'; valid: cubic, linear")
         if interpolation == "cubic" and len(t) < 4:
@@ -114,18 +135,34 @@ class TorqueTable:
         self.t = t
         self.tau = tau
         self.interpolation = interpolation
-        dx = np.diff(t)[:, None]
-        if interpolation == "cubic":
-            s = _spline_slopes(t, tau)
-            m = np.diff(tau, axis=0) / dx
-            c2 = (3 * m - 2 * s[:-1] - s[1:]) / dx
-            c3 = (s[:-1] + s[1:] - 2 * m) / dx ** 2
-            self._coef = np.stack([tau[:-1], s[:-1], c2, c3], axis=1)  # (n-1, 4, n_act)
-        else:
-            m = np.diff(tau, axis=0) / dx
-            self._coef = np.stack([tau[:-1], m, 0 * m, 0 * m], axis=1)
+        cut = np.nonzero(step == 0)[0]                 # rows k, k+1 at the same time
+        #: jump times [s], shape (j,)
+        self.jumps = t[cut]
+        #: sample index ranges [start, stop) of the pieces between jumps
+        self.pieces = list(zip(np.r_[0, cut + 1].tolist(), np.r_[cut + 1, len(t)].tolist()))
+        self._coef = np.zeros((len(t) - 1, 4, tau.shape[1]))
+        for a, b in self.pieces:
+            self._coef[a:b - 1] = _coefficients(t[a:b], tau[a:b], interpolation)
+        for k in cut:                                  # zero-length interval: the value after
+            self._coef[k, 0] = tau[k + 1]
         self._knots = t.tolist()
         self._last = 0
+
+    @property
+    def times(self) -> np.ndarray:
+        """The sample times without repeats [s]."""
+        return np.unique(self.t)
+
+    def left(self, t: float) -> np.ndarray:
+        """Torques just before time t [s] (the value of the piece ending at t), shape (n_act,)."""
+        if not self.jumps.size:
+            return self(t)
+        k = bisect.bisect_left(self._knots, t) - 1
+        if k < 0 or self._knots[k + 1] != t or t not in self.jumps:
+            return self(t)
+        c = self._coef[k]
+        x = t - self._knots[k]
+        return c[0] + x * (c[1] + x * (c[2] + x * c[3]))
 
     @property
     def t_start(self) -> float:
@@ -171,6 +208,12 @@ class TorqueFunction:
         self.t_start = None
         self.t_end = None
         self.t = None
+        self.times = None
+        self.jumps = np.zeros(0)
+
+    def left(self, t: float) -> np.ndarray:
+        """The torques at t (a function has no jumps)."""
+        return self(t)
 
     def __call__(self, t: float) -> np.ndarray:
         try:
@@ -263,7 +306,7 @@ def load_torques_csv(path: str | Path, robot: ParallelRobot, actuation: str | No
         chosen["set"] = match_actuation(robot, cols, actuation, source=f"torques {path}")
         return ["t"] + list(robot.actuation(chosen["set"]))
 
-    order, table = read_time_table(path, "torques", TorqueInputError, select)
+    order, table = read_time_table(path, "torques", TorqueInputError, select, jumps=True)
     set_name = chosen["set"]
     return TorqueTable(table[:, 0], table[:, 1:], order[1:], interpolation=interpolation,
                        source=f"torques {path}"), set_name
