@@ -163,20 +163,26 @@ def test_controllable_sets_equal_highs_lps_over_the_torques(rrr):
 
 @pytest.fixture(scope="module")
 def spiral_laws(rrr):
-    return {s: time_optimal(rrr, "spiral", grid=300, actuation=s, torque_limits=RRR_LIMITS)
+    return {s: time_optimal(rrr, "spiral", grid=300, actuation=s, torque_limits=RRR_LIMITS,
+                            samples_per_interval=3)
             for s in ("redundant", "non_redundant")}
 
 
 @pytest.mark.parametrize("set_name", ["redundant", "non_redundant"])
 def test_replay_keeps_within_the_limits_and_is_bang_bang(rrr, spiral_laws, set_name):
-    """inverse_dynamics of the timed motion (with the limits as the distribution's bounds)
-    gives torques within the limits (1 + 1e-6) at every sample, and near every grid
-    point (within 2 points) some torque is at its limit (1e-6): a bang-bang law."""
+    """inverse_dynamics of the timed motion, written with 3 samples per interval (with the
+    limits as the distribution's bounds), gives torques within the limits (1 + 1e-6) at
+    every sample, the torques just before every grid point are within them too, and near
+    every grid point (within 2 points) some torque just before or after it is at the
+    limit the law was planned within (1e-6): a bang-bang law."""
     r = spiral_laws[set_name]
     replay = inverse_dynamics(rrr, r.trajectory, "min-force", actuation=set_name,
                               limits=r.limits)
-    ratio = np.max(np.abs(replay.tau) / LIMIT, axis=1)
-    assert ratio.max() <= 1 + 1e-6
+    assert len(replay.t) == 3 * (len(r.s) - 1) + 1
+    assert np.abs(replay.tau).max() / LIMIT <= 1 + 1e-6
+    assert np.abs(r.tau_before).max() / LIMIT <= 1 + 1e-6
+    ratio = np.maximum(np.abs(r.tau_grid), np.abs(r.tau_before)).max(axis=1) / \
+        (LIMIT * r.limit_scale)
     at_limit = ratio >= 1 - 1e-6
     near = np.array([at_limit[max(k - 2, 0):k + 3].any() for k in range(len(ratio))])
     assert near.all(), np.nonzero(~near)[0]
@@ -463,14 +469,14 @@ def test_task_limits_on_a_straight_line_are_the_closed_forms(fivebar):
     """The 5-bar along a straight line of length L (a 1-DOF path in the task) with only a
     task acceleration limit A (the motors' 1000 N*m never bind): bang-bang, T = 2 sqrt(L/A);
     with a task speed limit V too: the trapezoid T = L/V + V/A, cruising at V (to the
-    grid's first-order resolution: 1.6e-4 and 1.3e-4 at 2000 points, 4.7e-4 and 3.7e-4
-    at 1000)."""
+    grid's first-order resolution, from above with the interpolation scheme: 9.4e-4 at
+    2000 points, 1.9e-3 at 1000, 4.7e-4 at 4000)."""
     L, A, V = 0.05, 2.0, 0.15
     spec = f"line:length={L},back=false"
     bang = time_optimal(fivebar, spec, grid=2000, task_acceleration_limit=A)
-    assert bang.duration == pytest.approx(2 * math.sqrt(L / A), rel=3e-4)
+    assert bang.duration == pytest.approx(2 * math.sqrt(L / A), rel=1.2e-3)
     trap = time_optimal(fivebar, spec, grid=2000, task_acceleration_limit=A, task_speed_limit=V)
-    assert trap.duration == pytest.approx(L / V + V / A, rel=3e-4)
+    assert trap.duration == pytest.approx(L / V + V / A, rel=1.2e-3)
     speed = np.linalg.norm(trap.trajectory.x_dot, axis=1)
     assert speed.max() == pytest.approx(V, rel=1e-6)
     names = {c["constraint"] for c in trap.stretches()}
@@ -517,3 +523,34 @@ def test_given_end_speeds_are_kept_and_too_fast_a_start_is_an_error(rrr):
     assert r.duration < rest.duration
     with pytest.raises(InfeasiblePathError, match="controllable set"):
         time_optimal(rrr, "spiral", grid=200, torque_limits=RRR_LIMITS, sd_start=1e3)
+
+
+def test_open_loop_torques_track_the_path_in_both_engines(rrr):
+    """The written torques (the jumps at the grid points as two rows at the same time),
+    replayed open loop from the planned start in our simulator and in MuJoCo, track the
+    planned path within verify's targets (1 um end-effector error, 1 um between the
+    engines, each engine's loop target); the same torques without the rows just before
+    the grid points (interpolated across the jumps) miss them."""
+    pytest.importorskip("mujoco")
+    from parallel_dyn.simulation.simulate import simulate
+    from parallel_dyn.simulation.torques import TorqueTable
+    from parallel_dyn.studies.verify import VerificationTargets
+    tg = VerificationTargets()
+    r = time_optimal(rrr, "spiral", grid=1000, actuation="redundant",
+                     torque_limits=RRR_LIMITS, samples_per_interval=4)
+    t, tau = r.open_loop_torques()
+    assert np.sum(np.diff(t) == 0) == len(r.s) - 2
+    table = TorqueTable(t, tau, r.result.actuated)
+    plan = r.result.motion
+    h = float(np.diff(table.times).max())
+    runs = {engine: simulate(rrr, table, q0=plan.q[0], v0=plan.v[0], actuation=r.actuation,
+                             engine=engine, t_out=table.times, dt=dt)
+            for engine, dt in (("pinocchio", h), ("mujoco", 1e-4))}
+    for engine, run in runs.items():
+        assert np.abs(run.x - plan.x).max() <= tg.ee_error, engine
+        assert run.max_loop_residual <= tg.loop_target(engine)[0], engine
+    assert np.abs(runs["mujoco"].x - runs["pinocchio"].x).max() <= tg.engine_agreement
+    smooth = TorqueTable(r.result.t, r.tau, r.result.actuated)
+    run = simulate(rrr, smooth, q0=plan.q[0], v0=plan.v[0], actuation=r.actuation, dt=h,
+                   t_out=smooth.times)
+    assert np.abs(run.x - plan.x).max() > 10 * tg.ee_error

@@ -39,6 +39,10 @@ def add_parser(sub):
                    help="path speed ds/dt at the start [1/s] (default 0: at rest)")
     p.add_argument("--end-speed", type=float, default=0.0, metavar="SD",
                    help="path speed ds/dt at the end [1/s] (default 0: at rest)")
+    p.add_argument("--samples-per-interval", type=int, default=None, metavar="M",
+                   help="samples of the timed motion per grid interval written to "
+                        "trajectory.csv and the torque files (default 4, 1 for a joint path: "
+                        "the grid points only); every sample within the limits")
     p.add_argument("--trust-derivatives", action="store_true",
                    help="use a CSV path's velocities and accelerations without checking them")
     p.add_argument("--actuation", help="actuation set (default: the redundant set if any)")
@@ -56,7 +60,7 @@ def add_parser(sub):
     return p
 
 
-def _solve(robot, args, set_name: str):
+def _solve(robot, args, set_name: str, samples: int = 1):
     from ..dynamics.time_optimal import time_optimal
     joints = robot.actuation(set_name)
     known = list(dict.fromkeys(j for s in robot.actuation_sets.values() for j in s))
@@ -70,7 +74,8 @@ def _solve(robot, args, set_name: str):
                         trust_derivatives=args.trust_derivatives,
                         task_speed_limit=args.task_speed_limit,
                         task_acceleration_limit=args.task_acceleration_limit,
-                        sd_start=args.start_speed, sd_end=args.end_speed)
+                        sd_start=args.start_speed, sd_end=args.end_speed,
+                        samples_per_interval=samples)
 
 
 def _passes_derivative_check(result, robot) -> bool:
@@ -82,7 +87,7 @@ def _passes_derivative_check(result, robot) -> bool:
     from ..trajectories.files import check_derivatives
     tr = result.trajectory
     try:
-        check_derivatives("trajectory.csv", TaskTrajectory(result.t, tr.x, tr.x_dot, tr.x_ddot,
+        check_derivatives("trajectory.csv", TaskTrajectory(tr.t, tr.x, tr.x_dot, tr.x_ddot,
                                                            tuple(robot.task.coordinates)))
     except TrajectoryError:
         return False
@@ -98,7 +103,7 @@ def run(args) -> int:
     robot = load_robot(args.robot)
     objective = args.distribution or ("min-force" if robot.passive_joints else "min-norm")
     main_set = resolve_actuation(robot, objective, args.actuation)
-    result = _solve(robot, args, main_set)
+    result = _solve(robot, args, main_set, args.samples_per_interval)
     durations = {main_set: result.duration}
     if args.compare_actuation:
         for name in robot.actuation_sets:
@@ -119,10 +124,13 @@ def run(args) -> int:
     if not args.quiet:
         info(f"duration {result.duration:.6g} s on {len(result.s)} grid points "
              f"(actuation '{main_set}'); wrote trajectory.csv, torques.csv, joint_forces.csv, "
-             f"time_law.csv, summary.json to {Path(args.output)}")
+             f"open_loop_torques.csv, time_law.csv, summary.json to {Path(args.output)}")
         if args.compare_actuation:
             info("  " + ", ".join(f"{k}: {v:.6g} s" for k, v in durations.items()))
         info(f"replay: {replay}")
+        info(f"open loop: parallel-dyn simulate {robot.name} --torques "
+             f"{Path(args.output) / 'open_loop_torques.csv'} --trajectory "
+             f"{Path(args.output) / 'trajectory.csv'} -o SIM_DIR")
     if args.json:
         from ._common import emit_json
         emit_json({"output": str(args.output), **content})

@@ -38,6 +38,10 @@ from .pipeline import InverseDynamicsResult, resolve_actuation
 LIMIT_MARGIN = 1e-8
 #: Default number of grid points.
 DEFAULT_GRID = 1000
+#: Samples per grid interval of the written motion by default (``samples_per_interval``
+#: None, the CLI): with 4 the 3-RRR spiral's torques replayed open loop track its 1000-
+#: point law within verify's 1 um (docs/time-optimal.md).
+DENSE_SAMPLES = 4
 #: Re-plans at most this many times while samples between grid points need more than
 #: the limits (``samples_per_interval`` > 1).
 MAX_TIGHTENING = 8
@@ -217,7 +221,7 @@ def time_optimal(robot: ParallelRobot, path, *, grid: int | None = None, actuati
                  force_limits=None, working_mode=None, sd_start: float = 0.0,
                  sd_end: float = 0.0, trust_derivatives: bool = False,
                  task_speed_limit=None, task_acceleration_limit=None,
-                 samples_per_interval: int = 1) -> TimeOptimalResult:
+                 samples_per_interval: int | None = 1) -> TimeOptimalResult:
     """The time-optimal time law along a path within torque (and rate, force) limits.
 
     Args:
@@ -242,7 +246,8 @@ def time_optimal(robot: ParallelRobot, path, *, grid: int | None = None, actuati
             points only). Above 1 the law is checked at every sample between grid
             points and re-planned with the limits tightened where a sample needs more
             than them (up to :data:`MAX_TIGHTENING` times), so that every written sample
-            is within the limits; a joint path cannot be sampled between its points.
+            is within the limits; a joint path cannot be sampled between its points
+            (None: :data:`DENSE_SAMPLES` for a task path, 1 for a joint path).
     Raises:
         InvalidArgumentError: limits missing, of the wrong sign or for unknown joints.
         SingularityError: the path reaches a singularity of the set.
@@ -274,9 +279,12 @@ def time_optimal(robot: ParallelRobot, path, *, grid: int | None = None, actuati
     n_task = len(robot.task.coordinates)
     task_v = _task_bounds("task_speed_limit", task_speed_limit, n_task)
     task_a = _task_bounds("task_acceleration_limit", task_acceleration_limit, n_task)
-    m = check_int("samples_per_interval", samples_per_interval, minimum=1)
+    m = None if samples_per_interval is None else \
+        check_int("samples_per_interval", samples_per_interval, minimum=1)
     motion, joint_space = resolve_path(robot, path, grid, working_mode,
                                        trust_derivatives=trust_derivatives)
+    if m is None:
+        m = 1 if joint_space else DENSE_SAMPLES
     if m > 1 and joint_space:
         raise InvalidArgumentError("samples_per_interval must be 1 for a joint-space path: "
                                    "its geometry between the grid points is not known")

@@ -9,6 +9,9 @@ In the output folder:
   CSV check accepts such jumps, see :func:`~parallel_dyn.trajectories.files.piecewise_residual`);
 - ``torques.csv``, ``joint_forces.csv``, ``joints.csv``: the inverse-dynamics tables
   of the timed motion (:func:`~parallel_dyn.report.tables.write_inverse_dynamics`);
+- ``open_loop_torques.csv``: torques.csv with the torques just before each grid point
+  as a second row at the same time (a torques table with jumps, the input of
+  ``parallel-dyn simulate``);
 - ``time_law.csv``: ``s, t, sd, sdd, mvc`` per grid point [-, s, 1/s, 1/s^2, 1/s];
 - ``summary.json``: ``duration_s``, the grid, the actuation set and limits, and which
   constraint is active on which stretch (``active_stretches``), beside the
@@ -42,6 +45,9 @@ def summary(result: TimeOptimalResult, robot_name: str) -> dict:
         "robot": robot_name,
         "duration_s": result.duration,
         "grid": int(len(result.s)),
+        "samples_per_interval": result.samples_per_interval,
+        "samples": int(len(result.result.t)),
+        "planned_limit_fraction_min": float(np.min(result.limit_scale)),
         "actuation_set": result.actuation,
         "actuated_joints": list(result.result.actuated),
         "distribution": result.objective,
@@ -50,8 +56,10 @@ def summary(result: TimeOptimalResult, robot_name: str) -> dict:
         "velocity_limits": result.velocity_limits,
         "passive_force_limits_N": result.force_limits,
         "peak_effort_over_limit": {
-            j: float(np.max(np.maximum(result.tau[:, k] / result.limits[j][1],
-                                       result.tau[:, k] / result.limits[j][0])))
+            j: float(np.max(np.maximum(np.r_[result.tau[:, k], result.tau_before[:, k]]
+                                       / result.limits[j][1],
+                                       np.r_[result.tau[:, k], result.tau_before[:, k]]
+                                       / result.limits[j][0])))
             for k, j in enumerate(result.result.actuated)},
         "active_stretches": result.stretches(),
         "inverse_dynamics": result_summary(result.result),
@@ -66,6 +74,9 @@ def write_time_optimal(result: TimeOptimalResult, folder: Path, robot, *,
     folder.mkdir(parents=True, exist_ok=True)
     write_inverse_dynamics(result.result, folder, plots=False, robot=robot)
     write_csv(folder / "trajectory.csv", *trajectory_table(result, robot.task.coordinates))
+    t_ol, tau_ol = result.open_loop_torques()
+    write_csv(folder / "open_loop_torques.csv", ["t", *result.result.actuated],
+              np.column_stack([t_ol, tau_ol]))
     write_csv(folder / "time_law.csv", ["s", "t", "sd", "sdd", "mvc"],
               np.column_stack([result.s, result.t, result.sd, result.sdd, result.mvc]))
     content = {**summary(result, robot.name), **(extra or {})}
