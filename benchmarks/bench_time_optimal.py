@@ -10,7 +10,8 @@ Usage: python3 benchmarks/bench_time_optimal.py [--repeat 7] [--json FILE]
    min-force (one pass of the pipeline), so the ratio says what the planning adds.
 2. The 5-bar (square set) on a 1000-point circle arc at constant speed, torque limits
    0.5 N*m and a rate limit on A1: our TOPP-RA (constraints from a, b, c and both
-   passes) against toppra's TOPPRA (seidel, collocation) on the same canonical
+   passes, interpolation scheme) against toppra's TOPPRA (seidel, its interpolation
+   scheme, canlinear_colloc_to_interpolate) on the same canonical
    constraints (a custom ``LinearConstraint`` with N^-1 a, N^-1 b, N^-1 c and the torque
    box, plus its ``JointVelocityConstraint``), same grid. Target: ours within 2x of
    toppra's time, same duration to 1e-3.
@@ -116,8 +117,12 @@ def five_bar_vs_toppra(repeat):
             self.identical = True
 
         def compute_constraint_params(self, path, gridpoints, *args, **kwargs):
+            from toppra.constraint.linear_constraint import canlinear_colloc_to_interpolate
             F = np.vstack([np.eye(2), -np.eye(2)])
-            return A, B, Cc, F, np.r_[hi, -lo], None, None
+            # toppra's interpolation scheme (its own transform, as its second-order
+            # constraints apply it); F, g identical at every point
+            return canlinear_colloc_to_interpolate(A, B, Cc, F, np.r_[hi, -lo], None, None,
+                                                   gridpoints, identical=True)
 
     iq = [robot.model.joints[robot.joint_id(j)].idx_q for j in joints]
     iv = [robot.v_index(j) for j in joints]

@@ -61,9 +61,10 @@ def polygons(C: PathConstraints) -> list[list[tuple[float, float]]]:
     cen = np.where(valid[..., None], V, 0.0).sum(axis=1) / np.maximum(cnt, 1)[:, None]
     d = (V - cen[:, None, :]) / np.maximum(np.abs(V).max(axis=1, keepdims=True), 1e-300)
     ang = np.where(valid, np.arctan2(d[..., 1], d[..., 0]), np.inf)
-    order = np.argsort(ang, axis=1)
+    top = int(cnt.max()) if cnt.size else 0
+    order = np.argsort(ang, axis=1)[:, :top]
     Vs = np.take_along_axis(V, order[..., None], axis=1).tolist()
-    return [[tuple(v) for v in Vs[k][:c]] for k, c in enumerate(cnt.tolist())]
+    return [row[:c] for row, c in zip(Vs, cnt.tolist())]
 
 
 def _cross(y0: float, y1: float, z0: float, z1: float, h: float) -> float:

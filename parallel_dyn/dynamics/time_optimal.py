@@ -87,10 +87,21 @@ class TimeOptimalResult:
     dynamics: PathDynamics
     joint_space: bool = False
     force_limits: dict = field(default_factory=dict)
-    tau_before: np.ndarray | None = None
     grid_index: np.ndarray | None = None
     limit_scale: np.ndarray | None = None
     samples_per_interval: int = 1
+    #: callable(indices) -> the torques just before those grid points (computed on demand)
+    left_torques: object = field(default=None, repr=False)
+    _tau_before: np.ndarray | None = field(default=None, repr=False)
+
+    @property
+    def tau_before(self) -> np.ndarray:
+        """Actuator torques just before each grid point [N*m], shape (n, n_act) (row 0:
+        just after it): the pipeline's distribution at ``(sdd_{k-1}, sd_k)``, computed on
+        first use."""
+        if self._tau_before is None:
+            self._tau_before = self.left_torques(np.arange(len(self.s)))
+        return self._tau_before
 
     @property
     def tau(self) -> np.ndarray:
@@ -339,19 +350,49 @@ def time_optimal(robot: ParallelRobot, path, *, grid: int | None = None, actuati
     res = _distribute(robot, pfine, timed(robot, fine, t_f, sd_f, sdd_f, joint_space=True),
                       sd_f, sdd_f, objective, set_name, limits, wrench)
     before = np.r_[sdd[0], sdd[:-1]]
-    left = _distribute(robot, pdyn, timed(robot, motion, t, sd, before, joint_space=True), sd,
-                       before, objective, set_name, limits, wrench)
+
+    def left_torques(idx: np.ndarray) -> np.ndarray:
+        """The distribution's torques just before the grid points idx, shape (k, n_act)."""
+        sub = timed(robot, _subset(motion, idx, n), t[idx], sd[idx], before[idx],
+                    joint_space=True)
+        return _distribute(robot, _subset(pdyn, idx, n), sub, sd[idx], before[idx], objective,
+                           set_name, limits, wrench).tau
     mvc = np.sqrt(np.maximum(C.x_max, 0.0) * X)
     mvc[C.x_max >= 0.999 * path_constraints.CAP] = np.inf
     plan_lo, plan_hi = lo * scale[:, None], hi * scale[:, None]
-    active = _active(res.tau[grid_index], plan_lo, plan_hi, sd, pdyn.rates, joints, vlim,
-                     law.limited_by_set, before=left.tau)
+    right = res.tau[grid_index]
+    # the torques just before a grid point where none just after it is at a limit
+    idle = np.nonzero(~np.any((right >= plan_hi * (1 - 1e-6)) | (right <= plan_lo * (1 - 1e-6)),
+                              axis=1))[0]
+    left = right.copy()
+    if idle.size:
+        left[idle] = left_torques(idle)
+    active = _active(right, plan_lo, plan_hi, sd, pdyn.rates, joints, vlim,
+                     law.limited_by_set, before=left)
     _task_active(active, motion, sd, sdd, robot.task.coordinates, task_v, task_a)
     active = [sorted(a, key=lambda name: name == "controllable set") for a in active]
     return TimeOptimalResult(float(t[-1]), pdyn.s, sd, sdd, t, mvc,
                              np.sqrt(np.maximum(law.K, 0.0) * X), active, set_name, objective,
-                             limits, vlim, traj, res, pdyn, joint_space, flim, left.tau,
-                             grid_index, scale, m)
+                             limits, vlim, traj, res, pdyn, joint_space, flim, grid_index,
+                             scale, m, left_torques)
+
+
+def _subset(obj, idx: np.ndarray, n: int):
+    """A copy of a per-sample dataclass (PathDynamics, ClosedLoopDynamics,
+    KinematicTrajectory, nested) at the samples idx: every array of leading size n is
+    indexed, frames and factors dropped."""
+    import dataclasses
+    out = {}
+    for f in dataclasses.fields(obj):
+        v = getattr(obj, f.name)
+        if f.name in ("frames", "lu", "A"):
+            v = None
+        elif isinstance(v, np.ndarray) and v.ndim and v.shape[0] == n:
+            v = v[idx]
+        elif dataclasses.is_dataclass(v) and not isinstance(v, type):
+            v = _subset(v, idx, n)
+        out[f.name] = v
+    return dataclasses.replace(obj, **out)
 
 
 def _distribute(robot, pdyn: PathDynamics, joint_motion, sd, sdd, objective, set_name, limits,
