@@ -189,7 +189,7 @@ def _compact(G: np.ndarray, h: np.ndarray, keep: np.ndarray) -> tuple[np.ndarray
 
 def _dot(F: np.ndarray, V: np.ndarray) -> np.ndarray:
     """F_m . V_p for every point: F (n, m, 2), V (n, p, 2) -> (n, p, m)."""
-    return F[:, None, :, 0] * V[:, :, None, 0] + F[:, None, :, 1] * V[:, :, None, 1]
+    return np.matmul(V, F.transpose(0, 2, 1))
 
 
 def _normalise(F: np.ndarray, g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -202,7 +202,7 @@ def _normalise(F: np.ndarray, g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return F, g
 
 
-def vertices(F: np.ndarray, g: np.ndarray, *, chunk: int = 256
+def vertices(F: np.ndarray, g: np.ndarray, *, chunk: int = 1024
              ) -> tuple[np.ndarray, np.ndarray]:
     """Every feasible pairwise intersection of the rows' lines: (V (n, p, 2), valid (n, p))
     (``chunk`` points at a time, for memory)."""
@@ -259,7 +259,7 @@ def build(pd_: PathDynamics, lower, upper, *, vmax=None, force_limits=None,
 
 def _polygons(F: np.ndarray, g: np.ndarray):
     """(F, g, V, valid): rows normalised and pruned to those active at some vertex (the
-    others do not bound the polygon), with the polygons' vertices."""
+    others do not bound the polygon), with the polygons' vertices (valid ones first)."""
     F, g = _normalise(F, g)
     F, g = _compact(F, g, np.any(F != 0, axis=2) | (g < 0))
     V, valid = vertices(F, g)
@@ -267,8 +267,11 @@ def _polygons(F: np.ndarray, g: np.ndarray):
     active = np.any(valid[..., None] & (np.abs(slack) <= 1e-7 * (1 + np.abs(g[:, None, :]))),
                     axis=1) | (g < 0)
     F2, g2 = _compact(F, g, active)
-    V, valid = vertices(F2, g2)
-    return F2, g2, V, valid
+    # the polygon's vertices are the valid intersections found (the rows dropped bound none)
+    top = max(int(valid.sum(axis=1).max()), 1) if valid.size else 1
+    order = np.argsort(~valid, axis=1, kind="stable")[:, :top]
+    V = np.take_along_axis(V, order[..., None], axis=1)
+    return F2, g2, V, np.take_along_axis(valid, order, axis=1)
 
 
 def interpolated(C: PathConstraints, s: np.ndarray) -> PathConstraints:
@@ -292,8 +295,9 @@ def interpolated(C: PathConstraints, s: np.ndarray) -> PathConstraints:
     two_d = 2.0 * np.diff(np.asarray(s, float))
     ahead = F[1:].copy()
     ahead[..., 0] = F[1:, :, 0] + two_d[:, None] * F[1:, :, 1]
-    Fi, gi, Vi, vi = _polygons(np.concatenate([F[:-1], ahead], axis=1),
-                               np.concatenate([g[:-1], g[1:]], axis=1))
+    Fi, gi = _normalise(np.concatenate([F[:-1], ahead], axis=1),
+                        np.concatenate([g[:-1], g[1:]], axis=1))
+    Vi, vi = vertices(Fi, gi)  # (rows not pruned: the passes use the vertices)
     m = max(Fi.shape[1], F.shape[1])
     p = max(Vi.shape[1], C.V.shape[1])
 
