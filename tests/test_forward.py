@@ -196,8 +196,10 @@ def test_torque_table_rejects_bad_values():
     t = np.linspace(0, 1, 5)
     with pytest.raises(TorqueInputError, match="finite"):
         TorqueTable(t, np.where(t > 0.5, np.nan, 0.0)[:, None], ("A1",))
-    with pytest.raises(TorqueInputError, match="strictly increasing"):
+    with pytest.raises(TorqueInputError, match="not increasing"):
         TorqueTable(t[[0, 2, 1, 3, 4]], np.zeros((5, 1)), ("A1",))
+    with pytest.raises(TorqueInputError, match="not thrice"):
+        TorqueTable(t[[0, 1, 1, 1, 4]], np.zeros((5, 1)), ("A1",))
     with pytest.raises(TorqueInputError, match="no torques at t"):
         TorqueTable(t, np.zeros((5, 1)), ("A1",))(1.5)
 
@@ -360,3 +362,29 @@ def test_unknown_engine_and_options(rrr):
         simulate(rrr, lambda t: np.zeros(3), q0=q0, v0=v0, t_end=0.1, dt=1e-3, method="euler")
     with pytest.raises(SimulationError, match="dt is required"):
         simulate(rrr, lambda t: np.zeros(3), q0=q0, v0=v0, t_end=0.1)
+
+
+def test_torque_table_jumps_at_a_repeated_time(tmp_path):
+    """A time given twice is a jump: each piece is interpolated on its own (a cubic on
+    each side reproduced exactly), the table is right-continuous there and ``left``
+    gives the value before it; a torques CSV may repeat a time once."""
+    a = np.linspace(0.0, 1.0, 6)
+    b = np.linspace(1.0, 2.0, 6)
+    t = np.r_[a, b]
+    y = np.r_[a**3, 5.0 - b**3][:, None]
+    table = TorqueTable(t, y, ("A1",))
+    assert table.jumps.tolist() == [1.0] and table.times.size == 11
+    for x in (0.3, 0.77):
+        assert table(x)[0] == pytest.approx(x**3, abs=1e-12)
+    for x in (1.2, 1.9):
+        assert table(x)[0] == pytest.approx(5.0 - x**3, abs=1e-12)
+    assert table(1.0)[0] == pytest.approx(4.0) and table.left(1.0)[0] == pytest.approx(1.0)
+    assert table.left(0.5)[0] == pytest.approx(0.125)
+    f = tmp_path / "torques.csv"
+    f.write_text("t,A1\n" + "".join(f"{float(ti)!r},{float(yi)!r}\n"
+                                     for ti, yi in zip(t, y[:, 0])))
+    from parallel_dyn.fileio import read_time_table
+    cols, read = read_time_table(f, "torques", TorqueInputError, lambda h: h, jumps=True)
+    assert np.array_equal(read[:, 0], t)
+    with pytest.raises(TorqueInputError, match="not strictly increasing"):
+        read_time_table(f, "torques", TorqueInputError, lambda h: h)
