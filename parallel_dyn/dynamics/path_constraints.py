@@ -281,7 +281,8 @@ def interpolated(C: PathConstraints, s: np.ndarray) -> PathConstraints:
     both its ends within the limits: ``(u_i, x_i)`` in point i's polygon (the torques
     just after s_i) and ``(u_i, x_i + 2 delta_i u_i)`` in point i+1's (the torques
     just before s_{i+1}): point i+1's rows written in (u_i, x_i), stacked with point
-    i's (Pham and Pham 2018, section VI; toppra's ``DiscretizationType.Interpolation``).
+    i's (Pham and Pham 2018's interpolation scheme; toppra's
+    ``DiscretizationType.Interpolation``).
     The free torques of a redundant set are eliminated at each end on its own (the two
     ends are two instants, each with its own distribution). Entry n-1 is the last
     point's own polygon.

@@ -8,8 +8,10 @@
 2. ``N tau = a sdd + b sd^2 + c`` at every grid point (:mod:`.path_dynamics`);
 3. the feasible (sdd, sd^2) of each point with the free torques of a redundant set
    as decision variables (:mod:`.path_constraints`);
-4. TOPP-RA (:mod:`.reachability`): the time law s(t) on the grid, rest to rest by
-   default;
+4. TOPP-RA (:mod:`.reachability`, interpolation scheme: the torques just before and
+   just after every grid point within the limits): the time law s(t) on the grid, rest
+   to rest by default; with ``samples_per_interval`` > 1 the law is checked between
+   grid points and re-planned where a sample needs more than the limits;
 5. the timed motion's torques by the pipeline's distribution
    (:func:`.distribution.distribute` on the path dynamics' terms at the chosen law),
    the distribution mode picking the torques among those within the limits (the
