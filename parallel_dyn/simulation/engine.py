@@ -5,8 +5,7 @@ The equations of motion of the open tree with the loop closures as constraints
 
     M(q) a + h(q, v) = S^T tau(t) - f(v) + K(q)^T lam,        K(q) a + gamma(q, v) = 0
 
-(f the joints' friction, robot.yaml ``friction``, :mod:`parallel_dyn.model.friction`;
-none by default)
+(f: the joints' friction, :mod:`parallel_dyn.model.friction`; none by default)
 are solved for (a, lam) at every evaluation by Pinocchio's KKT solver
 ``pin.forwardDynamics(model, data, q, v, S^T tau, K, gamma, 0)`` with our own
 full-row-rank K and gamma (planar and revolute closures keep full rank, where a
@@ -60,7 +59,8 @@ from ..model.robot import ParallelRobot
 from ..tolerances import MAX_STEP_DRIFT as MAX_DRIFT
 from ..tolerances import PROJECTION_TOL as POSITION_TOL
 from ..tolerances import START_TOL
-from .results import Recorder, SimulationResult, output_times, resolve_time_span, substeps
+from .results import (Recorder, SimulationResult, output_times, resolve_time_span, substeps,
+                      with_jumps)
 from .torques import TorqueInput, check_torques
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -287,7 +287,7 @@ class ClosedLoopSimulator:
         y4 = h * d3
         v4 = v + h * a3
         q4 = integ(model, q, y4)
-        a4 = self.acceleration(q4, v4, torques(t + h))
+        a4 = self.acceleration(q4, v4, torques.left(t + h))  # a jump at t + h: before it
         d4 = self._tangent(q, y4, v4)
         q_new = integ(model, q, (h / 6.0) * (v + 2.0 * d2 + 2.0 * d3 + d4))
         v_new = v + (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
@@ -459,9 +459,10 @@ class ClosedLoopSimulator:
         """
         check_torques(torques, self.actuated)
         if t_out is None and dt is None and torques.t is not None:
-            t_out = torques.t
+            t_out = torques.times
         t0, t_end, dt = resolve_time_span(torques, t0, t_end, dt)
         times = output_times(t0, t_end, dt, t_out)
+        grid, recorded = with_jumps(times, torques)
         q, v = self.check_start(q0, v0, t0=t0)
         self._count = 0
         loop = self._loop_for(torques)
@@ -471,7 +472,8 @@ class ClosedLoopSimulator:
         steps = 0
         wall = time.perf_counter()
         if loop is not None:  # the same loop in C++, then the same records
-            Q, V, st = loop.run(torques, q, v, times, dt)
+            Q, V, st = loop.run(torques, q, v, grid, dt)
+            Q, V = Q[recorded], V[recorded]
             self.evaluations += st["evaluations"]
             if st["code"]:
                 raise divergence_error(st["code"], t=st["t"], value=st["value"],
@@ -481,13 +483,16 @@ class ClosedLoopSimulator:
             for k in range(1, len(times)):
                 rec.add(k, times[k], Q[k], V[k], torques(times[k]))
         else:
-            t = times[0]
-            for k in range(1, len(times)):
-                n, h = substeps(t, times[k], dt)
+            t = grid[0]
+            k = 0
+            for g in range(1, len(grid)):
+                n, h = substeps(t, grid[g], dt)
                 for s in range(n):
                     q, v = self.step(q, v, t + s * h, h, torques)
                 steps += n
-                t = times[k]
-                rec.add(k, t, q, v, torques(t))
+                t = grid[g]
+                if recorded[g]:
+                    k += 1
+                    rec.add(k, t, q, v, torques(t))
         wall = time.perf_counter() - wall
         return rec.result(self.engine, self.actuated, dt, steps, wall, self.settings)
