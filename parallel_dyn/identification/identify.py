@@ -6,7 +6,9 @@ ordinary and weighted least squares (:mod:`.estimate`), optionally the physicall
 consistent estimate (:mod:`.consistent`), the prediction error on a validation log, and
 the standard parameters of an identified robot: the nominal ones corrected by the
 minimum-norm change that gives the identified base parameters,
-``theta = theta_0 + pinv(B) (beta - B theta_0)``.
+``theta = theta_0 + pinv(B) (beta - B theta_0)``, with the friction then moved, within
+the same base parameters, to viscous and Coulomb values >= 0 where it came out negative
+(:func:`~.consistent.dissipative_friction`).
 """
 from __future__ import annotations
 
@@ -30,7 +32,8 @@ class IdentificationResult:
     Attributes:
         robot_name; actuated: the motors (n_act); base: the base parameters;
         estimate: the chosen estimate ('wls' or 'ols'); ols, wls: both;
-        nominal: the nominal robot's base parameters (r,) (friction and offsets 0);
+        nominal: the nominal robot's base parameters (r,) (friction and offsets:
+        robot.yaml's, else 0);
         theta: standard parameters reproducing ``estimate.beta`` (the nominal ones
         corrected by the minimum-norm change, or the consistent ones), shape (p,);
         theta_consistent: the physically consistent estimate (p,) or None;
@@ -92,6 +95,27 @@ class IdentificationResult:
                          "offset": off, "offset_std": so})
         return rows
 
+    def friction_section(self) -> tuple[dict, list[str]]:
+        """(robot.yaml's ``friction`` section of the identified model: {joint: {viscous,
+        coulomb, offset}} from ``theta``, the parameters whose negative value was set to 0
+        (friction dissipates; robot.yaml refuses a negative viscous or Coulomb term)).
+
+        With nothing set to 0, the identified robot folder's inverse dynamics is the
+        identified model (:meth:`predict`) exactly."""
+        reg = self.regressor
+        keys = {"fv": "viscous", "fc": "coulomb", "off": "offset"}
+        out: dict = {}
+        clipped = []
+        for name, value in zip(reg.names[reg.n_inertial:], self.theta[reg.n_inertial:]):
+            prefix, joint = name.split("_", 1)
+            value = float(value)
+            if prefix != "off" and value < 0:
+                clipped.append(name)
+                value = 0.0
+            if value != 0.0:
+                out.setdefault(joint, {})[keys[prefix]] = value
+        return out, clipped
+
     def summary(self) -> dict:
         """The key figures (summary.json)."""
         rel = self.estimate.rel_std
@@ -117,9 +141,17 @@ def friction_joints_of(result: IdentificationResult) -> list[str]:
 
 
 def nominal_theta(robot: ParallelRobot, reg: Regressor) -> np.ndarray:
-    """The nominal robot's parameters in the regressor's order (friction, offsets 0)."""
+    """The nominal robot's parameters in the regressor's order (friction and offsets:
+    robot.yaml's, else 0)."""
     theta = np.zeros(reg.p)
     theta[:reg.n_inertial] = standard_parameters(robot)
+    fr = robot.friction
+    if fr is not None:  # robot.yaml's friction: the nominal values
+        index = {n: k for k, n in enumerate(reg.names)}
+        for k, j in enumerate(fr.joints):
+            for prefix, values in (("fv_", fr.viscous), ("fc_", fr.coulomb), ("off_", fr.offset)):
+                if prefix + j in index:
+                    theta[index[prefix + j]] = values[k]
     return theta
 
 
@@ -183,7 +215,8 @@ def identify(robot: ParallelRobot, data: str | Path | Log, *, validate: str | Pa
     est = e_wls if method == "wls" else e_ols
     theta0 = nominal_theta(robot, reg)
     theta = minimum_norm_theta(bp, est.beta, theta0)
-    from .consistent import available, consistency_problems, consistent_estimate
+    from .consistent import (available, consistency_problems, consistent_estimate,
+                             dissipative_friction)
     bodies = body_names(robot)
     nb = robot.model.njoints - 1
     theta_c, note = None, ""
@@ -215,6 +248,10 @@ def identify(robot: ParallelRobot, data: str | Path | Log, *, validate: str | Pa
                           "differ from the least-squares ones within the fit")
             except IdentificationError as exc2:
                 source += f" (not a rigid body; the consistent estimate failed: {exc2})"
+    # a value whose torques are below 1e-10 of the measured ones is rounding
+    column_rms = np.sqrt(np.mean(reg.W ** 2, axis=(0, 1)))
+    negligible = 1e-10 * np.sqrt(np.mean(y ** 2)) / np.maximum(column_rms, 1e-300)
+    theta, _ = dissipative_friction(bp.B, theta, reg.names, reg.n_inertial, negligible)
     result = IdentificationResult(robot.name, log.actuated, bp, est, e_ols, e_wls,
                                   bp.values(theta0), theta, theta_c, note, cond, log, reg, bodies)
     result.validation["standard_parameters"] = source

@@ -19,6 +19,11 @@ docs/simulation.md). ``mjcb_control`` is one process-wide callback: it is set fo
 run and the previous one restored, as the warning handler is; runs in two threads of
 one process take turns (a lock) rather than interfere.
 
+The joints' friction (robot.yaml ``friction``, :mod:`parallel_dyn.model.friction`) is
+applied as ``qfrc_applied = -f(qvel)`` from the control callback, at every evaluation
+(each RK4 stage): the same f as our simulator's. The exported MJCF has no friction
+(:mod:`.mjcf_export` says why).
+
 MuJoCo's soft constraints need a small step to be stiff: the equality ``solref``
 time constant is set to twice the step (the smallest MuJoCo accepts with its
 safety clamp on) and ``solimp`` close to 1 (see
@@ -127,6 +132,11 @@ class MujocoSimulator:
             [f for _, _, c in self.aux for f in (c.frame_a_id, c.frame_b_id)], rotations=True,
             angular_velocity=True, linear_velocity=True)
         self._aux_data = model.createData()
+        #: the joints' friction (robot.friction) as MuJoCo dof addresses: applied as
+        #: qfrc_applied = -f(qvel) at every evaluation (one-dof joints: qvel is v)
+        fr = robot.friction
+        self._friction = None if fr is None else (
+            np.array([self.dofadr[list(self.idx_v).index(i)] for i in fr.v_index], dtype=int), fr)
 
     def _auxiliary(self, q: np.ndarray, v: np.ndarray, *, drift: bool = False):
         """[(qposadr, dofadr, values (k,), d values/dq (k, nv), drift (k,) or None)] of the
@@ -312,6 +322,7 @@ class MujocoSimulator:
         steps = 0
         worst = 0.0
         stages = self.torque_sampling == "stages"
+        fric = self._friction
         grid, recorded = with_jumps(times, torques)
         end = [times[0]]  # the current step's end: a jump there takes the value before it
         if stages:
@@ -325,9 +336,15 @@ class MujocoSimulator:
                     tt = min(max(data.time, t_lo), t_hi)
                     data.ctrl[:] = torques.left(end[0]) if \
                         tt >= end[0] - 1e-9 * m.opt.timestep else torques(tt)
+                    if fric is not None:
+                        data.qfrc_applied[fric[0]] = -fric[1].joint_forces(data.qvel[fric[0]])
                 except BaseException as exc:  # noqa: BLE001 - re-raised after the step
                     failure.append(exc)
             mj.set_mjcb_control(control)
+        elif fric is not None:  # the friction at the evaluation's velocity (once per step)
+            def friction(_m, data) -> None:
+                data.qfrc_applied[fric[0]] = -fric[1].joint_forces(data.qvel[fric[0]])
+            mj.set_mjcb_control(friction)
         k = 0
         for g in range(1, len(grid)):
             n, h = substeps(t, grid[g], dt)
@@ -368,7 +385,8 @@ def mujoco_closed_loop_terms(sim: MujocoSimulator, q: np.ndarray, v: np.ndarray,
     J = J_mj T).
 
     Returns:
-        (M a + h) [N*m], shape (nv,), from ``mj_fullM`` and ``qfrc_bias``; J, MuJoCo's
+        (M a + h + f(v)) [N*m], shape (nv,), from ``mj_fullM``, ``qfrc_bias`` and the
+        joints' friction the runs apply (``qfrc_applied``; none by default); J, MuJoCo's
         equality-constraint Jacobian (its ``efc_J`` rows), shape (rows, nv); and G, an
         orthonormal basis of null(J), shape (nv, dof).
     """
@@ -380,6 +398,11 @@ def mujoco_closed_loop_terms(sim: MujocoSimulator, q: np.ndarray, v: np.ndarray,
     mj.mj_fullM(m, d, M)
     T, Tdv = sim.velocity_map(q, v)
     b = T.T @ (M @ (T @ a + Tdv) + np.asarray(d.qfrc_bias))
+    if sim._friction is not None:  # what the run applies as qfrc_applied = -f(qvel)
+        dofs, fr = sim._friction
+        f = np.zeros(m.nv)
+        f[dofs] = fr.joint_forces(np.asarray(d.qvel)[dofs])
+        b = b + T.T @ f
     rows = np.asarray(d.efc_type) == mj.mjtConstraint.mjCNSTR_EQUALITY
     J = np.asarray(d.efc_J).reshape(d.nefc, m.nv)  # dense: the export sets jacobian="dense"
     J = J[rows] @ T
