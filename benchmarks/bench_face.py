@@ -18,7 +18,13 @@ highest round):
   (chunked, its CSV files written), per sample net of the start-up, which is the time of
   the same command on a 10-sample spiral (--cli-rounds pairs, interleaved); and the
   computation it runs, ``dynamics.chunked.inverse_dynamics_chunked`` on LARGE samples,
-  in this process (the CLI's cost without the start-up and the CSV files).
+  in this process (the CLI's cost without the start-up and the CSV files);
+- the CLI's CSV files: ``report.tables.write_inverse_dynamics`` of that result (its
+  torques.csv, joint_forces.csv, joints.csv, summary.json; no plots), once with the
+  kernels in use (the compiled formatter, src/csv_format.cpp, when built) and once with
+  the Python one (``%.17g``, the no-compiler path), in this process;
+- the face on the LARGE samples too, once per CLI round, so that the CLI is compared
+  with the face at the same size (the ratio "at LARGE").
 
 Ratios are the medians of the per-round ratios; every figure is also given in CPU time
 (this process's, the CLI child's from getrusage), steadier than wall time when other
@@ -98,6 +104,7 @@ def main(argv=None) -> int:
     from parallel_dyn.dynamics.inverse import closed_loop_dynamics
     from parallel_dyn.importers import load_robot
     from parallel_dyn.kinematics import solvers as kin
+    from parallel_dyn.report.tables import write_inverse_dynamics
 
     robot = load_robot("3rrr")
     n = args.samples
@@ -141,13 +148,31 @@ def main(argv=None) -> int:
     cli_key = f"CLI inverse-dynamics, {args.large} samples, net of start-up"
     chunk_key = f"its chunked computation in this process, {args.large} samples"
     cli, cli_cpu, startup, chunk, chunk_cpu = [], [], [], [], []
+    face_big, face_big_cpu, write, write_cpu, write_py, write_py_cpu = [], [], [], [], [], []
     big = pd.reference_spiral(args.large)
+    per = lambda seconds: seconds / args.large * 1e6  # noqa: E731  [us/sample]
     with tempfile.TemporaryDirectory(prefix="bench-face-") as tmp:
         for i in range(args.cli_rounds):
-            w, c, _ = timed(lambda: inverse_dynamics_chunked(robot, big, "min-force",
-                                                             threads=args.threads))
-            chunk.append(w / args.large * 1e6)
-            chunk_cpu.append(c / args.large * 1e6)
+            w, c, res = timed(lambda: inverse_dynamics_chunked(robot, big, "min-force",
+                                                               threads=args.threads))
+            chunk.append(per(w))
+            chunk_cpu.append(per(c))
+            w, c, _ = timed(lambda: write_inverse_dynamics(res, Path(tmp) / f"w{i}", plots=False,
+                                                           robot=robot))
+            write.append(per(w))
+            write_cpu.append(per(c))
+            old = kernels.use("python")
+            try:
+                w, c, _ = timed(lambda: write_inverse_dynamics(res, Path(tmp) / f"p{i}",
+                                                               plots=False, robot=robot))
+            finally:
+                kernels.use(old)
+            write_py.append(per(w))
+            write_py_cpu.append(per(c))
+            res = None  # its memory, before the face's run
+            w, c, _ = timed(lambda: pd.inverse_dynamics(robot, big, "min-force"))
+            face_big.append(per(w))
+            face_big_cpu.append(per(c))
             w_small, c_small = cli_seconds(10, Path(tmp) / f"s{i}", args.threads)
             w_big, c_big = cli_seconds(args.large, Path(tmp) / f"b{i}", args.threads)
             startup.append(w_small)
@@ -165,6 +190,10 @@ def main(argv=None) -> int:
         "face / pin.rnea, in CPU time": spread([a / b for a, b in zip(cpu[fa], cpu[y])]),
         "CLI / face per sample (target <= 1.3)": spread(np.array(cli) / np.median(wall[fa])),
         "CLI / face per sample, in CPU time": spread(np.array(cli_cpu) / np.median(cpu[fa])),
+        f"CLI / face per sample, both at {args.large} samples (per CLI round)":
+            spread(np.array(cli) / np.array(face_big)),
+        f"  the same in CPU time, both at {args.large}":
+            spread(np.array(cli_cpu) / np.array(face_big_cpu)),
         "chunked computation / face per sample": spread(np.array(chunk) / np.median(wall[fa])),
         "chunked computation / face per sample, in CPU time":
             spread(np.array(chunk_cpu) / np.median(cpu[fa])),
@@ -188,6 +217,13 @@ def main(argv=None) -> int:
     s = spread(chunk)
     print(f"| {chunk_key} | {s['median']:.2f} | {s['min']:.2f} - {s['max']:.2f} | "
           f"{np.median(chunk_cpu):.2f} |")
+    for key, w, c in ((f"face: pd.inverse_dynamics, {args.large} samples", face_big, face_big_cpu),
+                      (f"its CSV files and summary, {args.large} samples, kernels "
+                       f"{kernels.BACKEND}", write, write_cpu),
+                      ("the same files by the Python writer (%.17g)", write_py, write_py_cpu)):
+        s = spread(w)
+        print(f"| {key} | {s['median']:.2f} | {s['min']:.2f} - {s['max']:.2f} | "
+              f"{np.median(c):.2f} |")
     st = spread(startup)
     print(f"| CLI start-up (10 samples) [s] | {st['median']:.2f} | {st['min']:.2f} - "
           f"{st['max']:.2f} | |")
@@ -202,6 +238,9 @@ def main(argv=None) -> int:
         ("CLI within 1.3x of the face per sample",
          ratios["CLI / face per sample (target <= 1.3)"]["median"] <= 1.3),
         ("  the same in CPU time", ratios["CLI / face per sample, in CPU time"]["median"] <= 1.3),
+        (f"CLI within 1.3x of the face per sample, both at {args.large} samples",
+         ratios[f"CLI / face per sample, both at {args.large} samples (per CLI round)"]["median"]
+         <= 1.3),
     ]
     print(f"\nface and core torques agree to {agree:.1e} (relative)\ntargets (issue 17):")
     for what, ok in targets:
@@ -215,6 +254,12 @@ def main(argv=None) -> int:
                        "cli_us_per_sample": spread(cli), "cli_cpu_us_per_sample": spread(cli_cpu),
                        "cli_startup_s": spread(startup), "chunked_us_per_sample": spread(chunk),
                        "chunked_cpu_us_per_sample": spread(chunk_cpu),
+                       "face_large_us_per_sample": spread(face_big),
+                       "face_large_cpu_us_per_sample": spread(face_big_cpu),
+                       "write_us_per_sample": spread(write),
+                       "write_cpu_us_per_sample": spread(write_cpu),
+                       "write_python_us_per_sample": spread(write_py),
+                       "write_python_cpu_us_per_sample": spread(write_py_cpu),
                        "ratios": ratios, "agreement": agree, "load_average": load,
                        "targets": {w: bool(ok) for w, ok in targets}}, fh, indent=2)
     return 0

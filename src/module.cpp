@@ -29,6 +29,7 @@ namespace nb = nanobind;
 using namespace nb::literals;
 
 void pd_bind_simulator(nb::module_& m);  // simulator_module.cpp: the compiled simulation loop
+void pd_bind_csv(nb::module_& m);  // csv_format.cpp: the CSV text of a table
 
 namespace {
 
@@ -72,6 +73,7 @@ NB_MODULE(_core, m) {
   m.attr("pinocchio_version") = PD_PINOCCHIO_VERSION;
   m.def("hardware_threads", &pd::hardware_threads, "Hardware threads of this machine.");
   pd_bind_simulator(m);
+  pd_bind_csv(m);  // report.tables.write_csv's formatter (csv_format.cpp)
   pd::bind_controller(m);  // the control-rate API (controller_bind.cpp)
 
   m.def("projection",

@@ -34,7 +34,7 @@ from .settings import (CHOICES, KERNELS_ENV, THREADS_ENV, KernelsUnavailableErro
 KERNELS = ("frame_placements", "frame_bias", "rnea", "projection", "joint_wrench_maps",
            "track_positions", "lu_solve", "loop_terms", "task_terms", "newton_points",
            "distribution_reduce", "distribution_free", "gram", "lu_factor", "lu_solve_factored",
-           "path_screen", "inverse_condition")
+           "path_screen", "inverse_condition", "csv_rows")
 
 
 def _build_status() -> str | None:

@@ -416,3 +416,20 @@ def lu_factor(A: np.ndarray, *, det: bool = False, threads: int | None = None):
 def lu_solve_factored(factors, rhs: np.ndarray, *, threads: int | None = None) -> np.ndarray:
     """Solve A[k] x[k] = rhs[k] (rhs (n, r) or (n, r, p)) with :func:`lu_factor`'s factors."""
     return lu_solve(factors, rhs)[0]
+
+
+def csv_rows(table: np.ndarray) -> bytes:
+    """The CSV text of a table's rows (no header), as UTF-8 bytes.
+
+    Values separated by ',', each row ended by '\\n', each value at ``%.17g`` (17
+    significant digits: parses back to the same double; ``-0``, ``inf``, ``-inf``, and
+    ``nan`` for any NaN), as :func:`numpy.savetxt` writes them. The compiled kernel
+    writes the shortest text of each value instead: other digits, the same doubles.
+
+    Args:
+        table: the values, shape (n_rows, n_cols) (or (n_rows,): one value per row).
+    """
+    import io
+    buf = io.StringIO()
+    np.savetxt(buf, table, delimiter=",", fmt="%.17g")
+    return buf.getvalue().encode("utf-8")

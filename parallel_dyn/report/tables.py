@@ -19,7 +19,6 @@ Unit conversions come from :mod:`parallel_dyn.units` (the only place that define
 """
 from __future__ import annotations
 
-import io
 import json
 from pathlib import Path
 
@@ -39,8 +38,12 @@ CSV_CHUNK_ROWS = 8192
 def write_csv(path: Path, header: list[str], table: np.ndarray) -> None:
     """Atomically write a numeric table with a header line (full float precision).
 
-    The rows are formatted and written in chunks of :data:`CSV_CHUNK_ROWS` into a
-    temporary file, then renamed into place: memory does not grow with the file.
+    Every value is written so that it parses back to the same double: by the compiled
+    kernels as its shortest such decimal, by the Python ones at ``%.17g``
+    (:func:`parallel_dyn.kernels.python.csv_rows`; the same values, other digits);
+    ``inf``, ``-inf``, and ``nan`` for any NaN either way. The rows are formatted and
+    written in chunks of :data:`CSV_CHUNK_ROWS` into a temporary file, then renamed
+    into place: memory does not grow with the file.
 
     Args:
         path: the CSV file; header: column names, shape (n_cols,);
@@ -49,17 +52,16 @@ def write_csv(path: Path, header: list[str], table: np.ndarray) -> None:
     import os
     import tempfile
 
+    from .. import kernels
     from ..fileio import publish
     table = np.asarray(table, float)
     path = Path(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            fh.write(",".join(header) + "\n")
+        with os.fdopen(fd, "wb") as fh:
+            fh.write((",".join(header) + "\n").encode("utf-8"))
             for start in range(0, len(table), CSV_CHUNK_ROWS):
-                buf = io.StringIO()
-                np.savetxt(buf, table[start:start + CSV_CHUNK_ROWS], delimiter=",", fmt="%.17g")
-                fh.write(buf.getvalue())
+                fh.write(kernels.csv_rows(table[start:start + CSV_CHUNK_ROWS]))
         publish(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
