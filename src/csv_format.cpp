@@ -2,10 +2,12 @@
 // by module.cpp (pd_bind_csv). Used by parallel_dyn.report.tables.write_csv through
 // parallel_dyn.kernels.compiled.csv_rows.
 //
-// Every value is written as the shortest decimal that parses back to the same double
-// (std::to_chars without a precision: the shorter of fixed and scientific notation,
-// e.g. "0.1", "-0", "1e+20", "5e-324", "123"), so a reader gets the table back bit for
-// bit, as with the Python writer's "%.17g", in about a tenth of its time. Non-finite
+// Every value is written as the shortest text that parses back to the same double
+// (std::to_chars without a precision: the shortest round-trip digits, in the shorter of
+// fixed and scientific notation, e.g. "0.1", "-0", "1e+20", "5e-324", "123"; a large
+// integer value whose fixed form is shorter is written exactly, "9223372036854775808"
+// for 2^63), so a reader gets the table back bit for bit, as with the Python writer's
+// "%.17g", in a sixth to a tenth of its time. Non-finite
 // values are written as the Python writer writes them: "inf", "-inf", and "nan" for
 // every NaN (its sign and payload are not kept, as "%.17g" keeps neither).
 #include <nanobind/nanobind.h>

@@ -91,13 +91,24 @@ def test_compiled_and_python_text_parse_to_the_same_bits(seed):
 
 @needs_compiled
 def test_compiled_text_is_the_shortest_round_trip():
+    """std::to_chars' shortest text: the fewer characters of fixed and scientific
+    notation, the scientific one with repr's (shortest round-trip) digits; the fixed
+    one either those digits or, for a large integer value, its exact integer."""
     t = hostile_table(4, 200, 5)
     values = COMPILED.csv_rows(t).decode().replace("\n", ",").split(",")[:-1]
     for x, text in zip(t.ravel(), values):
-        if np.isfinite(x):
-            assert significant_digits(text) == significant_digits(repr(float(x))), (x, text)
-    assert COMPILED.csv_rows(np.array([[0.1, -0.0, 1e20, 5e-324, 123.0, 1e5, 0.5]])) == \
-        b"0.1,-0,1e+20,5e-324,123,1e+05,0.5\n"
+        if not np.isfinite(x):
+            continue
+        digits = significant_digits(repr(float(x)))
+        scientific = format(float(x), f".{digits - 1}e")
+        assert float(scientific) == x and len(text) <= len(scientific), (x, text)
+        assert len(text) <= len(repr(float(x))), (x, text)
+        if "e" in text or "." in text or abs(x) < 2.0 ** 53:
+            assert significant_digits(text) == digits, (x, text)
+        else:  # a large integer value in fixed notation: its exact digits
+            assert int(text) == int(x), (x, text)
+    assert COMPILED.csv_rows(np.array([[0.1, -0.0, 1e20, 5e-324, 123.0, 1e5, 0.5, 2.0 ** 63]])) \
+        == b"0.1,-0,1e+20,5e-324,123,1e+05,0.5,9223372036854775808\n"
 
 
 @needs_compiled

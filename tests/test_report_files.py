@@ -4,19 +4,33 @@ from __future__ import annotations
 import io
 
 import numpy as np
+import pytest
 
+from parallel_dyn import kernels
 from parallel_dyn.report import tables
 
 
-def test_chunked_csv_equals_the_one_shot_text(tmp_path, monkeypatch):
+@pytest.mark.parametrize("impl", ["python", "compiled"])
+def test_chunked_csv_equals_the_one_shot_text(tmp_path, monkeypatch, impl):
+    """Chunks change no byte; the Python writer's text is numpy.savetxt's at %.17g (the
+    compiled one's, the same values: tests/test_csv_writer.py)."""
+    if impl == "compiled" and kernels.compiled_or_none() is None:
+        pytest.skip("compiled kernels unavailable")
     monkeypatch.setattr(tables, "CSV_CHUNK_ROWS", 7)  # many chunks, a partial last one
     table = np.random.default_rng(1).normal(size=(50, 3)) * np.array([1e-300, 1.0, 1e300])
-    tables.write_csv(tmp_path / "t.csv", ["a", "b", "c"], table)
-    buf = io.StringIO()
-    np.savetxt(buf, table, delimiter=",", header="a,b,c", comments="", fmt="%.17g")
-    assert (tmp_path / "t.csv").read_text() == buf.getvalue()
+    old = kernels.use(impl)
+    try:
+        tables.write_csv(tmp_path / "t.csv", ["a", "b", "c"], table)
+        one_shot = kernels.csv_rows(table)
+    finally:
+        kernels.use(old)
+    assert (tmp_path / "t.csv").read_bytes() == b"a,b,c\n" + one_shot
+    if impl == "python":
+        buf = io.StringIO()
+        np.savetxt(buf, table, delimiter=",", header="a,b,c", comments="", fmt="%.17g")
+        assert (tmp_path / "t.csv").read_text() == buf.getvalue()
     back = np.loadtxt(tmp_path / "t.csv", delimiter=",", skiprows=1)
-    assert np.array_equal(back, table)  # %.17g round-trips every double
+    assert np.array_equal(back, table)  # every double round-trips
     assert not list(tmp_path.glob(".t.csv.*"))  # no temporary file left
 
 

@@ -469,9 +469,10 @@ def lu_solve_factored(factors, rhs: np.ndarray, *, threads: int | None = None) -
 
 def csv_rows(table: np.ndarray) -> bytes:
     """See :func:`parallel_dyn.kernels.python.csv_rows`: each value as the shortest
-    decimal that parses back to the same double (``std::to_chars``, src/csv_format.cpp,
-    e.g. ``0.1``, ``-0``, ``1e+20``, ``5e-324``; ``inf``, ``-inf``, and ``nan`` for any
-    NaN, as the Python kernel): other text, the same values, about 10x faster."""
+    text that parses back to the same double (``std::to_chars``, src/csv_format.cpp:
+    e.g. ``0.1``, ``-0``, ``1e+20``, ``5e-324``, ``123``, a large integer value exactly;
+    ``inf``, ``-inf``, and ``nan`` for any NaN, as the Python kernel): other text, the
+    same values, 6-10x faster."""
     from ._core import csv_rows as _rows
     table = _c(table)
     if table.ndim == 1:  # one value per row, as numpy.savetxt
