@@ -473,7 +473,10 @@ def csv_rows(table: np.ndarray) -> bytes:
     e.g. ``0.1``, ``-0``, ``1e+20``, ``5e-324``, ``123``, a large integer value exactly;
     ``inf``, ``-inf``, and ``nan`` for any NaN, as the Python kernel): other text, the
     same values, 6-10x faster."""
-    from ._core import csv_rows as _rows
+    try:
+        from ._core import csv_rows as _rows
+    except ImportError:  # a compiled core built before the formatter (rebuild to use it)
+        return _python.csv_rows(table)
     table = _c(table)
     if table.ndim == 1:  # one value per row, as numpy.savetxt
         table = table.reshape(-1, 1)
