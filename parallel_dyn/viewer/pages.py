@@ -7,6 +7,8 @@ wheel or a zip alike:
 
 - ``page.html``: the self-contained page of :func:`parallel_dyn.viewer.export.export_html`;
 - ``live.html``: the page the live Meshcat server serves (:mod:`parallel_dyn.viewer.live`);
+- ``head.html``: the start both pages share (the document head with the title and
+  the style, and the Meshcat pane);
 - ``style.css``: the layout and the legend box, shared by both pages;
 - ``timing.js``, shared by both pages: ``#t=T`` in the URL freezes the animation at
   motion time T [s] (re-applied after every later scene message, since three.js
@@ -29,7 +31,7 @@ from pathlib import Path
 from ..errors import ViewerError
 
 #: The template files of the package (``templates/<name>``).
-TEMPLATES = ("page.html", "live.html", "style.css", "timing.js")
+TEMPLATES = ("page.html", "live.html", "head.html", "style.css", "timing.js")
 
 _PLACEHOLDER = re.compile(r"\{\{ *([A-Za-z_][A-Za-z0-9_]*) *\}\}")
 _COMMENT = re.compile(r"\{#.*?#\}\n?", re.S)
@@ -78,7 +80,7 @@ def standalone_page(*, title: str, legend_html: str, viewer_js: str, commands_js
             playback speed (motion s per playback s).
     """
     return render(template("page.html"), {
-        "title": html.escape(title), "style": template("style.css"), "legend": legend_html,
+        "head": _head(title), "legend": legend_html,
         "viewer_js": viewer_js, "commands": commands_json, "t0": repr(float(t0)),
         "speed": repr(float(speed)), "timing": template("timing.js")}, name="page.html")
 
@@ -86,8 +88,15 @@ def standalone_page(*, title: str, legend_html: str, viewer_js: str, commands_js
 def live_page(*, title: str) -> str:
     """The live page (its legend comes from ``legend.json`` beside it); title escaped here."""
     return render(template("live.html"), {
-        "title": html.escape(title), "style": template("style.css"),
-        "timing": template("timing.js")}, name="live.html")
+        "head": _head(title), "timing": template("timing.js")}, name="live.html")
+
+
+def _head(title: str) -> str:
+    """``head.html`` filled in (title escaped here), without its last newline: the pages
+    put ``{{ head }}`` on a line of its own."""
+    text = render(template("head.html"), {"title": html.escape(title),
+                                          "style": template("style.css")}, name="head.html")
+    return text.removesuffix("\n")
 
 
 def meshcat_script() -> Path:
