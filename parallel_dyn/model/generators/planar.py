@@ -17,9 +17,10 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-
 from ..analytic import rr_chain_point, wrap_angle
 from ...fileio import atomic_write_text
+from .spatial import _f, urdf_cylinder_visual, urdf_inertial, urdf_link
+from .spatial import dump_yaml as spatial_dump_yaml
 
 #: The paper's base pivots A1, A2, A3 [m].
 PAPER_PIVOTS: tuple[tuple[float, float], ...] = ((0.0, 0.289), (0.25, -0.144), (-0.25, -0.144))
@@ -122,50 +123,24 @@ def _check_parameters(p, mass_field: str, *, min_chains: int, max_chains: int | 
                                    f"chains, got {p.working_mode!r}")
 
 
-def _f(x: float) -> str:
-    return repr(float(x)) if x != 0 else "0"
-
-
 def _bar_link(name: str, length: float, mass: float, section: float, rgba: str) -> str:
     izz = mass * length**2 / 12.0
     ixx = mass * section / 6.0  # square section: m*(a^2+a^2)/12 with a^2 = section
     iyy = izz + ixx / 2.0
     radius = max(math.sqrt(section), 0.004)
-    return f"""  <link name="{name}">
-    <inertial>
-      <origin xyz="{_f(length / 2)} 0 0" rpy="0 0 0"/>
-      <mass value="{_f(mass)}"/>
-      <inertia ixx="{_f(ixx)}" ixy="0" ixz="0" iyy="{_f(iyy)}" iyz="0" izz="{_f(izz)}"/>
-    </inertial>
-    <visual>
-      <origin xyz="{_f(length / 2)} 0 0" rpy="0 1.5707963267948966 0"/>
-      <geometry><cylinder radius="{_f(radius)}" length="{_f(length)}"/></geometry>
-      <material name="{name}_color"><color rgba="{rgba}"/></material>
-    </visual>
-  </link>
-"""
-
-
-def _massless_link(name: str) -> str:
-    return f'  <link name="{name}"/>\n'
+    return urdf_link(name, urdf_inertial(mass, (length / 2, 0.0, 0.0), (ixx, iyy, izz)),
+                     urdf_cylinder_visual(name, length, radius, (length / 2, 0.0, 0.0),
+                                          (0.0, math.pi / 2, 0.0), rgba))
 
 
 def _point_mass_link(name: str, mass: float, radius: float, rgba: str) -> str:
     # A point mass: the sphere inertia below only gives simulators a positive
     # definite inertia; the body never rotates in these mechanisms.
     i = 0.4 * mass * radius**2
-    return f"""  <link name="{name}">
-    <inertial>
-      <origin xyz="0 0 0" rpy="0 0 0"/>
-      <mass value="{_f(mass)}"/>
-      <inertia ixx="{_f(i)}" ixy="0" ixz="0" iyy="{_f(i)}" iyz="0" izz="{_f(i)}"/>
-    </inertial>
-    <visual>
-      <geometry><sphere radius="{_f(radius)}"/></geometry>
-      <material name="{name}_color"><color rgba="{rgba}"/></material>
-    </visual>
-  </link>
-"""
+    visual = (f"    <visual>\n      <geometry><sphere radius=\"{_f(radius)}\"/></geometry>\n"
+              f"      <material name=\"{name}_color\"><color rgba=\"{rgba}\"/></material>\n"
+              f"    </visual>\n")
+    return urdf_link(name, urdf_inertial(mass, (0.0, 0.0, 0.0), (i, i, i)), visual)
 
 
 def _joint(name: str, jtype: str, parent: str, child: str, xyz=(0.0, 0.0, 0.0),
@@ -189,7 +164,7 @@ def _rr_chain(i: int, pivot, l1: float, l2: float, m1: float, m2: float, section
     c = _CHAIN_COLORS[(i - 1) % len(_CHAIN_COLORS)]
     out = _bar_link(f"proximal{i}", l1, m1, section, c)
     out += _bar_link(f"distal{i}", l2, m2, section, c)
-    out += _massless_link(f"tip{i}")
+    out += urdf_link(f"tip{i}")
     out += _joint(f"A{i}", "revolute", "base", f"proximal{i}", (pivot[0], pivot[1], 0.0))
     out += _joint(f"B{i}", "revolute", f"proximal{i}", f"distal{i}", (l1, 0.0, 0.0))
     out += _joint(f"tip{i}_fixed", "fixed", f"distal{i}", f"tip{i}", (l2, 0.0, 0.0))
@@ -212,7 +187,7 @@ def planar_rrr_urdf(p: PlanarRRRParameters) -> str:
     out = _header("planar_rrr", "planar n-RRR with a point end effector")
     for i, pivot in enumerate(p.pivots, start=1):
         out += _rr_chain(i, pivot, p.l1, p.l2, p.link_mass(p.l1), p.link_mass(p.l2), p.section)
-    out += _massless_link("slider_x")
+    out += urdf_link("slider_x")
     out += _point_mass_link("P", p.end_effector_mass, 0.01, "0.3 0.3 0.3 1")
     out += _joint("Px", "prismatic", "base", "slider_x", axis=(1.0, 0.0, 0.0))
     out += _joint("Py", "prismatic", "slider_x", "P", axis=(0.0, 1.0, 0.0))
@@ -308,8 +283,7 @@ def _write(folder: str | Path, urdf: str, spec: dict) -> Path:
 
 def dump_yaml(spec: dict) -> str:
     """YAML text of a robot.yaml dict, with a generated-file header (no -0.0 in it)."""
-    from .spatial import dump_yaml as dump
-    return dump(spec, "parallel_dyn.model.generators.planar")
+    return spatial_dump_yaml(spec, "parallel_dyn.model.generators.planar")
 
 
 def write_planar_rrr(folder: str | Path, p: PlanarRRRParameters | None = None) -> Path:
