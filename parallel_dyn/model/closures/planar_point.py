@@ -65,13 +65,20 @@ class PlanarPointClosure(LoopClosure):
     def selector(self) -> np.ndarray:
         return self._S
 
-    def substitute_problems(self, model: pin.Model, data: pin.Data) -> list[str]:
-        """A 3-D point stands in only when the tree keeps the two frames in one plane:
-        zero out-of-plane offset and zero out-of-plane Jacobian row."""
+    def _out_of_plane(self, model: pin.Model, data: pin.Data):
+        """At the configuration in ``data`` (frames placed): the unit normal n, shape (3,);
+        the out-of-plane offset n.(p_a - p_b) [m]; the out-of-plane Jacobian row
+        n^T (J_a - J_b) (translation rows, LOCAL_WORLD_ALIGNED), shape (nv,) [m/rad or 1]."""
         n = self.normal / np.linalg.norm(self.normal)
         off = n @ (data.oMf[self.frame_a_id].translation - data.oMf[self.frame_b_id].translation)
         row = n @ (pin.getFrameJacobian(model, data, self.frame_a_id, LWA)[:3]
                    - pin.getFrameJacobian(model, data, self.frame_b_id, LWA)[:3])
+        return n, off, row
+
+    def substitute_problems(self, model: pin.Model, data: pin.Data) -> list[str]:
+        """A 3-D point stands in only when the tree keeps the two frames in one plane:
+        zero out-of-plane offset and zero out-of-plane Jacobian row."""
+        _, off, row = self._out_of_plane(model, data)
         if abs(off) > PLANARITY_TOL or np.abs(row).max() > PLANARITY_TOL:
             return [f"planar_point closure '{self.name}': the tree does not keep its two frames "
                     f"in one plane (out-of-plane offset {off:.3e} m, Jacobian row norm "
@@ -83,10 +90,7 @@ class PlanarPointClosure(LoopClosure):
         """The closure's plane must hold the tree's motion of its two frames: zero
         out-of-plane offset and Jacobian row (:data:`~parallel_dyn.tolerances.PLANARITY_TOL`),
         else the dropped out-of-plane row is a real constraint left out."""
-        n = self.normal / np.linalg.norm(self.normal)
-        off = n @ (data.oMf[self.frame_a_id].translation - data.oMf[self.frame_b_id].translation)
-        row = n @ (pin.getFrameJacobian(model, data, self.frame_a_id, LWA)[:3]
-                   - pin.getFrameJacobian(model, data, self.frame_b_id, LWA)[:3])
+        n, off, row = self._out_of_plane(model, data)
         if abs(off) > PLANARITY_TOL or np.linalg.norm(row) > PLANARITY_TOL:
             return [f"loop '{self.name}' (planar_point): the tree does not keep its frames in "
                     f"the plane of normal {np.round(n, 6).tolist()} at {where} (out-of-plane "
