@@ -119,6 +119,25 @@ def sweep(solve, matrix, model: pin.Model, q0: np.ndarray, cap: float) -> float:
     return lo
 
 
+def _sweeps(x0: np.ndarray, solve_at, matrix, model, q0: np.ndarray, caps: np.ndarray):
+    """How far each coordinate of ``x0`` (shape (k,)) moves down and up from it, the
+    others held: one :func:`sweep` per coordinate and sign, up to ``caps`` (shape (k,)).
+
+    ``solve_at(x, guess)`` is the configuration at coordinates x from a guess (raises on
+    failure); ``matrix(q)`` the stacked Jacobian whose determinant sign marks the branch.
+    Returns (minus, plus), shape (k,) each, in the coordinates' units.
+    """
+    minus, plus = np.zeros(len(x0)), np.zeros(len(x0))
+    for i in range(len(x0)):
+        for sgn, out in ((-1.0, minus), (1.0, plus)):
+            def solve(d, guess, i=i, sgn=sgn):
+                x = x0.copy()
+                x[i] += sgn * d
+                return solve_at(x, guess)
+            out[i] = sweep(solve, matrix, model, q0, caps[i])
+    return minus, plus
+
+
 def task_reach(robot: ParallelRobot, working_mode: str | None = None, *,
                q_home: np.ndarray | None = None) -> Reach:
     """Reach of every task coordinate around a working mode (see the module docstring)."""
@@ -127,14 +146,8 @@ def task_reach(robot: ParallelRobot, working_mode: str | None = None, *,
     size = bounding_size(robot, q0)
     coords = tuple(robot.task.coordinates)
     caps = np.array([math.pi / 2 if is_rotation(c) else 2 * size for c in coords])
-    minus, plus = np.zeros(len(coords)), np.zeros(len(coords))
-    for i in range(len(coords)):
-        for sgn, out in ((-1.0, minus), (1.0, plus)):
-            def solve(d, guess, i=i, sgn=sgn):
-                x = x0.copy()
-                x[i] += sgn * d
-                return solve_task(robot, x, guess)
-            out[i] = sweep(solve, lambda q: _task_matrix(robot, q), robot.model, q0, caps[i])
+    minus, plus = _sweeps(x0, lambda x, guess: solve_task(robot, x, guess),
+                          lambda q: _task_matrix(robot, q), robot.model, q0, caps)
     return Reach(coords, x0, minus, plus, caps, size,
                  "continuation sweep per task coordinate, the others held at home")
 
@@ -151,13 +164,7 @@ def joint_reach(robot: ParallelRobot, joints: tuple[str, ...], working_mode: str
     prismatic = [robot.joint_kind(j) == "prismatic" for j in joints]
     caps = np.array([2 * size if p else math.pi / 2 for p in prismatic])
     qa0 = q0[iq]
-    minus, plus = np.zeros(len(joints)), np.zeros(len(joints))
-    for i in range(len(joints)):
-        for sgn, out in ((-1.0, minus), (1.0, plus)):
-            def solve(d, guess, i=i, sgn=sgn):
-                qa = qa0.copy()
-                qa[i] += sgn * d
-                return solve_actuated(robot, qa, joints, guess)
-            out[i] = sweep(solve, lambda q: _joint_matrix(robot, q, S), model, q0, caps[i])
+    minus, plus = _sweeps(qa0, lambda qa, guess: solve_actuated(robot, qa, joints, guess),
+                          lambda q: _joint_matrix(robot, q, S), model, q0, caps)
     return Reach(tuple(joints), qa0, minus, plus, caps, size,
                  "continuation sweep per actuated joint, the others of the set held")

@@ -180,12 +180,7 @@ class ParallelRobot:
 
     def actuation(self, set_name: str | None = None) -> tuple[str, ...]:
         """Joint names of an actuation set (default: the first declared)."""
-        if set_name is None:
-            return next(iter(self.actuation_sets.values()))
-        if set_name not in self.actuation_sets:
-            raise UnknownNameError("actuation set", set_name, self.actuation_sets,
-                                   where=f"robot '{self.name}'")
-        return self.actuation_sets[set_name]
+        return self._named("actuation set", self.actuation_sets, set_name)
 
     def actuation_name(self, kind: str) -> str:
         """Name of the robot's non-redundant or redundant actuation set.
@@ -237,12 +232,16 @@ class ParallelRobot:
 
     def working_mode(self, name: str | None = None) -> WorkingMode:
         """A working mode by name (default: the first declared)."""
+        return self._named("working mode", self.working_modes, name)
+
+    def _named(self, what: str, table: dict, name: str | None):
+        """``table[name]``, the first entry when name is None; an unknown name raises
+        UnknownNameError naming ``what`` and the valid names."""
         if name is None:
-            return next(iter(self.working_modes.values()))
-        if name not in self.working_modes:
-            raise UnknownNameError("working mode", name, self.working_modes,
-                                   where=f"robot '{self.name}'")
-        return self.working_modes[name]
+            return next(iter(table.values()))
+        if name not in table:
+            raise UnknownNameError(what, name, table, where=f"robot '{self.name}'")
+        return table[name]
 
     def summary(self) -> dict:
         """Catalog metadata: dof, loops, rows, actuation sets, sizes, source."""
