@@ -144,6 +144,20 @@ def add_robot_argument(p) -> None:
     p.add_argument("robot", help=ROBOT_HELP)
 
 
+def add_working_mode_argument(p) -> None:
+    """The --working-mode option of the robot commands (default: the robot's first mode)."""
+    p.add_argument("--working-mode", help="working mode name (default: the robot's first)")
+
+
+def robot_command_parser(sub, name: str, *, help: str, description: str):
+    """The parser of a robot command (``parallel-dyn NAME ROBOT ...``): the sub-command
+    ``name`` of ``sub`` with its one-line ``help`` and its ``description``, and the
+    positional ROBOT argument first. Returns the parser, for the command's own options."""
+    p = sub.add_parser(name, help=help, description=description)
+    add_robot_argument(p)
+    return p
+
+
 def add_json_argument(p, what: str = "a JSON summary (output folder, key figures)") -> None:
     """The --json flag of the stdout policy (see the module docstring)."""
     p.add_argument("--json", action="store_true", help=f"print {what} on stdout")

@@ -4,18 +4,19 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ._common import add_json_argument, add_output_argument, add_robot_argument, info, progress
+from ._common import (add_json_argument, add_output_argument, add_working_mode_argument, info,
+                      progress, robot_command_parser)
 
 
 def add_parser(sub):
-    p = sub.add_parser("excite", help="design an exciting motion for identification",
-                       description="Optimise a periodic finite Fourier series of ROBOT's "
-                                   "actuated joints within their reach and away from "
-                                   "singularities, minimising the condition number of the "
-                                   "base regressor; write DIR/trajectory.csv (task space, for "
-                                   "inverse-dynamics --trajectory), DIR/excitation.csv (the "
-                                   "joint motion in the log format) and DIR/summary.json.")
-    add_robot_argument(p)
+    p = robot_command_parser(
+        sub, "excite", help="design an exciting motion for identification",
+        description="Optimise a periodic finite Fourier series of ROBOT's "
+                    "actuated joints within their reach and away from "
+                    "singularities, minimising the condition number of the "
+                    "base regressor; write DIR/trajectory.csv (task space, for "
+                    "inverse-dynamics --trajectory), DIR/excitation.csv (the "
+                    "joint motion in the log format) and DIR/summary.json.")
     p.add_argument("--harmonics", type=int, default=3, help="harmonics L (default 3)")
     p.add_argument("--frequency", type=float, default=0.5,
                    help="fundamental frequency [Hz] (default 0.5: a 2 s period)")
@@ -27,7 +28,7 @@ def add_parser(sub):
     p.add_argument("--starts", type=int, default=8,
                    help="random starts; the optimiser begins at the best (default 8)")
     p.add_argument("--seed", type=int, default=0, help="seed of the random starts")
-    p.add_argument("--working-mode", help="working mode name (default: the robot's first)")
+    add_working_mode_argument(p)
     add_output_argument(p)
     add_json_argument(p, "summary.json's content")
     return p

@@ -15,14 +15,14 @@ with ``--force``.
 """
 from __future__ import annotations
 
-from ._common import add_json_argument, add_robot_argument
+from ._common import add_json_argument, robot_command_parser
 
 
 def add_parser(sub):
-    p = sub.add_parser("export-mjcf", help="write a robot as a MuJoCo MJCF file",
-                       description="Write ROBOT as MJCF (MuJoCo's format): the model verify "
-                                   "replays, loadable again by every command.")
-    add_robot_argument(p)
+    p = robot_command_parser(
+        sub, "export-mjcf", help="write a robot as a MuJoCo MJCF file",
+        description="Write ROBOT as MJCF (MuJoCo's format): the model verify "
+                    "replays, loadable again by every command.")
     # a file, not an output folder (dest is not 'output', which names folders)
     p.add_argument("-o", "--output", required=True, metavar="FILE.xml", dest="mjcf_file",
                    help="MJCF file to write (.xml), written atomically")

@@ -4,20 +4,21 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ._common import add_json_argument, add_output_argument, add_robot_argument, info, progress
+from ._common import (add_json_argument, add_output_argument, add_working_mode_argument, info,
+                      progress, robot_command_parser)
 
 
 def add_parser(sub):
     from ..identification.logs import DEFAULT_CUTOFF_HZ
     from ..tolerances import EXCITATION_COND_MAX
-    p = sub.add_parser("identify", help="dynamic parameters of a robot from a measured motion",
-                       description="Identify the base inertial parameters and the friction of "
-                                   "ROBOT from a log of its actuated joint positions and motor "
-                                   "torques (a CSV with t, <joint>_q, tau_<joint>; or an "
-                                   "inverse-dynamics or simulate output folder); write "
-                                   "parameters.csv, friction.csv, summary.json, figures and "
-                                   "the identified robot folder DIR/robot.")
-    add_robot_argument(p)
+    p = robot_command_parser(
+        sub, "identify", help="dynamic parameters of a robot from a measured motion",
+        description="Identify the base inertial parameters and the friction of "
+                    "ROBOT from a log of its actuated joint positions and motor "
+                    "torques (a CSV with t, <joint>_q, tau_<joint>; or an "
+                    "inverse-dynamics or simulate output folder); write "
+                    "parameters.csv, friction.csv, summary.json, figures and "
+                    "the identified robot folder DIR/robot.")
     p.add_argument("--data", required=True, help="the log: a CSV file or an output folder")
     p.add_argument("--validate", help="a second log: the prediction error on it is reported")
     p.add_argument("--actuation", help="actuation set of the torque columns (default: the set "
@@ -40,7 +41,7 @@ def add_parser(sub):
     p.add_argument("--max-cond", type=float, default=EXCITATION_COND_MAX,
                    help=f"largest accepted condition number of the scaled base regressor "
                         f"(default {EXCITATION_COND_MAX:g})")
-    p.add_argument("--working-mode", help="working mode name (default: the robot's first)")
+    add_working_mode_argument(p)
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     add_output_argument(p)
     add_json_argument(p, "summary.json's content")

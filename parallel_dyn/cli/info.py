@@ -1,18 +1,18 @@
 """``parallel-dyn info ROBOT [--json]``: what a trajectory for ROBOT can be made of."""
 from __future__ import annotations
 
-from ._common import add_robot_argument
+from ._common import robot_command_parser
 
 
 def add_parser(sub):
-    p = sub.add_parser("info", help="a robot's task coordinates, working modes, actuation sets "
-                                    "and reach",
-                       description="Print ROBOT's task coordinates (with units), every working "
-                                   "mode assembled (task values, configuration, type I "
-                                   "measure), the actuation sets with the distribution "
-                                   "objectives each allows, and a reach estimate around the "
-                                   "working mode, so a trajectory can be written by hand.")
-    add_robot_argument(p)
+    p = robot_command_parser(
+        sub, "info", help="a robot's task coordinates, working modes, actuation sets "
+                          "and reach",
+        description="Print ROBOT's task coordinates (with units), every working "
+                    "mode assembled (task values, configuration, type I "
+                    "measure), the actuation sets with the distribution "
+                    "objectives each allows, and a reach estimate around the "
+                    "working mode, so a trajectory can be written by hand.")
     p.add_argument("--working-mode", help="mode of the reach estimate (default: the robot's first)")
     p.add_argument("--no-reach", action="store_true", help="skip the reach estimate (faster)")
     p.add_argument("--json", action="store_true", help="print JSON instead of text")

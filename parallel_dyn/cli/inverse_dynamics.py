@@ -4,21 +4,22 @@ from __future__ import annotations
 from pathlib import Path
 
 from ._common import (add_json_argument, add_output_argument, add_quiet_argument,
-                      add_robot_argument, add_torque_limit_argument, add_trajectory_argument,
-                      distribution_limits, info, load_trajectory, progress, quiet)
+                      add_torque_limit_argument, add_trajectory_argument, add_working_mode_argument,
+                      distribution_limits, info, load_trajectory, progress, quiet,
+                      robot_command_parser)
 
 
 def add_parser(sub):
     from ..dynamics.distribution import OBJECTIVES
-    p = sub.add_parser("inverse-dynamics", help="torques and joint forces of any robot along a trajectory",
-                       description="Closed-loop inverse dynamics of ROBOT along a task trajectory, "
-                                   "with the actuator torques distributed by ProxSuite.")
-    add_robot_argument(p)
+    p = robot_command_parser(
+        sub, "inverse-dynamics", help="torques and joint forces of any robot along a trajectory",
+        description="Closed-loop inverse dynamics of ROBOT along a task trajectory, "
+                    "with the actuator torques distributed by ProxSuite.")
     add_trajectory_argument(p)
     p.add_argument("--distribution", required=True, choices=OBJECTIVES)
     p.add_argument("--actuation", help="actuation set name (default: non-redundant set for "
                                        "'non-redundant', the redundant set otherwise)")
-    p.add_argument("--working-mode", help="working mode name (default: the robot's first)")
+    add_working_mode_argument(p)
     add_torque_limit_argument(p, "symmetric torque limit [N*m or N], bounds of the distribution "
                                  "(overriding the robot's limits): VALUE for every actuated "
                                  "joint of the set, V1,V2,... one per joint of the set, or "

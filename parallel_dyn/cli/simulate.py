@@ -3,17 +3,17 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ._common import (TRAJECTORY_HELP, add_json_argument, add_output_argument, add_robot_argument,
-                      info, load_trajectory)
+from ._common import (TRAJECTORY_HELP, add_json_argument, add_output_argument,
+                      add_working_mode_argument, info, load_trajectory, robot_command_parser)
 
 
 def add_parser(sub):
-    p = sub.add_parser("simulate", help="forward simulation of a robot under actuator torques",
-                       description="Integrate the closed-loop equations of motion of ROBOT under the "
-                                   "efforts of FILE.csv (header t,<joint>,... [s; N*m for a revolute "
-                                   "actuator, N for a prismatic one], as written by "
-                                   "inverse-dynamics) and write DIR/simulation.csv and DIR/summary.json.")
-    add_robot_argument(p)
+    p = robot_command_parser(
+        sub, "simulate", help="forward simulation of a robot under actuator torques",
+        description="Integrate the closed-loop equations of motion of ROBOT under the "
+                    "efforts of FILE.csv (header t,<joint>,... [s; N*m for a revolute "
+                    "actuator, N for a prismatic one], as written by "
+                    "inverse-dynamics) and write DIR/simulation.csv and DIR/summary.json.")
     p.add_argument("--torques", required=True, help="torques CSV: t and one column per actuated joint")
     add_output_argument(p)
     add_json_argument(p, "summary.json's content")
@@ -28,7 +28,7 @@ def add_parser(sub):
                                         "working mode at rest); " + TRAJECTORY_HELP)
     p.add_argument("--trust-derivatives", action="store_true",
                    help="use a trajectory CSV's velocities and accelerations unchecked")
-    p.add_argument("--working-mode", help="working mode name (default: the robot's first)")
+    add_working_mode_argument(p)
     p.add_argument("--t-end", type=float, help="end time [s] (default and largest: the last torque sample; a later "
                         "time is refused, as there are no torques to integrate)")
     p.add_argument("--method", choices=("rk4", "ab4"), default="rk4",

@@ -3,9 +3,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ._common import (add_json_argument, add_output_argument, add_robot_argument,
-                      add_torque_limit_argument, info, parse_limits, replay_command,
-                      torque_limits)
+from ._common import (add_json_argument, add_output_argument, add_torque_limit_argument,
+                      add_working_mode_argument, info, parse_limits, replay_command,
+                      robot_command_parser, torque_limits)
 
 PATH_HELP = ("the geometric path: a trajectory builder (circle:size=0.2, spiral, line, joints, "
              "...) or a CSV file of docs/trajectories.md; its time law is dropped, only the "
@@ -15,12 +15,12 @@ PATH_HELP = ("the geometric path: a trajectory builder (circle:size=0.2, spiral,
 def add_parser(sub):
     from ..dynamics.distribution import OBJECTIVES
     from ..dynamics.time_optimal import DEFAULT_GRID
-    p = sub.add_parser("time-optimal", help="the fastest motion along a path within the "
-                                            "actuators' limits (TOPP-RA, redundancy used)",
-                       description="Time-optimal path parameterisation of ROBOT along a path "
-                                   "under torque, rate and passive-force limits; the free "
-                                   "torques of a redundant set are decision variables.")
-    add_robot_argument(p)
+    p = robot_command_parser(
+        sub, "time-optimal", help="the fastest motion along a path within the "
+                                  "actuators' limits (TOPP-RA, redundancy used)",
+        description="Time-optimal path parameterisation of ROBOT along a path "
+                    "under torque, rate and passive-force limits; the free "
+                    "torques of a redundant set are decision variables.")
     p.add_argument("--path", required=True, help=PATH_HELP)
     p.add_argument("--grid", type=int, default=DEFAULT_GRID,
                    help=f"grid points along the path (default {DEFAULT_GRID}; a builder's "
@@ -45,7 +45,7 @@ def add_parser(sub):
     p.add_argument("--distribution", choices=OBJECTIVES, default=None,
                    help="mode that picks the torques on the timed motion (default min-force; "
                         "min-norm for a robot without passive joints)")
-    p.add_argument("--working-mode", help="working mode name (default: the robot's first)")
+    add_working_mode_argument(p)
     p.add_argument("--compare-actuation", action="store_true",
                    help="also run every actuation set on the same path and limits: "
                         "compare_actuation.csv and .png")

@@ -7,27 +7,27 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ._common import (add_json_argument, add_output_argument, add_robot_argument,
-                      add_torque_limit_argument, add_trajectory_argument, distribution_limits,
-                      info, load_trajectory)
+from ._common import (add_json_argument, add_output_argument, add_torque_limit_argument,
+                      add_trajectory_argument, add_working_mode_argument, distribution_limits, info,
+                      load_trajectory, robot_command_parser)
 
 
 def add_parser(sub):
     from ..dynamics.distribution import OBJECTIVES
-    p = sub.add_parser("verify", help="replay inverse-dynamics torques in our simulator and MuJoCo",
-                       description="Inverse dynamics of ROBOT along a trajectory, then an open-loop "
-                                   "replay of the torques in our simulator and in MuJoCo: writes "
-                                   "DIR/tracking.csv, DIR/verify.json, DIR/tracking.png and "
-                                   "the replayed torques. Exit status 0 when every target is "
-                                   "met, 3 when one is missed (files written), 2 on bad input.")
-    add_robot_argument(p)
+    p = robot_command_parser(
+        sub, "verify", help="replay inverse-dynamics torques in our simulator and MuJoCo",
+        description="Inverse dynamics of ROBOT along a trajectory, then an open-loop "
+                    "replay of the torques in our simulator and in MuJoCo: writes "
+                    "DIR/tracking.csv, DIR/verify.json, DIR/tracking.png and "
+                    "the replayed torques. Exit status 0 when every target is "
+                    "met, 3 when one is missed (files written), 2 on bad input.")
     add_trajectory_argument(p)
     p.add_argument("--distribution", required=True, action="append",
                    choices=OBJECTIVES + ("all",),
                    help="distribution mode to verify (repeat for several, or 'all'); the first "
                         "is written to tracking.csv and plotted")
     p.add_argument("--actuation", help="actuation set name (default: as inverse-dynamics)")
-    p.add_argument("--working-mode", help="working mode name (default: the robot's first)")
+    add_working_mode_argument(p)
     add_torque_limit_argument(p, "symmetric torque limit [N*m or N], bounds of every mode's "
                                  "distribution (overriding the robot's limits): VALUE, "
                                  "V1,V2,... or NAME=VALUE (repeatable), as inverse-dynamics")

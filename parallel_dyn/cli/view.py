@@ -9,7 +9,7 @@ files, the motion files being read), even with ``--force``.
 """
 from __future__ import annotations
 
-from ._common import add_robot_argument, info, progress
+from ._common import info, progress, robot_command_parser
 
 
 def _positive(text: str) -> float:
@@ -26,12 +26,12 @@ def _positive(text: str) -> float:
 
 def add_parser(sub):
     from ..viewer.options import DEFAULT_MAX_FRAMES, DEFAULT_SPEED, GEOMETRY_STYLES
-    p = sub.add_parser(
-        "view", help="show a robot (and a motion) in Meshcat, live or as a self-contained HTML file",
+    p = robot_command_parser(
+        sub, "view", help="show a robot (and a motion) in Meshcat, live or as a "
+                          "self-contained HTML file",
         description="Show ROBOT in the browser with Meshcat: live (the URL is printed on stderr; "
                     "Ctrl-C stops it), or written to one HTML file that replays the motion offline. "
                     "See docs/viewing.md.")
-    add_robot_argument(p)
     p.add_argument("--motion", metavar="DIR",
                    help="a results folder: joints.csv (here or up to two levels above, as "
                         "'parallel-dyn paper' writes it), and optionally torques.csv and "

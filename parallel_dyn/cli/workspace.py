@@ -18,16 +18,16 @@ ranges most likely miss the workspace of the working mode.
 from __future__ import annotations
 
 
-from ._common import add_json_argument, add_output_argument, add_quiet_argument, add_robot_argument
+from ._common import (add_json_argument, add_output_argument, add_quiet_argument,
+                      add_working_mode_argument, robot_command_parser)
 
 
 def add_parser(sub):
-    p = sub.add_parser(
-        "workspace", help="workspace, type I/II singularity and conditioning maps of a robot",
+    p = robot_command_parser(
+        sub, "workspace", help="workspace, type I/II singularity and conditioning maps of a robot",
         description="Sample a 2-D slice of ROBOT's task space (the working mode's branch, by "
                     "continuation) and map reachability, type I / type II measures and the "
                     "conditioning index of every actuation set.")
-    add_robot_argument(p)
     add_output_argument(p)
     add_json_argument(p, "workspace.json's content")
     add_quiet_argument(p)
@@ -41,7 +41,7 @@ def add_parser(sub):
     p.add_argument("--fixed", action="append", default=[], metavar="COORD=VALUE",
                    help="value of another task coordinate on the slice [m or rad]; repeatable "
                         "(default: the working mode's value)")
-    p.add_argument("--working-mode", help="working mode name (default: the robot's first)")
+    add_working_mode_argument(p)
     p.add_argument("--svg", action="store_true", help="also write workspace.svg")
     p.epilog = ("Exit status: 0 success; 2 bad input (nothing written); 3 no grid point of "
                 "the slice is reachable (files written, warning on stderr).")
