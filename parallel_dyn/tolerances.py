@@ -16,6 +16,17 @@ ASSEMBLY_TOL = 1e-12
 RANK_TOL = 1e-9
 #: Relative size below which an importer treats a motion as structurally absent [-].
 STRUCTURAL_TOL = 1e-6
+#: Damping range of the Levenberg-Marquardt position solves (kinematics.solvers, the
+#: importers' cut assembly) [the squared residual's unit per squared joint unit]: after a
+#: successful step the damping shrinks (/3) no lower than LM_DAMPING_MIN, so the step
+#: stays Gauss-Newton's to rounding; a solve whose damping grows past LM_DAMPING_MAX has
+#: stalled and stops.
+LM_DAMPING_MIN = 1e-12
+LM_DAMPING_MAX = 1e12
+#: Type I measure (inverse condition number of [K; J_task]) above which the stack is
+#: regular enough for the conditioning index of an actuation set to be computed (it is
+#: reported 0 below) [-].
+TYPE_I_REGULAR_MIN = 1e-12
 
 
 def numerical_rank(singular_values, scale: float | None = None, *, tol: float = RANK_TOL) -> int:
@@ -35,6 +46,10 @@ def numerical_rank(singular_values, scale: float | None = None, *, tol: float = 
     return int(np.sum(s > tol * max(ref, 1e-300)))
 
 # -- dynamics ------------------------------------------------------------------------
+#: ProxSuite's absolute stopping accuracy for the distribution QPs (the dense one per
+#: sample and the stacked sparse one), relative stopping off: far below QP_RESIDUAL_TOL,
+#: so that a converged sample passes the residual test [-, the QP's scaled units].
+QP_EPS_ABS = 1e-13
 #: Relative KKT residual of a distribution QP's solution (primal: |N tau - r| and the
 #: bound violation, against max(1, |tau|); dual: |H tau + g + N^T y + z|, against
 #: max(1, |H tau|, |g|)) up to which a sample is 'solved'; a bound violated by more
@@ -72,6 +87,11 @@ PROJECTION_TOL = 1e-14
 MAX_STEP_DRIFT = 1e-6
 #: Loop residual a simulation's start state may have [m, rad].
 START_TOL = 1e-9
+#: Relative margin within which two times, or two step lengths, of a simulation are the
+#: same [-]: the ceil of span/dt that counts the steps (a span of 10 steps is not 11),
+#: a torque table queried at its first or last sample, a repeated Adams-Bashforth step.
+#: (The compiled simulator, src/simulator.cpp, uses the same 1e-9 for its step count.)
+TIME_REL_TOL = 1e-9
 #: Loop residual |phi(q)| and loop velocity |K v| / (1 + |v|) a joint motion given to
 #: the control-rate API (``InverseDynamicsController.from_joints``) may have [m, rad].
 JOINT_MOTION_TOL = 1e-9
