@@ -25,6 +25,8 @@ from ..errors import SimulationError
 from ..model.closures import (FrameClosure, PlanarPointClosure, PointClosure, PrismaticClosure,
                               RevoluteClosure, SubspaceClosure, UniversalClosure)
 from .torques import TorqueTable
+from ..kernels.compiled import closure_spec
+from .. import kernels
 
 #: The closure classes whose mathematics the C++ has (src/closures.cpp, shared with the
 #: batched kernels); the exact classes only: a subclass may change the mathematics.
@@ -41,16 +43,14 @@ def has_counterpart(closure) -> bool:
 def _spec(loops):
     """kernels.compiled.closure_spec of the loops: (kinds, frames_a, frames_b, E, r, B),
     the one description of closures the C++ reads, or None."""
-    from ..kernels.compiled import closure_spec
     return closure_spec(loops)
 
 
 def _core():
     """The extension module when the compiled kernels are in use, else None."""
-    from .. import kernels
     if kernels.BACKEND != "compiled":
         return None
-    from ..kernels import _core
+    from ..kernels import _core  # deferred: the extension exists only where it was built
     return _core if hasattr(_core, "Simulator") else None
 
 
@@ -66,7 +66,6 @@ def why_not(sim, torques=None) -> str:
     if bad:
         return "closure(s) " + ", ".join(bad) + " have no compiled counterpart"
     if _core() is None:
-        from .. import kernels
         return f"the compiled kernels are not in use ({kernels.reason or kernels.BACKEND})"
     if _spec(sim.loops) is None:
         return "the closures have no description for the compiled kernels (closure_spec)"

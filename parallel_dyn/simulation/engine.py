@@ -55,11 +55,11 @@ import pinocchio as pin
 
 from ..errors import SimulationError
 from ..model.robot import ParallelRobot
-from ..tolerances import MAX_STEP_DRIFT as MAX_DRIFT
-from ..tolerances import PROJECTION_TOL as POSITION_TOL
-from ..tolerances import START_TOL
 from .results import Recorder, SimulationResult, output_times, resolve_time_span, substeps
 from .torques import TorqueInput, check_torques
+from ..tolerances import (MAX_STEP_DRIFT as MAX_DRIFT, PROJECTION_TOL as POSITION_TOL, START_TOL,
+                          TIME_REL_TOL)
+from .compiled_loop import CompiledLoop, why_not
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 # POSITION_TOL (the projection's tolerance on max |phi|), MAX_DRIFT (the largest loop
@@ -297,7 +297,7 @@ class ClosedLoopSimulator:
         weights (55, -59, 37, -9)/24 are applied by one matrix product each.
         """
         a = self.acceleration(q, v, torques(t))
-        if self._count and abs(h - self._history_h) > 1e-9 * h:
+        if self._count and abs(h - self._history_h) > TIME_REL_TOL * h:
             self._count = 0
         self._history_h = h
         slot = self._count % 4
@@ -402,7 +402,6 @@ class ClosedLoopSimulator:
         (see ``compiled`` in the class docstring)."""
         if self.compiled is False:
             return None
-        from .compiled_loop import CompiledLoop, why_not
         reason = why_not(self, torques)
         if reason:
             if self.compiled:

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import json
 import math
+from xml.sax.saxutils import quoteattr
 
 import numpy as np
 import pinocchio as pin
@@ -32,6 +33,7 @@ from ..errors import ExportError
 from ..importers.mjcf_description import DESCRIPTION_NAME, DESCRIPTION_VERSION
 from ..model.robot import ParallelRobot
 from .mjcf_closures import fmt_numbers
+from ..model.frames import FrameSampler
 
 #: MuJoCo step accepted by the export [s]: below, the replay of a one-second motion
 #: takes more than 1e6 steps per second of motion; above, MuJoCo's stiff loops (solref
@@ -98,7 +100,6 @@ def qpos_of(robot: ParallelRobot, q: np.ndarray, layout: list[tuple[str, object]
     for kind, item in layout:
         if kind == "aux":
             if fb is None:
-                from ..model.frames import FrameSampler
                 ids = [f for k, c in layout if k == "aux" for f in (c.frame_a_id, c.frame_b_id)]
                 sampler = FrameSampler(ids, rotations=True, angular_velocity=True,
                                        linear_velocity=True)
@@ -208,5 +209,4 @@ def limit_attributes(robot: ParallelRobot, joint: str, *, motor: bool = False) -
 
 
 def _attr(text: str) -> str:
-    from xml.sax.saxutils import quoteattr
     return quoteattr(text, {"\n": "&#10;", "\r": "&#13;", "\t": "&#9;"})

@@ -35,12 +35,12 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import SimulationError
-from ..model.frames import FrameSampler
 from ..model.robot import ParallelRobot
 from .engine import ClosedLoopSimulator
 from .mjcf_export import STIFF_SOLIMP, MjcfModel, compile_model, export_mjcf
 from .results import Recorder, SimulationResult, output_times, resolve_time_span, substeps
 from .torques import TorqueInput, check_torques
+from ..model.frames import FrameBatch, FrameSampler
 
 #: Held by a run while it owns MuJoCo's process-wide warning handler and control callback:
 #: replays in two threads of one process take turns instead of interfering.
@@ -71,7 +71,7 @@ class MujocoSimulator:
                  integrator: str = "RK4", solref: tuple[float, float] | None = None,
                  solimp: tuple[float, ...] = STIFF_SOLIMP, dt: float = MUJOCO_DT,
                  torque_sampling: str | None = None):
-        import mujoco
+        import mujoco  # deferred: optional dependency (the 'mujoco' extra)
         if torque_sampling is None:
             torque_sampling = "stages" if integrator == "RK4" else "midpoint"
         if torque_sampling not in ("stages", "midpoint") or \
@@ -218,7 +218,6 @@ class MujocoSimulator:
 
     def end_effector(self) -> np.ndarray:
         """Task coordinates of the end effector from MuJoCo's site, shape (n_task,)."""
-        from ..model.frames import FrameBatch
         d = self.data
         sites = [s for _, s in self.task_sites]
         # the task's own coordinates (roll-pitch-yaw about its reference), frame by frame

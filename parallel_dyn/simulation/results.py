@@ -16,6 +16,8 @@ import pinocchio as pin
 
 from ..errors import SimulationError, TorqueInputError
 from ..model.robot import ParallelRobot
+from ..tolerances import TIME_REL_TOL
+from ..resources import check_steps  # refused before the work (issue 9)
 
 
 @dataclass
@@ -60,7 +62,7 @@ class SimulationResult:
 def output_times(t0: float, t_end: float, dt: float, t_out) -> np.ndarray:
     """Recording times: ``t_out`` clipped to [t0, t_end], or every ``dt`` from t0."""
     if t_out is None:
-        n = max(int(math.ceil((t_end - t0) / dt - 1e-9)), 1)
+        n = max(int(math.ceil((t_end - t0) / dt - TIME_REL_TOL)), 1)
         return np.linspace(t0, t_end, n + 1)
     t_out = np.asarray(t_out, float)
     if t_out.ndim != 1 or t_out.size == 0 or np.any(np.diff(t_out) <= 0):
@@ -74,7 +76,7 @@ def output_times(t0: float, t_end: float, dt: float, t_out) -> np.ndarray:
 
 def substeps(t_a: float, t_b: float, dt: float) -> tuple[int, float]:
     """(number, length) of equal steps of at most ``dt`` that cover [t_a, t_b]."""
-    n = max(int(math.ceil((t_b - t_a) / dt * (1 - 1e-9))), 1)
+    n = max(int(math.ceil((t_b - t_a) / dt * (1 - TIME_REL_TOL))), 1)
     return n, (t_b - t_a) / n
 
 
@@ -83,7 +85,7 @@ def resolve_time_span(torques, t0, t_end, dt) -> tuple[float, float, float]:
 
     Raises:
         TorqueInputError: a span that leaves a torque table (t0 before its first
-            sample or t_end after its last, beyond the table's 1e-9 relative margin):
+            sample or t_end after its last, beyond the table's relative margin TIME_REL_TOL):
             there are no torques to integrate there.
         SimulationError: a missing t_end or dt for a torque function, a bad step or
             t_end not after t0.
@@ -96,7 +98,7 @@ def resolve_time_span(torques, t0, t_end, dt) -> tuple[float, float, float]:
     t_end = float(t_end)
     if torques.t is not None:
         lo, hi = torques.t_start, torques.t_end
-        margin = 1e-9 * (hi - lo)  # as TorqueTable.__call__
+        margin = TIME_REL_TOL * (hi - lo)  # as TorqueTable.__call__
         if t_end > hi + margin:
             raise TorqueInputError(f"{torques.source}: the torques end at t = {hi!r} s, before "
                                    f"the requested end time {t_end!r} s; give an end time "
@@ -113,7 +115,6 @@ def resolve_time_span(torques, t0, t_end, dt) -> tuple[float, float, float]:
         raise SimulationError(f"the step must be a positive number of seconds, got {dt!r}")
     if not t_end > t0:
         raise SimulationError(f"t_end = {t_end!r} s must be after t0 = {t0!r} s")
-    from ..resources import check_steps  # refused before the work (issue 9)
     check_steps((t_end - t0) / dt, what=f"the simulation ({t_end - t0:.6g} s at dt = {dt:.3g} s)")
     return t0, float(t_end), float(dt)
 

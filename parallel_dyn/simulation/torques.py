@@ -20,6 +20,8 @@ import numpy as np
 from ..errors import TorqueInputError
 from ..fileio import read_time_table
 from ..model.robot import ParallelRobot
+from ..tolerances import TIME_REL_TOL
+from ..validation import BOUNDS  # plausible magnitudes, before any arithmetic
 
 
 def _spline_slopes(t: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -94,7 +96,6 @@ class TorqueTable:
             raise TorqueInputError(f"{source}: sample {k} (t = {t[k]}) has {name} = "
                                    f"{(np.column_stack([t, tau]))[k, col]}; every value must "
                                    "be finite")
-        from ..validation import BOUNDS  # plausible magnitudes, before any arithmetic
         big = np.argwhere(np.abs(np.column_stack([t / BOUNDS["time"], tau / BOUNDS["torque"]])) > 1)
         if big.size:
             k, col = big[0]
@@ -141,11 +142,11 @@ class TorqueTable:
         """Torques at time t [s], shape (n_act,).
 
         Raises:
-            TorqueInputError: t outside [t_start, t_end] (beyond a 1e-9 relative margin).
+            TorqueInputError: t outside [t_start, t_end] (beyond a relative margin of TIME_REL_TOL).
         """
         knots = self._knots
         span = knots[-1] - knots[0]
-        if t < knots[0] - 1e-9 * span or t > knots[-1] + 1e-9 * span:
+        if t < knots[0] - TIME_REL_TOL * span or t > knots[-1] + TIME_REL_TOL * span:
             raise TorqueInputError(f"{self.source}: no torques at t = {t!r} s; the table "
                                    f"covers [{knots[0]!r}, {knots[-1]!r}] s")
         i = self._last
