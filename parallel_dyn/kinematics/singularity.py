@@ -17,6 +17,7 @@ of m and rad in the rows) is the measure that vanishes at the singularity.
 """
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,6 +25,9 @@ import numpy as np
 from .. import kernels
 from .solvers import task_velocity_matrix, update_kinematics
 from ..model.robot import ParallelRobot
+from ..tolerances import TYPE_I_REGULAR_MIN
+from ..validation import configuration, configurations, require_robot
+from ..errors import InvalidArgumentError, SingularityError, SingularityWarning
 
 
 @dataclass(frozen=True)
@@ -59,7 +63,6 @@ def measures(robot: ParallelRobot, q: np.ndarray, sets=None) -> SingularityMeasu
     Args:
         sets: actuation set names (default: all of the robot's).
     """
-    from ..validation import configuration, require_robot
     require_robot(robot)
     q = configuration(robot, q)
     sets = list(robot.actuation_sets) if sets is None else list(sets)
@@ -78,7 +81,7 @@ def measures(robot: ParallelRobot, q: np.ndarray, sets=None) -> SingularityMeasu
         B = np.vstack([K, S])
         t2[s] = _inv_cond(B)
         d2[s] = _det(B)
-        cond[s] = _inv_cond(S @ G) if tI > 1e-12 else 0.0
+        cond[s] = _inv_cond(S @ G) if tI > TYPE_I_REGULAR_MIN else 0.0
     return SingularityMeasures(tI, _det(A), t2, d2, cond)
 
 
@@ -115,7 +118,7 @@ def measures_batch(robot: ParallelRobot, A: np.ndarray, sets) -> dict:
             G = _lstsq_batch(A) @ rhs
     else:
         G = _lstsq_batch(A) @ rhs
-    regular = tI > 1e-12
+    regular = tI > TYPE_I_REGULAR_MIN
     K = A[:, :m]
     for s in sets:
         S = robot.selection(robot.actuation(s))
@@ -137,7 +140,6 @@ def along(robot: ParallelRobot, q_traj: np.ndarray, sets=None) -> dict:
     Returns:
         {'type_I': (n,), 'type_II': {set: (n,)}, 'conditioning': {set: (n,)}}.
     """
-    from ..validation import configurations, require_robot
     require_robot(robot)
     q_traj = configurations(robot, q_traj, "q_traj")
     sets = list(robot.actuation_sets) if sets is None else list(sets)
@@ -301,7 +303,6 @@ def find_path_singularities(measures_: PathMeasures, *, tol: float = SINGULAR_TO
     between two samples (a parabola through three samples).
     """
     if tol > measures_.exact_below:
-        from ..errors import InvalidArgumentError
         raise InvalidArgumentError(
             f"tol={tol:g} is above the measures' exact_below={measures_.exact_below:g}: "
             "compute them with path_measures(..., exact_below=tol) or more")
@@ -389,9 +390,6 @@ def check_path(robot: ParallelRobot, motion, set_name: str, *, on_singular: str 
         SingularityError: on the first singularity (with on_singular='error'); its
         ``kind`` is 'type I' or 'type II', ``sample`` the later sample concerned.
     """
-    import warnings
-
-    from ..errors import InvalidArgumentError, SingularityError, SingularityWarning
     if on_singular not in ON_SINGULAR:
         raise InvalidArgumentError(f"on_singular must be one of {', '.join(ON_SINGULAR)}, "
                                    f"got {on_singular!r}")

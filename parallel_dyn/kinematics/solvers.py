@@ -24,12 +24,15 @@ import numpy as np
 import pinocchio as pin
 
 from .. import kernels
-from ..errors import AssemblyError, SingularityError, UnreachableError
+from ..errors import AssemblyError, SingularityError, TrajectoryError, UnreachableError
 from ..model.frames import FrameBatch
 from ..model.robot import ParallelRobot
 #: Convergence tolerance of the position solvers, on the residual norm [m, rad].
-from ..tolerances import ASSEMBLY_TOL as POSITION_TOL
 from ..trajectories.base import TaskTrajectory
+from ..tolerances import ASSEMBLY_TOL as POSITION_TOL, LM_DAMPING_MAX, LM_DAMPING_MIN
+from ..validation import (as_array, configuration, require_callable, require_robot,
+                          require_trajectory)
+from ..model import analytic as analytic_mod
 
 
 def update_kinematics(robot: ParallelRobot, q: np.ndarray) -> None:
@@ -102,7 +105,6 @@ def assemble(robot: ParallelRobot, q_guess: np.ndarray, *, tol: float = POSITION
     Raises:
         AssemblyError: Newton did not converge (residual and iterations given).
     """
-    from ..validation import configuration, require_robot
     require_robot(robot)
     q, res, it = _newton(robot, configuration(robot, q_guess, "q_guess"), False, np.zeros(0),
                          tol, max_iter)
@@ -121,7 +123,6 @@ def solve_task(robot: ParallelRobot, x: np.ndarray, q_guess: np.ndarray, *,
     Raises:
         AssemblyError: no convergence (use :func:`distance_to_workspace` to know why).
     """
-    from ..validation import as_array, configuration, require_robot
     require_robot(robot)
     q, res, it = _newton(robot, configuration(robot, q_guess, "q_guess"), True,
                          as_array("x", x, (robot.task.size,), "length"),
@@ -142,7 +143,6 @@ def solve_actuated(robot: ParallelRobot, q_act: np.ndarray, joints: tuple[str, .
     Returns:
         q, shape (nq,). With redundant actuation, ``q_act`` must be consistent.
     """
-    from ..validation import as_array, configuration, require_robot
     require_robot(robot)
     if isinstance(joints, str):
         joints = (joints,)
@@ -202,12 +202,12 @@ def distance_to_workspace(robot: ParallelRobot, x: np.ndarray, q_guess: np.ndarr
         q_new = pin.integrate(model, q, dq)
         r_new, _ = residual(q_new)
         if r_new @ r_new < r @ r:
-            q, mu = q_new, max(mu / 3, 1e-12)
+            q, mu = q_new, max(mu / 3, LM_DAMPING_MIN)
             if np.linalg.norm(dq) < 1e-13:
                 break
         else:
             mu *= 4
-            if mu > 1e12:
+            if mu > LM_DAMPING_MAX:
                 break
     r, fb = residual(q)
     return float(np.linalg.norm(r[robot.loops.rows:])), robot.task.value_batch(fb)[0]
@@ -312,7 +312,6 @@ def check_trajectory(robot: ParallelRobot, trajectory) -> None:
     n = len(trajectory.t)
     shapes = [np.shape(getattr(trajectory, k)) for k in ("x", "x_dot", "x_ddot")]
     if (have and have != want) or any(s != (n, len(want)) for s in shapes):
-        from ..errors import TrajectoryError
         raise TrajectoryError(
             f"robot '{robot.name}' has task coordinates {want} (end-effector frame "
             f"'{robot.task.frame}'), the trajectory has {have or [f'{s[1]} columns' for s in shapes[:1]]}: "
@@ -368,9 +367,6 @@ def track_positions(robot: ParallelRobot, trajectory, *, working_mode: str | Non
     a trajectory can be finished in slices). Without it, q is Newton's continuation,
     already checked.
     """
-    from ..model import analytic as analytic_mod
-
-    from ..validation import require_callable, require_robot, require_trajectory
     require_robot(robot)
     require_trajectory(trajectory)
     require_callable("progress", progress)

@@ -13,12 +13,15 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+import pinocchio as pin
 
 from .. import kernels
 from ..errors import ParallelDynError
-from .solvers import POSITION_TOL
 from ..model.robot import ParallelRobot
 from .singularity import measures_batch
+from .solvers import POSITION_TOL, update_kinematics
+from ..resources import check_samples
+from ..validation import as_array, check_int, check_number, require_callable, require_robot
 
 
 @dataclass
@@ -86,8 +89,6 @@ def workspace_map(robot: ParallelRobot, *, axes: Sequence[str] | None = None,
             the robot's reach estimate around the working mode's task point).
         resolution: grid points per axis; fixed: values of the other coordinates.
     """
-    from ..resources import check_samples
-    from ..validation import as_array, check_int, check_number, require_callable, require_robot
     require_robot(robot)
     require_callable("progress", progress)
     resolution = check_int("resolution", resolution, minimum=2)
@@ -321,19 +322,16 @@ def integrate_batch(model, Q: np.ndarray, V: np.ndarray, *,
     """
     if is_euclidean(model) if euclidean is None else euclidean:
         return Q + V
-    import pinocchio as pin
     return np.array([pin.integrate(model, q, dq) for q, dq in zip(Q, V)]).reshape(Q.shape)
 
 
 def _task_of(robot: ParallelRobot, q: np.ndarray) -> np.ndarray:
-    from .solvers import update_kinematics
     update_kinematics(robot, q)
     return robot.task.value(robot.data)
 
 
 def _reach(robot: ParallelRobot, q: np.ndarray) -> float:
     """A length scale of the robot: the largest joint-to-end-effector distance [m]."""
-    from .solvers import update_kinematics
     update_kinematics(robot, q)
     p = robot.data.oMf[robot.task.frame_id].translation
     d = [np.linalg.norm(robot.data.oMi[j].translation - p) for j in range(1, robot.model.njoints)]
