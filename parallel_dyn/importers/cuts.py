@@ -20,6 +20,7 @@ from ..model.closures import SubspaceClosure
 from ..model.frames import FrameSampler
 from ..model.robot import ParallelRobot
 from ..tolerances import ASSEMBLY_TOL  # on the full cut error [m, rad]
+from ..tolerances import LM_DAMPING_MAX, LM_DAMPING_MIN
 
 
 @dataclass(frozen=True)
@@ -77,10 +78,10 @@ def _lm(model: pin.Model, cuts: list[Cut], q: np.ndarray, tol: float, max_iter: 
         en = np.concatenate(errs_n)
         if en @ en < cost:
             q, e, J, errs, cost = qn, en, np.vstack(jacs_n), errs_n, float(en @ en)
-            mu = max(mu / 3.0, 1e-12)
+            mu = max(mu / 3.0, LM_DAMPING_MIN)
         else:
             mu *= 3.0
-            if mu > 1e12:
+            if mu > LM_DAMPING_MAX:
                 break
     return q, float(np.sqrt(cost)), it, errs
 

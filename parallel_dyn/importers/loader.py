@@ -22,6 +22,7 @@ Every reader but schema 1 goes through the same reduction step
 """
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 from ..errors import ParallelDynError, RobotDescriptionError, UnknownNameError
@@ -30,8 +31,9 @@ from . import native
 from .catalog import (GEPETTO_LICENSE, GEPETTO_PREFIX, GEPETTO_SOURCE, CatalogEntry, entries,
                       find_entry, thirdparty_dir, thirdparty_hint)
 from .registry import importer_for_suffix, importer_of, robot_yaml_format
-from .sdf import load_sdf, sdf_source
 from .search_path import find_robot_folder, missing_description
+from .sdf import load_sdf, read_sdf, sdf_source
+from ..validation import require_path
 
 #: What a source can be, for the messages.
 SOURCES = ("a catalog name (parallel-dyn list), a robot folder (robot.yaml), an MJCF .xml "
@@ -51,7 +53,6 @@ def load_folder(folder: str | Path) -> ParallelRobot:
 
 def load_sdf_file(path: Path) -> ParallelRobot:
     """An SDF file with the robot.yaml that names it: beside it, or a catalog folder's."""
-    from .sdf import read_sdf
     sdf, problems = read_sdf(path)
     if not sdf:  # not an SDF file at all (random bytes, another format): say so first
         raise RobotDescriptionError(str(path), problems)
@@ -101,7 +102,6 @@ def load_entry(name: str | CatalogEntry) -> ParallelRobot:
     e = find_entry(name) if isinstance(name, str) else name
     robot = load_folder(e.folder)
     if e.name.startswith(GEPETTO_PREFIX):
-        import dataclasses
         robot = dataclasses.replace(robot, name=e.name, meta={
             **robot.meta, "source": robot.meta.get("source") or GEPETTO_SOURCE,
             "license": robot.meta.get("license") or GEPETTO_LICENSE})
@@ -122,7 +122,6 @@ def load_robot(source: str | Path) -> ParallelRobot:
             robot.yaml, or a bare URDF, is told what to add).
         AssemblyError: the loops cannot be closed from the description's guess.
     """
-    from ..validation import require_path
     path = require_path("robot", source)  # None, bytes, numbers: InvalidArgumentError
     name = str(source)
     if path.is_file():

@@ -24,6 +24,7 @@ transmissions); a ``robot.yaml`` beside the file may name them instead, and add
 """
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import io
 import os
@@ -40,6 +41,8 @@ from ..errors import RobotDescriptionError, choices_text
 from ..model.robot import ParallelRobot
 from .cuts import Cut
 from .reduction import ImportedModel, ModelWarning, build_reduced_robot
+from .mjcf_check import check_mjcf_size, mjcf_problems
+from .mjcf_description import load_described, read_description
 
 #: MJCF equality elements and the cut they become.
 EQUALITY_KINDS = {"connect": "point", "weld": "frame"}
@@ -241,10 +244,8 @@ def load_mjcf(path: str | Path, spec: dict | None = None) -> ParallelRobot:
     """
     path = Path(path)
     spec = dict(spec or {})
-    from .mjcf_check import check_mjcf_size, mjcf_problems
     check_mjcf_size(path)
     tree = _parse_xml(path)
-    from .mjcf_description import load_described, read_description
     desc = read_description(tree, str(path))
     facts, problems = read_mjcf_facts(tree, str(path), described=desc is not None)
     unknown = sorted(set(spec) - set(_YAML_KEYS))
@@ -289,7 +290,6 @@ def load_mjcf(path: str | Path, spec: dict | None = None) -> ParallelRobot:
         robot = load_described(path, tree, facts, model, desc, notes)
         meta = {k: spec[k] for k in ("description", "source", "license") if k in spec}
         if "name" in spec or meta:
-            import dataclasses
             robot = dataclasses.replace(robot, name=str(spec.get("name", robot.name)),
                                         meta={**robot.meta, **meta})
         return robot

@@ -15,12 +15,12 @@ from pathlib import Path
 import numpy as np
 
 from ..validation import BOUNDS
+from ..fileio import note_input
+from ..resources import check_file_size
 
 
 def check_mjcf_size(path: str | Path) -> None:
     """ResourceLimitError when the MJCF file is larger than the ``file_mb`` limit."""
-    from ..fileio import note_input
-    from ..resources import check_file_size
     note_input(path)
     check_file_size(path, "MJCF file")
 

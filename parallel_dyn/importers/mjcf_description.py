@@ -34,6 +34,10 @@ from lxml import etree
 from ..errors import RobotDescriptionError, UnknownNameError
 from ..model.closures import ClosureFrames, LoopConstraints, closure_type
 from ..model.robot import ParallelRobot, WorkingMode
+from .surgery import _Edit, _rebuild
+from .default_task import parse_end_effector
+from .native import assemble_working_modes
+from .spec_values import analytic_problems
 
 #: Name of the ``<custom><text>`` element holding the description.
 DESCRIPTION_NAME = "parallel_dyn:robot"
@@ -92,7 +96,6 @@ def keyframes(tree: etree._ElementTree, problems: list[str]) -> dict[str, np.nda
 def split_composites(model: pin.Model, composite: dict[str, list[str]]) -> pin.Model:
     """The model with each composite joint (several MuJoCo joints in one body) replaced by
     its joints in a chain, massless bodies between them (the body on the last)."""
-    from .surgery import _Edit, _rebuild
     edits = {}
     for cname, names in composite.items():
         if not model.existJointName(cname):
@@ -286,9 +289,6 @@ def load_described(path, tree: etree._ElementTree, facts: dict, model: pin.Model
     Raises:
         RobotDescriptionError: every problem found; AssemblyError: a mode cannot close.
     """
-    from .default_task import parse_end_effector
-    from .native import assemble_working_modes
-    from .spec_values import analytic_problems
     source = str(path)
     problems: list[str] = []
     gravity = model.gravity

@@ -22,6 +22,7 @@ robot.yaml, schema 1 (SI units; see docs/robot-format.md)::
 """
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -38,6 +39,13 @@ from .registry import robot_yaml_format  # noqa: F401  (re-exported: it was defi
 from .search_path import robots_dir  # noqa: F401  (re-exported: robots_dir was defined here)
 from .spec_values import analytic_problems, joint_coordinates, task_reference, urdf_effort_limits
 from .urdf_check import CapturedText, build_checked_model, captured_stderr, check_urdf  # noqa: F401
+from ..validation import BOUNDS, require_path
+from .robot_yaml import read_robot_yaml
+from ..kinematics.solvers import assemble, constraint_jacobian, solve_task
+from .mode_checks import working_mode_notes
+from ..units import EFFORT_UNITS, joint_kind
+from ..model.analytic import ANALYTIC_TYPES
+from ..kinematics.branches import branch_problems, branch_spec_problems
 
 SCHEMA_VERSION = 1
 _KNOWN_KEYS = {"schema", "name", "description", "source", "license", "urdf", "gravity",
@@ -51,7 +59,6 @@ def resolve_robot_path(name_or_path: str | Path) -> Path:
     A folder without robot.yaml, or a URDF file, is refused with what to add
     (:func:`~parallel_dyn.importers.search_path.missing_description`).
     """
-    from ..validation import require_path
     p = require_path("robot", name_or_path)
     if p.is_file() and p.suffix in (".yaml", ".yml"):
         return p.parent
@@ -64,7 +71,6 @@ def resolve_robot_path(name_or_path: str | Path) -> Path:
     cand = find_robot_folder(str(name_or_path))
     if cand is not None:
         return cand
-    from ..errors import UnknownNameError
     raise UnknownNameError("robot", str(name_or_path), builtin_robots(),
                            where="robots/ (or give a path to a robot folder)")
 
@@ -79,7 +85,6 @@ def read_description(name_or_path: str | Path) -> tuple[Path, dict]:
 def read_yaml(path: Path) -> dict:
     """A robot.yaml as a dict (:func:`parallel_dyn.importers.robot_yaml.read_robot_yaml`:
     duplicate keys, alias bombs, deep nesting and oversized files refused)."""
-    from .robot_yaml import read_robot_yaml
     return read_robot_yaml(path)
 
 
@@ -95,7 +100,6 @@ def _frame_names(model: pin.Model) -> list[str]:
 
 def _vec(value, n: int, kind: str = "length") -> np.ndarray | None:
     """n finite numbers within the plausible magnitude of ``kind`` (validation.BOUNDS)."""
-    from ..validation import BOUNDS
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError, OverflowError):
@@ -277,7 +281,6 @@ def parse_spec(spec: dict, model: pin.Model, source: str) -> tuple[dict, list[st
             tsk = None
         branch = m.get("branch") if isinstance(m, dict) else None
         if branch is not None:
-            from ..kinematics.branches import branch_spec_problems
             more = branch_spec_problems(branch, joints, f"working mode '{mname}'")
             problems += more
             branch = None if more else branch
@@ -321,7 +324,6 @@ def parse_spec(spec: dict, model: pin.Model, source: str) -> tuple[dict, list[st
 
     an = spec.get("analytic_ik")
     if an is not None:
-        from ..model.analytic import ANALYTIC_TYPES
         if not isinstance(an, dict) or an.get("type") not in ANALYTIC_TYPES:
             problems.append(f"analytic_ik.type must be one of {ANALYTIC_TYPES}")
         else:
@@ -349,9 +351,6 @@ def assemble_working_modes(robot: ParallelRobot) -> tuple[ParallelRobot, list[st
         (the robot with each working mode's guess replaced by its assembled
         configuration — a new robot, the argument is unchanged —, the problems found).
     """
-    import dataclasses
-
-    from ..kinematics.solvers import assemble, constraint_jacobian, solve_task
     problems = []
     modes = dict(robot.working_modes)
     for mode in robot.working_modes.values():
@@ -385,10 +384,8 @@ def assemble_working_modes(robot: ParallelRobot) -> tuple[ParallelRobot, list[st
                 problems.append(f"actuation set '{sname}' has {len(js)} actuators, fewer than the "
                                 f"mobility {mobility}: the mechanism cannot be driven")
         if mode.branch and mode.guess is not None:
-            from ..kinematics.branches import branch_problems
             problems += branch_problems(robot, mode.name, mode.branch, mode.guess, q)
         modes[mode.name] = dataclasses.replace(mode, q_guess=q)
-    from .mode_checks import working_mode_notes
     notes = {}
     if not problems:
         notes = {name: n for name, m in modes.items()
@@ -471,7 +468,6 @@ def robot_from_spec(spec: dict, model: pin.Model, *, source: str,
 
 def _effort_unit(model, joint: str) -> str:
     """'N*m' (revolute) or 'N' (prismatic) for a joint of the model, 'N*m or N' otherwise."""
-    from ..units import EFFORT_UNITS, joint_kind
     if not model.existJointName(joint):
         return "N*m or N"
     return EFFORT_UNITS.get(joint_kind(model.joints[model.getJointId(joint)].shortname()),

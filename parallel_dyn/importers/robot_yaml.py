@@ -14,6 +14,8 @@ from pathlib import Path
 import yaml
 
 from ..errors import RobotDescriptionError
+from ..resources import get_limit, read_limited_bytes
+from ..fileio import note_input
 
 
 class YamlProblem(ValueError):
@@ -96,7 +98,6 @@ def parse_yaml_text(text: str, source: str):
     document of more nodes than the ``yaml_nodes`` limit once aliases are expanded (an
     alias bomb), nesting too deep.
     """
-    from ..resources import get_limit
     limit = get_limit("yaml_nodes")
     loader = None
     try:
@@ -135,8 +136,6 @@ def read_yaml_document(path: str | Path, what: str):
         YamlProblem: unreadable, not UTF-8, or refused by :func:`parse_yaml_text`;
         ResourceLimitError: larger than ``file_mb`` (a device is stopped there).
     """
-    from ..fileio import note_input
-    from ..resources import read_limited_bytes
     path = Path(path)
     note_input(path)
     try:

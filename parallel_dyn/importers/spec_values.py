@@ -7,11 +7,13 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from ..validation import BOUNDS
+from ..model.tasks import reference_rotation
+
 
 def finite_vector(value, n: int, kind: str = "length") -> np.ndarray | None:
     """``value`` as n finite numbers within the plausible magnitude of ``kind``
     (validation.BOUNDS: 1e4 for lengths [m] and angles [rad]), or None."""
-    from ..validation import BOUNDS
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError, OverflowError):
@@ -68,7 +70,6 @@ def task_reference(value, problems: list[str]) -> np.ndarray | None:
                         f"[rad] of the orientation rotation coordinates are measured from; got "
                         f"{value!r}")
         return None
-    from ..model.tasks import reference_rotation
     return reference_rotation(rpy)
 
 

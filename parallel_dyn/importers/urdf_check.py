@@ -22,6 +22,7 @@ urdfdom's own messages (written on C-level stderr) in the error.
 from __future__ import annotations
 
 import logging
+import math
 import os
 import sys
 import tempfile
@@ -29,11 +30,15 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 from lxml import etree
 
 from ..validation import strict_float, value_problem
 from .urdf_model import (_AXIS_TYPES, _JOINT_SIZES, WrittenJoint, WrittenLink,  # noqa: F401
                          WrittenURDF, _inertia_matrix, _numbers, model_problems, read_written)
+from ..fileio import note_input
+from ..resources import check_model_size, read_limited_bytes
+from ..errors import URDFParseError
 
 # Attributes that hold one or several numbers: (count, kind of quantity), by element tag.
 _NUMERIC = {
@@ -60,8 +65,6 @@ _REQUIRED = {
 
 def read_tree(path: Path, max_bytes: int | None = None):
     """Parse a URDF file with lxml: (tree, None) or (None, problem)."""
-    from ..fileio import note_input
-    from ..resources import read_limited_bytes
     note_input(path)
     try:
         data = read_limited_bytes(path, "URDF", max_bytes=max_bytes)
@@ -119,7 +122,6 @@ def check_urdf(path: Path) -> tuple[list[str], etree._ElementTree | None]:
 
 def _number_problem(raw: str, count: int) -> str:
     """Why an attribute is not ``count`` numbers as urdfdom reads them."""
-    import math
     expected = (f"{count} decimal numbers separated by spaces" if count > 1
                 else "one decimal number")
     parts = [p for p in raw.split(" ") if p] if count > 1 else [raw]
@@ -145,7 +147,6 @@ def _owner(el) -> str:
 
 
 def _check_size(root) -> None:
-    from ..resources import check_model_size
     n_links = sum(1 for _ in root.iterfind("link"))
     types = [j.get("type") for j in root.iterfind("joint")]
     nv = sum(_JOINT_SIZES.get(t, (0, 0))[1] for t in types)
@@ -305,9 +306,6 @@ def build_checked_model(urdf: Path):
         model and the file (:func:`model_problems`).
         ResourceLimitError: the file or the model exceeds a resource limit.
     """
-    import pinocchio as pin
-
-    from ..errors import URDFParseError
     urdf = Path(urdf)
     problems, tree = check_urdf(urdf)
     if problems:

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 
 from ..validation import strict_float
 
@@ -117,7 +118,6 @@ def read_written(path: Path, tree) -> WrittenURDF:
 
 
 def _se3(xyz, rpy):
-    import pinocchio as pin
     return pin.SE3(pin.rpy.rpyToMatrix(np.asarray(rpy, float)), np.asarray(xyz, float))
 
 
@@ -141,7 +141,6 @@ def model_problems(written: WrittenURDF, model) -> list[str]:
     Returns:
         one line per difference, naming the link or joint and its line.
     """
-    import pinocchio as pin
     path = written.path
     problems: list[str] = []
     frames = {(f.name, f.type) for f in model.frames}
@@ -183,7 +182,6 @@ def model_problems(written: WrittenURDF, model) -> list[str]:
 
 
 def _joint_problems(path, j: WrittenJoint, model, data, jid: int, M_expected) -> list[str]:
-    import pinocchio as pin
     out = []
     jm = model.joints[jid]
     nq, nv = _JOINT_SIZES[j.type]
@@ -204,7 +202,7 @@ def _joint_problems(path, j: WrittenJoint, model, data, jid: int, M_expected) ->
         col = S[3:, 2] if j.type == "planar" else (S[:3, 0] if j.type == "prismatic" else S[3:, 0])
         norm = float(np.linalg.norm(j.axis))
         want = j.axis / norm if norm > 0 else j.axis
-        if not (abs(np.linalg.norm(col) - 1.0) < 1e-9 and _close(col, want, 1.0)):
+        if not (abs(np.linalg.norm(col) - 1.0) < _REL_TOL and _close(col, want, 1.0)):
             what = "normal" if j.type == "planar" else "axis"
             hint = (" (Pinocchio's planar joint moves in the xy-plane of its frame: give "
                     "axis '0 0 1' and orient the joint with its origin rpy)"
@@ -216,7 +214,6 @@ def _joint_problems(path, j: WrittenJoint, model, data, jid: int, M_expected) ->
 
 
 def _inertia_problems(written: WrittenURDF, model, body_of) -> list[str]:
-    import pinocchio as pin
     path = written.path
     members: dict[int, list[WrittenLink]] = {}
     expected: dict[int, object] = {}
