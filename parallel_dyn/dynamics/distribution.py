@@ -58,9 +58,9 @@ import proxsuite
 
 from .. import kernels
 from ..errors import DistributionError, InfeasibleLimitsError
-from ..tolerances import QP_RESIDUAL_TOL
 from .inverse import ClosedLoopDynamics, check_solvable
 from .objectives import POWER_EPS, POWER_FLOOR, get_objective, objective_names, passive_force_map
+from ..tolerances import QP_EPS_ABS, QP_RESIDUAL_TOL
 
 __all__ = ["OBJECTIVES", "POWER_EPS", "POWER_FLOOR", "SOLVED", "SOLVED_INACCURATE",
            "DistributionProblem", "DistributionSolution", "kkt_residuals", "passive_force_map",
@@ -208,7 +208,7 @@ def build_problem(dyn: ClosedLoopDynamics, objective: str, *, passive_joints=(),
 
 def _new_qp(nx: int, n_in: int):
     qp = proxsuite.proxqp.dense.QP(nx, 0, n_in)
-    qp.settings.eps_abs = 1e-13
+    qp.settings.eps_abs = QP_EPS_ABS
     qp.settings.eps_rel = 0.0
     qp.settings.max_iter = 1000
     # a thin feasible set (torques at the limits, as a time-optimal law leaves them: a
@@ -221,7 +221,7 @@ def _new_qp(nx: int, n_in: int):
 
 def _block_diagonal(blocks: np.ndarray):
     """Sparse block-diagonal matrix (CSC) of blocks, shape (n, a, b) -> (n*a, n*b)."""
-    import scipy.sparse as sp
+    import scipy.sparse as sp  # deferred: SciPy's sparse module, for the stacked solve only
     n, a, b = blocks.shape
     rows = np.broadcast_to(np.arange(n)[:, None, None] * a + np.arange(a)[None, :, None], blocks.shape)
     cols = np.broadcast_to(np.arange(n)[:, None, None] * b + np.arange(b)[None, None, :], blocks.shape)
@@ -237,7 +237,7 @@ def _solve_stacked(p: DistributionProblem, Hs, gs, lo, hi):
     n, na, r = p.Z.shape
     boxed = lo is not None
     qp = proxsuite.proxqp.sparse.QP(n * r, 0, n * na if boxed else 0)
-    qp.settings.eps_abs = 1e-13
+    qp.settings.eps_abs = QP_EPS_ABS
     qp.settings.eps_rel = 0.0
     qp.settings.max_iter = 1000
     qp.settings.verbose = False

@@ -17,7 +17,7 @@ LP_TOL = 1e-10
 
 
 def _support(A, b, bounds, d, nz):
-    from scipy.optimize import linprog
+    from scipy.optimize import linprog  # deferred: scipy.optimize is slow to import
     res = linprog(-np.r_[d, np.zeros(nz)], A_ub=A, b_ub=b, bounds=bounds, method="highs",
                   options={"primal_feasibility_tolerance": LP_TOL,
                            "dual_feasibility_tolerance": LP_TOL})
