@@ -2,6 +2,8 @@
 from __future__ import annotations
 
 import csv
+import hashlib
+import json
 import math
 import os
 import shutil
@@ -9,6 +11,12 @@ import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+
+import numpy as np
+
+from .errors import OutputError, ResourceLimitError
+from .resources import LimitedText, get_limit
+from .version import __version__
 
 
 def read_time_table(path: str | Path, what: str, error, select) -> tuple[list[str], "np.ndarray"]:
@@ -33,10 +41,6 @@ def read_time_table(path: str | Path, what: str, error, select) -> tuple[list[st
         ResourceLimitError: a file larger than ``table_mb`` (a device such as /dev/zero
         is stopped there) or with more rows than ``samples``.
     """
-    import numpy as np
-
-    from .errors import ResourceLimitError
-    from .resources import LimitedText, get_limit
     path = Path(path)
     note_input(path)
     try:
@@ -168,7 +172,6 @@ def active_stages() -> set[Path]:
 
 
 def _sha256(path: Path) -> str:
-    import hashlib
     h = hashlib.sha256()
     with open(path, "rb") as fh:
         for block in iter(lambda: fh.read(1 << 20), b""):
@@ -193,9 +196,6 @@ def write_manifest(folder: Path, mutable=()) -> dict:
             folder is published (a journal appended run by run): recorded as present,
             without size and hash.
     """
-    import json
-
-    from .version import __version__
     files, dirs = {}, []
     for p in _entries(folder):
         rel = p.relative_to(folder).as_posix()
@@ -221,7 +221,6 @@ def foreign_content(folder: Path) -> str | None:
     It may be replaced when its manifest lists exactly its files and folders, with
     their sizes and SHA-256 unchanged.
     """
-    import json
     folder = Path(folder)
     entries = [p for p in _entries(folder) if p != folder / MARKER]
     if not (folder / MARKER).is_file():
@@ -340,7 +339,6 @@ def check_output_directory(path: str | Path, *, inputs=()) -> Path:
         OutputError: naming the problem (the foreign file, the input, the limit) and
         what would be valid.
     """
-    from .errors import OutputError
     path = Path(path).expanduser()
     if str(path) in ("", "."):
         raise OutputError("give an output folder path other than the current folder")

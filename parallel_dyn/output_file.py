@@ -21,6 +21,7 @@ from collections.abc import Mapping
 from pathlib import Path
 
 from .errors import OutputError
+from .fileio import _inputs, atomic_write_text
 
 def _same_file(a: Path, b: Path) -> bool:
     try:
@@ -32,7 +33,6 @@ def _same_file(a: Path, b: Path) -> bool:
 
 def input_role(path: str | Path, inputs: Mapping[Path, str] | None = None) -> str | None:
     """Why ``path`` is an input of this run (see the module docstring), or None."""
-    from .fileio import _inputs
     path = Path(path).expanduser()
     try:
         target = path.resolve()
@@ -100,7 +100,6 @@ def write_output_file(path: str | Path, text: str, *, force: bool = False,
     """Check the target again (:func:`check_output_file`: inputs read meanwhile are
     known now) and write ``text`` atomically. Without ``force`` the name is taken in one
     step (a hard link of the finished file), so a file that appeared meanwhile stays."""
-    from .fileio import atomic_write_text
     path = check_output_file(path, force=force, inputs=inputs, what=what, suffix=suffix,
                              error=error)
     if force:

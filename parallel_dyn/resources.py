@@ -17,6 +17,7 @@ with :func:`set_limits` or the :func:`limits` context manager::
 """
 from __future__ import annotations
 
+import csv
 import os
 from contextlib import contextmanager
 from pathlib import Path
@@ -273,7 +274,6 @@ class LimitedText:
             raise StopIteration
         self._read += len(line)
         if len(line) > MAX_LINE:
-            import csv
             raise csv.Error(f"a line longer than {MAX_LINE / 1e6:.3g} MB")
         if self._read > self.limit:
             raise ResourceLimitError(f"{self.what} {self.path} holds more than "

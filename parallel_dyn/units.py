@@ -8,6 +8,8 @@ micro-N*mm and a force is micro-N) for comparisons with the 3-RRR paper.
 """
 from __future__ import annotations
 
+from .errors import InvalidArgumentError
+
 #: 1 m = 1e3 mm; 1 rad = 1e3 mrad.
 M_TO_MM = 1e3
 RAD_TO_MRAD = 1e3
@@ -91,7 +93,6 @@ def effort_unit(joint_model_name: str) -> str:
     """
     kind = joint_kind(joint_model_name)
     if kind is None:
-        from .errors import InvalidArgumentError
         raise InvalidArgumentError(
             f"a {joint_model_name} joint has no single effort unit: an actuated joint must be "
             "revolute (torque [N*m]) or prismatic (force [N])")

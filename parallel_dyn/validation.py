@@ -17,8 +17,13 @@ range).
 from __future__ import annotations
 
 import math
+import os
 import re
 from collections.abc import Iterable
+from pathlib import Path
+
+import numpy as np
+
 
 from .errors import InvalidArgumentError
 
@@ -102,19 +107,14 @@ def check_number(name: str, value, kind: str = "number", *, positive: bool = Fal
 
 
 def _is_real(value) -> bool:
-    try:
-        import numpy as np
-        if isinstance(value, np.generic):
-            return bool(np.isrealobj(value)) and np.issubdtype(type(value), np.number)
-    except ImportError:  # pragma: no cover - numpy is a dependency
-        pass
+    if isinstance(value, np.generic):
+        return bool(np.isrealobj(value)) and np.issubdtype(type(value), np.number)
     return isinstance(value, (int, float))
 
 
 def check_int(name: str, value, *, minimum: int | None = None, maximum: int | None = None,
               error=InvalidArgumentError) -> int:
     """An integer (not a bool, not a float) in [minimum, maximum]."""
-    import numpy as np
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
         raise error(f"{name} must be an integer, got {value!r}")
     value = int(value)
@@ -136,7 +136,6 @@ def as_array(name: str, value, shape: tuple, kind: str = "number", *,
         error: not convertible to floats, wrong shape (both shapes named), or an
         entry that is not finite or beyond the bound of ``kind`` (its index named).
     """
-    import numpy as np
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
@@ -199,7 +198,6 @@ def check_frame_ids(ids: Iterable[int], nframes: int, where: str = "") -> None:
     Pinocchio does not check frame ids: one out of range reaches
     ``pin.updateFramePlacement`` or ``pin.getFrameJacobian`` and crashes the process.
     """
-    import numpy as np
     for f in ids:
         if isinstance(f, bool) or not isinstance(f, (int, np.integer)) or not 0 <= f < nframes:
             loc = f" ({where})" if where else ""
@@ -211,8 +209,6 @@ def check_frame_ids(ids: Iterable[int], nframes: int, where: str = "") -> None:
 
 def require_path(name: str, value):
     """A non-empty str or os.PathLike as a Path (bytes, None, numbers refused)."""
-    import os
-    from pathlib import Path
     if isinstance(value, bytes) or not isinstance(value, (str, os.PathLike)) or \
             str(value).strip() == "":
         raise InvalidArgumentError(f"{name} must be a non-empty path or name (str or "
@@ -269,7 +265,6 @@ def limits_dict(robot, limits, joints=None) -> dict:
         InvalidArgumentError: not a mapping, an unknown or unactuated joint, bounds that
         are not two numbers with lower < upper (infinite bounds mean no limit).
     """
-    import math
     if not isinstance(limits, dict):
         raise InvalidArgumentError(f"limits must map joint names to (lower, upper) [N*m for a "
                                    f"revolute joint, N for a prismatic one], got "

@@ -13,6 +13,7 @@ import numpy as np
 import pinocchio as pin
 
 from .. import kernels
+from ..validation import check_frame_ids
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -55,7 +56,6 @@ class FrameSampler:
 
     def __init__(self, frame_ids, *, rotations: bool, angular_velocity: bool,
                  linear_velocity: bool = False):
-        from ..validation import check_frame_ids
         frame_ids = list(frame_ids)
         check_frame_ids(frame_ids, 1 << 62, "FrameSampler")  # integers >= 0
         self.frame_ids = list(dict.fromkeys(int(f) for f in frame_ids))
@@ -69,7 +69,6 @@ class FrameSampler:
         """InvalidArgumentError unless every frame id is below ``nframes``: Pinocchio does
         not check, and an id out of range crashes the process (issue 9)."""
         if nframes != self._nframes_checked:
-            from ..validation import check_frame_ids
             check_frame_ids(self.frame_ids, nframes, "FrameSampler")
             self._nframes_checked = nframes
 

@@ -11,6 +11,7 @@ is a ``pin.Model``, which Python cannot freeze: treat it as read-only.
 from __future__ import annotations
 
 import threading
+from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from types import MappingProxyType
@@ -21,6 +22,9 @@ import pinocchio as pin
 from .closures import LoopConstraints
 from ..errors import UnknownNameError
 from .tasks import TaskMap
+from .frames import FrameSampler
+from ..validation import check_frame_ids, InvalidArgumentError, require_instance, string_tuple
+from ..units import effort_unit, joint_kind
 
 
 @dataclass(frozen=True)
@@ -80,7 +84,6 @@ class ParallelRobot:
         for name in _MAPPINGS:
             object.__setattr__(self, name, MappingProxyType(dict(getattr(self, name))))
         object.__setattr__(self, "_local", threading.local())
-        from .frames import FrameSampler
         object.__setattr__(self, "frame_sampler", FrameSampler(
             self.loops.frame_ids + list(getattr(self.task, "frame_ids", [self.task.frame_id])),
             rotations=self.loops.rotational or self.task.needs_rotation,
@@ -91,7 +94,6 @@ class ParallelRobot:
     def _validate(self) -> None:
         """The parts must fit the model: a frame id out of range would reach
         ``pin.updateFramePlacement`` and crash the process (issue 9)."""
-        from ..validation import InvalidArgumentError, check_frame_ids, require_instance
         require_instance("model", self.model, pin.Model, "a pinocchio.Model")
         require_instance("loops", self.loops, LoopConstraints, "a LoopConstraints")
         require_instance("task", self.task, TaskMap, "a TaskMap")
@@ -105,7 +107,6 @@ class ParallelRobot:
                 if not 0 <= int(j) < self.model.njoints:
                     raise InvalidArgumentError(f"loop '{c.name}': {attr} {j} is not a joint id "
                                                f"of the model (0..{self.model.njoints - 1})")
-        from collections.abc import Mapping
         if not isinstance(self.actuation_sets, Mapping) or not self.actuation_sets:
             raise InvalidArgumentError("actuation_sets must map set names to joint names")
         names = set(self.model.names[1:])
@@ -166,14 +167,12 @@ class ParallelRobot:
     def joint_kind(self, name: str) -> str | None:
         """'revolute', 'prismatic' (one-dof joints) or None, from the joint's Pinocchio
         model (:func:`parallel_dyn.units.joint_kind`)."""
-        from ..units import joint_kind
         return joint_kind(self.model.joints[self.joint_id(name)].shortname())
 
     def effort_units(self, joints=None) -> dict[str, str]:
         """{joint: 'N*m' or 'N'}: the unit of each joint's effort (torque of a revolute
         joint, force of a prismatic one), for ``joints`` (default: every joint of an
         actuation set). The one place outputs ask for an actuator's unit."""
-        from ..units import effort_unit
         if joints is None:
             joints = dict.fromkeys(j for s in self.actuation_sets.values() for j in s)
         return {j: effort_unit(self.model.joints[self.joint_id(j)].shortname()) for j in joints}
@@ -223,7 +222,6 @@ class ParallelRobot:
 
     def selection(self, joints: tuple[str, ...]) -> np.ndarray:
         """Selection matrix S, shape (n_act, nv), with tau_tree = S^T tau."""
-        from ..validation import string_tuple
         joints = string_tuple("joints", joints, single=False)
         S = np.zeros((len(joints), self.model.nv))
         for k, j in enumerate(joints):

@@ -36,6 +36,7 @@ from .. import kernels
 from .frames import FrameBatch
 from .rotation_coordinates import (inverse_rpy_jacobian, rpy_from_matrix,
                                    rpy_jacobian_derivative, wrap_angle)
+from ..validation import InvalidArgumentError, check_frame_ids
 
 TASK_COORDINATES = ("x", "y", "z", "rx", "ry", "rz")
 #: Rotation coordinates whose values wrap around (roll and yaw; pitch is in [-pi/2, pi/2]).
@@ -62,7 +63,6 @@ class TaskMap:
 
     def __init__(self, frame: str, frame_id: int, coordinates: list[str],
                  reference: np.ndarray | None = None):
-        from ..validation import InvalidArgumentError, check_frame_ids
         check_frame_ids([frame_id], 1 << 62, f"task frame {frame!r}")  # an int >= 0
         if isinstance(coordinates, str) or not coordinates or \
                 any(c not in TASK_COORDINATES for c in coordinates) or \
@@ -161,7 +161,6 @@ class TaskMap:
 
     def _check(self, model: pin.Model) -> None:
         if self.frame_id >= model.nframes:  # Pinocchio would crash (issue 9)
-            from ..validation import check_frame_ids
             check_frame_ids([self.frame_id], model.nframes, f"task frame '{self.frame}'")
 
     def jacobian(self, model: pin.Model, data: pin.Data) -> np.ndarray:

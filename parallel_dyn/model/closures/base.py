@@ -43,6 +43,8 @@ import numpy as np
 import pinocchio as pin
 
 from ..frames import FrameBatch, FrameSampler
+from ...validation import BOUNDS  # plausible magnitude: no overflow in the norm
+from ...tolerances import CLOSURE_ANGLE_TOL, CLOSURE_MEET_TOL
 
 
 class ClosureFrames(NamedTuple):
@@ -68,7 +70,6 @@ def unit_vector(value, where: str, key: str, problems: list[str]) -> np.ndarray 
         v = np.asarray(value, dtype=float)
     except (TypeError, ValueError, OverflowError):
         v = None
-    from ...validation import BOUNDS  # plausible magnitude: no overflow in the norm
     if v is None or v.shape != (3,) or not np.all(np.isfinite(v)) or \
             np.abs(v).max() > BOUNDS["length"] or np.linalg.norm(v) < 1e-12:
         problems.append(f"{where}: '{key}' must be a non-zero 3-vector, got {value!r}")
@@ -212,7 +213,6 @@ class LoopClosure:
     def _rotation_problem(self, angle: float, target: float, what: str, where: str,
                           fix: str) -> list[str]:
         """The line of an orientation precondition: ``angle`` must be ``target`` [rad]."""
-        from ...tolerances import CLOSURE_ANGLE_TOL
         if abs(angle - target) <= CLOSURE_ANGLE_TOL:
             return []
         return [f"loop '{self.name}' ({self.kind}): {what} at {np.degrees(angle):.6g} deg at "
@@ -223,7 +223,6 @@ class LoopClosure:
     def _frames_meet(self, data: pin.Data, axis: np.ndarray | None = None) -> bool:
         """Frame B's origin on frame A's (or on the line through it along ``axis``, frame
         A's axes) within CLOSURE_MEET_TOL: the joint drawn assembled."""
-        from ...tolerances import CLOSURE_MEET_TOL
         Ma, Mb = data.oMf[self.frame_a_id], data.oMf[self.frame_b_id]
         d = Ma.rotation.T @ (Mb.translation - Ma.translation)
         if axis is not None:

@@ -24,9 +24,10 @@ import numpy as np
 import pinocchio as pin
 
 from ..frames import FrameBatch, log3_batch
-from .base import LoopClosure
+from .base import LoopClosure, unit_vector
 from .constraints import LoopConstraints
 from .equalities import Connect, Weld
+from ...tolerances import STRUCTURAL_TOL
 
 #: Largest deviation of E^T E from the identity accepted in a robot.yaml basis [-].
 ORTHONORMAL_TOL = 1e-9
@@ -100,7 +101,6 @@ class SubspaceClosure(LoopClosure):
         """The rows the basis leaves out (neither kept nor a free axis) must be rows the tree
         cannot change: their Jacobian below STRUCTURAL_TOL of the full error Jacobian's norm
         (the reduction's own criterion), else the closure drops a real constraint."""
-        from ...tolerances import STRUCTURAL_TOL
         D = self._dropped()
         if D.shape[1] == 0:
             return []
@@ -149,7 +149,6 @@ class SubspaceClosure(LoopClosure):
             return {}
         fields = {"basis": E, "parent_kind": of}
         if spec.get("free_axis") is not None:
-            from .base import unit_vector
             axis = unit_vector(spec["free_axis"], where, "free_axis", problems)
             if of != "frame":
                 problems.append(f"{where}: 'free_axis' (a revolute joint's axis at the cut, "

@@ -21,6 +21,8 @@ from ..analytic import rr_chain_point, wrap_angle
 from ...fileio import atomic_write_text
 from .spatial import _f, urdf_cylinder_visual, urdf_inertial, urdf_link
 from .spatial import dump_yaml as spatial_dump_yaml
+from ...resources import check_model_size
+from ...validation import InvalidArgumentError, as_array, check_number
 
 #: The paper's base pivots A1, A2, A3 [m].
 PAPER_PIVOTS: tuple[tuple[float, float], ...] = ((0.0, 0.289), (0.25, -0.144), (-0.25, -0.144))
@@ -94,8 +96,6 @@ def _check_parameters(p, mass_field: str, *, min_chains: int, max_chains: int | 
         ResourceLimitError: more chains than the model-size limits allow (a 3-RRR with
         500 pivots would need about 200 GB in Pinocchio's data).
     """
-    from ...resources import check_model_size
-    from ...validation import InvalidArgumentError, as_array, check_number
     try:
         pivots = [tuple(pt) for pt in p.pivots]
     except TypeError:
