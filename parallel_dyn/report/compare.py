@@ -24,6 +24,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..errors import ComparisonError
+from ..resources import LimitedText, read_limited_bytes
+from ..fileio import MARKER
 
 #: JSON keys and CSV columns (a name, or a name's ending) of wall-clock figures, which
 #: no two runs share: timings, timestamps, process ids, how much this run evaluated.
@@ -110,7 +112,6 @@ def read_table(path: Path) -> tuple[list[str], list[list[str]]]:
         ComparisonError: not UTF-8, not CSV, or a row whose length is not the header's
         (file and line named).
     """
-    from ..resources import LimitedText
     try:
         fh = LimitedText(path, "CSV table", kind="table")
     except OSError as exc:
@@ -134,7 +135,6 @@ def read_table(path: Path) -> tuple[list[str], list[list[str]]]:
 
 def read_json(path: Path):
     """A JSON file's document, within the ``table_mb`` limit; ComparisonError otherwise."""
-    from ..resources import read_limited_bytes
     try:
         return json.loads(read_limited_bytes(path, "JSON file", kind="table").decode("utf-8"))
     except OSError as exc:
@@ -229,7 +229,6 @@ def _files(folder: Path) -> set[str]:
 
 
 def _kind(name: str) -> str:
-    from ..fileio import MARKER
     if Path(name).name == MARKER:
         return "the folder's manifest"
     return SKIPPED_KINDS.get(Path(name).suffix.lower(), "not CSV or JSON")

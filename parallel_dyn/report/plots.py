@@ -4,12 +4,15 @@ Matplotlib is imported inside the functions (the compute path never pays for it)
 """
 from __future__ import annotations
 
+import os
+import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from ..units import (M_TO_MM, N_TO_UN, common_unit, effort_quantity, is_rotation,
                      paper_effort_unit, pretty)
+from ..fileio import publish
 
 #: Titles of the distribution objectives (the actuated joints are added per plot).
 MODE_LABELS = {
@@ -22,7 +25,7 @@ MODE_LABELS = {
 
 def pyplot():
     """matplotlib.pyplot with the Agg backend and the project's figure style."""
-    import matplotlib
+    import matplotlib  # deferred (here and below): matplotlib is slow to import, figures only
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     plt.rcParams.update({"figure.dpi": 120, "savefig.dpi": 150, "font.size": 10,
@@ -32,10 +35,6 @@ def pyplot():
 
 def save(fig, path: Path, svg: bool = False) -> None:
     """Save a figure as PNG (and SVG beside it), atomically, then close it."""
-    import os
-    import tempfile
-
-    from ..fileio import publish
     path = Path(path)
     for p, fmt in [(path, "png")] + ([(path.with_suffix(".svg"), "svg")] if svg else []):
         fd, tmp = tempfile.mkstemp(dir=p.parent, suffix=f".{fmt}")

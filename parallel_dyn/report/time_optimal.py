@@ -18,6 +18,8 @@ In the output folder:
 """
 from __future__ import annotations
 
+import csv
+import io
 from pathlib import Path
 
 import numpy as np
@@ -25,12 +27,13 @@ import numpy as np
 from ..dynamics.time_optimal import TimeOptimalResult
 from .plots import panel_letter, pyplot, save
 from .tables import result_summary, write_csv, write_inverse_dynamics, write_json
+from ..trajectories.base import TaskTrajectory
+from ..fileio import atomic_write_text
 
 
 def trajectory_table(result: TimeOptimalResult, coordinates) -> tuple[list[str], np.ndarray]:
     """(header, table) of trajectory.csv (TaskTrajectory.to_csv_rows: t, the coordinates,
     their v<c>, their a<c>); a joint path is written by its task motion."""
-    from ..trajectories.base import TaskTrajectory
     tr = result.trajectory
     task = TaskTrajectory(result.t, tr.x, tr.x_dot, tr.x_ddot, tuple(coordinates))
     return task.to_csv_rows()
@@ -118,10 +121,6 @@ def plot_torques_vs_limits(result: TimeOptimalResult, path: Path) -> None:
 
 def write_comparison(durations: dict, folder: Path, *, plots: bool = True) -> None:
     """compare_actuation.csv (set, duration [s]) and compare_actuation.png (bars)."""
-    import csv
-    import io
-
-    from ..fileio import atomic_write_text
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(["actuation_set", "duration_s"])

@@ -17,6 +17,10 @@ import numpy as np
 from ..errors import TrajectoryError
 from ..model.robot import ParallelRobot
 from ..fileio import read_time_table
+from ..resources import check_samples
+from ..validation import (BOUNDS, as_array, check_int, check_number, require_path, require_robot,
+                          string_tuple)
+from ..model.tasks import TASK_COORDINATES
 
 # Reference spiral (docs/paper-study.md): P(theta) = c*theta*(cos, sin), quintic timing.
 SPIRAL_END = (-14.42e-3, 36.15e-3)  # [m]
@@ -39,7 +43,6 @@ class TaskTrajectory:
     coordinates: tuple[str, ...] = ("x", "y")
 
     def __post_init__(self) -> None:
-        from ..validation import BOUNDS
         try:
             self.t = np.asarray(self.t, float)
         except (TypeError, ValueError):
@@ -121,8 +124,6 @@ def reference_spiral(n: int = 1000, *, end: tuple[float, float] = SPIRAL_END, du
         point that is not 2 finite lengths; ResourceLimitError: more samples than the
         ``samples`` limit.
     """
-    from ..resources import check_samples
-    from ..validation import as_array, check_int, check_number
     duration = check_number("duration", duration, "time", positive=True)
     end = as_array("end", end, (2,), "length")
     if t is None:
@@ -153,7 +154,6 @@ def required_columns(coordinates) -> list[str]:
 def header_coordinates(header) -> list[str]:
     """Task coordinates a CSV header carries: a task coordinate name (x, y, z, rx, ry,
     rz), or any column c with a vc or an ac column beside it."""
-    from ..model.tasks import TASK_COORDINATES
     names = set(header)
     derivative = {c for c in header if c[:1] in "va" and c[1:] in names}
     return [c for c in header if c != "t" and c not in derivative
@@ -176,7 +176,6 @@ def load_trajectory_csv(path: str | Path, coordinates: Sequence[str] | None = No
         or NaN values (row and column named), fewer than 2 samples, or time not
         strictly increasing.
     """
-    from ..validation import require_path, require_robot
     path = require_path("path", path)
     if robot is not None:
         require_robot(robot)
@@ -186,7 +185,6 @@ def load_trajectory_csv(path: str | Path, coordinates: Sequence[str] | None = No
     if coordinates is None and robot is not None:
         coordinates = tuple(robot.task.coordinates)
     if coordinates is not None:
-        from ..validation import string_tuple
         coordinates = string_tuple("coordinates", coordinates, single=False)
     chosen = None if coordinates is None else tuple(coordinates)
 

@@ -21,6 +21,7 @@ from .base import TaskTrajectory, reference_spiral
 from .context import BuildContext, is_rotation
 from .registry import register
 from .timing import sample_times, there_and_back
+from .files import load_trajectory_file
 
 #: Default fraction of the reach when no absolute size is given.
 DEFAULT_SIZE = 0.2
@@ -299,7 +300,6 @@ def csv_file(ctx: BuildContext, *, file: str = "", derivatives: str = "auto",
         spline: degree of the interpolating spline that differentiates positions (3 or 5).
         rest: with a spline, impose zero velocity and acceleration at both ends.
     """
-    from .files import load_trajectory_file
     if not file:
         raise TrajectoryError("csv: 'file' (the CSV path) is required")
     return load_trajectory_file(file, ctx.coordinates, derivatives=derivatives, degree=spline,

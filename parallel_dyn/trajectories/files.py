@@ -41,7 +41,7 @@ TRUST_HINT = "pass --trust-derivatives (derivatives=trust) to use them unchecked
 def _spline_derivatives(t: np.ndarray, y: np.ndarray, degree: int, rest: bool = False,
                         order: int = 2) -> list[np.ndarray]:
     """Derivatives 1..order of the interpolating spline of y (n, k) at t."""
-    from scipy.interpolate import make_interp_spline
+    from scipy.interpolate import make_interp_spline  # deferred: SciPy, rates of a CSV only
     bc = None
     if rest:
         zero = np.zeros(y.shape[1])

@@ -23,6 +23,7 @@ from pathlib import Path
 import yaml
 
 from ..errors import TrajectoryError
+from .registry import builder_names
 
 
 @dataclass(frozen=True)
@@ -106,7 +107,6 @@ def parse_spec(text: str) -> TrajectorySpec:
         TrajectoryError: malformed parameters, or a word that is neither a builder
         nor an existing file (the builders are listed).
     """
-    from .registry import builder_names
     text = str(text).strip()
     names = builder_names()
     head, sep, rest = text.partition(":")
