@@ -22,6 +22,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 
 from ..report import plots
 from ..kinematics import singularity
@@ -31,6 +32,9 @@ from ..dynamics.pipeline import InverseDynamicsResult, inverse_dynamics
 from ..report.tables import (joints_table, peaks, result_summary, write_csv, write_inverse_dynamics,
                      write_json)
 from ..trajectories.base import reference_spiral
+from .verify import verify, write_verification
+from ..kinematics.workspace import workspace_map
+from ..report.plots import plot_workspace
 
 #: Section 5 of the paper: (mode, objective); actuation follows the objective.
 PAPER_MODES = ("non-redundant", "min-force", "min-power", "min-norm")
@@ -51,7 +55,6 @@ def absolute_link_rates(robot, motion) -> tuple[dict, dict]:
 
     For the 3-RRR these are the paper's alpha_dot (A_i) and beta_dot (B_i).
     """
-    import pinocchio as pin
     model, data = robot.model, robot.data
     names = [n for n in robot.joint_names if robot.joint_kind(n) == "revolute"]
     rate = {n: np.zeros(len(motion.t)) for n in names}
@@ -148,8 +151,6 @@ def run_paper_study(folder: Path, *, robot_name: str = "3rrr", samples: int = 10
                               folder / "fig8_9_passive_forces.png", paper_units=True, svg=svg)
     done("figures")
     if workspace_resolution:
-        from ..kinematics.workspace import workspace_map
-        from ..report.plots import plot_workspace
         wmap = workspace_map(robot, resolution=workspace_resolution)
         write_csv(folder / "workspace.csv", *wmap.table())
         plot_workspace(wmap, folder / "fig1_workspace_singularity.png", svg=svg, path_xy=traj.x)
@@ -183,7 +184,6 @@ def _verification_step(robot, motion, results: dict, folder: Path, *, svg: bool)
     verify.json and fig10_tracking.png; returns the maxima for summary.json.
     Our step is the sample interval, at most 1 ms (coarse samplings are sub-stepped).
     """
-    from .verify import verify, write_verification
     missing = {}
     try:
         import mujoco  # noqa: F401

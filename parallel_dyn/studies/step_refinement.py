@@ -21,6 +21,7 @@ from collections.abc import Callable
 import numpy as np
 
 from ..errors import SimulationError
+from ..simulation.torques import TorqueTable
 
 #: Largest number of halvings of a default step.
 HALVINGS = 2
@@ -83,7 +84,6 @@ def torque_interpolation_error(t: np.ndarray, tau: np.ndarray, joints) -> float:
     Args:
         t: sample times [s], shape (n,); tau: torques, shape (n, n_act); joints: names.
     """
-    from ..simulation.torques import TorqueTable
     t, tau = np.asarray(t, float), np.asarray(tau, float)
     if len(t) < 8:
         return float("nan")

@@ -51,6 +51,11 @@ from ..trajectories.base import TaskTrajectory
 from ..tolerances import (EE_ERROR_TARGET, ENGINE_AGREEMENT_TARGET, ID_AGREEMENT_TARGET,
                           LOOP_RESIDUAL_TARGET, MUJOCO_LOOP_RESIDUAL_TARGET)
 from ..units import M_TO_MM, milli_unit, si_unit, to_milli
+from ..simulation.mujoco_engine import MUJOCO_DT, mujoco_closed_loop_terms, MujocoSimulator
+from .step_refinement import HALVINGS, refine_step, torque_interpolation_error
+from ..dynamics.distribution import OBJECTIVES
+from ..validation import require_callable, require_robot, require_trajectory, string_tuple
+from ..report.plots import MODE_LABELS, pyplot, save
 
 
 @dataclass(frozen=True)
@@ -252,8 +257,6 @@ def replay(robot: ParallelRobot, result: InverseDynamicsResult, *,
         refine_steps: halve a default step while that helps (False: one replay per
             engine at its default step, as a benchmark times it).
     """
-    from ..simulation.mujoco_engine import MUJOCO_DT
-    from .step_refinement import HALVINGS, refine_step, torque_interpolation_error
     targets = VerificationTargets() if targets is None else targets
     motion = result.motion
     mode = ModeVerification(result.objective, result, targets=targets,
@@ -304,7 +307,6 @@ def mujoco_id_agreement(robot: ParallelRobot, result: InverseDynamicsResult, *,
     Returns:
         a dict with the maxima over the samples and ``meets_target`` (``target``, relative).
     """
-    from ..simulation.mujoco_engine import MujocoSimulator, mujoco_closed_loop_terms
     sim = MujocoSimulator(robot, actuation=result.actuation, **(mujoco_options or {}))
     motion = result.motion
     n = len(motion.t)
@@ -354,12 +356,9 @@ def verify(robot: ParallelRobot, trajectory: TaskTrajectory | KinematicTrajector
         progress: optional callable(k) after each objective, k its index in
             ``objectives`` (the library's convention: the index of the item just done).
     """
-    from ..dynamics.distribution import OBJECTIVES
-    from ..validation import require_callable, require_robot, require_trajectory
     require_robot(robot)
     require_trajectory(trajectory)
     require_callable("progress", progress)
-    from ..validation import string_tuple
     objectives = string_tuple("objectives", objectives)
     bad = [o for o in objectives if o not in OBJECTIVES]
     engines = string_tuple("engines", engines)
@@ -433,7 +432,6 @@ def plot_tracking(mode: ModeVerification, coordinates, path: Path, *, svg: bool 
     Args:
         reference: extra error levels to draw, {coordinate: (value [m or rad], label)}.
     """
-    from ..report.plots import MODE_LABELS, pyplot, save
     plt = pyplot()
     nc = len(coordinates)
     fig, axes = plt.subplots(3, nc, figsize=(4.6 * nc, 8.0), squeeze=False, sharex=True)

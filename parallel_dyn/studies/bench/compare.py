@@ -30,9 +30,13 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
+
 from ...errors import ComparisonError, ParallelDynError
 from .journal import upgrade
 from .table import QUALITY, TIMINGS
+from ...report.compare import read_json
 
 #: Fewest compared timings from which their spread is estimated.
 MIN_TIMINGS_FOR_SPREAD = 8
@@ -135,7 +139,6 @@ def read_results(folder: str | Path) -> dict[str, dict]:
     Raises:
         ParallelDynError: no readable results.json in the folder.
     """
-    from ...report.compare import read_json
     path = Path(folder) / "results.json"
     if not path.is_file():
         raise ComparisonError(f"{folder} is not a 'parallel-dyn bench' output folder (no "
@@ -220,7 +223,6 @@ def compare_results(old: str | Path, new: str | Path, *, time_threshold: float =
 
 def _judge_timings(out: BenchComparison, ratios: list, threshold: float, z: float) -> None:
     """Slower and faster timings, beyond the threshold and the noise (module docstring)."""
-    import numpy as np
     out.timings_compared = len(ratios)
     logs = np.log([r[5] for r in ratios]) if ratios else np.zeros(0)
     limit = math.log(threshold)

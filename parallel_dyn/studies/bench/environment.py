@@ -8,6 +8,9 @@ from datetime import datetime, timezone
 from importlib import metadata
 from pathlib import Path
 
+from ...version import __version__
+
+
 #: Distributions whose versions are recorded (absent ones are recorded as null).
 PACKAGES = ("pin", "proxsuite", "numpy", "scipy", "mujoco", "dask", "distributed", "matplotlib",
             "pyyaml", "rich", "example-robot-data")
@@ -51,7 +54,6 @@ def git_state(folder: Path) -> dict:
 def environment() -> dict:
     """Package versions, Python, CPU, cores, memory, load average, git commit, time
     (JSON-ready)."""
-    from ...version import __version__
     versions = {}
     for name in PACKAGES:
         try:

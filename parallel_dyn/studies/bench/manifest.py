@@ -42,6 +42,11 @@ from ...errors import ParallelDynError, TrajectoryError
 from ...fileio import note_input
 from ...trajectories.spec import TrajectorySpec, spec_from_mapping
 from .robots import RobotSource, generator_problems
+from ...importers.catalog import entries, thirdparty_dir, thirdparty_hint
+from ...trajectories.registry import parameter_problems
+from ...resources import get_limit
+from ...dynamics.distribution import OBJECTIVES
+from ...importers.robot_yaml import YamlProblem, parse_yaml_text, read_yaml_document
 
 SCHEMA = 1
 KEYS = ("schema", "name", "description", "robots", "trajectories", "samples", "distributions",
@@ -128,7 +133,6 @@ def _int_list(key: str, value, minimum: int, problems: list) -> list:
 
 
 def _robots(value, base: Path, problems: list):
-    from ...importers.catalog import entries, thirdparty_dir, thirdparty_hint
     if isinstance(value, str) and value in ROBOT_SETS:
         return value
     if not isinstance(value, list) or not value:
@@ -196,7 +200,6 @@ def _robots(value, base: Path, problems: list):
 
 
 def _trajectories(value, base: Path, problems: list) -> list:
-    from ...trajectories.registry import parameter_problems
     if not isinstance(value, list) or not value:
         problems.append(f"'trajectories' must be a non-empty list, got {value!r}")
         return []
@@ -228,7 +231,6 @@ def _sample_limits(samples: list, trajs: list, problems: list) -> None:
     """The ``samples`` resource limit on every sample count the manifest asks for (its
     ``samples`` and a builder's own ``samples:``), before any run: each is one
     trajectory held in memory (the memory estimate, per robot, is :func:`plan`'s)."""
-    from ...resources import get_limit
     most = get_limit("samples")
     asked = [("samples", n) for n in samples]
     asked += [(f"trajectories[{i}].samples", t.params["samples"]) for i, t in enumerate(trajs)
@@ -263,7 +265,6 @@ def parse_manifest(doc, *, source: str = "<manifest>", base: Path | None = None)
     Raises:
         ManifestError: listing every problem found.
     """
-    from ...dynamics.distribution import OBJECTIVES
     base = Path.cwd() if base is None else Path(base)
     problems: list[str] = []
     if not isinstance(doc, dict):
@@ -341,7 +342,6 @@ def load_manifest(suite: str | Path) -> Suite:
     Raises:
         ManifestError: an unreadable file, bad YAML, or any schema problem (all listed).
     """
-    from ...importers.robot_yaml import YamlProblem, parse_yaml_text, read_yaml_document
     text = str(suite)
     if text in builtin_suites() and not Path(text).is_file():
         ref = resources.files(__package__) / "suites" / f"{text}.yaml"

@@ -13,12 +13,15 @@ import json
 import warnings
 from dataclasses import dataclass
 
-from ...errors import ParallelDynError
 from ...dynamics.describe import allowed_objectives
 from ...trajectories.registry import builder
 from ...trajectories.spec import TrajectorySpec
-from .manifest import LimitSpec, Suite
+from .manifest import LimitSpec, ManifestError, Suite
 from .robots import RobotSource
+from ...errors import ParallelDynError, ResourceLimitError
+from ...importers.catalog import entries
+from ...resources import check_samples, robot_bytes_per_sample
+from ...dynamics.pipeline import resolve_actuation
 
 
 @dataclass(frozen=True)
@@ -93,7 +96,6 @@ def base_row(suite: str, robot: RobotSource, **fields) -> dict:
 
 
 def _sources(suite: Suite) -> list[RobotSource]:
-    from ...importers.catalog import entries
     if isinstance(suite.robots, list):
         return suite.robots
     return [RobotSource("catalog", e.name, e.name) for e in entries()]
@@ -133,7 +135,6 @@ def plan(suite: Suite) -> tuple[list[RunSpec], list[dict]]:
                     sets = [s for s in robot.actuation_sets
                             if objective in allowed_objectives(robot, s)]
                 elif suite.actuation == "default":
-                    from ...dynamics.pipeline import resolve_actuation
                     sets = [resolve_actuation(robot, objective, None)]
                 else:
                     sets = list(suite.actuation)
@@ -155,7 +156,6 @@ def plan(suite: Suite) -> tuple[list[RunSpec], list[dict]]:
                                     limits=limits.text, workers=workers, status=status,
                                     error_stage="plan", error_type="", error=message))
     if too_large:
-        from .manifest import ManifestError
         raise ManifestError(suite.source or suite.name, too_large)
     return runs, rows
 
@@ -163,8 +163,6 @@ def plan(suite: Suite) -> tuple[list[RunSpec], list[dict]]:
 def _memory_problems(robot, source: RobotSource, texts) -> list[str]:
     """The memory estimate of each sample count on this robot (the pipeline's
     :func:`~parallel_dyn.resources.robot_bytes_per_sample`), as manifest problems."""
-    from ...errors import ResourceLimitError
-    from ...resources import check_samples, robot_bytes_per_sample
     out = []
     per_sample = robot_bytes_per_sample(robot)
     for text, n in texts:

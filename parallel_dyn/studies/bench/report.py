@@ -14,6 +14,7 @@ import io
 from collections import defaultdict
 
 from ...fileio import atomic_write_text
+from ...report.plots import effort_axis, pyplot
 
 STAGE_LABELS = (("kinematics_us_per_sample", "kinematics"),
                 ("inverse_dynamics_us_per_sample", "inverse dynamics"),
@@ -167,7 +168,7 @@ def markdown(secs) -> str:
 def _png(fig) -> str:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", bbox_inches="tight")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # deferred: matplotlib is slow to import, figures only
     plt.close(fig)
     return base64.b64encode(buf.getvalue()).decode()
 
@@ -177,7 +178,6 @@ def figures(rows) -> list[tuple[str, str]]:
     ok = _ok(rows)
     if not ok:
         return []
-    from ...report.plots import effort_axis, pyplot
     plt = pyplot()
     out = []
     robots = list(dict.fromkeys(r["robot"] for r in ok))

@@ -14,10 +14,13 @@ import functools
 import json
 import tempfile
 import typing
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
 from ...model.generators.registry import GENERATORS, canonical_name, get_generator
+from ...importers import load_robot
+from ...errors import RobotDescriptionError
 
 
 def _generator(name: str):
@@ -121,9 +124,6 @@ _FOLDERS: list = []
 
 @functools.lru_cache(maxsize=32)
 def _load(source: RobotSource):
-    import warnings
-
-    from ...importers import load_robot
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # model simplifications are in the robot's metadata
         if source.kind == "generator":
@@ -136,7 +136,6 @@ def _load(source: RobotSource):
             try:
                 path = write(folder / source.label.replace("/", "_"), cls(**params))
             except ValueError as exc:
-                from ...errors import RobotDescriptionError
                 raise RobotDescriptionError(source.label, [f"the generator's parameters do not "
                                                            f"assemble: {exc}"]) from None
             return dataclasses.replace(load_robot(path), name=source.label)

@@ -25,7 +25,10 @@ from . import journal
 from .manifest import Suite
 from .plan import RunSpec, plan
 from .table import counts, write_tables
-from .task import execute_chunk, execute_run, identity_row, merge_chunks
+from .task import build_trajectory, execute_chunk, execute_run, identity_row, merge_chunks, warm_up
+from .environment import environment
+from ...report.tables import write_json
+from .report import write_report
 
 #: Files of a suite's output folder besides the journal.
 OUTPUTS = ("results.csv", "results_joints.csv", "results.json", "environment.json",
@@ -61,7 +64,6 @@ def failure_row(spec: RunSpec, failure: TaskFailure, stage: str = "worker") -> d
 
 def _warm(spec: RunSpec) -> int:
     """Load a run's robot and trajectory on a worker (so timing starts warm)."""
-    from .task import build_trajectory, warm_up
     warm_up()
     build_trajectory(spec)
     return 0
@@ -76,7 +78,7 @@ def run_chunked(spec: RunSpec, *, scheduler: str | None = None) -> dict:
     """
     cluster = None
     if scheduler is None:
-        from dask.distributed import LocalCluster
+        from dask.distributed import LocalCluster  # deferred: dask.distributed is slow to import
         # (dashboard_address=None still serves a dashboard on 8787, and warns when that
         # port is taken: a free port keeps stderr clean)
         cluster = LocalCluster(n_workers=spec.workers, threads_per_worker=1, processes=True,
@@ -109,8 +111,6 @@ def _suite_yaml(suite: Suite) -> str:
 
 def finish(folder: Path, suite: Suite, rows: list, *, complete: bool, report: bool) -> None:
     """Publish the output folder: journal, tables, environment, manifest, report."""
-    from .environment import environment
-    from ...report.tables import write_json
     with output_directory(folder, mutable=(journal.JOURNAL,)) as stage:
         atomic_write_text(stage / journal.JOURNAL, journal.text(rows))
         write_tables(stage, rows, suite=suite, complete=complete)
@@ -118,7 +118,6 @@ def finish(folder: Path, suite: Suite, rows: list, *, complete: bool, report: bo
         write_json(stage / "environment.json", env)
         atomic_write_text(stage / "suite.yaml", _suite_yaml(suite))
         if report:
-            from .report import write_report
             write_report(stage, suite, rows, env, complete=complete)
 
 

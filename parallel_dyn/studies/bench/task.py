@@ -19,11 +19,20 @@ from datetime import datetime, timezone
 import numpy as np
 
 from ...errors import ParallelDynError
+from ..checks import round_trip
 from ...kinematics.solvers import KinematicTrajectory
-from ...trajectories.base import TaskTrajectory
 from .figures import Stats, figures, result_stats
 from .plan import RunSpec, base_row
 from .stages import STAGES, best_of, staged_inverse_dynamics
+from ...trajectories.base import reference_spiral, TaskTrajectory
+from ...kinematics.motions import resolve_trajectory, RobotContext
+from ...trajectories.registry import builder
+from ...trajectories.spec import parse_spec
+from ...studies.verify import mujoco_id_agreement, replay, VerificationTargets
+from ...dynamics.time_optimal import time_optimal
+from .baseline import naive_inverse_dynamics
+from ...dynamics.objectives import objective_names
+from ...importers import load_robot
 
 
 def _now() -> str:
@@ -32,16 +41,12 @@ def _now() -> str:
 
 @functools.lru_cache(maxsize=32)
 def _context(source, working_mode):
-    from ...kinematics.motions import RobotContext
     return RobotContext(source.load(), working_mode)
 
 
 def build_trajectory(spec: RunSpec):
     """(seconds to build, the trajectory) of a run; the reach estimate it may use is
     computed before the clock starts (once per robot and process)."""
-    from ...kinematics.motions import resolve_trajectory
-    from ...trajectories.registry import builder
-    from ...trajectories.spec import parse_spec
     ctx = _context(spec.robot, spec.working_mode)
     tspec = parse_spec(spec.trajectory)
     kind = builder(tspec.builder).kind
@@ -117,7 +122,6 @@ def timing_fields(timings: dict, n: int) -> dict:
 
 
 def _replay(robot, result, spec: RunSpec, row: dict) -> None:
-    from ...studies.verify import mujoco_id_agreement, replay
     n = len(result.t)
     for engine in spec.engines:
         seconds, mode = best_of(lambda e=engine: replay(robot, result, engines=(e,), id_samples=0,
@@ -136,7 +140,6 @@ def quality_flags(row: dict) -> str:
     (:class:`~parallel_dyn.studies.verify.VerificationTargets`), one "figure value >
     target" each, joined by '; ' ('' when every figure keeps within its target): a row
     is 'ok' when it ran; its flags say whether its replay reproduced the motion."""
-    from ...studies.verify import VerificationTargets
     tg = VerificationTargets()
 
     def target_of(col: str) -> float:
@@ -157,7 +160,6 @@ def _time_optimal(robot, traj, spec: RunSpec, limits, row: dict) -> None:
     """The time-optimal law along the run's path (its samples the grid) within the run's
     limits (the robot's when the run has none): its duration, and its cost per grid
     point (best of the run's repeats)."""
-    from ...dynamics.time_optimal import time_optimal
     seconds, law = best_of(lambda: time_optimal(
         robot, traj, actuation=spec.actuation, distribution=spec.distribution,
         torque_limits=limits or None, working_mode=spec.working_mode), spec.repeats)
@@ -166,7 +168,6 @@ def _time_optimal(robot, traj, spec: RunSpec, limits, row: dict) -> None:
 
 
 def _baseline(robot, traj, result, spec: RunSpec, limits, row: dict) -> None:
-    from .baseline import naive_inverse_dynamics
     seconds, (tau, _) = best_of(lambda: naive_inverse_dynamics(
         robot, traj, spec.distribution, result.actuation, limits=limits,
         working_mode=spec.working_mode), 1)
@@ -190,9 +191,6 @@ def warm_up() -> None:
     """Once per process, before the first timed run: a tiny inverse dynamics of every
     registered objective on the 3-RRR, so that no run's timing pays for first calls (imports of
     SciPy's sparse matrices and of ProxSuite's solvers, caches)."""
-    from ...dynamics.objectives import objective_names
-    from ...importers import load_robot
-    from ...trajectories.base import reference_spiral
     robot = load_robot("3rrr")
     traj = reference_spiral(8)
     for objective in objective_names():
@@ -228,7 +226,6 @@ def execute_run(spec: RunSpec) -> dict:
         row.update(timing_fields(timings, len(traj.t)))
         if spec.round_trip:
             state["stage"] = "round_trip"
-            from ..checks import round_trip
             rt = round_trip(robot, result.motion, result.actuated, result.tau, result.loop_forces)
             row.update(round_trip_acceleration=rt.acceleration, round_trip_loop_forces=rt.loop_forces)
         if spec.time_optimal:
