@@ -44,7 +44,7 @@ class RecordingWindow:
     """
 
     def __init__(self):
-        from meshcat.servers.tree import SceneTree
+        from meshcat.servers.tree import SceneTree  # deferred: optional (the 'viewer' extra)
         self._tree_factory = SceneTree
         self.tree = SceneTree()
         self.animation: bytes | None = None
@@ -57,7 +57,7 @@ class RecordingWindow:
 
     def send(self, command) -> None:
         """Apply one Meshcat command to the recorded tree."""
-        import umsgpack
+        import umsgpack  # deferred: meshcat's dependency (the 'viewer' extra)
         cmd = command.lower()
         data = umsgpack.packb(cmd)
         kind = cmd["type"]
@@ -81,7 +81,7 @@ class RecordingWindow:
 
     def commands(self) -> list[bytes]:
         """The scene as msgpack commands, tree order, the animation last."""
-        from meshcat.servers.tree import walk
+        from meshcat.servers.tree import walk  # deferred: optional (the 'viewer' extra)
         out = []
         for node in walk(self.tree):
             if node.object is not None:

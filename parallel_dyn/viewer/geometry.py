@@ -14,10 +14,13 @@ import io
 import math
 import warnings
 from collections.abc import Sequence
+from contextlib import redirect_stderr
 from pathlib import Path
 
 import numpy as np
+import coal
 import pinocchio as pin
+import yaml
 
 from ..errors import ViewerError
 from ..model.robot import ParallelRobot
@@ -90,7 +93,6 @@ def description_visual_model(robot: ParallelRobot) -> pin.GeometryModel | None:
     urdf = Path(robot.folder) / "robot.urdf"
     yaml_path = Path(robot.folder) / "robot.yaml"
     if yaml_path.is_file():
-        import yaml
         try:
             spec = yaml.safe_load(yaml_path.read_text(encoding="utf-8")) or {}
             urdf = Path(robot.folder) / str(spec.get("urdf", "robot.urdf"))
@@ -101,7 +103,6 @@ def description_visual_model(robot: ParallelRobot) -> pin.GeometryModel | None:
     dirs = [str(Path(robot.folder)), str(Path(robot.folder).parent)]
     err = io.StringIO()
     try:
-        from contextlib import redirect_stderr
         with redirect_stderr(err):
             return pin.buildGeomFromUrdf(robot.model, str(urdf), pin.GeometryType.VISUAL,
                                          package_dirs=dirs)
@@ -211,8 +212,6 @@ def primitive_visual_model(robot: ParallelRobot, *, radius: float | None = None,
     Returns:
         a GeometryModel of coal primitives with one colour per object.
     """
-    import coal
-
     model = robot.model
     q0 = robot.working_mode().q_guess
     _, R = bounding_sphere(joint_points(robot, q0))
@@ -326,7 +325,6 @@ def visual_model(robot: ParallelRobot, geometry: str = "auto") -> tuple[pin.Geom
 
 def with_end_effector(robot: ParallelRobot, gm: pin.GeometryModel) -> pin.GeometryModel:
     """A copy of the visuals with the end-effector sphere of the primitive style added."""
-    import coal
     out = gm.copy()
     _, R = bounding_sphere(joint_points(robot, robot.working_mode().q_guess))
     f = robot.model.frames[robot.task.frame_id]

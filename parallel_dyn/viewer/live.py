@@ -20,6 +20,7 @@ import sys
 import tempfile
 import threading
 import time
+import webbrowser
 from collections.abc import Callable
 from contextlib import redirect_stdout
 from importlib import resources
@@ -81,7 +82,6 @@ class LiveViewer:
             self.scene = Scene(self.vis, robot, geometry)
             self.display(self.scene.q0)
             if open_browser:
-                import webbrowser
                 webbrowser.open(self.url, new=2)
         except BaseException:
             self.close()

@@ -15,9 +15,12 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from ..errors import ViewerError
+from ..errors import TrajectoryError, ViewerError
 from ..fileio import read_time_table
 from ..model.robot import ParallelRobot
+from ..kinematics.solvers import KinematicTrajectory, track
+from ..trajectories.base import load_trajectory_csv, reference_spiral
+from ..kinematics.motions import resolve_trajectory
 
 
 @dataclass
@@ -282,8 +285,6 @@ def load_motion(robot: ParallelRobot, folder: str | Path, *, trajectory: str | P
     if files.joints is not None:
         t, q = read_joints_csv(robot, files.joints)
     else:
-        from ..kinematics.solvers import track
-        from ..trajectories.base import load_trajectory_csv, reference_spiral
         if files.trajectory == "spiral":
             if t_tau is None:
                 raise ViewerError(f"--trajectory spiral needs torques.csv in {folder} for its "
@@ -296,17 +297,14 @@ def load_motion(robot: ParallelRobot, folder: str | Path, *, trajectory: str | P
                     f"{folder} has {what} joints.csv (t, <joint>_q, ...) here or above, and no "
                     "trajectory.csv: give the task trajectory that produced it with "
                     "--trajectory FILE.csv, or --trajectory spiral for the reference spiral")
-            from ..errors import TrajectoryError
             try:
                 if Path(files.trajectory).is_file():
                     traj = load_trajectory_csv(files.trajectory, robot=robot)
                 else:  # a trajectory builder, e.g. circle:size=0.2 (docs/trajectories.md)
-                    from ..kinematics.motions import resolve_trajectory
                     traj = resolve_trajectory(robot, str(files.trajectory))
             except TrajectoryError as exc:
                 raise ViewerError(str(exc)) from None
         t = traj.t
-        from ..kinematics.solvers import KinematicTrajectory
         if isinstance(traj, KinematicTrajectory):  # a joint-space builder: already solved
             q = traj.q
         elif progress is None:

@@ -29,6 +29,7 @@ from importlib import resources
 from pathlib import Path
 
 from ..errors import ViewerError
+from .scene import meshcat
 
 #: The template files of the package (``templates/<name>``).
 TEMPLATES = ("page.html", "live.html", "head.html", "style.css", "timing.js")
@@ -105,7 +106,6 @@ def meshcat_script() -> Path:
     Raises:
         ViewerError: meshcat is not installed, or its script is missing.
     """
-    from .scene import meshcat
     path = Path(meshcat().__file__).parent / "viewer" / "dist" / "main.min.js"
     if not path.is_file():
         raise ViewerError(f"meshcat's viewer script {path} is missing; reinstall meshcat")

@@ -16,7 +16,6 @@ import pinocchio as pin
 
 from ..errors import ViewerError
 from ..model.robot import ParallelRobot
-from .arrows import ArrowScale, ArrowSet
 from .colors import BACKGROUND_RGB, BASE_RGB, END_EFFECTOR_RGB, TRUNK_RGB, rgb_int
 from .geometry import (bounding_sphere, chain_colors, chains, description_visual_model,
                        joint_kinds, joint_list, joint_points, trunk, visual_colors, visual_model)
@@ -24,6 +23,7 @@ from .legend import Legend
 from .motion import ViewerMotion
 from .options import DEFAULT_MAX_FRAMES, DEFAULT_SPEED, FRAME_RATE
 from .transforms import translation
+from .arrows import ARC_SEGMENTS, ArrowScale, ArrowSet
 
 #: Scene node of everything drawn, under /meshcat.
 ROOT = "parallel_dyn"
@@ -164,7 +164,6 @@ class Scene:
         default the largest torque sweeps
         :data:`~parallel_dyn.viewer.arrows.TORQUE_SWEEP_DEG`.
         """
-        from .arrows import ARC_SEGMENTS
         mg = meshcat().geometry
         self.clear_arrows()
         self.arrows = ArrowSet(self.model, self.kinds, motion, self.radius,
