@@ -16,6 +16,10 @@ ASSEMBLY_TOL = 1e-12
 RANK_TOL = 1e-9
 #: Relative size below which an importer treats a motion as structurally absent [-].
 STRUCTURAL_TOL = 1e-6
+#: Two revolute axes are one line (a closure the importers reduce to a coaxial pair)
+#: when their directions agree to this (1 - |cos|) [-] and both joint origins lie this
+#: close to the line [m]: about the rounding of a file written to 8 or 9 digits.
+COAXIAL_TOL = 1e-8
 #: Damping range of the Levenberg-Marquardt position solves (kinematics.solvers, the
 #: importers' cut assembly) [the squared residual's unit per squared joint unit]: after a
 #: successful step the damping shrinks (/3) no lower than LM_DAMPING_MIN, so the step
@@ -78,6 +82,11 @@ TYPE_I_WARNING = 1e-3
 #: Difference in magnitude of alike legs' joint coordinates beyond which a working mode
 #: is reported as breaking the model's symmetry [rad or m] (equal to rounding when symmetric).
 SYMMETRY_TOL = 1e-6
+
+# -- trajectory files (trajectories/files.py) --------------------------------------------
+#: A column of a trajectory CSV that does not move is judged on this fraction of the
+#: largest column's scale (its own scale is rounding noise) when its rates are checked [-].
+COLUMN_SCALE_FLOOR = 1e-9
 
 # -- simulation ----------------------------------------------------------------------
 #: Loop residual the simulator's position projection reaches after each step [m, rad]:

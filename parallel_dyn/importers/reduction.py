@@ -46,7 +46,7 @@ import pinocchio as pin
 from ..errors import RobotDescriptionError
 from ..model.closures import SubspaceClosure, SubspaceConstraints
 from ..model.robot import ParallelRobot, WorkingMode
-from ..tolerances import STRUCTURAL_TOL, numerical_rank
+from ..tolerances import COAXIAL_TOL, STRUCTURAL_TOL, numerical_rank
 from .cuts import Cut, full_closures, assemble_cuts, cut_errors
 from .default_task import choose_task_explained, parse_end_effector
 from .native import assemble_working_modes
@@ -165,9 +165,10 @@ def revolute_cuts(model: pin.Model, cuts: list[Cut], q: np.ndarray) -> dict[str,
             continue
         wa, wb = data.oMi[ja].rotation @ axa, data.oMi[jb].rotation @ axb
         pa, pb, pc = data.oMi[ja].translation, data.oMi[jb].translation, data.oMf[fa].translation
-        if abs(abs(wa @ wb) - 1.0) > 1e-8:
+        if abs(abs(wa @ wb) - 1.0) > COAXIAL_TOL:
             continue
-        if np.linalg.norm(np.cross(pb - pa, wa)) > 1e-8 or np.linalg.norm(np.cross(pc - pa, wa)) > 1e-8:
+        if (np.linalg.norm(np.cross(pb - pa, wa)) > COAXIAL_TOL
+                or np.linalg.norm(np.cross(pc - pa, wa)) > COAXIAL_TOL):
             continue
         out[c.name] = (model.names[ja], model.names[jb], data.oMf[fa].rotation.T @ wa)
     return out

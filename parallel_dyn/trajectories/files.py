@@ -27,6 +27,7 @@ import numpy as np
 
 from ..errors import TrajectoryError
 from ..fileio import read_time_table
+from ..tolerances import COLUMN_SCALE_FLOOR
 from .base import TaskTrajectory, header_coordinates
 
 #: Relative tolerance of the derivative check (of each column's largest magnitude) [-].
@@ -107,7 +108,7 @@ def derivative_mismatch(t: np.ndarray, y: np.ndarray, dy: np.ndarray, *, rtol: f
     scale = np.maximum(np.abs(d5).max(axis=0), np.abs(dy).max(axis=0))
     # a column that does not move is judged on the scale of those that do (its own
     # scale is rounding noise); a trajectory where nothing moves, on 1
-    scale = np.maximum(scale, 1e-9 * scale.max(initial=0.0))
+    scale = np.maximum(scale, COLUMN_SCALE_FLOOR * scale.max(initial=0.0))
     scale = np.where(scale > 0, scale, 1.0)
     tol = rtol * scale + ESTIMATE_FACTOR * est
     wrong, uncertain = np.abs(dy - d5) > tol, est > COARSE_LIMIT * scale
@@ -173,7 +174,7 @@ def piecewise_residual(t: np.ndarray, x: np.ndarray, v: np.ndarray, a: np.ndarra
     rounding = 64 * eps * (np.abs(x[1:]) + np.abs(x[:-1]) + h * (np.abs(v[1:]) + np.abs(v[:-1]))
                            + h**2 * np.abs(a[:-1]))
     scale = np.abs(a).max(axis=0)
-    scale = np.maximum(scale, 1e-9 * scale.max(initial=0.0))
+    scale = np.maximum(scale, COLUMN_SCALE_FLOOR * scale.max(initial=0.0))
     return E, (h**2 / 6.0 * rtol * scale + ESTIMATE_FACTOR * h**4 * snap / 72.0 + rounding)
 
 
