@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <exception>
 #include <thread>
+#include <utility>
 #include <vector>
 
 #include <Eigen/Core>
@@ -24,23 +25,25 @@ bool factor(const double* A, int r, Eigen::MatrixXd& Ak, Eigen::PartialPivLU<Eig
   return true;
 }
 
-}  // namespace
-
-bool lu_solve(std::int64_t n, int r, int p, const double* A, const double* rhs, double* x,
-              double* det, int threads) {
+// Factor each of the n r x r row-major matrices at A (in chunks over threads), write
+// det[k] when det is not null, and hand each factored matrix to use(k, lu, scratch),
+// scratch being one make_scratch() per chunk (the caller's work arrays); a singular
+// matrix is skipped. Returns false when any was singular.
+template <class MakeScratch, class Use>
+bool each_factored(std::int64_t n, int r, const double* A, double* det, int threads,
+                   MakeScratch make_scratch, Use use) {
   std::vector<char> singular(static_cast<std::size_t>(n), 0);
   for_chunks(n, threads, [&](std::int64_t s, std::int64_t e) {
-    Eigen::MatrixXd Ak(r, r), Bk(r, p), Xk(r, p);
+    Eigen::MatrixXd Ak(r, r);
     Eigen::PartialPivLU<Eigen::MatrixXd> lu(r);
+    auto scratch = make_scratch();
     for (std::int64_t k = s; k < e; ++k) {
       if (!factor(A + k * r * r, r, Ak, lu)) {
         singular[k] = 1;
         continue;
       }
       if (det) det[k] = lu.determinant();
-      Bk = Eigen::Map<const RowMat>(rhs + k * r * p, r, p);
-      Xk.noalias() = lu.solve(Bk);
-      Eigen::Map<RowMat>(x + k * r * p, r, p) = Xk;
+      use(k, lu, scratch);
     }
   });
   for (char c : singular)
@@ -48,26 +51,29 @@ bool lu_solve(std::int64_t n, int r, int p, const double* A, const double* rhs, 
   return true;
 }
 
+}  // namespace
+
+bool lu_solve(std::int64_t n, int r, int p, const double* A, const double* rhs, double* x,
+              double* det, int threads) {
+  return each_factored(n, r, A, det, threads,
+                       [&] { return std::pair<Eigen::MatrixXd, Eigen::MatrixXd>(
+                                 Eigen::MatrixXd(r, p), Eigen::MatrixXd(r, p)); },
+                       [&](std::int64_t k, const Eigen::PartialPivLU<Eigen::MatrixXd>& lu,
+                           std::pair<Eigen::MatrixXd, Eigen::MatrixXd>& BX) {
+                         BX.first = Eigen::Map<const RowMat>(rhs + k * r * p, r, p);
+                         BX.second.noalias() = lu.solve(BX.first);
+                         Eigen::Map<RowMat>(x + k * r * p, r, p) = BX.second;
+                       });
+}
+
 bool lu_factor(std::int64_t n, int r, const double* A, double* LU, int* perm, double* det,
                int threads) {
-  std::vector<char> singular(static_cast<std::size_t>(n), 0);
-  for_chunks(n, threads, [&](std::int64_t s, std::int64_t e) {
-    Eigen::MatrixXd Ak(r, r);
-    Eigen::PartialPivLU<Eigen::MatrixXd> lu(r);
-    for (std::int64_t k = s; k < e; ++k) {
-      if (!factor(A + k * r * r, r, Ak, lu)) {
-        singular[k] = 1;
-        continue;
-      }
-      if (det) det[k] = lu.determinant();
-      Eigen::Map<Eigen::MatrixXd>(LU + k * r * r, r, r) = lu.matrixLU();
-      const auto& ind = lu.permutationP().indices();
-      for (int i = 0; i < r; ++i) perm[k * r + i] = ind(i);
-    }
-  });
-  for (char c : singular)
-    if (c) return false;
-  return true;
+  return each_factored(n, r, A, det, threads, [] { return 0; },
+                       [&](std::int64_t k, const Eigen::PartialPivLU<Eigen::MatrixXd>& lu, int&) {
+                         Eigen::Map<Eigen::MatrixXd>(LU + k * r * r, r, r) = lu.matrixLU();
+                         const auto& ind = lu.permutationP().indices();
+                         for (int i = 0; i < r; ++i) perm[k * r + i] = ind(i);
+                       });
 }
 
 void lu_solve_factored(std::int64_t n, int r, int p, const double* LU, const int* perm,

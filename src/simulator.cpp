@@ -394,31 +394,30 @@ SimStatus Simulator::run(const double* q0, const double* v0, const double* times
     for (std::int64_t j = 0; j < n; ++j) {
       const double ts = t + static_cast<double>(j) * h;
       const double hh = 0.5 * h;
-      // classical RK4 (ClosedLoopSimulator.rk4), term by term
+      // classical RK4 (ClosedLoopSimulator.rk4), term by term. A later stage, from the
+      // state displaced by y (tangent) and c * a_prev (rate): its point qi, vi, its
+      // acceleration ai under tau and its configuration rate di in q's tangent space.
+      auto stage = [&](double c, const Eigen::VectorXd& a_prev, const Eigen::VectorXd& tau,
+                       Eigen::VectorXd& qi, Eigen::VectorXd& vi, Eigen::VectorXd& ai,
+                       Eigen::VectorXd& di) {
+        vi = v + c * a_prev;
+        qi = pinocchio::integrate(s.model, q, y);
+        evaluate(s, w, qi, vi, tau);
+        ai = w.a;
+        tangent(s, w, q, y, vi, di);
+      };
       torques_at(torques, ts, w);
       evaluate(s, w, q, v, w.tau);
       a1 = w.a;
       y = hh * v;
-      v2 = v + hh * a1;
-      q2 = pinocchio::integrate(s.model, q, y);
       torques_at(torques, ts + hh, w);
       tm = w.tau;
-      evaluate(s, w, q2, v2, tm);
-      a2 = w.a;
-      tangent(s, w, q, y, v2, d2);
+      stage(hh, a1, tm, q2, v2, a2, d2);
       y = hh * d2;
-      v3 = v + hh * a2;
-      q3 = pinocchio::integrate(s.model, q, y);
-      evaluate(s, w, q3, v3, tm);
-      a3 = w.a;
-      tangent(s, w, q, y, v3, d3);
+      stage(hh, a2, tm, q3, v3, a3, d3);
       y = h * d3;
-      v4 = v + h * a3;
-      q4 = pinocchio::integrate(s.model, q, y);
       torques_at(torques, ts + h, w);
-      evaluate(s, w, q4, v4, w.tau);
-      a4 = w.a;
-      tangent(s, w, q, y, v4, d4);
+      stage(h, a3, w.tau, q4, v4, a4, d4);
       const double h6 = h / 6.0;
       y = h6 * (v + 2.0 * d2 + 2.0 * d3 + d4);
       q = pinocchio::integrate(s.model, q, y);
