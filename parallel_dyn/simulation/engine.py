@@ -3,8 +3,9 @@
 The equations of motion of the open tree with the loop closures as constraints
 (see :mod:`parallel_dyn.model.closures` for K, gamma and the sign of lam)::
 
-    M(q) a + h(q, v) = S^T tau(t) + K(q)^T lam,        K(q) a + gamma(q, v) = 0
+    M(q) a + h(q, v) = S^T tau(t) - f(v) + K(q)^T lam,        K(q) a + gamma(q, v) = 0
 
+(f: the joints' friction, :mod:`parallel_dyn.model.friction`; none by default)
 are solved for (a, lam) at every evaluation by Pinocchio's KKT solver
 ``pin.forwardDynamics(model, data, q, v, S^T tau, K, gamma, 0)`` with our own
 full-row-rank K and gamma (planar and revolute closures keep full rank, where a
@@ -55,10 +56,12 @@ import pinocchio as pin
 
 from ..errors import SimulationError
 from ..model.robot import ParallelRobot
-from .results import Recorder, SimulationResult, output_times, resolve_time_span, substeps
+from ..tolerances import MAX_STEP_DRIFT as MAX_DRIFT
+from ..tolerances import PROJECTION_TOL as POSITION_TOL
+from ..tolerances import START_TOL, TIME_REL_TOL
+from .results import (Recorder, SimulationResult, output_times, resolve_time_span, substeps,
+                      with_jumps)
 from .torques import TorqueInput, check_torques
-from ..tolerances import (MAX_STEP_DRIFT as MAX_DRIFT, PROJECTION_TOL as POSITION_TOL, START_TOL,
-                          TIME_REL_TOL)
 from .compiled_loop import CompiledLoop, why_not
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -238,17 +241,20 @@ class ClosedLoopSimulator:
         """
         model, data = self.model, self.data
         self._tau_tree[self.iv] = tau
+        tau_tree = self._tau_tree
+        if self.robot.friction is not None:  # M a + h = S^T tau - f(v) + K^T lam
+            tau_tree = tau_tree - self.robot.friction.generalized_forces(v)
         self.evaluations += 1
         if self.loops.rows == 0:
-            return pin.aba(model, data, q, v, self._tau_tree).copy()
+            return pin.aba(model, data, q, v, tau_tree).copy()
         if self._rigid is not None:
-            return self._rigid(model, q, v, self._tau_tree).copy()
+            return self._rigid(model, q, v, tau_tree).copy()
         pin.forwardKinematics(model, data, q, v, self._zero)
         pin.computeJointJacobians(model, data)
         pin.updateFramePlacements(model, data)
         K = self.loops.jacobian(model, data, work=self._work)
         gamma = self.loops.drift(model, data, work=self._work)
-        return pin.forwardDynamics(model, data, q, v, self._tau_tree, K, gamma, 0.0).copy()
+        return pin.forwardDynamics(model, data, q, v, tau_tree, K, gamma, 0.0).copy()
 
     def _tangent(self, q: np.ndarray, y: np.ndarray, v: np.ndarray) -> np.ndarray:
         """dy/dt for q(t) = integrate(q, y(t)) moving with velocity v (RKMK)."""
@@ -282,7 +288,7 @@ class ClosedLoopSimulator:
         y4 = h * d3
         v4 = v + h * a3
         q4 = integ(model, q, y4)
-        a4 = self.acceleration(q4, v4, torques(t + h))
+        a4 = self.acceleration(q4, v4, torques.left(t + h))  # a jump at t + h: before it
         d4 = self._tangent(q, y4, v4)
         q_new = integ(model, q, (h / 6.0) * (v + 2.0 * d2 + 2.0 * d3 + d4))
         v_new = v + (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
@@ -453,9 +459,10 @@ class ClosedLoopSimulator:
         """
         check_torques(torques, self.actuated)
         if t_out is None and dt is None and torques.t is not None:
-            t_out = torques.t
+            t_out = torques.times
         t0, t_end, dt = resolve_time_span(torques, t0, t_end, dt)
         times = output_times(t0, t_end, dt, t_out)
+        grid, recorded = with_jumps(times, torques)
         q, v = self.check_start(q0, v0, t0=t0)
         self._count = 0
         loop = self._loop_for(torques)
@@ -465,7 +472,8 @@ class ClosedLoopSimulator:
         steps = 0
         wall = time.perf_counter()
         if loop is not None:  # the same loop in C++, then the same records
-            Q, V, st = loop.run(torques, q, v, times, dt)
+            Q, V, st = loop.run(torques, q, v, grid, dt)
+            Q, V = Q[recorded], V[recorded]
             self.evaluations += st["evaluations"]
             if st["code"]:
                 raise divergence_error(st["code"], t=st["t"], value=st["value"],
@@ -475,13 +483,16 @@ class ClosedLoopSimulator:
             for k in range(1, len(times)):
                 rec.add(k, times[k], Q[k], V[k], torques(times[k]))
         else:
-            t = times[0]
-            for k in range(1, len(times)):
-                n, h = substeps(t, times[k], dt)
+            t = grid[0]
+            k = 0
+            for g in range(1, len(grid)):
+                n, h = substeps(t, grid[g], dt)
                 for s in range(n):
                     q, v = self.step(q, v, t + s * h, h, torques)
                 steps += n
-                t = times[k]
-                rec.add(k, t, q, v, torques(t))
+                t = grid[g]
+                if recorded[g]:
+                    k += 1
+                    rec.add(k, t, q, v, torques(t))
         wall = time.perf_counter() - wall
         return rec.result(self.engine, self.actuated, dt, steps, wall, self.settings)

@@ -19,6 +19,11 @@ docs/simulation.md). ``mjcb_control`` is one process-wide callback: it is set fo
 run and the previous one restored, as the warning handler is; runs in two threads of
 one process take turns (a lock) rather than interfere.
 
+The joints' friction (robot.yaml ``friction``, :mod:`parallel_dyn.model.friction`) is
+applied as ``qfrc_applied = -f(qvel)`` from the control callback, at every evaluation
+(each RK4 stage): the same f as our simulator's. The exported MJCF has no friction
+(:mod:`.mjcf_export` says why).
+
 MuJoCo's soft constraints need a small step to be stiff: the equality ``solref``
 time constant is set to twice the step (the smallest MuJoCo accepts with its
 safety clamp on) and ``solimp`` close to 1 (see
@@ -38,7 +43,8 @@ from ..errors import SimulationError
 from ..model.robot import ParallelRobot
 from .engine import ClosedLoopSimulator
 from .mjcf_export import STIFF_SOLIMP, MjcfModel, compile_model, export_mjcf
-from .results import Recorder, SimulationResult, output_times, resolve_time_span, substeps
+from .results import (Recorder, SimulationResult, output_times, resolve_time_span, substeps,
+                      with_jumps)
 from .torques import TorqueInput, check_torques
 from ..model.frames import FrameBatch, FrameSampler
 
@@ -126,6 +132,11 @@ class MujocoSimulator:
             [f for _, _, c in self.aux for f in (c.frame_a_id, c.frame_b_id)], rotations=True,
             angular_velocity=True, linear_velocity=True)
         self._aux_data = model.createData()
+        #: the joints' friction (robot.friction) as MuJoCo dof addresses: applied as
+        #: qfrc_applied = -f(qvel) at every evaluation (one-dof joints: qvel is v)
+        fr = robot.friction
+        self._friction = None if fr is None else (
+            np.array([self.dofadr[list(self.idx_v).index(i)] for i in fr.v_index], dtype=int), fr)
 
     def _auxiliary(self, q: np.ndarray, v: np.ndarray, *, drift: bool = False):
         """[(qposadr, dofadr, values (k,), d values/dq (k, nv), drift (k,) or None)] of the
@@ -310,6 +321,9 @@ class MujocoSimulator:
         steps = 0
         worst = 0.0
         stages = self.torque_sampling == "stages"
+        fric = self._friction
+        grid, recorded = with_jumps(times, torques)
+        end = [times[0]]  # the current step's end: a jump there takes the value before it
         if stages:
             t_lo, t_hi = times[0], times[-1]
             failure: list[BaseException] = []
@@ -318,12 +332,21 @@ class MujocoSimulator:
                 if failure:
                     return
                 try:
-                    data.ctrl[:] = torques(min(max(data.time, t_lo), t_hi))
+                    tt = min(max(data.time, t_lo), t_hi)
+                    data.ctrl[:] = torques.left(end[0]) if \
+                        tt >= end[0] - 1e-9 * m.opt.timestep else torques(tt)
+                    if fric is not None:
+                        data.qfrc_applied[fric[0]] = -fric[1].joint_forces(data.qvel[fric[0]])
                 except BaseException as exc:  # noqa: BLE001 - re-raised after the step
                     failure.append(exc)
             mj.set_mjcb_control(control)
-        for k in range(1, len(times)):
-            n, h = substeps(t, times[k], dt)
+        elif fric is not None:  # the friction at the evaluation's velocity (once per step)
+            def friction(_m, data) -> None:
+                data.qfrc_applied[fric[0]] = -fric[1].joint_forces(data.qvel[fric[0]])
+            mj.set_mjcb_control(friction)
+        k = 0
+        for g in range(1, len(grid)):
+            n, h = substeps(t, grid[g], dt)
             if m.opt.timestep != h:
                 m.opt.timestep = h
                 if self.solref is None:
@@ -331,6 +354,7 @@ class MujocoSimulator:
             if stages:
                 for s in range(n):
                     d.time = t + s * h  # the stage times from the grid, not a running sum
+                    end[0] = grid[g] if s == n - 1 else t + (s + 1) * h
                     mj.mj_step(m, d)
                 if failure:
                     raise failure[0]
@@ -339,15 +363,17 @@ class MujocoSimulator:
                     d.ctrl[:] = torques(t + (s + 0.5) * h)
                     mj.mj_step(m, d)
             steps += n
-            t = times[k]
+            t_prev, t = t, grid[g]
             hit = [what for w, what in warnings.items() if d.warning[w].number > count0[w]]
             if hit or not np.all(np.isfinite(d.qpos)):
                 raise SimulationError(
                     f"MuJoCo reported invalid {', '.join(hit) or 'positions'} after "
-                    f"t = {times[k - 1]:.9g} s and reset its state: the torques are too large, "
+                    f"t = {t_prev:.9g} s and reset its state: the torques are too large, "
                     "the step too long or the constraints inconsistent", t=t, engine=self.engine)
-            worst = max(worst, self.constraint_violation())
-            self._record(rec, k, t, torques(t))
+            if recorded[g]:
+                k += 1
+                worst = max(worst, self.constraint_violation())
+                self._record(rec, k, t, torques(t))
         return time.perf_counter() - wall, steps, worst
 
 
@@ -358,7 +384,8 @@ def mujoco_closed_loop_terms(sim: MujocoSimulator, q: np.ndarray, v: np.ndarray,
     J = J_mj T).
 
     Returns:
-        (M a + h) [N*m], shape (nv,), from ``mj_fullM`` and ``qfrc_bias``; J, MuJoCo's
+        (M a + h + f(v)) [N*m], shape (nv,), from ``mj_fullM``, ``qfrc_bias`` and the
+        joints' friction the runs apply (``qfrc_applied``; none by default); J, MuJoCo's
         equality-constraint Jacobian (its ``efc_J`` rows), shape (rows, nv); and G, an
         orthonormal basis of null(J), shape (nv, dof).
     """
@@ -370,6 +397,11 @@ def mujoco_closed_loop_terms(sim: MujocoSimulator, q: np.ndarray, v: np.ndarray,
     mj.mj_fullM(m, d, M)
     T, Tdv = sim.velocity_map(q, v)
     b = T.T @ (M @ (T @ a + Tdv) + np.asarray(d.qfrc_bias))
+    if sim._friction is not None:  # what the run applies as qfrc_applied = -f(qvel)
+        dofs, fr = sim._friction
+        f = np.zeros(m.nv)
+        f[dofs] = fr.joint_forces(np.asarray(d.qvel)[dofs])
+        b = b + T.T @ f
     rows = np.asarray(d.efc_type) == mj.mjtConstraint.mjCNSTR_EQUALITY
     J = np.asarray(d.efc_J).reshape(d.nefc, m.nv)  # dense: the export sets jacobian="dense"
     J = J[rows] @ T
