@@ -1,6 +1,17 @@
 """The control-rate API: one call of InverseDynamicsController per sample, 3-RRR.
 
 Usage: python benchmarks/bench_controller.py [--calls 2000] [--repeat 5] [--json FILE]
+       python benchmarks/bench_controller.py --robots [--calls 200] [--repeat 5]
+
+With ``--robots``: the per-robot table instead (every catalog robot that assembles a
+motion, the third-party ones where present): the compiled min-force call on the task
+path along ``studies.checks.actuated_motion`` (--calls samples, called in order, the
+controller reset to its first start before each of --repeat blocks), each call timed
+alone; per robot the median wall time of each block (best, median and worst of the
+blocks: the spread), the CPU time per call of the median block, and the yardstick: one
+``pin.rnea`` call on that robot's model from Python, same process, timed the same way
+just before. Target (issue 19): at most 30 us for every robot with at most 12 joints in
+its tree.
 
 For each objective on the paper's 3-RRR (its redundant set for min-force, min-power and
 min-norm, the non-redundant one for non-redundant; the robot's own limits, +-1000 N*m,
@@ -44,6 +55,71 @@ from parallel_dyn.importers import load_robot  # noqa: E402
 from parallel_dyn.trajectories.base import TaskTrajectory, reference_spiral  # noqa: E402
 
 TARGET_US = 30.0
+#: Robots up to this many joints in their tree have the per-call target (issue 19).
+TARGET_JOINTS = 12
+
+
+def blocks(fn, args_list, repeat: int, before=None) -> dict:
+    """``repeat`` blocks of calls (``before()`` ahead of each): per block the median wall
+    time of its calls, each timed alone, and its CPU time per call [us]; returns the
+    best, median and worst block medians and the median block's CPU time."""
+    clock = time.perf_counter
+    medians, cpus = [], []
+    for _ in range(repeat):
+        if before is not None:
+            before()
+        walls = []
+        c0 = time.process_time()
+        for args in args_list:
+            t0 = clock()
+            fn(*args)
+            walls.append(clock() - t0)
+        cpus.append((time.process_time() - c0) / len(args_list))
+        medians.append(float(np.median(walls)))
+    order = np.argsort(medians)
+    mid = int(order[len(order) // 2])
+    return {"wall_median_us": medians[mid] * 1e6, "wall_best_us": min(medians) * 1e6,
+            "wall_worst_us": max(medians) * 1e6, "cpu_us": cpus[mid] * 1e6}
+
+
+def robots_table(calls: int, repeat: int) -> dict:
+    """The per-robot figures (see the module docstring); prints the Markdown table."""
+    import warnings
+    from parallel_dyn.importers.catalog import entries
+    from parallel_dyn.studies.checks import actuated_motion
+    out = {}
+    print("| robot | joints | closures | n_act x dof | backend | min-force call: median "
+          "[us] (blocks: best-worst) | CPU [us] | pin.rnea [us] | call / pin.rnea | "
+          "target |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for entry in entries():
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                robot = load_robot(entry.name)
+                mo = actuated_motion(robot, samples=calls)
+        except Exception as exc:  # a robot that does not load or assemble: said, skipped
+            print(f"<!-- {entry.name}: skipped ({type(exc).__name__}: {str(exc)[:80]}) -->")
+            continue
+        model, data = robot.model, robot.model.createData()
+        joint_args = [(mo.q[k], mo.v[k], mo.a[k]) for k in range(calls)]
+        task_args = [(mo.x[k], mo.x_dot[k], mo.x_ddot[k]) for k in range(calls)]
+        rnea = blocks(lambda q, v, a: pin.rnea(model, data, q, v, a), joint_args, repeat)
+        ctl = InverseDynamicsController(robot, "min-force")
+        f = blocks(ctl, task_args, repeat, before=ctl.reset)
+        joints = model.njoints - 1
+        kinds = sorted({c.kind + (f"-{c.parent_kind}" if c.kind == "subspace" else "")
+                        for c in robot.loops.closures})
+        met = f["wall_median_us"] <= TARGET_US if joints <= TARGET_JOINTS else None
+        out[entry.name] = {"joints": joints, "closures": kinds, "backend": ctl.backend,
+                           "n_act": len(ctl.actuated), "dof": robot.task.size,
+                           "min_force": f, "rnea": rnea, "target_met": met}
+        print(f"| {entry.name} | {joints} | {', '.join(kinds)} | {len(ctl.actuated)} x "
+              f"{robot.task.size} | {ctl.backend} | {f['wall_median_us']:.1f} "
+              f"({f['wall_best_us']:.1f}-{f['wall_worst_us']:.1f}) | {f['cpu_us']:.1f} | "
+              f"{rnea['wall_median_us']:.2f} | {f['wall_median_us'] / rnea['wall_median_us']:.1f}"
+              f" | {'-' if met is None else ('met' if met else 'NOT met')} |")
+    return out
 
 
 def per_call(fn, args_list, repeat: int) -> dict:
@@ -68,7 +144,21 @@ def main(argv=None) -> int:
     ap.add_argument("--calls", type=int, default=2000)
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--json", default=None)
+    ap.add_argument("--robots", action="store_true",
+                    help="the per-robot table (min-force, compiled path) instead")
     args = ap.parse_args(argv)
+    if args.robots:
+        calls = args.calls if args.calls != 2000 else 200
+        print(f"machine: {platform.machine()}, {os.cpu_count()} cores, load average "
+              f"{os.getloadavg()[0]:.2f}; kernels: {kernels.BACKEND}; {calls} calls x "
+              f"{args.repeat} blocks\n")
+        table = robots_table(calls, args.repeat)
+        print(f"\nload average after: {os.getloadavg()[0]:.2f}")
+        if args.json:
+            Path(args.json).write_text(json.dumps(
+                {"load_average": os.getloadavg()[0], "kernels": kernels.BACKEND,
+                 "robots": table, "target_us": TARGET_US}, indent=2))
+        return 0
     robot = load_robot("3rrr")
     sp = reference_spiral(args.calls)
     ref = inverse_dynamics(robot, sp, "min-force")

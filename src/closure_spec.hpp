@@ -1,11 +1,15 @@
 // The closures as parallel_dyn.kernels.compiled.closure_spec hands them to the bindings
-// (module.cpp, simulator_module.cpp): kinds (c), frames_a, frames_b (c) (frame ids, or
-// column indices of a frame batch), E (c, 3, 2) row-major, r (c), B (c, 36); the one
-// reading of that format into ClosureSpec (closures.hpp).
+// (module.cpp, simulator_module.cpp, controller_bind.cpp): kinds (c), frames_a,
+// frames_b (c) (frame ids, or column indices of a frame batch), E (c, 3, 2) row-major,
+// r (c), B (c, 36); the one reading of that format into ClosureSpec (closures.hpp).
+// And a task as kernels.compiled.task_parts hands it: (frame, rows, R_ref as 9
+// numbers) per frame, read into TaskPart.
 #pragma once
 
+#include <algorithm>
 #include <cstdint>
 #include <stdexcept>
+#include <tuple>
 #include <vector>
 
 #include "closures.hpp"
@@ -36,6 +40,20 @@ inline std::vector<ClosureSpec> closure_specs(const std::vector<int>& kinds,
   }
   if (rows) *rows = m;
   return loops;
+}
+
+using PartTuple = std::tuple<std::int64_t, std::vector<int>, std::vector<double>>;
+
+// The parts; throws std::invalid_argument on a reference that is not 9 numbers.
+inline std::vector<TaskPart> task_parts(const std::vector<PartTuple>& parts) {
+  std::vector<TaskPart> out;
+  for (const auto& [frame, rows, ref] : parts) {
+    if (ref.size() != 9) throw std::invalid_argument("a task reference has 9 numbers");
+    TaskPart part{frame, rows, {}};
+    std::copy(ref.begin(), ref.end(), part.reference);
+    out.push_back(part);
+  }
+  return out;
 }
 
 }  // namespace pd

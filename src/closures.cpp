@@ -204,6 +204,56 @@ void closure_eval(const ClosureSpec& c, const FramePair& f, double* res, Eigen::
   }
 }
 
+void closure_wrench_map(const ClosureSpec& c, const pinocchio::SE3& Ma, const pinocchio::SE3& Mb,
+                        Eigen::Matrix<double, 6, Eigen::Dynamic>& W) {
+  const int rows = closure_rows(c);
+  W.setZero(6, rows);
+  const Mat3& Ra = Ma.rotation();
+  switch (c.kind) {
+    case kPlanarPoint:  // planar_point.py: S^T = [E; 0]
+      W.topRows<3>() = Eigen::Map<const Eigen::Matrix<double, 3, 2, Eigen::RowMajor>>(c.E);
+      break;
+    case kPoint:  // point.py: the force alone
+      W.topRows<3>().setIdentity();
+      break;
+    case kFrame:  // frame.py: S^T = I
+      W.setIdentity();
+      break;
+    case kRevolute:
+    case kUniversal: {  // axes.py: the force and a moment about each u_a x w_k
+      W.block<3, 3>(0, 0).setIdentity();
+      const Vec3 ua = c.kind == kRevolute ? Vec3(Ra.col(2)) : Vec3(Ra * Vec3(c.B[0], c.B[1], c.B[2]));
+      if (c.kind == kRevolute) {
+        W.block<3, 1>(3, 3) = ua.cross(Vec3(Mb.rotation().col(0)));
+        W.block<3, 1>(3, 4) = ua.cross(Vec3(Mb.rotation().col(1)));
+      } else {
+        W.block<3, 1>(3, 3) = ua.cross(Vec3(Mb.rotation() * Vec3(c.B[3], c.B[4], c.B[5])));
+      }
+      break;
+    }
+    case kPrismatic: {  // prismatic.py: E lam at B's origin (moment e_i x d), the moment
+      const Eigen::Map<const Eigen::Matrix<double, 3, 2, Eigen::RowMajor>> E(c.B);
+      const Eigen::Matrix<double, 3, 2> Ea = Ra * E;
+      const Vec3 d = Ma.translation() - Mb.translation();
+      W.block<3, 2>(0, 0) = Ea;
+      for (int k = 0; k < 2; ++k) W.block<3, 1>(3, k) = Vec3(Ea.col(k)).cross(d);
+      W.block<3, 3>(3, 2).setIdentity();
+      break;
+    }
+    case kSubspacePoint:
+    case kSubspaceFrame: {  // subspace.py: -R_a E (each 3-row half of E for a frame)
+      const Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic,
+                                          Eigen::RowMajor>> E(c.B, c.kind == kSubspacePoint ? 3 : 6,
+                                                              c.r);
+      W.topRows<3>().noalias() = -Ra * E.topRows<3>();
+      if (c.kind == kSubspaceFrame) W.bottomRows<3>().noalias() = -Ra * E.bottomRows<3>();
+      break;
+    }
+    default:
+      break;  // closure_rows threw
+  }
+}
+
 int loops_eval(const pinocchio::Model& model, pinocchio::Data& data,
                const std::vector<ClosureSpec>& loops, double* res, Eigen::MatrixXd* K, int row,
                ClosureScratch& s) {
@@ -263,22 +313,40 @@ int task_rows(const std::vector<TaskPart>& parts) {
   return n;
 }
 
+bool part_has_rotation(const TaskPart& part) {
+  for (int r : part.rows)
+    if (r >= 3) return true;
+  return false;
+}
+
+bool part_drift(const TaskPart& part, const Mat3& R, const Eigen::Matrix<double, 6, 1>& acc,
+                const Vec3& w, Eigen::Matrix<double, 6, 1>& d, double gimbal_cos) {
+  d.setZero();
+  d.head<3>() = acc.head<3>();
+  if (!part_has_rotation(part)) return true;
+  const Eigen::Map<const RowMat3> Rref(part.reference);
+  Mat3 Ei;
+  Vec3 rpy;
+  if (!rpy_rates(Mat3(Rref.transpose() * R), rpy, Ei, gimbal_cos)) return false;
+  d.tail<3>() = rpy_drift(Rref, rpy, Ei, w, acc.tail<3>());  // model/tasks.py drift_batch
+  return true;
+}
+
 bool task_eval(const pinocchio::Model& model, pinocchio::Data& data,
                const std::vector<TaskPart>& parts, const double* target, double* err,
-               Eigen::MatrixXd* J, int row, Matrix6x& work) {
+               Eigen::MatrixXd* J, int row, Matrix6x& work, double gimbal_cos) {
   int i = 0;
   for (const auto& part : parts) {  // model/tasks.py TaskMap.error_batch, jacobian_batch
     const auto fid = static_cast<pinocchio::FrameIndex>(part.frame);
     const pinocchio::SE3& M = pinocchio::updateFramePlacement(model, data, fid);
-    bool has_rot = false;
-    for (int r : part.rows) has_rot = has_rot || r >= 3;
+    const bool has_rot = part_has_rotation(part);
     Eigen::Matrix<double, 6, 1> value = Eigen::Matrix<double, 6, 1>::Zero();
     value.head<3>() = M.translation();
     Mat3 Ei = Mat3::Zero();
     const Eigen::Map<const RowMat3> Rref(part.reference);
     if (has_rot) {  // rotation_coordinates.rpy_from_matrix, inverse_rpy_jacobian
       Vec3 rpy;
-      if (!rpy_rates(Mat3(Rref.transpose() * M.rotation()), rpy, Ei)) return false;
+      if (!rpy_rates(Mat3(Rref.transpose() * M.rotation()), rpy, Ei, gimbal_cos)) return false;
       value.tail<3>() = rpy;
     }
     if (J) {
@@ -391,27 +459,21 @@ bool task_terms(std::int64_t n, int F, int nv, const std::vector<TaskPart>& part
       int i = 0;
       for (const auto& part : parts) {  // model/tasks.py jacobian_batch, drift_batch
         const std::int64_t ki = k * F + part.frame;
-        bool has_rot = false;
-        for (int r : part.rows) has_rot = has_rot || r >= 3;
-        Mat3 Ei = Mat3::Zero();
-        Vec3 rpy = Vec3::Zero();
+        const bool has_rot = part_has_rotation(part);
         const Eigen::Map<const RowMat3> Rref(part.reference);
-        if (has_rot &&
-            !rpy_rates(Mat3(Rref.transpose() * Eigen::Map<const RowMat3>(R + ki * 9)), rpy, Ei)) {
+        const Mat3 Rk = has_rot ? Mat3(Eigen::Map<const RowMat3>(R + ki * 9)) : Mat3::Identity();
+        Mat3 Ei;
+        Vec3 rpy;
+        Vec6 d = Vec6::Zero();
+        if ((has_rot && !rpy_rates(Mat3(Rref.transpose() * Rk), rpy, Ei)) ||
+            (dt && !part_drift(part, Rk, Eigen::Map<const Vec6>(acc + ki * 6),
+                               Eigen::Map<const Vec6>(vel + ki * 6).tail<3>(), d))) {
           bad[k] = 1;
           break;
         }
         if (Jt) {
           Jf = CMat6X(J + ki * 6 * nv, 6, nv);
           if (has_rot) Jf.bottomRows<3>() = (Ei * Rref.transpose()) * Jf.bottomRows<3>();
-        }
-        Vec6 d = Vec6::Zero();
-        if (dt) {
-          const Vec6 a = Eigen::Map<const Vec6>(acc + ki * 6);
-          d.head<3>() = a.head<3>();
-          if (has_rot)  // E^-1 (R_ref^T omega_dot - E_dot rpy_dot)
-            d.tail<3>() = rpy_drift(Rref, rpy, Ei,
-                                    Eigen::Map<const Vec6>(vel + ki * 6).tail<3>(), a.tail<3>());
         }
         for (int r : part.rows) {
           if (Jt) Jk.row(i) = Jf.row(r);

@@ -51,18 +51,33 @@ struct FramePair {
 void closure_eval(const ClosureSpec& c, const FramePair& f, double* res, Eigen::MatrixXd* K,
                   int row, double* gamma);
 
+// The wrench map W (6, rows) at the frames' placements: lam -> (force [N], torque
+// about frame A's origin [N*m]) on body a, world axes (LoopClosure.wrench_map_batch).
+void closure_wrench_map(const ClosureSpec& c, const pinocchio::SE3& Ma, const pinocchio::SE3& Mb,
+                        Eigen::Matrix<double, 6, Eigen::Dynamic>& W);
+
 // Task coordinates of the frames of a task (TaskSpec::parts): x, y, z, then roll,
 // pitch, yaw of R_ref^T R (R = Rz(yaw) Ry(pitch) Rx(roll)). The error is value - target
 // with roll and yaw wrapped to (-pi, pi]; the Jacobian rows of the angles are
 // E(rpy)^-1 R_ref^T J_angular. Returns false at gimbal lock (|cos pitch| < 1e-6), as
 // model.rotation_coordinates.inverse_rpy_jacobian raises there.
 int task_rows(const std::vector<TaskPart>& parts);
+// Whether a part has rotation rows (roll, pitch, yaw).
+bool part_has_rotation(const TaskPart& part);
+// One part's task drift d (6,) (x, y, z rows: the classical acceleration's linear part;
+// roll, pitch, yaw rows: E^-1 (R_ref^T omega_dot - E_dot rpy_dot)) at the frame's
+// rotation R, classical acceleration acc (linear, angular) at a = 0 and angular
+// velocity w (world axes); false at gimbal lock (d then not written).
+bool part_drift(const TaskPart& part, const Eigen::Matrix3d& R,
+                const Eigen::Matrix<double, 6, 1>& acc, const Eigen::Vector3d& w,
+                Eigen::Matrix<double, 6, 1>& d, double gimbal_cos = 1e-6);
 // At the placements and joint Jacobians in data (computeJointJacobians done): the
 // error against target (task_rows,) into err and the Jacobian into rows [row, row +
 // task_rows) of J (when not null).
 bool task_eval(const pinocchio::Model& model, pinocchio::Data& data,
                const std::vector<TaskPart>& parts, const double* target, double* err,
-               Eigen::MatrixXd* J, int row, pinocchio::Data::Matrix6x& work);
+               Eigen::MatrixXd* J, int row, pinocchio::Data::Matrix6x& work,
+               double gimbal_cos = 1e-6);
 
 }  // namespace pd
 

@@ -2,14 +2,17 @@
 // controller_bind.cpp.
 //
 // The mathematics is the batch pipeline's, for one sample, in the same order:
-// kinematics.solvers (_newton, track), model.tasks.TaskMap (roll-pitch-yaw task rows),
-// model.closures (planar_point, point, revolute, frame), dynamics.inverse
-// (RNEA, the projection, the joint-wrench maps), dynamics.objectives (H, g) and
+// kinematics.solvers (_newton, track), model.tasks (TaskMap, MultiFrameTask: roll-pitch-yaw
+// task rows) and model.closures (every closure kind) through closures.cpp's one-sample
+// evaluation (loops_eval, task_eval, closure_eval, closure_wrench_map, part_drift: the
+// batch kernels' own), dynamics.inverse (RNEA, the projection, the joint-wrench maps,
+// sample_maps.hpp as kernels.cpp), dynamics.objectives (H, g) and
 // dynamics.distribution (the SVD reduction of N tau = r; the reduced QP's
 // unconstrained optimum, which is the QP's solution when it keeps within the bounds).
 #include "controller.hpp"
 
 #include "closure_eval.hpp"
+#include "sample_maps.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -44,7 +47,6 @@ using RowMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowM
 using RowMap = Eigen::Map<RowMat>;
 const double kNoBound = 1e20;  // what distribution.solve puts for an infinite bound
 
-double wrap(double a) { return std::atan2(std::sin(a), std::cos(a)); }
 }  // namespace
 
 struct Controller::Impl {
@@ -52,21 +54,17 @@ struct Controller::Impl {
   std::unique_ptr<Data> data;
   ControllerSpec spec;
   int nq, nv, m, nt, rows, d, na, J, r, P;
-  bool has_rot = false, square = false;
-  // per closure: world placements after kin()
-  std::vector<Vec3> pa, pb;
-  std::vector<Mat3> Ra, Rb;
+  bool square = false;
+  // per closure: the two frames' world placements after kin()
   std::vector<pinocchio::SE3> Ma, Mb;
   Vec6 acc_a = Vec6::Zero(), acc_b = Vec6::Zero(), vel_a = Vec6::Zero(), vel_b = Vec6::Zero();
   ClosureScratch cs;
-  std::vector<int> row0;
-  Vec3 pt;
-  Mat3 Rt, Rref, Ei;
-  Vec3 rpy;
+  Data::Matrix6x task_work;                  // task_eval's frame Jacobian
+  Eigen::Matrix<double, 6, Eigen::Dynamic> Wc;  // one closure's wrench map
+  Vec6 part_d;                               // one task part's drift
   // kinematics
-  VecX q, q_prev, q_undo, v, a, dq, res, rhs, zero;
+  VecX q, q_prev, q_undo, v, a, dq, res, rhs, zero, x_zero;
   Mat Jac;  // A = [K; J_task] (rows, nv)
-  Data::Matrix6x Ja;  // the task frame's Jacobian
   Eigen::PartialPivLU<Mat> lu;
   Eigen::JacobiSVD<Mat> svdA;
   Mat pinv;  // (nv, rows) when A is not square
@@ -74,10 +72,10 @@ struct Controller::Impl {
   int its = 0;
   int det_sign = 0;
   // dynamics
-  VecX b, rvec, lam0, Kb, sv, tmp_d, inv_s;
-  Mat G, rhsG, N, KKt, Kiv, Lam, Wl, paRows, w0, W, H, Z, Hr, Hs;
+  VecX b, rvec, lam0, sv, tmp_d, inv_s;
+  Mat G, rhsG, N, Lam, Wl, paRows, w0, W, H, Z, Hr, Hs;
   VecX g, tau_p, gr, gs, xi, tau, lo, hi, step, Htp;
-  Eigen::PartialPivLU<Mat> luK;
+  ProjectionWork pw;
   Eigen::JacobiSVD<Mat> svdN;
   Eigen::LLT<Mat> llt;
   double sigma = 0.0, normN = 0.0;
@@ -87,40 +85,18 @@ struct Controller::Impl {
          *o_w = nullptr, *o_tau_p = nullptr, *o_Z = nullptr, *o_Hs = nullptr, *o_gs = nullptr,
          *o_lo = nullptr, *o_hi = nullptr;
 
-  // placements, Jacobians, A and the task's rpy at qk; false at gimbal lock
-  bool kin(const VecX& qk) {
+  // at qk: the loops' phi and K (closures.cpp loops_eval, every closure kind), the
+  // task's error against x and Jacobian (task_eval, every task frame) into res and
+  // A = Jac; false at gimbal lock
+  bool kin(const VecX& qk, const double* x) {
     pinocchio::computeJointJacobians(model, *data, qk);
-    loops_eval(model, *data, spec.loops, res.data(), &Jac, 0, cs);  // closures.cpp: phi, K
-    for (std::size_t i = 0; i < spec.loops.size(); ++i) {  // the placements drift() reads
+    loops_eval(model, *data, spec.loops, res.data(), &Jac, 0, cs);
+    for (std::size_t i = 0; i < spec.loops.size(); ++i) {  // what drift() and dynamics() read
       Ma[i] = data->oMf[static_cast<pinocchio::FrameIndex>(spec.loops[i].frame_a)];
       Mb[i] = data->oMf[static_cast<pinocchio::FrameIndex>(spec.loops[i].frame_b)];
-      pa[i] = Ma[i].translation();
-      Ra[i] = Ma[i].rotation();
-      pb[i] = Mb[i].translation();
-      Rb[i] = Mb[i].rotation();
     }
-    const auto ft = static_cast<pinocchio::FrameIndex>(spec.task_frame);
-    const pinocchio::SE3& Mt = pinocchio::updateFramePlacement(model, *data, ft);
-    pt = Mt.translation();
-    Rt = Mt.rotation();
-    Ja.setZero();
-    pinocchio::getFrameJacobian(model, *data, ft, pinocchio::LOCAL_WORLD_ALIGNED, Ja);
-    if (has_rot) {  // closures.cpp: rpy of R_ref^T R, E^-1
-      if (!rpy_rates(Mat3(Rref.transpose() * Rt), rpy, Ei, spec.gimbal_cos)) return false;
-      Ja.bottomRows<3>() = (Ei * Rref.transpose()) * Ja.bottomRows<3>();
-    }
-    for (int i = 0; i < nt; ++i) Jac.row(m + i) = Ja.row(spec.task_rows[i]);
-    return true;
-  }
-
-  // [phi; x(q) - x] at the placements of kin() (which wrote phi)
-  void residual(const double* x) {
-    for (int i = 0; i < nt; ++i) {
-      const int k = spec.task_rows[i];
-      double e = (k < 3 ? pt(k) : rpy(k - 3)) - x[i];
-      if (k == 3 || k == 5) e = wrap(e);
-      res(m + i) = e;
-    }
+    return task_eval(model, *data, spec.task, x, res.data() + m, &Jac, m, task_work,
+                     spec.gimbal_cos);
   }
 
   // factor A for the solves with it; false when A is exactly singular (square)
@@ -151,8 +127,7 @@ struct Controller::Impl {
     q = q_prev;
     res_norm = std::numeric_limits<double>::infinity();
     for (its = 0; its <= spec.max_iter; ++its) {
-      if (!kin(q)) return kGimbal;
-      residual(x);
+      if (!kin(q, x)) return kGimbal;
       res_norm = res.norm();
       if (res_norm < spec.tol || its == spec.max_iter) break;
       bool done = false;
@@ -180,12 +155,12 @@ struct Controller::Impl {
   // the drift [gamma; J_task_dot v] after forwardKinematics(q, v, 0), into rhs (negated
   // loop rows); xdd: the task accelerations
   void drift(const double* xdd) {
+    constexpr auto LWA = pinocchio::LOCAL_WORLD_ALIGNED;
     int row = 0;
     for (std::size_t i = 0; i < spec.loops.size(); ++i) {  // closures.cpp: gamma
       const ClosureSpec& c = spec.loops[i];
       const auto fa = static_cast<pinocchio::FrameIndex>(c.frame_a);
       const auto fb = static_cast<pinocchio::FrameIndex>(c.frame_b);
-      constexpr auto LWA = pinocchio::LOCAL_WORLD_ALIGNED;
       acc_a = pinocchio::getFrameClassicalAcceleration(model, *data, fa, LWA).toVector();
       acc_b = pinocchio::getFrameClassicalAcceleration(model, *data, fb, LWA).toVector();
       if (closure_reads_velocity(c.kind)) {
@@ -198,16 +173,20 @@ struct Controller::Impl {
       rhs.segment(row, nr) = -rhs.segment(row, nr);
       row += nr;
     }
-    const auto ft = static_cast<pinocchio::FrameIndex>(spec.task_frame);
-    Vec6 acc = pinocchio::getFrameClassicalAcceleration(model, *data, ft,
-                                                        pinocchio::LOCAL_WORLD_ALIGNED)
-                   .toVector();
-    if (has_rot) {  // closures.cpp: E^-1 (R_ref^T omega_dot - E_dot rpy_dot)
-      const Vec3 w =
-          pinocchio::getFrameVelocity(model, *data, ft, pinocchio::LOCAL_WORLD_ALIGNED).angular();
-      acc.tail<3>() = rpy_drift(Rref, rpy, Ei, w, Vec3(acc.tail<3>()));
+    int i = 0;
+    for (const TaskPart& part : spec.task) {  // closures.cpp part_drift, per task frame
+      const auto ft = static_cast<pinocchio::FrameIndex>(part.frame);
+      const Vec6 acc = pinocchio::getFrameClassicalAcceleration(model, *data, ft, LWA).toVector();
+      const Vec3 w = part_has_rotation(part)
+                         ? Vec3(pinocchio::getFrameVelocity(model, *data, ft, LWA).angular())
+                         : Vec3::Zero();
+      // (the placement is kin()'s at this q, which was not at gimbal lock)
+      part_drift(part, data->oMf[ft].rotation(), acc, w, part_d, spec.gimbal_cos);
+      for (int k : part.rows) {
+        rhs(m + i) = xdd[i] - part_d(k);
+        ++i;
+      }
     }
-    for (int i = 0; i < nt; ++i) rhs(m + i) = xdd[i] - acc(spec.task_rows[i]);
   }
 
   // everything after the motion: RNEA, projection, wrench maps, objective, reduced QP
@@ -234,23 +213,12 @@ struct Controller::Impl {
       else
         data->oMi[i] = data->liMi[i];
     }
-    // projection: G = A^-1 [0; I_d], N = G[iv]^T, r = G^T b, loop forces
+    // projection: G = A^-1 [0; I_d], N = G[iv]^T, r = G^T b, loop forces (sample_maps.hpp)
     if (square)
       G.noalias() = lu.solve(rhsG);
     else
       G.noalias() = pinv.rightCols(d);
-    for (int k = 0; k < na; ++k) N.col(k) = G.row(spec.iv[k]).transpose();
-    rvec.noalias() = G.transpose() * b;
-    if (m > 0) {
-      const auto K = Jac.topRows(m);
-      KKt.noalias() = K * K.transpose();
-      luK.compute(KKt);
-      Kb.noalias() = K * b;
-      lam0.noalias() = luK.solve(Kb);
-      for (int k = 0; k < na; ++k) Kiv.col(k) = K.col(spec.iv[k]);
-      Lam.noalias() = luK.solve(Kiv);
-      Lam = -Lam;
-    }
+    project_sample(G, Jac.topRows(m), b, spec.iv, N, rvec, lam0, Lam, pw);
     // N = U diag(sv) V^T: type II measure, minimum-norm solution, null space
     svdN.compute(N, Eigen::ComputeFullU | Eigen::ComputeFullV);
     sv = svdN.singularValues();
@@ -261,53 +229,21 @@ struct Controller::Impl {
     for (int i = 0; i < d; ++i) tmp_d(i) /= sv(i);
     tau_p.noalias() = svdN.matrixV().leftCols(d) * tmp_d;
     if (r > 0) Z = svdN.matrixV().rightCols(r);
-    // the loops' wrench maps by rows and frame a's origins
+    // the loops' wrench maps by rows (closures.cpp, every kind) and frame a's origins
     int row = 0;
     for (std::size_t i = 0; i < spec.loops.size(); ++i) {
-      const ClosureSpec& c = spec.loops[i];
-      const int nr = closure_rows(c);
-      for (int l = row; l < row + nr; ++l) paRows.col(l) = pa[i];
-      switch (c.kind) {
-        case 0:
-          for (int j = 0; j < 3; ++j)
-            for (int k = 0; k < 2; ++k) Wl(j, row + k) = c.E[j * 2 + k];
-          break;
-        case 1:
-          Wl.block<3, 3>(0, row).setIdentity();
-          break;
-        case 2: {
-          Wl.block<3, 3>(0, row).setIdentity();
-          const Vec3 za = Ra[i].col(2);
-          Wl.block<3, 1>(3, row + 3) = za.cross(Vec3(Rb[i].col(0)));
-          Wl.block<3, 1>(3, row + 4) = za.cross(Vec3(Rb[i].col(1)));
-          break;
-        }
-        default:
-          Wl.block<6, 6>(0, row).setIdentity();
-      }
-      row += nr;
+      closure_wrench_map(spec.loops[i], Ma[i], Mb[i], Wc);
+      const auto nr = Wc.cols();
+      Wl.middleCols(row, nr) = Wc;
+      paRows.middleCols(row, nr).colwise() = Ma[i].translation();
+      row += static_cast<int>(nr);
     }
-    // joint wrenches w = w0 + W tau (kernels.cpp's joint_wrench_maps)
+    // joint wrenches w = w0 + W tau (sample_maps.hpp, as kernels.cpp's joint_wrench_maps)
     for (int i = 0; i < J; ++i) {
       const auto jid = static_cast<pinocchio::JointIndex>(spec.joints[i]);
-      const Mat3& R = data->oMi[jid].rotation();
-      const Vec3 pj = data->oMi[jid].translation();
-      auto w = w0.col(i);
-      w.head<3>() = R * data->f[jid].linear();
-      w.tail<3>() = R * data->f[jid].angular();
-      auto Wi = W.middleRows(6 * i, 6);
-      Wi.setZero();
-      for (int l = 0; l < m; ++l) {
-        const double sg = spec.sign[i * m + l];
-        if (sg == 0.0) continue;
-        const Vec3 lin = Wl.col(l).head<3>();
-        const Vec3 arm = Vec3(paRows.col(l)) - pj;
-        Vec6 cc;
-        cc.head<3>() = sg * lin;
-        cc.tail<3>() = sg * (Vec3(Wl.col(l).tail<3>()) + arm.cross(lin));
-        w -= cc * lam0(l);
-        Wi.noalias() -= cc * Lam.row(l);
-      }
+      joint_wrench_sample(data->oMi[jid].rotation(), data->oMi[jid].translation(),
+                          data->f[jid].toVector(), Wl, paRows.data(), spec.sign.data() + i * m,
+                          lam0.data(), Lam, w0.col(i), W.middleRows(6 * i, 6));
     }
     // the objective's H and g
     switch (spec.objective) {
@@ -418,22 +354,21 @@ Controller::Controller(const std::string& serialized, const double* gravity6,
   s.data.reset(new Data(s.model));
   s.nq = s.model.nq;
   s.nv = s.model.nv;
+  const auto nframes = static_cast<std::int64_t>(s.model.nframes);
   s.m = 0;
   for (const auto& c : spec.loops) {
-    if (c.kind < 0 || c.kind > 3) throw std::invalid_argument("unknown closure kind");
     for (auto f : {c.frame_a, c.frame_b})
-      if (f < 0 || f >= static_cast<std::int64_t>(s.model.nframes))
-        throw std::invalid_argument("closure frame id out of range");
-    s.row0.push_back(s.m);
-    s.m += closure_rows(c);
+      if (f < 0 || f >= nframes) throw std::invalid_argument("closure frame id out of range");
+    s.m += closure_rows(c);  // throws on an unknown kind
   }
-  if (spec.task_frame < 0 || spec.task_frame >= static_cast<std::int64_t>(s.model.nframes))
-    throw std::invalid_argument("task frame id out of range");
-  s.nt = static_cast<int>(spec.task_rows.size());
-  for (int k : spec.task_rows) {
-    if (k < 0 || k > 5) throw std::invalid_argument("task row out of [0, 6)");
-    s.has_rot = s.has_rot || k >= 3;
+  if (spec.task.empty()) throw std::invalid_argument("the task has no frame");
+  for (const auto& part : spec.task) {
+    if (part.frame < 0 || part.frame >= nframes)
+      throw std::invalid_argument("task frame id out of range");
+    for (int k : part.rows)
+      if (k < 0 || k > 5) throw std::invalid_argument("task row out of [0, 6)");
   }
+  s.nt = task_rows(spec.task);
   s.rows = s.m + s.nt;
   s.d = s.nt;
   s.na = static_cast<int>(spec.iv.size());
@@ -455,66 +390,38 @@ Controller::Controller(const std::string& serialized, const double* gravity6,
                     static_cast<int>(spec.upper.size()) != s.na))
     throw std::invalid_argument("lower and upper must have na entries");
   s.square = s.rows == s.nv;
-  s.Rref = Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(spec.R_ref);
   s.spec = std::move(spec);
-  const std::size_t c = s.spec.loops.size();
-  s.pa.resize(c);
-  s.pb.resize(c);
-  s.Ra.resize(c);
-  s.Rb.resize(c);
-  s.Ma.resize(c);
-  s.Mb.resize(c);
-  s.Ei.setIdentity();
-  s.rpy.setZero();
+  // every buffer once, by size (zeros)
+  s.Ma.resize(s.spec.loops.size());
+  s.Mb.resize(s.spec.loops.size());
   s.q_prev = q0 ? VecX(Eigen::Map<const VecX>(q0, s.nq)) : VecX(VecX::Zero(s.nq));
-  s.q = s.q_prev;
-  s.q_undo = s.q_prev;
-  s.v = VecX::Zero(s.nv);
-  s.a = VecX::Zero(s.nv);
-  s.dq = VecX::Zero(s.nv);
-  s.zero = VecX::Zero(s.nv);
-  s.res = VecX::Zero(s.rows);
-  s.rhs = VecX::Zero(s.rows);
-  s.Jac = Mat::Zero(s.rows, s.nv);
-  s.Ja = Data::Matrix6x::Zero(6, s.nv);
+  s.q = s.q_undo = s.q_prev;
+  for (VecX* x : {&s.v, &s.a, &s.dq, &s.zero, &s.b}) x->setZero(s.nv);
+  for (VecX* x : {&s.res, &s.rhs}) x->setZero(s.rows);
+  for (VecX* x : {&s.rvec, &s.sv, &s.tmp_d, &s.x_zero}) x->setZero(s.d);
+  for (VecX* x : {&s.g, &s.tau_p, &s.tau, &s.lo, &s.hi, &s.step, &s.Htp}) x->setZero(s.na);
+  for (VecX* x : {&s.gr, &s.gs, &s.xi}) x->setZero(s.r);
+  s.lam0.setZero(s.m);
+  s.inv_s.setZero(std::min(s.rows, s.nv));
+  s.Jac.setZero(s.rows, s.nv);
+  s.task_work.setZero(6, s.nv);
+  s.pinv.setZero(s.nv, s.rows);
+  s.G.setZero(s.nv, s.d);
+  s.rhsG.setZero(s.rows, s.d);
+  s.rhsG.bottomRows(s.d).setIdentity();
+  s.N.setZero(s.d, s.na);
+  s.Lam.setZero(s.m, s.na);
+  s.Wl.setZero(6, s.m);
+  s.paRows.setZero(3, s.m);
+  s.w0.setZero(6, s.J);
+  s.W.setZero(6 * s.J, s.na);
+  s.H.setIdentity(s.na, s.na);
+  s.Z.setZero(s.na, s.r);
+  for (Mat* x : {&s.Hr, &s.Hs}) x->setZero(s.r, s.r);
   s.lu = Eigen::PartialPivLU<Mat>(s.rows);
   s.svdA = Eigen::JacobiSVD<Mat>(s.rows, s.nv, Eigen::ComputeThinU | Eigen::ComputeThinV);
-  s.pinv = Mat::Zero(s.nv, s.rows);
-  s.b = VecX::Zero(s.nv);
-  s.rvec = VecX::Zero(s.d);
-  s.lam0 = VecX::Zero(s.m);
-  s.Kb = VecX::Zero(s.m);
-  s.sv = VecX::Zero(s.d);
-  s.tmp_d = VecX::Zero(s.d);
-  s.inv_s = VecX::Zero(std::min(s.rows, s.nv));
-  s.G = Mat::Zero(s.nv, s.d);
-  s.rhsG = Mat::Zero(s.rows, s.d);
-  s.rhsG.bottomRows(s.d).setIdentity();
-  s.N = Mat::Zero(s.d, s.na);
-  s.KKt = Mat::Zero(s.m, s.m);
-  s.Kiv = Mat::Zero(s.m, s.na);
-  s.Lam = Mat::Zero(s.m, s.na);
-  s.luK = Eigen::PartialPivLU<Mat>(s.m);
   s.svdN = Eigen::JacobiSVD<Mat>(s.d, s.na, Eigen::ComputeFullU | Eigen::ComputeFullV);
-  s.Wl = Mat::Zero(6, s.m);
-  s.paRows = Mat::Zero(3, s.m);
-  s.w0 = Mat::Zero(6, s.J);
-  s.W = Mat::Zero(6 * s.J, s.na);
-  s.H = Mat::Identity(s.na, s.na);
-  s.g = VecX::Zero(s.na);
-  s.Z = Mat::Zero(s.na, s.r);
-  s.Hr = Mat::Zero(s.r, s.r);
-  s.Hs = Mat::Zero(s.r, s.r);
   s.llt = Eigen::LLT<Mat>(s.r);
-  s.tau_p = VecX::Zero(s.na);
-  s.gr = VecX::Zero(s.r);
-  s.gs = VecX::Zero(s.r);
-  s.xi = VecX::Zero(s.r);
-  s.tau = VecX::Zero(s.na);
-  s.lo = VecX::Zero(s.na);
-  s.hi = VecX::Zero(s.na);
-  s.step = VecX::Zero(s.na);
-  s.Htp = VecX::Zero(s.na);
 }
 
 Controller::~Controller() = default;
@@ -575,7 +482,7 @@ int Controller::from_joints(const double* q, const double* v, const double* a) {
   s.q = Eigen::Map<const VecX>(q, s.nq);
   s.v = Eigen::Map<const VecX>(v, s.nv);
   s.a = Eigen::Map<const VecX>(a, s.nv);
-  if (!s.kin(s.q)) return kGimbal;
+  if (!s.kin(s.q, s.x_zero.data())) return kGimbal;
   if (s.m > 0) {  // the loops must be closed (kin() wrote phi and K in res, Jac)
     const double vmax = s.v.cwiseAbs().maxCoeff();
     if (!(s.res.head(s.m).cwiseAbs().maxCoeff() <= s.spec.joint_tol) ||

@@ -19,10 +19,8 @@ namespace pd {
 
 // What the controller computes, fixed at construction.
 struct ControllerSpec {
-  std::vector<ClosureSpec> loops;      // kinds 0..3 of kernels.hpp
-  std::int64_t task_frame = 0;         // the one task frame
-  std::vector<int> task_rows;          // indices in (x, y, z, rx, ry, rz), n_task of them
-  double R_ref[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};  // task reference rotation, row-major
+  std::vector<ClosureSpec> loops;      // every kind of closures.hpp (closure_specs)
+  std::vector<TaskPart> task;          // the task's frames (closures.hpp), n_task rows in all
   std::vector<std::int64_t> iv;        // velocity indices of the actuated joints (na)
   std::vector<std::int64_t> joints;    // joints whose wrenches are computed (J)
   std::vector<double> sign;            // (J, m) row-major: +1 / -1 / 0 (kernels.hpp)
@@ -42,7 +40,7 @@ enum ControllerStatus : int {
   kNeedsQP = 1,       // the unconstrained optimum violates a bound: the caller solves the QP
   kNoConvergence = 2, // Newton did not reach tol (residual in residual())
   kTypeII = 3,        // N is rank deficient (smallest singular value in sigma())
-  kGimbal = 4,        // the task's pitch is at +-pi/2 from R_ref
+  kGimbal = 4,        // a task frame's pitch is at +-pi/2 from its R_ref
   kTypeI = 5,         // det [K; J_task] changed sign since the previous tick
   kInfeasible = 6,    // a set without redundancy whose torques violate a bound
   kSingularQP = 7,    // the reduced Hessian is not positive definite: the caller solves the QP

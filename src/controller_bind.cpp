@@ -4,6 +4,7 @@
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
 #include <nanobind/stl/string.h>
+#include <nanobind/stl/tuple.h>
 #include <nanobind/stl/vector.h>
 
 #include <cstdint>
@@ -11,6 +12,7 @@
 #include <string>
 #include <vector>
 
+#include "closure_spec.hpp"
 #include "controller.hpp"
 
 namespace pd {
@@ -34,28 +36,18 @@ void bind_controller(nb::module_& m) {
       .def("__init__",
            [](Controller* self, const std::string& serialized, In gravity, std::vector<int> kinds,
               std::vector<std::int64_t> frames_a, std::vector<std::int64_t> frames_b, In E,
-              std::int64_t task_frame, std::vector<int> task_rows, In R_ref,
+              std::vector<int> r, In B, std::vector<PartTuple> parts,
               std::vector<std::int64_t> iv, std::vector<std::int64_t> joints, In sign,
               int objective, std::vector<int> passive, std::vector<double> lower,
               std::vector<double> upper, double tol, int max_iter, double power_eps,
               double power_floor, double gimbal_cos, double joint_tol, In q0) {
              const std::size_t c = kinds.size();
              need("gravity", gravity.size(), 6);
-             need("frames_a", frames_a.size(), c);
-             need("frames_b", frames_b.size(), c);
              need("E", E.size(), 6 * c);
-             need("R_ref", R_ref.size(), 9);
-             ControllerSpec spec;
-             spec.loops.resize(c);
-             for (std::size_t i = 0; i < c; ++i) {
-               spec.loops[i].kind = kinds[i];
-               spec.loops[i].frame_a = frames_a[i];
-               spec.loops[i].frame_b = frames_b[i];
-               for (int j = 0; j < 6; ++j) spec.loops[i].E[j] = E.data()[i * 6 + j];
-             }
-             spec.task_frame = task_frame;
-             spec.task_rows = task_rows;
-             for (int i = 0; i < 9; ++i) spec.R_ref[i] = R_ref.data()[i];
+             need("B", B.size(), 36 * c);
+             ControllerSpec spec;  // closure_spec.hpp: the one reading of both formats
+             spec.loops = closure_specs(kinds, frames_a, frames_b, E.data(), r, B.data());
+             spec.task = task_parts(parts);
              spec.iv = iv;
              spec.joints = joints;
              spec.sign.assign(sign.data(), sign.data() + sign.size());
@@ -77,8 +69,8 @@ void bind_controller(nb::module_& m) {
              }
              self->reset(q0.data());
            },
-           "serialized"_a, "gravity"_a, "kinds"_a, "frames_a"_a, "frames_b"_a, "E"_a,
-           "task_frame"_a, "task_rows"_a, "R_ref"_a, "iv"_a, "joints"_a, "sign"_a,
+           "serialized"_a, "gravity"_a, "kinds"_a, "frames_a"_a, "frames_b"_a, "E"_a, "r"_a,
+           "B"_a, "parts"_a, "iv"_a, "joints"_a, "sign"_a,
            "objective"_a, "passive"_a, "lower"_a, "upper"_a, "tol"_a, "max_iter"_a,
            "power_eps"_a, "power_floor"_a, "gimbal_cos"_a, "joint_tol"_a, "q0"_a)
       .def_prop_ro("nq", &Controller::nq)

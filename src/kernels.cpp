@@ -1,5 +1,6 @@
 // Batched Pinocchio kernels (see kernels.hpp).
 #include "kernels.hpp"
+#include "sample_maps.hpp"
 #include "closures.hpp"
 #include "closure_eval.hpp"
 #include "parallel.hpp"
@@ -324,9 +325,10 @@ void projection(std::int64_t n, int m, int d, int nv, const double* A, const dou
     // every work matrix allocated once per chunk, not per sample
     Eigen::MatrixXd rhs = Eigen::MatrixXd::Zero(rows, d);
     rhs.bottomRows(d).setIdentity();
-    Eigen::MatrixXd Ak(rows, nv), Gk(nv, d), Nk(d, na), Kiv(m, na), KKt(m, m), Lk(m, na);
-    Eigen::VectorXd bk(nv), Kb(m), lk(m), inv;
-    Eigen::PartialPivLU<Eigen::MatrixXd> luA(rows == nv && !G_given ? rows : 0), luK(m);
+    Eigen::MatrixXd Ak(rows, nv), Gk(nv, d), Nk(d, na), Lk(m, na);
+    Eigen::VectorXd bk(nv), rk(d), lk(m), inv;
+    Eigen::PartialPivLU<Eigen::MatrixXd> luA(rows == nv && !G_given ? rows : 0);
+    ProjectionWork work;
     Eigen::JacobiSVD<Eigen::MatrixXd> svdA;
     SingularWork svd_work;
     for (std::int64_t k = s; k < e; ++k) {
@@ -346,19 +348,12 @@ void projection(std::int64_t n, int m, int d, int nv, const double* A, const dou
         Gk.noalias() = svdA.matrixV() * inv.asDiagonal() * (svdA.matrixU().transpose() * rhs);
       }
       if (!G_given) RowMap(G + k * nv * d, nv, d) = Gk;
-      for (int a = 0; a < na; ++a) Nk.col(a) = Gk.row(iv[a]).transpose();
+      project_sample(Gk, Ak.topRows(m), bk, iv, Nk, rk, lk, Lk, work);  // sample_maps.hpp
       RowMap(N + k * d * na, d, na) = Nk;
-      Vec(r + k * d, d).noalias() = Gk.transpose() * bk;
+      Vec(r + k * d, d) = rk;
       if (m > 0) {
-        const auto K = Ak.topRows(m);
-        KKt.noalias() = K * K.transpose();
-        luK.compute(KKt);
-        Kb.noalias() = K * bk;
-        lk.noalias() = luK.solve(Kb);
         Vec(lam0 + k * m, m) = lk;
-        for (int a = 0; a < na; ++a) Kiv.col(a) = K.col(iv[a]);
-        Lk.noalias() = luK.solve(Kiv);
-        RowMap(Lam + k * m * na, m, na) = -Lk;
+        RowMap(Lam + k * m * na, m, na) = Lk;
       }
       if (d > 0 && na > 0) {
         sigma[k] = smallest_singular_value(Nk, svd_work);  // singular.hpp
@@ -373,33 +368,21 @@ void joint_wrench_maps(std::int64_t n, int J, int m, int na, const double* f, co
                        const double* pj, const double* Wl, const double* pa, const double* sign,
                        const double* lam0, const double* Lam, double* w0, double* W,
                        int threads) {
-  using Vec3 = Eigen::Vector3d;
   using CVec3 = Eigen::Map<const Eigen::Vector3d>;
+  using CRowMat = Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic,
+                                                Eigen::RowMajor>>;
   parallel_chunks(n, threads, [&](std::int64_t, std::int64_t s, std::int64_t e) {
-    Eigen::Matrix<double, 6, 1> c;
     for (std::int64_t k = s; k < e; ++k) {
-      const Eigen::Map<const Eigen::Matrix<double, 6, Eigen::Dynamic, Eigen::RowMajor>> Wk(
-          Wl + k * 6 * m, 6, m);
-      for (int i = 0; i < J; ++i) {
+      const CRowMat Wk(Wl + k * 6 * m, 6, m), Lk(Lam + k * m * na, m, na);
+      for (int i = 0; i < J; ++i) {  // sample_maps.hpp
         const std::int64_t ki = k * J + i;
-        const Eigen::Map<const RowMat3> R(Rj + ki * 9);
-        Eigen::Map<Eigen::Matrix<double, 6, 1>> w(w0 + ki * 6);
-        w.head<3>() = R * CVec3(f + ki * 6);
-        w.tail<3>() = R * CVec3(f + ki * 6 + 3);
-        Eigen::Map<Eigen::Matrix<double, 6, Eigen::Dynamic, Eigen::RowMajor>> Wi(
-            W + ki * 6 * na, 6, na);
-        Wi.setZero();
-        const CVec3 p_j(pj + ki * 3);
-        for (int l = 0; l < m; ++l) {
-          const double sg = sign[i * m + l];
-          if (sg == 0.0) continue;  // neither or both bodies below the joint
-          const Vec3 lin = Wk.col(l).head<3>();
-          const Vec3 arm = CVec3(pa + (k * m + l) * 3) - p_j;
-          c.head<3>() = sg * lin;
-          c.tail<3>() = sg * (Wk.col(l).tail<3>() + arm.cross(lin));
-          w -= c * lam0[k * m + l];
-          for (int a = 0; a < na; ++a) Wi.col(a) -= c * Lam[(k * m + l) * na + a];
-        }
+        joint_wrench_sample(Eigen::Matrix3d(Eigen::Map<const RowMat3>(Rj + ki * 9)),
+                            Eigen::Vector3d(CVec3(pj + ki * 3)),
+                            Eigen::Matrix<double, 6, 1>(Eigen::Map<const Eigen::Matrix<double, 6, 1>>(f + ki * 6)),
+                            Wk, pa + k * m * 3, sign + i * m, lam0 + k * m, Lk,
+                            Eigen::Map<Eigen::Matrix<double, 6, 1>>(w0 + ki * 6),
+                            Eigen::Map<Eigen::Matrix<double, 6, Eigen::Dynamic, Eigen::RowMajor>>(
+                                W + ki * 6 * na, 6, na));
       }
     }
   });

@@ -352,16 +352,10 @@ NB_MODULE(_core, m) {
         [](pd::CoreModel& self, In t, In X, In q_guess, std::vector<int> kinds,
            std::vector<std::int64_t> frames_a, std::vector<std::int64_t> frames_b, In E,
            std::vector<int> r, In B,
-           std::vector<std::tuple<std::int64_t, std::vector<int>, std::vector<double>>> parts,
+           std::vector<pd::PartTuple> parts,
            double tol, int max_iter, Out Q, nb::ndarray<int, nb::c_contig, nb::device::cpu> iterations) {
           const std::int64_t n = t.ndim() == 1 ? t.shape(0) : -1, c = kinds.size();
-          pd::TaskSpec task{-1, {}};
-          for (auto& [frame, rows, ref] : parts) {
-            if (ref.size() != 9) throw std::invalid_argument("a task reference has 9 numbers");
-            pd::TaskPart part{frame, rows, {}};
-            std::copy(ref.begin(), ref.end(), part.reference);
-            task.parts.push_back(part);
-          }
+          pd::TaskSpec task{-1, {}, pd::task_parts(parts)};
           if (task.parts.empty()) throw std::invalid_argument("the task has no frame");
           task.frame = task.parts[0].frame;
           const std::int64_t nt = pd::task_rows(task.parts);
@@ -427,17 +421,11 @@ NB_MODULE(_core, m) {
         "Loop residuals, Jacobians and drifts of every closure kind from a frame batch.");
 
   m.def("task_terms",
-        [](std::vector<std::tuple<std::int64_t, std::vector<int>, std::vector<double>>> parts,
+        [](std::vector<pd::PartTuple> parts,
            std::optional<In> R, std::optional<In> J, std::optional<In> acc, std::optional<In> vel,
            std::optional<Out> Jt, std::optional<Out> dt, std::int64_t n, std::int64_t F,
            std::int64_t nv, int threads) {
-          std::vector<pd::TaskPart> ps;
-          for (auto& [frame, rows, ref] : parts) {
-            if (ref.size() != 9) throw std::invalid_argument("a task reference has 9 numbers");
-            pd::TaskPart part{frame, rows, {}};
-            std::copy(ref.begin(), ref.end(), part.reference);
-            ps.push_back(part);
-          }
+          const std::vector<pd::TaskPart> ps = pd::task_parts(parts);
           const std::int64_t nt = pd::task_rows(ps);
           if (R) check_shape("R", *R, {n, F, 3, 3});
           if (J) check_shape("J", *J, {n, F, 6, nv});

@@ -127,7 +127,9 @@ def test_every_closure_kind_is_covered(robot_of, compiled):
     if "cassie" in NAMES:
         seen |= {c.type_name for c in robot_of("cassie").loops.closures}
     assert set(CLOSURE_TYPES) - {"subspace"} <= seen
-    assert set(compiled.CLOSURE_KINDS) | {"subspace"} >= set(CLOSURE_TYPES)
+    # and every closure of those models has a compiled form (its own, not a name table)
+    for name in list(CUT_MODELS) + ["3rrr", "delta"]:
+        assert all(c.compiled_form() is not None for c in robot_of(name).loops.closures)
 
 
 @pytest.mark.parametrize("name", list(CUT_MODELS) + CATALOG)

@@ -5,9 +5,12 @@ torques and joint wrenches :func:`parallel_dyn.inverse_dynamics` gives for the w
 trajectory (1e-10 relative, or max(1e-10, 10 eps cond) where the conditioning is
 worse), for every objective, on the paper's 3-RRR and the other built-in robots
 (planar redundant with a rotation coordinate, 3-D deltas with point loops, a
-6-UPS whose task has roll-pitch-yaw coordinates, ...; Cassie on the Python path),
-through both of its paths (task coordinates and joint q, v, a) and both of its
-implementations (C++ and Python).
+6-UPS whose task has roll-pitch-yaw coordinates, ...), through both of its paths
+(task coordinates and joint q, v, a) and both of its implementations (C++ and
+Python); and on the compiled path for every catalog robot (Cassie's two-foot task and
+the imported Gepetto robots' subspace closures included) and the cut-joint models
+(revolute, universal, prismatic, frame closures), so that every closure kind and
+multi-frame tasks run compiled.
 Independent of the batch: the constrained equations of motion
 ``M a + h = S^T tau + K^T lam`` hold with Pinocchio's own RNEA and loop Jacobian.
 """
@@ -19,7 +22,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from conftest import require_thirdparty
+from conftest import require_thirdparty, thirdparty_param, thirdparty_reason
 from parallel_dyn import kernels
 from parallel_dyn.dynamics.controller import InverseDynamicsController
 from parallel_dyn.dynamics.distribution import OBJECTIVES
@@ -27,9 +30,12 @@ from parallel_dyn.dynamics.pipeline import inverse_dynamics
 from parallel_dyn.errors import (DistributionError, InfeasibleLimitsError, InvalidArgumentError,
                                  UnknownNameError, UnreachableError)
 from parallel_dyn.importers import load_robot
+from parallel_dyn.importers.catalog import entries
 from parallel_dyn.kinematics.solvers import constraint_jacobian
 from parallel_dyn.studies.checks import actuated_motion
 from parallel_dyn.trajectories.base import TaskTrajectory, reference_spiral
+from test_cut_joints import MODELS as CUT_MODELS
+from test_cut_joints import quintic_motion, write_mechanism
 
 #: The compiled step is had where the compiled kernels are in use.
 COMPILED = kernels.BACKEND == "compiled"
@@ -39,6 +45,14 @@ EPS = np.finfo(float).eps
 #: Robots beyond the 3-RRR: redundant planar with rz, 3-D point loops, rpy task rows, and
 #: the other built-in robots whose actuated_motion assembles (not 8ups).
 OTHERS = ("4rrr_platform", "delta", "6ups", "3prr", "3rrr_platform", "5bar", "linear_delta")
+_NAMES = {e.name for e in entries()}
+#: The rest of the catalog (third-party robots skip visibly where absent; 8ups has no
+#: actuated_motion that assembles, kangaroo_like does not assemble at all): on the
+#: compiled path only (the Python path is the one tested above).
+THIRDPARTY = ("cassie", "gepetto/5bar_linkage_iso6d", "gepetto/cassie_like",
+              "gepetto/digit_like", "gepetto/disney_like", "gepetto/robot_delta",
+              "gepetto/talos_like")
+REST = [thirdparty_param(n, n in _NAMES, thirdparty_reason(n)) for n in THIRDPARTY]
 
 
 def _motion(name):
@@ -83,6 +97,31 @@ def _reference(robot, traj, mo, objective, **kw):
 @pytest.mark.parametrize("name", ("3rrr",) + OTHERS)
 def test_sample_by_sample_equals_batch(cases, name, backend):
     robot, traj, mo = cases[name]
+    assert _equal_to_batch(name, robot, traj, mo, backend) >= (4 if name == "3rrr" else 1)
+
+
+@pytest.mark.skipif(not COMPILED, reason="the compiled kernels are not in use")
+@pytest.mark.parametrize("name", REST)
+def test_every_catalog_robot_runs_compiled(name):
+    """Subspace closures (of points and frames), multi-frame tasks: the compiled step,
+    equal to the batch for every objective."""
+    robot, traj, mo = _motion(name)
+    assert _equal_to_batch(name, robot, traj, mo, "compiled") == len(OBJECTIVES)
+
+
+@pytest.mark.skipif(not COMPILED, reason="the compiled kernels are not in use")
+@pytest.mark.parametrize("name", CUT_MODELS)
+def test_cut_joint_models_run_compiled(name, tmp_path):
+    """Revolute, universal, prismatic and frame closures (tests/test_cut_joints.py's
+    crank-rocker-slider models): the compiled step equals the batch on the tracked motion."""
+    robot = load_robot(write_mechanism(tmp_path, name))
+    traj = quintic_motion(robot, 0.02 if name.startswith("prismatic") else 0.01, n=9)
+    assert _equal_to_batch(name, robot, traj, None, "compiled") >= 1
+
+
+def _equal_to_batch(name, robot, traj, mo, backend) -> int:
+    """Every objective the robot's sets allow: the controller, sample by sample on both
+    of its paths, against the batch; returns how many objectives were checked."""
     checked = 0
     for objective in OBJECTIVES:
         try:
@@ -107,7 +146,7 @@ def test_sample_by_sample_equals_batch(cases, name, backend):
             _close(v, res.motion.v[k], 1e-9, f"{name} v[{k}]")
             _close(a, res.motion.a[k], 1e-9, f"{name} a[{k}]")
         checked += 1
-    assert checked >= (4 if name == "3rrr" else 1)
+    return checked
 
 
 def _eom_residual(robot, ctl):
@@ -240,22 +279,31 @@ def test_face_exports_the_controller():
     assert pd.InverseDynamicsController is InverseDynamicsController
 
 
-def test_robots_the_compiled_step_does_not_know_run_on_the_python_path():
-    """Cassie (subspace closures, a two-foot task): the Python path, the batch's results;
-    asking for the compiled step says why it cannot be had."""
-    require_thirdparty("cassie")
-    robot, traj, mo = _motion("cassie")
-    res = inverse_dynamics(robot, mo, "non-redundant")
-    ctl = InverseDynamicsController(robot, "non-redundant")
+def test_a_closure_type_without_compiled_form_runs_on_the_python_path(cases, monkeypatch):
+    """A closure type whose compiled_form() is None (one added without a C++
+    counterpart): one KernelsWarning naming it, the Python path with the batch's
+    results, and backend='compiled' refused with the reason."""
+    from parallel_dyn.kernels import KernelsWarning
+    from parallel_dyn.model.closures.planar_point import PlanarPointClosure
+    if COMPILED:
+        from parallel_dyn.kernels import compiled
+        monkeypatch.setattr(compiled, "_reported", set())
+    monkeypatch.setattr(PlanarPointClosure, "compiled_form", lambda self: None)
+    robot, traj, _ = cases["3rrr"]
+    res = inverse_dynamics(robot, traj, "min-force")
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        ctl = InverseDynamicsController(robot, "min-force")
+        InverseDynamicsController(robot, "min-norm")
+    said = [w for w in seen if issubclass(w.category, KernelsWarning)]
     assert ctl.backend == "python"
-    for k in range(len(traj.t)):
+    if COMPILED:  # said once, naming the type
+        assert len(said) == 1 and "planar_point" in str(said[0].message), said
+        with pytest.raises(kernels.KernelsUnavailableError, match="no compiled form"):
+            InverseDynamicsController(robot, "min-force", backend="compiled")
+    for k in range(0, len(traj.t), 6):
         tau, w = ctl(traj.x[k], traj.x_dot[k], traj.x_ddot[k])
-        _close(tau, res.tau[k], _tolerance(res), f"cassie tau[{k}]")
-        tau, w = ctl.from_joints(mo.q[k], mo.v[k], mo.a[k])
-        _close(w, res.joint_wrenches[k], _tolerance(res), f"cassie wrenches[{k}]")
-    with pytest.raises(kernels.KernelsUnavailableError,
-                       match="kinds the C" if COMPILED else "not in use"):
-        InverseDynamicsController(robot, "non-redundant", backend="compiled")
+        _close(tau, res.tau[k], _tolerance(res), f"tau[{k}]")
 
 
 @pytest.mark.parametrize("backend", BACKENDS)

@@ -21,6 +21,7 @@ unless $PARALLEL_DYN_REQUIRE_COMPILED is set (as .ci/run does): then they fail.
 from __future__ import annotations
 
 import os
+import warnings
 
 import numpy as np
 import pinocchio as pin
@@ -310,16 +311,20 @@ def test_generic_newton_hands_a_miss_back_to_python(robots, compiled):
     assert err.value.sample == 12
 
 
-def test_generic_newton_falls_back_on_other_closure_types(robots, compiled):
-    """A closure or task type the C++ does not know (one added since) leaves the
-    computation to Python: no spec, no loop or task terms."""
+def test_generic_newton_falls_back_on_other_closure_types(robots, compiled, monkeypatch):
+    """A closure or task type without a compiled form (one added since) leaves the
+    computation to Python: no spec, no loop or task terms, one KernelsWarning per type."""
     from types import SimpleNamespace
+    from parallel_dyn.kernels import KernelsWarning
+    monkeypatch.setattr(compiled, "_reported", set())
     robot = robots("3rrr")
-    made_up = SimpleNamespace(closures=[SimpleNamespace(type_name="made_up", frame_a_id=0,
+    made_up = SimpleNamespace(closures=[SimpleNamespace(kind="made_up", frame_a_id=0,
                                                         frame_b_id=0)], rows=1)
-    assert compiled.closure_spec(made_up) is None
-    assert compiled.general_spec(made_up, robot.task) is None
-    assert compiled.newton_spec(made_up, robot.task) is None
+    with pytest.warns(KernelsWarning, match="'made_up'.*no compiled form"):
+        assert compiled.closure_spec(made_up) is None
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # said once
+        assert compiled.general_spec(made_up, robot.task) is None
     assert compiled.task_parts(SimpleNamespace(frame_id=0, rows=[0])) is None
     fb = robot.frame_sampler.sample_positions(robot.model, robot.data,
                                               robot.working_mode().q_guess[None])

@@ -31,10 +31,11 @@ every objective):
 
 Two implementations, chosen at construction (``backend``):
 
-- ``"compiled"`` (default where the compiled kernels are built and the robot's loops
-  and task are of the kinds the C++ knows: planar_point, point, revolute, frame
-  closures and a one-frame task): one C++ call per tick (src/controller.cpp) into
-  buffers allocated at construction;
+- ``"compiled"`` (default where the compiled kernels are built and every closure of
+  the robot has a compiled form, as every registered type has, and the task is a
+  one-frame or multi-frame task map): one C++ call per tick (src/controller.cpp,
+  with the closure and task mathematics of src/closures.cpp that the batch kernels
+  use) into buffers allocated at construction;
 - ``"python"``: the batch pipeline's own functions on a one-sample batch (any robot,
   any kernels; several hundred microseconds a tick).
 
@@ -181,10 +182,10 @@ class InverseDynamicsController(PythonPath):
             reason = "the compiled kernels are not in use"
         else:
             from ..kernels import _core, compiled
-            spec = compiled.newton_spec(self.robot.loops, self.robot.task)
+            spec = compiled.general_spec(self.robot.loops, self.robot.task)
             if spec is None or not hasattr(_core, "Controller"):
-                reason = ("the robot's loops or task are not of the kinds the C++ step knows "
-                          "(planar_point, point, revolute, frame; a one-frame task)")
+                reason = ("a closure or the task of the robot has no compiled form (see the "
+                          "KernelsWarning naming it)")
             elif self._spec.controller_code is None:  # the objective declares none
                 reason = f"the objective '{self.objective}' has no C++ form"
             elif self.robot.loops.rows + self.robot.task.size != self.robot.model.nv:
@@ -195,7 +196,7 @@ class InverseDynamicsController(PythonPath):
             if backend == "compiled":
                 raise kernels.KernelsUnavailableError(f"backend='compiled': {reason}")
             return None
-        kinds, fa, fb, E, tf, rows = spec
+        (kinds, fa, fb, E, r_sub, B), parts = spec
         robot, model = self.robot, self.robot.model
         jids = [robot.joint_id(j) for j in self.wrench_joints]
         sign = loop_sides(robot, jids)
@@ -210,8 +211,8 @@ class InverseDynamicsController(PythonPath):
             if self._spec.needs_passive_joints else []
         core = _core.Controller(
             model.saveToString(), np.ascontiguousarray(model.gravity.vector, dtype=float),
-            kinds, fa, fb, np.ascontiguousarray(E, dtype=float), tf, rows,
-            np.ascontiguousarray(robot.task.reference, dtype=float),
+            kinds, fa, fb, np.ascontiguousarray(E, dtype=float), r_sub,
+            np.ascontiguousarray(B, dtype=float), parts,
             [robot.v_index(j) for j in self.actuated], jids, np.ascontiguousarray(sign),
             self._spec.controller_code, passive, lo, hi, float(ASSEMBLY_TOL), 30,
             float(POWER_EPS), float(POWER_FLOOR), float(GIMBAL_LOCK_COS),
@@ -287,26 +288,13 @@ class InverseDynamicsController(PythonPath):
         Returns:
             (tau (n_act,) [N*m], wrenches (J, 6) [N, N*m]): the object's buffers.
         """
-        try:
-            x, xd, xdd = (np.asarray(x, float), np.asarray(xd, float), np.asarray(xdd, float))
-        except (TypeError, ValueError) as exc:
-            raise InvalidArgumentError(f"x, xd, xdd must be arrays of real numbers [m, rad, "
-                                       f"and their rates]: {exc}") from None
-        want = self._shape_task
-        if x.shape != want or xd.shape != want or xdd.shape != want:
-            raise InvalidArgumentError(
-                f"x, xd, xdd must each have shape {want} (the task coordinates "
-                f"{list(self.robot.task.coordinates)}), got {x.shape}, {xd.shape}, {xdd.shape}")
-        self._ticks += 1
-        core = self._core
-        if core is None:
-            self._python_task(x, xd, xdd)
-            return self.tau, self.wrenches
-        st = core.from_task(x, xd, xdd)
-        if st:
-            self._finish(st, lambda: self._python_task(x, xd, xdd, q_start=self.q.copy()),
-                         ("x", x), ("xd", xd), ("xdd", xdd))
-        return self.tau, self.wrenches
+        names, want = ("x", "xd", "xdd"), self._shape_task
+        x, xd, xdd = self._inputs(names, (x, xd, xdd), (want,) * 3, "m, rad, and their rates",
+                                  f"each have shape {want} (the task coordinates "
+                                  f"{list(self.robot.task.coordinates)})")
+        return self._tick(names, (x, xd, xdd), "from_task",
+                          lambda: self._python_task(x, xd, xdd),
+                          lambda: self._python_task(x, xd, xdd, q_start=self.q.copy()))
 
     def from_joints(self, q, v, a):
         """One tick from a joint motion that satisfies the loops: q (nq,), v, a (nv,).
@@ -314,23 +302,38 @@ class InverseDynamicsController(PythonPath):
         Returns:
             (tau (n_act,) [N*m], wrenches (J, 6) [N, N*m]): the object's buffers.
         """
+        names, shapes = ("q", "v", "a"), (self._shape_q, self._shape_v, self._shape_v)
+        q, v, a = self._inputs(names, (q, v, a), shapes, "rad or m, and their rates",
+                               "have shapes " + ", ".join(map(str, shapes)))
+        step = lambda: self._python_joints(q, v, a)  # noqa: E731
+        return self._tick(names, (q, v, a), "from_joints", step, step)
+
+    @staticmethod
+    def _inputs(names, values, shapes, units: str, shape_text: str):
+        """The call's three inputs as float arrays of their shapes, else
+        InvalidArgumentError naming them (``units``, ``shape_text``: for the message)."""
         try:
-            q, v, a = (np.asarray(q, float), np.asarray(v, float), np.asarray(a, float))
+            arrays = [np.asarray(x, float) for x in values]
         except (TypeError, ValueError) as exc:
-            raise InvalidArgumentError(f"q, v, a must be arrays of real numbers [rad or m, and "
-                                       f"their rates]: {exc}") from None
-        if q.shape != self._shape_q or v.shape != self._shape_v or a.shape != self._shape_v:
-            raise InvalidArgumentError(
-                f"q, v, a must have shapes {self._shape_q}, {self._shape_v}, {self._shape_v}, "
-                f"got {q.shape}, {v.shape}, {a.shape}")
+            raise InvalidArgumentError(f"{', '.join(names)} must be arrays of real numbers "
+                                       f"[{units}]: {exc}") from None
+        if any(x.shape != s for x, s in zip(arrays, shapes)):
+            raise InvalidArgumentError(f"{', '.join(names)} must {shape_text}, got "
+                                       + ", ".join(str(x.shape) for x in arrays))
+        return arrays
+
+    def _tick(self, names, arrays, step: str, python_step, python_retry):
+        """One tick: the compiled step (``step``: its method; a non-zero status through
+        :meth:`_finish`, which may hand the sample to ``python_retry``) or the Python
+        path (``python_step``). Returns (tau, wrenches), the object's buffers."""
         self._ticks += 1
         core = self._core
         if core is None:
-            self._python_joints(q, v, a)
+            python_step()
             return self.tau, self.wrenches
-        st = core.from_joints(q, v, a)
+        st = getattr(core, step)(*arrays)
         if st:
-            self._finish(st, lambda: self._python_joints(q, v, a), ("q", q), ("v", v), ("a", a))
+            self._finish(st, python_retry, *zip(names, arrays))
         return self.tau, self.wrenches
 
     # -- the compiled path's exceptions ------------------------------------------------------

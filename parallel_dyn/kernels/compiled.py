@@ -116,11 +116,11 @@ def newton_points(model: pin.Model, loops, task, Q0: np.ndarray, X: np.ndarray, 
                   tol: float, max_iter: int, threads: int | None = None):
     """See :func:`parallel_dyn.kernels.python.newton_points`: (Q, res, A, iterations),
     or None when a closure is of a type the C++ does not know (general_spec), the task
-    is not a one-frame TaskMap, or a point reached gimbal lock (then the caller solves in Python,
+    has more than one frame, or a point reached gimbal lock (then the caller solves in Python,
     which raises TaskSingularityError there)."""
     from ._core import PointNewton
     spec = general_spec(loops, task)  # every closure type (src/closures.cpp)
-    if spec is None or type(task).__name__ != "TaskMap":
+    if spec is None or len(spec[1]) != 1:  # one task frame
         return None
     (kinds, fa, fb, E, r, B), parts = spec
     tf, rows, reference = parts[0][0], parts[0][1], np.asarray(parts[0][2], float).reshape(3, 3)
@@ -186,20 +186,32 @@ def inverse_condition(M: np.ndarray, *, threads: int | None = None) -> np.ndarra
     return out
 
 
-#: LoopClosure kinds of the compiled kernels (their codes in src/kernels.hpp and
-#: src/closures.hpp); a subspace closure is 6 (of a point) or 7 (of a frame).
-CLOSURE_KINDS = {"planar_point": 0, "point": 1, "revolute": 2, "frame": 3, "universal": 4,
-                 "prismatic": 5}
-SUBSPACE_KINDS = {"point": 6, "frame": 7}
+#: The closure types already reported as having no compiled form (one warning each).
+_reported: set[str] = set()
+
+
+def _no_compiled_form(closure) -> None:
+    """Say once per closure type that the compiled kernels leave it to Python."""
+    name = type(closure).__name__
+    if name in _reported:
+        return
+    _reported.add(name)
+    import warnings
+    from .settings import KernelsWarning
+    warnings.warn(f"closure type {getattr(closure, 'kind', name)!r} ({name}) has no compiled "
+                  "form (compiled_form() is None): robots with it run on the Python kernels "
+                  "(same results, slower)", KernelsWarning, stacklevel=3)
 
 
 def closure_spec(loops):
     """The compiled kernels' description of a robot's closures: (kinds, frames_a,
     frames_b, E (c, 3, 2), r (c,), B (c, 36)) as src/closures.hpp reads them, or None
-    when a closure is of a type they do not know (then Python computes).
+    when a closure has no compiled form (then Python computes, and a KernelsWarning
+    says so once per closure type).
 
-    Closure types are recognised by their registered name (``type_name``); the
-    planar basis E comes from the closure's row selector ``[E^T, 0]``.
+    Each closure gives its own form (``compiled_form()``: code, E, r, B, see
+    :meth:`parallel_dyn.model.closures.base.LoopClosure.compiled_form`); nothing here
+    knows the closure types.
     """
     closures = getattr(loops, "closures", None)
     if closures is None:
@@ -208,45 +220,30 @@ def closure_spec(loops):
     kinds, fa, fb = [], [], []
     E, r, B = np.zeros((c_n, 3, 2)), [0] * c_n, np.zeros((c_n, 36))
     for i, c in enumerate(closures):
-        kind = getattr(c, "type_name", getattr(c, "kind", None))
-        if kind == "subspace":
-            basis = np.asarray(c.basis, float)
-            code = SUBSPACE_KINDS.get(c.parent_kind)
-            if code is None or basis.shape[0] != (3 if code == 6 else 6):
-                return None
-            r[i] = basis.shape[1]
-            B[i, :basis.size] = basis.ravel()
-        elif kind in CLOSURE_KINDS:
-            code = CLOSURE_KINDS[kind]
-        else:
-            return None  # a type added since: Python
-        if kind == "planar_point":
-            S = np.asarray(c.selector, float)
-            if S.shape != (2, 6) or np.any(S[:, 3:]):
-                return None
-            E[i] = S[:, :3].T
-        elif kind == "universal":
-            B[i, :3], B[i, 3:6] = c.axis_a, c.axis_b
-        elif kind == "prismatic":
-            B[i, :6] = np.asarray(c.normal_basis, float).ravel()  # E (3, 2), frame A
-        kinds.append(code)
+        form = getattr(c, "compiled_form", None)
+        form = form() if callable(form) else None
+        if form is None:
+            _no_compiled_form(c)
+            return None
+        code, e, rows, data = form
+        if e is not None:
+            E[i] = e
+        if data is not None:
+            data = np.asarray(data, float).ravel()
+            B[i, :data.size] = data
+        kinds.append(int(code))
+        r[i] = int(rows)
         fa.append(int(c.frame_a_id))
         fb.append(int(c.frame_b_id))
     return kinds, fa, fb, E, r, B
 
 
 def task_parts(task):
-    """[(frame id, rows, R_ref as 9 numbers)] of a TaskMap or MultiFrameTask (one part
-    per frame, src/closures.hpp), or None for another task type."""
-    kind = type(task).__name__  # (kernels sit below model/: no import of its classes)
-    if kind == "TaskMap":
-        maps = [task]
-    elif kind == "MultiFrameTask":
-        maps = task.maps
-    else:
-        return None
-    return [(int(t.frame_id), [int(x) for x in t.rows],
-             [float(x) for x in np.asarray(t.reference, float).ravel()]) for t in maps]
+    """[(frame id, rows, R_ref as 9 numbers)] (one part per frame, src/closures.hpp), as
+    the task gives them (``compiled_parts()``, model.tasks), or None for a task without
+    that method (then Python computes)."""
+    parts = getattr(task, "compiled_parts", None)
+    return parts() if callable(parts) else None
 
 
 def general_spec(loops, task):
@@ -256,20 +253,6 @@ def general_spec(loops, task):
     if spec is None or parts is None:
         return None
     return spec, parts
-
-
-def newton_spec(loops, task):
-    """The description of the closure kinds 0-3 (planar_point, point, revolute, frame)
-    and a one-frame task that the controller's and the workspace map's C++ read:
-    (kinds, frames_a, frames_b, E (c, 3, 2), task frame, task rows), or None for other
-    closure types or a multi-frame task (see general_spec for every type)."""
-    spec = general_spec(loops, task)
-    if spec is None:
-        return None
-    (kinds, fa, fb, E, _, _), parts = spec
-    if len(parts) != 1 or type(task).__name__ != "TaskMap" or any(k > 3 for k in kinds):
-        return None
-    return kinds, fa, fb, E, parts[0][0], parts[0][1]
 
 
 def track_positions(model: pin.Model, loops, task, t: np.ndarray, X: np.ndarray,

@@ -224,7 +224,7 @@ def newton_points(model: pin.Model, loops, task, Q0: np.ndarray, X: np.ndarray, 
     """Newton inverse kinematics of independent task points, each from its own start:
     None here, meaning "use the caller's loop": the reference is
     :func:`parallel_dyn.kinematics.workspace.newton_batch` (the compiled kernel is its
-    port for one-frame tasks and the closure kinds of ``compiled.CLOSURE_KINDS``).
+    port for one-frame tasks and every closure with a compiled form).
 
     Args:
         Q0: starts, shape (n, nq); X: task targets, shape (n, n_task); tol: residual

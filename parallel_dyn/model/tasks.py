@@ -85,6 +85,12 @@ class TaskMap:
         return self._has_rot
 
     # -- vectorised mathematics --------------------------------------------------------
+    def compiled_parts(self) -> list[tuple[int, list[int], list[float]]]:
+        """The task as the compiled kernels read it (src/closures.hpp TaskPart): [(frame
+        id, rows of (x, y, z, rx, ry, rz), R_ref as 9 numbers row-major)], one part."""
+        return [(self.frame_id, [int(x) for x in self.rows],
+                 [float(x) for x in np.asarray(self.reference, float).ravel()])]
+
     def _rpy(self, fb: FrameBatch) -> np.ndarray:
         """Roll, pitch, yaw of R_ref^T R, shape (n, 3)."""
         return rpy_from_matrix(np.einsum("ji,njk->nik", self.reference, fb.col("R", self.frame_id)))
@@ -203,6 +209,10 @@ class MultiFrameTask(TaskMap):
         self.size = len(self.coordinates)
         self._has_rot = any(m.needs_rotation for m in self.maps)
         self.frame_ids = [i for _, i, _ in self.parts]
+
+    def compiled_parts(self) -> list[tuple[int, list[int], list[float]]]:
+        """One part per frame (see :meth:`TaskMap.compiled_parts`)."""
+        return [part for m in self.maps for part in m.compiled_parts()]
 
     def value_batch(self, fb: FrameBatch) -> np.ndarray:
         return np.concatenate([m.value_batch(fb) for m in self.maps], axis=1)

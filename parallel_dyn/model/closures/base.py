@@ -29,7 +29,10 @@ Capabilities other layers ask for, instead of type names:
   closure, and why not at a given configuration;
 - :meth:`mujoco_equalities`: the MuJoCo equality constraints that express it
   (see :mod:`parallel_dyn.model.closures.equalities`), or None with
-  :attr:`mujoco_note` saying why none do.
+  :attr:`mujoco_note` saying why none do;
+- :meth:`compiled_form`: its code and data for the C++ kernels (src/closures.hpp),
+  or None when they have no counterpart of its mathematics (every compiled path then
+  says so once and computes in Python).
 
 A new type is one module with a subclass and one line in
 :mod:`parallel_dyn.model.closures.registry`.
@@ -195,6 +198,16 @@ class LoopClosure:
         return np.broadcast_to(S.T, (n, 6, self.rows)).copy()
 
     # -- capabilities ---------------------------------------------------------------------
+    def compiled_form(self) -> tuple[int, np.ndarray | None, int, np.ndarray | None] | None:
+        """How the compiled kernels know this closure: ``(code, E, r, B)`` with code the
+        ClosureKind of src/closures.hpp (0-7), E (3, 2) the planar basis of code 0 (else
+        None), r the rows of a subspace closure (codes 6, 7; else 0) and B at most 36
+        numbers of the type's data (src/closures.hpp says what each code reads; None
+        when it reads none). None: the C++ has no counterpart of this type's
+        mathematics, and the compiled paths leave it to Python. A subclass that changes
+        the mathematics must return None (or its own form)."""
+        return None
+
     def substitute_problems(self, model: pin.Model, data: pin.Data) -> list[str]:
         """Why the constraints another engine puts in this closure's place (a 3-D point
         for :attr:`as_point`, MuJoCo's equalities) would differ from it at the

@@ -30,6 +30,10 @@ class FrameClosure(LoopClosure):
     def selector(self) -> np.ndarray:
         return _SELECTOR
 
+    def compiled_form(self):
+        """kFrame (src/closures.hpp): no data."""
+        return 3, None, 0, None
+
     def residual_batch(self, fb: FrameBatch) -> np.ndarray:
         dp = fb.col("p", self.frame_a_id) - fb.col("p", self.frame_b_id)
         Ra, Rb = fb.col("R", self.frame_a_id), fb.col("R", self.frame_b_id)

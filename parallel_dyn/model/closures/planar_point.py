@@ -65,6 +65,10 @@ class PlanarPointClosure(LoopClosure):
     def selector(self) -> np.ndarray:
         return self._S
 
+    def compiled_form(self):
+        """kPlanarPoint (src/closures.hpp) with E (3, 2), the in-plane basis."""
+        return 0, self._S[:, :3].T, 0, None
+
     def substitute_problems(self, model: pin.Model, data: pin.Data) -> list[str]:
         """A 3-D point stands in only when the tree keeps the two frames in one plane:
         zero out-of-plane offset and zero out-of-plane Jacobian row."""

@@ -28,5 +28,9 @@ class PointClosure(LoopClosure):
     def selector(self) -> np.ndarray:
         return _SELECTOR
 
+    def compiled_form(self):
+        """kPoint (src/closures.hpp): no data."""
+        return 1, None, 0, None
+
     def mujoco_equalities(self, *, lever: float) -> list:
         return [Connect()]

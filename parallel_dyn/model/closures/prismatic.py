@@ -94,6 +94,10 @@ class PrismaticClosure(LoopClosure):
         A's axes (the rows' directions; what the compiled kernels read)."""
         return self._E
 
+    def compiled_form(self):
+        """kPrismatic (src/closures.hpp): B = E (3, 2) row-major, frame A's axes."""
+        return 5, None, 0, np.asarray(self._E, float).ravel()
+
     @classmethod
     def parse_fields(cls, spec: dict, where: str, problems: list[str]) -> dict:
         return {"axis": unit_vector(spec.get("axis", [0, 0, 1]), where, "axis", problems)}

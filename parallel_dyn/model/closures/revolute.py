@@ -23,3 +23,7 @@ class RevoluteClosure(PointAndAxesClosure):
     def __post_init__(self) -> None:
         super().__post_init__()
         self._u, self._W = _Z, _XY
+
+    def compiled_form(self):
+        """kRevolute (src/closures.hpp): the z axes, no data."""
+        return 2, None, 0, None

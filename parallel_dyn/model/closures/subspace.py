@@ -69,6 +69,11 @@ class SubspaceClosure(LoopClosure):
         self.basis = E
         self.rows = E.shape[1]
 
+    def compiled_form(self):
+        """kSubspacePoint / kSubspaceFrame (src/closures.hpp): r rows, B = E (3 or 6, r)
+        row-major."""
+        return (6 if self.parent_kind == "point" else 7), None, self.rows, self.basis.ravel()
+
     # -- MuJoCo -------------------------------------------------------------------------
     def _dropped(self) -> np.ndarray:
         """Orthonormal directions of e the rows neither keep nor leave free, (dim, k)."""

@@ -45,6 +45,10 @@ class UniversalClosure(PointAndAxesClosure):
         self.axis_a, self.axis_b = u, w
         self._u, self._W = u, w[:, None]
 
+    def compiled_form(self):
+        """kUniversal (src/closures.hpp): B = u (frame A's axes), w (frame B's)."""
+        return 4, None, 0, np.concatenate([self.axis_a, self.axis_b])
+
     @classmethod
     def parse_fields(cls, spec: dict, where: str, problems: list[str]) -> dict:
         fields = {}
