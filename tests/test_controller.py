@@ -31,7 +31,7 @@ from parallel_dyn.errors import (DistributionError, InfeasibleLimitsError, Inval
                                  UnknownNameError, UnreachableError)
 from parallel_dyn.importers import load_robot
 from parallel_dyn.importers.catalog import entries
-from parallel_dyn.kinematics.solvers import constraint_jacobian
+from parallel_dyn.kinematics.solvers import POSITION_TOL, constraint_jacobian
 from parallel_dyn.studies.checks import actuated_motion
 from parallel_dyn.trajectories.base import TaskTrajectory, reference_spiral
 from test_cut_joints import MODELS as CUT_MODELS
@@ -81,8 +81,8 @@ def _tolerance(res) -> float:
         else REL
 
 
-def _close(got, want, tol, what):
-    scale = max(np.abs(want).max(), 1e-300)
+def _close(got, want, tol, what, floor=1e-300):
+    scale = max(np.abs(want).max(), floor)
     err = np.abs(got - want).max() / scale
     assert err <= tol, f"{what}: relative difference {err:.3e} > {tol:.1e}"
 
@@ -106,7 +106,7 @@ def test_every_catalog_robot_runs_compiled(name):
     """Subspace closures (of points and frames), multi-frame tasks: the compiled step,
     equal to the batch for every objective."""
     robot, traj, mo = _motion(name)
-    assert _equal_to_batch(name, robot, traj, mo, "compiled") == len(OBJECTIVES)
+    assert _equal_to_batch(name, robot, traj, mo, "compiled", task_twin=True) == len(OBJECTIVES)
 
 
 @pytest.mark.skipif(not COMPILED, reason="the compiled kernels are not in use")
@@ -119,9 +119,16 @@ def test_cut_joint_models_run_compiled(name, tmp_path):
     assert _equal_to_batch(name, robot, traj, None, "compiled") >= 1
 
 
-def _equal_to_batch(name, robot, traj, mo, backend) -> int:
+def _equal_to_batch(name, robot, traj, mo, backend, task_twin=False) -> int:
     """Every objective the robot's sets allow: the controller, sample by sample on both
-    of its paths, against the batch; returns how many objectives were checked."""
+    of its paths, against the batch; returns how many objectives were checked.
+
+    With ``task_twin``, the task path's torques and wrenches are held to the Python
+    implementation's task path (the same Newton from the same start) instead of the
+    batch on the true motion: on Cassie and the imported robots the task path's q
+    stops within the Newton tolerance of the true motion's (1e-10 apart, cond(A) up to
+    4e3), which moves the wrenches by up to 3e-9 relative on both implementations
+    alike; the joint path, which gets the batch's own q, v, a, is held to the batch."""
     checked = 0
     for objective in OBJECTIVES:
         try:
@@ -129,22 +136,32 @@ def _equal_to_batch(name, robot, traj, mo, backend) -> int:
         except DistributionError:  # e.g. 'non-redundant' on a set that is redundant
             continue
         tol = _tolerance(res)
+        kin_tol = max(1e-9, 10 * POSITION_TOL * np.linalg.cond(res.motion.A).max())
         ctl = InverseDynamicsController(robot, objective, backend=backend)
+        twin = InverseDynamicsController(robot, objective, backend="python") if task_twin \
+            else None
         assert ctl.backend == backend
         assert ctl.actuated == res.actuated and ctl.wrench_joints == res.dynamics.joint_names
         for k in range(len(traj.t)):
             tau, w = ctl(traj.x[k], traj.x_dot[k], traj.x_ddot[k])
-            _close(tau, res.tau[k], tol, f"{name} {objective} task path tau[{k}]")
-            _close(w, res.joint_wrenches[k], tol, f"{name} {objective} task path wrenches[{k}]")
-            _close(ctl.loop_forces, res.loop_forces[k], tol, f"{name} {objective} lam[{k}]")
+            if twin is None:
+                ref_tau, ref_w, ref_lam = res.tau[k], res.joint_wrenches[k], res.loop_forces[k]
+            else:
+                ref_tau, ref_w = (x.copy() for x in twin(traj.x[k], traj.x_dot[k], traj.x_ddot[k]))
+                ref_lam = twin.loop_forces
+                _close(tau, res.tau[k], max(tol, kin_tol), f"{name} {objective} task tau[{k}]")
+            _close(tau, ref_tau, tol, f"{name} {objective} task path tau[{k}]")
+            _close(w, ref_w, tol, f"{name} {objective} task path wrenches[{k}]")
+            _close(ctl.loop_forces, ref_lam, tol, f"{name} {objective} lam[{k}]")
             q, v, a = ctl.q.copy(), ctl.v.copy(), ctl.a.copy()
             tau2, w2 = ctl.from_joints(res.motion.q[k], res.motion.v[k], res.motion.a[k])
             _close(tau2, res.tau[k], tol, f"{name} {objective} joint path tau[{k}]")
             _close(w2, res.joint_wrenches[k], tol, f"{name} {objective} joint path wrenches[{k}]")
-            # the task path's own kinematics is the true motion's
-            _close(q, res.motion.q[k], 1e-9, f"{name} q[{k}]")
-            _close(v, res.motion.v[k], 1e-9, f"{name} v[{k}]")
-            _close(a, res.motion.a[k], 1e-9, f"{name} a[{k}]")
+            # the task path's own kinematics is the true motion's (q in m or rad: at
+            # least absolute; both Newton solves stop within about cond(A) 1e-12)
+            _close(q, res.motion.q[k], kin_tol, f"{name} q[{k}]", floor=1.0)
+            _close(v, res.motion.v[k], kin_tol, f"{name} v[{k}]")
+            _close(a, res.motion.a[k], kin_tol, f"{name} a[{k}]")
         checked += 1
     return checked
 
