@@ -13,6 +13,7 @@
 
 #include "closure_eval.hpp"
 #include "sample_maps.hpp"
+#include "singular.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -76,7 +77,9 @@ struct Controller::Impl {
   Mat G, rhsG, N, Lam, Wl, paRows, w0, W, H, Z, Hr, Hs;
   VecX g, tau_p, gr, gs, xi, tau, lo, hi, step, Htp;
   ProjectionWork pw;
-  Eigen::JacobiSVD<Mat> svdN;
+  Eigen::JacobiSVD<Mat> svdN;     // N's SVD when redundant (r > 0)
+  Eigen::PartialPivLU<Mat> luN;    // N's LU when not (r = 0)
+  SingularWork sing;               // sigma_N when not
   Eigen::LLT<Mat> llt;
   double sigma = 0.0, normN = 0.0;
   bool bounded = false;
@@ -219,16 +222,22 @@ struct Controller::Impl {
     else
       G.noalias() = pinv.rightCols(d);
     project_sample(G, Jac.topRows(m), b, spec.iv, N, rvec, lam0, Lam, pw);
-    // N = U diag(sv) V^T: type II measure, minimum-norm solution, null space
-    svdN.compute(N, Eigen::ComputeFullU | Eigen::ComputeFullV);
-    sv = svdN.singularValues();
-    sigma = d > 0 ? sv(d - 1) : 0.0;
     normN = N.norm();
-    if (!(sigma >= 1e-9 * std::max(normN, 1e-300))) return kTypeII;
-    tmp_d.noalias() = svdN.matrixU().transpose() * rvec;
-    for (int i = 0; i < d; ++i) tmp_d(i) /= sv(i);
-    tau_p.noalias() = svdN.matrixV().leftCols(d) * tmp_d;
-    if (r > 0) Z = svdN.matrixV().rightCols(r);
+    if (r == 0) {  // square N: sigma_N as the batch's projection (singular.hpp), tau = N^-1 r
+      sigma = d > 0 ? smallest_singular_value(N, sing) : 0.0;
+      if (!(sigma >= 1e-9 * std::max(normN, 1e-300))) return kTypeII;
+      luN.compute(N);
+      tau_p.noalias() = luN.solve(rvec);
+    } else {  // N = U diag(sv) V^T: type II measure, minimum-norm solution, null space
+      svdN.compute(N, Eigen::ComputeFullU | Eigen::ComputeFullV);
+      sv = svdN.singularValues();
+      sigma = d > 0 ? sv(d - 1) : 0.0;
+      if (!(sigma >= 1e-9 * std::max(normN, 1e-300))) return kTypeII;
+      tmp_d.noalias() = svdN.matrixU().transpose() * rvec;
+      for (int i = 0; i < d; ++i) tmp_d(i) /= sv(i);
+      tau_p.noalias() = svdN.matrixV().leftCols(d) * tmp_d;
+      Z = svdN.matrixV().rightCols(r);
+    }
     // the loops' wrench maps by rows (closures.cpp, every kind) and frame a's origins
     int row = 0;
     for (std::size_t i = 0; i < spec.loops.size(); ++i) {
@@ -420,7 +429,10 @@ Controller::Controller(const std::string& serialized, const double* gravity6,
   for (Mat* x : {&s.Hr, &s.Hs}) x->setZero(s.r, s.r);
   s.lu = Eigen::PartialPivLU<Mat>(s.rows);
   s.svdA = Eigen::JacobiSVD<Mat>(s.rows, s.nv, Eigen::ComputeThinU | Eigen::ComputeThinV);
-  s.svdN = Eigen::JacobiSVD<Mat>(s.d, s.na, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  if (s.r > 0)
+    s.svdN = Eigen::JacobiSVD<Mat>(s.d, s.na, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  else
+    s.luN = Eigen::PartialPivLU<Mat>(s.d);
   s.llt = Eigen::LLT<Mat>(s.r);
 }
 

@@ -290,11 +290,9 @@ class InverseDynamicsController(PythonPath):
         """
         names, want = ("x", "xd", "xdd"), self._shape_task
         x, xd, xdd = self._inputs(names, (x, xd, xdd), (want,) * 3, "m, rad, and their rates",
-                                  f"each have shape {want} (the task coordinates "
-                                  f"{list(self.robot.task.coordinates)})")
-        return self._tick(names, (x, xd, xdd), "from_task",
-                          lambda: self._python_task(x, xd, xdd),
-                          lambda: self._python_task(x, xd, xdd, q_start=self.q.copy()))
+                                  lambda: f"each have shape {want} (the task coordinates "
+                                          f"{list(self.robot.task.coordinates)})")
+        return self._tick(names, (x, xd, xdd), "from_task", self._python_task, True)
 
     def from_joints(self, q, v, a):
         """One tick from a joint motion that satisfies the loops: q (nq,), v, a (nv,).
@@ -304,36 +302,40 @@ class InverseDynamicsController(PythonPath):
         """
         names, shapes = ("q", "v", "a"), (self._shape_q, self._shape_v, self._shape_v)
         q, v, a = self._inputs(names, (q, v, a), shapes, "rad or m, and their rates",
-                               "have shapes " + ", ".join(map(str, shapes)))
-        step = lambda: self._python_joints(q, v, a)  # noqa: E731
-        return self._tick(names, (q, v, a), "from_joints", step, step)
+                               lambda: "have shapes " + ", ".join(map(str, shapes)))
+        return self._tick(names, (q, v, a), "from_joints", self._python_joints, False)
 
     @staticmethod
-    def _inputs(names, values, shapes, units: str, shape_text: str):
+    def _inputs(names, values, shapes, units: str, shape_text):
         """The call's three inputs as float arrays of their shapes, else
-        InvalidArgumentError naming them (``units``, ``shape_text``: for the message)."""
+        InvalidArgumentError naming them (``units``; ``shape_text()``: what the shapes
+        must be, built only for the message: this is the hot path)."""
+        asarray = np.asarray
         try:
-            arrays = [np.asarray(x, float) for x in values]
+            a, b, c = asarray(values[0], float), asarray(values[1], float), \
+                asarray(values[2], float)
         except (TypeError, ValueError) as exc:
             raise InvalidArgumentError(f"{', '.join(names)} must be arrays of real numbers "
                                        f"[{units}]: {exc}") from None
-        if any(x.shape != s for x, s in zip(arrays, shapes)):
-            raise InvalidArgumentError(f"{', '.join(names)} must {shape_text}, got "
-                                       + ", ".join(str(x.shape) for x in arrays))
-        return arrays
+        if a.shape != shapes[0] or b.shape != shapes[1] or c.shape != shapes[2]:
+            raise InvalidArgumentError(f"{', '.join(names)} must {shape_text()}, got "
+                                       f"{a.shape}, {b.shape}, {c.shape}")
+        return a, b, c
 
-    def _tick(self, names, arrays, step: str, python_step, python_retry):
+    def _tick(self, names, arrays, step: str, python_step, from_here: bool):
         """One tick: the compiled step (``step``: its method; a non-zero status through
-        :meth:`_finish`, which may hand the sample to ``python_retry``) or the Python
-        path (``python_step``). Returns (tau, wrenches), the object's buffers."""
+        :meth:`_finish`, which may hand the sample to ``python_step``, started from the
+        compiled step's q when ``from_here``) or the Python path (``python_step``).
+        Returns (tau, wrenches), the object's buffers."""
         self._ticks += 1
         core = self._core
         if core is None:
-            python_step()
+            python_step(*arrays)
             return self.tau, self.wrenches
         st = getattr(core, step)(*arrays)
         if st:
-            self._finish(st, python_retry, *zip(names, arrays))
+            kw = {"q_start": self.q.copy()} if from_here else {}
+            self._finish(st, lambda: python_step(*arrays, **kw), *zip(names, arrays))
         return self.tau, self.wrenches
 
     # -- the compiled path's exceptions ------------------------------------------------------

@@ -30,10 +30,6 @@ class FrameClosure(LoopClosure):
     def selector(self) -> np.ndarray:
         return _SELECTOR
 
-    def compiled_form(self):
-        """kFrame (src/closures.hpp): no data."""
-        return 3, None, 0, None
-
     def residual_batch(self, fb: FrameBatch) -> np.ndarray:
         dp = fb.col("p", self.frame_a_id) - fb.col("p", self.frame_b_id)
         Ra, Rb = fb.col("R", self.frame_a_id), fb.col("R", self.frame_b_id)
@@ -49,3 +45,7 @@ class FrameClosure(LoopClosure):
 
     def mujoco_equalities(self, *, lever: float) -> list:
         return [Weld()]
+
+    def compiled_form(self):
+        """kFrame (src/closures.hpp): no data."""
+        return 3, None, 0, None
