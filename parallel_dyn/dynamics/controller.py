@@ -70,6 +70,46 @@ _QP_EPS_ACTIVE_SET, _QP_EPS = 1e-9, 1e-13
  _NON_FINITE, _LOOPS_OPEN) = range(10)
 
 
+def _tick_method(names, units: str, shapes_attr: str, step: str, python_step: str,
+                 from_here: bool, doc: str):
+    """The tick method of one path (from_task, from_joints; one body, and no extra call
+    on the hot path): the three inputs as float arrays of the shapes in
+    ``getattr(self, shapes_attr)`` (else InvalidArgumentError naming them, with
+    ``units``), then the compiled step ``step`` (a non-zero status through
+    ``_finish``, which may hand the sample to the Python path ``python_step``, started
+    from the compiled step's q when ``from_here``) or the Python path."""
+
+    def tick(self, a, b, c):
+        asarray = np.asarray
+        try:
+            a, b, c = asarray(a, float), asarray(b, float), asarray(c, float)
+        except (TypeError, ValueError) as exc:
+            raise InvalidArgumentError(f"{', '.join(names)} must be arrays of real numbers "
+                                       f"[{units}]: {exc}") from None
+        shapes = getattr(self, shapes_attr)
+        if a.shape != shapes[0] or b.shape != shapes[1] or c.shape != shapes[2]:
+            want = (f"each have shape {shapes[0]} (the task coordinates "
+                    f"{list(self.robot.task.coordinates)})" if from_here else
+                    "have shapes " + ", ".join(map(str, shapes)))
+            raise InvalidArgumentError(f"{', '.join(names)} must {want}, got {a.shape}, "
+                                       f"{b.shape}, {c.shape}")
+        self._ticks += 1
+        core = self._core
+        if core is None:
+            getattr(self, python_step)(a, b, c)
+            return self.tau, self.wrenches
+        st = getattr(core, step)(a, b, c)
+        if st:
+            kw = {"q_start": self.q.copy()} if from_here else {}
+            self._finish(st, lambda: getattr(self, python_step)(a, b, c, **kw),
+                         *zip(names, (a, b, c)))
+        return self.tau, self.wrenches
+
+    tick.__name__ = tick.__qualname__ = step
+    tick.__doc__ = doc
+    return tick
+
+
 class InverseDynamicsController(PythonPath):
     """Inverse dynamics of one sample per call, prepared once (see the module docstring).
 
@@ -156,6 +196,8 @@ class InverseDynamicsController(PythonPath):
         self.wrenches = np.zeros((len(names), 6))
         self._shape_task = (dof,)
         self._shape_q, self._shape_v = (model.nq,), (model.nv,)
+        self._shapes_task = (self._shape_task,) * 3
+        self._shapes_joints = (self._shape_q, self._shape_v, self._shape_v)
         self._core = self._build_core(backend)
         self.backend = "compiled" if self._core is not None else "python"
         self._qp = self._make_qp(na - dof, na)
@@ -282,61 +324,22 @@ class InverseDynamicsController(PythonPath):
         """Same as :meth:`from_task`."""
         return self.from_task(x, xd, xdd)
 
-    def from_task(self, x, xd, xdd):
+    from_task = _tick_method(
+        ("x", "xd", "xdd"), "m, rad, and their rates", "_shapes_task", "from_task",
+        "_python_task", True,
         """One tick from task coordinates x [m, rad], xd, xdd, each shape (n_task,).
 
         Returns:
             (tau (n_act,) [N*m], wrenches (J, 6) [N, N*m]): the object's buffers.
-        """
-        names, want = ("x", "xd", "xdd"), self._shape_task
-        x, xd, xdd = self._inputs(names, (x, xd, xdd), (want,) * 3, "m, rad, and their rates",
-                                  lambda: f"each have shape {want} (the task coordinates "
-                                          f"{list(self.robot.task.coordinates)})")
-        return self._tick(names, (x, xd, xdd), "from_task", self._python_task, True)
-
-    def from_joints(self, q, v, a):
+        """)
+    from_joints = _tick_method(
+        ("q", "v", "a"), "rad or m, and their rates", "_shapes_joints", "from_joints",
+        "_python_joints", False,
         """One tick from a joint motion that satisfies the loops: q (nq,), v, a (nv,).
 
         Returns:
             (tau (n_act,) [N*m], wrenches (J, 6) [N, N*m]): the object's buffers.
-        """
-        names, shapes = ("q", "v", "a"), (self._shape_q, self._shape_v, self._shape_v)
-        q, v, a = self._inputs(names, (q, v, a), shapes, "rad or m, and their rates",
-                               lambda: "have shapes " + ", ".join(map(str, shapes)))
-        return self._tick(names, (q, v, a), "from_joints", self._python_joints, False)
-
-    @staticmethod
-    def _inputs(names, values, shapes, units: str, shape_text):
-        """The call's three inputs as float arrays of their shapes, else
-        InvalidArgumentError naming them (``units``; ``shape_text()``: what the shapes
-        must be, built only for the message: this is the hot path)."""
-        asarray = np.asarray
-        try:
-            a, b, c = asarray(values[0], float), asarray(values[1], float), \
-                asarray(values[2], float)
-        except (TypeError, ValueError) as exc:
-            raise InvalidArgumentError(f"{', '.join(names)} must be arrays of real numbers "
-                                       f"[{units}]: {exc}") from None
-        if a.shape != shapes[0] or b.shape != shapes[1] or c.shape != shapes[2]:
-            raise InvalidArgumentError(f"{', '.join(names)} must {shape_text()}, got "
-                                       f"{a.shape}, {b.shape}, {c.shape}")
-        return a, b, c
-
-    def _tick(self, names, arrays, step: str, python_step, from_here: bool):
-        """One tick: the compiled step (``step``: its method; a non-zero status through
-        :meth:`_finish`, which may hand the sample to ``python_step``, started from the
-        compiled step's q when ``from_here``) or the Python path (``python_step``).
-        Returns (tau, wrenches), the object's buffers."""
-        self._ticks += 1
-        core = self._core
-        if core is None:
-            python_step(*arrays)
-            return self.tau, self.wrenches
-        st = getattr(core, step)(*arrays)
-        if st:
-            kw = {"q_start": self.q.copy()} if from_here else {}
-            self._finish(st, lambda: python_step(*arrays, **kw), *zip(names, arrays))
-        return self.tau, self.wrenches
+        """)
 
     # -- the compiled path's exceptions ------------------------------------------------------
     def _finish(self, st: int, python_step, *inputs) -> None:
