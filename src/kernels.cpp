@@ -376,7 +376,7 @@ void joint_wrench_maps(std::int64_t n, int J, int m, int na, const double* f, co
       const CRowMat Wk(Wl + k * 6 * m, 6, m), Lk(Lam + k * m * na, m, na);
       for (int i = 0; i < J; ++i) {  // sample_maps.hpp
         const std::int64_t ki = k * J + i;
-        joint_wrench_sample(Eigen::Matrix3d(Eigen::Map<const RowMat3>(Rj + ki * 9)),
+        joint_wrench_sample(Eigen::Map<const RowMat3>(Rj + ki * 9),
                             Eigen::Vector3d(CVec3(pj + ki * 3)),
                             Eigen::Matrix<double, 6, 1>(Eigen::Map<const Eigen::Matrix<double, 6, 1>>(f + ki * 6)),
                             Wk, pa + k * m * 3, sign + i * m, lam0 + k * m, Lk,

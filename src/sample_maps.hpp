@@ -44,12 +44,13 @@ void project_sample(const Eigen::MatrixXd& G, const Eigen::MatrixBase<KT>& K,
 
 // The reaction wrench at one joint, affine in the torques: w = w0 + W tau (w0 (6),
 // W (6, na); force, moment about the joint's origin, world axes, parent to child).
-// R, pj: the joint's placement; f: its RNEA wrench (linear, angular) in its frame;
+// R (3, 3, either storage order: the product is then each caller's own), pj: the
+// joint's placement; f: its RNEA wrench (linear, angular) in its frame;
 // Wl (6, m): the loops' wrench maps by rows; pa: frame a's origin of row l at pa + 3 l;
 // sign (m): +1 / -1 / 0 (which body of the row's loop is below the joint); lam0 (m),
 // Lam (m, na): the loop forces' map.
-template <class WlT, class LamT, class W0T, class WT>
-void joint_wrench_sample(const Eigen::Matrix3d& R, const Eigen::Vector3d& pj,
+template <class RT, class WlT, class LamT, class W0T, class WT>
+void joint_wrench_sample(const Eigen::MatrixBase<RT>& R, const Eigen::Vector3d& pj,
                          const Eigen::Matrix<double, 6, 1>& f, const Eigen::MatrixBase<WlT>& Wl,
                          const double* pa, const double* sign, const double* lam0,
                          const Eigen::MatrixBase<LamT>& Lam, const Eigen::MatrixBase<W0T>& w0_,
