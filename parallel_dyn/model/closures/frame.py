@@ -45,3 +45,7 @@ class FrameClosure(LoopClosure):
 
     def mujoco_equalities(self, *, lever: float) -> list:
         return [Weld()]
+
+    def compiled_form(self):
+        """kFrame (src/closures.hpp): no data."""
+        return 3, None, 0, None

@@ -65,6 +65,10 @@ class PlanarPointClosure(LoopClosure):
     def selector(self) -> np.ndarray:
         return self._S
 
+    def compiled_form(self):
+        """kPlanarPoint (src/closures.hpp) with E (3, 2), the in-plane basis."""
+        return 0, self._S[:, :3].T, 0, None
+
     def _out_of_plane(self, model: pin.Model, data: pin.Data):
         """At the configuration in ``data`` (frames placed): the unit normal n, shape (3,);
         the out-of-plane offset n.(p_a - p_b) [m]; the out-of-plane Jacobian row
