@@ -171,6 +171,13 @@ def emit_json(obj) -> None:
     print(json.dumps(strict_json(obj), indent=2, allow_nan=False))
 
 
+def emit_output_json(args, content: dict) -> None:
+    """Under ``--json``: print ``{"output": DIR, **content}`` (:func:`emit_json`), the
+    closing document of a command that writes an output folder; nothing otherwise."""
+    if args.json:
+        emit_json({"output": str(args.output), **content})
+
+
 def add_output_argument(p, what: str = "output folder") -> None:
     """The -o/--output argument (replaced as a whole; a foreign folder is refused)."""
     p.add_argument("-o", "--output", required=True,

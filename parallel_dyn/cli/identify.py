@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ._common import (add_json_argument, add_output_argument, add_working_mode_argument, info,
-                      progress, robot_command_parser)
+from ._common import (add_json_argument, add_output_argument, add_working_mode_argument,
+                      emit_output_json, info, progress, robot_command_parser)
 
 
 def add_parser(sub):
@@ -76,7 +76,5 @@ def run(args) -> int:
         info(f"robot/: the identified robot folder ({summary['robot_folder_note']})")
     else:
         info(f"no robot/ folder: {summary.get('robot_folder_note')}")
-    if args.json:
-        from ._common import emit_json
-        emit_json({"output": str(args.output), **summary})
+    emit_output_json(args, summary)
     return 0

@@ -4,8 +4,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from ._common import (add_json_argument, add_output_argument, add_torque_limit_argument,
-                      add_working_mode_argument, info, parse_limits, replay_command,
-                      robot_command_parser, torque_limits)
+                      add_working_mode_argument, emit_output_json, info, parse_limits,
+                      replay_command, robot_command_parser, torque_limits)
 
 PATH_HELP = ("the geometric path: a trajectory builder (circle:size=0.2, spiral, line, joints, "
              "...) or a CSV file of docs/trajectories.md; its time law is dropped, only the "
@@ -131,7 +131,5 @@ def run(args) -> int:
         info(f"open loop: parallel-dyn simulate {robot.name} --torques "
              f"{Path(args.output) / 'open_loop_torques.csv'} --trajectory "
              f"{Path(args.output) / 'trajectory.csv'} -o SIM_DIR")
-    if args.json:
-        from ._common import emit_json
-        emit_json({"output": str(args.output), **content})
+    emit_output_json(args, content)
     return 0

@@ -8,8 +8,9 @@ from __future__ import annotations
 from pathlib import Path
 
 from ._common import (add_json_argument, add_output_argument, add_torque_limit_argument,
-                      add_trajectory_argument, add_working_mode_argument, distribution_limits, info,
-                      load_trajectory, robot_command_parser)
+                      add_trajectory_argument, add_working_mode_argument,
+                      distribution_limits, emit_output_json, info, load_trajectory,
+                      robot_command_parser)
 
 
 def add_parser(sub):
@@ -102,9 +103,7 @@ def run(args) -> int:
                  + f", loop {r['max_loop_residual']:.3e}" for e, r in s["engines"].items()]
         info(f"{mode}: " + "; ".join(parts))
     info(f"wrote tracking.csv, verify.json to {Path(args.output)}")
-    if args.json:
-        from ._common import emit_json
-        emit_json({"output": str(args.output), **summary})
+    emit_output_json(args, summary)
     if not summary["all_targets_met"]:
         for line in summary["missed_targets"]:
             info(f"target missed: {line}")

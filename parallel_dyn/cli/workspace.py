@@ -19,7 +19,7 @@ from __future__ import annotations
 
 
 from ._common import (add_json_argument, add_output_argument, add_quiet_argument,
-                      add_working_mode_argument, robot_command_parser)
+                      add_working_mode_argument, emit_output_json, robot_command_parser)
 
 
 def add_parser(sub):
@@ -188,9 +188,7 @@ def run(args) -> int:
     info(f"wrote workspace.csv, workspace.png, workspace.json to {args.output}")
     for line in cut_warnings(summary):
         info(f"parallel-dyn workspace: warning: {line}")
-    if args.json:
-        from ._common import emit_json
-        emit_json({"output": str(args.output), **summary})
+    emit_output_json(args, summary)
     if summary["reachable_points"] == 0:
         (u0, u1), (v0, v1) = summary["u_range"], summary["v_range"]
         fixed_text = ", ".join(f"{c} = {x:.6g}" for c, x in summary["fixed"].items()) or "none"
