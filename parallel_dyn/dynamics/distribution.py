@@ -87,7 +87,9 @@ class DistributionProblem:
         tau_p: minimum-norm solutions of A tau = b, shape (n, n_act);
         Z: orthonormal null-space bases of A, shape (n, n_act, n_act - dof);
         Hr, gr: the reduced QP in xi, shapes (n, r, r), (n, r);
-        P: pinv(A^T), shape (n, dof, n_act) (the equality multipliers y = -P grad).
+        P: pinv(A^T), shape (n, dof, n_act) (the equality multipliers y = -P grad);
+        first: the index of sample 0 in the whole trajectory (a chunk's problem: its
+        errors name the trajectory's sample).
     """
 
     objective: str
@@ -105,6 +107,7 @@ class DistributionProblem:
     Hr: np.ndarray | None = None
     gr: np.ndarray | None = None
     P: np.ndarray | None = None
+    first: int = 0
 
     def reduce(self) -> None:
         """Eliminate the equality: fill tau_p, Z, Hr, gr and P (one SVD of A per sample,
@@ -168,7 +171,8 @@ def kkt_residuals(p: "DistributionProblem", tau: np.ndarray, y: np.ndarray,
 
 
 def build_problem(dyn: ClosedLoopDynamics, objective: str, *, passive_joints=(),
-                  limits: dict[str, tuple[float, float]] | None = None) -> DistributionProblem:
+                  limits: dict[str, tuple[float, float]] | None = None,
+                  first: int = 0) -> DistributionProblem:
     """Build the distribution QPs of every sample.
 
     Args:
@@ -176,6 +180,8 @@ def build_problem(dyn: ClosedLoopDynamics, objective: str, *, passive_joints=(),
         objective: one of :data:`OBJECTIVES`.
         passive_joints: joints whose reaction forces ``min-force`` minimises.
         limits: {joint: (lower, upper)} [N*m] for some of the actuated joints.
+        first: the index of dyn's sample 0 in the whole trajectory (for a chunk of it:
+            the errors, here and in :func:`solve`, name the trajectory's sample).
     Raises:
         DistributionError: unknown objective, a non-square set for ``non-redundant``,
         or ``min-force`` without passive joints.
@@ -186,7 +192,7 @@ def build_problem(dyn: ClosedLoopDynamics, objective: str, *, passive_joints=(),
     if spec.square_only and na != dof:
         raise DistributionError(f"'{objective}' needs as many actuators as DOF ({dof}); the "
                                 f"set {list(dyn.actuated)} has {na}")
-    check_solvable(dyn)
+    check_solvable(dyn, first=first)
     if spec.needs_passive_joints and not passive_joints:
         raise DistributionError(f"'{objective}' needs at least one passive joint")
     H, g, reg = spec.cost(dyn, tuple(passive_joints))
@@ -201,7 +207,7 @@ def build_problem(dyn: ClosedLoopDynamics, objective: str, *, passive_joints=(),
         if not np.any(np.isfinite(lower) | np.isfinite(upper)):
             lower = upper = None
     prob = DistributionProblem(objective, dyn.actuated, dyn.t, H, g, dyn.N.copy(), dyn.r.copy(),
-                               lower, upper, reg)
+                               lower, upper, reg, first=first)
     prob.reduce()
     return prob
 
@@ -358,8 +364,9 @@ def _solve_per_sample(p: DistributionProblem, Hs, gs, lo, hi, scale, z, its, *,
             whole, kk = (p, k) if origin is None else (origin[0], int(origin[1][k]))
             if boxed:
                 _raise_infeasible(whole, kk)
-            raise DistributionError(f"sample {kk} (t = {p.t[k]:.6g} s): ProxSuite did not "
-                                    f"solve the '{p.objective}' QP (status {res.info.status})")
+            raise DistributionError(f"sample {whole.first + kk} (t = {p.t[k]:.6g} s): ProxSuite "
+                                    f"did not solve the '{p.objective}' QP (status "
+                                    f"{res.info.status})")
         xi[k] = res.x
         if boxed:
             z[k] = res.z * scale[k]
@@ -410,7 +417,8 @@ def _raise_infeasible(p: DistributionProblem, k: int) -> None:
     excess = x[na:2 * na] + x[2 * na:]
     j = int(np.argmax(excess))
     limit = p.upper[j] if x[na + j] >= x[2 * na + j] else p.lower[j]
-    raise InfeasibleLimitsError(k, float(p.t[k]), p.actuated[j], float(excess[j]), float(limit))
+    raise InfeasibleLimitsError(p.first + k, float(p.t[k]), p.actuated[j], float(excess[j]),
+                                float(limit))
 
 
 def distribute(dyn: ClosedLoopDynamics, objective: str, *, passive_joints=(),

@@ -165,11 +165,12 @@ def closed_loop_dynamics(robot: ParallelRobot, motion: KinematicTrajectory,
                               motion.v[:, iv], sigma, names)
 
 
-def check_solvable(dyn: ClosedLoopDynamics, *, rel_tol: float = 1e-9) -> None:
+def check_solvable(dyn: ClosedLoopDynamics, *, rel_tol: float = 1e-9, first: int = 0) -> None:
     """Raise SingularityError at the first sample where N tau = r has no solution.
 
     N loses rank at a type II singularity of the actuation set; a solution then
     exists only if r happens to lie in N's range, which a generic motion does not.
+    ``first``: the index of dyn's sample 0 in the whole trajectory (the error names it).
     """
     scale = np.linalg.norm(dyn.N, axis=(1, 2))
     bad = np.nonzero(dyn.sigma_N < rel_tol * np.maximum(scale, 1e-300))[0]
@@ -181,4 +182,4 @@ def check_solvable(dyn: ClosedLoopDynamics, *, rel_tol: float = 1e-9) -> None:
             "of this set produce this motion; " + (
                 "avoid the singularity (change the path)" if dyn.N.shape[2] > dyn.N.shape[1]
                 else "avoid the singularity, or use a set with more actuators if it has none here"),
-            sample=k, t=float(dyn.t[k]), kind="type II", measure=float(dyn.sigma_N[k]))
+            sample=first + k, t=float(dyn.t[k]), kind="type II", measure=float(dyn.sigma_N[k]))

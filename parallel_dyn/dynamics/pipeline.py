@@ -1,29 +1,62 @@
-"""One call from a task trajectory to torques and joint forces, for any robot."""
+"""One call from a task trajectory to torques and joint forces, for any robot.
+
+:func:`inverse_dynamics` is the run of :mod:`.run` in one chunk (the whole trajectory),
+its results kept whole; the CLI's chunked run (:mod:`.chunked`) is the same run in
+chunks.
+"""
 from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import KW_ONLY, dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .distribution import DistributionProblem, DistributionSolution, distribute
-from .inverse import ClosedLoopDynamics, closed_loop_dynamics
+from .distribution import DistributionProblem, DistributionSolution
+from .inverse import ClosedLoopDynamics
 from .objectives import get_objective
-from ..kinematics.solvers import KinematicTrajectory, track
+from .run import given_motions, in_effort_units, run, task_motions
+from ..kinematics.solvers import KinematicTrajectory
 from ..model.robot import ParallelRobot
-from ..errors import InfeasibleLimitsError, InvalidArgumentError
+from ..errors import InvalidArgumentError
 from ..trajectories.base import TaskTrajectory
 
 if TYPE_CHECKING:  # for an annotation only: pandas is optional
     import pandas
 
+__all__ = ["TorqueViews", "InverseDynamicsResult", "Plan", "prepare", "resolve_actuation",
+           "inverse_dynamics", "dynamics_along", "in_effort_units"]
 
+
+@dataclass
 class TorqueViews:
-    """The torque views every inverse-dynamics result shares (it has ``t``, ``tau``
-    (n, n_act) [N*m or N], ``actuated``, ``effort_units`` (n_act,) and
-    ``dynamics.actuated_rates`` (n, n_act))."""
+    """What every inverse-dynamics result has, and the torque views they share (a result
+    also has ``tau`` (n, n_act) [N*m or N] and ``dynamics.actuated_rates`` (n, n_act)).
+
+    Attributes:
+        robot_name; objective: distribution objective; actuation: actuation set name;
+        actuated: its joint names (n_act); motion: the joint motion; passive_joints: the
+        joints whose reaction forces are reported; singular_samples: samples flagged at
+        or around a singularity of the set (only with ``singular='warn'``; empty
+        otherwise), shape (k,); effort_units: 'N*m' or 'N' per actuated joint, shape
+        (n_act,).
+    """
+
+    robot_name: str
+    objective: str
+    actuation: str
+    actuated: tuple[str, ...]
+    motion: KinematicTrajectory
+    _: KW_ONLY
+    passive_joints: tuple[str, ...] = ()
+    singular_samples: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    effort_units: tuple[str, ...] = ()
+
+    @property
+    def t(self) -> np.ndarray:
+        """Times [s], shape (n,)."""
+        return self.motion.t
 
     @property
     def units(self) -> dict:
@@ -51,34 +84,19 @@ class TorqueViews:
 class InverseDynamicsResult(TorqueViews):
     """Torques and internal forces of a robot along a trajectory for one objective.
 
-    Attributes:
-        objective: distribution objective; actuation: actuation set name;
-        actuated: joint names (n_act); motion: the joint motion;
+    Attributes: those of :class:`TorqueViews` (``passive_joints``, ``singular_samples``
+        and ``effort_units`` keyword-only), and
         dynamics: the projected terms; problem, solution: the distribution QPs;
         tau: actuator efforts, shape (n, n_act): torques [N*m] of revolute actuators,
         forces [N] of prismatic ones (``effort_units``, shape (n_act,), or ``units``);
         loop_forces: loop multipliers [N, N*m], shape (n, m);
         joint_wrenches: (force [N], moment [N*m]) transmitted by every joint to its
-        child body, world axes, about the joint origin, shape (n, nj, 6);
-        singular_samples: samples flagged at or around a singularity of the set (only
-        with ``singular='warn'``; empty otherwise), shape (k,).
+        child body, world axes, about the joint origin, shape (n, nj, 6).
     """
 
-    robot_name: str
-    objective: str
-    actuation: str
-    actuated: tuple[str, ...]
-    motion: KinematicTrajectory
     dynamics: ClosedLoopDynamics
     problem: DistributionProblem
     solution: DistributionSolution
-    passive_joints: tuple[str, ...]
-    singular_samples: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
-    effort_units: tuple[str, ...] = ()
-
-    @property
-    def t(self) -> np.ndarray:
-        return self.motion.t
 
     @property
     def tau(self) -> np.ndarray:
@@ -126,14 +144,6 @@ class InverseDynamicsResult(TorqueViews):
         return sum(np.sum(self.joint_force(j) ** 2, axis=1) for j in joints)
 
 
-def in_effort_units(robot: ParallelRobot, exc: BaseException) -> BaseException:
-    """``exc``, an InfeasibleLimitsError whose message says the joint's effort unit
-    (N*m or N, from the robot); any other exception unchanged."""
-    if isinstance(exc, InfeasibleLimitsError) and exc.unit is None:
-        return exc.with_unit(robot.effort_units([exc.joint])[exc.joint])
-    return exc
-
-
 def resolve_actuation(robot: ParallelRobot, objective: str, actuation: str | None) -> str:
     """The actuation set an objective uses: the named one, else non-redundant/redundant."""
     if actuation is not None:
@@ -171,48 +181,45 @@ def inverse_dynamics(robot: ParallelRobot, trajectory: TaskTrajectory | Kinemati
                    passive_joints=passive_joints, limits=limits, wrench_joints=wrench_joints,
                    progress=progress)
     if isinstance(trajectory, KinematicTrajectory):  # ready-made: it must close the loops
-        from ..kinematics.closed_motion import with_checked_frames
-        motion = with_checked_frames(robot, trajectory)  # its frames and A: once
-        return dynamics_along(robot, motion, objective, plan, singular=singular,
-                              progress=progress)
-    motion = track(robot, trajectory, working_mode=working_mode, progress=progress)
-    return dynamics_along(robot, motion, objective, plan, singular=singular, tracked=True,
-                          progress=progress)
+        motions = given_motions(robot, trajectory, check=True)
+    else:
+        motions = task_motions(robot, trajectory, working_mode=working_mode, progress=progress)
+    return _whole_run(robot, motions, objective, plan, singular, progress)
 
 
 def dynamics_along(robot: ParallelRobot, motion: KinematicTrajectory, objective: str,
                    plan: "Plan", *, singular: str = "error", tracked: bool = False,
-                   measures: dict | None = None, progress=None) -> InverseDynamicsResult:
+                   progress=None) -> InverseDynamicsResult:
     """The steps of :func:`inverse_dynamics` after the motion: the singular-path check,
-    the dynamics and the distribution.
+    the dynamics and the distribution (the run of :mod:`.run` in one chunk).
 
     Args:
         motion: a motion of the closed mechanism with its frames and ``A``: tracked
             (:func:`~parallel_dyn.kinematics.solvers.track`, then ``tracked``: its
             ``det_A`` is the path check's det A_I) or checked
             (:func:`~parallel_dyn.kinematics.closed_motion.with_checked_frames`);
-        plan: :func:`prepare`'s; measures: {actuated joints (tuple): PathMeasures of
-            this motion} the caller already has (the path check then reuses them).
+        plan: :func:`prepare`'s.
     """
-    from ..kinematics.singularity import check_path, path_measures
-    det_I = motion.det_A if tracked else None
+    return _whole_run(robot, given_motions(robot, motion, check=False, tracked=tracked),
+                      objective, plan, singular, progress)
 
-    def measures_of(act):
-        hit = (measures or {}).get(tuple(act))
-        return hit if hit is not None else path_measures(robot, motion, act, det_I=det_I)
-    flagged = check_path(robot, motion, plan.set_name, on_singular=singular,
-                         measures_of=measures_of)
-    dyn = closed_loop_dynamics(robot, motion, plan.joints, wrench_joints=plan.wrench_joints,
-                               progress=progress)
+
+def _kept_whole(motion, dyn, prob, sol):
+    """A chunk's results, all of them (the one chunk of a whole run)."""
+    return motion, dyn, prob, sol
+
+
+def _whole_run(robot: ParallelRobot, motions, objective: str, plan: "Plan", singular: str,
+               progress) -> InverseDynamicsResult:
+    """:func:`.run.run` in one chunk, its results kept whole."""
+    pieces, flagged, _ = run(robot, motions, objective, plan, size=max(len(motions.t), 1),
+                             keep=_kept_whole, singular=singular, progress=progress)
+    motion, dyn, prob, sol = pieces[0].kept
     if motion.lu is not None:  # used: the result does not keep the factors
         motion = dataclasses.replace(motion, lu=None)
-    try:
-        prob, sol = distribute(dyn, objective, passive_joints=plan.passive, limits=plan.limits)
-    except InfeasibleLimitsError as exc:
-        raise in_effort_units(robot, exc) from None
     return InverseDynamicsResult(robot.name, objective, plan.set_name, plan.joints, motion, dyn,
-                                 prob, sol, plan.passive, flagged,
-                                 tuple(robot.effort_units(plan.joints).values()))
+                                 prob, sol, passive_joints=plan.passive, singular_samples=flagged,
+                                 effort_units=tuple(robot.effort_units(plan.joints).values()))
 
 
 @dataclass(frozen=True)

@@ -290,7 +290,7 @@ def _distribute(robot, pdyn: PathDynamics, joint_motion, sd, sdd, objective, set
     dyn = pdyn.closed_loop_at(joint_motion.t, sd, sdd)
     prob, sol = distribute(dyn, objective, passive_joints=plan.passive, limits=plan.limits)
     return InverseDynamicsResult(robot.name, objective, plan.set_name, plan.joints, joint_motion,
-                                 dyn, prob, sol, plan.passive,
+                                 dyn, prob, sol, passive_joints=plan.passive,
                                  effort_units=tuple(robot.effort_units(plan.joints).values()))
 
 

@@ -66,6 +66,6 @@ def staged_inverse_dynamics(robot, trajectory, objective: str, *, actuation: str
     state["stage"] = "joint_forces"
     seconds["joint_forces"], _ = best_of(lambda: dyn.joint_wrenches(sol.tau), repeat)
     result = InverseDynamicsResult(robot.name, objective, set_name, joints, motion, dyn, prob,
-                                   sol, passive,
+                                   sol, passive_joints=passive,
                                    effort_units=tuple(robot.effort_units(joints).values()))
     return result, seconds
