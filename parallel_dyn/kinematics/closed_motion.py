@@ -7,7 +7,8 @@ mechanism: off the loops, the projection would give the torques of some other
 mechanism, with no error. Checked: the loop residual ``|phi(q)|`` and the loop
 velocity ``|K(q) v| / (1 + |v|)``, both at most
 :data:`parallel_dyn.tolerances.JOINT_MOTION_TOL` (the accelerations are not checked:
-``K a + gamma`` needs the bias accelerations, a second pass over the frames).
+``K a + gamma`` needs the bias accelerations, a second pass over the frames), and that
+q, v and a are finite (a NaN acceleration would give NaN torques).
 """
 from __future__ import annotations
 
@@ -46,8 +47,24 @@ def check_loop_values(phi: np.ndarray, K: np.ndarray, v: np.ndarray, *, first: i
             "closed mechanism (kinematics.solvers.track, or a task trajectory)")
 
 
+def check_finite(q: np.ndarray, v: np.ndarray, a: np.ndarray, *, first: int = 0) -> None:
+    """Raise InvalidArgumentError at the first sample of a joint motion with a value that
+    is not finite. q: (n, nq); v, a: (n, nv); first: the index of row 0 in the motion."""
+    arrays = {"q": np.asarray(q), "v": np.asarray(v), "a": np.asarray(a)}
+    finite = {name: np.isfinite(arr) for name, arr in arrays.items()}
+    bad = np.flatnonzero(~np.logical_and.reduce([f.all(axis=1) for f in finite.values()]))
+    if bad.size:
+        k = int(bad[0])
+        name = next(n for n, f in finite.items() if not f[k].all())
+        j = int(np.flatnonzero(~finite[name][k])[0])
+        raise InvalidArgumentError(
+            f"the joint motion is not finite at sample {first + k}: {name}[{j}] = "
+            f"{arrays[name][k, j]}; every value of q, v and a must be finite")
+
+
 def with_checked_frames(robot: ParallelRobot, motion, *, first: int = 0):
-    """A ready-made motion checked (:func:`check_loop_values`) and returned with the frames
+    """A ready-made motion checked (:func:`check_loop_values`, then :func:`check_finite`:
+    a NaN q or v is named as loops left open) and returned with the frames
     and ``A = [K; J_task]`` of its q, computed once here for the check, the path measures
     and the dynamics (a motion's own ``frames`` and ``A``, if any, are replaced: they may
     not be those of its q). A robot without loops has nothing to check.
@@ -60,6 +77,7 @@ def with_checked_frames(robot: ParallelRobot, motion, *, first: int = 0):
     K = robot.loops.jacobian_batch(fb)
     if robot.loops.rows:
         check_loop_values(robot.loops.residual_batch(fb), K, motion.v, first=first)
+    check_finite(motion.q, motion.v, motion.a, first=first)
     A = np.concatenate([K, robot.task.jacobian_batch(fb)], axis=1)
     return dataclasses.replace(motion, A=A, frames=fb, lu=None)
 
