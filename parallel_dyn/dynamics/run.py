@@ -38,7 +38,7 @@ from collections import deque
 from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from itertools import islice
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from types import SimpleNamespace
 
 import numpy as np
@@ -202,74 +202,97 @@ def run(robot: ParallelRobot, motions: Motions, objective: str, plan, *, size: i
         (the pieces in order, the samples flagged by the path check (k,), the last
         chunk's motion: the whole one when there is one chunk).
     """
+    r = _Run(robot, motions, objective, plan, keep, threads is not None)
     n = len(motions.t)
-    bounds = [(s, min(n, s + size)) for s in range(0, max(n, 1), size)]
-    last = len(bounds) - 1
-    failed: list[int] = []  # the first chunk whose dynamics raised (in order)
-
-    def dynamics(i: int, motion: KinematicTrajectory, piece: Piece) -> None:
-        try:
-            dyn = tree_dynamics(robot, motion, plan)
-            prob, sol = distribution(dyn, objective, plan, first=bounds[i][0])
-            piece.kept = keep(motion, dyn, prob, sol)
-        except CHUNK_ERRORS as exc:
-            piece.error = exc
-
-    def chunk(i: int):
-        start, stop = bounds[i]
-        with _kernel_threads(threads is not None):
-            try:
-                motion = motions.motion_of(start, stop)
-            except TaskSingularityError as exc:  # its index is the chunk's
-                return TaskSingularityError(exc.frame, start + exc.index, exc.pitch)
-            except CHUNK_ERRORS as exc:
-                return exc
-            det_I = motion.det_A if motions.det_is_I else None
-            piece = Piece(start, stop, motion.v, motion.a, motion.det_A,
-                          path_measures(robot, motion, plan.joints, det_I=det_I))
-            if i == last:
-                return piece, motion
-            if not (failed and failed[0] < i):
-                dynamics(i, piece=piece, motion=motion)
-            return piece, None
-
-    pieces: list[Piece] = []
-    for i, out in enumerate(_in_order(chunk, list(range(len(bounds))), threads or 1)):
+    r.bounds = [(s, min(n, s + size)) for s in range(0, max(n, 1), size)]
+    last = len(r.bounds) - 1
+    pieces, final = r.pieces, None
+    for i, out in enumerate(_in_order(r.chunk, list(range(last + 1)), threads or 1)):
         if isinstance(out, BaseException):
             raise out  # a motion error: the first, every earlier chunk's motion was fine
         piece, final = out
         pieces.append(piece)
-        if piece.error is not None and not failed:
-            failed.append(i)
+        if piece.error is not None and r.failed is None:
+            r.failed = i
         if progress is not None and i < last:
             progress(piece.stop - 1)
-    t = motions.t
-    det_A = None if any(p.det_A is None for p in pieces) else \
-        np.concatenate([p.det_A for p in pieces]) if len(pieces) > 1 else pieces[0].det_A
+    r.final = final
     if motions.crossings:
-        check_type_one_crossings(t, det_A)
-    mine = _joined([p.measures for p in pieces])
-
-    def measures_of(actuated) -> PathMeasures:
-        if tuple(actuated) == tuple(plan.joints):
-            return mine
-        parts = []
-        for p in pieces:  # another set (an alternative a message names): from the positions
-            src = final if p is pieces[-1] else _positions_A(robot, t, motions.q, p)
-            parts.append(path_measures(robot, src, actuated,
-                                       det_I=p.det_A if motions.det_is_I else None))
-        return _joined(parts)
-    flagged = check_path(robot, final if last == 0 else SimpleNamespace(t=t), plan.set_name,
-                         on_singular=singular, measures_of=measures_of)
-    if failed:
-        raise in_effort_units(robot, pieces[failed[0]].error)
-    with _kernel_threads(threads is not None):
-        dynamics(last, final, pieces[-1])
-    if pieces[-1].error is not None:
-        raise in_effort_units(robot, pieces[-1].error)
+        check_type_one_crossings(motions.t, np.concatenate([p.det_A for p in pieces]))
+    flagged = check_path(robot, SimpleNamespace(t=motions.t), plan.set_name,
+                         on_singular=singular, measures_of=r.measures_of)
+    if r.failed is None:
+        r.dynamics(last, final, pieces[-1])
+    error = pieces[last if r.failed is None else r.failed].error
+    if error is not None:
+        raise in_effort_units(robot, error)
     if progress is not None:
         progress(n - 1)
     return pieces, flagged, final
+
+
+@dataclass
+class _Run:
+    """The state of one :func:`run`: its chunks' bounds and pieces, the first chunk whose
+    dynamics raised, and the last chunk's motion (kept for its dynamics after the
+    whole-trajectory checks)."""
+
+    robot: ParallelRobot
+    motions: Motions
+    objective: str
+    plan: object
+    keep: Callable
+    chunked: bool  # on a pool: each chunk's kernels on one thread
+    bounds: list = field(default_factory=list)
+    pieces: list = field(default_factory=list)
+    failed: int | None = None
+    final: KinematicTrajectory | None = None
+
+    def chunk(self, i: int):
+        """Chunk i's motion and path measures, and its dynamics unless it is the last
+        chunk or an earlier chunk's dynamics raised: (Piece, its motion if the last), or
+        the motion's error."""
+        start, stop = self.bounds[i]
+        with _kernel_threads(self.chunked):
+            try:
+                motion = self.motions.motion_of(start, stop)
+            except TaskSingularityError as exc:  # its index is the chunk's
+                return TaskSingularityError(exc.frame, start + exc.index, exc.pitch)
+            except CHUNK_ERRORS as exc:
+                return exc
+            det_I = motion.det_A if self.motions.det_is_I else None
+            piece = Piece(start, stop, motion.v, motion.a, motion.det_A,
+                          path_measures(self.robot, motion, self.plan.joints, det_I=det_I))
+            if i == len(self.bounds) - 1:
+                return piece, motion
+            if self.failed is None or self.failed > i:  # (read by the pool's threads)
+                self.dynamics(i, motion, piece)
+            return piece, None
+
+    def dynamics(self, i: int, motion: KinematicTrajectory, piece: Piece) -> None:
+        """Chunk i's dynamics and distribution into ``piece`` (what keep keeps, or the
+        error)."""
+        with _kernel_threads(self.chunked):
+            try:
+                dyn = tree_dynamics(self.robot, motion, self.plan)
+                prob, sol = distribution(dyn, self.objective, self.plan, first=self.bounds[i][0])
+                piece.kept = self.keep(motion, dyn, prob, sol)
+            except CHUNK_ERRORS as exc:
+                piece.error = exc
+
+    def measures_of(self, actuated) -> PathMeasures:
+        """The path measures of an actuation set on the whole trajectory: the run's own set
+        gathered from the pieces, another one (an alternative a message names) computed
+        per piece, the last from its motion, the others from the positions."""
+        if tuple(actuated) == tuple(self.plan.joints):
+            return _joined([p.measures for p in self.pieces])
+        parts = []
+        for p in self.pieces:
+            src = self.final if p is self.pieces[-1] else _positions_A(
+                self.robot, self.motions.t, self.motions.q, p)
+            parts.append(path_measures(self.robot, src, actuated,
+                                       det_I=p.det_A if self.motions.det_is_I else None))
+        return _joined(parts)
 
 
 def _positions_A(robot: ParallelRobot, t: np.ndarray, q: np.ndarray, p: Piece):
