@@ -21,11 +21,12 @@ thousand samples reduced to what the outputs need, and
 
 Errors are raised by the chunk that meets them, naming the sample's index and time
 in the whole trajectory (the stages take the chunk's first index), with no second
-run, in the order of the stages of one chunk whatever the chunking: a chunk's motion
-error first (it stops the run: every earlier chunk's motion was fine), then a type I
-crossing, then a singular path, then the first chunk's error of the dynamics (after
-it, later chunks compute steps 2 only, what could still raise an earlier stage's
-error). So a run in chunks raises what the run in one piece raises, worded alike.
+run, and in the order in which the run in one piece meets them, whatever the
+chunking: a chunk's motion error first (it stops the run: every earlier chunk's motion
+was fine), then a type I crossing, then a singular path, then the first chunk's error
+of the dynamics (after it, later chunks compute step 2 only, what could still raise an
+earlier stage's error). So a run in chunks raises what the run in one piece raises,
+worded alike.
 
 With ``threads`` (a chunked run) chunks run ``threads`` at a time on a thread pool, each
 one's kernels on one thread (``kernels.single_thread``); without, one chunk runs
