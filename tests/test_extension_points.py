@@ -7,7 +7,10 @@ numbers are checked against an independent derivation.
 - a robot family: one ``Generator`` entry (model/generators/registry.py), which
   ``generate``, bench suites and design studies all read;
 - an importer: one ``Importer`` entry (importers/registry.py), which the loader (by
-  robot.yaml key and by file ending) and the catalog (kind, order) read.
+  robot.yaml key and by file ending) and the catalog (kind, order) read;
+- a closure type: one ``LoopClosure`` subclass and its registry line
+  (model/closures/registry.py), which robot.yaml, the pipeline, the compiled kernels
+  (through its ``compiled_form``) and the controller read.
 """
 from __future__ import annotations
 
@@ -249,6 +252,108 @@ def test_an_importer_left_out_is_gone_again():
     assert "json" not in importers.IMPORTERS
     with pytest.raises(Exception, match="catalog kind"):
         importers.catalog_rank("json")
+
+
+# -- a closure type --------------------------------------------------------------------------
+from parallel_dyn.model.closures import registry as closures  # noqa: E402
+from parallel_dyn.model.closures.base import LoopClosure  # noqa: E402
+
+_XY = np.array([[1.0, 0, 0, 0, 0, 0], [0, 1.0, 0, 0, 0, 0]])
+
+
+class ToyXYClosure(LoopClosure):
+    """Test type ``toy_xy``: the x and y components of the two origins coincide (2 rows,
+    a constant selector: the base class derives residual, Jacobian, drift and wrench
+    map from it); the compiled kernels know it as their planar-point code with the
+    world xy basis."""
+
+    type_name = "toy_xy"
+    ROWS = 2
+    linear_residual = True
+    mujoco_note = "a test type"
+
+    @property
+    def selector(self):
+        return _XY
+
+    def compiled_form(self):
+        return 0, _XY[:, :3].T, 0, None
+
+
+class ToyXYPythonClosure(ToyXYClosure):
+    """The same rows with no compiled form (a type added without C++)."""
+
+    type_name = "toy_xy_python"
+
+    def compiled_form(self):
+        return None
+
+
+@pytest.fixture
+def toy_closures(monkeypatch, tmp_path):
+    """Two registry lines; the 3-RRR's folder with its planar_point loops written as each
+    toy type (a search path of two robots)."""
+    for cls in (ToyXYClosure, ToyXYPythonClosure):
+        monkeypatch.setitem(closures.CLOSURE_TYPES, cls.type_name, cls)
+    from parallel_dyn import kernels
+    if kernels.BACKEND == "compiled":
+        from parallel_dyn.kernels import compiled
+        monkeypatch.setattr(compiled, "_reported", set())
+    spec = yaml.safe_load((robots_dir() / "3rrr" / "robot.yaml").read_text())
+    for kind in ("toy_xy", "toy_xy_python"):
+        folder = tmp_path / "robots" / kind
+        folder.mkdir(parents=True)
+        shutil.copy(robots_dir() / "3rrr" / "robot.urdf", folder / "robot.urdf")
+        loops = [{"name": lp["name"], "frame_a": lp["frame_a"], "frame_b": lp["frame_b"],
+                  "type": kind} for lp in spec["loops"]]
+        assert all(lp["type"] == "planar_point" and lp.get("normal", [0, 0, 1]) == [0, 0, 1]
+                   for lp in spec["loops"])  # the toy's plane is the 3-RRR's
+        (folder / "robot.yaml").write_text(yaml.safe_dump({**spec, "name": kind, "loops": loops}))
+    monkeypatch.setenv("PARALLEL_DYN_ROBOTS", str(tmp_path / "robots"))
+    return tmp_path / "robots"
+
+
+def test_a_new_closure_type_runs_through_the_cli_kernels_and_controller(toy_closures, tmp_path):
+    import warnings
+
+    from parallel_dyn import kernels
+    compiled_kernels = kernels.BACKEND == "compiled"
+    ref = inverse_dynamics(load_robot("3rrr"), reference_spiral(200), "min-force")
+    for kind, has_form in (("toy_xy", True), ("toy_xy_python", False)):
+        with warnings.catch_warnings(record=True) as seen:
+            warnings.simplefilter("always")
+            robot = load_robot(kind)
+            assert [type(c) for c in robot.loops.closures] == [closures.CLOSURE_TYPES[kind]] * 3
+            assert cli.main(["inverse-dynamics", kind, "--trajectory", "spiral:samples=200",
+                             "--distribution", "min-force", "--no-plots",
+                             "-o", str(tmp_path / kind)]) == 0
+            ctl = InverseDynamicsController(robot, "min-force")
+        header, table = _table(tmp_path / kind / "torques.csv")
+        assert header == ["t", "A1", "A2", "A3"]
+        # the same constraint as the 3-RRR's planar_point loops (that robot's torques are
+        # held to an independent Newton-Euler derivation in test_paper_reference.py)
+        _close(table[:, 1:], ref.tau, 1e-10, f"{kind}: torques")
+        said = [w for w in seen if issubclass(w.category, kernels.KernelsWarning)]
+        if compiled_kernels:
+            from parallel_dyn.kernels import compiled
+            spec = compiled.closure_spec(robot.loops)
+            assert (spec is not None) == has_form
+            assert ctl.backend == ("compiled" if has_form else "python")
+            # said once (per type, not per call), naming the type, when it has no form
+            assert len(said) == (0 if has_form else 1), [str(w.message) for w in said]
+            if not has_form:
+                assert "toy_xy_python" in str(said[0].message)
+        traj = reference_spiral(200)
+        ctl.reset(ref.motion.q[49])
+        tau, _ = ctl(traj.x[50], traj.x_dot[50], traj.x_ddot[50])
+        _close(tau, ref.tau[50], 1e-10, f"{kind}: controller")
+
+
+def test_a_closure_type_left_out_is_gone_again():
+    from parallel_dyn.errors import UnknownNameError
+    assert "toy_xy" not in closures.CLOSURE_TYPES
+    with pytest.raises(UnknownNameError, match="toy_xy"):
+        closures.closure_type("toy_xy")
 
 
 # -- one loader, one rank test ----------------------------------------------------------------
