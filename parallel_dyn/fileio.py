@@ -2,6 +2,8 @@
 from __future__ import annotations
 
 import csv
+import hashlib
+import json
 import math
 import os
 import shutil
@@ -10,8 +12,15 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+import numpy as np
 
-def read_time_table(path: str | Path, what: str, error, select) -> tuple[list[str], "np.ndarray"]:
+from .errors import OutputError, ResourceLimitError
+from .resources import LimitedText, get_limit
+from .version import __version__
+
+
+def read_time_table(path: str | Path, what: str, error, select, *,
+                    jumps: bool = False) -> tuple[list[str], "np.ndarray"]:
     """Read a CSV whose first selected column is time: numbers, finite, t increasing.
 
     The file is read line by line into a growing array (no list of rows of strings),
@@ -21,7 +30,8 @@ def read_time_table(path: str | Path, what: str, error, select) -> tuple[list[st
         path: the file; what: its name in messages ('trajectory', 'torques');
         error: the exception class to raise; select(header) -> the column names to
             read, in order, starting with 't' (it raises ``error`` itself for a header
-            it cannot use).
+            it cannot use); jumps: a time may be given twice in a row (a torques table's
+            jump), not thrice.
     Returns:
         (columns, table of shape (n_rows, len(columns))).
     Raises:
@@ -33,10 +43,6 @@ def read_time_table(path: str | Path, what: str, error, select) -> tuple[list[st
         ResourceLimitError: a file larger than ``table_mb`` (a device such as /dev/zero
         is stopped there) or with more rows than ``samples``.
     """
-    import numpy as np
-
-    from .errors import ResourceLimitError
-    from .resources import LimitedText, get_limit
     path = Path(path)
     note_input(path)
     try:
@@ -101,7 +107,9 @@ def read_time_table(path: str | Path, what: str, error, select) -> tuple[list[st
     table = table[:n].copy()
     if len(table) < 2:
         raise error(f"{what} {path} has {len(table)} row(s); at least 2 are needed")
-    dec = np.nonzero(np.diff(table[:, 0]) <= 0)[0]
+    step = np.diff(table[:, 0])
+    dec = np.nonzero((step < 0) | ((step == 0) & (np.r_[True, step[:-1] == 0] if jumps
+                                                  else True)))[0]
     if dec.size:
         k = int(dec[0])
         raise error(f"{what} {path}: time is not strictly increasing at line {line_of[k + 1]} "
@@ -168,7 +176,6 @@ def active_stages() -> set[Path]:
 
 
 def _sha256(path: Path) -> str:
-    import hashlib
     h = hashlib.sha256()
     with open(path, "rb") as fh:
         for block in iter(lambda: fh.read(1 << 20), b""):
@@ -193,9 +200,6 @@ def write_manifest(folder: Path, mutable=()) -> dict:
             folder is published (a journal appended run by run): recorded as present,
             without size and hash.
     """
-    import json
-
-    from .version import __version__
     files, dirs = {}, []
     for p in _entries(folder):
         rel = p.relative_to(folder).as_posix()
@@ -221,7 +225,6 @@ def foreign_content(folder: Path) -> str | None:
     It may be replaced when its manifest lists exactly its files and folders, with
     their sizes and SHA-256 unchanged.
     """
-    import json
     folder = Path(folder)
     entries = [p for p in _entries(folder) if p != folder / MARKER]
     if not (folder / MARKER).is_file():
@@ -340,7 +343,6 @@ def check_output_directory(path: str | Path, *, inputs=()) -> Path:
         OutputError: naming the problem (the foreign file, the input, the limit) and
         what would be valid.
     """
-    from .errors import OutputError
     path = Path(path).expanduser()
     if str(path) in ("", "."):
         raise OutputError("give an output folder path other than the current folder")

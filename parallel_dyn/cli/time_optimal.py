@@ -3,9 +3,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ._common import (add_json_argument, add_output_argument, add_robot_argument,
-                      add_torque_limit_argument, info, parse_limits, replay_command,
-                      torque_limits)
+from ._common import (add_json_argument, add_output_argument, add_torque_limit_argument,
+                      add_working_mode_argument, emit_output_json, info, parse_limits,
+                      replay_command, robot_command_parser, torque_limits)
 
 PATH_HELP = ("the geometric path: a trajectory builder (circle:size=0.2, spiral, line, joints, "
              "...) or a CSV file of docs/trajectories.md; its time law is dropped, only the "
@@ -15,12 +15,12 @@ PATH_HELP = ("the geometric path: a trajectory builder (circle:size=0.2, spiral,
 def add_parser(sub):
     from ..dynamics.distribution import OBJECTIVES
     from ..dynamics.time_optimal import DEFAULT_GRID
-    p = sub.add_parser("time-optimal", help="the fastest motion along a path within the "
-                                            "actuators' limits (TOPP-RA, redundancy used)",
-                       description="Time-optimal path parameterisation of ROBOT along a path "
-                                   "under torque, rate and passive-force limits; the free "
-                                   "torques of a redundant set are decision variables.")
-    add_robot_argument(p)
+    p = robot_command_parser(
+        sub, "time-optimal", help="the fastest motion along a path within the "
+                                  "actuators' limits (TOPP-RA, redundancy used)",
+        description="Time-optimal path parameterisation of ROBOT along a path "
+                    "under torque, rate and passive-force limits; the free "
+                    "torques of a redundant set are decision variables.")
     p.add_argument("--path", required=True, help=PATH_HELP)
     p.add_argument("--grid", type=int, default=DEFAULT_GRID,
                    help=f"grid points along the path (default {DEFAULT_GRID}; a builder's "
@@ -39,13 +39,17 @@ def add_parser(sub):
                    help="path speed ds/dt at the start [1/s] (default 0: at rest)")
     p.add_argument("--end-speed", type=float, default=0.0, metavar="SD",
                    help="path speed ds/dt at the end [1/s] (default 0: at rest)")
+    p.add_argument("--samples-per-interval", type=int, default=None, metavar="M",
+                   help="samples of the timed motion per grid interval written to "
+                        "trajectory.csv and the torque files (default 4, 1 for a joint path: "
+                        "the grid points only); every sample within the limits")
     p.add_argument("--trust-derivatives", action="store_true",
                    help="use a CSV path's velocities and accelerations without checking them")
     p.add_argument("--actuation", help="actuation set (default: the redundant set if any)")
     p.add_argument("--distribution", choices=OBJECTIVES, default=None,
                    help="mode that picks the torques on the timed motion (default min-force; "
                         "min-norm for a robot without passive joints)")
-    p.add_argument("--working-mode", help="working mode name (default: the robot's first)")
+    add_working_mode_argument(p)
     p.add_argument("--compare-actuation", action="store_true",
                    help="also run every actuation set on the same path and limits: "
                         "compare_actuation.csv and .png")
@@ -56,7 +60,7 @@ def add_parser(sub):
     return p
 
 
-def _solve(robot, args, set_name: str):
+def _solve(robot, args, set_name: str, samples: int = 1):
     from ..dynamics.time_optimal import time_optimal
     joints = robot.actuation(set_name)
     known = list(dict.fromkeys(j for s in robot.actuation_sets.values() for j in s))
@@ -70,7 +74,8 @@ def _solve(robot, args, set_name: str):
                         trust_derivatives=args.trust_derivatives,
                         task_speed_limit=args.task_speed_limit,
                         task_acceleration_limit=args.task_acceleration_limit,
-                        sd_start=args.start_speed, sd_end=args.end_speed)
+                        sd_start=args.start_speed, sd_end=args.end_speed,
+                        samples_per_interval=samples)
 
 
 def _passes_derivative_check(result, robot) -> bool:
@@ -82,7 +87,7 @@ def _passes_derivative_check(result, robot) -> bool:
     from ..trajectories.files import check_derivatives
     tr = result.trajectory
     try:
-        check_derivatives("trajectory.csv", TaskTrajectory(result.t, tr.x, tr.x_dot, tr.x_ddot,
+        check_derivatives("trajectory.csv", TaskTrajectory(tr.t, tr.x, tr.x_dot, tr.x_ddot,
                                                            tuple(robot.task.coordinates)))
     except TrajectoryError:
         return False
@@ -98,7 +103,7 @@ def run(args) -> int:
     robot = load_robot(args.robot)
     objective = args.distribution or ("min-force" if robot.passive_joints else "min-norm")
     main_set = resolve_actuation(robot, objective, args.actuation)
-    result = _solve(robot, args, main_set)
+    result = _solve(robot, args, main_set, args.samples_per_interval)
     durations = {main_set: result.duration}
     if args.compare_actuation:
         for name in robot.actuation_sets:
@@ -119,11 +124,12 @@ def run(args) -> int:
     if not args.quiet:
         info(f"duration {result.duration:.6g} s on {len(result.s)} grid points "
              f"(actuation '{main_set}'); wrote trajectory.csv, torques.csv, joint_forces.csv, "
-             f"time_law.csv, summary.json to {Path(args.output)}")
+             f"open_loop_torques.csv, time_law.csv, summary.json to {Path(args.output)}")
         if args.compare_actuation:
             info("  " + ", ".join(f"{k}: {v:.6g} s" for k, v in durations.items()))
         info(f"replay: {replay}")
-    if args.json:
-        from ._common import emit_json
-        emit_json({"output": str(args.output), **content})
+        info(f"open loop: parallel-dyn simulate {robot.name} --torques "
+             f"{Path(args.output) / 'open_loop_torques.csv'} --trajectory "
+             f"{Path(args.output) / 'trajectory.csv'} -o SIM_DIR")
+    emit_output_json(args, content)
     return 0

@@ -31,12 +31,18 @@ every objective):
 
 Two implementations, chosen at construction (``backend``):
 
-- ``"compiled"`` (default where the compiled kernels are built and the robot's loops
-  and task are of the kinds the C++ knows: planar_point, point, revolute, frame
-  closures and a one-frame task): one C++ call per tick (src/controller.cpp) into
-  buffers allocated at construction;
+- ``"compiled"`` (default where the compiled kernels are built and every closure of
+  the robot has a compiled form, as every registered type has, and the task is a
+  one-frame or multi-frame task map): one C++ call per tick (src/controller.cpp,
+  with the closure and task mathematics of src/closures.cpp that the batch kernels
+  use) into buffers allocated at construction;
 - ``"python"``: the batch pipeline's own functions on a one-sample batch (any robot,
   any kernels; several hundred microseconds a tick).
+
+A robot with joint friction (robot.yaml ``friction``) runs on the Python path, which
+adds the friction to the tree's forces as the batch pipeline does; the C++ step does
+not take friction yet, so ``backend=None`` falls back to Python and says so once per
+robot (a :class:`~parallel_dyn.errors.ParallelDynWarning`).
 
 Errors are the library's: a bad shape, or an input that is not finite or beyond the
 plausible magnitude of its kind (``validation.BOUNDS``: 1e4 m or rad, 1e6 m/s, 1e10
@@ -67,6 +73,63 @@ _QP_EPS_ACTIVE_SET, _QP_EPS = 1e-9, 1e-13
 #: Status codes of the C++ step (src/controller.hpp, ControllerStatus).
 (_OK, _NEEDS_QP, _NO_CONVERGENCE, _TYPE_II, _GIMBAL, _TYPE_I, _INFEASIBLE, _SINGULAR_QP,
  _NON_FINITE, _LOOPS_OPEN) = range(10)
+
+
+_FRICTION_NOTED: set = set()
+
+
+def friction_fallback(robot, backend) -> str:
+    """The reason the compiled step cannot run a robot with friction; warns once per
+    robot name when the Python path is taken in its place (``backend=None``)."""
+    reason = "the robot has joint friction (robot.yaml friction), which the C++ step does not take"
+    if backend is None and robot.name not in _FRICTION_NOTED:
+        import warnings
+
+        from ..errors import ParallelDynWarning
+        _FRICTION_NOTED.add(robot.name)
+        warnings.warn(f"InverseDynamicsController: {reason}; the Python path runs instead "
+                      "(several hundred microseconds a tick)", ParallelDynWarning, stacklevel=4)
+    return reason
+
+
+def _tick_method(names, units: str, shapes_attr: str, step: str, python_step: str,
+                 from_here: bool, doc: str):
+    """The tick method of one path (from_task, from_joints; one body, and no extra call
+    on the hot path): the three inputs as float arrays of the shapes in
+    ``getattr(self, shapes_attr)`` (else InvalidArgumentError naming them, with
+    ``units``), then the compiled step ``step`` (a non-zero status through
+    ``_finish``, which may hand the sample to the Python path ``python_step``, started
+    from the compiled step's q when ``from_here``) or the Python path."""
+
+    def tick(self, a, b, c):
+        asarray = np.asarray
+        try:
+            a, b, c = asarray(a, float), asarray(b, float), asarray(c, float)
+        except (TypeError, ValueError) as exc:
+            raise InvalidArgumentError(f"{', '.join(names)} must be arrays of real numbers "
+                                       f"[{units}]: {exc}") from None
+        shapes = getattr(self, shapes_attr)
+        if a.shape != shapes[0] or b.shape != shapes[1] or c.shape != shapes[2]:
+            want = (f"each have shape {shapes[0]} (the task coordinates "
+                    f"{list(self.robot.task.coordinates)})" if from_here else
+                    "have shapes " + ", ".join(map(str, shapes)))
+            raise InvalidArgumentError(f"{', '.join(names)} must {want}, got {a.shape}, "
+                                       f"{b.shape}, {c.shape}")
+        self._ticks += 1
+        core = self._core
+        if core is None:
+            getattr(self, python_step)(a, b, c)
+            return self.tau, self.wrenches
+        st = getattr(core, step)(a, b, c)
+        if st:
+            kw = {"q_start": self.q.copy()} if from_here else {}
+            self._finish(st, lambda: getattr(self, python_step)(a, b, c, **kw),
+                         *zip(names, (a, b, c)))
+        return self.tau, self.wrenches
+
+    tick.__name__ = tick.__qualname__ = step
+    tick.__doc__ = doc
+    return tick
 
 
 class InverseDynamicsController(PythonPath):
@@ -155,6 +218,8 @@ class InverseDynamicsController(PythonPath):
         self.wrenches = np.zeros((len(names), 6))
         self._shape_task = (dof,)
         self._shape_q, self._shape_v = (model.nq,), (model.nv,)
+        self._shapes_task = (self._shape_task,) * 3
+        self._shapes_joints = (self._shape_q, self._shape_v, self._shape_v)
         self._core = self._build_core(backend)
         self.backend = "compiled" if self._core is not None else "python"
         self._qp = self._make_qp(na - dof, na)
@@ -179,12 +244,14 @@ class InverseDynamicsController(PythonPath):
         reason = None
         if kernels.BACKEND != "compiled":
             reason = "the compiled kernels are not in use"
+        elif self.robot.friction is not None:
+            reason = friction_fallback(self.robot, backend)
         else:
             from ..kernels import _core, compiled
-            spec = compiled.newton_spec(self.robot.loops, self.robot.task)
+            spec = compiled.general_spec(self.robot.loops, self.robot.task)
             if spec is None or not hasattr(_core, "Controller"):
-                reason = ("the robot's loops or task are not of the kinds the C++ step knows "
-                          "(planar_point, point, revolute, frame; a one-frame task)")
+                reason = ("a closure or the task of the robot has no compiled form (see the "
+                          "KernelsWarning naming it)")
             elif self._spec.controller_code is None:  # the objective declares none
                 reason = f"the objective '{self.objective}' has no C++ form"
             elif self.robot.loops.rows + self.robot.task.size != self.robot.model.nv:
@@ -195,7 +262,7 @@ class InverseDynamicsController(PythonPath):
             if backend == "compiled":
                 raise kernels.KernelsUnavailableError(f"backend='compiled': {reason}")
             return None
-        kinds, fa, fb, E, tf, rows = spec
+        (kinds, fa, fb, E, r_sub, B), parts = spec
         robot, model = self.robot, self.robot.model
         jids = [robot.joint_id(j) for j in self.wrench_joints]
         sign = loop_sides(robot, jids)
@@ -210,8 +277,8 @@ class InverseDynamicsController(PythonPath):
             if self._spec.needs_passive_joints else []
         core = _core.Controller(
             model.saveToString(), np.ascontiguousarray(model.gravity.vector, dtype=float),
-            kinds, fa, fb, np.ascontiguousarray(E, dtype=float), tf, rows,
-            np.ascontiguousarray(robot.task.reference, dtype=float),
+            kinds, fa, fb, np.ascontiguousarray(E, dtype=float), r_sub,
+            np.ascontiguousarray(B, dtype=float), parts,
             [robot.v_index(j) for j in self.actuated], jids, np.ascontiguousarray(sign),
             self._spec.controller_code, passive, lo, hi, float(ASSEMBLY_TOL), 30,
             float(POWER_EPS), float(POWER_FLOOR), float(GIMBAL_LOCK_COS),
@@ -281,57 +348,22 @@ class InverseDynamicsController(PythonPath):
         """Same as :meth:`from_task`."""
         return self.from_task(x, xd, xdd)
 
-    def from_task(self, x, xd, xdd):
+    from_task = _tick_method(
+        ("x", "xd", "xdd"), "m, rad, and their rates", "_shapes_task", "from_task",
+        "_python_task", True,
         """One tick from task coordinates x [m, rad], xd, xdd, each shape (n_task,).
 
         Returns:
             (tau (n_act,) [N*m], wrenches (J, 6) [N, N*m]): the object's buffers.
-        """
-        try:
-            x, xd, xdd = (np.asarray(x, float), np.asarray(xd, float), np.asarray(xdd, float))
-        except (TypeError, ValueError) as exc:
-            raise InvalidArgumentError(f"x, xd, xdd must be arrays of real numbers [m, rad, "
-                                       f"and their rates]: {exc}") from None
-        want = self._shape_task
-        if x.shape != want or xd.shape != want or xdd.shape != want:
-            raise InvalidArgumentError(
-                f"x, xd, xdd must each have shape {want} (the task coordinates "
-                f"{list(self.robot.task.coordinates)}), got {x.shape}, {xd.shape}, {xdd.shape}")
-        self._ticks += 1
-        core = self._core
-        if core is None:
-            self._python_task(x, xd, xdd)
-            return self.tau, self.wrenches
-        st = core.from_task(x, xd, xdd)
-        if st:
-            self._finish(st, lambda: self._python_task(x, xd, xdd, q_start=self.q.copy()),
-                         ("x", x), ("xd", xd), ("xdd", xdd))
-        return self.tau, self.wrenches
-
-    def from_joints(self, q, v, a):
+        """)
+    from_joints = _tick_method(
+        ("q", "v", "a"), "rad or m, and their rates", "_shapes_joints", "from_joints",
+        "_python_joints", False,
         """One tick from a joint motion that satisfies the loops: q (nq,), v, a (nv,).
 
         Returns:
             (tau (n_act,) [N*m], wrenches (J, 6) [N, N*m]): the object's buffers.
-        """
-        try:
-            q, v, a = (np.asarray(q, float), np.asarray(v, float), np.asarray(a, float))
-        except (TypeError, ValueError) as exc:
-            raise InvalidArgumentError(f"q, v, a must be arrays of real numbers [rad or m, and "
-                                       f"their rates]: {exc}") from None
-        if q.shape != self._shape_q or v.shape != self._shape_v or a.shape != self._shape_v:
-            raise InvalidArgumentError(
-                f"q, v, a must have shapes {self._shape_q}, {self._shape_v}, {self._shape_v}, "
-                f"got {q.shape}, {v.shape}, {a.shape}")
-        self._ticks += 1
-        core = self._core
-        if core is None:
-            self._python_joints(q, v, a)
-            return self.tau, self.wrenches
-        st = core.from_joints(q, v, a)
-        if st:
-            self._finish(st, lambda: self._python_joints(q, v, a), ("q", q), ("v", v), ("a", a))
-        return self.tau, self.wrenches
+        """)
 
     # -- the compiled path's exceptions ------------------------------------------------------
     def _finish(self, st: int, python_step, *inputs) -> None:

@@ -45,8 +45,8 @@ class ClosedLoopDynamics:
     Attributes:
         actuated: actuated joint names (n_act); t: [s], shape (n,);
         N: shape (n, dof, n_act); r: shape (n, dof) [N*m]: the reduced equation N tau = r;
-        b: RNEA terms, shape (n, nv); lam0, Lam: loop forces lam = lam0 + Lam tau,
-        shapes (n, m), (n, m, n_act); w0, W: wrenches w = w0 + W tau at the joints
+        b: RNEA terms plus the joints' friction, shape (n, nv); lam0, Lam: loop
+        forces lam = lam0 + Lam tau, shapes (n, m), (n, m, n_act); w0, W: wrenches w = w0 + W tau at the joints
         ``joint_names``, shapes (n, nj, 6), (n, nj, 6, n_act) [N, N*m];
         actuated_rates: (n, n_act) [rad/s]; sigma_N: smallest singular value of N
         per sample (type II measure).
@@ -150,6 +150,8 @@ def closed_loop_dynamics(robot: ParallelRobot, motion: KinematicTrajectory,
         A = np.concatenate([robot.loops.jacobian_batch(fb), robot.task.jacobian_batch(fb)], axis=1)
         lu = None
     b, f_loc, Rj, pj = _rnea_pass(robot, motion, jids)
+    if robot.friction is not None:  # the joints' friction, on the tree's forces (module doc)
+        b = b + robot.friction.generalized_forces(motion.v)
     if progress is not None:
         progress(n - 1)
     G, N, r, lam0, Lam, sigma = kernels.projection(A, b, m, iv, factors=lu)
@@ -165,11 +167,12 @@ def closed_loop_dynamics(robot: ParallelRobot, motion: KinematicTrajectory,
                               motion.v[:, iv], sigma, names)
 
 
-def check_solvable(dyn: ClosedLoopDynamics, *, rel_tol: float = 1e-9) -> None:
+def check_solvable(dyn: ClosedLoopDynamics, *, rel_tol: float = 1e-9, first: int = 0) -> None:
     """Raise SingularityError at the first sample where N tau = r has no solution.
 
     N loses rank at a type II singularity of the actuation set; a solution then
     exists only if r happens to lie in N's range, which a generic motion does not.
+    ``first``: the index of dyn's sample 0 in the whole trajectory (the error names it).
     """
     scale = np.linalg.norm(dyn.N, axis=(1, 2))
     bad = np.nonzero(dyn.sigma_N < rel_tol * np.maximum(scale, 1e-300))[0]
@@ -181,4 +184,4 @@ def check_solvable(dyn: ClosedLoopDynamics, *, rel_tol: float = 1e-9) -> None:
             "of this set produce this motion; " + (
                 "avoid the singularity (change the path)" if dyn.N.shape[2] > dyn.N.shape[1]
                 else "avoid the singularity, or use a set with more actuators if it has none here"),
-            sample=k, t=float(dyn.t[k]), kind="type II", measure=float(dyn.sigma_N[k]))
+            sample=first + k, t=float(dyn.t[k]), kind="type II", measure=float(dyn.sigma_N[k]))

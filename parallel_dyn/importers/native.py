@@ -19,9 +19,11 @@ robot.yaml, schema 1 (SI units; see docs/robot-format.md)::
     end_effector: {frame: P, coordinates: [x, y]}
     working_modes: {paper: {configuration: {A1: -0.63, ...}, task: [0, 0]}}
     limits: {A1: {effort: 2.0}}
+    friction: {A1: {viscous: 0.02, coulomb: 0.01, offset: 0.0}, B1: {viscous: 0.001}}
 """
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -38,11 +40,18 @@ from .registry import robot_yaml_format  # noqa: F401  (re-exported: it was defi
 from .search_path import robots_dir  # noqa: F401  (re-exported: robots_dir was defined here)
 from .spec_values import analytic_problems, joint_coordinates, task_reference, urdf_effort_limits
 from .urdf_check import CapturedText, build_checked_model, captured_stderr, check_urdf  # noqa: F401
+from ..validation import BOUNDS, require_path
+from .robot_yaml import read_robot_yaml
+from ..kinematics.solvers import assemble, constraint_jacobian, solve_task
+from .mode_checks import working_mode_notes
+from ..units import EFFORT_UNITS, joint_kind
+from ..model.analytic import ANALYTIC_TYPES
+from ..kinematics.branches import branch_problems, branch_spec_problems
 
 SCHEMA_VERSION = 1
 _KNOWN_KEYS = {"schema", "name", "description", "source", "license", "urdf", "gravity",
                "loops", "actuation", "passive_joints", "end_effector", "working_modes",
-               "limits", "analytic_ik", "meshes"}
+               "limits", "analytic_ik", "meshes", "friction"}
 
 
 def resolve_robot_path(name_or_path: str | Path) -> Path:
@@ -51,7 +60,6 @@ def resolve_robot_path(name_or_path: str | Path) -> Path:
     A folder without robot.yaml, or a URDF file, is refused with what to add
     (:func:`~parallel_dyn.importers.search_path.missing_description`).
     """
-    from ..validation import require_path
     p = require_path("robot", name_or_path)
     if p.is_file() and p.suffix in (".yaml", ".yml"):
         return p.parent
@@ -64,7 +72,6 @@ def resolve_robot_path(name_or_path: str | Path) -> Path:
     cand = find_robot_folder(str(name_or_path))
     if cand is not None:
         return cand
-    from ..errors import UnknownNameError
     raise UnknownNameError("robot", str(name_or_path), builtin_robots(),
                            where="robots/ (or give a path to a robot folder)")
 
@@ -79,7 +86,6 @@ def read_description(name_or_path: str | Path) -> tuple[Path, dict]:
 def read_yaml(path: Path) -> dict:
     """A robot.yaml as a dict (:func:`parallel_dyn.importers.robot_yaml.read_robot_yaml`:
     duplicate keys, alias bombs, deep nesting and oversized files refused)."""
-    from .robot_yaml import read_robot_yaml
     return read_robot_yaml(path)
 
 
@@ -95,7 +101,6 @@ def _frame_names(model: pin.Model) -> list[str]:
 
 def _vec(value, n: int, kind: str = "length") -> np.ndarray | None:
     """n finite numbers within the plausible magnitude of ``kind`` (validation.BOUNDS)."""
-    from ..validation import BOUNDS
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError, OverflowError):
@@ -277,7 +282,6 @@ def parse_spec(spec: dict, model: pin.Model, source: str) -> tuple[dict, list[st
             tsk = None
         branch = m.get("branch") if isinstance(m, dict) else None
         if branch is not None:
-            from ..kinematics.branches import branch_spec_problems
             more = branch_spec_problems(branch, joints, f"working mode '{mname}'")
             problems += more
             branch = None if more else branch
@@ -321,7 +325,6 @@ def parse_spec(spec: dict, model: pin.Model, source: str) -> tuple[dict, list[st
 
     an = spec.get("analytic_ik")
     if an is not None:
-        from ..model.analytic import ANALYTIC_TYPES
         if not isinstance(an, dict) or an.get("type") not in ANALYTIC_TYPES:
             problems.append(f"analytic_ik.type must be one of {ANALYTIC_TYPES}")
         else:
@@ -334,6 +337,10 @@ def parse_spec(spec: dict, model: pin.Model, source: str) -> tuple[dict, list[st
                                 "form writes angles into one coordinate: declare them revolute "
                                 "(with limits) or remove analytic_ik")
     parts["analytic_ik"] = an
+    from ..model.friction import friction_from_values, friction_problems
+    more = friction_problems(spec.get("friction"), model, actuated)
+    problems += more
+    parts["friction"] = None if more else friction_from_values(model, spec.get("friction") or {})
     return parts, problems
 
 
@@ -349,9 +356,6 @@ def assemble_working_modes(robot: ParallelRobot) -> tuple[ParallelRobot, list[st
         (the robot with each working mode's guess replaced by its assembled
         configuration — a new robot, the argument is unchanged —, the problems found).
     """
-    import dataclasses
-
-    from ..kinematics.solvers import assemble, constraint_jacobian, solve_task
     problems = []
     modes = dict(robot.working_modes)
     for mode in robot.working_modes.values():
@@ -385,10 +389,8 @@ def assemble_working_modes(robot: ParallelRobot) -> tuple[ParallelRobot, list[st
                 problems.append(f"actuation set '{sname}' has {len(js)} actuators, fewer than the "
                                 f"mobility {mobility}: the mechanism cannot be driven")
         if mode.branch and mode.guess is not None:
-            from ..kinematics.branches import branch_problems
             problems += branch_problems(robot, mode.name, mode.branch, mode.guess, q)
         modes[mode.name] = dataclasses.replace(mode, q_guess=q)
-    from .mode_checks import working_mode_notes
     notes = {}
     if not problems:
         notes = {name: n for name, m in modes.items()
@@ -459,7 +461,7 @@ def robot_from_spec(spec: dict, model: pin.Model, *, source: str,
         loops=parts["loops"], actuation_sets=parts["actuation_sets"],
         passive_joints=parts["passive_joints"], task=parts["task"],
         working_modes=parts["working_modes"], limits=parts["limits"],
-        analytic_ik=parts["analytic_ik"], folder=folder,
+        analytic_ik=parts["analytic_ik"], folder=folder, friction=parts["friction"],
         meta={**{k: spec.get(k, "") for k in ("description", "source", "license")},
               "limit_sources": parts["limit_sources"]},
     )
@@ -471,7 +473,6 @@ def robot_from_spec(spec: dict, model: pin.Model, *, source: str,
 
 def _effort_unit(model, joint: str) -> str:
     """'N*m' (revolute) or 'N' (prismatic) for a joint of the model, 'N*m or N' otherwise."""
-    from ..units import EFFORT_UNITS, joint_kind
     if not model.existJointName(joint):
         return "N*m or N"
     return EFFORT_UNITS.get(joint_kind(model.joints[model.getJointId(joint)].shortname()),

@@ -11,6 +11,7 @@ is a ``pin.Model``, which Python cannot freeze: treat it as read-only.
 from __future__ import annotations
 
 import threading
+from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from types import MappingProxyType
@@ -19,8 +20,12 @@ import numpy as np
 import pinocchio as pin
 
 from .closures import LoopConstraints
+from .friction import JointFriction
 from ..errors import UnknownNameError
 from .tasks import TaskMap
+from .frames import FrameSampler
+from ..validation import check_frame_ids, InvalidArgumentError, require_instance, string_tuple
+from ..units import effort_unit, joint_kind
 
 
 @dataclass(frozen=True)
@@ -59,7 +64,10 @@ class ParallelRobot:
         task: the end-effector task map; working_modes: named assembly branches;
         limits: actuator effort limits {joint: (lower, upper)} [N*m or N];
         analytic_ik: optional closed-form description (see ``analytic``);
-        folder: the robot folder it was loaded from; meta: free-form metadata.
+        folder: the robot folder it was loaded from; meta: free-form metadata;
+        friction: the joints' friction (robot.yaml ``friction``,
+        :class:`~parallel_dyn.model.friction.JointFriction`) or None: inverse dynamics
+        adds it to the tree's generalized forces, simulation subtracts it.
     """
 
     name: str
@@ -74,13 +82,13 @@ class ParallelRobot:
     folder: Path | None = None
     meta: dict = field(default_factory=dict)
     visual_model: object | None = None
+    friction: JointFriction | None = None
 
     def __post_init__(self) -> None:
         self._validate()
         for name in _MAPPINGS:
             object.__setattr__(self, name, MappingProxyType(dict(getattr(self, name))))
         object.__setattr__(self, "_local", threading.local())
-        from .frames import FrameSampler
         object.__setattr__(self, "frame_sampler", FrameSampler(
             self.loops.frame_ids + list(getattr(self.task, "frame_ids", [self.task.frame_id])),
             rotations=self.loops.rotational or self.task.needs_rotation,
@@ -91,7 +99,6 @@ class ParallelRobot:
     def _validate(self) -> None:
         """The parts must fit the model: a frame id out of range would reach
         ``pin.updateFramePlacement`` and crash the process (issue 9)."""
-        from ..validation import InvalidArgumentError, check_frame_ids, require_instance
         require_instance("model", self.model, pin.Model, "a pinocchio.Model")
         require_instance("loops", self.loops, LoopConstraints, "a LoopConstraints")
         require_instance("task", self.task, TaskMap, "a TaskMap")
@@ -105,7 +112,6 @@ class ParallelRobot:
                 if not 0 <= int(j) < self.model.njoints:
                     raise InvalidArgumentError(f"loop '{c.name}': {attr} {j} is not a joint id "
                                                f"of the model (0..{self.model.njoints - 1})")
-        from collections.abc import Mapping
         if not isinstance(self.actuation_sets, Mapping) or not self.actuation_sets:
             raise InvalidArgumentError("actuation_sets must map set names to joint names")
         names = set(self.model.names[1:])
@@ -114,6 +120,11 @@ class ParallelRobot:
             if unknown or isinstance(joints, str):
                 raise UnknownNameError("joint", str(unknown[0] if unknown else joints), names,
                                        where=f"actuation set '{sname}'")
+        if self.friction is not None:
+            require_instance("friction", self.friction, JointFriction, "a JointFriction")
+            if self.friction.nv != self.model.nv:
+                raise InvalidArgumentError(f"friction is for nv = {self.friction.nv}, the "
+                                           f"model has nv = {self.model.nv}")
         for mode in self.working_modes.values():
             if np.shape(mode.q_guess) != (self.model.nq,):
                 raise InvalidArgumentError(f"working mode '{mode.name}': q_guess must have shape "
@@ -166,26 +177,19 @@ class ParallelRobot:
     def joint_kind(self, name: str) -> str | None:
         """'revolute', 'prismatic' (one-dof joints) or None, from the joint's Pinocchio
         model (:func:`parallel_dyn.units.joint_kind`)."""
-        from ..units import joint_kind
         return joint_kind(self.model.joints[self.joint_id(name)].shortname())
 
     def effort_units(self, joints=None) -> dict[str, str]:
         """{joint: 'N*m' or 'N'}: the unit of each joint's effort (torque of a revolute
         joint, force of a prismatic one), for ``joints`` (default: every joint of an
         actuation set). The one place outputs ask for an actuator's unit."""
-        from ..units import effort_unit
         if joints is None:
             joints = dict.fromkeys(j for s in self.actuation_sets.values() for j in s)
         return {j: effort_unit(self.model.joints[self.joint_id(j)].shortname()) for j in joints}
 
     def actuation(self, set_name: str | None = None) -> tuple[str, ...]:
         """Joint names of an actuation set (default: the first declared)."""
-        if set_name is None:
-            return next(iter(self.actuation_sets.values()))
-        if set_name not in self.actuation_sets:
-            raise UnknownNameError("actuation set", set_name, self.actuation_sets,
-                                   where=f"robot '{self.name}'")
-        return self.actuation_sets[set_name]
+        return self._named("actuation set", self.actuation_sets, set_name)
 
     def actuation_name(self, kind: str) -> str:
         """Name of the robot's non-redundant or redundant actuation set.
@@ -228,7 +232,6 @@ class ParallelRobot:
 
     def selection(self, joints: tuple[str, ...]) -> np.ndarray:
         """Selection matrix S, shape (n_act, nv), with tau_tree = S^T tau."""
-        from ..validation import string_tuple
         joints = string_tuple("joints", joints, single=False)
         S = np.zeros((len(joints), self.model.nv))
         for k, j in enumerate(joints):
@@ -237,12 +240,16 @@ class ParallelRobot:
 
     def working_mode(self, name: str | None = None) -> WorkingMode:
         """A working mode by name (default: the first declared)."""
+        return self._named("working mode", self.working_modes, name)
+
+    def _named(self, what: str, table: dict, name: str | None):
+        """``table[name]``, the first entry when name is None; an unknown name raises
+        UnknownNameError naming ``what`` and the valid names."""
         if name is None:
-            return next(iter(self.working_modes.values()))
-        if name not in self.working_modes:
-            raise UnknownNameError("working mode", name, self.working_modes,
-                                   where=f"robot '{self.name}'")
-        return self.working_modes[name]
+            return next(iter(table.values()))
+        if name not in table:
+            raise UnknownNameError(what, name, table, where=f"robot '{self.name}'")
+        return table[name]
 
     def summary(self) -> dict:
         """Catalog metadata: dof, loops, rows, actuation sets, sizes, source."""

@@ -36,6 +36,7 @@ from .. import kernels
 from .frames import FrameBatch
 from .rotation_coordinates import (inverse_rpy_jacobian, rpy_from_matrix,
                                    rpy_jacobian_derivative, wrap_angle)
+from ..validation import InvalidArgumentError, check_frame_ids
 
 TASK_COORDINATES = ("x", "y", "z", "rx", "ry", "rz")
 #: Rotation coordinates whose values wrap around (roll and yaw; pitch is in [-pi/2, pi/2]).
@@ -62,7 +63,6 @@ class TaskMap:
 
     def __init__(self, frame: str, frame_id: int, coordinates: list[str],
                  reference: np.ndarray | None = None):
-        from ..validation import InvalidArgumentError, check_frame_ids
         check_frame_ids([frame_id], 1 << 62, f"task frame {frame!r}")  # an int >= 0
         if isinstance(coordinates, str) or not coordinates or \
                 any(c not in TASK_COORDINATES for c in coordinates) or \
@@ -85,6 +85,12 @@ class TaskMap:
         return self._has_rot
 
     # -- vectorised mathematics --------------------------------------------------------
+    def compiled_parts(self) -> list[tuple[int, list[int], list[float]]]:
+        """The task as the compiled kernels read it (src/closures.hpp TaskPart): [(frame
+        id, rows of (x, y, z, rx, ry, rz), R_ref as 9 numbers row-major)], one part."""
+        return [(self.frame_id, [int(x) for x in self.rows],
+                 [float(x) for x in np.asarray(self.reference, float).ravel()])]
+
     def _rpy(self, fb: FrameBatch) -> np.ndarray:
         """Roll, pitch, yaw of R_ref^T R, shape (n, 3)."""
         return rpy_from_matrix(np.einsum("ji,njk->nik", self.reference, fb.col("R", self.frame_id)))
@@ -161,7 +167,6 @@ class TaskMap:
 
     def _check(self, model: pin.Model) -> None:
         if self.frame_id >= model.nframes:  # Pinocchio would crash (issue 9)
-            from ..validation import check_frame_ids
             check_frame_ids([self.frame_id], model.nframes, f"task frame '{self.frame}'")
 
     def jacobian(self, model: pin.Model, data: pin.Data) -> np.ndarray:
@@ -203,6 +208,10 @@ class MultiFrameTask(TaskMap):
         self.size = len(self.coordinates)
         self._has_rot = any(m.needs_rotation for m in self.maps)
         self.frame_ids = [i for _, i, _ in self.parts]
+
+    def compiled_parts(self) -> list[tuple[int, list[int], list[float]]]:
+        """One part per frame (see :meth:`TaskMap.compiled_parts`)."""
+        return [part for m in self.maps for part in m.compiled_parts()]
 
     def value_batch(self, fb: FrameBatch) -> np.ndarray:
         return np.concatenate([m.value_batch(fb) for m in self.maps], axis=1)

@@ -9,6 +9,9 @@ In the output folder:
   CSV check accepts such jumps, see :func:`~parallel_dyn.trajectories.files.piecewise_residual`);
 - ``torques.csv``, ``joint_forces.csv``, ``joints.csv``: the inverse-dynamics tables
   of the timed motion (:func:`~parallel_dyn.report.tables.write_inverse_dynamics`);
+- ``open_loop_torques.csv``: torques.csv with the torques just before each grid point
+  as a second row at the same time (a torques table with jumps, the input of
+  ``parallel-dyn simulate``);
 - ``time_law.csv``: ``s, t, sd, sdd, mvc`` per grid point [-, s, 1/s, 1/s^2, 1/s];
 - ``summary.json``: ``duration_s``, the grid, the actuation set and limits, and which
   constraint is active on which stretch (``active_stretches``), beside the
@@ -18,6 +21,8 @@ In the output folder:
 """
 from __future__ import annotations
 
+import csv
+import io
 from pathlib import Path
 
 import numpy as np
@@ -25,14 +30,15 @@ import numpy as np
 from ..dynamics.time_optimal import TimeOptimalResult
 from .plots import panel_letter, pyplot, save
 from .tables import result_summary, write_csv, write_inverse_dynamics, write_json
+from ..trajectories.base import TaskTrajectory
+from ..fileio import atomic_write_text
 
 
 def trajectory_table(result: TimeOptimalResult, coordinates) -> tuple[list[str], np.ndarray]:
     """(header, table) of trajectory.csv (TaskTrajectory.to_csv_rows: t, the coordinates,
     their v<c>, their a<c>); a joint path is written by its task motion."""
-    from ..trajectories.base import TaskTrajectory
     tr = result.trajectory
-    task = TaskTrajectory(result.t, tr.x, tr.x_dot, tr.x_ddot, tuple(coordinates))
+    task = TaskTrajectory(tr.t, tr.x, tr.x_dot, tr.x_ddot, tuple(coordinates))
     return task.to_csv_rows()
 
 
@@ -42,6 +48,9 @@ def summary(result: TimeOptimalResult, robot_name: str) -> dict:
         "robot": robot_name,
         "duration_s": result.duration,
         "grid": int(len(result.s)),
+        "samples_per_interval": result.samples_per_interval,
+        "samples": int(len(result.result.t)),
+        "planned_limit_fraction_min": float(np.min(result.limit_scale)),
         "actuation_set": result.actuation,
         "actuated_joints": list(result.result.actuated),
         "distribution": result.objective,
@@ -50,8 +59,10 @@ def summary(result: TimeOptimalResult, robot_name: str) -> dict:
         "velocity_limits": result.velocity_limits,
         "passive_force_limits_N": result.force_limits,
         "peak_effort_over_limit": {
-            j: float(np.max(np.maximum(result.tau[:, k] / result.limits[j][1],
-                                       result.tau[:, k] / result.limits[j][0])))
+            j: float(np.max(np.maximum(np.r_[result.tau[:, k], result.tau_before[:, k]]
+                                       / result.limits[j][1],
+                                       np.r_[result.tau[:, k], result.tau_before[:, k]]
+                                       / result.limits[j][0])))
             for k, j in enumerate(result.result.actuated)},
         "active_stretches": result.stretches(),
         "inverse_dynamics": result_summary(result.result),
@@ -66,6 +77,9 @@ def write_time_optimal(result: TimeOptimalResult, folder: Path, robot, *,
     folder.mkdir(parents=True, exist_ok=True)
     write_inverse_dynamics(result.result, folder, plots=False, robot=robot)
     write_csv(folder / "trajectory.csv", *trajectory_table(result, robot.task.coordinates))
+    t_ol, tau_ol = result.open_loop_torques()
+    write_csv(folder / "open_loop_torques.csv", ["t", *result.result.actuated],
+              np.column_stack([t_ol, tau_ol]))
     write_csv(folder / "time_law.csv", ["s", "t", "sd", "sdd", "mvc"],
               np.column_stack([result.s, result.t, result.sd, result.sdd, result.mvc]))
     content = {**summary(result, robot.name), **(extra or {})}
@@ -105,7 +119,7 @@ def plot_torques_vs_limits(result: TimeOptimalResult, path: Path) -> None:
     for k, (ax, j) in enumerate(zip(axes[:, 0], joints)):
         lo, hi = result.limits[j]
         unit = result.result.units[j]
-        ax.plot(result.t, result.tau[:, k], color=f"C{k}",
+        ax.plot(result.result.t, result.tau[:, k], color=f"C{k}",
                 label=f"{'f' if unit == 'N' else 'τ'} {j}")
         ax.axhline(hi, color="k", ls="--", lw=0.8)
         ax.axhline(lo, color="k", ls="--", lw=0.8, label="limits")
@@ -118,10 +132,6 @@ def plot_torques_vs_limits(result: TimeOptimalResult, path: Path) -> None:
 
 def write_comparison(durations: dict, folder: Path, *, plots: bool = True) -> None:
     """compare_actuation.csv (set, duration [s]) and compare_actuation.png (bars)."""
-    import csv
-    import io
-
-    from ..fileio import atomic_write_text
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(["actuation_set", "duration_s"])

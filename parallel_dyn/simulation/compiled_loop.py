@@ -15,7 +15,7 @@ returns at the output times), so the result is the Python loop's to rounding
 What stays on the Python loop (:func:`why_not` says which applies): the Python
 kernels in use (``PARALLEL_DYN_KERNELS=python``, or no compiler at install),
 ``method='ab4'``, ``dynamics='rigid'``, a closure type without a C++ counterpart
-(types added later), torques given as a function.
+(types added later), torques given as a function, a robot with joint friction.
 """
 from __future__ import annotations
 
@@ -25,6 +25,8 @@ from ..errors import SimulationError
 from ..model.closures import (FrameClosure, PlanarPointClosure, PointClosure, PrismaticClosure,
                               RevoluteClosure, SubspaceClosure, UniversalClosure)
 from .torques import TorqueTable
+from ..kernels.compiled import closure_spec
+from .. import kernels
 
 #: The closure classes whose mathematics the C++ has (src/closures.cpp, shared with the
 #: batched kernels); the exact classes only: a subclass may change the mathematics.
@@ -41,16 +43,14 @@ def has_counterpart(closure) -> bool:
 def _spec(loops):
     """kernels.compiled.closure_spec of the loops: (kinds, frames_a, frames_b, E, r, B),
     the one description of closures the C++ reads, or None."""
-    from ..kernels.compiled import closure_spec
     return closure_spec(loops)
 
 
 def _core():
     """The extension module when the compiled kernels are in use, else None."""
-    from .. import kernels
     if kernels.BACKEND != "compiled":
         return None
-    from ..kernels import _core
+    from ..kernels import _core  # deferred: the extension exists only where it was built
     return _core if hasattr(_core, "Simulator") else None
 
 
@@ -60,13 +60,14 @@ def why_not(sim, torques=None) -> str:
         return f"method '{sim.method}' runs on the Python loop (the compiled one is RK4)"
     if sim.dynamics != "kkt":
         return f"dynamics '{sim.dynamics}' runs on the Python loop"
+    if getattr(getattr(sim, "robot", None), "friction", None) is not None:
+        return "joint friction (robot.yaml friction) runs on the Python loop"
     if torques is not None and type(torques) is not TorqueTable:
         return "torques given as a function run on the Python loop (it calls them)"
     bad = [f"'{c.name}' ({c.kind})" for c in sim.loops.closures if not has_counterpart(c)]
     if bad:
         return "closure(s) " + ", ".join(bad) + " have no compiled counterpart"
     if _core() is None:
-        from .. import kernels
         return f"the compiled kernels are not in use ({kernels.reason or kernels.BACKEND})"
     if _spec(sim.loops) is None:
         return "the closures have no description for the compiled kernels (closure_spec)"
@@ -111,8 +112,39 @@ class CompiledLoop:
         times = np.ascontiguousarray(times, dtype=float)
         Q = np.empty((len(times), model.nq))
         V = np.empty((len(times), model.nv))
-        knots = np.ascontiguousarray(torques.t, dtype=float)
-        coef = np.ascontiguousarray(torques._coef, dtype=float)
-        status = self.core.run(np.ascontiguousarray(q, float), np.ascontiguousarray(v, float),
-                               times, float(dt), knots, coef, Q, V)
-        return Q, V, status
+        if not torques.jumps.size:
+            knots = np.ascontiguousarray(torques.t, dtype=float)
+            coef = np.ascontiguousarray(torques._coef, dtype=float)
+            return Q, V, self.core.run(np.ascontiguousarray(q, float),
+                                       np.ascontiguousarray(v, float), times, float(dt),
+                                       knots, coef, Q, V)
+        # a table with jumps: one run per piece between jumps (``times`` holds the jumps),
+        # each on its piece's own polynomials, so that a step ending at a jump takes the
+        # value just before it and the next step the value just after it
+        Q[0], V[0] = q, v
+        total = {"code": 0, "steps": 0, "evaluations": 0}
+        start = 0
+        for a, b in torques.pieces:
+            t_hi = torques.t[b - 1]
+            stop = int(np.searchsorted(times, t_hi, side="right")) - 1 \
+                if b < len(torques.t) else len(times) - 1
+            if stop <= start:
+                continue
+            knots = np.ascontiguousarray(torques.t[a:b], dtype=float)
+            coef = np.ascontiguousarray(torques._coef[a:b - 1], dtype=float)
+            if len(knots) < 2:
+                continue
+            seg = np.ascontiguousarray(times[start:stop + 1])
+            Qs, Vs = np.empty((len(seg), model.nq)), np.empty((len(seg), model.nv))
+            st = self.core.run(np.ascontiguousarray(Q[start], float),
+                               np.ascontiguousarray(V[start], float), seg, float(dt), knots,
+                               coef, Qs, Vs)
+            total["steps"] += st["steps"]
+            total["evaluations"] += st["evaluations"]
+            if st["code"]:
+                return Q, V, {**st, "steps": total["steps"], "evaluations": total["evaluations"]}
+            Q[start:stop + 1], V[start:stop + 1] = Qs, Vs
+            start = stop
+            if start == len(times) - 1:
+                break
+        return Q, V, total

@@ -29,7 +29,10 @@ Capabilities other layers ask for, instead of type names:
   closure, and why not at a given configuration;
 - :meth:`mujoco_equalities`: the MuJoCo equality constraints that express it
   (see :mod:`parallel_dyn.model.closures.equalities`), or None with
-  :attr:`mujoco_note` saying why none do.
+  :attr:`mujoco_note` saying why none do;
+- :meth:`compiled_form`: its code and data for the C++ kernels (src/closures.hpp),
+  or None when they have no counterpart of its mathematics (every compiled path then
+  says so once and computes in Python).
 
 A new type is one module with a subclass and one line in
 :mod:`parallel_dyn.model.closures.registry`.
@@ -43,6 +46,8 @@ import numpy as np
 import pinocchio as pin
 
 from ..frames import FrameBatch, FrameSampler
+from ...validation import BOUNDS  # plausible magnitude: no overflow in the norm
+from ...tolerances import CLOSURE_ANGLE_TOL, CLOSURE_MEET_TOL
 
 
 class ClosureFrames(NamedTuple):
@@ -68,7 +73,6 @@ def unit_vector(value, where: str, key: str, problems: list[str]) -> np.ndarray 
         v = np.asarray(value, dtype=float)
     except (TypeError, ValueError, OverflowError):
         v = None
-    from ...validation import BOUNDS  # plausible magnitude: no overflow in the norm
     if v is None or v.shape != (3,) or not np.all(np.isfinite(v)) or \
             np.abs(v).max() > BOUNDS["length"] or np.linalg.norm(v) < 1e-12:
         problems.append(f"{where}: '{key}' must be a non-zero 3-vector, got {value!r}")
@@ -195,6 +199,16 @@ class LoopClosure:
         return np.broadcast_to(S.T, (n, 6, self.rows)).copy()
 
     # -- capabilities ---------------------------------------------------------------------
+    def compiled_form(self) -> tuple[int, np.ndarray | None, int, np.ndarray | None] | None:
+        """How the compiled kernels know this closure: ``(code, E, r, B)`` with code the
+        ClosureKind of src/closures.hpp (0-7), E (3, 2) the planar basis of code 0 (else
+        None), r the rows of a subspace closure (codes 6, 7; else 0) and B at most 36
+        numbers of the type's data (src/closures.hpp says what each code reads; None
+        when it reads none). None: the C++ has no counterpart of this type's
+        mathematics, and the compiled paths leave it to Python. A subclass that changes
+        the mathematics must return None (or its own form)."""
+        return None
+
     def substitute_problems(self, model: pin.Model, data: pin.Data) -> list[str]:
         """Why the constraints another engine puts in this closure's place (a 3-D point
         for :attr:`as_point`, MuJoCo's equalities) would differ from it at the
@@ -212,7 +226,6 @@ class LoopClosure:
     def _rotation_problem(self, angle: float, target: float, what: str, where: str,
                           fix: str) -> list[str]:
         """The line of an orientation precondition: ``angle`` must be ``target`` [rad]."""
-        from ...tolerances import CLOSURE_ANGLE_TOL
         if abs(angle - target) <= CLOSURE_ANGLE_TOL:
             return []
         return [f"loop '{self.name}' ({self.kind}): {what} at {np.degrees(angle):.6g} deg at "
@@ -223,7 +236,6 @@ class LoopClosure:
     def _frames_meet(self, data: pin.Data, axis: np.ndarray | None = None) -> bool:
         """Frame B's origin on frame A's (or on the line through it along ``axis``, frame
         A's axes) within CLOSURE_MEET_TOL: the joint drawn assembled."""
-        from ...tolerances import CLOSURE_MEET_TOL
         Ma, Mb = data.oMf[self.frame_a_id], data.oMf[self.frame_b_id]
         d = Ma.rotation.T @ (Mb.translation - Ma.translation)
         if axis is not None:
