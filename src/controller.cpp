@@ -27,7 +27,7 @@
 #include <pinocchio/algorithm/kinematics.hpp>
 #include <pinocchio/algorithm/rnea.hpp>
 #include <pinocchio/multibody.hpp>
-#include <pinocchio/serialization.hpp>
+#include "model_io.hpp"
 #include <pinocchio/spatial.hpp>
 
 namespace pd {
@@ -412,7 +412,7 @@ Controller::Controller(const std::string& serialized, const double* gravity6,
                        ControllerSpec spec, const double* q0)
     : impl_(new Impl) {
   Impl& s = *impl_;
-  s.model.loadFromString(serialized);
+  load_model(serialized, s.model);
   s.model.gravity.linear() = Eigen::Map<const Vec3>(gravity6);
   s.model.gravity.angular() = Eigen::Map<const Vec3>(gravity6 + 3);
   s.data.reset(new Data(s.model));

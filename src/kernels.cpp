@@ -22,7 +22,7 @@
 #include <pinocchio/algorithm/kinematics.hpp>
 #include <pinocchio/algorithm/rnea.hpp>
 #include <pinocchio/multibody.hpp>
-#include <pinocchio/serialization.hpp>
+#include "model_io.hpp"
 
 namespace pd {
 
@@ -89,7 +89,7 @@ struct CoreModel::Impl {
 };
 
 CoreModel::CoreModel(const std::string& serialized) : impl_(new Impl) {
-  impl_->model.loadFromString(serialized);
+  load_model(serialized, impl_->model);
 }
 CoreModel::~CoreModel() = default;
 

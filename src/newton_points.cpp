@@ -19,7 +19,7 @@
 #include <pinocchio/algorithm/joint-configuration.hpp>
 #include <pinocchio/algorithm/kinematics.hpp>
 #include <pinocchio/multibody.hpp>
-#include <pinocchio/serialization.hpp>
+#include "model_io.hpp"
 #include <pinocchio/spatial.hpp>
 
 namespace pd {
@@ -70,7 +70,7 @@ struct PointNewton::Impl {
 };
 
 PointNewton::PointNewton(const std::string& serialized) : impl_(new Impl) {
-  impl_->model.loadFromString(serialized);
+  load_model(serialized, impl_->model);
 }
 PointNewton::~PointNewton() = default;
 int PointNewton::nq() const { return impl_->model.nq; }

@@ -21,7 +21,7 @@
 #include <pinocchio/algorithm/joint-configuration.hpp>
 #include <pinocchio/algorithm/kinematics.hpp>
 #include <pinocchio/multibody.hpp>
-#include <pinocchio/serialization.hpp>
+#include "model_io.hpp"
 #include <pinocchio/spatial.hpp>
 #if defined(__GNUC__)
 #pragma GCC diagnostic push
@@ -294,7 +294,7 @@ Simulator::Simulator(const std::string& serialized, std::vector<ClosureSpec> loo
                      std::vector<std::int64_t> iv, SimSettings settings)
     : impl_(new Impl) {
   Impl& s = *impl_;
-  s.model.loadFromString(serialized);
+  load_model(serialized, s.model);
   s.settings = settings;
   const int nv = s.model.nv;
   for (auto i : iv)
