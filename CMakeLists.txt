@@ -101,6 +101,31 @@ target_compile_definitions(_core PRIVATE PD_PINOCCHIO_VERSION="${pinocchio_VERSI
 find_package(Threads REQUIRED)
 target_link_libraries(_core PRIVATE Threads::Threads)
 
+# Compile time (docs/benchmarks.md, "Build"): the Eigen and Pinocchio headers are parsed
+# once into a precompiled header put first in every kernel source (precompiled.hpp, with
+# eigen_instances.hpp's extern templates: the decompositions are compiled once, in
+# eigen_instances.cpp); the bindings include nanobind (Python.h) first and go without it.
+# Configure with -DCMAKE_DISABLE_PRECOMPILE_HEADERS=ON to build without it (slower only).
+target_precompile_headers(_core PRIVATE "${CMAKE_SOURCE_DIR}/src/precompiled.hpp")
+set_source_files_properties(
+  "${CMAKE_SOURCE_DIR}/src/module.cpp" "${CMAKE_SOURCE_DIR}/src/controller_bind.cpp"
+  "${CMAKE_SOURCE_DIR}/src/simulator_module.cpp"
+  PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
+# Ninja runs cores + 2 jobs by default: on a small machine that is 2 more compilers of up
+# to 2 GB each for no gain in time (compiling is CPU-bound). At most one compiler per core
+# (CMAKE_BUILD_PARALLEL_LEVEL=1 still lowers it to one).
+if(CMAKE_GENERATOR MATCHES "Ninja")
+  cmake_host_system_information(RESULT _pd_cores QUERY NUMBER_OF_LOGICAL_CORES)
+  if(_pd_cores LESS 1)
+    set(_pd_cores 1)
+  endif()
+  set_property(GLOBAL APPEND PROPERTY JOB_POOLS pd_compile=${_pd_cores})
+  set_property(TARGET _core PROPERTY JOB_POOL_COMPILE pd_compile)
+  if(TARGET nanobind-static)
+    set_property(TARGET nanobind-static PROPERTY JOB_POOL_COMPILE pd_compile)
+  endif()
+endif()
+
 # Installed beside pinocchio in site-packages, the module finds the wheel's
 # libraries through this RPATH (<site-packages>/parallel_dyn/kernels -> ../../cmeel.prefix/lib);
 # parallel_dyn.kernels imports pinocchio first in any case, so the libpinocchio
