@@ -110,6 +110,7 @@ target_precompile_headers(_core PRIVATE "${CMAKE_SOURCE_DIR}/src/precompiled.hpp
 set_source_files_properties(
   "${CMAKE_SOURCE_DIR}/src/module.cpp" "${CMAKE_SOURCE_DIR}/src/controller_bind.cpp"
   "${CMAKE_SOURCE_DIR}/src/simulator_module.cpp"
+  "${CMAKE_SOURCE_DIR}/src/singular.cpp"  # Eigen/Core only: loading the PCH would double it
   PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
 # Ninja runs cores + 2 jobs by default: on a small machine that is 2 more compilers of up
 # to 2 GB each for no gain in time (compiling is CPU-bound). At most one compiler per core

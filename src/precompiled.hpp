@@ -1,5 +1,5 @@
 // The headers compiled once per build and put first in every C++ file of the kernels
-// except the nanobind bindings (CMakeLists.txt: target_precompile_headers): Eigen's
+// except the nanobind bindings and singular.cpp (CMakeLists.txt: target_precompile_headers): Eigen's
 // decompositions and the Pinocchio headers that closures, controller, kernels,
 // newton_points and simulator include, about 13 s of parsing per file otherwise.
 // Each source still includes what it uses; this file only saves the compiler the work.
