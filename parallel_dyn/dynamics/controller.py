@@ -60,12 +60,21 @@ copied at construction.
 """
 from __future__ import annotations
 
+import dataclasses
+import warnings
+
 import numpy as np
+import proxsuite
 
 from .. import kernels
-from ..errors import DistributionError, InvalidArgumentError, SingularityError
+from ..errors import DistributionError, InvalidArgumentError, ParallelDynWarning, SingularityError
+from ..model.rotation_coordinates import GIMBAL_LOCK_COS
+from ..tolerances import ASSEMBLY_TOL, JOINT_MOTION_TOL
+from ..validation import configuration, limits_dict, require_robot
 from .controller_python import PythonPath, check_plausible
 from .inverse import loop_sides
+from .objectives import POWER_EPS, POWER_FLOOR, get_objective
+from .pipeline import resolve_actuation
 
 #: ProxSuite's tolerance when it only has to find the active set, and its tight one
 #: (distribution.py's) when the active set it found is not a KKT point.
@@ -83,9 +92,6 @@ def friction_fallback(robot, backend) -> str:
     robot name when the Python path is taken in its place (``backend=None``)."""
     reason = "the robot has joint friction (robot.yaml friction), which the C++ step does not take"
     if backend is None and robot.name not in _FRICTION_NOTED:
-        import warnings
-
-        from ..errors import ParallelDynWarning
         _FRICTION_NOTED.add(robot.name)
         warnings.warn(f"InverseDynamicsController: {reason}; the Python path runs instead "
                       "(several hundred microseconds a tick)", ParallelDynWarning, stacklevel=4)
@@ -163,9 +169,6 @@ class InverseDynamicsController(PythonPath):
     def __init__(self, robot, objective: str = "min-force", *, actuation: str | None = None,
                  passive_joints=None, limits=None, wrench_joints=None,
                  working_mode: str | None = None, q_start=None, backend: str | None = None):
-        from ..validation import configuration, limits_dict, require_robot
-        from .objectives import get_objective
-        from .pipeline import resolve_actuation
         require_robot(robot)
         spec = get_objective(objective)  # DistributionError listing the valid names
         if isinstance(passive_joints, str) or \
@@ -175,7 +178,6 @@ class InverseDynamicsController(PythonPath):
         if backend not in (None, "compiled", "python"):
             raise InvalidArgumentError(f"backend must be 'compiled', 'python' or None, got "
                                        f"{backend!r}")
-        import dataclasses
         # the controller's own copy of the model (gravity included): later changes to the
         # caller's robot are not seen, on either path
         robot = dataclasses.replace(robot, model=robot.model.copy())
@@ -247,7 +249,7 @@ class InverseDynamicsController(PythonPath):
         elif self.robot.friction is not None:
             reason = friction_fallback(self.robot, backend)
         else:
-            from ..kernels import _core, compiled
+            from ..kernels import _core, compiled  # deferred: _core is absent without the C++ build
             spec = compiled.general_spec(self.robot.loops, self.robot.task)
             if spec is None or not hasattr(_core, "Controller"):
                 reason = ("a closure or the task of the robot has no compiled form (see the "
@@ -270,9 +272,6 @@ class InverseDynamicsController(PythonPath):
                                                           self._lower, -1e20))
         hi = [] if self._upper is None else list(np.where(np.isfinite(self._upper),
                                                           self._upper, 1e20))
-        from ..model.rotation_coordinates import GIMBAL_LOCK_COS
-        from ..tolerances import ASSEMBLY_TOL, JOINT_MOTION_TOL
-        from .objectives import POWER_EPS, POWER_FLOOR
         passive = [self.wrench_joints.index(j) for j in self.passive_joints] \
             if self._spec.needs_passive_joints else []
         core = _core.Controller(
@@ -296,7 +295,6 @@ class InverseDynamicsController(PythonPath):
         updated per tick; None without redundancy."""
         if r <= 0:
             return None
-        import proxsuite
         qp = proxsuite.proxqp.dense.QP(r, 0, na)
         s = qp.settings
         s.eps_abs, s.eps_rel, s.max_iter, s.verbose = _QP_EPS, 0.0, 1000, False
@@ -310,7 +308,6 @@ class InverseDynamicsController(PythonPath):
         that is not a KKT point, it solves again to its tight tolerance. Returns ProxSuite's
         x when neither gives a polished solution (``polish_fn(x, z)`` True when it did),
         or None when ProxSuite fails."""
-        import proxsuite
         qp = self._qp
         qp.update(H=Hs, g=gs, C=Z, l=lo, u=hi)
         self.qp_solves += 1
@@ -337,7 +334,6 @@ class InverseDynamicsController(PythonPath):
     def reset(self, q=None) -> None:
         """Start the next task-path Newton solve from q (default: the first start) and
         forget the side of the type I singularity."""
-        from ..validation import configuration
         q = self._q0 if q is None else configuration(self.robot, q, "q")
         self._q_prev = np.array(q, float)
         self._det_sign = 0

@@ -13,9 +13,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import DistributionError, InvalidArgumentError, SingularityError
+from ..errors import DistributionError, InvalidArgumentError, SingularityError, UnreachableError
 from ..kinematics.closed_motion import check_loop_values
+from ..kinematics.solvers import (POSITION_TOL, KinematicTrajectory, _newton, batched_solve,
+                                  distance_to_workspace)
 from ..validation import BOUNDS, UNITS
+from .distribution import build_problem, solve
+from .inverse import closed_loop_dynamics
 
 
 #: The kind of validation.BOUNDS of each input of a call (task coordinates and joint
@@ -82,9 +86,6 @@ class PythonPath:
 
     # -- the Python path (the batch pipeline's functions on one sample) ----------------------
     def _python_task(self, x, xd, xdd, q_start=None) -> None:
-        from ..errors import UnreachableError
-        from ..kinematics.solvers import (POSITION_TOL, _newton, batched_solve,
-                                          distance_to_workspace)
         check_plausible((("x", x), ("xd", xd), ("xdd", xdd)))
         robot, model = self.robot, self.robot.model
         q, res, _ = _newton(robot, self._q_prev if q_start is None else q_start, True, x,
@@ -110,14 +111,12 @@ class PythonPath:
         rhs_a = np.concatenate([-robot.loops.drift_batch(fb),
                                 xdd[None] - robot.task.drift_batch(fb)], axis=1)
         a = batched_solve(A, rhs_a)
-        from ..kinematics.solvers import KinematicTrajectory
         motion = KinematicTrajectory(np.zeros(1), x[None], xd[None], xdd[None], q[None], v, a,
                                      det, A, fb)
         self._python_dynamics(motion)
         self._q_prev = q
 
     def _python_joints(self, q, v, a) -> None:
-        from ..kinematics.solvers import KinematicTrajectory
         check_plausible((("q", q), ("v", v), ("a", a)))
         robot, d = self.robot, self.robot.task.size
         fb = robot.frame_sampler.sample_positions(robot.model, robot.data, q[None])
@@ -142,8 +141,6 @@ class PythonPath:
         self._det_sign = sg
 
     def _python_dynamics(self, motion) -> None:
-        from .distribution import build_problem, solve
-        from .inverse import closed_loop_dynamics
         dyn = closed_loop_dynamics(self.robot, motion, self.actuated,
                                    wrench_joints=self.wrench_joints)
         prob = build_problem(dyn, self.objective, passive_joints=self.passive_joints,
