@@ -13,14 +13,16 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..errors import InvalidArgumentError, ParallelDynError
+from ..kinematics.solvers import KinematicTrajectory
+from ..model.robot import ParallelRobot
+from ..resources import check_samples, robot_bytes_per_sample
+from ..trajectories.base import TaskTrajectory
+from ..validation import limits_dict, require_callable, require_robot, require_trajectory
 from .distribution import DistributionProblem, DistributionSolution
 from .inverse import ClosedLoopDynamics
 from .objectives import get_objective
 from .run import given_motions, in_effort_units, run, task_motions
-from ..kinematics.solvers import KinematicTrajectory
-from ..model.robot import ParallelRobot
-from ..errors import InvalidArgumentError
-from ..trajectories.base import TaskTrajectory
 
 if TYPE_CHECKING:  # for an annotation only: pandas is optional
     import pandas
@@ -126,9 +128,8 @@ class InverseDynamicsResult(TorqueViews):
         pandas is optional: it is needed only here. Raises ParallelDynError without it.
         """
         try:
-            import pandas as pd
+            import pandas as pd  # deferred: pandas is optional
         except ImportError as exc:
-            from ..errors import ParallelDynError
             raise ParallelDynError("to_dataframe needs pandas (pip install pandas); the "
                                    "same data are in .t, .tau and .joint_force(joint)") from exc
         columns = {f"tau_{j} [{u}]": self.tau[:, k]
@@ -247,8 +248,6 @@ def prepare(robot: ParallelRobot, trajectory, objective: str, *, actuation=None,
     ``bytes_per_sample``: the memory a sample holds, for the budget check (default:
     :func:`~parallel_dyn.resources.robot_bytes_per_sample`, the whole-array pipeline's).
     """
-    from ..resources import check_samples, robot_bytes_per_sample
-    from ..validation import limits_dict, require_callable, require_robot, require_trajectory
     require_robot(robot)
     require_trajectory(trajectory)
     require_callable("progress", progress)

@@ -23,17 +23,25 @@ naming the first grid point and the binding constraint.
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..errors import InfeasiblePathError, InvalidArgumentError, SingularityError, TrajectoryError
+from ..kinematics.motions import resolve_trajectory
+from ..kinematics.singularity import check_path
 from ..kinematics.solvers import KinematicTrajectory
 from ..model.robot import ParallelRobot
+from ..trajectories.base import TaskTrajectory
+from ..trajectories.registry import builder
+from ..trajectories.spec import TrajectorySpec, parse_spec
+from ..validation import check_int, check_number, limits_dict, require_robot
 from . import path_constraints, reachability
+from .distribution import distribute
 from .path_dynamics import PathDynamics, path_dynamics, path_motion, timed
-from .time_law import between
-from .pipeline import InverseDynamicsResult, resolve_actuation
+from .pipeline import InverseDynamicsResult, prepare, resolve_actuation
+from .time_law import between, open_loop_table
 
 #: Relative margin kept inside the torque limits when the time law is planned, so
 #: that the distribution QP on the timed motion finds the torques within them.
@@ -119,7 +127,6 @@ class TimeOptimalResult:
         """(t (r,), tau (r, n_act)): the written samples' torques with the torques just
         before each grid point as a second row at the same time (a torques table with
         jumps, :func:`.time_law.open_loop_table`)."""
-        from .time_law import open_loop_table
         return open_loop_table(self.result.t, self.result.tau, self.grid_index,
                                self.tau_before)
 
@@ -139,7 +146,6 @@ class TimeOptimalResult:
 
 def _limits(robot: ParallelRobot, joints: tuple, torque_limits) -> dict:
     """{joint: (lower, upper)} for every joint of the set, from the argument or the robot."""
-    from ..validation import limits_dict
     lim = dict(robot.limits)
     if torque_limits is not None:
         if not isinstance(torque_limits, dict):
@@ -201,9 +207,6 @@ def resolve_path(robot: ParallelRobot, path, grid: int | None, working_mode=None
     """(path motion with t = s, joint_space) from a spec text, a TaskTrajectory or a joint
     motion; a spec's ``samples`` is set to ``grid`` (a CSV, or a TaskTrajectory, is
     resampled by its quintic Hermite interpolant when ``grid`` differs from its rows)."""
-    from ..kinematics.motions import resolve_trajectory
-    from ..trajectories.registry import builder
-    from ..trajectories.spec import TrajectorySpec, parse_spec
     if isinstance(path, (str, TrajectorySpec)):
         spec = path if isinstance(path, TrajectorySpec) else parse_spec(path)
         params = dict(spec.params)
@@ -220,8 +223,7 @@ def resolve_path(robot: ParallelRobot, path, grid: int | None, working_mode=None
 def _resample(traj, n: int):
     """A task trajectory at n evenly spaced times, by the quintic Hermite interpolant
     of its positions, velocities and accelerations (SciPy's BPoly.from_derivatives)."""
-    from scipy.interpolate import BPoly
-    from ..trajectories.base import TaskTrajectory
+    from scipy.interpolate import BPoly  # deferred: slow to import, on the CLI start-up path
     yi = np.stack([traj.x, traj.x_dot, traj.x_ddot], axis=1)        # (k, 3, n_task)
     poly = BPoly.from_derivatives(traj.t, yi)
     t = np.linspace(traj.t[0], traj.t[-1], n)
@@ -268,8 +270,6 @@ def time_optimal(robot: ParallelRobot, path, *, grid: int | None = None, actuati
         InfeasiblePathError: no law keeps within the limits (the first grid point and the
             binding constraint named).
     """
-    from ..kinematics.singularity import check_path
-    from ..validation import check_int, check_number, require_robot
     require_robot(robot)
     if grid is None and isinstance(path, str):
         grid = DEFAULT_GRID
@@ -383,7 +383,6 @@ def _subset(obj, idx: np.ndarray, n: int):
     """A copy of a per-sample dataclass (PathDynamics, ClosedLoopDynamics,
     KinematicTrajectory, nested) at the samples idx: every array of leading size n is
     indexed, frames and factors dropped."""
-    import dataclasses
     out = {}
     for f in dataclasses.fields(obj):
         v = getattr(obj, f.name)
@@ -402,8 +401,6 @@ def _distribute(robot, pdyn: PathDynamics, joint_motion, sd, sdd, objective, set
     """The pipeline's distribution on the timed motion, the limits as its bounds (the
     terms are the path dynamics' combination: no second tracking, no second RNEA; the
     tests replay the written trajectory through inverse_dynamics itself)."""
-    from .distribution import distribute
-    from .pipeline import prepare
     plan = prepare(robot, joint_motion, objective, actuation=set_name, limits=limits,
                    wrench_joints=wrench)
     dyn = pdyn.closed_loop_at(joint_motion.t, sd, sdd)
@@ -439,7 +436,7 @@ def _binding(pdyn: PathDynamics, k: int, joints, limits, units: dict, *,
              moving: bool) -> tuple[str, str]:
     """(constraint name, explanation) at grid point k: the joint whose limit the static
     torques (holding the robot at rest there) need most beyond, by SciPy's HiGHS."""
-    from scipy.optimize import linprog
+    from scipy.optimize import linprog  # deferred: slow to import, on the CLI start-up path
     N, c = pdyn.N[k], pdyn.c[k]
     na = N.shape[1]
     lo = np.array([limits[j][0] for j in joints])
