@@ -77,7 +77,7 @@ def _check_workers(workers: int | None) -> int:
 
 def _client(workers: int, scheduler: str | None):
     try:
-        from dask.distributed import Client, LocalCluster
+        from dask.distributed import Client, LocalCluster  # deferred: optional, slow to import
     except ImportError as exc:  # pragma: no cover - dask is a dependency
         raise ExecutorError("running on several workers needs dask.distributed: "
                             "pip install 'dask[distributed]'") from exc
@@ -106,7 +106,7 @@ def embedded_cluster(workers: int | None = None) -> Iterator[str]:
     """
     n = _check_workers(workers)
     try:
-        from dask.distributed import LocalCluster
+        from dask.distributed import LocalCluster  # deferred: dask.distributed is optional
     except ImportError as exc:  # pragma: no cover - dask is a dependency
         raise ExecutorError("running on several workers needs dask.distributed: "
                             "pip install 'dask[distributed]'") from exc
@@ -191,7 +191,7 @@ def _completed(futures: list) -> Iterator[tuple[int, Any]]:
     """(index, result or TaskFailure) of submitted futures as they complete; the
     futures not done are cancelled when the iteration ends or is closed."""
     try:
-        from dask.distributed import as_completed
+        from dask.distributed import as_completed  # deferred: dask.distributed is optional
         index = {f.key: i for i, f in enumerate(futures)}
         for future in as_completed(futures):
             try:

@@ -186,7 +186,7 @@ def _verification_step(robot, motion, results: dict, folder: Path, *, svg: bool)
     """
     missing = {}
     try:
-        import mujoco  # noqa: F401
+        import mujoco  # noqa: F401 - deferred: mujoco is optional, only checked here
         engines = ("pinocchio", "mujoco")
     except ImportError:
         engines = ("pinocchio",)

@@ -21,7 +21,17 @@ from pathlib import Path
 
 import numpy as np
 
+from ... import kernels
+from ...dynamics.pipeline import inverse_dynamics, resolve_actuation
 from ...errors import ParallelDynError
+from ...importers.native import load_robot
+from ...kinematics import singularity
+from ...kinematics.solvers import track
+from ...kinematics.workspace import workspace_map
+from ...report import plots
+from ...report.tables import peaks
+from ..executor import TaskFailure, started_tasks
+from .evaluate import design_trajectory, prepared
 from .study import Study
 
 
@@ -52,18 +62,9 @@ def compare_one(task: CompareTask) -> dict:
         'type_II': (t (n,), {set: measure (n,)}) or None, 'bound_set': the actuation set
         of the study's type II constraint, or None}.
     """
-    from ... import kernels
     if task.one_thread:
         with kernels.single_thread():
             return compare_one(dataclasses.replace(task, one_thread=False))
-    from ...dynamics.pipeline import inverse_dynamics, resolve_actuation
-    from ...importers.native import load_robot
-    from ...kinematics import singularity
-    from ...kinematics.solvers import track
-    from ...kinematics.workspace import workspace_map
-    from ...report import plots
-    from ...report.tables import peaks
-    from .evaluate import design_trajectory, prepared
     study, label, figdir = task.study, task.label, Path(task.figdir)
     out = {"entry": {"id": int(task.design_id)}, "figures": {}, "type_II": None,
            "bound_set": None}
@@ -135,7 +136,6 @@ def compare_designs(study: Study, robots: dict, ids: dict, figdir: Path, *, clie
         robots: {label: robot folder}; ids: {label: design id}; figdir: the figures'
         folder (on this machine: pass a client only of a local cluster).
     """
-    from ..executor import started_tasks
     labels = list(robots)
     items = [CompareTask(study, label, int(ids[label]), str(robots[label]), str(figdir),
                          one_thread=client is not None) for label in labels]
@@ -151,7 +151,6 @@ def gather_compared(study: Study, robots: dict, running) -> dict:
     Raises:
         ParallelDynError: a task failed (its error text).
     """
-    from ..executor import TaskFailure
     done = {}
     for label, result in running:
         if isinstance(result, TaskFailure):

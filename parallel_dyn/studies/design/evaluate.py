@@ -26,12 +26,20 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 
-from ...errors import (InfeasibleLimitsError, ParallelDynError, SingularityError,
-                       UnreachableError)
-from .study import Study
-from .objectives import (OBJECTIVE_INFO, conditioning_along, dynamic_objectives,
+from ... import kernels
+from ...dynamics.pipeline import dynamics_along, prepare, resolve_actuation
+from ...errors import (InfeasibleLimitsError, InfeasiblePathError, ParallelDynError,
+                       SingularityError, UnreachableError)
+from ...importers.native import load_robot, robot_from_spec
+from ...kinematics.motions import resolve_trajectory
+from ...kinematics.solvers import track
+from ...kinematics.workspace import workspace_map
+from ...trajectories.base import TaskTrajectory, reference_spiral
+from .objectives import (OBJECTIVE_INFO, conditioning_along, cycle_time, dynamic_objectives,
                          min_type_II_along, moving_mass)
+from .study import Study
 
 #: Test-only hook: ``PATH`` or ``PATH@N``. The Dask worker that starts the N-th batch
 #: of the study (N = 1 by default; batches counted in ``PATH.batches``) creates PATH and
@@ -60,9 +68,6 @@ def robot_from_description(urdf_text: str, spec: dict, *, source: str = "design"
     written-file checks of a user's URDF are skipped). The tests check that a design
     built here and the folder the generator writes give the same numbers to 1e-12.
     """
-    import pinocchio as pin
-
-    from ...importers.native import robot_from_spec
     return robot_from_spec(spec, pin.buildModelFromXML(urdf_text), source=source)
 
 
@@ -81,7 +86,6 @@ def build_robot(family, params, *, source: str = "design"):
     """The robot of a parameters instance (in memory when the family allows it)."""
     if family.urdf is not None and family.spec is not None:
         return robot_from_description(family.urdf(params), family.spec(params), source=source)
-    from ...importers.native import load_robot
     folder = _process_tmp() / "robot"
     shutil.rmtree(folder, ignore_errors=True)
     family.writer(folder, params)
@@ -109,7 +113,6 @@ def prepared(study: Study) -> Prepared:
     hit = _PREPARED.get(key)
     if hit is not None:
         return hit
-    from ...trajectories.base import TaskTrajectory, reference_spiral
     traj = None
     t = study.trajectory
     if t is not None and t.kind == "spiral":
@@ -135,9 +138,7 @@ def design_trajectory(prep: Prepared, robot):
     relative to the reach gives each design its own motion; give absolute sizes to
     compare designs on one motion).
     """
-    from ...trajectories.base import TaskTrajectory
     if prep.study.trajectory.kind == "builder":
-        from ...kinematics.motions import resolve_trajectory
         return resolve_trajectory(robot, prep.study.trajectory.spec,
                                   working_mode=prep.study.working_mode)
     traj = prep.trajectory
@@ -219,13 +220,10 @@ def _one_line(exc: Exception) -> str:
 
 
 def _set_for(robot, mode: str | None, actuation: str | None, study: Study) -> str:
-    from ...dynamics.pipeline import resolve_actuation
     return resolve_actuation(robot, mode or study.distribution, actuation)
 
 
 def _along_motion(prep: Prepared, robot, rec: dict, details: dict) -> list[str]:
-    from ...dynamics.pipeline import dynamics_along, prepare
-    from ...kinematics.solvers import track
     study = prep.study
     try:
         motion = track(robot, design_trajectory(prep, robot), working_mode=study.working_mode)
@@ -292,8 +290,6 @@ def _along_motion(prep: Prepared, robot, rec: dict, details: dict) -> list[str]:
 
 def _cycle_time(robot, motion, o, study: Study, rec: dict) -> list[str]:
     """The cycle_time objective into rec; the reasons a design has none."""
-    from ...errors import InfeasiblePathError
-    from .objectives import cycle_time
     try:
         rec["objectives"][o.label] = cycle_time(robot, motion,
                                                 _set_for(robot, o.mode, o.actuation, study), o)
@@ -305,7 +301,6 @@ def _cycle_time(robot, motion, o, study: Study, rec: dict) -> list[str]:
 
 
 def _region(study: Study, robot, rec: dict, details: dict) -> list[str]:
-    from ...kinematics.workspace import workspace_map
     r = study.region
     sets = {_set_for(robot, None, x.actuation, study)
             for x in list(study.objectives) + list(study.constraints)
@@ -348,7 +343,7 @@ _ALLOCATOR: dict = {}
 
 def _in_dask_worker() -> bool:
     try:
-        from distributed import get_worker
+        from distributed import get_worker  # deferred: optional (Dask workers)
         get_worker()
     except (ImportError, ValueError):
         return False
@@ -361,7 +356,6 @@ def _worker_allocator() -> None:
     ``MALLOC_TRIM_THRESHOLD_`` otherwise makes each of them a fresh mmap)."""
     pid = os.getpid()
     if _ALLOCATOR.get("pid") != pid and _in_dask_worker():
-        from ... import kernels
         kernels.retain_freed_memory()
         _ALLOCATOR["pid"] = pid
 
@@ -371,7 +365,7 @@ def _maybe_crash_for_test() -> None:
     if not value:
         return
     try:
-        from distributed import get_worker
+        from distributed import get_worker  # deferred: optional (Dask workers)
         get_worker()
     except (ImportError, ValueError):
         return  # not in a Dask worker: never kill the caller's process
@@ -394,7 +388,6 @@ def _maybe_crash_for_test() -> None:
 
 def evaluate_batch(batch: Batch) -> list[dict]:
     """Evaluate the designs of one task, in order; one record each (see module docstring)."""
-    from ... import kernels
     _maybe_crash_for_test()
     _worker_allocator()
     pid = os.getpid()

@@ -33,6 +33,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 from functools import partial
 
+from ...dynamics.objectives import OBJECTIVE_TYPES
 from ...errors import UnknownNameError
 from ...model.generators import planar, platform, spatial
 from ...model.generators.registry import GENERATORS, Generator, canonical_name, get_generator
@@ -242,7 +243,6 @@ def distribution_modes(*, redundant: bool) -> tuple[str, ...]:
     """The registered distribution objectives a robot can use, read when asked (so an
     objective registered later is included): every one with redundant actuation, the
     ones that need no redundancy (``non-redundant``) without."""
-    from ...dynamics.objectives import OBJECTIVE_TYPES
     return tuple(name for name, o in OBJECTIVE_TYPES.items()
                  if redundant or not o.needs_redundancy)
 

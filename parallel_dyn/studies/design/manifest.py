@@ -28,10 +28,16 @@ a working mode or actuation set the family's robots do not have.
 """
 from __future__ import annotations
 
+import tempfile
 from pathlib import Path
 
+from ...errors import UnknownNameError
+from ...fileio import note_input
+from ...importers.native import read_yaml
+from ...importers.robot_yaml import YamlProblem, read_yaml_document
+from ...resources import get_limit
 from ...validation import value_problem
-from .families import Family, family_names, find_family
+from .families import Family, distribution_modes, family_names, find_family
 from .readers import mapping, number, unknown_keys
 from .sections import (parse_constraints, parse_objectives, parse_region, parse_report,
                        parse_search, parse_trajectory)
@@ -52,7 +58,6 @@ def resolve_study_path(name_or_path: str | Path) -> Path:
     cand = EXAMPLES_DIR / f"{name_or_path}.yaml"
     if cand.is_file():
         return cand
-    from ...errors import UnknownNameError
     raise UnknownNameError("design study", str(name_or_path), builtin_examples(),
                            where="the built-in examples (or give a path to a study YAML file)")
 
@@ -72,12 +77,10 @@ def load_study(study, *, base_dir: str | Path | None = None) -> Study:
         return study
     source = "study"
     if isinstance(study, (str, Path)):
-        from ...fileio import note_input
         path = resolve_study_path(study)
         note_input(path)  # an output folder holding it is never replaced
         source = str(path)
         base_dir = path.parent if base_dir is None else base_dir
-        from ...importers.robot_yaml import YamlProblem, read_yaml_document
         try:  # robot.yaml's strict reader: duplicate keys, alias bombs, depth, size
             data = read_yaml_document(path, "design study")
         except YamlProblem as exc:
@@ -129,7 +132,6 @@ def parse_study(data: dict, *, source: str = "study", base_dir: Path = Path(".")
     region = parse_region(motion.get("region"), coords, problems)
     if traj is None and region is None and len(problems) == before:
         problems.append("motion must give a trajectory, a region, or both")
-    from .families import distribution_modes
     every = distribution_modes(redundant=True)
     modes = fam.supported_modes(base) if fam is not None and base is not None else every
     dist = data.get("distribution", "min-force")
@@ -306,7 +308,6 @@ def _size_problems(traj, region, search, report, problems: list) -> None:
     """The resource limits of robot.yaml and trajectories on the study's sizes, before
     any design is evaluated: samples of the trajectory and of the grids (the
     ``samples`` limit, held in memory per design), and the number of designs."""
-    from ...resources import get_limit
     most = get_limit("samples")
     sizes = []
     if traj is not None and traj.kind != "csv":
@@ -346,8 +347,6 @@ def _start_spec(fam, base, vary, start: dict, problems: list) -> dict | None:
         p = fam.apply(base, values)
         if fam.spec is not None:
             return fam.spec(p)
-        import tempfile
-        from ...importers.native import read_yaml
         with tempfile.TemporaryDirectory() as tmp:
             return read_yaml(Path(fam.writer(tmp, p)) / "robot.yaml")
     except Exception as exc:  # noqa: BLE001 - a generator's own check, reported

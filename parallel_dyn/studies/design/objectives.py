@@ -49,6 +49,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ...dynamics.time_optimal import time_optimal
+from ...kernels.python import inverse_condition
+from ...kinematics.solvers import batched_solve
+
 #: name -> (unit, sense (+1 minimise, -1 maximise), needs: 'trajectory', 'any' or 'none',
 #: uses a distribution mode)
 OBJECTIVE_INFO = {
@@ -113,7 +117,6 @@ class Constraint:
 def inverse_condition_batch(M: np.ndarray) -> np.ndarray:
     """sigma_min / sigma_max of each matrix of a stack, shape (n, r, c) -> (n,) (0 if null;
     NumPy's SVD, :func:`parallel_dyn.kernels.python.inverse_condition`)."""
-    from ...kernels.python import inverse_condition
     return inverse_condition(M)
 
 
@@ -190,7 +193,6 @@ def conditioning_along(robot, motion, joints) -> np.ndarray:
     The inverse condition number of ``S G`` with ``v = G x_dot`` (``A G = [0; I]``),
     as in :func:`parallel_dyn.kinematics.singularity.measures`.
     """
-    from ...kinematics.solvers import batched_solve
     n, m, dof = len(motion.t), robot.loops.rows, robot.dof
     rhs = np.zeros((n, motion.A.shape[1], dof))
     rhs[:, m:, :] = np.eye(dof)
@@ -211,7 +213,6 @@ def _trapezoid(y: np.ndarray, t: np.ndarray) -> float:
 def cycle_time(robot, motion, set_name: str, objective: Objective) -> float:
     """The time-optimal duration [s] along a tracked motion's path (its geometry) for an
     actuation set, within +-effort on every actuator (the robot's limits without one)."""
-    from ...dynamics.time_optimal import time_optimal
     limits = None if objective.effort is None else \
         {j: (-objective.effort, objective.effort) for j in robot.actuation(set_name)}
     return time_optimal(robot, motion, actuation=set_name, distribution=objective.mode,

@@ -3,13 +3,14 @@ from __future__ import annotations
 
 import math
 
+from ...validation import strict_float
+
 
 def number(x) -> float | None:
     """A finite float from a number or a numeric string ('4e-5': YAML 1.1 reads it as text)."""
     if isinstance(x, bool):
         return None
     if isinstance(x, str):  # written as the library's files are: no '_', no 'inf'
-        from ...validation import strict_float
         x = strict_float(x.strip())
         if x is None:
             return None

@@ -18,12 +18,18 @@ Written into the study folder when every design is in (:func:`write_outputs`):
 """
 from __future__ import annotations
 
+import base64
+import html
+import re
 from pathlib import Path
 
 import numpy as np
 
 from ...fileio import atomic_write_text
+from ...report.plots import pyplot, save
+from ...report.tables import write_json
 from ...units import common_unit, effort_quantity
+from .compare import compare_designs, gather_compared
 from .study import Study
 from .table import DesignTable
 
@@ -74,7 +80,6 @@ def _limits(v: np.ndarray, pad: float = 0.08) -> tuple[float, float]:
 def plot_pareto(table: DesignTable, path: Path, *, svg: bool = False) -> None:
     """Objective space, the first two objectives (or the only one against the id): every
     design (left, framed on the feasible ones and the start), and the front (right)."""
-    from ...report.plots import pyplot, save
     plt = pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(11.5, 4.6), layout="constrained")
     feas, infeas = table.feasible, ~table.feasible & np.all(np.isfinite(table.F), axis=1)
@@ -119,7 +124,6 @@ def plot_pareto(table: DesignTable, path: Path, *, svg: bool = False) -> None:
 
 def plot_parallel(table: DesignTable, path: Path, *, svg: bool = False) -> None:
     """Parallel coordinates of parameters and objectives (each scaled to [0, 1])."""
-    from ...report.plots import pyplot, save
     plt = pyplot()
     names = list(table.parameter_names) + list(table.objective_names)
     M = np.column_stack([table.X, table.F])
@@ -152,7 +156,6 @@ def plot_type_II(curves: dict, path: Path, *, bound: float | None = None,
         curves: {design label: (t (n,), {set: measure (n,)})};
         bound, bound_set: the study's type II bound and the set it applies to.
     """
-    from ...report.plots import pyplot, save
     plt = pyplot()
     sets = list(next(iter(curves.values()))[1])
     fig, axes = plt.subplots(1, len(sets), figsize=(5 * len(sets), 3.6), squeeze=False,
@@ -313,10 +316,6 @@ def _md(blocks) -> str:
 
 
 def _html(blocks, folder: Path, title: str) -> str:
-    import base64
-    import html
-    import re
-
     def inline(text):
         t = html.escape(text)
         t = re.sub(r"\*\*(.+?)\*\*", r"<b>\1</b>", t)
@@ -357,8 +356,6 @@ def write_outputs(study: Study, table: DesignTable, *, folder: Path, report: boo
             the compared designs of the report are computed and drawn there, in
             parallel, while this process draws the Pareto plots; None: all here.
     """
-    from ...report.tables import write_json
-    from .compare import compare_designs, gather_compared
     folder = Path(folder)
     atomic_write_text(folder / "designs.csv", table.to_csv_text())
     summ = summary(study, table, timing=timing)

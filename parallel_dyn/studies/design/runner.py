@@ -18,12 +18,14 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from ...errors import OutputError
-from ..executor import TaskFailure, connected, embedded_cluster, run_tasks
+from ..executor import (ExecutorError, TaskFailure, _check_workers, connected, embedded_cluster,
+                        run_tasks)
 from .evaluate import Batch, evaluate_batch, new_record
 from .manifest import load_study
-from .study import Study
+from .report import write_outputs
 from .search import Design, make_search
 from .store import FolderStore, MemoryStore
+from .study import Study
 from .table import DesignTable, choose
 
 
@@ -80,9 +82,8 @@ def _cluster_size(address: str) -> int:
     Raises:
         ExecutorError: the scheduler cannot be reached.
     """
-    from ..executor import ExecutorError
     try:
-        from dask.distributed import Client
+        from dask.distributed import Client  # deferred: optional, slow to import
     except ImportError as exc:  # pragma: no cover - dask is a dependency
         raise ExecutorError("a Dask scheduler needs dask.distributed: pip install "
                             "'dask[distributed]'") from exc
@@ -139,7 +140,6 @@ def run_study(study, *, output: str | Path | None = None, workers: int | None = 
     Returns:
         the :class:`~.table.DesignTable` (``chosen`` holds the reported designs' ids).
     """
-    from ..executor import _check_workers
     study = load_study(study)
     n_workers = _check_workers(workers) if scheduler is None else _cluster_size(scheduler)
     store = FolderStore(output, study, restart=restart) if output is not None else MemoryStore()
@@ -160,7 +160,6 @@ def run_study(study, *, output: str | Path | None = None, workers: int | None = 
             table = DesignTable.from_records(study, list(store.records.values()))
             table.chosen = choose(table, study.report.best)
             if output is not None:
-                from .report import write_outputs
                 if stage is not None:
                     stage("writing the table, plots and robot folders" + (
                         " and the report (every distribution mode of the chosen designs)"

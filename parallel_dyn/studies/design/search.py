@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .evaluate import margin_names
 from .study import Study
 
 #: The objective value NSGA-II is told for a design whose objective was not computed.
@@ -105,7 +106,6 @@ def violation_matrix(study: Study, records: list[dict]) -> np.ndarray:
     points missed; type_II and torque_limit: -margin / bound. A margin not computed
     (the evaluation stopped before it) counts 1, an unassemblable or failed design 2.
     """
-    from .evaluate import margin_names
     names = margin_names(study)
     bounds = {c.label: c.bound for c in study.constraints}
     G = np.empty((len(records), len(names)))
@@ -138,11 +138,10 @@ class NSGA2Search:
     """
 
     def __init__(self, study: Study):
-        from pymoo.algorithms.moo.nsga2 import NSGA2
+        from pymoo.algorithms.moo.nsga2 import NSGA2  # deferred: pymoo is optional
         from pymoo.core.problem import Problem
         self.study = study
         lo, hi = _bounds(study)
-        from .evaluate import margin_names
         self._n_con = len(margin_names(study))
         self.problem = Problem(n_var=len(lo), n_obj=len(study.objectives),
                                n_ieq_constr=self._n_con, xl=lo, xu=hi)
@@ -169,7 +168,7 @@ class NSGA2Search:
         return out
 
     def tell(self, records: list[dict]) -> None:
-        from pymoo.core.evaluator import Evaluator
+        from pymoo.core.evaluator import Evaluator  # deferred: pymoo is optional
         from pymoo.problems.static import StaticProblem
         F = objective_matrix(self.study, records)
         kw = {"F": F}

@@ -11,8 +11,11 @@ from pathlib import Path
 import numpy as np
 
 from ...errors import ParallelDynError
+from ...trajectories.base import load_trajectory_csv
+from ...trajectories.registry import BUILDERS, parameter_problems
+from ...trajectories.spec import parse_spec, spec_from_mapping
 from .objectives import CONSTRAINT_NAMES, OBJECTIVE_INFO, Constraint, Objective
-from .readers import whole_number, mapping, number, unknown_keys
+from .readers import mapping, number, unknown_keys, whole_number
 from .study import Region, ReportOptions, Search, Trajectory
 
 SEARCH_METHODS = ("grid", "random", "nsga2")
@@ -22,8 +25,6 @@ def parse_builder(t, problems: list) -> Trajectory | None:
     """A trajectory of the builder registry (:mod:`parallel_dyn.trajectories.registry`):
     ``{builder: circle, radius: 0.01}`` or ``circle:radius=0.01``; task-space builders only
     (a design's motion is its end effector's)."""
-    from ...trajectories.registry import BUILDERS, parameter_problems
-    from ...trajectories.spec import parse_spec, spec_from_mapping
     try:
         spec = spec_from_mapping(t) if isinstance(t, dict) else parse_spec(t)
     except ParallelDynError as exc:
@@ -82,7 +83,6 @@ def parse_trajectory(t, coords, base_dir: Path, problems: list) -> Trajectory | 
         p = Path(path) if Path(path).is_absolute() else base_dir / path
         if not coords:
             return None
-        from ...trajectories.base import load_trajectory_csv
         try:
             traj = load_trajectory_csv(p, coords)
         except ParallelDynError as exc:
@@ -308,7 +308,7 @@ def parse_search(s, variables, objectives, problems) -> Search:
                                 minimum=2) or 2
         kw["generations"] = whole_number(s.get("generations", 10), "search.generations", problems) or 1
         try:
-            import pymoo  # noqa: F401
+            import pymoo  # noqa: F401 - deferred: pymoo is optional, only checked here
         except ImportError:
             problems.append("search.method nsga2 needs pymoo: pip install 'parallel-dyn[design]'")
     return Search(**kw)

@@ -22,7 +22,9 @@ import shutil
 from pathlib import Path
 
 from ...errors import OutputError
-from ...fileio import atomic_write_text, write_manifest
+from ...fileio import (atomic_write_text, check_output_directory, clean_stale_stages,
+                       foreign_content, output_directory, write_manifest)
+from ...report.tables import strict_json
 from .study import Study
 
 RESULTS = "designs.jsonl"
@@ -34,7 +36,6 @@ STORE_VERSION = 1
 
 def encode(record: dict) -> str:
     """One JSON line (no newline) of a record (non-finite numbers as null)."""
-    from ...report.tables import strict_json
     return json.dumps(strict_json(record), allow_nan=False, separators=(",", ":"))
 
 
@@ -94,7 +95,6 @@ class FolderStore(MemoryStore):
 
     def __init__(self, folder: str | Path, study: Study, *, restart: bool = False):
         super().__init__()
-        from ...fileio import check_output_directory, clean_stale_stages, foreign_content
         self.folder = Path(folder).expanduser()
         self.study = study
         state_path = self.folder / STATE
@@ -171,7 +171,6 @@ class FolderStore(MemoryStore):
         study.json 'complete', and what ``write_outputs(stage)`` writes) and swap it in
         as a whole (:func:`parallel_dyn.fileio.output_directory`): an interruption here
         leaves the folder as it was, resumable."""
-        from ...fileio import output_directory
         self.close()
         with output_directory(self.folder, mutable=MUTABLE) as stage:
             shutil.copy2(self.folder / RESULTS, stage / RESULTS)

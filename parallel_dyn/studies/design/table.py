@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .evaluate import margin_names
 from .study import Study
 
 
@@ -54,7 +55,6 @@ class DesignTable:
     @classmethod
     def from_records(cls, study: Study, records: list[dict]) -> "DesignTable":
         """Build the table of a study from its records (any order; sorted by id)."""
-        from .evaluate import margin_names
         recs = sorted(records, key=lambda r: r["id"])
         pn = study.variables
         on = tuple(o.label for o in study.objectives)
@@ -176,7 +176,7 @@ class DesignTable:
     def to_dataframe(self):
         """The table as a pandas DataFrame (pandas is optional: ImportError names it)."""
         try:
-            import pandas as pd
+            import pandas as pd  # deferred: pandas is optional
         except ImportError as exc:
             raise ImportError("DesignTable.to_dataframe needs pandas (pip install pandas); "
                               "the table's arrays need nothing") from exc
