@@ -20,10 +20,12 @@ import numpy as np
 import scipy.linalg
 
 from ..errors import AssemblyError, ParallelDynError
-from ..kinematics.solvers import KinematicTrajectory
+from ..kinematics.reach import home_configuration, joint_reach
+from ..kinematics.solvers import (KinematicTrajectory, acceleration_from_actuated,
+                                  constraint_jacobian, solve_actuated, velocity_from_actuated)
 from ..model.robot import ParallelRobot
 from ..tolerances import BASE_COEFFICIENT_TOL, BASE_RANK_TOL, BASE_ZERO_COLUMN_TOL
-from .regressor import Regressor, regressor
+from .regressor import Regressor, parameter_units, regressor
 
 #: Random closed samples stacked for the base parameters (and tried at most 4 times
 #: as many positions).
@@ -119,7 +121,6 @@ def cached_joint_reach(robot: ParallelRobot, joints: tuple[str, ...], working_mo
     """(home configuration, :func:`parallel_dyn.kinematics.reach.joint_reach`) of a set,
     cached per robot, set and working mode (the sweeps cost hundreds of solves; base
     parameters and excitation of one robot share them)."""
-    from ..kinematics.reach import home_configuration, joint_reach
     key = (id(robot.model), tuple(joints), working_mode)
     hit = _REACH.get(key)
     if hit is not None and hit[0] is robot.model:
@@ -139,8 +140,6 @@ def random_samples(robot: ParallelRobot, n: int = BASE_SAMPLES, *, seed: int = 0
     accelerations standard normal [rad/s, rad/s^2 or m/s, m/s^2]; the loops give the
     other joints (forward kinematics from home, so every sample is on the working
     mode's branch or on one next to it: any closed configuration serves)."""
-    from ..kinematics.solvers import (acceleration_from_actuated, constraint_jacobian,
-                                      solve_actuated, velocity_from_actuated)
     rng = np.random.default_rng(seed)
     joints = robot.actuation(robot.actuation_name("non_redundant"))
     q0, reach = cached_joint_reach(robot, joints, working_mode)
@@ -220,6 +219,5 @@ def base_parameters(robot: ParallelRobot, actuation: str | tuple[str, ...] | Non
 
 def base_of(robot: ParallelRobot, reg: Regressor, *, tol: float = BASE_RANK_TOL) -> BaseParameters:
     """Base parameters from an already computed regressor of generic samples."""
-    from .regressor import parameter_units
     units = parameter_units(robot, reg.actuated)[:reg.p]
     return qr_base(reg.stacked(), reg.names, units, tol=tol)

@@ -17,6 +17,7 @@ the standard parameters with the fitted base values, those nearest the nominal o
 from __future__ import annotations
 
 import numpy as np
+from scipy.optimize import linprog
 
 from ..errors import IdentificationError
 
@@ -27,7 +28,7 @@ NOMINAL_WEIGHT = 1e-6
 def available() -> str | None:
     """None when cvxpy can be imported, else the reason it cannot."""
     try:
-        import cvxpy  # noqa: F401
+        import cvxpy  # noqa: F401 - deferred: cvxpy is optional and slow to import
     except ImportError as exc:
         return f"cvxpy is not installed ({exc}); pip install 'parallel-dyn[identification]'"
     return None
@@ -77,7 +78,7 @@ def consistent_estimate(Ww: np.ndarray | None, yw: np.ndarray | None, B: np.ndar
     why = available()
     if why:
         raise IdentificationError(f"the physically consistent estimate needs {why}")
-    import cvxpy as cp
+    import cvxpy as cp  # deferred: cvxpy is optional and slow to import
     p = B.shape[1]
     scale = np.maximum(np.abs(theta0), 1e-3 * max(np.abs(theta0).max(), 1e-12))
     x = cp.Variable(p)
@@ -157,7 +158,6 @@ def dissipative_friction(B: np.ndarray, theta: np.ndarray, names: list[str],
     theta[f] = x0
     if not np.any(x0[diss] < 0):
         return theta, []
-    from scipy.optimize import linprog
     Bf = B[:, f]
     rows = np.any(Bf != 0, axis=1)
     Bf = Bf[rows]

@@ -22,9 +22,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.linalg
 
 from ..errors import IdentificationError
-from ..tolerances import BASE_RANK_TOL, EXCITATION_COND_MAX
+from ..tolerances import BASE_RANK_TOL, EXCITATION_COND_MAX, EXCITATION_MIN_COLUMN
 
 
 @dataclass
@@ -106,9 +107,6 @@ def check_excitation(Wb: np.ndarray, names: list[str], *, max_cond: float = EXCI
     (rows, r) cannot see: a column below ``EXCITATION_MIN_COLUMN`` times its
     ``reference_rms`` (r,) (or zero), rank-deficient (pivoted QR, ``tol``), or condition
     number of the column-scaled matrix above ``max_cond``. Returns the condition number."""
-    import scipy.linalg
-
-    from ..tolerances import EXCITATION_MIN_COLUMN
     rows, r = Wb.shape
     if rows < r:
         raise IdentificationError(f"the log has {rows} equations for {r} base parameters: "

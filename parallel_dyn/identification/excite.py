@@ -21,11 +21,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.optimize import minimize
 
 from ..errors import ParallelDynError
+from ..kinematics.motions import joint_space_motion
+from ..kinematics.reach import home_configuration
 from ..kinematics.solvers import KinematicTrajectory
 from ..model.robot import ParallelRobot
-from .base import BaseParameters, base_parameters
+from ..validation import check_int, check_number
+from .base import BaseParameters, base_parameters, cached_joint_reach
 from .estimate import scaled_cond
 from .regressor import regressor
 
@@ -76,7 +80,6 @@ def fourier(t, q0, a, b, f):
 
 def closed_motion(robot: ParallelRobot, t, q, v, a, joints, q_home) -> KinematicTrajectory:
     """The closed-loop motion the driving joints give (joint_space_motion)."""
-    from ..kinematics.motions import joint_space_motion
     return joint_space_motion(robot, t, q, v, a, joints, q_start=q_home)
 
 
@@ -94,10 +97,6 @@ def excite(robot: ParallelRobot, *, harmonics: int = 3, frequency_hz: float = 0.
     Raises:
         ParallelDynError: no start closes the loops away from a singularity.
     """
-    from scipy.optimize import minimize
-
-    from .base import cached_joint_reach
-    from ..validation import check_int, check_number
     check_int("harmonics", harmonics, minimum=1, maximum=20)
     check_number("frequency_hz", frequency_hz, positive=True)
     check_int("eval_samples", eval_samples, minimum=8)
@@ -160,7 +159,6 @@ def excite(robot: ParallelRobot, *, harmonics: int = 3, frequency_hz: float = 0.
 def excitation_motion(robot: ParallelRobot, exc: Excitation, *, periods: int = 2,
                       rate_hz: float = 200.0, working_mode: str | None = None) -> KinematicTrajectory:
     """The closed motion of an excitation over ``periods`` periods at ``rate_hz``."""
-    from ..kinematics.reach import home_configuration
     n = int(round(periods * rate_hz / exc.frequency_hz)) + 1
     t = np.arange(n) / rate_hz
     q, v, a = exc.joint_motion(t)

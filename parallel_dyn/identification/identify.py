@@ -17,9 +17,12 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import IdentificationError
 from ..model.robot import ParallelRobot
 from ..tolerances import EXCITATION_COND_MAX
+from ..validation import check_choice
 from .base import BaseParameters, base_parameters
+from .consistent import available, consistency_problems, consistent_estimate, dissipative_friction
 from .estimate import Estimate, check_excitation, ols, predict_torques, whiten, wls
 from .logs import Log, read_log
 from .regressor import Regressor, body_names, friction_joints, regressor, standard_parameters
@@ -198,7 +201,6 @@ def identify(robot: ParallelRobot, data: str | Path | Log, *, validate: str | Pa
         IdentificationError: a bad log, or one that does not excite the base parameters
         (their names in ``.parameters``).
     """
-    from ..validation import check_choice
     check_choice("method", method, ("wls", "ols"))
     opts = dict(actuation=actuation, cutoff_hz=cutoff_hz, decimate=decimate,
                 derivatives=derivatives, working_mode=working_mode)
@@ -215,8 +217,6 @@ def identify(robot: ParallelRobot, data: str | Path | Log, *, validate: str | Pa
     est = e_wls if method == "wls" else e_ols
     theta0 = nominal_theta(robot, reg)
     theta = minimum_norm_theta(bp, est.beta, theta0)
-    from .consistent import (available, consistency_problems, consistent_estimate,
-                             dissipative_friction)
     bodies = body_names(robot)
     nb = robot.model.njoints - 1
     theta_c, note = None, ""
@@ -235,7 +235,6 @@ def identify(robot: ParallelRobot, data: str | Path | Log, *, validate: str | Pa
     bad = consistency_problems(theta[:10 * nb], bodies)
     source = "nominal + minimum-norm correction"
     if bad and available() is None:
-        from ..errors import IdentificationError
         try:
             theta = consistent_estimate(None, None, bp.B, theta0, nb, len(friction_joints(robot)),
                                         beta=est.beta)
@@ -259,7 +258,6 @@ def identify(robot: ParallelRobot, data: str | Path | Log, *, validate: str | Pa
     if validate is not None:
         vlog = validate if isinstance(validate, Log) else read_log(robot, validate, **opts)
         if set(vlog.actuated) != set(log.actuated):
-            from ..errors import IdentificationError
             raise IdentificationError(f"the validation log {vlog.source} measures "
                                       f"{list(vlog.actuated)}, the log {list(log.actuated)}: "
                                       "both must measure the same motors")

@@ -29,10 +29,15 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import AssemblyError, IdentificationError, SingularityError
-from ..kinematics.solvers import KinematicTrajectory
+from ..errors import AssemblyError, IdentificationError, InvalidArgumentError, SingularityError
+from ..fileio import read_time_table
+from ..kinematics.closed_motion import check_closed_motion
+from ..kinematics.motions import joint_space_motion
+from ..kinematics.reach import home_configuration
+from ..kinematics.solvers import KinematicTrajectory, solve_actuated
 from ..model.robot import ParallelRobot
 from ..tolerances import LOG_POSITION_TOL, LOG_TIME_UNIFORMITY
+from ..validation import check_choice, require_robot
 
 #: Default cut-off of the zero-phase low-pass filter [Hz].
 DEFAULT_CUTOFF_HZ = 10.0
@@ -75,7 +80,6 @@ def _fail(source, message: str):
 
 def read_columns(path: str | Path) -> tuple[str, dict]:
     """The log's columns {name: values (n,)} from a CSV or an output folder."""
-    from ..fileio import read_time_table
     path = Path(path)
 
     def table(p, keep=None):
@@ -179,7 +183,7 @@ def derivative(x: np.ndarray, dt: float) -> np.ndarray:
 
 def lowpass(x: np.ndarray, rate_hz: float, cutoff_hz: float) -> np.ndarray:
     """Zero-phase Butterworth low-pass along axis 0 (``filtfilt``), shape of x."""
-    from scipy.signal import butter, filtfilt
+    from scipy.signal import butter, filtfilt  # deferred: slow to import, on the CLI start-up path
     b, a = butter(FILTER_ORDER, cutoff_hz / (0.5 * rate_hz))
     # padded (odd extension) by several time constants, so the ends' transient is small
     pad = min(len(x) - 1, int(np.ceil(PAD_PERIODS * rate_hz / cutoff_hz)))
@@ -209,7 +213,6 @@ def read_log(robot: ParallelRobot, source: str | Path, *, actuation: str | None 
     Raises:
         IdentificationError: naming the column, row, time or option at fault.
     """
-    from ..validation import check_choice, require_robot
     require_robot(robot)
     check_choice("derivatives", derivatives, ("auto", "log", "filter"))
     src, cols = read_columns(source)
@@ -275,8 +278,6 @@ def _given_motion(robot, cols, keep) -> KinematicTrajectory | None:
     """Every joint's q, v, a as the log gives them (joints.csv of inverse-dynamics), when
     it gives them all for one-dof joints and they close the loops
     (:func:`parallel_dyn.kinematics.closed_motion.check_closed_motion`); else None."""
-    from ..errors import InvalidArgumentError
-    from ..kinematics.closed_motion import check_closed_motion
     model = robot.model
     if any(model.joints[j].nq != 1 or model.joints[j].nv != 1 for j in range(1, model.njoints)):
         return None
@@ -299,9 +300,6 @@ def _given_motion(robot, cols, keep) -> KinematicTrajectory | None:
 
 
 def _closed_motion(robot, src, t, q, v, a, driving, working_mode) -> KinematicTrajectory:
-    from ..kinematics.motions import joint_space_motion
-    from ..kinematics.reach import home_configuration
-    from ..kinematics.solvers import solve_actuated
     q_home = home_configuration(robot, working_mode)
     try:
         q_start = solve_actuated(robot, q[0], driving, q_home)

@@ -23,9 +23,12 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import IdentificationError
 from ..fileio import atomic_write_text
+from ..report.plots import panel_letter, power_of_ten, pyplot, save, scaled_unit
 from ..report.tables import write_json
 from .identify import IdentificationResult
+from .robot_folder import write_robot_folder
 
 
 def _text_csv(header: list[str], rows: list[list]) -> str:
@@ -49,7 +52,6 @@ def parameters_rows(result: IdentificationResult) -> list[list]:
 
 def plot_fit(t, measured, predicted, joints, path: Path, title: str) -> None:
     """Measured and predicted torques, one panel per actuator (report/plots style)."""
-    from ..report.plots import panel_letter, power_of_ten, pyplot, save, scaled_unit
     plt = pyplot()
     n = len(joints)
     fig, axes = plt.subplots(n, 1, figsize=(6.4, 1.9 * n + 0.6), squeeze=False, sharex=True,
@@ -70,8 +72,6 @@ def plot_fit(t, measured, predicted, joints, path: Path, title: str) -> None:
 def write_identification(result: IdentificationResult, robot, folder: Path, *,
                          plots: bool = True) -> dict:
     """Write the files of the module docstring into ``folder``; returns the summary."""
-    from ..errors import IdentificationError
-    from .robot_folder import write_robot_folder
     folder = Path(folder)
     atomic_write_text(folder / "parameters.csv", _text_csv(
         ["name", "unit", "value", "std", "rel_std_percent", "nominal", "combination"],

@@ -39,6 +39,7 @@ from .. import kernels
 from ..kinematics.solvers import KinematicTrajectory
 from ..model.friction import coulomb_sign
 from ..model.robot import ParallelRobot
+from ..validation import require_robot
 
 #: Names of the 10 standard parameters of a body, Pinocchio's order.
 BODY_PARAMETERS = ("m", "mx", "my", "mz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
@@ -179,7 +180,6 @@ def regressor(robot: ParallelRobot, motion: KinematicTrajectory,
     Returns:
         a :class:`Regressor` (``W`` of shape (n, dof, p)).
     """
-    from ..validation import require_robot
     require_robot(robot)
     if actuation is None or isinstance(actuation, str):
         actuated = robot.actuation(actuation or robot.actuation_name("non_redundant"))

@@ -20,6 +20,7 @@ import numpy as np
 import yaml
 
 from ..errors import IdentificationError
+from ..importers.registry import robot_yaml_format
 from ..model.robot import ParallelRobot
 
 
@@ -30,7 +31,6 @@ def _urdf_of(robot: ParallelRobot) -> tuple[Path, Path, dict]:
     spec = yaml.safe_load((Path(folder) / "robot.yaml").read_text(encoding="utf-8"))
     urdf = spec.get("urdf") if isinstance(spec, dict) else None
     if not urdf or not (Path(folder) / str(urdf)).is_file():
-        from ..importers.registry import robot_yaml_format
         fmt = robot_yaml_format(spec) if isinstance(spec, dict) else "unknown"
         raise IdentificationError(
             f"robot '{robot.name}' is a {fmt} robot (its robot.yaml names no URDF): the "
