@@ -51,7 +51,7 @@ def _load_compiled() -> tuple[ModuleType | None, str]:
     status = _build_status()
     try:
         import pinocchio as pin  # before the extension: one libpinocchio in the process
-        from . import _core
+        from . import _core  # deferred: absent without the C++ build
     except ImportError as exc:
         if status and status.startswith("not built: "):
             return None, ("parallel_dyn was installed without its compiled kernels: "
@@ -61,7 +61,7 @@ def _load_compiled() -> tuple[ModuleType | None, str]:
     if _core.pinocchio_version != pin.__version__:
         return None, (f"the extension was built against Pinocchio {_core.pinocchio_version}, "
                       f"the pin module is {pin.__version__}: reinstall parallel_dyn")
-    from . import compiled
+    from . import compiled  # deferred: it needs _core, absent without the C++ build
     return compiled, ""
 
 

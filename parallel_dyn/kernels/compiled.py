@@ -13,6 +13,7 @@ whenever it changed (tests and studies set it on loaded robots).
 from __future__ import annotations
 
 import threading
+import warnings
 
 import numpy as np
 import pinocchio as pin  # first: the extension uses the libpinocchio pin has loaded
@@ -25,6 +26,7 @@ from ._core import projection as _core_projection
 from ._core import closure_terms as _core_closure_terms
 from ._core import task_terms as _core_task_terms
 from ._core import track_closures as _core_track_closures
+from .settings import KernelsWarning, default_threads
 
 NAME = "compiled"
 _lock = threading.Lock()
@@ -57,7 +59,6 @@ def core_model(model: pin.Model, *, gravity: bool = True) -> "CoreModel":
 
 def _threads(threads: int | None) -> int:
     if threads is None:
-        from .settings import default_threads
         return default_threads()
     return max(1, int(threads))
 
@@ -118,7 +119,7 @@ def newton_points(model: pin.Model, loops, task, Q0: np.ndarray, X: np.ndarray, 
     or None when a closure is of a type the C++ does not know (general_spec), the task
     has more than one frame, or a point reached gimbal lock (then the caller solves in Python,
     which raises TaskSingularityError there)."""
-    from ._core import PointNewton
+    from ._core import PointNewton  # deferred: an older _core build may lack it
     spec = general_spec(loops, task)  # every closure type (src/closures.cpp)
     if spec is None or len(spec[1]) != 1:  # one task frame
         return None
@@ -167,7 +168,7 @@ def path_screen(A: np.ndarray, m: int, iv: list[int], *, det_I: bool = True,
                 threads: int | None = None):
     """See :func:`parallel_dyn.kernels.python.path_screen` (plain-loop LU and Cholesky,
     src/singular.cpp)."""
-    from ._core import path_screen as _screen
+    from ._core import path_screen as _screen  # deferred: an older _core build may lack it
     A = _c(A)
     n = len(A)
     b1, b2, d2 = np.empty(n), np.empty(n), np.empty(n)
@@ -179,7 +180,7 @@ def path_screen(A: np.ndarray, m: int, iv: list[int], *, det_I: bool = True,
 def inverse_condition(M: np.ndarray, *, threads: int | None = None) -> np.ndarray:
     """See :func:`parallel_dyn.kernels.python.inverse_condition` (one-sided Jacobi,
     src/singular.cpp: equal to LAPACK's to about eps * cond)."""
-    from ._core import inverse_condition as _inv_cond
+    from ._core import inverse_condition as _inv_cond  # deferred: an older _core build may lack it
     M = _c(M)
     out = np.empty(len(M))
     _inv_cond(M, out, _threads(threads))
@@ -196,8 +197,6 @@ def _no_compiled_form(closure) -> None:
     if name in _reported:
         return
     _reported.add(name)
-    import warnings
-    from .settings import KernelsWarning
     warnings.warn(f"closure type {getattr(closure, 'kind', name)!r} ({name}) has no compiled "
                   "form (compiled_form() is None): robots with it run on the Python kernels "
                   "(same results, slower)", KernelsWarning, stacklevel=3)
@@ -394,7 +393,7 @@ def lu_solve(A: np.ndarray, rhs: np.ndarray, *, det: bool = False, threads: int 
 def distribution_reduce(N: np.ndarray, r: np.ndarray, H: np.ndarray, g: np.ndarray, *,
                         threads: int | None = None):
     """See :func:`parallel_dyn.kernels.python.distribution_reduce` (Eigen's Jacobi SVD)."""
-    from ._core import distribution_reduce as _reduce
+    from ._core import distribution_reduce as _reduce  # deferred: an older _core build may lack it
     N, r, H, g = _c(N), _c(r), _c(H), _c(g)
     n, dof, na = N.shape
     nr = na - dof
@@ -407,7 +406,7 @@ def distribution_reduce(N: np.ndarray, r: np.ndarray, H: np.ndarray, g: np.ndarr
 def distribution_free(tau_p: np.ndarray, Z: np.ndarray, Hr: np.ndarray, gr: np.ndarray,
                       H: np.ndarray, g: np.ndarray, P: np.ndarray, *, threads: int | None = None):
     """See :func:`parallel_dyn.kernels.python.distribution_free` (Eigen's Cholesky)."""
-    from ._core import distribution_free as _free
+    from ._core import distribution_free as _free  # deferred: an older _core build may lack it
     tau_p, Z, Hr, gr, H, g, P = (_c(x) for x in (tau_p, Z, Hr, gr, H, g, P))
     n, dof = P.shape[:2]
     tau, y, ok = np.empty(tau_p.shape), np.empty((n, dof)), np.empty(n, dtype=np.uint8)
@@ -417,7 +416,7 @@ def distribution_free(tau_p: np.ndarray, Z: np.ndarray, Hr: np.ndarray, gr: np.n
 
 def gram(D: np.ndarray, F0: np.ndarray, *, threads: int | None = None):
     """See :func:`parallel_dyn.kernels.python.gram`."""
-    from ._core import gram as _gram
+    from ._core import gram as _gram  # deferred: an older _core build may lack it
     D, F0 = _c(D), _c(F0)
     n, _, na = D.shape
     H, g = np.empty((n, na, na)), np.empty((n, na))
@@ -428,7 +427,7 @@ def gram(D: np.ndarray, F0: np.ndarray, *, threads: int | None = None):
 def lu_factor(A: np.ndarray, *, det: bool = False, threads: int | None = None):
     """See :func:`parallel_dyn.kernels.python.lu_factor`: the factors are Eigen's
     (LU (n, r*r), permutation (n, r)); an exactly singular matrix raises as NumPy."""
-    from ._core import lu_factor as _factor
+    from ._core import lu_factor as _factor  # deferred: an older _core build may lack it
     A = _c(A)
     n, r = A.shape[:2]
     LU, perm = np.empty((n, r * r)), np.empty((n, r), dtype=np.intc)
@@ -441,7 +440,7 @@ def lu_factor(A: np.ndarray, *, det: bool = False, threads: int | None = None):
 def lu_solve_factored(factors, rhs: np.ndarray, *, threads: int | None = None) -> np.ndarray:
     """See :func:`parallel_dyn.kernels.python.lu_solve_factored` (the same bits as
     :func:`lu_solve`)."""
-    from ._core import lu_solve_factored as _solve
+    from ._core import lu_solve_factored as _solve  # deferred: an older _core build may lack it
     LU, perm = factors
     vec = rhs.ndim == 2
     b = _c(rhs[..., None] if vec else rhs)

@@ -7,6 +7,7 @@ used where they are not built. Same signatures as :mod:`parallel_dyn.kernels.com
 """
 from __future__ import annotations
 
+import io
 import numpy as np
 import pinocchio as pin
 
@@ -429,7 +430,6 @@ def csv_rows(table: np.ndarray) -> bytes:
     Args:
         table: the values, shape (n_rows, n_cols) (or (n_rows,): one value per row).
     """
-    import io
     buf = io.StringIO()
     np.savetxt(buf, table, delimiter=",", fmt="%.17g")
     return buf.getvalue().encode("utf-8")

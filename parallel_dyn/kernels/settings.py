@@ -98,7 +98,7 @@ def retain_freed_memory(pad_bytes: int = TOP_PAD_BYTES) -> bool:
     and made every kernel output above it page-fault at each call (a design evaluation
     cost 51 ms of CPU on a worker against 33 ms with this, tests/bench by hand).
     """
-    import ctypes
+    import ctypes  # deferred: ctypes.util loads subprocess; only Dask workers call this
     import ctypes.util
     try:
         libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
