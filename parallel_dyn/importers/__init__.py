@@ -27,9 +27,9 @@ __all__ = sorted(_LOADER + _CATALOG)
 
 def __getattr__(name: str):
     if name in _LOADER:
-        from . import loader
+        from . import loader  # deferred: lazy names (see _LOADER)
         return getattr(loader, name)
     if name in _CATALOG:
-        from . import catalog
+        from . import catalog  # deferred: lazy names (see _LOADER)
         return getattr(catalog, name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

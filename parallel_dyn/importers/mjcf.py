@@ -189,7 +189,7 @@ def inertias_from_mujoco(model: pin.Model, path: Path) -> list[str]:
     add up on that joint. No-op (empty list) when mujoco is not installed.
     """
     try:
-        import mujoco
+        import mujoco  # deferred: optional (the 'mujoco' extra), slow to import
     except ImportError:
         return []
     mj = mujoco.MjModel.from_xml_path(str(path))

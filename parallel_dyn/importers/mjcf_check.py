@@ -32,7 +32,7 @@ def mjcf_problems(path: str | Path) -> list[str]:
     """
     path = Path(path)
     try:
-        import mujoco
+        import mujoco  # deferred: optional (the 'mujoco' extra), slow to import
     except ImportError:
         return []
     warned: list[str] = []

@@ -47,6 +47,7 @@ from .mode_checks import working_mode_notes
 from ..units import EFFORT_UNITS, joint_kind
 from ..model.analytic import ANALYTIC_TYPES
 from ..kinematics.branches import branch_problems, branch_spec_problems
+from ..model.friction import friction_from_values, friction_problems
 
 SCHEMA_VERSION = 1
 _KNOWN_KEYS = {"schema", "name", "description", "source", "license", "urdf", "gravity",
@@ -337,7 +338,6 @@ def parse_spec(spec: dict, model: pin.Model, source: str) -> tuple[dict, list[st
                                 "form writes angles into one coordinate: declare them revolute "
                                 "(with limits) or remove analytic_ik")
     parts["analytic_ik"] = an
-    from ..model.friction import friction_from_values, friction_problems
     more = friction_problems(spec.get("friction"), model, actuated)
     problems += more
     parts["friction"] = None if more else friction_from_values(model, spec.get("friction") or {})

@@ -147,7 +147,7 @@ def sdf_visuals(model: pin.Model, sdf: dict, sdf_path: Path):
     meshes. Returns None with a ModelWarning when a mesh is missing or unreadable.
     """
     try:
-        import coal
+        import coal  # deferred: optional, only for meshes
     except ImportError:
         return None
     geom = pin.GeometryModel()

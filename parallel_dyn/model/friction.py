@@ -39,6 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..tolerances import COULOMB_DEADBAND
+from ..validation import BOUNDS
 
 #: The keys of one joint's entry in robot.yaml's ``friction`` section.
 FRICTION_KEYS = ("viscous", "coulomb", "offset")
@@ -121,7 +122,6 @@ def friction_problems(section, model, actuated: set[str]) -> list[str]:
         section: the section as read; model: the tree; actuated: the joints of every
             actuation set (the only ones that may have an offset).
     """
-    from ..validation import BOUNDS
     if section is None:
         return []
     if not isinstance(section, Mapping):

@@ -20,14 +20,17 @@ Unit conversions come from :mod:`parallel_dyn.units` (the only place that define
 from __future__ import annotations
 
 import json
+import os
+import tempfile
 from pathlib import Path
 
 import numpy as np
 
-from ..fileio import atomic_write_text
+from .. import kernels
 from ..dynamics.pipeline import InverseDynamicsResult
-
+from ..fileio import atomic_write_text, publish
 from ..units import N_TO_UN, common_unit, paper_effort_unit
+from . import plots as plots_mod
 
 
 #: Rows formatted at a time by :func:`write_csv` (the text of one chunk is all the
@@ -49,11 +52,6 @@ def write_csv(path: Path, header: list[str], table: np.ndarray) -> None:
         path: the CSV file; header: column names, shape (n_cols,);
         table: the values, shape (n_rows, n_cols).
     """
-    import os
-    import tempfile
-
-    from .. import kernels
-    from ..fileio import publish
     table = np.asarray(table, float)
     path = Path(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
@@ -194,7 +192,6 @@ def write_inverse_dynamics(result: InverseDynamicsResult, folder: Path, *, plots
         summary["working_mode_notes"] = {k: list(v) for k, v in notes.items()}
     write_json(folder / "summary.json", summary)
     if plots:
-        from . import plots as plots_mod
         plots_mod.plot_torques({result.objective: result}, folder / "torques.png")
         plots_mod.plot_passive_forces({result.objective: result}, folder / "joint_forces.png")
     return summary

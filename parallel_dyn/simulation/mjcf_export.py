@@ -370,7 +370,7 @@ def compile_model(exported: MjcfModel):
         ExportError: MuJoCo is not installed, or it rejects the model (its message kept).
     """
     try:
-        import mujoco
+        import mujoco  # deferred: optional (the 'mujoco' extra), slow to import
     except ImportError:
         raise ExportError(exported.robot_name, [
             "MuJoCo is not installed: pip install 'parallel-dyn[mujoco]'"]) from None

@@ -15,6 +15,7 @@ import numpy as np
 from ..errors import SimulationError, TorqueInputError
 from ..kinematics.solvers import assemble
 from ..model.robot import ParallelRobot
+from ..validation import check_number, require_robot
 from .engine import ClosedLoopSimulator
 from .results import SimulationResult
 from .torques import TorqueFunction, TorqueInput, TorqueTable, match_actuation
@@ -47,7 +48,6 @@ def simulate(robot: ParallelRobot, torques: TorqueInput | Callable, *,
     Raises:
         SimulationError, TorqueInputError, ExportError (MuJoCo model).
     """
-    from ..validation import check_number, require_robot
     require_robot(robot)
     if engine not in ENGINES:
         raise SimulationError(f"unknown engine '{engine}'; valid engines: {', '.join(ENGINES)}")
@@ -73,6 +73,6 @@ def simulate(robot: ParallelRobot, torques: TorqueInput | Callable, *,
     if engine == "pinocchio":
         sim = ClosedLoopSimulator(robot, joints, **options)
     else:
-        from .mujoco_engine import MujocoSimulator  # imports MuJoCo: only when asked for
+        from .mujoco_engine import MujocoSimulator  # deferred: MuJoCo only when asked for
         sim = MujocoSimulator(robot, actuation=set_name, **options)
     return sim.run(torques, q0, v0, t0=t0, t_end=t_end, dt=dt, t_out=t_out)

@@ -40,7 +40,7 @@ def meshcat():
     try:
         with warnings.catch_warnings():  # meshcat 0.3.2 imports a deprecated zmq module
             warnings.simplefilter("ignore", DeprecationWarning)
-            import meshcat
+            import meshcat  # deferred: optional (the 'viewer' extra)
             import meshcat.animation
             import meshcat.geometry
     except ImportError as exc:
@@ -64,7 +64,7 @@ class Scene:
 
     def __init__(self, vis, robot: ParallelRobot, geometry: str = "auto"):
         meshcat()
-        from pinocchio.visualize import MeshcatVisualizer
+        from pinocchio.visualize import MeshcatVisualizer  # deferred: it imports meshcat
 
         self.vis = vis
         self.robot = robot
