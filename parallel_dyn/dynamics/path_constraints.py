@@ -32,7 +32,6 @@ import numpy as np
 
 from .. import kernels
 from .path_dynamics import PathDynamics
-from .polygon_lp import project
 
 #: Feasibility tolerance of the scaled, normalised half-planes (relative).
 FEAS_TOL = 1e-9
@@ -241,6 +240,7 @@ def build(pd_: PathDynamics, lower, upper, *, vmax=None, force_limits=None,
             break
         G, h = _eliminate(G, h, col)
     if G.shape[1] > MAX_FM_ROWS:  # the elimination would grow too much: HiGHS
+        from .polygon_lp import project  # deferred: off the CLI start-up path (rarely needed)
         scale, F, g = project(G, h, CAP, x_max)
         V, valid = vertices(F, g)
         xm = np.where(valid, V[..., 1], -np.inf).max(axis=1)

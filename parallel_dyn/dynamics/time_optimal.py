@@ -29,13 +29,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import InfeasiblePathError, InvalidArgumentError, SingularityError, TrajectoryError
-from ..kinematics.motions import resolve_trajectory
 from ..kinematics.singularity import check_path
 from ..kinematics.solvers import KinematicTrajectory
 from ..model.robot import ParallelRobot
 from ..trajectories.base import TaskTrajectory
 from ..trajectories.registry import builder
-from ..trajectories.spec import TrajectorySpec, parse_spec
 from ..validation import check_int, check_number, limits_dict, require_robot
 from . import path_constraints, reachability
 from .distribution import distribute
@@ -207,6 +205,8 @@ def resolve_path(robot: ParallelRobot, path, grid: int | None, working_mode=None
     """(path motion with t = s, joint_space) from a spec text, a TaskTrajectory or a joint
     motion; a spec's ``samples`` is set to ``grid`` (a CSV, or a TaskTrajectory, is
     resampled by its quintic Hermite interpolant when ``grid`` differs from its rows)."""
+    from ..kinematics.motions import resolve_trajectory  # deferred: off the CLI start-up path
+    from ..trajectories.spec import TrajectorySpec, parse_spec
     if isinstance(path, (str, TrajectorySpec)):
         spec = path if isinstance(path, TrajectorySpec) else parse_spec(path)
         params = dict(spec.params)

@@ -32,8 +32,6 @@ import numpy as np
 from ..errors import AssemblyError, IdentificationError, InvalidArgumentError, SingularityError
 from ..fileio import read_time_table
 from ..kinematics.closed_motion import check_closed_motion
-from ..kinematics.motions import joint_space_motion
-from ..kinematics.reach import home_configuration
 from ..kinematics.solvers import KinematicTrajectory, solve_actuated
 from ..model.robot import ParallelRobot
 from ..tolerances import LOG_POSITION_TOL, LOG_TIME_UNIFORMITY
@@ -300,6 +298,8 @@ def _given_motion(robot, cols, keep) -> KinematicTrajectory | None:
 
 
 def _closed_motion(robot, src, t, q, v, a, driving, working_mode) -> KinematicTrajectory:
+    from ..kinematics.motions import joint_space_motion  # deferred: off the CLI start-up path
+    from ..kinematics.reach import home_configuration
     q_home = home_configuration(robot, working_mode)
     try:
         q_start = solve_actuated(robot, q[0], driving, q_home)
