@@ -5,7 +5,7 @@ nothing of parallel_dyn, so the server starts fast and alone). On Linux it first
 the kernel for SIGTERM when its parent dies (``prctl(PR_SET_PDEATHSIG)``), exits if
 the parent is already gone, then runs meshcat's own server on ROOT (the folder of
 the live page with the legend), which it removes when it stops, also when the parent
-died without cleaning up.
+died without cleaning up (on SIGTERM: at once, in the signal handler).
 """
 import os
 import sys
@@ -23,7 +23,13 @@ if __name__ == "__main__":
     sys.argv = ["meshcat-server"]
     import shutil
     import signal
-    signal.signal(signal.SIGTERM, lambda signum, frame: sys.exit(128 + signum))
+    def _stop(signum, frame):
+        # remove the page and exit here, not by raising SystemExit: an exception raised
+        # inside the server's event loop can be caught there, and the server would live on
+        shutil.rmtree(ROOT, ignore_errors=True)
+        os._exit(128 + signum)
+
+    signal.signal(signal.SIGTERM, _stop)
     from meshcat.servers import zmqserver
     zmqserver.VIEWER_ROOT = ROOT  # the page with the legend (templates/live.html)
     try:
