@@ -59,12 +59,11 @@ TARGET_US = 30.0
 TARGET_JOINTS = 12
 
 
-def blocks(fn, args_list, repeat: int, before=None) -> dict:
-    """``repeat`` blocks of calls (``before()`` ahead of each): per block the median wall
-    time of its calls, each timed alone, and its CPU time per call [us]; returns the
-    best, median and worst block medians and the median block's CPU time."""
+def _run_blocks(fn, args_list, repeat: int, before=None) -> list[tuple[list[float], float]]:
+    """``repeat`` blocks of ``fn(*args)`` over ``args_list`` (``before()`` ahead of each):
+    per block the wall time of each call, timed alone, and the CPU time per call [s]."""
     clock = time.perf_counter
-    medians, cpus = [], []
+    runs = []
     for _ in range(repeat):
         if before is not None:
             before()
@@ -74,8 +73,17 @@ def blocks(fn, args_list, repeat: int, before=None) -> dict:
             t0 = clock()
             fn(*args)
             walls.append(clock() - t0)
-        cpus.append((time.process_time() - c0) / len(args_list))
-        medians.append(float(np.median(walls)))
+        runs.append((walls, (time.process_time() - c0) / len(args_list)))
+    return runs
+
+
+def blocks(fn, args_list, repeat: int, before=None) -> dict:
+    """``repeat`` blocks of calls (``before()`` ahead of each): per block the median wall
+    time of its calls, each timed alone, and its CPU time per call [us]; returns the
+    best, median and worst block medians and the median block's CPU time."""
+    runs = _run_blocks(fn, args_list, repeat, before)
+    medians = [float(np.median(walls)) for walls, _ in runs]
+    cpus = [cpu for _, cpu in runs]
     order = np.argsort(medians)
     mid = int(order[len(order) // 2])
     return {"wall_median_us": medians[mid] * 1e6, "wall_best_us": min(medians) * 1e6,
@@ -125,15 +133,9 @@ def robots_table(calls: int, repeat: int) -> dict:
 def per_call(fn, args_list, repeat: int) -> dict:
     """Wall time of each call (best, median over all calls of all repeats) and CPU time
     per call of each block (best, median over the repeats) [us]."""
-    walls, cpus = [], []
-    clock = time.perf_counter
-    for _ in range(repeat):
-        c0 = time.process_time()
-        for args in args_list:
-            t0 = clock()
-            fn(*args)
-            walls.append(clock() - t0)
-        cpus.append((time.process_time() - c0) / len(args_list))
+    runs = _run_blocks(fn, args_list, repeat)
+    walls = [w for block, _ in runs for w in block]
+    cpus = [cpu for _, cpu in runs]
     w, c = np.array(walls) * 1e6, np.array(cpus) * 1e6
     return {"wall_best_us": float(w.min()), "wall_median_us": float(np.median(w)),
             "cpu_best_us": float(c.min()), "cpu_median_us": float(np.median(c))}
