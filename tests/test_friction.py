@@ -198,17 +198,26 @@ def test_simulated_inverse_dynamics_with_friction_tracks_the_motion(fivebar):
     assert np.abs(mj.q - ours.q).max() < 0.1 * err_bare
 
 
-def test_identified_folder_of_a_robot_without_urdf_says_what_is_written():
-    """A Gepetto robot (its robot.yaml names no URDF): robot/ is not written, and the
-    message says where the result is instead."""
+def test_identified_folder_of_a_robot_without_urdf_says_what_is_written(tmp_path):
+    """An MJCF robot folder (its robot.yaml names no URDF: ``mjcf: robot.xml``, the 5-bar
+    exported by the CLI): robot/ is not written, and the message names the format and
+    says where the result is instead."""
+    pytest.importorskip("mujoco")
+    from parallel_dyn import cli
     from parallel_dyn.errors import IdentificationError
     from parallel_dyn.identification.regressor import standard_parameters
     from parallel_dyn.identification.robot_folder import write_robot_folder
-    robot = pd.load_robot("gepetto/5bar_linkage_iso6d")
+    folder = tmp_path / "five_bar_mjcf"
+    folder.mkdir()
+    assert cli.main(["export-mjcf", "5bar", "-o", str(folder / "robot.xml")]) == 0
+    (folder / "robot.yaml").write_text("mjcf: robot.xml\n")
+    robot = pd.load_robot(folder)
+    target = tmp_path / "robot_out"
     with pytest.raises(IdentificationError) as exc:
-        write_robot_folder(robot, standard_parameters(robot), "/nonexistent/never")
+        write_robot_folder(robot, standard_parameters(robot), target)
     text = str(exc.value)
-    assert "gepetto robot" in text and "parameters.csv" in text and "friction.csv" in text
+    assert "mjcf robot" in text and "parameters.csv" in text and "friction.csv" in text
+    assert not target.exists()
 
 
 def test_mujoco_terms_include_the_friction(fivebar):
