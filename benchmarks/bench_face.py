@@ -207,20 +207,13 @@ def main(argv=None) -> int:
     print(f"load average (1 min) at the end: {load:.1f} on {os.cpu_count()} cores")
     print("\n| figure | us/sample, median | lowest - highest round | CPU us/sample, median |")
     print("|---|---|---|---|")
-    for k in figures:
-        s = spread(wall[k])
-        print(f"| {k} | {s['median']:.2f} | {s['min']:.2f} - {s['max']:.2f} | "
-              f"{np.median(cpu[k]):.2f} |")
-    s = spread(cli)
-    print(f"| {cli_key} | {s['median']:.2f} | {s['min']:.2f} - {s['max']:.2f} | "
-          f"{np.median(cli_cpu):.2f} |")
-    s = spread(chunk)
-    print(f"| {chunk_key} | {s['median']:.2f} | {s['min']:.2f} - {s['max']:.2f} | "
-          f"{np.median(chunk_cpu):.2f} |")
-    for key, w, c in ((f"face: pd.inverse_dynamics, {args.large} samples", face_big, face_big_cpu),
-                      (f"its CSV files and summary, {args.large} samples, kernels "
-                       f"{kernels.BACKEND}", write, write_cpu),
-                      ("the same files by the Python writer (%.17g)", write_py, write_py_cpu)):
+    rows = [(k, wall[k], cpu[k]) for k in figures] + [
+        (cli_key, cli, cli_cpu), (chunk_key, chunk, chunk_cpu),
+        (f"face: pd.inverse_dynamics, {args.large} samples", face_big, face_big_cpu),
+        (f"its CSV files and summary, {args.large} samples, kernels {kernels.BACKEND}",
+         write, write_cpu),
+        ("the same files by the Python writer (%.17g)", write_py, write_py_cpu)]
+    for key, w, c in rows:
         s = spread(w)
         print(f"| {key} | {s['median']:.2f} | {s['min']:.2f} - {s['max']:.2f} | "
               f"{np.median(c):.2f} |")
